@@ -1,0 +1,314 @@
+"""Accelerometer calibration from static pose means.
+
+Closed form first (Li-Griffiths ellipsoid, normalised quadric, structured factor; METHODS §1-2),
+then a maximum-likelihood refinement of the norm residual started from it, then the covariance
+from the Fisher information and a leave-one-pose-out validation (METHODS §3).
+
+Noise model: each pose mean ``y_i = D u_i + b + n_i`` with ``|u_i| = g`` and ``n_i`` zero-mean
+with covariance ``diag(noise_var[i])`` (raw units²). To first order the norm residual
+``r_i = |M (y_i − b)| − g`` has variance ``(Mᵀẑ_i)ᵀ Σ_i (Mᵀẑ_i)``, and weighted least squares on
+it is the maximum-likelihood estimate with the pose directions eliminated; its normal matrix is
+the Fisher information ``I(θ) = Σ Jᵢᵀ nᵢ nᵢᵀ Jᵢ / σᵢ²`` of METHODS §3.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fieldcal import ellipsoid
+from fieldcal.errors import FitError, InsufficientDataError
+from fieldcal.model import PARAMETER_NAMES, AccelModel
+
+
+class ModelKind(enum.Enum):
+    """Which parameters are estimated."""
+
+    FULL = "full"  #: bias, scale and the three angles (9 parameters)
+    BIAS_SCALE = "bias-scale"  #: bias and scale, orthogonal axes assumed (6 parameters)
+
+    @property
+    def free(self) -> np.ndarray:
+        """Mask over PARAMETER_NAMES of the estimated parameters."""
+        return np.arange(9) < (9 if self is ModelKind.FULL else 6)
+
+    @property
+    def n_parameters(self) -> int:
+        return int(self.free.sum())
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class NormError:
+    """Summary of norm errors |a| − g, m/s^2."""
+
+    rms: float
+    max_abs: float
+
+    @staticmethod
+    def of(errors: np.ndarray) -> NormError:
+        return NormError(rms=float(np.sqrt(np.mean(errors**2))),
+                         max_abs=float(np.max(np.abs(errors))))
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class AccelCalibration:
+    """Result of :func:`calibrate`.
+
+    Attributes
+    ----------
+    model : AccelModel
+        The estimate.
+    covariance : ndarray, shape (9, 9)
+        Of ``model.as_vector()``; rows and columns of fixed parameters are zero.
+    kind : ModelKind
+    reference_norm : float
+        g, m/s^2.
+    residuals : ndarray, shape (N,)
+        Norm error of each fitted pose after calibration, m/s^2.
+    cross_validated : ndarray, shape (N,) or None
+        Norm error of each pose predicted by a fit without it, m/s^2 (None when too few poses).
+    birge_ratio : float
+        sqrt(χ²/dof) of the weighted residuals; ≈ 1 when the noise model explains them.
+    inflated : bool
+        True when the χ² test failed (p < 0.01) and the covariance was scaled by χ²/dof.
+    """
+
+    model: AccelModel
+    covariance: np.ndarray
+    kind: ModelKind
+    reference_norm: float
+    residuals: np.ndarray
+    cross_validated: np.ndarray | None
+    birge_ratio: float
+    inflated: bool
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """1-σ of ``model.as_vector()``, shape (9,)."""
+        return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+
+    def sigma_of(self, name: str) -> float:
+        return float(self.sigma[PARAMETER_NAMES.index(name)])
+
+
+# -- closed forms -----------------------------------------------------------------------------
+def closed_form(means: np.ndarray, gravity: float) -> AccelModel:
+    """Guess-free full model from pose means (METHODS §1): LG fit, normalise, structured factor.
+
+    Parameters
+    ----------
+    means : array_like, shape (N, 3)
+        Static pose means, raw units, N ≥ 10.
+    gravity : float
+        Local gravity, m/s^2.
+    """
+    quadric = ellipsoid.fit(means)
+    if not quadric.is_ellipsoid():
+        raise FitError("The pose means do not lie on an ellipsoid.")
+    # F = EᵀE/g², so the structured factor of F is E/g.
+    correction = gravity * ellipsoid.structured_factor(quadric.shape)
+    return AccelModel.from_correction(correction, quadric.centre)
+
+
+def closed_form_bias_scale(means: np.ndarray, gravity: float) -> AccelModel:
+    """Guess-free axis-aligned model: least squares on a x² + b y² + c z² + 2pᵀx = 1."""
+    x = np.asarray(means, dtype=float)
+    centre = x.mean(axis=0)
+    radius = float(np.sqrt(np.mean(np.sum((x - centre) ** 2, axis=1))))
+    u = (x - centre) / radius
+    design = np.column_stack([u**2, 2 * u])
+    coef, *_ = np.linalg.lstsq(design, np.ones(len(u)), rcond=None)
+    diag, lin = coef[:3], coef[3:]
+    if not np.all(diag > 0):
+        raise FitError("The pose means do not lie on an axis-aligned ellipsoid.")
+    centre_u = -lin / diag
+    k = 1.0 + np.sum(lin**2 / diag)
+    scale = radius * np.sqrt(k / diag) / gravity
+    return AccelModel(bias=centre + radius * centre_u, scale=scale, alpha=0.0, beta=0.0,
+                      gamma=0.0)
+
+
+# -- maximum likelihood -----------------------------------------------------------------------
+def _distortion_derivatives(theta: np.ndarray) -> np.ndarray:
+    """∂D/∂(sx, sy, sz, α, β, γ), shape (6, 3, 3)."""
+    sx, sy, _ = theta[3:6]
+    alpha, beta, gamma = theta[6:9]
+    dd = np.zeros((6, 3, 3))
+    dd[0, 0, 0], dd[0, 0, 2] = 1.0, alpha
+    dd[1, 1, 0], dd[1, 1, 1], dd[1, 1, 2] = beta, 1.0, gamma
+    dd[2, 2, 2] = 1.0
+    dd[3, 0, 2] = sx
+    dd[4, 1, 0] = sy
+    dd[5, 1, 2] = sy
+    return dd
+
+
+def residuals_and_jacobian(theta: np.ndarray, means: np.ndarray, noise_var: np.ndarray,
+                           gravity: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Norm residuals r (N,), their Jacobian (N, 9) and their variances (N,).
+
+    ``noise_var`` has shape (N, 3): per-axis variance of each pose mean, raw units².
+    """
+    model = AccelModel.from_vector(theta)
+    correction = model.correction
+    calibrated = (means - model.bias) @ correction.T
+    norm = np.linalg.norm(calibrated, axis=1)
+    direction = calibrated / norm[:, None]
+    row = direction @ correction  # ẑᵀM: ∂r/∂y for each pose, shape (N, 3)
+    jac = np.empty((len(means), 9))
+    jac[:, :3] = -row
+    # dM = −M dD M, so dz = −M dD z and dr = −ẑᵀ M dD z.
+    dd = _distortion_derivatives(theta)
+    jac[:, 3:] = -np.einsum("ni,kij,nj->nk", row, dd, calibrated)
+    variance = np.sum(row**2 * noise_var, axis=1)
+    return norm - gravity, jac, variance
+
+
+def refine(start: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity: float,
+           kind: ModelKind, *, max_iterations: int = 100) -> tuple[AccelModel, np.ndarray, float]:
+    """Levenberg-Marquardt on the weighted norm residual, from ``start``.
+
+    Returns the model, the Fisher information (9, 9) over the free parameters (zero elsewhere),
+    and the weighted cost χ².
+    """
+    free = kind.free
+    theta = start.as_vector()
+    if kind is ModelKind.BIAS_SCALE:
+        theta[6:] = 0.0
+
+    def evaluate(th: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        r, jac, var = residuals_and_jacobian(th, means, noise_var, gravity)
+        w = 1.0 / var
+        return float(np.sum(w * r * r)), r * np.sqrt(w), jac[:, free] * np.sqrt(w)[:, None]
+
+    cost, rw, jw = evaluate(theta)
+    damping = 1e-6
+    for _ in range(max_iterations):
+        normal = jw.T @ jw
+        gradient = jw.T @ rw
+        scaled = normal + damping * np.diag(np.diag(normal))
+        try:
+            step = -np.linalg.solve(scaled, gradient)
+        except np.linalg.LinAlgError as err:
+            raise FitError("The poses cannot determine the model (singular normal matrix).") from err
+        trial = theta.copy()
+        trial[free] += step
+        if np.any(trial[3:6] <= 0):
+            damping *= 10
+            continue
+        trial_cost, trial_rw, trial_jw = evaluate(trial)
+        if trial_cost <= cost:
+            converged = cost - trial_cost <= 1e-12 * max(cost, 1e-300) or np.all(
+                np.abs(step) <= 1e-12 * (np.abs(theta[free]) + 1e-9))
+            theta, cost, rw, jw = trial, trial_cost, trial_rw, trial_jw
+            damping = max(damping / 10, 1e-12)
+            if converged:
+                break
+        else:
+            damping *= 10
+            if damping > 1e12:
+                break
+    fisher = np.zeros((9, 9))
+    fisher[np.ix_(free, free)] = jw.T @ jw
+    return AccelModel.from_vector(theta), fisher, cost
+
+
+def _chi2_quantile(dof: int, p: float) -> float:
+    """Upper quantile of χ²(dof) (Wilson-Hilferty), accurate to ~1 % for dof ≥ 3."""
+    z = math.sqrt(2.0) * _erfinv(1.0 - 2.0 * p)
+    return dof * (1.0 - 2.0 / (9.0 * dof) + z * math.sqrt(2.0 / (9.0 * dof))) ** 3
+
+
+def _erfinv(y: float) -> float:
+    """Inverse error function by Newton's method on math.erf."""
+    x = 0.0
+    for _ in range(60):
+        err = math.erf(x) - y
+        x -= err / (2.0 / math.sqrt(math.pi) * math.exp(-x * x))
+        if abs(err) < 1e-15:
+            break
+    return x
+
+
+def minimum_poses(kind: ModelKind) -> int:
+    """Fewest poses a fit of ``kind`` accepts (one more than its parameters)."""
+    return kind.n_parameters + 1
+
+
+def _initial(means: np.ndarray, gravity: float, kind: ModelKind) -> AccelModel:
+    if kind is ModelKind.FULL:
+        return closed_form(means, gravity)
+    return closed_form_bias_scale(means, gravity)
+
+
+def calibrate(means: np.ndarray, noise_var: np.ndarray, gravity: float, *,
+              kind: ModelKind = ModelKind.FULL, cross_validate: bool = True) -> AccelCalibration:
+    """Calibrate an accelerometer from static pose means; no initial guess.
+
+    Parameters
+    ----------
+    means : array_like, shape (N, 3)
+        Pose means, raw units (any: counts, g, m/s^2), sensor frame.
+    noise_var : array_like, shape (N, 3) or (N,)
+        Variance of each pose mean per axis, raw units² (from the within-pose scatter).
+    gravity : float
+        Local gravity, m/s^2.
+    kind : ModelKind
+        FULL (9 parameters, N ≥ 10) or BIAS_SCALE (6 parameters, N ≥ 7).
+    cross_validate : bool
+        Compute the leave-one-pose-out norm errors.
+    """
+    means = np.asarray(means, dtype=float)
+    noise_var = np.asarray(noise_var, dtype=float)
+    if noise_var.ndim == 1:
+        noise_var = np.repeat(noise_var[:, None], 3, axis=1)
+    if means.ndim != 2 or means.shape[1] != 3 or noise_var.shape != means.shape:
+        raise ValueError(f"Expected `means` and `noise_var` of shape (N, 3), got {means.shape} "
+                         f"and {noise_var.shape}.")
+    need = max(minimum_poses(kind), ellipsoid.MIN_POINTS if kind is ModelKind.FULL else 0)
+    if len(means) < need:
+        raise InsufficientDataError(
+            f"The {kind.value} model needs at least {need} static poses, got {len(means)}.")
+    if not np.all(noise_var > 0):
+        raise ValueError("Expected positive pose-mean variances.")
+    start = _initial(means, gravity, kind)
+    model, fisher, cost = refine(start, means, noise_var, gravity, kind)
+    free = kind.free
+    covariance = np.zeros((9, 9))
+    try:
+        covariance[np.ix_(free, free)] = np.linalg.inv(fisher[np.ix_(free, free)])
+    except np.linalg.LinAlgError as err:
+        raise InsufficientDataError("The poses cannot determine every parameter.") from err
+    dof = len(means) - kind.n_parameters
+    birge = math.sqrt(cost / dof) if dof > 0 else float("nan")
+    inflated = dof > 0 and cost > _chi2_quantile(dof, 0.01)
+    if inflated:
+        covariance *= cost / dof
+    residual, _, _ = residuals_and_jacobian(model.as_vector(), means, noise_var, gravity)
+    loo = None
+    if cross_validate and len(means) > need:
+        loo = leave_one_out(model, means, noise_var, gravity, kind)
+    return AccelCalibration(model=model, covariance=covariance, kind=kind,
+                            reference_norm=float(gravity), residuals=residual,
+                            cross_validated=loo, birge_ratio=birge, inflated=bool(inflated))
+
+
+def leave_one_out(model: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity: float,
+                  kind: ModelKind) -> np.ndarray:
+    """Norm error of each pose under the model fitted to all the others, m/s^2, shape (N,).
+
+    Each refit starts from the closed form of the remaining poses, like the full fit.
+    """
+    errors = np.empty(len(means))
+    for i in range(len(means)):
+        keep = np.arange(len(means)) != i
+        try:
+            start = _initial(means[keep], gravity, kind)
+        except FitError:
+            start = model
+        held_out, _, _ = refine(start, means[keep], noise_var[keep], gravity, kind)
+        errors[i] = np.linalg.norm(held_out.apply(means[i])) - gravity
+    return errors

@@ -1,0 +1,176 @@
+"""Ellipsoid-specific least squares (Li & Griffiths 2004) and its reading as a triad model.
+
+The quadric is ``xᵀ A x + 2 pᵀ x + h = 0``. The fit is done on points centred on their mean and
+scaled by their RMS radius; the Li-Griffiths constraint uses only rotation invariants of A, so
+this normalisation changes the conditioning, not the answer (METHODS §2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fieldcal.errors import FitError
+
+#: Smallest number of points for the 10-coefficient quadric with redundancy.
+MIN_POINTS = 10
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Quadric:
+    """``xᵀ A x + 2 pᵀ x + h = 0``; A shape (3, 3) symmetric, p shape (3,), h a float.
+
+    The overall scale and sign are arbitrary.
+    """
+
+    a: np.ndarray
+    p: np.ndarray
+    h: float
+
+    @property
+    def centre(self) -> np.ndarray:
+        """g₀ = −A⁻¹p, shape (3,), units of the points."""
+        return -np.linalg.solve(self.a, self.p)
+
+    @property
+    def shape(self) -> np.ndarray:
+        """F = A/k with k = pᵀA⁻¹p − h, so that (x − g₀)ᵀ F (x − g₀) = 1 (METHODS §1)."""
+        k = self.p @ np.linalg.solve(self.a, self.p) - self.h
+        return self.a / k
+
+    def is_ellipsoid(self) -> bool:
+        """True when the normalised shape matrix is positive definite."""
+        try:
+            shape = self.shape
+        except np.linalg.LinAlgError:
+            return False
+        return bool(np.all(np.isfinite(shape)) and np.all(np.linalg.eigvalsh(shape) > 0))
+
+
+def _constraint(k: float) -> np.ndarray:
+    """C₁(k) with v₁ᵀC₁v₁ = kJ − I² for v₁ = [a, b, c, f, g, h] (METHODS §2)."""
+    t = k / 2.0 - 1.0
+    c1 = np.zeros((6, 6))
+    c1[:3, :3] = t
+    np.fill_diagonal(c1[:3, :3], -1.0)
+    c1[3:, 3:] = -k * np.eye(3)
+    return c1
+
+
+def _best_v1(m_red: np.ndarray, c1: np.ndarray) -> np.ndarray:
+    """Minimise v₁ᵀ M_red v₁ subject to v₁ᵀ C₁ v₁ = 1: the unique positive-μ eigenvector."""
+    try:
+        lower = np.linalg.cholesky(m_red)
+        lower_inv = np.linalg.inv(lower)
+        mu, w = np.linalg.eigh(lower_inv @ c1 @ lower_inv.T)
+        v1 = lower_inv.T @ w[:, -1]
+        if mu[-1] <= 0:
+            raise np.linalg.LinAlgError
+    except np.linalg.LinAlgError:
+        # Noise-free points make M_red singular: solve C₁⁻¹ M_red v = λ v instead.
+        lam, vecs = np.linalg.eig(np.linalg.solve(c1, m_red))
+        vecs = np.real(vecs)
+        feasible = np.einsum("ij,ik,kj->j", vecs, c1, vecs) > 0
+        if not np.any(feasible):
+            raise FitError("No ellipsoid fits these points (the constraint has no solution).")
+        index = np.flatnonzero(feasible)[np.argmin(np.abs(np.real(lam[feasible])))]
+        v1 = vecs[:, index]
+    return v1 / np.sqrt(v1 @ c1 @ v1)
+
+
+def _fit_normalised(points: np.ndarray, k: float) -> Quadric:
+    x, y, z = points.T
+    d1 = np.column_stack([x * x, y * y, z * z, 2 * y * z, 2 * x * z, 2 * x * y])
+    d2 = np.column_stack([2 * x, 2 * y, 2 * z, np.ones_like(x)])
+    q, r = np.linalg.qr(d2)
+    # M_red = S11 − S12 S22⁻¹ S21 without inverting S22: project D1 off the span of D2.
+    z_res = d1 - q @ (q.T @ d1)
+    v1 = _best_v1(z_res.T @ z_res, _constraint(k))
+    v2 = -np.linalg.solve(r, q.T @ (d1 @ v1))
+    a, b, c, f, g, h = v1
+    return Quadric(a=np.array([[a, h, g], [h, b, f], [g, f, c]]), p=v2[:3], h=float(v2[3]))
+
+
+def _axis_ratio(quadric: Quadric) -> float:
+    eig = np.linalg.eigvalsh(quadric.shape)
+    return float(np.sqrt(eig[-1] / eig[0]))
+
+
+def fit(points: np.ndarray) -> Quadric:
+    """Fit an ellipsoid to points by Li & Griffiths' ellipsoid-specific least squares.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Points on (or near) an ellipsoid, any unit, N ≥ 10.
+
+    Returns
+    -------
+    Quadric
+        In the units of ``points``.
+
+    Notes
+    -----
+    k = 4 guarantees an ellipsoid but biases fits whose shortest radius is under half the
+    longest (METHODS §2); when the k = 4 fit is that elongated, k is raised by bisection to the
+    largest value that still gives an ellipsoid.
+    """
+    points = np.asarray(points, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"Expected `points` to have shape (N, 3), got {points.shape}.")
+    if len(points) < MIN_POINTS:
+        raise FitError(f"An ellipsoid needs at least {MIN_POINTS} points, got {len(points)}.")
+    centre = points.mean(axis=0)
+    radius = np.sqrt(np.mean(np.sum((points - centre) ** 2, axis=1)))
+    if not np.isfinite(radius) or radius == 0:
+        raise FitError("All points coincide: no ellipsoid can be fitted.")
+    normalised = (points - centre) / radius
+    quadric = _fit_normalised(normalised, 4.0)
+    if not quadric.is_ellipsoid():
+        raise FitError("The fitted quadric is not an ellipsoid.")
+    if _axis_ratio(quadric) > 1.8:
+        quadric = _search_k(normalised, quadric)
+    return _denormalise(quadric, centre, radius)
+
+
+def _search_k(normalised: np.ndarray, best: Quadric) -> Quadric:
+    """Largest k (≥ 4) whose Li-Griffiths solution is still an ellipsoid (bisection)."""
+    low, high = 4.0, 8.0
+    while high < 1e6:
+        trial = _fit_normalised(normalised, high)
+        if not trial.is_ellipsoid():
+            break
+        best, low, high = trial, high, high * 2
+    else:
+        return best
+    for _ in range(30):
+        middle = 0.5 * (low + high)
+        trial = _fit_normalised(normalised, middle)
+        if trial.is_ellipsoid():
+            best, low = trial, middle
+        else:
+            high = middle
+    return best
+
+
+def _denormalise(quadric: Quadric, centre: np.ndarray, radius: float) -> Quadric:
+    """Quadric in u = (x − c)/s  →  quadric in x."""
+    a = quadric.a / radius**2
+    p = quadric.p / radius - a @ centre
+    h = centre @ quadric.a @ centre / radius**2 - 2 * quadric.p @ centre / radius + quadric.h
+    return Quadric(a=a, p=p, h=float(h))
+
+
+def structured_factor(shape: np.ndarray) -> np.ndarray:
+    """E with EᵀE = F and the zero pattern [[*,0,*],[*,*,*],[0,0,*]], positive diagonal.
+
+    The pattern is P·U·P with U upper triangular and P the x↔y swap, so P·F·P = RᵀR (upper
+    Cholesky) and E = P·R·P (METHODS §1). Unique once the diagonal is positive.
+    """
+    swap = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    try:
+        upper = np.linalg.cholesky(swap @ shape @ swap).T
+    except np.linalg.LinAlgError as err:
+        raise FitError("The fitted shape matrix is not positive definite.") from err
+    return swap @ upper @ swap
