@@ -1,0 +1,292 @@
+"""The ``fieldcal`` command. The only module that touches argv, stdout, stderr and exit codes.
+
+Exit status (SPEC.md): 0 success; 2 unusable input or arguments; 3 input usable but the
+calibration refused; 1 only for a bug. Heavy modules are imported inside the commands so that
+``fieldcal --help`` and start-up stay fast.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+import click
+
+from fieldcal import __version__
+from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, InsufficientDataError
+
+EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
+
+#: The one mapping from error types to exit codes (most specific first).
+EXIT_CODES: list[tuple[type[BaseException], int]] = [
+    (InputError, EXIT_UNUSABLE),
+    (InsufficientDataError, EXIT_REFUSED),
+    (FieldcalError, EXIT_REFUSED),
+]
+
+
+def _gravity(gravity: float | None, latitude: float | None, altitude: float | None) -> float:
+    from fieldcal.gravity import STANDARD_GRAVITY_M_S2, check_gravity, normal_gravity
+
+    if gravity is not None and latitude is not None:
+        raise InputError("Give either --gravity or --latitude/--altitude, not both.")
+    if altitude is not None and latitude is None:
+        raise InputError("--altitude needs --latitude.")
+    if latitude is not None:
+        return normal_gravity(latitude, altitude or 0.0)
+    return check_gravity(gravity if gravity is not None else STANDARD_GRAVITY_M_S2)
+
+
+def _input_path(path: str) -> Path:
+    source = Path(path)
+    if not source.exists():
+        raise InputError(f"{source} does not exist: check the path.")
+    if source.is_dir():
+        raise InputError(f"{source} is a folder, not a log file.")
+    return source
+
+
+def _detector_options(func: Any) -> Any:
+    options = [
+        click.option("--columns", help="Map other headers to canonical names: "
+                     "ax=acc_x,ay=acc_y,az=acc_z,gx=gyr_x,..."),
+        click.option("--rate", "rate_hz", type=float,
+                     help="Sample rate in Hz for a log without a t column."),
+        click.option("--accel-units", default="auto", show_default=True,
+                     type=click.Choice(["auto", "m/s^2", "g", "counts"]),
+                     help="Unit of the raw accel columns (auto: guessed from the norm)."),
+        click.option("--gyro-units", default="rad/s", show_default=True,
+                     type=click.Choice(["rad/s", "deg/s"]),
+                     help="Unit of the gyro columns (they gate the static detector)."),
+        click.option("--window", "window_s", type=float, default=1.0, show_default=True,
+                     help="Static-detector window, seconds."),
+        click.option("--min-pose", "min_pose_s", type=float, default=1.0, show_default=True,
+                     help="Shortest static pose kept, seconds."),
+        click.option("--accel-noise", type=float, default=0.0,
+                     help="Datasheet accel noise per sample in raw units (floors the detector)."),
+        click.option("--intervals", "intervals_file", type=click.Path(),
+                     help="CSV 'start,end' of static intervals to use instead of detecting."),
+        click.option("--model", "model_kind", default="full", show_default=True,
+                     type=click.Choice(["full", "bias-scale"]),
+                     help="full: bias, scale, 3 angles; bias-scale: orthogonal axes assumed."),
+        click.option("--gravity", type=float, help="Local gravity, m/s^2 [default: 9.80665]."),
+        click.option("--latitude", type=float, help="Latitude, degrees (WGS84 normal gravity)."),
+        click.option("--altitude", type=float, help="Altitude above the ellipsoid, metres."),
+        click.option("--sensors", default="accel", show_default=True,
+                     help="Triads to calibrate (accel only for now; gyro columns, when present, "
+                     "gate the static detector)."),
+    ]
+    for option in reversed(options):
+        func = option(func)
+    return func
+
+
+def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
+    from fieldcal import pipeline, static
+    from fieldcal.accel import ModelKind
+    from fieldcal.io.csv import open_log, parse_columns, read_intervals
+
+    sensors = [s.strip() for s in opts["sensors"].split(",") if s.strip()]
+    unsupported = [s for s in sensors if s != "accel"]
+    if unsupported:
+        raise InputError(f"--sensors {','.join(unsupported)}: only accel calibration exists yet; "
+                         "use --sensors accel.")
+    for name in ("window_s", "min_pose_s"):
+        if not (math.isfinite(opts[name]) and opts[name] > 0):
+            raise InputError(f"--{name[:-2].replace('_', '-')} must be a positive number of "
+                             "seconds.")
+    gravity = _gravity(opts["gravity"], opts["latitude"], opts["altitude"])
+    source = _input_path(input_path)
+    log = open_log(source, columns=parse_columns(opts["columns"]), rate_hz=opts["rate_hz"])
+    gate = math.radians(0.5) if opts["gyro_units"] == "rad/s" else 0.5
+    settings = static.DetectorSettings(window_s=opts["window_s"], min_pose_s=opts["min_pose_s"],
+                                       gyro_gate_rad_s=gate, accel_noise=opts["accel_noise"])
+    intervals = (read_intervals(_input_path(opts["intervals_file"]))
+                 if opts["intervals_file"] else None)
+    return pipeline.analyse(log, gravity=gravity, kind=ModelKind(opts["model_kind"]),
+                            units=opts["accel_units"], settings=settings, intervals=intervals)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="fieldcal")
+def cli() -> None:
+    """Field calibration of inertial sensors: hold the device still in a dozen or more
+    orientations, record, and calibrate the log."""
+
+
+@cli.command()
+@click.argument("input_path", metavar="INPUT")
+@click.option("-o", "--output", type=click.Path(), help="Calibration file to write "
+              "[default: INPUT's name with .cal.json, in the current folder].")
+@click.option("--force", is_flag=True, help="Calibrate even when pose coverage is insufficient.")
+@click.option("--quiet", "-q", is_flag=True, help="No summary on stdout.")
+@_detector_options
+def calibrate(input_path: str, output: str | None, force: bool, quiet: bool,
+              **opts: Any) -> None:
+    """Calibrate the accelerometer of a log (CSV with ax, ay, az; t and gyro optional)."""
+    from fieldcal import pipeline, report
+    from fieldcal.io import calfile
+    from fieldcal.io.files import check_output, write_atomic
+
+    source = _input_path(input_path)
+    target = Path(output) if output else Path(source.stem + ".cal.json")
+    check_output(target, source)
+    _refuse_foreign(target)
+    run = _analyse(input_path, opts)
+    run = pipeline.calibrate(run, force=force)
+    text = calfile.dumps(calfile.document(calfile.accel_section(run), source=source.name))
+    write_atomic(target, text)
+    if run.coverage.verdict.value != "good":
+        warnings.warn(f"pose coverage is {run.coverage.verdict.value}: "
+                      + "; ".join(run.coverage.reasons), FieldcalWarning, stacklevel=1)
+    if not quiet:
+        lines = [f"fieldcal {__version__} calibrate {source}"]
+        lines += report.detection_lines(run)
+        lines += report.coverage_lines(run)
+        lines += report.calibration_lines(run)
+        lines.append(f"wrote     {target}")
+        click.echo("\n".join(lines))
+
+
+def _refuse_foreign(target: Path) -> None:
+    """Replace an earlier calibration file, but never another file the user has there."""
+    if not target.exists():
+        return
+    from fieldcal.io import calfile
+
+    try:
+        calfile.read(target)
+    except FieldcalError as err:
+        raise InputError(f"{target} exists and is not a fieldcal calibration: choose another "
+                         "output path (fieldcal does not overwrite other files).") from err
+
+
+@cli.command()
+@click.argument("input_path", metavar="INPUT")
+@click.option("--poses", "show_poses", is_flag=True, help="List every pose.")
+@_detector_options
+def inspect(input_path: str, show_poses: bool, **opts: Any) -> None:
+    """Show detected static intervals, pose coverage and advice; writes nothing."""
+    from fieldcal import report
+
+    run = _analyse(input_path, opts)
+    lines = [f"fieldcal {__version__} inspect {input_path}"]
+    lines += report.detection_lines(run, limit=50)
+    lines += report.coverage_lines(run)
+    if show_poses:
+        lines += report.pose_lines(run)
+    click.echo("\n".join(lines))
+
+
+@cli.command()
+@click.argument("calibration", metavar="CAL.json")
+@click.argument("input_path", metavar="INPUT")
+@click.option("-o", "--output", required=True, type=click.Path(), help="Corrected CSV to write.")
+@click.option("--columns", help="Map other headers to canonical names (as for calibrate).")
+def apply(calibration: str, input_path: str, output: str, columns: str | None) -> None:
+    """Write INPUT with its accel columns replaced by calibrated values in m/s^2."""
+    from fieldcal.io import apply as apply_io
+    from fieldcal.io import calfile
+    from fieldcal.io.csv import open_log, parse_columns
+    from fieldcal.io.files import check_output
+
+    cal_path, source, target = _input_path(calibration), _input_path(input_path), Path(output)
+    check_output(target, source, cal_path)
+    model = calfile.accel_model(calfile.read(cal_path))
+    log = open_log(source, columns=parse_columns(columns))
+    rows = apply_io.apply_accel(log, model, target)
+    click.echo(f"wrote {target}: {rows} rows, accel calibrated to m/s^2")
+
+
+@cli.command()
+@click.option("-o", "--output", required=True, type=click.Path(), help="CSV log to write.")
+@click.option("--truth", "truth_path", required=True, type=click.Path(),
+              help="JSON file for the true parameters.")
+@click.option("--poses", default="faces-corners", show_default=True,
+              type=click.Choice(["faces-corners", "faces", "corners", "random", "cap", "edges"]))
+@click.option("--n-poses", type=int, help="Number of poses for random and cap.")
+@click.option("--hold", "hold_s", type=float, default=10.0, show_default=True,
+              help="Seconds held still in each pose.")
+@click.option("--rate", "rate_hz", type=float, default=100.0, show_default=True)
+@click.option("--units", "accel_units", default="m/s^2", show_default=True,
+              type=click.Choice(["m/s^2", "g", "counts"]))
+@click.option("--noise", "accel_noise", type=float, default=0.01, show_default=True,
+              help="Accel white noise per sample, m/s^2.")
+@click.option("--quantum", "accel_quantum", type=float, default=0.0,
+              help="Accel LSB in raw units (0: no quantisation).")
+@click.option("--range", "accel_range", type=float, default=math.inf,
+              help="Accel saturation limit in raw units.")
+@click.option("--creep", "creep_poses", type=int, default=0, help="Poses that slowly creep.")
+@click.option("--bumps", "disturbed_poses", type=int, default=0, help="Poses that get a knock.")
+@click.option("--no-gyro", is_flag=True, help="Leave out the gyro columns.")
+@click.option("--seed", type=int, default=0, show_default=True)
+def simulate(output: str, truth_path: str, seed: int, no_gyro: bool, **opts: Any) -> None:
+    """Write a simulated continuous recording with known truth."""
+    import json
+
+    import numpy as np
+
+    from fieldcal import simulate as sim
+    from fieldcal.io.files import check_output, write_atomic
+
+    target, truth_target = Path(output), Path(truth_path)
+    check_output(target)
+    check_output(truth_target, target)
+    if opts["n_poses"] is None:
+        opts.pop("n_poses")
+    config = sim.SimConfig(gyro=not no_gyro, **opts)
+    result = sim.simulate(config, np.random.default_rng(seed))
+    columns = [result.t_s[:, None], result.accel_raw]
+    header = "t,ax,ay,az"
+    if result.gyro_raw is not None:
+        columns.append(result.gyro_raw)
+        header += ",gx,gy,gz"
+    from fieldcal.io.apply import format_rows
+
+    write_atomic(target, header + "\n" + format_rows(np.hstack(columns)))
+    write_atomic(truth_target, json.dumps(result.truth(), indent=2) + "\n")
+    click.echo(f"wrote {target} ({len(result.t_s)} samples, {len(result.holds)} poses) and "
+               f"{truth_target}")
+
+
+def run(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status (never raises for user errors)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", FieldcalWarning)
+        warnings.showwarning = _show_warning
+        try:
+            cli.main(args=argv, prog_name="fieldcal", standalone_mode=False)
+        except click.exceptions.Exit as done:
+            return int(done.exit_code)
+        except click.ClickException as err:
+            click.echo(f"error: {err.format_message()} (see fieldcal --help)", err=True)
+            return EXIT_UNUSABLE
+        except click.exceptions.Abort:
+            click.echo("error: aborted", err=True)
+            return EXIT_UNUSABLE
+        except FieldcalError as err:
+            click.echo(f"error: {err}", err=True)
+            return next(code for kind, code in EXIT_CODES if isinstance(err, kind))
+        except KeyboardInterrupt:
+            click.echo("error: interrupted", err=True)
+            return EXIT_UNUSABLE
+        except Exception as err:  # noqa: BLE001 - a bug must still not show a traceback
+            if os.environ.get("FIELDCAL_DEBUG"):
+                raise
+            click.echo(f"error: internal error ({type(err).__name__}: {err}); please report it "
+                       "with the input (FIELDCAL_DEBUG=1 shows the traceback)", err=True)
+            return EXIT_BUG
+    return EXIT_OK
+
+
+def _show_warning(message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
+    click.echo(f"warning: {message}", err=True)
+
+
+def main() -> None:
+    """Console entry point."""
+    sys.exit(run())

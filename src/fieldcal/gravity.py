@@ -1,0 +1,47 @@
+"""Local gravity from WGS84 normal gravity (NIMA TR8350.2, eq. 4-1 and 4-3)."""
+
+from __future__ import annotations
+
+import math
+
+from fieldcal.errors import InputError
+
+STANDARD_GRAVITY_M_S2 = 9.80665
+
+_EQUATOR_M_S2 = 9.7803253359  # normal gravity at the equator
+_SOMIGLIANA_K = 0.00193185265241
+_E2 = 0.00669437999013  # first eccentricity squared
+_A_M = 6378137.0  # semi-major axis
+_F = 1.0 / 298.257223563  # flattening
+_M = 0.00344978650684  # ω²a²b/GM
+
+
+def normal_gravity(latitude_deg: float, altitude_m: float = 0.0) -> float:
+    """Normal gravity at a geodetic latitude and ellipsoidal height, m/s^2.
+
+    Somigliana's closed formula on the ellipsoid, then the second-order free-air term.
+    Accuracy against real gravity is ~1e-4 relative (local anomalies are not modelled).
+
+    Examples
+    --------
+    >>> round(normal_gravity(45.0), 6)
+    9.806198
+    >>> round(normal_gravity(0.0, 1000.0), 5)
+    9.77724
+    """
+    if not -90.0 <= latitude_deg <= 90.0:
+        raise InputError(f"Latitude must be within -90..90 degrees, got {latitude_deg}.")
+    if not -1000.0 <= altitude_m <= 50000.0:
+        raise InputError(f"Altitude must be within -1000..50000 m, got {altitude_m}.")
+    s2 = math.sin(math.radians(latitude_deg)) ** 2
+    on_ellipsoid = _EQUATOR_M_S2 * (1 + _SOMIGLIANA_K * s2) / math.sqrt(1 - _E2 * s2)
+    free_air = 1 - 2 / _A_M * (1 + _F + _M - 2 * _F * s2) * altitude_m + 3 * altitude_m**2 / _A_M**2
+    return on_ellipsoid * free_air
+
+
+def check_gravity(gravity_m_s2: float) -> float:
+    """Refuse gravity values no place on Earth has (9.76..9.84 m/s^2, with margin)."""
+    if not (math.isfinite(gravity_m_s2) and 9.7 <= gravity_m_s2 <= 9.9):
+        raise InputError(f"Gravity {gravity_m_s2} m/s^2 is impossible on Earth: give a value "
+                         "between 9.7 and 9.9 or use --latitude/--altitude.")
+    return gravity_m_s2

@@ -1,0 +1,52 @@
+"""Apply a calibration to a log, streamed chunk by chunk into a new file."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+
+from fieldcal.errors import FormatError
+from fieldcal.io.csv import CHUNK_ROWS, TRIADS, CsvLog, _open_text, _parse
+from fieldcal.io.files import AtomicWriter
+from fieldcal.model import AccelModel
+
+
+def format_rows(values: np.ndarray) -> str:
+    """CSV text of a 2-D float array, 9 significant digits, one row per line."""
+    if len(values) == 0:
+        return ""
+    width = values.shape[1]
+    fmt = ",".join(["%.9g"] * width) + "\n"
+    return "".join(fmt % tuple(row) for row in values.tolist())
+
+
+def apply_accel(log: CsvLog, model: AccelModel, output: Path) -> int:
+    """Copy ``log`` to ``output`` with ax, ay, az replaced by M·(raw − b) in m/s²; returns rows."""
+    if "accel" not in log.triads:
+        raise FormatError(f"{log.path} has no accelerometer columns ax, ay, az to calibrate.")
+    positions = [log.indices[c] for c in TRIADS["accel"]]
+    rows = 0
+    with _open_text(log.path) as stream, AtomicWriter(output) as writer:
+        writer.stream.write(stream.readline())
+        while True:
+            lines = [line for line in itertools.islice(stream, CHUNK_ROWS) if line.strip()]
+            if not lines:
+                break
+            raw = _parse(lines, log.delimiter, positions, rows, log.path)
+            if not np.all(np.isfinite(raw)):
+                line = rows + int(np.argmax(~np.all(np.isfinite(raw), axis=1))) + 2
+                raise FormatError(f"{log.path}: line {line} has a NaN or infinite accel value.")
+            calibrated = model.apply(raw)
+            out = []
+            for line, values in zip(lines, calibrated.tolist(), strict=True):
+                fields = line.rstrip("\r\n").split(log.delimiter)
+                for position, value in zip(positions, values, strict=True):
+                    fields[position] = f"{value:.9g}"
+                out.append(log.delimiter.join(fields))
+            writer.stream.write("\n".join(out) + "\n")
+            rows += len(lines)
+    if rows == 0:
+        raise FormatError(f"{log.path} has a header but no data rows.")
+    return rows

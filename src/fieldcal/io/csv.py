@@ -1,0 +1,216 @@
+"""The canonical sample file of SPEC.md: CSV, one header line, columns t, ax ay az, gx gy gz...
+
+Read in chunks of lines so a long log never sits in memory whole. Other layouts are mapped onto
+the canonical names with ``columns`` (``{"ax": "acc_x", ...}``); a log without ``t`` may be given
+a sample rate, which makes its time ``index / rate``.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+
+from fieldcal.errors import FormatError, InputError
+
+TRIADS = {"accel": ("ax", "ay", "az"), "gyro": ("gx", "gy", "gz"), "mag": ("mx", "my", "mz")}
+CHUNK_ROWS = 200_000
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Chunk:
+    """Consecutive rows: ``t`` (n,) seconds or sample index, triads (n, 3) raw units or None."""
+
+    first_row: int
+    t: np.ndarray
+    triads: dict[str, np.ndarray]
+
+
+@dataclass(frozen=True, kw_only=True)
+class CsvLog:
+    """An opened sample file: its header mapped to canonical columns."""
+
+    path: Path
+    delimiter: str
+    header: list[str]
+    indices: dict[str, int]  #: canonical column name -> position in the row
+    rate_hz: float | None = None
+    columns: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def timed(self) -> bool:
+        """True when the log has a time column or a given sample rate."""
+        return "t" in self.indices or self.rate_hz is not None
+
+    @property
+    def triads(self) -> list[str]:
+        return [name for name, cols in TRIADS.items() if all(c in self.indices for c in cols)]
+
+    def chunks(self, rows: int = CHUNK_ROWS) -> Iterator[Chunk]:
+        """Yield the data in chunks, checking values and time order as they come."""
+        wanted = [c for c in ("t",) if c in self.indices]
+        for triad in self.triads:
+            wanted.extend(TRIADS[triad])
+        usecols = [self.indices[c] for c in wanted]
+        last_t = -np.inf
+        row = 0
+        with _open_text(self.path) as stream:
+            stream.readline()
+            while True:
+                lines = list(itertools.islice(stream, rows))
+                if not lines:
+                    break
+                data = _parse(lines, self.delimiter, usecols, row, self.path)
+                if data.shape[0] == 0:
+                    break
+                bad = ~np.all(np.isfinite(data), axis=1)
+                if np.any(bad):
+                    line = row + int(np.argmax(bad)) + 2
+                    raise FormatError(f"{self.path}: line {line} has a NaN or infinite value: "
+                                      "remove or repair such rows.")
+                values = dict(zip(wanted, data.T, strict=True))
+                if "t" in values:
+                    t = values["t"]
+                    back = np.flatnonzero(np.diff(np.concatenate([[last_t], t])) <= 0)
+                    if len(back):
+                        line = row + int(back[0]) + 2
+                        raise FormatError(f"{self.path}: time does not increase at line {line} "
+                                          f"(t = {t[back[0]]:g} s): sort the log or split it.")
+                    last_t = t[-1]
+                elif self.rate_hz is not None:
+                    t = (row + np.arange(len(data))) / self.rate_hz
+                else:
+                    t = (row + np.arange(len(data))).astype(float)
+                triads = {name: np.column_stack([values[c] for c in TRIADS[name]])
+                          for name in self.triads}
+                yield Chunk(first_row=row, t=t, triads=triads)
+                row += len(data)
+        if row == 0:
+            raise FormatError(f"{self.path} has a header but no data rows: record a log first.")
+
+
+def _open_text(path: Path) -> TextIO:
+    try:
+        return open(path, encoding="utf-8", newline="")  # noqa: SIM115 - returned to caller
+    except FileNotFoundError as err:
+        raise InputError(f"{path} does not exist: check the path.") from err
+    except IsADirectoryError as err:
+        raise InputError(f"{path} is a folder, not a CSV file.") from err
+    except OSError as err:
+        raise InputError(f"Could not read {path}: {err.strerror or err}.") from err
+
+
+def _parse(lines: list[str], delimiter: str, usecols: list[int], row: int,
+           path: Path) -> np.ndarray:
+    lines = [line for line in lines if line.strip()]
+    if not lines:
+        return np.empty((0, len(usecols)))
+    try:
+        data = np.loadtxt(lines, delimiter=delimiter, usecols=usecols, ndmin=2, dtype=float)
+    except ValueError as err:
+        line = _first_bad_line(lines, delimiter, usecols)
+        where = f"line {row + line + 2}" if line is not None else "a line"
+        raise FormatError(f"{path}: {where} is not numeric CSV in the expected columns "
+                          f"({_short(err)}): fix or remove it.") from err
+    return data
+
+
+def _first_bad_line(lines: list[str], delimiter: str, usecols: list[int]) -> int | None:
+    for i, line in enumerate(lines):
+        fields = line.rstrip("\r\n").split(delimiter)
+        try:
+            [float(fields[c]) for c in usecols]
+        except (ValueError, IndexError):
+            return i
+    return None
+
+
+def _short(err: Exception) -> str:
+    return str(err).splitlines()[0][:120]
+
+
+def open_log(path: Path, *, columns: dict[str, str] | None = None,
+             rate_hz: float | None = None) -> CsvLog:
+    """Open a sample file and map its header (no data is read yet).
+
+    Parameters
+    ----------
+    path : Path
+    columns : dict, optional
+        Canonical name -> header name, for other layouts (``{"ax": "acc_x"}``).
+    rate_hz : float, optional
+        Sample rate for a log without a ``t`` column.
+    """
+    try:
+        with _open_text(path) as stream:
+            header_line = stream.readline()
+    except UnicodeDecodeError as err:
+        raise FormatError(f"{path} is not a UTF-8 text CSV (binary data?): export the log "
+                          "as CSV.") from err
+    if not header_line.strip():
+        raise FormatError(f"{path} is empty: it needs a header line and data rows.")
+    if "\x00" in header_line:
+        raise FormatError(f"{path} is not a text CSV (it holds binary data).")
+    delimiter = max([",", ";", "\t"], key=header_line.count)
+    header = [name.strip().strip('"') for name in header_line.rstrip("\r\n").split(delimiter)]
+    columns = dict(columns or {})
+    unknown = [src for src in columns.values() if src not in header]
+    if unknown:
+        raise InputError(f"{path} has no column {', '.join(unknown)} (header: "
+                         f"{', '.join(header[:12])}).")
+    indices = {}
+    for canonical in ["t", *itertools.chain(*TRIADS.values())]:
+        source = columns.get(canonical, canonical)
+        if source in header:
+            indices[canonical] = header.index(source)
+    if rate_hz is not None and not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise InputError(f"The sample rate must be positive, got {rate_hz}.")
+    log = CsvLog(path=path, delimiter=delimiter, header=header, indices=indices,
+                 rate_hz=rate_hz if "t" not in indices else None, columns=columns)
+    if not log.triads:
+        raise FormatError(f"{path} has no complete sensor triad (ax,ay,az / gx,gy,gz / mx,my,mz); "
+                          f"its header is: {', '.join(header[:12])}. Rename the columns or map "
+                          "them with --columns ax=NAME,...")
+    return log
+
+
+def read_intervals(path: Path) -> list[tuple[float, float]]:
+    """A ``start,end`` CSV of static intervals (seconds), validated."""
+    try:
+        with _open_text(path) as stream:
+            header = [h.strip() for h in stream.readline().strip().split(",")]
+            if header != ["start", "end"]:
+                raise FormatError(f"{path} must have the header 'start,end', got "
+                                  f"'{','.join(header)}'.")
+            lines = [line for line in stream if line.strip()]
+    except UnicodeDecodeError as err:
+        raise FormatError(f"{path} is not a UTF-8 text CSV.") from err
+    if not lines:
+        raise FormatError(f"{path} lists no intervals.")
+    try:
+        data = np.loadtxt(lines, delimiter=",", ndmin=2)
+    except ValueError as err:
+        raise FormatError(f"{path}: intervals must be two numbers per line ({_short(err)}).") \
+            from err
+    if data.shape[1] != 2 or not np.all(np.isfinite(data)) or np.any(data[:, 1] <= data[:, 0]):
+        raise FormatError(f"{path}: every interval needs finite start < end.")
+    return [(float(a), float(b)) for a, b in data]
+
+
+def parse_columns(text: str | None) -> dict[str, str]:
+    """``"ax=acc_x,ay=acc_y"`` -> ``{"ax": "acc_x", "ay": "acc_y"}``."""
+    if not text:
+        return {}
+    known = {"t", *itertools.chain(*TRIADS.values())}
+    mapping = {}
+    for item in text.split(","):
+        name, sep, source = item.partition("=")
+        if not sep or name.strip() not in known or not source.strip():
+            raise InputError(f"--columns expects NAME=HEADER pairs with NAME in "
+                             f"{', '.join(sorted(known))}; got '{item}'.")
+        mapping[name.strip()] = source.strip()
+    return mapping

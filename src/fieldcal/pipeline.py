@@ -1,0 +1,186 @@
+"""From a log to an accelerometer calibration: reduce, detect, check coverage, fit, drop outliers.
+
+Pure apart from reading the log through ``fieldcal.io.csv`` chunk by chunk.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fieldcal import accel, coverage, static
+from fieldcal.accel import AccelCalibration, ModelKind
+from fieldcal.errors import FitError, InputError, InsufficientDataError
+from fieldcal.io.csv import CsvLog
+
+#: Largest share of poses the robust step may drop.
+MAX_DROPPED_SHARE = 0.2
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Dropped:
+    pose: static.Pose
+    reason: str
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class AccelRun:
+    """Everything one accelerometer calibration run found; ``calibration`` is None for inspect."""
+
+    detection: static.Detection
+    poses: list[static.Pose]
+    coverage: coverage.Coverage
+    noise_per_sample: np.ndarray  #: pooled per-axis variance, raw units²
+    units: str
+    raw_per_m_s2: float | None  #: raw units per m/s² when the raw unit is physical
+    gravity: float
+    kind: ModelKind
+    calibration: AccelCalibration | None = None
+    dropped: list[Dropped] = field(default_factory=list)
+
+    @property
+    def before(self) -> np.ndarray | None:
+        """Raw norm error of the used poses, m/s², when the raw unit is physical."""
+        if self.raw_per_m_s2 is None:
+            return None
+        means = np.array([p.mean for p in self.poses])
+        return np.linalg.norm(means, axis=1) / self.raw_per_m_s2 - self.gravity
+
+
+UNITS_PER_M_S2 = {"m/s^2": 1.0, "g": 1 / 9.80665}
+
+
+def guess_units(mean_norm: float) -> str:
+    """'m/s^2', 'g' or 'counts' from the mean norm of the pose means."""
+    if 8.8 < mean_norm < 10.8:
+        return "m/s^2"
+    if 0.9 < mean_norm < 1.1:
+        return "g"
+    return "counts"
+
+
+def reduce(log: CsvLog, settings: static.DetectorSettings) -> tuple[static.Blocks, float | None]:
+    """Stream the log into blocks; returns them and the sample rate (None without time)."""
+    if "accel" not in log.triads:
+        raise InputError(f"{log.path} has no accelerometer columns ax, ay, az.")
+    chunks = log.chunks()
+    first = next(chunks)
+    rate = log.rate_hz
+    if rate is None and "t" in log.indices:
+        dt = np.diff(first.t)
+        if len(dt) == 0:
+            raise InsufficientDataError(f"{log.path} has a single sample: record a log.")
+        rate = 1.0 / float(np.median(dt))
+    accumulator = static.BlockAccumulator(static.block_length(rate if log.timed else None,
+                                                              settings))
+    for chunk in itertools.chain([first], chunks):
+        accumulator.feed(chunk.t, chunk.triads["accel"], chunk.triads.get("gyro"))
+    blocks = accumulator.finish()
+    _check_signal(blocks, log)
+    return blocks, rate if log.timed else None
+
+
+def _check_signal(blocks: static.Blocks, log: CsvLog) -> None:
+    low, high = blocks.low.min(axis=0), blocks.high.max(axis=0)
+    flat = np.flatnonzero(high - low <= 0)
+    if len(flat):
+        raise InputError(f"{log.path}: accel axis {', '.join('xyz'[k] for k in flat)} is "
+                         "constant over the whole log (stuck or disconnected sensor?).")
+    norms = np.linalg.norm(blocks.mean, axis=1)
+    if np.median(norms) <= 1e-12 * max(float(np.max(np.abs(high))), 1e-300):
+        raise InputError(f"{log.path}: the accelerometer reads zero (no gravity).")
+
+
+def analyse(log: CsvLog, *, gravity: float, kind: ModelKind = ModelKind.FULL,
+            units: str = "auto", settings: static.DetectorSettings = static.DetectorSettings(),
+            intervals: list[tuple[float, float]] | None = None) -> AccelRun:
+    """Detect (or take) the static poses and assess their coverage, without fitting."""
+    blocks, rate = reduce(log, settings)
+    detection = static.detect(blocks, timed=log.timed, rate_hz=rate, settings=settings)
+    poses = (static.poses_from_intervals(blocks, intervals) if intervals is not None
+             else detection.poses)
+    if not poses:
+        raise InsufficientDataError(
+            f"{log.path}: no static pose found. Hold the device still for at least "
+            f"{settings.min_pose_s:g} s in each orientation (see docs/recording.md).")
+    means = np.array([p.mean for p in poses])
+    if units == "auto":
+        units = guess_units(float(np.median(np.linalg.norm(means, axis=1))))
+    raw_per_m_s2 = UNITS_PER_M_S2.get(units)
+    if raw_per_m_s2 is not None:
+        _check_gravity_level(means, raw_per_m_s2, gravity, units)
+    n_columns = 9 if kind is ModelKind.FULL else 6
+    return AccelRun(detection=detection, poses=poses,
+                    coverage=coverage.assess(means, n_columns=n_columns),
+                    noise_per_sample=static.pooled_noise(poses), units=units,
+                    raw_per_m_s2=raw_per_m_s2, gravity=gravity, kind=kind)
+
+
+def _check_gravity_level(means: np.ndarray, raw_per_m_s2: float, gravity: float,
+                         units: str) -> None:
+    level = float(np.median(np.linalg.norm(means, axis=1))) / raw_per_m_s2
+    if not 0.5 * gravity < level < 1.5 * gravity:
+        raise InsufficientDataError(
+            f"The static poses read {level:.3g} m/s^2 in {units}, far from gravity "
+            f"({gravity:.5g}): wrong --accel-units, or the device was not at rest.")
+
+
+def _pose_noise(run: AccelRun, poses: list[static.Pose]) -> np.ndarray:
+    return np.array([run.noise_per_sample / p.n for p in poses])
+
+
+def calibrate(run: AccelRun, *, force: bool = False, robust: bool = True) -> AccelRun:
+    """Fit the run's poses; refuse insufficient coverage unless ``force``; drop outliers."""
+    if run.coverage.verdict is coverage.Verdict.INSUFFICIENT and not force:
+        raise InsufficientDataError(
+            "Pose coverage is insufficient: " + "; ".join(run.coverage.reasons)
+            + ". Record more orientations (fieldcal inspect gives advice) or pass --force.")
+    poses = list(run.poses)
+    dropped: list[Dropped] = []
+    means = np.array([p.mean for p in poses])
+    try:
+        result = accel.calibrate(means, _pose_noise(run, poses), run.gravity, kind=run.kind,
+                                 cross_validate=False)
+    except FitError as err:
+        raise InsufficientDataError(f"The fit failed: {err}") from err
+    need = accel.minimum_poses(run.kind) + (3 if run.kind is ModelKind.FULL else 1)
+    budget = int(MAX_DROPPED_SHARE * len(poses))
+    while robust and len(dropped) < budget and len(poses) > need:
+        worst, reason = _outlier(result, poses, run)
+        if worst is None:
+            break
+        dropped.append(Dropped(pose=poses.pop(worst), reason=reason))
+        means = np.array([p.mean for p in poses])
+        result = accel.calibrate(means, _pose_noise(run, poses), run.gravity, kind=run.kind,
+                                 cross_validate=False)
+    final = accel.calibrate(np.array([p.mean for p in poses]), _pose_noise(run, poses),
+                            run.gravity, kind=run.kind)
+    n_columns = 9 if run.kind is ModelKind.FULL else 6
+    return AccelRun(detection=run.detection, poses=poses,
+                    coverage=coverage.assess(np.array([p.mean for p in poses]),
+                                             n_columns=n_columns) if dropped else run.coverage,
+                    noise_per_sample=run.noise_per_sample, units=run.units,
+                    raw_per_m_s2=run.raw_per_m_s2, gravity=run.gravity, kind=run.kind,
+                    calibration=final, dropped=dropped)
+
+
+def _outlier(result: AccelCalibration, poses: list[static.Pose],
+             run: AccelRun) -> tuple[int | None, str]:
+    """The pose whose norm residual no noise explains, if any (Bonferroni at 1 %)."""
+    theta = result.model.as_vector()
+    means = np.array([p.mean for p in poses])
+    residual, _, variance = accel.residuals_and_jacobian(theta, means, _pose_noise(run, poses),
+                                                         run.gravity)
+    z = residual / np.sqrt(variance)
+    # The scale of z is robustly estimated, so unmodelled noise common to all poses
+    # (coloured noise, temperature) does not make every pose an outlier.
+    spread = max(1.0, 1.4826 * float(np.median(np.abs(z))))
+    limit = max(3.5, math.sqrt(2.0) * accel._erfinv(1 - 0.01 / len(poses))) * spread
+    worst = int(np.argmax(np.abs(z)))
+    if abs(z[worst]) <= limit:
+        return None, ""
+    return worst, (f"norm residual {residual[worst]:+.3g} m/s^2 is {abs(z[worst]) / spread:.1f}x "
+                   "the spread of the others (disturbed: bumped, moving or not settled)")

@@ -1,0 +1,381 @@
+"""Static-interval detection on continuous logs (after imu_tk, with the fixes of METHODS §7).
+
+The recording is first reduced to fixed-length blocks of samples (count, mean, sum of squared
+deviations, min, max per axis, mean gyro), chunk by chunk, so a long log is detected in memory
+proportional to its duration divided by the block length, not to its sample count. Everything
+else works on blocks:
+
+- motion statistic: trace of the per-axis accel variance over a centred window;
+- noise reference: the median statistic of the windows judged static, iterated from the
+  quietest tenth, floored by quantisation (a 1-LSB flicker on every axis is noise) and by a
+  user-given noise density, so quantised logs and handling at the start do not break it;
+- threshold: the χ² variance-ratio quantile for the window's degrees of freedom at a small
+  false-alarm probability (≈ 1.7 for 101 samples), not a hand-set k;
+- gyro gate (when a gyro is present): the window-mean rate, bias removed, perpendicular to the
+  measured gravity direction must stay under ``gyro_gate_rad_s``; turning about gravity does not
+  move the accelerometer's reading and is allowed;
+- runs of static windows are trimmed by ``settle_s`` at both ends, kept when long enough, and
+  rejected when the accel direction creeps or an axis sits on its rail (saturation).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fieldcal.errors import InsufficientDataError
+
+
+@dataclass(frozen=True, kw_only=True)
+class DetectorSettings:
+    """Settings of the detector; durations in seconds, or samples for logs without time."""
+
+    window_s: float = 1.0  #: motion-statistic window
+    settle_s: float = 0.25  #: trimmed from both ends of every static run
+    min_pose_s: float = 1.0  #: shortest pose kept, after trimming
+    window_samples_untimed: int = 21  #: window for logs without time
+    min_samples_untimed: int = 30  #: shortest pose for logs without time
+    false_alarm: float = 1e-5  #: per-window probability that a still window is called moving
+    gyro_gate_rad_s: float = math.radians(0.5)  #: largest rate perpendicular to gravity
+    creep_deg: float = 1.0  #: largest change of accel direction within a pose
+    accel_noise: float = 0.0  #: datasheet noise floor, raw units per sample (0 = none)
+    blocks_per_window: int = 20  #: resolution of the detector within a window
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Blocks:
+    """Per-block statistics of a recording; B blocks of ``length`` samples (the last may be short).
+
+    ``start``/``end`` are sample indices [start, end); ``t_start``/``t_end`` are seconds (or
+    sample indices for a log without time). Accel arrays are raw units, shape (B, 3).
+    """
+
+    length: int
+    start: np.ndarray
+    end: np.ndarray
+    t_start: np.ndarray
+    t_end: np.ndarray
+    n: np.ndarray
+    mean: np.ndarray
+    m2: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    gyro_mean: np.ndarray | None
+    quantum: np.ndarray  #: estimated LSB per axis (0 when not quantised)
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Pose:
+    """One static pose: sample range [start, end), time span, accel mean and scatter (raw units)."""
+
+    start: int
+    end: int
+    t_start: float
+    t_end: float
+    n: int
+    mean: np.ndarray  #: shape (3,)
+    variance: np.ndarray  #: per-axis sample variance, shape (3,)
+    batch_variance: np.ndarray  #: per-sample variance implied by batch means, shape (3,)
+    batch_dof: int
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Rejection:
+    """A candidate interval that was not used, and why (one line for a person)."""
+
+    t_start: float
+    t_end: float
+    reason: str
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Detection:
+    poses: list[Pose]
+    rejected: list[Rejection]
+    threshold: float  #: accepted window variance (trace), raw units²
+    noise_reference: float  #: median still-window variance (trace), raw units²
+    timed: bool
+    rate_hz: float | None
+    sample_count: int
+    gyro_bias: np.ndarray | None = field(default=None)
+
+
+class BlockAccumulator:
+    """Reduce a recording fed in chunks to :class:`Blocks` of ``length`` samples."""
+
+    def __init__(self, length: int) -> None:
+        self.length = length
+        self._parts: list[dict[str, np.ndarray]] = []
+        self._carry: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
+        self._offset = 0
+        self._quantum: np.ndarray | None = None
+        self.sample_count = 0
+
+    def feed(self, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray | None) -> None:
+        """Add samples; ``t`` shape (n,), ``accel`` (n, 3), ``gyro`` (n, 3) or None."""
+        if self._quantum is None and len(accel):
+            self._quantum = _quantum(accel)
+        if self._carry is not None:
+            ct, ca, cg = self._carry
+            t = np.concatenate([ct, t])
+            accel = np.concatenate([ca, accel])
+            gyro = None if gyro is None or cg is None else np.concatenate([cg, gyro])
+            self._carry = None
+        whole = (len(t) // self.length) * self.length
+        if whole < len(t):
+            self._carry = (t[whole:], accel[whole:], None if gyro is None else gyro[whole:])
+        if whole:
+            self._add(t[:whole], accel[:whole], None if gyro is None else gyro[:whole])
+
+    def _add(self, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray | None) -> None:
+        count = len(t) // self.length if len(t) % self.length == 0 else 1
+        size = len(t) // count
+        a = accel.reshape(count, size, 3)
+        mean = a.mean(axis=1)
+        part = {
+            "start": self._offset + size * np.arange(count),
+            "t_start": t[::size], "t_end": t[size - 1::size],
+            "n": np.full(count, size), "mean": mean,
+            "m2": np.sum((a - mean[:, None, :]) ** 2, axis=1),
+            "low": a.min(axis=1), "high": a.max(axis=1),
+        }
+        if gyro is not None:
+            part["gyro_mean"] = gyro.reshape(count, size, 3).mean(axis=1)
+        self._parts.append(part)
+        self._offset += len(t)
+        self.sample_count += len(t)
+
+    def finish(self) -> Blocks:
+        if self._carry is not None:
+            ct, ca, cg = self._carry
+            self._carry = None
+            self._add(ct, ca, cg)
+        if not self._parts:
+            raise InsufficientDataError("The recording has no samples.")
+        cat = {key: np.concatenate([p[key] for p in self._parts])
+               for key in self._parts[0] if all(key in p for p in self._parts)}
+        return Blocks(length=self.length, start=cat["start"], end=cat["start"] + cat["n"],
+                      t_start=cat["t_start"], t_end=cat["t_end"], n=cat["n"],
+                      mean=cat["mean"], m2=cat["m2"], low=cat["low"], high=cat["high"],
+                      gyro_mean=cat.get("gyro_mean"), quantum=self._quantum)
+
+
+def _quantum(accel: np.ndarray) -> np.ndarray:
+    """Per-axis LSB when the values sit on a grid much coarser than float rounding, else 0."""
+    result = np.zeros(3)
+    for k in range(3):
+        values = np.unique(accel[:, k])
+        if len(values) < 2:
+            continue
+        steps = np.diff(values)
+        smallest = steps.min()
+        if smallest > 1e-9 * max(np.abs(values).max(), 1e-300):
+            result[k] = smallest
+    return result
+
+
+def block_length(rate_hz: float | None, settings: DetectorSettings) -> int:
+    """Samples per block: a window spans about ``blocks_per_window`` blocks."""
+    if rate_hz is None:
+        return 1
+    return max(1, int(settings.window_s * rate_hz / settings.blocks_per_window))
+
+
+def _window_stats(blocks: Blocks, half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Samples, mean (B, 3) and variance trace (B,) over blocks j−half..j+half."""
+    ref = blocks.mean[0]
+    n = blocks.n.astype(float)
+    s = blocks.mean - ref
+    cn = np.concatenate([[0.0], np.cumsum(n)])
+    cs = np.concatenate([np.zeros((1, 3)), np.cumsum(n[:, None] * s, axis=0)])
+    cq = np.concatenate([np.zeros((1, 3)), np.cumsum(blocks.m2 + n[:, None] * s**2, axis=0)])
+    count = len(n)
+    lo = np.clip(np.arange(count) - half, 0, count)
+    hi = np.clip(np.arange(count) + half + 1, 0, count)
+    nw = cn[hi] - cn[lo]
+    sw = cs[hi] - cs[lo]
+    qw = cq[hi] - cq[lo]
+    mean = sw / nw[:, None]
+    var = np.clip(qw - sw * mean, 0.0, None) / np.maximum(nw - 1, 1)[:, None]
+    return nw, mean + ref, var.sum(axis=1)
+
+
+def _ratio_threshold(dof: float, false_alarm: float) -> float:
+    """Upper quantile of χ²(dof)/dof (Wilson-Hilferty); one axis dominating is the worst case."""
+    from fieldcal.accel import _erfinv  # noqa: PLC0415 - shared numerical helper
+
+    z = math.sqrt(2.0) * _erfinv(1.0 - 2.0 * false_alarm)
+    return (1.0 - 2.0 / (9.0 * dof) + z * math.sqrt(2.0 / (9.0 * dof))) ** 3
+
+
+def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
+           settings: DetectorSettings = DetectorSettings()) -> Detection:
+    """Find static poses in a reduced recording.
+
+    Parameters
+    ----------
+    blocks : Blocks
+        From :class:`BlockAccumulator`.
+    timed : bool
+        Whether the log has a time column (durations in settings are then seconds).
+    rate_hz : float or None
+        Sample rate; None for a log without time.
+    """
+    length = blocks.length
+    if timed and rate_hz:
+        window_samples = settings.window_s * rate_hz
+        settle_blocks = int(round(settings.settle_s * rate_hz / length))
+        min_samples = settings.min_pose_s * rate_hz
+    else:
+        window_samples = settings.window_samples_untimed
+        settle_blocks = 1
+        min_samples = settings.min_samples_untimed
+    half = max(1, int(round(window_samples / length)) // 2)
+    nw, wmean, wvar = _window_stats(blocks, half)
+    full = nw >= 0.9 * (2 * half + 1) * length
+    ratio = _ratio_threshold(max(nw.max() - 1, 2.0), settings.false_alarm)
+
+    floor = float(np.sum(blocks.quantum**2) / 4 + 3 * settings.accel_noise**2)
+    candidates = wvar[full]
+    if not len(candidates):
+        raise InsufficientDataError("The recording is shorter than one detection window.")
+    reference = max(float(np.quantile(candidates, 0.1)), floor, 1e-300)
+    for _ in range(5):
+        still = candidates[candidates < ratio * reference]
+        if not len(still):
+            break
+        reference = max(float(np.median(still)), floor, 1e-300)
+    threshold = ratio * reference
+    static = full & (wvar < threshold)
+
+    gyro_bias = None
+    if blocks.gyro_mean is not None:
+        gyro_bias, moving = _gyro_gate(blocks, wmean, static, half, settings.gyro_gate_rad_s)
+        static &= ~moving
+
+    rejected: list[Rejection] = []
+    poses: list[Pose] = []
+    for first, last in _runs(static):
+        # A block is static when the window centred on it is: the run already excludes the
+        # half window next to motion; trim the settling on top.
+        first, last = first + settle_blocks, last - settle_blocks
+        if last <= first:
+            continue
+        n = int(blocks.n[first:last].sum())
+        t0, t1 = float(blocks.t_start[first]), float(blocks.t_end[last - 1])
+        if n < min_samples:
+            continue
+        reason = _spoiled(blocks, first, last, wvar)
+        if reason:
+            rejected.append(Rejection(t_start=t0, t_end=t1, reason=reason))
+            continue
+        poses.append(_pose(blocks, first, last))
+    return Detection(poses=poses, rejected=rejected, threshold=threshold,
+                     noise_reference=reference, timed=timed, rate_hz=rate_hz,
+                     sample_count=int(blocks.n.sum()), gyro_bias=gyro_bias)
+
+
+def _gyro_gate(blocks: Blocks, wmean: np.ndarray, static: np.ndarray, half: int,
+               gate: float) -> tuple[np.ndarray, np.ndarray]:
+    """Gyro bias (median over accel-still windows) and a mask of windows that turn."""
+    gyro = blocks.gyro_mean
+    n = blocks.n.astype(float)
+    cg = np.concatenate([np.zeros((1, 3)), np.cumsum(n[:, None] * gyro, axis=0)])
+    cn = np.concatenate([[0.0], np.cumsum(n)])
+    count = len(n)
+    lo = np.clip(np.arange(count) - half, 0, count)
+    hi = np.clip(np.arange(count) + half + 1, 0, count)
+    rate = (cg[hi] - cg[lo]) / (cn[hi] - cn[lo])[:, None]
+    bias = np.median(rate[static], axis=0) if np.any(static) else np.median(rate, axis=0)
+    rate = rate - bias
+    up = wmean / np.linalg.norm(wmean, axis=1, keepdims=True)
+    perpendicular = rate - np.sum(rate * up, axis=1, keepdims=True) * up
+    return bias, np.linalg.norm(perpendicular, axis=1) > gate
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[first, last) of every run of True."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
+
+
+def _spoiled(blocks: Blocks, first: int, last: int, wvar: np.ndarray) -> str:
+    """Why a static run cannot serve as a pose ('' when it can)."""
+    low = blocks.low[first:last].min(axis=0)
+    high = blocks.high[first:last].max(axis=0)
+    rail_low = blocks.low.min(axis=0)
+    rail_high = blocks.high.max(axis=0)
+    spread = rail_high - rail_low
+    stuck = (high - low <= 0) & ((high >= rail_high) | (low <= rail_low)) & (spread > 0)
+    if np.any(stuck):
+        axes = ", ".join("xyz"[k] for k in np.flatnonzero(stuck))
+        return f"saturated: axis {axes} sits on its range limit"
+    count = last - first
+    if count >= 6:
+        third = count // 3
+        a = _pooled_mean(blocks, first, first + third)
+        b = _pooled_mean(blocks, last - third, last)
+        cos = a @ b / (np.linalg.norm(a) * np.linalg.norm(b))
+        drift_deg = math.degrees(math.acos(min(1.0, max(-1.0, float(cos)))))
+        noise = math.sqrt(float(np.median(wvar[first:last])))
+        n_third = float(blocks.n[first:first + third].sum())
+        significant = np.linalg.norm(a - b) > 5 * noise * math.sqrt(2 / n_third)
+        if drift_deg > 1.0 and significant:
+            return f"creep: the accel direction drifted {drift_deg:.1f}° during the pose"
+    return ""
+
+
+def _pooled_mean(blocks: Blocks, first: int, last: int) -> np.ndarray:
+    n = blocks.n[first:last].astype(float)
+    return (n[:, None] * blocks.mean[first:last]).sum(axis=0) / n.sum()
+
+
+def _pose(blocks: Blocks, first: int, last: int) -> Pose:
+    """Pose statistics from its blocks; batch means (≈10 batches) capture coloured noise."""
+    n = blocks.n[first:last].astype(float)
+    means = blocks.mean[first:last]
+    total = n.sum()
+    mean = (n[:, None] * means).sum(axis=0) / total
+    m2 = blocks.m2[first:last].sum(axis=0) + (n[:, None] * (means - mean) ** 2).sum(axis=0)
+    variance = m2 / max(total - 1, 1)
+    count = last - first
+    per_batch = max(1, count // 10)
+    batches = count // per_batch
+    if batches >= 3:
+        cut = batches * per_batch
+        bn = n[:cut].reshape(batches, per_batch).sum(axis=1)
+        bm = (n[:cut, None] * means[:cut]).reshape(batches, per_batch, 3).sum(axis=1) / bn[:, None]
+        bmean = (bn[:, None] * bm).sum(axis=0) / bn.sum()
+        batch_variance = (bn[:, None] * (bm - bmean) ** 2).sum(axis=0) / (batches - 1)
+        dof = batches - 1
+    else:
+        batch_variance, dof = variance, int(total - 1)
+    return Pose(start=int(blocks.start[first]), end=int(blocks.end[last - 1]),
+                t_start=float(blocks.t_start[first]), t_end=float(blocks.t_end[last - 1]),
+                n=int(total), mean=mean, variance=variance,
+                batch_variance=batch_variance, batch_dof=int(dof))
+
+
+def poses_from_intervals(blocks: Blocks, intervals: Iterable[tuple[float, float]]) -> list[Pose]:
+    """Poses over given [start, end] time intervals (the ``--intervals`` option)."""
+    poses = []
+    for t0, t1 in intervals:
+        inside = np.flatnonzero((blocks.t_start >= t0) & (blocks.t_end <= t1))
+        if len(inside) == 0:
+            raise InsufficientDataError(
+                f"The interval [{t0}, {t1}] holds no complete block of samples.")
+        poses.append(_pose(blocks, int(inside[0]), int(inside[-1]) + 1))
+    return poses
+
+
+def pooled_noise(poses: list[Pose]) -> np.ndarray:
+    """Per-sample accel variance per axis, pooled over poses (median, robust to a bad pose).
+
+    The median of χ²(ν)/ν is ≈ (1 − 2/(9ν))³; dividing by it makes the pool unbiased.
+    """
+    values = np.array([p.batch_variance for p in poses])
+    dof = float(np.median([p.batch_dof for p in poses]))
+    return np.median(values, axis=0) / (1 - 2 / (9 * dof)) ** 3
