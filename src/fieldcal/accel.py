@@ -296,6 +296,25 @@ def calibrate(means: np.ndarray, noise_var: np.ndarray, gravity: float, *,
                             cross_validated=loo, birge_ratio=birge, inflated=bool(inflated))
 
 
+def cramer_rao(model: AccelModel, accel_m_s2: np.ndarray, noise_var: np.ndarray, gravity: float,
+               kind: ModelKind = ModelKind.FULL) -> np.ndarray:
+    """Cramér-Rao bound (9, 9) for poses with true accelerations ``accel_m_s2`` (N, 3), |a| = g.
+
+    The pose directions are nuisance parameters, eliminated as in METHODS §3; ``noise_var``
+    (N, 3) is the variance of each pose mean, raw units². Fixed parameters get zero rows.
+    """
+    noise_var = np.asarray(noise_var, dtype=float)
+    if noise_var.ndim == 1:
+        noise_var = np.repeat(noise_var[:, None], 3, axis=1)
+    points = model.simulate(accel_m_s2)
+    _, jac, var = residuals_and_jacobian(model.as_vector(), points, noise_var, gravity)
+    free = kind.free
+    jw = jac[:, free] / np.sqrt(var)[:, None]
+    bound = np.zeros((9, 9))
+    bound[np.ix_(free, free)] = np.linalg.inv(jw.T @ jw)
+    return bound
+
+
 def leave_one_out(model: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity: float,
                   kind: ModelKind) -> np.ndarray:
     """Norm error of each pose under the model fitted to all the others, m/s^2, shape (N,).

@@ -84,12 +84,8 @@ def assess(means: np.ndarray, *, n_columns: int = 9) -> Coverage:
     reasons = []
     if len(means) < min_poses:
         reasons.append(f"only {len(means)} poses; at least {min_poses} are needed")
-    if not np.isfinite(cond):
-        reasons.append(_unobservable(directions, n_columns))
-    elif cond > REFUSE_ABOVE:
-        reasons.append(f"cond(H) = {cond:.1f} > {REFUSE_ABOVE:g}: the poses are bunched "
-                       "(errors would be inflated about "
-                       f"{0.53 * cond**0.93:.0f}x over a good set)")
+    if not np.isfinite(cond) or cond > REFUSE_ABOVE:
+        reasons.append(_unobservable(directions, n_columns, cond))
     if reasons:
         verdict = Verdict.INSUFFICIENT
     elif cond >= GOOD_BELOW:
@@ -103,14 +99,17 @@ def assess(means: np.ndarray, *, n_columns: int = 9) -> Coverage:
                     reasons=reasons, advice=advice)
 
 
-def _unobservable(directions: np.ndarray, n_columns: int) -> str:
+def _unobservable(directions: np.ndarray, n_columns: int, cond: float) -> str:
     if n_columns == 9 and len(directions) >= 6:
         cross = design(directions)[:, 6:]
-        if np.max(np.abs(cross)) < 0.3:
+        if np.max(np.abs(cross)) < 0.5:
             return ("the poses are faces only (each axis straight up or down): the three "
                     "non-orthogonality angles cannot be observed; add corner poses, or fit "
                     "bias and scale only with --model bias-scale")
-    return "the poses cannot observe every parameter (too few or all in one plane)"
+    if not np.isfinite(cond):
+        return "the poses cannot observe every parameter (too few or all in one plane)"
+    return (f"cond(H) = {cond:.1f} > {REFUSE_ABOVE:g}: the poses are bunched (errors would be "
+            f"inflated about {0.53 * cond**0.93:.0f}x over a good set)")
 
 
 def suggest(directions: np.ndarray, n_columns: int = 9, count: int = 4) -> list[str]:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -66,45 +67,65 @@ def reduce(log: CsvLog, settings: static.DetectorSettings) -> tuple[static.Block
     """Stream the log into blocks; returns them and the sample rate (None without time)."""
     if "accel" not in log.triads:
         raise InputError(f"{log.path} has no accelerometer columns ax, ay, az.")
-    chunks = log.chunks()
-    first = next(chunks)
-    rate = log.rate_hz
-    if rate is None and "t" in log.indices:
-        dt = np.diff(first.t)
+    chunks = ((c.t, c.triads["accel"], c.triads.get("gyro")) for c in log.chunks())
+    timed_by_column = "t" in log.indices
+    return reduce_chunks(chunks, settings, timed=log.timed, rate_hz=log.rate_hz,
+                         rate_from_time=timed_by_column, name=str(log.path))
+
+
+def reduce_chunks(chunks: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray | None]],
+                  settings: static.DetectorSettings, *, timed: bool, rate_hz: float | None = None,
+                  rate_from_time: bool = True, name: str = "the log",
+                  ) -> tuple[static.Blocks, float | None]:
+    """Blocks from (t, accel, gyro) chunks; the rate comes from the first chunk's time steps."""
+    iterator = iter(chunks)
+    first = next(iterator)
+    rate = rate_hz
+    if timed and rate is None and rate_from_time:
+        dt = np.diff(first[0])
         if len(dt) == 0:
-            raise InsufficientDataError(f"{log.path} has a single sample: record a log.")
+            raise InsufficientDataError(f"{name} has a single sample: record a log.")
         rate = 1.0 / float(np.median(dt))
-    accumulator = static.BlockAccumulator(static.block_length(rate if log.timed else None,
-                                                              settings))
-    for chunk in itertools.chain([first], chunks):
-        accumulator.feed(chunk.t, chunk.triads["accel"], chunk.triads.get("gyro"))
+    accumulator = static.BlockAccumulator(static.block_length(rate if timed else None, settings))
+    for t, acc, gyro in itertools.chain([first], iterator):
+        accumulator.feed(t, acc, gyro)
     blocks = accumulator.finish()
-    _check_signal(blocks, log)
-    return blocks, rate if log.timed else None
+    _check_signal(blocks, name)
+    return blocks, rate if timed else None
 
 
-def _check_signal(blocks: static.Blocks, log: CsvLog) -> None:
+def _check_signal(blocks: static.Blocks, name: str) -> None:
     low, high = blocks.low.min(axis=0), blocks.high.max(axis=0)
     flat = np.flatnonzero(high - low <= 0)
     if len(flat):
-        raise InputError(f"{log.path}: accel axis {', '.join('xyz'[k] for k in flat)} is "
+        raise InputError(f"{name}: accel axis {', '.join('xyz'[k] for k in flat)} is "
                          "constant over the whole log (stuck or disconnected sensor?).")
     norms = np.linalg.norm(blocks.mean, axis=1)
     if np.median(norms) <= 1e-12 * max(float(np.max(np.abs(high))), 1e-300):
-        raise InputError(f"{log.path}: the accelerometer reads zero (no gravity).")
+        raise InputError(f"{name}: the accelerometer reads zero (no gravity).")
 
 
 def analyse(log: CsvLog, *, gravity: float, kind: ModelKind = ModelKind.FULL,
             units: str = "auto", settings: static.DetectorSettings = static.DetectorSettings(),
             intervals: list[tuple[float, float]] | None = None) -> AccelRun:
-    """Detect (or take) the static poses and assess their coverage, without fitting."""
+    """Detect (or take) the static poses of a log and assess their coverage, without fitting."""
     blocks, rate = reduce(log, settings)
-    detection = static.detect(blocks, timed=log.timed, rate_hz=rate, settings=settings)
+    return analyse_blocks(blocks, rate, timed=log.timed, gravity=gravity, kind=kind, units=units,
+                          settings=settings, intervals=intervals, name=str(log.path))
+
+
+def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool, gravity: float,
+                   kind: ModelKind = ModelKind.FULL, units: str = "auto",
+                   settings: static.DetectorSettings = static.DetectorSettings(),
+                   intervals: list[tuple[float, float]] | None = None,
+                   name: str = "the log") -> AccelRun:
+    """:func:`analyse` on a reduced recording (arrays in, no files)."""
+    detection = static.detect(blocks, timed=timed, rate_hz=rate_hz, settings=settings)
     poses = (static.poses_from_intervals(blocks, intervals) if intervals is not None
              else detection.poses)
     if not poses:
         raise InsufficientDataError(
-            f"{log.path}: no static pose found. Hold the device still for at least "
+            f"{name}: no static pose found. Hold the device still for at least "
             f"{settings.min_pose_s:g} s in each orientation (see docs/recording.md).")
     means = np.array([p.mean for p in poses])
     if units == "auto":

@@ -235,6 +235,8 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
         min_samples = settings.min_samples_untimed
     half = max(1, int(round(window_samples / length)) // 2)
     nw, wmean, wvar = _window_stats(blocks, half)
+    if not timed:
+        return _detect_untimed(blocks, wvar, half, settings)
     full = nw >= 0.9 * (2 * half + 1) * length
     ratio = _ratio_threshold(max(nw.max() - 1, 2.0), settings.false_alarm)
 
@@ -276,6 +278,41 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
     return Detection(poses=poses, rejected=rejected, threshold=threshold,
                      noise_reference=reference, timed=timed, rate_hz=rate_hz,
                      sample_count=int(blocks.n.sum()), gyro_bias=gyro_bias)
+
+
+def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
+                    settings: DetectorSettings) -> Detection:
+    """Split a log without time, whose samples are all declared static, at its pose changes.
+
+    Such a file is a concatenation of still poses (SPEC.md), so no sample is judged by its
+    noise level (hand-held poses are noisier, not moving); a pose change is a step between
+    consecutive samples far larger than the local step size (6× the median step over the
+    surrounding window, which adapts to poses of different noise).
+    """
+    samples = blocks.mean
+    step = np.linalg.norm(np.diff(samples, axis=0), axis=1)
+    width = 2 * half + 1
+    padded = np.pad(step, (half, half), mode="edge")
+    local = np.median(np.lib.stride_tricks.sliding_window_view(padded, width), axis=1)
+    floor = math.sqrt(float(np.sum(blocks.quantum**2)) + 3 * settings.accel_noise**2)
+    jumps = np.flatnonzero(step > np.maximum(6 * local, 3 * floor))
+    edges = np.concatenate([[0], jumps + 1, [len(samples)]])
+    poses, rejected = [], []
+    trim = 2
+    for first, last in zip(edges[:-1], edges[1:], strict=True):
+        first, last = int(first) + trim, int(last) - trim
+        if last - first < settings.min_samples_untimed:
+            continue
+        reason = _spoiled(blocks, first, last, wvar)
+        if reason:
+            rejected.append(Rejection(t_start=float(blocks.t_start[first]),
+                                      t_end=float(blocks.t_end[last - 1]), reason=reason))
+            continue
+        poses.append(_pose(blocks, first, last))
+    reference = float(np.median(wvar))
+    return Detection(poses=poses, rejected=rejected, threshold=float("nan"),
+                     noise_reference=reference, timed=False, rate_hz=None,
+                     sample_count=int(blocks.n.sum()))
 
 
 def _gyro_gate(blocks: Blocks, wmean: np.ndarray, static: np.ndarray, half: int,
