@@ -238,7 +238,14 @@ def simulate(output: str, truth_path: str, seed: int, no_gyro: bool, **opts: Any
     check_output(truth_target, target)
     if opts["n_poses"] is None:
         opts.pop("n_poses")
-    config = sim.SimConfig(gyro=not no_gyro, **opts)
+    try:
+        config = sim.SimConfig(gyro=not no_gyro, **opts)
+    except ValueError as err:
+        message = str(err)
+        for name, option in _SIM_OPTIONS.items():
+            message = message.replace(f"`{name}`", option)
+        raise InputError(f"simulate: {message} Fix the option (see fieldcal simulate --help)."
+                         ) from err
     result = sim.simulate(config, np.random.default_rng(seed))
     columns = [result.t_s[:, None], result.accel_raw]
     header = "t,ax,ay,az"
@@ -251,6 +258,12 @@ def simulate(output: str, truth_path: str, seed: int, no_gyro: bool, **opts: Any
     write_atomic(truth_target, json.dumps(result.truth(), indent=2) + "\n")
     click.echo(f"wrote {target} ({len(result.t_s)} samples, {len(result.holds)} poses) and "
                f"{truth_target}")
+
+
+#: SimConfig field -> simulate option, for error messages.
+_SIM_OPTIONS = {"n_poses": "--n-poses", "hold_s": "--hold", "rate_hz": "--rate",
+                "accel_noise": "--noise", "accel_quantum": "--quantum", "accel_range": "--range",
+                "creep_poses": "--creep", "disturbed_poses": "--bumps", "accel_units": "--units"}
 
 
 def run(argv: list[str] | None = None) -> int:

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import itertools
 from pathlib import Path
 
 import numpy as np
 
 from fieldcal.errors import FormatError
-from fieldcal.io.csv import CHUNK_ROWS, TRIADS, CsvLog, _open_text, _parse
+from fieldcal.io.csv import CHUNK_ROWS, TRIADS, CsvLog, _open_text, _parse, read_lines
 from fieldcal.io.files import AtomicWriter
 from fieldcal.model import AccelModel
 
@@ -31,7 +30,7 @@ def apply_accel(log: CsvLog, model: AccelModel, output: Path) -> int:
     with _open_text(log.path) as stream, AtomicWriter(output) as writer:
         writer.stream.write(stream.readline())
         while True:
-            lines = [line for line in itertools.islice(stream, CHUNK_ROWS) if line.strip()]
+            lines = [line for line in read_lines(stream, CHUNK_ROWS, log.path) if line.strip()]
             if not lines:
                 break
             raw = _parse(lines, log.delimiter, positions, rows, log.path)

@@ -61,7 +61,7 @@ class CsvLog:
         with _open_text(self.path) as stream:
             stream.readline()
             while True:
-                lines = list(itertools.islice(stream, rows))
+                lines = read_lines(stream, rows, self.path)
                 if not lines:
                     break
                 data = _parse(lines, self.delimiter, usecols, row, self.path)
@@ -95,13 +95,22 @@ class CsvLog:
 
 def _open_text(path: Path) -> TextIO:
     try:
-        return open(path, encoding="utf-8", newline="")  # noqa: SIM115 - returned to caller
+        return open(path, encoding="utf-8-sig", newline="")  # noqa: SIM115 - returned to caller
     except FileNotFoundError as err:
         raise InputError(f"{path} does not exist: check the path.") from err
     except IsADirectoryError as err:
         raise InputError(f"{path} is a folder, not a CSV file.") from err
     except OSError as err:
         raise InputError(f"Could not read {path}: {err.strerror or err}.") from err
+
+
+def read_lines(stream: TextIO, rows: int, path: Path) -> list[str]:
+    """The next ``rows`` lines of a text stream; binary bytes in them are a FormatError."""
+    try:
+        return list(itertools.islice(stream, rows))
+    except UnicodeDecodeError as err:
+        raise FormatError(f"{path} holds bytes that are not UTF-8 text (binary data?): export "
+                          "the log as CSV or remove the corrupt rows.") from err
 
 
 def _parse(lines: list[str], delimiter: str, usecols: list[int], row: int,
