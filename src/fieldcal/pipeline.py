@@ -41,6 +41,8 @@ class AccelRun:
     kind: ModelKind
     calibration: AccelCalibration | None = None
     dropped: list[Dropped] = field(default_factory=list)
+    #: Per pose: leaving it out leaves poses that cannot observe every parameter (cond(H) > 20).
+    weak_folds: np.ndarray | None = None
 
     @property
     def before(self) -> np.ndarray | None:
@@ -180,7 +182,11 @@ def calibrate(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
     final = accel.calibrate(np.array([p.mean for p in poses]), _pose_noise(run, poses),
                             run.gravity, kind=run.kind)
     n_columns = 9 if run.kind is ModelKind.FULL else 6
-    return AccelRun(detection=run.detection, poses=poses,
+    final_means = np.array([p.mean for p in poses])
+    directions = final_means / np.linalg.norm(final_means, axis=1, keepdims=True)
+    weak = np.array([coverage.condition_number(np.delete(directions, i, axis=0), n_columns)
+                     > coverage.REFUSE_ABOVE for i in range(len(poses))])
+    return AccelRun(detection=run.detection, poses=poses, weak_folds=weak,
                     coverage=coverage.assess(np.array([p.mean for p in poses]),
                                              n_columns=n_columns) if dropped else run.coverage,
                     noise_per_sample=run.noise_per_sample, units=run.units,

@@ -92,6 +92,12 @@ def calibration_lines(run: AccelRun) -> list[str]:
     lines.append(f"                    after (fitted poses): {_errors(cal.residuals)}")
     lines.append(f"                    cross-validated (leave one pose out): "
                  f"{_errors(cal.cross_validated)}")
+    weak = run.weak_folds
+    if weak is not None and weak.any() and cal.cross_validated is not None:
+        lines.append(f"note      {int(weak.sum())} of {len(weak)} held-out poses leave the "
+                     "others unable to observe every parameter (an orientation held only once); "
+                     "their errors measure that lack of redundancy. The other folds: "
+                     f"{_errors(cal.cross_validated[~weak])}")
     if cal.inflated:
         lines.append(f"note      residuals exceed the within-pose noise (Birge ratio "
                      f"{cal.birge_ratio:.2g}): uncertainties scaled up to match them")
