@@ -25,9 +25,18 @@ def check_output(output: Path, *inputs: Path) -> Path:
     return output
 
 
+def _temporary(output: Path) -> tuple[int, str]:
+    """A new temporary file next to ``output`` (same file system, so the rename is atomic)."""
+    try:
+        return tempfile.mkstemp(dir=output.resolve().parent, prefix=f".{output.name}.")
+    except OSError as err:
+        raise InputError(f"Could not write {output} (cannot create a file in its folder: "
+                         f"{err.strerror or err}): choose another output path.") from err
+
+
 def write_atomic(output: Path, text: str) -> None:
     """Write text to a temporary file next to ``output``, then rename it over ``output``."""
-    handle, temporary = tempfile.mkstemp(dir=output.resolve().parent, prefix=f".{output.name}.")
+    handle, temporary = _temporary(output)
     try:
         with os.fdopen(handle, "w", encoding="utf-8", newline="") as stream:
             stream.write(text)
@@ -42,8 +51,7 @@ class AtomicWriter:
 
     def __init__(self, output: Path) -> None:
         self.output = output
-        handle, self.temporary = tempfile.mkstemp(dir=output.resolve().parent,
-                                                  prefix=f".{output.name}.")
+        handle, self.temporary = _temporary(output)
         self.stream = os.fdopen(handle, "w", encoding="utf-8", newline="")
 
     def __enter__(self) -> AtomicWriter:

@@ -1,0 +1,609 @@
+"""End-to-end tests of the ``fieldcal`` command (SPEC.md "Command line").
+
+Every user error must give exactly one ``error: ...`` line on stderr saying what is wrong, no
+traceback, exit 2 (unusable input or arguments) or 3 (usable, calibration refused), and leave the
+input files as they were. Most tests go through ``fieldcal.cli.run``; a few through the installed
+console script in a real subprocess.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fieldcal import __version__
+from fieldcal.cli import run
+from fieldcal.io import calfile
+
+G = 9.80665
+
+
+@dataclass(frozen=True)
+class Sim:
+    folder: Path
+    log: Path
+    truth_path: Path
+    truth: dict
+    cal: Path  #: calibration of ``log``, made once
+
+    @property
+    def lines(self) -> list[str]:
+        return self.log.read_text(encoding="utf-8").splitlines()
+
+
+def _simulate(folder: Path, name: str, *extra: str) -> tuple[Path, Path]:
+    log, truth = folder / f"{name}.csv", folder / f"{name}.truth.json"
+    code = run(["simulate", "-o", str(log), "--truth", str(truth), "--seed", "1", *extra])
+    assert code == 0, f"simulate {extra} failed"
+    return log, truth
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory: pytest.TempPathFactory) -> Sim:
+    folder = tmp_path_factory.mktemp("sim")
+    log, truth_path = _simulate(folder, "log")
+    cal = folder / "log.cal.json"
+    assert run(["calibrate", str(log), "-o", str(cal), "-q"]) == 0
+    return Sim(folder=folder, log=log, truth_path=truth_path,
+               truth=json.loads(truth_path.read_text(encoding="utf-8")), cal=cal)
+
+
+def _snapshot(*paths: Path) -> dict[Path, tuple[bytes, int] | None]:
+    return {p: (p.read_bytes(), p.stat().st_mtime_ns) if p.exists() else None for p in paths}
+
+
+def _listing(folder: Path) -> set[str]:
+    return {p.name for p in folder.iterdir()}
+
+
+def expect_error(capsys: pytest.CaptureFixture[str], argv: list[str], code: int, match: str,
+                 *untouched: Path) -> str:
+    """Run ``argv``; check exit ``code``, one 'error: ' line matching ``match``, inputs intact."""
+    before = _snapshot(*untouched)
+    capsys.readouterr()
+    got = run([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in err and "Traceback" not in out
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, f"expected one stderr line, got: {err!r}"
+    assert lines[0].startswith("error: "), lines[0]
+    assert re.search(match, lines[0], re.IGNORECASE), f"{match!r} not in {lines[0]!r}"
+    assert "internal error" not in lines[0]
+    assert got == code, f"exit {got} (want {code}): {lines[0]}"
+    assert _snapshot(*untouched) == before, "an input file was changed"
+    return lines[0]
+
+
+def _write_lines(path: Path, lines: list[str]) -> Path:
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def _replace_row(sim: Sim, path: Path, index: int, row: str) -> Path:
+    lines = sim.lines
+    lines[index] = row
+    return _write_lines(path, lines)
+
+
+# --- unusable input files (exit 2) -----------------------------------------------------------
+
+def test_empty_file(tmp_path, capsys):
+    log = tmp_path / "empty.csv"
+    log.write_bytes(b"")
+    out = tmp_path / "out.json"
+    expect_error(capsys, ["calibrate", log, "-o", out], 2, r"empty", log)
+    assert not out.exists()
+
+
+def test_header_only_file(tmp_path, capsys):
+    log = tmp_path / "header.csv"
+    log.write_text("t,ax,ay,az\n", encoding="utf-8")
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2, r"no data rows", log)
+
+
+def test_missing_accel_columns(tmp_path, capsys):
+    log = _write_lines(tmp_path / "cols.csv", ["t,foo,bar", "0,1,2", "0.01,1,2"])
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2,
+                 r"no complete sensor triad.*t, foo, bar", log)
+
+
+def test_gyro_only_log_has_no_accel(tmp_path, capsys):
+    rows = [f"{i / 100},0.001,0.002,0.003" for i in range(300)]
+    log = _write_lines(tmp_path / "gyro.csv", ["t,gx,gy,gz", *rows])
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2,
+                 r"no accelerometer columns ax, ay, az", log)
+
+
+def test_text_garbage_in_a_data_row(sim, tmp_path, capsys):
+    log = _replace_row(sim, tmp_path / "text.csv", 500, "4.99,abc,1,2,0,0,0")
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2,
+                 r"line 501 is not numeric", log)
+
+
+def test_short_data_row(sim, tmp_path, capsys):
+    log = _replace_row(sim, tmp_path / "short.csv", 500, "4.99,1,2")
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2,
+                 r"line 501 is not numeric", log)
+
+
+def test_binary_garbage_file(tmp_path, capsys):
+    rng = np.random.default_rng(7)
+    log = tmp_path / "binary.csv"
+    log.write_bytes(b"\x00\xff\xfe" + rng.bytes(4000) + b"\x00\xc3\x28")
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2,
+                 r"not a UTF-8 text CSV|binary", log)
+
+
+def test_binary_garbage_after_a_good_header(sim, tmp_path, capsys):
+    """Invalid UTF-8 in the data rows (a torn SD-card write), not in the header."""
+    rng = np.random.default_rng(8)
+    head = "\n".join(sim.lines[:300]).encode() + b"\n"
+    tail = "\n".join(sim.lines[300:]).encode() + b"\n"
+    log = tmp_path / "torn.csv"
+    log.write_bytes(head + rng.bytes(600) + b"\x00\xff\xc3\x28\n" + tail)
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2, r"not UTF-8|binary",
+                 log)
+    expect_error(capsys, ["inspect", log], 2, r"not UTF-8|binary", log)
+
+
+def test_nul_byte_in_a_data_row(sim, tmp_path, capsys):
+    log = _replace_row(sim, tmp_path / "nul.csv", 40, "0.39\x00,1,2,3,0,0,0")
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2, r"line 41", log)
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+def test_non_finite_row(sim, tmp_path, capsys, value):
+    lines = sim.lines
+    fields = lines[700].split(",")
+    fields[2] = value
+    log = _replace_row(sim, tmp_path / f"{value}.csv", 700, ",".join(fields))
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2,
+                 r"line 701 has a NaN or infinite value", log)
+
+
+def test_time_going_backwards(sim, tmp_path, capsys):
+    fields = sim.lines[900].split(",")
+    fields[0] = "1.5"
+    log = _replace_row(sim, tmp_path / "back.csv", 900, ",".join(fields))
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2,
+                 r"time does not increase at line 901", log)
+
+
+def test_constant_signal(tmp_path, capsys):
+    rows = [f"{i / 100:.2f},0.12,-0.05,9.81" for i in range(3000)]
+    log = _write_lines(tmp_path / "const.csv", ["t,ax,ay,az", *rows])
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2, r"constant", log)
+
+
+def test_missing_input_file(tmp_path, capsys):
+    out = tmp_path / "o.json"
+    expect_error(capsys, ["calibrate", tmp_path / "nope.csv", "-o", out], 2, r"does not exist")
+    expect_error(capsys, ["inspect", tmp_path / "nope.csv"], 2, r"does not exist")
+    assert not out.exists()
+
+
+def test_input_is_a_folder(tmp_path, capsys):
+    expect_error(capsys, ["calibrate", tmp_path, "-o", tmp_path / "o.json"], 2, r"is a folder")
+
+
+def test_utf8_bom_header_keeps_the_time_column(sim, tmp_path, capsys):
+    """Spreadsheet exports start with a BOM; the 't' column must still be found."""
+    log = tmp_path / "bom.csv"
+    log.write_bytes(b"\xef\xbb\xbf" + sim.log.read_bytes())
+    out = tmp_path / "bom.cal.json"
+    assert run(["calibrate", str(log), "-o", str(out)]) == 0
+    assert "(100 Hz)" in capsys.readouterr().out
+    intervals = calfile.read(out)["sensors"]["accel"]["intervals"]
+    assert intervals[-1][1] < 200  # seconds, not sample indices (~17000)
+
+
+# --- usable input, calibration refused (exit 3) or impossible settings -----------------------
+
+def test_saturated_signal(tmp_path, capsys):
+    log, truth = _simulate(tmp_path, "sat", "--range", "9.0")
+    out = tmp_path / "sat.cal.json"
+    expect_error(capsys, ["calibrate", log, "-o", out], 3, r"coverage is insufficient", log,
+                 truth)
+    assert not out.exists()
+    assert run(["inspect", str(log)]) == 0
+    assert "saturated" in capsys.readouterr().out
+
+
+def test_too_few_poses(tmp_path, capsys):
+    log, _ = _simulate(tmp_path, "few", "--poses", "random", "--n-poses", "8")
+    out = tmp_path / "few.cal.json"
+    expect_error(capsys, ["calibrate", log, "-o", out], 3, r"only 8 poses", log)
+    assert not out.exists()
+
+
+def test_poses_in_one_cap_refused_then_forced(tmp_path, capsys):
+    log, _ = _simulate(tmp_path, "cap", "--poses", "cap", "--n-poses", "20")
+    out = tmp_path / "cap.cal.json"
+    expect_error(capsys, ["calibrate", log, "-o", out], 3,
+                 r"coverage is insufficient.*--force", log)
+    assert not out.exists()
+    before = _snapshot(log)
+    assert run(["calibrate", str(log), "-o", str(out), "--force"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: pose coverage is insufficient" in err and "Traceback" not in err
+    doc = calfile.read(out)
+    assert doc["sensors"]["accel"]["quality"]["coverage"]["verdict"] == "insufficient"
+    assert _snapshot(log) == before
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--gravity", "3"], r"Gravity 3(\.0)? m/s\^2 is impossible"),
+    (["--gravity", "nan"], r"impossible"),
+    (["--latitude", "95"], r"Latitude must be within"),
+    (["--gravity", "9.8", "--latitude", "45"], r"either --gravity or --latitude"),
+    (["--altitude", "100"], r"--altitude needs --latitude"),
+])
+def test_impossible_gravity_options(sim, tmp_path, capsys, args, match):
+    out = tmp_path / "o.json"
+    expect_error(capsys, ["calibrate", sim.log, "-o", out, *args], 2, match, sim.log)
+    assert not out.exists()
+
+
+def test_log_in_m_s2_far_from_gravity(sim, tmp_path, capsys):
+    """A log said to be in m/s^2 whose static norm is ~4.4 m/s^2 cannot be at rest on Earth."""
+    lines = sim.lines
+    out_lines = [lines[0]]
+    for line in lines[1:]:
+        fields = line.split(",")
+        fields[1:4] = [f"{0.45 * float(v):.9g}" for v in fields[1:4]]
+        out_lines.append(",".join(fields))
+    log = _write_lines(tmp_path / "weak.csv", out_lines)
+    out = tmp_path / "o.json"
+    expect_error(capsys, ["calibrate", log, "-o", out, "--accel-units", "m/s^2"], 3,
+                 r"far from gravity", log)
+    assert not out.exists()
+
+
+# --- output paths ----------------------------------------------------------------------------
+
+def test_output_equal_to_input(sim, tmp_path, capsys, monkeypatch):
+    log = tmp_path / "log.csv"
+    shutil.copyfile(sim.log, log)
+    expect_error(capsys, ["calibrate", log, "-o", log], 2, r"is the input file", log)
+    monkeypatch.chdir(tmp_path)  # the same file spelt differently
+    expect_error(capsys, ["calibrate", "log.csv", "-o", "./sub/../log.csv"], 2,
+                 r"is the input file", log)
+    link = tmp_path / "link.csv"
+    link.symlink_to(log)
+    expect_error(capsys, ["calibrate", log, "-o", link], 2, r"is the input file", log)
+
+
+def test_output_in_missing_folder(sim, tmp_path, capsys):
+    out = tmp_path / "missing" / "cal.json"
+    expect_error(capsys, ["calibrate", sim.log, "-o", out], 2, r"folder .* does not exist",
+                 sim.log)
+    assert not out.parent.exists()
+
+
+def test_output_is_a_folder(sim, tmp_path, capsys):
+    expect_error(capsys, ["calibrate", sim.log, "-o", tmp_path], 2, r"is a folder", sim.log)
+
+
+@pytest.mark.parametrize("command", ["calibrate", "apply", "simulate"])
+def test_unwritable_output_folder(sim, tmp_path, capsys, monkeypatch, command):
+    """The folder exists but no file can be made in it (permissions, read-only medium)."""
+    import fieldcal.io.files
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(fieldcal.io.files.tempfile, "mkstemp", refuse)
+    out = tmp_path / "out"
+    argv = {"calibrate": ["calibrate", sim.log, "-o", out],
+            "apply": ["apply", sim.cal, sim.log, "-o", out],
+            "simulate": ["simulate", "-o", out, "--truth", tmp_path / "t.json"]}[command]
+    expect_error(capsys, argv, 2, r"Could not write .*Permission denied", sim.log, sim.cal)
+    assert _listing(tmp_path) == set()
+
+
+def test_existing_foreign_file_is_not_overwritten(sim, tmp_path, capsys):
+    notes = tmp_path / "notes.json"
+    notes.write_text('{"my": "precious notes"}\n', encoding="utf-8")
+    expect_error(capsys, ["calibrate", sim.log, "-o", notes], 2,
+                 r"exists and is not a fieldcal calibration", notes, sim.log)
+
+
+def test_existing_calibration_is_replaced(sim, tmp_path, capsys):
+    out = tmp_path / "cal.json"
+    shutil.copyfile(sim.cal, out)
+    doc = json.loads(out.read_text(encoding="utf-8"))
+    doc["created"] = "2000-01-01T00:00:00Z"
+    out.write_text(json.dumps(doc), encoding="utf-8")
+    assert run(["calibrate", str(sim.log), "-o", str(out), "-q"]) == 0
+    assert calfile.read(out)["created"] != "2000-01-01T00:00:00Z"
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["calibrate", "--bogus", "LOG"], r"No such option"),
+    (["calibrate"], r"Missing argument"),
+    (["frobnicate"], r"No such command"),
+    (["calibrate", "LOG", "--model", "cubic"], r"Invalid value"),
+    (["calibrate", "LOG", "--window", "abc"], r"Invalid value"),
+    (["calibrate", "LOG", "--window", "0"], r"--window must be a positive"),
+    (["calibrate", "LOG", "--sensors", "mag"], r"only accel calibration"),
+    (["calibrate", "LOG", "--columns", "ax"], r"--columns expects NAME=HEADER"),
+    (["calibrate", "LOG", "--columns", "ax=acc_x"], r"no column acc_x"),
+    (["inspect", "LOG", "--rate", "-1"], r"sample rate must be positive"),
+])
+def test_bad_arguments(sim, tmp_path, capsys, argv, match):
+    argv = [str(sim.log) if a == "LOG" else a for a in argv]
+    before = _listing(tmp_path)
+    expect_error(capsys, argv, 2, match, sim.log)
+    assert _listing(tmp_path) == before
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--poses", "random", "--n-poses", "0"], r"--n-poses"),
+    (["--rate", "-5"], r"--rate"),
+    (["--hold", "0"], r"--hold"),
+    (["--noise", "-1"], r"--noise"),
+])
+def test_simulate_bad_options(tmp_path, capsys, args, match):
+    out = tmp_path / "s.csv"
+    expect_error(capsys, ["simulate", "-o", out, "--truth", tmp_path / "t.json", *args], 2, match)
+    assert _listing(tmp_path) == set()
+
+
+def test_simulate_truth_equal_to_output(tmp_path, capsys):
+    out = tmp_path / "s.csv"
+    expect_error(capsys, ["simulate", "-o", out, "--truth", out], 2, r"is the input file|same")
+    assert not out.exists()
+
+
+# --- apply -----------------------------------------------------------------------------------
+
+def test_apply_output_equal_to_input(sim, tmp_path, capsys):
+    log = tmp_path / "log.csv"
+    shutil.copyfile(sim.log, log)
+    expect_error(capsys, ["apply", sim.cal, log, "-o", log], 2, r"is the input file", log,
+                 sim.cal)
+    expect_error(capsys, ["apply", sim.cal, log, "-o", sim.cal], 2, r"is the input file", log,
+                 sim.cal)
+
+
+def test_apply_corrupt_calibration(sim, tmp_path, capsys):
+    cal = tmp_path / "broken.cal.json"
+    cal.write_text(sim.cal.read_text(encoding="utf-8")[:200], encoding="utf-8")
+    out = tmp_path / "out.csv"
+    expect_error(capsys, ["apply", cal, sim.log, "-o", out], 2, r"is not JSON", cal, sim.log)
+    assert not out.exists()
+
+
+def test_apply_calibration_failing_schema(sim, tmp_path, capsys):
+    doc = json.loads(sim.cal.read_text(encoding="utf-8"))
+    doc["sensors"]["accel"]["correction"]["matrix"] = [[1, 0], [0, 1]]
+    cal = tmp_path / "bad.cal.json"
+    cal.write_text(json.dumps(doc), encoding="utf-8")
+    out = tmp_path / "out.csv"
+    expect_error(capsys, ["apply", cal, sim.log, "-o", out], 2,
+                 r"not a valid fieldcal calibration", cal, sim.log)
+    assert not out.exists()
+
+
+def test_apply_binary_calibration(sim, tmp_path, capsys):
+    cal = tmp_path / "bin.cal.json"
+    cal.write_bytes(b"\xff\xfe\x00\x01garbage")
+    expect_error(capsys, ["apply", cal, sim.log, "-o", tmp_path / "o.csv"], 2,
+                 r"not a UTF-8 JSON", cal)
+
+
+def test_apply_torn_log_leaves_no_output(sim, tmp_path, capsys):
+    head = "\n".join(sim.lines[:300]).encode() + b"\n"
+    log = tmp_path / "torn.csv"
+    log.write_bytes(head + b"\xff\xfe\x00\xc3\x28\n" + head)
+    out = tmp_path / "out.csv"
+    expect_error(capsys, ["apply", sim.cal, log, "-o", out], 2, r"not UTF-8|binary", log)
+    assert _listing(tmp_path) == {"torn.csv"}  # no output, no temporary file left behind
+
+
+# --- intervals -------------------------------------------------------------------------------
+
+def _intervals_file(path: Path, holds: list[list[float]], trim: float = 0.5,
+                    header: str = "start,end") -> Path:
+    rows = [f"{a + trim:g},{b - trim:g}" for a, b in holds]
+    return _write_lines(path, [header, *rows])
+
+
+@pytest.mark.parametrize("header", ["begin,finish", "end,start", "start;end", ""])
+def test_intervals_bad_header(sim, tmp_path, capsys, header):
+    intervals = _intervals_file(tmp_path / "iv.csv", sim.truth["holds_s"], header=header)
+    out = tmp_path / "o.json"
+    expect_error(capsys, ["calibrate", sim.log, "-o", out, "--intervals", intervals], 2,
+                 r"header 'start,end'", intervals, sim.log)
+    assert not out.exists()
+
+
+def test_intervals_bad_values(sim, tmp_path, capsys):
+    intervals = _write_lines(tmp_path / "iv.csv", ["start,end", "10,5"])
+    expect_error(capsys, ["calibrate", sim.log, "-o", tmp_path / "o.json", "--intervals",
+                          intervals], 2, r"start < end", intervals)
+    expect_error(capsys, ["calibrate", sim.log, "-o", tmp_path / "o.json", "--intervals",
+                          tmp_path / "none.csv"], 2, r"does not exist")
+
+
+def test_intervals_file_as_output_is_refused(sim, tmp_path, capsys):
+    intervals = _intervals_file(tmp_path / "iv.csv", sim.truth["holds_s"])
+    expect_error(capsys, ["calibrate", sim.log, "-o", intervals, "--intervals", intervals], 2,
+                 r"not a fieldcal calibration|input", intervals)
+
+
+def test_intervals_from_truth(sim, tmp_path, capsys):
+    holds = sim.truth["holds_s"]
+    intervals = _intervals_file(tmp_path / "iv.csv", holds)
+    out = tmp_path / "cal.json"
+    assert run(["calibrate", str(sim.log), "-o", str(out), "--intervals", str(intervals)]) == 0
+    used = calfile.read(out)["sensors"]["accel"]["intervals"]
+    assert len(used) == len(holds)
+    for (a, b), (start, end) in zip(holds, used, strict=True):
+        assert a + 0.5 - 1e-9 <= start < end <= b - 0.5 + 1e-9
+    _check_matches_truth(calfile.read(out), sim.truth)
+
+
+# --- positive end-to-end ---------------------------------------------------------------------
+
+def _check_matches_truth(doc: dict, truth: dict, tol: float = 3e-3) -> None:
+    got = doc["sensors"]["accel"]["correction"]
+    want = truth["accel"]["correction"]
+    matrix, offset = np.array(got["matrix"]), np.array(got["offset"])
+    true_matrix, true_offset = np.array(want["matrix"]), np.array(want["offset"])
+    assert np.max(np.abs(matrix - true_matrix)) < tol * np.linalg.norm(true_matrix, 2)
+    assert np.linalg.norm(offset - true_offset) < tol * np.linalg.norm(true_offset)
+    assert matrix[0, 1] == 0 and matrix[2, 0] == 0 and matrix[2, 1] == 0  # SPEC zero pattern
+
+
+def test_calibrate_recovers_truth(sim, tmp_path, capsys):
+    before = _snapshot(sim.log)
+    out = tmp_path / "cal.json"
+    assert run(["calibrate", str(sim.log), "-o", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "error" not in captured.err and f"wrote     {out}" in captured.out
+    doc = calfile.read(out)
+    accel = doc["sensors"]["accel"]
+    assert doc["fieldcal"] == 1 and accel["reference_norm"] == pytest.approx(G)
+    assert accel["quality"]["coverage"]["verdict"] == "good"
+    assert accel["quality"]["coverage"]["poses"] == 14
+    _check_matches_truth(doc, sim.truth)
+    assert _listing(tmp_path) == {"cal.json"}  # the temporary file was renamed
+    assert _snapshot(sim.log) == before
+
+
+def test_calibrate_default_output_in_current_folder(sim, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert run(["calibrate", str(sim.log), "-q"]) == 0
+    assert capsys.readouterr().out == ""
+    calfile.read(tmp_path / "log.cal.json")
+
+
+def test_latitude_sets_reference_norm(sim, tmp_path):
+    out = tmp_path / "cal.json"
+    assert run(["calibrate", str(sim.log), "-o", str(out), "--latitude", "45", "-q"]) == 0
+    norm = calfile.read(out)["sensors"]["accel"]["reference_norm"]
+    assert norm == pytest.approx(9.80620, abs=2e-5)
+    assert abs(norm - G) > 3e-4
+
+
+def test_inspect_prints_coverage_and_writes_nothing(sim, capsys):
+    before_files, before = _listing(sim.folder), _snapshot(sim.log, sim.cal)
+    assert run(["inspect", str(sim.log), "--poses"]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"coverage\s+good: 14 poses", out)
+    assert "14 static poses" in out
+    assert _listing(sim.folder) == before_files and _snapshot(sim.log, sim.cal) == before
+
+
+def test_apply_calibrates_to_gravity(sim, tmp_path, capsys):
+    before = _snapshot(sim.log, sim.cal)
+    out = tmp_path / "corrected.csv"
+    assert run(["apply", str(sim.cal), str(sim.log), "-o", str(out)]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    raw = np.loadtxt(sim.log, delimiter=",", skiprows=1)
+    text = out.read_text(encoding="utf-8")
+    assert text.splitlines()[0] == sim.lines[0]
+    fixed = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert fixed.shape == raw.shape
+    np.testing.assert_array_equal(fixed[:, [0, 4, 5, 6]], raw[:, [0, 4, 5, 6]])
+    t = raw[:, 0]
+    rest = np.zeros(len(t), dtype=bool)
+    for a, b in sim.truth["holds_s"]:
+        rest |= (t >= a + 0.5) & (t <= b - 0.5)
+    norms_raw = np.linalg.norm(raw[rest, 1:4], axis=1)
+    norms = np.linalg.norm(fixed[rest, 1:4], axis=1)
+    assert abs(np.median(norms_raw) - G) > 0.05  # the raw log is visibly off
+    assert np.all(np.abs(norms - G) < 0.05)  # single samples: noise 0.01 m/s^2
+    for a, b in sim.truth["holds_s"]:  # per pose, the mean is within 0.01
+        pose = (t[rest] >= a) & (t[rest] <= b)
+        assert abs(np.mean(norms[pose]) - G) < 0.01
+    assert _snapshot(sim.log, sim.cal) == before
+
+
+def test_simulate_writes_both_files(tmp_path, capsys):
+    log, truth = tmp_path / "s.csv", tmp_path / "s.json"
+    argv = ["simulate", "-o", str(log), "--truth", str(truth), "--poses", "faces", "--hold", "2",
+            "--no-gyro", "--seed", "3"]
+    assert run(argv) == 0
+    assert "6 poses" in capsys.readouterr().out
+    lines = log.read_text(encoding="utf-8").splitlines()
+    assert lines[0] == "t,ax,ay,az" and len(lines) > 6 * 2 * 100
+    doc = json.loads(truth.read_text(encoding="utf-8"))
+    assert len(doc["holds_s"]) == 6 and "correction" in doc["accel"]
+    assert _listing(tmp_path) == {"s.csv", "s.json"}
+
+
+def test_version(capsys):
+    assert run(["--version"]) == 0
+    assert __version__ in capsys.readouterr().out
+
+
+def test_help_exits_zero(capsys):
+    assert run(["calibrate", "--help"]) == 0
+    assert "--intervals" in capsys.readouterr().out
+
+
+# --- real subprocess through the console script ----------------------------------------------
+
+FIELDCAL = shutil.which("fieldcal")
+needs_script = pytest.mark.skipif(FIELDCAL is None, reason="fieldcal console script not on PATH")
+
+
+def _script(*args: object, cwd: Path) -> subprocess.CompletedProcess[str]:
+    env = {k: v for k, v in os.environ.items() if k != "FIELDCAL_DEBUG"}
+    return subprocess.run([FIELDCAL, *map(str, args)], cwd=cwd, capture_output=True, text=True,
+                          timeout=60, env=env, check=False)
+
+
+def _one_error_line(result: subprocess.CompletedProcess[str], match: str) -> None:
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    assert re.search(match, lines[0], re.IGNORECASE), lines[0]
+
+
+@needs_script
+def test_script_unknown_option(tmp_path):
+    result = _script("calibrate", "--no-such-thing", "x.csv", cwd=tmp_path)
+    assert result.returncode == 2
+    _one_error_line(result, r"No such option")
+
+
+@needs_script
+def test_script_missing_file_and_binary(tmp_path):
+    result = _script("calibrate", "absent.csv", cwd=tmp_path)
+    assert result.returncode == 2
+    _one_error_line(result, r"does not exist")
+    binary = tmp_path / "b.csv"
+    binary.write_bytes(bytes(range(256)) * 8)
+    result = _script("inspect", binary, cwd=tmp_path)
+    assert result.returncode == 2
+    _one_error_line(result, r"UTF-8|binary")
+    assert _listing(tmp_path) == {"b.csv"}
+
+
+@needs_script
+def test_script_calibrate_and_refuse(sim, tmp_path):
+    result = _script("calibrate", sim.log, "-o", "cal.json", "-q", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr == "" and result.stdout == ""
+    _check_matches_truth(calfile.read(tmp_path / "cal.json"), sim.truth)
+    result = _script("calibrate", sim.log, "-o", "cal.json", "--gravity", "3", cwd=tmp_path)
+    assert result.returncode == 2
+    _one_error_line(result, r"impossible")
+
+
+@needs_script
+def test_script_version():
+    result = subprocess.run([FIELDCAL, "--version"], capture_output=True, text=True, timeout=60,
+                            check=False)
+    assert result.returncode == 0 and __version__ in result.stdout
