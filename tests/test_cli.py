@@ -210,8 +210,8 @@ def test_utf8_bom_header_keeps_the_time_column(sim, tmp_path, capsys):
 def test_saturated_signal(tmp_path, capsys):
     log, truth = _simulate(tmp_path, "sat", "--range", "9.0")
     out = tmp_path / "sat.cal.json"
-    expect_error(capsys, ["calibrate", log, "-o", out], 3, r"coverage is insufficient", log,
-                 truth)
+    expect_error(capsys, ["calibrate", log, "-o", out], 3,
+                 r"coverage is insufficient.*rejected.*saturated", log, truth)
     assert not out.exists()
     assert run(["inspect", str(log)]) == 0
     assert "saturated" in capsys.readouterr().out
@@ -252,13 +252,14 @@ def test_impossible_gravity_options(sim, tmp_path, capsys, args, match):
     assert not out.exists()
 
 
-def test_log_in_m_s2_far_from_gravity(sim, tmp_path, capsys):
-    """A log said to be in m/s^2 whose static norm is ~4.4 m/s^2 cannot be at rest on Earth."""
+@pytest.mark.parametrize("factor", [0.45, 0.75, 1.25])
+def test_log_in_m_s2_far_from_gravity(sim, tmp_path, capsys, factor):
+    """A log said to be in m/s^2 whose static norm is 25 % or more off cannot be at rest."""
     lines = sim.lines
     out_lines = [lines[0]]
     for line in lines[1:]:
         fields = line.split(",")
-        fields[1:4] = [f"{0.45 * float(v):.9g}" for v in fields[1:4]]
+        fields[1:4] = [f"{factor * float(v):.9g}" for v in fields[1:4]]
         out_lines.append(",".join(fields))
     log = _write_lines(tmp_path / "weak.csv", out_lines)
     out = tmp_path / "o.json"
@@ -607,3 +608,29 @@ def test_script_version():
     result = subprocess.run([FIELDCAL, "--version"], capture_output=True, text=True, timeout=60,
                             check=False)
     assert result.returncode == 0 and __version__ in result.stdout
+
+
+def test_apply_refuses_an_existing_output_unless_told(sim, tmp_path, capsys):
+    out = tmp_path / "mine.csv"
+    out.write_text("precious\n", encoding="utf-8")
+    expect_error(capsys, ["apply", sim.cal, sim.log, "-o", out], 2, r"already exists.*--overwrite",
+                 sim.log, out)
+    assert out.read_text(encoding="utf-8") == "precious\n"
+    assert run(["apply", str(sim.cal), str(sim.log), "-o", str(out), "--overwrite"]) == 0
+    assert out.read_text(encoding="utf-8").startswith("t,ax,ay,az")
+
+
+def test_no_command_is_one_line(capsys):
+    expect_error(capsys, [], 2, r"no command given")
+
+
+def test_interval_outside_the_log_is_a_bad_argument(sim, tmp_path, capsys):
+    intervals = _write_lines(tmp_path / "iv.csv", ["start,end", "5000,5010"])
+    expect_error(capsys, ["calibrate", sim.log, "-o", tmp_path / "o.json", "--intervals",
+                          intervals], 2, r"holds no complete block", sim.log)
+
+
+def test_parse_error_names_the_line_and_shows_it(sim, tmp_path, capsys):
+    log = _replace_row(sim, tmp_path / "bad.csv", 99, "0.99,1.0,abc,9.8,0,0,0")
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2,
+                 r"line 100 is not numeric.*'0\.99,1\.0,abc", log)

@@ -187,15 +187,19 @@ def inspect(input_path: str, show_poses: bool, **opts: Any) -> None:
 @click.argument("input_path", metavar="INPUT")
 @click.option("-o", "--output", required=True, type=click.Path(), help="Corrected CSV to write.")
 @click.option("--columns", help="Map other headers to canonical names (as for calibrate).")
-def apply(calibration: str, input_path: str, output: str, columns: str | None) -> None:
+@click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
+def apply(calibration: str, input_path: str, output: str, columns: str | None,
+          overwrite: bool) -> None:
     """Write INPUT with its accel columns replaced by calibrated values in m/s^2."""
     from fieldcal.io import apply as apply_io
     from fieldcal.io import calfile
     from fieldcal.io.csv import open_log, parse_columns
-    from fieldcal.io.files import check_output
+    from fieldcal.io.files import check_new, check_output
 
     cal_path, source, target = _input_path(calibration), _input_path(input_path), Path(output)
     check_output(target, source, cal_path)
+    if not overwrite:
+        check_new(target)
     model = calfile.accel_model(calfile.read(cal_path))
     log = open_log(source, columns=parse_columns(columns))
     rows = apply_io.apply_accel(log, model, target)
@@ -275,6 +279,10 @@ def run(argv: list[str] | None = None) -> int:
             cli.main(args=argv, prog_name="fieldcal", standalone_mode=False)
         except click.exceptions.Exit as done:
             return int(done.exit_code)
+        except click.exceptions.NoArgsIsHelpError:
+            click.echo("error: no command given: run fieldcal --help for the commands",
+                       err=True)
+            return EXIT_UNUSABLE
         except click.ClickException as err:
             click.echo(f"error: {err.format_message()} (see fieldcal --help)", err=True)
             return EXIT_UNUSABLE

@@ -145,7 +145,8 @@ def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool,
 def _check_gravity_level(means: np.ndarray, raw_per_m_s2: float, gravity: float,
                          units: str) -> None:
     level = float(np.median(np.linalg.norm(means, axis=1))) / raw_per_m_s2
-    if not 0.5 * gravity < level < 1.5 * gravity:
+    # Scale errors of real sensors are a few per cent; 20 % off means a wrong unit or range.
+    if not 0.8 * gravity < level < 1.2 * gravity:
         raise InsufficientDataError(
             f"The static poses read {level:.3g} m/s^2 in {units}, far from gravity "
             f"({gravity:.5g}): wrong --accel-units, or the device was not at rest.")
@@ -158,8 +159,11 @@ def _pose_noise(run: AccelRun, poses: list[static.Pose]) -> np.ndarray:
 def calibrate(run: AccelRun, *, force: bool = False, robust: bool = True) -> AccelRun:
     """Fit the run's poses; refuse insufficient coverage unless ``force``; drop outliers."""
     if run.coverage.verdict is coverage.Verdict.INSUFFICIENT and not force:
+        rejected = run.detection.rejected
+        why = (f" ({len(rejected)} intervals were rejected, first: {rejected[0].reason})"
+               if rejected else "")
         raise InsufficientDataError(
-            "Pose coverage is insufficient: " + "; ".join(run.coverage.reasons)
+            "Pose coverage is insufficient: " + "; ".join(run.coverage.reasons) + why
             + ". Record more orientations (fieldcal inspect gives advice) or pass --force.")
     poses = list(run.poses)
     dropped: list[Dropped] = []

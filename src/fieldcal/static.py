@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fieldcal.errors import InsufficientDataError
+from fieldcal.errors import InputError, InsufficientDataError
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -402,7 +402,7 @@ def poses_from_intervals(blocks: Blocks, intervals: Iterable[tuple[float, float]
     for t0, t1 in intervals:
         inside = np.flatnonzero((blocks.t_start >= t0) & (blocks.t_end <= t1))
         if len(inside) == 0:
-            raise InsufficientDataError(
+            raise InputError(
                 f"The interval [{t0}, {t1}] holds no complete block of samples.")
         poses.append(_pose(blocks, int(inside[0]), int(inside[-1]) + 1))
     return poses

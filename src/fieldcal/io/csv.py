@@ -122,9 +122,13 @@ def _parse(lines: list[str], delimiter: str, usecols: list[int], row: int,
         data = np.loadtxt(lines, delimiter=delimiter, usecols=usecols, ndmin=2, dtype=float)
     except ValueError as err:
         line = _first_bad_line(lines, delimiter, usecols)
-        where = f"line {row + line + 2}" if line is not None else "a line"
-        raise FormatError(f"{path}: {where} is not numeric CSV in the expected columns "
-                          f"({_short(err)}): fix or remove it.") from err
+        if line is None:
+            raise FormatError(f"{path}: a line is not numeric CSV in the expected columns "
+                              f"({_short(err)}): fix or remove it.") from err
+        text = lines[line].strip()
+        shown = text[:60] + ("..." if len(text) > 60 else "")
+        raise FormatError(f"{path}: line {row + line + 2} is not numeric CSV in the expected "
+                          f"columns ({shown!r}): fix or remove it.") from err
     return data
 
 

@@ -58,8 +58,23 @@ class AtomicWriter:
         return self
 
     def __exit__(self, kind: object, value: object, trace: object) -> None:
-        self.stream.close()
-        if kind is None:
-            os.replace(self.temporary, self.output)
-        else:
+        try:
+            self.stream.close()
+            if kind is None:
+                os.replace(self.temporary, self.output)
+        except OSError as err:
             Path(self.temporary).unlink(missing_ok=True)
+            raise InputError(f"Could not write {self.output}: {err.strerror or err}.") from err
+        if kind is not None:
+            Path(self.temporary).unlink(missing_ok=True)
+            if isinstance(value, OSError):
+                raise InputError(f"Could not write {self.output}: "
+                                 f"{value.strerror or value}.") from value
+
+
+def check_new(output: Path) -> Path:
+    """Refuse to replace an existing file (a user's data) unless asked to."""
+    if output.exists():
+        raise InputError(f"{output} already exists: choose another output path or pass "
+                         "--overwrite.")
+    return output
