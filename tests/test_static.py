@@ -42,6 +42,9 @@ def test_creeping_poses_are_rejected_by_the_gyro_gate():
     creeping = sim.holds[sim.creeping]
     for pose in detection.poses:
         assert not inside(pose, creeping)
+    gated = [r for r in detection.rejected if "gyro shows turning at 1.5" in r.reason]
+    assert len(gated) == 2
+    assert all(any(a - 1 <= r.t_start and r.t_end <= b + 1 for a, b in creeping) for r in gated)
 
 
 def test_creep_is_caught_without_a_gyro():

@@ -254,11 +254,22 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
     static = full & (wvar < threshold)
 
     gyro_bias = None
+    rejected: list[Rejection] = []
     if blocks.gyro_mean is not None:
-        gyro_bias, moving = _gyro_gate(blocks, wmean, static, half, settings.gyro_gate_rad_s)
+        gyro_bias, rate = _gyro_gate(blocks, wmean, static, half)
+        moving = rate > settings.gyro_gate_rad_s
+        # Turning slowly for a pose's length is creep, not a deliberate move (tens of °/s):
+        # name it, whether or not the accelerometer's variance noticed.
+        slow = full & moving & (rate < math.radians(5.0))
+        for first, last in _runs(slow):
+            if int(blocks.n[first:last].sum()) >= min_samples:
+                rejected.append(Rejection(
+                    t_start=float(blocks.t_start[first]), t_end=float(blocks.t_end[last - 1]),
+                    reason=f"creep: the gyro shows turning at "
+                           f"{math.degrees(float(np.median(rate[first:last]))):.2f} °/s about a "
+                           "horizontal axis"))
         static &= ~moving
 
-    rejected: list[Rejection] = []
     poses: list[Pose] = []
     for first, last in _runs(static):
         # A block is static when the window centred on it is: the run already excludes the
@@ -315,9 +326,10 @@ def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
                      sample_count=int(blocks.n.sum()))
 
 
-def _gyro_gate(blocks: Blocks, wmean: np.ndarray, static: np.ndarray, half: int,
-               gate: float) -> tuple[np.ndarray, np.ndarray]:
-    """Gyro bias (median over accel-still windows) and a mask of windows that turn."""
+def _gyro_gate(blocks: Blocks, wmean: np.ndarray, static: np.ndarray,
+               half: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gyro bias (median over accel-still windows) and each window's turn rate perpendicular to
+    the measured gravity direction (rad/s)."""
     gyro = blocks.gyro_mean
     n = blocks.n.astype(float)
     cg = np.concatenate([np.zeros((1, 3)), np.cumsum(n[:, None] * gyro, axis=0)])
@@ -330,7 +342,7 @@ def _gyro_gate(blocks: Blocks, wmean: np.ndarray, static: np.ndarray, half: int,
     rate = rate - bias
     up = wmean / np.linalg.norm(wmean, axis=1, keepdims=True)
     perpendicular = rate - np.sum(rate * up, axis=1, keepdims=True) * up
-    return bias, np.linalg.norm(perpendicular, axis=1) > gate
+    return bias, np.linalg.norm(perpendicular, axis=1)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
