@@ -319,15 +319,12 @@ def leave_one_out(model: AccelModel, means: np.ndarray, noise_var: np.ndarray, g
                   kind: ModelKind) -> np.ndarray:
     """Norm error of each pose under the model fitted to all the others, m/s^2, shape (N,).
 
-    Each refit starts from the closed form of the remaining poses, like the full fit.
+    Each refit starts from the full fit ``model``: the likelihood without one pose has its
+    maximum next to it, so a few Levenberg-Marquardt steps reach it.
     """
     errors = np.empty(len(means))
     for i in range(len(means)):
         keep = np.arange(len(means)) != i
-        try:
-            start = _initial(means[keep], gravity, kind)
-        except FitError:
-            start = model
-        held_out, _, _ = refine(start, means[keep], noise_var[keep], gravity, kind)
+        held_out, _, _ = refine(model, means[keep], noise_var[keep], gravity, kind)
         errors[i] = np.linalg.norm(held_out.apply(means[i])) - gravity
     return errors

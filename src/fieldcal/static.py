@@ -126,7 +126,8 @@ class BlockAccumulator:
             self._carry = None
         whole = (len(t) // self.length) * self.length
         if whole < len(t):
-            self._carry = (t[whole:], accel[whole:], None if gyro is None else gyro[whole:])
+            self._carry = (t[whole:].copy(), accel[whole:].copy(),
+                           None if gyro is None else gyro[whole:].copy())
         if whole:
             self._add(t[:whole], accel[:whole], None if gyro is None else gyro[:whole])
 
@@ -136,8 +137,9 @@ class BlockAccumulator:
         a = accel.reshape(count, size, 3)
         mean = a.mean(axis=1)
         part = {
+            # Copies, not views: a view would keep the whole parsed chunk alive.
             "start": self._offset + size * np.arange(count),
-            "t_start": t[::size], "t_end": t[size - 1::size],
+            "t_start": t[::size].copy(), "t_end": t[size - 1::size].copy(),
             "n": np.full(count, size), "mean": mean,
             "m2": np.sum((a - mean[:, None, :]) ** 2, axis=1),
             "low": a.min(axis=1), "high": a.max(axis=1),
@@ -181,7 +183,8 @@ def block_length(rate_hz: float | None, settings: DetectorSettings) -> int:
     """Samples per block: a window spans about ``blocks_per_window`` blocks."""
     if rate_hz is None:
         return 1
-    return max(1, int(settings.window_s * rate_hz / settings.blocks_per_window))
+    # round, not int: a median time step gives 999.9999999 Hz for a 1 kHz log.
+    return max(1, round(settings.window_s * rate_hz / settings.blocks_per_window))
 
 
 def _window_stats(blocks: Blocks, half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -271,6 +274,7 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
         static &= ~moving
 
     poses: list[Pose] = []
+    rails = (blocks.low.min(axis=0), blocks.high.max(axis=0))
     for first, last in _runs(static):
         # A block is static when the window centred on it is: the run already excludes the
         # half window next to motion; trim the settling on top.
@@ -281,7 +285,7 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
         t0, t1 = float(blocks.t_start[first]), float(blocks.t_end[last - 1])
         if n < min_samples:
             continue
-        reason = _spoiled(blocks, first, last, wvar)
+        reason = _spoiled(blocks, first, last, wvar, rails)
         if reason:
             rejected.append(Rejection(t_start=t0, t_end=t1, reason=reason))
             continue
@@ -309,12 +313,13 @@ def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
     jumps = np.flatnonzero(step > np.maximum(6 * local, 3 * floor))
     edges = np.concatenate([[0], jumps + 1, [len(samples)]])
     poses, rejected = [], []
+    rails = (blocks.low.min(axis=0), blocks.high.max(axis=0))
     trim = 2
     for first, last in zip(edges[:-1], edges[1:], strict=True):
         first, last = int(first) + trim, int(last) - trim
         if last - first < settings.min_samples_untimed:
             continue
-        reason = _spoiled(blocks, first, last, wvar)
+        reason = _spoiled(blocks, first, last, wvar, rails)
         if reason:
             rejected.append(Rejection(t_start=float(blocks.t_start[first]),
                                       t_end=float(blocks.t_end[last - 1]), reason=reason))
@@ -351,12 +356,12 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
-def _spoiled(blocks: Blocks, first: int, last: int, wvar: np.ndarray) -> str:
-    """Why a static run cannot serve as a pose ('' when it can)."""
+def _spoiled(blocks: Blocks, first: int, last: int, wvar: np.ndarray,
+             rails: tuple[np.ndarray, np.ndarray]) -> str:
+    """Why a static run cannot serve as a pose ('' when it can); ``rails``: the log's extremes."""
     low = blocks.low[first:last].min(axis=0)
     high = blocks.high[first:last].max(axis=0)
-    rail_low = blocks.low.min(axis=0)
-    rail_high = blocks.high.max(axis=0)
+    rail_low, rail_high = rails
     spread = rail_high - rail_low
     stuck = (high - low <= 0) & ((high >= rail_high) | (low <= rail_low)) & (spread > 0)
     if np.any(stuck):

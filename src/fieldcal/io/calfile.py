@@ -6,10 +6,9 @@ from __future__ import annotations
 import json
 import math
 from datetime import datetime, timezone
-from functools import cache
 from importlib import resources
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -21,20 +20,24 @@ from fieldcal.pipeline import AccelRun
 FORMAT_VERSION = 1
 
 
-@cache
-def _validator() -> Callable[[Any], Any]:
-    import fastjsonschema  # noqa: PLC0415 - only files need it
-
+def schema() -> dict[str, Any]:
+    """The JSON Schema of the calibration file (shipped in the package)."""
     text = resources.files("fieldcal").joinpath("schema/calibration-1.json").read_text("utf-8")
-    return fastjsonschema.compile(json.loads(text))
+    return json.loads(text)
 
 
 def validate(document: dict[str, Any]) -> None:
-    """Raise FormatError when ``document`` breaks the schema."""
-    import fastjsonschema  # noqa: PLC0415
+    """Raise FormatError when ``document`` breaks the schema.
+
+    Uses the validator generated from :func:`schema` by scripts/gen-schema-validator, so no
+    schema is compiled at start-up.
+    """
+    import fastjsonschema  # noqa: PLC0415 - only files need it
+
+    from fieldcal.io import _schema_v1  # noqa: PLC0415
 
     try:
-        _validator()(document)
+        _schema_v1.validate(document)
     except fastjsonschema.JsonSchemaException as err:
         raise FormatError(f"not a valid fieldcal calibration: {err.message}") from err
 

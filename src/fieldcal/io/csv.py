@@ -18,7 +18,7 @@ import numpy as np
 from fieldcal.errors import FormatError, InputError
 
 TRIADS = {"accel": ("ax", "ay", "az"), "gyro": ("gx", "gy", "gz"), "mag": ("mx", "my", "mz")}
-CHUNK_ROWS = 200_000
+CHUNK_ROWS = 50_000
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -58,18 +58,21 @@ class CsvLog:
         usecols = [self.indices[c] for c in wanted]
         last_t = -np.inf
         row = 0
+        consumed = 0  # data lines read so far; line numbers in messages count from the header
         with _open_text(self.path) as stream:
             stream.readline()
             while True:
                 lines = read_lines(stream, rows, self.path)
                 if not lines:
                     break
-                data = _parse(lines, self.delimiter, usecols, row, self.path)
+                data = _parse(lines, self.delimiter, usecols, consumed, self.path)
+                first_line = consumed + 2
+                consumed += len(lines)
                 if data.shape[0] == 0:
-                    break
+                    continue
                 bad = ~np.all(np.isfinite(data), axis=1)
                 if np.any(bad):
-                    line = row + int(np.argmax(bad)) + 2
+                    line = first_line + int(np.argmax(bad))
                     raise FormatError(f"{self.path}: line {line} has a NaN or infinite value: "
                                       "remove or repair such rows.")
                 values = dict(zip(wanted, data.T, strict=True))
@@ -77,7 +80,7 @@ class CsvLog:
                     t = values["t"]
                     back = np.flatnonzero(np.diff(np.concatenate([[last_t], t])) <= 0)
                     if len(back):
-                        line = row + int(back[0]) + 2
+                        line = first_line + int(back[0])
                         raise FormatError(f"{self.path}: time does not increase at line {line} "
                                           f"(t = {t[back[0]]:g} s): sort the log or split it.")
                     last_t = t[-1]
@@ -115,9 +118,7 @@ def read_lines(stream: TextIO, rows: int, path: Path) -> list[str]:
 
 def _parse(lines: list[str], delimiter: str, usecols: list[int], row: int,
            path: Path) -> np.ndarray:
-    lines = [line for line in lines if line.strip()]
-    if not lines:
-        return np.empty((0, len(usecols)))
+    """Parse lines (blank ones are skipped by loadtxt); ``row`` lines came before them."""
     try:
         data = np.loadtxt(lines, delimiter=delimiter, usecols=usecols, ndmin=2, dtype=float)
     except ValueError as err:
@@ -134,6 +135,8 @@ def _parse(lines: list[str], delimiter: str, usecols: list[int], row: int,
 
 def _first_bad_line(lines: list[str], delimiter: str, usecols: list[int]) -> int | None:
     for i, line in enumerate(lines):
+        if not line.strip():
+            continue
         fields = line.rstrip("\r\n").split(delimiter)
         try:
             [float(fields[c]) for c in usecols]
