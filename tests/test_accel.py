@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
-
 from conftest import G, sphere
+
 from fieldcal import accel
 from fieldcal.accel import ModelKind
 from fieldcal.errors import InsufficientDataError

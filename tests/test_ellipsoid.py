@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
+from conftest import G, sphere
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import G, sphere
 from fieldcal import accel, ellipsoid
 from fieldcal.errors import FitError
 from fieldcal.model import AccelModel
@@ -14,8 +14,10 @@ from fieldcal.model import AccelModel
 def test_noise_free_points_give_the_exact_model(seed, unit, offset):
     # Any unit (scale of D) and any bias: the closed form is exact without a guess.
     rng = np.random.default_rng(seed)
-    true = AccelModel(bias=offset + rng.normal(size=3), scale=unit * (1 + 0.05 * rng.normal(size=3)),
-                      alpha=0.02 * rng.normal(), beta=0.02 * rng.normal(), gamma=0.02 * rng.normal())
+    alpha, beta, gamma = 0.02 * rng.normal(size=3)
+    true = AccelModel(bias=offset + rng.normal(size=3),
+                      scale=unit * (1 + 0.05 * rng.normal(size=3)),
+                      alpha=alpha, beta=beta, gamma=gamma)
     points = true.simulate(G * sphere(15, rng))
     got = accel.closed_form(points, G)
     assert np.allclose(got.as_vector(), true.as_vector(), rtol=1e-7, atol=1e-8)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldcal import ellipsoid
+from fieldcal import ellipsoid, stats
 from fieldcal.errors import FitError, InsufficientDataError
 from fieldcal.model import PARAMETER_NAMES, AccelModel
 
@@ -192,8 +192,14 @@ def refine(start: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity:
         scaled = normal + damping * np.diag(np.diag(normal))
         try:
             step = -np.linalg.solve(scaled, gradient)
+            standard_error = np.sqrt(np.diag(np.linalg.inv(normal)))
         except np.linalg.LinAlgError as err:
-            raise FitError("The poses cannot determine the model (singular normal matrix).") from err
+            raise FitError("The poses cannot determine the model (singular normal matrix).") \
+                from err
+        # Converged when the step is a negligible fraction of each parameter's standard error:
+        # closer than that, rounding decides whether the cost still falls.
+        if np.all(np.abs(step) <= 1e-4 * standard_error):
+            break
         trial = theta.copy()
         trial[free] += step
         if np.any(trial[3:6] <= 0):
@@ -201,12 +207,8 @@ def refine(start: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity:
             continue
         trial_cost, trial_rw, trial_jw = evaluate(trial)
         if trial_cost <= cost:
-            converged = cost - trial_cost <= 1e-12 * max(cost, 1e-300) or np.all(
-                np.abs(step) <= 1e-12 * (np.abs(theta[free]) + 1e-9))
             theta, cost, rw, jw = trial, trial_cost, trial_rw, trial_jw
             damping = max(damping / 10, 1e-12)
-            if converged:
-                break
         else:
             damping *= 10
             if damping > 1e12:
@@ -214,23 +216,6 @@ def refine(start: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity:
     fisher = np.zeros((9, 9))
     fisher[np.ix_(free, free)] = jw.T @ jw
     return AccelModel.from_vector(theta), fisher, cost
-
-
-def _chi2_quantile(dof: int, p: float) -> float:
-    """Upper quantile of χ²(dof) (Wilson-Hilferty), accurate to ~1 % for dof ≥ 3."""
-    z = math.sqrt(2.0) * _erfinv(1.0 - 2.0 * p)
-    return dof * (1.0 - 2.0 / (9.0 * dof) + z * math.sqrt(2.0 / (9.0 * dof))) ** 3
-
-
-def _erfinv(y: float) -> float:
-    """Inverse error function by Newton's method on math.erf."""
-    x = 0.0
-    for _ in range(60):
-        err = math.erf(x) - y
-        x -= err / (2.0 / math.sqrt(math.pi) * math.exp(-x * x))
-        if abs(err) < 1e-15:
-            break
-    return x
 
 
 def minimum_poses(kind: ModelKind) -> int:
@@ -284,7 +269,7 @@ def calibrate(means: np.ndarray, noise_var: np.ndarray, gravity: float, *,
         raise InsufficientDataError("The poses cannot determine every parameter.") from err
     dof = len(means) - kind.n_parameters
     birge = math.sqrt(cost / dof) if dof > 0 else float("nan")
-    inflated = dof > 0 and cost > _chi2_quantile(dof, 0.01)
+    inflated = dof > 0 and cost > dof * stats.chi2_ratio_quantile(dof, 0.01)
     if inflated:
         covariance *= cost / dof
     residual, _, _ = residuals_and_jacobian(model.as_vector(), means, noise_var, gravity)

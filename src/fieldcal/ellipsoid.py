@@ -61,13 +61,13 @@ def _constraint(k: float) -> np.ndarray:
 def _best_v1(m_red: np.ndarray, c1: np.ndarray) -> np.ndarray:
     """Minimise v₁ᵀ M_red v₁ subject to v₁ᵀ C₁ v₁ = 1: the unique positive-μ eigenvector."""
     try:
-        lower = np.linalg.cholesky(m_red)
-        lower_inv = np.linalg.inv(lower)
+        lower_inv = np.linalg.inv(np.linalg.cholesky(m_red))
         mu, w = np.linalg.eigh(lower_inv @ c1 @ lower_inv.T)
-        v1 = lower_inv.T @ w[:, -1]
-        if mu[-1] <= 0:
-            raise np.linalg.LinAlgError
     except np.linalg.LinAlgError:
+        mu = None
+    if mu is not None and mu[-1] > 0:
+        v1 = lower_inv.T @ w[:, -1]
+    else:
         # Noise-free points make M_red singular: solve C₁⁻¹ M_red v = λ v instead.
         lam, vecs = np.linalg.eig(np.linalg.solve(c1, m_red))
         vecs = np.real(vecs)

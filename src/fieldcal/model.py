@@ -85,9 +85,11 @@ class AccelModel:
         correction = np.asarray(matrix, dtype=float)
         scale_correction = np.max(np.abs(correction))
         if correction.shape != (3, 3) or not np.all(np.isfinite(correction)):
-            raise FitError(f"Expected a finite 3x3 correction matrix, got shape {correction.shape}.")
+            raise FitError("Expected a finite 3x3 correction matrix, got shape "
+                           f"{correction.shape}.")
         if np.any(np.abs(correction[_ZERO_PATTERN]) > 1e-9 * scale_correction):
-            raise FitError("The correction matrix lacks the zero pattern [[*,0,*],[*,*,*],[0,0,*]].")
+            raise FitError("The correction matrix lacks the zero pattern "
+                           "[[*,0,*],[*,*,*],[0,0,*]].")
         if not np.all(np.diag(correction) > 0):
             raise FitError("The correction matrix has a non-positive diagonal.")
         d = np.linalg.inv(np.where(_ZERO_PATTERN, 0.0, correction))

@@ -6,13 +6,12 @@ Pure apart from reading the log through ``fieldcal.io.csv`` chunk by chunk.
 from __future__ import annotations
 
 import itertools
-import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from fieldcal import accel, coverage, static
+from fieldcal import accel, coverage, static, stats
 from fieldcal.accel import AccelCalibration, ModelKind
 from fieldcal.errors import FitError, InputError, InsufficientDataError
 from fieldcal.io.csv import CsvLog
@@ -87,7 +86,7 @@ def reduce_chunks(chunks: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray | No
         dt = np.diff(first[0])
         if len(dt) == 0:
             raise InsufficientDataError(f"{name} has a single sample: record a log.")
-        rate = 1.0 / float(np.median(dt))
+        rate = 1.0 / float(stats.median(dt))
     accumulator = static.BlockAccumulator(static.block_length(rate if timed else None, settings))
     for t, acc, gyro in itertools.chain([first], iterator):
         accumulator.feed(t, acc, gyro)
@@ -103,12 +102,12 @@ def _check_signal(blocks: static.Blocks, name: str) -> None:
         raise InputError(f"{name}: accel axis {', '.join('xyz'[k] for k in flat)} is "
                          "constant over the whole log (stuck or disconnected sensor?).")
     norms = np.linalg.norm(blocks.mean, axis=1)
-    if np.median(norms) <= 1e-12 * max(float(np.max(np.abs(high))), 1e-300):
+    if stats.median(norms) <= 1e-12 * max(float(np.max(np.abs(high))), 1e-300):
         raise InputError(f"{name}: the accelerometer reads zero (no gravity).")
 
 
 def analyse(log: CsvLog, *, gravity: float, kind: ModelKind = ModelKind.FULL,
-            units: str = "auto", settings: static.DetectorSettings = static.DetectorSettings(),
+            units: str = "auto", settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
             intervals: list[tuple[float, float]] | None = None) -> AccelRun:
     """Detect (or take) the static poses of a log and assess their coverage, without fitting."""
     blocks, rate = reduce(log, settings)
@@ -118,7 +117,7 @@ def analyse(log: CsvLog, *, gravity: float, kind: ModelKind = ModelKind.FULL,
 
 def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool, gravity: float,
                    kind: ModelKind = ModelKind.FULL, units: str = "auto",
-                   settings: static.DetectorSettings = static.DetectorSettings(),
+                   settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
                    intervals: list[tuple[float, float]] | None = None,
                    name: str = "the log") -> AccelRun:
     """:func:`analyse` on a reduced recording (arrays in, no files)."""
@@ -131,7 +130,7 @@ def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool,
             f"{settings.min_pose_s:g} s in each orientation (see docs/recording.md).")
     means = np.array([p.mean for p in poses])
     if units == "auto":
-        units = guess_units(float(np.median(np.linalg.norm(means, axis=1))))
+        units = guess_units(float(stats.median(np.linalg.norm(means, axis=1))))
     raw_per_m_s2 = UNITS_PER_M_S2.get(units)
     if raw_per_m_s2 is not None:
         _check_gravity_level(means, raw_per_m_s2, gravity, units)
@@ -144,7 +143,7 @@ def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool,
 
 def _check_gravity_level(means: np.ndarray, raw_per_m_s2: float, gravity: float,
                          units: str) -> None:
-    level = float(np.median(np.linalg.norm(means, axis=1))) / raw_per_m_s2
+    level = float(stats.median(np.linalg.norm(means, axis=1))) / raw_per_m_s2
     # Scale errors of real sensors are a few per cent; 20 % off means a wrong unit or range.
     if not 0.8 * gravity < level < 1.2 * gravity:
         raise InsufficientDataError(
@@ -208,8 +207,8 @@ def _outlier(result: AccelCalibration, poses: list[static.Pose],
     z = residual / np.sqrt(variance)
     # The scale of z is robustly estimated, so unmodelled noise common to all poses
     # (coloured noise, temperature) does not make every pose an outlier.
-    spread = max(1.0, 1.4826 * float(np.median(np.abs(z))))
-    limit = max(3.5, math.sqrt(2.0) * accel._erfinv(1 - 0.01 / len(poses))) * spread
+    spread = max(1.0, 1.4826 * float(stats.median(np.abs(z))))
+    limit = max(3.5, stats.normal_quantile(0.005 / len(poses))) * spread
     worst = int(np.argmax(np.abs(z)))
     if abs(z[worst]) <= limit:
         return None, ""

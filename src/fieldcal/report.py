@@ -19,7 +19,8 @@ def _span(t0: float, t1: float, timed: bool) -> str:
 def _errors(values: np.ndarray | None) -> str:
     if values is None or len(values) == 0:
         return "n/a"
-    return f"RMS {math.sqrt(float(np.mean(values**2))):.3g}, max {float(np.max(np.abs(values))):.3g}"
+    rms = math.sqrt(float(np.mean(values**2)))
+    return f"RMS {rms:.3g}, max {float(np.max(np.abs(values))):.3g}"
 
 
 def detection_lines(run: AccelRun, *, limit: int = 8) -> list[str]:

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fieldcal import stats
 from fieldcal.errors import InputError, InsufficientDataError
 
 
@@ -43,6 +44,9 @@ class DetectorSettings:
     creep_deg: float = 1.0  #: largest change of accel direction within a pose
     accel_noise: float = 0.0  #: datasheet noise floor, raw units per sample (0 = none)
     blocks_per_window: int = 20  #: resolution of the detector within a window
+
+
+DEFAULT_SETTINGS = DetectorSettings()
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -117,7 +121,8 @@ class BlockAccumulator:
     def feed(self, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray | None) -> None:
         """Add samples; ``t`` shape (n,), ``accel`` (n, 3), ``gyro`` (n, 3) or None."""
         if self._quantum is None and len(accel):
-            self._quantum = _quantum(accel)
+            # The grid shows in a few thousand samples; sorting a whole chunk is start-up time.
+            self._quantum = _quantum(accel[:5000])
         if self._carry is not None:
             ct, ca, cg = self._carry
             t = np.concatenate([ct, t])
@@ -206,16 +211,8 @@ def _window_stats(blocks: Blocks, half: int) -> tuple[np.ndarray, np.ndarray, np
     return nw, mean + ref, var.sum(axis=1)
 
 
-def _ratio_threshold(dof: float, false_alarm: float) -> float:
-    """Upper quantile of χ²(dof)/dof (Wilson-Hilferty); one axis dominating is the worst case."""
-    from fieldcal.accel import _erfinv  # noqa: PLC0415 - shared numerical helper
-
-    z = math.sqrt(2.0) * _erfinv(1.0 - 2.0 * false_alarm)
-    return (1.0 - 2.0 / (9.0 * dof) + z * math.sqrt(2.0 / (9.0 * dof))) ** 3
-
-
 def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
-           settings: DetectorSettings = DetectorSettings()) -> Detection:
+           settings: DetectorSettings = DEFAULT_SETTINGS) -> Detection:
     """Find static poses in a reduced recording.
 
     Parameters
@@ -241,18 +238,18 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
     if not timed:
         return _detect_untimed(blocks, wvar, half, settings)
     full = nw >= 0.9 * (2 * half + 1) * length
-    ratio = _ratio_threshold(max(nw.max() - 1, 2.0), settings.false_alarm)
+    ratio = stats.chi2_ratio_quantile(max(nw.max() - 1, 2.0), settings.false_alarm)
 
     floor = float(np.sum(blocks.quantum**2) / 4 + 3 * settings.accel_noise**2)
     candidates = wvar[full]
     if not len(candidates):
         raise InsufficientDataError("The recording is shorter than one detection window.")
-    reference = max(float(np.quantile(candidates, 0.1)), floor, 1e-300)
+    reference = max(stats.quantile(candidates, 0.1), floor, 1e-300)
     for _ in range(5):
         still = candidates[candidates < ratio * reference]
         if not len(still):
             break
-        reference = max(float(np.median(still)), floor, 1e-300)
+        reference = max(float(stats.median(still)), floor, 1e-300)
     threshold = ratio * reference
     static = full & (wvar < threshold)
 
@@ -269,7 +266,7 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
                 rejected.append(Rejection(
                     t_start=float(blocks.t_start[first]), t_end=float(blocks.t_end[last - 1]),
                     reason=f"creep: the gyro shows turning at "
-                           f"{math.degrees(float(np.median(rate[first:last]))):.2f} °/s about a "
+                           f"{math.degrees(float(stats.median(rate[first:last]))):.2f} °/s about a "
                            "horizontal axis"))
         static &= ~moving
 
@@ -308,7 +305,7 @@ def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
     step = np.linalg.norm(np.diff(samples, axis=0), axis=1)
     width = 2 * half + 1
     padded = np.pad(step, (half, half), mode="edge")
-    local = np.median(np.lib.stride_tricks.sliding_window_view(padded, width), axis=1)
+    local = stats.median(np.lib.stride_tricks.sliding_window_view(padded, width), axis=1)
     floor = math.sqrt(float(np.sum(blocks.quantum**2)) + 3 * settings.accel_noise**2)
     jumps = np.flatnonzero(step > np.maximum(6 * local, 3 * floor))
     edges = np.concatenate([[0], jumps + 1, [len(samples)]])
@@ -325,7 +322,7 @@ def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
                                       t_end=float(blocks.t_end[last - 1]), reason=reason))
             continue
         poses.append(_pose(blocks, first, last))
-    reference = float(np.median(wvar))
+    reference = float(stats.median(wvar))
     return Detection(poses=poses, rejected=rejected, threshold=float("nan"),
                      noise_reference=reference, timed=False, rate_hz=None,
                      sample_count=int(blocks.n.sum()))
@@ -343,7 +340,7 @@ def _gyro_gate(blocks: Blocks, wmean: np.ndarray, static: np.ndarray,
     lo = np.clip(np.arange(count) - half, 0, count)
     hi = np.clip(np.arange(count) + half + 1, 0, count)
     rate = (cg[hi] - cg[lo]) / (cn[hi] - cn[lo])[:, None]
-    bias = np.median(rate[static], axis=0) if np.any(static) else np.median(rate, axis=0)
+    bias = stats.median(rate[static], axis=0) if np.any(static) else stats.median(rate, axis=0)
     rate = rate - bias
     up = wmean / np.linalg.norm(wmean, axis=1, keepdims=True)
     perpendicular = rate - np.sum(rate * up, axis=1, keepdims=True) * up
@@ -374,7 +371,7 @@ def _spoiled(blocks: Blocks, first: int, last: int, wvar: np.ndarray,
         b = _pooled_mean(blocks, last - third, last)
         cos = a @ b / (np.linalg.norm(a) * np.linalg.norm(b))
         drift_deg = math.degrees(math.acos(min(1.0, max(-1.0, float(cos)))))
-        noise = math.sqrt(float(np.median(wvar[first:last])))
+        noise = math.sqrt(float(stats.median(wvar[first:last])))
         n_third = float(blocks.n[first:first + third].sum())
         significant = np.linalg.norm(a - b) > 5 * noise * math.sqrt(2 / n_third)
         if drift_deg > 1.0 and significant:
@@ -431,5 +428,5 @@ def pooled_noise(poses: list[Pose]) -> np.ndarray:
     The median of χ²(ν)/ν is ≈ (1 − 2/(9ν))³; dividing by it makes the pool unbiased.
     """
     values = np.array([p.batch_variance for p in poses])
-    dof = float(np.median([p.batch_dof for p in poses]))
-    return np.median(values, axis=0) / (1 - 2 / (9 * dof)) ** 3
+    dof = float(stats.median([p.batch_dof for p in poses]))
+    return stats.median(values, axis=0) / (1 - 2 / (9 * dof)) ** 3

@@ -81,7 +81,8 @@ def accel_section(run: AccelRun) -> dict[str, Any]:
         "quality": {
             "residual": _errors(cal.residuals),
             "cross_validated": _errors(cal.cross_validated),
-            "cross_validated_weak_folds": 0 if run.weak_folds is None else int(run.weak_folds.sum()),
+            "cross_validated_weak_folds": (0 if run.weak_folds is None
+                                           else int(run.weak_folds.sum())),
             "before": _errors(run.before),
             "coverage": {
                 "poses": run.coverage.poses,

@@ -1,0 +1,57 @@
+"""Small statistics without scipy, and without numpy functions that import numpy.ma.
+
+scipy costs ~0.4 s of start-up and np.median/np.quantile pull in numpy.ma (~10 ms) on first
+use; ``fieldcal calibrate`` should feel instant, so its hot path uses these instead.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def erfinv(y: float) -> float:
+    """Inverse error function, by Newton's method on math.erf (|y| < 1)."""
+    x = 0.0
+    for _ in range(60):
+        err = math.erf(x) - y
+        x -= err / (2.0 / math.sqrt(math.pi) * math.exp(-x * x))
+        if abs(err) < 1e-15:
+            break
+    return x
+
+
+def normal_quantile(p: float) -> float:
+    """z with P(Z > z) = p for a standard normal Z."""
+    return math.sqrt(2.0) * erfinv(1.0 - 2.0 * p)
+
+
+def chi2_ratio_quantile(dof: float, p: float) -> float:
+    """Upper p-quantile of χ²(dof)/dof (Wilson-Hilferty; ~1 % accurate for dof ≥ 3)."""
+    z = normal_quantile(p)
+    return (1.0 - 2.0 / (9.0 * dof) + z * math.sqrt(2.0 / (9.0 * dof))) ** 3
+
+
+def median(values: np.ndarray, axis: int | None = None) -> np.ndarray:
+    """Median along ``axis`` (all values when None), as np.median."""
+    x = np.asarray(values, dtype=float)
+    if axis is None:
+        x, axis = x.ravel(), 0
+    n = x.shape[axis]
+    if n == 0:
+        raise ValueError("median of an empty array")
+    half = n // 2
+    part = np.partition(x, [half - 1, half] if n % 2 == 0 else [half], axis=axis)
+    upper = np.take(part, half, axis=axis)
+    return upper if n % 2 else 0.5 * (upper + np.take(part, half - 1, axis=axis))
+
+
+def quantile(values: np.ndarray, q: float) -> float:
+    """The q-quantile of all values, linear interpolation (as np.quantile's default)."""
+    x = np.asarray(values, dtype=float).ravel()
+    position = q * (len(x) - 1)
+    low = int(math.floor(position))
+    high = min(low + 1, len(x) - 1)
+    part = np.partition(x, [low, high])
+    return float(part[low] + (position - low) * (part[high] - part[low]))
