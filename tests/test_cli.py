@@ -301,7 +301,7 @@ def test_unwritable_output_folder(sim, tmp_path, capsys, monkeypatch, command):
     def refuse(*args, **kwargs):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(fieldcal.io.files.tempfile, "mkstemp", refuse)
+    monkeypatch.setattr(fieldcal.io.files.os, "open", refuse)
     out = tmp_path / "out"
     argv = {"calibrate": ["calibrate", sim.log, "-o", out],
             "apply": ["apply", sim.cal, sim.log, "-o", out],

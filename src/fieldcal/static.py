@@ -174,10 +174,11 @@ def _quantum(accel: np.ndarray) -> np.ndarray:
     """Per-axis LSB when the values sit on a grid much coarser than float rounding, else 0."""
     result = np.zeros(3)
     for k in range(3):
-        values = np.unique(accel[:, k])
-        if len(values) < 2:
-            continue
+        values = np.sort(accel[:, k])  # not np.unique, which imports numpy.ma (start-up)
         steps = np.diff(values)
+        steps = steps[steps > 0]
+        if len(steps) == 0:
+            continue
         smallest = steps.min()
         if smallest > 1e-9 * max(np.abs(values).max(), 1e-300):
             result[k] = smallest

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import math
 from datetime import datetime, timezone
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +21,8 @@ FORMAT_VERSION = 1
 
 def schema() -> dict[str, Any]:
     """The JSON Schema of the calibration file (shipped in the package)."""
+    from importlib import resources  # noqa: PLC0415 - not needed to validate
+
     text = resources.files("fieldcal").joinpath("schema/calibration-1.json").read_text("utf-8")
     return json.loads(text)
 

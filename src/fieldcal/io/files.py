@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 from fieldcal.errors import InputError
@@ -26,12 +25,21 @@ def check_output(output: Path, *inputs: Path) -> Path:
 
 
 def _temporary(output: Path) -> tuple[int, str]:
-    """A new temporary file next to ``output`` (same file system, so the rename is atomic)."""
-    try:
-        return tempfile.mkstemp(dir=output.resolve().parent, prefix=f".{output.name}.")
-    except OSError as err:
-        raise InputError(f"Could not write {output} (cannot create a file in its folder: "
-                         f"{err.strerror or err}): choose another output path.") from err
+    """A new temporary file next to ``output`` (same file system, so the rename is atomic).
+
+    os.open with O_EXCL rather than tempfile.mkstemp: tempfile costs ~4 ms of start-up.
+    """
+    folder = output.resolve().parent
+    for attempt in range(100):
+        temporary = folder / f".{output.name}.{os.getpid()}.{attempt}.tmp"
+        try:
+            return os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644), str(temporary)
+        except FileExistsError:
+            continue
+        except OSError as err:
+            raise InputError(f"Could not write {output} (cannot create a file in its folder: "
+                             f"{err.strerror or err}): choose another output path.") from err
+    raise InputError(f"Could not write {output}: too many stale temporary files next to it.")
 
 
 def write_atomic(output: Path, text: str) -> None:
