@@ -78,3 +78,18 @@ def test_units_do_not_matter(truth):
     b = accel.calibrate(means * 208.8, var * 208.8**2, G, cross_validate=False)
     assert np.allclose(b.model.scale / 208.8, a.model.scale, rtol=1e-9)
     assert np.allclose(b.model.bias / 208.8, a.model.bias, rtol=1e-8)
+
+
+@pytest.mark.parametrize("kind, n", [(ModelKind.FULL, 11), (ModelKind.FULL, 14),
+                                     (ModelKind.FULL, 30), (ModelKind.BIAS_SCALE, 12)])
+def test_batched_leave_one_out_matches_one_refit_per_fold(truth, kind, n):
+    rng = np.random.default_rng(7)
+    means, var = noisy(truth, n, 0.01, rng)
+    cal = accel.calibrate(means, var, G, kind=kind, cross_validate=False)
+    batched = accel.leave_one_out(cal.model, means, var, G, kind)
+    for i in range(n):
+        keep = np.arange(n) != i
+        start = accel.closed_form(means[keep], G) if kind is ModelKind.FULL else cal.model
+        fold, _, _ = accel.refine(start, means[keep], var[keep], G, kind)
+        # Both stop within 1e-4 of a standard error: agreement to ~1e-6 m/s² here.
+        assert batched[i] == pytest.approx(np.linalg.norm(fold.apply(means[i])) - G, abs=1e-5)

@@ -132,18 +132,44 @@ def closed_form_bias_scale(means: np.ndarray, gravity: float) -> AccelModel:
 
 
 # -- maximum likelihood -----------------------------------------------------------------------
-def _distortion_derivatives(theta: np.ndarray) -> np.ndarray:
-    """∂D/∂(sx, sy, sz, α, β, γ), shape (6, 3, 3)."""
-    sx, sy, _ = theta[3:6]
-    alpha, beta, gamma = theta[6:9]
-    dd = np.zeros((6, 3, 3))
-    dd[0, 0, 0], dd[0, 0, 2] = 1.0, alpha
-    dd[1, 1, 0], dd[1, 1, 1], dd[1, 1, 2] = beta, 1.0, gamma
-    dd[2, 2, 2] = 1.0
-    dd[3, 0, 2] = sx
-    dd[4, 1, 0] = sy
-    dd[5, 1, 2] = sy
+def _corrections(thetas: np.ndarray) -> np.ndarray:
+    """M = D⁻¹ (METHODS §1) for a batch of parameter vectors (K, 9), shape (K, 3, 3)."""
+    sx, sy, sz, alpha, beta, gamma = thetas[:, 3:].T
+    m = np.zeros((len(thetas), 3, 3))
+    m[:, 0, 0], m[:, 0, 2] = 1 / sx, -alpha / sz
+    m[:, 1, 0], m[:, 1, 1], m[:, 1, 2] = -beta / sx, 1 / sy, (alpha * beta - gamma) / sz
+    m[:, 2, 2] = 1 / sz
+    return m
+
+
+def _distortion_derivatives(thetas: np.ndarray) -> np.ndarray:
+    """∂D/∂(sx, sy, sz, α, β, γ) for a batch (K, 9), shape (K, 6, 3, 3)."""
+    sx, sy, _, alpha, beta, gamma = thetas[:, 3:].T
+    dd = np.zeros((len(thetas), 6, 3, 3))
+    dd[:, 0, 0, 0], dd[:, 0, 0, 2] = 1.0, alpha
+    dd[:, 1, 1, 0], dd[:, 1, 1, 1], dd[:, 1, 1, 2] = beta, 1.0, gamma
+    dd[:, 2, 2, 2] = 1.0
+    dd[:, 3, 0, 2] = sx
+    dd[:, 4, 1, 0] = sy
+    dd[:, 5, 1, 2] = sy
     return dd
+
+
+def _batch(thetas: np.ndarray, means: np.ndarray, noise_var: np.ndarray,
+           gravity: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Residuals (K, N), Jacobians (K, N, 9) and variances (K, N) for K parameter vectors."""
+    correction = _corrections(thetas)
+    calibrated = np.einsum("kij,knj->kni", correction, means[None] - thetas[:, None, :3])
+    norm = np.linalg.norm(calibrated, axis=2)
+    direction = calibrated / norm[..., None]
+    row = np.einsum("kni,kij->knj", direction, correction)  # ẑᵀM = ∂r/∂y, (K, N, 3)
+    jac = np.empty(norm.shape + (9,))
+    jac[..., :3] = -row
+    # dM = −M dD M, so dz = −M dD z and dr = −ẑᵀ M dD z.
+    jac[..., 3:] = -np.einsum("kni,kmij,knj->knm", row, _distortion_derivatives(thetas),
+                              calibrated)
+    variance = np.sum(row**2 * noise_var[None], axis=2)
+    return norm - gravity, jac, variance
 
 
 def residuals_and_jacobian(theta: np.ndarray, means: np.ndarray, noise_var: np.ndarray,
@@ -152,24 +178,18 @@ def residuals_and_jacobian(theta: np.ndarray, means: np.ndarray, noise_var: np.n
 
     ``noise_var`` has shape (N, 3): per-axis variance of each pose mean, raw units².
     """
-    model = AccelModel.from_vector(theta)
-    correction = model.correction
-    calibrated = (means - model.bias) @ correction.T
-    norm = np.linalg.norm(calibrated, axis=1)
-    direction = calibrated / norm[:, None]
-    row = direction @ correction  # ẑᵀM: ∂r/∂y for each pose, shape (N, 3)
-    jac = np.empty((len(means), 9))
-    jac[:, :3] = -row
-    # dM = −M dD M, so dz = −M dD z and dr = −ẑᵀ M dD z.
-    dd = _distortion_derivatives(theta)
-    jac[:, 3:] = -np.einsum("ni,kij,nj->nk", row, dd, calibrated)
-    variance = np.sum(row**2 * noise_var, axis=1)
-    return norm - gravity, jac, variance
+    r, jac, var = _batch(np.asarray(theta, dtype=float)[None], means, noise_var, gravity)
+    return r[0], jac[0], var[0]
 
 
 def refine(start: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity: float,
            kind: ModelKind, *, max_iterations: int = 100) -> tuple[AccelModel, np.ndarray, float]:
-    """Levenberg-Marquardt on the weighted norm residual, from ``start``.
+    """Maximum-likelihood estimate by Levenberg-Marquardt on the weighted norm residual.
+
+    The weights 1/var(r_i) depend on θ only through the direction of each pose, weakly; they
+    are held fixed during each Levenberg-Marquardt pass (so that the cost the pass compares is
+    one function) and updated between passes, until a pass starts converged. This is the
+    fixed point :func:`leave_one_out` reaches too.
 
     Returns the model, the Fisher information (9, 9) over the free parameters (zero elsewhere),
     and the weighted cost χ².
@@ -178,41 +198,48 @@ def refine(start: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity:
     theta = start.as_vector()
     if kind is ModelKind.BIAS_SCALE:
         theta[6:] = 0.0
+    iterations = 0
+    while iterations < max_iterations:
+        _, _, var = residuals_and_jacobian(theta, means, noise_var, gravity)
+        sqrt_w = np.sqrt(1.0 / var)
 
-    def evaluate(th: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-        r, jac, var = residuals_and_jacobian(th, means, noise_var, gravity)
-        w = 1.0 / var
-        return float(np.sum(w * r * r)), r * np.sqrt(w), jac[:, free] * np.sqrt(w)[:, None]
+        def evaluate(th: np.ndarray, sqrt_w: np.ndarray = sqrt_w
+                     ) -> tuple[float, np.ndarray, np.ndarray]:
+            r, jac, _ = residuals_and_jacobian(th, means, noise_var, gravity)
+            rw = r * sqrt_w
+            return float(rw @ rw), rw, jac[:, free] * sqrt_w[:, None]
 
-    cost, rw, jw = evaluate(theta)
-    damping = 1e-6
-    for _ in range(max_iterations):
-        normal = jw.T @ jw
-        gradient = jw.T @ rw
-        scaled = normal + damping * np.diag(np.diag(normal))
-        try:
-            step = -np.linalg.solve(scaled, gradient)
-            standard_error = np.sqrt(np.diag(np.linalg.inv(normal)))
-        except np.linalg.LinAlgError as err:
-            raise FitError("The poses cannot determine the model (singular normal matrix).") \
-                from err
-        # Converged when the step is a negligible fraction of each parameter's standard error:
-        # closer than that, rounding decides whether the cost still falls.
-        if np.all(np.abs(step) <= 1e-4 * standard_error):
-            break
-        trial = theta.copy()
-        trial[free] += step
-        if np.any(trial[3:6] <= 0):
-            damping *= 10
-            continue
-        trial_cost, trial_rw, trial_jw = evaluate(trial)
-        if trial_cost <= cost:
-            theta, cost, rw, jw = trial, trial_cost, trial_rw, trial_jw
-            damping = max(damping / 10, 1e-12)
-        else:
-            damping *= 10
-            if damping > 1e12:
+        cost, rw, jw = evaluate(theta)
+        damping = 1e-6
+        steps = 0
+        while iterations < max_iterations:
+            iterations += 1
+            normal = jw.T @ jw
+            try:
+                step = -np.linalg.solve(normal + damping * np.diag(np.diag(normal)), jw.T @ rw)
+                standard_error = np.sqrt(np.diag(np.linalg.inv(normal)))
+            except np.linalg.LinAlgError as err:
+                raise FitError("The poses cannot determine the model (singular normal "
+                               "matrix).") from err
+            # Converged when the step is a negligible fraction of each parameter's standard
+            # error: closer than that, rounding decides whether the cost still falls.
+            if np.all(np.abs(step) <= 1e-4 * standard_error):
                 break
+            trial = theta.copy()
+            trial[free] += step
+            trial_cost = np.inf
+            if np.all(trial[3:6] > 0):
+                trial_cost, trial_rw, trial_jw = evaluate(trial)
+            if trial_cost <= cost:
+                theta, cost, rw, jw = trial, trial_cost, trial_rw, trial_jw
+                damping = max(damping / 10, 1e-12)
+                steps += 1
+            else:
+                damping *= 10
+                if damping > 1e12:
+                    break
+        if steps == 0:
+            break
     fisher = np.zeros((9, 9))
     fisher[np.ix_(free, free)] = jw.T @ jw
     return AccelModel.from_vector(theta), fisher, cost
@@ -301,15 +328,30 @@ def cramer_rao(model: AccelModel, accel_m_s2: np.ndarray, noise_var: np.ndarray,
 
 
 def leave_one_out(model: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity: float,
-                  kind: ModelKind) -> np.ndarray:
+                  kind: ModelKind, *, iterations: int = 6) -> np.ndarray:
     """Norm error of each pose under the model fitted to all the others, m/s^2, shape (N,).
 
-    Each refit starts from the full fit ``model``: the likelihood without one pose has its
-    maximum next to it, so a few Levenberg-Marquardt steps reach it.
+    All N folds are refitted at once by Gauss-Newton on the weighted norm residual, fold i
+    with pose i's weight set to zero, each started from the full fit ``model`` (next to every
+    fold's maximum, so it converges in two or three steps).
     """
-    errors = np.empty(len(means))
-    for i in range(len(means)):
-        keep = np.arange(len(means)) != i
-        held_out, _, _ = refine(model, means[keep], noise_var[keep], gravity, kind)
-        errors[i] = np.linalg.norm(held_out.apply(means[i])) - gravity
-    return errors
+    free = kind.free
+    count = len(means)
+    thetas = np.repeat(model.as_vector()[None], count, axis=0)
+    keep = 1.0 - np.eye(count)
+    for _ in range(iterations):
+        r, jac, var = _batch(thetas, means, noise_var, gravity)
+        w = keep / var
+        j = jac[..., free]
+        normal = np.einsum("kn,kni,knj->kij", w, j, j)
+        gradient = np.einsum("kn,kni,kn->ki", w, j, r)
+        try:
+            steps = -np.linalg.solve(normal, gradient[..., None])[..., 0]
+            standard_error = np.sqrt(np.diagonal(np.linalg.inv(normal), axis1=1, axis2=2))
+        except np.linalg.LinAlgError as err:
+            raise FitError("Leaving one pose out leaves the model undetermined.") from err
+        thetas[:, free] += steps
+        if np.all(np.abs(steps) <= 1e-4 * standard_error):
+            break
+    r, _, _ = _batch(thetas, means, noise_var, gravity)
+    return np.diagonal(r).copy()
