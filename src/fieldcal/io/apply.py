@@ -30,7 +30,8 @@ def apply_accel(log: CsvLog, model: AccelModel, output: Path) -> int:
     with _open_text(log.path) as stream, AtomicWriter(output) as writer:
         writer.stream.write(stream.readline())
         while True:
-            lines = [line for line in read_lines(stream, CHUNK_ROWS, log.path) if line.strip()]
+            lines = [line for line in read_lines(stream, CHUNK_ROWS, log.path)
+                     if line.rstrip("\r\n")]
             if not lines:
                 break
             raw = _parse(lines, log.delimiter, positions, rows, log.path)

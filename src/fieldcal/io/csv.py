@@ -8,6 +8,7 @@ a sample rate, which makes its time ``index / rate``.
 from __future__ import annotations
 
 import itertools
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -58,21 +59,15 @@ class CsvLog:
         usecols = [self.indices[c] for c in wanted]
         last_t = -np.inf
         row = 0
-        consumed = 0  # data lines read so far; line numbers in messages count from the header
         with _open_text(self.path) as stream:
             stream.readline()
             while True:
-                lines = read_lines(stream, rows, self.path)
-                if not lines:
-                    break
-                data = _parse(lines, self.delimiter, usecols, consumed, self.path)
-                first_line = consumed + 2
-                consumed += len(lines)
+                data = self._read_rows(stream, usecols, rows, row)
                 if data.shape[0] == 0:
-                    continue
+                    break
                 bad = ~np.all(np.isfinite(data), axis=1)
                 if np.any(bad):
-                    line = first_line + int(np.argmax(bad))
+                    line = _line_of(self.path, row + int(np.argmax(bad)))
                     raise FormatError(f"{self.path}: line {line} has a NaN or infinite value: "
                                       "remove or repair such rows.")
                 values = dict(zip(wanted, data.T, strict=True))
@@ -80,7 +75,7 @@ class CsvLog:
                     t = values["t"]
                     back = np.flatnonzero(np.diff(np.concatenate([[last_t], t])) <= 0)
                     if len(back):
-                        line = first_line + int(back[0])
+                        line = _line_of(self.path, row + int(back[0]))
                         raise FormatError(f"{self.path}: time does not increase at line {line} "
                                           f"(t = {t[back[0]]:g} s): sort the log or split it.")
                     last_t = t[-1]
@@ -94,6 +89,52 @@ class CsvLog:
                 row += len(data)
         if row == 0:
             raise FormatError(f"{self.path} has a header but no data rows: record a log first.")
+
+
+    def _read_rows(self, stream: TextIO, usecols: list[int], rows: int,
+                   row: int) -> np.ndarray:
+        """Up to ``rows`` data rows from ``stream`` (numpy reads the file's lines one by one,
+        so the stream stays at the next row; blank lines are skipped)."""
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # numpy: "input contained no data"
+                return np.loadtxt(stream, delimiter=self.delimiter, usecols=usecols, ndmin=2,
+                                  dtype=float, max_rows=rows, comments=None)
+        except UnicodeDecodeError as err:
+            raise FormatError(f"{self.path} holds bytes that are not UTF-8 text (binary data?): "
+                              "export the log as CSV or remove the corrupt rows.") from err
+        except ValueError as err:
+            raise _bad_line(self.path, self.delimiter, usecols, row, err) from err
+
+
+def _line_of(path: Path, data_row: int) -> int:
+    """Line number in the file (header = 1) of a data row counted from 0, blank lines skipped."""
+    with _open_text(path) as stream:
+        stream.readline()
+        seen = -1
+        for number, line in enumerate(stream, start=2):
+            if line.rstrip("\r\n"):
+                seen += 1
+                if seen == data_row:
+                    return number
+    return data_row + 2
+
+
+def _bad_line(path: Path, delimiter: str, usecols: list[int], first_row: int,
+              err: Exception) -> FormatError:
+    """The error naming the first unparsable line at or after data row ``first_row``."""
+    start = _line_of(path, first_row)
+    with _open_text(path) as stream:
+        for number, line in enumerate(stream, start=1):
+            if number < start or not line.rstrip("\r\n"):
+                continue
+            if _first_bad_line([line], delimiter, usecols) is not None:
+                text = line.strip()
+                shown = text[:60] + ("..." if len(text) > 60 else "")
+                return FormatError(f"{path}: line {number} is not numeric CSV in the expected "
+                                   f"columns ({shown!r}): fix or remove it.")
+    return FormatError(f"{path}: a line is not numeric CSV in the expected columns "
+                       f"({_short(err)}): fix or remove it.")
 
 
 def _open_text(path: Path) -> TextIO:
@@ -135,8 +176,8 @@ def _parse(lines: list[str], delimiter: str, usecols: list[int], row: int,
 
 def _first_bad_line(lines: list[str], delimiter: str, usecols: list[int]) -> int | None:
     for i, line in enumerate(lines):
-        if not line.strip():
-            continue
+        if not line.rstrip("\r\n"):
+            continue  # numpy skips empty lines (but not lines of spaces)
         fields = line.rstrip("\r\n").split(delimiter)
         try:
             [float(fields[c]) for c in usecols]

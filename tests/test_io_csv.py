@@ -1,0 +1,62 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fieldcal.errors import FormatError
+from fieldcal.io.csv import open_log
+
+
+def _log(tmp_path: Path, lines: list[str]) -> Path:
+    path = tmp_path / "log.csv"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def test_chunked_reading_reproduces_the_file(tmp_path):
+    # numpy must leave the stream at the next row after max_rows; blank lines are skipped.
+    rng = np.random.default_rng(0)
+    data = np.column_stack([np.arange(103) / 10, rng.normal(size=(103, 3))])
+    lines = ["t,ax,ay,az"] + [",".join(f"{v:.17g}" for v in row) for row in data]
+    lines.insert(40, "")
+    lines.insert(77, "")
+    log = open_log(_log(tmp_path, lines))
+    for size in (1, 7, 50, 1000):
+        chunks = list(log.chunks(rows=size))
+        t = np.concatenate([c.t for c in chunks])
+        accel = np.concatenate([c.triads["accel"] for c in chunks])
+        assert np.array_equal(t, data[:, 0]) and np.array_equal(accel, data[:, 1:])
+
+
+def test_line_numbers_count_blank_lines(tmp_path):
+    lines = ["t,ax,ay,az", "0,1,2,3", "", "0.1,1,2,3", "0.2,1,nan,3"]
+    log = open_log(_log(tmp_path, lines))
+    with pytest.raises(FormatError, match="line 5 has a NaN"):
+        list(log.chunks(rows=2))
+
+
+def test_a_bad_line_in_a_later_chunk_is_named(tmp_path):
+    lines = ["t,ax,ay,az"] + [f"{i},1,2,3" for i in range(10)] + ["10,1,x,3"]
+    log = open_log(_log(tmp_path, lines))
+    with pytest.raises(FormatError, match=r"line 12 is not numeric CSV.*'10,1,x,3'"):
+        list(log.chunks(rows=3))
+
+
+def test_untimed_logs_get_sample_indices_or_the_given_rate(tmp_path):
+    lines = ["ax,ay,az"] + [f"{i},2,3" for i in range(5)]
+    path = _log(tmp_path, lines)
+    assert np.array_equal(next(open_log(path).chunks()).t, np.arange(5.0))
+    timed = open_log(path, rate_hz=50.0)
+    assert timed.timed and np.allclose(next(timed.chunks()).t, np.arange(5) / 50.0)
+
+
+def test_columns_map_other_layouts(tmp_path):
+    path = _log(tmp_path, ["n,acc_x,acc_y,acc_z", "0,1,2,3"])
+    log = open_log(path, columns={"ax": "acc_x", "ay": "acc_y", "az": "acc_z"})
+    assert np.array_equal(next(log.chunks()).triads["accel"], [[1.0, 2.0, 3.0]])
+
+
+def test_a_line_of_spaces_is_not_a_blank_line(tmp_path):
+    log = open_log(_log(tmp_path, ["t,ax,ay,az", "0,1,2,3", "   ", "0.1,1,2,3"]))
+    with pytest.raises(FormatError, match="line 3 is not numeric"):
+        list(log.chunks())
