@@ -41,19 +41,6 @@ class ModelKind(enum.Enum):
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
-class NormError:
-    """Summary of norm errors |a| − g, m/s^2."""
-
-    rms: float
-    max_abs: float
-
-    @staticmethod
-    def of(errors: np.ndarray) -> NormError:
-        return NormError(rms=float(np.sqrt(np.mean(errors**2))),
-                         max_abs=float(np.max(np.abs(errors))))
-
-
-@dataclass(frozen=True, kw_only=True, eq=False)
 class AccelCalibration:
     """Result of :func:`calibrate`.
 

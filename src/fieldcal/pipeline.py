@@ -8,6 +8,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -20,8 +21,9 @@ from fieldcal.io.csv import CsvLog
 MAX_DROPPED_SHARE = 0.2
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
-class Dropped:
+class Dropped(NamedTuple):
+    """A pose the robust step left out, and why."""
+
     pose: static.Pose
     reason: str
 

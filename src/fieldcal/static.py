@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -86,8 +87,7 @@ class Pose:
     batch_dof: int
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
-class Rejection:
+class Rejection(NamedTuple):
     """A candidate interval that was not used, and why (one line for a person)."""
 
     t_start: float
@@ -137,20 +137,26 @@ class BlockAccumulator:
             self._add(t[:whole], accel[:whole], None if gyro is None else gyro[:whole])
 
     def _add(self, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray | None) -> None:
-        count = len(t) // self.length if len(t) % self.length == 0 else 1
-        size = len(t) // count
-        a = accel.reshape(count, size, 3)
-        mean = a.mean(axis=1)
+        """Whole blocks of ``length`` samples, or one short final block."""
+        size = self.length if len(t) % self.length == 0 else len(t)
+        starts = np.arange(0, len(t), size)
+        # Sums over blocks by reduceat on contiguous rows (a reduction along a short middle
+        # axis is ~5x slower); deviations from the first sample keep Σd² − (Σd)²/n exact.
+        deviation = accel - accel[0]
+        total = np.add.reduceat(deviation, starts, axis=0)
+        mean = total / size
+        m2 = np.add.reduceat(deviation * deviation, starts, axis=0) - total * mean
         part = {
             # Copies, not views: a view would keep the whole parsed chunk alive.
-            "start": self._offset + size * np.arange(count),
-            "t_start": t[::size].copy(), "t_end": t[size - 1::size].copy(),
-            "n": np.full(count, size), "mean": mean,
-            "m2": np.sum((a - mean[:, None, :]) ** 2, axis=1),
-            "low": a.min(axis=1), "high": a.max(axis=1),
+            "start": self._offset + starts,
+            "t_start": t[starts], "t_end": t[starts + size - 1],
+            "n": np.full(len(starts), size), "mean": mean + accel[0],
+            "m2": np.maximum(m2, 0.0),
+            "low": np.minimum.reduceat(accel, starts, axis=0),
+            "high": np.maximum.reduceat(accel, starts, axis=0),
         }
         if gyro is not None:
-            part["gyro_mean"] = gyro.reshape(count, size, 3).mean(axis=1)
+            part["gyro_mean"] = np.add.reduceat(gyro, starts, axis=0) / size
         self._parts.append(part)
         self._offset += len(t)
         self.sample_count += len(t)

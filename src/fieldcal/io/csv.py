@@ -12,7 +12,7 @@ import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TextIO
+from typing import NamedTuple, TextIO
 
 import numpy as np
 
@@ -22,8 +22,7 @@ TRIADS = {"accel": ("ax", "ay", "az"), "gyro": ("gx", "gy", "gz"), "mag": ("mx",
 CHUNK_ROWS = 50_000
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
-class Chunk:
+class Chunk(NamedTuple):
     """Consecutive rows: ``t`` (n,) seconds or sample index, triads (n, 3) raw units or None."""
 
     first_row: int
