@@ -110,3 +110,13 @@ def test_a_log_shorter_than_a_window_is_refused():
                                           SETTINGS, timed=True)
     with pytest.raises(InsufficientDataError, match="shorter than one detection window"):
         static.detect(blocks, timed=True, rate_hz=rate, settings=SETTINGS)
+
+
+def test_clean_logs_raise_no_false_rejections():
+    # Random poses can be close together, so some moves are small and slow: not creep.
+    for seed in range(10):
+        sim = simulate(SimConfig(poses="random", n_poses=20, hold_s=5.0, accel_noise=0.04),
+                       np.random.default_rng(100 + seed))
+        detection, _ = run(sim)
+        assert detection.rejected == []
+        assert len(detection.poses) == len(sim.holds)

@@ -265,11 +265,13 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
     if blocks.gyro_mean is not None:
         gyro_bias, rate = _gyro_gate(blocks, wmean, static, half)
         moving = rate > settings.gyro_gate_rad_s
-        # Turning slowly for a pose's length is creep, not a deliberate move (tens of °/s):
-        # name it, whether or not the accelerometer's variance noticed.
+        # Turning slowly for longer than a move takes (moves last a few seconds at tens of
+        # °/s; a small one can be slow) is creep: name it, whether or not the accelerometer's
+        # variance noticed.
         slow = full & moving & (rate < math.radians(5.0))
+        creep_samples = max(min_samples, 3 * window_samples)
         for first, last in _runs(slow):
-            if int(blocks.n[first:last].sum()) >= min_samples:
+            if int(blocks.n[first:last].sum()) >= creep_samples:
                 rejected.append(Rejection(
                     t_start=float(blocks.t_start[first]), t_end=float(blocks.t_end[last - 1]),
                     reason=f"creep: the gyro shows turning at "
