@@ -634,3 +634,16 @@ def test_parse_error_names_the_line_and_shows_it(sim, tmp_path, capsys):
     log = _replace_row(sim, tmp_path / "bad.csv", 99, "0.99,1.0,abc,9.8,0,0,0")
     expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2,
                  r"line 100 is not numeric.*'0\.99,1\.0,abc", log)
+
+
+def test_inspect_checks_the_log_against_the_recording_guide(tmp_path, capsys):
+    log, _ = _simulate(tmp_path, "short", "--hold", "3", "--poses", "faces")
+    capsys.readouterr()
+    assert run(["inspect", str(log)]) == 0
+    out = capsys.readouterr().out
+    assert "hold each 5-20 s" in out
+    assert "faces only" in out and "advice: hold the device with corner" in out
+    clipped, _ = _simulate(tmp_path, "clipped", "--range", "9.7")
+    capsys.readouterr()
+    assert run(["inspect", str(clipped)]) == 0
+    assert "range limit: use a range of at least" in capsys.readouterr().out

@@ -5,6 +5,7 @@ Pure apart from reading the log through ``fieldcal.io.csv`` chunk by chunk.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -44,6 +45,8 @@ class AccelRun:
     dropped: list[Dropped] = field(default_factory=list)
     #: Per pose: leaving it out leaves poses that cannot observe every parameter (cond(H) > 20).
     weak_folds: np.ndarray | None = None
+    #: How the recording compares with docs/recording.md, one line each.
+    notes: list[str] = field(default_factory=list)
 
     @property
     def before(self) -> np.ndarray | None:
@@ -140,7 +143,34 @@ def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool,
     return AccelRun(detection=detection, poses=poses,
                     coverage=coverage.assess(means, n_columns=n_columns),
                     noise_per_sample=static.pooled_noise(poses), units=units,
-                    raw_per_m_s2=raw_per_m_s2, gravity=gravity, kind=kind)
+                    raw_per_m_s2=raw_per_m_s2, gravity=gravity, kind=kind,
+                    notes=recording_notes(detection, poses))
+
+
+#: Hold time docs/recording.md recommends, seconds.
+RECOMMENDED_HOLD_S = 5.0
+
+
+def recording_notes(detection: static.Detection, poses: list[static.Pose]) -> list[str]:
+    """Where the recording falls short of docs/recording.md (empty when it does not)."""
+    notes = []
+    if detection.timed and poses:
+        held = stats.median(np.array([p.t_end - p.t_start for p in poses]))
+        if held < RECOMMENDED_HOLD_S:
+            notes.append(f"poses are held a median {held:.1f} s (after trimming); hold each "
+                         f"{RECOMMENDED_HOLD_S:g}-20 s for smaller errors")
+    creeps = sum(r.reason.startswith("creep") for r in detection.rejected)
+    if creeps:
+        notes.append(f"{creeps} stretches crept (slow tipping): support the device rigidly "
+                     "while it is held")
+    saturated = sum(r.reason.startswith("saturated") for r in detection.rejected)
+    if saturated:
+        notes.append(f"{saturated} poses hit the sensor's range limit: use a range of at "
+                     "least ±2 g")
+    if len(poses) < len(coverage.CANONICAL):
+        notes.append(f"{len(poses)} poses; the recommended set is the "
+                     f"{len(coverage.CANONICAL)} orientations of 6 faces and 8 corners")
+    return notes
 
 
 def _check_gravity_level(means: np.ndarray, raw_per_m_s2: float, gravity: float,
@@ -191,12 +221,9 @@ def calibrate(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
     directions = final_means / np.linalg.norm(final_means, axis=1, keepdims=True)
     weak = np.array([coverage.condition_number(np.delete(directions, i, axis=0), n_columns)
                      > coverage.REFUSE_ABOVE for i in range(len(poses))])
-    return AccelRun(detection=run.detection, poses=poses, weak_folds=weak,
-                    coverage=coverage.assess(np.array([p.mean for p in poses]),
-                                             n_columns=n_columns) if dropped else run.coverage,
-                    noise_per_sample=run.noise_per_sample, units=run.units,
-                    raw_per_m_s2=run.raw_per_m_s2, gravity=run.gravity, kind=run.kind,
-                    calibration=final, dropped=dropped)
+    return dataclasses.replace(
+        run, poses=poses, weak_folds=weak, calibration=final, dropped=dropped,
+        coverage=coverage.assess(final_means, n_columns=n_columns) if dropped else run.coverage)
 
 
 def _outlier(result: AccelCalibration, poses: list[static.Pose],

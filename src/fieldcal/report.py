@@ -49,6 +49,7 @@ def coverage_lines(run: AccelRun) -> list[str]:
              f"{cov.octants}/8 octants"]
     lines += [f"  {reason}" for reason in cov.reasons]
     lines += [f"  advice: {item}" for item in cov.advice]
+    lines += [f"  recording: {note}" for note in run.notes]
     return lines
 
 
