@@ -92,4 +92,23 @@ def test_batched_leave_one_out_matches_one_refit_per_fold(truth, kind, n):
         start = accel.closed_form(means[keep], G) if kind is ModelKind.FULL else cal.model
         fold, _, _ = accel.refine(start, means[keep], var[keep], G, kind)
         # Both stop within 1e-4 of a standard error: agreement to ~1e-6 m/s² here.
-        assert batched[i] == pytest.approx(np.linalg.norm(fold.apply(means[i])) - G, abs=1e-5)
+        expected = np.linalg.norm(fold.apply(means[i])) - G
+        assert batched.errors[i] == pytest.approx(expected, abs=1e-5)
+
+
+def test_held_out_errors_are_standard_normal_over_their_predicted_spread(truth):
+    rng = np.random.default_rng(8)
+    z = []
+    for _ in range(60):
+        means, var = noisy(truth, 16, 0.005, rng)
+        cal = accel.calibrate(means, var, G)
+        z.extend(cal.cross_validated / np.sqrt(cal.cross_validated_variance))
+    assert np.std(z) == pytest.approx(1.0, abs=0.08)
+
+
+def test_a_fold_that_cannot_determine_the_model_is_nan():
+    # Six exact faces plus two repeats: leaving out a face held once leaves its axis unknown.
+    faces = np.vstack([np.eye(3), -np.eye(3), np.eye(3)[:2]]) * G
+    cal = accel.calibrate(faces, np.full(faces.shape, 1e-8), G, kind=ModelKind.BIAS_SCALE)
+    assert np.isnan(cal.cross_validated[2]) and np.isnan(cal.cross_validated[5])
+    assert np.all(np.isfinite(cal.cross_validated[[0, 6]]))

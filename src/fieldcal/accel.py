@@ -16,6 +16,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -56,7 +57,12 @@ class AccelCalibration:
     residuals : ndarray, shape (N,)
         Norm error of each fitted pose after calibration, m/s^2.
     cross_validated : ndarray, shape (N,) or None
-        Norm error of each pose predicted by a fit without it, m/s^2 (None when too few poses).
+        Norm error of each pose predicted by a fit without it, m/s^2 (None when too few poses;
+        NaN for a pose without which the others cannot determine the model).
+    cross_validated_variance : ndarray, shape (N,) or None
+        Predicted variance of each of those errors (pose noise plus fold-fit uncertainty).
+    cross_validated_chi2 : ndarray, shape (N,) or None
+        Weighted cost χ² of each fold's fit on its own N − 1 poses.
     birge_ratio : float
         sqrt(χ²/dof) of the weighted residuals; ≈ 1 when the noise model explains them.
     inflated : bool
@@ -69,6 +75,8 @@ class AccelCalibration:
     reference_norm: float
     residuals: np.ndarray
     cross_validated: np.ndarray | None
+    cross_validated_variance: np.ndarray | None
+    cross_validated_chi2: np.ndarray | None
     birge_ratio: float
     inflated: bool
 
@@ -287,12 +295,14 @@ def calibrate(means: np.ndarray, noise_var: np.ndarray, gravity: float, *,
     if inflated:
         covariance *= cost / dof
     residual, _, _ = residuals_and_jacobian(model.as_vector(), means, noise_var, gravity)
-    loo = None
-    if cross_validate and len(means) > need:
-        loo = leave_one_out(model, means, noise_var, gravity, kind)
+    loo = (leave_one_out(model, means, noise_var, gravity, kind)
+           if cross_validate and len(means) > need else None)
     return AccelCalibration(model=model, covariance=covariance, kind=kind,
                             reference_norm=float(gravity), residuals=residual,
-                            cross_validated=loo, birge_ratio=birge, inflated=bool(inflated))
+                            cross_validated=None if loo is None else loo.errors,
+                            cross_validated_variance=None if loo is None else loo.variance,
+                            cross_validated_chi2=None if loo is None else loo.fold_chi2,
+                            birge_ratio=birge, inflated=bool(inflated))
 
 
 def cramer_rao(model: AccelModel, accel_m_s2: np.ndarray, noise_var: np.ndarray, gravity: float,
@@ -314,31 +324,50 @@ def cramer_rao(model: AccelModel, accel_m_s2: np.ndarray, noise_var: np.ndarray,
     return bound
 
 
+class HeldOut(NamedTuple):
+    """Leave-one-pose-out predictions; NaN where the other poses cannot determine the model."""
+
+    errors: np.ndarray  #: norm error of each pose under the fit without it, m/s^2, (N,)
+    variance: np.ndarray  #: its predicted variance: pose noise plus fold-fit uncertainty, (N,)
+    fold_chi2: np.ndarray  #: weighted cost of each fold's fit on its own poses, (N,)
+
+
 def leave_one_out(model: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity: float,
-                  kind: ModelKind, *, iterations: int = 6) -> np.ndarray:
-    """Norm error of each pose under the model fitted to all the others, m/s^2, shape (N,).
+                  kind: ModelKind, *, iterations: int = 6) -> HeldOut:
+    """Norm error of each pose under the model fitted to all the others.
 
     All N folds are refitted at once by Gauss-Newton on the weighted norm residual, fold i
     with pose i's weight set to zero, each started from the full fit ``model`` (next to every
-    fold's maximum, so it converges in two or three steps).
+    fold's maximum, so it converges in two or three steps). The variance of a held-out error
+    is var(r_i) + J_i Cov_(i) J_iᵀ, so errors divided by its root are N(0, 1) for good poses:
+    the deleted-residual test of the robust step.
     """
     free = kind.free
     count = len(means)
     thetas = np.repeat(model.as_vector()[None], count, axis=0)
     keep = 1.0 - np.eye(count)
+    observable = np.ones(count, dtype=bool)
     for _ in range(iterations):
         r, jac, var = _batch(thetas, means, noise_var, gravity)
-        w = keep / var
         j = jac[..., free]
-        normal = np.einsum("kn,kni,knj->kij", w, j, j)
-        gradient = np.einsum("kn,kni,kn->ki", w, j, r)
-        try:
-            steps = -np.linalg.solve(normal, gradient[..., None])[..., 0]
-            standard_error = np.sqrt(np.diagonal(np.linalg.inv(normal), axis1=1, axis2=2))
-        except np.linalg.LinAlgError as err:
-            raise FitError("Leaving one pose out leaves the model undetermined.") from err
+        normal = np.einsum("kn,kni,knj->kij", keep / var, j, j)
+        gradient = np.einsum("kn,kni,kn->ki", keep / var, j, r)
+        # A fold whose poses cannot determine the model (a face held once) gets NaN.
+        observable &= np.linalg.cond(normal) < 1e12
+        normal[~observable] = np.eye(len(gradient[0]))
+        steps = -np.linalg.solve(normal, gradient[..., None])[..., 0]
+        steps[~observable] = 0.0
+        standard_error = np.sqrt(np.diagonal(np.linalg.inv(normal), axis1=1, axis2=2))
         thetas[:, free] += steps
         if np.all(np.abs(steps) <= 1e-4 * standard_error):
             break
-    r, _, _ = _batch(thetas, means, noise_var, gravity)
-    return np.diagonal(r).copy()
+    r, jac, var = _batch(thetas, means, noise_var, gravity)
+    j = jac[..., free]
+    normal = np.einsum("kn,kni,knj->kij", keep / var, j, j)
+    normal[~observable] = np.eye(len(gradient[0]))
+    own = j[np.arange(count), np.arange(count)]  # J of pose i in fold i, (N, p)
+    spread = np.einsum("ki,ki->k", own, np.linalg.solve(normal, own[..., None])[..., 0])
+    errors = np.where(observable, np.diagonal(r), np.nan)
+    variance = np.where(observable, np.diagonal(var) + spread, np.nan)
+    fold_chi2 = np.where(observable, np.sum(keep * r * r / var, axis=1), np.nan)
+    return HeldOut(errors=errors, variance=variance, fold_chi2=fold_chi2)

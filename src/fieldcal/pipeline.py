@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -139,7 +140,7 @@ def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool,
     raw_per_m_s2 = UNITS_PER_M_S2.get(units)
     if raw_per_m_s2 is not None:
         _check_gravity_level(means, raw_per_m_s2, gravity, units)
-    n_columns = 9 if kind is ModelKind.FULL else 6
+    n_columns = kind.n_parameters
     return AccelRun(detection=detection, poses=poses,
                     coverage=coverage.assess(means, n_columns=n_columns),
                     noise_per_sample=static.pooled_noise(poses), units=units,
@@ -188,7 +189,12 @@ def _pose_noise(run: AccelRun, poses: list[static.Pose]) -> np.ndarray:
 
 
 def calibrate(run: AccelRun, *, force: bool = False, robust: bool = True) -> AccelRun:
-    """Fit the run's poses; refuse insufficient coverage unless ``force``; drop outliers."""
+    """Fit the run's poses; refuse insufficient coverage unless ``force``; drop outliers.
+
+    The robust step drops, one at a time, the pose whose held-out norm error (the fit without
+    it) no noise explains, while at least p + 3 poses and enough coverage remain and at most
+    a fifth of the poses have gone.
+    """
     if run.coverage.verdict is coverage.Verdict.INSUFFICIENT and not force:
         rejected = run.detection.rejected
         why = (f" ({len(rejected)} intervals were rejected, first: {rejected[0].reason})"
@@ -198,48 +204,58 @@ def calibrate(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
             + ". Record more orientations (fieldcal inspect gives advice) or pass --force.")
     poses = list(run.poses)
     dropped: list[Dropped] = []
-    means = np.array([p.mean for p in poses])
-    try:
-        result = accel.calibrate(means, _pose_noise(run, poses), run.gravity, kind=run.kind,
-                                 cross_validate=False)
-    except FitError as err:
-        raise InsufficientDataError(f"The fit failed: {err}") from err
-    need = accel.minimum_poses(run.kind) + (3 if run.kind is ModelKind.FULL else 1)
+    n_columns = run.kind.n_parameters
     budget = int(MAX_DROPPED_SHARE * len(poses))
-    while robust and len(dropped) < budget and len(poses) > need:
-        worst, reason = _outlier(result, poses, run)
+    while True:
+        means = np.array([p.mean for p in poses])
+        try:
+            result = accel.calibrate(means, _pose_noise(run, poses), run.gravity,
+                                     kind=run.kind)
+        except FitError as err:
+            raise InsufficientDataError(f"The fit failed: {err}") from err
+        if not robust or len(dropped) >= budget or len(poses) < run.kind.n_parameters + 3:
+            break
+        worst, reason = _outlier(result)
         if worst is None:
             break
+        remaining = np.delete(means, worst, axis=0)
+        if (not force and coverage.assess(remaining, n_columns=n_columns).verdict
+                is coverage.Verdict.INSUFFICIENT):
+            break  # keep the pose rather than lose the coverage
         dropped.append(Dropped(pose=poses.pop(worst), reason=reason))
-        means = np.array([p.mean for p in poses])
-        result = accel.calibrate(means, _pose_noise(run, poses), run.gravity, kind=run.kind,
-                                 cross_validate=False)
-    final = accel.calibrate(np.array([p.mean for p in poses]), _pose_noise(run, poses),
-                            run.gravity, kind=run.kind)
-    n_columns = 9 if run.kind is ModelKind.FULL else 6
-    final_means = np.array([p.mean for p in poses])
-    directions = final_means / np.linalg.norm(final_means, axis=1, keepdims=True)
+    directions = means / np.linalg.norm(means, axis=1, keepdims=True)
     weak = np.array([coverage.condition_number(np.delete(directions, i, axis=0), n_columns)
                      > coverage.REFUSE_ABOVE for i in range(len(poses))])
+    if result.cross_validated is not None and weak.any():
+        # Without such a pose the others cannot determine the model: no prediction.
+        result = dataclasses.replace(
+            result, cross_validated=np.where(weak, np.nan, result.cross_validated))
     return dataclasses.replace(
-        run, poses=poses, weak_folds=weak, calibration=final, dropped=dropped,
-        coverage=coverage.assess(final_means, n_columns=n_columns) if dropped else run.coverage)
+        run, poses=poses, weak_folds=weak, calibration=result, dropped=dropped,
+        coverage=coverage.assess(means, n_columns=n_columns) if dropped else run.coverage)
 
 
-def _outlier(result: AccelCalibration, poses: list[static.Pose],
-             run: AccelRun) -> tuple[int | None, str]:
-    """The pose whose norm residual no noise explains, if any (Bonferroni at 1 %)."""
-    theta = result.model.as_vector()
-    means = np.array([p.mean for p in poses])
-    residual, _, variance = accel.residuals_and_jacobian(theta, means, _pose_noise(run, poses),
-                                                         run.gravity)
-    z = residual / np.sqrt(variance)
-    # The scale of z is robustly estimated, so unmodelled noise common to all poses
-    # (coloured noise, temperature) does not make every pose an outlier.
-    spread = max(1.0, 1.4826 * float(stats.median(np.abs(z))))
-    limit = max(3.5, stats.normal_quantile(0.005 / len(poses))) * spread
-    worst = int(np.argmax(np.abs(z)))
-    if abs(z[worst]) <= limit:
+def _outlier(result: AccelCalibration) -> tuple[int | None, str]:
+    """The pose whose held-out norm error the other poses cannot explain, if any.
+
+    Deleted residuals, not fitted ones: with few spare poses the fit bends towards a bad pose
+    and hides it. The candidate is the largest |z| = |error| / predicted spread; it is an
+    outlier when |z| exceeds the Bonferroni limit at 1 % times the misfit (Birge ratio, at
+    least 1) of the fit without it, so unmodelled effects common to all poses (coloured noise,
+    temperature) do not make every pose an outlier.
+    """
+    errors, variance = result.cross_validated, result.cross_validated_variance
+    chi2 = result.cross_validated_chi2
+    if errors is None or variance is None or chi2 is None or not np.any(np.isfinite(errors)):
         return None, ""
-    return worst, (f"norm residual {residual[worst]:+.3g} m/s^2 is {abs(z[worst]) / spread:.1f}x "
-                   "the spread of the others (disturbed: bumped, moving or not settled)")
+    z = np.where(np.isfinite(errors), errors / np.sqrt(variance), 0.0)
+    worst = int(np.argmax(np.abs(z)))
+    count = int(np.sum(np.isfinite(errors)))
+    dof = len(errors) - 1 - result.kind.n_parameters
+    misfit = math.sqrt(max(1.0, chi2[worst] / dof)) if dof > 0 else 1.0
+    limit = max(3.5, stats.normal_quantile(0.005 / count))
+    if abs(z[worst]) <= limit * misfit:
+        return None, ""
+    return worst, (f"held-out norm error {errors[worst]:+.3g} m/s^2 is "
+                   f"{abs(z[worst]) / misfit:.0f}x its expected spread (disturbed: bumped, "
+                   "moving or not settled)")

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from fieldcal import stats
 from fieldcal.pipeline import AccelRun
 from fieldcal.static import Detection
 
@@ -17,10 +18,8 @@ def _span(t0: float, t1: float, timed: bool) -> str:
 
 
 def _errors(values: np.ndarray | None) -> str:
-    if values is None or len(values) == 0:
-        return "n/a"
-    rms = math.sqrt(float(np.mean(values**2)))
-    return f"RMS {rms:.3g}, max {float(np.max(np.abs(values))):.3g}"
+    summary = stats.rms_and_max(values)
+    return "n/a" if summary is None else f"RMS {summary[0]:.3g}, max {summary[1]:.3g}"
 
 
 def detection_lines(run: AccelRun, *, limit: int = 8) -> list[str]:
@@ -92,14 +91,16 @@ def calibration_lines(run: AccelRun) -> list[str]:
                      f"y-z {geo['angle_yz']:.4f}° between sensing axes")
     lines.append(f"norm error [m/s^2]  before: {_errors(run.before)}")
     lines.append(f"                    after (fitted poses): {_errors(cal.residuals)}")
-    lines.append(f"                    cross-validated (leave one pose out): "
+    predicted = ("" if cal.cross_validated is None or np.all(np.isfinite(cal.cross_validated))
+                 else f", {int(np.isfinite(cal.cross_validated).sum())} of "
+                      f"{len(cal.cross_validated)} poses")
+    lines.append(f"                    cross-validated (leave one pose out{predicted}): "
                  f"{_errors(cal.cross_validated)}")
     weak = run.weak_folds
-    if weak is not None and weak.any() and cal.cross_validated is not None:
-        lines.append(f"note      {int(weak.sum())} of {len(weak)} held-out poses leave the "
-                     "others unable to observe every parameter (an orientation held only once); "
-                     "their errors measure that lack of redundancy. The other folds: "
-                     f"{_errors(cal.cross_validated[~weak])}")
+    if weak is not None and weak.any():
+        lines.append(f"note      {int(weak.sum())} of {len(weak)} poses cannot be predicted by "
+                     "the others (an orientation held only once leaves a parameter unobserved); "
+                     "the cross-validated figures leave them out")
     if cal.inflated:
         lines.append(f"note      residuals exceed the within-pose noise (Birge ratio "
                      f"{cal.birge_ratio:.2g}): uncertainties scaled up to match them")

@@ -55,3 +55,14 @@ def quantile(values: np.ndarray, q: float) -> float:
     high = min(low + 1, len(x) - 1)
     part = np.partition(x, [low, high])
     return float(part[low] + (position - low) * (part[high] - part[low]))
+
+
+def rms_and_max(values: np.ndarray | None) -> tuple[float, float] | None:
+    """(RMS, max |value|) over the finite values; None when there are none."""
+    if values is None:
+        return None
+    finite = np.asarray(values, dtype=float)
+    finite = finite[np.isfinite(finite)]
+    if len(finite) == 0:
+        return None
+    return math.sqrt(float(np.mean(finite**2))), float(np.max(np.abs(finite)))

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from fieldcal import __version__
+from fieldcal import __version__, stats
 from fieldcal.errors import FormatError, InputError
 from fieldcal.model import AccelModel
 from fieldcal.pipeline import AccelRun
@@ -48,9 +48,8 @@ def _finite_or_none(value: float) -> float | None:
 
 
 def _errors(values: np.ndarray | None) -> dict[str, float] | None:
-    if values is None or len(values) == 0:
-        return None
-    return {"rms": float(np.sqrt(np.mean(values**2))), "max_abs": float(np.max(np.abs(values)))}
+    summary = stats.rms_and_max(values)
+    return None if summary is None else {"rms": summary[0], "max_abs": summary[1]}
 
 
 def accel_section(run: AccelRun) -> dict[str, Any]:
