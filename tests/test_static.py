@@ -120,3 +120,14 @@ def test_clean_logs_raise_no_false_rejections():
         detection, _ = run(sim)
         assert detection.rejected == []
         assert len(detection.poses) == len(sim.holds)
+
+
+def test_a_knocked_hold_stays_one_pose():
+    sim = simulate(SimConfig(disturbed_poses=2), np.random.default_rng(11))
+    detection, _ = run(sim)
+    assert len(detection.poses) == len(sim.holds)
+    knocked = [p for p in detection.poses if inside(p, sim.holds[sim.disturbed])]
+    assert len(knocked) == 2 and all(len(p.spans) == 2 for p in knocked)
+    bumps = sim.bump_start_s[sim.disturbed]
+    for pose in knocked:  # the knock itself is not averaged
+        assert not any(a <= b <= c for a, c in pose.spans for b in bumps)

@@ -21,6 +21,9 @@ from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, Insuffic
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
 
+#: rad/s per unit of the gyro columns.
+GYRO_UNITS = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
+
 #: The one mapping from error types to exit codes (most specific first).
 EXIT_CODES: list[tuple[type[BaseException], int]] = [
     (InputError, EXIT_UNUSABLE),
@@ -60,7 +63,7 @@ def _detector_options(func: Any) -> Any:
                      type=click.Choice(["auto", "m/s^2", "g", "counts"]),
                      help="Unit of the raw accel columns (auto: guessed from the norm)."),
         click.option("--gyro-units", default="rad/s", show_default=True,
-                     type=click.Choice(["rad/s", "deg/s"]),
+                     type=click.Choice(list(GYRO_UNITS)),
                      help="Unit of the gyro columns (they gate the static detector)."),
         click.option("--window", "window_s", type=float, default=1.0, show_default=True,
                      help="Static-detector window, seconds."),
@@ -102,13 +105,13 @@ def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
     gravity = _gravity(opts["gravity"], opts["latitude"], opts["altitude"])
     source = _input_path(input_path)
     log = open_log(source, columns=parse_columns(opts["columns"]), rate_hz=opts["rate_hz"])
-    gate = math.radians(0.5) if opts["gyro_units"] == "rad/s" else 0.5
     settings = static.DetectorSettings(window_s=opts["window_s"], min_pose_s=opts["min_pose_s"],
-                                       gyro_gate_rad_s=gate, accel_noise=opts["accel_noise"])
+                                       accel_noise=opts["accel_noise"])
     intervals = (read_intervals(_input_path(opts["intervals_file"]))
                  if opts["intervals_file"] else None)
     return pipeline.analyse(log, gravity=gravity, kind=ModelKind(opts["model_kind"]),
-                            units=opts["accel_units"], settings=settings, intervals=intervals)
+                            units=opts["accel_units"], settings=settings, intervals=intervals,
+                            gyro_rad_s_per_unit=GYRO_UNITS[opts["gyro_units"]])
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

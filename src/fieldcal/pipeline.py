@@ -70,11 +70,17 @@ def guess_units(mean_norm: float) -> str:
     return "counts"
 
 
-def reduce(log: CsvLog, settings: static.DetectorSettings) -> tuple[static.Blocks, float | None]:
-    """Stream the log into blocks; returns them and the sample rate (None without time)."""
+def reduce(log: CsvLog, settings: static.DetectorSettings, *,
+           gyro_rad_s_per_unit: float = 1.0) -> tuple[static.Blocks, float | None]:
+    """Stream the log into blocks; returns them and the sample rate (None without time).
+
+    ``gyro_rad_s_per_unit`` converts the gyro columns to rad/s here, at the boundary.
+    """
     if "accel" not in log.triads:
         raise InputError(f"{log.path} has no accelerometer columns ax, ay, az.")
-    chunks = ((c.t, c.triads["accel"], c.triads.get("gyro")) for c in log.chunks())
+    chunks = ((c.t, c.triads["accel"],
+               None if "gyro" not in c.triads else c.triads["gyro"] * gyro_rad_s_per_unit)
+              for c in log.chunks())
     timed_by_column = "t" in log.indices
     return reduce_chunks(chunks, settings, timed=log.timed, rate_hz=log.rate_hz,
                          rate_from_time=timed_by_column, name=str(log.path))
@@ -114,9 +120,10 @@ def _check_signal(blocks: static.Blocks, name: str) -> None:
 
 def analyse(log: CsvLog, *, gravity: float, kind: ModelKind = ModelKind.FULL,
             units: str = "auto", settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
-            intervals: list[tuple[float, float]] | None = None) -> AccelRun:
+            intervals: list[tuple[float, float]] | None = None,
+            gyro_rad_s_per_unit: float = 1.0) -> AccelRun:
     """Detect (or take) the static poses of a log and assess their coverage, without fitting."""
-    blocks, rate = reduce(log, settings)
+    blocks, rate = reduce(log, settings, gyro_rad_s_per_unit=gyro_rad_s_per_unit)
     return analyse_blocks(blocks, rate, timed=log.timed, gravity=gravity, kind=kind, units=units,
                           settings=settings, intervals=intervals, name=str(log.path))
 
@@ -143,7 +150,9 @@ def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool,
     n_columns = kind.n_parameters
     return AccelRun(detection=detection, poses=poses,
                     coverage=coverage.assess(means, n_columns=n_columns),
-                    noise_per_sample=static.pooled_noise(poses), units=units,
+                    noise_per_sample=static.pooled_noise(
+                        poses, floor=blocks.quantum**2 / 12 + settings.accel_noise**2),
+                    units=units,
                     raw_per_m_s2=raw_per_m_s2, gravity=gravity, kind=kind,
                     notes=recording_notes(detection, poses))
 

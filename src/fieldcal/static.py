@@ -85,6 +85,9 @@ class Pose:
     variance: np.ndarray  #: per-axis sample variance, shape (3,)
     batch_variance: np.ndarray  #: per-sample variance implied by batch means, shape (3,)
     batch_dof: int
+    #: The still stretches averaged, [t_start, t_end] each: more than one when a knock or a
+    #: moment of motion interrupted a hold that then went on in the same orientation.
+    spans: tuple[tuple[float, float], ...] = ()
 
 
 class Rejection(NamedTuple):
@@ -279,7 +282,7 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
                            "horizontal axis"))
         static &= ~moving
 
-    poses: list[Pose] = []
+    groups: list[list[tuple[int, int]]] = []
     rails = (blocks.low.min(axis=0), blocks.high.max(axis=0))
     for first, last in _runs(static):
         # A block is static when the window centred on it is: the run already excludes the
@@ -295,7 +298,11 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
         if reason:
             rejected.append(Rejection(t_start=t0, t_end=t1, reason=reason))
             continue
-        poses.append(_pose(blocks, first, last))
+        if groups and _same_orientation(blocks, groups[-1], (first, last), 3 * (2 * half + 1)):
+            groups[-1].append((first, last))
+        else:
+            groups.append([(first, last)])
+    poses = [_pose(blocks, group) for group in groups]
     return Detection(poses=poses, rejected=rejected, threshold=threshold,
                      noise_reference=reference, timed=timed, rate_hz=rate_hz,
                      sample_count=int(blocks.n.sum()), gyro_bias=gyro_bias)
@@ -330,7 +337,7 @@ def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
             rejected.append(Rejection(t_start=float(blocks.t_start[first]),
                                       t_end=float(blocks.t_end[last - 1]), reason=reason))
             continue
-        poses.append(_pose(blocks, first, last))
+        poses.append(_pose(blocks, [(first, last)]))
     reference = float(stats.median(wvar))
     return Detection(poses=poses, rejected=rejected, threshold=float("nan"),
                      noise_reference=reference, timed=False, rate_hz=None,
@@ -369,7 +376,10 @@ def _spoiled(blocks: Blocks, first: int, last: int, wvar: np.ndarray,
     high = blocks.high[first:last].max(axis=0)
     rail_low, rail_high = rails
     spread = rail_high - rail_low
-    stuck = (high - low <= 0) & ((high >= rail_high) | (low <= rail_low)) & (spread > 0)
+    # On its rail an axis stops moving while the others keep their noise; a quantised sensor
+    # quieter than its LSB holds still on every axis, and is not saturated for that.
+    still = high - low <= 0
+    stuck = still & ((high >= rail_high) | (low <= rail_low)) & (spread > 0) & ~np.all(still)
     if np.any(stuck):
         axes = ", ".join("xyz"[k] for k in np.flatnonzero(stuck))
         return f"saturated: axis {axes} sits on its range limit"
@@ -393,15 +403,33 @@ def _pooled_mean(blocks: Blocks, first: int, last: int) -> np.ndarray:
     return (n[:, None] * blocks.mean[first:last]).sum(axis=0) / n.sum()
 
 
-def _pose(blocks: Blocks, first: int, last: int) -> Pose:
-    """Pose statistics from its blocks; batch means (≈10 batches) capture coloured noise."""
-    n = blocks.n[first:last].astype(float)
-    means = blocks.mean[first:last]
+def _same_orientation(blocks: Blocks, group: list[tuple[int, int]], run: tuple[int, int],
+                      max_gap_blocks: int) -> bool:
+    """Whether a still run continues the previous pose after a short interruption.
+
+    The interruption may last up to three windows (a knock, then settling). Counting both
+    halves of an interrupted hold as two poses would flatter the pose count,
+    the coverage and the leave-one-out validation (leaving one half out does not leave the
+    orientation out).
+    """
+    if run[0] - group[-1][1] > max_gap_blocks:
+        return False
+    before, after = _pose(blocks, group), _pose(blocks, [run])
+    standard_error = np.sqrt(before.batch_variance / before.n + after.batch_variance / after.n)
+    return bool(np.all(np.abs(before.mean - after.mean) <= 5 * standard_error))
+
+
+def _pose(blocks: Blocks, ranges: list[tuple[int, int]]) -> Pose:
+    """Pose statistics from block ranges [first, last); batch means (≈10 batches per range)
+    capture coloured noise."""
+    index = np.concatenate([np.arange(first, last) for first, last in ranges])
+    n = blocks.n[index].astype(float)
+    means = blocks.mean[index]
     total = n.sum()
     mean = (n[:, None] * means).sum(axis=0) / total
-    m2 = blocks.m2[first:last].sum(axis=0) + (n[:, None] * (means - mean) ** 2).sum(axis=0)
+    m2 = blocks.m2[index].sum(axis=0) + (n[:, None] * (means - mean) ** 2).sum(axis=0)
     variance = m2 / max(total - 1, 1)
-    count = last - first
+    count = len(index)
     per_batch = max(1, count // 10)
     batches = count // per_batch
     if batches >= 3:
@@ -413,10 +441,12 @@ def _pose(blocks: Blocks, first: int, last: int) -> Pose:
         dof = batches - 1
     else:
         batch_variance, dof = variance, int(total - 1)
+    first, last = ranges[0][0], ranges[-1][1]
+    spans = tuple((float(blocks.t_start[a]), float(blocks.t_end[b - 1])) for a, b in ranges)
     return Pose(start=int(blocks.start[first]), end=int(blocks.end[last - 1]),
                 t_start=float(blocks.t_start[first]), t_end=float(blocks.t_end[last - 1]),
                 n=int(total), mean=mean, variance=variance,
-                batch_variance=batch_variance, batch_dof=int(dof))
+                batch_variance=batch_variance, batch_dof=int(dof), spans=spans)
 
 
 def poses_from_intervals(blocks: Blocks, intervals: Iterable[tuple[float, float]]) -> list[Pose]:
@@ -427,15 +457,23 @@ def poses_from_intervals(blocks: Blocks, intervals: Iterable[tuple[float, float]
         if len(inside) == 0:
             raise InputError(
                 f"The interval [{t0}, {t1}] holds no complete block of samples.")
-        poses.append(_pose(blocks, int(inside[0]), int(inside[-1]) + 1))
+        poses.append(_pose(blocks, [(int(inside[0]), int(inside[-1]) + 1)]))
     return poses
 
 
-def pooled_noise(poses: list[Pose]) -> np.ndarray:
+def pooled_noise(poses: list[Pose], floor: np.ndarray | float = 0.0) -> np.ndarray:
     """Per-sample accel variance per axis, pooled over poses (median, robust to a bad pose).
 
     The median of χ²(ν)/ν is ≈ (1 − 2/(9ν))³; dividing by it makes the pool unbiased.
+    ``floor`` (raw units²) keeps a quantised sensor quieter than its LSB from claiming no
+    noise at all: rounding alone has variance q²/12.
     """
     values = np.array([p.batch_variance for p in poses])
     dof = float(stats.median([p.batch_dof for p in poses]))
-    return stats.median(values, axis=0) / (1 - 2 / (9 * dof)) ** 3
+    pooled = stats.median(values, axis=0) / (1 - 2 / (9 * dof)) ** 3
+    pooled = np.maximum(pooled, floor)
+    if not np.all(pooled > 0):
+        raise InsufficientDataError(
+            "The static poses show no noise at all on some axis, so no uncertainty can be "
+            "estimated: give the sensor's noise per sample with --accel-noise.")
+    return pooled

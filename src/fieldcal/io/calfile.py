@@ -77,7 +77,8 @@ def accel_section(run: AccelRun) -> dict[str, Any]:
             "inflated": cal.inflated,
             "birge_ratio": _finite_or_none(cal.birge_ratio),
         },
-        "intervals": [[p.t_start, p.t_end] for p in run.poses],
+        "intervals": [list(span) for p in run.poses for span in p.spans],
+        "intervals_unit": "s" if run.detection.timed else "samples",
         "quality": {
             "residual": _errors(cal.residuals),
             "cross_validated": _errors(cal.cross_validated),
