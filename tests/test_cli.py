@@ -263,7 +263,7 @@ def test_log_in_m_s2_far_from_gravity(sim, tmp_path, capsys, factor):
         out_lines.append(",".join(fields))
     log = _write_lines(tmp_path / "weak.csv", out_lines)
     out = tmp_path / "o.json"
-    expect_error(capsys, ["calibrate", log, "-o", out, "--accel-units", "m/s^2"], 3,
+    expect_error(capsys, ["calibrate", log, "-o", out, "--accel-units", "m/s^2"], 2,
                  r"far from gravity", log)
     assert not out.exists()
 
@@ -647,3 +647,40 @@ def test_inspect_checks_the_log_against_the_recording_guide(tmp_path, capsys):
     capsys.readouterr()
     assert run(["inspect", str(clipped)]) == 0
     assert "range limit: use a range of at least" in capsys.readouterr().out
+
+
+def test_simulate_never_replaces_a_file_unless_told(tmp_path, capsys):
+    mine = tmp_path / "mine.csv"
+    mine.write_text("precious\n", encoding="utf-8")
+    expect_error(capsys, ["simulate", "-o", mine, "--truth", tmp_path / "t.json"], 2,
+                 r"already exists.*--overwrite", mine)
+    expect_error(capsys, ["simulate", "-o", tmp_path / "new.csv", "--truth", mine], 2,
+                 r"already exists", mine)
+    assert mine.read_text(encoding="utf-8") == "precious\n"
+    assert run(["simulate", "-o", str(mine), "--truth", str(tmp_path / "t.json"),
+                "--overwrite", "--hold", "2"]) == 0
+
+
+def test_time_in_milliseconds_is_refused(sim, tmp_path, capsys):
+    lines = sim.lines
+    rows = [lines[0]] + [",".join([f"{1000 * float(line.split(',')[0]):.6g}",
+                                   *line.split(",")[1:]]) for line in lines[1:]]
+    log = _write_lines(tmp_path / "ms.csv", rows)
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2,
+                 r"must be in seconds \(milliseconds\?", log)
+
+
+def test_rate_with_a_time_column_is_refused(sim, tmp_path, capsys):
+    expect_error(capsys, ["calibrate", sim.log, "-o", tmp_path / "o.json", "--rate", "100"], 2,
+                 r"has a time column t: --rate is only for logs without one", sim.log)
+
+
+def test_given_intervals_skip_detection(sim, tmp_path, capsys):
+    # A 20 s window finds no still 10 s hold; the given intervals need no judging.
+    holds = sim.truth["holds_s"]
+    intervals = _intervals_file(tmp_path / "iv.csv", holds)
+    out = tmp_path / "o.json"
+    assert run(["calibrate", str(sim.log), "-o", str(out), "--intervals", str(intervals),
+                "--window", "20"]) == 0
+    doc = calfile.read(out)["sensors"]["accel"]
+    assert len(doc["intervals"]) == len(holds) and doc["intervals_unit"] == "s"

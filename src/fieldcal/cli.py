@@ -17,17 +17,18 @@ from typing import Any
 import click
 
 from fieldcal import __version__
-from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, InsufficientDataError
+from fieldcal.errors import FieldcalError, FieldcalWarning, InputError
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
 
 #: rad/s per unit of the gyro columns.
 GYRO_UNITS = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
 
-#: The one mapping from error types to exit codes (most specific first).
+#: The one mapping from error types to exit codes (most specific first): InputError and its
+#: FormatError are unusable input; every other FieldcalError (InsufficientDataError,
+#: FitError) is a refused calibration.
 EXIT_CODES: list[tuple[type[BaseException], int]] = [
     (InputError, EXIT_UNUSABLE),
-    (InsufficientDataError, EXIT_REFUSED),
     (FieldcalError, EXIT_REFUSED),
 ]
 
@@ -231,18 +232,23 @@ def apply(calibration: str, input_path: str, output: str, columns: str | None,
 @click.option("--bumps", "disturbed_poses", type=int, default=0, help="Poses that get a knock.")
 @click.option("--no-gyro", is_flag=True, help="Leave out the gyro columns.")
 @click.option("--seed", type=int, default=0, show_default=True)
-def simulate(output: str, truth_path: str, seed: int, no_gyro: bool, **opts: Any) -> None:
+@click.option("--overwrite", is_flag=True, help="Replace the output files if they exist.")
+def simulate(output: str, truth_path: str, seed: int, no_gyro: bool, overwrite: bool,
+             **opts: Any) -> None:
     """Write a simulated continuous recording with known truth."""
     import json
 
     import numpy as np
 
     from fieldcal import simulate as sim
-    from fieldcal.io.files import check_output, write_atomic
+    from fieldcal.io.files import check_new, check_output, write_atomic
 
     target, truth_target = Path(output), Path(truth_path)
     check_output(target)
     check_output(truth_target, target)
+    if not overwrite:
+        check_new(target)
+        check_new(truth_target)
     if opts["n_poses"] is None:
         opts.pop("n_poses")
     try:

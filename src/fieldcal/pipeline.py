@@ -19,6 +19,9 @@ from fieldcal.accel import AccelCalibration, ModelKind
 from fieldcal.errors import FitError, InputError, InsufficientDataError
 from fieldcal.io.csv import CsvLog
 
+#: Slowest sample rate the static detector works at (a 1 s window needs samples to judge).
+MIN_RATE_HZ = 5.0
+
 #: Largest share of poses the robust step may drop.
 MAX_DROPPED_SHARE = 0.2
 
@@ -99,6 +102,10 @@ def reduce_chunks(chunks: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray | No
         if len(dt) == 0:
             raise InsufficientDataError(f"{name} has a single sample: record a log.")
         rate = 1.0 / float(stats.median(dt))
+        if rate < MIN_RATE_HZ:
+            raise InputError(f"{name}: time steps of {1 / rate:g} s ({rate:.3g} Hz); the t column "
+                             "must be in seconds (milliseconds? divide by 1000), and static "
+                             f"detection needs at least {MIN_RATE_HZ:g} Hz.")
     accumulator = static.BlockAccumulator(static.block_length(rate if timed else None, settings))
     for t, acc, gyro in itertools.chain([first], iterator):
         accumulator.feed(t, acc, gyro)
@@ -134,13 +141,20 @@ def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool,
                    intervals: list[tuple[float, float]] | None = None,
                    name: str = "the log") -> AccelRun:
     """:func:`analyse` on a reduced recording (arrays in, no files)."""
-    detection = static.detect(blocks, timed=timed, rate_hz=rate_hz, settings=settings)
-    poses = (static.poses_from_intervals(blocks, intervals) if intervals is not None
-             else detection.poses)
+    if intervals is not None:
+        poses = static.poses_from_intervals(blocks, intervals)
+        detection = static.Detection(poses=poses, rejected=[], threshold=math.nan,
+                                     noise_reference=math.nan, timed=timed, rate_hz=rate_hz,
+                                     sample_count=int(blocks.n.sum()))
+    else:
+        detection = static.detect(blocks, timed=timed, rate_hz=rate_hz, settings=settings)
+        poses = detection.poses
     if not poses:
+        shortest = (f"{settings.min_pose_s:g} s" if timed
+                    else f"{settings.min_samples_untimed} samples")
         raise InsufficientDataError(
-            f"{name}: no static pose found. Hold the device still for at least "
-            f"{settings.min_pose_s:g} s in each orientation (see docs/recording.md).")
+            f"{name}: no static pose found. Hold the device still for at least {shortest} "
+            "in each orientation (see docs/recording.md).")
     means = np.array([p.mean for p in poses])
     if units == "auto":
         units = guess_units(float(stats.median(np.linalg.norm(means, axis=1))))
@@ -188,7 +202,7 @@ def _check_gravity_level(means: np.ndarray, raw_per_m_s2: float, gravity: float,
     level = float(stats.median(np.linalg.norm(means, axis=1))) / raw_per_m_s2
     # Scale errors of real sensors are a few per cent; 20 % off means a wrong unit or range.
     if not 0.8 * gravity < level < 1.2 * gravity:
-        raise InsufficientDataError(
+        raise InputError(
             f"The static poses read {level:.3g} m/s^2 in {units}, far from gravity "
             f"({gravity:.5g}): wrong --accel-units, or the device was not at rest.")
 

@@ -225,8 +225,10 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
             indices[canonical] = header.index(source)
     if rate_hz is not None and not (np.isfinite(rate_hz) and rate_hz > 0):
         raise InputError(f"The sample rate must be positive, got {rate_hz}.")
+    if rate_hz is not None and "t" in indices:
+        raise InputError(f"{path} has a time column t: --rate is only for logs without one.")
     log = CsvLog(path=path, delimiter=delimiter, header=header, indices=indices,
-                 rate_hz=rate_hz if "t" not in indices else None, columns=columns)
+                 rate_hz=rate_hz, columns=columns)
     if not log.triads:
         raise FormatError(f"{path} has no complete sensor triad (ax,ay,az / gx,gy,gz / mx,my,mz); "
                           f"its header is: {', '.join(header[:12])}. Rename the columns or map "

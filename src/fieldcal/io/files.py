@@ -42,12 +42,21 @@ def _temporary(output: Path) -> tuple[int, str]:
     raise InputError(f"Could not write {output}: too many stale temporary files next to it.")
 
 
+def _keep_mode(output: Path, temporary: str) -> None:
+    """A replaced file keeps its permissions."""
+    if output.exists():
+        os.chmod(temporary, output.stat().st_mode & 0o7777)
+
+
 def write_atomic(output: Path, text: str) -> None:
     """Write text to a temporary file next to ``output``, then rename it over ``output``."""
     handle, temporary = _temporary(output)
     try:
         with os.fdopen(handle, "w", encoding="utf-8", newline="") as stream:
             stream.write(text)
+            stream.flush()
+            os.fsync(stream.fileno())
+        _keep_mode(output, temporary)
         os.replace(temporary, output)
     except OSError as err:
         Path(temporary).unlink(missing_ok=True)
@@ -67,8 +76,12 @@ class AtomicWriter:
 
     def __exit__(self, kind: object, value: object, trace: object) -> None:
         try:
+            if kind is None:
+                self.stream.flush()
+                os.fsync(self.stream.fileno())
             self.stream.close()
             if kind is None:
+                _keep_mode(self.output, self.temporary)
                 os.replace(self.temporary, self.output)
         except OSError as err:
             Path(self.temporary).unlink(missing_ok=True)
