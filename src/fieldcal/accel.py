@@ -22,7 +22,7 @@ import numpy as np
 
 from fieldcal import ellipsoid, stats
 from fieldcal.errors import FitError, InsufficientDataError
-from fieldcal.model import PARAMETER_NAMES, AccelModel
+from fieldcal.model import PARAMETER_NAMES, AccelModel, corrections
 
 
 class ModelKind(enum.Enum):
@@ -127,16 +127,6 @@ def closed_form_bias_scale(means: np.ndarray, gravity: float) -> AccelModel:
 
 
 # -- maximum likelihood -----------------------------------------------------------------------
-def _corrections(thetas: np.ndarray) -> np.ndarray:
-    """M = D⁻¹ (METHODS §1) for a batch of parameter vectors (K, 9), shape (K, 3, 3)."""
-    sx, sy, sz, alpha, beta, gamma = thetas[:, 3:].T
-    m = np.zeros((len(thetas), 3, 3))
-    m[:, 0, 0], m[:, 0, 2] = 1 / sx, -alpha / sz
-    m[:, 1, 0], m[:, 1, 1], m[:, 1, 2] = -beta / sx, 1 / sy, (alpha * beta - gamma) / sz
-    m[:, 2, 2] = 1 / sz
-    return m
-
-
 def _distortion_derivatives(thetas: np.ndarray) -> np.ndarray:
     """∂D/∂(sx, sy, sz, α, β, γ) for a batch (K, 9), shape (K, 6, 3, 3)."""
     sx, sy, _, alpha, beta, gamma = thetas[:, 3:].T
@@ -153,7 +143,7 @@ def _distortion_derivatives(thetas: np.ndarray) -> np.ndarray:
 def _batch(thetas: np.ndarray, means: np.ndarray, noise_var: np.ndarray,
            gravity: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Residuals (K, N), Jacobians (K, N, 9) and variances (K, N) for K parameter vectors."""
-    correction = _corrections(thetas)
+    correction = corrections(thetas)
     calibrated = np.einsum("kij,knj->kni", correction, means[None] - thetas[:, None, :3])
     norm = np.linalg.norm(calibrated, axis=2)
     direction = calibrated / norm[..., None]

@@ -83,11 +83,10 @@ class AccelModel:
             If ``matrix`` lacks the zero pattern or the positive diagonal of the model.
         """
         correction = np.asarray(matrix, dtype=float)
-        scale_correction = np.max(np.abs(correction))
         if correction.shape != (3, 3) or not np.all(np.isfinite(correction)):
             raise FitError("Expected a finite 3x3 correction matrix, got shape "
                            f"{correction.shape}.")
-        if np.any(np.abs(correction[_ZERO_PATTERN]) > 1e-9 * scale_correction):
+        if np.any(np.abs(correction[_ZERO_PATTERN]) > 1e-9 * np.max(np.abs(correction))):
             raise FitError("The correction matrix lacks the zero pattern "
                            "[[*,0,*],[*,*,*],[0,0,*]].")
         if not np.all(np.diag(correction) > 0):
@@ -112,11 +111,7 @@ class AccelModel:
     @property
     def correction(self) -> np.ndarray:
         """M = D⁻¹ in closed form (METHODS §1), shape (3, 3); m/s^2 per raw unit."""
-        sx, sy, sz = self.scale
-        a, b, c = self.alpha, self.beta, self.gamma
-        return np.array([[1 / sx, 0.0, -a / sz],
-                         [-b / sx, 1 / sy, (a * b - c) / sz],
-                         [0.0, 0.0, 1 / sz]])
+        return corrections(self.as_vector()[None])[0]
 
     def geometric(self) -> dict[str, float]:
         """Exact geometric reading of D (METHODS §1), angles in degrees.
@@ -155,6 +150,17 @@ class AccelModel:
     def allclose(self, other: AccelModel, *, rtol: float = 1e-9, atol: float = 1e-12) -> bool:
         """True when every parameter agrees within tolerance."""
         return bool(np.allclose(self.as_vector(), other.as_vector(), rtol=rtol, atol=atol))
+
+
+def corrections(thetas: np.ndarray) -> np.ndarray:
+    """M = D⁻¹ for a batch of parameter vectors (K, 9), shape (K, 3, 3) (METHODS §1):
+    [[1/Sx, 0, −α/Sz], [−β/Sx, 1/Sy, (αβ − γ)/Sz], [0, 0, 1/Sz]]."""
+    sx, sy, sz, alpha, beta, gamma = np.asarray(thetas, dtype=float)[:, 3:].T
+    m = np.zeros((len(sx), 3, 3))
+    m[:, 0, 0], m[:, 0, 2] = 1 / sx, -alpha / sz
+    m[:, 1, 0], m[:, 1, 1], m[:, 1, 2] = -beta / sx, 1 / sy, (alpha * beta - gamma) / sz
+    m[:, 2, 2] = 1 / sz
+    return m
 
 
 def identity(*, raw_per_m_s2: float = 1.0) -> AccelModel:

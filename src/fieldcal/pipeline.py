@@ -17,6 +17,7 @@ import numpy as np
 from fieldcal import accel, coverage, static, stats
 from fieldcal.accel import AccelCalibration, ModelKind
 from fieldcal.errors import FitError, InputError, InsufficientDataError
+from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.io.csv import CsvLog
 
 #: Slowest sample rate the static detector works at (a 1 s window needs samples to judge).
@@ -61,7 +62,7 @@ class AccelRun:
         return np.linalg.norm(means, axis=1) / self.raw_per_m_s2 - self.gravity
 
 
-UNITS_PER_M_S2 = {"m/s^2": 1.0, "g": 1 / 9.80665}
+UNITS_PER_M_S2 = {"m/s^2": 1.0, "g": 1 / STANDARD_GRAVITY_M_S2}
 
 
 def guess_units(mean_norm: float) -> str:

@@ -7,10 +7,9 @@ import math
 import numpy as np
 
 from fieldcal import stats
+from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.pipeline import AccelRun
 from fieldcal.static import Detection
-
-STANDARD_GRAVITY = 9.80665
 
 
 def _span(t0: float, t1: float, timed: bool) -> str:
@@ -75,7 +74,7 @@ def calibration_lines(run: AccelRun) -> list[str]:
         factor = 1 / run.raw_per_m_s2
         label = "scale factor (1 = ideal)"
     else:
-        factor = STANDARD_GRAVITY
+        factor = STANDARD_GRAVITY_M_S2
         label = f"{unit} per g"
     scale = "  ".join(f"{a} {v * factor:.6g} ± {s * factor:.2g}"
                       for a, v, s in zip("xyz", model.scale, sigma[3:6], strict=True))

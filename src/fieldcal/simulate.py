@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import PARAMETER_NAMES, AccelModel
 
 __all__ = [
@@ -52,7 +53,6 @@ ACCEL_UNITS = ("m/s^2", "g", "counts")
 #: Sidereal rotation rate of the Earth, rad/s.
 EARTH_RATE_RAD_S = 7.292115e-5
 #: Standard gravity, m/s^2; also the definition of 1 g for the "g" and "counts" units.
-STANDARD_GRAVITY_M_S2 = 9.80665
 #: Sensitivity of the "counts" unit: a ±16 g, 16-bit accelerometer (2048 LSB per g).
 COUNTS_PER_G = 2048.0
 

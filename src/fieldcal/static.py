@@ -202,20 +202,23 @@ def block_length(rate_hz: float | None, settings: DetectorSettings) -> int:
     return max(1, round(settings.window_s * rate_hz / settings.blocks_per_window))
 
 
-def _window_stats(blocks: Blocks, half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Samples, mean (B, 3) and variance trace (B,) over blocks j−half..j+half."""
-    ref = blocks.mean[0]
-    n = blocks.n.astype(float)
-    s = blocks.mean - ref
-    cn = np.concatenate([[0.0], np.cumsum(n)])
-    cs = np.concatenate([np.zeros((1, 3)), np.cumsum(n[:, None] * s, axis=0)])
-    cq = np.concatenate([np.zeros((1, 3)), np.cumsum(blocks.m2 + n[:, None] * s**2, axis=0)])
-    count = len(n)
+def _centred_sums(values: np.ndarray, half: int) -> np.ndarray:
+    """Sum of rows j−half..j+half of ``values`` (B, ...) for every block j, by cumulative sums."""
+    cumulative = np.concatenate([np.zeros((1,) + values.shape[1:]), np.cumsum(values, axis=0)])
+    count = len(values)
     lo = np.clip(np.arange(count) - half, 0, count)
     hi = np.clip(np.arange(count) + half + 1, 0, count)
-    nw = cn[hi] - cn[lo]
-    sw = cs[hi] - cs[lo]
-    qw = cq[hi] - cq[lo]
+    return cumulative[hi] - cumulative[lo]
+
+
+def _window_stats(blocks: Blocks, half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Samples, mean (B, 3) and variance trace (B,) over blocks j−half..j+half."""
+    ref = blocks.mean[0]  # sums of deviations from it keep Σx² − (Σx)²/n exact
+    n = blocks.n.astype(float)
+    s = blocks.mean - ref
+    nw = _centred_sums(n, half)
+    sw = _centred_sums(n[:, None] * s, half)
+    qw = _centred_sums(blocks.m2 + n[:, None] * s**2, half)
     mean = sw / nw[:, None]
     var = np.clip(qw - sw * mean, 0.0, None) / np.maximum(nw - 1, 1)[:, None]
     return nw, mean + ref, var.sum(axis=1)
@@ -235,18 +238,14 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
         Sample rate; None for a log without time.
     """
     length = blocks.length
-    if timed and rate_hz:
-        window_samples = settings.window_s * rate_hz
-        settle_blocks = int(round(settings.settle_s * rate_hz / length))
-        min_samples = settings.min_pose_s * rate_hz
-    else:
-        window_samples = settings.window_samples_untimed
-        settle_blocks = 1
-        min_samples = settings.min_samples_untimed
+    if not timed or not rate_hz:
+        half = max(1, settings.window_samples_untimed // 2)
+        return _detect_untimed(blocks, _window_stats(blocks, half)[2], half, settings)
+    window_samples = settings.window_s * rate_hz
+    settle_blocks = int(round(settings.settle_s * rate_hz / length))
+    min_samples = settings.min_pose_s * rate_hz
     half = max(1, int(round(window_samples / length)) // 2)
     nw, wmean, wvar = _window_stats(blocks, half)
-    if not timed:
-        return _detect_untimed(blocks, wvar, half, settings)
     full = nw >= 0.9 * (2 * half + 1) * length
     ratio = stats.chi2_ratio_quantile(max(nw.max() - 1, 2.0), settings.false_alarm)
 
@@ -294,7 +293,7 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
         t0, t1 = float(blocks.t_start[first]), float(blocks.t_end[last - 1])
         if n < min_samples:
             continue
-        reason = _spoiled(blocks, first, last, wvar, rails)
+        reason = _spoiled(blocks, first, last, wvar, rails, settings.creep_deg)
         if reason:
             rejected.append(Rejection(t_start=t0, t_end=t1, reason=reason))
             continue
@@ -332,7 +331,7 @@ def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
         first, last = int(first) + trim, int(last) - trim
         if last - first < settings.min_samples_untimed:
             continue
-        reason = _spoiled(blocks, first, last, wvar, rails)
+        reason = _spoiled(blocks, first, last, wvar, rails, settings.creep_deg)
         if reason:
             rejected.append(Rejection(t_start=float(blocks.t_start[first]),
                                       t_end=float(blocks.t_end[last - 1]), reason=reason))
@@ -348,14 +347,8 @@ def _gyro_gate(blocks: Blocks, wmean: np.ndarray, static: np.ndarray,
                half: int) -> tuple[np.ndarray, np.ndarray]:
     """Gyro bias (median over accel-still windows) and each window's turn rate perpendicular to
     the measured gravity direction (rad/s)."""
-    gyro = blocks.gyro_mean
     n = blocks.n.astype(float)
-    cg = np.concatenate([np.zeros((1, 3)), np.cumsum(n[:, None] * gyro, axis=0)])
-    cn = np.concatenate([[0.0], np.cumsum(n)])
-    count = len(n)
-    lo = np.clip(np.arange(count) - half, 0, count)
-    hi = np.clip(np.arange(count) + half + 1, 0, count)
-    rate = (cg[hi] - cg[lo]) / (cn[hi] - cn[lo])[:, None]
+    rate = _centred_sums(n[:, None] * blocks.gyro_mean, half) / _centred_sums(n, half)[:, None]
     bias = stats.median(rate[static], axis=0) if np.any(static) else stats.median(rate, axis=0)
     rate = rate - bias
     up = wmean / np.linalg.norm(wmean, axis=1, keepdims=True)
@@ -370,7 +363,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _spoiled(blocks: Blocks, first: int, last: int, wvar: np.ndarray,
-             rails: tuple[np.ndarray, np.ndarray]) -> str:
+             rails: tuple[np.ndarray, np.ndarray], creep_deg: float) -> str:
     """Why a static run cannot serve as a pose ('' when it can); ``rails``: the log's extremes."""
     low = blocks.low[first:last].min(axis=0)
     high = blocks.high[first:last].max(axis=0)
@@ -393,7 +386,7 @@ def _spoiled(blocks: Blocks, first: int, last: int, wvar: np.ndarray,
         noise = math.sqrt(float(stats.median(wvar[first:last])))
         n_third = float(blocks.n[first:first + third].sum())
         significant = np.linalg.norm(a - b) > 5 * noise * math.sqrt(2 / n_third)
-        if drift_deg > 1.0 and significant:
+        if drift_deg > creep_deg and significant:
             return f"creep: the accel direction drifted {drift_deg:.1f}° during the pose"
     return ""
 
