@@ -684,3 +684,24 @@ def test_given_intervals_skip_detection(sim, tmp_path, capsys):
                 "--window", "20"]) == 0
     doc = calfile.read(out)["sensors"]["accel"]
     assert len(doc["intervals"]) == len(holds) and doc["intervals_unit"] == "s"
+
+
+def test_gyro_in_deg_s(tmp_path, capsys):
+    log, _ = _simulate(tmp_path, "creep", "--creep", "2")
+    lines = log.read_text(encoding="utf-8").splitlines()
+    rows = [lines[0]]
+    for line in lines[1:]:
+        fields = line.split(",")
+        fields[4:7] = [f"{float(v) * 180 / np.pi:.9g}" for v in fields[4:7]]
+        rows.append(",".join(fields))
+    degrees = _write_lines(tmp_path / "deg.csv", rows)
+    capsys.readouterr()
+    assert run(["inspect", str(log)]) == 0
+    in_rad = capsys.readouterr().out
+    assert run(["inspect", str(degrees), "--gyro-units", "deg/s"]) == 0
+    in_deg = capsys.readouterr().out
+    # The same detection, creep named at the same rate, once converted at the boundary.
+    assert in_rad.split("\n", 1)[1] == in_deg.split("\n", 1)[1]
+    assert "gyro shows turning at 1.5" in in_deg
+    assert run(["inspect", str(degrees)]) == 0
+    assert "are its units right (--gyro-units" in capsys.readouterr().out

@@ -15,13 +15,14 @@ from __future__ import annotations
 
 import enum
 import math
+import warnings
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from fieldcal import ellipsoid, stats
-from fieldcal.errors import FitError, InsufficientDataError
+from fieldcal.errors import FieldcalWarning, FitError, InsufficientDataError
 from fieldcal.model import PARAMETER_NAMES, AccelModel, corrections
 
 
@@ -225,6 +226,10 @@ def refine(start: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity:
                     break
         if steps == 0:
             break
+    else:
+        warnings.warn(f"The maximum-likelihood fit stopped after {max_iterations} iterations "
+                      "without converging; its result may be off.", FieldcalWarning,
+                      stacklevel=2)
     fisher = np.zeros((9, 9))
     fisher[np.ix_(free, free)] = jw.T @ jw
     return AccelModel.from_vector(theta), fisher, cost

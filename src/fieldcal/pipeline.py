@@ -176,9 +176,18 @@ def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool,
 RECOMMENDED_HOLD_S = 5.0
 
 
+#: A gyro at rest reading more than this (after unit conversion) has its units wrong.
+IMPLAUSIBLE_GYRO_BIAS_RAD_S = math.radians(10.0)
+
+
 def recording_notes(detection: static.Detection, poses: list[static.Pose]) -> list[str]:
     """Where the recording falls short of docs/recording.md (empty when it does not)."""
     notes = []
+    if detection.gyro_bias is not None:
+        bias = float(np.linalg.norm(detection.gyro_bias))
+        if bias > IMPLAUSIBLE_GYRO_BIAS_RAD_S:
+            notes.append(f"the gyro reads {math.degrees(bias):.3g} °/s at rest: are its units "
+                         "right (--gyro-units rad/s or deg/s)?")
     if detection.timed and poses:
         held = stats.median(np.array([p.t_end - p.t_start for p in poses]))
         if held < RECOMMENDED_HOLD_S:
