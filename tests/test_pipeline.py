@@ -46,3 +46,13 @@ def test_dropping_never_makes_coverage_insufficient():
     run = disturb(analysed(2, poses="random", n_poses=12), 0, 1.05)
     result = pipeline.calibrate(run)
     assert result.dropped == [] and result.coverage.verdict.value != "insufficient"
+
+
+def test_predicted_sigma_matches_the_fitted_one():
+    run = analysed(3)
+    fitted = pipeline.calibrate(run).calibration.sigma
+    assert np.allclose(run.predicted_sigma, fitted, rtol=0.1)
+
+
+def test_predicted_sigma_is_none_for_six_faces():
+    assert analysed(4, poses="faces").predicted_sigma is None

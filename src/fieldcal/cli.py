@@ -181,6 +181,7 @@ def inspect(input_path: str, show_poses: bool, **opts: Any) -> None:
     lines = [f"fieldcal {__version__} inspect {input_path}"]
     lines += report.detection_lines(run, limit=50)
     lines += report.coverage_lines(run)
+    lines += report.predicted_lines(run)
     if show_poses:
         lines += report.pose_lines(run)
     click.echo("\n".join(lines))

@@ -19,6 +19,7 @@ from fieldcal.accel import AccelCalibration, ModelKind
 from fieldcal.errors import FitError, InputError, InsufficientDataError
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.io.csv import CsvLog
+from fieldcal.model import AccelModel
 
 #: Slowest sample rate the static detector works at (a 1 s window needs samples to judge).
 MIN_RATE_HZ = 5.0
@@ -52,6 +53,9 @@ class AccelRun:
     weak_folds: np.ndarray | None = None
     #: How the recording compares with docs/recording.md, one line each.
     notes: list[str] = field(default_factory=list)
+    #: 1-σ the poses can deliver (Cramér-Rao bound at a nominal model), shape (9,); None when
+    #: they cannot observe every parameter.
+    predicted_sigma: np.ndarray | None = None
 
     @property
     def before(self) -> np.ndarray | None:
@@ -162,14 +166,37 @@ def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool,
     raw_per_m_s2 = UNITS_PER_M_S2.get(units)
     if raw_per_m_s2 is not None:
         _check_gravity_level(means, raw_per_m_s2, gravity, units)
-    n_columns = kind.n_parameters
+    noise = static.pooled_noise(poses, floor=blocks.quantum**2 / 12 + settings.accel_noise**2)
     return AccelRun(detection=detection, poses=poses,
-                    coverage=coverage.assess(means, n_columns=n_columns),
-                    noise_per_sample=static.pooled_noise(
-                        poses, floor=blocks.quantum**2 / 12 + settings.accel_noise**2),
-                    units=units,
+                    coverage=coverage.assess(means, n_columns=kind.n_parameters),
+                    noise_per_sample=noise, units=units,
                     raw_per_m_s2=raw_per_m_s2, gravity=gravity, kind=kind,
-                    notes=recording_notes(detection, poses))
+                    notes=recording_notes(detection, poses),
+                    predicted_sigma=predicted_sigma(poses, noise, gravity, kind))
+
+
+def predicted_sigma(poses: list[static.Pose], noise_per_sample: np.ndarray, gravity: float,
+                    kind: ModelKind) -> np.ndarray | None:
+    """1-σ of every parameter that these poses can deliver, before any fit (METHODS §6).
+
+    The Cramér-Rao bound at a nominal model (no bias, equal scales from the mean norm,
+    orthogonal axes) for the measured pose directions and noise; raw directions cost a few
+    per cent of accuracy, not the verdict.
+    """
+    means = np.array([p.mean for p in poses])
+    norms = np.linalg.norm(means, axis=1)
+    nominal = AccelModel(bias=np.zeros(3), scale=np.full(3, stats.median(norms) / gravity),
+                         alpha=0.0, beta=0.0, gamma=0.0)
+    noise_var = np.array([noise_per_sample / p.n for p in poses])
+    try:
+        bound = accel.cramer_rao(nominal, gravity * means / norms[:, None], noise_var, gravity,
+                                 kind)
+    except np.linalg.LinAlgError:
+        return None
+    diagonal = np.diag(bound)
+    if not np.all(np.isfinite(diagonal)) or np.any(diagonal[kind.free] <= 0):
+        return None
+    return np.sqrt(np.clip(diagonal, 0.0, None))
 
 
 #: Hold time docs/recording.md recommends, seconds.

@@ -51,6 +51,27 @@ def coverage_lines(run: AccelRun) -> list[str]:
     return lines
 
 
+def predicted_lines(run: AccelRun) -> list[str]:
+    """The 1-σ the poses can deliver, in the units of the calibration summary."""
+    sigma = run.predicted_sigma
+    if sigma is None:
+        return ["predicted 1σ: not available (the poses cannot observe every parameter)"]
+    factor, label = _scale_factor(run)
+    lines = ["predicted 1σ (Cramér-Rao bound of these poses, before fitting):",
+             f"  bias   {' '.join(f'{v:.2g}' for v in sigma[:3])} [{run.units}]",
+             f"  scale  {' '.join(f'{v * factor:.2g}' for v in sigma[3:6])} [{label}]"]
+    if run.kind.n_parameters == 9:
+        lines.append(f"  angles {' '.join(f'{math.degrees(v):.2g}' for v in sigma[6:])} [°]")
+    return lines
+
+
+def _scale_factor(run: AccelRun) -> tuple[float, str]:
+    """Multiplier from raw units per m/s^2 to the printed scale unit, and its label."""
+    if run.raw_per_m_s2 is not None:
+        return 1 / run.raw_per_m_s2, "scale factor (1 = ideal)"
+    return STANDARD_GRAVITY_M_S2, f"{run.units} per g"
+
+
 def pose_lines(run: AccelRun) -> list[str]:
     lines = ["  #  span                     samples  mean (raw)"]
     for i, pose in enumerate(run.poses):
@@ -70,12 +91,7 @@ def calibration_lines(run: AccelRun) -> list[str]:
     bias = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in zip("xyz", model.bias, sigma[:3],
                                                                    strict=True))
     lines.append(f"bias      {bias}  [{unit}]")
-    if run.raw_per_m_s2 is not None:
-        factor = 1 / run.raw_per_m_s2
-        label = "scale factor (1 = ideal)"
-    else:
-        factor = STANDARD_GRAVITY_M_S2
-        label = f"{unit} per g"
+    factor, label = _scale_factor(run)
     scale = "  ".join(f"{a} {v * factor:.6g} ± {s * factor:.2g}"
                       for a, v, s in zip("xyz", model.scale, sigma[3:6], strict=True))
     lines.append(f"scale     {scale}  [{label}]")
