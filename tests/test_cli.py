@@ -705,3 +705,12 @@ def test_gyro_in_deg_s(tmp_path, capsys):
     assert "gyro shows turning at 1.5" in in_deg
     assert run(["inspect", str(degrees)]) == 0
     assert "are its units right (--gyro-units" in capsys.readouterr().out
+
+
+def test_apply_and_calibrate_name_the_same_bad_line(sim, tmp_path, capsys):
+    lines = sim.lines
+    lines.insert(50, "")
+    lines[120] = "1.0,2.0,oops,3.0,0,0,0"
+    log = _write_lines(tmp_path / "bad.csv", lines)
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2, r"line 121 ", log)
+    expect_error(capsys, ["apply", sim.cal, log, "-o", tmp_path / "o.csv"], 2, r"line 121 ", log)

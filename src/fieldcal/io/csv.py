@@ -158,19 +158,12 @@ def read_lines(stream: TextIO, rows: int, path: Path) -> list[str]:
 
 def _parse(lines: list[str], delimiter: str, usecols: list[int], row: int,
            path: Path) -> np.ndarray:
-    """Parse lines (blank ones are skipped by loadtxt); ``row`` lines came before them."""
+    """Parse lines holding data rows ``row`` onwards (counted from 0, blank lines skipped)."""
     try:
-        data = np.loadtxt(lines, delimiter=delimiter, usecols=usecols, ndmin=2, dtype=float)
+        return np.loadtxt(lines, delimiter=delimiter, usecols=usecols, ndmin=2, dtype=float,
+                          comments=None)
     except ValueError as err:
-        line = _first_bad_line(lines, delimiter, usecols)
-        if line is None:
-            raise FormatError(f"{path}: a line is not numeric CSV in the expected columns "
-                              f"({_short(err)}): fix or remove it.") from err
-        text = lines[line].strip()
-        shown = text[:60] + ("..." if len(text) > 60 else "")
-        raise FormatError(f"{path}: line {row + line + 2} is not numeric CSV in the expected "
-                          f"columns ({shown!r}): fix or remove it.") from err
-    return data
+        raise _bad_line(path, delimiter, usecols, row, err) from err
 
 
 def _first_bad_line(lines: list[str], delimiter: str, usecols: list[int]) -> int | None:
