@@ -87,6 +87,16 @@ def _write_lines(path: Path, lines: list[str]) -> Path:
     return path
 
 
+def _scale_columns(lines: list[str], columns: slice, factor: float) -> list[str]:
+    """The log's lines with some columns multiplied by ``factor``."""
+    rows = [lines[0]]
+    for line in lines[1:]:
+        fields = line.split(",")
+        fields[columns] = [f"{factor * float(v):.9g}" for v in fields[columns]]
+        rows.append(",".join(fields))
+    return rows
+
+
 def _replace_row(sim: Sim, path: Path, index: int, row: str) -> Path:
     lines = sim.lines
     lines[index] = row
@@ -255,13 +265,7 @@ def test_impossible_gravity_options(sim, tmp_path, capsys, args, match):
 @pytest.mark.parametrize("factor", [0.45, 0.75, 1.25])
 def test_log_in_m_s2_far_from_gravity(sim, tmp_path, capsys, factor):
     """A log said to be in m/s^2 whose static norm is 25 % or more off cannot be at rest."""
-    lines = sim.lines
-    out_lines = [lines[0]]
-    for line in lines[1:]:
-        fields = line.split(",")
-        fields[1:4] = [f"{factor * float(v):.9g}" for v in fields[1:4]]
-        out_lines.append(",".join(fields))
-    log = _write_lines(tmp_path / "weak.csv", out_lines)
+    log = _write_lines(tmp_path / "weak.csv", _scale_columns(sim.lines, slice(1, 4), factor))
     out = tmp_path / "o.json"
     expect_error(capsys, ["calibrate", log, "-o", out, "--accel-units", "m/s^2"], 2,
                  r"far from gravity", log)
@@ -689,12 +693,7 @@ def test_given_intervals_skip_detection(sim, tmp_path, capsys):
 def test_gyro_in_deg_s(tmp_path, capsys):
     log, _ = _simulate(tmp_path, "creep", "--creep", "2")
     lines = log.read_text(encoding="utf-8").splitlines()
-    rows = [lines[0]]
-    for line in lines[1:]:
-        fields = line.split(",")
-        fields[4:7] = [f"{float(v) * 180 / np.pi:.9g}" for v in fields[4:7]]
-        rows.append(",".join(fields))
-    degrees = _write_lines(tmp_path / "deg.csv", rows)
+    degrees = _write_lines(tmp_path / "deg.csv", _scale_columns(lines, slice(4, 7), 180 / np.pi))
     capsys.readouterr()
     assert run(["inspect", str(log)]) == 0
     in_rad = capsys.readouterr().out

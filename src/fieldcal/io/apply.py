@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from fieldcal.errors import FormatError
-from fieldcal.io.csv import CHUNK_ROWS, TRIADS, CsvLog, _open_text, _parse, read_lines
-from fieldcal.io.files import AtomicWriter
+from fieldcal.io.csv import CHUNK_ROWS, TRIADS, CsvLog, _parse, read_lines
+from fieldcal.io.files import AtomicWriter, open_text
 from fieldcal.model import AccelModel
 
 
@@ -27,7 +27,7 @@ def apply_accel(log: CsvLog, model: AccelModel, output: Path) -> int:
         raise FormatError(f"{log.path} has no accelerometer columns ax, ay, az to calibrate.")
     positions = [log.indices[c] for c in TRIADS["accel"]]
     rows = 0
-    with _open_text(log.path) as stream, AtomicWriter(output) as writer:
+    with open_text(log.path) as stream, AtomicWriter(output) as writer:
         writer.stream.write(stream.readline())
         while True:
             lines = [line for line in read_lines(stream, CHUNK_ROWS, log.path)

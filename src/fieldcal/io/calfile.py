@@ -13,6 +13,7 @@ import numpy as np
 
 from fieldcal import __version__, stats
 from fieldcal.errors import FormatError, InputError
+from fieldcal.io.files import open_text
 from fieldcal.model import AccelModel
 from fieldcal.pipeline import AccelRun
 
@@ -120,13 +121,10 @@ def dumps(doc: dict[str, Any]) -> str:
 def read(path: Path) -> dict[str, Any]:
     """Load and validate a calibration file."""
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        raise InputError(f"{path} does not exist: check the path.") from err
+        with open_text(path) as stream:
+            text = stream.read()
     except UnicodeDecodeError as err:
         raise FormatError(f"{path} is not a UTF-8 JSON calibration file.") from err
-    except OSError as err:
-        raise InputError(f"Could not read {path}: {err.strerror or err}.") from err
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as err:

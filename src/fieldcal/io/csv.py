@@ -17,6 +17,7 @@ from typing import NamedTuple, TextIO
 import numpy as np
 
 from fieldcal.errors import FormatError, InputError
+from fieldcal.io.files import open_text
 
 TRIADS = {"accel": ("ax", "ay", "az"), "gyro": ("gx", "gy", "gz"), "mag": ("mx", "my", "mz")}
 CHUNK_ROWS = 50_000
@@ -58,7 +59,7 @@ class CsvLog:
         usecols = [self.indices[c] for c in wanted]
         last_t = -np.inf
         row = 0
-        with _open_text(self.path) as stream:
+        with open_text(self.path) as stream:
             stream.readline()
             while True:
                 data = self._read_rows(stream, usecols, rows, row)
@@ -108,7 +109,7 @@ class CsvLog:
 
 def _line_of(path: Path, data_row: int) -> int:
     """Line number in the file (header = 1) of a data row counted from 0, blank lines skipped."""
-    with _open_text(path) as stream:
+    with open_text(path) as stream:
         stream.readline()
         seen = -1
         for number, line in enumerate(stream, start=2):
@@ -123,7 +124,7 @@ def _bad_line(path: Path, delimiter: str, usecols: list[int], first_row: int,
               err: Exception) -> FormatError:
     """The error naming the first unparsable line at or after data row ``first_row``."""
     start = _line_of(path, first_row)
-    with _open_text(path) as stream:
+    with open_text(path) as stream:
         for number, line in enumerate(stream, start=1):
             if number < start or not line.rstrip("\r\n"):
                 continue
@@ -134,17 +135,6 @@ def _bad_line(path: Path, delimiter: str, usecols: list[int], first_row: int,
                                    f"columns ({shown!r}): fix or remove it.")
     return FormatError(f"{path}: a line is not numeric CSV in the expected columns "
                        f"({_short(err)}): fix or remove it.")
-
-
-def _open_text(path: Path) -> TextIO:
-    try:
-        return open(path, encoding="utf-8-sig", newline="")  # noqa: SIM115 - returned to caller
-    except FileNotFoundError as err:
-        raise InputError(f"{path} does not exist: check the path.") from err
-    except IsADirectoryError as err:
-        raise InputError(f"{path} is a folder, not a CSV file.") from err
-    except OSError as err:
-        raise InputError(f"Could not read {path}: {err.strerror or err}.") from err
 
 
 def read_lines(stream: TextIO, rows: int, path: Path) -> list[str]:
@@ -195,7 +185,7 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
         Sample rate for a log without a ``t`` column.
     """
     try:
-        with _open_text(path) as stream:
+        with open_text(path) as stream:
             header_line = stream.readline()
     except UnicodeDecodeError as err:
         raise FormatError(f"{path} is not a UTF-8 text CSV (binary data?): export the log "
@@ -232,7 +222,7 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
 def read_intervals(path: Path) -> list[tuple[float, float]]:
     """A ``start,end`` CSV of static intervals (seconds), validated."""
     try:
-        with _open_text(path) as stream:
+        with open_text(path) as stream:
             header = [h.strip() for h in stream.readline().strip().split(",")]
             if header != ["start", "end"]:
                 raise FormatError(f"{path} must have the header 'start,end', got "

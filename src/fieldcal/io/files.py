@@ -4,8 +4,21 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TextIO
 
 from fieldcal.errors import InputError
+
+
+def open_text(path: Path) -> TextIO:
+    """Open a UTF-8 text file for reading (a byte-order mark is dropped); typed errors."""
+    try:
+        return open(path, encoding="utf-8-sig", newline="")  # noqa: SIM115 - returned to caller
+    except FileNotFoundError as err:
+        raise InputError(f"{path} does not exist: check the path.") from err
+    except IsADirectoryError as err:
+        raise InputError(f"{path} is a folder, not a file.") from err
+    except OSError as err:
+        raise InputError(f"Could not read {path}: {err.strerror or err}.") from err
 
 
 def check_output(output: Path, *inputs: Path) -> Path:
