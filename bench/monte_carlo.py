@@ -132,7 +132,7 @@ def one_run(scenario: str, index: int, seed: int) -> dict:
     for q, h in zip(run.poses, hold_of, strict=True):
         if sim.disturbed[h]:
             b0 = sim.bump_start_s[h]
-            if q.t_start < b0 + cfg.bump_s and q.t_end > b0:
+            if any(a < b0 + cfg.bump_s and b > b0 for a, b in q.spans):
                 used_knock_spans += 1
 
     out.update({
@@ -360,17 +360,17 @@ def render(summaries: dict[str, dict], args: argparse.Namespace, elapsed: float,
             add("")
         if s.get("fate") and (s["fate"].get("creep") or s["fate"].get("knock")):
             add("Fate of the disturbed holds (counted over all successful runs; a knocked hold "
-                "is usually split into two static runs):")
+                "gives two still stretches, kept as one pose of two spans when they agree):")
             add("")
             add("| hold kind | holds | no static run found | rejected by detector "
-                "| dropped by robust step | used (≥1 pose) | used poses | split in ≥2 |")
+                "| dropped by robust step | used (≥1 pose) | used poses | used as ≥2 poses |")
             add("|---|---|---|---|---|---|---|---|")
             for kind, f in s["fate"].items():
                 add(f"| {kind} | {f['holds']} | {f['no_pose_detected']} | {f['rejected']} "
                     f"| {f['dropped']} | {f['used']} | {f['used_poses']} | {f['split']} |")
             add("")
-            add(f"Used poses that lie on a creeping hold: {s['used_creep']}; used poses whose "
-                f"span contains the knock itself: {s['used_knock_spans']}. "
+            add(f"Used poses that lie on a creeping hold: {s['used_creep']}; used poses that "
+                f"average the knock itself: {s['used_knock_spans']}. "
                 f"Reasons: {s['reasons'] or 'none'}.")
             add("")
     return "\n".join(lines) + "\n"
