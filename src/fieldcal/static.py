@@ -176,7 +176,8 @@ class BlockAccumulator:
         return Blocks(length=self.length, start=cat["start"], end=cat["start"] + cat["n"],
                       t_start=cat["t_start"], t_end=cat["t_end"], n=cat["n"],
                       mean=cat["mean"], m2=cat["m2"], low=cat["low"], high=cat["high"],
-                      gyro_mean=cat.get("gyro_mean"), quantum=self._quantum)
+                      gyro_mean=cat.get("gyro_mean"),
+                      quantum=np.zeros(3) if self._quantum is None else self._quantum)
 
 
 def _quantum(accel: np.ndarray) -> np.ndarray:
@@ -462,7 +463,7 @@ def pooled_noise(poses: list[Pose], floor: np.ndarray | float = 0.0) -> np.ndarr
     noise at all: rounding alone has variance q²/12.
     """
     values = np.array([p.batch_variance for p in poses])
-    dof = float(stats.median([p.batch_dof for p in poses]))
+    dof = float(stats.median(np.array([p.batch_dof for p in poses])))
     pooled = stats.median(values, axis=0) / (1 - 2 / (9 * dof)) ** 3
     pooled = np.maximum(pooled, floor)
     if not np.all(pooled > 0):

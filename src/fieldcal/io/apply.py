@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from fieldcal.errors import FormatError
-from fieldcal.io.csv import CHUNK_ROWS, TRIADS, CsvLog, _parse, read_lines
+from fieldcal.io.csv import CHUNK_ROWS, TRIADS, CsvLog, _line_of, _parse, read_lines
 from fieldcal.io.files import AtomicWriter, open_text
 from fieldcal.model import AccelModel
 
@@ -36,12 +36,12 @@ def apply_accel(log: CsvLog, model: AccelModel, output: Path) -> int:
                 break
             raw = _parse(lines, log.delimiter, positions, rows, log.path)
             if not np.all(np.isfinite(raw)):
-                line = rows + int(np.argmax(~np.all(np.isfinite(raw), axis=1))) + 2
-                raise FormatError(f"{log.path}: line {line} has a NaN or infinite accel value.")
+                bad = _line_of(log.path, rows + int(np.argmax(~np.all(np.isfinite(raw), axis=1))))
+                raise FormatError(f"{log.path}: line {bad} has a NaN or infinite accel value.")
             calibrated = model.apply(raw)
             out = []
-            for line, values in zip(lines, calibrated.tolist(), strict=True):
-                fields = line.rstrip("\r\n").split(log.delimiter)
+            for text, values in zip(lines, calibrated.tolist(), strict=True):
+                fields = text.rstrip("\r\n").split(log.delimiter)
                 for position, value in zip(positions, values, strict=True):
                     fields[position] = f"{value:.9g}"
                 out.append(log.delimiter.join(fields))

@@ -41,7 +41,7 @@ def validate(document: dict[str, Any]) -> None:
     try:
         _schema_v1.validate(document)
     except fastjsonschema.JsonSchemaException as err:
-        raise FormatError(f"not a valid fieldcal calibration: {err.message}") from err
+        raise FormatError(f"not a valid fieldcal calibration: {err}") from err
 
 
 def _finite_or_none(value: float) -> float | None:
