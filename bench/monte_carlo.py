@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fieldcal import accel, pipeline, static
+from fieldcal import accel, pipeline, static, stats
 from fieldcal.model import PARAMETER_NAMES, AccelModel
 from fieldcal.simulate import SimConfig, raw_per_m_s2, simulate
 
@@ -225,10 +225,14 @@ def summarise(scenario: str, results: list[dict]) -> dict:
         }
     # Norm errors (before / in-sample / LOO), per run RMS and max.
     def per_run(key: str) -> tuple[np.ndarray, np.ndarray]:
-        vals = [r[key] for r in ok if r[key] is not None]
-        return (np.array([math.sqrt(np.mean(v**2)) for v in vals]),
-                np.array([np.max(np.abs(v)) for v in vals]))
+        # NaN marks a held-out pose the others cannot predict (pipeline.calibrate).
+        summaries = [stats.rms_and_max(r[key]) for r in ok if r[key] is not None]
+        summaries = [x for x in summaries if x is not None]
+        return (np.array([x[0] for x in summaries]), np.array([x[1] for x in summaries]))
     s["norms"] = {k: per_run(k) for k in ("before", "residuals", "loo")}
+    s["unpredicted_folds"] = int(sum(np.sum(~np.isfinite(r["loo"])) for r in ok
+                                     if r["loo"] is not None))
+    s["folds"] = int(sum(len(r["loo"]) for r in ok if r["loo"] is not None))
     # Fate of the creeping / knocked holds.
     fate = {}
     for kind in ("creep", "knock", "creep+knock", "clean"):
@@ -353,6 +357,10 @@ def render(summaries: dict[str, dict], args: argparse.Namespace, elapsed: float,
                 f"| {mm(nl[1])} |")
             add("")
             ratio_max = nr[1] / nr[0]
+            add(f"Leave-one-out folds whose other poses could not be used (cond(H) > 20 "
+                f"without the pose; left out of the figures): {s['unpredicted_folds']} of "
+                f"{s['folds']}.")
+            add("")
             add(f"In-sample max/RMS: mean {np.mean(ratio_max):.2f}, 99th percentile "
                 f"{np.quantile(ratio_max, 0.99):.2f}, share of runs with max ≥ 4.4×RMS "
                 f"(the paper's 0.0031/7.0e-4): {_pct(np.mean(ratio_max >= 4.4))}; "
