@@ -51,8 +51,18 @@ def test_dropping_never_makes_coverage_insufficient():
 def test_predicted_sigma_matches_the_fitted_one():
     run = analysed(3)
     fitted = pipeline.calibrate(run).calibration.sigma
-    assert np.allclose(run.predicted_sigma, fitted, rtol=0.1)
+    assert np.allclose(pipeline.predicted_sigma(run), fitted, rtol=0.1)
 
 
 def test_predicted_sigma_is_none_for_six_faces():
-    assert analysed(4, poses="faces").predicted_sigma is None
+    assert pipeline.predicted_sigma(analysed(4, poses="faces")) is None
+
+
+def test_leave_one_out_conditions_match_one_at_a_time():
+    from fieldcal import coverage
+    means = np.array([p.mean for p in analysed(5).poses])
+    fast = coverage.leave_one_out_conditions(means)
+    slow = [coverage.condition_number(np.delete(means, i, axis=0) /
+                                      np.linalg.norm(np.delete(means, i, axis=0), axis=1,
+                                                     keepdims=True)) for i in range(len(means))]
+    assert np.allclose(fast, slow)

@@ -175,13 +175,13 @@ def _refuse_foreign(target: Path) -> None:
 @_detector_options
 def inspect(input_path: str, show_poses: bool, **opts: Any) -> None:
     """Show detected static intervals, pose coverage and advice; writes nothing."""
-    from fieldcal import report
+    from fieldcal import pipeline, report
 
     run = _analyse(input_path, opts)
     lines = [f"fieldcal {__version__} inspect {input_path}"]
     lines += report.detection_lines(run, limit=50)
     lines += report.coverage_lines(run)
-    lines += report.predicted_lines(run)
+    lines += report.predicted_lines(run, pipeline.predicted_sigma(run))
     if show_poses:
         lines += report.pose_lines(run)
     click.echo("\n".join(lines))

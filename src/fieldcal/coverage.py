@@ -60,6 +60,20 @@ def condition_number(directions: np.ndarray, n_columns: int = 9) -> float:
     return float(s[0] / s[-1]) if s[-1] > 1e-12 * s[0] else float("inf")
 
 
+def leave_one_out_conditions(means: np.ndarray, n_columns: int = 9) -> np.ndarray:
+    """cond(H) of the poses without each pose in turn, shape (N,); inf when unobservable."""
+    u = np.asarray(means, dtype=float)
+    u = u / np.linalg.norm(u, axis=1, keepdims=True)
+    count = len(u)
+    if count - 1 < n_columns:
+        return np.full(count, np.inf)
+    h = design(u, n_columns)
+    others = np.array([np.delete(h, i, axis=0) for i in range(count)])  # (N, N-1, p)
+    s = np.linalg.svd(others, compute_uv=False)
+    with np.errstate(divide="ignore"):
+        return np.where(s[:, -1] > 1e-12 * s[:, 0], s[:, 0] / s[:, -1], np.inf)
+
+
 @dataclass(frozen=True, kw_only=True, eq=False)
 class Coverage:
     poses: int

@@ -25,5 +25,14 @@ class FitError(FieldcalError):
     """The fit failed: the data are not consistent with an ellipsoid (not positive definite)."""
 
 
+class SchemaViolation(ValueError):  # noqa: N818 - the generated validator's name for it
+    """A document breaks the calibration file's JSON Schema (raised by io/_schema_v1.py)."""
+
+    def __init__(self, message: str, value: object = None, name: str | None = None,
+                 rule: str | None = None) -> None:
+        super().__init__(message)
+        self.message, self.value, self.name, self.rule = message, value, name, rule
+
+
 class FieldcalWarning(UserWarning):
     """A calibration was produced but is weak (marginal coverage, dropped poses...)."""

@@ -53,9 +53,6 @@ class AccelRun:
     weak_folds: np.ndarray | None = None
     #: How the recording compares with docs/recording.md, one line each.
     notes: list[str] = field(default_factory=list)
-    #: 1-σ the poses can deliver (Cramér-Rao bound at a nominal model), shape (9,); None when
-    #: they cannot observe every parameter.
-    predicted_sigma: np.ndarray | None = None
 
     @property
     def before(self) -> np.ndarray | None:
@@ -171,26 +168,24 @@ def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool,
                     coverage=coverage.assess(means, n_columns=kind.n_parameters),
                     noise_per_sample=noise, units=units,
                     raw_per_m_s2=raw_per_m_s2, gravity=gravity, kind=kind,
-                    notes=recording_notes(detection, poses),
-                    predicted_sigma=predicted_sigma(poses, noise, gravity, kind))
+                    notes=recording_notes(detection, poses))
 
 
-def predicted_sigma(poses: list[static.Pose], noise_per_sample: np.ndarray, gravity: float,
-                    kind: ModelKind) -> np.ndarray | None:
+def predicted_sigma(run: AccelRun) -> np.ndarray | None:
     """1-σ of every parameter that these poses can deliver, before any fit (METHODS §6).
 
     The Cramér-Rao bound at a nominal model (no bias, equal scales from the mean norm,
     orthogonal axes) for the measured pose directions and noise; raw directions cost a few
     per cent of accuracy, not the verdict.
     """
-    means = np.array([p.mean for p in poses])
+    means = np.array([p.mean for p in run.poses])
     norms = np.linalg.norm(means, axis=1)
-    nominal = AccelModel(bias=np.zeros(3), scale=np.full(3, stats.median(norms) / gravity),
+    nominal = AccelModel(bias=np.zeros(3), scale=np.full(3, stats.median(norms) / run.gravity),
                          alpha=0.0, beta=0.0, gamma=0.0)
-    noise_var = np.array([noise_per_sample / p.n for p in poses])
+    kind = run.kind
     try:
-        bound = accel.cramer_rao(nominal, gravity * means / norms[:, None], noise_var, gravity,
-                                 kind)
+        bound = accel.cramer_rao(nominal, run.gravity * means / norms[:, None],
+                                 _pose_noise(run, run.poses), run.gravity, kind)
     except np.linalg.LinAlgError:
         return None
     diagonal = np.diag(bound)
@@ -283,9 +278,7 @@ def calibrate(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
                 is coverage.Verdict.INSUFFICIENT):
             break  # keep the pose rather than lose the coverage
         dropped.append(Dropped(pose=poses.pop(worst), reason=reason))
-    directions = means / np.linalg.norm(means, axis=1, keepdims=True)
-    weak = np.array([coverage.condition_number(np.delete(directions, i, axis=0), n_columns)
-                     > coverage.REFUSE_ABOVE for i in range(len(poses))])
+    weak = coverage.leave_one_out_conditions(means, n_columns) > coverage.REFUSE_ABOVE
     if result.cross_validated is not None and weak.any():
         # Without such a pose the others cannot determine the model: no prediction.
         result = dataclasses.replace(

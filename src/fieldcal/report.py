@@ -51,9 +51,8 @@ def coverage_lines(run: AccelRun) -> list[str]:
     return lines
 
 
-def predicted_lines(run: AccelRun) -> list[str]:
-    """The 1-σ the poses can deliver, in the units of the calibration summary."""
-    sigma = run.predicted_sigma
+def predicted_lines(run: AccelRun, sigma: np.ndarray | None) -> list[str]:
+    """The 1-σ the poses can deliver (``pipeline.predicted_sigma``), in the summary's units."""
     if sigma is None:
         return ["predicted 1σ: not available (the poses cannot observe every parameter)"]
     factor, label = _scale_factor(run)

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from fieldcal import __version__, stats
-from fieldcal.errors import FormatError, InputError
+from fieldcal.errors import FormatError, InputError, SchemaViolation
 from fieldcal.io.files import open_text
 from fieldcal.model import AccelModel
 from fieldcal.pipeline import AccelRun
@@ -34,14 +34,12 @@ def validate(document: dict[str, Any]) -> None:
     Uses the validator generated from :func:`schema` by scripts/gen-schema-validator, so no
     schema is compiled at start-up.
     """
-    import fastjsonschema  # noqa: PLC0415 - only files need it
-
-    from fieldcal.io import _schema_v1  # noqa: PLC0415
+    from fieldcal.io import _schema_v1  # noqa: PLC0415 - only files need it
 
     try:
         _schema_v1.validate(document)
-    except fastjsonschema.JsonSchemaException as err:
-        raise FormatError(f"not a valid fieldcal calibration: {err}") from err
+    except SchemaViolation as err:
+        raise FormatError(f"not a valid fieldcal calibration: {err.message}") from err
 
 
 def _finite_or_none(value: float) -> float | None:
