@@ -18,7 +18,7 @@ from fieldcal import accel, coverage, static, stats
 from fieldcal.accel import AccelCalibration, ModelKind
 from fieldcal.errors import FitError, InputError, InsufficientDataError
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
-from fieldcal.io.csv import CsvLog
+from fieldcal.io.csv import Chunk, CsvLog
 from fieldcal.model import AccelModel
 
 #: Slowest sample rate the static detector works at (a 1 s window needs samples to judge).
@@ -83,9 +83,11 @@ def reduce(log: CsvLog, settings: static.DetectorSettings, *,
     """
     if "accel" not in log.triads:
         raise InputError(f"{log.path} has no accelerometer columns ax, ay, az.")
-    chunks = ((c.t, c.triads["accel"],
-               None if "gyro" not in c.triads else c.triads["gyro"] * gyro_rad_s_per_unit)
-              for c in log.chunks())
+    def gyro_rad_s(chunk: Chunk) -> np.ndarray | None:
+        gyro = chunk.triads.get("gyro")
+        return gyro if gyro is None or gyro_rad_s_per_unit == 1.0 else gyro * gyro_rad_s_per_unit
+
+    chunks = ((c.t, c.triads["accel"], gyro_rad_s(c)) for c in log.chunks())
     timed_by_column = "t" in log.indices
     return reduce_chunks(chunks, settings, timed=log.timed, rate_hz=log.rate_hz,
                          rate_from_time=timed_by_column, name=str(log.path))

@@ -57,6 +57,7 @@ class CsvLog:
         for triad in self.triads:
             wanted.extend(TRIADS[triad])
         usecols = [self.indices[c] for c in wanted]
+        starts = {name: wanted.index(TRIADS[name][0]) for name in self.triads}
         last_t = -np.inf
         row = 0
         with open_text(self.path) as stream:
@@ -83,8 +84,8 @@ class CsvLog:
                     t = (row + np.arange(len(data))) / self.rate_hz
                 else:
                     t = (row + np.arange(len(data))).astype(float)
-                triads = {name: np.column_stack([values[c] for c in TRIADS[name]])
-                          for name in self.triads}
+                # The triads were parsed in column order: slices of ``data``, not copies.
+                triads = {name: data[:, start:start + 3] for name, start in starts.items()}
                 yield Chunk(first_row=row, t=t, triads=triads)
                 row += len(data)
         if row == 0:
