@@ -9,8 +9,9 @@ else works on blocks:
 - noise reference: the median statistic of the windows judged static, iterated from the
   quietest tenth, floored by quantisation (a 1-LSB flicker on every axis is noise) and by a
   user-given noise density, so quantised logs and handling at the start do not break it;
-- threshold: the χ² variance-ratio quantile for the window's degrees of freedom at a small
-  false-alarm probability (≈ 1.7 for 101 samples), not a hand-set k;
+- threshold: the χ² variance-ratio quantile at a small false-alarm probability, not a hand-set
+  k. It uses one axis's degrees of freedom (≈ 1.7 for 101 samples at 1e-5), as if one axis
+  carried all the noise: the conservative case, and some allowance for coloured noise;
 - gyro gate (when a gyro is present): the window-mean rate, bias removed, perpendicular to the
   measured gravity direction must stay under ``gyro_gate_rad_s``; turning about gravity does not
   move the accelerometer's reading and is allowed;
