@@ -60,7 +60,7 @@ def test_the_generated_validator_agrees_with_the_schema(document):
 def test_round_trip_gives_the_same_correction(document, tmp_path):
     path = tmp_path / "c.json"
     path.write_text(calfile.dumps(document), encoding="utf-8")
-    model = calfile.accel_model(calfile.read(path))
+    model = calfile.accel_model(calfile.read(path), path)
     m, b = calfile.correction(document, "accel")
     assert (model.correction - m).max() < 1e-12 and (model.bias - b).max() < 1e-12
 

@@ -631,7 +631,7 @@ def test_no_command_is_one_line(capsys):
 def test_interval_outside_the_log_is_a_bad_argument(sim, tmp_path, capsys):
     intervals = _write_lines(tmp_path / "iv.csv", ["start,end", "5000,5010"])
     expect_error(capsys, ["calibrate", sim.log, "-o", tmp_path / "o.json", "--intervals",
-                          intervals], 2, r"holds no complete block", sim.log)
+                          intervals], 2, r"reaches outside the log", sim.log)
 
 
 def test_parse_error_names_the_line_and_shows_it(sim, tmp_path, capsys):
@@ -713,3 +713,80 @@ def test_apply_and_calibrate_name_the_same_bad_line(sim, tmp_path, capsys):
     log = _write_lines(tmp_path / "bad.csv", lines)
     expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2, r"line 121 ", log)
     expect_error(capsys, ["apply", sim.cal, log, "-o", tmp_path / "o.csv"], 2, r"line 121 ", log)
+
+
+def test_overlapping_intervals_are_refused(sim, tmp_path, capsys):
+    holds = sim.truth["holds_s"]
+    twice = _intervals_file(tmp_path / "iv.csv", holds + holds)
+    expect_error(capsys, ["calibrate", sim.log, "-o", tmp_path / "o.json", "--intervals", twice],
+                 2, r"overlap: each sample may serve one pose only", sim.log)
+
+
+def test_intervals_that_run_into_motion_are_refused(sim, tmp_path, capsys):
+    long = [[a, b + 1.5] for a, b in sim.truth["holds_s"][:-1]]
+    intervals = _intervals_file(tmp_path / "iv.csv", long)
+    expect_error(capsys, ["calibrate", sim.log, "-o", tmp_path / "o.json", "--intervals",
+                          intervals], 3, r"is not still: its accel scatter", sim.log)
+
+
+def test_raw_counts_of_any_size_keep_their_cross_validation(sim, tmp_path, capsys):
+    log = _write_lines(tmp_path / "big.csv", _scale_columns(sim.lines, slice(1, 4), 1e6))
+    out = tmp_path / "o.json"
+    assert run(["calibrate", str(log), "-o", str(out), "-q"]) == 0
+    quality = calfile.read(out)["sensors"]["accel"]["quality"]
+    reference = calfile.read(sim.cal)["sensors"]["accel"]["quality"]
+    assert quality["cross_validated"]["rms"] == pytest.approx(
+        reference["cross_validated"]["rms"], rel=1e-3)
+
+
+@pytest.mark.parametrize("value", ["-1", "nan"])
+def test_bad_accel_noise_is_refused(sim, tmp_path, capsys, value):
+    expect_error(capsys, ["calibrate", sim.log, "-o", tmp_path / "o.json", "--accel-noise",
+                          value], 2, r"--accel-noise must be a noise level", sim.log)
+
+
+def test_apply_refuses_a_calibration_for_another_unit(sim, tmp_path, capsys):
+    example = Path(__file__).resolve().parents[1] / "examples" / "ck_acc_log" / "acc_log.csv"
+    out = tmp_path / "g.cal.json"
+    assert run(["calibrate", str(example), "-o", str(out), "-q"]) == 0
+    expect_error(capsys, ["apply", out, sim.log, "-o", tmp_path / "o.csv"], 2,
+                 r"is for another sensor, range or unit", sim.log)
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_apply_refuses_a_matrix_outside_the_convention(sim, tmp_path, capsys):
+    doc = json.loads(sim.cal.read_text(encoding="utf-8"))
+    doc["sensors"]["accel"]["correction"]["matrix"][0][1] = 0.01
+    cal = tmp_path / "full.cal.json"
+    cal.write_text(json.dumps(doc), encoding="utf-8")
+    expect_error(capsys, ["apply", cal, sim.log, "-o", tmp_path / "o.csv"], 2,
+                 r"full.cal.json: .*zero pattern.*fieldcal's convention", sim.log)
+
+
+@pytest.mark.parametrize("columns, match", [
+    ("ax=ax,ay=ax,az=az", r"several names to the column ax"),
+    ("t=t,t=t", r"names t twice"),
+])
+def test_bad_column_maps_are_refused(sim, tmp_path, capsys, columns, match):
+    expect_error(capsys, ["calibrate", sim.log, "-o", tmp_path / "o.json", "--columns",
+                          columns], 2, match, sim.log)
+
+
+def test_logs_too_short_to_judge_are_unusable(sim, tmp_path, capsys):
+    two = _write_lines(tmp_path / "two.csv", sim.lines[:3])
+    expect_error(capsys, ["calibrate", two, "-o", tmp_path / "o.json"], 2,
+                 r"shorter than one detection window", two)
+
+
+def test_absurd_values_are_one_line(sim, tmp_path, capsys):
+    log = _write_lines(tmp_path / "huge.csv", _scale_columns(sim.lines, slice(1, 4), 1e200))
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2,
+                 r"line 2 has a value beyond", log)
+
+
+def test_an_untimed_continuous_log_gets_a_hint(sim, tmp_path, capsys):
+    rows = [",".join(line.split(",")[1:]) for line in sim.lines]
+    rows[0] = "ax,ay,az,gx,gy,gz"
+    log = _write_lines(tmp_path / "untimed.csv", rows)
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 3,
+                 r"no static pose found.*--columns t=NAME or give --rate", log)

@@ -103,12 +103,12 @@ def test_pooled_noise_matches_the_simulated_noise():
 
 
 def test_a_log_shorter_than_a_window_is_refused():
-    from fieldcal.errors import InsufficientDataError
+    from fieldcal.errors import InputError
     t = np.arange(20) / 100.0
     blocks, rate = pipeline.reduce_chunks([(t, np.tile([0, 0, 9.8], (20, 1)) +
                                             np.random.default_rng(0).normal(size=(20, 3)), None)],
                                           SETTINGS, timed=True)
-    with pytest.raises(InsufficientDataError, match="shorter than one detection window"):
+    with pytest.raises(InputError, match="shorter than one detection window"):
         static.detect(blocks, timed=True, rate_hz=rate, settings=SETTINGS)
 
 

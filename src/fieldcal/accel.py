@@ -347,8 +347,10 @@ def leave_one_out(model: AccelModel, means: np.ndarray, noise_var: np.ndarray, g
         j = jac[..., free]
         normal = np.einsum("kn,kni,knj->kij", keep / var, j, j)
         gradient = np.einsum("kn,kni,kn->ki", keep / var, j, r)
-        # A fold whose poses cannot determine the model (a face held once) gets NaN.
-        observable &= np.linalg.cond(normal) < 1e12
+        # A fold whose poses cannot determine the model (a face held once) gets NaN. Judged on
+        # the correlation form D^-1/2 N D^-1/2, so the units of the parameters do not matter.
+        scale = np.sqrt(np.abs(np.diagonal(normal, axis1=1, axis2=2))) + 1e-300
+        observable &= np.linalg.cond(normal / scale[:, :, None] / scale[:, None, :]) < 1e12
         normal[~observable] = np.eye(len(gradient[0]))
         steps = -np.linalg.solve(normal, gradient[..., None])[..., 0]
         steps[~observable] = 0.0

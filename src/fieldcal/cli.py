@@ -21,6 +21,9 @@ from fieldcal.errors import FieldcalError, FieldcalWarning, InputError
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
 
+#: A Birge ratio above this means the poses, not the noise, explain the residuals.
+BIRGE_WARNING = 10.0
+
 #: rad/s per unit of the gyro columns.
 GYRO_UNITS = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
 
@@ -103,6 +106,8 @@ def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
         if not (math.isfinite(opts[name]) and opts[name] > 0):
             raise InputError(f"--{name[:-2].replace('_', '-')} must be a positive number of "
                              "seconds.")
+    if not (math.isfinite(opts["accel_noise"]) and opts["accel_noise"] >= 0):
+        raise InputError("--accel-noise must be a noise level ≥ 0 in raw units per sample.")
     gravity = _gravity(opts["gravity"], opts["latitude"], opts["altitude"])
     source = _input_path(input_path)
     log = open_log(source, columns=parse_columns(opts["columns"]), rate_hz=opts["rate_hz"])
@@ -147,6 +152,11 @@ def calibrate(input_path: str, output: str | None, force: bool, quiet: bool,
     if run.coverage.verdict.value != "good":
         warnings.warn(f"pose coverage is {run.coverage.verdict.value}: "
                       + "; ".join(run.coverage.reasons), FieldcalWarning, stacklevel=1)
+    birge = run.calibration.birge_ratio if run.calibration else math.nan
+    if birge > BIRGE_WARNING:
+        warnings.warn(f"the poses disagree {birge:.0f}x beyond their noise (Birge ratio): some "
+                      "were not at rest, or the sensor is not linear; check them with "
+                      "fieldcal inspect --poses", FieldcalWarning, stacklevel=1)
     if not quiet:
         lines = [f"fieldcal {__version__} calibrate {source}"]
         lines += report.detection_lines(run)
@@ -205,9 +215,11 @@ def apply(calibration: str, input_path: str, output: str, columns: str | None,
     check_output(target, source, cal_path)
     if not overwrite:
         check_new(target)
-    model = calfile.accel_model(calfile.read(cal_path))
+    doc = calfile.read(cal_path)
+    model = calfile.accel_model(doc, cal_path)
     log = open_log(source, columns=parse_columns(columns))
-    rows = apply_io.apply_accel(log, model, target)
+    rows = apply_io.apply_accel(log, model, target,
+                                reference_norm=doc["sensors"]["accel"]["reference_norm"])
     click.echo(f"wrote {target}: {rows} rows, accel calibrated to m/s^2")
 
 

@@ -83,9 +83,10 @@ class AccelModel:
             If ``matrix`` lacks the zero pattern or the positive diagonal of the model.
         """
         correction = np.asarray(matrix, dtype=float)
-        if correction.shape != (3, 3) or not np.all(np.isfinite(correction)):
-            raise FitError("Expected a finite 3x3 correction matrix, got shape "
-                           f"{correction.shape}.")
+        if correction.shape != (3, 3):
+            raise FitError(f"Expected a 3x3 correction matrix, got shape {correction.shape}.")
+        if not np.all(np.isfinite(correction)):
+            raise FitError("The correction matrix has non-finite entries.")
         if np.any(np.abs(correction[_ZERO_PATTERN]) > 1e-9 * np.max(np.abs(correction))):
             raise FitError("The correction matrix lacks the zero pattern "
                            "[[*,0,*],[*,*,*],[0,0,*]].")

@@ -104,7 +104,7 @@ def reduce_chunks(chunks: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray | No
     if timed and rate is None and rate_from_time:
         dt = np.diff(first[0])
         if len(dt) == 0:
-            raise InsufficientDataError(f"{name} has a single sample: record a log.")
+            raise InputError(f"{name} has a single sample: record a log.")
         rate = 1.0 / float(stats.median(dt))
         if rate < MIN_RATE_HZ:
             raise InputError(f"{name}: time steps of {1 / rate:g} s ({rate:.3g} Hz); the t column "
@@ -146,7 +146,8 @@ def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool,
                    name: str = "the log") -> AccelRun:
     """:func:`analyse` on a reduced recording (arrays in, no files)."""
     if intervals is not None:
-        poses = static.poses_from_intervals(blocks, intervals)
+        poses = static.poses_from_intervals(blocks, intervals, rate_hz=rate_hz,
+                                            settings=settings)
         detection = static.Detection(poses=poses, rejected=[], threshold=math.nan,
                                      noise_reference=math.nan, timed=timed, rate_hz=rate_hz,
                                      sample_count=int(blocks.n.sum()))
@@ -156,9 +157,11 @@ def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool,
     if not poses:
         shortest = (f"{settings.min_pose_s:g} s" if timed
                     else f"{settings.min_samples_untimed} samples")
+        hint = ("" if timed else " A log without a t column is read as still samples split at "
+                "pose changes: map its time column with --columns t=NAME or give --rate.")
         raise InsufficientDataError(
             f"{name}: no static pose found. Hold the device still for at least {shortest} "
-            "in each orientation (see docs/recording.md).")
+            f"in each orientation (see docs/recording.md).{hint}")
     means = np.array([p.mean for p in poses])
     if units == "auto":
         units = guess_units(float(stats.median(np.linalg.norm(means, axis=1))))
@@ -217,6 +220,9 @@ def recording_notes(detection: static.Detection, poses: list[static.Pose]) -> li
         if held < RECOMMENDED_HOLD_S:
             notes.append(f"poses are held a median {held:.1f} s (after trimming); hold each "
                          f"{RECOMMENDED_HOLD_S:g}-20 s for smaller errors")
+    if detection.too_short:
+        notes.append(f"{detection.too_short} still stretches were too short to use (under "
+                     "--min-pose after trimming); hold each pose longer")
     creeps = sum(r.reason.startswith("creep") for r in detection.rejected)
     if creeps:
         notes.append(f"{creeps} stretches crept (slow tipping): support the device rigidly "

@@ -109,6 +109,8 @@ class Detection:
     rate_hz: float | None
     sample_count: int
     gyro_bias: np.ndarray | None = field(default=None)
+    #: Still stretches shorter than the shortest pose kept (min_pose_s after trimming).
+    too_short: int = 0
 
 
 class BlockAccumulator:
@@ -243,24 +245,14 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
     if not timed or not rate_hz:
         half = max(1, settings.window_samples_untimed // 2)
         return _detect_untimed(blocks, _window_stats(blocks, half)[2], half, settings)
-    window_samples = settings.window_s * rate_hz
+    window_samples = window_samples_of(rate_hz, settings)
     settle_blocks = int(round(settings.settle_s * rate_hz / length))
     min_samples = settings.min_pose_s * rate_hz
     half = max(1, int(round(window_samples / length)) // 2)
     nw, wmean, wvar = _window_stats(blocks, half)
     full = nw >= 0.9 * (2 * half + 1) * length
     ratio = stats.chi2_ratio_quantile(max(nw.max() - 1, 2.0), settings.false_alarm)
-
-    floor = float(np.sum(blocks.quantum**2) / 4 + 3 * settings.accel_noise**2)
-    candidates = wvar[full]
-    if not len(candidates):
-        raise InsufficientDataError("The recording is shorter than one detection window.")
-    reference = max(stats.quantile(candidates, 0.1), floor, 1e-300)
-    for _ in range(5):
-        still = candidates[candidates < ratio * reference]
-        if not len(still):
-            break
-        reference = max(float(stats.median(still)), floor, 1e-300)
+    reference = _noise_reference(blocks, wvar, full, ratio, settings)
     threshold = ratio * reference
     static = full & (wvar < threshold)
 
@@ -284,17 +276,20 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
         static &= ~moving
 
     groups: list[list[tuple[int, int]]] = []
+    too_short = 0
     rails = (blocks.low.min(axis=0), blocks.high.max(axis=0))
     for first, last in _runs(static):
         # A block is static when the window centred on it is: the run already excludes the
         # half window next to motion; trim the settling on top.
+        held = int(blocks.n[first:last].sum())
         first, last = first + settle_blocks, last - settle_blocks
-        if last <= first:
-            continue
-        n = int(blocks.n[first:last].sum())
-        t0, t1 = float(blocks.t_start[first]), float(blocks.t_end[last - 1])
+        n = int(blocks.n[first:last].sum()) if last > first else 0
         if n < min_samples:
+            # A run starts half a window into the hold and ends half a window before its end:
+            # still that long beyond the window, it was a hold too short to use, not a pause.
+            too_short += held >= 0.3 * window_samples
             continue
+        t0, t1 = float(blocks.t_start[first]), float(blocks.t_end[last - 1])
         reason = _spoiled(blocks, first, last, wvar, rails, settings.creep_deg)
         if reason:
             rejected.append(Rejection(t_start=t0, t_end=t1, reason=reason))
@@ -306,7 +301,31 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
     poses = [_pose(blocks, group) for group in groups]
     return Detection(poses=poses, rejected=rejected, threshold=threshold,
                      noise_reference=reference, timed=timed, rate_hz=rate_hz,
-                     sample_count=int(blocks.n.sum()), gyro_bias=gyro_bias)
+                     sample_count=int(blocks.n.sum()), gyro_bias=gyro_bias,
+                     too_short=too_short)
+
+
+def _noise_reference(blocks: Blocks, wvar: np.ndarray, full: np.ndarray, ratio: float,
+                     settings: DetectorSettings) -> float:
+    """Median variance trace of the still windows, iterated from the quietest tenth."""
+    floor = float(np.sum(blocks.quantum**2) / 4 + 3 * settings.accel_noise**2)
+    candidates = wvar[full]
+    if not len(candidates):
+        raise InputError(f"The recording ({blocks.t_end[-1] - blocks.t_start[0]:g} long) is "
+                         "shorter than one detection window: record longer holds or give a "
+                         "shorter --window.")
+    reference = max(stats.quantile(candidates, 0.1), floor, 1e-300)
+    for _ in range(5):
+        still = candidates[candidates < ratio * reference]
+        if not len(still):
+            break
+        reference = max(float(stats.median(still)), floor, 1e-300)
+    return reference
+
+
+def window_samples_of(rate_hz: float | None, settings: DetectorSettings) -> float:
+    """Detector window in samples."""
+    return settings.window_s * rate_hz if rate_hz else settings.window_samples_untimed
 
 
 def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
@@ -444,15 +463,43 @@ def _pose(blocks: Blocks, ranges: list[tuple[int, int]]) -> Pose:
                 batch_variance=batch_variance, batch_dof=int(dof), spans=spans)
 
 
-def poses_from_intervals(blocks: Blocks, intervals: Iterable[tuple[float, float]]) -> list[Pose]:
-    """Poses over given [start, end] time intervals (the ``--intervals`` option)."""
+#: A given interval whose scatter exceeds the log's still noise this many times moved.
+MOVING_SCATTER_RATIO = 10.0
+
+
+def poses_from_intervals(blocks: Blocks, intervals: Iterable[tuple[float, float]], *,
+                         rate_hz: float | None = None,
+                         settings: DetectorSettings = DEFAULT_SETTINGS) -> list[Pose]:
+    """Poses over given [start, end] intervals (the ``--intervals`` option), checked: no
+    overlaps, inside the log, and still (scatter under ten times the log's still noise)."""
+    ordered = sorted(intervals)
+    for (a0, a1), (b0, b1) in zip(ordered, ordered[1:], strict=False):
+        if b0 < a1:
+            raise InputError(f"The intervals [{a0}, {a1}] and [{b0}, {b1}] overlap: each sample "
+                             "may serve one pose only.")
+    first_t, last_t = float(blocks.t_start[0]), float(blocks.t_end[-1])
     poses = []
-    for t0, t1 in intervals:
+    for t0, t1 in ordered:
+        if t0 < first_t or t1 > last_t:
+            raise InputError(f"The interval [{t0}, {t1}] reaches outside the log "
+                             f"[{first_t:g}, {last_t:g}].")
         inside = np.flatnonzero((blocks.t_start >= t0) & (blocks.t_end <= t1))
         if len(inside) == 0:
             raise InputError(
                 f"The interval [{t0}, {t1}] holds no complete block of samples.")
         poses.append(_pose(blocks, [(int(inside[0]), int(inside[-1]) + 1)]))
+    half = max(1, int(round(window_samples_of(rate_hz, settings) / blocks.length)) // 2)
+    nw, _, wvar = _window_stats(blocks, half)
+    full = nw >= 0.9 * (2 * half + 1) * blocks.length
+    ratio = stats.chi2_ratio_quantile(max(nw.max() - 1, 2.0), settings.false_alarm)
+    still = _noise_reference(blocks, wvar, full, ratio, settings)
+    for pose in poses:
+        scatter = float(pose.variance.sum()) / still
+        if scatter > MOVING_SCATTER_RATIO:
+            raise InsufficientDataError(
+                f"The interval [{pose.t_start:g}, {pose.t_end:g}] is not still: its accel "
+                f"scatter is {scatter:.0f}x the log's still noise. Give intervals in which the "
+                "device was at rest.")
     return poses
 
 

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from fieldcal import __version__, stats
-from fieldcal.errors import FormatError, InputError, SchemaViolation
+from fieldcal.errors import FitError, FormatError, InputError, SchemaViolation
 from fieldcal.io.files import open_text
 from fieldcal.model import AccelModel
 from fieldcal.pipeline import AccelRun
@@ -146,7 +146,11 @@ def correction(doc: dict[str, Any], sensor: str) -> tuple[np.ndarray, np.ndarray
             np.array(section["correction"]["offset"], dtype=float))
 
 
-def accel_model(doc: dict[str, Any]) -> AccelModel:
-    """The accelerometer model of a calibration file."""
+def accel_model(doc: dict[str, Any], path: Path) -> AccelModel:
+    """The accelerometer model of a calibration file read from ``path``."""
     matrix, offset = correction(doc, "accel")
-    return AccelModel.from_correction(matrix, offset)
+    try:
+        return AccelModel.from_correction(matrix, offset)
+    except FitError as err:
+        raise FormatError(f"{path}: {err} It is not an accelerometer calibration in "
+                          "fieldcal's convention (see docs/model.md).") from err

@@ -21,6 +21,8 @@ from fieldcal.io.files import open_text
 
 TRIADS = {"accel": ("ax", "ay", "az"), "gyro": ("gx", "gy", "gz"), "mag": ("mx", "my", "mz")}
 CHUNK_ROWS = 50_000
+#: Larger magnitudes are corrupt data (and would overflow the statistics), not readings.
+MAX_ABS_VALUE = 1e100
 
 
 class Chunk(NamedTuple):
@@ -71,6 +73,11 @@ class CsvLog:
                     line = _line_of(self.path, row + int(np.argmax(bad)))
                     raise FormatError(f"{self.path}: line {line} has a NaN or infinite value: "
                                       "remove or repair such rows.")
+                huge = np.any(np.abs(data) > MAX_ABS_VALUE, axis=1)
+                if np.any(huge):
+                    line = _line_of(self.path, row + int(np.argmax(huge)))
+                    raise FormatError(f"{self.path}: line {line} has a value beyond "
+                                      f"{MAX_ABS_VALUE:g}, no sensor reading or time: repair it.")
                 values = dict(zip(wanted, data.T, strict=True))
                 if "t" in values:
                     t = values["t"]
@@ -254,5 +261,12 @@ def parse_columns(text: str | None) -> dict[str, str]:
         if not sep or name.strip() not in known or not source.strip():
             raise InputError(f"--columns expects NAME=HEADER pairs with NAME in "
                              f"{', '.join(sorted(known))}; got '{item}'.")
+        if name.strip() in mapping:
+            raise InputError(f"--columns names {name.strip()} twice.")
         mapping[name.strip()] = source.strip()
+    sources = list(mapping.values())
+    shared = sorted({src for src in sources if sources.count(src) > 1})
+    if shared:
+        raise InputError(f"--columns maps several names to the column {shared[0]}: each "
+                         "column may be one axis only.")
     return mapping
