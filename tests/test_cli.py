@@ -790,3 +790,15 @@ def test_an_untimed_continuous_log_gets_a_hint(sim, tmp_path, capsys):
     log = _write_lines(tmp_path / "untimed.csv", rows)
     expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 3,
                  r"no static pose found.*--columns t=NAME or give --rate", log)
+
+
+def test_poses_that_disagree_beyond_their_noise_are_warned_about(sim, tmp_path, capsys):
+    rows = [sim.lines[0]]
+    for line in sim.lines[1:]:
+        fields = line.split(",")
+        if float(fields[0]) > 80:  # the sensor's gain changed half way: not one linear model
+            fields[1:4] = [f"{1.01 * float(v):.9g}" for v in fields[1:4]]
+        rows.append(",".join(fields))
+    log = _write_lines(tmp_path / "gain.csv", rows)
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "o.json"), "-q"]) == 0
+    assert "beyond their noise (Birge ratio)" in capsys.readouterr().err
