@@ -68,16 +68,9 @@ class CsvLog:
                 data = self._read_rows(stream, usecols, rows, row)
                 if data.shape[0] == 0:
                     break
-                bad = ~np.all(np.isfinite(data), axis=1)
-                if np.any(bad):
-                    line = _line_of(self.path, row + int(np.argmax(bad)))
-                    raise FormatError(f"{self.path}: line {line} has a NaN or infinite value: "
-                                      "remove or repair such rows.")
-                huge = np.any(np.abs(data) > MAX_ABS_VALUE, axis=1)
-                if np.any(huge):
-                    line = _line_of(self.path, row + int(np.argmax(huge)))
-                    raise FormatError(f"{self.path}: line {line} has a value beyond "
-                                      f"{MAX_ABS_VALUE:g}, no sensor reading or time: repair it.")
+                # One pass: NaN fails every comparison, inf and absurd values this one.
+                if not np.all(np.abs(data) <= MAX_ABS_VALUE):
+                    raise self._bad_value(data, row)
                 values = dict(zip(wanted, data.T, strict=True))
                 if "t" in values:
                     t = values["t"]
@@ -98,6 +91,18 @@ class CsvLog:
         if row == 0:
             raise FormatError(f"{self.path} has a header but no data rows: record a log first.")
 
+
+    def _bad_value(self, data: np.ndarray, row: int) -> FormatError:
+        """The error for the first row with a NaN, infinite or absurd value."""
+        finite = np.all(np.isfinite(data), axis=1)
+        if not np.all(finite):
+            line = _line_of(self.path, row + int(np.argmax(~finite)))
+            return FormatError(f"{self.path}: line {line} has a NaN or infinite value: remove "
+                               "or repair such rows.")
+        line = _line_of(self.path, row + int(np.argmax(np.any(np.abs(data) > MAX_ABS_VALUE,
+                                                               axis=1))))
+        return FormatError(f"{self.path}: line {line} has a value beyond {MAX_ABS_VALUE:g}, "
+                           "no sensor reading or time: repair it.")
 
     def _read_rows(self, stream: TextIO, usecols: list[int], rows: int,
                    row: int) -> np.ndarray:
