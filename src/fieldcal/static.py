@@ -45,7 +45,7 @@ class DetectorSettings:
     gyro_gate_rad_s: float = math.radians(0.5)  #: largest rate perpendicular to gravity
     creep_deg: float = 1.0  #: largest change of accel direction within a pose
     accel_noise: float = 0.0  #: datasheet noise floor, raw units per sample (0 = none)
-    blocks_per_window: int = 20  #: resolution of the detector within a window
+    blocks_per_window: int = 10  #: resolution of the detector within a window (0.1 s at 1 s)
 
 
 DEFAULT_SETTINGS = DetectorSettings()
@@ -434,7 +434,7 @@ def _same_orientation(blocks: Blocks, group: list[tuple[int, int]], run: tuple[i
 
 
 def _pose(blocks: Blocks, ranges: list[tuple[int, int]]) -> Pose:
-    """Pose statistics from block ranges [first, last); batch means (≈10 batches per range)
+    """Pose statistics from block ranges [first, last); batch means (≈20 batches per pose)
     capture coloured noise."""
     index = np.concatenate([np.arange(first, last) for first, last in ranges])
     n = blocks.n[index].astype(float)
@@ -444,7 +444,7 @@ def _pose(blocks: Blocks, ranges: list[tuple[int, int]]) -> Pose:
     m2 = blocks.m2[index].sum(axis=0) + (n[:, None] * (means - mean) ** 2).sum(axis=0)
     variance = m2 / max(total - 1, 1)
     count = len(index)
-    per_batch = max(1, count // 10)
+    per_batch = max(1, count // 20)
     batches = count // per_batch
     if batches >= 3:
         cut = batches * per_batch
