@@ -74,7 +74,8 @@ def _detector_options(func: Any) -> Any:
         click.option("--min-pose", "min_pose_s", type=float, default=1.0, show_default=True,
                      help="Shortest static pose kept, seconds."),
         click.option("--accel-noise", type=float, default=0.0,
-                     help="Datasheet accel noise per sample in raw units (floors the detector)."),
+                     help="Datasheet accel noise per sample in raw units (floors the detector "
+                     "and the pose noise)."),
         click.option("--intervals", "intervals_file", type=click.Path(),
                      help="CSV 'start,end' of static intervals to use instead of detecting."),
         click.option("--model", "model_kind", default="full", show_default=True,
