@@ -275,9 +275,8 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
                            "horizontal axis"))
         static &= ~moving
 
-    groups: list[list[tuple[int, int]]] = []
     too_short = 0
-    rails = (blocks.low.min(axis=0), blocks.high.max(axis=0))
+    kept: list[tuple[int, int]] = []
     for first, last in _runs(static):
         # A block is static when the window centred on it is: the run already excludes the
         # half window next to motion; trim the settling on top.
@@ -289,12 +288,15 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
             # still that long beyond the window, it was a hold too short to use, not a pause.
             too_short += held >= 0.3 * window_samples
             continue
-        t0, t1 = float(blocks.t_start[first]), float(blocks.t_end[last - 1])
-        reason = _spoiled(blocks, first, last, wvar, rails, settings.creep_deg)
+        kept.append((first, last))
+    groups: list[list[tuple[int, int]]] = []
+    for (first, last), reason in zip(kept, _spoiled(blocks, kept, wvar, settings.creep_deg),
+                                     strict=True):
         if reason:
-            rejected.append(Rejection(t_start=t0, t_end=t1, reason=reason))
-            continue
-        if groups and _same_orientation(blocks, groups[-1], (first, last), 3 * (2 * half + 1)):
+            rejected.append(Rejection(t_start=float(blocks.t_start[first]),
+                                      t_end=float(blocks.t_end[last - 1]), reason=reason))
+        elif groups and _same_orientation(blocks, groups[-1], (first, last),
+                                          3 * (2 * half + 1)):
             groups[-1].append((first, last))
         else:
             groups.append([(first, last)])
@@ -345,19 +347,18 @@ def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
     floor = math.sqrt(float(np.sum(blocks.quantum**2)) + 3 * settings.accel_noise**2)
     jumps = np.flatnonzero(step > np.maximum(6 * local, 3 * floor))
     edges = np.concatenate([[0], jumps + 1, [len(samples)]])
-    poses, rejected = [], []
-    rails = (blocks.low.min(axis=0), blocks.high.max(axis=0))
     trim = 2
-    for first, last in zip(edges[:-1], edges[1:], strict=True):
-        first, last = int(first) + trim, int(last) - trim
-        if last - first < settings.min_samples_untimed:
-            continue
-        reason = _spoiled(blocks, first, last, wvar, rails, settings.creep_deg)
+    runs = [(int(first) + trim, int(last) - trim) for first, last in zip(edges[:-1], edges[1:],
+                                                                         strict=True)
+            if last - first - 2 * trim >= settings.min_samples_untimed]
+    poses, rejected = [], []
+    for (first, last), reason in zip(runs, _spoiled(blocks, runs, wvar, settings.creep_deg),
+                                     strict=True):
         if reason:
             rejected.append(Rejection(t_start=float(blocks.t_start[first]),
                                       t_end=float(blocks.t_end[last - 1]), reason=reason))
-            continue
-        poses.append(_pose(blocks, [(first, last)]))
+        else:
+            poses.append(_pose(blocks, [(first, last)]))
     reference = float(stats.median(wvar))
     return Detection(poses=poses, rejected=rejected, threshold=float("nan"),
                      noise_reference=reference, timed=False, rate_hz=None,
@@ -383,38 +384,52 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
-def _spoiled(blocks: Blocks, first: int, last: int, wvar: np.ndarray,
-             rails: tuple[np.ndarray, np.ndarray], creep_deg: float) -> str:
-    """Why a static run cannot serve as a pose ('' when it can); ``rails``: the log's extremes."""
-    low = blocks.low[first:last].min(axis=0)
-    high = blocks.high[first:last].max(axis=0)
-    rail_low, rail_high = rails
-    spread = rail_high - rail_low
+def _spoiled(blocks: Blocks, runs: list[tuple[int, int]], wvar: np.ndarray,
+             creep_deg: float) -> list[str]:
+    """Why each still run [first, last) of blocks cannot serve as a pose ('' when it can).
+
+    All runs at once: extremes by reduceat, the means of each run's first and last thirds by
+    cumulative sums.
+    """
+    if not runs:
+        return []
+    firsts, lasts = np.array(runs).T
+    bounds = np.column_stack([firsts, lasts]).ravel()
+    # A repeated last row lets reduceat take a run that ends at the last block.
+    low = np.minimum.reduceat(np.vstack([blocks.low, blocks.low[-1:]]), bounds)[::2]
+    high = np.maximum.reduceat(np.vstack([blocks.high, blocks.high[-1:]]), bounds)[::2]
+    rail_low, rail_high = blocks.low.min(axis=0), blocks.high.max(axis=0)
     # On its rail an axis stops moving while the others keep their noise; a quantised sensor
     # quieter than its LSB holds still on every axis, and is not saturated for that.
     still = high - low <= 0
-    stuck = still & ((high >= rail_high) | (low <= rail_low)) & (spread > 0) & ~np.all(still)
-    if np.any(stuck):
-        axes = ", ".join("xyz"[k] for k in np.flatnonzero(stuck))
-        return f"saturated: axis {axes} sits on its range limit"
-    count = last - first
-    if count >= 6:
-        third = count // 3
-        a = _pooled_mean(blocks, first, first + third)
-        b = _pooled_mean(blocks, last - third, last)
-        cos = a @ b / (np.linalg.norm(a) * np.linalg.norm(b))
-        drift_deg = math.degrees(math.acos(min(1.0, max(-1.0, float(cos)))))
-        noise = math.sqrt(float(stats.median(wvar[first:last])))
-        n_third = float(blocks.n[first:first + third].sum())
-        significant = np.linalg.norm(a - b) > 5 * noise * math.sqrt(2 / n_third)
-        if drift_deg > creep_deg and significant:
-            return f"creep: the accel direction drifted {drift_deg:.1f}° during the pose"
-    return ""
-
-
-def _pooled_mean(blocks: Blocks, first: int, last: int) -> np.ndarray:
-    n = blocks.n[first:last].astype(float)
-    return (n[:, None] * blocks.mean[first:last]).sum(axis=0) / n.sum()
+    stuck = (still & ((high >= rail_high) | (low <= rail_low)) & (rail_high - rail_low > 0)
+             & ~np.all(still, axis=1, keepdims=True))
+    n = blocks.n.astype(float)
+    cn = np.concatenate([[0.0], np.cumsum(n)])
+    cs = np.concatenate([np.zeros((1, 3)),
+                         np.cumsum(n[:, None] * (blocks.mean - blocks.mean[0]), axis=0)])
+    cv = np.concatenate([[0.0], np.cumsum(wvar)])
+    third = (lasts - firsts) // 3
+    head = np.minimum(firsts + np.maximum(third, 1), lasts)
+    tail = np.maximum(lasts - np.maximum(third, 1), firsts)
+    a = (cs[head] - cs[firsts]) / (cn[head] - cn[firsts])[:, None] + blocks.mean[0]
+    b = (cs[lasts] - cs[tail]) / (cn[lasts] - cn[tail])[:, None] + blocks.mean[0]
+    cos = np.sum(a * b, axis=1) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+    drift_deg = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    noise = np.sqrt((cv[lasts] - cv[firsts]) / (lasts - firsts))
+    significant = np.linalg.norm(a - b, axis=1) > 5 * noise * np.sqrt(2 / (cn[head] - cn[firsts]))
+    creeping = (third >= 2) & (drift_deg > creep_deg) & significant
+    reasons = []
+    for k in range(len(runs)):
+        if np.any(stuck[k]):
+            axes = ", ".join("xyz"[i] for i in np.flatnonzero(stuck[k]))
+            reasons.append(f"saturated: axis {axes} sits on its range limit")
+        elif creeping[k]:
+            reasons.append(f"creep: the accel direction drifted {drift_deg[k]:.1f}° during "
+                           "the pose")
+        else:
+            reasons.append("")
+    return reasons
 
 
 def _same_orientation(blocks: Blocks, group: list[tuple[int, int]], run: tuple[int, int],
