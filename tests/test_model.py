@@ -63,3 +63,16 @@ def test_apply_checks_shape(truth):
 def test_negative_scale_is_refused():
     with pytest.raises(ValueError, match="positive scale"):
         AccelModel(bias=[0, 0, 0], scale=[1, -1, 1], alpha=0, beta=0, gamma=0)
+
+
+def test_the_package_exports_its_api_lazily():
+    import doctest
+    import subprocess
+    import sys
+
+    import fieldcal
+    assert fieldcal.AccelModel is AccelModel and "calibrate" in fieldcal.__all__
+    light = subprocess.run([sys.executable, "-c", "import sys, fieldcal; "
+                            "print('numpy' in sys.modules)"], capture_output=True, text=True)
+    assert light.stdout.strip() == "False"
+    assert doctest.testmod(fieldcal).failed == 0
