@@ -23,7 +23,7 @@ import numpy as np
 
 from fieldcal import ellipsoid, stats
 from fieldcal.errors import FieldcalWarning, FitError, InsufficientDataError
-from fieldcal.model import PARAMETER_NAMES, AccelModel, corrections
+from fieldcal.model import AccelModel, corrections
 
 
 class ModelKind(enum.Enum):
@@ -85,9 +85,6 @@ class AccelCalibration:
     def sigma(self) -> np.ndarray:
         """1-σ of ``model.as_vector()``, shape (9,)."""
         return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
-
-    def sigma_of(self, name: str) -> float:
-        return float(self.sigma[PARAMETER_NAMES.index(name)])
 
 
 # -- closed forms -----------------------------------------------------------------------------

@@ -248,11 +248,7 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
     window_samples = window_samples_of(rate_hz, settings)
     settle_blocks = int(round(settings.settle_s * rate_hz / length))
     min_samples = settings.min_pose_s * rate_hz
-    half = max(1, int(round(window_samples / length)) // 2)
-    nw, wmean, wvar = _window_stats(blocks, half)
-    full = nw >= 0.9 * (2 * half + 1) * length
-    ratio = stats.chi2_ratio_quantile(max(nw.max() - 1, 2.0), settings.false_alarm)
-    reference = _noise_reference(blocks, wvar, full, ratio, settings)
+    half, wmean, wvar, full, ratio, reference = _still_windows(blocks, rate_hz, settings)
     threshold = ratio * reference
     static = full & (wvar < threshold)
 
@@ -305,6 +301,17 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
                      noise_reference=reference, timed=timed, rate_hz=rate_hz,
                      sample_count=int(blocks.n.sum()), gyro_bias=gyro_bias,
                      too_short=too_short)
+
+
+def _still_windows(blocks: Blocks, rate_hz: float | None, settings: DetectorSettings
+                   ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float, float]:
+    """The detector's windows: half-width in blocks, window means (B, 3), variance traces (B,),
+    which windows are complete, the χ² ratio threshold and the still-noise reference."""
+    half = max(1, int(round(window_samples_of(rate_hz, settings) / blocks.length)) // 2)
+    nw, wmean, wvar = _window_stats(blocks, half)
+    full = nw >= 0.9 * (2 * half + 1) * blocks.length
+    ratio = stats.chi2_ratio_quantile(max(nw.max() - 1, 2.0), settings.false_alarm)
+    return half, wmean, wvar, full, ratio, _noise_reference(blocks, wvar, full, ratio, settings)
 
 
 def _noise_reference(blocks: Blocks, wvar: np.ndarray, full: np.ndarray, ratio: float,
@@ -503,11 +510,7 @@ def poses_from_intervals(blocks: Blocks, intervals: Iterable[tuple[float, float]
             raise InputError(
                 f"The interval [{t0}, {t1}] holds no complete block of samples.")
         poses.append(_pose(blocks, [(int(inside[0]), int(inside[-1]) + 1)]))
-    half = max(1, int(round(window_samples_of(rate_hz, settings) / blocks.length)) // 2)
-    nw, _, wvar = _window_stats(blocks, half)
-    full = nw >= 0.9 * (2 * half + 1) * blocks.length
-    ratio = stats.chi2_ratio_quantile(max(nw.max() - 1, 2.0), settings.false_alarm)
-    still = _noise_reference(blocks, wvar, full, ratio, settings)
+    still = _still_windows(blocks, rate_hz, settings)[5]
     for pose in poses:
         scatter = float(pose.variance.sum()) / still
         if scatter > MOVING_SCATTER_RATIO:
