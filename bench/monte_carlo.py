@@ -2,7 +2,7 @@
 """Monte-Carlo benchmark of the automatic accelerometer pipeline against the Cramér-Rao bound.
 
 Each run simulates one continuous recording (fieldcal.simulate), reduces and detects it with the
-project's pipeline (reduce_chunks -> analyse_blocks -> calibrate) and compares the estimate with
+project's pipeline (reduce -> detect -> analyse_accel -> fit_accel) and compares the estimate with
 the truth:
 
 * efficiency: RMSE / sqrt(mean CRLB) per parameter, where the CRLB of a run is
@@ -34,6 +34,7 @@ import numpy as np
 
 from fieldcal import accel, pipeline, static, stats
 from fieldcal.model import PARAMETER_NAMES, AccelModel
+from fieldcal.recording import Recording
 from fieldcal.simulate import SimConfig, raw_per_m_s2, simulate
 
 GROUPS = {"bias": (0, 1, 2), "scale": (3, 4, 5), "angles": (6, 7, 8)}
@@ -82,11 +83,12 @@ def one_run(scenario: str, index: int, seed: int) -> dict:
     out: dict = {"scenario": scenario, "index": index, "ok": False}
     try:
         settings = static.DetectorSettings()
-        blocks, rate = pipeline.reduce_chunks([(sim.t_s, sim.accel_raw, sim.gyro_raw)],
-                                              settings, timed=True)
-        run0 = pipeline.analyse_blocks(blocks, rate, timed=True, gravity=g, settings=settings)
+        reduced = pipeline.reduce(Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw,
+                                                        gyro=sim.gyro_raw), settings)
+        run0 = pipeline.analyse_accel(reduced, pipeline.detect(reduced, settings), gravity=g,
+                                      settings=settings)
         out["detected"] = len(run0.poses)
-        run = pipeline.calibrate(run0)
+        run = pipeline.fit_accel(run0)
     except Exception as err:  # noqa: BLE001 - counted and reported, never hidden
         out["error"] = f"{type(err).__name__}: {err}"
         out["error_type"] = type(err).__name__
@@ -225,7 +227,7 @@ def summarise(scenario: str, results: list[dict]) -> dict:
         }
     # Norm errors (before / in-sample / LOO), per run RMS and max.
     def per_run(key: str) -> tuple[np.ndarray, np.ndarray]:
-        # NaN marks a held-out pose the others cannot predict (pipeline.calibrate).
+        # NaN marks a held-out pose the others cannot predict (pipeline.fit_accel).
         summaries = [stats.rms_and_max(r[key]) for r in ok if r[key] is not None]
         summaries = [x for x in summaries if x is not None]
         return (np.array([x[0] for x in summaries]), np.array([x[1] for x in summaries]))
@@ -288,8 +290,8 @@ def render(summaries: dict[str, dict], args: argparse.Namespace, elapsed: float,
         f"numpy {np.__version__}); wall time {elapsed:.0f} s "
         f"({', '.join(f'{k}: {v:.0f} s' for k, v in per_scenario_s.items())})")
     add(f"- code: git {rev}")
-    add("- pipeline: simulate → pipeline.reduce_chunks(timed=True) → pipeline.analyse_blocks("
-        "timed=True, gravity=g) → pipeline.calibrate(run) (robust=True, default settings)")
+    add("- pipeline: simulate → Recording.from_arrays → pipeline.reduce → pipeline.detect → "
+        "pipeline.analyse_accel(gravity=g) → pipeline.fit_accel(run) (robust, default settings)")
     add("- CRLB per run: accel.cramer_rao(true model, g·true up of each *used* pose "
         "(matched to the true hold by time overlap), σ²_true/n_pose, g)")
     add("- ratio = RMSE / √mean(CRLB) (1 = efficient); ratio* = √mean(e²/CRLB) (METHODS §3); "

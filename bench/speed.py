@@ -178,48 +178,47 @@ def probe_phases(log: str, out: str) -> None:
     import fieldcal.cli  # noqa: F401
     mark("import fieldcal.cli (click)")
     from fieldcal import accel, pipeline, report, static  # noqa: F401
-    from fieldcal.accel import ModelKind
-    from fieldcal.io import calfile
-    from fieldcal.io.csv import open_log
-    from fieldcal.io.files import write_atomic
+    from fieldcal.calibration import Calibration
+    from fieldcal.io import calfile  # noqa: F401
+    from fieldcal.io.csv import read
+    from fieldcal.recording import Recording
     mark("import numpy + fieldcal core + calfile")
     settings = static.DetectorSettings(gyro_gate_rad_s=math.radians(0.5))
-    log_ = open_log(Path(log))
-    chunks = list(log_.chunks())
-    mark(f"read + parse CSV ({len(chunks)} chunk(s), log.chunks())")
-    blocks, rate = pipeline.reduce_chunks(
-        ((c.t, c.triads["accel"], c.triads.get("gyro")) for c in chunks), settings,
-        timed=log_.timed, rate_hz=log_.rate_hz, rate_from_time="t" in log_.indices, name=log)
+    recording = read(Path(log))
+    chunks = list(recording.chunks())
+    mark(f"read + parse CSV ({len(chunks)} chunk(s), recording.chunks())")
+    parsed = Recording(source=recording.source, triads=recording.triads,
+                       time=recording.time, _read=lambda rows: iter(chunks))
+    reduced = pipeline.reduce(parsed, settings)
     mark("reduce to blocks (BlockAccumulator)")
-    run = pipeline.analyse_blocks(blocks, rate, timed=log_.timed, gravity=9.80665,
-                                  kind=ModelKind.FULL, settings=settings, name=log)
+    detection = pipeline.detect(reduced, settings)
+    run = pipeline.analyse_accel(reduced, detection, gravity=9.80665, settings=settings)
     mark(f"detect + coverage ({len(run.poses)} poses)")
-    run = pipeline.calibrate(run)
-    mark("pipeline.calibrate (fits + robust loop + final LOO)")
-    doc = calfile.document(calfile.accel_section(run), source=Path(log).name)
-    mark("calfile.document")
-    text = calfile.dumps(doc)
-    write_atomic(Path(out), text)
-    mark("calfile.dumps (+ schema validation) + write_atomic")
+    run = pipeline.fit_accel(run)
+    mark("pipeline.fit_accel (fits + robust loop + final LOO)")
+    cal = Calibration(sensors={"accel": pipeline.accel_result(run)}, source=Path(log).name)
+    mark("pipeline.accel_result")
+    cal.save(Path(out))
+    mark("Calibration.save (+ schema validation, atomic write)")
     # Cost of the leave-one-out cross-validation alone, on the final poses.
     import numpy as np
     means = np.array([p.mean for p in run.poses])
     noise = np.array([run.noise_per_sample / p.n for p in run.poses])
     t1 = time.perf_counter()
-    accel.calibrate(means, noise, run.gravity, kind=run.kind, cross_validate=False)
+    accel.fit(means, noise, run.gravity, kind=run.kind, cross_validate=False)
     t2 = time.perf_counter()
-    accel.calibrate(means, noise, run.gravity, kind=run.kind, cross_validate=True)
+    accel.fit(means, noise, run.gravity, kind=run.kind, cross_validate=True)
     t3 = time.perf_counter()
     for name, seconds in marks:
         print(f"{seconds:.6f}\t{name}")
-    print(f"{t2 - t1:.6f}\t(extra) one accel.calibrate, cross_validate=False")
-    print(f"{t3 - t2:.6f}\t(extra) one accel.calibrate, cross_validate=True")
+    print(f"{t2 - t1:.6f}\t(extra) one accel.fit, cross_validate=False")
+    print(f"{t3 - t2:.6f}\t(extra) one accel.fit, cross_validate=True")
 
 
 def probe_retained(log: str) -> None:
     """Bytes of parsed CSV chunks kept alive by the block accumulator before ``finish()``.
 
-    Mirrors pipeline.reduce_chunks (rate from the first chunk, static.block_length), feeds every
+    Mirrors pipeline.reduce (rate from the first chunk, static.block_length), feeds every
     chunk to static.BlockAccumulator and, just before ``finish()``, adds up the bytes the
     accumulated parts own and the distinct root buffers they reference (a numpy view keeps its
     whole base array alive). Prints: rows, chunks, owned bytes, referenced bytes, VmHWM kB.
@@ -229,13 +228,13 @@ def probe_retained(log: str) -> None:
     import numpy as np
 
     from fieldcal import static
-    from fieldcal.io.csv import open_log
+    from fieldcal.io.csv import read
 
     settings = static.DetectorSettings(gyro_gate_rad_s=math.radians(0.5))
-    log_ = open_log(Path(log))
+    recording = read(Path(log))
     acc = None
     chunks = 0
-    for chunk in log_.chunks():
+    for chunk in recording.chunks():
         if acc is None:
             rate = 1.0 / float(np.median(np.diff(chunk.t)))
             acc = static.BlockAccumulator(static.block_length(rate, settings))

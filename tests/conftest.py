@@ -15,3 +15,15 @@ def truth() -> AccelModel:
 def sphere(n: int, rng: np.random.Generator) -> np.ndarray:
     u = rng.normal(size=(n, 3))
     return u / np.linalg.norm(u, axis=1, keepdims=True)
+
+
+def recording_of(sim, *, chunk: int | None = None, timed: bool = True):
+    """A Recording of a simulation (``fieldcal.simulate``), read ``chunk`` rows at a time."""
+    from fieldcal.recording import Recording
+
+    whole = Recording.from_arrays(t=sim.t_s if timed else None, accel=sim.accel_raw,
+                                  gyro=sim.gyro_raw, source="simulation")
+    if chunk is None:
+        return whole
+    return Recording(source=whole.source, triads=whole.triads, time=whole.time,
+                     _read=lambda rows: whole.chunks(chunk))

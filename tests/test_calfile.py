@@ -2,8 +2,10 @@ import copy
 import json
 
 import fastjsonschema
+import numpy as np
 import pytest
 
+from fieldcal.calibration import Calibration
 from fieldcal.errors import FormatError
 from fieldcal.io import calfile
 
@@ -60,9 +62,30 @@ def test_the_generated_validator_agrees_with_the_schema(document):
 def test_round_trip_gives_the_same_correction(document, tmp_path):
     path = tmp_path / "c.json"
     path.write_text(calfile.dumps(document), encoding="utf-8")
-    model = calfile.accel_model(calfile.read(path), path)
-    m, b = calfile.correction(document, "accel")
-    assert (model.correction - m).max() < 1e-12 and (model.bias - b).max() < 1e-12
+    result = Calibration.load(path).accel
+    m = np.array(document["sensors"]["accel"]["correction"]["matrix"])
+    b = np.array(document["sensors"]["accel"]["correction"]["offset"])
+    assert np.abs(result.matrix - m).max() < 1e-12 and np.abs(result.offset - b).max() < 1e-12
+
+
+def test_objects_round_trip_through_the_file_exactly(document, tmp_path):
+    cal = Calibration.from_dict(document)
+    path = tmp_path / "again.cal.json"
+    cal.save(path)
+    assert json.loads(path.read_text(encoding="utf-8")) == document
+    again = Calibration.load(path)
+    assert again.accel.quality == cal.accel.quality
+    np.testing.assert_array_equal(again.accel.covariance, cal.accel.covariance)
+
+
+def test_a_saved_calibration_applies_like_its_matrix(document):
+    result = Calibration.from_dict(document).accel
+    raw = np.random.default_rng(0).normal(size=(4, 5, 3))
+    expected = np.einsum("ij,abj->abi", result.matrix, raw - result.offset)
+    np.testing.assert_allclose(result.apply(raw), expected, rtol=1e-12)
+    np.testing.assert_allclose(result.apply(raw[0, 0]), expected[0, 0], rtol=1e-12)
+    with pytest.raises(ValueError, match="shape"):
+        result.apply(np.zeros((3, 2)))
 
 
 def test_newer_format_is_refused_with_advice(document, tmp_path):

@@ -18,7 +18,7 @@ def test_noise_free_points_give_the_exact_model(seed, unit, offset):
     true = AccelModel(bias=offset + rng.normal(size=3),
                       scale=unit * (1 + 0.05 * rng.normal(size=3)),
                       alpha=alpha, beta=beta, gamma=gamma)
-    points = true.simulate(G * sphere(15, rng))
+    points = true.to_raw(G * sphere(15, rng))
     got = accel.closed_form(points, G)
     assert np.allclose(got.as_vector(), true.as_vector(), rtol=1e-7, atol=1e-8)
 

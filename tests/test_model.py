@@ -33,7 +33,7 @@ def test_identity_applies_as_identity():
 
 def test_apply_and_simulate_are_inverse(truth):
     a = np.array([[0.0, 0.0, 9.8], [1.0, 2.0, 3.0]])
-    assert np.allclose(truth.apply(truth.simulate(a)), a)
+    assert np.allclose(truth.apply(truth.to_raw(a)), a)
 
 
 def test_geometric_angles_of_an_orthogonal_triad_are_right_angles():

@@ -2,8 +2,9 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import recording_of
 
-from fieldcal import pipeline, static
+from fieldcal import pipeline
 from fieldcal.simulate import SimConfig, simulate
 
 G = 9.80665
@@ -11,9 +12,8 @@ G = 9.80665
 
 def analysed(seed: int, **config) -> pipeline.AccelRun:
     sim = simulate(SimConfig(**config), np.random.default_rng(seed))
-    blocks, rate = pipeline.reduce_chunks([(sim.t_s, sim.accel_raw, sim.gyro_raw)],
-                                          static.DEFAULT_SETTINGS, timed=True)
-    return pipeline.analyse_blocks(blocks, rate, timed=True, gravity=G)
+    reduced = pipeline.reduce(recording_of(sim))
+    return pipeline.analyse_accel(reduced, pipeline.detect(reduced), gravity=G)
 
 
 def disturb(run: pipeline.AccelRun, index: int, factor: float) -> pipeline.AccelRun:
@@ -28,29 +28,29 @@ def test_a_disturbed_pose_is_dropped_from_the_recommended_set(factor):
     # its held-out error is not.
     run = disturb(analysed(1), 5, factor)
     bad = run.poses[5]
-    result = pipeline.calibrate(run)
+    result = pipeline.fit_accel(run)
     assert [d.pose for d in result.dropped] == [bad]
     assert "held-out norm error" in result.dropped[0].reason
     truth = analysed(1)
-    clean = pipeline.calibrate(truth)
+    clean = pipeline.fit_accel(truth)
     assert np.allclose(result.calibration.model.scale, clean.calibration.model.scale, rtol=2e-4)
 
 
 def test_clean_runs_rarely_drop_a_pose():
-    drops = sum(len(pipeline.calibrate(analysed(seed)).dropped) for seed in range(20))
+    drops = sum(len(pipeline.fit_accel(analysed(seed)).dropped) for seed in range(20))
     assert drops <= 1
 
 
 def test_dropping_never_makes_coverage_insufficient():
     # 12 poses: dropping any would leave 11 < 12, which the coverage gate refuses.
     run = disturb(analysed(2, poses="random", n_poses=12), 0, 1.05)
-    result = pipeline.calibrate(run)
+    result = pipeline.fit_accel(run)
     assert result.dropped == [] and result.coverage.verdict.value != "insufficient"
 
 
 def test_predicted_sigma_matches_the_fitted_one():
     run = analysed(3)
-    fitted = pipeline.calibrate(run).calibration.sigma
+    fitted = pipeline.fit_accel(run).calibration.sigma
     assert np.allclose(pipeline.predicted_sigma(run), fitted, rtol=0.1)
 
 

@@ -95,7 +95,7 @@ def test_hold_readings_equal_model_of_gravity() -> None:
     model = sim.config.accel_model
     assert isinstance(model, AccelModel)
     for k in range(len(sim.holds)):
-        expected = model.simulate(G * sim.directions[k])
+        expected = model.to_raw(G * sim.directions[k])
         readings = sim.accel_raw[hold_rows(sim, k)]
         np.testing.assert_allclose(readings.mean(axis=0), expected, rtol=0, atol=1e-9)
         np.testing.assert_allclose(readings, np.broadcast_to(expected, readings.shape),

@@ -1,20 +1,18 @@
 import numpy as np
 import pytest
+from conftest import recording_of
 
 from fieldcal import pipeline, static
+from fieldcal.recording import Recording
 from fieldcal.simulate import SimConfig, simulate
 
 SETTINGS = static.DetectorSettings()
 
 
 def run(sim, *, chunk=None, timed=True):
-    n = len(sim.t_s)
-    step = chunk or n
-    gyro = sim.gyro_raw
-    chunks = [(sim.t_s[i:i + step], sim.accel_raw[i:i + step],
-               None if gyro is None else gyro[i:i + step]) for i in range(0, n, step)]
-    blocks, rate = pipeline.reduce_chunks(chunks, SETTINGS, timed=timed)
-    return static.detect(blocks, timed=timed, rate_hz=rate, settings=SETTINGS), blocks
+    reduced = pipeline.reduce(recording_of(sim, chunk=chunk, timed=timed), SETTINGS)
+    blocks = reduced.blocks
+    return static.detect(blocks, timed=timed, rate_hz=reduced.rate_hz, settings=SETTINGS), blocks
 
 
 def inside(pose, holds):
@@ -80,8 +78,7 @@ def test_untimed_static_sets_split_at_pose_changes():
     up = 9.8 * up / np.linalg.norm(up, axis=1, keepdims=True)
     noise = rng.normal(scale=0.01, size=(30, 100, 3)) * rng.uniform(1, 3, size=(30, 1, 1))
     samples = (up[:, None, :] + noise).reshape(-1, 3)
-    blocks, _ = pipeline.reduce_chunks([(np.arange(len(samples), dtype=float), samples, None)],
-                                       SETTINGS, timed=False)
+    blocks = pipeline.reduce(Recording.from_arrays(accel=samples), SETTINGS).blocks
     detection = static.detect(blocks, timed=False, rate_hz=None, settings=SETTINGS)
     assert len(detection.poses) == 30
     assert np.allclose([p.mean for p in detection.poses], up, atol=0.02)
@@ -105,9 +102,10 @@ def test_pooled_noise_matches_the_simulated_noise():
 def test_a_log_shorter_than_a_window_is_refused():
     from fieldcal.errors import InputError
     t = np.arange(20) / 100.0
-    blocks, rate = pipeline.reduce_chunks([(t, np.tile([0, 0, 9.8], (20, 1)) +
-                                            np.random.default_rng(0).normal(size=(20, 3)), None)],
-                                          SETTINGS, timed=True)
+    reduced = pipeline.reduce(Recording.from_arrays(
+        t=t, accel=np.tile([0, 0, 9.8], (20, 1)) + np.random.default_rng(0).normal(size=(20, 3))),
+        SETTINGS)
+    blocks, rate = reduced.blocks, reduced.rate_hz
     with pytest.raises(InputError, match="shorter than one detection window"):
         static.detect(blocks, timed=True, rate_hz=rate, settings=SETTINGS)
 

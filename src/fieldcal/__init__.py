@@ -6,13 +6,22 @@ on first use, so ``import fieldcal`` (and the command's start-up) stays light.
 
 Examples
 --------
+Fourteen orientations (six faces, eight corners), held still for 60 samples each, untimed:
+
 >>> import numpy as np, fieldcal
 >>> true = fieldcal.AccelModel(bias=[0.1, -0.2, 0.3], scale=[1.01, 0.99, 1.0],
 ...                            alpha=0.01, beta=0.0, gamma=-0.01)
->>> up = np.random.default_rng(0).normal(size=(20, 3))
->>> poses = true.simulate(9.81 * up / np.linalg.norm(up, axis=1, keepdims=True))
->>> result = fieldcal.calibrate(poses, np.full((20, 3), 1e-6), 9.81)
->>> bool(result.model.allclose(true, rtol=1e-6, atol=1e-8))
+>>> faces = np.vstack([np.eye(3), -np.eye(3)])
+>>> corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T / 3**0.5
+>>> up = np.repeat(np.vstack([faces, corners]), 60, axis=0)
+>>> noise = np.random.default_rng(0).normal(scale=0.01, size=up.shape)
+>>> cal = fieldcal.calibrate(true.to_raw(9.80665 * up) + noise)
+>>> cal.accel.quality.coverage.verdict
+'good'
+>>> bool(np.allclose(cal.accel.model.bias, true.bias, atol=5e-3))
+True
+>>> bool(np.allclose(np.linalg.norm(cal.accel.apply(true.to_raw(9.80665 * up)), axis=1),
+...                  9.80665, atol=5e-3))
 True
 """
 
@@ -22,13 +31,15 @@ from typing import Any
 __version__ = "0.1.0"
 
 _LAZY = {
+    "read": "fieldcal.api",
+    "calibrate": "fieldcal.api",
+    "load": "fieldcal.api",
+    "Recording": "fieldcal.recording",
+    "Calibration": "fieldcal.calibration",
+    "AccelResult": "fieldcal.calibration",
     "AccelModel": "fieldcal.model",
-    "AccelCalibration": "fieldcal.accel",
-    "ModelKind": "fieldcal.accel",
-    "calibrate": "fieldcal.accel",
-    "closed_form": "fieldcal.accel",
-    "cramer_rao": "fieldcal.accel",
-    "leave_one_out": "fieldcal.accel",
+    "ModelKind": "fieldcal.model",
+    "DetectorSettings": "fieldcal.static",
     "normal_gravity": "fieldcal.gravity",
     "FieldcalError": "fieldcal.errors",
     "FieldcalWarning": "fieldcal.errors",

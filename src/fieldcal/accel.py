@@ -13,7 +13,6 @@ the Fisher information ``I(θ) = Σ Jᵢᵀ nᵢ nᵢᵀ Jᵢ / σᵢ²`` of MET
 
 from __future__ import annotations
 
-import enum
 import math
 import warnings
 from dataclasses import dataclass
@@ -23,28 +22,12 @@ import numpy as np
 
 from fieldcal import ellipsoid, stats
 from fieldcal.errors import FieldcalWarning, FitError, InsufficientDataError
-from fieldcal.model import AccelModel, corrections
-
-
-class ModelKind(enum.Enum):
-    """Which parameters are estimated."""
-
-    FULL = "full"  #: bias, scale and the three angles (9 parameters)
-    BIAS_SCALE = "bias-scale"  #: bias and scale, orthogonal axes assumed (6 parameters)
-
-    @property
-    def free(self) -> np.ndarray:
-        """Mask over PARAMETER_NAMES of the estimated parameters."""
-        return np.arange(9) < (9 if self is ModelKind.FULL else 6)
-
-    @property
-    def n_parameters(self) -> int:
-        return int(self.free.sum())
+from fieldcal.model import AccelModel, ModelKind, corrections
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class AccelCalibration:
-    """Result of :func:`calibrate`.
+    """Result of :func:`fit`.
 
     Attributes
     ----------
@@ -243,7 +226,7 @@ def _initial(means: np.ndarray, gravity: float, kind: ModelKind) -> AccelModel:
     return closed_form_bias_scale(means, gravity)
 
 
-def calibrate(means: np.ndarray, noise_var: np.ndarray, gravity: float, *,
+def fit(means: np.ndarray, noise_var: np.ndarray, gravity: float, *,
               kind: ModelKind = ModelKind.FULL, cross_validate: bool = True) -> AccelCalibration:
     """Calibrate an accelerometer from static pose means; no initial guess.
 
@@ -307,7 +290,7 @@ def cramer_rao(model: AccelModel, accel_m_s2: np.ndarray, noise_var: np.ndarray,
     noise_var = np.asarray(noise_var, dtype=float)
     if noise_var.ndim == 1:
         noise_var = np.repeat(noise_var[:, None], 3, axis=1)
-    points = model.simulate(accel_m_s2)
+    points = model.to_raw(accel_m_s2)
     _, jac, var = residuals_and_jacobian(model.as_vector(), points, noise_var, gravity)
     free = kind.free
     jw = jac[:, free] / np.sqrt(var)[:, None]

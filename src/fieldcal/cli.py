@@ -17,15 +17,10 @@ from typing import Any
 import click
 
 from fieldcal import __version__
-from fieldcal.errors import FieldcalError, FieldcalWarning, InputError
+from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, render
+from fieldcal.units import GYRO_RAD_S_PER_UNIT
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
-
-#: A Birge ratio above this means the poses, not the noise, explain the residuals.
-BIRGE_WARNING = 10.0
-
-#: rad/s per unit of the gyro columns.
-GYRO_UNITS = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
 
 #: The one mapping from error types to exit codes (most specific first): InputError and its
 #: FormatError are unusable input; every other FieldcalError (InsufficientDataError,
@@ -35,17 +30,14 @@ EXIT_CODES: list[tuple[type[BaseException], int]] = [
     (FieldcalError, EXIT_REFUSED),
 ]
 
-
-def _gravity(gravity: float | None, latitude: float | None, altitude: float | None) -> float:
-    from fieldcal.gravity import STANDARD_GRAVITY_M_S2, check_gravity, normal_gravity
-
-    if gravity is not None and latitude is not None:
-        raise InputError("Give either --gravity or --latitude/--altitude, not both.")
-    if altitude is not None and latitude is None:
-        raise InputError("--altitude needs --latitude.")
-    if latitude is not None:
-        return normal_gravity(latitude, altitude or 0.0)
-    return check_gravity(gravity if gravity is not None else STANDARD_GRAVITY_M_S2)
+#: How the command line spells the options the core's messages suggest (errors.option).
+CLI_OPTIONS = {
+    "force": "--force", "model": "--model bias-scale", "accel_units": "--accel-units",
+    "gyro_units": "--gyro-units", "columns": "--columns", "rate": "--rate",
+    "window": "--window", "min_pose": "--min-pose", "accel_noise": "--accel-noise",
+    "intervals": "--intervals", "points": "--points", "gravity": "--gravity",
+    "latitude": "--latitude", "altitude": "--altitude", "overwrite": "--overwrite",
+}
 
 
 def _input_path(path: str) -> Path:
@@ -67,7 +59,7 @@ def _detector_options(func: Any) -> Any:
                      type=click.Choice(["auto", "m/s^2", "g", "counts"]),
                      help="Unit of the raw accel columns (auto: guessed from the norm)."),
         click.option("--gyro-units", default="rad/s", show_default=True,
-                     type=click.Choice(list(GYRO_UNITS)),
+                     type=click.Choice(list(GYRO_RAD_S_PER_UNIT)),
                      help="Unit of the gyro columns (they gate the static detector)."),
         click.option("--window", "window_s", type=float, default=1.0, show_default=True,
                      help="Static-detector window, seconds."),
@@ -94,12 +86,14 @@ def _detector_options(func: Any) -> Any:
 
 
 def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
+    """Read, reduce, detect and judge the accelerometer's poses (calibrate and inspect)."""
     from fieldcal import pipeline, static
-    from fieldcal.accel import ModelKind
-    from fieldcal.io.csv import open_log, parse_columns, read_intervals
+    from fieldcal.gravity import local_gravity
+    from fieldcal.io.csv import parse_columns, read, read_intervals
+    from fieldcal.model import ModelKind
 
     sensors = [s.strip() for s in opts["sensors"].split(",") if s.strip()]
-    unsupported = [s for s in sensors if s != "accel"]
+    unsupported = [s for s in sensors if s not in pipeline.SENSORS]
     if unsupported:
         raise InputError(f"--sensors {','.join(unsupported)}: only accel calibration exists yet; "
                          "use --sensors accel.")
@@ -109,16 +103,19 @@ def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
                              "seconds.")
     if not (math.isfinite(opts["accel_noise"]) and opts["accel_noise"] >= 0):
         raise InputError("--accel-noise must be a noise level ≥ 0 in raw units per sample.")
-    gravity = _gravity(opts["gravity"], opts["latitude"], opts["altitude"])
+    gravity = local_gravity(opts["gravity"], opts["latitude"], opts["altitude"])
     source = _input_path(input_path)
-    log = open_log(source, columns=parse_columns(opts["columns"]), rate_hz=opts["rate_hz"])
+    recording = read(source, columns=parse_columns(opts["columns"]), rate_hz=opts["rate_hz"],
+                     units={"accel": opts["accel_units"], "gyro": opts["gyro_units"]})
     settings = static.DetectorSettings(window_s=opts["window_s"], min_pose_s=opts["min_pose_s"],
                                        accel_noise=opts["accel_noise"])
     intervals = (read_intervals(_input_path(opts["intervals_file"]))
                  if opts["intervals_file"] else None)
-    return pipeline.analyse(log, gravity=gravity, kind=ModelKind(opts["model_kind"]),
-                            units=opts["accel_units"], settings=settings, intervals=intervals,
-                            gyro_rad_s_per_unit=GYRO_UNITS[opts["gyro_units"]])
+    reduced = pipeline.reduce(recording, settings)
+    detection = pipeline.detect(reduced, settings, intervals=intervals)
+    return pipeline.analyse_accel(reduced, detection, gravity=gravity,
+                                  kind=ModelKind(opts["model_kind"]),
+                                  raw_units=recording.units["accel"], settings=settings)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -128,63 +125,53 @@ def cli() -> None:
     orientations, record, and calibrate the log."""
 
 
-@cli.command()
+@cli.command("calibrate")
 @click.argument("input_path", metavar="INPUT")
 @click.option("-o", "--output", type=click.Path(), help="Calibration file to write "
               "[default: INPUT's name with .cal.json, in the current folder].")
 @click.option("--force", is_flag=True, help="Calibrate even when pose coverage is insufficient.")
 @click.option("--quiet", "-q", is_flag=True, help="No summary on stdout.")
 @_detector_options
-def calibrate(input_path: str, output: str | None, force: bool, quiet: bool,
-              **opts: Any) -> None:
+def calibrate_command(input_path: str, output: str | None, force: bool, quiet: bool,
+                      **opts: Any) -> None:
     """Calibrate the accelerometer of a log (CSV with ax, ay, az; t and gyro optional)."""
     from fieldcal import pipeline, report
-    from fieldcal.io import calfile
-    from fieldcal.io.files import check_output, write_atomic
+    from fieldcal.calibration import Calibration
+    from fieldcal.io.files import check_output
 
     source = _input_path(input_path)
     target = Path(output) if output else Path(source.stem + ".cal.json")
     check_output(target, source)
     _refuse_foreign(target)
-    run = _analyse(input_path, opts)
-    run = pipeline.calibrate(run, force=force)
-    text = calfile.dumps(calfile.document(calfile.accel_section(run), source=source.name))
-    write_atomic(target, text)
-    if run.coverage.verdict.value != "good":
-        warnings.warn(f"pose coverage is {run.coverage.verdict.value}: "
-                      + "; ".join(run.coverage.reasons), FieldcalWarning, stacklevel=1)
-    birge = run.calibration.birge_ratio if run.calibration else math.nan
-    if birge > BIRGE_WARNING:
-        warnings.warn(f"the poses disagree {birge:.0f}x beyond their noise (Birge ratio): some "
-                      "were not at rest, or the sensor is not linear; check them with "
-                      "fieldcal inspect --poses", FieldcalWarning, stacklevel=1)
+    run = pipeline.fit_accel(_analyse(input_path, opts), force=force)
+    Calibration(sensors={"accel": pipeline.accel_result(run)}, source=source.name).save(target)
     if not quiet:
         lines = [f"fieldcal {__version__} calibrate {source}"]
         lines += report.detection_lines(run)
         lines += report.coverage_lines(run)
         lines += report.calibration_lines(run)
         lines.append(f"wrote     {target}")
-        click.echo("\n".join(lines))
+        click.echo(render("\n".join(lines), CLI_OPTIONS))
 
 
 def _refuse_foreign(target: Path) -> None:
     """Replace an earlier calibration file, but never another file the user has there."""
     if not target.exists():
         return
-    from fieldcal.io import calfile
+    from fieldcal.calibration import Calibration
 
     try:
-        calfile.read(target)
+        Calibration.load(target)
     except FieldcalError as err:
         raise InputError(f"{target} exists and is not a fieldcal calibration: choose another "
                          "output path (fieldcal does not overwrite other files).") from err
 
 
-@cli.command()
+@cli.command("inspect")
 @click.argument("input_path", metavar="INPUT")
 @click.option("--poses", "show_poses", is_flag=True, help="List every pose.")
 @_detector_options
-def inspect(input_path: str, show_poses: bool, **opts: Any) -> None:
+def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
     """Show detected static intervals, pose coverage and advice; writes nothing."""
     from fieldcal import pipeline, report
 
@@ -195,36 +182,37 @@ def inspect(input_path: str, show_poses: bool, **opts: Any) -> None:
     lines += report.predicted_lines(run, pipeline.predicted_sigma(run))
     if show_poses:
         lines += report.pose_lines(run)
-    click.echo("\n".join(lines))
+    click.echo(render("\n".join(lines), CLI_OPTIONS))
 
 
-@cli.command()
+@cli.command("apply")
 @click.argument("calibration", metavar="CAL.json")
 @click.argument("input_path", metavar="INPUT")
-@click.option("-o", "--output", required=True, type=click.Path(), help="Corrected CSV to write.")
+@click.option("-o", "--output", required=True, type=click.Path(),
+              help="CSV to write: t and every triad, the calibrated ones in calibrated units.")
 @click.option("--columns", help="Map other headers to canonical names (as for calibrate).")
+@click.option("--rate", "rate_hz", type=float, help="Sample rate in Hz for a log without t.")
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
-def apply(calibration: str, input_path: str, output: str, columns: str | None,
-          overwrite: bool) -> None:
-    """Write INPUT with its accel columns replaced by calibrated values in m/s^2."""
+def apply_command(calibration: str, input_path: str, output: str, columns: str | None,
+                  rate_hz: float | None, overwrite: bool) -> None:
+    """Write INPUT's samples with the calibrated triads corrected (accel in m/s^2)."""
+    from fieldcal.calibration import Calibration
     from fieldcal.io import apply as apply_io
-    from fieldcal.io import calfile
-    from fieldcal.io.csv import open_log, parse_columns
+    from fieldcal.io.csv import parse_columns, read
     from fieldcal.io.files import check_new, check_output
 
     cal_path, source, target = _input_path(calibration), _input_path(input_path), Path(output)
     check_output(target, source, cal_path)
     if not overwrite:
         check_new(target)
-    doc = calfile.read(cal_path)
-    model = calfile.accel_model(doc, cal_path)
-    log = open_log(source, columns=parse_columns(columns))
-    rows = apply_io.apply_accel(log, model, target,
-                                reference_norm=doc["sensors"]["accel"]["reference_norm"])
-    click.echo(f"wrote {target}: {rows} rows, accel calibrated to m/s^2")
+    cal = Calibration.load(cal_path)
+    recording = read(source, columns=parse_columns(columns), rate_hz=rate_hz)
+    rows = apply_io.apply(cal, recording, target)
+    applied = ", ".join(name for name in recording.triads if name in cal.sensors)
+    click.echo(f"wrote {target}: {rows} rows, {applied} calibrated")
 
 
-@cli.command()
+@cli.command("simulate")
 @click.option("-o", "--output", required=True, type=click.Path(), help="CSV log to write.")
 @click.option("--truth", "truth_path", required=True, type=click.Path(),
               help="JSON file for the true parameters.")
@@ -247,8 +235,8 @@ def apply(calibration: str, input_path: str, output: str, columns: str | None,
 @click.option("--no-gyro", is_flag=True, help="Leave out the gyro columns.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--overwrite", is_flag=True, help="Replace the output files if they exist.")
-def simulate(output: str, truth_path: str, seed: int, no_gyro: bool, overwrite: bool,
-             **opts: Any) -> None:
+def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, overwrite: bool,
+                     **opts: Any) -> None:
     """Write a simulated continuous recording with known truth."""
     import json
 
@@ -313,7 +301,7 @@ def run(argv: list[str] | None = None) -> int:
             click.echo("error: aborted", err=True)
             return EXIT_UNUSABLE
         except FieldcalError as err:
-            click.echo(f"error: {err}", err=True)
+            click.echo(f"error: {err.render(CLI_OPTIONS)}", err=True)
             return next(code for kind, code in EXIT_CODES if isinstance(err, kind))
         except KeyboardInterrupt:
             click.echo("error: interrupted", err=True)
@@ -328,7 +316,8 @@ def run(argv: list[str] | None = None) -> int:
 
 
 def _show_warning(message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
-    click.echo(f"warning: {message}", err=True)
+    text = message.render(CLI_OPTIONS) if isinstance(message, FieldcalWarning) else message
+    click.echo(f"warning: {text}", err=True)
 
 
 def main() -> None:

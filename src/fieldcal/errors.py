@@ -2,10 +2,63 @@
 
 Every user-facing failure is one of these; ``fieldcal.cli`` maps them to the exit codes of
 SPEC.md in one place (2: unusable input or arguments, 3: usable input, calibration refused).
+
+A message that suggests an option names it with :func:`option`, so that each interface says
+it in its own words: the command line as ``--force``, the Python API as ``force=True``.
 """
 
+from __future__ import annotations
 
-class FieldcalError(Exception):
+import re
+from collections.abc import Mapping
+
+#: How the Python API spells each option a message may suggest (the CLI has its own table).
+API_OPTIONS = {
+    "force": "force=True",
+    "model": "kind='bias-scale'",
+    "accel_units": "units={'accel': ...}",
+    "gyro_units": "units={'gyro': ...}",
+    "columns": "columns={...}",
+    "rate": "rate_hz=...",
+    "window": "settings.window_s",
+    "min_pose": "settings.min_pose_s",
+    "accel_noise": "settings.accel_noise",
+    "intervals": "intervals=[...]",
+    "points": "points=True",
+    "gravity": "gravity=...",
+    "latitude": "latitude=...",
+    "altitude": "altitude=...",
+    "overwrite": "overwrite=True",
+}
+
+_MARK = "\x1f"
+_MARKED = re.compile(_MARK + r"(\w+)" + _MARK)
+
+
+def option(name: str) -> str:
+    """A placeholder for option ``name`` (a key of API_OPTIONS) inside a message."""
+    if name not in API_OPTIONS:
+        raise ValueError(f"Unknown option {name!r}.")
+    return f"{_MARK}{name}{_MARK}"
+
+
+def render(text: str, names: Mapping[str, str] = API_OPTIONS) -> str:
+    """``text`` with its option placeholders spelled as ``names`` spells them."""
+    return _MARKED.sub(lambda match: names.get(match[1], match[1]), text)
+
+
+class _Rendered:
+    """Messages with option placeholders, shown in the Python API's spelling by default."""
+
+    def __str__(self) -> str:
+        return render(super().__str__())
+
+    def render(self, names: Mapping[str, str]) -> str:
+        """The message with options spelled as ``names`` spells them (the CLI's flags)."""
+        return render(super().__str__(), names)
+
+
+class FieldcalError(_Rendered, Exception):
     """Base of every error fieldcal raises on purpose."""
 
 
@@ -34,5 +87,5 @@ class SchemaViolation(ValueError):  # noqa: N818 - the generated validator's nam
         self.message, self.value, self.name, self.rule = message, value, name, rule
 
 
-class FieldcalWarning(UserWarning):
+class FieldcalWarning(_Rendered, UserWarning):
     """A calibration was produced but is weak (marginal coverage, dropped poses...)."""

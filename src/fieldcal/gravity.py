@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from fieldcal.errors import InputError
+from fieldcal.errors import InputError, option
 
 STANDARD_GRAVITY_M_S2 = 9.80665
 
@@ -43,5 +43,17 @@ def check_gravity(gravity_m_s2: float) -> float:
     """Refuse gravity values no place on Earth has (9.76..9.84 m/s^2, with margin)."""
     if not (math.isfinite(gravity_m_s2) and 9.7 <= gravity_m_s2 <= 9.9):
         raise InputError(f"Gravity {gravity_m_s2} m/s^2 is impossible on Earth: give a value "
-                         "between 9.7 and 9.9 or use --latitude/--altitude.")
+                         f"between 9.7 and 9.9 or give {option('latitude')}.")
     return gravity_m_s2
+
+
+def local_gravity(gravity_m_s2: float | None = None, latitude_deg: float | None = None,
+                  altitude_m: float | None = None) -> float:
+    """Gravity as given, or from latitude and altitude, or standard gravity (m/s^2)."""
+    if gravity_m_s2 is not None and latitude_deg is not None:
+        raise InputError(f"Give either {option('gravity')} or {option('latitude')}, not both.")
+    if altitude_m is not None and latitude_deg is None:
+        raise InputError(f"{option('altitude')} needs {option('latitude')}.")
+    if latitude_deg is not None:
+        return normal_gravity(latitude_deg, altitude_m or 0.0)
+    return check_gravity(gravity_m_s2 if gravity_m_s2 is not None else STANDARD_GRAVITY_M_S2)

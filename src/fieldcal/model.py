@@ -17,6 +17,7 @@ z axis on the sensor z axis and its x axis in the sensor x-z plane, so M has the
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,23 @@ from fieldcal.errors import FitError
 
 #: Parameter names in the order of every parameter vector and covariance matrix.
 PARAMETER_NAMES = ("bx", "by", "bz", "sx", "sy", "sz", "alpha", "beta", "gamma")
+
+
+class ModelKind(enum.Enum):
+    """Which parameters are estimated."""
+
+    FULL = "full"  #: bias, scale and the three angles (9 parameters)
+    BIAS_SCALE = "bias-scale"  #: bias and scale, orthogonal axes assumed (6 parameters)
+
+    @property
+    def free(self) -> np.ndarray:
+        """Mask over PARAMETER_NAMES of the estimated parameters."""
+        return np.arange(9) < (9 if self is ModelKind.FULL else 6)
+
+    @property
+    def n_parameters(self) -> int:
+        return int(self.free.sum())
+
 
 _ZERO_PATTERN = np.array([[False, True, False], [False, False, False], [True, True, False]])
 
@@ -144,7 +162,7 @@ class AccelModel:
             raise ValueError(f"Expected `raw` to have shape (..., 3), got {raw.shape}.")
         return (raw - self.bias) @ self.correction.T
 
-    def simulate(self, accel_m_s2: np.ndarray) -> np.ndarray:
+    def to_raw(self, accel_m_s2: np.ndarray) -> np.ndarray:
         """Noise-free raw reading D·a + b of true accelerations, shape (..., 3)."""
         return np.asarray(accel_m_s2, dtype=float) @ self.distortion.T + self.bias
 

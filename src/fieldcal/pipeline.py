@@ -1,6 +1,13 @@
-"""From a log to an accelerometer calibration: reduce, detect, check coverage, fit, drop outliers.
+"""From a recording to a calibration.
 
-Pure apart from reading the log through ``fieldcal.io.csv`` chunk by chunk.
+Shared steps, for every triad: :func:`reduce` streams a :class:`~fieldcal.recording.Recording`
+into blocks and :func:`detect` finds its static poses. Then each sensor's steps (the
+accelerometer's today): :func:`analyse_accel` judges the poses (units, coverage, advice: what
+``inspect`` shows), :func:`fit_accel` fits them and drops outliers, and :func:`accel_result`
+turns the run into the :class:`~fieldcal.calibration.AccelResult` that files and users get.
+:func:`calibrate` does it all.
+
+Pure apart from reading the recording chunk by chunk; weak results are FieldcalWarnings.
 """
 
 from __future__ import annotations
@@ -8,18 +15,31 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-from collections.abc import Iterable
+import warnings
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
-from fieldcal import accel, coverage, static, stats
-from fieldcal.accel import AccelCalibration, ModelKind
-from fieldcal.errors import FitError, InputError, InsufficientDataError
-from fieldcal.gravity import STANDARD_GRAVITY_M_S2
-from fieldcal.io.csv import Chunk, CsvLog
-from fieldcal.model import AccelModel
+from fieldcal import accel, coverage, static, stats, units
+from fieldcal.accel import AccelCalibration
+from fieldcal.calibration import (
+    AccelQuality,
+    AccelResult,
+    Calibration,
+    CoverageSummary,
+    DroppedPose,
+    ErrorSummary,
+)
+from fieldcal.errors import (
+    FieldcalWarning,
+    FitError,
+    InputError,
+    InsufficientDataError,
+    option,
+)
+from fieldcal.model import AccelModel, ModelKind
+from fieldcal.recording import Recording
 
 #: Slowest sample rate the static detector works at (a 1 s window needs samples to judge).
 MIN_RATE_HZ = 5.0
@@ -27,7 +47,119 @@ MIN_RATE_HZ = 5.0
 #: Largest share of poses the robust step may drop.
 MAX_DROPPED_SHARE = 0.2
 
+#: A Birge ratio above this means the poses, not the noise, explain the residuals.
+BIRGE_WARNING = 10.0
 
+#: Time steps this much shorter (median) than the mean step are bursts of shared stamps.
+BURST_RATIO = 0.5
+
+
+# -- shared steps ------------------------------------------------------------------------------
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Reduced:
+    """A recording reduced to blocks for detection (``static.Blocks``), with its rate."""
+
+    blocks: static.Blocks
+    rate_hz: float | None  #: samples per second; None for an untimed recording
+    timed: bool
+    source: str
+    #: How the recording's time stamps fall short (bursts of shared stamps...), one line each.
+    notes: tuple[str, ...] = ()
+
+
+def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
+           ) -> Reduced:
+    """Stream a recording into blocks; the rate comes from the first chunk's time stamps."""
+    if "accel" not in recording.triads:
+        raise InputError(f"{recording.source} has no accelerometer columns ax, ay, az: "
+                         "static detection needs them.")
+    gyro_scale = units.GYRO_RAD_S_PER_UNIT.get(recording.units.get("gyro", "rad/s"), 1.0)
+    chunks = iter(recording.chunks())
+    first = next(chunks, None)
+    if first is None:
+        raise InputError(f"{recording.source} has no samples.")
+    rate = recording.rate_hz
+    notes: tuple[str, ...] = ()
+    if recording.time == "column":
+        rate, notes = _rate_from_stamps(first.t, recording.source)
+    accumulator = static.BlockAccumulator(static.block_length(rate, settings))
+    for chunk in itertools.chain([first], chunks):
+        gyro = chunk.triads.get("gyro")
+        accumulator.feed(chunk.t, chunk.triads["accel"],
+                         gyro if gyro is None or gyro_scale == 1.0 else gyro * gyro_scale)
+    blocks = accumulator.finish()
+    _check_signal(blocks, recording.source)
+    return Reduced(blocks=blocks, rate_hz=rate, timed=recording.timed, source=recording.source,
+                   notes=notes)
+
+
+def _rate_from_stamps(t: np.ndarray, name: str) -> tuple[float, tuple[str, ...]]:
+    """Sample rate from time stamps (Hz), robust to gaps and to bursts of shared stamps.
+
+    USB and BLE loggers stamp samples in bursts: several share one stamp, then a jump. The
+    median step then measures the spacing within a burst, not the rate; the mean step over
+    the stretch (gaps of more than ten times the typical jump left out) does.
+    """
+    dt = np.diff(t)
+    if len(dt) == 0:
+        raise InputError(f"{name} has a single sample: record a log.")
+    median = float(stats.median(dt))
+    positive = dt[dt > 0]
+    typical = float(stats.quantile(positive, 0.9)) if len(positive) else 0.0
+    kept = dt[dt <= 10 * typical] if typical > 0 else dt
+    mean = float(kept.sum()) / len(kept) if len(kept) and kept.sum() > 0 else math.inf
+    notes: tuple[str, ...] = ()
+    if median < BURST_RATIO * mean:
+        rate = 1.0 / mean
+        shared = float(np.mean(dt <= BURST_RATIO * mean))
+        notes = (f"time stamps come in bursts ({100 * shared:.0f} % of steps are under half "
+                 f"the mean step): the rate, {rate:.4g} Hz, is taken from the span",)
+    else:
+        rate = 1.0 / median
+    if not rate >= MIN_RATE_HZ:
+        raise InputError(f"{name}: time steps of {1 / rate:g} s ({rate:.3g} Hz); the t column "
+                         "must be in seconds (milliseconds? divide by 1000), and static "
+                         f"detection needs at least {MIN_RATE_HZ:g} Hz.")
+    return rate, notes
+
+
+def _check_signal(blocks: static.Blocks, name: str) -> None:
+    low, high = blocks.low.min(axis=0), blocks.high.max(axis=0)
+    flat = np.flatnonzero(high - low <= 0)
+    if len(flat):
+        raise InputError(f"{name}: accel axis {', '.join('xyz'[k] for k in flat)} is "
+                         "constant over the whole log (stuck or disconnected sensor?).")
+    norms = np.linalg.norm(blocks.mean, axis=1)
+    if stats.median(norms) <= 1e-12 * max(float(np.max(np.abs(high))), 1e-300):
+        raise InputError(f"{name}: the accelerometer reads zero (no gravity).")
+
+
+def detect(reduced: Reduced, settings: static.DetectorSettings = static.DEFAULT_SETTINGS, *,
+           intervals: list[tuple[float, float]] | None = None) -> static.Detection:
+    """Static poses of a reduced recording: detected, or over the given ``intervals``."""
+    blocks = reduced.blocks
+    if intervals is None:
+        detection = static.detect(blocks, timed=reduced.timed, rate_hz=reduced.rate_hz,
+                                  settings=settings)
+    else:
+        poses = static.poses_from_intervals(blocks, intervals, rate_hz=reduced.rate_hz,
+                                            settings=settings)
+        detection = static.Detection(poses=poses, rejected=[], threshold=math.nan,
+                                     noise_reference=math.nan, timed=reduced.timed,
+                                     rate_hz=reduced.rate_hz, sample_count=int(blocks.n.sum()))
+    if not detection.poses:
+        shortest = (f"{settings.min_pose_s:g} s" if reduced.timed
+                    else f"{settings.min_samples_untimed} samples")
+        hint = ("" if reduced.timed else " A log without a t column is read as still samples "
+                f"split at pose changes: map its time column with {option('columns')} t=NAME "
+                f"or give {option('rate')}.")
+        raise InsufficientDataError(
+            f"{reduced.source}: no static pose found. Hold the device still for at least "
+            f"{shortest} in each orientation (see docs/recording.md).{hint}")
+    return detection
+
+
+# -- the accelerometer -------------------------------------------------------------------------
 class Dropped(NamedTuple):
     """A pose the robust step left out, and why."""
 
@@ -37,7 +169,7 @@ class Dropped(NamedTuple):
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class AccelRun:
-    """Everything one accelerometer calibration run found; ``calibration`` is None for inspect."""
+    """What one accelerometer calibration run found; ``calibration`` is None until fitted."""
 
     detection: static.Detection
     poses: list[static.Pose]
@@ -63,117 +195,24 @@ class AccelRun:
         return np.linalg.norm(means, axis=1) / self.raw_per_m_s2 - self.gravity
 
 
-UNITS_PER_M_S2 = {"m/s^2": 1.0, "g": 1 / STANDARD_GRAVITY_M_S2}
-
-
-def guess_units(mean_norm: float) -> str:
-    """'m/s^2', 'g' or 'counts' from the mean norm of the pose means."""
-    if 8.8 < mean_norm < 10.8:
-        return "m/s^2"
-    if 0.9 < mean_norm < 1.1:
-        return "g"
-    return "counts"
-
-
-def reduce(log: CsvLog, settings: static.DetectorSettings, *,
-           gyro_rad_s_per_unit: float = 1.0) -> tuple[static.Blocks, float | None]:
-    """Stream the log into blocks; returns them and the sample rate (None without time).
-
-    ``gyro_rad_s_per_unit`` converts the gyro columns to rad/s here, at the boundary.
-    """
-    if "accel" not in log.triads:
-        raise InputError(f"{log.path} has no accelerometer columns ax, ay, az.")
-    def gyro_rad_s(chunk: Chunk) -> np.ndarray | None:
-        gyro = chunk.triads.get("gyro")
-        return gyro if gyro is None or gyro_rad_s_per_unit == 1.0 else gyro * gyro_rad_s_per_unit
-
-    chunks = ((c.t, c.triads["accel"], gyro_rad_s(c)) for c in log.chunks())
-    timed_by_column = "t" in log.indices
-    return reduce_chunks(chunks, settings, timed=log.timed, rate_hz=log.rate_hz,
-                         rate_from_time=timed_by_column, name=str(log.path))
-
-
-def reduce_chunks(chunks: Iterable[tuple[np.ndarray, np.ndarray, np.ndarray | None]],
-                  settings: static.DetectorSettings, *, timed: bool, rate_hz: float | None = None,
-                  rate_from_time: bool = True, name: str = "the log",
-                  ) -> tuple[static.Blocks, float | None]:
-    """Blocks from (t, accel, gyro) chunks; the rate comes from the first chunk's time steps."""
-    iterator = iter(chunks)
-    first = next(iterator)
-    rate = rate_hz
-    if timed and rate is None and rate_from_time:
-        dt = np.diff(first[0])
-        if len(dt) == 0:
-            raise InputError(f"{name} has a single sample: record a log.")
-        rate = 1.0 / float(stats.median(dt))
-        if rate < MIN_RATE_HZ:
-            raise InputError(f"{name}: time steps of {1 / rate:g} s ({rate:.3g} Hz); the t column "
-                             "must be in seconds (milliseconds? divide by 1000), and static "
-                             f"detection needs at least {MIN_RATE_HZ:g} Hz.")
-    accumulator = static.BlockAccumulator(static.block_length(rate if timed else None, settings))
-    for t, acc, gyro in itertools.chain([first], iterator):
-        accumulator.feed(t, acc, gyro)
-    blocks = accumulator.finish()
-    _check_signal(blocks, name)
-    return blocks, rate if timed else None
-
-
-def _check_signal(blocks: static.Blocks, name: str) -> None:
-    low, high = blocks.low.min(axis=0), blocks.high.max(axis=0)
-    flat = np.flatnonzero(high - low <= 0)
-    if len(flat):
-        raise InputError(f"{name}: accel axis {', '.join('xyz'[k] for k in flat)} is "
-                         "constant over the whole log (stuck or disconnected sensor?).")
-    norms = np.linalg.norm(blocks.mean, axis=1)
-    if stats.median(norms) <= 1e-12 * max(float(np.max(np.abs(high))), 1e-300):
-        raise InputError(f"{name}: the accelerometer reads zero (no gravity).")
-
-
-def analyse(log: CsvLog, *, gravity: float, kind: ModelKind = ModelKind.FULL,
-            units: str = "auto", settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
-            intervals: list[tuple[float, float]] | None = None,
-            gyro_rad_s_per_unit: float = 1.0) -> AccelRun:
-    """Detect (or take) the static poses of a log and assess their coverage, without fitting."""
-    blocks, rate = reduce(log, settings, gyro_rad_s_per_unit=gyro_rad_s_per_unit)
-    return analyse_blocks(blocks, rate, timed=log.timed, gravity=gravity, kind=kind, units=units,
-                          settings=settings, intervals=intervals, name=str(log.path))
-
-
-def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool, gravity: float,
-                   kind: ModelKind = ModelKind.FULL, units: str = "auto",
-                   settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
-                   intervals: list[tuple[float, float]] | None = None,
-                   name: str = "the log") -> AccelRun:
-    """:func:`analyse` on a reduced recording (arrays in, no files)."""
-    if intervals is not None:
-        poses = static.poses_from_intervals(blocks, intervals, rate_hz=rate_hz,
-                                            settings=settings)
-        detection = static.Detection(poses=poses, rejected=[], threshold=math.nan,
-                                     noise_reference=math.nan, timed=timed, rate_hz=rate_hz,
-                                     sample_count=int(blocks.n.sum()))
-    else:
-        detection = static.detect(blocks, timed=timed, rate_hz=rate_hz, settings=settings)
-        poses = detection.poses
-    if not poses:
-        shortest = (f"{settings.min_pose_s:g} s" if timed
-                    else f"{settings.min_samples_untimed} samples")
-        hint = ("" if timed else " A log without a t column is read as still samples split at "
-                "pose changes: map its time column with --columns t=NAME or give --rate.")
-        raise InsufficientDataError(
-            f"{name}: no static pose found. Hold the device still for at least {shortest} "
-            f"in each orientation (see docs/recording.md).{hint}")
+def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: float,
+                  kind: ModelKind = ModelKind.FULL, raw_units: str = "auto",
+                  settings: static.DetectorSettings = static.DEFAULT_SETTINGS) -> AccelRun:
+    """Judge the accelerometer's static poses (units, coverage, notes) without fitting."""
+    poses = detection.poses
     means = np.array([p.mean for p in poses])
-    if units == "auto":
-        units = guess_units(float(stats.median(np.linalg.norm(means, axis=1))))
-    raw_per_m_s2 = UNITS_PER_M_S2.get(units)
+    if raw_units == "auto":
+        raw_units = units.guess_accel_units(float(stats.median(np.linalg.norm(means, axis=1))))
+    raw_per_m_s2 = units.accel_raw_per_m_s2(raw_units)
     if raw_per_m_s2 is not None:
-        _check_gravity_level(means, raw_per_m_s2, gravity, units)
+        _check_gravity_level(means, raw_per_m_s2, gravity, raw_units)
+    blocks = reduced.blocks
     noise = static.pooled_noise(poses, floor=blocks.quantum**2 / 12 + settings.accel_noise**2)
     return AccelRun(detection=detection, poses=poses,
                     coverage=coverage.assess(means, n_columns=kind.n_parameters),
-                    noise_per_sample=noise, units=units,
+                    noise_per_sample=noise, units=raw_units,
                     raw_per_m_s2=raw_per_m_s2, gravity=gravity, kind=kind,
-                    notes=recording_notes(detection, poses))
+                    notes=[*reduced.notes, *recording_notes(detection, poses)])
 
 
 def predicted_sigma(run: AccelRun) -> np.ndarray | None:
@@ -214,7 +253,7 @@ def recording_notes(detection: static.Detection, poses: list[static.Pose]) -> li
         bias = float(np.linalg.norm(detection.gyro_bias))
         if bias > IMPLAUSIBLE_GYRO_BIAS_RAD_S:
             notes.append(f"the gyro reads {math.degrees(bias):.3g} °/s at rest: are its units "
-                         "right (--gyro-units rad/s or deg/s)?")
+                         f"right ({option('gyro_units')})?")
     if detection.timed and poses:
         held = stats.median(np.array([p.t_end - p.t_start for p in poses]))
         if held < RECOMMENDED_HOLD_S:
@@ -222,7 +261,7 @@ def recording_notes(detection: static.Detection, poses: list[static.Pose]) -> li
                          f"{RECOMMENDED_HOLD_S:g}-20 s for smaller errors")
     if detection.too_short:
         notes.append(f"{detection.too_short} still stretches were too short to use (under "
-                     "--min-pose after trimming); hold each pose longer")
+                     f"{option('min_pose')} after trimming); hold each pose longer")
     creeps = sum(r.reason.startswith("creep") for r in detection.rejected)
     if creeps:
         notes.append(f"{creeps} stretches crept (slow tipping): support the device rigidly "
@@ -238,33 +277,39 @@ def recording_notes(detection: static.Detection, poses: list[static.Pose]) -> li
 
 
 def _check_gravity_level(means: np.ndarray, raw_per_m_s2: float, gravity: float,
-                         units: str) -> None:
+                         raw_units: str) -> None:
     level = float(stats.median(np.linalg.norm(means, axis=1))) / raw_per_m_s2
     # Scale errors of real sensors are a few per cent; 20 % off means a wrong unit or range.
     if not 0.8 * gravity < level < 1.2 * gravity:
         raise InputError(
-            f"The static poses read {level:.3g} m/s^2 in {units}, far from gravity "
-            f"({gravity:.5g}): wrong --accel-units, or the device was not at rest.")
+            f"The static poses read {level:.3g} m/s^2 in {raw_units}, far from gravity "
+            f"({gravity:.5g}): wrong {option('accel_units')}, or the device was not at rest.")
 
 
 def _pose_noise(run: AccelRun, poses: list[static.Pose]) -> np.ndarray:
     return np.array([run.noise_per_sample / p.n for p in poses])
 
 
-def calibrate(run: AccelRun, *, force: bool = False, robust: bool = True) -> AccelRun:
+def fit_accel(run: AccelRun, *, force: bool = False, robust: bool = True) -> AccelRun:
     """Fit the run's poses; refuse insufficient coverage unless ``force``; drop outliers.
 
     The robust step drops, one at a time, the pose whose held-out norm error (the fit without
     it) no noise explains, while at least p + 3 poses and enough coverage remain and at most
-    a fifth of the poses have gone.
+    a fifth of the poses have gone. Weak results (marginal coverage, a large Birge ratio) are
+    reported as FieldcalWarnings.
     """
     if run.coverage.verdict is coverage.Verdict.INSUFFICIENT and not force:
         rejected = run.detection.rejected
         why = (f" ({len(rejected)} intervals were rejected, first: {rejected[0].reason})"
                if rejected else "")
+        fittable = (len(run.poses) >= accel.minimum_poses(run.kind)
+                    and math.isfinite(run.coverage.condition_number))
+        remedy = (f"Record more orientations (fieldcal inspect gives advice) or pass "
+                  f"{option('force')}" if fittable else
+                  "Record more orientations (fieldcal inspect gives advice)")
         raise InsufficientDataError(
             "Pose coverage is insufficient: " + "; ".join(run.coverage.reasons) + why
-            + ". Record more orientations (fieldcal inspect gives advice) or pass --force.")
+            + ". " + remedy + ".")
     poses = list(run.poses)
     dropped: list[Dropped] = []
     n_columns = run.kind.n_parameters
@@ -272,7 +317,7 @@ def calibrate(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
     while True:
         means = np.array([p.mean for p in poses])
         try:
-            result = accel.calibrate(means, _pose_noise(run, poses), run.gravity,
+            result = accel.fit(means, _pose_noise(run, poses), run.gravity,
                                      kind=run.kind)
         except FitError as err:
             raise InsufficientDataError(f"The fit failed: {err}") from err
@@ -291,9 +336,23 @@ def calibrate(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
         # Without such a pose the others cannot determine the model: no prediction.
         result = dataclasses.replace(
             result, cross_validated=np.where(weak, np.nan, result.cross_validated))
-    return dataclasses.replace(
+    fitted = dataclasses.replace(
         run, poses=poses, weak_folds=weak, calibration=result, dropped=dropped,
         coverage=coverage.assess(means, n_columns=n_columns) if dropped else run.coverage)
+    _warn_if_weak(fitted)
+    return fitted
+
+
+def _warn_if_weak(run: AccelRun) -> None:
+    if run.coverage.verdict is not coverage.Verdict.GOOD:
+        warnings.warn(FieldcalWarning(f"pose coverage is {run.coverage.verdict.value}: "
+                                      + "; ".join(run.coverage.reasons)), stacklevel=3)
+    birge = run.calibration.birge_ratio if run.calibration else math.nan
+    if birge > BIRGE_WARNING:
+        warnings.warn(FieldcalWarning(
+            f"the poses disagree {birge:.0f}x beyond their noise (Birge ratio): some were not "
+            "at rest, or the sensor is not linear; check them with fieldcal inspect --poses"),
+            stacklevel=3)
 
 
 def _outlier(result: AccelCalibration) -> tuple[int | None, str]:
@@ -320,3 +379,54 @@ def _outlier(result: AccelCalibration) -> tuple[int | None, str]:
     return worst, (f"held-out norm error {errors[worst]:+.3g} m/s^2 is "
                    f"{abs(z[worst]) / misfit:.0f}x its expected spread (disturbed: bumped, "
                    "moving or not settled)")
+
+
+def coverage_summary(cov: coverage.Coverage) -> CoverageSummary:
+    """The result's summary of a coverage assessment."""
+    return CoverageSummary(poses=cov.poses, condition_number=cov.condition_number,
+                           verdict=cov.verdict.value, octants=cov.octants,
+                           advice=tuple(cov.advice), reasons=tuple(cov.reasons))
+
+
+def accel_result(run: AccelRun) -> AccelResult:
+    """The accelerometer result of a fitted run."""
+    cal = run.calibration
+    if cal is None:
+        raise ValueError("The run has not been fitted (fit_accel).")
+    quality = AccelQuality(
+        residual=ErrorSummary.of(cal.residuals),
+        cross_validated=ErrorSummary.of(cal.cross_validated),
+        weak_folds=0 if run.weak_folds is None else int(run.weak_folds.sum()),
+        before=ErrorSummary.of(run.before),
+        coverage=coverage_summary(run.coverage),
+        dropped=tuple(DroppedPose(interval=(d.pose.t_start, d.pose.t_end), reason=d.reason)
+                      for d in run.dropped),
+        birge_ratio=cal.birge_ratio, inflated=cal.inflated)
+    return AccelResult(model=cal.model, kind=cal.kind, covariance=cal.covariance,
+                       units=run.units, reference_norm=run.gravity,
+                       intervals=tuple(span for p in run.poses for span in p.spans),
+                       intervals_unit="s" if run.detection.timed else "samples",
+                       quality=quality)
+
+
+SENSORS = ("accel",)
+
+
+def calibrate(recording: Recording, *, sensors: tuple[str, ...] | None = None,
+              gravity: float = 9.80665, kind: ModelKind = ModelKind.FULL,
+              settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
+              intervals: list[tuple[float, float]] | None = None, force: bool = False,
+              source: str | None = None) -> Calibration:
+    """Calibrate the triads of a recording (``sensors``: default every triad it can)."""
+    wanted = tuple(sensors) if sensors is not None else tuple(
+        name for name in SENSORS if name in recording.triads)
+    unsupported = [name for name in wanted if name not in SENSORS]
+    if unsupported or not wanted:
+        raise InputError(f"Cannot calibrate {', '.join(unsupported) or 'nothing'}: only "
+                         "accelerometer calibration exists yet (sensors=('accel',)).")
+    reduced = reduce(recording, settings)
+    detection = detect(reduced, settings, intervals=intervals)
+    run = analyse_accel(reduced, detection, gravity=gravity, kind=kind,
+                        raw_units=recording.units.get("accel", "auto"), settings=settings)
+    run = fit_accel(run, force=force)
+    return Calibration(sensors={"accel": accel_result(run)}, source=source)

@@ -581,7 +581,7 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
         m = len(angle)
         # Row vectors: v @ r_start is r_startᵀ v.
         specific_force = _rotate(axis, -angle, (gravity_world + accel_world) @ r_start)
-        raw = model.simulate(specific_force)
+        raw = model.to_raw(specific_force)
         if accel_noise_raw:
             raw += accel_noise_raw * rng.standard_normal((m, 3))
         if config.accel_quantum:

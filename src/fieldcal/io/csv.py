@@ -12,25 +12,16 @@ import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple, TextIO
+from typing import TextIO
 
 import numpy as np
 
 from fieldcal.errors import FormatError, InputError
 from fieldcal.io.files import open_text
+from fieldcal.recording import CHUNK_ROWS, TRIADS, Chunk, Recording
 
-TRIADS = {"accel": ("ax", "ay", "az"), "gyro": ("gx", "gy", "gz"), "mag": ("mx", "my", "mz")}
-CHUNK_ROWS = 50_000
 #: Larger magnitudes are corrupt data (and would overflow the statistics), not readings.
 MAX_ABS_VALUE = 1e100
-
-
-class Chunk(NamedTuple):
-    """Consecutive rows: ``t`` (n,) seconds or sample index, triads (n, 3) raw units or None."""
-
-    first_row: int
-    t: np.ndarray
-    triads: dict[str, np.ndarray]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -275,3 +266,26 @@ def parse_columns(text: str | None) -> dict[str, str]:
         raise InputError(f"--columns maps several names to the column {shared[0]}: each "
                          "column may be one axis only.")
     return mapping
+
+
+def read(path: Path, *, columns: dict[str, str] | None = None, rate_hz: float | None = None,
+         units: dict[str, str] | None = None) -> Recording:
+    """The :class:`Recording` of a sample file (SPEC's canonical CSV, or mapped ``columns``).
+
+    Parameters
+    ----------
+    path : Path
+    columns : dict, optional
+        Canonical name -> header name, for other layouts (``{"ax": "acc_x"}``).
+    rate_hz : float, optional
+        Sample rate for a log without a ``t`` column.
+    units : dict, optional
+        Triad name -> raw unit (``{"accel": "g"}``); ``auto`` for the others.
+    """
+    log = open_log(path, columns=columns, rate_hz=rate_hz)
+    time = "column" if "t" in log.indices else "rate" if rate_hz is not None else "index"
+    recording = Recording(source=str(path), triads=tuple(log.triads), time=time,
+                          rate_hz=rate_hz, _read=lambda rows: log.chunks(rows))
+    stated = {name: unit for name, unit in (units or {}).items()
+              if unit != "auto" and name in log.triads}
+    return recording.with_units(**stated) if stated else recording

@@ -1,0 +1,350 @@
+"""Calibration objects: one result per triad, applied to raw readings, saved and loaded.
+
+A :class:`Calibration` holds an :class:`AccelResult` (gyroscope and magnetometer results join
+it as siblings). Each result carries SPEC's correction ``calibrated = matrix @ (raw - offset)``,
+the model parameters with their 1σ, and what judges the fit (``quality``). ``to_dict`` and
+``from_dict`` are the calibration file's layout (docs/calibration-file.md);
+:mod:`fieldcal.io.calfile` validates and stores those dictionaries.
+
+Examples
+--------
+>>> import numpy as np
+>>> from fieldcal.model import AccelModel
+>>> model = AccelModel(bias=[0.1, 0.0, -0.1], scale=[1.0, 1.01, 0.99],
+...                    alpha=0.0, beta=0.0, gamma=0.0)
+>>> result = AccelResult.from_model(model, units="m/s^2", reference_norm=9.80665)
+>>> cal = Calibration(sensors={"accel": result})
+>>> cal.accel.apply([0.1, 0.0, 9.80665 * 0.99 - 0.1]).round(6).tolist()
+[0.0, 0.0, 9.80665]
+>>> Calibration.from_dict(cal.to_dict()).accel.matrix.tolist() == cal.accel.matrix.tolist()
+True
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fieldcal import __version__, stats
+from fieldcal.errors import FitError, FormatError, InputError
+from fieldcal.model import AccelModel, ModelKind
+
+
+@dataclass(frozen=True)
+class ErrorSummary:
+    """RMS and largest absolute value of a set of errors, in the calibrated unit."""
+
+    rms: float
+    max_abs: float
+
+    @staticmethod
+    def of(values: np.ndarray | None) -> ErrorSummary | None:
+        """Summary of the finite ``values``; None when there are none."""
+        summary = stats.rms_and_max(values)
+        return None if summary is None else ErrorSummary(rms=summary[0], max_abs=summary[1])
+
+    def to_dict(self) -> dict[str, float]:
+        return {"rms": self.rms, "max_abs": self.max_abs}
+
+    @staticmethod
+    def from_dict(data: Mapping[str, Any] | None) -> ErrorSummary | None:
+        return None if data is None else ErrorSummary(rms=float(data["rms"]),
+                                                      max_abs=float(data["max_abs"]))
+
+
+@dataclass(frozen=True, kw_only=True)
+class CoverageSummary:
+    """How well the poses spread (METHODS §6): see :mod:`fieldcal.coverage`."""
+
+    poses: int
+    condition_number: float  #: cond(H); inf when a parameter is unobservable
+    verdict: str  #: good, marginal or insufficient
+    octants: int = 0
+    advice: tuple[str, ...] = ()
+    reasons: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class DroppedPose:
+    """A pose the robust step left out: its time span and why."""
+
+    interval: tuple[float, float]
+    reason: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class AccelQuality:
+    """What judges an accelerometer calibration; errors are norm errors in m/s²."""
+
+    residual: ErrorSummary | None  #: on the fitted poses
+    cross_validated: ErrorSummary | None  #: each pose predicted by the fit without it
+    weak_folds: int = 0  #: poses without which the others cannot determine the model
+    before: ErrorSummary | None = None  #: raw readings, when the raw unit has a scale
+    coverage: CoverageSummary | None = None
+    dropped: tuple[DroppedPose, ...] = ()
+    birge_ratio: float = math.nan  #: sqrt(χ²/dof); ≈ 1 when the noise explains the residuals
+    inflated: bool = False  #: the covariance was scaled by χ²/dof (χ² test failed at 1 %)
+
+
+def _finite_or_none(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class AccelResult:
+    """An accelerometer calibration (SPEC's ``sensors.accel``).
+
+    Attributes
+    ----------
+    model : AccelModel
+        Bias (raw units), scale (raw units per m/s²) and angles (rad).
+    kind : ModelKind
+        Which parameters were estimated.
+    covariance : ndarray, shape (9, 9)
+        Of ``model.as_vector()``; zero rows and columns for fixed parameters.
+    units : str
+        Raw unit (m/s^2, g or counts).
+    reference_norm : float
+        Gravity the calibrated norm is scaled to, m/s².
+    intervals : tuple of (float, float)
+        Static intervals used, in ``intervals_unit``.
+    intervals_unit : {"s", "samples"}
+    quality : AccelQuality
+    """
+
+    SENSOR = "accel"
+
+    model: AccelModel
+    kind: ModelKind = ModelKind.FULL
+    covariance: np.ndarray = field(default_factory=lambda: np.zeros((9, 9)))
+    units: str = "m/s^2"
+    reference_norm: float = 9.80665
+    intervals: tuple[tuple[float, float], ...] = ()
+    intervals_unit: str = "s"
+    quality: AccelQuality = field(
+        default_factory=lambda: AccelQuality(residual=None, cross_validated=None))
+
+    @staticmethod
+    def from_model(model: AccelModel, *, units: str, reference_norm: float,
+                   kind: ModelKind = ModelKind.FULL) -> AccelResult:
+        """A result for a known model (no fit: zero uncertainty, no quality figures)."""
+        return AccelResult(model=model, kind=kind, units=units,
+                           reference_norm=float(reference_norm))
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """M, shape (3, 3): calibrated = M (raw − offset)."""
+        return self.model.correction
+
+    @property
+    def offset(self) -> np.ndarray:
+        """b, shape (3,), raw units."""
+        return self.model.bias
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """1σ of ``model.as_vector()``, shape (9,)."""
+        return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+
+    def apply(self, raw: np.ndarray) -> np.ndarray:
+        """Calibrated accelerations, m/s², for raw readings of shape (3,) or (..., 3)."""
+        values = np.asarray(raw, dtype=float)
+        if values.shape[-1:] != (3,):
+            raise ValueError(f"Expected raw readings of shape (3,) or (..., 3), got "
+                             f"{values.shape}.")
+        return (values - self.offset) @ self.matrix.T
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``sensors.accel`` object of the calibration file."""
+        model, sigma, quality = self.model, self.sigma, self.quality
+        coverage = quality.coverage
+        return {
+            "units": {"raw": self.units, "calibrated": "m/s^2"},
+            "reference_norm": self.reference_norm,
+            "correction": {"matrix": self.matrix.tolist(), "offset": self.offset.tolist()},
+            "model": {
+                "kind": self.kind.value,
+                "bias": model.bias.tolist(), "scale": model.scale.tolist(),
+                "nonorthogonality": {"alpha": model.alpha, "beta": model.beta,
+                                     "gamma": model.gamma},
+                "geometric_deg": model.geometric(),
+            },
+            "uncertainty": {
+                "bias": sigma[:3].tolist(), "scale": sigma[3:6].tolist(),
+                "nonorthogonality": {"alpha": float(sigma[6]), "beta": float(sigma[7]),
+                                     "gamma": float(sigma[8])},
+                "covariance": self.covariance.tolist(),
+                "inflated": quality.inflated,
+                "birge_ratio": _finite_or_none(quality.birge_ratio),
+            },
+            "intervals": [list(span) for span in self.intervals],
+            "intervals_unit": self.intervals_unit,
+            "quality": {
+                "residual": None if quality.residual is None else quality.residual.to_dict(),
+                "cross_validated": (None if quality.cross_validated is None
+                                    else quality.cross_validated.to_dict()),
+                "cross_validated_weak_folds": quality.weak_folds,
+                "before": None if quality.before is None else quality.before.to_dict(),
+                "coverage": None if coverage is None else {
+                    "poses": coverage.poses,
+                    "condition_number": _finite_or_none(coverage.condition_number),
+                    "verdict": coverage.verdict,
+                    "octants": coverage.octants,
+                    "advice": list(coverage.advice),
+                },
+                "dropped": [{"interval": list(d.interval), "reason": d.reason}
+                            for d in quality.dropped],
+            },
+        }
+
+    @staticmethod
+    def from_dict(data: Mapping[str, Any]) -> AccelResult:
+        """From a ``sensors.accel`` object (schema-valid); FormatError when M breaks SPEC's
+        zero pattern (not an accelerometer calibration in fieldcal's convention)."""
+        model = _accel_model(data)
+        uncertainty = data.get("uncertainty", {})
+        covariance = np.array(uncertainty.get("covariance") or np.zeros((9, 9)), dtype=float)
+        if covariance.shape != (9, 9):
+            covariance = np.diag(np.concatenate([
+                uncertainty["bias"], uncertainty["scale"],
+                [uncertainty["nonorthogonality"][k] for k in ("alpha", "beta", "gamma")]])**2)
+        quality = data.get("quality", {})
+        coverage = quality.get("coverage")
+        birge = uncertainty.get("birge_ratio")
+        return AccelResult(
+            model=model,
+            kind=ModelKind(data.get("model", {}).get("kind", "full")),
+            covariance=covariance,
+            units=data["units"]["raw"],
+            reference_norm=float(data["reference_norm"]),
+            intervals=tuple((float(a), float(b)) for a, b in data.get("intervals", [])),
+            intervals_unit=data.get("intervals_unit", "s"),
+            quality=AccelQuality(
+                residual=ErrorSummary.from_dict(quality.get("residual")),
+                cross_validated=ErrorSummary.from_dict(quality.get("cross_validated")),
+                weak_folds=int(quality.get("cross_validated_weak_folds", 0)),
+                before=ErrorSummary.from_dict(quality.get("before")),
+                coverage=None if coverage is None else CoverageSummary(
+                    poses=int(coverage["poses"]),
+                    condition_number=(math.inf if coverage["condition_number"] is None
+                                      else float(coverage["condition_number"])),
+                    verdict=coverage["verdict"], octants=int(coverage.get("octants", 0)),
+                    advice=tuple(coverage.get("advice", ()))),
+                dropped=tuple(DroppedPose(interval=(float(d["interval"][0]),
+                                                    float(d["interval"][1])),
+                                          reason=str(d["reason"]))
+                              for d in quality.get("dropped", [])),
+                birge_ratio=math.nan if birge is None else float(birge),
+                inflated=bool(uncertainty.get("inflated", False))))
+
+
+def _accel_model(data: Mapping[str, Any]) -> AccelModel:
+    """The model of a ``sensors.accel`` object: its parameters when they give its correction
+    (so a file reads back exactly), else derived from the correction, which is authoritative."""
+    matrix = np.array(data["correction"]["matrix"], dtype=float)
+    offset = np.array(data["correction"]["offset"], dtype=float)
+    params = data.get("model", {})
+    try:
+        angles = params["nonorthogonality"]
+        stated = AccelModel(bias=params["bias"], scale=params["scale"], alpha=angles["alpha"],
+                            beta=angles["beta"], gamma=angles["gamma"])
+    except (KeyError, TypeError, ValueError):
+        stated = None
+    if (stated is not None and np.array_equal(stated.bias, offset)
+            and np.allclose(stated.correction, matrix, rtol=1e-12, atol=0.0)):
+        return stated
+    try:
+        return AccelModel.from_correction(matrix, offset)
+    except FitError as err:
+        raise FormatError(f"{err} It is not an accelerometer calibration in fieldcal's "
+                          "convention (see docs/model.md).") from err
+
+
+#: Result type of each triad a calibration may hold.
+RESULTS = {"accel": AccelResult}
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Calibration:
+    """The calibration of a device: one result per calibrated triad.
+
+    Attributes
+    ----------
+    sensors : Mapping
+        Triad name (``accel``, later ``gyro`` and ``mag``) -> its result.
+    source : str or None
+        Name of the log it was made from.
+    software, created : str
+        The fieldcal that made it, and when (UTC, ISO 8601).
+    """
+
+    sensors: Mapping[str, AccelResult]
+    source: str | None = None
+    software: str = f"fieldcal {__version__}"
+    created: str = field(default_factory=_now)
+
+    def __post_init__(self) -> None:
+        unknown = [name for name in self.sensors if name not in RESULTS]
+        if unknown or not self.sensors:
+            raise ValueError(f"Expected results for some of {tuple(RESULTS)}, got "
+                             f"{tuple(self.sensors)}.")
+
+    @property
+    def accel(self) -> AccelResult:
+        """The accelerometer result; InputError when the calibration has none."""
+        return self.sensor("accel")
+
+    def sensor(self, name: str) -> AccelResult:
+        """The result for triad ``name``; InputError when the calibration has none."""
+        if name not in self.sensors:
+            raise InputError(f"The calibration has no '{name}' section (it holds "
+                             f"{', '.join(self.sensors)}).")
+        return self.sensors[name]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The calibration file's document (docs/calibration-file.md)."""
+        doc: dict[str, Any] = {
+            "fieldcal": 1,  # the layout version (docs/calibration-file.md)
+            "software": self.software,
+            "created": self.created,
+            "sensors": {name: result.to_dict() for name, result in self.sensors.items()},
+        }
+        if self.source is not None:
+            doc["source"] = self.source
+        return doc
+
+    @staticmethod
+    def from_dict(doc: Mapping[str, Any]) -> Calibration:
+        """From a schema-valid document (:func:`fieldcal.io.calfile.validate` checks it)."""
+        return Calibration(
+            sensors={name: RESULTS[name].from_dict(section)
+                     for name, section in doc["sensors"].items() if name in RESULTS},
+            source=doc.get("source"), software=doc["software"], created=doc["created"])
+
+    def save(self, path: str | Path) -> None:
+        """Write the calibration file atomically (validated against the schema first)."""
+        from fieldcal.io import calfile  # noqa: PLC0415 - the file layer only when saving
+
+        calfile.write(Path(path), self.to_dict())
+
+    @staticmethod
+    def load(path: str | Path) -> Calibration:
+        """Read and validate a calibration file."""
+        from fieldcal.io import calfile  # noqa: PLC0415
+
+        source = Path(path)
+        doc = calfile.read(source)
+        try:
+            return Calibration.from_dict(doc)
+        except FormatError as err:
+            raise FormatError(f"{source}: {err}") from err

@@ -1,0 +1,154 @@
+"""A recording: time and named sensor triads, read in chunks, whatever the source.
+
+Every reader (``fieldcal.io.csv`` today) returns a :class:`Recording`; the pipeline and
+``apply`` take one and never see a file format. The samples are not held in memory: a
+recording re-reads its source chunk by chunk each time :meth:`Recording.chunks` is called,
+so a long log costs memory in proportion to one chunk.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from fieldcal.errors import InputError
+
+#: Triad names, in the order of SPEC's canonical columns, and those columns.
+TRIADS = {"accel": ("ax", "ay", "az"), "gyro": ("gx", "gy", "gz"), "mag": ("mx", "my", "mz")}
+
+#: Rows per chunk: large enough to amortise parsing, small enough to bound memory.
+CHUNK_ROWS = 50_000
+
+
+class Chunk(NamedTuple):
+    """Consecutive samples.
+
+    ``first_row`` counts data rows from 0; ``t`` (n,) is seconds (or the sample index for an
+    untimed recording); ``triads`` maps a triad name to its (n, 3) raw readings.
+    """
+
+    first_row: int
+    t: np.ndarray
+    triads: dict[str, np.ndarray]
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Recording:
+    """Time and named triads of one log.
+
+    Attributes
+    ----------
+    source : str
+        Where the samples come from (a path, or a description), for messages.
+    triads : tuple of str
+        Triads present, from ``TRIADS``.
+    units : Mapping
+        Triad name -> raw unit as stated by the reader or the user; ``"auto"`` when unknown.
+    time : {"column", "rate", "index"}
+        ``column``: ``t`` holds time stamps (seconds); ``rate``: a given sample rate makes
+        ``t = index / rate_hz``; ``index``: no time at all, ``t`` is the sample index.
+    rate_hz : float or None
+        The given sample rate (``time == "rate"``), else None.
+    """
+
+    source: str
+    triads: tuple[str, ...]
+    units: Mapping[str, str] = field(default_factory=dict)
+    time: str = "column"
+    rate_hz: float | None = None
+    _read: Callable[[int], Iterator[Chunk]] = field(repr=False)
+
+    def __post_init__(self) -> None:
+        unknown = [name for name in self.triads if name not in TRIADS]
+        if unknown:
+            raise ValueError(f"Expected triads from {tuple(TRIADS)}, got {unknown}.")
+        if self.time not in ("column", "rate", "index"):
+            raise ValueError(f"Expected `time` to be column, rate or index, got {self.time!r}.")
+        units = {name: "auto" for name in self.triads}
+        units.update(self.units)
+        object.__setattr__(self, "units", units)
+
+    @property
+    def timed(self) -> bool:
+        """True when the samples have times (a ``t`` column or a given rate)."""
+        return self.time != "index"
+
+    def chunks(self, rows: int = CHUNK_ROWS) -> Iterator[Chunk]:
+        """The samples, ``rows`` at a time, checked as they are read."""
+        return self._read(rows)
+
+    def with_units(self, **units: str) -> Recording:
+        """The same recording with the raw unit of some triads stated (``accel="g"``)."""
+        missing = [name for name in units if name not in self.triads]
+        if missing:
+            raise InputError(f"{self.source} has no {', '.join(missing)} triad.")
+        return Recording(source=self.source, triads=self.triads,
+                         units={**self.units, **units}, time=self.time, rate_hz=self.rate_hz,
+                         _read=self._read)
+
+    @staticmethod
+    def from_arrays(*, t: np.ndarray | None = None, rate_hz: float | None = None,
+                    accel: np.ndarray | None = None, gyro: np.ndarray | None = None,
+                    mag: np.ndarray | None = None, units: Mapping[str, str] | None = None,
+                    source: str = "arrays") -> Recording:
+        """A recording of samples in memory.
+
+        Parameters
+        ----------
+        t : array_like, shape (N,), optional
+            Time stamps, seconds, increasing. Without ``t`` and ``rate_hz`` the samples are
+            untimed (a set of static samples or a point set).
+        rate_hz : float, optional
+            Sample rate, for samples without ``t``.
+        accel, gyro, mag : array_like, shape (N, 3), optional
+            Raw readings of each triad present.
+        units : Mapping, optional
+            Triad name -> raw unit (``{"accel": "g", "gyro": "deg/s"}``); ``auto`` otherwise.
+        """
+        given = {name: np.asarray(values, dtype=float)
+                 for name, values in (("accel", accel), ("gyro", gyro), ("mag", mag))
+                 if values is not None}
+        if not given:
+            raise InputError("Give at least one triad (accel, gyro or mag) of shape (N, 3).")
+        count = None
+        for name, values in given.items():
+            if values.ndim != 2 or values.shape[1] != 3 or len(values) == 0:
+                raise InputError(f"{name} must have shape (N, 3) with N > 0, got "
+                                 f"{values.shape}.")
+            if count is not None and len(values) != count:
+                raise InputError("Every triad must have the same number of samples.")
+            count = len(values)
+            if not np.all(np.isfinite(values)):
+                raise InputError(f"{name} holds NaN or infinite values: remove them.")
+        assert count is not None
+        if t is not None and rate_hz is not None:
+            raise InputError("Give either t or rate_hz, not both.")
+        if rate_hz is not None and not (np.isfinite(rate_hz) and rate_hz > 0):
+            raise InputError(f"The sample rate must be positive, got {rate_hz}.")
+        stamps: np.ndarray | None = None
+        if t is not None:
+            stamps = np.asarray(t, dtype=float)
+            if stamps.shape != (count,) or not np.all(np.isfinite(stamps)):
+                raise InputError(f"t must hold {count} finite time stamps, got shape "
+                                 f"{stamps.shape}.")
+            if np.any(np.diff(stamps) < 0):
+                raise InputError("t must not decrease: sort the samples by time.")
+        time = "column" if stamps is not None else "rate" if rate_hz is not None else "index"
+
+        def read(rows: int) -> Iterator[Chunk]:
+            for start in range(0, count, rows):
+                stop = min(start + rows, count)
+                if stamps is not None:
+                    chunk_t = stamps[start:stop]
+                else:
+                    chunk_t = np.arange(start, stop, dtype=float)
+                    if rate_hz is not None:
+                        chunk_t = chunk_t / rate_hz
+                yield Chunk(first_row=start, t=chunk_t,
+                            triads={name: values[start:stop] for name, values in given.items()})
+
+        return Recording(source=source, triads=tuple(given), units=dict(units or {}),
+                         time=time, rate_hz=rate_hz, _read=read)
