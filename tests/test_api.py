@@ -1,0 +1,122 @@
+"""The public Python API (README "Python API"), its doctests, and the module layering."""
+
+from __future__ import annotations
+
+import ast
+import doctest
+import tracemalloc
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import fieldcal
+from fieldcal import api, calibration, recording
+from fieldcal.errors import FieldcalWarning, InsufficientDataError
+
+ROOT = Path(__file__).resolve().parents[1]
+G = 9.80665
+
+
+def test_the_readme_example_runs(monkeypatch):
+    monkeypatch.chdir(ROOT)
+    result = doctest.testfile(str(ROOT / "README.md"), module_relative=False,
+                              optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted >= 10 and result.failed == 0
+
+
+@pytest.mark.parametrize("module", [fieldcal, calibration, recording, api])
+def test_module_doctests(module):
+    assert doctest.testmod(module).failed == 0
+
+
+def _static_samples(rng, per_pose: int, model: fieldcal.AccelModel) -> np.ndarray:
+    faces = np.vstack([np.eye(3), -np.eye(3)])
+    corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T / np.sqrt(3)
+    up = np.repeat(np.vstack([faces, corners]), per_pose, axis=0)
+    return model.to_raw(G * up) + rng.normal(scale=0.01, size=up.shape)
+
+
+def test_raw_samples_are_reduced_in_bounded_memory(truth):
+    # 17 100 untimed samples once went to the pose-level fit whole: 6.5 GiB of leave-one-out.
+    samples = _static_samples(np.random.default_rng(1), 1222, truth)[:17_100]
+    tracemalloc.start()
+    cal = fieldcal.calibrate(samples)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert cal.accel.quality.coverage.poses == 14
+    assert np.allclose(cal.accel.model.bias, truth.bias, atol=2e-3)
+    assert peak < 50e6  # the samples themselves are 0.4 MB
+
+
+def test_a_timed_array_log_and_its_recording_agree(truth):
+    from fieldcal.simulate import SimConfig, simulate
+
+    sim = simulate(SimConfig(hold_s=6), np.random.default_rng(2))
+    by_array = fieldcal.calibrate(sim.accel_raw, rate_hz=100.0)
+    by_recording = fieldcal.calibrate(fieldcal.Recording.from_arrays(
+        t=sim.t_s, accel=sim.accel_raw, gyro=sim.gyro_raw))
+    assert by_array.accel.quality.coverage.poses >= 12
+    assert np.allclose(by_array.accel.model.scale, by_recording.accel.model.scale, rtol=1e-3)
+
+
+def test_weak_results_warn_and_refusals_speak_the_api(truth):
+    rng = np.random.default_rng(3)
+    up = rng.normal(size=(11, 3))
+    up[:, 2] = np.abs(up[:, 2]) + 1.5  # bunched towards +Z
+    up = np.repeat(up / np.linalg.norm(up, axis=1, keepdims=True), 60, axis=0)
+    samples = truth.to_raw(G * up) + rng.normal(scale=0.01, size=up.shape)
+    with pytest.raises(InsufficientDataError) as refused:
+        fieldcal.calibrate(samples)
+    assert "force=True" in str(refused.value) and "--force" not in str(refused.value)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fieldcal.calibrate(samples, force=True)
+    assert any(issubclass(w.category, FieldcalWarning) for w in caught)
+
+
+def test_unknown_sensors_and_bad_arrays_are_refused():
+    with pytest.raises(fieldcal.FieldcalError, match="only accelerometer"):
+        fieldcal.calibrate(np.zeros((100, 3)), sensors=("mag",))
+    with pytest.raises(fieldcal.FieldcalError, match=r"shape \(N, 3\)"):
+        fieldcal.calibrate(np.zeros((100, 2)))
+
+
+# -- layering: no import from a lower layer to a higher one, so no loop ---------------------
+#: Each module's layer; a module may import only modules of lower layers.
+LAYERS = {
+    "errors": 0,
+    "stats": 1, "gravity": 1, "units": 2, "recording": 1, "io.files": 1, "io._schema_v1": 1,
+    "model": 2, "ellipsoid": 2, "io.calfile": 2, "io.csv": 2,
+    "accel": 3, "static": 3, "simulate": 3,
+    "coverage": 4,
+    "calibration": 5,
+    "pipeline": 6, "io.apply": 6,
+    "api": 7, "report": 7,
+    "cli": 8,
+}
+
+
+def _imports(path: Path) -> set[str]:
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("fieldcal"):
+            base = node.module.removeprefix("fieldcal").lstrip(".")
+            for alias in node.names:
+                candidate = f"{base}.{alias.name}" if base else alias.name
+                names.add(candidate if candidate in LAYERS else base)
+        elif isinstance(node, ast.Import):
+            names |= {a.name.removeprefix("fieldcal.") for a in node.names
+                      if a.name.startswith("fieldcal.")}
+    return {name for name in names if name}
+
+
+def test_every_module_has_a_layer_and_imports_only_lower_layers():
+    package = ROOT / "src" / "fieldcal"
+    modules = {str(p.relative_to(package).with_suffix("")).replace("/", "."): p
+               for p in package.rglob("*.py") if p.name != "__init__.py"}
+    assert set(modules) == set(LAYERS)
+    upward = [(name, target) for name, path in modules.items() for target in _imports(path)
+              if target in LAYERS and LAYERS[target] >= LAYERS[name]]
+    assert upward == []
