@@ -84,12 +84,26 @@ def calibrate(data: Recording | str | Path | np.ndarray, *,
             raise InputError(f"Expected raw accelerometer samples of shape (N, 3), got "
                              f"{samples.shape}.")
         recording = Recording.from_arrays(accel=samples, rate_hz=rate_hz, units=units)
+    wanted = tuple(sensors) if sensors is not None else tuple(
+        name for name in pipeline.SENSORS if name in recording.triads)
+    unsupported = [name for name in wanted if name not in pipeline.SENSORS]
+    if unsupported:
+        raise InputError(f"Cannot calibrate {', '.join(unsupported)}: only accelerometer "
+                         "calibration exists yet (sensors=('accel',)).")
+    if not wanted:
+        raise InputError(f"{recording.source} has no accelerometer to calibrate (it holds "
+                         f"{', '.join(recording.triads)}); gyroscope and magnetometer "
+                         "calibration are not available yet.")
+    reduced = pipeline.reduce(recording, settings)
+    detection = pipeline.detect(reduced, settings,
+                                intervals=None if intervals is None else list(intervals))
+    run = pipeline.analyse_accel(reduced, detection,
+                                 gravity=local_gravity(gravity, latitude, altitude),
+                                 kind=ModelKind(kind), raw_units=recording.units["accel"],
+                                 settings=settings)
+    run = pipeline.fit_accel(run, force=force)
     source = Path(recording.source).name if isinstance(data, (str, Path)) else None
-    return pipeline.calibrate(
-        recording, sensors=None if sensors is None else tuple(sensors),
-        gravity=local_gravity(gravity, latitude, altitude), kind=ModelKind(kind),
-        settings=settings, intervals=None if intervals is None else list(intervals),
-        force=force, source=source)
+    return Calibration(sensors={"accel": pipeline.accel_result(run)}, source=source)
 
 
 def load(path: str | Path) -> Calibration:

@@ -33,7 +33,9 @@ import numpy as np
 
 from fieldcal import __version__, stats
 from fieldcal.errors import FitError, FormatError, InputError
-from fieldcal.model import AccelModel, ModelKind
+from fieldcal.model import ANGLES, BIAS, PARAMETER_NAMES, SCALE, AccelModel, ModelKind
+
+ANGLE_NAMES = PARAMETER_NAMES[ANGLES]
 
 
 @dataclass(frozen=True)
@@ -171,14 +173,13 @@ class AccelResult:
             "model": {
                 "kind": self.kind.value,
                 "bias": model.bias.tolist(), "scale": model.scale.tolist(),
-                "nonorthogonality": {"alpha": model.alpha, "beta": model.beta,
-                                     "gamma": model.gamma},
+                "nonorthogonality": dict(zip(ANGLE_NAMES, model.as_vector()[ANGLES].tolist(),
+                                             strict=True)),
                 "geometric_deg": model.geometric(),
             },
             "uncertainty": {
-                "bias": sigma[:3].tolist(), "scale": sigma[3:6].tolist(),
-                "nonorthogonality": {"alpha": float(sigma[6]), "beta": float(sigma[7]),
-                                     "gamma": float(sigma[8])},
+                "bias": sigma[BIAS].tolist(), "scale": sigma[SCALE].tolist(),
+                "nonorthogonality": dict(zip(ANGLE_NAMES, sigma[ANGLES].tolist(), strict=True)),
                 "covariance": self.covariance.tolist(),
                 "inflated": quality.inflated,
                 "birge_ratio": _finite_or_none(quality.birge_ratio),
@@ -209,11 +210,11 @@ class AccelResult:
         zero pattern (not an accelerometer calibration in fieldcal's convention)."""
         model = _accel_model(data)
         uncertainty = data.get("uncertainty", {})
-        covariance = np.array(uncertainty.get("covariance") or np.zeros((9, 9)), dtype=float)
+        covariance = np.array(uncertainty.get("covariance") or [], dtype=float)
         if covariance.shape != (9, 9):
             covariance = np.diag(np.concatenate([
                 uncertainty["bias"], uncertainty["scale"],
-                [uncertainty["nonorthogonality"][k] for k in ("alpha", "beta", "gamma")]])**2)
+                [uncertainty["nonorthogonality"][k] for k in ANGLE_NAMES]]) ** 2)
         quality = data.get("quality", {})
         coverage = quality.get("coverage")
         birge = uncertainty.get("birge_ratio")

@@ -26,6 +26,8 @@ from fieldcal.errors import FitError
 
 #: Parameter names in the order of every parameter vector and covariance matrix.
 PARAMETER_NAMES = ("bx", "by", "bz", "sx", "sy", "sz", "alpha", "beta", "gamma")
+#: Where the bias, the scale factors and the angles sit in those vectors.
+BIAS, SCALE, ANGLES = slice(0, 3), slice(3, 6), slice(6, 9)
 
 
 class ModelKind(enum.Enum):

@@ -5,7 +5,7 @@ into blocks and :func:`detect` finds its static poses. Then each sensor's steps 
 accelerometer's today): :func:`analyse_accel` judges the poses (units, coverage, advice: what
 ``inspect`` shows), :func:`fit_accel` fits them and drops outliers, and :func:`accel_result`
 turns the run into the :class:`~fieldcal.calibration.AccelResult` that files and users get.
-:func:`calibrate` does it all.
+``fieldcal.api.calibrate`` runs them all.
 
 Pure apart from reading the recording chunk by chunk; weak results are FieldcalWarnings.
 """
@@ -26,7 +26,6 @@ from fieldcal.accel import AccelCalibration
 from fieldcal.calibration import (
     AccelQuality,
     AccelResult,
-    Calibration,
     CoverageSummary,
     DroppedPose,
     ErrorSummary,
@@ -409,24 +408,5 @@ def accel_result(run: AccelRun) -> AccelResult:
                        quality=quality)
 
 
+#: Triads fieldcal calibrates.
 SENSORS = ("accel",)
-
-
-def calibrate(recording: Recording, *, sensors: tuple[str, ...] | None = None,
-              gravity: float = 9.80665, kind: ModelKind = ModelKind.FULL,
-              settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
-              intervals: list[tuple[float, float]] | None = None, force: bool = False,
-              source: str | None = None) -> Calibration:
-    """Calibrate the triads of a recording (``sensors``: default every triad it can)."""
-    wanted = tuple(sensors) if sensors is not None else tuple(
-        name for name in SENSORS if name in recording.triads)
-    unsupported = [name for name in wanted if name not in SENSORS]
-    if unsupported or not wanted:
-        raise InputError(f"Cannot calibrate {', '.join(unsupported) or 'nothing'}: only "
-                         "accelerometer calibration exists yet (sensors=('accel',)).")
-    reduced = reduce(recording, settings)
-    detection = detect(reduced, settings, intervals=intervals)
-    run = analyse_accel(reduced, detection, gravity=gravity, kind=kind,
-                        raw_units=recording.units.get("accel", "auto"), settings=settings)
-    run = fit_accel(run, force=force)
-    return Calibration(sensors={"accel": accel_result(run)}, source=source)

@@ -8,6 +8,7 @@ import numpy as np
 
 from fieldcal import stats
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
+from fieldcal.model import ANGLES, BIAS, SCALE, ModelKind
 from fieldcal.pipeline import AccelRun
 from fieldcal.static import Detection
 
@@ -57,10 +58,10 @@ def predicted_lines(run: AccelRun, sigma: np.ndarray | None) -> list[str]:
         return ["predicted 1σ: not available (the poses cannot observe every parameter)"]
     factor, label = _scale_factor(run)
     lines = ["predicted 1σ (Cramér-Rao bound of these poses, before fitting):",
-             f"  bias   {' '.join(f'{v:.2g}' for v in sigma[:3])} [{run.units}]",
-             f"  scale  {' '.join(f'{v * factor:.2g}' for v in sigma[3:6])} [{label}]"]
-    if run.kind.n_parameters == 9:
-        lines.append(f"  angles {' '.join(f'{math.degrees(v):.2g}' for v in sigma[6:])} [°]")
+             f"  bias   {' '.join(f'{v:.2g}' for v in sigma[BIAS])} [{run.units}]",
+             f"  scale  {' '.join(f'{v * factor:.2g}' for v in sigma[SCALE])} [{label}]"]
+    if run.kind is ModelKind.FULL:
+        lines.append(f"  angles {' '.join(f'{math.degrees(v):.2g}' for v in sigma[ANGLES])} [°]")
     return lines
 
 
@@ -87,18 +88,18 @@ def calibration_lines(run: AccelRun) -> list[str]:
     model, sigma = cal.model, cal.sigma
     unit = run.units
     lines = [f"model     {cal.kind.value}; calibrated = M (raw - b), in m/s^2"]
-    bias = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in zip("xyz", model.bias, sigma[:3],
+    bias = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in zip("xyz", model.bias, sigma[BIAS],
                                                                    strict=True))
     lines.append(f"bias      {bias}  [{unit}]")
     factor, label = _scale_factor(run)
     scale = "  ".join(f"{a} {v * factor:.6g} ± {s * factor:.2g}"
-                      for a, v, s in zip("xyz", model.scale, sigma[3:6], strict=True))
+                      for a, v, s in zip("xyz", model.scale, sigma[SCALE], strict=True))
     lines.append(f"scale     {scale}  [{label}]")
-    if cal.kind.value == "full":
+    if cal.kind is ModelKind.FULL:
         angles = "  ".join(f"{name} {math.degrees(v):+.4f}° ± {math.degrees(s):.2g}°"
                            for name, v, s in zip(("alpha", "beta", "gamma"),
                                                  (model.alpha, model.beta, model.gamma),
-                                                 sigma[6:], strict=True))
+                                                 sigma[ANGLES], strict=True))
         lines.append(f"angles    {angles}")
         geo = model.geometric()
         lines.append(f"axes      x-y {geo['angle_xy']:.4f}°, x-z {geo['angle_xz']:.4f}°, "
