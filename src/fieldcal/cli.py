@@ -233,23 +233,48 @@ def apply(calibration: str, input_path: str, output: str, columns: str | None,
 @click.option("--n-poses", type=int, help="Number of poses for random and cap.")
 @click.option("--hold", "hold_s", type=float, default=10.0, show_default=True,
               help="Seconds held still in each pose.")
-@click.option("--rate", "rate_hz", type=float, default=100.0, show_default=True)
+@click.option("--rate", "rate_hz", type=float, default=100.0, show_default=True,
+              help="True sample rate, Hz.")
 @click.option("--units", "accel_units", default="m/s^2", show_default=True,
               type=click.Choice(["m/s^2", "g", "counts"]))
+@click.option("--counts-per-g", "accel_counts_per_g", type=float, default=2048.0,
+              show_default=True, help="Accel sensitivity of --units counts.")
+@click.option("--accel-offset", type=float, default=0.0,
+              help="Zero offset added to the accel readings, raw units (32768: offset binary).")
 @click.option("--noise", "accel_noise", type=float, default=0.01, show_default=True,
               help="Accel white noise per sample, m/s^2.")
 @click.option("--quantum", "accel_quantum", type=float, default=0.0,
               help="Accel LSB in raw units (0: no quantisation).")
 @click.option("--range", "accel_range", type=float, default=math.inf,
-              help="Accel saturation limit in raw units.")
+              help="Accel saturation limit in raw units, before --accel-offset.")
+@click.option("--gyro-units", default="rad/s", show_default=True,
+              type=click.Choice(["rad/s", "deg/s", "counts"]),
+              help="Unit of the gyro columns (counts are integers).")
+@click.option("--gyro-counts-per-dps", type=float, default=131.0, show_default=True,
+              help="Gyro sensitivity of --gyro-units counts, counts per deg/s.")
+@click.option("--gyro-offset", type=float, default=0.0,
+              help="Zero offset added to the gyro readings, raw units.")
 @click.option("--creep", "creep_poses", type=int, default=0, help="Poses that slowly creep.")
 @click.option("--bumps", "disturbed_poses", type=int, default=0, help="Poses that get a knock.")
+@click.option("--noisy", "noisy_poses", type=int, default=0,
+              help="Poses with --noisy-factor times the noise of the others.")
+@click.option("--noisy-factor", type=float, default=2.5, show_default=True,
+              help="Noise of a --noisy pose over that of the others.")
+@click.option("--points", "n_points", type=int,
+              help="Write an untimed point set of this many rows instead (no t column).")
+@click.option("--point-spread", default="random", show_default=True,
+              type=click.Choice(["random", "path"]),
+              help="Point-set orientations: uniform on the sphere, or one slow turn over it.")
+@click.option("--point-outliers", type=int, default=0,
+              help="Point-set rows disturbed by a knock.")
+@click.option("--bursty", type=int, default=0,
+              help="Stamp samples in bursts of about this many (USB/BLE loggers); 0: off.")
 @click.option("--no-gyro", is_flag=True, help="Leave out the gyro columns.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--overwrite", is_flag=True, help="Replace the output files if they exist.")
 def simulate(output: str, truth_path: str, seed: int, no_gyro: bool, overwrite: bool,
              **opts: Any) -> None:
-    """Write a simulated continuous recording with known truth."""
+    """Write a simulated recording (or point set) with known truth."""
     import json
 
     import numpy as np
@@ -263,10 +288,11 @@ def simulate(output: str, truth_path: str, seed: int, no_gyro: bool, overwrite: 
     if not overwrite:
         check_new(target)
         check_new(truth_target)
-    if opts["n_poses"] is None:
-        opts.pop("n_poses")
+    for name in ("n_poses", "n_points"):
+        if opts[name] is None:
+            opts.pop(name)
     try:
-        config = sim.SimConfig(gyro=not no_gyro, **opts)
+        config = sim.SimConfig(gyro=not no_gyro, point_set="n_points" in opts, **opts)
     except ValueError as err:
         message = str(err)
         for name, option in _SIM_OPTIONS.items():
@@ -274,23 +300,34 @@ def simulate(output: str, truth_path: str, seed: int, no_gyro: bool, overwrite: 
         raise InputError(f"simulate: {message} Fix the option (see fieldcal simulate --help)."
                          ) from err
     result = sim.simulate(config, np.random.default_rng(seed))
-    columns = [result.t_s[:, None], result.accel_raw]
-    header = "t,ax,ay,az"
+    columns, names = [result.accel_raw], ["ax", "ay", "az"]
+    if result.t_s is not None:
+        columns.insert(0, result.t_s[:, None])
+        names.insert(0, "t")
     if result.gyro_raw is not None:
         columns.append(result.gyro_raw)
-        header += ",gx,gy,gz"
+        names += ["gx", "gy", "gz"]
     from fieldcal.io.apply import format_rows
 
-    write_atomic(target, header + "\n" + format_rows(np.hstack(columns)))
+    write_atomic(target, ",".join(names) + "\n" + format_rows(np.hstack(columns)))
     write_atomic(truth_target, json.dumps(result.truth(), indent=2) + "\n")
-    click.echo(f"wrote {target} ({len(result.t_s)} samples, {len(result.holds)} poses) and "
-               f"{truth_target}")
+    if result.holds is None:
+        made = f"{len(result.accel_raw)} points"
+    else:
+        made = f"{len(result.accel_raw)} samples, {len(result.holds)} poses"
+    click.echo(f"wrote {target} ({made}) and {truth_target}")
 
 
 #: SimConfig field -> simulate option, for error messages.
 _SIM_OPTIONS = {"n_poses": "--n-poses", "hold_s": "--hold", "rate_hz": "--rate",
                 "accel_noise": "--noise", "accel_quantum": "--quantum", "accel_range": "--range",
-                "creep_poses": "--creep", "disturbed_poses": "--bumps", "accel_units": "--units"}
+                "creep_poses": "--creep", "disturbed_poses": "--bumps", "accel_units": "--units",
+                "accel_counts_per_g": "--counts-per-g", "accel_offset": "--accel-offset",
+                "gyro_units": "--gyro-units", "gyro_counts_per_dps": "--gyro-counts-per-dps",
+                "gyro_offset": "--gyro-offset", "noisy_poses": "--noisy",
+                "noisy_factor": "--noisy-factor", "n_points": "--points",
+                "point_set": "--points", "point_spread": "--point-spread",
+                "point_outliers": "--point-outliers", "bursty": "--bursty"}
 
 
 def run(argv: list[str] | None = None) -> int:

@@ -10,12 +10,17 @@ y north, z up). The accelerometer measures the specific force in the platform fr
     \\mathrm{raw} = \\mathrm{clip}(\\mathrm{round}_q(D f + b + n)),
 
 with ``a`` the translational acceleration (hand motion during moves, tremor and knocks during
-holds). The gyroscope measures the body angular rate from ``R(t)`` plus the Earth rate,
-``raw_g = diag(s_g)·(ω + R(t)ᵀ Ω_ie) + b_g + n_g``, in rad/s.
+holds), plus a constant zero offset (offset-binary counts). The gyroscope measures the body
+angular rate from ``R(t)`` plus the Earth rate,
+``raw_g = k·(diag(s_g)·(ω + R(t)ᵀ Ω_ie) + b_g + n_g) + offset_g``, with ``k`` the raw units per
+rad/s (1 for rad/s, 180/π for deg/s, counts per °/s · 180/π for counts).
 
 The simulator can reproduce the pitfalls of METHODS §3, §6 and §7: degenerate pose sets
 (faces, corners, caps), slow creep that looks static to a variance detector, knocks inside a
-hold, quantised and saturated readings.
+hold, holds noisier than the rest, quantised and saturated readings; and the layouts of real
+logs: offset-binary counts, gyro columns in deg/s or counts, time stamps that come in bursts
+(USB/BLE loggers), and untimed point sets of one sample per orientation (Magneto-style files,
+survey shots).
 
 Everything is pure numpy; nothing is read, written or printed.
 """
@@ -34,8 +39,11 @@ from fieldcal.model import PARAMETER_NAMES, AccelModel
 
 __all__ = [
     "ACCEL_UNITS",
+    "COUNTS_PER_DPS",
     "COUNTS_PER_G",
     "EARTH_RATE_RAD_S",
+    "GYRO_UNITS",
+    "POINT_SPREADS",
     "POSE_SETS",
     "STANDARD_GRAVITY_M_S2",
     "SimConfig",
@@ -43,31 +51,41 @@ __all__ = [
     "default_accel_model",
     "pose_directions",
     "raw_per_m_s2",
+    "raw_per_rad_s",
     "simulate",
 ]
 
 #: Names accepted by :func:`pose_directions`.
 POSE_SETS = ("faces-corners", "faces", "corners", "random", "cap", "edges")
+#: How the orientations of a point set are spread over the sphere (see :class:`SimConfig`).
+POINT_SPREADS = ("random", "path")
 #: Raw units accepted by :class:`SimConfig` for the accelerometer.
 ACCEL_UNITS = ("m/s^2", "g", "counts")
+#: Raw units accepted by :class:`SimConfig` for the gyroscope.
+GYRO_UNITS = ("rad/s", "deg/s", "counts")
 #: Sidereal rotation rate of the Earth, rad/s.
 EARTH_RATE_RAD_S = 7.292115e-5
-#: Standard gravity, m/s^2; also the definition of 1 g for the "g" and "counts" units.
-#: Sensitivity of the "counts" unit: a ±16 g, 16-bit accelerometer (2048 LSB per g).
+#: Default sensitivity of the accelerometer "counts" unit: a ±16 g, 16-bit part (2048 LSB per
+#: g, 1 g being standard gravity).
 COUNTS_PER_G = 2048.0
+#: Default sensitivity of the gyro "counts" unit: a ±250 °/s, 16-bit part (131 LSB per °/s).
+COUNTS_PER_DPS = 131.0
 
 _Z = np.array([0.0, 0.0, 1.0])
 
 
 # -- units and the default truth -------------------------------------------------------------
-def raw_per_m_s2(units: str) -> float:
-    """Nominal sensitivity of a raw unit, raw units per m/s^2.
+def raw_per_m_s2(units: str, counts_per_g: float = COUNTS_PER_G) -> float:
+    """Nominal sensitivity of an accelerometer raw unit, raw units per m/s^2.
 
     Parameters
     ----------
     units : {"m/s^2", "g", "counts"}
-        ``"g"`` is standard gravity (1/9.80665 per m/s^2); ``"counts"`` is 2048 counts per g
-        (2048/9.80665 per m/s^2), the LSB of a ±16 g, 16-bit part.
+        ``"g"`` is standard gravity (1/9.80665 per m/s^2); ``"counts"`` is ``counts_per_g``
+        counts per g.
+    counts_per_g : float, optional
+        Sensitivity of ``"counts"``, counts per standard g; the default 2048 is the LSB of a
+        ±16 g, 16-bit part.
 
     Returns
     -------
@@ -79,11 +97,36 @@ def raw_per_m_s2(units: str) -> float:
     if units == "g":
         return 1.0 / STANDARD_GRAVITY_M_S2
     if units == "counts":
-        return COUNTS_PER_G / STANDARD_GRAVITY_M_S2
+        return counts_per_g / STANDARD_GRAVITY_M_S2
     raise ValueError(f"Expected `units` to be one of {ACCEL_UNITS}, got {units!r}.")
 
 
-def default_accel_model(units: str = "m/s^2") -> AccelModel:
+def raw_per_rad_s(units: str, counts_per_dps: float = COUNTS_PER_DPS) -> float:
+    """Sensitivity of a gyro raw unit, raw units per rad/s.
+
+    Parameters
+    ----------
+    units : {"rad/s", "deg/s", "counts"}
+        ``"counts"`` is ``counts_per_dps`` counts per °/s.
+    counts_per_dps : float, optional
+        Sensitivity of ``"counts"``, counts per °/s; the default 131 is the LSB of a ±250 °/s,
+        16-bit part.
+
+    Returns
+    -------
+    float
+        Raw units per rad/s.
+    """
+    if units == "rad/s":
+        return 1.0
+    if units == "deg/s":
+        return 180.0 / math.pi
+    if units == "counts":
+        return counts_per_dps * 180.0 / math.pi
+    raise ValueError(f"Expected `gyro_units` to be one of {GYRO_UNITS}, got {units!r}.")
+
+
+def default_accel_model(units: str = "m/s^2", counts_per_g: float = COUNTS_PER_G) -> AccelModel:
     """A typical MEMS accelerometer error, expressed in ``units``.
 
     Bias (0.25, −0.15, 0.35) m/s^2, scale (1.01, 0.985, 1.02) times the nominal sensitivity and
@@ -93,13 +136,15 @@ def default_accel_model(units: str = "m/s^2") -> AccelModel:
     ----------
     units : {"m/s^2", "g", "counts"}
         Raw unit; see :func:`raw_per_m_s2`.
+    counts_per_g : float, optional
+        Sensitivity of ``"counts"``, counts per g.
 
     Returns
     -------
     AccelModel
         Bias in raw units, scale in raw units per m/s^2, angles in radians.
     """
-    k = raw_per_m_s2(units)
+    k = raw_per_m_s2(units, counts_per_g)
     return AccelModel(bias=k * np.array([0.25, -0.15, 0.35]),
                       scale=k * np.array([1.01, 0.985, 1.02]),
                       alpha=math.radians(0.5), beta=math.radians(-0.3), gamma=math.radians(0.8))
@@ -260,6 +305,25 @@ def pose_directions(kind: str, n: int | None, rng: np.random.Generator, *,
     return np.column_stack([sin_polar * np.cos(azimuth), sin_polar * np.sin(azimuth), cos_polar])
 
 
+def _point_directions(spread: str, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Unit 'up' of the ``n`` rows of a point set, platform frame, shape (n, 3).
+
+    ``"random"``: independent and uniform on the sphere, as survey shots. ``"path"``: one slow
+    continuous turn from pole to pole, as a hand rotates a device while a logger takes points:
+    the spiral z = 1 − (2i + 1)/n, azimuth = √(nπ)·arccos z, whose turns are as far apart as
+    its consecutive points, so the whole sphere is covered evenly; then a random rotation.
+    """
+    if spread == "random":
+        return pose_directions("random", n, rng)
+    z = 1.0 - (2.0 * np.arange(n) + 1.0) / n
+    azimuth = math.sqrt(n * math.pi) * np.arccos(z)
+    rho = np.sqrt(1.0 - z**2)
+    spiral = np.column_stack([rho * np.cos(azimuth), rho * np.sin(azimuth), z])
+    # A uniform random rotation: the matrix of a normalised 4-D Gaussian quaternion.
+    turn = _rotation_matrix(_rotvec(_unit(rng.standard_normal(4))))
+    return spiral @ turn.T
+
+
 # -- configuration and result --------------------------------------------------------------
 @dataclass(frozen=True, kw_only=True)
 class SimConfig:
@@ -294,27 +358,41 @@ class SimConfig:
         Local gravity, m/s^2.
     accel_model : AccelModel or None
         True accelerometer error, raw = D·a + b with D in raw units per m/s^2. None (the default)
-        is replaced at construction by ``default_accel_model(accel_units)``, so the attribute is
-        always an AccelModel; pass ``accel_model=None`` again to ``dataclasses.replace`` when
-        changing ``accel_units``.
+        is replaced at construction by ``default_accel_model(accel_units, accel_counts_per_g)``,
+        so the attribute is always an AccelModel; pass ``accel_model=None`` again to
+        ``dataclasses.replace`` when changing ``accel_units``. It excludes ``accel_offset``.
     accel_units : {"m/s^2", "g", "counts"}
         Raw unit of the accelerometer (see :func:`raw_per_m_s2`). It labels the raw data and
         converts ``accel_noise``; D must already include it.
+    accel_counts_per_g : float
+        Sensitivity of the ``"counts"`` unit, counts per g (2048: ±16 g, 4096: ±8 g, 16-bit).
     accel_noise : float
         White noise standard deviation per sample and axis, m/s^2; added in raw units as
-        ``accel_noise · raw_per_m_s2(accel_units)``.
+        ``accel_noise · raw_per_m_s2(accel_units, accel_counts_per_g)``.
     accel_quantum : float
         LSB, raw units; readings are rounded to multiples of it. 0 disables quantisation.
     accel_range : float
-        Saturation limit per axis, raw units; readings are clipped to ±accel_range.
+        Saturation limit per axis, raw units; readings are clipped to ±accel_range before
+        ``accel_offset`` is added.
+    accel_offset : float
+        Zero offset added to every reading after quantisation and clipping, raw units: 32768
+        with ``accel_units="counts"``, ``accel_quantum=1`` and ``accel_range=32767`` gives the
+        offset-binary integers in [1, 65535] of a 16-bit ADC.
     gyro : bool
-        Also simulate a gyroscope (rad/s).
+        Also simulate a gyroscope.
     gyro_bias_rad_s : tuple of float
         Gyro bias, rad/s.
     gyro_scale : tuple of float
         Gyro diagonal scale, dimensionless.
     gyro_noise_rad_s : float
         Gyro white noise standard deviation per sample and axis, rad/s.
+    gyro_units : {"rad/s", "deg/s", "counts"}
+        Raw unit of the gyro columns (see :func:`raw_per_rad_s`); readings in ``"counts"`` are
+        rounded to integers.
+    gyro_counts_per_dps : float
+        Sensitivity of the gyro ``"counts"`` unit, counts per °/s.
+    gyro_offset : float
+        Zero offset added to every gyro reading, raw units (32768 for offset-binary counts).
     earth_rate : bool
         Add the Earth rotation (7.292115e-5 rad/s) at ``latitude_deg`` to the true rate.
     latitude_deg : float
@@ -336,7 +414,31 @@ class SimConfig:
         Peak translational acceleration of a knock, m/s^2.
     bump_s : float
         Duration of a knock, s: one sine period along a random direction, placed at random in
-        the middle half of the hold.
+        the middle half of the hold; also the size of a point-set outlier.
+    noisy_poses : int
+        Number of holds (chosen at random, never the first) whose accelerometer noise is
+        ``noisy_factor`` times that of the others: a white translational acceleration of
+        ``√(noisy_factor² − 1)·√(accel_noise² + hand_tremor_m_s2²)`` m/s^2 per axis (a
+        restless hand), and gyro noise ``noisy_factor·gyro_noise_rad_s``.
+    noisy_factor : float
+        Noise of a noisy hold over that of the others, ≥ 1.
+    point_set : bool
+        Instead of a timed recording, ``n_points`` untimed rows, one static sample per
+        orientation, each with its own independent noise (Magneto-style files, survey shots).
+        Holds, creep, knocks, noisy holds and bursty stamps do not apply.
+    n_points : int
+        Number of rows of a point set.
+    point_spread : {"random", "path"}
+        Orientations of a point set: uniform on the sphere, or along one slow continuous turn
+        covering it (see :data:`POINT_SPREADS`).
+    point_outliers : int
+        Number of point-set rows (chosen at random) disturbed by a translational acceleration
+        of ``bump_m_s2`` in a random direction.
+    bursty : int
+        0: one time stamp per sample. K ≥ 2: a USB/BLE logger's stamps: samples arrive in
+        bursts of K/2 to 3K/2 (uniform, mean K) and every sample of a burst gets the true
+        time of its last sample, so most stamp differences are 0 while the span over the count
+        still gives ``rate_hz``.
     """
 
     poses: str = "faces-corners"
@@ -354,10 +456,15 @@ class SimConfig:
     accel_noise: float = 0.01
     accel_quantum: float = 0.0
     accel_range: float = math.inf
+    accel_counts_per_g: float = COUNTS_PER_G
+    accel_offset: float = 0.0
     gyro: bool = True
     gyro_bias_rad_s: tuple[float, float, float] = (0.003, -0.002, 0.004)
     gyro_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     gyro_noise_rad_s: float = 0.0005
+    gyro_units: str = "rad/s"
+    gyro_counts_per_dps: float = COUNTS_PER_DPS
+    gyro_offset: float = 0.0
     earth_rate: bool = True
     latitude_deg: float = 45.0
     hand_tremor_m_s2: float = 0.0
@@ -367,11 +474,23 @@ class SimConfig:
     disturbed_poses: int = 0
     bump_m_s2: float = 5.0
     bump_s: float = 0.2
+    noisy_poses: int = 0
+    noisy_factor: float = 2.5
+    point_set: bool = False
+    n_points: int = 200
+    point_spread: str = "random"
+    point_outliers: int = 0
+    bursty: int = 0
 
     def __post_init__(self) -> None:
         raw_per_m_s2(self.accel_units)  # validates the unit
+        raw_per_rad_s(self.gyro_units)
+        for name in ("accel_counts_per_g", "gyro_counts_per_dps"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"Expected `{name}` > 0, got {getattr(self, name)}.")
         if self.accel_model is None:
-            object.__setattr__(self, "accel_model", default_accel_model(self.accel_units))
+            object.__setattr__(self, "accel_model",
+                               default_accel_model(self.accel_units, self.accel_counts_per_g))
         elif not isinstance(self.accel_model, AccelModel):
             raise ValueError(f"Expected `accel_model` to be an AccelModel, got "
                              f"{type(self.accel_model).__name__}.")
@@ -384,13 +503,37 @@ class SimConfig:
             if not getattr(self, name) > 0:
                 raise ValueError(f"Expected `{name}` > 0, got {getattr(self, name)}.")
         for name in ("rest_s", "accel_noise", "accel_quantum", "gyro_noise_rad_s",
-                     "hand_tremor_m_s2", "translation_m_s2", "creep_poses", "disturbed_poses"):
+                     "hand_tremor_m_s2", "translation_m_s2", "creep_poses", "disturbed_poses",
+                     "noisy_poses", "point_outliers", "bursty"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"Expected `{name}` >= 0, got {getattr(self, name)}.")
+        for name in ("accel_offset", "gyro_offset"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"Expected a finite `{name}`, got {getattr(self, name)}.")
+        if not self.noisy_factor >= 1:
+            raise ValueError(f"Expected `noisy_factor` >= 1, got {self.noisy_factor}.")
+        if self.noisy_poses and not (self.accel_noise or self.hand_tremor_m_s2):
+            raise ValueError("Expected `accel_noise` > 0 for noisy holds to be noisier than the "
+                             f"rest, got {self.accel_noise}.")
+        if self.bursty == 1:
+            raise ValueError("Expected `bursty` = 0 (one stamp per sample) or a burst of >= 2 "
+                             "samples, got 1.")
+        if self.point_spread not in POINT_SPREADS:
+            raise ValueError(f"Expected `point_spread` to be one of {POINT_SPREADS}, got "
+                             f"{self.point_spread!r}.")
         if min(self.gyro_scale) <= 0:
             raise ValueError(f"Expected positive `gyro_scale`, got {self.gyro_scale}.")
         if self.poses not in POSE_SETS:
             raise ValueError(f"Expected `poses` to be one of {POSE_SETS}, got {self.poses!r}.")
+        if self.point_set:
+            self._check_point_set()
+        else:
+            self._check_timeline()
+
+    def _check_timeline(self) -> None:
+        if self.point_outliers:
+            raise ValueError(f"Expected `point_outliers` = 0 without `point_set` (outliers are "
+                             f"rows of a point set), got {self.point_outliers}.")
         if self.poses in _FIXED_SETS:
             if self.n_poses is not None and self.n_poses != _fixed_set_size(self.poses):
                 raise ValueError(f"Expected `n_poses` to be None or "
@@ -399,7 +542,7 @@ class SimConfig:
         elif self.n_poses is None or self.n_poses < 1:
             raise ValueError(f"Expected a positive `n_poses` for {self.poses!r}, "
                              f"got {self.n_poses}.")
-        for name in ("creep_poses", "disturbed_poses"):
+        for name in ("creep_poses", "disturbed_poses", "noisy_poses"):
             if getattr(self, name) > self.pose_count - 1:
                 raise ValueError(f"Expected `{name}` <= {self.pose_count - 1} (every hold but "
                                  f"the first), got {getattr(self, name)}.")
@@ -407,16 +550,48 @@ class SimConfig:
             raise ValueError(f"Expected `bump_s` < hold_s / 2 = {self.hold_s / 2} for a knock "
                              f"inside the hold, got {self.bump_s}.")
 
+    def _check_point_set(self) -> None:
+        if not self.n_points >= 1:
+            raise ValueError(f"Expected a positive `n_points` for a point set, got "
+                             f"{self.n_points}.")
+        for name in ("creep_poses", "disturbed_poses", "noisy_poses", "bursty"):
+            if getattr(self, name):
+                raise ValueError(f"Expected `{name}` = 0 with `point_set` (its rows are "
+                                 f"untimed single samples), got {getattr(self, name)}.")
+        if self.point_outliers > self.n_points:
+            raise ValueError(f"Expected `point_outliers` <= `n_points` = {self.n_points}, got "
+                             f"{self.point_outliers}.")
+
     @property
     def pose_count(self) -> int:
-        """Number of poses (holds) P."""
+        """Number of poses P: holds, or rows of a point set."""
+        if self.point_set:
+            return self.n_points
         if self.poses in _FIXED_SETS:
             return _fixed_set_size(self.poses)
         return int(self.n_poses)  # type: ignore[arg-type]  # validated in __post_init__
 
     @property
+    def gyro_raw_per_rad_s(self) -> float:
+        """Sensitivity of ``gyro_units``, raw units per rad/s."""
+        return raw_per_rad_s(self.gyro_units, self.gyro_counts_per_dps)
+
+    @property
+    def raw_accel_model(self) -> AccelModel:
+        """The whole accelerometer truth raw = D·a + b: ``accel_model`` with ``accel_offset``
+        added to its bias (raw units); clipping aside, ``raw_accel_model.apply`` of a reading is
+        the specific force in m/s^2."""
+        model = self.accel_model
+        assert model is not None  # resolved by __post_init__
+        if not self.accel_offset:
+            return model
+        return dataclasses.replace(model, bias=model.bias + self.accel_offset)
+
+    @property
     def duration_s(self) -> float:
-        """Length of the recording, s."""
+        """Length of the recording, s (0 for a point set)."""
+        if self.point_set:
+            return 0.0
         return self.rest_s + self.pose_count * self.hold_s + (self.pose_count - 1) * self.move_s
 
 
@@ -424,36 +599,49 @@ class SimConfig:
 class Simulation:
     """A simulated recording and its truth. Arrays are read-only.
 
+    In a point set (``config.point_set``) every row is its own pose (P = N) and nothing is
+    timed: ``t_s`` and ``holds`` are None.
+
     Attributes
     ----------
-    t_s : numpy.ndarray, shape (N,)
-        Sample times, s, from 0 at ``config.rate_hz``.
+    t_s : numpy.ndarray, shape (N,), or None
+        Time stamps, s. Sample i is taken at i / ``config.rate_hz``; that is its stamp unless
+        ``config.bursty``, where it is the time of the last sample of its burst.
     accel_raw : numpy.ndarray, shape (N, 3)
         Accelerometer readings, raw units (``config.accel_units``), sensor frame.
     gyro_raw : numpy.ndarray, shape (N, 3), or None
-        Gyroscope readings, rad/s, sensor frame; None when ``config.gyro`` is False.
-    holds : numpy.ndarray, shape (P, 2)
-        ``[start_s, end_s)`` of every true static hold, creeping and disturbed ones included.
+        Gyroscope readings, raw units (``config.gyro_units``), sensor frame; None when
+        ``config.gyro`` is False.
+    holds : numpy.ndarray, shape (P, 2), or None
+        ``[start_s, end_s)`` of every true static hold (true time), creeping, disturbed and
+        noisy ones included.
     directions : numpy.ndarray, shape (P, 3)
-        Unit 'up' (true specific-force direction at rest), platform frame, at each hold's start.
+        Unit 'up' (true specific-force direction at rest), platform frame, at each hold's start
+        or of each point-set row.
     creeping : numpy.ndarray, shape (P,), bool
         Holds during which the device creeps.
     disturbed : numpy.ndarray, shape (P,), bool
         Holds that contain a knock.
     bump_start_s : numpy.ndarray, shape (P,)
         Start of each knock, s; NaN for undisturbed holds.
+    noisy : numpy.ndarray, shape (P,), bool
+        Holds with ``config.noisy_factor`` times the noise of the others.
+    outliers : numpy.ndarray, shape (P,), bool
+        Point-set rows disturbed by ``config.bump_m_s2``; all False in a timed recording.
     config : SimConfig
         What was simulated.
     """
 
-    t_s: np.ndarray
+    t_s: np.ndarray | None
     accel_raw: np.ndarray
     gyro_raw: np.ndarray | None
-    holds: np.ndarray
+    holds: np.ndarray | None
     directions: np.ndarray
     creeping: np.ndarray
     disturbed: np.ndarray
     bump_start_s: np.ndarray
+    noisy: np.ndarray
+    outliers: np.ndarray
     config: SimConfig
 
     def truth(self) -> dict:
@@ -462,46 +650,70 @@ class Simulation:
         Returns
         -------
         dict
-            ``accel``: units, reference norm (gravity, m/s^2), SPEC correction
-            ``calibrated = matrix · (raw − offset)``, model parameters, noise standard deviation
-            in raw units, quantum and range (None when unlimited). ``gyro``: the same for the
-            gyroscope, or None. ``holds_s``, ``directions``, ``creeping``, ``disturbed``,
-            ``bump_start_s`` (None for undisturbed holds), and ``config``: every SimConfig
-            field (the accel model as its named parameters, infinities as None).
+            ``accel``: units, ``counts_per_g`` (None unless counts), ``zero_offset``, reference
+            norm (gravity, m/s^2), SPEC correction ``calibrated = matrix · (raw − offset)``
+            (the offset includes ``zero_offset``), model parameters (bias likewise), noise
+            standard deviation in raw units (``noisy_noise_std`` in noisy holds), quantum and
+            range (None when unlimited, and applied before ``zero_offset``). ``gyro``: units,
+            ``raw_per_rad_s``, ``counts_per_dps`` (None unless counts), ``zero_offset``, the
+            correction to rad/s, the model (bias in raw units, scale in raw units per rad/s),
+            ``bias_rad_s``, noise in raw units, Earth rate, or None without a gyro.
+            ``timestamps``: ``rate_hz`` (true), ``bursty`` and ``stamp`` (how the t column
+            was made), None for a point set. ``holds_s`` (None for a point set),
+            ``directions``, ``creeping``, ``disturbed``, ``bump_start_s`` (None for
+            undisturbed holds), ``noisy``, ``outliers``, and ``config``: every SimConfig field
+            (the accel model as its named parameters, infinities as None).
         """
         cfg = self.config
-        model = cfg.accel_model
-        assert model is not None  # resolved by SimConfig.__post_init__
+        model = cfg.raw_accel_model
+        k_accel = raw_per_m_s2(cfg.accel_units, cfg.accel_counts_per_g)
+        accel_noise_std = cfg.accel_noise * k_accel
         accel = {
             "units": {"raw": cfg.accel_units, "calibrated": "m/s^2"},
+            "counts_per_g": cfg.accel_counts_per_g if cfg.accel_units == "counts" else None,
+            "zero_offset": float(cfg.accel_offset),
             "reference_norm": float(cfg.gravity_m_s2),
             "correction": {"matrix": model.correction.tolist(), "offset": model.bias.tolist()},
             "model": {"bias": model.bias.tolist(), "scale": model.scale.tolist(),
                       "nonorthogonality": {"alpha": model.alpha, "beta": model.beta,
                                            "gamma": model.gamma}},
-            "noise_std": cfg.accel_noise * raw_per_m_s2(cfg.accel_units),
+            "noise_std": accel_noise_std,
+            "noisy_noise_std": cfg.noisy_factor * accel_noise_std if cfg.noisy_poses else None,
             "quantum": float(cfg.accel_quantum),
             "range": _json_value(cfg.accel_range),
         }
         gyro = None
         if cfg.gyro:
-            scale = np.array(cfg.gyro_scale)
+            k = cfg.gyro_raw_per_rad_s
+            scale = k * np.array(cfg.gyro_scale)
+            bias = k * np.array(cfg.gyro_bias_rad_s) + cfg.gyro_offset
             gyro = {
-                "units": {"raw": "rad/s", "calibrated": "rad/s"},
-                "correction": {"matrix": np.diag(1.0 / scale).tolist(),
-                               "offset": list(cfg.gyro_bias_rad_s)},
-                "model": {"bias": list(cfg.gyro_bias_rad_s), "scale": list(cfg.gyro_scale)},
-                "noise_std": float(cfg.gyro_noise_rad_s),
+                "units": {"raw": cfg.gyro_units, "calibrated": "rad/s"},
+                "raw_per_rad_s": k,
+                "counts_per_dps": cfg.gyro_counts_per_dps if cfg.gyro_units == "counts" else None,
+                "zero_offset": float(cfg.gyro_offset),
+                "correction": {"matrix": np.diag(1.0 / scale).tolist(), "offset": bias.tolist()},
+                "model": {"bias": bias.tolist(), "scale": scale.tolist()},
+                "bias_rad_s": list(cfg.gyro_bias_rad_s),
+                "noise_std": k * cfg.gyro_noise_rad_s,
                 "earth_rate_rad_s": EARTH_RATE_RAD_S if cfg.earth_rate else 0.0,
             }
+        timestamps = None
+        if not cfg.point_set:
+            timestamps = {"rate_hz": float(cfg.rate_hz), "bursty": cfg.bursty,
+                          "stamp": "time of the last sample of its burst" if cfg.bursty
+                          else "i / rate_hz"}
         return {
             "accel": accel,
             "gyro": gyro,
-            "holds_s": self.holds.tolist(),
+            "timestamps": timestamps,
+            "holds_s": None if self.holds is None else self.holds.tolist(),
             "directions": self.directions.tolist(),
             "creeping": self.creeping.tolist(),
             "disturbed": self.disturbed.tolist(),
             "bump_start_s": [None if math.isnan(x) else float(x) for x in self.bump_start_s],
+            "noisy": self.noisy.tolist(),
+            "outliers": self.outliers.tolist(),
             "config": {f.name: _json_value(getattr(cfg, f.name))
                        for f in dataclasses.fields(cfg)},
         }
@@ -518,6 +730,97 @@ def _json_value(value: object) -> object:
 
 
 # -- the simulation ------------------------------------------------------------------------
+def _accel_reading(config: SimConfig, model: AccelModel, specific_force: np.ndarray,
+                   noise_raw: float, rng: np.random.Generator) -> np.ndarray:
+    """Raw accelerometer readings (M, 3) of a specific force (M, 3) in m/s^2, platform frame."""
+    raw = model.simulate(specific_force)
+    if noise_raw:
+        raw += noise_raw * rng.standard_normal(raw.shape)
+    if config.accel_quantum:
+        raw = config.accel_quantum * np.round(raw / config.accel_quantum)
+    raw = np.clip(raw, -config.accel_range, config.accel_range)
+    if config.accel_offset:
+        # The ADC saturates on the signed value; offset binary is only how it is written.
+        raw += config.accel_offset
+    return raw
+
+
+def _gyro_reading(config: SimConfig, omega: np.ndarray, noise_rad_s: float,
+                  rng: np.random.Generator) -> np.ndarray:
+    """Raw gyro readings (M, 3) of a true rate (M, 3) in rad/s, platform frame."""
+    gyro = omega * np.array(config.gyro_scale) + np.array(config.gyro_bias_rad_s)
+    if noise_rad_s:
+        gyro += noise_rad_s * rng.standard_normal(gyro.shape)
+    if config.gyro_units != "rad/s":
+        gyro *= config.gyro_raw_per_rad_s
+    if config.gyro_units == "counts":
+        gyro = np.round(gyro)
+    if config.gyro_offset:
+        gyro += config.gyro_offset
+    return gyro
+
+
+def _earth_rate_world(config: SimConfig) -> np.ndarray:
+    """Earth rotation in the world frame (east, north, up), rad/s."""
+    if not config.earth_rate:
+        return np.zeros(3)
+    latitude = math.radians(config.latitude_deg)
+    return EARTH_RATE_RAD_S * np.array([0.0, math.cos(latitude), math.sin(latitude)])
+
+
+def _readonly(simulation: Simulation) -> Simulation:
+    for field in dataclasses.fields(simulation):
+        value = getattr(simulation, field.name)
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+    return simulation
+
+
+def _bursty_stamps(n: int, config: SimConfig, rng: np.random.Generator) -> np.ndarray:
+    """Time stamps (n,) of a logger that delivers samples in bursts of about ``config.bursty``.
+
+    Each burst is stamped with the true time of its last sample, when it reaches the host.
+    """
+    k = config.bursty
+    smallest = k - k // 2
+    sizes = rng.integers(smallest, k + k // 2 + 1, size=n // smallest + 1)
+    ends = np.cumsum(sizes)
+    burst = np.searchsorted(ends, np.arange(n), side="right")
+    return np.minimum(ends[burst] - 1, n - 1) / config.rate_hz
+
+
+def _simulate_points(config: SimConfig, model: AccelModel,
+                     rng: np.random.Generator) -> Simulation:
+    """One static sample per orientation, untimed; see :func:`simulate`."""
+    n = config.n_points
+    ups = _point_directions(config.point_spread, n, rng)
+    outliers = np.zeros(n, dtype=bool)
+    outliers[rng.choice(n, size=config.point_outliers, replace=False)] = True
+    # Tremor and knocks are isotropic, so they can be drawn in the platform frame directly.
+    specific_force = config.gravity_m_s2 * ups
+    if config.hand_tremor_m_s2:
+        specific_force += config.hand_tremor_m_s2 * rng.standard_normal((n, 3))
+    specific_force[outliers] += config.bump_m_s2 * _unit(
+        rng.standard_normal((config.point_outliers, 3)))
+    accel_noise_raw = config.accel_noise * raw_per_m_s2(config.accel_units,
+                                                        config.accel_counts_per_g)
+    accel_raw = _accel_reading(config, model, specific_force, accel_noise_raw, rng)
+    gyro_raw = None
+    if config.gyro:
+        # At rest the gyro reads the Earth rate, which depends on the heading too: a random one.
+        earth_world = _earth_rate_world(config)
+        heading = rng.uniform(-math.pi, math.pi, size=n)
+        earth_level = _rotate(_Z, -heading, np.tile(earth_world, (n, 1)))
+        omega = np.array([_rotation_matrix(_rotvec_between(_Z, up)) @ e
+                          for up, e in zip(ups, earth_level, strict=True)])
+        gyro_raw = _gyro_reading(config, omega, config.gyro_noise_rad_s, rng)
+    none = np.zeros(n, dtype=bool)
+    return _readonly(Simulation(
+        t_s=None, accel_raw=accel_raw, gyro_raw=gyro_raw, holds=None, directions=ups,
+        creeping=none, disturbed=none.copy(), bump_start_s=np.full(n, np.nan),
+        noisy=none.copy(), outliers=outliers, config=config))
+
+
 def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
     """Simulate one recording.
 
@@ -526,6 +829,13 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
     whose 'up' is the next pose, about a body axis that is fixed during the move; the gyro's
     true rate is that axis times the profile's angular speed, so integrating it reproduces the
     orientation change up to the integration error.
+
+    A point set (``config.point_set``) is instead ``n_points`` independent static samples, one
+    per orientation, with a random heading each (which only the Earth rate on the gyro sees).
+
+    The options that change only the layout of the data (units, offsets, bursty stamps) draw
+    nothing from ``rng`` beyond what they add, so the same seed gives the same underlying
+    recording: bursty stamps are drawn last.
 
     Memory: the outputs take 48 bytes per sample with a gyro (24 without) plus 8 for ``t_s``;
     work arrays are per segment. One hour at 1 kHz is about 200 MB.
@@ -544,6 +854,8 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
     """
     model = config.accel_model
     assert model is not None  # resolved by SimConfig.__post_init__
+    if config.point_set:
+        return _simulate_points(config, model, rng)
     ups = pose_directions(config.poses, config.n_poses, rng, cap_deg=config.cap_deg,
                           tilt_deg=config.tilt_deg)
     p = len(ups)
@@ -561,39 +873,33 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
     creeping[1 + rng.choice(p - 1, size=config.creep_poses, replace=False)] = True
     disturbed = np.zeros(p, dtype=bool)
     disturbed[1 + rng.choice(p - 1, size=config.disturbed_poses, replace=False)] = True
+    noisy = np.zeros(p, dtype=bool)
+    if config.noisy_poses:
+        noisy[1 + rng.choice(p - 1, size=config.noisy_poses, replace=False)] = True
+    # A restless hand: white acceleration that brings the noise to noisy_factor times the rest.
+    restless_m_s2 = math.sqrt((config.noisy_factor**2 - 1.0)
+                              * (config.accel_noise**2 + config.hand_tremor_m_s2**2))
 
     gravity_world = np.array([0.0, 0.0, config.gravity_m_s2])
-    earth_world = np.zeros(3)
-    if config.earth_rate:
-        latitude = math.radians(config.latitude_deg)
-        earth_world = EARTH_RATE_RAD_S * np.array([0.0, math.cos(latitude), math.sin(latitude)])
-    accel_noise_raw = config.accel_noise * raw_per_m_s2(config.accel_units)
-    gyro_bias = np.array(config.gyro_bias_rad_s)
-    gyro_scale = np.array(config.gyro_scale)
+    earth_world = _earth_rate_world(config)
+    accel_noise_raw = config.accel_noise * raw_per_m_s2(config.accel_units,
+                                                        config.accel_counts_per_g)
 
     accel_raw = np.empty((n, 3))
     gyro_raw = np.empty((n, 3)) if config.gyro else None
 
     def fill(segment: int, r_start: np.ndarray, axis: np.ndarray, angle: np.ndarray,
-             rate: np.ndarray, accel_world: np.ndarray) -> None:
+             rate: np.ndarray, accel_world: np.ndarray, gyro_noise_rad_s: float) -> None:
         # Orientation R(t) = r_start · Exp(angle(t)·axis), axis in the body frame at the start.
         rows = slice(first_sample[segment], first_sample[segment + 1])
         m = len(angle)
         # Row vectors: v @ r_start is r_startᵀ v.
         specific_force = _rotate(axis, -angle, (gravity_world + accel_world) @ r_start)
-        raw = model.simulate(specific_force)
-        if accel_noise_raw:
-            raw += accel_noise_raw * rng.standard_normal((m, 3))
-        if config.accel_quantum:
-            raw = config.accel_quantum * np.round(raw / config.accel_quantum)
-        accel_raw[rows] = np.clip(raw, -config.accel_range, config.accel_range)
+        accel_raw[rows] = _accel_reading(config, model, specific_force, accel_noise_raw, rng)
         if gyro_raw is not None:
             omega = rate[:, None] * axis + _rotate(axis, -angle, np.tile(earth_world @ r_start,
                                                                          (m, 1)))
-            gyro = omega * gyro_scale + gyro_bias
-            if config.gyro_noise_rad_s:
-                gyro += config.gyro_noise_rad_s * rng.standard_normal((m, 3))
-            gyro_raw[rows] = gyro
+            gyro_raw[rows] = _gyro_reading(config, omega, gyro_noise_rad_s, rng)
 
     def segment_time(segment: int) -> np.ndarray:
         return t_s[first_sample[segment]:first_sample[segment + 1]] - edges[segment]
@@ -616,6 +922,10 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
         accel_world = np.zeros((len(tau), 3))
         if config.hand_tremor_m_s2:
             accel_world += config.hand_tremor_m_s2 * rng.standard_normal((len(tau), 3))
+        gyro_noise_rad_s = config.gyro_noise_rad_s
+        if noisy[k]:
+            accel_world += restless_m_s2 * rng.standard_normal((len(tau), 3))
+            gyro_noise_rad_s *= config.noisy_factor
         if disturbed[k]:
             duration = durations[hold]
             start = rng.uniform(duration / 4, 3 * duration / 4 - config.bump_s)
@@ -623,7 +933,7 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
             phase = (tau - start) / config.bump_s
             pulse = np.where((phase >= 0) & (phase < 1), np.sin(2 * math.pi * phase), 0.0)
             accel_world += config.bump_m_s2 * np.outer(pulse, _unit(rng.standard_normal(3)))
-        fill(hold, r, axis, rate * tau, np.full(len(tau), rate), accel_world)
+        fill(hold, r, axis, rate * tau, np.full(len(tau), rate), accel_world, gyro_noise_rad_s)
         r = r @ _rotation_matrix(axis * (rate * durations[hold]))
         if k == p - 1:
             break
@@ -641,15 +951,13 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
         s, ds = _minimum_jerk(tau)
         push = config.translation_m_s2 * np.sin(2 * math.pi * tau)
         fill(move, r, axis, angle * s, angle * ds / config.move_s,
-             np.outer(push, _unit(rng.standard_normal(3))))
+             np.outer(push, _unit(rng.standard_normal(3))), config.gyro_noise_rad_s)
         r = r @ _rotation_matrix(delta)
 
+    if config.bursty:
+        t_s = _bursty_stamps(n, config, rng)
     holds = np.column_stack([edges[0::2], edges[1::2]])
-    arrays = [t_s, accel_raw, holds, directions, creeping, disturbed, bump_start_s]
-    if gyro_raw is not None:
-        arrays.append(gyro_raw)
-    for array in arrays:
-        array.setflags(write=False)
-    return Simulation(t_s=t_s, accel_raw=accel_raw, gyro_raw=gyro_raw, holds=holds,
-                      directions=directions, creeping=creeping, disturbed=disturbed,
-                      bump_start_s=bump_start_s, config=config)
+    return _readonly(Simulation(
+        t_s=t_s, accel_raw=accel_raw, gyro_raw=gyro_raw, holds=holds, directions=directions,
+        creeping=creeping, disturbed=disturbed, bump_start_s=bump_start_s, noisy=noisy,
+        outliers=np.zeros(p, dtype=bool), config=config))
