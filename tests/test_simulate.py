@@ -403,3 +403,264 @@ def test_import_does_not_load_scipy() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, env=None)
     assert out.stdout.strip() == "False"
+
+
+# -- layouts of real logs (issue 5) --------------------------------------------------------
+#: A 16-bit, ±8 g accelerometer written as offset binary.
+OFFSET_BINARY = dict(accel_units="counts", accel_counts_per_g=4096.0, accel_offset=32768.0,
+                     accel_quantum=1.0, accel_range=32767.0)
+
+
+def test_offset_binary_counts() -> None:
+    sim = run(**OFFSET_BINARY)
+    raw = sim.accel_raw
+    np.testing.assert_array_equal(raw, np.round(raw))
+    assert raw.min() >= 0 and raw.max() <= 65535
+    # Every axis swings about mid-scale by about one g (4096 counts), never near the rails.
+    assert np.all(np.abs(np.median(raw, axis=0) - 32768) < 1000)
+    norm = np.linalg.norm(raw - 32768, axis=1)
+    np.testing.assert_allclose(np.median(norm), 4096, rtol=0.06)
+    # The truth that includes the offset calibrates the readings to gravity.
+    model = sim.config.raw_accel_model
+    np.testing.assert_allclose(model.bias, sim.config.accel_model.bias + 32768)
+    calibrated = np.linalg.norm(model.apply(raw[hold_rows(sim, 0)]).mean(axis=0))
+    assert calibrated == pytest.approx(G, abs=0.01)
+    # Same underlying recording as without the offset: it only changes how values are written.
+    plain = run(**{**OFFSET_BINARY, "accel_offset": 0.0})
+    np.testing.assert_array_equal(raw, plain.accel_raw + 32768)
+    accel = sim.truth()["accel"]
+    assert accel["zero_offset"] == 32768 and accel["counts_per_g"] == 4096
+    np.testing.assert_allclose(accel["correction"]["offset"], model.bias)
+
+
+def test_offset_binary_saturates_inside_the_word() -> None:
+    # 32768 counts per g: every 1 g reading overflows the signed range and clips at a rail.
+    sim = run(**{**OFFSET_BINARY, "accel_counts_per_g": 32768.0})
+    assert sim.accel_raw.min() == 1 and sim.accel_raw.max() == 65535
+    assert np.mean((sim.accel_raw == 1) | (sim.accel_raw == 65535)) > 0.05
+
+
+def test_gyro_in_deg_s_is_the_rad_s_recording_in_degrees() -> None:
+    base, sim = run(), run(gyro_units="deg/s")
+    np.testing.assert_allclose(sim.gyro_raw, np.degrees(base.gyro_raw), rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(sim.accel_raw, base.accel_raw)
+    gyro = sim.truth()["gyro"]
+    assert gyro["units"] == {"raw": "deg/s", "calibrated": "rad/s"}
+    assert gyro["raw_per_rad_s"] == pytest.approx(180 / math.pi)
+    assert gyro["counts_per_dps"] is None
+    # A 'rad/s' gyro column that reads 57x too much: moves reach far beyond 2π "rad/s".
+    assert np.abs(sim.gyro_raw).max() > 2 * math.pi * 10
+
+
+def test_gyro_offset_binary_counts() -> None:
+    base = run(**CLEAN)
+    sim = run(**CLEAN, gyro_units="counts", gyro_counts_per_dps=131.0, gyro_offset=32768.0)
+    raw = sim.gyro_raw
+    np.testing.assert_array_equal(raw, np.round(raw))
+    assert 0 <= raw.min() and raw.max() <= 65535
+    np.testing.assert_array_equal(raw, np.round(131.0 * np.degrees(base.gyro_raw)) + 32768)
+    # The truth's correction takes counts back to rad/s within half a count.
+    gyro = sim.truth()["gyro"]
+    assert gyro["units"]["raw"] == "counts" and gyro["counts_per_dps"] == 131.0
+    assert gyro["zero_offset"] == 32768.0
+    assert gyro["raw_per_rad_s"] == pytest.approx(131.0 * 180 / math.pi)
+    rate = (raw - gyro["correction"]["offset"]) @ np.array(gyro["correction"]["matrix"]).T
+    lsb_rad_s = math.radians(1 / 131.0)
+    assert np.max(np.abs(rate - (base.gyro_raw - sim.config.gyro_bias_rad_s))) <= 0.5 * lsb_rad_s
+    assert gyro["bias_rad_s"] == list(sim.config.gyro_bias_rad_s)
+
+
+def test_noisy_holds_have_the_factor_times_the_noise() -> None:
+    sim = run(4, noisy_poses=3, noisy_factor=2.5)
+    assert sim.noisy.sum() == 3 and not sim.noisy[0]
+    accel_std = np.array([sim.accel_raw[hold_rows(sim, k)].std(axis=0).mean()
+                          for k in range(len(sim.holds))])
+    gyro_std = np.array([sim.gyro_raw[hold_rows(sim, k)].std(axis=0).mean()
+                         for k in range(len(sim.holds))])
+    quiet = accel_std[~sim.noisy].mean()
+    np.testing.assert_allclose(accel_std[sim.noisy] / quiet, 2.5, rtol=0.08)
+    np.testing.assert_allclose(accel_std[~sim.noisy] / quiet, 1.0, rtol=0.08)
+    np.testing.assert_allclose(gyro_std[sim.noisy] / gyro_std[~sim.noisy].mean(), 2.5, rtol=0.08)
+    truth = sim.truth()
+    assert truth["noisy"] == sim.noisy.tolist()
+    assert truth["accel"]["noisy_noise_std"] == pytest.approx(2.5 * truth["accel"]["noise_std"])
+    # The noise is white motion around the pose: the hold's mean 'up' is still the pose, within
+    # 4 standard errors of a mean of 2.5·0.01 m/s^2 noise.
+    for k in np.flatnonzero(sim.noisy):
+        rows = hold_rows(sim, k)
+        mean = sim.config.accel_model.apply(sim.accel_raw[rows]).mean(axis=0)
+        assert angle_deg(mean, sim.directions[k]) < math.degrees(
+            4 * 0.025 / math.sqrt(rows.sum()) / G)
+
+
+def test_noisy_holds_leave_the_rest_unchanged() -> None:
+    assert run(noisy_poses=0, noisy_factor=3.0).noisy.sum() == 0
+    plain = run(noisy_poses=0)
+    np.testing.assert_array_equal(plain.accel_raw, run().accel_raw)
+
+
+@pytest.mark.parametrize("spread", ["random", "path"])
+def test_point_set_rows_are_independent_static_samples(spread: str) -> None:
+    sim = run(3, point_set=True, n_points=400, point_spread=spread, accel_noise=0.01)
+    assert sim.t_s is None and sim.holds is None
+    assert sim.accel_raw.shape == sim.gyro_raw.shape == sim.directions.shape == (400, 3)
+    assert sim.outliers.shape == sim.noisy.shape == (400,) and not sim.outliers.any()
+    calibrated = sim.config.accel_model.apply(sim.accel_raw)
+    residual = calibrated - G * sim.directions
+    np.testing.assert_allclose(residual.std(axis=0), 0.01, rtol=0.15)
+    np.testing.assert_allclose(residual.mean(axis=0), 0.0, atol=0.003)
+    # Consecutive rows are different orientations: far beyond the noise.
+    step = np.linalg.norm(np.diff(calibrated, axis=0), axis=1)
+    assert np.min(step) > 50 * 0.01
+    # Both spreads cover the whole sphere.
+    np.testing.assert_allclose(sim.directions.mean(axis=0), 0.0, atol=0.1)
+    assert np.bincount((sim.directions > 0) @ [1, 2, 4], minlength=8).min() > 25
+    turns = [angle_deg(a, b) for a, b in zip(sim.directions[:-1], sim.directions[1:],
+                                             strict=True)]
+    if spread == "path":  # one slow, even turn: every step about the spacing of the points
+        spacing = math.degrees(2 * math.sqrt(math.pi / 400))
+        assert spacing * 0.8 < min(turns) and max(turns) < spacing * 1.2
+    else:
+        assert np.median(turns) > 60
+
+
+def test_point_set_outliers() -> None:
+    sim = run(5, point_set=True, n_points=100, point_outliers=4, bump_m_s2=3.0, **CLEAN)
+    assert sim.outliers.sum() == 4
+    error = np.linalg.norm(sim.config.accel_model.apply(sim.accel_raw) - G * sim.directions,
+                           axis=1)
+    np.testing.assert_allclose(error[sim.outliers], 3.0, atol=1e-9)
+    assert np.max(error[~sim.outliers]) < 1e-9
+    assert sim.truth()["outliers"] == sim.outliers.tolist()
+
+
+def test_point_set_gyro_reads_bias_and_earth_rate() -> None:
+    sim = run(point_set=True, n_points=50, **CLEAN, latitude_deg=30.0)
+    rate = sim.gyro_raw - np.array(sim.config.gyro_bias_rad_s)
+    np.testing.assert_allclose(np.linalg.norm(rate, axis=1), EARTH_RATE_RAD_S, rtol=1e-9)
+    np.testing.assert_allclose(np.sum(rate * sim.directions, axis=1), EARTH_RATE_RAD_S * 0.5,
+                               rtol=1e-9)
+
+
+@pytest.mark.parametrize("burst", [2, 8, 25])
+def test_bursty_stamps_keep_the_mean_rate(burst: int) -> None:
+    sim = run(rate_hz=99.4, bursty=burst)
+    plain = run(rate_hz=99.4)
+    np.testing.assert_array_equal(sim.accel_raw, plain.accel_raw)
+    np.testing.assert_array_equal(sim.gyro_raw, plain.gyro_raw)
+    n = len(sim.t_s)
+    diff = np.diff(sim.t_s)
+    assert np.all(diff >= 0)
+    # About (K − 1)/K of the differences are zero; the jumps are K/rate on average.
+    assert np.mean(diff == 0) == pytest.approx(1 - 1 / burst, abs=0.03)
+    assert np.mean(diff[diff > 0]) == pytest.approx(burst / 99.4, rel=0.05)
+    if burst > 2:
+        assert np.median(diff) == 0
+    assert (n - 1) / (sim.t_s[-1] - sim.t_s[0]) == pytest.approx(99.4, rel=2 * burst / n)
+    # A stamp is never before its sample and at most one burst later.
+    true_t = np.arange(n) / 99.4
+    lateness = sim.t_s - true_t
+    assert lateness.min() >= 0 and lateness.max() < 1.5 * burst / 99.4
+    assert sim.truth()["timestamps"] == {"rate_hz": 99.4, "bursty": burst,
+                                         "stamp": "time of the last sample of its burst"}
+
+
+def test_truth_of_the_new_layouts_is_json() -> None:
+    for sim in (run(point_set=True, n_points=20, point_outliers=2, gyro_units="counts"),
+                run(noisy_poses=2, bursty=5, **OFFSET_BINARY, gyro_units="deg/s")):
+        truth = json.loads(json.dumps(sim.truth(), allow_nan=False))
+        assert set(truth["config"]) == {f.name for f in dataclasses.fields(SimConfig)}
+        assert len(truth["noisy"]) == len(truth["outliers"]) == len(truth["directions"])
+    assert truth["timestamps"]["bursty"] == 5 and sum(truth["noisy"]) == 2
+    points = run(point_set=True, n_points=20).truth()
+    assert points["holds_s"] is None and points["timestamps"] is None
+    assert run().truth()["timestamps"]["stamp"] == "i / rate_hz"
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(accel_counts_per_g=0.0), "`accel_counts_per_g` > 0"),
+    (dict(accel_offset=math.nan), "finite `accel_offset`"),
+    (dict(gyro_units="rpm"), "`gyro_units`"),
+    (dict(gyro_counts_per_dps=-1.0), "`gyro_counts_per_dps` > 0"),
+    (dict(noisy_factor=0.5), "`noisy_factor` >= 1"),
+    (dict(noisy_poses=14), "`noisy_poses` <= 13"),
+    (dict(noisy_poses=1, accel_noise=0.0), "`accel_noise` > 0"),
+    (dict(bursty=1), "`bursty`"),
+    (dict(bursty=-3), "`bursty` >= 0"),
+    (dict(point_outliers=2), "without `point_set`"),
+    (dict(point_set=True, n_points=0), "positive `n_points`"),
+    (dict(point_set=True, creep_poses=1), "`creep_poses` = 0 with `point_set`"),
+    (dict(point_set=True, bursty=4), "`bursty` = 0 with `point_set`"),
+    (dict(point_set=True, n_points=3, point_outliers=4), "`point_outliers` <= `n_points`"),
+    (dict(point_set=True, point_spread="grid"), "`point_spread`"),
+])
+def test_config_validation_of_the_new_layouts(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        SimConfig(**kwargs)
+
+
+# -- the command ---------------------------------------------------------------------------
+def _cli(tmp_path, *args: str) -> tuple[list[str], np.ndarray, dict]:
+    from fieldcal.cli import run as cli_run
+
+    log, truth = tmp_path / "s.csv", tmp_path / "s.json"
+    assert cli_run(["simulate", "-o", str(log), "--truth", str(truth), "--hold", "3",
+                    *args]) == 0
+    lines = log.read_text(encoding="utf-8").splitlines()
+    values = np.loadtxt(lines[1:], delimiter=",", ndmin=2)
+    return lines[0].split(","), values, json.loads(truth.read_text(encoding="utf-8"))
+
+
+def test_cli_writes_offset_binary_counts(tmp_path) -> None:
+    header, values, truth = _cli(tmp_path, "--units", "counts", "--counts-per-g", "4096",
+                                 "--accel-offset", "32768", "--quantum", "1", "--range",
+                                 "32767", "--gyro-units", "counts", "--gyro-offset", "32768",
+                                 "--gyro-counts-per-dps", "65.5")
+    assert header == ["t", "ax", "ay", "az", "gx", "gy", "gz"]
+    counts = values[:, 1:]
+    np.testing.assert_array_equal(counts, np.round(counts))
+    assert counts.min() >= 0 and counts.max() <= 65535
+    assert truth["accel"]["zero_offset"] == 32768 and truth["accel"]["counts_per_g"] == 4096
+    assert truth["gyro"]["units"]["raw"] == "counts" and truth["gyro"]["counts_per_dps"] == 65.5
+
+
+def test_cli_writes_an_untimed_point_set(tmp_path, capsys) -> None:
+    header, values, truth = _cli(tmp_path, "--points", "60", "--point-outliers", "3",
+                                 "--point-spread", "path", "--no-gyro")
+    assert "60 points" in capsys.readouterr().out
+    assert header == ["ax", "ay", "az"] and values.shape == (60, 3)
+    assert truth["holds_s"] is None and sum(truth["outliers"]) == 3
+    assert truth["config"]["point_spread"] == "path"
+
+
+def test_cli_writes_bursty_stamps_and_noisy_holds(tmp_path) -> None:
+    header, values, truth = _cli(tmp_path, "--bursty", "10", "--noisy", "2", "--noisy-factor",
+                                 "3", "--gyro-units", "deg/s", "--rate", "99.4")
+    assert header[0] == "t"
+    diff = np.diff(values[:, 0])
+    assert np.median(diff) == 0 and np.all(diff >= 0)
+    assert (len(diff)) / (values[-1, 0] - values[0, 0]) == pytest.approx(99.4, rel=0.01)
+    assert sum(truth["noisy"]) == 2 and truth["config"]["noisy_factor"] == 3.0
+    assert truth["gyro"]["units"]["raw"] == "deg/s"
+
+
+@pytest.mark.parametrize("args,match", [
+    (["--bursty", "1"], "--bursty"),
+    (["--noisy-factor", "0.5"], "--noisy-factor >= 1"),
+    (["--noisy", "20"], "--noisy <= 13"),
+    (["--points", "0"], "--points"),
+    (["--points", "5", "--creep", "1"], "--creep = 0 with --points"),
+    (["--point-outliers", "2"], "--point-outliers = 0 without --points"),
+    (["--counts-per-g", "0"], "--counts-per-g > 0"),
+    (["--gyro-counts-per-dps", "-1"], "--gyro-counts-per-dps > 0"),
+    (["--accel-offset", "inf"], "finite --accel-offset"),
+])
+def test_cli_rejects_bad_layouts(tmp_path, capsys, args: list[str], match: str) -> None:
+    from fieldcal.cli import run as cli_run
+
+    out = tmp_path / "s.csv"
+    assert cli_run(["simulate", "-o", str(out), "--truth", str(tmp_path / "t.json"),
+                    *args]) == 2
+    err = capsys.readouterr().err
+    assert match in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
