@@ -184,7 +184,7 @@ def test_time_going_backwards(sim, tmp_path, capsys):
     fields[0] = "1.5"
     log = _replace_row(sim, tmp_path / "back.csv", 900, ",".join(fields))
     expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2,
-                 r"time does not increase at line 901", log)
+                 r"time goes back at line 901", log)
 
 
 def test_constant_signal(tmp_path, capsys):

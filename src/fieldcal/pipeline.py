@@ -62,8 +62,6 @@ class Reduced:
     rate_hz: float | None  #: samples per second; None for an untimed recording
     timed: bool
     source: str
-    #: How the recording's time stamps fall short (bursts of shared stamps...), one line each.
-    notes: tuple[str, ...] = ()
 
 
 def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
@@ -78,9 +76,8 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     if first is None:
         raise InputError(f"{recording.source} has no samples.")
     rate = recording.rate_hz
-    notes: tuple[str, ...] = ()
     if recording.time == "column":
-        rate, notes = _rate_from_stamps(first.t, recording.source)
+        rate = _rate_from_stamps(first.t, recording.source)
     accumulator = static.BlockAccumulator(static.block_length(rate, settings))
     for chunk in itertools.chain([first], chunks):
         gyro = chunk.triads.get("gyro")
@@ -88,11 +85,10 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
                          gyro if gyro is None or gyro_scale == 1.0 else gyro * gyro_scale)
     blocks = accumulator.finish()
     _check_signal(blocks, recording.source)
-    return Reduced(blocks=blocks, rate_hz=rate, timed=recording.timed, source=recording.source,
-                   notes=notes)
+    return Reduced(blocks=blocks, rate_hz=rate, timed=recording.timed, source=recording.source)
 
 
-def _rate_from_stamps(t: np.ndarray, name: str) -> tuple[float, tuple[str, ...]]:
+def _rate_from_stamps(t: np.ndarray, name: str) -> float:
     """Sample rate from time stamps (Hz), robust to gaps and to bursts of shared stamps.
 
     USB and BLE loggers stamp samples in bursts: several share one stamp, then a jump. The
@@ -107,19 +103,20 @@ def _rate_from_stamps(t: np.ndarray, name: str) -> tuple[float, tuple[str, ...]]
     typical = float(stats.quantile(positive, 0.9)) if len(positive) else 0.0
     kept = dt[dt <= 10 * typical] if typical > 0 else dt
     mean = float(kept.sum()) / len(kept) if len(kept) and kept.sum() > 0 else math.inf
-    notes: tuple[str, ...] = ()
     if median < BURST_RATIO * mean:
         rate = 1.0 / mean
         shared = float(np.mean(dt <= BURST_RATIO * mean))
-        notes = (f"time stamps come in bursts ({100 * shared:.0f} % of steps are under half "
-                 f"the mean step): the rate, {rate:.4g} Hz, is taken from the span",)
+        warnings.warn(FieldcalWarning(
+            f"{name}: time stamps come in bursts ({100 * shared:.0f} % of steps are under half "
+            f"the mean step, as USB and BLE loggers stamp them): the rate, {rate:.4g} Hz, is "
+            "taken from the span"), stacklevel=3)
     else:
         rate = 1.0 / median
     if not rate >= MIN_RATE_HZ:
         raise InputError(f"{name}: time steps of {1 / rate:g} s ({rate:.3g} Hz); the t column "
                          "must be in seconds (milliseconds? divide by 1000), and static "
                          f"detection needs at least {MIN_RATE_HZ:g} Hz.")
-    return rate, notes
+    return rate
 
 
 def _check_signal(blocks: static.Blocks, name: str) -> None:
@@ -211,7 +208,7 @@ def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: flo
                     coverage=coverage.assess(means, n_columns=kind.n_parameters),
                     noise_per_sample=noise, units=raw_units,
                     raw_per_m_s2=raw_per_m_s2, gravity=gravity, kind=kind,
-                    notes=[*reduced.notes, *recording_notes(detection, poses)])
+                    notes=recording_notes(detection, poses))
 
 
 def predicted_sigma(run: AccelRun) -> np.ndarray | None:

@@ -65,10 +65,10 @@ class CsvLog:
                 values = dict(zip(wanted, data.T, strict=True))
                 if "t" in values:
                     t = values["t"]
-                    back = np.flatnonzero(np.diff(np.concatenate([[last_t], t])) <= 0)
+                    back = np.flatnonzero(np.diff(np.concatenate([[last_t], t])) < 0)
                     if len(back):
                         line = _line_of(self.path, row + int(back[0]))
-                        raise FormatError(f"{self.path}: time does not increase at line {line} "
+                        raise FormatError(f"{self.path}: time goes back at line {line} "
                                           f"(t = {t[back[0]]:g} s): sort the log or split it.")
                     last_t = t[-1]
                 elif self.rate_hz is not None:

@@ -1,0 +1,65 @@
+"""Classes of real logs (issue "Real recordings that fieldcal refuses or mishandles"), each
+made by the simulator and run through the command line as a user would."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fieldcal.cli import run
+
+
+def simulated(folder: Path, name: str, *options: str) -> tuple[Path, dict]:
+    log, truth = folder / f"{name}.csv", folder / f"{name}.truth.json"
+    assert run(["simulate", "-o", str(log), "--truth", str(truth), *options]) == 0
+    return log, json.loads(truth.read_text(encoding="utf-8"))
+
+
+def calibrated(log: Path, *options: str) -> dict:
+    out = log.with_suffix(".cal.json")
+    assert run(["calibrate", str(log), "-o", str(out), "-q", *options]) == 0
+    return json.loads(out.read_text(encoding="utf-8"))["sensors"]["accel"]
+
+
+def test_bursty_time_stamps_give_the_true_rate_and_a_warning(tmp_path, capsys):
+    log, truth = simulated(tmp_path, "bursty", "--bursty", "8", "--rate", "99.4", "--seed", "3")
+    stamps = np.loadtxt(log, delimiter=",", skiprows=1, usecols=0)
+    assert np.median(np.diff(stamps)) == 0  # shared stamps: the median step says nothing
+    capsys.readouterr()
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "b.cal.json")]) == 0
+    captured = capsys.readouterr()
+    assert "(99.4" in captured.out and "Hz)" in captured.out
+    assert "warning:" in captured.err and "bursts" in captured.err
+    assert captured.err.count("warning:") == 1
+    clean, _ = simulated(tmp_path, "clean", "--rate", "99.4", "--seed", "3")
+    a, b = calibrated(log), calibrated(clean)
+    assert a["quality"]["coverage"]["poses"] == b["quality"]["coverage"]["poses"] == 14
+    assert np.allclose(a["model"]["scale"], truth["accel"]["model"]["scale"], rtol=2e-4)
+
+
+def test_a_log_with_gaps_keeps_the_median_rate(tmp_path, capsys):
+    log, _ = simulated(tmp_path, "gaps", "--seed", "4")
+    lines = log.read_text(encoding="utf-8").splitlines()
+    # Cut out two stretches of the log: its time stamps jump, the rate stays 100 Hz.
+    kept = lines[:3000] + lines[3400:9000] + lines[9600:]
+    log.write_text("\n".join(kept) + "\n", encoding="utf-8")
+    capsys.readouterr()
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "g.cal.json")]) == 0
+    captured = capsys.readouterr()
+    assert "(100 Hz)" in captured.out and "bursts" not in captured.err
+
+
+@pytest.mark.parametrize("poses, expect_force", [("10", True), ("6", False)])
+def test_force_is_suggested_only_where_it_can_help(tmp_path, capsys, poses, expect_force):
+    log, _ = simulated(tmp_path, "few", "--poses", "random", "--n-poses", poses, "--hold", "4")
+    capsys.readouterr()
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "f.cal.json")]) == 3
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1
+    assert ("--force" in err) is expect_force
+    if expect_force:
+        assert run(["calibrate", str(log), "-o", str(tmp_path / "f.cal.json"), "--force",
+                    "-q"]) == 0
