@@ -61,7 +61,7 @@ def test_predicted_sigma_is_none_for_six_faces():
 def test_leave_one_out_conditions_match_one_at_a_time():
     from fieldcal import coverage
     means = np.array([p.mean for p in analysed(5).poses])
-    fast = coverage.leave_one_out_conditions(means)
+    fast = coverage.leave_one_out_conditions(means, centre=np.zeros(3))
     slow = [coverage.condition_number(np.delete(means, i, axis=0) /
                                       np.linalg.norm(np.delete(means, i, axis=0), axis=1,
                                                      keepdims=True)) for i in range(len(means))]

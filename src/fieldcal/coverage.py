@@ -1,18 +1,28 @@
 """Pose coverage: can these orientations observe every parameter? (METHODS §6)
 
-For each pose the raw measured direction û = y/|y| gives a row
+For each pose the direction û of its mean about the centre of the pose means (see
+:func:`estimate_centre`) gives a row
 h(û) = [ûx, ûy, ûz, ûx², ûy², ûz², ûxûz, ûxûy, ûyûz] of H (N × 9), each column scaled by its
 RMS under an ideal uniform pose set. cond(H) predicts the inflation of the worst parameter's
 standard deviation over an ideal set of the same size (≈ 0.53·cond^0.93).
+
+Directions are taken about the centre, not the origin, so that every judgement here is the same
+for a recording and for the same recording with any constant offset (offset-binary counts read
+about mid-scale, 32768 for a 16-bit unsigned part) or in any unit.
 """
 
 from __future__ import annotations
 
 import enum
 import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from fieldcal import accel, ellipsoid
+from fieldcal.errors import FitError
+from fieldcal.model import AccelModel
 
 GOOD_BELOW = 5.0
 REFUSE_ABOVE = 20.0
@@ -20,6 +30,16 @@ MIN_POSES_FULL = 12
 
 # RMS of each column of h(û) for û uniform on the sphere: E[u²] = 1/3, E[u⁴] = 1/5, E[u²v²] = 1/15.
 _UNIFORM_RMS = np.sqrt([1 / 3] * 3 + [1 / 5] * 3 + [1 / 15] * 3)
+
+#: Fewest poses for the axis-aligned centre (6 unknowns, one spare) and the full ellipsoid's.
+MIN_POSES_AXIS_ALIGNED = 7
+MIN_POSES_ELLIPSOID = ellipsoid.MIN_POINTS
+
+#: A richer centre model is fitted only when the previous one's directions give cond(H) of its
+#: columns below this: twice the refusal limit, the largest error seen in the sphere's and the
+#: axis-aligned fit's cond(H) (a factor 1.7) with margin. Above it the poses cannot observe
+#: that model, and its fit would put the centre where the noise says (faces only: skewed axes).
+_RICHER_MODEL_BELOW = 2 * REFUSE_ABOVE
 
 
 class Verdict(enum.Enum):
@@ -60,10 +80,132 @@ def condition_number(directions: np.ndarray, n_columns: int = 9) -> float:
     return float(s[0] / s[-1]) if s[-1] > 1e-12 * s[0] else float("inf")
 
 
-def leave_one_out_conditions(means: np.ndarray, n_columns: int = 9) -> np.ndarray:
-    """cond(H) of the poses without each pose in turn, shape (N,); inf when unobservable."""
-    u = np.asarray(means, dtype=float)
-    u = u / np.linalg.norm(u, axis=1, keepdims=True)
+# -- the centre of the pose means ---------------------------------------------------------------
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Centre:
+    """Where the pose means are centred and how they are made round, before any fit.
+
+    Attributes
+    ----------
+    point : ndarray, shape (3,)
+        Centre of the ellipsoid of the pose means, raw units (an estimate of the bias b).
+    correction : ndarray, shape (3, 3)
+        Per raw unit: the calibrated direction of a mean y is that of correction·(y − point).
+        A multiple of the closed-form M, scaled so that those vectors have norms about 1.
+    method : str
+        "ellipsoid" (Li-Griffiths, 9 parameters), "axis-aligned" (bias and three scales),
+        "sphere" (bias and one radius) or "given".
+    """
+
+    point: np.ndarray
+    correction: np.ndarray
+    method: str
+
+    @staticmethod
+    def from_model(model: AccelModel) -> Centre:
+        """The centre and shape of a known (fitted) model: its bias and correction M."""
+        correction = model.correction * float(np.median(model.scale))
+        return Centre(point=model.bias.copy(), correction=correction, method="given")
+
+    def distances(self, means: np.ndarray) -> np.ndarray:
+        """|y − point| of each mean, shape (N,), raw units (no shape correction)."""
+        return np.asarray(np.linalg.norm(np.asarray(means, dtype=float) - self.point, axis=1))
+
+    def directions(self, means: np.ndarray) -> np.ndarray:
+        """Unit calibrated directions of the means (N, 3) about the centre, shape (N, 3).
+
+        A mean on the centre has no direction: its row is zero.
+        """
+        rounded = (np.asarray(means, dtype=float).reshape(-1, 3) - self.point) @ self.correction.T
+        norms = np.linalg.norm(rounded, axis=1, keepdims=True)
+        return np.divide(rounded, norms, out=np.zeros_like(rounded), where=norms > 0)
+
+
+def _normalised(means: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Means about their mean over their RMS radius: the fits below see no offset or unit."""
+    mid = means.mean(axis=0)
+    spread = float(np.sqrt(np.mean(np.sum((means - mid) ** 2, axis=1))))
+    return (means - mid) / (spread if spread > 0 else 1.0), mid, spread if spread > 0 else 1.0
+
+
+def _sphere(means: np.ndarray) -> Centre:
+    """Algebraic sphere fit: the centre c minimising Σ(|y − c|² − ρ²)², linear in (c, ρ² − |c|²).
+
+    With fewer than 4 poses, or poses in one plane, the centre is not determined along some
+    directions; the least-norm solution leaves it at the poses' mean there (the midpoint of
+    two poses, the circumcentre of three), so it stays equivariant.
+    """
+    u, mid, spread = _normalised(means)
+    lhs = np.column_stack([2 * u, np.ones(len(u))])
+    solution, *_ = np.linalg.lstsq(lhs, np.sum(u * u, axis=1), rcond=None)
+    return Centre(point=mid + spread * solution[:3], correction=np.eye(3) / spread,
+                  method="sphere")
+
+
+def estimate_centre(means: np.ndarray) -> Centre:
+    """Centre and shape of the pose means (N, 3), any unit, without a guess or a fit of the model.
+
+    The richest model the poses can observe: the algebraic sphere (any N; exact for N ≥ 4 poses
+    not in one plane); then, with at least 7 poses whose directions about that centre observe
+    bias and scale, the axis-aligned ellipsoid (:func:`fieldcal.accel.closed_form_bias_scale`);
+    then, with at least 10 whose directions observe all nine parameters, the Li-Griffiths
+    ellipsoid (:func:`fieldcal.accel.closed_form`). A fit that fails keeps the previous centre.
+
+    Every step works on the means about their mean over their RMS radius, so the centre is
+    translation- and scale-equivariant: centre(a·means + c) = a·centre(means) + c, and the
+    directions are unchanged.
+
+    Parameters
+    ----------
+    means : array_like, shape (N, 3)
+        Static pose means, raw units.
+
+    Returns
+    -------
+    Centre
+    """
+    means = np.asarray(means, dtype=float).reshape(-1, 3)
+    if len(means) == 0:
+        return Centre(point=np.zeros(3), correction=np.eye(3), method="sphere")
+    centre = _sphere(means)
+    u, mid, spread = _normalised(means)
+    # Unit-free gravity of 1 on the normalised means: the correction comes out per raw unit.
+    steps = ((MIN_POSES_AXIS_ALIGNED, 6, "axis-aligned", accel.closed_form_bias_scale),
+             (MIN_POSES_ELLIPSOID, 9, "ellipsoid", accel.closed_form))
+    for min_poses, columns, method, closed_form in steps:
+        if (len(means) < min_poses
+                or not condition_number(centre.directions(means), columns) < _RICHER_MODEL_BELOW):
+            break
+        try:
+            fitted = closed_form(u, 1.0)
+        except (FitError, np.linalg.LinAlgError, ValueError):
+            break
+        centre = Centre(point=mid + spread * fitted.bias, correction=fitted.correction / spread,
+                        method=method)
+    return centre
+
+
+def _centre_of(means: np.ndarray, centre: Centre | np.ndarray | None) -> Centre:
+    if centre is None:
+        return estimate_centre(means)
+    if isinstance(centre, Centre):
+        return centre
+    point = np.asarray(centre, dtype=float)
+    if point.shape != (3,):
+        raise ValueError(f"Expected `centre` of shape (3,), got {point.shape}.")
+    return Centre(point=point, correction=np.eye(3), method="given")
+
+
+def leave_one_out_conditions(means: np.ndarray, n_columns: int = 9, *,
+                             centre: Centre | np.ndarray | None = None) -> np.ndarray:
+    """cond(H) of the poses without each pose in turn, shape (N,); inf when unobservable.
+
+    Directions are about ``centre`` (a :class:`Centre`, a point (3,) in raw units, or None for
+    :func:`estimate_centre` of all the means): one centre for every fold, since leaving a pose
+    out changes which directions are held, not where the sensor's zero is.
+    """
+    means = np.asarray(means, dtype=float).reshape(-1, 3)
+    u = _centre_of(means, centre).directions(means)
     count = len(u)
     if count - 1 < n_columns:
         return np.full(count, np.inf)
@@ -76,24 +218,32 @@ def leave_one_out_conditions(means: np.ndarray, n_columns: int = 9) -> np.ndarra
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class Coverage:
+    """Verdict of :func:`assess`; ``centre`` is where the directions were taken from."""
+
     poses: int
     condition_number: float
     octants: int
     verdict: Verdict
     reasons: list[str]
     advice: list[str]
+    centre: Centre
 
 
-def assess(means: np.ndarray, *, n_columns: int = 9) -> Coverage:
+def assess(means: np.ndarray, *, n_columns: int = 9,
+           centre: Centre | np.ndarray | None = None) -> Coverage:
     """Verdict on a pose set from its raw means (N, 3), with advice on what to add.
 
     Thresholds (METHODS §6): at least 12 poses for the full model; cond(H) < 5 good,
-    5-20 marginal (a warning), above 20 insufficient.
+    5-20 marginal (a warning), above 20 insufficient. Directions and octants are about
+    ``centre`` (a :class:`Centre`, a point (3,) in raw units, or None for
+    :func:`estimate_centre`), so a constant offset or a change of unit changes nothing.
     """
-    means = np.asarray(means, dtype=float)
-    directions = means / np.linalg.norm(means, axis=1, keepdims=True) if len(means) else means
+    means = np.asarray(means, dtype=float).reshape(-1, 3)
+    frame = _centre_of(means, centre)
+    directions = frame.directions(means)
     cond = condition_number(directions, n_columns)
-    octants = len({tuple(np.sign(d) > 0) for d in directions})
+    held = directions[np.any(directions != 0, axis=1)]
+    octants = len({tuple(np.sign(d) > 0) for d in held})
     min_poses = MIN_POSES_FULL if n_columns == 9 else n_columns + 1
     reasons = []
     if len(means) < min_poses:
@@ -108,9 +258,9 @@ def assess(means: np.ndarray, *, n_columns: int = 9) -> Coverage:
                        f"parameter's error about {0.53 * cond**0.93:.1f}x that of a good set")
     else:
         verdict = Verdict.GOOD
-    advice = suggest(directions, n_columns) if verdict is not Verdict.GOOD else []
+    advice = suggest(held, n_columns) if verdict is not Verdict.GOOD else []
     return Coverage(poses=len(means), condition_number=cond, octants=octants, verdict=verdict,
-                    reasons=reasons, advice=advice)
+                    reasons=reasons, advice=advice, centre=frame)
 
 
 def _unobservable(directions: np.ndarray, n_columns: int, cond: float) -> str:
@@ -127,7 +277,11 @@ def _unobservable(directions: np.ndarray, n_columns: int, cond: float) -> str:
 
 
 def suggest(directions: np.ndarray, n_columns: int = 9, count: int = 4) -> list[str]:
-    """Canonical orientations to add, best first (greedy on cond(H))."""
+    """Canonical orientations to add, best first (greedy on cond(H)).
+
+    ``directions`` (N, 3) are the unit directions held, about the centre of the pose means
+    (:meth:`Centre.directions`), not raw means about the origin.
+    """
     chosen: list[str] = []
     current = np.asarray(directions, dtype=float).reshape(-1, 3)
     for _ in range(count):
@@ -147,3 +301,78 @@ def suggest(directions: np.ndarray, n_columns: int = 9, count: int = 4) -> list[
         chosen.append(best)
         current = np.vstack([current, CANONICAL[best]])
     return [f"hold the device with {name}" for name in chosen]
+
+
+# -- the nominal scale and zero of a counts sensor ----------------------------------------------
+#: Sensitivities of digital accelerometers, counts per g: the powers of two of 8- to 16-bit
+#: parts over ±2 g to ±16 g ranges, and 1000 (parts that report milli-g).
+STANDARD_COUNTS_PER_G = (64.0, 128.0, 256.0, 512.0, 1000.0, 1024.0, 2048.0, 4096.0, 8192.0,
+                         16384.0, 32768.0)
+#: How far a sensor's gravity reading may be from its nominal sensitivity: datasheets give
+#: ±3 % sensitivity tolerance, and temperature and ageing add a little.
+SENSITIVITY_TOLERANCE = 0.05
+#: How far the centre may sit from the nominal zero, in g per axis: zero-g offsets of MEMS parts
+#: are specified within ±0.1 g to ±0.15 g, and old or mistreated ones drift further.
+ZERO_TOLERANCE_G = 0.25
+
+
+def standard_sensitivity(norm_counts: float) -> tuple[float | None, str]:
+    """The standard sensitivity (counts per g) a gravity reading of ``norm_counts`` is, if any.
+
+    Parameters
+    ----------
+    norm_counts : float
+        Median norm of the pose means about their centre (:meth:`Centre.distances`), counts.
+
+    Returns
+    -------
+    (counts_per_g, reason)
+        The entry of STANDARD_COUNTS_PER_G within SENSITIVITY_TOLERANCE of ``norm_counts`` and
+        "" ; or None and, as one line, why none is: no entry is that close, or two are about as
+        close (1000 and 1024 are 2.4 % apart), where one is not twice as near as the other.
+    """
+    if not (math.isfinite(norm_counts) and norm_counts > 0):
+        return None, f"the gravity reading of {norm_counts:g} counts is not a positive number"
+    off = sorted((abs(math.log(norm_counts / k)), k) for k in STANDARD_COUNTS_PER_G)
+    (nearest_off, nearest), (second_off, second) = off[0], off[1]
+    limit = math.log1p(SENSITIVITY_TOLERANCE)
+    if nearest_off > limit:
+        return None, (f"gravity reads {norm_counts:.5g} counts, not within "
+                      f"{100 * SENSITIVITY_TOLERANCE:g} % of a standard sensitivity "
+                      f"(nearest {nearest:g} counts per g): give --accel-units g or m/s^2 "
+                      "data, or the sensitivity is non-standard")
+    if second_off <= limit and second_off < 2 * nearest_off:
+        return None, (f"gravity reads {norm_counts:.5g} counts, which could be {nearest:g} or "
+                      f"{second:g} counts per g")
+    return nearest, ""
+
+
+def nominal_zero(point_counts: np.ndarray, counts_per_g: float) -> tuple[float | None, str]:
+    """The nominal zero-g reading of a counts sensor whose pose means centre on ``point_counts``.
+
+    Two's-complement parts read 0 at zero g; offset-binary ones (unsigned ADCs, older IMUs) read
+    mid-scale, 2^(n−1) for an n-bit output. The zero is the one of those (n = 8 to 24, with
+    a range of at least ±2 g) within ZERO_TOLERANCE_G of the centre on every axis.
+
+    Parameters
+    ----------
+    point_counts : array_like, shape (3,)
+        Centre of the pose means (:attr:`Centre.point`), counts.
+    counts_per_g : float
+        Nominal sensitivity (:func:`standard_sensitivity`).
+
+    Returns
+    -------
+    (zero, reason)
+        The nominal zero, counts, and ""; or None and why there is none, as one line.
+    """
+    point = np.asarray(point_counts, dtype=float)
+    limit = ZERO_TOLERANCE_G * counts_per_g
+    mid_scales = (2.0 ** (bits - 1) for bits in range(8, 25))
+    for zero in (0.0, *(m for m in mid_scales if m >= 2 * counts_per_g)):
+        if np.all(np.abs(point - zero) <= limit):
+            return zero, ""
+    shown = ", ".join(f"{v:.6g}" for v in point)
+    return None, (f"the pose means centre on ({shown}) counts, more than {ZERO_TOLERANCE_G:g} g "
+                  "from zero and from any mid-scale 2^(n-1) on some axis: the sensor's nominal "
+                  "zero is unknown")
