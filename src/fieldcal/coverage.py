@@ -243,7 +243,9 @@ def assess(means: np.ndarray, *, n_columns: int = 9,
     directions = frame.directions(means)
     cond = condition_number(directions, n_columns)
     held = directions[np.any(directions != 0, axis=1)]
-    octants = len({tuple(np.sign(d) > 0) for d in held})
+    # A component within rounding of zero (a face held exactly) counts as negative whatever
+    # sign the offset's rounding left on it.
+    octants = len({tuple(d > 1e-9) for d in held})
     min_poses = MIN_POSES_FULL if n_columns == 9 else n_columns + 1
     reasons = []
     if len(means) < min_poses:
