@@ -66,3 +66,29 @@ def test_leave_one_out_conditions_match_one_at_a_time():
                                       np.linalg.norm(np.delete(means, i, axis=0), axis=1,
                                                      keepdims=True)) for i in range(len(means))]
     assert np.allclose(fast, slow)
+
+
+def test_an_offset_binary_log_is_judged_and_calibrated_as_the_same_log_minus_mid_scale():
+    # A 16-bit unsigned part: 32768 + 4096 counts per g (simulate's counts are 2048 per g).
+    sim = simulate(SimConfig(poses="random", n_poses=40, accel_units="counts"),
+                   np.random.default_rng(7))
+    runs = []
+    for offset in (0.0, 32768.0):
+        blocks, rate = pipeline.reduce_chunks([(sim.t_s, 2 * sim.accel_raw + offset,
+                                                sim.gyro_raw)], static.DEFAULT_SETTINGS,
+                                              timed=True)
+        run = pipeline.analyse_blocks(blocks, rate, timed=True, gravity=G)
+        runs.append((run, pipeline.predicted_sigma(run), pipeline.calibrate(run)))
+    (plain, plain_sigma, plain_fit), (shifted, shifted_sigma, shifted_fit) = runs
+    assert shifted.coverage.verdict is plain.coverage.verdict
+    assert plain.coverage.verdict.value != "insufficient"
+    assert shifted.coverage.condition_number == pytest.approx(plain.coverage.condition_number,
+                                                              rel=1e-6)
+    assert shifted.coverage.octants == plain.coverage.octants
+    assert np.allclose(shifted_sigma, plain_sigma, rtol=1e-6)
+    assert np.allclose(shifted_sigma, shifted_fit.calibration.sigma, rtol=0.1)
+    assert not shifted_fit.weak_folds.any() and np.all(np.isfinite(
+        shifted_fit.calibration.cross_validated))
+    assert shifted.nominal_zero == 32768.0 and plain.nominal_zero == 0.0
+    assert np.allclose(shifted.before, plain.before, rtol=1e-6)
+    assert 0.05 < np.sqrt(np.mean(shifted.before**2)) < 1.0  # m/s², the uncalibrated error

@@ -341,8 +341,7 @@ def standard_sensitivity(norm_counts: float) -> tuple[float | None, str]:
     if nearest_off > limit:
         return None, (f"gravity reads {norm_counts:.5g} counts, not within "
                       f"{100 * SENSITIVITY_TOLERANCE:g} % of a standard sensitivity "
-                      f"(nearest {nearest:g} counts per g): give --accel-units g or m/s^2 "
-                      "data, or the sensitivity is non-standard")
+                      f"(nearest {nearest:g} counts per g)")
     if second_off <= limit and second_off < 2 * nearest_off:
         return None, (f"gravity reads {norm_counts:.5g} counts, which could be {nearest:g} or "
                       f"{second:g} counts per g")

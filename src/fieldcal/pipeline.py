@@ -53,14 +53,20 @@ class AccelRun:
     weak_folds: np.ndarray | None = None
     #: How the recording compares with docs/recording.md, one line each.
     notes: list[str] = field(default_factory=list)
+    #: Counts: the nominal sensitivity (counts per m/s²) and zero (counts) of a standard part.
+    nominal_per_m_s2: float | None = None
+    nominal_zero: float = 0.0
+    #: Why ``before`` is None, one line ("" when it is not).
+    before_unavailable: str = ""
 
     @property
     def before(self) -> np.ndarray | None:
-        """Raw norm error of the used poses, m/s², when the raw unit is physical."""
-        if self.raw_per_m_s2 is None:
+        """Norm error of the used poses, m/s², read with the nominal zero and sensitivity."""
+        per_m_s2 = self.raw_per_m_s2 if self.raw_per_m_s2 is not None else self.nominal_per_m_s2
+        if per_m_s2 is None:
             return None
-        means = np.array([p.mean for p in self.poses])
-        return np.linalg.norm(means, axis=1) / self.raw_per_m_s2 - self.gravity
+        means = np.array([p.mean for p in self.poses]) - self.nominal_zero
+        return np.linalg.norm(means, axis=1) / per_m_s2 - self.gravity
 
 
 UNITS_PER_M_S2 = {"m/s^2": 1.0, "g": 1 / STANDARD_GRAVITY_M_S2}
@@ -169,27 +175,37 @@ def analyse_blocks(blocks: static.Blocks, rate_hz: float | None, *, timed: bool,
     if raw_per_m_s2 is not None:
         _check_gravity_level(means, raw_per_m_s2, gravity, units)
     noise = static.pooled_noise(poses, floor=blocks.quantum**2 / 12 + settings.accel_noise**2)
-    return AccelRun(detection=detection, poses=poses,
-                    coverage=coverage.assess(means, n_columns=kind.n_parameters),
+    judged = coverage.assess(means, n_columns=kind.n_parameters)
+    nominal_per_m_s2, zero, unavailable = None, 0.0, ""
+    if raw_per_m_s2 is None:
+        counts_per_g, unavailable = coverage.standard_sensitivity(
+            float(stats.median(judged.centre.distances(means))))
+        if counts_per_g is not None:
+            found, unavailable = coverage.nominal_zero(judged.centre.point, counts_per_g)
+            if found is not None:
+                nominal_per_m_s2, zero = counts_per_g / STANDARD_GRAVITY_M_S2, found
+    return AccelRun(detection=detection, poses=poses, coverage=judged,
                     noise_per_sample=noise, units=units,
                     raw_per_m_s2=raw_per_m_s2, gravity=gravity, kind=kind,
-                    notes=recording_notes(detection, poses))
+                    notes=recording_notes(detection, poses), nominal_per_m_s2=nominal_per_m_s2,
+                    nominal_zero=zero, before_unavailable=unavailable)
 
 
 def predicted_sigma(run: AccelRun) -> np.ndarray | None:
     """1-σ of every parameter that these poses can deliver, before any fit (METHODS §6).
 
-    The Cramér-Rao bound at a nominal model (no bias, equal scales from the mean norm,
-    orthogonal axes) for the measured pose directions and noise; raw directions cost a few
-    per cent of accuracy, not the verdict.
+    The Cramér-Rao bound at a nominal model (bias at the centre of the pose means, equal
+    scales from their median distance to it, orthogonal axes) for the pose directions about
+    that centre (``run.coverage.centre``) and the measured noise.
     """
     means = np.array([p.mean for p in run.poses])
-    norms = np.linalg.norm(means, axis=1)
-    nominal = AccelModel(bias=np.zeros(3), scale=np.full(3, stats.median(norms) / run.gravity),
+    centre = run.coverage.centre
+    radius = float(stats.median(centre.distances(means)))
+    nominal = AccelModel(bias=centre.point, scale=np.full(3, radius / run.gravity),
                          alpha=0.0, beta=0.0, gamma=0.0)
     kind = run.kind
     try:
-        bound = accel.cramer_rao(nominal, run.gravity * means / norms[:, None],
+        bound = accel.cramer_rao(nominal, run.gravity * centre.directions(means),
                                  _pose_noise(run, run.poses), run.gravity, kind)
     except np.linalg.LinAlgError:
         return None
@@ -282,18 +298,21 @@ def calibrate(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
         if worst is None:
             break
         remaining = np.delete(means, worst, axis=0)
-        if (not force and coverage.assess(remaining, n_columns=n_columns).verdict
+        if (not force and coverage.assess(remaining, n_columns=n_columns,
+                                          centre=run.coverage.centre).verdict
                 is coverage.Verdict.INSUFFICIENT):
             break  # keep the pose rather than lose the coverage
         dropped.append(Dropped(pose=poses.pop(worst), reason=reason))
-    weak = coverage.leave_one_out_conditions(means, n_columns) > coverage.REFUSE_ABOVE
+    weak = (coverage.leave_one_out_conditions(means, n_columns, centre=run.coverage.centre)
+            > coverage.REFUSE_ABOVE)
     if result.cross_validated is not None and weak.any():
         # Without such a pose the others cannot determine the model: no prediction.
         result = dataclasses.replace(
             result, cross_validated=np.where(weak, np.nan, result.cross_validated))
     return dataclasses.replace(
         run, poses=poses, weak_folds=weak, calibration=result, dropped=dropped,
-        coverage=coverage.assess(means, n_columns=n_columns) if dropped else run.coverage)
+        coverage=(coverage.assess(means, n_columns=n_columns, centre=run.coverage.centre)
+                  if dropped else run.coverage))
 
 
 def _outlier(result: AccelCalibration) -> tuple[int | None, str]:

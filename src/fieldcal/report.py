@@ -103,7 +103,8 @@ def calibration_lines(run: AccelRun) -> list[str]:
         geo = model.geometric()
         lines.append(f"axes      x-y {geo['angle_xy']:.4f}°, x-z {geo['angle_xz']:.4f}°, "
                      f"y-z {geo['angle_yz']:.4f}° between sensing axes")
-    lines.append(f"norm error [m/s^2]  before: {_errors(run.before)}")
+    why = f" ({run.before_unavailable})" if run.before is None and run.before_unavailable else ""
+    lines.append(f"norm error [m/s^2]  before: {_errors(run.before)}{why}")
     lines.append(f"                    after (fitted poses): {_errors(cal.residuals)}")
     predicted = ("" if cal.cross_validated is None or np.all(np.isfinite(cal.cross_validated))
                  else f", {int(np.isfinite(cal.cross_validated).sum())} of "
