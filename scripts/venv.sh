@@ -1,0 +1,82 @@
+# Sourced by scripts/demo and scripts/test: install fieldcal into the repository's own virtual
+# environment .venv and put it first on PATH. A stock Debian 12 or Ubuntu 24.04 Python is
+# "externally managed" (PEP 668): pip refuses to install into it, so everything goes in .venv.
+#
+# Usage: install_fieldcal SPEC    where SPEC is "." or ".[test]"; run from the repository root.
+
+python_cmd=${PYTHON:-python3}
+venv_dir=.venv
+
+fail() {
+    echo "error: $*" >&2
+    exit 2
+}
+
+# apt-get as root, or through sudo; returns non-zero when neither can be done.
+apt_install() {
+    command -v apt-get >/dev/null 2>&1 || return 1
+    local sudo=()
+    if [ "$(id -u)" != 0 ]; then
+        command -v sudo >/dev/null 2>&1 || return 1
+        # Without a terminal, sudo can only work when it needs no password.
+        if [ -t 0 ]; then sudo=(sudo); else sudo=(sudo -n); fi
+    fi
+    echo "installing $* with apt-get (python3 cannot create a virtual environment without it)" >&2
+    "${sudo[@]}" env DEBIAN_FRONTEND=noninteractive apt-get update -qq >&2 &&
+        "${sudo[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$@" >&2
+}
+
+# A usable .venv has a Python with pip; a half-created one (ensurepip missing) is replaced.
+venv_usable() {
+    [ -x "$venv_dir/bin/python" ] && "$venv_dir/bin/python" -m pip --version >/dev/null 2>&1
+}
+
+make_venv() {
+    venv_error=$("$python_cmd" -m venv --clear "$venv_dir" 2>&1) && venv_usable
+}
+
+ensure_venv() {
+    command -v "$python_cmd" >/dev/null 2>&1 ||
+        fail "$python_cmd not found: install Python 3.11 or newer (Debian/Ubuntu: apt-get install python3 python3-venv)."
+    "$python_cmd" -c 'import sys; sys.exit(sys.version_info < (3, 11))' ||
+        fail "fieldcal needs Python 3.11 or newer; $python_cmd is $("$python_cmd" -V 2>&1). Set PYTHON=/path/to/python3.11."
+    venv_usable && return 0
+    echo "creating the virtual environment $venv_dir" >&2
+    make_venv && return 0
+    if "$python_cmd" -c 'import ensurepip' >/dev/null 2>&1; then
+        rm -rf "$venv_dir"
+        fail "$python_cmd -m venv $venv_dir failed: $(echo "$venv_error" | tail -n 1)"
+    fi
+    # Debian and Ubuntu ship venv's ensurepip in a separate package.
+    local package
+    package=python$("$python_cmd" -c 'import sys; print("%d.%d" % sys.version_info[:2])')-venv
+    apt_install python3-venv "$package" && make_venv && return 0
+    rm -rf "$venv_dir"
+    fail "$python_cmd cannot create a virtual environment (no ensurepip): install python3-venv ($package), e.g. 'sudo apt-get install python3-venv', then run this script again."
+}
+
+# pip is skipped when this same install was already done for the current pyproject.toml.
+# The stamp of ".[test]" covers "." too.
+stamp_current() {
+    [ -f "$venv_dir/.fieldcal-installed-$1" ] &&
+        [ "$(cat "$venv_dir/.fieldcal-installed-$1")" = "$(cksum <pyproject.toml)" ]
+}
+
+install_fieldcal() {
+    local spec=$1 name
+    name=${spec#.}
+    name=${name//[^a-z]/}
+    name=${name:-base}
+    ensure_venv
+    if ! stamp_current "$name" && ! { [ "$name" = base ] && stamp_current test; }; then
+        "$venv_dir/bin/python" -m pip install --quiet --disable-pip-version-check -e "$spec"
+        cksum <pyproject.toml >"$venv_dir/.fieldcal-installed-$name"
+    fi
+    # Some tests run the `fieldcal` console script by name.
+    PATH="$PWD/$venv_dir/bin:$PATH"
+    VIRTUAL_ENV="$PWD/$venv_dir"
+    export PATH VIRTUAL_ENV
+    # Byte-compile once: an editable install leaves it to the first import, which some
+    # environments (PYTHONDONTWRITEBYTECODE) never do, and every start-up then recompiles.
+    "$venv_dir/bin/python" -m compileall -q src
+}
