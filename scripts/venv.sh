@@ -43,7 +43,8 @@ ensure_venv() {
     venv_usable && return 0
     echo "creating the virtual environment $venv_dir" >&2
     make_venv && return 0
-    if "$python_cmd" -c 'import ensurepip' >/dev/null 2>&1; then
+    # (A bare ensurepip folder imports as an empty namespace package: ask for its bootstrap.)
+    if "$python_cmd" -c 'import ensurepip; ensurepip.bootstrap' >/dev/null 2>&1; then
         rm -rf "$venv_dir"
         fail "$python_cmd -m venv $venv_dir failed: $(echo "$venv_error" | tail -n 1)"
     fi
