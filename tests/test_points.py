@@ -233,11 +233,11 @@ def test_memory_is_linear_in_rows(truth):
     rng = np.random.default_rng(8)
     raw, _, _ = point_set(truth, rng, 100_000, 0.02)
     tracemalloc.start()
-    cal = points.calibrate_points(raw, G, folds=2, max_rounds=2)
+    cal = points.calibrate_points(raw, G)
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     assert cal.rows_used > 99_900
-    assert peak < 120e6  # measured: see the report
+    assert peak < 120e6  # measured: 46 MB (a 100 000 × 9 Jacobian and its temporaries)
 
 
 def test_parameter_errors_reach_the_cramer_rao_bound(truth):
@@ -253,6 +253,7 @@ def test_parameter_errors_reach_the_cramer_rao_bound(truth):
         z.append(error / bound)
         inside.append(np.abs(error) < cal.sigma)
     ratio = np.sqrt(np.mean(np.square(z), axis=0))  # RMSE / CRLB per parameter
+    # measured: ratio 0.85-1.11, mean 0.95; 69.7 % inside 1σ (SE of a ratio at 40 runs: 11 %)
     assert np.all(ratio < 1.35) and np.mean(ratio) < 1.1
     assert 0.6 < np.mean(inside) < 0.76
 
@@ -292,3 +293,12 @@ def test_spread_smaller_than_magneto_with_knocks(truth):
     raw, _, _ = point_set(truth, np.random.default_rng(12), 1000, 0.02, outliers=20)
     ours, theirs = compare_with_magneto(raw, G)
     assert ours < 0.98 * theirs
+
+
+def test_spread_matches_magneto_on_clean_set(truth):
+    # Without spoiled rows both fit the same ellipsoid family; maximum likelihood minimises the
+    # noise-weighted norm error, not std/mean, so the spreads agree to a few ppm either way
+    # (bench/points.py: fieldcal/Magneto 0.99968 to 1.000006 over 100 sets of 500 rows).
+    raw, _, _ = point_set(truth, np.random.default_rng(13), 500, 0.02)
+    ours, theirs = compare_with_magneto(raw, G)
+    assert ours <= theirs * (1 + 1e-4)

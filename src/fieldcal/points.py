@@ -270,14 +270,15 @@ def calibrate_points(samples: np.ndarray, reference_norm: float, *,
     rejection_sigmas : float, optional
         Robust σ (1.4826 × the MAD of the kept rows' norm errors) beyond which a row is
         rejected. Default: the two-sided normal quantile at 1 %/N (Bonferroni), so that a
-        clean Gaussian set of any size loses no row with 99 % probability (3.9 σ for 350 rows,
+        clean Gaussian set of any size loses no row with 99 % probability (4.2 σ for 350 rows,
         5.3 σ for 100 000).
     max_reject_share : float
         Most rows rejected, as a share of N; beyond it only the worst go.
     folds : int
         Contiguous blocks for the k-fold cross-validation; 0 or 1 skips it.
     max_rounds : int
-        Rounds of fit-and-reject before the kept set is taken as final.
+        Rounds of fit-and-reject (≥ 1) before the kept set is taken as final; each round
+        refits the kept rows and judges every row, so a row rejected early can come back.
 
     Raises
     ------
@@ -295,6 +296,8 @@ def calibrate_points(samples: np.ndarray, reference_norm: float, *,
         raise ValueError(f"Expected a positive reference norm, got {reference_norm}.")
     if not 0 <= max_reject_share < 0.5:
         raise ValueError(f"Expected 0 ≤ max_reject_share < 0.5, got {max_reject_share}.")
+    if max_rounds < 1:
+        raise ValueError(f"Expected max_rounds ≥ 1, got {max_rounds}.")
     count = len(x)
     need = _minimum_rows(kind)
     if count < need:
