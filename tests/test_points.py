@@ -86,14 +86,14 @@ def test_real_held_poses_are_not_a_point_set():
     verdict = points.looks_like_point_set(read_accel(CK_STATIC))
     assert not verdict.is_point_set
     assert verdict.reason.startswith("held poses")
-    assert verdict.turn_rad < points.TURN_RAD / 5  # measured: 0.37° over 15 rows
+    assert verdict.turn_rad < points.TURN_RAD / 4  # measured: 0.37° over 15 rows, 1.9× the step
 
 
 @needs_tumble
 def test_real_gentle_tumble_is_a_point_set():
     verdict = points.looks_like_point_set(read_accel(CK_TUMBLE))
     assert verdict.is_point_set and "continuous turn" in verdict.reason
-    assert verdict.turn_rad > 2 * points.TURN_RAD  # measured: 8.4° over 15 rows, 3.9× the step
+    assert verdict.turn_rad > 4 * points.TURN_RAD  # measured: 8.4° over 15 rows, 3.9× the step
 
 
 def test_real_magnetometer_tumble_is_a_point_set():
@@ -137,8 +137,10 @@ def test_random_orientations_are_point_sets(n, seed):
 def test_recognition_rejects_unusable_input():
     with pytest.raises(ValueError, match="shape"):
         points.looks_like_point_set(np.zeros((10, 2)))
-    with pytest.raises(InputError, match="3 finite rows"):
+    with pytest.raises(InputError, match="non-finite"):
         points.looks_like_point_set(np.full((10, 3), np.nan))
+    with pytest.raises(InputError, match="at least 3 rows"):
+        points.looks_like_point_set(np.ones((2, 3)))
     assert not points.looks_like_point_set(np.ones((50, 3))).is_point_set
 
 

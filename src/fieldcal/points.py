@@ -9,6 +9,10 @@ scaled to χ²/dof = 1. The fit is checked by k-fold cross-validation over conti
 rows: neighbouring rows of a slow turn are nearly the same sample, so a fold that held out every
 k-th row would leak its neighbours into the fit and flatter it.
 
+The noise per sample assumes independent rows. A sensor filtered well below its output rate
+gives neighbouring rows correlated noise; the 1-σ values are then too small, and the held-out
+errors of the contiguous blocks, larger than the fitted ones, are the sign of it.
+
 Memory is linear in the number of rows (nothing N×N), so 100 000 rows are fine.
 """
 
@@ -24,12 +28,15 @@ from fieldcal.accel import ModelKind
 from fieldcal.errors import FitError, InputError, InsufficientDataError
 from fieldcal.model import AccelModel
 
+# The thresholds lean towards "point set": held poses fitted as a point set lose little (every
+# row is still a sample of the field, only the noise of a pose's rows is correlated), while a
+# point set split as held poses becomes one meaningless pose.
 #: Consecutive rows at least this far apart (median, radians) are separate orientations.
 SEPARATE_ROWS_RAD = 0.1
 #: A turn moves the reading at least this far (median, radians) over ``lag`` rows ...
-TURN_RAD = 0.05
+TURN_RAD = 0.03
 #: ... and at least this many times the row-to-row step, which bounds the noise.
-TURN_OVER_STEP = 3.0
+TURN_OVER_STEP = 2.5
 #: Rows over which a turn must show; the untimed splitter's shortest pose is 30 samples, so a
 #: log of held poses has most such windows inside one pose.
 TURN_LAG_ROWS = 15
@@ -112,8 +119,10 @@ def looks_like_point_set(samples: np.ndarray, *, lag: int = TURN_LAG_ROWS) -> Po
     x = np.asarray(samples, dtype=float)
     if x.ndim != 2 or x.shape[1] != 3:
         raise ValueError(f"Expected `samples` of shape (N, 3), got {x.shape}.")
-    if len(x) < 3 or not np.all(np.isfinite(x)):
-        raise InputError(f"A point set needs at least 3 finite rows, got {len(x)} rows.")
+    if not np.all(np.isfinite(x)):
+        raise InputError("The point set has non-finite values; remove those rows.")
+    if len(x) < 3:
+        raise InputError(f"Recognising a point set needs at least 3 rows, got {len(x)}.")
     radius = _radius(x)
     if radius == 0:
         return PointSetVerdict(is_point_set=False, reason="all rows are equal", step_rad=0.0,
@@ -216,7 +225,9 @@ class PointCalibration:
         errors = self.cross_validated[np.isfinite(self.cross_validated)]
         if len(errors) < 2:
             return None
-        rms, largest = stats.rms_and_max(errors) or (float("nan"), float("nan"))
+        summary = stats.rms_and_max(errors)
+        assert summary is not None  # errors are finite and not empty
+        rms, largest = summary
         norms = self.reference_norm + errors
         return rms, largest, float(np.std(norms) / np.mean(norms))
 
