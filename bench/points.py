@@ -72,7 +72,7 @@ def run_scenario(key: str, runs: int, seed: int) -> tuple[str, list[str]]:
         rng = np.random.default_rng([seed, ord(key), i])
         u = unit_rows(n, rng) if layout == "random" else spiral(n, 8)
         a = G * u
-        raw = truth.simulate(a) + rng.normal(scale=noise, size=a.shape)
+        raw = truth.to_raw(a) + rng.normal(scale=noise, size=a.shape)
         knocked = np.sort(rng.choice(n, int(round(knock_share * n)), replace=False))
         raw[knocked] += unit_rows(len(knocked), rng) * rng.uniform(0.3, 3.0, (len(knocked), 1))
         cal = points.calibrate_points(raw, G)
@@ -174,7 +174,7 @@ def big_run(seed: int) -> list[str]:
     truth = default_accel_model()
     rng = np.random.default_rng([seed, 100_000])
     a = G * unit_rows(100_000, rng)
-    raw = truth.simulate(a) + rng.normal(scale=0.02, size=a.shape)
+    raw = truth.to_raw(a) + rng.normal(scale=0.02, size=a.shape)
     tracemalloc.start()
     start = time.perf_counter()
     cal = points.calibrate_points(raw, G)

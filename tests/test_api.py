@@ -92,7 +92,7 @@ LAYERS = {
     "accel": 3, "static": 3, "simulate": 3,
     "coverage": 4,
     "calibration": 5,
-    "pipeline": 6, "io.apply": 6,
+    "pipeline": 6, "io.apply": 6, "points": 4,
     "api": 7, "report": 7,
     "cli": 8,
 }

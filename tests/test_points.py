@@ -75,7 +75,7 @@ def held_poses(rng: np.random.Generator, poses: int, length: int, noise: float) 
 def point_set(truth, rng, n, noise, outliers=0):
     """Raw rows of random orientations; ``outliers`` rows knocked by 0.3–3 m/s^2."""
     a = G * sphere(n, rng)
-    raw = truth.simulate(a) + rng.normal(scale=noise, size=a.shape)
+    raw = truth.to_raw(a) + rng.normal(scale=noise, size=a.shape)
     bad = np.sort(rng.choice(n, outliers, replace=False))
     raw[bad] += sphere(outliers, rng) * rng.uniform(0.3, 3.0, size=(outliers, 1))
     return raw, a, bad

@@ -63,3 +63,36 @@ def test_force_is_suggested_only_where_it_can_help(tmp_path, capsys, poses, expe
     if expect_force:
         assert run(["calibrate", str(log), "-o", str(tmp_path / "f.cal.json"), "--force",
                     "-q"]) == 0
+
+
+def test_a_point_set_is_recognised_and_its_knocked_rows_named(tmp_path, capsys):
+    log, truth = simulated(tmp_path, "points", "--points", "300", "--point-outliers", "5")
+    knocked = np.flatnonzero(truth["outliers"])
+    capsys.readouterr()
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "p.cal.json")]) == 0
+    out = capsys.readouterr().out
+    assert "point set, every row one observation" in out
+    assert f"295 of 300 rows used; 5 rejected: samples {', '.join(map(str, knocked))}" in out
+    accel = json.loads((tmp_path / "p.cal.json").read_text(encoding="utf-8"))["sensors"]["accel"]
+    error = np.array(accel["model"]["bias"]) - np.array(truth["accel"]["model"]["bias"])
+    assert np.all(np.abs(error) < 4 * np.array(accel["uncertainty"]["bias"]))
+    assert accel["intervals_unit"] == "samples" and len(accel["quality"]["dropped"]) == 5
+    # Forced into held poses, the same file cannot be calibrated: said, not crashed.
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "q.cal.json"), "--no-points"]) == 3
+
+
+def test_held_poses_without_time_stay_poses(tmp_path, capsys):
+    example = Path(__file__).resolve().parents[1] / "examples" / "ck_acc_log" / "acc_log.csv"
+    assert run(["inspect", str(example)]) == 0
+    out = capsys.readouterr().out
+    assert "171 static poses used" in out and "point set" not in out
+
+
+def test_an_interval_of_one_sample_is_refused_in_one_line(tmp_path, capsys):
+    example = Path(__file__).resolve().parents[1] / "examples" / "ck_acc_log" / "acc_log.csv"
+    intervals = tmp_path / "one.csv"
+    intervals.write_text("start,end\n3,3.5\n", encoding="utf-8")
+    assert run(["calibrate", str(example), "--intervals", str(intervals), "-o",
+                str(tmp_path / "o.cal.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "single sample" in err and "--points" in err

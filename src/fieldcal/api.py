@@ -46,7 +46,7 @@ def calibrate(data: Recording | str | Path | np.ndarray, *,
               units: Mapping[str, str] | None = None,
               intervals: Sequence[tuple[float, float]] | None = None,
               settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
-              force: bool = False) -> Calibration:
+              points: bool | None = None, force: bool = False) -> Calibration:
     """Calibrate a recording, a log file, or raw accelerometer samples.
 
     Parameters
@@ -66,6 +66,10 @@ def calibrate(data: Recording | str | Path | np.ndarray, *,
         For an array; ``units`` also states the raw unit of a recording's triads.
     intervals : sequence of (start, end), optional
         Static intervals to use instead of detecting them (seconds, or sample indices).
+    points : bool, optional
+        True: every row is one observation (a point set, as Magneto reads it); False: held
+        poses. Default: recognised for untimed data whose consecutive rows differ far beyond
+        the noise.
     force : bool
         Calibrate even when the pose coverage is insufficient.
 
@@ -90,20 +94,13 @@ def calibrate(data: Recording | str | Path | np.ndarray, *,
     if unsupported:
         raise InputError(f"Cannot calibrate {', '.join(unsupported)}: only accelerometer "
                          "calibration exists yet (sensors=('accel',)).")
-    if not wanted:
-        raise InputError(f"{recording.source} has no accelerometer to calibrate (it holds "
-                         f"{', '.join(recording.triads)}); gyroscope and magnetometer "
-                         "calibration are not available yet.")
-    reduced = pipeline.reduce(recording, settings)
-    detection = pipeline.detect(reduced, settings,
-                                intervals=None if intervals is None else list(intervals))
-    run = pipeline.analyse_accel(reduced, detection,
-                                 gravity=local_gravity(gravity, latitude, altitude),
-                                 kind=ModelKind(kind), raw_units=recording.units["accel"],
-                                 settings=settings)
-    run = pipeline.fit_accel(run, force=force)
+    run = pipeline.analyse(recording, gravity=local_gravity(gravity, latitude, altitude),
+                           kind=ModelKind(kind), settings=settings,
+                           intervals=None if intervals is None else list(intervals),
+                           points=points)
+    run = pipeline.fit(run, force=force)
     source = Path(recording.source).name if isinstance(data, (str, Path)) else None
-    return Calibration(sensors={"accel": pipeline.accel_result(run)}, source=source)
+    return Calibration(sensors={"accel": pipeline.result(run)}, source=source)
 
 
 def load(path: str | Path) -> Calibration:

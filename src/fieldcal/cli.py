@@ -68,6 +68,9 @@ def _detector_options(func: Any) -> Any:
         click.option("--accel-noise", type=float, default=0.0,
                      help="Datasheet accel noise per sample in raw units (floors the detector "
                      "and the pose noise)."),
+        click.option("--points/--no-points", default=None,
+                     help="Every row is one observation (a point set, as Magneto reads it) / "
+                     "rows are held poses [default: recognised for logs without time]."),
         click.option("--intervals", "intervals_file", type=click.Path(),
                      help="CSV 'start,end' of static intervals to use instead of detecting."),
         click.option("--model", "model_kind", default="full", show_default=True,
@@ -111,11 +114,8 @@ def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
                                        accel_noise=opts["accel_noise"])
     intervals = (read_intervals(_input_path(opts["intervals_file"]))
                  if opts["intervals_file"] else None)
-    reduced = pipeline.reduce(recording, settings)
-    detection = pipeline.detect(reduced, settings, intervals=intervals)
-    return pipeline.analyse_accel(reduced, detection, gravity=gravity,
-                                  kind=ModelKind(opts["model_kind"]),
-                                  raw_units=recording.units["accel"], settings=settings)
+    return pipeline.analyse(recording, gravity=gravity, kind=ModelKind(opts["model_kind"]),
+                            settings=settings, intervals=intervals, points=opts["points"])
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -143,13 +143,11 @@ def calibrate_command(input_path: str, output: str | None, force: bool, quiet: b
     target = Path(output) if output else Path(source.stem + ".cal.json")
     check_output(target, source)
     _refuse_foreign(target)
-    run = pipeline.fit_accel(_analyse(input_path, opts), force=force)
-    Calibration(sensors={"accel": pipeline.accel_result(run)}, source=source.name).save(target)
+    run = pipeline.fit(_analyse(input_path, opts), force=force)
+    Calibration(sensors={"accel": pipeline.result(run)}, source=source.name).save(target)
     if not quiet:
         lines = [f"fieldcal {__version__} calibrate {source}"]
-        lines += report.detection_lines(run)
-        lines += report.coverage_lines(run)
-        lines += report.calibration_lines(run)
+        lines += report.calibrate_lines(run)
         lines.append(f"wrote     {target}")
         click.echo(render("\n".join(lines), CLI_OPTIONS))
 
@@ -177,11 +175,8 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
 
     run = _analyse(input_path, opts)
     lines = [f"fieldcal {__version__} inspect {input_path}"]
-    lines += report.detection_lines(run, limit=50)
-    lines += report.coverage_lines(run)
-    lines += report.predicted_lines(run, pipeline.predicted_sigma(run))
-    if show_poses:
-        lines += report.pose_lines(run)
+    predicted = None if isinstance(run, pipeline.PointRun) else pipeline.predicted_sigma(run)
+    lines += report.inspect_lines(run, predicted, show_poses=show_poses)
     click.echo(render("\n".join(lines), CLI_OPTIONS))
 
 

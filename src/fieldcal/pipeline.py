@@ -22,6 +22,7 @@ from typing import NamedTuple
 import numpy as np
 
 from fieldcal import accel, coverage, static, stats, units
+from fieldcal import points as points_
 from fieldcal.accel import AccelCalibration
 from fieldcal.calibration import (
     AccelQuality,
@@ -66,8 +67,11 @@ class Reduced:
 
 
 def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
-           ) -> Reduced:
-    """Stream a recording into blocks; the rate comes from the first chunk's time stamps."""
+           *, per_sample: bool = False) -> Reduced:
+    """Stream a recording into blocks; the rate comes from the first chunk's time stamps.
+
+    ``per_sample`` makes every block one sample (a point set: every row an observation).
+    """
     if "accel" not in recording.triads:
         raise InputError(f"{recording.source} has no accelerometer columns ax, ay, az: "
                          "static detection needs them.")
@@ -79,7 +83,7 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     rate = recording.rate_hz
     if recording.time == "column":
         rate = _rate_from_stamps(first.t, recording.source)
-    accumulator = static.BlockAccumulator(static.block_length(rate, settings))
+    accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings))
     for chunk in itertools.chain([first], chunks):
         gyro = chunk.triads.get("gyro")
         accumulator.feed(chunk.t, chunk.triads["accel"],
@@ -204,27 +208,44 @@ def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: flo
     """Judge the accelerometer's static poses (units, coverage, notes) without fitting."""
     poses = detection.poses
     means = np.array([p.mean for p in poses])
+    judged = coverage.assess(means, n_columns=kind.n_parameters)
+    scale = _raw_scale(means, judged, raw_units, gravity)
+    blocks = reduced.blocks
+    noise = static.pooled_noise(poses, floor=blocks.quantum**2 / 12 + settings.accel_noise**2)
+    return AccelRun(detection=detection, poses=poses, coverage=judged,
+                    noise_per_sample=noise, units=scale.units,
+                    raw_per_m_s2=scale.raw_per_m_s2, gravity=gravity, kind=kind,
+                    notes=recording_notes(detection, poses),
+                    nominal_per_m_s2=scale.nominal_per_m_s2, nominal_zero=scale.nominal_zero,
+                    before_unavailable=scale.before_unavailable)
+
+
+class RawScale(NamedTuple):
+    """The raw unit of an accelerometer and what reads its norm before calibration."""
+
+    units: str
+    raw_per_m_s2: float | None  #: when the unit is physical
+    nominal_per_m_s2: float | None  #: counts: a standard sensitivity, when one fits
+    nominal_zero: float  #: counts: the zero (0 or mid-scale) of that reading
+    before_unavailable: str  #: why there is no "before" figure ('' when there is)
+
+
+def _raw_scale(means: np.ndarray, judged: coverage.Coverage, raw_units: str,
+               gravity: float) -> RawScale:
     if raw_units == "auto":
         raw_units = units.guess_accel_units(float(stats.median(np.linalg.norm(means, axis=1))))
     raw_per_m_s2 = units.accel_raw_per_m_s2(raw_units)
     if raw_per_m_s2 is not None:
         _check_gravity_level(means, raw_per_m_s2, gravity, raw_units)
-    blocks = reduced.blocks
-    noise = static.pooled_noise(poses, floor=blocks.quantum**2 / 12 + settings.accel_noise**2)
-    judged = coverage.assess(means, n_columns=kind.n_parameters)
-    nominal_per_m_s2, zero, unavailable = None, 0.0, ""
-    if raw_per_m_s2 is None:
-        counts_per_g, unavailable = coverage.standard_sensitivity(
-            float(stats.median(judged.centre.distances(means))))
-        if counts_per_g is not None:
-            found, unavailable = coverage.nominal_zero(judged.centre.point, counts_per_g)
-            if found is not None:
-                nominal_per_m_s2, zero = counts_per_g / STANDARD_GRAVITY_M_S2, found
-    return AccelRun(detection=detection, poses=poses, coverage=judged,
-                    noise_per_sample=noise, units=raw_units,
-                    raw_per_m_s2=raw_per_m_s2, gravity=gravity, kind=kind,
-                    notes=recording_notes(detection, poses), nominal_per_m_s2=nominal_per_m_s2,
-                    nominal_zero=zero, before_unavailable=unavailable)
+        return RawScale(raw_units, raw_per_m_s2, None, 0.0, "")
+    nominal_per_m_s2, zero = None, 0.0
+    counts_per_g, unavailable = coverage.standard_sensitivity(
+        float(stats.median(judged.centre.distances(means))))
+    if counts_per_g is not None:
+        found, unavailable = coverage.nominal_zero(judged.centre.point, counts_per_g)
+        if found is not None:
+            nominal_per_m_s2, zero = counts_per_g / STANDARD_GRAVITY_M_S2, found
+    return RawScale(raw_units, None, nominal_per_m_s2, zero, unavailable)
 
 
 def predicted_sigma(run: AccelRun) -> np.ndarray | None:
@@ -425,5 +446,146 @@ def accel_result(run: AccelRun) -> AccelResult:
                        quality=quality)
 
 
+# -- the accelerometer from a point set ---------------------------------------------------------
+def point_set_verdict(reduced: Reduced, points: bool | None) -> points_.PointSetVerdict | None:
+    """Whether to calibrate every row as an observation (a point set): None for held poses.
+
+    ``points`` True forces it, False refuses it; None recognises untimed point sets.
+    """
+    if points is False or (points is None and reduced.timed):
+        return None
+    verdict = points_.looks_like_point_set(reduced.blocks.mean)
+    if points:
+        return verdict
+    return verdict if verdict.is_point_set else None
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class PointRun:
+    """An accelerometer calibrated from a point set; ``fit`` is None until fitted."""
+
+    reduced: Reduced
+    verdict: points_.PointSetVerdict
+    coverage: coverage.Coverage
+    scale: RawScale
+    gravity: float
+    kind: ModelKind
+    fit: points_.PointCalibration | None = None
+
+    @property
+    def samples(self) -> np.ndarray:
+        """Every row, raw units, (N, 3)."""
+        return self.reduced.blocks.mean
+
+    @property
+    def before(self) -> np.ndarray | None:
+        """Norm error of the kept rows before calibration, m/s², when a scale is known."""
+        scale = self.scale
+        per_m_s2 = scale.raw_per_m_s2 or scale.nominal_per_m_s2
+        if per_m_s2 is None:
+            return None
+        rows = self.samples if self.fit is None else self.samples[self.fit.kept]
+        return np.linalg.norm(rows - scale.nominal_zero, axis=1) / per_m_s2 - self.gravity
+
+
+def analyse_points(reduced: Reduced, verdict: points_.PointSetVerdict, *, gravity: float,
+                   kind: ModelKind = ModelKind.FULL, raw_units: str = "auto") -> PointRun:
+    """Judge a point set (units, coverage of its directions) without fitting."""
+    samples = reduced.blocks.mean
+    judged = coverage.assess(samples, n_columns=kind.n_parameters)
+    return PointRun(reduced=reduced, verdict=verdict, coverage=judged,
+                    scale=_raw_scale(samples, judged, raw_units, gravity), gravity=gravity,
+                    kind=kind)
+
+
+def fit_points(run: PointRun, *, force: bool = False) -> PointRun:
+    """Fit every row with equal weight, rejecting rows a knock spoiled (``points``)."""
+    if run.coverage.verdict is coverage.Verdict.INSUFFICIENT and not force:
+        fittable = math.isfinite(run.coverage.condition_number)
+        raise InsufficientDataError(
+            "The point set's directions cover too little of the sphere: "
+            + "; ".join(run.coverage.reasons) + ". Turn the device through more orientations"
+            + (f" or pass {option('force')}." if fittable else "."))
+    fit = points_.calibrate_points(run.samples, run.gravity, kind=run.kind)
+    if fit.rejection_capped:
+        warnings.warn(FieldcalWarning(
+            f"{len(fit.rejected_rows)} rows ({100 * len(fit.rejected_rows) / len(run.samples):.0f}"
+            " %) were rejected, the most allowed, and more exceed the limit: much of the "
+            "recording is disturbed (motion, a motor, a steel desk)"), stacklevel=2)
+    fitted = dataclasses.replace(run, fit=fit)
+    if run.coverage.verdict is not coverage.Verdict.GOOD:
+        warnings.warn(FieldcalWarning(f"coverage of the point set is "
+                                      f"{run.coverage.verdict.value}: "
+                                      + "; ".join(run.coverage.reasons)), stacklevel=2)
+    return fitted
+
+
+def point_result(run: PointRun) -> AccelResult:
+    """The accelerometer result of a fitted point set."""
+    fit = run.fit
+    if fit is None:
+        raise ValueError("The point set has not been fitted (fit_points).")
+    kept = np.flatnonzero(fit.kept)
+    reason = fit.rejection_reason()
+    quality = AccelQuality(
+        residual=ErrorSummary.of(fit.residuals[fit.kept]),
+        cross_validated=ErrorSummary.of(fit.cross_validated),
+        before=ErrorSummary.of(run.before),
+        coverage=coverage_summary(run.coverage),
+        dropped=tuple(DroppedPose(interval=(float(a), float(b)), reason=reason)
+                      for a, b in _row_spans(fit.rejected_rows)),
+        birge_ratio=math.nan, inflated=True)
+    return AccelResult(model=fit.model, kind=fit.kind, covariance=fit.covariance,
+                       units=run.scale.units, reference_norm=run.gravity,
+                       intervals=tuple((float(a), float(b)) for a, b in _row_spans(kept)),
+                       intervals_unit="samples", quality=quality)
+
+
+def _row_spans(rows: np.ndarray) -> list[tuple[int, int]]:
+    """Runs of consecutive row indices as [first, last] pairs."""
+    if len(rows) == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(rows) != 1) + 1
+    return [(int(run[0]), int(run[-1])) for run in np.split(rows, breaks)]
+
+
+# -- a whole run ---------------------------------------------------------------------------------
 #: Triads fieldcal calibrates.
 SENSORS = ("accel",)
+
+
+def analyse(recording: Recording, *, gravity: float, kind: ModelKind = ModelKind.FULL,
+            settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
+            intervals: list[tuple[float, float]] | None = None,
+            points: bool | None = None) -> AccelRun | PointRun:
+    """Reduce a recording and judge its accelerometer: held poses, or a point set.
+
+    ``points``: None recognises point sets among untimed logs, True forces point mode, False
+    forbids it. Given ``intervals`` are static poses.
+    """
+    if "accel" not in recording.triads:
+        raise InputError(f"{recording.source} has no accelerometer columns ax, ay, az to "
+                         f"calibrate (it holds {', '.join(recording.triads)}); gyroscope and "
+                         "magnetometer calibration are not available yet.")
+    if intervals is not None and points:
+        raise InputError(f"{option('points')} and {option('intervals')} exclude each other: "
+                         "a point set has no static intervals.")
+    raw_units = recording.units.get("accel", "auto")
+    reduced = reduce(recording, settings, per_sample=bool(points))
+    verdict = None if intervals is not None else point_set_verdict(reduced, points)
+    if verdict is not None:
+        return analyse_points(reduced, verdict, gravity=gravity, kind=kind, raw_units=raw_units)
+    detection = detect(reduced, settings, intervals=intervals)
+    return analyse_accel(reduced, detection, gravity=gravity, kind=kind, raw_units=raw_units,
+                         settings=settings)
+
+
+def fit(run: AccelRun | PointRun, *, force: bool = False) -> AccelRun | PointRun:
+    """Fit a judged run (:func:`fit_accel` or :func:`fit_points`)."""
+    return fit_points(run, force=force) if isinstance(run, PointRun) else fit_accel(run,
+                                                                                   force=force)
+
+
+def result(run: AccelRun | PointRun) -> AccelResult:
+    """The accelerometer result of a fitted run."""
+    return point_result(run) if isinstance(run, PointRun) else accel_result(run)

@@ -8,9 +8,27 @@ import numpy as np
 
 from fieldcal import stats
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
-from fieldcal.model import ANGLES, BIAS, SCALE, ModelKind
-from fieldcal.pipeline import AccelRun
+from fieldcal.model import ANGLES, BIAS, SCALE, AccelModel, ModelKind
+from fieldcal.pipeline import AccelRun, PointRun
+from fieldcal.points import row_ranges
 from fieldcal.static import Detection
+
+
+def calibrate_lines(run: AccelRun | PointRun) -> list[str]:
+    """The summary ``fieldcal calibrate`` prints for a fitted run."""
+    if isinstance(run, PointRun):
+        return point_lines(run) + coverage_lines(run) + point_calibration_lines(run)
+    return detection_lines(run) + coverage_lines(run) + calibration_lines(run)
+
+
+def inspect_lines(run: AccelRun | PointRun, predicted: np.ndarray | None, *,
+                  show_poses: bool = False) -> list[str]:
+    """What ``fieldcal inspect`` prints: the poses (or point set), coverage, predicted 1σ."""
+    if isinstance(run, PointRun):
+        return point_lines(run) + coverage_lines(run)
+    lines = detection_lines(run, limit=50) + coverage_lines(run)
+    lines += predicted_lines(run, predicted)
+    return lines + pose_lines(run) if show_poses else lines
 
 
 def _span(t0: float, t1: float, timed: bool) -> str:
@@ -41,14 +59,16 @@ def detection_lines(run: AccelRun, *, limit: int = 8) -> list[str]:
     return lines
 
 
-def coverage_lines(run: AccelRun) -> list[str]:
+def coverage_lines(run: AccelRun | PointRun) -> list[str]:
     cov = run.coverage
     cond = f"{cov.condition_number:.2f}" if math.isfinite(cov.condition_number) else "inf"
-    lines = [f"coverage  {cov.verdict.value}: {cov.poses} poses, cond(H) = {cond}, "
+    noun = "rows" if isinstance(run, PointRun) else "poses"
+    lines = [f"coverage  {cov.verdict.value}: {cov.poses} {noun}, cond(H) = {cond}, "
              f"{cov.octants}/8 octants"]
     lines += [f"  {reason}" for reason in cov.reasons]
     lines += [f"  advice: {item}" for item in cov.advice]
-    lines += [f"  recording: {note}" for note in run.notes]
+    if isinstance(run, AccelRun):
+        lines += [f"  recording: {note}" for note in run.notes]
     return lines
 
 
@@ -65,11 +85,13 @@ def predicted_lines(run: AccelRun, sigma: np.ndarray | None) -> list[str]:
     return lines
 
 
-def _scale_factor(run: AccelRun) -> tuple[float, str]:
+def _scale_factor(run: AccelRun | PointRun) -> tuple[float, str]:
     """Multiplier from raw units per m/s^2 to the printed scale unit, and its label."""
-    if run.raw_per_m_s2 is not None:
-        return 1 / run.raw_per_m_s2, "scale factor (1 = ideal)"
-    return STANDARD_GRAVITY_M_S2, f"{run.units} per g"
+    raw_per_m_s2 = run.scale.raw_per_m_s2 if isinstance(run, PointRun) else run.raw_per_m_s2
+    if raw_per_m_s2 is not None:
+        return 1 / raw_per_m_s2, "scale factor (1 = ideal)"
+    units = run.scale.units if isinstance(run, PointRun) else run.units
+    return STANDARD_GRAVITY_M_S2, f"{units} per g"
 
 
 def pose_lines(run: AccelRun) -> list[str]:
@@ -85,25 +107,7 @@ def calibration_lines(run: AccelRun) -> list[str]:
     cal = run.calibration
     if cal is None:
         return []
-    model, sigma = cal.model, cal.sigma
-    unit = run.units
-    lines = [f"model     {cal.kind.value}; calibrated = M (raw - b), in m/s^2"]
-    bias = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in zip("xyz", model.bias, sigma[BIAS],
-                                                                   strict=True))
-    lines.append(f"bias      {bias}  [{unit}]")
-    factor, label = _scale_factor(run)
-    scale = "  ".join(f"{a} {v * factor:.6g} ± {s * factor:.2g}"
-                      for a, v, s in zip("xyz", model.scale, sigma[SCALE], strict=True))
-    lines.append(f"scale     {scale}  [{label}]")
-    if cal.kind is ModelKind.FULL:
-        angles = "  ".join(f"{name} {math.degrees(v):+.4f}° ± {math.degrees(s):.2g}°"
-                           for name, v, s in zip(("alpha", "beta", "gamma"),
-                                                 (model.alpha, model.beta, model.gamma),
-                                                 sigma[ANGLES], strict=True))
-        lines.append(f"angles    {angles}")
-        geo = model.geometric()
-        lines.append(f"axes      x-y {geo['angle_xy']:.4f}°, x-z {geo['angle_xz']:.4f}°, "
-                     f"y-z {geo['angle_yz']:.4f}° between sensing axes")
+    lines = parameter_lines(run, cal.model, cal.sigma, cal.kind)
     why = f" ({run.before_unavailable})" if run.before is None and run.before_unavailable else ""
     lines.append(f"norm error [m/s^2]  before: {_errors(run.before)}{why}")
     lines.append(f"                    after (fitted poses): {_errors(cal.residuals)}")
@@ -120,4 +124,64 @@ def calibration_lines(run: AccelRun) -> list[str]:
     if cal.inflated:
         lines.append(f"note      residuals exceed the within-pose noise (Birge ratio "
                      f"{cal.birge_ratio:.2g}): uncertainties scaled up to match them")
+    return lines
+
+
+def parameter_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarray,
+                    kind: ModelKind) -> list[str]:
+    """The model's parameters with their 1σ, in the raw unit and as scale factors."""
+    unit = run.scale.units if isinstance(run, PointRun) else run.units
+    lines = [f"model     {kind.value}; calibrated = M (raw - b), in m/s^2"]
+    bias = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in zip("xyz", model.bias, sigma[BIAS],
+                                                                   strict=True))
+    lines.append(f"bias      {bias}  [{unit}]")
+    factor, label = _scale_factor(run)
+    scale = "  ".join(f"{a} {v * factor:.6g} ± {s * factor:.2g}"
+                      for a, v, s in zip("xyz", model.scale, sigma[SCALE], strict=True))
+    lines.append(f"scale     {scale}  [{label}]")
+    if kind is ModelKind.FULL:
+        angles = "  ".join(f"{name} {math.degrees(v):+.4f}° ± {math.degrees(s):.2g}°"
+                           for name, v, s in zip(("alpha", "beta", "gamma"),
+                                                 (model.alpha, model.beta, model.gamma),
+                                                 sigma[ANGLES], strict=True))
+        lines.append(f"angles    {angles}")
+        geo = model.geometric()
+        lines.append(f"axes      x-y {geo['angle_xy']:.4f}°, x-z {geo['angle_xz']:.4f}°, "
+                     f"y-z {geo['angle_yz']:.4f}° between sensing axes")
+    return lines
+
+
+def point_lines(run: PointRun) -> list[str]:
+    """What was read, and why it is a point set; the rows rejected once fitted."""
+    count = len(run.samples)
+    lines = [f"samples   {count} (no time column: rows are sample indices); accel units "
+             f"{run.scale.units}; gravity {run.gravity:.6g} m/s^2",
+             f"input     point set, every row one observation ({run.verdict.reason})"]
+    fit = run.fit
+    if fit is not None:
+        rejected = fit.rejected_rows
+        line = f"points    {fit.rows_used} of {count} rows used"
+        if len(rejected):
+            line += f"; {len(rejected)} rejected: samples {row_ranges(rejected)}"
+        lines.append(line)
+        if len(rejected):
+            lines.append(f"  rejected: {fit.rejection_reason()}")
+    return lines
+
+
+def point_calibration_lines(run: PointRun) -> list[str]:
+    fit = run.fit
+    if fit is None:
+        return []
+    lines = parameter_lines(run, fit.model, fit.sigma, fit.kind)
+    why = (f" ({run.scale.before_unavailable})" if run.before is None
+           and run.scale.before_unavailable else "")
+    lines.append(f"norm error [m/s^2]  before: {_errors(run.before)}{why}")
+    lines.append(f"                    after (fitted rows): {_errors(fit.residuals[fit.kept])}")
+    held_out = (f"k-fold ({fit.folds} contiguous blocks)" if fit.folds else "k-fold")
+    lines.append(f"                    cross-validated, {held_out}: "
+                 f"{_errors(fit.cross_validated)}")
+    unit = run.scale.units
+    lines.append(f"noise     {fit.noise_per_sample:.3g} {unit} per axis per sample, from the "
+                 "residuals (the uncertainties are scaled to them)")
     return lines

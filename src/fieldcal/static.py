@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from fieldcal import stats
-from fieldcal.errors import InputError, InsufficientDataError
+from fieldcal.errors import InputError, InsufficientDataError, option
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -509,7 +509,12 @@ def poses_from_intervals(blocks: Blocks, intervals: Iterable[tuple[float, float]
         if len(inside) == 0:
             raise InputError(
                 f"The interval [{t0}, {t1}] holds no complete block of samples.")
-        poses.append(_pose(blocks, [(int(inside[0]), int(inside[-1]) + 1)]))
+        pose = _pose(blocks, [(int(inside[0]), int(inside[-1]) + 1)])
+        if pose.n < 2:
+            raise InputError(f"The interval [{t0}, {t1}] holds a single sample: a pose needs "
+                             "at least two, whose scatter gives its noise (for one sample per "
+                             f"orientation, use {option('points')}).")
+        poses.append(pose)
     still = _still_windows(blocks, rate_hz, settings)[5]
     for pose in poses:
         scatter = float(pose.variance.sum()) / still
