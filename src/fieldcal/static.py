@@ -12,15 +12,22 @@ else works on blocks:
 - threshold: the χ² variance-ratio quantile at a small false-alarm probability, not a hand-set
   k. It uses one axis's degrees of freedom (≈ 1.7 for 101 samples at 1e-5), as if one axis
   carried all the noise: the conservative case, and some allowance for coloured noise;
-- gyro gate (when a gyro is present): the window-mean rate, bias removed, perpendicular to the
-  measured gravity direction must stay under ``gyro_gate_rad_s``; turning about gravity does not
-  move the accelerometer's reading and is allowed;
+- gyro units (when a gyro is present): recognised from the still level and the still noise
+  density of the raw gyro (:func:`recognise_gyro_units`) or given;
+- gyro gate: the window-mean rate, still level removed, perpendicular to the measured gravity
+  direction must stay under ``gyro_gate_rad_s`` (rad/s and deg/s), or, for a gyro in counts or
+  in an unknown unit, within the χ²(2) quantile of its own still-window scatter; turning about
+  gravity does not move the accelerometer's reading and is allowed;
 - runs of static windows are trimmed by ``settle_s`` at both ends, kept when long enough, and
-  rejected when the accel direction creeps or an axis sits on its rail (saturation).
+  rejected when the accel direction creeps or an axis sits on its rail (saturation);
+- noisier holds: a stretch long enough to be a pose, with a quiet gyro (or, without a gyro, a
+  stationary scatter), whose accel variance is above the threshold but steady, is a pose
+  weighted by its own noise (``Pose.own_noise``) or a :class:`Rejection` that says why.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -69,8 +76,10 @@ class Blocks:
     m2: np.ndarray
     low: np.ndarray
     high: np.ndarray
-    gyro_mean: np.ndarray | None
+    gyro_mean: np.ndarray | None  #: raw gyro units, shape (B, 3)
     quantum: np.ndarray  #: estimated LSB per axis (0 when not quantised)
+    gyro_quantum: np.ndarray = field(default_factory=lambda: np.zeros(3))  #: gyro LSB per axis
+    gyro_integer: bool = False  #: every gyro reading looked at is a whole number
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -89,6 +98,9 @@ class Pose:
     #: The still stretches averaged, [t_start, t_end] each: more than one when a knock or a
     #: moment of motion interrupted a hold that then went on in the same orientation.
     spans: tuple[tuple[float, float], ...] = ()
+    #: A hold noisier than the log's still noise (hand-held), weighted by its own batch
+    #: variance rather than the pooled noise (:func:`pose_mean_variance`).
+    own_noise: bool = False
 
 
 class Rejection(NamedTuple):
@@ -97,6 +109,7 @@ class Rejection(NamedTuple):
     t_start: float
     t_end: float
     reason: str
+    mean: np.ndarray  #: raw accel mean of the interval, shape (3,): the orientation it held
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -108,9 +121,24 @@ class Detection:
     timed: bool
     rate_hz: float | None
     sample_count: int
+    #: Gyro still level (median over accel-still windows), rad/s; None without a gyro or when
+    #: its unit is not physical (counts, unknown).
     gyro_bias: np.ndarray | None = field(default=None)
     #: Still stretches shorter than the shortest pose kept (min_pose_s after trimming).
     too_short: int = 0
+    #: Gyro unit the gate used: 'rad/s', 'deg/s', 'counts' or 'unknown' (None without a gyro);
+    #: with 'counts' and 'unknown' the gate is unit-free.
+    gyro_units: str | None = None
+    #: What the data say ('rad/s', 'deg/s', 'counts', 'unknown'), also when the unit was given:
+    #: a given unit that differs from it deserves a warning.
+    gyro_units_recognised: str | None = None
+    gyro_units_reason: str = ""  #: one line: the figures behind ``gyro_units_recognised``
+    gyro_level: np.ndarray | None = None  #: gyro still level, raw units, shape (3,)
+    #: Accel-still stretches, long enough to be poses, in which the gyro gate left no pose:
+    #: their number and total seconds (samples without time). Many of them point at wrong
+    #: gyro units or at creep.
+    gyro_vetoed: int = 0
+    gyro_vetoed_s: float = 0.0
 
 
 class BlockAccumulator:
@@ -122,6 +150,7 @@ class BlockAccumulator:
         self._carry: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
         self._offset = 0
         self._quantum: np.ndarray | None = None
+        self._gyro_grid: tuple[np.ndarray, bool] | None = None
         self.sample_count = 0
 
     def feed(self, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray | None) -> None:
@@ -129,6 +158,10 @@ class BlockAccumulator:
         if self._quantum is None and len(accel):
             # The grid shows in a few thousand samples; sorting a whole chunk is start-up time.
             self._quantum = _quantum(accel[:5000])
+        if self._gyro_grid is None and gyro is not None and len(gyro):
+            head = gyro[:5000]
+            self._gyro_grid = (_quantum(head),
+                               bool(np.all(head == np.round(head)) and np.any(head != 0)))
         if self._carry is not None:
             ct, ca, cg = self._carry
             t = np.concatenate([ct, t])
@@ -180,7 +213,9 @@ class BlockAccumulator:
                       t_start=cat["t_start"], t_end=cat["t_end"], n=cat["n"],
                       mean=cat["mean"], m2=cat["m2"], low=cat["low"], high=cat["high"],
                       gyro_mean=cat.get("gyro_mean"),
-                      quantum=np.zeros(3) if self._quantum is None else self._quantum)
+                      quantum=np.zeros(3) if self._quantum is None else self._quantum,
+                      gyro_quantum=np.zeros(3) if self._gyro_grid is None else self._gyro_grid[0],
+                      gyro_integer=self._gyro_grid is not None and self._gyro_grid[1])
 
 
 def _quantum(accel: np.ndarray) -> np.ndarray:
@@ -228,19 +263,100 @@ def _window_stats(blocks: Blocks, half: int) -> tuple[np.ndarray, np.ndarray, np
     return nw, mean + ref, var.sum(axis=1)
 
 
+#: Values accepted for ``gyro_units``; 'auto' recognises the unit from the data.
+GYRO_UNITS = ("auto", "rad/s", "deg/s", "counts")
+_RAD_S_PER_UNIT = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
+#: Still noise density (raw units/√Hz) between rad/s and deg/s. MEMS gyros have 0.003-0.015
+#: °/s/√Hz, i.e. 5e-5-2.6e-4 rad/s/√Hz: 1e-3 is 4x the noisiest in rad/s and 3x under the
+#: quietest in deg/s.
+RAD_DEG_NOISE_DENSITY = 1e-3
+#: Still level (raw units) beyond which rad/s is implausible: 20 °/s of bias.
+MAX_RAD_S_LEVEL = 0.35
+#: Still level beyond which no physical unit is plausible (50 °/s of bias): counts.
+MAX_DEG_S_LEVEL = 50.0
+#: Still noise density beyond which deg/s is implausible (20x a poor MEMS gyro): counts.
+MAX_DEG_S_NOISE_DENSITY = 0.3
+#: A hold noisier than the still noise is still a hold while its window variance stays under
+#: this many times the threshold (accel SD up to 4x the still noise); beyond, it is motion.
+NOISY_WINDOW_RATIO = 16.0
+
+
+def recognise_gyro_units(blocks: Blocks, still: np.ndarray, rate_hz: float) -> tuple[str, str]:
+    """The unit of the raw gyro from its still level and still noise density, with the reason.
+
+    Parameters
+    ----------
+    blocks : Blocks
+        With ``gyro_mean`` (raw units).
+    still : numpy.ndarray of bool, shape (B,)
+        Blocks the accelerometer alone judges still.
+    rate_hz : float
+        Sample rate.
+
+    Returns
+    -------
+    unit : str
+        'counts' (a still level beyond any rate bias, whole-number readings, or a still noise
+        beyond any gyro in deg/s), 'deg/s' (a level or a noise density implausible in rad/s),
+        'rad/s', or 'unknown' (too little still data, or whole numbers that do not move).
+    reason : str
+        One line with the figures.
+
+    Notes
+    -----
+    The noise density comes from differences of consecutive still block means, which cancels
+    the bias, its drift and the Earth rate; the quantisation floors it (rounding alone has
+    variance q²/12 per sample), so a gyro quieter than its LSB keeps the LSB's evidence.
+    """
+    gyro = blocks.gyro_mean
+    if gyro is None:
+        return "unknown", "no gyro"
+    length = blocks.length
+    pair = still[:-1] & still[1:] & (blocks.n[:-1] == length) & (blocks.n[1:] == length)
+    if np.count_nonzero(pair) < 10:
+        return "unknown", "too few still stretches to read the gyro's level and noise"
+    level = stats.median(gyro[still], axis=0)
+    peak = float(np.max(np.abs(level)))
+    diff = np.diff(gyro, axis=0)[pair]
+    sigma = 1.4826 * stats.median(np.abs(diff - stats.median(diff, axis=0)), axis=0) / math.sqrt(2)
+    sigma = np.maximum(sigma, blocks.gyro_quantum / math.sqrt(12 * length))
+    # A mean over T seconds of white noise of density η (units/√Hz) has variance η²/(2T).
+    density = float(stats.median(sigma * math.sqrt(2 * length / rate_hz)))
+    figures = f"still level {peak:.3g}, still noise {density:.2g}/√Hz"
+    if peak > MAX_DEG_S_LEVEL:
+        return "counts", f"{figures}: a level beyond any rate bias, so counts with an offset"
+    if blocks.gyro_integer:
+        lsb = float(stats.median(sigma * math.sqrt(length) / np.maximum(blocks.gyro_quantum,
+                                                                        1e-300)))
+        if lsb < 0.5 and peak < 1:
+            return "unknown", f"{figures}: whole numbers that barely move at rest"
+        return "counts", f"{figures}: whole-number readings scattering {lsb:.1f} LSB, so counts"
+    if density > MAX_DEG_S_NOISE_DENSITY:
+        return "counts", f"{figures}: noisier than any gyro in deg/s, so counts"
+    if peak > MAX_RAD_S_LEVEL or density > RAD_DEG_NOISE_DENSITY:
+        return "deg/s", (f"{figures}: deg/s (in rad/s, {math.degrees(peak):.3g} °/s of bias and "
+                         f"{math.degrees(density):.2g} °/s/√Hz of noise)")
+    return "rad/s", f"{figures}: rad/s"
+
+
 def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
-           settings: DetectorSettings = DEFAULT_SETTINGS) -> Detection:
+           settings: DetectorSettings = DEFAULT_SETTINGS, gyro_units: str = "auto") -> Detection:
     """Find static poses in a reduced recording.
 
     Parameters
     ----------
     blocks : Blocks
-        From :class:`BlockAccumulator`.
+        From :class:`BlockAccumulator`, the gyro in its raw units.
     timed : bool
         Whether the log has a time column (durations in settings are then seconds).
     rate_hz : float or None
         Sample rate; None for a log without time.
+    gyro_units : {'auto', 'rad/s', 'deg/s', 'counts'}
+        Unit of the raw gyro; 'auto' recognises it (:func:`recognise_gyro_units`). With 'counts'
+        (or a unit not recognised) the gate is unit-free.
     """
+    if gyro_units not in GYRO_UNITS:
+        raise InputError(f"Unknown gyro units {gyro_units!r}: give one of {', '.join(GYRO_UNITS)}.")
     length = blocks.length
     if not timed or not rate_hz:
         half = max(1, settings.window_samples_untimed // 2)
@@ -250,57 +366,183 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
     min_samples = settings.min_pose_s * rate_hz
     half, wmean, wvar, full, ratio, reference = _still_windows(blocks, rate_hz, settings)
     threshold = ratio * reference
-    static = full & (wvar < threshold)
+    still = full & (wvar < threshold)
 
-    gyro_bias = None
+    quiet = np.ones(len(still), dtype=bool)
     rejected: list[Rejection] = []
+    gate = None
     if blocks.gyro_mean is not None:
-        gyro_bias, rate = _gyro_gate(blocks, wmean, static, half)
-        moving = rate > settings.gyro_gate_rad_s
-        # Turning slowly for longer than a move takes (moves last a few seconds at tens of
-        # °/s; a small one can be slow) is creep: name it, whether or not the accelerometer's
-        # variance noticed.
-        slow = full & moving & (rate < math.radians(5.0))
-        creep_samples = max(min_samples, 3 * window_samples)
-        for first, last in _runs(slow):
-            if int(blocks.n[first:last].sum()) >= creep_samples:
-                rejected.append(Rejection(
-                    t_start=float(blocks.t_start[first]), t_end=float(blocks.t_end[last - 1]),
-                    reason=f"creep: the gyro shows turning at "
-                           f"{math.degrees(float(stats.median(rate[first:last]))):.2f} °/s about a "
-                           "horizontal axis"))
-        static &= ~moving
+        gate = _gyro_gate(blocks, wmean, still, full, half, rate_hz, gyro_units, settings,
+                          creep_samples=max(min_samples, 3 * window_samples))
+        quiet = gate.quiet
+        rejected.extend(gate.rejected)
 
-    too_short = 0
-    kept: list[tuple[int, int]] = []
-    for first, last in _runs(static):
-        # A block is static when the window centred on it is: the run already excludes the
-        # half window next to motion; trim the settling on top.
-        held = int(blocks.n[first:last].sum())
-        first, last = first + settle_blocks, last - settle_blocks
-        n = int(blocks.n[first:last].sum()) if last > first else 0
-        if n < min_samples:
-            # A run starts half a window into the hold and ends half a window before its end:
-            # still that long beyond the window, it was a hold too short to use, not a pause.
-            too_short += held >= 0.3 * window_samples
-            continue
-        kept.append((first, last))
+    kept, short = _held(blocks, still & quiet, settle_blocks, min_samples, window_samples)
+    vetoed: list[tuple[int, int]] = []
+    if gate is not None:
+        # A gyro-gated run lies inside the accel-only run it came from.
+        vetoed = [(a, b) for a, b in _held(blocks, still, settle_blocks, min_samples,
+                                            window_samples)[0]
+                  if not any(first < b and last > a for first, last in kept)]
+    candidates = _noisier_holds(blocks, full & quiet & (wvar < NOISY_WINDOW_RATIO * threshold),
+                                kept, settle_blocks, min_samples, threshold)
+    noisy = []
+    for (first, last), reason in zip(candidates, _spoiled(blocks, candidates, wvar,
+                                                          settings.creep_deg), strict=True):
+        reason = reason or _unsteady(blocks, first, last, 2 * half + 1, settings.false_alarm)
+        if not reason:
+            noisy.append((first, last))
+        elif not _overlaps((first, last), kept):
+            # With pieces of it still enough for the ordinary detector, those pieces serve.
+            rejected.append(_rejection(blocks, first, last, reason + _noisier_figures(
+                blocks, first, last, reference)))
+    kept = [run for run in kept if not _overlaps(run, noisy)]
+    too_short = sum(not _overlaps(run, noisy) for run in short)
+
     groups: list[list[tuple[int, int]]] = []
     for (first, last), reason in zip(kept, _spoiled(blocks, kept, wvar, settings.creep_deg),
                                      strict=True):
         if reason:
-            rejected.append(Rejection(t_start=float(blocks.t_start[first]),
-                                      t_end=float(blocks.t_end[last - 1]), reason=reason))
+            rejected.append(_rejection(blocks, first, last, reason))
         elif groups and _same_orientation(blocks, groups[-1], (first, last),
                                           3 * (2 * half + 1)):
             groups[-1].append((first, last))
         else:
             groups.append([(first, last)])
     poses = [_pose(blocks, group) for group in groups]
+    noisy_groups: list[list[tuple[int, int]]] = []
+    for run in noisy:
+        if noisy_groups and _same_orientation(blocks, noisy_groups[-1], run, 3 * (2 * half + 1)):
+            noisy_groups[-1].append(run)
+        else:
+            noisy_groups.append([run])
+    poses += [dataclasses.replace(_pose(blocks, group), own_noise=True) for group in noisy_groups]
+    poses.sort(key=lambda pose: pose.start)
+    rejected.sort(key=lambda rejection: rejection.t_start)
     return Detection(poses=poses, rejected=rejected, threshold=threshold,
                      noise_reference=reference, timed=timed, rate_hz=rate_hz,
-                     sample_count=int(blocks.n.sum()), gyro_bias=gyro_bias,
-                     too_short=too_short)
+                     sample_count=int(blocks.n.sum()),
+                     gyro_bias=None if gate is None else gate.bias_rad_s,
+                     too_short=too_short,
+                     gyro_units=None if gate is None else gate.units,
+                     gyro_units_recognised=None if gate is None else gate.recognised,
+                     gyro_units_reason="" if gate is None else gate.reason,
+                     gyro_level=None if gate is None else gate.level,
+                     gyro_vetoed=len(vetoed),
+                     gyro_vetoed_s=sum(float(blocks.t_end[b - 1] - blocks.t_start[a])
+                                       for a, b in vetoed))
+
+
+def _held(blocks: Blocks, static: np.ndarray, settle_blocks: int, min_samples: float,
+          window_samples: float) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    """Runs of static blocks trimmed by the settling, [first, last): those long enough to be
+    poses, and the holds too short to use."""
+    kept, short = [], []
+    for first, last in _runs(static):
+        # A block is static when the window centred on it is: the run already excludes the
+        # half window next to motion; trim the settling on top.
+        held = int(blocks.n[first:last].sum())
+        trimmed = first + settle_blocks, last - settle_blocks
+        n = int(blocks.n[trimmed[0]:trimmed[1]].sum()) if trimmed[1] > trimmed[0] else 0
+        if n >= min_samples:
+            kept.append(trimmed)
+        elif held >= 0.3 * window_samples:
+            # A run starts half a window into the hold and ends half a window before its end:
+            # still that long beyond the window, it was a hold too short to use, not a pause.
+            short.append((first, last))
+    return kept, short
+
+
+def _overlaps(run: tuple[int, int], others: list[tuple[int, int]]) -> bool:
+    return any(first < run[1] and last > run[0] for first, last in others)
+
+
+def _noisier_holds(blocks: Blocks, relaxed: np.ndarray, kept: list[tuple[int, int]],
+                   settle_blocks: int, min_samples: float,
+                   threshold: float) -> list[tuple[int, int]]:
+    """Stretches that may be holds noisier than the still noise, [first, last) of blocks.
+
+    A run of ``relaxed`` windows (quiet gyro, variance under NOISY_WINDOW_RATIO times the
+    threshold), trimmed and long enough to be a pose, of which the ordinary poses cover less
+    than half, and whose variance trace exceeds the window threshold: noisier than a still
+    window may be. Ordinary holds are covered almost whole, and a stretch no noisier than
+    they are (a piece of a knocked hold) is left to the ordinary detector, so ordinary holds
+    never switch to their own noise.
+    """
+    found = []
+    for first, last in _runs(relaxed):
+        first, last = first + settle_blocks, last - settle_blocks
+        if last <= first:
+            continue
+        n = float(blocks.n[first:last].sum())
+        if n < min_samples:
+            continue
+        covered = sum(float(blocks.n[max(a, first):min(b, last)].sum())
+                      for a, b in kept if a < last and b > first)
+        if covered < 0.5 * n and _scatter(blocks, first, last)[2].sum() > threshold:
+            found.append((int(first), int(last)))
+    return found
+
+
+def _scatter(blocks: Blocks, first: int, last: int) -> tuple[float, np.ndarray, np.ndarray]:
+    """Samples, mean (3,) and per-axis sample variance (3,) of blocks [first, last)."""
+    n = blocks.n[first:last].astype(float)
+    means = blocks.mean[first:last]
+    total = n.sum()
+    mean = (n[:, None] * means).sum(axis=0) / total
+    m2 = blocks.m2[first:last].sum(axis=0) + (n[:, None] * (means - mean) ** 2).sum(axis=0)
+    return total, mean, m2 / max(total - 1, 1)
+
+
+def _rejection(blocks: Blocks, first: int, last: int, reason: str) -> Rejection:
+    return Rejection(t_start=float(blocks.t_start[first]), t_end=float(blocks.t_end[last - 1]),
+                     reason=reason, mean=_scatter(blocks, first, last)[1])
+
+
+def _unsteady(blocks: Blocks, first: int, last: int, window_blocks: int,
+              false_alarm: float) -> str:
+    """Why the scatter of blocks [first, last) is not that of a device at rest ('' when it is).
+
+    Two tests, each at ``false_alarm`` with one axis's degrees of freedom (the conservative
+    case, as in the detector's threshold):
+
+    - steady: the stretch is cut into window-long segments; each segment's variance trace,
+      against the stretch's pooled one, must lie within the χ² variance-ratio quantiles
+      (Bonferroni over the segments). A push or settling shows as a segment far louder (or
+      the rest far quieter) than the stretch;
+    - not wandering: the scatter of the pose's batch means (≈20 batches), as a per-sample
+      variance, against the sample variance must stay under the χ²(batches − 1) ratio
+      quantile. White noise gives a ratio near 1; a hand moving the device back and forth
+      moves the batch means far more than the samples scatter.
+    """
+    pose = _pose(blocks, [(first, last)])
+    wander = float(pose.batch_variance.sum() / max(pose.variance.sum(), 1e-300))
+    if wander > stats.chi2_ratio_quantile(max(pose.batch_dof, 2), false_alarm):
+        return (f"moving: the mean wanders beyond the noise (batch means scatter {wander:.1f}x "
+                "the samples)")
+    count = last - first
+    parts = max(2, count // window_blocks)
+    edges = first + (np.arange(parts + 1) * count) // parts
+    traces, dofs = np.empty(parts), np.empty(parts)
+    for k in range(parts):
+        n, _, variance = _scatter(blocks, int(edges[k]), int(edges[k + 1]))
+        traces[k], dofs[k] = variance.sum(), max(n - 1, 2)
+    ratios = traces / max(float(np.sum(dofs * traces) / dofs.sum()), 1e-300)
+    p = false_alarm / parts
+    high = np.array([stats.chi2_ratio_quantile(d, p) for d in dofs])
+    low = np.array([max(stats.chi2_ratio_quantile(d, 1 - p), 0.0) for d in dofs])
+    if np.all((ratios <= high) & (ratios >= low)):
+        return ""
+    return (f"unsteady: the accel scatter varied {ratios.max() / max(ratios.min(), 1e-300):.1f}x "
+            "within the stretch (moving, not held)")
+
+
+def _noisier_figures(blocks: Blocks, first: int, last: int, reference: float) -> str:
+    """' (a hold noisier than the rest: accel SD … against … still, … s)'."""
+    variance = _scatter(blocks, first, last)[2]
+    return (f" (a hold noisier than the rest: accel SD {math.sqrt(variance.sum() / 3):.3g} "
+            f"against {math.sqrt(reference / 3):.3g} in the still windows, "
+            f"{float(blocks.t_end[last - 1] - blocks.t_start[first]):.1f} s)")
 
 
 def _still_windows(blocks: Blocks, rate_hz: float | None, settings: DetectorSettings
@@ -362,8 +604,7 @@ def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
     for (first, last), reason in zip(runs, _spoiled(blocks, runs, wvar, settings.creep_deg),
                                      strict=True):
         if reason:
-            rejected.append(Rejection(t_start=float(blocks.t_start[first]),
-                                      t_end=float(blocks.t_end[last - 1]), reason=reason))
+            rejected.append(_rejection(blocks, first, last, reason))
         else:
             poses.append(_pose(blocks, [(first, last)]))
     reference = float(stats.median(wvar))
@@ -372,17 +613,75 @@ def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
                      sample_count=int(blocks.n.sum()))
 
 
-def _gyro_gate(blocks: Blocks, wmean: np.ndarray, static: np.ndarray,
-               half: int) -> tuple[np.ndarray, np.ndarray]:
-    """Gyro bias (median over accel-still windows) and each window's turn rate perpendicular to
-    the measured gravity direction (rad/s)."""
+class _GyroGate(NamedTuple):
+    units: str  #: the unit the gate used
+    recognised: str
+    reason: str
+    quiet: np.ndarray  #: (B,) windows the gyro lets through
+    level: np.ndarray  #: still level, raw units, (3,)
+    bias_rad_s: np.ndarray | None
+    rejected: list[Rejection]
+
+
+def _gyro_gate(blocks: Blocks, wmean: np.ndarray, still: np.ndarray, full: np.ndarray,
+               half: int, rate_hz: float, units: str, settings: DetectorSettings, *,
+               creep_samples: float) -> _GyroGate:
+    """Which windows the gyro lets through, and the creep it names.
+
+    In rad/s and deg/s, each window's turn rate perpendicular to the measured gravity direction
+    (still level removed) must stay under ``gyro_gate_rad_s``. In counts or an unknown unit no
+    rate in rad/s exists: the perpendicular rate, divided by the robust scatter of the still
+    windows' rates about their level (floored at half an LSB, under which rounding cannot be
+    told from turning), is ~χ²(2)-distributed squared on a still device, and must stay under the
+    χ²(2) quantile at ``false_alarm``, √(−2 ln p) (4.8 at 1e-5).
+    """
+    recognised, reason = recognise_gyro_units(blocks, still, rate_hz)
+    used = recognised if units == "auto" else units
     n = blocks.n.astype(float)
+    assert blocks.gyro_mean is not None
     rate = _centred_sums(n[:, None] * blocks.gyro_mean, half) / _centred_sums(n, half)[:, None]
-    bias = stats.median(rate[static], axis=0) if np.any(static) else stats.median(rate, axis=0)
-    rate = rate - bias
+    level = stats.median(rate[still], axis=0) if np.any(still) else stats.median(rate, axis=0)
     up = wmean / np.linalg.norm(wmean, axis=1, keepdims=True)
-    perpendicular = rate - np.sum(rate * up, axis=1, keepdims=True) * up
-    return bias, np.linalg.norm(perpendicular, axis=1)
+
+    def perpendicular(v: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(v - np.sum(v * up, axis=1, keepdims=True) * up, axis=1)
+
+    rejected = []
+    per_unit = _RAD_S_PER_UNIT.get(used)
+    if per_unit is not None:
+        turn = perpendicular((rate - level) * per_unit)
+        moving = turn > settings.gyro_gate_rad_s
+        # Turning slowly for longer than a move takes (moves last a few seconds at tens of
+        # °/s; a small one can be slow) is creep: name it, whether or not the accelerometer's
+        # variance noticed.
+        slow = full & moving & (turn < math.radians(5.0))
+        for first, last in _runs(slow):
+            if int(blocks.n[first:last].sum()) >= creep_samples:
+                rejected.append(_rejection(
+                    blocks, first, last,
+                    f"creep: the gyro shows turning at "
+                    f"{math.degrees(float(stats.median(turn[first:last]))):.2f} °/s about a "
+                    "horizontal axis"))
+    else:
+        deviation = rate - level
+        reference = deviation[still] if np.count_nonzero(still) >= 10 else deviation
+        spread = 1.4826 * stats.median(np.abs(reference), axis=0)
+        scatter = max(float(np.sqrt(np.mean(spread**2))),
+                      float(np.max(blocks.gyro_quantum)) / 2, 1e-300)
+        z = perpendicular(deviation) / scatter
+        moving = z > math.sqrt(-2.0 * math.log(settings.false_alarm))
+        # Without a rate in °/s, moves and creep differ by what the accelerometer sees: a
+        # stretch it calls still in which the gyro turns is creep.
+        for first, last in _runs(still & moving):
+            if int(blocks.n[first:last].sum()) >= creep_samples:
+                rejected.append(_rejection(
+                    blocks, first, last,
+                    f"creep: the gyro shows turning about a horizontal axis at "
+                    f"{float(stats.median(z[first:last])):.0f}x its still scatter (gyro in "
+                    f"{used}: no rate in °/s)"))
+    return _GyroGate(units=used, recognised=recognised, reason=reason, quiet=~moving,
+                     level=level, bias_rad_s=None if per_unit is None else level * per_unit,
+                     rejected=rejected)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -526,10 +825,12 @@ def pooled_noise(poses: list[Pose], floor: np.ndarray | float = 0.0) -> np.ndarr
 
     The median of χ²(ν)/ν is ≈ (1 − 2/(9ν))³; dividing by it makes the pool unbiased.
     ``floor`` (raw units²) keeps a quantised sensor quieter than its LSB from claiming no
-    noise at all: rounding alone has variance q²/12.
+    noise at all: rounding alone has variance q²/12. Poses weighted by their own noise
+    (``own_noise``) are left out of the pool unless every pose is one.
     """
-    values = np.array([p.batch_variance for p in poses])
-    dof = float(stats.median(np.array([p.batch_dof for p in poses])))
+    ordinary = [p for p in poses if not p.own_noise] or poses
+    values = np.array([p.batch_variance for p in ordinary])
+    dof = float(stats.median(np.array([p.batch_dof for p in ordinary])))
     pooled = stats.median(values, axis=0) / (1 - 2 / (9 * dof)) ** 3
     pooled = np.maximum(pooled, floor)
     if not np.all(pooled > 0):
@@ -537,3 +838,15 @@ def pooled_noise(poses: list[Pose], floor: np.ndarray | float = 0.0) -> np.ndarr
             "The static poses show no noise at all on some axis, so no uncertainty can be "
             "estimated: give the sensor's noise per sample with --accel-noise.")
     return pooled
+
+
+def pose_mean_variance(poses: list[Pose], noise_per_sample: np.ndarray) -> np.ndarray:
+    """Variance of each pose's mean per axis, raw units², shape (N, 3), for the fit.
+
+    ``noise_per_sample`` (3,) is the pooled noise (:func:`pooled_noise`): ordinary poses get
+    it over their sample count; a noisier hold (``own_noise``) gets its own batch variance over
+    its sample count, never less than the pooled noise.
+    """
+    noise = np.asarray(noise_per_sample, dtype=float)
+    return np.array([(np.maximum(p.batch_variance, noise) if p.own_noise else noise) / p.n
+                     for p in poses]).reshape(len(poses), 3)
