@@ -131,3 +131,214 @@ def test_a_knocked_hold_stays_one_pose():
     bumps = sim.bump_start_s[sim.disturbed]
     for pose in knocked:  # the knock itself is not averaged
         assert not any(a <= b <= c for a, c in pose.spans for b in bumps)
+
+
+# -- gyro units, noisier holds ------------------------------------------------------------
+# These build blocks with the detector's own accumulator, raw gyro in, as detect() takes it.
+def detect_raw(sim, accel=None, gyro="rad/s", **kwargs):
+    """Detect on a simulation whose gyro is re-expressed in ``gyro`` (or None: no gyro)."""
+    rate = sim.config.rate_hz
+    raw = None if gyro is None else _gyro_in(sim.gyro_raw, gyro)
+    accumulator = static.BlockAccumulator(static.block_length(rate, SETTINGS))
+    accumulator.feed(sim.t_s, sim.accel_raw if accel is None else accel, raw)
+    blocks = accumulator.finish()
+    return static.detect(blocks, timed=True, rate_hz=rate, settings=SETTINGS, **kwargs)
+
+
+def _gyro_in(rad_s, units):
+    deg_s = np.degrees(rad_s)
+    return {"rad/s": rad_s, "deg/s": deg_s,
+            # An offset-binary 16-bit logger at 131 LSB per °/s (±250 °/s), and a signed one.
+            "offset counts": np.round(32768 + 131 * deg_s),
+            "signed counts": np.round(131 * deg_s)}[units]
+
+
+def rows_of(sim, k):
+    return (sim.t_s >= sim.holds[k, 0]) & (sim.t_s < sim.holds[k, 1])
+
+
+def noisier(sim, factors, seed):
+    """The accel with extra white noise on chosen holds: hold k's noise SD becomes
+    factors[k] times the simulated one."""
+    rng = np.random.default_rng(seed)
+    accel = sim.accel_raw.copy()
+    for k, factor in factors.items():
+        rows = rows_of(sim, k)
+        extra = np.sqrt(factor**2 - 1) * sim.config.accel_noise
+        accel[rows] += extra * rng.standard_normal((rows.sum(), 3))
+    return accel
+
+
+def same_poses(a, b, tolerance_s):
+    assert len(a.poses) == len(b.poses)
+    for p, q in zip(a.poses, b.poses, strict=True):
+        assert abs(p.t_start - q.t_start) <= tolerance_s and abs(p.t_end - q.t_end) <= tolerance_s
+        assert np.allclose(p.mean, q.mean, atol=5 * np.sqrt(p.variance.max() / min(p.n, q.n)))
+
+
+@pytest.mark.parametrize("units, recognised, words", [
+    ("rad/s", "rad/s", ": rad/s"),
+    ("deg/s", "deg/s", "°/s of bias"),
+    ("offset counts", "counts", "counts with an offset"),
+    ("signed counts", "counts", "whole-number readings"),
+])
+def test_gyro_units_are_recognised_and_the_poses_do_not_change(units, recognised, words):
+    sim = simulate(SimConfig(hold_s=5.0), np.random.default_rng(31))
+    reference = detect_raw(sim, gyro="rad/s", gyro_units="rad/s")
+    detection = detect_raw(sim, gyro=units)
+    assert (detection.gyro_units, detection.gyro_units_recognised) == (recognised, recognised)
+    assert words in detection.gyro_units_reason
+    assert detection.rejected == [] and detection.gyro_vetoed == 0
+    if recognised == "counts":
+        # The unit-free gate is stricter at the edges of moves: a block or two of trimming.
+        same_poses(detection, reference, tolerance_s=0.3)
+        assert detection.gyro_bias is None
+        assert np.allclose(detection.gyro_level, _gyro_in(np.array(sim.config.gyro_bias_rad_s),
+                                                          units), atol=2)
+    else:
+        same_poses(detection, reference, tolerance_s=0.0)
+        assert np.allclose(detection.gyro_bias, reference.gyro_bias, atol=1e-12)
+
+
+def test_a_wrong_gyro_unit_is_reported_as_the_gyro_vetoing_still_stretches():
+    # A noisy gyro (0.11 °/s per sample at 100 Hz): in deg/s read as rad/s, its window means
+    # scatter over the 0.5 °/s gate.
+    sim = simulate(SimConfig(hold_s=5.0, gyro_noise_rad_s=0.002), np.random.default_rng(32))
+    assert detect_raw(sim, gyro="deg/s").gyro_units == "deg/s"
+    detection = detect_raw(sim, gyro="deg/s", gyro_units="rad/s")
+    assert detection.gyro_units == "rad/s" and detection.gyro_units_recognised == "deg/s"
+    lost = len(sim.holds) - len(detection.poses)
+    assert lost >= len(sim.holds) // 2
+    assert detection.gyro_vetoed >= lost
+    assert detection.gyro_vetoed_s >= 3.0 * lost  # 5 s holds, less the windows and settling
+
+
+def test_creep_is_rejected_by_the_unit_free_gate():
+    sim = simulate(SimConfig(creep_poses=2, creep_rate_deg_s=1.5), np.random.default_rng(3))
+    detection = detect_raw(sim, gyro="offset counts")
+    assert detection.gyro_units == "counts"
+    creeping = sim.holds[sim.creeping]
+    assert not any(inside(p, creeping) for p in detection.poses)
+    assert len(detection.poses) == len(sim.holds) - 2
+    named = [r for r in detection.rejected if r.reason.startswith("creep: the gyro shows")]
+    assert len(named) == 2 and all("still scatter" in r.reason for r in named)
+    for rejection in named:
+        k = int(np.argmax([min(rejection.t_end, b) - max(rejection.t_start, a)
+                           for a, b in sim.holds]))
+        assert sim.creeping[k]
+
+
+@pytest.mark.parametrize("gyro", ["rad/s", None])
+def test_noisier_holds_are_used_with_their_own_noise(gyro):
+    sim = simulate(SimConfig(hold_s=5.0), np.random.default_rng(33))
+    factors = {3: 2.0, 7: 2.5, 11: 3.0}
+    detection = detect_raw(sim, accel=noisier(sim, factors, 1), gyro=gyro)
+    assert detection.rejected == []
+    assert len(detection.poses) == len(sim.holds)
+    noise = static.pooled_noise(detection.poses)
+    assert np.allclose(noise, sim.config.accel_noise**2, rtol=0.2)
+    variance = static.pose_mean_variance(detection.poses, noise)
+    for k, pose in enumerate(detection.poses):
+        assert inside(pose, sim.holds[k:k + 1])
+        assert pose.own_noise == (k in factors)
+        expected = factors.get(k, 1.0) ** 2 * sim.config.accel_noise**2 / pose.n
+        # A batch variance with 19 degrees of freedom: ±32 % per axis.
+        assert 0.6 < variance[k].mean() / expected < 1.6
+    ordinary = [k for k in range(len(sim.holds)) if k not in factors]
+    assert np.array_equal(variance[ordinary],
+                          [noise / detection.poses[k].n for k in ordinary])
+
+
+def test_noisier_holds_calibrate_about_as_well_as_a_clean_log():
+    # 3 of 14 holds with 2.5x the noise: the Cramér-Rao bound grows ~1.2x. Weighted by their
+    # own noise the error stays near the clean log's and the σ honest; the pooled weights
+    # would make it ~1.5x and over-confident (RMS e/σ ≈ 1.5 measured).
+    from fieldcal import accel
+
+    config = SimConfig(hold_s=5.0)
+    truth = config.accel_model.as_vector()
+    errors: dict[str, list] = {"clean": [], "noisier": []}
+    normalised = []
+    for seed in range(24):
+        sim = simulate(config, np.random.default_rng(1000 + seed))
+        for name, samples in (("clean", None), ("noisier", noisier(sim, {3: 2.5, 7: 2.5,
+                                                                          11: 2.5}, seed))):
+            detection = detect_raw(sim, accel=samples)
+            assert len(detection.poses) == len(sim.holds)
+            means = np.array([p.mean for p in detection.poses])
+            variance = static.pose_mean_variance(detection.poses,
+                                                 static.pooled_noise(detection.poses))
+            g = config.gravity_m_s2
+            model, information, _ = accel.refine(accel.closed_form(means, g), means, variance, g,
+                                                 accel.ModelKind.FULL)
+            errors[name].append(model.as_vector() - truth)
+            if name == "noisier":
+                normalised.append(errors[name][-1] / np.sqrt(np.diag(np.linalg.inv(information))))
+    rmse = {name: np.sqrt(np.mean(np.square(e), axis=0)) for name, e in errors.items()}
+    ratio = np.sqrt(np.mean((rmse["noisier"] / rmse["clean"]) ** 2))
+    assert 1.0 < ratio < 1.5  # 1.25 measured
+    assert 0.8 < np.sqrt(np.mean(np.square(normalised))) < 1.25  # 1.04 measured
+
+
+@pytest.mark.parametrize("gyro", ["rad/s", None])
+def test_moving_stretches_do_not_become_noisier_holds(gyro):
+    sim = simulate(SimConfig(hold_s=10.0), np.random.default_rng(21))
+    samples = noisier(sim, {4: 2.5, 10: 2.5}, 5)
+    # Hold 4: the hand sways the device 1 cm back and forth (3 s period), without turning it.
+    rows = rows_of(sim, 4)
+    t = sim.t_s[rows] - sim.holds[4, 0]
+    samples[rows] += 0.05 * np.outer(np.sin(2 * np.pi * t / 3.0), [0.6, 0.8, 0.0])
+    # Hold 10: a push of 0.3 m/s² for 1 s in its middle.
+    push = rows_of(sim, 10) & (sim.t_s >= sim.holds[10, 0] + 4) & (sim.t_s < sim.holds[10, 0] + 5)
+    samples[push] += 0.3 * np.outer(np.sin(2 * np.pi * (sim.t_s[push] - sim.t_s[push][0])),
+                                    [1.0, 0.0, 0.0])
+    detection = detect_raw(sim, accel=samples, gyro=gyro)
+    assert not any(inside(p, sim.holds[4:5]) for p in detection.poses)
+    [swayed] = detection.rejected
+    assert swayed.reason.startswith("moving: the mean wanders")
+    assert "against" in swayed.reason and " s)" in swayed.reason
+    assert sim.holds[4, 0] < swayed.t_start < swayed.t_end < sim.holds[4, 1]
+    assert np.allclose(swayed.mean, sim.accel_raw[rows].mean(axis=0), atol=0.01)
+    # The pushed hold is one pose around the push, which it does not average.
+    [pushed] = [p for p in detection.poses if inside(p, sim.holds[10:11])]
+    assert pushed.own_noise and len(pushed.spans) == 2
+    assert pushed.spans[0][1] < sim.t_s[push][0] and sim.t_s[push][-1] < pushed.spans[1][0]
+    assert len(detection.poses) == len(sim.holds) - 1
+
+
+def test_noisier_creeping_holds_are_rejected_without_a_gyro():
+    sim = simulate(SimConfig(gyro=False, creep_poses=2, creep_rate_deg_s=0.5, hold_s=8.0),
+                   np.random.default_rng(34))
+    creeping = np.flatnonzero(sim.creeping)
+    detection = detect_raw(sim, accel=noisier(sim, {int(k): 2.5 for k in creeping}, 2),
+                           gyro=None)
+    # Any piece kept of a creeping hold spans under 2° of the creep.
+    kept = [p for p in detection.poses if inside(p, sim.holds[creeping])]
+    assert all((p.t_end - p.t_start) * 0.5 < 2.0 for p in kept)
+    assert sum(r.reason.startswith("creep") for r in detection.rejected) >= 2 - len(kept)
+    assert len(detection.poses) - len(kept) == len(sim.holds) - 2
+
+
+def test_real_hand_held_hold_is_used_and_the_gyro_read_as_deg_s():
+    # imucal's Ferraris session (m/s², gyro in deg/s): the +y hold after the y rotation
+    # (82.6-85.1 s) scatters 0.02-0.04 m/s² against 0.014 elsewhere, with a quiet gyro.
+    from pathlib import Path
+
+    from fieldcal.io.csv import open_log
+
+    path = Path(__file__).parent / "data" / "imucal_ferraris" / "example_ferraris_session.csv"
+    log = open_log(path, columns=dict(ax="acc_x", ay="acc_y", az="acc_z", gx="gyr_x",
+                                      gy="gyr_y", gz="gyr_z"), rate_hz=102.4)
+    accumulator = static.BlockAccumulator(static.block_length(102.4, SETTINGS))
+    for chunk in log.chunks():
+        accumulator.feed(chunk.t, chunk.triads["accel"], chunk.triads["gyro"])
+    detection = static.detect(accumulator.finish(), timed=True, rate_hz=102.4, settings=SETTINGS)
+    assert detection.gyro_units == "deg/s"
+    [held] = [p for p in detection.poses if p.t_start < 84 < p.t_end]
+    assert held.own_noise and held.mean[1] > 9
+    assert np.sqrt(held.variance.sum() / 3) > 1.2 * np.sqrt(detection.noise_reference / 3)
+    assert sum(p.own_noise for p in detection.poses) == 2 and len(detection.poses) == 13
+    # Forced to rad/s, the gyro vetoes most still stretches and the detection says so.
+    forced = static.detect(accumulator.finish(), timed=True, rate_hz=102.4, settings=SETTINGS,
+                           gyro_units="rad/s")
+    assert forced.gyro_units_recognised == "deg/s" and forced.gyro_vetoed >= 5

@@ -367,13 +367,14 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
     half, wmean, wvar, full, ratio, reference = _still_windows(blocks, rate_hz, settings)
     threshold = ratio * reference
     still = full & (wvar < threshold)
+    near_still = full & (wvar < NOISY_WINDOW_RATIO * threshold)
 
     quiet = np.ones(len(still), dtype=bool)
     rejected: list[Rejection] = []
     gate = None
     if blocks.gyro_mean is not None:
-        gate = _gyro_gate(blocks, wmean, still, full, half, rate_hz, gyro_units, settings,
-                          creep_samples=max(min_samples, 3 * window_samples))
+        gate = _gyro_gate(blocks, wmean, still, near_still, full, half, rate_hz, gyro_units,
+                          settings, creep_samples=max(min_samples, 3 * window_samples))
         quiet = gate.quiet
         rejected.extend(gate.rejected)
 
@@ -384,8 +385,8 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
         vetoed = [(a, b) for a, b in _held(blocks, still, settle_blocks, min_samples,
                                             window_samples)[0]
                   if not any(first < b and last > a for first, last in kept)]
-    candidates = _noisier_holds(blocks, full & quiet & (wvar < NOISY_WINDOW_RATIO * threshold),
-                                kept, settle_blocks, min_samples, threshold)
+    candidates = _noisier_holds(blocks, near_still & quiet, kept, settle_blocks, min_samples,
+                                threshold)
     noisy = []
     for (first, last), reason in zip(candidates, _spoiled(blocks, candidates, wvar,
                                                           settings.creep_deg), strict=True):
@@ -623,17 +624,19 @@ class _GyroGate(NamedTuple):
     rejected: list[Rejection]
 
 
-def _gyro_gate(blocks: Blocks, wmean: np.ndarray, still: np.ndarray, full: np.ndarray,
-               half: int, rate_hz: float, units: str, settings: DetectorSettings, *,
-               creep_samples: float) -> _GyroGate:
+def _gyro_gate(blocks: Blocks, wmean: np.ndarray, still: np.ndarray, near_still: np.ndarray,
+               full: np.ndarray, half: int, rate_hz: float, units: str,
+               settings: DetectorSettings, *, creep_samples: float) -> _GyroGate:
     """Which windows the gyro lets through, and the creep it names.
 
-    In rad/s and deg/s, each window's turn rate perpendicular to the measured gravity direction
-    (still level removed) must stay under ``gyro_gate_rad_s``. In counts or an unknown unit no
-    rate in rad/s exists: the perpendicular rate, divided by the robust scatter of the still
-    windows' rates about their level (floored at half an LSB, under which rounding cannot be
-    told from turning), is ~χ²(2)-distributed squared on a still device, and must stay under the
-    χ²(2) quantile at ``false_alarm``, √(−2 ln p) (4.8 at 1e-5).
+    ``still`` (B,) are the accel-still windows, ``near_still`` those under NOISY_WINDOW_RATIO
+    times the threshold. In rad/s and deg/s, each window's turn rate perpendicular to the
+    measured gravity direction (still level removed) must stay under ``gyro_gate_rad_s``. In
+    counts or an unknown unit no rate in rad/s exists: the perpendicular rate, divided by the
+    robust scatter of the still windows' rates about their level (floored at half an LSB, under
+    which rounding cannot be told from turning), is ~χ²(2)-distributed squared on a still
+    device, and must stay under the χ²(2) quantile at ``false_alarm``, √(−2 ln p) (4.8 at
+    1e-5).
     """
     recognised, reason = recognise_gyro_units(blocks, still, rate_hz)
     used = recognised if units == "auto" else units
@@ -671,8 +674,9 @@ def _gyro_gate(blocks: Blocks, wmean: np.ndarray, still: np.ndarray, full: np.nd
         z = perpendicular(deviation) / scatter
         moving = z > math.sqrt(-2.0 * math.log(settings.false_alarm))
         # Without a rate in °/s, moves and creep differ by what the accelerometer sees: a
-        # stretch it calls still in which the gyro turns is creep.
-        for first, last in _runs(still & moving):
+        # stretch it calls nearly still (a move's variance is thousands of times the noise)
+        # in which the gyro turns is creep.
+        for first, last in _runs(near_still & moving):
             if int(blocks.n[first:last].sum()) >= creep_samples:
                 rejected.append(_rejection(
                     blocks, first, last,
