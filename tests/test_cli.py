@@ -699,11 +699,16 @@ def test_gyro_in_deg_s(tmp_path, capsys):
     in_rad = capsys.readouterr().out
     assert run(["inspect", str(degrees), "--gyro-units", "deg/s"]) == 0
     in_deg = capsys.readouterr().out
+    assert "gyro deg/s (as given; the data agree)" in in_deg
+    assert "gyro rad/s (recognised)" in in_rad
     # The same detection, creep named at the same rate, once converted at the boundary.
-    assert in_rad.split("\n", 1)[1] == in_deg.split("\n", 1)[1]
+    assert in_rad.split("\n", 2)[2] == in_deg.split("\n", 2)[2]
     assert "gyro shows turning at 1.5" in in_deg
-    assert run(["inspect", str(degrees)]) == 0
-    assert "are its units right (--gyro-units" in capsys.readouterr().out
+    assert run(["inspect", str(degrees)]) == 0  # recognised without the option
+    assert "gyro deg/s (recognised)" in capsys.readouterr().out
+    assert run(["inspect", str(degrees), "--gyro-units", "rad/s"]) == 0
+    out = capsys.readouterr().out
+    assert "read as rad/s, but its data look like deg/s" in out and "--gyro-units" in out
 
 
 def test_apply_and_calibrate_name_the_same_bad_line(sim, tmp_path, capsys):

@@ -109,9 +109,13 @@ def same_judgement(a: coverage.Coverage, b: coverage.Coverage) -> None:
 
 
 def same_conditions(a, b):
+    # Beyond ~1e4 the poses are hopeless either way and rounding decides the digits: there
+    # only the judgement (far above the refusal limit) must agree.
     finite = np.isfinite(a)
     assert np.array_equal(finite, np.isfinite(b))
-    assert np.allclose(a[finite], b[finite], rtol=1e-6, atol=0)
+    moderate = finite & (a < 1e4)
+    assert np.allclose(a[moderate], b[moderate], rtol=1e-6, atol=0)
+    assert np.all(b[finite & ~moderate] > 100 * coverage.REFUSE_ABOVE)
 
 
 @settings(max_examples=60, deadline=None)

@@ -18,7 +18,7 @@ import click
 
 from fieldcal import __version__
 from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, render
-from fieldcal.units import GYRO_RAD_S_PER_UNIT
+from fieldcal.units import GYRO_UNITS
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
 
@@ -58,9 +58,10 @@ def _detector_options(func: Any) -> Any:
         click.option("--accel-units", default="auto", show_default=True,
                      type=click.Choice(["auto", "m/s^2", "g", "counts"]),
                      help="Unit of the raw accel columns (auto: guessed from the norm)."),
-        click.option("--gyro-units", default="rad/s", show_default=True,
-                     type=click.Choice(list(GYRO_RAD_S_PER_UNIT)),
-                     help="Unit of the gyro columns (they gate the static detector)."),
+        click.option("--gyro-units", default="auto", show_default=True,
+                     type=click.Choice(["auto", *GYRO_UNITS]),
+                     help="Unit of the gyro columns, which gate the static detector (auto: "
+                     "recognised from the still level and scatter; counts: any offset)."),
         click.option("--window", "window_s", type=float, default=1.0, show_default=True,
                      help="Static-detector window, seconds."),
         click.option("--min-pose", "min_pose_s", type=float, default=1.0, show_default=True,

@@ -16,6 +16,7 @@ from __future__ import annotations
 import enum
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -230,13 +231,16 @@ class Coverage:
 
 
 def assess(means: np.ndarray, *, n_columns: int = 9,
-           centre: Centre | np.ndarray | None = None) -> Coverage:
+           centre: Centre | np.ndarray | None = None,
+           unused: Sequence[tuple[np.ndarray, str]] = ()) -> Coverage:
     """Verdict on a pose set from its raw means (N, 3), with advice on what to add.
 
     Thresholds (METHODS §6): at least 12 poses for the full model; cond(H) < 5 good,
     5-20 marginal (a warning), above 20 insufficient. Directions and octants are about
     ``centre`` (a :class:`Centre`, a point (3,) in raw units, or None for
     :func:`estimate_centre`), so a constant offset or a change of unit changes nothing.
+    ``unused`` lists still stretches of the log that are not poses: (raw mean (3,), where
+    and why, one phrase); advice to hold an orientation one of them holds says so.
     """
     means = np.asarray(means, dtype=float).reshape(-1, 3)
     frame = _centre_of(means, centre)
@@ -261,8 +265,28 @@ def assess(means: np.ndarray, *, n_columns: int = 9,
     else:
         verdict = Verdict.GOOD
     advice = suggest(held, n_columns) if verdict is not Verdict.GOOD else []
+    if unused and advice:
+        advice = _explain(advice, frame.directions(np.array([m for m, _ in unused])),
+                          [why for _, why in unused])
     return Coverage(poses=len(means), condition_number=cond, octants=octants, verdict=verdict,
                     reasons=reasons, advice=advice, centre=frame)
+
+
+#: An unused stretch within this angle of an advised orientation holds it.
+HELD_WITHIN_DEG = 20.0
+
+
+def _explain(advice: list[str], unused: np.ndarray, why: list[str]) -> list[str]:
+    """Advice lines, each naming the unused stretch of the log that holds its orientation."""
+    explained = []
+    for line in advice:
+        name = line.removeprefix(ADVICE_PREFIX)
+        closeness = unused @ CANONICAL[name]
+        best = int(np.argmax(closeness))
+        if closeness[best] > np.cos(np.radians(HELD_WITHIN_DEG)):
+            line += f" (the log holds it {why[best]})"
+        explained.append(line)
+    return explained
 
 
 def _unobservable(directions: np.ndarray, n_columns: int, cond: float) -> str:
@@ -302,7 +326,11 @@ def suggest(directions: np.ndarray, n_columns: int = 9, count: int = 4) -> list[
             break
         chosen.append(best)
         current = np.vstack([current, CANONICAL[best]])
-    return [f"hold the device with {name}" for name in chosen]
+    return [f"{ADVICE_PREFIX}{name}" for name in chosen]
+
+
+#: Every advice line is this, then a name of CANONICAL.
+ADVICE_PREFIX = "hold the device with "
 
 
 # -- the nominal scale and zero of a counts sensor ----------------------------------------------

@@ -64,6 +64,7 @@ class Reduced:
     rate_hz: float | None  #: samples per second; None for an untimed recording
     timed: bool
     source: str
+    gyro_units: str = "auto"  #: raw unit of the gyro columns, as stated ('auto' when not)
 
 
 def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
@@ -75,7 +76,6 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     if "accel" not in recording.triads:
         raise InputError(f"{recording.source} has no accelerometer columns ax, ay, az: "
                          "static detection needs them.")
-    gyro_scale = units.GYRO_RAD_S_PER_UNIT.get(recording.units.get("gyro", "rad/s"), 1.0)
     chunks = iter(recording.chunks())
     first = next(chunks, None)
     if first is None:
@@ -85,12 +85,12 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
         rate = _rate_from_stamps(first.t, recording.source)
     accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings))
     for chunk in itertools.chain([first], chunks):
-        gyro = chunk.triads.get("gyro")
-        accumulator.feed(chunk.t, chunk.triads["accel"],
-                         gyro if gyro is None or gyro_scale == 1.0 else gyro * gyro_scale)
+        # Raw gyro: the detector recognises its unit and gates on it.
+        accumulator.feed(chunk.t, chunk.triads["accel"], chunk.triads.get("gyro"))
     blocks = accumulator.finish()
     _check_signal(blocks, recording.source)
-    return Reduced(blocks=blocks, rate_hz=rate, timed=recording.timed, source=recording.source)
+    return Reduced(blocks=blocks, rate_hz=rate, timed=recording.timed, source=recording.source,
+                   gyro_units=recording.units.get("gyro", "auto"))
 
 
 def _rate_from_stamps(t: np.ndarray, name: str) -> float:
@@ -141,7 +141,7 @@ def detect(reduced: Reduced, settings: static.DetectorSettings = static.DEFAULT_
     blocks = reduced.blocks
     if intervals is None:
         detection = static.detect(blocks, timed=reduced.timed, rate_hz=reduced.rate_hz,
-                                  settings=settings)
+                                  settings=settings, gyro_units=reduced.gyro_units)
     else:
         poses = static.poses_from_intervals(blocks, intervals, rate_hz=reduced.rate_hz,
                                             settings=settings)
@@ -154,6 +154,9 @@ def detect(reduced: Reduced, settings: static.DetectorSettings = static.DEFAULT_
         hint = ("" if reduced.timed else " A log without a t column is read as still samples "
                 f"split at pose changes: map its time column with {option('columns')} t=NAME "
                 f"or give {option('rate')}.")
+        if detection.gyro_vetoed:
+            raise InsufficientDataError(f"{reduced.source}: no static pose found: "
+                                        + _vetoed(detection) + ".")
         raise InsufficientDataError(
             f"{reduced.source}: no static pose found. Hold the device still for at least "
             f"{shortest} in each orientation (see docs/recording.md).{hint}")
@@ -186,6 +189,8 @@ class AccelRun:
     weak_folds: np.ndarray | None = None
     #: How the recording compares with docs/recording.md, one line each.
     notes: list[str] = field(default_factory=list)
+    #: The gyro's unit was stated (not recognised from the data).
+    gyro_units_given: bool = False
     #: Counts: the nominal sensitivity (counts per m/s²) and zero (counts) of a standard part.
     nominal_per_m_s2: float | None = None
     nominal_zero: float = 0.0
@@ -208,7 +213,9 @@ def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: flo
     """Judge the accelerometer's static poses (units, coverage, notes) without fitting."""
     poses = detection.poses
     means = np.array([p.mean for p in poses])
-    judged = coverage.assess(means, n_columns=kind.n_parameters)
+    unused = [(r.mean, f"at {_span(r.t_start, r.t_end, detection.timed)}, not used: {r.reason}")
+              for r in detection.rejected]
+    judged = coverage.assess(means, n_columns=kind.n_parameters, unused=unused)
     scale = _raw_scale(means, judged, raw_units, gravity)
     blocks = reduced.blocks
     noise = static.pooled_noise(poses, floor=blocks.quantum**2 / 12 + settings.accel_noise**2)
@@ -217,7 +224,12 @@ def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: flo
                     raw_per_m_s2=scale.raw_per_m_s2, gravity=gravity, kind=kind,
                     notes=recording_notes(detection, poses),
                     nominal_per_m_s2=scale.nominal_per_m_s2, nominal_zero=scale.nominal_zero,
-                    before_unavailable=scale.before_unavailable)
+                    before_unavailable=scale.before_unavailable,
+                    gyro_units_given=reduced.gyro_units != "auto")
+
+
+def _span(start: float, end: float, timed: bool) -> str:
+    return f"{start:.1f}-{end:.1f} s" if timed else f"samples {start:.0f}-{end:.0f}"
 
 
 class RawScale(NamedTuple):
@@ -276,18 +288,25 @@ def predicted_sigma(run: AccelRun) -> np.ndarray | None:
 RECOMMENDED_HOLD_S = 5.0
 
 
-#: A gyro at rest reading more than this (after unit conversion) has its units wrong.
-IMPLAUSIBLE_GYRO_BIAS_RAD_S = math.radians(10.0)
+def _vetoed(detection: static.Detection) -> str:
+    """The gyro gate's part in what was not used, naming the option that may be wrong."""
+    seconds = (f"{detection.gyro_vetoed_s:.1f} s" if detection.timed
+               else f"{detection.gyro_vetoed_s:.0f} samples")
+    return (f"{detection.gyro_vetoed} stretches ({seconds}) that the accelerometer finds still "
+            f"were rejected by the gyro gate, with the gyro read as {detection.gyro_units} "
+            f"({detection.gyro_units_reason}): if the device was at rest there, check "
+            f"{option('gyro_units')}")
 
 
 def recording_notes(detection: static.Detection, poses: list[static.Pose]) -> list[str]:
     """Where the recording falls short of docs/recording.md (empty when it does not)."""
     notes = []
-    if detection.gyro_bias is not None:
-        bias = float(np.linalg.norm(detection.gyro_bias))
-        if bias > IMPLAUSIBLE_GYRO_BIAS_RAD_S:
-            notes.append(f"the gyro reads {math.degrees(bias):.3g} °/s at rest: are its units "
-                         f"right ({option('gyro_units')})?")
+    given, recognised = detection.gyro_units, detection.gyro_units_recognised
+    if given and recognised and recognised not in ("unknown", given):
+        notes.append(f"the gyro was read as {given}, but its data look like {recognised} "
+                     f"({detection.gyro_units_reason}): check {option('gyro_units')}")
+    if detection.gyro_vetoed:
+        notes.append(_vetoed(detection))
     if detection.timed and poses:
         held = stats.median(np.array([p.t_end - p.t_start for p in poses]))
         if held < RECOMMENDED_HOLD_S:
@@ -321,7 +340,7 @@ def _check_gravity_level(means: np.ndarray, raw_per_m_s2: float, gravity: float,
 
 
 def _pose_noise(run: AccelRun, poses: list[static.Pose]) -> np.ndarray:
-    return np.array([run.noise_per_sample / p.n for p in poses])
+    return static.pose_mean_variance(poses, run.noise_per_sample)
 
 
 def fit_accel(run: AccelRun, *, force: bool = False, robust: bool = True) -> AccelRun:

@@ -43,9 +43,18 @@ def _errors(values: np.ndarray | None) -> str:
 def detection_lines(run: AccelRun, *, limit: int = 8) -> list[str]:
     det: Detection = run.detection
     rate = f"{det.rate_hz:.4g} Hz" if det.rate_hz else "no time column: spans are sample indices"
-    lines = [f"samples   {det.sample_count} ({rate}); accel units {run.units}; "
+    gyro = ""
+    if det.gyro_units:
+        agree = det.gyro_units == det.gyro_units_recognised
+        how = ("as given" + ("; the data agree" if agree else "") if run.gyro_units_given
+               else "recognised" if agree else "unit unknown: gated on its own still scatter")
+        gyro = f"; gyro {det.gyro_units} ({how})"
+    noisier = sum(p.own_noise for p in run.poses)
+    lines = [f"samples   {det.sample_count} ({rate}); accel units {run.units}{gyro}; "
              f"gravity {run.gravity:.6g} m/s^2",
              f"poses     {len(run.poses)} static poses used"
+             + (f" ({noisier} noisier than the rest, weighted by their own noise)"
+                if noisier else "")
              + (f", {len(det.rejected)} intervals rejected" if det.rejected else "")
              + (f", {len(run.dropped)} dropped as outliers" if run.dropped else "")]
     for rejection in det.rejected[:limit]:
@@ -95,11 +104,23 @@ def _scale_factor(run: AccelRun | PointRun) -> tuple[float, str]:
 
 
 def pose_lines(run: AccelRun) -> list[str]:
-    lines = ["  #  span                     samples  mean (raw)"]
+    det = run.detection
+    lines = []
+    if det.gyro_units:
+        lines.append(f"gyro      read as {det.gyro_units}; the data look like "
+                     f"{det.gyro_units_recognised}: {det.gyro_units_reason}")
+    lines.append("  #  span                     samples  mean (raw)             noise SD (raw)")
+    noise = np.sqrt(run.noise_per_sample)
     for i, pose in enumerate(run.poses):
         mean = " ".join(f"{v:+.5g}" for v in pose.mean)
-        lines.append(f"{i:3d}  {_span(pose.t_start, pose.t_end, run.detection.timed)}  "
-                     f"{pose.n:7d}  {mean}")
+        sd = np.sqrt(pose.batch_variance) if pose.own_noise else noise
+        own = "  own (noisier hold)" if pose.own_noise else ""
+        lines.append(f"{i:3d}  {_span(pose.t_start, pose.t_end, det.timed)}  "
+                     f"{pose.n:7d}  {mean}  {' '.join(f'{v:.2g}' for v in sd)}{own}")
+    for rejection in det.rejected:
+        mean = " ".join(f"{v:+.5g}" for v in rejection.mean)
+        lines.append(f"  -  {_span(rejection.t_start, rejection.t_end, det.timed)}  "
+                     f"rejected  {mean}: {rejection.reason}")
     return lines
 
 
