@@ -36,9 +36,10 @@ def test_line_numbers_count_blank_lines(tmp_path):
 
 
 def test_a_bad_line_in_a_later_chunk_is_named(tmp_path):
-    lines = ["t,ax,ay,az"] + [f"{i},1,2,3" for i in range(10)] + ["10,1,x,3"]
+    lines = ["t,ax,ay,az"] + [f"{i / 100},1,2,3" for i in range(10)] + ["0.1,1,x,3"]
     log = open_log(_log(tmp_path, lines))
-    with pytest.raises(FormatError, match=r"line 12 is not numeric CSV.*'10,1,x,3'"):
+    with pytest.raises(FormatError,
+                       match=r"line 12 is not numeric CSV.*'0.1,1,x,3'.*column 'ay' holds 'x'"):
         list(log.chunks(rows=3))
 
 

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import sys
+import threading
 import warnings
 from pathlib import Path
 from typing import Any
@@ -293,8 +295,35 @@ _SIM_OPTIONS = {"n_poses": "--n-poses", "hold_s": "--hold", "rate_hz": "--rate",
                 "creep_poses": "--creep", "disturbed_poses": "--bumps", "accel_units": "--units"}
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised where the program is: outputs being written are removed as for Ctrl-C.
+
+    A BaseException, so that no ``except Exception`` on the way swallows it.
+    """
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not interrupt the cleanup
+    raise _Terminated
+
+
 def run(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit status (never raises for user errors)."""
+    """Run the command line; returns the exit status (never raises for user errors).
+
+    SIGINT and SIGTERM stop it with exit 2 and one ``error:`` line, after removing any
+    half-written output; the previous SIGTERM handler is restored on return.
+    """
+    # Only the main thread may set handlers; in another one, signals are not ours to handle.
+    installed = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if installed else None
+    try:
+        return _run(argv)
+    finally:
+        if installed:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+
+
+def _run(argv: list[str] | None) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("always", FieldcalWarning)
         warnings.showwarning = _show_warning
@@ -317,6 +346,9 @@ def run(argv: list[str] | None = None) -> int:
             return next(code for kind, code in EXIT_CODES if isinstance(err, kind))
         except KeyboardInterrupt:
             click.echo("error: interrupted", err=True)
+            return EXIT_UNUSABLE
+        except _Terminated:
+            click.echo("error: terminated (SIGTERM): unfinished output removed", err=True)
             return EXIT_UNUSABLE
         except Exception as err:  # noqa: BLE001 - a bug must still not show a traceback
             if os.environ.get("FIELDCAL_DEBUG"):

@@ -7,9 +7,12 @@ a sample rate, which makes its time ``index / rate``.
 
 from __future__ import annotations
 
+import functools
 import itertools
+import math
 import warnings
-from collections.abc import Iterator
+from collections import Counter
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple, TextIO
@@ -23,6 +26,9 @@ TRIADS = {"accel": ("ax", "ay", "az"), "gyro": ("gx", "gy", "gz"), "mag": ("mx",
 CHUNK_ROWS = 50_000
 #: Larger magnitudes are corrupt data (and would overflow the statistics), not readings.
 MAX_ABS_VALUE = 1e100
+#: Longest line read, line break included (header too): a longer one is binary data or a missing
+#: line break, and reading it whole would cost memory in proportion to its length.
+MAX_LINE_CHARS = 65_536
 
 
 class Chunk(NamedTuple):
@@ -54,31 +60,32 @@ class CsvLog:
         return [name for name, cols in TRIADS.items() if all(c in self.indices for c in cols)]
 
     def chunks(self, rows: int = CHUNK_ROWS) -> Iterator[Chunk]:
-        """Yield the data in chunks, checking values and time order as they come."""
+        """Yield the data in chunks of up to ``rows`` lines, checking fields, values and time
+        order as they come."""
         wanted = [c for c in ("t",) if c in self.indices]
         for triad in self.triads:
             wanted.extend(TRIADS[triad])
         usecols = [self.indices[c] for c in wanted]
         starts = {name: wanted.index(TRIADS[name][0]) for name in self.triads}
         last_t = -np.inf
-        row = 0
+        row, line = 0, 2  # data rows so far; file line number of the next line (header = 1)
         with open_text(self.path) as stream:
-            stream.readline()
-            while True:
-                data = self._read_rows(stream, usecols, rows, row)
+            stream.readline(MAX_LINE_CHARS + 1)
+            while lines := read_lines(stream, rows, self.path, first_line=line):
+                data, line_at = self._read_rows(lines, usecols, line)
+                line += len(lines)
                 if data.shape[0] == 0:
-                    break
-                # One pass: NaN fails every comparison, inf and absurd values this one.
-                if not np.all(np.abs(data) <= MAX_ABS_VALUE):
-                    raise self._bad_value(data, row)
+                    continue  # blank lines only
                 values = dict(zip(wanted, data.T, strict=True))
                 if "t" in values:
                     t = values["t"]
                     back = np.flatnonzero(np.diff(np.concatenate([[last_t], t])) <= 0)
                     if len(back):
-                        line = _line_of(self.path, row + int(back[0]))
-                        raise FormatError(f"{self.path}: time does not increase at line {line} "
-                                          f"(t = {t[back[0]]:g} s): sort the log or split it.")
+                        raise FormatError(f"{self.path}: time does not increase at line "
+                                          f"{line_at(int(back[0]))} (t = {t[back[0]]:g} s): "
+                                          "sort the log or split it.")
+                    if row == 0 and len(t) > 1:
+                        _check_time_step(self.path, t)
                     last_t = t[-1]
                 elif self.rate_hz is not None:
                     t = (row + np.arange(len(data))) / self.rate_hz
@@ -91,41 +98,76 @@ class CsvLog:
         if row == 0:
             raise FormatError(f"{self.path} has a header but no data rows: record a log first.")
 
+    def _read_rows(self, lines: list[str], usecols: list[int],
+                   first_line: int) -> tuple[np.ndarray, Callable[[int], int]]:
+        """Parse ``lines`` (file lines from number ``first_line`` on; blank lines are skipped).
 
-    def _bad_value(self, data: np.ndarray, row: int) -> FormatError:
-        """The error for the first row with a NaN, infinite or absurd value."""
-        finite = np.all(np.isfinite(data), axis=1)
-        if not np.all(finite):
-            line = _line_of(self.path, row + int(np.argmax(~finite)))
-            return FormatError(f"{self.path}: line {line} has a NaN or infinite value: remove "
-                               "or repair such rows.")
-        line = _line_of(self.path, row + int(np.argmax(np.any(np.abs(data) > MAX_ABS_VALUE,
-                                                               axis=1))))
-        return FormatError(f"{self.path}: line {line} has a value beyond {MAX_ABS_VALUE:g}, "
-                           "no sensor reading or time: repair it.")
+        Returns the (n, len(usecols)) values and the file line number of each parsed row.
+        Every row must have the header's number of fields and finite values within
+        MAX_ABS_VALUE.
+        """
+        kept = _data_lines(lines, self.delimiter, self.header, lambda i: first_line + i,
+                           self.path)
+        if kept is not None:
+            lines = [lines[i] for i in kept]
 
-    def _read_rows(self, stream: TextIO, usecols: list[int], rows: int,
-                   row: int) -> np.ndarray:
-        """Up to ``rows`` data rows from ``stream`` (numpy reads the file's lines one by one,
-        so the stream stays at the next row; blank lines are skipped)."""
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)  # numpy: "input contained no data"
-                return np.loadtxt(stream, delimiter=self.delimiter, usecols=usecols, ndmin=2,
-                                  dtype=float, max_rows=rows, comments=None)
-        except UnicodeDecodeError as err:
-            raise FormatError(f"{self.path} holds bytes that are not UTF-8 text (binary data?): "
-                              "export the log as CSV or remove the corrupt rows.") from err
-        except ValueError as err:
-            raise _bad_line(self.path, self.delimiter, usecols, row, err) from err
+        def line_at(index: int) -> int:
+            return first_line + (index if kept is None else kept[index])
+
+        data = _parse_lines(lines, self.delimiter, usecols)
+        if data is None:
+            index = _first_bad_line(lines, self.delimiter, usecols)
+            raise _bad_line(self.path, self.delimiter, usecols, line_at(index), lines[index],
+                            self.header)
+        _check_values(data, self.path, line_at)
+        return data, line_at
+
+
+def _check_values(data: np.ndarray, path: Path, line_at: Callable[[int], int]) -> None:
+    """Refuse NaN, infinite and absurd values (``line_at``: row index -> file line number)."""
+    # One pass: NaN fails every comparison, inf and absurd values this one.
+    if np.all(np.abs(data) <= MAX_ABS_VALUE):
+        return
+    finite = np.all(np.isfinite(data), axis=1)
+    if not np.all(finite):
+        raise FormatError(f"{path}: line {line_at(int(np.argmax(~finite)))} has a NaN or "
+                          "infinite value: remove or repair such rows.")
+    huge = np.any(np.abs(data) > MAX_ABS_VALUE, axis=1)
+    raise FormatError(f"{path}: line {line_at(int(np.argmax(huge)))} has a value beyond "
+                      f"{MAX_ABS_VALUE:g}, no sensor reading or time: repair it.")
+
+
+def _check_time_step(path: Path, t: np.ndarray) -> None:
+    """Refuse a time column whose steps are too slow for seconds, naming the likely unit."""
+    from fieldcal.pipeline import MIN_RATE_HZ  # noqa: PLC0415 - pipeline imports this module
+
+    step = float(np.median(np.diff(t)))
+    if step <= 0 or 1 / step >= MIN_RATE_HZ:
+        return
+    # Divisors that turn the step into a plausible IMU rate; an epoch-sized first time stamp
+    # (years 2001-2286 in that unit) settles the choice, else the rate nearest 100 Hz does.
+    units = [(name, shown, divisor) for name, shown, divisor in
+             (("milliseconds", "1000", 1e3), ("microseconds", "1e6", 1e6),
+              ("nanoseconds", "1e9", 1e9)) if MIN_RATE_HZ <= divisor / step <= 100_000]
+    epoch = [unit for unit in units if 1e9 * unit[2] <= abs(float(t[0])) < 1e10 * unit[2]]
+    units = epoch or sorted(units, key=lambda unit: abs(math.log10(unit[2] / step / 100)))
+    if units:
+        name, shown, divisor = units[0]
+        advice = f"({name}? divide by {shown}, which gives {divisor / step:.4g} Hz)"
+    else:
+        advice = f"(then record at {MIN_RATE_HZ:g} Hz or more)"
+    raise FormatError(f"{path}: time steps of {step:g} ({1 / step:.3g} Hz if seconds); the t "
+                      f"column must be in seconds {advice}, and static detection needs at "
+                      f"least {MIN_RATE_HZ:g} Hz.")
 
 
 def _line_of(path: Path, data_row: int) -> int:
     """Line number in the file (header = 1) of a data row counted from 0, blank lines skipped."""
     with open_text(path) as stream:
-        stream.readline()
+        stream.readline(MAX_LINE_CHARS + 1)
         seen = -1
-        for number, line in enumerate(stream, start=2):
+        for number, line in enumerate(iter(functools.partial(stream.readline,
+                                                             MAX_LINE_CHARS + 1), ""), start=2):
             if line.rstrip("\r\n"):
                 seen += 1
                 if seen == data_row:
@@ -133,56 +175,125 @@ def _line_of(path: Path, data_row: int) -> int:
     return data_row + 2
 
 
-def _bad_line(path: Path, delimiter: str, usecols: list[int], first_row: int,
-              err: Exception) -> FormatError:
-    """The error naming the first unparsable line at or after data row ``first_row``."""
-    start = _line_of(path, first_row)
-    with open_text(path) as stream:
-        for number, line in enumerate(stream, start=1):
-            if number < start or not line.rstrip("\r\n"):
-                continue
-            if _first_bad_line([line], delimiter, usecols) is not None:
-                text = line.strip()
-                shown = text[:60] + ("..." if len(text) > 60 else "")
-                return FormatError(f"{path}: line {number} is not numeric CSV in the expected "
-                                   f"columns ({shown!r}): fix or remove it.")
-    return FormatError(f"{path}: a line is not numeric CSV in the expected columns "
-                       f"({_short(err)}): fix or remove it.")
+def _shown(text: str, limit: int = 60) -> str:
+    """A quoted excerpt for a message: control characters escaped, long text cut."""
+    text = text.strip()
+    return repr(text[:limit]) + ("..." if len(text) > limit else "")
 
 
-def read_lines(stream: TextIO, rows: int, path: Path) -> list[str]:
-    """The next ``rows`` lines of a text stream; binary bytes in them are a FormatError."""
+def _bad_line(path: Path, delimiter: str, usecols: list[int], number: int, line: str,
+              header: list[str] | None = None) -> FormatError:
+    """The error for file line ``number``, which numpy cannot parse: which column and why."""
+    fields = line.rstrip("\r\n").split(delimiter)
+    where = f"{path}: line {number} is not numeric CSV in the expected columns ({_shown(line)})"
+    if len(fields) <= max(usecols):
+        return FormatError(f"{where}: it has {len(fields)} fields, too few for the columns "
+                           "used: fix or remove it.")
+    for column in usecols:
+        if _parse_lines([line], delimiter, [column]) is None:
+            name = header[column] if header else f"{column + 1}"
+            return FormatError(f"{where}: column {_shown(name, 30)} holds {_shown(fields[column])},"
+                               " not a number (ASCII digits, '.', 'e', sign; no '_'): fix or "
+                               "remove it.")
+    return FormatError(f"{where}: fix or remove it.")
+
+
+def read_lines(stream: TextIO, rows: int | None, path: Path, *,
+               first_line: int | None = None) -> list[str]:
+    """The next ``rows`` lines of a text stream (all with None).
+
+    Binary bytes, or a line longer than MAX_LINE_CHARS, are a FormatError; ``first_line``, the
+    file line number of the first line read, lets the message name the line.
+    """
     try:
-        return list(itertools.islice(stream, rows))
+        lines = list(itertools.islice(
+            iter(functools.partial(stream.readline, MAX_LINE_CHARS + 1), ""), rows))
     except UnicodeDecodeError as err:
         raise FormatError(f"{path} holds bytes that are not UTF-8 text (binary data?): export "
                           "the log as CSV or remove the corrupt rows.") from err
+    if lines and max(map(len, lines)) > MAX_LINE_CHARS:
+        index = next(i for i, line in enumerate(lines) if len(line) > MAX_LINE_CHARS)
+        where = "a line" if first_line is None else f"line {first_line + index}"
+        raise FormatError(f"{path}: {where} is longer than {MAX_LINE_CHARS} characters, the "
+                          "most fieldcal reads (binary data or missing line breaks?): fix or "
+                          "remove it.")
+    return lines
 
 
-def _parse(lines: list[str], delimiter: str, usecols: list[int], row: int,
-           path: Path) -> np.ndarray:
-    """Parse lines holding data rows ``row`` onwards (counted from 0, blank lines skipped)."""
+def _parse(lines: list[str], delimiter: str, usecols: list[int], row: int, path: Path, *,
+           header: list[str] | None = None) -> np.ndarray:
+    """Parse non-blank lines holding data rows ``row`` onwards (counted from 0, blank lines
+    skipped): (n, len(usecols)) finite values within MAX_ABS_VALUE.
+
+    With ``header``, every line must have its number of fields, and messages name columns.
+    """
+    def line_at(index: int) -> int:
+        return _line_of(path, row + index)
+
+    if header is not None:
+        _data_lines(lines, delimiter, header, line_at, path)
+    data = _parse_lines(lines, delimiter, usecols)
+    if data is None:
+        index = _first_bad_line(lines, delimiter, usecols)
+        raise _bad_line(path, delimiter, usecols, line_at(index), lines[index], header)
+    _check_values(data, path, line_at)
+    return data
+
+
+def _parse_lines(lines: list[str], delimiter: str, usecols: list[int]) -> np.ndarray | None:
+    """numpy's parse of the lines, or None when it refuses them."""
+    if not lines:
+        return np.empty((0, len(usecols)))
     try:
-        return np.loadtxt(lines, delimiter=delimiter, usecols=usecols, ndmin=2, dtype=float,
-                          comments=None)
-    except ValueError as err:
-        raise _bad_line(path, delimiter, usecols, row, err) from err
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # numpy: "input contained no data"
+            return np.loadtxt(lines, delimiter=delimiter, usecols=usecols, ndmin=2,
+                              dtype=float, comments=None)
+    except ValueError:
+        return None
 
 
-def _first_bad_line(lines: list[str], delimiter: str, usecols: list[int]) -> int | None:
-    for i, line in enumerate(lines):
+def _first_bad_line(lines: list[str], delimiter: str, usecols: list[int]) -> int:
+    """Index of the first line numpy refuses, in lines it refuses as a whole.
+
+    Bisection with numpy itself, so that what counts as a number is numpy's rule (which is
+    stricter than ``float``: no ``_`` separators, ASCII digits only): about two parses.
+    """
+    low, high = 0, len(lines)  # lines[:low] parse, lines[low:high] do not
+    while high - low > 1:
+        middle = (low + high) // 2
+        if _parse_lines(lines[low:middle], delimiter, usecols) is None:
+            high = middle
+        else:
+            low = middle
+    return low
+
+
+def _data_lines(lines: list[str], delimiter: str, header: list[str],
+                line_at: Callable[[int], int], path: Path) -> list[int] | None:
+    """Check that every non-blank line has the header's number of fields.
+
+    Returns None when no line is blank, else the indices of the non-blank lines.
+    """
+    if set(map(str.count, lines, itertools.repeat(delimiter))) == {len(header) - 1}:
+        return None
+    kept = []
+    for index, line in enumerate(lines):
         if not line.rstrip("\r\n"):
             continue  # numpy skips empty lines (but not lines of spaces)
-        fields = line.rstrip("\r\n").split(delimiter)
-        try:
-            [float(fields[c]) for c in usecols]
-        except (ValueError, IndexError):
-            return i
-    return None
+        fields = line.count(delimiter) + 1
+        if fields != len(header):
+            raise FormatError(f"{path}: line {line_at(index)} is not numeric CSV in the "
+                              f"expected columns ({_shown(line)}): it has {fields} fields where "
+                              f"the header has {len(header)}: fix or remove it.")
+        kept.append(index)
+    return kept
 
 
-def _short(err: Exception) -> str:
-    return str(err).splitlines()[0][:120]
+def _names(names: list[str]) -> str:
+    """Header names for a message: the first twelve, control characters escaped."""
+    return ", ".join(repr(name)[1:-1] for name in names[:12]) + (", ..." if len(names) > 12
+                                                                  else "")
 
 
 def open_log(path: Path, *, columns: dict[str, str] | None = None,
@@ -195,63 +306,88 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
     columns : dict, optional
         Canonical name -> header name, for other layouts (``{"ax": "acc_x"}``).
     rate_hz : float, optional
-        Sample rate for a log without a ``t`` column.
+        Sample rate for a log without a ``t`` column, at least pipeline.MIN_RATE_HZ.
     """
     try:
         with open_text(path) as stream:
-            header_line = stream.readline()
+            header_line = stream.readline(MAX_LINE_CHARS + 1)
     except UnicodeDecodeError as err:
         raise FormatError(f"{path} is not a UTF-8 text CSV (binary data?): export the log "
                           "as CSV.") from err
+    if len(header_line) > MAX_LINE_CHARS:
+        raise FormatError(f"{path}: its first line is longer than {MAX_LINE_CHARS} characters, "
+                          "the most fieldcal reads, so it is no CSV header (binary data or "
+                          "missing line breaks?): export the log as CSV.")
     if not header_line.strip():
         raise FormatError(f"{path} is empty: it needs a header line and data rows.")
     if "\x00" in header_line:
         raise FormatError(f"{path} is not a text CSV (it holds binary data).")
     delimiter = max([",", ";", "\t"], key=header_line.count)
     header = [name.strip().strip('"') for name in header_line.rstrip("\r\n").split(delimiter)]
+    twice = sorted(name for name, count in Counter(header).items() if name and count > 1)
+    if twice:
+        raise FormatError(f"{path}: the header names the column {_names(twice[:1])} more than "
+                          "once: rename the columns so that each name is unique.")
     columns = dict(columns or {})
     unknown = [src for src in columns.values() if src not in header]
     if unknown:
-        raise InputError(f"{path} has no column {', '.join(unknown)} (header: "
-                         f"{', '.join(header[:12])}).")
+        raise InputError(f"{path} has no column {_names(unknown)} (header: {_names(header)}).")
     indices = {}
     for canonical in ["t", *itertools.chain(*TRIADS.values())]:
         source = columns.get(canonical, canonical)
         if source in header:
             indices[canonical] = header.index(source)
-    if rate_hz is not None and not (np.isfinite(rate_hz) and rate_hz > 0):
-        raise InputError(f"The sample rate must be positive, got {rate_hz}.")
+    readers = Counter(indices.values())
+    shared = [name for name, position in indices.items() if readers[position] > 1]
+    if shared:
+        raise InputError(f"{path}: {' and '.join(shared)} would all read the column "
+                         f"{_names([header[indices[shared[0]]]])}: each column may be one axis "
+                         "only; map the axes to their own columns with --columns.")
+    if rate_hz is not None:
+        from fieldcal.pipeline import MIN_RATE_HZ  # noqa: PLC0415 - pipeline imports this module
+
+        if not (math.isfinite(rate_hz) and rate_hz >= MIN_RATE_HZ):
+            raise InputError(f"The sample rate must be positive and at least {MIN_RATE_HZ:g} "
+                             f"Hz, what static detection needs: got --rate {rate_hz:g}.")
     if rate_hz is not None and "t" in indices:
         raise InputError(f"{path} has a time column t: --rate is only for logs without one.")
     log = CsvLog(path=path, delimiter=delimiter, header=header, indices=indices,
                  rate_hz=rate_hz, columns=columns)
     if not log.triads:
         raise FormatError(f"{path} has no complete sensor triad (ax,ay,az / gx,gy,gz / mx,my,mz); "
-                          f"its header is: {', '.join(header[:12])}. Rename the columns or map "
+                          f"its header is: {_names(header)}. Rename the columns or map "
                           "them with --columns ax=NAME,...")
     return log
 
 
 def read_intervals(path: Path) -> list[tuple[float, float]]:
-    """A ``start,end`` CSV of static intervals (seconds), validated."""
-    try:
-        with open_text(path) as stream:
-            header = [h.strip() for h in stream.readline().strip().split(",")]
-            if header != ["start", "end"]:
-                raise FormatError(f"{path} must have the header 'start,end', got "
-                                  f"'{','.join(header)}'.")
-            lines = [line for line in stream if line.strip()]
-    except UnicodeDecodeError as err:
-        raise FormatError(f"{path} is not a UTF-8 text CSV.") from err
-    if not lines:
+    """A ``start,end`` CSV of static intervals (seconds), validated: (start, end) pairs."""
+    with open_text(path) as stream:
+        try:
+            header_line = stream.readline(MAX_LINE_CHARS + 1)
+        except UnicodeDecodeError as err:
+            raise FormatError(f"{path} is not a UTF-8 text CSV.") from err
+        header = [h.strip() for h in header_line.strip().split(",")]
+        if header != ["start", "end"]:
+            raise FormatError(f"{path} must have the header 'start,end', got "
+                              f"{_shown(','.join(header))}.")
+        lines = read_lines(stream, None, path, first_line=2)
+    numbers = [number for number, line in enumerate(lines, start=2) if line.strip()]
+    if not numbers:
         raise FormatError(f"{path} lists no intervals.")
-    try:
-        data = np.loadtxt(lines, delimiter=",", ndmin=2)
-    except ValueError as err:
-        raise FormatError(f"{path}: intervals must be two numbers per line ({_short(err)}).") \
-            from err
-    if data.shape[1] != 2 or not np.all(np.isfinite(data)) or np.any(data[:, 1] <= data[:, 0]):
-        raise FormatError(f"{path}: every interval needs finite start < end.")
+    lines = [lines[number - 2] for number in numbers]
+    for number, line in zip(numbers, lines, strict=True):
+        if line.count(",") != 1:
+            raise FormatError(f"{path}: line {number} ({_shown(line)}) has {line.count(',') + 1}"
+                              " fields: each interval is two numbers, start,end in seconds.")
+    data = _parse_lines(lines, ",", [0, 1])
+    if data is None:
+        index = _first_bad_line(lines, ",", [0, 1])
+        raise _bad_line(path, ",", [0, 1], numbers[index], lines[index], header)
+    wrong = ~np.isfinite(data).all(axis=1) | (data[:, 1] <= data[:, 0])
+    if np.any(wrong):
+        raise FormatError(f"{path}: line {numbers[int(np.argmax(wrong))]}: every interval needs "
+                          "finite start < end, in seconds.")
     return [(float(a), float(b)) for a, b in data]
 
 
@@ -265,13 +401,13 @@ def parse_columns(text: str | None) -> dict[str, str]:
         name, sep, source = item.partition("=")
         if not sep or name.strip() not in known or not source.strip():
             raise InputError(f"--columns expects NAME=HEADER pairs with NAME in "
-                             f"{', '.join(sorted(known))}; got '{item}'.")
+                             f"{', '.join(sorted(known))}; got {_shown(item)}.")
         if name.strip() in mapping:
-            raise InputError(f"--columns names {name.strip()} twice.")
+            raise InputError(f"--columns names {_names([name.strip()])} twice.")
         mapping[name.strip()] = source.strip()
     sources = list(mapping.values())
     shared = sorted({src for src in sources if sources.count(src) > 1})
     if shared:
-        raise InputError(f"--columns maps several names to the column {shared[0]}: each "
+        raise InputError(f"--columns maps several names to the column {_names(shared)}: each "
                          "column may be one axis only.")
     return mapping

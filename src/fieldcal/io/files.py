@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import os
 from pathlib import Path
 from typing import TextIO
@@ -61,26 +62,46 @@ def _keep_mode(output: Path, temporary: str) -> None:
         os.chmod(temporary, output.stat().st_mode & 0o7777)
 
 
-def write_atomic(output: Path, text: str) -> None:
-    """Write text to a temporary file next to ``output``, then rename it over ``output``."""
-    handle, temporary = _temporary(output)
+def write_atomic(output: Path, text: str, *, replace: bool = True) -> None:
+    """Write text to a temporary file next to ``output``, then move it to ``output``.
+
+    ``replace=False`` never replaces a file, even one that appears while writing.
+    """
+    with AtomicWriter(output, replace=replace) as writer:
+        writer.stream.write(text)
+
+
+def _place_new(temporary: str, output: Path) -> None:
+    """Move a finished file to ``output`` unless that exists, with no check-then-act race."""
     try:
-        with os.fdopen(handle, "w", encoding="utf-8", newline="") as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        _keep_mode(output, temporary)
-        os.replace(temporary, output)
+        os.link(temporary, output)  # FileExistsError when output exists, atomically
+    except FileExistsError:
+        raise
     except OSError as err:
-        Path(temporary).unlink(missing_ok=True)
-        raise InputError(f"Could not write {output}: {err.strerror or err}.") from err
+        if err.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP):
+            raise
+        # No hard links on this file system (FAT, some shares): claim the name, then fill it.
+        os.close(os.open(output, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+        try:
+            os.replace(temporary, output)
+        except BaseException:
+            output.unlink(missing_ok=True)
+            raise
+    else:
+        os.unlink(temporary)
 
 
 class AtomicWriter:
-    """Context manager for streamed output: a temporary file renamed on success only."""
+    """Context manager for streamed output: a temporary file moved into place on success only.
 
-    def __init__(self, output: Path) -> None:
+    ``replace=False`` refuses an ``output`` that exists when the file is complete (another
+    process may have created it meanwhile). On an exception, including KeyboardInterrupt and
+    the SIGTERM exception of fieldcal.cli, the temporary file is removed.
+    """
+
+    def __init__(self, output: Path, *, replace: bool = True) -> None:
         self.output = output
+        self.replace = replace
         handle, self.temporary = _temporary(output)
         self.stream = os.fdopen(handle, "w", encoding="utf-8", newline="")
 
@@ -93,12 +114,21 @@ class AtomicWriter:
                 self.stream.flush()
                 os.fsync(self.stream.fileno())
             self.stream.close()
-            if kind is None:
+            if kind is None and self.replace:
                 _keep_mode(self.output, self.temporary)
                 os.replace(self.temporary, self.output)
+            elif kind is None:
+                _place_new(self.temporary, self.output)
+        except FileExistsError as err:
+            Path(self.temporary).unlink(missing_ok=True)
+            raise InputError(f"{self.output} already exists (it appeared while fieldcal wrote "
+                             "it): choose another output path or pass --overwrite.") from err
         except OSError as err:
             Path(self.temporary).unlink(missing_ok=True)
             raise InputError(f"Could not write {self.output}: {err.strerror or err}.") from err
+        except BaseException:
+            Path(self.temporary).unlink(missing_ok=True)
+            raise
         if kind is not None:
             Path(self.temporary).unlink(missing_ok=True)
             if isinstance(value, OSError):
