@@ -176,9 +176,15 @@ def _line_of(path: Path, data_row: int) -> int:
 
 
 def _shown(text: str, limit: int = 60) -> str:
-    """A quoted excerpt for a message: control characters escaped, long text cut."""
+    """A quoted excerpt of ``text`` for a message: unprintable characters escaped (a line of
+    NULs or terminal escapes must not reach the terminal), cut to about ``limit`` characters."""
     text = text.strip()
-    return repr(text[:limit]) + ("..." if len(text) > limit else "")
+    shown = ""
+    for char in text:
+        if len(shown) >= limit:
+            return f"'{shown}'..."
+        shown += char if char.isprintable() else ascii(char)[1:-1]
+    return f"'{shown}'"
 
 
 def _bad_line(path: Path, delimiter: str, usecols: list[int], number: int, line: str,
@@ -284,7 +290,7 @@ def _data_lines(lines: list[str], delimiter: str, header: list[str],
         fields = line.count(delimiter) + 1
         if fields != len(header):
             raise FormatError(f"{path}: line {line_at(index)} is not numeric CSV in the "
-                              f"expected columns ({_shown(line)}): it has {fields} fields where "
+                              f"expected columns ({_shown(line)}): it has {fields} field(s) where "
                               f"the header has {len(header)}: fix or remove it.")
         kept.append(index)
     return kept
