@@ -40,10 +40,7 @@ from fieldcal.errors import (
 )
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import AccelModel, ModelKind
-from fieldcal.recording import Recording
-
-#: Slowest sample rate the static detector works at (a 1 s window needs samples to judge).
-MIN_RATE_HZ = 5.0
+from fieldcal.recording import MIN_RATE_HZ, Recording
 
 #: Largest share of poses the robust step may drop.
 MAX_DROPPED_SHARE = 0.2
@@ -118,10 +115,26 @@ def _rate_from_stamps(t: np.ndarray, name: str) -> float:
     else:
         rate = 1.0 / median
     if not rate >= MIN_RATE_HZ:
-        raise InputError(f"{name}: time steps of {1 / rate:g} s ({rate:.3g} Hz); the t column "
-                         "must be in seconds (milliseconds? divide by 1000), and static "
-                         f"detection needs at least {MIN_RATE_HZ:g} Hz.")
+        raise InputError(_slow_time(name, 1 / rate, float(t[0])))
     return rate
+
+
+def _slow_time(name: str, step: float, first: float) -> str:
+    """Why time steps of ``step`` are too slow for seconds, naming the likely unit."""
+    # Divisors that turn the step into a plausible IMU rate; an epoch-sized first time stamp
+    # (years 2001-2286 in that unit) settles the choice, else the rate nearest 100 Hz does.
+    candidates = [(unit, shown, divisor) for unit, shown, divisor in
+                  (("milliseconds", "1000", 1e3), ("microseconds", "1e6", 1e6),
+                   ("nanoseconds", "1e9", 1e9)) if MIN_RATE_HZ <= divisor / step <= 100_000]
+    epoch = [c for c in candidates if 1e9 * c[2] <= abs(first) < 1e10 * c[2]]
+    candidates = epoch or sorted(candidates, key=lambda c: abs(math.log10(c[2] / step / 100)))
+    if candidates:
+        unit, shown, divisor = candidates[0]
+        advice = f"({unit}? divide by {shown}, which gives {divisor / step:.4g} Hz)"
+    else:
+        advice = f"(then record at {MIN_RATE_HZ:g} Hz or more)"
+    return (f"{name}: time steps of {step:g} ({1 / step:.3g} Hz if seconds); the t column must "
+            f"be in seconds {advice}, and static detection needs at least {MIN_RATE_HZ:g} Hz.")
 
 
 def _check_signal(blocks: static.Blocks, name: str) -> None:

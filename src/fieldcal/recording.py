@@ -22,6 +22,9 @@ TRIADS = {"accel": ("ax", "ay", "az"), "gyro": ("gx", "gy", "gz"), "mag": ("mx",
 #: Rows per chunk: large enough to amortise parsing, small enough to bound memory.
 CHUNK_ROWS = 50_000
 
+#: Slowest sample rate static detection works at (a 1 s window needs samples to judge), Hz.
+MIN_RATE_HZ = 5.0
+
 
 class Chunk(NamedTuple):
     """Consecutive samples.
@@ -126,8 +129,9 @@ class Recording:
         assert count is not None
         if t is not None and rate_hz is not None:
             raise InputError("Give either t or rate_hz, not both.")
-        if rate_hz is not None and not (np.isfinite(rate_hz) and rate_hz > 0):
-            raise InputError(f"The sample rate must be positive, got {rate_hz}.")
+        if rate_hz is not None and not (np.isfinite(rate_hz) and rate_hz >= MIN_RATE_HZ):
+            raise InputError(f"The sample rate must be at least {MIN_RATE_HZ:g} Hz, got "
+                             f"{rate_hz}.")
         stamps: np.ndarray | None = None
         if t is not None:
             stamps = np.asarray(t, dtype=float)

@@ -33,11 +33,13 @@ def format_rows(values: np.ndarray, formats: list[str] | None = None) -> str:
     return "".join(fmt % tuple(row) for row in values.tolist())
 
 
-def apply(calibration: Calibration, recording: Recording, output: Path) -> int:
+def apply(calibration: Calibration, recording: Recording, output: Path, *,
+          replace: bool = False) -> int:
     """Write ``recording`` to ``output`` with its calibrated triads; returns the row count.
 
     A recording whose calibrated accelerometer reads nowhere near the calibration's gravity
-    is refused: the calibration is for another sensor, range or unit.
+    is refused: the calibration is for another sensor, range or unit. Without ``replace``,
+    an ``output`` that appears while the recording is written is left alone (InputError).
     """
     applied = [name for name in recording.triads if name in calibration.sensors]
     if not applied:
@@ -50,7 +52,7 @@ def apply(calibration: Calibration, recording: Recording, output: Path) -> int:
     formats = (["%r"] if timed else []) + [
         fmt for name in recording.triads for fmt in (["%.9g" if name in applied else "%r"] * 3)]
     rows = 0
-    with AtomicWriter(output) as writer:
+    with AtomicWriter(output, replace=replace) as writer:
         writer.stream.write(",".join(header) + "\n")
         for chunk in recording.chunks():
             columns = [chunk.t[:, None]] if timed else []
