@@ -96,3 +96,22 @@ def test_an_interval_of_one_sample_is_refused_in_one_line(tmp_path, capsys):
                 str(tmp_path / "o.cal.json")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "single sample" in err and "--points" in err
+
+
+@pytest.mark.parametrize("factor, message", [(1e-150, "reads almost nothing"),
+                                             (1.0, None)])
+def test_tiny_values_and_one_huge_spike(tmp_path, capsys, factor, message):
+    log, _ = simulated(tmp_path, "scaled", "--hold", "4")
+    data = np.loadtxt(log, delimiter=",", skiprows=1)
+    data[:, 1:4] *= factor
+    if message is None:
+        data[2000, 1] = 1e20  # one corrupt reading: a spike, not a silent sensor
+    np.savetxt(log, data, delimiter=",", header="t,ax,ay,az,gx,gy,gz", comments="")
+    capsys.readouterr()
+    status = run(["calibrate", str(log), "-o", str(tmp_path / "s.cal.json"), "-q"])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "RuntimeWarning" not in err
+    if message is None:
+        assert status == 0 and "reads almost nothing" not in err
+    else:
+        assert status == 2 and message in err and err.count("\n") == 1

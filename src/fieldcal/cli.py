@@ -103,12 +103,6 @@ def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
     if unsupported:
         raise InputError(f"--sensors {','.join(unsupported)}: only accel calibration exists yet; "
                          "use --sensors accel.")
-    for name in ("window_s", "min_pose_s"):
-        if not (math.isfinite(opts[name]) and opts[name] > 0):
-            raise InputError(f"--{name[:-2].replace('_', '-')} must be a positive number of "
-                             "seconds.")
-    if not (math.isfinite(opts["accel_noise"]) and opts["accel_noise"] >= 0):
-        raise InputError("--accel-noise must be a noise level ≥ 0 in raw units per sample.")
     gravity = local_gravity(opts["gravity"], opts["latitude"], opts["altitude"])
     source = _input_path(input_path)
     recording = read(source, columns=parse_columns(opts["columns"]), rate_hz=opts["rate_hz"],

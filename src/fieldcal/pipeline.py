@@ -42,6 +42,9 @@ from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import AccelModel, ModelKind
 from fieldcal.recording import MIN_RATE_HZ, Recording
 
+#: Smallest typical accelerometer norm fieldcal computes with (squares stay normal floats).
+SMALLEST_READING = 1e-100
+
 #: Largest share of poses the robust step may drop.
 MAX_DROPPED_SHARE = 0.2
 
@@ -143,9 +146,12 @@ def _check_signal(blocks: static.Blocks, name: str) -> None:
     if len(flat):
         raise InputError(f"{name}: accel axis {', '.join('xyz'[k] for k in flat)} is "
                          "constant over the whole log (stuck or disconnected sensor?).")
-    norms = np.linalg.norm(blocks.mean, axis=1)
-    if stats.median(norms) <= 1e-12 * max(float(np.max(np.abs(high))), 1e-300):
-        raise InputError(f"{name}: the accelerometer reads zero (no gravity).")
+    # A typical reading, not the largest: one spike must not make the rest look like zero.
+    level = float(stats.median(np.linalg.norm(blocks.mean, axis=1)))
+    if not level > SMALLEST_READING:
+        raise InputError(f"{name}: the accelerometer reads almost nothing (median norm "
+                         f"{level:.3g}): a disconnected sensor, or values in a unit too small to "
+                         "compute with; rescale them.")
 
 
 def detect(reduced: Reduced, settings: static.DetectorSettings = static.DEFAULT_SETTINGS, *,

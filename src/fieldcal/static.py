@@ -54,6 +54,18 @@ class DetectorSettings:
     accel_noise: float = 0.0  #: datasheet noise floor, raw units per sample (0 = none)
     blocks_per_window: int = 10  #: resolution of the detector within a window (0.1 s at 1 s)
 
+    def __post_init__(self) -> None:
+        # Beyond these a setting is a typo, and its square or its count of blocks overflows.
+        for name, option_name, low, high in (("window_s", "window", 1e-3, 1e4),
+                                             ("min_pose_s", "min_pose", 1e-3, 1e5)):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and low <= value <= high):
+                raise InputError(f"{option(option_name)} must be between {low:g} and {high:g} "
+                                 f"seconds, got {value:g}.")
+        if not (math.isfinite(self.accel_noise) and 0 <= self.accel_noise <= 1e50):
+            raise InputError(f"{option('accel_noise')} must be a noise level ≥ 0 in raw units "
+                             f"per sample, got {self.accel_noise:g}.")
+
 
 DEFAULT_SETTINGS = DetectorSettings()
 
