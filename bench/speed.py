@@ -238,7 +238,8 @@ def probe_retained(log: str) -> None:
         if acc is None:
             rate = 1.0 / float(np.median(np.diff(chunk.t)))
             acc = static.BlockAccumulator(static.block_length(rate, settings))
-        acc.feed(chunk.t, chunk.triads["accel"], chunk.triads.get("gyro"))
+        acc.feed(chunk.t, chunk.triads["accel"],
+                 {k: v for k, v in chunk.triads.items() if k != "accel"})
         chunks += 1
     assert acc is not None
     own = roots = 0

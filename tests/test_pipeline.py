@@ -92,3 +92,15 @@ def test_an_offset_binary_log_is_judged_and_calibrated_as_the_same_log_minus_mid
     assert shifted.nominal_zero == 32768.0 and plain.nominal_zero == 0.0
     assert np.allclose(shifted.before, plain.before, rtol=1e-6)
     assert 0.05 < np.sqrt(np.mean(shifted.before**2)) < 1.0  # m/s², the uncalibrated error
+
+
+def test_every_triad_is_reduced_alongside_the_accelerometer():
+    sim = simulate(SimConfig(hold_s=4), np.random.default_rng(11))
+    mag = np.random.default_rng(12).normal(size=sim.accel_raw.shape)
+    recording = Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw, gyro=sim.gyro_raw, mag=mag)
+    blocks = pipeline.reduce(recording).blocks
+    assert set(blocks.means) == {"gyro", "mag"}
+    for k in (0, 7, len(blocks.n) - 1):
+        rows = slice(int(blocks.start[k]), int(blocks.end[k]))
+        assert np.allclose(blocks.means["mag"][k], mag[rows].mean(axis=0))
+        assert np.allclose(blocks.gyro_mean[k], sim.gyro_raw[rows].mean(axis=0))

@@ -138,7 +138,8 @@ def detect_raw(sim, accel=None, gyro="rad/s", **kwargs):
     rate = sim.config.rate_hz
     raw = None if gyro is None else _gyro_in(sim.gyro_raw, gyro)
     accumulator = static.BlockAccumulator(static.block_length(rate, SETTINGS))
-    accumulator.feed(sim.t_s, sim.accel_raw if accel is None else accel, raw)
+    accumulator.feed(sim.t_s, sim.accel_raw if accel is None else accel,
+                     None if raw is None else {"gyro": raw})
     blocks = accumulator.finish()
     return static.detect(blocks, timed=True, rate_hz=rate, settings=SETTINGS, **kwargs)
 
@@ -329,7 +330,7 @@ def test_real_hand_held_hold_is_used_and_the_gyro_read_as_deg_s():
                                       gy="gyr_y", gz="gyr_z"), rate_hz=102.4)
     accumulator = static.BlockAccumulator(static.block_length(102.4, SETTINGS))
     for chunk in log.chunks():
-        accumulator.feed(chunk.t, chunk.triads["accel"], chunk.triads["gyro"])
+        accumulator.feed(chunk.t, chunk.triads["accel"], {"gyro": chunk.triads["gyro"]})
     detection = static.detect(accumulator.finish(), timed=True, rate_hz=102.4, settings=SETTINGS)
     assert detection.gyro_units == "deg/s"
     [held] = [p for p in detection.poses if p.t_start < 84 < p.t_end]

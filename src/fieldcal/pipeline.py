@@ -86,7 +86,9 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings))
     for chunk in itertools.chain([first], chunks):
         # Raw gyro: the detector recognises its unit and gates on it.
-        accumulator.feed(chunk.t, chunk.triads["accel"], chunk.triads.get("gyro"))
+        accumulator.feed(chunk.t, chunk.triads["accel"],
+                         {name: values for name, values in chunk.triads.items()
+                          if name != "accel"})
     blocks = accumulator.finish()
     _check_signal(blocks, recording.source)
     return Reduced(blocks=blocks, rate_hz=rate, timed=recording.timed, source=recording.source,

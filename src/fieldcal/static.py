@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -88,10 +88,16 @@ class Blocks:
     m2: np.ndarray
     low: np.ndarray
     high: np.ndarray
-    gyro_mean: np.ndarray | None  #: raw gyro units, shape (B, 3)
+    #: Per-block mean of every other triad (gyro, mag), raw units, shape (B, 3) each.
+    means: Mapping[str, np.ndarray]
     quantum: np.ndarray  #: estimated LSB per axis (0 when not quantised)
     gyro_quantum: np.ndarray = field(default_factory=lambda: np.zeros(3))  #: gyro LSB per axis
     gyro_integer: bool = False  #: every gyro reading looked at is a whole number
+
+    @property
+    def gyro_mean(self) -> np.ndarray | None:
+        """Per-block gyro mean, raw units, (B, 3); None without a gyro."""
+        return self.means.get("gyro")
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -154,40 +160,49 @@ class Detection:
 
 
 class BlockAccumulator:
-    """Reduce a recording fed in chunks to :class:`Blocks` of ``length`` samples."""
+    """Reduce a recording fed in chunks to :class:`Blocks` of ``length`` samples.
+
+    One triad (the accelerometer) gets the full statistics the detector tests; every other
+    triad fed (gyro, mag) gets its per-block mean.
+    """
 
     def __init__(self, length: int) -> None:
         self.length = length
         self._parts: list[dict[str, np.ndarray]] = []
-        self._carry: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
+        self._carry: tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]] | None = None
         self._offset = 0
         self._quantum: np.ndarray | None = None
         self._gyro_grid: tuple[np.ndarray, bool] | None = None
         self.sample_count = 0
 
-    def feed(self, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray | None) -> None:
-        """Add samples; ``t`` shape (n,), ``accel`` (n, 3), ``gyro`` (n, 3) or None."""
+    def feed(self, t: np.ndarray, accel: np.ndarray,
+             others: Mapping[str, np.ndarray] | None = None) -> None:
+        """Add samples; ``t`` shape (n,), ``accel`` (n, 3), ``others`` name -> (n, 3)."""
+        others = dict(others or {})
         if self._quantum is None and len(accel):
             # The grid shows in a few thousand samples; sorting a whole chunk is start-up time.
             self._quantum = _quantum(accel[:5000])
+        gyro = others.get("gyro")
         if self._gyro_grid is None and gyro is not None and len(gyro):
             head = gyro[:5000]
             self._gyro_grid = (_quantum(head),
                                bool(np.all(head == np.round(head)) and np.any(head != 0)))
         if self._carry is not None:
-            ct, ca, cg = self._carry
+            ct, ca, co = self._carry
             t = np.concatenate([ct, t])
             accel = np.concatenate([ca, accel])
-            gyro = None if gyro is None or cg is None else np.concatenate([cg, gyro])
+            others = {name: np.concatenate([co[name], values])
+                      for name, values in others.items() if name in co}
             self._carry = None
         whole = (len(t) // self.length) * self.length
         if whole < len(t):
             self._carry = (t[whole:].copy(), accel[whole:].copy(),
-                           None if gyro is None else gyro[whole:].copy())
+                           {name: values[whole:].copy() for name, values in others.items()})
         if whole:
-            self._add(t[:whole], accel[:whole], None if gyro is None else gyro[:whole])
+            self._add(t[:whole], accel[:whole],
+                      {name: values[:whole] for name, values in others.items()})
 
-    def _add(self, t: np.ndarray, accel: np.ndarray, gyro: np.ndarray | None) -> None:
+    def _add(self, t: np.ndarray, accel: np.ndarray, others: dict[str, np.ndarray]) -> None:
         """Whole blocks of ``length`` samples, or one short final block."""
         size = self.length if len(t) % self.length == 0 else len(t)
         starts = np.arange(0, len(t), size)
@@ -206,17 +221,17 @@ class BlockAccumulator:
             "low": np.minimum.reduceat(accel, starts, axis=0),
             "high": np.maximum.reduceat(accel, starts, axis=0),
         }
-        if gyro is not None:
-            part["gyro_mean"] = np.add.reduceat(gyro, starts, axis=0) / size
+        for name, values in others.items():
+            part[f"mean:{name}"] = np.add.reduceat(values, starts, axis=0) / size
         self._parts.append(part)
         self._offset += len(t)
         self.sample_count += len(t)
 
     def finish(self) -> Blocks:
         if self._carry is not None:
-            ct, ca, cg = self._carry
+            ct, ca, co = self._carry
             self._carry = None
-            self._add(ct, ca, cg)
+            self._add(ct, ca, co)
         if not self._parts:
             raise InsufficientDataError("The recording has no samples.")
         cat = {key: np.concatenate([p[key] for p in self._parts])
@@ -224,7 +239,8 @@ class BlockAccumulator:
         return Blocks(length=self.length, start=cat["start"], end=cat["start"] + cat["n"],
                       t_start=cat["t_start"], t_end=cat["t_end"], n=cat["n"],
                       mean=cat["mean"], m2=cat["m2"], low=cat["low"], high=cat["high"],
-                      gyro_mean=cat.get("gyro_mean"),
+                      means={key.removeprefix("mean:"): values for key, values in cat.items()
+                             if key.startswith("mean:")},
                       quantum=np.zeros(3) if self._quantum is None else self._quantum,
                       gyro_quantum=np.zeros(3) if self._gyro_grid is None else self._gyro_grid[0],
                       gyro_integer=self._gyro_grid is not None and self._gyro_grid[1])
