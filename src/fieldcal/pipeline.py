@@ -17,12 +17,11 @@ import itertools
 import math
 import warnings
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from fieldcal import accel, coverage, static, stats, units
-from fieldcal import points as points_
 from fieldcal.accel import AccelCalibration
 from fieldcal.calibration import (
     AccelQuality,
@@ -41,6 +40,9 @@ from fieldcal.errors import (
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import AccelModel, ModelKind
 from fieldcal.recording import MIN_RATE_HZ, Recording
+
+if TYPE_CHECKING:
+    from fieldcal import points as points_
 
 #: Smallest typical accelerometer norm fieldcal computes with (squares stay normal floats).
 SMALLEST_READING = 1e-100
@@ -494,6 +496,8 @@ def point_set_verdict(reduced: Reduced, points: bool | None) -> points_.PointSet
     """
     if points is False or (points is None and reduced.timed):
         return None
+    from fieldcal import points as points_  # noqa: PLC0415 - only untimed logs need it
+
     verdict = points_.looks_like_point_set(reduced.blocks.mean)
     if points:
         return verdict
@@ -546,6 +550,8 @@ def fit_points(run: PointRun, *, force: bool = False) -> PointRun:
             "The point set's directions cover too little of the sphere: "
             + "; ".join(run.coverage.reasons) + ". Turn the device through more orientations"
             + (f" or pass {option('force')}." if fittable else "."))
+    from fieldcal import points as points_  # noqa: PLC0415
+
     fit = points_.calibrate_points(run.samples, run.gravity, kind=run.kind)
     if fit.rejection_capped:
         warnings.warn(FieldcalWarning(

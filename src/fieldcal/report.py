@@ -10,7 +10,6 @@ from fieldcal import stats
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import ANGLES, BIAS, SCALE, AccelModel, ModelKind
 from fieldcal.pipeline import AccelRun, PointRun
-from fieldcal.points import row_ranges
 from fieldcal.static import Detection
 
 
@@ -180,6 +179,8 @@ def point_lines(run: PointRun) -> list[str]:
              f"input     point set, every row one observation ({run.verdict.reason})"]
     fit = run.fit
     if fit is not None:
+        from fieldcal.points import row_ranges  # noqa: PLC0415 - point sets only
+
         rejected = fit.rejected_rows
         line = f"points    {fit.rows_used} of {count} rows used"
         if len(rejected):

@@ -28,6 +28,8 @@ MAX_ABS_VALUE = 1e100
 #: Longest line read, line break included (header too): a longer one is binary data or a missing
 #: line break, and reading it whole would cost memory in proportion to its length.
 MAX_LINE_CHARS = 65_536
+#: Most characters read at once (a chunk of rows).
+MAX_BLOCK_CHARS = 1 << 23
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,9 +63,12 @@ class CsvLog:
         last_t = -np.inf
         row, line = 0, 2  # data rows so far; file line number of the next line (header = 1)
         with open_text(self.path) as stream:
-            stream.readline(MAX_LINE_CHARS + 1)
-            while lines := read_lines(stream, rows, self.path, first_line=line):
-                data, line_at = self._read_rows(lines, usecols, line)
+            # About ``rows`` lines a block, if they are as long as the header; bounded.
+            chars = min(max(1, rows) * max(64, len(stream.readline(MAX_LINE_CHARS + 1))),
+                        MAX_BLOCK_CHARS)
+            while block := _read_block(stream, chars, self.path, line):
+                text, lines = block
+                data, line_at = self._read_rows(text, lines, usecols, line)
                 line += len(lines)
                 if data.shape[0] == 0:
                     continue  # blank lines only
@@ -87,16 +92,25 @@ class CsvLog:
         if row == 0:
             raise FormatError(f"{self.path} has a header but no data rows: record a log first.")
 
-    def _read_rows(self, lines: list[str], usecols: list[int],
+    def _read_rows(self, text: str, lines: list[str], usecols: list[int],
                    first_line: int) -> tuple[np.ndarray, Callable[[int], int]]:
-        """Parse ``lines`` (file lines from number ``first_line`` on; blank lines are skipped).
+        """Parse ``lines`` (of ``text``: file lines from number ``first_line`` on; blank
+        lines are skipped).
 
         Returns the (n, len(usecols)) values and the file line number of each parsed row.
         Every row must have the header's number of fields and finite values within
         MAX_ABS_VALUE.
         """
-        kept = _data_lines(lines, self.delimiter, self.header, lambda i: first_line + i,
-                           self.path)
+        fields = len(self.header)
+        # numpy refuses a row too short for the columns it reads; so when it reads them all, a
+        # block with the right number of delimiters in total has no row too long either.
+        if (len(usecols) == fields
+                and text.count(self.delimiter) == len(lines) * (fields - 1)):
+            kept = None
+        else:
+            _refuse_long_lines(lines, first_line, self.path)
+            kept = _data_lines(lines, self.delimiter, self.header, lambda i: first_line + i,
+                               self.path)
         if kept is not None:
             lines = [lines[i] for i in kept]
 
@@ -105,11 +119,22 @@ class CsvLog:
 
         data = _parse_lines(lines, self.delimiter, usecols)
         if data is None:
+            _refuse_long_lines(lines, first_line, self.path)
             index = _first_bad_line(lines, self.delimiter, usecols)
             raise _bad_line(self.path, self.delimiter, usecols, line_at(index), lines[index],
                             self.header)
         _check_values(data, self.path, line_at)
         return data, line_at
+
+
+def _refuse_long_lines(lines: list[str], first_line: int, path: Path) -> None:
+    """A line longer than MAX_LINE_CHARS is a FormatError naming it (checked where a block
+    fails, so the good path does not pay for it)."""
+    if lines and max(map(len, lines)) > MAX_LINE_CHARS:
+        index = next(i for i, line in enumerate(lines) if len(line) > MAX_LINE_CHARS)
+        raise FormatError(f"{path}: line {first_line + index} is longer than "
+                          f"{MAX_LINE_CHARS} characters, the most fieldcal reads (binary data "
+                          "or missing line breaks?): fix or remove it.")
 
 
 def _check_values(data: np.ndarray, path: Path, line_at: Callable[[int], int]) -> None:
@@ -167,6 +192,35 @@ def _bad_line(path: Path, delimiter: str, usecols: list[int], number: int, line:
                                " not a number (ASCII digits, '.', 'e', sign; no '_'): fix or "
                                "remove it.")
     return FormatError(f"{where}: fix or remove it.")
+
+
+def _read_block(stream: TextIO, chars: int, path: Path,
+                first_line: int) -> tuple[str, list[str]] | None:
+    """The next whole lines of about ``chars`` characters: their text, and the lines without
+    their line breaks; None at the end.
+
+    Read as one block, not line by line (several times faster); a line longer than
+    MAX_LINE_CHARS is a FormatError, so memory stays bounded whatever the file holds.
+    """
+    try:
+        text = stream.read(chars)
+        if text and not text.endswith("\n"):
+            tail = stream.readline(MAX_LINE_CHARS + 1)
+            if len(tail) > MAX_LINE_CHARS:
+                raise FormatError(f"{path}: a line from line {first_line + text.count(chr(10))} "
+                                  f"on is longer than {MAX_LINE_CHARS} characters, the most "
+                                  "fieldcal reads (binary data or missing line breaks?): fix "
+                                  "or remove it.")
+            text += tail
+    except UnicodeDecodeError as err:
+        raise FormatError(f"{path} holds bytes that are not UTF-8 text (binary data?): export "
+                          "the log as CSV or remove the corrupt rows.") from err
+    if not text:
+        return None
+    lines = text.split("\n")
+    if lines[-1] == "":
+        lines.pop()
+    return text, lines
 
 
 def read_lines(stream: TextIO, rows: int | None, path: Path, *,
