@@ -17,9 +17,8 @@ from fieldcal.io.csv import open_log
 
 ROOT = Path(__file__).resolve().parents[1]
 CK_STATIC = ROOT / "examples" / "ck_acc_log" / "acc_log.csv"
-CK_TUMBLE = Path("/work/shared/data/ck_accmag/acc_mag_log.csv")
+CK_TUMBLE = ROOT / "tests" / "data" / "ck_accmag" / "acc_mag_log.csv"
 BAZHIN = ROOT / "tests" / "data" / "bazhin_mag" / "mag_out.txt"
-needs_tumble = pytest.mark.skipif(not CK_TUMBLE.exists(), reason="shared data not present")
 
 
 def read_accel(path: Path) -> np.ndarray:
@@ -89,7 +88,6 @@ def test_real_held_poses_are_not_a_point_set():
     assert verdict.turn_rad < points.TURN_RAD / 4  # measured: 0.37° over 15 rows, 1.9× the step
 
 
-@needs_tumble
 def test_real_gentle_tumble_is_a_point_set():
     verdict = points.looks_like_point_set(read_accel(CK_TUMBLE))
     assert verdict.is_point_set and "continuous turn" in verdict.reason
@@ -285,7 +283,6 @@ def test_spread_no_larger_than_magneto_on_bazhin():
     assert ours <= theirs  # measured: 0.020584 vs 0.020598
 
 
-@needs_tumble
 def test_spread_no_larger_than_magneto_on_gentle_tumble():
     ours, theirs = compare_with_magneto(read_accel(CK_TUMBLE), 1.0)
     assert ours <= theirs  # measured: 0.040047 vs 0.040100 (72 rows rejected)

@@ -1,6 +1,7 @@
 """Real recordings through the command line, as a user would run them (no ground truth)."""
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -57,3 +58,41 @@ def test_imucal_six_faces_with_the_reduced_model(tmp_path):
         assert np.any((intervals[:, 0] < end) & (intervals[:, 1] > start)), name
     # The held-once faces leave an axis unobserved when held out, and the file says so.
     assert accel["quality"]["cross_validated_weak_folds"] == 3
+
+
+ANNOTATED = ["--columns", "ax=acc_x,ay=acc_y,az=acc_z,gx=gyr_x,gy=gyr_y,gz=gyr_z",
+             "--rate", "204.8", "--model", "bias-scale"]
+
+
+def test_gyro_in_counts_is_recognised_and_the_six_faces_found(capsys):
+    # Accel and gyro in raw counts: the gyro gate once read counts as rad/s, found nothing
+    # still and blamed the recording.
+    log = IMUCAL / "annotated_session.csv"
+    assert run(["inspect", str(log), *ANNOTATED, "--poses"]) == 0
+    out = capsys.readouterr().out
+    assert "gyro counts (recognised)" in out and "6 static poses used" in out
+    rows = [re.match(r"\s*\d+\s+[\d.]+-\s*[\d.]+ s\s+\d+\s+(\S+) (\S+) (\S+)", line)
+            for line in out.splitlines()]
+    means = np.array([[float(v) for v in m.groups()] for m in rows if m])
+    # Each pose is a face: one axis near ±1 g (about 2050 counts), the others near zero.
+    assert len(means) == 6
+    assert sorted(np.argmax(np.abs(means), axis=1).tolist()) == [0, 0, 1, 1, 2, 2]
+    assert np.all(np.abs(means).max(axis=1) > 1900)
+    # Six faces cannot support a 6-parameter fit with a spare pose: refused, no --force.
+    assert run(["calibrate", str(log), *ANNOTATED, "-o", "/dev/null/x.json"]) in (2, 3)
+    # Read as rad/s, the gate rejects what the accelerometer finds still, and says so.
+    capsys.readouterr()
+    assert run(["inspect", str(log), *ANNOTATED, "--gyro-units", "rad/s"]) in (0, 3)
+    captured = capsys.readouterr()
+    assert "--gyro-units" in captured.out + captured.err
+
+
+def test_a_gently_tumbled_log_is_a_point_set(tmp_path, capsys):
+    log = ROOT / "tests" / "data" / "ck_accmag" / "acc_mag_log.csv"
+    out = tmp_path / "tumble.cal.json"
+    assert run(["calibrate", str(log), "-o", str(out)]) == 0
+    summary = capsys.readouterr().out
+    assert "point set, every row one observation" in summary
+    accel = calfile.read(out)["sensors"]["accel"]
+    assert accel["units"]["raw"] == "g" and accel["intervals_unit"] == "samples"
+    assert 0 < len(accel["quality"]["dropped"]) and accel["uncertainty"]["inflated"]
