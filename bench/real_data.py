@@ -75,9 +75,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data")
     parser.add_argument("--before", type=Path, help="src folder of another fieldcal tree")
+    parser.add_argument("--before-label", default="before",
+                        help="what the --before tree is (e.g. a commit)")
     parser.add_argument("--out", type=Path, help="Markdown file to write")
     args = parser.parse_args()
-    trees = [("before", args.before)] if args.before else []
+    trees = [(args.before_label, args.before)] if args.before else []
     trees.append(("now", ROOT / "src"))
     header = "| recording | " + " | ".join(name for name, _ in trees) + " |"
     rows = [header, "|" + "---|" * (len(trees) + 1)]
@@ -90,7 +92,16 @@ def main() -> None:
             cells = [summary(run_case(src, log, options, Path(tmp))) for _, src in trees]
             rows.append(f"| {name} | " + " | ".join(c.replace("|", "/") for c in cells) + " |")
             print(rows[-1], flush=True)
-    text = "\n".join(rows) + "\n"
+    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+                          capture_output=True, text=True).stdout.strip()
+    before = f" --before SRC --before-label {args.before_label}" if args.before else ""
+    text = "\n".join([
+        "# The team's real recordings through `fieldcal calibrate`", "",
+        f"- command: `python3 bench/real_data.py{before}` at git {head}; data: the team's data "
+        "folder (see its README for provenance)",
+        "- cells: exit status, then the poses (rows, for a point set) used, the coverage "
+        "verdict and the norm error RMS before calibration, on the fitted poses and "
+        "cross-validated; or the error line", "", *rows]) + "\n"
     if args.out:
         args.out.write_text(text, encoding="utf-8")
     else:
