@@ -329,6 +329,11 @@ def part1(work: Path, reps: int, py_shim: str, fc_shim: str, py_real: str, fc_re
     print(f"[1] simulated {log.name}: {n_rows} rows in {time.perf_counter() - t0:.1f} s",
           flush=True)
 
+    # The narrow file: the same samples, accel columns only (t, ax, ay, az).
+    narrow = work / "narrow500.csv"
+    with open(log, encoding="utf-8") as source, open(narrow, "w", encoding="utf-8") as target:
+        for line in source:
+            target.write(",".join(line.rstrip("\n").split(",")[:4]) + "\n")
     variants = {
         "A  fieldcal calibrate (PATH/shim)": [fc_shim, "calibrate", str(log), "-o", str(out), "-q"],
         "B  python3 -c loadtxt (PATH/shim)": [py_shim, "-c", LOADTXT.format(log=log)],
@@ -336,6 +341,9 @@ def part1(work: Path, reps: int, py_shim: str, fc_shim: str, py_real: str, fc_re
         "B' python3 -c loadtxt (real exe)": [py_real, "-c", LOADTXT.format(log=log)],
         "C  python3 -c 'import numpy' (real)": [py_real, "-c", "import numpy"],
         "D  python3 -c pass (real)": [py_real, "-c", "pass"],
+        "N  fieldcal calibrate, narrow (real)": [fc_real, "calibrate", str(narrow), "-o",
+                                                 str(out), "-q"],
+        "M  python3 -c loadtxt, narrow (real)": [py_real, "-c", LOADTXT.format(log=narrow)],
     }
     # Warm the page cache and check every command works once; peak RSS from GNU time runs.
     rss: dict[str, list[float]] = {k: [] for k in variants}
@@ -346,7 +354,7 @@ def part1(work: Path, reps: int, py_shim: str, fc_shim: str, py_real: str, fc_re
             rss[name].append(check(run_measured(cmd), name)[1])
     times: dict[str, list[float]] = {k: [] for k in variants}
     for _ in range(reps):
-        for name, cmd in variants.items():  # interleaved: A,B,A',B',C,D, A,B,...
+        for name, cmd in variants.items():  # interleaved: A,B,A',B',C,D,N,M, A,B,...
             if out.exists():
                 out.unlink()  # every calibrate writes a fresh file (no re-read of an old one)
             wall, rc, err = run_timed(cmd)
@@ -368,13 +376,14 @@ def part1(work: Path, reps: int, py_shim: str, fc_shim: str, py_real: str, fc_re
                 "yes" if r_med <= 1.5 else "**no**"]
 
     ratios = [ratio_row(names[0], names[1], "A / B (PATH commands, as typed)"),
-              ratio_row(names[2], names[3], "A' / B' (real executables)")]
+              ratio_row(names[2], names[3], "A' / B' (real executables)"),
+              ratio_row(names[6], names[7], "N / M (narrow file t,ax,ay,az; real)")]
     report += [
         "## 1. Start-up / whole-process cost (500 s, 100 Hz log)",
         "",
         f"Log: `fieldcal simulate --poses random --n-poses 30 --hold 14.6 --rate 100 --seed 1` "
         f"-> {n_rows} rows (t, ax, ay, az, gx, gy, gz), {log.stat().st_size / 1e6:.2f} MB, "
-        f"501 s. ({reps} interleaved rounds A,B,A',B',C,D of plain fresh processes, after 3 "
+        f"501 s. ({reps} interleaved rounds A,B,A',B',C,D,N,M of plain fresh processes, after 3 "
         "warm-up rounds under GNU time that give the peak RSS column; the output file is "
         "deleted before every calibrate so each writes a fresh one.)",
         "",
@@ -387,6 +396,8 @@ def part1(work: Path, reps: int, py_shim: str, fc_shim: str, py_real: str, fc_re
         f"B': {py_real} -c \"{LOADTXT.format(log='LOG')}\"",
         f"C : {py_real} -c 'import numpy'",
         f"D : {py_real} -c pass",
+        "N : the same as A' on NARROW, the log's t, ax, ay, az columns only",
+        "M : the same as B' on NARROW",
         "```",
         "",
         md_table(["command", "n", "median ms", "min ms", "max ms", "peak RSS MiB"], rows),

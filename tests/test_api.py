@@ -63,8 +63,7 @@ def test_a_timed_array_log_and_its_recording_agree(truth):
 
 def test_weak_results_warn_and_refusals_speak_the_api(truth):
     rng = np.random.default_rng(3)
-    up = rng.normal(size=(11, 3))
-    up[:, 2] = np.abs(up[:, 2]) + 1.5  # bunched towards +Z
+    up = rng.normal(size=(11, 3))  # one pose short of the 12 the full model needs
     up = np.repeat(up / np.linalg.norm(up, axis=1, keepdims=True), 60, axis=0)
     samples = truth.to_raw(G * up) + rng.normal(scale=0.01, size=up.shape)
     with pytest.raises(InsufficientDataError) as refused:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fieldcal import accel, ellipsoid
-from fieldcal.errors import FitError
+from fieldcal.errors import FitError, option
 from fieldcal.model import AccelModel
 
 GOOD_BELOW = 5.0
@@ -295,7 +295,7 @@ def _unobservable(directions: np.ndarray, n_columns: int, cond: float) -> str:
         if np.max(np.abs(cross)) < 0.5:
             return ("the poses are faces only (each axis straight up or down): the three "
                     "non-orthogonality angles cannot be observed; add corner poses, or fit "
-                    "bias and scale only with --model bias-scale")
+                    f"bias and scale only with {option('model')}")
     if not np.isfinite(cond):
         return "the poses cannot observe every parameter (too few or all in one plane)"
     return (f"cond(H) = {cond:.1f} > {REFUSE_ABOVE:g}: the poses are bunched (errors would be "

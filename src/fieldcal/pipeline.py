@@ -47,6 +47,10 @@ if TYPE_CHECKING:
 #: Smallest typical accelerometer norm fieldcal computes with (squares stay normal floats).
 SMALLEST_READING = 1e-100
 
+#: Above this cond(H) a forced fit returns noise for some parameters and may not converge
+#: (faces alone leave the angles unobserved at cond ~ 4000): --force is not suggested.
+FORCE_HELPS_BELOW = 1000.0
+
 #: Largest share of poses the robust step may drop.
 MAX_DROPPED_SHARE = 0.2
 
@@ -379,7 +383,7 @@ def fit_accel(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
         why = (f" ({len(rejected)} intervals were rejected, first: {rejected[0].reason})"
                if rejected else "")
         fittable = (len(run.poses) >= accel.minimum_poses(run.kind)
-                    and math.isfinite(run.coverage.condition_number))
+                    and run.coverage.condition_number < FORCE_HELPS_BELOW)
         remedy = (f"Record more orientations (fieldcal inspect gives advice) or pass "
                   f"{option('force')}" if fittable else
                   "Record more orientations (fieldcal inspect gives advice)")
@@ -545,7 +549,7 @@ def analyse_points(reduced: Reduced, verdict: points_.PointSetVerdict, *, gravit
 def fit_points(run: PointRun, *, force: bool = False) -> PointRun:
     """Fit every row with equal weight, rejecting rows a knock spoiled (``points``)."""
     if run.coverage.verdict is coverage.Verdict.INSUFFICIENT and not force:
-        fittable = math.isfinite(run.coverage.condition_number)
+        fittable = run.coverage.condition_number < FORCE_HELPS_BELOW
         raise InsufficientDataError(
             "The point set's directions cover too little of the sphere: "
             + "; ".join(run.coverage.reasons) + ". Turn the device through more orientations"
