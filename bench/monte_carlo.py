@@ -27,12 +27,14 @@ import subprocess
 import sys
 import time
 import traceback
+import warnings
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 from fieldcal import accel, pipeline, static, stats
+from fieldcal.errors import FieldcalWarning
 from fieldcal.model import PARAMETER_NAMES, AccelModel
 from fieldcal.recording import Recording
 from fieldcal.simulate import SimConfig, raw_per_m_s2, simulate
@@ -76,6 +78,8 @@ def _match(t0: float, t1: float, holds: np.ndarray) -> int:
 
 
 def one_run(scenario: str, index: int, seed: int) -> dict:
+    # Weak runs are counted in the tables; their warnings would only flood the terminal.
+    warnings.simplefilter("ignore", FieldcalWarning)
     cfg = SCENARIOS[scenario][1]
     rng = np.random.default_rng([seed, ord(scenario), index])
     sim = simulate(cfg, rng)

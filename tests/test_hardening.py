@@ -239,7 +239,7 @@ def test_concurrent_no_replace_writes_leave_exactly_one_winner(tmp_path):
     assert sorted(codes) == [0, 2, 2, 2, 2, 2], messages
     winner = str(codes.index(0))
     assert target.read_text(encoding="utf-8") == winner * 100_000
-    assert all("already exists" in m and "--overwrite" in m for m in messages if m)
+    assert all("already exists" in m and "overwrite" in m for m in messages if m)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]
 
 
@@ -250,7 +250,7 @@ def test_no_replace_without_hard_links_still_refuses(tmp_path, monkeypatch):
     monkeypatch.setattr(os, "link", no_links)
     target = tmp_path / "out.csv"
     write_atomic(target, "first\n", replace=False)
-    with pytest.raises(InputError, match="already exists.*--overwrite"):
+    with pytest.raises(InputError, match="already exists.*overwrite=True"):
         write_atomic(target, "second\n", replace=False)
     assert target.read_text(encoding="utf-8") == "first\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]

@@ -24,9 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fieldcal import accel, ellipsoid, stats
-from fieldcal.accel import ModelKind
 from fieldcal.errors import FitError, InputError, InsufficientDataError
-from fieldcal.model import AccelModel
+from fieldcal.model import AccelModel, ModelKind
 
 # The thresholds lean towards "point set": held poses fitted as a point set lose little (every
 # row is still a sample of the field, only the noise of a pose's rows is correlated), while a

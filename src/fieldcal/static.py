@@ -593,7 +593,7 @@ def _noise_reference(blocks: Blocks, wvar: np.ndarray, full: np.ndarray, ratio: 
     if not len(candidates):
         raise InputError(f"The recording ({blocks.t_end[-1] - blocks.t_start[0]:g} long) is "
                          "shorter than one detection window: record longer holds or give a "
-                         "shorter --window.")
+                         f"shorter {option('window')}.")
     reference = max(stats.quantile(candidates, 0.1), floor, 1e-300)
     for _ in range(5):
         still = candidates[candidates < ratio * reference]
@@ -873,7 +873,7 @@ def pooled_noise(poses: list[Pose], floor: np.ndarray | float = 0.0) -> np.ndarr
     if not np.all(pooled > 0):
         raise InsufficientDataError(
             "The static poses show no noise at all on some axis, so no uncertainty can be "
-            "estimated: give the sensor's noise per sample with --accel-noise.")
+            f"estimated: give the sensor's noise per sample with {option('accel_noise')}.")
     return pooled
 
 

@@ -19,7 +19,7 @@ from typing import TextIO
 
 import numpy as np
 
-from fieldcal.errors import FormatError, InputError
+from fieldcal.errors import FormatError, InputError, option
 from fieldcal.io.files import open_text
 from fieldcal.recording import CHUNK_ROWS, MIN_RATE_HZ, TRIADS, Chunk, Recording
 
@@ -347,20 +347,21 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
     if shared:
         raise InputError(f"{path}: {' and '.join(shared)} would all read the column "
                          f"{_names([header[indices[shared[0]]]])}: each column may be one axis "
-                         "only; map the axes to their own columns with --columns.")
+                         f"only; map the axes to their own columns with {option('columns')}.")
     if rate_hz is not None:
 
         if not (math.isfinite(rate_hz) and rate_hz >= MIN_RATE_HZ):
             raise InputError(f"The sample rate must be positive and at least {MIN_RATE_HZ:g} "
-                             f"Hz, what static detection needs: got --rate {rate_hz:g}.")
+                             f"Hz, what static detection needs: got {option('rate')} {rate_hz:g}.")
     if rate_hz is not None and "t" in indices:
-        raise InputError(f"{path} has a time column t: --rate is only for logs without one.")
+        raise InputError(f"{path} has a time column t: {option('rate')} is only for logs "
+                         "without one.")
     log = CsvLog(path=path, delimiter=delimiter, header=header, indices=indices,
                  rate_hz=rate_hz, columns=columns)
     if not log.triads:
         raise FormatError(f"{path} has no complete sensor triad (ax,ay,az / gx,gy,gz / mx,my,mz); "
                           f"its header is: {_names(header)}. Rename the columns or map "
-                          "them with --columns ax=NAME,...")
+                          f"them with {option('columns')} ax=NAME,...")
     return log
 
 

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 from typing import TextIO
 
-from fieldcal.errors import InputError
+from fieldcal.errors import InputError, option
 
 
 def open_text(path: Path) -> TextIO:
@@ -122,7 +122,8 @@ class AtomicWriter:
         except FileExistsError as err:
             Path(self.temporary).unlink(missing_ok=True)
             raise InputError(f"{self.output} already exists (it appeared while fieldcal wrote "
-                             "it): choose another output path or pass --overwrite.") from err
+                             "it): choose another output path or pass "
+                             f"{option('overwrite')}.") from err
         except OSError as err:
             Path(self.temporary).unlink(missing_ok=True)
             raise InputError(f"Could not write {self.output}: {err.strerror or err}.") from err
@@ -140,5 +141,5 @@ def check_new(output: Path) -> Path:
     """Refuse to replace an existing file (a user's data) unless asked to."""
     if output.exists():
         raise InputError(f"{output} already exists: choose another output path or pass "
-                         "--overwrite.")
+                         f"{option('overwrite')}.")
     return output
