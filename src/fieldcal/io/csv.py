@@ -117,7 +117,8 @@ class CsvLog:
         def line_at(index: int) -> int:
             return first_line + (index if kept is None else kept[index])
 
-        data = _parse_lines(lines, self.delimiter, usecols)
+        data = _parse_lines(lines, self.delimiter, usecols, every_column=kept is None
+                            and len(usecols) == fields)
         if data is None:
             _refuse_long_lines(lines, first_line, self.path)
             index = _first_bad_line(lines, self.delimiter, usecols)
@@ -245,17 +246,27 @@ def read_lines(stream: TextIO, rows: int | None, path: Path, *,
     return lines
 
 
-def _parse_lines(lines: list[str], delimiter: str, usecols: list[int]) -> np.ndarray | None:
-    """numpy's parse of the lines, or None when it refuses them."""
+def _parse_lines(lines: list[str], delimiter: str, usecols: list[int], *,
+                 every_column: bool = False) -> np.ndarray | None:
+    """numpy's parse of the lines, or None when it refuses them.
+
+    ``every_column``: the lines have exactly ``len(usecols)`` fields, all of them used, so
+    numpy may parse whole rows (a third faster than picking columns) and the columns are put
+    in ``usecols``' order afterwards.
+    """
     if not lines:
         return np.empty((0, len(usecols)))
+    whole = every_column and sorted(usecols) == list(range(len(usecols)))
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # numpy: "input contained no data"
-            return np.loadtxt(lines, delimiter=delimiter, usecols=usecols, ndmin=2,
-                              dtype=float, comments=None)
+            data = np.loadtxt(lines, delimiter=delimiter, usecols=None if whole else usecols,
+                              ndmin=2, dtype=float, comments=None)
     except ValueError:
         return None
+    if whole and usecols != sorted(usecols):
+        data = data[:, usecols]
+    return data
 
 
 def _first_bad_line(lines: list[str], delimiter: str, usecols: list[int]) -> int:
