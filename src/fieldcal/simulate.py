@@ -36,6 +36,7 @@ import numpy as np
 
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import PARAMETER_NAMES, AccelModel
+from fieldcal.units import ACCEL_M_S2_PER_UNIT, ACCEL_UNITS, GYRO_RAD_S_PER_UNIT, GYRO_UNITS
 
 __all__ = [
     "ACCEL_UNITS",
@@ -59,10 +60,6 @@ __all__ = [
 POSE_SETS = ("faces-corners", "faces", "corners", "random", "cap", "edges")
 #: How the orientations of a point set are spread over the sphere (see :class:`SimConfig`).
 POINT_SPREADS = ("random", "path")
-#: Raw units accepted by :class:`SimConfig` for the accelerometer.
-ACCEL_UNITS = ("m/s^2", "g", "counts")
-#: Raw units accepted by :class:`SimConfig` for the gyroscope.
-GYRO_UNITS = ("rad/s", "deg/s", "counts")
 #: Sidereal rotation rate of the Earth, rad/s.
 EARTH_RATE_RAD_S = 7.292115e-5
 #: Default sensitivity of the accelerometer "counts" unit: a ±16 g, 16-bit part (2048 LSB per
@@ -92,10 +89,8 @@ def raw_per_m_s2(units: str, counts_per_g: float = COUNTS_PER_G) -> float:
     float
         Raw units per m/s^2.
     """
-    if units == "m/s^2":
-        return 1.0
-    if units == "g":
-        return 1.0 / STANDARD_GRAVITY_M_S2
+    if units in ACCEL_M_S2_PER_UNIT:
+        return 1.0 / ACCEL_M_S2_PER_UNIT[units]
     if units == "counts":
         return counts_per_g / STANDARD_GRAVITY_M_S2
     raise ValueError(f"Expected `units` to be one of {ACCEL_UNITS}, got {units!r}.")
@@ -117,12 +112,10 @@ def raw_per_rad_s(units: str, counts_per_dps: float = COUNTS_PER_DPS) -> float:
     float
         Raw units per rad/s.
     """
-    if units == "rad/s":
-        return 1.0
-    if units == "deg/s":
-        return 180.0 / math.pi
+    if units in GYRO_RAD_S_PER_UNIT:
+        return 1.0 / GYRO_RAD_S_PER_UNIT[units]
     if units == "counts":
-        return counts_per_dps * 180.0 / math.pi
+        return counts_per_dps / GYRO_RAD_S_PER_UNIT["deg/s"]
     raise ValueError(f"Expected `gyro_units` to be one of {GYRO_UNITS}, got {units!r}.")
 
 

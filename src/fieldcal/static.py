@@ -37,6 +37,8 @@ import numpy as np
 
 from fieldcal import stats
 from fieldcal.errors import InputError, InsufficientDataError, option
+from fieldcal.units import GYRO_RAD_S_PER_UNIT
+from fieldcal.units import GYRO_UNITS as RAW_GYRO_UNITS
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -292,8 +294,7 @@ def _window_stats(blocks: Blocks, half: int) -> tuple[np.ndarray, np.ndarray, np
 
 
 #: Values accepted for ``gyro_units``; 'auto' recognises the unit from the data.
-GYRO_UNITS = ("auto", "rad/s", "deg/s", "counts")
-_RAD_S_PER_UNIT = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
+GYRO_UNITS = ("auto", *RAW_GYRO_UNITS)
 #: Still noise density (raw units/√Hz) between rad/s and deg/s. MEMS gyros have 0.003-0.015
 #: °/s/√Hz, i.e. 5e-5-2.6e-4 rad/s/√Hz: 1e-3 is 4x the noisiest in rad/s and 3x under the
 #: quietest in deg/s.
@@ -678,7 +679,7 @@ def _gyro_gate(blocks: Blocks, wmean: np.ndarray, still: np.ndarray, near_still:
         return np.linalg.norm(v - np.sum(v * up, axis=1, keepdims=True) * up, axis=1)
 
     rejected = []
-    per_unit = _RAD_S_PER_UNIT.get(used)
+    per_unit = GYRO_RAD_S_PER_UNIT.get(used)
     if per_unit is not None:
         turn = perpendicular((rate - level) * per_unit)
         moving = turn > settings.gyro_gate_rad_s
