@@ -123,3 +123,54 @@ def test_force_is_not_suggested_for_faces_that_cannot_observe_the_angles(tmp_pat
     assert run(["calibrate", str(log), "-o", str(tmp_path / "f.cal.json")]) == 3
     err = capsys.readouterr().err
     assert "faces only" in err and "--model bias-scale" in err and "--force" not in err
+
+
+def _summary(log: Path, capsys, *options: str) -> str:
+    capsys.readouterr()
+    assert run(["inspect", str(log), *options]) == 0
+    return capsys.readouterr().out
+
+
+def test_offset_binary_counts_are_judged_like_the_same_log_at_zero(tmp_path, capsys):
+    common = ("--units", "counts", "--counts-per-g", "4096", "--quantum", "1", "--poses",
+              "random", "--n-poses", "40", "--hold", "4", "--seed", "7")
+    zero, _ = simulated(tmp_path, "zero", *common)
+    offset, _ = simulated(tmp_path, "offset", *common, "--accel-offset", "32768")
+    at_zero, at_offset = _summary(zero, capsys), _summary(offset, capsys)
+    coverage = [line for line in at_zero.splitlines() if line.startswith("coverage")]
+    assert coverage and coverage[0] in at_offset and "good" in coverage[0]
+    a, b = calibrated(zero), calibrated(offset)
+    cov_a, cov_b = a["quality"]["coverage"], b["quality"]["coverage"]
+    assert cov_b["condition_number"] == pytest.approx(cov_a["condition_number"], rel=1e-9)
+    assert {k: v for k, v in cov_a.items() if k != "condition_number"} == {
+        k: v for k, v in cov_b.items() if k != "condition_number"}
+    assert b["quality"]["cross_validated_weak_folds"] == 0
+    assert b["quality"]["before"]["rms"] == pytest.approx(a["quality"]["before"]["rms"], rel=1e-6)
+    assert np.allclose(np.array(b["model"]["bias"]) - 32768, a["model"]["bias"], atol=1e-6)
+
+
+def test_a_gyro_in_offset_counts_gates_like_one_in_rad_s(tmp_path, capsys):
+    rad, _ = simulated(tmp_path, "rad", "--creep", "2", "--hold", "6")
+    counts, _ = simulated(tmp_path, "counts", "--creep", "2", "--hold", "6", "--gyro-units",
+                          "counts", "--gyro-offset", "32768")
+    in_rad, in_counts = _summary(rad, capsys), _summary(counts, capsys)
+    assert "gyro counts (recognised)" in in_counts
+    assert in_rad.splitlines()[2] == in_counts.splitlines()[2]  # the same poses and rejections
+    # Told the counts are rad/s, the gate finds nothing still, and says which option to check.
+    capsys.readouterr()
+    status = run(["calibrate", str(counts), "-o", str(tmp_path / "c.cal.json"),
+                  "--gyro-units", "rad/s"])
+    captured = capsys.readouterr()
+    assert status == 3 and "rejected by the gyro gate" in captured.err
+    assert "--gyro-units" in captured.err and "Hold the device still" not in captured.err
+
+
+def test_noisier_holds_are_used_with_their_own_noise(tmp_path, capsys):
+    log, truth = simulated(tmp_path, "noisy", "--noisy", "3", "--noisy-factor", "2.5",
+                           "--seed", "4")
+    out = _summary(log, capsys, "--poses")
+    assert "14 static poses used (3 noisier than the rest" in out
+    assert out.count("own (noisier hold)") == 3
+    accel = calibrated(log)
+    error = np.array(accel["model"]["scale"]) - np.array(truth["accel"]["model"]["scale"])
+    assert np.all(np.abs(error) < 4 * np.array(accel["uncertainty"]["scale"]))

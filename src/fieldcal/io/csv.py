@@ -15,12 +15,12 @@ from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TextIO
+from typing import BinaryIO, TextIO
 
 import numpy as np
 
 from fieldcal.errors import FormatError, InputError, option
-from fieldcal.io.files import open_text
+from fieldcal.io.files import open_bytes, open_text
 from fieldcal.recording import CHUNK_ROWS, MIN_RATE_HZ, TRIADS, Chunk, Recording
 
 #: Larger magnitudes are corrupt data (and would overflow the statistics), not readings.
@@ -62,7 +62,8 @@ class CsvLog:
         starts = {name: wanted.index(TRIADS[name][0]) for name in self.triads}
         last_t = -np.inf
         row, line = 0, 2  # data rows so far; file line number of the next line (header = 1)
-        with open_text(self.path) as stream:
+        # Bytes, decoded a block at a time: a text stream decodes several times slower.
+        with open_bytes(self.path) as stream:
             # About ``rows`` lines a block, if they are as long as the header; bounded.
             chars = min(max(1, rows) * max(64, len(stream.readline(MAX_LINE_CHARS + 1))),
                         MAX_BLOCK_CHARS)
@@ -195,29 +196,31 @@ def _bad_line(path: Path, delimiter: str, usecols: list[int], number: int, line:
     return FormatError(f"{where}: fix or remove it.")
 
 
-def _read_block(stream: TextIO, chars: int, path: Path,
+def _read_block(stream: BinaryIO, size: int, path: Path,
                 first_line: int) -> tuple[str, list[str]] | None:
-    """The next whole lines of about ``chars`` characters: their text, and the lines without
-    their line breaks; None at the end.
+    """The next whole lines of about ``size`` bytes: their text, and the lines without their
+    line breaks; None at the end.
 
-    Read as one block, not line by line (several times faster); a line longer than
-    MAX_LINE_CHARS is a FormatError, so memory stays bounded whatever the file holds.
+    Read as one block, not line by line (several times faster), and cut at a line break, so no
+    UTF-8 character is split; a line longer than MAX_LINE_CHARS is a FormatError, so memory
+    stays bounded whatever the file holds.
     """
+    data = stream.read(size)
+    if data and not data.endswith(b"\n"):
+        tail = stream.readline(MAX_LINE_CHARS + 1)
+        if len(tail) > MAX_LINE_CHARS:
+            where = first_line + data.count(b"\n")
+            raise FormatError(f"{path}: a line from line {where} on "
+                              f"is longer than {MAX_LINE_CHARS} characters, the most fieldcal "
+                              "reads (binary data or missing line breaks?): fix or remove it.")
+        data += tail
+    if not data:
+        return None
     try:
-        text = stream.read(chars)
-        if text and not text.endswith("\n"):
-            tail = stream.readline(MAX_LINE_CHARS + 1)
-            if len(tail) > MAX_LINE_CHARS:
-                raise FormatError(f"{path}: a line from line {first_line + text.count(chr(10))} "
-                                  f"on is longer than {MAX_LINE_CHARS} characters, the most "
-                                  "fieldcal reads (binary data or missing line breaks?): fix "
-                                  "or remove it.")
-            text += tail
+        text = data.decode("utf-8")
     except UnicodeDecodeError as err:
         raise FormatError(f"{path} holds bytes that are not UTF-8 text (binary data?): export "
                           "the log as CSV or remove the corrupt rows.") from err
-    if not text:
-        return None
     lines = text.split("\n")
     if lines[-1] == "":
         lines.pop()

@@ -4,16 +4,28 @@ from __future__ import annotations
 
 import errno
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import TextIO
+from typing import BinaryIO, TextIO, TypeVar
 
 from fieldcal.errors import InputError, option
+
+T = TypeVar("T")
 
 
 def open_text(path: Path) -> TextIO:
     """Open a UTF-8 text file for reading (a byte-order mark is dropped); typed errors."""
+    return _opened(path, lambda: open(path, encoding="utf-8-sig", newline=""))
+
+
+def open_bytes(path: Path) -> BinaryIO:
+    """Open a file for reading bytes; typed errors."""
+    return _opened(path, lambda: open(path, "rb"))
+
+
+def _opened(path: Path, opener: Callable[[], T]) -> T:
     try:
-        return open(path, encoding="utf-8-sig", newline="")  # noqa: SIM115 - returned to caller
+        return opener()
     except FileNotFoundError as err:
         raise InputError(f"{path} does not exist: check the path.") from err
     except IsADirectoryError as err:
