@@ -60,7 +60,7 @@ SCENARIOS: dict[str, tuple[str, SimConfig]] = {
     "e": ("as (d) without a gyroscope (accel-only detection)",
           SimConfig(poses="faces-corners", hold_s=10.0, rate_hz=100.0, accel_noise=0.01,
                     creep_poses=2, disturbed_poses=1, gyro=False)),
-    "f": ("as (d) with slow creep 0.2 °/s (under the 0.5 °/s gyro gate; METHODS §7 pitfall 1)",
+    "f": ("as (d) with slow creep 0.2 °/s (under the 0.5 °/s gyro gate; docs/method.md)",
           SimConfig(poses="faces-corners", hold_s=10.0, rate_hz=100.0, accel_noise=0.01,
                     creep_poses=2, disturbed_poses=1, creep_rate_deg_s=0.2)),
 }
@@ -198,7 +198,7 @@ def summarise(scenario: str, results: list[dict]) -> dict:
     rmse = np.sqrt(np.mean(e**2, axis=0))
     bound = np.sqrt(np.mean(crlb, axis=0))
     ratio = rmse / bound
-    ratio_norm = np.sqrt(np.mean(e**2 / crlb, axis=0))  # METHODS §3's √mean(e²/CRLB)
+    ratio_norm = np.sqrt(np.mean(e**2 / crlb, axis=0))  # docs/method.md, step 3's √mean(e²/CRLB)
     ratio_all = rmse / np.sqrt(np.mean([r["crlb_all"] for r in ok], axis=0))
     z = np.abs(e) / sig
     s.update({
@@ -298,7 +298,7 @@ def render(summaries: dict[str, dict], args: argparse.Namespace, elapsed: float,
         "pipeline.analyse_accel(gravity=g) → pipeline.fit_accel(run) (robust, default settings)")
     add("- CRLB per run: accel.cramer_rao(true model, g·true up of each *used* pose "
         "(matched to the true hold by time overlap), σ²_true/n_pose, g)")
-    add("- ratio = RMSE / √mean(CRLB) (1 = efficient); ratio* = √mean(e²/CRLB) (METHODS §3); "
+    add("- ratio = RMSE / √mean(CRLB) (1 = efficient); ratio* = √mean(e²/CRLB) (docs/method.md); "
         "group = RMS over its 3 members. Monte-Carlo standard error of a ratio ≈ ratio/√(2N) "
         f"≈ {100 / math.sqrt(2 * args.runs):.0f} %; of a coverage share ≈ "
         f"{100 * math.sqrt(0.68 * 0.32 / args.runs):.1f} pp per parameter.")

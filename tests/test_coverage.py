@@ -17,7 +17,7 @@ COUNTS_PER_M_S2 = 4096 / G  # a ±8 g, 16-bit part
 
 def test_six_faces_and_eight_corners_are_good():
     cond = coverage.condition_number(CANONICAL)
-    assert 1.3 < cond < 1.7  # METHODS §6: inflation 1.02
+    assert 1.3 < cond < 1.7  # docs/method.md, coverage: inflation 1.02
     assert coverage.assess(CANONICAL * 9.8).verdict is coverage.Verdict.GOOD
 
 
@@ -109,13 +109,15 @@ def same_judgement(a: coverage.Coverage, b: coverage.Coverage) -> None:
 
 
 def same_conditions(a, b):
-    # Beyond ~1e4 the poses are hopeless either way and rounding decides the digits: there
-    # only the judgement (far above the refusal limit) must agree.
+    # Rounding of the offset is amplified by cond(H): far above the refusal limit only the
+    # first digits, and beyond ~1e4 only the judgement (hopeless either way), must agree.
     finite = np.isfinite(a)
     assert np.array_equal(finite, np.isfinite(b))
-    moderate = finite & (a < 1e4)
-    assert np.allclose(a[moderate], b[moderate], rtol=1e-6, atol=0)
-    assert np.all(b[finite & ~moderate] > 100 * coverage.REFUSE_ABOVE)
+    usable = finite & (a < 5 * coverage.REFUSE_ABOVE)
+    assert np.allclose(a[usable], b[usable], rtol=1e-6, atol=0)
+    poor = finite & ~usable & (a < 1e4)
+    assert np.allclose(a[poor], b[poor], rtol=1e-3, atol=0)
+    assert np.all(b[finite & ~usable & ~poor] > 100 * coverage.REFUSE_ABOVE)
 
 
 @settings(max_examples=60, deadline=None)

@@ -41,7 +41,7 @@ def test_structured_factor_has_the_pattern_and_reproduces_the_shape():
 
 
 def test_elongated_ellipsoid_is_fitted_by_the_k_search():
-    # Axis ratio 4: k = 4 alone gives a 66 % radius error (METHODS §2).
+    # Axis ratio 4: k = 4 alone gives a 66 % radius error (docs/method.md, step 2).
     rng = np.random.default_rng(3)
     radii = np.array([1.0, 4.0, 1.5])
     points = sphere(300, rng) * radii + rng.normal(scale=1e-4, size=(300, 3))

@@ -42,7 +42,7 @@ def test_geometric_angles_of_an_orthogonal_triad_are_right_angles():
 
 
 def test_geometric_reading_is_exact(truth):
-    # METHODS §1: exact parameters from the rows of D.
+    # docs/method.md, step 2: exact parameters from the rows of D.
     d = truth.distortion
     geo = truth.geometric()
     assert geo["scale_x"] == pytest.approx(np.linalg.norm(d[0]))

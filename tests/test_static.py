@@ -59,7 +59,7 @@ def test_creep_is_caught_without_a_gyro():
 
 
 def test_quantised_logs_are_still_found():
-    # Noise below one LSB: the window variance is ~0 (METHODS §7 pitfall 4).
+    # Noise below one LSB: the window variance is ~0 (docs/method.md, step 1 pitfall 4).
     sim = simulate(SimConfig(accel_units="counts", accel_noise=0.001, accel_quantum=1.0,
                              gyro=False), np.random.default_rng(5))
     detection, _ = run(sim)

@@ -1,14 +1,14 @@
 """Accelerometer calibration from static pose means.
 
-Closed form first (Li-Griffiths ellipsoid, normalised quadric, structured factor; METHODS §1-2),
+Closed form first (Li-Griffiths ellipsoid, normalised quadric, structured factor; docs/method.md),
 then a maximum-likelihood refinement of the norm residual started from it, then the covariance
-from the Fisher information and a leave-one-pose-out validation (METHODS §3).
+from the Fisher information and a leave-one-pose-out validation (docs/method.md, step 3).
 
 Noise model: each pose mean ``y_i = D u_i + b + n_i`` with ``|u_i| = g`` and ``n_i`` zero-mean
 with covariance ``diag(noise_var[i])`` (raw units²). To first order the norm residual
 ``r_i = |M (y_i − b)| − g`` has variance ``(Mᵀẑ_i)ᵀ Σ_i (Mᵀẑ_i)``, and weighted least squares on
 it is the maximum-likelihood estimate with the pose directions eliminated; its normal matrix is
-the Fisher information ``I(θ) = Σ Jᵢᵀ nᵢ nᵢᵀ Jᵢ / σᵢ²`` of METHODS §3.
+the Fisher information ``I(θ) = Σ Jᵢᵀ nᵢ nᵢᵀ Jᵢ / σᵢ²`` of docs/method.md, step 3.
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ class AccelCalibration:
 
 # -- closed forms -----------------------------------------------------------------------------
 def closed_form(means: np.ndarray, gravity: float) -> AccelModel:
-    """Guess-free full model from pose means (METHODS §1): LG fit, normalise, structured factor.
+    """Guess-free full model from pose means (docs/method.md): LG fit, normalise, structured factor.
 
     Parameters
     ----------
@@ -284,7 +284,7 @@ def cramer_rao(model: AccelModel, accel_m_s2: np.ndarray, noise_var: np.ndarray,
                kind: ModelKind = ModelKind.FULL) -> np.ndarray:
     """Cramér-Rao bound (9, 9) for poses with true accelerations ``accel_m_s2`` (N, 3), |a| = g.
 
-    The pose directions are nuisance parameters, eliminated as in METHODS §3; ``noise_var``
+    The pose directions are nuisance parameters, eliminated as in docs/method.md; ``noise_var``
     (N, 3) is the variance of each pose mean, raw units². Fixed parameters get zero rows.
     """
     noise_var = np.asarray(noise_var, dtype=float)

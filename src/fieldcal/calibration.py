@@ -27,7 +27,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -38,8 +38,7 @@ from fieldcal.model import ANGLES, BIAS, PARAMETER_NAMES, SCALE, AccelModel, Mod
 ANGLE_NAMES = PARAMETER_NAMES[ANGLES]
 
 
-@dataclass(frozen=True)
-class ErrorSummary:
+class ErrorSummary(NamedTuple):
     """RMS and largest absolute value of a set of errors, in the calibrated unit."""
 
     rms: float
@@ -60,9 +59,8 @@ class ErrorSummary:
                                                       max_abs=float(data["max_abs"]))
 
 
-@dataclass(frozen=True, kw_only=True)
-class CoverageSummary:
-    """How well the poses spread (METHODS §6): see :mod:`fieldcal.coverage`."""
+class CoverageSummary(NamedTuple):
+    """How well the poses spread (docs/method.md, coverage): see :mod:`fieldcal.coverage`."""
 
     poses: int
     condition_number: float  #: cond(H); inf when a parameter is unobservable
@@ -72,16 +70,14 @@ class CoverageSummary:
     reasons: tuple[str, ...] = ()
 
 
-@dataclass(frozen=True)
-class DroppedPose:
+class DroppedPose(NamedTuple):
     """A pose the robust step left out: its time span and why."""
 
     interval: tuple[float, float]
     reason: str
 
 
-@dataclass(frozen=True, kw_only=True)
-class AccelQuality:
+class AccelQuality(NamedTuple):
     """What judges an accelerometer calibration; errors are norm errors in m/s²."""
 
     residual: ErrorSummary | None  #: on the fitted poses

@@ -1,4 +1,4 @@
-"""Pose coverage: can these orientations observe every parameter? (METHODS §6)
+"""Pose coverage: can these orientations observe every parameter? (docs/method.md, coverage)
 
 For each pose the direction û of its mean about the centre of the pose means (see
 :func:`estimate_centre`) gives a row
@@ -235,7 +235,7 @@ def assess(means: np.ndarray, *, n_columns: int = 9,
            unused: Sequence[tuple[np.ndarray, str]] = ()) -> Coverage:
     """Verdict on a pose set from its raw means (N, 3), with advice on what to add.
 
-    Thresholds (METHODS §6): at least 12 poses for the full model; cond(H) < 5 good,
+    Thresholds (docs/method.md, coverage): at least 12 poses for the full model; cond(H) < 5 good,
     5-20 marginal (a warning), above 20 insufficient. Directions and octants are about
     ``centre`` (a :class:`Centre`, a point (3,) in raw units, or None for
     :func:`estimate_centre`), so a constant offset or a change of unit changes nothing.

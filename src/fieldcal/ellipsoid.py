@@ -2,7 +2,7 @@
 
 The quadric is ``xᵀ A x + 2 pᵀ x + h = 0``. The fit is done on points centred on their mean and
 scaled by their RMS radius; the Li-Griffiths constraint uses only rotation invariants of A, so
-this normalisation changes the conditioning, not the answer (METHODS §2).
+this normalisation changes the conditioning, not the answer (docs/method.md, step 2).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ class Quadric:
 
     @property
     def shape(self) -> np.ndarray:
-        """F = A/k with k = pᵀA⁻¹p − h, so that (x − g₀)ᵀ F (x − g₀) = 1 (METHODS §1)."""
+        """F = A/k with k = pᵀA⁻¹p − h, so that (x − g₀)ᵀ F (x − g₀) = 1 (docs/method.md)."""
         k = self.p @ np.linalg.solve(self.a, self.p) - self.h
         return self.a / k
 
@@ -49,7 +49,7 @@ class Quadric:
 
 
 def _constraint(k: float) -> np.ndarray:
-    """C₁(k) with v₁ᵀC₁v₁ = kJ − I² for v₁ = [a, b, c, f, g, h] (METHODS §2)."""
+    """C₁(k) with v₁ᵀC₁v₁ = kJ − I² for v₁ = [a, b, c, f, g, h] (docs/method.md, step 2)."""
     t = k / 2.0 - 1.0
     c1 = np.zeros((6, 6))
     c1[:3, :3] = t
@@ -113,7 +113,7 @@ def fit(points: np.ndarray) -> Quadric:
     Notes
     -----
     k = 4 guarantees an ellipsoid but biases fits whose shortest radius is under half the
-    longest (METHODS §2); when the k = 4 fit is that elongated, k is raised by bisection to the
+    longest (docs/method.md); when the k = 4 fit is that elongated, k is raised by bisection to the
     largest value that still gives an ellipsoid.
     """
     points = np.asarray(points, dtype=float)
@@ -166,7 +166,7 @@ def structured_factor(shape: np.ndarray) -> np.ndarray:
     """E with EᵀE = F and the zero pattern [[*,0,*],[*,*,*],[0,0,*]], positive diagonal.
 
     The pattern is P·U·P with U upper triangular and P the x↔y swap, so P·F·P = RᵀR (upper
-    Cholesky) and E = P·R·P (METHODS §1). Unique once the diagonal is positive.
+    Cholesky) and E = P·R·P (docs/method.md, step 2). Unique once the diagonal is positive.
     """
     swap = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     try:

@@ -131,11 +131,11 @@ class AccelModel:
 
     @property
     def correction(self) -> np.ndarray:
-        """M = D⁻¹ in closed form (METHODS §1), shape (3, 3); m/s^2 per raw unit."""
+        """M = D⁻¹ in closed form (docs/method.md, step 2), shape (3, 3); m/s^2 per raw unit."""
         return corrections(self.as_vector()[None])[0]
 
     def geometric(self) -> dict[str, float]:
-        """Exact geometric reading of D (METHODS §1), angles in degrees.
+        """Exact geometric reading of D (docs/method.md, step 2), angles in degrees.
 
         ``alpha``: tilt of the sensor x axis towards z in the platform x-z plane;
         ``beta``: tilt of the sensor y axis towards x; ``gamma``: tilt of y towards z.
@@ -174,7 +174,7 @@ class AccelModel:
 
 
 def corrections(thetas: np.ndarray) -> np.ndarray:
-    """M = D⁻¹ for a batch of parameter vectors (K, 9), shape (K, 3, 3) (METHODS §1):
+    """M = D⁻¹ for a batch of parameter vectors (K, 9), shape (K, 3, 3) (docs/method.md, step 2):
     [[1/Sx, 0, −α/Sz], [−β/Sx, 1/Sy, (αβ − γ)/Sz], [0, 0, 1/Sz]]."""
     sx, sy, sz, alpha, beta, gamma = np.asarray(thetas, dtype=float)[:, 3:].T
     m = np.zeros((len(sx), 3, 3))

@@ -62,8 +62,7 @@ BURST_RATIO = 0.5
 
 
 # -- shared steps ------------------------------------------------------------------------------
-@dataclass(frozen=True, kw_only=True, eq=False)
-class Reduced:
+class Reduced(NamedTuple):
     """A recording reduced to blocks for detection (``static.Blocks``), with its rate."""
 
     blocks: static.Blocks
@@ -288,7 +287,7 @@ def _raw_scale(means: np.ndarray, judged: coverage.Coverage, raw_units: str,
 
 
 def predicted_sigma(run: AccelRun) -> np.ndarray | None:
-    """1-σ of every parameter that these poses can deliver, before any fit (METHODS §6).
+    """1-σ of every parameter that these poses can deliver, before any fit (docs/method.md).
 
     The Cramér-Rao bound at a nominal model (bias at the centre of the pose means, equal
     scales from their median distance to it, orthogonal axes) for the pose directions about

@@ -15,7 +15,7 @@ angular rate from ``R(t)`` plus the Earth rate,
 ``raw_g = k·(diag(s_g)·(ω + R(t)ᵀ Ω_ie) + b_g + n_g) + offset_g``, with ``k`` the raw units per
 rad/s (1 for rad/s, 180/π for deg/s, counts per °/s · 180/π for counts).
 
-The simulator can reproduce the pitfalls of METHODS §3, §6 and §7: degenerate pose sets
+The simulator can reproduce the pitfalls of docs/method.md: degenerate pose sets
 (faces, corners, caps), slow creep that looks static to a variance detector, knocks inside a
 hold, holds noisier than the rest, quantised and saturated readings; and the layouts of real
 logs: offset-binary counts, gyro columns in deg/s or counts, time stamps that come in bursts
@@ -398,7 +398,7 @@ class SimConfig:
         direction, so the device ends each move at rest.
     creep_poses : int
         Number of holds (chosen at random, never the first) during which the device rotates
-        slowly about a horizontal world axis: the METHODS §7 pitfall 1.
+        slowly about a horizontal world axis: the docs/method.md, step 1: slow creep.
     creep_rate_deg_s : float
         Rate of that rotation, deg/s.
     disturbed_poses : int

@@ -1,4 +1,4 @@
-"""Static-interval detection on continuous logs (after imu_tk, with the fixes of METHODS §7).
+"""Static-interval detection on continuous logs (after imu_tk, with the fixes of docs/method.md).
 
 The recording is first reduced to fixed-length blocks of samples (count, mean, sum of squared
 deviations, min, max per axis, mean gyro), chunk by chunk, so a long log is detected in memory

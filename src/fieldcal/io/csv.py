@@ -68,9 +68,8 @@ class CsvLog:
             chars = min(max(1, rows) * max(64, len(stream.readline(MAX_LINE_CHARS + 1))),
                         MAX_BLOCK_CHARS)
             while block := _read_block(stream, chars, self.path, line):
-                text, lines = block
-                data, line_at = self._read_rows(text, lines, usecols, line)
-                line += len(lines)
+                data, line_at = self._read_rows(block, usecols, line)
+                line += len(block)
                 if data.shape[0] == 0:
                     continue  # blank lines only
                 values = dict(zip(wanted, data.T, strict=True))
@@ -93,35 +92,34 @@ class CsvLog:
         if row == 0:
             raise FormatError(f"{self.path} has a header but no data rows: record a log first.")
 
-    def _read_rows(self, text: str, lines: list[str], usecols: list[int],
+    def _read_rows(self, lines: list[str], usecols: list[int],
                    first_line: int) -> tuple[np.ndarray, Callable[[int], int]]:
-        """Parse ``lines`` (of ``text``: file lines from number ``first_line`` on; blank
-        lines are skipped).
+        """Parse ``lines`` (file lines from number ``first_line`` on; blank lines are
+        skipped).
 
         Returns the (n, len(usecols)) values and the file line number of each parsed row.
         Every row must have the header's number of fields and finite values within
         MAX_ABS_VALUE.
         """
         fields = len(self.header)
-        # numpy refuses a row too short for the columns it reads; so when it reads them all, a
-        # block with the right number of delimiters in total has no row too long either.
-        if (len(usecols) == fields
-                and text.count(self.delimiter) == len(lines) * (fields - 1)):
-            kept = None
-        else:
-            _refuse_long_lines(lines, first_line, self.path)
-            kept = _data_lines(lines, self.delimiter, self.header, lambda i: first_line + i,
-                               self.path)
+        if len(usecols) == fields:
+            # Parsing whole rows, numpy itself refuses a row with more or fewer fields than
+            # the first, and skips blank lines: the good path needs no check of its own.
+            data = _parse_lines(lines, self.delimiter, usecols, every_column=True)
+            if data is not None and len(data) == len(lines):
+                _check_values(data, self.path, lambda i: first_line + i)
+                return data, lambda i: first_line + i
+        _refuse_long_lines(lines, first_line, self.path)
+        kept = _data_lines(lines, self.delimiter, self.header, lambda i: first_line + i,
+                           self.path)
         if kept is not None:
             lines = [lines[i] for i in kept]
 
         def line_at(index: int) -> int:
             return first_line + (index if kept is None else kept[index])
 
-        data = _parse_lines(lines, self.delimiter, usecols, every_column=kept is None
-                            and len(usecols) == fields)
+        data = _parse_lines(lines, self.delimiter, usecols, every_column=len(usecols) == fields)
         if data is None:
-            _refuse_long_lines(lines, first_line, self.path)
             index = _first_bad_line(lines, self.delimiter, usecols)
             raise _bad_line(self.path, self.delimiter, usecols, line_at(index), lines[index],
                             self.header)
@@ -196,10 +194,9 @@ def _bad_line(path: Path, delimiter: str, usecols: list[int], number: int, line:
     return FormatError(f"{where}: fix or remove it.")
 
 
-def _read_block(stream: BinaryIO, size: int, path: Path,
-                first_line: int) -> tuple[str, list[str]] | None:
-    """The next whole lines of about ``size`` bytes: their text, and the lines without their
-    line breaks; None at the end.
+def _read_block(stream: BinaryIO, size: int, path: Path, first_line: int) -> list[str]:
+    """The next whole lines of about ``size`` bytes, without their line breaks; none at the
+    end.
 
     Read as one block, not line by line (several times faster), and cut at a line break, so no
     UTF-8 character is split; a line longer than MAX_LINE_CHARS is a FormatError, so memory
@@ -215,7 +212,7 @@ def _read_block(stream: BinaryIO, size: int, path: Path,
                               "reads (binary data or missing line breaks?): fix or remove it.")
         data += tail
     if not data:
-        return None
+        return []
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as err:
@@ -224,7 +221,7 @@ def _read_block(stream: BinaryIO, size: int, path: Path,
     lines = text.split("\n")
     if lines[-1] == "":
         lines.pop()
-    return text, lines
+    return lines
 
 
 def read_lines(stream: TextIO, rows: int | None, path: Path, *,
