@@ -17,7 +17,7 @@ import enum
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -82,8 +82,7 @@ def condition_number(directions: np.ndarray, n_columns: int = 9) -> float:
 
 
 # -- the centre of the pose means ---------------------------------------------------------------
-@dataclass(frozen=True, kw_only=True, eq=False)
-class Centre:
+class Centre(NamedTuple):
     """Where the pose means are centred and how they are made round, before any fit.
 
     Attributes
@@ -217,8 +216,7 @@ def leave_one_out_conditions(means: np.ndarray, n_columns: int = 9, *,
         return np.where(s[:, -1] > 1e-12 * s[:, 0], s[:, 0] / s[:, -1], np.inf)
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
-class Coverage:
+class Coverage(NamedTuple):
     """Verdict of :func:`assess`; ``centre`` is where the directions were taken from."""
 
     poses: int

@@ -7,7 +7,7 @@ this normalisation changes the conditioning, not the answer (docs/method.md, ste
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -17,8 +17,7 @@ from fieldcal.errors import FitError
 MIN_POINTS = 10
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
-class Quadric:
+class Quadric(NamedTuple):
     """``xᵀ A x + 2 pᵀ x + h = 0``; A shape (3, 3) symmetric, p shape (3,), h a float.
 
     The overall scale and sign are arbitrary.

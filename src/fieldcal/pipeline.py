@@ -507,8 +507,7 @@ def point_set_verdict(reduced: Reduced, points: bool | None) -> points_.PointSet
     return verdict if verdict.is_point_set else None
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
-class PointRun:
+class PointRun(NamedTuple):
     """An accelerometer calibrated from a point set; ``fit`` is None until fitted."""
 
     reduced: Reduced
@@ -561,7 +560,7 @@ def fit_points(run: PointRun, *, force: bool = False) -> PointRun:
             f"{len(fit.rejected_rows)} rows ({100 * len(fit.rejected_rows) / len(run.samples):.0f}"
             " %) were rejected, the most allowed, and more exceed the limit: much of the "
             "recording is disturbed (motion, a motor, a steel desk)"), stacklevel=2)
-    fitted = dataclasses.replace(run, fit=fit)
+    fitted = run._replace(fit=fit)
     if run.coverage.verdict is not coverage.Verdict.GOOD:
         warnings.warn(FieldcalWarning(f"coverage of the point set is "
                                       f"{run.coverage.verdict.value}: "

@@ -132,8 +132,7 @@ class Rejection(NamedTuple):
     mean: np.ndarray  #: raw accel mean of the interval, shape (3,): the orientation it held
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
-class Detection:
+class Detection(NamedTuple):
     poses: list[Pose]
     rejected: list[Rejection]
     threshold: float  #: accepted window variance (trace), raw units²
@@ -143,7 +142,7 @@ class Detection:
     sample_count: int
     #: Gyro still level (median over accel-still windows), rad/s; None without a gyro or when
     #: its unit is not physical (counts, unknown).
-    gyro_bias: np.ndarray | None = field(default=None)
+    gyro_bias: np.ndarray | None = None
     #: Still stretches shorter than the shortest pose kept (min_pose_s after trimming).
     too_short: int = 0
     #: Gyro unit the gate used: 'rad/s', 'deg/s', 'counts' or 'unknown' (None without a gyro);
