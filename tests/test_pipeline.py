@@ -5,6 +5,7 @@ import pytest
 from conftest import recording_of
 
 from fieldcal import pipeline
+from fieldcal.errors import InputError
 from fieldcal.recording import Recording
 from fieldcal.simulate import SimConfig, simulate
 
@@ -104,3 +105,15 @@ def test_every_triad_is_reduced_alongside_the_accelerometer():
         rows = slice(int(blocks.start[k]), int(blocks.end[k]))
         assert np.allclose(blocks.means["mag"][k], mag[rows].mean(axis=0))
         assert np.allclose(blocks.gyro_mean[k], sim.gyro_raw[rows].mean(axis=0))
+
+
+def test_detection_runs_on_a_magnetometer_when_there_is_no_accelerometer():
+    # At rest a magnetometer reads a fixed vector too: the shared step serves a mag-only log.
+    sim = simulate(SimConfig(hold_s=5), np.random.default_rng(13))
+    recording = Recording.from_arrays(t=sim.t_s, mag=sim.accel_raw / 20.0, gyro=sim.gyro_raw)
+    reduced = pipeline.reduce(recording)
+    assert reduced.primary == "mag" and set(reduced.blocks.means) == {"gyro"}
+    assert len(pipeline.detect(reduced).poses) == len(sim.holds)
+    gyro_only = Recording.from_arrays(t=sim.t_s, gyro=sim.gyro_raw)
+    with pytest.raises(InputError, match="only a gyroscope"):
+        pipeline.reduce(gyro_only)

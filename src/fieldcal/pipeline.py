@@ -44,6 +44,9 @@ from fieldcal.recording import MIN_RATE_HZ, Recording
 if TYPE_CHECKING:
     from fieldcal import points as points_
 
+#: Triads static detection runs on, by preference: at rest each reads a fixed vector.
+DETECTED_ON = ("accel", "mag")
+
 #: Smallest typical accelerometer norm fieldcal computes with (squares stay normal floats).
 SMALLEST_READING = 1e-100
 
@@ -70,17 +73,21 @@ class Reduced(NamedTuple):
     timed: bool
     source: str
     gyro_units: str = "auto"  #: raw unit of the gyro columns, as stated ('auto' when not)
+    primary: str = "accel"  #: the triad whose statistics the blocks keep (``Blocks.mean``)
 
 
 def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
            *, per_sample: bool = False) -> Reduced:
     """Stream a recording into blocks; the rate comes from the first chunk's time stamps.
 
+    The detector's triad (``Reduced.primary``) is the accelerometer, or without one the
+    magnetometer: at rest both read a fixed vector. Every other triad gets its block means.
     ``per_sample`` makes every block one sample (a point set: every row an observation).
     """
-    if "accel" not in recording.triads:
-        raise InputError(f"{recording.source} has no accelerometer columns ax, ay, az: "
-                         "static detection needs them.")
+    primary = next((name for name in DETECTED_ON if name in recording.triads), None)
+    if primary is None:
+        raise InputError(f"{recording.source} holds only a gyroscope: telling rest from motion "
+                         "needs an accelerometer (ax, ay, az) or a magnetometer (mx, my, mz).")
     chunks = iter(recording.chunks())
     first = next(chunks, None)
     if first is None:
@@ -91,13 +98,13 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings))
     for chunk in itertools.chain([first], chunks):
         # Raw gyro: the detector recognises its unit and gates on it.
-        accumulator.feed(chunk.t, chunk.triads["accel"],
+        accumulator.feed(chunk.t, chunk.triads[primary],
                          {name: values for name, values in chunk.triads.items()
-                          if name != "accel"})
+                          if name != primary})
     blocks = accumulator.finish()
-    _check_signal(blocks, recording.source)
+    _check_signal(blocks, recording.source, primary)
     return Reduced(blocks=blocks, rate_hz=rate, timed=recording.timed, source=recording.source,
-                   gyro_units=recording.units.get("gyro", "auto"))
+                   gyro_units=recording.units.get("gyro", "auto"), primary=primary)
 
 
 def _rate_from_stamps(t: np.ndarray, name: str) -> float:
@@ -147,16 +154,16 @@ def _slow_time(name: str, step: float, first: float) -> str:
             f"be in seconds {advice}, and static detection needs at least {MIN_RATE_HZ:g} Hz.")
 
 
-def _check_signal(blocks: static.Blocks, name: str) -> None:
+def _check_signal(blocks: static.Blocks, name: str, triad: str) -> None:
     low, high = blocks.low.min(axis=0), blocks.high.max(axis=0)
     flat = np.flatnonzero(high - low <= 0)
     if len(flat):
-        raise InputError(f"{name}: accel axis {', '.join('xyz'[k] for k in flat)} is "
+        raise InputError(f"{name}: {triad} axis {', '.join('xyz'[k] for k in flat)} is "
                          "constant over the whole log (stuck or disconnected sensor?).")
     # A typical reading, not the largest: one spike must not make the rest look like zero.
     level = float(stats.median(np.linalg.norm(blocks.mean, axis=1)))
     if not level > SMALLEST_READING:
-        raise InputError(f"{name}: the accelerometer reads almost nothing (median norm "
+        raise InputError(f"{name}: the {triad} reads almost nothing (median norm "
                          f"{level:.3g}): a disconnected sensor, or values in a unit too small to "
                          "compute with; rescale them.")
 
