@@ -90,7 +90,7 @@ def test_an_offset_binary_log_is_judged_and_calibrated_as_the_same_log_minus_mid
     assert np.allclose(shifted_sigma, shifted_fit.calibration.sigma, rtol=0.1)
     assert not shifted_fit.weak_folds.any() and np.all(np.isfinite(
         shifted_fit.calibration.cross_validated))
-    assert shifted.nominal_zero == 32768.0 and plain.nominal_zero == 0.0
+    assert shifted.scale.nominal_zero == 32768.0 and plain.scale.nominal_zero == 0.0
     assert np.allclose(shifted.before, plain.before, rtol=1e-6)
     assert 0.05 < np.sqrt(np.mean(shifted.before**2)) < 1.0  # m/s², the uncalibrated error
 

@@ -212,8 +212,7 @@ class AccelRun:
     poses: list[static.Pose]
     coverage: coverage.Coverage
     noise_per_sample: np.ndarray  #: pooled per-axis variance, raw units²
-    units: str
-    raw_per_m_s2: float | None  #: raw units per m/s² when the raw unit is physical
+    scale: RawScale  #: the raw unit, and what reads the norm before calibration
     gravity: float
     kind: ModelKind
     calibration: AccelCalibration | None = None
@@ -224,20 +223,16 @@ class AccelRun:
     notes: list[str] = field(default_factory=list)
     #: The gyro's unit was stated (not recognised from the data).
     gyro_units_given: bool = False
-    #: Counts: the nominal sensitivity (counts per m/s²) and zero (counts) of a standard part.
-    nominal_per_m_s2: float | None = None
-    nominal_zero: float = 0.0
-    #: Why ``before`` is None, one line ("" when it is not).
-    before_unavailable: str = ""
+
+    @property
+    def units(self) -> str:
+        """The raw unit of the accelerometer."""
+        return self.scale.units
 
     @property
     def before(self) -> np.ndarray | None:
-        """Norm error of the used poses, m/s², read with the nominal zero and sensitivity."""
-        per_m_s2 = self.raw_per_m_s2 if self.raw_per_m_s2 is not None else self.nominal_per_m_s2
-        if per_m_s2 is None:
-            return None
-        means = np.array([p.mean for p in self.poses]) - self.nominal_zero
-        return np.linalg.norm(means, axis=1) / per_m_s2 - self.gravity
+        """Norm error of the used poses before calibration, m/s², when a scale is known."""
+        return self.scale.norm_error(np.array([p.mean for p in self.poses]), self.gravity)
 
 
 def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: float,
@@ -253,11 +248,8 @@ def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: flo
     blocks = reduced.blocks
     noise = static.pooled_noise(poses, floor=blocks.quantum**2 / 12 + settings.accel_noise**2)
     return AccelRun(detection=detection, poses=poses, coverage=judged,
-                    noise_per_sample=noise, units=scale.units,
-                    raw_per_m_s2=scale.raw_per_m_s2, gravity=gravity, kind=kind,
+                    noise_per_sample=noise, scale=scale, gravity=gravity, kind=kind,
                     notes=recording_notes(detection, poses),
-                    nominal_per_m_s2=scale.nominal_per_m_s2, nominal_zero=scale.nominal_zero,
-                    before_unavailable=scale.before_unavailable,
                     gyro_units_given=reduced.gyro_units != "auto")
 
 
@@ -273,6 +265,14 @@ class RawScale(NamedTuple):
     nominal_per_m_s2: float | None  #: counts: a standard sensitivity, when one fits
     nominal_zero: float  #: counts: the zero (0 or mid-scale) of that reading
     before_unavailable: str  #: why there is no "before" figure ('' when there is)
+
+    def norm_error(self, raw: np.ndarray, gravity: float) -> np.ndarray | None:
+        """|raw| read at the nominal zero and sensitivity, minus gravity, m/s², (N,); None
+        without a scale."""
+        per_m_s2 = self.raw_per_m_s2 if self.raw_per_m_s2 is not None else self.nominal_per_m_s2
+        if per_m_s2 is None:
+            return None
+        return np.linalg.norm(raw - self.nominal_zero, axis=1) / per_m_s2 - gravity
 
 
 def _raw_scale(means: np.ndarray, judged: coverage.Coverage, raw_units: str,
@@ -492,7 +492,7 @@ def accel_result(run: AccelRun) -> AccelResult:
                       for d in run.dropped),
         birge_ratio=cal.birge_ratio, inflated=cal.inflated)
     return AccelResult(model=cal.model, kind=cal.kind, covariance=cal.covariance,
-                       units=run.units, reference_norm=run.gravity,
+                       units=run.scale.units, reference_norm=run.gravity,
                        intervals=tuple(span for p in run.poses for span in p.spans),
                        intervals_unit="s" if run.detection.timed else "samples",
                        quality=quality)
@@ -533,12 +533,8 @@ class PointRun(NamedTuple):
     @property
     def before(self) -> np.ndarray | None:
         """Norm error of the kept rows before calibration, m/s², when a scale is known."""
-        scale = self.scale
-        per_m_s2 = scale.raw_per_m_s2 or scale.nominal_per_m_s2
-        if per_m_s2 is None:
-            return None
         rows = self.samples if self.fit is None else self.samples[self.fit.kept]
-        return np.linalg.norm(rows - scale.nominal_zero, axis=1) / per_m_s2 - self.gravity
+        return self.scale.norm_error(rows, self.gravity)
 
 
 def analyse_points(reduced: Reduced, verdict: points_.PointSetVerdict, *, gravity: float,

@@ -95,11 +95,9 @@ def predicted_lines(run: AccelRun, sigma: np.ndarray | None) -> list[str]:
 
 def _scale_factor(run: AccelRun | PointRun) -> tuple[float, str]:
     """Multiplier from raw units per m/s^2 to the printed scale unit, and its label."""
-    raw_per_m_s2 = run.scale.raw_per_m_s2 if isinstance(run, PointRun) else run.raw_per_m_s2
-    if raw_per_m_s2 is not None:
-        return 1 / raw_per_m_s2, "scale factor (1 = ideal)"
-    units = run.scale.units if isinstance(run, PointRun) else run.units
-    return STANDARD_GRAVITY_M_S2, f"{units} per g"
+    if run.scale.raw_per_m_s2 is not None:
+        return 1 / run.scale.raw_per_m_s2, "scale factor (1 = ideal)"
+    return STANDARD_GRAVITY_M_S2, f"{run.scale.units} per g"
 
 
 def pose_lines(run: AccelRun) -> list[str]:
@@ -128,8 +126,7 @@ def calibration_lines(run: AccelRun) -> list[str]:
     if cal is None:
         return []
     lines = parameter_lines(run, cal.model, cal.sigma, cal.kind)
-    why = f" ({run.before_unavailable})" if run.before is None and run.before_unavailable else ""
-    lines.append(f"norm error [m/s^2]  before: {_errors(run.before)}{why}")
+    lines.append(_before_line(run))
     lines.append(f"                    after (fitted poses): {_errors(cal.residuals)}")
     predicted = ("" if cal.cross_validated is None or np.all(np.isfinite(cal.cross_validated))
                  else f", {int(np.isfinite(cal.cross_validated).sum())} of "
@@ -150,7 +147,7 @@ def calibration_lines(run: AccelRun) -> list[str]:
 def parameter_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarray,
                     kind: ModelKind) -> list[str]:
     """The model's parameters with their 1σ, in the raw unit and as scale factors."""
-    unit = run.scale.units if isinstance(run, PointRun) else run.units
+    unit = run.scale.units
     lines = [f"model     {kind.value}; calibrated = M (raw - b), in m/s^2"]
     bias = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in zip("xyz", model.bias, sigma[BIAS],
                                                                    strict=True))
@@ -196,9 +193,7 @@ def point_calibration_lines(run: PointRun) -> list[str]:
     if fit is None:
         return []
     lines = parameter_lines(run, fit.model, fit.sigma, fit.kind)
-    why = (f" ({run.scale.before_unavailable})" if run.before is None
-           and run.scale.before_unavailable else "")
-    lines.append(f"norm error [m/s^2]  before: {_errors(run.before)}{why}")
+    lines.append(_before_line(run))
     lines.append(f"                    after (fitted rows): {_errors(fit.residuals[fit.kept])}")
     held_out = (f"k-fold ({fit.folds} contiguous blocks)" if fit.folds else "k-fold")
     lines.append(f"                    cross-validated, {held_out}: "
@@ -207,3 +202,9 @@ def point_calibration_lines(run: PointRun) -> list[str]:
     lines.append(f"noise     {fit.noise_per_sample:.3g} {unit} per axis per sample, from the "
                  "residuals (the uncertainties are scaled to them)")
     return lines
+
+
+def _before_line(run: AccelRun | PointRun) -> str:
+    why = run.scale.before_unavailable
+    reason = f" ({why})" if run.before is None and why else ""
+    return f"norm error [m/s^2]  before: {_errors(run.before)}{reason}"
