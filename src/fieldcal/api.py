@@ -21,7 +21,7 @@ from fieldcal.recording import Recording
 
 def read(path: str | Path, *, columns: Mapping[str, str] | None = None,
          rate_hz: float | None = None, units: Mapping[str, str] | None = None) -> Recording:
-    """Open a log (SPEC's CSV: ``t``, ``ax ay az``, ``gx gy gz``, ``mx my mz``).
+    """Open a log (the canonical CSV: ``t``, ``ax ay az``, ``gx gy gz``, ``mx my mz``).
 
     Parameters
     ----------

@@ -1,7 +1,7 @@
 """Calibration objects: one result per triad, applied to raw readings, saved and loaded.
 
 A :class:`Calibration` holds an :class:`AccelResult` (gyroscope and magnetometer results join
-it as siblings). Each result carries SPEC's correction ``calibrated = matrix @ (raw - offset)``,
+it as siblings). Each result carries the correction ``calibrated = matrix @ (raw - offset)``,
 the model parameters with their 1σ, and what judges the fit (``quality``). ``to_dict`` and
 ``from_dict`` are the calibration file's layout (docs/calibration-file.md);
 :mod:`fieldcal.io.calfile` validates and stores those dictionaries.
@@ -96,7 +96,7 @@ def _finite_or_none(value: float) -> float | None:
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class AccelResult:
-    """An accelerometer calibration (SPEC's ``sensors.accel``).
+    """An accelerometer calibration (the file's ``sensors.accel``).
 
     Attributes
     ----------
@@ -202,7 +202,7 @@ class AccelResult:
 
     @staticmethod
     def from_dict(data: Mapping[str, Any]) -> AccelResult:
-        """From a ``sensors.accel`` object (schema-valid); FormatError when M breaks SPEC's
+        """From a ``sensors.accel`` object (schema-valid); FormatError when M breaks the model's
         zero pattern (not an accelerometer calibration in fieldcal's convention)."""
         model = _accel_model(data)
         uncertainty = data.get("uncertainty", {})

@@ -1,6 +1,6 @@
 """The ``fieldcal`` command. The only module that touches argv, stdout, stderr and exit codes.
 
-Exit status (SPEC.md): 0 success; 2 unusable input or arguments; 3 input usable but the
+Exit status (README, "Commands"): 0 success; 2 unusable input or arguments; 3 input usable but the
 calibration refused; 1 only for a bug. Heavy modules are imported inside the commands so that
 ``fieldcal --help`` and start-up stay fast.
 """

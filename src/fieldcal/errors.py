@@ -1,7 +1,7 @@
 """Typed errors and warnings of fieldcal.
 
 Every user-facing failure is one of these; ``fieldcal.cli`` maps them to the exit codes of
-SPEC.md in one place (2: unusable input or arguments, 3: usable input, calibration refused).
+the README in one place (2: unusable input or arguments, 3: usable input, calibration refused).
 
 A message that suggests an option names it with :func:`option`, so that each interface says
 it in its own words: the command line as ``--force``, the Python API as ``force=True``.

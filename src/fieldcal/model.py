@@ -1,4 +1,4 @@
-"""The accelerometer error model of SPEC.md and its conversions.
+"""The accelerometer error model (docs/model.md) and its conversions.
 
 .. math::
 
@@ -95,7 +95,7 @@ class AccelModel:
 
     @staticmethod
     def from_correction(matrix: np.ndarray, offset: np.ndarray) -> AccelModel:
-        """Build from SPEC's correction ``calibrated = matrix @ (raw - offset)``.
+        """Build from the calibration file's correction ``calibrated = matrix @ (raw - offset)``.
 
         Raises
         ------

@@ -16,7 +16,7 @@ import numpy as np
 
 from fieldcal.errors import InputError
 
-#: Triad names, in the order of SPEC's canonical columns, and those columns.
+#: Triad names, in the order of the canonical CSV's columns, and those columns.
 TRIADS = {"accel": ("ax", "ay", "az"), "gyro": ("gx", "gy", "gz"), "mag": ("mx", "my", "mz")}
 
 #: Rows per chunk: large enough to amortise parsing, small enough to bound memory.

@@ -644,7 +644,7 @@ class Simulation:
         -------
         dict
             ``accel``: units, ``counts_per_g`` (None unless counts), ``zero_offset``, reference
-            norm (gravity, m/s^2), SPEC correction ``calibrated = matrix · (raw − offset)``
+            norm (gravity, m/s^2), correction ``calibrated = matrix · (raw − offset)``
             (the offset includes ``zero_offset``), model parameters (bias likewise), noise
             standard deviation in raw units (``noisy_noise_std`` in noisy holds), quantum and
             range (None when unlimited, and applied before ``zero_offset``). ``gyro``: units,

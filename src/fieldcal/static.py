@@ -612,7 +612,7 @@ def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
                     settings: DetectorSettings) -> Detection:
     """Split a log without time, whose samples are all declared static, at its pose changes.
 
-    Such a file is a concatenation of still poses (SPEC.md), so no sample is judged by its
+    Such a file is a concatenation of still poses, so no sample is judged by its
     noise level (hand-held poses are noisier, not moving); a pose change is a step between
     consecutive samples far larger than the local step size (6× the median step over the
     surrounding window, which adapts to poses of different noise).

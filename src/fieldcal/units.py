@@ -20,9 +20,6 @@ ACCEL_M_S2_PER_UNIT = {"m/s^2": 1.0, "g": STANDARD_GRAVITY_M_S2}
 #: rad/s per raw unit, for the physical gyroscope units.
 GYRO_RAD_S_PER_UNIT = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
 
-#: Calibrated unit of each triad (SPEC): accel in m/s², gyro in rad/s, mag in the reference's.
-CALIBRATED_UNITS = {"accel": "m/s^2", "gyro": "rad/s"}
-
 
 def accel_raw_per_m_s2(units: str) -> float | None:
     """Raw units per m/s² of a physical accelerometer unit; None for counts."""

@@ -1,6 +1,6 @@
 """Apply a calibration to a recording, streamed chunk by chunk into a new CSV file.
 
-The output is SPEC's canonical CSV: ``t`` (when the recording has time stamps) and every
+The output is the canonical CSV: ``t`` (when the recording has time stamps) and every
 triad of the recording, those the calibration holds in calibrated units, the others as read.
 """
 

@@ -1,4 +1,4 @@
-"""The calibration file of SPEC.md (JSON, UTF-8) as documents: validated against its JSON
+"""The calibration file (docs/calibration-file.md; JSON, UTF-8) as documents: validated against its JSON
 Schema on every write and read. The objects it stores are :mod:`fieldcal.calibration`'s."""
 
 from __future__ import annotations

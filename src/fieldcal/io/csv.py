@@ -1,4 +1,4 @@
-"""The canonical sample file of SPEC.md: CSV, one header line, columns t, ax ay az, gx gy gz...
+"""The canonical sample file (README, "Commands"): CSV, one header line, columns t, ax ay az, gx gy gz...
 
 Read in chunks of lines so a long log never sits in memory whole. Other layouts are mapped onto
 the canonical names with ``columns`` (``{"ax": "acc_x", ...}``); a log without ``t`` may be given
@@ -431,17 +431,10 @@ def parse_columns(text: str | None) -> dict[str, str]:
 
 def read(path: Path, *, columns: dict[str, str] | None = None, rate_hz: float | None = None,
          units: dict[str, str] | None = None) -> Recording:
-    """The :class:`Recording` of a sample file (SPEC's canonical CSV, or mapped ``columns``).
+    """The :class:`Recording` of a sample file (the canonical CSV, or mapped ``columns``).
 
-    Parameters
-    ----------
-    path : Path
-    columns : dict, optional
-        Canonical name -> header name, for other layouts (``{"ax": "acc_x"}``).
-    rate_hz : float, optional
-        Sample rate for a log without a ``t`` column.
-    units : dict, optional
-        Triad name -> raw unit (``{"accel": "g"}``); ``auto`` for the others.
+    ``path``, ``columns`` and ``rate_hz`` are :func:`open_log`'s; ``units`` maps a triad name
+    to its raw unit (``{"accel": "g"}``), ``auto`` for the others.
     """
     log = open_log(path, columns=columns, rate_hz=rate_hz)
     time = "column" if "t" in log.indices else "rate" if rate_hz is not None else "index"
