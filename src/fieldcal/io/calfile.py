@@ -1,5 +1,6 @@
-"""The calibration file (docs/calibration-file.md; JSON, UTF-8) as documents: validated against its JSON
-Schema on every write and read. The objects it stores are :mod:`fieldcal.calibration`'s."""
+"""The calibration file (docs/calibration-file.md; JSON, UTF-8) as documents, validated
+against its JSON Schema on every write and read. The objects it stores are
+:mod:`fieldcal.calibration`'s."""
 
 from __future__ import annotations
 
