@@ -61,3 +61,11 @@ def test_a_line_of_spaces_is_not_a_blank_line(tmp_path):
     log = open_log(_log(tmp_path, ["t,ax,ay,az", "0,1,2,3", "   ", "0.1,1,2,3"]))
     with pytest.raises(FormatError, match="line 3 is not numeric"):
         list(log.chunks())
+
+
+@pytest.mark.parametrize("row", ["0,1,2", "0,1,2,3,4"])
+def test_rows_that_all_disagree_with_the_header_are_refused(tmp_path, row):
+    # numpy takes the column count from the first row: it must be the header's.
+    log = open_log(_log(tmp_path, ["t,ax,ay,az"] + [row] * 5))
+    with pytest.raises(FormatError, match=r"line 2 .*field"):
+        list(log.chunks())

@@ -106,7 +106,7 @@ class CsvLog:
             # Parsing whole rows, numpy itself refuses a row with more or fewer fields than
             # the first, and skips blank lines: the good path needs no check of its own.
             data = _parse_lines(lines, self.delimiter, usecols, every_column=True)
-            if data is not None and len(data) == len(lines):
+            if data is not None and data.shape == (len(lines), fields):
                 _check_values(data, self.path, lambda i: first_line + i)
                 return data, lambda i: first_line + i
         _refuse_long_lines(lines, first_line, self.path)
@@ -264,7 +264,7 @@ def _parse_lines(lines: list[str], delimiter: str, usecols: list[int], *,
                               ndmin=2, dtype=float, comments=None)
     except ValueError:
         return None
-    if whole and usecols != sorted(usecols):
+    if whole and data.shape[1] == len(usecols) and usecols != sorted(usecols):
         data = data[:, usecols]
     return data
 
