@@ -86,12 +86,12 @@ def test_unknown_sensors_and_bad_arrays_are_refused():
 #: Each module's layer; a module may import only modules of lower layers.
 LAYERS = {
     "errors": 0,
-    "stats": 1, "gravity": 1, "units": 2, "recording": 1, "io.files": 1, "io._schema_v1": 1,
-    "model": 2, "ellipsoid": 2, "io.calfile": 2, "io.csv": 2,
-    "accel": 3, "static": 3, "simulate": 3,
-    "coverage": 4,
+    "stats": 1, "gravity": 1, "io.files": 1, "io._schema_v1": 1,
+    "units": 2, "model": 2, "ellipsoid": 2, "io.calfile": 2,
+    "recording": 3, "accel": 3, "static": 3, "simulate": 3,
+    "io.csv": 4, "coverage": 4, "points": 4,
     "calibration": 5,
-    "pipeline": 6, "io.apply": 6, "points": 4,
+    "pipeline": 6, "io.apply": 6,
     "api": 7, "report": 7,
     "cli": 8,
 }
@@ -119,3 +119,40 @@ def test_every_module_has_a_layer_and_imports_only_lower_layers():
     upward = [(name, target) for name, path in modules.items() for target in _imports(path)
               if target in LAYERS and LAYERS[target] >= LAYERS[name]]
     assert upward == []
+
+
+def test_arguments_the_api_cannot_use_are_refused_in_one_line(tmp_path):
+    from fieldcal.errors import InputError
+
+    samples = _static_samples(np.random.default_rng(5), 60, fieldcal.AccelModel(
+        bias=[0, 0, 0], scale=[1, 1, 1], alpha=0, beta=0, gamma=0))
+    recording = fieldcal.Recording.from_arrays(accel=samples)
+    for bad, match in [(dict(sensors="accel"), "sequence of triad names"),
+                       (dict(sensors=()), "sequence of triad names"),
+                       (dict(kind="bias_scale"), "Unknown model"),
+                       (dict(intervals=[(1, 2, 3)]), r"\(start, end\)"),
+                       (dict(intervals=[(2.0, float("nan"))]), r"\(start, end\)"),
+                       (dict(rate_hz=100.0), "a Recording already has"),
+                       (dict(units={"accel": "furlongs"}), "Unknown accel unit"),
+                       (dict(units={"gyro": "deg/s"}), "no gyro triad")]:
+        with pytest.raises(InputError, match=match):
+            fieldcal.calibrate(recording, **bad)
+    assert dict(recording.units) == {"accel": "auto"}
+    with pytest.raises(TypeError):
+        recording.units["accel"] = "g"  # a frozen recording's units are read-only
+
+
+def test_a_calibration_file_without_a_section_this_version_reads(tmp_path):
+    import json
+
+    from fieldcal.errors import FormatError
+
+    samples = _static_samples(np.random.default_rng(6), 60, fieldcal.AccelModel(
+        bias=[0, 0, 0], scale=[1, 1, 1], alpha=0, beta=0, gamma=0))
+    path = tmp_path / "a.cal.json"
+    fieldcal.calibrate(samples).save(path)
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    doc["sensors"] = {"gyro": doc["sensors"]["accel"]}
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    with pytest.raises(FormatError, match="no section this fieldcal can use"):
+        fieldcal.load(path)

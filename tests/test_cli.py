@@ -341,7 +341,7 @@ def test_existing_calibration_is_replaced(sim, tmp_path, capsys):
     (["calibrate", "LOG", "--window", "1e-99"], r"--window must be between"),
     (["calibrate", "LOG", "--min-pose", "inf"], r"--min-pose must be between"),
     (["calibrate", "LOG", "--accel-noise", "1e300"], r"--accel-noise must be a noise level"),
-    (["calibrate", "LOG", "--sensors", "mag"], r"only accel calibration"),
+    (["calibrate", "LOG", "--sensors", "mag"], r"calibrate mag: only accelerometer"),
     (["calibrate", "LOG", "--columns", "ax"], r"--columns expects NAME=HEADER"),
     (["calibrate", "LOG", "--columns", "ax=acc_x"], r"no column acc_x"),
     (["inspect", "LOG", "--rate", "-1"], r"sample rate must be positive"),

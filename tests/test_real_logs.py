@@ -174,3 +174,17 @@ def test_noisier_holds_are_used_with_their_own_noise(tmp_path, capsys):
     accel = calibrated(log)
     error = np.array(accel["model"]["scale"]) - np.array(truth["accel"]["model"]["scale"])
     assert np.all(np.abs(error) < 4 * np.array(accel["uncertainty"]["scale"]))
+
+
+def test_time_stamps_that_never_advance_or_a_slow_log(tmp_path, capsys):
+    constant = tmp_path / "constant.csv"
+    constant.write_text("t,ax,ay,az\n" + "".join(f"0,0,{i % 3 * 0.1},9.8\n" for i in range(50)),
+                        encoding="utf-8")
+    capsys.readouterr()
+    assert run(["calibrate", str(constant), "-o", str(tmp_path / "c.cal.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "does not advance" in err
+    slow, _ = simulated(tmp_path, "slow", "--rate", "1", "--hold", "30")
+    assert run(["calibrate", str(slow), "-o", str(tmp_path / "s.cal.json")]) == 2
+    err = capsys.readouterr().err
+    assert "1 Hz if seconds" in err and "record at 5 Hz or more" in err

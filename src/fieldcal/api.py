@@ -6,6 +6,7 @@ objects apply and serialise themselves. See the README for a worked example.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -43,7 +44,7 @@ def calibrate(data: Recording | str | Path | np.ndarray, *,
               sensors: Sequence[str] | None = None, gravity: float | None = None,
               latitude: float | None = None, altitude: float | None = None,
               kind: str | ModelKind = ModelKind.FULL, rate_hz: float | None = None,
-              units: Mapping[str, str] | None = None,
+              units: Mapping[str, str] | None = None, columns: Mapping[str, str] | None = None,
               intervals: Sequence[tuple[float, float]] | None = None,
               settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
               points: bool | None = None, force: bool = False) -> Calibration:
@@ -62,8 +63,10 @@ def calibrate(data: Recording | str | Path | np.ndarray, *,
         (WGS84); default 9.80665.
     kind : {"full", "bias-scale"}
         Model of the accelerometer.
-    rate_hz, units
-        For an array; ``units`` also states the raw unit of a recording's triads.
+    rate_hz, units, columns
+        For a file or an array: the sample rate of a log without time, the raw unit of each
+        triad (``{"accel": "counts"}``; ``units`` also applies to a Recording), and for a
+        file the header of each canonical column (``{"ax": "acc_x"}``).
     intervals : sequence of (start, end), optional
         Static intervals to use instead of detecting them (seconds, or sample indices).
     points : bool, optional
@@ -78,29 +81,79 @@ def calibrate(data: Recording | str | Path | np.ndarray, *,
     FieldcalWarning
         When the calibration is weak (marginal coverage, poses that disagree beyond noise).
     """
-    if isinstance(data, Recording):
-        recording = data.with_units(**dict(units)) if units else data
-    elif isinstance(data, (str, Path)):
-        recording = read(data, rate_hz=rate_hz, units=units)
-    else:
-        samples = np.asarray(data, dtype=float)
-        if samples.ndim != 2 or samples.shape[1] != 3:
-            raise InputError(f"Expected raw accelerometer samples of shape (N, 3), got "
-                             f"{samples.shape}.")
-        recording = Recording.from_arrays(accel=samples, rate_hz=rate_hz, units=units)
-    wanted = tuple(sensors) if sensors is not None else tuple(
-        name for name in pipeline.SENSORS if name in recording.triads)
-    unsupported = [name for name in wanted if name not in pipeline.SENSORS]
+    run = analyse(data, sensors=sensors, gravity=gravity, latitude=latitude, altitude=altitude,
+                  kind=kind, rate_hz=rate_hz, units=units, columns=columns,
+                  intervals=intervals, settings=settings, points=points)
+    return fitted(run, force=force)[1]
+
+
+def analyse(data: Recording | str | Path | np.ndarray, *,
+            sensors: Sequence[str] | None = None, gravity: float | None = None,
+            latitude: float | None = None, altitude: float | None = None,
+            kind: str | ModelKind = ModelKind.FULL, rate_hz: float | None = None,
+            units: Mapping[str, str] | None = None, columns: Mapping[str, str] | None = None,
+            intervals: Sequence[tuple[float, float]] | None = None,
+            settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
+            points: bool | None = None) -> pipeline.AccelRun | pipeline.PointRun:
+    """:func:`calibrate` up to the fit: the judged poses (or point set), their coverage and
+    advice; what ``fieldcal inspect`` shows. The arguments are :func:`calibrate`'s."""
+    recording = _recording(data, rate_hz=rate_hz, units=units, columns=columns)
+    if isinstance(sensors, str) or (sensors is not None and not sensors):
+        raise InputError(f"sensors must be a sequence of triad names such as ('accel',), got "
+                         f"{sensors!r}.")
+    unsupported = [name for name in sensors or () if name not in pipeline.SENSORS]
     if unsupported:
         raise InputError(f"Cannot calibrate {', '.join(unsupported)}: only accelerometer "
-                         "calibration exists yet (sensors=('accel',)).")
-    run = pipeline.analyse(recording, gravity=local_gravity(gravity, latitude, altitude),
-                           kind=ModelKind(kind), settings=settings,
-                           intervals=None if intervals is None else list(intervals),
-                           points=points)
+                         "calibration exists yet (accel).")
+    try:
+        model = ModelKind(kind)
+    except ValueError as err:
+        raise InputError(f"Unknown model {kind!r}: give 'full' or 'bias-scale'.") from err
+    return pipeline.analyse(recording, gravity=local_gravity(gravity, latitude, altitude),
+                            kind=model, settings=settings, intervals=_intervals(intervals),
+                            points=points)
+
+
+def fitted(run: pipeline.AccelRun | pipeline.PointRun, *, force: bool = False
+           ) -> tuple[pipeline.AccelRun | pipeline.PointRun, Calibration]:
+    """Fit an analysed run; the fitted run (what the summary reports) and its calibration."""
     run = pipeline.fit(run, force=force)
-    source = Path(recording.source).name if isinstance(data, (str, Path)) else None
-    return Calibration(sensors={"accel": pipeline.result(run)}, source=source)
+    return run, Calibration(sensors={"accel": pipeline.result(run)},
+                            source=Path(run.source).name)
+
+
+def _recording(data: Recording | str | Path | np.ndarray, *, rate_hz: float | None,
+               units: Mapping[str, str] | None,
+               columns: Mapping[str, str] | None) -> Recording:
+    if isinstance(data, Recording):
+        if rate_hz is not None or columns:
+            raise InputError("rate_hz and columns describe a file or an array; a Recording "
+                             "already has its time and triads.")
+        return data.with_units(**dict(units)) if units else data
+    if isinstance(data, (str, Path)):
+        return read(data, rate_hz=rate_hz, units=units, columns=columns)
+    if columns:
+        raise InputError("columns maps a file's header; an array has no header.")
+    samples = np.asarray(data, dtype=float)
+    if samples.ndim != 2 or samples.shape[1] != 3:
+        raise InputError(f"Expected raw accelerometer samples of shape (N, 3), got "
+                         f"{samples.shape}.")
+    return Recording.from_arrays(accel=samples, rate_hz=rate_hz, units=units)
+
+
+def _intervals(intervals: Sequence[tuple[float, float]] | None
+               ) -> list[tuple[float, float]] | None:
+    if intervals is None:
+        return None
+    spans = []
+    for span in intervals:
+        values = tuple(float(v) for v in span)
+        if len(values) != 2 or not all(math.isfinite(v) for v in values) or \
+                values[1] <= values[0]:
+            raise InputError(f"Every interval must be (start, end) with finite start < end, "
+                             f"got {span!r}.")
+        spans.append((values[0], values[1]))
+    return spans
 
 
 def load(path: str | Path) -> Calibration:

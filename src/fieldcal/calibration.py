@@ -324,6 +324,9 @@ class Calibration:
     @staticmethod
     def from_dict(doc: Mapping[str, Any]) -> Calibration:
         """From a schema-valid document (:func:`fieldcal.io.calfile.validate` checks it)."""
+        if not any(name in RESULTS for name in doc["sensors"]):
+            raise FormatError(f"the calibration holds no section this fieldcal can use (it holds "
+                              f"{', '.join(doc['sensors'])}): upgrade fieldcal.")
         return Calibration(
             sensors={name: RESULTS[name].from_dict(section)
                      for name, section in doc["sensors"].items() if name in RESULTS},

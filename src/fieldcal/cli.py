@@ -92,27 +92,21 @@ def _detector_options(func: Any) -> Any:
 
 
 def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
-    """Read, reduce, detect and judge the accelerometer's poses (calibrate and inspect)."""
-    from fieldcal import pipeline, static
-    from fieldcal.gravity import local_gravity
-    from fieldcal.io.csv import parse_columns, read, read_intervals
-    from fieldcal.model import ModelKind
+    """The API's analysis of INPUT with the command's options (calibrate and inspect)."""
+    from fieldcal import api, static
+    from fieldcal.io.csv import parse_columns, read_intervals
 
     sensors = [s.strip() for s in opts["sensors"].split(",") if s.strip()]
-    unsupported = [s for s in sensors if s not in pipeline.SENSORS]
-    if unsupported:
-        raise InputError(f"--sensors {','.join(unsupported)}: only accel calibration exists yet; "
-                         "use --sensors accel.")
-    gravity = local_gravity(opts["gravity"], opts["latitude"], opts["altitude"])
-    source = _input_path(input_path)
-    recording = read(source, columns=parse_columns(opts["columns"]), rate_hz=opts["rate_hz"],
-                     units={"accel": opts["accel_units"], "gyro": opts["gyro_units"]})
     settings = static.DetectorSettings(window_s=opts["window_s"], min_pose_s=opts["min_pose_s"],
                                        accel_noise=opts["accel_noise"])
     intervals = (read_intervals(_input_path(opts["intervals_file"]))
                  if opts["intervals_file"] else None)
-    return pipeline.analyse(recording, gravity=gravity, kind=ModelKind(opts["model_kind"]),
-                            settings=settings, intervals=intervals, points=opts["points"])
+    return api.analyse(_input_path(input_path), sensors=sensors or None,
+                       gravity=opts["gravity"], latitude=opts["latitude"],
+                       altitude=opts["altitude"], kind=opts["model_kind"],
+                       rate_hz=opts["rate_hz"], columns=parse_columns(opts["columns"]),
+                       units={"accel": opts["accel_units"], "gyro": opts["gyro_units"]},
+                       intervals=intervals, settings=settings, points=opts["points"])
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -132,17 +126,18 @@ def cli() -> None:
 def calibrate_command(input_path: str, output: str | None, force: bool, quiet: bool,
                       **opts: Any) -> None:
     """Calibrate the accelerometer of a log (CSV with ax, ay, az; t and gyro optional)."""
-    from fieldcal import pipeline, report
-    from fieldcal.calibration import Calibration
+    from fieldcal import api
     from fieldcal.io.files import check_output
 
     source = _input_path(input_path)
     target = Path(output) if output else Path(source.stem + ".cal.json")
     check_output(target, source)
     _refuse_foreign(target)
-    run = pipeline.fit(_analyse(input_path, opts), force=force)
-    Calibration(sensors={"accel": pipeline.result(run)}, source=source.name).save(target)
+    run, calibration = api.fitted(_analyse(input_path, opts), force=force)
+    calibration.save(target)
     if not quiet:
+        from fieldcal import report
+
         lines = [f"fieldcal {__version__} calibrate {source}"]
         lines += report.calibrate_lines(run)
         lines.append(f"wrote     {target}")

@@ -119,6 +119,10 @@ def _rate_from_stamps(t: np.ndarray, name: str) -> float:
         raise InputError(f"{name} has a single sample: record a log.")
     median = float(stats.median(dt))
     positive = dt[dt > 0]
+    if not len(positive):
+        raise InputError(f"{name}: every time stamp of the first {len(t)} samples is "
+                         f"{t[0]:g}: the t column does not advance (a constant or a wrong "
+                         "column?).")
     typical = float(stats.quantile(positive, 0.9)) if len(positive) else 0.0
     kept = dt[dt <= 10 * typical] if typical > 0 else dt
     mean = float(kept.sum()) / len(kept) if len(kept) and kept.sum() > 0 else math.inf
@@ -145,9 +149,14 @@ def _slow_time(name: str, step: float, first: float) -> str:
                    ("nanoseconds", "1e9", 1e9)) if MIN_RATE_HZ <= divisor / step <= 100_000]
     epoch = [c for c in candidates if 1e9 * c[2] <= abs(first) < 1e10 * c[2]]
     candidates = epoch or sorted(candidates, key=lambda c: abs(math.log10(c[2] / step / 100)))
-    if candidates:
+    if candidates and (epoch or step > 1.0):
         unit, shown, divisor = candidates[0]
         advice = f"({unit}? divide by {shown}, which gives {divisor / step:.4g} Hz)"
+    elif candidates:
+        # A step of a second or less is as likely a slow log in seconds as a fast one in ms.
+        unit, shown, divisor = candidates[0]
+        advice = (f"(if it is, record at {MIN_RATE_HZ:g} Hz or more; if it is in {unit}, "
+                  f"divide by {shown}, which gives {divisor / step:.4g} Hz)")
     else:
         advice = f"(then record at {MIN_RATE_HZ:g} Hz or more)"
     return (f"{name}: time steps of {step:g} ({1 / step:.3g} Hz if seconds); the t column must "
@@ -223,6 +232,7 @@ class AccelRun:
     notes: list[str] = field(default_factory=list)
     #: The gyro's unit was stated (not recognised from the data).
     gyro_units_given: bool = False
+    source: str = ""  #: where the samples came from
 
     @property
     def units(self) -> str:
@@ -250,7 +260,7 @@ def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: flo
     return AccelRun(detection=detection, poses=poses, coverage=judged,
                     noise_per_sample=noise, scale=scale, gravity=gravity, kind=kind,
                     notes=recording_notes(detection, poses),
-                    gyro_units_given=reduced.gyro_units != "auto")
+                    gyro_units_given=reduced.gyro_units != "auto", source=reduced.source)
 
 
 def _span(start: float, end: float, timed: bool) -> str:
@@ -390,9 +400,8 @@ def fit_accel(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
                if rejected else "")
         fittable = (len(run.poses) >= accel.minimum_poses(run.kind)
                     and run.coverage.condition_number < FORCE_HELPS_BELOW)
-        remedy = (f"Record more orientations (fieldcal inspect gives advice) or pass "
-                  f"{option('force')}" if fittable else
-                  "Record more orientations (fieldcal inspect gives advice)")
+        remedy = (f"Record more orientations (inspect gives advice) or pass {option('force')}"
+                  if fittable else "Record more orientations (inspect gives advice)")
         raise InsufficientDataError(
             "Pose coverage is insufficient: " + "; ".join(run.coverage.reasons) + why
             + ". " + remedy + ".")
@@ -440,7 +449,7 @@ def _warn_if_weak(run: AccelRun) -> None:
     if birge > BIRGE_WARNING:
         warnings.warn(FieldcalWarning(
             f"the poses disagree {birge:.0f}x beyond their noise (Birge ratio): some were not "
-            "at rest, or the sensor is not linear; check them with fieldcal inspect --poses"),
+            "at rest, or the sensor is not linear; check each pose with inspect"),
             stacklevel=3)
 
 
@@ -524,6 +533,11 @@ class PointRun(NamedTuple):
     gravity: float
     kind: ModelKind
     fit: points_.PointCalibration | None = None
+
+    @property
+    def source(self) -> str:
+        """Where the samples came from."""
+        return self.reduced.source
 
     @property
     def samples(self) -> np.ndarray:

@@ -3,21 +3,28 @@
 Every reader (``fieldcal.io.csv`` today) returns a :class:`Recording`; the pipeline and
 ``apply`` take one and never see a file format. The samples are not held in memory: a
 recording re-reads its source chunk by chunk each time :meth:`Recording.chunks` is called,
-so a long log costs memory in proportion to one chunk.
+so a long log read from a file costs memory in proportion to one chunk (a recording of
+arrays holds them, and hands them out in chunks).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import NamedTuple
 
 import numpy as np
 
 from fieldcal.errors import InputError
+from fieldcal.units import ACCEL_UNITS, GYRO_UNITS
 
 #: Triad names, in the order of the canonical CSV's columns, and those columns.
 TRIADS = {"accel": ("ax", "ay", "az"), "gyro": ("gx", "gy", "gz"), "mag": ("mx", "my", "mz")}
+
+#: Raw units each triad may be stated in (besides 'auto'); a magnetometer's are free-form.
+RAW_UNITS: Mapping[str, tuple[str, ...]] = MappingProxyType(
+    {"accel": ACCEL_UNITS, "gyro": GYRO_UNITS, "mag": ("uT", "gauss", "mG", "nT", "counts")})
 
 #: Rows per chunk: large enough to amortise parsing, small enough to bound memory.
 CHUNK_ROWS = 50_000
@@ -70,9 +77,16 @@ class Recording:
             raise ValueError(f"Expected triads from {tuple(TRIADS)}, got {unknown}.")
         if self.time not in ("column", "rate", "index"):
             raise ValueError(f"Expected `time` to be column, rate or index, got {self.time!r}.")
+        unknown = [name for name in self.units if name not in self.triads]
+        if unknown:
+            raise InputError(f"{self.source} has no {', '.join(unknown)} triad to give a unit.")
+        for name, unit in self.units.items():
+            if unit != "auto" and unit not in RAW_UNITS[name]:
+                raise InputError(f"Unknown {name} unit {unit!r}: give one of auto, "
+                                 f"{', '.join(RAW_UNITS[name])}.")
         units = {name: "auto" for name in self.triads}
         units.update(self.units)
-        object.__setattr__(self, "units", units)
+        object.__setattr__(self, "units", MappingProxyType(units))
 
     @property
     def timed(self) -> bool:
@@ -85,9 +99,6 @@ class Recording:
 
     def with_units(self, **units: str) -> Recording:
         """The same recording with the raw unit of some triads stated (``accel="g"``)."""
-        missing = [name for name in units if name not in self.triads]
-        if missing:
-            raise InputError(f"{self.source} has no {', '.join(missing)} triad.")
         return Recording(source=self.source, triads=self.triads,
                          units={**self.units, **units}, time=self.time, rate_hz=self.rate_hz,
                          _read=self._read)

@@ -171,7 +171,9 @@ def parameter_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarr
 def point_lines(run: PointRun) -> list[str]:
     """What was read, and why it is a point set; the rows rejected once fitted."""
     count = len(run.samples)
-    lines = [f"samples   {count} (no time column: rows are sample indices); accel units "
+    rows = ("no time column: rows are sample indices" if not run.reduced.timed
+            else "every row its own observation, whatever its time")
+    lines = [f"samples   {count} ({rows}); accel units "
              f"{run.scale.units}; gravity {run.gravity:.6g} m/s^2",
              f"input     point set, every row one observation ({run.verdict.reason})"]
     fit = run.fit
