@@ -810,3 +810,16 @@ def test_poses_that_disagree_beyond_their_noise_are_warned_about(sim, tmp_path, 
     log = _write_lines(tmp_path / "gain.csv", rows)
     assert run(["calibrate", str(log), "-o", str(tmp_path / "o.json"), "-q"]) == 0
     assert "beyond their noise (Birge ratio)" in capsys.readouterr().err
+
+
+def test_the_command_line_spells_every_option_the_core_may_suggest():
+    from fieldcal.cli import CLI_OPTIONS, cli
+    from fieldcal.errors import API_OPTIONS
+    from fieldcal.simulate import POSE_SETS
+
+    assert set(CLI_OPTIONS) == set(API_OPTIONS)
+    flags = {opt for command in cli.commands.values() for param in command.params
+             for opt in param.opts + param.secondary_opts}
+    assert {spelling.split()[0] for spelling in CLI_OPTIONS.values()} <= flags
+    poses = next(p for p in cli.commands["simulate"].params if p.name == "poses")
+    assert tuple(poses.type.choices) == POSE_SETS

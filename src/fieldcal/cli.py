@@ -20,7 +20,7 @@ import click
 
 from fieldcal import __version__
 from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, render
-from fieldcal.units import GYRO_UNITS
+from fieldcal.units import ACCEL_UNITS, GYRO_UNITS
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
 
@@ -58,7 +58,7 @@ def _detector_options(func: Any) -> Any:
         click.option("--rate", "rate_hz", type=float,
                      help="Sample rate in Hz for a log without a t column."),
         click.option("--accel-units", default="auto", show_default=True,
-                     type=click.Choice(["auto", "m/s^2", "g", "counts"]),
+                     type=click.Choice(["auto", *ACCEL_UNITS]),
                      help="Unit of the raw accel columns (auto: guessed from the norm)."),
         click.option("--gyro-units", default="auto", show_default=True,
                      type=click.Choice(["auto", *GYRO_UNITS]),
@@ -211,7 +211,7 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
 @click.option("--rate", "rate_hz", type=float, default=100.0, show_default=True,
               help="True sample rate, Hz.")
 @click.option("--units", "accel_units", default="m/s^2", show_default=True,
-              type=click.Choice(["m/s^2", "g", "counts"]))
+              type=click.Choice(list(ACCEL_UNITS)))
 @click.option("--counts-per-g", "accel_counts_per_g", type=float, default=2048.0,
               show_default=True, help="Accel sensitivity of --units counts.")
 @click.option("--accel-offset", type=float, default=0.0,
@@ -223,7 +223,7 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
 @click.option("--range", "accel_range", type=float, default=math.inf,
               help="Accel saturation limit in raw units, before --accel-offset.")
 @click.option("--gyro-units", default="rad/s", show_default=True,
-              type=click.Choice(["rad/s", "deg/s", "counts"]),
+              type=click.Choice(list(GYRO_UNITS)),
               help="Unit of the gyro columns (counts are integers).")
 @click.option("--gyro-counts-per-dps", type=float, default=131.0, show_default=True,
               help="Gyro sensitivity of --gyro-units counts, counts per deg/s.")

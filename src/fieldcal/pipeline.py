@@ -587,6 +587,8 @@ def fit_points(run: PointRun, *, force: bool = False) -> PointRun:
 
 def point_result(run: PointRun) -> AccelResult:
     """The accelerometer result of a fitted point set."""
+    from fieldcal.points import row_spans  # noqa: PLC0415 - point sets only
+
     fit = run.fit
     if fit is None:
         raise ValueError("The point set has not been fitted (fit_points).")
@@ -598,20 +600,12 @@ def point_result(run: PointRun) -> AccelResult:
         before=ErrorSummary.of(run.before),
         coverage=coverage_summary(run.coverage),
         dropped=tuple(DroppedPose(interval=(float(a), float(b)), reason=reason)
-                      for a, b in _row_spans(fit.rejected_rows)),
+                      for a, b in row_spans(fit.rejected_rows)),
         birge_ratio=math.nan, inflated=True)
     return AccelResult(model=fit.model, kind=fit.kind, covariance=fit.covariance,
                        units=run.scale.units, reference_norm=run.gravity,
-                       intervals=tuple((float(a), float(b)) for a, b in _row_spans(kept)),
+                       intervals=tuple((float(a), float(b)) for a, b in row_spans(kept)),
                        intervals_unit="samples", quality=quality)
-
-
-def _row_spans(rows: np.ndarray) -> list[tuple[int, int]]:
-    """Runs of consecutive row indices as [first, last] pairs."""
-    if len(rows) == 0:
-        return []
-    breaks = np.flatnonzero(np.diff(rows) != 1) + 1
-    return [(int(run[0]), int(run[-1])) for run in np.split(rows, breaks)]
 
 
 # -- a whole run ---------------------------------------------------------------------------------

@@ -241,17 +241,22 @@ class PointCalibration:
                 f"disturbing field{capped}")
 
 
+def row_spans(indices: np.ndarray) -> list[tuple[int, int]]:
+    """Runs of consecutive row indices as inclusive (first, last) pairs."""
+    rows = np.asarray(indices, dtype=int)
+    if len(rows) == 0:
+        return []
+    runs = np.split(rows, np.flatnonzero(np.diff(rows) != 1) + 1)
+    return [(int(run[0]), int(run[-1])) for run in runs]
+
+
 def row_ranges(indices: np.ndarray, *, limit: int = 12) -> str:
     """Row indices as ranges, e.g. ``"12, 400-405, 999"``; at most ``limit`` ranges, then
     ``"... (+N more rows)"``."""
-    rows = np.asarray(indices, dtype=int)
-    if len(rows) == 0:
-        return ""
-    breaks = np.flatnonzero(np.diff(rows) != 1) + 1
-    runs = np.split(rows, breaks)
-    text = [f"{r[0]}" if len(r) == 1 else f"{r[0]}-{r[-1]}" for r in runs[:limit]]
-    if len(runs) > limit:
-        text.append(f"... (+{int(sum(len(r) for r in runs[limit:]))} more rows)")
+    spans = row_spans(indices)
+    text = [f"{a}" if a == b else f"{a}-{b}" for a, b in spans[:limit]]
+    if len(spans) > limit:
+        text.append(f"... (+{sum(b - a + 1 for a, b in spans[limit:])} more rows)")
     return ", ".join(text)
 
 

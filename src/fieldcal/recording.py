@@ -36,11 +36,10 @@ MIN_RATE_HZ = 5.0
 class Chunk(NamedTuple):
     """Consecutive samples.
 
-    ``first_row`` counts data rows from 0; ``t`` (n,) is seconds (or the sample index for an
+    ``t`` (n,) is seconds (or the sample index for an
     untimed recording); ``triads`` maps a triad name to its (n, 3) raw readings.
     """
 
-    first_row: int
     t: np.ndarray
     triads: dict[str, np.ndarray]
 
@@ -162,7 +161,7 @@ class Recording:
                     chunk_t = np.arange(start, stop, dtype=float)
                     if rate_hz is not None:
                         chunk_t = chunk_t / rate_hz
-                yield Chunk(first_row=start, t=chunk_t,
+                yield Chunk(t=chunk_t,
                             triads={name: values[start:stop] for name, values in given.items()})
 
         return Recording(source=source, triads=tuple(given), units=dict(units or {}),

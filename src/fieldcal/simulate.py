@@ -39,14 +39,11 @@ from fieldcal.model import PARAMETER_NAMES, AccelModel
 from fieldcal.units import ACCEL_M_S2_PER_UNIT, ACCEL_UNITS, GYRO_RAD_S_PER_UNIT, GYRO_UNITS
 
 __all__ = [
-    "ACCEL_UNITS",
     "COUNTS_PER_DPS",
     "COUNTS_PER_G",
     "EARTH_RATE_RAD_S",
-    "GYRO_UNITS",
     "POINT_SPREADS",
     "POSE_SETS",
-    "STANDARD_GRAVITY_M_S2",
     "SimConfig",
     "Simulation",
     "default_accel_model",

@@ -13,7 +13,7 @@ import math
 import warnings
 from collections import Counter
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO, TextIO
 
@@ -41,7 +41,6 @@ class CsvLog:
     header: list[str]
     indices: dict[str, int]  #: canonical column name -> position in the row
     rate_hz: float | None = None
-    columns: dict[str, str] = field(default_factory=dict)
 
     @property
     def timed(self) -> bool:
@@ -87,7 +86,7 @@ class CsvLog:
                     t = (row + np.arange(len(data))).astype(float)
                 # The triads were parsed in column order: slices of ``data``, not copies.
                 triads = {name: data[:, start:start + 3] for name, start in starts.items()}
-                yield Chunk(first_row=row, t=t, triads=triads)
+                yield Chunk(t=t, triads=triads)
                 row += len(data)
         if row == 0:
             raise FormatError(f"{self.path} has a header but no data rows: record a log first.")
@@ -132,9 +131,7 @@ def _refuse_long_lines(lines: list[str], first_line: int, path: Path) -> None:
     fails, so the good path does not pay for it)."""
     if lines and max(map(len, lines)) > MAX_LINE_CHARS:
         index = next(i for i, line in enumerate(lines) if len(line) > MAX_LINE_CHARS)
-        raise FormatError(f"{path}: line {first_line + index} is longer than "
-                          f"{MAX_LINE_CHARS} characters, the most fieldcal reads (binary data "
-                          "or missing line breaks?): fix or remove it.")
+        raise _too_long(path, f"line {first_line + index}")
 
 
 def _check_values(data: np.ndarray, path: Path, line_at: Callable[[int], int]) -> None:
@@ -149,20 +146,6 @@ def _check_values(data: np.ndarray, path: Path, line_at: Callable[[int], int]) -
     huge = np.any(np.abs(data) > MAX_ABS_VALUE, axis=1)
     raise FormatError(f"{path}: line {line_at(int(np.argmax(huge)))} has a value beyond "
                       f"{MAX_ABS_VALUE:g}, no sensor reading or time: repair it.")
-
-
-def _line_of(path: Path, data_row: int) -> int:
-    """Line number in the file (header = 1) of a data row counted from 0, blank lines skipped."""
-    with open_text(path) as stream:
-        stream.readline(MAX_LINE_CHARS + 1)
-        seen = -1
-        for number, line in enumerate(iter(functools.partial(stream.readline,
-                                                             MAX_LINE_CHARS + 1), ""), start=2):
-            if line.rstrip("\r\n"):
-                seen += 1
-                if seen == data_row:
-                    return number
-    return data_row + 2
 
 
 def _shown(text: str, limit: int = 60) -> str:
@@ -207,17 +190,14 @@ def _read_block(stream: BinaryIO, size: int, path: Path, first_line: int) -> lis
         tail = stream.readline(MAX_LINE_CHARS + 1)
         if len(tail) > MAX_LINE_CHARS:
             where = first_line + data.count(b"\n")
-            raise FormatError(f"{path}: a line from line {where} on "
-                              f"is longer than {MAX_LINE_CHARS} characters, the most fieldcal "
-                              "reads (binary data or missing line breaks?): fix or remove it.")
+            raise _too_long(path, f"a line from line {where} on")
         data += tail
     if not data:
         return []
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as err:
-        raise FormatError(f"{path} holds bytes that are not UTF-8 text (binary data?): export "
-                          "the log as CSV or remove the corrupt rows.") from err
+        raise _not_utf8(path) from err
     lines = text.split("\n")
     if lines[-1] == "":
         lines.pop()
@@ -235,15 +215,21 @@ def read_lines(stream: TextIO, rows: int | None, path: Path, *,
         lines = list(itertools.islice(
             iter(functools.partial(stream.readline, MAX_LINE_CHARS + 1), ""), rows))
     except UnicodeDecodeError as err:
-        raise FormatError(f"{path} holds bytes that are not UTF-8 text (binary data?): export "
-                          "the log as CSV or remove the corrupt rows.") from err
-    if lines and max(map(len, lines)) > MAX_LINE_CHARS:
-        index = next(i for i, line in enumerate(lines) if len(line) > MAX_LINE_CHARS)
-        where = "a line" if first_line is None else f"line {first_line + index}"
-        raise FormatError(f"{path}: {where} is longer than {MAX_LINE_CHARS} characters, the "
-                          "most fieldcal reads (binary data or missing line breaks?): fix or "
-                          "remove it.")
+        raise _not_utf8(path) from err
+    if first_line is None and lines and max(map(len, lines)) > MAX_LINE_CHARS:
+        raise _too_long(path, "a line")
+    _refuse_long_lines(lines, first_line or 1, path)
     return lines
+
+
+def _too_long(path: Path, where: str) -> FormatError:
+    return FormatError(f"{path}: {where} is longer than {MAX_LINE_CHARS} characters, the most "
+                       "fieldcal reads (binary data or missing line breaks?): fix or remove it.")
+
+
+def _not_utf8(path: Path) -> FormatError:
+    return FormatError(f"{path} holds bytes that are not UTF-8 text (binary data?): export the "
+                       "log as CSV or remove the corrupt rows.")
 
 
 def _parse_lines(lines: list[str], delimiter: str, usecols: list[int], *,
@@ -368,7 +354,7 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
         raise InputError(f"{path} has a time column t: {option('rate')} is only for logs "
                          "without one.")
     log = CsvLog(path=path, delimiter=delimiter, header=header, indices=indices,
-                 rate_hz=rate_hz, columns=columns)
+                 rate_hz=rate_hz)
     if not log.triads:
         raise FormatError(f"{path} has no complete sensor triad (ax,ay,az / gx,gy,gz / mx,my,mz); "
                           f"its header is: {_names(header)}. Rename the columns or map "
