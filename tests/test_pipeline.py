@@ -5,7 +5,7 @@ import pytest
 from conftest import recording_of
 
 from fieldcal import pipeline
-from fieldcal.errors import InputError
+from fieldcal.errors import FieldcalWarning, InputError
 from fieldcal.recording import Recording
 from fieldcal.simulate import SimConfig, simulate
 
@@ -46,7 +46,8 @@ def test_clean_runs_rarely_drop_a_pose():
 def test_dropping_never_makes_coverage_insufficient():
     # 12 poses: dropping any would leave 11 < 12, which the coverage gate refuses.
     run = disturb(analysed(2, poses="random", n_poses=12), 0, 1.05)
-    result = pipeline.fit_accel(run)
+    with pytest.warns(FieldcalWarning, match="Birge ratio"):  # the bad pose had to stay
+        result = pipeline.fit_accel(run)
     assert result.dropped == [] and result.coverage.verdict.value != "insufficient"
 
 
