@@ -188,3 +188,20 @@ def test_time_stamps_that_never_advance_or_a_slow_log(tmp_path, capsys):
     assert run(["calibrate", str(slow), "-o", str(tmp_path / "s.cal.json")]) == 2
     err = capsys.readouterr().err
     assert "1 Hz if seconds" in err and "record at 5 Hz or more" in err
+
+
+def test_advice_never_asks_for_an_orientation_the_log_holds_without_saying_why(tmp_path,
+                                                                               capsys):
+    log, truth = simulated(tmp_path, "creep", "--creep", "4", "--hold", "6", "--seed", "0")
+    out = _summary(log, capsys)
+    advice = [line for line in out.splitlines() if line.strip().startswith("advice:")]
+    assert advice
+    # An advised orientation that a creeping hold holds names that hold and the reason.
+    from fieldcal.coverage import ADVICE_PREFIX, CANONICAL
+
+    creeping = np.array(truth["directions"])[np.array(truth["creeping"], dtype=bool)]
+    for line in advice:
+        name = line.split("advice: ")[1].removeprefix(ADVICE_PREFIX).split(" (")[0]
+        held = np.max(creeping @ CANONICAL[name]) > np.cos(np.radians(20))
+        assert ("the log holds it at" in line and "not used: creep" in line) == held
+    assert any("the log holds it" in line for line in advice)
