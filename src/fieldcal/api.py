@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -40,14 +41,8 @@ def read(path: str | Path, *, columns: Mapping[str, str] | None = None,
                     units=dict(units or {}))
 
 
-def calibrate(data: Recording | str | Path | np.ndarray, *,
-              sensors: Sequence[str] | None = None, gravity: float | None = None,
-              latitude: float | None = None, altitude: float | None = None,
-              kind: str | ModelKind = ModelKind.FULL, rate_hz: float | None = None,
-              units: Mapping[str, str] | None = None, columns: Mapping[str, str] | None = None,
-              intervals: Sequence[tuple[float, float]] | None = None,
-              settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
-              points: bool | None = None, force: bool = False) -> Calibration:
+def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
+              **options: Any) -> Calibration:
     """Calibrate a recording, a log file, or raw accelerometer samples.
 
     Parameters
@@ -81,10 +76,7 @@ def calibrate(data: Recording | str | Path | np.ndarray, *,
     FieldcalWarning
         When the calibration is weak (marginal coverage, poses that disagree beyond noise).
     """
-    run = analyse(data, sensors=sensors, gravity=gravity, latitude=latitude, altitude=altitude,
-                  kind=kind, rate_hz=rate_hz, units=units, columns=columns,
-                  intervals=intervals, settings=settings, points=points)
-    return fitted(run, force=force)[1]
+    return fitted(analyse(data, **options), force=force)[1]
 
 
 def analyse(data: Recording | str | Path | np.ndarray, *,
@@ -96,7 +88,8 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
             points: bool | None = None) -> pipeline.AccelRun | pipeline.PointRun:
     """:func:`calibrate` up to the fit: the judged poses (or point set), their coverage and
-    advice; what ``fieldcal inspect`` shows. The arguments are :func:`calibrate`'s."""
+    advice; what ``fieldcal inspect`` shows. The arguments are those :func:`calibrate`
+    documents, but ``force``."""
     recording = _recording(data, rate_hz=rate_hz, units=units, columns=columns)
     if isinstance(sensors, str) or (sensors is not None and not sensors):
         raise InputError(f"sensors must be a sequence of triad names such as ('accel',), got "

@@ -125,9 +125,7 @@ def calibration_lines(run: AccelRun) -> list[str]:
     cal = run.calibration
     if cal is None:
         return []
-    lines = parameter_lines(run, cal.model, cal.sigma, cal.kind)
-    lines.append(_before_line(run))
-    lines.append(f"                    after (fitted poses): {_errors(cal.residuals)}")
+    lines = _fit_lines(run, cal.model, cal.sigma, cal.kind, "poses", cal.residuals)
     predicted = ("" if cal.cross_validated is None or np.all(np.isfinite(cal.cross_validated))
                  else f", {int(np.isfinite(cal.cross_validated).sum())} of "
                       f"{len(cal.cross_validated)} poses")
@@ -194,9 +192,7 @@ def point_calibration_lines(run: PointRun) -> list[str]:
     fit = run.fit
     if fit is None:
         return []
-    lines = parameter_lines(run, fit.model, fit.sigma, fit.kind)
-    lines.append(_before_line(run))
-    lines.append(f"                    after (fitted rows): {_errors(fit.residuals[fit.kept])}")
+    lines = _fit_lines(run, fit.model, fit.sigma, fit.kind, "rows", fit.residuals[fit.kept])
     held_out = (f"k-fold ({fit.folds} contiguous blocks)" if fit.folds else "k-fold")
     lines.append(f"                    cross-validated, {held_out}: "
                  f"{_errors(fit.cross_validated)}")
@@ -206,7 +202,11 @@ def point_calibration_lines(run: PointRun) -> list[str]:
     return lines
 
 
-def _before_line(run: AccelRun | PointRun) -> str:
+def _fit_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarray, kind: ModelKind,
+               fitted: str, residuals: np.ndarray) -> list[str]:
+    """Parameters, then the norm error before calibration and on the fitted poses or rows."""
     why = run.scale.before_unavailable
     reason = f" ({why})" if run.before is None and why else ""
-    return f"norm error [m/s^2]  before: {_errors(run.before)}{reason}"
+    return [*parameter_lines(run, model, sigma, kind),
+            f"norm error [m/s^2]  before: {_errors(run.before)}{reason}",
+            f"                    after (fitted {fitted}): {_errors(residuals)}"]
