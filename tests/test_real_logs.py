@@ -205,3 +205,20 @@ def test_advice_never_asks_for_an_orientation_the_log_holds_without_saying_why(t
         held = np.max(creeping @ CANONICAL[name]) > np.cos(np.radians(20))
         assert ("the log holds it at" in line and "not used: creep" in line) == held
     assert any("the log holds it" in line for line in advice)
+
+
+def test_durations_are_refused_for_a_log_without_time(tmp_path, capsys):
+    example = Path(__file__).resolve().parents[1] / "examples" / "ck_acc_log" / "acc_log.csv"
+    capsys.readouterr()
+    assert run(["inspect", str(example), "--min-pose", "50"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--min-pose are durations in seconds" in err
+    assert "--rate" in err
+
+
+def test_a_point_set_too_small_counts_rows(tmp_path, capsys):
+    log, _ = simulated(tmp_path, "few", "--points", "8")
+    capsys.readouterr()
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "f.cal.json")]) == 3
+    err = capsys.readouterr().err
+    assert "only 8 rows" in err and "poses" not in err

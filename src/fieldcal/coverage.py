@@ -230,7 +230,7 @@ class Coverage(NamedTuple):
 
 def assess(means: np.ndarray, *, n_columns: int = 9,
            centre: Centre | np.ndarray | None = None,
-           unused: Sequence[tuple[np.ndarray, str]] = ()) -> Coverage:
+           unused: Sequence[tuple[np.ndarray, str]] = (), noun: str = "poses") -> Coverage:
     """Verdict on a pose set from its raw means (N, 3), with advice on what to add.
 
     Thresholds (docs/method.md, coverage): at least 12 poses for the full model; cond(H) < 5 good,
@@ -238,7 +238,8 @@ def assess(means: np.ndarray, *, n_columns: int = 9,
     ``centre`` (a :class:`Centre`, a point (3,) in raw units, or None for
     :func:`estimate_centre`), so a constant offset or a change of unit changes nothing.
     ``unused`` lists still stretches of the log that are not poses: (raw mean (3,), where
-    and why, one phrase); advice to hold an orientation one of them holds says so.
+    and why, one phrase); advice to hold an orientation one of them holds says so. ``noun``
+    names the observations in messages ("rows" for a point set).
     """
     means = np.asarray(means, dtype=float).reshape(-1, 3)
     frame = _centre_of(means, centre)
@@ -251,9 +252,9 @@ def assess(means: np.ndarray, *, n_columns: int = 9,
     min_poses = MIN_POSES_FULL if n_columns == 9 else n_columns + 1
     reasons = []
     if len(means) < min_poses:
-        reasons.append(f"only {len(means)} poses; at least {min_poses} are needed")
+        reasons.append(f"only {len(means)} {noun}; at least {min_poses} are needed")
     if not np.isfinite(cond) or cond > REFUSE_ABOVE:
-        reasons.append(_unobservable(directions, n_columns, cond))
+        reasons.append(_unobservable(directions, n_columns, cond, noun))
     if reasons:
         verdict = Verdict.INSUFFICIENT
     elif cond >= GOOD_BELOW:
@@ -287,16 +288,16 @@ def _explain(advice: list[str], unused: np.ndarray, why: list[str]) -> list[str]
     return explained
 
 
-def _unobservable(directions: np.ndarray, n_columns: int, cond: float) -> str:
+def _unobservable(directions: np.ndarray, n_columns: int, cond: float, noun: str) -> str:
     if n_columns == 9 and len(directions) >= 6:
         cross = design(directions)[:, 6:]
         if np.max(np.abs(cross)) < 0.5:
-            return ("the poses are faces only (each axis straight up or down): the three "
+            return (f"the {noun} are faces only (each axis straight up or down): the three "
                     "non-orthogonality angles cannot be observed; add corner poses, or fit "
                     f"bias and scale only with {option('model')}")
     if not np.isfinite(cond):
-        return "the poses cannot observe every parameter (too few or all in one plane)"
-    return (f"cond(H) = {cond:.1f} > {REFUSE_ABOVE:g}: the poses are bunched (errors would be "
+        return f"the {noun} cannot observe every parameter (too few or all in one plane)"
+    return (f"cond(H) = {cond:.1f} > {REFUSE_ABOVE:g}: the {noun} are bunched (errors would be "
             f"inflated about {0.53 * cond**0.93:.0f}x over a good set)")
 
 

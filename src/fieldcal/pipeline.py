@@ -555,7 +555,7 @@ def analyse_points(reduced: Reduced, verdict: points_.PointSetVerdict, *, gravit
                    kind: ModelKind = ModelKind.FULL, raw_units: str = "auto") -> PointRun:
     """Judge a point set (units, coverage of its directions) without fitting."""
     samples = reduced.blocks.mean
-    judged = coverage.assess(samples, n_columns=kind.n_parameters)
+    judged = coverage.assess(samples, n_columns=kind.n_parameters, noun="rows")
     return PointRun(reduced=reduced, verdict=verdict, coverage=judged,
                     scale=_raw_scale(samples, judged, raw_units, gravity), gravity=gravity,
                     kind=kind)
@@ -629,6 +629,14 @@ def analyse(recording: Recording, *, gravity: float, kind: ModelKind = ModelKind
     if intervals is not None and points:
         raise InputError(f"{option('points')} and {option('intervals')} exclude each other: "
                          "a point set has no static intervals.")
+    if not recording.timed:
+        given = [option(name) for name, field_ in (("window", "window_s"),
+                                                   ("min_pose", "min_pose_s"))
+                 if getattr(settings, field_) != getattr(static.DEFAULT_SETTINGS, field_)]
+        if given:
+            raise InputError(f"{' and '.join(given)} are durations in seconds, and "
+                             f"{recording.source} has no time: give its sample rate with "
+                             f"{option('rate')}, or leave them out.")
     raw_units = recording.units.get("accel", "auto")
     reduced = reduce(recording, settings, per_sample=bool(points))
     verdict = None if intervals is not None else point_set_verdict(reduced, points)

@@ -834,8 +834,8 @@ def poses_from_intervals(blocks: Blocks, intervals: Iterable[tuple[float, float]
     poses = []
     for t0, t1 in ordered:
         if t0 < first_t or t1 > last_t:
-            raise InputError(f"The interval [{t0}, {t1}] reaches outside the log "
-                             f"[{first_t:g}, {last_t:g}].")
+            raise InputError(f"The interval [{t0:.6f}, {t1:.6f}] reaches outside the log "
+                             f"[{first_t:.6f}, {last_t:.6f}].")
         inside = np.flatnonzero((blocks.t_start >= t0) & (blocks.t_end <= t1))
         if len(inside) == 0:
             raise InputError(
