@@ -88,7 +88,7 @@ LAYERS = {
     "errors": 0,
     "stats": 1, "gravity": 1, "io.files": 1, "io._schema_v1": 1,
     "units": 2, "model": 2, "ellipsoid": 2, "io.calfile": 2,
-    "recording": 3, "accel": 3, "static": 3, "simulate": 3,
+    "recording": 3, "accel": 3, "gyro": 3, "static": 3, "simulate": 3,
     "io.csv": 4, "coverage": 4, "points": 4,
     "calibration": 5,
     "pipeline": 6, "io.apply": 6,

@@ -225,6 +225,56 @@ def test_gyro_scale_applies_to_rate() -> None:
     np.testing.assert_allclose(scaled.gyro_raw, base.gyro_raw * [1.1, 0.9, 1.05], atol=1e-15)
 
 
+MISALIGNMENT = (0.01, -0.005, 0.012, 0.003, -0.008, 0.006)
+
+
+def test_gyro_misalignment_applies_the_full_matrix() -> None:
+    clean = dict(**CLEAN, earth_rate=False, gyro_bias_rad_s=(0.0, 0.0, 0.0),
+                 gyro_scale=(1.1, 0.9, 1.05))
+    base = run(**clean)
+    skewed = run(**clean, gyro_misalignment=MISALIGNMENT)
+    d = skewed.config.gyro_matrix
+    assert d[0, 1] == 1.1 * 0.01 and d[2, 1] == 1.05 * 0.006 and d[1, 1] == 0.9
+    # The same draws, so the same true rate: only D changes.
+    np.testing.assert_allclose(skewed.gyro_raw, base.gyro_raw / [1.1, 0.9, 1.05] @ d.T,
+                               atol=1e-14)
+    truth = skewed.truth()["gyro"]
+    assert truth["model"]["misalignment"] == list(MISALIGNMENT)
+    np.testing.assert_allclose(np.array(truth["correction"]["matrix"]) @ truth["model"]["matrix"],
+                               np.eye(3), atol=1e-14)
+
+
+def test_gyro_misalignment_in_counts_is_in_the_truth() -> None:
+    sim = run(gyro_units="counts", gyro_offset=32768.0, gyro_misalignment=MISALIGNMENT)
+    truth = sim.truth()["gyro"]
+    k = truth["raw_per_rad_s"]
+    np.testing.assert_allclose(truth["model"]["matrix"], k * sim.config.gyro_matrix)
+    np.testing.assert_allclose(np.array(truth["correction"]["matrix"]),
+                               np.linalg.inv(k * sim.config.gyro_matrix))
+
+
+def test_truth_names_the_rotation_of_every_move() -> None:
+    sim = run(21, **CLEAN, earth_rate=False, gyro_bias_rad_s=(0.0, 0.0, 0.0),
+              gyro_misalignment=MISALIGNMENT)
+    motions = json.loads(json.dumps(sim.truth()))["motions"]
+    assert len(motions) == len(sim.holds) - 1 == len(sim.motion_rotvecs)
+    correction = np.linalg.inv(sim.config.gyro_matrix)
+    dt = 1 / sim.config.rate_hz
+    for k, motion in enumerate(motions):
+        assert motion["poses"] == [k, k + 1]
+        assert motion["start_s"] == sim.holds[k, 1] and motion["end_s"] == sim.holds[k + 1, 0]
+        turn = rotation_matrix(np.array(motion["rotvec_rad"]))
+        # Exp(rotvec) takes the 'up' after the move to the 'up' before it...
+        assert angle_deg(turn @ sim.directions[k + 1], sim.directions[k]) < 1e-9
+        # ...and is what the calibrated gyro integrates to over the move.
+        rows = (sim.t_s >= motion["start_s"]) & (sim.t_s < motion["end_s"])
+        integrated = np.eye(3)
+        for omega in sim.gyro_raw[rows] @ correction.T:
+            integrated = integrated @ rotation_matrix(omega * dt)
+        assert math.degrees(np.linalg.norm(integrated - turn)) < 0.2
+    assert run(point_set=True).truth()["motions"] is None
+
+
 # -- creep and knocks ----------------------------------------------------------------------
 def test_creeping_hold_rotates_at_the_creep_rate() -> None:
     sim = run(11, **CLEAN, creep_poses=3, creep_rate_deg_s=1.5, earth_rate=False,
@@ -358,6 +408,8 @@ def test_pose_set_names() -> None:
     (dict(poses="faces", creep_poses=6), "`creep_poses` <= 5"),
     (dict(disturbed_poses=1, hold_s=0.3), "`bump_s`"),
     (dict(gyro_bias_rad_s=(0.0, 0.0)), "3 values"),
+    (dict(gyro_misalignment=(0.0,) * 5), "6 values"),
+    (dict(gyro_misalignment=(math.nan,) * 6), "all finite"),
 ])
 def test_config_validation(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):

@@ -12,8 +12,11 @@ y north, z up). The accelerometer measures the specific force in the platform fr
 with ``a`` the translational acceleration (hand motion during moves, tremor and knocks during
 holds), plus a constant zero offset (offset-binary counts). The gyroscope measures the body
 angular rate from ``R(t)`` plus the Earth rate,
-``raw_g = k·(diag(s_g)·(ω + R(t)ᵀ Ω_ie) + b_g + n_g) + offset_g``, with ``k`` the raw units per
-rad/s (1 for rad/s, 180/π for deg/s, counts per °/s · 180/π for counts).
+``raw_g = k·(D_g·(ω + R(t)ᵀ Ω_ie) + b_g + n_g) + offset_g``, with ``D_g = diag(s_g)·C_g`` (``C_g``
+unit diagonal, off-diagonal terms from ``gyro_misalignment``) and ``k`` the raw units per rad/s
+(1 for rad/s, 180/π for deg/s, counts per °/s · 180/π for counts). ``ω`` is in the
+accelerometer's platform frame, so ``C_g`` holds the gyro's non-orthogonality and its rotation
+against the accelerometer alike.
 
 The simulator can reproduce the pitfalls of docs/method.md: degenerate pose sets
 (faces, corners, caps), slow creep that looks static to a variance detector, knocks inside a
@@ -374,6 +377,11 @@ class SimConfig:
         Gyro bias, rad/s.
     gyro_scale : tuple of float
         Gyro diagonal scale, dimensionless.
+    gyro_misalignment : tuple of float
+        The six off-diagonal terms of ``C_g`` (see the module docstring), dimensionless (radians
+        for small angles), in the order ``C_xy, C_xz, C_yx, C_yz, C_zx, C_zy``: ``C_xy`` is how
+        much of the platform y rate the x axis senses. All zero (the default) gives the
+        diagonal model.
     gyro_noise_rad_s : float
         Gyro white noise standard deviation per sample and axis, rad/s.
     gyro_units : {"rad/s", "deg/s", "counts"}
@@ -451,6 +459,7 @@ class SimConfig:
     gyro: bool = True
     gyro_bias_rad_s: tuple[float, float, float] = (0.003, -0.002, 0.004)
     gyro_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    gyro_misalignment: tuple[float, float, float, float, float, float] = (0.0,) * 6
     gyro_noise_rad_s: float = 0.0005
     gyro_units: str = "rad/s"
     gyro_counts_per_dps: float = COUNTS_PER_DPS
@@ -484,10 +493,11 @@ class SimConfig:
         elif not isinstance(self.accel_model, AccelModel):
             raise ValueError(f"Expected `accel_model` to be an AccelModel, got "
                              f"{type(self.accel_model).__name__}.")
-        for name in ("gyro_bias_rad_s", "gyro_scale"):
+        for name, size in (("gyro_bias_rad_s", 3), ("gyro_scale", 3), ("gyro_misalignment", 6)):
             value = tuple(float(x) for x in getattr(self, name))
-            if len(value) != 3:
-                raise ValueError(f"Expected `{name}` to have 3 values, got {len(value)}.")
+            if len(value) != size or not all(math.isfinite(x) for x in value):
+                raise ValueError(f"Expected `{name}` to have {size} values, all finite, "
+                                 f"got {getattr(self, name)}.")
             object.__setattr__(self, name, value)
         for name in ("hold_s", "move_s", "rate_hz", "gravity_m_s2", "accel_range", "bump_s"):
             if not getattr(self, name) > 0:
@@ -567,6 +577,14 @@ class SimConfig:
         return raw_per_rad_s(self.gyro_units, self.gyro_counts_per_dps)
 
     @property
+    def gyro_matrix(self) -> np.ndarray:
+        """The gyro's ``D_g = diag(gyro_scale)·C_g``, dimensionless (3, 3), platform frame in,
+        sensor frame out; ``gyro_raw_per_rad_s`` times it is raw units per rad/s."""
+        c = np.eye(3)
+        c[[0, 0, 1, 1, 2, 2], [1, 2, 0, 2, 0, 1]] = self.gyro_misalignment
+        return np.array(self.gyro_scale)[:, None] * c
+
+    @property
     def raw_accel_model(self) -> AccelModel:
         """The whole accelerometer truth raw = D·a + b: ``accel_model`` with ``accel_offset``
         added to its bias (raw units); clipping aside, ``raw_accel_model.apply`` of a reading is
@@ -618,6 +636,12 @@ class Simulation:
         Holds with ``config.noisy_factor`` times the noise of the others.
     outliers : numpy.ndarray, shape (P,), bool
         Point-set rows disturbed by ``config.bump_m_s2``; all False in a timed recording.
+    motion_rotvecs : numpy.ndarray, shape (P − 1, 3), or None
+        The rotation of each move between holds k and k + 1, as a rotation vector (axis·angle,
+        rad) in the platform frame at the move's start: ``Exp(motion_rotvecs[k])`` maps the
+        platform frame at the move's end to the one at its start, so it takes the 'up' at the
+        end of the move (``directions[k + 1]``) to the 'up' at its start, and the body rate
+        integrated over the move (Earth rate aside) is this rotation. None for a point set.
     config : SimConfig
         What was simulated.
     """
@@ -632,6 +656,7 @@ class Simulation:
     bump_start_s: np.ndarray
     noisy: np.ndarray
     outliers: np.ndarray
+    motion_rotvecs: np.ndarray | None
     config: SimConfig
 
     def truth(self) -> dict:
@@ -647,7 +672,11 @@ class Simulation:
             range (None when unlimited, and applied before ``zero_offset``). ``gyro``: units,
             ``raw_per_rad_s``, ``counts_per_dps`` (None unless counts), ``zero_offset``, the
             correction to rad/s, the model (bias in raw units, scale in raw units per rad/s),
-            ``bias_rad_s``, noise in raw units, Earth rate, or None without a gyro.
+            ``bias_rad_s``, noise in raw units, Earth rate, or None without a gyro. The
+            correction is ``(k·D_g)⁻¹`` and the model's ``matrix`` is ``k·D_g`` (raw units per
+            rad/s, platform frame in), ``misalignment`` the six terms of ``C_g``.
+            ``motions`` (None for a point set): one entry per move, ``poses`` [k, k + 1],
+            ``start_s``/``end_s`` and ``rotvec_rad`` (see ``motion_rotvecs``).
             ``timestamps``: ``rate_hz`` (true), ``bursty`` and ``stamp`` (how the t column
             was made), None for a point set. ``holds_s`` (None for a point set),
             ``directions``, ``creeping``, ``disturbed``, ``bump_start_s`` (None for
@@ -677,13 +706,16 @@ class Simulation:
             k = cfg.gyro_raw_per_rad_s
             scale = k * np.array(cfg.gyro_scale)
             bias = k * np.array(cfg.gyro_bias_rad_s) + cfg.gyro_offset
+            d = k * cfg.gyro_matrix
+            correction = np.linalg.inv(d) if any(cfg.gyro_misalignment) else np.diag(1.0 / scale)
             gyro = {
                 "units": {"raw": cfg.gyro_units, "calibrated": "rad/s"},
                 "raw_per_rad_s": k,
                 "counts_per_dps": cfg.gyro_counts_per_dps if cfg.gyro_units == "counts" else None,
                 "zero_offset": float(cfg.gyro_offset),
-                "correction": {"matrix": np.diag(1.0 / scale).tolist(), "offset": bias.tolist()},
-                "model": {"bias": bias.tolist(), "scale": scale.tolist()},
+                "correction": {"matrix": correction.tolist(), "offset": bias.tolist()},
+                "model": {"bias": bias.tolist(), "scale": scale.tolist(),
+                          "misalignment": list(cfg.gyro_misalignment), "matrix": d.tolist()},
                 "bias_rad_s": list(cfg.gyro_bias_rad_s),
                 "noise_std": k * cfg.gyro_noise_rad_s,
                 "earth_rate_rad_s": EARTH_RATE_RAD_S if cfg.earth_rate else 0.0,
@@ -704,6 +736,10 @@ class Simulation:
             "bump_start_s": [None if math.isnan(x) else float(x) for x in self.bump_start_s],
             "noisy": self.noisy.tolist(),
             "outliers": self.outliers.tolist(),
+            "motions": None if self.motion_rotvecs is None or self.holds is None else [
+                {"poses": [k, k + 1], "start_s": float(self.holds[k, 1]),
+                 "end_s": float(self.holds[k + 1, 0]), "rotvec_rad": rotvec.tolist()}
+                for k, rotvec in enumerate(self.motion_rotvecs)],
             "config": {f.name: _json_value(getattr(cfg, f.name))
                        for f in dataclasses.fields(cfg)},
         }
@@ -738,7 +774,10 @@ def _accel_reading(config: SimConfig, model: AccelModel, specific_force: np.ndar
 def _gyro_reading(config: SimConfig, omega: np.ndarray, noise_rad_s: float,
                   rng: np.random.Generator) -> np.ndarray:
     """Raw gyro readings (M, 3) of a true rate (M, 3) in rad/s, platform frame."""
-    gyro = omega * np.array(config.gyro_scale) + np.array(config.gyro_bias_rad_s)
+    if any(config.gyro_misalignment):
+        gyro = omega @ config.gyro_matrix.T + np.array(config.gyro_bias_rad_s)
+    else:
+        gyro = omega * np.array(config.gyro_scale) + np.array(config.gyro_bias_rad_s)
     if noise_rad_s:
         gyro += noise_rad_s * rng.standard_normal(gyro.shape)
     if config.gyro_units != "rad/s":
@@ -808,7 +847,7 @@ def _simulate_points(config: SimConfig, model: AccelModel,
     return _readonly(Simulation(
         t_s=None, accel_raw=accel_raw, gyro_raw=gyro_raw, holds=None, directions=ups,
         creeping=none, disturbed=none.copy(), bump_start_s=np.full(n, np.nan),
-        noisy=none.copy(), outliers=outliers, config=config))
+        noisy=none.copy(), outliers=outliers, motion_rotvecs=None, config=config))
 
 
 def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
@@ -899,6 +938,7 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
     r = _rotation_matrix(rng.uniform(-math.pi, math.pi) * _Z) @ _rotation_matrix(
         _rotvec_between(ups[0], _Z))
     directions = np.empty((p, 3))
+    motion_rotvecs = np.empty((p - 1, 3))
     bump_start_s = np.full(p, np.nan)
     for k in range(p):
         hold = 2 * k
@@ -943,6 +983,7 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
         fill(move, r, axis, angle * s, angle * ds / config.move_s,
              np.outer(push, _unit(rng.standard_normal(3))), config.gyro_noise_rad_s)
         r = r @ _rotation_matrix(delta)
+        motion_rotvecs[k] = delta
 
     if config.bursty:
         t_s = _bursty_stamps(n, config, rng)
@@ -950,4 +991,4 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
     return _readonly(Simulation(
         t_s=t_s, accel_raw=accel_raw, gyro_raw=gyro_raw, holds=holds, directions=directions,
         creeping=creeping, disturbed=disturbed, bump_start_s=bump_start_s, noisy=noisy,
-        outliers=np.zeros(p, dtype=bool), config=config))
+        outliers=np.zeros(p, dtype=bool), motion_rotvecs=motion_rotvecs, config=config))

@@ -1,0 +1,672 @@
+"""Gyroscope calibration from the motions between static poses: the numerical core.
+
+The model is the one of every fieldcal triad (docs/model.md)::
+
+    raw = D · ω + b + noise          ω = M · (raw − b),   M = D⁻¹
+
+with ``ω`` the angular rate in rad/s in the *accelerometer's* platform frame, ``b`` the bias in
+raw units and ``D`` a full 3×3 (three scales, six misalignment terms: the gyro's
+non-orthogonality and its rotation against the accelerometer).
+
+A motion ``k`` joins two static poses whose calibrated accelerometer gives the unit 'up'
+(specific force) directions ``u_before`` and ``u_after``, platform frame. The rotation
+``R_k = Exp(θ_1)·Exp(θ_2)···`` integrated from ``M·(raw − b)`` over the motion maps the platform
+frame at its end to the one at its start, so
+
+    R_k · u_after = u_before.
+
+The rotation about gravity is invisible to the accelerometer; each motion gives two equations.
+
+Steps, each a pure function of arrays:
+
+1. :func:`still_bias`: ``b`` from the static holds (a mean about the median raw gyro).
+2. :func:`first_estimate`: a linear least-squares ``M`` that needs no guess, so raw counts of
+   unknown scale, axes of either sign and offset-binary gyros all work. The 'up' direction
+   obeys ``du/dt = u × ω`` in the body frame, so ``u_after − u_before = ∫ u × (M·r) dt`` with
+   ``r = raw − b``; with ``u(t)`` the calibrated accelerometer direction during the motion
+   (hand translation makes it approximate, which only the start tolerates) this is linear in
+   the nine entries of ``M``.
+3. :func:`fit`: Levenberg–Marquardt on the angles between the predicted and the measured
+   'up' after each motion, re-integrating at the full rate; 1σ from the Jacobian scaled by
+   the residual variance, per-motion and leave-one-motion-out residuals in degrees.
+4. :func:`assess`: whether the motions determine ``M`` at all (too few, axes too alike, turns
+   about gravity only): a verdict with reasons, never an exception.
+
+Integration (:func:`integrate`): each sample step uses the rotation vector of a rate that is
+linear between samples, ``θ = ½(ω_i + ω_{i+1})·Δt + (1/12)·(ω_i × ω_{i+1})·Δt²`` (trapezoid plus
+the two-sample coning term of the Bortz equation), mapped exactly by the exponential map and
+composed as quaternions. The local error is O(Δt³) (the trapezoid's ``ω̈·Δt³/12``), the global
+one O(Δt²): second order. Composition is a pairwise tree of quaternion products, so a batch of
+motions is integrated in log₂(N) vectorised steps.
+
+Pure numpy; no scipy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from fieldcal.errors import InputError, InsufficientDataError
+from fieldcal.stats import median
+
+__all__ = [
+    "MISALIGNMENT_TERMS",
+    "GyroFit",
+    "Motion",
+    "Observability",
+    "StillBias",
+    "assess",
+    "first_estimate",
+    "fit",
+    "integrate",
+    "still_bias",
+]
+
+#: Order of the six misalignment terms ``C_ij = D_ij / D_ii`` (as ``SimConfig.gyro_misalignment``).
+MISALIGNMENT_TERMS = ("xy", "xz", "yx", "yz", "zx", "zy")
+_OFF_DIAGONAL = (np.array([0, 0, 1, 1, 2, 2]), np.array([1, 2, 0, 2, 0, 1]))
+#: Fewest motions: nine unknowns, two equations per motion, and some left for the residual.
+MIN_MOTIONS = 6
+#: A motion whose 'up' turns by less than this (degrees) tells nearly nothing.
+_TILT_DEG = 10.0
+#: Smallest eigenvalue of the mean outer product of the unit rotation axes (1/3 when isotropic).
+_AXIS_SPREAD = 0.02
+#: Largest condition number of the column-normalised linear system.
+_MAX_CONDITION = 1e6
+_FD_STEP = 1e-6
+
+
+# -- inputs and results --------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """One motion between two static poses.
+
+    Attributes
+    ----------
+    t_s : numpy.ndarray, shape (N,)
+        Sample times, s, non-decreasing, N ≥ 2; from the last still samples before the motion
+        to the first still samples after it (still samples add only their noise).
+    gyro_raw : numpy.ndarray, shape (N, 3)
+        Raw gyro readings, raw units, sensor frame.
+    up_before, up_after : numpy.ndarray, shape (3,)
+        Unit 'up' (calibrated specific-force direction) of the static poses before and after,
+        accelerometer platform frame.
+    accel_up : numpy.ndarray, shape (N, 3), or None
+        Calibrated specific-force direction at each sample, platform frame (any length; only
+        the direction is used). Needed by :func:`first_estimate` only.
+    """
+
+    t_s: np.ndarray
+    gyro_raw: np.ndarray
+    up_before: np.ndarray
+    up_after: np.ndarray
+    accel_up: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class StillBias:
+    """The gyro bias from static holds.
+
+    Attributes
+    ----------
+    bias : numpy.ndarray, shape (3,)
+        Mean raw reading of the still samples within 4 robust standard deviations of their
+        median, raw units (the zero offset of an offset-binary gyro included; Earth rate not
+        removed: up to 7.3e-5 rad/s, depending on the poses).
+    sigma : numpy.ndarray, shape (3,)
+        1σ of that mean from the robust scatter (1.4826 × median absolute deviation) of the
+        samples about their hold's median, raw units (white noise assumed).
+    n_samples : int
+        Still samples used.
+    """
+
+    bias: np.ndarray
+    sigma: np.ndarray
+    n_samples: int
+
+
+@dataclass(frozen=True, eq=False)
+class Observability:
+    """Whether a set of motions determines the gyro matrix.
+
+    Attributes
+    ----------
+    ok : bool
+        True when nothing below is wrong.
+    reasons : tuple of str
+        One line each: what cannot be observed and why.
+    advice : tuple of str
+        One line each: which motion to add.
+    n_motions : int
+        Motions given.
+    n_tilting : int
+        Motions whose 'up' turns by at least 10°: the others are turns about gravity, which the
+        accelerometer cannot see.
+    axis_spread : numpy.ndarray, shape (3,)
+        Eigenvalues, ascending, of the mean outer product of the unit raw rotation axes (sensor
+        frame); 1/3 each when the axes are spread evenly, near 0 for a direction never turned
+        about.
+    condition : float
+        Condition number of the column-normalised linear system of :func:`first_estimate`
+        (inf when singular or when there are no accelerometer directions).
+    """
+
+    ok: bool
+    reasons: tuple[str, ...]
+    advice: tuple[str, ...]
+    n_motions: int
+    n_tilting: int
+    axis_spread: np.ndarray
+    condition: float
+
+
+@dataclass(frozen=True, eq=False)
+class GyroFit:
+    """A fitted gyro calibration ``ω = M·(raw − b)``.
+
+    Attributes
+    ----------
+    correction : numpy.ndarray, shape (3, 3)
+        ``M``, rad/s per raw unit, sensor frame in, accelerometer platform frame out.
+    offset : numpy.ndarray, shape (3,)
+        ``b``, raw units (as given to :func:`fit`).
+    correction_covariance : numpy.ndarray, shape (9, 9)
+        Covariance of ``M``'s entries, row-major, (rad/s per raw unit)².
+    scale, scale_sigma : numpy.ndarray, shape (3,)
+        The diagonal of ``D = M⁻¹`` and its 1σ, raw units per rad/s.
+    misalignment, misalignment_sigma : numpy.ndarray, shape (6,)
+        ``C_ij = D_ij / D_ii`` in the order of :data:`MISALIGNMENT_TERMS` and its 1σ,
+        dimensionless (radians for small angles).
+    residual_deg : numpy.ndarray, shape (K,)
+        Per motion, the angle between the measured 'up' after it and the one predicted from
+        the 'up' before it and the calibrated gyro, degrees.
+    loo_residual_deg : numpy.ndarray, shape (K,)
+        The same with the motion left out of the fit (one Gauss–Newton step from the full fit
+        without it, exact to first order in the residuals), degrees.
+    residual_sigma_rad : float
+        Residual standard deviation per equation, ``√(Σ angle² / (2K − 9))``, rad; it scales
+        the covariance.
+    iterations : int
+        Levenberg–Marquardt iterations.
+    converged : bool
+        The last step changed ``M`` by less than 1e-10 relative.
+    """
+
+    correction: np.ndarray
+    offset: np.ndarray
+    correction_covariance: np.ndarray
+    scale: np.ndarray
+    scale_sigma: np.ndarray
+    misalignment: np.ndarray
+    misalignment_sigma: np.ndarray
+    residual_deg: np.ndarray
+    loo_residual_deg: np.ndarray
+    residual_sigma_rad: float
+    iterations: int
+    converged: bool
+
+
+# -- quaternions, batched over leading axes ------------------------------------------------
+def _qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Hamilton product [w, x, y, z] over the last axis; the matrix of p⊗q is R(p)·R(q)."""
+    pw, px, py, pz = np.moveaxis(p, -1, 0)
+    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
+    return np.stack([pw * qw - px * qx - py * qy - pz * qz,
+                     pw * qx + px * qw + py * qz - pz * qy,
+                     pw * qy - px * qz + py * qw + pz * qx,
+                     pw * qz + px * qy - py * qx + pz * qw], axis=-1)
+
+
+def _qexp(theta: np.ndarray) -> np.ndarray:
+    """Unit quaternions (..., 4) of rotation vectors (..., 3), rad."""
+    angle = np.linalg.norm(theta, axis=-1, keepdims=True)
+    # sin(a/2)/a, by its series where a is small enough for the division to lose digits.
+    factor = np.where(angle > 1e-4, np.sin(angle / 2) / np.where(angle > 1e-4, angle, 1.0),
+                      0.5 - angle**2 / 48.0)
+    return np.concatenate([np.cos(angle / 2), factor * theta], axis=-1)
+
+
+def _compose(q: np.ndarray) -> np.ndarray:
+    """Time-ordered product q_0⊗q_1⊗…⊗q_{L−1} along axis −2: (..., L, 4) → (..., 4)."""
+    while q.shape[-2] > 1:
+        if q.shape[-2] % 2:
+            identity = np.zeros(q.shape[:-2] + (1, 4))
+            identity[..., 0] = 1.0
+            q = np.concatenate([q, identity], axis=-2)
+        q = _qmul(q[..., 0::2, :], q[..., 1::2, :])
+    q = q[..., 0, :]
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def _qmatrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4)."""
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def _cofactor(m: np.ndarray) -> np.ndarray:
+    """Cofactor matrices (..., 3, 3): (M·a) × (M·b) = cof(M)·(a × b), for any M."""
+    c0, c1, c2 = m[..., :, 0], m[..., :, 1], m[..., :, 2]
+    return np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=-1)
+
+
+def _check_samples(t_s: np.ndarray, values: np.ndarray, name: str) -> tuple[np.ndarray,
+                                                                          np.ndarray]:
+    t = np.asarray(t_s, dtype=float)
+    v = np.asarray(values, dtype=float)
+    if t.ndim != 1 or v.shape != (len(t), 3) or len(t) < 2:
+        raise InputError(f"Expected {name} of shape (N, 3) with N ≥ 2 time stamps, got "
+                         f"{v.shape} and {t.shape}.")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
+        raise InputError(f"Expected finite time stamps and {name}; integrate only finite "
+                         "stretches.")
+    if np.any(np.diff(t) < 0):
+        raise InputError("Expected non-decreasing time stamps for the integration; sort the "
+                         "samples or split the motion at the step back.")
+    return t, v
+
+
+def _steps(t: np.ndarray, rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per step, the linear part ½(r_i + r_{i+1})·Δt and the coning part (r_i × r_{i+1})·Δt²."""
+    dt = np.diff(t)[:, None]
+    return 0.5 * (rate[:-1] + rate[1:]) * dt, np.cross(rate[:-1], rate[1:]) * dt**2
+
+
+def integrate(t_s: np.ndarray, omega_rad_s: np.ndarray) -> np.ndarray:
+    """The rotation over a stretch of gyro samples (second order, see the module docstring).
+
+    Parameters
+    ----------
+    t_s : numpy.ndarray, shape (N,)
+        Sample times, s, non-decreasing; N ≥ 2. A zero step adds no rotation.
+    omega_rad_s : numpy.ndarray, shape (N, 3)
+        Body angular rate, rad/s, body frame.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+        ``R`` mapping the body frame at ``t_s[-1]`` to the one at ``t_s[0]``: a vector fixed in
+        the world, seen as ``v_end`` at the end, is ``R @ v_end`` at the start.
+
+    Raises
+    ------
+    InputError
+        Shapes, non-finite values or time stamps that go back.
+    """
+    t, omega = _check_samples(t_s, omega_rad_s, "rates")
+    linear, coning = _steps(t, omega)
+    return _qmatrix(_compose(_qexp(linear + coning / 12.0)))
+
+
+# -- the batch of motions ------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class _Batch:
+    """Motions padded to one length L with null steps (identity rotations)."""
+
+    linear: np.ndarray   # (K, L, 3) raw·s
+    coning: np.ndarray   # (K, L, 3) raw²·s²
+    up_before: np.ndarray  # (K, 3)
+    up_after: np.ndarray   # (K, 3)
+    raw_rotation: np.ndarray  # (K, 3) Σ linear: the integrated raw rate, raw·s
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _check_up(value: np.ndarray, name: str) -> np.ndarray:
+    v = np.asarray(value, dtype=float)
+    norm = float(np.linalg.norm(v)) if v.shape == (3,) else 0.0
+    if not (math.isfinite(norm) and norm > 0):
+        raise InputError(f"Expected `{name}` to be a non-zero finite 3-vector, got {value!r}.")
+    return v / norm
+
+
+def _batch(motions: Sequence[Motion], bias_raw: np.ndarray) -> _Batch:
+    bias = np.asarray(bias_raw, dtype=float)
+    if bias.shape != (3,) or not np.all(np.isfinite(bias)):
+        raise InputError(f"Expected a finite gyro bias of 3 values, got {bias_raw!r}.")
+    steps = [_steps(*_check_samples(m.t_s, np.asarray(m.gyro_raw, dtype=float) - bias,
+                                    "gyro readings")) for m in motions]
+    length = max((len(s[0]) for s in steps), default=1)
+    linear = np.zeros((len(steps), length, 3))
+    coning = np.zeros((len(steps), length, 3))
+    for k, (lin, con) in enumerate(steps):
+        linear[k, :len(lin)] = lin
+        coning[k, :len(con)] = con
+    up_before = np.array([_check_up(m.up_before, "up_before") for m in motions]).reshape(-1, 3)
+    up_after = np.array([_check_up(m.up_after, "up_after") for m in motions]).reshape(-1, 3)
+    return _Batch(linear=linear, coning=coning, up_before=up_before, up_after=up_after,
+                  raw_rotation=linear.sum(axis=1))
+
+
+def _rotations(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
+    """Integrated rotations (B, K, 3, 3) of every motion for each of B matrices M (B, 3, 3)."""
+    theta = (np.einsum("kli,bji->bklj", batch.linear, matrices)
+             + np.einsum("kli,bji->bklj", batch.coning, _cofactor(matrices)) / 12.0)
+    return _qmatrix(_compose(_qexp(theta)))
+
+
+def _residuals(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
+    """Residual rotation vectors (B, K, 3), rad: from the measured to the predicted 'up' after.
+
+    Perpendicular to the measured 'up'; the norm is the angle between the two.
+    """
+    predicted = np.einsum("bkji,kj->bki", _rotations(batch, matrices), batch.up_before)
+    measured = np.broadcast_to(batch.up_after, predicted.shape)
+    cross = np.cross(measured, predicted)
+    sin = np.linalg.norm(cross, axis=-1, keepdims=True)
+    cos = np.sum(measured * predicted, axis=-1, keepdims=True)
+    angle = np.arctan2(sin, cos)
+    return cross * np.where(sin > 1e-12, angle / np.where(sin > 1e-12, sin, 1.0), 1.0)
+
+
+# -- bias ----------------------------------------------------------------------------------
+def still_bias(holds_gyro_raw: Sequence[np.ndarray]) -> StillBias:
+    """The gyro bias from the static holds: a mean about the median, robust to spikes.
+
+    Parameters
+    ----------
+    holds_gyro_raw : sequence of numpy.ndarray, each shape (N_j, 3)
+        Raw gyro readings of each static hold, raw units.
+
+    Returns
+    -------
+    StillBias
+
+    Raises
+    ------
+    InsufficientDataError
+        No still samples.
+    """
+    holds = [np.asarray(h, dtype=float).reshape(-1, 3) for h in holds_gyro_raw]
+    holds = [h for h in holds if len(h)]
+    if not holds:
+        raise InsufficientDataError("No still gyro samples for the bias; record at least one "
+                                    "static hold.")
+    pooled = np.concatenate(holds)
+    if not np.all(np.isfinite(pooled)):
+        raise InputError("Expected finite gyro readings in the static holds.")
+    # About each hold's own median, so that the Earth rate (which differs between poses) and
+    # drift do not count as noise.
+    deviations = np.concatenate([h - median(h, axis=0) for h in holds])
+    noise = 1.4826 * median(np.abs(deviations), axis=0)
+    # The median locates, a mean of the samples near it estimates: the median of integer
+    # counts is itself an integer (or half), a bias of up to half a count.
+    centre = median(pooled, axis=0)
+    kept = np.abs(pooled - centre) <= np.maximum(4.0 * noise, 1e-300)
+    kept |= pooled == centre
+    count = kept.sum(axis=0)
+    bias = np.where(kept, pooled, 0.0).sum(axis=0) / count
+    return StillBias(bias=bias, sigma=noise / np.sqrt(count), n_samples=len(pooled))
+
+
+# -- linear start --------------------------------------------------------------------------
+def _skew(v: np.ndarray) -> np.ndarray:
+    x, y, z = np.moveaxis(v, -1, 0)
+    zero = np.zeros_like(x)
+    return np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
+                     np.stack([-y, x, zero], -1)], -2)
+
+
+def _linear_system(motions: Sequence[Motion], bias_raw: np.ndarray) -> tuple[np.ndarray,
+                                                                              np.ndarray]:
+    """Rows A (3K, 9) and y (3K,) of ``A · vec(M) = y``, vec row-major (module docstring, 2)."""
+    bias = np.asarray(bias_raw, dtype=float)
+    rows, rhs = [], []
+    for m in motions:
+        if m.accel_up is None:
+            raise InputError("Expected the accelerometer directions `accel_up` during every "
+                             "motion for the linear first estimate.")
+        t, raw = _check_samples(m.t_s, np.asarray(m.gyro_raw, dtype=float) - bias,
+                                "gyro readings")
+        _, up = _check_samples(t, m.accel_up, "accelerometer directions")
+        up = _unit(up)
+        dt = np.diff(t)
+        weight = np.zeros(len(t))  # trapezoid weights
+        weight[:-1] += dt / 2
+        weight[1:] += dt / 2
+        # (u × (M r))_a = Σ_bc [u]×_ab M_bc r_c
+        rows.append(np.einsum("iab,ic->abc", _skew(up), raw * weight[:, None]).reshape(3, 9))
+        rhs.append(_check_up(m.up_after, "up_after") - _check_up(m.up_before, "up_before"))
+    return np.concatenate(rows), np.concatenate(rhs)
+
+
+def _normalised_condition(a: np.ndarray) -> float:
+    norms = np.linalg.norm(a, axis=0)
+    if a.shape[0] < a.shape[1] or not np.all(norms > 0):
+        return math.inf
+    singular = np.linalg.svd(a / norms, compute_uv=False)
+    return math.inf if singular[-1] == 0 else float(singular[0] / singular[-1])
+
+
+def first_estimate(motions: Sequence[Motion], bias_raw: np.ndarray) -> np.ndarray:
+    """A linear least-squares ``M`` with no initial guess (module docstring, step 2).
+
+    Parameters
+    ----------
+    motions : sequence of Motion
+        With ``accel_up``.
+    bias_raw : numpy.ndarray, shape (3,)
+        Gyro bias, raw units (:func:`still_bias`).
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+        ``M``, rad/s per raw unit; accurate to the share of hand translation in the
+        accelerometer during the motions (a few per cent), enough to start :func:`fit`.
+
+    Raises
+    ------
+    InsufficientDataError
+        The motions do not determine ``M`` (:func:`assess` says why).
+    """
+    a, y = _linear_system(motions, bias_raw)
+    if _normalised_condition(a) > _MAX_CONDITION:
+        raise InsufficientDataError("The motions do not determine the gyro matrix; check "
+                                    "fieldcal.gyro.assess for what to add.")
+    norms = np.linalg.norm(a, axis=0)
+    solution = np.linalg.lstsq(a / norms, y, rcond=None)[0] / norms
+    return solution.reshape(3, 3)
+
+
+# -- observability -------------------------------------------------------------------------
+_AXIS_NAMES = ("X", "Y", "Z")
+
+
+def _axis_name(direction: np.ndarray) -> str:
+    i = int(np.argmax(np.abs(direction)))
+    return _AXIS_NAMES[i]
+
+
+def assess(motions: Sequence[Motion], bias_raw: np.ndarray) -> Observability:
+    """Whether the motions determine the gyro matrix: a verdict with reasons and advice.
+
+    Checks the number of motions, how many of them tilt gravity (turns about gravity are
+    invisible to the accelerometer), the spread of the raw rotation axes, and the condition
+    of the linear system of :func:`first_estimate` (when ``accel_up`` is given).
+
+    Parameters
+    ----------
+    motions : sequence of Motion
+    bias_raw : numpy.ndarray, shape (3,)
+        Gyro bias, raw units.
+
+    Returns
+    -------
+    Observability
+
+    Raises
+    ------
+    InputError
+        Malformed arrays only; an unobservable set is a verdict, not an error.
+    """
+    k = len(motions)
+    reasons: list[str] = []
+    advice: list[str] = []
+    spread = np.zeros(3)
+    n_tilting = 0
+    if k:
+        batch = _batch(motions, bias_raw)
+        tilt = np.degrees(np.arccos(np.clip(np.sum(batch.up_before * batch.up_after, axis=1),
+                                            -1.0, 1.0)))
+        n_tilting = int(np.sum(tilt >= _TILT_DEG))
+        turned = np.linalg.norm(batch.raw_rotation, axis=1) > 0
+        axes = _unit(batch.raw_rotation[turned]) if turned.any() else np.zeros((0, 3))
+        if len(axes):
+            spread, vectors = np.linalg.eigh(axes.T @ axes / len(axes))
+            spread = np.clip(spread, 0.0, None)
+            weak = [vectors[:, i] for i in range(3) if spread[i] < _AXIS_SPREAD]
+            if len(weak) >= 2:
+                reasons.append(f"Every motion turns about one axis (near the sensor's "
+                               f"{_axis_name(vectors[:, 2])} axis): the other two gyro axes "
+                               "are never excited.")
+            elif weak:
+                reasons.append("The rotation axes are too alike: no motion turns about the "
+                               f"sensor's {_axis_name(weak[0])} axis.")
+            advice.extend(f"Add turns about +{_axis_name(v)} (tilting the device over its "
+                          f"{_axis_name(v)} axis)." for v in weak)
+    if k < MIN_MOTIONS:
+        reasons.append(f"Too few motions: {k}, need at least {MIN_MOTIONS} (nine gyro terms, "
+                       "two equations per motion); 12 or more are advised.")
+        advice.append("Add motions between static poses, each tilting the device by 45° or "
+                      "more.")
+    if k and n_tilting < MIN_MOTIONS:
+        reasons.append(f"Only {n_tilting} of {k} motions tilt gravity by {_TILT_DEG:g}° or more; "
+                       "turns about gravity are invisible to the accelerometer.")
+        advice.append("Tilt the device between poses (over an edge or a corner) rather than "
+                      "turning it flat on the table.")
+    condition = math.inf
+    if k and all(m.accel_up is not None for m in motions):
+        condition = _normalised_condition(_linear_system(motions, bias_raw)[0])
+        if condition > _MAX_CONDITION and not reasons:
+            reasons.append(f"The motions do not determine every gyro term (condition number "
+                           f"{condition:.3g} of the linear system).")
+            advice.append("Add motions about other axes, each tilting the device.")
+    return Observability(ok=not reasons, reasons=tuple(reasons), advice=tuple(advice),
+                         n_motions=k, n_tilting=n_tilting, axis_spread=spread,
+                         condition=condition)
+
+
+# -- refinement ----------------------------------------------------------------------------
+def _jacobian(batch: _Batch, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Residuals (3K,) at ``M`` and their Jacobian (3K, 9) in E, with M(E) = (I + E)·M."""
+    perturbed = np.empty((10, 3, 3))
+    perturbed[0] = m
+    for j in range(9):
+        e = np.zeros(9)
+        e[j] = _FD_STEP
+        perturbed[j + 1] = (np.eye(3) + e.reshape(3, 3)) @ m
+    res = _residuals(batch, perturbed).reshape(10, -1)
+    return res[0], (res[1:] - res[0]).T / _FD_STEP
+
+
+def _parameters(m: np.ndarray) -> np.ndarray:
+    """Scales (3,) and misalignment terms (6,) of D = M⁻¹."""
+    d = np.linalg.inv(m)
+    scale = np.diag(d).copy()
+    return np.concatenate([scale, (d / scale[:, None])[_OFF_DIAGONAL]])
+
+
+def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | None = None, *,
+        max_iterations: int = 50) -> GyroFit:
+    """Refine ``M`` by Levenberg–Marquardt on the per-motion 'up' angles (module docstring).
+
+    Parameters
+    ----------
+    motions : sequence of Motion
+        At least :data:`MIN_MOTIONS`; ``accel_up`` is needed only without ``start``.
+    bias_raw : numpy.ndarray, shape (3,)
+        Gyro bias, raw units, held fixed.
+    start : numpy.ndarray, shape (3, 3), optional
+        Starting ``M``; :func:`first_estimate` when None.
+    max_iterations : int, optional
+        Limit of Levenberg–Marquardt iterations.
+
+    Returns
+    -------
+    GyroFit
+
+    Raises
+    ------
+    InsufficientDataError
+        Too few motions, or motions that do not determine ``M`` (check :func:`assess` first).
+    """
+    k = len(motions)
+    if k < MIN_MOTIONS:
+        raise InsufficientDataError(f"Too few motions for the gyro fit: {k}, need at least "
+                                    f"{MIN_MOTIONS}.")
+    m = first_estimate(motions, bias_raw) if start is None else np.array(start, dtype=float)
+    if m.shape != (3, 3) or not np.all(np.isfinite(m)) or abs(np.linalg.det(m)) == 0:
+        raise InputError(f"Expected an invertible finite 3×3 starting matrix, got {start!r}.")
+    batch = _batch(motions, bias_raw)
+    res, jac = _jacobian(batch, m)
+    cost = float(res @ res)
+    damping = 1e-3
+    converged = False
+    iterations = 0
+    while iterations < max_iterations:
+        iterations += 1
+        normal = jac.T @ jac
+        gradient = jac.T @ res
+        while True:
+            try:
+                step = np.linalg.solve(normal + damping * np.diag(np.diag(normal)), -gradient)
+            except np.linalg.LinAlgError:
+                raise InsufficientDataError("The motions do not determine the gyro matrix; "
+                                            "check fieldcal.gyro.assess for what to add.") from None
+            candidate = (np.eye(3) + step.reshape(3, 3)) @ m
+            new_res, new_jac = _jacobian(batch, candidate)
+            new_cost = float(new_res @ new_res)
+            if new_cost <= cost or damping > 1e12:
+                break
+            damping *= 10.0
+        if new_cost > cost:
+            break
+        m, res, jac, cost = candidate, new_res, new_jac, new_cost
+        damping = max(damping / 10.0, 1e-9)
+        if float(np.max(np.abs(step))) < 1e-10:
+            converged = True
+            break
+
+    normal = jac.T @ jac
+    if _normalised_condition(jac) > _MAX_CONDITION:
+        raise InsufficientDataError("The motions do not determine the gyro matrix; check "
+                                    "fieldcal.gyro.assess for what to add.")
+    inverse = np.linalg.inv(normal)
+    dof = 2 * k - 9
+    sigma2 = cost / dof
+    cov_e = sigma2 * inverse
+    # δM = δE·M, so vec(δM) = (I ⊗ Mᵀ)·vec(δE) row-major.
+    to_m = np.kron(np.eye(3), m.T)
+    cov_m = to_m @ cov_e @ to_m.T
+    base = _parameters(m)
+    to_p = np.empty((9, 9))
+    for j in range(9):
+        e = np.zeros(9)
+        e[j] = _FD_STEP
+        to_p[:, j] = (_parameters((np.eye(3) + e.reshape(3, 3)) @ m) - base) / _FD_STEP
+    cov_p = to_p @ cov_e @ to_p.T
+    sigma_p = np.sqrt(np.clip(np.diag(cov_p), 0.0, None))
+
+    res3 = res.reshape(k, 3)
+    jac3 = jac.reshape(k, 3, 9)
+    loo = np.empty(k)
+    for i in range(k):
+        reduced = normal - jac3[i].T @ jac3[i]
+        step = -np.linalg.lstsq(reduced, jac.T @ res - jac3[i].T @ res3[i], rcond=None)[0]
+        loo[i] = float(np.linalg.norm(res3[i] + jac3[i] @ step))
+    return GyroFit(correction=m, offset=np.asarray(bias_raw, dtype=float).copy(),
+                   correction_covariance=cov_m, scale=base[:3], scale_sigma=sigma_p[:3],
+                   misalignment=base[3:], misalignment_sigma=sigma_p[3:],
+                   residual_deg=np.degrees(np.linalg.norm(res3, axis=1)),
+                   loo_residual_deg=np.degrees(loo), residual_sigma_rad=math.sqrt(sigma2),
+                   iterations=iterations, converged=converged)

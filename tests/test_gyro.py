@@ -1,0 +1,266 @@
+"""Tests of fieldcal.gyro on analytic rotations and on the simulator's known truth."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fieldcal import gyro
+from fieldcal.errors import InputError, InsufficientDataError
+from fieldcal.simulate import SimConfig, Simulation, simulate
+
+#: MEMS-like gyro: 1 % scale errors, six misalignment terms up to 0.8°.
+MISALIGNMENT = tuple(math.radians(x) for x in (0.5, -0.3, 0.8, 0.2, -0.6, 0.4))
+HAND = dict(poses="random", n_poses=31, hold_s=2.0, rest_s=2.0, move_s=1.0,
+            gyro_scale=(1.01, 0.99, 1.02), gyro_misalignment=MISALIGNMENT)
+
+
+def rotation(rotvec: np.ndarray) -> np.ndarray:
+    angle = float(np.linalg.norm(rotvec))
+    if angle == 0:
+        return np.eye(3)
+    k = np.cross(np.eye(3), rotvec / angle)
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
+
+
+def angle_deg(r: np.ndarray) -> float:
+    return math.degrees(math.acos(np.clip((np.trace(r) - 1) / 2, -1.0, 1.0)))
+
+
+def motions_of(sim: Simulation, margin_s: float = 0.3, trim_s: float = 0.2
+               ) -> tuple[list[gyro.Motion], list[np.ndarray]]:
+    """Motions between consecutive holds, 'up' from the true accelerometer calibration."""
+    t = sim.t_s
+    assert t is not None and sim.holds is not None and sim.gyro_raw is not None
+    accel = sim.config.raw_accel_model.apply(sim.accel_raw)
+    ups, still = [], []
+    for start, end in sim.holds:
+        rows = (t >= start + trim_s) & (t < end - trim_s)
+        ups.append(accel[rows].mean(axis=0))
+        still.append(sim.gyro_raw[rows])
+    motions = []
+    for k in range(len(sim.holds) - 1):
+        rows = (t >= sim.holds[k, 1] - margin_s) & (t < sim.holds[k + 1, 0] + margin_s)
+        motions.append(gyro.Motion(t_s=t[rows], gyro_raw=sim.gyro_raw[rows], up_before=ups[k],
+                                   up_after=ups[k + 1], accel_up=accel[rows]))
+    return motions, still
+
+
+def true_parameters(sim: Simulation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    truth = sim.truth()["gyro"]
+    d = np.array(truth["model"]["matrix"])
+    return d, np.diag(d), np.array(truth["model"]["misalignment"])
+
+
+# -- integration ---------------------------------------------------------------------------
+def coning(rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """R(t) = Exp(a·t·z)·Exp(b·t·x), 300 and 200 °/s for 1 s: body rate up to 361 °/s."""
+    a, b = math.radians(300.0), math.radians(200.0)
+    t = np.arange(int(rate_hz) + 1) / rate_hz
+    omega = np.array([rotation(-b * s * np.array([1.0, 0, 0])) @ [0, 0, a] + [b, 0, 0]
+                      for s in t])
+    return t, omega, rotation(np.array([0, 0, a])) @ rotation(np.array([b, 0, 0]))
+
+
+def test_integrate_is_second_order_on_a_fast_coning_motion() -> None:
+    errors = {}
+    for rate_hz in (100.0, 1000.0):
+        t, omega, exact = coning(rate_hz)
+        errors[rate_hz] = angle_deg(gyro.integrate(t, omega).T @ exact)
+    # Measured: 0.0305° at 100 Hz, 3.05e-4° at 1 kHz over 1 s of 300-361 °/s.
+    assert errors[100.0] < 0.04
+    assert errors[1000.0] < 4e-4
+    assert errors[100.0] / errors[1000.0] == pytest.approx(100.0, rel=0.05)
+
+
+def test_integrate_is_exact_about_a_fixed_axis_with_jittered_stamps() -> None:
+    rng = np.random.default_rng(1)
+    t = np.cumsum(rng.uniform(0.005, 0.015, size=150))
+    axis = np.array([1.0, -2.0, 0.5]) / math.sqrt(5.25)
+    omega = np.outer(np.full(len(t), math.radians(400.0)), axis)
+    expected = rotation(axis * math.radians(400.0) * (t[-1] - t[0]))
+    np.testing.assert_allclose(gyro.integrate(t, omega), expected, atol=1e-12)
+
+
+def test_integrate_refuses_time_going_back() -> None:
+    with pytest.raises(InputError, match="non-decreasing"):
+        gyro.integrate(np.array([0.0, 0.02, 0.01]), np.zeros((3, 3)))
+
+
+def test_integrated_moves_are_the_simulators_rotations() -> None:
+    sim = simulate(SimConfig(**HAND, accel_noise=0.0, gyro_noise_rad_s=0.0, earth_rate=False,
+                             gyro_bias_rad_s=(0.0, 0.0, 0.0)), np.random.default_rng(3))
+    motions, _ = motions_of(sim)
+    correction = np.array(sim.truth()["gyro"]["correction"]["matrix"])
+    for motion, rotvec in zip(motions, sim.motion_rotvecs, strict=True):
+        r = gyro.integrate(motion.t_s, motion.gyro_raw @ correction.T)
+        assert angle_deg(r.T @ rotation(rotvec)) < 0.05
+        # The convention of fieldcal.gyro: R·u_after = u_before.
+        assert math.degrees(math.acos(min(1.0, float(
+            (r @ motion.up_after) @ motion.up_before)))) < 0.05
+
+
+# -- bias ----------------------------------------------------------------------------------
+def test_still_bias_resolves_counts_below_one_count_and_ignores_spikes() -> None:
+    rng = np.random.default_rng(5)
+    true = np.array([32768.3, 32767.6, 32770.45])
+    holds = [np.round(true + 3.0 * rng.standard_normal((400, 3))) for _ in range(5)]
+    holds[2][17] = [60000.0, 0.0, 60000.0]
+    result = gyro.still_bias(holds)
+    assert result.n_samples == 2000
+    assert np.all(np.abs(result.bias - true) < 3 * result.sigma)
+    np.testing.assert_allclose(result.sigma, 3.0 / math.sqrt(2000), rtol=0.15)
+
+
+def test_still_bias_needs_samples() -> None:
+    with pytest.raises(InsufficientDataError, match="static hold"):
+        gyro.still_bias([np.zeros((0, 3))])
+
+
+# -- recovery on the simulator -------------------------------------------------------------
+def recover(seed: int, **kwargs: object) -> tuple[np.ndarray, np.ndarray, gyro.GyroFit,
+                                                  np.ndarray, gyro.Observability]:
+    config = SimConfig(**{**HAND, **kwargs})
+    sim = simulate(config, np.random.default_rng(seed))
+    motions, still = motions_of(sim)
+    bias = gyro.still_bias(still).bias
+    verdict = gyro.assess(motions, bias)
+    start = gyro.first_estimate(motions, bias)
+    result = gyro.fit(motions, bias)
+    d, scale, misalignment = true_parameters(sim)
+    scale_ppm = (result.scale / scale - 1.0) * 1e6
+    # Relative start error: how far M₀·D is from the identity.
+    start_error = np.abs(start @ d - np.eye(3)).max()
+    assert verdict.ok, verdict.reasons
+    return (scale_ppm, np.degrees(result.misalignment - misalignment), result,
+            np.array([start_error]), verdict)
+
+
+@pytest.mark.parametrize("layout", [
+    dict(),
+    dict(gyro_units="counts", gyro_offset=32768.0),
+])
+def test_recovers_scale_and_misalignment_from_30_hand_motions(layout: dict) -> None:
+    scale_ppm, misalignment_deg, z_scores, residuals, loo = [], [], [], [], []
+    for seed in range(3):
+        scale, misalignment, result, start_error, _ = recover(seed, **layout)
+        # No guess: the linear start lands within 2 % of the truth, raw counts included.
+        assert start_error[0] < 0.02
+        assert result.converged
+        scale_ppm.append(scale)
+        misalignment_deg.append(misalignment)
+        z_scores.extend(scale * 1e-6 * result.scale / result.scale_sigma)
+        z_scores.extend(np.radians(misalignment) / result.misalignment_sigma)
+        residuals.append(result.residual_deg)
+        loo.append(result.loo_residual_deg)
+    # Measured (rad/s; counts): median |scale error| 18.5; 17.7 ppm (max 83), median
+    # |misalignment error| 0.0011° (max 0.0044°), per-motion rms 0.011°, leave-one-out rms
+    # 0.013°, 70 % of the errors inside 1σ and 96 % inside 2σ.
+    assert np.median(np.abs(scale_ppm)) < 200.0
+    assert np.max(np.abs(scale_ppm)) < 400.0
+    assert np.median(np.abs(misalignment_deg)) < 0.01
+    assert np.max(np.abs(misalignment_deg)) < 0.03
+    residual = np.concatenate(residuals)
+    held_out = np.concatenate(loo)
+    assert math.sqrt(np.mean(residual**2)) < 0.03
+    assert np.all(held_out >= residual - 1e-9)
+    assert math.sqrt(np.mean(held_out**2)) < 1.5 * math.sqrt(np.mean(residual**2))
+    # The 1σ are honest: about 68 % / 95 % of the 27 errors inside 1σ / 2σ.
+    z = np.abs(np.array(z_scores))
+    assert 0.4 < np.mean(z < 1.0) < 0.9
+    assert np.mean(z < 2.0) > 0.8
+
+
+def test_recovers_at_1_khz_and_with_axes_of_either_sign() -> None:
+    config = SimConfig(**{**HAND, "rate_hz": 1000.0, "gyro_noise_rad_s": 0.0005 * math.sqrt(10),
+                          "gyro_units": "counts"})
+    sim = simulate(config, np.random.default_rng(4))
+    motions, still = motions_of(sim)
+    # A gyro mounted with its y and z axes reversed: the fit needs no sign convention.
+    flip = np.array([1.0, -1.0, -1.0])
+    motions = [gyro.Motion(t_s=m.t_s, gyro_raw=m.gyro_raw * flip, up_before=m.up_before,
+                           up_after=m.up_after, accel_up=m.accel_up) for m in motions]
+    bias = gyro.still_bias([s * flip for s in still]).bias
+    result = gyro.fit(motions, bias)
+    d, scale, misalignment = true_parameters(sim)
+    np.testing.assert_allclose(result.correction * flip, np.linalg.inv(d), rtol=0,
+                               atol=5e-4 * np.abs(np.linalg.inv(d)).max())
+    np.testing.assert_allclose(np.abs(result.scale), scale, rtol=2e-4)
+    assert result.residual_deg.max() < 0.03
+
+
+# -- observability -------------------------------------------------------------------------
+def synthetic(axes: np.ndarray, angles_deg: np.ndarray, ups: np.ndarray) -> list[gyro.Motion]:
+    """Constant-rate motions of 1 s at 100 Hz about platform ``axes`` from 'up' ``ups``."""
+    t = np.arange(101) / 100.0
+    motions = []
+    for axis, angle, up in zip(axes, np.radians(angles_deg), ups, strict=True):
+        axis = axis / np.linalg.norm(axis)
+        along = np.array([rotation(axis * angle * s).T @ up for s in t])
+        motions.append(gyro.Motion(t_s=t, gyro_raw=np.tile(axis * angle, (len(t), 1)),
+                                   up_before=up, up_after=along[-1], accel_up=along))
+    return motions
+
+
+def random_units(rng: np.random.Generator, n: int) -> np.ndarray:
+    v = rng.standard_normal((n, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def test_spread_motions_are_observable_and_fit_exactly() -> None:
+    rng = np.random.default_rng(8)
+    motions = synthetic(random_units(rng, 12), rng.uniform(60, 150, 12), random_units(rng, 12))
+    verdict = gyro.assess(motions, np.zeros(3))
+    assert verdict.ok and verdict.reasons == () and verdict.n_tilting >= 10
+    result = gyro.fit(motions, np.zeros(3))
+    np.testing.assert_allclose(result.correction, np.eye(3), atol=1e-9)
+
+
+def test_motions_about_one_axis_are_refused_with_advice() -> None:
+    rng = np.random.default_rng(9)
+    axes = np.tile([1.0, 0.0, 0.0], (12, 1)) + 0.01 * rng.standard_normal((12, 3))
+    motions = synthetic(axes, rng.uniform(60, 150, 12), random_units(rng, 12))
+    verdict = gyro.assess(motions, np.zeros(3))
+    assert not verdict.ok
+    assert any("one axis" in r and "X axis" in r for r in verdict.reasons)
+    assert {"Add turns about +Y (tilting the device over its Y axis).",
+            "Add turns about +Z (tilting the device over its Z axis)."} <= set(verdict.advice)
+    assert verdict.axis_spread[1] < 0.02
+    # Exactly one axis: the other columns of M are not in the equations at all, and the fit
+    # says so rather than returning them.
+    exact = synthetic(np.tile([1.0, 0.0, 0.0], (12, 1)), rng.uniform(60, 150, 12),
+                      random_units(rng, 12))
+    assert gyro.assess(exact, np.zeros(3)).condition == math.inf
+    with pytest.raises(InsufficientDataError, match="assess"):
+        gyro.fit(exact, np.zeros(3))
+
+
+def test_motions_about_two_axes_only_are_refused() -> None:
+    rng = np.random.default_rng(10)
+    axes = np.column_stack([rng.standard_normal(12), rng.standard_normal(12), np.zeros(12)])
+    verdict = gyro.assess(synthetic(axes, rng.uniform(60, 150, 12), random_units(rng, 12)),
+                          np.zeros(3))
+    assert not verdict.ok
+    assert verdict.reasons == ("The rotation axes are too alike: no motion turns about the "
+                               "sensor's Z axis.",)
+
+
+def test_turns_about_gravity_only_are_refused() -> None:
+    rng = np.random.default_rng(11)
+    ups = random_units(rng, 12)
+    verdict = gyro.assess(synthetic(ups, rng.uniform(60, 150, 12), ups), np.zeros(3))
+    assert not verdict.ok and verdict.n_tilting == 0
+    assert any("turns about gravity are invisible" in r for r in verdict.reasons)
+
+
+def test_too_few_motions_are_a_verdict_not_an_error() -> None:
+    rng = np.random.default_rng(12)
+    motions = synthetic(random_units(rng, 4), rng.uniform(60, 150, 4), random_units(rng, 4))
+    verdict = gyro.assess(motions, np.zeros(3))
+    assert not verdict.ok and verdict.n_motions == 4
+    assert any("Too few motions: 4" in r for r in verdict.reasons)
+    assert not gyro.assess([], np.zeros(3)).ok
+    with pytest.raises(InsufficientDataError, match="Too few motions"):
+        gyro.fit(motions, np.zeros(3))
