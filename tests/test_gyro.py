@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fieldcal import gyro
 from fieldcal.errors import InputError, InsufficientDataError
@@ -82,6 +84,22 @@ def test_integrate_is_exact_about_a_fixed_axis_with_jittered_stamps() -> None:
     omega = np.outer(np.full(len(t), math.radians(400.0)), axis)
     expected = rotation(axis * math.radians(400.0) * (t[-1] - t[0]))
     np.testing.assert_allclose(gyro.integrate(t, omega), expected, atol=1e-12)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(3, 60), st.data())
+def test_integrate_composes_and_reverses_exactly(seed: int, n: int, data: st.DataObject) -> None:
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.0, 0.02, size=n))
+    omega = rng.normal(0.0, 6.0, size=(n, 3))
+    whole = gyro.integrate(t, omega)
+    split = data.draw(st.integers(1, n - 2))
+    # The stretch is the product of its parts, and running it backwards undoes it.
+    np.testing.assert_allclose(whole, gyro.integrate(t[:split + 1], omega[:split + 1])
+                               @ gyro.integrate(t[split:], omega[split:]), atol=1e-12)
+    np.testing.assert_allclose(whole @ gyro.integrate(-t[::-1], -omega[::-1]), np.eye(3),
+                               atol=1e-12)
+    np.testing.assert_allclose(whole @ whole.T, np.eye(3), atol=1e-12)
 
 
 def test_integrate_refuses_time_going_back() -> None:
@@ -216,6 +234,15 @@ def test_spread_motions_are_observable_and_fit_exactly() -> None:
     assert verdict.ok and verdict.reasons == () and verdict.n_tilting >= 10
     result = gyro.fit(motions, np.zeros(3))
     np.testing.assert_allclose(result.correction, np.eye(3), atol=1e-9)
+    assert result.residual_deg.max() < 1e-6 and result.converged
+    # Given a start, the fit needs no accelerometer during the motions.
+    bare = [gyro.Motion(t_s=m.t_s, gyro_raw=m.gyro_raw, up_before=m.up_before,
+                        up_after=m.up_after) for m in motions]
+    restarted = gyro.fit(bare, np.zeros(3), start=1.05 * np.eye(3))
+    np.testing.assert_allclose(restarted.correction, np.eye(3), atol=1e-9)
+    with pytest.raises(InputError, match="accel_up"):
+        gyro.first_estimate(bare, np.zeros(3))
+    assert gyro.assess(bare, np.zeros(3)).ok
 
 
 def test_motions_about_one_axis_are_refused_with_advice() -> None:
@@ -225,8 +252,10 @@ def test_motions_about_one_axis_are_refused_with_advice() -> None:
     verdict = gyro.assess(motions, np.zeros(3))
     assert not verdict.ok
     assert any("one axis" in r and "X axis" in r for r in verdict.reasons)
-    assert {"Add turns about +Y (tilting the device over its Y axis).",
-            "Add turns about +Z (tilting the device over its Z axis)."} <= set(verdict.advice)
+    assert {"Add turns about the sensor's Y axis, held horizontal (a turn about gravity is "
+            "invisible).",
+            "Add turns about the sensor's Z axis, held horizontal (a turn about gravity is "
+            "invisible)."} <= set(verdict.advice)
     assert verdict.axis_spread[1] < 0.02
     # Exactly one axis: the other columns of M are not in the equations at all, and the fit
     # says so rather than returning them.

@@ -96,7 +96,7 @@ class Motion:
         Unit 'up' (calibrated specific-force direction) of the static poses before and after,
         accelerometer platform frame.
     accel_up : numpy.ndarray, shape (N, 3), or None
-        Calibrated specific-force direction at each sample, platform frame (any length; only
+        Calibrated specific force at each sample, platform frame (any norm: only
         the direction is used). Needed by :func:`first_estimate` only.
     """
 
@@ -532,8 +532,8 @@ def assess(motions: Sequence[Motion], bias_raw: np.ndarray) -> Observability:
             elif weak:
                 reasons.append("The rotation axes are too alike: no motion turns about the "
                                f"sensor's {_axis_name(weak[0])} axis.")
-            advice.extend(f"Add turns about +{_axis_name(v)} (tilting the device over its "
-                          f"{_axis_name(v)} axis)." for v in weak)
+            advice.extend(f"Add turns about the sensor's {_axis_name(v)} axis, held "
+                          "horizontal (a turn about gravity is invisible)." for v in weak)
     if k < MIN_MOTIONS:
         reasons.append(f"Too few motions: {k}, need at least {MIN_MOTIONS} (nine gyro terms, "
                        "two equations per motion); 12 or more are advised.")
@@ -565,7 +565,8 @@ def _jacobian(batch: _Batch, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         e = np.zeros(9)
         e[j] = _FD_STEP
         perturbed[j + 1] = (np.eye(3) + e.reshape(3, 3)) @ m
-    res = _residuals(batch, perturbed).reshape(10, -1)
+    # One matrix at a time: the work arrays are (K, L, 4) for K motions of L steps.
+    res = np.array([_residuals(batch, p[None]).ravel() for p in perturbed])
     return res[0], (res[1:] - res[0]).T / _FD_STEP
 
 
