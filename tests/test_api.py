@@ -76,7 +76,7 @@ def test_weak_results_warn_and_refusals_speak_the_api(truth):
 
 
 def test_unknown_sensors_and_bad_arrays_are_refused():
-    with pytest.raises(fieldcal.FieldcalError, match="only accelerometer"):
+    with pytest.raises(fieldcal.FieldcalError, match="Cannot calibrate mag: fieldcal calibrates"):
         fieldcal.calibrate(np.zeros((100, 3)), sensors=("mag",))
     with pytest.raises(fieldcal.FieldcalError, match=r"shape \(N, 3\)"):
         fieldcal.calibrate(np.zeros((100, 2)))
@@ -152,7 +152,7 @@ def test_a_calibration_file_without_a_section_this_version_reads(tmp_path):
     path = tmp_path / "a.cal.json"
     fieldcal.calibrate(samples).save(path)
     doc = json.loads(path.read_text(encoding="utf-8"))
-    doc["sensors"] = {"gyro": doc["sensors"]["accel"]}
+    doc["sensors"] = {"mag": doc["sensors"]["accel"]}
     path.write_text(json.dumps(doc), encoding="utf-8")
     with pytest.raises(FormatError, match="no section this fieldcal can use"):
         fieldcal.load(path)

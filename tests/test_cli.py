@@ -341,7 +341,7 @@ def test_existing_calibration_is_replaced(sim, tmp_path, capsys):
     (["calibrate", "LOG", "--window", "1e-99"], r"--window must be between"),
     (["calibrate", "LOG", "--min-pose", "inf"], r"--min-pose must be between"),
     (["calibrate", "LOG", "--accel-noise", "1e300"], r"--accel-noise must be a noise level"),
-    (["calibrate", "LOG", "--sensors", "mag"], r"calibrate mag: only accelerometer"),
+    (["calibrate", "LOG", "--sensors", "mag"], r"Cannot calibrate mag: fieldcal calibrates"),
     (["calibrate", "LOG", "--columns", "ax"], r"--columns expects NAME=HEADER"),
     (["calibrate", "LOG", "--columns", "ax=acc_x"], r"no column acc_x"),
     (["inspect", "LOG", "--rate", "-1"], r"sample rate must be positive"),
@@ -522,7 +522,10 @@ def test_apply_calibrates_to_gravity(sim, tmp_path, capsys):
     assert text.splitlines()[0] == sim.lines[0]
     fixed = np.loadtxt(out, delimiter=",", skiprows=1)
     assert fixed.shape == raw.shape
-    np.testing.assert_array_equal(fixed[:, [0, 4, 5, 6]], raw[:, [0, 4, 5, 6]])
+    np.testing.assert_array_equal(fixed[:, 0], raw[:, 0])
+    gyro = calfile.read(sim.cal)["sensors"]["gyro"]["correction"]
+    expected = (raw[:, 4:7] - gyro["offset"]) @ np.array(gyro["matrix"]).T
+    np.testing.assert_allclose(fixed[:, 4:7], expected, rtol=1e-8, atol=1e-12)  # rad/s
     t = raw[:, 0]
     rest = np.zeros(len(t), dtype=bool)
     for a, b in sim.truth["holds_s"]:

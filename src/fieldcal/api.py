@@ -9,13 +9,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from fieldcal import pipeline, static
 from fieldcal.calibration import Calibration
-from fieldcal.errors import InputError
+from fieldcal.errors import InputError, option
 from fieldcal.gravity import local_gravity
 from fieldcal.model import ModelKind
 from fieldcal.recording import Recording
@@ -52,7 +52,9 @@ def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
         else untimed static samples, split at their pose changes. It is reduced in chunks,
         so a long log costs little memory.
     sensors : sequence of str, optional
-        Triads to calibrate; default every triad present that fieldcal can calibrate.
+        Triads to calibrate, ("accel",) or ("accel", "gyro"). By default the accelerometer,
+        and the gyroscope of a timed log when the motions between the poses determine it
+        (otherwise :attr:`Fitted.notes` says why it was left out).
     gravity, latitude, altitude : float, optional
         Local gravity in m/s², or a latitude (degrees) and altitude (m) to compute it
         (WGS84); default 9.80665.
@@ -69,14 +71,32 @@ def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
         poses. Default: recognised for untimed data whose consecutive rows differ far beyond
         the noise.
     force : bool
-        Calibrate even when the pose coverage is insufficient.
+        Calibrate even when the pose coverage (or the motions, for the gyro) is insufficient.
 
     Warns
     -----
     FieldcalWarning
         When the calibration is weak (marginal coverage, poses that disagree beyond noise).
     """
-    return fitted(analyse(data, **options), force=force)[1]
+    return fitted(analyse(data, **options), force=force).calibration
+
+
+class Analysis(NamedTuple):
+    """A recording read and its accelerometer judged, before any fit (:func:`analyse`)."""
+
+    accel: pipeline.AccelRun | pipeline.PointRun
+    recording: Recording
+    sensors: tuple[str, ...]  #: the triads to calibrate
+    named: bool  #: the caller named them (a triad that cannot be calibrated is then an error)
+
+
+class Fitted(NamedTuple):
+    """The fitted runs (what a summary reports) and their calibration (:func:`fitted`)."""
+
+    accel: pipeline.AccelRun | pipeline.PointRun
+    gyro: pipeline.GyroRun | None
+    calibration: Calibration
+    notes: tuple[str, ...]  #: why a triad of the log was not calibrated, one line each
 
 
 def analyse(data: Recording | str | Path | np.ndarray, *,
@@ -86,7 +106,7 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             units: Mapping[str, str] | None = None, columns: Mapping[str, str] | None = None,
             intervals: Sequence[tuple[float, float]] | None = None,
             settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
-            points: bool | None = None) -> pipeline.AccelRun | pipeline.PointRun:
+            points: bool | None = None) -> Analysis:
     """:func:`calibrate` up to the fit: the judged poses (or point set), their coverage and
     advice; what ``fieldcal inspect`` shows. The arguments are those :func:`calibrate`
     documents, but ``force``."""
@@ -96,23 +116,56 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
                          f"{sensors!r}.")
     unsupported = [name for name in sensors or () if name not in pipeline.SENSORS]
     if unsupported:
-        raise InputError(f"Cannot calibrate {', '.join(unsupported)}: only accelerometer "
-                         "calibration exists yet (accel).")
+        raise InputError(f"Cannot calibrate {', '.join(unsupported)}: fieldcal calibrates "
+                         f"{' and '.join(pipeline.SENSORS)} (magnetometers come later).")
+    missing = [name for name in sensors or () if name not in recording.triads]
+    if missing:
+        raise InputError(f"{recording.source} has no {', '.join(missing)} to calibrate.")
     try:
         model = ModelKind(kind)
     except ValueError as err:
         raise InputError(f"Unknown model {kind!r}: give 'full' or 'bias-scale'.") from err
-    return pipeline.analyse(recording, gravity=local_gravity(gravity, latitude, altitude),
-                            kind=model, settings=settings, intervals=_intervals(intervals),
-                            points=points)
+    run = pipeline.analyse(recording, gravity=local_gravity(gravity, latitude, altitude),
+                           kind=model, settings=settings, intervals=_intervals(intervals),
+                           points=points)
+    wanted = tuple(sensors) if sensors is not None else tuple(
+        name for name in pipeline.SENSORS if name in recording.triads)
+    return Analysis(accel=run, recording=recording, sensors=wanted, named=sensors is not None)
 
 
-def fitted(run: pipeline.AccelRun | pipeline.PointRun, *, force: bool = False
-           ) -> tuple[pipeline.AccelRun | pipeline.PointRun, Calibration]:
-    """Fit an analysed run; the fitted run (what the summary reports) and its calibration."""
-    run = pipeline.fit(run, force=force)
-    return run, Calibration(sensors={"accel": pipeline.result(run)},
-                            source=Path(run.source).name)
+def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
+    """Fit an analysis: the accelerometer, then the gyroscope from the motions between the
+    accelerometer's poses. Named triads that cannot be calibrated are refused; by default
+    the gyro is left out, with the reason in ``notes``."""
+    run = pipeline.fit(analysis.accel, force=force)
+    results: dict[str, Any] = {"accel": pipeline.result(run)}
+    gyro_run, notes = None, []
+    if "gyro" in analysis.sensors:
+        why = _no_gyro(analysis.recording, run)
+        if why and analysis.named:
+            raise InputError(f"The gyro cannot be calibrated: {why}.")
+        if why or isinstance(run, pipeline.PointRun):
+            notes.append(f"gyro not calibrated: {why}")
+        else:
+            gyro_run = pipeline.analyse_gyro(analysis.recording, run)
+            if gyro_run.observability.ok or analysis.named:
+                gyro_run = pipeline.fit_gyro(gyro_run, force=force)
+                results["gyro"] = pipeline.gyro_result(gyro_run)
+            else:
+                notes.append("gyro not calibrated: " + "; ".join(gyro_run.observability.reasons)
+                             + f" (name it in {option('sensors')} to be told what to add)")
+                gyro_run = None
+    return Fitted(accel=run, gyro=gyro_run, notes=tuple(notes),
+                  calibration=Calibration(sensors=results, source=Path(run.source).name))
+
+
+def _no_gyro(recording: Recording, run: pipeline.AccelRun | pipeline.PointRun) -> str:
+    """Why the gyro of this recording cannot be calibrated ('' when it can be tried)."""
+    if isinstance(run, pipeline.PointRun):
+        return "a point set has no motions between held poses"
+    if not recording.timed:
+        return f"the log has no time: integrating the gyro needs {option('rate')}"
+    return ""
 
 
 def _recording(data: Recording | str | Path | np.ndarray, *, rate_hz: float | None,

@@ -263,8 +263,133 @@ def _accel_model(data: Mapping[str, Any]) -> AccelModel:
                           "convention (see docs/model.md).") from err
 
 
+class RotationQuality(NamedTuple):
+    """What judges a gyro calibration: per-motion rotation residuals, degrees."""
+
+    fitted: ErrorSummary | None  #: the angle between measured and predicted 'up' after a motion
+    cross_validated: ErrorSummary | None  #: the same, each motion left out of the fit
+    motions: int  #: motions used
+    skipped: int = 0  #: motions not used (over a gap in the time stamps)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"fitted_deg": None if self.fitted is None else self.fitted.to_dict(),
+                "cross_validated_deg": (None if self.cross_validated is None
+                                        else self.cross_validated.to_dict()),
+                "motions": self.motions, "skipped": self.skipped}
+
+    @staticmethod
+    def from_dict(data: Mapping[str, Any]) -> RotationQuality:
+        return RotationQuality(fitted=ErrorSummary.from_dict(data.get("fitted_deg")),
+                               cross_validated=ErrorSummary.from_dict(
+                                   data.get("cross_validated_deg")),
+                               motions=int(data.get("motions", 0)),
+                               skipped=int(data.get("skipped", 0)))
+
+
+#: Names of the six gyro misalignment terms C_ij = D_ij / D_ii.
+MISALIGNMENT_TERMS = ("xy", "xz", "yx", "yz", "zx", "zy")
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class GyroResult:
+    """A gyroscope calibration (the file's ``sensors.gyro``): ω = M (raw − b) in rad/s, in
+    the accelerometer's platform frame.
+
+    Attributes
+    ----------
+    correction : ndarray, shape (3, 3)
+        M, rad/s per raw unit.
+    offset : ndarray, shape (3,)
+        b, the bias, raw units.
+    units : str
+        The raw unit (rad/s, deg/s, counts; 'unknown' when neither given nor recognised).
+    scale, scale_sigma : ndarray, shape (3,)
+        The diagonal of D = M⁻¹ and its 1σ, raw units per rad/s.
+    misalignment, misalignment_sigma : ndarray, shape (6,)
+        C_ij = D_ij / D_ii (order MISALIGNMENT_TERMS) and its 1σ, radians for small angles.
+    bias_sigma : ndarray, shape (3,)
+        1σ of b, raw units.
+    correction_covariance : ndarray, shape (9, 9)
+        Of M's entries, row-major.
+    rotation : RotationQuality
+    """
+
+    SENSOR = "gyro"
+
+    correction: np.ndarray
+    offset: np.ndarray
+    units: str
+    scale: np.ndarray
+    scale_sigma: np.ndarray
+    misalignment: np.ndarray
+    misalignment_sigma: np.ndarray
+    bias_sigma: np.ndarray
+    correction_covariance: np.ndarray
+    rotation: RotationQuality
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """M, shape (3, 3): calibrated = M (raw − offset), rad/s."""
+        return self.correction
+
+    def apply(self, raw: np.ndarray) -> np.ndarray:
+        """Calibrated rates, rad/s, platform frame, for raw readings of shape (3,) or (..., 3)."""
+        values = np.asarray(raw, dtype=float)
+        if values.shape[-1:] != (3,):
+            raise ValueError(f"Expected raw readings of shape (3,) or (..., 3), got "
+                             f"{values.shape}.")
+        return (values - self.offset) @ self.correction.T
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``sensors.gyro`` object of the calibration file."""
+        return {
+            "units": {"raw": self.units, "calibrated": "rad/s"},
+            "correction": {"matrix": self.correction.tolist(), "offset": self.offset.tolist()},
+            "model": {"bias": self.offset.tolist(), "scale": self.scale.tolist(),
+                      "misalignment": dict(zip(MISALIGNMENT_TERMS, self.misalignment.tolist(),
+                                               strict=True))},
+            "uncertainty": {"bias": self.bias_sigma.tolist(), "scale": self.scale_sigma.tolist(),
+                            "misalignment": dict(zip(MISALIGNMENT_TERMS,
+                                                     self.misalignment_sigma.tolist(),
+                                                     strict=True)),
+                            "correction_covariance": self.correction_covariance.tolist()},
+            "quality": {"rotation": self.rotation.to_dict()},
+        }
+
+    @staticmethod
+    def from_dict(data: Mapping[str, Any]) -> GyroResult:
+        """From a ``sensors.gyro`` object (schema-valid)."""
+        correction = np.array(data["correction"]["matrix"], dtype=float)
+        offset = np.array(data["correction"]["offset"], dtype=float)
+        model = data.get("model", {})
+        uncertainty = data.get("uncertainty", {})
+        try:
+            distortion = np.linalg.inv(correction)
+        except np.linalg.LinAlgError as err:
+            raise FormatError("the gyro correction matrix is singular.") from err
+        scale = np.diag(distortion).copy()
+
+        def terms(values: Mapping[str, float] | None, default: np.ndarray) -> np.ndarray:
+            return (default if values is None
+                    else np.array([float(values[name]) for name in MISALIGNMENT_TERMS]))
+
+        off = distortion / scale[:, None]
+        misalignment = off[(np.array([0, 0, 1, 1, 2, 2]), np.array([1, 2, 0, 2, 0, 1]))]
+        return GyroResult(
+            correction=correction, offset=offset,
+            units=data.get("units", {}).get("raw", "unknown"),
+            scale=np.array(model.get("scale", scale), dtype=float),
+            scale_sigma=np.array(uncertainty.get("scale", np.zeros(3)), dtype=float),
+            misalignment=terms(model.get("misalignment"), misalignment),
+            misalignment_sigma=terms(uncertainty.get("misalignment"), np.zeros(6)),
+            bias_sigma=np.array(uncertainty.get("bias", np.zeros(3)), dtype=float),
+            correction_covariance=np.array(uncertainty.get("correction_covariance")
+                                           or np.zeros((9, 9)), dtype=float),
+            rotation=RotationQuality.from_dict(data.get("quality", {}).get("rotation", {})))
+
+
 #: Result type of each triad a calibration may hold.
-RESULTS = {"accel": AccelResult}
+RESULTS: dict[str, Any] = {"accel": AccelResult, "gyro": GyroResult}
 
 
 def _now() -> str:
@@ -286,7 +411,7 @@ class Calibration:
         The fieldcal that made it, and when (UTC, ISO 8601).
     """
 
-    sensors: Mapping[str, AccelResult]
+    sensors: Mapping[str, AccelResult | GyroResult]
     source: str | None = None
     software: str = f"fieldcal {__version__}"
     created: str = field(default_factory=_now)
@@ -300,9 +425,18 @@ class Calibration:
     @property
     def accel(self) -> AccelResult:
         """The accelerometer result; InputError when the calibration has none."""
-        return self.sensor("accel")
+        result = self.sensor("accel")
+        assert isinstance(result, AccelResult)
+        return result
 
-    def sensor(self, name: str) -> AccelResult:
+    @property
+    def gyro(self) -> GyroResult:
+        """The gyroscope result; InputError when the calibration has none."""
+        result = self.sensor("gyro")
+        assert isinstance(result, GyroResult)
+        return result
+
+    def sensor(self, name: str) -> AccelResult | GyroResult:
         """The result for triad ``name``; InputError when the calibration has none."""
         if name not in self.sensors:
             raise InputError(f"The calibration has no '{name}' section (it holds "

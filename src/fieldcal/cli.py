@@ -39,6 +39,7 @@ CLI_OPTIONS = {
     "window": "--window", "min_pose": "--min-pose", "accel_noise": "--accel-noise",
     "intervals": "--intervals", "points": "--points", "gravity": "--gravity",
     "latitude": "--latitude", "altitude": "--altitude", "overwrite": "--overwrite",
+    "sensors": "--sensors",
 }
 
 
@@ -82,9 +83,9 @@ def _detector_options(func: Any) -> Any:
         click.option("--gravity", type=float, help="Local gravity, m/s^2 [default: 9.80665]."),
         click.option("--latitude", type=float, help="Latitude, degrees (WGS84 normal gravity)."),
         click.option("--altitude", type=float, help="Altitude above the ellipsoid, metres."),
-        click.option("--sensors", default="accel", show_default=True,
-                     help="Triads to calibrate (accel only for now; gyro columns, when present, "
-                     "gate the static detector)."),
+        click.option("--sensors",
+                     help="Triads to calibrate: accel, gyro [default: the accelerometer, and "
+                     "the gyro of a timed log when the motions between poses determine it]."),
     ]
     for option in reversed(options):
         func = option(func)
@@ -96,7 +97,7 @@ def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
     from fieldcal import api, static
     from fieldcal.io.csv import parse_columns, read_intervals
 
-    sensors = [s.strip() for s in opts["sensors"].split(",") if s.strip()]
+    sensors = [s.strip() for s in (opts["sensors"] or "").split(",") if s.strip()]
     settings = static.DetectorSettings(window_s=opts["window_s"], min_pose_s=opts["min_pose_s"],
                                        accel_noise=opts["accel_noise"])
     intervals = (read_intervals(_input_path(opts["intervals_file"]))
@@ -125,7 +126,7 @@ def cli() -> None:
 @_detector_options
 def calibrate_command(input_path: str, output: str | None, force: bool, quiet: bool,
                       **opts: Any) -> None:
-    """Calibrate the accelerometer of a log (CSV with ax, ay, az; t and gyro optional)."""
+    """Calibrate the accelerometer of a log, and its gyro from the motions between poses."""
     from fieldcal import api
     from fieldcal.io.files import check_output
 
@@ -133,13 +134,14 @@ def calibrate_command(input_path: str, output: str | None, force: bool, quiet: b
     target = Path(output) if output else Path(source.stem + ".cal.json")
     check_output(target, source)
     _refuse_foreign(target)
-    run, calibration = api.fitted(_analyse(input_path, opts), force=force)
-    calibration.save(target)
+    done = api.fitted(_analyse(input_path, opts), force=force)
+    done.calibration.save(target)
     if not quiet:
         from fieldcal import report
 
         lines = [f"fieldcal {__version__} calibrate {source}"]
-        lines += report.calibrate_lines(run)
+        lines += report.calibrate_lines(done.accel)
+        lines += report.gyro_lines(done.gyro, done.notes)
         lines.append(f"wrote     {target}")
         click.echo(render("\n".join(lines), CLI_OPTIONS))
 
@@ -165,7 +167,7 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
     """Show detected static intervals, pose coverage and advice; writes nothing."""
     from fieldcal import pipeline, report
 
-    run = _analyse(input_path, opts)
+    run = _analyse(input_path, opts).accel
     lines = [f"fieldcal {__version__} inspect {input_path}"]
     predicted = None if isinstance(run, pipeline.PointRun) else pipeline.predicted_sigma(run)
     lines += report.inspect_lines(run, predicted, show_poses=show_poses)

@@ -29,6 +29,7 @@ API_OPTIONS = {
     "latitude": "latitude=...",
     "altitude": "altitude=...",
     "overwrite": "overwrite=True",
+    "sensors": "sensors=(...)",
 }
 
 _MARK = "\x1f"

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from fieldcal import accel, coverage, static, stats, units
+from fieldcal import accel, coverage, gyro, static, stats, units
 from fieldcal.accel import AccelCalibration
 from fieldcal.calibration import (
     AccelQuality,
@@ -29,6 +29,8 @@ from fieldcal.calibration import (
     CoverageSummary,
     DroppedPose,
     ErrorSummary,
+    GyroResult,
+    RotationQuality,
 )
 from fieldcal.errors import (
     FieldcalWarning,
@@ -74,6 +76,8 @@ class Reduced(NamedTuple):
     source: str
     gyro_units: str = "auto"  #: raw unit of the gyro columns, as stated ('auto' when not)
     primary: str = "accel"  #: the triad whose statistics the blocks keep (``Blocks.mean``)
+    #: The stamps come in bursts: a sample's time is ``index / rate_hz`` from the first.
+    uniform_time: bool = False
 
 
 def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
@@ -92,9 +96,9 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     first = next(chunks, None)
     if first is None:
         raise InputError(f"{recording.source} has no samples.")
-    rate = recording.rate_hz
+    rate, bursty = recording.rate_hz, False
     if recording.time == "column":
-        rate = _rate_from_stamps(first.t, recording.source)
+        rate, bursty = _rate_from_stamps(first.t, recording.source)
     accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings))
     for chunk in itertools.chain([first], chunks):
         # Raw gyro: the detector recognises its unit and gates on it.
@@ -104,10 +108,11 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     blocks = accumulator.finish()
     _check_signal(blocks, recording.source, primary)
     return Reduced(blocks=blocks, rate_hz=rate, timed=recording.timed, source=recording.source,
-                   gyro_units=recording.units.get("gyro", "auto"), primary=primary)
+                   gyro_units=recording.units.get("gyro", "auto"), primary=primary,
+                   uniform_time=bursty)
 
 
-def _rate_from_stamps(t: np.ndarray, name: str) -> float:
+def _rate_from_stamps(t: np.ndarray, name: str) -> tuple[float, bool]:
     """Sample rate from time stamps (Hz), robust to gaps and to bursts of shared stamps.
 
     USB and BLE loggers stamp samples in bursts: several share one stamp, then a jump. The
@@ -137,7 +142,7 @@ def _rate_from_stamps(t: np.ndarray, name: str) -> float:
         rate = 1.0 / median
     if not rate >= MIN_RATE_HZ:
         raise InputError(_slow_time(name, 1 / rate, float(t[0])))
-    return rate
+    return rate, median < BURST_RATIO * mean
 
 
 def _slow_time(name: str, step: float, first: float) -> str:
@@ -233,6 +238,7 @@ class AccelRun:
     #: The gyro's unit was stated (not recognised from the data).
     gyro_units_given: bool = False
     source: str = ""  #: where the samples came from
+    reduced: Reduced | None = None  #: the reduction the poses were found in
 
     @property
     def units(self) -> str:
@@ -260,7 +266,8 @@ def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: flo
     return AccelRun(detection=detection, poses=poses, coverage=judged,
                     noise_per_sample=noise, scale=scale, gravity=gravity, kind=kind,
                     notes=recording_notes(detection, poses),
-                    gyro_units_given=reduced.gyro_units != "auto", source=reduced.source)
+                    gyro_units_given=reduced.gyro_units != "auto", source=reduced.source,
+                    reduced=reduced)
 
 
 def _span(start: float, end: float, timed: bool) -> str:
@@ -608,9 +615,141 @@ def point_result(run: PointRun) -> AccelResult:
                        intervals_unit="samples", quality=quality)
 
 
+# -- the gyroscope, from the motions between the accelerometer's poses -------------------------
+class GyroRun(NamedTuple):
+    """The motions of a log between its accelerometer poses, judged; ``fit`` once fitted."""
+
+    motions: tuple[gyro.Motion, ...]
+    bias: gyro.StillBias
+    observability: gyro.Observability
+    units: str  #: the gyro's raw unit, as given or recognised ('unknown' when neither)
+    skipped: tuple[str, ...]  #: motions not used, one line each (over a gap in the stamps)
+    source: str
+    fit: gyro.GyroFit | None = None
+
+
+#: A time step this many times the typical one is a gap: a motion over it is not integrated.
+GAP_STEPS = 5.0
+
+
+def analyse_gyro(recording: Recording, run: AccelRun) -> GyroRun:
+    """The gyro's bias from the accelerometer's poses and its motions between them.
+
+    A second pass over the recording keeps the full-rate samples between consecutive poses
+    only (the holds enter through their block means), with the calibrated accelerometer's
+    direction at each sample for the guess-free start.
+    """
+    reduced = run.reduced
+    if (run.calibration is None or reduced is None or reduced.rate_hz is None
+            or "gyro" not in recording.triads):
+        raise InputError(f"{recording.source}: calibrating the gyro needs a gyro, time stamps "
+                         "or a sample rate, and the accelerometer fitted first.")
+    blocks = reduced.blocks
+    gyro_means = blocks.means["gyro"]
+    holds = [gyro_means[(blocks.t_start >= p.t_start) & (blocks.t_end <= p.t_end)]
+             for p in run.poses]
+    bias = gyro.still_bias([h for h in holds if len(h)])
+    model = run.calibration.model
+    ups = [_unit(model.apply(p.mean)) for p in run.poses]
+    windows = [(a.spans[-1][1], b.spans[0][0]) for a, b in zip(run.poses, run.poses[1:],
+                                                                 strict=False)]
+    samples = _motion_samples(recording, windows, reduced)
+    motions, skipped = [], []
+    step = 1.0 / reduced.rate_hz
+    for k, (t, raw, acc) in enumerate(samples):
+        if len(t) < 3:
+            skipped.append(f"motion {k + 1} ({windows[k][0]:.2f}-{windows[k][1]:.2f} s) has "
+                           "no samples")
+            continue
+        if np.max(np.diff(t)) > GAP_STEPS * step:
+            skipped.append(f"motion {k + 1} ({windows[k][0]:.2f}-{windows[k][1]:.2f} s) spans a "
+                           "gap in the time stamps: not integrated")
+            continue
+        motions.append(gyro.Motion(t_s=t, gyro_raw=raw, up_before=ups[k], up_after=ups[k + 1],
+                                   accel_up=model.apply(acc)))
+    detection = run.detection
+    units = detection.gyro_units or "unknown"
+    return GyroRun(motions=tuple(motions), bias=bias,
+                   observability=gyro.assess(motions, bias.bias), units=units,
+                   skipped=tuple(skipped), source=recording.source)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _motion_samples(recording: Recording, windows: list[tuple[float, float]],
+                    reduced: Reduced) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Time, raw gyro and raw accel of the samples in each window, in one streamed pass.
+
+    Bursty stamps (several samples share one) are replaced by ``index / rate``: integration
+    needs each sample's own time.
+    """
+    assert reduced.rate_hz is not None
+    pieces: list[list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = [[] for _ in windows]
+    starts = np.array([w[0] for w in windows])
+    ends = np.array([w[1] for w in windows])
+    first_t, row = math.nan, 0
+    for chunk in recording.chunks():
+        t = chunk.t
+        if row == 0 and len(t):
+            first_t = float(t[0])
+        if reduced.uniform_time:
+            t = first_t + (row + np.arange(len(t))) / reduced.rate_hz
+        row += len(t)
+        if not len(t):
+            continue
+        hit = np.flatnonzero((starts <= t[-1]) & (ends >= t[0]))
+        for k in hit:
+            inside = (t >= starts[k]) & (t <= ends[k])
+            if inside.any():
+                pieces[k].append((t[inside], chunk.triads["gyro"][inside],
+                                  chunk.triads["accel"][inside]))
+    return [(np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
+             np.concatenate([p[2] for p in parts])) if parts
+            else (np.empty(0), np.empty((0, 3)), np.empty((0, 3))) for parts in pieces]
+
+
+def fit_gyro(run: GyroRun, *, force: bool = False) -> GyroRun:
+    """Fit the gyro matrix to the motions; refuse motions that cannot determine it unless
+    ``force`` (with at least the minimum number of motions)."""
+    seen = run.observability
+    if not seen.ok and (not force or len(run.motions) < gyro.MIN_MOTIONS):
+        advice = f" {' '.join(seen.advice)}" if seen.advice else ""
+        remedy = (f" (or pass {option('force')})"
+                  if len(run.motions) >= gyro.MIN_MOTIONS and math.isfinite(seen.condition)
+                  else "")
+        raise InsufficientDataError(
+            "The motions between the poses cannot determine the gyro: "
+            + "; ".join(seen.reasons) + "." + advice + remedy)
+    try:
+        fitted = gyro.fit(run.motions, run.bias.bias)
+    except InsufficientDataError as err:
+        raise InsufficientDataError(f"The gyro fit failed: {err}") from err
+    if not fitted.converged:
+        warnings.warn(FieldcalWarning("the gyro fit stopped before it converged; its result may "
+                                      "be off"), stacklevel=2)
+    return run._replace(fit=fitted)
+
+
+def gyro_result(run: GyroRun) -> GyroResult:
+    """The gyroscope result of a fitted gyro run."""
+    fit = run.fit
+    if fit is None:
+        raise ValueError("The gyro run has not been fitted (fit_gyro).")
+    return GyroResult(
+        correction=fit.correction, offset=fit.offset, units=run.units,
+        scale=fit.scale, scale_sigma=fit.scale_sigma, misalignment=fit.misalignment,
+        misalignment_sigma=fit.misalignment_sigma, bias_sigma=run.bias.sigma,
+        correction_covariance=fit.correction_covariance,
+        rotation=RotationQuality(fitted=ErrorSummary.of(fit.residual_deg),
+                                 cross_validated=ErrorSummary.of(fit.loo_residual_deg),
+                                 motions=len(run.motions), skipped=len(run.skipped)))
+
+
 # -- a whole run ---------------------------------------------------------------------------------
 #: Triads fieldcal calibrates.
-SENSORS = ("accel",)
+SENSORS = ("accel", "gyro")
 
 
 def analyse(recording: Recording, *, gravity: float, kind: ModelKind = ModelKind.FULL,

@@ -7,9 +7,10 @@ import math
 import numpy as np
 
 from fieldcal import stats
+from fieldcal.calibration import MISALIGNMENT_TERMS
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import ANGLES, BIAS, SCALE, AccelModel, ModelKind
-from fieldcal.pipeline import AccelRun, PointRun
+from fieldcal.pipeline import AccelRun, GyroRun, PointRun
 from fieldcal.static import Detection
 
 
@@ -210,3 +211,27 @@ def _fit_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarray, k
     return [*parameter_lines(run, model, sigma, kind),
             f"norm error [m/s^2]  before: {_errors(run.before)}{reason}",
             f"                    after (fitted {fitted}): {_errors(residuals)}"]
+
+
+def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
+    """The gyroscope's part of the summary (or why there is none)."""
+    lines = [f"note      {note}" for note in notes]
+    if run is None or run.fit is None:
+        return lines
+    fit = run.fit
+    lines.append(f"gyro      {len(run.motions)} motions between the poses; raw unit {run.units}; "
+                 "calibrated = M (raw - b), rad/s in the accelerometer's frame")
+    lines += [f"  skipped {line}" for line in run.skipped]
+    bias = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in
+                     zip("xyz", fit.offset, run.bias.sigma, strict=True))
+    lines.append(f"  bias      {bias}  [raw]")
+    scale = "  ".join(f"{a} {v:.6g} ± {s:.2g}" for a, v, s in
+                      zip("xyz", fit.scale, fit.scale_sigma, strict=True))
+    lines.append(f"  scale     {scale}  [raw per rad/s]")
+    worst = int(np.argmax(np.abs(fit.misalignment)))
+    lines.append(f"  misalign  largest {MISALIGNMENT_TERMS[worst]} "
+                 f"{math.degrees(fit.misalignment[worst]):+.4f}° ± "
+                 f"{math.degrees(fit.misalignment_sigma[worst]):.2g}° (all six in the file)")
+    lines.append(f"  rotation residual per motion [deg]: fitted {_errors(fit.residual_deg)}; "
+                 f"leave one motion out {_errors(fit.loo_residual_deg)}")
+    return lines

@@ -61,7 +61,7 @@ def apply(calibration: Calibration, recording: Recording, output: Path, *,
                 if name in applied:
                     values = calibration.sensors[name].apply(values)
                     if rows == 0 and name == "accel":
-                        _check_level(values, calibration.sensors[name].reference_norm,
+                        _check_level(values, calibration.accel.reference_norm,
                                      recording.source)
                 columns.append(values)
             writer.stream.write(format_rows(np.hstack(columns), formats))
