@@ -253,7 +253,7 @@ def test_poses_in_one_cap_refused_then_forced(tmp_path, capsys):
     (["--gravity", "3"], r"Gravity 3(\.0)? m/s\^2 is impossible"),
     (["--gravity", "nan"], r"impossible"),
     (["--latitude", "95"], r"Latitude must be within"),
-    (["--gravity", "9.8", "--latitude", "45"], r"either --gravity or --latitude"),
+    (["--gravity", "9.8", "--latitude", "95"], r"Latitude must be within"),
     (["--altitude", "100"], r"--altitude needs --latitude"),
 ])
 def test_impossible_gravity_options(sim, tmp_path, capsys, args, match):

@@ -121,6 +121,9 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
     missing = [name for name in sensors or () if name not in recording.triads]
     if missing:
         raise InputError(f"{recording.source} has no {', '.join(missing)} to calibrate.")
+    if "gyro" in (sensors or ()) and not recording.timed:
+        raise InputError(f"The gyro of {recording.source} cannot be calibrated: the log has no "
+                         f"time, and integrating the gyro needs {option('rate')}.")
     try:
         model = ModelKind(kind)
     except ValueError as err:

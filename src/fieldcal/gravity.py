@@ -49,11 +49,14 @@ def check_gravity(gravity_m_s2: float) -> float:
 
 def local_gravity(gravity_m_s2: float | None = None, latitude_deg: float | None = None,
                   altitude_m: float | None = None) -> float:
-    """Gravity as given, or from latitude and altitude, or standard gravity (m/s^2)."""
-    if gravity_m_s2 is not None and latitude_deg is not None:
-        raise InputError(f"Give either {option('gravity')} or {option('latitude')}, not both.")
+    """Gravity as given, or from latitude and altitude, or standard gravity (m/s^2).
+
+    Given together, the gravity is used as given and the latitude serves only what needs it
+    besides gravity (the Earth rate of a gyro calibration); it is still checked.
+    """
     if altitude_m is not None and latitude_deg is None:
         raise InputError(f"{option('altitude')} needs {option('latitude')}.")
     if latitude_deg is not None:
-        return normal_gravity(latitude_deg, altitude_m or 0.0)
+        normal = normal_gravity(latitude_deg, altitude_m or 0.0)
+        return normal if gravity_m_s2 is None else check_gravity(gravity_m_s2)
     return check_gravity(gravity_m_s2 if gravity_m_s2 is not None else STANDARD_GRAVITY_M_S2)

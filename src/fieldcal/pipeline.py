@@ -656,6 +656,7 @@ def analyse_gyro(recording: Recording, run: AccelRun) -> GyroRun:
     samples = _motion_samples(recording, windows, reduced)
     motions, skipped = [], []
     step = 1.0 / reduced.rate_hz
+    rails = _gyro_rails(samples)
     for k, (t, raw, acc) in enumerate(samples):
         if len(t) < 3:
             skipped.append(f"motion {k + 1} ({windows[k][0]:.2f}-{windows[k][1]:.2f} s) has "
@@ -665,6 +666,13 @@ def analyse_gyro(recording: Recording, run: AccelRun) -> GyroRun:
             skipped.append(f"motion {k + 1} ({windows[k][0]:.2f}-{windows[k][1]:.2f} s) spans a "
                            "gap in the time stamps: not integrated")
             continue
+        clipped = [axis for axis, rail in enumerate(rails) if rail is not None
+                   and np.count_nonzero(np.isin(raw[:, axis], rail)) >= RAIL_SAMPLES]
+        if clipped:
+            skipped.append(f"motion {k + 1} ({windows[k][0]:.2f}-{windows[k][1]:.2f} s): gyro "
+                           f"axis {', '.join('xyz'[a] for a in clipped)} sat on its range limit "
+                           "(turn more slowly, or use a larger range)")
+            continue
         motions.append(gyro.Motion(t_s=t, gyro_raw=raw, up_before=ups[k], up_after=ups[k + 1],
                                    accel_up=model.apply(acc)))
     detection = run.detection
@@ -672,6 +680,27 @@ def analyse_gyro(recording: Recording, run: AccelRun) -> GyroRun:
     return GyroRun(motions=tuple(motions), bias=bias,
                    observability=gyro.assess(motions, bias.bias), units=units,
                    skipped=tuple(skipped), source=recording.source)
+
+
+#: Samples at exactly the extreme reading that make an axis saturated (noise never repeats
+#: one value that often at the extreme of a fast turn).
+RAIL_SAMPLES = 3
+
+
+def _gyro_rails(samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+                ) -> list[np.ndarray | None]:
+    """Per axis, the readings that look like a range limit: the lowest and highest value over
+    all motions, when several samples repeat it exactly; None when neither does."""
+    readings = [raw for _, raw, _ in samples if len(raw)]
+    if not readings:
+        return [None, None, None]
+    values = np.concatenate(readings)
+    rails: list[np.ndarray | None] = []
+    for axis in range(3):
+        ends = np.array([values[:, axis].min(), values[:, axis].max()])
+        hits = [end for end in ends if np.count_nonzero(values[:, axis] == end) >= RAIL_SAMPLES]
+        rails.append(np.array(hits) if hits else None)
+    return rails
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
