@@ -81,7 +81,7 @@ def test_a_log_without_time_cannot_calibrate_its_gyro(tmp_path, capsys):
 def test_a_motion_over_a_gap_is_skipped_and_said(tmp_path, capsys):
     log, truth = simulated(tmp_path, "gap", "--hold", "6")
     lines = log.read_text(encoding="utf-8").splitlines()
-    (a, b), (c, _) = truth["holds_s"][3], truth["holds_s"][4]
+    (_, b), (c, _) = truth["holds_s"][3], truth["holds_s"][4]
     t = np.array([float(line.split(",")[0]) for line in lines[1:]])
     middle = (b + c) / 2
     keep = [0] + [i + 1 for i, v in enumerate(t) if not middle - 0.2 < v < middle + 0.2]
