@@ -41,7 +41,7 @@ from fieldcal.errors import (
 )
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import AccelModel, ModelKind
-from fieldcal.recording import MIN_RATE_HZ, Recording
+from fieldcal.recording import MIN_RATE_HZ, Chunk, Recording
 
 if TYPE_CHECKING:
     from fieldcal import points as points_
@@ -78,6 +78,9 @@ class Reduced(NamedTuple):
     primary: str = "accel"  #: the triad whose statistics the blocks keep (``Blocks.mean``)
     #: The stamps come in bursts: a sample's time is ``index / rate_hz`` from the first.
     uniform_time: bool = False
+    #: The recording's samples when they fit in one chunk: a later pass (the gyro's motions)
+    #: need not read them again. Memory stays one chunk.
+    only_chunk: Chunk | None = None
 
 
 def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
@@ -100,7 +103,10 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     if recording.time == "column":
         rate, bursty = _rate_from_stamps(first.t, recording.source)
     accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings))
+    only_chunk: Chunk | None = first
     for chunk in itertools.chain([first], chunks):
+        if chunk is not first:
+            only_chunk = None
         # Raw gyro: the detector recognises its unit and gates on it.
         accumulator.feed(chunk.t, chunk.triads[primary],
                          {name: values for name, values in chunk.triads.items()
@@ -109,7 +115,7 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     _check_signal(blocks, recording.source, primary)
     return Reduced(blocks=blocks, rate_hz=rate, timed=recording.timed, source=recording.source,
                    gyro_units=recording.units.get("gyro", "auto"), primary=primary,
-                   uniform_time=bursty)
+                   uniform_time=bursty, only_chunk=only_chunk)
 
 
 def _rate_from_stamps(t: np.ndarray, name: str) -> tuple[float, bool]:
@@ -719,7 +725,7 @@ def _motion_samples(recording: Recording, windows: list[tuple[float, float]],
     starts = np.array([w[0] for w in windows])
     ends = np.array([w[1] for w in windows])
     first_t, row = math.nan, 0
-    for chunk in recording.chunks():
+    for chunk in [reduced.only_chunk] if reduced.only_chunk is not None else recording.chunks():
         t = chunk.t
         if row == 0 and len(t):
             first_t = float(t[0])
