@@ -293,3 +293,231 @@ def test_too_few_motions_are_a_verdict_not_an_error() -> None:
     assert not gyro.assess([], np.zeros(3)).ok
     with pytest.raises(InsufficientDataError, match="Too few motions"):
         gyro.fit(motions, np.zeros(3))
+
+
+# -- the rate-norm method, the precision prediction and the Earth rate in the bias ----------
+#: A fibre-optic gyro: 1e-6 rad/s per sample, bias of a few 0.1 °/h, scale errors of 0.1 %.
+FOG = dict(poses="random", n_poses=20, hold_s=5.0, rest_s=1.0, move_s=1.0,
+           gyro_noise_rad_s=1e-6, gyro_bias_rad_s=(2e-6, -1e-6, 3e-6),
+           gyro_scale=(1.002, 0.998, 1.001), gyro_misalignment=MISALIGNMENT, latitude_deg=45.0)
+#: A consumer MEMS gyro: 0.005 rad/s per sample, 0.01 rad/s bias.
+MEMS = dict(poses="random", n_poses=20, hold_s=10.0, rest_s=1.0, move_s=1.0,
+            gyro_noise_rad_s=0.005, gyro_bias_rad_s=(0.01, -0.01, 0.005), latitude_deg=45.0)
+
+
+def hold_stats(sim: Simulation, trim_s: float = 0.3
+               ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """Gyro mean (P, 3), variance of that mean (P, 3) and samples of every hold."""
+    t = sim.t_s
+    assert t is not None and sim.holds is not None and sim.gyro_raw is not None
+    holds = [sim.gyro_raw[(t >= start + trim_s) & (t < end - trim_s)] for start, end in sim.holds]
+    means = np.array([h.mean(axis=0) for h in holds])
+    var = np.array([h.var(axis=0, ddof=1) / len(h) for h in holds])
+    return means, var, holds
+
+
+def row_norms(d: np.ndarray) -> np.ndarray:
+    """Scale of each sensing axis: invariant to the frame a norm fit cannot see."""
+    return np.linalg.norm(d, axis=1)
+
+
+def test_earth_rate_constant_is_the_simulators() -> None:
+    from fieldcal.simulate import EARTH_RATE_RAD_S
+
+    assert gyro.EARTH_RATE_RAD_S == EARTH_RATE_RAD_S
+
+
+def test_fog_in_earth_rate_mode_recovers_scale_and_bias_to_their_sigma() -> None:
+    z_scale, z_bias, ratio = [], [], []
+    for seed in range(4):
+        sim = simulate(SimConfig(**FOG), np.random.default_rng(seed))
+        means, var, _ = hold_stats(sim)
+        fitted = gyro.fit_rate_norm(means, var, gyro.EARTH_RATE_RAD_S, directions=sim.directions)
+        assert fitted.prediction.ok
+        assert fitted.prediction.noise_to_rate < 1e-3
+        scale = row_norms(np.linalg.inv(fitted.correction))
+        z_scale.extend((scale - row_norms(sim.config.gyro_matrix)) / fitted.sigma[3:6])
+        z_bias.extend((fitted.offset - np.array(FOG["gyro_bias_rad_s"])) / fitted.sigma[:3])
+        # The prediction (with 'up' standing in for the Earth-rate directions) is the fit's 1σ
+        # to within the geometry the proxy misses.
+        ratio.extend(fitted.prediction.scale_sigma / fitted.sigma[3:6])
+        assert np.max(np.abs(fitted.residual_rad_s)) < 1e-6
+        assert fitted.reference_rate_rad_s == gyro.EARTH_RATE_RAD_S
+    # Scale to a few 1e-4 on a 1e-6 rad/s gyro in 5 s holds, errors consistent with the 1σ.
+    assert np.sqrt(np.mean(np.square(z_scale))) < 2.0
+    assert np.sqrt(np.mean(np.square(z_bias))) < 2.0
+    assert 0.25 < np.median(ratio) < 4.0
+
+
+def rate_table_means(rng: np.random.Generator, d: np.ndarray, bias: np.ndarray, rate: float,
+                     pose_sigma: float, n: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """Pose means on a rate table turning at ``rate`` about 'up'; returns means and 'up'."""
+    ups = random_units(rng, n)
+    return (rate * ups) @ d.T + bias + pose_sigma * rng.standard_normal((n, 3)), ups
+
+
+def test_rate_table_scale_errors_match_the_predicted_sigma() -> None:
+    rng = np.random.default_rng(7)
+    c = np.eye(3)
+    c[[0, 0, 1, 1, 2, 2], [1, 2, 0, 2, 0, 1]] = MISALIGNMENT
+    d = np.diag([1.01, 0.99, 1.02]) @ c * (180 / math.pi)  # a gyro in deg/s
+    bias = np.array([0.5, -0.3, 0.2])  # deg/s
+    rate = math.radians(10.0)
+    pose_sigma = 1e-4 * 180 / math.pi  # deg/s: σ/r = 5.7e-4
+    errors, predicted = [], []
+    for _ in range(60):
+        means, ups = rate_table_means(rng, d, bias, rate, pose_sigma)
+        fitted = gyro.fit_rate_norm(means, np.full((20, 3), pose_sigma**2), rate,
+                                    directions=ups, raw_per_rad_s=180 / math.pi)
+        errors.append(row_norms(np.linalg.inv(fitted.correction)) / row_norms(d) - 1)
+        predicted.append(fitted.prediction.scale_sigma)
+    spread = np.std(errors, axis=0)
+    assert np.all(np.abs(spread / np.median(predicted, axis=0) - 1) < 0.35)
+    assert np.all(np.abs(np.mean(errors, axis=0)) < 3 * spread / math.sqrt(60))
+    assert np.all(spread < 1e-3)
+
+
+def test_rate_table_reference_is_the_norm_of_a_pose_mean_over_whole_turns() -> None:
+    latitude = math.radians(45.0)
+    earth = gyro.EARTH_RATE_RAD_S * np.array([0.0, math.cos(latitude), math.sin(latitude)])
+    for rate in (math.radians(1.0), -math.radians(1.0), 1e-3):
+        t = np.linspace(0.0, 3 * 2 * math.pi / abs(rate), 30001)[:-1]  # three whole turns
+        # The table turns about world up; the device's 'up' is tilted on it by a fixed R0.
+        r0 = rotation(np.array([0.7, -0.4, 0.2]))
+        world = np.array([0.0, 0.0, rate]) + earth
+        c, s = np.cos(rate * t), np.sin(rate * t)
+        on_table = np.column_stack([c * world[0] + s * world[1], -s * world[0] + c * world[1],
+                                    np.full_like(t, world[2])])
+        body = on_table @ r0  # r0ᵀ·v for each row v
+        expected = gyro.rate_table_reference(rate, 45.0)
+        assert abs(np.linalg.norm(body.mean(axis=0)) - expected) < 1e-12
+        assert abs(gyro.rate_table_reference(rate) - abs(rate)) == 0
+        assert abs(expected - abs(rate)) > 0.5 * gyro.EARTH_RATE_RAD_S * math.sin(latitude)
+    with pytest.raises(InputError):
+        gyro.rate_table_reference(0.0)
+    with pytest.raises(InputError):
+        gyro.rate_table_reference(1.0, 91.0)
+
+
+def test_mems_in_earth_rate_mode_is_refused_with_the_predicted_figure() -> None:
+    sim = simulate(SimConfig(**MEMS), np.random.default_rng(3))
+    means, var, _ = hold_stats(sim)
+    prediction = gyro.predict_rate_norm(var, sim.directions, gyro.EARTH_RATE_RAD_S)
+    assert not prediction.ok
+    # 0.005 rad/s over 10 s at 100 Hz: 1.6e-4 rad/s per pose mean, twice the Earth rate.
+    assert 1.5 < prediction.noise_to_rate < 3.0
+    assert np.min(prediction.scale_sigma) > 0.5 and np.max(prediction.scale_sigma) > 1.0
+    with pytest.raises(InsufficientDataError) as refused:
+        gyro.fit_rate_norm(means, var, gyro.EARTH_RATE_RAD_S, directions=sim.directions)
+    message = str(refused.value)
+    assert message == prediction.message and "\n" not in message
+    assert f"{100 * np.max(prediction.scale_sigma):.3g} %" in message
+    assert "motions between poses" in message
+
+
+def test_bias_instability_floors_the_prediction() -> None:
+    ups = random_units(np.random.default_rng(2), 20)
+    quiet = gyro.predict_rate_norm(np.full((20, 3), 1e-20), ups, gyro.EARTH_RATE_RAD_S)
+    # A tactical MEMS: 0.5 °/h of bias wander keeps the scale near 3 % however long the hold.
+    floored = gyro.predict_rate_norm(np.full((20, 3), 1e-20), ups, gyro.EARTH_RATE_RAD_S,
+                                     bias_instability_rad_s=math.radians(0.5) / 3600)
+    assert quiet.ok and np.max(quiet.scale_sigma) < 1e-5
+    assert not floored.ok and 0.01 < np.max(floored.scale_sigma) < 0.2
+
+
+def test_prediction_refuses_poses_that_cannot_determine_the_model() -> None:
+    faces = np.repeat(np.vstack([np.eye(3), -np.eye(3)]), 2, axis=0)
+    prediction = gyro.predict_rate_norm(np.full((12, 3), 1e-16), faces, 1.0)
+    assert not prediction.ok and np.all(np.isinf(prediction.scale_sigma) |
+                                        (prediction.scale_sigma > 1))
+
+
+def earth_holds(rng: np.random.Generator, rotations: list[np.ndarray], bias: np.ndarray,
+                noise: float, latitude_deg: float, samples: int = 200
+                ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """Gyro holds (rad/s) at platform→world rotations; returns holds, 'up' and body north."""
+    lat = math.radians(latitude_deg)
+    earth = gyro.EARTH_RATE_RAD_S * np.array([0.0, math.cos(lat), math.sin(lat)])
+    holds = [r.T @ earth + bias + noise * rng.standard_normal((samples, 3)) for r in rotations]
+    ups = np.array([r.T @ np.array([0.0, 0.0, 1.0]) for r in rotations])
+    north = np.array([r.T @ np.array([0.0, 1.0, 0.0]) for r in rotations])
+    return holds, ups, north
+
+
+def test_vertical_earth_rate_removal_leaves_the_horizontal_part_in_each_pose() -> None:
+    rng = np.random.default_rng(5)
+    rotations = [rotation(v) for v in rng.normal(size=(12, 3))]
+    bias = np.array([1e-3, -2e-3, 5e-4])
+    holds, ups, north = earth_holds(rng, rotations, bias, 0.0, 30.0, samples=1)
+    means = np.array([h[0] for h in holds])
+    left = gyro.remove_vertical_earth_rate(means, 2.0 * ups, 30.0) - bias
+    horizontal = gyro.EARTH_RATE_RAD_S * math.cos(math.radians(30.0))
+    np.testing.assert_allclose(left, horizontal * north, atol=1e-18)
+    np.testing.assert_allclose(np.linalg.norm(left, axis=1), horizontal, rtol=1e-12)
+    np.testing.assert_allclose(np.sum(left * ups, axis=1), 0.0, atol=1e-18)
+    # In deg/s through a full D, the same in raw units.
+    d = np.diag([1.01, 0.99, 1.0]) * 180 / math.pi
+    raw = gyro.remove_vertical_earth_rate(means @ d.T, ups, 30.0, raw_per_rad_s=d)
+    np.testing.assert_allclose(raw - bias @ d.T, left @ d.T, atol=1e-15)
+
+
+def test_earth_rate_bias_averages_the_horizontal_rate_by_heading() -> None:
+    rng = np.random.default_rng(11)
+    bias = np.array([2e-4, -1e-4, 3e-4])
+    latitude = 45.0
+    horizontal = gyro.EARTH_RATE_RAD_S * math.cos(math.radians(latitude))
+    tilts = [rotation(v) for v in rng.normal(size=(8, 3))]
+    yaw = [rotation(np.array([0.0, 0.0, a])) for a in rng.uniform(-math.pi, math.pi, 8)]
+    half_turn = rotation(np.array([0.0, 0.0, math.pi]))
+
+    # Paired opposite headings at each 'up': the horizontal rate cancels, and the vertical
+    # part is removed, so the bias comes out at its noise floor.
+    paired = [y @ t for y, t in zip(yaw, tilts, strict=True)]
+    paired += [half_turn @ y @ t for y, t in zip(yaw, tilts, strict=True)]
+    holds, ups, _ = earth_holds(rng, paired, bias, 1e-6, latitude)
+    cancelled = gyro.earth_rate_bias(holds, ups, latitude)
+    assert np.all(np.abs(cancelled.bias - bias) < 4 * cancelled.noise_sigma)
+    np.testing.assert_allclose(cancelled.remainder_bound_rad_s, horizontal)
+    raw = gyro.still_bias(holds)
+    assert np.max(np.abs(raw.bias - bias)) > 10 * np.max(cancelled.noise_sigma)
+
+    # Turned about the north axis only: the body north is the same in every pose, so all of
+    # Ω cos φ stays, the most there can be.
+    rolls = [rotation(np.array([0.0, a, 0.0])) for a in np.linspace(0, 2 * math.pi, 12)[:-1]]
+    holds, ups, north = earth_holds(rng, rolls, bias, 1e-6, latitude)
+    one_heading = gyro.earth_rate_bias(holds, ups, latitude)
+    np.testing.assert_allclose(one_heading.bias - bias, horizontal * north[0], atol=1e-6 * 0.05)
+    assert math.isclose(float(np.linalg.norm(one_heading.bias - bias)), horizontal, rel_tol=0.01)
+
+    # Independent uniform headings: the remainder is random with the predicted heading_sigma.
+    z = []
+    for _ in range(200):
+        rotations = [rotation(np.array([0.0, 0.0, a])) @ rotation(v) for a, v in
+                     zip(rng.uniform(-math.pi, math.pi, 10), rng.normal(size=(10, 3)),
+                         strict=True)]
+        holds, ups, _ = earth_holds(rng, rotations, bias, 1e-7, latitude, samples=20)
+        estimate = gyro.earth_rate_bias(holds, ups, latitude)
+        assert np.all(np.abs(estimate.bias - bias) <= horizontal + 1e-6)
+        z.append((estimate.bias - bias) / estimate.sigma)
+    assert 0.8 < float(np.std(z)) < 1.2
+    assert np.all(estimate.heading_sigma < horizontal / math.sqrt(10))
+
+
+def test_earth_rate_bias_on_the_simulator_stays_within_its_sigma() -> None:
+    sim = simulate(SimConfig(**FOG), np.random.default_rng(1))
+    _, _, holds = hold_stats(sim)
+    estimate = gyro.earth_rate_bias(holds, sim.directions, FOG["latitude_deg"])
+    error = estimate.bias - np.array(FOG["gyro_bias_rad_s"])
+    assert np.all(np.abs(error) < 3 * estimate.sigma)
+    # On a fibre-optic gyro the unknown headings, not the noise, limit the static bias.
+    assert np.all(estimate.heading_sigma > 100 * estimate.noise_sigma)
+    assert estimate.n_samples == sum(len(h) for h in holds)
+
+
+def test_earth_rate_bias_refuses_bad_input() -> None:
+    with pytest.raises(InsufficientDataError):
+        gyro.earth_rate_bias([np.zeros((0, 3))], np.array([[0.0, 0.0, 1.0]]), 45.0)
+    with pytest.raises(InputError):
+        gyro.earth_rate_bias([np.zeros((5, 3))], np.zeros((2, 3)), 45.0)
+    with pytest.raises(InputError):
+        gyro.remove_vertical_earth_rate(np.zeros((2, 3)), np.zeros((2, 3)), 45.0)

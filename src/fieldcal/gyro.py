@@ -50,20 +50,34 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fieldcal.accel import cramer_rao
+from fieldcal.accel import fit as accel_fit
 from fieldcal.errors import InputError, InsufficientDataError
+from fieldcal.model import AccelModel, ModelKind
 from fieldcal.stats import median
 
 __all__ = [
+    "EARTH_RATE_RAD_S",
     "MISALIGNMENT_TERMS",
+    "RATE_NORM_SCALE_LIMIT",
+    "EarthRateBias",
     "GyroFit",
     "Motion",
     "Observability",
+    "RateNormFit",
+    "RatePrecision",
     "StillBias",
     "assess",
+    "earth_rate_bias",
     "first_estimate",
     "fit",
+    "fit_rate_norm",
     "integrate",
+    "predict_rate_norm",
+    "rate_table_reference",
+    "remove_vertical_earth_rate",
     "still_bias",
+    "vertical_earth_rate",
 ]
 
 #: Order of the six misalignment terms ``C_ij = D_ij / D_ii`` (as ``SimConfig.gyro_misalignment``).
@@ -671,3 +685,437 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
                    residual_deg=np.degrees(np.linalg.norm(res3, axis=1)),
                    loo_residual_deg=np.degrees(loo), residual_sigma_rad=math.sqrt(sigma2),
                    iterations=iterations, converged=converged)
+
+
+# -- the rate-norm method for high-grade gyros ---------------------------------------------
+#: Earth's rotation rate, rad/s (WGS 84).
+EARTH_RATE_RAD_S = 7.292115e-5
+#: Largest predicted relative scale 1σ the rate-norm method is allowed to deliver by default.
+RATE_NORM_SCALE_LIMIT = 0.01
+
+
+@dataclass(frozen=True, eq=False)
+class RatePrecision:
+    """What the rate-norm fit can achieve on a set of poses (:func:`predict_rate_norm`).
+
+    Attributes
+    ----------
+    ok : bool
+        The predicted relative scale 1σ is within ``limit`` on every axis.
+    message : str
+        One line with the figures when not ``ok``; empty otherwise.
+    rate_rad_s : float
+        The reference rate, rad/s: the norm of the sensed rate in every pose.
+    pose_sigma_rad_s : numpy.ndarray, shape (N,)
+        1σ of each pose mean, rad/s, RMS over the axes (bias instability included).
+    noise_to_rate : float
+        Median of ``pose_sigma_rad_s`` over ``rate_rad_s``: ≲ 0.01 works, ≳ 0.1 does not
+        (docs: METHODS §4).
+    scale_sigma : numpy.ndarray, shape (3,)
+        Predicted relative 1σ of the three scale factors (Cramér–Rao, dimensionless); inf when
+        the poses cannot determine the model.
+    bias_sigma_rad_s : numpy.ndarray, shape (3,)
+        Predicted 1σ of the bias, rad/s.
+    angle_sigma_rad : numpy.ndarray, shape (3,)
+        Predicted 1σ of the three non-orthogonality angles, rad (zero for the bias-scale model).
+    limit : float
+        The relative scale 1σ asked for.
+    """
+
+    ok: bool
+    message: str
+    rate_rad_s: float
+    pose_sigma_rad_s: np.ndarray
+    noise_to_rate: float
+    scale_sigma: np.ndarray
+    bias_sigma_rad_s: np.ndarray
+    angle_sigma_rad: np.ndarray
+    limit: float
+
+
+@dataclass(frozen=True, eq=False)
+class RateNormFit:
+    """A gyro calibration ``ω = M·(raw − b)`` from the norm of a known rate in static poses.
+
+    Attributes
+    ----------
+    model : fieldcal.model.AccelModel
+        The triad model of the fit, read for a gyro: ``bias`` raw units, ``scale`` raw units per
+        rad/s, ``alpha, beta, gamma`` rad. Its frame is the gyro's own (z on the gyro's z axis,
+        x in its x-z plane): a norm cannot see how the gyro is turned against the
+        accelerometer.
+    correction : numpy.ndarray, shape (3, 3)
+        ``M``, rad/s per raw unit, that frame.
+    offset : numpy.ndarray, shape (3,)
+        ``b``, raw units.
+    covariance : numpy.ndarray, shape (9, 9)
+        Of ``model.as_vector()``; rows and columns of fixed parameters are zero.
+    sigma : numpy.ndarray, shape (9,)
+        Its 1σ.
+    reference_rate_rad_s : float
+        The norm fitted to, rad/s.
+    residual_rad_s : numpy.ndarray, shape (N,)
+        Norm error of each pose after calibration, rad/s.
+    cross_validated_rad_s : numpy.ndarray, shape (N,), or None
+        Norm error of each pose under the fit without it, rad/s.
+    birge_ratio : float
+        √(χ²/dof) of the weighted residuals; ≈ 1 when the pose noise explains them (bias
+        instability and g-sensitivity raise it).
+    inflated : bool
+        The χ² test failed and the covariance was scaled up by χ²/dof.
+    prediction : RatePrecision
+        The precision predicted before the fit.
+    """
+
+    model: AccelModel
+    correction: np.ndarray
+    offset: np.ndarray
+    covariance: np.ndarray
+    sigma: np.ndarray
+    reference_rate_rad_s: float
+    residual_rad_s: np.ndarray
+    cross_validated_rad_s: np.ndarray | None
+    birge_ratio: float
+    inflated: bool
+    prediction: RatePrecision
+
+
+def rate_table_reference(rate_table_rad_s: float, latitude_deg: float | None = None) -> float:
+    """The norm a gyro's pose mean has on a rate table turning about the local vertical, rad/s.
+
+    The table adds ``r·u`` to the Earth rate, ``u`` the 'up' of the pose. Over whole turns the
+    horizontal Earth rate ``Ω cos φ`` averages out of the body-frame mean and the vertical part
+    adds to the table's, so the mean's norm is ``|r + Ω sin φ|`` (``r`` signed, positive
+    anticlockwise seen from above). Without the latitude it is ``|r|``, wrong by up to
+    ``Ω = 7.3e-5`` rad/s (4e-4 relative at 10 °/s). A pose held over a fraction of a turn keeps
+    up to ``Ω cos φ / (π·turns)`` of the horizontal part.
+
+    Parameters
+    ----------
+    rate_table_rad_s : float
+        The table's rate about 'up', rad/s, signed.
+    latitude_deg : float, optional
+        Geodetic latitude, degrees.
+    """
+    rate = float(rate_table_rad_s)
+    if not math.isfinite(rate) or rate == 0:
+        raise InputError(f"Expected a non-zero finite rate-table rate, got {rate_table_rad_s!r}.")
+    if latitude_deg is None:
+        return abs(rate)
+    return abs(rate + EARTH_RATE_RAD_S * math.sin(math.radians(_latitude(latitude_deg))))
+
+
+def _latitude(latitude_deg: float) -> float:
+    latitude = float(latitude_deg)
+    if not (math.isfinite(latitude) and -90.0 <= latitude <= 90.0):
+        raise InputError(f"Expected a latitude in [-90, 90] degrees, got {latitude_deg!r}.")
+    return latitude
+
+
+def _pose_arrays(means_raw: np.ndarray, noise_var: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    means = np.asarray(means_raw, dtype=float)
+    var = np.asarray(noise_var, dtype=float)
+    if var.ndim == 1:
+        var = np.repeat(var[:, None], 3, axis=1)
+    if means.ndim != 2 or means.shape[1] != 3 or var.shape != means.shape:
+        raise InputError(f"Expected pose means and their variances of shape (N, 3), got "
+                         f"{means.shape} and {var.shape}.")
+    if not (np.all(np.isfinite(means)) and np.all(np.isfinite(var)) and np.all(var > 0)):
+        raise InputError("Expected finite pose means and positive finite variances.")
+    return means, var
+
+
+def predict_rate_norm(noise_var: np.ndarray, directions: np.ndarray, rate_rad_s: float, *,
+                      raw_per_rad_s: float = 1.0, bias_instability_rad_s: float = 0.0,
+                      kind: ModelKind = ModelKind.FULL,
+                      limit: float = RATE_NORM_SCALE_LIMIT) -> RatePrecision:
+    """Predict the precision of :func:`fit_rate_norm` from the pose noise, before fitting.
+
+    The Cramér–Rao bound of the accelerometer's norm fit (:func:`fieldcal.accel.cramer_rao`,
+    pose directions eliminated) for a nominal gyro of ``raw_per_rad_s`` raw units per rad/s
+    sensing ``rate_rad_s`` along ``directions``. A bias does not change it (the norm fit is
+    invariant to a shift), and neither do small scale errors, so the nominal gyro suffices.
+    The bound is the linearised one: once ``noise_to_rate`` passes ~0.1 the fit does worse
+    (METHODS §4 Monte Carlo), so a figure ≫ 1 means "no scale at all".
+
+    Parameters
+    ----------
+    noise_var : numpy.ndarray, shape (N, 3) or (N,)
+        Variance of each pose mean, raw units² (the within-pose variance over the samples).
+    directions : numpy.ndarray, shape (N, 3)
+        Direction of the sensed rate in each pose, sensor frame (any norm). On a rate table
+        turning about the vertical: the accelerometer's 'up' times the sign of the rate. In
+        Earth-rate mode the horizontal part depends on the unknown heading: the 'up'
+        directions then stand in for the geometry of the pose set.
+    rate_rad_s : float
+        The norm of the sensed rate: :data:`EARTH_RATE_RAD_S` or :func:`rate_table_reference`.
+    raw_per_rad_s : float
+        Nominal sensitivity, raw units per rad/s (1 for rad/s, 180/π for deg/s).
+    bias_instability_rad_s : float
+        Bias wander within a pose, rad/s, added to each pose mean's noise in quadrature
+        (averaging cannot beat it).
+    kind : ModelKind
+        FULL (9 parameters) or BIAS_SCALE (6).
+    limit : float
+        Largest acceptable relative scale 1σ.
+
+    Returns
+    -------
+    RatePrecision
+    """
+    means, var = _pose_arrays(np.asarray(directions, dtype=float), noise_var)
+    rate, k = float(rate_rad_s), float(raw_per_rad_s)
+    if not (rate > 0 and math.isfinite(rate) and k > 0 and math.isfinite(k)):
+        raise InputError(f"Expected a positive rate and sensitivity, got {rate_rad_s!r} rad/s "
+                         f"and {raw_per_rad_s!r} raw units per rad/s.")
+    norms = np.linalg.norm(means, axis=1)
+    if not np.all(norms > 0):
+        raise InputError("Expected non-zero rate directions.")
+    var = var + (k * float(bias_instability_rad_s)) ** 2
+    pose_sigma = np.sqrt(var.mean(axis=1)) / k
+    ratio = float(median(pose_sigma)) / rate
+    nominal = AccelModel(bias=np.zeros(3), scale=np.full(3, k), alpha=0.0, beta=0.0, gamma=0.0)
+    try:
+        bound = cramer_rao(nominal, rate * means / norms[:, None], var, rate, kind)
+        sigma = np.sqrt(np.clip(np.diag(bound), 0.0, None))
+    except np.linalg.LinAlgError:
+        sigma = np.full(9, math.inf)
+    scale_sigma = sigma[3:6] / k
+    worst = float(np.max(scale_sigma))
+    ok = bool(worst <= limit)
+    message = "" if ok else (
+        f"The rate-norm gyro calibration cannot work on these {len(means)} poses: predicted "
+        f"scale 1σ {100 * worst:.3g} % (limit {100 * limit:.3g} %), from a pose-mean noise of "
+        f"{median(pose_sigma):.2g} rad/s against a rate of {rate:.4g} rad/s "
+        f"(ratio {ratio:.2g}); calibrate this gyro from the motions between poses, or hold "
+        "longer or on a rate table.")
+    return RatePrecision(ok=ok, message=message, rate_rad_s=rate, pose_sigma_rad_s=pose_sigma,
+                         noise_to_rate=ratio, scale_sigma=scale_sigma,
+                         bias_sigma_rad_s=sigma[:3] / k, angle_sigma_rad=sigma[6:],
+                         limit=float(limit))
+
+
+def fit_rate_norm(means_raw: np.ndarray, noise_var: np.ndarray, rate_rad_s: float, *,
+                  directions: np.ndarray, raw_per_rad_s: float = 1.0,
+                  bias_instability_rad_s: float = 0.0, kind: ModelKind = ModelKind.FULL,
+                  limit: float = RATE_NORM_SCALE_LIMIT, force: bool = False) -> RateNormFit:
+    """The seed paper's gyro calibration: the pose means lie on an ellipsoid of known radius.
+
+    In every static pose a gyro senses one rate of known norm: the Earth rate
+    (:data:`EARTH_RATE_RAD_S`) or a rate table's (:func:`rate_table_reference`). The pose means
+    are fitted exactly as the accelerometer's (:func:`fieldcal.accel.fit`: Li–Griffiths closed
+    form, no guess, then maximum likelihood with the pose noise, 1σ, leave-one-out), after
+    :func:`predict_rate_norm` has said the poses can deliver a scale to ``limit``. Only fibre-
+    optic and ring-laser gyros pass in Earth-rate mode (METHODS §4).
+
+    Parameters
+    ----------
+    means_raw : numpy.ndarray, shape (N, 3)
+        Gyro pose means, raw units, N ≥ 10 (FULL) or 7 (BIAS_SCALE).
+    noise_var : numpy.ndarray, shape (N, 3) or (N,)
+        Variance of each pose mean, raw units².
+    rate_rad_s : float
+        The reference norm, rad/s.
+    directions, raw_per_rad_s, bias_instability_rad_s, kind, limit
+        As for :func:`predict_rate_norm`.
+    force : bool
+        Fit even when the prediction refuses.
+
+    Returns
+    -------
+    RateNormFit
+
+    Raises
+    ------
+    InsufficientDataError
+        The prediction refuses (its one-line message), or too few poses.
+    FitError
+        The means lie on no ellipsoid (forced on noise that drowns the rate).
+    """
+    means, var = _pose_arrays(means_raw, noise_var)
+    prediction = predict_rate_norm(var, directions, rate_rad_s, raw_per_rad_s=raw_per_rad_s,
+                                   bias_instability_rad_s=bias_instability_rad_s, kind=kind,
+                                   limit=limit)
+    if not prediction.ok and not force:
+        raise InsufficientDataError(prediction.message)
+    var = var + (float(raw_per_rad_s) * float(bias_instability_rad_s)) ** 2
+    result = accel_fit(means, var, prediction.rate_rad_s, kind=kind)
+    model = result.model
+    return RateNormFit(model=model, correction=model.correction, offset=model.bias,
+                       covariance=result.covariance, sigma=result.sigma,
+                       reference_rate_rad_s=prediction.rate_rad_s,
+                       residual_rad_s=result.residuals,
+                       cross_validated_rad_s=result.cross_validated,
+                       birge_ratio=result.birge_ratio, inflated=result.inflated,
+                       prediction=prediction)
+
+
+# -- Earth rate in the static bias ---------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class EarthRateBias:
+    """The gyro bias from static holds with the known (vertical) part of the Earth rate removed.
+
+    Attributes
+    ----------
+    bias : numpy.ndarray, shape (3,)
+        Raw units: the sample-weighted mean of the pose means less ``removed``.
+    sigma : numpy.ndarray, shape (3,)
+        1σ, raw units: ``noise_sigma`` and ``heading_sigma`` in quadrature.
+    noise_sigma : numpy.ndarray, shape (3,)
+        The white-noise part, raw units (robust within-hold scatter over √samples).
+    heading_sigma : numpy.ndarray, shape (3,)
+        The part of the horizontal Earth rate left in the average when the headings are
+        independent and uniform, raw units (see :func:`earth_rate_bias`).
+    removed : numpy.ndarray, shape (N, 3)
+        Vertical Earth rate taken from each pose's mean, raw units.
+    remainder_bound_rad_s : float
+        ``Ω cos φ``, rad/s: the norm of what is left in each pose, and the most that can be
+        left in their average (all headings alike).
+    n_samples : int
+        Still samples used.
+    """
+
+    bias: np.ndarray
+    sigma: np.ndarray
+    noise_sigma: np.ndarray
+    heading_sigma: np.ndarray
+    removed: np.ndarray
+    remainder_bound_rad_s: float
+    n_samples: int
+
+
+def _distortion(raw_per_rad_s: float | np.ndarray) -> np.ndarray:
+    d = np.asarray(raw_per_rad_s, dtype=float)
+    d = d * np.eye(3) if d.ndim == 0 else d
+    if d.shape != (3, 3) or not np.all(np.isfinite(d)) or abs(np.linalg.det(d)) == 0:
+        raise InputError(f"Expected a sensitivity (raw units per rad/s) or an invertible 3×3 "
+                         f"matrix D, got {raw_per_rad_s!r}.")
+    return d
+
+
+def vertical_earth_rate(up: np.ndarray, latitude_deg: float) -> np.ndarray:
+    """The part of the Earth rate along each pose's 'up', platform frame, rad/s, shape (N, 3).
+
+    ``Ω sin φ · û``: all the accelerometer's gravity direction tells of the Earth rate. The
+    rest, ``Ω cos φ`` towards north, lies in the horizontal plane at the unknown heading.
+
+    Parameters
+    ----------
+    up : numpy.ndarray, shape (N, 3) or (3,)
+        'Up' (specific-force direction at rest) of each pose, platform frame, any norm.
+    latitude_deg : float
+        Geodetic latitude, degrees.
+    """
+    u = np.asarray(up, dtype=float).reshape(-1, 3)
+    norms = np.linalg.norm(u, axis=1, keepdims=True)
+    if not (np.all(np.isfinite(norms)) and np.all(norms > 0)):
+        raise InputError("Expected non-zero finite 'up' directions.")
+    return EARTH_RATE_RAD_S * math.sin(math.radians(_latitude(latitude_deg))) * u / norms
+
+
+def remove_vertical_earth_rate(means_raw: np.ndarray, up: np.ndarray, latitude_deg: float, *,
+                               raw_per_rad_s: float | np.ndarray = 1.0) -> np.ndarray:
+    """Pose means with their vertical Earth rate taken out, raw units, shape (N, 3).
+
+    What remains of the Earth rate in each is ``D·h_i``, ``h_i`` horizontal with
+    ``|h_i| = Ω cos φ`` exactly (to the error of 'up').
+
+    Parameters
+    ----------
+    means_raw : numpy.ndarray, shape (N, 3)
+        Gyro pose means, raw units.
+    up : numpy.ndarray, shape (N, 3)
+        'Up' of each pose, accelerometer platform frame.
+    latitude_deg : float
+        Degrees.
+    raw_per_rad_s : float or numpy.ndarray, shape (3, 3)
+        The gyro's sensitivity: nominal (1 for rad/s, 180/π for deg/s), or ``D = M⁻¹`` of a
+        fit (raw units per rad/s, platform frame in); its error scales only the small
+        correction (1 % of 7e-5 rad/s for a 1 % scale error).
+    """
+    means = np.asarray(means_raw, dtype=float)
+    vertical = vertical_earth_rate(up, latitude_deg)
+    if means.shape != vertical.shape:
+        raise InputError(f"Expected one 'up' per pose mean, got {vertical.shape} and "
+                         f"{means.shape}.")
+    return means - vertical @ _distortion(raw_per_rad_s).T
+
+
+def earth_rate_bias(holds_gyro_raw: Sequence[np.ndarray], up: np.ndarray, latitude_deg: float,
+                    *, raw_per_rad_s: float | np.ndarray = 1.0) -> EarthRateBias:
+    """The gyro bias from static holds with the vertical Earth rate removed pose by pose.
+
+    Each hold's mean (of the samples within 4 robust standard deviations of its median) less
+    :func:`vertical_earth_rate`, averaged weighted by the samples. What is left is the
+    horizontal Earth rate, ``Ω cos φ`` in every pose towards north, which the heading turns:
+
+    - in one pose, or in poses of one heading (turned about the north axis only), all of
+      ``Ω cos φ`` stays: 5.2e-5 rad/s at 45°;
+    - two poses of one 'up' and opposite headings cancel it;
+    - independent uniform headings leave a random remainder of covariance
+      ``(Ω cos φ)²/2·(I − ûᵢûᵢᵀ)`` per pose, averaged with the weights:
+      ``heading_sigma``, about ``Ω cos φ/√(3N)`` per axis for N equal well-spread poses.
+
+    ``sigma`` counts it as noise. Headings that follow each other (small turns about the
+    vertical between poses) are not independent and leave more than ``heading_sigma``, up to
+    ``Ω cos φ`` (on the simulator's ±90° yaw per move, errors over 1σ spread 1.4); a bias wanted
+    below it needs the headings (a magnetometer) or a rate-norm fit.
+
+    Parameters
+    ----------
+    holds_gyro_raw : sequence of numpy.ndarray, each shape (N_j, 3)
+        Raw gyro readings of each static hold, raw units; one 'up' per hold.
+    up : numpy.ndarray, shape (P, 3)
+        'Up' of each hold, accelerometer platform frame.
+    latitude_deg : float
+        Degrees.
+    raw_per_rad_s : float or numpy.ndarray, shape (3, 3)
+        As for :func:`remove_vertical_earth_rate`.
+
+    Returns
+    -------
+    EarthRateBias
+
+    Raises
+    ------
+    InsufficientDataError
+        No still samples.
+    InputError
+        Not one 'up' per hold, or non-finite readings.
+    """
+    holds = [np.asarray(h, dtype=float).reshape(-1, 3) for h in holds_gyro_raw]
+    ups = np.asarray(up, dtype=float).reshape(-1, 3)
+    if len(ups) != len(holds):
+        raise InputError(f"Expected one 'up' per hold, got {len(ups)} for {len(holds)} holds.")
+    keep = [i for i, h in enumerate(holds) if len(h)]
+    if not keep:
+        raise InsufficientDataError("No still gyro samples for the bias; record at least one "
+                                    "static hold.")
+    holds, ups = [holds[i] for i in keep], ups[keep]
+    if not all(np.all(np.isfinite(h)) for h in holds):
+        raise InputError("Expected finite gyro readings in the static holds.")
+    d = _distortion(raw_per_rad_s)
+    centres = [median(h, axis=0) for h in holds]
+    deviations = np.concatenate([h - c for h, c in zip(holds, centres, strict=True)])
+    noise = 1.4826 * median(np.abs(deviations), axis=0)
+    means = np.empty((len(holds), 3))
+    counts = np.empty((len(holds), 3))
+    for i, (h, c) in enumerate(zip(holds, centres, strict=True)):
+        kept = (np.abs(h - c) <= np.maximum(4.0 * noise, 1e-300)) | (h == c)
+        counts[i] = kept.sum(axis=0)
+        means[i] = np.where(kept, h, 0.0).sum(axis=0) / counts[i]
+    removed = vertical_earth_rate(ups, latitude_deg) @ d.T
+    weights = counts / counts.sum(axis=0)
+    bias = np.sum(weights * (means - removed), axis=0)
+    horizontal = EARTH_RATE_RAD_S * math.cos(math.radians(latitude_deg))
+    u = _unit(ups)
+    plane = np.eye(3) - u[:, :, None] * u[:, None, :]
+    # Per axis a: Var = Σ w_ia² (D·(Ω cos φ)²/2·(I − ûûᵀ)·Dᵀ)_aa.
+    per_pose = horizontal**2 / 2 * np.einsum("aj,njk,ak->na", d, plane, d)
+    heading_sigma = np.sqrt(np.sum(weights**2 * per_pose, axis=0))
+    noise_sigma = noise / np.sqrt(counts.sum(axis=0))
+    return EarthRateBias(bias=bias, sigma=np.hypot(noise_sigma, heading_sigma),
+                         noise_sigma=noise_sigma, heading_sigma=heading_sigma,
+                         removed=removed, remainder_bound_rad_s=horizontal,
+                         n_samples=int(sum(len(h) for h in holds)))
