@@ -521,3 +521,30 @@ def test_earth_rate_bias_refuses_bad_input() -> None:
         gyro.earth_rate_bias([np.zeros((5, 3))], np.zeros((2, 3)), 45.0)
     with pytest.raises(InputError):
         gyro.remove_vertical_earth_rate(np.zeros((2, 3)), np.zeros((2, 3)), 45.0)
+
+
+def test_rate_norm_frame_turns_the_fit_into_the_accelerometers_frame() -> None:
+    sim = simulate(SimConfig(**FOG), np.random.default_rng(0))
+    means, var, _ = hold_stats(sim)
+    fitted = gyro.fit_rate_norm(means, var, gyro.EARTH_RATE_RAD_S, directions=sim.directions)
+    truth = np.linalg.inv(sim.config.gyro_matrix)
+    # The fit's own frame is off by the misalignment's rotation part (~0.5°) ...
+    assert np.max(np.abs(fitted.correction - truth)) > 3e-3
+    rot = gyro.rate_norm_frame(fitted, means, sim.directions, latitude_deg=45.0)
+    np.testing.assert_allclose(rot @ rot.T, np.eye(3), atol=1e-12)
+    # ... and to the noise (5e-4 relative in scale) once turned: the full M of the SPEC.
+    assert np.max(np.abs(rot @ fitted.correction - truth)) < 2e-3
+    u, _, vt = np.linalg.svd(rot @ fitted.correction @ np.linalg.inv(truth))
+    assert angle_deg(u @ vt) < 0.1  # 0.03° here, 0.01°-0.11° over 8 seeds
+    with pytest.raises(InsufficientDataError, match="latitude"):
+        gyro.rate_norm_frame(fitted, means, sim.directions)
+
+    rng = np.random.default_rng(4)
+    c = np.eye(3)
+    c[[0, 0, 1, 1, 2, 2], [1, 2, 0, 2, 0, 1]] = MISALIGNMENT
+    d = np.diag([1.01, 0.99, 1.02]) @ c
+    for rate in (0.2, -0.2):
+        table, ups = rate_table_means(rng, d, np.array([1e-3, 2e-3, -1e-3]), rate, 1e-5)
+        fitted = gyro.fit_rate_norm(table, np.full((20, 3), 1e-10), abs(rate), directions=ups)
+        rot = gyro.rate_norm_frame(fitted, table, ups, rate_table_rad_s=rate)
+        assert np.max(np.abs(rot @ fitted.correction - np.linalg.inv(d))) < 5e-4

@@ -52,7 +52,7 @@ import numpy as np
 
 from fieldcal.accel import cramer_rao
 from fieldcal.accel import fit as accel_fit
-from fieldcal.errors import InputError, InsufficientDataError
+from fieldcal.errors import InputError, InsufficientDataError, option
 from fieldcal.model import AccelModel, ModelKind
 from fieldcal.stats import median
 
@@ -74,6 +74,7 @@ __all__ = [
     "fit_rate_norm",
     "integrate",
     "predict_rate_norm",
+    "rate_norm_frame",
     "rate_table_reference",
     "remove_vertical_earth_rate",
     "still_bias",
@@ -1119,3 +1120,87 @@ def earth_rate_bias(holds_gyro_raw: Sequence[np.ndarray], up: np.ndarray, latitu
                          noise_sigma=noise_sigma, heading_sigma=heading_sigma,
                          removed=removed, remainder_bound_rad_s=horizontal,
                          n_samples=int(sum(len(h) for h in holds)))
+
+
+def _polar(k: np.ndarray) -> np.ndarray:
+    """The rotation nearest to ``k`` (Frobenius), det = +1."""
+    u, _, vt = np.linalg.svd(k)
+    return u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
+
+
+def rate_norm_frame(fitted: RateNormFit, means_raw: np.ndarray, up: np.ndarray, *,
+                    latitude_deg: float | None = None,
+                    rate_table_rad_s: float | None = None) -> np.ndarray:
+    """The rotation from a rate-norm fit's own frame to the accelerometer's platform frame.
+
+    With it, ``R @ fitted.correction`` is the full ``M`` of the SPEC (calibrated gyro and
+    accelerometer in one frame). ``ω_i = M·(mean_i − b)`` in the fit's frame:
+
+    - on a rate table turning about the vertical, ``R ω_i = (r + Ω sin φ)·û_i``: the rotation
+      of Wahba's problem, in closed form (SVD);
+    - in Earth-rate mode only ``û_iᵀ R ω_i = Ω sin φ`` is known (the heading is not): a
+      linear least-squares ``K`` over the nine entries (no guess), its nearest rotation, then
+      Gauss–Newton on SO(3). It needs 9 poses or more and ``latitude_deg``; the first-order
+      sensitivity is ``Ω cos φ``, so it fails only at the poles.
+
+    Parameters
+    ----------
+    fitted : RateNormFit
+    means_raw : numpy.ndarray, shape (N, 3)
+        The gyro pose means it was fitted to, raw units.
+    up : numpy.ndarray, shape (N, 3)
+        'Up' of each pose, accelerometer platform frame.
+    latitude_deg : float, optional
+        Degrees; needed in Earth-rate mode, refines a rate table's norm.
+    rate_table_rad_s : float, optional
+        The table's signed rate about 'up', rad/s; None in Earth-rate mode.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+        ``R``, rotation, fit frame in, accelerometer platform frame out.
+
+    Raises
+    ------
+    InsufficientDataError
+        Earth-rate mode without the latitude, at a pole, or on poses that do not determine R.
+    """
+    omega = (np.asarray(means_raw, dtype=float) - fitted.offset) @ fitted.correction.T
+    ups = np.asarray(up, dtype=float).reshape(-1, 3)
+    if ups.shape != omega.shape:
+        raise InputError(f"Expected one 'up' per pose mean, got {ups.shape} and {omega.shape}.")
+    ups = _unit(ups)
+    if rate_table_rad_s is not None:
+        sign = math.copysign(1.0, float(rate_table_rad_s)
+                             + (0.0 if latitude_deg is None else
+                                EARTH_RATE_RAD_S * math.sin(math.radians(latitude_deg))))
+        return _polar((sign * ups).T @ omega)
+    if latitude_deg is None:
+        raise InsufficientDataError(f"Turning the Earth-rate gyro fit into the accelerometer's "
+                                    f"frame needs the latitude: give {option('latitude')}.")
+    latitude = math.radians(_latitude(latitude_deg))
+    if len(ups) < 9 or math.cos(latitude) < 1e-3:
+        raise InsufficientDataError("The Earth rate cannot align the gyro with the "
+                                    "accelerometer here: it needs 9 poses or more away from "
+                                    "the poles.")
+    target = EARTH_RATE_RAD_S * math.sin(latitude)
+    rows = np.einsum("ni,nj->nij", ups, omega).reshape(-1, 9)
+    if abs(target) > 1e-3 * EARTH_RATE_RAD_S:
+        k = np.linalg.lstsq(rows, np.full(len(rows), target), rcond=None)[0]
+    else:
+        # At the equator the equations are homogeneous: the null vector, scaled below.
+        k = np.linalg.svd(rows)[2][-1]
+    rot = _polar(k.reshape(3, 3))
+    for _ in range(20):
+        residual = np.einsum("ni,ij,nj->n", ups, rot, omega) - target
+        # d(uᵀ Exp(φ) R ω)/dφ = uᵀ [−(Rω)]× = ((Rω) × u)ᵀ
+        jac = np.cross(omega @ rot.T, ups)
+        if np.linalg.matrix_rank(jac) < 3:
+            raise InsufficientDataError("The poses do not determine the gyro's rotation "
+                                        "against the accelerometer; add poses of other "
+                                        "attitudes.")
+        step = -np.linalg.lstsq(jac, residual, rcond=None)[0]
+        rot = _qmatrix(_qexp(step)) @ rot
+        if float(np.max(np.abs(step))) < 1e-12:
+            break
+    return rot
