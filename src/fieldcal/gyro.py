@@ -39,6 +39,16 @@ composed as quaternions. The local error is O(Δt³) (the trapezoid's ``ω̈·Δ
 one O(Δt²): second order. Composition is a pairwise tree of quaternion products, so a batch of
 motions is integrated in log₂(N) vectorised steps.
 
+The seed paper's rate-norm method, for fibre-optic and ring-laser gyros only (METHODS §4): in
+every static pose the gyro senses a rate of known norm, the Earth's (``Ω = 7.292115e-5``
+rad/s) or a rate table's, so the pose means lie on an ellipsoid fitted exactly as the
+accelerometer's (:func:`fit_rate_norm`, through :func:`fieldcal.accel.fit`). Its Cramér–Rao
+precision is predicted from the pose noise first (:func:`predict_rate_norm`), and a pose set
+that cannot deliver a scale (any MEMS gyro in Earth-rate mode) is refused with that figure.
+:func:`rate_norm_frame` turns the fit's own frame into the accelerometer's.
+:func:`earth_rate_bias` is the static bias with the Earth rate's vertical part, the only part
+the accelerometer's 'up' reveals, removed pose by pose.
+
 Pure numpy; no scipy.
 """
 
