@@ -100,3 +100,20 @@ def test_a_saturated_motion_is_skipped_and_said(tmp_path, capsys):
     rotation = doc["sensors"]["gyro"]["quality"]["rotation"]
     assert rotation["skipped"] >= 1 and rotation["motions"] + rotation["skipped"] == 13
     assert rotation["cross_validated_deg"]["rms"] < 0.1  # no clipped turn spoils the fit
+
+
+def test_the_latitude_removes_the_vertical_earth_rate_and_the_rate_norm_is_judged(tmp_path,
+                                                                                  capsys):
+    log, truth = simulated(tmp_path, "earth", "--hold", "6")
+    status, out, err, plain = calibrate(log, capsys)
+    assert "rate-norm (Earth rate in the static poses): predicted scale 1σ" in out
+    assert "cannot work for this gyro" in out  # a MEMS gyro: the motions are its method
+    status, out, err, with_latitude = calibrate(log, capsys, "--latitude", "45",
+                                                "--gravity", "9.80665")
+    assert status == 0 and "vertical part removed from the bias at latitude 45°" in out
+    true_bias = np.array(truth["gyro"]["bias_rad_s"])
+    error = np.array(with_latitude["sensors"]["gyro"]["correction"]["offset"]) - true_bias
+    sigma = np.array(with_latitude["sensors"]["gyro"]["uncertainty"]["bias"])
+    # The horizontal Earth rate that stays is counted in the 1σ: the errors are within 3σ.
+    assert np.all(np.abs(error) < 3 * sigma)
+    assert np.all(sigma > np.array(plain["sensors"]["gyro"]["uncertainty"]["bias"]))

@@ -88,6 +88,7 @@ class Analysis(NamedTuple):
     recording: Recording
     sensors: tuple[str, ...]  #: the triads to calibrate
     named: bool  #: the caller named them (a triad that cannot be calibrated is then an error)
+    latitude_deg: float | None = None  #: for the Earth rate in the gyro's bias
 
 
 class Fitted(NamedTuple):
@@ -133,7 +134,8 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
                            points=points)
     wanted = tuple(sensors) if sensors is not None else tuple(
         name for name in pipeline.SENSORS if name in recording.triads)
-    return Analysis(accel=run, recording=recording, sensors=wanted, named=sensors is not None)
+    return Analysis(accel=run, recording=recording, sensors=wanted, named=sensors is not None,
+                    latitude_deg=latitude)
 
 
 def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
@@ -150,7 +152,8 @@ def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
         if why or isinstance(run, pipeline.PointRun):
             notes.append(f"gyro not calibrated: {why}")
         else:
-            gyro_run = pipeline.analyse_gyro(analysis.recording, run)
+            gyro_run = pipeline.analyse_gyro(analysis.recording, run,
+                                             latitude_deg=analysis.latitude_deg)
             if gyro_run.observability.ok or analysis.named:
                 gyro_run = pipeline.fit_gyro(gyro_run, force=force)
                 results["gyro"] = pipeline.gyro_result(gyro_run)

@@ -39,7 +39,7 @@ composed as quaternions. The local error is O(Δt³) (the trapezoid's ``ω̈·Δ
 one O(Δt²): second order. Composition is a pairwise tree of quaternion products, so a batch of
 motions is integrated in log₂(N) vectorised steps.
 
-The seed paper's rate-norm method, for fibre-optic and ring-laser gyros only (METHODS §4): in
+The seed paper's rate-norm method, for fibre-optic and ring-laser gyros only (docs/method.md): in
 every static pose the gyro senses a rate of known norm, the Earth's (``Ω = 7.292115e-5``
 rad/s) or a rate table's, so the pose means lie on an ellipsoid fitted exactly as the
 accelerometer's (:func:`fit_rate_norm`, through :func:`fieldcal.accel.fit`). Its Cramér–Rao
@@ -721,7 +721,7 @@ class RatePrecision:
         1σ of each pose mean, rad/s, RMS over the axes (bias instability included).
     noise_to_rate : float
         Median of ``pose_sigma_rad_s`` over ``rate_rad_s``: ≲ 0.01 works, ≳ 0.1 does not
-        (docs: METHODS §4).
+        (docs/method.md, Limits).
     scale_sigma : numpy.ndarray, shape (3,)
         Predicted relative 1σ of the three scale factors (Cramér–Rao, dimensionless); inf when
         the poses cannot determine the model.
@@ -848,7 +848,7 @@ def predict_rate_norm(noise_var: np.ndarray, directions: np.ndarray, rate_rad_s:
     sensing ``rate_rad_s`` along ``directions``. A bias does not change it (the norm fit is
     invariant to a shift), and neither do small scale errors, so the nominal gyro suffices.
     The bound is the linearised one: once ``noise_to_rate`` passes ~0.1 the fit does worse
-    (METHODS §4 Monte Carlo), so a figure ≫ 1 means "no scale at all".
+    (docs/method.md, Limits), so a figure ≫ 1 means "no scale at all".
 
     Parameters
     ----------
@@ -918,7 +918,7 @@ def fit_rate_norm(means_raw: np.ndarray, noise_var: np.ndarray, rate_rad_s: floa
     are fitted exactly as the accelerometer's (:func:`fieldcal.accel.fit`: Li–Griffiths closed
     form, no guess, then maximum likelihood with the pose noise, 1σ, leave-one-out), after
     :func:`predict_rate_norm` has said the poses can deliver a scale to ``limit``. Only fibre-
-    optic and ring-laser gyros pass in Earth-rate mode (METHODS §4).
+    optic and ring-laser gyros pass in Earth-rate mode (docs/method.md, Limits).
 
     Parameters
     ----------
@@ -1143,7 +1143,7 @@ def rate_norm_frame(fitted: RateNormFit, means_raw: np.ndarray, up: np.ndarray, 
                     rate_table_rad_s: float | None = None) -> np.ndarray:
     """The rotation from a rate-norm fit's own frame to the accelerometer's platform frame.
 
-    With it, ``R @ fitted.correction`` is the full ``M`` of the SPEC (calibrated gyro and
+    With it, ``R @ fitted.correction`` is the file's full ``M`` (calibrated gyro and
     accelerometer in one frame). ``ω_i = M·(mean_i − b)`` in the fit's frame:
 
     - on a rate table turning about the vertical, ``R ω_i = (r + Ω sin φ)·û_i``: the rotation

@@ -626,19 +626,26 @@ class GyroRun(NamedTuple):
     """The motions of a log between its accelerometer poses, judged; ``fit`` once fitted."""
 
     motions: tuple[gyro.Motion, ...]
-    bias: gyro.StillBias
+    bias: gyro.StillBias | gyro.EarthRateBias
     observability: gyro.Observability
     units: str  #: the gyro's raw unit, as given or recognised ('unknown' when neither)
     skipped: tuple[str, ...]  #: motions not used, one line each (over a gap in the stamps)
     source: str
+    holds: tuple[np.ndarray, ...]  #: each pose's gyro block means, raw units
+    ups: np.ndarray  #: each pose's calibrated 'up', accelerometer platform frame, (P, 3)
+    latitude_deg: float | None = None  #: for the vertical Earth rate in the bias
     fit: gyro.GyroFit | None = None
+    #: What the paper's rate-norm method (the Earth rate as the reference in static poses)
+    #: would achieve on these poses: which method applies to this gyro.
+    rate_norm: gyro.RatePrecision | None = None
 
 
 #: A time step this many times the typical one is a gap: a motion over it is not integrated.
 GAP_STEPS = 5.0
 
 
-def analyse_gyro(recording: Recording, run: AccelRun) -> GyroRun:
+def analyse_gyro(recording: Recording, run: AccelRun, *,
+                 latitude_deg: float | None = None) -> GyroRun:
     """The gyro's bias from the accelerometer's poses and its motions between them.
 
     A second pass over the recording keeps the full-rate samples between consecutive poses
@@ -685,7 +692,8 @@ def analyse_gyro(recording: Recording, run: AccelRun) -> GyroRun:
     units = detection.gyro_units or "unknown"
     return GyroRun(motions=tuple(motions), bias=bias,
                    observability=gyro.assess(motions, bias.bias), units=units,
-                   skipped=tuple(skipped), source=recording.source)
+                   skipped=tuple(skipped), source=recording.source, holds=tuple(holds),
+                   ups=np.array(ups), latitude_deg=latitude_deg)
 
 
 #: Samples at exactly the extreme reading that make an axis saturated (noise never repeats
@@ -759,12 +767,32 @@ def fit_gyro(run: GyroRun, *, force: bool = False) -> GyroRun:
             + "; ".join(seen.reasons) + "." + advice + remedy)
     try:
         fitted = gyro.fit(run.motions, run.bias.bias)
+        bias = run.bias
+        if run.latitude_deg is not None:
+            # The vertical Earth rate in each pose, in raw units through the fitted gyro.
+            kept = [(h, u) for h, u in zip(run.holds, run.ups, strict=True) if len(h)]
+            bias = gyro.earth_rate_bias([h for h, _ in kept], np.array([u for _, u in kept]),
+                                        run.latitude_deg,
+                                        raw_per_rad_s=np.linalg.inv(fitted.correction))
+            fitted = gyro.fit(run.motions, bias.bias, start=fitted.correction)
     except InsufficientDataError as err:
         raise InsufficientDataError(f"The gyro fit failed: {err}") from err
     if not fitted.converged:
         warnings.warn(FieldcalWarning("the gyro fit stopped before it converged; its result may "
                                       "be off"), stacklevel=2)
-    return run._replace(fit=fitted)
+    return run._replace(fit=fitted, bias=bias, rate_norm=_rate_norm_prediction(run, fitted))
+
+
+def _rate_norm_prediction(run: GyroRun, fitted: gyro.GyroFit) -> gyro.RatePrecision | None:
+    """The rate-norm method's precision on these poses, at the fitted sensitivity."""
+    held = [(h, u) for h, u in zip(run.holds, run.ups, strict=True) if len(h) >= 2]
+    if len(held) < 10:
+        return None
+    # Block means of white noise: the variance of a pose's mean is theirs over their count.
+    variance = np.array([np.var(h, axis=0, ddof=1) / len(h) for h, _ in held])
+    scale = float(np.mean(np.abs(fitted.scale)))
+    return gyro.predict_rate_norm(variance, np.array([u for _, u in held]),
+                                  gyro.EARTH_RATE_RAD_S, raw_per_rad_s=scale)
 
 
 def gyro_result(run: GyroRun) -> GyroResult:

@@ -234,4 +234,14 @@ def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
                  f"{math.degrees(fit.misalignment_sigma[worst]):.2g}° (all six in the file)")
     lines.append(f"  rotation residual per motion [deg]: fitted {_errors(fit.residual_deg)}; "
                  f"leave one motion out {_errors(fit.loo_residual_deg)}")
+    if run.latitude_deg is not None:
+        lines.append(f"  Earth rate: its vertical part removed from the bias at latitude "
+                     f"{run.latitude_deg:g}°")
+    prediction = run.rate_norm
+    if prediction is not None:
+        largest = float(np.max(prediction.scale_sigma))
+        verdict = ("would work too" if prediction.ok
+                   else "cannot work for this gyro: the motions are its method")
+        lines.append(f"  rate-norm (Earth rate in the static poses): predicted scale 1σ "
+                     f"{100 * largest:.3g} %; {verdict}")
     return lines
