@@ -706,6 +706,15 @@ def test_cli_writes_bursty_stamps_and_noisy_holds(tmp_path) -> None:
     (["--counts-per-g", "0"], "--counts-per-g > 0"),
     (["--gyro-counts-per-dps", "-1"], "--gyro-counts-per-dps > 0"),
     (["--accel-offset", "inf"], "finite --accel-offset"),
+    (["--gyro-scale", "1,1"], "'--gyro-scale': expected 3 finite numbers"),
+    (["--gyro-scale", "1,x,1"], "'--gyro-scale': expected 3 finite numbers"),
+    (["--gyro-scale", "1,-0.5,1"], "positive --gyro-scale"),
+    (["--gyro-misalignment", "0,0,0,0,0,nan"], "'--gyro-misalignment': expected 6 finite"),
+    (["--gyro-misalignment", "0,0,0,0,0,0,0"], "'--gyro-misalignment': expected 6 finite"),
+    (["--gyro-bias", "0.1,0.2,inf"], "'--gyro-bias': expected 3 finite numbers"),
+    (["--gyro-bias", ""], "'--gyro-bias': expected 3 finite numbers"),
+    (["--gyro-noise", "-0.001"], "--gyro-noise >= 0"),
+    (["--gyro-noise", "inf"], "'--gyro-noise': expected a finite number"),
 ])
 def test_cli_rejects_bad_layouts(tmp_path, capsys, args: list[str], match: str) -> None:
     from fieldcal.cli import run as cli_run
@@ -716,3 +725,49 @@ def test_cli_rejects_bad_layouts(tmp_path, capsys, args: list[str], match: str) 
     err = capsys.readouterr().err
     assert match in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+GYRO_TRUTH = ["--gyro-scale", "1.02,0.97,1.005", "--gyro-misalignment",
+              "0.004,-0.002,0.003,0.001,-0.005,0.002"]
+
+
+def test_cli_writes_the_gyro_truth(tmp_path) -> None:
+    # Noise and bias off in both runs: with one seed, the flagged gyro must be D_g times the
+    # default one, sample for sample, and the truth file must say so.
+    quiet = ["--gyro-noise", "0", "--gyro-bias", "0,0,0", "--seed", "3"]
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    _, plain, _ = _cli(tmp_path / "a", *quiet)
+    _, flagged, truth = _cli(tmp_path / "b", *quiet, *GYRO_TRUTH)
+    d = np.array(truth["gyro"]["model"]["matrix"])
+    np.testing.assert_allclose(np.diag(d), [1.02, 0.97, 1.005])
+    np.testing.assert_allclose(d[0, 1] / d[0, 0], 0.004)
+    np.testing.assert_allclose(d[2, 0] / d[2, 2], -0.005)
+    np.testing.assert_array_equal(plain[:, :4], flagged[:, :4])  # t and accel untouched
+    np.testing.assert_allclose(flagged[:, 4:], plain[:, 4:] @ d.T, rtol=1e-7, atol=1e-12)
+    assert np.abs(plain[:, 4:]).max() > 0.5  # the moves turn at rad/s rates
+
+
+def test_cli_writes_the_gyro_bias_and_noise(tmp_path) -> None:
+    _, values, truth = _cli(tmp_path, "--gyro-bias", "0.05,-0.02,0.01", "--gyro-noise", "0.002")
+    first = (values[:, 0] >= 0.5) & (values[:, 0] < truth["holds_s"][0][1] - 0.5)
+    still = values[first, 4:]
+    # The Earth rate (7.3e-5 rad/s) and the mean's noise (0.002/√700) sit under the tolerance.
+    np.testing.assert_allclose(still.mean(axis=0), [0.05, -0.02, 0.01], atol=3e-4)
+    np.testing.assert_allclose(still.std(axis=0), 0.002, rtol=0.1)
+    assert truth["gyro"]["bias_rad_s"] == [0.05, -0.02, 0.01]
+    assert truth["gyro"]["noise_std"] == 0.002
+
+
+def test_cli_gyro_defaults_are_the_simulators(tmp_path) -> None:
+    from fieldcal.cli import cli
+
+    _, _, truth = _cli(tmp_path)
+    defaults = SimConfig()
+    options = {p.name: p for p in cli.commands["simulate"].params}
+    for name in ("gyro_scale", "gyro_misalignment", "gyro_noise_rad_s", "gyro_bias_rad_s"):
+        value = getattr(defaults, name)
+        assert truth["config"][name] == (list(value) if isinstance(value, tuple) else value)
+        # The help states the default that the option leaves to SimConfig.
+        text = ",".join(f"{x:g}" for x in value) if isinstance(value, tuple) else f"{value:g}"
+        assert f"[default: {text}]" in (options[name].help or ""), name

@@ -201,6 +201,35 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     click.echo(f"wrote {target}: {rows} rows, {applied} calibrated")
 
 
+class _Floats(click.ParamType):
+    """A fixed number of finite numbers separated by commas, as a tuple of floats."""
+
+    def __init__(self, count: int, metavar: str) -> None:
+        self.count, self.metavar, self.name = count, metavar, metavar
+
+    def get_metavar(self, param: click.Parameter, ctx: click.Context | None = None) -> str:
+        return self.metavar
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> tuple[float, ...]:
+        if isinstance(value, tuple):
+            return value
+        try:
+            numbers = tuple(float(part) for part in str(value).split(","))
+        except ValueError:
+            numbers = ()
+        if len(numbers) != self.count or not all(math.isfinite(x) for x in numbers):
+            self.fail(f"expected {self.count} finite numbers separated by commas "
+                      f"({self.metavar}), got {value!r}", param, ctx)
+        return numbers
+
+
+def _finite(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+    if value is not None and not math.isfinite(value):
+        raise click.BadParameter(f"expected a finite number, got {value}", ctx, param)
+    return value
+
+
 @cli.command("simulate")
 @click.option("-o", "--output", required=True, type=click.Path(), help="CSV log to write.")
 @click.option("--truth", "truth_path", required=True, type=click.Path(),
@@ -231,6 +260,15 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
               help="Gyro sensitivity of --gyro-units counts, counts per deg/s.")
 @click.option("--gyro-offset", type=float, default=0.0,
               help="Zero offset added to the gyro readings, raw units.")
+@click.option("--gyro-scale", type=_Floats(3, "SX,SY,SZ"),
+              help="True gyro scale factors, dimensionless [default: 1,1,1].")
+@click.option("--gyro-misalignment", type=_Floats(6, "XY,XZ,YX,YZ,ZX,ZY"),
+              help="True gyro misalignment terms, radians: XY is how much of the platform y "
+              "rate the x axis senses [default: 0,0,0,0,0,0].")
+@click.option("--gyro-noise", "gyro_noise_rad_s", type=float, callback=_finite,
+              metavar="RAD_S", help="Gyro white noise per sample, rad/s [default: 0.0005].")
+@click.option("--gyro-bias", "gyro_bias_rad_s", type=_Floats(3, "BX,BY,BZ"),
+              help="True gyro bias, rad/s [default: 0.003,-0.002,0.004].")
 @click.option("--creep", "creep_poses", type=int, default=0, help="Poses that slowly creep.")
 @click.option("--bumps", "disturbed_poses", type=int, default=0, help="Poses that get a knock.")
 @click.option("--noisy", "noisy_poses", type=int, default=0,
@@ -265,7 +303,8 @@ def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, ove
     if not overwrite:
         check_new(target)
         check_new(truth_target)
-    for name in ("n_poses", "n_points"):
+    for name in ("n_poses", "n_points", "gyro_scale", "gyro_misalignment", "gyro_noise_rad_s",
+                 "gyro_bias_rad_s"):
         if opts[name] is None:
             opts.pop(name)
     try:
@@ -305,7 +344,9 @@ _SIM_OPTIONS = {"n_poses": "--n-poses", "hold_s": "--hold", "rate_hz": "--rate",
                 "gyro_offset": "--gyro-offset", "noisy_poses": "--noisy",
                 "noisy_factor": "--noisy-factor", "n_points": "--points",
                 "point_set": "--points", "point_spread": "--point-spread",
-                "point_outliers": "--point-outliers", "bursty": "--bursty"}
+                "point_outliers": "--point-outliers", "bursty": "--bursty",
+                "gyro_scale": "--gyro-scale", "gyro_misalignment": "--gyro-misalignment",
+                "gyro_noise_rad_s": "--gyro-noise", "gyro_bias_rad_s": "--gyro-bias"}
 
 
 class _Terminated(BaseException):
