@@ -95,7 +95,7 @@ def _misalignment(d: np.ndarray) -> np.ndarray:
     return (d / np.diag(d)[:, None])[[0, 0, 1, 1, 2, 2], [1, 2, 0, 2, 0, 1]]
 
 
-def one_run(scenario: str, index: int, seed: int) -> dict:
+def one_run(scenario: str, index: int, seed: int, latitude: bool = False) -> dict:
     # Weak runs are counted in the tables; their warnings would only flood the terminal.
     warnings.simplefilter("ignore", FieldcalWarning)
     key = sum(map(ord, scenario))
@@ -104,8 +104,10 @@ def one_run(scenario: str, index: int, seed: int) -> dict:
     out: dict = {"scenario": scenario, "index": index, "ok": False}
     start = time.perf_counter()
     try:
+        place = (dict(gravity=cfg.gravity_m_s2, latitude=cfg.latitude_deg) if latitude
+                 else {})
         done = api.fitted(api.analyse(Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw,
-                                                            gyro=sim.gyro_raw)))
+                                                            gyro=sim.gyro_raw), **place))
     except Exception as err:  # noqa: BLE001 - counted and reported, never hidden
         out["error"] = f"{type(err).__name__}: {err}"
         out["error_type"] = type(err).__name__
@@ -278,14 +280,16 @@ def render(summaries: dict[str, dict], args: argparse.Namespace, elapsed: float)
     add("")
     add(f"- date: {now}")
     add(f"- command: `python3 bench/gyro_monte_carlo.py --runs {args.runs} --seed {args.seed} "
-        f"--workers {args.workers}`")
+        f"--workers {args.workers}{' --latitude' if args.latitude else ''}`")
     add(f"- machine: {os.cpu_count()} cores ({platform.machine()}, Python "
         f"{platform.python_version()}, numpy {np.__version__}); wall time {elapsed:.0f} s "
         f"with {args.workers} workers")
     add(f"- code: git {_revision()}")
-    add("- pipeline, as a user calls it, no option and no guess: "
+    place = (", gravity=..., latitude=... (the simulated place)" if args.latitude
+             else "")
+    add("- pipeline, as a user calls it, no guess: "
         "`api.fitted(api.analyse(Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw, "
-        "gyro=sim.gyro_raw)))`, then the calibration's `sensors['gyro']`")
+        f"gyro=sim.gyro_raw){place}))`, then the calibration's `sensors['gyro']`")
     add(f"- session: 31 random poses held {SESSION.hold_s:g} s (the first "
         f"{SESSION.hold_s + SESSION.rest_s:g} s), 30 motions of {SESSION.move_s:g} s at "
         f"{SESSION.rate_hz:g} Hz (smallest tilt plus a yaw uniform in ±{SESSION.move_yaw_deg:g}°, "
@@ -363,6 +367,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--runs", type=int, default=200)
     parser.add_argument("--seed", type=int, default=20261214)
+    parser.add_argument("--latitude", action="store_true",
+                        help="give the simulated latitude (and gravity): the vertical Earth rate "
+                        "is removed from the bias")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--scenarios", default=",".join(SCENARIOS),
                         help=f"comma-separated, of {', '.join(SCENARIOS)}")
@@ -374,7 +381,7 @@ def main(argv: list[str] | None = None) -> int:
     if unknown or args.runs < 1 or args.workers < 1:
         parser.error(f"give --runs ≥ 1, --workers ≥ 1 and scenarios of {', '.join(SCENARIOS)}"
                      f" (unknown: {', '.join(unknown) or 'none'})")
-    jobs = [(name, i, args.seed) for name in chosen for i in range(args.runs)]
+    jobs = [(name, i, args.seed, args.latitude) for name in chosen for i in range(args.runs)]
     start = time.perf_counter()
     if args.workers == 1:
         results = [_job(job) for job in jobs]
