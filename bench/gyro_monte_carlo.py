@@ -5,7 +5,8 @@ Each run draws a MEMS gyro truth (scale errors, six misalignment terms, bias), s
 hand-held session of 31 static poses joined by 30 motions (fieldcal.simulate, Earth rate on),
 and calibrates it exactly as a user would, with no guess and no option:
 
-    fieldcal.api.fitted(fieldcal.api.analyse(Recording.from_arrays(t=..., accel=..., gyro=...)))
+    fieldcal.api.fitted(fieldcal.api.analyse(Recording.from_arrays(t=..., accel=..., gyro=...),
+                                             sensors=("accel", "gyro")))
 
 It compares the file's ``sensors.gyro`` with the truth:
 
@@ -107,7 +108,8 @@ def one_run(scenario: str, index: int, seed: int, latitude: bool = False) -> dic
         place = (dict(gravity=cfg.gravity_m_s2, latitude=cfg.latitude_deg) if latitude
                  else {})
         done = api.fitted(api.analyse(Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw,
-                                                            gyro=sim.gyro_raw), **place))
+                                                            gyro=sim.gyro_raw),
+                                      sensors=("accel", "gyro"), **place))
     except Exception as err:  # noqa: BLE001 - counted and reported, never hidden
         out["error"] = f"{type(err).__name__}: {err}"
         out["error_type"] = type(err).__name__
@@ -289,7 +291,8 @@ def render(summaries: dict[str, dict], args: argparse.Namespace, elapsed: float)
              else "")
     add("- pipeline, as a user calls it, no guess: "
         "`api.fitted(api.analyse(Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw, "
-        f"gyro=sim.gyro_raw){place}))`, then the calibration's `sensors['gyro']`")
+        f"gyro=sim.gyro_raw), sensors=('accel', 'gyro'){place}))`, then the calibration's "
+        "`sensors['gyro']`")
     add(f"- session: 31 random poses held {SESSION.hold_s:g} s (the first "
         f"{SESSION.hold_s + SESSION.rest_s:g} s), 30 motions of {SESSION.move_s:g} s at "
         f"{SESSION.rate_hz:g} Hz (smallest tilt plus a yaw uniform in ±{SESSION.move_yaw_deg:g}°, "

@@ -522,10 +522,7 @@ def test_apply_calibrates_to_gravity(sim, tmp_path, capsys):
     assert text.splitlines()[0] == sim.lines[0]
     fixed = np.loadtxt(out, delimiter=",", skiprows=1)
     assert fixed.shape == raw.shape
-    np.testing.assert_array_equal(fixed[:, 0], raw[:, 0])
-    gyro = calfile.read(sim.cal)["sensors"]["gyro"]["correction"]
-    expected = (raw[:, 4:7] - gyro["offset"]) @ np.array(gyro["matrix"]).T
-    np.testing.assert_allclose(fixed[:, 4:7], expected, rtol=1e-8, atol=1e-12)  # rad/s
+    np.testing.assert_array_equal(fixed[:, [0, 4, 5, 6]], raw[:, [0, 4, 5, 6]])
     t = raw[:, 0]
     rest = np.zeros(len(t), dtype=bool)
     for a, b in sim.truth["holds_s"]:

@@ -29,6 +29,9 @@ def test_an_accel_and_gyro_log_calibrates_both(tmp_path, capsys):
     log, truth = simulated(tmp_path, "both", "--hold", "6", "--units", "counts",
                            "--gyro-units", "counts", "--gyro-offset", "32768")
     status, out, err, doc = calibrate(log, capsys)
+    assert status == 0 and "gyro" not in doc["sensors"]
+    assert "the log has a gyro: --sensors accel,gyro also calibrates it" in out
+    status, out, err, doc = calibrate(log, capsys, "--sensors", "accel,gyro")
     assert status == 0 and "gyro      13 motions" in out
     gyro = doc["sensors"]["gyro"]
     assert gyro["units"]["calibrated"] == "rad/s" and gyro["quality"]["rotation"]["motions"] == 13
@@ -57,15 +60,13 @@ def _clip_gyro(log: Path, limit_share: float) -> None:
     np.savetxt(log, data, delimiter=",", header="t,ax,ay,az,gx,gy,gz", comments="", fmt="%.9g")
 
 
-def test_too_few_motions_leave_the_gyro_out_with_a_note_unless_it_is_named(tmp_path, capsys):
+def test_too_few_motions_are_refused_with_the_reason(tmp_path, capsys):
     # A gyro of too small a range: most motions saturate, too few are left.
     log, _ = simulated(tmp_path, "small", "--hold", "6")
     _clip_gyro(log, 0.2)
-    status, out, err, doc = calibrate(log, capsys)
-    assert status == 0 and "gyro" not in doc["sensors"]
-    assert "note      gyro not calibrated:" in out and "--sensors" in out
     status, out, err, _ = calibrate(log, capsys, "--sensors", "accel,gyro")
     assert status == 3 and err.count("\n") == 1 and "cannot determine the gyro" in err
+    assert "Too few motions" in err
 
 
 def test_a_log_without_time_cannot_calibrate_its_gyro(tmp_path, capsys):
@@ -86,7 +87,7 @@ def test_a_motion_over_a_gap_is_skipped_and_said(tmp_path, capsys):
     middle = (b + c) / 2
     keep = [0] + [i + 1 for i, v in enumerate(t) if not middle - 0.2 < v < middle + 0.2]
     log.write_text("\n".join(lines[i] for i in keep) + "\n", encoding="utf-8")
-    status, out, err, doc = calibrate(log, capsys)
+    status, out, err, doc = calibrate(log, capsys, "--sensors", "accel,gyro")
     assert status == 0 and "spans a gap in the time stamps" in out
     assert doc["sensors"]["gyro"]["quality"]["rotation"]["skipped"] == 1
 
@@ -95,7 +96,7 @@ def test_a_saturated_motion_is_skipped_and_said(tmp_path, capsys):
     # A range just under the fastest turn: that motion clips, the others do not.
     log, _ = simulated(tmp_path, "sat", "--hold", "6")
     _clip_gyro(log, 0.9)
-    status, out, err, doc = calibrate(log, capsys)
+    status, out, err, doc = calibrate(log, capsys, "--sensors", "accel,gyro")
     assert status == 0 and "sat on its range limit" in out
     rotation = doc["sensors"]["gyro"]["quality"]["rotation"]
     assert rotation["skipped"] >= 1 and rotation["motions"] + rotation["skipped"] == 13
@@ -105,11 +106,11 @@ def test_a_saturated_motion_is_skipped_and_said(tmp_path, capsys):
 def test_the_latitude_removes_the_vertical_earth_rate_and_the_rate_norm_is_judged(tmp_path,
                                                                                   capsys):
     log, truth = simulated(tmp_path, "earth", "--hold", "6")
-    status, out, err, plain = calibrate(log, capsys)
+    status, out, err, plain = calibrate(log, capsys, "--sensors", "accel,gyro")
     assert "rate-norm (Earth rate in the static poses): predicted scale 1σ" in out
     assert "cannot work for this gyro" in out  # a MEMS gyro: the motions are its method
     status, out, err, with_latitude = calibrate(log, capsys, "--latitude", "45",
-                                                "--gravity", "9.80665")
+                                                "--gravity", "9.80665", "--sensors", "accel,gyro")
     assert status == 0 and "vertical part removed from the bias at latitude 45°" in out
     true_bias = np.array(truth["gyro"]["bias_rad_s"])
     error = np.array(with_latitude["sensors"]["gyro"]["correction"]["offset"]) - true_bias

@@ -52,9 +52,9 @@ def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
         else untimed static samples, split at their pose changes. It is reduced in chunks,
         so a long log costs little memory.
     sensors : sequence of str, optional
-        Triads to calibrate, ("accel",) or ("accel", "gyro"). By default the accelerometer,
-        and the gyroscope of a timed log when the motions between the poses determine it
-        (otherwise :attr:`Fitted.notes` says why it was left out).
+        Triads to calibrate: ("accel",), the default, or ("accel", "gyro"): the gyroscope too,
+        from the motions between the poses of a timed log (refused when they cannot determine
+        it).
     gravity, latitude, altitude : float, optional
         Local gravity in m/s², or a latitude (degrees) and altitude (m) to compute it
         (WGS84); default 9.80665.
@@ -87,7 +87,6 @@ class Analysis(NamedTuple):
     accel: pipeline.AccelRun | pipeline.PointRun
     recording: Recording
     sensors: tuple[str, ...]  #: the triads to calibrate
-    named: bool  #: the caller named them (a triad that cannot be calibrated is then an error)
     latitude_deg: float | None = None  #: for the Earth rate in the gyro's bias
 
 
@@ -97,7 +96,7 @@ class Fitted(NamedTuple):
     accel: pipeline.AccelRun | pipeline.PointRun
     gyro: pipeline.GyroRun | None
     calibration: Calibration
-    notes: tuple[str, ...]  #: why a triad of the log was not calibrated, one line each
+    notes: tuple[str, ...]  #: how to calibrate a triad of the log that was not, one line each
 
 
 def analyse(data: Recording | str | Path | np.ndarray, *,
@@ -132,35 +131,27 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
     run = pipeline.analyse(recording, gravity=local_gravity(gravity, latitude, altitude),
                            kind=model, settings=settings, intervals=_intervals(intervals),
                            points=points)
-    wanted = tuple(sensors) if sensors is not None else tuple(
-        name for name in pipeline.SENSORS if name in recording.triads)
-    return Analysis(accel=run, recording=recording, sensors=wanted, named=sensors is not None,
+    return Analysis(accel=run, recording=recording, sensors=tuple(sensors or ("accel",)),
                     latitude_deg=latitude)
 
 
 def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
-    """Fit an analysis: the accelerometer, then the gyroscope from the motions between the
-    accelerometer's poses. Named triads that cannot be calibrated are refused; by default
-    the gyro is left out, with the reason in ``notes``."""
+    """Fit an analysis: the accelerometer, then, when asked, the gyroscope from the motions
+    between the accelerometer's poses (refused when it cannot be calibrated). A gyro in the
+    log that was not asked for gets a note saying how to calibrate it."""
     run = pipeline.fit(analysis.accel, force=force)
     results: dict[str, Any] = {"accel": pipeline.result(run)}
     gyro_run, notes = None, []
     if "gyro" in analysis.sensors:
         why = _no_gyro(analysis.recording, run)
-        if why and analysis.named:
+        if why or not isinstance(run, pipeline.AccelRun):
             raise InputError(f"The gyro cannot be calibrated: {why}.")
-        if why or isinstance(run, pipeline.PointRun):
-            notes.append(f"gyro not calibrated: {why}")
-        else:
-            gyro_run = pipeline.analyse_gyro(analysis.recording, run,
-                                             latitude_deg=analysis.latitude_deg)
-            if gyro_run.observability.ok or analysis.named:
-                gyro_run = pipeline.fit_gyro(gyro_run, force=force)
-                results["gyro"] = pipeline.gyro_result(gyro_run)
-            else:
-                notes.append("gyro not calibrated: " + "; ".join(gyro_run.observability.reasons)
-                             + f" (name it in {option('sensors')} to be told what to add)")
-                gyro_run = None
+        gyro_run = pipeline.fit_gyro(pipeline.analyse_gyro(
+            analysis.recording, run, latitude_deg=analysis.latitude_deg), force=force)
+        results["gyro"] = pipeline.gyro_result(gyro_run)
+    elif "gyro" in analysis.recording.triads and not _no_gyro(analysis.recording, run):
+        notes.append(f"the log has a gyro: {option('sensors')} accel,gyro also calibrates it, "
+                     "from the motions between the poses")
     return Fitted(accel=run, gyro=gyro_run, notes=tuple(notes),
                   calibration=Calibration(sensors=results, source=Path(run.source).name))
 

@@ -84,8 +84,8 @@ def _detector_options(func: Any) -> Any:
         click.option("--latitude", type=float, help="Latitude, degrees (WGS84 normal gravity)."),
         click.option("--altitude", type=float, help="Altitude above the ellipsoid, metres."),
         click.option("--sensors",
-                     help="Triads to calibrate: accel, gyro [default: the accelerometer, and "
-                     "the gyro of a timed log when the motions between poses determine it]."),
+                     help="Triads to calibrate: accel, or accel,gyro (the gyro from the motions "
+                     "between poses) [default: accel]."),
     ]
     for option in reversed(options):
         func = option(func)
