@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from fieldcal import accel, coverage, gyro, static, stats, units
+from fieldcal import accel, coverage, static, stats, units
 from fieldcal.accel import AccelCalibration
 from fieldcal.calibration import (
     AccelQuality,
@@ -44,6 +44,7 @@ from fieldcal.model import AccelModel, ModelKind
 from fieldcal.recording import MIN_RATE_HZ, Chunk, Recording
 
 if TYPE_CHECKING:
+    from fieldcal import gyro
     from fieldcal import points as points_
 
 #: Triads static detection runs on, by preference: at rest each reads a fixed vector.
@@ -652,6 +653,8 @@ def analyse_gyro(recording: Recording, run: AccelRun, *,
     only (the holds enter through their block means), with the calibrated accelerometer's
     direction at each sample for the guess-free start.
     """
+    from fieldcal import gyro  # noqa: PLC0415 - only a gyro calibration needs it
+
     reduced = run.reduced
     if (run.calibration is None or reduced is None or reduced.rate_hz is None
             or "gyro" not in recording.triads):
@@ -756,6 +759,8 @@ def _motion_samples(recording: Recording, windows: list[tuple[float, float]],
 def fit_gyro(run: GyroRun, *, force: bool = False) -> GyroRun:
     """Fit the gyro matrix to the motions; refuse motions that cannot determine it unless
     ``force`` (with at least the minimum number of motions)."""
+    from fieldcal import gyro  # noqa: PLC0415
+
     seen = run.observability
     if not seen.ok and (not force or len(run.motions) < gyro.MIN_MOTIONS):
         advice = f" {' '.join(seen.advice)}" if seen.advice else ""
@@ -785,6 +790,8 @@ def fit_gyro(run: GyroRun, *, force: bool = False) -> GyroRun:
 
 def _rate_norm_prediction(run: GyroRun, fitted: gyro.GyroFit) -> gyro.RatePrecision | None:
     """The rate-norm method's precision on these poses, at the fitted sensitivity."""
+    from fieldcal import gyro  # noqa: PLC0415
+
     held = [(h, u) for h, u in zip(run.holds, run.ups, strict=True) if len(h) >= 2]
     if len(held) < 10:
         return None
