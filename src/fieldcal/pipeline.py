@@ -683,14 +683,15 @@ def analyse_gyro(recording: Recording, run: AccelRun, *,
                            "gap in the time stamps: not integrated")
             continue
         clipped = [axis for axis, rail in enumerate(rails) if rail is not None
-                   and np.count_nonzero(np.isin(raw[:, axis], rail)) >= RAIL_SAMPLES]
+                   and _longest_run(np.isin(raw[:, axis], rail)) >= RAIL_SAMPLES]
         if clipped:
             skipped.append(f"motion {k + 1} ({windows[k][0]:.2f}-{windows[k][1]:.2f} s): gyro "
                            f"axis {', '.join('xyz'[a] for a in clipped)} sat on its range limit "
                            "(turn more slowly, or use a larger range)")
             continue
-        motions.append(gyro.Motion(t_s=t, gyro_raw=raw, up_before=ups[k], up_after=ups[k + 1],
-                                   accel_up=model.apply(acc)))
+        active = _active(t, raw, bias.bias)
+        motions.append(gyro.Motion(t_s=t[active], gyro_raw=raw[active], up_before=ups[k],
+                                   up_after=ups[k + 1], accel_up=model.apply(acc[active])))
     detection = run.detection
     units = detection.gyro_units or "unknown"
     return GyroRun(motions=tuple(motions), bias=bias,
@@ -699,9 +700,44 @@ def analyse_gyro(recording: Recording, run: AccelRun, *,
                    ups=np.array(ups), latitude_deg=latitude_deg)
 
 
-#: Samples at exactly the extreme reading that make an axis saturated (noise never repeats
-#: one value that often at the extreme of a fast turn).
+#: A motion starts and ends where its rate crosses this share of its peak (or six times the
+#: still scatter at its ends, if more), widened by MOTION_MARGIN on each side.
+MOTION_THRESHOLD = 0.01
+#: Seconds kept on each side of a motion's active part, and the share of its duration.
+MOTION_MARGIN_S, MOTION_MARGIN_SHARE = 0.1, 0.1
+
+
+def _active(t: np.ndarray, raw: np.ndarray, bias: np.ndarray) -> slice:
+    """The samples of a motion window that turn, with margins: the still samples at its ends
+    add only their noise to the integrated rotation.
+
+    The margins cover the ramps under the threshold (a smooth move gains less than 1e-4 of its
+    angle there), so nothing of the rotation is cut.
+    """
+    rate = np.linalg.norm(raw - bias, axis=1)
+    edge = max(3, len(rate) // 10)
+    ends = np.concatenate([rate[:edge], rate[-edge:]])
+    noise = 1.4826 * float(stats.median(np.abs(ends - stats.median(ends))))
+    turning = np.flatnonzero(rate > max(MOTION_THRESHOLD * rate.max(), 6 * noise))
+    if len(turning) < 2:
+        return slice(0, len(t))
+    start, stop = t[turning[0]], t[turning[-1]]
+    margin = max(MOTION_MARGIN_S, MOTION_MARGIN_SHARE * (stop - start))
+    first = int(np.searchsorted(t, start - margin, side="left"))
+    last = int(np.searchsorted(t, stop + margin, side="right"))
+    return slice(first, max(last, first + 2))
+
+
+#: Consecutive samples at exactly the extreme reading that make an axis saturated (noise
+#: does not hold one value that long at the peak of a fast turn).
 RAIL_SAMPLES = 3
+
+
+def _longest_run(mask: np.ndarray) -> int:
+    """Length of the longest run of True."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return int((stops - starts).max()) if len(starts) else 0
 
 
 def _gyro_rails(samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -715,7 +751,7 @@ def _gyro_rails(samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
     rails: list[np.ndarray | None] = []
     for axis in range(3):
         ends = np.array([values[:, axis].min(), values[:, axis].max()])
-        hits = [end for end in ends if np.count_nonzero(values[:, axis] == end) >= RAIL_SAMPLES]
+        hits = [end for end in ends if _longest_run(values[:, axis] == end) >= RAIL_SAMPLES]
         rails.append(np.array(hits) if hits else None)
     return rails
 
