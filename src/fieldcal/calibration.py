@@ -90,6 +90,14 @@ class AccelQuality(NamedTuple):
     inflated: bool = False  #: the covariance was scaled by χ²/dof (χ² test failed at 1 %)
 
 
+def _corrected(raw: np.ndarray, matrix: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """M (raw − b) for raw readings of shape (3,) or (..., 3)."""
+    values = np.asarray(raw, dtype=float)
+    if values.shape[-1:] != (3,):
+        raise ValueError(f"Expected raw readings of shape (3,) or (..., 3), got {values.shape}.")
+    return (values - offset) @ matrix.T
+
+
 def _finite_or_none(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
@@ -152,11 +160,7 @@ class AccelResult:
 
     def apply(self, raw: np.ndarray) -> np.ndarray:
         """Calibrated accelerations, m/s², for raw readings of shape (3,) or (..., 3)."""
-        values = np.asarray(raw, dtype=float)
-        if values.shape[-1:] != (3,):
-            raise ValueError(f"Expected raw readings of shape (3,) or (..., 3), got "
-                             f"{values.shape}.")
-        return (values - self.offset) @ self.matrix.T
+        return _corrected(raw, self.matrix, self.offset)
 
     def to_dict(self) -> dict[str, Any]:
         """The ``sensors.accel`` object of the calibration file."""
@@ -334,11 +338,7 @@ class GyroResult:
 
     def apply(self, raw: np.ndarray) -> np.ndarray:
         """Calibrated rates, rad/s, platform frame, for raw readings of shape (3,) or (..., 3)."""
-        values = np.asarray(raw, dtype=float)
-        if values.shape[-1:] != (3,):
-            raise ValueError(f"Expected raw readings of shape (3,) or (..., 3), got "
-                             f"{values.shape}.")
-        return (values - self.offset) @ self.correction.T
+        return _corrected(raw, self.correction, self.offset)
 
     def to_dict(self) -> dict[str, Any]:
         """The ``sensors.gyro`` object of the calibration file."""
