@@ -73,7 +73,6 @@ class Reduced(NamedTuple):
 
     blocks: static.Blocks
     rate_hz: float | None  #: samples per second; None for an untimed recording
-    timed: bool
     source: str
     gyro_units: str = "auto"  #: raw unit of the gyro columns, as stated ('auto' when not)
     primary: str = "accel"  #: the triad whose statistics the blocks keep (``Blocks.mean``)
@@ -82,6 +81,11 @@ class Reduced(NamedTuple):
     #: The recording's samples when they fit in one chunk: a later pass (the gyro's motions)
     #: need not read them again. Memory stays one chunk.
     only_chunk: Chunk | None = None
+
+    @property
+    def timed(self) -> bool:
+        """The samples have times (a time column or a given rate)."""
+        return self.rate_hz is not None
 
 
 def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
@@ -114,7 +118,7 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
                           if name != primary})
     blocks = accumulator.finish()
     _check_signal(blocks, recording.source, primary)
-    return Reduced(blocks=blocks, rate_hz=rate, timed=recording.timed, source=recording.source,
+    return Reduced(blocks=blocks, rate_hz=rate, source=recording.source,
                    gyro_units=recording.units.get("gyro", "auto"), primary=primary,
                    uniform_time=bursty, only_chunk=only_chunk)
 

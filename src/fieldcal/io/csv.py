@@ -204,21 +204,14 @@ def _read_block(stream: BinaryIO, size: int, path: Path, first_line: int) -> lis
     return lines
 
 
-def read_lines(stream: TextIO, rows: int | None, path: Path, *,
-               first_line: int | None = None) -> list[str]:
-    """The next ``rows`` lines of a text stream (all with None).
-
-    Binary bytes, or a line longer than MAX_LINE_CHARS, are a FormatError; ``first_line``, the
-    file line number of the first line read, lets the message name the line.
-    """
+def _read_lines(stream: TextIO, path: Path, first_line: int) -> list[str]:
+    """The rest of a small text file's lines (an intervals file), ``first_line`` the file line
+    number of the first; binary bytes or a line longer than MAX_LINE_CHARS are a FormatError."""
     try:
-        lines = list(itertools.islice(
-            iter(functools.partial(stream.readline, MAX_LINE_CHARS + 1), ""), rows))
+        lines = list(iter(functools.partial(stream.readline, MAX_LINE_CHARS + 1), ""))
     except UnicodeDecodeError as err:
         raise _not_utf8(path) from err
-    if first_line is None and lines and max(map(len, lines)) > MAX_LINE_CHARS:
-        raise _too_long(path, "a line")
-    _refuse_long_lines(lines, first_line or 1, path)
+    _refuse_long_lines(lines, first_line, path)
     return lines
 
 
@@ -373,7 +366,7 @@ def read_intervals(path: Path) -> list[tuple[float, float]]:
         if header != ["start", "end"]:
             raise FormatError(f"{path} must have the header 'start,end', got "
                               f"{_shown(','.join(header))}.")
-        lines = read_lines(stream, None, path, first_line=2)
+        lines = _read_lines(stream, path, first_line=2)
     numbers = [number for number, line in enumerate(lines, start=2) if line.strip()]
     if not numbers:
         raise FormatError(f"{path} lists no intervals.")
