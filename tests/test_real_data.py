@@ -96,3 +96,16 @@ def test_a_gently_tumbled_log_is_a_point_set(tmp_path, capsys):
     accel = calfile.read(out)["sensors"]["accel"]
     assert accel["units"]["raw"] == "g" and accel["intervals_unit"] == "samples"
     assert 0 < len(accel["quality"]["dropped"]) and accel["uncertainty"]["inflated"]
+
+
+def test_imucal_gyro_from_the_motions_between_its_poses(tmp_path, capsys):
+    # The README's gyro example: deg/s, so an ideal scale is 57.30 raw per rad/s.
+    out = tmp_path / "gyro.cal.json"
+    assert run(["calibrate", str(IMUCAL / "example_ferraris_session.csv"), *IMUCAL_ARGS[:4],
+                "--model", "bias-scale", "--sensors", "accel,gyro", "-o", str(out)]) == 0
+    assert "12 motions between the poses; raw unit deg/s" in capsys.readouterr().out
+    gyro = calfile.read(out)["sensors"]["gyro"]
+    rotation = gyro["quality"]["rotation"]
+    assert rotation["motions"] == 12
+    assert rotation["fitted_deg"]["rms"] < 0.4 and rotation["cross_validated_deg"]["rms"] < 1.0
+    assert np.allclose(gyro["model"]["scale"], 180 / np.pi, rtol=0.03)
