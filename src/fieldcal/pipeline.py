@@ -678,20 +678,18 @@ def analyse_gyro(recording: Recording, run: AccelRun, *,
     step = 1.0 / reduced.rate_hz
     rails = _gyro_rails(samples)
     for k, (t, raw, acc) in enumerate(samples):
+        name = f"motion {k + 1} ({windows[k][0]:.2f}-{windows[k][1]:.2f} s)"
         if len(t) < 3:
-            skipped.append(f"motion {k + 1} ({windows[k][0]:.2f}-{windows[k][1]:.2f} s) has "
-                           "no samples")
+            skipped.append(f"{name} has no samples")
             continue
         if np.max(np.diff(t)) > GAP_STEPS * step:
-            skipped.append(f"motion {k + 1} ({windows[k][0]:.2f}-{windows[k][1]:.2f} s) spans a "
-                           "gap in the time stamps: not integrated")
+            skipped.append(f"{name} spans a gap in the time stamps: not integrated")
             continue
         clipped = [axis for axis, rail in enumerate(rails) if rail is not None
                    and _longest_run(np.isin(raw[:, axis], rail)) >= RAIL_SAMPLES]
         if clipped:
-            skipped.append(f"motion {k + 1} ({windows[k][0]:.2f}-{windows[k][1]:.2f} s): gyro "
-                           f"axis {', '.join('xyz'[a] for a in clipped)} sat on its range limit "
-                           "(turn more slowly, or use a larger range)")
+            skipped.append(f"{name}: gyro axis {', '.join('xyz'[a] for a in clipped)} sat on "
+                           "its range limit (turn more slowly, or use a larger range)")
             continue
         active = _active(t, raw, bias.bias)
         motions.append(gyro.Motion(t_s=t[active], gyro_raw=raw[active], up_before=ups[k],
