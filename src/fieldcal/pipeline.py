@@ -666,8 +666,9 @@ def analyse_gyro(recording: Recording, run: AccelRun, *,
                          "or a sample rate, and the accelerometer fitted first.")
     blocks = reduced.blocks
     gyro_means = blocks.means["gyro"]
-    holds = [gyro_means[(blocks.t_start >= p.t_start) & (blocks.t_end <= p.t_end)]
-             for p in run.poses]
+    # Only the still spans of a pose: a knock between two spans is no part of the hold.
+    holds = [gyro_means[np.any([(blocks.t_start >= a) & (blocks.t_end <= b) for a, b in p.spans],
+                               axis=0)] for p in run.poses]
     bias = gyro.still_bias([h for h in holds if len(h)])
     model = run.calibration.model
     ups = [_unit(model.apply(p.mean)) for p in run.poses]
