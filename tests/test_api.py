@@ -142,7 +142,7 @@ def test_arguments_the_api_cannot_use_are_refused_in_one_line(tmp_path):
         recording.units["accel"] = "g"  # a frozen recording's units are read-only
 
 
-def test_a_calibration_file_without_a_section_this_version_reads(tmp_path):
+def test_a_mag_section_in_another_sensors_layout_is_refused(tmp_path):
     import json
 
     from fieldcal.errors import FormatError
@@ -154,5 +154,5 @@ def test_a_calibration_file_without_a_section_this_version_reads(tmp_path):
     doc = json.loads(path.read_text(encoding="utf-8"))
     doc["sensors"] = {"mag": doc["sensors"]["accel"]}
     path.write_text(json.dumps(doc), encoding="utf-8")
-    with pytest.raises(FormatError, match="no section this fieldcal can use"):
+    with pytest.raises(FormatError, match="sensors.mag"):
         fieldcal.load(path)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fieldcal.errors import FormatError
-from fieldcal.io.csv import open_log
+from fieldcal.io.csv import open_log, read
 
 
 def _log(tmp_path: Path, lines: list[str]) -> Path:
@@ -69,3 +69,42 @@ def test_rows_that_all_disagree_with_the_header_are_refused(tmp_path, row):
     log = open_log(_log(tmp_path, ["t,ax,ay,az"] + [row] * 5))
     with pytest.raises(FormatError, match=r"line 2 .*field"):
         list(log.chunks())
+
+
+def test_a_logger_preamble_is_skipped_and_its_rate_used(tmp_path):
+    path = _log(tmp_path, ["Fs,50.00", "Initialization time,60", "mx,my,mz", "1,2,3", "4,5,6"])
+    recording = read(path)
+    assert recording.triads == ("mag",) and recording.rate_hz == 50.0
+    assert recording.time == "rate"
+    chunk = next(recording.chunks())
+    np.testing.assert_array_equal(chunk.triads["mag"], [[1, 2, 3], [4, 5, 6]])
+    np.testing.assert_array_equal(chunk.t, [0.0, 0.02])
+    assert any("preamble" in note for note in recording.notes)
+    assert any("50 Hz" in note for note in recording.notes)
+
+
+def test_a_given_rate_wins_over_the_preamble(tmp_path):
+    path = _log(tmp_path, ["Fs,50", "mx,my,mz", "1,2,3"])
+    assert read(path, rate_hz=100.0).rate_hz == 100.0
+
+
+def test_a_headerless_file_of_three_columns_needs_its_triad_named(tmp_path):
+    path = _log(tmp_path, ["-163 64  1", "-168 64 6", "-165\t66 1"])
+    with pytest.raises(FormatError, match="no header line.*mag"):
+        read(path)
+    recording = read(path, headerless="mag")
+    assert recording.triads == ("mag",) and recording.time == "index"
+    np.testing.assert_array_equal(next(recording.chunks()).triads["mag"][:2],
+                                  [[-163, 64, 1], [-168, 64, 6]])
+
+
+def test_a_headerless_file_of_other_widths_is_refused(tmp_path):
+    path = _log(tmp_path, ["1,2,3,4", "5,6,7,8"])
+    with pytest.raises(FormatError, match="4 numeric columns are not one triad"):
+        read(path, headerless="mag")
+
+
+def test_space_separated_columns_with_a_header(tmp_path):
+    path = _log(tmp_path, ["ax  ay az", "1   2 3", "4 5    6"])
+    np.testing.assert_array_equal(next(read(path).chunks()).triads["accel"], [[1, 2, 3],
+                                                                              [4, 5, 6]])

@@ -1,10 +1,11 @@
 """Calibration objects: one result per triad, applied to raw readings, saved and loaded.
 
-A :class:`Calibration` holds an :class:`AccelResult` (gyroscope and magnetometer results join
-it as siblings). Each result carries the correction ``calibrated = matrix @ (raw - offset)``,
-the model parameters with their 1σ, and what judges the fit (``quality``). ``to_dict`` and
-``from_dict`` are the calibration file's layout (docs/calibration-file.md);
-:mod:`fieldcal.io.calfile` validates and stores those dictionaries.
+A :class:`Calibration` holds an :class:`AccelResult`, a :class:`GyroResult` and a
+:class:`MagResult`, one per calibrated triad. Each result carries the correction
+``calibrated = matrix @ (raw - offset)``, the model parameters with their 1σ, and what
+judges the fit (``quality``). ``to_dict`` and ``from_dict`` are the calibration file's
+layout (docs/calibration-file.md); :mod:`fieldcal.io.calfile` validates and stores
+those dictionaries.
 
 Examples
 --------
@@ -388,8 +389,159 @@ class GyroResult:
             rotation=RotationQuality.from_dict(data.get("quality", {}).get("rotation", {})))
 
 
+class MagCoverage(NamedTuple):
+    """How much of the sphere the calibrated field directions cover (``fieldcal.mag``)."""
+
+    share: float  #: of the sphere's area, 0..1
+    verdict: str  #: good, marginal or insufficient
+    gaps: tuple[str, ...] = ()  #: directions without samples, in words
+    advice: tuple[str, ...] = ()
+
+
+class Dip(NamedTuple):
+    """The angle between gravity and the field over the accel–mag pairs, degrees."""
+
+    angle_deg: float  #: mean dip (inclination) angle
+    scatter_deg: float  #: its standard deviation over the pairs
+    pairs: int  #: accel–mag pairs that fixed the alignment
+
+
+class MagQuality(NamedTuple):
+    """What judges a magnetometer calibration: the spread (std / mean) of the calibrated
+    field norm, dimensionless."""
+
+    spread: float  #: over the fitted samples
+    cross_validated: float | None  #: each block of contiguous samples predicted without it
+    before: float | None  #: of the raw norm, about the raw samples' mean
+    coverage: MagCoverage
+    samples: int  #: samples fitted
+    method: str  #: the ellipsoid estimate: 'lg' (Li–Griffiths) or 'als' (bias-corrected)
+    dip: Dip | None = None
+    dropped: tuple[DroppedPose, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"spread": {"fitted": self.spread, "cross_validated": self.cross_validated,
+                           "before": self.before},
+                "coverage": {"share": self.coverage.share, "verdict": self.coverage.verdict,
+                             "gaps": list(self.coverage.gaps),
+                             "advice": list(self.coverage.advice)},
+                "dip": None if self.dip is None else self.dip._asdict(),
+                "samples": self.samples, "method": self.method,
+                "dropped": [{"interval": list(d.interval), "reason": d.reason}
+                            for d in self.dropped]}
+
+    @staticmethod
+    def from_dict(data: Mapping[str, Any]) -> MagQuality:
+        spread = data.get("spread", {})
+        cov = data.get("coverage", {})
+        dip = data.get("dip")
+        return MagQuality(
+            spread=float(spread.get("fitted", math.nan)),
+            cross_validated=spread.get("cross_validated"), before=spread.get("before"),
+            coverage=MagCoverage(share=float(cov.get("share", math.nan)),
+                                 verdict=str(cov.get("verdict", "insufficient")),
+                                 gaps=tuple(cov.get("gaps", ())),
+                                 advice=tuple(cov.get("advice", ()))),
+            samples=int(data.get("samples", 0)), method=str(data.get("method", "lg")),
+            dip=None if dip is None else Dip(float(dip["angle_deg"]),
+                                             float(dip["scatter_deg"]), int(dip["pairs"])),
+            dropped=tuple(DroppedPose(interval=(float(d["interval"][0]),
+                                                float(d["interval"][1])),
+                                      reason=str(d["reason"]))
+                          for d in data.get("dropped", ())))
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class MagResult:
+    """A magnetometer calibration (the file's ``sensors.mag``): m = M (raw − b).
+
+    Attributes
+    ----------
+    correction : ndarray, shape (3, 3)
+        M: soft iron, scale and non-orthogonality; symmetric, or aligned to the accelerometer's
+        platform frame (``aligned``).
+    offset : ndarray, shape (3,)
+        b, the hard-iron offset, raw units.
+    units : str
+        The raw unit (uT, gauss, counts …; 'unknown' when not stated).
+    calibrated_units : str
+        'uT' when the reference field is known, '1' for a unit-norm field.
+    reference_norm : float
+        The field norm the calibration is scaled to, in ``calibrated_units``.
+    reference : str
+        Where that norm comes from ('given', a geomagnetic model and place, 'unit').
+    aligned : bool
+        M is expressed in the accelerometer's platform frame (dip angle held constant).
+    offset_sigma : ndarray, shape (3,)
+        1σ of b, raw units.
+    correction_sigma : ndarray, shape (3, 3)
+        1σ of M's entries.
+    intervals_unit : {"s", "samples"}
+        Of the dropped spans in ``quality``.
+    quality : MagQuality
+    """
+
+    SENSOR = "mag"
+
+    correction: np.ndarray
+    offset: np.ndarray
+    units: str
+    calibrated_units: str
+    reference_norm: float
+    reference: str
+    aligned: bool
+    offset_sigma: np.ndarray
+    correction_sigma: np.ndarray
+    quality: MagQuality
+    intervals_unit: str = "s"
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """M, shape (3, 3): calibrated = M (raw − offset)."""
+        return self.correction
+
+    def apply(self, raw: np.ndarray) -> np.ndarray:
+        """Calibrated field, ``calibrated_units``, for raw readings of shape (3,) or (..., 3)."""
+        return _corrected(raw, self.correction, self.offset)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``sensors.mag`` object of the calibration file."""
+        return {
+            "units": {"raw": self.units, "calibrated": self.calibrated_units},
+            "reference_norm": self.reference_norm,
+            "reference": self.reference,
+            "frame": "accel-platform" if self.aligned else "symmetric",
+            "correction": {"matrix": self.correction.tolist(), "offset": self.offset.tolist()},
+            "uncertainty": {"offset": self.offset_sigma.tolist(),
+                            "matrix": self.correction_sigma.tolist()},
+            "intervals_unit": self.intervals_unit,
+            "quality": self.quality.to_dict(),
+        }
+
+    @staticmethod
+    def from_dict(data: Mapping[str, Any]) -> MagResult:
+        """From a ``sensors.mag`` object (schema-valid)."""
+        correction = np.array(data["correction"]["matrix"], dtype=float)
+        if not np.all(np.isfinite(correction)) or abs(np.linalg.det(correction)) == 0:
+            raise FormatError("the magnetometer correction matrix is singular.")
+        uncertainty = data.get("uncertainty", {})
+        units = data.get("units", {})
+        return MagResult(
+            correction=correction,
+            offset=np.array(data["correction"]["offset"], dtype=float),
+            units=units.get("raw", "unknown"), calibrated_units=units.get("calibrated", "1"),
+            reference_norm=float(data.get("reference_norm", 1.0)),
+            reference=str(data.get("reference", "unit")),
+            aligned=data.get("frame") == "accel-platform",
+            offset_sigma=np.array(uncertainty.get("offset", np.zeros(3)), dtype=float),
+            correction_sigma=np.array(uncertainty.get("matrix", np.zeros((3, 3))),
+                                      dtype=float),
+            intervals_unit=str(data.get("intervals_unit", "s")),
+            quality=MagQuality.from_dict(data.get("quality", {})))
+
+
 #: Result type of each triad a calibration may hold.
-RESULTS: dict[str, Any] = {"accel": AccelResult, "gyro": GyroResult}
+RESULTS: dict[str, Any] = {"accel": AccelResult, "gyro": GyroResult, "mag": MagResult}
 
 
 def _now() -> str:
@@ -404,14 +556,14 @@ class Calibration:
     Attributes
     ----------
     sensors : Mapping
-        Triad name (``accel``, later ``gyro`` and ``mag``) -> its result.
+        Triad name (``accel``, ``gyro``, ``mag``) -> its result.
     source : str or None
         Name of the log it was made from.
     software, created : str
         The fieldcal that made it, and when (UTC, ISO 8601).
     """
 
-    sensors: Mapping[str, AccelResult | GyroResult]
+    sensors: Mapping[str, AccelResult | GyroResult | MagResult]
     source: str | None = None
     software: str = f"fieldcal {__version__}"
     created: str = field(default_factory=_now)
@@ -436,7 +588,14 @@ class Calibration:
         assert isinstance(result, GyroResult)
         return result
 
-    def sensor(self, name: str) -> AccelResult | GyroResult:
+    @property
+    def mag(self) -> MagResult:
+        """The magnetometer result; InputError when the calibration has none."""
+        result = self.sensor("mag")
+        assert isinstance(result, MagResult)
+        return result
+
+    def sensor(self, name: str) -> AccelResult | GyroResult | MagResult:
         """The result for triad ``name``; InputError when the calibration has none."""
         if name not in self.sensors:
             raise InputError(f"The calibration has no '{name}' section (it holds "
@@ -458,12 +617,9 @@ class Calibration:
     @staticmethod
     def from_dict(doc: Mapping[str, Any]) -> Calibration:
         """From a schema-valid document (:func:`fieldcal.io.calfile.validate` checks it)."""
-        if not any(name in RESULTS for name in doc["sensors"]):
-            raise FormatError(f"the calibration holds no section this fieldcal can use (it holds "
-                              f"{', '.join(doc['sensors'])}): upgrade fieldcal.")
         return Calibration(
             sensors={name: RESULTS[name].from_dict(section)
-                     for name, section in doc["sensors"].items() if name in RESULTS},
+                     for name, section in doc["sensors"].items()},
             source=doc.get("source"), software=doc["software"], created=doc["created"])
 
     def save(self, path: str | Path) -> None:

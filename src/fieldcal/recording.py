@@ -61,6 +61,9 @@ class Recording:
         ``t = index / rate_hz``; ``index``: no time at all, ``t`` is the sample index.
     rate_hz : float or None
         The given sample rate (``time == "rate"``), else None.
+    notes : tuple of str
+        What the reader inferred about the source (a skipped preamble, a rate it states), one
+        phrase each, for ``fieldcal inspect``.
     """
 
     source: str
@@ -68,6 +71,7 @@ class Recording:
     units: Mapping[str, str] = field(default_factory=dict)
     time: str = "column"
     rate_hz: float | None = None
+    notes: tuple[str, ...] = ()
     _read: Callable[[int], Iterator[Chunk]] = field(repr=False)
 
     def __post_init__(self) -> None:
@@ -100,7 +104,7 @@ class Recording:
         """The same recording with the raw unit of some triads stated (``accel="g"``)."""
         return Recording(source=self.source, triads=self.triads,
                          units={**self.units, **units}, time=self.time, rate_hz=self.rate_hz,
-                         _read=self._read)
+                         notes=self.notes, _read=self._read)
 
     @staticmethod
     def from_arrays(*, t: np.ndarray | None = None, rate_hz: float | None = None,

@@ -65,24 +65,275 @@ def validate_https___fieldcal_org_schema_calibration_1_json(data, custom_formats
                 if 'mag' in data__sensors_keys:
                     data__sensors_keys.remove('mag')
                     data__sensors__mag = data__sensors['mag']
-                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_triad(data__sensors__mag, custom_formats, (name_prefix or 'data') + '.sensors.mag')
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_mag(data__sensors__mag, custom_formats, (name_prefix or 'data') + '.sensors.mag')
                 if data__sensors_keys:
                     raise JsonSchemaValueException('' + (name_prefix or 'data') + '.sensors must not contain ' + str(data__sensors_keys) + ' properties', value=data__sensors, name='' + (name_prefix or 'data') + '.sensors', rule='additionalProperties')
     return data
 
-def validate_https___fieldcal_org_schema_calibration_1_json__definitions_triad(data, custom_formats={}, name_prefix=None):
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_mag(data, custom_formats={}, name_prefix=None):
     if not isinstance(data, dict):
         raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be object', value=data, name='' + (name_prefix or 'data') + '', rule='type')
     data_is_dict = isinstance(data, dict)
     if data_is_dict:
-        data__missing_keys = set(['correction']) - data.keys()
+        data__missing_keys = set(['units', 'reference_norm', 'correction', 'uncertainty', 'quality']) - data.keys()
         if data__missing_keys:
             raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain ' + (str(sorted(data__missing_keys)) + ' properties'), value=data, name='' + (name_prefix or 'data') + '', rule='required')
         data_keys = set(data.keys())
+        if 'units' in data_keys:
+            data_keys.remove('units')
+            data__units = data['units']
+            if not isinstance(data__units, dict):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.units must be object', value=data__units, name='' + (name_prefix or 'data') + '.units', rule='type')
+            data__units_is_dict = isinstance(data__units, dict)
+            if data__units_is_dict:
+                data__units__missing_keys = set(['raw', 'calibrated']) - data__units.keys()
+                if data__units__missing_keys:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.units must contain ' + (str(sorted(data__units__missing_keys)) + ' properties'), value=data__units, name='' + (name_prefix or 'data') + '.units', rule='required')
+                data__units_keys = set(data__units.keys())
+                if 'raw' in data__units_keys:
+                    data__units_keys.remove('raw')
+                    data__units__raw = data__units['raw']
+                    if not isinstance(data__units__raw, str):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.units.raw must be string', value=data__units__raw, name='' + (name_prefix or 'data') + '.units.raw', rule='type')
+                if 'calibrated' in data__units_keys:
+                    data__units_keys.remove('calibrated')
+                    data__units__calibrated = data__units['calibrated']
+                    if not isinstance(data__units__calibrated, str):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.units.calibrated must be string', value=data__units__calibrated, name='' + (name_prefix or 'data') + '.units.calibrated', rule='type')
+        if 'reference_norm' in data_keys:
+            data_keys.remove('reference_norm')
+            data__referencenorm = data['reference_norm']
+            if not isinstance(data__referencenorm, (int, float, Decimal)) or isinstance(data__referencenorm, bool):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.reference_norm must be number', value=data__referencenorm, name='' + (name_prefix or 'data') + '.reference_norm', rule='type')
+            if isinstance(data__referencenorm, (int, float, Decimal)) and (not isinstance(data__referencenorm, bool)):
+                if data__referencenorm <= 0:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.reference_norm must be bigger than 0', value=data__referencenorm, name='' + (name_prefix or 'data') + '.reference_norm', rule='exclusiveMinimum')
+        if 'reference' in data_keys:
+            data_keys.remove('reference')
+            data__reference = data['reference']
+            if not isinstance(data__reference, str):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.reference must be string', value=data__reference, name='' + (name_prefix or 'data') + '.reference', rule='type')
+        if 'frame' in data_keys:
+            data_keys.remove('frame')
+            data__frame = data['frame']
+            if not (isinstance(data__frame, str) and data__frame == 'accel-platform' or (isinstance(data__frame, str) and data__frame == 'symmetric')):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + ".frame must be one of ['accel-platform', 'symmetric']", value=data__frame, name='' + (name_prefix or 'data') + '.frame', rule='enum')
         if 'correction' in data_keys:
             data_keys.remove('correction')
             data__correction = data['correction']
             validate_https___fieldcal_org_schema_calibration_1_json__definitions_correction(data__correction, custom_formats, (name_prefix or 'data') + '.correction')
+        if 'uncertainty' in data_keys:
+            data_keys.remove('uncertainty')
+            data__uncertainty = data['uncertainty']
+            if not isinstance(data__uncertainty, dict):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.uncertainty must be object', value=data__uncertainty, name='' + (name_prefix or 'data') + '.uncertainty', rule='type')
+            data__uncertainty_is_dict = isinstance(data__uncertainty, dict)
+            if data__uncertainty_is_dict:
+                data__uncertainty__missing_keys = set(['offset', 'matrix']) - data__uncertainty.keys()
+                if data__uncertainty__missing_keys:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.uncertainty must contain ' + (str(sorted(data__uncertainty__missing_keys)) + ' properties'), value=data__uncertainty, name='' + (name_prefix or 'data') + '.uncertainty', rule='required')
+                data__uncertainty_keys = set(data__uncertainty.keys())
+                if 'offset' in data__uncertainty_keys:
+                    data__uncertainty_keys.remove('offset')
+                    data__uncertainty__offset = data__uncertainty['offset']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data__uncertainty__offset, custom_formats, (name_prefix or 'data') + '.uncertainty.offset')
+                if 'matrix' in data__uncertainty_keys:
+                    data__uncertainty_keys.remove('matrix')
+                    data__uncertainty__matrix = data__uncertainty['matrix']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_mat3(data__uncertainty__matrix, custom_formats, (name_prefix or 'data') + '.uncertainty.matrix')
+        if 'intervals_unit' in data_keys:
+            data_keys.remove('intervals_unit')
+            data__intervalsunit = data['intervals_unit']
+            if not (isinstance(data__intervalsunit, str) and data__intervalsunit == 's' or (isinstance(data__intervalsunit, str) and data__intervalsunit == 'samples')):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + ".intervals_unit must be one of ['s', 'samples']", value=data__intervalsunit, name='' + (name_prefix or 'data') + '.intervals_unit', rule='enum')
+        if 'quality' in data_keys:
+            data_keys.remove('quality')
+            data__quality = data['quality']
+            if not isinstance(data__quality, dict):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality must be object', value=data__quality, name='' + (name_prefix or 'data') + '.quality', rule='type')
+            data__quality_is_dict = isinstance(data__quality, dict)
+            if data__quality_is_dict:
+                data__quality__missing_keys = set(['spread', 'coverage', 'samples']) - data__quality.keys()
+                if data__quality__missing_keys:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality must contain ' + (str(sorted(data__quality__missing_keys)) + ' properties'), value=data__quality, name='' + (name_prefix or 'data') + '.quality', rule='required')
+                data__quality_keys = set(data__quality.keys())
+                if 'spread' in data__quality_keys:
+                    data__quality_keys.remove('spread')
+                    data__quality__spread = data__quality['spread']
+                    if not isinstance(data__quality__spread, dict):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.spread must be object', value=data__quality__spread, name='' + (name_prefix or 'data') + '.quality.spread', rule='type')
+                    data__quality__spread_is_dict = isinstance(data__quality__spread, dict)
+                    if data__quality__spread_is_dict:
+                        data__quality__spread__missing_keys = set(['fitted']) - data__quality__spread.keys()
+                        if data__quality__spread__missing_keys:
+                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.spread must contain ' + (str(sorted(data__quality__spread__missing_keys)) + ' properties'), value=data__quality__spread, name='' + (name_prefix or 'data') + '.quality.spread', rule='required')
+                        data__quality__spread_keys = set(data__quality__spread.keys())
+                        if 'fitted' in data__quality__spread_keys:
+                            data__quality__spread_keys.remove('fitted')
+                            data__quality__spread__fitted = data__quality__spread['fitted']
+                            if not isinstance(data__quality__spread__fitted, (int, float, Decimal)) or isinstance(data__quality__spread__fitted, bool):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.spread.fitted must be number', value=data__quality__spread__fitted, name='' + (name_prefix or 'data') + '.quality.spread.fitted', rule='type')
+                            if isinstance(data__quality__spread__fitted, (int, float, Decimal)) and (not isinstance(data__quality__spread__fitted, bool)):
+                                if data__quality__spread__fitted < 0:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.spread.fitted must be bigger than or equal to 0', value=data__quality__spread__fitted, name='' + (name_prefix or 'data') + '.quality.spread.fitted', rule='minimum')
+                        if 'cross_validated' in data__quality__spread_keys:
+                            data__quality__spread_keys.remove('cross_validated')
+                            data__quality__spread__crossvalidated = data__quality__spread['cross_validated']
+                            if not isinstance(data__quality__spread__crossvalidated, (int, float, Decimal, NoneType)) or isinstance(data__quality__spread__crossvalidated, bool):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.spread.cross_validated must be number or null', value=data__quality__spread__crossvalidated, name='' + (name_prefix or 'data') + '.quality.spread.cross_validated', rule='type')
+                        if 'before' in data__quality__spread_keys:
+                            data__quality__spread_keys.remove('before')
+                            data__quality__spread__before = data__quality__spread['before']
+                            if not isinstance(data__quality__spread__before, (int, float, Decimal, NoneType)) or isinstance(data__quality__spread__before, bool):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.spread.before must be number or null', value=data__quality__spread__before, name='' + (name_prefix or 'data') + '.quality.spread.before', rule='type')
+                if 'coverage' in data__quality_keys:
+                    data__quality_keys.remove('coverage')
+                    data__quality__coverage = data__quality['coverage']
+                    if not isinstance(data__quality__coverage, dict):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage must be object', value=data__quality__coverage, name='' + (name_prefix or 'data') + '.quality.coverage', rule='type')
+                    data__quality__coverage_is_dict = isinstance(data__quality__coverage, dict)
+                    if data__quality__coverage_is_dict:
+                        data__quality__coverage__missing_keys = set(['share', 'verdict']) - data__quality__coverage.keys()
+                        if data__quality__coverage__missing_keys:
+                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage must contain ' + (str(sorted(data__quality__coverage__missing_keys)) + ' properties'), value=data__quality__coverage, name='' + (name_prefix or 'data') + '.quality.coverage', rule='required')
+                        data__quality__coverage_keys = set(data__quality__coverage.keys())
+                        if 'share' in data__quality__coverage_keys:
+                            data__quality__coverage_keys.remove('share')
+                            data__quality__coverage__share = data__quality__coverage['share']
+                            if not isinstance(data__quality__coverage__share, (int, float, Decimal)) or isinstance(data__quality__coverage__share, bool):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.share must be number', value=data__quality__coverage__share, name='' + (name_prefix or 'data') + '.quality.coverage.share', rule='type')
+                            if isinstance(data__quality__coverage__share, (int, float, Decimal)) and (not isinstance(data__quality__coverage__share, bool)):
+                                if data__quality__coverage__share < 0:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.share must be bigger than or equal to 0', value=data__quality__coverage__share, name='' + (name_prefix or 'data') + '.quality.coverage.share', rule='minimum')
+                                if data__quality__coverage__share > 1:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.share must be smaller than or equal to 1', value=data__quality__coverage__share, name='' + (name_prefix or 'data') + '.quality.coverage.share', rule='maximum')
+                        if 'verdict' in data__quality__coverage_keys:
+                            data__quality__coverage_keys.remove('verdict')
+                            data__quality__coverage__verdict = data__quality__coverage['verdict']
+                            if not (isinstance(data__quality__coverage__verdict, str) and data__quality__coverage__verdict == 'good' or (isinstance(data__quality__coverage__verdict, str) and data__quality__coverage__verdict == 'marginal') or (isinstance(data__quality__coverage__verdict, str) and data__quality__coverage__verdict == 'insufficient')):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + ".quality.coverage.verdict must be one of ['good', 'marginal', 'insufficient']", value=data__quality__coverage__verdict, name='' + (name_prefix or 'data') + '.quality.coverage.verdict', rule='enum')
+                        if 'gaps' in data__quality__coverage_keys:
+                            data__quality__coverage_keys.remove('gaps')
+                            data__quality__coverage__gaps = data__quality__coverage['gaps']
+                            if not isinstance(data__quality__coverage__gaps, (list, tuple)):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.gaps must be array', value=data__quality__coverage__gaps, name='' + (name_prefix or 'data') + '.quality.coverage.gaps', rule='type')
+                            data__quality__coverage__gaps_is_list = isinstance(data__quality__coverage__gaps, (list, tuple))
+                            if data__quality__coverage__gaps_is_list:
+                                data__quality__coverage__gaps_len = len(data__quality__coverage__gaps)
+                                for data__quality__coverage__gaps_x, data__quality__coverage__gaps_item in enumerate(data__quality__coverage__gaps):
+                                    if not isinstance(data__quality__coverage__gaps_item, str):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.gaps[{data__quality__coverage__gaps_x}]'.format(**locals()) + ' must be string', value=data__quality__coverage__gaps_item, name='' + (name_prefix or 'data') + '.quality.coverage.gaps[{data__quality__coverage__gaps_x}]'.format(**locals()) + '', rule='type')
+                        if 'advice' in data__quality__coverage_keys:
+                            data__quality__coverage_keys.remove('advice')
+                            data__quality__coverage__advice = data__quality__coverage['advice']
+                            if not isinstance(data__quality__coverage__advice, (list, tuple)):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.advice must be array', value=data__quality__coverage__advice, name='' + (name_prefix or 'data') + '.quality.coverage.advice', rule='type')
+                            data__quality__coverage__advice_is_list = isinstance(data__quality__coverage__advice, (list, tuple))
+                            if data__quality__coverage__advice_is_list:
+                                data__quality__coverage__advice_len = len(data__quality__coverage__advice)
+                                for data__quality__coverage__advice_x, data__quality__coverage__advice_item in enumerate(data__quality__coverage__advice):
+                                    if not isinstance(data__quality__coverage__advice_item, str):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.advice[{data__quality__coverage__advice_x}]'.format(**locals()) + ' must be string', value=data__quality__coverage__advice_item, name='' + (name_prefix or 'data') + '.quality.coverage.advice[{data__quality__coverage__advice_x}]'.format(**locals()) + '', rule='type')
+                if 'dip' in data__quality_keys:
+                    data__quality_keys.remove('dip')
+                    data__quality__dip = data__quality['dip']
+                    data__quality__dip_one_of_count1 = 0
+                    if data__quality__dip_one_of_count1 < 2:
+                        try:
+                            if not isinstance(data__quality__dip, NoneType):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dip must be null', value=data__quality__dip, name='' + (name_prefix or 'data') + '.quality.dip', rule='type')
+                            data__quality__dip_one_of_count1 += 1
+                        except (JsonSchemaValueException, JsonSchemaValuesException):
+                            pass
+                    if data__quality__dip_one_of_count1 < 2:
+                        try:
+                            if not isinstance(data__quality__dip, dict):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dip must be object', value=data__quality__dip, name='' + (name_prefix or 'data') + '.quality.dip', rule='type')
+                            data__quality__dip_is_dict = isinstance(data__quality__dip, dict)
+                            if data__quality__dip_is_dict:
+                                data__quality__dip__missing_keys = set(['angle_deg', 'scatter_deg', 'pairs']) - data__quality__dip.keys()
+                                if data__quality__dip__missing_keys:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dip must contain ' + (str(sorted(data__quality__dip__missing_keys)) + ' properties'), value=data__quality__dip, name='' + (name_prefix or 'data') + '.quality.dip', rule='required')
+                                data__quality__dip_keys = set(data__quality__dip.keys())
+                                if 'angle_deg' in data__quality__dip_keys:
+                                    data__quality__dip_keys.remove('angle_deg')
+                                    data__quality__dip__angledeg = data__quality__dip['angle_deg']
+                                    if not isinstance(data__quality__dip__angledeg, (int, float, Decimal)) or isinstance(data__quality__dip__angledeg, bool):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dip.angle_deg must be number', value=data__quality__dip__angledeg, name='' + (name_prefix or 'data') + '.quality.dip.angle_deg', rule='type')
+                                if 'scatter_deg' in data__quality__dip_keys:
+                                    data__quality__dip_keys.remove('scatter_deg')
+                                    data__quality__dip__scatterdeg = data__quality__dip['scatter_deg']
+                                    if not isinstance(data__quality__dip__scatterdeg, (int, float, Decimal)) or isinstance(data__quality__dip__scatterdeg, bool):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dip.scatter_deg must be number', value=data__quality__dip__scatterdeg, name='' + (name_prefix or 'data') + '.quality.dip.scatter_deg', rule='type')
+                                    if isinstance(data__quality__dip__scatterdeg, (int, float, Decimal)) and (not isinstance(data__quality__dip__scatterdeg, bool)):
+                                        if data__quality__dip__scatterdeg < 0:
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dip.scatter_deg must be bigger than or equal to 0', value=data__quality__dip__scatterdeg, name='' + (name_prefix or 'data') + '.quality.dip.scatter_deg', rule='minimum')
+                                if 'pairs' in data__quality__dip_keys:
+                                    data__quality__dip_keys.remove('pairs')
+                                    data__quality__dip__pairs = data__quality__dip['pairs']
+                                    if not isinstance(data__quality__dip__pairs, int) and (not (isinstance(data__quality__dip__pairs, float) and data__quality__dip__pairs.is_integer())) or isinstance(data__quality__dip__pairs, bool):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dip.pairs must be integer', value=data__quality__dip__pairs, name='' + (name_prefix or 'data') + '.quality.dip.pairs', rule='type')
+                                    if isinstance(data__quality__dip__pairs, (int, float, Decimal)) and (not isinstance(data__quality__dip__pairs, bool)):
+                                        if data__quality__dip__pairs < 0:
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dip.pairs must be bigger than or equal to 0', value=data__quality__dip__pairs, name='' + (name_prefix or 'data') + '.quality.dip.pairs', rule='minimum')
+                            data__quality__dip_one_of_count1 += 1
+                        except (JsonSchemaValueException, JsonSchemaValuesException):
+                            pass
+                    if data__quality__dip_one_of_count1 != 1:
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dip must be valid exactly by one definition' + (' (' + str(data__quality__dip_one_of_count1) + ' matches found)'), value=data__quality__dip, name='' + (name_prefix or 'data') + '.quality.dip', rule='oneOf')
+                if 'samples' in data__quality_keys:
+                    data__quality_keys.remove('samples')
+                    data__quality__samples = data__quality['samples']
+                    if not isinstance(data__quality__samples, int) and (not (isinstance(data__quality__samples, float) and data__quality__samples.is_integer())) or isinstance(data__quality__samples, bool):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.samples must be integer', value=data__quality__samples, name='' + (name_prefix or 'data') + '.quality.samples', rule='type')
+                    if isinstance(data__quality__samples, (int, float, Decimal)) and (not isinstance(data__quality__samples, bool)):
+                        if data__quality__samples < 1:
+                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.samples must be bigger than or equal to 1', value=data__quality__samples, name='' + (name_prefix or 'data') + '.quality.samples', rule='minimum')
+                if 'method' in data__quality_keys:
+                    data__quality_keys.remove('method')
+                    data__quality__method = data__quality['method']
+                    if not isinstance(data__quality__method, str):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.method must be string', value=data__quality__method, name='' + (name_prefix or 'data') + '.quality.method', rule='type')
+                if 'dropped' in data__quality_keys:
+                    data__quality_keys.remove('dropped')
+                    data__quality__dropped = data__quality['dropped']
+                    if not isinstance(data__quality__dropped, (list, tuple)):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped must be array', value=data__quality__dropped, name='' + (name_prefix or 'data') + '.quality.dropped', rule='type')
+                    data__quality__dropped_is_list = isinstance(data__quality__dropped, (list, tuple))
+                    if data__quality__dropped_is_list:
+                        data__quality__dropped_len = len(data__quality__dropped)
+                        for data__quality__dropped_x, data__quality__dropped_item in enumerate(data__quality__dropped):
+                            if not isinstance(data__quality__dropped_item, dict):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + ' must be object', value=data__quality__dropped_item, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + '', rule='type')
+    return data
+
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_mat3(data, custom_formats={}, name_prefix=None):
+    if not isinstance(data, (list, tuple)):
+        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be array', value=data, name='' + (name_prefix or 'data') + '', rule='type')
+    data_is_list = isinstance(data, (list, tuple))
+    if data_is_list:
+        data_len = len(data)
+        if data_len < 3:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain at least 3 items', value=data, name='' + (name_prefix or 'data') + '', rule='minItems')
+        if data_len > 3:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain less than or equal to 3 items', value=data, name='' + (name_prefix or 'data') + '', rule='maxItems')
+        for data_x, data_item in enumerate(data):
+            validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data_item, custom_formats, (name_prefix or 'data') + '[{data_x}]'.format(**locals()))
+    return data
+
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data, custom_formats={}, name_prefix=None):
+    if not isinstance(data, (list, tuple)):
+        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be array', value=data, name='' + (name_prefix or 'data') + '', rule='type')
+    data_is_list = isinstance(data, (list, tuple))
+    if data_is_list:
+        data_len = len(data)
+        if data_len < 3:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain at least 3 items', value=data, name='' + (name_prefix or 'data') + '', rule='minItems')
+        if data_len > 3:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain less than or equal to 3 items', value=data, name='' + (name_prefix or 'data') + '', rule='maxItems')
+        for data_x, data_item in enumerate(data):
+            if not isinstance(data_item, (int, float, Decimal)) or isinstance(data_item, bool):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '[{data_x}]'.format(**locals()) + ' must be number', value=data_item, name='' + (name_prefix or 'data') + '[{data_x}]'.format(**locals()) + '', rule='type')
     return data
 
 def validate_https___fieldcal_org_schema_calibration_1_json__definitions_correction(data, custom_formats={}, name_prefix=None):
@@ -104,33 +355,19 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_correct
             validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data__offset, custom_formats, (name_prefix or 'data') + '.offset')
     return data
 
-def validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data, custom_formats={}, name_prefix=None):
-    if not isinstance(data, (list, tuple)):
-        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be array', value=data, name='' + (name_prefix or 'data') + '', rule='type')
-    data_is_list = isinstance(data, (list, tuple))
-    if data_is_list:
-        data_len = len(data)
-        if data_len < 3:
-            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain at least 3 items', value=data, name='' + (name_prefix or 'data') + '', rule='minItems')
-        if data_len > 3:
-            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain less than or equal to 3 items', value=data, name='' + (name_prefix or 'data') + '', rule='maxItems')
-        for data_x, data_item in enumerate(data):
-            if not isinstance(data_item, (int, float, Decimal)) or isinstance(data_item, bool):
-                raise JsonSchemaValueException('' + (name_prefix or 'data') + '[{data_x}]'.format(**locals()) + ' must be number', value=data_item, name='' + (name_prefix or 'data') + '[{data_x}]'.format(**locals()) + '', rule='type')
-    return data
-
-def validate_https___fieldcal_org_schema_calibration_1_json__definitions_mat3(data, custom_formats={}, name_prefix=None):
-    if not isinstance(data, (list, tuple)):
-        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be array', value=data, name='' + (name_prefix or 'data') + '', rule='type')
-    data_is_list = isinstance(data, (list, tuple))
-    if data_is_list:
-        data_len = len(data)
-        if data_len < 3:
-            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain at least 3 items', value=data, name='' + (name_prefix or 'data') + '', rule='minItems')
-        if data_len > 3:
-            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain less than or equal to 3 items', value=data, name='' + (name_prefix or 'data') + '', rule='maxItems')
-        for data_x, data_item in enumerate(data):
-            validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data_item, custom_formats, (name_prefix or 'data') + '[{data_x}]'.format(**locals()))
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_triad(data, custom_formats={}, name_prefix=None):
+    if not isinstance(data, dict):
+        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be object', value=data, name='' + (name_prefix or 'data') + '', rule='type')
+    data_is_dict = isinstance(data, dict)
+    if data_is_dict:
+        data__missing_keys = set(['correction']) - data.keys()
+        if data__missing_keys:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain ' + (str(sorted(data__missing_keys)) + ' properties'), value=data, name='' + (name_prefix or 'data') + '', rule='required')
+        data_keys = set(data.keys())
+        if 'correction' in data_keys:
+            data_keys.remove('correction')
+            data__correction = data['correction']
+            validate_https___fieldcal_org_schema_calibration_1_json__definitions_correction(data__correction, custom_formats, (name_prefix or 'data') + '.correction')
     return data
 
 def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(data, custom_formats={}, name_prefix=None):
@@ -304,22 +541,22 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(d
                 if 'cross_validated' in data__quality_keys:
                     data__quality_keys.remove('cross_validated')
                     data__quality__crossvalidated = data__quality['cross_validated']
-                    data__quality__crossvalidated_one_of_count1 = 0
-                    if data__quality__crossvalidated_one_of_count1 < 2:
+                    data__quality__crossvalidated_one_of_count2 = 0
+                    if data__quality__crossvalidated_one_of_count2 < 2:
                         try:
                             validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(data__quality__crossvalidated, custom_formats, (name_prefix or 'data') + '.quality.cross_validated')
-                            data__quality__crossvalidated_one_of_count1 += 1
+                            data__quality__crossvalidated_one_of_count2 += 1
                         except (JsonSchemaValueException, JsonSchemaValuesException):
                             pass
-                    if data__quality__crossvalidated_one_of_count1 < 2:
+                    if data__quality__crossvalidated_one_of_count2 < 2:
                         try:
                             if not isinstance(data__quality__crossvalidated, NoneType):
                                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.cross_validated must be null', value=data__quality__crossvalidated, name='' + (name_prefix or 'data') + '.quality.cross_validated', rule='type')
-                            data__quality__crossvalidated_one_of_count1 += 1
+                            data__quality__crossvalidated_one_of_count2 += 1
                         except (JsonSchemaValueException, JsonSchemaValuesException):
                             pass
-                    if data__quality__crossvalidated_one_of_count1 != 1:
-                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.cross_validated must be valid exactly by one definition' + (' (' + str(data__quality__crossvalidated_one_of_count1) + ' matches found)'), value=data__quality__crossvalidated, name='' + (name_prefix or 'data') + '.quality.cross_validated', rule='oneOf')
+                    if data__quality__crossvalidated_one_of_count2 != 1:
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.cross_validated must be valid exactly by one definition' + (' (' + str(data__quality__crossvalidated_one_of_count2) + ' matches found)'), value=data__quality__crossvalidated, name='' + (name_prefix or 'data') + '.quality.cross_validated', rule='oneOf')
                 if 'cross_validated_weak_folds' in data__quality_keys:
                     data__quality_keys.remove('cross_validated_weak_folds')
                     data__quality__crossvalidatedweakfolds = data__quality['cross_validated_weak_folds']
@@ -331,22 +568,22 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(d
                 if 'before' in data__quality_keys:
                     data__quality_keys.remove('before')
                     data__quality__before = data__quality['before']
-                    data__quality__before_one_of_count2 = 0
-                    if data__quality__before_one_of_count2 < 2:
+                    data__quality__before_one_of_count3 = 0
+                    if data__quality__before_one_of_count3 < 2:
                         try:
                             validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(data__quality__before, custom_formats, (name_prefix or 'data') + '.quality.before')
-                            data__quality__before_one_of_count2 += 1
+                            data__quality__before_one_of_count3 += 1
                         except (JsonSchemaValueException, JsonSchemaValuesException):
                             pass
-                    if data__quality__before_one_of_count2 < 2:
+                    if data__quality__before_one_of_count3 < 2:
                         try:
                             if not isinstance(data__quality__before, NoneType):
                                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.before must be null', value=data__quality__before, name='' + (name_prefix or 'data') + '.quality.before', rule='type')
-                            data__quality__before_one_of_count2 += 1
+                            data__quality__before_one_of_count3 += 1
                         except (JsonSchemaValueException, JsonSchemaValuesException):
                             pass
-                    if data__quality__before_one_of_count2 != 1:
-                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.before must be valid exactly by one definition' + (' (' + str(data__quality__before_one_of_count2) + ' matches found)'), value=data__quality__before, name='' + (name_prefix or 'data') + '.quality.before', rule='oneOf')
+                    if data__quality__before_one_of_count3 != 1:
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.before must be valid exactly by one definition' + (' (' + str(data__quality__before_one_of_count3) + ' matches found)'), value=data__quality__before, name='' + (name_prefix or 'data') + '.quality.before', rule='oneOf')
                 if 'coverage' in data__quality_keys:
                     data__quality_keys.remove('coverage')
                     data__quality__coverage = data__quality['coverage']

@@ -3,6 +3,15 @@
 Read in chunks of lines so a long log never sits in memory whole. Other layouts are mapped onto
 the canonical names with ``columns`` (``{"ax": "acc_x", ...}``); a log without ``t`` may be given
 a sample rate, which makes its time ``index / rate``.
+
+Loggers write more than the canonical file, so the reader also takes:
+
+- a preamble of up to PREAMBLE_LINES lines before the header (``Fs,50.00``): skipped, and a
+  ``key,value`` line naming the sample rate (``Fs``, ``rate``, ``sample rate`` …, in Hz) gives
+  the rate of a log without ``t``;
+- no header at all, three numeric columns (Magneto's input): the triad they hold is named by
+  the caller (``fieldcal calibrate --sensors mag``);
+- columns separated by commas, semicolons, tabs or spaces (runs of spaces count as one).
 """
 
 from __future__ import annotations
@@ -10,6 +19,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import re
 import warnings
 from collections import Counter
 from collections.abc import Callable, Iterator
@@ -30,6 +40,11 @@ MAX_ABS_VALUE = 1e100
 MAX_LINE_CHARS = 65_536
 #: Most characters read at once (a chunk of rows).
 MAX_BLOCK_CHARS = 1 << 23
+#: Most lines looked at for the header: a logger's preamble (rate, start time) comes first.
+PREAMBLE_LINES = 20
+#: A preamble line ``key,value`` whose key names the sample rate in Hz.
+RATE_KEY = re.compile(r"(fs|rate|sample[ _]?rate|sampling[ _](rate|frequency)|frequency|odr)"
+                      r"([ _]?\(?hz\)?)?", re.IGNORECASE)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -41,6 +56,9 @@ class CsvLog:
     header: list[str]
     indices: dict[str, int]  #: canonical column name -> position in the row
     rate_hz: float | None = None
+    #: File lines before the first data row: the preamble and the header (0: no header).
+    skip: int = 1
+    notes: tuple[str, ...] = ()  #: what the reader inferred (preamble, rate, no header)
 
     @property
     def timed(self) -> bool:
@@ -60,12 +78,14 @@ class CsvLog:
         usecols = [self.indices[c] for c in wanted]
         starts = {name: wanted.index(TRIADS[name][0]) for name in self.triads}
         last_t = -np.inf
-        row, line = 0, 2  # data rows so far; file line number of the next line (header = 1)
+        row, line = 0, self.skip + 1  # data rows so far; file line number of the next line
         # Bytes, decoded a block at a time: a text stream decodes several times slower.
         with open_bytes(self.path) as stream:
+            width = 0
+            for _ in range(self.skip):
+                width = len(stream.readline(MAX_LINE_CHARS + 1))
             # About ``rows`` lines a block, if they are as long as the header; bounded.
-            chars = min(max(1, rows) * max(64, len(stream.readline(MAX_LINE_CHARS + 1))),
-                        MAX_BLOCK_CHARS)
+            chars = min(max(1, rows) * max(64, width), MAX_BLOCK_CHARS)
             while block := _read_block(stream, chars, self.path, line):
                 data, line_at = self._read_rows(block, usecols, line)
                 line += len(block)
@@ -101,6 +121,8 @@ class CsvLog:
         MAX_ABS_VALUE.
         """
         fields = len(self.header)
+        if self.delimiter == " ":
+            lines = [" ".join(line.split()) for line in lines]
         if len(usecols) == fields:
             # Parsing whole rows, numpy itself refuses a row with more or fewer fields than
             # the first, and skips blank lines: the good path needs no check of its own.
@@ -292,7 +314,7 @@ def _names(names: list[str]) -> str:
 
 
 def open_log(path: Path, *, columns: dict[str, str] | None = None,
-             rate_hz: float | None = None) -> CsvLog:
+             rate_hz: float | None = None, headerless: str | None = None) -> CsvLog:
     """Open a sample file and map its header (no data is read yet).
 
     Parameters
@@ -302,28 +324,25 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
         Canonical name -> header name, for other layouts (``{"ax": "acc_x"}``).
     rate_hz : float, optional
         Sample rate for a log without a ``t`` column, at least MIN_RATE_HZ.
+    headerless : str, optional
+        The triad (``"mag"``) that a file of three numeric columns and no header holds.
     """
-    try:
-        with open_text(path) as stream:
-            header_line = stream.readline(MAX_LINE_CHARS + 1)
-    except UnicodeDecodeError as err:
-        raise FormatError(f"{path} is not a UTF-8 text CSV (binary data?): export the log "
-                          "as CSV.") from err
-    if len(header_line) > MAX_LINE_CHARS:
-        raise FormatError(f"{path}: its first line is longer than {MAX_LINE_CHARS} characters, "
-                          "the most fieldcal reads, so it is no CSV header (binary data or "
-                          "missing line breaks?): export the log as CSV.")
-    if not header_line.strip():
-        raise FormatError(f"{path} is empty: it needs a header line and data rows.")
-    if "\x00" in header_line:
-        raise FormatError(f"{path} is not a text CSV (it holds binary data).")
-    delimiter = max([",", ";", "\t"], key=header_line.count)
-    header = [name.strip().strip('"') for name in header_line.rstrip("\r\n").split(delimiter)]
+    columns = dict(columns or {})
+    lines = _first_lines(path)
+    found = _find_header(lines, columns)
+    notes: list[str] = []
+    if found is None:
+        delimiter, header, skip = _headerless(path, lines, headerless)
+        notes.append(f"no header: the {len(header)} columns read as {', '.join(header)}")
+    else:
+        delimiter, header, skip = found
+        if skip > 1:
+            notes.append(f"skipped {skip - 1} preamble line{'s' if skip > 2 else ''} before "
+                         "the header")
     twice = sorted(name for name, count in Counter(header).items() if name and count > 1)
     if twice:
         raise FormatError(f"{path}: the header names the column {_names(twice[:1])} more than "
                           "once: rename the columns so that each name is unique.")
-    columns = dict(columns or {})
     unknown = [src for src in columns.values() if src not in header]
     if unknown:
         raise InputError(f"{path} has no column {_names(unknown)} (header: {_names(header)}).")
@@ -339,20 +358,101 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
                          f"{_names([header[indices[shared[0]]]])}: each column may be one axis "
                          f"only; map the axes to their own columns with {option('columns')}.")
     if rate_hz is not None:
-
         if not (math.isfinite(rate_hz) and rate_hz >= MIN_RATE_HZ):
             raise InputError(f"The sample rate must be positive and at least {MIN_RATE_HZ:g} "
                              f"Hz, what static detection needs: got {option('rate')} {rate_hz:g}.")
-    if rate_hz is not None and "t" in indices:
-        raise InputError(f"{path} has a time column t: {option('rate')} is only for logs "
-                         "without one.")
+        if "t" in indices:
+            raise InputError(f"{path} has a time column t: {option('rate')} is only for logs "
+                             "without one.")
+    elif "t" not in indices and found is not None:
+        rate_hz = _preamble_rate(lines[:skip - 1], notes)
     log = CsvLog(path=path, delimiter=delimiter, header=header, indices=indices,
-                 rate_hz=rate_hz)
+                 rate_hz=rate_hz, skip=skip, notes=tuple(notes))
     if not log.triads:
         raise FormatError(f"{path} has no complete sensor triad (ax,ay,az / gx,gy,gz / mx,my,mz); "
                           f"its header is: {_names(header)}. Rename the columns or map "
                           f"them with {option('columns')} ax=NAME,...")
     return log
+
+
+def _first_lines(path: Path) -> list[str]:
+    """Up to PREAMBLE_LINES first lines of the file, checked to be text."""
+    lines: list[str] = []
+    try:
+        with open_text(path) as stream:
+            for _ in range(PREAMBLE_LINES):
+                line = stream.readline(MAX_LINE_CHARS + 1)
+                if not line:
+                    break
+                if len(line) > MAX_LINE_CHARS:
+                    where = f"line {len(lines) + 1}" if lines else "its first line"
+                    raise FormatError(
+                        f"{path}: {where} is longer than {MAX_LINE_CHARS} "
+                        "characters, the most fieldcal reads, so it is no CSV header (binary "
+                        "data or missing line breaks?): export the log as CSV.")
+                if "\x00" in line:
+                    raise FormatError(f"{path} is not a text CSV (it holds binary data).")
+                lines.append(line.rstrip("\r\n"))
+    except UnicodeDecodeError as err:
+        raise FormatError(f"{path} is not a UTF-8 text CSV (binary data?): export the log "
+                          "as CSV.") from err
+    if not any(line.strip() for line in lines):
+        raise FormatError(f"{path} is empty: it needs a header line and data rows.")
+    return lines
+
+
+def _split(line: str) -> tuple[str, list[str]]:
+    """The delimiter of a line (comma, semicolon, tab, else spaces) and its fields."""
+    delimiter = max([",", ";", "\t"], key=line.count)
+    if not line.count(delimiter) and len(line.split()) > 1:
+        return " ", line.split()
+    return delimiter, [name.strip().strip('"') for name in line.split(delimiter)]
+
+
+def _find_header(lines: list[str], columns: dict[str, str]
+                 ) -> tuple[str, list[str], int] | None:
+    """The delimiter, names and line count up to the header: the first line that names a
+    complete triad (directly or through ``columns``). With none, the first line is the header
+    if it is not numeric (so the error names it); None for a file of numbers only."""
+    for number, line in enumerate(lines):
+        delimiter, names = _split(line)
+        mapped = {canonical for canonical in itertools.chain(*TRIADS.values())
+                  if columns.get(canonical, canonical) in names}
+        if any(set(axes) <= mapped for axes in TRIADS.values()):
+            return delimiter, names, number + 1
+    delimiter, names = _split(lines[0])
+    if _parse_lines([" ".join(names)], " ", list(range(len(names)))) is None:
+        return delimiter, names, 1
+    return None
+
+
+def _headerless(path: Path, lines: list[str], triad: str | None) -> tuple[str, list[str], int]:
+    """The delimiter and canonical names of a file of numbers without a header."""
+    delimiter, fields = _split(lines[0])
+    if len(fields) != 3:
+        raise FormatError(f"{path} has no header line, and its {len(fields)} numeric columns "
+                          "are not one triad: add a header (t, ax, ay, az, gx, ..., mz).")
+    if triad is None:
+        raise FormatError(f"{path} has no header line: its three numeric columns could be "
+                          f"any sensor; name it with {option('sensors')} mag (or accel), or "
+                          "add a header such as mx,my,mz.")
+    return delimiter, list(TRIADS[triad]), 0
+
+
+def _preamble_rate(preamble: list[str], notes: list[str]) -> float | None:
+    """The sample rate a preamble line ``Fs,50`` states, Hz (None without one)."""
+    for line in preamble:
+        _, fields = _split(line)
+        if len(fields) == 2 and RATE_KEY.fullmatch(fields[0].strip()):
+            try:
+                rate = float(fields[1])
+            except ValueError:
+                continue
+            if math.isfinite(rate) and rate >= MIN_RATE_HZ:
+                notes.append(f"sample rate {rate:g} Hz from the preamble line "
+                             f"{_shown(line, 30)}")
+                return rate
+    return None
 
 
 def read_intervals(path: Path) -> list[tuple[float, float]]:
@@ -409,16 +509,17 @@ def parse_columns(text: str | None) -> dict[str, str]:
 
 
 def read(path: Path, *, columns: dict[str, str] | None = None, rate_hz: float | None = None,
-         units: dict[str, str] | None = None) -> Recording:
+         units: dict[str, str] | None = None, headerless: str | None = None) -> Recording:
     """The :class:`Recording` of a sample file (the canonical CSV, or mapped ``columns``).
 
-    ``path``, ``columns`` and ``rate_hz`` are :func:`open_log`'s; ``units`` maps a triad name
-    to its raw unit (``{"accel": "g"}``), ``auto`` for the others.
+    ``path``, ``columns``, ``rate_hz`` and ``headerless`` are :func:`open_log`'s; ``units``
+    maps a triad name to its raw unit (``{"accel": "g"}``), ``auto`` for the others.
     """
-    log = open_log(path, columns=columns, rate_hz=rate_hz)
-    time = "column" if "t" in log.indices else "rate" if rate_hz is not None else "index"
+    log = open_log(path, columns=columns, rate_hz=rate_hz, headerless=headerless)
+    time = "column" if "t" in log.indices else "rate" if log.rate_hz is not None else "index"
     recording = Recording(source=str(path), triads=tuple(log.triads), time=time,
-                          rate_hz=rate_hz, _read=lambda rows: log.chunks(rows))
+                          rate_hz=log.rate_hz, notes=log.notes,
+                          _read=lambda rows: log.chunks(rows))
     stated = {name: unit for name, unit in (units or {}).items()
               if unit != "auto" and name in log.triads}
     return recording.with_units(**stated) if stated else recording
