@@ -76,7 +76,10 @@ def test_weak_results_warn_and_refusals_speak_the_api(truth):
 
 
 def test_unknown_sensors_and_bad_arrays_are_refused():
-    with pytest.raises(fieldcal.FieldcalError, match="Cannot calibrate mag: fieldcal calibrates"):
+    with pytest.raises(fieldcal.FieldcalError, match="Cannot calibrate compass: fieldcal "
+                       "calibrates accel, gyro, mag"):
+        fieldcal.calibrate(np.zeros((100, 3)), sensors=("compass",))
+    with pytest.raises(fieldcal.FieldcalError, match="arrays has no mag to calibrate"):
         fieldcal.calibrate(np.zeros((100, 3)), sensors=("mag",))
     with pytest.raises(fieldcal.FieldcalError, match=r"shape \(N, 3\)"):
         fieldcal.calibrate(np.zeros((100, 2)))

@@ -341,7 +341,8 @@ def test_existing_calibration_is_replaced(sim, tmp_path, capsys):
     (["calibrate", "LOG", "--window", "1e-99"], r"--window must be between"),
     (["calibrate", "LOG", "--min-pose", "inf"], r"--min-pose must be between"),
     (["calibrate", "LOG", "--accel-noise", "1e300"], r"--accel-noise must be a noise level"),
-    (["calibrate", "LOG", "--sensors", "mag"], r"Cannot calibrate mag: fieldcal calibrates"),
+    (["calibrate", "LOG", "--sensors", "mag"], r"log.csv has no mag to calibrate"),
+    (["calibrate", "LOG", "--sensors", "compass"], r"Cannot calibrate compass: fieldcal calibrates"),
     (["calibrate", "LOG", "--columns", "ax"], r"--columns expects NAME=HEADER"),
     (["calibrate", "LOG", "--columns", "ax=acc_x"], r"no column acc_x"),
     (["inspect", "LOG", "--rate", "-1"], r"sample rate must be positive"),
@@ -522,7 +523,11 @@ def test_apply_calibrates_to_gravity(sim, tmp_path, capsys):
     assert text.splitlines()[0] == sim.lines[0]
     fixed = np.loadtxt(out, delimiter=",", skiprows=1)
     assert fixed.shape == raw.shape
-    np.testing.assert_array_equal(fixed[:, [0, 4, 5, 6]], raw[:, [0, 4, 5, 6]])
+    np.testing.assert_array_equal(fixed[:, 0], raw[:, 0])
+    from fieldcal.calibration import Calibration
+
+    np.testing.assert_allclose(fixed[:, 4:7], Calibration.load(sim.cal).gyro.apply(raw[:, 4:7]),
+                               rtol=1e-8, atol=1e-12)  # the gyro is calibrated too, rad/s
     t = raw[:, 0]
     rest = np.zeros(len(t), dtype=bool)
     for a, b in sim.truth["holds_s"]:

@@ -28,10 +28,9 @@ def calibrate(log: Path, capsys, *options: str) -> tuple[int, str, str, dict | N
 def test_an_accel_and_gyro_log_calibrates_both(tmp_path, capsys):
     log, truth = simulated(tmp_path, "both", "--hold", "6", "--units", "counts",
                            "--gyro-units", "counts", "--gyro-offset", "32768")
-    status, out, err, doc = calibrate(log, capsys)
+    status, out, err, doc = calibrate(log, capsys, "--sensors", "accel")
     assert status == 0 and "gyro" not in doc["sensors"]
-    assert "the log has a gyro: --sensors accel,gyro also calibrates it" in out
-    status, out, err, doc = calibrate(log, capsys, "--sensors", "accel,gyro")
+    status, out, err, doc = calibrate(log, capsys)  # every triad of the log by default
     assert status == 0 and "gyro      13 motions" in out
     gyro = doc["sensors"]["gyro"]
     assert gyro["units"]["calibrated"] == "rad/s" and gyro["quality"]["rotation"]["motions"] == 13

@@ -15,14 +15,15 @@ import numpy as np
 
 from fieldcal import pipeline, static
 from fieldcal.calibration import Calibration
-from fieldcal.errors import InputError, option
+from fieldcal.errors import FieldcalError, InputError, option
 from fieldcal.gravity import local_gravity
 from fieldcal.model import ModelKind
 from fieldcal.recording import Recording
 
 
 def read(path: str | Path, *, columns: Mapping[str, str] | None = None,
-         rate_hz: float | None = None, units: Mapping[str, str] | None = None) -> Recording:
+         rate_hz: float | None = None, units: Mapping[str, str] | None = None,
+         headerless: str | None = None) -> Recording:
     """Open a log (the canonical CSV: ``t``, ``ax ay az``, ``gx gy gz``, ``mx my mz``).
 
     Parameters
@@ -34,11 +35,13 @@ def read(path: str | Path, *, columns: Mapping[str, str] | None = None,
         Sample rate of a log without a ``t`` column.
     units : Mapping, optional
         Triad -> raw unit (``{"accel": "g", "gyro": "deg/s"}``); guessed when not given.
+    headerless : str, optional
+        The triad (``"mag"``) a file of three numeric columns without a header holds.
     """
     from fieldcal.io import csv  # noqa: PLC0415 - only when a file is read
 
     return csv.read(Path(path), columns=dict(columns or {}), rate_hz=rate_hz,
-                    units=dict(units or {}))
+                    units=dict(units or {}), headerless=headerless)
 
 
 def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
@@ -52,9 +55,14 @@ def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
         else untimed static samples, split at their pose changes. It is reduced in chunks,
         so a long log costs little memory.
     sensors : sequence of str, optional
-        Triads to calibrate: ("accel",), the default, or ("accel", "gyro"): the gyroscope too,
-        from the motions between the poses of a timed log (refused when they cannot determine
-        it).
+        Triads to calibrate, from "accel", "gyro" (from the motions between the accelerometer's
+        poses of a timed log) and "mag". Default: every triad of the log; then a triad that
+        cannot be calibrated gets a note (``Fitted.notes``) instead of a refusal, as long as
+        another one is calibrated.
+    field : float, optional
+        The magnetometer's reference field strength, µT. Else computed by a geomagnetic model
+        from ``latitude``, ``longitude``, ``altitude`` and ``date`` (ISO 8601; default today)
+        when a longitude is given; else the calibrated field has unit norm.
     gravity, latitude, altitude : float, optional
         Local gravity in m/s², or a latitude (degrees) and altitude (m) to compute it
         (WGS84); default 9.80665.
@@ -84,24 +92,33 @@ def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
 class Analysis(NamedTuple):
     """A recording read and its accelerometer judged, before any fit (:func:`analyse`)."""
 
-    accel: pipeline.AccelRun | pipeline.PointRun
+    accel: pipeline.AccelRun | pipeline.PointRun | None  #: None without an accelerometer
     recording: Recording
     sensors: tuple[str, ...]  #: the triads to calibrate
     latitude_deg: float | None = None  #: for the Earth rate in the gyro's bias
+    field: pipeline.ReferenceField = pipeline.UNIT_FIELD  #: the magnetometer's reference
+    #: The triads were not named: those that cannot be calibrated are noted, not refused.
+    defaulted: bool = False
+    #: Why the accelerometer could not be judged (a defaulted log with other triads).
+    accel_refused: str = ""
 
 
 class Fitted(NamedTuple):
     """The fitted runs (what a summary reports) and their calibration (:func:`fitted`)."""
 
-    accel: pipeline.AccelRun | pipeline.PointRun
+    accel: pipeline.AccelRun | pipeline.PointRun | None
     gyro: pipeline.GyroRun | None
     calibration: Calibration
-    notes: tuple[str, ...]  #: how to calibrate a triad of the log that was not, one line each
+    notes: tuple[str, ...]  #: why a triad of the log was not calibrated, one line each
+    mag: pipeline.MagRun | None = None
+    recording_notes: tuple[str, ...] = ()  #: what the reader inferred about the log
 
 
 def analyse(data: Recording | str | Path | np.ndarray, *,
             sensors: Sequence[str] | None = None, gravity: float | None = None,
             latitude: float | None = None, altitude: float | None = None,
+            longitude: float | None = None, date: str | None = None,
+            field: float | None = None,
             kind: str | ModelKind = ModelKind.FULL, rate_hz: float | None = None,
             units: Mapping[str, str] | None = None, columns: Mapping[str, str] | None = None,
             intervals: Sequence[tuple[float, float]] | None = None,
@@ -110,50 +127,100 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
     """:func:`calibrate` up to the fit: the judged poses (or point set), their coverage and
     advice; what ``fieldcal inspect`` shows. The arguments are those :func:`calibrate`
     documents, but ``force``."""
-    recording = _recording(data, rate_hz=rate_hz, units=units, columns=columns)
     if isinstance(sensors, str) or (sensors is not None and not sensors):
         raise InputError(f"sensors must be a sequence of triad names such as ('accel',), got "
                          f"{sensors!r}.")
     unsupported = [name for name in sensors or () if name not in pipeline.SENSORS]
     if unsupported:
         raise InputError(f"Cannot calibrate {', '.join(unsupported)}: fieldcal calibrates "
-                         f"{' and '.join(pipeline.SENSORS)} (magnetometers come later).")
+                         f"{', '.join(pipeline.SENSORS)}.")
+    headerless = sensors[0] if sensors is not None and len(sensors) == 1 else None
+    recording = _recording(data, rate_hz=rate_hz, units=units, columns=columns,
+                           headerless=headerless)
     missing = [name for name in sensors or () if name not in recording.triads]
     if missing:
         raise InputError(f"{recording.source} has no {', '.join(missing)} to calibrate.")
-    if "gyro" in (sensors or ()) and not recording.timed:
+    chosen = tuple(sensors) if sensors else tuple(recording.triads)
+    if "gyro" in chosen and not recording.timed and sensors:
         raise InputError(f"The gyro of {recording.source} cannot be calibrated: the log has no "
                          f"time, and integrating the gyro needs {option('rate')}.")
     try:
         model = ModelKind(kind)
     except ValueError as err:
         raise InputError(f"Unknown model {kind!r}: give 'full' or 'bias-scale'.") from err
-    run = pipeline.analyse(recording, gravity=local_gravity(gravity, latitude, altitude),
-                           kind=model, settings=settings, intervals=_intervals(intervals),
-                           points=points)
-    return Analysis(accel=run, recording=recording, sensors=tuple(sensors or ("accel",)),
-                    latitude_deg=latitude)
+    reference = _reference_field(field, latitude, longitude, altitude, date)
+    run, refused = None, ""
+    if "accel" in chosen:
+        try:
+            run = pipeline.analyse(recording, gravity=local_gravity(gravity, latitude, altitude),
+                                   kind=model, settings=settings,
+                                   intervals=_intervals(intervals), points=points)
+        except FieldcalError as err:
+            if sensors or "mag" not in chosen or isinstance(err, InputError):
+                raise
+            refused = str(err.args[0])
+    elif "gyro" in chosen:
+        raise InputError(f"{recording.source} has no accelerometer columns ax, ay, az: the "
+                         "gyro is calibrated from the motions between the accelerometer's "
+                         "poses, so record both.")
+    return Analysis(accel=run, recording=recording, sensors=chosen, latitude_deg=latitude,
+                    field=reference, defaulted=not sensors, accel_refused=refused)
 
 
 def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
-    """Fit an analysis: the accelerometer, then, when asked, the gyroscope from the motions
-    between the accelerometer's poses (refused when it cannot be calibrated). A gyro in the
-    log that was not asked for gets a note saying how to calibrate it."""
-    run = pipeline.fit(analysis.accel, force=force)
-    results: dict[str, Any] = {"accel": pipeline.result(run)}
-    gyro_run, notes = None, []
-    if "gyro" in analysis.sensors:
+    """Fit an analysis: the accelerometer, then the gyroscope from the motions between the
+    accelerometer's poses, then the magnetometer (in the accelerometer's frame when it was
+    calibrated too).
+
+    A triad named in ``sensors`` that cannot be calibrated is refused; one calibrated because
+    the log has it (``sensors`` not given) gets a note saying why it was not, as long as some
+    other triad was calibrated.
+    """
+    results: dict[str, Any] = {}
+    notes: list[str] = []
+    refusals: list[FieldcalError] = []
+    run = gyro_run = mag_run = None
+
+    def refused(name: str, err: FieldcalError) -> None:
+        if not analysis.defaulted:
+            raise err
+        refusals.append(err)
+        notes.append(f"the {name} was not calibrated: {str(err.args[0]).rstrip('.')}")
+
+    if analysis.accel_refused:
+        notes.append(f"the accel was not calibrated: {analysis.accel_refused.rstrip('.')}")
+    if analysis.accel is not None:
+        try:
+            run = pipeline.fit(analysis.accel, force=force)
+            results["accel"] = pipeline.result(run)
+        except FieldcalError as err:
+            if "mag" not in analysis.sensors:
+                raise
+            refused("accel", err)
+    if "gyro" in analysis.sensors and run is not None:
         why = _no_gyro(analysis.recording, run)
-        if why or not isinstance(run, pipeline.AccelRun):
-            raise InputError(f"The gyro cannot be calibrated: {why}.")
-        gyro_run = pipeline.fit_gyro(pipeline.analyse_gyro(
-            analysis.recording, run, latitude_deg=analysis.latitude_deg), force=force)
-        results["gyro"] = pipeline.gyro_result(gyro_run)
-    elif "gyro" in analysis.recording.triads and not _no_gyro(analysis.recording, run):
-        notes.append(f"the log has a gyro: {option('sensors')} accel,gyro also calibrates it, "
-                     "from the motions between the poses")
-    return Fitted(accel=run, gyro=gyro_run, notes=tuple(notes),
-                  calibration=Calibration(sensors=results, source=Path(run.source).name))
+        try:
+            if why or not isinstance(run, pipeline.AccelRun):
+                raise InputError(f"The gyro cannot be calibrated: {why}.")
+            gyro_run = pipeline.fit_gyro(pipeline.analyse_gyro(
+                analysis.recording, run, latitude_deg=analysis.latitude_deg), force=force)
+            results["gyro"] = pipeline.gyro_result(gyro_run)
+        except FieldcalError as err:
+            refused("gyro", err)
+    if "mag" in analysis.sensors:
+        try:
+            mag_run = pipeline.fit_mag(pipeline.analyse_mag(
+                analysis.recording, run, accel_result=results.get("accel"),
+                field=analysis.field), force=force)
+            results["mag"] = pipeline.mag_result(mag_run)
+        except FieldcalError as err:
+            refused("mag", err)
+    if not results:
+        raise refusals[0]
+    return Fitted(accel=run, gyro=gyro_run, mag=mag_run, notes=tuple(notes),
+                  recording_notes=analysis.recording.notes,
+                  calibration=Calibration(sensors=results,
+                                          source=Path(analysis.recording.source).name))
 
 
 def _no_gyro(recording: Recording, run: pipeline.AccelRun | pipeline.PointRun) -> str:
@@ -165,16 +232,44 @@ def _no_gyro(recording: Recording, run: pipeline.AccelRun | pipeline.PointRun) -
     return ""
 
 
+def _reference_field(field: float | None, latitude: float | None, longitude: float | None,
+                     altitude: float | None, date: str | None) -> pipeline.ReferenceField:
+    """The magnetometer's reference: a given norm (µT), a geomagnetic model's at a place and
+    date, or a unit norm."""
+    if field is not None:
+        if not (math.isfinite(field) and field > 0):
+            raise InputError(f"The field strength must be a positive number of µT, got "
+                             f"{option('field')} {field:g}.")
+        if longitude is not None or date is not None:
+            raise InputError(f"{option('field')} gives the field strength: leave out "
+                             f"{option('longitude')} and {option('date')}, which compute it.")
+        return pipeline.ReferenceField(norm=float(field), units="uT", reference="given")
+    if longitude is None:
+        if date is not None:
+            raise InputError(f"{option('date')} needs {option('latitude')} and "
+                             f"{option('longitude')} to compute the field there.")
+        return pipeline.UNIT_FIELD
+    if latitude is None:
+        raise InputError(f"{option('longitude')} needs {option('latitude')} too.")
+    from fieldcal import geomag  # noqa: PLC0415 - only when the field is computed
+
+    computed = geomag.reference_field(latitude, longitude, altitude or 0.0, date)
+    return pipeline.ReferenceField(
+        norm=computed.norm_uT, units="uT",
+        reference=f"{computed.model} at {latitude:g}°, {longitude:g}°, "
+                  f"{altitude or 0.0:g} m on {computed.date}")
+
+
 def _recording(data: Recording | str | Path | np.ndarray, *, rate_hz: float | None,
-               units: Mapping[str, str] | None,
-               columns: Mapping[str, str] | None) -> Recording:
+               units: Mapping[str, str] | None, columns: Mapping[str, str] | None,
+               headerless: str | None = None) -> Recording:
     if isinstance(data, Recording):
         if rate_hz is not None or columns:
             raise InputError("rate_hz and columns describe a file or an array; a Recording "
                              "already has its time and triads.")
         return data.with_units(**dict(units)) if units else data
     if isinstance(data, (str, Path)):
-        return read(data, rate_hz=rate_hz, units=units, columns=columns)
+        return read(data, rate_hz=rate_hz, units=units, columns=columns, headerless=headerless)
     if columns:
         raise InputError("columns maps a file's header; an array has no header.")
     samples = np.asarray(data, dtype=float)

@@ -20,6 +20,7 @@ import click
 
 from fieldcal import __version__
 from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, render
+from fieldcal.recording import RAW_UNITS
 from fieldcal.units import ACCEL_UNITS, GYRO_UNITS
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
@@ -39,7 +40,7 @@ CLI_OPTIONS = {
     "window": "--window", "min_pose": "--min-pose", "accel_noise": "--accel-noise",
     "intervals": "--intervals", "points": "--points", "gravity": "--gravity",
     "latitude": "--latitude", "altitude": "--altitude", "overwrite": "--overwrite",
-    "sensors": "--sensors",
+    "sensors": "--sensors", "field": "--field", "longitude": "--longitude", "date": "--date",
 }
 
 
@@ -65,6 +66,9 @@ def _detector_options(func: Any) -> Any:
                      type=click.Choice(["auto", *GYRO_UNITS]),
                      help="Unit of the gyro columns, which gate the static detector (auto: "
                      "recognised from the still level and scatter; counts: any offset)."),
+        click.option("--mag-units", default="auto", show_default=True,
+                     type=click.Choice(["auto", *RAW_UNITS["mag"]]),
+                     help="Unit of the raw mag columns (only reported: the fit needs none)."),
         click.option("--window", "window_s", type=float, default=1.0, show_default=True,
                      help="Static-detector window, seconds."),
         click.option("--min-pose", "min_pose_s", type=float, default=1.0, show_default=True,
@@ -84,8 +88,16 @@ def _detector_options(func: Any) -> Any:
         click.option("--latitude", type=float, help="Latitude, degrees (WGS84 normal gravity)."),
         click.option("--altitude", type=float, help="Altitude above the ellipsoid, metres."),
         click.option("--sensors",
-                     help="Triads to calibrate: accel, or accel,gyro (the gyro from the motions "
-                     "between poses) [default: accel]."),
+                     help="Triads to calibrate, from accel, gyro (from the motions between "
+                     "poses) and mag [default: every triad of the log; one that cannot be "
+                     "calibrated is noted]."),
+        click.option("--field", type=float,
+                     help="Magnetometer reference field strength, uT [default: from "
+                     "--latitude/--longitude/--date with a geomagnetic model, else unit norm]."),
+        click.option("--longitude", type=float,
+                     help="Longitude, degrees east (with --latitude: the field strength)."),
+        click.option("--date", help="Date of the recording, YYYY-MM-DD, for the field strength "
+                     "[default: today]."),
     ]
     for option in reversed(options):
         func = option(func)
@@ -104,9 +116,11 @@ def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
                  if opts["intervals_file"] else None)
     return api.analyse(_input_path(input_path), sensors=sensors or None,
                        gravity=opts["gravity"], latitude=opts["latitude"],
-                       altitude=opts["altitude"], kind=opts["model_kind"],
+                       altitude=opts["altitude"], longitude=opts["longitude"],
+                       date=opts["date"], field=opts["field"], kind=opts["model_kind"],
                        rate_hz=opts["rate_hz"], columns=parse_columns(opts["columns"]),
-                       units={"accel": opts["accel_units"], "gyro": opts["gyro_units"]},
+                       units={"accel": opts["accel_units"], "gyro": opts["gyro_units"],
+                              "mag": opts["mag_units"]},
                        intervals=intervals, settings=settings, points=opts["points"])
 
 
@@ -140,8 +154,11 @@ def calibrate_command(input_path: str, output: str | None, force: bool, quiet: b
         from fieldcal import report
 
         lines = [f"fieldcal {__version__} calibrate {source}"]
-        lines += report.calibrate_lines(done.accel)
+        lines += [f"read      {note}" for note in done.recording_notes]
+        if done.accel is not None:
+            lines += report.calibrate_lines(done.accel)
         lines += report.gyro_lines(done.gyro, done.notes)
+        lines += report.mag_lines(done.mag)
         lines.append(f"wrote     {target}")
         click.echo(render("\n".join(lines), CLI_OPTIONS))
 
@@ -167,10 +184,21 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
     """Show detected static intervals, pose coverage and advice; writes nothing."""
     from fieldcal import pipeline, report
 
-    run = _analyse(input_path, opts).accel
+    analysis = _analyse(input_path, opts)
+    run = analysis.accel
     lines = [f"fieldcal {__version__} inspect {input_path}"]
-    predicted = None if isinstance(run, pipeline.PointRun) else pipeline.predicted_sigma(run)
-    lines += report.inspect_lines(run, predicted, show_poses=show_poses)
+    lines += [f"read      {note}" for note in analysis.recording.notes]
+    if run is not None:
+        predicted = (None if isinstance(run, pipeline.PointRun)
+                     else pipeline.predicted_sigma(run))
+        lines += report.inspect_lines(run, predicted, show_poses=show_poses)
+    elif analysis.accel_refused:
+        lines.append(f"note      the accel cannot be calibrated: {analysis.accel_refused}")
+    if "mag" in analysis.sensors:
+        from fieldcal import api
+
+        lines += report.mag_lines(api.fitted(analysis._replace(
+            sensors=tuple(s for s in analysis.sensors if s != "gyro")), force=True).mag)
     click.echo(render("\n".join(lines), CLI_OPTIONS))
 
 

@@ -30,6 +30,7 @@ API_OPTIONS = {
     "altitude": "altitude=...",
     "overwrite": "overwrite=True",
     "sensors": "sensors=(...)",
+    "field": "field=...", "longitude": "longitude=...", "date": "date=...",
 }
 
 _MARK = "\x1f"

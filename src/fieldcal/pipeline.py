@@ -27,9 +27,13 @@ from fieldcal.calibration import (
     AccelQuality,
     AccelResult,
     CoverageSummary,
+    Dip,
     DroppedPose,
     ErrorSummary,
     GyroResult,
+    MagCoverage,
+    MagQuality,
+    MagResult,
     RotationQuality,
 )
 from fieldcal.errors import (
@@ -44,7 +48,7 @@ from fieldcal.model import AccelModel, ModelKind
 from fieldcal.recording import MIN_RATE_HZ, Chunk, Recording
 
 if TYPE_CHECKING:
-    from fieldcal import gyro
+    from fieldcal import gyro, mag
     from fieldcal import points as points_
 
 #: Triads static detection runs on, by preference: at rest each reads a fixed vector.
@@ -857,8 +861,215 @@ def gyro_result(run: GyroRun) -> GyroResult:
 
 
 # -- a whole run ---------------------------------------------------------------------------------
+# -- the magnetometer, from its samples (and the accelerometer's gravity for its frame) -------
+class ReferenceField(NamedTuple):
+    """The field norm a magnetometer is calibrated to."""
+
+    norm: float  #: in ``units``
+    units: str  #: 'uT', or '1' for a unit-norm field
+    reference: str  #: where the norm comes from, in words ('given', a model and place, 'unit')
+
+
+#: Unit-norm field: neither a field strength nor a place was given.
+UNIT_FIELD = ReferenceField(norm=1.0, units="1", reference="unit")
+
+#: Most magnetometer samples fitted: a longer log is thinned evenly (every k-th sample), which
+#: keeps its coverage and costs no bias (averaging samples of a turning device would).
+MAG_MAX_SAMPLES = 100_000
+
+#: A point-set row pairs its accelerometer with the field for the alignment when the
+#: calibrated gravity norm is within this share of the reference (the device held quiet).
+QUIET_SHARE = 0.03
+
+
+class MagSamples(NamedTuple):
+    """What the magnetometer is fitted on: its samples (each hold as its mean) in time order,
+    and the accelerometer–magnetometer pairs that fix its frame."""
+
+    raw: np.ndarray  #: (N, 3) raw readings: samples between holds, and each hold's mean
+    at: np.ndarray  #: (N,) each one's time (s) or row index
+    thinned: int  #: every ``thinned``-th sample kept (1: all)
+    pair_up: np.ndarray | None  #: (P, 3) calibrated gravity directions, accel platform frame
+    pair_raw: np.ndarray | None  #: (P, 3) raw magnetometer at the same instants
+    rest_noise: float | None  #: raw noise per sample and axis in the holds, when there are any
+
+
+class MagRun(NamedTuple):
+    """A magnetometer's samples and reference field; ``fit`` once fitted."""
+
+    samples: MagSamples
+    field: ReferenceField
+    units: str  #: raw unit as stated ('unknown' when not)
+    timed: bool
+    source: str
+    fit: mag.MagFit | None = None
+    alignment: mag.Alignment | None = None
+    #: Why the frame is not the accelerometer's, when it is not (one phrase).
+    unaligned: str = ""
+
+
+def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = None, *,
+                accel_result: AccelResult | None = None,
+                field: ReferenceField = UNIT_FIELD,
+                settings: static.DetectorSettings = static.DEFAULT_SETTINGS) -> MagRun:
+    """Collect a magnetometer's samples in one streamed pass.
+
+    Holds (the accelerometer's poses, or the magnetometer's own rests in a log without an
+    accelerometer) enter as one mean each, so a long rest does not outweigh the turns; they
+    also give the noise. With a fitted accelerometer, its gravity direction in each hold (or,
+    for a point set, in every quiet row) pairs with the field for the alignment.
+    """
+    if "mag" not in recording.triads:
+        raise InputError(f"{recording.source} has no magnetometer columns mx, my, mz.")
+    holds: list[static.Pose] = []
+    if isinstance(accel_run, AccelRun):
+        holds = accel_run.poses
+    elif accel_run is None and recording.timed:
+        reduced = reduce(recording, settings)
+        if reduced.primary == "mag":
+            holds = static.detect(reduced.blocks, timed=True, rate_hz=reduced.rate_hz,
+                                  settings=settings).poses
+    point_rows = isinstance(accel_run, PointRun)
+    pair_accel = accel_result is not None and "accel" in recording.triads
+    starts = np.array([p.start for p in holds], dtype=int)
+    ends = np.array([p.end for p in holds], dtype=int)
+    hold_sum = np.zeros((len(holds), 3))
+    hold_sq = np.zeros((len(holds), 3))
+    hold_n = np.zeros(len(holds))
+    hold_t = np.array([0.5 * (p.t_start + p.t_end) for p in holds])
+    raw_parts: list[np.ndarray] = []
+    at_parts: list[np.ndarray] = []
+    accel_parts: list[np.ndarray] = []
+    row, stride = 0, 1
+    for chunk in recording.chunks():
+        n = len(chunk.t)
+        index = row + np.arange(n)
+        values = chunk.triads["mag"]
+        which = np.searchsorted(starts, index, side="right") - 1
+        inside = (which >= 0) & (index < ends[np.maximum(which, 0)]) if len(holds) else \
+            np.zeros(n, dtype=bool)
+        if inside.any():
+            k = which[inside]
+            np.add.at(hold_sum, k, values[inside])
+            np.add.at(hold_sq, k, values[inside] ** 2)
+            np.add.at(hold_n, k, 1)
+        keep = ~inside & (index % stride == 0)
+        raw_parts.append(values[keep])
+        at_parts.append(chunk.t[keep])
+        if point_rows and pair_accel:
+            accel_parts.append(chunk.triads["accel"][keep])
+        row += n
+        if sum(map(len, raw_parts)) > MAG_MAX_SAMPLES:
+            stride *= 2
+            raw_parts, at_parts, accel_parts = _thin(raw_parts, at_parts, accel_parts, stride)
+    used = hold_n > 0
+    means = hold_sum[used] / hold_n[used, None]
+    raw = np.concatenate([*raw_parts, means])
+    at = np.concatenate([*at_parts, hold_t[used]])
+    order = np.argsort(at, kind="stable")
+    rest_noise = None
+    if np.any(hold_n > 1):
+        variance = (hold_sq[used] - hold_n[used, None] * means**2) / np.maximum(
+            hold_n[used, None] - 1, 1)
+        rest_noise = math.sqrt(max(float(stats.median(variance[hold_n[used] > 1])), 0.0))
+    pair_up = pair_raw = None
+    unaligned = ""
+    if accel_result is None:
+        unaligned = ("no accelerometer in the log" if "accel" not in recording.triads
+                     else "the accelerometer was not calibrated with it")
+    elif point_rows:
+        rows = np.concatenate(accel_parts)
+        up = accel_result.apply(rows)
+        norm = np.linalg.norm(up, axis=1)
+        quiet = np.abs(norm / accel_result.reference_norm - 1) < QUIET_SHARE
+        pair_up, pair_raw = up[quiet] / norm[quiet, None], np.concatenate(raw_parts)[quiet]
+    elif len(holds):
+        up = accel_result.apply(np.array([p.mean for p in holds]))[used]
+        pair_up = up / np.linalg.norm(up, axis=1, keepdims=True)
+        pair_raw = means
+    units_ = recording.units.get("mag", "auto")
+    return MagRun(samples=MagSamples(raw=raw[order], at=at[order], thinned=stride,
+                                     pair_up=pair_up, pair_raw=pair_raw, rest_noise=rest_noise),
+                  field=field, units="unknown" if units_ == "auto" else units_,
+                  timed=recording.timed, source=recording.source, unaligned=unaligned)
+
+
+def _thin(raw: list[np.ndarray], at: list[np.ndarray], accel_: list[np.ndarray],
+          stride: int) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+    """Every other kept sample, so that the kept ones are every ``stride``-th overall."""
+    step = 2
+    joined = [np.concatenate(parts)[::step] if parts else np.empty((0, 3))
+              for parts in (raw, accel_)]
+    return [joined[0]], [np.concatenate(at)[::step]], [joined[1]] if accel_ else []
+
+
+def fit_mag(run: MagRun, *, force: bool = False) -> MagRun:
+    """Fit the magnetometer's ellipsoid, then align it to the accelerometer's frame when
+    there are pairs; refuse a fit the samples' coverage cannot support unless ``force``."""
+    from fieldcal import mag  # noqa: PLC0415 - only a magnetometer calibration needs it
+
+    samples = run.samples
+    fitted = mag.fit(samples.raw, field=run.field.norm, noise=samples.rest_noise)
+    judged = fitted.coverage
+    if judged.verdict == "insufficient" and not force:
+        raise InsufficientDataError(
+            f"{run.source}: the magnetometer's samples cover {100 * judged.share:.0f} % of "
+            f"the sphere, too little to trust the fit: {'; '.join(judged.advice)}; or pass "
+            f"{option('force')}.")
+    if judged.verdict != "good":
+        warnings.warn(FieldcalWarning(f"magnetometer coverage is {judged.verdict} "
+                                      f"({100 * judged.share:.0f} % of the sphere): "
+                                      + "; ".join(judged.advice)), stacklevel=2)
+    alignment, unaligned = None, run.unaligned
+    if samples.pair_up is not None and samples.pair_raw is not None:
+        if len(samples.pair_up) < mag.MIN_PAIRS:
+            unaligned = (f"only {len(samples.pair_up)} accelerometer–magnetometer pairs, "
+                         f"fewer than the {mag.MIN_PAIRS} the alignment needs")
+        else:
+            try:
+                alignment = mag.align(samples.pair_up, fitted.apply(samples.pair_raw))
+            except FitError as err:
+                unaligned = str(err)
+    if unaligned and samples.pair_up is not None:
+        warnings.warn(FieldcalWarning(f"the magnetometer is not aligned to the "
+                                      f"accelerometer: {unaligned}"), stacklevel=2)
+    return run._replace(fit=fitted, alignment=alignment, unaligned=unaligned)
+
+
+def mag_result(run: MagRun) -> MagResult:
+    """The magnetometer result of a fitted run."""
+    fit_, alignment = run.fit, run.alignment
+    if fit_ is None:
+        raise ValueError("The magnetometer has not been fitted (fit_mag).")
+    correction, sigma = fit_.matrix, fit_.matrix_sigma
+    dip = None
+    if alignment is not None:
+        correction, sigma = alignment.matrix, alignment.matrix_sigma
+        dip = Dip(angle_deg=alignment.dip_deg, scatter_deg=alignment.dip_scatter_deg,
+                  pairs=alignment.pairs)
+    judged = fit_.coverage
+    quality = MagQuality(
+        spread=fit_.spread, cross_validated=_finite_or_none(fit_.cross_validated),
+        before=_finite_or_none(fit_.spread_before), samples=int(fit_.kept.sum()),
+        coverage=MagCoverage(share=judged.share, verdict=judged.verdict,
+                             gaps=tuple(judged.gaps), advice=tuple(judged.advice)),
+        method=fit_.method, dip=dip,
+        dropped=tuple(DroppedPose(interval=(float(run.samples.at[a]),
+                                            float(run.samples.at[b - 1])), reason=why)
+                      for (a, b), why in fit_.dropped))
+    return MagResult(correction=correction, offset=fit_.offset, units=run.units,
+                     calibrated_units=run.field.units, reference_norm=run.field.norm,
+                     reference=run.field.reference, aligned=alignment is not None,
+                     offset_sigma=fit_.offset_sigma, correction_sigma=sigma,
+                     intervals_unit="s" if run.timed else "samples", quality=quality)
+
+
+def _finite_or_none(value: float | None) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
 #: Triads fieldcal calibrates.
-SENSORS = ("accel", "gyro")
+SENSORS = ("accel", "gyro", "mag")
 
 
 def analyse(recording: Recording, *, gravity: float, kind: ModelKind = ModelKind.FULL,

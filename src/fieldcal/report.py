@@ -10,7 +10,7 @@ from fieldcal import stats
 from fieldcal.calibration import MISALIGNMENT_TERMS
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import ANGLES, BIAS, SCALE, AccelModel, ModelKind
-from fieldcal.pipeline import AccelRun, GyroRun, PointRun
+from fieldcal.pipeline import AccelRun, GyroRun, MagRun, PointRun
 from fieldcal.static import Detection
 
 
@@ -244,4 +244,36 @@ def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
                    else "cannot work for this gyro: the motions are its method")
         lines.append(f"  rate-norm (Earth rate in the static poses): predicted scale 1σ "
                      f"{100 * largest:.3g} %; {verdict}")
+    return lines
+
+
+def mag_lines(run: MagRun | None) -> list[str]:
+    """The magnetometer's part of the summary."""
+    if run is None or run.fit is None:
+        return []
+    fit, samples = run.fit, run.samples
+    unit = ("unit norm" if run.field.units == "1"
+            else f"{run.field.norm:.4g} uT ({run.field.reference})")
+    thinned = f", every {samples.thinned}th kept" if samples.thinned > 1 else ""
+    lines = [f"mag       {int(fit.kept.sum())} samples fitted{thinned} ({fit.method}); raw unit "
+             f"{run.units}; calibrated = M (raw - b), field {unit}"]
+    offset = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in
+                       zip("xyz", fit.offset, fit.offset_sigma, strict=True))
+    lines.append(f"  hard iron {offset}  [raw]")
+    before = "" if fit.spread_before is None else f"{100 * fit.spread_before:.3g} % raw -> "
+    held_out = ("" if fit.cross_validated is None or not math.isfinite(fit.cross_validated)
+                else f"; held-out blocks {100 * fit.cross_validated:.3g} %")
+    lines.append(f"  norm spread (std/mean) {before}{100 * fit.spread:.3g} % fitted{held_out}")
+    cover = fit.coverage
+    lines.append(f"  coverage  {cover.verdict}: {100 * cover.share:.0f} % of the sphere"
+                 + (f"; gaps {', '.join(cover.gaps)}" if cover.gaps else ""))
+    lines += [f"  advice    {line}" for line in cover.advice]
+    lines += [f"  dropped   {_span(float(samples.at[a]), float(samples.at[b - 1]), run.timed)}: "
+              f"{why}" for (a, b), why in fit.dropped]
+    if run.alignment is not None:
+        al = run.alignment
+        lines.append(f"  frame     the accelerometer's, from {al.pairs} pairs: dip "
+                     f"{al.dip_deg:.2f}° ± {al.dip_scatter_deg:.2g}° (scatter)")
+    else:
+        lines.append(f"  frame     symmetric M (not aligned: {run.unaligned or 'no pairs'})")
     return lines
