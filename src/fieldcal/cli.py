@@ -104,9 +104,9 @@ def _detector_options(func: Any) -> Any:
     return func
 
 
-def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
-    """The API's analysis of INPUT with the command's options (calibrate and inspect)."""
-    from fieldcal import api, static
+def _api_options(opts: dict[str, Any]) -> dict[str, Any]:
+    """The API's analysis options from the command's (calibrate and inspect)."""
+    from fieldcal import static
     from fieldcal.io.csv import parse_columns, read_intervals
 
     sensors = [s.strip() for s in (opts["sensors"] or "").split(",") if s.strip()]
@@ -114,14 +114,20 @@ def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
                                        accel_noise=opts["accel_noise"])
     intervals = (read_intervals(_input_path(opts["intervals_file"]))
                  if opts["intervals_file"] else None)
-    return api.analyse(_input_path(input_path), sensors=sensors or None,
-                       gravity=opts["gravity"], latitude=opts["latitude"],
-                       altitude=opts["altitude"], longitude=opts["longitude"],
-                       date=opts["date"], field=opts["field"], kind=opts["model_kind"],
-                       rate_hz=opts["rate_hz"], columns=parse_columns(opts["columns"]),
-                       units={"accel": opts["accel_units"], "gyro": opts["gyro_units"],
-                              "mag": opts["mag_units"]},
-                       intervals=intervals, settings=settings, points=opts["points"])
+    return dict(sensors=sensors or None, gravity=opts["gravity"], latitude=opts["latitude"],
+                altitude=opts["altitude"], longitude=opts["longitude"], date=opts["date"],
+                field=opts["field"], kind=opts["model_kind"], rate_hz=opts["rate_hz"],
+                columns=parse_columns(opts["columns"]),
+                units={"accel": opts["accel_units"], "gyro": opts["gyro_units"],
+                       "mag": opts["mag_units"]},
+                intervals=intervals, settings=settings, points=opts["points"])
+
+
+def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
+    """The API's analysis of INPUT with the command's options (calibrate and inspect)."""
+    from fieldcal import api
+
+    return api.analyse(_input_path(input_path), **_api_options(opts))
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -132,18 +138,41 @@ def cli() -> None:
 
 
 @cli.command("calibrate")
-@click.argument("input_path", metavar="INPUT")
+@click.argument("inputs", metavar="INPUT...", nargs=-1)
 @click.option("-o", "--output", type=click.Path(), help="Calibration file to write "
-              "[default: INPUT's name with .cal.json, in the current folder].")
+              "[default: INPUT's name with .cal.json, in the current folder]; with several "
+              "INPUTs or a manifest, the folder to write one file per unit in.")
+@click.option("--manifest", type=click.Path(), help="CSV 'unit,log' of units to calibrate, "
+              "one per row (each written as UNIT.cal.json).")
+@click.option("--jobs", type=click.IntRange(min=0), default=0,
+              help="Units calibrated at once on this machine [default: one per core].")
+@click.option("--dask", "dask_address", metavar="ADDRESS",
+              help="Calibrate the units on this Dask scheduler instead (the dask extra).")
+@click.option("--summary", "summary_path", type=click.Path(),
+              help="With several units: the summary table to write [default: "
+              "summary.csv in the output folder].")
 @click.option("--force", is_flag=True, help="Calibrate even when pose coverage is insufficient.")
 @click.option("--quiet", "-q", is_flag=True, help="No summary on stdout.")
 @_detector_options
-def calibrate_command(input_path: str, output: str | None, force: bool, quiet: bool,
-                      **opts: Any) -> None:
-    """Calibrate the accelerometer of a log, and its gyro from the motions between poses."""
+def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str | None,
+                      jobs: int, dask_address: str | None, summary_path: str | None,
+                      force: bool, quiet: bool, **opts: Any) -> None:
+    """Calibrate the accelerometer, gyro and magnetometer of a log (or of many units' logs).
+
+    With several INPUTs or a manifest, every unit is calibrated (in parallel), one file each,
+    and one summary table is printed and written; the exit status is the number of units
+    that failed (0: all calibrated).
+    """
+    if manifest is not None or len(inputs) > 1 or dask_address is not None:
+        _calibrate_many(inputs, output, manifest, jobs, dask_address, summary_path, force,
+                        quiet, opts)
+        return
+    if not inputs:
+        raise InputError("Give the log to calibrate (or several, or --manifest FILE).")
     from fieldcal import api
     from fieldcal.io.files import check_output
 
+    input_path = inputs[0]
     source = _input_path(input_path)
     target = Path(output) if output else Path(source.stem + ".cal.json")
     check_output(target, source)
@@ -161,6 +190,60 @@ def calibrate_command(input_path: str, output: str | None, force: bool, quiet: b
         lines += report.mag_lines(done.mag)
         lines.append(f"wrote     {target}")
         click.echo(render("\n".join(lines), CLI_OPTIONS))
+
+
+class _UnitsFailed(click.exceptions.Exit):
+    """Batch mode's exit: the status is the number of units that failed."""
+
+
+def _calibrate_many(inputs: tuple[str, ...], output: str | None, manifest: str | None,
+                    jobs: int, dask_address: str | None, summary_path: str | None, force: bool,
+                    quiet: bool, opts: dict[str, Any]) -> None:
+    from fieldcal import batch
+
+    folder = Path(output) if output else Path.cwd()
+    if not folder.is_dir():
+        raise InputError(f"With several units, -o names a folder for their calibrations: "
+                         f"{folder} is not one (create it).")
+    if manifest is not None and inputs:
+        raise InputError("Give the logs either as INPUTs or in --manifest, not both.")
+    units = (batch.read_manifest(_input_path(manifest), folder) if manifest is not None
+             else batch.units_from_logs([Path(p) for p in inputs], folder))
+    table = Path(summary_path) if summary_path else folder / "summary.csv"
+    _refuse_foreign_table(table, [unit.log for unit in units])
+    options = _api_options(opts)
+
+    def progress(summary: Any) -> None:
+        if sys.stderr.isatty() and not quiet:
+            click.echo(f"  {summary.unit}: {summary.status}", err=True)
+
+    if dask_address is not None:
+        summaries = batch.run_dask(units, options, address=dask_address, force=force,
+                                   names=CLI_OPTIONS, done=progress)
+    else:
+        summaries = batch.run_local(units, options, jobs=jobs, force=force, names=CLI_OPTIONS,
+                                    done=progress)
+    batch.write_summary(table, summaries)
+    if not quiet:
+        click.echo("\n".join(batch.table_lines(summaries)))
+        click.echo(f"wrote     {table}")
+    failed = sum(s.failed for s in summaries)
+    if failed:
+        raise _UnitsFailed(min(failed, 125))
+
+
+def _refuse_foreign_table(table: Path, logs: list[Path]) -> None:
+    """The summary may replace an earlier summary, never a log or another file."""
+    from fieldcal import batch
+    from fieldcal.io.files import check_output
+
+    check_output(table, *logs)
+    if table.exists():
+        with table.open("rb") as stream:
+            first = stream.readline(4096).decode("utf-8", "replace").strip()
+        if first != ",".join(batch.COLUMNS):
+            raise InputError(f"{table} exists and is not a fieldcal summary: choose another "
+                             "--summary path (fieldcal does not overwrite other files).")
 
 
 def _refuse_foreign(target: Path) -> None:

@@ -1,0 +1,251 @@
+"""Many units at once: one log per unit, calibrated in parallel, one summary table.
+
+A production line records one log per unit. :func:`calibrate_unit` is the whole job for one
+unit (its log in; its calibration file and a :class:`UnitSummary` out), and a failure is that
+unit's summary, never an exception, so that one bad log does not stop the others. The same
+function runs in a pool of local processes (:func:`run_local`) or on a Dask cluster
+(:func:`run_dask`, the ``dask`` extra).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, render
+
+#: Summary table columns, in order (docs: README, "Many units").
+COLUMNS = ("unit", "status", "sensors", "verdict", "accel_cv_rms", "gyro_cv_rms_deg",
+           "mag_cv_spread", "accel_bias", "accel_scale", "flags", "message", "log", "output")
+
+#: How each outcome reads in the table's ``status`` column.
+OK, REFUSED, UNUSABLE, FAILED = "ok", "refused", "unusable", "failed"
+
+
+class Unit(NamedTuple):
+    """One unit to calibrate: its name, its log and where its calibration goes."""
+
+    name: str
+    log: Path
+    output: Path
+
+
+class UnitSummary(NamedTuple):
+    """One row of the summary table (see COLUMNS); numbers are None where they do not apply."""
+
+    unit: str
+    status: str  #: ok, refused (exit 3 alone), unusable (exit 2 alone) or failed (a bug)
+    sensors: str = ""  #: triads calibrated, comma-separated
+    verdict: str = ""  #: the accelerometer's (or magnetometer's) coverage verdict
+    accel_cv_rms: float | None = None  #: leave-one-pose-out norm error, m/s²
+    gyro_cv_rms_deg: float | None = None  #: leave-one-motion-out rotation residual, degrees
+    mag_cv_spread: float | None = None  #: held-out norm spread, std/mean
+    accel_bias: str = ""  #: bx by bz, raw units
+    accel_scale: str = ""  #: sx sy sz, raw units per m/s²
+    flags: str = ""  #: the warnings of the fit, '; '-separated
+    message: str = ""  #: why it failed
+    log: str = ""
+    output: str = ""
+
+    @property
+    def failed(self) -> bool:
+        return self.status != OK
+
+
+def units_from_logs(logs: Sequence[Path], folder: Path) -> list[Unit]:
+    """One unit per log, named by its file name, calibration ``folder/NAME.cal.json``."""
+    names: dict[str, Path] = {}
+    for log in logs:
+        name = log.name.split(".")[0] or log.name
+        if name in names:
+            raise InputError(f"{names[name]} and {log} would both write {name}.cal.json: name "
+                             "the units in a manifest (unit,log) instead.")
+        names[name] = log
+    return [Unit(name=name, log=log, output=folder / f"{name}.cal.json")
+            for name, log in names.items()]
+
+
+def read_manifest(path: Path, folder: Path) -> list[Unit]:
+    """The units of a manifest: a CSV with the header ``unit,log``, one unit per row.
+
+    A relative log path is relative to the manifest's folder.
+    """
+    import csv  # noqa: PLC0415 - only a manifest needs it
+
+    from fieldcal.io.files import open_text  # noqa: PLC0415
+
+    with open_text(path) as stream:
+        rows = list(csv.reader(stream))
+    header = [name.strip() for name in rows[0]] if rows else []
+    if header[:2] != ["unit", "log"]:
+        raise InputError(f"{path} must be a CSV with the header 'unit,log' (one unit per row), "
+                         f"got {','.join(header)[:60]!r}.")
+    units, seen = [], set()
+    for number, row in enumerate(rows[1:], start=2):
+        if not any(field.strip() for field in row):
+            continue
+        if len(row) < 2 or not row[0].strip() or not row[1].strip():
+            raise InputError(f"{path}: line {number} needs a unit name and a log path.")
+        name, log = row[0].strip(), Path(row[1].strip())
+        if name in seen:
+            raise InputError(f"{path}: line {number} names the unit {name!r} a second time.")
+        if any(char in name for char in "/\\\0") or name in (".", ".."):
+            raise InputError(f"{path}: line {number}: the unit name {name!r} must be usable "
+                             "as a file name (no slashes).")
+        seen.add(name)
+        units.append(Unit(name=name, log=log if log.is_absolute() else path.parent / log,
+                          output=folder / f"{name}.cal.json"))
+    if not units:
+        raise InputError(f"{path} lists no units.")
+    return units
+
+
+def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
+                   names: Mapping[str, str] | None = None) -> UnitSummary:
+    """Calibrate one unit's log and write its calibration file; never raises for its log.
+
+    ``options`` are :func:`fieldcal.api.analyse`'s; ``names`` spell the options in messages
+    (the CLI's flags).
+    """
+    from fieldcal import api  # noqa: PLC0415 - the worker imports what it runs
+    from fieldcal.io.files import check_output  # noqa: PLC0415
+
+    spelled = names or {}
+    base = UnitSummary(unit=unit.name, status=FAILED, log=str(unit.log), output=str(unit.output))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", FieldcalWarning)
+        try:
+            if not unit.log.is_file():
+                raise InputError(f"{unit.log} does not exist or is not a file.")
+            check_output(unit.output, unit.log)
+            _refuse_foreign(unit.output)
+            done = api.fitted(api.analyse(unit.log, **options), force=force)
+            done.calibration.save(unit.output)
+        except FieldcalError as err:
+            status = UNUSABLE if isinstance(err, InputError) else REFUSED
+            return base._replace(status=status, message=err.render(spelled))
+        except Exception as err:  # noqa: BLE001 - one unit's bug must not stop the others
+            return base._replace(message=f"internal error ({type(err).__name__}: {err})")
+    flags = "; ".join(render(str(w.message.args[0]), spelled) for w in caught
+                      if isinstance(w.message, FieldcalWarning))
+    return _summary(base, done, flags, spelled)
+
+
+def _summary(base: UnitSummary, done: Any, flags: str, spelled: Mapping[str, str]
+             ) -> UnitSummary:
+    sensors = done.calibration.sensors
+    row = base._replace(status=OK, sensors=",".join(sensors), flags=flags,
+                        message="; ".join(render(note, spelled) for note in done.notes))
+    if "accel" in sensors:
+        accel = sensors["accel"]
+        cv = accel.quality.cross_validated
+        row = row._replace(verdict=accel.quality.coverage.verdict if accel.quality.coverage
+                           else "", accel_cv_rms=None if cv is None else cv.rms,
+                           accel_bias=" ".join(f"{v:.6g}" for v in accel.model.bias),
+                           accel_scale=" ".join(f"{v:.6g}" for v in accel.model.scale))
+    if "gyro" in sensors:
+        cv = sensors["gyro"].rotation.cross_validated
+        row = row._replace(gyro_cv_rms_deg=None if cv is None else cv.rms)
+    if "mag" in sensors:
+        quality = sensors["mag"].quality
+        row = row._replace(mag_cv_spread=quality.cross_validated,
+                           verdict=row.verdict or quality.coverage.verdict)
+    return row
+
+
+def _refuse_foreign(target: Path) -> None:
+    """Replace an earlier calibration file, but never another file the user has there."""
+    if not target.exists():
+        return
+    from fieldcal.calibration import Calibration  # noqa: PLC0415
+
+    try:
+        Calibration.load(target)
+    except FieldcalError as err:
+        raise InputError(f"{target} exists and is not a fieldcal calibration: choose another "
+                         "output folder (fieldcal does not overwrite other files).") from err
+
+
+def run_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 0,
+              force: bool = False, names: Mapping[str, str] | None = None,
+              done: Callable[[UnitSummary], None] | None = None) -> list[UnitSummary]:
+    """Calibrate every unit on local cores (``jobs`` processes; 0: one per core), in order.
+
+    ``done`` is called with each summary as it finishes (progress).
+    """
+    workers = min(jobs or os.cpu_count() or 1, len(units))
+    if workers <= 1:
+        return _collect((calibrate_unit(unit, options, force, names) for unit in units), done)
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(calibrate_unit, unit, dict(options), force, dict(names or {}))
+                   for unit in units]
+        return _collect((future.result() for future in futures), done)
+
+
+def run_dask(units: Sequence[Unit], options: Mapping[str, Any], *, address: str,
+             force: bool = False, names: Mapping[str, str] | None = None,
+             done: Callable[[UnitSummary], None] | None = None) -> list[UnitSummary]:
+    """Calibrate every unit on the Dask cluster at ``address`` (its scheduler), in order.
+
+    The workers must see the logs and the output folder at the same paths (a shared file
+    system) and have fieldcal installed.
+    """
+    try:
+        from distributed import Client  # noqa: PLC0415 - the optional dask extra
+    except ImportError as err:
+        raise InputError("--dask needs the dask extra: pip install 'fieldcal[dask]'.") from err
+    try:
+        client = Client(address, timeout=10)
+    except (OSError, TimeoutError) as err:
+        raise InputError(f"Could not reach the Dask scheduler at {address}: {err}.") from err
+    with client:
+        futures = client.map(calibrate_unit, list(units), options=dict(options), force=force,
+                             names=dict(names or {}), pure=False)
+        return _collect((future.result() for future in futures), done)
+
+
+def _collect(results: Iterable[UnitSummary],
+             done: Callable[[UnitSummary], None] | None) -> list[UnitSummary]:
+    collected = []
+    for summary in results:
+        if done is not None:
+            done(summary)
+        collected.append(summary)
+    return collected
+
+
+def table_lines(summaries: Sequence[UnitSummary]) -> list[str]:
+    """The summary table for a terminal: one line per unit."""
+    width = max([4, *(len(s.unit) for s in summaries)])
+    lines = [f"{'unit':<{width}}  status    sensors          verdict       accel CV rms  "
+             "mag CV  note"]
+    for s in summaries:
+        cv = "" if s.accel_cv_rms is None else f"{s.accel_cv_rms:.3g} m/s^2"
+        mag = "" if s.mag_cv_spread is None else f"{100 * s.mag_cv_spread:.3g} %"
+        note = s.message if s.failed else s.flags or s.message
+        lines.append(f"{s.unit:<{width}}  {s.status:<8}  {s.sensors:<15}  {s.verdict:<12}  "
+                     f"{cv:<12}  {mag:<6}  {note}".rstrip())
+    failed = sum(s.failed for s in summaries)
+    lines.append(f"{len(summaries) - failed} of {len(summaries)} units calibrated"
+                 + (f", {failed} failed" if failed else ""))
+    return lines
+
+
+def write_summary(path: Path, summaries: Sequence[UnitSummary]) -> None:
+    """The summary table as CSV (COLUMNS), written atomically."""
+    import csv  # noqa: PLC0415
+    import io  # noqa: PLC0415
+
+    from fieldcal.io.files import write_atomic  # noqa: PLC0415
+
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(COLUMNS)
+    for s in summaries:
+        writer.writerow(["" if value is None else f"{value:.6g}" if isinstance(value, float)
+                         else value for value in s])
+    write_atomic(path, text.getvalue())
