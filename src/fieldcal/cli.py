@@ -349,6 +349,50 @@ _SIM_OPTIONS = {"n_poses": "--n-poses", "hold_s": "--hold", "rate_hz": "--rate",
                 "gyro_noise_rad_s": "--gyro-noise", "gyro_bias_rad_s": "--gyro-bias"}
 
 
+#: fieldcal.export.FORMATS, spelled here so that the CLI starts without numpy.
+_EXPORT_FORMATS = ("px4", "ardupilot", "imu_tk", "imu_calib", "fusion", "c-header", "json")
+
+
+@cli.command("export")
+@click.argument("calibration", metavar="CAL.json")
+@click.option("--format", "fmt", required=True, type=click.Choice(_EXPORT_FORMATS),
+              help="Target format (docs/export.md says what each holds and drops).")
+@click.option("-o", "--output", type=click.Path(),
+              help="File to write [default: stdout]; for imu_tk a prefix: PREFIX_acc.calib, "
+              "PREFIX_gyro.calib, PREFIX_mag.calib.")
+@click.option("--strict", is_flag=True,
+              help="Refuse (exit 3) when the format cannot hold every term of the calibration.")
+def export_command(calibration: str, fmt: str, output: str | None, strict: bool) -> None:
+    """Write CAL.json in a flight stack's, toolkit's or firmware's format."""
+    from fieldcal import export
+    from fieldcal.io import calfile
+    from fieldcal.io.files import check_output, write_atomic
+
+    cal_path = _input_path(calibration)
+    if output is None:
+        targets = None
+    elif fmt == "imu_tk":
+        prefix = output[:-len(".calib")] if output.endswith(".calib") else output
+        targets = {name: Path(prefix + suffix)
+                   for name, suffix in export.IMU_TK_SUFFIXES.items()}
+    else:
+        targets = {"": Path(output)}
+    for target in (targets or {}).values():
+        check_output(target, cal_path)
+    done = export.export(calfile.read(cal_path), fmt, strict=strict)
+    if targets is None:
+        if len(done.files) > 1:
+            raise InputError(f"{fmt} writes one file per triad ({', '.join(done.files)}): "
+                             "pass -o PREFIX.")
+        click.echo(next(iter(done.files.values())), nl=False)
+        return
+    written = []
+    for name, text in done.files.items():
+        write_atomic(targets[name], text)
+        written.append(str(targets[name]))
+    click.echo(f"wrote {', '.join(written)}")
+
+
 class _Terminated(BaseException):
     """SIGTERM, raised where the program is: outputs being written are removed as for Ctrl-C.
 

@@ -1,0 +1,518 @@
+"""Exporters: a calibration in the file formats of flight stacks, toolkits and firmware.
+
+fieldcal's correction of every triad is ``calibrated = M (raw − b)`` with a full 3×3 M
+(docs/calibration-file.md). Each target holds a restricted form of it, in its own units; this
+module converts, says what the target cannot hold and how large an error that leaves, and
+writes the target's text. docs/export.md is the user's page for every format.
+
+=========  ==================================  ==========================================
+format     what the target holds               source read for its convention
+=========  ==================================  ==========================================
+px4        accel: offset + per-axis scale      PX4/PX4-Autopilot
+           gyro: offset only                   src/lib/sensor_calibration/Accelerometer.hpp,
+           mag: offset + symmetric 3×3         Gyroscope.hpp, Magnetometer.hpp/.cpp
+ardupilot  accel: offset + per-axis scale      ArduPilot/ardupilot libraries/AP_InertialSensor/
+           gyro: offset only                   AP_InertialSensor_Backend.cpp, libraries/
+           mag: offset + symmetric 3×3         AP_Compass/AP_Compass_Backend.cpp
+imu_tk     full M = T·K, bias (any triad)      imu_tk include/imu_tk/calibration.h
+imu_calib  accel only: SM (3×3), bias          dpkoch/imu_calib src/accel_calib/accel_calib.cpp
+fusion     full M = T·diag(s), offset;         xioTechnologies/Fusion Fusion/FusionCalibration.h
+           mag: soft-iron 3×3, hard-iron
+c-header   full M and b per triad              (fieldcal's own)
+json       the calibration file itself         (fieldcal's own)
+=========  ==================================  ==========================================
+
+Where a target cannot hold a term, the error that leaves is computed exactly: on the
+calibrated sphere (radius r: local gravity for the accelerometer, the reference field for the
+magnetometer), raw − b = r M⁻¹ u for unit directions u, so the largest error of a target
+matrix A_t (expressed in fieldcal's units) is ``r · ‖I − A_t M⁻¹‖₂`` (spectral norm); offsets
+are always kept exactly. A gyro has no sphere: its error is given per unit rate.
+
+The magnetometer section is read from the document (``sensors.mag.correction`` and
+``units``), not through a result class, so any schema-valid file with a mag section exports.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from fieldcal import __version__
+from fieldcal.errors import FieldcalError, FieldcalWarning, InputError
+from fieldcal.units import ACCEL_M_S2_PER_UNIT, GYRO_RAD_S_PER_UNIT
+
+#: Export formats, in the order the CLI lists them.
+FORMATS = ("px4", "ardupilot", "imu_tk", "imu_calib", "fusion", "c-header", "json")
+
+TRIADS = ("accel", "gyro", "mag")
+
+#: Gauss per raw magnetometer unit, for the physical units.
+MAG_GAUSS_PER_UNIT = {"gauss": 1.0, "G": 1.0, "mG": 1e-3, "milligauss": 1e-3, "uT": 1e-2,
+                      "µT": 1e-2, "μT": 1e-2, "microtesla": 1e-2, "nT": 1e-5, "T": 1e4}
+#: Spellings of a unit-norm calibrated field (no reference field given).
+UNIT_NORM = ("1", "unit", "unit-norm", "unit norm", "normalized", "")
+
+STANDARD_G = ACCEL_M_S2_PER_UNIT["g"]
+
+
+class ExportRefused(FieldcalError):
+    """``strict`` export of a calibration the format cannot hold exactly (exit 3)."""
+
+
+@dataclass(frozen=True)
+class Triad:
+    """One triad's correction as the calibration file gives it.
+
+    Attributes
+    ----------
+    name : {"accel", "gyro", "mag"}
+    matrix : ndarray, shape (3, 3)
+        M, calibrated units per raw unit.
+    offset : ndarray, shape (3,)
+        b, raw units.
+    raw_unit, calibrated_unit : str
+    radius : float or None
+        Norm of the calibrated sphere, calibrated units (None: no sphere, or unknown).
+    """
+
+    name: str
+    matrix: np.ndarray
+    offset: np.ndarray
+    raw_unit: str
+    calibrated_unit: str
+    radius: float | None
+
+
+@dataclass(frozen=True)
+class Dropped:
+    """What a target could not hold of one triad, and the worst error that leaves.
+
+    ``worst`` is in the triad's calibrated units over its sphere of radius ``radius``; with
+    ``radius`` None it is relative (per unit of the calibrated norm).
+    """
+
+    triad: str
+    what: str
+    worst: float | None
+    unit: str
+    radius: float | None
+
+    def message(self, fmt: str) -> str:
+        if self.worst is None:
+            return f"{fmt}: {self.triad}: {self.what}."
+        if self.radius is None:
+            return (f"{fmt}: {self.triad}: {self.what}; worst-case error "
+                    f"{100 * self.worst:.3g} % of the calibrated norm")
+        return (f"{fmt}: {self.triad}: {self.what}; worst-case error {self.worst:.3g} "
+                f"{self.unit} over the {self.radius:.6g} {self.unit} sphere "
+                f"({100 * self.worst / self.radius:.3g} %)")
+
+
+@dataclass(frozen=True)
+class Exported:
+    """The text of an export: ``files`` maps a triad name (or "" for one file) to its text."""
+
+    files: Mapping[str, str]
+    dropped: tuple[Dropped, ...]
+
+
+def triads(doc: Mapping[str, Any]) -> dict[str, Triad]:
+    """The triads of a (schema-valid) calibration document, in TRIADS order."""
+    found: dict[str, Triad] = {}
+    for name in TRIADS:
+        section = doc["sensors"].get(name)
+        if section is None:
+            continue
+        matrix = np.array(section["correction"]["matrix"], dtype=float)
+        offset = np.array(section["correction"]["offset"], dtype=float)
+        if not (np.all(np.isfinite(matrix)) and np.all(np.isfinite(offset))):
+            raise InputError(f"The {name} correction holds non-finite numbers: recalibrate.")
+        if abs(np.linalg.det(matrix)) < 1e-300 or np.linalg.cond(matrix) > 1e12:
+            raise InputError(f"The {name} correction matrix is singular: recalibrate.")
+        units = section.get("units", {})
+        default = {"accel": "m/s^2", "gyro": "rad/s", "mag": "1"}[name]
+        calibrated = str(units.get("calibrated", default))
+        if name == "accel":
+            radius: float | None = float(section.get("reference_norm", STANDARD_G))
+        elif name == "mag":
+            norm = section.get("reference_norm")
+            radius = (float(norm) if norm is not None
+                      else 1.0 if calibrated in UNIT_NORM else None)
+        else:
+            radius = None
+        found[name] = Triad(name=name, matrix=matrix, offset=offset,
+                            raw_unit=str(units.get("raw", "unknown")),
+                            calibrated_unit=calibrated, radius=radius)
+    return found
+
+
+def worst_error(exact: np.ndarray, target: np.ndarray) -> float:
+    """‖I − target · exact⁻¹‖₂: the largest error on the unit calibrated sphere when
+    ``target`` replaces ``exact`` (both in one unit system; shapes (3, 3))."""
+    return float(np.linalg.norm(np.eye(3) - target @ np.linalg.inv(exact), 2))
+
+
+def diagonal_part(exact: np.ndarray) -> np.ndarray:
+    """The per-axis scale a diagonal target keeps: 1 / diag(M⁻¹).
+
+    With M⁻¹ = D = diag(s)·C (C unit-diagonal, the misalignment), this keeps the scale factors
+    and drops C exactly; the error left is then ``‖I − C‖₂``.
+    """
+    return np.diag(1.0 / np.diag(np.linalg.inv(exact)))
+
+
+def symmetric_part(exact: np.ndarray) -> np.ndarray:
+    """S of the polar decomposition M = R S (R a rotation, S symmetric positive definite).
+
+    S M⁻¹ = Rᵀ, so the symmetric target returns the calibrated vector rotated by Rᵀ: its norm
+    is exact and only its direction turns, by R's angle θ (worst error 2 sin(θ/2) · r).
+    """
+    u, s, vt = np.linalg.svd(exact)
+    if np.linalg.det(u @ vt) < 0:
+        raise InputError("The mag correction includes a reflection (det M < 0): a symmetric "
+                         "soft-iron matrix cannot hold it; check the axis signs.")
+    return vt.T @ np.diag(s) @ vt
+
+
+# --------------------------------------------------------------------------- units
+
+
+def _raw_factor(triad: Triad, fmt: str, mag: str) -> float:
+    """Target raw units per fieldcal raw unit (accel m/s², gyro rad/s, mag ``mag``);
+    InputError when the raw unit has no known scale (counts)."""
+    table = {"accel": ACCEL_M_S2_PER_UNIT, "gyro": GYRO_RAD_S_PER_UNIT,
+             "mag": MAG_GAUSS_PER_UNIT}[triad.name]
+    want = {"accel": "m/s^2", "gyro": "rad/s", "mag": mag}[triad.name]
+    factor = table.get(triad.raw_unit)
+    if factor is None:
+        raise InputError(
+            f"{fmt}: the {triad.name} calibration's raw unit is '{triad.raw_unit}', but "
+            f"{fmt} corrects its driver's {want}: calibrate from a log in a physical unit, "
+            "or export to fusion, imu_tk or c-header, which take any raw unit.")
+    return factor * (1e3 if want == "mG" else 1.0)
+
+
+def _calibrated_factor(triad: Triad, fmt: str, mag: str) -> float:
+    """Target calibrated units per fieldcal calibrated unit (accel m/s², gyro rad/s)."""
+    if triad.name != "mag":
+        return 1.0
+    to_target = {"gauss": 1.0, "mG": 1e3}[mag]
+    if triad.calibrated_unit in MAG_GAUSS_PER_UNIT:
+        return MAG_GAUSS_PER_UNIT[triad.calibrated_unit] * to_target
+    if triad.calibrated_unit in UNIT_NORM:
+        # A unit-norm field gets the raw ellipsoid's mean radius, so the target sees the
+        # field strength the sensor reads (its checks compare that with the Earth's field).
+        raw = _raw_factor(triad, fmt, mag)
+        return raw * abs(np.linalg.det(np.linalg.inv(triad.matrix))) ** (1 / 3)
+    raise InputError(f"{fmt}: the mag calibration's unit '{triad.calibrated_unit}' is not a "
+                     "field unit fieldcal knows (µT, or unit norm).")
+
+
+@dataclass(frozen=True)
+class _Converted:
+    """A triad in a target's units: exact = (k_c / k_r) M, offset = k_r b."""
+
+    exact: np.ndarray
+    offset: np.ndarray
+    k_raw: float
+    k_cal: float
+
+
+def _convert(triad: Triad, fmt: str, *, mag: str = "gauss") -> _Converted:
+    k_raw = _raw_factor(triad, fmt, mag)
+    k_cal = _calibrated_factor(triad, fmt, mag)
+    return _Converted(exact=triad.matrix * (k_cal / k_raw), offset=triad.offset * k_raw,
+                      k_raw=k_raw, k_cal=k_cal)
+
+
+def _drop(triad: Triad, what: str, exact: np.ndarray, target: np.ndarray) -> Dropped | None:
+    """The Dropped record when ``target`` differs from ``exact`` beyond float32 rounding."""
+    relative = worst_error(exact, target)
+    if relative <= 1e-7:
+        return None
+    worst = relative if triad.radius is None else relative * triad.radius
+    return Dropped(triad=triad.name, what=what, worst=worst, unit=triad.calibrated_unit,
+                   radius=triad.radius)
+
+
+def _f32(value: float) -> str:
+    """A float32 target's number: 9 significant digits round-trip a float32."""
+    return f"{float(value):.9g}"
+
+
+def _c_float(value: float) -> str:
+    """A C float literal (a '.' or exponent is needed before the f suffix)."""
+    text = _f32(value)
+    return (text if "." in text or "e" in text else text + ".0") + "f"
+
+
+def _f64(value: float) -> str:
+    return repr(float(value))
+
+
+# --------------------------------------------------------------------------- exporters
+
+_AXES = "XYZ"
+
+
+def _header(doc: Mapping[str, Any], comment: str, fmt: str) -> list[str]:
+    source = f" from {doc['source']}" if doc.get("source") else ""
+    return [f"{comment} fieldcal {__version__} export --format {fmt}: calibration made by "
+            f"{doc['software']} at {doc['created']}{source}"]
+
+
+def _px4(doc: Mapping[str, Any], found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+    """QGroundControl .params: ``vehicle component name value type`` (type 9: float32).
+
+    PX4 corrects accel as (data − OFF) ⊙ SCALE (m/s²), gyro as data − OFF (rad/s), and mag as
+    S · (data − OFF) with S symmetric: diagonal SCALE, off-diagonals ODIAG X=(0,1), Y=(0,2),
+    Z=(1,2) (gauss). Source: PX4/PX4-Autopilot src/lib/sensor_calibration/Accelerometer.hpp,
+    Gyroscope.hpp, Magnetometer.hpp (Correct) and Magnetometer.cpp (set_offdiagonal).
+    """
+    lines = _header(doc, "#", "px4") + [
+        "# Load in QGroundControl: Vehicle Setup > Parameters > Tools > Load from file.",
+        "# Slot 0 (CAL_*0_*) must be the sensor's calibration slot (CAL_*0_ID); ROT none.",
+        "#", "# Vehicle-Id\tComponent-Id\tName\tValue\tType"]
+    dropped: list[Dropped] = []
+
+    def put(name: str, values: np.ndarray) -> None:
+        for axis, value in zip(_AXES, values, strict=True):
+            lines.append(f"1\t1\t{name.format(axis)}\t{_f32(value)}\t9")
+
+    for triad in found.values():
+        conv = _convert(triad, "px4")
+        if triad.name == "accel":
+            target = diagonal_part(conv.exact)
+            record = _drop(triad, "PX4 keeps only offset and per-axis scale, the "
+                           "non-orthogonality is dropped", conv.exact, target)
+            put("CAL_ACC0_{}OFF", conv.offset)
+            put("CAL_ACC0_{}SCALE", np.diag(target))
+        elif triad.name == "gyro":
+            target = np.eye(3)
+            record = _drop(triad, "PX4 keeps only the gyro offset, scale and misalignment "
+                           "are dropped", conv.exact, target)
+            put("CAL_GYRO0_{}OFF", conv.offset)
+        else:
+            target = symmetric_part(conv.exact)
+            record = _drop(triad, "PX4's soft-iron matrix is symmetric, the rotation to the "
+                           "accelerometer's frame is dropped", conv.exact, target)
+            put("CAL_MAG0_{}OFF", conv.offset)
+            put("CAL_MAG0_{}SCALE", np.diag(target))
+            put("CAL_MAG0_{}ODIAG", target[(0, 0, 1), (1, 2, 2)])
+        if record is not None:
+            dropped.append(record)
+    return {"": "\n".join(lines) + "\n"}, dropped
+
+
+def _ardupilot(doc: Mapping[str, Any],
+               found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+    """Mission Planner .param: ``NAME,VALUE`` lines.
+
+    ArduPilot corrects accel as (data − INS_ACCOFFS) ⊙ INS_ACCSCAL (m/s²), gyro as
+    data − INS_GYROFFS (rad/s): ArduPilot/ardupilot libraries/AP_InertialSensor/
+    AP_InertialSensor_Backend.cpp (_rotate_and_correct_accel/_gyro); the compass as
+    S · COMPASS_SCALE · (data + COMPASS_OFS) in milligauss, S symmetric from COMPASS_DIA and
+    COMPASS_ODI X=(0,1), Y=(0,2), Z=(1,2): libraries/AP_Compass/AP_Compass_Backend.cpp
+    (correct_field). Note the sign: COMPASS_OFS = −b.
+    """
+    lines = _header(doc, "#", "ardupilot") + [
+        "# Load in Mission Planner: Config > Full Parameter List > Load from file, then Write.",
+        "# The first IMU and the first compass; AHRS_ORIENTATION/COMPASS_ORIENT unchanged."]
+    dropped: list[Dropped] = []
+
+    def put(name: str, values: np.ndarray) -> None:
+        for axis, value in zip(_AXES, values, strict=True):
+            lines.append(f"{name}_{axis},{_f32(value)}")
+
+    for triad in found.values():
+        conv = _convert(triad, "ardupilot", mag="mG")
+        if triad.name == "accel":
+            target = diagonal_part(conv.exact)
+            record = _drop(triad, "ArduPilot keeps only offset and per-axis scale, the "
+                           "non-orthogonality is dropped", conv.exact, target)
+            put("INS_ACCOFFS", conv.offset)
+            put("INS_ACCSCAL", np.diag(target))
+        elif triad.name == "gyro":
+            target = np.eye(3)
+            record = _drop(triad, "ArduPilot keeps only the gyro offset, scale and "
+                           "misalignment are dropped", conv.exact, target)
+            put("INS_GYROFFS", conv.offset)
+        else:
+            target = symmetric_part(conv.exact)
+            record = _drop(triad, "ArduPilot's soft-iron matrix is symmetric, the rotation to "
+                           "the accelerometer's frame is dropped", conv.exact, target)
+            put("COMPASS_OFS", -conv.offset)
+            put("COMPASS_DIA", np.diag(target))
+            put("COMPASS_ODI", target[(0, 0, 1), (1, 2, 2)])
+            lines.append("COMPASS_SCALE,1")
+        if record is not None:
+            dropped.append(record)
+    return {"": "\n".join(lines) + "\n"}, dropped
+
+
+def _imu_tk(doc: Mapping[str, Any],
+            found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+    """imu_tk's CalibratedTriad text: misalignment T (9 numbers, row-major), scale K (9), bias
+    (3), whitespace-separated, as ``CalibratedTriad_::load`` reads them; it applies
+    T·K·(raw − bias). Source: imu_tk include/imu_tk/calibration.h (load, unbiasNormalize).
+    M = T·K exactly with K = diag(M) and T = M·K⁻¹ (unit diagonal). Units are fieldcal's.
+    """
+    files = {}
+    for triad in found.values():
+        scale = np.diag(np.diag(triad.matrix))
+        misalignment = triad.matrix @ np.linalg.inv(scale)
+        blocks = [misalignment, scale]
+        text = "\n\n".join("\n".join(" ".join(_f64(v) for v in row) for row in block)
+                           for block in blocks)
+        files[triad.name] = text + "\n\n" + "\n".join(_f64(v) for v in triad.offset) + "\n"
+    return files, []
+
+
+def _imu_calib(doc: Mapping[str, Any],
+               found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+    """ROS imu_calib YAML: ``SM`` (9 numbers, row-major) and ``bias`` (3); the node applies
+    SM·raw − bias to sensor_msgs/Imu's linear_acceleration (m/s²). Source: dpkoch/imu_calib
+    src/accel_calib/accel_calib.cpp (loadCalib, applyCalib). So SM = M, bias = M·b.
+    """
+    conv = _convert(found["accel"], "imu_calib")
+    bias = conv.exact @ conv.offset
+    text = "\n".join(_header(doc, "#", "imu_calib") + [
+        "SM: [" + ", ".join(_f64(v) for v in conv.exact.ravel()) + "]",
+        "bias: [" + ", ".join(_f64(v) for v in bias) + "]"]) + "\n"
+    return {"": text}, []
+
+
+_FUSION_NAMES = {"accel": "Accelerometer", "gyro": "Gyroscope", "mag": "Magnetometer"}
+
+
+def _c_matrix(matrix: np.ndarray) -> str:
+    return "{" + ", ".join("{" + ", ".join(_c_float(v) for v in row) + "}"
+                           for row in matrix) + "}"
+
+
+def _c_vector(vector: np.ndarray) -> str:
+    return "{" + ", ".join(_c_float(v) for v in vector) + "}"
+
+
+def _fusion(doc: Mapping[str, Any],
+            found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+    """C definitions of Fusion's FusionMatrix/FusionVector for FusionCalibrationInertial
+    (misalignment · ((uncalibrated − offset) ⊙ sensitivity)) and FusionCalibrationMagnetic
+    (softIron · (uncalibrated − hardIron)). Source: xioTechnologies/Fusion
+    Fusion/FusionCalibration.h (renamed FusionModel.h, FusionModelInertial/Magnetic, in later
+    versions). Fusion takes gyro in deg/s and accel in g; the raw unit is the caller's.
+    """
+    lines = ["/* " + _header(doc, "", "fusion")[0].strip() + " */",
+             "/* For xioTechnologies/Fusion: FusionCalibrationInertial(raw, ...Misalignment,",
+             " * ...Sensitivity, ...Offset) and FusionCalibrationMagnetic(raw, ...SoftIron,",
+             " * ...HardIron). Include \"Fusion.h\" first. */"]
+    for triad in found.values():
+        stem = "fieldcal" + _FUSION_NAMES[triad.name]
+        raw = f"raw {triad.raw_unit}"
+        if triad.name == "mag":
+            lines += [f"/* {raw} in, {triad.calibrated_unit} out */",
+                      f"static const FusionMatrix {stem}SoftIron = "
+                      f"{{ .array = {_c_matrix(triad.matrix)} }};",
+                      f"static const FusionVector {stem}HardIron = "
+                      f"{{ .array = {_c_vector(triad.offset)} }};"]
+            continue
+        out, factor = (("g", 1.0 / STANDARD_G) if triad.name == "accel"
+                       else ("deg/s", 180.0 / math.pi))
+        exact = triad.matrix * factor
+        sensitivity = np.diag(exact).copy()
+        misalignment = exact / sensitivity[None, :]
+        lines += [f"/* {raw} in, {out} out */",
+                  f"static const FusionMatrix {stem}Misalignment = "
+                  f"{{ .array = {_c_matrix(misalignment)} }};",
+                  f"static const FusionVector {stem}Sensitivity = "
+                  f"{{ .array = {_c_vector(sensitivity)} }};",
+                  f"static const FusionVector {stem}Offset = "
+                  f"{{ .array = {_c_vector(triad.offset)} }};"]
+    return {"": "\n".join(lines) + "\n"}, []
+
+
+def _c_header(doc: Mapping[str, Any],
+              found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+    """A dependency-free C99 header: M and b per triad and fieldcal_apply (out = M (raw − b))."""
+    lines = ["/* " + _header(doc, "", "c-header")[0].strip() + " */",
+             "#ifndef FIELDCAL_CALIBRATION_H", "#define FIELDCAL_CALIBRATION_H", "",
+             "/* calibrated = M (raw - b); M row-major. */"]
+    for triad in found.values():
+        upper = triad.name.upper()
+        lines += [f"/* {triad.name}: raw {triad.raw_unit} in, {triad.calibrated_unit} out */",
+                  f"static const float FIELDCAL_{upper}_M[3][3] = {_c_matrix(triad.matrix)};",
+                  f"static const float FIELDCAL_{upper}_B[3] = {_c_vector(triad.offset)};"]
+    lines += ["",
+              "/* out = m (raw - b); out may not alias raw. */",
+              "static inline void fieldcal_apply(const float m[3][3], const float b[3],",
+              "                                  const float raw[3], float out[3])",
+              "{",
+              "    const float d[3] = {raw[0] - b[0], raw[1] - b[1], raw[2] - b[2]};",
+              "    for (int i = 0; i < 3; i++) {",
+              "        out[i] = m[i][0] * d[0] + m[i][1] * d[1] + m[i][2] * d[2];",
+              "    }",
+              "}", "", "#endif /* FIELDCAL_CALIBRATION_H */"]
+    return {"": "\n".join(lines) + "\n"}, []
+
+
+def _json(doc: Mapping[str, Any],
+          found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+    """The calibration file itself, validated against its schema."""
+    from fieldcal.io import calfile  # noqa: PLC0415 - the schema only for this format
+
+    return {"": calfile.dumps(json.loads(json.dumps(doc)))}, []
+
+
+Exporter = Callable[[Mapping[str, Any], dict[str, Triad]], tuple[dict[str, str], list[Dropped]]]
+
+#: format -> (triads it holds, exporter)
+_EXPORTERS: dict[str, tuple[tuple[str, ...], Exporter]] = {
+    "px4": (TRIADS, _px4),
+    "ardupilot": (TRIADS, _ardupilot),
+    "imu_tk": (TRIADS, _imu_tk),
+    "imu_calib": (("accel",), _imu_calib),
+    "fusion": (TRIADS, _fusion),
+    "c-header": (TRIADS, _c_header),
+    "json": (TRIADS, _json),
+}
+
+
+def export(doc: Mapping[str, Any], fmt: str, *, strict: bool = False) -> Exported:
+    """The calibration document ``doc`` (schema-valid) in format ``fmt``.
+
+    Every term the format cannot hold is reported as a FieldcalWarning (what, and the
+    worst-case error it leaves), or with ``strict`` refused: ExportRefused. A calibration with
+    none of the triads the format holds, or a raw unit the target cannot take, is an
+    InputError.
+    """
+    if fmt not in _EXPORTERS:
+        raise InputError(f"Unknown export format '{fmt}': choose one of {', '.join(FORMATS)}.")
+    holds, exporter = _EXPORTERS[fmt]
+    present = triads(doc)
+    found = {name: triad for name, triad in present.items() if name in holds}
+    if not found:
+        raise InputError(f"{fmt} holds only {' and '.join(holds)}, and the calibration has no "
+                         f"{' or '.join(holds)} section (it holds {', '.join(present)}): "
+                         "choose another format (json, c-header, imu_tk, fusion).")
+    files, dropped = exporter(doc, found)
+    dropped = [Dropped(triad=name, what=f"{fmt} holds no {name} calibration; it is not "
+                       "exported", worst=None, unit="", radius=None)
+               for name in present if name not in holds] + dropped
+    if dropped and strict:
+        raise ExportRefused(f"{fmt} cannot hold this calibration exactly (strict): "
+                            + "; ".join(d.message(fmt) for d in dropped)
+                            + ". Export without strict to accept, or choose a format that "
+                            "holds the full matrix (json, c-header, imu_tk, fusion).")
+    for record in dropped:
+        warnings.warn(FieldcalWarning(record.message(fmt)), stacklevel=2)
+    return Exported(files=files, dropped=tuple(dropped))
+
+
+#: imu_tk's file name per triad, after the -o prefix (its test application's names).
+IMU_TK_SUFFIXES = {"accel": "_acc.calib", "gyro": "_gyro.calib", "mag": "_mag.calib"}
