@@ -183,7 +183,7 @@ def test_px4_warnings_say_what_was_dropped_and_the_error():
     assert len(text) == 3
     assert re.search(r"accel: .*non-orthogonality.* [0-9.]+ m/s\^2 over the 9\.8123 m/s\^2 "
                      r"sphere", text[0])
-    assert re.search(r"gyro: .*scale and misalignment.* % of the calibrated norm", text[1])
+    assert re.search(r"gyro: .*scale and misalignment.* [0-9.]+ % of the rate", text[1])
     assert re.search(r"mag: .*symmetric.* [0-9.]+ uT over the 48\.5 uT sphere", text[2])
 
 

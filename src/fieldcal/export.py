@@ -108,7 +108,8 @@ class Dropped:
             return f"{fmt}: {self.triad}: {self.what}."
         if self.radius is None:
             return (f"{fmt}: {self.triad}: {self.what}; worst-case error "
-                    f"{100 * self.worst:.3g} % of the calibrated norm")
+                    f"{100 * self.worst:.3g} % of the "
+                    f"{'rate' if self.triad == 'gyro' else 'calibrated norm'}")
         return (f"{fmt}: {self.triad}: {self.what}; worst-case error {self.worst:.3g} "
                 f"{self.unit} over the {self.radius:.6g} {self.unit} sphere "
                 f"({100 * self.worst / self.radius:.3g} %)")
