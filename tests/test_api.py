@@ -92,11 +92,11 @@ LAYERS = {
     "stats": 1, "gravity": 1, "io.files": 1, "io._schema_v1": 1,
     "units": 2, "model": 2, "ellipsoid": 2, "io.calfile": 2,
     "recording": 3, "accel": 3, "static": 3, "simulate": 3,
-    "io.csv": 4, "coverage": 4, "points": 4, "gyro": 4,
+    "io.csv": 4, "coverage": 4, "points": 4, "gyro": 4, "mag": 4,
     "calibration": 5,
-    "pipeline": 6, "io.apply": 6,
-    "api": 7, "report": 7,
-    "cli": 8,
+    "pipeline": 6, "io.apply": 6, "export": 6,
+    "api": 7, "report": 7, "batch": 8,
+    "cli": 9,
 }
 
 

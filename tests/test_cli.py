@@ -342,7 +342,7 @@ def test_existing_calibration_is_replaced(sim, tmp_path, capsys):
     (["calibrate", "LOG", "--min-pose", "inf"], r"--min-pose must be between"),
     (["calibrate", "LOG", "--accel-noise", "1e300"], r"--accel-noise must be a noise level"),
     (["calibrate", "LOG", "--sensors", "mag"], r"log.csv has no mag to calibrate"),
-    (["calibrate", "LOG", "--sensors", "compass"], r"Cannot calibrate compass: fieldcal calibrates"),
+    (["calibrate", "LOG", "--sensors", "compass"], r"Cannot calibrate compass: fieldcal"),
     (["calibrate", "LOG", "--columns", "ax"], r"--columns expects NAME=HEADER"),
     (["calibrate", "LOG", "--columns", "ax=acc_x"], r"no column acc_x"),
     (["inspect", "LOG", "--rate", "-1"], r"sample rate must be positive"),

@@ -72,9 +72,15 @@ def document(*, mag: bool = True, accel_units: str = "g") -> dict:
     gyro = GyroResult.from_dict(gyro_section(GYRO_M, GYRO_B, "deg/s"))
     doc = Calibration(sensors={"accel": accel, "gyro": gyro}, source="log.csv").to_dict()
     if mag:
-        doc["sensors"]["mag"] = {
-            "units": {"raw": "gauss", "calibrated": "uT"}, "reference_norm": FIELD_UT,
-            "correction": {"matrix": MAG_M.tolist(), "offset": MAG_B.tolist()}}
+        from fieldcal.calibration import MagCoverage, MagQuality, MagResult
+
+        doc["sensors"]["mag"] = MagResult(
+            correction=MAG_M, offset=MAG_B, units="gauss", calibrated_units="uT",
+            reference_norm=FIELD_UT, reference="given", aligned=True,
+            offset_sigma=np.zeros(3), correction_sigma=np.zeros((3, 3)),
+            quality=MagQuality(spread=0.01, cross_validated=0.011, before=0.2, samples=500,
+                               method="lg", coverage=MagCoverage(share=0.9, verdict="good"))
+        ).to_dict()
     calfile.validate(doc)
     return doc
 
