@@ -537,7 +537,10 @@ def _run(argv: list[str] | None) -> int:
         warnings.simplefilter("always", FieldcalWarning)
         warnings.showwarning = _show_warning
         try:
-            cli.main(args=argv, prog_name="fieldcal", standalone_mode=False)
+            # Without standalone mode click returns an Exit's status (batch calibrate's).
+            status = cli.main(args=argv, prog_name="fieldcal", standalone_mode=False)
+            if isinstance(status, int):
+                return status
         except click.exceptions.Exit as done:
             return int(done.exit_code)
         except click.exceptions.NoArgsIsHelpError:
