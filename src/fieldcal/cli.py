@@ -285,10 +285,58 @@ def _finite(ctx: click.Context, param: click.Parameter, value: float | None) -> 
 @click.option("--bursty", type=int, default=0,
               help="Stamp samples in bursts of about this many (USB/BLE loggers); 0: off.")
 @click.option("--no-gyro", is_flag=True, help="Leave out the gyro columns.")
+@click.option("--no-accel", is_flag=True,
+              help="Leave out the accel columns (the recording is the same).")
+@click.option("--tumble", "motion", flag_value="tumble", default="poses",
+              help="After the rest, one continuous slow tumble instead of static poses.")
+@click.option("--tumble-coverage", default="sphere", show_default=True,
+              type=click.Choice(["sphere", "cap", "yaw"]),
+              help="What the tumble covers: the sphere, a --cap, or yaw within --tilt.")
+@click.option("--tumble-duration", "tumble_s", type=float, default=60.0, show_default=True,
+              help="Seconds of tumbling.")
+@click.option("--tumble-turns", type=float, default=8.0, show_default=True,
+              help="Turns of the spiral swept by 'up' during the tumble.")
+@click.option("--cap", "cap_deg", type=float, default=60.0, show_default=True,
+              help="Half-angle in degrees of --poses cap and --tumble-coverage cap.")
+@click.option("--tilt", "tilt_deg", type=float, default=3.0, show_default=True,
+              help="Hand-placement tilt of the fixed pose sets and of --tumble-coverage yaw, "
+              "degrees.")
+@click.option("--mag", "with_mag", is_flag=True,
+              help="Add magnetometer columns mx,my,mz (implied by any --mag-* option).")
+@click.option("--mag-field", "mag_field_uT", type=float, callback=_finite, metavar="UT",
+              help="Earth field norm, uT [default: 50].")
+@click.option("--mag-dip", "mag_dip_deg", type=float, callback=_finite, metavar="DEG",
+              help="Inclination, degrees, positive down [default: 60].")
+@click.option("--mag-declination", "mag_declination_deg", type=float, callback=_finite,
+              metavar="DEG", help="Declination, degrees east [default: 0].")
+@click.option("--mag-hard-iron", "mag_hard_iron_uT", type=_Floats(3, "HX,HY,HZ"),
+              help="Hard iron, uT [default: 12,-30,45].")
+@click.option("--mag-soft-iron", "mag_soft_iron", type=_Floats(3, "S1,S2,S3"),
+              help="Principal scales of the symmetric soft iron [default: 1.12,0.93,1].")
+@click.option("--mag-soft-iron-axes", "mag_soft_iron_axes_deg", type=_Floats(3, "RX,RY,RZ"),
+              help="Rotation vector of the soft iron's axes, degrees [default: 20,-35,50].")
+@click.option("--mag-alignment", "mag_alignment_deg", type=_Floats(3, "RX,RY,RZ"),
+              help="Rotation vector, degrees, from the accel platform frame to the mag's "
+              "[default: 1,-0.8,2].")
+@click.option("--mag-noise", "mag_noise_uT", type=float, callback=_finite, metavar="UT",
+              help="Mag white noise per sample, uT [default: 0.3].")
+@click.option("--mag-units", type=click.Choice(["uT", "gauss", "counts"]),
+              help="Unit of the mag columns (counts are integers) [default: uT].")
+@click.option("--mag-counts-per-ut", "mag_counts_per_uT", type=float, callback=_finite,
+              help="Mag sensitivity of --mag-units counts, counts per uT [default: 6.667].")
+@click.option("--mag-offset", type=float, callback=_finite,
+              help="Zero offset added to the mag readings, raw units [default: 0].")
+@click.option("--mag-quantum", type=float, callback=_finite,
+              help="Mag LSB in raw units [default: 0, or 1 for counts].")
+@click.option("--mag-bursts", type=int, help="Outlier bursts: runs of samples with an extra "
+              "field (a motor) [default: 0].")
+@click.option("--mag-burst-samples", type=int, help="Samples (rows) per burst [default: 100].")
+@click.option("--mag-burst-field", "mag_burst_uT", type=float, callback=_finite, metavar="UT",
+              help="Norm of a burst's extra field, uT [default: 40].")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--overwrite", is_flag=True, help="Replace the output files if they exist.")
-def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, overwrite: bool,
-                     **opts: Any) -> None:
+def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, no_accel: bool,
+                     with_mag: bool, overwrite: bool, **opts: Any) -> None:
     """Write a simulated recording (or point set) with known truth."""
     import json
 
@@ -307,8 +355,13 @@ def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, ove
                  "gyro_bias_rad_s"):
         if opts[name] is None:
             opts.pop(name)
+    mag_opts = {name[len("mag_"):]: opts.pop(name) for name in list(opts)
+                if name.startswith("mag_")}
+    mag_opts = {name: value for name, value in mag_opts.items() if value is not None}
     try:
-        config = sim.SimConfig(gyro=not no_gyro, point_set="n_points" in opts, **opts)
+        mag = sim.MagConfig(**mag_opts) if with_mag or mag_opts else None
+        config = sim.SimConfig(gyro=not no_gyro, accel=not no_accel, mag=mag,
+                               point_set="n_points" in opts, **opts)
     except ValueError as err:
         message = str(err)
         for name, option in _SIM_OPTIONS.items():
@@ -316,22 +369,25 @@ def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, ove
         raise InputError(f"simulate: {message} Fix the option (see fieldcal simulate --help)."
                          ) from err
     result = sim.simulate(config, np.random.default_rng(seed))
-    columns, names = [result.accel_raw], ["ax", "ay", "az"]
-    if result.t_s is not None:
-        columns.insert(0, result.t_s[:, None])
-        names.insert(0, "t")
-    if result.gyro_raw is not None:
-        columns.append(result.gyro_raw)
-        names += ["gx", "gy", "gz"]
+    columns: list[np.ndarray] = []
+    names: list[str] = []
+    for triad, raw in (("t", None if result.t_s is None else result.t_s[:, None]),
+                       ("a", result.accel_raw), ("g", result.gyro_raw), ("m", result.mag_raw)):
+        if raw is not None:
+            columns.append(raw)
+            names += ["t"] if triad == "t" else [triad + axis for axis in "xyz"]
     from fieldcal.io.apply import format_rows
 
     write_atomic(target, ",".join(names) + "\n" + format_rows(np.hstack(columns)),
                  replace=overwrite)
     write_atomic(truth_target, json.dumps(result.truth(), indent=2) + "\n", replace=overwrite)
+    rows = len(columns[-1])
     if result.holds is None:
-        made = f"{len(result.accel_raw)} points"
+        made = f"{rows} points"
+    elif config.motion == "tumble":
+        made = f"{rows} samples, tumbling"
     else:
-        made = f"{len(result.accel_raw)} samples, {len(result.holds)} poses"
+        made = f"{rows} samples, {len(result.holds)} poses"
     click.echo(f"wrote {target} ({made}) and {truth_target}")
 
 
@@ -346,7 +402,20 @@ _SIM_OPTIONS = {"n_poses": "--n-poses", "hold_s": "--hold", "rate_hz": "--rate",
                 "point_set": "--points", "point_spread": "--point-spread",
                 "point_outliers": "--point-outliers", "bursty": "--bursty",
                 "gyro_scale": "--gyro-scale", "gyro_misalignment": "--gyro-misalignment",
-                "gyro_noise_rad_s": "--gyro-noise", "gyro_bias_rad_s": "--gyro-bias"}
+                "gyro_noise_rad_s": "--gyro-noise", "gyro_bias_rad_s": "--gyro-bias",
+                "accel": "--no-accel", "gyro": "--no-gyro", "mag": "--mag",
+                "motion": "--tumble", "tumble_coverage": "--tumble-coverage",
+                "tumble_s": "--tumble-duration", "tumble_turns": "--tumble-turns",
+                "cap_deg": "--cap", "tilt_deg": "--tilt",
+                "mag.field_uT": "--mag-field", "mag.dip_deg": "--mag-dip",
+                "mag.declination_deg": "--mag-declination",
+                "mag.hard_iron_uT": "--mag-hard-iron", "mag.soft_iron": "--mag-soft-iron",
+                "mag.soft_iron_axes_deg": "--mag-soft-iron-axes",
+                "mag.alignment_deg": "--mag-alignment", "mag.noise_uT": "--mag-noise",
+                "mag.units": "--mag-units", "mag.counts_per_uT": "--mag-counts-per-ut",
+                "mag.offset": "--mag-offset", "mag.quantum": "--mag-quantum",
+                "mag.bursts": "--mag-bursts", "mag.burst_samples": "--mag-burst-samples",
+                "mag.burst_uT": "--mag-burst-field"}
 
 
 class _Terminated(BaseException):

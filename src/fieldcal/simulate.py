@@ -18,6 +18,17 @@ unit diagonal, off-diagonal terms from ``gyro_misalignment``) and ``k`` the raw 
 accelerometer's platform frame, so ``C_g`` holds the gyro's non-orthogonality and its rotation
 against the accelerometer alike.
 
+A magnetometer (``SimConfig.mag``, off by default) sees the Earth field, a fixed vector of norm
+``field_uT`` and inclination ``dip_deg`` in the world frame, in the same attitude:
+``raw_m = round_q(k·(D_m·R_ma·(R(t)ᵀ m + e(t)) + h) + n_m) + offset_m``, with ``D_m`` the
+symmetric soft iron, ``R_ma`` the rotation from the accelerometer's platform frame to the
+magnetometer's, ``h`` the hard iron (µT), ``e`` the extra field of outlier bursts (a motor
+switched on: fixed in the body while it lasts) and ``k`` the raw units per µT.
+
+Besides static poses joined by moves, a recording can be one continuous slow tumble
+(``motion="tumble"``) after the initial rest, over the whole sphere, a cap, or yaw with a small
+tilt (partial coverage).
+
 The simulator can reproduce the pitfalls of docs/method.md: degenerate pose sets
 (faces, corners, caps), slow creep that looks static to a variance detector, knocks inside a
 hold, holds noisier than the rest, quantised and saturated readings; and the layouts of real
@@ -45,14 +56,20 @@ __all__ = [
     "COUNTS_PER_DPS",
     "COUNTS_PER_G",
     "EARTH_RATE_RAD_S",
+    "MAG_COUNTS_PER_UT",
+    "MAG_UNITS",
+    "MOTIONS",
     "POINT_SPREADS",
     "POSE_SETS",
+    "TUMBLE_COVERAGES",
+    "MagConfig",
     "SimConfig",
     "Simulation",
     "default_accel_model",
     "pose_directions",
     "raw_per_m_s2",
     "raw_per_rad_s",
+    "raw_per_uT",
     "simulate",
 ]
 
@@ -67,6 +84,14 @@ EARTH_RATE_RAD_S = 7.292115e-5
 COUNTS_PER_G = 2048.0
 #: Default sensitivity of the gyro "counts" unit: a ±250 °/s, 16-bit part (131 LSB per °/s).
 COUNTS_PER_DPS = 131.0
+#: Raw magnetometer units of the simulator: µT, gauss (100 µT) and counts.
+MAG_UNITS = ("uT", "gauss", "counts")
+#: Default sensitivity of the magnetometer "counts" unit: 0.15 µT per LSB (a 16-bit AK8963).
+MAG_COUNTS_PER_UT = 1.0 / 0.15
+#: How a recording moves: static poses joined by moves, or one continuous tumble.
+MOTIONS = ("poses", "tumble")
+#: What a tumble covers: the whole sphere, a cap about +z, or yaw with a small tilt.
+TUMBLE_COVERAGES = ("sphere", "cap", "yaw")
 
 _Z = np.array([0.0, 0.0, 1.0])
 
@@ -117,6 +142,30 @@ def raw_per_rad_s(units: str, counts_per_dps: float = COUNTS_PER_DPS) -> float:
     if units == "counts":
         return counts_per_dps / GYRO_RAD_S_PER_UNIT["deg/s"]
     raise ValueError(f"Expected `gyro_units` to be one of {GYRO_UNITS}, got {units!r}.")
+
+
+def raw_per_uT(units: str, counts_per_uT: float = MAG_COUNTS_PER_UT) -> float:
+    """Sensitivity of a magnetometer raw unit, raw units per µT.
+
+    Parameters
+    ----------
+    units : {"uT", "gauss", "counts"}
+        ``"counts"`` is ``counts_per_uT`` counts per µT.
+    counts_per_uT : float, optional
+        Sensitivity of ``"counts"``; the default is 0.15 µT per LSB.
+
+    Returns
+    -------
+    float
+        Raw units per µT.
+    """
+    if units == "uT":
+        return 1.0
+    if units == "gauss":
+        return 0.01
+    if units == "counts":
+        return counts_per_uT
+    raise ValueError(f"Expected `mag.units` to be one of {MAG_UNITS}, got {units!r}.")
 
 
 def default_accel_model(units: str = "m/s^2", counts_per_g: float = COUNTS_PER_G) -> AccelModel:
@@ -319,6 +368,126 @@ def _point_directions(spread: str, n: int, rng: np.random.Generator) -> np.ndarr
 
 # -- configuration and result --------------------------------------------------------------
 @dataclass(frozen=True, kw_only=True)
+class MagConfig:
+    """The simulated magnetometer and the field it sees (see the module docstring).
+
+    Fields are in µT and degrees unless named otherwise; the raw readings are in ``units``.
+
+    Parameters
+    ----------
+    field_uT : float
+        Norm of the Earth field, µT.
+    dip_deg : float
+        Inclination, degrees in [−90, 90], positive when the field points below the horizon
+        (northern hemisphere).
+    declination_deg : float
+        Declination, degrees east of north; only the heading of the field in the world frame.
+    hard_iron_uT : tuple of float
+        Hard iron ``h``, µT, mag sensor frame; it may be much larger than the field.
+    soft_iron : tuple of float
+        Principal scales of the symmetric soft iron ``D_m``, dimensionless; their ratio is the
+        axis ratio of the ellipsoid of raw readings.
+    soft_iron_axes_deg : tuple of float
+        Rotation vector, degrees, of the principal axes: ``D_m = Q·diag(soft_iron)·Qᵀ`` with
+        ``Q = Exp(soft_iron_axes_deg)``.
+    alignment_deg : tuple of float
+        Rotation vector, degrees, of ``R_ma``: platform frame of the accelerometer to the
+        magnetometer's frame (a small rotation when mounted on one board).
+    noise_uT : float
+        White noise per sample and axis, µT.
+    units : {"uT", "gauss", "counts"}
+        Raw unit; counts are rounded to integers.
+    counts_per_uT : float
+        Sensitivity of ``"counts"``, counts per µT.
+    offset : float
+        Zero offset added after quantisation, raw units.
+    quantum : float
+        LSB, raw units; readings are rounded to multiples of it (counts: to integers when 0).
+    bursts : int
+        Number of outlier bursts: contiguous runs of samples (rows of a point set) with an
+        extra field, never in the initial rest.
+    burst_samples : int
+        Length of a burst, samples (rows).
+    burst_uT : float
+        Norm of the extra field of a burst, µT, platform frame, a random direction each.
+    """
+
+    field_uT: float = 50.0
+    dip_deg: float = 60.0
+    declination_deg: float = 0.0
+    hard_iron_uT: tuple[float, float, float] = (12.0, -30.0, 45.0)
+    soft_iron: tuple[float, float, float] = (1.12, 0.93, 1.0)
+    soft_iron_axes_deg: tuple[float, float, float] = (20.0, -35.0, 50.0)
+    alignment_deg: tuple[float, float, float] = (1.0, -0.8, 2.0)
+    noise_uT: float = 0.3
+    units: str = "uT"
+    counts_per_uT: float = MAG_COUNTS_PER_UT
+    offset: float = 0.0
+    quantum: float = 0.0
+    bursts: int = 0
+    burst_samples: int = 100
+    burst_uT: float = 40.0
+
+    def __post_init__(self) -> None:
+        for name in ("hard_iron_uT", "soft_iron", "soft_iron_axes_deg", "alignment_deg"):
+            value = tuple(float(x) for x in getattr(self, name))
+            if len(value) != 3 or not all(math.isfinite(x) for x in value):
+                raise ValueError(f"Expected `mag.{name}` to have 3 values, all finite, got "
+                                 f"{getattr(self, name)}.")
+            object.__setattr__(self, name, value)
+        raw_per_uT(self.units)
+        for name in ("field_uT", "counts_per_uT", "burst_samples"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"Expected `mag.{name}` > 0, got {value}.")
+        for name in ("noise_uT", "quantum", "bursts", "burst_uT"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"Expected `mag.{name}` >= 0, got {value}.")
+        if min(self.soft_iron) <= 0:
+            raise ValueError(f"Expected positive `mag.soft_iron` scales, got {self.soft_iron}.")
+        if not -90.0 <= self.dip_deg <= 90.0:
+            raise ValueError(f"Expected `mag.dip_deg` in [-90, 90], got {self.dip_deg}.")
+        for name in ("declination_deg", "offset"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"Expected a finite `mag.{name}`, got {getattr(self, name)}.")
+
+    @property
+    def raw_per_uT(self) -> float:
+        """Sensitivity ``k`` of ``units``, raw units per µT."""
+        return raw_per_uT(self.units, self.counts_per_uT)
+
+    @property
+    def field_world_uT(self) -> np.ndarray:
+        """The Earth field (3,), µT, world frame (x east, y north, z up)."""
+        dip, declination = math.radians(self.dip_deg), math.radians(self.declination_deg)
+        horizontal = self.field_uT * math.cos(dip)
+        return np.array([horizontal * math.sin(declination), horizontal * math.cos(declination),
+                         -self.field_uT * math.sin(dip)])
+
+    @property
+    def soft_iron_matrix(self) -> np.ndarray:
+        """``D_m`` (3, 3), symmetric positive definite, dimensionless."""
+        q = _rotation_matrix(np.radians(self.soft_iron_axes_deg))
+        return (q * np.array(self.soft_iron)) @ q.T
+
+    @property
+    def alignment_matrix(self) -> np.ndarray:
+        """``R_ma`` (3, 3): platform-frame vectors to the magnetometer's frame."""
+        return _rotation_matrix(np.radians(self.alignment_deg))
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """The whole ``k·D_m·R_ma`` (3, 3), raw units per µT, platform frame in."""
+        return self.raw_per_uT * self.soft_iron_matrix @ self.alignment_matrix
+
+    @property
+    def offset_raw(self) -> np.ndarray:
+        """The whole offset ``k·h + offset`` (3,), raw units."""
+        return self.raw_per_uT * np.array(self.hard_iron_uT) + self.offset
+
+
+@dataclass(frozen=True, kw_only=True)
 class SimConfig:
     """What to simulate. Durations in seconds, rates in Hz, angles in degrees unless named.
 
@@ -437,6 +606,25 @@ class SimConfig:
         bursts of K/2 to 3K/2 (uniform, mean K) and every sample of a burst gets the true
         time of its last sample, so most stamp differences are 0 while the span over the count
         still gives ``rate_hz``.
+    accel : bool
+        Write the accelerometer. False leaves it out of the output only: it is still simulated,
+        so the other triads are those of the same recording with it.
+    mag : MagConfig or None
+        Also simulate a magnetometer (None, the default: no magnetometer).
+    motion : {"poses", "tumble"}
+        ``"poses"``: static holds joined by moves. ``"tumble"``: after the initial rest
+        (``rest_s``), one continuous slow rotation of ``tumble_s`` seconds (see
+        :func:`simulate`); holds, creep, knocks and noisy holds do not apply, ``hand_tremor_m_s2``
+        does.
+    tumble_coverage : {"sphere", "cap", "yaw"}
+        What the platform's 'up' sweeps during a tumble: the whole sphere, the cap within
+        ``cap_deg`` of +z (heading turning twice), or within ``tilt_deg`` of +z while the
+        heading turns twice (a vehicle or a turntable).
+    tumble_s : float
+        Duration of the tumble, s.
+    tumble_turns : float
+        Turns of the spiral swept by 'up' during a tumble; its turns are 180°/``tumble_turns``
+        apart on the sphere.
     """
 
     poses: str = "faces-corners"
@@ -480,6 +668,12 @@ class SimConfig:
     point_spread: str = "random"
     point_outliers: int = 0
     bursty: int = 0
+    accel: bool = True
+    mag: MagConfig | None = None
+    motion: str = "poses"
+    tumble_coverage: str = "sphere"
+    tumble_s: float = 60.0
+    tumble_turns: float = 8.0
 
     def __post_init__(self) -> None:
         raw_per_m_s2(self.accel_units)  # validates the unit
@@ -525,10 +719,44 @@ class SimConfig:
             raise ValueError(f"Expected positive `gyro_scale`, got {self.gyro_scale}.")
         if self.poses not in POSE_SETS:
             raise ValueError(f"Expected `poses` to be one of {POSE_SETS}, got {self.poses!r}.")
+        self._check_new_triads()
         if self.point_set:
             self._check_point_set()
         else:
             self._check_timeline()
+        if self.mag is not None:
+            self._check_bursts(self.mag)
+
+    def _check_new_triads(self) -> None:
+        if self.mag is not None and not isinstance(self.mag, MagConfig):
+            raise ValueError(f"Expected `mag` to be a MagConfig or None, got "
+                             f"{type(self.mag).__name__}.")
+        if not (self.accel or self.gyro or self.mag is not None):
+            raise ValueError("Expected at least one triad (`accel`, `gyro` or `mag`), got none.")
+        if self.motion not in MOTIONS:
+            raise ValueError(f"Expected `motion` to be one of {MOTIONS}, got {self.motion!r}.")
+        if self.tumble_coverage not in TUMBLE_COVERAGES:
+            raise ValueError(f"Expected `tumble_coverage` to be one of {TUMBLE_COVERAGES}, got "
+                             f"{self.tumble_coverage!r}.")
+        for name in ("tumble_s", "tumble_turns"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"Expected `{name}` > 0, got {getattr(self, name)}.")
+        if self.motion == "tumble":
+            if self.point_set:
+                raise ValueError("Expected `motion` = 'poses' with `point_set` (a point set "
+                                 "has no motion), got 'tumble'.")
+            for name in ("creep_poses", "disturbed_poses", "noisy_poses"):
+                if getattr(self, name):
+                    raise ValueError(f"Expected `{name}` = 0 with `motion` = 'tumble' (a tumble "
+                                     f"has no holds but the rest), got {getattr(self, name)}.")
+
+    def _check_bursts(self, mag: MagConfig) -> None:
+        rows = self.n_points if self.point_set else (
+            round(self.duration_s * self.rate_hz) - round(self.rest_s * self.rate_hz))
+        if mag.bursts * mag.burst_samples > rows:
+            raise ValueError(f"Expected `mag.bursts` x `mag.burst_samples` <= {rows} (the "
+                             f"samples after the initial rest), got {mag.bursts} x "
+                             f"{mag.burst_samples}.")
 
     def _check_timeline(self) -> None:
         if self.point_outliers:
@@ -564,9 +792,11 @@ class SimConfig:
 
     @property
     def pose_count(self) -> int:
-        """Number of poses P: holds, or rows of a point set."""
+        """Number of poses P: holds (1 for a tumble: its rest), or rows of a point set."""
         if self.point_set:
             return self.n_points
+        if self.motion == "tumble":
+            return 1
         if self.poses in _FIXED_SETS:
             return _fixed_set_size(self.poses)
         return int(self.n_poses)  # type: ignore[arg-type]  # validated in __post_init__
@@ -600,6 +830,8 @@ class SimConfig:
         """Length of the recording, s (0 for a point set)."""
         if self.point_set:
             return 0.0
+        if self.motion == "tumble":
+            return self.rest_s + self.tumble_s
         return self.rest_s + self.pose_count * self.hold_s + (self.pose_count - 1) * self.move_s
 
 
@@ -615,8 +847,9 @@ class Simulation:
     t_s : numpy.ndarray, shape (N,), or None
         Time stamps, s. Sample i is taken at i / ``config.rate_hz``; that is its stamp unless
         ``config.bursty``, where it is the time of the last sample of its burst.
-    accel_raw : numpy.ndarray, shape (N, 3)
-        Accelerometer readings, raw units (``config.accel_units``), sensor frame.
+    accel_raw : numpy.ndarray, shape (N, 3), or None
+        Accelerometer readings, raw units (``config.accel_units``), sensor frame; None when
+        ``config.accel`` is False.
     gyro_raw : numpy.ndarray, shape (N, 3), or None
         Gyroscope readings, raw units (``config.gyro_units``), sensor frame; None when
         ``config.gyro`` is False.
@@ -642,12 +875,19 @@ class Simulation:
         platform frame at the move's end to the one at its start, so it takes the 'up' at the
         end of the move (``directions[k + 1]``) to the 'up' at its start, and the body rate
         integrated over the move (Earth rate aside) is this rotation. None for a point set.
+    mag_raw : numpy.ndarray, shape (N, 3), or None
+        Magnetometer readings, raw units (``config.mag.units``), mag sensor frame; None without
+        ``config.mag``.
+    mag_bursts : numpy.ndarray, shape (K, 2), int, or None
+        ``[first, end)`` rows of each outlier burst, in order; None without ``config.mag``.
+    mag_burst_uT : numpy.ndarray, shape (K, 3), or None
+        The extra field of each burst, µT, platform frame; None without ``config.mag``.
     config : SimConfig
         What was simulated.
     """
 
     t_s: np.ndarray | None
-    accel_raw: np.ndarray
+    accel_raw: np.ndarray | None
     gyro_raw: np.ndarray | None
     holds: np.ndarray | None
     directions: np.ndarray
@@ -658,6 +898,9 @@ class Simulation:
     outliers: np.ndarray
     motion_rotvecs: np.ndarray | None
     config: SimConfig
+    mag_raw: np.ndarray | None = None
+    mag_bursts: np.ndarray | None = None
+    mag_burst_uT: np.ndarray | None = None
 
     def truth(self) -> dict:
         """The known truth as plain JSON values (dicts, lists, str, float, int, bool, None).
@@ -681,13 +924,24 @@ class Simulation:
             was made), None for a point set. ``holds_s`` (None for a point set),
             ``directions``, ``creeping``, ``disturbed``, ``bump_start_s`` (None for
             undisturbed holds), ``noisy``, ``outliers``, and ``config``: every SimConfig field
-            (the accel model as its named parameters, infinities as None).
+            (the accel model as its named parameters, infinities as None). ``accel`` is None
+            when ``config.accel`` is False. ``mag`` (only with ``config.mag``): units,
+            ``raw_per_uT``, ``counts_per_uT`` (None unless counts), ``zero_offset``,
+            ``field_norm_uT``, ``dip_deg``, ``declination_deg``, ``field_world_uT``, the
+            correction to µT (``matrix`` M and ``offset`` b, which includes ``zero_offset``; M
+            is ``(k·D_m·R_ma)⁻¹``, aligned to the accel platform frame, when the accelerometer
+            is written, else the symmetric ``(k·D_m)⁻¹``, the frame noted in ``frame``),
+            ``symmetric_matrix`` and ``aligned_matrix`` (both Ms), the model (``hard_iron``
+            raw, ``soft_iron`` k·D_m raw per µT, ``alignment`` R_ma, ``matrix`` k·D_m·R_ma),
+            ``noise_std`` and ``quantum`` in raw units, and ``outliers``: ``rows`` [first, end)
+            and ``start_s``/``end_s`` (None for a point set) of each burst and its
+            ``field_uT`` (platform frame).
         """
         cfg = self.config
         model = cfg.raw_accel_model
         k_accel = raw_per_m_s2(cfg.accel_units, cfg.accel_counts_per_g)
         accel_noise_std = cfg.accel_noise * k_accel
-        accel = {
+        accel: dict | None = {
             "units": {"raw": cfg.accel_units, "calibrated": "m/s^2"},
             "counts_per_g": cfg.accel_counts_per_g if cfg.accel_units == "counts" else None,
             "zero_offset": float(cfg.accel_offset),
@@ -720,12 +974,14 @@ class Simulation:
                 "noise_std": k * cfg.gyro_noise_rad_s,
                 "earth_rate_rad_s": EARTH_RATE_RAD_S if cfg.earth_rate else 0.0,
             }
+        if not cfg.accel:
+            accel = None
         timestamps = None
         if not cfg.point_set:
             timestamps = {"rate_hz": float(cfg.rate_hz), "bursty": cfg.bursty,
                           "stamp": "time of the last sample of its burst" if cfg.bursty
                           else "i / rate_hz"}
-        return {
+        truth = {
             "accel": accel,
             "gyro": gyro,
             "timestamps": timestamps,
@@ -743,11 +999,50 @@ class Simulation:
             "config": {f.name: _json_value(getattr(cfg, f.name))
                        for f in dataclasses.fields(cfg)},
         }
+        if cfg.mag is not None:
+            # Only with a magnetometer, so that recordings without one keep their truth.
+            truth["mag"] = self._mag_truth(cfg.mag)
+        return truth
+
+    def _mag_truth(self, mag: MagConfig) -> dict:
+        assert self.mag_bursts is not None and self.mag_burst_uT is not None
+        k = mag.raw_per_uT
+        aligned = np.linalg.inv(mag.matrix)
+        symmetric = np.linalg.inv(k * mag.soft_iron_matrix)
+        timed = self.t_s is not None
+        rate = self.config.rate_hz
+        return {
+            "units": {"raw": mag.units, "calibrated": "uT"},
+            "raw_per_uT": k,
+            "counts_per_uT": mag.counts_per_uT if mag.units == "counts" else None,
+            "zero_offset": float(mag.offset),
+            "field_norm_uT": float(mag.field_uT),
+            "dip_deg": float(mag.dip_deg),
+            "declination_deg": float(mag.declination_deg),
+            "field_world_uT": mag.field_world_uT.tolist(),
+            "frame": "accel platform" if self.config.accel else "symmetric",
+            "correction": {"matrix": (aligned if self.config.accel else symmetric).tolist(),
+                           "offset": mag.offset_raw.tolist()},
+            "aligned_matrix": aligned.tolist(),
+            "symmetric_matrix": symmetric.tolist(),
+            "model": {"hard_iron": mag.offset_raw.tolist(),
+                      "soft_iron": (k * mag.soft_iron_matrix).tolist(),
+                      "alignment": mag.alignment_matrix.tolist(), "matrix": mag.matrix.tolist()},
+            "noise_std": k * mag.noise_uT,
+            "quantum": float(mag.quantum),
+            "outliers": [
+                {"rows": [int(first), int(end)],
+                 "start_s": float(first / rate) if timed else None,
+                 "end_s": float(end / rate) if timed else None, "field_uT": extra.tolist()}
+                for (first, end), extra in zip(self.mag_bursts, self.mag_burst_uT, strict=True)],
+        }
 
 
 def _json_value(value: object) -> object:
     if isinstance(value, AccelModel):
         return dict(zip(PARAMETER_NAMES, value.as_vector().tolist(), strict=True))
+    if isinstance(value, MagConfig):
+        return {f.name: _json_value(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, tuple):
         return [_json_value(v) for v in value]
     if isinstance(value, float) and not math.isfinite(value):
@@ -818,6 +1113,161 @@ def _bursty_stamps(n: int, config: SimConfig, rng: np.random.Generator) -> np.nd
     return np.minimum(ends[burst] - 1, n - 1) / config.rate_hz
 
 
+def _mag_reading(mag: MagConfig, field_body_uT: np.ndarray, first: int,
+                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Raw magnetometer readings of the true field (N, 3), µT, platform frame.
+
+    Returns the readings (N, 3), the ``[first, end)`` rows of the bursts (K, 2), placed at
+    random without overlap in rows ``first`` onwards, and their extra fields (K, 3), µT.
+    """
+    n, length = len(field_body_uT), mag.burst_samples
+    # K blocks among the free rows: K sorted distinct slots, each block shifting the next.
+    slots = np.sort(rng.choice(n - first - mag.bursts * length + mag.bursts, size=mag.bursts,
+                               replace=False))
+    starts = first + slots + np.arange(mag.bursts) * (length - 1)
+    bursts = np.column_stack([starts, starts + length]).astype(int)
+    extra = mag.burst_uT * _unit(rng.standard_normal((mag.bursts, 3)))
+    field = field_body_uT.copy()
+    for (start, end), vector in zip(bursts, extra, strict=True):
+        field[start:end] += vector
+    raw = field @ mag.matrix.T + mag.raw_per_uT * np.array(mag.hard_iron_uT)
+    if mag.noise_uT:
+        raw += mag.raw_per_uT * mag.noise_uT * rng.standard_normal(raw.shape)
+    quantum = mag.quantum or (1.0 if mag.units == "counts" else 0.0)
+    if quantum:
+        raw = quantum * np.round(raw / quantum)
+    if mag.offset:
+        raw += mag.offset
+    return raw, bursts, extra.reshape(-1, 3)
+
+
+def _tumble_path(config: SimConfig, lam: np.ndarray,
+                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """'Up' in the platform frame (M, 3) and heading (M,), rad, along a tumble at ``lam``.
+
+    ``lam`` in [0, 1] is the fraction of the path done. 'Up' runs along a spiral of
+    ``tumble_turns`` turns from +z (polar angle proportional to ``lam``, so the speed stays
+    bounded at the poles), to −z for the sphere, to ``cap_deg`` for the cap, and wobbles
+    within ``tilt_deg`` for yaw; the heading adds a slow random swing (and two turns for the
+    cap and yaw), so that a fixed field is seen from every side the coverage allows.
+    """
+    top = {"sphere": math.pi, "cap": math.radians(config.cap_deg),
+           "yaw": math.radians(config.tilt_deg)}[config.tumble_coverage]
+    phase = rng.uniform(0.0, 2.0 * math.pi, size=2)
+    if config.tumble_coverage == "yaw":
+        polar = top * 0.5 * (1.0 - np.cos(6.0 * math.pi * lam + phase[1]))
+    else:
+        polar = top * lam
+    azimuth = 2.0 * math.pi * config.tumble_turns * lam
+    up = np.column_stack([np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth),
+                          np.cos(polar)])
+    if config.tumble_coverage == "sphere":
+        turn = _rotation_matrix(_rotvec(_unit(rng.standard_normal(4))))
+    else:
+        turn = _rotation_matrix(rng.uniform(-math.pi, math.pi) * _Z)
+    turns = 0.0 if config.tumble_coverage == "sphere" else 2.0
+    heading = (2.0 * math.pi * turns * lam
+               + 0.5 * math.pi * np.sin(6.0 * math.pi * lam + phase[0]))
+    return up @ turn.T, heading
+
+
+def _tumble_progress(t: np.ndarray, duration: float) -> np.ndarray:
+    """Fraction of the path done at ``t`` (s) in [0, duration]: constant speed between
+    raised-cosine ramps of min(2 s, duration/4) at both ends, so the motion starts and ends
+    at rest without steps in the gyro."""
+    ramp = min(2.0, duration / 4.0)
+
+    def ramped(x: np.ndarray) -> np.ndarray:
+        return x / 2.0 - ramp / (2.0 * math.pi) * np.sin(math.pi * x / ramp)
+
+    done = np.where(t < ramp, ramped(np.minimum(t, ramp)), ramp / 2.0 + (t - ramp))
+    end = duration - t
+    total = duration - ramp
+    done = np.where(end < ramp, total - ramped(np.clip(end, 0.0, ramp)), done)
+    return np.clip(done / total, 0.0, 1.0)
+
+
+def _tumble_orientations(ups: np.ndarray, heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Platform → world rotations (M, 3, 3) along a path of 'up' and heading, and the body
+    rotation vectors (M − 1, 3), rad, from each sample to the next.
+
+    Each step turns the platform by the smallest rotation taking the next 'up' onto the
+    current one, then by the heading change about world up, so the path is continuous even
+    through 'up' = −z, where a closed form from 'up' alone is not.
+    """
+    nxt, cur = ups[1:], ups[:-1]
+    cross = np.cross(nxt, cur)
+    sin = np.linalg.norm(cross, axis=1)
+    angle = np.arctan2(sin, np.sum(nxt * cur, axis=1))
+    axis = cross / np.where(sin > 0, sin, 1.0)[:, None]
+    yaw = np.diff(heading)
+    # Quaternions of the heading turn (about 'up', in the body) and of the tilt step.
+    q_yaw = np.column_stack([np.cos(yaw / 2), cur * np.sin(yaw / 2)[:, None]])
+    q_tilt = np.column_stack([np.cos(angle / 2), axis * np.sin(angle / 2)[:, None]])
+    w = q_yaw[:, 0] * q_tilt[:, 0] - np.sum(q_yaw[:, 1:] * q_tilt[:, 1:], axis=1)
+    v = (q_yaw[:, :1] * q_tilt[:, 1:] + q_tilt[:, :1] * q_yaw[:, 1:]
+         + np.cross(q_yaw[:, 1:], q_tilt[:, 1:]))
+    steps = np.column_stack([w, v])
+    half = np.linalg.norm(v, axis=1)
+    rotvecs = v * (2.0 * np.arctan2(half, w) / np.where(half > 0, half, 1.0))[:, None]
+    q = np.empty((len(ups), 4))
+    q[0] = _quaternion_product(_quaternion(heading[0] * _Z),
+                               _quaternion(_rotvec_between(ups[0], _Z)))
+    for i, step in enumerate(steps.tolist()):
+        # Plain floats: this is the one sequential loop of a tumble.
+        pw, px, py, pz = q[i]
+        sw, sx, sy, sz = step
+        q[i + 1] = (pw * sw - px * sx - py * sy - pz * sz, pw * sx + sw * px + py * sz - pz * sy,
+                    pw * sy + sw * py + pz * sx - px * sz, pw * sz + sw * pz + px * sy - py * sx)
+    q = _unit(q)
+    w, x, y, z = q.T
+    rotations = np.stack([
+        np.column_stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)]),
+        np.column_stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)]),
+        np.column_stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]),
+    ], axis=1)
+    return rotations, rotvecs
+
+
+def _simulate_tumble(config: SimConfig, model: AccelModel,
+                     rng: np.random.Generator) -> Simulation:
+    """The initial rest, then one continuous tumble; see :func:`simulate`."""
+    n = int(round(config.duration_s * config.rate_hz))
+    t_s = np.arange(n) / config.rate_hz
+    lam = _tumble_progress(np.maximum(t_s - config.rest_s, 0.0), config.tumble_s)
+    ups, heading = _tumble_path(config, lam, rng)
+    heading += rng.uniform(-math.pi, math.pi)
+    rotations, rotvecs = _tumble_orientations(ups, heading)
+    # Row vectors: v @ R is Rᵀ v, the world vector seen from the platform.
+    accel_world = np.tile([0.0, 0.0, config.gravity_m_s2], (n, 1))
+    if config.hand_tremor_m_s2:
+        accel_world += config.hand_tremor_m_s2 * rng.standard_normal((n, 3))
+    specific_force = np.einsum("ni,nij->nj", accel_world, rotations)
+    accel_noise_raw = config.accel_noise * raw_per_m_s2(config.accel_units,
+                                                        config.accel_counts_per_g)
+    accel_raw = _accel_reading(config, model, specific_force, accel_noise_raw, rng)
+    gyro_raw = None
+    if config.gyro:
+        # The rate at a sample: the mean of the steps on either side, O(dt²) for this motion.
+        steps = np.vstack([np.zeros(3), rotvecs, np.zeros(3)]) * config.rate_hz
+        omega = 0.5 * (steps[:-1] + steps[1:]) + _earth_rate_world(config) @ rotations
+        gyro_raw = _gyro_reading(config, omega, config.gyro_noise_rad_s, rng)
+    if config.bursty:
+        t_s = _bursty_stamps(n, config, rng)
+    mag_raw = bursts = extra = None
+    if config.mag is not None:
+        field = config.mag.field_world_uT @ rotations
+        mag_raw, bursts, extra = _mag_reading(config.mag, field,
+                                              int(round(config.rest_s * config.rate_hz)), rng)
+    none = np.zeros(1, dtype=bool)
+    return _readonly(Simulation(
+        t_s=t_s, accel_raw=accel_raw if config.accel else None, gyro_raw=gyro_raw,
+        holds=np.array([[0.0, config.rest_s]]), directions=ups[:1].copy(), creeping=none,
+        disturbed=none.copy(), bump_start_s=np.full(1, np.nan), noisy=none.copy(),
+        outliers=none.copy(), motion_rotvecs=np.empty((0, 3)), config=config,
+        mag_raw=mag_raw, mag_bursts=bursts, mag_burst_uT=extra))
+
+
 def _simulate_points(config: SimConfig, model: AccelModel,
                      rng: np.random.Generator) -> Simulation:
     """One static sample per orientation, untimed; see :func:`simulate`."""
@@ -834,20 +1284,30 @@ def _simulate_points(config: SimConfig, model: AccelModel,
     accel_noise_raw = config.accel_noise * raw_per_m_s2(config.accel_units,
                                                         config.accel_counts_per_g)
     accel_raw = _accel_reading(config, model, specific_force, accel_noise_raw, rng)
-    gyro_raw = None
+    gyro_raw = heading = None
+    # A row's orientation: heading about world up, then the tilt taking up onto its 'up'.
+    tilts = [_rotation_matrix(_rotvec_between(_Z, up)) for up in ups]
     if config.gyro:
         # At rest the gyro reads the Earth rate, which depends on the heading too: a random one.
         earth_world = _earth_rate_world(config)
         heading = rng.uniform(-math.pi, math.pi, size=n)
         earth_level = _rotate(_Z, -heading, np.tile(earth_world, (n, 1)))
-        omega = np.array([_rotation_matrix(_rotvec_between(_Z, up)) @ e
-                          for up, e in zip(ups, earth_level, strict=True)])
+        omega = np.array([tilt @ e for tilt, e in zip(tilts, earth_level, strict=True)])
         gyro_raw = _gyro_reading(config, omega, config.gyro_noise_rad_s, rng)
+    mag_raw = bursts = extra = None
+    if config.mag is not None:
+        if heading is None:
+            heading = rng.uniform(-math.pi, math.pi, size=n)
+        field_level = _rotate(_Z, -heading, np.tile(config.mag.field_world_uT, (n, 1)))
+        field = np.array([tilt @ f for tilt, f in zip(tilts, field_level, strict=True)])
+        mag_raw, bursts, extra = _mag_reading(config.mag, field, 0, rng)
     none = np.zeros(n, dtype=bool)
     return _readonly(Simulation(
-        t_s=None, accel_raw=accel_raw, gyro_raw=gyro_raw, holds=None, directions=ups,
-        creeping=none, disturbed=none.copy(), bump_start_s=np.full(n, np.nan),
-        noisy=none.copy(), outliers=outliers, motion_rotvecs=None, config=config))
+        t_s=None, accel_raw=accel_raw if config.accel else None, gyro_raw=gyro_raw,
+        holds=None, directions=ups, creeping=none, disturbed=none.copy(),
+        bump_start_s=np.full(n, np.nan), noisy=none.copy(), outliers=outliers,
+        motion_rotvecs=None, config=config, mag_raw=mag_raw, mag_bursts=bursts,
+        mag_burst_uT=extra))
 
 
 def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
@@ -885,6 +1345,8 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
     assert model is not None  # resolved by SimConfig.__post_init__
     if config.point_set:
         return _simulate_points(config, model, rng)
+    if config.motion == "tumble":
+        return _simulate_tumble(config, model, rng)
     ups = pose_directions(config.poses, config.n_poses, rng, cap_deg=config.cap_deg,
                           tilt_deg=config.tilt_deg)
     p = len(ups)
@@ -916,6 +1378,8 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
 
     accel_raw = np.empty((n, 3))
     gyro_raw = np.empty((n, 3)) if config.gyro else None
+    field_world = None if config.mag is None else config.mag.field_world_uT
+    field_body = np.empty((n, 3)) if config.mag is not None else None
 
     def fill(segment: int, r_start: np.ndarray, axis: np.ndarray, angle: np.ndarray,
              rate: np.ndarray, accel_world: np.ndarray, gyro_noise_rad_s: float) -> None:
@@ -929,6 +1393,8 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
             omega = rate[:, None] * axis + _rotate(axis, -angle, np.tile(earth_world @ r_start,
                                                                          (m, 1)))
             gyro_raw[rows] = _gyro_reading(config, omega, gyro_noise_rad_s, rng)
+        if field_body is not None:
+            field_body[rows] = _rotate(axis, -angle, np.tile(field_world @ r_start, (m, 1)))
 
     def segment_time(segment: int) -> np.ndarray:
         return t_s[first_sample[segment]:first_sample[segment + 1]] - edges[segment]
@@ -987,8 +1453,14 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
 
     if config.bursty:
         t_s = _bursty_stamps(n, config, rng)
+    mag_raw = bursts = extra = None
+    if config.mag is not None and field_body is not None:
+        # Drawn last, so that adding a magnetometer leaves the other triads as they were.
+        mag_raw, bursts, extra = _mag_reading(config.mag, field_body,
+                                              int(round(config.rest_s * config.rate_hz)), rng)
     holds = np.column_stack([edges[0::2], edges[1::2]])
     return _readonly(Simulation(
-        t_s=t_s, accel_raw=accel_raw, gyro_raw=gyro_raw, holds=holds, directions=directions,
-        creeping=creeping, disturbed=disturbed, bump_start_s=bump_start_s, noisy=noisy,
-        outliers=np.zeros(p, dtype=bool), motion_rotvecs=motion_rotvecs, config=config))
+        t_s=t_s, accel_raw=accel_raw if config.accel else None, gyro_raw=gyro_raw, holds=holds,
+        directions=directions, creeping=creeping, disturbed=disturbed, bump_start_s=bump_start_s,
+        noisy=noisy, outliers=np.zeros(p, dtype=bool), motion_rotvecs=motion_rotvecs,
+        config=config, mag_raw=mag_raw, mag_bursts=bursts, mag_burst_uT=extra))
