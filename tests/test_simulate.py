@@ -15,6 +15,7 @@ from fieldcal.model import AccelModel
 from fieldcal.simulate import (
     EARTH_RATE_RAD_S,
     POSE_SETS,
+    MagConfig,
     SimConfig,
     Simulation,
     default_accel_model,
@@ -771,3 +772,205 @@ def test_cli_gyro_defaults_are_the_simulators(tmp_path) -> None:
         # The help states the default that the option leaves to SimConfig.
         text = ",".join(f"{x:g}" for x in value) if isinstance(value, tuple) else f"{value:g}"
         assert f"[default: {text}]" in (options[name].help or ""), name
+
+
+# -- magnetometer and tumbling -------------------------------------------------------------
+#: Noise-free magnetometer: its readings are exact functions of the attitude.
+CLEAN_MAG = MagConfig(noise_uT=0.0)
+
+
+def mag_calibrated(sim: Simulation, matrix: str = "correction") -> np.ndarray:
+    """M·(raw − b) with the truth's correction (or its "aligned_matrix"/"symmetric_matrix")."""
+    truth = json.loads(json.dumps(sim.truth()))["mag"]
+    m = np.array(truth["correction"]["matrix"] if matrix == "correction" else truth[matrix])
+    return (sim.mag_raw - np.array(truth["correction"]["offset"])) @ m.T
+
+
+def dip_deg(mag: np.ndarray, accel: np.ndarray) -> np.ndarray:
+    """Inclination of each mag vector below the plane normal to the specific force."""
+    cos = np.sum(mag * accel, axis=1) / np.linalg.norm(mag, axis=1) / np.linalg.norm(accel, axis=1)
+    return np.degrees(np.arcsin(-cos))
+
+
+@pytest.mark.parametrize("layout", [
+    dict(), dict(motion="tumble"), dict(motion="tumble", tumble_coverage="cap"),
+    dict(motion="tumble", tumble_coverage="yaw"), dict(point_set=True, n_points=300),
+    dict(point_set=True, n_points=50, gyro=False)])
+def test_mag_truth_gives_the_field_norm_and_dip(layout: dict) -> None:
+    mag = dataclasses.replace(CLEAN_MAG, field_uT=48.0, dip_deg=-35.0, declination_deg=12.0)
+    sim = run(7, **CLEAN, **layout, mag=mag, rest_s=1.0, hold_s=2.0, tumble_s=20.0)
+    calibrated = mag_calibrated(sim)
+    np.testing.assert_allclose(np.linalg.norm(calibrated, axis=1), 48.0, rtol=1e-12)
+    # Aligned to the accel platform frame: the angle to gravity is the dip, whatever the attitude.
+    np.testing.assert_allclose(dip_deg(calibrated, sim.config.accel_model.apply(sim.accel_raw)),
+                               -35.0, atol=1e-9)
+    # Without R_ma the frame is the magnetometer's: the dip is off by up to the alignment.
+    symmetric = mag_calibrated(sim, "symmetric_matrix")
+    np.testing.assert_allclose(np.linalg.norm(symmetric, axis=1), 48.0, rtol=1e-12)
+    off = np.abs(dip_deg(symmetric, sim.config.accel_model.apply(sim.accel_raw)) + 35.0)
+    assert 0.3 < off.max() < np.linalg.norm(mag.alignment_deg) + 1e-9
+
+
+def test_mag_leaves_the_other_triads_as_they_were() -> None:
+    plain, with_mag = run(3, bursty=4), run(3, bursty=4, mag=MagConfig(bursts=2))
+    np.testing.assert_array_equal(plain.accel_raw, with_mag.accel_raw)
+    np.testing.assert_array_equal(plain.gyro_raw, with_mag.gyro_raw)
+    np.testing.assert_array_equal(plain.t_s, with_mag.t_s)
+    assert "mag" not in plain.truth() and plain.mag_raw is None
+    points = run(3, point_set=True), run(3, point_set=True, mag=MagConfig())
+    np.testing.assert_array_equal(points[0].gyro_raw, points[1].gyro_raw)
+
+
+def test_mag_only_log_is_the_same_recording_with_a_symmetric_truth() -> None:
+    full = run(5, mag=MagConfig(), motion="tumble", tumble_s=10.0)
+    alone = run(5, mag=MagConfig(), motion="tumble", tumble_s=10.0, accel=False)
+    assert alone.accel_raw is None
+    np.testing.assert_array_equal(alone.mag_raw, full.mag_raw)
+    np.testing.assert_array_equal(alone.gyro_raw, full.gyro_raw)
+    alone = run(5, mag=MagConfig(), motion="tumble", tumble_s=10.0, accel=False, gyro=False)
+    assert alone.accel_raw is None and alone.gyro_raw is None
+    truth = alone.truth()
+    assert truth["accel"] is None and truth["mag"]["frame"] == "symmetric"
+    matrix = np.array(truth["mag"]["correction"]["matrix"])
+    np.testing.assert_allclose(matrix, matrix.T, atol=1e-15)
+    np.testing.assert_allclose(matrix, truth["mag"]["symmetric_matrix"])
+    assert full.truth()["mag"]["correction"]["matrix"] == full.truth()["mag"]["aligned_matrix"]
+    with pytest.raises(ValueError, match="at least one triad"):
+        SimConfig(accel=False, gyro=False)
+
+
+def test_mag_noise_units_quantisation_and_offset() -> None:
+    base = dict(hard_iron_uT=(400.0, -250.0, 600.0), soft_iron=(1.5, 0.5, 1.0))
+    sim = run(2, **CLEAN, mag=MagConfig(**base, noise_uT=0.4, units="gauss"))
+    clean = run(2, **CLEAN, mag=MagConfig(**base, noise_uT=0.0, units="gauss"))
+    # The noise is the sensor's, in raw units per axis (the correction then shapes it).
+    assert sim.truth()["mag"]["noise_std"] == pytest.approx(0.004)
+    np.testing.assert_allclose(np.std(sim.mag_raw - clean.mag_raw, axis=0), 0.004, rtol=0.05)
+    # The raw ellipsoid has the axis ratio asked for, around a hard iron of 15 field norms.
+    axes = np.linalg.svd(np.linalg.inv(sim.truth()["mag"]["correction"]["matrix"]),
+                         compute_uv=False)
+    assert axes.max() / axes.min() == pytest.approx(3.0)
+    assert np.all(np.abs(sim.mag_raw.mean(axis=0)) > 2.0)  # gauss: 200 µT
+    np.testing.assert_allclose(clean.mag_raw, 0.01 * run(2, **CLEAN, mag=MagConfig(
+        **base, noise_uT=0.0)).mag_raw, rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(mag_calibrated(clean), axis=1), 50.0, rtol=1e-12)
+    counts = run(2, **CLEAN, mag=MagConfig(**base, noise_uT=0.0, units="counts", offset=32768.0))
+    assert np.all(counts.mag_raw == np.round(counts.mag_raw))
+    assert counts.truth()["mag"]["correction"]["offset"][0] == pytest.approx(
+        400.0 / 0.15 + 32768.0)
+    # Rounding to 0.15 µT per count leaves at most half a count per axis.
+    error = np.abs(np.linalg.norm(mag_calibrated(counts), axis=1) - 50.0)
+    assert 0.0 < error.max() < 0.5 * math.sqrt(3) * 0.15 / 0.5
+    coarse = run(2, **CLEAN, mag=MagConfig(noise_uT=0.0, quantum=0.5))
+    np.testing.assert_allclose(coarse.mag_raw / 0.5, np.round(coarse.mag_raw / 0.5), atol=1e-9)
+
+
+@pytest.mark.parametrize("layout", [dict(), dict(motion="tumble", tumble_s=20.0),
+                                    dict(point_set=True, n_points=400, point_spread="path")])
+def test_mag_bursts_are_where_the_truth_says(layout: dict) -> None:
+    mag = MagConfig(noise_uT=0.0, bursts=3, burst_samples=40, burst_uT=25.0)
+    sim = run(4, **CLEAN, **layout, mag=mag)
+    truth = sim.truth()["mag"]["outliers"]
+    rows = np.array([o["rows"] for o in truth])
+    assert len(rows) == 3 and np.all(rows[:, 1] - rows[:, 0] == 40)
+    assert np.all(rows[1:, 0] >= rows[:-1, 1])  # in order, never overlapping
+    first = 0 if sim.t_s is None else round(sim.config.rest_s * sim.config.rate_hz)
+    assert rows[0, 0] >= first
+    inside = np.zeros(len(sim.mag_raw), dtype=bool)
+    for start, end in rows:
+        inside[start:end] = True
+    clean = run(4, **CLEAN, **layout, mag=dataclasses.replace(mag, burst_uT=0.0))
+    extra = mag_calibrated(sim) - mag_calibrated(clean)
+    np.testing.assert_allclose(extra[~inside], 0.0, atol=1e-9)
+    for outlier, (start, end) in zip(truth, rows, strict=True):
+        np.testing.assert_allclose(extra[start:end], np.tile(outlier["field_uT"], (40, 1)),
+                                   atol=1e-9)
+        assert np.linalg.norm(outlier["field_uT"]) == pytest.approx(25.0)
+        if sim.t_s is not None:
+            assert outlier["start_s"] == pytest.approx(start / sim.config.rate_hz)
+    with pytest.raises(ValueError, match="mag.bursts"):
+        SimConfig(point_set=True, n_points=100, mag=MagConfig(bursts=2, burst_samples=60))
+
+
+@pytest.mark.parametrize("coverage,limit_deg", [("sphere", 180.0), ("cap", 40.0), ("yaw", 5.0)])
+def test_tumble_covers_what_it_is_asked_to(coverage: str, limit_deg: float) -> None:
+    layout = dict(motion="tumble", tumble_coverage=coverage, cap_deg=40.0, tilt_deg=5.0,
+                  rate_hz=25.0)
+    sim = run(6, **CLEAN, **layout)
+    assert len(sim.t_s) == round((sim.config.rest_s + 60.0) * 25.0)
+    up = _unit_rows(sim.config.accel_model.apply(sim.accel_raw))
+    tilt = np.degrees(np.arccos(np.clip(up[:, 2], -1.0, 1.0)))
+    if coverage == "sphere":
+        # Every octant visited, the directions spread in every axis.
+        octants = {tuple(row) for row in (up > 0).astype(int)}
+        assert len(octants) == 8
+        assert np.linalg.eigvalsh(up.T @ up / len(up)).min() > 0.15
+    else:
+        assert tilt.max() <= limit_deg + 1e-6 and tilt.max() > 0.9 * limit_deg
+        # The heading turns: the horizontal field is seen from every side.
+        field = _unit_rows(mag_calibrated(run(6, **CLEAN, **layout, mag=CLEAN_MAG)))
+        azimuth = np.degrees(np.arctan2(field[:, 1], field[:, 0]))
+        assert np.ptp(np.sort(azimuth)) > 350 and np.diff(np.sort(azimuth)).max() < 10
+    # A slow rotation: under 60 °/s, continuous, starting and ending at rest (Earth rate).
+    rate = np.linalg.norm(sim.gyro_raw - np.array(sim.config.gyro_bias_rad_s), axis=1)
+    assert np.degrees(rate).max() < 60.0
+    assert np.degrees(np.abs(np.diff(rate))).max() < 2.5  # °/s per sample at 25 Hz
+    assert np.degrees(rate[-1]) < 0.1 and np.degrees(rate[: 25 * 5]).max() < 0.01
+
+
+def test_tumble_gyro_integrates_to_the_attitude() -> None:
+    sim = run(8, **CLEAN, motion="tumble", tumble_s=20.0, earth_rate=False)
+    omega = sim.gyro_raw - np.array(sim.config.gyro_bias_rad_s)
+    up = _unit_rows(sim.config.accel_model.apply(sim.accel_raw))
+    r = np.eye(3)  # platform at the start -> platform now, integrated on the mean rate
+    for k in range(len(omega) - 1):
+        r = r @ rotation_matrix(0.5 * (omega[k] + omega[k + 1]) / sim.config.rate_hz)
+    # 'up' now is the start's 'up' seen from the platform now.
+    assert angle_deg(r.T @ up[0], up[-1]) < 0.05
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def test_cli_writes_a_mag_only_tumble(tmp_path, capsys) -> None:
+    from fieldcal.cli import run as cli_run
+
+    log, truth_path = tmp_path / "m.csv", tmp_path / "m.json"
+    assert cli_run(["simulate", "-o", str(log), "--truth", str(truth_path), "--tumble",
+                    "--tumble-duration", "10", "--no-accel", "--no-gyro", "--mag-units",
+                    "counts", "--mag-offset", "32768", "--mag-bursts", "1", "--mag-field",
+                    "47.5", "--mag-dip", "64", "--mag-hard-iron", "300,-120,80"]) == 0
+    assert "tumbling" in capsys.readouterr().out
+    header = log.read_text().splitlines()[0]
+    assert header == "t,mx,my,mz"
+    data = np.loadtxt(log, delimiter=",", skiprows=1)
+    truth = json.loads(truth_path.read_text())
+    mag = truth["mag"]
+    assert (mag["field_norm_uT"], mag["dip_deg"], mag["units"]["raw"]) == (47.5, 64.0, "counts")
+    assert truth["config"]["mag"]["hard_iron_uT"] == [300.0, -120.0, 80.0]
+    assert len(mag["outliers"]) == 1 and mag["frame"] == "symmetric"
+    start, end = mag["outliers"][0]["rows"]
+    calibrated = (data[:, 1:] - mag["correction"]["offset"]) @ np.array(
+        mag["correction"]["matrix"]).T
+    norm = np.delete(np.linalg.norm(calibrated, axis=1), np.s_[start:end])
+    assert np.abs(norm - 47.5).max() < 3.0  # 0.3 µT noise, 0.15 µT counts
+    assert np.abs(norm.mean() - 47.5) < 0.05
+
+
+def test_cli_mag_with_accel_and_points(tmp_path, capsys) -> None:
+    from fieldcal.cli import run as cli_run
+
+    log, truth_path = tmp_path / "p.csv", tmp_path / "p.json"
+    assert cli_run(["simulate", "-o", str(log), "--truth", str(truth_path), "--points", "80",
+                    "--mag", "--no-gyro"]) == 0
+    assert log.read_text().splitlines()[0] == "ax,ay,az,mx,my,mz"
+    truth = json.loads(truth_path.read_text())
+    assert truth["mag"]["frame"] == "accel platform"
+    assert truth["config"]["mag"] == json.loads(json.dumps(dataclasses.asdict(MagConfig())))
+    assert cli_run(["simulate", "-o", str(tmp_path / "x.csv"), "--truth",
+                    str(tmp_path / "x.json"), "--mag-dip", "95"]) == 2
+    assert "--mag-dip in [-90, 90], got 95.0" in capsys.readouterr().err
+    assert cli_run(["simulate", "-o", str(tmp_path / "x.csv"), "--truth",
+                    str(tmp_path / "x.json"), "--tumble", "--creep", "1"]) == 2
+    assert "--creep = 0 with --tumble" in capsys.readouterr().err
