@@ -446,6 +446,10 @@ class MagConfig:
                 raise ValueError(f"Expected `mag.{name}` >= 0, got {value}.")
         if min(self.soft_iron) <= 0:
             raise ValueError(f"Expected positive `mag.soft_iron` scales, got {self.soft_iron}.")
+        for name in ("bursts", "burst_samples"):
+            if getattr(self, name) != int(getattr(self, name)):
+                raise ValueError(f"Expected a whole number `mag.{name}`, got "
+                                 f"{getattr(self, name)}.")
         if not -90.0 <= self.dip_deg <= 90.0:
             raise ValueError(f"Expected `mag.dip_deg` in [-90, 90], got {self.dip_deg}.")
         for name in ("declination_deg", "offset"):
@@ -754,9 +758,9 @@ class SimConfig:
         rows = self.n_points if self.point_set else (
             round(self.duration_s * self.rate_hz) - round(self.rest_s * self.rate_hz))
         if mag.bursts * mag.burst_samples > rows:
+            where = "rows of the point set" if self.point_set else "samples after the rest"
             raise ValueError(f"Expected `mag.bursts` x `mag.burst_samples` <= {rows} (the "
-                             f"samples after the initial rest), got {mag.bursts} x "
-                             f"{mag.burst_samples}.")
+                             f"{where}), got {mag.bursts} x {mag.burst_samples}.")
 
     def _check_timeline(self) -> None:
         if self.point_outliers:
