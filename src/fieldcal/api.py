@@ -251,13 +251,19 @@ def _reference_field(field: float | None, latitude: float | None, longitude: flo
         return pipeline.UNIT_FIELD
     if latitude is None:
         raise InputError(f"{option('longitude')} needs {option('latitude')} too.")
-    from fieldcal import geomag  # noqa: PLC0415 - only when the field is computed
+    import datetime  # noqa: PLC0415 - only when the field is computed
 
-    computed = geomag.reference_field(latitude, longitude, altitude or 0.0, date)
+    from fieldcal import geomag  # noqa: PLC0415
+
+    try:
+        day = datetime.date.fromisoformat(date) if date else datetime.date.today()
+    except ValueError as err:
+        raise InputError(f"{option('date')} takes a date as YYYY-MM-DD, got {date!r}.") from err
+    computed = geomag.reference_field(latitude, longitude, altitude or 0.0, day)
     return pipeline.ReferenceField(
         norm=computed.norm_uT, units="uT",
         reference=f"{computed.model} at {latitude:g}°, {longitude:g}°, "
-                  f"{altitude or 0.0:g} m on {computed.date}")
+                  f"{altitude or 0.0:g} m on {day.isoformat()}")
 
 
 def _recording(data: Recording | str | Path | np.ndarray, *, rate_hz: float | None,
