@@ -1,0 +1,221 @@
+"""ROS bags, read with rosbags (``pip install 'fieldcal[ros]'``).
+
+Reads ROS 1 bags (``.bag``), ROS 2 bags (a folder with ``metadata.yaml`` and its sqlite3
+``.db3`` or ``.mcap`` storage) and standalone MCAP files of ROS 2 messages:
+
+=========================== ===================== =========================================
+message                     triads                unit
+=========================== ===================== =========================================
+``sensor_msgs/msg/Imu``     accel, gyro           m/s^2 (linear_acceleration),
+                                                  rad/s (angular_velocity)
+``sensor_msgs/msg/MagneticField``  mag            µT (``uT``): ROS gives tesla, converted
+                                                  here (× 1e6) to the unit magnetometer
+                                                  calibrations are read in
+=========================== ===================== =========================================
+
+``topic`` names the topics to read, comma-separated: at most one Imu topic and one
+MagneticField topic (``"/imu/data,/imu/mag"``). By default the bag's Imu topic and its
+MagneticField topic are read, each when there is exactly one; a bag with two topics of a type
+needs ``topic`` (the error lists them). ROS has no sensor instances: ``instance`` is refused.
+
+Time is each message's header stamp (``sec + nanosec·1e-9``, seconds in the clock of the
+driver, usually Unix time), not the time the bag recorded it. An Imu topic and a MagneticField
+topic are on their own stamps, so they are joined onto the Imu's time base: the field is
+interpolated linearly at the Imu stamps, and Imu samples before the first or after the last
+field sample are dropped (see ``fieldcal.io._streams``). Messages are deserialised as they
+are iterated and handed out in chunks, so a long bag costs memory in proportion to a chunk.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fieldcal.errors import FormatError, InputError
+from fieldcal.io._streams import Merger, choices, library
+from fieldcal.recording import Chunk, Recording
+
+IMU = "sensor_msgs/msg/Imu"
+MAGNETIC_FIELD = "sensor_msgs/msg/MagneticField"
+#: µT per tesla.
+UT_PER_TESLA = 1e6
+
+_MCAP_MAGIC = b"\x89MCAP"
+_ROS1_MAGIC = b"#ROSBAG V2.0"
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+def _rosbags() -> Any:
+    return library("rosbags", "rosbags", "ros", "ROS bags and MCAP files")
+
+
+def _open(path: Path) -> tuple[Any, Any, bool]:
+    """(reader, typestore, ros1) for ``path``; the reader is not opened yet."""
+    _rosbags()
+    from rosbags.rosbag1 import Reader as Reader1  # noqa: PLC0415 - optional library
+    from rosbags.rosbag2 import Reader as Reader2  # noqa: PLC0415
+    from rosbags.typesys import Stores, get_typestore  # noqa: PLC0415
+
+    if not path.exists():
+        raise InputError(f"{path} does not exist.")
+    if path.is_dir():
+        return Reader2(path), get_typestore(Stores.LATEST), False
+    with path.open("rb") as stream:
+        magic = stream.read(16)
+    if magic.startswith(_ROS1_MAGIC):
+        return Reader1(path), get_typestore(Stores.ROS1_NOETIC), True
+    if magic.startswith(_MCAP_MAGIC):
+        return Reader2(path), get_typestore(Stores.LATEST), False
+    if magic.startswith(_SQLITE_MAGIC):
+        raise FormatError(f"{path} is the storage file of a ROS 2 bag: give the bag's folder "
+                          "(the one with metadata.yaml) instead.")
+    raise FormatError(f"{path} is neither a ROS 1 bag, a ROS 2 bag folder nor an MCAP file.")
+
+
+def _broken(path: Path, err: Exception) -> FormatError:
+    detail = str(err).splitlines()[0] if str(err) else type(err).__name__
+    repair = ("reindex it (rosbag reindex)" if path.suffix == ".bag" else
+              "recover it (mcap recover)" if path.suffix == ".mcap" else
+              "reindex it (ros2 bag reindex)")
+    return FormatError(f"{path} is truncated or corrupt ({detail}): {repair} or record it "
+                       "again.")
+
+
+def _errors() -> tuple[type[Exception], ...]:
+    """What rosbags and its storage raise on a broken bag."""
+    from rosbags.rosbag1 import ReaderError as Reader1Error  # noqa: PLC0415
+    from rosbags.rosbag2 import ReaderError as Reader2Error  # noqa: PLC0415
+
+    storage: tuple[type[Exception], ...] = ()
+    try:  # rosbags reads sqlite3 storage with apsw
+        import apsw  # noqa: PLC0415
+
+        storage = (apsw.Error,)
+    except ImportError:
+        pass
+    return (Reader1Error, Reader2Error, sqlite3.Error, *storage, struct.error, EOFError,
+            ValueError, KeyError, IndexError, AssertionError, OSError)
+
+
+def topics(path: Path) -> dict[str, str]:
+    """Topics of the bag fieldcal reads (Imu and MagneticField) -> their message type."""
+    reader, _, _ = _open(path)
+    try:
+        with reader:
+            return {c.topic: c.msgtype for c in reader.connections
+                    if c.msgtype in (IMU, MAGNETIC_FIELD)}
+    except _errors() as err:
+        raise _broken(path, err) from err
+
+
+def _choose(path: Path, found: dict[str, str], topic: str | None) -> dict[str, str]:
+    """Triad group ("imu"/"mag") -> topic, as :func:`read` documents."""
+    of_type = {kind: [name for name, msgtype in found.items() if msgtype == kind]
+               for kind in (IMU, MAGNETIC_FIELD)}
+    if topic is None:
+        for kind, names in of_type.items():
+            if len(names) > 1:
+                raise InputError(f"{path} has {len(names)} {kind.rsplit('/', 1)[1]} topics "
+                                 f"({choices(names)}): pass --topic to choose one (the IMU "
+                                 "and magnetometer topics comma-separated).")
+        chosen = {kind: names[0] for kind, names in of_type.items() if names}
+        if not chosen:
+            raise FormatError(f"{path} has no sensor_msgs/Imu or MagneticField topic; its "
+                              f"topics are not sensor data fieldcal reads.")
+        return chosen
+    chosen = {}
+    for name in (part.strip() for part in topic.split(",")):
+        if name not in found:
+            raise InputError(f"{path} has no Imu or MagneticField topic {name!r}; those it has: "
+                             f"{choices(found)}.")
+        if found[name] in chosen:
+            raise InputError(f"--topic names two {found[name].rsplit('/', 1)[1]} topics "
+                             f"({chosen[found[name]]!r}, {name!r}): give at most one of each.")
+        chosen[found[name]] = name
+    return chosen
+
+
+def read(path: Path, *, topic: str | None = None, instance: int | None = None) -> Recording:
+    """The :class:`Recording` of a ROS bag or MCAP file.
+
+    Parameters
+    ----------
+    path : Path
+        A ROS 1 ``.bag``, a ROS 2 bag folder, or an ``.mcap`` file.
+    topic : str, optional
+        Comma-separated topics: at most one ``sensor_msgs/msg/Imu`` and one
+        ``sensor_msgs/msg/MagneticField`` topic. Default: the one of each type the bag has.
+    instance : None
+        ROS has no instances; refused.
+    """
+    if instance is not None:
+        raise InputError("A ROS bag has no sensor instances: choose the sensor with --topic.")
+    found = topics(path)
+    chosen = _choose(path, found, topic)
+    labels: dict[str, str] = {}
+    if IMU in chosen:
+        labels.update(accel=chosen[IMU], gyro=chosen[IMU])
+    if MAGNETIC_FIELD in chosen:
+        labels["mag"] = chosen[MAGNETIC_FIELD]
+    units = {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT"}
+
+    def chunks(rows: int) -> Iterator[Chunk]:
+        reader, store, ros1 = _open(path)
+        # accel and gyro share the Imu's stamps: one stream of six columns, under accel.
+        merger = Merger(str(path), {name: f"topic {label}"
+                                    for name, label in labels.items() if name != "gyro"})
+        deserialize = store.deserialize_ros1 if ros1 else store.deserialize_cdr
+        try:
+            with reader:
+                wanted = [c for c in reader.connections if c.topic in chosen.values()
+                          and c.msgtype in chosen]
+                batches: dict[str, list[list[float]]] = {IMU: [], MAGNETIC_FIELD: []}
+                for connection, _, raw in reader.messages(connections=wanted):
+                    msg = deserialize(raw, connection.msgtype)
+                    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+                    if connection.msgtype == IMU:
+                        a, w = msg.linear_acceleration, msg.angular_velocity
+                        batches[IMU].append([stamp, a.x, a.y, a.z, w.x, w.y, w.z])
+                    else:
+                        m = msg.magnetic_field
+                        batches[MAGNETIC_FIELD].append([stamp, m.x, m.y, m.z])
+                    if len(batches[connection.msgtype]) >= rows:
+                        _push(merger, batches)
+                        yield from _split(merger.pop(rows), labels)
+                _push(merger, batches)
+        except _errors() as err:
+            raise _broken(path, err) from err
+        yield from _split(merger.pop(rows, final=True), labels)
+        merger.check_done()
+
+    return Recording(source=str(path), triads=tuple(labels),
+                     units={name: units[name] for name in labels}, time="column",
+                     _read=chunks)
+
+
+def _push(merger: Merger, batches: dict[str, list[list[float]]]) -> None:
+    """Hand the batched messages to the merger (accel carries the gyro as columns 3-5)."""
+    for kind, batch in batches.items():
+        if not batch:
+            continue
+        data = np.asarray(batch, dtype=float)
+        if kind == IMU:
+            merger.push("accel", data[:, 0], data[:, 1:])
+        else:
+            merger.push("mag", data[:, 0], data[:, 1:] * UT_PER_TESLA)
+        batch.clear()
+
+
+def _split(chunks: Iterator[Chunk], labels: dict[str, str]) -> Iterator[Chunk]:
+    """Chunks with the Imu's six columns split into accel and gyro."""
+    for chunk in chunks:
+        triads = dict(chunk.triads)
+        if "accel" in triads:
+            six = triads.pop("accel")
+            triads = {"accel": six[:, :3], "gyro": six[:, 3:], **triads}
+        yield Chunk(t=chunk.t, triads={name: triads[name] for name in labels})

@@ -1,0 +1,151 @@
+"""PX4 ULog flight logs (``.ulg``), read with pyulog (``pip install 'fieldcal[px4]'``).
+
+The triads come from PX4's raw sensor topics, in PX4's units:
+
+========== ============== ===============================
+triad      topic          unit
+========== ============== ===============================
+accel      sensor_accel   m/s^2
+gyro       sensor_gyro    rad/s
+mag        sensor_mag     gauss
+========== ============== ===============================
+
+Each topic has one *instance* per physical sensor (``multi_id`` 0, 1, ...); ``instance``
+chooses it, the same for every topic read (default 0). ``topic`` names the topics to read,
+comma-separated (``"sensor_accel,sensor_gyro"``); by default every one of the three that has
+the instance. To calibrate a magnetometer of another instance than the IMU's, read it alone
+(``topic="sensor_mag", instance=1``).
+
+Time is each message's ``timestamp`` (µs since boot) in seconds. The topics are sampled on
+their own clocks, so they are joined onto the first one's time base (accel, else gyro, else
+mag): the others are interpolated linearly at its stamps, and its samples before the start or
+after the end of any other topic are dropped (see ``fieldcal.io._streams``). pyulog reads a
+log's chosen topics into memory at once; the recording then hands them out in chunks.
+
+A log cut short (a flight controller losing power) is refused when pyulog reports it corrupt:
+samples after the cut would be silently missing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fieldcal.errors import FormatError, InputError
+from fieldcal.io._streams import Merger, choices, library
+from fieldcal.recording import Chunk, Recording
+
+#: Triad -> (topic, raw unit).
+TOPICS = {"accel": ("sensor_accel", "m/s^2"), "gyro": ("sensor_gyro", "rad/s"),
+          "mag": ("sensor_mag", "gauss")}
+_TRIAD_OF = {topic: triad for triad, (topic, _) in TOPICS.items()}
+
+
+class _Watched(io.BufferedReader):
+    """A file that notes a read cut short by its end: pyulog stops there without a word."""
+
+    cut = False
+    _header = False  # the last read was a whole 3-byte message header
+
+    def read(self, size: int | None = -1) -> bytes:
+        data = super().read(size)
+        if size is not None and size > 0:
+            # A message header with no body after it, or a part of a body or header.
+            self.cut |= 0 < len(data) < size or (not data and self._header)
+            self._header = size == 3 and len(data) == 3
+        return data
+
+
+def _load(path: Path, topics: list[str]) -> Any:
+    """pyulog's ULog of ``path`` holding ``topics`` only."""
+    pyulog = library("pyulog", "pyulog", "px4", "PX4 ULog files")
+    if not path.is_file():
+        raise InputError(f"{path} does not exist or is not a file.")
+    with _Watched(io.FileIO(path, "rb")) as stream:
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):  # pyulog prints its findings
+                log = pyulog.ULog(stream, topics)
+        except Exception as err:  # pyulog raises bare Exceptions and struct/index errors
+            raise FormatError(f"{path} is not a readable PX4 ULog file ({err}): check that it "
+                              "is a .ulg log and complete.") from err
+    if log.file_corruption or stream.cut:
+        raise FormatError(f"{path} is truncated or corrupt (pyulog found a broken message): "
+                          "download the log again from the flight controller.")
+    return log
+
+
+def streams(path: Path) -> dict[str, tuple[int, ...]]:
+    """Topics of the log that fieldcal reads -> their instances (``multi_id``), sorted."""
+    found: dict[str, set[int]] = {}
+    for data in _load(path, list(_TRIAD_OF)).data_list:
+        found.setdefault(data.name, set()).add(int(data.multi_id))
+    return {topic: tuple(sorted(found[topic])) for topic in _TRIAD_OF if topic in found}
+
+
+def _instances(available: dict[str, tuple[int, ...]]) -> str:
+    return "; ".join(f"{topic}: {', '.join(map(str, ids))}" for topic, ids in available.items())
+
+
+def read(path: Path, *, topic: str | None = None, instance: int | None = None) -> Recording:
+    """The :class:`Recording` of a PX4 ULog file.
+
+    Parameters
+    ----------
+    path : Path
+    topic : str, optional
+        Comma-separated topics to read, from sensor_accel, sensor_gyro, sensor_mag; default
+        every one of them that has ``instance``.
+    instance : int, optional
+        The sensor instance (``multi_id``) of every topic read; default 0.
+    """
+    log = _load(path, list(_TRIAD_OF))
+    available: dict[str, dict[int, object]] = {}
+    for data in log.data_list:
+        available.setdefault(data.name, {})[int(data.multi_id)] = data
+    listing = _instances({name: tuple(sorted(available[name])) for name in _TRIAD_OF
+                          if name in available})
+    if not available:
+        raise FormatError(f"{path} logs none of sensor_accel, sensor_gyro, sensor_mag: enable "
+                          "them in the PX4 logger (SDLOG_PROFILE) and record again.")
+    wanted = 0 if instance is None else instance
+    if topic is None:
+        names = [name for name in _TRIAD_OF if wanted in available.get(name, {})]
+        if not names:
+            raise InputError(f"{path} has no instance {wanted} of sensor_accel, sensor_gyro "
+                             f"or sensor_mag; instances: {listing}.")
+    else:
+        names = [name.strip() for name in topic.split(",") if name.strip()]
+        unknown = [name for name in names if name not in available]
+        if unknown or not names:
+            raise InputError(f"{path} has no topic {choices(unknown or [topic])} to read; "
+                             f"topics: {choices(available)}.")
+        if len(set(names)) != len(names):
+            raise InputError(f"The topic list {topic!r} names a topic twice.")
+        missing = [name for name in names if wanted not in available[name]]
+        if missing:
+            raise InputError(f"{path} has no instance {wanted} of {choices(missing)}; "
+                             f"instances: {listing}.")
+    names.sort(key=list(_TRIAD_OF).index)
+    arrays = {}
+    for name in names:
+        data = available[name][wanted].data  # type: ignore[attr-defined]
+        t = np.asarray(data["timestamp"], dtype=float) * 1e-6
+        values = np.column_stack([np.asarray(data[axis], dtype=float) for axis in "xyz"])
+        arrays[_TRIAD_OF[name]] = (t, values)
+    triads = tuple(arrays)
+    labels = {triad: f"{TOPICS[triad][0]} instance {wanted}" for triad in triads}
+
+    def chunks(rows: int) -> Iterator[Chunk]:
+        merger = Merger(str(path), labels)
+        for triad, (t, values) in arrays.items():
+            merger.push(triad, t, values)
+        yield from merger.pop(rows, final=True)
+        merger.check_done()
+
+    return Recording(source=str(path), triads=triads, time="column",
+                     units={triad: TOPICS[triad][1] for triad in triads}, _read=chunks)

@@ -1,0 +1,216 @@
+"""fieldcal.io.ros: ROS 1 bags, ROS 2 bags (sqlite3, mcap) and MCAP files, written by rosbags."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rosbags")
+
+from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
+from rosbags.rosbag2 import StoragePlugin  # noqa: E402
+from rosbags.rosbag2 import Writer as Writer2  # noqa: E402
+from rosbags.typesys import Stores, get_typestore  # noqa: E402
+
+from fieldcal import api  # noqa: E402
+from fieldcal.errors import FormatError, InputError  # noqa: E402
+from fieldcal.io import ros  # noqa: E402
+from fieldcal.recording import Recording  # noqa: E402
+from fieldcal.simulate import SimConfig, simulate  # noqa: E402
+
+KINDS = ("ros1", "sqlite3", "mcap", "mcap-file")
+SENSORS = ("accel", "gyro")
+
+
+@pytest.fixture(scope="module")
+def sim():  # type: ignore[no-untyped-def]
+    return simulate(SimConfig(hold_s=3.0, rest_s=2.0, move_s=1.0, rate_hz=50.0),
+                    np.random.default_rng(7))
+
+
+def stamps(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(sec, nanosec, the seconds they stand for) of time stamps ``t``."""
+    sec = np.floor(t).astype(np.int64)
+    nanosec = np.round((t - sec) * 1e9).astype(np.int64)
+    return sec, nanosec, sec + nanosec * 1e-9
+
+
+def field_tesla(t: np.ndarray) -> np.ndarray:
+    """A made-up magnetic field, tesla (about 50 µT), smooth in time."""
+    return 5e-5 * np.column_stack([np.cos(0.3 * t), np.sin(0.3 * t), 0.5 + 0 * t])
+
+
+def write_bag(kind: str, path: Path, streams: dict[str, tuple[str, np.ndarray, np.ndarray]],
+              recorded: np.ndarray | None = None) -> Path:
+    """A bag of ``streams``: topic -> (Imu or MagneticField, t (n,), values (n, 3 or 6)),
+    recorded in stamp order, or of one stream at times ``recorded`` (s)."""
+    store = get_typestore(Stores.ROS1_NOETIC if kind == "ros1" else Stores.LATEST)
+    types = store.types
+    header, stamp = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
+    vector, quaternion = types["geometry_msgs/msg/Vector3"], types["geometry_msgs/msg/Quaternion"]
+
+    def message(msgtype: str, sec: int, nanosec: int, values: np.ndarray) -> object:
+        extra = {"seq": 0} if kind == "ros1" else {}
+        head = header(stamp=stamp(sec=int(sec), nanosec=int(nanosec)), frame_id="imu", **extra)
+        v = [vector(x=float(a), y=float(b), z=float(c)) for a, b, c in values.reshape(-1, 3)]
+        if msgtype == ros.IMU:
+            return types[msgtype](header=head, orientation=quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
+                                  orientation_covariance=np.zeros(9), linear_acceleration=v[0],
+                                  linear_acceleration_covariance=np.zeros(9),
+                                  angular_velocity=v[1], angular_velocity_covariance=np.zeros(9))
+        return types[msgtype](header=head, magnetic_field=v[0],
+                              magnetic_field_covariance=np.zeros(9))
+
+    events = []
+    for topic, (msgtype, t, values) in streams.items():
+        sec, nanosec, _ = stamps(t)
+        events += [(int(s) * 10**9 + int(n), topic, msgtype, s, n, row)
+                   for s, n, row in zip(sec, nanosec, values, strict=True)]
+    if recorded is None:
+        events.sort(key=lambda event: event[0])
+    else:
+        events = [(int(at * 1e9), *event[1:]) for at, event in zip(recorded, events, strict=True)]
+    if kind == "ros1":
+        writer: Writer1 | Writer2 = Writer1(path.with_suffix(".bag"))
+        serialize = store.serialize_ros1
+    else:
+        writer = Writer2(path, version=9, storage_plugin=StoragePlugin.SQLITE3
+                         if kind == "sqlite3" else StoragePlugin.MCAP)
+        serialize = store.serialize_cdr
+    with writer:
+        connections = {topic: writer.add_connection(topic, msgtype, typestore=store)
+                       for topic, (msgtype, _, _) in streams.items()}
+        for logtime, topic, msgtype, sec, nanosec, row in events:
+            writer.write(connections[topic], logtime,
+                         serialize(message(msgtype, sec, nanosec, row), msgtype))
+    if kind == "ros1":
+        return path.with_suffix(".bag")
+    if kind == "mcap-file":
+        return next(path.glob("*.mcap"))
+    return path
+
+
+def imu_bag(kind: str, path: Path, sim, mag: bool = False) -> Path:  # type: ignore[no-untyped-def]
+    streams = {"/imu/data": (ros.IMU, sim.t_s, np.hstack([sim.accel_raw, sim.gyro_raw]))}
+    if mag:
+        streams["/imu/mag"] = (ros.MAGNETIC_FIELD, sim.t_s, field_tesla(sim.t_s))
+    return write_bag(kind, path, streams)
+
+
+def numbers(doc: object) -> list[float]:
+    """Every number of a calibration's document, in order."""
+    if isinstance(doc, dict):
+        return [x for key in sorted(doc) for x in numbers(doc[key])]
+    if isinstance(doc, list | tuple):
+        return [x for item in doc for x in numbers(item)]
+    return [float(doc)] if isinstance(doc, int | float) and not isinstance(doc, bool) else []
+
+
+def whole(recording: Recording, rows: int = 50_000) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    chunks = list(recording.chunks(rows))
+    return (np.concatenate([c.t for c in chunks]),
+            {name: np.concatenate([c.triads[name] for c in chunks]) for name in recording.triads})
+
+
+@pytest.fixture(scope="module")
+def reference(sim):  # type: ignore[no-untyped-def]
+    """The calibration of the simulation's samples in memory, as a CSV would give them."""
+    t = stamps(sim.t_s)[2]
+    recording = Recording.from_arrays(t=t, accel=sim.accel_raw, gyro=sim.gyro_raw,
+                                      units={"accel": "m/s^2", "gyro": "rad/s"})
+    return numbers(api.calibrate(recording, sensors=SENSORS).to_dict()["sensors"])
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_round_trip_gives_the_csv_calibration(kind: str, sim, reference,  # type: ignore[no-untyped-def]
+                                              tmp_path: Path) -> None:
+    path = imu_bag(kind, tmp_path / "bag", sim, mag=True)
+    recording = ros.read(path)
+    assert recording.triads == ("accel", "gyro", "mag")
+    assert dict(recording.units) == {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT"}
+    t, triads = whole(recording, rows=1000)
+    np.testing.assert_array_equal(t, stamps(sim.t_s)[2])
+    np.testing.assert_array_equal(triads["accel"], sim.accel_raw)
+    np.testing.assert_allclose(triads["mag"], field_tesla(sim.t_s) * 1e6, rtol=1e-12)
+    got = numbers(api.calibrate(recording, sensors=SENSORS).to_dict()["sensors"])
+    assert len(got) == len(reference) > 20
+    np.testing.assert_allclose(got, reference, rtol=1e-9, atol=1e-300)
+
+
+def test_field_on_its_own_clock_is_interpolated_onto_the_imu_stamps(tmp_path: Path) -> None:
+    t = np.arange(0, 4, 0.01)
+    imu = np.column_stack([np.sin(t), np.cos(t), 9.8 + 0 * t, 0 * t, 0 * t, 0.1 + 0 * t])
+    t_mag = np.arange(0.137, 3.5, 0.04)
+    path = write_bag("sqlite3", tmp_path / "bag", {
+        "/imu": (ros.IMU, t, imu), "/mag": (ros.MAGNETIC_FIELD, t_mag, field_tesla(t_mag))})
+    got_t, triads = whole(ros.read(path), rows=64)
+    t_s, t_mag_s = stamps(t)[2], stamps(t_mag)[2]
+    inside = (t_s >= t_mag_s[0]) & (t_s <= t_mag_s[-1])
+    np.testing.assert_array_equal(got_t, t_s[inside])
+    np.testing.assert_array_equal(triads["gyro"], imu[inside, 3:])
+    expected = np.column_stack([np.interp(got_t, t_mag_s, field_tesla(t_mag)[:, k] * 1e6)
+                                for k in range(3)])
+    np.testing.assert_allclose(triads["mag"], expected, rtol=1e-12)
+
+
+def test_topic_chooses_among_two_imus_and_none_is_refused(sim, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    six = np.hstack([sim.accel_raw, sim.gyro_raw])
+    path = write_bag("mcap", tmp_path / "bag", {"/imu0": (ros.IMU, sim.t_s, six),
+                                                "/imu1": (ros.IMU, sim.t_s, 2 * six)})
+    assert ros.topics(path) == {"/imu0": ros.IMU, "/imu1": ros.IMU}
+    with pytest.raises(InputError, match=r"2 Imu topics \('/imu0', '/imu1'\): pass --topic"):
+        ros.read(path)
+    _, triads = whole(ros.read(path, topic="/imu1"))
+    np.testing.assert_array_equal(triads["accel"], 2 * sim.accel_raw)
+    with pytest.raises(InputError, match="at most one of each"):
+        ros.read(path, topic="/imu0,/imu1")
+
+
+def test_a_missing_topic_lists_those_there_are(sim, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    path = imu_bag("ros1", tmp_path / "bag", sim, mag=True)
+    with pytest.raises(InputError, match=r"no Imu or MagneticField topic '/imu'; those it has: "
+                                         r"'/imu/data', '/imu/mag'"):
+        ros.read(path, topic="/imu")
+    only_mag = ros.read(path, topic="/imu/mag")
+    assert only_mag.triads == ("mag",)
+
+
+def test_instance_is_refused(sim, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(InputError, match="no sensor instances"):
+        ros.read(imu_bag("sqlite3", tmp_path / "bag", sim), instance=1)
+
+
+@pytest.mark.parametrize("kind", ["ros1", "sqlite3", "mcap-file"])
+def test_a_truncated_bag_is_a_format_error(kind: str, sim, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    path = imu_bag(kind, tmp_path / "bag", sim)
+    storage = path if path.is_file() else next(p for p in path.iterdir() if p.suffix == ".db3")
+    storage.write_bytes(storage.read_bytes()[:storage.stat().st_size // 2])
+    with pytest.raises(FormatError, match="truncated or corrupt") as err:
+        list(ros.read(path).chunks())
+    assert "\n" not in str(err.value)
+
+
+def test_time_going_back_is_a_format_error(tmp_path: Path) -> None:
+    t = np.array([1.0, 1.01, 1.02, 1.015, 1.03])
+    imu = np.tile([0, 0, 9.8, 0, 0, 0], (5, 1)).astype(float)
+    path = write_bag("sqlite3", tmp_path / "bag", {"/imu": (ros.IMU, t, imu)},
+                     recorded=np.arange(5.0))
+    with pytest.raises(FormatError, match=r"topic /imu time goes back at sample 3"):
+        list(ros.read(path).chunks())
+
+
+def test_not_a_bag(tmp_path: Path) -> None:
+    path = tmp_path / "x.bag"
+    path.write_text("t,ax,ay,az\n")
+    with pytest.raises(FormatError, match="neither a ROS 1 bag"):
+        ros.read(path)
+
+
+def test_without_rosbags_it_says_how_to_install(monkeypatch: pytest.MonkeyPatch,
+                                                tmp_path: Path) -> None:
+    monkeypatch.setitem(sys.modules, "rosbags", None)
+    with pytest.raises(InputError, match=r"install it with pip install 'fieldcal\[ros\]'"):
+        ros.read(tmp_path / "x.bag")
