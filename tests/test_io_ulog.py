@@ -1,0 +1,155 @@
+"""fieldcal.io.ulog: PX4 ULog files, the committed sample and logs written by pyulog."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pyulog = pytest.importorskip("pyulog")
+
+from fieldcal import api  # noqa: E402
+from fieldcal.errors import FormatError, InputError  # noqa: E402
+from fieldcal.io import ulog  # noqa: E402
+from fieldcal.recording import Recording  # noqa: E402
+from fieldcal.simulate import SimConfig, simulate  # noqa: E402
+
+SAMPLE = Path(__file__).parent / "data" / "px4_ulog" / "sample_log_small.ulg"
+TOPICS = ["sensor_accel", "sensor_gyro", "sensor_mag"]
+SENSORS = ("accel", "gyro")
+START_US = 30_000_000  # after the sample's own data (21 s to 26 s)
+
+
+def numbers(doc: object) -> list[float]:
+    """Every number of a calibration's document, in order."""
+    if isinstance(doc, dict):
+        return [x for key in sorted(doc) for x in numbers(doc[key])]
+    if isinstance(doc, list | tuple):
+        return [x for item in doc for x in numbers(item)]
+    return [float(doc)] if isinstance(doc, int | float) and not isinstance(doc, bool) else []
+
+
+def whole(recording: Recording, rows: int = 50_000) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    chunks = list(recording.chunks(rows))
+    return (np.concatenate([c.t for c in chunks]),
+            {name: np.concatenate([c.triads[name] for c in chunks]) for name in recording.triads})
+
+
+def replaced(data: object, stamps_us: np.ndarray, xyz: np.ndarray) -> None:
+    """Give a pyulog data set new samples (its other fields zero)."""
+    fields = data.data  # type: ignore[attr-defined]
+    for name, values in list(fields.items()):
+        fields[name] = np.zeros(len(stamps_us), dtype=values.dtype)
+    fields["timestamp"] = stamps_us.astype(np.uint64)
+    fields["timestamp_sample"] = stamps_us.astype(np.uint64)
+    for k, axis in enumerate("xyz"):
+        fields[axis] = xyz[:, k].astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    """A ULog written by pyulog: the sample's definitions, instance 0 replaced by a simulation
+    (accel and gyro on the same stamps, the field at 10 Hz on its own clock)."""
+    sim = simulate(SimConfig(hold_s=3.0, rest_s=2.0, move_s=1.0, rate_hz=50.0),
+                   np.random.default_rng(3))
+    stamps = START_US + np.round(sim.t_s * 1e6).astype(np.int64)
+    mag_stamps = np.arange(START_US - 50_000, stamps[-1] + 150_000, 100_000)
+    mag = np.column_stack([0.2 * np.cos(mag_stamps * 1e-6), 0.2 * np.sin(mag_stamps * 1e-6),
+                           0.4 + 0 * mag_stamps])
+    log = pyulog.ULog(str(SAMPLE), TOPICS)
+    for data in log.data_list:
+        if data.multi_id == 0:
+            replaced(data, *{"sensor_accel": (stamps, sim.accel_raw),
+                             "sensor_gyro": (stamps, sim.gyro_raw),
+                             "sensor_mag": (mag_stamps, mag)}[data.name])
+    path = tmp_path_factory.mktemp("ulog") / "sim.ulg"
+    log.write_ulog(str(path))
+    return path, sim, stamps, mag_stamps, mag
+
+
+def test_round_trip_gives_the_csv_calibration(written) -> None:  # type: ignore[no-untyped-def]
+    path, sim, stamps, mag_stamps, mag = written
+    recording = ulog.read(path)
+    assert recording.triads == ("accel", "gyro", "mag")
+    assert dict(recording.units) == {"accel": "m/s^2", "gyro": "rad/s", "mag": "gauss"}
+    t, triads = whole(recording, rows=700)
+    accel = sim.accel_raw.astype(np.float32).astype(float)
+    gyro = sim.gyro_raw.astype(np.float32).astype(float)
+    np.testing.assert_array_equal(t, stamps * 1e-6)
+    np.testing.assert_array_equal(triads["accel"], accel)
+    np.testing.assert_array_equal(triads["gyro"], gyro)
+    stored = mag.astype(np.float32).astype(float)
+    expected = np.column_stack([np.interp(t, mag_stamps * 1e-6, stored[:, k]) for k in range(3)])
+    np.testing.assert_allclose(triads["mag"], expected, rtol=1e-12)
+
+    csv_side = Recording.from_arrays(t=stamps * 1e-6, accel=accel, gyro=gyro,
+                                     units={"accel": "m/s^2", "gyro": "rad/s"})
+    want = numbers(api.calibrate(csv_side, sensors=SENSORS).to_dict()["sensors"])
+    got = numbers(api.calibrate(recording, sensors=SENSORS).to_dict()["sensors"])
+    assert len(got) == len(want) > 20
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-300)
+
+
+def test_the_px4_sample_reads_with_its_topics_instances_and_units() -> None:
+    assert ulog.streams(SAMPLE) == {"sensor_accel": (0, 1, 2), "sensor_gyro": (0, 1, 2),
+                                    "sensor_mag": (0, 1)}
+    raw = {(d.name, d.multi_id): d.data for d in pyulog.ULog(str(SAMPLE), TOPICS).data_list}
+    recording = ulog.read(SAMPLE, instance=1)
+    assert dict(recording.units) == {"accel": "m/s^2", "gyro": "rad/s", "mag": "gauss"}
+    t, triads = whole(recording)
+    accel_t = raw["sensor_accel", 1]["timestamp"] * 1e-6
+    # accel is the time base; gyro and mag cover only the accel stamps within their spans.
+    inside = np.ones(len(accel_t), dtype=bool)
+    for other in ("sensor_gyro", "sensor_mag"):
+        other_t = raw[other, 1]["timestamp"] * 1e-6
+        inside &= (accel_t >= other_t[0]) & (accel_t <= other_t[-1])
+    assert 3 <= inside.sum() <= 6
+    np.testing.assert_array_equal(t, accel_t[inside])
+    np.testing.assert_array_equal(
+        triads["accel"], np.column_stack([raw["sensor_accel", 1][a] for a in "xyz"])[inside])
+    # Gravity in m/s^2, rates of a vehicle at rest in rad/s, the Earth's field in gauss.
+    assert np.allclose(np.linalg.norm(triads["accel"], axis=1), 9.8, atol=0.3)
+    assert np.all(np.abs(triads["gyro"]) < 0.1)
+    assert np.all((np.linalg.norm(triads["mag"], axis=1) > 0.2)
+                  & (np.linalg.norm(triads["mag"], axis=1) < 0.7))
+    assert ulog.read(SAMPLE, instance=2).triads == ("accel", "gyro")
+    assert ulog.read(SAMPLE, topic="sensor_mag").triads == ("mag",)
+
+
+def test_a_missing_instance_lists_those_there_are() -> None:
+    with pytest.raises(InputError, match=r"no instance 3 of sensor_accel, sensor_gyro or "
+                                         r"sensor_mag; instances: sensor_accel: 0, 1, 2; "
+                                         r"sensor_gyro: 0, 1, 2; sensor_mag: 0, 1\."):
+        ulog.read(SAMPLE, instance=3)
+    with pytest.raises(InputError, match=r"no instance 2 of 'sensor_mag'"):
+        ulog.read(SAMPLE, topic="sensor_accel,sensor_mag", instance=2)
+
+
+def test_a_missing_topic_lists_those_there_are() -> None:
+    with pytest.raises(InputError, match=r"no topic 'sensor_baro' to read; topics: "
+                                         r"'sensor_accel', 'sensor_gyro', 'sensor_mag'\."):
+        ulog.read(SAMPLE, topic="sensor_baro")
+
+
+@pytest.mark.parametrize("keep", [0.5, 0.999, 1000 / 921631])
+def test_a_truncated_log_is_a_format_error(keep: float, tmp_path: Path) -> None:
+    data = SAMPLE.read_bytes()
+    path = tmp_path / "cut.ulg"
+    path.write_bytes(data[:int(len(data) * keep)])
+    with pytest.raises(FormatError, match="truncated or corrupt"):
+        ulog.read(path)
+
+
+def test_not_a_ulog(tmp_path: Path) -> None:
+    path = tmp_path / "x.ulg"
+    path.write_bytes(b"t,ax,ay,az\n" * 10)
+    with pytest.raises(FormatError, match="not a readable PX4 ULog file"):
+        ulog.read(path)
+
+
+def test_without_pyulog_it_says_how_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "pyulog", None)
+    with pytest.raises(InputError, match=r"install it with pip install 'fieldcal\[px4\]'"):
+        ulog.read(SAMPLE)
