@@ -152,6 +152,8 @@ class _Log:
             yield records["TimeUS"].astype(float) * 1e-6, values
 
     def close(self) -> None:
+        # The samples are copies (fancy indexing); only this view holds the file's mmap.
+        self.data = np.empty(0, dtype=np.uint8)
         self.reader.close()
 
 

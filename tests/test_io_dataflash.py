@@ -1,0 +1,193 @@
+"""fieldcal.io.dataflash: ArduPilot DataFlash logs written with pymavlink's own message packer.
+
+pymavlink has no DataFlash log writer, but its DFMessage packs a message (``get_msgbuf``) of a
+DFFormat: a log here is FMT messages (describing FMT itself, then IMU and MAG with ArduPilot's
+own field lists) followed by the data messages, as ArduPilot writes them.
+"""
+
+from __future__ import annotations
+
+import struct
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pymavlink")
+
+from pymavlink.DFReader import DFFormat, DFMessage  # noqa: E402
+
+from fieldcal import api  # noqa: E402
+from fieldcal.errors import FormatError, InputError  # noqa: E402
+from fieldcal.io import dataflash  # noqa: E402
+from fieldcal.recording import Recording  # noqa: E402
+from fieldcal.simulate import SimConfig, simulate  # noqa: E402
+
+FMT = DFFormat(0x80, "FMT", 89, "BBnNZ", "Type,Length,Name,Format,Columns")
+#: ArduPilot's IMU and MAG formats (libraries/AP_Logger), and an old numbered IMU2.
+FORMATS = {
+    "IMU": (1, "QBffffffIIfBBHH", "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz"),
+    "MAG": (2, "QBhhhhhhhhhBI", "TimeUS,I,MagX,MagY,MagZ,OfsX,OfsY,OfsZ,MOX,MOY,MOZ,Health,S"),
+    "ACC": (3, "QBQfff", "TimeUS,I,SampleUS,AccX,AccY,AccZ"),
+    "IMU2": (4, "Qffffff", "TimeUS,GyrX,GyrY,GyrZ,AccX,AccY,AccZ"),
+}
+SENSORS = ("accel", "gyro")
+
+
+def formats() -> dict[str, DFFormat]:
+    return {name: DFFormat(mtype, name, 3 + struct.calcsize(DFFormat(
+        mtype, name, 0, fmt, columns).msg_struct), fmt, columns)
+        for name, (mtype, fmt, columns) in FORMATS.items()}
+
+
+def packed(fmt: DFFormat, **values: object) -> bytes:
+    """One message of ``fmt`` (fields not given are zero), packed by pymavlink."""
+    elements = [values.get(column, 0) for column in fmt.columns]
+    buffer = DFMessage(fmt, elements, False, None).get_msgbuf()
+    assert buffer is not None and len(buffer) == fmt.len
+    return buffer
+
+
+def write_log(path: Path, messages: list[tuple[int, str, dict[str, object]]]) -> Path:
+    """A .bin of FMT messages and ``messages`` (TimeUS, name, fields), in time order."""
+    defs = formats()
+    out = [packed(FMT, Type=0x80, Length=89, Name="FMT", Format="BBnNZ",
+                  Columns="Type,Length,Name,Format,Columns")]
+    out += [packed(FMT, Type=f.type, Length=f.len, Name=name, Format=f.format,
+                   Columns=",".join(f.columns)) for name, f in defs.items()]
+    for time_us, name, fields in sorted(messages, key=lambda m: m[0]):
+        out.append(packed(defs[name], TimeUS=time_us, **fields))
+    path.write_bytes(b"".join(out))
+    return path
+
+
+def imu_messages(stamps_us: np.ndarray, accel: np.ndarray, gyro: np.ndarray, instance: int = 0,
+                 name: str = "IMU") -> list[tuple[int, str, dict[str, object]]]:
+    keys = ("AccX", "AccY", "AccZ", "GyrX", "GyrY", "GyrZ")
+    extra = {} if name == "IMU2" else {"I": instance}
+    return [(int(t), name, {**extra, **dict(zip(keys, map(float, row), strict=True))})
+            for t, row in zip(stamps_us, np.hstack([accel, gyro]), strict=True)]
+
+
+def whole(recording: Recording, rows: int = 50_000) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    chunks = list(recording.chunks(rows))
+    return (np.concatenate([c.t for c in chunks]),
+            {name: np.concatenate([c.triads[name] for c in chunks]) for name in recording.triads})
+
+
+def numbers(doc: object) -> list[float]:
+    """Every number of a calibration's document, in order."""
+    if isinstance(doc, dict):
+        return [x for key in sorted(doc) for x in numbers(doc[key])]
+    if isinstance(doc, list | tuple):
+        return [x for item in doc for x in numbers(item)]
+    return [float(doc)] if isinstance(doc, int | float) and not isinstance(doc, bool) else []
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    """A log of a simulation as IMU instance 0, a second IMU, and MAG at 10 Hz (milligauss)."""
+    sim = simulate(SimConfig(hold_s=3.0, rest_s=2.0, move_s=1.0, rate_hz=50.0),
+                   np.random.default_rng(5))
+    stamps = 5_000_000 + np.round(sim.t_s * 1e6).astype(np.int64)
+    mag_stamps = np.arange(stamps[0] - 30_000, stamps[-1] + 100_000, 100_000)
+    mag = np.round(np.column_stack([200 * np.cos(mag_stamps * 1e-6),
+                                    200 * np.sin(mag_stamps * 1e-6),
+                                    400 + 0 * mag_stamps])).astype(int)
+    messages = imu_messages(stamps, sim.accel_raw, sim.gyro_raw)
+    messages += imu_messages(stamps[::10], -sim.accel_raw[::10], sim.gyro_raw[::10], instance=1)
+    messages += [(int(t), "MAG", {"I": 0, "MagX": int(x), "MagY": int(y), "MagZ": int(z)})
+                 for t, (x, y, z) in zip(mag_stamps, mag, strict=True)]
+    path = write_log(tmp_path_factory.mktemp("df") / "sim.bin", messages)
+    return path, sim, stamps, mag_stamps, mag
+
+
+def test_round_trip_gives_the_csv_calibration(written) -> None:  # type: ignore[no-untyped-def]
+    path, sim, stamps, mag_stamps, mag = written
+    assert dataflash.streams(path) == {"IMU": (0, 1), "MAG": (0,)}
+    recording = dataflash.read(path)
+    assert recording.triads == ("accel", "gyro", "mag")
+    assert dict(recording.units) == {"accel": "m/s^2", "gyro": "rad/s", "mag": "mG"}
+    t, triads = whole(recording, rows=500)
+    accel = sim.accel_raw.astype(np.float32).astype(float)
+    gyro = sim.gyro_raw.astype(np.float32).astype(float)
+    np.testing.assert_array_equal(t, stamps * 1e-6)
+    np.testing.assert_array_equal(triads["accel"], accel)
+    np.testing.assert_array_equal(triads["gyro"], gyro)
+    expected = np.column_stack([np.interp(t, mag_stamps * 1e-6, mag[:, k]) for k in range(3)])
+    np.testing.assert_allclose(triads["mag"], expected, rtol=1e-12)
+
+    csv_side = Recording.from_arrays(t=stamps * 1e-6, accel=accel, gyro=gyro,
+                                     units={"accel": "m/s^2", "gyro": "rad/s"})
+    want = numbers(api.calibrate(csv_side, sensors=SENSORS).to_dict()["sensors"])
+    got = numbers(api.calibrate(recording, sensors=SENSORS).to_dict()["sensors"])
+    assert len(got) == len(want) > 20
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-300)
+
+
+def test_instance_chooses_the_imu(written) -> None:  # type: ignore[no-untyped-def]
+    path, sim, stamps, _, _ = written
+    recording = dataflash.read(path, instance=1)
+    assert recording.triads == ("accel", "gyro")  # MAG has no instance 1
+    t, triads = whole(recording)
+    np.testing.assert_array_equal(t, stamps[::10] * 1e-6)
+    np.testing.assert_array_equal(triads["accel"],
+                                  -sim.accel_raw[::10].astype(np.float32).astype(float))
+    assert dataflash.read(path, topic="MAG").triads == ("mag",)
+
+
+def test_numbered_messages_of_old_logs_are_instances(tmp_path: Path) -> None:
+    stamps = np.arange(0, 1_000_000, 10_000)
+    accel = np.tile([0.0, 0.0, 9.8], (len(stamps), 1))
+    gyro = np.tile([0.01, 0.0, 0.0], (len(stamps), 1))
+    path = write_log(tmp_path / "old.bin",
+                     imu_messages(stamps, accel, gyro, name="IMU2")
+                     + imu_messages(stamps, 2 * accel, gyro))
+    assert dataflash.streams(path) == {"IMU": (0, 1)}
+    _, triads = whole(dataflash.read(path, instance=1))
+    np.testing.assert_allclose(triads["accel"], accel, rtol=1e-7)
+
+
+def test_a_missing_instance_or_message_lists_those_there_are(written) -> None:  # type: ignore[no-untyped-def]
+    path = written[0]
+    with pytest.raises(InputError, match=r"no instance 2 of IMU, ACC, GYR or MAG; instances: "
+                                         r"IMU: 0, 1; MAG: 0\."):
+        dataflash.read(path, instance=2)
+    with pytest.raises(InputError, match=r"no instance 1 of 'MAG'"):
+        dataflash.read(path, topic="IMU,MAG", instance=1)
+    with pytest.raises(InputError, match=r"no message 'BARO' to read; messages: 'IMU', 'MAG'\."):
+        dataflash.read(path, topic="BARO")
+
+
+def test_two_messages_of_one_triad_are_refused(tmp_path: Path) -> None:
+    stamps = np.arange(0, 500_000, 10_000)
+    accel = np.tile([0.0, 0.0, 9.8], (len(stamps), 1))
+    acc = [(int(t), "ACC", {"I": 0, "AccX": 0.0, "AccY": 0.0, "AccZ": 9.8}) for t in stamps]
+    path = write_log(tmp_path / "both.bin", imu_messages(stamps, accel, 0 * accel) + acc)
+    assert dataflash.read(path).triads == ("accel", "gyro")  # IMU by default
+    with pytest.raises(InputError, match="give a triad twice: choose IMU or ACC,GYR"):
+        dataflash.read(path, topic="IMU,ACC")
+
+
+@pytest.mark.parametrize("cut", [5, 20_000])
+def test_a_truncated_log_is_a_format_error(cut: int, written, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    data = written[0].read_bytes()
+    path = tmp_path / "cut.bin"
+    path.write_bytes(data[:len(data) - cut])
+    with pytest.raises(FormatError, match=r"is truncated: it ends inside an? (IMU|MAG) message"):
+        dataflash.read(path)
+
+
+def test_not_a_dataflash_log(tmp_path: Path) -> None:
+    path = tmp_path / "x.bin"
+    path.write_bytes(b"\x00" * 100)
+    with pytest.raises(FormatError, match="not an ArduPilot DataFlash log"):
+        dataflash.read(path)
+
+
+def test_without_pymavlink_it_says_how_to_install(monkeypatch: pytest.MonkeyPatch,
+                                                  written) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setitem(sys.modules, "pymavlink.DFReader", None)
+    with pytest.raises(InputError, match=r"install it with pip install 'fieldcal\[ardupilot\]'"):
+        dataflash.read(written[0])
