@@ -80,10 +80,17 @@ class _Log:
             if stream.read(3) != _HEAD:
                 raise FormatError(f"{path} is not an ArduPilot DataFlash log (.bin): it does "
                                   "not start with a FMT message.")
+        class Indexed(dfreader.DFReader_binary):  # type: ignore[name-defined]
+            """DFReader's index without its clock: working the clock out of a log without
+            GPS parses every message in Python, and fieldcal reads TimeUS itself."""
+
+            def init_clock(self) -> None:
+                self._rewind(keep_messages=True)
+
         out = io.StringIO()
         try:  # DFReader prints what it finds wrong; the errors below say it in one line
             with contextlib.redirect_stderr(out), contextlib.redirect_stdout(out):
-                self.reader = dfreader.DFReader_binary(str(path))
+                self.reader = Indexed(str(path))
         except Exception as err:  # DFReader raises bare Exceptions and struct errors
             raise FormatError(f"{path} is not a readable DataFlash log ({err}).") from err
         self.path = path
