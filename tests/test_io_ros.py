@@ -214,3 +214,45 @@ def test_without_rosbags_it_says_how_to_install(monkeypatch: pytest.MonkeyPatch,
     monkeypatch.setitem(sys.modules, "rosbags", None)
     with pytest.raises(InputError, match=r"install it with pip install 'fieldcal\[ros\]'"):
         ros.read(tmp_path / "x.bag")
+
+
+@pytest.mark.parametrize("kind", ["ros1", "cdr", "cdr-big-endian"])
+def test_decoding_in_bulk_matches_rosbags_deserialiser(kind: str) -> None:
+    store = get_typestore(Stores.ROS1_NOETIC if kind == "ros1" else Stores.LATEST)
+    types, rng = store.types, np.random.default_rng(2)
+    raws, expected = {ros.IMU: [], ros.MAGNETIC_FIELD: []}, {ros.IMU: [], ros.MAGNETIC_FIELD: []}
+    for i, frame in enumerate(["", "a", "imu", "imu_link", "base_imu_link_0", "x" * 9] * 3):
+        values = rng.normal(size=6)
+        sec, nanosec = 1_700_000_000 + i, int(rng.integers(0, 10**9))
+        head = types["std_msgs/msg/Header"](
+            stamp=types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec), frame_id=frame,
+            **({"seq": i} if kind == "ros1" else {}))
+        vec = [types["geometry_msgs/msg/Vector3"](x=a, y=b, z=c) for a, b, c in
+               values.reshape(2, 3)]
+        noise = rng.normal(size=9)
+        messages = {
+            ros.IMU: types[ros.IMU](
+                header=head, orientation=types["geometry_msgs/msg/Quaternion"](
+                    x=0.1, y=0.2, z=0.3, w=0.9), orientation_covariance=noise,
+                angular_velocity=vec[1], angular_velocity_covariance=noise,
+                linear_acceleration=vec[0], linear_acceleration_covariance=noise),
+            ros.MAGNETIC_FIELD: types[ros.MAGNETIC_FIELD](
+                header=head, magnetic_field=vec[0], magnetic_field_covariance=noise)}
+        for msgtype, msg in messages.items():
+            raw = (store.serialize_ros1(msg, msgtype) if kind == "ros1" else
+                   store.serialize_cdr(msg, msgtype, little_endian=kind == "cdr"))
+            raws[msgtype].append(bytes(raw))
+            row = [*values] if msgtype == ros.IMU else [*values[:3]]
+            expected[msgtype].append([sec + nanosec * 1e-9, *row])
+    deserialize = store.deserialize_ros1 if kind == "ros1" else store.deserialize_cdr
+    calls = []
+
+    def counted(raw: bytes, msgtype: str) -> object:
+        calls.append(msgtype)
+        return deserialize(raw, msgtype)
+
+    for msgtype in raws:
+        got = ros._decode(raws[msgtype], msgtype, kind == "ros1", counted)
+        np.testing.assert_array_equal(got, expected[msgtype])
+    # Little-endian messages in bulk; big-endian ones, one by one, by rosbags.
+    assert len(calls) == (36 if kind == "cdr-big-endian" else 0)

@@ -174,20 +174,17 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
             with reader:
                 wanted = [c for c in reader.connections if c.topic in chosen.values()
                           and c.msgtype in chosen]
-                batches: dict[str, list[list[float]]] = {IMU: [], MAGNETIC_FIELD: []}
+                batches: dict[str, list[bytes]] = {IMU: [], MAGNETIC_FIELD: []}
                 for connection, _, raw in reader.messages(connections=wanted):
-                    msg = deserialize(raw, connection.msgtype)
-                    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-                    if connection.msgtype == IMU:
-                        a, w = msg.linear_acceleration, msg.angular_velocity
-                        batches[IMU].append([stamp, a.x, a.y, a.z, w.x, w.y, w.z])
-                    else:
-                        m = msg.magnetic_field
-                        batches[MAGNETIC_FIELD].append([stamp, m.x, m.y, m.z])
-                    if len(batches[connection.msgtype]) >= rows:
-                        _push(merger, batches)
+                    batch = batches[connection.msgtype]
+                    batch.append(raw)
+                    if len(batch) >= rows:
+                        _push(merger, connection.msgtype, _decode(batch, connection.msgtype,
+                                                                  ros1, deserialize))
+                        batch.clear()
                         yield from _split(merger.pop(rows), labels)
-                _push(merger, batches)
+                for msgtype, batch in batches.items():
+                    _push(merger, msgtype, _decode(batch, msgtype, ros1, deserialize))
         except _errors() as err:
             raise _broken(path, err) from err
         yield from _split(merger.pop(rows, final=True), labels)
@@ -198,17 +195,65 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
                      _read=chunks)
 
 
-def _push(merger: Merger, batches: dict[str, list[list[float]]]) -> None:
-    """Hand the batched messages to the merger (accel carries the gyro as columns 3-5)."""
-    for kind, batch in batches.items():
-        if not batch:
-            continue
-        data = np.asarray(batch, dtype=float)
-        if kind == IMU:
-            merger.push("accel", data[:, 0], data[:, 1:])
-        else:
-            merger.push("mag", data[:, 0], data[:, 1:] * UT_PER_TESLA)
-        batch.clear()
+#: Message -> the float64 fields after its header (the message's fixed tail), and where the
+#: triads' axes are among them: Imu's linear_acceleration then angular_velocity (after the
+#: orientation and its covariance), MagneticField's magnetic_field.
+_TAIL = {IMU: (37, [25, 26, 27, 13, 14, 15]), MAGNETIC_FIELD: (12, [0, 1, 2])}
+
+
+def _decode(raws: list[bytes], msgtype: str, ros1: bool,
+            deserialize: Any) -> np.ndarray:
+    """Stamps (s) and triad columns, shape (n, 1 + 6 or 3), of serialised messages.
+
+    Messages of one length are decoded together with numpy: after the header (stamp,
+    frame_id) both ROS 1 and little-endian CDR hold the float64 fields packed, ending the
+    message (CDR aligns them to 8 bytes, which a fixed length keeps in place). A group that
+    does not check out (big-endian CDR, an odd length) goes through rosbags' deserialiser.
+    """
+    tail, picked = _TAIL[msgtype]
+    out = np.empty((len(raws), 1 + len(picked)))
+    groups: dict[int, list[int]] = {}
+    for index, raw in enumerate(raws):
+        groups.setdefault(len(raw), []).append(index)
+    for length, rows in groups.items():
+        start = length - 8 * tail
+        block = np.frombuffer(b"".join(raws[i] for i in rows), np.uint8).reshape(len(rows), -1)
+        if start >= 16:
+            text = block[:, 12:16].copy().view("<u4")[:, 0].astype(np.int64)
+            if ros1:  # seq, sec, nsec, frame_id: no padding
+                fits = np.all(16 + text == start)
+                sec = block[:, 4:8].copy().view("<u4")[:, 0].astype(float)
+            else:  # encapsulation (00 01: little-endian CDR), sec, nanosec, frame_id, padding
+                fits = (np.all(block[:, :2] == [0, 1])
+                        and np.all(4 + -(-(12 + text) // 8) * 8 == start))
+                sec = block[:, 4:8].copy().view("<i4")[:, 0].astype(float)
+            if fits:
+                nanosec = block[:, 8:12].copy().view("<u4")[:, 0].astype(float)
+                values = block[:, start:].copy().view("<f8")
+                out[rows, 0] = sec + nanosec * 1e-9
+                out[np.ix_(rows, range(1, 1 + len(picked)))] = values[:, picked]
+                continue
+        for i in rows:
+            out[i] = _fields(deserialize(raws[i], msgtype), msgtype)
+    return out
+
+
+def _fields(msg: Any, msgtype: str) -> list[float]:
+    """Stamp (s) and triad columns of one deserialised message."""
+    stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    if msgtype == IMU:
+        a, w = msg.linear_acceleration, msg.angular_velocity
+        return [stamp, a.x, a.y, a.z, w.x, w.y, w.z]
+    m = msg.magnetic_field
+    return [stamp, m.x, m.y, m.z]
+
+
+def _push(merger: Merger, msgtype: str, data: np.ndarray) -> None:
+    """Hand decoded messages to the merger (accel carries the gyro as columns 3-5)."""
+    if msgtype == IMU:
+        merger.push("accel", data[:, 0], data[:, 1:])
+    else:
+        merger.push("mag", data[:, 0], data[:, 1:] * UT_PER_TESLA)
 
 
 def _split(chunks: Iterator[Chunk], labels: dict[str, str]) -> Iterator[Chunk]:
