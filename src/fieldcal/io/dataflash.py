@@ -97,6 +97,15 @@ class _Log:
         self.data = np.frombuffer(self.reader.data_map, dtype=np.uint8)
         self.sources: dict[str, dict[int, _Source]] = {}
         self.offsets: dict[int, np.ndarray] = {}
+        try:
+            self._index()
+        except BaseException:
+            self.close()
+            raise
+
+    def _index(self) -> None:
+        """Find the messages fieldcal reads, and each one's instances."""
+        path = self.path
         for name, mtype in self.reader.name_to_id.items():
             numbered = _NUMBERED.match(name)
             base = numbered[1] if numbered else name
