@@ -3,15 +3,15 @@
 Reads ROS 1 bags (``.bag``), ROS 2 bags (a folder with ``metadata.yaml`` and its sqlite3
 ``.db3`` or ``.mcap`` storage) and standalone MCAP files of ROS 2 messages:
 
-=========================== ===================== =========================================
-message                     triads                unit
-=========================== ===================== =========================================
-``sensor_msgs/msg/Imu``     accel, gyro           m/s^2 (linear_acceleration),
-                                                  rad/s (angular_velocity)
-``sensor_msgs/msg/MagneticField``  mag            µT (``uT``): ROS gives tesla, converted
-                                                  here (× 1e6) to the unit magnetometer
-                                                  calibrations are read in
-=========================== ===================== =========================================
+==================================== ============ ==========================================
+message                              triads       unit
+==================================== ============ ==========================================
+``sensor_msgs/msg/Imu``              accel, gyro  m/s^2 (linear_acceleration), rad/s
+                                                  (angular_velocity)
+``sensor_msgs/msg/MagneticField``    mag          µT (``uT``): ROS gives tesla, converted
+                                                  here (× 1e6) to the unit magnetometers
+                                                  are usually calibrated in
+==================================== ============ ==========================================
 
 ``topic`` names the topics to read, comma-separated: at most one Imu topic and one
 MagneticField topic (``"/imu/data,/imu/mag"``). By default the bag's Imu topic and its
@@ -22,8 +22,10 @@ Time is each message's header stamp (``sec + nanosec·1e-9``, seconds in the clo
 driver, usually Unix time), not the time the bag recorded it. An Imu topic and a MagneticField
 topic are on their own stamps, so they are joined onto the Imu's time base: the field is
 interpolated linearly at the Imu stamps, and Imu samples before the first or after the last
-field sample are dropped (see ``fieldcal.io._streams``). Messages are deserialised as they
-are iterated and handed out in chunks, so a long bag costs memory in proportion to a chunk.
+field sample are dropped (see ``fieldcal.io._streams``). Messages are decoded a chunk at a
+time as rosbags iterates them (in bulk with numpy; rosbags' deserialiser for what that cannot
+decode), so a long bag costs memory in proportion to a chunk. A bag that rosbags cannot open
+or iterate to its end (truncated, unindexed, corrupt) is a FormatError.
 """
 
 from __future__ import annotations

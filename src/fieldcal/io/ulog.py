@@ -22,8 +22,9 @@ mag): the others are interpolated linearly at its stamps, and its samples before
 after the end of any other topic are dropped (see ``fieldcal.io._streams``). pyulog reads a
 log's chosen topics into memory at once; the recording then hands them out in chunks.
 
-A log cut short (a flight controller losing power) is refused when pyulog reports it corrupt:
-samples after the cut would be silently missing.
+A log that ends inside a message (cut short: a flight controller losing power, a partial
+download), or that pyulog reports corrupt, is refused: pyulog would read it without a word,
+its end missing.
 """
 
 from __future__ import annotations
