@@ -256,3 +256,8 @@ def test_decoding_in_bulk_matches_rosbags_deserialiser(kind: str) -> None:
         np.testing.assert_array_equal(got, expected[msgtype])
     # Little-endian messages in bulk; big-endian ones, one by one, by rosbags.
     assert len(calls) == (36 if kind == "cdr-big-endian" else 0)
+
+
+def test_a_folder_without_metadata_is_no_bag(tmp_path: Path) -> None:
+    with pytest.raises(FormatError, match="folder without metadata.yaml, not a ROS 2 bag"):
+        ros.read(tmp_path)

@@ -66,6 +66,9 @@ def _open(path: Path) -> tuple[Any, Any, bool]:
     if not path.exists():
         raise InputError(f"{path} does not exist.")
     if path.is_dir():
+        if not (path / "metadata.yaml").is_file():
+            raise FormatError(f"{path} is a folder without metadata.yaml, not a ROS 2 bag: "
+                              "give the bag's folder, or its .mcap file.")
         return Reader2(path), get_typestore(Stores.LATEST), False
     with path.open("rb") as stream:
         magic = stream.read(16)
@@ -106,8 +109,8 @@ def _errors() -> tuple[type[Exception], ...]:
 
 def topics(path: Path) -> dict[str, str]:
     """Topics of the bag fieldcal reads (Imu and MagneticField) -> their message type."""
-    reader, _, _ = _open(path)
     try:
+        reader, _, _ = _open(path)
         with reader:
             return {c.topic: c.msgtype for c in reader.connections
                     if c.msgtype in (IMU, MAGNETIC_FIELD)}
@@ -167,12 +170,12 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
     units = {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT"}
 
     def chunks(rows: int) -> Iterator[Chunk]:
-        reader, store, ros1 = _open(path)
         # accel and gyro share the Imu's stamps: one stream of six columns, under accel.
         merger = Merger(str(path), {name: f"topic {label}"
                                     for name, label in labels.items() if name != "gyro"})
-        deserialize = store.deserialize_ros1 if ros1 else store.deserialize_cdr
         try:
+            reader, store, ros1 = _open(path)
+            deserialize = store.deserialize_ros1 if ros1 else store.deserialize_cdr
             with reader:
                 wanted = [c for c in reader.connections if c.topic in chosen.values()
                           and c.msgtype in chosen]
