@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import re
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,6 +57,26 @@ _HEAD = b"\xa3\x95\x80"  # every DataFlash log starts with a FMT message
 _NUMBERED = re.compile(r"^(IMU|ACC|GYR|MAG)([2-9])$")
 _NUMPY = {"b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4",
           "q": "<i8", "Q": "<u8", "f": "<f4", "d": "<f8", "e": "<f2"}
+
+
+@contextlib.contextmanager
+def _silenced() -> Iterator[None]:
+    """Discard what is printed meanwhile, by Python or by C code (DFReader's Cython indexer
+    prints each bad byte of a corrupt log)."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    try:
+        with open(os.devnull, "wb") as null, contextlib.redirect_stdout(io.StringIO()), \
+                contextlib.redirect_stderr(io.StringIO()):
+            os.dup2(null.fileno(), 1)
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in saved:
+            os.close(fd)
 
 
 @dataclass(frozen=True)
@@ -87,9 +109,8 @@ class _Log:
             def init_clock(self) -> None:
                 self._rewind(keep_messages=True)
 
-        out = io.StringIO()
         try:  # DFReader prints what it finds wrong; the errors below say it in one line
-            with contextlib.redirect_stderr(out), contextlib.redirect_stdout(out):
+            with _silenced():
                 self.reader = Indexed(str(path))
         except Exception as err:  # DFReader raises bare Exceptions and struct errors
             raise FormatError(f"{path} is not a readable DataFlash log ({err}).") from err

@@ -95,6 +95,7 @@ def _errors() -> tuple[type[Exception], ...]:
     """What rosbags and its storage raise on a broken bag."""
     from rosbags.rosbag1 import ReaderError as Reader1Error  # noqa: PLC0415
     from rosbags.rosbag2 import ReaderError as Reader2Error  # noqa: PLC0415
+    from rosbags.serde import SerdeError  # noqa: PLC0415
 
     storage: tuple[type[Exception], ...] = ()
     try:  # rosbags reads sqlite3 storage with apsw
@@ -103,7 +104,7 @@ def _errors() -> tuple[type[Exception], ...]:
         storage = (apsw.Error,)
     except ImportError:
         pass
-    return (Reader1Error, Reader2Error, sqlite3.Error, *storage, struct.error, EOFError,
+    return (Reader1Error, Reader2Error, SerdeError, sqlite3.Error, *storage, struct.error, EOFError,
             ValueError, KeyError, IndexError, AssertionError, OSError)
 
 
