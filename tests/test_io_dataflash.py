@@ -191,3 +191,20 @@ def test_without_pymavlink_it_says_how_to_install(monkeypatch: pytest.MonkeyPatc
     monkeypatch.setitem(sys.modules, "pymavlink.DFReader", None)
     with pytest.raises(InputError, match=r"install it with pip install 'fieldcal\[ardupilot\]'"):
         dataflash.read(written[0])
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_a_mangled_log_reads_or_fails_in_one_line(seed: int, written, tmp_path: Path,  # type: ignore[no-untyped-def]
+                                                  capfd: pytest.CaptureFixture[str]) -> None:
+    rng = np.random.default_rng(seed)
+    data = bytearray(written[0].read_bytes())
+    for at in rng.integers(0, len(data), rng.integers(1, 20)):
+        data[at] = int(rng.integers(0, 256))
+    path = tmp_path / "mangled.bin"
+    path.write_bytes(bytes(data[:int(rng.integers(1, len(data)))] if seed % 3 == 0 else data))
+    try:
+        for _ in dataflash.read(path).chunks():
+            pass
+    except InputError as err:  # FormatError, or a topic or instance lost
+        assert "\n" not in str(err)
+    assert capfd.readouterr() == ("", "")  # nothing printed by DFReader

@@ -261,3 +261,18 @@ def test_decoding_in_bulk_matches_rosbags_deserialiser(kind: str) -> None:
 def test_a_folder_without_metadata_is_no_bag(tmp_path: Path) -> None:
     with pytest.raises(FormatError, match="folder without metadata.yaml, not a ROS 2 bag"):
         ros.read(tmp_path)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_a_mangled_bag_reads_or_fails_in_one_line(seed: int, sim, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    path = imu_bag("ros1" if seed % 2 else "mcap-file", tmp_path / "bag", sim, mag=True)
+    rng = np.random.default_rng(seed)
+    data = bytearray(path.read_bytes())
+    for at in rng.integers(0, len(data), rng.integers(1, 20)):
+        data[at] = int(rng.integers(0, 256))
+    path.write_bytes(bytes(data[:int(rng.integers(1, len(data)))] if seed % 3 == 0 else data))
+    try:
+        for _ in ros.read(path).chunks():
+            pass
+    except InputError as err:  # FormatError, or a topic or instance lost
+        assert "\n" not in str(err)

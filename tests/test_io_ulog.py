@@ -153,3 +153,23 @@ def test_without_pyulog_it_says_how_to_install(monkeypatch: pytest.MonkeyPatch) 
     monkeypatch.setitem(sys.modules, "pyulog", None)
     with pytest.raises(InputError, match=r"install it with pip install 'fieldcal\[px4\]'"):
         ulog.read(SAMPLE)
+
+
+def mangled(data: bytes, seed: int) -> bytes:
+    """``data`` with a few random bytes changed, and cut short one time in three."""
+    rng = np.random.default_rng(seed)
+    out = bytearray(data)
+    for at in rng.integers(0, len(out), rng.integers(1, 20)):
+        out[at] = int(rng.integers(0, 256))
+    return bytes(out[:int(rng.integers(1, len(out)))] if seed % 3 == 0 else out)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_a_mangled_log_reads_or_fails_in_one_line(seed: int, tmp_path: Path) -> None:
+    path = tmp_path / "mangled.ulg"
+    path.write_bytes(mangled(SAMPLE.read_bytes(), seed))
+    try:
+        for _ in ulog.read(path).chunks():
+            pass
+    except InputError as err:  # FormatError, or a topic or instance lost
+        assert "\n" not in str(err)
