@@ -41,6 +41,7 @@ CLI_OPTIONS = {
     "intervals": "--intervals", "points": "--points", "gravity": "--gravity",
     "latitude": "--latitude", "altitude": "--altitude", "overwrite": "--overwrite",
     "sensors": "--sensors", "field": "--field", "longitude": "--longitude", "date": "--date",
+    "topic": "--topic", "instance": "--instance",
 }
 
 

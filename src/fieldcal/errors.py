@@ -31,6 +31,7 @@ API_OPTIONS = {
     "overwrite": "overwrite=True",
     "sensors": "sensors=(...)",
     "field": "field=...", "longitude": "longitude=...", "date": "date=...",
+    "topic": "topic=...", "instance": "instance=...",
 }
 
 _MARK = "\x1f"
