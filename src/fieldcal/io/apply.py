@@ -1,19 +1,24 @@
-"""Apply a calibration to a recording, streamed chunk by chunk into a new CSV file.
+"""Apply a calibration to a recording, streamed chunk by chunk into a new CSV or Parquet file.
 
-The output is the canonical CSV: ``t`` (when the recording has time stamps) and every
-triad of the recording, those the calibration holds in calibrated units, the others as read.
+The output has the canonical CSV's columns: ``t`` (when the recording has time stamps) and
+every triad of the recording, those the calibration holds in calibrated units, the others as
+read.
 """
 
 from __future__ import annotations
 
+import sys
+import time
 from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 
 from fieldcal import stats
 from fieldcal.calibration import Calibration
 from fieldcal.errors import InputError
-from fieldcal.io.files import AtomicWriter
+from fieldcal.io.files import AtomicWriter, check_output
+from fieldcal.io.tables import need
 from fieldcal.recording import TRIADS, Recording
 
 #: Largest relative distance of the first chunk's median calibrated norm from the reference:
@@ -34,39 +39,133 @@ def format_rows(values: np.ndarray, formats: list[str] | None = None) -> str:
 
 
 def apply(calibration: Calibration, recording: Recording, output: Path, *,
-          replace: bool = False) -> int:
+          replace: bool = False, progress: bool | None = None,
+          total: int | None = None) -> int:
     """Write ``recording`` to ``output`` with its calibrated triads; returns the row count.
 
-    A recording whose calibrated accelerometer reads nowhere near the calibration's gravity
-    is refused: the calibration is for another sensor, range or unit. Without ``replace``,
-    an ``output`` that appears while the recording is written is left alone (InputError).
+    The output's extension chooses its format: ``.parquet`` (or ``.pq``) Parquet, one row
+    group per chunk (needs pyarrow), anything else CSV. It is streamed chunk by chunk into a
+    temporary file moved into place when complete, and never written over the recording's
+    own file. A recording whose calibrated accelerometer reads nowhere near the
+    calibration's gravity is refused: the calibration is for another sensor, range or unit.
+    Without ``replace``, an ``output`` that appears while the recording is written is left
+    alone (InputError). ``progress`` (default: when stderr is a terminal) draws the rows
+    written on stderr, of ``total`` when given.
     """
     applied = [name for name in recording.triads if name in calibration.sensors]
     if not applied:
         raise InputError(f"{recording.source} has none of the calibrated triads "
                          f"({', '.join(calibration.sensors)}).")
+    if Path(recording.source).exists():
+        check_output(output, Path(recording.source))
     timed = recording.time == "column"
     header = (["t"] if timed else []) + [c for name in recording.triads for c in TRIADS[name]]
-    # Values read are written back exactly (%r); calibrated ones to 9 digits (below any
-    # sensor's resolution).
-    formats = (["%r"] if timed else []) + [
-        fmt for name in recording.triads for fmt in (["%.9g" if name in applied else "%r"] * 3)]
+    parquet = output.suffix.lower() in PARQUET_SUFFIXES
+    sink: _Sink = (_ParquetSink(header, output) if parquet
+                   else _CsvSink(header, [name in applied for name in recording.triads], timed))
+    bar = _Progress(total) if (sys.stderr.isatty() if progress is None else progress) else None
     rows = 0
     with AtomicWriter(output, replace=replace) as writer:
-        writer.stream.write(",".join(header) + "\n")
-        for chunk in recording.chunks():
-            columns = [chunk.t[:, None]] if timed else []
-            for name in recording.triads:
-                values = chunk.triads[name]
-                if name in applied:
-                    values = calibration.sensors[name].apply(values)
-                    if rows == 0 and name == "accel":
-                        _check_level(values, calibration.accel.reference_norm,
-                                     recording.source)
-                columns.append(values)
-            writer.stream.write(format_rows(np.hstack(columns), formats))
-            rows += len(chunk.t)
+        sink.open(writer)
+        try:
+            for chunk in recording.chunks():
+                columns = [chunk.t[:, None]] if timed else []
+                for name in recording.triads:
+                    values = chunk.triads[name]
+                    if name in applied:
+                        values = calibration.sensors[name].apply(values)
+                        if rows == 0 and name == "accel":
+                            _check_level(values, calibration.accel.reference_norm,
+                                         recording.source)
+                    columns.append(values)
+                sink.write(np.hstack(columns))
+                rows += len(chunk.t)
+                if bar:
+                    bar.show(rows)
+        finally:
+            sink.close()
+            if bar:
+                bar.end()
     return rows
+
+
+#: Output extensions written as Parquet.
+PARQUET_SUFFIXES = (".parquet", ".pq")
+
+
+class _Sink(Protocol):
+    def open(self, writer: AtomicWriter) -> None: ...
+    def write(self, values: np.ndarray) -> None: ...
+    def close(self) -> None: ...
+
+
+class _CsvSink:
+    """The canonical CSV: values read written back exactly (%r), calibrated ones to 9
+    digits (below any sensor's resolution)."""
+
+    def __init__(self, header: list[str], applied: list[bool], timed: bool) -> None:
+        self.header = header
+        self.formats = (["%r"] if timed else []) + [
+            fmt for calibrated in applied for fmt in (["%.9g" if calibrated else "%r"] * 3)]
+
+    def open(self, writer: AtomicWriter) -> None:
+        self.stream = writer.stream
+        self.stream.write(",".join(self.header) + "\n")
+
+    def write(self, values: np.ndarray) -> None:
+        self.stream.write(format_rows(values, self.formats))
+
+    def close(self) -> None:
+        """The AtomicWriter closes the stream."""
+
+
+class _ParquetSink:
+    """Parquet, float64 columns named as the canonical CSV's, a row group per chunk."""
+
+    def __init__(self, header: list[str], output: Path) -> None:
+        self.pyarrow = need("pyarrow", f"{output} (Parquet output)")
+        self.parquet = need("pyarrow.parquet", f"{output} (Parquet output)")
+        self.header = header
+        self.writer: Any = None
+
+    def open(self, writer: AtomicWriter) -> None:
+        schema = self.pyarrow.schema([(name, self.pyarrow.float64()) for name in self.header])
+        # The text stream's byte buffer: the file AtomicWriter moves into place.
+        self.writer = self.parquet.ParquetWriter(writer.stream.buffer, schema)
+
+    def write(self, values: np.ndarray) -> None:
+        self.writer.write_batch(self.pyarrow.record_batch(
+            [self.pyarrow.array(values[:, i]) for i in range(values.shape[1])],
+            names=self.header))
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+
+class _Progress:
+    """Rows written, redrawn on one stderr line at most every ``PERIOD_S``."""
+
+    PERIOD_S = 0.2
+
+    def __init__(self, total: int | None) -> None:
+        self.total = total
+        self.started = self.shown = time.monotonic()
+
+    def show(self, rows: int) -> None:
+        now = time.monotonic()
+        if now - self.shown < self.PERIOD_S:
+            return
+        self.shown = now
+        rate = rows / max(now - self.started, 1e-9)
+        of = f" of {self.total} ({100 * rows / self.total:.0f}%)" if self.total else ""
+        sys.stderr.write(f"\rapply     {rows} rows{of}, {rate:,.0f} rows/s ")
+        sys.stderr.flush()
+
+    def end(self) -> None:
+        if self.shown > self.started:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
 
 
 def _check_level(calibrated: np.ndarray, reference_norm: float, source: str) -> None:

@@ -1,0 +1,299 @@
+"""Which reader a log needs, told from its content (not only its extension), and the dispatch.
+
+=================  ==========================================================  ================
+format             recognised by                                               reader
+=================  ==========================================================  ================
+ROS 1 bag          ``#ROSBAG V2.0`` at the start                               io.ros
+ROS 2 bag          a folder holding ``metadata.yaml`` and ``.db3``/``.mcap``   io.ros
+MCAP               ``\\x89MCAP0\\r\\n`` at the start                             io.ros
+ULog               ``ULog\\x01\\x12\\x35`` at the start                            io.ulog
+DataFlash .bin     messages starting ``0xA3 0x95`` (the first two, in a row)   io.dataflash
+Parquet            ``PAR1`` at the start                                       io.tables
+Feather / Arrow    ``ARROW1`` at the start                                     io.tables
+MATLAB v7.3        HDF5 signature at byte 512, text header ``MATLAB 7.3``      io.tables
+HDF5               ``\\x89HDF\\r\\n\\x1a\\n`` at the start                         io.tables
+MATLAB v5          text header ``MATLAB 5.0 MAT-file``                         io.tables
+folder of tables   a folder of .mat/.h5/.parquet/.feather files                io.tables
+CSV                anything else                                               io.csv
+=================  ==========================================================  ================
+
+The robotics readers are imported by name when a file needs them, and the optional modules
+(pyarrow, h5py, scipy) only by the reader of a file in their format: reading a CSV imports
+none of them.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fieldcal.errors import FormatError, InputError, option
+from fieldcal.recording import TRIADS, Chunk, Recording
+
+#: Format name -> module reading it (a ``read(path, *, topic, instance) -> Recording``).
+ROBOTICS = {"ROS 1 bag": "ros", "ROS 2 bag": "ros", "MCAP": "ros", "ULog": "ulog",
+            "DataFlash": "dataflash"}
+#: Formats read by fieldcal.io.tables.
+TABLES = ("Parquet", "Feather", "HDF5", "MATLAB v7.3", "MATLAB v5")
+#: Extensions of the files a recording folder is made of.
+TABLE_SUFFIXES = (".mat", ".h5", ".hdf5", ".he5", ".parquet", ".pq", ".feather", ".arrow")
+
+_HDF5 = b"\x89HDF\r\n\x1a\n"
+_MAGIC = ((b"#ROSBAG V2.0", "ROS 1 bag"), (b"\x89MCAP0\r\n", "MCAP"),
+          (b"ULog\x01\x12\x35", "ULog"), (b"PAR1", "Parquet"), (b"ARROW1", "Feather"),
+          (_HDF5, "HDF5"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Source:
+    """What a log is, for ``fieldcal inspect``'s ``format`` line.
+
+    Attributes
+    ----------
+    format : str
+        One of the module table's format names (``"MATLAB v7.3"``), or ``"folder"`` of them.
+    where : Mapping
+        Triad -> where in the file(s) it is read (``"accelBuffer (10528x4: t,x,y,z)"``).
+    samples : int or None
+        Sample count, when the file says it without being read (None for CSV and robotics).
+    paired : str
+        How triads on different time bases were paired ('' when they share one).
+    """
+
+    format: str
+    where: Mapping[str, str] = field(default_factory=dict)
+    samples: int | None = None
+    paired: str = ""
+
+    def line(self) -> str:
+        """``format    Parquet: accel <- columns ax,ay,az; 120000 samples`` (one line)."""
+        parts = [f"{name} <- {where}" for name, where in self.where.items()]
+        text = f"format    {self.format}" + (": " + "; ".join(parts) if parts else "")
+        if self.samples is not None:
+            text += f"; {self.samples} samples"
+        return text + (f"; {self.paired}" if self.paired else "")
+
+
+def detect(path: Path) -> str:
+    """The format of the log at ``path``, from its first bytes (a folder: from its files)."""
+    if path.is_dir():
+        if (path / "metadata.yaml").is_file() and any(
+                p.suffix in (".db3", ".mcap") for p in path.iterdir()):
+            return "ROS 2 bag"
+        if _table_files(path):
+            return "folder"
+        raise InputError(f"{path} is a folder with no log fieldcal reads (a ROS 2 bag, or "
+                         f"{', '.join(TABLE_SUFFIXES)} files): give a log file.")
+    try:
+        with open(path, "rb") as stream:
+            head = stream.read(528)
+    except FileNotFoundError as err:
+        raise InputError(f"{path} does not exist: check the path.") from err
+    except OSError as err:
+        raise InputError(f"Could not read {path}: {err.strerror or err}.") from err
+    for magic, name in _MAGIC:
+        if head.startswith(magic):
+            return name
+    if head.startswith(b"MATLAB 7.3 MAT-file") and head[512:520] == _HDF5:
+        return "MATLAB v7.3"
+    if head.startswith(b"MATLAB 5.0 MAT-file"):
+        return "MATLAB v5"
+    if _dataflash(head):
+        return "DataFlash"
+    return "CSV"
+
+
+def _dataflash(head: bytes) -> bool:
+    """Two DataFlash messages in a row: 0xA3 0x95, a type, and (for the FMT message that
+    opens every log, type 0x80, 89 bytes long) the next header right after it."""
+    if not head.startswith(b"\xa3\x95"):
+        return False
+    return len(head) < 91 or head[2] != 0x80 or head[89:91] == b"\xa3\x95"
+
+
+def _table_files(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir()
+                  if p.is_file() and p.suffix.lower() in TABLE_SUFFIXES
+                  and not p.name.startswith("."))
+
+
+def read(path: Path | str | Sequence[Path | str], *, columns: Mapping[str, str] | None = None,
+         rate_hz: float | None = None, units: Mapping[str, str] | None = None,
+         topic: str | None = None, instance: int | None = None,
+         sensors: Sequence[str] | None = None, **csv_options: Any) -> Recording:
+    """The Recording of a log in any format fieldcal reads (see the module's table).
+
+    Parameters
+    ----------
+    path : Path, or a sequence of them
+        A log file, a recording folder, or several table files making one recording.
+    columns : Mapping, optional
+        Canonical name -> the file's column (CSV, Parquet, Feather, HDF5 and MATLAB vectors).
+    rate_hz : float, optional
+        Sample rate of a log without time stamps (CSV and tables).
+    units : Mapping, optional
+        Triad -> raw unit; units of triads the log does not hold are ignored when ``auto``.
+    topic : str, optional
+        ROS topic, ULog message or DataFlash message to read; the group of an HDF5 file.
+    instance : int, optional
+        Multi-instance sensor to read (ULog, DataFlash).
+    sensors : sequence of str, optional
+        Read only these triads; in tables, a magnetometer on its own time base is then not
+        paired to the accelerometer's.
+    **csv_options
+        Passed to :func:`fieldcal.io.csv.read` for a CSV.
+    """
+    return open_source(path, columns=columns, rate_hz=rate_hz, units=units, topic=topic,
+                       instance=instance, sensors=sensors, **csv_options)[0]
+
+
+def describe(path: Path | str | Sequence[Path | str], **options: Any) -> Source:
+    """The :class:`Source` of a log (:func:`read`'s options), without reading its samples."""
+    return open_source(path, **options)[1]
+
+
+def open_source(path: Path | str | Sequence[Path | str], *,
+                columns: Mapping[str, str] | None = None, rate_hz: float | None = None,
+                units: Mapping[str, str] | None = None, topic: str | None = None,
+                instance: int | None = None, sensors: Sequence[str] | None = None,
+                **csv_options: Any) -> tuple[Recording, Source]:
+    """:func:`read`'s Recording and :func:`describe`'s Source of one log, opened once."""
+    paths = [Path(p) for p in path] if isinstance(path, Sequence) and not isinstance(
+        path, str) else [Path(path)]
+    if not paths:
+        raise InputError("Give a log file or folder to read.")
+    units = _units(units)
+    kind = detect(paths[0]) if len(paths) == 1 else "files"
+    given = {"columns": columns or None, "rate": rate_hz, "topic": topic,
+             "instance": instance, "sensors": sensors, **csv_options}
+    if kind == "CSV":
+        _refuse(kind, paths[0], given, allowed=("columns", "rate", "sensors", *csv_options))
+        from fieldcal.io import csv  # noqa: PLC0415 - the reader of this format only
+
+        recording = csv.read(paths[0], columns=dict(columns or {}), rate_hz=rate_hz,
+                             **csv_options)
+        recording = _with_units(_only(recording, sensors), units)
+        return recording, Source(format="CSV")
+    if kind in ROBOTICS:
+        _refuse(kind, paths[0], given, allowed=("topic", "instance", "sensors"))
+        module = _robotics(kind)
+        recording = _only(module.read(paths[0], topic=topic, instance=instance), sensors)
+        source = Source(format=kind, where={n: recording.source for n in recording.triads})
+        return _with_units(recording, units), source
+    _refuse(kind, paths[0], given, allowed=("columns", "rate", "sensors")
+            + (("topic",) if kind in ("HDF5", "MATLAB v7.3", "folder", "files") else ()))
+    from fieldcal.io import tables  # noqa: PLC0415 - the reader of these formats only
+
+    files = _table_files(paths[0]) if kind == "folder" else paths
+    found: list[tables.Table] = []
+    for file in files:
+        file_kind = kind if kind in TABLES else detect(file)
+        if file_kind not in TABLES:
+            raise FormatError(f"{file} is {'a ' + file_kind if file_kind != 'CSV' else 'no'} "
+                              "table file (Parquet, Feather, HDF5, MATLAB): read it on its own.")
+        found += _tables(tables, file, file_kind, dict(columns or {}), topic)
+    if not found:
+        shown = ", ".join(p.name for p in files[:8])
+        raise FormatError(f"{', '.join(map(str, paths))} holds no sensor triad ({shown}): name "
+                          "the arrays ax,ay,az,... or accel/gyro/mag (see fieldcal.io.tables), "
+                          f"or map them with {option('columns')}.")
+    label = str(paths[0]) if len(paths) == 1 else ", ".join(map(str, paths))
+    recording = tables.recording(found, source=label, rate_hz=rate_hz, sensors=sensors)
+    where = {}
+    for table in found:
+        for name, text in table.where.items():
+            if name in recording.triads:
+                where[name] = (f"{table.path.name}: {text}" if len(files) > 1 else text)
+    where = {name: where[name] for name in recording.triads}
+    kept = [t for t in found if any(n in recording.triads for n in t.where)]
+    paired = ""
+    if len(kept) > 1:
+        others = [n for t in kept if recording.triads[0] not in t.where
+                  for n in t.where if n in recording.triads]
+        paired = (f"{', '.join(others)} linearly interpolated onto {recording.triads[0]}'s "
+                  "time stamps, cut to the span all cover")
+    source = Source(format=kind if len(files) == 1 or kind not in ("folder", "files")
+                    else f"{kind} of {_kinds(files)}",
+                    where=where, samples=kept[0].count if len(kept) == 1 else None,
+                    paired=paired)
+    return _with_units(recording, units), source
+
+
+def _kinds(files: Sequence[Path]) -> str:
+    return ", ".join(sorted({detect(f) for f in files}))
+
+
+def _tables(tables: Any, path: Path, kind: str, columns: dict[str, str],
+            topic: str | None) -> list[Any]:
+    if kind == "Parquet":
+        return [tables.parquet_table(path, columns)]
+    if kind == "Feather":
+        return [tables.feather_table(path, columns)]
+    if kind == "MATLAB v5":
+        return list(tables.mat5_tables(path, columns))
+    return list(tables.hdf5_tables(path, columns, topic, kind=kind))
+
+
+def _only(recording: Recording, sensors: Sequence[str] | None) -> Recording:
+    """The recording with only the triads in ``sensors`` (all when None)."""
+    if sensors is None or tuple(sensors) == recording.triads:
+        return recording
+    missing = [name for name in sensors if name not in recording.triads]
+    if missing:
+        raise InputError(f"{recording.source} has no {', '.join(missing)} (it holds "
+                         f"{', '.join(recording.triads)}).")
+    kept = tuple(name for name in recording.triads if name in sensors)
+
+    def read(rows: int) -> Iterator[Chunk]:
+        for chunk in recording.chunks(rows):
+            yield Chunk(t=chunk.t, triads={name: chunk.triads[name] for name in kept})
+
+    return Recording(source=recording.source, triads=kept,
+                     units={n: u for n, u in recording.units.items() if n in kept},
+                     time=recording.time, rate_hz=recording.rate_hz, _read=read)
+
+
+def _units(units: Mapping[str, str] | None) -> dict[str, str]:
+    """The units option checked: triad names from TRIADS only (a typo is not ignored)."""
+    units = dict(units or {})
+    unknown = [name for name in units if name not in TRIADS]
+    if unknown:
+        raise InputError(f"Units are given per triad ({', '.join(TRIADS)}), got "
+                         f"{', '.join(map(repr, unknown))}: use {option('accel_units')}.")
+    return units
+
+
+def _with_units(recording: Recording, units: Mapping[str, str]) -> Recording:
+    stated = {name: unit for name, unit in units.items()
+              if unit != "auto" or name in recording.triads}
+    absent = [name for name, unit in stated.items() if name not in recording.triads]
+    if absent:
+        raise InputError(f"{recording.source} has no {', '.join(absent)} triad to give a unit "
+                         f"(it holds {', '.join(recording.triads)}).")
+    return recording.with_units(**stated) if stated else recording
+
+
+_OPTION_NAMES = {"columns": "columns", "rate": "rate", "sensors": "sensors"}
+
+
+def _refuse(kind: str, path: Path, given: Mapping[str, Any], allowed: Sequence[str]) -> None:
+    """One line for the first option this format cannot use."""
+    for name, value in given.items():
+        if value is not None and name not in allowed:
+            shown = option(_OPTION_NAMES[name]) if name in _OPTION_NAMES else name
+            raise InputError(f"{path} is a {kind} log: {shown} does not apply to it "
+                             f"({'it takes ' + ', '.join(allowed) if allowed else 'drop it'}).")
+
+
+def _robotics(kind: str) -> Any:
+    name = f"fieldcal.io.{ROBOTICS[kind]}"
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as err:
+        if err.name != name:
+            raise
+        raise FormatError(f"This fieldcal cannot read {kind} logs yet (no {name}): export the "
+                          "log as CSV.") from err

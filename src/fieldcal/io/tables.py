@@ -1,0 +1,526 @@
+"""Column stores and scientific files: Parquet and Feather (pyarrow), HDF5 (h5py), MATLAB.
+
+Naming convention, the same in every format (names are matched case-insensitively):
+
+* **Columns** (Parquet, Feather; 1-D datasets or vectors in HDF5 and MATLAB files): named as
+  the canonical CSV's, ``t``, ``ax ay az``, ``gx gy gz``, ``mx my mz``, or mapped onto those
+  names with the ``columns`` option exactly as for a CSV (``{"ax": "acc_x", "t": "time"}``).
+* **Triad matrices** (HDF5 and MATLAB files): a 2-D dataset or variable whose name starts with
+  ``acc`` (accel), ``gyr`` (gyro), ``mag`` or ``compass`` (mag), such as ``accel``,
+  ``gyroscope`` or ``accelBuffer``. Its short axis holds ``x, y, z`` (3 wide) or ``t, x, y, z``
+  (4 wide, the triad's own time stamps); N x 3 and 3 x N are both read, so a MATLAB matrix
+  reads the same whether v5 (stored as written) or v7.3 (HDF5, stored transposed).
+  Triads without their own time column share the group's ``t`` (or none); all must then
+  have the same length.
+* **Groups** (HDF5): the root group, or the one named by ``topic`` (``"/imu"``).
+* **Several files** (a recording folder such as ``set-2/full-sphere/``, or a list of files):
+  each file contributes the triads it holds; files without any (a temperature log) are
+  skipped, a triad found twice is refused.
+
+Time bases: triads on one time base (one table, or equal time stamps) are paired row by
+row. A triad on its own time base (a magnetometer sampled apart from the accelerometer) is
+**linearly interpolated** onto the first triad's time stamps (accel's, else gyro's), and the
+recording is cut to the span every triad covers, so nothing is extrapolated; read such a
+triad alone (``sensors``) to keep its own samples untouched.
+
+Streaming: Parquet is read a row group batch at a time (``iter_batches``), Feather a record
+batch at a time from a memory map, HDF5 a slice at a time, so memory stays flat with the
+file's size. A MATLAB v5 file has no chunked layout: scipy.io reads it whole.
+"""
+
+from __future__ import annotations
+
+import importlib
+import itertools
+import math
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from fieldcal.errors import FormatError, InputError, option
+from fieldcal.recording import CHUNK_ROWS, MIN_RATE_HZ, TRIADS, Chunk, Recording
+
+#: Larger magnitudes are corrupt data, not readings (as for a CSV).
+MAX_ABS_VALUE = 1e100
+
+#: Name prefix (lower case) of a triad matrix -> the triad it holds.
+MATRIX_PREFIXES = (("acc", "accel"), ("gyr", "gyro"), ("mag", "mag"), ("compass", "mag"))
+
+#: pip extra that installs each optional module.
+EXTRAS = {"pyarrow": "parquet", "h5py": "hdf5", "scipy": "hdf5"}
+
+#: A block of samples: time stamps (None when the table has none) and triad -> (n, 3).
+Block = tuple[np.ndarray | None, dict[str, np.ndarray]]
+
+
+def need(module: str, what: str) -> ModuleType:
+    """Import an optional module, or an InputError naming the extra that installs it."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as err:
+        top = module.split(".")[0]
+        raise InputError(f"Reading {what} needs {top}, which is not installed: "
+                         f"pip install 'fieldcal[{EXTRAS[top]}]'.") from err
+
+
+@dataclass(frozen=True, kw_only=True)
+class Table:
+    """Triads on one time base in one file: how to stream them.
+
+    ``where`` maps each triad to where it is read (for messages and ``describe``);
+    ``read(rows)`` yields blocks of at most ``rows`` samples.
+    """
+
+    path: Path
+    where: dict[str, str]
+    count: int
+    timed: bool
+    read: Callable[[int], Iterator[Block]]
+
+
+# ---------------------------------------------------------------------------------------------
+# Column layouts (Parquet, Feather, and 1-D datasets)
+
+def _column_names(names: Sequence[str], columns: Mapping[str, str],
+                  path: Path) -> dict[str, str]:
+    """Canonical column -> the file's column name, for the columns present."""
+    lower = {name.lower(): name for name in names}
+    unknown = [src for src in columns.values() if src not in names and src.lower() not in lower]
+    if unknown:
+        shown = ", ".join(list(names)[:12]) + (", ..." if len(names) > 12 else "")
+        raise InputError(f"{path} has no column {', '.join(unknown)} (columns: {shown}).")
+    found = {}
+    for canonical in ["t", *itertools.chain(*TRIADS.values())]:
+        source = columns.get(canonical, canonical)
+        name = source if source in names else lower.get(source.lower())
+        if name is not None:
+            found[canonical] = name
+    return found
+
+
+def _column_triads(found: Mapping[str, str]) -> list[str]:
+    return [name for name, cols in TRIADS.items() if all(c in found for c in cols)]
+
+
+def _no_triad(path: Path, names: Sequence[str]) -> FormatError:
+    shown = ", ".join(list(names)[:12]) + (", ..." if len(names) > 12 else "")
+    return FormatError(f"{path} has no complete sensor triad (ax,ay,az / gx,gy,gz / mx,my,mz); "
+                       f"its columns are: {shown or 'none'}. Rename them or map them with "
+                       f"{option('columns')} ax=NAME,...")
+
+
+def _arrow_table(path: Path, names: Sequence[str], count: int, columns: Mapping[str, str],
+                 batches: Callable[[list[str], int], Iterator[Any]]) -> Table:
+    found = _column_names(names, columns, path)
+    triads = _column_triads(found)
+    if not triads:
+        raise _no_triad(path, names)
+    wanted = (["t"] if "t" in found else []) + [c for n in triads for c in TRIADS[n]]
+    sources = [found[c] for c in wanted]
+
+    def read(rows: int) -> Iterator[Block]:
+        for batch in batches(sources, rows):
+            values = np.empty((batch.num_rows, len(wanted)))
+            for index, name in enumerate(sources):
+                column = batch.column(index)
+                if column.null_count:
+                    raise FormatError(f"{path}: column {name} has missing (null) values: "
+                                      "remove or repair those rows.")
+                values[:, index] = column.to_numpy(zero_copy_only=False)
+            offset = 1 if "t" in found else 0
+            yield (values[:, 0] if offset else None,
+                   {n: values[:, offset + 3 * i:offset + 3 * i + 3]
+                    for i, n in enumerate(triads)})
+
+    where = {n: "columns " + ",".join(found[c] for c in TRIADS[n]) for n in triads}
+    return Table(path=path, where=where, count=count, timed="t" in found, read=read)
+
+
+def _arrow_errors(path: Path, kind: str) -> tuple[type[BaseException], ...]:
+    pyarrow = need("pyarrow", f"{path} ({kind})")
+    return (pyarrow.ArrowException, OSError)
+
+
+def parquet_table(path: Path, columns: Mapping[str, str]) -> Table:
+    """The Table of a Parquet file, read a batch of ``rows`` at a time."""
+    parquet = need("pyarrow.parquet", f"{path} (Parquet)")
+    errors = _arrow_errors(path, "Parquet")
+    try:
+        file = parquet.ParquetFile(path)
+        names, count = file.schema_arrow.names, file.metadata.num_rows
+    except errors as err:
+        raise FormatError(f"{path} is not a readable Parquet file ({_first_line(err)}): "
+                          "is it truncated? Export it again.") from err
+
+    def batches(sources: list[str], rows: int) -> Iterator[Any]:
+        try:
+            with parquet.ParquetFile(path) as opened:
+                yield from opened.iter_batches(batch_size=rows, columns=sources)
+        except errors as err:
+            raise FormatError(f"{path}: Parquet data unreadable ({_first_line(err)}): is it "
+                              "truncated? Export it again.") from err
+
+    return _arrow_table(path, names, count, columns, batches)
+
+
+def feather_table(path: Path, columns: Mapping[str, str]) -> Table:
+    """The Table of a Feather (Arrow IPC file) log, memory-mapped, a record batch at a time."""
+    pyarrow = need("pyarrow", f"{path} (Feather)")
+    ipc = need("pyarrow.ipc", f"{path} (Feather)")
+    errors = _arrow_errors(path, "Feather")
+    try:
+        with pyarrow.memory_map(str(path)) as source:
+            reader = ipc.open_file(source)
+            names = reader.schema.names
+            count = sum(reader.get_batch(i).num_rows for i in range(reader.num_record_batches))
+    except errors as err:
+        raise FormatError(f"{path} is not a readable Feather file ({_first_line(err)}): is it "
+                          "truncated? Export it again.") from err
+
+    def batches(sources: list[str], rows: int) -> Iterator[Any]:
+        try:
+            with pyarrow.memory_map(str(path)) as source:
+                reader = ipc.open_file(source)
+                for i in range(reader.num_record_batches):
+                    batch = reader.get_batch(i).select(sources)
+                    for start in range(0, batch.num_rows, max(1, rows)):
+                        yield batch.slice(start, rows)
+        except errors as err:
+            raise FormatError(f"{path}: Feather data unreadable ({_first_line(err)}).") from err
+
+    return _arrow_table(path, names, count, columns, batches)
+
+
+def _first_line(err: BaseException) -> str:
+    return (str(err).strip().splitlines() or [type(err).__name__])[0].rstrip(".")
+
+
+# ---------------------------------------------------------------------------------------------
+# Named arrays (HDF5 datasets, MATLAB variables)
+
+@dataclass(frozen=True)
+class _Array:
+    """A numeric array of a file, viewed as samples along ``axis``."""
+
+    name: str
+    shape: tuple[int, ...]
+    get: Callable[[slice], np.ndarray]  #: samples start:stop -> (n,) or (n, width)
+
+    @property
+    def samples(self) -> int:
+        return max(self.shape) if self.shape else 0
+
+
+def _sample_view(name: str, shape: tuple[int, ...],
+                 take: Callable[[tuple[slice, ...]], np.ndarray]) -> _Array | None:
+    """The array read as samples: a vector (n,) or a matrix whose short side is 3 or 4 wide
+    (either orientation); None for other shapes."""
+    dims = [d for d in shape if d != 1]
+    if len(dims) == 1:
+        long = shape.index(dims[0])
+
+        def vector(span: slice) -> np.ndarray:
+            index = tuple(span if i == long else slice(None) for i in range(len(shape)))
+            return np.asarray(take(index), dtype=float).reshape(-1)
+
+        return _Array(name, (dims[0],), vector)
+    if len(shape) != 2:
+        return None
+    rows, cols = shape
+    if cols in (3, 4) and (rows > cols or rows not in (3, 4)):
+        return _Array(name, (rows, cols),
+                      lambda span: np.asarray(take((span, slice(None))), dtype=float))
+    if rows in (3, 4):
+        return _Array(name, (cols, rows),
+                      lambda span: np.asarray(take((slice(None), span)), dtype=float).T)
+    return None
+
+
+def _array_tables(path: Path, arrays: Sequence[_Array], columns: Mapping[str, str],
+                  where_prefix: str) -> list[Table]:
+    """Tables of a group's arrays, by the module's naming convention."""
+    vectors = {a.name: a for a in arrays if len(a.shape) == 1}
+    found = _column_names(list(vectors), columns, path)
+    shared: dict[str, Any] = {n: [vectors[found[c]] for c in TRIADS[n]]
+                              for n in _column_triads(found)}
+    own: dict[str, _Array] = {}
+    for array in arrays:
+        if len(array.shape) != 2:
+            continue
+        triad = next((t for prefix, t in MATRIX_PREFIXES if array.name.lower().startswith(prefix)),
+                     None)
+        if triad is None:
+            continue
+        if triad in shared or triad in own:
+            raise FormatError(f"{path}: {triad} is held twice ({_held(shared, own, triad)} and "
+                              f"{array.name}): keep one, or map columns with "
+                              f"{option('columns')}.")
+        if array.shape[1] == 4:
+            own[triad] = array
+        else:
+            shared[triad] = array
+    tables = []
+    if shared:
+        t = vectors[found["t"]] if "t" in found else None
+        lengths = {n: (v[0].samples if isinstance(v, list) else v.samples)
+                   for n, v in shared.items()}
+        if t is not None:
+            lengths["t"] = t.samples
+        if len(set(lengths.values())) > 1:
+            raise FormatError(f"{path}: the arrays sharing one time base differ in length "
+                              f"({', '.join(f'{k} {v}' for k, v in lengths.items())}): "
+                              "give each triad its time or cut them to one length.")
+
+        def read(rows: int) -> Iterator[Block]:
+            count = next(iter(lengths.values()))
+            for start in range(0, count, max(1, rows)):
+                span = slice(start, min(start + rows, count))
+                triads = {n: (np.column_stack([c.get(span) for c in v]) if isinstance(v, list)
+                              else v.get(span)) for n, v in shared.items()}
+                yield (t.get(span) if t is not None else None), triads
+
+        where = {n: where_prefix + (",".join(c.name for c in v) if isinstance(v, list)
+                                    else f"{v.name} ({v.samples}x3)")
+                 for n, v in shared.items()}
+        tables.append(Table(path=path, where=where, count=next(iter(lengths.values())),
+                            timed=t is not None, read=read))
+    for triad, array in own.items():
+        def read_own(rows: int, array: _Array = array, triad: str = triad) -> Iterator[Block]:
+            for start in range(0, array.samples, max(1, rows)):
+                values = array.get(slice(start, min(start + rows, array.samples)))
+                yield values[:, 0], {triad: values[:, 1:]}
+
+        tables.append(Table(path=path, where={triad: f"{where_prefix}{array.name} "
+                                              f"({array.samples}x4: t,x,y,z)"},
+                            count=array.samples, timed=True, read=read_own))
+    return tables
+
+
+def _held(shared: Mapping[str, Any], own: Mapping[str, _Array], triad: str) -> str:
+    if triad in own:
+        return own[triad].name
+    value = shared[triad]
+    return ",".join(c.name for c in value) if isinstance(value, list) else value.name
+
+
+def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None,
+                *, kind: str = "HDF5") -> list[Table]:
+    """The Tables of an HDF5 file's group (root, or ``topic``); MAT v7.3 files too."""
+    h5py = need("h5py", f"{path} ({kind})")
+    group_name = topic or "/"
+    try:
+        with h5py.File(path, "r") as file:
+            if group_name not in file or not isinstance(file[group_name], h5py.Group):
+                groups = [name for name, item in file.items() if isinstance(item, h5py.Group)]
+                raise InputError(f"{path} has no group {group_name!r}"
+                                 + (f" (groups: {', '.join(groups[:12])})" if groups else "")
+                                 + ".")
+            shapes = {name: item.shape for name, item in file[group_name].items()
+                      if isinstance(item, h5py.Dataset) and item.dtype.kind in "fiu"}
+            groups = [name for name, item in file[group_name].items()
+                      if isinstance(item, h5py.Group)]
+            if not shapes and groups:
+                raise InputError(f"{path} has no numeric dataset in {group_name!r}, only the "
+                                 f"groups {', '.join(groups[:12])}: read one with --topic "
+                                 "(topic=...).")
+    except OSError as err:
+        raise FormatError(f"{path} is not a readable {kind} file ({_first_line(err)}): is it "
+                          "truncated? Save it again.") from err
+
+    def taker(name: str) -> Callable[[tuple[slice, ...]], np.ndarray]:
+        def take(index: tuple[slice, ...]) -> np.ndarray:
+            # One open per slice keeps no handle between chunks; h5py opens are cheap next to
+            # the chunk's read.
+            try:
+                with h5py.File(path, "r") as file:
+                    return np.asarray(file[group_name][name][index])
+            except OSError as err:
+                raise FormatError(f"{path}: {kind} dataset {name} unreadable "
+                                  f"({_first_line(err)}): is the file truncated?") from err
+        return take
+
+    arrays = [a for name, shape in shapes.items()
+              if (a := _sample_view(name, shape, taker(name))) is not None]
+    prefix = "" if group_name == "/" else f"{group_name.strip('/')}/"
+    return _array_tables(path, arrays, columns, prefix)
+
+
+def mat5_tables(path: Path, columns: Mapping[str, str]) -> list[Table]:
+    """The Tables of a MATLAB v5 file (read whole: the format has no chunked layout)."""
+    scipy_io = need("scipy.io", f"{path} (MATLAB v5)")
+    try:
+        variables = scipy_io.loadmat(str(path))
+    except (ValueError, OSError, TypeError) as err:
+        raise FormatError(f"{path} is not a readable MATLAB v5 file ({_first_line(err)}): "
+                          "is it truncated? Save it again.") from err
+    arrays = []
+    for name, value in variables.items():
+        if name.startswith("__") or not isinstance(value, np.ndarray) or \
+                value.dtype.kind not in "fiu":
+            continue
+        array = _sample_view(name, value.shape, _indexer(value))
+        if array is not None:
+            arrays.append(array)
+    return _array_tables(path, arrays, columns, "")
+
+
+def _indexer(value: np.ndarray) -> Callable[[tuple[slice, ...]], np.ndarray]:
+    def take(index: tuple[slice, ...]) -> np.ndarray:
+        return value[index]
+    return take
+
+
+# ---------------------------------------------------------------------------------------------
+# One recording from the tables of one or more files
+
+def recording(tables: Sequence[Table], *, source: str, rate_hz: float | None = None,
+              sensors: Sequence[str] | None = None) -> Recording:
+    """The Recording of some tables: the first triad's time base, the others paired to it.
+
+    ``sensors`` keeps only those triads (the others are not read).
+    """
+    tables = _kept(tables, sensors, source)
+    order = [n for n in TRIADS if any(n in table.where for table in tables)]
+    base = next(table for table in tables if order[0] in table.where)
+    others = [table for table in tables if table is not base]
+    if others and not all(table.timed for table in tables):
+        untimed = next(table for table in tables if not table.timed)
+        raise FormatError(f"{untimed.path}: {', '.join(untimed.where)} has no time stamps to "
+                          f"pair it with the other triads: read it alone with "
+                          f"{option('sensors')}.")
+    if rate_hz is not None:
+        if not (math.isfinite(rate_hz) and rate_hz >= MIN_RATE_HZ):
+            raise InputError(f"The sample rate must be positive and at least {MIN_RATE_HZ:g} "
+                             f"Hz, what static detection needs: got {option('rate')} "
+                             f"{rate_hz:g}.")
+        if base.timed:
+            raise InputError(f"{source} has time stamps: {option('rate')} is only for logs "
+                             "without them.")
+    time = "column" if base.timed else "rate" if rate_hz is not None else "index"
+
+    def read(rows: int) -> Iterator[Chunk]:
+        pairs = [_Paired(table) for table in others]
+        row, last_t = 0, -np.inf
+        for t, triads in base.read(rows):
+            n = len(next(iter(triads.values())))
+            if t is not None:
+                _check(t[:, None], base.path, "t", row)
+                if len(t) and t[0] < last_t or np.any(np.diff(t) < 0):
+                    back = int(np.argmax(np.diff(np.concatenate([[last_t], t])) < 0))
+                    raise FormatError(f"{base.path}: time goes back at sample {row + back} "
+                                      f"(t = {t[back]:g} s): sort the log or split it.")
+                if n:
+                    last_t = t[-1]
+            for name, values in triads.items():
+                _check(values, base.path, name, row)
+            if pairs:
+                assert t is not None
+                keep = np.ones(n, dtype=bool)
+                for pair in pairs:
+                    paired, inside = pair.at(t)
+                    keep &= inside
+                    triads.update(paired)
+                if not keep.all():
+                    t = t[keep]
+                    triads = {k: v[keep] for k, v in triads.items()}
+            if t is None:
+                t = np.arange(row, row + n, dtype=float)
+                if rate_hz is not None:
+                    t = t / rate_hz
+            row += n
+            if len(t):
+                yield Chunk(t=t, triads={name: triads[name] for name in order})
+        if row == 0:
+            raise FormatError(f"{source} holds no samples: record a log first.")
+
+    return Recording(source=source, triads=tuple(order), time=time, rate_hz=rate_hz,
+                     _read=read)
+
+
+def _kept(tables: Sequence[Table], sensors: Sequence[str] | None, source: str) -> list[Table]:
+    seen: dict[str, Table] = {}
+    for table in tables:
+        for name in table.where:
+            if name in seen:
+                raise FormatError(f"{source}: {name} is held twice ({seen[name].path.name}: "
+                                  f"{seen[name].where[name]}; {table.path.name}: "
+                                  f"{table.where[name]}): keep one file.")
+            seen[name] = table
+    if sensors is None:
+        return list(tables)
+    missing = [name for name in sensors if name not in seen]
+    if missing:
+        raise InputError(f"{source} has no {', '.join(missing)} (it holds "
+                         f"{', '.join(seen) or 'no triad'}).")
+    kept = []
+    for table in tables:
+        where = {n: w for n, w in table.where.items() if n in sensors}
+        if where:
+            kept.append(Table(path=table.path, where=where, count=table.count, timed=table.timed,
+                              read=_only(table.read, tuple(where))))
+    return kept
+
+
+def _only(read: Callable[[int], Iterator[Block]],
+          names: tuple[str, ...]) -> Callable[[int], Iterator[Block]]:
+    def only(rows: int) -> Iterator[Block]:
+        for t, triads in read(rows):
+            yield t, {n: triads[n] for n in names}
+    return only
+
+
+class _Paired:
+    """A table on its own time base, linearly interpolated onto the base's time stamps as
+    they stream by: only the samples around the current chunk are held."""
+
+    def __init__(self, table: Table) -> None:
+        self.table = table
+        self.blocks = table.read(CHUNK_ROWS)
+        self.t = np.empty(0)
+        self.values: dict[str, np.ndarray] = {n: np.empty((0, 3)) for n in table.where}
+        self.row = 0  # samples of the table read so far
+        self.done = False
+
+    def _extend(self) -> None:
+        block = next(self.blocks, None)
+        if block is None:
+            self.done = True
+            return
+        t, triads = block
+        assert t is not None
+        _check(t[:, None], self.table.path, "t", self.row)
+        if np.any(np.diff(np.concatenate([self.t[-1:], t])) < 0):
+            raise FormatError(f"{self.table.path}: time goes back near sample {self.row}: "
+                              "sort the log or split it.")
+        for name, values in triads.items():
+            _check(values, self.table.path, name, self.row)
+            self.values[name] = np.concatenate([self.values[name], values])
+        self.t = np.concatenate([self.t, t])
+        self.row += len(t)
+
+    def at(self, t: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """Values at ``t`` and where they are inside the table's span (not extrapolated)."""
+        while not self.done and (len(self.t) == 0 or self.t[-1] < t[-1]):
+            self._extend()
+        inside = (t >= self.t[0]) & (t <= self.t[-1]) if len(self.t) else np.zeros(len(t), bool)
+        values = {name: np.column_stack([np.interp(t, self.t, v[:, k]) for k in range(3)])
+                  if len(self.t) else np.zeros((len(t), 3))
+                  for name, v in self.values.items()}
+        # Keep the last sample before the chunk's end: the next chunk interpolates from it.
+        drop = max(0, int(np.searchsorted(self.t, t[-1], side="right")) - 1) if len(t) else 0
+        self.t = self.t[drop:]
+        self.values = {name: v[drop:] for name, v in self.values.items()}
+        return values, inside
+
+
+def _check(values: np.ndarray, path: Path, name: str, row: int) -> None:
+    """Refuse NaN, infinite and absurd values, naming the sample."""
+    if np.all(np.abs(values) <= MAX_ABS_VALUE):
+        return
+    bad = int(np.argmax(~np.all(np.abs(values) <= MAX_ABS_VALUE, axis=1)))
+    raise FormatError(f"{path}: {name} at sample {row + bad} is NaN, infinite or beyond "
+                      f"{MAX_ABS_VALUE:g}: remove or repair such samples.")

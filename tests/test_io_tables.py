@@ -1,0 +1,215 @@
+"""Table readers: each ecosystem's own writer gives the samples, and the calibration, of a CSV."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fieldcal import api, cli, simulate
+from fieldcal.errors import FormatError, InputError
+from fieldcal.io import formats
+from fieldcal.io.apply import format_rows
+
+pa = pytest.importorskip("pyarrow")
+pq = pytest.importorskip("pyarrow.parquet")
+feather = pytest.importorskip("pyarrow.feather")
+h5py = pytest.importorskip("h5py")
+scipy_io = pytest.importorskip("scipy.io")
+
+MPU = Path("/work/shared/data/mpu6050_hmc5883l/set-2")
+NAMES = ["t", "ax", "ay", "az", "gx", "gy", "gz"]
+
+
+@pytest.fixture(scope="module")
+def log(tmp_path_factory):
+    """A simulated accel + gyro log: its samples and the same samples as a canonical CSV."""
+    sim = simulate.simulate(simulate.SimConfig(), np.random.default_rng(7))
+    data = np.column_stack([sim.t_s, sim.accel_raw, sim.gyro_raw])
+    path = tmp_path_factory.mktemp("log") / "log.csv"
+    path.write_text(",".join(NAMES) + "\n" + format_rows(data, ["%r"] * 7), encoding="utf-8")
+    return data, path
+
+
+@pytest.fixture(scope="module")
+def reference(log):
+    return api.calibrate(formats.read(log[1]))
+
+
+def _samples(recording, rows=1000):
+    chunks = list(recording.chunks(rows))
+    return np.column_stack([np.concatenate([c.t for c in chunks])]
+                           + [np.concatenate([c.triads[n] for c in chunks])
+                              for n in recording.triads])
+
+
+def _same_calibration(recording, reference):
+    fitted = api.calibrate(recording).accel.model
+    for name in ("bias", "scale", "alpha", "beta", "gamma"):
+        got = np.asarray(getattr(fitted, name))
+        want = np.asarray(getattr(reference.accel.model, name))
+        assert np.allclose(got, want, rtol=1e-9, atol=0), name
+
+
+def test_parquet_written_by_pyarrow_reads_as_its_csv(tmp_path, log, reference):
+    data, csv = log
+    path = tmp_path / "log.parquet"
+    pq.write_table(pa.table({n: data[:, i] for i, n in enumerate(NAMES)}), path,
+                   row_group_size=4000)
+    recording = formats.read(path)
+    assert recording.triads == ("accel", "gyro") and recording.time == "column"
+    assert np.array_equal(_samples(recording), _samples(formats.read(csv)))
+    assert np.array_equal(_samples(recording, rows=777), data)
+    _same_calibration(recording, reference)
+
+
+def test_feather_written_by_pyarrow_reads_as_its_csv(tmp_path, log):
+    data, _ = log
+    path = tmp_path / "log.feather"
+    feather.write_feather(pa.table({n: data[:, i] for i, n in enumerate(NAMES)}), path,
+                          chunksize=5000)
+    assert np.array_equal(_samples(formats.read(path), rows=3000), data)
+
+
+def test_hdf5_written_by_h5py_reads_as_its_csv(tmp_path, log, reference):
+    data, _ = log
+    path = tmp_path / "log.h5"
+    with h5py.File(path, "w") as file:
+        group = file.create_group("imu")
+        group["time"] = data[:, 0]
+        group.create_dataset("accel", data=data[:, 1:4], chunks=(1000, 3))
+        group["gyroscope"] = data[:, 4:7].T  # 3 x N reads as N x 3
+    recording = formats.read(path, topic="/imu", columns={"t": "time"})
+    assert np.array_equal(_samples(recording, rows=999), data)
+    _same_calibration(recording, reference)
+    with pytest.raises(InputError, match="only the groups imu: read one with --topic"):
+        formats.read(path, columns={"t": "time"})
+
+
+def test_hdf5_columns_as_named_vectors(tmp_path, log):
+    data, _ = log
+    path = tmp_path / "columns.h5"
+    with h5py.File(path, "w") as file:
+        for i, name in enumerate(["t", "acc_x", "acc_y", "acc_z"]):
+            file[name] = data[:, i]
+    recording = formats.read(path, columns={"ax": "acc_x", "ay": "acc_y", "az": "acc_z"})
+    assert np.array_equal(_samples(recording), data[:, :4])
+
+
+def test_mat5_written_by_savemat_reads_as_its_csv(tmp_path, log, reference):
+    data, _ = log
+    path = tmp_path / "log.mat"
+    scipy_io.savemat(path, {"t": data[:, 0], "accel": data[:, 1:4], "gyro": data[:, 4:7]})
+    recording = formats.read(path)
+    assert np.array_equal(_samples(recording), data)
+    _same_calibration(recording, reference)
+
+
+def test_triads_on_their_own_time_bases_are_interpolated_onto_accel(tmp_path):
+    t_accel = np.arange(0, 10, 0.01)
+    t_mag = np.arange(0.013, 9.5, 1 / 75)
+    accel = np.column_stack([np.sin(t_accel), np.cos(t_accel), t_accel])
+    mag = np.column_stack([t_mag, 2 * t_mag, -t_mag])  # linear: interpolation is exact
+    (tmp_path / "rec").mkdir()
+    with h5py.File(tmp_path / "rec" / "a.h5", "w") as file:
+        file["accelBuffer"] = np.vstack([t_accel, accel.T])  # 4 x N: t, x, y, z
+    with h5py.File(tmp_path / "rec" / "m.h5", "w") as file:
+        file["compass"] = np.column_stack([t_mag, mag])  # N x 4
+    recording, source = formats.open_source(tmp_path / "rec")
+    got = _samples(recording, rows=97)
+    inside = (t_accel >= t_mag[0]) & (t_accel <= t_mag[-1])
+    assert np.array_equal(got[:, :4], np.column_stack([t_accel, accel])[inside])
+    assert np.allclose(got[:, 4:], np.column_stack([t_accel, 2 * t_accel, -t_accel])[inside],
+                       rtol=0, atol=1e-12)
+    assert "mag linearly interpolated onto accel" in source.line()
+    alone = formats.read(tmp_path / "rec", sensors=["mag"])
+    assert np.array_equal(_samples(alone), np.column_stack([t_mag, mag]))
+
+
+@pytest.mark.skipif(not MPU.is_dir(), reason="mpu6050_hmc5883l data set absent")
+def test_real_matlab_73_recording_folder():
+    folder = MPU / "full-sphere"
+    recording, source = formats.open_source(folder, units={"accel": "g", "gyro": "deg/s"})
+    assert recording.triads == ("accel", "gyro", "mag")
+    with h5py.File(folder / "mpu6050_accelerometer.mat") as file:
+        accel = file["accelBuffer"][()].T
+    with h5py.File(folder / "hmc5883l_compass.mat") as file:
+        mag = file["compassBuffer"][()].T
+    got = _samples(recording, rows=2048)
+    kept = accel[:, 0] >= mag[0, 0]  # the compass starts 4 ms after the accelerometer
+    assert np.array_equal(got[:, :4], accel[kept])
+    expected = np.column_stack([np.interp(accel[kept, 0], mag[:, 0], mag[:, k])
+                                for k in (1, 2, 3)])
+    assert np.allclose(got[:, 7:], expected, rtol=0, atol=1e-15)
+    assert source.format == "folder of MATLAB v7.3" and "compassBuffer" in source.line()
+    single = formats.describe(folder / "mpu6050_gyroscope.mat")
+    assert single.samples == 10528 and single.where == {"gyro": "gyroBuffer (10528x4: t,x,y,z)"}
+
+
+def test_parquet_without_the_columns_says_which_it_has(tmp_path):
+    path = tmp_path / "other.parquet"
+    pq.write_table(pa.table({"time": [0.0, 0.1], "acc_x": [1.0, 2.0]}), path)
+    with pytest.raises(FormatError, match=r"no complete sensor triad.*time, acc_x") as err:
+        formats.read(path)
+    assert "\n" not in str(err.value)
+    with pytest.raises(InputError, match="has no column acc_q"):
+        formats.read(path, columns={"ax": "acc_q"})
+
+
+@pytest.mark.parametrize("kind", ["parquet", "h5"])
+def test_a_truncated_file_is_one_line_exit_2(tmp_path, log, kind, capsys):
+    data, _ = log
+    path = tmp_path / f"log.{kind}"
+    if kind == "parquet":
+        pq.write_table(pa.table({n: data[:, i] for i, n in enumerate(NAMES)}), path)
+    else:
+        with h5py.File(path, "w") as file:
+            file["accel"] = data[:, 1:4]
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(FormatError, match="truncated") as err:
+        list(formats.read(path).chunks())
+    assert "\n" not in str(err.value)
+
+
+def test_nan_in_a_table_names_the_sample(tmp_path):
+    values = np.ones((10, 3))
+    values[6, 1] = np.nan
+    path = tmp_path / "nan.parquet"
+    pq.write_table(pa.table({"ax": values[:, 0], "ay": values[:, 1], "az": values[:, 2]}), path)
+    with pytest.raises(FormatError, match="accel at sample 6 is NaN"):
+        list(formats.read(path).chunks(4))
+
+
+def test_a_missing_extra_names_the_pip_install(tmp_path, monkeypatch, log):
+    data, _ = log
+    path = tmp_path / "log.parquet"
+    pq.write_table(pa.table({n: data[:10, i] for i, n in enumerate(NAMES)}), path)
+    import importlib
+
+    real = importlib.import_module
+
+    def without_pyarrow(name, *args):
+        if name.startswith("pyarrow"):
+            raise ImportError(f"No module named {name!r}")
+        return real(name, *args)
+
+    monkeypatch.setattr(importlib, "import_module", without_pyarrow)
+    with pytest.raises(InputError, match=r"needs pyarrow.*pip install 'fieldcal\[parquet\]'"):
+        formats.read(path)
+
+
+def test_wrong_units_are_one_line_and_lose_nothing(tmp_path, log, reference):
+    data, _ = log
+    path = tmp_path / "log.parquet"
+    pq.write_table(pa.table({n: data[:, i] for i, n in enumerate(NAMES)}), path)
+    for units, message in (({"accel": "furlongs"}, "Unknown accel unit 'furlongs'"),
+                           ({"acel": "g"}, "Units are given per triad"),
+                           ({"mag": "uT"}, "has no mag triad")):
+        with pytest.raises(InputError, match=message) as err:
+            formats.read(path, units=units)
+        assert "\n" not in str(err.value)
+    # Through the command line: exit 2, and the calibration file already there is kept.
+    calibration = tmp_path / "log.cal.json"
+    reference.save(calibration)
+    before = calibration.read_bytes()
+    code = cli.run(["calibrate", str(log[1]), "-o", str(calibration), "--accel-units", "furlong"])
+    assert code == 2 and calibration.read_bytes() == before
