@@ -1,0 +1,275 @@
+#!/usr/bin/env python3
+"""Ingest speed per format and ``apply`` throughput with peak memory.
+
+    python3 bench/ingest.py               # ~3 min on 2 cores, writes bench/results/ingest.md
+    python3 bench/ingest.py --quick       # small sizes, no results file (smoke test)
+
+Part 1 (ingest): one simulated accel + gyro log (t, ax..gz: 7 float64 columns), tiled to
+``--rows`` rows with time shifted so it keeps increasing, written by each ecosystem's own
+writer: CSV (pyarrow.csv.write_csv, shortest round-trip floats), Parquet (pyarrow, snappy,
+64 k row groups), Feather (pyarrow, lz4-free), HDF5 (h5py, chunked N x 3 datasets), MATLAB v7.3
+(h5py with the 512-byte MATLAB header, 4 x N matrices t,x,y,z per triad, as the MPU6050 files)
+and MATLAB v5 (scipy.io.savemat). Each is read in a fresh process through
+``fieldcal.io.formats.read(...).chunks()`` (every sample checked, as calibrate reads it);
+reported: wall time of the read, MB/s of the file's bytes, rows/s and the process's peak RSS.
+The CSV read is also profiled (cProfile, top functions), and compared with numpy.loadtxt
+of the whole file and pyarrow's streaming CSV reader, to say where the time goes.
+
+Part 2 (apply): ``fieldcal.io.apply.apply`` of a calibration (fitted on the simulated log)
+from Parquet to Parquet and from CSV to CSV at two sizes, in fresh processes: rows/s and peak
+RSS, to show memory flat with size and extrapolate to 1e8 rows.
+
+Scratch files live in a temporary folder, deleted at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results" / "ingest.md"
+NAMES = ["t", "ax", "ay", "az", "gx", "gy", "gz"]
+
+#: Peak resident memory of this process since its exec (ru_maxrss would include the forking
+#: parent's pages), MiB.
+PEAK = "int(next(l for l in open('/proc/self/status') if l.startswith('VmHWM')).split()[1]) / 1024"
+
+READ = """
+import sys, time
+from pathlib import Path
+from fieldcal.io import formats
+start = time.perf_counter()
+rows = sum(len(c.t) for c in formats.read(Path(sys.argv[1])).chunks())
+took = time.perf_counter() - start
+print(rows, took, PEAK)
+""".replace("PEAK", PEAK)
+
+APPLY = """
+import sys, time
+from pathlib import Path
+from fieldcal.calibration import Calibration
+from fieldcal.io import apply, formats
+cal = Calibration.load(sys.argv[1])
+start = time.perf_counter()
+rows = apply.apply(cal, formats.read(Path(sys.argv[2])), Path(sys.argv[3]), replace=True,
+                   progress=False)
+took = time.perf_counter() - start
+print(rows, took, PEAK)
+""".replace("PEAK", PEAK)
+
+#: Other readers of the CSV, timed as the fieldcal read is (imports excluded).
+BASELINES = {
+    "numpy.loadtxt, whole file": (
+        "import numpy as np", "np.loadtxt(sys.argv[1], delimiter=',', skiprows=1)"),
+    "numpy.loadtxt, blocks of 50 000 lines": (
+        "import numpy as np, itertools",
+        "f = open(sys.argv[1]); f.readline()\n"
+        "while len(np.loadtxt(list(itertools.islice(f, 50_000)), delimiter=',', ndmin=2)): pass"),
+    "pyarrow.csv.open_csv, streamed, 2 threads": (
+        "import pyarrow.csv as c", "for b in c.open_csv(sys.argv[1]): pass"),
+    "pyarrow.csv.open_csv, streamed, 1 thread": (
+        "import pyarrow, pyarrow.csv as c\npyarrow.set_cpu_count(1)",
+        "for b in c.open_csv(sys.argv[1], read_options=c.ReadOptions(use_threads=False)): "
+        "pass"),
+}
+
+
+def simulated() -> np.ndarray:
+    from fieldcal import simulate
+
+    sim = simulate.simulate(simulate.SimConfig(), np.random.default_rng(1))
+    return np.column_stack([sim.t_s, sim.accel_raw, sim.gyro_raw])
+
+
+def tiled(base: np.ndarray, rows: int, start: int = 0) -> np.ndarray:
+    """Rows ``start:start+rows`` of the log repeated end to end, its time kept increasing."""
+    span = base[-1, 0] + (base[1, 0] - base[0, 0])
+    index = np.arange(start, start + rows)
+    out = base[index % len(base)].copy()
+    out[:, 0] += (index // len(base)) * span
+    return out
+
+
+def write(kind: str, path: Path, base: np.ndarray, rows: int) -> None:
+    """The log of ``rows`` rows in ``kind``, written a block at a time where the writer can."""
+    block = 500_000
+    if kind in ("CSV", "Parquet", "Feather"):
+        import pyarrow as pa
+        import pyarrow.csv as pcsv
+        import pyarrow.parquet as pq
+
+        def batches():
+            for start in range(0, rows, block):
+                data = tiled(base, min(block, rows - start), start)
+                yield pa.record_batch([pa.array(data[:, i]) for i in range(7)], names=NAMES)
+
+        schema = pa.schema([(n, pa.float64()) for n in NAMES])
+        if kind == "CSV":
+            with pcsv.CSVWriter(str(path), schema,
+                                write_options=pcsv.WriteOptions(quoting_style="none")) as out:
+                for batch in batches():
+                    out.write_batch(batch)
+        elif kind == "Parquet":
+            with pq.ParquetWriter(str(path), schema) as out:
+                for batch in batches():
+                    out.write_table(pa.Table.from_batches([batch]), row_group_size=65_536)
+        else:
+            with pa.ipc.new_file(str(path), schema) as out:
+                for batch in batches():
+                    out.write_batch(batch)
+        return
+    if kind == "MATLAB v5":
+        import scipy.io
+
+        data = tiled(base, rows)
+        scipy.io.savemat(path, {"t": data[:, 0], "accel": data[:, 1:4], "gyro": data[:, 4:7]})
+        return
+    import h5py
+
+    mat = kind == "MATLAB v7.3"
+    with h5py.File(path, "w", userblock_size=512 if mat else 0) as file:
+        if mat:
+            sets = {n: file.create_dataset(n, (4, rows), "f8", chunks=(4, 16_384))
+                    for n in ("accelBuffer", "gyroBuffer")}
+        else:
+            sets = {"t": file.create_dataset("t", (rows,), "f8", chunks=(65_536,)),
+                    "accel": file.create_dataset("accel", (rows, 3), "f8",
+                                             chunks=(65_536, 3)),
+                    "gyro": file.create_dataset("gyro", (rows, 3), "f8",
+                                            chunks=(65_536, 3))}
+        for start in range(0, rows, block):
+            data = tiled(base, min(block, rows - start), start)
+            stop = start + len(data)
+            if mat:
+                sets["accelBuffer"][:, start:stop] = data[:, [0, 1, 2, 3]].T
+                sets["gyroBuffer"][:, start:stop] = data[:, [0, 4, 5, 6]].T
+            else:
+                sets["t"][start:stop] = data[:, 0]
+                sets["accel"][start:stop] = data[:, 1:4]
+                sets["gyro"][start:stop] = data[:, 4:7]
+    if mat:
+        with open(path, "r+b") as stream:
+            stream.write(b"MATLAB 7.3 MAT-file, Platform: bench, HDF5 schema 1.00 .".ljust(116))
+
+
+def child(code: str, *args: str) -> tuple[int, float, float]:
+    done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True)
+    if done.returncode:
+        raise SystemExit(done.stderr)
+    rows, took, rss = done.stdout.split()
+    return int(rows), float(took), float(rss)
+
+
+def timed(setup: str, code: str, *args: str) -> float:
+    """Seconds ``code`` takes in a fresh process after ``setup`` (imports)."""
+    script = (f"import sys, time\n{setup}\nstart = time.perf_counter()\n{code}\n"
+              "print(time.perf_counter() - start)")
+    done = subprocess.run([sys.executable, "-c", script, *args], capture_output=True,
+                          text=True, check=True)
+    return float(done.stdout)
+
+
+def profile_csv(path: Path) -> list[str]:
+    code = ("import cProfile, pstats, sys\nfrom pathlib import Path\n"
+            "from fieldcal.io import formats\n"
+            "p = cProfile.Profile(); p.enable()\n"
+            "for c in formats.read(Path(sys.argv[1])).chunks(): pass\n"
+            "p.disable(); s = pstats.Stats(p); s.sort_stats('tottime')\n"
+            "total = sum(v[2] for v in s.stats.values())\n"
+            "for f, v in sorted(s.stats.items(), key=lambda kv: -kv[1][2])[:8]:\n"
+            "    print(f'{v[2]:.2f}|{100 * v[2] / total:.0f}|{f[2]} ({Path(f[0]).name}:{f[1]})')")
+    done = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
+                          text=True, check=True)
+    return done.stdout.splitlines()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--rows", type=int, default=2_000_000)
+    args = parser.parse_args()
+    rows = 100_000 if args.quick else args.rows
+    apply_sizes = (50_000, 200_000) if args.quick else (1_000_000, 4_000_000)
+    base = simulated()
+    lines = ["# fieldcal ingest and apply benchmark", "",
+             f"- date: {_dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds')}",
+             f"- machine: {os.cpu_count()} cores, {platform.platform()}",
+             f"- python {platform.python_version()}, numpy {np.__version__}",
+             f"- command: `python3 bench/ingest.py{' --quick' if args.quick else ''}`", "",
+             f"## 1. Ingest: {rows} rows of t, ax..gz (7 float64 columns)", "",
+             "Fresh process each; `formats.read(path).chunks()` to the end (every sample "
+             "checked). MB/s is of the file's bytes; a binary file is ~2.3x smaller than the CSV "
+             "of the same samples, so rows/s compares formats.", "",
+             "| format | file MB | read s | MB/s | rows/s | peak RSS MiB |",
+             "|---|---|---|---|---|---|"]
+    results = {}
+    with tempfile.TemporaryDirectory(prefix="fieldcal-ingest-") as folder:
+        scratch = Path(folder)
+        suffix = {"CSV": "csv", "Parquet": "parquet", "Feather": "feather", "HDF5": "h5",
+                  "MATLAB v7.3": "mat", "MATLAB v5": "v5.mat"}
+        for kind, ext in suffix.items():
+            path = scratch / f"log.{ext}"
+            write(kind, path, base, rows)
+            size = path.stat().st_size / 1e6
+            got, took, rss = child(READ, str(path))
+            assert got == rows, (kind, got)
+            results[kind] = (size, took, rss)
+            lines.append(f"| {kind} | {size:.0f} | {took:.2f} | {size / took:.0f} | "
+                         f"{rows / took:,.0f} | {rss:.0f} |")
+            print(lines[-1], flush=True)
+            if kind != "CSV":
+                path.unlink()
+        csv = scratch / "log.csv"
+        lines += ["", "### Where the CSV read's time goes", "",
+                  "Other readers of the same file (fresh process, imports excluded):", "",
+                  "| reader | s | MB/s |", "|---|---|---|"]
+        for name, (setup, code) in BASELINES.items():
+            took = timed(setup, code, str(csv))
+            lines.append(f"| {name} | {took:.2f} | {results['CSV'][0] / took:.0f} |")
+            print(lines[-1], flush=True)
+        lines += ["", "cProfile of the fieldcal CSV read (tottime, top functions):", "",
+                  "| s | % | function |", "|---|---|---|"]
+        lines += [f"| {' | '.join(row.split('|'))} |" for row in profile_csv(csv)]
+        csv.unlink()
+
+        from fieldcal import api
+        from fieldcal.recording import Recording
+
+        calibration = scratch / "cal.json"
+        api.calibrate(Recording.from_arrays(t=base[:, 0], accel=base[:, 1:4],
+                                            gyro=base[:, 4:7])).save(calibration)
+        lines += ["", "## 2. Apply: rows/s and peak memory at two sizes", "",
+                  "`apply.apply(cal, formats.read(IN), OUT)`, fresh process each; a row is t "
+                  "and 6 values (accel calibrated, gyro passed through).", "",
+                  "| input -> output | rows | s | rows/s | peak RSS MiB | 1e8 rows at this rate |",
+                  "|---|---|---|---|---|---|"]
+        for kind, ext in (("Parquet", "parquet"), ("CSV", "csv")):
+            for size in apply_sizes:
+                source, target = scratch / f"in.{ext}", scratch / f"out.{ext}"
+                write(kind, source, base, size)
+                got, took, rss = child(APPLY, str(calibration), str(source), str(target))
+                assert got == size
+                lines.append(f"| {kind} -> {kind} | {size:,} | {took:.1f} | "
+                             f"{size / took:,.0f} | {rss:.0f} | "
+                             f"{1e8 / (size / took) / 60:.0f} min |")
+                print(lines[-1], flush=True)
+                source.unlink()
+                target.unlink()
+    if not args.quick:
+        RESULTS.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        print(f"wrote {RESULTS}")
+    print(json.dumps({k: round(v[0] / v[1], 1) for k, v in results.items()}))
+
+
+if __name__ == "__main__":
+    main()
