@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Ingest speed per format and ``apply`` throughput with peak memory.
 
-    python3 bench/ingest.py               # ~3 min on 2 cores, writes bench/results/ingest.md
+    python3 bench/ingest.py               # ~6 min on 2 cores, writes bench/results/ingest.md
     python3 bench/ingest.py --quick       # small sizes, no results file (smoke test)
 
 Part 1 (ingest): one simulated accel + gyro log (t, ax..gz: 7 float64 columns), tiled to
@@ -16,8 +16,9 @@ The CSV read is also profiled (cProfile, top functions), and compared with numpy
 of the whole file and pyarrow's streaming CSV reader, to say where the time goes.
 
 Part 2 (apply): ``fieldcal.io.apply.apply`` of a calibration (fitted on the simulated log)
-from Parquet to Parquet and from CSV to CSV at two sizes, in fresh processes: rows/s and peak
-RSS, to show memory flat with size and extrapolate to 1e8 rows.
+from Parquet to Parquet (1, 4 and 16 million rows) and from CSV to CSV (1 and 4 million), in
+fresh processes: rows/s and peak RSS, to show memory flat with size and extrapolate to 1e8
+rows.
 
 Scratch files live in a temporary folder, deleted at the end.
 """
@@ -29,6 +30,7 @@ import datetime as _dt
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -179,6 +181,26 @@ def timed(setup: str, code: str, *args: str) -> float:
     return float(done.stdout)
 
 
+def csv_imports(path: Path) -> str:
+    code = ("import sys\nfrom pathlib import Path\nfrom fieldcal.io import formats\n"
+            "for c in formats.read(Path(sys.argv[1])).chunks(): break\n"
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'pyarrow', 'h5py', 'scipy'}))")
+    done = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
+                          text=True, check=True)
+    return done.stdout.strip().replace("[]", "none")
+
+
+def import_ms(module: str) -> float:
+    """Cumulative import time of ``module`` (median of 5 fresh processes), ms."""
+    times = []
+    for _ in range(5):
+        done = subprocess.run([sys.executable, "-X", "importtime", "-c", f"import {module}"],
+                              capture_output=True, text=True, check=True)
+        line = next(row for row in done.stderr.splitlines() if row.endswith(f"| {module}"))
+        times.append(int(line.split("|")[1]) / 1000)
+    return statistics.median(times)
+
+
 def profile_csv(path: Path) -> list[str]:
     code = ("import cProfile, pstats, sys\nfrom pathlib import Path\n"
             "from fieldcal.io import formats\n"
@@ -197,9 +219,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--rows", type=int, default=2_000_000)
+    parser.add_argument("--reps", type=int, default=3, help="ingest runs per format (median)")
     args = parser.parse_args()
     rows = 100_000 if args.quick else args.rows
-    apply_sizes = (50_000, 200_000) if args.quick else (1_000_000, 4_000_000)
+    apply_sizes = {"Parquet": (50_000, 200_000), "CSV": (50_000, 200_000)} if args.quick else {
+        "Parquet": (1_000_000, 4_000_000, 16_000_000), "CSV": (1_000_000, 4_000_000)}
     base = simulated()
     lines = ["# fieldcal ingest and apply benchmark", "",
              f"- date: {_dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds')}",
@@ -207,8 +231,10 @@ def main() -> None:
              f"- python {platform.python_version()}, numpy {np.__version__}",
              f"- command: `python3 bench/ingest.py{' --quick' if args.quick else ''}`", "",
              f"## 1. Ingest: {rows} rows of t, ax..gz (7 float64 columns)", "",
-             "Fresh process each; `formats.read(path).chunks()` to the end (every sample "
-             "checked). MB/s is of the file's bytes; a binary file is ~2.3x smaller than the CSV "
+             f"Fresh process each, median of {args.reps} runs (the machine is noisy: the same "
+             "read varies by up to 30 % between runs); `formats.read(path).chunks()` to the end "
+             "(every sample checked), imports included (pyarrow's is ~0.15 s). MB/s is of the "
+             "file's bytes; a binary file is ~2.3x smaller than the CSV "
              "of the same samples, so rows/s compares formats.", "",
              "| format | file MB | read s | MB/s | rows/s | peak RSS MiB |",
              "|---|---|---|---|---|---|"]
@@ -221,8 +247,10 @@ def main() -> None:
             path = scratch / f"log.{ext}"
             write(kind, path, base, rows)
             size = path.stat().st_size / 1e6
-            got, took, rss = child(READ, str(path))
-            assert got == rows, (kind, got)
+            runs = [child(READ, str(path)) for _ in range(args.reps)]
+            assert all(run[0] == rows for run in runs), kind
+            took = statistics.median(run[1] for run in runs)
+            rss = max(run[2] for run in runs)
             results[kind] = (size, took, rss)
             lines.append(f"| {kind} | {size:.0f} | {took:.2f} | {size / took:.0f} | "
                          f"{rows / took:,.0f} | {rss:.0f} |")
@@ -234,10 +262,14 @@ def main() -> None:
                   "Other readers of the same file (fresh process, imports excluded):", "",
                   "| reader | s | MB/s |", "|---|---|---|"]
         for name, (setup, code) in BASELINES.items():
-            took = timed(setup, code, str(csv))
+            took = statistics.median(timed(setup, code, str(csv)) for _ in range(args.reps))
             lines.append(f"| {name} | {took:.2f} | {results['CSV'][0] / took:.0f} |")
             print(lines[-1], flush=True)
-        lines += ["", "cProfile of the fieldcal CSV read (tottime, top functions):", "",
+        lines += ["", "Start-up on the CSV path: optional modules imported by "
+                  f"`formats.read` of a CSV: {csv_imports(csv)}; `-X importtime` of "
+                  f"`import fieldcal.io.formats`: {import_ms('fieldcal.io.formats'):.1f} ms "
+                  f"cumulative (`fieldcal.io.csv`: {import_ms('fieldcal.io.csv'):.1f} ms).",
+                  "", "cProfile of the fieldcal CSV read (tottime, top functions):", "",
                   "| s | % | function |", "|---|---|---|"]
         lines += [f"| {' | '.join(row.split('|'))} |" for row in profile_csv(csv)]
         csv.unlink()
@@ -248,13 +280,13 @@ def main() -> None:
         calibration = scratch / "cal.json"
         api.calibrate(Recording.from_arrays(t=base[:, 0], accel=base[:, 1:4],
                                             gyro=base[:, 4:7])).save(calibration)
-        lines += ["", "## 2. Apply: rows/s and peak memory at two sizes", "",
+        lines += ["", "## 2. Apply: rows/s and peak memory at several sizes", "",
                   "`apply.apply(cal, formats.read(IN), OUT)`, fresh process each; a row is t "
                   "and 6 values (accel calibrated, gyro passed through).", "",
                   "| input -> output | rows | s | rows/s | peak RSS MiB | 1e8 rows at this rate |",
                   "|---|---|---|---|---|---|"]
         for kind, ext in (("Parquet", "parquet"), ("CSV", "csv")):
-            for size in apply_sizes:
+            for size in apply_sizes[kind]:
                 source, target = scratch / f"in.{ext}", scratch / f"out.{ext}"
                 write(kind, source, base, size)
                 got, took, rss = child(APPLY, str(calibration), str(source), str(target))

@@ -18,7 +18,6 @@ from fieldcal import stats
 from fieldcal.calibration import Calibration
 from fieldcal.errors import InputError
 from fieldcal.io.files import AtomicWriter, check_output
-from fieldcal.io.tables import need
 from fieldcal.recording import TRIADS, Recording
 
 #: Largest relative distance of the first chunk's median calibrated norm from the reference:
@@ -123,6 +122,8 @@ class _ParquetSink:
     """Parquet, float64 columns named as the canonical CSV's, a row group per chunk."""
 
     def __init__(self, header: list[str], output: Path) -> None:
+        from fieldcal.io.tables import need  # noqa: PLC0415 - for Parquet output only
+
         self.pyarrow = need("pyarrow", f"{output} (Parquet output)")
         self.parquet = need("pyarrow.parquet", f"{output} (Parquet output)")
         self.header = header

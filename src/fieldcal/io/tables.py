@@ -24,7 +24,7 @@ recording is cut to the span every triad covers, so nothing is extrapolated; rea
 triad alone (``sensors``) to keep its own samples untouched.
 
 Streaming: Parquet is read a row group batch at a time (``iter_batches``), Feather a record
-batch at a time from a memory map, HDF5 a slice at a time, so memory stays flat with the
+batch at a time, HDF5 a slice at a time, so memory stays flat with the
 file's size. A MATLAB v5 file has no chunked layout: scipy.io reads it whole.
 """
 
@@ -150,7 +150,7 @@ def parquet_table(path: Path, columns: Mapping[str, str]) -> Table:
     parquet = need("pyarrow.parquet", f"{path} (Parquet)")
     errors = _arrow_errors(path, "Parquet")
     try:
-        file = parquet.ParquetFile(path)
+        file = parquet.ParquetFile(path, pre_buffer=False)
         names, count = file.schema_arrow.names, file.metadata.num_rows
     except errors as err:
         raise FormatError(f"{path} is not a readable Parquet file ({_first_line(err)}): "
@@ -158,7 +158,9 @@ def parquet_table(path: Path, columns: Mapping[str, str]) -> Table:
 
     def batches(sources: list[str], rows: int) -> Iterator[Any]:
         try:
-            with parquet.ParquetFile(path) as opened:
+            # pre_buffer=False: pre-buffering holds the row groups read ahead, so memory grew
+            # with the file's size (bench/results/ingest.md); without it, it stays flat.
+            with parquet.ParquetFile(path, pre_buffer=False) as opened:
                 yield from opened.iter_batches(batch_size=rows, columns=sources)
         except errors as err:
             raise FormatError(f"{path}: Parquet data unreadable ({_first_line(err)}): is it "
@@ -168,12 +170,12 @@ def parquet_table(path: Path, columns: Mapping[str, str]) -> Table:
 
 
 def feather_table(path: Path, columns: Mapping[str, str]) -> Table:
-    """The Table of a Feather (Arrow IPC file) log, memory-mapped, a record batch at a time."""
+    """The Table of a Feather (Arrow IPC file) log, read a record batch at a time."""
     pyarrow = need("pyarrow", f"{path} (Feather)")
     ipc = need("pyarrow.ipc", f"{path} (Feather)")
     errors = _arrow_errors(path, "Feather")
     try:
-        with pyarrow.memory_map(str(path)) as source:
+        with pyarrow.OSFile(str(path)) as source:
             reader = ipc.open_file(source)
             names = reader.schema.names
             count = sum(reader.get_batch(i).num_rows for i in range(reader.num_record_batches))
@@ -183,7 +185,9 @@ def feather_table(path: Path, columns: Mapping[str, str]) -> Table:
 
     def batches(sources: list[str], rows: int) -> Iterator[Any]:
         try:
-            with pyarrow.memory_map(str(path)) as source:
+            # A file, not a memory map: the mapped pages read would stay resident, so memory
+            # would grow with the file's size; read, a batch at a time, it stays flat.
+            with pyarrow.OSFile(str(path)) as source:
                 reader = ipc.open_file(source)
                 for i in range(reader.num_record_batches):
                     batch = reader.get_batch(i).select(sources)
@@ -319,8 +323,10 @@ def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None
                 raise InputError(f"{path} has no group {group_name!r}"
                                  + (f" (groups: {', '.join(groups[:12])})" if groups else "")
                                  + ".")
+            # MATLAB stores text as uint16 arrays: numbers, but no samples.
             shapes = {name: item.shape for name, item in file[group_name].items()
-                      if isinstance(item, h5py.Dataset) and item.dtype.kind in "fiu"}
+                      if isinstance(item, h5py.Dataset) and item.dtype.kind in "fiu"
+                      and item.attrs.get("MATLAB_class") != b"char"}
             groups = [name for name, item in file[group_name].items()
                       if isinstance(item, h5py.Group)]
             if not shapes and groups:
