@@ -85,6 +85,17 @@ def test_hdf5_written_by_h5py_reads_as_its_csv(tmp_path, log, reference):
         formats.read(path, columns={"t": "time"})
 
 
+def test_matlab_text_is_no_triad(tmp_path, log):
+    data, _ = log
+    path = tmp_path / "labelled.h5"
+    with h5py.File(path, "w") as file:
+        file["accel"] = data[:, 1:4]
+        # A 3 x 5 char matrix (three names) would read as 5 samples of a second accel.
+        label = file.create_dataset("accelNames", data=np.full((3, 5), ord("a"), "<u2"))
+        label.attrs["MATLAB_class"] = np.bytes_(b"char")
+    assert formats.describe(path).where == {"accel": f"accel ({len(data)}x3)"}
+
+
 def test_hdf5_columns_as_named_vectors(tmp_path, log):
     data, _ = log
     path = tmp_path / "columns.h5"

@@ -214,7 +214,7 @@ def open_source(path: Path | str | Sequence[Path | str], *,
         others = [n for t in kept if recording.triads[0] not in t.where
                   for n in t.where if n in recording.triads]
         paired = (f"{', '.join(others)} linearly interpolated onto {recording.triads[0]}'s "
-                  "time stamps, cut to the span all cover")
+                  "time stamps (exact where the stamps agree), cut to the span all cover")
     source = Source(format=kind if len(files) == 1 or kind not in ("folder", "files")
                     else f"{kind} of {_kinds(files)}",
                     where=where, samples=kept[0].count if len(kept) == 1 else None,
