@@ -333,7 +333,7 @@ def test_existing_calibration_is_replaced(sim, tmp_path, capsys):
 
 @pytest.mark.parametrize("argv, match", [
     (["calibrate", "--bogus", "LOG"], r"No such option"),
-    (["calibrate"], r"Missing argument"),
+    (["calibrate"], r"Give the log to calibrate"),
     (["frobnicate"], r"No such command"),
     (["calibrate", "LOG", "--model", "cubic"], r"Invalid value"),
     (["calibrate", "LOG", "--window", "abc"], r"Invalid value"),

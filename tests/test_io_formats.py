@@ -115,7 +115,7 @@ def test_apply_writes_parquet_by_extension_and_csv_otherwise(tmp_path, calibrate
     chunk = next(parquet.chunks(len(data)))
     assert np.array_equal(chunk.t, data[:, 0])
     assert np.array_equal(chunk.triads["accel"], calibration.accel.apply(data[:, 1:4]))
-    assert np.array_equal(chunk.triads["gyro"], data[:, 4:7])
+    assert np.array_equal(chunk.triads["gyro"], calibration.gyro.apply(data[:, 4:7]))
     apply(calibration, recording, tmp_path / "out.csv", progress=False)
     text = formats.read(tmp_path / "out.csv")
     accel = np.concatenate([c.triads["accel"] for c in text.chunks()])

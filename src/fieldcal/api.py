@@ -23,25 +23,45 @@ from fieldcal.recording import Recording
 
 def read(path: str | Path, *, columns: Mapping[str, str] | None = None,
          rate_hz: float | None = None, units: Mapping[str, str] | None = None,
-         headerless: str | None = None) -> Recording:
-    """Open a log (the canonical CSV: ``t``, ``ax ay az``, ``gx gy gz``, ``mx my mz``).
+         headerless: str | None = None, topic: str | None = None,
+         instance: int | None = None) -> Recording:
+    """Open a log: the canonical CSV (``t``, ``ax ay az``, ``gx gy gz``, ``mx my mz``), or any
+    format :mod:`fieldcal.io.formats` reads (Parquet, Feather, HDF5, MATLAB, ROS bags, PX4 ULog,
+    ArduPilot DataFlash), recognised from its content.
 
     Parameters
     ----------
     path : str or Path
+        A log file, or a folder (a ROS 2 bag, or table files making one recording).
     columns : Mapping, optional
-        Canonical name -> the file's header name (``{"ax": "acc_x", "t": "time"}``).
+        Canonical name -> the file's column name (``{"ax": "acc_x", "t": "time"}``).
     rate_hz : float, optional
-        Sample rate of a log without a ``t`` column.
+        Sample rate of a log without time stamps.
     units : Mapping, optional
         Triad -> raw unit (``{"accel": "g", "gyro": "deg/s"}``); guessed when not given.
     headerless : str, optional
-        The triad (``"mag"``) a file of three numeric columns without a header holds.
+        The triad (``"mag"``) a CSV of three numeric columns without a header holds.
+    topic, instance : optional
+        The stream to read in a bag or flight log (``"/imu/data"``; instance 0, 1, ...).
     """
-    from fieldcal.io import csv  # noqa: PLC0415 - only when a file is read
+    return _source(path, columns=columns, rate_hz=rate_hz, units=units, headerless=headerless,
+                   topic=topic, instance=instance)[0]
 
-    return csv.read(Path(path), columns=dict(columns or {}), rate_hz=rate_hz,
-                    units=dict(units or {}), headerless=headerless)
+
+def _source(path: str | Path, *, columns: Mapping[str, str] | None,
+            rate_hz: float | None, units: Mapping[str, str] | None, headerless: str | None,
+            topic: str | None, instance: int | None) -> tuple[Recording, str]:
+    """The recording of a file and what was read, in words (``fieldcal inspect``)."""
+    from fieldcal.io import formats  # noqa: PLC0415 - only when a file is read
+
+    csv_options = {"headerless": headerless} if headerless and formats.detect(
+        Path(path)) == "CSV" else {}
+    recording, source = formats.open_source(Path(path), columns=dict(columns or {}) or None,
+                                            rate_hz=rate_hz, units=dict(units or {}),
+                                            topic=topic, instance=instance, **csv_options)
+    # A CSV needs no words; another format says what was read from it.
+    return recording, ("" if source.format == "CSV"
+                       else source.line().removeprefix("format").strip())
 
 
 def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
@@ -68,6 +88,8 @@ def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
         (WGS84); default 9.80665.
     kind : {"full", "bias-scale"}
         Model of the accelerometer.
+    topic, instance
+        For a bag or flight log: the stream to read (``fieldcal.read``).
     rate_hz, units, columns
         For a file or an array: the sample rate of a log without time, the raw unit of each
         triad (``{"accel": "counts"}``; ``units`` also applies to a Recording), and for a
@@ -101,6 +123,7 @@ class Analysis(NamedTuple):
     defaulted: bool = False
     #: Why the accelerometer could not be judged (a defaulted log with other triads).
     accel_refused: str = ""
+    described: str = ""  #: what was read: format, streams, samples (a file's)
 
 
 class Fitted(NamedTuple):
@@ -123,7 +146,8 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             units: Mapping[str, str] | None = None, columns: Mapping[str, str] | None = None,
             intervals: Sequence[tuple[float, float]] | None = None,
             settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
-            points: bool | None = None) -> Analysis:
+            points: bool | None = None, topic: str | None = None,
+            instance: int | None = None) -> Analysis:
     """:func:`calibrate` up to the fit: the judged poses (or point set), their coverage and
     advice; what ``fieldcal inspect`` shows. The arguments are those :func:`calibrate`
     documents, but ``force``."""
@@ -135,8 +159,8 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
         raise InputError(f"Cannot calibrate {', '.join(unsupported)}: fieldcal calibrates "
                          f"{', '.join(pipeline.SENSORS)}.")
     headerless = sensors[0] if sensors is not None and len(sensors) == 1 else None
-    recording = _recording(data, rate_hz=rate_hz, units=units, columns=columns,
-                           headerless=headerless)
+    recording, described = _recording(data, rate_hz=rate_hz, units=units, columns=columns,
+                                      headerless=headerless, topic=topic, instance=instance)
     missing = [name for name in sensors or () if name not in recording.triads]
     if missing:
         raise InputError(f"{recording.source} has no {', '.join(missing)} to calibrate.")
@@ -164,7 +188,8 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
                          "gyro is calibrated from the motions between the accelerometer's "
                          "poses, so record both.")
     return Analysis(accel=run, recording=recording, sensors=chosen, latitude_deg=latitude,
-                    field=reference, defaulted=not sensors, accel_refused=refused)
+                    field=reference, defaulted=not sensors, accel_refused=refused,
+                    described=described)
 
 
 def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
@@ -268,21 +293,25 @@ def _reference_field(field: float | None, latitude: float | None, longitude: flo
 
 def _recording(data: Recording | str | Path | np.ndarray, *, rate_hz: float | None,
                units: Mapping[str, str] | None, columns: Mapping[str, str] | None,
-               headerless: str | None = None) -> Recording:
+               headerless: str | None = None, topic: str | None = None,
+               instance: int | None = None) -> tuple[Recording, str]:
+    if not isinstance(data, (str, Path)) and (topic is not None or instance is not None):
+        raise InputError("topic and instance choose a stream in a file.")
     if isinstance(data, Recording):
         if rate_hz is not None or columns:
             raise InputError("rate_hz and columns describe a file or an array; a Recording "
                              "already has its time and triads.")
-        return data.with_units(**dict(units)) if units else data
+        return (data.with_units(**dict(units)) if units else data), ""
     if isinstance(data, (str, Path)):
-        return read(data, rate_hz=rate_hz, units=units, columns=columns, headerless=headerless)
+        return _source(data, rate_hz=rate_hz, units=units, columns=columns,
+                       headerless=headerless, topic=topic, instance=instance)
     if columns:
         raise InputError("columns maps a file's header; an array has no header.")
     samples = np.asarray(data, dtype=float)
     if samples.ndim != 2 or samples.shape[1] != 3:
         raise InputError(f"Expected raw accelerometer samples of shape (N, 3), got "
                          f"{samples.shape}.")
-    return Recording.from_arrays(accel=samples, rate_hz=rate_hz, units=units)
+    return Recording.from_arrays(accel=samples, rate_hz=rate_hz, units=units), ""
 
 
 def _intervals(intervals: Sequence[tuple[float, float]] | None

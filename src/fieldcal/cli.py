@@ -45,12 +45,14 @@ CLI_OPTIONS = {
 }
 
 
-def _input_path(path: str) -> Path:
+def _input_path(path: str, folder: bool = False) -> Path:
+    """An input that exists; a folder only where ``folder`` (a ROS 2 bag, a recording of
+    table files)."""
     source = Path(path)
     if not source.exists():
         raise InputError(f"{source} does not exist: check the path.")
-    if source.is_dir():
-        raise InputError(f"{source} is a folder, not a log file.")
+    if source.is_dir() and not folder:
+        raise InputError(f"{source} is a folder, not a file.")
     return source
 
 
@@ -60,6 +62,10 @@ def _detector_options(func: Any) -> Any:
                      "ax=acc_x,ay=acc_y,az=acc_z,gx=gyr_x,..."),
         click.option("--rate", "rate_hz", type=float,
                      help="Sample rate in Hz for a log without a t column."),
+        click.option("--topic", help="Stream to read: a ROS topic (or two, IMU,MAG), a ULog "
+                     "or DataFlash message, an HDF5 group [default: the one there is]."),
+        click.option("--instance", type=click.IntRange(min=0),
+                     help="Sensor instance of a flight log (ULog, DataFlash) [default: 0]."),
         click.option("--accel-units", default="auto", show_default=True,
                      type=click.Choice(["auto", *ACCEL_UNITS]),
                      help="Unit of the raw accel columns (auto: guessed from the norm)."),
@@ -118,6 +124,7 @@ def _api_options(opts: dict[str, Any]) -> dict[str, Any]:
     return dict(sensors=sensors or None, gravity=opts["gravity"], latitude=opts["latitude"],
                 altitude=opts["altitude"], longitude=opts["longitude"], date=opts["date"],
                 field=opts["field"], kind=opts["model_kind"], rate_hz=opts["rate_hz"],
+                topic=opts["topic"], instance=opts["instance"],
                 columns=parse_columns(opts["columns"]),
                 units={"accel": opts["accel_units"], "gyro": opts["gyro_units"],
                        "mag": opts["mag_units"]},
@@ -128,7 +135,7 @@ def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
     """The API's analysis of INPUT with the command's options (calibrate and inspect)."""
     from fieldcal import api
 
-    return api.analyse(_input_path(input_path), **_api_options(opts))
+    return api.analyse(_input_path(input_path, folder=True), **_api_options(opts))
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -174,7 +181,7 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
     from fieldcal.io.files import check_output
 
     input_path = inputs[0]
-    source = _input_path(input_path)
+    source = _input_path(input_path, folder=True)
     target = Path(output) if output else Path(source.stem + ".cal.json")
     check_output(target, source)
     _refuse_foreign(target)
@@ -271,6 +278,8 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
     analysis = _analyse(input_path, opts)
     run = analysis.accel
     lines = [f"fieldcal {__version__} inspect {input_path}"]
+    if analysis.described:
+        lines.append(f"format    {analysis.described}")
     lines += [f"read      {note}" for note in analysis.recording.notes]
     if run is not None:
         predicted = (None if isinstance(run, pipeline.PointRun)
@@ -290,25 +299,33 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
 @click.argument("calibration", metavar="CAL.json")
 @click.argument("input_path", metavar="INPUT")
 @click.option("-o", "--output", required=True, type=click.Path(),
-              help="CSV to write: t and every triad, the calibrated ones in calibrated units.")
+              help="File to write, CSV (or Parquet for .parquet, .pq): t and every triad, the "
+              "calibrated ones in calibrated units.")
 @click.option("--columns", help="Map other headers to canonical names (as for calibrate).")
 @click.option("--rate", "rate_hz", type=float, help="Sample rate in Hz for a log without t.")
+@click.option("--topic", help="Stream to read in a bag or flight log (as for calibrate).")
+@click.option("--instance", type=click.IntRange(min=0), help="Sensor instance of a flight log.")
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
 def apply_command(calibration: str, input_path: str, output: str, columns: str | None,
-                  rate_hz: float | None, overwrite: bool) -> None:
-    """Write INPUT's samples with the calibrated triads corrected (accel in m/s^2)."""
+                  rate_hz: float | None, topic: str | None, instance: int | None,
+                  overwrite: bool) -> None:
+    """Write INPUT's samples with the calibrated triads corrected (accel in m/s^2, gyro in
+    rad/s, mag in the calibration's field unit)."""
     from fieldcal.calibration import Calibration
     from fieldcal.io import apply as apply_io
-    from fieldcal.io.csv import parse_columns, read
+    from fieldcal.io import formats
+    from fieldcal.io.csv import parse_columns
     from fieldcal.io.files import check_new, check_output
 
-    cal_path, source, target = _input_path(calibration), _input_path(input_path), Path(output)
+    cal_path = _input_path(calibration)
+    source, target = _input_path(input_path, folder=True), Path(output)
     check_output(target, source, cal_path)
     if not overwrite:
         check_new(target)
     cal = Calibration.load(cal_path)
-    recording = read(source, columns=parse_columns(columns), rate_hz=rate_hz)
-    rows = apply_io.apply(cal, recording, target, replace=overwrite)
+    recording, described = formats.open_source(source, columns=parse_columns(columns) or None,
+                                               rate_hz=rate_hz, topic=topic, instance=instance)
+    rows = apply_io.apply(cal, recording, target, replace=overwrite, total=described.samples)
     applied = ", ".join(name for name in recording.triads if name in cal.sensors)
     click.echo(f"wrote {target}: {rows} rows, {applied} calibrated")
 
