@@ -103,6 +103,10 @@ _AXIS_SPREAD = 0.02
 #: Largest condition number of the column-normalised linear system.
 _MAX_CONDITION = 1e6
 _FD_STEP = 1e-6
+#: The fit has converged when a step on a current Jacobian is below this.
+_STEP_TOLERANCE = 1e-10
+#: Steps below this re-take the Jacobian at the new point: the fit is nearly done.
+_REFRESH_BELOW = 1e-6
 
 
 # -- inputs and results --------------------------------------------------------------------
@@ -582,17 +586,28 @@ def assess(motions: Sequence[Motion], bias_raw: np.ndarray) -> Observability:
 
 
 # -- refinement ----------------------------------------------------------------------------
-def _jacobian(batch: _Batch, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Residuals (3K,) at ``M`` and their Jacobian (3K, 9) in E, with M(E) = (I + E)·M."""
-    perturbed = np.empty((10, 3, 3))
-    perturbed[0] = m
+def _residual_vector(batch: _Batch, m: np.ndarray) -> np.ndarray:
+    """Residuals (3K,) at ``M``."""
+    return _residuals(batch, m[None]).ravel()
+
+
+def _jacobian(batch: _Batch, m: np.ndarray, res: np.ndarray) -> np.ndarray:
+    """Jacobian (3K, 9) in E, M(E) = (I + E)·M, of the residuals ``res`` at ``M``.
+
+    One matrix at a time: the work arrays are (K, L, 4) for K motions of L steps.
+    """
+    jac = np.empty((len(res), 9))
     for j in range(9):
         e = np.zeros(9)
         e[j] = _FD_STEP
-        perturbed[j + 1] = (np.eye(3) + e.reshape(3, 3)) @ m
-    # One matrix at a time: the work arrays are (K, L, 4) for K motions of L steps.
-    res = np.array([_residuals(batch, p[None]).ravel() for p in perturbed])
-    return res[0], (res[1:] - res[0]).T / _FD_STEP
+        jac[:, j] = (_residual_vector(batch, (np.eye(3) + e.reshape(3, 3)) @ m) - res) / _FD_STEP
+    return jac
+
+
+def _near(m: np.ndarray, taken_at: np.ndarray) -> bool:
+    """A Jacobian taken at ``taken_at`` is as good at ``M`` as one taken there: they differ by
+    less than the finite-difference step."""
+    return float(np.max(np.abs(m @ np.linalg.inv(taken_at) - np.eye(3)))) <= _FD_STEP
 
 
 def _parameters(m: np.ndarray) -> np.ndarray:
@@ -634,34 +649,44 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
     if m.shape != (3, 3) or not np.all(np.isfinite(m)) or abs(np.linalg.det(m)) == 0:
         raise InputError(f"Expected an invertible finite 3×3 starting matrix, got {start!r}.")
     batch = _batch(motions, bias_raw)
-    res, jac = _jacobian(batch, m)
+    res = _residual_vector(batch, m)
+    jac = _jacobian(batch, m, res)
     cost = float(res @ res)
+    # Where the Jacobian was taken: it is re-taken only when a step fails or the fit seems
+    # done (each costs nine integrations; one taken within the finite-difference step of the
+    # point is as good as one taken at it), so convergence is judged on a current Jacobian.
+    taken_at = m
     damping = 1e-3
     converged = False
     iterations = 0
     while iterations < max_iterations:
         iterations += 1
         normal = jac.T @ jac
-        gradient = jac.T @ res
-        while True:
-            try:
-                step = np.linalg.solve(normal + damping * np.diag(np.diag(normal)), -gradient)
-            except np.linalg.LinAlgError:
-                raise InsufficientDataError("The motions do not determine the gyro matrix; "
-                                            "check fieldcal.gyro.assess for what to add.") from None
-            candidate = (np.eye(3) + step.reshape(3, 3)) @ m
-            new_res, new_jac = _jacobian(batch, candidate)
-            new_cost = float(new_res @ new_res)
-            if new_cost <= cost or damping > 1e12:
-                break
-            damping *= 10.0
-        if new_cost > cost:
-            break
-        m, res, jac, cost = candidate, new_res, new_jac, new_cost
-        damping = max(damping / 10.0, 1e-9)
-        if float(np.max(np.abs(step))) < 1e-10:
+        try:
+            step = np.linalg.solve(normal + damping * np.diag(np.diag(normal)), -(jac.T @ res))
+        except np.linalg.LinAlgError:
+            raise InsufficientDataError("The motions do not determine the gyro matrix; "
+                                        "check fieldcal.gyro.assess for what to add.") from None
+        size = float(np.max(np.abs(step)))
+        if size < _STEP_TOLERANCE and _near(m, taken_at):
             converged = True
             break
+        candidate = (np.eye(3) + step.reshape(3, 3)) @ m
+        new_res = _residual_vector(batch, candidate)
+        new_cost = float(new_res @ new_res)
+        if new_cost <= cost:
+            m, res, cost = candidate, new_res, new_cost
+            damping = max(damping / 10.0, 1e-9)
+            if size < _REFRESH_BELOW and not _near(m, taken_at):
+                jac, taken_at = _jacobian(batch, m, res), m
+        elif not _near(m, taken_at):
+            jac, taken_at = _jacobian(batch, m, res), m
+        else:
+            damping *= 10.0
+            if damping > 1e12:
+                break
+    if not _near(m, taken_at):
+        jac = _jacobian(batch, m, res)
 
     normal = jac.T @ jac
     if _normalised_condition(jac) > _MAX_CONDITION:
