@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -118,3 +119,114 @@ def test_the_latitude_removes_the_vertical_earth_rate_and_the_rate_norm_is_judge
     # The horizontal Earth rate that stays is counted in the 1σ: the errors are within 3σ.
     assert np.all(np.abs(error) < 3 * sigma)
     assert np.all(sigma > np.array(plain["sensors"]["gyro"]["uncertainty"]["bias"]))
+
+
+# -- the rate table: static attitudes, turning at a known rate about the vertical -----------------
+EARTH_RATE_RAD_S = 7.292115e-5
+
+
+def _rotvec(v: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a rotation vector (Rodrigues)."""
+    angle = float(np.linalg.norm(v))
+    k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]]) / max(angle, 1e-300)
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
+
+
+def rate_table_log(path: Path, *, rate_deg_s: float, gyro_noise_rad_s: float, seed: int,
+                   n_poses: int = 14, latitude_deg: float = 45.0, rate_hz: float = 50.0,
+                   hold_s: float | None = None) -> dict[str, np.ndarray]:
+    """A log in rad/s and m/s² of attitudes held for ``hold_s`` each (default one whole turn of
+    the table: the horizontal Earth rate averages out), joined by 2 s re-mountings; returns the
+    gyro truth (raw = D·ω + b, D in the accelerometer's frame)."""
+    rng = np.random.default_rng(seed)
+    c = np.eye(3)
+    c[[0, 0, 1, 1, 2, 2], [1, 2, 0, 2, 0, 1]] = np.radians(rng.uniform(-0.5, 0.5, 6))
+    d = np.diag(1 + rng.normal(0, 0.01, 3)) @ c
+    bias = rng.uniform(-0.02, 0.02, 3)
+    rate = math.radians(rate_deg_s)
+    lat = math.radians(latitude_deg)
+    earth = EARTH_RATE_RAD_S * np.array([0.0, math.cos(lat), math.sin(lat)])
+    attitudes = [_rotvec(rng.normal(size=3) * 2.0) for _ in range(n_poses)]  # platform → world
+    g = np.array([0.0, 0.0, 9.80665])
+    hold = 2 * math.pi / abs(rate) if hold_s is None else hold_s
+    pieces, t0 = [], 0.0
+    for k, r0 in enumerate(attitudes):
+        t = np.arange(0.0, hold, 1 / rate_hz)
+        cz, sz = np.cos(rate * t), np.sin(rate * t)
+        # The table's own frame turns by rate·t about world z: Earth rate seen from it, then the
+        # platform mounted at r0 on it.
+        on_table = np.column_stack([cz * earth[0] + sz * earth[1], -sz * earth[0] + cz * earth[1],
+                                    np.full_like(t, earth[2] + rate)])
+        omega = on_table @ r0
+        accel = np.tile(r0.T @ g, (len(t), 1)) + 0.01 * rng.standard_normal((len(t), 3))
+        pieces.append((t0 + t, accel, omega))
+        t0 += hold
+        if k + 1 < n_poses:
+            # Re-mounting: the specific force swings to the next attitude over 2 s.
+            s = np.arange(0.0, 2.0, 1 / rate_hz)
+            w = (0.5 - 0.5 * np.cos(math.pi * s / 2.0))[:, None]
+            swing = (1 - w) * (r0.T @ g) + w * (attitudes[k + 1].T @ g)
+            swing *= 9.80665 / np.linalg.norm(swing, axis=1, keepdims=True)
+            pieces.append((t0 + s, swing, np.tile([0.0, 0.0, 0.5], (len(s), 1))))
+            t0 += 2.0
+    t = np.concatenate([p[0] for p in pieces])
+    accel = np.concatenate([p[1] for p in pieces])
+    gyro = (np.concatenate([p[2] for p in pieces]) @ d.T + bias
+            + gyro_noise_rad_s * rng.standard_normal((len(t), 3)))
+    np.savetxt(path, np.column_stack([t, accel, gyro]), delimiter=",",
+               header="t,ax,ay,az,gx,gy,gz", comments="", fmt="%.12g")
+    return {"d": d, "bias": bias}
+
+
+def test_a_rate_table_calibrates_the_gyro_from_its_rate_norm(tmp_path, capsys):
+    log = tmp_path / "table.csv"
+    truth = rate_table_log(log, rate_deg_s=20.0, gyro_noise_rad_s=2e-4, seed=1)
+    status, out, err, doc = calibrate(log, capsys, "--rate-table", "20", "--latitude", "45",
+                                      "--gravity", "9.80665", "--gyro-units", "rad/s")
+    assert status == 0, err
+    gyro = doc["sensors"]["gyro"]
+    assert gyro["quality"]["rotation"]["motions"] == 0
+    d = truth["d"]
+    scale = np.array(gyro["model"]["scale"])
+    scale_sigma = np.array(gyro["uncertainty"]["scale"])
+    terms = ("xy", "xz", "yx", "yz", "zx", "zy")
+    mis = np.array([gyro["model"]["misalignment"][k] for k in terms])
+    mis_sigma = np.array([gyro["uncertainty"]["misalignment"][k] for k in terms])
+    true_mis = (d / d.diagonal()[:, None])[[0, 0, 1, 1, 2, 2], [1, 2, 0, 2, 0, 1]]
+    offset = np.array(gyro["correction"]["offset"])
+    bias_sigma = np.array(gyro["uncertainty"]["bias"])
+    # 14 attitudes, 18 s each at 50 Hz, 2e-4 rad/s per sample against 0.35 rad/s: scale to
+    # ~1e-5, errors within 4σ of the reported 1σ.
+    assert np.all(np.abs(scale - d.diagonal()) < 4 * scale_sigma)
+    assert np.all(scale_sigma < 1e-4)
+    assert np.all(np.abs(mis - true_mis) < 4 * mis_sigma)
+    assert np.all(mis_sigma < math.radians(0.01))
+    assert np.all(np.abs(offset - truth["bias"]) < 4 * bias_sigma)
+    # The file's M maps the raw gyro of a pose to the table rate along its 'up'.
+    m = np.array(gyro["correction"]["matrix"])
+    assert np.allclose(m @ d, np.eye(3), atol=1e-4)
+
+
+def test_a_rate_table_too_slow_for_the_gyro_noise_is_refused_with_the_figure(tmp_path, capsys):
+    log = tmp_path / "slow.csv"
+    # A consumer MEMS gyro (0.005 rad/s per sample at 100 Hz) held 20 s per attitude on a table
+    # turning at 0.1 °/s: each pose mean is 6 % of the rate.
+    rate_table_log(log, rate_deg_s=0.1, gyro_noise_rad_s=0.005, seed=2, n_poses=14,
+                   rate_hz=100.0, hold_s=20.0)
+    before = log.read_bytes()
+    status, out, err, _ = calibrate(log, capsys, "--rate-table", "0.1", "--gyro-units", "rad/s")
+    line = err.splitlines()[-1]  # after the accelerometer's coverage warning
+    assert status == 3 and line.startswith("error: The rate-norm gyro calibration cannot work "
+                                           "on these 14 poses: predicted scale 1σ")
+    assert "(ratio 0.068); hold each attitude longer, or turn the table faster." in line
+    assert "Traceback" not in err and log.read_bytes() == before
+    assert not log.with_suffix(".cal.json").exists()
+
+
+def test_a_rate_table_needs_a_rate(tmp_path, capsys):
+    log = tmp_path / "zero.csv"
+    rate_table_log(log, rate_deg_s=30.0, gyro_noise_rad_s=1e-3, seed=3, n_poses=10)
+    status, out, err, _ = calibrate(log, capsys, "--rate-table", "0")
+    assert status == 2 and err.count("\n") == 1 and "--rate-table must be" in err
+    status, out, err, _ = calibrate(log, capsys, "--rate-table", "30", "--sensors", "accel")
+    assert status == 2 and "--rate-table calibrates the gyro" in err

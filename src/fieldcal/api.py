@@ -6,6 +6,7 @@ objects apply and serialise themselves. See the README for a worked example.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -88,6 +89,7 @@ class Analysis(NamedTuple):
     recording: Recording
     sensors: tuple[str, ...]  #: the triads to calibrate
     latitude_deg: float | None = None  #: for the Earth rate in the gyro's bias
+    rate_table_deg_s: float | None = None  #: the gyro is calibrated on a rate table at this rate
 
 
 class Fitted(NamedTuple):
@@ -106,11 +108,18 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             units: Mapping[str, str] | None = None, columns: Mapping[str, str] | None = None,
             intervals: Sequence[tuple[float, float]] | None = None,
             settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
-            points: bool | None = None) -> Analysis:
+            points: bool | None = None, rate_table: float | None = None) -> Analysis:
     """:func:`calibrate` up to the fit: the judged poses (or point set), their coverage and
     advice; what ``fieldcal inspect`` shows. The arguments are those :func:`calibrate`
     documents, but ``force``."""
     recording = _recording(data, rate_hz=rate_hz, units=units, columns=columns)
+    if rate_table is not None:
+        if not (math.isfinite(rate_table) and rate_table != 0):
+            raise InputError(f"{option('rate_table')} must be the table's non-zero rate in °/s, "
+                             f"got {rate_table:g}.")
+        # The table turns the poses about gravity: the detector's gyro gate does not apply.
+        settings = dataclasses.replace(settings, gyro_gate_rad_s=math.inf)
+        sensors = sensors or ("accel", "gyro")
     if isinstance(sensors, str) or (sensors is not None and not sensors):
         raise InputError(f"sensors must be a sequence of triad names such as ('accel',), got "
                          f"{sensors!r}.")
@@ -131,8 +140,11 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
     run = pipeline.analyse(recording, gravity=local_gravity(gravity, latitude, altitude),
                            kind=model, settings=settings, intervals=_intervals(intervals),
                            points=points)
+    if rate_table is not None and "gyro" not in (sensors or ()):
+        raise InputError(f"{option('rate_table')} calibrates the gyro: add it to "
+                         f"{option('sensors')}.")
     return Analysis(accel=run, recording=recording, sensors=tuple(sensors or ("accel",)),
-                    latitude_deg=latitude)
+                    latitude_deg=latitude, rate_table_deg_s=rate_table)
 
 
 def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
@@ -146,8 +158,10 @@ def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
         why = _no_gyro(analysis.recording, run)
         if why or not isinstance(run, pipeline.AccelRun):
             raise InputError(f"The gyro cannot be calibrated: {why}.")
+        table = analysis.rate_table_deg_s
         gyro_run = pipeline.fit_gyro(pipeline.analyse_gyro(
-            analysis.recording, run, latitude_deg=analysis.latitude_deg), force=force)
+            analysis.recording, run, latitude_deg=analysis.latitude_deg,
+            rate_table_rad_s=None if table is None else math.radians(table)), force=force)
         results["gyro"] = pipeline.gyro_result(gyro_run)
     elif "gyro" in analysis.recording.triads and not _no_gyro(analysis.recording, run):
         notes.append(f"the log has a gyro: {option('sensors')} accel,gyro also calibrates it, "

@@ -39,7 +39,7 @@ CLI_OPTIONS = {
     "window": "--window", "min_pose": "--min-pose", "accel_noise": "--accel-noise",
     "intervals": "--intervals", "points": "--points", "gravity": "--gravity",
     "latitude": "--latitude", "altitude": "--altitude", "overwrite": "--overwrite",
-    "sensors": "--sensors",
+    "sensors": "--sensors", "rate_table": "--rate-table",
 }
 
 
@@ -92,7 +92,7 @@ def _detector_options(func: Any) -> Any:
     return func
 
 
-def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
+def _analyse(input_path: str, opts: dict[str, Any], rate_table: float | None = None) -> Any:
     """The API's analysis of INPUT with the command's options (calibrate and inspect)."""
     from fieldcal import api, static
     from fieldcal.io.csv import parse_columns, read_intervals
@@ -107,7 +107,8 @@ def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
                        altitude=opts["altitude"], kind=opts["model_kind"],
                        rate_hz=opts["rate_hz"], columns=parse_columns(opts["columns"]),
                        units={"accel": opts["accel_units"], "gyro": opts["gyro_units"]},
-                       intervals=intervals, settings=settings, points=opts["points"])
+                       intervals=intervals, settings=settings, points=opts["points"],
+                       rate_table=rate_table)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -123,9 +124,12 @@ def cli() -> None:
               "[default: INPUT's name with .cal.json, in the current folder].")
 @click.option("--force", is_flag=True, help="Calibrate even when pose coverage is insufficient.")
 @click.option("--quiet", "-q", is_flag=True, help="No summary on stdout.")
+@click.option("--rate-table", "rate_table", type=float, metavar="DEG_S", help="The poses were "
+              "held on a rate table turning at DEG_S °/s about the vertical: calibrate the gyro "
+              "from the norm of its pose means.")
 @_detector_options
 def calibrate_command(input_path: str, output: str | None, force: bool, quiet: bool,
-                      **opts: Any) -> None:
+                      rate_table: float | None, **opts: Any) -> None:
     """Calibrate the accelerometer of a log, and its gyro from the motions between poses."""
     from fieldcal import api
     from fieldcal.io.files import check_output
@@ -134,7 +138,7 @@ def calibrate_command(input_path: str, output: str | None, force: bool, quiet: b
     target = Path(output) if output else Path(source.stem + ".cal.json")
     check_output(target, source)
     _refuse_foreign(target)
-    done = api.fitted(_analyse(input_path, opts), force=force)
+    done = api.fitted(_analyse(input_path, opts, rate_table), force=force)
     done.calibration.save(target)
     if not quiet:
         from fieldcal import report

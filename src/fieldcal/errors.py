@@ -30,6 +30,7 @@ API_OPTIONS = {
     "altitude": "altitude=...",
     "overwrite": "overwrite=True",
     "sensors": "sensors=(...)",
+    "rate_table": "rate_table=...",
 }
 
 _MARK = "\x1f"

@@ -75,6 +75,7 @@ __all__ = [
     "Motion",
     "Observability",
     "RateNormFit",
+    "RateTableFit",
     "RatePrecision",
     "StillBias",
     "assess",
@@ -82,6 +83,7 @@ __all__ = [
     "first_estimate",
     "fit",
     "fit_rate_norm",
+    "fit_rate_table",
     "integrate",
     "predict_rate_norm",
     "rate_norm_frame",
@@ -728,6 +730,8 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
 EARTH_RATE_RAD_S = 7.292115e-5
 #: Largest predicted relative scale 1σ the rate-norm method is allowed to deliver by default.
 RATE_NORM_SCALE_LIMIT = 0.01
+_EARTH_RATE_REMEDY = ("calibrate this gyro from the motions between poses, or hold longer or on "
+                      "a rate table")
 
 
 @dataclass(frozen=True, eq=False)
@@ -865,7 +869,8 @@ def _pose_arrays(means_raw: np.ndarray, noise_var: np.ndarray
 def predict_rate_norm(noise_var: np.ndarray, directions: np.ndarray, rate_rad_s: float, *,
                       raw_per_rad_s: float = 1.0, bias_instability_rad_s: float = 0.0,
                       kind: ModelKind = ModelKind.FULL,
-                      limit: float = RATE_NORM_SCALE_LIMIT) -> RatePrecision:
+                      limit: float = RATE_NORM_SCALE_LIMIT,
+                      remedy: str = _EARTH_RATE_REMEDY) -> RatePrecision:
     """Predict the precision of :func:`fit_rate_norm` from the pose noise, before fitting.
 
     The Cramér–Rao bound of the accelerometer's norm fit (:func:`fieldcal.accel.cramer_rao`,
@@ -895,6 +900,8 @@ def predict_rate_norm(noise_var: np.ndarray, directions: np.ndarray, rate_rad_s:
         FULL (9 parameters) or BIAS_SCALE (6).
     limit : float
         Largest acceptable relative scale 1σ.
+    remedy : str
+        What the refusal tells the user to do instead (Earth-rate mode's advice by default).
 
     Returns
     -------
@@ -924,8 +931,7 @@ def predict_rate_norm(noise_var: np.ndarray, directions: np.ndarray, rate_rad_s:
         f"The rate-norm gyro calibration cannot work on these {len(means)} poses: predicted "
         f"scale 1σ {100 * worst:.3g} % (limit {100 * limit:.3g} %), from a pose-mean noise of "
         f"{median(pose_sigma):.2g} rad/s against a rate of {rate:.4g} rad/s "
-        f"(ratio {ratio:.2g}); calibrate this gyro from the motions between poses, or hold "
-        "longer or on a rate table.")
+        f"(ratio {ratio:.2g}); {remedy}.")
     return RatePrecision(ok=ok, message=message, rate_rad_s=rate, pose_sigma_rad_s=pose_sigma,
                          noise_to_rate=ratio, scale_sigma=scale_sigma,
                          bias_sigma_rad_s=sigma[:3] / k, angle_sigma_rad=sigma[6:],
@@ -935,7 +941,8 @@ def predict_rate_norm(noise_var: np.ndarray, directions: np.ndarray, rate_rad_s:
 def fit_rate_norm(means_raw: np.ndarray, noise_var: np.ndarray, rate_rad_s: float, *,
                   directions: np.ndarray, raw_per_rad_s: float = 1.0,
                   bias_instability_rad_s: float = 0.0, kind: ModelKind = ModelKind.FULL,
-                  limit: float = RATE_NORM_SCALE_LIMIT, force: bool = False) -> RateNormFit:
+                  limit: float = RATE_NORM_SCALE_LIMIT, force: bool = False,
+                  remedy: str = _EARTH_RATE_REMEDY) -> RateNormFit:
     """The seed paper's gyro calibration: the pose means lie on an ellipsoid of known radius.
 
     In every static pose a gyro senses one rate of known norm: the Earth rate
@@ -953,7 +960,7 @@ def fit_rate_norm(means_raw: np.ndarray, noise_var: np.ndarray, rate_rad_s: floa
         Variance of each pose mean, raw units².
     rate_rad_s : float
         The reference norm, rad/s.
-    directions, raw_per_rad_s, bias_instability_rad_s, kind, limit
+    directions, raw_per_rad_s, bias_instability_rad_s, kind, limit, remedy
         As for :func:`predict_rate_norm`.
     force : bool
         Fit even when the prediction refuses.
@@ -972,7 +979,7 @@ def fit_rate_norm(means_raw: np.ndarray, noise_var: np.ndarray, rate_rad_s: floa
     means, var = _pose_arrays(means_raw, noise_var)
     prediction = predict_rate_norm(var, directions, rate_rad_s, raw_per_rad_s=raw_per_rad_s,
                                    bias_instability_rad_s=bias_instability_rad_s, kind=kind,
-                                   limit=limit)
+                                   limit=limit, remedy=remedy)
     if not prediction.ok and not force:
         raise InsufficientDataError(prediction.message)
     var = var + (float(raw_per_rad_s) * float(bias_instability_rad_s)) ** 2
@@ -985,6 +992,123 @@ def fit_rate_norm(means_raw: np.ndarray, noise_var: np.ndarray, rate_rad_s: floa
                        cross_validated_rad_s=result.cross_validated,
                        birge_ratio=result.birge_ratio, inflated=result.inflated,
                        prediction=prediction)
+
+
+@dataclass(frozen=True, eq=False)
+class RateTableFit:
+    """A gyro calibration ``ω = M·(raw − b)`` from static attitudes on a rate table, in the
+    accelerometer's platform frame (:func:`fit_rate_table`).
+
+    Attributes
+    ----------
+    correction : numpy.ndarray, shape (3, 3)
+        ``M``, rad/s per raw unit, accelerometer platform frame.
+    offset : numpy.ndarray, shape (3,)
+        ``b``, raw units.
+    correction_covariance : numpy.ndarray, shape (9, 9)
+        Of M's entries, row-major: the norm fit's and the frame rotation's parts.
+    scale, scale_sigma : numpy.ndarray, shape (3,)
+        The diagonal of ``D = M⁻¹`` and its 1σ, raw units per rad/s.
+    misalignment, misalignment_sigma : numpy.ndarray, shape (6,)
+        ``C_ij = D_ij / D_ii`` (order :data:`MISALIGNMENT_TERMS`) and its 1σ.
+    bias_sigma : numpy.ndarray, shape (3,)
+        1σ of ``b``, raw units.
+    frame_residual_rad : numpy.ndarray, shape (N,)
+        Angle between each pose's calibrated rate and the table axis, rad.
+    norm_fit : RateNormFit
+        The ellipsoid fit in the gyro's own frame (norm residuals, prediction, Birge ratio).
+    """
+
+    correction: np.ndarray
+    offset: np.ndarray
+    correction_covariance: np.ndarray
+    scale: np.ndarray
+    scale_sigma: np.ndarray
+    misalignment: np.ndarray
+    misalignment_sigma: np.ndarray
+    bias_sigma: np.ndarray
+    frame_residual_rad: np.ndarray
+    norm_fit: RateNormFit
+
+
+def fit_rate_table(means_raw: np.ndarray, noise_var: np.ndarray, up: np.ndarray,
+                   rate_table_rad_s: float, *, latitude_deg: float | None = None,
+                   raw_per_rad_s: float = 1.0, kind: ModelKind = ModelKind.FULL,
+                   limit: float = RATE_NORM_SCALE_LIMIT, force: bool = False) -> RateTableFit:
+    """The rate-norm calibration on a rate table turning about the local vertical, in the
+    accelerometer's frame.
+
+    In each static attitude on the table the gyro's mean senses ``(r + Ω sin φ)·û``
+    (:func:`rate_table_reference`): :func:`fit_rate_norm` fits the ellipsoid (refusing, with
+    the predicted figure, poses whose noise drowns the rate), :func:`rate_norm_frame` turns its
+    frame into the accelerometer's. The 1σ of M adds the rotation's own (Wahba's problem: the
+    scatter of the calibrated rate directions about the table axis over their spread).
+
+    Parameters
+    ----------
+    means_raw : numpy.ndarray, shape (N, 3)
+        Gyro pose means, raw units.
+    noise_var : numpy.ndarray, shape (N, 3) or (N,)
+        Variance of each pose mean, raw units².
+    up : numpy.ndarray, shape (N, 3)
+        'Up' of each pose, accelerometer platform frame.
+    rate_table_rad_s : float
+        The table's rate about 'up', rad/s, signed (positive anticlockwise seen from above).
+    latitude_deg : float, optional
+        Adds the vertical Earth rate to the table's.
+    raw_per_rad_s, kind, limit, force
+        As for :func:`fit_rate_norm`.
+
+    Returns
+    -------
+    RateTableFit
+
+    Raises
+    ------
+    InsufficientDataError
+        The prediction refuses (its one-line message).
+    """
+    reference = rate_table_reference(rate_table_rad_s, latitude_deg)
+    ups = _unit(np.asarray(up, dtype=float).reshape(-1, 3))
+    signed = float(rate_table_rad_s) + (0.0 if latitude_deg is None else EARTH_RATE_RAD_S
+                                        * math.sin(math.radians(_latitude(latitude_deg))))
+    sign = math.copysign(1.0, signed)
+    means = np.asarray(means_raw, dtype=float)
+    norm_fit = fit_rate_norm(means, noise_var, reference, directions=sign * ups,
+                             raw_per_rad_s=raw_per_rad_s, kind=kind, limit=limit, force=force,
+                             remedy="hold each attitude longer, or turn the table faster")
+    rot = rate_norm_frame(norm_fit, means, ups, latitude_deg=latitude_deg,
+                          rate_table_rad_s=rate_table_rad_s)
+    m = rot @ norm_fit.correction
+    omega = _unit((means - norm_fit.offset) @ m.T)
+    cross = np.cross(omega, sign * ups)
+    frame_residual = np.arctan2(np.linalg.norm(cross, axis=1),
+                                np.sum(omega * sign * ups, axis=1))
+    # Wahba's rotation: each direction gives two equations, three unknowns.
+    dof = max(2 * len(ups) - 3, 1)
+    spread = np.sum(np.eye(3) - np.einsum("ni,nj->nij", ups, ups), axis=0)
+    cov_phi = float(np.sum(frame_residual**2)) / dof * np.linalg.inv(spread)
+    # M = Exp(φ)·R·M_fit(θ): vec(δM) = J_θ δθ + J_φ δφ, the two parts independent.
+    theta = norm_fit.model.as_vector()
+    j_theta = np.empty((9, 9))
+    for j in range(9):
+        step = np.zeros(9)
+        step[j] = _FD_STEP * max(1.0, abs(theta[j]))
+        shifted = AccelModel.from_vector(theta + step).correction
+        j_theta[:, j] = (rot @ shifted - m).ravel() / step[j]
+    j_phi = np.stack([(_skew(axis) @ m).ravel() for axis in np.eye(3)], axis=1)
+    cov_m = (j_theta @ norm_fit.covariance @ j_theta.T + j_phi @ cov_phi @ j_phi.T)
+    base = _parameters(m)
+    to_p = np.empty((9, 9))
+    for j in range(9):
+        step = np.zeros(9)
+        step[j] = _FD_STEP * max(1.0, float(np.max(np.abs(m))))
+        to_p[:, j] = (_parameters(m + step.reshape(3, 3)) - base) / step[j]
+    sigma_p = np.sqrt(np.clip(np.diag(to_p @ cov_m @ to_p.T), 0.0, None))
+    return RateTableFit(correction=m, offset=norm_fit.offset, correction_covariance=cov_m,
+                        scale=base[:3], scale_sigma=sigma_p[:3], misalignment=base[3:],
+                        misalignment_sigma=sigma_p[3:], bias_sigma=norm_fit.sigma[:3],
+                        frame_residual_rad=frame_residual, norm_fit=norm_fit)
 
 
 # -- Earth rate in the static bias ---------------------------------------------------------

@@ -643,19 +643,24 @@ class GyroRun(NamedTuple):
     #: What the paper's rate-norm method (the Earth rate as the reference in static poses)
     #: would achieve on these poses: which method applies to this gyro.
     rate_norm: gyro.RatePrecision | None = None
+    #: On a rate table: its signed rate about 'up', rad/s; the poses' means are then fitted
+    #: (``table``), not the motions (none are read).
+    rate_table_rad_s: float | None = None
+    table: gyro.RateTableFit | None = None
 
 
 #: A time step this many times the typical one is a gap: a motion over it is not integrated.
 GAP_STEPS = 5.0
 
 
-def analyse_gyro(recording: Recording, run: AccelRun, *,
-                 latitude_deg: float | None = None) -> GyroRun:
+def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | None = None,
+                 rate_table_rad_s: float | None = None) -> GyroRun:
     """The gyro's bias from the accelerometer's poses and its motions between them.
 
     A second pass over the recording keeps the full-rate samples between consecutive poses
     only (the holds enter through their block means), with the calibrated accelerometer's
-    direction at each sample for the guess-free start.
+    direction at each sample for the guess-free start. On a rate table
+    (``rate_table_rad_s``) the poses are all :func:`fit_gyro` needs: no second pass.
     """
     from fieldcal import gyro  # noqa: PLC0415 - only a gyro calibration needs it
 
@@ -672,6 +677,12 @@ def analyse_gyro(recording: Recording, run: AccelRun, *,
     bias = gyro.still_bias([h for h in holds if len(h)])
     model = run.calibration.model
     ups = [_unit(model.apply(p.mean)) for p in run.poses]
+    units = run.detection.gyro_units or "unknown"
+    if rate_table_rad_s is not None:
+        return GyroRun(motions=(), bias=bias, observability=gyro.assess([], bias.bias),
+                       units=units, skipped=(), source=recording.source, holds=tuple(holds),
+                       ups=np.array(ups), latitude_deg=latitude_deg,
+                       rate_table_rad_s=float(rate_table_rad_s))
     windows = [(a.spans[-1][1], b.spans[0][0]) for a, b in zip(run.poses, run.poses[1:],
                                                                  strict=False)]
     samples = _motion_samples(recording, windows, reduced)
@@ -695,8 +706,6 @@ def analyse_gyro(recording: Recording, run: AccelRun, *,
         active = _active(t, raw, bias.bias)
         motions.append(gyro.Motion(t_s=t[active], gyro_raw=raw[active], up_before=ups[k],
                                    up_after=ups[k + 1], accel_up=model.apply(acc[active])))
-    detection = run.detection
-    units = detection.gyro_units or "unknown"
     return GyroRun(motions=tuple(motions), bias=bias,
                    observability=gyro.assess(motions, bias.bias), units=units,
                    skipped=tuple(skipped), source=recording.source, holds=tuple(holds),
@@ -800,6 +809,8 @@ def fit_gyro(run: GyroRun, *, force: bool = False) -> GyroRun:
     ``force`` (with at least the minimum number of motions)."""
     from fieldcal import gyro  # noqa: PLC0415
 
+    if run.rate_table_rad_s is not None:
+        return _fit_rate_table(run, run.rate_table_rad_s, force=force)
     seen = run.observability
     if not seen.ok and (not force or len(run.motions) < gyro.MIN_MOTIONS):
         advice = f" {' '.join(seen.advice)}" if seen.advice else ""
@@ -827,6 +838,32 @@ def fit_gyro(run: GyroRun, *, force: bool = False) -> GyroRun:
     return run._replace(fit=fitted, bias=bias, rate_norm=_rate_norm_prediction(run, fitted))
 
 
+def _fit_rate_table(run: GyroRun, rate_rad_s: float, *, force: bool) -> GyroRun:
+    """The rate-norm fit of the pose means on a rate table; refused, with the predicted scale
+    1σ, when their noise drowns the table's rate (unless ``force``)."""
+    from fieldcal import gyro  # noqa: PLC0415
+
+    held = [(h, u) for h, u in zip(run.holds, run.ups, strict=True) if len(h) >= 2]
+    if len(held) < 10:
+        raise InsufficientDataError(
+            f"The rate-table gyro calibration needs 10 static attitudes or more on the table, "
+            f"got {len(held)}: mount the device in more attitudes.")
+    means = np.array([h.mean(axis=0) for h, _ in held])
+    # Block means of white noise: the variance of a pose's mean is theirs over their count.
+    variance = np.array([np.var(h, axis=0, ddof=1) / len(h) for h, _ in held])
+    per_unit = units.GYRO_RAD_S_PER_UNIT.get(run.units)
+    reference = gyro.rate_table_reference(rate_rad_s, run.latitude_deg)
+    # A unit-free sensitivity for counts: the means span the ellipsoid's diameter.
+    nominal = (1.0 / per_unit if per_unit is not None
+               else float(np.mean(np.ptp(means, axis=0))) / (2 * reference))
+    table = gyro.fit_rate_table(means, variance, np.array([u for _, u in held]), rate_rad_s,
+                                latitude_deg=run.latitude_deg, raw_per_rad_s=nominal,
+                                force=force)
+    bias = gyro.StillBias(bias=table.offset, sigma=table.bias_sigma,
+                          n_samples=run.bias.n_samples)
+    return run._replace(table=table, bias=bias)
+
+
 def _rate_norm_prediction(run: GyroRun, fitted: gyro.GyroFit) -> gyro.RatePrecision | None:
     """The rate-norm method's precision on these poses, at the fitted sensitivity."""
     from fieldcal import gyro  # noqa: PLC0415
@@ -843,6 +880,15 @@ def _rate_norm_prediction(run: GyroRun, fitted: gyro.GyroFit) -> gyro.RatePrecis
 
 def gyro_result(run: GyroRun) -> GyroResult:
     """The gyroscope result of a fitted gyro run."""
+    table = run.table
+    if table is not None:
+        # No motions: the rotation block stays empty (the norm residuals are in ``table``).
+        return GyroResult(
+            correction=table.correction, offset=table.offset, units=run.units,
+            scale=table.scale, scale_sigma=table.scale_sigma,
+            misalignment=table.misalignment, misalignment_sigma=table.misalignment_sigma,
+            bias_sigma=table.bias_sigma, correction_covariance=table.correction_covariance,
+            rotation=RotationQuality(fitted=None, cross_validated=None, motions=0))
     fit = run.fit
     if fit is None:
         raise ValueError("The gyro run has not been fitted (fit_gyro).")
