@@ -230,3 +230,38 @@ def test_a_rate_table_needs_a_rate(tmp_path, capsys):
     assert status == 2 and err.count("\n") == 1 and "--rate-table must be" in err
     status, out, err, _ = calibrate(log, capsys, "--rate-table", "30", "--sensors", "accel")
     assert status == 2 and "--rate-table calibrates the gyro" in err
+
+
+def test_a_gyro_in_deg_s_declared_as_rad_s_is_refused_in_one_line(tmp_path, capsys):
+    log, truth = simulated(tmp_path, "deg", "--hold", "6", "--gyro-units", "deg/s")
+    before = log.read_bytes()
+    status, out, err, _ = calibrate(log, capsys, "--sensors", "accel,gyro", "--gyro-units",
+                                    "rad/s")
+    assert status == 2 and err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith("error: The gyro was read as rad/s, but its motions give 57.3 raw "
+                          "units per rad/s (rad/s gives 1), as deg/s would: check --gyro-units.")
+    assert log.read_bytes() == before and not log.with_suffix(".cal.json").exists()
+    # Read as what it is, the same log calibrates.
+    status, out, err, doc = calibrate(log, capsys, "--sensors", "accel,gyro", "--gyro-units",
+                                      "deg/s")
+    assert status == 0 and abs(np.mean(doc["sensors"]["gyro"]["model"]["scale"])
+                               - 180 / math.pi) < 0.05 * 180 / math.pi
+
+
+def test_a_log_with_no_motions_between_its_poses_is_refused_in_one_line(tmp_path, capsys):
+    # The logger paused while the device was turned: every motion spans a gap in the stamps.
+    log, truth = simulated(tmp_path, "paused", "--hold", "6")
+    lines = log.read_text(encoding="utf-8").splitlines()
+    t = np.array([float(line.split(",")[0]) for line in lines[1:]])
+    held = np.zeros(len(t), dtype=bool)
+    for a, b in truth["holds_s"]:
+        held |= (t >= a) & (t <= b)
+    log.write_text("\n".join([lines[0]] + [line for line, keep in zip(lines[1:], held,
+                                                                        strict=True) if keep])
+                   + "\n", encoding="utf-8")
+    before = log.read_bytes()
+    status, out, err, _ = calibrate(log, capsys, "--sensors", "accel,gyro")
+    assert status == 3 and err.count("\n") == 1 and "Traceback" not in err
+    assert "cannot determine the gyro" in err and "Too few motions: 0" in err
+    assert "13 not used (motion 1 (" in err and "spans a gap in the time stamps" in err
+    assert log.read_bytes() == before and not log.with_suffix(".cal.json").exists()

@@ -105,6 +105,8 @@ _AXIS_SPREAD = 0.02
 #: Largest condition number of the column-normalised linear system.
 _MAX_CONDITION = 1e6
 _FD_STEP = 1e-6
+#: Integration steps per group of motions integrated at once (bounds the work arrays).
+_GROUP_STEPS = 1 << 16
 #: The fit has converged when a step on a current Jacobian is below this.
 _STEP_TOLERANCE = 1e-10
 #: Steps below this re-take the Jacobian at the new point: the fit is nearly done.
@@ -380,10 +382,21 @@ def _batch(motions: Sequence[Motion], bias_raw: np.ndarray) -> _Batch:
 
 
 def _rotations(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
-    """Integrated rotations (B, K, 3, 3) of every motion for each of B matrices M (B, 3, 3)."""
-    theta = (np.einsum("kli,bji->bklj", batch.linear, matrices)
-             + np.einsum("kli,bji->bklj", batch.coning, _cofactor(matrices)) / 12.0)
-    return _qmatrix(_compose(_qexp(theta)))
+    """Integrated rotations (B, K, 3, 3) of every motion for each of B matrices M (B, 3, 3).
+
+    A few motions at a time: the work arrays stay under ``_GROUP_STEPS`` steps per matrix,
+    however long the log.
+    """
+    cofactor = _cofactor(matrices)
+    k, length = batch.linear.shape[:2]
+    group = max(1, _GROUP_STEPS // max(length, 1))
+    parts = []
+    for first in range(0, max(k, 1), group):
+        part = slice(first, first + group)
+        theta = (np.einsum("kli,bji->bklj", batch.linear[part], matrices)
+                 + np.einsum("kli,bji->bklj", batch.coning[part], cofactor) / 12.0)
+        parts.append(_compose(_qexp(theta)))
+    return _qmatrix(np.concatenate(parts, axis=1))
 
 
 def _residuals(batch: _Batch, matrices: np.ndarray) -> np.ndarray:

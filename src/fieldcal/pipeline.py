@@ -16,6 +16,7 @@ import dataclasses
 import itertools
 import math
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -685,27 +686,38 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
                        rate_table_rad_s=float(rate_table_rad_s))
     windows = [(a.spans[-1][1], b.spans[0][0]) for a, b in zip(run.poses, run.poses[1:],
                                                                  strict=False)]
-    samples = _motion_samples(recording, windows, reduced)
-    motions, skipped = [], []
     step = 1.0 / reduced.rate_hz
-    rails = _gyro_rails(samples)
-    for k, (t, raw, acc) in enumerate(samples):
+    # Each window is reduced to its motion as soon as the stream has passed it: the log is
+    # never held, only the turning samples of each motion (and the window being read).
+    found: list[tuple[str, gyro.Motion | str, np.ndarray]] = []
+    for k, (t, raw, acc) in enumerate(_motion_windows(recording, windows, reduced)):
         name = f"motion {k + 1} ({windows[k][0]:.2f}-{windows[k][1]:.2f} s)"
+        extremes = _extremes(raw)
         if len(t) < 3:
-            skipped.append(f"{name} has no samples")
-            continue
-        if np.max(np.diff(t)) > GAP_STEPS * step:
-            skipped.append(f"{name} spans a gap in the time stamps: not integrated")
-            continue
-        clipped = [axis for axis, rail in enumerate(rails) if rail is not None
-                   and _longest_run(np.isin(raw[:, axis], rail)) >= RAIL_SAMPLES]
-        if clipped:
+            found.append((name, "has no samples", extremes))
+        elif np.max(np.diff(t)) > GAP_STEPS * step:
+            found.append((name, "spans a gap in the time stamps: not integrated", extremes))
+        else:
+            active = _active(t, raw, bias.bias)
+            found.append((name, gyro.Motion(t_s=t[active], gyro_raw=raw[active],
+                                            up_before=ups[k], up_after=ups[k + 1],
+                                            accel_up=model.apply(acc[active])), extremes))
+    # A range limit: the lowest (highest) reading over all motions, held by several samples.
+    every = np.array([e for _, _, e in found]).reshape(-1, 3, 4)
+    lowest, highest = every[:, :, 0].min(axis=0, initial=math.inf), every[:, :, 2].max(
+        axis=0, initial=-math.inf)
+    motions, skipped = [], []
+    for name, motion, (low, low_run, high, high_run) in ((n, m, e.T) for n, m, e in found):
+        clipped = [axis for axis in range(3)
+                   if (low[axis] == lowest[axis] and low_run[axis] >= RAIL_SAMPLES)
+                   or (high[axis] == highest[axis] and high_run[axis] >= RAIL_SAMPLES)]
+        if isinstance(motion, str):
+            skipped.append(f"{name} {motion}")
+        elif clipped:
             skipped.append(f"{name}: gyro axis {', '.join('xyz'[a] for a in clipped)} sat on "
                            "its range limit (turn more slowly, or use a larger range)")
-            continue
-        active = _active(t, raw, bias.bias)
-        motions.append(gyro.Motion(t_s=t[active], gyro_raw=raw[active], up_before=ups[k],
-                                   up_after=ups[k + 1], accel_up=model.apply(acc[active])))
+        else:
+            motions.append(motion)
     return GyroRun(motions=tuple(motions), bias=bias,
                    observability=gyro.assess(motions, bias.bias), units=units,
                    skipped=tuple(skipped), source=recording.source, holds=tuple(holds),
@@ -752,38 +764,40 @@ def _longest_run(mask: np.ndarray) -> int:
     return int((stops - starts).max()) if len(starts) else 0
 
 
-def _gyro_rails(samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
-                ) -> list[np.ndarray | None]:
-    """Per axis, the readings that look like a range limit: the lowest and highest value over
-    all motions, when several samples repeat it exactly; None when neither does."""
-    readings = [raw for _, raw, _ in samples if len(raw)]
-    if not readings:
-        return [None, None, None]
-    values = np.concatenate(readings)
-    rails: list[np.ndarray | None] = []
-    for axis in range(3):
-        ends = np.array([values[:, axis].min(), values[:, axis].max()])
-        hits = [end for end in ends if _longest_run(values[:, axis] == end) >= RAIL_SAMPLES]
-        rails.append(np.array(hits) if hits else None)
-    return rails
+def _extremes(raw: np.ndarray) -> np.ndarray:
+    """Per axis (3, 4): the lowest reading, its longest run, the highest, its longest run."""
+    if not len(raw):
+        return np.tile([math.inf, 0.0, -math.inf, 0.0], (3, 1))
+    low, high = raw.min(axis=0), raw.max(axis=0)
+    return np.array([[low[a], _longest_run(raw[:, a] == low[a]),
+                      high[a], _longest_run(raw[:, a] == high[a])] for a in range(3)])
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def _motion_samples(recording: Recording, windows: list[tuple[float, float]],
-                    reduced: Reduced) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Time, raw gyro and raw accel of the samples in each window, in one streamed pass.
+def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
+                    reduced: Reduced) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Time, raw gyro and raw accel of the samples in each window, in order, each as soon as
+    the streamed recording has passed its end (windows sorted and disjoint).
 
     Bursty stamps (several samples share one) are replaced by ``index / rate``: integration
     needs each sample's own time.
     """
     assert reduced.rate_hz is not None
-    pieces: list[list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = [[] for _ in windows]
     starts = np.array([w[0] for w in windows])
     ends = np.array([w[1] for w in windows])
-    first_t, row = math.nan, 0
+    open_pieces: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+    done, first_t, row = 0, math.nan, 0
+
+    def joined(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        parts = open_pieces.pop(k, [])
+        if not parts:
+            return np.empty(0), np.empty((0, 3)), np.empty((0, 3))
+        return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
+                np.concatenate([p[2] for p in parts]))
+
     for chunk in [reduced.only_chunk] if reduced.only_chunk is not None else recording.chunks():
         t = chunk.t
         if row == 0 and len(t):
@@ -793,15 +807,20 @@ def _motion_samples(recording: Recording, windows: list[tuple[float, float]],
         row += len(t)
         if not len(t):
             continue
-        hit = np.flatnonzero((starts <= t[-1]) & (ends >= t[0]))
-        for k in hit:
-            inside = (t >= starts[k]) & (t <= ends[k])
-            if inside.any():
-                pieces[k].append((t[inside], chunk.triads["gyro"][inside],
-                                  chunk.triads["accel"][inside]))
-    return [(np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
-             np.concatenate([p[2] for p in parts])) if parts
-            else (np.empty(0), np.empty((0, 3)), np.empty((0, 3))) for parts in pieces]
+        first = int(np.searchsorted(ends, t[0], side="left"))
+        last = int(np.searchsorted(starts, t[-1], side="right"))
+        for k in range(max(first, done), last):
+            lo = int(np.searchsorted(t, starts[k], side="left"))
+            hi = int(np.searchsorted(t, ends[k], side="right"))
+            if hi > lo:
+                open_pieces.setdefault(k, []).append((t[lo:hi], chunk.triads["gyro"][lo:hi],
+                                                      chunk.triads["accel"][lo:hi]))
+        while done < len(windows) and ends[done] < t[-1]:
+            yield joined(done)
+            done += 1
+    while done < len(windows):
+        yield joined(done)
+        done += 1
 
 
 def fit_gyro(run: GyroRun, *, force: bool = False) -> GyroRun:
@@ -817,9 +836,13 @@ def fit_gyro(run: GyroRun, *, force: bool = False) -> GyroRun:
         remedy = (f" (or pass {option('force')})"
                   if len(run.motions) >= gyro.MIN_MOTIONS and math.isfinite(seen.condition)
                   else "")
+        unused = ""
+        if run.skipped:
+            more = f"; and {len(run.skipped) - 1} more" if len(run.skipped) > 1 else ""
+            unused = f" {len(run.skipped)} not used ({run.skipped[0]}{more})."
         raise InsufficientDataError(
             "The motions between the poses cannot determine the gyro: "
-            + "; ".join(seen.reasons) + "." + advice + remedy)
+            + "; ".join(r.rstrip(".") for r in seen.reasons) + "." + unused + advice + remedy)
     try:
         fitted = gyro.fit(run.motions, run.bias.bias)
         bias = run.bias
@@ -832,10 +855,33 @@ def fit_gyro(run: GyroRun, *, force: bool = False) -> GyroRun:
             fitted = gyro.fit(run.motions, bias.bias, start=fitted.correction)
     except InsufficientDataError as err:
         raise InsufficientDataError(f"The gyro fit failed: {err}") from err
+    _check_unit(run.units, fitted.scale)
     if not fitted.converged:
         warnings.warn(FieldcalWarning("the gyro fit stopped before it converged; its result may "
                                       "be off"), stacklevel=2)
     return run._replace(fit=fitted, bias=bias, rate_norm=_rate_norm_prediction(run, fitted))
+
+
+#: A physical gyro unit's fitted scale may differ from the nominal by this share (MEMS gyros
+#: are within a few per cent); beyond it the unit is wrong.
+UNIT_SCALE_TOLERANCE = 0.2
+
+
+def _check_unit(raw_units: str, scale: np.ndarray) -> None:
+    """Refuse a fitted scale (raw units per rad/s, (3,)) that contradicts a physical raw unit:
+    the file would call the raw readings rad/s (deg/s) when they are not."""
+    per_unit = units.GYRO_RAD_S_PER_UNIT.get(raw_units)
+    if per_unit is None:
+        return
+    fitted = float(np.mean(np.abs(scale)))
+    if abs(fitted * per_unit - 1) <= UNIT_SCALE_TOLERANCE:
+        return
+    matching = [name for name, factor in units.GYRO_RAD_S_PER_UNIT.items()
+                if abs(fitted * factor - 1) <= UNIT_SCALE_TOLERANCE]
+    unit = matching[0] if matching else "counts"
+    raise InputError(f"The gyro was read as {raw_units}, but its motions give {fitted:.4g} raw "
+                     f"units per rad/s ({raw_units} gives {1 / per_unit:.4g}), as {unit} would: "
+                     f"check {option('gyro_units')}.")
 
 
 def _fit_rate_table(run: GyroRun, rate_rad_s: float, *, force: bool) -> GyroRun:
@@ -859,6 +905,7 @@ def _fit_rate_table(run: GyroRun, rate_rad_s: float, *, force: bool) -> GyroRun:
     table = gyro.fit_rate_table(means, variance, np.array([u for _, u in held]), rate_rad_s,
                                 latitude_deg=run.latitude_deg, raw_per_rad_s=nominal,
                                 force=force)
+    _check_unit(run.units, table.scale)
     bias = gyro.StillBias(bias=table.offset, sigma=table.bias_sigma,
                           n_samples=run.bias.n_samples)
     return run._replace(table=table, bias=bias)
