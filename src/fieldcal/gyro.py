@@ -246,12 +246,14 @@ class GyroFit:
 # -- quaternions, batched over leading axes ------------------------------------------------
 def _qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product [w, x, y, z] over the last axis; the matrix of p⊗q is R(p)·R(q)."""
-    pw, px, py, pz = np.moveaxis(p, -1, 0)
-    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
-    return np.stack([pw * qw - px * qx - py * qy - pz * qz,
-                     pw * qx + px * qw + py * qz - pz * qy,
-                     pw * qy - px * qz + py * qw + pz * qx,
-                     pw * qz + px * qy - py * qx + pz * qw], axis=-1)
+    pw, px, py, pz = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
+    qw, qx, qy, qz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(np.broadcast_shapes(p.shape, q.shape))
+    out[..., 0] = pw * qw - px * qx - py * qy - pz * qz
+    out[..., 1] = pw * qx + px * qw + py * qz - pz * qy
+    out[..., 2] = pw * qy - px * qz + py * qw + pz * qx
+    out[..., 3] = pw * qz + px * qy - py * qx + pz * qw
+    return out
 
 
 def _qexp(theta: np.ndarray) -> np.ndarray:
@@ -393,8 +395,9 @@ def _rotations(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
     parts = []
     for first in range(0, max(k, 1), group):
         part = slice(first, first + group)
-        theta = (np.einsum("kli,bji->bklj", batch.linear[part], matrices)
-                 + np.einsum("kli,bji->bklj", batch.coning[part], cofactor) / 12.0)
+        # θ = M·linear + cof(M)·coning/12 per step, (B, K, L, 3).
+        theta = (batch.linear[None, part] @ np.swapaxes(matrices, -1, -2)[:, None]
+                 + batch.coning[None, part] @ np.swapaxes(cofactor, -1, -2)[:, None] / 12.0)
         parts.append(_compose(_qexp(theta)))
     return _qmatrix(np.concatenate(parts, axis=1))
 
@@ -479,7 +482,7 @@ def _linear_system(motions: Sequence[Motion], bias_raw: np.ndarray) -> tuple[np.
         weight[:-1] += dt / 2
         weight[1:] += dt / 2
         # (u × (M r))_a = Σ_bc [u]×_ab M_bc r_c
-        rows.append(np.einsum("iab,ic->abc", _skew(up), raw * weight[:, None]).reshape(3, 9))
+        rows.append((_skew(up).reshape(-1, 9).T @ (raw * weight[:, None])).reshape(3, 9))
         rhs.append(_check_up(m.up_after, "up_after") - _check_up(m.up_before, "up_before"))
     return np.concatenate(rows), np.concatenate(rhs)
 
