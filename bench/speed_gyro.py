@@ -5,7 +5,8 @@ accelerometer alone and a fresh ``np.loadtxt`` of the same CSV, fresh processes,
     python3 bench/speed_gyro.py [--reps 10] [--out bench/results/speed_gyro.md]
 
 The 500 s, 100 Hz log of bench/speed.py for time, and its 1-hour, 1 kHz log for wall time and
-peak RSS (one run each). Logs are written by bench/speed.py's own writer, in a temporary folder.
+peak RSS (one run each, with np.loadtxt of it for the ratio). Logs are written by bench/speed.py's
+own writer, in a temporary folder.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ def main() -> None:
         raise SystemExit("the fieldcal command is not on PATH")
     folder = Path(tempfile.mkdtemp(prefix="fieldcal-gyro-speed-"))
     try:
-        log, big = folder / "log500.csv", folder / "log1h.csv"
+        log, big_log = folder / "log500.csv", folder / "log1h.csv"
         write_log(log, 30, 14.6, 100.0)
         out = folder / "out.cal.json"
         commands = {
@@ -68,14 +69,17 @@ def main() -> None:
         med = {name: statistics.median(values) for name, values in times.items()}
         rows = [f"| {name} | {1e3 * med[name]:.0f} | {med[name] / med['np.loadtxt']:.2f} |"
                 for name in commands]
-        write_log(big, 100, 33.97, 1000.0)
-        big_rows = []
-        for name, extra in (("accel and gyro", ["--sensors", "accel,gyro"]),
-                            ("accel only", [])):
+        write_log(big_log, 100, 33.97, 1000.0)
+        big: dict[str, tuple[float, float]] = {}
+        for name, command in (
+                ("accel and gyro", [fieldcal, "calibrate", str(big_log), "-o", str(out), "-q",
+                                    "--sensors", "accel,gyro"]),
+                ("accel only", [fieldcal, "calibrate", str(big_log), "-o", str(out), "-q"]),
+                ("np.loadtxt", [sys.executable, "-c", LOADTXT.format(log=big_log)])):
             out.unlink(missing_ok=True)
-            wall, rss = measured([fieldcal, "calibrate", str(big), "-o", str(out), "-q",
-                                  *extra])
-            big_rows.append(f"| {name} | {wall:.2f} | {rss:.0f} |")
+            big[name] = measured(command)
+        big_rows = [f"| {name} | {wall:.2f} | {wall / big['np.loadtxt'][0]:.2f} | {rss:.0f} |"
+                    for name, (wall, rss) in big.items()]
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     head = subprocess.run(["git", "-C", str(HERE.parent), "rev-parse", "--short", "HEAD"],
@@ -87,7 +91,8 @@ def main() -> None:
         "500 s at 100 Hz (50 100 rows, t, ax..az, gx..gz):", "",
         "| command | median ms | / np.loadtxt |", "|---|---|---|", *rows, "",
         "1 h at 1 kHz (3 600 000 rows), one run each:", "",
-        "| command | wall s | peak RSS MiB |", "|---|---|---|", *big_rows, ""])
+        "| command | wall s | / np.loadtxt | peak RSS MiB |", "|---|---|---|---|", *big_rows,
+        ""])
     args.out.write_text(text, encoding="utf-8")
     print(text)
 

@@ -71,6 +71,10 @@ def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
         True: every row is one observation (a point set, as Magneto reads it); False: held
         poses. Default: recognised for untimed data whose consecutive rows differ far beyond
         the noise.
+    rate_table : float, optional
+        The poses were held on a rate table turning at this rate (°/s, signed, about the
+        vertical): the gyro (implied) is fitted from the norm of its pose means, not the
+        motions; refused with the predicted scale 1σ when the noise drowns the rate.
     force : bool
         Calibrate even when the pose coverage (or the motions, for the gyro) is insufficient.
 

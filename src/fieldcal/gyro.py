@@ -386,12 +386,12 @@ def _batch(motions: Sequence[Motion], bias_raw: np.ndarray) -> _Batch:
 def _rotations(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
     """Integrated rotations (B, K, 3, 3) of every motion for each of B matrices M (B, 3, 3).
 
-    A few motions at a time: the work arrays stay under ``_GROUP_STEPS`` steps per matrix,
-    however long the log.
+    A few motions at a time: the work arrays stay under ``_GROUP_STEPS`` steps (over all B
+    matrices), however long the log.
     """
     cofactor = _cofactor(matrices)
     k, length = batch.linear.shape[:2]
-    group = max(1, _GROUP_STEPS // max(length, 1))
+    group = max(1, _GROUP_STEPS // max(length * len(matrices), 1))
     parts = []
     for first in range(0, max(k, 1), group):
         part = slice(first, first + group)
@@ -610,16 +610,10 @@ def _residual_vector(batch: _Batch, m: np.ndarray) -> np.ndarray:
 
 
 def _jacobian(batch: _Batch, m: np.ndarray, res: np.ndarray) -> np.ndarray:
-    """Jacobian (3K, 9) in E, M(E) = (I + E)·M, of the residuals ``res`` at ``M``.
-
-    One matrix at a time: the work arrays are (K, L, 4) for K motions of L steps.
-    """
-    jac = np.empty((len(res), 9))
-    for j in range(9):
-        e = np.zeros(9)
-        e[j] = _FD_STEP
-        jac[:, j] = (_residual_vector(batch, (np.eye(3) + e.reshape(3, 3)) @ m) - res) / _FD_STEP
-    return jac
+    """Jacobian (3K, 9) in E, M(E) = (I + E)·M, of the residuals ``res`` at ``M``."""
+    perturbed = np.eye(3) + _FD_STEP * np.eye(9).reshape(9, 3, 3)
+    shifted = _residuals(batch, perturbed @ m).reshape(9, -1)
+    return (shifted - res).T / _FD_STEP
 
 
 def _near(m: np.ndarray, taken_at: np.ndarray) -> bool:
