@@ -205,6 +205,20 @@ def test_a_rate_table_calibrates_the_gyro_from_its_rate_norm(tmp_path, capsys):
     # The file's M maps the raw gyro of a pose to the table rate along its 'up'.
     m = np.array(gyro["correction"]["matrix"])
     assert np.allclose(m @ d, np.eye(3), atol=1e-4)
+    assert "encountered" not in err  # no numpy warning leaks out
+    # The same table in offset-binary counts (no nominal unit): the same scale, in counts.
+    data = np.loadtxt(log, delimiter=",", skiprows=1)
+    data[:, 4:7] = np.round(data[:, 4:7] * 3752.0 + 32768)
+    counts = tmp_path / "counts.csv"
+    np.savetxt(counts, data, delimiter=",", header="t,ax,ay,az,gx,gy,gz", comments="",
+               fmt="%.12g")
+    status, out, err, doc = calibrate(counts, capsys, "--rate-table", "20", "--latitude", "45",
+                                      "--gravity", "9.80665", "--gyro-units", "counts")
+    assert status == 0, err
+    in_counts = doc["sensors"]["gyro"]
+    assert np.all(np.abs(np.array(in_counts["model"]["scale"]) - 3752.0 * d.diagonal())
+                  < 4 * np.array(in_counts["uncertainty"]["scale"]))
+    assert np.allclose(in_counts["model"]["scale"], 3752.0 * scale, rtol=1e-3)
 
 
 def test_a_rate_table_too_slow_for_the_gyro_noise_is_refused_with_the_figure(tmp_path, capsys):

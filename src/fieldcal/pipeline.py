@@ -632,6 +632,7 @@ class GyroRun(NamedTuple):
     """The motions of a log between its accelerometer poses, judged; ``fit`` once fitted."""
 
     motions: tuple[gyro.Motion, ...]
+    #: On a rate table NaN until :func:`fit_gyro` (every hold reads the table's rate).
     bias: gyro.StillBias | gyro.EarthRateBias
     observability: gyro.Observability
     units: str  #: the gyro's raw unit, as given or recognised ('unknown' when neither)
@@ -675,15 +676,18 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
     # Only the still spans of a pose: a knock between two spans is no part of the hold.
     holds = [gyro_means[np.any([(blocks.t_start >= a) & (blocks.t_end <= b) for a, b in p.spans],
                                axis=0)] for p in run.poses]
-    bias = gyro.still_bias([h for h in holds if len(h)])
     model = run.calibration.model
     ups = [_unit(model.apply(p.mean)) for p in run.poses]
     units = run.detection.gyro_units or "unknown"
     if rate_table_rad_s is not None:
-        return GyroRun(motions=(), bias=bias, observability=gyro.assess([], bias.bias),
+        # Every hold reads the table's rate: the bias is the rate-norm fit's (fit_gyro).
+        unknown = gyro.StillBias(bias=np.full(3, math.nan), sigma=np.full(3, math.nan),
+                                 n_samples=int(sum(len(h) for h in holds)))
+        return GyroRun(motions=(), bias=unknown, observability=gyro.assess([], unknown.bias),
                        units=units, skipped=(), source=recording.source, holds=tuple(holds),
                        ups=np.array(ups), latitude_deg=latitude_deg,
                        rate_table_rad_s=float(rate_table_rad_s))
+    bias = gyro.still_bias([h for h in holds if len(h)])
     windows = [(a.spans[-1][1], b.spans[0][0]) for a, b in zip(run.poses, run.poses[1:],
                                                                  strict=False)]
     step = 1.0 / reduced.rate_hz
