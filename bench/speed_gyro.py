@@ -47,6 +47,10 @@ def main() -> None:
     parser.add_argument("--reps", type=int, default=10)
     parser.add_argument("--out", type=Path, default=HERE / "results" / "speed_gyro.md")
     args = parser.parse_args()
+    # What an installed wheel has: byte-compiled modules (without them, and with
+    # PYTHONDONTWRITEBYTECODE set, every start-up recompiles fieldcal).
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(HERE.parent / "src")],
+                   check=True)
     fieldcal = shutil.which("fieldcal")
     if fieldcal is None:
         raise SystemExit("the fieldcal command is not on PATH")
