@@ -6,6 +6,7 @@ objects apply and serialise themselves. See the README for a worked example.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -100,6 +101,10 @@ def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
         True: every row is one observation (a point set, as Magneto reads it); False: held
         poses. Default: recognised for untimed data whose consecutive rows differ far beyond
         the noise.
+    rate_table : float, optional
+        The poses were held on a rate table turning at this rate (°/s, signed, about the
+        vertical): the gyro (implied) is fitted from the norm of its pose means, not the
+        motions; refused with the predicted scale 1σ when the noise drowns the rate.
     force : bool
         Calibrate even when the pose coverage (or the motions, for the gyro) is insufficient.
 
@@ -124,6 +129,7 @@ class Analysis(NamedTuple):
     #: Why the accelerometer could not be judged (a defaulted log with other triads).
     accel_refused: str = ""
     described: str = ""  #: what was read: format, streams, samples (a file's)
+    rate_table_deg_s: float | None = None  #: the gyro is calibrated on a rate table at this rate
 
 
 class Fitted(NamedTuple):
@@ -147,7 +153,7 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             intervals: Sequence[tuple[float, float]] | None = None,
             settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
             points: bool | None = None, topic: str | None = None,
-            instance: int | None = None) -> Analysis:
+            instance: int | None = None, rate_table: float | None = None) -> Analysis:
     """:func:`calibrate` up to the fit: the judged poses (or point set), their coverage and
     advice; what ``fieldcal inspect`` shows. The arguments are those :func:`calibrate`
     documents, but ``force``."""
@@ -158,6 +164,16 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
     if unsupported:
         raise InputError(f"Cannot calibrate {', '.join(unsupported)}: fieldcal calibrates "
                          f"{', '.join(pipeline.SENSORS)}.")
+    if rate_table is not None:
+        if not (math.isfinite(rate_table) and rate_table != 0):
+            raise InputError(f"{option('rate_table')} must be the table's non-zero rate in °/s, "
+                             f"got {rate_table:g}.")
+        if sensors is not None and "gyro" not in sensors:
+            raise InputError(f"{option('rate_table')} calibrates the gyro: add it to "
+                             f"{option('sensors')}.")
+        # The table turns the poses about gravity: the detector's gyro gate does not apply.
+        settings = dataclasses.replace(settings, gyro_gate_rad_s=math.inf)
+        sensors = sensors or ("accel", "gyro")
     headerless = sensors[0] if sensors is not None and len(sensors) == 1 else None
     recording, described = _recording(data, rate_hz=rate_hz, units=units, columns=columns,
                                       headerless=headerless, topic=topic, instance=instance)
@@ -189,7 +205,7 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
                          "poses, so record both.")
     return Analysis(accel=run, recording=recording, sensors=chosen, latitude_deg=latitude,
                     field=reference, defaulted=not sensors, accel_refused=refused,
-                    described=described)
+                    described=described, rate_table_deg_s=rate_table)
 
 
 def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
@@ -227,8 +243,10 @@ def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
         try:
             if why or not isinstance(run, pipeline.AccelRun):
                 raise InputError(f"The gyro cannot be calibrated: {why}.")
+            table = analysis.rate_table_deg_s
             gyro_run = pipeline.fit_gyro(pipeline.analyse_gyro(
-                analysis.recording, run, latitude_deg=analysis.latitude_deg), force=force)
+                analysis.recording, run, latitude_deg=analysis.latitude_deg,
+                rate_table_rad_s=None if table is None else math.radians(table)), force=force)
             results["gyro"] = pipeline.gyro_result(gyro_run)
         except FieldcalError as err:
             refused("gyro", err)

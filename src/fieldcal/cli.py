@@ -41,7 +41,7 @@ CLI_OPTIONS = {
     "intervals": "--intervals", "points": "--points", "gravity": "--gravity",
     "latitude": "--latitude", "altitude": "--altitude", "overwrite": "--overwrite",
     "sensors": "--sensors", "field": "--field", "longitude": "--longitude", "date": "--date",
-    "topic": "--topic", "instance": "--instance",
+    "topic": "--topic", "instance": "--instance", "rate_table": "--rate-table",
 }
 
 
@@ -94,6 +94,9 @@ def _detector_options(func: Any) -> Any:
         click.option("--gravity", type=float, help="Local gravity, m/s^2 [default: 9.80665]."),
         click.option("--latitude", type=float, help="Latitude, degrees (WGS84 normal gravity)."),
         click.option("--altitude", type=float, help="Altitude above the ellipsoid, metres."),
+        click.option("--rate-table", "rate_table", type=float, metavar="DEG_S",
+                     help="The poses were held on a rate table turning at DEG_S °/s about the "
+                     "vertical: calibrate the gyro from the norm of its pose means."),
         click.option("--sensors",
                      help="Triads to calibrate, from accel, gyro (from the motions between "
                      "poses) and mag [default: every triad of the log; one that cannot be "
@@ -124,7 +127,7 @@ def _api_options(opts: dict[str, Any]) -> dict[str, Any]:
     return dict(sensors=sensors or None, gravity=opts["gravity"], latitude=opts["latitude"],
                 altitude=opts["altitude"], longitude=opts["longitude"], date=opts["date"],
                 field=opts["field"], kind=opts["model_kind"], rate_hz=opts["rate_hz"],
-                topic=opts["topic"], instance=opts["instance"],
+                topic=opts["topic"], instance=opts["instance"], rate_table=opts["rate_table"],
                 columns=parse_columns(opts["columns"]),
                 units={"accel": opts["accel_units"], "gyro": opts["gyro_units"],
                        "mag": opts["mag_units"]},

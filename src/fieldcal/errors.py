@@ -31,7 +31,7 @@ API_OPTIONS = {
     "overwrite": "overwrite=True",
     "sensors": "sensors=(...)",
     "field": "field=...", "longitude": "longitude=...", "date": "date=...",
-    "topic": "topic=...", "instance": "instance=...",
+    "topic": "topic=...", "instance": "instance=...", "rate_table": "rate_table=...",
 }
 
 _MARK = "\x1f"

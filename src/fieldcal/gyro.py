@@ -75,6 +75,7 @@ __all__ = [
     "Motion",
     "Observability",
     "RateNormFit",
+    "RateTableFit",
     "RatePrecision",
     "StillBias",
     "assess",
@@ -82,6 +83,7 @@ __all__ = [
     "first_estimate",
     "fit",
     "fit_rate_norm",
+    "fit_rate_table",
     "integrate",
     "predict_rate_norm",
     "rate_norm_frame",
@@ -103,6 +105,12 @@ _AXIS_SPREAD = 0.02
 #: Largest condition number of the column-normalised linear system.
 _MAX_CONDITION = 1e6
 _FD_STEP = 1e-6
+#: Integration steps per group of motions integrated at once (bounds the work arrays).
+_GROUP_STEPS = 1 << 16
+#: The fit has converged when a step on a current Jacobian is below this.
+_STEP_TOLERANCE = 1e-10
+#: Steps below this re-take the Jacobian at the new point: the fit is nearly done.
+_REFRESH_BELOW = 1e-6
 
 
 # -- inputs and results --------------------------------------------------------------------
@@ -238,12 +246,14 @@ class GyroFit:
 # -- quaternions, batched over leading axes ------------------------------------------------
 def _qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product [w, x, y, z] over the last axis; the matrix of p⊗q is R(p)·R(q)."""
-    pw, px, py, pz = np.moveaxis(p, -1, 0)
-    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
-    return np.stack([pw * qw - px * qx - py * qy - pz * qz,
-                     pw * qx + px * qw + py * qz - pz * qy,
-                     pw * qy - px * qz + py * qw + pz * qx,
-                     pw * qz + px * qy - py * qx + pz * qw], axis=-1)
+    pw, px, py, pz = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
+    qw, qx, qy, qz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(np.broadcast_shapes(p.shape, q.shape))
+    out[..., 0] = pw * qw - px * qx - py * qy - pz * qz
+    out[..., 1] = pw * qx + px * qw + py * qz - pz * qy
+    out[..., 2] = pw * qy - px * qz + py * qw + pz * qx
+    out[..., 3] = pw * qz + px * qy - py * qx + pz * qw
+    return out
 
 
 def _qexp(theta: np.ndarray) -> np.ndarray:
@@ -374,10 +384,22 @@ def _batch(motions: Sequence[Motion], bias_raw: np.ndarray) -> _Batch:
 
 
 def _rotations(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
-    """Integrated rotations (B, K, 3, 3) of every motion for each of B matrices M (B, 3, 3)."""
-    theta = (np.einsum("kli,bji->bklj", batch.linear, matrices)
-             + np.einsum("kli,bji->bklj", batch.coning, _cofactor(matrices)) / 12.0)
-    return _qmatrix(_compose(_qexp(theta)))
+    """Integrated rotations (B, K, 3, 3) of every motion for each of B matrices M (B, 3, 3).
+
+    A few motions at a time: the work arrays stay under ``_GROUP_STEPS`` steps (over all B
+    matrices), however long the log.
+    """
+    cofactor = _cofactor(matrices)
+    k, length = batch.linear.shape[:2]
+    group = max(1, _GROUP_STEPS // max(length * len(matrices), 1))
+    parts = []
+    for first in range(0, max(k, 1), group):
+        part = slice(first, first + group)
+        # θ = M·linear + cof(M)·coning/12 per step, (B, K, L, 3).
+        theta = (batch.linear[None, part] @ np.swapaxes(matrices, -1, -2)[:, None]
+                 + batch.coning[None, part] @ np.swapaxes(cofactor, -1, -2)[:, None] / 12.0)
+        parts.append(_compose(_qexp(theta)))
+    return _qmatrix(np.concatenate(parts, axis=1))
 
 
 def _residuals(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
@@ -460,7 +482,7 @@ def _linear_system(motions: Sequence[Motion], bias_raw: np.ndarray) -> tuple[np.
         weight[:-1] += dt / 2
         weight[1:] += dt / 2
         # (u × (M r))_a = Σ_bc [u]×_ab M_bc r_c
-        rows.append(np.einsum("iab,ic->abc", _skew(up), raw * weight[:, None]).reshape(3, 9))
+        rows.append((_skew(up).reshape(-1, 9).T @ (raw * weight[:, None])).reshape(3, 9))
         rhs.append(_check_up(m.up_after, "up_after") - _check_up(m.up_before, "up_before"))
     return np.concatenate(rows), np.concatenate(rhs)
 
@@ -582,17 +604,22 @@ def assess(motions: Sequence[Motion], bias_raw: np.ndarray) -> Observability:
 
 
 # -- refinement ----------------------------------------------------------------------------
-def _jacobian(batch: _Batch, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Residuals (3K,) at ``M`` and their Jacobian (3K, 9) in E, with M(E) = (I + E)·M."""
-    perturbed = np.empty((10, 3, 3))
-    perturbed[0] = m
-    for j in range(9):
-        e = np.zeros(9)
-        e[j] = _FD_STEP
-        perturbed[j + 1] = (np.eye(3) + e.reshape(3, 3)) @ m
-    # One matrix at a time: the work arrays are (K, L, 4) for K motions of L steps.
-    res = np.array([_residuals(batch, p[None]).ravel() for p in perturbed])
-    return res[0], (res[1:] - res[0]).T / _FD_STEP
+def _residual_vector(batch: _Batch, m: np.ndarray) -> np.ndarray:
+    """Residuals (3K,) at ``M``."""
+    return _residuals(batch, m[None]).ravel()
+
+
+def _jacobian(batch: _Batch, m: np.ndarray, res: np.ndarray) -> np.ndarray:
+    """Jacobian (3K, 9) in E, M(E) = (I + E)·M, of the residuals ``res`` at ``M``."""
+    perturbed = np.eye(3) + _FD_STEP * np.eye(9).reshape(9, 3, 3)
+    shifted = _residuals(batch, perturbed @ m).reshape(9, -1)
+    return (shifted - res).T / _FD_STEP
+
+
+def _near(m: np.ndarray, taken_at: np.ndarray) -> bool:
+    """A Jacobian taken at ``taken_at`` is as good at ``M`` as one taken there: they differ by
+    less than the finite-difference step."""
+    return float(np.max(np.abs(m @ np.linalg.inv(taken_at) - np.eye(3)))) <= _FD_STEP
 
 
 def _parameters(m: np.ndarray) -> np.ndarray:
@@ -634,34 +661,44 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
     if m.shape != (3, 3) or not np.all(np.isfinite(m)) or abs(np.linalg.det(m)) == 0:
         raise InputError(f"Expected an invertible finite 3×3 starting matrix, got {start!r}.")
     batch = _batch(motions, bias_raw)
-    res, jac = _jacobian(batch, m)
+    res = _residual_vector(batch, m)
+    jac = _jacobian(batch, m, res)
     cost = float(res @ res)
+    # Where the Jacobian was taken: it is re-taken only when a step fails or the fit seems
+    # done (each costs nine integrations; one taken within the finite-difference step of the
+    # point is as good as one taken at it), so convergence is judged on a current Jacobian.
+    taken_at = m
     damping = 1e-3
     converged = False
     iterations = 0
     while iterations < max_iterations:
         iterations += 1
         normal = jac.T @ jac
-        gradient = jac.T @ res
-        while True:
-            try:
-                step = np.linalg.solve(normal + damping * np.diag(np.diag(normal)), -gradient)
-            except np.linalg.LinAlgError:
-                raise InsufficientDataError("The motions do not determine the gyro matrix; "
-                                            "check fieldcal.gyro.assess for what to add.") from None
-            candidate = (np.eye(3) + step.reshape(3, 3)) @ m
-            new_res, new_jac = _jacobian(batch, candidate)
-            new_cost = float(new_res @ new_res)
-            if new_cost <= cost or damping > 1e12:
-                break
-            damping *= 10.0
-        if new_cost > cost:
-            break
-        m, res, jac, cost = candidate, new_res, new_jac, new_cost
-        damping = max(damping / 10.0, 1e-9)
-        if float(np.max(np.abs(step))) < 1e-10:
+        try:
+            step = np.linalg.solve(normal + damping * np.diag(np.diag(normal)), -(jac.T @ res))
+        except np.linalg.LinAlgError:
+            raise InsufficientDataError("The motions do not determine the gyro matrix; "
+                                        "check fieldcal.gyro.assess for what to add.") from None
+        size = float(np.max(np.abs(step)))
+        if size < _STEP_TOLERANCE and _near(m, taken_at):
             converged = True
             break
+        candidate = (np.eye(3) + step.reshape(3, 3)) @ m
+        new_res = _residual_vector(batch, candidate)
+        new_cost = float(new_res @ new_res)
+        if new_cost <= cost:
+            m, res, cost = candidate, new_res, new_cost
+            damping = max(damping / 10.0, 1e-9)
+            if size < _REFRESH_BELOW and not _near(m, taken_at):
+                jac, taken_at = _jacobian(batch, m, res), m
+        elif not _near(m, taken_at):
+            jac, taken_at = _jacobian(batch, m, res), m
+        else:
+            damping *= 10.0
+            if damping > 1e12:
+                break
+    if not _near(m, taken_at):
+        jac = _jacobian(batch, m, res)
 
     normal = jac.T @ jac
     if _normalised_condition(jac) > _MAX_CONDITION:
@@ -703,6 +740,8 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
 EARTH_RATE_RAD_S = 7.292115e-5
 #: Largest predicted relative scale 1σ the rate-norm method is allowed to deliver by default.
 RATE_NORM_SCALE_LIMIT = 0.01
+_EARTH_RATE_REMEDY = ("calibrate this gyro from the motions between poses, or hold longer or on "
+                      "a rate table")
 
 
 @dataclass(frozen=True, eq=False)
@@ -840,7 +879,8 @@ def _pose_arrays(means_raw: np.ndarray, noise_var: np.ndarray
 def predict_rate_norm(noise_var: np.ndarray, directions: np.ndarray, rate_rad_s: float, *,
                       raw_per_rad_s: float = 1.0, bias_instability_rad_s: float = 0.0,
                       kind: ModelKind = ModelKind.FULL,
-                      limit: float = RATE_NORM_SCALE_LIMIT) -> RatePrecision:
+                      limit: float = RATE_NORM_SCALE_LIMIT,
+                      remedy: str = _EARTH_RATE_REMEDY) -> RatePrecision:
     """Predict the precision of :func:`fit_rate_norm` from the pose noise, before fitting.
 
     The Cramér–Rao bound of the accelerometer's norm fit (:func:`fieldcal.accel.cramer_rao`,
@@ -870,6 +910,8 @@ def predict_rate_norm(noise_var: np.ndarray, directions: np.ndarray, rate_rad_s:
         FULL (9 parameters) or BIAS_SCALE (6).
     limit : float
         Largest acceptable relative scale 1σ.
+    remedy : str
+        What the refusal tells the user to do instead (Earth-rate mode's advice by default).
 
     Returns
     -------
@@ -899,8 +941,7 @@ def predict_rate_norm(noise_var: np.ndarray, directions: np.ndarray, rate_rad_s:
         f"The rate-norm gyro calibration cannot work on these {len(means)} poses: predicted "
         f"scale 1σ {100 * worst:.3g} % (limit {100 * limit:.3g} %), from a pose-mean noise of "
         f"{median(pose_sigma):.2g} rad/s against a rate of {rate:.4g} rad/s "
-        f"(ratio {ratio:.2g}); calibrate this gyro from the motions between poses, or hold "
-        "longer or on a rate table.")
+        f"(ratio {ratio:.2g}); {remedy}.")
     return RatePrecision(ok=ok, message=message, rate_rad_s=rate, pose_sigma_rad_s=pose_sigma,
                          noise_to_rate=ratio, scale_sigma=scale_sigma,
                          bias_sigma_rad_s=sigma[:3] / k, angle_sigma_rad=sigma[6:],
@@ -910,7 +951,8 @@ def predict_rate_norm(noise_var: np.ndarray, directions: np.ndarray, rate_rad_s:
 def fit_rate_norm(means_raw: np.ndarray, noise_var: np.ndarray, rate_rad_s: float, *,
                   directions: np.ndarray, raw_per_rad_s: float = 1.0,
                   bias_instability_rad_s: float = 0.0, kind: ModelKind = ModelKind.FULL,
-                  limit: float = RATE_NORM_SCALE_LIMIT, force: bool = False) -> RateNormFit:
+                  limit: float = RATE_NORM_SCALE_LIMIT, force: bool = False,
+                  remedy: str = _EARTH_RATE_REMEDY) -> RateNormFit:
     """The seed paper's gyro calibration: the pose means lie on an ellipsoid of known radius.
 
     In every static pose a gyro senses one rate of known norm: the Earth rate
@@ -928,7 +970,7 @@ def fit_rate_norm(means_raw: np.ndarray, noise_var: np.ndarray, rate_rad_s: floa
         Variance of each pose mean, raw units².
     rate_rad_s : float
         The reference norm, rad/s.
-    directions, raw_per_rad_s, bias_instability_rad_s, kind, limit
+    directions, raw_per_rad_s, bias_instability_rad_s, kind, limit, remedy
         As for :func:`predict_rate_norm`.
     force : bool
         Fit even when the prediction refuses.
@@ -947,7 +989,7 @@ def fit_rate_norm(means_raw: np.ndarray, noise_var: np.ndarray, rate_rad_s: floa
     means, var = _pose_arrays(means_raw, noise_var)
     prediction = predict_rate_norm(var, directions, rate_rad_s, raw_per_rad_s=raw_per_rad_s,
                                    bias_instability_rad_s=bias_instability_rad_s, kind=kind,
-                                   limit=limit)
+                                   limit=limit, remedy=remedy)
     if not prediction.ok and not force:
         raise InsufficientDataError(prediction.message)
     var = var + (float(raw_per_rad_s) * float(bias_instability_rad_s)) ** 2
@@ -960,6 +1002,123 @@ def fit_rate_norm(means_raw: np.ndarray, noise_var: np.ndarray, rate_rad_s: floa
                        cross_validated_rad_s=result.cross_validated,
                        birge_ratio=result.birge_ratio, inflated=result.inflated,
                        prediction=prediction)
+
+
+@dataclass(frozen=True, eq=False)
+class RateTableFit:
+    """A gyro calibration ``ω = M·(raw − b)`` from static attitudes on a rate table, in the
+    accelerometer's platform frame (:func:`fit_rate_table`).
+
+    Attributes
+    ----------
+    correction : numpy.ndarray, shape (3, 3)
+        ``M``, rad/s per raw unit, accelerometer platform frame.
+    offset : numpy.ndarray, shape (3,)
+        ``b``, raw units.
+    correction_covariance : numpy.ndarray, shape (9, 9)
+        Of M's entries, row-major: the norm fit's and the frame rotation's parts.
+    scale, scale_sigma : numpy.ndarray, shape (3,)
+        The diagonal of ``D = M⁻¹`` and its 1σ, raw units per rad/s.
+    misalignment, misalignment_sigma : numpy.ndarray, shape (6,)
+        ``C_ij = D_ij / D_ii`` (order :data:`MISALIGNMENT_TERMS`) and its 1σ.
+    bias_sigma : numpy.ndarray, shape (3,)
+        1σ of ``b``, raw units.
+    frame_residual_rad : numpy.ndarray, shape (N,)
+        Angle between each pose's calibrated rate and the table axis, rad.
+    norm_fit : RateNormFit
+        The ellipsoid fit in the gyro's own frame (norm residuals, prediction, Birge ratio).
+    """
+
+    correction: np.ndarray
+    offset: np.ndarray
+    correction_covariance: np.ndarray
+    scale: np.ndarray
+    scale_sigma: np.ndarray
+    misalignment: np.ndarray
+    misalignment_sigma: np.ndarray
+    bias_sigma: np.ndarray
+    frame_residual_rad: np.ndarray
+    norm_fit: RateNormFit
+
+
+def fit_rate_table(means_raw: np.ndarray, noise_var: np.ndarray, up: np.ndarray,
+                   rate_table_rad_s: float, *, latitude_deg: float | None = None,
+                   raw_per_rad_s: float = 1.0, kind: ModelKind = ModelKind.FULL,
+                   limit: float = RATE_NORM_SCALE_LIMIT, force: bool = False) -> RateTableFit:
+    """The rate-norm calibration on a rate table turning about the local vertical, in the
+    accelerometer's frame.
+
+    In each static attitude on the table the gyro's mean senses ``(r + Ω sin φ)·û``
+    (:func:`rate_table_reference`): :func:`fit_rate_norm` fits the ellipsoid (refusing, with
+    the predicted figure, poses whose noise drowns the rate), :func:`rate_norm_frame` turns its
+    frame into the accelerometer's. The 1σ of M adds the rotation's own (Wahba's problem: the
+    scatter of the calibrated rate directions about the table axis over their spread).
+
+    Parameters
+    ----------
+    means_raw : numpy.ndarray, shape (N, 3)
+        Gyro pose means, raw units.
+    noise_var : numpy.ndarray, shape (N, 3) or (N,)
+        Variance of each pose mean, raw units².
+    up : numpy.ndarray, shape (N, 3)
+        'Up' of each pose, accelerometer platform frame.
+    rate_table_rad_s : float
+        The table's rate about 'up', rad/s, signed (positive anticlockwise seen from above).
+    latitude_deg : float, optional
+        Adds the vertical Earth rate to the table's.
+    raw_per_rad_s, kind, limit, force
+        As for :func:`fit_rate_norm`.
+
+    Returns
+    -------
+    RateTableFit
+
+    Raises
+    ------
+    InsufficientDataError
+        The prediction refuses (its one-line message).
+    """
+    reference = rate_table_reference(rate_table_rad_s, latitude_deg)
+    ups = _unit(np.asarray(up, dtype=float).reshape(-1, 3))
+    signed = float(rate_table_rad_s) + (0.0 if latitude_deg is None else EARTH_RATE_RAD_S
+                                        * math.sin(math.radians(_latitude(latitude_deg))))
+    sign = math.copysign(1.0, signed)
+    means = np.asarray(means_raw, dtype=float)
+    norm_fit = fit_rate_norm(means, noise_var, reference, directions=sign * ups,
+                             raw_per_rad_s=raw_per_rad_s, kind=kind, limit=limit, force=force,
+                             remedy="hold each attitude longer, or turn the table faster")
+    rot = rate_norm_frame(norm_fit, means, ups, latitude_deg=latitude_deg,
+                          rate_table_rad_s=rate_table_rad_s)
+    m = rot @ norm_fit.correction
+    omega = _unit((means - norm_fit.offset) @ m.T)
+    cross = np.cross(omega, sign * ups)
+    frame_residual = np.arctan2(np.linalg.norm(cross, axis=1),
+                                np.sum(omega * sign * ups, axis=1))
+    # Wahba's rotation: each direction gives two equations, three unknowns.
+    dof = max(2 * len(ups) - 3, 1)
+    spread = np.sum(np.eye(3) - np.einsum("ni,nj->nij", ups, ups), axis=0)
+    cov_phi = float(np.sum(frame_residual**2)) / dof * np.linalg.inv(spread)
+    # M = Exp(φ)·R·M_fit(θ): vec(δM) = J_θ δθ + J_φ δφ, the two parts independent.
+    theta = norm_fit.model.as_vector()
+    j_theta = np.empty((9, 9))
+    for j in range(9):
+        step = np.zeros(9)
+        step[j] = _FD_STEP * max(1.0, abs(theta[j]))
+        shifted = AccelModel.from_vector(theta + step).correction
+        j_theta[:, j] = (rot @ shifted - m).ravel() / step[j]
+    j_phi = np.stack([(_skew(axis) @ m).ravel() for axis in np.eye(3)], axis=1)
+    cov_m = (j_theta @ norm_fit.covariance @ j_theta.T + j_phi @ cov_phi @ j_phi.T)
+    base = _parameters(m)
+    to_p = np.empty((9, 9))
+    for j in range(9):
+        step = np.zeros(9)
+        step[j] = _FD_STEP * max(1.0, float(np.max(np.abs(m))))
+        to_p[:, j] = (_parameters(m + step.reshape(3, 3)) - base) / step[j]
+    sigma_p = np.sqrt(np.clip(np.diag(to_p @ cov_m @ to_p.T), 0.0, None))
+    return RateTableFit(correction=m, offset=norm_fit.offset, correction_covariance=cov_m,
+                        scale=base[:3], scale_sigma=sigma_p[:3], misalignment=base[3:],
+                        misalignment_sigma=sigma_p[3:], bias_sigma=norm_fit.sigma[:3],
+                        frame_residual_rad=frame_residual, norm_fit=norm_fit)
 
 
 # -- Earth rate in the static bias ---------------------------------------------------------
