@@ -173,3 +173,90 @@ def structured_factor(shape: np.ndarray) -> np.ndarray:
     except np.linalg.LinAlgError as err:
         raise FitError("The fitted shape matrix is not positive definite.") from err
     return swap @ upper @ swap
+
+
+def fit_with_k(points: np.ndarray) -> tuple[Quadric, float]:
+    """:func:`fit`, also returning the constraint parameter k it settled on (4 unless elongated)."""
+    points = np.asarray(points, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 3 or len(points) < MIN_POINTS:
+        return fit(points), 4.0  # fit raises the right error for these
+    centre = points.mean(axis=0)
+    radius = float(np.sqrt(np.mean(np.sum((points - centre) ** 2, axis=1))))
+    if not np.isfinite(radius) or radius == 0:
+        raise FitError("All points coincide: no ellipsoid can be fitted.")
+    normalised = (points - centre) / radius
+    quadric = _fit_normalised(normalised, 4.0)
+    if not quadric.is_ellipsoid():
+        raise FitError("The fitted quadric is not an ellipsoid.")
+    k = 4.0
+    if _axis_ratio(quadric) > 1.8:
+        quadric = _search_k(normalised, quadric)
+        a = quadric.a
+        trace, second = np.trace(a), 0.5 * (np.trace(a) ** 2 - np.trace(a @ a))
+        # v₁ᵀC₁(k)v₁ = kJ − I² = 1 fixes the k the search ended on.
+        k = float((1.0 + trace**2) / second) if second > 0 else k
+    return _denormalise(quadric, centre, radius), k
+
+
+# Exponents (x, y, z) of the monomials of the design row d, and their factors.
+_EXPONENTS = np.array([[2, 0, 0], [0, 2, 0], [0, 0, 2], [0, 1, 1], [1, 0, 1], [1, 1, 0],
+                       [1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, 0]])
+_FACTORS = np.array([1.0, 1, 1, 2, 2, 2, 2, 2, 2, 1])
+# θᵀWθ = ‖A‖²_F + ‖p‖² + h²: invariant under rotations of the (centred, scaled) points.
+_ROTATION_INVARIANT_NORM = np.array([1.0, 1, 1, 2, 2, 2, 1, 1, 1, 1])
+
+
+def fit_als(points: np.ndarray, sigma: float) -> Quadric:
+    """Adjusted least squares (Markovsky, Kukush & Van Huffel 2004): a consistent ellipsoid fit.
+
+    Every product of monomials in the moment matrix DᵀD/N is replaced by its unbiased estimate
+    under isotropic Gaussian noise of standard deviation ``sigma`` per axis (xⁿ → the Hermite-like
+    tₙ(x) with E tₙ(x₀ + e) = x₀ⁿ), so the bias of order (σ/radius)² that LG and every plain
+    algebraic fit carry vanishes as N grows (docs: METHODS §3, bias regime).
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Points near an ellipsoid, any unit.
+    sigma : float
+        Noise standard deviation per axis, in the units of ``points``.
+
+    Returns
+    -------
+    Quadric
+        In the units of ``points``.
+
+    Raises
+    ------
+    FitError
+        When the solution is not an ellipsoid (too few points or ``sigma`` far too large).
+    """
+    points = np.asarray(points, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"Expected `points` to have shape (N, 3), got {points.shape}.")
+    if len(points) < MIN_POINTS:
+        raise FitError(f"An ellipsoid needs at least {MIN_POINTS} points, got {len(points)}.")
+    centre = points.mean(axis=0)
+    radius = float(np.sqrt(np.mean(np.sum((points - centre) ** 2, axis=1))))
+    if not np.isfinite(radius) or radius == 0:
+        raise FitError("All points coincide: no ellipsoid can be fitted.")
+    u = (points - centre) / radius
+    s2 = (sigma / radius) ** 2
+    # t[d][n] = tₙ(u_d) for n = 0…4.
+    t = [[np.ones_like(c), c, c**2 - s2, c**3 - 3 * s2 * c, c**4 - 6 * s2 * c**2 + 3 * s2**2]
+         for c in u.T]
+    psi = np.empty((10, 10))
+    for j in range(10):
+        for k in range(j, 10):
+            e = _EXPONENTS[j] + _EXPONENTS[k]
+            psi[j, k] = psi[k, j] = (_FACTORS[j] * _FACTORS[k]
+                                     * np.mean(t[0][e[0]] * t[1][e[1]] * t[2][e[2]]))
+    w = 1.0 / np.sqrt(_ROTATION_INVARIANT_NORM)
+    _, vecs = np.linalg.eigh(w[:, None] * psi * w[None, :])
+    theta = w * vecs[:, 0]
+    a, b, c, f, g, h, p, q, r, h0 = theta
+    quadric = Quadric(a=np.array([[a, h, g], [h, b, f], [g, f, c]]), p=np.array([p, q, r]),
+                      h=float(h0))
+    if not quadric.is_ellipsoid():
+        raise FitError("The bias-corrected fit is not an ellipsoid.")
+    return _denormalise(quadric, centre, radius)

@@ -1,0 +1,679 @@
+"""Magnetometer calibration: hard iron, soft iron, coverage and alignment to the accelerometer.
+
+Model (METHODS §5): raw = M⁻¹·m + b + n, with b the hard-iron offset (raw units), M a symmetric
+positive definite soft-iron matrix and ‖m‖ = ``field``. :func:`fit` finds (b, M) so that
+calibrated = M·(raw − b) has norm ≈ ``field``; a symmetric M leaves a rotation free, which
+:func:`align` fixes from the constant dip angle between the field and gravity. :func:`coverage`
+says which field directions the samples never saw.
+
+Pure numerics: arrays in, frozen dataclasses out; no scipy on this path.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from dataclasses import field as dataclass_field
+
+import numpy as np
+
+from fieldcal import coverage as pose_coverage
+from fieldcal import ellipsoid
+from fieldcal.errors import FitError, InputError, InsufficientDataError
+
+#: Fewest samples for a fit: the ellipsoid's 9 parameters with 3 spare (METHODS §6).
+MIN_SAMPLES = 12
+#: The bias-corrected fit is chosen above this noise-to-field ratio (METHODS §3: the LG bias
+#: 1.5·(σ/field)² exceeds 1.5e−4 there, the order of the statistical error of a few thousand
+#: samples), and only with at least ALS_MIN_SAMPLES samples (ALS fails near the minimal N).
+ALS_ABOVE = 0.01
+ALS_MIN_SAMPLES = 300
+#: A sample is an outlier beyond this many robust standard deviations of the geometric residual.
+OUTLIER_SIGMAS = 4.5
+#: Fewest samples for outlier rejection: with fewer, the residual's scale is not estimable
+#: robustly next to 9 fitted parameters (static pose sets get their own pose tests).
+ROBUST_MIN_SAMPLES = 40
+#: Outliers closer than this many samples apart are one burst, with the samples between them.
+BURST_GAP = 5
+#: cond(H) of the calibrated directions above which the fit is refused (METHODS §6).
+REFUSE_CONDITION = 20.0
+#: Samples whose thinnest principal spread is under this share of the widest lie in one plane.
+PLANAR_BELOW = 0.05
+#: A calibrated norm spread (std/mean) above this means the samples are not on an ellipsoid.
+REFUSE_SPREAD = 0.2
+
+
+@dataclass(frozen=True)
+class DroppedRange:
+    """Samples ``start`` to ``stop − 1`` (indices into the input) left out of the fit, and why."""
+
+    start: int
+    stop: int
+    reason: str
+
+
+@dataclass(frozen=True, eq=False)
+class MagFit:
+    """A symmetric magnetometer calibration: calibrated = matrix · (raw − offset).
+
+    Attributes
+    ----------
+    offset : ndarray, shape (3,)
+        Hard-iron offset b, raw units.
+    matrix : ndarray, shape (3, 3)
+        Symmetric positive definite M, field units per raw unit.
+    offset_sigma : ndarray, shape (3,)
+        1σ of ``offset``, raw units.
+    matrix_sigma : ndarray, shape (3, 3)
+        1σ of each element of ``matrix``.
+    covariance : ndarray, shape (9, 9)
+        Of [b_x, b_y, b_z, M_xx, M_yy, M_zz, M_yz, M_xz, M_xy] for white raw noise ``noise``
+        (see _covariance); samples with correlated noise make it optimistic.
+    field : float
+        The norm calibrated vectors have (the reference field, any unit; 1 when unknown).
+    kept : ndarray of bool, shape (N,)
+        The samples the fit used.
+    dropped : tuple of DroppedRange
+        The samples it left out, in index ranges with reasons.
+    norm_spread : float
+        std/mean of the calibrated norm over the kept samples.
+    norm_spread_cv : float or None
+        The same over held-out samples: k-fold over contiguous blocks of kept samples, each
+        block calibrated by a fit on the others. None when too few samples for three folds
+        of 12 (a larger held-out share would test extrapolation to unseen directions).
+    noise : float
+        Raw noise standard deviation per axis used for the 1σ and the method choice, raw units.
+    noise_source : str
+        'given' or 'fit residual' (RMS geometric residual, corrected for the 9 fitted
+        parameters; the larger of the two when both are known).
+    method : str
+        'li-griffiths' (k-search, then Gauss-Newton on the norm residual) or
+        'adjusted-least-squares' (bias-corrected; no refinement, which would bring the bias back).
+    method_reason : str
+        Why that method was chosen.
+    k : float
+        The Li-Griffiths constraint parameter of the closed-form start (4 unless elongated).
+    condition : float
+        cond(H) of the calibrated directions (METHODS §6): observability of the 9 parameters.
+    """
+
+    offset: np.ndarray
+    matrix: np.ndarray
+    offset_sigma: np.ndarray
+    matrix_sigma: np.ndarray
+    covariance: np.ndarray
+    field: float
+    kept: np.ndarray
+    dropped: tuple[DroppedRange, ...]
+    norm_spread: float
+    norm_spread_cv: float | None
+    noise: float
+    noise_source: str
+    method: str
+    method_reason: str
+    k: float
+    condition: float
+    notes: tuple[str, ...] = dataclass_field(default=())
+
+    def apply(self, raw: np.ndarray) -> np.ndarray:
+        """Calibrated vectors M·(raw − b), shape (N, 3), in the units of ``field``."""
+        return (np.asarray(raw, dtype=float) - self.offset) @ self.matrix.T
+
+
+# Symmetric basis S_k for the 6 free elements [xx, yy, zz, yz, xz, xy].
+_SYM = np.zeros((6, 3, 3))
+for _k, (_i, _j) in enumerate([(0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1)]):
+    _SYM[_k, _i, _j] = _SYM[_k, _j, _i] = 1.0
+
+
+def _sym_from_quadric(quadric: ellipsoid.Quadric, field: float) -> tuple[np.ndarray, np.ndarray]:
+    shape = quadric.shape
+    if not np.all(np.isfinite(shape)):
+        raise FitError("The fitted quadric is degenerate.")
+    eig, vec = np.linalg.eigh(0.5 * (shape + shape.T))
+    if eig[0] <= 0:
+        raise FitError("The fitted quadric is not an ellipsoid (its shape matrix is not "
+                       "positive definite).")
+    return quadric.centre, field * (vec * np.sqrt(eig)) @ vec.T
+
+
+def _residuals(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Norm residual ‖M w‖ − field of each sample, its Jacobian and its sensitivity to noise.
+
+    With w = raw − b and û = Mw/‖Mw‖, the Jacobian (N, 9) is over
+    [b, M_xx, M_yy, M_zz, M_yz, M_xz, M_xy]; the sensitivity s = ‖Mᵀû‖ turns raw noise along
+    the ellipsoid's normal into norm residual, so residual/s is the distance from the sample to
+    the ellipsoid in raw units (to first order).
+    """
+    w = samples - b
+    v = w @ m.T
+    norm = np.linalg.norm(v, axis=1)
+    u = v / norm[:, None]
+    grad = u @ m  # rows Mᵀû
+    jac = np.empty((len(samples), 9))
+    jac[:, :3] = -grad
+    jac[:, 3:] = np.einsum("ni,kij,nj->nk", u, _SYM, w)
+    return norm - field, jac, np.linalg.norm(grad, axis=1)
+
+
+def _refine(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton on the norm residual from the closed-form start.
+
+    The norm residual, not the geometric distance: it is the error the calibrated vectors
+    show, and its least squares is the smallest norm spread a symmetric M can give.
+    """
+    for _ in range(10):
+        res, jac, _ = _residuals(samples, b, m, field)
+        step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
+        b = b + step[:3]
+        m = m + np.einsum("k,kij->ij", step[3:], _SYM)
+        if np.linalg.eigvalsh(m)[0] <= 0:
+            raise FitError("The refined soft-iron matrix is not positive definite.")
+        if np.max(np.abs(step[3:])) < 1e-12 * np.max(np.abs(m)):
+            break
+    return b, m
+
+
+def _covariance(jac: np.ndarray, sensitivity: np.ndarray, sigma: float, method: str
+                ) -> np.ndarray:
+    """Covariance of [b, M] (9, 9) for raw noise σ per axis.
+
+    Adjusted least squares is near-efficient: the Fisher information of the geometric residual,
+    σ⁻² Σ JᵢᵀJᵢ/sᵢ². The norm-residual least squares weighs samples by 1 instead of 1/sᵢ², so its
+    covariance is the sandwich (JᵀJ)⁻¹ Jᵀ diag(σ² sᵢ²) J (JᵀJ)⁻¹.
+    """
+    if method == "adjusted-least-squares":
+        weighted = jac / sensitivity[:, None]
+        return sigma**2 * np.linalg.inv(weighted.T @ weighted)
+    bread = np.linalg.inv(jac.T @ jac)
+    meat = (jac * (sigma * sensitivity)[:, None] ** 2).T @ jac
+    return bread @ meat @ bread
+
+
+def _fit_lg(samples: np.ndarray, field: float, refine: bool = True
+            ) -> tuple[np.ndarray, np.ndarray, float]:
+    quadric, k = ellipsoid.fit_with_k(samples)
+    b, m = _sym_from_quadric(quadric, field)
+    if refine:
+        b, m = _refine(samples, b, m, field)
+    return b, m, k
+
+
+def _fit_method(samples: np.ndarray, field: float, method: str, noise: float
+                ) -> tuple[np.ndarray, np.ndarray, float]:
+    if method == "adjusted-least-squares":
+        b, m = _sym_from_quadric(ellipsoid.fit_als(samples, noise), field)
+        return b, m, 4.0
+    return _fit_lg(samples, field)
+
+
+def _runs(mask: np.ndarray, gap: int = 1) -> list[tuple[int, int]]:
+    """Index ranges [start, stop) of True in ``mask``, merging runs closer than ``gap``."""
+    idx = np.flatnonzero(mask)
+    if len(idx) == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(idx) > gap)
+    starts = np.r_[idx[0], idx[breaks + 1]]
+    stops = np.r_[idx[breaks], idx[-1]] + 1
+    return [(int(s), int(e)) for s, e in zip(starts, stops, strict=True)]
+
+
+def _saturated(samples: np.ndarray) -> tuple[np.ndarray, list[DroppedRange]]:
+    """Samples with an axis stuck at a rail: many readings equal to that axis's extreme.
+
+    A rail piles readings up on one value; a free axis reaches its extreme once or, quantised,
+    about as often as the neighbouring values.
+    """
+    bad = np.zeros(len(samples), dtype=bool)
+    ranges = []
+    for axis, name in enumerate("xyz"):
+        column = samples[:, axis]
+        span = float(np.ptp(column))
+        if span == 0:
+            continue
+        for extreme in (column.max(), column.min()):
+            at = column == extreme
+            near = (np.abs(column - extreme) <= 0.01 * span) & ~at
+            count = int(at.sum())
+            if count >= max(5, 0.005 * len(samples)) and count > 4 * int(near.sum()):
+                bad |= at
+                reason = (f"axis {name} stuck at its rail value {extreme:g} "
+                          f"({count} readings): saturated")
+                ranges += [DroppedRange(s, e, reason) for s, e in _runs(at)]
+    return bad, ranges
+
+
+def _check_input(samples: np.ndarray) -> None:
+    if samples.ndim != 2 or samples.shape[1] != 3:
+        raise InputError(f"Magnetometer samples must have shape (N, 3), got {samples.shape}.")
+    if not np.all(np.isfinite(samples)):
+        bad = int(np.sum(~np.all(np.isfinite(samples), axis=1)))
+        raise InputError(f"{bad} magnetometer samples are not finite numbers: remove them.")
+    if len(samples) < MIN_SAMPLES:
+        raise InsufficientDataError(
+            f"A magnetometer fit needs at least {MIN_SAMPLES} samples, got {len(samples)}: "
+            "record while turning the device through all orientations.")
+    centred = samples - samples.mean(axis=0)
+    scale = max(float(np.max(np.abs(samples))), 1e-300)
+    if float(np.sqrt(np.mean(np.sum(centred**2, axis=1)))) <= 1e-9 * scale:
+        raise InputError(
+            f"All {len(samples)} magnetometer readings are the same ({_vec(samples[0])}): "
+            "the sensor reads no changing field; check it is on and turn the device while logging.")
+
+
+def _vec(v: np.ndarray) -> str:
+    return ", ".join(f"{x:g}" for x in v)
+
+
+def _planar(samples: np.ndarray) -> None:
+    spread = np.linalg.svd(samples - samples.mean(axis=0), compute_uv=False)
+    ratio = float(spread[-1] / spread[0])
+    if ratio < PLANAR_BELOW:
+        raise InsufficientDataError(
+            f"The magnetometer samples lie in one plane (thickness {100 * ratio:.1f} % of their "
+            "extent): the device turned about one axis only; tilt it through all orientations.")
+
+
+def _distance(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float) -> np.ndarray:
+    """Signed distance from each sample to the ellipsoid, raw units (first order)."""
+    res, _, sensitivity = _residuals(samples, b, m, field)
+    return res / sensitivity
+
+
+def _outliers(samples: np.ndarray, field: float, kept: np.ndarray
+              ) -> tuple[np.ndarray, list[DroppedRange]]:
+    """Iteratively refitted rejection of samples off the ellipsoid, grouped into bursts."""
+    index = np.flatnonzero(kept)
+    # A burst far off the ellipsoid drags the first fit; the worst tenth is left out of it.
+    start = samples[index]
+    b, m, _ = _fit_lg(start, field, refine=False)
+    res = _distance(start, b, m, field)
+    dev = np.abs(res - np.median(res))
+    inner = dev <= np.quantile(dev, 0.9)
+    outlier = np.zeros(len(samples), dtype=bool)
+    for _ in range(10):
+        b, m, _ = _fit_lg(start[inner], field, refine=False)
+        res = _distance(start, b, m, field)
+        centre = np.median(res[inner])
+        # √(n/(n − 9)): the fitted parameters shrink the residuals of the samples fitted.
+        robust_sigma = (1.4826 * np.median(np.abs(res[inner] - centre))
+                        * math.sqrt(inner.sum() / (inner.sum() - 9)))
+        flagged = np.abs(res - centre) > OUTLIER_SIGMAS * max(robust_sigma, 1e-12 * field)
+        new = np.zeros(len(samples), dtype=bool)
+        for s, e in _runs(np.isin(np.arange(len(samples)), index[flagged]), BURST_GAP):
+            new[s:e] = True
+        new &= kept
+        if np.array_equal(new, outlier):
+            break
+        outlier = new
+        inner = ~outlier[index]
+        if inner.sum() < MIN_SAMPLES:
+            break
+    ranges = []
+    full_res = np.zeros(len(samples))
+    full_res[index] = res
+    for s, e in _runs(outlier):
+        worst = float(np.max(np.abs(full_res[s:e] - centre)))
+        ranges.append(DroppedRange(
+            s, e, f"off the ellipsoid by up to {worst / robust_sigma:.0f}× the residual's robust "
+                  f"σ ({worst:.3g} raw units): a disturbance (motor, steel nearby)"))
+    return outlier, ranges
+
+
+def _norm_spread(calibrated: np.ndarray) -> float:
+    norm = np.linalg.norm(calibrated, axis=1)
+    return float(np.std(norm) / np.mean(norm))
+
+
+def _cross_validated(samples: np.ndarray, field: float, method: str, noise: float, folds: int
+                     ) -> float | None:
+    # Each held-out block at most a third: a half-sphere fit says nothing of the other half.
+    folds = min(folds, len(samples) // MIN_SAMPLES)
+    if folds < 3:
+        return None
+    edges = np.linspace(0, len(samples), folds + 1).astype(int)
+    held = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        train = np.r_[samples[:lo], samples[hi:]]
+        try:
+            b, m, _ = _fit_method(train, field, method, noise)
+        except (FitError, np.linalg.LinAlgError):
+            return None
+        held.append((samples[lo:hi] - b) @ m.T)
+    return _norm_spread(np.concatenate(held))
+
+
+def fit(samples: np.ndarray, *, field: float = 1.0, noise: float | None = None,
+        robust: bool = True, folds: int = 5, method: str | None = None) -> MagFit:
+    """Hard- and soft-iron calibration from raw magnetometer samples.
+
+    Parameters
+    ----------
+    samples : array_like, shape (N, 3)
+        Raw readings in any unit (counts, gauss, µT): a point set, static pose means or a
+        tumbling log's samples in time order (order matters only for outlier bursts and the
+        contiguous cross-validation blocks).
+    field : float
+        Norm of the calibrated vectors: the local field strength in the unit wanted, 1 if unknown.
+    noise : float, optional
+        Raw noise standard deviation per axis, raw units. Estimated from the fit's geometric
+        residual when not given.
+    robust : bool
+        Drop bursts of samples off the ellipsoid (iterated fit, 4.5 robust σ of the geometric
+        residual, outliers within 5 samples of each other merged into one burst). Saturated
+        readings are always dropped.
+    folds : int
+        Number of contiguous blocks for the cross-validated norm spread.
+    method : {None, 'li-griffiths', 'adjusted-least-squares'}
+        None chooses: the bias-corrected fit when noise/field > 1 % with ≥ 300 samples.
+
+    Returns
+    -------
+    MagFit
+
+    Raises
+    ------
+    InputError
+        Wrong shape, non-finite values, or readings that never change.
+    InsufficientDataError
+        Too few samples, samples in one plane, or directions that cannot observe all nine
+        parameters (cond(H) above 20).
+    FitError
+        No ellipsoid fits the samples (norm spread above 20 %).
+    """
+    samples = np.asarray(samples, dtype=float)
+    _check_input(samples)
+    if not field > 0 or not math.isfinite(field):
+        raise InputError(f"The reference field must be a positive number, got {field}.")
+    if noise is not None and not noise >= 0:
+        raise InputError(f"The magnetometer noise must be zero or positive, got {noise}.")
+    saturated, dropped = _saturated(samples)
+    kept = ~saturated
+    if kept.sum() < MIN_SAMPLES:
+        raise InsufficientDataError(
+            f"Only {int(kept.sum())} of {len(samples)} magnetometer samples are not saturated "
+            f"({dropped[0].reason}): lower the sensor's gain or move it away from the magnet.")
+    _planar(samples[kept])
+    notes = []
+    if robust and kept.sum() < ROBUST_MIN_SAMPLES:
+        notes.append(f"no outlier rejection: it needs at least {ROBUST_MIN_SAMPLES} samples")
+    elif robust:
+        outlier, ranges = _outliers(samples, field, kept)
+        if kept.sum() - outlier.sum() < MIN_SAMPLES:
+            raise InsufficientDataError(
+                f"{int(outlier.sum())} of {int(kept.sum())} magnetometer samples lie off the "
+                "ellipsoid: too few remain; record away from motors and steel.")
+        kept &= ~outlier
+        dropped += ranges
+    used = samples[kept]
+    b, m, k = _fit_lg(used, field)
+    residual_sigma = float(np.sqrt(np.sum(_distance(used, b, m, field) ** 2)
+                                   / max(len(used) - 9, 1)))
+    if noise is None:
+        sigma, source = residual_sigma, "fit residual"
+    else:
+        sigma, source = max(noise, residual_sigma), "given"
+        if residual_sigma > 1.5 * noise:
+            notes.append(f"the residual ({residual_sigma:.3g}) exceeds the given noise "
+                         f"({noise:.3g}): 1σ computed from the residual")
+    radius = float(np.exp(-np.mean(np.log(np.linalg.eigvalsh(m / field)))))  # raw per field
+    ratio = sigma / radius
+    if method not in (None, "li-griffiths", "adjusted-least-squares"):
+        raise InputError(f"Unknown magnetometer fit method {method!r}.")
+    auto = ratio > ALS_ABOVE and len(used) >= ALS_MIN_SAMPLES
+    if method == "adjusted-least-squares" or (method is None and auto):
+        reason = ("asked for" if method else f"noise/field {ratio:.3g} > {ALS_ABOVE} with "
+                  f"{len(used)} samples: bias-corrected fit")
+        method = "adjusted-least-squares"
+        try:
+            b, m, _ = _fit_method(used, field, method, sigma)
+        except FitError:
+            method = "li-griffiths"
+            reason += " failed (not an ellipsoid); Li-Griffiths kept"
+    else:
+        reason = ("asked for" if method else f"noise/field {ratio:.3g} ≤ {ALS_ABOVE}"
+                  if ratio <= ALS_ABOVE else
+                  f"only {len(used)} samples (< {ALS_MIN_SAMPLES}) for the bias-corrected fit")
+        method = "li-griffiths"
+    calibrated = (used - b) @ m.T
+    spread = _norm_spread(calibrated)
+    if spread > REFUSE_SPREAD:
+        raise FitError(
+            f"The magnetometer samples do not lie on an ellipsoid (calibrated norm spread "
+            f"{100 * spread:.0f} %): the field changed while logging, or the device was not "
+            "turned; record again away from steel, turning through all orientations.")
+    directions = calibrated / np.linalg.norm(calibrated, axis=1)[:, None]
+    condition = pose_coverage.condition_number(directions, 9)
+    if condition > REFUSE_CONDITION:
+        raise InsufficientDataError(
+            f"The magnetometer samples cover too few directions to fix the calibration "
+            f"(cond(H) = {condition:.3g} > {REFUSE_CONDITION:g}): turn the device through all "
+            "orientations, including upside down.")
+    _, jac, sensitivity = _residuals(used, b, m, field)
+    try:
+        covariance = _covariance(jac, sensitivity, sigma, method)
+    except np.linalg.LinAlgError as err:
+        raise InsufficientDataError("The samples cannot observe all nine parameters.") from err
+    std = np.sqrt(np.diag(covariance))
+    matrix_sigma = np.einsum("k,kij->ij", std[3:], _SYM)
+    cv = _cross_validated(used, field, method, sigma, folds)
+    return MagFit(
+        offset=b, matrix=m, offset_sigma=std[:3], matrix_sigma=matrix_sigma,
+        covariance=covariance, field=float(field), kept=kept, dropped=tuple(dropped),
+        norm_spread=spread, norm_spread_cv=cv, noise=sigma, noise_source=source, method=method,
+        method_reason=reason, k=k, condition=condition, notes=tuple(notes))
+
+
+# --- coverage -------------------------------------------------------------------------------
+
+def _named_directions() -> dict[str, np.ndarray]:
+    named = {}
+    for v in np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1])).reshape(3, -1).T:
+        if not v.any():
+            continue
+        name = "".join(f"{'+' if c > 0 else '−'}{axis}" for c, axis in zip(v, "XYZ", strict=True)
+                       if c)
+        named[name] = v / np.linalg.norm(v)
+    return named
+
+
+#: The 26 named directions (6 axes, 12 edges, 8 corners) gaps are reported by.
+NAMED_DIRECTIONS = _named_directions()
+
+
+def _cells(n: int) -> np.ndarray:
+    """n near-equal-area cell centres on the unit sphere (Fibonacci lattice), shape (n, 3)."""
+    i = np.arange(n) + 0.5
+    z = 1 - 2 * i / n
+    phi = math.pi * (1 + math.sqrt(5)) * i
+    r = np.sqrt(1 - z * z)
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+
+
+@dataclass(frozen=True)
+class Gap:
+    """Field directions (sensor frame) no sample saw, around a named direction like '+X−Z'."""
+
+    name: str
+    direction: tuple[float, float, float]
+    share: float
+
+
+@dataclass(frozen=True)
+class MagCoverage:
+    """How much of the sphere of field directions the samples cover.
+
+    share : covered share of equal-area cells (as many cells as half the samples, 12 to 60);
+    condition : cond(H) of the directions (METHODS §6); gaps : largest first;
+    verdict : 'good' | 'marginal' | 'insufficient'; advice : one line for the user.
+    """
+
+    share: float
+    cells: int
+    condition: float
+    gaps: tuple[Gap, ...]
+    verdict: str
+    advice: str
+
+
+def coverage(directions: np.ndarray) -> MagCoverage:
+    """Coverage of calibrated field directions (sensor frame), shape (N, 3), any norm.
+
+    Verdict: 'insufficient' when cond(H) > 20 (the fit is refused), 'marginal' when cond(H) ≥ 5
+    or under half the cells are covered, 'good' otherwise.
+    """
+    u = np.asarray(directions, dtype=float)
+    if u.ndim != 2 or u.shape[1] != 3 or len(u) == 0:
+        raise InputError(f"Directions must have shape (N, 3), got {u.shape}.")
+    u = u / np.linalg.norm(u, axis=1)[:, None]
+    n_cells = int(np.clip(len(u) // 2, 12, 60))
+    centres = _cells(n_cells)
+    hit = np.zeros(n_cells, dtype=bool)
+    hit[np.unique(np.argmax(u @ centres.T, axis=1))] = True
+    share = float(hit.mean())
+    condition = pose_coverage.condition_number(u, 9)
+    names = list(NAMED_DIRECTIONS)
+    vectors = np.array(list(NAMED_DIRECTIONS.values()))
+    missing = centres[~hit]
+    nearest = np.argmax(missing @ vectors.T, axis=1) if len(missing) else np.array([], int)
+    gaps = []
+    for index in np.unique(nearest):
+        group = missing[nearest == index]
+        mean = group.mean(axis=0)
+        mean /= np.linalg.norm(mean)
+        gaps.append(Gap(names[index], (float(mean[0]), float(mean[1]), float(mean[2])),
+                        len(group) / n_cells))
+    gaps.sort(key=lambda g: -g.share)
+    if condition > REFUSE_CONDITION:
+        verdict = "insufficient"
+    elif condition >= 5 or share < 0.5:
+        verdict = "marginal"
+    else:
+        verdict = "good"
+    if not gaps:
+        advice = "every direction is covered"
+    else:
+        listed = ", ".join(g.name for g in gaps[:4])
+        advice = (f"no samples with the field along {listed} (sensor axes): turn the device so "
+                  "those axes point along the field (magnetic north, tilted down by the dip)")
+    return MagCoverage(share, n_cells, condition, tuple(gaps), verdict, advice)
+
+
+# --- alignment ------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class Alignment:
+    """Rotation R taking symmetric-fit magnetometer vectors into the accelerometer's frame.
+
+    rotation : (3, 3), R; matrix : (3, 3), R·M (the full calibration matrix, when made by
+    :func:`align_fit`, else equal to R); dip_deg : mean dip angle asin(ĝ·R·m̂), positive when the
+    field points along ``gravity`` (down); dip_scatter_deg : its std over pairs;
+    rotation_sigma_deg : (3,), 1σ of R about the platform x, y, z axes; residuals_deg : (N,),
+    each pair's dip minus the mean.
+    """
+
+    rotation: np.ndarray
+    matrix: np.ndarray
+    dip_deg: float
+    dip_scatter_deg: float
+    rotation_sigma_deg: np.ndarray
+    residuals_deg: np.ndarray
+
+
+#: The rotation is refused when its 1σ exceeds this (degrees).
+REFUSE_ROTATION_SIGMA_DEG = 5.0
+
+
+def _exp(phi: np.ndarray) -> np.ndarray:
+    angle = float(np.linalg.norm(phi))
+    k = np.array([[0, -phi[2], phi[1]], [phi[2], 0, -phi[0]], [-phi[1], phi[0], 0]])
+    if angle < 1e-12:
+        return np.eye(3) + k
+    k /= angle
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
+
+
+def align(gravity: np.ndarray, field: np.ndarray, matrix: np.ndarray | None = None
+          ) -> Alignment:
+    """The rotation a symmetric soft-iron matrix leaves free, from the constant dip angle.
+
+    Parameters
+    ----------
+    gravity : array_like, shape (N, 3)
+        Gravity directions in the platform (calibrated accelerometer) frame, pointing down:
+        minus the accelerometer's at-rest reading. Any norm.
+    field : array_like, shape (N, 3)
+        Calibrated magnetometer vectors from :func:`fit` at the same instants, any norm.
+    matrix : array_like, shape (3, 3), optional
+        The symmetric fit's M; ``Alignment.matrix`` is then R·M.
+
+    Notes
+    -----
+    METHODS §5: the SVD null vector of rows [(ĝᵢ ⊗ m̂ᵢ)ᵀ, −1] gives [vec K; μ] (sign with
+    det K > 0), R₀ = polar(K), then Gauss-Newton on rᵢ = ĝᵢᵀ·Exp(δφ)·R·m̂ᵢ − μ.
+
+    Raises
+    ------
+    InputError
+        Shapes differ or values are not finite or zero.
+    InsufficientDataError
+        Fewer than 12 pairs, or pairs that cannot fix the rotation (gravity directions alike).
+    """
+    g = np.asarray(gravity, dtype=float)
+    mv = np.asarray(field, dtype=float)
+    if g.shape != mv.shape or g.ndim != 2 or g.shape[1] != 3:
+        raise InputError(f"Gravity and field must both have shape (N, 3), got {g.shape} and "
+                         f"{mv.shape}.")
+    gn, mn = np.linalg.norm(g, axis=1), np.linalg.norm(mv, axis=1)
+    if not (np.all(np.isfinite(gn)) and np.all(np.isfinite(mn)) and np.all(gn > 0)
+            and np.all(mn > 0)):
+        raise InputError("Gravity and field vectors must be finite and non-zero.")
+    if len(g) < MIN_SAMPLES:
+        raise InsufficientDataError(
+            f"Aligning the magnetometer needs at least {MIN_SAMPLES} gravity/field pairs, got "
+            f"{len(g)}.")
+    g, mv = g / gn[:, None], mv / mn[:, None]
+    spread = float(np.degrees(np.arccos(np.clip(np.min(g @ np.mean(g, axis=0)
+                                                       / np.linalg.norm(np.mean(g, axis=0))),
+                                               -1, 1))))
+    rows = np.column_stack([np.einsum("ni,nj->nij", g, mv).reshape(-1, 9), -np.ones(len(g))])
+    null = np.linalg.svd(rows, full_matrices=False)[2][-1]
+    kmat = null[:9].reshape(3, 3)
+    if np.linalg.det(kmat) < 0:
+        kmat = -kmat
+    u, _, vt = np.linalg.svd(kmat)
+    rot = u @ np.diag([1, 1, np.linalg.det(u @ vt)]) @ vt
+    mu = float(np.mean(np.einsum("ni,ij,nj->n", g, rot, mv)))
+    for _ in range(20):
+        rm = mv @ rot.T
+        res = np.einsum("ni,ni->n", g, rm) - mu
+        jac = np.column_stack([np.cross(rm, g), -np.ones(len(g))])
+        step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
+        rot = _exp(step[:3]) @ rot
+        mu += step[3]
+        if np.max(np.abs(step)) < 1e-13:
+            break
+    rm = mv @ rot.T
+    res = np.einsum("ni,ni->n", g, rm) - mu
+    jac = np.column_stack([np.cross(rm, g), -np.ones(len(g))])
+    info = jac.T @ jac
+    sigma2 = float(np.sum(res**2) / max(len(g) - 4, 1))
+    eig = np.linalg.eigvalsh(info)
+    if eig[0] <= 1e-9 * eig[-1]:
+        sigma_deg = np.full(3, np.inf)
+    else:
+        sigma_deg = np.degrees(np.sqrt(sigma2 * np.diag(np.linalg.inv(info))[:3]))
+    if not np.all(sigma_deg <= REFUSE_ROTATION_SIGMA_DEG):
+        raise InsufficientDataError(
+            f"The gravity/field pairs cannot fix the magnetometer's rotation (1σ "
+            f"{np.max(sigma_deg):.3g}° > {REFUSE_ROTATION_SIGMA_DEG:g}°; gravity directions "
+            f"within {spread:.0f}° of each other): hold the device in orientations tilted "
+            "differently, upside down included.")
+    dips = np.degrees(np.arcsin(np.clip(np.einsum("ni,ni->n", g, rm), -1, 1)))
+    dip = float(np.degrees(np.arcsin(np.clip(mu, -1, 1))))
+    full = rot if matrix is None else rot @ np.asarray(matrix, dtype=float)
+    return Alignment(rotation=rot, matrix=full, dip_deg=dip,
+                     dip_scatter_deg=float(np.std(dips)), rotation_sigma_deg=sigma_deg,
+                     residuals_deg=dips - dip)
