@@ -164,7 +164,8 @@ def main() -> None:
         f"standard error of a share ≈ {100 * np.sqrt(0.68 * 0.32 / args.runs):.1f} pp per axis",
         "",
         "| scenario | runs ok | method | hard iron (µT) | symmetric M rel. error "
-        "| full R·M·A − I (F) | alignment (°) | field direction (°) | b in 1σ/2σ | M in 1σ/2σ | R in 1σ/2σ |",
+        "| full R·M·A − I (F) | alignment (°) | field direction (°) | b in 1σ/2σ "
+        "| M in 1σ/2σ | R in 1σ/2σ |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, ratio, n, sigma in rows:

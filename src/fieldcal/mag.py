@@ -157,6 +157,14 @@ def _residuals(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
     return norm - field, jac, np.linalg.norm(grad, axis=1)
 
 
+def _gauss_newton_step(jac: np.ndarray, res: np.ndarray) -> np.ndarray:
+    """argmin ‖J·δ + r‖ by the normal equations, columns scaled (raw and field units mix)."""
+    scale = np.linalg.norm(jac, axis=0)
+    scale[scale == 0] = 1.0
+    j = jac / scale
+    return np.linalg.solve(j.T @ j, -(j.T @ res)) / scale
+
+
 def _refine(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
             ) -> tuple[np.ndarray, np.ndarray]:
     """Gauss-Newton on the norm residual from the closed-form start.
@@ -166,7 +174,7 @@ def _refine(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
     """
     for _ in range(10):
         res, jac, _ = _residuals(samples, b, m, field)
-        step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
+        step = _gauss_newton_step(jac, res)
         b = b + step[:3]
         m = m + np.einsum("k,kij->ij", step[3:], _SYM)
         if np.linalg.eigvalsh(m)[0] <= 0:
@@ -650,7 +658,7 @@ def align(gravity: np.ndarray, field: np.ndarray, matrix: np.ndarray | None = No
         rm = mv @ rot.T
         res = np.einsum("ni,ni->n", g, rm) - mu
         jac = np.column_stack([np.cross(rm, g), -np.ones(len(g))])
-        step, *_ = np.linalg.lstsq(jac, -res, rcond=None)
+        step = _gauss_newton_step(jac, res)
         rot = _exp(step[:3]) @ rot
         mu += step[3]
         if np.max(np.abs(step)) < 1e-13:
