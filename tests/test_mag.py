@@ -148,7 +148,7 @@ def test_a_burst_of_most_samples_is_refused():
     raw, h, _ = simulate(np.random.default_rng(10), n=400, sigma=0.005, path=False)
     raw = raw.copy()
     raw[20:] = h + 300 * np.random.default_rng(11).normal(size=(380, 3))
-    with pytest.raises((InsufficientDataError, FitError)):
+    with pytest.raises(FitError, match="do not lie on an ellipsoid"):
         mag.fit(raw)
 
 
@@ -200,7 +200,7 @@ def test_readings_that_never_change_are_unusable():
 
 def test_a_sensor_that_was_not_turned_is_refused():
     still = np.array([120.0, -40.0, 300.0]) + np.random.default_rng(17).normal(size=(500, 3))
-    with pytest.raises((FitError, InsufficientDataError)):
+    with pytest.raises(FitError, match=r"norm spread \d+ %"):
         mag.fit(still)
 
 
@@ -261,9 +261,9 @@ def test_coverage_names_the_missing_half():
     cov = mag.coverage(u)
     assert cov.verdict in ("marginal", "insufficient")
     assert cov.share < 0.65
-    assert cov.gaps[0].name in ("−Z", "+X−Z", "−X−Z", "+Y−Z", "−Y−Z")
+    assert cov.gaps[0].name in ("-Z", "+X-Z", "-X-Z", "+Y-Z", "-Y-Z")
     assert all(g.direction[2] < 0.3 for g in cov.gaps)
-    assert "−Z" in cov.advice and "field" in cov.advice
+    assert "-Z" in cov.advice and "field" in cov.advice
 
 
 def test_a_cap_of_directions_is_insufficient():

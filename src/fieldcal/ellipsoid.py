@@ -180,11 +180,7 @@ def fit_with_k(points: np.ndarray) -> tuple[Quadric, float]:
     points = np.asarray(points, dtype=float)
     if points.ndim != 2 or points.shape[1] != 3 or len(points) < MIN_POINTS:
         return fit(points), 4.0  # fit raises the right error for these
-    centre = points.mean(axis=0)
-    radius = float(np.sqrt(np.mean(np.sum((points - centre) ** 2, axis=1))))
-    if not np.isfinite(radius) or radius == 0:
-        raise FitError("All points coincide: no ellipsoid can be fitted.")
-    normalised = (points - centre) / radius
+    normalised, centre, radius = _normalise(points)
     quadric = _fit_normalised(normalised, 4.0)
     if not quadric.is_ellipsoid():
         raise FitError("The fitted quadric is not an ellipsoid.")
@@ -204,6 +200,51 @@ _EXPONENTS = np.array([[2, 0, 0], [0, 2, 0], [0, 0, 2], [0, 1, 1], [1, 0, 1], [1
 _FACTORS = np.array([1.0, 1, 1, 2, 2, 2, 2, 2, 2, 1])
 # θᵀWθ = ‖A‖²_F + ‖p‖² + h²: invariant under rotations of the (centred, scaled) points.
 _ROTATION_INVARIANT_NORM = np.array([1.0, 1, 1, 2, 2, 2, 1, 1, 1, 1])
+
+
+def _normalise(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    centre = points.mean(axis=0)
+    radius = float(np.sqrt(np.mean(np.sum((points - centre) ** 2, axis=1))))
+    if not np.isfinite(radius) or radius == 0:
+        raise FitError("All points coincide: no ellipsoid can be fitted.")
+    return (points - centre) / radius, centre, radius
+
+
+def _als_theta(u: np.ndarray, s2: float) -> tuple[float, np.ndarray]:
+    """Smallest eigenvalue and eigenvector θ of the ALS moment matrix for noise variance s2."""
+    # t[d][n] = tₙ(u_d) for n = 0…4: E tₙ(x₀ + e) = x₀ⁿ for e ~ N(0, s2).
+    t = [[np.ones_like(c), c, c**2 - s2, c**3 - 3 * s2 * c, c**4 - 6 * s2 * c**2 + 3 * s2**2]
+         for c in u.T]
+    psi = np.empty((10, 10))
+    for j in range(10):
+        for k in range(j, 10):
+            e = _EXPONENTS[j] + _EXPONENTS[k]
+            psi[j, k] = psi[k, j] = (_FACTORS[j] * _FACTORS[k]
+                                     * np.mean(t[0][e[0]] * t[1][e[1]] * t[2][e[2]]))
+    w = 1.0 / np.sqrt(_ROTATION_INVARIANT_NORM)
+    lam, vecs = np.linalg.eigh(w[:, None] * psi * w[None, :])
+    return float(lam[0]), w * vecs[:, 0]
+
+
+def als_noise(points: np.ndarray, upper: float) -> float:
+    """Noise σ per axis at which the ALS moment matrix turns singular (Kukush et al. 2004).
+
+    The noise-free moment matrix of points on an ellipsoid is singular, and the ALS correction
+    for the true σ makes the noisy one singular in the limit: its smallest eigenvalue, which
+    falls as the assumed σ grows, crosses zero there. Bisection on [0, ``upper``] (units of the
+    points); returns ``upper`` when it does not cross below it.
+    """
+    u, _, radius = _normalise(np.asarray(points, dtype=float))
+    low, high = 0.0, upper / radius
+    if _als_theta(u, high**2)[0] > 0:
+        return upper
+    for _ in range(24):  # 6e−8 of the upper bound: far below the estimate's own scatter
+        middle = 0.5 * (low + high)
+        if _als_theta(u, middle**2)[0] > 0:
+            low = middle
+        else:
+            high = middle
+    return 0.5 * (low + high) * radius
 
 
 def fit_als(points: np.ndarray, sigma: float) -> Quadric:
@@ -236,24 +277,8 @@ def fit_als(points: np.ndarray, sigma: float) -> Quadric:
         raise ValueError(f"Expected `points` to have shape (N, 3), got {points.shape}.")
     if len(points) < MIN_POINTS:
         raise FitError(f"An ellipsoid needs at least {MIN_POINTS} points, got {len(points)}.")
-    centre = points.mean(axis=0)
-    radius = float(np.sqrt(np.mean(np.sum((points - centre) ** 2, axis=1))))
-    if not np.isfinite(radius) or radius == 0:
-        raise FitError("All points coincide: no ellipsoid can be fitted.")
-    u = (points - centre) / radius
-    s2 = (sigma / radius) ** 2
-    # t[d][n] = tₙ(u_d) for n = 0…4.
-    t = [[np.ones_like(c), c, c**2 - s2, c**3 - 3 * s2 * c, c**4 - 6 * s2 * c**2 + 3 * s2**2]
-         for c in u.T]
-    psi = np.empty((10, 10))
-    for j in range(10):
-        for k in range(j, 10):
-            e = _EXPONENTS[j] + _EXPONENTS[k]
-            psi[j, k] = psi[k, j] = (_FACTORS[j] * _FACTORS[k]
-                                     * np.mean(t[0][e[0]] * t[1][e[1]] * t[2][e[2]]))
-    w = 1.0 / np.sqrt(_ROTATION_INVARIANT_NORM)
-    _, vecs = np.linalg.eigh(w[:, None] * psi * w[None, :])
-    theta = w * vecs[:, 0]
+    u, centre, radius = _normalise(points)
+    theta = _als_theta(u, (sigma / radius) ** 2)[1]
     a, b, c, f, g, h, p, q, r, h0 = theta
     quadric = Quadric(a=np.array([[a, h, g], [h, b, f], [g, f, c]]), p=np.array([p, q, r]),
                       h=float(h0))

@@ -84,8 +84,10 @@ class MagFit:
     noise : float
         Raw noise standard deviation per axis used for the 1σ and the method choice, raw units.
     noise_source : str
-        'given' or 'fit residual' (RMS geometric residual, corrected for the 9 fitted
-        parameters; the larger of the two when both are known).
+        'given' (the larger of it and the fit residual's), 'fit residual' (RMS distance to the
+        ellipsoid, corrected for the 9 fitted parameters) or, for the bias-corrected fit,
+        'ALS moment matrix singular' (the σ at which the corrected moment matrix turns
+        singular: consistent, where a residual is biased low by the noise the fit absorbed).
     method : str
         'li-griffiths' (k-search, then Gauss-Newton on the norm residual) or
         'adjusted-least-squares' (bias-corrected; no refinement, which would bring the bias back).
@@ -178,7 +180,7 @@ def _refine(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
         b = b + step[:3]
         m = m + np.einsum("k,kij->ij", step[3:], _SYM)
         if np.linalg.eigvalsh(m)[0] <= 0:
-            raise FitError("The refined soft-iron matrix is not positive definite.")
+            raise FitError("the refined soft-iron matrix is not positive definite")
         if np.max(np.abs(step[3:])) < 1e-12 * np.max(np.abs(m)):
             break
     return b, m
@@ -335,6 +337,16 @@ def _norm_spread(calibrated: np.ndarray) -> float:
     return float(np.std(norm) / np.mean(norm))
 
 
+def _check_spread(calibrated: np.ndarray) -> float:
+    spread = _norm_spread(calibrated)
+    if not spread <= REFUSE_SPREAD:
+        raise FitError(
+            f"The magnetometer samples do not lie on an ellipsoid (calibrated norm spread "
+            f"{100 * spread:.0f} %): the field changed while logging, or the device was not "
+            "turned; record again away from steel, turning through all orientations.")
+    return spread
+
+
 def _cross_validated(samples: np.ndarray, field: float, method: str, noise: float, folds: int
                      ) -> float | None:
     # Each held-out block at most a third: a half-sphere fit says nothing of the other half.
@@ -391,12 +403,27 @@ def fit(samples: np.ndarray, *, field: float = 1.0, noise: float | None = None,
     FitError
         No ellipsoid fits the samples (norm spread above 20 %).
     """
-    samples = np.asarray(samples, dtype=float)
+    try:
+        return _fit(np.asarray(samples, dtype=float), field, noise, robust, folds, method)
+    except (FitError, np.linalg.LinAlgError) as err:
+        if isinstance(err, FitError) and str(err).startswith("The magnetometer"):
+            raise
+        raise FitError(
+            f"No ellipsoid fits the magnetometer samples ({str(err).rstrip('.')}): the field "
+            "changed while logging, or the device was not turned; record again away from "
+            "steel, turning through all orientations.") from err
+
+
+def _fit(samples: np.ndarray, field: float, noise: float | None, robust: bool, folds: int,
+         method: str | None) -> MagFit:
     _check_input(samples)
     if not field > 0 or not math.isfinite(field):
         raise InputError(f"The reference field must be a positive number, got {field}.")
     if noise is not None and not noise >= 0:
         raise InputError(f"The magnetometer noise must be zero or positive, got {noise}.")
+    if method not in (None, "li-griffiths", "adjusted-least-squares"):
+        raise InputError(f"Unknown magnetometer fit method {method!r}: use 'li-griffiths' or "
+                         "'adjusted-least-squares', or leave it out to choose automatically.")
     saturated, dropped = _saturated(samples)
     kept = ~saturated
     if kept.sum() < MIN_SAMPLES:
@@ -416,7 +443,9 @@ def fit(samples: np.ndarray, *, field: float = 1.0, noise: float | None = None,
         kept &= ~outlier
         dropped += ranges
     used = samples[kept]
-    b, m, k = _fit_lg(used, field)
+    b, m, k = _fit_lg(used, field, refine=False)
+    _check_spread((used - b) @ m.T)
+    b, m = _refine(used, b, m, field)
     residual_sigma = float(np.sqrt(np.sum(_distance(used, b, m, field) ** 2)
                                    / max(len(used) - 9, 1)))
     if noise is None:
@@ -428,13 +457,16 @@ def fit(samples: np.ndarray, *, field: float = 1.0, noise: float | None = None,
                          f"({noise:.3g}): 1σ computed from the residual")
     radius = float(np.exp(-np.mean(np.log(np.linalg.eigvalsh(m / field)))))  # raw per field
     ratio = sigma / radius
-    if method not in (None, "li-griffiths", "adjusted-least-squares"):
-        raise InputError(f"Unknown magnetometer fit method {method!r}.")
     auto = ratio > ALS_ABOVE and len(used) >= ALS_MIN_SAMPLES
     if method == "adjusted-least-squares" or (method is None and auto):
         reason = ("asked for" if method else f"noise/field {ratio:.3g} > {ALS_ABOVE} with "
                   f"{len(used)} samples: bias-corrected fit")
         method = "adjusted-least-squares"
+        if noise is None:
+            # The residual of a fit shrinks with the noise it absorbed; the σ that makes the
+            # ALS moment matrix singular does not (Kukush et al.).
+            sigma = ellipsoid.als_noise(used, 2 * residual_sigma)
+            source = "ALS moment matrix singular"
         try:
             b, m, _ = _fit_method(used, field, method, sigma)
         except FitError:
@@ -446,12 +478,7 @@ def fit(samples: np.ndarray, *, field: float = 1.0, noise: float | None = None,
                   f"only {len(used)} samples (< {ALS_MIN_SAMPLES}) for the bias-corrected fit")
         method = "li-griffiths"
     calibrated = (used - b) @ m.T
-    spread = _norm_spread(calibrated)
-    if spread > REFUSE_SPREAD:
-        raise FitError(
-            f"The magnetometer samples do not lie on an ellipsoid (calibrated norm spread "
-            f"{100 * spread:.0f} %): the field changed while logging, or the device was not "
-            "turned; record again away from steel, turning through all orientations.")
+    spread = _check_spread(calibrated)
     directions = calibrated / np.linalg.norm(calibrated, axis=1)[:, None]
     condition = pose_coverage.condition_number(directions, 9)
     if condition > REFUSE_CONDITION:
@@ -469,7 +496,8 @@ def fit(samples: np.ndarray, *, field: float = 1.0, noise: float | None = None,
     cv = _cross_validated(used, field, method, sigma, folds)
     return MagFit(
         offset=b, matrix=m, offset_sigma=std[:3], matrix_sigma=matrix_sigma,
-        covariance=covariance, field=float(field), kept=kept, dropped=tuple(dropped),
+        covariance=covariance, field=float(field), kept=kept,
+        dropped=tuple(sorted(dropped, key=lambda d: d.start)),
         norm_spread=spread, norm_spread_cv=cv, noise=sigma, noise_source=source, method=method,
         method_reason=reason, k=k, condition=condition, notes=tuple(notes))
 
@@ -481,7 +509,7 @@ def _named_directions() -> dict[str, np.ndarray]:
     for v in np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1])).reshape(3, -1).T:
         if not v.any():
             continue
-        name = "".join(f"{'+' if c > 0 else '−'}{axis}" for c, axis in zip(v, "XYZ", strict=True)
+        name = "".join(f"{'+' if c > 0 else '-'}{axis}" for c, axis in zip(v, "XYZ", strict=True)
                        if c)
         named[name] = v / np.linalg.norm(v)
     return named
@@ -502,7 +530,10 @@ def _cells(n: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Gap:
-    """Field directions (sensor frame) no sample saw, around a named direction like '+X−Z'."""
+    """Field directions (sensor frame) no sample saw, around a named direction like '+X-Z'.
+
+    Names use ASCII signs, as coverage.CANONICAL does.
+    """
 
     name: str
     direction: tuple[float, float, float]
