@@ -162,6 +162,20 @@ def main() -> None:
               f"applied to the same samples: norm spread {np.std(n) / np.mean(n):.6f} "
               "(the issue quotes 0.0595 for their method, 0.0635 for a plain ellipsoid fit, "
               "0.18 for the `magcal` package).", ""]
+    auto = fits["qmc5883l noisy (after 60 s rest)"]
+    lg_fit = mag.fit(noisy, method="li-griffiths")
+    authors = float(np.std(n) / np.mean(n))
+    lines += [
+        f"On that recording fieldcal's default picks `{auto.method}` ({auto.method_reason}); "
+        f"its spread {spread(noisy, auto.offset, auto.matrix):.6f} is "
+        f"{100 * (spread(noisy, auto.offset, auto.matrix) / authors - 1):+.2f} % against the "
+        "authors'. The bias correction undoes the shrinkage a least-squares fit gets from "
+        "absorbing noise, so its in-sample spread is the larger, by design. "
+        f"`method='li-griffiths'` (norm-residual least squares, the authors' criterion) gives "
+        f"{spread(noisy, lg_fit.offset, lg_fit.matrix):.6f}, below the authors' by a hair: "
+        "both sit at the least-squares floor of the norm residual on these samples (a full "
+        "matrix cannot go lower than a symmetric one: a rotation leaves the norms unchanged).",
+        ""]
     for name, fit in fits.items():
         if fit.dropped:
             lines.append(f"- {name}: dropped " + "; ".join(
