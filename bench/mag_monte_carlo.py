@@ -86,12 +86,13 @@ def sqrtm_inv(s: np.ndarray) -> np.ndarray:
     return (v / np.sqrt(e)) @ v.T
 
 
-def one_run(rng: np.random.Generator, ratio: float, n: int, sigma_ut: float, method=None):
+def one_run(rng: np.random.Generator, ratio: float, n: int, sigma_ut: float, method=None,
+            noise=None):
     a, h = truth(rng, ratio)
     m_b, g_b = body(rng, n)
     raw = m_b @ a.T + h + GAIN * sigma_ut * rng.normal(size=(n, 3))
     grav = g_b + 0.002 * rng.normal(size=(n, 3))
-    fit = mag.fit(raw, field=FIELD_UT, method=method)
+    fit = mag.fit(raw, field=FIELD_UT, method=method, noise=noise)
     al = mag.align(grav, fit.apply(raw), fit.matrix)
     m_true = sqrtm_inv(a @ a.T)
     full = al.matrix @ a
@@ -191,7 +192,14 @@ def main() -> None:
         print(lines[-1], flush=True)
     lines += ["", "METHODS §5 (its own study, 200 runs, units µT): full attitudes N = 30: "
               "alignment 0.077°, field direction 0.11°, hard iron 0.06 µT; N = 12: 0.37°, "
-              "0.62°, 0.50 µT. Its pose noise is not stated, so compare orders of magnitude.", ""]
+              "0.62°, 0.50 µT. Its pose noise is not stated, so compare orders of magnitude.",
+              "",
+              "Runs refused at N = 12 are random pose sets whose cond(H) exceeds 20 (METHODS "
+              "§6: random 12-pose sets have a median inflation of 3.9, with a long tail). "
+              "With N = 12 the noise is estimated from a residual with 3 degrees of freedom, "
+              "so |error|/σ follows Student's t with 3 dof (61 % / 86 % inside 1σ / 2σ), not "
+              "the normal law: pass `noise=` (the within-pose noise / √samples) to get normal "
+              "coverage there.", ""]
 
     lines += ["## ALS vs Li-Griffiths bias at σ/field = 5 %", "",
               "2000 samples, ratio 1.1, σ = 2.5 µT per axis; scale bias = mean over runs of the "
@@ -200,13 +208,15 @@ def main() -> None:
               "| method | runs | scale bias (ppm) | its standard error (ppm) "
               "| hard iron RMS (µT) |",
               "|---|---|---|---|---|"]
-    for method in ("li-griffiths", "adjusted-least-squares"):
+    for method, noise in (("li-griffiths", None), ("adjusted-least-squares", None),
+                          ("adjusted-least-squares", GAIN * 2.5)):
         res = []
         for i in range(args.runs):
             rng = np.random.default_rng([args.seed, 99, i])
-            res.append(one_run(rng, 1.1, 2000, 2.5, method=method))
+            res.append(one_run(rng, 1.1, 2000, 2.5, method=method, noise=noise))
         scale = np.array([r["scale"] for r in res]) * 1e6
-        lines.append(f"| {method} | {len(res)} | {scale.mean():+.0f} | "
+        label = method + (", σ given" if noise else ", σ estimated")
+        lines.append(f"| {label} | {len(res)} | {scale.mean():+.0f} | "
                      f"{scale.std() / np.sqrt(len(scale)):.0f} | "
                      f"{rms([r['hard_ut'] for r in res]):.3g} |")
         print(lines[-1], flush=True)

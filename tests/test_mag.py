@@ -59,6 +59,8 @@ def test_noise_free_samples_give_the_truth_exactly():
     assert fit.norm_spread < 1e-9
     assert fit.method == "li-griffiths" and fit.k > 4  # ratio 3 needs the k search
     assert not fit.dropped and fit.kept.all()
+    with pytest.raises(ValueError):
+        fit.offset[0] = 0.0  # results are frozen, arrays included
 
 
 def test_elongated_tumble_recovers_hard_and_soft_iron_within_the_reported_sigma():

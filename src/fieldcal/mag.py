@@ -43,6 +43,11 @@ PLANAR_BELOW = 0.05
 REFUSE_SPREAD = 0.2
 
 
+def _freeze(*arrays: np.ndarray) -> None:
+    for array in arrays:
+        array.flags.writeable = False
+
+
 @dataclass(frozen=True)
 class DroppedRange:
     """Samples ``start`` to ``stop − 1`` (indices into the input) left out of the fit, and why."""
@@ -97,6 +102,9 @@ class MagFit:
         The Li-Griffiths constraint parameter of the closed-form start (4 unless elongated).
     condition : float
         cond(H) of the calibrated directions (METHODS §6): observability of the 9 parameters.
+    notes : tuple of str
+        What the user should know: no outlier rejection on a small set, a residual above the
+        given noise.
     """
 
     offset: np.ndarray
@@ -116,6 +124,10 @@ class MagFit:
     k: float
     condition: float
     notes: tuple[str, ...] = dataclass_field(default=())
+
+    def __post_init__(self) -> None:
+        _freeze(self.offset, self.matrix, self.offset_sigma, self.matrix_sigma, self.covariance,
+                self.kept)
 
     def apply(self, raw: np.ndarray) -> np.ndarray:
         """Calibrated vectors M·(raw − b), shape (N, 3), in the units of ``field``."""
@@ -606,8 +618,8 @@ def coverage(directions: np.ndarray) -> MagCoverage:
 class Alignment:
     """Rotation R taking symmetric-fit magnetometer vectors into the accelerometer's frame.
 
-    rotation : (3, 3), R; matrix : (3, 3), R·M (the full calibration matrix, when made by
-    :func:`align_fit`, else equal to R); dip_deg : mean dip angle asin(ĝ·R·m̂), positive when the
+    rotation : (3, 3), R; matrix : (3, 3), R·M (the full calibration matrix, when
+    :func:`align` was given M, else R); dip_deg : mean dip angle asin(ĝ·R·m̂), positive when the
     field points along ``gravity`` (down); dip_scatter_deg : its std over pairs;
     rotation_sigma_deg : (3,), 1σ of R about the platform x, y, z axes; residuals_deg : (N,),
     each pair's dip minus the mean.
@@ -619,6 +631,9 @@ class Alignment:
     dip_scatter_deg: float
     rotation_sigma_deg: np.ndarray
     residuals_deg: np.ndarray
+
+    def __post_init__(self) -> None:
+        _freeze(self.rotation, self.matrix, self.rotation_sigma_deg, self.residuals_deg)
 
 
 #: The rotation is refused when its 1σ exceeds this (degrees).
