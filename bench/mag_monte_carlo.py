@@ -220,7 +220,10 @@ def main() -> None:
                      f"{scale.std() / np.sqrt(len(scale)):.0f} | "
                      f"{rms([r['hard_ut'] for r in res]):.3g} |")
         print(lines[-1], flush=True)
-    lines += ["", f"Wall time {time.time() - started:.0f} s.", ""]
+    lines += ["", "The sign is that of M (field per raw unit): LG's raw ellipsoid comes out too "
+              "large, so M·A is below 1 (METHODS quotes the raw scale, above 1). With `method` "
+              "left to choose, these runs all get the bias-corrected fit.",
+              "", f"Wall time {time.time() - started:.0f} s.", ""]
     Path(args.out).write_text("\n".join(lines))
     print("\n".join(lines))
 
