@@ -1000,6 +1000,7 @@ class MagRun(NamedTuple):
     timed: bool
     source: str
     fit: mag.MagFit | None = None
+    coverage: mag.MagCoverage | None = None  #: of the calibrated directions, once fitted
     alignment: mag.Alignment | None = None
     #: Why the frame is not the accelerometer's, when it is not (one phrase).
     unaligned: str = ""
@@ -1107,53 +1108,66 @@ def fit_mag(run: MagRun, *, force: bool = False) -> MagRun:
 
     samples = run.samples
     fitted = mag.fit(samples.raw, field=run.field.norm, noise=samples.rest_noise)
-    judged = fitted.coverage
+    judged = mag.coverage(fitted.apply(samples.raw[fitted.kept]))
     if judged.verdict == "insufficient" and not force:
         raise InsufficientDataError(
             f"{run.source}: the magnetometer's samples cover {100 * judged.share:.0f} % of "
-            f"the sphere, too little to trust the fit: {'; '.join(judged.advice)}; or pass "
+            f"the sphere, too little to trust the fit: {judged.advice}; or pass "
             f"{option('force')}.")
     if judged.verdict != "good":
         warnings.warn(FieldcalWarning(f"magnetometer coverage is {judged.verdict} "
                                       f"({100 * judged.share:.0f} % of the sphere): "
-                                      + "; ".join(judged.advice)), stacklevel=2)
+                                      f"{judged.advice}"), stacklevel=2)
+    for note in fitted.notes:
+        warnings.warn(FieldcalWarning(f"magnetometer: {note}"), stacklevel=2)
     alignment, unaligned = None, run.unaligned
     if samples.pair_up is not None and samples.pair_raw is not None:
-        if len(samples.pair_up) < mag.MIN_PAIRS:
-            unaligned = (f"only {len(samples.pair_up)} accelerometer–magnetometer pairs, "
-                         f"fewer than the {mag.MIN_PAIRS} the alignment needs")
-        else:
-            try:
-                alignment = mag.align(samples.pair_up, fitted.apply(samples.pair_raw))
-            except FitError as err:
-                unaligned = str(err)
-    if unaligned and samples.pair_up is not None:
-        warnings.warn(FieldcalWarning(f"the magnetometer is not aligned to the "
-                                      f"accelerometer: {unaligned}"), stacklevel=2)
-    return run._replace(fit=fitted, alignment=alignment, unaligned=unaligned)
+        try:
+            # Gravity points down: minus the accelerometer's reading at rest.
+            alignment = mag.align(-samples.pair_up, fitted.apply(samples.pair_raw),
+                                  matrix=fitted.matrix)
+        except (InsufficientDataError, FitError) as err:
+            unaligned = str(err.args[0]).rstrip(".")
+        if unaligned:
+            warnings.warn(FieldcalWarning(f"the magnetometer is not aligned to the "
+                                          f"accelerometer: {unaligned}"), stacklevel=2)
+    return run._replace(fit=fitted, coverage=judged, alignment=alignment, unaligned=unaligned)
+
+
+def _aligned_sigma(alignment: mag.Alignment, fitted: mag.MagFit) -> np.ndarray:
+    """1σ of R·M's entries, to first order: M's own 1σ turned by R, and R's about each axis."""
+    rotated = np.sqrt((alignment.rotation**2) @ fitted.matrix_sigma**2)
+    turned = np.zeros((3, 3))
+    for axis, sigma_deg in enumerate(alignment.rotation_sigma_deg):
+        cross = np.cross(np.eye(3)[axis], alignment.matrix.T).T  # [e_axis]x · R M
+        turned += (math.radians(sigma_deg) * cross) ** 2
+    return np.sqrt(rotated**2 + turned)
 
 
 def mag_result(run: MagRun) -> MagResult:
     """The magnetometer result of a fitted run."""
-    fit_, alignment = run.fit, run.alignment
-    if fit_ is None:
+    fit_, alignment, judged = run.fit, run.alignment, run.coverage
+    if fit_ is None or judged is None:
         raise ValueError("The magnetometer has not been fitted (fit_mag).")
     correction, sigma = fit_.matrix, fit_.matrix_sigma
     dip = None
     if alignment is not None:
-        correction, sigma = alignment.matrix, alignment.matrix_sigma
+        correction, sigma = alignment.matrix, _aligned_sigma(alignment, fit_)
         dip = Dip(angle_deg=alignment.dip_deg, scatter_deg=alignment.dip_scatter_deg,
-                  pairs=alignment.pairs)
-    judged = fit_.coverage
+                  pairs=len(alignment.residuals_deg))
+    raw = run.samples.raw[fit_.kept]
+    radius = np.linalg.norm(raw - raw.mean(axis=0), axis=1)
     quality = MagQuality(
-        spread=fit_.spread, cross_validated=_finite_or_none(fit_.cross_validated),
-        before=_finite_or_none(fit_.spread_before), samples=int(fit_.kept.sum()),
+        spread=fit_.norm_spread, cross_validated=_finite_or_none(fit_.norm_spread_cv),
+        before=_finite_or_none(float(np.std(radius) / np.mean(radius))),
+        samples=int(fit_.kept.sum()),
         coverage=MagCoverage(share=judged.share, verdict=judged.verdict,
-                             gaps=tuple(judged.gaps), advice=tuple(judged.advice)),
-        method=fit_.method, dip=dip,
-        dropped=tuple(DroppedPose(interval=(float(run.samples.at[a]),
-                                            float(run.samples.at[b - 1])), reason=why)
-                      for (a, b), why in fit_.dropped))
+                             gaps=tuple(gap.name for gap in judged.gaps),
+                             advice=(judged.advice,) if judged.advice else ()),
+        method="als" if fit_.method == "adjusted-least-squares" else "lg", dip=dip,
+        dropped=tuple(DroppedPose(interval=(float(run.samples.at[d.start]),
+                                            float(run.samples.at[d.stop - 1])), reason=d.reason)
+                      for d in fit_.dropped))
     return MagResult(correction=correction, offset=fit_.offset, units=run.units,
                      calibrated_units=run.field.units, reference_norm=run.field.norm,
                      reference=run.field.reference, aligned=alignment is not None,

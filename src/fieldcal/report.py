@@ -249,9 +249,9 @@ def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
 
 def mag_lines(run: MagRun | None) -> list[str]:
     """The magnetometer's part of the summary."""
-    if run is None or run.fit is None:
+    if run is None or run.fit is None or run.coverage is None:
         return []
-    fit, samples = run.fit, run.samples
+    fit, samples, cover = run.fit, run.samples, run.coverage
     unit = ("unit norm" if run.field.units == "1"
             else f"{run.field.norm:.4g} uT ({run.field.reference})")
     thinned = f", every {samples.thinned}th kept" if samples.thinned > 1 else ""
@@ -260,19 +260,22 @@ def mag_lines(run: MagRun | None) -> list[str]:
     offset = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in
                        zip("xyz", fit.offset, fit.offset_sigma, strict=True))
     lines.append(f"  hard iron {offset}  [raw]")
-    before = "" if fit.spread_before is None else f"{100 * fit.spread_before:.3g} % raw -> "
-    held_out = ("" if fit.cross_validated is None or not math.isfinite(fit.cross_validated)
-                else f"; held-out blocks {100 * fit.cross_validated:.3g} %")
-    lines.append(f"  norm spread (std/mean) {before}{100 * fit.spread:.3g} % fitted{held_out}")
-    cover = fit.coverage
-    lines.append(f"  coverage  {cover.verdict}: {100 * cover.share:.0f} % of the sphere"
-                 + (f"; gaps {', '.join(cover.gaps)}" if cover.gaps else ""))
-    lines += [f"  advice    {line}" for line in cover.advice]
-    lines += [f"  dropped   {_span(float(samples.at[a]), float(samples.at[b - 1]), run.timed)}: "
-              f"{why}" for (a, b), why in fit.dropped]
+    held_out = ("" if fit.norm_spread_cv is None
+                else f"; held-out blocks {100 * fit.norm_spread_cv:.3g} %")
+    lines.append(f"  norm spread (std/mean) {100 * fit.norm_spread:.3g} % fitted{held_out}")
+    gaps = f"; gaps near {', '.join(g.name for g in cover.gaps[:4])}" if cover.gaps else ""
+    lines.append(f"  coverage  {cover.verdict}: {100 * cover.share:.0f} % of the sphere, "
+                 f"cond(H) = {cover.condition:.3g}{gaps}")
+    if cover.advice:
+        lines.append(f"  advice    {cover.advice}")
+    for d in fit.dropped[:5]:
+        span = _span(float(samples.at[d.start]), float(samples.at[d.stop - 1]), run.timed)
+        lines.append(f"  dropped   {span}: {d.reason}")
+    if len(fit.dropped) > 5:
+        lines.append(f"  dropped   ... {len(fit.dropped) - 5} more spans (in the file)")
     if run.alignment is not None:
         al = run.alignment
-        lines.append(f"  frame     the accelerometer's, from {al.pairs} pairs: dip "
+        lines.append(f"  frame     the accelerometer's, from {len(al.residuals_deg)} pairs: dip "
                      f"{al.dip_deg:.2f}° ± {al.dip_scatter_deg:.2g}° (scatter)")
     else:
         lines.append(f"  frame     symmetric M (not aligned: {run.unaligned or 'no pairs'})")
