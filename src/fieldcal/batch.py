@@ -122,7 +122,7 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
             if not unit.log.is_file():
                 raise InputError(f"{unit.log} does not exist or is not a file.")
             check_output(unit.output, unit.log)
-            _refuse_foreign(unit.output)
+            refuse_foreign(unit.output)
             done = api.fitted(api.analyse(unit.log, **options), force=force)
             done.calibration.save(unit.output)
         except FieldcalError as err:
@@ -157,7 +157,7 @@ def _summary(base: UnitSummary, done: Any, flags: str, spelled: Mapping[str, str
     return row
 
 
-def _refuse_foreign(target: Path) -> None:
+def refuse_foreign(target: Path) -> None:
     """Replace an earlier calibration file, but never another file the user has there."""
     if not target.exists():
         return
@@ -167,7 +167,7 @@ def _refuse_foreign(target: Path) -> None:
         Calibration.load(target)
     except FieldcalError as err:
         raise InputError(f"{target} exists and is not a fieldcal calibration: choose another "
-                         "output folder (fieldcal does not overwrite other files).") from err
+                         "output path (fieldcal does not overwrite other files).") from err
 
 
 def run_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 0,

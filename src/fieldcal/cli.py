@@ -187,7 +187,9 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
     source = _input_path(input_path, folder=True)
     target = Path(output) if output else Path(source.stem + ".cal.json")
     check_output(target, source)
-    _refuse_foreign(target)
+    from fieldcal.batch import refuse_foreign
+
+    refuse_foreign(target)
     done = api.fitted(_analyse(input_path, opts), force=force)
     done.calibration.save(target)
     if not quiet:
@@ -255,19 +257,6 @@ def _refuse_foreign_table(table: Path, logs: list[Path]) -> None:
         if first != ",".join(batch.COLUMNS):
             raise InputError(f"{table} exists and is not a fieldcal summary: choose another "
                              "--summary path (fieldcal does not overwrite other files).")
-
-
-def _refuse_foreign(target: Path) -> None:
-    """Replace an earlier calibration file, but never another file the user has there."""
-    if not target.exists():
-        return
-    from fieldcal.calibration import Calibration
-
-    try:
-        Calibration.load(target)
-    except FieldcalError as err:
-        raise InputError(f"{target} exists and is not a fieldcal calibration: choose another "
-                         "output path (fieldcal does not overwrite other files).") from err
 
 
 @cli.command("inspect")
