@@ -183,6 +183,7 @@ def test_a_rate_table_calibrates_the_gyro_from_its_rate_norm(tmp_path, capsys):
     status, out, err, doc = calibrate(log, capsys, "--rate-table", "20", "--latitude", "45",
                                       "--gravity", "9.80665", "--gyro-units", "rad/s")
     assert status == 0, err
+    assert "gyro      rate table at 20.00" in out and "rate norm error [rad/s]: fitted" in out
     gyro = doc["sensors"]["gyro"]
     assert gyro["quality"]["rotation"]["motions"] == 0
     d = truth["d"]

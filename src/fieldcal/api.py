@@ -199,10 +199,8 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             if sensors or "mag" not in chosen or isinstance(err, InputError):
                 raise
             refused = str(err.args[0])
-    elif "gyro" in chosen:
-        raise InputError(f"{recording.source} has no accelerometer columns ax, ay, az: the "
-                         "gyro is calibrated from the motions between the accelerometer's "
-                         "poses, so record both.")
+    elif "gyro" in chosen and sensors:
+        raise InputError(_no_accel_for_gyro(recording))
     return Analysis(accel=run, recording=recording, sensors=chosen, latitude_deg=latitude,
                     field=reference, defaulted=not sensors, accel_refused=refused,
                     described=described, rate_table_deg_s=rate_table)
@@ -238,9 +236,11 @@ def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
             if "mag" not in analysis.sensors:
                 raise
             refused("accel", err)
-    if "gyro" in analysis.sensors and run is not None:
-        why = _no_gyro(analysis.recording, run)
+    if "gyro" in analysis.sensors:
         try:
+            if run is None:
+                raise InputError(_no_accel_for_gyro(analysis.recording))
+            why = _no_gyro(analysis.recording, run)
             if why or not isinstance(run, pipeline.AccelRun):
                 raise InputError(f"The gyro cannot be calibrated: {why}.")
             table = analysis.rate_table_deg_s
@@ -253,7 +253,7 @@ def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
     if "mag" in analysis.sensors:
         try:
             mag_run = pipeline.fit_mag(pipeline.analyse_mag(
-                analysis.recording, run, accel_result=results.get("accel"),
+                analysis.recording, run or analysis.accel, accel_result=results.get("accel"),
                 field=analysis.field), force=force)
             results["mag"] = pipeline.mag_result(mag_run)
         except FieldcalError as err:
@@ -264,6 +264,15 @@ def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
                   recording_notes=analysis.recording.notes,
                   calibration=Calibration(sensors=results,
                                           source=Path(analysis.recording.source).name))
+
+
+def _no_accel_for_gyro(recording: Recording) -> str:
+    """Why a gyro without a calibrated accelerometer is not calibrated."""
+    if "accel" not in recording.triads:
+        return (f"{recording.source} has no accelerometer columns ax, ay, az: the gyro is "
+                "calibrated from the motions between the accelerometer's poses, so record both.")
+    return ("The gyro is calibrated from the motions between the accelerometer's poses, and the "
+            "accelerometer was not calibrated.")
 
 
 def _no_gyro(recording: Recording, run: pipeline.AccelRun | pipeline.PointRun) -> str:

@@ -336,6 +336,8 @@ def predicted_sigma(run: AccelRun) -> np.ndarray | None:
     means = np.array([p.mean for p in run.poses])
     centre = run.coverage.centre
     radius = float(stats.median(centre.distances(means)))
+    if not radius > 0:  # one pose, or all alike: no nominal scale to bound
+        return None
     nominal = AccelModel(bias=centre.point, scale=np.full(3, radius / run.gravity),
                          alpha=0.0, beta=0.0, gamma=0.0)
     kind = run.kind
@@ -970,8 +972,9 @@ class ReferenceField(NamedTuple):
 #: Unit-norm field: neither a field strength nor a place was given.
 UNIT_FIELD = ReferenceField(norm=1.0, units="1", reference="unit")
 
-#: Most magnetometer samples fitted: a longer log is thinned evenly (every k-th sample), which
-#: keeps its coverage and costs no bias (averaging samples of a turning device would).
+#: Most magnetometer samples fitted: a longer log is thinned evenly (every other sample, as often
+#: as it takes), which keeps its coverage and costs no bias (averaging samples of a turning
+#: device would).
 MAG_MAX_SAMPLES = 100_000
 
 #: A point-set row pairs its accelerometer with the field for the alignment when the
@@ -985,7 +988,7 @@ class MagSamples(NamedTuple):
 
     raw: np.ndarray  #: (N, 3) raw readings: samples between holds, and each hold's mean
     at: np.ndarray  #: (N,) each one's time (s) or row index
-    thinned: int  #: every ``thinned``-th sample kept (1: all)
+    thinned: int  #: about one sample in ``thinned`` kept between the holds (1: all)
     pair_up: np.ndarray | None  #: (P, 3) calibrated gravity directions, accel platform frame
     pair_raw: np.ndarray | None  #: (P, 3) raw magnetometer at the same instants
     rest_noise: float | None  #: raw noise per sample and axis in the holds, when there are any
@@ -1024,13 +1027,16 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
         holds = accel_run.poses
     elif accel_run is None and recording.timed:
         reduced = reduce(recording, settings)
-        if reduced.primary == "mag":
-            holds = static.detect(reduced.blocks, timed=True, rate_hz=reduced.rate_hz,
-                                  settings=settings).poses
+        holds = static.detect(reduced.blocks, timed=True, rate_hz=reduced.rate_hz,
+                              settings=settings, gyro_units=reduced.gyro_units).poses
     point_rows = isinstance(accel_run, PointRun)
-    pair_accel = accel_result is not None and "accel" in recording.triads
-    starts = np.array([p.start for p in holds], dtype=int)
-    ends = np.array([p.end for p in holds], dtype=int)
+    # A hold is its still spans: a knock between two spans is no part of it (its samples
+    # still read the field, so they join the others).
+    spans = [(a, b, k) for k, pose in enumerate(holds) for a, b in pose.spans or
+             [(pose.t_start, pose.t_end)]]
+    span_start = np.array([a for a, _, _ in spans])
+    span_end = np.array([b for _, b, _ in spans])
+    span_pose = np.array([k for _, _, k in spans], dtype=int)
     hold_sum = np.zeros((len(holds), 3))
     hold_sq = np.zeros((len(holds), 3))
     hold_n = np.zeros(len(holds))
@@ -1041,25 +1047,25 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
     row, stride = 0, 1
     for chunk in recording.chunks():
         n = len(chunk.t)
-        index = row + np.arange(n)
         values = chunk.triads["mag"]
-        which = np.searchsorted(starts, index, side="right") - 1
-        inside = (which >= 0) & (index < ends[np.maximum(which, 0)]) if len(holds) else \
-            np.zeros(n, dtype=bool)
-        if inside.any():
-            k = which[inside]
+        inside = np.zeros(n, dtype=bool)
+        if spans:
+            which = np.searchsorted(span_start, chunk.t, side="right") - 1
+            inside = (which >= 0) & (chunk.t <= span_end[np.maximum(which, 0)])
+            k = span_pose[which[inside]]
             np.add.at(hold_sum, k, values[inside])
             np.add.at(hold_sq, k, values[inside] ** 2)
             np.add.at(hold_n, k, 1)
-        keep = ~inside & (index % stride == 0)
+        keep = ~inside & ((row + np.arange(n)) % stride == 0)
         raw_parts.append(values[keep])
         at_parts.append(chunk.t[keep])
-        if point_rows and pair_accel:
+        if point_rows and accel_result is not None:
             accel_parts.append(chunk.triads["accel"][keep])
         row += n
         if sum(map(len, raw_parts)) > MAG_MAX_SAMPLES:
             stride *= 2
-            raw_parts, at_parts, accel_parts = _thin(raw_parts, at_parts, accel_parts, stride)
+            raw_parts, at_parts, accel_parts = (_halve(raw_parts), _halve(at_parts),
+                                                _halve(accel_parts))
     used = hold_n > 0
     means = hold_sum[used] / hold_n[used, None]
     raw = np.concatenate([*raw_parts, means])
@@ -1092,13 +1098,9 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
                   timed=recording.timed, source=recording.source, unaligned=unaligned)
 
 
-def _thin(raw: list[np.ndarray], at: list[np.ndarray], accel_: list[np.ndarray],
-          stride: int) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
-    """Every other kept sample, so that the kept ones are every ``stride``-th overall."""
-    step = 2
-    joined = [np.concatenate(parts)[::step] if parts else np.empty((0, 3))
-              for parts in (raw, accel_)]
-    return [joined[0]], [np.concatenate(at)[::step]], [joined[1]] if accel_ else []
+def _halve(parts: list[np.ndarray]) -> list[np.ndarray]:
+    """Every other sample of the pieces, joined (none: none)."""
+    return [np.concatenate(parts)[::2]] if parts else []
 
 
 def fit_mag(run: MagRun, *, force: bool = False) -> MagRun:

@@ -216,14 +216,22 @@ def _fit_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarray, k
 def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
     """The gyroscope's part of the summary (or why there is none)."""
     lines = [f"note      {note}" for note in notes]
-    if run is None or run.fit is None:
+    if run is None or (run.fit is None and run.table is None):
         return lines
-    fit = run.fit
-    lines.append(f"gyro      {len(run.motions)} motions between the poses; raw unit {run.units}; "
-                 "calibrated = M (raw - b), rad/s in the accelerometer's frame")
+    fit = run.fit if run.fit is not None else run.table
+    assert fit is not None
+    if run.table is not None:
+        norm_fit = run.table.norm_fit
+        lines.append(f"gyro      rate table at {math.degrees(norm_fit.reference_rate_rad_s):.6g} "
+                     f"°/s, {len(norm_fit.residual_rad_s)} poses; raw unit {run.units}; "
+                     "calibrated = M (raw - b), rad/s in the accelerometer's frame")
+    else:
+        lines.append(f"gyro      {len(run.motions)} motions between the poses; raw unit "
+                     f"{run.units}; calibrated = M (raw - b), rad/s in the accelerometer's frame")
     lines += [f"  skipped {line}" for line in run.skipped]
+    sigma = run.bias.sigma if run.table is None else run.table.bias_sigma
     bias = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in
-                     zip("xyz", fit.offset, run.bias.sigma, strict=True))
+                     zip("xyz", fit.offset, sigma, strict=True))
     lines.append(f"  bias      {bias}  [raw]")
     scale = "  ".join(f"{a} {v:.6g} ± {s:.2g}" for a, v, s in
                       zip("xyz", fit.scale, fit.scale_sigma, strict=True))
@@ -232,8 +240,14 @@ def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
     lines.append(f"  misalign  largest {MISALIGNMENT_TERMS[worst]} "
                  f"{math.degrees(fit.misalignment[worst]):+.4f}° ± "
                  f"{math.degrees(fit.misalignment_sigma[worst]):.2g}° (all six in the file)")
-    lines.append(f"  rotation residual per motion [deg]: fitted {_errors(fit.residual_deg)}; "
-                 f"leave one motion out {_errors(fit.loo_residual_deg)}")
+    if run.table is not None:
+        norm_fit = run.table.norm_fit
+        lines.append(f"  rate norm error [rad/s]: fitted {_errors(norm_fit.residual_rad_s)}; "
+                     f"leave one pose out {_errors(norm_fit.cross_validated_rad_s)}")
+    elif run.fit is not None:
+        lines.append(f"  rotation residual per motion [deg]: fitted "
+                     f"{_errors(run.fit.residual_deg)}; leave one motion out "
+                     f"{_errors(run.fit.loo_residual_deg)}")
     if run.latitude_deg is not None:
         lines.append(f"  Earth rate: its vertical part removed from the bias at latitude "
                      f"{run.latitude_deg:g}°")
@@ -254,7 +268,8 @@ def mag_lines(run: MagRun | None) -> list[str]:
     fit, samples, cover = run.fit, run.samples, run.coverage
     unit = ("unit norm" if run.field.units == "1"
             else f"{run.field.norm:.4g} uT ({run.field.reference})")
-    thinned = f", every {samples.thinned}th kept" if samples.thinned > 1 else ""
+    thinned = (f", about 1 in {samples.thinned} between the holds" if samples.thinned > 1
+               else "")
     lines = [f"mag       {int(fit.kept.sum())} samples fitted{thinned} ({fit.method}); raw unit "
              f"{run.units}; calibrated = M (raw - b), field {unit}"]
     offset = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in
