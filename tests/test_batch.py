@@ -67,6 +67,7 @@ def test_a_manifest_names_the_units(logs, tmp_path):
     ("unit,log\nA,x.csv\nA,y.csv\n", "names the unit 'A' a second time"),
     ("unit,log\n../up,x.csv\n", "usable as a file name"),
     ("unit,log\n", "lists no units"),
+    ("unit,log\nA,x\x00.csv\n", "NUL character"),
 ])
 def test_bad_manifests_are_refused_in_one_line(tmp_path, capsys, text, match):
     manifest = tmp_path / "m.csv"
@@ -74,6 +75,13 @@ def test_bad_manifests_are_refused_in_one_line(tmp_path, capsys, text, match):
     assert run(["calibrate", "--manifest", str(manifest), "-o", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and match in err[0]
+
+
+def test_a_manifest_that_is_not_text_is_one_line(tmp_path, capsys):
+    manifest = tmp_path / "m.csv"
+    manifest.write_bytes(b"unit,log\n\xff\xfe,x.csv\n")
+    assert run(["calibrate", "--manifest", str(manifest), "-o", str(tmp_path)]) == 2
+    assert "is not a UTF-8 CSV manifest" in capsys.readouterr().err
 
 
 def test_two_logs_of_one_name_and_a_foreign_summary_are_refused(logs, tmp_path, capsys):

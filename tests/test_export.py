@@ -462,6 +462,18 @@ def test_cli_refuses_to_write_over_the_calibration(cal_file, capsys):
     assert cal_file.read_bytes() == before
 
 
+def test_cli_refuses_to_replace_an_existing_file_without_overwrite(cal_file, tmp_path, capsys):
+    log = tmp_path / "log.csv"
+    log.write_text("t,ax,ay,az\n", encoding="utf-8")
+    assert cli.run(["export", str(cal_file), "--format", "px4", "-o", str(log)]) == 2
+    [line] = errors(capsys)
+    assert "already exists" in line and "--overwrite" in line
+    assert log.read_text(encoding="utf-8") == "t,ax,ay,az\n"
+    assert cli.run(["export", str(cal_file), "--format", "json", "-o", str(log),
+                    "--overwrite"]) == 0
+    assert log.read_text(encoding="utf-8").startswith("{")
+
+
 def test_cli_a_raw_unit_the_target_cannot_take(tmp_path, capsys):
     path = tmp_path / "counts.json"
     calfile.write(path, document(mag=False, accel_units="counts"))

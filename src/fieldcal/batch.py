@@ -16,7 +16,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, render
+from fieldcal.errors import FieldcalError, FieldcalWarning, FormatError, InputError, render
 
 #: Summary table columns, in order (docs: README, "Many units").
 COLUMNS = ("unit", "status", "sensors", "verdict", "accel_cv_rms", "gyro_cv_rms_deg",
@@ -78,8 +78,11 @@ def read_manifest(path: Path, folder: Path) -> list[Unit]:
 
     from fieldcal.io.files import open_text  # noqa: PLC0415
 
-    with open_text(path) as stream:
-        rows = list(csv.reader(stream))
+    try:
+        with open_text(path) as stream:
+            rows = list(csv.reader(stream))
+    except (UnicodeDecodeError, csv.Error) as err:
+        raise FormatError(f"{path} is not a UTF-8 CSV manifest (unit,log): {err}.") from err
     header = [name.strip() for name in rows[0]] if rows else []
     if header[:2] != ["unit", "log"]:
         raise InputError(f"{path} must be a CSV with the header 'unit,log' (one unit per row), "
@@ -93,6 +96,8 @@ def read_manifest(path: Path, folder: Path) -> list[Unit]:
         name, log = row[0].strip(), Path(row[1].strip())
         if name in seen:
             raise InputError(f"{path}: line {number} names the unit {name!r} a second time.")
+        if "\0" in row[1]:
+            raise InputError(f"{path}: line {number}: the log path holds a NUL character.")
         if any(char in name for char in "/\\\0") or name in (".", ".."):
             raise InputError(f"{path}: line {number}: the unit name {name!r} must be usable "
                              "as a file name (no slashes).")
@@ -119,8 +124,8 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", FieldcalWarning)
         try:
-            if not unit.log.is_file():
-                raise InputError(f"{unit.log} does not exist or is not a file.")
+            if not unit.log.exists():
+                raise InputError(f"{unit.log} does not exist: check the path.")
             check_output(unit.output, unit.log)
             refuse_foreign(unit.output)
             done = api.fitted(api.analyse(unit.log, **options), force=force)

@@ -20,8 +20,7 @@ import click
 
 from fieldcal import __version__
 from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, render
-from fieldcal.recording import RAW_UNITS
-from fieldcal.units import ACCEL_UNITS, GYRO_UNITS
+from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
 
@@ -74,7 +73,7 @@ def _detector_options(func: Any) -> Any:
                      help="Unit of the gyro columns, which gate the static detector (auto: "
                      "recognised from the still level and scatter; counts: any offset)."),
         click.option("--mag-units", default="auto", show_default=True,
-                     type=click.Choice(["auto", *RAW_UNITS["mag"]]),
+                     type=click.Choice(["auto", *MAG_UNITS]),
                      help="Unit of the raw mag columns (only reported: the fit needs none)."),
         click.option("--window", "window_s", type=float, default=1.0, show_default=True,
                      help="Static-detector window, seconds."),
@@ -552,11 +551,13 @@ _EXPORT_FORMATS = ("px4", "ardupilot", "imu_tk", "imu_calib", "fusion", "c-heade
               "PREFIX_gyro.calib, PREFIX_mag.calib.")
 @click.option("--strict", is_flag=True,
               help="Refuse (exit 3) when the format cannot hold every term of the calibration.")
-def export_command(calibration: str, fmt: str, output: str | None, strict: bool) -> None:
+@click.option("--overwrite", is_flag=True, help="Replace the output file(s) if they exist.")
+def export_command(calibration: str, fmt: str, output: str | None, strict: bool,
+                   overwrite: bool) -> None:
     """Write CAL.json in a flight stack's, toolkit's or firmware's format."""
     from fieldcal import export
     from fieldcal.io import calfile
-    from fieldcal.io.files import check_output, write_atomic
+    from fieldcal.io.files import check_new, check_output, write_atomic
 
     cal_path = _input_path(calibration)
     if output is None:
@@ -569,6 +570,8 @@ def export_command(calibration: str, fmt: str, output: str | None, strict: bool)
         targets = {"": Path(output)}
     for target in (targets or {}).values():
         check_output(target, cal_path)
+        if not overwrite:
+            check_new(target)
     done = export.export(calfile.read(cal_path), fmt, strict=strict)
     if targets is None:
         if len(done.files) > 1:
@@ -578,7 +581,7 @@ def export_command(calibration: str, fmt: str, output: str | None, strict: bool)
         return
     written = []
     for name, text in done.files.items():
-        write_atomic(targets[name], text)
+        write_atomic(targets[name], text, replace=overwrite)
         written.append(str(targets[name]))
     click.echo(f"wrote {', '.join(written)}")
 

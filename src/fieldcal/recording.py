@@ -17,14 +17,14 @@ from typing import NamedTuple
 import numpy as np
 
 from fieldcal.errors import InputError
-from fieldcal.units import ACCEL_UNITS, GYRO_UNITS
+from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
 
 #: Triad names, in the order of the canonical CSV's columns, and those columns.
 TRIADS = {"accel": ("ax", "ay", "az"), "gyro": ("gx", "gy", "gz"), "mag": ("mx", "my", "mz")}
 
 #: Raw units each triad may be stated in (besides 'auto'); a magnetometer's are free-form.
 RAW_UNITS: Mapping[str, tuple[str, ...]] = MappingProxyType(
-    {"accel": ACCEL_UNITS, "gyro": GYRO_UNITS, "mag": ("uT", "gauss", "mG", "nT", "counts")})
+    {"accel": ACCEL_UNITS, "gyro": GYRO_UNITS, "mag": MAG_UNITS})
 
 #: Rows per chunk: large enough to amortise parsing, small enough to bound memory.
 CHUNK_ROWS = 50_000

@@ -14,6 +14,8 @@ from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 ACCEL_UNITS = ("m/s^2", "g", "counts")
 #: Raw gyroscope units; ``auto`` guesses from the still level and scatter.
 GYRO_UNITS = ("rad/s", "deg/s", "counts")
+#: Raw magnetometer units, as stated (the fit needs none).
+MAG_UNITS = ("uT", "gauss", "mG", "nT", "counts")
 
 #: m/s² per raw unit, for the physical accelerometer units.
 ACCEL_M_S2_PER_UNIT = {"m/s^2": 1.0, "g": STANDARD_GRAVITY_M_S2}

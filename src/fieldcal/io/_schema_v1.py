@@ -305,6 +305,32 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_mag(dat
                         for data__quality__dropped_x, data__quality__dropped_item in enumerate(data__quality__dropped):
                             if not isinstance(data__quality__dropped_item, dict):
                                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + ' must be object', value=data__quality__dropped_item, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + '', rule='type')
+                            data__quality__dropped_item_is_dict = isinstance(data__quality__dropped_item, dict)
+                            if data__quality__dropped_item_is_dict:
+                                data__quality__dropped_item__missing_keys = set(['interval', 'reason']) - data__quality__dropped_item.keys()
+                                if data__quality__dropped_item__missing_keys:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + ' must contain ' + (str(sorted(data__quality__dropped_item__missing_keys)) + ' properties'), value=data__quality__dropped_item, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + '', rule='required')
+                                data__quality__dropped_item_keys = set(data__quality__dropped_item.keys())
+                                if 'interval' in data__quality__dropped_item_keys:
+                                    data__quality__dropped_item_keys.remove('interval')
+                                    data__quality__dropped_item__interval = data__quality__dropped_item['interval']
+                                    if not isinstance(data__quality__dropped_item__interval, (list, tuple)):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + ' must be array', value=data__quality__dropped_item__interval, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + '', rule='type')
+                                    data__quality__dropped_item__interval_is_list = isinstance(data__quality__dropped_item__interval, (list, tuple))
+                                    if data__quality__dropped_item__interval_is_list:
+                                        data__quality__dropped_item__interval_len = len(data__quality__dropped_item__interval)
+                                        if data__quality__dropped_item__interval_len < 2:
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + ' must contain at least 2 items', value=data__quality__dropped_item__interval, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + '', rule='minItems')
+                                        if data__quality__dropped_item__interval_len > 2:
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + ' must contain less than or equal to 2 items', value=data__quality__dropped_item__interval, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + '', rule='maxItems')
+                                        for data__quality__dropped_item__interval_x, data__quality__dropped_item__interval_item in enumerate(data__quality__dropped_item__interval):
+                                            if not isinstance(data__quality__dropped_item__interval_item, (int, float, Decimal)) or isinstance(data__quality__dropped_item__interval_item, bool):
+                                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval[{data__quality__dropped_item__interval_x}]'.format(**locals()) + ' must be number', value=data__quality__dropped_item__interval_item, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval[{data__quality__dropped_item__interval_x}]'.format(**locals()) + '', rule='type')
+                                if 'reason' in data__quality__dropped_item_keys:
+                                    data__quality__dropped_item_keys.remove('reason')
+                                    data__quality__dropped_item__reason = data__quality__dropped_item['reason']
+                                    if not isinstance(data__quality__dropped_item__reason, str):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].reason'.format(**locals()) + ' must be string', value=data__quality__dropped_item__reason, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].reason'.format(**locals()) + '', rule='type')
     return data
 
 def validate_https___fieldcal_org_schema_calibration_1_json__definitions_mat3(data, custom_formats={}, name_prefix=None):
@@ -640,6 +666,32 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(d
                         for data__quality__dropped_x, data__quality__dropped_item in enumerate(data__quality__dropped):
                             if not isinstance(data__quality__dropped_item, dict):
                                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + ' must be object', value=data__quality__dropped_item, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + '', rule='type')
+                            data__quality__dropped_item_is_dict = isinstance(data__quality__dropped_item, dict)
+                            if data__quality__dropped_item_is_dict:
+                                data__quality__dropped_item__missing_keys = set(['interval', 'reason']) - data__quality__dropped_item.keys()
+                                if data__quality__dropped_item__missing_keys:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + ' must contain ' + (str(sorted(data__quality__dropped_item__missing_keys)) + ' properties'), value=data__quality__dropped_item, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + '', rule='required')
+                                data__quality__dropped_item_keys = set(data__quality__dropped_item.keys())
+                                if 'interval' in data__quality__dropped_item_keys:
+                                    data__quality__dropped_item_keys.remove('interval')
+                                    data__quality__dropped_item__interval = data__quality__dropped_item['interval']
+                                    if not isinstance(data__quality__dropped_item__interval, (list, tuple)):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + ' must be array', value=data__quality__dropped_item__interval, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + '', rule='type')
+                                    data__quality__dropped_item__interval_is_list = isinstance(data__quality__dropped_item__interval, (list, tuple))
+                                    if data__quality__dropped_item__interval_is_list:
+                                        data__quality__dropped_item__interval_len = len(data__quality__dropped_item__interval)
+                                        if data__quality__dropped_item__interval_len < 2:
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + ' must contain at least 2 items', value=data__quality__dropped_item__interval, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + '', rule='minItems')
+                                        if data__quality__dropped_item__interval_len > 2:
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + ' must contain less than or equal to 2 items', value=data__quality__dropped_item__interval, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + '', rule='maxItems')
+                                        for data__quality__dropped_item__interval_x, data__quality__dropped_item__interval_item in enumerate(data__quality__dropped_item__interval):
+                                            if not isinstance(data__quality__dropped_item__interval_item, (int, float, Decimal)) or isinstance(data__quality__dropped_item__interval_item, bool):
+                                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval[{data__quality__dropped_item__interval_x}]'.format(**locals()) + ' must be number', value=data__quality__dropped_item__interval_item, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval[{data__quality__dropped_item__interval_x}]'.format(**locals()) + '', rule='type')
+                                if 'reason' in data__quality__dropped_item_keys:
+                                    data__quality__dropped_item_keys.remove('reason')
+                                    data__quality__dropped_item__reason = data__quality__dropped_item['reason']
+                                    if not isinstance(data__quality__dropped_item__reason, str):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].reason'.format(**locals()) + ' must be string', value=data__quality__dropped_item__reason, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].reason'.format(**locals()) + '', rule='type')
     return data
 
 def validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(data, custom_formats={}, name_prefix=None):
