@@ -242,6 +242,28 @@ def _drop(triad: Triad, what: str, exact: np.ndarray, target: np.ndarray) -> Dro
                    radius=triad.radius)
 
 
+#: What an autopilot keeps of each triad's matrix (PX4 and ArduPilot alike), and what it drops.
+_AUTOPILOT_KEEPS: dict[str, tuple[Callable[[np.ndarray], np.ndarray], str]] = {
+    "accel": (diagonal_part, "{} keeps only offset and per-axis scale, the "
+              "non-orthogonality is dropped"),
+    "gyro": (lambda exact: np.eye(3), "{} keeps only the gyro offset, scale and misalignment "
+             "are dropped"),
+    "mag": (symmetric_part, "{}'s soft-iron matrix is symmetric, the rotation to the "
+            "accelerometer's frame is dropped"),
+}
+
+
+def _autopilot_target(triad: Triad, conv: _Converted, vendor: str,
+                      dropped: list[Dropped]) -> np.ndarray:
+    """The matrix the autopilot keeps of ``conv.exact``; what it loses goes to ``dropped``."""
+    keep, what = _AUTOPILOT_KEEPS[triad.name]
+    target = keep(conv.exact)
+    record = _drop(triad, what.format(vendor), conv.exact, target)
+    if record is not None:
+        dropped.append(record)
+    return target
+
+
 def _f32(value: float) -> str:
     """A float32 target's number: 9 significant digits round-trip a float32."""
     return f"{float(value):.9g}"
@@ -288,26 +310,13 @@ def _px4(doc: Mapping[str, Any], found: dict[str, Triad]) -> tuple[dict[str, str
 
     for triad in found.values():
         conv = _convert(triad, "px4")
-        if triad.name == "accel":
-            target = diagonal_part(conv.exact)
-            record = _drop(triad, "PX4 keeps only offset and per-axis scale, the "
-                           "non-orthogonality is dropped", conv.exact, target)
-            put("CAL_ACC0_{}OFF", conv.offset)
-            put("CAL_ACC0_{}SCALE", np.diag(target))
-        elif triad.name == "gyro":
-            target = np.eye(3)
-            record = _drop(triad, "PX4 keeps only the gyro offset, scale and misalignment "
-                           "are dropped", conv.exact, target)
-            put("CAL_GYRO0_{}OFF", conv.offset)
-        else:
-            target = symmetric_part(conv.exact)
-            record = _drop(triad, "PX4's soft-iron matrix is symmetric, the rotation to the "
-                           "accelerometer's frame is dropped", conv.exact, target)
-            put("CAL_MAG0_{}OFF", conv.offset)
-            put("CAL_MAG0_{}SCALE", np.diag(target))
+        target = _autopilot_target(triad, conv, "PX4", dropped)
+        name = {"accel": "ACC", "gyro": "GYRO", "mag": "MAG"}[triad.name]
+        put(f"CAL_{name}0_{{}}OFF", conv.offset)
+        if triad.name != "gyro":
+            put(f"CAL_{name}0_{{}}SCALE", np.diag(target))
+        if triad.name == "mag":
             put("CAL_MAG0_{}ODIAG", target[(0, 0, 1), (1, 2, 2)])
-        if record is not None:
-            dropped.append(record)
     return {"": "\n".join(lines) + "\n"}, dropped
 
 
@@ -333,27 +342,17 @@ def _ardupilot(doc: Mapping[str, Any],
 
     for triad in found.values():
         conv = _convert(triad, "ardupilot", mag="mG")
+        target = _autopilot_target(triad, conv, "ArduPilot", dropped)
         if triad.name == "accel":
-            target = diagonal_part(conv.exact)
-            record = _drop(triad, "ArduPilot keeps only offset and per-axis scale, the "
-                           "non-orthogonality is dropped", conv.exact, target)
             put("INS_ACCOFFS", conv.offset)
             put("INS_ACCSCAL", np.diag(target))
         elif triad.name == "gyro":
-            target = np.eye(3)
-            record = _drop(triad, "ArduPilot keeps only the gyro offset, scale and "
-                           "misalignment are dropped", conv.exact, target)
             put("INS_GYROFFS", conv.offset)
         else:
-            target = symmetric_part(conv.exact)
-            record = _drop(triad, "ArduPilot's soft-iron matrix is symmetric, the rotation to "
-                           "the accelerometer's frame is dropped", conv.exact, target)
             put("COMPASS_OFS", -conv.offset)
             put("COMPASS_DIA", np.diag(target))
             put("COMPASS_ODI", target[(0, 0, 1), (1, 2, 2)])
             lines.append("COMPASS_SCALE,1")
-        if record is not None:
-            dropped.append(record)
     return {"": "\n".join(lines) + "\n"}, dropped
 
 
