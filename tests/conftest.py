@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from fieldcal.model import AccelModel
+from fieldcal.recording import Recording
 
 G = 9.80665
 
@@ -27,3 +28,19 @@ def recording_of(sim, *, chunk: int | None = None, timed: bool = True):
         return whole
     return Recording(source=whole.source, triads=whole.triads, time=whole.time,
                      _read=lambda rows: whole.chunks(chunk))
+
+
+def numbers(doc: object) -> list[float]:
+    """Every number of a calibration's document, in order."""
+    if isinstance(doc, dict):
+        return [x for key in sorted(doc) for x in numbers(doc[key])]
+    if isinstance(doc, list | tuple):
+        return [x for item in doc for x in numbers(item)]
+    return [float(doc)] if isinstance(doc, int | float) and not isinstance(doc, bool) else []
+
+
+def whole(recording: Recording, rows: int = 50_000) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """A recording's time stamps and triads read through its chunks, joined."""
+    chunks = list(recording.chunks(rows))
+    return (np.concatenate([c.t for c in chunks]),
+            {name: np.concatenate([c.triads[name] for c in chunks]) for name in recording.triads})

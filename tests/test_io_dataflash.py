@@ -16,6 +16,7 @@ import pytest
 
 pytest.importorskip("pymavlink")
 
+from conftest import numbers, whole  # noqa: E402
 from pymavlink.DFReader import DFFormat, DFMessage  # noqa: E402
 
 from fieldcal import api  # noqa: E402
@@ -68,21 +69,6 @@ def imu_messages(stamps_us: np.ndarray, accel: np.ndarray, gyro: np.ndarray, ins
     extra = {} if name == "IMU2" else {"I": instance}
     return [(int(t), name, {**extra, **dict(zip(keys, map(float, row), strict=True))})
             for t, row in zip(stamps_us, np.hstack([accel, gyro]), strict=True)]
-
-
-def whole(recording: Recording, rows: int = 50_000) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    chunks = list(recording.chunks(rows))
-    return (np.concatenate([c.t for c in chunks]),
-            {name: np.concatenate([c.triads[name] for c in chunks]) for name in recording.triads})
-
-
-def numbers(doc: object) -> list[float]:
-    """Every number of a calibration's document, in order."""
-    if isinstance(doc, dict):
-        return [x for key in sorted(doc) for x in numbers(doc[key])]
-    if isinstance(doc, list | tuple):
-        return [x for item in doc for x in numbers(item)]
-    return [float(doc)] if isinstance(doc, int | float) and not isinstance(doc, bool) else []
 
 
 @pytest.fixture(scope="module")

@@ -10,6 +10,7 @@ import pytest
 
 pytest.importorskip("rosbags")
 
+from conftest import numbers, whole  # noqa: E402
 from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
 from rosbags.rosbag2 import StoragePlugin  # noqa: E402
 from rosbags.rosbag2 import Writer as Writer2  # noqa: E402
@@ -98,21 +99,6 @@ def imu_bag(kind: str, path: Path, sim, mag: bool = False) -> Path:  # type: ign
     if mag:
         streams["/imu/mag"] = (ros.MAGNETIC_FIELD, sim.t_s, field_tesla(sim.t_s))
     return write_bag(kind, path, streams)
-
-
-def numbers(doc: object) -> list[float]:
-    """Every number of a calibration's document, in order."""
-    if isinstance(doc, dict):
-        return [x for key in sorted(doc) for x in numbers(doc[key])]
-    if isinstance(doc, list | tuple):
-        return [x for item in doc for x in numbers(item)]
-    return [float(doc)] if isinstance(doc, int | float) and not isinstance(doc, bool) else []
-
-
-def whole(recording: Recording, rows: int = 50_000) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    chunks = list(recording.chunks(rows))
-    return (np.concatenate([c.t for c in chunks]),
-            {name: np.concatenate([c.triads[name] for c in chunks]) for name in recording.triads})
 
 
 @pytest.fixture(scope="module")

@@ -10,6 +10,8 @@ import pytest
 
 pyulog = pytest.importorskip("pyulog")
 
+from conftest import numbers, whole  # noqa: E402
+
 from fieldcal import api  # noqa: E402
 from fieldcal.errors import FormatError, InputError  # noqa: E402
 from fieldcal.io import ulog  # noqa: E402
@@ -20,21 +22,6 @@ SAMPLE = Path(__file__).parent / "data" / "px4_ulog" / "sample_log_small.ulg"
 TOPICS = ["sensor_accel", "sensor_gyro", "sensor_mag"]
 SENSORS = ("accel", "gyro")
 START_US = 30_000_000  # after the sample's own data (21 s to 26 s)
-
-
-def numbers(doc: object) -> list[float]:
-    """Every number of a calibration's document, in order."""
-    if isinstance(doc, dict):
-        return [x for key in sorted(doc) for x in numbers(doc[key])]
-    if isinstance(doc, list | tuple):
-        return [x for item in doc for x in numbers(item)]
-    return [float(doc)] if isinstance(doc, int | float) and not isinstance(doc, bool) else []
-
-
-def whole(recording: Recording, rows: int = 50_000) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    chunks = list(recording.chunks(rows))
-    return (np.concatenate([c.t for c in chunks]),
-            {name: np.concatenate([c.triads[name] for c in chunks]) for name in recording.triads})
 
 
 def replaced(data: object, stamps_us: np.ndarray, xyz: np.ndarray) -> None:
