@@ -39,7 +39,7 @@ def test_one_corrupt_log_among_many_fails_alone(logs, tmp_path, capsys):
     out.mkdir()
     status = run(["calibrate", *map(str, logs), str(corrupt), "-o", str(out), "--jobs", "2"])
     printed = capsys.readouterr().out
-    assert status == 1  # the number of units that failed
+    assert status == 4  # some units failed; not 1 (a bug), 2 or 3 (a single run's)
     rows = _table(out / "summary.csv")
     assert [r["unit"] for r in rows] == ["unit1", "unit2", "unit3", "corrupt"]
     assert [r["status"] for r in rows] == ["ok", "ok", "ok", "unusable"]

@@ -23,6 +23,8 @@ from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, render
 from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
+#: A batch ran, but some of its units were not calibrated: their summary rows say why.
+EXIT_UNITS_FAILED = 4
 
 #: The one mapping from error types to exit codes (most specific first): InputError and its
 #: FormatError are unusable input; every other FieldcalError (InsufficientDataError,
@@ -205,7 +207,7 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
 
 
 class _UnitsFailed(click.exceptions.Exit):
-    """Batch mode's exit: the status is the number of units that failed."""
+    """Batch mode's exit when a unit failed: its own status (2, 3 or 1) is in the summary."""
 
 
 def _calibrate_many(inputs: tuple[str, ...], output: str | None, manifest: str | None,
@@ -241,7 +243,7 @@ def _calibrate_many(inputs: tuple[str, ...], output: str | None, manifest: str |
         click.echo(f"wrote     {table}")
     failed = sum(s.failed for s in summaries)
     if failed:
-        raise _UnitsFailed(min(failed, 125))
+        raise _UnitsFailed(EXIT_UNITS_FAILED)
 
 
 def _refuse_foreign_table(table: Path, logs: list[Path]) -> None:
