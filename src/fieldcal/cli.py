@@ -1,8 +1,8 @@
 """The ``fieldcal`` command. The only module that touches argv, stdout, stderr and exit codes.
 
 Exit status (README, "Commands"): 0 success; 2 unusable input or arguments; 3 input usable but the
-calibration refused; 1 only for a bug. Heavy modules are imported inside the commands so that
-``fieldcal --help`` and start-up stay fast.
+calibration refused; 4 a batch in which some units failed; 1 only for a bug. Heavy modules are
+imported inside the commands so that ``fieldcal --help`` and start-up stay fast.
 """
 
 from __future__ import annotations
@@ -172,8 +172,8 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
     """Calibrate the accelerometer, gyro and magnetometer of a log (or of many units' logs).
 
     With several INPUTs or a manifest, every unit is calibrated (in parallel), one file each,
-    and one summary table is printed and written; the exit status is the number of units
-    that failed (0: all calibrated).
+    and one summary table is printed and written; the exit status is 4 when any unit failed
+    (0: all calibrated).
     """
     if manifest is not None or len(inputs) > 1 or dask_address is not None:
         _calibrate_many(inputs, output, manifest, jobs, dask_address, summary_path, force,
