@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from fieldcal.errors import FieldcalError, FieldcalWarning, FormatError, InputError, render
+from fieldcal.io import calfile
 
 #: Summary table columns, in order (docs: README, "Many units").
 COLUMNS = ("unit", "status", "sensors", "verdict", "accel_cv_rms", "gyro_cv_rms_deg",
@@ -127,7 +128,7 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
             if not unit.log.exists():
                 raise InputError(f"{unit.log} does not exist: check the path.")
             check_output(unit.output, unit.log)
-            refuse_foreign(unit.output)
+            calfile.refuse_foreign(unit.output)
             done = api.fitted(api.analyse(unit.log, **options), force=force)
             done.calibration.save(unit.output)
         except FieldcalError as err:
@@ -160,19 +161,6 @@ def _summary(base: UnitSummary, done: Any, flags: str, spelled: Mapping[str, str
         row = row._replace(mag_cv_spread=quality.cross_validated,
                            verdict=row.verdict or quality.coverage.verdict)
     return row
-
-
-def refuse_foreign(target: Path) -> None:
-    """Replace an earlier calibration file, but never another file the user has there."""
-    if not target.exists():
-        return
-    from fieldcal.calibration import Calibration  # noqa: PLC0415
-
-    try:
-        Calibration.load(target)
-    except FieldcalError as err:
-        raise InputError(f"{target} exists and is not a fieldcal calibration: choose another "
-                         "output path (fieldcal does not overwrite other files).") from err
 
 
 def run_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 0,

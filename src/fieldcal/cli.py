@@ -188,7 +188,7 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
     source = _input_path(input_path, folder=True)
     target = Path(output) if output else Path(source.stem + ".cal.json")
     check_output(target, source)
-    from fieldcal.batch import refuse_foreign
+    from fieldcal.io.calfile import refuse_foreign
 
     refuse_foreign(target)
     done = api.fitted(_analyse(input_path, opts), force=force)
