@@ -283,8 +283,9 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
     if "mag" in analysis.sensors:
         from fieldcal import api
 
-        lines += report.mag_lines(api.fitted(analysis._replace(
-            sensors=tuple(s for s in analysis.sensors if s != "gyro")), force=True).mag)
+        # Its coverage and spread need the fit; the alignment (an accel fit) is calibrate's.
+        lines += report.mag_lines(api.fitted(analysis._replace(sensors=("mag",)),
+                                             force=True).mag)
     click.echo(render("\n".join(lines), CLI_OPTIONS))
 
 
