@@ -77,6 +77,14 @@ class DroppedPose(NamedTuple):
     interval: tuple[float, float]
     reason: str
 
+    def to_dict(self) -> dict[str, Any]:
+        return {"interval": list(self.interval), "reason": self.reason}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> DroppedPose:
+        return cls(interval=(float(data["interval"][0]), float(data["interval"][1])),
+                   reason=str(data["reason"]))
+
 
 class AccelQuality(NamedTuple):
     """What judges an accelerometer calibration; errors are norm errors in m/s²."""
@@ -200,8 +208,7 @@ class AccelResult:
                     "octants": coverage.octants,
                     "advice": list(coverage.advice),
                 },
-                "dropped": [{"interval": list(d.interval), "reason": d.reason}
-                            for d in quality.dropped],
+                "dropped": [d.to_dict() for d in quality.dropped],
             },
         }
 
@@ -238,10 +245,7 @@ class AccelResult:
                                       else float(coverage["condition_number"])),
                     verdict=coverage["verdict"], octants=int(coverage.get("octants", 0)),
                     advice=tuple(coverage.get("advice", ()))),
-                dropped=tuple(DroppedPose(interval=(float(d["interval"][0]),
-                                                    float(d["interval"][1])),
-                                          reason=str(d["reason"]))
-                              for d in quality.get("dropped", [])),
+                dropped=tuple(map(DroppedPose.from_dict, quality.get("dropped", []))),
                 birge_ratio=math.nan if birge is None else float(birge),
                 inflated=bool(uncertainty.get("inflated", False))))
 
@@ -427,8 +431,7 @@ class MagQuality(NamedTuple):
                              "advice": list(self.coverage.advice)},
                 "dip": None if self.dip is None else self.dip._asdict(),
                 "samples": self.samples, "method": self.method,
-                "dropped": [{"interval": list(d.interval), "reason": d.reason}
-                            for d in self.dropped]}
+                "dropped": [d.to_dict() for d in self.dropped]}
 
     @staticmethod
     def from_dict(data: Mapping[str, Any]) -> MagQuality:
@@ -445,10 +448,7 @@ class MagQuality(NamedTuple):
             samples=int(data.get("samples", 0)), method=str(data.get("method", "lg")),
             dip=None if dip is None else Dip(float(dip["angle_deg"]),
                                              float(dip["scatter_deg"]), int(dip["pairs"])),
-            dropped=tuple(DroppedPose(interval=(float(d["interval"][0]),
-                                                float(d["interval"][1])),
-                                      reason=str(d["reason"]))
-                          for d in data.get("dropped", ())))
+            dropped=tuple(map(DroppedPose.from_dict, data.get("dropped", ()))))
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
