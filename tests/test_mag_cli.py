@@ -68,11 +68,24 @@ def test_a_magnetometer_alone_is_symmetric_and_scaled_to_unit_norm(tmp_path, cap
     assert np.abs(m - m_true).max() < 0.002 * np.abs(m_true).max()
 
 
+def rotation_deg(m: np.ndarray, m_true: np.ndarray) -> float:
+    """Angle of the rotation between two calibration matrices (of any common scale)."""
+    u, _, vt = np.linalg.svd(m @ np.linalg.inv(m_true))
+    return float(np.degrees(np.arccos(np.clip((np.trace(u @ vt) - 1) / 2, -1, 1))))
+
+
 def test_a_tumbling_log_whose_accel_cannot_be_calibrated_notes_it(tmp_path, capsys):
-    log, _ = simulated(tmp_path, "tumble", "--tumble")
-    status, out, _, doc = calibrate(log, capsys)
+    log, truth = simulated(tmp_path, "tumble", "--tumble")
+    status, out, err, doc = calibrate(log, capsys, "--field", str(FIELD_UT))
     assert status == 0 and set(doc["sensors"]) == {"mag"}
     assert "note      the accel was not calibrated: Pose coverage is insufficient" in out
+    # Aligned all the same: gravity from a point-set fit of the accelerometer's quiet rows.
+    assert "gravity from a point-set fit of" in err and "--points calibrates and keeps it" in err
+    mag = doc["sensors"]["mag"]
+    assert mag["frame"] == "accel-platform"
+    m_true = np.array(truth["correction"]["matrix"])
+    assert rotation_deg(np.array(mag["correction"]["matrix"]), m_true) < 0.15
+    assert mag["quality"]["dip"]["angle_deg"] == pytest.approx(truth["dip_deg"], abs=0.05)
     assert run(["calibrate", str(log), "--sensors", "accel,mag", "-o",
                 str(tmp_path / "named.cal.json")]) == 3  # named: refused, not noted
     assert not (tmp_path / "named.cal.json").exists()
@@ -155,3 +168,32 @@ def test_bursts_and_a_rail_are_dropped_and_named(tmp_path, capsys):
     status, out, _, doc = calibrate(clipped, capsys)
     assert status == 0 and "axis x" in out
     assert doc["sensors"]["mag"]["quality"]["spread"]["fitted"] < 0.02
+
+
+def test_a_tumble_whose_accel_rows_cannot_be_fitted_aligns_on_their_raw_direction(
+        tmp_path, capsys, monkeypatch):
+    from fieldcal import points
+    from fieldcal.errors import FitError
+
+    def failing(*args, **kwargs):
+        raise FitError("The rows do not lie on an ellipsoid.")
+
+    log, truth = simulated(tmp_path, "tumble", "--tumble")
+    monkeypatch.setattr(points, "calibrate_points", failing)
+    status, _, err, doc = calibrate(log, capsys, "--field", str(FIELD_UT))
+    assert status == 0
+    assert ("gravity from the raw accelerometer's direction in" in err
+            and "uncalibrated (a point-set fit of them failed: The rows do not lie" in err)
+    # The raw direction is off by the accelerometer's bias/g (0.25-0.35 m/s²: 1.5-2°) and
+    # scale errors; the rotation is still near the truth, but not as near as when fitted.
+    angle = rotation_deg(np.array(doc["sensors"]["mag"]["correction"]["matrix"]),
+                         np.array(truth["correction"]["matrix"]))
+    assert 0.2 < angle < 3
+
+
+def test_named_magnetometer_alone_is_not_aligned_to_an_accelerometer_it_was_not_given(
+        tmp_path, capsys):
+    log, _ = simulated(tmp_path, "tumble", "--tumble")
+    status, out, _, doc = calibrate(log, capsys, "--sensors", "mag")
+    assert status == 0 and doc["sensors"]["mag"]["frame"] == "symmetric"
+    assert "not aligned: the accelerometer was not calibrated with it" in out

@@ -254,7 +254,7 @@ def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
         try:
             mag_run = pipeline.fit_mag(pipeline.analyse_mag(
                 analysis.recording, run or analysis.accel, accel_result=results.get("accel"),
-                field=analysis.field), force=force)
+                field=analysis.field, gravity_rows="accel" in analysis.sensors), force=force)
             results["mag"] = pipeline.mag_result(mag_run)
         except FieldcalError as err:
             refused("mag", err)

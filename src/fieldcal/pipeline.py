@@ -982,6 +982,11 @@ MAG_MAX_SAMPLES = 100_000
 QUIET_SHARE = 0.03
 
 
+#: An uncalibrated accelerometer's row may be fitted for gravity when its norm is within this
+#: share of the median (bias and scale errors of a few % included).
+RAW_QUIET_SHARE = 0.1
+
+
 class MagSamples(NamedTuple):
     """What the magnetometer is fitted on: its samples (each hold as its mean) in time order,
     and the accelerometer–magnetometer pairs that fix its frame."""
@@ -992,6 +997,9 @@ class MagSamples(NamedTuple):
     pair_up: np.ndarray | None  #: (P, 3) calibrated gravity directions, accel platform frame
     pair_raw: np.ndarray | None  #: (P, 3) raw magnetometer at the same instants
     rest_noise: float | None  #: raw noise per sample and axis in the holds, when there are any
+    #: (P, 3) raw accelerometer rows at ``pair_raw``'s instants when no accelerometer
+    #: calibration gives their gravity (``pair_up`` None): fit_mag finds it from them.
+    pair_accel: np.ndarray | None = None
 
 
 class MagRun(NamedTuple):
@@ -1007,18 +1015,24 @@ class MagRun(NamedTuple):
     alignment: mag.Alignment | None = None
     #: Why the frame is not the accelerometer's, when it is not (one phrase).
     unaligned: str = ""
+    #: Where the gravity of the alignment came from when the accelerometer was not calibrated
+    #: (one phrase; '' when it was).
+    gravity_from: str = ""
 
 
 def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = None, *,
                 accel_result: AccelResult | None = None,
                 field: ReferenceField = UNIT_FIELD,
-                settings: static.DetectorSettings = static.DEFAULT_SETTINGS) -> MagRun:
+                settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
+                gravity_rows: bool = False) -> MagRun:
     """Collect a magnetometer's samples in one streamed pass.
 
     Holds (the accelerometer's poses, or the magnetometer's own rests in a log without an
     accelerometer) enter as one mean each, so a long rest does not outweigh the turns; they
     also give the noise. With a fitted accelerometer, its gravity direction in each hold (or,
-    for a point set, in every quiet row) pairs with the field for the alignment.
+    for a point set, in every quiet row) pairs with the field for the alignment. Without one,
+    ``gravity_rows`` (the accelerometer was refused, say for want of held poses in a tumble)
+    keeps the raw accelerometer rows between the holds, for fit_mag to find gravity in.
     """
     if "mag" not in recording.triads:
         raise InputError(f"{recording.source} has no magnetometer columns mx, my, mz.")
@@ -1030,6 +1044,7 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
         holds = static.detect(reduced.blocks, timed=True, rate_hz=reduced.rate_hz,
                               settings=settings, gyro_units=reduced.gyro_units).poses
     point_rows = isinstance(accel_run, PointRun)
+    raw_rows = gravity_rows and accel_result is None and "accel" in recording.triads
     # A hold is its still spans: a knock between two spans is no part of it (its samples
     # still read the field, so they join the others).
     spans = [(a, b, k) for k, pose in enumerate(holds) for a, b in pose.spans or
@@ -1059,7 +1074,7 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
         keep = ~inside & ((row + np.arange(n)) % stride == 0)
         raw_parts.append(values[keep])
         at_parts.append(chunk.t[keep])
-        if point_rows and accel_result is not None:
+        if (point_rows and accel_result is not None) or raw_rows:
             accel_parts.append(chunk.triads["accel"][keep])
         row += n
         if sum(map(len, raw_parts)) > MAG_MAX_SAMPLES:
@@ -1076,9 +1091,11 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
         variance = (hold_sq[used] - hold_n[used, None] * means**2) / np.maximum(
             hold_n[used, None] - 1, 1)
         rest_noise = math.sqrt(max(float(stats.median(variance[hold_n[used] > 1])), 0.0))
-    pair_up = pair_raw = None
+    pair_up = pair_raw = pair_accel = None
     unaligned = ""
-    if accel_result is None:
+    if raw_rows and accel_parts:
+        pair_accel, pair_raw = np.concatenate(accel_parts), np.concatenate(raw_parts)
+    elif accel_result is None:
         unaligned = ("no accelerometer in the log" if "accel" not in recording.triads
                      else "the accelerometer was not calibrated with it")
     elif point_rows:
@@ -1093,7 +1110,8 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
         pair_raw = means
     units_ = recording.units.get("mag", "auto")
     return MagRun(samples=MagSamples(raw=raw[order], at=at[order], thinned=stride,
-                                     pair_up=pair_up, pair_raw=pair_raw, rest_noise=rest_noise),
+                                     pair_up=pair_up, pair_raw=pair_raw, rest_noise=rest_noise,
+                                     pair_accel=pair_accel),
                   field=field, units="unknown" if units_ == "auto" else units_,
                   timed=recording.timed, source=recording.source, unaligned=unaligned)
 
@@ -1122,18 +1140,55 @@ def fit_mag(run: MagRun, *, force: bool = False) -> MagRun:
                                       f"{judged.advice}"), stacklevel=2)
     for note in fitted.notes:
         warnings.warn(FieldcalWarning(f"magnetometer: {note}"), stacklevel=2)
-    alignment, unaligned = None, run.unaligned
-    if samples.pair_up is not None and samples.pair_raw is not None:
+    alignment, unaligned, gravity_from = None, run.unaligned, ""
+    pair_up, pair_raw = samples.pair_up, samples.pair_raw
+    if pair_up is None and samples.pair_accel is not None and pair_raw is not None:
+        pair_up, pair_raw, gravity_from = _gravity_from_rows(samples.pair_accel, pair_raw)
+    if pair_up is not None and pair_raw is not None:
         try:
             # Gravity points down: minus the accelerometer's reading at rest.
-            alignment = mag.align(-samples.pair_up, fitted.apply(samples.pair_raw),
-                                  matrix=fitted.matrix)
+            alignment = mag.align(-pair_up, fitted.apply(pair_raw), matrix=fitted.matrix)
         except (InsufficientDataError, FitError) as err:
             unaligned = str(err.args[0]).rstrip(".")
         if unaligned:
             warnings.warn(FieldcalWarning(f"the magnetometer is not aligned to the "
                                           f"accelerometer: {unaligned}"), stacklevel=2)
-    return run._replace(fit=fitted, coverage=judged, alignment=alignment, unaligned=unaligned)
+        elif gravity_from:
+            warnings.warn(FieldcalWarning(f"the magnetometer is aligned to the accelerometer "
+                                          f"with gravity from {gravity_from}"), stacklevel=2)
+    return run._replace(fit=fitted, coverage=judged, alignment=alignment, unaligned=unaligned,
+                        gravity_from=gravity_from if alignment is not None else "")
+
+
+def _gravity_from_rows(accel: np.ndarray, raw: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, str]:
+    """Gravity directions (up, unit) of an uncalibrated accelerometer's quiet rows, the
+    magnetometer rows paired with them, and how they were found (one phrase).
+
+    Rows within RAW_QUIET_SHARE of the median norm (an uncalibrated accelerometer's norm
+    varies with its bias and scale too) are fitted as a point set, which rejects the rows a
+    hand's acceleration spoils and puts gravity in the accelerometer's platform frame; the rows
+    then within QUIET_SHARE of 1 g pair with the field. When they cannot be fitted,
+    their raw directions stand in: the accelerometer's own axes, off by
+    its bias over g and its scale and axis errors (bench/mag_tumble.py measures the cost).
+    """
+    from fieldcal import points as points_  # noqa: PLC0415 - only a tumble without poses
+
+    norm = np.linalg.norm(accel, axis=1)
+    quiet = np.abs(norm / max(float(np.median(norm)), 1e-300) - 1) < RAW_QUIET_SHARE
+    rows, raw = accel[quiet], raw[quiet]
+    try:
+        fitted = points_.calibrate_points(rows, 1.0, folds=0)
+    except (InsufficientDataError, FitError, InputError) as err:
+        return (rows / np.linalg.norm(rows, axis=1, keepdims=True), raw,
+                f"the raw accelerometer's direction in {len(rows)} quiet rows, uncalibrated "
+                f"(a point-set fit of them failed: {str(err.args[0]).rstrip('.')})")
+    up = (rows - fitted.model.bias) @ fitted.model.correction.T
+    norm = np.linalg.norm(up, axis=1)
+    kept = fitted.kept & (np.abs(norm - 1) < QUIET_SHARE)
+    return (up[kept] / norm[kept, None], raw[kept],
+            f"a point-set fit of {int(kept.sum())} quiet accelerometer rows (there are no held "
+            f"poses to calibrate it with; {option('points')} calibrates and keeps it)")
 
 
 def _aligned_sigma(alignment: mag.Alignment, fitted: mag.MagFit) -> np.ndarray:
