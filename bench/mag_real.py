@@ -30,6 +30,7 @@ import platform
 import subprocess
 from pathlib import Path
 
+import mag_qmc
 import numpy as np
 
 from fieldcal import mag
@@ -216,7 +217,7 @@ def main() -> None:
                      + "/".join(f"{s:.3f}" for s in al.rotation_sigma_deg)
                      + f" | {angle:.2f} | {np.std(before):.3f} |")
         print(lines[-1], flush=True)
-    lines.append("")
+    lines += ["", *mag_qmc.judges(data)]
     Path(args.out).write_text("\n".join(lines))
     print("\n".join(lines))
 
