@@ -14,10 +14,11 @@ that do not reward that, each measured here:
 (c) the 60 s "rest" at the start: its 1 s block means (noise averaged out) calibrated; the
     device turned slowly during it, which leaves |B| unchanged, so each calibration should read
     the norm it claims (1) there;
-(d) simulation matched to the recording: truth = fieldcal's fit, the recording's own calibrated
-    directions in time order, its white noise (58.5 raw, as the rest's sample-to-sample
-    differences give: 57-61 per axis), N = 19743; parameter error and the norm spread of the
-    noise-free samples calibrated (the calibration's own error) for each method.
+(d) simulation matched to the recording: truth = fieldcal's fit, then the authors' parameters;
+    the recording's own calibrated directions in time order, its white noise (58.5 raw, as
+    the rest's sample-to-sample differences give: 57-61 per axis), N = 19743; parameter
+    error and the norm spread of the noise-free samples calibrated (the calibration's own
+    error) for each method.
 
 The authors' kind of method is Dorveaux et al. (2009), reimplemented from the paper: repeat
 "project the calibrated points on the unit sphere, solve the affine least squares map onto
@@ -37,6 +38,7 @@ import numpy as np
 from fieldcal import mag
 
 ALS, LG = "adjusted-least-squares", "li-griffiths"
+ALS_NAME = "fieldcal default (ALS)"
 
 
 def dorveaux(raw: np.ndarray, iterations: int = 300) -> tuple[np.ndarray, np.ndarray]:
@@ -144,7 +146,13 @@ def judges(data: Path, runs: int = 20, seed: int = 0) -> list[str]:
               f"of a bias correction either); (c) |1 − norm| {abs(1 - ours[3]):.4f} against "
               f"{abs(1 - theirs[3]):.4f}, "
               f"{'fieldcal nearer' if abs(1 - ours[3]) < abs(1 - theirs[3]) else 'theirs nearer'}"
-              " (one small patch of directions only).", "", *simulation(tumble, runs, seed)]
+              " (one small patch of directions only).", ""]
+    ours_fit = mag.fit(tumble)
+    lines += simulation(tumble, ours_fit.matrix, ours_fit.offset, ours_fit.noise,
+                        "fieldcal's fit of the noisy recording", runs, seed)
+    lines += simulation(tumble, _symmetric(ref_a), -np.linalg.solve(ref_a, ref_b),
+                        ours_fit.noise, "the authors' shipped parameters (their symmetric "
+                        "factor)", max(runs // 2, 1), seed + 1)
     return lines
 
 
@@ -153,35 +161,34 @@ def _verdict(ours: float, theirs: float) -> str:
     return f"{ours:.5f} against {theirs:.5f} ({100 * (ours / theirs - 1):+.2f} %, {word})"
 
 
-def simulation(tumble: np.ndarray, runs: int, seed: int) -> list[str]:
-    """(d): truth from fieldcal's fit of the recording, its directions and noise."""
-    truth = mag.fit(tumble)
-    sigma = truth.noise
-    directions = truth.apply(tumble)
+def simulation(tumble: np.ndarray, matrix: np.ndarray, offset: np.ndarray, sigma: float,
+               label: str, runs: int, seed: int) -> list[str]:
+    """(d): a truth (symmetric matrix, offset), the recording's directions and its noise."""
+    directions = (tumble - offset) @ matrix.T
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-    clean = directions @ np.linalg.inv(truth.matrix).T + truth.offset
+    clean = directions @ np.linalg.inv(matrix).T + offset
     rng = np.random.default_rng(seed)
     errors: dict[str, list[tuple[float, float, float, float, float]]] = {}
     for _ in range(runs):
         raw = clean + sigma * rng.standard_normal(clean.shape)
         found = methods(raw)
-        found["the truth itself"] = (truth.matrix, truth.offset)
+        found["the truth itself"] = (matrix, offset)
         for name, (a, b) in found.items():
             # Compare the symmetric part (a rotation is not observable from norms alone).
             s = _symmetric(a)
             errors.setdefault(name, []).append((
-                float(np.linalg.norm(b - truth.offset)),
-                float(np.linalg.norm(s - truth.matrix) / np.linalg.norm(truth.matrix)),
+                float(np.linalg.norm(b - offset)),
+                float(np.linalg.norm(s - matrix) / np.linalg.norm(matrix)),
                 spread((clean - b) @ a.T),
                 float(np.mean(np.linalg.norm((clean - b) @ a.T, axis=1)) - 1),
                 spread((raw - b) @ a.T)))
-    lines = ["### (d) Simulation matched to the recording", "",
-             f"Truth: fieldcal's fit of the noisy recording (offset "
-             f"{', '.join(f'{x:.0f}' for x in truth.offset)} raw; matrix eigenvalues "
-             f"{', '.join(f'{x:.3e}' for x in np.linalg.eigvalsh(truth.matrix))} per raw unit); "
+    lines = [f"### (d) Simulation matched to the recording, truth: {label}", "",
+             f"Truth: {label} (offset "
+             f"{', '.join(f'{x:.0f}' for x in offset)} raw; matrix eigenvalues "
+             f"{', '.join(f'{x:.3e}' for x in np.linalg.eigvalsh(matrix))} per raw unit); "
              f"the recording's {len(tumble)} calibrated directions in time order; white noise "
              f"{sigma:.1f} raw per axis (noise/field "
-             f"{sigma * np.exp(np.mean(np.log(np.linalg.eigvalsh(truth.matrix)))):.3f}); "
+             f"{sigma * np.exp(np.mean(np.log(np.linalg.eigvalsh(matrix)))):.3f}); "
              f"{runs} runs. Mean over runs (± std); the true-norm spread is the norm spread of "
              "the noise-free samples calibrated: the calibration's own error, what a user's "
              "heading sees.", "",
@@ -195,6 +202,15 @@ def simulation(tumble: np.ndarray, runs: int, seed: int) -> list[str]:
                      f"| {mean[2]:.5f} ± {std[2]:.5f} | {mean[3]:+.5f} ± {std[3]:.5f} "
                      f"| {mean[4]:.5f} |")
         print(lines[-1], flush=True)
+    mean = {name: np.mean(np.array(rows), axis=0) for name, rows in errors.items()}
+    truth, lg = mean["the truth itself"], mean["fieldcal li-griffiths"]
+    lines += ["", f"The true parameters themselves score {truth[4]:.5f} in-sample; the "
+              f"norm-residual least squares (li-griffiths, Dorveaux) {lg[4]:.5f}, lower, by "
+              f"shrinking the field (true-norm mean {lg[3]:+.4f}) at "
+              f"{lg[2] / mean[ALS_NAME][2]:.1f}× the calibration error of the bias-corrected "
+              "fit. An in-sample spread below the truth's is reached only by such shrinkage: "
+              "no accurate estimator can beat the least-squares floor in-sample, and fieldcal "
+              "does not try to."]
     return lines + [""]
 
 
