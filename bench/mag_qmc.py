@@ -103,12 +103,17 @@ def judges(data: Path, runs: int = 20, seed: int = 0) -> list[str]:
     rest, tumble, target = noisy[:3000], noisy[3000:], filtered[3000:]
     fits = methods(tumble)
     fits["the authors' parameters (shipped)"] = (ref_a, -np.linalg.solve(ref_a, ref_b))
-    own = mag.fit(target)
+    own, noisy_fit = mag.fit(target), mag.fit(tumble)
+    shift = np.abs(noisy_fit.offset - own.offset)
+    radius = float(np.exp(-np.mean(np.log(np.linalg.eigvalsh(own.matrix)))))
+    sigma = float(np.max(np.hypot(noisy_fit.offset_sigma, own.offset_sigma)))
     lines = ["## qmc5883l noisy: judges that do not reward shrinkage (bench/mag_qmc.py)", "",
              "In-sample spread on the noisy samples, then (a) the matrix carried to the filtered "
              "recording (offset re-fitted there with the matrix held; the offsets fitted on "
-             "each recording differ by 35–41 raw units, 3 % of the radius, far beyond their 1σ "
-             f"of ≈ 1 raw unit: the hard iron moved between recordings; the filtered recording's "
+             f"each recording differ by {', '.join(f'{x:.0f}' for x in shift)} raw units on "
+             f"x, y, z, up to {100 * shift.max() / radius:.1f} % of the radius, where the 1σ of "
+             f"their difference is ≤ {sigma:.1f}: the hard iron moved between recordings; the "
+             "filtered recording's "
              f"own fit reaches {own.norm_spread:.5f}, the floor), (b) held-out blocks, (c) the "
              "rest's calibrated norm (1 s block means; each calibration claims 1). Lower spread "
              "is better; for (c) nearer 1 is better.", "",
@@ -147,11 +152,10 @@ def judges(data: Path, runs: int = 20, seed: int = 0) -> list[str]:
               f"{abs(1 - theirs[3]):.4f}, "
               f"{'fieldcal nearer' if abs(1 - ours[3]) < abs(1 - theirs[3]) else 'theirs nearer'}"
               " (one small patch of directions only).", ""]
-    ours_fit = mag.fit(tumble)
-    lines += simulation(tumble, ours_fit.matrix, ours_fit.offset, ours_fit.noise,
+    lines += simulation(tumble, noisy_fit.matrix, noisy_fit.offset, noisy_fit.noise,
                         "fieldcal's fit of the noisy recording", runs, seed)
     lines += simulation(tumble, _symmetric(ref_a), -np.linalg.solve(ref_a, ref_b),
-                        ours_fit.noise, "the authors' shipped parameters (their symmetric "
+                        noisy_fit.noise, "the authors' shipped parameters (their symmetric "
                         "factor)", max(runs // 2, 1), seed + 1)
     return lines
 
