@@ -151,7 +151,13 @@ def judges(data: Path, runs: int = 20, seed: int = 0) -> list[str]:
               f"of a bias correction either); (c) |1 − norm| {abs(1 - ours[3]):.4f} against "
               f"{abs(1 - theirs[3]):.4f}, "
               f"{'fieldcal nearer' if abs(1 - ours[3]) < abs(1 - theirs[3]) else 'theirs nearer'}"
-              " (one small patch of directions only).", ""]
+              " (one small patch of directions only).", "",
+              "Against the other tools the issue quotes, by the only measure quoted for them "
+              f"(in-sample spread): fieldcal's default {ours[0]:.5f} is below a plain ellipsoid "
+              "fit (0.0635 quoted; the plain LS and Magneto columns above measure it here) and "
+              "the `magcal` package (0.18 quoted); `method='li-griffiths'` "
+              f"{measured['fieldcal li-griffiths'][0]:.6f} ties the authors' {theirs[0]:.6f} "
+              "(both at the least-squares floor).", ""]
     lines += simulation(tumble, noisy_fit.matrix, noisy_fit.offset, noisy_fit.noise,
                         "fieldcal's fit of the noisy recording", runs, seed)
     lines += simulation(tumble, _symmetric(ref_a), -np.linalg.solve(ref_a, ref_b),
