@@ -81,6 +81,7 @@ def test_a_tumbling_log_whose_accel_cannot_be_calibrated_notes_it(tmp_path, caps
     assert "note      the accel was not calibrated: Pose coverage is insufficient" in out
     # Aligned all the same: gravity from a point-set fit of the accelerometer's quiet rows.
     assert "gravity from a point-set fit of" in err and "--points calibrates and keeps it" in err
+    assert "  gravity   from a point-set fit of" in out  # the summary says it too
     mag = doc["sensors"]["mag"]
     assert mag["frame"] == "accel-platform"
     m_true = np.array(truth["correction"]["matrix"])

@@ -292,6 +292,8 @@ def mag_lines(run: MagRun | None) -> list[str]:
         al = run.alignment
         lines.append(f"  frame     the accelerometer's, from {len(al.residuals_deg)} pairs: dip "
                      f"{al.dip_deg:.2f}° ± {al.dip_scatter_deg:.2g}° (scatter)")
+        if run.gravity_from:
+            lines.append(f"  gravity   from {run.gravity_from}")
     else:
         lines.append(f"  frame     symmetric M (not aligned: {run.unaligned or 'no pairs'})")
     return lines
