@@ -95,7 +95,7 @@ LAYERS = {
     "io.csv": 4, "io._streams": 4, "io.tables": 4, "coverage": 4, "points": 4, "gyro": 4,
     "calibration": 5, "mag": 5, "io.formats": 5, "io.ros": 5, "io.ulog": 5, "io.dataflash": 5,
     "pipeline": 6, "io.apply": 6, "export": 6,
-    "api": 7, "report": 7, "batch": 8,
+    "api": 7, "report": 7, "figures": 7, "batch": 8, "htmlreport": 8,
     "cli": 9,
 }
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -19,7 +19,7 @@ from fieldcal.calibration import Calibration
 from fieldcal.errors import FieldcalError, InputError, option
 from fieldcal.gravity import local_gravity
 from fieldcal.model import ModelKind
-from fieldcal.recording import Recording
+from fieldcal.recording import Chunk, Recording
 
 
 def read(path: str | Path, *, columns: Mapping[str, str] | None = None,
@@ -153,10 +153,12 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             intervals: Sequence[tuple[float, float]] | None = None,
             settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
             points: bool | None = None, topic: str | None = None,
-            instance: int | None = None, rate_table: float | None = None) -> Analysis:
+            instance: int | None = None, rate_table: float | None = None,
+            progress: Callable[[int], None] | None = None) -> Analysis:
     """:func:`calibrate` up to the fit: the judged poses (or point set), their coverage and
     advice; what ``fieldcal inspect`` shows. The arguments are those :func:`calibrate`
-    documents, but ``force``."""
+    documents, but ``force``; ``progress`` is called with the row count of every chunk read
+    (by this analysis and by :func:`fitted` of it)."""
     if isinstance(sensors, str) or (sensors is not None and not sensors):
         raise InputError(f"sensors must be a sequence of triad names such as ('accel',), got "
                          f"{sensors!r}.")
@@ -177,6 +179,8 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
     headerless = sensors[0] if sensors is not None and len(sensors) == 1 else None
     recording, described = _recording(data, rate_hz=rate_hz, units=units, columns=columns,
                                       headerless=headerless, topic=topic, instance=instance)
+    if progress is not None:
+        recording = _counted(recording, progress)
     missing = [name for name in sensors or () if name not in recording.triads]
     if missing:
         raise InputError(f"{recording.source} has no {', '.join(missing)} to calibrate.")
@@ -264,6 +268,18 @@ def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
                   recording_notes=analysis.recording.notes,
                   calibration=Calibration(sensors=results,
                                           source=Path(analysis.recording.source).name))
+
+
+def _counted(recording: Recording, progress: Callable[[int], None]) -> Recording:
+    """The recording, calling ``progress`` with the rows of every chunk it yields."""
+    read = recording.chunks
+
+    def chunks(rows: int) -> Iterator[Chunk]:
+        for chunk in read(rows):
+            progress(len(chunk.t))
+            yield chunk
+
+    return dataclasses.replace(recording, _read=chunks)
 
 
 def _no_accel_for_gyro(recording: Recording) -> str:

@@ -7,12 +7,14 @@ calibration refused; 1 only for a bug. Heavy modules are imported inside the com
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
 import sys
 import threading
 import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -133,11 +135,34 @@ def _api_options(opts: dict[str, Any]) -> dict[str, Any]:
                 intervals=intervals, settings=settings, points=opts["points"])
 
 
-def _analyse(input_path: str, opts: dict[str, Any]) -> Any:
-    """The API's analysis of INPUT with the command's options (calibrate and inspect)."""
+def _analyse(input_path: str, opts: dict[str, Any], *,
+             progress: Callable[[int], None] | None = None, **overrides: Any) -> Any:
+    """The API's analysis of INPUT with the command's options (calibrate, inspect, report)."""
     from fieldcal import api
 
-    return api.analyse(_input_path(input_path, folder=True), **_api_options(opts))
+    return api.analyse(_input_path(input_path, folder=True), progress=progress,
+                       **{**_api_options(opts), **overrides})
+
+
+@contextlib.contextmanager
+def _reading(shown: bool) -> Iterator[Callable[[int], None] | None]:
+    """A callback drawing the rows read on stderr (apply's progress line), when ``shown`` and
+    stderr is a terminal; else None."""
+    if not (shown and sys.stderr.isatty()):
+        yield None
+        return
+    from fieldcal.io.apply import _Progress
+
+    bar, read = _Progress(None, label="read"), [0]
+
+    def count(rows: int) -> None:
+        read[0] += rows
+        bar.show(read[0])
+
+    try:
+        yield count
+    finally:
+        bar.end()
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -163,10 +188,16 @@ def cli() -> None:
               "summary.csv in the output folder].")
 @click.option("--force", is_flag=True, help="Calibrate even when pose coverage is insufficient.")
 @click.option("--quiet", "-q", is_flag=True, help="No summary on stdout.")
+@click.option("--report", "report_path", type=click.Path(), metavar="REPORT.html",
+              help="Also write the calibration report: one self-contained HTML page with the "
+              "verdict, figures and parameters (the report extra: matplotlib).")
+@click.option("--figures", "figures_dir", type=click.Path(), metavar="DIR",
+              help="Also write the report's figures as PNG files into DIR.")
 @_detector_options
 def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str | None,
                       jobs: int, dask_address: str | None, summary_path: str | None,
-                      force: bool, quiet: bool, **opts: Any) -> None:
+                      force: bool, quiet: bool, report_path: str | None,
+                      figures_dir: str | None, **opts: Any) -> None:
     """Calibrate the accelerometer, gyro and magnetometer of a log (or of many units' logs).
 
     With several INPUTs or a manifest, every unit is calibrated (in parallel), one file each,
@@ -174,12 +205,14 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
     that failed (0: all calibrated).
     """
     if manifest is not None or len(inputs) > 1 or dask_address is not None:
+        if report_path is not None or figures_dir is not None:
+            raise InputError("--report and --figures take one log: with several, run "
+                             "fieldcal report UNIT.cal.json LOG for each unit.")
         _calibrate_many(inputs, output, manifest, jobs, dask_address, summary_path, force,
                         quiet, opts)
         return
     if not inputs:
         raise InputError("Give the log to calibrate (or several, or --manifest FILE).")
-    from fieldcal import api
     from fieldcal.io.files import check_output
 
     input_path = inputs[0]
@@ -189,8 +222,13 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
     from fieldcal.batch import refuse_foreign
 
     refuse_foreign(target)
-    done = api.fitted(_analyse(input_path, opts), force=force)
+    outputs = _report_outputs(report_path, figures_dir, source, target)
+    with _reading(not quiet) as progress:
+        done, raised = _fitted(_analyse(input_path, opts, progress=progress), force)
     done.calibration.save(target)
+    if outputs is not None:
+        _write_report(outputs, done.calibration, done, cal_name=target.name,
+                      log_name=source.name, warnings=raised, replace=False, quiet=quiet)
     if not quiet:
         from fieldcal import report
 
@@ -201,7 +239,106 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
         lines += report.gyro_lines(done.gyro, done.notes)
         lines += report.mag_lines(done.mag)
         lines.append(f"wrote     {target}")
+        lines += [f"wrote     {path}" for path in outputs.written] if outputs else []
         click.echo(render("\n".join(lines), CLI_OPTIONS))
+
+
+class _ReportOutputs:
+    """Where the report and its figures go (checked before any work), and what was written."""
+
+    def __init__(self, report: Path | None, figures: Path | None) -> None:
+        self.report, self.figures = report, figures
+        self.written: list[Path] = []
+
+
+def _report_outputs(report_path: str | None, figures_dir: str | None,
+                    *inputs: Path) -> _ReportOutputs | None:
+    """The report's outputs, refused before any work when they are inputs or missing folders;
+    matplotlib checked too (the report extra)."""
+    if report_path is None and figures_dir is None:
+        return None
+    from fieldcal.figures import matplotlib_module
+    from fieldcal.io.files import check_output
+
+    report = Path(report_path) if report_path is not None else None
+    if report is not None:
+        check_output(report, *inputs)
+    figures = Path(figures_dir) if figures_dir is not None else None
+    if figures is not None and not figures.is_dir():
+        raise InputError(f"--figures names a folder for the PNG files: {figures} is not one "
+                         "(create it).")
+    matplotlib_module()
+    return _ReportOutputs(report, figures)
+
+
+def _fitted(analysis: Any, force: bool) -> tuple[Any, list[str]]:
+    """The fitted analysis, and the warnings it raised (shown on stderr as they come, and
+    kept for the report)."""
+    from fieldcal import api
+
+    raised: list[str] = []
+    shown = warnings.showwarning
+
+    def keep(message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
+        if isinstance(message, FieldcalWarning):
+            raised.append(message.render(CLI_OPTIONS))
+        shown(message, category, *args, **kwargs)
+
+    warnings.showwarning = keep
+    try:
+        return api.fitted(analysis, force=force), raised
+    finally:
+        warnings.showwarning = shown
+
+
+def _write_report(outputs: _ReportOutputs, calibration: Any, done: Any, *, cal_name: str,
+                  log_name: str | None, warnings: list[str], replace: bool, quiet: bool,
+                  without_log: str = "") -> None:
+    """Write the HTML report and the PNG figures, atomically; an existing file is replaced
+    when it is an earlier fieldcal report or figure, or when ``replace``."""
+    from fieldcal import figures, htmlreport
+    from fieldcal.io.files import write_atomic
+
+    if sys.stderr.isatty() and not quiet:
+        click.echo("report    drawing the figures", err=True)
+    made = htmlreport.build(calibration, done, cal_name=cal_name, log_name=log_name,
+                            warnings=warnings, without_log=without_log, names=CLI_OPTIONS)
+    pictures = {}
+    if outputs.figures is not None:
+        pictures = {outputs.figures / f"{name}.png": figures.png(fig)
+                    for name, fig in made.figures.items()}
+        for path in pictures:
+            _refuse_replacing(path, replace, figures.is_figure)
+    if outputs.report is not None:
+        _refuse_replacing(outputs.report, replace, htmlreport.is_report)
+        write_atomic(outputs.report, made.html)
+        outputs.written.append(outputs.report)
+    for path, data in pictures.items():
+        _write_bytes(path, data)
+        outputs.written.append(path)
+
+
+def _refuse_replacing(path: Path, replace: bool, ours: Any) -> None:
+    """An existing output may be replaced when it is fieldcal's own (``ours`` of its first
+    bytes) or when asked to."""
+    if replace or not path.exists():
+        return
+    try:
+        with path.open("rb") as stream:
+            head = stream.read(4096)
+    except OSError:
+        head = b""
+    if not ours(head):
+        raise InputError(f"{path} exists and is not a fieldcal report or figure: choose "
+                         "another path or pass --overwrite (fieldcal report).")
+
+
+def _write_bytes(path: Path, data: bytes) -> None:
+    from fieldcal.io.files import AtomicWriter
+
+    with AtomicWriter(path) as writer:
+        writer.stream.flush()
+        writer.stream.buffer.write(data)
 
 
 class _UnitsFailed(click.exceptions.Exit):
@@ -319,6 +456,63 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     rows = apply_io.apply(cal, recording, target, replace=overwrite, total=described.samples)
     applied = ", ".join(name for name in recording.triads if name in cal.sensors)
     click.echo(f"wrote {target}: {rows} rows, {applied} calibrated")
+
+
+@cli.command("report")
+@click.argument("calibration", metavar="CAL.json")
+@click.argument("log", metavar="[LOG]", required=False)
+@click.option("-o", "--output", required=True, type=click.Path(), metavar="REPORT.html",
+              help="The HTML page to write (self-contained: open it offline, on a phone, "
+              "or print it).")
+@click.option("--figures", "figures_dir", type=click.Path(), metavar="DIR",
+              help="Also write the figures as PNG files into DIR.")
+@click.option("--overwrite", is_flag=True, help="Replace existing output files.")
+@click.option("--quiet", "-q", is_flag=True, help="Print nothing but errors.")
+@_detector_options
+def report_command(calibration: str, log: str | None, output: str, figures_dir: str | None,
+                   overwrite: bool, quiet: bool, **opts: Any) -> None:
+    """Write the report of CAL.json: verdict, advice, parameters; with the LOG it was made
+    from (or another log of the same sensor), the figures: norm errors, poses on the sphere,
+    coverage, the log over time (the log is read with calibrate's options)."""
+    from fieldcal.calibration import Calibration
+    from fieldcal.errors import FieldcalError
+
+    cal_path = _input_path(calibration)
+    log_path = _input_path(log, folder=True) if log is not None else None
+    target = Path(output)
+    outputs = _report_outputs(output, figures_dir, cal_path,
+                              *([log_path] if log_path is not None else []))
+    assert outputs is not None
+    if not overwrite:
+        from fieldcal.io.files import check_new
+
+        check_new(target)
+    cal = Calibration.load(cal_path)
+    done, without = None, ""
+    raised: list[str] = []
+    if log is not None:
+        if opts["gravity"] is None and opts["latitude"] is None and "accel" in cal.sensors:
+            opts["gravity"] = cal.accel.reference_norm
+        if opts["field"] is None and opts["longitude"] is None and "mag" in cal.sensors and \
+                cal.mag.calibrated_units != "1":
+            opts["field"] = cal.mag.reference_norm
+        with _reading(not quiet) as progress:
+            analysis = _analyse(log, opts, progress=progress)
+            if not opts["sensors"]:
+                analysis = analysis._replace(sensors=tuple(
+                    name for name in analysis.sensors if name in cal.sensors))
+            try:
+                done, raised = _fitted(analysis, True)
+            except FieldcalError as err:
+                if isinstance(err, InputError):
+                    raise
+                without = (f"The log could not be analysed, so there are no figures: "
+                           f"{err.render(CLI_OPTIONS)}")
+    _write_report(outputs, cal, done, cal_name=cal_path.name,
+                  log_name=None if log_path is None else log_path.name, warnings=raised,
+                  replace=overwrite, quiet=quiet, without_log=without)
+    if not quiet:
+        click.echo(f"wrote {', '.join(str(p) for p in outputs.written)}")
 
 
 class _Floats(click.ParamType):

@@ -145,12 +145,13 @@ class _ParquetSink:
 
 
 class _Progress:
-    """Rows written, redrawn on one stderr line at most every ``PERIOD_S``."""
+    """Rows done, redrawn on one stderr line at most every ``PERIOD_S``, after ``label``
+    (``apply``; ``read`` for calibrate and report)."""
 
     PERIOD_S = 0.2
 
-    def __init__(self, total: int | None) -> None:
-        self.total = total
+    def __init__(self, total: int | None, label: str = "apply") -> None:
+        self.total, self.label = total, label
         self.started = self.shown = time.monotonic()
 
     def show(self, rows: int) -> None:
@@ -160,7 +161,7 @@ class _Progress:
         self.shown = now
         rate = rows / max(now - self.started, 1e-9)
         of = f" of {self.total} ({100 * rows / self.total:.0f}%)" if self.total else ""
-        sys.stderr.write(f"\rapply     {rows} rows{of}, {rate:,.0f} rows/s ")
+        sys.stderr.write(f"\r{self.label:<9} {rows} rows{of}, {rate:,.0f} rows/s ")
         sys.stderr.flush()
 
     def end(self) -> None:

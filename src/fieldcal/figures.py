@@ -1,0 +1,420 @@
+"""Figures of a calibration: what the pipeline computed, drawn with matplotlib.
+
+Pure functions: fitted runs (``fieldcal.pipeline``) and results (``fieldcal.calibration``) in,
+a ``matplotlib.figure.Figure`` out. Nothing is fitted here; "after" figures apply the result
+given (a calibration file's, for ``fieldcal report CAL.json LOG``) to the raw data of the run.
+matplotlib is imported by :func:`matplotlib_module` on first use only (the ``report`` extra),
+so that ``fieldcal calibrate`` without ``--report`` never loads it.
+"""
+
+from __future__ import annotations
+
+import io
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from fieldcal.calibration import AccelResult, MagResult
+from fieldcal.coverage import ADVICE_PREFIX, CANONICAL
+from fieldcal.errors import InputError
+from fieldcal.pipeline import AccelRun, GyroRun, MagRun, PointRun
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+#: Most points one scatter draws: beyond it every k-th is drawn (the page stays small; the
+#: captions say so).
+MAX_POINTS = 1500
+#: Scatters of more points than this are embedded as an image inside their SVG figure.
+DENSE_POINTS = 300
+#: Most samples one line of the log over time draws.
+MAX_LINE_POINTS = 3000
+#: Most poses numbered on the log over time (beyond it the numbers overlap).
+MAX_LABELS = 60
+
+#: Colours: used (blue), before (grey), after (green), held out (orange), rejected (red).
+USED, BEFORE, AFTER, HELD_OUT, REJECTED, DROPPED, MOTION = (
+    "#1f77b4", "#7f7f7f", "#2ca02c", "#ff7f0e", "#d62728", "#e377c2", "#9467bd")
+WIDTH_IN = 7.5
+
+
+def matplotlib_module() -> ModuleType:
+    """matplotlib with the file-only Agg backend; InputError naming the extra when missing."""
+    try:
+        import matplotlib  # noqa: PLC0415 - only when a report or figure is asked for
+    except ImportError as err:
+        raise InputError("A report needs matplotlib, which is not installed: pip install "
+                         "'fieldcal[report]'.") from err
+    matplotlib.use("Agg")
+    return matplotlib
+
+
+def _figure(rows: int = 1, height_in: float = 3.0, **subplots: Any) -> tuple[Figure, Any]:
+    matplotlib_module()
+    from matplotlib.figure import Figure  # noqa: PLC0415
+
+    fig = Figure(figsize=(WIDTH_IN, height_in), layout="constrained")
+    return fig, fig.subplots(rows, **subplots)
+
+
+def svg(fig: Figure, name: str) -> str:
+    """The figure as an SVG element to inline in HTML (text as text, no XML prolog)."""
+    matplotlib = matplotlib_module()
+    buffer = io.StringIO()
+    with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": name}):
+        fig.savefig(buffer, format="svg", dpi=150, metadata={"Date": None})
+    text = buffer.getvalue()
+    return text[text.index("<svg"):]
+
+
+#: The PNG text chunk that marks fieldcal's figures (an earlier one may be replaced).
+PNG_MARK = b"Software\x00fieldcal"
+
+
+def png(fig: Figure, dpi: int = 150) -> bytes:
+    """The figure as PNG bytes (for ``--figures DIR``), marked as fieldcal's."""
+    matplotlib_module()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi, metadata={"Software": "fieldcal"})
+    return buffer.getvalue()
+
+
+def is_figure(head: bytes) -> bool:
+    """Whether a file starting with ``head`` is a PNG figure fieldcal wrote."""
+    return head.startswith(b"\x89PNG") and PNG_MARK in head
+
+
+def _dense(count: int) -> bool:
+    """Markers this many are drawn as one embedded image in the SVG (the page stays small)."""
+    return count > DENSE_POINTS
+
+
+def _thin(count: int, limit: int = MAX_POINTS) -> slice:
+    """Every k-th of ``count`` items, at most about ``limit`` of them."""
+    return slice(None, None, max(1, -(-count // limit)))
+
+
+# -- norm error per pose (the seed paper's Fig. 3) ----------------------------------------------
+def accel_norm_errors(run: AccelRun | PointRun, result: AccelResult) -> Figure:
+    """Norm error of every pose (or row) before and after calibration, and held out.
+
+    Top: before (the raw reading at the unit's nominal scale), when the raw unit has one.
+    Bottom: after (``result`` applied to the pose means) and cross-validated (each pose
+    predicted by the run's fit without it), m/s², on their own scale.
+    """
+    means, index, rejected, held_out, noun = _accel_points(run)
+    after = np.linalg.norm(result.apply(means), axis=1) - result.reference_norm
+    before = run.before
+    fig, (top, bottom) = _figure(2, 4.2, sharex=True)
+    if before is not None:
+        top.plot(index, before, "o-", color=BEFORE, ms=3, lw=0.8, label="before")
+        top.axhline(0, color="black", lw=0.6)
+        top.set_ylabel("before [m/s²]")
+        top.legend(loc="upper right", fontsize="small")
+    else:
+        why = run.scale.before_unavailable or "the raw unit has no nominal scale"
+        top.text(0.5, 0.5, f"no 'before' figure: {why}", ha="center", va="center", wrap=True,
+                 transform=top.transAxes, fontsize="small")
+        top.set_yticks([])
+    style = "o-" if len(index) <= 200 else "."
+    bottom.plot(index, after, style, color=AFTER, ms=3, lw=0.8, label="after")
+    if held_out is not None and np.isfinite(held_out).any():
+        bottom.plot(index, held_out, style, color=HELD_OUT, ms=3, lw=0.8, mfc="none",
+                    label="cross-validated (held out)")
+    if rejected is not None and len(rejected[0]):
+        rows, values = rejected
+        bottom.plot(rows, np.linalg.norm(result.apply(values), axis=1) - result.reference_norm,
+                    "x", color=REJECTED, ms=4, label="rejected")
+    bottom.axhline(0, color="black", lw=0.6)
+    bottom.set_ylabel("after [m/s²]")
+    bottom.set_xlabel(noun)
+    bottom.legend(loc="upper right", fontsize="small", ncol=3)
+    return fig
+
+
+def _accel_points(run: AccelRun | PointRun) -> tuple[np.ndarray, np.ndarray,
+                                                     tuple[np.ndarray, np.ndarray] | None,
+                                                     np.ndarray | None, str]:
+    """Fitted observations (raw, (N, 3)), their index, the rejected rows (index, raw), the
+    held-out norm errors, and what the index counts."""
+    if isinstance(run, PointRun):
+        fit = run.fit
+        samples = run.samples
+        kept = np.ones(len(samples), bool) if fit is None else fit.kept
+        index = np.flatnonzero(kept)
+        cv = None if fit is None or fit.cross_validated is None else fit.cross_validated[kept]
+        rejected = np.flatnonzero(~kept)
+        return samples[kept], index, (rejected, samples[rejected]), cv, "row of the point set"
+    means = np.array([p.mean for p in run.poses])
+    cal = run.calibration
+    return (means, np.arange(len(means)), None,
+            None if cal is None else cal.cross_validated, "pose (in the order held)")
+
+
+# -- points on the sphere ----------------------------------------------------------------------
+_VIEWS = ((0, 1), (0, 2), (1, 2))
+
+
+def accel_sphere(run: AccelRun | PointRun, result: AccelResult) -> Figure:
+    """The pose means in three orthogonal views: raw with the fitted ellipsoid's outline,
+    calibrated with the sphere of radius gravity."""
+    means, _, rejected, _, _ = _accel_points(run)
+    raw_rejected = rejected[1] if rejected is not None else np.empty((0, 3))
+    if isinstance(run, AccelRun) and run.detection.rejected:
+        raw_rejected = np.array([r.mean for r in run.detection.rejected])
+    return _sphere_views(means, raw_rejected, result.matrix, result.offset,
+                         result.reference_norm, result.units, "m/s²")
+
+
+def mag_sphere(run: MagRun, result: MagResult) -> Figure:
+    """The magnetometer's samples in three orthogonal views, raw with the fitted ellipsoid's
+    outline and calibrated with the reference sphere."""
+    assert run.fit is not None
+    raw = run.samples.raw
+    return _sphere_views(raw[run.fit.kept], raw[~run.fit.kept], result.matrix, result.offset,
+                         result.reference_norm, result.units, _field_unit(result))
+
+
+def _field_unit(result: MagResult) -> str:
+    return "unit field" if result.calibrated_units == "1" else "µT"
+
+
+def _sphere_views(raw: np.ndarray, raw_rejected: np.ndarray, matrix: np.ndarray,
+                  offset: np.ndarray, radius: float, raw_unit: str, unit: str) -> Figure:
+    fig, axes = _figure(2, 5.4, ncols=3)
+    distortion = np.linalg.inv(matrix) * radius  # raw = b + D u on the fitted ellipsoid
+    shown = raw[_thin(len(raw))]
+    calibrated = (shown - offset) @ matrix.T
+    angle = np.linspace(0, 2 * np.pi, 181)
+    circle = np.stack([np.cos(angle), np.sin(angle)])
+    for column, (i, j) in enumerate(_VIEWS):
+        before, after = axes[0, column], axes[1, column]
+        # The outline of an ellipsoid b + D u, |u| = 1, seen along the third axis: the
+        # ellipse with shape P D Dᵀ Pᵀ.
+        rows = distortion[[i, j]]
+        values, vectors = np.linalg.eigh(rows @ rows.T)
+        outline = vectors @ (np.sqrt(np.clip(values, 0, None))[:, None] * circle)
+        before.plot(offset[i] + outline[0], offset[j] + outline[1], color=AFTER, lw=1,
+                    label="fitted ellipsoid")
+        before.plot(shown[:, i], shown[:, j], ".", color=USED, ms=3, label="used",
+                    rasterized=_dense(len(shown)))
+        if len(raw_rejected):
+            before.plot(raw_rejected[:, i], raw_rejected[:, j], "x", color=REJECTED, ms=4,
+                        label="rejected")
+        after.plot(radius * circle[0], radius * circle[1], color=AFTER, lw=1,
+                   label="reference sphere")
+        after.plot(calibrated[:, i], calibrated[:, j], ".", color=USED, ms=3,
+                   rasterized=_dense(len(calibrated)))
+        for ax, label in ((before, raw_unit), (after, unit)):
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.set_xlabel(f"{'xyz'[i]} [{label}]", fontsize="small")
+            ax.set_ylabel(f"{'xyz'[j]} [{label}]", fontsize="small")
+            ax.tick_params(labelsize="x-small")
+        before.set_title(f"raw, {'xyz'[i]}-{'xyz'[j]}", fontsize="small")
+        after.set_title(f"calibrated, {'xyz'[i]}-{'xyz'[j]}", fontsize="small")
+    axes[0, 0].legend(fontsize="x-small", loc="best")
+    return fig
+
+
+# -- coverage on the sphere --------------------------------------------------------------------
+def accel_coverage(run: AccelRun | PointRun) -> Figure:
+    """Directions held (about the fitted centre, sensor axes), rejected, and advised."""
+    cov = run.coverage
+    means, _, rejected, _, _ = _accel_points(run)
+    held = cov.centre.directions(means)
+    unused = (np.array([r.mean for r in run.detection.rejected])
+              if isinstance(run, AccelRun) and run.detection.rejected
+              else rejected[1] if rejected is not None else np.empty((0, 3)))
+    advised = {}
+    for line in cov.advice:
+        name = line.removeprefix(ADVICE_PREFIX)
+        key = next((k for k in CANONICAL if name.startswith(k)), None)
+        if key is not None:
+            advised[_short(key)] = CANONICAL[key]
+    return _sphere_map(held, cov.centre.directions(unused) if len(unused) else unused,
+                       advised, "the device's 'up' (gravity reading) in its own axes")
+
+
+def mag_coverage(run: MagRun) -> Figure:
+    """Calibrated field directions (sensor axes) and the gaps the coverage found."""
+    assert run.fit is not None and run.coverage is not None
+    kept = run.samples.raw[run.fit.kept]
+    directions = run.fit.apply(kept)
+    directions /= np.linalg.norm(directions, axis=1)[:, None]
+    gaps = {gap.name: np.array(gap.direction) for gap in run.coverage.gaps}
+    return _sphere_map(directions, np.empty((0, 3)), gaps,
+                       "the field's direction in the sensor's axes")
+
+
+def _short(name: str) -> str:
+    return name.removeprefix("corner ").removesuffix(" up")
+
+
+def _lon_lat(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    u = np.asarray(u, dtype=float).reshape(-1, 3)
+    u = u / np.maximum(np.linalg.norm(u, axis=1), 1e-300)[:, None]
+    return np.arctan2(u[:, 1], u[:, 0]), np.arcsin(np.clip(u[:, 2], -1, 1))
+
+
+def _sphere_map(held: np.ndarray, unused: np.ndarray, advised: dict[str, np.ndarray],
+                what: str) -> Figure:
+    matplotlib_module()
+    from matplotlib.figure import Figure  # noqa: PLC0415
+
+    fig = Figure(figsize=(WIDTH_IN, 4.2), layout="constrained")
+    ax: Axes = fig.add_subplot(projection="mollweide")
+    ax.grid(True, lw=0.4, alpha=0.6)
+    for name, u in CANONICAL.items():
+        lon, lat = _lon_lat(u)
+        ax.plot(lon, lat, "+", color="#999999", ms=6)
+        ax.annotate(_short(name), (lon[0], lat[0]), fontsize=6, color="#666666",
+                    xytext=(3, 3), textcoords="offset points")
+    lon, lat = _lon_lat(held[_thin(len(held))])
+    ax.plot(lon, lat, ".", color=USED, ms=5, label="held", rasterized=_dense(len(lon)))
+    if len(unused):
+        lon, lat = _lon_lat(unused)
+        ax.plot(lon, lat, "x", color=REJECTED, ms=6, label="rejected")
+    for index, (name, u) in enumerate(advised.items()):
+        lon, lat = _lon_lat(u)
+        ax.plot(lon, lat, "o", ms=14, mfc="none", mec=HELD_OUT, mew=2,
+                label="add poses here" if index == 0 else None)
+        ax.annotate(name, (lon[0], lat[0]), fontsize=8, color=HELD_OUT, weight="bold",
+                    xytext=(8, -10), textcoords="offset points")
+    ax.set_xticks(np.radians(np.arange(-150, 181, 30)))
+    ax.set_xticklabels([f"{v}°" if v % 90 else {0: "+X", 90: "+Y", -90: "-Y", 180: "-X"}[v]
+                        for v in range(-150, 181, 30)], fontsize=6)
+    ax.set_yticks(np.radians([-60, -30, 0, 30, 60]))
+    ax.set_yticklabels(["", "", "equator (z = 0)", "", ""], fontsize=6)
+    ax.set_title(f"{what}; top of the map: +Z, bottom: -Z", fontsize="small")
+    ax.legend(loc="lower right", bbox_to_anchor=(1.0, -0.12), fontsize="x-small", ncol=3)
+    return fig
+
+
+# -- the log over time -------------------------------------------------------------------------
+def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
+    """The raw accelerometer over the log (block means), with the poses used (numbered as in
+    the norm-error figure), the intervals rejected (R1, R2, ... as in the table), the poses
+    the robust step dropped (D1, ...), and the gyro's motions."""
+    assert run.reduced is not None
+    blocks = run.reduced.blocks
+    t = 0.5 * (blocks.t_start + blocks.t_end)
+    step = _thin(len(t), MAX_LINE_POINTS)
+    fig, ax = _figure(1, 3.4)
+    for axis in range(3):
+        ax.plot(t[step], blocks.mean[step, axis], lw=0.7, color=("#1f77b4", "#2ca02c",
+                                                                  "#9467bd")[axis],
+                label=f"{'xyz'[axis]} [{run.units}]")
+    top = float(np.max(blocks.mean)) if len(blocks.mean) else 1.0
+    for index, pose in enumerate(run.poses):
+        for start, end in pose.spans or ((pose.t_start, pose.t_end),):
+            ax.axvspan(start, end, color=USED, alpha=0.15, lw=0)
+        if len(run.poses) <= MAX_LABELS:
+            ax.text(0.5 * (pose.t_start + pose.t_end), top, str(index), fontsize=5,
+                    ha="center", va="bottom")
+    for index, rejection in enumerate(run.detection.rejected, start=1):
+        ax.axvspan(rejection.t_start, rejection.t_end, color=REJECTED, alpha=0.3, lw=0)
+        ax.text(0.5 * (rejection.t_start + rejection.t_end), top, f"R{index}", fontsize=5,
+                ha="center", va="top", color=REJECTED)
+    for index, dropped in enumerate(run.dropped, start=1):
+        ax.axvspan(dropped.pose.t_start, dropped.pose.t_end, color=DROPPED, alpha=0.5, lw=0)
+        ax.text(0.5 * (dropped.pose.t_start + dropped.pose.t_end), top, f"D{index}",
+                fontsize=5, ha="center", va="top", color=DROPPED)
+    if gyro_run is not None:
+        for motion in gyro_run.motions:
+            ax.axvspan(float(motion.t_s[0]), float(motion.t_s[-1]), ymax=0.06, color=MOTION,
+                       lw=0)
+    from matplotlib.patches import Patch  # noqa: PLC0415
+
+    handles, _ = ax.get_legend_handles_labels()
+    handles += [Patch(color=USED, alpha=0.3, label="pose used"),
+                Patch(color=REJECTED, alpha=0.4, label="rejected")]
+    if run.dropped:
+        handles.append(Patch(color=DROPPED, alpha=0.5, label="dropped (outlier)"))
+    if gyro_run is not None and gyro_run.motions:
+        handles.append(Patch(color=MOTION, label="gyro motion"))
+    ax.legend(handles=handles, fontsize="x-small", ncol=4, loc="lower right")
+    ax.set_xlabel("time [s]" if run.detection.timed else "sample")
+    ax.set_ylabel(f"raw accel [{run.units}]")
+    return fig
+
+
+# -- the gyroscope -----------------------------------------------------------------------------
+def gyro_residuals(run: GyroRun) -> Figure:
+    """Per motion: the angle between the measured and the predicted 'up' after it, fitted
+    and with the motion left out (rate table: the rate norm error per pose)."""
+    fig, ax = _figure(1, 3.0)
+    if run.table is not None:
+        norm_fit = run.table.norm_fit
+        fitted, held = norm_fit.residual_rad_s, norm_fit.cross_validated_rad_s
+        unit, noun = "rate norm error [rad/s]", "pose on the rate table"
+    else:
+        assert run.fit is not None
+        fitted, held = run.fit.residual_deg, run.fit.loo_residual_deg
+        unit, noun = "rotation residual [°]", "motion (in the order made)"
+    index = np.arange(len(fitted))
+    ax.bar(index - 0.2, fitted, 0.4, color=AFTER, label="fitted")
+    if held is not None:
+        ax.bar(index + 0.2, held, 0.4, color=HELD_OUT, label="left out of the fit")
+    ax.axhline(0, color="black", lw=0.6)
+    ax.set_xlabel(noun)
+    ax.set_ylabel(unit)
+    ax.legend(fontsize="small")
+    return fig
+
+
+# -- the magnetometer --------------------------------------------------------------------------
+def mag_norms(run: MagRun, result: MagResult) -> Figure:
+    """The field norm over the log, relative to its mean before calibration and to the
+    reference after (``result`` applied), %; dropped spans shaded."""
+    assert run.fit is not None
+    samples = run.samples
+    raw, at, kept = samples.raw, samples.at, run.fit.kept
+    centre = raw[kept].mean(axis=0)
+    radius = np.linalg.norm(raw - centre, axis=1)
+    before = 100 * (radius / np.mean(radius[kept]) - 1)
+    after = 100 * (np.linalg.norm(result.apply(raw), axis=1) / result.reference_norm - 1)
+    order = np.argsort(at, kind="stable")
+    step = _thin(len(order), MAX_LINE_POINTS)
+    shown = order[step]
+    fig, (top, bottom) = _figure(2, 4.0, sharex=True)
+    top.plot(at[shown], before[shown], ".", color=BEFORE, ms=2, rasterized=_dense(len(shown)))
+    top.set_ylabel("before [%]")
+    bottom.plot(at[shown], after[shown], ".", color=AFTER, ms=2,
+                rasterized=_dense(len(shown)))
+    bottom.set_ylabel("after [%]")
+    for ax in (top, bottom):
+        ax.axhline(0, color="black", lw=0.6)
+        for dropped in run.fit.dropped:
+            ax.axvspan(float(at[dropped.start]), float(at[dropped.stop - 1]), color=DROPPED,
+                       alpha=0.4, lw=0)
+    bottom.set_ylim(*_robust_limits(after[kept]))
+    bottom.set_xlabel("time [s]" if run.timed else "sample")
+    return fig
+
+
+def _robust_limits(values: np.ndarray) -> tuple[float, float]:
+    """Limits that show the bulk of the values (outliers dropped from the fit run off)."""
+    low, high = np.percentile(values, [0.5, 99.5]) if len(values) else (-1.0, 1.0)
+    pad = 0.2 * max(high - low, 1e-9)
+    return float(low - pad), float(high + pad)
+
+
+def mag_dip(run: MagRun) -> Figure | None:
+    """The dip angle at every accel–mag pair that fixed the alignment (None without one)."""
+    alignment = run.alignment
+    if alignment is None:
+        return None
+    dips = alignment.dip_deg + alignment.residuals_deg
+    fig, ax = _figure(1, 2.8)
+    index = np.arange(len(dips))
+    ax.axhspan(alignment.dip_deg - alignment.dip_scatter_deg,
+               alignment.dip_deg + alignment.dip_scatter_deg, color=AFTER, alpha=0.2, lw=0,
+               label="mean ± scatter")
+    ax.axhline(alignment.dip_deg, color=AFTER, lw=1)
+    ax.plot(index, dips, "o", color=USED, ms=3, label="each pair")
+    ax.set_xlabel("accel–mag pair (a hold)")
+    ax.set_ylabel("dip angle [°]")
+    ax.legend(fontsize="small")
+    return fig

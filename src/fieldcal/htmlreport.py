@@ -1,0 +1,461 @@
+"""The calibration report: one self-contained HTML page (``fieldcal report``, ``calibrate
+--report``).
+
+The page holds its CSS and its figures (inline SVG from :mod:`fieldcal.figures`); it loads
+nothing (a Content-Security-Policy forbids every request), reads on a phone and prints. Every
+text that comes from data is escaped. It renders what the calibration file holds and, when the
+log was analysed, what the pipeline computed (``api.Fitted``); it never fits.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, NamedTuple
+
+from fieldcal import __version__, report
+from fieldcal.calibration import (
+    MISALIGNMENT_TERMS,
+    AccelResult,
+    Calibration,
+    ErrorSummary,
+    GyroResult,
+    MagResult,
+)
+from fieldcal.errors import render
+from fieldcal.gravity import STANDARD_GRAVITY_M_S2
+from fieldcal.model import ANGLES, BIAS, SCALE, ModelKind
+from fieldcal.pipeline import AccelRun, PointRun
+from fieldcal.units import accel_raw_per_m_s2
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from fieldcal.api import Fitted
+
+#: In the first bytes of every report: how an earlier report is recognised (and may be
+#: replaced without --overwrite).
+MARK = "<meta name='generator' content='fieldcal"
+#: Nothing may be fetched: styles are inline, figures inline SVG (or data: images).
+POLICY = "default-src 'none'; style-src 'unsafe-inline'; img-src data:"
+
+
+class Report(NamedTuple):
+    """The page, and its figures by file stem (for ``--figures DIR``)."""
+
+    html: str
+    figures: dict[str, Figure]
+
+
+class Verdict(NamedTuple):
+    """One triad's verdict: ``level`` good, caution or bad; ``words`` one sentence; advice."""
+
+    sensor: str
+    level: str
+    words: str
+    advice: tuple[str, ...]
+
+
+_Spell = Callable[[str], str]
+_NAMES = {"accel": "Accelerometer", "gyro": "Gyroscope", "mag": "Magnetometer"}
+_LEVELS = {"good": "Good", "caution": "Usable with care", "bad": "Do not trust"}
+
+
+def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: str,
+          log_name: str | None = None, warnings: Sequence[str] = (),
+          without_log: str = "", names: Mapping[str, str] | None = None) -> Report:
+    """The report of ``calibration``; with ``fitted`` (the log analysed) its figures too.
+
+    ``without_log`` says why there are no figures (no log given, or its analysis failed);
+    ``warnings`` are those the analysis raised, one line each; ``names`` spells the options
+    messages suggest (the CLI's flags).
+    """
+    spell = (lambda text: render(text, names)) if names is not None else render
+    figures: dict[str, Figure] = {}
+    verdicts = [verdict(result) for result in calibration.sensors.values()]
+    parts = [_head(calibration, cal_name, log_name), _verdicts(verdicts, spell)]
+    if fitted is None:
+        parts.append(_section("Figures", "<p class='note'>" + _e(
+            without_log or "Figures are drawn from the log: run fieldcal report CAL.json LOG "
+            "to see the poses, the norm errors, the coverage and the log over time.")
+            + "</p>"))
+    notes = [*(fitted.recording_notes if fitted else ()), *(fitted.notes if fitted else ()),
+             *warnings]
+    if notes:
+        parts.append(_section("Notes", _list([spell(n) for n in notes])))
+    for result in calibration.sensors.values():
+        if isinstance(result, AccelResult):
+            parts.append(_accel(result, fitted, figures, spell))
+        elif isinstance(result, GyroResult):
+            parts.append(_gyro(result, fitted, figures, spell))
+        else:
+            parts.append(_mag(result, fitted, figures, spell))
+    if fitted is not None:
+        lines = [*(report.calibrate_lines(fitted.accel) if fitted.accel is not None else []),
+                 *report.gyro_lines(fitted.gyro, ()), *report.mag_lines(fitted.mag)]
+        parts.append("<details><summary>The terminal summary of this log (as fieldcal "
+                     "calibrate prints it)</summary><pre>" + _e(spell("\n".join(lines)))
+                     + "</pre></details>")
+    parts.append(f"<footer>Made by fieldcal {_e(__version__)}. How to read this page: "
+                 "docs/report.md in fieldcal's source.</footer>")
+    return Report(_page(calibration, cal_name, "\n".join(parts)), figures)
+
+
+# -- verdicts ----------------------------------------------------------------------------------
+def verdict(result: AccelResult | GyroResult | MagResult) -> Verdict:
+    """The judgement of one result from the figures the calibration file holds."""
+    if isinstance(result, AccelResult):
+        return _accel_verdict(result)
+    if isinstance(result, GyroResult):
+        return _gyro_verdict(result)
+    return _mag_verdict(result)
+
+
+#: Held-out errors beyond this many times the fitted ones: the fit follows the poses' errors.
+OVERFIT_RATIO = 2.0
+
+
+def _accel_verdict(result: AccelResult) -> Verdict:
+    quality, cov = result.quality, result.quality.coverage
+    advice = [*(cov.reasons if cov else ()), *(cov.advice if cov else ())]
+    fitted, held = quality.residual, quality.cross_validated
+    better = ""
+    if quality.before is not None and fitted is not None and fitted.rms > 0:
+        better = f"; the norm error fell {quality.before.rms / fitted.rms:.3g}x"
+    figures = (f"norm error RMS {fitted.rms:.3g} m/s² fitted, "
+               f"{held.rms:.3g} held out{better}" if fitted and held else "")
+    if cov is not None and cov.verdict == "insufficient":
+        return Verdict("accel", "bad", f"The poses cannot determine every parameter (coverage "
+                       f"insufficient, cond(H) = {cov.condition_number:.3g}): the fit was "
+                       f"forced. {figures}.", tuple(advice))
+    if fitted and held and held.rms > OVERFIT_RATIO * fitted.rms:
+        advice.append("record again with more poses, each held still for longer: the poses "
+                      "left out are predicted much worse than those fitted")
+        return Verdict("accel", "caution", f"Held-out poses fit {held.rms / fitted.rms:.2g}x "
+                       f"worse than the fitted ones: {figures}.", tuple(advice))
+    if cov is not None and cov.verdict == "marginal":
+        return Verdict("accel", "caution", f"The pose coverage is marginal (cond(H) = "
+                       f"{cov.condition_number:.3g}): some parameters are less certain than "
+                       f"a good set gives. {figures}.", tuple(advice))
+    if quality.inflated:
+        advice.append(f"the poses disagree beyond their noise (Birge ratio "
+                      f"{quality.birge_ratio:.2g}); the 1σ are scaled up to match: hold each "
+                      "pose still, on a steady surface")
+    words = (f"Good coverage ({cov.poses} poses, cond(H) = {cov.condition_number:.3g}), and "
+             f"the fit predicts poses it did not see: {figures}." if cov else figures)
+    return Verdict("accel", "good", words, tuple(advice))
+
+
+def _gyro_verdict(result: GyroResult) -> Verdict:
+    rotation = result.rotation
+    fitted, held = rotation.fitted, rotation.cross_validated
+    figures = (f"rotation residual RMS {fitted.rms:.3g}° fitted, {held.rms:.3g}° with each "
+               f"motion left out, over {rotation.motions} motions" if fitted and held
+               else f"{rotation.motions} motions")
+    advice = ([f"{rotation.skipped} motions were not used (over gaps in the time stamps or "
+               "at the range limit)"] if rotation.skipped else [])
+    if fitted and held and held.rms > OVERFIT_RATIO * fitted.rms:
+        advice.append("add motions about every axis: each one left out is predicted poorly")
+        return Verdict("gyro", "caution", f"Motions left out fit much worse: {figures}.",
+                       tuple(advice))
+    return Verdict("gyro", "good", f"The motions agree: {figures}.", tuple(advice))
+
+
+def _mag_verdict(result: MagResult) -> Verdict:
+    quality = result.quality
+    cov = quality.coverage
+    spread = f"field-norm spread {100 * quality.spread:.3g} % fitted" + (
+        "" if quality.cross_validated is None
+        else f", {100 * quality.cross_validated:.3g} % held out") + (
+        "" if quality.before is None else f" (before {100 * quality.before:.3g} %)")
+    dip = ("" if quality.dip is None else
+           f"; dip {quality.dip.angle_deg:.2f}° ± {quality.dip.scatter_deg:.2g}°")
+    advice = tuple(cov.advice)
+    if cov.verdict == "insufficient":
+        return Verdict("mag", "bad", f"The samples cover {100 * cov.share:.0f} % of the "
+                       f"sphere: too little (the fit was forced); {spread}.", advice)
+    if cov.verdict == "marginal":
+        return Verdict("mag", "caution", f"The samples cover {100 * cov.share:.0f} % of the "
+                       f"sphere (marginal): {spread}{dip}.", advice)
+    return Verdict("mag", "good", f"{100 * cov.share:.0f} % of the sphere covered: "
+                   f"{spread}{dip}.", advice)
+
+
+# -- sections ----------------------------------------------------------------------------------
+def _accel(result: AccelResult, fitted: Fitted | None, figures: dict[str, Figure],
+           spell: _Spell) -> str:
+    from fieldcal import figures as fig  # noqa: PLC0415 - matplotlib only for figures
+
+    quality = result.quality
+    body = [_quality_table([("before", quality.before), ("after (fitted poses)",
+                                                         quality.residual),
+                            ("cross-validated (leave one out)", quality.cross_validated)],
+                           "norm error [m/s²]")]
+    run = fitted.accel if fitted else None
+    if run is not None:
+        noun = "rows" if isinstance(run, PointRun) else "poses"
+        body.append(_figure(figures, "accel_norm_error", fig.accel_norm_errors(run, result),
+                            f"Norm error per {noun[:-1]}: |calibrated| − gravity. Top: before "
+                            "calibration (the raw reading at its unit's nominal scale). "
+                            "Bottom: after, and each one predicted by a fit without it "
+                            "(cross-validated): held-out errors near the fitted ones mean "
+                            "the fit generalises."))
+        body.append(_figure(figures, "accel_sphere", fig.accel_sphere(run, result),
+                            f"The {noun} seen along each axis. Top: raw readings and the "
+                            "fitted ellipsoid's outline; bottom: calibrated, on the sphere of "
+                            "radius gravity (at most 1500 points are drawn)."))
+        body.append(_figure(figures, "accel_coverage", fig.accel_coverage(run),
+                            "Which way was up, in the sensor's own axes (a map of the whole "
+                            "sphere). Grey crosses: the 14 recommended orientations (6 faces, "
+                            "8 corners); orange rings: where to add poses."))
+        body.append(_list([spell(line) for line in report.coverage_lines(run)]))
+        if isinstance(run, AccelRun):
+            body.append(_figure(figures, "accel_log", fig.accel_timeline(run, fitted.gyro
+                                                                        if fitted else None),
+                                "The log over time (raw block means). Blue: poses used "
+                                "(numbered as in the norm-error figure); red: still spans "
+                                "rejected (R1, ...); pink: poses dropped as outliers."))
+            body.append(_intervals(run, spell))
+    elif quality.dropped:
+        body.append(_list([f"dropped {d.interval[0]:g}–{d.interval[1]:g} "
+                           f"{result.intervals_unit}: {spell(d.reason)}"
+                           for d in quality.dropped]))
+    body.append(_accel_parameters(result))
+    return _section("Accelerometer", "\n".join(body))
+
+
+def _intervals(run: AccelRun, spell: _Spell) -> str:
+    timed = run.detection.timed
+    unit = "s" if timed else "sample"
+
+    def span(start: float, end: float) -> str:
+        return f"{start:.2f}–{end:.2f}" if timed else f"{start:.0f}–{end:.0f}"
+
+    rows = [[f"R{i}", span(r.t_start, r.t_end), "rejected", spell(r.reason)]
+            for i, r in enumerate(run.detection.rejected, start=1)]
+    rows += [[f"D{i}", span(d.pose.t_start, d.pose.t_end), "dropped", spell(d.reason)]
+             for i, d in enumerate(run.dropped, start=1)]
+    used = [[str(i), span(p.t_start, p.t_end), str(p.n),
+             " ".join(f"{v:+.5g}" for v in p.mean)] for i, p in enumerate(run.poses)]
+    text = (_table(["", f"span [{unit}]", "", "why"], rows) if rows
+            else "<p>No still span was rejected and no pose dropped.</p>")
+    return (f"<h3>Intervals rejected and dropped</h3>{text}<details><summary>The "
+            f"{len(used)} poses used</summary>"
+            + _table(["pose", f"span [{unit}]", "samples", f"mean [{run.units}]"], used)
+            + "</details>")
+
+
+def _gyro(result: GyroResult, fitted: Fitted | None, figures: dict[str, Figure],
+          spell: _Spell) -> str:
+    from fieldcal import figures as fig  # noqa: PLC0415
+
+    rotation = result.rotation
+    body = [_quality_table([("fitted", rotation.fitted),
+                            ("each motion left out", rotation.cross_validated)],
+                           "rotation residual per motion [°]")]
+    run = fitted.gyro if fitted else None
+    if run is not None and (run.fit is not None or run.table is not None):
+        body.append(_figure(figures, "gyro_residuals", fig.gyro_residuals(run),
+                            "Per motion: the angle between where the calibrated gyro says "
+                            "'up' went and where the accelerometer found it, fitted and with "
+                            "the motion left out of the fit."))
+        if run.skipped:
+            body.append(_list([f"skipped {spell(line)}" for line in run.skipped]))
+    rows = [["bias " + a, _pm(v, s), result.units]
+            for a, v, s in zip("xyz", result.offset, result.bias_sigma, strict=True)]
+    rows += [["scale " + a, _pm(v, s), f"{result.units} per rad/s"]
+             for a, v, s in zip("xyz", result.scale, result.scale_sigma, strict=True)]
+    rows += [[f"misalignment {t}", _pm(math.degrees(v), math.degrees(s), 4), "°"]
+             for t, v, s in zip(MISALIGNMENT_TERMS, result.misalignment,
+                                result.misalignment_sigma, strict=True)]
+    body.append("<h3>Parameters (± 1σ)</h3>" + _table(["", "value ± 1σ", "unit"], rows))
+    body.append("<p class='note'>calibrated = M (raw − b), in rad/s, in the accelerometer's "
+                "frame.</p>")
+    return _section("Gyroscope", "\n".join(body))
+
+
+def _mag(result: MagResult, fitted: Fitted | None, figures: dict[str, Figure],
+         spell: _Spell) -> str:
+    from fieldcal import figures as fig  # noqa: PLC0415
+
+    quality = result.quality
+    rows = [["before (raw, about its centre)", _percent(quality.before)],
+            ["after (fitted samples)", _percent(quality.spread)],
+            ["cross-validated (held-out blocks)", _percent(quality.cross_validated)]]
+    body = [_table(["field-norm spread (std/mean)", ""], rows)]
+    if quality.dip is not None:
+        body.append(f"<p>Dip angle {quality.dip.angle_deg:.2f}° ± "
+                    f"{quality.dip.scatter_deg:.2g}° (scatter over {quality.dip.pairs} "
+                    "accel–mag pairs).</p>")
+    run = fitted.mag if fitted else None
+    if run is not None and run.fit is not None and run.coverage is not None:
+        body.append(_figure(figures, "mag_norm", fig.mag_norms(run, result),
+                            "The field's norm over the log: before, relative to its mean "
+                            "about the raw samples' centre; after, relative to the reference. "
+                            "Pink: spans dropped (bursts, rails)."))
+        body.append(_figure(figures, "mag_sphere", fig.mag_sphere(run, result),
+                            "The samples seen along each axis: raw with the fitted "
+                            "ellipsoid's outline (hard and soft iron), and calibrated on the "
+                            "reference sphere."))
+        body.append(_figure(figures, "mag_coverage", fig.mag_coverage(run),
+                            "Which way the field pointed, in the sensor's axes. Orange rings: "
+                            "directions no sample saw."))
+        dip = fig.mag_dip(run)
+        if dip is not None:
+            body.append(_figure(figures, "mag_dip", dip,
+                                "The dip angle (between gravity and the field) at each pair "
+                                "of a still accelerometer and magnetometer reading: constant "
+                                "when both are calibrated and aligned."))
+    body.append(_list([spell(a) for a in quality.coverage.advice]) if quality.coverage.advice
+                else "")
+    if quality.dropped:
+        body.append(_list([f"dropped {d.interval[0]:g}–{d.interval[1]:g} "
+                           f"{result.intervals_unit}: {spell(d.reason)}"
+                           for d in quality.dropped]))
+    matrix = [[f"M row {i + 1}", *(_pm(v, s, 4) for v, s in zip(
+        result.correction[i], result.correction_sigma[i], strict=True))] for i in range(3)]
+    hard = [["hard iron b", *(_pm(v, s) for v, s in zip(result.offset, result.offset_sigma,
+                                                        strict=True))]]
+    unit = "unit norm" if result.calibrated_units == "1" else f"{result.reference_norm:.4g} µT"
+    body.append("<h3>Parameters (± 1σ)</h3>" + _table(["", "x", "y", "z"], hard + matrix))
+    body.append(f"<p class='note'>calibrated = M (raw − b); b in {_e(result.units)}; the "
+                f"calibrated field has {_e(unit)} ({_e(result.reference)}); M "
+                f"{'in the accelerometer frame' if result.aligned else 'symmetric'}.</p>")
+    return _section("Magnetometer", "\n".join(body))
+
+
+def _accel_parameters(result: AccelResult) -> str:
+    model, sigma = result.model, result.sigma
+    raw_per_m_s2 = accel_raw_per_m_s2(result.units)
+    rows = []
+    for i, axis in enumerate("xyz"):
+        physical = model.bias[i] / model.scale[i]  # raw / (raw per m/s²)
+        rows.append([f"bias {axis}", _pm(model.bias[i], sigma[BIAS][i]), result.units,
+                     _pm(physical, sigma[BIAS][i] / model.scale[i]) + " m/s²"])
+    if raw_per_m_s2 is not None:
+        factor, label = 1 / raw_per_m_s2, "scale factor (1 = ideal)"
+    else:
+        factor, label = STANDARD_GRAVITY_M_S2, f"{result.units} per g"
+    for i, axis in enumerate("xyz"):
+        rows.append([f"scale {axis}", _pm(model.scale[i] * factor, sigma[SCALE][i] * factor, 6),
+                     label, ""])
+    if result.kind is ModelKind.FULL:
+        for name, value, s in zip(("alpha", "beta", "gamma"), (model.alpha, model.beta,
+                                                               model.gamma),
+                                  sigma[ANGLES], strict=True):
+            rows.append([name, _pm(math.degrees(value), math.degrees(s), 4), "°", ""])
+        geo = model.geometric()
+        for key in ("angle_xy", "angle_xz", "angle_yz"):
+            rows.append([f"axes {key[-2]}-{key[-1]}", f"{geo[key]:.4f}", "° between sensing "
+                         "axes", ""])
+    inflated = (f" The 1σ are scaled up by the Birge ratio {result.quality.birge_ratio:.2g} "
+                "(the residuals exceed the noise)." if result.quality.inflated else "")
+    return ("<h3>Parameters (± 1σ)</h3>" + _table(["", "value ± 1σ", "unit", "in m/s²"], rows)
+            + f"<p class='note'>Model {_e(result.kind.value)}: calibrated = M (raw − b), in "
+            f"m/s², scaled to gravity {result.reference_norm:.6g} m/s².{_e(inflated)}</p>")
+
+
+# -- HTML helpers ------------------------------------------------------------------------------
+def _e(text: object) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def _pm(value: float, sigma: float, digits: int = 5) -> str:
+    return f"{value:+.{digits}g} ± {sigma:.2g}"
+
+
+def _percent(value: float | None) -> str:
+    return "n/a" if value is None else f"{100 * value:.3g} %"
+
+
+def _section(title: str, body: str) -> str:
+    return f"<section><h2>{_e(title)}</h2>\n{body}\n</section>"
+
+
+def _list(items: Sequence[str]) -> str:
+    return "<ul>" + "".join(f"<li>{_e(item)}</li>" for item in items) + "</ul>" if items else ""
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    head = "".join(f"<th>{_e(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in row) + "</tr>" for row in rows)
+    return f"<div class='scroll'><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody>" \
+           "</table></div>"
+
+
+def _quality_table(rows: Sequence[tuple[str, ErrorSummary | None]], what: str) -> str:
+    return _table([what, "RMS", "max"], [[name, "n/a" if s is None else f"{s.rms:.3g}",
+                                           "n/a" if s is None else f"{s.max_abs:.3g}"]
+                                          for name, s in rows])
+
+
+def _figure(figures: dict[str, Figure], name: str, figure: Figure, caption: str) -> str:
+    from fieldcal.figures import svg  # noqa: PLC0415
+
+    figures[name] = figure
+    return (f"<figure id='{name}'>{svg(figure, name)}<figcaption>{_e(caption)}</figcaption>"
+            "</figure>")
+
+
+def _verdicts(verdicts: Sequence[Verdict], spell: _Spell) -> str:
+    items = []
+    for v in verdicts:
+        advice = _list([spell(a) for a in v.advice])
+        items.append(f"<div class='verdict {v.level}'><h2>{_e(_NAMES[v.sensor])}: "
+                     f"{_e(_LEVELS[v.level])}</h2><p>{_e(spell(v.words))}</p>"
+                     + (f"<p><b>Advice</b></p>{advice}" if advice else "") + "</div>")
+    return "<section class='verdicts'>" + "".join(items) + "</section>"
+
+
+def _head(calibration: Calibration, cal_name: str, log_name: str | None) -> str:
+    rows = [["calibration", cal_name], ["made from", calibration.source or "n/a"],
+            ["made by", f"{calibration.software}, {calibration.created}"],
+            ["log shown", log_name or "none (the calibration file only)"]]
+    return "<header><h1>Calibration report</h1>" + _table(["", ""], rows) + "</header>"
+
+
+_CSS = """
+:root { color-scheme: light; }
+body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; margin: 0 auto;
+  max-width: 62rem; padding: 0.8rem; line-height: 1.45; color: #1b1b1b; background: #fff; }
+h1 { font-size: 1.6rem; margin: 0.3rem 0; } h2 { font-size: 1.3rem; margin: 1.2rem 0 0.4rem; }
+h3 { font-size: 1.05rem; margin: 1rem 0 0.3rem; }
+section { border-top: 1px solid #ddd; }
+.verdicts { border: 0; display: grid; gap: 0.6rem; }
+.verdict { border-left: 0.5rem solid; padding: 0.2rem 0.8rem; border-radius: 0.3rem; }
+.verdict h2 { margin: 0.3rem 0; }
+.good { border-color: #2ca02c; background: #eef8ee; }
+.caution { border-color: #e0a000; background: #fff7e0; }
+.bad { border-color: #d62728; background: #fdecec; }
+figure { margin: 0.8rem 0; break-inside: avoid; }
+figure svg { width: 100%; height: auto; display: block; }
+figcaption { font-size: 0.9rem; color: #444; }
+.scroll { overflow-x: auto; }
+table { border-collapse: collapse; font-size: 0.9rem; font-variant-numeric: tabular-nums; }
+th, td { border-bottom: 1px solid #e4e4e4; padding: 0.15rem 0.6rem 0.15rem 0; text-align: left;
+  vertical-align: top; }
+pre { font-size: 0.75rem; overflow-x: auto; background: #f6f6f6; padding: 0.5rem; }
+.note { color: #444; font-size: 0.9rem; }
+footer { margin-top: 2rem; font-size: 0.8rem; color: #666; }
+@media (max-width: 40rem) { body { padding: 0.4rem; } h1 { font-size: 1.3rem; }
+  table { font-size: 0.8rem; } }
+@media print { body { max-width: none; padding: 0; font-size: 10pt; }
+  details > *:not(summary) { display: block; } section { break-inside: auto; }
+  .verdict { break-inside: avoid; print-color-adjust: exact; -webkit-print-color-adjust: exact; } }
+"""
+
+
+def _page(calibration: Calibration, cal_name: str, body: str) -> str:
+    title = f"Calibration report: {calibration.source or cal_name}"
+    return ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>\n"
+            f"{MARK} {_e(__version__)}'>\n"
+            f"<meta http-equiv='Content-Security-Policy' content=\"{POLICY}\">\n"
+            "<meta name='viewport' content='width=device-width, initial-scale=1'>\n"
+            f"<title>{_e(title)}</title>\n<style>{_CSS}</style></head>\n<body>\n{body}\n"
+            "</body></html>\n")
+
+
+def is_report(head: bytes) -> bool:
+    """Whether a file starting with ``head`` is a fieldcal report (safe to replace)."""
+    return MARK.encode() in head[:512]
