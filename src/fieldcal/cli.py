@@ -228,7 +228,7 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
     done.calibration.save(target)
     if outputs is not None:
         _write_report(outputs, done.calibration, done, cal_name=target.name,
-                      log_name=source.name, warnings=raised, replace=False, quiet=quiet)
+                      log_name=source.name, warnings=raised, quiet=quiet)
     if not quiet:
         from fieldcal import report
 
@@ -251,24 +251,30 @@ class _ReportOutputs:
         self.written: list[Path] = []
 
 
-def _report_outputs(report_path: str | None, figures_dir: str | None,
-                    *inputs: Path) -> _ReportOutputs | None:
-    """The report's outputs, refused before any work when they are inputs or missing folders;
-    matplotlib checked too (the report extra)."""
+def _report_outputs(report_path: str | None, figures_dir: str | None, *inputs: Path,
+                    replace: bool = False) -> _ReportOutputs | None:
+    """The report's outputs, refused before any work when they are inputs, lie in missing
+    folders or would replace a file that is not an earlier report or figure (unless
+    ``replace``); matplotlib checked too (the report extra)."""
     if report_path is None and figures_dir is None:
         return None
-    from fieldcal.figures import matplotlib_module
+    from fieldcal import figures, htmlreport
     from fieldcal.io.files import check_output
 
     report = Path(report_path) if report_path is not None else None
     if report is not None:
         check_output(report, *inputs)
-    figures = Path(figures_dir) if figures_dir is not None else None
-    if figures is not None and not figures.is_dir():
-        raise InputError(f"--figures names a folder for the PNG files: {figures} is not one "
-                         "(create it).")
-    matplotlib_module()
-    return _ReportOutputs(report, figures)
+        _refuse_replacing(report, replace, htmlreport.is_report)
+    folder = Path(figures_dir) if figures_dir is not None else None
+    if folder is not None:
+        if not folder.is_dir():
+            raise InputError(f"--figures names a folder for the PNG files: {folder} is not "
+                             "one (create it).")
+        for name in htmlreport.FIGURES:
+            check_output(folder / f"{name}.png", *inputs)
+            _refuse_replacing(folder / f"{name}.png", replace, figures.is_figure)
+    figures.matplotlib_module()
+    return _ReportOutputs(report, folder)
 
 
 def _fitted(analysis: Any, force: bool) -> tuple[Any, list[str]]:
@@ -292,10 +298,10 @@ def _fitted(analysis: Any, force: bool) -> tuple[Any, list[str]]:
 
 
 def _write_report(outputs: _ReportOutputs, calibration: Any, done: Any, *, cal_name: str,
-                  log_name: str | None, warnings: list[str], replace: bool, quiet: bool,
+                  log_name: str | None, warnings: list[str], quiet: bool,
                   without_log: str = "") -> None:
-    """Write the HTML report and the PNG figures, atomically; an existing file is replaced
-    when it is an earlier fieldcal report or figure, or when ``replace``."""
+    """Write the HTML report and the PNG figures, atomically (``_report_outputs`` checked
+    what they may replace)."""
     from fieldcal import figures, htmlreport
     from fieldcal.io.files import write_atomic
 
@@ -307,10 +313,7 @@ def _write_report(outputs: _ReportOutputs, calibration: Any, done: Any, *, cal_n
     if outputs.figures is not None:
         pictures = {outputs.figures / f"{name}.png": figures.png(fig)
                     for name, fig in made.figures.items()}
-        for path in pictures:
-            _refuse_replacing(path, replace, figures.is_figure)
     if outputs.report is not None:
-        _refuse_replacing(outputs.report, replace, htmlreport.is_report)
         write_atomic(outputs.report, made.html)
         outputs.written.append(outputs.report)
     for path, data in pictures.items():
@@ -480,13 +483,13 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     cal_path = _input_path(calibration)
     log_path = _input_path(log, folder=True) if log is not None else None
     target = Path(output)
-    outputs = _report_outputs(output, figures_dir, cal_path,
-                              *([log_path] if log_path is not None else []))
-    assert outputs is not None
     if not overwrite:
         from fieldcal.io.files import check_new
 
         check_new(target)
+    outputs = _report_outputs(output, figures_dir, cal_path,
+                              *([log_path] if log_path is not None else []), replace=overwrite)
+    assert outputs is not None
     cal = Calibration.load(cal_path)
     done, without = None, ""
     raised: list[str] = []
@@ -510,7 +513,7 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                            f"{err.render(CLI_OPTIONS)}")
     _write_report(outputs, cal, done, cal_name=cal_path.name,
                   log_name=None if log_path is None else log_path.name, warnings=raised,
-                  replace=overwrite, quiet=quiet, without_log=without)
+                  quiet=quiet, without_log=without)
     if not quiet:
         click.echo(f"wrote {', '.join(str(p) for p in outputs.written)}")
 

@@ -10,6 +10,7 @@ so that ``fieldcal calibrate`` without ``--report`` never loads it.
 from __future__ import annotations
 
 import io
+import re
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
@@ -66,6 +67,8 @@ def svg(fig: Figure, name: str) -> str:
     with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": name}):
         fig.savefig(buffer, format="svg", dpi=150, metadata={"Date": None})
     text = buffer.getvalue()
+    # The RDF metadata says only "made by matplotlib": dropped with its namespace URIs.
+    text = re.sub(r"\s*<metadata>.*?</metadata>", "", text, count=1, flags=re.S)
     return text[text.index("<svg"):]
 
 
@@ -174,7 +177,8 @@ def mag_sphere(run: MagRun, result: MagResult) -> Figure:
     assert run.fit is not None
     raw = run.samples.raw
     return _sphere_views(raw[run.fit.kept], raw[~run.fit.kept], result.matrix, result.offset,
-                         result.reference_norm, result.units, _field_unit(result))
+                         result.reference_norm, "raw" if result.units == "unknown"
+                         else result.units, _field_unit(result))
 
 
 def _field_unit(result: MagResult) -> str:
@@ -283,10 +287,9 @@ def _sphere_map(held: np.ndarray, unused: np.ndarray, advised: dict[str, np.ndar
         ax.annotate(name, (lon[0], lat[0]), fontsize=8, color=HELD_OUT, weight="bold",
                     xytext=(8, -10), textcoords="offset points")
     ax.set_xticks(np.radians(np.arange(-150, 181, 30)))
-    ax.set_xticklabels([f"{v}°" if v % 90 else {0: "+X", 90: "+Y", -90: "-Y", 180: "-X"}[v]
-                        for v in range(-150, 181, 30)], fontsize=6)
+    ax.set_xticklabels([])
     ax.set_yticks(np.radians([-60, -30, 0, 30, 60]))
-    ax.set_yticklabels(["", "", "equator (z = 0)", "", ""], fontsize=6)
+    ax.set_yticklabels([])
     ax.set_title(f"{what}; top of the map: +Z, bottom: -Z", fontsize="small")
     ax.legend(loc="lower right", bbox_to_anchor=(1.0, -0.12), fontsize="x-small", ncol=3)
     return fig

@@ -57,6 +57,10 @@ class Verdict(NamedTuple):
     advice: tuple[str, ...]
 
 
+#: Every figure a report may draw, by file stem (``--figures DIR`` writes NAME.png).
+FIGURES = ("accel_norm_error", "accel_sphere", "accel_coverage", "accel_log", "gyro_residuals",
+           "mag_norm", "mag_sphere", "mag_coverage", "mag_dip")
+
 _Spell = Callable[[str], str]
 _NAMES = {"accel": "Accelerometer", "gyro": "Gyroscope", "mag": "Magnetometer"}
 _LEVELS = {"good": "Good", "caution": "Usable with care", "bad": "Do not trust"}
@@ -112,28 +116,46 @@ def verdict(result: AccelResult | GyroResult | MagResult) -> Verdict:
     return _mag_verdict(result)
 
 
-#: Held-out errors beyond this many times the fitted ones: the fit follows the poses' errors.
-OVERFIT_RATIO = 2.0
+#: Held-out errors beyond this many times what noise alone gives: the fit follows errors of
+#: the poses, not of the sensor.
+OVERFIT_MARGIN = 1.5
+
+
+def _expected_ratio(observations: int, parameters: int) -> float:
+    """Held-out over fitted RMS that noise alone gives a linear least-squares fit of
+    ``parameters`` to ``observations`` left out one at a time: about N / (N - p)."""
+    free = observations - parameters
+    return observations / free if free > 0 else math.inf
+
+
+def _fell(before: ErrorSummary | None, after: ErrorSummary | None, unit: str) -> str:
+    if before is None or after is None or after.rms <= 0:
+        return ""
+    ratio = before.rms / after.rms
+    return (f"; calibration took the RMS from {before.rms:.3g} to {after.rms:.3g} {unit} "
+            f"({ratio:.3g}x)" if ratio < 100 else
+            f"; calibration took the RMS from {before.rms:.3g} to {after.rms:.3g} {unit} "
+            f"({ratio:,.0f}x)")
 
 
 def _accel_verdict(result: AccelResult) -> Verdict:
     quality, cov = result.quality, result.quality.coverage
     advice = [*(cov.reasons if cov else ()), *(cov.advice if cov else ())]
     fitted, held = quality.residual, quality.cross_validated
-    better = ""
-    if quality.before is not None and fitted is not None and fitted.rms > 0:
-        better = f"; the norm error fell {quality.before.rms / fitted.rms:.3g}x"
-    figures = (f"norm error RMS {fitted.rms:.3g} m/s² fitted, "
-               f"{held.rms:.3g} held out{better}" if fitted and held else "")
+    figures = (f"norm error RMS {fitted.rms:.3g} m/s² on the fitted poses, {held.rms:.3g} "
+               f"m/s² held out{_fell(quality.before, fitted, 'm/s²')}" if fitted and held
+               else "")
     if cov is not None and cov.verdict == "insufficient":
         return Verdict("accel", "bad", f"The poses cannot determine every parameter (coverage "
                        f"insufficient, cond(H) = {cov.condition_number:.3g}): the fit was "
                        f"forced. {figures}.", tuple(advice))
-    if fitted and held and held.rms > OVERFIT_RATIO * fitted.rms:
-        advice.append("record again with more poses, each held still for longer: the poses "
-                      "left out are predicted much worse than those fitted")
+    expected = _expected_ratio(cov.poses, result.kind.n_parameters) if cov else 1.0
+    if fitted and held and held.rms > OVERFIT_MARGIN * expected * fitted.rms:
+        advice.append("record again with more poses, each held still for longer: poses left "
+                      "out are predicted worse than their noise explains")
         return Verdict("accel", "caution", f"Held-out poses fit {held.rms / fitted.rms:.2g}x "
-                       f"worse than the fitted ones: {figures}.", tuple(advice))
+                       f"worse than the fitted ones (noise alone gives about {expected:.2g}x): "
+                       f"{figures}.", tuple(advice))
     if cov is not None and cov.verdict == "marginal":
         return Verdict("accel", "caution", f"The pose coverage is marginal (cond(H) = "
                        f"{cov.condition_number:.3g}): some parameters are less certain than "
@@ -143,7 +165,8 @@ def _accel_verdict(result: AccelResult) -> Verdict:
                       f"{quality.birge_ratio:.2g}); the 1σ are scaled up to match: hold each "
                       "pose still, on a steady surface")
     words = (f"Good coverage ({cov.poses} poses, cond(H) = {cov.condition_number:.3g}), and "
-             f"the fit predicts poses it did not see: {figures}." if cov else figures)
+             f"the fit predicts the poses it did not see as well as noise allows: {figures}."
+             if cov else f"{figures}.")
     return Verdict("accel", "good", words, tuple(advice))
 
 
@@ -155,7 +178,8 @@ def _gyro_verdict(result: GyroResult) -> Verdict:
                else f"{rotation.motions} motions")
     advice = ([f"{rotation.skipped} motions were not used (over gaps in the time stamps or "
                "at the range limit)"] if rotation.skipped else [])
-    if fitted and held and held.rms > OVERFIT_RATIO * fitted.rms:
+    expected = _expected_ratio(rotation.motions, 9)
+    if fitted and held and held.rms > OVERFIT_MARGIN * expected * fitted.rms:
         advice.append("add motions about every axis: each one left out is predicted poorly")
         return Verdict("gyro", "caution", f"Motions left out fit much worse: {figures}.",
                        tuple(advice))
@@ -393,6 +417,7 @@ def _quality_table(rows: Sequence[tuple[str, ErrorSummary | None]], what: str) -
 def _figure(figures: dict[str, Figure], name: str, figure: Figure, caption: str) -> str:
     from fieldcal.figures import svg  # noqa: PLC0415
 
+    assert name in FIGURES
     figures[name] = figure
     return (f"<figure id='{name}'>{svg(figure, name)}<figcaption>{_e(caption)}</figcaption>"
             "</figure>")

@@ -1,0 +1,257 @@
+"""The HTML report: its content for each kind of log, its outputs, and a real browser's view."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fieldcal.cli import run
+from fieldcal.htmlreport import MARK
+
+pytest.importorskip("matplotlib")
+
+#: What a log of each kind is simulated with (short holds: the tests stay fast).
+LOGS = {
+    "accel": ["--no-gyro", "--hold", "3", "--rate", "50"],
+    "accel_gyro": ["--hold", "3", "--rate", "50"],
+    "mag": ["--mag", "--no-accel", "--no-gyro", "--tumble", "--rate", "50"],
+    "points": ["--points", "300", "--no-gyro"],
+}
+#: The figures each kind's report must draw, and those it must not.
+FIGURES = {
+    "accel": ({"accel_norm_error", "accel_sphere", "accel_coverage", "accel_log"},
+              {"gyro_residuals", "mag_norm"}),
+    "accel_gyro": ({"accel_norm_error", "accel_sphere", "accel_coverage", "accel_log",
+                    "gyro_residuals"}, {"mag_norm"}),
+    "mag": ({"mag_norm", "mag_sphere", "mag_coverage"}, {"accel_norm_error", "mag_dip"}),
+    "points": ({"accel_norm_error", "accel_sphere", "accel_coverage"},
+               {"accel_log", "gyro_residuals"}),
+}
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory) -> dict[str, tuple[Path, Path, Path]]:
+    """For each kind: the log, its calibration and its report (calibrate --report)."""
+    folder = tmp_path_factory.mktemp("reports")
+    done = {}
+    for kind, options in LOGS.items():
+        # Text from the data (here the log's name) must be escaped on the page.
+        log, cal, page = (folder / f"{kind}<&'>.csv", folder / f"{kind}.cal.json",
+                          folder / f"{kind}.html")
+        assert run(["simulate", "-o", str(log), "--truth", str(folder / f"{kind}.truth.json"),
+                    *options]) == 0
+        # calibrate replaces an earlier report of its own (not another file: below).
+        page.write_text(f"<!DOCTYPE html>\n<html><head>{MARK} 0.0'></head></html>",
+                        encoding="utf-8")
+        assert run(["calibrate", str(log), "-o", str(cal), "--report", str(page), "-q"]) == 0
+        assert "Parameters" in page.read_text(encoding="utf-8")
+        done[kind] = (log, cal, page)
+    return done
+
+
+def figure_ids(page: str) -> set[str]:
+    return set(re.findall(r"<figure id='(\w+)'><svg", page))
+
+
+@pytest.mark.parametrize("kind", list(LOGS))
+def test_each_kind_of_log_gets_its_figures_and_sections(made, kind):
+    page = made[kind][2].read_text(encoding="utf-8")
+    wanted, unwanted = FIGURES[kind]
+    assert wanted <= figure_ids(page) and not unwanted & figure_ids(page)
+    assert page.count("<svg") == len(figure_ids(page))
+    # The verdict comes first, before any figure; the parameters are there with their 1σ.
+    assert page.index("class='verdict") < page.index("<figure")
+    assert "Parameters (± 1σ)" in page and " ± " in page
+    if kind.startswith("accel"):
+        assert "alpha" in page and "°" in page and "Intervals rejected and dropped" in page
+    if kind == "accel_gyro":
+        assert "Gyroscope" in page and "misalignment xy" in page
+    if kind == "mag":
+        assert "field-norm spread" in page and "Accelerometer" not in page
+    assert f"{kind}&lt;&amp;&#x27;&gt;.csv" in page and "<&'>" not in page
+
+
+def test_the_page_is_self_contained_readable_on_a_phone_and_printable(made):
+    page = made["accel_gyro"][2].read_text(encoding="utf-8")
+    assert "Content-Security-Policy" in page and "default-src 'none'" in page
+    assert "name='viewport'" in page and "@media print" in page and "@media (max-width" in page
+    assert not re.search(r"""(src|href)\s*=\s*["']?\s*(https?:)?//""", page, re.I)
+    assert "<script" not in page and "<link" not in page and "@import" not in page
+    assert "http://" not in page.replace("http://www.w3.org/", "")
+
+
+def test_report_without_the_log_shows_the_file_and_asks_for_the_log(made, tmp_path, capsys):
+    _, cal, _ = made["accel_gyro"]
+    page_path = tmp_path / "cal_only.html"
+    assert run(["report", str(cal), "-o", str(page_path)]) == 0
+    assert capsys.readouterr().out.strip() == f"wrote {page_path}"
+    page = page_path.read_text(encoding="utf-8")
+    assert "<svg" not in page and "fieldcal report CAL.json LOG" in page
+    assert "Accelerometer: Good" in page and "Gyroscope: Good" in page
+    assert "norm error [m/s²]" in page and "misalignment zy" in page
+
+
+def test_report_with_the_log_draws_the_calibration_files_after_and_its_pngs(made, tmp_path,
+                                                                            capsys):
+    """The 'after' figures apply the file's parameters: another unit's calibration applied to
+    this log draws other errors than the log's own (calibrate --report's page)."""
+    log, cal, own = made["accel"]
+    doc = json.loads(cal.read_text(encoding="utf-8"))
+    doc["sensors"]["accel"]["correction"]["offset"][0] += 0.05  # another unit's bias
+    other = tmp_path / "other.cal.json"
+    other.write_text(json.dumps(doc), encoding="utf-8")
+    page, folder = tmp_path / "other.html", tmp_path / "figs"
+    folder.mkdir()
+    assert run(["report", str(other), str(log), "-o", str(page), "--figures", str(folder),
+                "-q"]) == 0
+    mine, moved = own.read_text(encoding="utf-8"), page.read_text(encoding="utf-8")
+    assert figure_ids(mine) == figure_ids(moved) == FIGURES["accel"][0]
+    norm_errors = [re.search(r"<figure id='accel_norm_error'>.*?</figure>", text, re.S)[0]
+                   for text in (mine, moved)]
+    assert norm_errors[0] != norm_errors[1]
+    pngs = sorted(p.name for p in folder.iterdir())
+    assert pngs == sorted(f"{name}.png" for name in FIGURES["accel"][0])
+    assert all((folder / name).read_bytes().startswith(b"\x89PNG") for name in pngs)
+    # report is like export and apply: an existing file needs --overwrite.
+    capsys.readouterr()
+    assert run(["report", str(other), "-o", str(page)]) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert run(["report", str(other), "-o", str(page), "--figures", str(folder), "--overwrite",
+                "-q"]) == 0
+    assert "<svg" not in page.read_text(encoding="utf-8")
+    # calibrate is like its calibration file: it may replace its own earlier report and
+    # figures, never another file (refused before any work).
+    foreign = folder / "accel_log.png"
+    foreign.write_bytes(b"\x89PNG not ours")
+    mine_html = tmp_path / "mine.html"
+    mine_html.write_text("<p>mine</p>", encoding="utf-8")
+    for option, target in (("--figures", folder), ("--report", mine_html)):
+        capsys.readouterr()
+        assert run(["calibrate", str(log), "-o", str(tmp_path / "c.json"), option,
+                    str(target), "-q"]) == 2
+        assert "is not a fieldcal report or figure" in capsys.readouterr().err
+    assert foreign.read_bytes() == b"\x89PNG not ours"
+    assert mine_html.read_text(encoding="utf-8") == "<p>mine</p>"
+    assert not list(tmp_path.glob(".*.tmp")) and not list(folder.glob(".*.tmp"))
+
+
+@pytest.mark.parametrize("content", ["t,ax,ay,az\n0,0,0,9.8\n", '{"fieldcal": 1}', ""])
+def test_a_file_that_is_not_a_calibration_is_one_line_and_exit_2(tmp_path, capsys, content):
+    bad = tmp_path / "bad.cal.json"
+    bad.write_text(content, encoding="utf-8")
+    out = tmp_path / "r.html"
+    assert run(["report", str(bad), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and not out.exists()
+
+
+def test_bad_report_arguments_are_one_line(made, tmp_path, capsys):
+    log, cal, _ = made["accel"]
+    cases = [["report", str(cal), "-o", str(tmp_path / "no" / "r.html")],
+             ["report", str(cal), str(tmp_path / "missing.csv"), "-o", str(tmp_path / "r.html")],
+             ["report", str(cal), str(log), "-o", str(log), "--overwrite"],
+             ["calibrate", str(log), "-o", str(tmp_path / "c.json"), "--figures",
+              str(tmp_path / "nofolder")]]
+    for argv in cases:
+        capsys.readouterr()
+        assert run(argv) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("error: "), (argv, err)
+
+
+def test_calibrate_without_report_does_not_import_matplotlib(made):
+    log = made["accel_gyro"][0]
+    code = ("import sys; from fieldcal.cli import run; "
+            f"status = run(['calibrate', {str(log)!r}, '-o', {str(log) + '.x.json'!r}, '-q']); "
+            "print(status, 'matplotlib' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.split() == ["0", "False"]
+
+
+# -- in a real browser ---------------------------------------------------------------------
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+#: Quiet, offline headless Chromium: no background requests of its own to confuse the net log.
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+         "--force-device-scale-factor=1", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--no-first-run",
+         "--disable-extensions", "--disable-default-apps", "--enable-logging=stderr", "--v=0"]
+#: Appended to a copy of the page (a CSP that allows it): each figure's box, and broken images.
+PROBE = """<script>
+const boxes = [...document.querySelectorAll('figure')].map(f => {
+  const r = f.querySelector('svg').getBoundingClientRect();
+  return [f.id, r.left, r.top + scrollY, r.width, r.height].join(','); });
+const broken = [...document.images].filter(i => !(i.complete && i.naturalWidth > 0)).length;
+const pre = document.createElement('pre'); pre.id = 'probe';
+pre.textContent = JSON.stringify({boxes, broken, height: document.documentElement.scrollHeight});
+document.body.appendChild(pre);
+</script>"""
+WIDTH = 1000
+
+
+def chromium(folder: Path, page: Path, *action: str) -> subprocess.CompletedProcess:
+    assert CHROMIUM is not None
+    return subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={folder / 'profile'}",
+                           *action, page.resolve().as_uri()],
+                          capture_output=True, text=True, timeout=60)
+
+
+def page_requests(net_log: Path) -> list[str]:
+    """URLs the page asked for (requests of the browser's own have no origin)."""
+    log = json.loads(net_log.read_text(encoding="utf-8"))
+    start = log["constants"]["logEventTypes"]["URL_REQUEST_START_JOB"]
+    return [e["params"]["url"] for e in log["events"]
+            if e["type"] == start and e["params"].get("initiator") != "not an origin"
+            and not e["params"].get("url", "data:").startswith(("data:", "file:"))]
+
+
+def console_lines(stderr: str) -> list[str]:
+    return [line for line in stderr.splitlines() if ":CONSOLE" in line]
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed: scripts/test installs "
+                    "it with apt-get when run as root (apt-get install chromium)")
+def test_a_real_browser_draws_every_figure_without_errors_or_requests(made, tmp_path):
+    started = time.monotonic()
+    page = made["accel_gyro"][2]
+    text = page.read_text(encoding="utf-8")
+    probed = tmp_path / "probed.html"
+    probed.write_text(text.replace("default-src 'none';", "default-src 'none'; "
+                                   "script-src 'unsafe-inline';")
+                      .replace("</body>", PROBE + "</body>"), encoding="utf-8")
+    dom = chromium(tmp_path, probed, "--dump-dom")
+    found = json.loads(re.search(r"<pre id=\"probe\">(.*?)</pre>", dom.stdout).group(1)
+                       .replace("&quot;", '"'))
+    assert found["broken"] == 0
+    boxes = [(name, *map(float, rest)) for name, *rest in
+             (box.split(",") for box in found["boxes"])]
+    assert {b[0] for b in boxes} == FIGURES["accel_gyro"][0]
+    # The page itself, as it is: the screenshot, its console and its network requests.
+    shot, net = tmp_path / "shot.png", tmp_path / "net.json"
+    done = chromium(tmp_path, page, f"--window-size={WIDTH},{found['height']}",
+                    f"--screenshot={shot}", f"--log-net-log={net}")
+    assert console_lines(done.stderr) == []
+    assert page_requests(net) == []
+    from matplotlib.image import imread
+
+    pixels = imread(shot)[..., :3].mean(axis=2)
+    for name, left, top, width, height in boxes:
+        assert width > 300 and height > 100, name
+        crop = pixels[int(top):int(top + height), int(left):int(left + width)]
+        assert crop.std() > 0.05 and (crop < 0.9).mean() > 0.01, name  # drawn, not blank
+    # The checks can fail: a page that fetches something and logs an error is caught.
+    bad = tmp_path / "bad.html"
+    bad.write_text("<!DOCTYPE html><p>x</p><img src='http://127.0.0.1:9/a.png'>"
+                   "<script>console.error('boom')</script>", encoding="utf-8")
+    caught = chromium(tmp_path, bad, f"--log-net-log={net}", "--dump-dom")
+    assert console_lines(caught.stderr) and page_requests(net) == ["http://127.0.0.1:9/a.png"]
+    assert time.monotonic() - started < 20
+    assert np.isfinite(pixels).all()
