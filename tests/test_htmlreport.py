@@ -255,3 +255,28 @@ def test_a_real_browser_draws_every_figure_without_errors_or_requests(made, tmp_
     assert console_lines(caught.stderr) and page_requests(net) == ["http://127.0.0.1:9/a.png"]
     assert time.monotonic() - started < 20
     assert np.isfinite(pixels).all()
+
+
+def test_the_verdict_follows_the_figures_of_the_file(made):
+    import dataclasses
+
+    from fieldcal.calibration import Calibration, ErrorSummary
+    from fieldcal.htmlreport import verdict
+
+    accel = Calibration.load(made["accel"][1]).accel
+    quality, cov = accel.quality, accel.quality.coverage
+    assert verdict(accel).level == "good"
+
+    def judged(**changes: object) -> tuple[str, str]:
+        found = verdict(dataclasses.replace(accel, quality=quality._replace(**changes)))
+        return found.level, found.words
+
+    assert judged(coverage=cov._replace(verdict="insufficient"))[0] == "bad"
+    assert judged(coverage=cov._replace(verdict="marginal"))[0] == "caution"
+    level, words = judged(residual=ErrorSummary(0.3, 1.0), cross_validated=ErrorSummary(0.3, 1))
+    assert level == "caution" and "motion or vibration" in words
+    # Held out 3x worse than fitted with 14 poses of 9 parameters is what noise gives (2.8x);
+    # 5x is not.
+    fitted = quality.residual
+    assert judged(cross_validated=ErrorSummary(2.8 * fitted.rms, 1.0))[0] == "good"
+    assert judged(cross_validated=ErrorSummary(5 * fitted.rms, 1.0))[0] == "caution"

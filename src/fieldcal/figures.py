@@ -111,21 +111,25 @@ def accel_norm_errors(run: AccelRun | PointRun, result: AccelResult) -> Figure:
     after = np.linalg.norm(result.apply(means), axis=1) - result.reference_norm
     before = run.before
     fig, (top, bottom) = _figure(2, 4.2, sharex=True)
+    shown = _thin(len(index), MAX_LINE_POINTS)
+    dense = _dense(len(index[shown]))
+    style = "o-" if len(index) <= 200 else "."
     if before is not None:
-        top.plot(index, before, "o-", color=BEFORE, ms=3, lw=0.8, label="before")
+        top.plot(index[shown], before[shown], style, color=BEFORE, ms=3, lw=0.8,
+                 label="before", rasterized=dense)
         top.axhline(0, color="black", lw=0.6)
         top.set_ylabel("before [m/s²]")
-        top.legend(loc="upper right", fontsize="small")
+        top.legend(loc="best", fontsize="small")
     else:
         why = run.scale.before_unavailable or "the raw unit has no nominal scale"
         top.text(0.5, 0.5, f"no 'before' figure: {why}", ha="center", va="center", wrap=True,
                  transform=top.transAxes, fontsize="small")
         top.set_yticks([])
-    style = "o-" if len(index) <= 200 else "."
-    bottom.plot(index, after, style, color=AFTER, ms=3, lw=0.8, label="after")
     if held_out is not None and np.isfinite(held_out).any():
-        bottom.plot(index, held_out, style, color=HELD_OUT, ms=3, lw=0.8, mfc="none",
-                    label="cross-validated (held out)")
+        bottom.plot(index[shown], held_out[shown], style, color=HELD_OUT, ms=3, lw=0.8,
+                    mfc="none", label="cross-validated (held out)", rasterized=dense)
+    bottom.plot(index[shown], after[shown], style, color=AFTER, ms=3 if dense else 3.5, lw=0.8,
+                label="after", rasterized=dense)
     if rejected is not None and len(rejected[0]):
         rows, values = rejected
         bottom.plot(rows, np.linalg.norm(result.apply(values), axis=1) - result.reference_norm,
@@ -133,7 +137,7 @@ def accel_norm_errors(run: AccelRun | PointRun, result: AccelResult) -> Figure:
     bottom.axhline(0, color="black", lw=0.6)
     bottom.set_ylabel("after [m/s²]")
     bottom.set_xlabel(noun)
-    bottom.legend(loc="upper right", fontsize="small", ncol=3)
+    bottom.legend(loc="best", fontsize="small", ncol=3)
     return fig
 
 
@@ -168,7 +172,7 @@ def accel_sphere(run: AccelRun | PointRun, result: AccelResult) -> Figure:
     if isinstance(run, AccelRun) and run.detection.rejected:
         raw_rejected = np.array([r.mean for r in run.detection.rejected])
     return _sphere_views(means, raw_rejected, result.matrix, result.offset,
-                         result.reference_norm, result.units, "m/s²")
+                         result.reference_norm, _unit(result.units), "m/s²")
 
 
 def mag_sphere(run: MagRun, result: MagResult) -> Figure:
@@ -179,6 +183,11 @@ def mag_sphere(run: MagRun, result: MagResult) -> Figure:
     return _sphere_views(raw[run.fit.kept], raw[~run.fit.kept], result.matrix, result.offset,
                          result.reference_norm, "raw" if result.units == "unknown"
                          else result.units, _field_unit(result))
+
+
+def _unit(name: str) -> str:
+    """A unit as people write it."""
+    return name.replace("^2", "²")
 
 
 def _field_unit(result: MagResult) -> str:
@@ -238,7 +247,9 @@ def accel_coverage(run: AccelRun | PointRun) -> Figure:
         if key is not None:
             advised[_short(key)] = CANONICAL[key]
     return _sphere_map(held, cov.centre.directions(unused) if len(unused) else unused,
-                       advised, "the device's 'up' (gravity reading) in its own axes")
+                       advised, "the device's 'up' (gravity reading) in its own axes",
+                       "rows" if isinstance(run, PointRun) else "poses held",
+                       "add poses here")
 
 
 def mag_coverage(run: MagRun) -> Figure:
@@ -249,7 +260,8 @@ def mag_coverage(run: MagRun) -> Figure:
     directions /= np.linalg.norm(directions, axis=1)[:, None]
     gaps = {gap.name: np.array(gap.direction) for gap in run.coverage.gaps}
     return _sphere_map(directions, np.empty((0, 3)), gaps,
-                       "the field's direction in the sensor's axes")
+                       "the field's direction in the sensor's axes", "samples",
+                       "no samples here")
 
 
 def _short(name: str) -> str:
@@ -263,7 +275,7 @@ def _lon_lat(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _sphere_map(held: np.ndarray, unused: np.ndarray, advised: dict[str, np.ndarray],
-                what: str) -> Figure:
+                what: str, held_label: str, advised_label: str) -> Figure:
     matplotlib_module()
     from matplotlib.figure import Figure  # noqa: PLC0415
 
@@ -276,14 +288,14 @@ def _sphere_map(held: np.ndarray, unused: np.ndarray, advised: dict[str, np.ndar
         ax.annotate(_short(name), (lon[0], lat[0]), fontsize=6, color="#666666",
                     xytext=(3, 3), textcoords="offset points")
     lon, lat = _lon_lat(held[_thin(len(held))])
-    ax.plot(lon, lat, ".", color=USED, ms=5, label="held", rasterized=_dense(len(lon)))
+    ax.plot(lon, lat, ".", color=USED, ms=5, label=held_label, rasterized=_dense(len(lon)))
     if len(unused):
         lon, lat = _lon_lat(unused)
         ax.plot(lon, lat, "x", color=REJECTED, ms=6, label="rejected")
     for index, (name, u) in enumerate(advised.items()):
         lon, lat = _lon_lat(u)
         ax.plot(lon, lat, "o", ms=14, mfc="none", mec=HELD_OUT, mew=2,
-                label="add poses here" if index == 0 else None)
+                label=advised_label if index == 0 else None)
         ax.annotate(name, (lon[0], lat[0]), fontsize=8, color=HELD_OUT, weight="bold",
                     xytext=(8, -10), textcoords="offset points")
     ax.set_xticks(np.radians(np.arange(-150, 181, 30)))
@@ -308,7 +320,7 @@ def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
     for axis in range(3):
         ax.plot(t[step], blocks.mean[step, axis], lw=0.7, color=("#1f77b4", "#2ca02c",
                                                                   "#9467bd")[axis],
-                label=f"{'xyz'[axis]} [{run.units}]")
+                label=f"{'xyz'[axis]} [{_unit(run.units)}]")
     top = float(np.max(blocks.mean)) if len(blocks.mean) else 1.0
     for index, pose in enumerate(run.poses):
         for start, end in pose.spans or ((pose.t_start, pose.t_end),):
@@ -337,9 +349,9 @@ def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
         handles.append(Patch(color=DROPPED, alpha=0.5, label="dropped (outlier)"))
     if gyro_run is not None and gyro_run.motions:
         handles.append(Patch(color=MOTION, label="gyro motion"))
-    ax.legend(handles=handles, fontsize="x-small", ncol=4, loc="lower right")
+    fig.legend(handles=handles, fontsize="x-small", ncol=4, loc="outside upper center")
     ax.set_xlabel("time [s]" if run.detection.timed else "sample")
-    ax.set_ylabel(f"raw accel [{run.units}]")
+    ax.set_ylabel(f"raw accel [{_unit(run.units)}]")
     return fig
 
 
@@ -411,12 +423,13 @@ def mag_dip(run: MagRun) -> Figure | None:
         return None
     dips = alignment.dip_deg + alignment.residuals_deg
     fig, ax = _figure(1, 2.8)
-    index = np.arange(len(dips))
+    index = np.arange(len(dips))[_thin(len(dips), MAX_LINE_POINTS)]
     ax.axhspan(alignment.dip_deg - alignment.dip_scatter_deg,
                alignment.dip_deg + alignment.dip_scatter_deg, color=AFTER, alpha=0.2, lw=0,
                label="mean ± scatter")
     ax.axhline(alignment.dip_deg, color=AFTER, lw=1)
-    ax.plot(index, dips, "o", color=USED, ms=3, label="each pair")
+    ax.plot(index, dips[index], "o" if len(index) <= 200 else ".", color=USED, ms=3,
+            label="each pair", rasterized=_dense(len(index)))
     ax.set_xlabel("accel–mag pair (a hold)")
     ax.set_ylabel("dip angle [°]")
     ax.legend(fontsize="small")

@@ -77,7 +77,9 @@ def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: s
     """
     spell = (lambda text: render(text, names)) if names is not None else render
     figures: dict[str, Figure] = {}
-    verdicts = [verdict(result) for result in calibration.sensors.values()]
+    noun = ("rows" if fitted is not None and isinstance(fitted.accel, PointRun)
+            else "poses" if fitted is not None else "poses (or rows)")
+    verdicts = [verdict(result, noun) for result in calibration.sensors.values()]
     parts = [_head(calibration, cal_name, log_name), _verdicts(verdicts, spell)]
     if fitted is None:
         parts.append(_section("Figures", "<p class='note'>" + _e(
@@ -107,10 +109,11 @@ def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: s
 
 
 # -- verdicts ----------------------------------------------------------------------------------
-def verdict(result: AccelResult | GyroResult | MagResult) -> Verdict:
-    """The judgement of one result from the figures the calibration file holds."""
+def verdict(result: AccelResult | GyroResult | MagResult, noun: str = "poses") -> Verdict:
+    """The judgement of one result from the figures the calibration file holds; ``noun``
+    names the accelerometer's observations (poses, or the rows of a point set)."""
     if isinstance(result, AccelResult):
-        return _accel_verdict(result)
+        return _accel_verdict(result, noun)
     if isinstance(result, GyroResult):
         return _gyro_verdict(result)
     return _mag_verdict(result)
@@ -138,7 +141,12 @@ def _fell(before: ErrorSummary | None, after: ErrorSummary | None, unit: str) ->
             f"({ratio:,.0f}x)")
 
 
-def _accel_verdict(result: AccelResult) -> Verdict:
+#: A norm error after calibration above this share of gravity (RMS) is not the sensor's: the
+#: device moved or vibrated in its poses (a good field calibration reaches about 0.1 %).
+LARGE_AFTER = 0.01
+
+
+def _accel_verdict(result: AccelResult, noun: str) -> Verdict:
     quality, cov = result.quality, result.quality.coverage
     advice = [*(cov.reasons if cov else ()), *(cov.advice if cov else ())]
     fitted, held = quality.residual, quality.cross_validated
@@ -149,23 +157,30 @@ def _accel_verdict(result: AccelResult) -> Verdict:
         return Verdict("accel", "bad", f"The poses cannot determine every parameter (coverage "
                        f"insufficient, cond(H) = {cov.condition_number:.3g}): the fit was "
                        f"forced. {figures}.", tuple(advice))
+    if fitted and fitted.rms > LARGE_AFTER * result.reference_norm:
+        advice.append(f"hold the device still in each orientation (the {noun} were not): on "
+                      "a steady surface, away from vibration, and record again")
+        return Verdict("accel", "caution", f"The norm error stays large after calibration "
+                       f"({100 * fitted.rms / result.reference_norm:.2g} % of gravity, RMS): "
+                       f"the readings hold motion or vibration, not only the sensor's "
+                       f"errors: {figures}.", tuple(advice))
     expected = _expected_ratio(cov.poses, result.kind.n_parameters) if cov else 1.0
     if fitted and held and held.rms > OVERFIT_MARGIN * expected * fitted.rms:
         advice.append("record again with more poses, each held still for longer: poses left "
                       "out are predicted worse than their noise explains")
-        return Verdict("accel", "caution", f"Held-out poses fit {held.rms / fitted.rms:.2g}x "
+        return Verdict("accel", "caution", f"Held-out {noun} fit {held.rms / fitted.rms:.2g}x "
                        f"worse than the fitted ones (noise alone gives about {expected:.2g}x): "
                        f"{figures}.", tuple(advice))
     if cov is not None and cov.verdict == "marginal":
         return Verdict("accel", "caution", f"The pose coverage is marginal (cond(H) = "
                        f"{cov.condition_number:.3g}): some parameters are less certain than "
                        f"a good set gives. {figures}.", tuple(advice))
-    if quality.inflated:
+    if quality.inflated and math.isfinite(quality.birge_ratio):
         advice.append(f"the poses disagree beyond their noise (Birge ratio "
                       f"{quality.birge_ratio:.2g}); the 1σ are scaled up to match: hold each "
                       "pose still, on a steady surface")
-    words = (f"Good coverage ({cov.poses} poses, cond(H) = {cov.condition_number:.3g}), and "
-             f"the fit predicts the poses it did not see as well as noise allows: {figures}."
+    words = (f"Good coverage ({cov.poses} {noun}, cond(H) = {cov.condition_number:.3g}), and "
+             f"the fit predicts the {noun} it did not see as well as noise allows: {figures}."
              if cov else f"{figures}.")
     return Verdict("accel", "good", words, tuple(advice))
 
@@ -195,7 +210,12 @@ def _mag_verdict(result: MagResult) -> Verdict:
         "" if quality.before is None else f" (before {100 * quality.before:.3g} %)")
     dip = ("" if quality.dip is None else
            f"; dip {quality.dip.angle_deg:.2f}° ± {quality.dip.scatter_deg:.2g}°")
-    advice = tuple(cov.advice)
+    advice = tuple(cov.advice) if cov.gaps else ()
+    if quality.cross_validated is not None and \
+            quality.cross_validated > OVERFIT_MARGIN * quality.spread:
+        return Verdict("mag", "caution", f"Samples held out fit worse than those fitted: "
+                       f"{spread}{dip}.", (*advice, "turn the device through more directions, "
+                                           "slowly, away from iron and motors"))
     if cov.verdict == "insufficient":
         return Verdict("mag", "bad", f"The samples cover {100 * cov.share:.0f} % of the "
                        f"sphere: too little (the fit was forced); {spread}.", advice)
@@ -331,8 +351,8 @@ def _mag(result: MagResult, fitted: Fitted | None, figures: dict[str, Figure],
                                 "The dip angle (between gravity and the field) at each pair "
                                 "of a still accelerometer and magnetometer reading: constant "
                                 "when both are calibrated and aligned."))
-    body.append(_list([spell(a) for a in quality.coverage.advice]) if quality.coverage.advice
-                else "")
+    if quality.coverage.gaps:
+        body.append(_list([spell(a) for a in quality.coverage.advice]))
     if quality.dropped:
         body.append(_list([f"dropped {d.interval[0]:g}–{d.interval[1]:g} "
                            f"{result.intervals_unit}: {spell(d.reason)}"
@@ -343,7 +363,8 @@ def _mag(result: MagResult, fitted: Fitted | None, figures: dict[str, Figure],
                                                         strict=True))]]
     unit = "unit norm" if result.calibrated_units == "1" else f"{result.reference_norm:.4g} µT"
     body.append("<h3>Parameters (± 1σ)</h3>" + _table(["", "x", "y", "z"], hard + matrix))
-    body.append(f"<p class='note'>calibrated = M (raw − b); b in {_e(result.units)}; the "
+    raw = "raw units (not stated)" if result.units == "unknown" else result.units
+    body.append(f"<p class='note'>calibrated = M (raw − b); b in {_e(raw)}; the "
                 f"calibrated field has {_e(unit)} ({_e(result.reference)}); M "
                 f"{'in the accelerometer frame' if result.aligned else 'symmetric'}.</p>")
     return _section("Magnetometer", "\n".join(body))
@@ -437,7 +458,8 @@ def _head(calibration: Calibration, cal_name: str, log_name: str | None) -> str:
     rows = [["calibration", cal_name], ["made from", calibration.source or "n/a"],
             ["made by", f"{calibration.software}, {calibration.created}"],
             ["log shown", log_name or "none (the calibration file only)"]]
-    return "<header><h1>Calibration report</h1>" + _table(["", ""], rows) + "</header>"
+    return (f"<header><h1>Calibration report: {_e(calibration.source or cal_name)}</h1>"
+            + _table(["", ""], rows) + "</header>")
 
 
 _CSS = """
