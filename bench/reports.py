@@ -81,7 +81,10 @@ def main() -> None:
              f"{commit}; Python {platform.python_version()}",
              "- command: `python3 bench/reports.py` (each: `fieldcal calibrate LOG --report "
              "NAME.html` with the options of bench/real_data.py, in a fresh process; the time "
-             "includes reading, fitting, drawing and writing)", "",
+             "includes reading, fitting, drawing and writing)",
+             "- data: unmodified files of ../shared/data (its README.md gives provenance and "
+             "licences: CK-Explorer Apache-2.0, imucal, QMC5883L and bazhin MIT); each page "
+             "names its source file", "",
              "| report | recording | status | time | size |", "|---|---|---|---|---|"]
     for name, what, relative, options in CASES:
         log = data / relative
