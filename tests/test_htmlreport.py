@@ -280,3 +280,15 @@ def test_the_verdict_follows_the_figures_of_the_file(made):
     fitted = quality.residual
     assert judged(cross_validated=ErrorSummary(2.8 * fitted.rms, 1.0))[0] == "good"
     assert judged(cross_validated=ErrorSummary(5 * fitted.rms, 1.0))[0] == "caution"
+
+
+def test_without_matplotlib_a_report_of_the_log_is_one_line_naming_the_extra(made, tmp_path,
+                                                                              capsys,
+                                                                              monkeypatch):
+    log, cal, _ = made["accel"]
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import fails
+    capsys.readouterr()
+    assert run(["report", str(cal), str(log), "-o", str(tmp_path / "r.html")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pip install 'fieldcal[report]'" in err[0]
+    assert run(["report", str(cal), "-o", str(tmp_path / "r.html"), "-q"]) == 0  # no figures

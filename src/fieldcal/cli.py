@@ -252,10 +252,10 @@ class _ReportOutputs:
 
 
 def _report_outputs(report_path: str | None, figures_dir: str | None, *inputs: Path,
-                    replace: bool = False) -> _ReportOutputs | None:
+                    replace: bool = False, drawn: bool = True) -> _ReportOutputs | None:
     """The report's outputs, refused before any work when they are inputs, lie in missing
     folders or would replace a file that is not an earlier report or figure (unless
-    ``replace``); matplotlib checked too (the report extra)."""
+    ``replace``); matplotlib checked too (the report extra) when figures are ``drawn``."""
     if report_path is None and figures_dir is None:
         return None
     from fieldcal import figures, htmlreport
@@ -273,7 +273,8 @@ def _report_outputs(report_path: str | None, figures_dir: str | None, *inputs: P
         for name in htmlreport.FIGURES:
             check_output(folder / f"{name}.png", *inputs)
             _refuse_replacing(folder / f"{name}.png", replace, figures.is_figure)
-    figures.matplotlib_module()
+    if drawn or folder is not None:
+        figures.matplotlib_module()
     return _ReportOutputs(report, folder)
 
 
@@ -488,7 +489,8 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
 
         check_new(target)
     outputs = _report_outputs(output, figures_dir, cal_path,
-                              *([log_path] if log_path is not None else []), replace=overwrite)
+                              *([log_path] if log_path is not None else []), replace=overwrite,
+                              drawn=log_path is not None)
     assert outputs is not None
     cal = Calibration.load(cal_path)
     done, without = None, ""
