@@ -351,6 +351,8 @@ class _Batch:
     up_before: np.ndarray  # (K, 3)
     up_after: np.ndarray   # (K, 3)
     raw_rotation: np.ndarray  # (K, 3) Σ linear: the integrated raw rate, raw·s
+    linear_parts: np.ndarray  # (3, K, L) linear, component by component (contiguous)
+    coning_parts: np.ndarray  # (3, K, L)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -380,26 +382,69 @@ def _batch(motions: Sequence[Motion], bias_raw: np.ndarray) -> _Batch:
     up_before = np.array([_check_up(m.up_before, "up_before") for m in motions]).reshape(-1, 3)
     up_after = np.array([_check_up(m.up_after, "up_after") for m in motions]).reshape(-1, 3)
     return _Batch(linear=linear, coning=coning, up_before=up_before, up_after=up_after,
-                  raw_rotation=linear.sum(axis=1))
+                  raw_rotation=linear.sum(axis=1),
+                  linear_parts=np.ascontiguousarray(np.moveaxis(linear, -1, 0)),
+                  coning_parts=np.ascontiguousarray(np.moveaxis(coning, -1, 0)))
+
+
+#: Largest step angle (rad) for the series of exp (its first omitted terms are below 1e-13).
+_SERIES_ANGLE = 0.2
+
+
+def _qexp_parts(tx: np.ndarray, ty: np.ndarray, tz: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The unit quaternion (w, x, y, z) of each rotation vector (tx, ty, tz), rad, component
+    by component (contiguous arrays of any one shape)."""
+    a2 = tx * tx + ty * ty + tz * tz
+    if float(a2.max(initial=0.0)) <= _SERIES_ANGLE**2:
+        # cos(a/2) and sin(a/2)/a to a^6: the steps are small, and sin, cos and sqrt cost.
+        w = 1.0 - a2 * (1 / 8 - a2 * (1 / 384 - a2 / 46080))
+        f = 0.5 - a2 * (1 / 48 - a2 * (1 / 3840 - a2 / 645120))
+    else:
+        angle = np.sqrt(a2)
+        safe = np.where(angle > 1e-4, angle, 1.0)
+        w = np.cos(angle / 2)
+        f = np.where(angle > 1e-4, np.sin(angle / 2) / safe, 0.5 - a2 / 48.0)
+    return w, f * tx, f * ty, f * tz
+
+
+def _compose_parts(q: tuple[np.ndarray, ...]) -> np.ndarray:
+    """Time-ordered product along the last axis of quaternion components (w, x, y, z), each
+    (..., L): the unit quaternions (..., 4)."""
+    w, x, y, z = q
+    while w.shape[-1] > 1:
+        if w.shape[-1] % 2:
+            pad = [(0, 0)] * (w.ndim - 1) + [(0, 1)]
+            w = np.pad(w, pad, constant_values=1.0)
+            x, y, z = (np.pad(v, pad) for v in (x, y, z))
+        pw, px, py, pz = w[..., 0::2], x[..., 0::2], y[..., 0::2], z[..., 0::2]
+        qw, qx, qy, qz = w[..., 1::2], x[..., 1::2], y[..., 1::2], z[..., 1::2]
+        w = pw * qw - px * qx - py * qy - pz * qz
+        x = pw * qx + px * qw + py * qz - pz * qy
+        y = pw * qy - px * qz + py * qw + pz * qx
+        z = pw * qz + px * qy - py * qx + pz * qw
+    out = np.stack([w[..., 0], x[..., 0], y[..., 0], z[..., 0]], axis=-1)
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 
 def _rotations(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
     """Integrated rotations (B, K, 3, 3) of every motion for each of B matrices M (B, 3, 3).
 
-    A few motions at a time: the work arrays stay under ``_GROUP_STEPS`` steps (over all B
-    matrices), however long the log.
+    One matrix at a time, a few motions at a time: the work arrays stay under
+    ``_GROUP_STEPS`` steps, however long the log.
     """
-    cofactor = _cofactor(matrices)
+    cofactor = _cofactor(matrices) / 12.0
     k, length = batch.linear.shape[:2]
-    group = max(1, _GROUP_STEPS // max(length * len(matrices), 1))
-    parts = []
-    for first in range(0, max(k, 1), group):
-        part = slice(first, first + group)
-        # θ = M·linear + cof(M)·coning/12 per step, (B, K, L, 3).
-        theta = (batch.linear[None, part] @ np.swapaxes(matrices, -1, -2)[:, None]
-                 + batch.coning[None, part] @ np.swapaxes(cofactor, -1, -2)[:, None] / 12.0)
-        parts.append(_compose(_qexp(theta)))
-    return _qmatrix(np.concatenate(parts, axis=1))
+    group = max(1, _GROUP_STEPS // max(length, 1))
+    out = np.empty((len(matrices), k, 4))
+    for b, (m, c) in enumerate(zip(matrices, cofactor, strict=True)):
+        for first in range(0, k, group):
+            part = slice(first, first + group)
+            lin, con = batch.linear_parts[:, part], batch.coning_parts[:, part]
+            # θ = M·linear + cof(M)·coning/12 per step, component by component.
+            theta = [m[i, 0] * lin[0] + m[i, 1] * lin[1] + m[i, 2] * lin[2]
+                     + c[i, 0] * con[0] + c[i, 1] * con[1] + c[i, 2] * con[2] for i in range(3)]
+            out[b, first:first + group] = _compose_parts(_qexp_parts(*theta))
+    return _qmatrix(out)
 
 
 def _residuals(batch: _Batch, matrices: np.ndarray) -> np.ndarray:

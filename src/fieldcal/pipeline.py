@@ -83,9 +83,9 @@ class Reduced(NamedTuple):
     primary: str = "accel"  #: the triad whose statistics the blocks keep (``Blocks.mean``)
     #: The stamps come in bursts: a sample's time is ``index / rate_hz`` from the first.
     uniform_time: bool = False
-    #: The recording's samples when they fit in one chunk: a later pass (the gyro's motions)
-    #: need not read them again. Memory stays one chunk.
-    only_chunk: Chunk | None = None
+    #: The samples around the log's motions, kept as it streamed (a gyro log): the gyro's
+    #: pass reads them instead of the log when they cover its motion windows.
+    kept: KeptSamples | None = None
 
     @property
     def timed(self) -> bool:
@@ -113,19 +113,136 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     if recording.time == "column":
         rate, bursty = _rate_from_stamps(first.t, recording.source)
     accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings))
-    only_chunk: Chunk | None = first
+    keeper = None
+    if rate is not None and not per_sample and {"accel", "gyro"} <= set(recording.triads):
+        margin_s = settings.window_s / 2 + settings.settle_s + KEEP_MARGIN_S
+        keeper = _SampleKeeper(accumulator.length, math.ceil(margin_s * rate / accumulator.length),
+                               rate_hz=rate if bursty else None)
     for chunk in itertools.chain([first], chunks):
-        if chunk is not first:
-            only_chunk = None
         # Raw gyro: the detector recognises its unit and gates on it.
         accumulator.feed(chunk.t, chunk.triads[primary],
                          {name: values for name, values in chunk.triads.items()
                           if name != primary})
+        if keeper is not None:
+            keeper.feed(chunk)
     blocks = accumulator.finish()
     _check_signal(blocks, recording.source, primary)
     return Reduced(blocks=blocks, rate_hz=rate, source=recording.source,
                    gyro_units=recording.units.get("gyro", "auto"), primary=primary,
-                   uniform_time=bursty, only_chunk=only_chunk)
+                   uniform_time=bursty, kept=None if keeper is None else keeper.finish())
+
+
+#: Seconds kept on each side of a moving block beyond the detector's half window and settling
+#: time (a still span starts no nearer a motion), so that a motion window is kept whole.
+KEEP_MARGIN_S = 0.25
+#: A block moves when the range of its accelerometer or gyro readings exceeds this many times
+#: the median block's (the holds': they fill most of a calibration log).
+KEEP_RANGE_RATIO = 4.0
+#: Rows read before the still blocks among them are dropped, and the most rows kept around the
+#: motions (7 float64 columns: 56 MB); a log that moves more is read again for its motions.
+KEEP_PRUNE_ROWS, KEEP_MAX_ROWS = 200_000, 1_000_000
+
+
+class KeptSamples(NamedTuple):
+    """The samples a streamed gyro log kept around its motions, for the gyro's pass."""
+
+    pieces: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]  #: (t, gyro, accel) runs
+    dropped: np.ndarray  #: (D, 2) first and last time of each run of rows not kept
+    complete: bool  #: False when the motions outgrew KEEP_MAX_ROWS: nothing was kept
+
+    def cover(self, windows: list[tuple[float, float]]) -> bool:
+        """Every row of every window (start, end time) is kept."""
+        if not self.complete:
+            return False
+        return not any(np.any((self.dropped[:, 0] <= end) & (self.dropped[:, 1] >= start))
+                       for start, end in windows)
+
+
+class _SampleKeeper:
+    """Keep the rows of a streamed log near blocks that move, drop the holds' rows.
+
+    Blocks are the accumulator's (``length`` rows from row 0). A block moves when its
+    accelerometer or gyro range is over KEEP_RANGE_RATIO times the median so far; a block is
+    kept when one within ``margin`` blocks moves. Which blocks moved is only a guess at the
+    detector's verdict: :meth:`KeptSamples.cover` checks the guess against the motion windows.
+    ``rate_hz`` (bursty stamps) times the rows as ``index / rate`` from the first stamp, as the
+    gyro's pass does.
+    """
+
+    def __init__(self, length: int, margin: int, *, rate_hz: float | None) -> None:
+        self.length, self.margin, self.rate_hz = length, margin, rate_hz
+        self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._pending_rows = 0
+        self._first_block = 0  # index of the first pending block (rows are whole blocks)
+        self._moving: list[np.ndarray] = []  # per block, from block 0
+        self._ranges: list[np.ndarray] = []  # (B, 2) accel and gyro range per block
+        self._kept: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._kept_rows = 0
+        self._dropped: list[tuple[float, float]] = []
+        self._first_t: float | None = None
+        self._row = 0
+        self._complete = True
+
+    def feed(self, chunk: Chunk) -> None:
+        t = chunk.t
+        if not len(t) or not self._complete:
+            return
+        if self._first_t is None:
+            self._first_t = float(t[0])
+        if self.rate_hz is not None:
+            t = self._first_t + (self._row + np.arange(len(t))) / self.rate_hz
+        self._row += len(t)
+        self._pending.append((t, chunk.triads["gyro"], chunk.triads["accel"]))
+        self._pending_rows += len(t)
+        if self._pending_rows >= KEEP_PRUNE_ROWS:
+            self._prune(final=False)
+
+    def _prune(self, *, final: bool) -> None:
+        t, gyro_raw, acc = (np.concatenate([p[i] for p in self._pending]) for i in range(3))
+        length = self.length
+        whole = len(t) if final else (len(t) // length) * length
+        # Range per block: (B, L, 3) reductions of the whole blocks, then the short last one.
+        edges = np.arange(0, whole, length)
+        ranges = np.column_stack([(np.maximum.reduceat(v[:whole], edges, axis=0)
+                                   - np.minimum.reduceat(v[:whole], edges, axis=0)).max(axis=1)
+                                  for v in (acc, gyro_raw)]) if whole else np.empty((0, 2))
+        self._ranges.append(ranges)
+        floor = np.median(np.concatenate(self._ranges), axis=0)
+        self._moving.append(np.any(ranges > KEEP_RANGE_RATIO * floor, axis=1))
+        moving = np.concatenate(self._moving)
+        # A block is decided once the blocks within the margin after it are known.
+        first = self._first_block
+        decided = len(moving) if final else max(first, len(moving) - self.margin)
+        spread = np.convolve(moving.astype(np.int64), np.ones(2 * self.margin + 1, np.int64),
+                             mode="same")[first:decided] > 0
+        edges_kept = np.diff(np.concatenate([[0], spread.astype(np.int8), [0]]))
+        starts, stops = np.flatnonzero(edges_kept == 1), np.flatnonzero(edges_kept == -1)
+        for a, b in zip(starts.tolist(), stops.tolist(), strict=True):
+            lo, hi = a * length, min(b * length, len(t))
+            self._kept.append((t[lo:hi].copy(), gyro_raw[lo:hi].copy(), acc[lo:hi].copy()))
+            self._kept_rows += hi - lo
+        gaps = np.concatenate([[0], stops]), np.concatenate([starts, [len(spread)]])
+        for a, b in zip(*(g.tolist() for g in gaps), strict=True):
+            lo, hi = a * length, min(b * length, len(t))
+            if hi > lo:
+                self._dropped.append((float(t[lo:hi].min()), float(t[lo:hi].max())))
+        rest = (decided - first) * length
+        self._pending = [(t[rest:].copy(), gyro_raw[rest:].copy(), acc[rest:].copy())]
+        self._pending_rows = len(t) - rest
+        self._first_block = decided
+        # The undecided blocks are ranged again with the next rows.
+        self._ranges[-1] = ranges[:decided - first]
+        self._moving[-1] = self._moving[-1][:decided - first]
+        if self._kept_rows > KEEP_MAX_ROWS:
+            self._complete = False
+            self._pending, self._kept = [], []
+
+    def finish(self) -> KeptSamples:
+        if self._complete and self._pending_rows:
+            self._prune(final=True)
+        return KeptSamples(pieces=tuple(self._kept) if self._complete else (),
+                           dropped=np.array(self._dropped).reshape(-1, 2),
+                           complete=self._complete)
 
 
 def _rate_from_stamps(t: np.ndarray, name: str) -> tuple[float, bool]:
@@ -790,7 +907,8 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
                     reduced: Reduced) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Time, raw gyro and raw accel of the samples in each window, in order, each as soon as
-    the streamed recording has passed its end (windows sorted and disjoint).
+    the streamed recording has passed its end (windows sorted and disjoint): from the samples
+    :func:`reduce` kept when they cover the windows, else from a second read.
 
     Bursty stamps (several samples share one) are replaced by ``index / rate``: integration
     needs each sample's own time.
@@ -808,13 +926,21 @@ def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
         return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
                 np.concatenate([p[2] for p in parts]))
 
-    for chunk in [reduced.only_chunk] if reduced.only_chunk is not None else recording.chunks():
-        t = chunk.t
-        if row == 0 and len(t):
-            first_t = float(t[0])
-        if reduced.uniform_time:
-            t = first_t + (row + np.arange(len(t))) / reduced.rate_hz
-        row += len(t)
+    # The samples kept in the first pass when they hold every window (timed already), else a
+    # second read of the log.
+    kept = reduced.kept is not None and reduced.kept.cover(windows)
+    pieces: Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    if reduced.kept is not None and kept:
+        pieces = iter(reduced.kept.pieces)
+    else:
+        pieces = ((c.t, c.triads["gyro"], c.triads["accel"]) for c in recording.chunks())
+    for t, gyro_raw, acc in pieces:
+        if not kept:
+            if row == 0 and len(t):
+                first_t = float(t[0])
+            if reduced.uniform_time:
+                t = first_t + (row + np.arange(len(t))) / reduced.rate_hz
+            row += len(t)
         if not len(t):
             continue
         first = int(np.searchsorted(ends, t[0], side="left"))
@@ -823,8 +949,7 @@ def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
             lo = int(np.searchsorted(t, starts[k], side="left"))
             hi = int(np.searchsorted(t, ends[k], side="right"))
             if hi > lo:
-                open_pieces.setdefault(k, []).append((t[lo:hi], chunk.triads["gyro"][lo:hi],
-                                                      chunk.triads["accel"][lo:hi]))
+                open_pieces.setdefault(k, []).append((t[lo:hi], gyro_raw[lo:hi], acc[lo:hi]))
         while done < len(windows) and ends[done] < t[-1]:
             yield joined(done)
             done += 1
