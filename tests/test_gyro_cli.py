@@ -7,7 +7,9 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 
+from fieldcal.calibration import Calibration
 from fieldcal.cli import run
 
 
@@ -41,6 +43,7 @@ def test_an_accel_and_gyro_log_calibrates_both(tmp_path, capsys):
     assert np.allclose(gyro["correction"]["offset"], truth["gyro"]["correction"]["offset"],
                        rtol=0, atol=0.5)  # counts
     assert gyro["quality"]["rotation"]["fitted_deg"]["rms"] < 0.1
+    assert gyro["quality"]["rate_table"] is None  # from the motions, not a rate table
     # apply writes the gyro in rad/s: the still samples of the log read the Earth rate, about 0
     corrected = tmp_path / "corrected.csv"
     assert run(["apply", str(log.with_suffix(".cal.json")), str(log), "-o", str(corrected)]) == 0
@@ -205,6 +208,27 @@ def test_a_rate_table_calibrates_the_gyro_from_its_rate_norm(tmp_path, capsys):
     # The file's M maps the raw gyro of a pose to the table rate along its 'up'.
     m = np.array(gyro["correction"]["matrix"])
     assert np.allclose(m @ d, np.eye(3), atol=1e-4)
+    # What a user needs to trust it: the norm fit judged, fitted and on held-out attitudes,
+    # against what the noise predicted.
+    table = gyro["quality"]["rate_table"]
+    assert table["rate_deg_s"] == 20.0 and table["poses"] == 14
+    assert table["samples"] > 14 * 15 * 50  # ~18 s of still samples at 50 Hz per attitude
+    reference = table["reference_rad_s"]
+    assert abs(reference - math.radians(20.0)) < 2 * EARTH_RATE_RAD_S  # plus the vertical
+    fitted, held_out = table["norm_error_rad_s"]["fitted"], table["norm_error_rad_s"][
+        "cross_validated"]
+    # 2e-4 rad/s per sample over ~900 samples: each attitude's mean to ~7e-6 rad/s.
+    assert 1e-6 < fitted["rms"] < 2e-5 and fitted["rms"] <= held_out["rms"] < 4e-5
+    assert table["spread"]["fitted"] == pytest.approx(fitted["rms"] / reference)
+    assert table["spread"]["cross_validated"] == pytest.approx(held_out["rms"] / reference)
+    assert table["frame_error_deg"]["max_abs"] < 0.03 and 0.3 < table["birge_ratio"] < 3
+    predicted = np.array(table["predicted"]["scale_sigma"])
+    assert np.all(predicted < 1e-4) and table["predicted"]["noise_to_rate"] < 1e-3
+    # The noise explains the norm errors: the reported 1σ is the predicted one.
+    assert not table["inflated"] and np.allclose(scale_sigma / scale, predicted, rtol=0.05)
+    loaded = Calibration.load(log.with_suffix(".cal.json")).sensors["gyro"]
+    assert loaded.rate_table is not None and loaded.rate_table.poses == 14
+    assert loaded.rate_table.to_dict() == table
     assert "encountered" not in err  # no numpy warning leaks out
     # The same table in offset-binary counts (no nominal unit): the same scale, in counts.
     data = np.loadtxt(log, delimiter=",", skiprows=1)

@@ -291,6 +291,69 @@ class RotationQuality(NamedTuple):
                                skipped=int(data.get("skipped", 0)))
 
 
+class RateTableQuality(NamedTuple):
+    """What judges a rate-table gyro calibration: the rate-norm fit of its static attitudes
+    (``fieldcal.gyro.fit_rate_table``)."""
+
+    rate_deg_s: float  #: the table's rate as given, signed about 'up'
+    reference_rad_s: float  #: the norm fitted to: the table's rate, plus Earth's if placed
+    poses: int  #: static attitudes fitted
+    samples: int  #: still samples averaged into them
+    norm_error: ErrorSummary  #: calibrated rate norm minus the reference, rad/s, fitted
+    norm_error_cross_validated: ErrorSummary | None  #: each attitude left out of the fit
+    frame_error_deg: ErrorSummary  #: angle between a pose's calibrated rate and 'up', degrees
+    birge_ratio: float  #: √(χ²/dof); ≈ 1 when the poses' noise explains the norm errors
+    inflated: bool  #: the uncertainties were scaled up by the Birge ratio
+    #: (3,) relative scale 1σ predicted from the poses' noise (inf: not determined; null in
+    #: the file)
+    predicted_scale_sigma: np.ndarray
+    noise_to_rate: float  #: median pose 1σ over the reference: ≲ 0.01 works, ≳ 0.1 does not
+
+    @property
+    def spread(self) -> float:
+        """RMS norm error over the reference (relative; the accelerometer's norm spread)."""
+        return self.norm_error.rms / self.reference_rad_s
+
+    @property
+    def spread_cross_validated(self) -> float | None:
+        cv = self.norm_error_cross_validated
+        return None if cv is None else cv.rms / self.reference_rad_s
+
+    def to_dict(self) -> dict[str, Any]:
+        cv = self.norm_error_cross_validated
+        return {"rate_deg_s": self.rate_deg_s, "reference_rad_s": self.reference_rad_s,
+                "poses": self.poses, "samples": self.samples,
+                "norm_error_rad_s": {"fitted": self.norm_error.to_dict(),
+                                     "cross_validated": None if cv is None else cv.to_dict()},
+                "spread": {"fitted": self.spread,
+                           "cross_validated": self.spread_cross_validated},
+                "frame_error_deg": self.frame_error_deg.to_dict(),
+                "birge_ratio": self.birge_ratio, "inflated": self.inflated,
+                "predicted": {"scale_sigma": (self.predicted_scale_sigma.tolist()
+                                              if np.all(np.isfinite(self.predicted_scale_sigma))
+                                              else None),
+                              "noise_to_rate": self.noise_to_rate}}
+
+    @staticmethod
+    def from_dict(data: Mapping[str, Any] | None) -> RateTableQuality | None:
+        if data is None:
+            return None
+        norm = data["norm_error_rad_s"]
+        fitted = ErrorSummary.from_dict(norm["fitted"])
+        frame = ErrorSummary.from_dict(data["frame_error_deg"])
+        assert fitted is not None and frame is not None
+        return RateTableQuality(
+            rate_deg_s=float(data["rate_deg_s"]),
+            reference_rad_s=float(data["reference_rad_s"]), poses=int(data["poses"]),
+            samples=int(data["samples"]), norm_error=fitted,
+            norm_error_cross_validated=ErrorSummary.from_dict(norm.get("cross_validated")),
+            frame_error_deg=frame, birge_ratio=float(data["birge_ratio"]),
+            inflated=bool(data["inflated"]),
+            predicted_scale_sigma=np.array(data["predicted"]["scale_sigma"] or [math.inf] * 3,
+                                           dtype=float),
+            noise_to_rate=float(data["predicted"]["noise_to_rate"]))
+
+
 #: Names of the six gyro misalignment terms C_ij = D_ij / D_ii.
 MISALIGNMENT_TERMS = ("xy", "xz", "yx", "yz", "zx", "zy")
 
@@ -317,6 +380,9 @@ class GyroResult:
     correction_covariance : ndarray, shape (9, 9)
         Of M's entries, row-major.
     rotation : RotationQuality
+        From the motions (empty on a rate table).
+    rate_table : RateTableQuality or None
+        On a rate table (``--rate-table``): the norm fit of its attitudes; None otherwise.
     """
 
     SENSOR = "gyro"
@@ -331,6 +397,7 @@ class GyroResult:
     bias_sigma: np.ndarray
     correction_covariance: np.ndarray
     rotation: RotationQuality
+    rate_table: RateTableQuality | None = None
 
     @property
     def matrix(self) -> np.ndarray:
@@ -354,7 +421,9 @@ class GyroResult:
                                                      self.misalignment_sigma.tolist(),
                                                      strict=True)),
                             "correction_covariance": self.correction_covariance.tolist()},
-            "quality": {"rotation": self.rotation.to_dict()},
+            "quality": {"rotation": self.rotation.to_dict(),
+                        "rate_table": (None if self.rate_table is None
+                                       else self.rate_table.to_dict())},
         }
 
     @staticmethod
@@ -386,7 +455,8 @@ class GyroResult:
             bias_sigma=np.array(uncertainty.get("bias", np.zeros(3)), dtype=float),
             correction_covariance=np.array(uncertainty.get("correction_covariance")
                                            or np.zeros((9, 9)), dtype=float),
-            rotation=RotationQuality.from_dict(data.get("quality", {}).get("rotation", {})))
+            rotation=RotationQuality.from_dict(data.get("quality", {}).get("rotation", {})),
+            rate_table=RateTableQuality.from_dict(data.get("quality", {}).get("rate_table")))
 
 
 class MagCoverage(NamedTuple):

@@ -35,6 +35,7 @@ from fieldcal.calibration import (
     MagCoverage,
     MagQuality,
     MagResult,
+    RateTableQuality,
     RotationQuality,
 )
 from fieldcal.errors import (
@@ -772,6 +773,7 @@ class GyroRun(NamedTuple):
     #: (``table``), not the motions (none are read).
     rate_table_rad_s: float | None = None
     table: gyro.RateTableFit | None = None
+    hold_samples: tuple[int, ...] = ()  #: each pose's still samples behind ``holds``
 
 
 #: A time step this many times the typical one is a gap: a motion over it is not integrated.
@@ -797,8 +799,10 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
     blocks = reduced.blocks
     gyro_means = blocks.means["gyro"]
     # Only the still spans of a pose: a knock between two spans is no part of the hold.
-    holds = [gyro_means[np.any([(blocks.t_start >= a) & (blocks.t_end <= b) for a, b in p.spans],
-                               axis=0)] for p in run.poses]
+    still = [np.any([(blocks.t_start >= a) & (blocks.t_end <= b) for a, b in p.spans], axis=0)
+             for p in run.poses]
+    holds = [gyro_means[mask] for mask in still]
+    hold_samples = tuple(int(blocks.n[mask].sum()) for mask in still)
     model = run.calibration.model
     ups = [_unit(model.apply(p.mean)) for p in run.poses]
     units = run.detection.gyro_units or "unknown"
@@ -809,7 +813,7 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
         return GyroRun(motions=(), bias=unknown, observability=gyro.assess([], unknown.bias),
                        units=units, skipped=(), source=recording.source, holds=tuple(holds),
                        ups=np.array(ups), latitude_deg=latitude_deg,
-                       rate_table_rad_s=float(rate_table_rad_s))
+                       rate_table_rad_s=float(rate_table_rad_s), hold_samples=hold_samples)
     bias = gyro.still_bias([h for h in holds if len(h)])
     windows = [(a.spans[-1][1], b.spans[0][0]) for a, b in zip(run.poses, run.poses[1:],
                                                                  strict=False)]
@@ -848,7 +852,7 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
     return GyroRun(motions=tuple(motions), bias=bias,
                    observability=gyro.assess(motions, bias.bias), units=units,
                    skipped=tuple(skipped), source=recording.source, holds=tuple(holds),
-                   ups=np.array(ups), latitude_deg=latitude_deg)
+                   ups=np.array(ups), latitude_deg=latitude_deg, hold_samples=hold_samples)
 
 
 #: A motion starts and ends where its rate crosses this share of its peak (or six times the
@@ -1064,13 +1068,28 @@ def gyro_result(run: GyroRun) -> GyroResult:
     """The gyroscope result of a fitted gyro run."""
     table = run.table
     if table is not None:
-        # No motions: the rotation block stays empty (the norm residuals are in ``table``).
+        # No motions: the rotation block stays empty, the rate-norm fit judges the result.
+        norm = table.norm_fit
+        norm_error = ErrorSummary.of(norm.residual_rad_s)
+        frame_error = ErrorSummary.of(np.degrees(table.frame_residual_rad))
+        assert norm_error is not None and frame_error is not None and run.rate_table_rad_s
+        quality = RateTableQuality(
+            rate_deg_s=math.degrees(run.rate_table_rad_s),
+            reference_rad_s=norm.reference_rate_rad_s, poses=len(norm.residual_rad_s),
+            samples=sum(n for h, n in zip(run.holds, run.hold_samples, strict=True)
+                        if len(h) >= 2),
+            norm_error=norm_error,
+            norm_error_cross_validated=ErrorSummary.of(norm.cross_validated_rad_s),
+            frame_error_deg=frame_error, birge_ratio=norm.birge_ratio,
+            inflated=norm.inflated, predicted_scale_sigma=norm.prediction.scale_sigma,
+            noise_to_rate=norm.prediction.noise_to_rate)
         return GyroResult(
             correction=table.correction, offset=table.offset, units=run.units,
             scale=table.scale, scale_sigma=table.scale_sigma,
             misalignment=table.misalignment, misalignment_sigma=table.misalignment_sigma,
             bias_sigma=table.bias_sigma, correction_covariance=table.correction_covariance,
-            rotation=RotationQuality(fitted=None, cross_validated=None, motions=0))
+            rotation=RotationQuality(fitted=None, cross_validated=None, motions=0),
+            rate_table=quality)
     fit = run.fit
     if fit is None:
         raise ValueError("The gyro run has not been fitted (fit_gyro).")

@@ -61,7 +61,7 @@ def validate_https___fieldcal_org_schema_calibration_1_json(data, custom_formats
                 if 'gyro' in data__sensors_keys:
                     data__sensors_keys.remove('gyro')
                     data__sensors__gyro = data__sensors['gyro']
-                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_triad(data__sensors__gyro, custom_formats, (name_prefix or 'data') + '.sensors.gyro')
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_gyro(data__sensors__gyro, custom_formats, (name_prefix or 'data') + '.sensors.gyro')
                 if 'mag' in data__sensors_keys:
                     data__sensors_keys.remove('mag')
                     data__sensors__mag = data__sensors['mag']
@@ -381,7 +381,7 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_correct
             validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data__offset, custom_formats, (name_prefix or 'data') + '.offset')
     return data
 
-def validate_https___fieldcal_org_schema_calibration_1_json__definitions_triad(data, custom_formats={}, name_prefix=None):
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_gyro(data, custom_formats={}, name_prefix=None):
     if not isinstance(data, dict):
         raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be object', value=data, name='' + (name_prefix or 'data') + '', rule='type')
     data_is_dict = isinstance(data, dict)
@@ -394,6 +394,277 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_triad(d
             data_keys.remove('correction')
             data__correction = data['correction']
             validate_https___fieldcal_org_schema_calibration_1_json__definitions_correction(data__correction, custom_formats, (name_prefix or 'data') + '.correction')
+        if 'quality' in data_keys:
+            data_keys.remove('quality')
+            data__quality = data['quality']
+            if not isinstance(data__quality, dict):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality must be object', value=data__quality, name='' + (name_prefix or 'data') + '.quality', rule='type')
+            data__quality_is_dict = isinstance(data__quality, dict)
+            if data__quality_is_dict:
+                data__quality_keys = set(data__quality.keys())
+                if 'rotation' in data__quality_keys:
+                    data__quality_keys.remove('rotation')
+                    data__quality__rotation = data__quality['rotation']
+                    if not isinstance(data__quality__rotation, dict):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rotation must be object', value=data__quality__rotation, name='' + (name_prefix or 'data') + '.quality.rotation', rule='type')
+                    data__quality__rotation_is_dict = isinstance(data__quality__rotation, dict)
+                    if data__quality__rotation_is_dict:
+                        data__quality__rotation__missing_keys = set(['fitted_deg', 'cross_validated_deg', 'motions']) - data__quality__rotation.keys()
+                        if data__quality__rotation__missing_keys:
+                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rotation must contain ' + (str(sorted(data__quality__rotation__missing_keys)) + ' properties'), value=data__quality__rotation, name='' + (name_prefix or 'data') + '.quality.rotation', rule='required')
+                        data__quality__rotation_keys = set(data__quality__rotation.keys())
+                        if 'fitted_deg' in data__quality__rotation_keys:
+                            data__quality__rotation_keys.remove('fitted_deg')
+                            data__quality__rotation__fitteddeg = data__quality__rotation['fitted_deg']
+                            data__quality__rotation__fitteddeg_one_of_count2 = 0
+                            if data__quality__rotation__fitteddeg_one_of_count2 < 2:
+                                try:
+                                    if not isinstance(data__quality__rotation__fitteddeg, NoneType):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rotation.fitted_deg must be null', value=data__quality__rotation__fitteddeg, name='' + (name_prefix or 'data') + '.quality.rotation.fitted_deg', rule='type')
+                                    data__quality__rotation__fitteddeg_one_of_count2 += 1
+                                except (JsonSchemaValueException, JsonSchemaValuesException):
+                                    pass
+                            if data__quality__rotation__fitteddeg_one_of_count2 < 2:
+                                try:
+                                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(data__quality__rotation__fitteddeg, custom_formats, (name_prefix or 'data') + '.quality.rotation.fitted_deg')
+                                    data__quality__rotation__fitteddeg_one_of_count2 += 1
+                                except (JsonSchemaValueException, JsonSchemaValuesException):
+                                    pass
+                            if data__quality__rotation__fitteddeg_one_of_count2 != 1:
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rotation.fitted_deg must be valid exactly by one definition' + (' (' + str(data__quality__rotation__fitteddeg_one_of_count2) + ' matches found)'), value=data__quality__rotation__fitteddeg, name='' + (name_prefix or 'data') + '.quality.rotation.fitted_deg', rule='oneOf')
+                        if 'cross_validated_deg' in data__quality__rotation_keys:
+                            data__quality__rotation_keys.remove('cross_validated_deg')
+                            data__quality__rotation__crossvalidateddeg = data__quality__rotation['cross_validated_deg']
+                            data__quality__rotation__crossvalidateddeg_one_of_count3 = 0
+                            if data__quality__rotation__crossvalidateddeg_one_of_count3 < 2:
+                                try:
+                                    if not isinstance(data__quality__rotation__crossvalidateddeg, NoneType):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rotation.cross_validated_deg must be null', value=data__quality__rotation__crossvalidateddeg, name='' + (name_prefix or 'data') + '.quality.rotation.cross_validated_deg', rule='type')
+                                    data__quality__rotation__crossvalidateddeg_one_of_count3 += 1
+                                except (JsonSchemaValueException, JsonSchemaValuesException):
+                                    pass
+                            if data__quality__rotation__crossvalidateddeg_one_of_count3 < 2:
+                                try:
+                                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(data__quality__rotation__crossvalidateddeg, custom_formats, (name_prefix or 'data') + '.quality.rotation.cross_validated_deg')
+                                    data__quality__rotation__crossvalidateddeg_one_of_count3 += 1
+                                except (JsonSchemaValueException, JsonSchemaValuesException):
+                                    pass
+                            if data__quality__rotation__crossvalidateddeg_one_of_count3 != 1:
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rotation.cross_validated_deg must be valid exactly by one definition' + (' (' + str(data__quality__rotation__crossvalidateddeg_one_of_count3) + ' matches found)'), value=data__quality__rotation__crossvalidateddeg, name='' + (name_prefix or 'data') + '.quality.rotation.cross_validated_deg', rule='oneOf')
+                        if 'motions' in data__quality__rotation_keys:
+                            data__quality__rotation_keys.remove('motions')
+                            data__quality__rotation__motions = data__quality__rotation['motions']
+                            if not isinstance(data__quality__rotation__motions, int) and (not (isinstance(data__quality__rotation__motions, float) and data__quality__rotation__motions.is_integer())) or isinstance(data__quality__rotation__motions, bool):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rotation.motions must be integer', value=data__quality__rotation__motions, name='' + (name_prefix or 'data') + '.quality.rotation.motions', rule='type')
+                            if isinstance(data__quality__rotation__motions, (int, float, Decimal)) and (not isinstance(data__quality__rotation__motions, bool)):
+                                if data__quality__rotation__motions < 0:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rotation.motions must be bigger than or equal to 0', value=data__quality__rotation__motions, name='' + (name_prefix or 'data') + '.quality.rotation.motions', rule='minimum')
+                        if 'skipped' in data__quality__rotation_keys:
+                            data__quality__rotation_keys.remove('skipped')
+                            data__quality__rotation__skipped = data__quality__rotation['skipped']
+                            if not isinstance(data__quality__rotation__skipped, int) and (not (isinstance(data__quality__rotation__skipped, float) and data__quality__rotation__skipped.is_integer())) or isinstance(data__quality__rotation__skipped, bool):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rotation.skipped must be integer', value=data__quality__rotation__skipped, name='' + (name_prefix or 'data') + '.quality.rotation.skipped', rule='type')
+                            if isinstance(data__quality__rotation__skipped, (int, float, Decimal)) and (not isinstance(data__quality__rotation__skipped, bool)):
+                                if data__quality__rotation__skipped < 0:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rotation.skipped must be bigger than or equal to 0', value=data__quality__rotation__skipped, name='' + (name_prefix or 'data') + '.quality.rotation.skipped', rule='minimum')
+                if 'rate_table' in data__quality_keys:
+                    data__quality_keys.remove('rate_table')
+                    data__quality__ratetable = data__quality['rate_table']
+                    data__quality__ratetable_one_of_count4 = 0
+                    if data__quality__ratetable_one_of_count4 < 2:
+                        try:
+                            if not isinstance(data__quality__ratetable, NoneType):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table must be null', value=data__quality__ratetable, name='' + (name_prefix or 'data') + '.quality.rate_table', rule='type')
+                            data__quality__ratetable_one_of_count4 += 1
+                        except (JsonSchemaValueException, JsonSchemaValuesException):
+                            pass
+                    if data__quality__ratetable_one_of_count4 < 2:
+                        try:
+                            if not isinstance(data__quality__ratetable, dict):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table must be object', value=data__quality__ratetable, name='' + (name_prefix or 'data') + '.quality.rate_table', rule='type')
+                            data__quality__ratetable_is_dict = isinstance(data__quality__ratetable, dict)
+                            if data__quality__ratetable_is_dict:
+                                data__quality__ratetable__missing_keys = set(['rate_deg_s', 'reference_rad_s', 'poses', 'samples', 'norm_error_rad_s', 'spread', 'frame_error_deg', 'birge_ratio', 'inflated', 'predicted']) - data__quality__ratetable.keys()
+                                if data__quality__ratetable__missing_keys:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table must contain ' + (str(sorted(data__quality__ratetable__missing_keys)) + ' properties'), value=data__quality__ratetable, name='' + (name_prefix or 'data') + '.quality.rate_table', rule='required')
+                                data__quality__ratetable_keys = set(data__quality__ratetable.keys())
+                                if 'rate_deg_s' in data__quality__ratetable_keys:
+                                    data__quality__ratetable_keys.remove('rate_deg_s')
+                                    data__quality__ratetable__ratedegs = data__quality__ratetable['rate_deg_s']
+                                    if not isinstance(data__quality__ratetable__ratedegs, (int, float, Decimal)) or isinstance(data__quality__ratetable__ratedegs, bool):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.rate_deg_s must be number', value=data__quality__ratetable__ratedegs, name='' + (name_prefix or 'data') + '.quality.rate_table.rate_deg_s', rule='type')
+                                if 'reference_rad_s' in data__quality__ratetable_keys:
+                                    data__quality__ratetable_keys.remove('reference_rad_s')
+                                    data__quality__ratetable__referencerads = data__quality__ratetable['reference_rad_s']
+                                    if not isinstance(data__quality__ratetable__referencerads, (int, float, Decimal)) or isinstance(data__quality__ratetable__referencerads, bool):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.reference_rad_s must be number', value=data__quality__ratetable__referencerads, name='' + (name_prefix or 'data') + '.quality.rate_table.reference_rad_s', rule='type')
+                                    if isinstance(data__quality__ratetable__referencerads, (int, float, Decimal)) and (not isinstance(data__quality__ratetable__referencerads, bool)):
+                                        if data__quality__ratetable__referencerads <= 0:
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.reference_rad_s must be bigger than 0', value=data__quality__ratetable__referencerads, name='' + (name_prefix or 'data') + '.quality.rate_table.reference_rad_s', rule='exclusiveMinimum')
+                                if 'poses' in data__quality__ratetable_keys:
+                                    data__quality__ratetable_keys.remove('poses')
+                                    data__quality__ratetable__poses = data__quality__ratetable['poses']
+                                    if not isinstance(data__quality__ratetable__poses, int) and (not (isinstance(data__quality__ratetable__poses, float) and data__quality__ratetable__poses.is_integer())) or isinstance(data__quality__ratetable__poses, bool):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.poses must be integer', value=data__quality__ratetable__poses, name='' + (name_prefix or 'data') + '.quality.rate_table.poses', rule='type')
+                                    if isinstance(data__quality__ratetable__poses, (int, float, Decimal)) and (not isinstance(data__quality__ratetable__poses, bool)):
+                                        if data__quality__ratetable__poses < 1:
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.poses must be bigger than or equal to 1', value=data__quality__ratetable__poses, name='' + (name_prefix or 'data') + '.quality.rate_table.poses', rule='minimum')
+                                if 'samples' in data__quality__ratetable_keys:
+                                    data__quality__ratetable_keys.remove('samples')
+                                    data__quality__ratetable__samples = data__quality__ratetable['samples']
+                                    if not isinstance(data__quality__ratetable__samples, int) and (not (isinstance(data__quality__ratetable__samples, float) and data__quality__ratetable__samples.is_integer())) or isinstance(data__quality__ratetable__samples, bool):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.samples must be integer', value=data__quality__ratetable__samples, name='' + (name_prefix or 'data') + '.quality.rate_table.samples', rule='type')
+                                    if isinstance(data__quality__ratetable__samples, (int, float, Decimal)) and (not isinstance(data__quality__ratetable__samples, bool)):
+                                        if data__quality__ratetable__samples < 0:
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.samples must be bigger than or equal to 0', value=data__quality__ratetable__samples, name='' + (name_prefix or 'data') + '.quality.rate_table.samples', rule='minimum')
+                                if 'norm_error_rad_s' in data__quality__ratetable_keys:
+                                    data__quality__ratetable_keys.remove('norm_error_rad_s')
+                                    data__quality__ratetable__normerrorrads = data__quality__ratetable['norm_error_rad_s']
+                                    if not isinstance(data__quality__ratetable__normerrorrads, dict):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.norm_error_rad_s must be object', value=data__quality__ratetable__normerrorrads, name='' + (name_prefix or 'data') + '.quality.rate_table.norm_error_rad_s', rule='type')
+                                    data__quality__ratetable__normerrorrads_is_dict = isinstance(data__quality__ratetable__normerrorrads, dict)
+                                    if data__quality__ratetable__normerrorrads_is_dict:
+                                        data__quality__ratetable__normerrorrads__missing_keys = set(['fitted', 'cross_validated']) - data__quality__ratetable__normerrorrads.keys()
+                                        if data__quality__ratetable__normerrorrads__missing_keys:
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.norm_error_rad_s must contain ' + (str(sorted(data__quality__ratetable__normerrorrads__missing_keys)) + ' properties'), value=data__quality__ratetable__normerrorrads, name='' + (name_prefix or 'data') + '.quality.rate_table.norm_error_rad_s', rule='required')
+                                        data__quality__ratetable__normerrorrads_keys = set(data__quality__ratetable__normerrorrads.keys())
+                                        if 'fitted' in data__quality__ratetable__normerrorrads_keys:
+                                            data__quality__ratetable__normerrorrads_keys.remove('fitted')
+                                            data__quality__ratetable__normerrorrads__fitted = data__quality__ratetable__normerrorrads['fitted']
+                                            validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(data__quality__ratetable__normerrorrads__fitted, custom_formats, (name_prefix or 'data') + '.quality.rate_table.norm_error_rad_s.fitted')
+                                        if 'cross_validated' in data__quality__ratetable__normerrorrads_keys:
+                                            data__quality__ratetable__normerrorrads_keys.remove('cross_validated')
+                                            data__quality__ratetable__normerrorrads__crossvalidated = data__quality__ratetable__normerrorrads['cross_validated']
+                                            data__quality__ratetable__normerrorrads__crossvalidated_one_of_count5 = 0
+                                            if data__quality__ratetable__normerrorrads__crossvalidated_one_of_count5 < 2:
+                                                try:
+                                                    if not isinstance(data__quality__ratetable__normerrorrads__crossvalidated, NoneType):
+                                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.norm_error_rad_s.cross_validated must be null', value=data__quality__ratetable__normerrorrads__crossvalidated, name='' + (name_prefix or 'data') + '.quality.rate_table.norm_error_rad_s.cross_validated', rule='type')
+                                                    data__quality__ratetable__normerrorrads__crossvalidated_one_of_count5 += 1
+                                                except (JsonSchemaValueException, JsonSchemaValuesException):
+                                                    pass
+                                            if data__quality__ratetable__normerrorrads__crossvalidated_one_of_count5 < 2:
+                                                try:
+                                                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(data__quality__ratetable__normerrorrads__crossvalidated, custom_formats, (name_prefix or 'data') + '.quality.rate_table.norm_error_rad_s.cross_validated')
+                                                    data__quality__ratetable__normerrorrads__crossvalidated_one_of_count5 += 1
+                                                except (JsonSchemaValueException, JsonSchemaValuesException):
+                                                    pass
+                                            if data__quality__ratetable__normerrorrads__crossvalidated_one_of_count5 != 1:
+                                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.norm_error_rad_s.cross_validated must be valid exactly by one definition' + (' (' + str(data__quality__ratetable__normerrorrads__crossvalidated_one_of_count5) + ' matches found)'), value=data__quality__ratetable__normerrorrads__crossvalidated, name='' + (name_prefix or 'data') + '.quality.rate_table.norm_error_rad_s.cross_validated', rule='oneOf')
+                                if 'spread' in data__quality__ratetable_keys:
+                                    data__quality__ratetable_keys.remove('spread')
+                                    data__quality__ratetable__spread = data__quality__ratetable['spread']
+                                    if not isinstance(data__quality__ratetable__spread, dict):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.spread must be object', value=data__quality__ratetable__spread, name='' + (name_prefix or 'data') + '.quality.rate_table.spread', rule='type')
+                                    data__quality__ratetable__spread_is_dict = isinstance(data__quality__ratetable__spread, dict)
+                                    if data__quality__ratetable__spread_is_dict:
+                                        data__quality__ratetable__spread__missing_keys = set(['fitted', 'cross_validated']) - data__quality__ratetable__spread.keys()
+                                        if data__quality__ratetable__spread__missing_keys:
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.spread must contain ' + (str(sorted(data__quality__ratetable__spread__missing_keys)) + ' properties'), value=data__quality__ratetable__spread, name='' + (name_prefix or 'data') + '.quality.rate_table.spread', rule='required')
+                                        data__quality__ratetable__spread_keys = set(data__quality__ratetable__spread.keys())
+                                        if 'fitted' in data__quality__ratetable__spread_keys:
+                                            data__quality__ratetable__spread_keys.remove('fitted')
+                                            data__quality__ratetable__spread__fitted = data__quality__ratetable__spread['fitted']
+                                            if not isinstance(data__quality__ratetable__spread__fitted, (int, float, Decimal)) or isinstance(data__quality__ratetable__spread__fitted, bool):
+                                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.spread.fitted must be number', value=data__quality__ratetable__spread__fitted, name='' + (name_prefix or 'data') + '.quality.rate_table.spread.fitted', rule='type')
+                                            if isinstance(data__quality__ratetable__spread__fitted, (int, float, Decimal)) and (not isinstance(data__quality__ratetable__spread__fitted, bool)):
+                                                if data__quality__ratetable__spread__fitted < 0:
+                                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.spread.fitted must be bigger than or equal to 0', value=data__quality__ratetable__spread__fitted, name='' + (name_prefix or 'data') + '.quality.rate_table.spread.fitted', rule='minimum')
+                                        if 'cross_validated' in data__quality__ratetable__spread_keys:
+                                            data__quality__ratetable__spread_keys.remove('cross_validated')
+                                            data__quality__ratetable__spread__crossvalidated = data__quality__ratetable__spread['cross_validated']
+                                            if not isinstance(data__quality__ratetable__spread__crossvalidated, (int, float, Decimal, NoneType)) or isinstance(data__quality__ratetable__spread__crossvalidated, bool):
+                                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.spread.cross_validated must be number or null', value=data__quality__ratetable__spread__crossvalidated, name='' + (name_prefix or 'data') + '.quality.rate_table.spread.cross_validated', rule='type')
+                                            if isinstance(data__quality__ratetable__spread__crossvalidated, (int, float, Decimal)) and (not isinstance(data__quality__ratetable__spread__crossvalidated, bool)):
+                                                if data__quality__ratetable__spread__crossvalidated < 0:
+                                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.spread.cross_validated must be bigger than or equal to 0', value=data__quality__ratetable__spread__crossvalidated, name='' + (name_prefix or 'data') + '.quality.rate_table.spread.cross_validated', rule='minimum')
+                                if 'frame_error_deg' in data__quality__ratetable_keys:
+                                    data__quality__ratetable_keys.remove('frame_error_deg')
+                                    data__quality__ratetable__frameerrordeg = data__quality__ratetable['frame_error_deg']
+                                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(data__quality__ratetable__frameerrordeg, custom_formats, (name_prefix or 'data') + '.quality.rate_table.frame_error_deg')
+                                if 'birge_ratio' in data__quality__ratetable_keys:
+                                    data__quality__ratetable_keys.remove('birge_ratio')
+                                    data__quality__ratetable__birgeratio = data__quality__ratetable['birge_ratio']
+                                    if not isinstance(data__quality__ratetable__birgeratio, (int, float, Decimal)) or isinstance(data__quality__ratetable__birgeratio, bool):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.birge_ratio must be number', value=data__quality__ratetable__birgeratio, name='' + (name_prefix or 'data') + '.quality.rate_table.birge_ratio', rule='type')
+                                    if isinstance(data__quality__ratetable__birgeratio, (int, float, Decimal)) and (not isinstance(data__quality__ratetable__birgeratio, bool)):
+                                        if data__quality__ratetable__birgeratio < 0:
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.birge_ratio must be bigger than or equal to 0', value=data__quality__ratetable__birgeratio, name='' + (name_prefix or 'data') + '.quality.rate_table.birge_ratio', rule='minimum')
+                                if 'inflated' in data__quality__ratetable_keys:
+                                    data__quality__ratetable_keys.remove('inflated')
+                                    data__quality__ratetable__inflated = data__quality__ratetable['inflated']
+                                    if not isinstance(data__quality__ratetable__inflated, bool):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.inflated must be boolean', value=data__quality__ratetable__inflated, name='' + (name_prefix or 'data') + '.quality.rate_table.inflated', rule='type')
+                                if 'predicted' in data__quality__ratetable_keys:
+                                    data__quality__ratetable_keys.remove('predicted')
+                                    data__quality__ratetable__predicted = data__quality__ratetable['predicted']
+                                    if not isinstance(data__quality__ratetable__predicted, dict):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.predicted must be object', value=data__quality__ratetable__predicted, name='' + (name_prefix or 'data') + '.quality.rate_table.predicted', rule='type')
+                                    data__quality__ratetable__predicted_is_dict = isinstance(data__quality__ratetable__predicted, dict)
+                                    if data__quality__ratetable__predicted_is_dict:
+                                        data__quality__ratetable__predicted__missing_keys = set(['scale_sigma', 'noise_to_rate']) - data__quality__ratetable__predicted.keys()
+                                        if data__quality__ratetable__predicted__missing_keys:
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.predicted must contain ' + (str(sorted(data__quality__ratetable__predicted__missing_keys)) + ' properties'), value=data__quality__ratetable__predicted, name='' + (name_prefix or 'data') + '.quality.rate_table.predicted', rule='required')
+                                        data__quality__ratetable__predicted_keys = set(data__quality__ratetable__predicted.keys())
+                                        if 'scale_sigma' in data__quality__ratetable__predicted_keys:
+                                            data__quality__ratetable__predicted_keys.remove('scale_sigma')
+                                            data__quality__ratetable__predicted__scalesigma = data__quality__ratetable__predicted['scale_sigma']
+                                            data__quality__ratetable__predicted__scalesigma_one_of_count6 = 0
+                                            if data__quality__ratetable__predicted__scalesigma_one_of_count6 < 2:
+                                                try:
+                                                    if not isinstance(data__quality__ratetable__predicted__scalesigma, NoneType):
+                                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.predicted.scale_sigma must be null', value=data__quality__ratetable__predicted__scalesigma, name='' + (name_prefix or 'data') + '.quality.rate_table.predicted.scale_sigma', rule='type')
+                                                    data__quality__ratetable__predicted__scalesigma_one_of_count6 += 1
+                                                except (JsonSchemaValueException, JsonSchemaValuesException):
+                                                    pass
+                                            if data__quality__ratetable__predicted__scalesigma_one_of_count6 < 2:
+                                                try:
+                                                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data__quality__ratetable__predicted__scalesigma, custom_formats, (name_prefix or 'data') + '.quality.rate_table.predicted.scale_sigma')
+                                                    data__quality__ratetable__predicted__scalesigma_one_of_count6 += 1
+                                                except (JsonSchemaValueException, JsonSchemaValuesException):
+                                                    pass
+                                            if data__quality__ratetable__predicted__scalesigma_one_of_count6 != 1:
+                                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.predicted.scale_sigma must be valid exactly by one definition' + (' (' + str(data__quality__ratetable__predicted__scalesigma_one_of_count6) + ' matches found)'), value=data__quality__ratetable__predicted__scalesigma, name='' + (name_prefix or 'data') + '.quality.rate_table.predicted.scale_sigma', rule='oneOf')
+                                        if 'noise_to_rate' in data__quality__ratetable__predicted_keys:
+                                            data__quality__ratetable__predicted_keys.remove('noise_to_rate')
+                                            data__quality__ratetable__predicted__noisetorate = data__quality__ratetable__predicted['noise_to_rate']
+                                            if not isinstance(data__quality__ratetable__predicted__noisetorate, (int, float, Decimal)) or isinstance(data__quality__ratetable__predicted__noisetorate, bool):
+                                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.predicted.noise_to_rate must be number', value=data__quality__ratetable__predicted__noisetorate, name='' + (name_prefix or 'data') + '.quality.rate_table.predicted.noise_to_rate', rule='type')
+                                            if isinstance(data__quality__ratetable__predicted__noisetorate, (int, float, Decimal)) and (not isinstance(data__quality__ratetable__predicted__noisetorate, bool)):
+                                                if data__quality__ratetable__predicted__noisetorate < 0:
+                                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table.predicted.noise_to_rate must be bigger than or equal to 0', value=data__quality__ratetable__predicted__noisetorate, name='' + (name_prefix or 'data') + '.quality.rate_table.predicted.noise_to_rate', rule='minimum')
+                            data__quality__ratetable_one_of_count4 += 1
+                        except (JsonSchemaValueException, JsonSchemaValuesException):
+                            pass
+                    if data__quality__ratetable_one_of_count4 != 1:
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rate_table must be valid exactly by one definition' + (' (' + str(data__quality__ratetable_one_of_count4) + ' matches found)'), value=data__quality__ratetable, name='' + (name_prefix or 'data') + '.quality.rate_table', rule='oneOf')
+    return data
+
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(data, custom_formats={}, name_prefix=None):
+    if not isinstance(data, dict):
+        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be object', value=data, name='' + (name_prefix or 'data') + '', rule='type')
+    data_is_dict = isinstance(data, dict)
+    if data_is_dict:
+        data__missing_keys = set(['rms', 'max_abs']) - data.keys()
+        if data__missing_keys:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain ' + (str(sorted(data__missing_keys)) + ' properties'), value=data, name='' + (name_prefix or 'data') + '', rule='required')
+        data_keys = set(data.keys())
+        if 'rms' in data_keys:
+            data_keys.remove('rms')
+            data__rms = data['rms']
+            if not isinstance(data__rms, (int, float, Decimal)) or isinstance(data__rms, bool):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.rms must be number', value=data__rms, name='' + (name_prefix or 'data') + '.rms', rule='type')
+            if isinstance(data__rms, (int, float, Decimal)) and (not isinstance(data__rms, bool)):
+                if data__rms < 0:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.rms must be bigger than or equal to 0', value=data__rms, name='' + (name_prefix or 'data') + '.rms', rule='minimum')
+        if 'max_abs' in data_keys:
+            data_keys.remove('max_abs')
+            data__maxabs = data['max_abs']
+            if not isinstance(data__maxabs, (int, float, Decimal)) or isinstance(data__maxabs, bool):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.max_abs must be number', value=data__maxabs, name='' + (name_prefix or 'data') + '.max_abs', rule='type')
+            if isinstance(data__maxabs, (int, float, Decimal)) and (not isinstance(data__maxabs, bool)):
+                if data__maxabs < 0:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.max_abs must be bigger than or equal to 0', value=data__maxabs, name='' + (name_prefix or 'data') + '.max_abs', rule='minimum')
     return data
 
 def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(data, custom_formats={}, name_prefix=None):
@@ -567,22 +838,22 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(d
                 if 'cross_validated' in data__quality_keys:
                     data__quality_keys.remove('cross_validated')
                     data__quality__crossvalidated = data__quality['cross_validated']
-                    data__quality__crossvalidated_one_of_count2 = 0
-                    if data__quality__crossvalidated_one_of_count2 < 2:
+                    data__quality__crossvalidated_one_of_count7 = 0
+                    if data__quality__crossvalidated_one_of_count7 < 2:
                         try:
                             validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(data__quality__crossvalidated, custom_formats, (name_prefix or 'data') + '.quality.cross_validated')
-                            data__quality__crossvalidated_one_of_count2 += 1
+                            data__quality__crossvalidated_one_of_count7 += 1
                         except (JsonSchemaValueException, JsonSchemaValuesException):
                             pass
-                    if data__quality__crossvalidated_one_of_count2 < 2:
+                    if data__quality__crossvalidated_one_of_count7 < 2:
                         try:
                             if not isinstance(data__quality__crossvalidated, NoneType):
                                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.cross_validated must be null', value=data__quality__crossvalidated, name='' + (name_prefix or 'data') + '.quality.cross_validated', rule='type')
-                            data__quality__crossvalidated_one_of_count2 += 1
+                            data__quality__crossvalidated_one_of_count7 += 1
                         except (JsonSchemaValueException, JsonSchemaValuesException):
                             pass
-                    if data__quality__crossvalidated_one_of_count2 != 1:
-                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.cross_validated must be valid exactly by one definition' + (' (' + str(data__quality__crossvalidated_one_of_count2) + ' matches found)'), value=data__quality__crossvalidated, name='' + (name_prefix or 'data') + '.quality.cross_validated', rule='oneOf')
+                    if data__quality__crossvalidated_one_of_count7 != 1:
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.cross_validated must be valid exactly by one definition' + (' (' + str(data__quality__crossvalidated_one_of_count7) + ' matches found)'), value=data__quality__crossvalidated, name='' + (name_prefix or 'data') + '.quality.cross_validated', rule='oneOf')
                 if 'cross_validated_weak_folds' in data__quality_keys:
                     data__quality_keys.remove('cross_validated_weak_folds')
                     data__quality__crossvalidatedweakfolds = data__quality['cross_validated_weak_folds']
@@ -594,22 +865,22 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(d
                 if 'before' in data__quality_keys:
                     data__quality_keys.remove('before')
                     data__quality__before = data__quality['before']
-                    data__quality__before_one_of_count3 = 0
-                    if data__quality__before_one_of_count3 < 2:
+                    data__quality__before_one_of_count8 = 0
+                    if data__quality__before_one_of_count8 < 2:
                         try:
                             validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(data__quality__before, custom_formats, (name_prefix or 'data') + '.quality.before')
-                            data__quality__before_one_of_count3 += 1
+                            data__quality__before_one_of_count8 += 1
                         except (JsonSchemaValueException, JsonSchemaValuesException):
                             pass
-                    if data__quality__before_one_of_count3 < 2:
+                    if data__quality__before_one_of_count8 < 2:
                         try:
                             if not isinstance(data__quality__before, NoneType):
                                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.before must be null', value=data__quality__before, name='' + (name_prefix or 'data') + '.quality.before', rule='type')
-                            data__quality__before_one_of_count3 += 1
+                            data__quality__before_one_of_count8 += 1
                         except (JsonSchemaValueException, JsonSchemaValuesException):
                             pass
-                    if data__quality__before_one_of_count3 != 1:
-                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.before must be valid exactly by one definition' + (' (' + str(data__quality__before_one_of_count3) + ' matches found)'), value=data__quality__before, name='' + (name_prefix or 'data') + '.quality.before', rule='oneOf')
+                    if data__quality__before_one_of_count8 != 1:
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.before must be valid exactly by one definition' + (' (' + str(data__quality__before_one_of_count8) + ' matches found)'), value=data__quality__before, name='' + (name_prefix or 'data') + '.quality.before', rule='oneOf')
                 if 'coverage' in data__quality_keys:
                     data__quality_keys.remove('coverage')
                     data__quality__coverage = data__quality['coverage']
@@ -692,33 +963,6 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(d
                                     data__quality__dropped_item__reason = data__quality__dropped_item['reason']
                                     if not isinstance(data__quality__dropped_item__reason, str):
                                         raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].reason'.format(**locals()) + ' must be string', value=data__quality__dropped_item__reason, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].reason'.format(**locals()) + '', rule='type')
-    return data
-
-def validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(data, custom_formats={}, name_prefix=None):
-    if not isinstance(data, dict):
-        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be object', value=data, name='' + (name_prefix or 'data') + '', rule='type')
-    data_is_dict = isinstance(data, dict)
-    if data_is_dict:
-        data__missing_keys = set(['rms', 'max_abs']) - data.keys()
-        if data__missing_keys:
-            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain ' + (str(sorted(data__missing_keys)) + ' properties'), value=data, name='' + (name_prefix or 'data') + '', rule='required')
-        data_keys = set(data.keys())
-        if 'rms' in data_keys:
-            data_keys.remove('rms')
-            data__rms = data['rms']
-            if not isinstance(data__rms, (int, float, Decimal)) or isinstance(data__rms, bool):
-                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.rms must be number', value=data__rms, name='' + (name_prefix or 'data') + '.rms', rule='type')
-            if isinstance(data__rms, (int, float, Decimal)) and (not isinstance(data__rms, bool)):
-                if data__rms < 0:
-                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.rms must be bigger than or equal to 0', value=data__rms, name='' + (name_prefix or 'data') + '.rms', rule='minimum')
-        if 'max_abs' in data_keys:
-            data_keys.remove('max_abs')
-            data__maxabs = data['max_abs']
-            if not isinstance(data__maxabs, (int, float, Decimal)) or isinstance(data__maxabs, bool):
-                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.max_abs must be number', value=data__maxabs, name='' + (name_prefix or 'data') + '.max_abs', rule='type')
-            if isinstance(data__maxabs, (int, float, Decimal)) and (not isinstance(data__maxabs, bool)):
-                if data__maxabs < 0:
-                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.max_abs must be bigger than or equal to 0', value=data__maxabs, name='' + (name_prefix or 'data') + '.max_abs', rule='minimum')
     return data
 
 def validate_https___fieldcal_org_schema_calibration_1_json__definitions_angles(data, custom_formats={}, name_prefix=None):
