@@ -667,6 +667,33 @@ def _near(m: np.ndarray, taken_at: np.ndarray) -> bool:
     return float(np.max(np.abs(m @ np.linalg.inv(taken_at) - np.eye(3)))) <= _FD_STEP
 
 
+def rotation_residual_deg(motions: Sequence[Motion], bias_raw: np.ndarray,
+                          correction: np.ndarray) -> np.ndarray:
+    """Per motion, the angle between the measured 'up' after it and the one predicted through
+    a given gyro calibration, degrees: how well ``correction`` holds on motions it was not
+    fitted to.
+
+    Parameters
+    ----------
+    motions : sequence of Motion
+    bias_raw : numpy.ndarray, shape (3,)
+        Gyro bias, raw units.
+    correction : numpy.ndarray, shape (3, 3)
+        ``M``, rad/s per raw unit (:attr:`GyroFit.correction`).
+
+    Returns
+    -------
+    numpy.ndarray, shape (K,)
+    """
+    m = np.asarray(correction, dtype=float)
+    if m.shape != (3, 3) or not np.all(np.isfinite(m)):
+        raise InputError(f"Expected a finite 3×3 gyro matrix, got shape {m.shape}.")
+    if not motions:
+        return np.empty(0)
+    res = _residuals(_batch(motions, bias_raw), m[None])[0]
+    return np.degrees(np.linalg.norm(res, axis=-1))
+
+
 def _parameters(m: np.ndarray) -> np.ndarray:
     """Scales (3,) and misalignment terms (6,) of D = M⁻¹."""
     d = np.linalg.inv(m)
