@@ -194,7 +194,8 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
         try:
             run = pipeline.analyse(recording, gravity=local_gravity(gravity, latitude, altitude),
                                    kind=model, settings=settings,
-                                   intervals=_intervals(intervals), points=points)
+                                   intervals=_intervals(intervals), points=points,
+                                   keep_motions="gyro" in chosen and rate_table is None)
         except FieldcalError as err:
             if sensors or "mag" not in chosen or isinstance(err, InputError):
                 raise

@@ -95,12 +95,14 @@ class Reduced(NamedTuple):
 
 
 def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
-           *, per_sample: bool = False) -> Reduced:
+           *, per_sample: bool = False, keep_motions: bool = True) -> Reduced:
     """Stream a recording into blocks; the rate comes from the first chunk's time stamps.
 
     The detector's triad (``Reduced.primary``) is the accelerometer, or without one the
     magnetometer: at rest both read a fixed vector. Every other triad gets its block means.
     ``per_sample`` makes every block one sample (a point set: every row an observation).
+    ``keep_motions`` keeps the samples around a timed accel+gyro log's motions
+    (``Reduced.kept``) for :func:`analyse_gyro`: pass False when the gyro is not calibrated.
     """
     primary = next((name for name in DETECTED_ON if name in recording.triads), None)
     if primary is None:
@@ -115,7 +117,8 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
         rate, bursty = _rate_from_stamps(first.t, recording.source)
     accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings))
     keeper = None
-    if rate is not None and not per_sample and {"accel", "gyro"} <= set(recording.triads):
+    if (keep_motions and rate is not None and not per_sample
+            and {"accel", "gyro"} <= set(recording.triads)):
         margin_s = settings.window_s / 2 + settings.settle_s + KEEP_MARGIN_S
         keeper = _SampleKeeper(accumulator.length, math.ceil(margin_s * rate / accumulator.length),
                                rate_hz=rate if bursty else None)
@@ -141,7 +144,7 @@ KEEP_MARGIN_S = 0.25
 KEEP_RANGE_RATIO = 4.0
 #: Rows read before the still blocks among them are dropped, and the most rows kept around the
 #: motions (7 float64 columns: 56 MB); a log that moves more is read again for its motions.
-KEEP_PRUNE_ROWS, KEEP_MAX_ROWS = 200_000, 1_000_000
+KEEP_PRUNE_ROWS, KEEP_MAX_ROWS = 100_000, 1_000_000
 
 
 class KeptSamples(NamedTuple):
@@ -1332,11 +1335,11 @@ SENSORS = ("accel", "gyro", "mag")
 def analyse(recording: Recording, *, gravity: float, kind: ModelKind = ModelKind.FULL,
             settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
             intervals: list[tuple[float, float]] | None = None,
-            points: bool | None = None) -> AccelRun | PointRun:
+            points: bool | None = None, keep_motions: bool = True) -> AccelRun | PointRun:
     """Reduce a recording and judge its accelerometer: held poses, or a point set.
 
     ``points``: None recognises point sets among untimed logs, True forces point mode, False
-    forbids it. Given ``intervals`` are static poses.
+    forbids it. Given ``intervals`` are static poses. ``keep_motions``: see :func:`reduce`.
     """
     if "accel" not in recording.triads:
         raise InputError(f"{recording.source} has no accelerometer columns ax, ay, az to "
@@ -1354,7 +1357,7 @@ def analyse(recording: Recording, *, gravity: float, kind: ModelKind = ModelKind
                              f"{recording.source} has no time: give its sample rate with "
                              f"{option('rate')}, or leave them out.")
     raw_units = recording.units.get("accel", "auto")
-    reduced = reduce(recording, settings, per_sample=bool(points))
+    reduced = reduce(recording, settings, per_sample=bool(points), keep_motions=keep_motions)
     verdict = None if intervals is not None else point_set_verdict(reduced, points)
     if verdict is not None:
         return analyse_points(reduced, verdict, gravity=gravity, kind=kind, raw_units=raw_units)
