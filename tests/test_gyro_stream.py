@@ -46,13 +46,14 @@ def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_the_kept_samples_are_the_motions_a_second_read_gives(log: Path,
                                                               monkeypatch: pytest.MonkeyPatch):
     monkeypatch.setattr(pipeline, "KEEP_PRUNE_ROWS", 3000)
+    reduced = pipeline.reduce(formats.read(log))
+    kept = reduced.kept
+    assert kept is not None and kept.complete and len(kept.dropped) > 5
+    assert sum(len(p[0]) for p in kept.pieces) < 0.6 * reduced.blocks.n.sum()  # holds dropped
     recording, reads = _counted(formats.read(log))
     kept_run, reduced = _motions(recording)
     assert len(reads) == 1  # the log was read once
-    kept = reduced.kept
-    assert kept is not None and kept.complete and len(kept.dropped) > 5
-    rows = sum(len(p[0]) for p in kept.pieces)
-    assert rows < 0.6 * reduced.blocks.n.sum()  # the holds were dropped
+    assert reduced.kept is not None and reduced.kept.taken and not reduced.kept.pieces  # freed
     # No room to keep the motions: the log is read again, and the motions are the same.
     monkeypatch.setattr(pipeline, "KEEP_MAX_ROWS", 100)
     recording, reads = _counted(formats.read(log))

@@ -344,15 +344,14 @@ def integrate(t_s: np.ndarray, omega_rad_s: np.ndarray) -> np.ndarray:
 # -- the batch of motions ------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class _Batch:
-    """Motions padded to one length L with null steps (identity rotations)."""
+    """Motions padded to one length L with null steps (identity rotations), component by
+    component: (3, K, L) contiguous arrays, what the integration reads."""
 
-    linear: np.ndarray   # (K, L, 3) raw·s
-    coning: np.ndarray   # (K, L, 3) raw²·s²
+    linear_parts: np.ndarray  # (3, K, L) raw·s
+    coning_parts: np.ndarray  # (3, K, L) raw²·s²
     up_before: np.ndarray  # (K, 3)
     up_after: np.ndarray   # (K, 3)
     raw_rotation: np.ndarray  # (K, 3) Σ linear: the integrated raw rate, raw·s
-    linear_parts: np.ndarray  # (3, K, L) linear, component by component (contiguous)
-    coning_parts: np.ndarray  # (3, K, L)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -374,17 +373,15 @@ def _batch(motions: Sequence[Motion], bias_raw: np.ndarray) -> _Batch:
     steps = [_steps(*_check_samples(m.t_s, np.asarray(m.gyro_raw, dtype=float) - bias,
                                     "gyro readings")) for m in motions]
     length = max((len(s[0]) for s in steps), default=1)
-    linear = np.zeros((len(steps), length, 3))
-    coning = np.zeros((len(steps), length, 3))
+    linear = np.zeros((3, len(steps), length))
+    coning = np.zeros((3, len(steps), length))
     for k, (lin, con) in enumerate(steps):
-        linear[k, :len(lin)] = lin
-        coning[k, :len(con)] = con
+        linear[:, k, :len(lin)] = lin.T
+        coning[:, k, :len(con)] = con.T
     up_before = np.array([_check_up(m.up_before, "up_before") for m in motions]).reshape(-1, 3)
     up_after = np.array([_check_up(m.up_after, "up_after") for m in motions]).reshape(-1, 3)
-    return _Batch(linear=linear, coning=coning, up_before=up_before, up_after=up_after,
-                  raw_rotation=linear.sum(axis=1),
-                  linear_parts=np.ascontiguousarray(np.moveaxis(linear, -1, 0)),
-                  coning_parts=np.ascontiguousarray(np.moveaxis(coning, -1, 0)))
+    return _Batch(linear_parts=linear, coning_parts=coning, up_before=up_before,
+                  up_after=up_after, raw_rotation=linear.sum(axis=2).T)
 
 
 #: Largest step angle (rad) for the series of exp (its first omitted terms are below 1e-13).
@@ -433,7 +430,7 @@ def _rotations(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
     ``_GROUP_STEPS`` steps, however long the log.
     """
     cofactor = _cofactor(matrices) / 12.0
-    k, length = batch.linear.shape[:2]
+    k, length = batch.linear_parts.shape[1:]
     group = max(1, _GROUP_STEPS // max(length, 1))
     out = np.empty((len(matrices), k, 4))
     for b, (m, c) in enumerate(zip(matrices, cofactor, strict=True)):

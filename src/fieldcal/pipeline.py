@@ -147,19 +147,32 @@ KEEP_RANGE_RATIO = 4.0
 KEEP_PRUNE_ROWS, KEEP_MAX_ROWS = 100_000, 1_000_000
 
 
-class KeptSamples(NamedTuple):
-    """The samples a streamed gyro log kept around its motions, for the gyro's pass."""
+@dataclass(eq=False)
+class KeptSamples:
+    """The samples a streamed gyro log kept around its motions, for the gyro's pass.
 
-    pieces: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]  #: (t, gyro, accel) runs
+    Not frozen: the pass takes the pieces as it goes (:meth:`take`), so that they are freed
+    while the motions are cut from them.
+    """
+
+    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  #: (t, gyro, accel) runs
     dropped: np.ndarray  #: (D, 2) first and last time of each run of rows not kept
     complete: bool  #: False when the motions outgrew KEEP_MAX_ROWS: nothing was kept
+    taken: bool = False  #: the pieces were taken: a later pass reads the log
 
     def cover(self, windows: list[tuple[float, float]]) -> bool:
-        """Every row of every window (start, end time) is kept."""
-        if not self.complete:
+        """Every row of every window (start, end time) is kept, and still here."""
+        if not self.complete or self.taken:
             return False
         return not any(np.any((self.dropped[:, 0] <= end) & (self.dropped[:, 1] >= start))
                        for start, end in windows)
+
+    def take(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The pieces in order, each let go as it is handed out."""
+        self.taken = True
+        self.pieces.reverse()
+        while self.pieces:
+            yield self.pieces.pop()
 
 
 class _SampleKeeper:
@@ -244,7 +257,7 @@ class _SampleKeeper:
     def finish(self) -> KeptSamples:
         if self._complete and self._pending_rows:
             self._prune(final=True)
-        return KeptSamples(pieces=tuple(self._kept) if self._complete else (),
+        return KeptSamples(pieces=self._kept if self._complete else [],
                            dropped=np.array(self._dropped).reshape(-1, 2),
                            complete=self._complete)
 
@@ -787,10 +800,10 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
                  rate_table_rad_s: float | None = None) -> GyroRun:
     """The gyro's bias from the accelerometer's poses and its motions between them.
 
-    A second pass over the recording keeps the full-rate samples between consecutive poses
-    only (the holds enter through their block means), with the calibrated accelerometer's
-    direction at each sample for the guess-free start. On a rate table
-    (``rate_table_rad_s``) the poses are all :func:`fit_gyro` needs: no second pass.
+    The full-rate samples between consecutive poses only (the holds enter through their block
+    means), with the calibrated accelerometer's direction at each sample for the guess-free
+    start: from those :func:`reduce` kept, else from a second pass over the recording. On a
+    rate table (``rate_table_rad_s``) the poses are all :func:`fit_gyro` needs: no pass.
     """
     from fieldcal import gyro  # noqa: PLC0415 - only a gyro calibration needs it
 
@@ -938,7 +951,7 @@ def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
     kept = reduced.kept is not None and reduced.kept.cover(windows)
     pieces: Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]
     if reduced.kept is not None and kept:
-        pieces = iter(reduced.kept.pieces)
+        pieces = reduced.kept.take()
     else:
         pieces = ((c.t, c.triads["gyro"], c.triads["accel"]) for c in recording.chunks())
     for t, gyro_raw, acc in pieces:
