@@ -404,22 +404,31 @@ def _qexp_parts(tx: np.ndarray, ty: np.ndarray, tz: np.ndarray) -> tuple[np.ndar
     return w, f * tx, f * ty, f * tz
 
 
+def _qmul_parts(p: tuple[np.ndarray, ...], q: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """Hamilton product of quaternions given component by component."""
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return (pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw)
+
+
 def _compose_parts(q: tuple[np.ndarray, ...]) -> np.ndarray:
     """Time-ordered product along the last axis of quaternion components (w, x, y, z), each
     (..., L): the unit quaternions (..., 4)."""
-    w, x, y, z = q
-    while w.shape[-1] > 1:
-        if w.shape[-1] % 2:
-            pad = [(0, 0)] * (w.ndim - 1) + [(0, 1)]
-            w = np.pad(w, pad, constant_values=1.0)
-            x, y, z = (np.pad(v, pad) for v in (x, y, z))
-        pw, px, py, pz = w[..., 0::2], x[..., 0::2], y[..., 0::2], z[..., 0::2]
-        qw, qx, qy, qz = w[..., 1::2], x[..., 1::2], y[..., 1::2], z[..., 1::2]
-        w = pw * qw - px * qx - py * qy - pz * qz
-        x = pw * qx + px * qw + py * qz - pz * qy
-        y = pw * qy - px * qz + py * qw + pz * qx
-        z = pw * qz + px * qy - py * qx + pz * qw
-    out = np.stack([w[..., 0], x[..., 0], y[..., 0], z[..., 0]], axis=-1)
+    # Pairs multiplied level by level; at an odd length the last factor waits aside: the
+    # product is then (product of the pairs) ⊗ last, so the ones set aside multiply in last,
+    # latest level first.
+    aside: list[tuple[np.ndarray, ...]] = []
+    while q[0].shape[-1] > 1:
+        n = q[0].shape[-1]
+        if n % 2:
+            aside.append(tuple(c[..., n - 1] for c in q))
+            q = tuple(c[..., :n - 1] for c in q)
+        q = _qmul_parts(tuple(c[..., 0::2] for c in q), tuple(c[..., 1::2] for c in q))
+    product = tuple(c[..., 0] for c in q)
+    for last in reversed(aside):
+        product = _qmul_parts(product, last)
+    out = np.stack(product, axis=-1)
     return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 
@@ -431,7 +440,9 @@ def _rotations(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
     """
     cofactor = _cofactor(matrices) / 12.0
     k, length = batch.linear_parts.shape[1:]
-    group = max(1, _GROUP_STEPS // max(length, 1))
+    # Groups of equal size: no group of one motion left over.
+    groups = max(1, math.ceil(k * length / _GROUP_STEPS))
+    group = max(1, math.ceil(k / groups))
     out = np.empty((len(matrices), k, 4))
     for b, (m, c) in enumerate(zip(matrices, cofactor, strict=True)):
         for first in range(0, k, group):
