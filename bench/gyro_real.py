@@ -201,6 +201,16 @@ def main() -> None:
             lines += [f"## {name}", "", f"not found: {path}", ""]
             continue
         lines += judge(name, path, read, options, cli, args.splits)
+    lines += [
+        "## Against imu_tk's figure", "",
+        "imu_tk (Tedaldi et al. 2014) reports about 0.6° RMS per motion on its 100 Hz Xsens MTi "
+        "recording. imu_tk was not run here: its source would have to be rebuilt file by file "
+        "(no clone), and it needs Qt4 and OpenGL, which Debian 12 no longer packages (Eigen and "
+        "Ceres 2.1 install from apt). The comparable log is imucal's session: 102.4 Hz against "
+        "100 Hz, a factory-scaled MEMS unit, moved by hand between static poses as in imu_tk's "
+        "protocol; but 12 motions (8 that tilt gravity) against imu_tk's few dozen, so a motion "
+        "left out removes more of what determines the nine terms. The MPU6050 tumble is no "
+        "comparison: its holds creep and last about a second, and its gyro saturates.", ""]
     text = "\n".join(lines)
     args.out.write_text(text, encoding="utf-8")
     print(text)
