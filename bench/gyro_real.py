@@ -205,7 +205,7 @@ def main() -> None:
         "## Against imu_tk's figure", "",
         "imu_tk (Tedaldi et al. 2014) reports about 0.6° RMS per motion on its 100 Hz Xsens MTi "
         "recording. imu_tk was not run here: its source would have to be rebuilt file by file "
-        "(no clone), and it needs Qt4 and OpenGL, which Debian 12 no longer packages (Eigen and "
+        "(no clone), and its viewer needs Qt4, which Debian 12 no longer packages (Eigen and "
         "Ceres 2.1 install from apt). The comparable log is imucal's session: 102.4 Hz against "
         "100 Hz, a factory-scaled MEMS unit, moved by hand between static poses as in imu_tk's "
         "protocol; but 12 motions (8 that tilt gravity) against imu_tk's few dozen, so a motion "
