@@ -344,10 +344,11 @@ def integrate(t_s: np.ndarray, omega_rad_s: np.ndarray) -> np.ndarray:
 # -- the batch of motions ------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class _Batch:
-    """Motions padded to one length L with null steps (identity rotations)."""
+    """Motions padded to one length L with null steps (identity rotations), component by
+    component: (3, K, L) contiguous arrays, what the integration reads."""
 
-    linear: np.ndarray   # (K, L, 3) raw·s
-    coning: np.ndarray   # (K, L, 3) raw²·s²
+    linear_parts: np.ndarray  # (3, K, L) raw·s
+    coning_parts: np.ndarray  # (3, K, L) raw²·s²
     up_before: np.ndarray  # (K, 3)
     up_after: np.ndarray   # (K, 3)
     raw_rotation: np.ndarray  # (K, 3) Σ linear: the integrated raw rate, raw·s
@@ -372,34 +373,86 @@ def _batch(motions: Sequence[Motion], bias_raw: np.ndarray) -> _Batch:
     steps = [_steps(*_check_samples(m.t_s, np.asarray(m.gyro_raw, dtype=float) - bias,
                                     "gyro readings")) for m in motions]
     length = max((len(s[0]) for s in steps), default=1)
-    linear = np.zeros((len(steps), length, 3))
-    coning = np.zeros((len(steps), length, 3))
+    linear = np.zeros((3, len(steps), length))
+    coning = np.zeros((3, len(steps), length))
     for k, (lin, con) in enumerate(steps):
-        linear[k, :len(lin)] = lin
-        coning[k, :len(con)] = con
+        linear[:, k, :len(lin)] = lin.T
+        coning[:, k, :len(con)] = con.T
     up_before = np.array([_check_up(m.up_before, "up_before") for m in motions]).reshape(-1, 3)
     up_after = np.array([_check_up(m.up_after, "up_after") for m in motions]).reshape(-1, 3)
-    return _Batch(linear=linear, coning=coning, up_before=up_before, up_after=up_after,
-                  raw_rotation=linear.sum(axis=1))
+    return _Batch(linear_parts=linear, coning_parts=coning, up_before=up_before,
+                  up_after=up_after, raw_rotation=linear.sum(axis=2).T)
+
+
+#: Largest step angle (rad) for the series of exp (its first omitted terms are below 1e-13).
+_SERIES_ANGLE = 0.2
+
+
+def _qexp_parts(tx: np.ndarray, ty: np.ndarray, tz: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The unit quaternion (w, x, y, z) of each rotation vector (tx, ty, tz), rad, component
+    by component (contiguous arrays of any one shape)."""
+    a2 = tx * tx + ty * ty + tz * tz
+    if float(a2.max(initial=0.0)) <= _SERIES_ANGLE**2:
+        # cos(a/2) and sin(a/2)/a to a^6: the steps are small, and sin, cos and sqrt cost.
+        w = 1.0 - a2 * (1 / 8 - a2 * (1 / 384 - a2 / 46080))
+        f = 0.5 - a2 * (1 / 48 - a2 * (1 / 3840 - a2 / 645120))
+    else:
+        angle = np.sqrt(a2)
+        safe = np.where(angle > 1e-4, angle, 1.0)
+        w = np.cos(angle / 2)
+        f = np.where(angle > 1e-4, np.sin(angle / 2) / safe, 0.5 - a2 / 48.0)
+    return w, f * tx, f * ty, f * tz
+
+
+def _qmul_parts(p: tuple[np.ndarray, ...], q: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """Hamilton product of quaternions given component by component."""
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return (pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw)
+
+
+def _compose_parts(q: tuple[np.ndarray, ...]) -> np.ndarray:
+    """Time-ordered product along the last axis of quaternion components (w, x, y, z), each
+    (..., L): the unit quaternions (..., 4)."""
+    # Pairs multiplied level by level; at an odd length the last factor waits aside: the
+    # product is then (product of the pairs) ⊗ last, so the ones set aside multiply in last,
+    # latest level first.
+    aside: list[tuple[np.ndarray, ...]] = []
+    while q[0].shape[-1] > 1:
+        n = q[0].shape[-1]
+        if n % 2:
+            aside.append(tuple(c[..., n - 1] for c in q))
+            q = tuple(c[..., :n - 1] for c in q)
+        q = _qmul_parts(tuple(c[..., 0::2] for c in q), tuple(c[..., 1::2] for c in q))
+    product = tuple(c[..., 0] for c in q)
+    for last in reversed(aside):
+        product = _qmul_parts(product, last)
+    out = np.stack(product, axis=-1)
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 
 def _rotations(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
     """Integrated rotations (B, K, 3, 3) of every motion for each of B matrices M (B, 3, 3).
 
-    A few motions at a time: the work arrays stay under ``_GROUP_STEPS`` steps (over all B
-    matrices), however long the log.
+    One matrix at a time, a few motions at a time: the work arrays stay under
+    ``_GROUP_STEPS`` steps, however long the log.
     """
-    cofactor = _cofactor(matrices)
-    k, length = batch.linear.shape[:2]
-    group = max(1, _GROUP_STEPS // max(length * len(matrices), 1))
-    parts = []
-    for first in range(0, max(k, 1), group):
-        part = slice(first, first + group)
-        # θ = M·linear + cof(M)·coning/12 per step, (B, K, L, 3).
-        theta = (batch.linear[None, part] @ np.swapaxes(matrices, -1, -2)[:, None]
-                 + batch.coning[None, part] @ np.swapaxes(cofactor, -1, -2)[:, None] / 12.0)
-        parts.append(_compose(_qexp(theta)))
-    return _qmatrix(np.concatenate(parts, axis=1))
+    cofactor = _cofactor(matrices) / 12.0
+    k, length = batch.linear_parts.shape[1:]
+    # Groups of equal size: no group of one motion left over.
+    groups = max(1, math.ceil(k * length / _GROUP_STEPS))
+    group = max(1, math.ceil(k / groups))
+    out = np.empty((len(matrices), k, 4))
+    for b, (m, c) in enumerate(zip(matrices, cofactor, strict=True)):
+        for first in range(0, k, group):
+            part = slice(first, first + group)
+            lin, con = batch.linear_parts[:, part], batch.coning_parts[:, part]
+            # θ = M·linear + cof(M)·coning/12 per step, component by component.
+            theta = [m[i, 0] * lin[0] + m[i, 1] * lin[1] + m[i, 2] * lin[2]
+                     + c[i, 0] * con[0] + c[i, 1] * con[1] + c[i, 2] * con[2] for i in range(3)]
+            out[b, first:first + group] = _compose_parts(_qexp_parts(*theta))
+    return _qmatrix(out)
 
 
 def _residuals(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
@@ -620,6 +673,33 @@ def _near(m: np.ndarray, taken_at: np.ndarray) -> bool:
     """A Jacobian taken at ``taken_at`` is as good at ``M`` as one taken there: they differ by
     less than the finite-difference step."""
     return float(np.max(np.abs(m @ np.linalg.inv(taken_at) - np.eye(3)))) <= _FD_STEP
+
+
+def rotation_residual_deg(motions: Sequence[Motion], bias_raw: np.ndarray,
+                          correction: np.ndarray) -> np.ndarray:
+    """Per motion, the angle between the measured 'up' after it and the one predicted through
+    a given gyro calibration, degrees: how well ``correction`` holds on motions it was not
+    fitted to.
+
+    Parameters
+    ----------
+    motions : sequence of Motion
+    bias_raw : numpy.ndarray, shape (3,)
+        Gyro bias, raw units.
+    correction : numpy.ndarray, shape (3, 3)
+        ``M``, rad/s per raw unit (:attr:`GyroFit.correction`).
+
+    Returns
+    -------
+    numpy.ndarray, shape (K,)
+    """
+    m = np.asarray(correction, dtype=float)
+    if m.shape != (3, 3) or not np.all(np.isfinite(m)):
+        raise InputError(f"Expected a finite 3×3 gyro matrix, got shape {m.shape}.")
+    if not motions:
+        return np.empty(0)
+    res = _residuals(_batch(motions, bias_raw), m[None])[0]
+    return np.degrees(np.linalg.norm(res, axis=-1))
 
 
 def _parameters(m: np.ndarray) -> np.ndarray:

@@ -35,6 +35,7 @@ from fieldcal.calibration import (
     MagCoverage,
     MagQuality,
     MagResult,
+    RateTableQuality,
     RotationQuality,
 )
 from fieldcal.errors import (
@@ -83,9 +84,9 @@ class Reduced(NamedTuple):
     primary: str = "accel"  #: the triad whose statistics the blocks keep (``Blocks.mean``)
     #: The stamps come in bursts: a sample's time is ``index / rate_hz`` from the first.
     uniform_time: bool = False
-    #: The recording's samples when they fit in one chunk: a later pass (the gyro's motions)
-    #: need not read them again. Memory stays one chunk.
-    only_chunk: Chunk | None = None
+    #: The samples around the log's motions, kept as it streamed (a gyro log): the gyro's
+    #: pass reads them instead of the log when they cover its motion windows.
+    kept: KeptSamples | None = None
 
     @property
     def timed(self) -> bool:
@@ -94,12 +95,14 @@ class Reduced(NamedTuple):
 
 
 def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
-           *, per_sample: bool = False) -> Reduced:
+           *, per_sample: bool = False, keep_motions: bool = True) -> Reduced:
     """Stream a recording into blocks; the rate comes from the first chunk's time stamps.
 
     The detector's triad (``Reduced.primary``) is the accelerometer, or without one the
     magnetometer: at rest both read a fixed vector. Every other triad gets its block means.
     ``per_sample`` makes every block one sample (a point set: every row an observation).
+    ``keep_motions`` keeps the samples around a timed accel+gyro log's motions
+    (``Reduced.kept``) for :func:`analyse_gyro`: pass False when the gyro is not calibrated.
     """
     primary = next((name for name in DETECTED_ON if name in recording.triads), None)
     if primary is None:
@@ -113,19 +116,150 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     if recording.time == "column":
         rate, bursty = _rate_from_stamps(first.t, recording.source)
     accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings))
-    only_chunk: Chunk | None = first
+    keeper = None
+    if (keep_motions and rate is not None and not per_sample
+            and {"accel", "gyro"} <= set(recording.triads)):
+        margin_s = settings.window_s / 2 + settings.settle_s + KEEP_MARGIN_S
+        keeper = _SampleKeeper(accumulator.length, math.ceil(margin_s * rate / accumulator.length),
+                               rate_hz=rate if bursty else None)
     for chunk in itertools.chain([first], chunks):
-        if chunk is not first:
-            only_chunk = None
         # Raw gyro: the detector recognises its unit and gates on it.
         accumulator.feed(chunk.t, chunk.triads[primary],
                          {name: values for name, values in chunk.triads.items()
                           if name != primary})
+        if keeper is not None:
+            keeper.feed(chunk)
     blocks = accumulator.finish()
     _check_signal(blocks, recording.source, primary)
     return Reduced(blocks=blocks, rate_hz=rate, source=recording.source,
                    gyro_units=recording.units.get("gyro", "auto"), primary=primary,
-                   uniform_time=bursty, only_chunk=only_chunk)
+                   uniform_time=bursty, kept=None if keeper is None else keeper.finish())
+
+
+#: Seconds kept on each side of a moving block beyond the detector's half window and settling
+#: time (a still span starts no nearer a motion), so that a motion window is kept whole.
+KEEP_MARGIN_S = 0.25
+#: A block moves when the range of its accelerometer or gyro readings exceeds this many times
+#: the median block's (the holds': they fill most of a calibration log).
+KEEP_RANGE_RATIO = 4.0
+#: Rows read before the still blocks among them are dropped, and the most rows kept around the
+#: motions (7 float64 columns: 56 MB); a log that moves more is read again for its motions.
+KEEP_PRUNE_ROWS, KEEP_MAX_ROWS = 100_000, 1_000_000
+
+
+@dataclass(eq=False)
+class KeptSamples:
+    """The samples a streamed gyro log kept around its motions, for the gyro's pass.
+
+    Not frozen: the pass takes the pieces as it goes (:meth:`take`), so that they are freed
+    while the motions are cut from them.
+    """
+
+    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  #: (t, gyro, accel) runs
+    dropped: np.ndarray  #: (D, 2) first and last time of each run of rows not kept
+    complete: bool  #: False when the motions outgrew KEEP_MAX_ROWS: nothing was kept
+    taken: bool = False  #: the pieces were taken: a later pass reads the log
+
+    def cover(self, windows: list[tuple[float, float]]) -> bool:
+        """Every row of every window (start, end time) is kept, and still here."""
+        if not self.complete or self.taken:
+            return False
+        return not any(np.any((self.dropped[:, 0] <= end) & (self.dropped[:, 1] >= start))
+                       for start, end in windows)
+
+    def take(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The pieces in order, each let go as it is handed out."""
+        self.taken = True
+        self.pieces.reverse()
+        while self.pieces:
+            yield self.pieces.pop()
+
+
+class _SampleKeeper:
+    """Keep the rows of a streamed log near blocks that move, drop the holds' rows.
+
+    Blocks are the accumulator's (``length`` rows from row 0). A block moves when its
+    accelerometer or gyro range is over KEEP_RANGE_RATIO times the median so far; a block is
+    kept when one within ``margin`` blocks moves. Which blocks moved is only a guess at the
+    detector's verdict: :meth:`KeptSamples.cover` checks the guess against the motion windows.
+    ``rate_hz`` (bursty stamps) times the rows as ``index / rate`` from the first stamp, as the
+    gyro's pass does.
+    """
+
+    def __init__(self, length: int, margin: int, *, rate_hz: float | None) -> None:
+        self.length, self.margin, self.rate_hz = length, margin, rate_hz
+        self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._pending_rows = 0
+        self._first_block = 0  # index of the first pending block (rows are whole blocks)
+        self._moving: list[np.ndarray] = []  # per block, from block 0
+        self._ranges: list[np.ndarray] = []  # (B, 2) accel and gyro range per block
+        self._kept: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._kept_rows = 0
+        self._dropped: list[tuple[float, float]] = []
+        self._first_t: float | None = None
+        self._row = 0
+        self._complete = True
+
+    def feed(self, chunk: Chunk) -> None:
+        t = chunk.t
+        if not len(t) or not self._complete:
+            return
+        if self._first_t is None:
+            self._first_t = float(t[0])
+        if self.rate_hz is not None:
+            t = self._first_t + (self._row + np.arange(len(t))) / self.rate_hz
+        self._row += len(t)
+        self._pending.append((t, chunk.triads["gyro"], chunk.triads["accel"]))
+        self._pending_rows += len(t)
+        if self._pending_rows >= KEEP_PRUNE_ROWS:
+            self._prune(final=False)
+
+    def _prune(self, *, final: bool) -> None:
+        t, gyro_raw, acc = (np.concatenate([p[i] for p in self._pending]) for i in range(3))
+        length = self.length
+        whole = len(t) if final else (len(t) // length) * length
+        # Range per block: (B, L, 3) reductions of the whole blocks, then the short last one.
+        edges = np.arange(0, whole, length)
+        ranges = np.column_stack([(np.maximum.reduceat(v[:whole], edges, axis=0)
+                                   - np.minimum.reduceat(v[:whole], edges, axis=0)).max(axis=1)
+                                  for v in (acc, gyro_raw)]) if whole else np.empty((0, 2))
+        self._ranges.append(ranges)
+        floor = np.median(np.concatenate(self._ranges), axis=0)
+        self._moving.append(np.any(ranges > KEEP_RANGE_RATIO * floor, axis=1))
+        moving = np.concatenate(self._moving)
+        # A block is decided once the blocks within the margin after it are known.
+        first = self._first_block
+        decided = len(moving) if final else max(first, len(moving) - self.margin)
+        spread = np.convolve(moving.astype(np.int64), np.ones(2 * self.margin + 1, np.int64),
+                             mode="same")[first:decided] > 0
+        edges_kept = np.diff(np.concatenate([[0], spread.astype(np.int8), [0]]))
+        starts, stops = np.flatnonzero(edges_kept == 1), np.flatnonzero(edges_kept == -1)
+        for a, b in zip(starts.tolist(), stops.tolist(), strict=True):
+            lo, hi = a * length, min(b * length, len(t))
+            self._kept.append((t[lo:hi].copy(), gyro_raw[lo:hi].copy(), acc[lo:hi].copy()))
+            self._kept_rows += hi - lo
+        gaps = np.concatenate([[0], stops]), np.concatenate([starts, [len(spread)]])
+        for a, b in zip(*(g.tolist() for g in gaps), strict=True):
+            lo, hi = a * length, min(b * length, len(t))
+            if hi > lo:
+                self._dropped.append((float(t[lo:hi].min()), float(t[lo:hi].max())))
+        rest = (decided - first) * length
+        self._pending = [(t[rest:].copy(), gyro_raw[rest:].copy(), acc[rest:].copy())]
+        self._pending_rows = len(t) - rest
+        self._first_block = decided
+        # The undecided blocks are ranged again with the next rows.
+        self._ranges[-1] = ranges[:decided - first]
+        self._moving[-1] = self._moving[-1][:decided - first]
+        if self._kept_rows > KEEP_MAX_ROWS:
+            self._complete = False
+            self._pending, self._kept = [], []
+
+    def finish(self) -> KeptSamples:
+        if self._complete and self._pending_rows:
+            self._prune(final=True)
+        return KeptSamples(pieces=self._kept if self._complete else [],
+                           dropped=np.array(self._dropped).reshape(-1, 2),
+                           complete=self._complete)
 
 
 def _rate_from_stamps(t: np.ndarray, name: str) -> tuple[float, bool]:
@@ -655,6 +789,7 @@ class GyroRun(NamedTuple):
     #: (``table``), not the motions (none are read).
     rate_table_rad_s: float | None = None
     table: gyro.RateTableFit | None = None
+    hold_samples: tuple[int, ...] = ()  #: each pose's still samples behind ``holds``
 
 
 #: A time step this many times the typical one is a gap: a motion over it is not integrated.
@@ -665,10 +800,10 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
                  rate_table_rad_s: float | None = None) -> GyroRun:
     """The gyro's bias from the accelerometer's poses and its motions between them.
 
-    A second pass over the recording keeps the full-rate samples between consecutive poses
-    only (the holds enter through their block means), with the calibrated accelerometer's
-    direction at each sample for the guess-free start. On a rate table
-    (``rate_table_rad_s``) the poses are all :func:`fit_gyro` needs: no second pass.
+    The full-rate samples between consecutive poses only (the holds enter through their block
+    means), with the calibrated accelerometer's direction at each sample for the guess-free
+    start: from those :func:`reduce` kept, else from a second pass over the recording. On a
+    rate table (``rate_table_rad_s``) the poses are all :func:`fit_gyro` needs: no pass.
     """
     from fieldcal import gyro  # noqa: PLC0415 - only a gyro calibration needs it
 
@@ -680,8 +815,10 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
     blocks = reduced.blocks
     gyro_means = blocks.means["gyro"]
     # Only the still spans of a pose: a knock between two spans is no part of the hold.
-    holds = [gyro_means[np.any([(blocks.t_start >= a) & (blocks.t_end <= b) for a, b in p.spans],
-                               axis=0)] for p in run.poses]
+    still = [np.any([(blocks.t_start >= a) & (blocks.t_end <= b) for a, b in p.spans], axis=0)
+             for p in run.poses]
+    holds = [gyro_means[mask] for mask in still]
+    hold_samples = tuple(int(blocks.n[mask].sum()) for mask in still)
     model = run.calibration.model
     ups = [_unit(model.apply(p.mean)) for p in run.poses]
     units = run.detection.gyro_units or "unknown"
@@ -692,7 +829,7 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
         return GyroRun(motions=(), bias=unknown, observability=gyro.assess([], unknown.bias),
                        units=units, skipped=(), source=recording.source, holds=tuple(holds),
                        ups=np.array(ups), latitude_deg=latitude_deg,
-                       rate_table_rad_s=float(rate_table_rad_s))
+                       rate_table_rad_s=float(rate_table_rad_s), hold_samples=hold_samples)
     bias = gyro.still_bias([h for h in holds if len(h)])
     windows = [(a.spans[-1][1], b.spans[0][0]) for a, b in zip(run.poses, run.poses[1:],
                                                                  strict=False)]
@@ -731,7 +868,7 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
     return GyroRun(motions=tuple(motions), bias=bias,
                    observability=gyro.assess(motions, bias.bias), units=units,
                    skipped=tuple(skipped), source=recording.source, holds=tuple(holds),
-                   ups=np.array(ups), latitude_deg=latitude_deg)
+                   ups=np.array(ups), latitude_deg=latitude_deg, hold_samples=hold_samples)
 
 
 #: A motion starts and ends where its rate crosses this share of its peak (or six times the
@@ -790,7 +927,8 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
                     reduced: Reduced) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Time, raw gyro and raw accel of the samples in each window, in order, each as soon as
-    the streamed recording has passed its end (windows sorted and disjoint).
+    the streamed recording has passed its end (windows sorted and disjoint): from the samples
+    :func:`reduce` kept when they cover the windows, else from a second read.
 
     Bursty stamps (several samples share one) are replaced by ``index / rate``: integration
     needs each sample's own time.
@@ -808,13 +946,21 @@ def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
         return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
                 np.concatenate([p[2] for p in parts]))
 
-    for chunk in [reduced.only_chunk] if reduced.only_chunk is not None else recording.chunks():
-        t = chunk.t
-        if row == 0 and len(t):
-            first_t = float(t[0])
-        if reduced.uniform_time:
-            t = first_t + (row + np.arange(len(t))) / reduced.rate_hz
-        row += len(t)
+    # The samples kept in the first pass when they hold every window (timed already), else a
+    # second read of the log.
+    kept = reduced.kept is not None and reduced.kept.cover(windows)
+    pieces: Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    if reduced.kept is not None and kept:
+        pieces = reduced.kept.take()
+    else:
+        pieces = ((c.t, c.triads["gyro"], c.triads["accel"]) for c in recording.chunks())
+    for t, gyro_raw, acc in pieces:
+        if not kept:
+            if row == 0 and len(t):
+                first_t = float(t[0])
+            if reduced.uniform_time:
+                t = first_t + (row + np.arange(len(t))) / reduced.rate_hz
+            row += len(t)
         if not len(t):
             continue
         first = int(np.searchsorted(ends, t[0], side="left"))
@@ -823,8 +969,7 @@ def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
             lo = int(np.searchsorted(t, starts[k], side="left"))
             hi = int(np.searchsorted(t, ends[k], side="right"))
             if hi > lo:
-                open_pieces.setdefault(k, []).append((t[lo:hi], chunk.triads["gyro"][lo:hi],
-                                                      chunk.triads["accel"][lo:hi]))
+                open_pieces.setdefault(k, []).append((t[lo:hi], gyro_raw[lo:hi], acc[lo:hi]))
         while done < len(windows) and ends[done] < t[-1]:
             yield joined(done)
             done += 1
@@ -939,13 +1084,28 @@ def gyro_result(run: GyroRun) -> GyroResult:
     """The gyroscope result of a fitted gyro run."""
     table = run.table
     if table is not None:
-        # No motions: the rotation block stays empty (the norm residuals are in ``table``).
+        # No motions: the rotation block stays empty, the rate-norm fit judges the result.
+        norm = table.norm_fit
+        norm_error = ErrorSummary.of(norm.residual_rad_s)
+        frame_error = ErrorSummary.of(np.degrees(table.frame_residual_rad))
+        assert norm_error is not None and frame_error is not None and run.rate_table_rad_s
+        quality = RateTableQuality(
+            rate_deg_s=math.degrees(run.rate_table_rad_s),
+            reference_rad_s=norm.reference_rate_rad_s, poses=len(norm.residual_rad_s),
+            samples=sum(n for h, n in zip(run.holds, run.hold_samples, strict=True)
+                        if len(h) >= 2),
+            norm_error=norm_error,
+            norm_error_cross_validated=ErrorSummary.of(norm.cross_validated_rad_s),
+            frame_error_deg=frame_error, birge_ratio=norm.birge_ratio,
+            inflated=norm.inflated, predicted_scale_sigma=norm.prediction.scale_sigma,
+            noise_to_rate=norm.prediction.noise_to_rate)
         return GyroResult(
             correction=table.correction, offset=table.offset, units=run.units,
             scale=table.scale, scale_sigma=table.scale_sigma,
             misalignment=table.misalignment, misalignment_sigma=table.misalignment_sigma,
             bias_sigma=table.bias_sigma, correction_covariance=table.correction_covariance,
-            rotation=RotationQuality(fitted=None, cross_validated=None, motions=0))
+            rotation=RotationQuality(fitted=None, cross_validated=None, motions=0),
+            rate_table=quality)
     fit = run.fit
     if fit is None:
         raise ValueError("The gyro run has not been fitted (fit_gyro).")
@@ -1243,11 +1403,11 @@ SENSORS = ("accel", "gyro", "mag")
 def analyse(recording: Recording, *, gravity: float, kind: ModelKind = ModelKind.FULL,
             settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
             intervals: list[tuple[float, float]] | None = None,
-            points: bool | None = None) -> AccelRun | PointRun:
+            points: bool | None = None, keep_motions: bool = True) -> AccelRun | PointRun:
     """Reduce a recording and judge its accelerometer: held poses, or a point set.
 
     ``points``: None recognises point sets among untimed logs, True forces point mode, False
-    forbids it. Given ``intervals`` are static poses.
+    forbids it. Given ``intervals`` are static poses. ``keep_motions``: see :func:`reduce`.
     """
     if "accel" not in recording.triads:
         raise InputError(f"{recording.source} has no accelerometer columns ax, ay, az to "
@@ -1265,7 +1425,7 @@ def analyse(recording: Recording, *, gravity: float, kind: ModelKind = ModelKind
                              f"{recording.source} has no time: give its sample rate with "
                              f"{option('rate')}, or leave them out.")
     raw_units = recording.units.get("accel", "auto")
-    reduced = reduce(recording, settings, per_sample=bool(points))
+    reduced = reduce(recording, settings, per_sample=bool(points), keep_motions=keep_motions)
     verdict = None if intervals is not None else point_set_verdict(reduced, points)
     if verdict is not None:
         return analyse_points(reduced, verdict, gravity=gravity, kind=kind, raw_units=raw_units)
