@@ -80,8 +80,26 @@ def test_csv_passes_its_options_and_refuses_the_others(tmp_path):
                              rate_hz=50.0, units={"accel": "g", "gyro": "auto"})
     assert recording.time == "rate" and recording.units["accel"] == "g"
     assert np.allclose(next(recording.chunks()).t, np.arange(20) / 50)
-    with pytest.raises(InputError, match="CSV log: topic does not apply"):
+    with pytest.raises(InputError, match=r"CSV log: topic=\.\.\. does not apply to it \(it "
+                       r"takes columns=\{\.\.\.\}, rate_hz=\.\.\., sensors=\(\.\.\.\)\)"):
         formats.read(path, topic="/imu")
+
+
+def test_format_refusals_spell_options_as_the_command_line_does(tmp_path, capsys):
+    from fieldcal.cli import run
+
+    csv = tmp_path / "log.csv"
+    csv.write_text("t,ax,ay,az\n" + "".join(f"{i / 100},0,0,9.8\n" for i in range(20)))
+    ulog = tmp_path / "log.ulg"
+    ulog.write_bytes(HEADS["ULog"])
+    for path, given, refused, takes in [
+            (csv, ["--topic", "/imu"], "--topic", "--columns, --rate, --sensors"),
+            (csv, ["--instance", "1"], "--instance", "--columns, --rate, --sensors"),
+            (ulog, ["--rate", "100"], "--rate", "--topic, --instance, --sensors")]:
+        assert run(["inspect", str(path), *given]) == 2
+        err = capsys.readouterr().err.strip()
+        assert f"log: {refused} does not apply to it (it takes {takes})" in err, err
+        assert "=..." not in err and "\n" not in err
 
 
 def test_the_csv_path_imports_no_optional_module(tmp_path):

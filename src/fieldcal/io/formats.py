@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from fieldcal.errors import FormatError, InputError, option
+from fieldcal.errors import API_OPTIONS, FormatError, InputError, option
 from fieldcal.recording import TRIADS, Chunk, Recording
 
 #: Format name -> module reading it (a ``read(path, *, topic, instance) -> Recording``).
@@ -276,16 +276,20 @@ def _with_units(recording: Recording, units: Mapping[str, str]) -> Recording:
     return recording.with_units(**stated) if stated else recording
 
 
-_OPTION_NAMES = {"columns": "columns", "rate": "rate", "sensors": "sensors"}
-
-
 def _refuse(kind: str, path: Path, given: Mapping[str, Any], allowed: Sequence[str]) -> None:
-    """One line for the first option this format cannot use."""
+    """One line for the first option this format cannot use, every option spelled as the
+    interface that shows the message spells it (``topic=...`` or ``--topic``)."""
     for name, value in given.items():
         if value is not None and name not in allowed:
-            shown = option(_OPTION_NAMES[name]) if name in _OPTION_NAMES else name
-            raise InputError(f"{path} is a {kind} log: {shown} does not apply to it "
-                             f"({'it takes ' + ', '.join(allowed) if allowed else 'drop it'}).")
+            takes = ", ".join(map(_spelled, allowed))
+            raise InputError(f"{path} is a {kind} log: {_spelled(name)} does not apply to it "
+                             f"({'it takes ' + takes if allowed else 'drop it'}).")
+
+
+def _spelled(name: str) -> str:
+    """An option's placeholder (:func:`fieldcal.errors.option`); a reader's own keyword
+    (``headerless``, API only) as it is."""
+    return option(name) if name in API_OPTIONS else name
 
 
 def _robotics(kind: str) -> Any:
