@@ -19,6 +19,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import operator
 import re
 import warnings
 from collections import Counter
@@ -79,6 +80,7 @@ class CsvLog:
         starts = {name: wanted.index(TRIADS[name][0]) for name in self.triads}
         last_t = -np.inf
         row, line = 0, self.skip + 1  # data rows so far; file line number of the next line
+        fast = _fast_parser(self.path, self.delimiter, len(self.header), usecols)
         # Bytes, decoded a block at a time: a text stream decodes several times slower.
         with open_bytes(self.path) as stream:
             width = 0
@@ -87,8 +89,13 @@ class CsvLog:
             # About ``rows`` lines a block, if they are as long as the header; bounded.
             chars = min(max(1, rows) * max(64, width), MAX_BLOCK_CHARS)
             while block := _read_block(stream, chars, self.path, line):
-                data, line_at = self._read_rows(block, usecols, line)
-                line += len(block)
+                count = block.count(b"\n") + (not block.endswith(b"\n"))  # file lines
+                parsed = fast(block, count) if fast else None
+                if parsed is None:
+                    data, line_at = self._read_rows(_lines(block, self.path), usecols, line)
+                else:
+                    data, line_at = parsed, functools.partial(operator.add, line)
+                line += count
                 if data.shape[0] == 0:
                     continue  # blank lines only
                 values = dict(zip(wanted, data.T, strict=True))
@@ -199,9 +206,8 @@ def _bad_line(path: Path, delimiter: str, usecols: list[int], number: int, line:
     return FormatError(f"{where}: fix or remove it.")
 
 
-def _read_block(stream: BinaryIO, size: int, path: Path, first_line: int) -> list[str]:
-    """The next whole lines of about ``size`` bytes, without their line breaks; none at the
-    end.
+def _read_block(stream: BinaryIO, size: int, path: Path, first_line: int) -> bytes:
+    """The next whole lines of about ``size`` bytes, line breaks included; empty at the end.
 
     Read as one block, not line by line (several times faster), and cut at a line break, so no
     UTF-8 character is split; a line longer than MAX_LINE_CHARS is a FormatError, so memory
@@ -214,16 +220,80 @@ def _read_block(stream: BinaryIO, size: int, path: Path, first_line: int) -> lis
             where = first_line + data.count(b"\n")
             raise _too_long(path, f"a line from line {where} on")
         data += tail
-    if not data:
-        return []
+    return data
+
+
+def _lines(block: bytes, path: Path) -> list[str]:
+    """A block's lines, decoded, without their line breaks."""
     try:
-        text = data.decode("utf-8")
+        text = block.decode("utf-8")
     except UnicodeDecodeError as err:
         raise _not_utf8(path) from err
     lines = text.split("\n")
     if lines[-1] == "":
         lines.pop()
     return lines
+
+
+#: Smallest file read with pyarrow's CSV parser when pyarrow is installed: below it, importing
+#: pyarrow (~0.1 s, ~50 MiB) costs more than numpy's slower parse saves (bench/ingest.py).
+FAST_MIN_BYTES = 16 << 20
+
+
+def _fast_parser(path: Path, delimiter: str, fields: int, usecols: list[int]
+                 ) -> Callable[[bytes, int], np.ndarray | None] | None:
+    """pyarrow's parse of a block for a large file, when pyarrow is installed, else None.
+
+    The parser returns the (lines, len(usecols)) values of a block of ``lines`` file lines,
+    or None for any block it cannot vouch for: not ASCII, a blank line, a field count or value
+    pyarrow refuses, a value :func:`_check_values` would refuse, a line longer than
+    MAX_LINE_CHARS. numpy's path then reads that block, so every message (and its line
+    number) is numpy's, and every value the fast path returns is the one numpy would: both
+    parse decimal text to the nearest double (tests/test_io_csv.py checks it to the bit).
+    """
+    try:
+        if path.stat().st_size < FAST_MIN_BYTES:
+            return None
+        import pyarrow as pa  # noqa: PLC0415 - large CSV files only
+        import pyarrow.csv as pcsv  # noqa: PLC0415
+    except (OSError, ImportError):
+        return None
+    names = [f"f{i}" for i in range(fields)]
+    picked = [names[i] for i in usecols]
+    read = functools.partial(
+        pcsv.read_csv,
+        read_options=pcsv.ReadOptions(column_names=names, block_size=MAX_BLOCK_CHARS * 2),
+        # No quotes and no null spellings: numpy reads neither.
+        parse_options=pcsv.ParseOptions(delimiter=delimiter, quote_char=False,
+                                        ignore_empty_lines=False),
+        convert_options=pcsv.ConvertOptions(
+            column_types=dict.fromkeys(picked, pa.float64()), include_columns=picked,
+            null_values=[], strings_can_be_null=False, quoted_strings_can_be_null=False))
+    every_column = len(usecols) == fields
+
+    def parse(block: bytes, lines: int) -> np.ndarray | None:
+        if not block.isascii():
+            return None
+        # numpy's path checks line lengths when it picks columns (and on failure only when it
+        # parses whole rows, which it then cannot: a line that long is no row of numbers).
+        if not every_column and len(block) > MAX_LINE_CHARS and np.diff(
+                np.flatnonzero(np.frombuffer(b"\n" + block, np.uint8) == 10)).max(
+                    initial=0) > MAX_LINE_CHARS + 1:
+            return None
+        try:
+            table = read(pa.py_buffer(block))
+        except pa.ArrowException:
+            return None
+        if table.num_rows != lines:
+            return None  # a blank line or a lone carriage return
+        data = np.empty((lines, len(picked)))
+        for index, name in enumerate(picked):
+            data[:, index] = table.column(name).to_numpy()
+        if not np.all(np.abs(data) <= MAX_ABS_VALUE):
+            return None
+        return data
+
+    return parse
 
 
 def _read_lines(stream: TextIO, path: Path, first_line: int) -> list[str]:
