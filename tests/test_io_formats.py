@@ -137,7 +137,27 @@ def test_apply_writes_parquet_by_extension_and_csv_otherwise(tmp_path, calibrate
     apply(calibration, recording, tmp_path / "out.csv", progress=False)
     text = formats.read(tmp_path / "out.csv")
     accel = np.concatenate([c.triads["accel"] for c in text.chunks()])
-    assert np.allclose(accel, chunk.triads["accel"], rtol=1e-8, atol=0)
+    assert np.array_equal(accel, chunk.triads["accel"])  # every value exact
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_apply_writes_csv_values_exactly_with_either_writer(tmp_path, calibrated, monkeypatch,
+                                                            fast):
+    if fast:
+        pytest.importorskip("pyarrow")
+    calibration, recording, data = calibrated
+    monkeypatch.setattr("fieldcal.io.csv.FAST_MIN_BYTES", 0 if fast else 1 << 62)
+    if not fast:  # a small input, and no pyarrow imported yet: Python's writer
+        monkeypatch.delitem(sys.modules, "pyarrow", raising=False)
+    apply(calibration, recording, tmp_path / "out.csv", progress=False)
+    lines = (tmp_path / "out.csv").read_text().splitlines()
+    assert lines[0] == "t,ax,ay,az,gx,gy,gz" and len(lines) == len(data) + 1
+    # pyarrow spells an integral value without ".0"; Python's repr with it
+    assert lines[1].startswith("0," if fast else "0.0,")
+    back = np.loadtxt(lines[1:], delimiter=",")
+    assert np.array_equal(back[:, 0], data[:, 0])
+    assert np.array_equal(back[:, 1:4], calibration.accel.apply(data[:, 1:4]))
+    assert np.array_equal(back[:, 4:7], calibration.gyro.apply(data[:, 4:7]))
 
 
 def test_apply_never_writes_over_its_input(calibrated):

@@ -2,7 +2,8 @@
 
 The output has the canonical CSV's columns: ``t`` (when the recording has time stamps) and
 every triad of the recording, those the calibration holds in calibrated units, the others as
-read.
+read. Every value is written exactly: a CSV holds the shortest text that reads back to the
+same double, so CSV and Parquet outputs hold the same values to the bit.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 from fieldcal import stats
 from fieldcal.calibration import Calibration
 from fieldcal.errors import InputError
+from fieldcal.io import csv
 from fieldcal.io.files import AtomicWriter, check_output
 from fieldcal.recording import TRIADS, Recording
 
@@ -61,7 +63,7 @@ def apply(calibration: Calibration, recording: Recording, output: Path, *,
     header = (["t"] if timed else []) + [c for name in recording.triads for c in TRIADS[name]]
     parquet = output.suffix.lower() in PARQUET_SUFFIXES
     sink: _Sink = (_ParquetSink(header, output) if parquet
-                   else _CsvSink(header, [name in applied for name in recording.triads], timed))
+                   else _CsvSink(header, fast=_fast_csv(recording)))
     bar = _Progress(total) if (sys.stderr.isatty() if progress is None else progress) else None
     rows = 0
     with AtomicWriter(output, replace=replace) as writer:
@@ -98,24 +100,60 @@ class _Sink(Protocol):
     def close(self) -> None: ...
 
 
-class _CsvSink:
-    """The canonical CSV: values read written back exactly (%r), calibrated ones to 9
-    digits (below any sensor's resolution)."""
+def _fast_csv(recording: Recording) -> bool:
+    """Whether to write CSV with pyarrow: installed, and already imported (a Parquet input) or
+    worth its import (an input file of csv.FAST_MIN_BYTES or more)."""
+    if "pyarrow" not in sys.modules:
+        source = Path(recording.source)
+        try:
+            if not source.is_file() or source.stat().st_size < csv.FAST_MIN_BYTES:
+                return False
+        except OSError:
+            return False
+    try:
+        import pyarrow.csv  # noqa: F401, PLC0415 - large outputs only
+    except ImportError:
+        return False
+    return True
 
-    def __init__(self, header: list[str], applied: list[bool], timed: bool) -> None:
+
+class _CsvSink:
+    """The canonical CSV, every value as the shortest text that reads back to it.
+
+    ``fast``: written by pyarrow's CSV writer (~2.5x Python's ``repr`` per value), else by
+    :func:`format_rows`. The two spell some numbers differently (``0`` and ``0.0``, ``1e-7``
+    and ``1e-07``, ``1.5e+14`` and ``150000000000000.0``); the values they hold are the same.
+    """
+
+    def __init__(self, header: list[str], fast: bool) -> None:
         self.header = header
-        self.formats = (["%r"] if timed else []) + [
-            fmt for calibrated in applied for fmt in (["%.9g" if calibrated else "%r"] * 3)]
+        self.fast = fast
 
     def open(self, writer: AtomicWriter) -> None:
         self.stream = writer.stream
         self.stream.write(",".join(self.header) + "\n")
+        if self.fast:
+            import pyarrow as pa  # noqa: PLC0415 - large outputs only
+            import pyarrow.csv as pcsv  # noqa: PLC0415
+
+            self.stream.flush()  # the header, before the bytes below
+            self.pyarrow = pa
+            self.writer = pcsv.CSVWriter(
+                self.stream.buffer, pa.schema([(name, pa.float64()) for name in self.header]),
+                write_options=pcsv.WriteOptions(include_header=False, quoting_style="none"))
 
     def write(self, values: np.ndarray) -> None:
-        self.stream.write(format_rows(values, self.formats))
+        if self.fast:
+            self.writer.write_batch(self.pyarrow.record_batch(
+                [self.pyarrow.array(values[:, i]) for i in range(values.shape[1])],
+                names=self.header))
+        else:
+            self.stream.write(format_rows(values, ["%r"] * values.shape[1]))
 
     def close(self) -> None:
-        """The AtomicWriter closes the stream."""
+        """pyarrow's writer flushed; the AtomicWriter closes the stream."""
+        if self.fast and hasattr(self, "writer"):
+            self.writer.close()
 
 
 class _ParquetSink:
