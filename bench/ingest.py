@@ -12,8 +12,11 @@ writer: CSV (pyarrow.csv.write_csv, shortest round-trip floats), Parquet (pyarro
 and MATLAB v5 (scipy.io.savemat). Each is read in a fresh process through
 ``fieldcal.io.formats.read(...).chunks()`` (every sample checked, as calibrate reads it);
 reported: wall time of the read, MB/s of the file's bytes, rows/s and the process's peak RSS.
-The CSV read is also profiled (cProfile, top functions), and compared with numpy.loadtxt
-of the whole file and pyarrow's streaming CSV reader, to say where the time goes.
+The CSV is read with each of the reader's parsers (pyarrow's, used from csv.FAST_MIN_BYTES on
+when pyarrow is installed, and numpy's, the fallback), also at several file sizes (where
+pyarrow's import starts to pay, and memory at 4x the size); it is profiled (cProfile, top
+functions) and compared with numpy.loadtxt of the whole file and pyarrow's streaming CSV
+reader.
 
 Part 2 (apply): ``fieldcal.io.apply.apply`` of a calibration (fitted on the simulated log)
 from Parquet to Parquet (1, 4 and 16 million rows) and from CSV to CSV (1 and 4 million), in
@@ -49,7 +52,9 @@ PEAK = "int(next(l for l in open('/proc/self/status') if l.startswith('VmHWM')).
 READ = """
 import sys, time
 from pathlib import Path
-from fieldcal.io import formats
+from fieldcal.io import csv, formats
+if len(sys.argv) > 2:
+    csv.FAST_MIN_BYTES = int(sys.argv[2])
 start = time.perf_counter()
 rows = sum(len(c.t) for c in formats.read(Path(sys.argv[1])).chunks())
 took = time.perf_counter() - start
@@ -69,6 +74,11 @@ took = time.perf_counter() - start
 print(rows, took, PEAK)
 """.replace("PEAK", PEAK)
 
+#: The CSV reader's two parsers, by the size from which pyarrow's is used (argv[2] of READ).
+CSV_PATHS = {"pyarrow": "0", "numpy": str(1 << 62)}
+#: File sizes (MB) at which both parsers are timed, to place csv.FAST_MIN_BYTES.
+THRESHOLD_MB = (1, 4, 16, 64)
+
 #: Other readers of the CSV, timed as the fieldcal read is (imports excluded).
 BASELINES = {
     "numpy.loadtxt, whole file": (
@@ -77,6 +87,18 @@ BASELINES = {
         "import numpy as np, itertools",
         "f = open(sys.argv[1]); f.readline()\n"
         "while len(np.loadtxt(list(itertools.islice(f, 50_000)), delimiter=',', ndmin=2)): pass"),
+    "numpy.fromstring, 8 MiB blocks, line breaks made commas": (
+        "import numpy as np",
+        "f = open(sys.argv[1], 'rb'); f.readline(); table = bytes.maketrans(b'\\n', b',')\n"
+        "while b := f.read(1 << 23):\n"
+        "    b += f.readline()\n"
+        "    np.fromstring(b.translate(table), sep=',').reshape(-1, 7)"),
+    "pyarrow.csv.read_csv of each 8 MiB block (fieldcal's fast parser)": (
+        "import io, pyarrow.csv as c",
+        "f = open(sys.argv[1], 'rb'); f.readline()\n"
+        "while b := f.read(1 << 23):\n"
+        "    c.read_csv(io.BytesIO(b + f.readline()), "
+        "read_options=c.ReadOptions(autogenerate_column_names=True))"),
     "pyarrow.csv.open_csv, streamed, 2 threads": (
         "import pyarrow.csv as c", "for b in c.open_csv(sys.argv[1]): pass"),
     "pyarrow.csv.open_csv, streamed, 1 thread": (
@@ -215,6 +237,12 @@ def profile_csv(path: Path) -> list[str]:
     return done.stdout.splitlines()
 
 
+def git_hash() -> str:
+    done = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                          text=True, cwd=HERE)
+    return done.stdout.strip() or "unknown"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true")
@@ -227,6 +255,7 @@ def main() -> None:
     base = simulated()
     lines = ["# fieldcal ingest and apply benchmark", "",
              f"- date: {_dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds')}",
+             f"- git: {git_hash()}",
              f"- machine: {os.cpu_count()} cores, {platform.platform()}",
              f"- python {platform.python_version()}, numpy {np.__version__}",
              f"- command: `python3 bench/ingest.py{' --quick' if args.quick else ''}`", "",
@@ -247,29 +276,58 @@ def main() -> None:
             path = scratch / f"log.{ext}"
             write(kind, path, base, rows)
             size = path.stat().st_size / 1e6
-            runs = [child(READ, str(path)) for _ in range(args.reps)]
-            assert all(run[0] == rows for run in runs), kind
-            took = statistics.median(run[1] for run in runs)
-            rss = max(run[2] for run in runs)
-            results[kind] = (size, took, rss)
-            lines.append(f"| {kind} | {size:.0f} | {took:.2f} | {size / took:.0f} | "
-                         f"{rows / took:,.0f} | {rss:.0f} |")
-            print(lines[-1], flush=True)
+            for label, extra in ({f"CSV, {name} parser": [at] for name, at in CSV_PATHS.items()}
+                                 if kind == "CSV" else {kind: []}).items():
+                runs = [child(READ, str(path), *extra) for _ in range(args.reps)]
+                assert all(run[0] == rows for run in runs), kind
+                took = statistics.median(run[1] for run in runs)
+                rss = max(run[2] for run in runs)
+                results[label] = (size, took, rss)
+                lines.append(f"| {label} | {size:.0f} | {took:.2f} | {size / took:.0f} | "
+                             f"{rows / took:,.0f} | {rss:.0f} |")
+                print(lines[-1], flush=True)
             if kind != "CSV":
                 path.unlink()
         csv = scratch / "log.csv"
+        lines += ["", "### The CSV parsers by file size (where pyarrow's starts to pay)", "",
+                  "Each file the head of the log above; fresh process each, median of "
+                  f"{args.reps}, pyarrow's import included. Memory at 4x the size above: the "
+                  "last row.", "",
+                  "| file MB | rows | pyarrow s | pyarrow MB/s | pyarrow peak MiB | numpy s "
+                  "| numpy MB/s | numpy peak MiB |", "|---|---|---|---|---|---|---|---|"]
+        per_row = results["CSV, numpy parser"][0] * 1e6 / rows
+        for target in ((1, 4) if args.quick else THRESHOLD_MB) + (
+                4 * results["CSV, numpy parser"][0],):
+            count = int(target * 1e6 / per_row)
+            head = scratch / "head.csv"
+            write("CSV", head, base, count)
+            size = head.stat().st_size / 1e6
+            cells = [f"{size:.0f}", f"{count:,}"]
+            for at in CSV_PATHS.values():
+                runs = [child(READ, str(head), at) for _ in range(args.reps)]
+                took = statistics.median(run[1] for run in runs)
+                cells += [f"{took:.3f}", f"{size / took:.0f}", f"{max(r[2] for r in runs):.0f}"]
+            lines.append(f"| {' | '.join(cells)} |")
+            print(lines[-1], flush=True)
+            head.unlink()
         lines += ["", "### Where the CSV read's time goes", "",
                   "Other readers of the same file (fresh process, imports excluded):", "",
                   "| reader | s | MB/s |", "|---|---|---|"]
         for name, (setup, code) in BASELINES.items():
             took = statistics.median(timed(setup, code, str(csv)) for _ in range(args.reps))
-            lines.append(f"| {name} | {took:.2f} | {results['CSV'][0] / took:.0f} |")
+            size = results["CSV, numpy parser"][0]
+            lines.append(f"| {name} | {took:.2f} | {size / took:.0f} |")
             print(lines[-1], flush=True)
-        lines += ["", "Start-up on the CSV path: optional modules imported by "
-                  f"`formats.read` of a CSV: {csv_imports(csv)}; `-X importtime` of "
+        small = scratch / "small.csv"
+        write("CSV", small, base, 7_000)
+        lines += ["", "Start-up on the CSV path: optional modules imported by `formats.read` "
+                  f"of a {small.stat().st_size / 1e6:.1f} MB CSV: {csv_imports(small)}, of the "
+                  f"{results['CSV, numpy parser'][0]:.0f} MB one: {csv_imports(csv)}; "
+                  "`-X importtime` of "
                   f"`import fieldcal.io.formats`: {import_ms('fieldcal.io.formats'):.1f} ms "
                   f"cumulative (`fieldcal.io.csv`: {import_ms('fieldcal.io.csv'):.1f} ms).",
-                  "", "cProfile of the fieldcal CSV read (tottime, top functions):", "",
+                  "", "cProfile of the fieldcal CSV read, pyarrow's parser (tottime, top "
+                  "functions):", "",
                   "| s | % | function |", "|---|---|---|"]
         lines += [f"| {' | '.join(row.split('|'))} |" for row in profile_csv(csv)]
         csv.unlink()

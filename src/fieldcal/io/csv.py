@@ -1,6 +1,8 @@
 """The canonical sample file (README, "Commands"): CSV, one header line, t, ax ay az, gx gy gz...
 
-Read in chunks of lines so a long log never sits in memory whole. Other layouts are mapped onto
+Read in chunks of lines so a long log never sits in memory whole; a file of FAST_MIN_BYTES or
+more is parsed by pyarrow when it is installed (5x numpy's parse), each block it cannot vouch
+for by numpy, so results and messages do not depend on it. Other layouts are mapped onto
 the canonical names with ``columns`` (``{"ax": "acc_x", ...}``); a log without ``t`` may be given
 a sample rate, which makes its time ``index / rate``.
 
