@@ -19,9 +19,9 @@ functions) and compared with numpy.loadtxt of the whole file and pyarrow's strea
 reader.
 
 Part 2 (apply): ``fieldcal.io.apply.apply`` of a calibration (fitted on the simulated log)
-from Parquet to Parquet (1, 4 and 16 million rows) and from CSV to CSV (1 and 4 million), in
-fresh processes: rows/s and peak RSS, to show memory flat with size and extrapolate to 1e8
-rows.
+from Parquet to Parquet and from CSV to CSV (with pyarrow's parser and writer, and with numpy's
+parser and Python's writer, as without pyarrow), 1 and 4 million rows, in fresh processes:
+rows/s and peak RSS. bench/ingest_big.py measures 1e7 and 1e8 rows.
 
 Scratch files live in a temporary folder, deleted at the end.
 """
@@ -65,7 +65,9 @@ APPLY = """
 import sys, time
 from pathlib import Path
 from fieldcal.calibration import Calibration
-from fieldcal.io import apply, formats
+from fieldcal.io import apply, csv, formats
+if len(sys.argv) > 4:
+    csv.FAST_MIN_BYTES = int(sys.argv[4])
 cal = Calibration.load(sys.argv[1])
 start = time.perf_counter()
 rows = apply.apply(cal, formats.read(Path(sys.argv[2])), Path(sys.argv[3]), replace=True,
@@ -251,7 +253,7 @@ def main() -> None:
     args = parser.parse_args()
     rows = 100_000 if args.quick else args.rows
     apply_sizes = {"Parquet": (50_000, 200_000), "CSV": (50_000, 200_000)} if args.quick else {
-        "Parquet": (1_000_000, 4_000_000, 16_000_000), "CSV": (1_000_000, 4_000_000)}
+        "Parquet": (1_000_000, 4_000_000), "CSV": (1_000_000, 4_000_000)}
     base = simulated()
     lines = ["# fieldcal ingest and apply benchmark", "",
              f"- date: {_dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds')}",
@@ -343,13 +345,16 @@ def main() -> None:
                   "and 6 values (accel calibrated, gyro passed through).", "",
                   "| input -> output | rows | s | rows/s | peak RSS MiB | 1e8 rows at this rate |",
                   "|---|---|---|---|---|---|"]
-        for kind, ext in (("Parquet", "parquet"), ("CSV", "csv")):
+        runs = [("Parquet", "parquet", "", [])] + [
+            ("CSV", "csv", f", {name} parser and writer", [at]) for name, at in CSV_PATHS.items()]
+        for kind, ext, how, extra in runs:
             for size in apply_sizes[kind]:
                 source, target = scratch / f"in.{ext}", scratch / f"out.{ext}"
                 write(kind, source, base, size)
-                got, took, rss = child(APPLY, str(calibration), str(source), str(target))
+                got, took, rss = child(APPLY, str(calibration), str(source), str(target),
+                                       *extra)
                 assert got == size
-                lines.append(f"| {kind} -> {kind} | {size:,} | {took:.1f} | "
+                lines.append(f"| {kind} -> {kind}{how} | {size:,} | {took:.1f} | "
                              f"{size / took:,.0f} | {rss:.0f} | "
                              f"{1e8 / (size / took) / 60:.0f} min |")
                 print(lines[-1], flush=True)

@@ -238,8 +238,9 @@ def _lines(block: bytes, path: Path) -> list[str]:
 
 
 #: Smallest file read with pyarrow's CSV parser when pyarrow is installed: below it, importing
-#: pyarrow (~0.1 s, ~50 MiB) costs more than numpy's slower parse saves (bench/ingest.py).
-FAST_MIN_BYTES = 16 << 20
+#: pyarrow (~0.04 s, ~40 MiB) costs more than numpy's slower parse saves; at 4 MB both read in
+#: 0.08 s, at 16 MB pyarrow's path is 2x faster (bench/results/ingest.md).
+FAST_MIN_BYTES = 4 << 20
 
 
 def _fast_parser(path: Path, delimiter: str, fields: int, usecols: list[int]
