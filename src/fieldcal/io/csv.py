@@ -1,7 +1,7 @@
 """The canonical sample file (README, "Commands"): CSV, one header line, t, ax ay az, gx gy gz...
 
 Read in chunks of lines so a long log never sits in memory whole; a file of FAST_MIN_BYTES or
-more is parsed by pyarrow when it is installed (5x numpy's parse), each block it cannot vouch
+more is parsed by pyarrow when it is installed (3x numpy's parse), each block it cannot vouch
 for by numpy, so results and messages do not depend on it. Other layouts are mapped onto
 the canonical names with ``columns`` (``{"ax": "acc_x", ...}``); a log without ``t`` may be given
 a sample rate, which makes its time ``index / rate``.
@@ -238,9 +238,10 @@ def _lines(block: bytes, path: Path) -> list[str]:
 
 
 #: Smallest file read with pyarrow's CSV parser when pyarrow is installed: below it, importing
-#: pyarrow (~0.04 s, ~40 MiB) costs more than numpy's slower parse saves; at 4 MB both read in
-#: 0.08 s, at 16 MB pyarrow's path is 2x faster (bench/results/ingest.md).
-FAST_MIN_BYTES = 4 << 20
+#: pyarrow (0.04-0.15 s, ~40 MiB) costs more than numpy's slower parse saves. Measured, fresh
+#: processes: the two break even at 4-16 MB, pyarrow's is 1.4x faster at 8 MB and 1.4-2x at
+#: 16 MB (bench/results/ingest.md).
+FAST_MIN_BYTES = 8 << 20
 
 
 def _fast_parser(path: Path, delimiter: str, fields: int, usecols: list[int]
