@@ -80,8 +80,26 @@ def test_csv_passes_its_options_and_refuses_the_others(tmp_path):
                              rate_hz=50.0, units={"accel": "g", "gyro": "auto"})
     assert recording.time == "rate" and recording.units["accel"] == "g"
     assert np.allclose(next(recording.chunks()).t, np.arange(20) / 50)
-    with pytest.raises(InputError, match="CSV log: topic does not apply"):
+    with pytest.raises(InputError, match=r"CSV log: topic=\.\.\. does not apply to it \(it "
+                       r"takes columns=\{\.\.\.\}, rate_hz=\.\.\., sensors=\(\.\.\.\)\)"):
         formats.read(path, topic="/imu")
+
+
+def test_format_refusals_spell_options_as_the_command_line_does(tmp_path, capsys):
+    from fieldcal.cli import run
+
+    csv = tmp_path / "log.csv"
+    csv.write_text("t,ax,ay,az\n" + "".join(f"{i / 100},0,0,9.8\n" for i in range(20)))
+    ulog = tmp_path / "log.ulg"
+    ulog.write_bytes(HEADS["ULog"])
+    for path, given, refused, takes in [
+            (csv, ["--topic", "/imu"], "--topic", "--columns, --rate, --sensors"),
+            (csv, ["--instance", "1"], "--instance", "--columns, --rate, --sensors"),
+            (ulog, ["--rate", "100"], "--rate", "--topic, --instance, --sensors")]:
+        assert run(["inspect", str(path), *given]) == 2
+        err = capsys.readouterr().err.strip()
+        assert f"log: {refused} does not apply to it (it takes {takes})" in err, err
+        assert "=..." not in err and "\n" not in err
 
 
 def test_the_csv_path_imports_no_optional_module(tmp_path):
@@ -119,7 +137,27 @@ def test_apply_writes_parquet_by_extension_and_csv_otherwise(tmp_path, calibrate
     apply(calibration, recording, tmp_path / "out.csv", progress=False)
     text = formats.read(tmp_path / "out.csv")
     accel = np.concatenate([c.triads["accel"] for c in text.chunks()])
-    assert np.allclose(accel, chunk.triads["accel"], rtol=1e-8, atol=0)
+    assert np.array_equal(accel, chunk.triads["accel"])  # every value exact
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_apply_writes_csv_values_exactly_with_either_writer(tmp_path, calibrated, monkeypatch,
+                                                            fast):
+    if fast:
+        pytest.importorskip("pyarrow")
+    calibration, recording, data = calibrated
+    monkeypatch.setattr("fieldcal.io.csv.FAST_MIN_BYTES", 0 if fast else 1 << 62)
+    if not fast:  # a small input, and no pyarrow imported yet: Python's writer
+        monkeypatch.delitem(sys.modules, "pyarrow", raising=False)
+    apply(calibration, recording, tmp_path / "out.csv", progress=False)
+    lines = (tmp_path / "out.csv").read_text().splitlines()
+    assert lines[0] == "t,ax,ay,az,gx,gy,gz" and len(lines) == len(data) + 1
+    # pyarrow spells an integral value without ".0"; Python's repr with it
+    assert lines[1].startswith("0," if fast else "0.0,")
+    back = np.loadtxt(lines[1:], delimiter=",")
+    assert np.array_equal(back[:, 0], data[:, 0])
+    assert np.array_equal(back[:, 1:4], calibration.accel.apply(data[:, 1:4]))
+    assert np.array_equal(back[:, 4:7], calibration.gyro.apply(data[:, 4:7]))
 
 
 def test_apply_never_writes_over_its_input(calibrated):
