@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import errno
 import os
+import signal
 from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO, TextIO, TypeVar
@@ -103,6 +104,22 @@ def _place_new(temporary: str, output: Path) -> None:
         os.unlink(temporary)
 
 
+_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM") if hasattr(signal, name))
+
+
+def _hold_signals() -> set[int | signal.Signals] | None:
+    """Block Ctrl-C and SIGTERM in this thread, where the platform can; the previous mask."""
+    if not hasattr(signal, "pthread_sigmask"):
+        return None
+    return signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+
+
+def _release_signals(previous: set[int | signal.Signals] | None) -> None:
+    """Restore the mask :func:`_hold_signals` replaced: held signals are delivered now."""
+    if previous is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
 class AtomicWriter:
     """Context manager for streamed output: a temporary file moved into place on success only.
 
@@ -114,10 +131,23 @@ class AtomicWriter:
     def __init__(self, output: Path, *, replace: bool = True) -> None:
         self.output = output
         self.replace = replace
-        handle, self.temporary = _temporary(output)
-        self.stream = os.fdopen(handle, "w", encoding="utf-8", newline="")
+        # Ctrl-C and SIGTERM wait until the with-block can remove the file (__enter__): one
+        # landing between its creation and the block would leave it behind.
+        self._held = _hold_signals()
+        try:
+            handle, self.temporary = _temporary(output)
+            self.stream = os.fdopen(handle, "w", encoding="utf-8", newline="")
+        except BaseException:
+            _release_signals(self._held)
+            raise
 
     def __enter__(self) -> AtomicWriter:
+        try:
+            _release_signals(self._held)
+        except BaseException:
+            self.stream.close()
+            Path(self.temporary).unlink(missing_ok=True)
+            raise
         return self
 
     def __exit__(self, kind: object, value: object, trace: object) -> None:
