@@ -207,6 +207,14 @@ def test_a_headerless_file_of_three_columns_needs_its_triad_named(tmp_path):
                                   [[-163, 64, 1], [-168, 64, 6]])
 
 
+def test_a_headerless_file_saved_with_a_byte_order_mark_reads(tmp_path):
+    path = tmp_path / "magneto.csv"  # as Windows tools save Magneto's input
+    path.write_bytes(b"\xef\xbb\xbf-163,64,1\n-168,64,6\n")
+    recording = read(path, headerless="mag")
+    np.testing.assert_array_equal(next(recording.chunks()).triads["mag"],
+                                  [[-163, 64, 1], [-168, 64, 6]])
+
+
 def test_a_headerless_file_of_other_widths_is_refused(tmp_path):
     path = _log(tmp_path, ["1,2,3,4", "5,6,7,8"])
     with pytest.raises(FormatError, match="4 numeric columns are not one triad"):

@@ -90,7 +90,10 @@ class CsvLog:
                 width = len(stream.readline(MAX_LINE_CHARS + 1))
             # About ``rows`` lines a block, if they are as long as the header; bounded.
             chars = min(max(1, rows) * max(64, width), MAX_BLOCK_CHARS)
+            first = self.skip == 0  # a headerless file: its first data line may carry a BOM
             while block := _read_block(stream, chars, self.path, line):
+                if first:
+                    block, first = block.removeprefix(b"\xef\xbb\xbf"), False
                 count = block.count(b"\n") + (not block.endswith(b"\n"))  # file lines
                 parsed = fast(block, count) if fast else None
                 if parsed is None:
