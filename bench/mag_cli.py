@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _common import git_commit, shared_data
 
 #: (name, path under the data folder, options, rows to skip before the tumble, or None)
 SETS = [
@@ -70,15 +71,12 @@ def qmc_tumble_spread(data: Path, relative: str, skip: int, mag: dict) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     here = Path(__file__).resolve().parent
-    parser.add_argument("--data", default=str(here.parent.parent.parent / "shared" / "data"))
+    parser.add_argument("--data", help="the real recordings (default: the team's shared/data)")
     parser.add_argument("--out", default=str(here / "results" / "mag_cli.md"))
     args = parser.parse_args()
-    data = Path(args.data)
-    if not data.exists():
-        data = Path("/work/shared/data")
+    data = shared_data(args.data)
     script = console_script()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True, cwd=here).stdout.strip()
+    commit = git_commit()
     version = subprocess.run([script, "--version"], capture_output=True, text=True).stdout
     lines = ["# `fieldcal calibrate` on the real magnetometer sets", "",
              f"- date: {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; code: git "

@@ -23,11 +23,11 @@ from __future__ import annotations
 import argparse
 import datetime
 import platform
-import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
+from _common import git_commit
 
 from fieldcal import mag
 from fieldcal.errors import FieldcalError
@@ -148,8 +148,7 @@ def main() -> None:
     ]
     started = time.time()
     lines = ["# Monte-Carlo benchmark of the magnetometer core", ""]
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True, cwd=Path(__file__).parent).stdout.strip()
+    commit = git_commit()
     lines += [
         f"- date: {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC",
         f"- command: `python3 bench/mag_monte_carlo.py --runs {args.runs} --seed {args.seed}`",

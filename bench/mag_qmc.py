@@ -34,6 +34,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from _common import shared_data
 
 from fieldcal import mag
 
@@ -232,13 +233,10 @@ def _symmetric(a: np.ndarray) -> np.ndarray:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    here = Path(__file__).resolve().parent
-    parser.add_argument("--data", default=str(here.parent.parent.parent / "shared" / "data"))
+    parser.add_argument("--data", help="the real recordings (default: the team's shared/data)")
     parser.add_argument("--runs", type=int, default=20)
     args = parser.parse_args()
-    data = Path(args.data)
-    if not data.exists():
-        data = Path("/work/shared/data")
+    data = shared_data(args.data)
     print("\n".join(judges(data, args.runs)))
 
 

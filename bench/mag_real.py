@@ -27,11 +27,11 @@ import argparse
 import datetime
 import json
 import platform
-import subprocess
 from pathlib import Path
 
 import mag_qmc
 import numpy as np
+from _common import git_commit, shared_data
 
 from fieldcal import mag
 from fieldcal.errors import FieldcalError
@@ -108,15 +108,12 @@ def load(data: Path) -> tuple[dict[str, np.ndarray], dict[str, tuple[np.ndarray,
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     here = Path(__file__).resolve().parent
-    parser.add_argument("--data", default=str(here.parent.parent.parent / "shared" / "data"))
+    parser.add_argument("--data", help="the real recordings (default: the team's shared/data)")
     parser.add_argument("--out", default=str(here / "results" / "mag_real.md"))
     args = parser.parse_args()
-    data = Path(args.data)
-    if not data.exists():
-        data = Path("/work/shared/data")
+    data = shared_data(args.data)
     sets, pairs = load(data)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True, cwd=here).stdout.strip()
+    commit = git_commit()
     lines = ["# The magnetometer core on real recordings", "",
              f"- date: {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; code: git "
              f"{commit}; Python {platform.python_version()}, numpy {np.__version__}",

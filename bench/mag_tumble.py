@@ -26,13 +26,13 @@ import datetime
 import io
 import json
 import platform
-import subprocess
 import tempfile
 import warnings
 from pathlib import Path
 from unittest import mock
 
 import numpy as np
+from _common import git_commit
 
 from fieldcal import points
 from fieldcal.cli import run
@@ -95,8 +95,7 @@ def main() -> None:
                         rotation_angle_deg(np.array(doc["correction"]["matrix"]), m_true),
                         dip["angle_deg"] - truth["dip_deg"], dip["scatter_deg"]))
             print(seed, flush=True)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True, cwd=here).stdout.strip()
+    commit = git_commit()
     lines = ["# Aligning the magnetometer in a tumble (no held poses for the accelerometer)", "",
              f"- date: {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; code: git "
              f"{commit}; Python {platform.python_version()}, numpy {np.__version__}",

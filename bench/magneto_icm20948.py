@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _common import git_commit
 
 import fieldcal
 
@@ -70,8 +71,7 @@ def main() -> None:
         ours = spread(result.apply(raw[index]))
         rows.append(f"| {name} | {len(index)} | {theirs:.5f} | {ours:.5f} | "
                     f"{100 * (ours / theirs - 1):+.2f} % |")
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True, cwd=Path(__file__).parent).stdout.strip()
+    commit = git_commit()
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     text = "\n".join([
         "# fieldcal against Magneto 1.4 on a hand-turned ICM-20948 point set", "",
