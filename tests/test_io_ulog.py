@@ -105,6 +105,13 @@ def test_the_px4_sample_reads_with_its_topics_instances_and_units() -> None:
     assert ulog.read(SAMPLE, topic="sensor_mag").triads == ("mag",)
 
 
+def test_a_thinned_flight_log_is_refused_without_time_unit_advice(tmp_path: Path) -> None:
+    # The sample's topics come at 1 Hz; its µs stamps leave no doubt about the unit.
+    with pytest.raises(InputError, match=r"a sample every 1 s \(1 Hz\).*log the sensor") as err:
+        api.calibrate(SAMPLE)
+    assert "divide by" not in str(err.value) and "t column" not in str(err.value)
+
+
 def test_a_missing_instance_lists_those_there_are() -> None:
     with pytest.raises(InputError, match=r"no instance 3 of sensor_accel, sensor_gyro or "
                                          r"sensor_mag; instances: sensor_accel: 0, 1, 2; "

@@ -114,7 +114,7 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
         raise InputError(f"{recording.source} has no samples.")
     rate, bursty = recording.rate_hz, False
     if recording.time == "column":
-        rate, bursty = _rate_from_stamps(first.t, recording.source)
+        rate, bursty = _rate_from_stamps(first.t, recording.source, recording.clock_known)
     accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings))
     keeper = None
     if (keep_motions and rate is not None and not per_sample
@@ -262,7 +262,8 @@ class _SampleKeeper:
                            complete=self._complete)
 
 
-def _rate_from_stamps(t: np.ndarray, name: str) -> tuple[float, bool]:
+def _rate_from_stamps(t: np.ndarray, name: str, clock_known: bool = False
+                      ) -> tuple[float, bool]:
     """Sample rate from time stamps (Hz), robust to gaps and to bursts of shared stamps.
 
     USB and BLE loggers stamp samples in bursts: several share one stamp, then a jump. The
@@ -291,6 +292,11 @@ def _rate_from_stamps(t: np.ndarray, name: str) -> tuple[float, bool]:
     else:
         rate = 1.0 / median
     if not rate >= MIN_RATE_HZ:
+        if clock_known:
+            raise InputError(f"{name}: a sample every {1 / rate:.3g} s ({rate:.3g} Hz), and "
+                             f"static detection needs at least {MIN_RATE_HZ:g} Hz: log the sensor "
+                             "faster (flight logs often thin their topics: log the raw sensor at "
+                             "its full rate).")
         raise InputError(_slow_time(name, 1 / rate, float(t[0])))
     return rate, median < BURST_RATIO * mean
 

@@ -10,7 +10,7 @@ arrays holds them, and hands them out in chunks).
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import NamedTuple
 
@@ -64,6 +64,9 @@ class Recording:
     notes : tuple of str
         What the reader inferred about the source (a skipped preamble, a rate it states), one
         phrase each, for ``fieldcal inspect``.
+    clock_known : bool
+        The reader turned the format's own time stamps into seconds (a flight log's µs, a
+        bag's ns), so their unit is not in doubt, as a CSV's ``t`` column's may be.
     """
 
     source: str
@@ -72,6 +75,7 @@ class Recording:
     time: str = "column"
     rate_hz: float | None = None
     notes: tuple[str, ...] = ()
+    clock_known: bool = False
     _read: Callable[[int], Iterator[Chunk]] = field(repr=False)
 
     def __post_init__(self) -> None:
@@ -102,9 +106,7 @@ class Recording:
 
     def with_units(self, **units: str) -> Recording:
         """The same recording with the raw unit of some triads stated (``accel="g"``)."""
-        return Recording(source=self.source, triads=self.triads,
-                         units={**self.units, **units}, time=self.time, rate_hz=self.rate_hz,
-                         notes=self.notes, _read=self._read)
+        return replace(self, units={**self.units, **units})
 
     @staticmethod
     def from_arrays(*, t: np.ndarray | None = None, rate_hz: float | None = None,

@@ -260,7 +260,8 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
             log.close()
 
     return Recording(source=str(path), triads=triads, time="column",
-                     units={triad: UNITS[triad] for triad in triads}, _read=chunks)
+                     units={triad: UNITS[triad] for triad in triads},
+                     clock_known=True, _read=chunks)
 
 
 def _merged(log: _Log, names: list[str], wanted: int, rows: int) -> Iterator[Chunk]:

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -251,9 +251,8 @@ def _only(recording: Recording, sensors: Sequence[str] | None) -> Recording:
         for chunk in recording.chunks(rows):
             yield Chunk(t=chunk.t, triads={name: chunk.triads[name] for name in kept})
 
-    return Recording(source=recording.source, triads=kept,
-                     units={n: u for n, u in recording.units.items() if n in kept},
-                     time=recording.time, rate_hz=recording.rate_hz, _read=read)
+    return replace(recording, triads=kept, _read=read,
+                   units={n: u for n, u in recording.units.items() if n in kept})
 
 
 def _units(units: Mapping[str, str] | None) -> dict[str, str]:

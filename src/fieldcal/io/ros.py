@@ -198,7 +198,7 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
 
     return Recording(source=str(path), triads=tuple(labels),
                      units={name: units[name] for name in labels}, time="column",
-                     _read=chunks)
+                     clock_known=True, _read=chunks)
 
 
 #: Message -> the float64 fields after its header (the message's fixed tail), and where the

@@ -149,4 +149,5 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
         merger.check_done()
 
     return Recording(source=str(path), triads=triads, time="column",
-                     units={triad: TOPICS[triad][1] for triad in triads}, _read=chunks)
+                     units={triad: TOPICS[triad][1] for triad in triads},
+                     clock_known=True, _read=chunks)
