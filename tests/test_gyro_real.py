@@ -44,9 +44,13 @@ def test_imucals_session_calibrates_its_gyro_as_imucal_does(tmp_path, capsys):
     gyro = doc["sensors"]["gyro"]
     rotation = gyro["quality"]["rotation"]
     assert rotation["motions"] == 12 and rotation["skipped"] == 0
-    # Measured: fitted 0.35° RMS, each motion left out 0.89° RMS.
-    assert rotation["fitted_deg"]["rms"] < 0.45
-    assert rotation["fitted_deg"]["rms"] < rotation["cross_validated_deg"]["rms"] < 1.0
+    # The motions choose the rotation-scale model (orthogonal gyro axes turned 1.2° about z
+    # against the accelerometer's): measured fitted 0.45° RMS, each motion left out 0.68°
+    # (the nine terms: 0.35° and 0.89°).
+    assert rotation["fitted_deg"]["rms"] < 0.5
+    assert rotation["fitted_deg"]["rms"] < rotation["cross_validated_deg"]["rms"] < 0.75
+    misalignment = gyro["model"]["misalignment"]
+    assert math.isclose(misalignment["xy"], -misalignment["yx"], rel_tol=1e-3)
     # The bias agrees with imucal's to 0.003 deg/s; the scales to 1.2 % (y), 0.3 % (x, z).
     assert np.allclose(gyro["correction"]["offset"], IMUCAL_B_G, rtol=0, atol=0.005)
     per_deg = np.array(gyro["model"]["scale"]) / math.degrees(1.0)

@@ -107,5 +107,5 @@ def test_imucal_gyro_from_the_motions_between_its_poses(tmp_path, capsys):
     gyro = calfile.read(out)["sensors"]["gyro"]
     rotation = gyro["quality"]["rotation"]
     assert rotation["motions"] == 12
-    assert rotation["fitted_deg"]["rms"] < 0.4 and rotation["cross_validated_deg"]["rms"] < 1.0
+    assert rotation["fitted_deg"]["rms"] < 0.5 and rotation["cross_validated_deg"]["rms"] < 0.75
     assert np.allclose(gyro["model"]["scale"], 180 / np.pi, rtol=0.03)

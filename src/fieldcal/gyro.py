@@ -68,15 +68,18 @@ from fieldcal.stats import median
 
 __all__ = [
     "EARTH_RATE_RAD_S",
+    "GYRO_MODELS",
     "MISALIGNMENT_TERMS",
+    "MODEL_TERMS",
     "RATE_NORM_SCALE_LIMIT",
     "EarthRateBias",
     "GyroFit",
+    "ModelChoice",
     "Motion",
     "Observability",
     "RateNormFit",
-    "RateTableFit",
     "RatePrecision",
+    "RateTableFit",
     "StillBias",
     "assess",
     "earth_rate_bias",
@@ -84,11 +87,13 @@ __all__ = [
     "fit",
     "fit_rate_norm",
     "fit_rate_table",
+    "information_criterion",
     "integrate",
     "predict_rate_norm",
     "rate_norm_frame",
     "rate_table_reference",
     "remove_vertical_earth_rate",
+    "select",
     "still_bias",
     "vertical_earth_rate",
 ]
@@ -221,12 +226,14 @@ class GyroFit:
         The same with the motion left out of the fit (one Gauss–Newton step from the full fit
         without it, exact to first order in the residuals), degrees.
     residual_sigma_rad : float
-        Residual standard deviation per equation, ``√(Σ angle² / (2K − 9))``, rad; it scales
-        the covariance.
+        Residual standard deviation per equation, ``√(Σ angle² / (2K − n))`` for the n terms of
+        ``model``, rad; it scales the covariance.
     iterations : int
         Levenberg–Marquardt iterations.
     converged : bool
         The last step changed ``M`` by less than 1e-10 relative.
+    model : str
+        The terms fitted (:data:`GYRO_MODELS`).
     """
 
     correction: np.ndarray
@@ -241,6 +248,7 @@ class GyroFit:
     residual_sigma_rad: float
     iterations: int
     converged: bool
+    model: str = "full"
 
 
 # -- quaternions, batched over leading axes ------------------------------------------------
@@ -662,10 +670,34 @@ def _residual_vector(batch: _Batch, m: np.ndarray) -> np.ndarray:
     return _residuals(batch, m[None]).ravel()
 
 
-def _jacobian(batch: _Batch, m: np.ndarray, res: np.ndarray) -> np.ndarray:
-    """Jacobian (3K, 9) in E, M(E) = (I + E)·M, of the residuals ``res`` at ``M``."""
-    perturbed = np.eye(3) + _FD_STEP * np.eye(9).reshape(9, 3, 3)
-    shifted = _residuals(batch, perturbed @ m).reshape(9, -1)
+#: The gyro models the motions are fitted with, most terms first (:data:`MODEL_TERMS`):
+#: ``full``, any 3×3 ``D`` (three scales, six misalignment terms); ``rotation-scale``,
+#: orthogonal gyro axes with their own scales, turned against the accelerometer's frame
+#: (``M = R·diag``: three scales, three angles); ``scale``, gyro axes along the
+#: accelerometer's (``M`` diagonal: three scales).
+GYRO_MODELS = ("full", "rotation-scale", "scale")
+#: Terms each model fits.
+MODEL_TERMS = {"full": 9, "rotation-scale": 6, "scale": 3}
+
+
+def _update(m: np.ndarray, steps: np.ndarray, model: str) -> np.ndarray:
+    """Matrices (B, 3, 3) ``M`` moved by the steps (B, n) of ``model``'s terms, staying in it:
+    ``(I + E)·M`` (full), ``Exp(φ)·M·diag(1 + s)`` (rotation-scale), ``M·diag(1 + s)``
+    (scale)."""
+    if model == "full":
+        return (np.eye(3) + steps.reshape(-1, 3, 3)) @ m
+    scaled = m * (1.0 + steps[:, -3:])[:, None, :]
+    if model == "scale":
+        return scaled
+    return _qmatrix(_qexp(steps[:, :3])) @ scaled
+
+
+def _jacobian(batch: _Batch, m: np.ndarray, res: np.ndarray,
+              model: str = "full") -> np.ndarray:
+    """Jacobian (3K, n) of the residuals ``res`` at ``M`` in the steps of ``model``'s n terms
+    (:func:`_update`; for the full model E in M(E) = (I + E)·M)."""
+    n = MODEL_TERMS[model]
+    shifted = _residuals(batch, _update(m, _FD_STEP * np.eye(n), model)).reshape(n, -1)
     return (shifted - res).T / _FD_STEP
 
 
@@ -709,8 +741,20 @@ def _parameters(m: np.ndarray) -> np.ndarray:
     return np.concatenate([scale, (d / scale[:, None])[_OFF_DIAGONAL]])
 
 
+def _reduced_start(m: np.ndarray, model: str) -> np.ndarray:
+    """The matrix of ``model`` nearest a full ``M`` (its first estimate): the diagonal, or the
+    rotation of the polar decomposition times the diagonal it leaves (axis signs kept)."""
+    if model == "full":
+        return m
+    if model == "scale":
+        return np.diag(np.diag(m))
+    signs = np.where(np.diag(m) < 0, -1.0, 1.0)
+    rot = _polar(m * signs[None, :])
+    return rot @ np.diag(np.diag(rot.T @ m))
+
+
 def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | None = None, *,
-        max_iterations: int = 50) -> GyroFit:
+        model: str = "full", max_iterations: int = 50) -> GyroFit:
     """Refine ``M`` by Levenberg–Marquardt on the per-motion 'up' angles (module docstring).
 
     Parameters
@@ -720,7 +764,11 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
     bias_raw : numpy.ndarray, shape (3,)
         Gyro bias, raw units, held fixed.
     start : numpy.ndarray, shape (3, 3), optional
-        Starting ``M``; :func:`first_estimate` when None.
+        Starting ``M``; :func:`first_estimate` when None. A reduced ``model`` starts from the
+        nearest matrix of its form.
+    model : {'full', 'rotation-scale', 'scale'}
+        The terms fitted (:data:`GYRO_MODELS`); the others are held at zero (their 1σ is
+        zero), as the accelerometer's bias-scale model holds its angles.
     max_iterations : int, optional
         Limit of Levenberg–Marquardt iterations.
 
@@ -733,6 +781,9 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
     InsufficientDataError
         Too few motions, or motions that do not determine ``M`` (check :func:`assess` first).
     """
+    if model not in MODEL_TERMS:
+        raise InputError(f"Unknown gyro model {model!r}: give one of {', '.join(GYRO_MODELS)}.")
+    n = MODEL_TERMS[model]
     k = len(motions)
     if k < MIN_MOTIONS:
         raise InsufficientDataError(f"Too few motions for the gyro fit: {k}, need at least "
@@ -740,12 +791,16 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
     m = first_estimate(motions, bias_raw) if start is None else np.array(start, dtype=float)
     if m.shape != (3, 3) or not np.all(np.isfinite(m)) or abs(np.linalg.det(m)) == 0:
         raise InputError(f"Expected an invertible finite 3×3 starting matrix, got {start!r}.")
+    m = _reduced_start(m, model)
+    if abs(np.linalg.det(m)) == 0:
+        raise InsufficientDataError(f"The gyro's axes are too far from the accelerometer's for "
+                                    f"the {model} model; fit the full model.")
     batch = _batch(motions, bias_raw)
     res = _residual_vector(batch, m)
-    jac = _jacobian(batch, m, res)
+    jac = _jacobian(batch, m, res, model)
     cost = float(res @ res)
     # Where the Jacobian was taken: it is re-taken only when a step fails or the fit seems
-    # done (each costs nine integrations; one taken within the finite-difference step of the
+    # done (each costs n integrations; one taken within the finite-difference step of the
     # point is as good as one taken at it), so convergence is judged on a current Jacobian.
     taken_at = m
     damping = 1e-3
@@ -763,45 +818,42 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
         if size < _STEP_TOLERANCE and _near(m, taken_at):
             converged = True
             break
-        candidate = (np.eye(3) + step.reshape(3, 3)) @ m
+        candidate = _update(m, step[None], model)[0]
         new_res = _residual_vector(batch, candidate)
         new_cost = float(new_res @ new_res)
         if new_cost <= cost:
             m, res, cost = candidate, new_res, new_cost
             damping = max(damping / 10.0, 1e-9)
             if size < _REFRESH_BELOW and not _near(m, taken_at):
-                jac, taken_at = _jacobian(batch, m, res), m
+                jac, taken_at = _jacobian(batch, m, res, model), m
         elif not _near(m, taken_at):
-            jac, taken_at = _jacobian(batch, m, res), m
+            jac, taken_at = _jacobian(batch, m, res, model), m
         else:
             damping *= 10.0
             if damping > 1e12:
                 break
     if not _near(m, taken_at):
-        jac = _jacobian(batch, m, res)
+        jac = _jacobian(batch, m, res, model)
 
     normal = jac.T @ jac
     if _normalised_condition(jac) > _MAX_CONDITION:
         raise InsufficientDataError("The motions do not determine the gyro matrix; check "
                                     "fieldcal.gyro.assess for what to add.")
     inverse = np.linalg.inv(normal)
-    dof = 2 * k - 9
+    dof = 2 * k - n
     sigma2 = cost / dof
-    cov_e = sigma2 * inverse
-    # δM = δE·M, so vec(δM) = (I ⊗ Mᵀ)·vec(δE) row-major.
-    to_m = np.kron(np.eye(3), m.T)
-    cov_m = to_m @ cov_e @ to_m.T
+    cov_step = sigma2 * inverse
+    # First order in the steps: vec(δM) = to_m·δp, and the parameters likewise.
     base = _parameters(m)
-    to_p = np.empty((9, 9))
-    for j in range(9):
-        e = np.zeros(9)
-        e[j] = _FD_STEP
-        to_p[:, j] = (_parameters((np.eye(3) + e.reshape(3, 3)) @ m) - base) / _FD_STEP
-    cov_p = to_p @ cov_e @ to_p.T
+    moved = _update(m, _FD_STEP * np.eye(n), model)
+    to_m = (moved - m).reshape(n, 9).T / _FD_STEP
+    to_p = np.stack([(_parameters(x) - base) / _FD_STEP for x in moved], axis=1)
+    cov_m = to_m @ cov_step @ to_m.T
+    cov_p = to_p @ cov_step @ to_p.T
     sigma_p = np.sqrt(np.clip(np.diag(cov_p), 0.0, None))
 
     res3 = res.reshape(k, 3)
-    jac3 = jac.reshape(k, 3, 9)
+    jac3 = jac.reshape(k, 3, n)
     loo = np.empty(k)
     for i in range(k):
         reduced = normal - jac3[i].T @ jac3[i]
@@ -812,8 +864,95 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
                    misalignment=base[3:], misalignment_sigma=sigma_p[3:],
                    residual_deg=np.degrees(np.linalg.norm(res3, axis=1)),
                    loo_residual_deg=np.degrees(loo), residual_sigma_rad=math.sqrt(sigma2),
-                   iterations=iterations, converged=converged)
+                   iterations=iterations, converged=converged, model=model)
 
+
+@dataclass(frozen=True, eq=False)
+class ModelChoice:
+    """The gyro model the fitted motions support best (:func:`select`).
+
+    Attributes
+    ----------
+    fit : GyroFit
+        The chosen model's fit.
+    model : str
+        Its name (:data:`GYRO_MODELS`).
+    criterion : dict of str to float
+        The corrected Akaike information criterion of each model tried (lower is better; inf
+        when the motions give too few equations for its terms), on the fitted motions only.
+    reason : str
+        One line for the summary: the model chosen and why.
+    """
+
+    fit: GyroFit
+    model: str
+    criterion: dict[str, float]
+    reason: str
+
+
+def information_criterion(result: GyroFit) -> float:
+    """AICc of a fit: ``n·ln(RSS/n) + 2p + 2p(p + 1)/(n − p − 1)`` with n = 2K equations (two
+    per motion, as the residual's dof) and p the model's terms; inf when ``n ≤ p + 1``."""
+    n = 2 * len(result.residual_deg)
+    p = MODEL_TERMS[result.model]
+    rss = float(np.sum(np.radians(result.residual_deg) ** 2))
+    if n <= p + 1:
+        return math.inf
+    # A perfect fit (simulated, noise-free) has no log: the smallest positive RSS stands in.
+    return (n * math.log(max(rss, 1e-300) / n) + 2 * p + 2 * p * (p + 1) / (n - p - 1))
+
+
+def select(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | None = None,
+           *, models: Sequence[str] = GYRO_MODELS) -> ModelChoice:
+    """Fit each gyro model and keep the one of least AICc on the fitted motions.
+
+    Nine terms from a dozen motions, some of them turns about gravity that the accelerometer
+    cannot see, are poorly determined: each motion then pulls the fit towards itself, and it
+    predicts motions it was not fitted to much worse than its residuals suggest. A model with
+    fewer terms (:data:`GYRO_MODELS`) fits such motions a little worse and predicts them
+    better; the corrected Akaike criterion weighs the two on the fitted motions alone (no
+    motion is held out to choose). On many well-spread motions of a gyro with non-orthogonal
+    axes the full model wins by far.
+
+    Parameters
+    ----------
+    motions, bias_raw, start
+        As for :func:`fit` (``start`` is the full model's; the others start from their
+        nearest matrix).
+    models : sequence of str
+        The models to try; one model fits only that.
+
+    Returns
+    -------
+    ModelChoice
+
+    Raises
+    ------
+    InsufficientDataError
+        No model can be fitted (as :func:`fit`).
+    """
+    if start is None:
+        start = first_estimate(motions, bias_raw)
+    fits: dict[str, GyroFit] = {}
+    failure: InsufficientDataError | None = None
+    for model in models:
+        try:
+            fits[model] = fit(motions, bias_raw, start, model=model)
+        except InsufficientDataError as err:
+            failure = failure or err
+    if not fits:
+        assert failure is not None
+        raise failure
+    criterion = {name: information_criterion(f) for name, f in fits.items()}
+    best = min(fits, key=lambda name: (criterion[name], -MODEL_TERMS[name]))
+    chosen = fits[best]
+    if len(fits) == 1:
+        reason = f"{best} ({MODEL_TERMS[best]} terms), as asked"
+    else:
+        others = ", ".join(f"{name} {criterion[name]:.1f}" for name in fits if name != best)
+        reason = (f"{best} ({MODEL_TERMS[best]} terms), chosen by the motions' AICc "
+                  f"{criterion[best]:.1f} (lower is better; {others})")
+    return ModelChoice(fit=chosen, model=best, criterion=criterion, reason=reason)
 
 # -- the rate-norm method for high-grade gyros ---------------------------------------------
 #: Earth's rotation rate, rad/s (WGS 84).

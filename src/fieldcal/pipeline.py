@@ -790,6 +790,8 @@ class GyroRun(NamedTuple):
     rate_table_rad_s: float | None = None
     table: gyro.RateTableFit | None = None
     hold_samples: tuple[int, ...] = ()  #: each pose's still samples behind ``holds``
+    #: The gyro model the motions chose (or the one asked for), with its reason for the summary.
+    choice: gyro.ModelChoice | None = None
 
 
 #: A time step this many times the typical one is a gap: a motion over it is not integrated.
@@ -978,10 +980,20 @@ def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
         done += 1
 
 
-def fit_gyro(run: GyroRun, *, force: bool = False) -> GyroRun:
+def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto") -> GyroRun:
     """Fit the gyro matrix to the motions; refuse motions that cannot determine it unless
-    ``force`` (with at least the minimum number of motions)."""
+    ``force`` (with at least the minimum number of motions).
+
+    ``model`` is one of ``gyro.GYRO_MODELS``, or 'auto': the one of least AICc on the motions
+    (``gyro.select``; on a dozen motions the reduced models often predict held-out motions
+    better than the nine terms, on thirty well-spread ones the full model wins).
+    """
     from fieldcal import gyro  # noqa: PLC0415
+
+    if model != "auto" and model not in gyro.GYRO_MODELS:
+        raise InputError(f"Unknown gyro model {model!r}: give auto or one of "
+                         f"{', '.join(gyro.GYRO_MODELS)}.")
+    models = gyro.GYRO_MODELS if model == "auto" else (model,)
 
     if run.rate_table_rad_s is not None:
         return _fit_rate_table(run, run.rate_table_rad_s, force=force)
@@ -999,22 +1011,25 @@ def fit_gyro(run: GyroRun, *, force: bool = False) -> GyroRun:
             "The motions between the poses cannot determine the gyro: "
             + "; ".join(r.rstrip(".") for r in seen.reasons) + "." + unused + advice + remedy)
     try:
-        fitted = gyro.fit(run.motions, run.bias.bias)
-        bias = run.bias
+        choice = gyro.select(run.motions, run.bias.bias, models=models)
+        fitted, bias = choice.fit, run.bias
         if run.latitude_deg is not None:
             # The vertical Earth rate in each pose, in raw units through the fitted gyro.
             kept = [(h, u) for h, u in zip(run.holds, run.ups, strict=True) if len(h)]
             bias = gyro.earth_rate_bias([h for h, _ in kept], np.array([u for _, u in kept]),
                                         run.latitude_deg,
                                         raw_per_rad_s=np.linalg.inv(fitted.correction))
-            fitted = gyro.fit(run.motions, bias.bias, start=fitted.correction)
+            fitted = gyro.fit(run.motions, bias.bias, start=fitted.correction,
+                              model=choice.model)
+            choice = dataclasses.replace(choice, fit=fitted)
     except InsufficientDataError as err:
         raise InsufficientDataError(f"The gyro fit failed: {err}") from err
     _check_unit(run.units, fitted.scale)
     if not fitted.converged:
         warnings.warn(FieldcalWarning("the gyro fit stopped before it converged; its result may "
                                       "be off"), stacklevel=2)
-    return run._replace(fit=fitted, bias=bias, rate_norm=_rate_norm_prediction(run, fitted))
+    return run._replace(fit=fitted, bias=bias, rate_norm=_rate_norm_prediction(run, fitted),
+                        choice=choice)
 
 
 #: A physical gyro unit's fitted scale may differ from the nominal by this share (MEMS gyros
