@@ -85,17 +85,198 @@ def imucal_correction() -> np.ndarray:
     return math.radians(1.0) * np.linalg.inv(r) @ np.linalg.inv(k)
 
 
+#: The gyro models judged: the one the fitted motions choose (what ``fieldcal calibrate`` does),
+#: then each forced.
+MODELS = ("auto", *gyro.GYRO_MODELS)
+
+
+def fit_model(motions: Sequence[gyro.Motion], bias: np.ndarray, model: str,
+              start: np.ndarray | None = None) -> gyro.GyroFit:
+    """The fit of ``model``; 'auto' chooses it on these motions alone (gyro.select)."""
+    if model == "auto":
+        return gyro.select(motions, bias, start).fit
+    return gyro.fit(motions, bias, start, model=model)
+
+
 def held_out(motions: Sequence[gyro.Motion], bias: np.ndarray, train: np.ndarray,
-             start: np.ndarray) -> np.ndarray | None:
-    """Residuals (deg) of the motions outside ``train`` through a fit on those inside; None
-    when the training half cannot determine the gyro."""
+             model: str) -> np.ndarray | None:
+    """Residuals (deg) of the motions outside ``train`` through a fit on those inside (the
+    model chosen on those inside only, for 'auto'); None when they cannot determine it."""
     fit_on = [m for m, used in zip(motions, train, strict=True) if used]
     judged = [m for m, used in zip(motions, train, strict=True) if not used]
     try:
-        fitted = gyro.fit(fit_on, bias, start=start)
+        fitted = fit_model(fit_on, bias, model)
     except FieldcalError:
         return None
     return gyro.rotation_residual_deg(judged, bias, fitted.correction)
+
+
+def leverage(motions: Sequence[gyro.Motion], bias: np.ndarray, fitted: gyro.GyroFit
+             ) -> np.ndarray:
+    """Per motion, the trace of its 3×3 block of the hat matrix J (JᵀJ)⁻¹ Jᵀ: the share of the
+    model's terms its own residual decides (they sum to the terms; 2 is the most a motion's
+    two equations can take, and its left-out residual is then unbounded)."""
+    batch = gyro._batch(motions, bias)
+    res = gyro._residual_vector(batch, fitted.correction)
+    jac = gyro._jacobian(batch, fitted.correction, res, fitted.model)
+    hat = jac @ np.linalg.pinv(jac.T @ jac) @ jac.T
+    return np.array([np.trace(hat[3 * i:3 * i + 3, 3 * i:3 * i + 3])
+                     for i in range(len(motions))])
+
+
+def judge_models(motions: Sequence[gyro.Motion], bias: np.ndarray, tilting: np.ndarray,
+                 splits: int) -> tuple[list[str], dict[str, dict[str, Any]]]:
+    """The table of fitted and held-out residuals, one row per model."""
+    k = len(motions)
+    lines = ["| model | terms | fitted RMS (tilting) | leave one out, refitted: RMS (tilting), "
+             "max | even/odd halves RMS | random halves: median, worst RMS (failed) |",
+             "|---|---|---|---|---|---|"]
+    figures: dict[str, dict[str, Any]] = {}
+    rng = np.random.default_rng(1)
+    trains = []
+    for _ in range(splits):
+        train = np.zeros(k, dtype=bool)
+        train[rng.permutation(k)[:k // 2]] = True
+        trains.append(train)
+    even = np.arange(k) % 2 == 0
+    for model in MODELS:
+        try:
+            fitted = fit_model(motions, bias, model)
+        except FieldcalError as err:
+            lines.append(f"| {model} | | refused: {err} | | | |")
+            continue
+        loo = np.full(k, math.nan)
+        for i in range(k):
+            out = held_out(motions, bias, np.arange(k) != i, model)
+            if out is not None:
+                loo[i] = out[0]
+        both = [held_out(motions, bias, even, model), held_out(motions, bias, ~even, model)]
+        halves = (f"{rms(np.concatenate(both)):.3f}" if all(x is not None for x in both)
+                  else "failed")
+        split_rms = [rms(out) for out in (held_out(motions, bias, t, model) for t in trains)
+                     if out is not None]
+        failed = splits - len(split_rms)
+        random_halves = (f"{np.median(split_rms):.3f}, {np.max(split_rms):.3f} ({failed})"
+                         if split_rms else f"all {splits} failed")
+        terms = gyro.MODEL_TERMS[fitted.model]
+        label = f"auto: {fitted.model}" if model == "auto" else model
+        finite = np.isfinite(loo)
+        lines.append(f"| {label} | {terms} | {rms(fitted.residual_deg):.3f} "
+                     f"({rms(fitted.residual_deg[tilting]):.3f}) | {rms(loo[finite]):.3f} "
+                     f"({rms(loo[finite & tilting]):.3f}), {float(np.nanmax(loo)):.3f} | "
+                     f"{halves} | {random_halves} |")
+        figures[model] = {"fit": fitted, "loo": loo}
+    return lines, figures
+
+
+def diagnose(recording: Any, run: Any, gyro_run: Any, tilts: list[float]) -> list[str]:
+    """Why the left-out motions fare worse than the fitted ones on imucal's session."""
+    motions, bias = gyro_run.motions, gyro_run.bias.bias
+    full = gyro.fit(motions, bias, model="full")
+    chosen = gyro.select(motions, bias).fit
+    lines = ["### Why held-out is worse than fitted", "",
+             "Per motion: tilt of 'up', degrees turned, duration, peak rate; residual fitted / "
+             "left out (refitted) and leverage for the full model, then for the chosen one:", "",
+             "| motion | tilt ° | turned ° | s | peak °/s | full: fitted, left out, leverage | "
+             f"{chosen.model}: fitted, left out, leverage |", "|---|---|---|---|---|---|---|"]
+    lev_full, lev_chosen = leverage(motions, bias, full), leverage(motions, bias, chosen)
+    k = len(motions)
+    loo = {}
+    for name, f in (("full", full), ("chosen", chosen)):
+        values = np.full(k, math.nan)
+        for i in range(k):
+            out = held_out(motions, bias, np.arange(k) != i, f.model)
+            values[i] = math.nan if out is None else out[0]
+        loo[name] = values
+    for i, m in enumerate(motions):
+        raw = m.gyro_raw - bias
+        turned = float(np.linalg.norm(np.sum(0.5 * (raw[1:] + raw[:-1])
+                                             * np.diff(m.t_s)[:, None], axis=0)))
+        peak = float(np.max(np.linalg.norm(raw, axis=1)))
+        lines.append(f"| {i + 1} | {tilts[i]:.0f} | {turned:.0f} | {m.t_s[-1] - m.t_s[0]:.2f} "
+                     f"| {peak:.0f} | {full.residual_deg[i]:.2f}, {loo['full'][i]:.2f}, "
+                     f"{lev_full[i]:.2f} | {chosen.residual_deg[i]:.2f}, "
+                     f"{loo['chosen'][i]:.2f}, {lev_chosen[i]:.2f} |")
+    # Bias drift: each hold's own mean, interpolated over the motion between two holds.
+    holds = [h.mean(axis=0) for h in gyro_run.holds]
+    drift = np.array([np.linalg.norm(b - a) for a, b in zip(holds, holds[1:], strict=False)])
+
+    def rebiased(m: gyro.Motion, i: int) -> gyro.Motion:
+        w = ((m.t_s - m.t_s[0]) / (m.t_s[-1] - m.t_s[0]))[:, None]
+        local = (1 - w) * holds[i] + w * holds[i + 1]
+        return gyro.Motion(t_s=m.t_s, gyro_raw=m.gyro_raw - local + bias,
+                           up_before=m.up_before, up_after=m.up_after, accel_up=m.accel_up)
+
+    def loo_rms(ms: Sequence[gyro.Motion], model: str) -> float:
+        out = [held_out(ms, bias, np.arange(len(ms)) != i, model) for i in range(len(ms))]
+        return rms(np.array([o[0] for o in out if o is not None]))
+
+    lines += ["", "Candidates, each measured on the left-out RMS (refitted, full model / the "
+              f"chosen {chosen.model}):", ""]
+    lines.append(f"- the baseline: {loo_rms(motions, 'full'):.3f} / "
+                 f"{loo_rms(motions, chosen.model):.3f}°.")
+    if len(holds) == k + 1:
+        ms = [rebiased(m, i) for i, m in enumerate(motions)]
+        lines.append(f"- bias drift: the holds' own means differ from the pooled bias by "
+                     f"{float(np.median(drift)):.4f} raw (median, {float(np.max(drift)):.4f} max "
+                     f"between neighbours, {gyro_run.units}: the Earth rate alone is 0.0042 °/s); "
+                     f"a bias interpolated between the two holds of each motion gives "
+                     f"{loo_rms(ms, 'full'):.3f} / {loo_rms(ms, chosen.model):.3f}°: no gain.")
+    stretched = [gyro.Motion(t_s=m.t_s[0] + (m.t_s - m.t_s[0]) * 102.4 / 100.0,
+                             gyro_raw=m.gyro_raw, up_before=m.up_before, up_after=m.up_after,
+                             accel_up=m.accel_up) for m in motions]
+    other = gyro.fit(stretched, bias, model=chosen.model)
+    lines.append(f"- sample rate: stamps at 100 Hz instead of 102.4 Hz change the residuals by "
+                 f"{float(np.max(np.abs(other.residual_deg - chosen.residual_deg))):.1e}° at "
+                 f"most and every scale by {float(np.mean(other.scale / chosen.scale)):.4f}: a "
+                 "rate error is a common scale, absorbed; an offset between the gyro's and the "
+                 "accelerometer's stamps does not enter (the 'up' directions are those of the "
+                 "holds, before and after).")
+
+    def upsampled(m: gyro.Motion, n: int = 4) -> gyro.Motion:
+        # Cubic Hermite interpolation of the rate (central-difference slopes), n per step.
+        t, g = m.t_s, m.gyro_raw
+        slope = np.gradient(g, t, axis=0)
+        s = (np.arange(n) / n)[None, :, None]
+        h = np.diff(t)[:, None, None]
+        p0, p1, m0, m1 = g[:-1, None], g[1:, None], slope[:-1, None] * h, slope[1:, None] * h
+        values = ((2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * m0
+                  + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * m1).reshape(-1, 3)
+        times = (t[:-1, None] + s[..., 0] * h[..., 0]).ravel()
+        return gyro.Motion(t_s=np.append(times, t[-1]), gyro_raw=np.vstack([values, g[-1:]]),
+                           up_before=m.up_before, up_after=m.up_after)
+
+    fine = [upsampled(m) for m in motions]
+    half = [gyro.Motion(t_s=m.t_s[::2], gyro_raw=m.gyro_raw[::2], up_before=m.up_before,
+                        up_after=m.up_after) for m in motions]
+    at = chosen.correction
+    base = gyro.rotation_residual_deg(motions, bias, at)
+    lines.append(f"- the integrator: through the same calibration, the rate interpolated "
+                 f"(cubic) to 4× the rate changes the residuals by at most "
+                 f"{float(np.max(np.abs(gyro.rotation_residual_deg(fine, bias, at) - base))):.3f}"
+                 f"°, every other sample dropped by "
+                 f"{float(np.max(np.abs(gyro.rotation_residual_deg(half, bias, at) - base))):.3f}"
+                 "° (second order: a quarter of that at the full rate, on the 900 °/s flips): "
+                 "not the limit.")
+    # Raw accel units; the bias-scale model changes the angle by a part in a few hundred only.
+    pose_noise = [math.degrees(math.sqrt(float(np.sum(p.variance)) / p.n)
+                               / float(np.linalg.norm(p.mean))) for p in run.poses]
+    lines.append(f"- the poses' 'up': white noise of their means {np.median(pose_noise):.4f}° "
+                 "(median): nothing; an accelerometer non-orthogonality is not fitted "
+                 "(bias-scale model: the session's poses are the six faces only) and enters "
+                 "every 'up' as a systematic error of its size.")
+    top = np.argsort(lev_full)[::-1][:2]
+    ratios = loo["full"][top] / full.residual_deg[top]
+    lines.append(f"- leverage: {k} motions, of which {sum(t >= 10 for t in tilts)} tilt 'up' "
+                 f"(2 equations each, {2 * sum(t >= 10 for t in tilts)} in all) for 9 terms; the "
+                 "turns about the vertical by 360° carry nothing (leverage "
+                 f"{float(np.max(lev_full[np.array(tilts) < 10])):.2f} at most). With the full "
+                 f"model motions {top[0] + 1} and {top[1] + 1} take {lev_full[top[0]]:.2f} and "
+                 f"{lev_full[top[1]]:.2f} of the 2 a motion can: the fit all but passes through "
+                 f"them and their left-out residual is {ratios.min():.0f}-{ratios.max():.0f}× "
+                 f"the fitted one. With the {chosen.model} model the largest leverage is "
+                 f"{float(np.max(lev_chosen)):.2f}.")
+    return [*lines, ""]
 
 
 def judge(name: str, path: Path, read: dict[str, Any], options: dict[str, Any], cli: str,
@@ -114,69 +295,42 @@ def judge(name: str, path: Path, read: dict[str, Any], options: dict[str, Any], 
     except FieldcalError as err:
         return [*lines, f"refused: {err}", ""]
     fitted = gyro_run.fit
-    assert fitted is not None
+    assert fitted is not None and gyro_run.choice is not None
     motions, bias = gyro_run.motions, gyro_run.bias.bias
     k = len(motions)
     tilts = [math.degrees(math.acos(float(np.clip(m.up_before @ m.up_after, -1, 1))))
              for m in motions]
-    informative = sum(t >= 10 for t in tilts)
-    lines += [f"- {len(run.poses)} poses, {k} motions ({informative} tilting gravity by 10° "
-              f"or more; the rest are turns about the vertical, which 'up' does not see), "
+    tilting = np.array(tilts) >= 10
+    lines += [f"- {len(run.poses)} poses, {k} motions ({int(tilting.sum())} tilting gravity by "
+              f"10° or more; the rest are turns about the vertical, which 'up' does not see), "
               f"{len(gyro_run.skipped)} skipped" + (f": {'; '.join(gyro_run.skipped)}"
                                                       if gyro_run.skipped else ""),
-              f"- scale (raw per rad/s) {np.round(fitted.scale, 4).tolist()}, bias (raw) "
-              f"{np.round(bias, 4).tolist()}", ""]
-    loo = np.full(k, math.nan)
-    for i in range(k):
-        out = held_out(motions, bias, np.arange(k) != i, fitted.correction)
-        if out is not None:
-            loo[i] = out[0]
-    rows = [("fitted (all motions)", fitted.residual_deg),
-            ("leave one motion out, one-step (the file's)", fitted.loo_residual_deg),
-            ("leave one motion out, refitted", loo[np.isfinite(loo)])]
-    tilting = np.array(tilts) >= 10
-    even = np.arange(k) % 2 == 0
-    both = [held_out(motions, bias, even, fitted.correction),
-            held_out(motions, bias, ~even, fitted.correction)]
-    if all(b is not None for b in both):
-        rows.append(("held-out halves, even/odd, both ways", np.concatenate(both)))
-    rng = np.random.default_rng(1)
-    split_rms, failed = [], 0
-    for _ in range(splits):
-        train = np.zeros(k, dtype=bool)
-        train[rng.permutation(k)[:k // 2]] = True
-        out = held_out(motions, bias, train, fitted.correction)
-        if out is None:
-            failed += 1
-        else:
-            split_rms.append(rms(out))
-    lines += ["| residual per motion, deg | motions | RMS | max | RMS, tilting motions only |",
-              "|---|---|---|---|---|"]
-    for label, values in rows:
-        tilted = values[tilting[:len(values)]] if len(values) == k else values
-        lines.append(f"| {label} | {len(values)} | {rms(values):.3f} | "
-                     f"{float(np.max(values)):.3f} | {rms(tilted):.3f} |")
-    if split_rms:
-        lines.append(f"| {len(split_rms)} random halves (held-out RMS per split): median, "
-                     f"worst | {k - k // 2} each | {np.median(split_rms):.3f} | "
-                     f"{np.max(split_rms):.3f} | |")
-    if failed:
-        lines.append(f"\n{failed} of {splits} random halves could not determine the gyro "
-                     "(too few tilting motions in the half).")
+              f"- model: {gyro_run.choice.reason}",
+              f"- scale (raw per rad/s) {np.round(fitted.scale, 4).tolist()}, misalignment (°) "
+              f"{np.round(np.degrees(fitted.misalignment), 3).tolist()}, bias (raw) "
+              f"{np.round(bias, 4).tolist()}",
+              f"- the file's one-step leave-one-out RMS: {rms(fitted.loo_residual_deg):.3f}°", "",
+              "Residual per motion, degrees; 'auto' chooses the model on the motions it is "
+              "fitted to (for a held-out motion or half, on the others only):", ""]
+    table, _ = judge_models(motions, bias, tilting, splits)
+    lines += table
     if "imucal" in name:
         theirs = gyro.rotation_residual_deg(motions, np.array(IMUCAL_GYRO["b_g"]),
                                             imucal_correction())
-        lines.append(f"| imucal's own estimate of this recording (held out: it fits the "
-                     f"rotations about the vertical to 360°) | {k} | {rms(theirs):.3f} | "
-                     f"{float(np.max(theirs)):.3f} | {rms(theirs[tilting]):.3f} |")
+        lines += ["", f"imucal's own estimate of this recording, applied to the same motions "
+                  f"(held out: it fits the rotations about the vertical to 360°): RMS "
+                  f"{rms(theirs):.3f}° (tilting {rms(theirs[tilting]):.3f}°), max "
+                  f"{float(np.max(theirs)):.3f}°."]
         ours_deg = fitted.scale / math.degrees(1.0)
         lines += ["", "Scale, raw deg/s per true deg/s: fieldcal "
                   f"{np.round(ours_deg, 5).tolist()}, imucal K_g "
                   f"{IMUCAL_GYRO['K_g']}; bias, deg/s: fieldcal {np.round(bias, 5).tolist()}, "
-                  f"imucal b_g {IMUCAL_GYRO['b_g']}."]
-    lines += ["", "Per motion (tilt of 'up', fitted, refitted leave-one-out):", "",
-              " ".join(f"{t:.0f}°: {r:.2f}/{v:.2f}" for t, r, v
-                       in zip(tilts, fitted.residual_deg, loo, strict=True)), ""]
+                  f"imucal b_g {IMUCAL_GYRO['b_g']}.", ""]
+        lines += diagnose(recording, run, gyro_run, tilts)
+    else:
+        lines += ["", "Per motion (tilt of 'up', fitted):", "",
+                  " ".join(f"{t:.0f}°: {r:.2f}" for t, r
+                           in zip(tilts, fitted.residual_deg, strict=True)), ""]
     return lines
 
 
