@@ -71,6 +71,12 @@ LOGS: tuple[tuple[str, str, dict[str, Any], dict[str, Any], str], ...] = (
      {"kind": ModelKind.BIAS_SCALE, "min_pose_s": 0.3, "window_s": 0.5, "force": True},
      "fieldcal calibrate set-2/full-sphere --sensors accel,gyro --accel-units g "
      "--min-pose 0.3 --window 0.5 --model bias-scale --force"),
+    ("mpu6050_hmc5883l set-2/full-sphere, the gyro's unit stated (deg/s, its README's)",
+     "mpu6050_hmc5883l/set-2/full-sphere",
+     {"units": {"accel": "g", "gyro": "deg/s"}, "sensors": ["accel", "gyro"]},
+     {"kind": ModelKind.BIAS_SCALE, "min_pose_s": 0.3, "window_s": 0.5, "force": True},
+     "fieldcal calibrate set-2/full-sphere --sensors accel,gyro --accel-units g "
+     "--gyro-units deg/s --min-pose 0.3 --window 0.5 --model bias-scale --force"),
 )
 
 
@@ -279,6 +285,56 @@ def diagnose(recording: Any, run: Any, gyro_run: Any, tilts: list[float]) -> lis
     return [*lines, ""]
 
 
+def mpu_holds(data: Path) -> list[str]:
+    """Whether the MPU6050 tumble's holds are still: their gyro about the bias of the same
+    device's unmoved recordings (each a single long hold), perpendicular to gravity."""
+    folder = data / "mpu6050_hmc5883l" / "set-2"
+    read = {"units": {"accel": "g", "gyro": "deg/s"}, "sensors": ["accel", "gyro"]}
+
+    def samples(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        chunks = list(formats.read(path, **read).chunks())
+        return (np.concatenate([c.t for c in chunks]),
+                np.concatenate([c.triads["gyro"] for c in chunks]),
+                np.concatenate([c.triads["accel"] for c in chunks]))
+
+    unmoved = sorted(folder.glob("unmoved-*"))
+    if not unmoved or not (folder / "full-sphere").exists():
+        return []
+    biases = np.array([gyro.still_bias([samples(p)[1]]).bias for p in unmoved])
+    bias = biases.mean(axis=0)
+    settings = static.DetectorSettings(min_pose_s=0.3, window_s=0.5)
+    recording = formats.read(folder / "full-sphere", units={"accel": "g"},
+                             sensors=["accel", "gyro"])
+    run = pipeline.analyse(recording, gravity=9.80665, kind=ModelKind.BIAS_SCALE,
+                           settings=settings)
+    assert isinstance(run, pipeline.AccelRun)
+    t, raw, acc = samples(folder / "full-sphere")
+    turn, offset, held = [], [], []
+    for pose in run.poses:
+        rows = (t >= pose.t_start) & (t <= pose.t_end)
+        up = acc[rows].mean(axis=0)
+        up /= np.linalg.norm(up)
+        rate = raw[rows] - bias
+        perpendicular = rate - np.outer(rate @ up, up)
+        turn.append(float(np.linalg.norm(perpendicular.mean(axis=0))))
+        offset.append(float(np.linalg.norm(raw[rows].mean(axis=0) - bias)))
+        held.append(pose.t_end - pose.t_start)
+    return [
+        "## Are the MPU6050 tumble's holds still?", "",
+        f"The bias of the same gyro on its {len(unmoved)} unmoved recordings (one long hold "
+        f"each, deg/s): {np.round(biases, 3).tolist()}; their mean "
+        f"{np.round(bias, 3).tolist()}. About it, the {len(run.poses)} holds the "
+        "accelerometer and the unit-free gyro gate find in the tumble (the gyro read as "
+        f"counts) last a median {np.median(held):.2f} s and turn, perpendicular to gravity, "
+        f"at a median {np.median(turn):.2f} °/s (from {min(turn):.2f} to {max(turn):.2f}; "
+        f"the gate's limit is {math.degrees(static.DetectorSettings().gyro_gate_rad_s):g} "
+        f"°/s); their mean rate is {np.median(offset):.2f} °/s (median) off that bias. "
+        "With the unit stated the deg/s gate rejects them for that turning, not for the "
+        "bias (the gate subtracts the still windows' median level; "
+        "tests/test_static.py::test_a_large_gyro_bias_in_a_stated_unit_leaves_every_hold_"
+        "still): these holds are not still, and no bias taken from them is the gyro's.", ""]
+
+
 def judge(name: str, path: Path, read: dict[str, Any], options: dict[str, Any], cli: str,
           splits: int) -> list[str]:
     lines = [f"## {name}", "", f"`{cli}`", ""]
@@ -355,6 +411,7 @@ def main() -> None:
             lines += [f"## {name}", "", f"not found: {path}", ""]
             continue
         lines += judge(name, path, read, options, cli, args.splits)
+    lines += mpu_holds(args.data)
     lines += [
         "## Against imu_tk's figure", "",
         "imu_tk (Tedaldi et al. 2014) reports about 0.6° RMS per motion on its 100 Hz Xsens MTi "

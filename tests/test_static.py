@@ -199,6 +199,26 @@ def test_gyro_units_are_recognised_and_the_poses_do_not_change(units, recognised
         assert np.allclose(detection.gyro_bias, reference.gyro_bias, atol=1e-12)
 
 
+@pytest.mark.parametrize("units, bias_deg_s", [
+    ("deg/s", (4.7, -3.0, 2.0)),  # the MPU6050 set's 4.7 °/s, and more on the other axes
+    ("rad/s", (15.0, -12.0, 9.0)),  # under MAX_RAD_S_LEVEL's 20 °/s, beyond any rate gate
+])
+def test_a_large_gyro_bias_in_a_stated_unit_leaves_every_hold_still(units, bias_deg_s):
+    # The gate judges each window's turn rate about the still windows' median level, not
+    # the absolute rate: a constant bias of many gate widths (0.5 °/s) moves no hold.
+    bias = np.radians(bias_deg_s)
+    sim = simulate(SimConfig(hold_s=5.0, gyro_bias_rad_s=tuple(bias)),
+                   np.random.default_rng(35))
+    reference = detect_raw(simulate(SimConfig(hold_s=5.0), np.random.default_rng(35)),
+                           gyro=units, gyro_units=units)
+    detection = detect_raw(sim, gyro=units, gyro_units=units)
+    assert detection.gyro_units == units and detection.gyro_vetoed == 0
+    assert detection.rejected == [] and len(detection.poses) == len(sim.holds)
+    same_poses(detection, reference, tolerance_s=0.0)
+    # The still level is the bias (plus the Earth rate, 7.3e-5 rad/s at most).
+    assert np.allclose(detection.gyro_bias, bias, rtol=0, atol=2e-4)
+
+
 def test_a_wrong_gyro_unit_is_reported_as_the_gyro_vetoing_still_stretches():
     # A noisy gyro (0.11 °/s per sample at 100 Hz): in deg/s read as rad/s, its window means
     # scatter over the 0.5 °/s gate.
