@@ -271,6 +271,16 @@ def diagnose(recording: Any, run: Any, gyro_run: Any, tilts: list[float]) -> lis
                  "(median): nothing; an accelerometer non-orthogonality is not fitted "
                  "(bias-scale model: the session's poses are the six faces only) and enters "
                  "every 'up' as a systematic error of its size.")
+    tilt_mask = np.array(tilts) >= 10
+    equations = 2 * int(tilt_mask.sum())
+    floor = {f.model: math.sqrt(float(np.sum(f.residual_deg[tilt_mask] ** 2))
+                                / (equations - gyro.MODEL_TERMS[f.model]) * 2)
+             for f in (full, chosen)}
+    lines.append(f"- the motions' own error: the tilting motions' residuals over their degrees "
+                 f"of freedom ({equations} equations less the terms) give "
+                 f"{floor['full']:.2f}° (full) and {floor[chosen.model]:.2f}° "
+                 f"({chosen.model}) per motion, two equations each: the level a motion left out "
+                 "cannot beat however many motions are fitted, and about imu_tk's 0.6°.")
     top = np.argsort(lev_full)[::-1][:2]
     ratios = loo["full"][top] / full.residual_deg[top]
     lines.append(f"- leverage: {k} motions, of which {sum(t >= 10 for t in tilts)} tilt 'up' "
@@ -415,13 +425,26 @@ def main() -> None:
     lines += [
         "## Against imu_tk's figure", "",
         "imu_tk (Tedaldi et al. 2014) reports about 0.6° RMS per motion on its 100 Hz Xsens MTi "
-        "recording. imu_tk was not run here: its source would have to be rebuilt file by file "
-        "(no clone), and its viewer needs Qt4, which Debian 12 no longer packages (Eigen and "
-        "Ceres 2.1 install from apt). The comparable log is imucal's session: 102.4 Hz against "
-        "100 Hz, a factory-scaled MEMS unit, moved by hand between static poses as in imu_tk's "
-        "protocol; but 12 motions (8 that tilt gravity) against imu_tk's few dozen, so a motion "
-        "left out removes more of what determines the nine terms. The MPU6050 tumble is no "
-        "comparison: its holds creep and last about a second, and its gyro saturates.", ""]
+        "recording (issue 10's figure; whether on fitted or held-out motions it does not say). "
+        "imu_tk was not run here: its source would "
+        "have to be rebuilt file by file (no clone), and its viewer needs Qt4, which Debian 12 "
+        "no longer packages. The comparable log is imucal's session: 102.4 Hz, a "
+        "factory-scaled MEMS unit, moved by hand between static poses as in imu_tk's protocol, "
+        "but 12 motions (8 that tilt gravity) against imu_tk's few dozen.", "",
+        "What the diagnosis above finds (the figures of this commit): held-out is worse than "
+        "fitted on that log because of leverage, not of drift, timing, the integrator or the "
+        "poses. Sixteen equations for nine terms let two motions decide almost two terms each; "
+        "a model of fewer terms, chosen by AICc on the fitted motions alone (the rotation-scale"
+        " model: orthogonal gyro axes turned about 1.2° about z against the accelerometer's), "
+        "cuts the left-out RMS from 0.92° to 0.68° (tilting motions: 1.12° to 0.83°) and the "
+        "random halves' median from 1.9° to 1.1°. imu_tk's 0.6° is beaten on fitted motions "
+        "(0.45°, tilting 0.54°) but not on held-out ones: the motions' own error, about 0.65° "
+        "per motion from the fitted residuals and their degrees of freedom, is already at that "
+        "level, so a left-out motion of this log cannot come under it; more tilting motions "
+        "would bring the held-out figure down to that floor, not below.", "",
+        "The MPU6050 tumble is no comparison: its holds turn (section above), last about a "
+        "second, and its gyro saturates; with its unit stated the deg/s gate finds no still "
+        "pose, forced on the unit-free gate it fits to tens of degrees.", ""]
     text = "\n".join(lines)
     args.out.write_text(text, encoding="utf-8")
     print(text)
