@@ -25,14 +25,19 @@ def session(seed: int, n_poses: int, misalignment: tuple[float, ...]):
     return sim, motions, gyro.still_bias(still).bias
 
 
-def test_thirty_motions_of_a_non_orthogonal_gyro_choose_the_full_model() -> None:
+def test_thirty_motions_of_a_non_orthogonal_gyro_keep_the_full_model() -> None:
     sim, motions, bias = session(11, 31, HAND["gyro_misalignment"])
     choice = gyro.select(motions, bias)
-    assert choice.model == "full"
-    # Measured: AICc -1050 full against -532 rotation-scale and -539 scale.
-    assert choice.criterion["full"] < min(choice.criterion.values()) + 1e-9
-    assert choice.criterion["full"] < choice.criterion["rotation-scale"] - 100
-    assert choice.fit.model == "full" and "full (9 terms), chosen" in choice.reason
+    # Well determined (measured: largest leverage 0.68): the reduced models are not tried...
+    assert choice.model == "full" and set(choice.criterion) == {"full"}
+    assert choice.fit.leverage is not None
+    assert float(np.max(choice.fit.leverage)) <= gyro.LEVERAGE_LIMIT
+    assert "full (9 terms): every motion decides at most" in choice.reason
+    np.testing.assert_allclose(choice.fit.leverage.sum(), 9.0, rtol=1e-6)
+    # ...and would lose by far (measured: AICc -1050 full against -532 and -539).
+    for model in ("rotation-scale", "scale"):
+        reduced = gyro.information_criterion(gyro.fit(motions, bias, model=model))
+        assert choice.criterion["full"] < reduced - 100
     _, _, misalignment = true_parameters(sim)
     assert np.max(np.abs(np.degrees(choice.fit.misalignment - misalignment))) < 0.03
 

@@ -69,6 +69,7 @@ from fieldcal.stats import median
 __all__ = [
     "EARTH_RATE_RAD_S",
     "GYRO_MODELS",
+    "LEVERAGE_LIMIT",
     "MISALIGNMENT_TERMS",
     "MODEL_TERMS",
     "RATE_NORM_SCALE_LIMIT",
@@ -234,6 +235,10 @@ class GyroFit:
         The last step changed ``M`` by less than 1e-10 relative.
     model : str
         The terms fitted (:data:`GYRO_MODELS`).
+    leverage : numpy.ndarray, shape (K,)
+        Per motion, the trace of its block of the hat matrix ``J (JᵀJ)⁻¹ Jᵀ``: how many of the
+        terms its own residual decides. They sum to the terms; a motion gives two equations,
+        so 2 is the most, where its left-out residual is unbounded.
     """
 
     correction: np.ndarray
@@ -249,6 +254,7 @@ class GyroFit:
     iterations: int
     converged: bool
     model: str = "full"
+    leverage: np.ndarray | None = None
 
 
 # -- quaternions, batched over leading axes ------------------------------------------------
@@ -854,6 +860,8 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
 
     res3 = res.reshape(k, 3)
     jac3 = jac.reshape(k, 3, n)
+    # Trace of each motion's block of the hat matrix J (JᵀJ)⁻¹ Jᵀ.
+    leverage = np.einsum("kan,nm,kam->k", jac3, inverse, jac3)
     loo = np.empty(k)
     for i in range(k):
         reduced = normal - jac3[i].T @ jac3[i]
@@ -864,7 +872,8 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
                    misalignment=base[3:], misalignment_sigma=sigma_p[3:],
                    residual_deg=np.degrees(np.linalg.norm(res3, axis=1)),
                    loo_residual_deg=np.degrees(loo), residual_sigma_rad=math.sqrt(sigma2),
-                   iterations=iterations, converged=converged, model=model)
+                   iterations=iterations, converged=converged, model=model,
+                   leverage=leverage)
 
 
 @dataclass(frozen=True, eq=False)
@@ -890,6 +899,12 @@ class ModelChoice:
     reason: str
 
 
+#: Largest leverage of one motion (the terms its own residual decides) at which the full model
+#: counts as well determined and :func:`select` tries no other (30 well-spread hand motions:
+#: 0.55-0.72; imucal's 12, 8 of them tilting: 1.77).
+LEVERAGE_LIMIT = 1.0
+
+
 def information_criterion(result: GyroFit) -> float:
     """AICc of a fit: ``n·ln(RSS/n) + 2p + 2p(p + 1)/(n − p − 1)`` with n = 2K equations (two
     per motion, as the residual's dof) and p the model's terms; inf when ``n ≤ p + 1``."""
@@ -904,15 +919,17 @@ def information_criterion(result: GyroFit) -> float:
 
 def select(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | None = None,
            *, models: Sequence[str] = GYRO_MODELS) -> ModelChoice:
-    """Fit each gyro model and keep the one of least AICc on the fitted motions.
+    """Fit the gyro models and keep the one of least AICc on the fitted motions.
 
     Nine terms from a dozen motions, some of them turns about gravity that the accelerometer
     cannot see, are poorly determined: each motion then pulls the fit towards itself, and it
     predicts motions it was not fitted to much worse than its residuals suggest. A model with
     fewer terms (:data:`GYRO_MODELS`) fits such motions a little worse and predicts them
     better; the corrected Akaike criterion weighs the two on the fitted motions alone (no
-    motion is held out to choose). On many well-spread motions of a gyro with non-orthogonal
-    axes the full model wins by far.
+    motion is held out to choose). The full model is fitted first; when no motion's leverage
+    exceeds :data:`LEVERAGE_LIMIT` it is well determined and kept without trying the others
+    (on many well-spread motions it would win by far: AICc margins of 190 and more on the
+    Monte Carlo's 30 motions).
 
     Parameters
     ----------
@@ -940,6 +957,16 @@ def select(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | 
             fits[model] = fit(motions, bias_raw, start, model=model)
         except InsufficientDataError as err:
             failure = failure or err
+        first = fits.get("full")
+        if (model == "full" and first is not None and first.leverage is not None
+                and float(np.max(first.leverage)) <= LEVERAGE_LIMIT):
+            # No motion decides the full model alone: it is well determined, and the reduced
+            # models (a fit each, as long as the full one) are not tried.
+            return ModelChoice(
+                fit=first, model="full", criterion={"full": information_criterion(first)},
+                reason=(f"full (9 terms): every motion decides at most "
+                        f"{float(np.max(first.leverage)):.2f} of them (leverage; reduced models "
+                        f"are tried above {LEVERAGE_LIMIT:g})"))
     if not fits:
         assert failure is not None
         raise failure
