@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fieldcal.calibration import Calibration
 from fieldcal.cli import run
 from fieldcal.io import calfile
 
@@ -109,3 +110,6 @@ def test_imucal_gyro_from_the_motions_between_its_poses(tmp_path, capsys):
     assert rotation["motions"] == 12
     assert rotation["fitted_deg"]["rms"] < 0.5 and rotation["cross_validated_deg"]["rms"] < 0.75
     assert np.allclose(gyro["model"]["scale"], 180 / np.pi, rtol=0.03)
+    # 8 tilting motions for 9 terms: two would decide almost two each, so a smaller model.
+    assert gyro["model"]["kind"] == "rotation-scale"
+    assert Calibration.load(out).gyro.kind == "rotation-scale"

@@ -402,6 +402,9 @@ class GyroResult:
     correction_covariance: np.ndarray
     rotation: RotationQuality
     rate_table: RateTableQuality | None = None
+    #: The terms fitted (gyro.GYRO_MODELS): full, rotation-scale (orthogonal axes turned
+    #: against the accelerometer's) or scale; those not fitted have 1σ 0.
+    kind: str = "full"
 
     @property
     def matrix(self) -> np.ndarray:
@@ -417,7 +420,8 @@ class GyroResult:
         return {
             "units": {"raw": self.units, "calibrated": "rad/s"},
             "correction": {"matrix": self.correction.tolist(), "offset": self.offset.tolist()},
-            "model": {"bias": self.offset.tolist(), "scale": self.scale.tolist(),
+            "model": {"kind": self.kind, "bias": self.offset.tolist(),
+                      "scale": self.scale.tolist(),
                       "misalignment": dict(zip(MISALIGNMENT_TERMS, self.misalignment.tolist(),
                                                strict=True))},
             "uncertainty": {"bias": self.bias_sigma.tolist(), "scale": self.scale_sigma.tolist(),
@@ -460,7 +464,8 @@ class GyroResult:
             correction_covariance=np.array(uncertainty.get("correction_covariance")
                                            or np.zeros((9, 9)), dtype=float),
             rotation=RotationQuality.from_dict(data.get("quality", {}).get("rotation", {})),
-            rate_table=RateTableQuality.from_dict(data.get("quality", {}).get("rate_table")))
+            rate_table=RateTableQuality.from_dict(data.get("quality", {}).get("rate_table")),
+            kind=str(model.get("kind", "full")))
 
 
 class MagCoverage(NamedTuple):

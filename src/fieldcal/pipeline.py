@@ -1137,7 +1137,8 @@ def gyro_result(run: GyroRun) -> GyroResult:
         correction_covariance=fit.correction_covariance,
         rotation=RotationQuality(fitted=ErrorSummary.of(fit.residual_deg),
                                  cross_validated=ErrorSummary.of(fit.loo_residual_deg),
-                                 motions=len(run.motions), skipped=len(run.skipped)))
+                                 motions=len(run.motions), skipped=len(run.skipped)),
+        kind=fit.model)
 
 
 # -- a whole run ---------------------------------------------------------------------------------

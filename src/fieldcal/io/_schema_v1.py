@@ -394,6 +394,19 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_gyro(da
             data_keys.remove('correction')
             data__correction = data['correction']
             validate_https___fieldcal_org_schema_calibration_1_json__definitions_correction(data__correction, custom_formats, (name_prefix or 'data') + '.correction')
+        if 'model' in data_keys:
+            data_keys.remove('model')
+            data__model = data['model']
+            if not isinstance(data__model, dict):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.model must be object', value=data__model, name='' + (name_prefix or 'data') + '.model', rule='type')
+            data__model_is_dict = isinstance(data__model, dict)
+            if data__model_is_dict:
+                data__model_keys = set(data__model.keys())
+                if 'kind' in data__model_keys:
+                    data__model_keys.remove('kind')
+                    data__model__kind = data__model['kind']
+                    if not (isinstance(data__model__kind, str) and data__model__kind == 'full' or (isinstance(data__model__kind, str) and data__model__kind == 'rotation-scale') or (isinstance(data__model__kind, str) and data__model__kind == 'scale')):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + ".model.kind must be one of ['full', 'rotation-scale', 'scale']", value=data__model__kind, name='' + (name_prefix or 'data') + '.model.kind', rule='enum')
         if 'quality' in data_keys:
             data_keys.remove('quality')
             data__quality = data['quality']
