@@ -292,3 +292,52 @@ def test_without_matplotlib_a_report_of_the_log_is_one_line_naming_the_extra(mad
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "pip install 'fieldcal[report]'" in err[0]
     assert run(["report", str(cal), "-o", str(tmp_path / "r.html"), "-q"]) == 0  # no figures
+
+
+def test_a_log_with_none_of_the_calibrations_sensors_is_one_line_and_exit_2(made, tmp_path,
+                                                                             capsys):
+    (accel_log, accel_cal, _), (mag_log, mag_cal, _) = made["accel"], made["mag"]
+    for cal, log, sensors in ((accel_cal, mag_log, "accel"), (mag_cal, accel_log, "mag")):
+        page = tmp_path / "r.html"
+        capsys.readouterr()
+        assert run(["report", str(cal), str(log), "-o", str(page)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"error: {log} has none of {cal.name}'s sensors ({sensors}): give the "
+                       "log it was made from, or another log of the same sensors."]
+        assert not page.exists()
+
+
+def test_only_the_calibrations_sensors_are_shown_and_those_the_log_lacks_are_named(
+        made, tmp_path, capsys):
+    both = tmp_path / "both<&>.csv"
+    assert run(["simulate", "-o", str(both), "--truth", str(tmp_path / "t.json"), "--mag",
+                "--no-gyro", "--hold", "3", "--rate", "50"]) == 0
+    mag_cal, both_cal = tmp_path / "mag.cal.json", tmp_path / "both.cal.json"
+    assert run(["calibrate", str(both), "-o", str(mag_cal), "--sensors", "mag", "-q"]) == 0
+    assert run(["calibrate", str(both), "-o", str(both_cal), "-q"]) == 0
+    # The magnetometer's calibration with a log of both: no accelerometer on the page.
+    page = tmp_path / "mag.html"
+    assert run(["report", str(mag_cal), str(both), "-o", str(page), "-q"]) == 0
+    text = page.read_text(encoding="utf-8")
+    assert "Accelerometer" not in text and "accel units" not in text and "poses" not in text
+    assert "Magnetometer: " in text and figure_ids(text) == {"mag_norm", "mag_sphere",
+                                                              "mag_coverage"}
+    # Both triads' calibration with an accelerometer-only log: the magnetometer's section is
+    # the file's, and the page says why.
+    page = tmp_path / "both.html"
+    assert run(["report", str(both_cal), str(made["accel"][0]), "-o", str(page), "-q"]) == 0
+    text = page.read_text(encoding="utf-8")
+    assert "Magnetometer: " in text and "field-norm spread" in text
+    assert not figure_ids(text) & {"mag_norm", "mag_sphere", "mag_coverage", "mag_dip"}
+    assert (f"{made['accel'][0].name.replace('&', '&amp;').replace('<', '&lt;')}"
+            .replace("'", "&#x27;").replace(">", "&gt;") + " has no magnetometer columns: "
+            "its section shows the calibration file only, without figures") in text
+
+
+def test_fitting_no_triad_is_an_input_error(made):
+    from fieldcal import api
+    from fieldcal.errors import InputError
+
+    analysis = api.analyse(made["mag"][0])
+    with pytest.raises(InputError, match="has none of the triads to calibrate"):
+        api.fitted(analysis._replace(sensors=()))

@@ -264,7 +264,10 @@ def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
         except FieldcalError as err:
             refused("mag", err)
     if not results:
-        raise refusals[0]
+        if refusals:
+            raise refusals[0]
+        raise InputError(f"{analysis.recording.source} has none of the triads to calibrate "
+                         f"({', '.join(analysis.sensors) or 'none named'}).")
     return Fitted(accel=run, gyro=gyro_run, mag=mag_run, notes=tuple(notes),
                   recording_notes=analysis.recording.notes,
                   calibration=Calibration(sensors=results,

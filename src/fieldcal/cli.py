@@ -302,7 +302,7 @@ def _fitted(analysis: Any, force: bool) -> tuple[Any, list[str]]:
 
 def _write_report(outputs: _ReportOutputs, calibration: Any, done: Any, *, cal_name: str,
                   log_name: str | None, warnings: list[str], quiet: bool,
-                  without_log: str = "") -> None:
+                  without_log: str = "", lacking: tuple[str, ...] = ()) -> None:
     """Write the HTML report and the PNG figures, atomically (``_report_outputs`` checked
     what they may replace)."""
     from fieldcal import figures, htmlreport
@@ -311,7 +311,8 @@ def _write_report(outputs: _ReportOutputs, calibration: Any, done: Any, *, cal_n
     if sys.stderr.isatty() and not quiet:
         click.echo("report    drawing the figures", err=True)
     made = htmlreport.build(calibration, done, cal_name=cal_name, log_name=log_name,
-                            warnings=warnings, without_log=without_log, names=CLI_OPTIONS)
+                            warnings=warnings, without_log=without_log, lacking=lacking,
+                            names=CLI_OPTIONS)
     pictures = {}
     if outputs.figures is not None:
         pictures = {outputs.figures / f"{name}.png": figures.png(fig)
@@ -498,6 +499,7 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     cal = Calibration.load(cal_path)
     done, without = None, ""
     raised: list[str] = []
+    lacking: tuple[str, ...] = ()
     if log is not None:
         if opts["gravity"] is None and opts["latitude"] is None and "accel" in cal.sensors:
             opts["gravity"] = cal.accel.reference_norm
@@ -505,10 +507,8 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                 cal.mag.calibrated_units != "1":
             opts["field"] = cal.mag.reference_norm
         with _reading(not quiet) as progress:
-            analysis = _analyse(log, opts, progress=progress)
-            if not opts["sensors"]:
-                analysis = analysis._replace(sensors=tuple(
-                    name for name in analysis.sensors if name in cal.sensors))
+            analysis, lacking = _calibrations_sensors(
+                _analyse(log, opts, progress=progress), cal, log_path, cal_path)
             try:
                 done, raised = _fitted(analysis, True)
             except FieldcalError as err:
@@ -518,9 +518,27 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                            f"{err.render(CLI_OPTIONS)}")
     _write_report(outputs, cal, done, cal_name=cal_path.name,
                   log_name=None if log_path is None else log_path.name, warnings=raised,
-                  quiet=quiet, without_log=without)
+                  quiet=quiet, without_log=without, lacking=lacking)
     if not quiet:
         click.echo(f"wrote {', '.join(str(p) for p in outputs.written)}")
+
+
+def _calibrations_sensors(analysis: Any, calibration: Any, log: Path | None,
+                          cal_path: Path) -> tuple[Any, tuple[str, ...]]:
+    """The analysis of the calibration's sensors only (what the page shows), and those of
+    them the log lacks; InputError when it has none of them."""
+    kept = tuple(name for name in analysis.sensors if name in calibration.sensors)
+    lacking = tuple(name for name in calibration.sensors
+                    if name not in analysis.recording.triads)
+    if not kept:
+        named = ", ".join(calibration.sensors)
+        raise InputError(f"{log} has none of {cal_path.name}'s sensors ({named}): give the log "
+                         "it was made from, or another log of the same sensors."
+                         if len(lacking) == len(calibration.sensors) else
+                         f"--sensors names none of {cal_path.name}'s sensors ({named}).")
+    return analysis._replace(
+        sensors=kept, accel=analysis.accel if "accel" in kept else None,
+        accel_refused=analysis.accel_refused if "accel" in kept else ""), lacking
 
 
 class _Floats(click.ParamType):

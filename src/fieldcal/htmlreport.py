@@ -68,12 +68,14 @@ _LEVELS = {"good": "Good", "caution": "Usable with care", "bad": "Do not trust"}
 
 def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: str,
           log_name: str | None = None, warnings: Sequence[str] = (),
-          without_log: str = "", names: Mapping[str, str] | None = None) -> Report:
+          without_log: str = "", lacking: Sequence[str] = (),
+          names: Mapping[str, str] | None = None) -> Report:
     """The report of ``calibration``; with ``fitted`` (the log analysed) its figures too.
 
     ``without_log`` says why there are no figures (no log given, or its analysis failed);
-    ``warnings`` are those the analysis raised, one line each; ``names`` spells the options
-    messages suggest (the CLI's flags).
+    ``lacking`` names the calibration's triads the log has not (their sections show the file
+    only); ``warnings`` are those the analysis raised, one line each; ``names`` spells the
+    options messages suggest (the CLI's flags).
     """
     spell = (lambda text: render(text, names)) if names is not None else render
     figures: dict[str, Figure] = {}
@@ -86,8 +88,11 @@ def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: s
             without_log or "Figures are drawn from the log: run fieldcal report CAL.json LOG "
             "to see the poses, the norm errors, the coverage and the log over time.")
             + "</p>"))
+    missing = [_NAMES[name].lower() for name in lacking]
     notes = [*(fitted.recording_notes if fitted else ()), *(fitted.notes if fitted else ()),
-             *warnings]
+             *warnings, *([f"{log_name} has no {' or '.join(missing)} columns: "
+                           f"{'its section shows' if len(missing) == 1 else 'their sections show'}"
+                           " the calibration file only, without figures"] if missing else [])]
     if notes:
         parts.append(_section("Notes", _list([spell(n) for n in notes])))
     for result in calibration.sensors.values():
