@@ -341,3 +341,44 @@ def test_fitting_no_triad_is_an_input_error(made):
     analysis = api.analyse(made["mag"][0])
     with pytest.raises(InputError, match="has none of the triads to calibrate"):
         api.fitted(analysis._replace(sensors=()))
+
+
+def test_a_rate_table_gyro_is_judged_by_its_rate_norm_fit(tmp_path):
+    import dataclasses
+
+    from test_gyro_cli import rate_table_log
+
+    from fieldcal.calibration import Calibration, ErrorSummary
+    from fieldcal.htmlreport import verdict
+
+    log, page = tmp_path / "rt.csv", tmp_path / "rt.html"
+    rate_table_log(log, rate_deg_s=20.0, gyro_noise_rad_s=2e-4, seed=1)
+    assert run(["calibrate", str(log), "--rate-table", "20", "--latitude", "45", "--gravity",
+                "9.80665", "-o", str(tmp_path / "rt.cal.json"), "--report", str(page),
+                "-q"]) == 0
+    text = page.read_text(encoding="utf-8")
+    gyro = Calibration.load(tmp_path / "rt.cal.json").sensors["gyro"]
+    table = gyro.rate_table
+    assert "motions" not in text and "rotation residual" not in text and "n/a" not in text
+    assert ("Gyroscope: Good</h2><p>The table&#x27;s rate norm fits the attitudes as well as "
+            f"their noise allows: rate-norm error RMS {table.norm_error.rms:.3g} rad/s fitted"
+            ) in text
+    assert (f"{table.norm_error_cross_validated.rms:.3g} rad/s with each attitude left out, "
+            f"over 14 attitudes at 20 °/s; noise-to-rate {table.noise_to_rate:.2g}") in text
+    assert "rate-norm error per attitude [rad/s]" in text and "On a rate table turning" in text
+    assert f"{100 * table.predicted_scale_sigma[0]:.2g} %" in text
+    assert "Per attitude on the rate table" in text and "gyro_residuals" in figure_ids(text)
+
+    def judged(**changes: object) -> tuple[str, str]:
+        found = verdict(dataclasses.replace(gyro, rate_table=table._replace(**changes)))
+        return found.level, found.words
+
+    assert judged()[0] == "good"
+    assert judged(noise_to_rate=0.2)[0] == "bad"
+    assert judged(predicted_scale_sigma=np.array([0.001, np.inf, 0.001]))[0] == "bad"
+    assert judged(noise_to_rate=0.03)[0] == "caution"
+    # 14 attitudes of 9 parameters: noise alone makes the held-out errors 2.8x the fitted.
+    fitted = table.norm_error.rms
+    assert judged(norm_error_cross_validated=ErrorSummary(2.8 * fitted, 1.0))[0] == "good"
+    level, words = judged(norm_error_cross_validated=ErrorSummary(6 * fitted, 1.0))
+    assert level == "caution" and "Attitudes left out fit 6x worse" in words

@@ -14,6 +14,8 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, NamedTuple
 
+import numpy as np
+
 from fieldcal import __version__, report
 from fieldcal.calibration import (
     MISALIGNMENT_TERMS,
@@ -22,9 +24,11 @@ from fieldcal.calibration import (
     ErrorSummary,
     GyroResult,
     MagResult,
+    RateTableQuality,
 )
 from fieldcal.errors import render
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
+from fieldcal.gyro import RATE_NORM_SCALE_LIMIT
 from fieldcal.model import ANGLES, BIAS, SCALE, ModelKind
 from fieldcal.pipeline import AccelRun, PointRun
 from fieldcal.units import accel_raw_per_m_s2
@@ -191,6 +195,8 @@ def _accel_verdict(result: AccelResult, noun: str) -> Verdict:
 
 
 def _gyro_verdict(result: GyroResult) -> Verdict:
+    if result.rate_table is not None:
+        return _rate_table_verdict(result.rate_table)
     rotation = result.rotation
     fitted, held = rotation.fitted, rotation.cross_validated
     figures = (f"rotation residual RMS {fitted.rms:.3g}° fitted, {held.rms:.3g}° with each "
@@ -204,6 +210,47 @@ def _gyro_verdict(result: GyroResult) -> Verdict:
         return Verdict("gyro", "caution", f"Motions left out fit much worse: {figures}.",
                        tuple(advice))
     return Verdict("gyro", "good", f"The motions agree: {figures}.", tuple(advice))
+
+
+#: Noise-to-rate of a rate table's attitudes beyond which the rate-norm fit does not work,
+#: and below which it works (RateTableQuality.noise_to_rate).
+NOISE_TO_RATE_FAILS, NOISE_TO_RATE_WORKS = 0.1, 0.01
+
+
+def _rate_table_verdict(table: RateTableQuality) -> Verdict:
+    worst = float(np.max(table.predicted_scale_sigma))
+    held = table.norm_error_cross_validated
+    predicted = (f"predicted scale 1σ up to {100 * worst:.2g} %" if math.isfinite(worst)
+                 else "the scale is not determined")
+    figures = (f"rate-norm error RMS {table.norm_error.rms:.3g} rad/s fitted "
+               f"({100 * table.spread:.2g} % of the {table.reference_rad_s:.4g} rad/s "
+               "reference)" + ("" if held is None else
+                               f", {held.rms:.3g} rad/s with each attitude left out")
+               + f", over {table.poses} attitudes at {table.rate_deg_s:g} °/s; noise-to-rate "
+               f"{table.noise_to_rate:.2g}, {predicted}")
+    advice = ([f"the attitudes disagree beyond their noise (Birge ratio "
+               f"{table.birge_ratio:.2g}); the 1σ are scaled up to match: hold each attitude "
+               "for whole turns of the table, after the gyro has warmed up"]
+              if table.inflated else [])
+    if not math.isfinite(worst) or worst > RATE_NORM_SCALE_LIMIT or \
+            table.noise_to_rate > NOISE_TO_RATE_FAILS:
+        advice.append("hold each attitude longer, or turn the table faster")
+        return Verdict("gyro", "bad", f"The attitudes' noise drowns the table's rate (the fit "
+                       f"was forced): {figures}.", tuple(advice))
+    expected = _expected_ratio(table.poses, 9)
+    if held is not None and held.rms > OVERFIT_MARGIN * expected * table.norm_error.rms:
+        advice.append("add attitudes, spread over the sphere: each one left out is predicted "
+                      "worse than its noise explains")
+        return Verdict("gyro", "caution", f"Attitudes left out fit "
+                       f"{held.rms / table.norm_error.rms:.2g}x worse than the fitted ones "
+                       f"(noise alone gives about {expected:.2g}x): {figures}.", tuple(advice))
+    if table.noise_to_rate > NOISE_TO_RATE_WORKS:
+        advice.append("hold each attitude longer, or turn the table faster")
+        return Verdict("gyro", "caution", f"The attitudes' noise is a large part of the table's "
+                       f"rate (≲ {NOISE_TO_RATE_WORKS:g} works well): {figures}.",
+                       tuple(advice))
+    return Verdict("gyro", "good", f"The table's rate norm fits the attitudes as well as their "
+                   f"noise allows: {figures}.", tuple(advice))
 
 
 def _mag_verdict(result: MagResult) -> Verdict:
@@ -299,13 +346,17 @@ def _gyro(result: GyroResult, fitted: Fitted | None, figures: dict[str, Figure],
           spell: _Spell) -> str:
     from fieldcal import figures as fig  # noqa: PLC0415
 
-    rotation = result.rotation
-    body = [_quality_table([("fitted", rotation.fitted),
-                            ("each motion left out", rotation.cross_validated)],
-                           "rotation residual per motion [°]")]
+    rotation, table = result.rotation, result.rate_table
+    body = ([_rate_table(table)] if table is not None else
+            [_quality_table([("fitted", rotation.fitted),
+                             ("each motion left out", rotation.cross_validated)],
+                            "rotation residual per motion [°]")])
     run = fitted.gyro if fitted else None
     if run is not None and (run.fit is not None or run.table is not None):
         body.append(_figure(figures, "gyro_residuals", fig.gyro_residuals(run),
+                            "Per attitude on the rate table: the calibrated rate's norm minus "
+                            "the reference, fitted and with the attitude left out of the fit."
+                            if run.table is not None else
                             "Per motion: the angle between where the calibrated gyro says "
                             "'up' went and where the accelerometer found it, fitted and with "
                             "the motion left out of the fit."))
@@ -322,6 +373,33 @@ def _gyro(result: GyroResult, fitted: Fitted | None, figures: dict[str, Figure],
     body.append("<p class='note'>calibrated = M (raw − b), in rad/s, in the accelerometer's "
                 "frame.</p>")
     return _section("Gyroscope", "\n".join(body))
+
+
+def _rate_table(table: RateTableQuality) -> str:
+    """The rate-norm fit's figures (a gyro calibrated on a rate table), and what they mean."""
+    sigma = table.predicted_scale_sigma
+    rows = [["relative norm spread (RMS over the reference)", _percent(table.spread),
+             _percent(table.spread_cross_validated)],
+            ["angle between the calibrated rate and 'up' [°]",
+             f"RMS {table.frame_error_deg.rms:.3g}", f"max {table.frame_error_deg.max_abs:.3g}"],
+            ["noise-to-rate (median attitude 1σ over the reference)",
+             f"{table.noise_to_rate:.2g}", ""],
+            ["predicted scale 1σ x y z (from the attitudes' noise)",
+             " ".join(f"{100 * v:.2g} %" for v in sigma) if np.all(np.isfinite(sigma))
+             else "not determined", ""],
+            ["Birge ratio √(χ²/dof)", f"{table.birge_ratio:.3g}",
+             "1σ scaled up to match" if table.inflated else ""]]
+    return (_quality_table([("fitted", table.norm_error),
+                            ("each attitude left out", table.norm_error_cross_validated)],
+                           "rate-norm error per attitude [rad/s]")
+            + _table(["", "fitted", "held out"], rows)
+            + f"<p class='note'>On a rate table turning at {table.rate_deg_s:g} °/s: "
+            f"{table.poses} static attitudes ({table.samples} still samples), each fitted to "
+            f"the norm {table.reference_rad_s:.6g} rad/s (the table's rate, plus the vertical "
+            "Earth rate when the latitude was given). A noise-to-rate up to "
+            f"{NOISE_TO_RATE_WORKS:g} works, beyond {NOISE_TO_RATE_FAILS:g} it does not; the "
+            "predicted scale 1σ is what the noise allows before the fit, and the reported 1σ "
+            "matches it unless the Birge ratio scaled it up.</p>")
 
 
 def _mag(result: MagResult, fitted: Fitted | None, figures: dict[str, Figure],
