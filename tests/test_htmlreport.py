@@ -120,24 +120,46 @@ def test_report_with_the_log_draws_the_calibration_files_after_and_its_pngs(made
     pngs = sorted(p.name for p in folder.iterdir())
     assert pngs == sorted(f"{name}.png" for name in FIGURES["accel"][0])
     assert all((folder / name).read_bytes().startswith(b"\x89PNG") for name in pngs)
-    # report is like export and apply: an existing file needs --overwrite.
-    capsys.readouterr()
-    assert run(["report", str(other), "-o", str(page)]) == 2
-    assert "already exists" in capsys.readouterr().err
-    assert run(["report", str(other), "-o", str(page), "--figures", str(folder), "--overwrite",
-                "-q"]) == 0
+    # report is like export and apply: an existing file needs --overwrite, the report or any
+    # figure (even its own, from the run before).
+    new_page = tmp_path / "new.html"
+    for argv in (["-o", str(page)], ["-o", str(new_page), "--figures", str(folder)]):
+        before = {p.name: p.read_bytes() for p in folder.iterdir()}
+        capsys.readouterr()
+        assert run(["report", str(other), str(log), *argv]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "already exists: choose another output path or pass " \
+            "--overwrite." in err[0]
+        assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+        assert not new_page.exists()
+    assert run(["report", str(other), str(log), "-o", str(new_page), "--figures",
+                str(folder), "--overwrite", "-q"]) == 0
+    assert new_page.exists() and all((folder / name).stat().st_mtime_ns
+                                     > page.stat().st_mtime_ns for name in pngs)
+    assert run(["report", str(other), "-o", str(page), "--overwrite", "-q"]) == 0
     assert "<svg" not in page.read_text(encoding="utf-8")
+    # Figures are drawn from the log: without it, --figures is refused, not ignored.
+    capsys.readouterr()
+    assert run(["report", str(other), "-o", str(tmp_path / "nolog.html"), "--figures",
+                str(folder)]) == 2
+    assert capsys.readouterr().err == ("error: --figures needs the LOG: the figures are drawn "
+                                       "from it (fieldcal report CAL.json LOG -o REPORT.html "
+                                       "--figures DIR).\n")
+    assert not (tmp_path / "nolog.html").exists()
     # calibrate is like its calibration file: it may replace its own earlier report and
     # figures, never another file (refused before any work).
     foreign = folder / "accel_log.png"
     foreign.write_bytes(b"\x89PNG not ours")
     mine_html = tmp_path / "mine.html"
     mine_html.write_text("<p>mine</p>", encoding="utf-8")
-    for option, target in (("--figures", folder), ("--report", mine_html)):
+    for option, target, refused in (("--figures", folder, foreign),
+                                    ("--report", mine_html, mine_html)):
         capsys.readouterr()
         assert run(["calibrate", str(log), "-o", str(tmp_path / "c.json"), option,
                     str(target), "-q"]) == 2
-        assert "is not a fieldcal report or figure" in capsys.readouterr().err
+        assert capsys.readouterr().err == (f"error: {refused} exists and is not a fieldcal "
+                                           "report or figure: remove it or choose another "
+                                           "path.\n")
     assert foreign.read_bytes() == b"\x89PNG not ours"
     assert mine_html.read_text(encoding="utf-8") == "<p>mine</p>"
     assert not list(tmp_path.glob(".*.tmp")) and not list(folder.glob(".*.tmp"))

@@ -246,27 +246,36 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
 
 
 class _ReportOutputs:
-    """Where the report and its figures go (checked before any work), and what was written."""
+    """Where the report and its figures go (checked before any work), whether an existing file
+    may be replaced, and what was written."""
 
-    def __init__(self, report: Path | None, figures: Path | None) -> None:
-        self.report, self.figures = report, figures
+    def __init__(self, report: Path | None, figures: Path | None, replace: bool) -> None:
+        self.report, self.figures, self.replace = report, figures, replace
         self.written: list[Path] = []
 
 
 def _report_outputs(report_path: str | None, figures_dir: str | None, *inputs: Path,
-                    replace: bool = False, drawn: bool = True) -> _ReportOutputs | None:
-    """The report's outputs, refused before any work when they are inputs, lie in missing
-    folders or would replace a file that is not an earlier report or figure (unless
-    ``replace``); matplotlib checked too (the report extra) when figures are ``drawn``."""
+                    overwrite: bool | None = None, drawn: bool = True) -> _ReportOutputs | None:
+    """The report's outputs, refused before any work when they are inputs or lie in missing
+    folders; an existing one is refused unless it is an earlier report or figure (``overwrite``
+    None: calibrate, as for its calibration file), or unless ``overwrite`` (fieldcal report,
+    as export and apply). matplotlib is checked too (the report extra) when figures are
+    ``drawn``."""
     if report_path is None and figures_dir is None:
         return None
     from fieldcal import figures, htmlreport
-    from fieldcal.io.files import check_output
+    from fieldcal.io.files import check_new, check_output
+
+    def refuse_existing(path: Path, ours: Callable[[bytes], bool]) -> None:
+        if overwrite is None:
+            _refuse_foreign(path, ours)
+        elif not overwrite:
+            check_new(path)
 
     report = Path(report_path) if report_path is not None else None
     if report is not None:
         check_output(report, *inputs)
-        _refuse_replacing(report, replace, htmlreport.is_report)
+        refuse_existing(report, htmlreport.is_report)
     folder = Path(figures_dir) if figures_dir is not None else None
     if folder is not None:
         if not folder.is_dir():
@@ -274,10 +283,10 @@ def _report_outputs(report_path: str | None, figures_dir: str | None, *inputs: P
                              "one (create it).")
         for name in htmlreport.FIGURES:
             check_output(folder / f"{name}.png", *inputs)
-            _refuse_replacing(folder / f"{name}.png", replace, figures.is_figure)
-    if drawn or folder is not None:
+            refuse_existing(folder / f"{name}.png", figures.is_figure)
+    if drawn:
         figures.matplotlib_module()
-    return _ReportOutputs(report, folder)
+    return _ReportOutputs(report, folder, replace=overwrite is not False)
 
 
 def _fitted(analysis: Any, force: bool) -> tuple[Any, list[str]]:
@@ -318,17 +327,17 @@ def _write_report(outputs: _ReportOutputs, calibration: Any, done: Any, *, cal_n
         pictures = {outputs.figures / f"{name}.png": figures.png(fig)
                     for name, fig in made.figures.items()}
     if outputs.report is not None:
-        write_atomic(outputs.report, made.html)
+        write_atomic(outputs.report, made.html, replace=outputs.replace)
         outputs.written.append(outputs.report)
     for path, data in pictures.items():
-        _write_bytes(path, data)
+        _write_bytes(path, data, outputs.replace)
         outputs.written.append(path)
 
 
-def _refuse_replacing(path: Path, replace: bool, ours: Any) -> None:
+def _refuse_foreign(path: Path, ours: Callable[[bytes], bool]) -> None:
     """An existing output may be replaced when it is fieldcal's own (``ours`` of its first
-    bytes) or when asked to."""
-    if replace or not path.exists():
+    bytes)."""
+    if not path.exists():
         return
     try:
         with path.open("rb") as stream:
@@ -336,14 +345,14 @@ def _refuse_replacing(path: Path, replace: bool, ours: Any) -> None:
     except OSError:
         head = b""
     if not ours(head):
-        raise InputError(f"{path} exists and is not a fieldcal report or figure: choose "
-                         "another path or pass --overwrite (fieldcal report).")
+        raise InputError(f"{path} exists and is not a fieldcal report or figure: remove it or "
+                         "choose another path.")
 
 
-def _write_bytes(path: Path, data: bytes) -> None:
+def _write_bytes(path: Path, data: bytes, replace: bool) -> None:
     from fieldcal.io.files import AtomicWriter
 
-    with AtomicWriter(path) as writer:
+    with AtomicWriter(path, replace=replace) as writer:
         writer.stream.flush()
         writer.stream.buffer.write(data)
 
@@ -485,16 +494,14 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     from fieldcal.calibration import Calibration
     from fieldcal.errors import FieldcalError
 
+    if figures_dir is not None and log is None:
+        raise InputError("--figures needs the LOG: the figures are drawn from it (fieldcal "
+                         "report CAL.json LOG -o REPORT.html --figures DIR).")
     cal_path = _input_path(calibration)
     log_path = _input_path(log, folder=True) if log is not None else None
-    target = Path(output)
-    if not overwrite:
-        from fieldcal.io.files import check_new
-
-        check_new(target)
     outputs = _report_outputs(output, figures_dir, cal_path,
-                              *([log_path] if log_path is not None else []), replace=overwrite,
-                              drawn=log_path is not None)
+                              *([log_path] if log_path is not None else []),
+                              overwrite=overwrite, drawn=log_path is not None)
     assert outputs is not None
     cal = Calibration.load(cal_path)
     done, without = None, ""
