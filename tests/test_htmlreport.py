@@ -404,3 +404,23 @@ def test_a_rate_table_gyro_is_judged_by_its_rate_norm_fit(tmp_path):
     assert judged(norm_error_cross_validated=ErrorSummary(2.8 * fitted, 1.0))[0] == "good"
     level, words = judged(norm_error_cross_validated=ErrorSummary(6 * fitted, 1.0))
     assert level == "caution" and "Attitudes left out fit 6x worse" in words
+
+
+def verdict_box(page: str, sensor: str) -> str:
+    return re.search(rf"<div class='verdict \w+'><h2>{sensor}: .*?</div>", page, re.S)[0]
+
+
+def test_the_accelerometers_verdict_names_what_the_file_knows(made, tmp_path):
+    """The file does not say whether it was fitted to held poses or to a point set's rows:
+    the verdict says observations, whatever the log shown."""
+    from fieldcal.calibration import Calibration
+
+    points_cal, posed_log = made["points"][1], made["accel"][0]
+    rows = Calibration.load(points_cal).accel.quality.coverage.poses
+    for argv, count in (([str(points_cal), str(posed_log)], rows), ([str(made["accel"][1])], 14)):
+        page = tmp_path / "v.html"
+        assert run(["report", *argv, "-o", str(page), "--overwrite", "-q"]) == 0
+        box = verdict_box(page.read_text(encoding="utf-8"), "Accelerometer")
+        assert f"({count} observations, cond(H)" in box and "the observations it did not see" \
+            in box
+        assert "poses" not in box and "rows" not in box

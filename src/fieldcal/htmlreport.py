@@ -83,9 +83,7 @@ def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: s
     """
     spell = (lambda text: render(text, names)) if names is not None else render
     figures: dict[str, Figure] = {}
-    noun = ("rows" if fitted is not None and isinstance(fitted.accel, PointRun)
-            else "poses" if fitted is not None else "poses (or rows)")
-    verdicts = [verdict(result, noun) for result in calibration.sensors.values()]
+    verdicts = [verdict(result) for result in calibration.sensors.values()]
     parts = [_head(calibration, cal_name, log_name), _verdicts(verdicts, spell)]
     if fitted is None:
         parts.append(_section("Figures", "<p class='note'>" + _e(
@@ -118,11 +116,10 @@ def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: s
 
 
 # -- verdicts ----------------------------------------------------------------------------------
-def verdict(result: AccelResult | GyroResult | MagResult, noun: str = "poses") -> Verdict:
-    """The judgement of one result from the figures the calibration file holds; ``noun``
-    names the accelerometer's observations (poses, or the rows of a point set)."""
+def verdict(result: AccelResult | GyroResult | MagResult) -> Verdict:
+    """The judgement of one result from the figures the calibration file holds."""
     if isinstance(result, AccelResult):
-        return _accel_verdict(result, noun)
+        return _accel_verdict(result)
     if isinstance(result, GyroResult):
         return _gyro_verdict(result)
     return _mag_verdict(result)
@@ -155,39 +152,41 @@ def _fell(before: ErrorSummary | None, after: ErrorSummary | None, unit: str) ->
 LARGE_AFTER = 0.01
 
 
-def _accel_verdict(result: AccelResult, noun: str) -> Verdict:
+def _accel_verdict(result: AccelResult) -> Verdict:
+    # The file does not say whether its observations were held poses or a point set's rows.
+    noun = "observations"
     quality, cov = result.quality, result.quality.coverage
     advice = [*(cov.reasons if cov else ()), *(cov.advice if cov else ())]
     fitted, held = quality.residual, quality.cross_validated
-    figures = (f"norm error RMS {fitted.rms:.3g} m/s² on the fitted poses, {held.rms:.3g} "
+    figures = (f"norm error RMS {fitted.rms:.3g} m/s² on the fitted {noun}, {held.rms:.3g} "
                f"m/s² held out{_fell(quality.before, fitted, 'm/s²')}" if fitted and held
                else "")
     if cov is not None and cov.verdict == "insufficient":
-        return Verdict("accel", "bad", f"The poses cannot determine every parameter (coverage "
+        return Verdict("accel", "bad", f"The {noun} cannot determine every parameter (coverage "
                        f"insufficient, cond(H) = {cov.condition_number:.3g}): the fit was "
                        f"forced. {figures}.", tuple(advice))
     if fitted and fitted.rms > LARGE_AFTER * result.reference_norm:
-        advice.append(f"hold the device still in each orientation (the {noun} were not): on "
-                      "a steady surface, away from vibration, and record again")
+        advice.append("hold the device still in each orientation: on a steady surface, "
+                      "away from vibration, and record again")
         return Verdict("accel", "caution", f"The norm error stays large after calibration "
                        f"({100 * fitted.rms / result.reference_norm:.2g} % of gravity, RMS): "
                        f"the readings hold motion or vibration, not only the sensor's "
                        f"errors: {figures}.", tuple(advice))
     expected = _expected_ratio(cov.poses, result.kind.n_parameters) if cov else 1.0
     if fitted and held and held.rms > OVERFIT_MARGIN * expected * fitted.rms:
-        advice.append("record again with more poses, each held still for longer: poses left "
-                      "out are predicted worse than their noise explains")
+        advice.append(f"record again with more orientations, each held still for longer: "
+                      f"{noun} left out are predicted worse than their noise explains")
         return Verdict("accel", "caution", f"Held-out {noun} fit {held.rms / fitted.rms:.2g}x "
                        f"worse than the fitted ones (noise alone gives about {expected:.2g}x): "
                        f"{figures}.", tuple(advice))
     if cov is not None and cov.verdict == "marginal":
-        return Verdict("accel", "caution", f"The pose coverage is marginal (cond(H) = "
+        return Verdict("accel", "caution", f"The coverage is marginal (cond(H) = "
                        f"{cov.condition_number:.3g}): some parameters are less certain than "
                        f"a good set gives. {figures}.", tuple(advice))
     if quality.inflated and math.isfinite(quality.birge_ratio):
-        advice.append(f"the poses disagree beyond their noise (Birge ratio "
-                      f"{quality.birge_ratio:.2g}); the 1σ are scaled up to match: hold each "
-                      "pose still, on a steady surface")
+        advice.append(f"the {noun} disagree beyond their noise (Birge ratio "
+                      f"{quality.birge_ratio:.2g}); the 1σ are scaled up to match: hold the "
+                      "device still in each orientation, on a steady surface")
     words = (f"Good coverage ({cov.poses} {noun}, cond(H) = {cov.condition_number:.3g}), and "
              f"the fit predicts the {noun} it did not see as well as noise allows: {figures}."
              if cov else f"{figures}.")
