@@ -424,3 +424,28 @@ def test_the_accelerometers_verdict_names_what_the_file_knows(made, tmp_path):
         assert f"({count} observations, cond(H)" in box and "the observations it did not see" \
             in box
         assert "poses" not in box and "rows" not in box
+
+
+def test_the_pages_terminal_summary_is_what_calibrate_prints(made, tmp_path, capsys,
+                                                              monkeypatch):
+    import html
+
+    # A preamble line (a reader's note) and a magnetometer that cannot be calibrated (a note).
+    lines = made["accel_gyro"][0].read_text(encoding="utf-8").splitlines()
+    noise = np.random.default_rng(0).normal(20.0, 0.1, (len(lines) - 1, 3))
+    log = tmp_path / "notes.csv"
+    log.write_text("\n".join(["logger v1 started", lines[0] + ",mx,my,mz"]
+                             + [f"{line},{m[0]:.4f},{m[1]:.4f},{m[2]:.4f}"
+                                for line, m in zip(lines[1:], noise, strict=True)]) + "\n",
+                   encoding="utf-8")
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    assert run(["calibrate", log.name, "--report", "notes.html"]) == 0
+    printed = [line for line in capsys.readouterr().out.splitlines()
+               if not line.startswith("wrote ")]
+    page = (tmp_path / "notes.html").read_text(encoding="utf-8")
+    shown = html.unescape(re.search(r"calibrate prints it\)</summary><pre>(.*?)</pre>", page,
+                                    re.S)[1]).splitlines()
+    assert shown == printed
+    assert printed[0].endswith(" calibrate notes.csv") and printed[1].startswith("read      ")
+    assert any(line.startswith("note      the mag was not calibrated") for line in printed)

@@ -234,12 +234,7 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
     if not quiet:
         from fieldcal import report
 
-        lines = [f"fieldcal {__version__} calibrate {source}"]
-        lines += [f"read      {note}" for note in done.recording_notes]
-        if done.accel is not None:
-            lines += report.calibrate_lines(done.accel)
-        lines += report.gyro_lines(done.gyro, done.notes)
-        lines += report.mag_lines(done.mag)
+        lines = report.summary_lines(done, str(source))
         lines.append(f"wrote     {target}")
         lines += [f"wrote     {path}" for path in outputs.written] if outputs else []
         click.echo(render("\n".join(lines), CLI_OPTIONS))

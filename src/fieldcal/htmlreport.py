@@ -105,8 +105,7 @@ def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: s
         else:
             parts.append(_mag(result, fitted, figures, spell))
     if fitted is not None:
-        lines = [*(report.calibrate_lines(fitted.accel) if fitted.accel is not None else []),
-                 *report.gyro_lines(fitted.gyro, ()), *report.mag_lines(fitted.mag)]
+        lines = report.summary_lines(fitted, log_name or calibration.source or "LOG")
         parts.append("<details><summary>The terminal summary of this log (as fieldcal "
                      "calibrate prints it)</summary><pre>" + _e(spell("\n".join(lines)))
                      + "</pre></details>")

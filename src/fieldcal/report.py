@@ -3,15 +3,30 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fieldcal import stats
+from fieldcal import __version__, stats
 from fieldcal.calibration import MISALIGNMENT_TERMS
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import ANGLES, BIAS, SCALE, AccelModel, ModelKind
 from fieldcal.pipeline import AccelRun, GyroRun, MagRun, PointRun
 from fieldcal.static import Detection
+
+if TYPE_CHECKING:
+    from fieldcal.api import Fitted
+
+
+def summary_lines(done: Fitted, source: str) -> list[str]:
+    """The summary ``fieldcal calibrate`` prints for a fitted log named ``source``, but its
+    ``wrote`` lines: what was read, each triad's part, and why a triad was not calibrated."""
+    lines = [f"fieldcal {__version__} calibrate {source}"]
+    lines += [f"read      {note}" for note in done.recording_notes]
+    if done.accel is not None:
+        lines += calibrate_lines(done.accel)
+    lines += gyro_lines(done.gyro, done.notes)
+    return lines + mag_lines(done.mag)
 
 
 def calibrate_lines(run: AccelRun | PointRun) -> list[str]:
