@@ -449,3 +449,50 @@ def test_the_pages_terminal_summary_is_what_calibrate_prints(made, tmp_path, cap
     assert shown == printed
     assert printed[0].endswith(" calibrate notes.csv") and printed[1].startswith("read      ")
     assert any(line.startswith("note      the mag was not calibrated") for line in printed)
+
+
+def test_figures_are_written_as_bytes_atomically(tmp_path):
+    from fieldcal.errors import InputError
+    from fieldcal.io.files import write_atomic
+
+    target, data = tmp_path / "f.png", b"\x89PNG\r\n\x1a\n\x00\xff" * 1000
+    write_atomic(target, data, replace=False)
+    assert target.read_bytes() == data
+    with pytest.raises(InputError, match="already exists"):
+        write_atomic(target, b"other", replace=False)
+    write_atomic(target, "text, as UTF-8: °")
+    assert target.read_bytes() == "text, as UTF-8: °".encode()
+    assert [p.name for p in tmp_path.iterdir()] == ["f.png"]
+
+
+def test_warnings_of_the_fit_are_shown_once_and_kept_for_the_page(made, tmp_path, capsys,
+                                                                   monkeypatch):
+    import warnings
+
+    from fieldcal import api
+    from fieldcal.errors import FieldcalWarning, FitError
+
+    log = made["accel"][0]
+    fit = api.fitted
+
+    def warned(analysis, *, force=False):
+        warnings.warn(FieldcalWarning("first"), stacklevel=1)
+        done = fit(analysis, force=force)
+        warnings.warn(FieldcalWarning("second"), stacklevel=1)
+        return done
+
+    monkeypatch.setattr(api, "fitted", warned)
+    page = tmp_path / "w.html"
+    capsys.readouterr()
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "w.json"), "--report", str(page),
+                "-q"]) == 0
+    assert capsys.readouterr().err == "warning: first\nwarning: second\n"
+    assert "<li>first</li><li>second</li>" in page.read_text(encoding="utf-8")
+
+    def refused(analysis, *, force=False):
+        warnings.warn(FieldcalWarning("before the refusal"), stacklevel=1)
+        raise FitError("refused.")
+
+    monkeypatch.setattr(api, "fitted", refused)
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "r.json"), "-q"]) == 3
+    assert capsys.readouterr().err == "warning: before the refusal\nerror: refused.\n"

@@ -153,9 +153,9 @@ def _reading(shown: bool) -> Iterator[Callable[[int], None] | None]:
     if not (shown and sys.stderr.isatty()):
         yield None
         return
-    from fieldcal.io.apply import _Progress
+    from fieldcal.io.progress import Progress
 
-    bar, read = _Progress(None, label="read"), [0]
+    bar, read = Progress(None, label="read"), [0]
 
     def count(rows: int) -> None:
         read[0] += rows
@@ -285,23 +285,19 @@ def _report_outputs(report_path: str | None, figures_dir: str | None, *inputs: P
 
 
 def _fitted(analysis: Any, force: bool) -> tuple[Any, list[str]]:
-    """The fitted analysis, and the warnings it raised (shown on stderr as they come, and
-    kept for the report)."""
+    """The fitted analysis, and the warnings it raised: kept for the report, and shown on
+    stderr once the fit is done (or refused), in the order raised."""
     from fieldcal import api
 
-    raised: list[str] = []
-    shown = warnings.showwarning
-
-    def keep(message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
-        if isinstance(message, FieldcalWarning):
-            raised.append(message.render(CLI_OPTIONS))
-        shown(message, category, *args, **kwargs)
-
-    warnings.showwarning = keep
+    caught: list[warnings.WarningMessage] = []
     try:
-        return api.fitted(analysis, force=force), raised
+        with warnings.catch_warnings(record=True) as caught:
+            done = api.fitted(analysis, force=force)
     finally:
-        warnings.showwarning = shown
+        for w in caught:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno, w.file, w.line)
+    return done, [w.message.render(CLI_OPTIONS) for w in caught
+                  if isinstance(w.message, FieldcalWarning)]
 
 
 def _write_report(outputs: _ReportOutputs, calibration: Any, done: Any, *, cal_name: str,
@@ -325,7 +321,7 @@ def _write_report(outputs: _ReportOutputs, calibration: Any, done: Any, *, cal_n
         write_atomic(outputs.report, made.html, replace=outputs.replace)
         outputs.written.append(outputs.report)
     for path, data in pictures.items():
-        _write_bytes(path, data, outputs.replace)
+        write_atomic(path, data, replace=outputs.replace)
         outputs.written.append(path)
 
 
@@ -342,14 +338,6 @@ def _refuse_foreign(path: Path, ours: Callable[[bytes], bool]) -> None:
     if not ours(head):
         raise InputError(f"{path} exists and is not a fieldcal report or figure: remove it or "
                          "choose another path.")
-
-
-def _write_bytes(path: Path, data: bytes, replace: bool) -> None:
-    from fieldcal.io.files import AtomicWriter
-
-    with AtomicWriter(path, replace=replace) as writer:
-        writer.stream.flush()
-        writer.stream.buffer.write(data)
 
 
 class _UnitsFailed(click.exceptions.Exit):

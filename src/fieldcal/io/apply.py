@@ -9,7 +9,6 @@ same double, so CSV and Parquet outputs hold the same values to the bit.
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -20,6 +19,7 @@ from fieldcal.calibration import Calibration
 from fieldcal.errors import InputError
 from fieldcal.io import csv
 from fieldcal.io.files import AtomicWriter, check_output
+from fieldcal.io.progress import Progress
 from fieldcal.recording import TRIADS, Recording
 
 #: Largest relative distance of the first chunk's median calibrated norm from the reference:
@@ -64,9 +64,9 @@ def apply(calibration: Calibration, recording: Recording, output: Path, *,
     parquet = output.suffix.lower() in PARQUET_SUFFIXES
     sink: _Sink = (_ParquetSink(header, output) if parquet
                    else _CsvSink(header, fast=_fast_csv(recording)))
-    bar = _Progress(total) if (sys.stderr.isatty() if progress is None else progress) else None
+    bar = Progress(total) if (sys.stderr.isatty() if progress is None else progress) else None
     rows = 0
-    with AtomicWriter(output, replace=replace) as writer:
+    with AtomicWriter(output, replace=replace, binary=sink.binary) as writer:
         sink.open(writer)
         try:
             for chunk in recording.chunks():
@@ -95,6 +95,8 @@ PARQUET_SUFFIXES = (".parquet", ".pq")
 
 
 class _Sink(Protocol):
+    binary: bool  #: written as bytes (AtomicWriter's bytes mode), else as text
+
     def open(self, writer: AtomicWriter) -> None: ...
     def write(self, values: np.ndarray) -> None: ...
     def close(self) -> None: ...
@@ -127,20 +129,22 @@ class _CsvSink:
 
     def __init__(self, header: list[str], fast: bool) -> None:
         self.header = header
-        self.fast = fast
+        self.fast = self.binary = fast
 
     def open(self, writer: AtomicWriter) -> None:
         self.stream = writer.stream
-        self.stream.write(",".join(self.header) + "\n")
-        if self.fast:
-            import pyarrow as pa  # noqa: PLC0415 - large outputs only
-            import pyarrow.csv as pcsv  # noqa: PLC0415
+        line = ",".join(self.header) + "\n"
+        if not self.fast:
+            self.stream.write(line)
+            return
+        import pyarrow as pa  # noqa: PLC0415 - large outputs only
+        import pyarrow.csv as pcsv  # noqa: PLC0415
 
-            self.stream.flush()  # the header, before the bytes below
-            self.pyarrow = pa
-            self.writer = pcsv.CSVWriter(
-                self.stream.buffer, pa.schema([(name, pa.float64()) for name in self.header]),
-                write_options=pcsv.WriteOptions(include_header=False, quoting_style="none"))
+        self.stream.write(line.encode())
+        self.pyarrow = pa
+        self.writer = pcsv.CSVWriter(
+            self.stream, pa.schema([(name, pa.float64()) for name in self.header]),
+            write_options=pcsv.WriteOptions(include_header=False, quoting_style="none"))
 
     def write(self, values: np.ndarray) -> None:
         if self.fast:
@@ -166,11 +170,11 @@ class _ParquetSink:
         self.parquet = need("pyarrow.parquet", f"{output} (Parquet output)")
         self.header = header
         self.writer: Any = None
+        self.binary = True
 
     def open(self, writer: AtomicWriter) -> None:
         schema = self.pyarrow.schema([(name, self.pyarrow.float64()) for name in self.header])
-        # The text stream's byte buffer: the file AtomicWriter moves into place.
-        self.writer = self.parquet.ParquetWriter(writer.stream.buffer, schema)
+        self.writer = self.parquet.ParquetWriter(writer.stream, schema)
 
     def write(self, values: np.ndarray) -> None:
         self.writer.write_batch(self.pyarrow.record_batch(
@@ -180,32 +184,6 @@ class _ParquetSink:
     def close(self) -> None:
         if self.writer is not None:
             self.writer.close()
-
-
-class _Progress:
-    """Rows done, redrawn on one stderr line at most every ``PERIOD_S``, after ``label``
-    (``apply``; ``read`` for calibrate and report)."""
-
-    PERIOD_S = 0.2
-
-    def __init__(self, total: int | None, label: str = "apply") -> None:
-        self.total, self.label = total, label
-        self.started = self.shown = time.monotonic()
-
-    def show(self, rows: int) -> None:
-        now = time.monotonic()
-        if now - self.shown < self.PERIOD_S:
-            return
-        self.shown = now
-        rate = rows / max(now - self.started, 1e-9)
-        of = f" of {self.total} ({100 * rows / self.total:.0f}%)" if self.total else ""
-        sys.stderr.write(f"\r{self.label:<9} {rows} rows{of}, {rate:,.0f} rows/s ")
-        sys.stderr.flush()
-
-    def end(self) -> None:
-        if self.shown > self.started:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
 
 
 def _check_level(calibrated: np.ndarray, reference_norm: float, source: str) -> None:

@@ -7,7 +7,7 @@ import os
 import signal
 from collections.abc import Callable
 from pathlib import Path
-from typing import BinaryIO, TextIO, TypeVar
+from typing import IO, Any, BinaryIO, TextIO, TypeVar
 
 from fieldcal.errors import InputError, option
 
@@ -75,13 +75,14 @@ def _keep_mode(output: Path, temporary: str) -> None:
         os.chmod(temporary, output.stat().st_mode & 0o7777)
 
 
-def write_atomic(output: Path, text: str, *, replace: bool = True) -> None:
-    """Write text to a temporary file next to ``output``, then move it to ``output``.
+def write_atomic(output: Path, data: str | bytes, *, replace: bool = True) -> None:
+    """Write text (UTF-8) or bytes to a temporary file next to ``output``, then move it to
+    ``output``.
 
     ``replace=False`` never replaces a file, even one that appears while writing.
     """
-    with AtomicWriter(output, replace=replace) as writer:
-        writer.stream.write(text)
+    with AtomicWriter(output, replace=replace, binary=isinstance(data, bytes)) as writer:
+        writer.stream.write(data)
 
 
 def _place_new(temporary: str, output: Path) -> None:
@@ -123,12 +124,15 @@ def _release_signals(previous: set[int | signal.Signals] | None) -> None:
 class AtomicWriter:
     """Context manager for streamed output: a temporary file moved into place on success only.
 
-    ``replace=False`` refuses an ``output`` that exists when the file is complete (another
-    process may have created it meanwhile). On an exception, including KeyboardInterrupt and
-    the SIGTERM exception of fieldcal.cli, the temporary file is removed.
+    ``stream`` takes UTF-8 text, or bytes when ``binary``. ``replace=False`` refuses an
+    ``output`` that exists when the file is complete (another process may have created it
+    meanwhile). On an exception, including KeyboardInterrupt and the SIGTERM exception of
+    fieldcal.cli, the temporary file is removed.
     """
 
-    def __init__(self, output: Path, *, replace: bool = True) -> None:
+    stream: IO[Any]
+
+    def __init__(self, output: Path, *, replace: bool = True, binary: bool = False) -> None:
         self.output = output
         self.replace = replace
         # Ctrl-C and SIGTERM wait until the with-block can remove the file (__enter__): one
@@ -136,7 +140,8 @@ class AtomicWriter:
         self._held = _hold_signals()
         try:
             handle, self.temporary = _temporary(output)
-            self.stream = os.fdopen(handle, "w", encoding="utf-8", newline="")
+            self.stream = (os.fdopen(handle, "wb") if binary
+                           else os.fdopen(handle, "w", encoding="utf-8", newline=""))
         except BaseException:
             _release_signals(self._held)
             raise
