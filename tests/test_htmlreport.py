@@ -496,3 +496,12 @@ def test_warnings_of_the_fit_are_shown_once_and_kept_for_the_page(made, tmp_path
     monkeypatch.setattr(api, "fitted", refused)
     assert run(["calibrate", str(log), "-o", str(tmp_path / "r.json"), "-q"]) == 3
     assert capsys.readouterr().err == "warning: before the refusal\nerror: refused.\n"
+
+
+@pytest.mark.parametrize("kind", ["accel_gyro", "points"])
+def test_every_id_on_the_page_is_unique_and_every_reference_resolves(made, kind):
+    page = made[kind][2].read_text(encoding="utf-8")
+    ids = re.findall(r"""\bid=["']([^"']+)["']""", page)
+    assert len(ids) > 100 and len(ids) == len(set(ids))
+    references = set(re.findall(r"""(?:url\(#|href=["']#)([^"')]+)""", page))
+    assert references and references <= set(ids)

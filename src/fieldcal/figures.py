@@ -69,7 +69,14 @@ def svg(fig: Figure, name: str) -> str:
     text = buffer.getvalue()
     # The RDF metadata says only "made by matplotlib": dropped with its namespace URIs.
     text = re.sub(r"\s*<metadata>.*?</metadata>", "", text, count=1, flags=re.S)
-    return text[text.index("<svg"):]
+    return _own_ids(text[text.index("<svg"):], name)
+
+
+def _own_ids(svg_text: str, prefix: str) -> str:
+    """The SVG with every id, and every reference to one, prefixed by ``prefix``: matplotlib
+    numbers its elements per figure (axes_1, ...), and ids must be unique on the page."""
+    text = re.sub(r'\bid="([^"]+)"', lambda m: f'id="{prefix}-{m[1]}"', svg_text)
+    return re.sub(r'(url\(#|href="#)([^")]+)', lambda m: f"{m[1]}{prefix}-{m[2]}", text)
 
 
 #: The PNG text chunk that marks fieldcal's figures (an earlier one may be replaced).
