@@ -187,7 +187,7 @@ def test_a_failure_midway_leaves_no_output_and_the_old_file_whole(tmp_path, cali
 
 def test_apply_shows_progress_on_request(tmp_path, calibrated, capsys, monkeypatch):
     calibration, recording, data = calibrated
-    monkeypatch.setattr("fieldcal.io.progress.Progress.PERIOD_S", 0.0)
+    monkeypatch.setattr("fieldcal.io.files.Progress.PERIOD_S", 0.0)
     apply(calibration, recording, tmp_path / "out.csv", progress=True, total=len(data))
     err = capsys.readouterr().err
     assert f"\rapply     {len(data)} rows of {len(data)} (100%)" in err and err.endswith("\n")

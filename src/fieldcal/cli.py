@@ -153,7 +153,7 @@ def _reading(shown: bool) -> Iterator[Callable[[int], None] | None]:
     if not (shown and sys.stderr.isatty()):
         yield None
         return
-    from fieldcal.io.progress import Progress
+    from fieldcal.io.files import Progress
 
     bar, read = Progress(None, label="read"), [0]
 

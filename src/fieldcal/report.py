@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
@@ -14,8 +14,20 @@ from fieldcal.model import ANGLES, BIAS, SCALE, AccelModel, ModelKind
 from fieldcal.pipeline import AccelRun, GyroRun, MagRun, PointRun
 from fieldcal.static import Detection
 
-if TYPE_CHECKING:
-    from fieldcal.api import Fitted
+
+class Fitted(Protocol):
+    """What a summary shows of a fitted log (``fieldcal.api.Fitted``)."""
+
+    @property
+    def accel(self) -> AccelRun | PointRun | None: ...
+    @property
+    def gyro(self) -> GyroRun | None: ...
+    @property
+    def mag(self) -> MagRun | None: ...
+    @property
+    def notes(self) -> tuple[str, ...]: ...
+    @property
+    def recording_notes(self) -> tuple[str, ...]: ...
 
 
 def summary_lines(done: Fitted, source: str) -> list[str]:

@@ -18,8 +18,7 @@ from fieldcal import stats
 from fieldcal.calibration import Calibration
 from fieldcal.errors import InputError
 from fieldcal.io import csv
-from fieldcal.io.files import AtomicWriter, check_output
-from fieldcal.io.progress import Progress
+from fieldcal.io.files import AtomicWriter, Progress, check_output
 from fieldcal.recording import TRIADS, Recording
 
 #: Largest relative distance of the first chunk's median calibrated norm from the reference:
