@@ -120,24 +120,46 @@ def test_report_with_the_log_draws_the_calibration_files_after_and_its_pngs(made
     pngs = sorted(p.name for p in folder.iterdir())
     assert pngs == sorted(f"{name}.png" for name in FIGURES["accel"][0])
     assert all((folder / name).read_bytes().startswith(b"\x89PNG") for name in pngs)
-    # report is like export and apply: an existing file needs --overwrite.
-    capsys.readouterr()
-    assert run(["report", str(other), "-o", str(page)]) == 2
-    assert "already exists" in capsys.readouterr().err
-    assert run(["report", str(other), "-o", str(page), "--figures", str(folder), "--overwrite",
-                "-q"]) == 0
+    # report is like export and apply: an existing file needs --overwrite, the report or any
+    # figure (even its own, from the run before).
+    new_page = tmp_path / "new.html"
+    for argv in (["-o", str(page)], ["-o", str(new_page), "--figures", str(folder)]):
+        before = {p.name: p.read_bytes() for p in folder.iterdir()}
+        capsys.readouterr()
+        assert run(["report", str(other), str(log), *argv]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "already exists: choose another output path or pass " \
+            "--overwrite." in err[0]
+        assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+        assert not new_page.exists()
+    assert run(["report", str(other), str(log), "-o", str(new_page), "--figures",
+                str(folder), "--overwrite", "-q"]) == 0
+    assert new_page.exists() and all((folder / name).stat().st_mtime_ns
+                                     > page.stat().st_mtime_ns for name in pngs)
+    assert run(["report", str(other), "-o", str(page), "--overwrite", "-q"]) == 0
     assert "<svg" not in page.read_text(encoding="utf-8")
+    # Figures are drawn from the log: without it, --figures is refused, not ignored.
+    capsys.readouterr()
+    assert run(["report", str(other), "-o", str(tmp_path / "nolog.html"), "--figures",
+                str(folder)]) == 2
+    assert capsys.readouterr().err == ("error: --figures needs the LOG: the figures are drawn "
+                                       "from it (fieldcal report CAL.json LOG -o REPORT.html "
+                                       "--figures DIR).\n")
+    assert not (tmp_path / "nolog.html").exists()
     # calibrate is like its calibration file: it may replace its own earlier report and
     # figures, never another file (refused before any work).
     foreign = folder / "accel_log.png"
     foreign.write_bytes(b"\x89PNG not ours")
     mine_html = tmp_path / "mine.html"
     mine_html.write_text("<p>mine</p>", encoding="utf-8")
-    for option, target in (("--figures", folder), ("--report", mine_html)):
+    for option, target, refused in (("--figures", folder, foreign),
+                                    ("--report", mine_html, mine_html)):
         capsys.readouterr()
         assert run(["calibrate", str(log), "-o", str(tmp_path / "c.json"), option,
                     str(target), "-q"]) == 2
-        assert "is not a fieldcal report or figure" in capsys.readouterr().err
+        assert capsys.readouterr().err == (f"error: {refused} exists and is not a fieldcal "
+                                           "report or figure: remove it or choose another "
+                                           "path.\n")
     assert foreign.read_bytes() == b"\x89PNG not ours"
     assert mine_html.read_text(encoding="utf-8") == "<p>mine</p>"
     assert not list(tmp_path.glob(".*.tmp")) and not list(folder.glob(".*.tmp"))
@@ -292,3 +314,194 @@ def test_without_matplotlib_a_report_of_the_log_is_one_line_naming_the_extra(mad
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "pip install 'fieldcal[report]'" in err[0]
     assert run(["report", str(cal), "-o", str(tmp_path / "r.html"), "-q"]) == 0  # no figures
+
+
+def test_a_log_with_none_of_the_calibrations_sensors_is_one_line_and_exit_2(made, tmp_path,
+                                                                             capsys):
+    (accel_log, accel_cal, _), (mag_log, mag_cal, _) = made["accel"], made["mag"]
+    for cal, log, sensors in ((accel_cal, mag_log, "accel"), (mag_cal, accel_log, "mag")):
+        page = tmp_path / "r.html"
+        capsys.readouterr()
+        assert run(["report", str(cal), str(log), "-o", str(page)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"error: {log} has none of {cal.name}'s sensors ({sensors}): give the "
+                       "log it was made from, or another log of the same sensors."]
+        assert not page.exists()
+
+
+def test_only_the_calibrations_sensors_are_shown_and_those_the_log_lacks_are_named(
+        made, tmp_path, capsys):
+    both = tmp_path / "both<&>.csv"
+    assert run(["simulate", "-o", str(both), "--truth", str(tmp_path / "t.json"), "--mag",
+                "--no-gyro", "--hold", "3", "--rate", "50"]) == 0
+    mag_cal, both_cal = tmp_path / "mag.cal.json", tmp_path / "both.cal.json"
+    assert run(["calibrate", str(both), "-o", str(mag_cal), "--sensors", "mag", "-q"]) == 0
+    assert run(["calibrate", str(both), "-o", str(both_cal), "-q"]) == 0
+    # The magnetometer's calibration with a log of both: no accelerometer on the page.
+    page = tmp_path / "mag.html"
+    assert run(["report", str(mag_cal), str(both), "-o", str(page), "-q"]) == 0
+    text = page.read_text(encoding="utf-8")
+    assert "Accelerometer" not in text and "accel units" not in text and "poses" not in text
+    assert "Magnetometer: " in text and figure_ids(text) == {"mag_norm", "mag_sphere",
+                                                              "mag_coverage"}
+    # Both triads' calibration with an accelerometer-only log: the magnetometer's section is
+    # the file's, and the page says why.
+    page = tmp_path / "both.html"
+    assert run(["report", str(both_cal), str(made["accel"][0]), "-o", str(page), "-q"]) == 0
+    text = page.read_text(encoding="utf-8")
+    assert "Magnetometer: " in text and "field-norm spread" in text
+    assert not figure_ids(text) & {"mag_norm", "mag_sphere", "mag_coverage", "mag_dip"}
+    assert (f"{made['accel'][0].name.replace('&', '&amp;').replace('<', '&lt;')}"
+            .replace("'", "&#x27;").replace(">", "&gt;") + " has no magnetometer columns: "
+            "its section shows the calibration file only, without figures") in text
+
+
+def test_fitting_no_triad_is_an_input_error(made):
+    from fieldcal import api
+    from fieldcal.errors import InputError
+
+    analysis = api.analyse(made["mag"][0])
+    with pytest.raises(InputError, match="has none of the triads to calibrate"):
+        api.fitted(analysis._replace(sensors=()))
+
+
+def test_a_rate_table_gyro_is_judged_by_its_rate_norm_fit(tmp_path):
+    import dataclasses
+
+    from test_gyro_cli import rate_table_log
+
+    from fieldcal.calibration import Calibration, ErrorSummary
+    from fieldcal.htmlreport import verdict
+
+    log, page = tmp_path / "rt.csv", tmp_path / "rt.html"
+    rate_table_log(log, rate_deg_s=20.0, gyro_noise_rad_s=2e-4, seed=1)
+    assert run(["calibrate", str(log), "--rate-table", "20", "--latitude", "45", "--gravity",
+                "9.80665", "-o", str(tmp_path / "rt.cal.json"), "--report", str(page),
+                "-q"]) == 0
+    text = page.read_text(encoding="utf-8")
+    gyro = Calibration.load(tmp_path / "rt.cal.json").sensors["gyro"]
+    table = gyro.rate_table
+    assert "motions" not in text and "rotation residual" not in text and "n/a" not in text
+    assert ("Gyroscope: Good</h2><p>The table&#x27;s rate norm fits the attitudes as well as "
+            f"their noise allows: rate-norm error RMS {table.norm_error.rms:.3g} rad/s fitted"
+            ) in text
+    assert (f"{table.norm_error_cross_validated.rms:.3g} rad/s with each attitude left out, "
+            f"over 14 attitudes at 20 °/s; noise-to-rate {table.noise_to_rate:.2g}") in text
+    assert "rate-norm error per attitude [rad/s]" in text and "On a rate table turning" in text
+    assert f"{100 * table.predicted_scale_sigma[0]:.2g} %" in text
+    assert "Per attitude on the rate table" in text and "gyro_residuals" in figure_ids(text)
+
+    def judged(**changes: object) -> tuple[str, str]:
+        found = verdict(dataclasses.replace(gyro, rate_table=table._replace(**changes)))
+        return found.level, found.words
+
+    assert judged()[0] == "good"
+    assert judged(noise_to_rate=0.2)[0] == "bad"
+    assert judged(predicted_scale_sigma=np.array([0.001, np.inf, 0.001]))[0] == "bad"
+    assert judged(noise_to_rate=0.03)[0] == "caution"
+    # 14 attitudes of 9 parameters: noise alone makes the held-out errors 2.8x the fitted.
+    fitted = table.norm_error.rms
+    assert judged(norm_error_cross_validated=ErrorSummary(2.8 * fitted, 1.0))[0] == "good"
+    level, words = judged(norm_error_cross_validated=ErrorSummary(6 * fitted, 1.0))
+    assert level == "caution" and "Attitudes left out fit 6x worse" in words
+
+
+def verdict_box(page: str, sensor: str) -> str:
+    return re.search(rf"<div class='verdict \w+'><h2>{sensor}: .*?</div>", page, re.S)[0]
+
+
+def test_the_accelerometers_verdict_names_what_the_file_knows(made, tmp_path):
+    """The file does not say whether it was fitted to held poses or to a point set's rows:
+    the verdict says observations, whatever the log shown."""
+    from fieldcal.calibration import Calibration
+
+    points_cal, posed_log = made["points"][1], made["accel"][0]
+    rows = Calibration.load(points_cal).accel.quality.coverage.poses
+    for argv, count in (([str(points_cal), str(posed_log)], rows), ([str(made["accel"][1])], 14)):
+        page = tmp_path / "v.html"
+        assert run(["report", *argv, "-o", str(page), "--overwrite", "-q"]) == 0
+        box = verdict_box(page.read_text(encoding="utf-8"), "Accelerometer")
+        assert f"({count} observations, cond(H)" in box and "the observations it did not see" \
+            in box
+        assert "poses" not in box and "rows" not in box
+
+
+def test_the_pages_terminal_summary_is_what_calibrate_prints(made, tmp_path, capsys,
+                                                              monkeypatch):
+    import html
+
+    # A preamble line (a reader's note) and a magnetometer that cannot be calibrated (a note).
+    lines = made["accel_gyro"][0].read_text(encoding="utf-8").splitlines()
+    noise = np.random.default_rng(0).normal(20.0, 0.1, (len(lines) - 1, 3))
+    log = tmp_path / "notes.csv"
+    log.write_text("\n".join(["logger v1 started", lines[0] + ",mx,my,mz"]
+                             + [f"{line},{m[0]:.4f},{m[1]:.4f},{m[2]:.4f}"
+                                for line, m in zip(lines[1:], noise, strict=True)]) + "\n",
+                   encoding="utf-8")
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    assert run(["calibrate", log.name, "--report", "notes.html"]) == 0
+    printed = [line for line in capsys.readouterr().out.splitlines()
+               if not line.startswith("wrote ")]
+    page = (tmp_path / "notes.html").read_text(encoding="utf-8")
+    shown = html.unescape(re.search(r"calibrate prints it\)</summary><pre>(.*?)</pre>", page,
+                                    re.S)[1]).splitlines()
+    assert shown == printed
+    assert printed[0].endswith(" calibrate notes.csv") and printed[1].startswith("read      ")
+    assert any(line.startswith("note      the mag was not calibrated") for line in printed)
+
+
+def test_figures_are_written_as_bytes_atomically(tmp_path):
+    from fieldcal.errors import InputError
+    from fieldcal.io.files import write_atomic
+
+    target, data = tmp_path / "f.png", b"\x89PNG\r\n\x1a\n\x00\xff" * 1000
+    write_atomic(target, data, replace=False)
+    assert target.read_bytes() == data
+    with pytest.raises(InputError, match="already exists"):
+        write_atomic(target, b"other", replace=False)
+    write_atomic(target, "text, as UTF-8: °")
+    assert target.read_bytes() == "text, as UTF-8: °".encode()
+    assert [p.name for p in tmp_path.iterdir()] == ["f.png"]
+
+
+def test_warnings_of_the_fit_are_shown_once_and_kept_for_the_page(made, tmp_path, capsys,
+                                                                   monkeypatch):
+    import warnings
+
+    from fieldcal import api
+    from fieldcal.errors import FieldcalWarning, FitError
+
+    log = made["accel"][0]
+    fit = api.fitted
+
+    def warned(analysis, *, force=False):
+        warnings.warn(FieldcalWarning("first"), stacklevel=1)
+        done = fit(analysis, force=force)
+        warnings.warn(FieldcalWarning("second"), stacklevel=1)
+        return done
+
+    monkeypatch.setattr(api, "fitted", warned)
+    page = tmp_path / "w.html"
+    capsys.readouterr()
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "w.json"), "--report", str(page),
+                "-q"]) == 0
+    assert capsys.readouterr().err == "warning: first\nwarning: second\n"
+    assert "<li>first</li><li>second</li>" in page.read_text(encoding="utf-8")
+
+    def refused(analysis, *, force=False):
+        warnings.warn(FieldcalWarning("before the refusal"), stacklevel=1)
+        raise FitError("refused.")
+
+    monkeypatch.setattr(api, "fitted", refused)
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "r.json"), "-q"]) == 3
+    assert capsys.readouterr().err == "warning: before the refusal\nerror: refused.\n"
+
+
+@pytest.mark.parametrize("kind", ["accel_gyro", "points"])
+def test_every_id_on_the_page_is_unique_and_every_reference_resolves(made, kind):
+    page = made[kind][2].read_text(encoding="utf-8")
+    ids = re.findall(r"""\bid=["']([^"']+)["']""", page)
+    assert len(ids) > 100 and len(ids) == len(set(ids))
+    references = set(re.findall(r"""(?:url\(#|href=["']#)([^"')]+)""", page))
+    assert references and references <= set(ids)

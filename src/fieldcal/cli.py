@@ -153,9 +153,9 @@ def _reading(shown: bool) -> Iterator[Callable[[int], None] | None]:
     if not (shown and sys.stderr.isatty()):
         yield None
         return
-    from fieldcal.io.apply import _Progress
+    from fieldcal.io.files import Progress
 
-    bar, read = _Progress(None, label="read"), [0]
+    bar, read = Progress(None, label="read"), [0]
 
     def count(rows: int) -> None:
         read[0] += rows
@@ -234,39 +234,43 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
     if not quiet:
         from fieldcal import report
 
-        lines = [f"fieldcal {__version__} calibrate {source}"]
-        lines += [f"read      {note}" for note in done.recording_notes]
-        if done.accel is not None:
-            lines += report.calibrate_lines(done.accel)
-        lines += report.gyro_lines(done.gyro, done.notes)
-        lines += report.mag_lines(done.mag)
+        lines = report.summary_lines(done, str(source))
         lines.append(f"wrote     {target}")
         lines += [f"wrote     {path}" for path in outputs.written] if outputs else []
         click.echo(render("\n".join(lines), CLI_OPTIONS))
 
 
 class _ReportOutputs:
-    """Where the report and its figures go (checked before any work), and what was written."""
+    """Where the report and its figures go (checked before any work), whether an existing file
+    may be replaced, and what was written."""
 
-    def __init__(self, report: Path | None, figures: Path | None) -> None:
-        self.report, self.figures = report, figures
+    def __init__(self, report: Path | None, figures: Path | None, replace: bool) -> None:
+        self.report, self.figures, self.replace = report, figures, replace
         self.written: list[Path] = []
 
 
 def _report_outputs(report_path: str | None, figures_dir: str | None, *inputs: Path,
-                    replace: bool = False, drawn: bool = True) -> _ReportOutputs | None:
-    """The report's outputs, refused before any work when they are inputs, lie in missing
-    folders or would replace a file that is not an earlier report or figure (unless
-    ``replace``); matplotlib checked too (the report extra) when figures are ``drawn``."""
+                    overwrite: bool | None = None, drawn: bool = True) -> _ReportOutputs | None:
+    """The report's outputs, refused before any work when they are inputs or lie in missing
+    folders; an existing one is refused unless it is an earlier report or figure (``overwrite``
+    None: calibrate, as for its calibration file), or unless ``overwrite`` (fieldcal report,
+    as export and apply). matplotlib is checked too (the report extra) when figures are
+    ``drawn``."""
     if report_path is None and figures_dir is None:
         return None
     from fieldcal import figures, htmlreport
-    from fieldcal.io.files import check_output
+    from fieldcal.io.files import check_new, check_output
+
+    def refuse_existing(path: Path, ours: Callable[[bytes], bool]) -> None:
+        if overwrite is None:
+            _refuse_foreign(path, ours)
+        elif not overwrite:
+            check_new(path)
 
     report = Path(report_path) if report_path is not None else None
     if report is not None:
         check_output(report, *inputs)
-        _refuse_replacing(report, replace, htmlreport.is_report)
+        refuse_existing(report, htmlreport.is_report)
     folder = Path(figures_dir) if figures_dir is not None else None
     if folder is not None:
         if not folder.is_dir():
@@ -274,35 +278,31 @@ def _report_outputs(report_path: str | None, figures_dir: str | None, *inputs: P
                              "one (create it).")
         for name in htmlreport.FIGURES:
             check_output(folder / f"{name}.png", *inputs)
-            _refuse_replacing(folder / f"{name}.png", replace, figures.is_figure)
-    if drawn or folder is not None:
+            refuse_existing(folder / f"{name}.png", figures.is_figure)
+    if drawn:
         figures.matplotlib_module()
-    return _ReportOutputs(report, folder)
+    return _ReportOutputs(report, folder, replace=overwrite is not False)
 
 
 def _fitted(analysis: Any, force: bool) -> tuple[Any, list[str]]:
-    """The fitted analysis, and the warnings it raised (shown on stderr as they come, and
-    kept for the report)."""
+    """The fitted analysis, and the warnings it raised: kept for the report, and shown on
+    stderr once the fit is done (or refused), in the order raised."""
     from fieldcal import api
 
-    raised: list[str] = []
-    shown = warnings.showwarning
-
-    def keep(message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
-        if isinstance(message, FieldcalWarning):
-            raised.append(message.render(CLI_OPTIONS))
-        shown(message, category, *args, **kwargs)
-
-    warnings.showwarning = keep
+    caught: list[warnings.WarningMessage] = []
     try:
-        return api.fitted(analysis, force=force), raised
+        with warnings.catch_warnings(record=True) as caught:
+            done = api.fitted(analysis, force=force)
     finally:
-        warnings.showwarning = shown
+        for w in caught:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno, w.file, w.line)
+    return done, [w.message.render(CLI_OPTIONS) for w in caught
+                  if isinstance(w.message, FieldcalWarning)]
 
 
 def _write_report(outputs: _ReportOutputs, calibration: Any, done: Any, *, cal_name: str,
                   log_name: str | None, warnings: list[str], quiet: bool,
-                  without_log: str = "") -> None:
+                  without_log: str = "", lacking: tuple[str, ...] = ()) -> None:
     """Write the HTML report and the PNG figures, atomically (``_report_outputs`` checked
     what they may replace)."""
     from fieldcal import figures, htmlreport
@@ -311,23 +311,24 @@ def _write_report(outputs: _ReportOutputs, calibration: Any, done: Any, *, cal_n
     if sys.stderr.isatty() and not quiet:
         click.echo("report    drawing the figures", err=True)
     made = htmlreport.build(calibration, done, cal_name=cal_name, log_name=log_name,
-                            warnings=warnings, without_log=without_log, names=CLI_OPTIONS)
+                            warnings=warnings, without_log=without_log, lacking=lacking,
+                            names=CLI_OPTIONS)
     pictures = {}
     if outputs.figures is not None:
         pictures = {outputs.figures / f"{name}.png": figures.png(fig)
                     for name, fig in made.figures.items()}
     if outputs.report is not None:
-        write_atomic(outputs.report, made.html)
+        write_atomic(outputs.report, made.html, replace=outputs.replace)
         outputs.written.append(outputs.report)
     for path, data in pictures.items():
-        _write_bytes(path, data)
+        write_atomic(path, data, replace=outputs.replace)
         outputs.written.append(path)
 
 
-def _refuse_replacing(path: Path, replace: bool, ours: Any) -> None:
+def _refuse_foreign(path: Path, ours: Callable[[bytes], bool]) -> None:
     """An existing output may be replaced when it is fieldcal's own (``ours`` of its first
-    bytes) or when asked to."""
-    if replace or not path.exists():
+    bytes)."""
+    if not path.exists():
         return
     try:
         with path.open("rb") as stream:
@@ -335,16 +336,8 @@ def _refuse_replacing(path: Path, replace: bool, ours: Any) -> None:
     except OSError:
         head = b""
     if not ours(head):
-        raise InputError(f"{path} exists and is not a fieldcal report or figure: choose "
-                         "another path or pass --overwrite (fieldcal report).")
-
-
-def _write_bytes(path: Path, data: bytes) -> None:
-    from fieldcal.io.files import AtomicWriter
-
-    with AtomicWriter(path) as writer:
-        writer.stream.flush()
-        writer.stream.buffer.write(data)
+        raise InputError(f"{path} exists and is not a fieldcal report or figure: remove it or "
+                         "choose another path.")
 
 
 class _UnitsFailed(click.exceptions.Exit):
@@ -484,20 +477,19 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     from fieldcal.calibration import Calibration
     from fieldcal.errors import FieldcalError
 
+    if figures_dir is not None and log is None:
+        raise InputError("--figures needs the LOG: the figures are drawn from it (fieldcal "
+                         "report CAL.json LOG -o REPORT.html --figures DIR).")
     cal_path = _input_path(calibration)
     log_path = _input_path(log, folder=True) if log is not None else None
-    target = Path(output)
-    if not overwrite:
-        from fieldcal.io.files import check_new
-
-        check_new(target)
     outputs = _report_outputs(output, figures_dir, cal_path,
-                              *([log_path] if log_path is not None else []), replace=overwrite,
-                              drawn=log_path is not None)
+                              *([log_path] if log_path is not None else []),
+                              overwrite=overwrite, drawn=log_path is not None)
     assert outputs is not None
     cal = Calibration.load(cal_path)
     done, without = None, ""
     raised: list[str] = []
+    lacking: tuple[str, ...] = ()
     if log is not None:
         if opts["gravity"] is None and opts["latitude"] is None and "accel" in cal.sensors:
             opts["gravity"] = cal.accel.reference_norm
@@ -505,10 +497,8 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                 cal.mag.calibrated_units != "1":
             opts["field"] = cal.mag.reference_norm
         with _reading(not quiet) as progress:
-            analysis = _analyse(log, opts, progress=progress)
-            if not opts["sensors"]:
-                analysis = analysis._replace(sensors=tuple(
-                    name for name in analysis.sensors if name in cal.sensors))
+            analysis, lacking = _calibrations_sensors(
+                _analyse(log, opts, progress=progress), cal, log_path, cal_path)
             try:
                 done, raised = _fitted(analysis, True)
             except FieldcalError as err:
@@ -518,9 +508,27 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                            f"{err.render(CLI_OPTIONS)}")
     _write_report(outputs, cal, done, cal_name=cal_path.name,
                   log_name=None if log_path is None else log_path.name, warnings=raised,
-                  quiet=quiet, without_log=without)
+                  quiet=quiet, without_log=without, lacking=lacking)
     if not quiet:
         click.echo(f"wrote {', '.join(str(p) for p in outputs.written)}")
+
+
+def _calibrations_sensors(analysis: Any, calibration: Any, log: Path | None,
+                          cal_path: Path) -> tuple[Any, tuple[str, ...]]:
+    """The analysis of the calibration's sensors only (what the page shows), and those of
+    them the log lacks; InputError when it has none of them."""
+    kept = tuple(name for name in analysis.sensors if name in calibration.sensors)
+    lacking = tuple(name for name in calibration.sensors
+                    if name not in analysis.recording.triads)
+    if not kept:
+        named = ", ".join(calibration.sensors)
+        raise InputError(f"{log} has none of {cal_path.name}'s sensors ({named}): give the log "
+                         "it was made from, or another log of the same sensors."
+                         if len(lacking) == len(calibration.sensors) else
+                         f"--sensors names none of {cal_path.name}'s sensors ({named}).")
+    return analysis._replace(
+        sensors=kept, accel=analysis.accel if "accel" in kept else None,
+        accel_refused=analysis.accel_refused if "accel" in kept else ""), lacking
 
 
 class _Floats(click.ParamType):

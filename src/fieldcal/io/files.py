@@ -1,13 +1,15 @@
-"""Safe output: never over an input, never half-written."""
+"""Safe output: never over an input, never half-written; and the progress line on stderr."""
 
 from __future__ import annotations
 
 import errno
 import os
 import signal
+import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import BinaryIO, TextIO, TypeVar
+from typing import IO, Any, BinaryIO, TextIO, TypeVar
 
 from fieldcal.errors import InputError, option
 
@@ -75,13 +77,14 @@ def _keep_mode(output: Path, temporary: str) -> None:
         os.chmod(temporary, output.stat().st_mode & 0o7777)
 
 
-def write_atomic(output: Path, text: str, *, replace: bool = True) -> None:
-    """Write text to a temporary file next to ``output``, then move it to ``output``.
+def write_atomic(output: Path, data: str | bytes, *, replace: bool = True) -> None:
+    """Write text (UTF-8) or bytes to a temporary file next to ``output``, then move it to
+    ``output``.
 
     ``replace=False`` never replaces a file, even one that appears while writing.
     """
-    with AtomicWriter(output, replace=replace) as writer:
-        writer.stream.write(text)
+    with AtomicWriter(output, replace=replace, binary=isinstance(data, bytes)) as writer:
+        writer.stream.write(data)
 
 
 def _place_new(temporary: str, output: Path) -> None:
@@ -123,12 +126,15 @@ def _release_signals(previous: set[int | signal.Signals] | None) -> None:
 class AtomicWriter:
     """Context manager for streamed output: a temporary file moved into place on success only.
 
-    ``replace=False`` refuses an ``output`` that exists when the file is complete (another
-    process may have created it meanwhile). On an exception, including KeyboardInterrupt and
-    the SIGTERM exception of fieldcal.cli, the temporary file is removed.
+    ``stream`` takes UTF-8 text, or bytes when ``binary``. ``replace=False`` refuses an
+    ``output`` that exists when the file is complete (another process may have created it
+    meanwhile). On an exception, including KeyboardInterrupt and the SIGTERM exception of
+    fieldcal.cli, the temporary file is removed.
     """
 
-    def __init__(self, output: Path, *, replace: bool = True) -> None:
+    stream: IO[Any]
+
+    def __init__(self, output: Path, *, replace: bool = True, binary: bool = False) -> None:
         self.output = output
         self.replace = replace
         # Ctrl-C and SIGTERM wait until the with-block can remove the file (__enter__): one
@@ -136,7 +142,8 @@ class AtomicWriter:
         self._held = _hold_signals()
         try:
             handle, self.temporary = _temporary(output)
-            self.stream = os.fdopen(handle, "w", encoding="utf-8", newline="")
+            self.stream = (os.fdopen(handle, "wb") if binary
+                           else os.fdopen(handle, "w", encoding="utf-8", newline=""))
         except BaseException:
             _release_signals(self._held)
             raise
@@ -185,3 +192,30 @@ def check_new(output: Path) -> Path:
         raise InputError(f"{output} already exists: choose another output path or pass "
                          f"{option('overwrite')}.")
     return output
+
+
+class Progress:
+    """Rows done, redrawn on one stderr line at most every ``PERIOD_S``, after ``label``
+    (``apply``; ``read`` for calibrate and report); of ``total`` when known."""
+
+    PERIOD_S = 0.2
+
+    def __init__(self, total: int | None, label: str = "apply") -> None:
+        self.total, self.label = total, label
+        self.started = self.shown = time.monotonic()
+
+    def show(self, rows: int) -> None:
+        now = time.monotonic()
+        if now - self.shown < self.PERIOD_S:
+            return
+        self.shown = now
+        rate = rows / max(now - self.started, 1e-9)
+        of = f" of {self.total} ({100 * rows / self.total:.0f}%)" if self.total else ""
+        sys.stderr.write(f"\r{self.label:<9} {rows} rows{of}, {rate:,.0f} rows/s ")
+        sys.stderr.flush()
+
+    def end(self) -> None:
+        """Ends the line, when one was drawn."""
+        if self.shown > self.started:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
