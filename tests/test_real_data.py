@@ -104,7 +104,9 @@ def test_imucal_gyro_from_the_motions_between_its_poses(tmp_path, capsys):
     out = tmp_path / "gyro.cal.json"
     assert run(["calibrate", str(IMUCAL / "example_ferraris_session.csv"), *IMUCAL_ARGS[:4],
                 "--model", "bias-scale", "--sensors", "accel,gyro", "-o", str(out)]) == 0
-    assert "12 motions between the poses; raw unit deg/s" in capsys.readouterr().out
+    out_text = capsys.readouterr().out
+    assert "12 motions between the poses; raw unit deg/s" in out_text
+    assert "  model     rotation-scale (6 terms), chosen by the motions' AICc" in out_text
     gyro = calfile.read(out)["sensors"]["gyro"]
     rotation = gyro["quality"]["rotation"]
     assert rotation["motions"] == 12

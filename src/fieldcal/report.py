@@ -255,6 +255,8 @@ def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
     else:
         lines.append(f"gyro      {len(run.motions)} motions between the poses; raw unit "
                      f"{run.units}; calibrated = M (raw - b), rad/s in the accelerometer's frame")
+    if run.choice is not None:
+        lines.append(f"  model     {run.choice.reason}")
     lines += [f"  skipped {line}" for line in run.skipped]
     sigma = run.bias.sigma if run.table is None else run.table.bias_sigma
     bias = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in
