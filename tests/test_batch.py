@@ -35,8 +35,7 @@ def test_one_corrupt_log_among_many_fails_alone(logs, tmp_path, capsys):
     corrupt = tmp_path / "corrupt.csv"
     corrupt.write_text("t,ax,ay,az\n0,1,2,3\n0.01,1,2\n", encoding="utf-8")
     before = _snapshot(*logs, corrupt)
-    out = tmp_path / "cal"
-    out.mkdir()
+    out = tmp_path / "cal"  # created by the batch
     status = run(["calibrate", *map(str, logs), str(corrupt), "-o", str(out), "--jobs", "2"])
     printed = capsys.readouterr().out
     assert status == 4  # some units failed; not 1 (a bug), 2 or 3 (a single run's)
@@ -48,8 +47,10 @@ def test_one_corrupt_log_among_many_fails_alone(logs, tmp_path, capsys):
         doc = json.loads(Path(row["output"]).read_text(encoding="utf-8"))
         assert doc["sensors"]["accel"]["quality"]["cross_validated"]["rms"] == pytest.approx(
             float(row["accel_cv_rms"]), rel=1e-5)
-        assert row["verdict"] == "good" and len(row["accel_scale"].split()) == 3
-    assert not (out / "corrupt.cal.json").exists()
+        assert row["verdict"] == "good"
+        # Scale factors, 1 = ideal, as the single run prints them (the log is in m/s²).
+        assert all(abs(float(v) - 1) < 0.05 for v in row["accel_scale"].split())
+    assert not (out / "corrupt.cal.json").exists() and rows[3]["output"] == ""
     assert _snapshot(*logs, corrupt) == before
 
 
@@ -96,7 +97,10 @@ def test_two_logs_of_one_name_and_a_foreign_summary_are_refused(logs, tmp_path, 
     assert run(["calibrate", *map(str, logs[:2]), "-o", str(tmp_path)]) == 2
     assert "is not a fieldcal summary" in capsys.readouterr().err
     assert notes.read_text(encoding="utf-8") == "my own notes\n"
-    assert run(["calibrate", *map(str, logs[:2]), "-o", str(tmp_path / "missing")]) == 2
+    afile = tmp_path / "afile"
+    afile.write_text("x\n", encoding="utf-8")
+    assert run(["calibrate", *map(str, logs[:2]), "-o", str(afile)]) == 2
+    assert "is a file (choose a folder)" in capsys.readouterr().err
 
 
 def test_a_refused_unit_reads_as_refused(tmp_path):

@@ -18,6 +18,7 @@ from typing import Any, NamedTuple
 
 from fieldcal.errors import FieldcalError, FieldcalWarning, FormatError, InputError, render
 from fieldcal.io import calfile
+from fieldcal.units import ACCEL_M_S2_PER_UNIT
 
 #: Summary table columns, in order (docs: README, "Many units").
 COLUMNS = ("unit", "status", "sensors", "verdict", "accel_cv_rms", "gyro_cv_rms_deg",
@@ -46,11 +47,12 @@ class UnitSummary(NamedTuple):
     gyro_cv_rms_deg: float | None = None  #: leave-one-motion-out rotation residual, degrees
     mag_cv_spread: float | None = None  #: held-out norm spread, std/mean
     accel_bias: str = ""  #: bx by bz, raw units
-    accel_scale: str = ""  #: sx sy sz, raw units per m/s²
+    #: sx sy sz: scale factors (1 = ideal) for a raw unit of g or m/s², else raw per m/s²
+    accel_scale: str = ""
     flags: str = ""  #: the warnings of the fit, '; '-separated
     message: str = ""  #: why it failed
     log: str = ""
-    output: str = ""
+    output: str = ""  #: the calibration written ('' when none was)
 
     @property
     def failed(self) -> bool:
@@ -133,9 +135,10 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
             done.calibration.save(unit.output)
         except FieldcalError as err:
             status = UNUSABLE if isinstance(err, InputError) else REFUSED
-            return base._replace(status=status, message=err.render(spelled))
+            return base._replace(status=status, message=err.render(spelled), output="")
         except Exception as err:  # noqa: BLE001 - one unit's bug must not stop the others
-            return base._replace(message=f"internal error ({type(err).__name__}: {err})")
+            return base._replace(message=f"internal error ({type(err).__name__}: {err})",
+                                 output="")
     flags = "; ".join(render(str(w.message.args[0]), spelled) for w in caught
                       if isinstance(w.message, FieldcalWarning))
     return _summary(base, done, flags, spelled)
@@ -149,10 +152,11 @@ def _summary(base: UnitSummary, done: Any, flags: str, spelled: Mapping[str, str
     if "accel" in sensors:
         accel = sensors["accel"]
         cv = accel.quality.cross_validated
+        per_unit = ACCEL_M_S2_PER_UNIT.get(accel.units, 1.0)  # m/s² per raw unit
         row = row._replace(verdict=accel.quality.coverage.verdict if accel.quality.coverage
                            else "", accel_cv_rms=None if cv is None else cv.rms,
                            accel_bias=" ".join(f"{v:.6g}" for v in accel.model.bias),
-                           accel_scale=" ".join(f"{v:.6g}" for v in accel.model.scale))
+                           accel_scale=" ".join(f"{v * per_unit:.6g}" for v in accel.model.scale))
     if "gyro" in sensors:
         cv = sensors["gyro"].rotation.cross_validated
         row = row._replace(gyro_cv_rms_deg=None if cv is None else cv.rms)

@@ -350,14 +350,18 @@ def _calibrate_many(inputs: tuple[str, ...], output: str | None, manifest: str |
     from fieldcal import batch
 
     folder = Path(output) if output else Path.cwd()
-    if not folder.is_dir():
+    if folder.exists() and not folder.is_dir():
         raise InputError(f"With several units, -o names a folder for their calibrations: "
-                         f"{folder} is not one (create it).")
+                         f"{folder} is a file (choose a folder).")
     if manifest is not None and inputs:
         raise InputError("Give the logs either as INPUTs or in --manifest, not both.")
     units = (batch.read_manifest(_input_path(manifest), folder) if manifest is not None
              else batch.units_from_logs([Path(p) for p in inputs], folder))
     table = Path(summary_path) if summary_path else folder / "summary.csv"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"Could not create the folder {folder}: {err.strerror or err}.") from err
     _refuse_foreign_table(table, [unit.log for unit in units])
     options = _api_options(opts)
 
