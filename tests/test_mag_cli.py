@@ -198,3 +198,15 @@ def test_named_magnetometer_alone_is_not_aligned_to_an_accelerometer_it_was_not_
     status, out, _, doc = calibrate(log, capsys, "--sensors", "mag")
     assert status == 0 and doc["sensors"]["mag"]["frame"] == "symmetric"
     assert "not aligned: the accelerometer was not calibrated with it" in out
+
+
+def test_inspect_shows_a_log_whose_magnetometer_cannot_be_fitted(tmp_path, capsys):
+    log = tmp_path / "two.csv"
+    assert run(["simulate", "--mag", "--poses", "random", "--n-poses", "2", "-o", str(log),
+                "--truth", str(tmp_path / "two.json")]) == 0
+    capsys.readouterr()
+    assert run(["inspect", str(log)]) == 0  # what there is, not a refusal
+    out = capsys.readouterr().out
+    assert "2 static poses" in out
+    assert ("note      the mag cannot be calibrated: The magnetometer samples lie in one "
+            "plane") in out

@@ -422,8 +422,14 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
         from fieldcal import api
 
         # Its coverage and spread need the fit; the alignment (an accel fit) is calibrate's.
-        lines += report.mag_lines(api.fitted(analysis._replace(sensors=("mag",)),
-                                             force=True).mag)
+        # Inspecting shows what there is: a magnetometer that cannot be fitted is a note.
+        try:
+            lines += report.mag_lines(api.fitted(analysis._replace(sensors=("mag",), accel=None),
+                                                 force=True).mag)
+        except FieldcalError as err:
+            if isinstance(err, InputError):
+                raise
+            lines.append(f"note      the mag cannot be calibrated: {err.args[0]}")
     click.echo(render("\n".join(lines), CLI_OPTIONS))
 
 
