@@ -193,3 +193,10 @@ def test_apply_shows_progress_on_request(tmp_path, calibrated, capsys, monkeypat
     assert f"\rapply     {len(data)} rows of {len(data)} (100%)" in err and err.endswith("\n")
     apply(calibration, recording, tmp_path / "quiet.csv")  # stderr is no terminal here
     assert capsys.readouterr().err == ""
+
+
+def test_a_json_file_is_named_as_json_not_read_as_a_csv(tmp_path):
+    path = tmp_path / "shots.json"
+    path.write_text('\ufeff  [{"mag": [1, 2, 3], "grav": [0, 0, -1]}]\n', encoding="utf-8")
+    with pytest.raises(FormatError, match=r"is JSON, which fieldcal does not read: write its"):
+        formats.detect(path)

@@ -103,6 +103,11 @@ def detect(path: Path) -> str:
         return "MATLAB v5"
     if _dataflash(head):
         return "DataFlash"
+    if head.lstrip(b"\xef\xbb\xbf \t\r\n")[:1] in (b"{", b"["):
+        raise FormatError(f"{path} is JSON, which fieldcal does not read: write its samples as "
+                          "a CSV (t, ax, ay, az, ... or mx, my, mz), or give a log in one of the "
+                          "formats fieldcal reads (CSV, Parquet, Feather, HDF5, MATLAB, ROS "
+                          "bags, MCAP, PX4 ULog, ArduPilot DataFlash).")
     return "CSV"
 
 
