@@ -264,3 +264,16 @@ def test_concurrent_apply_to_one_new_path(sim, tmp_path):
                  for _ in range(6)]
     codes = sorted(p.wait(timeout=60) for p in processes)
     assert codes == [0, 2, 2, 2, 2, 2]
+
+
+def test_an_interrupt_while_the_temporary_file_is_made_leaves_nothing(tmp_path, monkeypatch):
+    from fieldcal.io import files
+
+    def interrupted(*args, **kwargs):  # Ctrl-C landing right after the file was created
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(files.os, "fdopen", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        with files.AtomicWriter(tmp_path / "out.csv"):
+            pass
+    assert list(tmp_path.iterdir()) == []

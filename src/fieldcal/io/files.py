@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import errno
 import os
-import signal
 import sys
 import time
 from collections.abc import Callable
@@ -53,19 +52,22 @@ def check_output(output: Path, *inputs: Path) -> Path:
     return output
 
 
-def _temporary(output: Path) -> tuple[int, str]:
+def _temporary(output: Path, claimed: list[str]) -> int:
     """A new temporary file next to ``output`` (same file system, so the rename is atomic).
 
-    os.open with O_EXCL rather than tempfile.mkstemp: tempfile costs ~4 ms of start-up.
+    Its name goes into ``claimed`` before the file is made, so that an interrupt landing in
+    between still finds it to remove. os.open with O_EXCL rather than tempfile.mkstemp:
+    tempfile costs ~4 ms of start-up.
     """
     folder = output.resolve().parent
     for attempt in range(100):
-        temporary = folder / f".{output.name}.{os.getpid()}.{attempt}.tmp"
+        claimed.append(str(folder / f".{output.name}.{os.getpid()}.{attempt}.tmp"))
         try:
-            return os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644), str(temporary)
+            return os.open(claimed[-1], os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         except FileExistsError:
-            continue
+            claimed.pop()
         except OSError as err:
+            claimed.pop()
             raise InputError(f"Could not write {output} (cannot create a file in its folder: "
                              f"{err.strerror or err}): choose another output path.") from err
     raise InputError(f"Could not write {output}: too many stale temporary files next to it.")
@@ -107,22 +109,6 @@ def _place_new(temporary: str, output: Path) -> None:
         os.unlink(temporary)
 
 
-_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM") if hasattr(signal, name))
-
-
-def _hold_signals() -> set[int | signal.Signals] | None:
-    """Block Ctrl-C and SIGTERM in this thread, where the platform can; the previous mask."""
-    if not hasattr(signal, "pthread_sigmask"):
-        return None
-    return signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
-
-
-def _release_signals(previous: set[int | signal.Signals] | None) -> None:
-    """Restore the mask :func:`_hold_signals` replaced: held signals are delivered now."""
-    if previous is not None:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
-
-
 class AtomicWriter:
     """Context manager for streamed output: a temporary file moved into place on success only.
 
@@ -137,23 +123,20 @@ class AtomicWriter:
     def __init__(self, output: Path, *, replace: bool = True, binary: bool = False) -> None:
         self.output = output
         self.replace = replace
-        # Ctrl-C and SIGTERM wait until the with-block can remove the file (__enter__): one
-        # landing between its creation and the block would leave it behind.
-        self._held = _hold_signals()
-        try:
-            handle, self.temporary = _temporary(output)
-            self.stream = (os.fdopen(handle, "wb") if binary
-                           else os.fdopen(handle, "w", encoding="utf-8", newline=""))
-        except BaseException:
-            _release_signals(self._held)
-            raise
+        self.binary = binary
 
     def __enter__(self) -> AtomicWriter:
+        # Made here, not in __init__: an interrupt between __init__ and the with-block would
+        # leave the file behind. Any thread may take a signal, so holding it off is no answer.
+        claimed: list[str] = []
         try:
-            _release_signals(self._held)
+            handle = _temporary(self.output, claimed)
+            self.temporary = claimed[0]
+            self.stream = (os.fdopen(handle, "wb") if self.binary
+                           else os.fdopen(handle, "w", encoding="utf-8", newline=""))
         except BaseException:
-            self.stream.close()
-            Path(self.temporary).unlink(missing_ok=True)
+            for name in claimed:
+                Path(name).unlink(missing_ok=True)
             raise
         return self
 
