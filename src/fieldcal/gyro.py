@@ -906,15 +906,21 @@ LEVERAGE_LIMIT = 1.0
 
 
 def information_criterion(result: GyroFit) -> float:
-    """AICc of a fit: ``n·ln(RSS/n) + 2p + 2p(p + 1)/(n − p − 1)`` with n = 2K equations (two
-    per motion, as the residual's dof) and p the model's terms; inf when ``n ≤ p + 1``."""
+    """AICc of a fit (Hurvich & Tsai): ``n·ln(RSS/n) + 2k + 2k(k + 1)/(n − k − 1)`` with
+    n = 2K equations (two per motion, as the residual's dof) and k the model's terms plus the
+    noise variance it also estimates; inf when ``n ≤ k + 1``."""
     n = 2 * len(result.residual_deg)
-    p = MODEL_TERMS[result.model]
+    k = MODEL_TERMS[result.model] + 1
     rss = float(np.sum(np.radians(result.residual_deg) ** 2))
-    if n <= p + 1:
+    if n <= k + 1:
         return math.inf
     # A perfect fit (simulated, noise-free) has no log: the smallest positive RSS stands in.
-    return (n * math.log(max(rss, 1e-300) / n) + 2 * p + 2 * p * (p + 1) / (n - p - 1))
+    return n * math.log(max(rss, 1e-300) / n) + 2 * k + 2 * k * (k + 1) / (n - k - 1)
+
+
+#: How much lower a reduced model's AICc must be to replace the full model: within 2 the
+#: motions support both (Burnham & Anderson), and the full model's 1σ hold whichever is true.
+AICC_MARGIN = 2.0
 
 
 def select(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | None = None,
@@ -972,13 +978,16 @@ def select(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | 
         raise failure
     criterion = {name: information_criterion(f) for name, f in fits.items()}
     best = min(fits, key=lambda name: (criterion[name], -MODEL_TERMS[name]))
+    if "full" in fits and criterion["full"] - criterion[best] <= AICC_MARGIN:
+        best = "full"
     chosen = fits[best]
     if len(fits) == 1:
         reason = f"{best} ({MODEL_TERMS[best]} terms), as asked"
     else:
         others = ", ".join(f"{name} {criterion[name]:.1f}" for name in fits if name != best)
         reason = (f"{best} ({MODEL_TERMS[best]} terms), chosen by the motions' AICc "
-                  f"{criterion[best]:.1f} (lower is better; {others})")
+                  f"{criterion[best]:.1f} (lower is better, the full model kept within "
+                  f"{AICC_MARGIN:g}; {others})")
     return ModelChoice(fit=chosen, model=best, criterion=criterion, reason=reason)
 
 # -- the rate-norm method for high-grade gyros ---------------------------------------------

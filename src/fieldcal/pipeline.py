@@ -986,20 +986,14 @@ def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
         done += 1
 
 
-def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto") -> GyroRun:
+def fit_gyro(run: GyroRun, *, force: bool = False) -> GyroRun:
     """Fit the gyro matrix to the motions; refuse motions that cannot determine it unless
     ``force`` (with at least the minimum number of motions).
 
-    ``model`` is one of ``gyro.GYRO_MODELS``, or 'auto': the one of least AICc on the motions
-    (``gyro.select``; on a dozen motions the reduced models often predict held-out motions
-    better than the nine terms, on thirty well-spread ones the full model wins).
+    The model is the one ``gyro.select`` keeps: the full nine terms unless a motion would
+    decide more than one of them and a reduced model's AICc on the motions is clearly lower.
     """
     from fieldcal import gyro  # noqa: PLC0415
-
-    if model != "auto" and model not in gyro.GYRO_MODELS:
-        raise InputError(f"Unknown gyro model {model!r}: give auto or one of "
-                         f"{', '.join(gyro.GYRO_MODELS)}.")
-    models = gyro.GYRO_MODELS if model == "auto" else (model,)
 
     if run.rate_table_rad_s is not None:
         return _fit_rate_table(run, run.rate_table_rad_s, force=force)
@@ -1017,7 +1011,7 @@ def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto") -> GyroR
             "The motions between the poses cannot determine the gyro: "
             + "; ".join(r.rstrip(".") for r in seen.reasons) + "." + unused + advice + remedy)
     try:
-        choice = gyro.select(run.motions, run.bias.bias, models=models)
+        choice = gyro.select(run.motions, run.bias.bias)
         fitted, bias = choice.fit, run.bias
         if run.latitude_deg is not None:
             # The vertical Earth rate in each pose, in raw units through the fitted gyro.
@@ -1027,7 +1021,12 @@ def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto") -> GyroR
                                         raw_per_rad_s=np.linalg.inv(fitted.correction))
             fitted = gyro.fit(run.motions, bias.bias, start=fitted.correction,
                               model=choice.model)
-            choice = dataclasses.replace(choice, fit=fitted)
+            # The model stays the one the still bias chose; its figures say so.
+            choice = dataclasses.replace(
+                choice, fit=fitted,
+                criterion={**choice.criterion,
+                           choice.model: gyro.information_criterion(fitted)},
+                reason=f"{choice.reason}, chosen before the Earth rate left the bias")
     except InsufficientDataError as err:
         raise InsufficientDataError(f"The gyro fit failed: {err}") from err
     _check_unit(run.units, fitted.scale)
