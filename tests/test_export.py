@@ -476,10 +476,68 @@ def test_cli_refuses_to_replace_an_existing_file_without_overwrite(cal_file, tmp
 
 def test_cli_a_raw_unit_the_target_cannot_take(tmp_path, capsys):
     path = tmp_path / "counts.json"
-    calfile.write(path, document(mag=False, accel_units="counts"))
+    doc = Calibration(sensors={"accel": AccelResult.from_dict(
+        document(mag=False, accel_units="counts")["sensors"]["accel"])}).to_dict()
+    calfile.write(path, doc)
     assert cli.run(["export", str(path), "--format", "ardupilot"]) == 2
     [line] = errors(capsys)
     assert "accel calibration's raw unit is 'counts'" in line
+    assert "--accel-units m/s^2|g when its columns are in one" in line
+
+
+def unstated_mag(tmp_path: Path, *, accel: bool = True) -> Path:
+    """A calibration file whose unit-norm mag was fitted in a raw unit never stated (as
+    ``fieldcal calibrate`` writes for a log without --mag-units)."""
+    doc = document()
+    doc["sensors"]["mag"]["units"] = {"raw": "unknown", "calibrated": "1"}
+    doc["sensors"]["mag"]["reference_norm"] = 1.0
+    if not accel:
+        del doc["sensors"]["accel"], doc["sensors"]["gyro"]
+    path = tmp_path / "unstated.json"
+    calfile.write(path, doc)
+    return path
+
+
+@pytest.mark.parametrize("fmt", ["px4", "ardupilot"])
+def test_cli_a_mag_in_an_unstated_unit_is_left_out_with_a_warning(tmp_path, capsys, fmt):
+    path = unstated_mag(tmp_path)
+    target = tmp_path / "out.params"
+    assert cli.run(["export", str(path), "--format", fmt, "-o", str(target)]) == 0
+    text = target.read_text()
+    params = read_params(text, "\t" if fmt == "px4" else ",")
+    assert [n for n in params if "ACC" in n] and [n for n in params if "GYR" in n]
+    assert not [n for n in params if "MAG" in n or "COMPASS" in n]
+    [line] = [w for w in errors(capsys) if "mag:" in w]
+    assert line.startswith(f"warning: {fmt}: mag: not exported: the mag calibration's raw "
+                           "unit was not stated ('unknown')")
+    assert "recalibrate stating the unit of the log's mag columns with --mag-units " in line
+    assert "gauss" in line and "uT" in line and "counts" not in line
+
+
+def test_cli_strict_refuses_a_mag_left_out_for_its_unit(tmp_path, capsys):
+    path = unstated_mag(tmp_path)
+    target = tmp_path / "out.params"
+    assert cli.run(["export", str(path), "--format", "px4", "--strict", "-o",
+                    str(target)]) == 3
+    [line] = errors(capsys)
+    assert line.startswith("error: px4 cannot hold this calibration exactly (strict)")
+    assert "--mag-units" in line and ".;" not in line
+    assert not target.exists()
+
+
+def test_cli_a_mag_alone_in_an_unstated_unit_is_unusable(tmp_path, capsys):
+    path = unstated_mag(tmp_path, accel=False)
+    assert cli.run(["export", str(path), "--format", "px4"]) == 2
+    [line] = errors(capsys)
+    assert line.startswith("error: px4: the mag calibration's raw unit was not stated")
+    assert "--mag-units uT|gauss|mG|nT" in line
+    assert line.endswith("or export to fusion, imu_tk or c-header, which take any raw unit.")
+
+
+def test_the_api_names_its_own_mag_units_option(tmp_path):
+    doc = calfile.read(unstated_mag(tmp_path, accel=False))
+    with pytest.raises(InputError, match=r"units=\{'mag': \.\.\.\}"):
+        export.export(doc, "ardupilot")
 
 
 def test_cli_lists_the_exporters_formats():
@@ -493,6 +551,20 @@ def test_a_symmetric_mag_calibration_exports_exactly_to_px4():
         done = export.export(doc, "px4")
     assert "mag" not in {d.triad for d in done.dropped}
     assert len(caught) == 2
+
+
+def test_a_unit_norm_mag_error_is_a_share_of_the_field_norm():
+    doc = document()
+    doc["sensors"]["mag"]["units"]["calibrated"] = "1"
+    del doc["sensors"]["mag"]["reference_norm"]
+    doc["sensors"]["mag"]["correction"]["matrix"] = (MAG_R @ MAG_S / 0.5).tolist()
+    with pytest.warns(FieldcalWarning) as caught:
+        done = export.export(doc, "px4")
+    [line] = [str(w.message) for w in caught if "mag:" in str(w.message)]
+    worst = stated(done.dropped, "mag")
+    assert worst == pytest.approx(2 * math.sin(math.radians(2.0) / 2), rel=1e-6)
+    assert line.endswith(f"worst-case error {100 * worst:.3g} % of the field norm")
+    assert " 1 " not in line
 
 
 def test_a_unit_norm_mag_gets_the_raw_field_strength():

@@ -39,7 +39,8 @@ EXIT_CODES: list[tuple[type[BaseException], int]] = [
 #: How the command line spells the options the core's messages suggest (errors.option).
 CLI_OPTIONS = {
     "force": "--force", "model": "--model bias-scale", "accel_units": "--accel-units",
-    "gyro_units": "--gyro-units", "columns": "--columns", "rate": "--rate",
+    "gyro_units": "--gyro-units", "mag_units": "--mag-units", "columns": "--columns",
+    "rate": "--rate",
     "window": "--window", "min_pose": "--min-pose", "accel_noise": "--accel-noise",
     "intervals": "--intervals", "points": "--points", "gravity": "--gravity",
     "latitude": "--latitude", "altitude": "--altitude", "overwrite": "--overwrite",
@@ -78,7 +79,8 @@ def _detector_options(func: Any) -> Any:
                      "recognised from the still level and scatter; counts: any offset)."),
         click.option("--mag-units", default="auto", show_default=True,
                      type=click.Choice(["auto", *MAG_UNITS]),
-                     help="Unit of the raw mag columns (only reported: the fit needs none)."),
+                     help="Unit of the raw mag columns: the fit needs none, but exports to PX4 "
+                     "and ArduPilot need a physical one (auto: not stated)."),
         click.option("--window", "window_s", type=float, default=1.0, show_default=True,
                      help="Static-detector window, seconds."),
         click.option("--min-pose", "min_pose_s", type=float, default=1.0, show_default=True,

@@ -18,6 +18,7 @@ API_OPTIONS = {
     "model": "kind='bias-scale'",
     "accel_units": "units={'accel': ...}",
     "gyro_units": "units={'gyro': ...}",
+    "mag_units": "units={'mag': ...}",
     "columns": "columns={...}",
     "rate": "rate_hz=...",
     "window": "settings=DetectorSettings(window_s=...)",

@@ -44,8 +44,14 @@ from typing import Any
 import numpy as np
 
 from fieldcal import __version__
-from fieldcal.errors import FieldcalError, FieldcalWarning, InputError
-from fieldcal.units import ACCEL_M_S2_PER_UNIT, GYRO_RAD_S_PER_UNIT
+from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, option
+from fieldcal.units import (
+    ACCEL_M_S2_PER_UNIT,
+    ACCEL_UNITS,
+    GYRO_RAD_S_PER_UNIT,
+    GYRO_UNITS,
+    MAG_UNITS,
+)
 
 #: Export formats, in the order the CLI lists them.
 FORMATS = ("px4", "ardupilot", "imu_tk", "imu_calib", "fusion", "c-header", "json")
@@ -106,6 +112,10 @@ class Dropped:
     def message(self, fmt: str) -> str:
         if self.worst is None:
             return f"{fmt}: {self.triad}: {self.what}."
+        if self.unit in UNIT_NORM and self.radius is not None:
+            # A unit-norm field has no unit to print: the error is a share of its norm.
+            return (f"{fmt}: {self.triad}: {self.what}; worst-case error "
+                    f"{100 * self.worst / self.radius:.3g} % of the field norm")
         if self.radius is None:
             return (f"{fmt}: {self.triad}: {self.what}; worst-case error "
                     f"{100 * self.worst:.3g} % of the "
@@ -184,19 +194,43 @@ def symmetric_part(exact: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- units
 
 
+_RAW_PER_TARGET = {"accel": ACCEL_M_S2_PER_UNIT, "gyro": GYRO_RAD_S_PER_UNIT,
+                   "mag": MAG_GAUSS_PER_UNIT}
+#: The option stating each triad's raw unit, and the physical units it takes.
+_UNIT_OPTIONS = {"accel": ("accel_units", ACCEL_UNITS), "gyro": ("gyro_units", GYRO_UNITS),
+                 "mag": ("mag_units", MAG_UNITS)}
+
+
+def unit_refusal(triad: Triad, fmt: str) -> str | None:
+    """Why a target correcting its driver's physical unit cannot take ``triad``'s raw unit
+    (counts, or a unit not stated at calibration), as one sentence; None when it can."""
+    if triad.raw_unit in _RAW_PER_TARGET[triad.name]:
+        return None
+    want = {"accel": "m/s^2", "gyro": "rad/s",
+            "mag": "mG" if fmt == "ardupilot" else "gauss"}[triad.name]
+    name, units = _UNIT_OPTIONS[triad.name]
+    physical = "|".join(unit for unit in units if unit != "counts")
+    if triad.raw_unit == "counts":
+        fix = (f"counts have no known scale to it: calibrate from a log in a physical unit "
+               f"({option(name)} {physical} when its columns are in one)")
+    else:
+        fix = (f"recalibrate stating the unit of the log's {triad.name} columns with "
+               f"{option(name)} {physical}")
+    stated = ("was not stated ('unknown')" if triad.raw_unit == "unknown"
+              else f"is '{triad.raw_unit}'")
+    return (f"the {triad.name} calibration's raw unit {stated}, but {fmt} corrects its "
+            f"driver's {want}: {fix}")
+
+
 def _raw_factor(triad: Triad, fmt: str, mag: str) -> float:
     """Target raw units per fieldcal raw unit (accel m/s², gyro rad/s, mag ``mag``);
-    InputError when the raw unit has no known scale (counts)."""
-    table = {"accel": ACCEL_M_S2_PER_UNIT, "gyro": GYRO_RAD_S_PER_UNIT,
-             "mag": MAG_GAUSS_PER_UNIT}[triad.name]
-    want = {"accel": "m/s^2", "gyro": "rad/s", "mag": mag}[triad.name]
-    factor = table.get(triad.raw_unit)
-    if factor is None:
-        raise InputError(
-            f"{fmt}: the {triad.name} calibration's raw unit is '{triad.raw_unit}', but "
-            f"{fmt} corrects its driver's {want}: calibrate from a log in a physical unit, "
-            "or export to fusion, imu_tk or c-header, which take any raw unit.")
-    return factor * (1e3 if want == "mG" else 1.0)
+    InputError when the raw unit has no known scale (counts, or not stated)."""
+    refusal = unit_refusal(triad, fmt)
+    if refusal is not None:
+        raise InputError(f"{fmt}: {refusal}; or export to fusion, imu_tk or c-header, which "
+                         "take any raw unit.")
+    factor = _RAW_PER_TARGET[triad.name][triad.raw_unit]
+    return factor * (1e3 if mag == "mG" and triad.name == "mag" else 1.0)
 
 
 def _calibrated_factor(triad: Triad, fmt: str, mag: str) -> float:
@@ -471,15 +505,15 @@ def _json(doc: Mapping[str, Any],
 
 Exporter = Callable[[Mapping[str, Any], dict[str, Triad]], tuple[dict[str, str], list[Dropped]]]
 
-#: format -> (triads it holds, exporter)
-_EXPORTERS: dict[str, tuple[tuple[str, ...], Exporter]] = {
-    "px4": (TRIADS, _px4),
-    "ardupilot": (TRIADS, _ardupilot),
-    "imu_tk": (TRIADS, _imu_tk),
-    "imu_calib": (("accel",), _imu_calib),
-    "fusion": (TRIADS, _fusion),
-    "c-header": (TRIADS, _c_header),
-    "json": (TRIADS, _json),
+#: format -> (triads it holds, whether it needs a physical raw unit, exporter)
+_EXPORTERS: dict[str, tuple[tuple[str, ...], bool, Exporter]] = {
+    "px4": (TRIADS, True, _px4),
+    "ardupilot": (TRIADS, True, _ardupilot),
+    "imu_tk": (TRIADS, False, _imu_tk),
+    "imu_calib": (("accel",), True, _imu_calib),
+    "fusion": (TRIADS, False, _fusion),
+    "c-header": (TRIADS, False, _c_header),
+    "json": (TRIADS, False, _json),
 }
 
 
@@ -487,26 +521,35 @@ def export(doc: Mapping[str, Any], fmt: str, *, strict: bool = False) -> Exporte
     """The calibration document ``doc`` (schema-valid) in format ``fmt``.
 
     Every term the format cannot hold is reported as a FieldcalWarning (what, and the
-    worst-case error it leaves), or with ``strict`` refused: ExportRefused. A calibration with
-    none of the triads the format holds, or a raw unit the target cannot take, is an
-    InputError.
+    worst-case error it leaves), or with ``strict`` refused: ExportRefused. So is a triad
+    whose raw unit the target cannot take (counts, or not stated) next to triads it can: the
+    others are exported. A calibration with none of the triads the format holds, or none in a
+    raw unit it can take, is an InputError.
     """
     if fmt not in _EXPORTERS:
         raise InputError(f"Unknown export format '{fmt}': choose one of {', '.join(FORMATS)}.")
-    holds, exporter = _EXPORTERS[fmt]
+    holds, physical, exporter = _EXPORTERS[fmt]
     present = triads(doc)
     found = {name: triad for name, triad in present.items() if name in holds}
     if not found:
         raise InputError(f"{fmt} holds only {' and '.join(holds)}, and the calibration has no "
                          f"{' or '.join(holds)} section (it holds {', '.join(present)}): "
                          "choose another format (json, c-header, imu_tk, fusion).")
-    files, dropped = exporter(doc, found)
+    refused = {name: refusal for name, triad in found.items()
+               if physical and (refusal := unit_refusal(triad, fmt)) is not None}
+    if len(refused) == len(found):
+        raise InputError(f"{fmt}: " + "; ".join(refused.values()) + "; or export to fusion, "
+                         "imu_tk or c-header, which take any raw unit.")
+    files, dropped = exporter(doc, {name: triad for name, triad in found.items()
+                                    if name not in refused})
     dropped = [Dropped(triad=name, what=f"{fmt} holds no {name} calibration; it is not "
                        "exported", worst=None, unit="", radius=None)
-               for name in present if name not in holds] + dropped
+               for name in present if name not in holds] + [
+        Dropped(triad=name, what=f"not exported: {refusal}", worst=None, unit="", radius=None)
+        for name, refusal in refused.items()] + dropped
     if dropped and strict:
         raise ExportRefused(f"{fmt} cannot hold this calibration exactly (strict): "
-                            + "; ".join(d.message(fmt) for d in dropped)
+                            + "; ".join(d.message(fmt).rstrip(".") for d in dropped)
                             + ". Export without strict to accept, or choose a format that "
                             "holds the full matrix (json, c-header, imu_tk, fusion).")
     for record in dropped:
