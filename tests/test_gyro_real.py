@@ -63,8 +63,10 @@ def test_the_mpu6050_tumble_reads_as_a_folder_and_its_gyro_fit_says_it_is_poor(t
     assert MPU is not None
     # Hand-held tumbling: holds of about a second that creep, and a gyro that saturates. Only
     # forced does it calibrate, and the file then says how poor the gyro is.
+    # Its holds tilt at 4 °/s (the gyro is recognised as deg/s from that), over the deg/s
+    # gate: only the unit-free gate of counts lets them through.
     options = ("--sensors", "accel,gyro", "--accel-units", "g", "--min-pose", "0.3",
-               "--window", "0.5", "--model", "bias-scale")
+               "--window", "0.5", "--model", "bias-scale", "--gyro-units", "counts")
     status, text, doc = calibrate(MPU, tmp_path / "mpu.cal.json", capsys, *options)
     assert status == 3 and "pass --force" in text and text.count("\n") <= 2
     status, text, doc = calibrate(MPU, tmp_path / "mpu.cal.json", capsys, *options, "--force")

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 from conftest import recording_of
@@ -361,3 +363,56 @@ def test_real_hand_held_hold_is_used_and_the_gyro_read_as_deg_s():
     forced = static.detect(accumulator.finish(), timed=True, rate_hz=102.4, settings=SETTINGS,
                            gyro_units="rad/s")
     assert forced.gyro_units_recognised == "deg/s" and forced.gyro_vetoed >= 5
+
+
+def test_a_stated_gyro_unit_is_not_questioned_when_the_holds_turn():
+    # Holds 1-3 turn at 3 °/s across gravity with an accelerometer that does not see it: with
+    # deg/s stated, the gyro found them moving; the message gives the rate and the gate, and
+    # what to do, not "check --gyro-units".
+    from fieldcal.errors import render
+
+    sim = simulate(SimConfig(hold_s=5.0), np.random.default_rng(31))
+    gyro = np.degrees(sim.gyro_raw)
+    for k in (1, 2, 3):
+        rows = rows_of(sim, k)
+        up = sim.accel_raw[rows].mean(axis=0)
+        across = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 * np.linalg.norm(up)
+                          else [0.0, 1.0, 0.0])
+        gyro[rows] += 3.0 * across / np.linalg.norm(across)
+    accumulator = static.BlockAccumulator(static.block_length(sim.config.rate_hz, SETTINGS))
+    accumulator.feed(sim.t_s, sim.accel_raw, {"gyro": gyro})
+    detection = static.detect(accumulator.finish(), timed=True, rate_hz=sim.config.rate_hz,
+                              settings=SETTINGS, gyro_units="deg/s")
+    assert detection.gyro_vetoed == 3 and detection.gyro_units_given
+    assert detection.gyro_vetoed_deg_s == pytest.approx(3.0, abs=0.1)
+    [note] = [render(n, {"min_pose": "--min-pose", "window": "--window"})
+              for n in pipeline.recording_notes(detection, detection.poses) if "gyro" in n]
+    assert "the gyro (in deg/s as stated) finds moving: they turn a median 3 °/s across " \
+           "gravity about its still level, beyond the gate's 0.5 °/s" in note
+    assert note.endswith("hold each pose still (rest it on something) and longer, or detect "
+                         "shorter holds with --min-pose and --window")
+    assert "so counts" not in note and "gyro_units" not in note
+
+
+_SET2 = Path(__file__).resolve().parents[3] / "shared" / "data" / "mpu6050_hmc5883l" / "set-2"
+
+
+@pytest.mark.skipif(not _SET2.exists(), reason="../shared/data is not here")
+@pytest.mark.parametrize("name, words", [
+    ("full-sphere", "the accel-still stretches tilt at 4 °/s, and the gyro reads 61.6 per rad/s"),
+    ("unmoved-with-x-pointing-forward", "still noise 0.013/√Hz: deg/s"),
+])
+def test_the_mpu6050_gyro_is_deg_s_whether_its_holds_turn_or_not(name, words):
+    # The tumble's accel-still stretches turn at ~4 °/s: a "noise" of 1.7/√Hz that is
+    # motion, which the accelerometer's tilt shows at 57 gyro units per rad/s (deg/s).
+    import warnings
+
+    from fieldcal import api
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reduced = pipeline.reduce(api.read(_SET2 / name), SETTINGS, keep_motions=False)
+    detection = static.detect(reduced.blocks, timed=True, rate_hz=reduced.rate_hz,
+                              settings=SETTINGS)
+    assert detection.gyro_units_recognised == "deg/s"
+    assert words in detection.gyro_units_reason

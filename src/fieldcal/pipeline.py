@@ -500,6 +500,18 @@ def _vetoed(detection: static.Detection) -> str:
     """The gyro gate's part in what was not used, naming the option that may be wrong."""
     seconds = (f"{detection.gyro_vetoed_s:.1f} s" if detection.timed
                else f"{detection.gyro_vetoed_s:.0f} samples")
+    contradicted = detection.gyro_units_recognised not in (detection.gyro_units, "unknown")
+    if not contradicted and math.isfinite(detection.gyro_vetoed_deg_s):
+        # The unit is the user's, or the data's: the gyro saw the holds turn.
+        how = ("as stated" if detection.gyro_units_given
+               else f"as recognised ({detection.gyro_units_reason}; if the device was at rest "
+               f"there, state {option('gyro_units')})")
+        return (f"{detection.gyro_vetoed} stretches ({seconds}) that the accelerometer finds "
+                f"still, the gyro (in {detection.gyro_units} {how}) finds moving: they "
+                f"turn a median {detection.gyro_vetoed_deg_s:.2g} °/s across gravity about its "
+                f"still level, beyond the gate's {detection.gyro_gate_deg_s:.2g} °/s: hold each "
+                "pose still (rest it on something) and longer, or detect shorter holds with "
+                f"{option('min_pose')} and {option('window')}")
     return (f"{detection.gyro_vetoed} stretches ({seconds}) that the accelerometer finds still "
             f"were rejected by the gyro gate, with the gyro read as {detection.gyro_units} "
             f"({detection.gyro_units_reason}): if the device was at rest there, check "

@@ -158,6 +158,12 @@ class Detection(NamedTuple):
     #: gyro units or at creep.
     gyro_vetoed: int = 0
     gyro_vetoed_s: float = 0.0
+    #: Median rate across gravity (still level removed) in the vetoed stretches, °/s; NaN
+    #: with a unit-free gate (counts, unknown) or nothing vetoed.
+    gyro_vetoed_deg_s: float = math.nan
+    gyro_gate_deg_s: float = math.nan  #: the gate on that rate, °/s (NaN when unit-free)
+    #: The gyro unit was stated (not recognised from the data).
+    gyro_units_given: bool = False
 
 
 class BlockAccumulator:
@@ -360,11 +366,70 @@ def recognise_gyro_units(blocks: Blocks, still: np.ndarray, rate_hz: float) -> t
             return "unknown", f"{figures}: whole numbers that barely move at rest"
         return "counts", f"{figures}: whole-number readings scattering {lsb:.1f} LSB, so counts"
     if density > MAX_DEG_S_NOISE_DENSITY:
-        return "counts", f"{figures}: noisier than any gyro in deg/s, so counts"
+        turning = _still_turn(blocks, still, rate_hz)
+        if turning is None:
+            return "counts", f"{figures}: noisier than any gyro in deg/s, so counts"
+        ratio, tilt = turning
+        # The accel-still stretches tilt: the gyro's rate across gravity per tilt rate is
+        # the unit's scale to rad/s (1, 57.3, or a counts sensitivity of hundreds or more).
+        moving = (f"{figures}, but the accel-still stretches tilt at {math.degrees(tilt):.2g}"
+                  f" °/s, and the gyro reads {ratio:.3g} per rad/s of it")
+        for unit, per_rad in (("rad/s", 1.0), ("deg/s", 180 / math.pi)):
+            if 0.5 < ratio / per_rad < 2.0:
+                return unit, f"{moving}: {unit}, turning, not noise"
+        if ratio > MIN_COUNTS_PER_RAD_S:
+            return "counts", f"{moving}: counts"
+        return "unknown", f"{moving}: no unit"
     if peak > MAX_RAD_S_LEVEL or density > RAD_DEG_NOISE_DENSITY:
         return "deg/s", (f"{figures}: deg/s (in rad/s, {math.degrees(peak):.3g} °/s of bias and "
                          f"{math.degrees(density):.2g} °/s/√Hz of noise)")
     return "rad/s", f"{figures}: rad/s"
+
+
+#: The fewest counts per rad/s of a MEMS gyro (16.4 LSB per °/s at ±2000 °/s is 940), halved.
+MIN_COUNTS_PER_RAD_S = 450.0
+#: Blocks over which the tilt of the accel-still stretches is read (0.5 s at 100 Hz).
+TILT_LAG_BLOCKS = 5
+#: The tilt rate must be this many times what the accel's own noise would show (a still
+#: device shows about 1).
+TILT_SIGNIFICANCE = 3.0
+
+
+def _still_turn(blocks: Blocks, still: np.ndarray, rate_hz: float
+                ) -> tuple[float, float] | None:
+    """(gyro rate across gravity per rad/s of tilt, median tilt rate in rad/s) of the
+    accel-still stretches, or None when they do not tilt beyond the accel's noise.
+
+    A hand-held hold can turn slowly enough for the accelerometer's variance to call it still:
+    its gravity direction then turns at ω (rad/s) while the gyro reads k·ω across gravity, k
+    the gyro's raw units per rad/s. Over ``TILT_LAG_BLOCKS`` the direction's change of still
+    pairs gives ω; the block means' own scatter (accel variance / n) gives the tilt that noise
+    alone would show.
+    """
+    gyro = blocks.gyro_mean
+    lag = TILT_LAG_BLOCKS
+    full = still & (blocks.n == blocks.length)
+    pair = full[:-lag] & full[lag:]
+    if gyro is None or np.count_nonzero(pair) < 10:
+        return None
+    norm = np.linalg.norm(blocks.mean, axis=1, keepdims=True)
+    up = blocks.mean / norm
+    seconds = lag * blocks.length / rate_hz
+    tilt = np.arccos(np.clip(np.sum(up[:-lag] * up[lag:], axis=1), -1.0, 1.0))[pair] / seconds
+    # Per-component direction noise of one block mean; a 2-D difference of two has median
+    # 1.177·√2 of it (Rayleigh).
+    sigma = np.sqrt(np.sum(blocks.m2, axis=1) / 3 / np.maximum(blocks.n - 1, 1)
+                    / blocks.n) / norm[:, 0]
+    noise = 1.177 * math.sqrt(2) * float(stats.median(sigma[:-lag][pair])) / seconds
+    measured = float(stats.median(tilt))
+    if not measured > TILT_SIGNIFICANCE * noise:
+        return None
+    rate = math.sqrt(measured**2 - noise**2)  # the noise adds to the tilt in quadrature
+    level = stats.median(gyro[full], axis=0)
+    sums = np.cumsum(np.vstack([np.zeros(3), gyro - level]), axis=0)
+    mean = (sums[lag:] - sums[:-lag])[:len(pair)][pair] / lag
+    across = mean - np.sum(mean * up[:-lag][pair], axis=1, keepdims=True) * up[:-lag][pair]
+    return float(stats.median(np.linalg.norm(across, axis=1))) / rate, rate
 
 
 def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
@@ -459,7 +524,17 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
                      gyro_level=None if gate is None else gate.level,
                      gyro_vetoed=len(vetoed),
                      gyro_vetoed_s=sum(float(blocks.t_end[b - 1] - blocks.t_start[a])
-                                       for a, b in vetoed))
+                                       for a, b in vetoed),
+                     gyro_vetoed_deg_s=_vetoed_turn(gate, vetoed),
+                     gyro_gate_deg_s=math.degrees(settings.gyro_gate_rad_s),
+                     gyro_units_given=gyro_units != "auto")
+
+
+def _vetoed_turn(gate: _GyroGate | None, vetoed: list[tuple[int, int]]) -> float:
+    """Median rate across gravity over the vetoed stretches, °/s (NaN when unit-free)."""
+    if gate is None or gate.turn_deg_s is None or not vetoed:
+        return math.nan
+    return float(stats.median(np.concatenate([gate.turn_deg_s[a:b] for a, b in vetoed])))
 
 
 def _held(blocks: Blocks, static: np.ndarray, settle_blocks: int, min_samples: float,
@@ -647,6 +722,7 @@ class _GyroGate(NamedTuple):
     recognised: str
     reason: str
     quiet: np.ndarray  #: (B,) windows the gyro lets through
+    turn_deg_s: np.ndarray | None  #: (B,) rate across gravity, °/s; None when unit-free
     level: np.ndarray  #: still level, raw units, (3,)
     bias_rad_s: np.ndarray | None
     rejected: list[Rejection]
@@ -712,6 +788,7 @@ def _gyro_gate(blocks: Blocks, wmean: np.ndarray, still: np.ndarray, near_still:
                     f"{float(stats.median(z[first:last])):.0f}x its still scatter (gyro in "
                     f"{used}: no rate in °/s)"))
     return _GyroGate(units=used, recognised=recognised, reason=reason, quiet=~moving,
+                     turn_deg_s=None if per_unit is None else np.degrees(turn),
                      level=level, bias_rad_s=None if per_unit is None else level * per_unit,
                      rejected=rejected)
 
