@@ -198,3 +198,28 @@ def test_named_magnetometer_alone_is_not_aligned_to_an_accelerometer_it_was_not_
     status, out, _, doc = calibrate(log, capsys, "--sensors", "mag")
     assert status == 0 and doc["sensors"]["mag"]["frame"] == "symmetric"
     assert "not aligned: the accelerometer was not calibrated with it" in out
+
+
+def test_a_slow_log_calibrates_its_magnetometer_alone(tmp_path, capsys):
+    # 1 Hz is too slow for static detection, which the magnetometer's fit does not need.
+    rng = np.random.default_rng(7)
+    u = rng.normal(size=(300, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    soft = np.array([[1.4, 0.05, 0.0], [0.05, 1.0, 0.02], [0.0, 0.02, 0.8]])
+    mag = 0.5 * u @ soft.T + [0.1, -0.05, 0.2] + 1e-3 * rng.normal(size=(300, 3))
+    accel = np.array([0.0, 0.0, 1.0]) + 0.01 * rng.normal(size=(300, 3))
+    log = tmp_path / "slow.csv"
+    table = np.column_stack([np.arange(300.0), accel, mag])
+    np.savetxt(log, table, delimiter=",", header="t,ax,ay,az,mx,my,mz", comments="")
+    status, out, err, doc = calibrate(log, capsys, "--sensors", "mag")
+    assert status == 0, err
+    assert doc is not None and set(doc["sensors"]) == {"mag"}
+    assert doc["sensors"]["mag"]["quality"]["samples"] == 300
+
+
+def test_a_flight_log_of_six_samples_is_refused_for_its_samples_not_its_rate(tmp_path, capsys):
+    log = Path(__file__).parent / "data" / "px4_ulog" / "sample_log_small.ulg"
+    status, _, err, _ = calibrate(log, capsys, "--sensors", "mag")
+    line = one_error_line(err)
+    assert status == 3 and "Hz" not in line
+    assert line.startswith("error: A magnetometer fit needs at least 12 samples, got ")

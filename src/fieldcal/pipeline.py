@@ -95,7 +95,8 @@ class Reduced(NamedTuple):
 
 
 def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
-           *, per_sample: bool = False, keep_motions: bool = True) -> Reduced:
+           *, per_sample: bool = False, keep_motions: bool = True,
+           slow_ok: bool = False) -> Reduced:
     """Stream a recording into blocks; the rate comes from the first chunk's time stamps.
 
     The detector's triad (``Reduced.primary``) is the accelerometer, or without one the
@@ -103,6 +104,8 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     ``per_sample`` makes every block one sample (a point set: every row an observation).
     ``keep_motions`` keeps the samples around a timed accel+gyro log's motions
     (``Reduced.kept``) for :func:`analyse_gyro`: pass False when the gyro is not calibrated.
+    ``slow_ok`` accepts stamps slower than static detection needs (the caller then detects
+    nothing at that rate: the magnetometer's fit needs no rests).
     """
     primary = next((name for name in DETECTED_ON if name in recording.triads), None)
     if primary is None:
@@ -114,7 +117,8 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
         raise InputError(f"{recording.source} has no samples.")
     rate, bursty = recording.rate_hz, False
     if recording.time == "column":
-        rate, bursty = _rate_from_stamps(first.t, recording.source, recording.clock_known)
+        rate, bursty = _rate_from_stamps(first.t, recording.source, recording.clock_known,
+                                         slow_ok=slow_ok)
     accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings))
     keeper = None
     if (keep_motions and rate is not None and not per_sample
@@ -262,8 +266,8 @@ class _SampleKeeper:
                            complete=self._complete)
 
 
-def _rate_from_stamps(t: np.ndarray, name: str, clock_known: bool = False
-                      ) -> tuple[float, bool]:
+def _rate_from_stamps(t: np.ndarray, name: str, clock_known: bool = False, *,
+                      slow_ok: bool = False) -> tuple[float, bool]:
     """Sample rate from time stamps (Hz), robust to gaps and to bursts of shared stamps.
 
     USB and BLE loggers stamp samples in bursts: several share one stamp, then a jump. The
@@ -291,7 +295,7 @@ def _rate_from_stamps(t: np.ndarray, name: str, clock_known: bool = False
             "taken from the span"), stacklevel=3)
     else:
         rate = 1.0 / median
-    if not rate >= MIN_RATE_HZ:
+    if not rate >= MIN_RATE_HZ and not slow_ok:
         if clock_known:
             raise InputError(f"{name}: a sample every {1 / rate:.3g} s ({rate:.3g} Hz), and "
                              f"static detection needs at least {MIN_RATE_HZ:g} Hz: log the sensor "
@@ -1234,9 +1238,12 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
     if isinstance(accel_run, AccelRun):
         holds = accel_run.poses
     elif accel_run is None and recording.timed:
-        reduced = reduce(recording, settings)
-        holds = static.detect(reduced.blocks, timed=True, rate_hz=reduced.rate_hz,
-                              settings=settings, gyro_units=reduced.gyro_units).poses
+        # The rests only weight the fit: a log too slow to find them in is fitted sample by
+        # sample, not refused.
+        reduced = reduce(recording, settings, keep_motions=False, slow_ok=True)
+        if reduced.rate_hz is not None and reduced.rate_hz >= MIN_RATE_HZ:
+            holds = static.detect(reduced.blocks, timed=True, rate_hz=reduced.rate_hz,
+                                  settings=settings, gyro_units=reduced.gyro_units).poses
     point_rows = isinstance(accel_run, PointRun)
     raw_rows = gravity_rows and accel_result is None and "accel" in recording.triads
     # A hold is its still spans: a knock between two spans is no part of it (its samples
