@@ -505,3 +505,55 @@ def test_every_id_on_the_page_is_unique_and_every_reference_resolves(made, kind)
     assert len(ids) > 100 and len(ids) == len(set(ids))
     references = set(re.findall(r"""(?:url\(#|href=["']#)([^"')]+)""", page))
     assert references and references <= set(ids)
+
+
+DATA = Path(__file__).parent / "data"
+FERRARIS = ["--columns", "ax=acc_x,ay=acc_y,az=acc_z,gx=gyr_x,gy=gyr_y,gz=gyr_z", "--rate",
+            "102.4", "--accel-units", "m/s^2", "--gyro-units", "deg/s"]
+
+
+def after_header(page: str) -> str:
+    """The page but its header (which names the calibration file and the log shown)."""
+    return page[page.index("</header>"):]
+
+
+def test_report_of_a_calibration_and_its_log_is_calibrates_page(tmp_path):
+    """imucal's session calibrated with --model bias-scale: fieldcal report CAL LOG (without
+    --model: the file says bias-scale) refits as calibrate did, so it shows the same verdicts,
+    the same 13 poses and the same gyro residuals: the same page."""
+    log = DATA / "imucal_ferraris" / "example_ferraris_session.csv"
+    cal, made, shown = tmp_path / "f.cal.json", tmp_path / "made.html", tmp_path / "shown.html"
+    assert run(["calibrate", str(log), *FERRARIS, "--model", "bias-scale", "-o", str(cal),
+                "--report", str(made), "-q"]) == 0
+    assert run(["report", str(cal), str(log), *FERRARIS, "-o", str(shown), "-q"]) == 0
+    page = shown.read_text(encoding="utf-8")
+    assert "13 static poses used" in page and "fitted RMS 0.45, max 0.981" in page
+    assert verdict_box(page, "Accelerometer").startswith("<div class='verdict good'>")
+    # The gyro's model is the file's, not chosen again: only its reason differs.
+    chosen = re.compile(r"(  model     rotation-scale \(6 terms\)), [^\n]*")
+    assert chosen.sub(r"\1", after_header(page)) == chosen.sub(
+        r"\1", after_header(made.read_text(encoding="utf-8")))
+    assert "rotation-scale (6 terms), as asked" in page
+
+
+def test_the_gyro_bars_are_the_files_calibration_on_the_logs_motions(made):
+    """The 'fitted' bars apply the file's M and b (what its table reports) to the motions of
+    the log shown: a file of other parameters gets other bars."""
+    import dataclasses
+
+    from fieldcal import api, figures
+    from fieldcal.calibration import Calibration
+
+    log, cal_path, _ = made["accel_gyro"]
+    done = api.fitted(api.analyse(log))
+    own = Calibration.load(cal_path).gyro
+
+    def bars(result):
+        axes = figures.gyro_residuals(done.gyro, result).axes[0]
+        fitted = [p.get_height() for p in axes.patches][:len(done.gyro.motions)]
+        return np.array(fitted)
+
+    mine = bars(own)
+    assert np.sqrt(np.mean(mine ** 2)) == pytest.approx(own.rotation.fitted.rms, rel=1e-6)
+    tilted = dataclasses.replace(own, correction=own.correction * 1.05)
+    assert np.sqrt(np.mean(bars(tilted) ** 2)) > 2 * own.rotation.fitted.rms

@@ -211,10 +211,13 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
                     described=described, rate_table_deg_s=rate_table)
 
 
-def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
+def fitted(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto") -> Fitted:
     """Fit an analysis: the accelerometer, then the gyroscope from the motions between the
     accelerometer's poses, then the magnetometer (in the accelerometer's frame when it was
     calibrated too).
+
+    ``gyro_model`` is one of ``gyro.GYRO_MODELS``, or 'auto': the one the motions choose
+    (``pipeline.fit_gyro``); a report refits a calibration file's with its own.
 
     A triad named in ``sensors`` that cannot be calibrated is refused; one calibrated because
     the log has it (``sensors`` not given) gets a note saying why it was not, as long as some
@@ -251,7 +254,8 @@ def fitted(analysis: Analysis, *, force: bool = False) -> Fitted:
             table = analysis.rate_table_deg_s
             gyro_run = pipeline.fit_gyro(pipeline.analyse_gyro(
                 analysis.recording, run, latitude_deg=analysis.latitude_deg,
-                rate_table_rad_s=None if table is None else math.radians(table)), force=force)
+                rate_table_rad_s=None if table is None else math.radians(table)), force=force,
+                model=gyro_model)
             results["gyro"] = pipeline.gyro_result(gyro_run)
         except FieldcalError as err:
             refused("gyro", err)

@@ -284,15 +284,16 @@ def _report_outputs(report_path: str | None, figures_dir: str | None, *inputs: P
     return _ReportOutputs(report, folder, replace=overwrite is not False)
 
 
-def _fitted(analysis: Any, force: bool) -> tuple[Any, list[str]]:
-    """The fitted analysis, and the warnings it raised: kept for the report, and shown on
-    stderr once the fit is done (or refused), in the order raised."""
+def _fitted(analysis: Any, force: bool, **fit: Any) -> tuple[Any, list[str]]:
+    """The fitted analysis (``fit``: api.fitted's other options), and the warnings it raised:
+    kept for the report, and shown on stderr once the fit is done (or refused), in the order
+    raised."""
     from fieldcal import api
 
     caught: list[warnings.WarningMessage] = []
     try:
         with warnings.catch_warnings(record=True) as caught:
-            done = api.fitted(analysis, force=force)
+            done = api.fitted(analysis, force=force, **fit)
     finally:
         for w in caught:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno, w.file, w.line)
@@ -490,17 +491,14 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     done, without = None, ""
     raised: list[str] = []
     lacking: tuple[str, ...] = ()
-    if log is not None:
-        if opts["gravity"] is None and opts["latitude"] is None and "accel" in cal.sensors:
-            opts["gravity"] = cal.accel.reference_norm
-        if opts["field"] is None and opts["longitude"] is None and "mag" in cal.sensors and \
-                cal.mag.calibrated_units != "1":
-            opts["field"] = cal.mag.reference_norm
+    if log_path is not None:
+        refit, recorded_units = _as_recorded(cal, opts)
         with _reading(not quiet) as progress:
             analysis, lacking = _calibrations_sensors(
-                _analyse(log, opts, progress=progress), cal, log_path, cal_path)
+                _analyse_with_units(log_path, opts, recorded_units, progress), cal, log_path,
+                cal_path)
             try:
-                done, raised = _fitted(analysis, True)
+                done, raised = _fitted(analysis, **refit)
             except FieldcalError as err:
                 if isinstance(err, InputError):
                     raise
@@ -511,6 +509,64 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                   quiet=quiet, without_log=without, lacking=lacking)
     if not quiet:
         click.echo(f"wrote {', '.join(str(p) for p in outputs.written)}")
+
+
+def _as_recorded(calibration: Any, opts: dict[str, Any]
+                 ) -> tuple[dict[str, Any], dict[str, str]]:
+    """The report's refit of LOG as calibrate made ``calibration``: the options left at their
+    defaults take what the file records (models, gravity, field, rate table), set in ``opts``;
+    returns the fit's options (force only where the file's coverage needed it) and the raw
+    units the file records for the triads whose unit was left to auto."""
+    from click.core import ParameterSource
+
+    context = click.get_current_context()
+
+    def unset(name: str) -> bool:
+        return context.get_parameter_source(name) in (ParameterSource.DEFAULT, None)
+
+    sensors, forced, units = calibration.sensors, False, {}
+    if "accel" in sensors:
+        accel = sensors["accel"]
+        if unset("model_kind"):
+            opts["model_kind"] = accel.kind.value
+        if unset("accel_units") and accel.units in ACCEL_UNITS:
+            units["accel"] = accel.units
+        if opts["gravity"] is None and opts["latitude"] is None:
+            opts["gravity"] = accel.reference_norm
+        coverage = accel.quality.coverage
+        forced = coverage is not None and coverage.verdict == "insufficient"
+    gyro_model = "auto"
+    if "gyro" in sensors:
+        gyro = sensors["gyro"]
+        gyro_model = gyro.kind
+        if unset("gyro_units") and gyro.units in GYRO_UNITS:
+            units["gyro"] = gyro.units
+        if opts["rate_table"] is None and gyro.rate_table is not None:
+            opts["rate_table"] = gyro.rate_table.rate_deg_s
+    if "mag" in sensors:
+        mag = sensors["mag"]
+        if unset("mag_units") and mag.units in MAG_UNITS:
+            units["mag"] = mag.units
+        if opts["field"] is None and opts["longitude"] is None and mag.calibrated_units != "1":
+            opts["field"] = mag.reference_norm
+        forced = forced or mag.quality.coverage.verdict == "insufficient"
+    return {"force": forced, "gyro_model": gyro_model}, units
+
+
+def _analyse_with_units(log: Path, opts: dict[str, Any], units: dict[str, str],
+                        progress: Callable[[int], None] | None) -> Any:
+    """``_analyse`` of LOG with ``units`` stated for those of its triads it holds (a report
+    may show another log of the calibration's sensors, without some of them)."""
+    from fieldcal import api
+
+    options = _api_options(opts)
+    sensors = options["sensors"]
+    recording = api.read(log, columns=options.pop("columns"), rate_hz=options.pop("rate_hz"),
+                         units=options.pop("units"), topic=options.pop("topic"),
+                         instance=options.pop("instance"),
+                         headerless=sensors[0] if sensors and len(sensors) == 1 else None)
+    stated = {name: unit for name, unit in units.items() if name in recording.triads}
+    return api.analyse(recording.with_units(**stated), progress=progress, **options)
 
 
 def _calibrations_sensors(analysis: Any, calibration: Any, log: Path | None,

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fieldcal.calibration import AccelResult, MagResult
+from fieldcal.calibration import AccelResult, GyroResult, MagResult
 from fieldcal.coverage import ADVICE_PREFIX, CANONICAL
 from fieldcal.errors import InputError
 from fieldcal.pipeline import AccelRun, GyroRun, MagRun, PointRun
@@ -363,17 +363,21 @@ def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
 
 
 # -- the gyroscope -----------------------------------------------------------------------------
-def gyro_residuals(run: GyroRun) -> Figure:
-    """Per motion: the angle between the measured and the predicted 'up' after it, fitted
-    and with the motion left out (rate table: the rate norm error per pose)."""
+def gyro_residuals(run: GyroRun, result: GyroResult) -> Figure:
+    """Per motion: the angle between the measured and the predicted 'up' after it, through
+    ``result`` (the calibration file's M and b) and left out of the run's fit (rate table:
+    the run's rate norm error per pose, fitted and left out)."""
     fig, ax = _figure(1, 3.0)
     if run.table is not None:
         norm_fit = run.table.norm_fit
         fitted, held = norm_fit.residual_rad_s, norm_fit.cross_validated_rad_s
         unit, noun = "rate norm error [rad/s]", "pose on the rate table"
     else:
+        from fieldcal.gyro import rotation_residual_deg  # noqa: PLC0415
+
         assert run.fit is not None
-        fitted, held = run.fit.residual_deg, run.fit.loo_residual_deg
+        fitted = rotation_residual_deg(run.motions, result.offset, result.correction)
+        held = run.fit.loo_residual_deg
         unit, noun = "rotation residual [°]", "motion (in the order made)"
     index = np.arange(len(fitted))
     ax.bar(index - 0.2, fitted, 0.4, color=AFTER, label="fitted")

@@ -351,13 +351,15 @@ def _gyro(result: GyroResult, fitted: Fitted | None, figures: dict[str, Figure],
                             "rotation residual per motion [°]")])
     run = fitted.gyro if fitted else None
     if run is not None and (run.fit is not None or run.table is not None):
-        body.append(_figure(figures, "gyro_residuals", fig.gyro_residuals(run),
+        body.append(_figure(figures, "gyro_residuals", fig.gyro_residuals(run, result),
                             "Per attitude on the rate table: the calibrated rate's norm minus "
-                            "the reference, fitted and with the attitude left out of the fit."
+                            "the reference, from the fit of this log, fitted and with the "
+                            "attitude left out of the fit."
                             if run.table is not None else
-                            "Per motion: the angle between where the calibrated gyro says "
-                            "'up' went and where the accelerometer found it, fitted and with "
-                            "the motion left out of the fit."))
+                            "Per motion of this log: the angle between where the calibrated "
+                            "gyro says 'up' went and where the accelerometer found it, through "
+                            "the calibration file's M and b (the table above) and with the "
+                            "motion left out of a fit of this log."))
         if run.skipped:
             body.append(_list([f"skipped {spell(line)}" for line in run.skipped]))
     rows = [["bias " + a, _pm(v, s), result.units]
