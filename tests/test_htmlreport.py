@@ -283,7 +283,7 @@ def test_the_verdict_follows_the_figures_of_the_file(made):
     import dataclasses
 
     from fieldcal.calibration import Calibration, ErrorSummary
-    from fieldcal.htmlreport import verdict
+    from fieldcal.report import verdict
 
     accel = Calibration.load(made["accel"][1]).accel
     quality, cov = accel.quality, accel.quality.coverage
@@ -371,7 +371,7 @@ def test_a_rate_table_gyro_is_judged_by_its_rate_norm_fit(tmp_path):
     from test_gyro_cli import rate_table_log
 
     from fieldcal.calibration import Calibration, ErrorSummary
-    from fieldcal.htmlreport import verdict
+    from fieldcal.report import verdict
 
     log, page = tmp_path / "rt.csv", tmp_path / "rt.html"
     rate_table_log(log, rate_deg_s=20.0, gyro_noise_rad_s=2e-4, seed=1)
@@ -557,3 +557,33 @@ def test_the_gyro_bars_are_the_files_calibration_on_the_logs_motions(made):
     assert np.sqrt(np.mean(mine ** 2)) == pytest.approx(own.rotation.fitted.rms, rel=1e-6)
     tilted = dataclasses.replace(own, correction=own.correction * 1.05)
     assert np.sqrt(np.mean(bars(tilted) ** 2)) > 2 * own.rotation.fitted.rms
+
+
+def test_one_verdict_on_the_page_in_the_summary_and_in_batchs_table(tmp_path, capsys):
+    """CK-Explorer's tumbled point set, whose calibration barely lowers the norm error (0.395
+    to 0.392 m/s²): usable with care on the page, in calibrate's summary and in batch's
+    verdict column alike, for the same reason."""
+    import csv
+    import html
+
+    log = DATA / "ck_accmag" / "acc_mag_log.csv"
+    page = tmp_path / "ck.html"
+    capsys.readouterr()
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "ck.cal.json"), "--report",
+                str(page)]) == 0
+    printed = [line for line in capsys.readouterr().out.splitlines()
+               if line.startswith("verdict   ")]
+    assert printed[0].startswith("verdict   accel usable with care: The norm error stays "
+                                 "large after calibration (4 % of gravity, RMS)")
+    assert printed[1:] == ["verdict   mag good"]
+    box = verdict_box(page.read_text(encoding="utf-8"), "Accelerometer")
+    assert "<h2>Accelerometer: Usable with care</h2>" in box
+    assert html.escape(printed[0].split(": ", 1)[1], quote=True) in box
+    units = tmp_path / "units"
+    units.mkdir()
+    manifest = tmp_path / "units.csv"
+    manifest.write_text(f"unit,log\nck,{log}\n", encoding="utf-8")
+    assert run(["calibrate", "--manifest", str(manifest), "-o", str(units), "--jobs", "1",
+                "-q"]) == 0
+    with (units / "summary.csv").open(encoding="utf-8") as table:
+        assert [row["verdict"] for row in csv.DictReader(table)] == ["usable with care"]

@@ -41,7 +41,7 @@ class UnitSummary(NamedTuple):
     unit: str
     status: str  #: ok, refused (exit 3 alone), unusable (exit 2 alone) or failed (a bug)
     sensors: str = ""  #: triads calibrated, comma-separated
-    verdict: str = ""  #: the accelerometer's (or magnetometer's) coverage verdict
+    verdict: str = ""  #: the least trusted triad's verdict (report.verdict), lower case
     accel_cv_rms: float | None = None  #: leave-one-pose-out norm error, m/s²
     gyro_cv_rms_deg: float | None = None  #: leave-one-motion-out rotation residual, degrees
     mag_cv_spread: float | None = None  #: held-out norm spread, std/mean
@@ -143,14 +143,15 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
 
 def _summary(base: UnitSummary, done: Any, flags: str, spelled: Mapping[str, str]
              ) -> UnitSummary:
+    from fieldcal import report  # noqa: PLC0415 - the verdict of report's rules
+
     sensors = done.calibration.sensors
     row = base._replace(status=OK, sensors=",".join(sensors), flags=flags,
                         message="; ".join(render(note, spelled) for note in done.notes))
     if "accel" in sensors:
         accel = sensors["accel"]
         cv = accel.quality.cross_validated
-        row = row._replace(verdict=accel.quality.coverage.verdict if accel.quality.coverage
-                           else "", accel_cv_rms=None if cv is None else cv.rms,
+        row = row._replace(accel_cv_rms=None if cv is None else cv.rms,
                            accel_bias=" ".join(f"{v:.6g}" for v in accel.model.bias),
                            accel_scale=" ".join(f"{v:.6g}" for v in accel.model.scale))
     if "gyro" in sensors:
@@ -158,9 +159,9 @@ def _summary(base: UnitSummary, done: Any, flags: str, spelled: Mapping[str, str
         row = row._replace(gyro_cv_rms_deg=None if cv is None else cv.rms)
     if "mag" in sensors:
         quality = sensors["mag"].quality
-        row = row._replace(mag_cv_spread=quality.cross_validated,
-                           verdict=row.verdict or quality.coverage.verdict)
-    return row
+        row = row._replace(mag_cv_spread=quality.cross_validated)
+    judged = report.worst(done.calibration)
+    return row if judged is None else row._replace(verdict=report.LEVELS[judged.level].lower())
 
 
 def run_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 0,
@@ -214,13 +215,13 @@ def _collect(results: Iterable[UnitSummary],
 def table_lines(summaries: Sequence[UnitSummary]) -> list[str]:
     """The summary table for a terminal: one line per unit."""
     width = max([4, *(len(s.unit) for s in summaries)])
-    lines = [f"{'unit':<{width}}  status    sensors          verdict       accel CV rms  "
+    lines = [f"{'unit':<{width}}  status    sensors          verdict           accel CV rms  "
              "mag CV  note"]
     for s in summaries:
         cv = "" if s.accel_cv_rms is None else f"{s.accel_cv_rms:.3g} m/s^2"
         mag = "" if s.mag_cv_spread is None else f"{100 * s.mag_cv_spread:.3g} %"
         note = s.message if s.failed else s.flags or s.message
-        lines.append(f"{s.unit:<{width}}  {s.status:<8}  {s.sensors:<15}  {s.verdict:<12}  "
+        lines.append(f"{s.unit:<{width}}  {s.status:<8}  {s.sensors:<15}  {s.verdict:<16}  "
                      f"{cv:<12}  {mag:<6}  {note}".rstrip())
     failed = sum(s.failed for s in summaries)
     lines.append(f"{len(summaries) - failed} of {len(summaries)} units calibrated"

@@ -28,7 +28,6 @@ from fieldcal.calibration import (
 )
 from fieldcal.errors import render
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
-from fieldcal.gyro import RATE_NORM_SCALE_LIMIT
 from fieldcal.model import ANGLES, BIAS, SCALE, ModelKind
 from fieldcal.pipeline import AccelRun, PointRun
 from fieldcal.units import accel_raw_per_m_s2
@@ -52,22 +51,12 @@ class Report(NamedTuple):
     figures: dict[str, Figure]
 
 
-class Verdict(NamedTuple):
-    """One triad's verdict: ``level`` good, caution or bad; ``words`` one sentence; advice."""
-
-    sensor: str
-    level: str
-    words: str
-    advice: tuple[str, ...]
-
-
 #: Every figure a report may draw, by file stem (``--figures DIR`` writes NAME.png).
 FIGURES = ("accel_norm_error", "accel_sphere", "accel_coverage", "accel_log", "gyro_residuals",
            "mag_norm", "mag_sphere", "mag_coverage", "mag_dip")
 
 _Spell = Callable[[str], str]
 _NAMES = {"accel": "Accelerometer", "gyro": "Gyroscope", "mag": "Magnetometer"}
-_LEVELS = {"good": "Good", "caution": "Usable with care", "bad": "Do not trust"}
 
 
 def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: str,
@@ -83,7 +72,7 @@ def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: s
     """
     spell = (lambda text: render(text, names)) if names is not None else render
     figures: dict[str, Figure] = {}
-    verdicts = [verdict(result) for result in calibration.sensors.values()]
+    verdicts = [report.verdict(result) for result in calibration.sensors.values()]
     parts = [_head(calibration, cal_name, log_name), _verdicts(verdicts, spell)]
     if fitted is None:
         parts.append(_section("Figures", "<p class='note'>" + _e(
@@ -112,168 +101,6 @@ def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: s
     parts.append(f"<footer>Made by fieldcal {_e(__version__)}. How to read this page: "
                  "docs/report.md in fieldcal's source.</footer>")
     return Report(_page(calibration, cal_name, "\n".join(parts)), figures)
-
-
-# -- verdicts ----------------------------------------------------------------------------------
-def verdict(result: AccelResult | GyroResult | MagResult) -> Verdict:
-    """The judgement of one result from the figures the calibration file holds."""
-    if isinstance(result, AccelResult):
-        return _accel_verdict(result)
-    if isinstance(result, GyroResult):
-        return _gyro_verdict(result)
-    return _mag_verdict(result)
-
-
-#: Held-out errors beyond this many times what noise alone gives: the fit follows errors of
-#: the poses, not of the sensor.
-OVERFIT_MARGIN = 1.5
-
-
-def _expected_ratio(observations: int, parameters: int) -> float:
-    """Held-out over fitted RMS that noise alone gives a linear least-squares fit of
-    ``parameters`` to ``observations`` left out one at a time: about N / (N - p)."""
-    free = observations - parameters
-    return observations / free if free > 0 else math.inf
-
-
-def _fell(before: ErrorSummary | None, after: ErrorSummary | None, unit: str) -> str:
-    if before is None or after is None or after.rms <= 0:
-        return ""
-    ratio = before.rms / after.rms
-    return (f"; calibration took the RMS from {before.rms:.3g} to {after.rms:.3g} {unit} "
-            f"({ratio:.3g}x)" if ratio < 100 else
-            f"; calibration took the RMS from {before.rms:.3g} to {after.rms:.3g} {unit} "
-            f"({ratio:,.0f}x)")
-
-
-#: A norm error after calibration above this share of gravity (RMS) is not the sensor's: the
-#: device moved or vibrated in its poses (a good field calibration reaches about 0.1 %).
-LARGE_AFTER = 0.01
-
-
-def _accel_verdict(result: AccelResult) -> Verdict:
-    # The file does not say whether its observations were held poses or a point set's rows.
-    noun = "observations"
-    quality, cov = result.quality, result.quality.coverage
-    advice = [*(cov.reasons if cov else ()), *(cov.advice if cov else ())]
-    fitted, held = quality.residual, quality.cross_validated
-    figures = (f"norm error RMS {fitted.rms:.3g} m/s² on the fitted {noun}, {held.rms:.3g} "
-               f"m/s² held out{_fell(quality.before, fitted, 'm/s²')}" if fitted and held
-               else "")
-    if cov is not None and cov.verdict == "insufficient":
-        return Verdict("accel", "bad", f"The {noun} cannot determine every parameter (coverage "
-                       f"insufficient, cond(H) = {cov.condition_number:.3g}): the fit was "
-                       f"forced. {figures}.", tuple(advice))
-    if fitted and fitted.rms > LARGE_AFTER * result.reference_norm:
-        advice.append("hold the device still in each orientation: on a steady surface, "
-                      "away from vibration, and record again")
-        return Verdict("accel", "caution", f"The norm error stays large after calibration "
-                       f"({100 * fitted.rms / result.reference_norm:.2g} % of gravity, RMS): "
-                       f"the readings hold motion or vibration, not only the sensor's "
-                       f"errors: {figures}.", tuple(advice))
-    expected = _expected_ratio(cov.poses, result.kind.n_parameters) if cov else 1.0
-    if fitted and held and held.rms > OVERFIT_MARGIN * expected * fitted.rms:
-        advice.append(f"record again with more orientations, each held still for longer: "
-                      f"{noun} left out are predicted worse than their noise explains")
-        return Verdict("accel", "caution", f"Held-out {noun} fit {held.rms / fitted.rms:.2g}x "
-                       f"worse than the fitted ones (noise alone gives about {expected:.2g}x): "
-                       f"{figures}.", tuple(advice))
-    if cov is not None and cov.verdict == "marginal":
-        return Verdict("accel", "caution", f"The coverage is marginal (cond(H) = "
-                       f"{cov.condition_number:.3g}): some parameters are less certain than "
-                       f"a good set gives. {figures}.", tuple(advice))
-    if quality.inflated and math.isfinite(quality.birge_ratio):
-        advice.append(f"the {noun} disagree beyond their noise (Birge ratio "
-                      f"{quality.birge_ratio:.2g}); the 1σ are scaled up to match: hold the "
-                      "device still in each orientation, on a steady surface")
-    words = (f"Good coverage ({cov.poses} {noun}, cond(H) = {cov.condition_number:.3g}), and "
-             f"the fit predicts the {noun} it did not see as well as noise allows: {figures}."
-             if cov else f"{figures}.")
-    return Verdict("accel", "good", words, tuple(advice))
-
-
-def _gyro_verdict(result: GyroResult) -> Verdict:
-    if result.rate_table is not None:
-        return _rate_table_verdict(result.rate_table)
-    rotation = result.rotation
-    fitted, held = rotation.fitted, rotation.cross_validated
-    figures = (f"rotation residual RMS {fitted.rms:.3g}° fitted, {held.rms:.3g}° with each "
-               f"motion left out, over {rotation.motions} motions" if fitted and held
-               else f"{rotation.motions} motions")
-    advice = ([f"{rotation.skipped} motions were not used (over gaps in the time stamps or "
-               "at the range limit)"] if rotation.skipped else [])
-    expected = _expected_ratio(rotation.motions, 9)
-    if fitted and held and held.rms > OVERFIT_MARGIN * expected * fitted.rms:
-        advice.append("add motions about every axis: each one left out is predicted poorly")
-        return Verdict("gyro", "caution", f"Motions left out fit much worse: {figures}.",
-                       tuple(advice))
-    return Verdict("gyro", "good", f"The motions agree: {figures}.", tuple(advice))
-
-
-#: Noise-to-rate of a rate table's attitudes beyond which the rate-norm fit does not work,
-#: and below which it works (RateTableQuality.noise_to_rate).
-NOISE_TO_RATE_FAILS, NOISE_TO_RATE_WORKS = 0.1, 0.01
-
-
-def _rate_table_verdict(table: RateTableQuality) -> Verdict:
-    worst = float(np.max(table.predicted_scale_sigma))
-    held = table.norm_error_cross_validated
-    predicted = (f"predicted scale 1σ up to {100 * worst:.2g} %" if math.isfinite(worst)
-                 else "the scale is not determined")
-    figures = (f"rate-norm error RMS {table.norm_error.rms:.3g} rad/s fitted "
-               f"({100 * table.spread:.2g} % of the {table.reference_rad_s:.4g} rad/s "
-               "reference)" + ("" if held is None else
-                               f", {held.rms:.3g} rad/s with each attitude left out")
-               + f", over {table.poses} attitudes at {table.rate_deg_s:g} °/s; noise-to-rate "
-               f"{table.noise_to_rate:.2g}, {predicted}")
-    advice = ([f"the attitudes disagree beyond their noise (Birge ratio "
-               f"{table.birge_ratio:.2g}); the 1σ are scaled up to match: hold each attitude "
-               "for whole turns of the table, after the gyro has warmed up"]
-              if table.inflated else [])
-    if not math.isfinite(worst) or worst > RATE_NORM_SCALE_LIMIT or \
-            table.noise_to_rate > NOISE_TO_RATE_FAILS:
-        advice.append("hold each attitude longer, or turn the table faster")
-        return Verdict("gyro", "bad", f"The attitudes' noise drowns the table's rate (the fit "
-                       f"was forced): {figures}.", tuple(advice))
-    expected = _expected_ratio(table.poses, 9)
-    if held is not None and held.rms > OVERFIT_MARGIN * expected * table.norm_error.rms:
-        advice.append("add attitudes, spread over the sphere: each one left out is predicted "
-                      "worse than its noise explains")
-        return Verdict("gyro", "caution", f"Attitudes left out fit "
-                       f"{held.rms / table.norm_error.rms:.2g}x worse than the fitted ones "
-                       f"(noise alone gives about {expected:.2g}x): {figures}.", tuple(advice))
-    if table.noise_to_rate > NOISE_TO_RATE_WORKS:
-        advice.append("hold each attitude longer, or turn the table faster")
-        return Verdict("gyro", "caution", f"The attitudes' noise is a large part of the table's "
-                       f"rate (≲ {NOISE_TO_RATE_WORKS:g} works well): {figures}.",
-                       tuple(advice))
-    return Verdict("gyro", "good", f"The table's rate norm fits the attitudes as well as their "
-                   f"noise allows: {figures}.", tuple(advice))
-
-
-def _mag_verdict(result: MagResult) -> Verdict:
-    quality = result.quality
-    cov = quality.coverage
-    spread = f"field-norm spread {100 * quality.spread:.3g} % fitted" + (
-        "" if quality.cross_validated is None
-        else f", {100 * quality.cross_validated:.3g} % held out") + (
-        "" if quality.before is None else f" (before {100 * quality.before:.3g} %)")
-    dip = ("" if quality.dip is None else
-           f"; dip {quality.dip.angle_deg:.2f}° ± {quality.dip.scatter_deg:.2g}°")
-    advice = tuple(cov.advice) if cov.gaps else ()
-    if quality.cross_validated is not None and \
-            quality.cross_validated > OVERFIT_MARGIN * quality.spread:
-        return Verdict("mag", "caution", f"Samples held out fit worse than those fitted: "
-                       f"{spread}{dip}.", (*advice, "turn the device through more directions, "
-                                           "slowly, away from iron and motors"))
-    if cov.verdict == "insufficient":
-        return Verdict("mag", "bad", f"The samples cover {100 * cov.share:.0f} % of the "
-                       f"sphere: too little (the fit was forced); {spread}.", advice)
-    if cov.verdict == "marginal":
-        return Verdict("mag", "caution", f"The samples cover {100 * cov.share:.0f} % of the "
-                       f"sphere (marginal): {spread}{dip}.", advice)
-    return Verdict("mag", "good", f"{100 * cov.share:.0f} % of the sphere covered: "
-                   f"{spread}{dip}.", advice)
 
 
 # -- sections ----------------------------------------------------------------------------------
@@ -397,7 +224,8 @@ def _rate_table(table: RateTableQuality) -> str:
             f"{table.poses} static attitudes ({table.samples} still samples), each fitted to "
             f"the norm {table.reference_rad_s:.6g} rad/s (the table's rate, plus the vertical "
             "Earth rate when the latitude was given). A noise-to-rate up to "
-            f"{NOISE_TO_RATE_WORKS:g} works, beyond {NOISE_TO_RATE_FAILS:g} it does not; the "
+            f"{report.NOISE_TO_RATE_WORKS:g} works, beyond {report.NOISE_TO_RATE_FAILS:g} it "
+            "does not; the "
             "predicted scale 1σ is what the noise allows before the fit, and the reported 1σ "
             "matches it unless the Birge ratio scaled it up.</p>")
 
@@ -527,12 +355,12 @@ def _figure(figures: dict[str, Figure], name: str, figure: Figure, caption: str)
             "</figure>")
 
 
-def _verdicts(verdicts: Sequence[Verdict], spell: _Spell) -> str:
+def _verdicts(verdicts: Sequence[report.Verdict], spell: _Spell) -> str:
     items = []
     for v in verdicts:
         advice = _list([spell(a) for a in v.advice])
         items.append(f"<div class='verdict {v.level}'><h2>{_e(_NAMES[v.sensor])}: "
-                     f"{_e(_LEVELS[v.level])}</h2><p>{_e(spell(v.words))}</p>"
+                     f"{_e(report.LEVELS[v.level])}</h2><p>{_e(spell(v.words))}</p>"
                      + (f"<p><b>Advice</b></p>{advice}" if advice else "") + "</div>")
     return "<section class='verdicts'>" + "".join(items) + "</section>"
 
