@@ -587,3 +587,20 @@ def test_one_verdict_on_the_page_in_the_summary_and_in_batchs_table(tmp_path, ca
                 "-q"]) == 0
     with (units / "summary.csv").open(encoding="utf-8") as table:
         assert [row["verdict"] for row in csv.DictReader(table)] == ["usable with care"]
+
+
+def test_a_point_sets_page_words_its_rows_and_noise_as_the_summary_does(made, tmp_path):
+    """No 'Birge ratio nan' and no held poses on a point set's page: the summary's fitted
+    rows, k-fold blocks and noise from the residuals; the file alone says observations."""
+    log, cal, page = made["points"]
+    text = page.read_text(encoding="utf-8")
+    assert "nan" not in text.replace("nan-", "").lower().split("<svg")[0]
+    assert "<td>after (fitted rows)</td>" in text
+    assert re.search(r"<td>cross-validated, k-fold \(\d+ contiguous blocks\)</td>", text)
+    assert re.search(r"Noise [\d.e-]+ m/s\^2 per axis per sample, from the residuals", text)
+    assert "fitted poses" not in text and "leave one out" not in text
+    alone = tmp_path / "alone.html"
+    assert run(["report", str(cal), "-o", str(alone), "-q"]) == 0
+    text = alone.read_text(encoding="utf-8")
+    assert "Birge" not in text and "scaled to the residuals" in text
+    assert "<td>after (fitted observations)</td>" in text

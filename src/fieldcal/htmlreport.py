@@ -109,11 +109,11 @@ def _accel(result: AccelResult, fitted: Fitted | None, figures: dict[str, Figure
     from fieldcal import figures as fig  # noqa: PLC0415 - matplotlib only for figures
 
     quality = result.quality
-    body = [_quality_table([("before", quality.before), ("after (fitted poses)",
-                                                         quality.residual),
-                            ("cross-validated (leave one out)", quality.cross_validated)],
-                           "norm error [m/s²]")]
     run = fitted.accel if fitted else None
+    body = [_quality_table([("before", quality.before),
+                            (f"after (fitted {_observations(run)})", quality.residual),
+                            (_held_out(run, result), quality.cross_validated)],
+                           "norm error [m/s²]")]
     if run is not None:
         noun = "rows" if isinstance(run, PointRun) else "poses"
         body.append(_figure(figures, "accel_norm_error", fig.accel_norm_errors(run, result),
@@ -142,8 +142,29 @@ def _accel(result: AccelResult, fitted: Fitted | None, figures: dict[str, Figure
         body.append(_list([f"dropped {d.interval[0]:g}–{d.interval[1]:g} "
                            f"{result.intervals_unit}: {spell(d.reason)}"
                            for d in quality.dropped]))
-    body.append(_accel_parameters(result))
+    body.append(_accel_parameters(result, run))
     return _section("Accelerometer", "\n".join(body))
+
+
+def _observations(run: AccelRun | PointRun | None) -> str:
+    """What the accelerometer was fitted to, as the summary says it (the file alone does not
+    say)."""
+    return "observations" if run is None else "rows" if isinstance(run, PointRun) else "poses"
+
+
+def _held_out(run: AccelRun | PointRun | None, result: AccelResult) -> str:
+    """The cross-validated row's label: how the norm errors were held out, in the summary's
+    words."""
+    if isinstance(run, PointRun):
+        folds = run.fit.folds if run.fit is not None else 0
+        return f"cross-validated, k-fold ({folds} contiguous blocks)" if folds else \
+            "cross-validated, k-fold"
+    quality = result.quality
+    if isinstance(run, AccelRun):
+        some = (f", {quality.coverage.poses - quality.weak_folds} of {quality.coverage.poses} "
+                "poses" if quality.weak_folds and quality.coverage else "")
+        return f"cross-validated (leave one pose out{some})"
+    return "cross-validated (each held out of the fit)"
 
 
 def _intervals(run: AccelRun, spell: _Spell) -> str:
@@ -281,7 +302,7 @@ def _mag(result: MagResult, fitted: Fitted | None, figures: dict[str, Figure],
     return _section("Magnetometer", "\n".join(body))
 
 
-def _accel_parameters(result: AccelResult) -> str:
+def _accel_parameters(result: AccelResult, run: AccelRun | PointRun | None) -> str:
     model, sigma = result.model, result.sigma
     raw_per_m_s2 = accel_raw_per_m_s2(result.units)
     rows = []
@@ -305,8 +326,16 @@ def _accel_parameters(result: AccelResult) -> str:
         for key in ("angle_xy", "angle_xz", "angle_yz"):
             rows.append([f"axes {key[-2]}-{key[-1]}", f"{geo[key]:.4f}", "° between sensing "
                          "axes", ""])
-    inflated = (f" The 1σ are scaled up by the Birge ratio {result.quality.birge_ratio:.2g} "
-                "(the residuals exceed the noise)." if result.quality.inflated else "")
+    inflated = ""
+    if isinstance(run, PointRun) and run.fit is not None:
+        inflated = (f" Noise {run.fit.noise_per_sample:.3g} {run.scale.units} per axis per "
+                    "sample, from the residuals (the uncertainties are scaled to them).")
+    elif result.quality.inflated and math.isfinite(result.quality.birge_ratio):
+        inflated = (f" The 1σ are scaled up by the Birge ratio "
+                    f"{result.quality.birge_ratio:.2g} (the residuals exceed the noise).")
+    elif result.quality.inflated:
+        # A point set's: each row one observation, its noise is estimated from the residuals.
+        inflated = " The 1σ are scaled to the residuals (the noise is estimated from them)."
     return ("<h3>Parameters (± 1σ)</h3>" + _table(["", "value ± 1σ", "unit", "in m/s²"], rows)
             + f"<p class='note'>Model {_e(result.kind.value)}: calibrated = M (raw − b), in "
             f"m/s², scaled to gravity {result.reference_norm:.6g} m/s².{_e(inflated)}</p>")
