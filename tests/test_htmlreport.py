@@ -604,3 +604,29 @@ def test_a_point_sets_page_words_its_rows_and_noise_as_the_summary_does(made, tm
     text = alone.read_text(encoding="utf-8")
     assert "Birge" not in text and "scaled to the residuals" in text
     assert "<td>after (fitted observations)</td>" in text
+
+
+def test_the_parameters_name_the_offset_m_b_and_the_gyros_raw_unit_as_the_summary(
+        made, tmp_path, capsys):
+    """The accel's second bias column is M·b (the offset in the calibrated frame), with its
+    1σ; the gyro's bias is in 'raw deg/s' on the page and in the summary alike."""
+    import html
+
+    from fieldcal.calibration import Calibration
+
+    log, cal_path, page_path = made["accel_gyro"]
+    page = html.unescape(page_path.read_text(encoding="utf-8"))
+    accel = Calibration.load(cal_path).accel
+    offset = accel.model.correction @ accel.model.bias
+    assert "<th>offset M·b (calibrated frame)</th>" in page and "<th>in m/s²</th>" not in page
+    assert f"<td>bias x</td><td>{accel.model.bias[0]:+.5g} ± " in page
+    assert re.search(rf"<td>{re.escape(f'{offset[0]:+.5g}')} ± [\d.e-]+ m/s²</td>", page)
+    gyro = Calibration.load(cal_path).gyro
+    assert f"<td>bias x</td><td>{gyro.offset[0]:+.5g} ± {gyro.bias_sigma[0]:.2g}</td>" \
+           f"<td>raw {gyro.units}</td>" in page
+    assert f"<td>raw {gyro.units} per rad/s</td>" in page
+    capsys.readouterr()
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "g.cal.json")]) == 0
+    summary = capsys.readouterr().out
+    assert re.search(rf"  bias      x .*  \[raw {re.escape(gyro.units)}\]\n", summary)
+    assert f"[raw {gyro.units} per rad/s]" in summary

@@ -28,7 +28,7 @@ from fieldcal.calibration import (
 )
 from fieldcal.errors import render
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
-from fieldcal.model import ANGLES, BIAS, SCALE, ModelKind
+from fieldcal.model import ANGLES, BIAS, SCALE, ModelKind, corrections
 from fieldcal.pipeline import AccelRun, PointRun
 from fieldcal.units import accel_raw_per_m_s2
 
@@ -210,9 +210,10 @@ def _gyro(result: GyroResult, fitted: Fitted | None, figures: dict[str, Figure],
                             "motion left out of a fit of this log."))
         if run.skipped:
             body.append(_list([f"skipped {spell(line)}" for line in run.skipped]))
-    rows = [["bias " + a, _pm(v, s), result.units]
+    raw = report.raw_unit(result.units)
+    rows = [["bias " + a, _pm(v, s), raw]
             for a, v, s in zip("xyz", result.offset, result.bias_sigma, strict=True)]
-    rows += [["scale " + a, _pm(v, s), f"{result.units} per rad/s"]
+    rows += [["scale " + a, _pm(v, s), f"{raw} per rad/s"]
              for a, v, s in zip("xyz", result.scale, result.scale_sigma, strict=True)]
     rows += [[f"misalignment {t}", _pm(math.degrees(v), math.degrees(s), 4), "°"]
              for t, v, s in zip(MISALIGNMENT_TERMS, result.misalignment,
@@ -306,10 +307,10 @@ def _accel_parameters(result: AccelResult, run: AccelRun | PointRun | None) -> s
     model, sigma = result.model, result.sigma
     raw_per_m_s2 = accel_raw_per_m_s2(result.units)
     rows = []
+    offset, offset_sigma = _calibrated_offset(result)
     for i, axis in enumerate("xyz"):
-        physical = model.bias[i] / model.scale[i]  # raw / (raw per m/s²)
         rows.append([f"bias {axis}", _pm(model.bias[i], sigma[BIAS][i]), result.units,
-                     _pm(physical, sigma[BIAS][i] / model.scale[i]) + " m/s²"])
+                     _pm(offset[i], offset_sigma[i]) + " m/s²"])
     if raw_per_m_s2 is not None:
         factor, label = 1 / raw_per_m_s2, "scale factor (1 = ideal)"
     else:
@@ -336,9 +337,25 @@ def _accel_parameters(result: AccelResult, run: AccelRun | PointRun | None) -> s
     elif result.quality.inflated:
         # A point set's: each row one observation, its noise is estimated from the residuals.
         inflated = " The 1σ are scaled to the residuals (the noise is estimated from them)."
-    return ("<h3>Parameters (± 1σ)</h3>" + _table(["", "value ± 1σ", "unit", "in m/s²"], rows)
+    return ("<h3>Parameters (± 1σ)</h3>"
+            + _table(["", "value ± 1σ", "unit", "offset M·b (calibrated frame)"], rows)
             + f"<p class='note'>Model {_e(result.kind.value)}: calibrated = M (raw − b), in "
             f"m/s², scaled to gravity {result.reference_norm:.6g} m/s².{_e(inflated)}</p>")
+
+
+def _calibrated_offset(result: AccelResult) -> tuple[np.ndarray, np.ndarray]:
+    """M·b, m/s² (3,): the offset the calibration subtracts in the calibrated frame
+    (calibrated = M raw − M·b), and its 1σ from the file's covariance (central differences)."""
+    theta = result.model.as_vector()
+
+    def offsets(thetas: np.ndarray) -> np.ndarray:
+        return np.einsum("kij,kj->ki", corrections(thetas), thetas[:, BIAS])
+
+    steps = 1e-6 * np.maximum(np.abs(theta), 1e-3)
+    shifted = np.eye(len(theta)) * steps
+    jacobian = ((offsets(theta + shifted) - offsets(theta - shifted)) / (2 * steps[:, None])).T
+    variance = np.einsum("ij,jk,ik->i", jacobian, result.covariance, jacobian)
+    return offsets(theta[None])[0], np.sqrt(np.maximum(variance, 0.0))
 
 
 # -- HTML helpers ------------------------------------------------------------------------------

@@ -262,6 +262,12 @@ def _fit_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarray, k
             f"                    after (fitted {fitted}): {_errors(residuals)}"]
 
 
+def raw_unit(units: str) -> str:
+    """A raw reading's unit as the summary and the page name it: 'raw deg/s', or 'raw' when
+    neither given nor recognised."""
+    return "raw" if units in ("", "unknown") else f"raw {units}"
+
+
 def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
     """The gyroscope's part of the summary (or why there is none)."""
     lines = [f"note      {note}" for note in notes]
@@ -283,10 +289,11 @@ def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
     sigma = run.bias.sigma if run.table is None else run.table.bias_sigma
     bias = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in
                      zip("xyz", fit.offset, sigma, strict=True))
-    lines.append(f"  bias      {bias}  [raw]")
+    raw = raw_unit(run.units)
+    lines.append(f"  bias      {bias}  [{raw}]")
     scale = "  ".join(f"{a} {v:.6g} ± {s:.2g}" for a, v, s in
                       zip("xyz", fit.scale, fit.scale_sigma, strict=True))
-    lines.append(f"  scale     {scale}  [raw per rad/s]")
+    lines.append(f"  scale     {scale}  [{raw} per rad/s]")
     worst = int(np.argmax(np.abs(fit.misalignment)))
     lines.append(f"  misalign  largest {MISALIGNMENT_TERMS[worst]} "
                  f"{math.degrees(fit.misalignment[worst]):+.4f}° ± "
