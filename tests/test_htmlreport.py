@@ -424,6 +424,8 @@ def test_the_accelerometers_verdict_names_what_the_file_knows(made, tmp_path):
         assert f"({count} observations, cond(H)" in box and "the observations it did not see" \
             in box
         assert "poses" not in box and "rows" not in box
+        differs = "is not the calibration file&#x27;s"
+        assert (differs in page.read_text(encoding="utf-8")) == (len(argv) == 2)
 
 
 def test_the_pages_terminal_summary_is_what_calibrate_prints(made, tmp_path, capsys,

@@ -83,7 +83,8 @@ def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: s
     notes = [*(fitted.recording_notes if fitted else ()), *(fitted.notes if fitted else ()),
              *warnings, *([f"{log_name} has no {' or '.join(missing)} columns: "
                            f"{'its section shows' if len(missing) == 1 else 'their sections show'}"
-                           " the calibration file only, without figures"] if missing else [])]
+                           " the calibration file only, without figures"] if missing else []),
+             *_refit_differs(calibration, fitted)]
     if notes:
         parts.append(_section("Notes", _list([spell(n) for n in notes])))
     for result in calibration.sensors.values():
@@ -101,6 +102,24 @@ def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: s
     parts.append(f"<footer>Made by fieldcal {_e(__version__)}. How to read this page: "
                  "docs/report.md in fieldcal's source.</footer>")
     return Report(_page(calibration, cal_name, "\n".join(parts)), figures)
+
+
+def _refit_differs(calibration: Calibration, fitted: Fitted | None) -> list[str]:
+    """Where the fit of the log shown is not the file's (another log, or other options): the
+    figures' held-out errors are of that fit, the tables of the file."""
+    accel = calibration.sensors.get("accel")
+    run = fitted.accel if fitted else None
+    if not isinstance(accel, AccelResult) or run is None or accel.quality.coverage is None:
+        return []
+    fit = run.fit if isinstance(run, PointRun) else run.calibration
+    kind = None if fit is None else fit.kind
+    count = run.coverage.poses
+    if count == accel.quality.coverage.poses and kind is accel.kind:
+        return []
+    return [f"the fit of this log ({count} observations, model "
+            f"{kind.value if kind else 'none'}) is not the calibration file's "
+            f"({accel.quality.coverage.poses} observations, model {accel.kind.value}): the "
+            "tables and the 'after' figures are the file's, the held-out figures this fit's"]
 
 
 # -- sections ----------------------------------------------------------------------------------
