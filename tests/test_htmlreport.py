@@ -283,7 +283,7 @@ def test_the_verdict_follows_the_figures_of_the_file(made):
     import dataclasses
 
     from fieldcal.calibration import Calibration, ErrorSummary
-    from fieldcal.htmlreport import verdict
+    from fieldcal.report import verdict
 
     accel = Calibration.load(made["accel"][1]).accel
     quality, cov = accel.quality, accel.quality.coverage
@@ -371,7 +371,7 @@ def test_a_rate_table_gyro_is_judged_by_its_rate_norm_fit(tmp_path):
     from test_gyro_cli import rate_table_log
 
     from fieldcal.calibration import Calibration, ErrorSummary
-    from fieldcal.htmlreport import verdict
+    from fieldcal.report import verdict
 
     log, page = tmp_path / "rt.csv", tmp_path / "rt.html"
     rate_table_log(log, rate_deg_s=20.0, gyro_noise_rad_s=2e-4, seed=1)
@@ -424,6 +424,8 @@ def test_the_accelerometers_verdict_names_what_the_file_knows(made, tmp_path):
         assert f"({count} observations, cond(H)" in box and "the observations it did not see" \
             in box
         assert "poses" not in box and "rows" not in box
+        differs = "is not the calibration file&#x27;s"
+        assert (differs in page.read_text(encoding="utf-8")) == (len(argv) == 2)
 
 
 def test_the_pages_terminal_summary_is_what_calibrate_prints(made, tmp_path, capsys,
@@ -505,3 +507,128 @@ def test_every_id_on_the_page_is_unique_and_every_reference_resolves(made, kind)
     assert len(ids) > 100 and len(ids) == len(set(ids))
     references = set(re.findall(r"""(?:url\(#|href=["']#)([^"')]+)""", page))
     assert references and references <= set(ids)
+
+
+DATA = Path(__file__).parent / "data"
+FERRARIS = ["--columns", "ax=acc_x,ay=acc_y,az=acc_z,gx=gyr_x,gy=gyr_y,gz=gyr_z", "--rate",
+            "102.4", "--accel-units", "m/s^2", "--gyro-units", "deg/s"]
+
+
+def after_header(page: str) -> str:
+    """The page but its header (which names the calibration file and the log shown)."""
+    return page[page.index("</header>"):]
+
+
+def test_report_of_a_calibration_and_its_log_is_calibrates_page(tmp_path):
+    """imucal's session calibrated with --model bias-scale: fieldcal report CAL LOG (without
+    --model: the file says bias-scale) refits as calibrate did, so it shows the same verdicts,
+    the same 13 poses and the same gyro residuals: the same page."""
+    log = DATA / "imucal_ferraris" / "example_ferraris_session.csv"
+    cal, made, shown = tmp_path / "f.cal.json", tmp_path / "made.html", tmp_path / "shown.html"
+    assert run(["calibrate", str(log), *FERRARIS, "--model", "bias-scale", "-o", str(cal),
+                "--report", str(made), "-q"]) == 0
+    assert run(["report", str(cal), str(log), *FERRARIS, "-o", str(shown), "-q"]) == 0
+    page = shown.read_text(encoding="utf-8")
+    assert "13 static poses used" in page and "fitted RMS 0.45, max 0.981" in page
+    assert verdict_box(page, "Accelerometer").startswith("<div class='verdict good'>")
+    # The gyro's model is the file's, not chosen again: only its reason differs.
+    chosen = re.compile(r"(  model     rotation-scale \(6 terms\)), [^\n]*")
+    assert chosen.sub(r"\1", after_header(page)) == chosen.sub(
+        r"\1", after_header(made.read_text(encoding="utf-8")))
+    assert "rotation-scale (6 terms), as asked" in page
+
+
+def test_the_gyro_bars_are_the_files_calibration_on_the_logs_motions(made):
+    """The 'fitted' bars apply the file's M and b (what its table reports) to the motions of
+    the log shown: a file of other parameters gets other bars."""
+    import dataclasses
+
+    from fieldcal import api, figures
+    from fieldcal.calibration import Calibration
+
+    log, cal_path, _ = made["accel_gyro"]
+    done = api.fitted(api.analyse(log))
+    own = Calibration.load(cal_path).gyro
+
+    def bars(result):
+        axes = figures.gyro_residuals(done.gyro, result).axes[0]
+        fitted = [p.get_height() for p in axes.patches][:len(done.gyro.motions)]
+        return np.array(fitted)
+
+    mine = bars(own)
+    assert np.sqrt(np.mean(mine ** 2)) == pytest.approx(own.rotation.fitted.rms, rel=1e-6)
+    tilted = dataclasses.replace(own, correction=own.correction * 1.05)
+    assert np.sqrt(np.mean(bars(tilted) ** 2)) > 2 * own.rotation.fitted.rms
+
+
+def test_one_verdict_on_the_page_in_the_summary_and_in_batchs_table(tmp_path, capsys):
+    """CK-Explorer's tumbled point set, whose calibration barely lowers the norm error (0.395
+    to 0.392 m/s²): usable with care on the page, in calibrate's summary and in batch's
+    verdict column alike, for the same reason."""
+    import csv
+    import html
+
+    log = DATA / "ck_accmag" / "acc_mag_log.csv"
+    page = tmp_path / "ck.html"
+    capsys.readouterr()
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "ck.cal.json"), "--report",
+                str(page)]) == 0
+    printed = [line for line in capsys.readouterr().out.splitlines()
+               if line.startswith("verdict   ")]
+    assert printed[0].startswith("verdict   accel usable with care: The norm error stays "
+                                 "large after calibration (4 % of gravity, RMS)")
+    assert printed[1:] == ["verdict   mag good"]
+    box = verdict_box(page.read_text(encoding="utf-8"), "Accelerometer")
+    assert "<h2>Accelerometer: Usable with care</h2>" in box
+    assert html.escape(printed[0].split(": ", 1)[1], quote=True) in box
+    units = tmp_path / "units"
+    units.mkdir()
+    manifest = tmp_path / "units.csv"
+    manifest.write_text(f"unit,log\nck,{log}\n", encoding="utf-8")
+    assert run(["calibrate", "--manifest", str(manifest), "-o", str(units), "--jobs", "1",
+                "-q"]) == 0
+    with (units / "summary.csv").open(encoding="utf-8") as table:
+        assert [row["verdict"] for row in csv.DictReader(table)] == ["usable with care"]
+
+
+def test_a_point_sets_page_words_its_rows_and_noise_as_the_summary_does(made, tmp_path):
+    """No 'Birge ratio nan' and no held poses on a point set's page: the summary's fitted
+    rows, k-fold blocks and noise from the residuals; the file alone says observations."""
+    log, cal, page = made["points"]
+    text = page.read_text(encoding="utf-8")
+    assert "nan" not in text.replace("nan-", "").lower().split("<svg")[0]
+    assert "<td>after (fitted rows)</td>" in text
+    assert re.search(r"<td>cross-validated, k-fold \(\d+ contiguous blocks\)</td>", text)
+    assert re.search(r"Noise [\d.e-]+ m/s\^2 per axis per sample, from the residuals", text)
+    assert "fitted poses" not in text and "leave one out" not in text
+    alone = tmp_path / "alone.html"
+    assert run(["report", str(cal), "-o", str(alone), "-q"]) == 0
+    text = alone.read_text(encoding="utf-8")
+    assert "Birge" not in text and "scaled to the residuals" in text
+    assert "<td>after (fitted observations)</td>" in text
+
+
+def test_the_parameters_name_the_offset_m_b_and_the_gyros_raw_unit_as_the_summary(
+        made, tmp_path, capsys):
+    """The accel's second bias column is M·b (the offset in the calibrated frame), with its
+    1σ; the gyro's bias is in 'raw deg/s' on the page and in the summary alike."""
+    import html
+
+    from fieldcal.calibration import Calibration
+
+    log, cal_path, page_path = made["accel_gyro"]
+    page = html.unescape(page_path.read_text(encoding="utf-8"))
+    accel = Calibration.load(cal_path).accel
+    offset = accel.model.correction @ accel.model.bias
+    assert "<th>offset M·b (calibrated frame)</th>" in page and "<th>in m/s²</th>" not in page
+    assert f"<td>bias x</td><td>{accel.model.bias[0]:+.5g} ± " in page
+    assert re.search(rf"<td>{re.escape(f'{offset[0]:+.5g}')} ± [\d.e-]+ m/s²</td>", page)
+    gyro = Calibration.load(cal_path).gyro
+    assert f"<td>bias x</td><td>{gyro.offset[0]:+.5g} ± {gyro.bias_sigma[0]:.2g}</td>" \
+           f"<td>raw {gyro.units}</td>" in page
+    assert f"<td>raw {gyro.units} per rad/s</td>" in page
+    capsys.readouterr()
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "g.cal.json")]) == 0
+    summary = capsys.readouterr().out
+    assert re.search(rf"  bias      x .*  \[raw {re.escape(gyro.units)}\]\n", summary)
+    assert f"[raw {gyro.units} per rad/s]" in summary

@@ -1002,15 +1002,20 @@ def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
         done += 1
 
 
-def fit_gyro(run: GyroRun, *, force: bool = False) -> GyroRun:
+def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto") -> GyroRun:
     """Fit the gyro matrix to the motions; refuse motions that cannot determine it unless
     ``force`` (with at least the minimum number of motions).
 
-    The model is the one ``gyro.select`` keeps: the full nine terms unless a motion would
-    decide more than one of them and a reduced model's AICc on the motions is clearly lower.
+    ``model``: 'auto', the one ``gyro.select`` keeps (the full nine terms unless a motion would
+    decide more than one of them and a reduced model's AICc on the motions is clearly lower),
+    or one of ``gyro.GYRO_MODELS`` (``fieldcal report`` refits a file's own model).
     """
     from fieldcal import gyro  # noqa: PLC0415
 
+    if model != "auto" and model not in gyro.GYRO_MODELS:
+        raise InputError(f"Unknown gyro model {model!r}: give auto or one of "
+                         f"{', '.join(gyro.GYRO_MODELS)}.")
+    models = gyro.GYRO_MODELS if model == "auto" else (model,)
     if run.rate_table_rad_s is not None:
         return _fit_rate_table(run, run.rate_table_rad_s, force=force)
     seen = run.observability
@@ -1027,7 +1032,7 @@ def fit_gyro(run: GyroRun, *, force: bool = False) -> GyroRun:
             "The motions between the poses cannot determine the gyro: "
             + "; ".join(r.rstrip(".") for r in seen.reasons) + "." + unused + advice + remedy)
     try:
-        choice = gyro.select(run.motions, run.bias.bias)
+        choice = gyro.select(run.motions, run.bias.bias, models=models)
         fitted, bias = choice.fit, run.bias
         if run.latitude_deg is not None:
             # The vertical Earth rate in each pose, in raw units through the fitted gyro.
