@@ -536,6 +536,7 @@ def test_report_of_a_calibration_and_its_log_is_calibrates_page(tmp_path):
     assert chosen.sub(r"\1", after_header(page)) == chosen.sub(
         r"\1", after_header(made.read_text(encoding="utf-8")))
     assert "rotation-scale (6 terms), as asked" in page
+    assert "Model rotation-scale: calibrated = M (raw − b)" in page  # the page names it
 
 
 def test_the_gyro_bars_are_the_files_calibration_on_the_logs_motions(made):

@@ -238,8 +238,12 @@ def _gyro(result: GyroResult, fitted: Fitted | None, figures: dict[str, Figure],
              for t, v, s in zip(MISALIGNMENT_TERMS, result.misalignment,
                                 result.misalignment_sigma, strict=True)]
     body.append("<h3>Parameters (± 1σ)</h3>" + _table(["", "value ± 1σ", "unit"], rows))
-    body.append("<p class='note'>calibrated = M (raw − b), in rad/s, in the accelerometer's "
-                "frame.</p>")
+    held = {"scale": " The misalignment terms are held at 0 (orthogonal axes, not turned).",
+            "rotation-scale": " The six misalignment terms are three angles (orthogonal axes "
+                              "turned against the accelerometer's): C_ij = −C_ji, their 1σ "
+                              "correlated."}.get(result.kind, "")
+    body.append(f"<p class='note'>Model {_e(result.kind)}: calibrated = M (raw − b), in rad/s, "
+                f"in the accelerometer's frame.{_e(held)} The 1σ assume this model.</p>")
     return _section("Gyroscope", "\n".join(body))
 
 
@@ -249,7 +253,7 @@ def _rate_table(table: RateTableQuality) -> str:
     rows = [["relative norm spread (RMS over the reference)", _percent(table.spread),
              _percent(table.spread_cross_validated)],
             ["angle between the calibrated rate and 'up' [°]",
-             f"RMS {table.frame_error_deg.rms:.3g}", f"max {table.frame_error_deg.max_abs:.3g}"],
+             f"RMS {table.frame_error_deg.rms:.3g}, max {table.frame_error_deg.max_abs:.3g}", ""],
             ["noise-to-rate (median attitude 1σ over the reference)",
              f"{table.noise_to_rate:.2g}", ""],
             ["predicted scale 1σ x y z (from the attitudes' noise)",

@@ -20,6 +20,7 @@ from fieldcal.calibration import (
     RateTableQuality,
 )
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
+from fieldcal.gyro import MODEL_TERMS
 from fieldcal.model import ANGLES, BIAS, SCALE, AccelModel, ModelKind
 from fieldcal.pipeline import AccelRun, GyroRun, MagRun, PointRun
 from fieldcal.static import Detection
@@ -81,6 +82,8 @@ def inspect_lines(run: AccelRun | PointRun, predicted: np.ndarray | None, *,
 
 
 def _span(t0: float, t1: float, timed: bool) -> str:
+    if t0 == t1:  # one sample
+        return f"at {t0:.2f} s" if timed else f"sample {t0:.0f}"
     return f"{t0:9.2f}-{t1:9.2f} s" if timed else f"samples {t0:7.0f}-{t1:7.0f}"
 
 
@@ -295,9 +298,12 @@ def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
                       zip("xyz", fit.scale, fit.scale_sigma, strict=True))
     lines.append(f"  scale     {scale}  [{raw} per rad/s]")
     worst = int(np.argmax(np.abs(fit.misalignment)))
-    lines.append(f"  misalign  largest {MISALIGNMENT_TERMS[worst]} "
-                 f"{math.degrees(fit.misalignment[worst]):+.4f}° ± "
-                 f"{math.degrees(fit.misalignment_sigma[worst]):.2g}° (all six in the file)")
+    if getattr(fit, "model", "full") == "scale":
+        lines.append("  misalign  held at 0 (the scale model: orthogonal axes, not turned)")
+    else:
+        lines.append(f"  misalign  largest {MISALIGNMENT_TERMS[worst]} "
+                     f"{math.degrees(fit.misalignment[worst]):+.4f}° ± "
+                     f"{math.degrees(fit.misalignment_sigma[worst]):.2g}° (all six in the file)")
     if run.table is not None:
         norm_fit = run.table.norm_fit
         lines.append(f"  rate norm error [rad/s]: fitted {_errors(norm_fit.residual_rad_s)}; "
@@ -468,7 +474,8 @@ def _gyro_verdict(result: GyroResult) -> Verdict:
                else f"{rotation.motions} motions")
     advice = ([f"{rotation.skipped} motions were not used (over gaps in the time stamps or "
                "at the range limit)"] if rotation.skipped else [])
-    expected = _expected_ratio(rotation.motions, 9)
+    # Two equations a motion (the tilt of 'up'), the terms of the model the motions chose.
+    expected = _expected_ratio(2 * rotation.motions, MODEL_TERMS.get(result.kind, 9))
     if fitted and held and held.rms > OVERFIT_MARGIN * expected * fitted.rms:
         advice.append("add motions about every axis: each one left out is predicted poorly")
         return Verdict("gyro", "caution", f"Motions left out fit much worse: {figures}.",
