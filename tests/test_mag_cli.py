@@ -235,3 +235,12 @@ def test_a_flight_log_of_six_samples_is_refused_for_its_samples_not_its_rate(tmp
     line = one_error_line(err)
     assert status == 3 and "Hz" not in line
     assert line.startswith("error: A magnetometer fit needs at least 12 samples, got ")
+
+
+def test_a_log_read_twice_warns_once(tmp_path, capsys):
+    log = tmp_path / "bursty.csv"  # inspect reads it for the poses, then for the magnetometer
+    assert run(["simulate", "--mag", "--bursty", "4", "-o", str(log),
+                "--truth", str(tmp_path / "b.json")]) == 0
+    capsys.readouterr()
+    assert run(["inspect", str(log)]) == 0
+    assert capsys.readouterr().err.count("time stamps come in bursts") == 1

@@ -895,7 +895,7 @@ def run(argv: list[str] | None = None) -> int:
 def _run(argv: list[str] | None) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("always", FieldcalWarning)
-        warnings.showwarning = _show_warning
+        warnings.showwarning = _warning_printer()
         try:
             # Without standalone mode click returns an Exit's status (batch calibrate's).
             status = cli.main(args=argv, prog_name="fieldcal", standalone_mode=False)
@@ -931,9 +931,18 @@ def _run(argv: list[str] | None) -> int:
     return EXIT_OK
 
 
-def _show_warning(message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
-    text = message.render(CLI_OPTIONS) if isinstance(message, FieldcalWarning) else message
-    click.echo(f"warning: {text}", err=True)
+def _warning_printer() -> Callable[..., None]:
+    """One ``warning:`` line per warning of a run; a log read twice (inspect's magnetometer,
+    a report's refit) says the same thing once."""
+    shown: set[str] = set()
+
+    def show(message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
+        text = message.render(CLI_OPTIONS) if isinstance(message, FieldcalWarning) else message
+        if str(text) not in shown:
+            shown.add(str(text))
+            click.echo(f"warning: {text}", err=True)
+
+    return show
 
 
 def main() -> None:
