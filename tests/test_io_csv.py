@@ -8,7 +8,6 @@ from fieldcal.io import csv
 from fieldcal.io.csv import open_log, read
 
 
-
 @pytest.fixture(autouse=True, params=["numpy", "pyarrow"])
 def parser(request, monkeypatch):
     """Every test reads through numpy's path and through pyarrow's (used for large files)."""
