@@ -104,14 +104,22 @@ def broken_links(root: Path, documents: list[str], tracked: set[str]) -> list[st
     return problems
 
 
+#: What a tree outside git holds that is not the project's (an unpacked sdist, a copy).
+_NOT_OURS = {".git", ".venv", "__pycache__", ".hypothesis", ".pytest_cache", "build", "dist"}
+
+
 def _repository_files() -> set[str]:
-    """Tracked files, and new ones git does not ignore (about to be committed), that exist."""
+    """Tracked files, and new ones git does not ignore (about to be committed), that exist;
+    outside a git checkout, the tree's files but its environments and caches."""
     try:
         listing = subprocess.run(["git", "ls-files", "-z", "--cached", "--others",
                                   "--exclude-standard"], cwd=ROOT, capture_output=True,
                                  check=True).stdout
     except (OSError, subprocess.CalledProcessError):
-        pytest.skip("not a git checkout: the repository's files are unknown")
+        return {path.relative_to(ROOT).as_posix() for path in ROOT.rglob("*")
+                if path.is_file() and not any(
+                    part in _NOT_OURS or part.endswith(".egg-info")
+                    for part in path.relative_to(ROOT).parts)}
     return {name for name in listing.decode("utf-8").split("\0")
             if name and (ROOT / name).is_file()}
 
