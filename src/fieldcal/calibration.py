@@ -107,6 +107,24 @@ def _corrected(raw: np.ndarray, matrix: np.ndarray, offset: np.ndarray) -> np.nd
     return (values - offset) @ matrix.T
 
 
+class _Correction:
+    """What the gyro's and the magnetometer's results share: calibrated = M (raw − offset),
+    M stored as ``correction`` (rad/s for the gyro, the field's unit for the magnetometer)."""
+
+    correction: np.ndarray
+    offset: np.ndarray
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """M, shape (3, 3): calibrated = M (raw − offset)."""
+        return self.correction
+
+    def apply(self, raw: np.ndarray) -> np.ndarray:
+        """Calibrated readings (platform frame when aligned) of raw readings of shape (3,) or
+        (..., 3)."""
+        return _corrected(raw, self.correction, self.offset)
+
+
 def _finite_or_none(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
@@ -363,7 +381,7 @@ MISALIGNMENT_TERMS = ("xy", "xz", "yx", "yz", "zx", "zy")
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
-class GyroResult:
+class GyroResult(_Correction):
     """A gyroscope calibration (the file's ``sensors.gyro``): ω = M (raw − b) in rad/s, in
     the accelerometer's platform frame.
 
@@ -403,17 +421,9 @@ class GyroResult:
     rotation: RotationQuality
     rate_table: RateTableQuality | None = None
     #: The terms fitted (gyro.GYRO_MODELS): full, rotation-scale (orthogonal axes turned
-    #: against the accelerometer's) or scale; those not fitted have 1σ 0.
+    #: against the accelerometer's: the misalignment terms paired, C_ij = −C_ji) or scale
+    #: (misalignment held at 0, 1σ 0).
     kind: str = "full"
-
-    @property
-    def matrix(self) -> np.ndarray:
-        """M, shape (3, 3): calibrated = M (raw − offset), rad/s."""
-        return self.correction
-
-    def apply(self, raw: np.ndarray) -> np.ndarray:
-        """Calibrated rates, rad/s, platform frame, for raw readings of shape (3,) or (..., 3)."""
-        return _corrected(raw, self.correction, self.offset)
 
     def to_dict(self) -> dict[str, Any]:
         """The ``sensors.gyro`` object of the calibration file."""
@@ -527,7 +537,7 @@ class MagQuality(NamedTuple):
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
-class MagResult:
+class MagResult(_Correction):
     """A magnetometer calibration (the file's ``sensors.mag``): m = M (raw − b).
 
     Attributes
@@ -569,15 +579,6 @@ class MagResult:
     correction_sigma: np.ndarray
     quality: MagQuality
     intervals_unit: str = "s"
-
-    @property
-    def matrix(self) -> np.ndarray:
-        """M, shape (3, 3): calibrated = M (raw − offset)."""
-        return self.correction
-
-    def apply(self, raw: np.ndarray) -> np.ndarray:
-        """Calibrated field, ``calibrated_units``, for raw readings of shape (3,) or (..., 3)."""
-        return _corrected(raw, self.correction, self.offset)
 
     def to_dict(self) -> dict[str, Any]:
         """The ``sensors.mag`` object of the calibration file."""
