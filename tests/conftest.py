@@ -1,6 +1,10 @@
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from fieldcal.cli import run
 from fieldcal.model import AccelModel
 from fieldcal.recording import Recording
 
@@ -44,3 +48,13 @@ def whole(recording: Recording, rows: int = 50_000) -> tuple[np.ndarray, dict[st
     chunks = list(recording.chunks(rows))
     return (np.concatenate([c.t for c in chunks]),
             {name: np.concatenate([c.triads[name] for c in chunks]) for name in recording.triads})
+
+
+def calibrate_log(log: Path, capsys, *options: str) -> tuple[int, str, str, dict | None]:
+    """``fieldcal calibrate LOG -o LOG.cal.json OPTIONS``: status, stdout, stderr, the file."""
+    out = log.with_suffix(".cal.json")
+    capsys.readouterr()
+    status = run(["calibrate", str(log), "-o", str(out), *options])
+    captured = capsys.readouterr()
+    doc = json.loads(out.read_text(encoding="utf-8")) if status == 0 else None
+    return status, captured.out, captured.err, doc

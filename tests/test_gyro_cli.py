@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import calibrate_log as calibrate
 
 from fieldcal.calibration import Calibration
 from fieldcal.cli import run
@@ -17,15 +18,6 @@ def simulated(folder: Path, name: str, *options: str) -> tuple[Path, dict]:
     log, truth = folder / f"{name}.csv", folder / f"{name}.truth.json"
     assert run(["simulate", "-o", str(log), "--truth", str(truth), *options]) == 0
     return log, json.loads(truth.read_text(encoding="utf-8"))
-
-
-def calibrate(log: Path, capsys, *options: str) -> tuple[int, str, str, dict | None]:
-    out = log.with_suffix(".cal.json")
-    capsys.readouterr()
-    status = run(["calibrate", str(log), "-o", str(out), *options])
-    captured = capsys.readouterr()
-    doc = json.loads(out.read_text(encoding="utf-8")) if status == 0 else None
-    return status, captured.out, captured.err, doc
 
 
 def test_an_accel_and_gyro_log_calibrates_both(tmp_path, capsys):

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import calibrate_log as calibrate
 
 from fieldcal.cli import run
 
@@ -16,15 +17,6 @@ def simulated(tmp_path: Path, name: str, *options: str) -> tuple[Path, dict]:
     assert run(["simulate", "-o", str(log), "--truth", str(truth), "--mag", "--no-gyro",
                 "--mag-soft-iron", "1.5,1,0.7", *options]) == 0
     return log, json.loads(truth.read_text(encoding="utf-8"))["mag"]
-
-
-def calibrate(log: Path, capsys, *options: str) -> tuple[int, str, str, dict | None]:
-    out = log.with_suffix(".cal.json")
-    capsys.readouterr()
-    status = run(["calibrate", str(log), "-o", str(out), *options])
-    captured = capsys.readouterr()
-    doc = json.loads(out.read_text(encoding="utf-8")) if status == 0 else None
-    return status, captured.out, captured.err, doc
 
 
 def one_error_line(err: str) -> str:
