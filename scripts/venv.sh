@@ -3,9 +3,17 @@
 # "externally managed" (PEP 668): pip refuses to install into it, so everything goes in .venv.
 #
 # Usage: install_fieldcal SPEC    where SPEC is "." or ".[test]"; run from the repository root.
+#
+# The packages are the tested set, constraints.txt: the versions the test suite last passed with.
+# With FIELDCAL_LATEST=1 (scripts/test --latest) they are the newest releases instead, in a
+# virtual environment of their own, .venv-latest, so that the tested one is left as it is.
 
 python_cmd=${PYTHON:-python3}
-venv_dir=.venv
+if [ "${FIELDCAL_LATEST:-0}" = 1 ]; then
+    venv_dir=.venv-latest
+else
+    venv_dir=.venv
+fi
 
 fail() {
     echo "error: $*" >&2
@@ -56,22 +64,57 @@ ensure_venv() {
     fail "$python_cmd cannot create a virtual environment (no ensurepip): install python3-venv ($package), e.g. 'sudo apt-get install python3-venv', then run this script again."
 }
 
-# pip is skipped when this same install was already done for the current pyproject.toml.
-# The stamp of ".[test]" covers "." too.
+# pip is skipped when this same install was already done for the current pyproject.toml and
+# constraints.txt. The stamp of ".[test]" covers "." too. The newest releases are asked for on
+# every run: that they may have changed is the point of --latest.
+install_stamp() {
+    cat pyproject.toml constraints.txt | cksum
+}
+
 stamp_current() {
-    [ -f "$venv_dir/.fieldcal-installed-$1" ] &&
-        [ "$(cat "$venv_dir/.fieldcal-installed-$1")" = "$(cksum <pyproject.toml)" ]
+    [ "${FIELDCAL_LATEST:-0}" != 1 ] && [ -f "$venv_dir/.fieldcal-installed-$1" ] &&
+        [ "$(cat "$venv_dir/.fieldcal-installed-$1")" = "$(install_stamp)" ]
+}
+
+# pip's output, one line per package it collects and its last words, so that a first install
+# (about two minutes) shows that it is moving; its errors in full.
+pip_progress() {
+    local line
+    while IFS= read -r line; do
+        case $line in
+            Collecting*|Installing*|Successfully*|ERROR*|error*) echo "  $line" >&2 ;;
+        esac
+    done
 }
 
 install_fieldcal() {
-    local spec=$1 name
+    local spec=$1 name pins
     name=${spec#.}
     name=${name//[^a-z]/}
     name=${name:-base}
     ensure_venv
     if ! stamp_current "$name" && ! { [ "$name" = base ] && stamp_current test; }; then
-        "$venv_dir/bin/python" -m pip install --quiet --disable-pip-version-check -e "$spec"
-        cksum <pyproject.toml >"$venv_dir/.fieldcal-installed-$name"
+        if [ "${FIELDCAL_LATEST:-0}" = 1 ]; then
+            echo "installing fieldcal $spec with the newest releases of its dependencies into $venv_dir" >&2
+            pins=(--upgrade --upgrade-strategy eager)
+        else
+            echo "installing fieldcal $spec with the tested versions (constraints.txt) into $venv_dir" >&2
+            pins=(-c constraints.txt)
+        fi
+        local log status
+        log=$(mktemp)
+        set +e
+        "$venv_dir/bin/python" -m pip install --disable-pip-version-check --progress-bar off \
+            "${pins[@]}" -e "$spec" 2>&1 | tee "$log" | pip_progress
+        status=${PIPESTATUS[0]}
+        set -e
+        if [ "$status" != 0 ]; then
+            tail -n 20 "$log" >&2
+            rm -f "$log"
+            fail "pip could not install fieldcal $spec (exit $status): see its output above."
+        fi
+        rm -f "$log"
+        install_stamp >"$venv_dir/.fieldcal-installed-$name"
     fi
     # Some tests run the `fieldcal` console script by name.
     PATH="$PWD/$venv_dir/bin:$PATH"
