@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fieldcal import ellipsoid, stats
+from fieldcal import ellipsoid, rank, stats
 from fieldcal.errors import FieldcalWarning, FitError, InsufficientDataError
 from fieldcal.model import AccelModel, ModelKind, corrections
 
@@ -181,12 +181,13 @@ def refine(start: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity:
         while iterations < max_iterations:
             iterations += 1
             normal = jw.T @ jw
-            try:
-                step = -np.linalg.solve(normal + damping * np.diag(np.diag(normal)), jw.T @ rw)
-                standard_error = np.sqrt(np.diag(np.linalg.inv(normal)))
-            except np.linalg.LinAlgError as err:
+            inverse = rank.inverse_information(normal)
+            if inverse is None:
                 raise FitError("The poses cannot determine the model (singular normal "
-                               "matrix).") from err
+                               "matrix).")
+            # Full rank: the damped matrix is positive definite, so solve cannot fail.
+            step = -np.linalg.solve(normal + damping * np.diag(np.diag(normal)), jw.T @ rw)
+            standard_error = np.sqrt(np.diag(inverse))
             # Converged when the step is a negligible fraction of each parameter's standard
             # error: closer than that, rounding decides whether the cost still falls.
             if np.all(np.abs(step) <= 1e-4 * standard_error):
@@ -260,10 +261,10 @@ def fit(means: np.ndarray, noise_var: np.ndarray, gravity: float, *,
     model, fisher, cost = refine(start, means, noise_var, gravity, kind)
     free = kind.free
     covariance = np.zeros((9, 9))
-    try:
-        covariance[np.ix_(free, free)] = np.linalg.inv(fisher[np.ix_(free, free)])
-    except np.linalg.LinAlgError as err:
-        raise InsufficientDataError("The poses cannot determine every parameter.") from err
+    inverse = rank.inverse_information(fisher[np.ix_(free, free)])
+    if inverse is None:
+        raise InsufficientDataError("The poses cannot determine every parameter.")
+    covariance[np.ix_(free, free)] = inverse
     dof = len(means) - kind.n_parameters
     birge = math.sqrt(cost / dof) if dof > 0 else float("nan")
     inflated = dof > 0 and cost > dof * stats.chi2_ratio_quantile(dof, 0.01)
@@ -286,6 +287,8 @@ def cramer_rao(model: AccelModel, accel_m_s2: np.ndarray, noise_var: np.ndarray,
 
     The pose directions are nuisance parameters, eliminated as in docs/method.md; ``noise_var``
     (N, 3) is the variance of each pose mean, raw units². Fixed parameters get zero rows.
+    Poses whose information fails the rank test (:func:`fieldcal.rank.inverse_information`)
+    bound the free parameters by inf: some combination of them is not observed at all.
     """
     noise_var = np.asarray(noise_var, dtype=float)
     if noise_var.ndim == 1:
@@ -295,7 +298,12 @@ def cramer_rao(model: AccelModel, accel_m_s2: np.ndarray, noise_var: np.ndarray,
     free = kind.free
     jw = jac[:, free] / np.sqrt(var)[:, None]
     bound = np.zeros((9, 9))
-    bound[np.ix_(free, free)] = np.linalg.inv(jw.T @ jw)
+    inverse = rank.inverse_information(jw.T @ jw)
+    if inverse is None:
+        index = np.flatnonzero(free)
+        bound[index, index] = np.inf
+    else:
+        bound[np.ix_(free, free)] = inverse
     return bound
 
 
@@ -330,7 +338,8 @@ def leave_one_out(model: AccelModel, means: np.ndarray, noise_var: np.ndarray, g
         # A fold whose poses cannot determine the model (a face held once) gets NaN. Judged on
         # the correlation form D^-1/2 N D^-1/2, so the units of the parameters do not matter.
         scale = np.sqrt(np.abs(np.diagonal(normal, axis1=1, axis2=2))) + 1e-300
-        observable &= np.linalg.cond(normal / scale[:, :, None] / scale[:, None, :]) < 1e12
+        observable &= (np.linalg.cond(normal / scale[:, :, None] / scale[:, None, :])
+                       < rank.MAX_INFORMATION_CONDITION)
         normal[~observable] = np.eye(len(gradient[0]))
         steps = -np.linalg.solve(normal, gradient[..., None])[..., 0]
         steps[~observable] = 0.0

@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from fieldcal import __version__, stats
+from fieldcal import __version__, rank, stats
 from fieldcal.errors import FitError, FormatError, InputError
 from fieldcal.model import ANGLES, BIAS, PARAMETER_NAMES, SCALE, AccelModel, ModelKind
 
@@ -451,10 +451,10 @@ class GyroResult(_Correction):
         offset = np.array(data["correction"]["offset"], dtype=float)
         model = data.get("model", {})
         uncertainty = data.get("uncertainty", {})
-        try:
-            distortion = np.linalg.inv(correction)
-        except np.linalg.LinAlgError as err:
-            raise FormatError("the gyro correction matrix is singular.") from err
+        # A rank test, not whether inv raises: a singular matrix may invert to finite garbage.
+        if not rank.full_column_rank(correction):
+            raise FormatError("the gyro correction matrix is singular.")
+        distortion = np.linalg.inv(correction)
         scale = np.diag(distortion).copy()
 
         def terms(values: Mapping[str, float] | None, default: np.ndarray) -> np.ndarray:

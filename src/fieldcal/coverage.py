@@ -178,6 +178,8 @@ def estimate_centre(means: np.ndarray) -> Centre:
             break
         try:
             fitted = closed_form(u, 1.0)
+        # Observability was decided above by cond(H); FitError is "not an ellipsoid", and
+        # LinAlgError only a last resort for an eigen-solver that does not converge.
         except (FitError, np.linalg.LinAlgError, ValueError):
             break
         centre = Centre(point=mid + spread * fitted.bias, correction=fitted.correction / spread,

@@ -11,6 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from fieldcal import rank
 from fieldcal.errors import FitError
 
 #: Smallest number of points for the 10-coefficient quadric with redundancy.
@@ -39,11 +40,20 @@ class Quadric(NamedTuple):
         return self.a / k
 
     def is_ellipsoid(self) -> bool:
-        """True when the normalised shape matrix is positive definite."""
-        try:
-            shape = self.shape
-        except np.linalg.LinAlgError:
+        """True when the normalised shape matrix is positive definite.
+
+        A must be definite first, by a rank test (no eigenvalue within rounding of zero):
+        a singular A is a cylinder or a paraboloid, whose centre and shape do not exist.
+        """
+        a = np.asarray(self.a, dtype=float)
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(self.p))
+                and np.isfinite(self.h)):
             return False
+        eig = np.linalg.eigvalsh(a)
+        limit = 3 * np.finfo(float).eps * float(np.max(np.abs(eig)))
+        if not (np.all(eig > limit) or np.all(eig < -limit)):
+            return False
+        shape = self.shape
         return bool(np.all(np.isfinite(shape)) and np.all(np.linalg.eigvalsh(shape) > 0))
 
 
@@ -59,11 +69,13 @@ def _constraint(k: float) -> np.ndarray:
 
 def _best_v1(m_red: np.ndarray, c1: np.ndarray) -> np.ndarray:
     """Minimise v₁ᵀ M_red v₁ subject to v₁ᵀ C₁ v₁ = 1: the unique positive-μ eigenvector."""
-    try:
+    mu = None
+    # Cholesky only for an M_red that is positive definite by the rank test (its smallest
+    # eigenvalue above rounding of its largest), not for whichever one LAPACK happens to take.
+    eig = np.linalg.eigvalsh(m_red)
+    if eig[0] > len(eig) * np.finfo(float).eps * eig[-1]:
         lower_inv = np.linalg.inv(np.linalg.cholesky(m_red))
         mu, w = np.linalg.eigh(lower_inv @ c1 @ lower_inv.T)
-    except np.linalg.LinAlgError:
-        mu = None
     if mu is not None and mu[-1] > 0:
         v1 = lower_inv.T @ w[:, -1]
     else:
@@ -82,6 +94,9 @@ def _fit_normalised(points: np.ndarray, k: float) -> Quadric:
     x, y, z = points.T
     d1 = np.column_stack([x * x, y * y, z * z, 2 * y * z, 2 * x * z, 2 * x * y])
     d2 = np.column_stack([2 * x, 2 * y, 2 * z, np.ones_like(x)])
+    # Points on a plane or a line leave [x, y, z, 1] rank-deficient: no quadric is determined.
+    if not rank.full_column_rank(d2):
+        raise FitError("The points lie on a plane or a line: no ellipsoid goes through them.")
     q, r = np.linalg.qr(d2)
     # M_red = S11 − S12 S22⁻¹ S21 without inverting S22: project D1 off the span of D2.
     z_res = d1 - q @ (q.T @ d1)
@@ -168,10 +183,10 @@ def structured_factor(shape: np.ndarray) -> np.ndarray:
     Cholesky) and E = P·R·P (docs/method.md, step 2). Unique once the diagonal is positive.
     """
     swap = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    try:
-        upper = np.linalg.cholesky(swap @ shape @ swap).T
-    except np.linalg.LinAlgError as err:
-        raise FitError("The fitted shape matrix is not positive definite.") from err
+    eig = np.linalg.eigvalsh(shape)
+    if not eig[0] > 3 * np.finfo(float).eps * abs(eig[-1]):
+        raise FitError("The fitted shape matrix is not positive definite.")
+    upper = np.linalg.cholesky(swap @ shape @ swap).T
     return swap @ upper @ swap
 
 

@@ -562,6 +562,14 @@ def _normalised_condition(a: np.ndarray) -> float:
     return math.inf if singular[-1] == 0 else float(singular[0] / singular[-1])
 
 
+def _determining(jac: np.ndarray) -> np.ndarray:
+    """``jac`` when its condition number says the motions determine the gyro matrix."""
+    if _normalised_condition(jac) > _MAX_CONDITION:
+        raise InsufficientDataError("The motions do not determine the gyro matrix; check "
+                                    "fieldcal.gyro.assess for what to add.")
+    return jac
+
+
 def first_estimate(motions: Sequence[Motion], bias_raw: np.ndarray) -> np.ndarray:
     """A linear least-squares ``M`` with no initial guess (module docstring, step 2).
 
@@ -803,7 +811,7 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
                                     f"the {model} model; fit the full model.")
     batch = _batch(motions, bias_raw)
     res = _residual_vector(batch, m)
-    jac = _jacobian(batch, m, res, model)
+    jac = _determining(_jacobian(batch, m, res, model))
     cost = float(res @ res)
     # Where the Jacobian was taken: it is re-taken only when a step fails or the fit seems
     # done (each costs n integrations; one taken within the finite-difference step of the
@@ -815,11 +823,8 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
     while iterations < max_iterations:
         iterations += 1
         normal = jac.T @ jac
-        try:
-            step = np.linalg.solve(normal + damping * np.diag(np.diag(normal)), -(jac.T @ res))
-        except np.linalg.LinAlgError:
-            raise InsufficientDataError("The motions do not determine the gyro matrix; "
-                                        "check fieldcal.gyro.assess for what to add.") from None
+        # jac passed the rank test (_determining), so the damped matrix is positive definite.
+        step = np.linalg.solve(normal + damping * np.diag(np.diag(normal)), -(jac.T @ res))
         size = float(np.max(np.abs(step)))
         if size < _STEP_TOLERANCE and _near(m, taken_at):
             converged = True
@@ -831,9 +836,9 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
             m, res, cost = candidate, new_res, new_cost
             damping = max(damping / 10.0, 1e-9)
             if size < _REFRESH_BELOW and not _near(m, taken_at):
-                jac, taken_at = _jacobian(batch, m, res, model), m
+                jac, taken_at = _determining(_jacobian(batch, m, res, model)), m
         elif not _near(m, taken_at):
-            jac, taken_at = _jacobian(batch, m, res, model), m
+            jac, taken_at = _determining(_jacobian(batch, m, res, model)), m
         else:
             damping *= 10.0
             if damping > 1e12:
@@ -841,10 +846,8 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
     if not _near(m, taken_at):
         jac = _jacobian(batch, m, res, model)
 
+    jac = _determining(jac)
     normal = jac.T @ jac
-    if _normalised_condition(jac) > _MAX_CONDITION:
-        raise InsufficientDataError("The motions do not determine the gyro matrix; check "
-                                    "fieldcal.gyro.assess for what to add.")
     inverse = np.linalg.inv(normal)
     dof = 2 * k - n
     sigma2 = cost / dof
@@ -1184,11 +1187,9 @@ def predict_rate_norm(noise_var: np.ndarray, directions: np.ndarray, rate_rad_s:
     pose_sigma = np.sqrt(var.mean(axis=1)) / k
     ratio = float(median(pose_sigma)) / rate
     nominal = AccelModel(bias=np.zeros(3), scale=np.full(3, k), alpha=0.0, beta=0.0, gamma=0.0)
-    try:
-        bound = cramer_rao(nominal, rate * means / norms[:, None], var, rate, kind)
-        sigma = np.sqrt(np.clip(np.diag(bound), 0.0, None))
-    except np.linalg.LinAlgError:
-        sigma = np.full(9, math.inf)
+    # Poses that fail the rank test get an infinite bound (fieldcal.accel.cramer_rao).
+    bound = cramer_rao(nominal, rate * means / norms[:, None], var, rate, kind)
+    sigma = np.sqrt(np.clip(np.diag(bound), 0.0, None))
     scale_sigma = sigma[3:6] / k
     worst = float(np.max(scale_sigma))
     ok = bool(worst <= limit)

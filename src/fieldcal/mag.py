@@ -18,7 +18,7 @@ from dataclasses import field as dataclass_field
 import numpy as np
 
 from fieldcal import coverage as pose_coverage
-from fieldcal import ellipsoid
+from fieldcal import ellipsoid, rank
 from fieldcal.errors import FitError, InputError, InsufficientDataError
 
 #: Fewest samples for a fit: the ellipsoid's 9 parameters with 3 spare (METHODS §6).
@@ -173,10 +173,10 @@ def _residuals(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
 
 def _gauss_newton_step(jac: np.ndarray, res: np.ndarray) -> np.ndarray:
     """argmin ‖J·δ + r‖ by the normal equations, columns scaled (raw and field units mix)."""
-    scale = np.linalg.norm(jac, axis=0)
-    scale[scale == 0] = 1.0
-    j = jac / scale
-    return np.linalg.solve(j.T @ j, -(j.T @ res)) / scale
+    inverse = rank.inverse_information(jac.T @ jac)
+    if inverse is None:
+        raise FitError("the samples cannot determine every parameter (singular normal matrix)")
+    return np.asarray(-(inverse @ (jac.T @ res)))
 
 
 def _refine(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
@@ -206,12 +206,14 @@ def _covariance(jac: np.ndarray, sensitivity: np.ndarray, sigma: float, method: 
     σ⁻² Σ JᵢᵀJᵢ/sᵢ². The norm-residual least squares weighs samples by 1 instead of 1/sᵢ², so its
     covariance is the sandwich (JᵀJ)⁻¹ Jᵀ diag(σ² sᵢ²) J (JᵀJ)⁻¹.
     """
+    weighted = jac / sensitivity[:, None] if method == "adjusted-least-squares" else jac
+    inverse = rank.inverse_information(weighted.T @ weighted)
+    if inverse is None:
+        raise InsufficientDataError("The samples cannot observe all nine parameters.")
     if method == "adjusted-least-squares":
-        weighted = jac / sensitivity[:, None]
-        return sigma**2 * np.linalg.inv(weighted.T @ weighted)
-    bread = np.linalg.inv(jac.T @ jac)
+        return sigma**2 * inverse
     meat = (jac * (sigma * sensitivity)[:, None] ** 2).T @ jac
-    return bread @ meat @ bread
+    return np.asarray(inverse @ meat @ inverse)
 
 
 def _fit_lg(samples: np.ndarray, field: float, refine: bool = True
@@ -371,7 +373,7 @@ def _cross_validated(samples: np.ndarray, field: float, method: str, noise: floa
         train = np.r_[samples[:lo], samples[hi:]]
         try:
             b, m, _ = _fit_method(train, field, method, noise)
-        except (FitError, np.linalg.LinAlgError):
+        except FitError:  # the rank tests of the fits: this fold cannot be fitted
             return None
         held.append((samples[lo:hi] - b) @ m.T)
     return _norm_spread(np.concatenate(held))
@@ -499,10 +501,7 @@ def _fit(samples: np.ndarray, field: float, noise: float | None, robust: bool, f
             f"(cond(H) = {condition:.3g} > {REFUSE_CONDITION:g}): turn the device through all "
             "orientations, including upside down.")
     _, jac, sensitivity = _residuals(used, b, m, field)
-    try:
-        covariance = _covariance(jac, sensitivity, sigma, method)
-    except np.linalg.LinAlgError as err:
-        raise InsufficientDataError("The samples cannot observe all nine parameters.") from err
+    covariance = _covariance(jac, sensitivity, sigma, method)
     std = np.sqrt(np.diag(covariance))
     matrix_sigma = np.einsum("k,kij->ij", std[3:], _SYM)
     cv = _cross_validated(used, field, method, sigma, folds)
@@ -704,6 +703,8 @@ def align(gravity: np.ndarray, field: np.ndarray, matrix: np.ndarray | None = No
         rm = mv @ rot.T
         res = np.einsum("ni,ni->n", g, rm) - mu
         jac = np.column_stack([np.cross(rm, g), -np.ones(len(g))])
+        if not rank.is_observable(jac.T @ jac):
+            break  # the pairs cannot fix the rotation: refused below, by the same information
         step = _gauss_newton_step(jac, res)
         rot = _exp(step[:3]) @ rot
         mu += step[3]

@@ -477,6 +477,8 @@ def predicted_sigma(run: AccelRun) -> np.ndarray | None:
     scales from their median distance to it, orthogonal axes) for the pose directions about
     that centre (``run.coverage.centre``) and the measured noise.
     """
+    if not math.isfinite(run.coverage.condition_number):
+        return None  # the rank test of the pose directions: some parameter is not observed
     means = np.array([p.mean for p in run.poses])
     centre = run.coverage.centre
     radius = float(stats.median(centre.distances(means)))
@@ -485,11 +487,9 @@ def predicted_sigma(run: AccelRun) -> np.ndarray | None:
     nominal = AccelModel(bias=centre.point, scale=np.full(3, radius / run.gravity),
                          alpha=0.0, beta=0.0, gamma=0.0)
     kind = run.kind
-    try:
-        bound = accel.cramer_rao(nominal, run.gravity * centre.directions(means),
-                                 _pose_noise(run, run.poses), run.gravity, kind)
-    except np.linalg.LinAlgError:
-        return None
+    # An information matrix that fails the rank test gives an infinite bound (accel.cramer_rao).
+    bound = accel.cramer_rao(nominal, run.gravity * centre.directions(means),
+                             _pose_noise(run, run.poses), run.gravity, kind)
     diagonal = np.diag(bound)
     if not np.all(np.isfinite(diagonal)) or np.any(diagonal[kind.free] <= 0):
         return None

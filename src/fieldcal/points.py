@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldcal import accel, ellipsoid, stats
+from fieldcal import accel, ellipsoid, rank, stats
 from fieldcal.errors import FitError, InputError, InsufficientDataError
 from fieldcal.model import AccelModel, ModelKind
 
@@ -349,11 +349,11 @@ def calibrate_points(samples: np.ndarray, reference_norm: float, *,
     noise_var = cost / (int(kept.sum()) - kind.n_parameters)
     free = kind.free
     covariance = np.zeros((9, 9))
-    try:
-        covariance[np.ix_(free, free)] = np.linalg.inv(fisher[np.ix_(free, free)]) * noise_var
-    except np.linalg.LinAlgError as err:
+    inverse = rank.inverse_information(fisher[np.ix_(free, free)])
+    if inverse is None:
         raise InsufficientDataError("The rows cannot determine every parameter: turn the device "
-                                    "through more orientations.") from err
+                                    "through more orientations.")
+    covariance[np.ix_(free, free)] = inverse * noise_var
     cross, fold_rms, used_folds = _k_fold(model, x, kept, reference_norm, kind, folds)
     return PointCalibration(
         model=model, covariance=covariance, kind=kind, reference_norm=float(reference_norm),
@@ -368,13 +368,13 @@ _PLANAR = ("The rows do not determine an ellipsoid (they lie on a plane or a lin
 
 
 def _closed_form(rows: np.ndarray, reference_norm: float, kind: ModelKind) -> AccelModel:
-    try:
-        if kind is ModelKind.FULL:
-            return accel.closed_form(rows, reference_norm)
-        return accel.closed_form_bias_scale(rows, reference_norm)
-    except np.linalg.LinAlgError as err:
-        # A set turned about one axis only lies on a circle: no ellipsoid goes through it.
-        raise FitError(_PLANAR) from err
+    # A set turned about one axis only lies on a circle: no ellipsoid goes through it. The
+    # rank test on [x, y, z, 1] says so whatever the fits below would make of it.
+    if not rank.full_column_rank(np.column_stack([rows, np.ones(len(rows))])):
+        raise FitError(_PLANAR)
+    if kind is ModelKind.FULL:
+        return accel.closed_form(rows, reference_norm)
+    return accel.closed_form_bias_scale(rows, reference_norm)
 
 
 def _refine(start: AccelModel, rows: np.ndarray, reference_norm: float,
@@ -383,7 +383,7 @@ def _refine(start: AccelModel, rows: np.ndarray, reference_norm: float,
     started from ``start``: the previous round's fit, next to this round's."""
     try:
         return accel.refine(start, rows, np.ones_like(rows), reference_norm, kind)
-    except np.linalg.LinAlgError as err:
+    except FitError as err:  # refine's rank test: the kept rows cannot determine the model
         raise FitError(_PLANAR) from err
 
 
@@ -419,7 +419,8 @@ def _k_fold(model: AccelModel, x: np.ndarray, kept: np.ndarray, reference_norm: 
         fold_normal = normal - jw[part].T @ jw[part]
         # Judged on the correlation form, so the units of the parameters do not matter.
         scale = np.sqrt(np.diag(fold_normal).clip(1e-300))
-        if np.linalg.cond(fold_normal / scale[:, None] / scale[None, :]) > 1e12:
+        if (np.linalg.cond(fold_normal / scale[:, None] / scale[None, :])
+                > rank.MAX_INFORMATION_CONDITION):
             continue  # the other rows cannot determine the model: no prediction
         fold_theta = theta.copy()
         fold_theta[free] -= np.linalg.solve(fold_normal, gradient - jw[part].T @ rw[part])
