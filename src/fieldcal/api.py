@@ -183,7 +183,9 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
         recording = _counted(recording, progress)
     missing = [name for name in sensors or () if name not in recording.triads]
     if missing:
-        raise InputError(f"{recording.source} has no {', '.join(missing)} to calibrate.")
+        raise InputError(f"{recording.source} has no {' or '.join(missing)} to calibrate (it "
+                         f"holds {', '.join(recording.triads) or 'no triad'}): drop "
+                         f"{' and '.join(missing)} from {option('sensors')}.")
     chosen = tuple(sensors) if sensors else tuple(recording.triads)
     if "gyro" in chosen and not recording.timed and sensors:
         raise InputError(f"The gyro of {recording.source} cannot be calibrated: the log has no "

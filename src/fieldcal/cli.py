@@ -452,7 +452,6 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
                   overwrite: bool) -> None:
     """Write INPUT's samples with the calibrated triads corrected (accel in m/s^2, gyro in
     rad/s, mag in the calibration's field unit)."""
-    from fieldcal.calibration import Calibration
     from fieldcal.io import apply as apply_io
     from fieldcal.io import formats
     from fieldcal.io.csv import parse_columns
@@ -463,7 +462,8 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     check_output(target, source, cal_path)
     if not overwrite:
         check_new(target)
-    cal = Calibration.load(cal_path)
+    cal = _calibration_first(cal_path, "apply takes CAL.json first, then the log (fieldcal "
+                             "apply CAL.json LOG -o OUT)")
     recording, described = formats.open_source(source, columns=parse_columns(columns) or None,
                                                rate_hz=rate_hz, topic=topic, instance=instance)
     rows = apply_io.apply(cal, recording, target, replace=overwrite, total=described.samples)
@@ -487,7 +487,6 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     """Write the report of CAL.json: verdict, advice, parameters; with the LOG it was made
     from (or another log of the same sensor), the figures: norm errors, poses on the sphere,
     coverage, the log over time (the log is read with calibrate's options)."""
-    from fieldcal.calibration import Calibration
     from fieldcal.errors import FieldcalError
 
     if figures_dir is not None and log is None:
@@ -499,16 +498,19 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                               *([log_path] if log_path is not None else []),
                               overwrite=overwrite, drawn=log_path is not None)
     assert outputs is not None
-    cal = Calibration.load(cal_path)
+    cal = _calibration_first(cal_path, "report takes CAL.json first, then the log (fieldcal "
+                             "report CAL.json [LOG] -o REPORT.html)")
     done, without = None, ""
     raised: list[str] = []
     lacking: tuple[str, ...] = ()
     if log_path is not None:
         refit, recorded_units = _as_recorded(cal, opts)
         with _reading(not quiet) as progress:
-            analysis, lacking = _calibrations_sensors(
-                _analyse_with_units(log_path, opts, recorded_units, progress), cal, log_path,
-                cal_path)
+            try:
+                analysed = _analyse_with_units(log_path, opts, recorded_units, progress)
+            except InputError as err:
+                raise _unlike(err, log_path, opts, recorded_units, cal_path) from err
+            analysis, lacking = _calibrations_sensors(analysed, cal, log_path, cal_path)
             try:
                 done, raised = _fitted(analysis, **refit)
             except FieldcalError as err:
@@ -521,6 +523,22 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                   quiet=quiet, without_log=without, lacking=lacking)
     if not quiet:
         click.echo(f"wrote {', '.join(str(p) for p in outputs.written)}")
+
+
+def _calibration_first(path: Path, usage: str) -> Any:
+    """The calibration in ``path``; a file that is no JSON object at all (a log given where
+    CAL.json goes) is refused with the verb's ``usage``, the order of its arguments."""
+    from fieldcal.calibration import Calibration
+    from fieldcal.errors import FormatError
+
+    try:
+        return Calibration.load(path)
+    except FormatError as err:
+        with path.open("rb") as stream:
+            head = stream.read(4096).lstrip(b"\xef\xbb\xbf \t\r\n")
+        if head[:1] == b"{":  # a calibration file, damaged: its own message says how
+            raise
+        raise FormatError(f"{path} is not a calibration file: {usage}.") from err
 
 
 def _as_recorded(calibration: Any, opts: dict[str, Any]
@@ -579,6 +597,25 @@ def _analyse_with_units(log: Path, opts: dict[str, Any], units: dict[str, str],
                          headerless=sensors[0] if sensors and len(sensors) == 1 else None)
     stated = {name: unit for name, unit in units.items() if name in recording.triads}
     return api.analyse(recording.with_units(**stated), progress=progress, **options)
+
+
+def _unlike(err: InputError, log: Path, opts: dict[str, Any], recorded: dict[str, str],
+            cal_path: Path) -> InputError:
+    """Why LOG, read in the raw units the calibration records, is unusable: ``err``, unless
+    its accelerometer reads well in a unit of its own (a log of another sensor, or of another
+    logger setting), which is then what is wrong (not an option the user did not give)."""
+    if "accel" not in recorded:
+        return err
+    try:
+        run = _analyse_with_units(log, opts, {}, None).accel
+    except FieldcalError:
+        return err
+    if run is None or run.units == recorded["accel"]:
+        return err
+    return InputError(f"{log} does not match {cal_path.name}: its accelerometer reads in "
+                      f"{run.units}, the calibration's in {recorded['accel']} (another sensor, "
+                      "or another logger setting): give the log the calibration was made from, "
+                      "or another log of the same sensor.")
 
 
 def _calibrations_sensors(analysis: Any, calibration: Any, log: Path | None,
@@ -908,7 +945,10 @@ def _run(argv: list[str] | None) -> int:
                        err=True)
             return EXIT_UNUSABLE
         except click.ClickException as err:
-            click.echo(f"error: {err.format_message()} (see fieldcal --help)", err=True)
+            # The help of the verb the mistake is in (its context's), else the program's.
+            context = getattr(err, "ctx", None)
+            where = context.command_path if context is not None else "fieldcal"
+            click.echo(f"error: {err.format_message()} (see {where} --help)", err=True)
             return EXIT_UNUSABLE
         except click.exceptions.Abort:
             click.echo("error: aborted", err=True)

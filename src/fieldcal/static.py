@@ -666,7 +666,7 @@ def _noise_reference(blocks: Blocks, wvar: np.ndarray, full: np.ndarray, ratio: 
     floor = float(np.sum(blocks.quantum**2) / 4 + 3 * settings.accel_noise**2)
     candidates = wvar[full]
     if not len(candidates):
-        raise InputError(f"The recording ({blocks.t_end[-1] - blocks.t_start[0]:g} long) is "
+        raise InputError(f"The recording ({blocks.t_end[-1] - blocks.t_start[0]:g} s long) is "
                          "shorter than one detection window: record longer holds or give a "
                          f"shorter {option('window')}.")
     reference = max(stats.quantile(candidates, 0.1), floor, 1e-300)
