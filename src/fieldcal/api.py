@@ -16,7 +16,7 @@ import numpy as np
 
 from fieldcal import pipeline, static
 from fieldcal.calibration import Calibration
-from fieldcal.errors import FieldcalError, InputError, option
+from fieldcal.errors import FieldcalError, InputError, InsufficientDataError, option
 from fieldcal.gravity import local_gravity
 from fieldcal.model import ModelKind
 from fieldcal.recording import Chunk, Recording
@@ -227,13 +227,13 @@ def fitted(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto")
     """
     results: dict[str, Any] = {}
     notes: list[str] = []
-    refusals: list[FieldcalError] = []
+    refusals: list[tuple[str, FieldcalError]] = []
     run = gyro_run = mag_run = None
 
     def refused(name: str, err: FieldcalError) -> None:
         if not analysis.defaulted:
             raise err
-        refusals.append(err)
+        refusals.append((name, err))
         notes.append(f"the {name} was not calibrated: {str(err.args[0]).rstrip('.')}")
 
     if analysis.accel_refused:
@@ -271,13 +271,29 @@ def fitted(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto")
             refused("mag", err)
     if not results:
         if refusals:
-            raise refusals[0]
+            raise _nothing_calibrated(analysis, refusals)
         raise InputError(f"{analysis.recording.source} has none of the triads to calibrate "
                          f"({', '.join(analysis.sensors) or 'none named'}).")
     return Fitted(accel=run, gyro=gyro_run, mag=mag_run, notes=tuple(notes),
                   recording_notes=analysis.recording.notes,
                   calibration=Calibration(sensors=results,
                                           source=Path(analysis.recording.source).name))
+
+
+def _nothing_calibrated(analysis: Analysis, refusals: list[tuple[str, FieldcalError]]
+                        ) -> FieldcalError:
+    """Why no triad of the log was calibrated: each triad's own reason on a line, as inspect
+    gives them; a refusal (exit 3) when some triad's data could be judged, else unusable
+    input. A single triad's error is its own."""
+    if len(refusals) == 1 and not analysis.accel_refused:
+        return refusals[0][1]
+    reasons = ([("accel", analysis.accel_refused)] if analysis.accel_refused else []) + [
+        (name, str(err.args[0])) for name, err in refusals]
+    text = (f"{analysis.recording.source}: no triad could be calibrated:\n"
+            + "\n".join(f"  {name}: {reason}" for name, reason in reasons))
+    judged = analysis.accel_refused or any(not isinstance(err, InputError)
+                                           for _, err in refusals)
+    return InsufficientDataError(text) if judged else InputError(text)
 
 
 def _counted(recording: Recording, progress: Callable[[int], None]) -> Recording:

@@ -229,6 +229,8 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
     outputs = _report_outputs(report_path, figures_dir, source, target)
     with _reading(not quiet) as progress:
         done, raised = _fitted(_analyse(input_path, opts, progress=progress), force)
+    for note in done.notes:  # a triad left out is said on stderr too: -q must not hide it
+        click.echo(f"warning: {render(note, CLI_OPTIONS)}", err=True)
     done.calibration.save(target)
     if outputs is not None:
         _write_report(outputs, done.calibration, done, cal_name=target.name,
@@ -822,7 +824,9 @@ def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, no_
     elif config.motion == "tumble":
         made = f"{rows} samples, tumbling"
     else:
-        made = f"{rows} samples, {len(result.holds)} poses"
+        from fieldcal import wording
+
+        made = f"{rows} samples, {wording.count(len(result.holds), 'poses')}"
     click.echo(f"wrote {target} ({made}) and {truth_target}")
 
 

@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fieldcal import accel, ellipsoid
+from fieldcal import accel, ellipsoid, wording
 from fieldcal.errors import FitError, option
 from fieldcal.model import AccelModel
 
@@ -252,7 +252,7 @@ def assess(means: np.ndarray, *, n_columns: int = 9,
     min_poses = MIN_POSES_FULL if n_columns == 9 else n_columns + 1
     reasons = []
     if len(means) < min_poses:
-        reasons.append(f"only {len(means)} {noun}; at least {min_poses} are needed")
+        reasons.append(f"only {wording.count(len(means), noun)}; at least {min_poses} are needed")
     if not np.isfinite(cond) or cond > REFUSE_ABOVE:
         reasons.append(_unobservable(directions, n_columns, cond, noun))
     if reasons:

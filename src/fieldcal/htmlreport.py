@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from fieldcal import __version__, report
+from fieldcal import __version__, report, wording
 from fieldcal.calibration import (
     MISALIGNMENT_TERMS,
     AccelResult,
@@ -202,7 +202,7 @@ def _intervals(run: AccelRun, spell: _Spell) -> str:
     text = (_table(["", f"span [{unit}]", "", "why"], rows) if rows
             else "<p>No still span was rejected and no pose dropped.</p>")
     return (f"<h3>Intervals rejected and dropped</h3>{text}<details><summary>The "
-            f"{len(used)} poses used</summary>"
+            f"{wording.count(len(used), 'poses')} used</summary>"
             + _table(["pose", f"span [{unit}]", "samples", f"mean [{run.units}]"], used)
             + "</details>")
 

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from fieldcal import accel, coverage, static, stats, units
+from fieldcal import accel, coverage, static, stats, units, wording
 from fieldcal.accel import AccelCalibration
 from fieldcal.calibration import (
     AccelQuality,
@@ -510,14 +510,16 @@ def _vetoed(detection: static.Detection) -> str:
         how = ("as stated" if detection.gyro_units_given
                else f"as recognised ({detection.gyro_units_reason}; if the device was at rest "
                f"there, state {option('gyro_units')})")
-        return (f"{detection.gyro_vetoed} stretches ({seconds}) that the accelerometer finds "
-                f"still, the gyro (in {detection.gyro_units} {how}) finds moving: they "
-                f"turn a median {detection.gyro_vetoed_deg_s:.2g} °/s across gravity about its "
-                f"still level, beyond the gate's {detection.gyro_gate_deg_s:.2g} °/s: hold each "
-                "pose still (rest it on something) and longer, or detect shorter holds with "
+        return (f"{wording.count(detection.gyro_vetoed, 'stretches')} ({seconds}) that the "
+                f"accelerometer finds still, the gyro (in {detection.gyro_units} {how}) finds "
+                f"moving: they turn a median {detection.gyro_vetoed_deg_s:.2g} °/s across "
+                f"gravity about its still level, beyond the gate's "
+                f"{detection.gyro_gate_deg_s:.2g} °/s: hold each pose still (rest it on "
+                "something) and longer, or detect shorter holds with "
                 f"{option('min_pose')} and {option('window')}")
-    return (f"{detection.gyro_vetoed} stretches ({seconds}) that the accelerometer finds still "
-            f"were rejected by the gyro gate, with the gyro read as {detection.gyro_units} "
+    return (f"{wording.count(detection.gyro_vetoed, 'stretches')} ({seconds}) that the "
+            f"accelerometer finds still {'was' if detection.gyro_vetoed == 1 else 'were'} "
+            f"rejected by the gyro gate, with the gyro read as {detection.gyro_units} "
             f"({detection.gyro_units_reason}): if the device was at rest there, check "
             f"{option('gyro_units')}")
 
@@ -537,18 +539,19 @@ def recording_notes(detection: static.Detection, poses: list[static.Pose]) -> li
             notes.append(f"poses are held a median {held:.1f} s (after trimming); hold each "
                          f"{RECOMMENDED_HOLD_S:g}-20 s for smaller errors")
     if detection.too_short:
-        notes.append(f"{detection.too_short} still stretches were too short to use (under "
+        notes.append(f"{wording.count(detection.too_short, 'still stretches')} "
+                     f"{'was' if detection.too_short == 1 else 'were'} too short to use (under "
                      f"{option('min_pose')} after trimming); hold each pose longer")
     creeps = sum(r.reason.startswith("creep") for r in detection.rejected)
     if creeps:
-        notes.append(f"{creeps} stretches crept (slow tipping): support the device rigidly "
-                     "while it is held")
+        notes.append(f"{wording.count(creeps, 'stretches')} crept (slow tipping): support the "
+                     "device rigidly while it is held")
     saturated = sum(r.reason.startswith("saturated") for r in detection.rejected)
     if saturated:
-        notes.append(f"{saturated} poses hit the sensor's range limit: use a range of at "
-                     "least ±2 g")
+        notes.append(f"{wording.count(saturated, 'poses')} hit the sensor's range limit: use a "
+                     "range of at least ±2 g")
     if len(poses) < len(coverage.CANONICAL):
-        notes.append(f"{len(poses)} poses; the recommended set is the "
+        notes.append(f"{wording.count(len(poses), 'poses')}; the recommended set is the "
                      f"{len(coverage.CANONICAL)} orientations of 6 faces and 8 corners")
     return notes
 
@@ -577,7 +580,9 @@ def fit_accel(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
     """
     if run.coverage.verdict is coverage.Verdict.INSUFFICIENT and not force:
         rejected = run.detection.rejected
-        why = (f" ({len(rejected)} intervals were rejected, first: {rejected[0].reason})"
+        why = (f" ({wording.count(len(rejected), 'intervals')} "
+               f"{'was' if len(rejected) == 1 else 'were'} rejected, first: "
+               f"{rejected[0].reason})"
                if rejected else "")
         fittable = (len(run.poses) >= accel.minimum_poses(run.kind)
                     and run.coverage.condition_number < FORCE_HELPS_BELOW)

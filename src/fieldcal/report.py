@@ -9,7 +9,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from fieldcal import __version__, stats
+from fieldcal import __version__, stats, wording
 from fieldcal.calibration import (
     MISALIGNMENT_TERMS,
     AccelResult,
@@ -104,10 +104,11 @@ def detection_lines(run: AccelRun, *, limit: int = 8) -> list[str]:
     noisier = sum(p.own_noise for p in run.poses)
     lines = [f"samples   {det.sample_count} ({rate}); accel units {run.units}{gyro}; "
              f"gravity {run.gravity:.6g} m/s^2",
-             f"poses     {len(run.poses)} static poses used"
+             f"poses     {wording.count(len(run.poses), 'static poses')} used"
              + (f" ({noisier} noisier than the rest, weighted by their own noise)"
                 if noisier else "")
-             + (f", {len(det.rejected)} intervals rejected" if det.rejected else "")
+             + (f", {wording.count(len(det.rejected), 'intervals')} rejected"
+                if det.rejected else "")
              + (f", {len(run.dropped)} dropped as outliers" if run.dropped else "")]
     for rejection in det.rejected[:limit]:
         lines.append(f"  rejected {_span(rejection.t_start, rejection.t_end, det.timed)}: "
@@ -124,7 +125,7 @@ def coverage_lines(run: AccelRun | PointRun) -> list[str]:
     cov = run.coverage
     cond = f"{cov.condition_number:.2f}" if math.isfinite(cov.condition_number) else "inf"
     noun = "rows" if isinstance(run, PointRun) else "poses"
-    lines = [f"coverage  {cov.verdict.value}: {cov.poses} {noun}, cond(H) = {cond}, "
+    lines = [f"coverage  {cov.verdict.value}: {wording.count(cov.poses, noun)}, cond(H) = {cond}, "
              f"{cov.octants}/8 octants"]
     lines += [f"  {reason}" for reason in cov.reasons]
     lines += [f"  advice: {item}" for item in cov.advice]
@@ -281,10 +282,11 @@ def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
     if run.table is not None:
         norm_fit = run.table.norm_fit
         lines.append(f"gyro      rate table at {math.degrees(norm_fit.reference_rate_rad_s):.6g} "
-                     f"°/s, {len(norm_fit.residual_rad_s)} poses; raw unit {run.units}; "
-                     "calibrated = M (raw - b), rad/s in the accelerometer's frame")
+                     f"°/s, {wording.count(len(norm_fit.residual_rad_s), 'poses')}; raw unit "
+                     f"{run.units}; calibrated = M (raw - b), rad/s in the accelerometer's frame")
     else:
-        lines.append(f"gyro      {len(run.motions)} motions between the poses; raw unit "
+        lines.append(f"gyro      {wording.count(len(run.motions), 'motions')} between the "
+                     "poses; raw unit "
                      f"{run.units}; calibrated = M (raw - b), rad/s in the accelerometer's frame")
     if run.choice is not None:
         lines.append(f"  model     {run.choice.reason}")
@@ -354,8 +356,9 @@ def mag_lines(run: MagRun | None) -> list[str]:
         lines.append(f"  dropped   ... {len(fit.dropped) - 5} more spans (in the file)")
     if run.alignment is not None:
         al = run.alignment
-        lines.append(f"  frame     the accelerometer's, from {len(al.residuals_deg)} pairs: dip "
-                     f"{al.dip_deg:.2f}° ± {al.dip_scatter_deg:.2g}° (scatter)")
+        lines.append(f"  frame     the accelerometer's, from "
+                     f"{wording.count(len(al.residuals_deg), 'pairs')}: dip {al.dip_deg:.2f}° "
+                     f"± {al.dip_scatter_deg:.2g}° (scatter)")
         if run.gravity_from:
             lines.append(f"  gravity   from {run.gravity_from}")
     else:
@@ -458,7 +461,8 @@ def _accel_verdict(result: AccelResult) -> Verdict:
         advice.append(f"the {noun} disagree beyond their noise (Birge ratio "
                       f"{quality.birge_ratio:.2g}); the 1σ are scaled up to match: hold the "
                       "device still in each orientation, on a steady surface")
-    words = (f"Good coverage ({cov.poses} {noun}, cond(H) = {cov.condition_number:.3g}), and "
+    words = (f"Good coverage ({wording.count(cov.poses, noun)}, cond(H) = "
+             f"{cov.condition_number:.3g}), and "
              f"the fit predicts the {noun} it did not see as well as noise allows: {figures}."
              if cov else f"{figures}.")
     return Verdict("accel", "good", words, tuple(advice))
@@ -470,10 +474,11 @@ def _gyro_verdict(result: GyroResult) -> Verdict:
     rotation = result.rotation
     fitted, held = rotation.fitted, rotation.cross_validated
     figures = (f"rotation residual RMS {fitted.rms:.3g}° fitted, {held.rms:.3g}° with each "
-               f"motion left out, over {rotation.motions} motions" if fitted and held
-               else f"{rotation.motions} motions")
-    advice = ([f"{rotation.skipped} motions were not used (over gaps in the time stamps or "
-               "at the range limit)"] if rotation.skipped else [])
+               f"motion left out, over {wording.count(rotation.motions, 'motions')}"
+               if fitted and held else wording.count(rotation.motions, 'motions'))
+    advice = ([f"{wording.count(rotation.skipped, 'motions')} "
+               f"{'was' if rotation.skipped == 1 else 'were'} not used (over gaps in the time "
+               "stamps or at the range limit)"] if rotation.skipped else [])
     # Two equations a motion (the tilt of 'up'), the terms of the model the motions chose.
     expected = _expected_ratio(2 * rotation.motions, MODEL_TERMS.get(result.kind, 9))
     if fitted and held and held.rms > OVERFIT_MARGIN * expected * fitted.rms:
