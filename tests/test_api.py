@@ -88,7 +88,7 @@ def test_unknown_sensors_and_bad_arrays_are_refused():
 # -- layering: no import from a lower layer to a higher one, so no loop ---------------------
 #: Each module's layer; a module may import only modules of lower layers.
 LAYERS = {
-    "errors": 0,
+    "errors": 0, "wording": 0,
     "stats": 1, "gravity": 1, "io.files": 1, "io._schema_v1": 1, "geomag": 1,
     "units": 2, "model": 2, "ellipsoid": 2, "io.calfile": 2,
     "recording": 3, "accel": 3, "static": 3, "simulate": 3,

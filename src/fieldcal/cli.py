@@ -536,9 +536,12 @@ def _calibration_first(path: Path, usage: str) -> Any:
     try:
         return Calibration.load(path)
     except FormatError as err:
+        import json
+
         with path.open("rb") as stream:
             head = stream.read(4096).lstrip(b"\xef\xbb\xbf \t\r\n")
-        if head[:1] == b"{":  # a calibration file, damaged: its own message says how
+        # A damaged calibration (JSON that breaks off) or binary data: their own message.
+        if head[:1] == b"{" or not isinstance(err.__cause__, json.JSONDecodeError):
             raise
         raise FormatError(f"{path} is not a calibration file: {usage}.") from err
 
