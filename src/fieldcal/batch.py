@@ -135,13 +135,19 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
             done.calibration.save(unit.output)
         except FieldcalError as err:
             status = UNUSABLE if isinstance(err, InputError) else REFUSED
-            return base._replace(status=status, message=err.render(spelled), output="")
+            return base._replace(status=status, message=_one_line(err.render(spelled)),
+                                 output="")
         except Exception as err:  # noqa: BLE001 - one unit's bug must not stop the others
             return base._replace(message=f"internal error ({type(err).__name__}: {err})",
                                  output="")
     flags = "; ".join(render(str(w.message.args[0]), spelled) for w in caught
                       if isinstance(w.message, FieldcalWarning))
     return _summary(base, done, flags, spelled)
+
+
+def _one_line(message: str) -> str:
+    """A message of several lines (one reason per triad) on the one line of a table row."""
+    return " ".join(line.strip() for line in message.splitlines())
 
 
 def _summary(base: UnitSummary, done: Any, flags: str, spelled: Mapping[str, str]
@@ -217,16 +223,29 @@ def _collect(results: Iterable[UnitSummary],
 
 
 def table_lines(summaries: Sequence[UnitSummary]) -> list[str]:
-    """The summary table for a terminal: one line per unit."""
-    width = max([4, *(len(s.unit) for s in summaries)])
-    lines = [f"{'unit':<{width}}  status    sensors          verdict           accel CV rms  "
-             "mag CV  note"]
-    for s in summaries:
-        cv = "" if s.accel_cv_rms is None else f"{s.accel_cv_rms:.3g} m/s^2"
-        mag = "" if s.mag_cv_spread is None else f"{100 * s.mag_cv_spread:.3g} %"
+    """The summary table for a terminal: one line per unit, with the columns of summary.csv
+    that fit a line (the cross-validated figures of every triad) and a note."""
+    def figure(value: float | None, scale: float, unit: str) -> str:
+        return "" if value is None else f"{scale * value:.3g}{unit}"
+
+    columns = [
+        ("unit", [s.unit for s in summaries]),
+        ("status", [s.status for s in summaries]),
+        ("sensors", [s.sensors for s in summaries]),
+        ("verdict", [s.verdict for s in summaries]),
+        ("accel CV rms", [figure(s.accel_cv_rms, 1, " m/s^2") for s in summaries]),
+        ("gyro CV rms", [figure(s.gyro_cv_rms_deg, 1, "°") for s in summaries]),
+        ("mag CV", [figure(s.mag_cv_spread, 100, " %") for s in summaries]),
+    ]
+    widths = [max(len(title), *(len(value) for value in values)) for title, values in columns]
+    lines = ["  ".join(f"{title:<{width}}" for (title, _), width in zip(columns, widths,
+                                                                         strict=True))
+             + "  note"]
+    for row, s in enumerate(summaries):
         note = s.message if s.failed else s.flags or s.message
-        lines.append(f"{s.unit:<{width}}  {s.status:<8}  {s.sensors:<15}  {s.verdict:<16}  "
-                     f"{cv:<12}  {mag:<6}  {note}".rstrip())
+        cells = [f"{values[row]:<{width}}" for (_, values), width in zip(columns, widths,
+                                                                         strict=True)]
+        lines.append(("  ".join(cells) + f"  {note}").rstrip())
     failed = sum(s.failed for s in summaries)
     lines.append(f"{len(summaries) - failed} of {len(summaries)} units calibrated"
                  + (f", {failed} failed" if failed else ""))

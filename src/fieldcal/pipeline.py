@@ -346,6 +346,16 @@ def detect(reduced: Reduced, settings: static.DetectorSettings = static.DEFAULT_
            intervals: list[tuple[float, float]] | None = None) -> static.Detection:
     """Static poses of a reduced recording: detected, or over the given ``intervals``."""
     blocks = reduced.blocks
+    if intervals is None and not reduced.timed:
+        # Untimed rows are split into poses at jumps; a recording whose motions turn the
+        # reading over many rows has no jumps to split at: without its time, no pose is right.
+        moves = static.motion_stretches(blocks.mean, float(np.sqrt(np.sum(blocks.quantum**2))))
+        if moves >= 2:
+            raise InputError(f"{reduced.source} has no time column and looks like a continuous "
+                             f"recording ({moves} motions between holds, each turning the "
+                             f"reading over many rows): give its sample rate in Hz with "
+                             f"{option('rate')}, or its time column with {option('columns')} "
+                             "t=NAME.")
     if intervals is None:
         detection = static.detect(blocks, timed=reduced.timed, rate_hz=reduced.rate_hz,
                                   settings=settings, gyro_units=reduced.gyro_units)

@@ -717,6 +717,38 @@ def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
                      sample_count=int(blocks.n.sum()))
 
 
+#: Row lags over which an untimed log's motions are looked for (at most half the shortest
+#: untimed pose, so that one pose change spans at most ``lag`` moving differences).
+_MOTION_LAGS = (1, 3, 7, 15)
+#: A difference over a lag "moves" beyond this many times the quietest quarter's level.
+_MOTION_OVER_QUIET = 6.0
+
+
+def motion_stretches(samples: np.ndarray, floor: float = 0.0) -> int:
+    """How many stretches of an untimed log move smoothly from row to row: the motions
+    between the holds of a continuous recording (its time left out), 0 for a concatenation of
+    still poses.
+
+    In a concatenation a pose change is one jump, so the readings' difference over ``lag``
+    rows is above noise for exactly ``lag`` consecutive rows around it; in a continuous
+    recording the reading turns over many rows, and that run is longer than the motion. Over
+    each lag of ``_MOTION_LAGS`` (a fast log moves little from one row to the next), a run of
+    more than twice ``lag`` + 5 moving differences counts; repeated rows (a logger faster than
+    its sensor) are dropped first. ``floor``: the differences' noise floor, raw units (the
+    quantisation).
+    """
+    x = samples[np.r_[True, np.any(np.diff(samples, axis=0) != 0, axis=1)]]
+    found = 0
+    for lag in _MOTION_LAGS:
+        if len(x) <= 4 * lag:
+            break
+        moved = np.linalg.norm(x[lag:] - x[:-lag], axis=1)
+        quiet = max(stats.quantile(moved, 0.25), floor, 1e-300)
+        edges = np.flatnonzero(np.diff(np.r_[0, (moved > _MOTION_OVER_QUIET * quiet), 0]))
+        found = max(found, int(np.sum(edges[1::2] - edges[::2] >= 2 * lag + 5)))
+    return found
+
+
 class _GyroGate(NamedTuple):
     units: str  #: the unit the gate used
     recognised: str
