@@ -797,12 +797,14 @@ def test_absurd_values_are_one_line(sim, tmp_path, capsys):
                  r"line 2 has a value beyond", log)
 
 
-def test_an_untimed_continuous_log_gets_a_hint(sim, tmp_path, capsys):
+def test_an_untimed_continuous_log_asks_for_its_rate(sim, tmp_path, capsys):
+    # Issue 16: a continuous recording without its time is unusable input (its rate is missing),
+    # not a refused calibration.
     rows = [",".join(line.split(",")[1:]) for line in sim.lines]
     rows[0] = "ax,ay,az,gx,gy,gz"
     log = _write_lines(tmp_path / "untimed.csv", rows)
-    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 3,
-                 r"no static pose found.*--columns t=NAME or give --rate", log)
+    expect_error(capsys, ["calibrate", log, "-o", tmp_path / "o.json"], 2,
+                 r"no time column and looks like a continuous recording.*--rate", log)
 
 
 def test_poses_that_disagree_beyond_their_noise_are_warned_about(sim, tmp_path, capsys):

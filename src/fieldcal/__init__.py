@@ -52,3 +52,9 @@ def __getattr__(name: str) -> Any:
     if name in _LAZY:
         return getattr(import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'fieldcal' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    """The public names (imported on first use, so not yet in the module's namespace) and the
+    module's own attributes, for dir() and completion; not the helpers of this file."""
+    return sorted({*__all__, *(name for name in globals() if name.startswith("__"))})

@@ -54,13 +54,30 @@ def summary_lines(done: Fitted, source: str) -> list[str]:
     return lines + mag_lines(done.mag) + verdict_lines(done.calibration)
 
 
+#: Columns of the summary's sentences (verdicts, notes): a longer one goes on over the next
+#: lines, indented past the label, so that the first keeps "verdict   accel good" to grep.
+WIDTH = 100
+_HANGING = " " * 12
+
+
+def wrapped(line: str) -> list[str]:
+    """``line`` in lines of at most ``WIDTH`` columns (a longer word, a path, is kept whole),
+    the ones after the first indented."""
+    import textwrap  # noqa: PLC0415 - only a long sentence needs it
+
+    if len(line) <= WIDTH:
+        return [line]
+    return textwrap.wrap(line, WIDTH, subsequent_indent=_HANGING, break_long_words=False,
+                         break_on_hyphens=False)
+
+
 def verdict_lines(calibration: Calibration) -> list[str]:
-    """Each triad's :func:`verdict`, one line: its level, and why when it is not good."""
+    """Each triad's :func:`verdict`: its level, and why when it is not good (wrapped)."""
     lines = []
     for name, result in calibration.sensors.items():
         judged = verdict(result)
         why = "" if judged.level == "good" else f": {judged.words}"
-        lines.append(f"verdict   {name} {LEVELS[judged.level].lower()}{why}")
+        lines += wrapped(f"verdict   {name} {LEVELS[judged.level].lower()}{why}")
     return lines
 
 
@@ -274,7 +291,7 @@ def raw_unit(units: str) -> str:
 
 def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
     """The gyroscope's part of the summary (or why there is none)."""
-    lines = [f"note      {note}" for note in notes]
+    lines = [part for note in notes for part in wrapped(f"note      {note}")]
     if run is None or (run.fit is None and run.table is None):
         return lines
     fit = run.fit if run.fit is not None else run.table
