@@ -236,3 +236,17 @@ def test_batch_table_shows_every_triads_cross_validation(folder, log, tmp_path, 
         gyro = line[header.index("gyro CV rms"):header.index("mag CV")].strip()
         assert gyro == f"{float(row['gyro_cv_rms_deg']):.3g}°"
     assert table[1]["mag_cv_spread"] and "%" in rows[1][header.index("mag CV"):]
+
+
+def test_a_log_of_2010_is_scaled_to_that_years_field(folder, tmp_path, capsys):
+    # Issue 16: the field model refused dates before 2025. NOAA/NGDC's WMM2010 test values
+    # (WMM2010testvalues.pdf) give X, Y, Z = 6649.5, -714.6, 54346.2 nT at 80° N, 0° E, 0 km,
+    # 2010.0: F = 54756.1 nT; IGRF-14 is within 0.1 % of it.
+    log = _simulate(folder, "mag2010", "--mag")
+    cal = tmp_path / "m.cal.json"
+    status, out, _ = _run(capsys, "calibrate", log, "-o", cal, "--latitude", "80",
+                          "--longitude", "0", "--date", "2010-01-01")
+    assert status == 0
+    assert "field 54.76 uT (IGRF-14 at 80°, 0°, 0 m on 2010-01-01)" in out
+    mag = json.loads(cal.read_text(encoding="utf-8"))["sensors"]["mag"]
+    assert mag["reference_norm"] == pytest.approx(54.7561, rel=1e-3)
