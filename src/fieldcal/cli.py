@@ -470,7 +470,9 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
                                                rate_hz=rate_hz, topic=topic, instance=instance)
     rows = apply_io.apply(cal, recording, target, replace=overwrite, total=described.samples)
     applied = ", ".join(name for name in recording.triads if name in cal.sensors)
-    click.echo(f"wrote {target}: {rows} rows, {applied} calibrated")
+    from fieldcal import wording
+
+    click.echo(f"wrote {target}: {wording.count(rows, 'rows')}, {applied} calibrated")
 
 
 @cli.command("report")
@@ -511,7 +513,10 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
             try:
                 analysed = _analyse_with_units(log_path, opts, recorded_units, progress)
             except InputError as err:
-                raise _unlike(err, log_path, opts, recorded_units, cal_path) from err
+                mismatch = _unlike(err, log_path, opts, recorded_units, cal_path)
+                if mismatch is err:
+                    raise
+                raise mismatch from err
             analysis, lacking = _calibrations_sensors(analysed, cal, log_path, cal_path)
             try:
                 done, raised = _fitted(analysis, **refit)
