@@ -574,8 +574,12 @@ def test_one_verdict_on_the_page_in_the_summary_and_in_batchs_table(tmp_path, ca
     capsys.readouterr()
     assert run(["calibrate", str(log), "-o", str(tmp_path / "ck.cal.json"), "--report",
                 str(page)]) == 0
-    printed = [line for line in capsys.readouterr().out.splitlines()
-               if line.startswith("verdict   ")]
+    printed: list[str] = []
+    for line in capsys.readouterr().out.splitlines():
+        if line.startswith("verdict   "):
+            printed.append(line)
+        elif printed and line.startswith(" " * 12):  # a long verdict goes on, indented
+            printed[-1] += " " + line.strip()
     assert printed[0].startswith("verdict   accel usable with care: The norm error stays "
                                  "large after calibration (4 % of gravity, RMS)")
     assert printed[1:] == ["verdict   mag good"]
