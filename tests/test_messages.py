@@ -71,12 +71,27 @@ def test_a_continuous_log_without_time_asks_for_its_rate(log, tmp_path, capsys):
     assert status == 2 and out == ""
     # The rest before the first pose and the 13 moves between the 14 poses.
     assert err == [f"error: {untimed} has no time column and looks like a continuous recording "
-                   "(14 motions between holds, each turning the reading over many rows): give "
-                   "its sample rate in Hz with --rate, or its time column with --columns t=NAME."]
+                   "(14 stretches of motion over many rows, where held poses change in one "
+                   "jump): give its sample rate in Hz with --rate, or its time column with "
+                   "--columns t=NAME."]
     assert not (tmp_path / "u.cal.json").exists()
     status, _, _ = _run(capsys, "calibrate", untimed, "--rate", "100", "-o",
                         tmp_path / "u.cal.json", "-q")
     assert status == 0  # given its rate, the same rows calibrate
+
+
+def test_imucals_session_without_its_rate_asks_for_it(tmp_path, capsys):
+    # imucal's annotated Ferraris session (tests/data/imucal_ferraris, MIT): 204.8 Hz, its
+    # sample numbers but no time; before, a refusal blamed the coverage.
+    log = ROOT / "tests" / "data" / "imucal_ferraris" / "annotated_session.csv"
+    status, _, err = _run(capsys, "calibrate", log, "--columns",
+                          "ax=acc_x,ay=acc_y,az=acc_z,gx=gyr_x,gy=gyr_y,gz=gyr_z", "-o",
+                          tmp_path / "i.cal.json")
+    assert status == 2 and len(err) == 1
+    assert err[0].startswith(f"error: {log} has no time column and looks like a continuous "
+                             "recording (")
+    assert err[0].endswith("give its sample rate in Hz with --rate, or its time column with "
+                           "--columns t=NAME.")
 
 
 def test_untimed_still_poses_are_not_taken_for_a_continuous_recording():

@@ -352,8 +352,8 @@ def detect(reduced: Reduced, settings: static.DetectorSettings = static.DEFAULT_
         moves = static.motion_stretches(blocks.mean, float(np.sqrt(np.sum(blocks.quantum**2))))
         if moves >= 2:
             raise InputError(f"{reduced.source} has no time column and looks like a continuous "
-                             f"recording ({moves} motions between holds, each turning the "
-                             f"reading over many rows): give its sample rate in Hz with "
+                             f"recording ({moves} stretches of motion over many rows, where held "
+                             "poses change in one jump): give its sample rate in Hz with "
                              f"{option('rate')}, or its time column with {option('columns')} "
                              "t=NAME.")
     if intervals is None:
