@@ -229,6 +229,8 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
     outputs = _report_outputs(report_path, figures_dir, source, target)
     with _reading(not quiet) as progress:
         done, raised = _fitted(_analyse(input_path, opts, progress=progress), force)
+    for note in done.notes:  # a triad left out is said on stderr too: -q must not hide it
+        click.echo(f"warning: {render(note, CLI_OPTIONS)}", err=True)
     done.calibration.save(target)
     if outputs is not None:
         _write_report(outputs, done.calibration, done, cal_name=target.name,
@@ -452,7 +454,6 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
                   overwrite: bool) -> None:
     """Write INPUT's samples with the calibrated triads corrected (accel in m/s^2, gyro in
     rad/s, mag in the calibration's field unit)."""
-    from fieldcal.calibration import Calibration
     from fieldcal.io import apply as apply_io
     from fieldcal.io import formats
     from fieldcal.io.csv import parse_columns
@@ -463,12 +464,15 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     check_output(target, source, cal_path)
     if not overwrite:
         check_new(target)
-    cal = Calibration.load(cal_path)
+    cal = _calibration_first(cal_path, "apply takes CAL.json first, then the log (fieldcal "
+                             "apply CAL.json LOG -o OUT)")
     recording, described = formats.open_source(source, columns=parse_columns(columns) or None,
                                                rate_hz=rate_hz, topic=topic, instance=instance)
     rows = apply_io.apply(cal, recording, target, replace=overwrite, total=described.samples)
     applied = ", ".join(name for name in recording.triads if name in cal.sensors)
-    click.echo(f"wrote {target}: {rows} rows, {applied} calibrated")
+    from fieldcal import wording
+
+    click.echo(f"wrote {target}: {wording.count(rows, 'rows')}, {applied} calibrated")
 
 
 @cli.command("report")
@@ -487,7 +491,6 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     """Write the report of CAL.json: verdict, advice, parameters; with the LOG it was made
     from (or another log of the same sensor), the figures: norm errors, poses on the sphere,
     coverage, the log over time (the log is read with calibrate's options)."""
-    from fieldcal.calibration import Calibration
     from fieldcal.errors import FieldcalError
 
     if figures_dir is not None and log is None:
@@ -499,16 +502,22 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                               *([log_path] if log_path is not None else []),
                               overwrite=overwrite, drawn=log_path is not None)
     assert outputs is not None
-    cal = Calibration.load(cal_path)
+    cal = _calibration_first(cal_path, "report takes CAL.json first, then the log (fieldcal "
+                             "report CAL.json [LOG] -o REPORT.html)")
     done, without = None, ""
     raised: list[str] = []
     lacking: tuple[str, ...] = ()
     if log_path is not None:
         refit, recorded_units = _as_recorded(cal, opts)
         with _reading(not quiet) as progress:
-            analysis, lacking = _calibrations_sensors(
-                _analyse_with_units(log_path, opts, recorded_units, progress), cal, log_path,
-                cal_path)
+            try:
+                analysed = _analyse_with_units(log_path, opts, recorded_units, progress)
+            except InputError as err:
+                mismatch = _unlike(err, log_path, opts, recorded_units, cal_path)
+                if mismatch is err:
+                    raise
+                raise mismatch from err
+            analysis, lacking = _calibrations_sensors(analysed, cal, log_path, cal_path)
             try:
                 done, raised = _fitted(analysis, **refit)
             except FieldcalError as err:
@@ -521,6 +530,25 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                   quiet=quiet, without_log=without, lacking=lacking)
     if not quiet:
         click.echo(f"wrote {', '.join(str(p) for p in outputs.written)}")
+
+
+def _calibration_first(path: Path, usage: str) -> Any:
+    """The calibration in ``path``; a file that is no JSON object at all (a log given where
+    CAL.json goes) is refused with the verb's ``usage``, the order of its arguments."""
+    from fieldcal.calibration import Calibration
+    from fieldcal.errors import FormatError
+
+    try:
+        return Calibration.load(path)
+    except FormatError as err:
+        import json
+
+        with path.open("rb") as stream:
+            head = stream.read(4096).lstrip(b"\xef\xbb\xbf \t\r\n")
+        # A damaged calibration (JSON that breaks off) or binary data: their own message.
+        if head[:1] == b"{" or not isinstance(err.__cause__, json.JSONDecodeError):
+            raise
+        raise FormatError(f"{path} is not a calibration file: {usage}.") from err
 
 
 def _as_recorded(calibration: Any, opts: dict[str, Any]
@@ -579,6 +607,25 @@ def _analyse_with_units(log: Path, opts: dict[str, Any], units: dict[str, str],
                          headerless=sensors[0] if sensors and len(sensors) == 1 else None)
     stated = {name: unit for name, unit in units.items() if name in recording.triads}
     return api.analyse(recording.with_units(**stated), progress=progress, **options)
+
+
+def _unlike(err: InputError, log: Path, opts: dict[str, Any], recorded: dict[str, str],
+            cal_path: Path) -> InputError:
+    """Why LOG, read in the raw units the calibration records, is unusable: ``err``, unless
+    its accelerometer reads well in a unit of its own (a log of another sensor, or of another
+    logger setting), which is then what is wrong (not an option the user did not give)."""
+    if "accel" not in recorded:
+        return err
+    try:
+        run = _analyse_with_units(log, opts, {}, None).accel
+    except FieldcalError:
+        return err
+    if run is None or run.units == recorded["accel"]:
+        return err
+    return InputError(f"{log} does not match {cal_path.name}: its accelerometer reads in "
+                      f"{run.units}, the calibration's in {recorded['accel']} (another sensor, "
+                      "or another logger setting): give the log the calibration was made from, "
+                      "or another log of the same sensor.")
 
 
 def _calibrations_sensors(analysis: Any, calibration: Any, log: Path | None,
@@ -785,7 +832,9 @@ def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, no_
     elif config.motion == "tumble":
         made = f"{rows} samples, tumbling"
     else:
-        made = f"{rows} samples, {len(result.holds)} poses"
+        from fieldcal import wording
+
+        made = f"{rows} samples, {wording.count(len(result.holds), 'poses')}"
     click.echo(f"wrote {target} ({made}) and {truth_target}")
 
 
@@ -908,7 +957,10 @@ def _run(argv: list[str] | None) -> int:
                        err=True)
             return EXIT_UNUSABLE
         except click.ClickException as err:
-            click.echo(f"error: {err.format_message()} (see fieldcal --help)", err=True)
+            # The help of the verb the mistake is in (its context's), else the program's.
+            context = getattr(err, "ctx", None)
+            where = context.command_path if context is not None else "fieldcal"
+            click.echo(f"error: {err.format_message()} (see {where} --help)", err=True)
             return EXIT_UNUSABLE
         except click.exceptions.Abort:
             click.echo("error: aborted", err=True)
