@@ -130,9 +130,14 @@ def test_a_headerless_file_saved_with_a_byte_order_mark_reads(tmp_path):
 
 
 def test_a_headerless_file_of_other_widths_is_refused(tmp_path):
-    path = _log(tmp_path, ["1,2,3,4", "5,6,7,8"])
-    with pytest.raises(FormatError, match="4 numeric columns are not one triad"):
+    # 3, 4, 7 and 10 columns are layouts (tests/test_io_layouts.py); 5 is none of them.
+    path = _log(tmp_path, ["1,2,3,4,5", "5,6,7,8,9"])
+    with pytest.raises(FormatError) as err:
         read(path, headerless="mag")
+    assert str(err.value) == (
+        f"{path} has no header line, and its 5 numeric columns are no layout fieldcal reads "
+        "without one (3: one triad; 4: t and one triad, as imu_tk writes; 7: t, accel, gyro; "
+        "10: t, accel, gyro, mag): add a header (t, ax, ay, az, gx, ..., mz).")
 
 
 def test_space_separated_columns_with_a_header(tmp_path):

@@ -26,13 +26,23 @@ import re
 import warnings
 from collections import Counter
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import BinaryIO, TextIO
 
 import numpy as np
 
 from fieldcal.errors import FormatError, InputError, option
+from fieldcal.io.columns import (
+    ColumnMap,
+    map_columns,
+    names_a_triad,
+    shown,
+    shown_names,
+    triad_hint,
+    triad_like,
+    unit_notes,
+)
 from fieldcal.io.files import open_bytes, open_text
 from fieldcal.recording import CHUNK_ROWS, MIN_RATE_HZ, TRIADS, Chunk, Recording
 
@@ -62,6 +72,8 @@ class CsvLog:
     #: File lines before the first data row: the preamble and the header (0: no header).
     skip: int = 1
     notes: tuple[str, ...] = ()  #: what the reader inferred (preamble, rate, no header)
+    #: How the header was mapped: units and the time unit its names state.
+    named: ColumnMap = field(default_factory=lambda: ColumnMap(found={}))
 
     @property
     def timed(self) -> bool:
@@ -106,6 +118,8 @@ class CsvLog:
                 values = dict(zip(wanted, data.T, strict=True))
                 if "t" in values:
                     t = values["t"]
+                    if self.named.ticks_per_s != 1.0:
+                        t = t / self.named.ticks_per_s  # t_ms, time_us: seconds
                     back = np.flatnonzero(np.diff(np.concatenate([[last_t], t])) < 0)
                     if len(back):
                         raise FormatError(f"{self.path}: time goes back at line "
@@ -385,9 +399,9 @@ def _data_lines(lines: list[str], delimiter: str, header: list[str],
 
 
 def _names(names: list[str]) -> str:
-    """Header names for a message: the first twelve, control characters escaped."""
-    return ", ".join(repr(name)[1:-1] for name in names[:12]) + (", ..." if len(names) > 12
-                                                                  else "")
+    """Header names for a message: the first twelve, each cut to 30 characters and its
+    control characters escaped (a 60 000-character name must not make a 60 KB message)."""
+    return shown_names(names)
 
 
 def open_log(path: Path, *, columns: dict[str, str] | None = None,
@@ -398,57 +412,65 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
     ----------
     path : Path
     columns : dict, optional
-        Canonical name -> header name, for other layouts (``{"ax": "acc_x"}``).
+        Canonical name -> header name, for layouts fieldcal does not recognise
+        (``{"ax": "acc_x"}``); the spellings of :mod:`fieldcal.io.columns` need none.
     rate_hz : float, optional
         Sample rate for a log without a ``t`` column, at least MIN_RATE_HZ.
     headerless : str, optional
-        The triad (``"mag"``) that a file of three numeric columns and no header holds.
+        The triad (``"mag"``) a file of one sensor holds: the three numeric columns of a file
+        without a header (Magneto's input), the last three of four (``t x y z``, imu_tk's
+        layout), or the columns a header names only ``x, y, z``. Default for the last two:
+        ``"accel"``.
     """
     columns = dict(columns or {})
+    if headerless is not None and headerless not in TRIADS:
+        raise InputError(f"Unknown triad {headerless!r}: give one of {', '.join(TRIADS)}.")
     lines = _first_lines(path)
-    found = _find_header(lines, columns)
+    bare = headerless or "accel"
+    found = _find_header(lines, columns, bare)
     notes: list[str] = []
+    numeric = None
     if found is None:
         delimiter, header, skip = _headerless(path, lines, headerless)
-        notes.append(f"no header: the {len(header)} columns read as {', '.join(header)}")
+        hint = (f" (another triad: {option('sensors')} gyro or mag)"
+                if len(header) == 4 and headerless is None else "")
+        notes.append(f"no header: the {len(header)} columns read as {', '.join(header)}{hint}")
+        if skip:
+            notes.append(f"skipped {skip} comment line{'s' if skip > 1 else ''} before the data")
     else:
         delimiter, header, skip = found
         if skip > 1:
             notes.append(f"skipped {skip - 1} preamble line{'s' if skip > 2 else ''} before "
                          "the header")
+        numeric = _numeric_fields(lines, skip, delimiter, len(header))
     twice = sorted(name for name, count in Counter(header).items() if name and count > 1)
     if twice:
         raise FormatError(f"{path}: the header names the column {_names(twice[:1])} more than "
                           "once: rename the columns so that each name is unique.")
-    unknown = [src for src in columns.values() if src not in header]
-    if unknown:
-        raise InputError(f"{path} has no column {_names(unknown)} (header: {_names(header)}).")
-    indices = {}
-    for canonical in ["t", *itertools.chain(*TRIADS.values())]:
-        source = columns.get(canonical, canonical)
-        if source in header:
-            indices[canonical] = header.index(source)
-    readers = Counter(indices.values())
-    shared = [name for name, position in indices.items() if readers[position] > 1]
-    if shared:
-        raise InputError(f"{path}: {' and '.join(shared)} would all read the column "
-                         f"{_names([header[indices[shared[0]]]])}: each column may be one axis "
-                         f"only; map the axes to their own columns with {option('columns')}.")
+    named = map_columns(header, columns, source=str(path), bare=bare, numeric=numeric)
+    if named.bare and found is not None:
+        notes.append(f"the columns {', '.join(map(shown, named.bare))} read as the {bare}"
+                     + ("" if headerless else f" (another triad: {option('sensors')} gyro or "
+                        "mag)"))
+    notes += named.notes
+    indices = {canonical: header.index(name) for canonical, name in named.found.items()}
     if rate_hz is not None:
         if not (math.isfinite(rate_hz) and rate_hz >= MIN_RATE_HZ):
             raise InputError(f"The sample rate must be positive and at least {MIN_RATE_HZ:g} "
                              f"Hz, what static detection needs: got {option('rate')} {rate_hz:g}.")
         if "t" in indices:
-            raise InputError(f"{path} has a time column t: {option('rate')} is only for logs "
-                             "without one.")
+            raise InputError(f"{path} has a time column {shown(header[indices['t']])}: "
+                             f"{option('rate')} is only for logs without one.")
     elif "t" not in indices and found is not None:
         rate_hz = _preamble_rate(lines[:skip - 1], notes)
     log = CsvLog(path=path, delimiter=delimiter, header=header, indices=indices,
-                 rate_hz=rate_hz, skip=skip, notes=tuple(notes))
+                 rate_hz=rate_hz, skip=skip, notes=tuple(notes), named=named)
     if not log.triads:
+        hint = triad_hint(triad_like([name for name in header
+                                      if name not in named.found.values()]), "accel")
         raise FormatError(f"{path} has no complete sensor triad (ax,ay,az / gx,gy,gz / mx,my,mz); "
                           f"its header is: {_names(header)}. Rename the columns or map "
-                          f"them with {option('columns')} ax=NAME,...")
+                          f"them with {option('columns')} ax=NAME,...{hint}")
     return log
 
 
@@ -486,49 +508,101 @@ def _split(line: str) -> tuple[str, list[str]]:
     return delimiter, [name.strip().strip('"') for name in line.split(delimiter)]
 
 
-def _find_header(lines: list[str], columns: dict[str, str]
+def _uncommented(line: str) -> str:
+    """A line without the ``#`` many loggers write before their header (``# t ax ay az``)."""
+    stripped = line.lstrip()
+    return stripped.lstrip("#") if stripped.startswith("#") else line
+
+
+def _first_data(lines: list[str]) -> int:
+    """Index of the first line that is neither blank nor a ``#`` comment (0 if none is)."""
+    return next((number for number, line in enumerate(lines)
+                 if line.strip() and not line.lstrip().startswith("#")), 0)
+
+
+def _find_header(lines: list[str], columns: dict[str, str], bare: str
                  ) -> tuple[str, list[str], int] | None:
     """The delimiter, names and line count up to the header: the first line that names a
-    complete triad (directly or through ``columns``). With none, the first line is the header
-    if it is not numeric (so the error names it); None for a file of numbers only."""
+    complete triad (directly, through ``columns``, or by a spelling of
+    :mod:`fieldcal.io.columns`; after a ``#``, or not). With none, the first line that is no
+    ``#`` comment is the header if it is not numeric (so the error names it); None for a file
+    of numbers only (and comments before them)."""
     for number, line in enumerate(lines):
-        delimiter, names = _split(line)
-        mapped = {canonical for canonical in itertools.chain(*TRIADS.values())
-                  if columns.get(canonical, canonical) in names}
-        if any(set(axes) <= mapped for axes in TRIADS.values()):
+        delimiter, names = _split(_uncommented(line))
+        if names_a_triad(names, columns, bare=bare):
             return delimiter, names, number + 1
-    delimiter, names = _split(lines[0])
+    first = _first_data(lines)
+    delimiter, names = _split(lines[first])
     if _parse_lines([" ".join(names)], " ", list(range(len(names)))) is None:
-        return delimiter, names, 1
+        return delimiter, names, first + 1
     return None
 
 
+#: Canonical columns of a file without a header, by its number of columns (4: imu_tk's
+#: ``t x y z``, the triad named by the caller; 3: the triad alone, which must be named).
+HEADERLESS = {7: ["t", *TRIADS["accel"], *TRIADS["gyro"]],
+              10: ["t", *TRIADS["accel"], *TRIADS["gyro"], *TRIADS["mag"]]}
+
+
 def _headerless(path: Path, lines: list[str], triad: str | None) -> tuple[str, list[str], int]:
-    """The delimiter and canonical names of a file of numbers without a header."""
-    delimiter, fields = _split(lines[0])
-    if len(fields) != 3:
-        raise FormatError(f"{path} has no header line, and its {len(fields)} numeric columns "
-                          "are not one triad: add a header (t, ax, ay, az, gx, ..., mz).")
-    if triad is None:
+    """The delimiter, canonical names and comment lines before the data of a file of numbers
+    without a header."""
+    first = _first_data(lines)
+    delimiter, fields = _split(lines[first])
+    if len(fields) == 3 and triad is None:
         raise FormatError(f"{path} has no header line: its three numeric columns could be "
                           f"any sensor; name it with {option('sensors')} mag (or accel), or "
                           "add a header such as mx,my,mz.")
-    return delimiter, list(TRIADS[triad]), 0
+    names = {3: list(TRIADS[triad or "accel"]), 4: ["t", *TRIADS[triad or "accel"]],
+             **HEADERLESS}.get(len(fields))
+    if names is None:
+        raise FormatError(f"{path} has no header line, and its {len(fields)} numeric columns "
+                          "are no layout fieldcal reads without one (3: one triad; 4: t and one "
+                          "triad, as imu_tk writes; 7: t, accel, gyro; 10: t, accel, gyro, mag):"
+                          " add a header (t, ax, ay, az, gx, ..., mz).")
+    return delimiter, names, first
+
+
+def _numeric_fields(lines: list[str], start: int, delimiter: str, width: int
+                    ) -> list[bool] | None:
+    """Which fields of the first data row (from ``lines[start]`` on) are numbers; None when
+    that row is not among ``lines`` or has another width than the header."""
+    for line in lines[start:]:
+        if line.strip():
+            fields = line.split() if delimiter == " " else line.split(delimiter)
+            if len(fields) != width:
+                return None
+            return [_is_number(text) for text in fields]
+    return None
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+#: A preamble line stating the sample rate: ``Fs,50``, ``# rate 100 Hz``, ``sample rate: 200``.
+RATE_LINE = re.compile(rf"\s*(?:{RATE_KEY.pattern})\s*[,;:=\t ]\s*(?P<value>[-+0-9.eE]+)\s*"
+                       r"(?:hz)?\s*", re.IGNORECASE)
 
 
 def _preamble_rate(preamble: list[str], notes: list[str]) -> float | None:
-    """The sample rate a preamble line ``Fs,50`` states, Hz (None without one)."""
+    """The sample rate a preamble line (``Fs,50``, ``# rate 100 Hz``) states, Hz (None
+    without one)."""
     for line in preamble:
-        _, fields = _split(line)
-        if len(fields) == 2 and RATE_KEY.fullmatch(fields[0].strip()):
-            try:
-                rate = float(fields[1])
-            except ValueError:
-                continue
-            if math.isfinite(rate) and rate >= MIN_RATE_HZ:
-                notes.append(f"sample rate {rate:g} Hz from the preamble line "
-                             f"{_shown(line, 30)}")
-                return rate
+        match = RATE_LINE.fullmatch(_uncommented(line))
+        if match is None:
+            continue
+        try:
+            rate = float(match["value"])
+        except ValueError:
+            continue
+        if math.isfinite(rate) and rate >= MIN_RATE_HZ:
+            notes.append(f"sample rate {rate:g} Hz from the preamble line {_shown(line, 30)}")
+            return rate
     return None
 
 
@@ -590,13 +664,53 @@ def read(path: Path, *, columns: dict[str, str] | None = None, rate_hz: float | 
     """The :class:`Recording` of a sample file (the canonical CSV, or mapped ``columns``).
 
     ``path``, ``columns``, ``rate_hz`` and ``headerless`` are :func:`open_log`'s; ``units``
-    maps a triad name to its raw unit (``{"accel": "g"}``), ``auto`` for the others.
+    maps a triad name to its raw unit (``{"accel": "g"}``), ``auto`` for the others: the
+    unit the column names state (``gx_dps``) unless given.
     """
-    log = open_log(path, columns=columns, rate_hz=rate_hz, headerless=headerless)
+    return _recording(open_log(path, columns=columns, rate_hz=rate_hz, headerless=headerless),
+                      units)
+
+
+def read_as(path: Path, triad: str, *, columns: dict[str, str] | None = None,
+            rate_hz: float | None = None, units: dict[str, str] | None = None) -> Recording:
+    """The ``triad`` of a file of one sensor, such as each of imu_tk's files (``acc.mat``,
+    ``gyro.mat``: plain text whatever their extension).
+
+    The file may have no header: three numeric columns ``x y z`` (untimed unless
+    ``rate_hz``), or four, ``t x y z`` with ``t`` in seconds (imu_tk's layout); columns
+    separated by spaces, tabs, commas or semicolons. Or a header naming the triad in any
+    spelling :mod:`fieldcal.io.columns` knows (``t,gx,gy,gz``, ``time,GyrX,GyrY,GyrZ``), or
+    only ``x, y, z`` (``t,x,y,z``). Other triads of the file are not read.
+
+    Parameters
+    ----------
+    path : Path
+    triad : {"accel", "gyro", "mag"}
+        The sensor the file holds.
+    columns, rate_hz, units
+        As for :func:`read`.
+
+    Raises
+    ------
+    FormatError
+        The file holds no ``triad`` (or is unreadable, as for :func:`read`).
+    """
+    log = open_log(path, columns=columns, rate_hz=rate_hz, headerless=triad)
+    if triad not in log.triads:
+        raise FormatError(f"{path} holds no {triad} (it holds {', '.join(log.triads)}): give "
+                          f"the {triad}'s file, or name its columns {', '.join(TRIADS[triad])}.")
+    kept = {name: index for name, index in log.indices.items()
+            if name == "t" or name in TRIADS[triad]}
+    return _recording(replace(log, indices=kept), units)
+
+
+def _recording(log: CsvLog, units: dict[str, str] | None) -> Recording:
+    """The Recording of an opened log, each triad's unit the given one, else its names'."""
     time = "column" if "t" in log.indices else "rate" if log.rate_hz is not None else "index"
-    recording = Recording(source=str(path), triads=tuple(log.triads), time=time,
-                          rate_hz=log.rate_hz, notes=log.notes,
-                          _read=lambda rows: log.chunks(rows))
-    stated = {name: unit for name, unit in (units or {}).items()
-              if unit != "auto" and name in log.triads}
-    return recording.with_units(**stated) if stated else recording
+    given = {name: unit for name, unit in (units or {}).items()
+             if unit != "auto" and name in log.triads}
+    named = {name: unit for name, unit in log.named.raw_units.items() if name in log.triads}
+    notes = log.notes + tuple(unit_notes(log.named, given))
+    return Recording(source=str(log.path), triads=tuple(log.triads), time=time,
+                     rate_hz=log.rate_hz, notes=notes, units={**named, **given},
+                     _read=lambda rows: log.chunks(rows))

@@ -179,7 +179,7 @@ def open_source(path: Path | str | Sequence[Path | str], *,
         from fieldcal.io import csv  # noqa: PLC0415 - the reader of this format only
 
         recording = csv.read(paths[0], columns=dict(columns or {}), rate_hz=rate_hz,
-                             **csv_options)
+                             units=units, **csv_options)
         recording = _with_units(_only(recording, sensors), units)
         return recording, Source(format="CSV")
     if kind in ROBOTICS:
@@ -271,8 +271,8 @@ def _units(units: Mapping[str, str] | None) -> dict[str, str]:
 
 
 def _with_units(recording: Recording, units: Mapping[str, str]) -> Recording:
-    stated = {name: unit for name, unit in units.items()
-              if unit != "auto" or name in recording.triads}
+    # "auto" leaves the unit the reader found (a flight log's, a CSV's column names) alone.
+    stated = {name: unit for name, unit in units.items() if unit != "auto"}
     absent = [name for name, unit in stated.items() if name not in recording.triads]
     if absent:
         raise InputError(f"{recording.source} has no {', '.join(absent)} triad to give a unit "

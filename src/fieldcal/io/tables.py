@@ -31,7 +31,6 @@ file's size. A MATLAB v5 file has no chunked layout: scipy.io reads it whole.
 from __future__ import annotations
 
 import importlib
-import itertools
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -42,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from fieldcal.errors import FormatError, InputError, option
+from fieldcal.io.columns import map_columns, shown, shown_names, triad_hint, triad_like
 from fieldcal.recording import CHUNK_ROWS, MIN_RATE_HZ, TRIADS, Chunk, Recording
 
 #: Larger magnitudes are corrupt data, not readings (as for a CSV).
@@ -87,19 +87,15 @@ class Table:
 
 def _column_names(names: Sequence[str], columns: Mapping[str, str],
                   path: Path) -> dict[str, str]:
-    """Canonical column -> the file's column name, for the columns present."""
-    lower = {name.lower(): name for name in names}
-    unknown = [src for src in columns.values() if src not in names and src.lower() not in lower]
-    if unknown:
-        shown = ", ".join(list(names)[:12]) + (", ..." if len(names) > 12 else "")
-        raise InputError(f"{path} has no column {', '.join(unknown)} (columns: {shown}).")
-    found = {}
-    for canonical in ["t", *itertools.chain(*TRIADS.values())]:
-        source = columns.get(canonical, canonical)
-        name = source if source in names else lower.get(source.lower())
-        if name is not None:
-            found[canonical] = name
-    return found
+    """Canonical column -> the file's column name, for the columns present: the spellings of
+    :mod:`fieldcal.io.columns`, as in a CSV."""
+    named = map_columns(list(names), columns, source=str(path), label="columns")
+    if named.ticks_per_s != 1.0:
+        unit = {1e3: "ms", 1e6: "µs", 1e9: "ns"}[named.ticks_per_s]
+        raise FormatError(f"{path}: the time column {shown(named.found['t'])} is in {unit} (its "
+                          "name says so), and fieldcal reads a table's time in seconds: store "
+                          f"it in seconds (divided by {named.ticks_per_s:g}).")
+    return named.found
 
 
 def _column_triads(found: Mapping[str, str]) -> list[str]:
@@ -107,10 +103,10 @@ def _column_triads(found: Mapping[str, str]) -> list[str]:
 
 
 def _no_triad(path: Path, names: Sequence[str]) -> FormatError:
-    shown = ", ".join(list(names)[:12]) + (", ..." if len(names) > 12 else "")
+    hint = triad_hint(triad_like(names), "accel")
     return FormatError(f"{path} has no complete sensor triad (ax,ay,az / gx,gy,gz / mx,my,mz); "
-                       f"its columns are: {shown or 'none'}. Rename them or map them with "
-                       f"{option('columns')} ax=NAME,...")
+                       f"its columns are: {shown_names(list(names)) or 'none'}. Rename them or "
+                       f"map them with {option('columns')} ax=NAME,...{hint}")
 
 
 def _arrow_table(path: Path, names: Sequence[str], count: int, columns: Mapping[str, str],
