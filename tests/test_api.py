@@ -92,6 +92,7 @@ LAYERS = {
     "stats": 1, "gravity": 1, "io.files": 1, "io._schema_v1": 1, "geomag": 1,
     "units": 2, "model": 2, "ellipsoid": 2, "io.calfile": 2,
     "recording": 3, "accel": 3, "static": 3, "simulate": 3,
+    "io.columns": 3.5,  # the column spellings: above recording's TRIADS, below every reader
     "io.csv": 4, "io._streams": 4, "io.tables": 4, "coverage": 4, "points": 4, "gyro": 4,
     "calibration": 5, "mag": 5, "io.formats": 5, "io.ros": 5, "io.ulog": 5, "io.dataflash": 5,
     "pipeline": 6, "io.apply": 6, "export": 6,

@@ -292,7 +292,8 @@ def map_columns(names: Sequence[str], columns: Mapping[str, str] | None = None, 
                       if spelled is not None and spelled.canonical == canonical
                       and name not in claimed]
         if len(candidates) > 1:
-            raise InputError(f"{source}: the columns {_and(candidates)} all read as {canonical}:"
+            raise InputError(f"{source}: the columns {_and(candidates)} "
+                             f"{'both' if len(candidates) == 2 else 'all'} read as {canonical}:"
                              f" choose one with {option('columns')} "
                              f"{_choice(canonical, candidates[0], spellings)}.")
         if candidates:
@@ -377,7 +378,9 @@ def _triad_units(mapped: ColumnMap, spellings: Mapping[str, Spelling | None],
 def _unread(names: list[str], numeric: Sequence[bool], mapped: ColumnMap,
             bare: str | None) -> list[str]:
     """One note naming the numeric columns no canonical name reads, and how to read them."""
-    used = set(mapped.found.values())
+    # An axis of an incomplete triad is not read either.
+    used = {mapped.found[c] for c in mapped.found
+            if c == "t" or any(c in TRIADS[triad] for triad in mapped.triads)}
     unread = [name for name, number in zip(names, numeric, strict=False)
               if number and name not in used]
     if not unread:

@@ -511,7 +511,8 @@ def _split(line: str) -> tuple[str, list[str]]:
 def _uncommented(line: str) -> str:
     """A line without the ``#`` many loggers write before their header (``# t ax ay az``)."""
     stripped = line.lstrip()
-    return stripped.lstrip("#") if stripped.startswith("#") else line
+    # The space or tab after the '#' is no empty first column.
+    return stripped.lstrip("#").lstrip() if stripped.startswith("#") else line
 
 
 def _first_data(lines: list[str]) -> int:
