@@ -3,8 +3,10 @@
 Naming convention, the same in every format (names are matched case-insensitively):
 
 * **Columns** (Parquet, Feather; 1-D datasets or vectors in HDF5 and MATLAB files): named as
-  the canonical CSV's, ``t``, ``ax ay az``, ``gx gy gz``, ``mx my mz``, or mapped onto those
-  names with the ``columns`` option exactly as for a CSV (``{"ax": "acc_x", "t": "time"}``).
+  the canonical CSV's, ``t``, ``ax ay az``, ``gx gy gz``, ``mx my mz``, in any spelling
+  :mod:`fieldcal.io.columns` knows (``AccX``, ``gyro_x``, ``Time (s)``), or mapped onto those
+  names with the ``columns`` option exactly as for a CSV (``{"ax": "acc1_x", "t": "time"}``).
+  A time column named in ms, µs or ns is refused (a CSV's is converted).
 * **Triad matrices** (HDF5 and MATLAB files): a 2-D dataset or variable whose name starts with
   ``acc`` (accel), ``gyr`` (gyro), ``mag`` or ``compass`` (mag), such as ``accel``,
   ``gyroscope`` or ``accelBuffer``. Its short axis holds ``x, y, z`` (3 wide) or ``t, x, y, z``
