@@ -20,6 +20,7 @@ columns are ambiguous, and refused with the ``columns`` mapping that picks one.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import re
 from collections.abc import Mapping, Sequence
@@ -93,6 +94,7 @@ _BARE = re.compile(rf"(?P<axis>[xyz]){_TAIL}", re.IGNORECASE | re.DOTALL)
 # A time unit may follow the word without a separator (ArduPilot's TimeUS, MAVLink's time_usec).
 _TIME = re.compile(rf"{_PATH}(?:{_words(TIME_WORDS)})(?P<unit>[\s_\-]*(?:[(\[].*|[a-zµμ]+))?",
                    re.IGNORECASE | re.DOTALL)
+_HOPELESS = re.compile(r"[^xyzst%]*", re.IGNORECASE)
 # Three columns differing only in a final x, y, z (foo_x, foo_y, foo_z): a triad unrecognised.
 _AXIS_LAST = re.compile(r"(?P<stem>.*?)(?P<axis>[xyz])(?P<rest>(?:[\s_\-(\[].*)?)",
                         re.IGNORECASE | re.DOTALL)
@@ -126,6 +128,7 @@ def _unit(tail: str | None, family: str) -> tuple[bool, str | float | None]:
     return unit is not None, unit
 
 
+@functools.lru_cache(maxsize=1 << 16)  # the header is looked for on each of the first lines
 def spelling(name: str, *, bare: str | None = None) -> Spelling | None:
     """The :class:`Spelling` of a column name, or None for a name fieldcal does not know.
 
@@ -133,7 +136,8 @@ def spelling(name: str, *, bare: str | None = None) -> Spelling | None:
     not recognised).
     """
     name = name.strip()
-    if not name or len(name) > MAX_NAME_CHARS:
+    # Every spelling has an axis letter or a time word's t or s: a number has neither.
+    if not name or len(name) > MAX_NAME_CHARS or _HOPELESS.fullmatch(name):
         return None
     if name.lower() in FIXED_TIME:
         return Spelling("t", FIXED_TIME[name.lower()], "t")
@@ -238,8 +242,9 @@ def names_a_triad(names: Sequence[str], columns: Mapping[str, str], *,
     """True when ``names`` (a candidate header) hold a complete triad, mapped or spelled."""
     found = {canonical for canonical, source in columns.items()
              if _given(names, source) is not None}
-    found |= {canonical for canonical in CANONICAL if canonical in names}
-    found |= {s.canonical for name in names if (s := spelling(name, bare=bare)) is not None}
+    present = set(names)  # a wide line of numbers repeats a few of them
+    found |= present.intersection(CANONICAL)
+    found |= {s.canonical for name in present if (s := spelling(name, bare=bare)) is not None}
     return any(set(axes) <= found for axes in TRIADS.values())
 
 
