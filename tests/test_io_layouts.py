@@ -164,6 +164,13 @@ def test_a_header_of_bare_axes_reads_as_the_named_triad(tmp_path, rows):
     default = csv.read(path)
     assert default.triads == ("accel",) and notes(default) == (
         "the columns x, y, z read as the accel (another triad: sensors=(...) gyro or mag)",)
+    untimed = write(tmp_path / "mag.csv", "x,y,z", rows[:5], (7, 8, 9))
+    with pytest.raises(FormatError) as err:
+        csv.read(untimed)
+    assert render(str(err.value)) == (f"{untimed}: its columns x, y, z could be any sensor; name "
+                                      "it with sensors=(...) mag (or accel), or name them "
+                                      "mx,my,mz.")
+    assert csv.read(untimed, headerless="mag").triads == ("mag",)
 
 
 # -- a header after '#' ---------------------------------------------------------------------

@@ -448,6 +448,11 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
         raise FormatError(f"{path}: the header names the column {_names(twice[:1])} more than "
                           "once: rename the columns so that each name is unique.")
     named = map_columns(header, columns, source=str(path), bare=bare, numeric=numeric)
+    if named.bare and headerless is None and "t" not in named.found:
+        # As three columns without a header: without time, nothing tells the sensor.
+        raise FormatError(f"{path}: its columns {', '.join(map(shown, named.bare))} could be any "
+                          f"sensor; name it with {option('sensors')} mag (or accel), or name "
+                          "them mx,my,mz.")
     if named.bare and found is not None:
         notes.append(f"the columns {', '.join(map(shown, named.bare))} read as the {bare}"
                      + ("" if headerless else f" (another triad: {option('sensors')} gyro or "
