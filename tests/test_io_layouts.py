@@ -305,6 +305,43 @@ def test_a_time_column_in_ms_us_or_ns_by_name_is_converted(tmp_path, rows, capsy
                                f"divided by {float(scale):g} to seconds"]
 
 
+@pytest.mark.parametrize(("name", "canonical", "unit"), [
+    # docs/input.md's examples, each spelling and unit it lists
+    ("AccX", "ax", None), ("acc_x", "ax", None), ("accel_x", "ax", None), ("Ax", "ax", None),
+    ("ACC_X", "ax", None), ("accX", "ax", None), ("AccelerometerX", "ax", None),
+    ("Acceleration x (m/s^2)", "ax", "m/s^2"), ("imu.linear_acceleration.x", "ax", None),
+    ("GyrY", "gy", None), ("gyro_y", "gy", None), ("gyr_y", "gy", None), ("Gy", "gy", None),
+    ("wz", "gz", None), ("imu.angular_velocity.z", "gz", None), ("MagX", "mx", None),
+    ("mag_x", "mx", None), ("Mx", "mx", None), ("magnetic_field.x", "mx", None),
+    ("field.magnetic_field.x", "mx", None), ("compass_z", "mz", None),
+    ("ax_G", "ax", "g"), ("ax (g)", "ax", "g"), ("ax_ms2", "ax", "m/s^2"),
+    ("ax_mps2", "ax", "m/s^2"), ("a_RS_S_x [m s^-2]", "ax", "m/s^2"), ("ax_mg", "ax", "mg"),
+    ("ax_counts", "ax", "counts"), ("ax_lsb", "ax", "counts"), ("ax_adc", "ax", "counts"),
+    ("gx_dps", "gx", "deg/s"), ("gx_degps", "gx", "deg/s"), ("gx_deg_s", "gx", "deg/s"),
+    ("gx (deg/s)", "gx", "deg/s"), ("gx (°/s)", "gx", "deg/s"), ("gx_rads", "gx", "rad/s"),
+    ("gx_rad_s", "gx", "rad/s"), ("gx_radps", "gx", "rad/s"), ("gx (rad/s)", "gx", "rad/s"),
+    ("w_RS_S_x [rad s^-1]", "gx", "rad/s"), ("gx_lsb", "gx", "counts"),
+    ("mx_uT", "mx", "uT"), ("mx (µT)", "mx", "uT"), ("mx_G", "mx", "gauss"),
+    ("mx_gauss", "mx", "gauss"), ("mx_Gs", "mx", "gauss"), ("mx_mG", "mx", "mG"),
+    ("mx_mgauss", "mx", "mG"), ("mx_nT", "mx", "nT"), ("mx_counts", "mx", "counts"),
+    ("time", "t", None), ("timestamp", "t", None), ("time_stamp", "t", None), ("ts", "t", None),
+    ("seconds", "t", None), ("elapsed_time", "t", None), ("time_s", "t", 1.0),
+    ("Time (s)", "t", 1.0), ("t_sec", "t", 1.0), ("t_ms", "t", 1e3), ("t_msec", "t", 1e3),
+    ("time_us", "t", 1e6), ("time_usec", "t", 1e6), ("TimeUS", "t", 1e6),
+    ("timestamp_ns", "t", 1e9), ("t_nsec", "t", 1e9), ("timestamp [ns]", "t", 1e9),
+    ("%time", "t", 1e9),
+])
+def test_the_documented_spellings(name, canonical, unit):
+    spelled = spelling(name)
+    assert spelled is not None and (spelled.canonical, spelled.unit) == (canonical, unit)
+
+
+@pytest.mark.parametrize("name", ["temp", "status", "max", "field.orientation.x", "x", "acc_x2",
+                                  "acc_x_raw", "gyro_temp", "seconds_elapsed", "n" * 200])
+def test_names_that_are_no_spelling(name):
+    assert spelling(name) is None
+
+
 def test_g_is_gravity_on_an_accelerometer_and_gauss_on_a_magnetometer():
     assert spelling("ax_G").unit == spelling("Ax (g)").unit == "g"
     assert spelling("mx_G").unit == spelling("mag_x_gauss").unit == "gauss"
