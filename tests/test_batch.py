@@ -107,8 +107,9 @@ def test_a_refused_unit_reads_as_refused(tmp_path):
     faces = tmp_path / "faces.csv"
     assert run(["simulate", "-o", str(faces), "--truth", str(tmp_path / "f.json"), "--poses",
                 "faces", "--hold", "3", "--no-gyro"]) == 0
-    summary = batch.calibrate_unit(batch.Unit("faces", faces, tmp_path / "faces.cal.json"), {},
-                                   names={"force": "--force"})
+    # Faces only with the full model asked for (the default would fit bias and scale).
+    summary = batch.calibrate_unit(batch.Unit("faces", faces, tmp_path / "faces.cal.json"),
+                                   {"kind": "full"}, names={"force": "--force"})
     assert summary.status == "refused" and summary.failed
     assert "coverage is insufficient" in summary.message
     assert not (tmp_path / "faces.cal.json").exists()

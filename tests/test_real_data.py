@@ -34,12 +34,23 @@ def test_ck_explorer_static_set(tmp_path, capsys):
     assert "cross-validated" in capsys.readouterr().out
 
 
-def test_imucal_six_faces_refuse_the_full_model(tmp_path, capsys):
+def test_imucal_six_faces_refuse_the_full_model_asked_for(tmp_path, capsys):
     log = IMUCAL / "example_ferraris_session.csv"
     out = tmp_path / "imu.cal.json"
-    assert run(["calibrate", str(log), "-o", str(out), *IMUCAL_ARGS]) == 3
+    assert run(["calibrate", str(log), "-o", str(out), "--model", "full", *IMUCAL_ARGS]) == 3
     assert "faces only" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_imucal_faces_only_are_fitted_with_bias_and_scale_by_default(tmp_path, capsys):
+    out = tmp_path / "imu.cal.json"
+    assert run(["calibrate", str(IMUCAL / "example_ferraris_session.csv"), "-o", str(out),
+                *IMUCAL_ARGS]) == 0
+    assert "model bias-scale, chosen: the poses are faces only" in capsys.readouterr().out
+    accel = calfile.read(out)["sensors"]["accel"]
+    assert accel["model"]["kind"] == "bias-scale"
+    # The accelerometer's six terms are the gyro's frame: the motions between the faces.
+    assert calfile.read(out)["sensors"]["gyro"]["quality"]["rotation"]["motions"] == 12
 
 
 def test_imucal_six_faces_with_the_reduced_model(tmp_path):
@@ -65,7 +76,7 @@ ANNOTATED = ["--columns", "ax=acc_x,ay=acc_y,az=acc_z,gx=gyr_x,gy=gyr_y,gz=gyr_z
              "--rate", "204.8", "--model", "bias-scale"]
 
 
-def test_gyro_in_counts_is_recognised_and_the_six_faces_found(capsys):
+def test_gyro_in_counts_is_recognised_and_the_six_faces_found(tmp_path, capsys):
     # Accel and gyro in raw counts: the gyro gate once read counts as rad/s, found nothing
     # still and blamed the recording.
     log = IMUCAL / "annotated_session.csv"
@@ -79,8 +90,10 @@ def test_gyro_in_counts_is_recognised_and_the_six_faces_found(capsys):
     assert len(means) == 6
     assert sorted(np.argmax(np.abs(means), axis=1).tolist()) == [0, 0, 1, 1, 2, 2]
     assert np.all(np.abs(means).max(axis=1) > 1900)
-    # Six faces cannot support a 6-parameter fit with a spare pose: refused, no --force.
-    assert run(["calibrate", str(log), *ANNOTATED, "-o", "/dev/null/x.json"]) in (2, 3)
+    # Six faces held once determine bias and scale exactly: calibrated, no --force
+    # (tests/test_sixface.py checks the result against imucal's).
+    assert run(["calibrate", str(log), *ANNOTATED, "-o", str(tmp_path / "a.json")]) == 0
+    assert "exactly determined" in capsys.readouterr().out
     # Read as rad/s, the gate rejects what the accelerometer finds still, and says so.
     capsys.readouterr()
     assert run(["inspect", str(log), *ANNOTATED, "--gyro-units", "rad/s"]) in (0, 3)

@@ -120,7 +120,8 @@ def test_tiny_values_and_one_huge_spike(tmp_path, capsys, factor, message):
 def test_force_is_not_suggested_for_faces_that_cannot_observe_the_angles(tmp_path, capsys):
     log, _ = simulated(tmp_path, "faces", "--poses", "faces", "--hold", "4")
     capsys.readouterr()
-    assert run(["calibrate", str(log), "-o", str(tmp_path / "f.cal.json")]) == 3
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "f.cal.json"), "--model",
+                "full"]) == 3
     err = capsys.readouterr().err
     assert "faces only" in err and "--model bias-scale" in err and "--force" not in err
 

@@ -217,8 +217,14 @@ def refine(start: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity:
 
 
 def minimum_poses(kind: ModelKind) -> int:
-    """Fewest poses a fit of ``kind`` accepts (one more than its parameters)."""
-    return kind.n_parameters + 1
+    """Fewest poses a fit of ``kind`` accepts: as many as its parameters.
+
+    With exactly that many the fit passes through every pose: its residuals are zero, no pose
+    can be held out, and its covariance is the pose noise propagated through the solution
+    (no χ² to scale it by). Whether such a set is worth fitting is the coverage's call
+    (:func:`fieldcal.coverage.assess`: the six faces for ``bias-scale``).
+    """
+    return kind.n_parameters
 
 
 def _initial(means: np.ndarray, gravity: float, kind: ModelKind) -> AccelModel:
@@ -240,7 +246,8 @@ def fit(means: np.ndarray, noise_var: np.ndarray, gravity: float, *,
     gravity : float
         Local gravity, m/s^2.
     kind : ModelKind
-        FULL (9 parameters, N ≥ 10) or BIAS_SCALE (6 parameters, N ≥ 7).
+        FULL (9 parameters, N ≥ 10) or BIAS_SCALE (6 parameters, N ≥ 6; with 6 exactly
+        determined: zero residuals, no leave-one-out, the covariance from ``noise_var`` alone).
     cross_validate : bool
         Compute the leave-one-pose-out norm errors.
     """

@@ -87,8 +87,10 @@ def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
     gravity, latitude, altitude : float, optional
         Local gravity in m/s², or a latitude (degrees) and altitude (m) to compute it
         (WGS84); default 9.80665.
-    kind : {"full", "bias-scale"}
-        Model of the accelerometer.
+    kind : {"auto", "full", "bias-scale"}
+        Model of the accelerometer. "auto" (the default): full, or bias-scale when the poses
+        are faces only and hold all six faces (they cannot observe the angles between the
+        axes; a note says so).
     topic, instance
         For a bag or flight log: the stream to read (``fieldcal.read``).
     rate_hz, units, columns
@@ -148,7 +150,7 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             latitude: float | None = None, altitude: float | None = None,
             longitude: float | None = None, date: str | None = None,
             field: float | None = None,
-            kind: str | ModelKind = ModelKind.FULL, rate_hz: float | None = None,
+            kind: str | ModelKind = "auto", rate_hz: float | None = None,
             units: Mapping[str, str] | None = None, columns: Mapping[str, str] | None = None,
             intervals: Sequence[tuple[float, float]] | None = None,
             settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
@@ -189,9 +191,9 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
         raise InputError(f"The gyro of {recording.source} cannot be calibrated: the log has no "
                          f"time, and integrating the gyro needs {option('rate')}.")
     try:
-        model = ModelKind(kind)
+        model = None if kind == "auto" else ModelKind(kind)
     except ValueError as err:
-        raise InputError(f"Unknown model {kind!r}: give 'full' or 'bias-scale'.") from err
+        raise InputError(f"Unknown model {kind!r}: give 'auto', 'full' or 'bias-scale'.") from err
     reference = _reference_field(field, latitude, longitude, altitude, date)
     run, refused = None, ""
     if "accel" in chosen:

@@ -93,9 +93,10 @@ def _detector_options(func: Any) -> Any:
                      "rows are held poses [default: recognised for logs without time]."),
         click.option("--intervals", "intervals_file", type=click.Path(),
                      help="CSV 'start,end' of static intervals to use instead of detecting."),
-        click.option("--model", "model_kind", default="full", show_default=True,
-                     type=click.Choice(["full", "bias-scale"]),
-                     help="full: bias, scale, 3 angles; bias-scale: orthogonal axes assumed."),
+        click.option("--model", "model_kind", default="auto", show_default=True,
+                     type=click.Choice(["auto", "full", "bias-scale"]),
+                     help="full: bias, scale, 3 angles; bias-scale: orthogonal axes assumed; "
+                          "auto: bias-scale for the six faces only, else full."),
         click.option("--gravity", type=float, help="Local gravity, m/s^2 [default: 9.80665]."),
         click.option("--latitude", type=float, help="Latitude, degrees (WGS84 normal gravity)."),
         click.option("--altitude", type=float, help="Altitude above the ellipsoid, metres."),

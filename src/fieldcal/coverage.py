@@ -252,13 +252,19 @@ def assess(means: np.ndarray, *, n_columns: int = 9,
     # sign the offset's rounding left on it.
     octants = len({tuple(d > 1e-9) for d in held})
     min_poses = MIN_POSES_FULL if n_columns == 9 else n_columns + 1
+    # The six faces held once determine bias and scale exactly: valid, with nothing to check.
+    exact = len(means) == n_columns == 6 and six_faces(directions)
     reasons = []
-    if len(means) < min_poses:
+    if len(means) < min_poses and not exact:
         reasons.append(f"only {len(means)} {noun}; at least {min_poses} are needed")
     if not np.isfinite(cond) or cond > REFUSE_ABOVE:
         reasons.append(_unobservable(directions, n_columns, cond, noun))
     if reasons:
         verdict = Verdict.INSUFFICIENT
+    elif exact:
+        verdict = Verdict.MARGINAL
+        reasons.append(f"{EXACTLY_DETERMINED} ({len(means)} {noun}, one per face, for "
+                       f"{n_columns} parameters)")
     elif cond >= GOOD_BELOW:
         verdict = Verdict.MARGINAL
         reasons.append(f"cond(H) = {cond:.1f} (good is < {GOOD_BELOW:g}): expect the worst "
@@ -290,13 +296,41 @@ def _explain(advice: list[str], unused: np.ndarray, why: list[str]) -> list[str]
     return explained
 
 
+def faces_only(directions: np.ndarray) -> bool:
+    """True when every direction (N, 3) is a face (an axis straight up or down), N ≥ 6.
+
+    Judged on the cross terms of H (ûxûz, ûxûy, ûyûz over their uniform RMS, each below
+    0.5: within about 7.5° of a face): those are what observe the three angles.
+    """
+    directions = np.asarray(directions, dtype=float).reshape(-1, 3)
+    return (len(directions) >= 6 and bool(np.all(np.any(directions != 0, axis=1)))
+            and bool(np.max(np.abs(design(directions)[:, 6:])) < 0.5))
+
+
+def six_faces(directions: np.ndarray) -> bool:
+    """True when the directions (N, 3) are faces only and hold all six of them.
+
+    The classic six-position design (Ferraris; imucal): bias and scale are observed on every
+    axis, the angles between the axes on none. Exactly six such poses determine the six terms
+    of the ``bias-scale`` model with nothing to spare.
+    """
+    directions = np.asarray(directions, dtype=float).reshape(-1, 3)
+    if not faces_only(directions):
+        return False
+    nearest = np.argmax(np.abs(directions), axis=1)
+    held = {(int(axis), bool(directions[i, axis] > 0)) for i, axis in enumerate(nearest)}
+    return len(held) == 6
+
+
+#: The reason a set of the six faces, one pose each, fitted with bias and scale, is marginal.
+EXACTLY_DETERMINED = "exactly determined: no pose is left to check the fit"
+
+
 def _unobservable(directions: np.ndarray, n_columns: int, cond: float, noun: str) -> str:
-    if n_columns == 9 and len(directions) >= 6:
-        cross = design(directions)[:, 6:]
-        if np.max(np.abs(cross)) < 0.5:
-            return (f"the {noun} are faces only (each axis straight up or down): the three "
-                    "non-orthogonality angles cannot be observed; add corner poses, or fit "
-                    f"bias and scale only with {option('model')}")
+    if n_columns == 9 and faces_only(directions):
+        return (f"the {noun} are faces only (each axis straight up or down): the three "
+                "non-orthogonality angles cannot be observed; add corner poses, or fit "
+                f"bias and scale only with {option('model')}")
     if not np.isfinite(cond):
         return f"the {noun} cannot observe every parameter (too few or all in one plane)"
     return (f"cond(H) = {cond:.1f} > {REFUSE_ABOVE:g}: the {noun} are bunched (errors would be "

@@ -179,6 +179,8 @@ def _held_out(run: AccelRun | PointRun | None, result: AccelResult) -> str:
         return f"cross-validated, k-fold ({folds} contiguous blocks)" if folds else \
             "cross-validated, k-fold"
     quality = result.quality
+    if quality.coverage and quality.coverage.poses == result.kind.n_parameters:
+        return "cross-validated: impossible, no pose is left to hold out (exactly determined)"
     if isinstance(run, AccelRun):
         some = (f", {quality.coverage.poses - quality.weak_folds} of {quality.coverage.poses} "
                 "poses" if quality.weak_folds and quality.coverage else "")

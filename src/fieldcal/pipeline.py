@@ -411,21 +411,43 @@ class AccelRun:
         return self.scale.norm_error(np.array([p.mean for p in self.poses]), self.gravity)
 
 
+def choose_model(centre: coverage.Centre, means: np.ndarray) -> tuple[ModelKind, str]:
+    """The model poses call for when none was asked for, and a note when it is not the full one.
+
+    Faces only that hold all six faces (the six-position design) observe bias and scale on
+    every axis but none of the angles between the axes: the full model is refused on them,
+    bias-scale is what they determine (exactly, with six poses).
+    """
+    if coverage.six_faces(centre.directions(means)):
+        return ModelKind.BIAS_SCALE, (
+            "model bias-scale, chosen: the poses are faces only, which cannot observe the "
+            "angles between the axes, so orthogonal axes are assumed; add corner poses to fit "
+            "the full model")
+    return ModelKind.FULL, ""
+
+
 def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: float,
-                  kind: ModelKind = ModelKind.FULL, raw_units: str = "auto",
+                  kind: ModelKind | None = ModelKind.FULL, raw_units: str = "auto",
                   settings: static.DetectorSettings = static.DEFAULT_SETTINGS) -> AccelRun:
-    """Judge the accelerometer's static poses (units, coverage, notes) without fitting."""
+    """Judge the accelerometer's static poses (units, coverage, notes) without fitting.
+
+    ``kind`` None chooses the model (:func:`choose_model`).
+    """
     poses = detection.poses
     means = np.array([p.mean for p in poses])
     unused = [(r.mean, f"at {_span(r.t_start, r.t_end, detection.timed)}, not used: {r.reason}")
               for r in detection.rejected]
-    judged = coverage.assess(means, n_columns=kind.n_parameters, unused=unused)
+    centre = coverage.estimate_centre(means)
+    chosen = ""
+    if kind is None:
+        kind, chosen = choose_model(centre, means)
+    judged = coverage.assess(means, n_columns=kind.n_parameters, centre=centre, unused=unused)
     scale = _raw_scale(means, judged, raw_units, gravity)
     blocks = reduced.blocks
     noise = static.pooled_noise(poses, floor=blocks.quantum**2 / 12 + settings.accel_noise**2)
     return AccelRun(detection=detection, poses=poses, coverage=judged,
                     noise_per_sample=noise, scale=scale, gravity=gravity, kind=kind,
-                    notes=recording_notes(detection, poses),
+                    notes=[*([chosen] if chosen else []), *recording_notes(detection, poses)],
                     gyro_units_given=reduced.gyro_units != "auto", source=reduced.source,
                     reduced=reduced)
 
@@ -1445,7 +1467,7 @@ def _finite_or_none(value: float | None) -> float | None:
 SENSORS = ("accel", "gyro", "mag")
 
 
-def analyse(recording: Recording, *, gravity: float, kind: ModelKind = ModelKind.FULL,
+def analyse(recording: Recording, *, gravity: float, kind: ModelKind | None = ModelKind.FULL,
             settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
             intervals: list[tuple[float, float]] | None = None,
             points: bool | None = None, keep_motions: bool = True) -> AccelRun | PointRun:
@@ -1453,6 +1475,7 @@ def analyse(recording: Recording, *, gravity: float, kind: ModelKind = ModelKind
 
     ``points``: None recognises point sets among untimed logs, True forces point mode, False
     forbids it. Given ``intervals`` are static poses. ``keep_motions``: see :func:`reduce`.
+    ``kind`` None chooses the model for held poses (:func:`choose_model`), full for a point set.
     """
     if "accel" not in recording.triads:
         raise InputError(f"{recording.source} has no accelerometer columns ax, ay, az to "
@@ -1473,7 +1496,8 @@ def analyse(recording: Recording, *, gravity: float, kind: ModelKind = ModelKind
     reduced = reduce(recording, settings, per_sample=bool(points), keep_motions=keep_motions)
     verdict = None if intervals is not None else point_set_verdict(reduced, points)
     if verdict is not None:
-        return analyse_points(reduced, verdict, gravity=gravity, kind=kind, raw_units=raw_units)
+        return analyse_points(reduced, verdict, gravity=gravity, kind=kind or ModelKind.FULL,
+                              raw_units=raw_units)
     detection = detect(reduced, settings, intervals=intervals)
     return analyse_accel(reduced, detection, gravity=gravity, kind=kind, raw_units=raw_units,
                          settings=settings)

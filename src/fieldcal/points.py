@@ -265,7 +265,8 @@ def _norm_errors(model: AccelModel, samples: np.ndarray, reference_norm: float) 
 
 
 def _minimum_rows(kind: ModelKind) -> int:
-    return max(accel.minimum_poses(kind), ellipsoid.MIN_POINTS if kind is ModelKind.FULL else 0)
+    # One spare row at least: the noise per sample is estimated from the residuals.
+    return max(kind.n_parameters + 1, ellipsoid.MIN_POINTS if kind is ModelKind.FULL else 0)
 
 
 def calibrate_points(samples: np.ndarray, reference_norm: float, *,

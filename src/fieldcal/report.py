@@ -9,7 +9,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from fieldcal import __version__, stats
+from fieldcal import __version__, coverage, stats
 from fieldcal.calibration import (
     MISALIGNMENT_TERMS,
     AccelResult,
@@ -179,6 +179,13 @@ def calibration_lines(run: AccelRun) -> list[str]:
     if cal is None:
         return []
     lines = _fit_lines(run, cal.model, cal.sigma, cal.kind, "poses", cal.residuals)
+    if len(run.poses) == cal.kind.n_parameters:
+        # The fit passes through every pose: its residuals are rounding, and none is spare.
+        lines[-1] = "                    after (fitted poses): 0 by construction"
+        lines.append("                    cross-validated (leave one pose out): impossible, no "
+                     "pose is left to hold out")
+        lines.append(f"note      {exactly_determined(len(run.poses))}")
+        return lines
     predicted = ("" if cal.cross_validated is None or np.all(np.isfinite(cal.cross_validated))
                  else f", {int(np.isfinite(cal.cross_validated).sum())} of "
                       f"{len(cal.cross_validated)} poses")
@@ -193,6 +200,14 @@ def calibration_lines(run: AccelRun) -> list[str]:
         lines.append(f"note      residuals exceed the within-pose noise (Birge ratio "
                      f"{cal.birge_ratio:.2g}): uncertainties scaled up to match them")
     return lines
+
+
+def exactly_determined(poses: int) -> str:
+    """What a fit with no spare pose can and cannot say, one line."""
+    return (f"{coverage.EXACTLY_DETERMINED} ({poses} poses for {poses} parameters); the 1σ "
+            "are the within-pose noise of each pose mean propagated through the solution, "
+            "with no residuals to check or scale them, and hold only for orthogonal axes "
+            "(axes 0.5-0.8° off, on faces held 3° off level, give errors about 10x larger)")
 
 
 def parameter_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarray,
@@ -450,6 +465,10 @@ def _accel_verdict(result: AccelResult) -> Verdict:
         return Verdict("accel", "caution", f"Held-out {noun} fit {held.rms / fitted.rms:.2g}x "
                        f"worse than the fitted ones (noise alone gives about {expected:.2g}x): "
                        f"{figures}.", tuple(advice))
+    if cov is not None and cov.poses == result.kind.n_parameters:
+        return Verdict("accel", "caution", "Six faces, one pose each, determine bias and "
+                       "scale exactly: no pose is left to check the fit, and the 1σ rest on "
+                       "the within-pose noise alone.", tuple(advice))
     if cov is not None and cov.verdict == "marginal":
         return Verdict("accel", "caution", f"The coverage is marginal (cond(H) = "
                        f"{cov.condition_number:.3g}): some parameters are less certain than "
