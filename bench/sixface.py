@@ -114,8 +114,12 @@ def summarise(results: list[dict]) -> dict:
             "other": sorted({(r["kind"], r["poses"]) for r in results if not r["ok"]})}
 
 
-def _row(values: np.ndarray, percent: bool) -> str:
-    return " | ".join(f"{100 * v:.1f} %" if percent else f"{v:.3g}" for v in values)
+def _row(values: np.ndarray, percent: bool, pooled: bool = True) -> str:
+    """The six values, then their mean over the parameters ('—' where a mean means nothing)."""
+    cells = [f"{100 * v:.1f} %" if percent else f"{v:.3g}" for v in values]
+    mean = float(np.mean(values))
+    return " | ".join([*cells, (f"{100 * mean:.1f} %" if percent else f"{mean:.3g}")
+                       if pooled else "—"])
 
 
 def render(summaries: dict[str, dict], args: argparse.Namespace, elapsed: float) -> str:
@@ -128,8 +132,8 @@ def render(summaries: dict[str, dict], args: argparse.Namespace, elapsed: float)
              "- every run: simulate → reduce → detect → the poses choose the model → fit; the "
              "1σ are the within-pose noise propagated (zero degrees of freedom: no χ² scaling, "
              "no leave-one-out)", ""]
-    header = "| | " + " | ".join(NAMES) + " |"
-    rule = "|---" * (len(NAMES) + 1) + "|"
+    header = "| | " + " | ".join(NAMES) + " | all |"
+    rule = "|---" * (len(NAMES) + 2) + "|"
     for key, summary in summaries.items():
         lines += [f"## ({key}) {SCENARIOS[key][0]}", ""]
         lines.append(f"{summary['ok']} of {summary['n']} runs found six poses and chose "
@@ -141,8 +145,8 @@ def render(summaries: dict[str, dict], args: argparse.Namespace, elapsed: float)
         lines += ["", header, rule,
                   f"| inside 1σ | {_row(summary['inside1'], True)} |",
                   f"| inside 2σ | {_row(summary['inside2'], True)} |",
-                  f"| RMSE (raw unit) | {_row(summary['rmse'], False)} |",
-                  f"| RMS reported 1σ | {_row(summary['sigma'], False)} |",
+                  f"| RMSE (raw unit) | {_row(summary['rmse'], False, pooled=False)} |",
+                  f"| RMS reported 1σ | {_row(summary['sigma'], False, pooled=False)} |",
                   f"| RMSE / RMS 1σ | {_row(summary['ratio'], False)} |"]
         if summary["predicted_over_reported"] is not None:
             lines.append(f"| predicted 1σ (inspect) / reported | "
