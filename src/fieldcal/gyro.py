@@ -1221,7 +1221,8 @@ def fit_rate_norm(means_raw: np.ndarray, noise_var: np.ndarray, rate_rad_s: floa
     Parameters
     ----------
     means_raw : numpy.ndarray, shape (N, 3)
-        Gyro pose means, raw units, N ≥ 10 (FULL) or 7 (BIAS_SCALE).
+        Gyro pose means, raw units, N ≥ 10 (FULL) or 6 (BIAS_SCALE; six exactly determined,
+        without leave-one-out).
     noise_var : numpy.ndarray, shape (N, 3) or (N,)
         Variance of each pose mean, raw units².
     rate_rad_s : float
