@@ -109,3 +109,11 @@ def test_a_gyro_correction_that_is_singular_to_rounding_is_refused():
                               "offset": [0.0, 0.0, 0.0]}}
     with pytest.raises(FormatError, match="the gyro correction matrix is singular"):
         GyroResult.from_dict(section)
+
+
+def test_a_cylinder_is_not_an_ellipsoid_when_solve_does_not_raise(lapack_never_raises):
+    # x² + y² = 1 up to rounding: A is singular, so the quadric has no centre and no shape.
+    cylinder = ellipsoid.Quadric(a=np.diag([1.0, 1.0, 1e-17]), p=np.zeros(3), h=-1.0)
+    assert not cylinder.is_ellipsoid()
+    with pytest.raises(FitError, match="not positive definite"):
+        ellipsoid.structured_factor(np.diag([1.0, 1.0, 1e-17]))
