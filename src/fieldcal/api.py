@@ -25,7 +25,8 @@ from fieldcal.recording import Chunk, Recording
 def read(path: str | Path, *, columns: Mapping[str, str] | None = None,
          rate_hz: float | None = None, units: Mapping[str, str] | None = None,
          headerless: str | None = None, topic: str | None = None,
-         instance: int | None = None) -> Recording:
+         instance: int | None = None,
+         joined: Mapping[str, str | Path] | None = None) -> Recording:
     """Open a log: the canonical CSV (``t``, ``ax ay az``, ``gx gy gz``, ``mx my mz``), or any
     format :mod:`fieldcal.io.formats` reads (Parquet, Feather, HDF5, MATLAB, ROS bags, PX4 ULog,
     ArduPilot DataFlash), recognised from its content.
@@ -44,14 +45,18 @@ def read(path: str | Path, *, columns: Mapping[str, str] | None = None,
         The triad (``"mag"``) a CSV of three numeric columns without a header holds.
     topic, instance : optional
         The stream to read in a bag or flight log (``"/imu/data"``; instance 0, 1, ...).
+    joined : Mapping, optional
+        Triad -> a file of its own (``{"gyro": "gyro.mat", "mag": "mag.mat"}``): a recording
+        in one file per sensor, joined on ``path``'s time stamps (:mod:`fieldcal.io.join`).
     """
     return _source(path, columns=columns, rate_hz=rate_hz, units=units, headerless=headerless,
-                   topic=topic, instance=instance)[0]
+                   topic=topic, instance=instance, joined=joined)[0]
 
 
 def _source(path: str | Path, *, columns: Mapping[str, str] | None,
             rate_hz: float | None, units: Mapping[str, str] | None, headerless: str | None,
-            topic: str | None, instance: int | None) -> tuple[Recording, str]:
+            topic: str | None, instance: int | None,
+            joined: Mapping[str, str | Path] | None = None) -> tuple[Recording, str]:
     """The recording of a file and what was read, in words (``fieldcal inspect``)."""
     from fieldcal.io import formats  # noqa: PLC0415 - only when a file is read
 
@@ -59,9 +64,10 @@ def _source(path: str | Path, *, columns: Mapping[str, str] | None,
         Path(path)) == "CSV" else {}
     recording, source = formats.open_source(Path(path), columns=dict(columns or {}) or None,
                                             rate_hz=rate_hz, units=dict(units or {}),
-                                            topic=topic, instance=instance, **csv_options)
+                                            topic=topic, instance=instance,
+                                            joined=joined, **csv_options)
     # A CSV needs no words; another format says what was read from it.
-    return recording, ("" if source.format == "CSV"
+    return recording, ("" if source.format == "CSV" and not source.paired
                        else source.line().removeprefix("format").strip())
 
 
@@ -105,6 +111,9 @@ def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
         The poses were held on a rate table turning at this rate (°/s, signed, about the
         vertical): the gyro (implied) is fitted from the norm of its pose means, not the
         motions; refused with the predicted scale 1σ when the noise drowns the rate.
+    joined : Mapping, optional
+        For a file: triad -> a file of its own (``{"gyro": "gyro.mat"}``), joined on the
+        file's time stamps (``fieldcal.read``).
     force : bool
         Calibrate even when the pose coverage (or the motions, for the gyro) is insufficient.
 
@@ -154,6 +163,7 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
             points: bool | None = None, topic: str | None = None,
             instance: int | None = None, rate_table: float | None = None,
+            joined: Mapping[str, str | Path] | None = None,
             progress: Callable[[int], None] | None = None) -> Analysis:
     """:func:`calibrate` up to the fit: the judged poses (or point set), their coverage and
     advice; what ``fieldcal inspect`` shows. The arguments are those :func:`calibrate`
@@ -178,7 +188,8 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
         sensors = sensors or ("accel", "gyro")
     headerless = sensors[0] if sensors is not None and len(sensors) == 1 else None
     recording, described = _recording(data, rate_hz=rate_hz, units=units, columns=columns,
-                                      headerless=headerless, topic=topic, instance=instance)
+                                      headerless=headerless, topic=topic, instance=instance,
+                                      joined=joined)
     if progress is not None:
         recording = _counted(recording, progress)
     missing = [name for name in sensors or () if name not in recording.triads]
@@ -345,9 +356,12 @@ def _reference_field(field: float | None, latitude: float | None, longitude: flo
 def _recording(data: Recording | str | Path | np.ndarray, *, rate_hz: float | None,
                units: Mapping[str, str] | None, columns: Mapping[str, str] | None,
                headerless: str | None = None, topic: str | None = None,
-               instance: int | None = None) -> tuple[Recording, str]:
+               instance: int | None = None,
+               joined: Mapping[str, str | Path] | None = None) -> tuple[Recording, str]:
     if not isinstance(data, (str, Path)) and (topic is not None or instance is not None):
         raise InputError("topic and instance choose a stream in a file.")
+    if not isinstance(data, (str, Path)) and joined:
+        raise InputError("joined gives files to join with a log file.")
     if isinstance(data, Recording):
         if rate_hz is not None or columns:
             raise InputError("rate_hz and columns describe a file or an array; a Recording "
@@ -355,7 +369,7 @@ def _recording(data: Recording | str | Path | np.ndarray, *, rate_hz: float | No
         return (data.with_units(**dict(units)) if units else data), ""
     if isinstance(data, (str, Path)):
         return _source(data, rate_hz=rate_hz, units=units, columns=columns,
-                       headerless=headerless, topic=topic, instance=instance)
+                       headerless=headerless, topic=topic, instance=instance, joined=joined)
     if columns:
         raise InputError("columns maps a file's header; an array has no header.")
     samples = np.asarray(data, dtype=float)

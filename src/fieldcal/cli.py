@@ -46,6 +46,7 @@ CLI_OPTIONS = {
     "latitude": "--latitude", "altitude": "--altitude", "overwrite": "--overwrite",
     "sensors": "--sensors", "field": "--field", "longitude": "--longitude", "date": "--date",
     "topic": "--topic", "instance": "--instance", "rate_table": "--rate-table",
+    "gyro_file": "--gyro", "mag_file": "--mag",
 }
 
 
@@ -66,6 +67,12 @@ def _detector_options(func: Any) -> Any:
                      "ax=acc_x,ay=acc_y,az=acc_z,gx=gyr_x,..."),
         click.option("--rate", "rate_hz", type=float,
                      help="Sample rate in Hz for a log without a t column."),
+        click.option("--gyro", "gyro_file", type=click.Path(), metavar="GYRO_LOG",
+                     help="The gyro's own file of the same recording (imu_tk's gyro.mat: "
+                     "t x y z), joined on INPUT's time stamps."),
+        click.option("--mag", "mag_file", type=click.Path(), metavar="MAG_LOG",
+                     help="The magnetometer's own file of the same recording, joined on "
+                     "INPUT's time stamps."),
         click.option("--topic", help="Stream to read: a ROS topic (or two, IMU,MAG), a ULog "
                      "or DataFlash message, an HDF5 group [default: the one there is]."),
         click.option("--instance", type=click.IntRange(min=0),
@@ -136,7 +143,15 @@ def _api_options(opts: dict[str, Any]) -> dict[str, Any]:
                 columns=parse_columns(opts["columns"]),
                 units={"accel": opts["accel_units"], "gyro": opts["gyro_units"],
                        "mag": opts["mag_units"]},
-                intervals=intervals, settings=settings, points=opts["points"])
+                intervals=intervals, settings=settings, points=opts["points"],
+                joined=_joined_files(opts))
+
+
+def _joined_files(opts: dict[str, Any]) -> dict[str, Path] | None:
+    """The ``--gyro``/``--mag`` files of one recording (triad -> path), or None."""
+    files = {name: _input_path(opts[f"{name}_file"]) for name in ("gyro", "mag")
+             if opts.get(f"{name}_file") is not None}
+    return files or None
 
 
 def _analyse(input_path: str, opts: dict[str, Any], *,
@@ -209,6 +224,10 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
     (0: all calibrated).
     """
     if manifest is not None or len(inputs) > 1 or dask_address is not None:
+        if opts["gyro_file"] is not None or opts["mag_file"] is not None:
+            raise InputError("--gyro and --mag give the other files of one recording: give "
+                             "one INPUT, the accelerometer's log (fieldcal calibrate ACC --gyro "
+                             "GYRO).")
         if report_path is not None or figures_dir is not None:
             raise InputError("--report and --figures take one log: with several, run "
                              "fieldcal report UNIT.cal.json LOG for each unit.")
@@ -575,7 +594,7 @@ def _analyse_with_units(log: Path, opts: dict[str, Any], units: dict[str, str],
     sensors = options["sensors"]
     recording = api.read(log, columns=options.pop("columns"), rate_hz=options.pop("rate_hz"),
                          units=options.pop("units"), topic=options.pop("topic"),
-                         instance=options.pop("instance"),
+                         instance=options.pop("instance"), joined=options.pop("joined"),
                          headerless=sensors[0] if sensors and len(sensors) == 1 else None)
     stated = {name: unit for name, unit in units.items() if name in recording.triads}
     return api.analyse(recording.with_units(**stated), progress=progress, **options)

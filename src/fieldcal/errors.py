@@ -33,6 +33,7 @@ API_OPTIONS = {
     "sensors": "sensors=(...)",
     "field": "field=...", "longitude": "longitude=...", "date": "date=...",
     "topic": "topic=...", "instance": "instance=...", "rate_table": "rate_table=...",
+    "gyro_file": "joined={'gyro': ...}", "mag_file": "joined={'mag': ...}",
 }
 
 _MARK = "\x1f"

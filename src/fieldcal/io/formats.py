@@ -164,12 +164,25 @@ def open_source(path: Path | str | Sequence[Path | str], *,
                 columns: Mapping[str, str] | None = None, rate_hz: float | None = None,
                 units: Mapping[str, str] | None = None, topic: str | None = None,
                 instance: int | None = None, sensors: Sequence[str] | None = None,
+                joined: Mapping[str, Path | str] | None = None,
                 **csv_options: Any) -> tuple[Recording, Source]:
-    """:func:`read`'s Recording and :func:`describe`'s Source of one log, opened once."""
+    """:func:`read`'s Recording and :func:`describe`'s Source of one log, opened once.
+
+    ``joined`` (triad -> file: ``{"gyro": "gyro.mat"}``) gives triads recorded in files of
+    their own, joined on the log's time stamps (:mod:`fieldcal.io.join`).
+    """
     paths = [Path(p) for p in path] if isinstance(path, Sequence) and not isinstance(
         path, str) else [Path(path)]
     if not paths:
         raise InputError("Give a log file or folder to read.")
+    if joined:
+        from fieldcal.io import join  # noqa: PLC0415 - a recording in several files only
+
+        if len(paths) > 1:
+            raise InputError("Files joined on time go with one log: give one.")
+        return join.open_joined(paths[0], joined, columns=columns, rate_hz=rate_hz,
+                                units=units, topic=topic, instance=instance, sensors=sensors,
+                                **csv_options)
     units = _units(units)
     kind = detect(paths[0]) if len(paths) == 1 else "files"
     given = {"columns": columns or None, "rate": rate_hz, "topic": topic,
