@@ -139,6 +139,8 @@ class Analysis(NamedTuple):
     accel_refused: str = ""
     described: str = ""  #: what was read: format, streams, samples (a file's)
     rate_table_deg_s: float | None = None  #: the gyro is calibrated on a rate table at this rate
+    #: How the log was read, the calibration file's ``input`` (:func:`fitted` completes it).
+    read: Mapping[str, Any] | None = None
 
 
 class Fitted(NamedTuple):
@@ -217,9 +219,63 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             refused = str(err.args[0])
     elif "gyro" in chosen and sensors:
         raise InputError(_no_accel_for_gyro(recording))
+    read = _read_record(data, recording, rate_hz=rate_hz, units=units, columns=columns,
+                        headerless=headerless, topic=topic, instance=instance,
+                        intervals=intervals, joined=joined)
     return Analysis(accel=run, recording=recording, sensors=chosen, latitude_deg=latitude,
                     field=reference, defaulted=not sensors, accel_refused=refused,
-                    described=described, rate_table_deg_s=rate_table)
+                    described=described, rate_table_deg_s=rate_table, read=read)
+
+
+def _read_record(data: Recording | str | Path | np.ndarray, recording: Recording, *,
+                 rate_hz: float | None, units: Mapping[str, str] | None,
+                 columns: Mapping[str, str] | None, headerless: str | None,
+                 topic: str | None, instance: int | None,
+                 intervals: Sequence[tuple[float, float]] | None,
+                 joined: Mapping[str, str | Path] | None) -> dict[str, Any]:
+    """The calibration file's ``input`` as far as reading tells it (docs/calibration-file.md):
+    what ``apply`` and ``report`` need to read the log again as it was read."""
+    record: dict[str, Any] = {"time": recording.time}
+    if isinstance(data, (str, Path)):
+        from fieldcal.io import formats  # noqa: PLC0415 - only when a file is read
+
+        record["format"] = formats.detect(Path(data))
+        if headerless and record["format"] == "CSV":
+            record["headerless"] = headerless
+    if recording.rate_hz is not None:
+        record["rate_hz"] = recording.rate_hz
+        record["rate"] = "given" if rate_hz is not None else "stated"
+    if columns:
+        record["columns"] = dict(columns)
+    if joined:
+        record["joined"] = {name: Path(file).name for name, file in joined.items()}
+    if topic is not None:
+        record["topic"] = topic
+    if instance is not None:
+        record["instance"] = instance
+    given = dict(units or {})
+    record["units"] = {name: {"given": given.get(name, "auto")} for name in recording.triads}
+    if intervals is not None:
+        record["intervals"] = [list(span) for span in _intervals(intervals) or []]
+    return record
+
+
+def _completed_record(analysis: Analysis, results: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The ``input`` record with what the analysis and the fits found: the points mode, the
+    rate estimated from the stamps, each calibrated triad's raw unit as resolved."""
+    if analysis.read is None:
+        return None
+    record = {**analysis.read,
+              "units": {name: dict(unit) for name, unit in analysis.read["units"].items()}}
+    if analysis.accel is not None:
+        record["points"] = isinstance(analysis.accel, pipeline.PointRun)
+        reduced = analysis.accel.reduced
+        if "rate_hz" not in record and reduced is not None and reduced.rate_hz is not None:
+            record["rate_hz"], record["rate"] = float(reduced.rate_hz), "estimated"
+    for name, result in results.items():
+        if name in record["units"]:
+            record["units"][name]["resolved"] = result.units
+    return record
 
 
 def fitted(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto") -> Fitted:
@@ -286,7 +342,8 @@ def fitted(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto")
     return Fitted(accel=run, gyro=gyro_run, mag=mag_run, notes=tuple(notes),
                   recording_notes=analysis.recording.notes,
                   calibration=Calibration(sensors=results,
-                                          source=Path(analysis.recording.source).name))
+                                          source=Path(analysis.recording.source).name,
+                                          input=_completed_record(analysis, results)))
 
 
 def _counted(recording: Recording, progress: Callable[[int], None]) -> Recording:

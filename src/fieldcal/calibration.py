@@ -635,12 +635,17 @@ class Calibration:
         Triad name (``accel``, ``gyro``, ``mag``) -> its result.
     source : str or None
         Name of the log it was made from.
+    input : Mapping or None
+        How that log was read (the file's ``input``: format, columns, rate, units, stream,
+        points mode, given intervals, joined files; docs/calibration-file.md), so that
+        ``apply`` and ``report`` read it again without the options; None in older files.
     software, created : str
         The fieldcal that made it, and when (UTC, ISO 8601).
     """
 
     sensors: Mapping[str, AccelResult | GyroResult | MagResult]
     source: str | None = None
+    input: Mapping[str, Any] | None = None
     software: str = f"fieldcal {__version__}"
     created: str = field(default_factory=_now)
 
@@ -688,6 +693,8 @@ class Calibration:
         }
         if self.source is not None:
             doc["source"] = self.source
+        if self.input is not None:
+            doc["input"] = dict(self.input)
         return doc
 
     @staticmethod
@@ -696,7 +703,8 @@ class Calibration:
         return Calibration(
             sensors={name: RESULTS[name].from_dict(section)
                      for name, section in doc["sensors"].items()},
-            source=doc.get("source"), software=doc["software"], created=doc["created"])
+            source=doc.get("source"), input=doc.get("input"), software=doc["software"],
+            created=doc["created"])
 
     def save(self, path: str | Path) -> None:
         """Write the calibration file atomically (validated against the schema first)."""

@@ -465,12 +465,18 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
 @click.option("--rate", "rate_hz", type=float, help="Sample rate in Hz for a log without t.")
 @click.option("--topic", help="Stream to read in a bag or flight log (as for calibrate).")
 @click.option("--instance", type=click.IntRange(min=0), help="Sensor instance of a flight log.")
+@click.option("--gyro", "gyro_file", type=click.Path(), metavar="GYRO_LOG",
+              help="The gyro's own file of the same recording, joined on INPUT's time stamps.")
+@click.option("--mag", "mag_file", type=click.Path(), metavar="MAG_LOG",
+              help="The magnetometer's own file, joined on INPUT's time stamps.")
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
 def apply_command(calibration: str, input_path: str, output: str, columns: str | None,
                   rate_hz: float | None, topic: str | None, instance: int | None,
-                  overwrite: bool) -> None:
+                  gyro_file: str | None, mag_file: str | None, overwrite: bool) -> None:
     """Write INPUT's samples with the calibrated triads corrected (accel in m/s^2, gyro in
-    rad/s, mag in the calibration's field unit)."""
+    rad/s, mag in the calibration's field unit). INPUT is read as the calibration file
+    records that its log was read (columns, rate, stream, a headerless file's triad): the
+    options are needed only where INPUT differs."""
     from fieldcal.calibration import Calibration
     from fieldcal.io import apply as apply_io
     from fieldcal.io import formats
@@ -483,8 +489,27 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     if not overwrite:
         check_new(target)
     cal = Calibration.load(cal_path)
-    recording, described = formats.open_source(source, columns=parse_columns(columns) or None,
-                                               rate_hz=rate_hz, topic=topic, instance=instance)
+    joined = _joined_files({"gyro_file": gyro_file, "mag_file": mag_file})
+    given = {"columns": columns, "rate_hz": rate_hz, "topic": topic, "instance": instance}
+    opts = dict(given)
+    recorded = _read_as_recorded(cal, opts, cal_path.name)
+
+    def opened(options: dict[str, Any], headerless: str | None) -> Any:
+        csv = {"headerless": headerless} if headerless and (
+            joined or formats.detect(source) == "CSV") else {}
+        return formats.open_source(source, columns=parse_columns(options["columns"]) or None,
+                                   rate_hz=options["rate_hz"], topic=options["topic"],
+                                   instance=options["instance"], joined=joined, **csv)
+
+    try:
+        recording, described = opened(opts, recorded.get("headerless"))
+    except InputError:
+        if opts == given:
+            raise
+        # Another log, laid out otherwise: read with the options given only.
+        recording, described = opened(given, recorded.get("headerless"))
+        _note(f"{source} is not read as {cal_path.name} records its log was: the options "
+              "given are used alone")
     rows = apply_io.apply(cal, recording, target, replace=overwrite, total=described.samples)
     applied = ", ".join(name for name in recording.triads if name in cal.sensors)
     click.echo(f"wrote {target}: {rows} rows, {applied} calibrated")
@@ -524,10 +549,20 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     lacking: tuple[str, ...] = ()
     if log_path is not None:
         refit, recorded_units = _as_recorded(cal, opts)
+        given = dict(opts)
+        reading = _read_as_recorded(cal, opts, cal_path.name)
         with _reading(not quiet) as progress:
-            analysis, lacking = _calibrations_sensors(
-                _analyse_with_units(log_path, opts, recorded_units, progress), cal, log_path,
-                cal_path)
+            try:
+                analysed = _analyse_with_units(log_path, opts, recorded_units, progress,
+                                               **reading)
+            except InputError:
+                if given == opts and not reading:
+                    raise
+                # Another log, laid out otherwise: read with the options given only.
+                analysed = _analyse_with_units(log_path, given, recorded_units, progress)
+                _note(f"{log_path} is not read as {cal_path.name} records its log was: the "
+                      "options given are used alone")
+            analysis, lacking = _calibrations_sensors(analysed, cal, log_path, cal_path)
             try:
                 done, raised = _fitted(analysis, **refit)
             except FieldcalError as err:
@@ -585,19 +620,83 @@ def _as_recorded(calibration: Any, opts: dict[str, Any]
 
 
 def _analyse_with_units(log: Path, opts: dict[str, Any], units: dict[str, str],
-                        progress: Callable[[int], None] | None) -> Any:
+                        progress: Callable[[int], None] | None, *,
+                        headerless: str | None = None,
+                        intervals: list[tuple[float, float]] | None = None) -> Any:
     """``_analyse`` of LOG with ``units`` stated for those of its triads it holds (a report
-    may show another log of the calibration's sensors, without some of them)."""
+    may show another log of the calibration's sensors, without some of them); ``headerless``
+    and ``intervals`` as the calibration file records them, when no option gives them."""
     from fieldcal import api
 
     options = _api_options(opts)
     sensors = options["sensors"]
+    if options["intervals"] is None:
+        options["intervals"] = intervals
     recording = api.read(log, columns=options.pop("columns"), rate_hz=options.pop("rate_hz"),
                          units=options.pop("units"), topic=options.pop("topic"),
                          instance=options.pop("instance"), joined=options.pop("joined"),
-                         headerless=sensors[0] if sensors and len(sensors) == 1 else None)
+                         headerless=sensors[0] if sensors and len(sensors) == 1 else
+                         (headerless if headerless and _is_csv(log) else None))
     stated = {name: unit for name, unit in units.items() if name in recording.triads}
     return api.analyse(recording.with_units(**stated), progress=progress, **options)
+
+
+#: Options that read a log (as ``opts`` names them) -> how the command line spells them.
+_READING = {"columns": "--columns", "rate_hz": "--rate", "topic": "--topic",
+            "instance": "--instance", "points": "--points"}
+
+
+def _read_as_recorded(calibration: Any, opts: dict[str, Any], cal_name: str) -> dict[str, Any]:
+    """Read a log of ``calibration`` as its file's ``input`` records that its log was read:
+    the reading options of ``opts`` left unset (None) take the recorded ones, in place; one
+    given that differs is used, with a note. Returns the recorded headerless triad (else the
+    calibration's one triad) and given intervals, as far as recorded: ``_analyse_with_units``'
+    and ``_open_for_apply``'s keywords."""
+    from fieldcal.io.csv import parse_columns
+
+    record = calibration.input or {}
+    columns = record.get("columns")
+    recorded = {"columns": ",".join(f"{k}={v}" for k, v in columns.items()) if columns else None,
+                "rate_hz": record.get("rate_hz") if record.get("rate") == "given" else None,
+                "topic": record.get("topic"), "instance": record.get("instance"),
+                "points": record.get("points")}
+    for key, value in recorded.items():
+        if key not in opts or value is None:
+            continue
+        if opts[key] is None:
+            opts[key] = value
+            continue
+        same = (parse_columns(opts[key]) == columns if key == "columns"
+                else opts[key] == value)
+        if not same:
+            _note(f"{_spelled(key, opts[key])} given, where {cal_name} records that its log "
+                  f"was read with {_spelled(key, value)}: {_spelled(key, opts[key])} is used")
+    found: dict[str, Any] = {}
+    triads = tuple(calibration.sensors)
+    headerless = record.get("headerless") or (triads[0] if len(triads) == 1 else None)
+    if headerless is not None:
+        found["headerless"] = headerless
+    if record.get("intervals") and "intervals_file" in opts:
+        found["intervals"] = [(float(a), float(b)) for a, b in record["intervals"]]
+    return found
+
+
+def _spelled(key: str, value: Any) -> str:
+    """A reading option as typed: ``--rate 100``, ``--no-points``."""
+    if key == "points":
+        return "--points" if value else "--no-points"
+    return f"{_READING[key]} {value:g}" if isinstance(value, float) else f"{_READING[key]} {value}"
+
+
+def _note(text: str) -> None:
+    """One ``note:`` line on stderr: something the user should know, not a problem."""
+    click.echo(f"note: {text}", err=True)
+
+
+def _is_csv(path: Path) -> bool:
+    from fieldcal.io import formats
+
+    return formats.detect(path) == "CSV"
 
 
 def _calibrations_sensors(analysis: Any, calibration: Any, log: Path | None,

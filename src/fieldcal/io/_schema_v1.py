@@ -43,6 +43,136 @@ def validate_https___fieldcal_org_schema_calibration_1_json(data, custom_formats
             data__source = data['source']
             if not isinstance(data__source, str):
                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.source must be string', value=data__source, name='' + (name_prefix or 'data') + '.source', rule='type')
+        if 'input' in data_keys:
+            data_keys.remove('input')
+            data__input = data['input']
+            if not isinstance(data__input, dict):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input must be object', value=data__input, name='' + (name_prefix or 'data') + '.input', rule='type')
+            data__input_is_dict = isinstance(data__input, dict)
+            if data__input_is_dict:
+                data__input_keys = set(data__input.keys())
+                if 'format' in data__input_keys:
+                    data__input_keys.remove('format')
+                    data__input__format = data__input['format']
+                    if not isinstance(data__input__format, str):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.format must be string', value=data__input__format, name='' + (name_prefix or 'data') + '.input.format', rule='type')
+                if 'time' in data__input_keys:
+                    data__input_keys.remove('time')
+                    data__input__time = data__input['time']
+                    if not (isinstance(data__input__time, str) and data__input__time == 'column' or (isinstance(data__input__time, str) and data__input__time == 'rate') or (isinstance(data__input__time, str) and data__input__time == 'index')):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + ".input.time must be one of ['column', 'rate', 'index']", value=data__input__time, name='' + (name_prefix or 'data') + '.input.time', rule='enum')
+                if 'rate_hz' in data__input_keys:
+                    data__input_keys.remove('rate_hz')
+                    data__input__ratehz = data__input['rate_hz']
+                    if not isinstance(data__input__ratehz, (int, float, Decimal)) or isinstance(data__input__ratehz, bool):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.rate_hz must be number', value=data__input__ratehz, name='' + (name_prefix or 'data') + '.input.rate_hz', rule='type')
+                    if isinstance(data__input__ratehz, (int, float, Decimal)) and (not isinstance(data__input__ratehz, bool)):
+                        if data__input__ratehz <= 0:
+                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.rate_hz must be bigger than 0', value=data__input__ratehz, name='' + (name_prefix or 'data') + '.input.rate_hz', rule='exclusiveMinimum')
+                if 'rate' in data__input_keys:
+                    data__input_keys.remove('rate')
+                    data__input__rate = data__input['rate']
+                    if not (isinstance(data__input__rate, str) and data__input__rate == 'given' or (isinstance(data__input__rate, str) and data__input__rate == 'stated') or (isinstance(data__input__rate, str) and data__input__rate == 'estimated')):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + ".input.rate must be one of ['given', 'stated', 'estimated']", value=data__input__rate, name='' + (name_prefix or 'data') + '.input.rate', rule='enum')
+                if 'columns' in data__input_keys:
+                    data__input_keys.remove('columns')
+                    data__input__columns = data__input['columns']
+                    if not isinstance(data__input__columns, dict):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.columns must be object', value=data__input__columns, name='' + (name_prefix or 'data') + '.input.columns', rule='type')
+                    data__input__columns_is_dict = isinstance(data__input__columns, dict)
+                    if data__input__columns_is_dict:
+                        data__input__columns_keys = set(data__input__columns.keys())
+                        for data__input__columns_key in data__input__columns_keys:
+                            if data__input__columns_key not in []:
+                                data__input__columns_value = data__input__columns.get(data__input__columns_key)
+                                if not isinstance(data__input__columns_value, str):
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.columns.{data__input__columns_key}'.format(**locals()) + ' must be string', value=data__input__columns_value, name='' + (name_prefix or 'data') + '.input.columns.{data__input__columns_key}'.format(**locals()) + '', rule='type')
+                if 'headerless' in data__input_keys:
+                    data__input_keys.remove('headerless')
+                    data__input__headerless = data__input['headerless']
+                    if not (isinstance(data__input__headerless, str) and data__input__headerless == 'accel' or (isinstance(data__input__headerless, str) and data__input__headerless == 'gyro') or (isinstance(data__input__headerless, str) and data__input__headerless == 'mag')):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + ".input.headerless must be one of ['accel', 'gyro', 'mag']", value=data__input__headerless, name='' + (name_prefix or 'data') + '.input.headerless', rule='enum')
+                if 'joined' in data__input_keys:
+                    data__input_keys.remove('joined')
+                    data__input__joined = data__input['joined']
+                    if not isinstance(data__input__joined, dict):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.joined must be object', value=data__input__joined, name='' + (name_prefix or 'data') + '.input.joined', rule='type')
+                    data__input__joined_is_dict = isinstance(data__input__joined, dict)
+                    if data__input__joined_is_dict:
+                        data__input__joined_keys = set(data__input__joined.keys())
+                        for data__input__joined_key in data__input__joined_keys:
+                            if data__input__joined_key not in []:
+                                data__input__joined_value = data__input__joined.get(data__input__joined_key)
+                                if not isinstance(data__input__joined_value, str):
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.joined.{data__input__joined_key}'.format(**locals()) + ' must be string', value=data__input__joined_value, name='' + (name_prefix or 'data') + '.input.joined.{data__input__joined_key}'.format(**locals()) + '', rule='type')
+                if 'topic' in data__input_keys:
+                    data__input_keys.remove('topic')
+                    data__input__topic = data__input['topic']
+                    if not isinstance(data__input__topic, str):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.topic must be string', value=data__input__topic, name='' + (name_prefix or 'data') + '.input.topic', rule='type')
+                if 'instance' in data__input_keys:
+                    data__input_keys.remove('instance')
+                    data__input__instance = data__input['instance']
+                    if not isinstance(data__input__instance, int) and (not (isinstance(data__input__instance, float) and data__input__instance.is_integer())) or isinstance(data__input__instance, bool):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.instance must be integer', value=data__input__instance, name='' + (name_prefix or 'data') + '.input.instance', rule='type')
+                    if isinstance(data__input__instance, (int, float, Decimal)) and (not isinstance(data__input__instance, bool)):
+                        if data__input__instance < 0:
+                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.instance must be bigger than or equal to 0', value=data__input__instance, name='' + (name_prefix or 'data') + '.input.instance', rule='minimum')
+                if 'units' in data__input_keys:
+                    data__input_keys.remove('units')
+                    data__input__units = data__input['units']
+                    if not isinstance(data__input__units, dict):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.units must be object', value=data__input__units, name='' + (name_prefix or 'data') + '.input.units', rule='type')
+                    data__input__units_is_dict = isinstance(data__input__units, dict)
+                    if data__input__units_is_dict:
+                        data__input__units_keys = set(data__input__units.keys())
+                        for data__input__units_key in data__input__units_keys:
+                            if data__input__units_key not in []:
+                                data__input__units_value = data__input__units.get(data__input__units_key)
+                                if not isinstance(data__input__units_value, dict):
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.units.{data__input__units_key}'.format(**locals()) + ' must be object', value=data__input__units_value, name='' + (name_prefix or 'data') + '.input.units.{data__input__units_key}'.format(**locals()) + '', rule='type')
+                                data__input__units_value_is_dict = isinstance(data__input__units_value, dict)
+                                if data__input__units_value_is_dict:
+                                    data__input__units_value__missing_keys = set(['given']) - data__input__units_value.keys()
+                                    if data__input__units_value__missing_keys:
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.units.{data__input__units_key}'.format(**locals()) + ' must contain ' + (str(sorted(data__input__units_value__missing_keys)) + ' properties'), value=data__input__units_value, name='' + (name_prefix or 'data') + '.input.units.{data__input__units_key}'.format(**locals()) + '', rule='required')
+                                    data__input__units_value_keys = set(data__input__units_value.keys())
+                                    if 'given' in data__input__units_value_keys:
+                                        data__input__units_value_keys.remove('given')
+                                        data__input__units_value__given = data__input__units_value['given']
+                                        if not isinstance(data__input__units_value__given, str):
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.units.{data__input__units_key}.given'.format(**locals()) + ' must be string', value=data__input__units_value__given, name='' + (name_prefix or 'data') + '.input.units.{data__input__units_key}.given'.format(**locals()) + '', rule='type')
+                                    if 'resolved' in data__input__units_value_keys:
+                                        data__input__units_value_keys.remove('resolved')
+                                        data__input__units_value__resolved = data__input__units_value['resolved']
+                                        if not isinstance(data__input__units_value__resolved, str):
+                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.units.{data__input__units_key}.resolved'.format(**locals()) + ' must be string', value=data__input__units_value__resolved, name='' + (name_prefix or 'data') + '.input.units.{data__input__units_key}.resolved'.format(**locals()) + '', rule='type')
+                if 'points' in data__input_keys:
+                    data__input_keys.remove('points')
+                    data__input__points = data__input['points']
+                    if not isinstance(data__input__points, bool):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.points must be boolean', value=data__input__points, name='' + (name_prefix or 'data') + '.input.points', rule='type')
+                if 'intervals' in data__input_keys:
+                    data__input_keys.remove('intervals')
+                    data__input__intervals = data__input['intervals']
+                    if not isinstance(data__input__intervals, (list, tuple)):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.intervals must be array', value=data__input__intervals, name='' + (name_prefix or 'data') + '.input.intervals', rule='type')
+                    data__input__intervals_is_list = isinstance(data__input__intervals, (list, tuple))
+                    if data__input__intervals_is_list:
+                        data__input__intervals_len = len(data__input__intervals)
+                        for data__input__intervals_x, data__input__intervals_item in enumerate(data__input__intervals):
+                            if not isinstance(data__input__intervals_item, (list, tuple)):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.intervals[{data__input__intervals_x}]'.format(**locals()) + ' must be array', value=data__input__intervals_item, name='' + (name_prefix or 'data') + '.input.intervals[{data__input__intervals_x}]'.format(**locals()) + '', rule='type')
+                            data__input__intervals_item_is_list = isinstance(data__input__intervals_item, (list, tuple))
+                            if data__input__intervals_item_is_list:
+                                data__input__intervals_item_len = len(data__input__intervals_item)
+                                if data__input__intervals_item_len < 2:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.intervals[{data__input__intervals_x}]'.format(**locals()) + ' must contain at least 2 items', value=data__input__intervals_item, name='' + (name_prefix or 'data') + '.input.intervals[{data__input__intervals_x}]'.format(**locals()) + '', rule='minItems')
+                                if data__input__intervals_item_len > 2:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.intervals[{data__input__intervals_x}]'.format(**locals()) + ' must contain less than or equal to 2 items', value=data__input__intervals_item, name='' + (name_prefix or 'data') + '.input.intervals[{data__input__intervals_x}]'.format(**locals()) + '', rule='maxItems')
+                                for data__input__intervals_item_x, data__input__intervals_item_item in enumerate(data__input__intervals_item):
+                                    if not isinstance(data__input__intervals_item_item, (int, float, Decimal)) or isinstance(data__input__intervals_item_item, bool):
+                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.intervals[{data__input__intervals_x}][{data__input__intervals_item_x}]'.format(**locals()) + ' must be number', value=data__input__intervals_item_item, name='' + (name_prefix or 'data') + '.input.intervals[{data__input__intervals_x}][{data__input__intervals_item_x}]'.format(**locals()) + '', rule='type')
         if 'sensors' in data_keys:
             data_keys.remove('sensors')
             data__sensors = data['sensors']
