@@ -93,6 +93,7 @@ LAYERS = {
     "units": 2, "model": 2, "ellipsoid": 2, "io.calfile": 2,
     "recording": 3, "accel": 3, "static": 3, "simulate": 3,
     "io.csv": 4, "io._streams": 4, "io.tables": 4, "coverage": 4, "points": 4, "gyro": 4,
+    "io.join": 4,
     "calibration": 5, "mag": 5, "io.formats": 5, "io.ros": 5, "io.ulog": 5, "io.dataflash": 5,
     "pipeline": 6, "io.apply": 6, "export": 6,
     "api": 7, "report": 7, "figures": 7, "batch": 8, "htmlreport": 8,

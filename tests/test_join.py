@@ -105,7 +105,8 @@ def test_different_rates_and_start_times_join_within_each_files_span(log, tmp_pa
                                   "-o", str(tmp_path / "j.cal.json"))
     assert status == 0, err
     assert "verdict   gyro good" in out and "verdict   mag good" in out
-    joined, whole = cal(tmp_path / "j.cal.json")["sensors"], cal(tmp_path / "one.cal.json")["sensors"]
+    joined = cal(tmp_path / "j.cal.json")["sensors"]
+    whole = cal(tmp_path / "one.cal.json")["sensors"]
     for name in ("gyro", "mag"):
         m = np.array(joined[name]["correction"]["matrix"])
         m_whole = np.array(whole[name]["correction"]["matrix"])

@@ -495,7 +495,7 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     recorded = _read_as_recorded(cal, opts, cal_path.name)
 
     def opened(options: dict[str, Any], headerless: str | None) -> Any:
-        csv = {"headerless": headerless} if headerless and (
+        csv: dict[str, Any] = {"headerless": headerless} if headerless and (
             joined or formats.detect(source) == "CSV") else {}
         return formats.open_source(source, columns=parse_columns(options["columns"]) or None,
                                    rate_hz=options["rate_hz"], topic=options["topic"],

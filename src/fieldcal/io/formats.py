@@ -175,15 +175,16 @@ def open_source(path: Path | str | Sequence[Path | str], *,
         path, str) else [Path(path)]
     if not paths:
         raise InputError("Give a log file or folder to read.")
+    units = _units(units)
     if joined:
         from fieldcal.io import join  # noqa: PLC0415 - a recording in several files only
 
         if len(paths) > 1:
             raise InputError("Files joined on time go with one log: give one.")
-        return join.open_joined(paths[0], joined, columns=columns, rate_hz=rate_hz,
-                                units=units, topic=topic, instance=instance, sensors=sensors,
-                                **csv_options)
-    units = _units(units)
+        recording, source = join.open_joined(open_source, detect, paths[0], joined,
+                                             columns=columns, rate_hz=rate_hz, topic=topic,
+                                             instance=instance, **csv_options)
+        return _with_units(_only(recording, sensors), units), source
     kind = detect(paths[0]) if len(paths) == 1 else "files"
     given = {"columns": columns or None, "rate": rate_hz, "topic": topic,
              "instance": instance, "sensors": sensors, **csv_options}

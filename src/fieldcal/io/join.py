@@ -22,7 +22,7 @@ reach it, and only the samples around the current chunk are held.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -39,22 +39,22 @@ MAX_BRIDGE_STEPS = 2.5
 JOINED = ("gyro", "mag")
 
 
-def open_joined(path: Path, joined: Mapping[str, Path | str], *,
+def open_joined(open_one: Callable[..., tuple[Recording, Any]], detect: Callable[[Path], str],
+                path: Path, joined: Mapping[str, Path | str], *,
                 columns: Mapping[str, str] | None = None, rate_hz: float | None = None,
-                units: Mapping[str, str] | None = None, topic: str | None = None,
-                instance: int | None = None, sensors: Sequence[str] | None = None,
+                topic: str | None = None, instance: int | None = None,
                 headerless: str | None = None, **options: Any) -> tuple[Recording, Any]:
     """The Recording of ``path`` with the triads of ``joined`` (triad -> file) joined on its
-    time stamps, and its :class:`fieldcal.io.formats.Source`.
+    time stamps, and the first file's Source with the pairing said.
 
+    ``open_one`` and ``detect`` are :func:`fieldcal.io.formats.open_source` and ``detect``
+    (passed in: formats, which calls this, stays the one module that knows the readers).
     ``columns`` maps canonical names in every file (a file gets the names of its own triads and
-    ``t``); ``rate_hz`` applies to each file without time stamps; ``units`` to the joined
-    triads; ``topic``, ``instance`` and ``headerless`` (the triad of a headerless first file,
-    default ``accel``) to the first file only. A headerless file given for a triad is read as
-    that triad; a file with a header gives the named triad from it.
+    ``t``); ``rate_hz`` applies to each file without time stamps; ``topic``, ``instance`` and
+    ``headerless`` (the triad of a headerless first file, default ``accel``) to the first file
+    only; ``options`` are the CSV reader's. A headerless file given for a triad is read as that
+    triad; a file with a header gives the named triad from it.
     """
-    from fieldcal.io import formats  # noqa: PLC0415 - formats imports this module lazily
-
     unknown = [name for name in joined if name not in JOINED]
     if unknown:
         raise InputError(f"Files are joined per triad ({', '.join(JOINED)}), got "
@@ -62,24 +62,24 @@ def open_joined(path: Path, joined: Mapping[str, Path | str], *,
     mapping = dict(columns or {})
     others = {name: Path(file) for name, file in joined.items()}
     own = {"t", *(c for name in TRIADS if name not in others for c in TRIADS[name])}
-    base, described = formats.open_source(
+    base, described = open_one(
         path, columns={k: v for k, v in mapping.items() if k in own} or None, rate_hz=rate_hz,
-        topic=topic, instance=instance,
-        **_csv_options(formats, path, headerless or "accel", options))
+        topic=topic, instance=instance, **_csv_options(detect, path, headerless or "accel",
+                                                       options))
     parts: dict[str, Recording] = {}
     for name, file in others.items():
         if name in base.triads:
             raise InputError(f"{path} holds a {name} triad ({','.join(TRIADS[name])}) and "
                              f"{option(name + '_file')} gives another: drop one of them.")
         wanted = {"t", *TRIADS[name]}
-        part = formats.open_source(
+        part = open_one(
             file, columns={k: v for k, v in mapping.items() if k in wanted} or None,
-            rate_hz=rate_hz, **_csv_options(formats, file, name, options))[0]
+            rate_hz=rate_hz, **_csv_options(detect, file, name, options))[0]
         if name not in part.triads:
             raise InputError(f"{file}, given with {option(name + '_file')}, holds no {name} "
                              f"({','.join(TRIADS[name])}; it holds {', '.join(part.triads)}): "
                              f"name its columns or map them with {option('columns')}.")
-        parts[name] = formats._only(part, [name])  # noqa: SLF001 - the package's own helper
+        parts[name] = _only(part, name)
     for name, recording in {str(path): base, **{str(f): parts[n] for n, f in others.items()}
                             }.items():
         if not recording.timed:
@@ -87,20 +87,27 @@ def open_joined(path: Path, joined: Mapping[str, Path | str], *,
                              f"column in each (or {option('rate')} HZ when none has one and "
                              "they start together).")
     recording = _joined(base, parts, others)
-    recording = formats._with_units(formats._only(recording, sensors),  # noqa: SLF001
-                                    formats._units(units))  # noqa: SLF001
     files = "; ".join(f"{name} <- {file.name}" for name, file in others.items())
     paired = (f"{files}: interpolated linearly onto {path.name}'s time stamps (exact where "
               f"they agree), gaps over {MAX_BRIDGE_STEPS:g} steps not bridged")
     return recording, replace(described, paired=paired, samples=None)
 
 
-def _csv_options(formats: Any, path: Path, triad: str, options: Mapping[str, Any]
-                 ) -> dict[str, Any]:
+def _csv_options(detect: Callable[[Path], str], path: Path, triad: str,
+                 options: Mapping[str, Any]) -> dict[str, Any]:
     """The CSV reader's options for one file: ``headerless`` names its triad (a CSV only)."""
-    if formats.detect(Path(path)) != "CSV":
+    if detect(Path(path)) != "CSV":
         return {}
     return {**options, "headerless": triad}
+
+
+def _only(recording: Recording, name: str) -> Recording:
+    """The recording of one of its triads."""
+    def read(rows: int) -> Iterator[Chunk]:
+        for chunk in recording.chunks(rows):
+            yield Chunk(t=chunk.t, triads={name: chunk.triads[name]})
+
+    return replace(recording, triads=(name,), units={name: recording.units[name]}, _read=read)
 
 
 def _joined(base: Recording, parts: Mapping[str, Recording],
