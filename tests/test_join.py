@@ -298,3 +298,19 @@ def test_the_join_streams_in_chunks_of_any_size(log, tmp_path):
     np.testing.assert_array_equal(triads["mag"][::2], half[:, 1:])
     between = (half[:-1, 1:] + half[1:, 1:]) / 2  # stamps halfway between two of the mag's
     np.testing.assert_allclose(triads["mag"][1::2], between, rtol=0, atol=1e-9)
+
+
+def test_apply_and_report_say_which_files_of_a_joined_recording_are_missing(log, tmp_path,
+                                                                             capsys):
+    acc = write(tmp_path / "acc.csv", columns(log, "t", "ax", "ay", "az"), ["t", "ax", "ay", "az"])
+    gyro = write(tmp_path / "gyro.csv", columns(log, "t", "gx", "gy", "gz"),
+                 ["t", "gx", "gy", "gz"])
+    made = tmp_path / "j.cal.json"
+    assert calibrated(capsys, str(acc), "--gyro", str(gyro), "-o", str(made))[0] == 0
+    assert cal(made)["input"]["headerless"] == "accel"
+    out = tmp_path / "out.csv"
+    assert run(["apply", str(made), str(acc), "-o", str(out)]) == 0
+    assert capsys.readouterr().err == ("note: j.cal.json was made from a recording in several "
+                                       "files (--gyro gyro.csv): give --gyro again to read the "
+                                       "gyro too\n")
+    assert out.read_text(encoding="utf-8").splitlines()[0] == "t,ax,ay,az"

@@ -240,8 +240,10 @@ def _read_record(data: Recording | str | Path | np.ndarray, recording: Recording
         from fieldcal.io import formats  # noqa: PLC0415 - only when a file is read
 
         record["format"] = formats.detect(Path(data))
-        if headerless and record["format"] == "CSV":
-            record["headerless"] = headerless
+        # The first of joined files is the accelerometer's (fieldcal.io.join).
+        triad = headerless or ("accel" if joined else None)
+        if triad and record["format"] == "CSV":
+            record["headerless"] = triad
     if recording.rate_hz is not None:
         record["rate_hz"] = recording.rate_hz
         record["rate"] = "given" if rate_hz is not None else "stated"

@@ -490,7 +490,8 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
         check_new(target)
     cal = Calibration.load(cal_path)
     joined = _joined_files({"gyro_file": gyro_file, "mag_file": mag_file})
-    given = {"columns": columns, "rate_hz": rate_hz, "topic": topic, "instance": instance}
+    given = {"columns": columns, "rate_hz": rate_hz, "topic": topic, "instance": instance,
+             "gyro_file": gyro_file, "mag_file": mag_file}
     opts = dict(given)
     recorded = _read_as_recorded(cal, opts, cal_path.name)
 
@@ -671,6 +672,13 @@ def _read_as_recorded(calibration: Any, opts: dict[str, Any], cal_name: str) -> 
         if not same:
             _note(f"{_spelled(key, opts[key])} given, where {cal_name} records that its log "
                   f"was read with {_spelled(key, value)}: {_spelled(key, opts[key])} is used")
+    joined = record.get("joined") or {}
+    missing = [name for name in joined if opts.get(f"{name}_file") is None]
+    if missing:
+        _note(f"{cal_name} was made from a recording in several files (" + ", ".join(
+            f"--{name} {joined[name]}" for name in missing) + "): give "
+            f"{' and '.join('--' + name for name in missing)} again to read the "
+            f"{' and '.join(missing)} too")
     found: dict[str, Any] = {}
     triads = tuple(calibration.sensors)
     headerless = record.get("headerless") or (triads[0] if len(triads) == 1 else None)
