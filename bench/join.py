@@ -70,7 +70,8 @@ def main() -> None:
         rows = int(args.rows)
         step = sim[1, 0] - sim[0, 0]
         copies = -(-rows // len(sim))
-        tiled = np.concatenate([sim + [k * (sim[-1, 0] + step)] + [0] * 9
+        time_only = np.eye(sim.shape[1])[0]  # each copy shifted in t only
+        tiled = np.concatenate([sim + k * (sim[-1, 0] + step) * time_only
                                 for k in range(copies)])[:rows]
         names = ["t", "ax", "ay", "az", "gx", "gy", "gz", "mx", "my", "mz"]
         measured = []

@@ -306,8 +306,10 @@ def test_apply_and_report_say_which_files_of_a_joined_recording_are_missing(log,
     gyro = write(tmp_path / "gyro.csv", columns(log, "t", "gx", "gy", "gz"),
                  ["t", "gx", "gy", "gz"])
     made = tmp_path / "j.cal.json"
-    assert calibrated(capsys, str(acc), "--gyro", str(gyro), "-o", str(made))[0] == 0
+    assert calibrated(capsys, str(acc), "--gyro", str(gyro), "--gyro-units", "rad/s", "-o",
+                      str(made))[0] == 0
     assert cal(made)["input"]["headerless"] == "accel"
+    assert cal(made)["input"]["units"]["gyro"] == {"given": "rad/s", "resolved": "rad/s"}
     out = tmp_path / "out.csv"
     assert run(["apply", str(made), str(acc), "-o", str(out)]) == 0
     assert capsys.readouterr().err == ("note: j.cal.json was made from a recording in several "
