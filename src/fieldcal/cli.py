@@ -221,7 +221,8 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
 
     With several INPUTs or a manifest, every unit is calibrated (in parallel), one file each,
     and one summary table is printed and written; the exit status is 4 when any unit failed
-    (0: all calibrated).
+    (0: all calibrated). A recording in one file per sensor is one INPUT, the accelerometer's,
+    with --gyro GYRO_LOG and --mag MAG_LOG: joined on its time stamps.
     """
     if manifest is not None or len(inputs) > 1 or dask_address is not None:
         if opts["gyro_file"] is not None or opts["mag_file"] is not None:
