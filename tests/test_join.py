@@ -255,6 +255,15 @@ def test_the_record_reads_the_log_again_for_apply_and_report(log, tmp_path, caps
     page = tmp_path / "report.html"
     assert run(["report", str(made), str(other), "-o", str(page)]) == 0
     assert "gyro" in page.read_text(encoding="utf-8")
+    # Another log of the unit, in the canonical layout: the recorded options do not fit it.
+    canonical = write(tmp_path / "canonical.csv", columns(log, *COLUMNS[:7]), COLUMNS[:7])
+    capsys.readouterr()
+    assert run(["report", str(made), str(canonical), "-o", str(tmp_path / "c.html")]) == 0
+    assert capsys.readouterr().err == (f"note: {canonical} is not read as {made.name} records "
+                                       "its log was: the options given are used alone\n")
+    assert run(["report", str(made), str(other), "-o", str(tmp_path / "q.html"), "-q",
+                "--rate", "50"]) in (0, 3)
+    assert capsys.readouterr().err == ""
     # Without the record the same command cannot read the log.
     older = cal(made)
     del older["input"]

@@ -494,7 +494,9 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     given = {"columns": columns, "rate_hz": rate_hz, "topic": topic, "instance": instance,
              "gyro_file": gyro_file, "mag_file": mag_file}
     opts = dict(given)
-    recorded = _read_as_recorded(cal, opts, cal_path.name)
+    recorded, notes = _read_as_recorded(cal, opts, cal_path.name)
+    for note in notes:
+        _note(note)
 
     def opened(options: dict[str, Any], headerless: str | None) -> Any:
         csv: dict[str, Any] = {"headerless": headerless} if headerless and (
@@ -552,7 +554,9 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     if log_path is not None:
         refit, recorded_units = _as_recorded(cal, opts)
         given = dict(opts)
-        reading = _read_as_recorded(cal, opts, cal_path.name)
+        reading, notes = _read_as_recorded(cal, opts, cal_path.name)
+        for note in notes if not quiet else ():
+            _note(note)
         with _reading(not quiet) as progress:
             try:
                 analysed = _analyse_with_units(log_path, opts, recorded_units, progress,
@@ -562,8 +566,9 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                     raise
                 # Another log, laid out otherwise: read with the options given only.
                 analysed = _analyse_with_units(log_path, given, recorded_units, progress)
-                _note(f"{log_path} is not read as {cal_path.name} records its log was: the "
-                      "options given are used alone")
+                if not quiet:
+                        _note(f"{log_path} is not read as {cal_path.name} records its log was: "
+                          "the options given are used alone")
             analysis, lacking = _calibrations_sensors(analysed, cal, log_path, cal_path)
             try:
                 done, raised = _fitted(analysis, **refit)
@@ -648,15 +653,17 @@ _READING = {"columns": "--columns", "rate_hz": "--rate", "topic": "--topic",
             "instance": "--instance", "points": "--points"}
 
 
-def _read_as_recorded(calibration: Any, opts: dict[str, Any], cal_name: str) -> dict[str, Any]:
+def _read_as_recorded(calibration: Any, opts: dict[str, Any], cal_name: str
+                      ) -> tuple[dict[str, Any], list[str]]:
     """Read a log of ``calibration`` as its file's ``input`` records that its log was read:
     the reading options of ``opts`` left unset (None) take the recorded ones, in place; one
     given that differs is used, with a note. Returns the recorded headerless triad (else the
-    calibration's one triad) and given intervals, as far as recorded: ``_analyse_with_units``'
-    and ``_open_for_apply``'s keywords."""
+    calibration's one triad) and given intervals, as far as recorded (the keywords of
+    ``_analyse_with_units``), and the notes for stderr."""
     from fieldcal.io.csv import parse_columns
 
     record = calibration.input or {}
+    notes = []
     columns = record.get("columns")
     recorded = {"columns": ",".join(f"{k}={v}" for k, v in columns.items()) if columns else None,
                 "rate_hz": record.get("rate_hz") if record.get("rate") == "given" else None,
@@ -671,12 +678,12 @@ def _read_as_recorded(calibration: Any, opts: dict[str, Any], cal_name: str) -> 
         same = (parse_columns(opts[key]) == columns if key == "columns"
                 else opts[key] == value)
         if not same:
-            _note(f"{_spelled(key, opts[key])} given, where {cal_name} records that its log "
+            notes.append(f"{_spelled(key, opts[key])} given, where {cal_name} records that its log "
                   f"was read with {_spelled(key, value)}: {_spelled(key, opts[key])} is used")
     joined = record.get("joined") or {}
     missing = [name for name in joined if opts.get(f"{name}_file") is None]
     if missing:
-        _note(f"{cal_name} was made from a recording in several files (" + ", ".join(
+        notes.append(f"{cal_name} was made from a recording in several files (" + ", ".join(
             f"--{name} {joined[name]}" for name in missing) + "): give "
             f"{' and '.join('--' + name for name in missing)} again to read the "
             f"{' and '.join(missing)} too")
@@ -687,7 +694,7 @@ def _read_as_recorded(calibration: Any, opts: dict[str, Any], cal_name: str) -> 
         found["headerless"] = headerless
     if record.get("intervals") and "intervals_file" in opts:
         found["intervals"] = [(float(a), float(b)) for a, b in record["intervals"]]
-    return found
+    return found, notes
 
 
 def _spelled(key: str, value: Any) -> str:
