@@ -325,3 +325,17 @@ def test_apply_and_report_say_which_files_of_a_joined_recording_are_missing(log,
                                        "files (--gyro gyro.csv): give --gyro again to read the "
                                        "gyro too\n")
     assert out.read_text(encoding="utf-8").splitlines()[0] == "t,ax,ay,az"
+
+
+def test_the_record_is_checked_by_the_schema(tmp_path, capsys):
+    made = tmp_path / "mag.cal.json"
+    assert calibrated(capsys, str(BAZHIN), "--sensors", "mag", "-o", str(made))[0] == 0
+    doc = cal(made)
+    doc["input"]["time"] = "sometimes"
+    bad = tmp_path / "bad.cal.json"
+    bad.write_text(json.dumps(doc), encoding="utf-8")
+    capsys.readouterr()
+    assert run(["apply", str(bad), str(BAZHIN), "-o", str(tmp_path / "out.csv")]) == 2
+    assert one_error(capsys.readouterr().err) == (
+        f"error: {bad}: not a valid fieldcal calibration: data.input.time must be one of "
+        "['column', 'rate', 'index']")
