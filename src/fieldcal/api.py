@@ -25,7 +25,8 @@ from fieldcal.recording import Chunk, Recording
 def read(path: str | Path, *, columns: Mapping[str, str] | None = None,
          rate_hz: float | None = None, units: Mapping[str, str] | None = None,
          headerless: str | None = None, topic: str | None = None,
-         instance: int | None = None) -> Recording:
+         instance: int | None = None,
+         joined: Mapping[str, str | Path] | None = None) -> Recording:
     """Open a log: the canonical CSV (``t``, ``ax ay az``, ``gx gy gz``, ``mx my mz``), or any
     format :mod:`fieldcal.io.formats` reads (Parquet, Feather, HDF5, MATLAB, ROS bags, PX4 ULog,
     ArduPilot DataFlash), recognised from its content.
@@ -44,14 +45,18 @@ def read(path: str | Path, *, columns: Mapping[str, str] | None = None,
         The triad (``"mag"``) a CSV of three numeric columns without a header holds.
     topic, instance : optional
         The stream to read in a bag or flight log (``"/imu/data"``; instance 0, 1, ...).
+    joined : Mapping, optional
+        Triad -> a file of its own (``{"gyro": "gyro.mat", "mag": "mag.mat"}``): a recording
+        in one file per sensor, joined on ``path``'s time stamps (:mod:`fieldcal.io.join`).
     """
     return _source(path, columns=columns, rate_hz=rate_hz, units=units, headerless=headerless,
-                   topic=topic, instance=instance)[0]
+                   topic=topic, instance=instance, joined=joined)[0]
 
 
 def _source(path: str | Path, *, columns: Mapping[str, str] | None,
             rate_hz: float | None, units: Mapping[str, str] | None, headerless: str | None,
-            topic: str | None, instance: int | None) -> tuple[Recording, str]:
+            topic: str | None, instance: int | None,
+            joined: Mapping[str, str | Path] | None = None) -> tuple[Recording, str]:
     """The recording of a file and what was read, in words (``fieldcal inspect``)."""
     from fieldcal.io import formats  # noqa: PLC0415 - only when a file is read
 
@@ -59,9 +64,10 @@ def _source(path: str | Path, *, columns: Mapping[str, str] | None,
         Path(path)) == "CSV" else {}
     recording, source = formats.open_source(Path(path), columns=dict(columns or {}) or None,
                                             rate_hz=rate_hz, units=dict(units or {}),
-                                            topic=topic, instance=instance, **csv_options)
+                                            topic=topic, instance=instance,
+                                            joined=joined, **csv_options)
     # A CSV needs no words; another format says what was read from it.
-    return recording, ("" if source.format == "CSV"
+    return recording, ("" if source.format == "CSV" and not source.paired
                        else source.line().removeprefix("format").strip())
 
 
@@ -107,6 +113,9 @@ def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
         The poses were held on a rate table turning at this rate (°/s, signed, about the
         vertical): the gyro (implied) is fitted from the norm of its pose means, not the
         motions; refused with the predicted scale 1σ when the noise drowns the rate.
+    joined : Mapping, optional
+        For a file: triad -> a file of its own (``{"gyro": "gyro.mat"}``), joined on the
+        file's time stamps (``fieldcal.read``).
     force : bool
         Calibrate even when the pose coverage (or the motions, for the gyro) is insufficient.
 
@@ -132,6 +141,8 @@ class Analysis(NamedTuple):
     accel_refused: str = ""
     described: str = ""  #: what was read: format, streams, samples (a file's)
     rate_table_deg_s: float | None = None  #: the gyro is calibrated on a rate table at this rate
+    #: How the log was read, the calibration file's ``input`` (:func:`fitted` completes it).
+    read: Mapping[str, Any] | None = None
 
 
 class Fitted(NamedTuple):
@@ -156,6 +167,7 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
             points: bool | None = None, topic: str | None = None,
             instance: int | None = None, rate_table: float | None = None,
+            joined: Mapping[str, str | Path] | None = None,
             progress: Callable[[int], None] | None = None) -> Analysis:
     """:func:`calibrate` up to the fit: the judged poses (or point set), their coverage and
     advice; what ``fieldcal inspect`` shows. The arguments are those :func:`calibrate`
@@ -180,7 +192,8 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
         sensors = sensors or ("accel", "gyro")
     headerless = sensors[0] if sensors is not None and len(sensors) == 1 else None
     recording, described = _recording(data, rate_hz=rate_hz, units=units, columns=columns,
-                                      headerless=headerless, topic=topic, instance=instance)
+                                      headerless=headerless, topic=topic, instance=instance,
+                                      joined=joined)
     if progress is not None:
         recording = _counted(recording, progress)
     missing = [name for name in sensors or () if name not in recording.triads]
@@ -210,9 +223,65 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             refused = str(err.args[0])
     elif "gyro" in chosen and sensors:
         raise InputError(_no_accel_for_gyro(recording))
+    read = _read_record(data, recording, rate_hz=rate_hz, units=units, columns=columns,
+                        headerless=headerless, topic=topic, instance=instance,
+                        intervals=intervals, joined=joined)
     return Analysis(accel=run, recording=recording, sensors=chosen, latitude_deg=latitude,
                     field=reference, defaulted=not sensors, accel_refused=refused,
-                    described=described, rate_table_deg_s=rate_table)
+                    described=described, rate_table_deg_s=rate_table, read=read)
+
+
+def _read_record(data: Recording | str | Path | np.ndarray, recording: Recording, *,
+                 rate_hz: float | None, units: Mapping[str, str] | None,
+                 columns: Mapping[str, str] | None, headerless: str | None,
+                 topic: str | None, instance: int | None,
+                 intervals: Sequence[tuple[float, float]] | None,
+                 joined: Mapping[str, str | Path] | None) -> dict[str, Any]:
+    """The calibration file's ``input`` as far as reading tells it (docs/calibration-file.md):
+    what ``apply`` and ``report`` need to read the log again as it was read."""
+    record: dict[str, Any] = {"time": recording.time}
+    if isinstance(data, (str, Path)):
+        from fieldcal.io import formats  # noqa: PLC0415 - only when a file is read
+
+        record["format"] = formats.detect(Path(data))
+        # The first of joined files is the accelerometer's (fieldcal.io.join).
+        triad = headerless or ("accel" if joined else None)
+        if triad and record["format"] == "CSV":
+            record["headerless"] = triad
+    if recording.rate_hz is not None:
+        record["rate_hz"] = recording.rate_hz
+        record["rate"] = "given" if rate_hz is not None else "stated"
+    if columns:
+        record["columns"] = dict(columns)
+    if joined:
+        record["joined"] = {name: Path(file).name for name, file in joined.items()}
+    if topic is not None:
+        record["topic"] = topic
+    if instance is not None:
+        record["instance"] = instance
+    given = dict(units or {})
+    record["units"] = {name: {"given": given.get(name, "auto")} for name in recording.triads}
+    if intervals is not None:
+        record["intervals"] = [list(span) for span in _intervals(intervals) or []]
+    return record
+
+
+def _completed_record(analysis: Analysis, results: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The ``input`` record with what the analysis and the fits found: the points mode, the
+    rate estimated from the stamps, each calibrated triad's raw unit as resolved."""
+    if analysis.read is None:
+        return None
+    record = {**analysis.read,
+              "units": {name: dict(unit) for name, unit in analysis.read["units"].items()}}
+    if analysis.accel is not None:
+        record["points"] = isinstance(analysis.accel, pipeline.PointRun)
+        reduced = analysis.accel.reduced
+        if "rate_hz" not in record and reduced is not None and reduced.rate_hz is not None:
+            record["rate_hz"], record["rate"] = float(reduced.rate_hz), "estimated"
+    for name, result in results.items():
+        if name in record["units"]:
+            record["units"][name]["resolved"] = result.units
+    return record
 
 
 def fitted(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto") -> Fitted:
@@ -279,7 +348,8 @@ def fitted(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto")
     return Fitted(accel=run, gyro=gyro_run, mag=mag_run, notes=tuple(notes),
                   recording_notes=analysis.recording.notes,
                   calibration=Calibration(sensors=results,
-                                          source=Path(analysis.recording.source).name))
+                                          source=Path(analysis.recording.source).name,
+                                          input=_completed_record(analysis, results)))
 
 
 def _nothing_calibrated(analysis: Analysis, refusals: list[tuple[str, FieldcalError]]
@@ -365,9 +435,12 @@ def _reference_field(field: float | None, latitude: float | None, longitude: flo
 def _recording(data: Recording | str | Path | np.ndarray, *, rate_hz: float | None,
                units: Mapping[str, str] | None, columns: Mapping[str, str] | None,
                headerless: str | None = None, topic: str | None = None,
-               instance: int | None = None) -> tuple[Recording, str]:
+               instance: int | None = None,
+               joined: Mapping[str, str | Path] | None = None) -> tuple[Recording, str]:
     if not isinstance(data, (str, Path)) and (topic is not None or instance is not None):
         raise InputError("topic and instance choose a stream in a file.")
+    if not isinstance(data, (str, Path)) and joined:
+        raise InputError("joined gives files to join with a log file.")
     if isinstance(data, Recording):
         if rate_hz is not None or columns:
             raise InputError("rate_hz and columns describe a file or an array; a Recording "
@@ -375,7 +448,7 @@ def _recording(data: Recording | str | Path | np.ndarray, *, rate_hz: float | No
         return (data.with_units(**dict(units)) if units else data), ""
     if isinstance(data, (str, Path)):
         return _source(data, rate_hz=rate_hz, units=units, columns=columns,
-                       headerless=headerless, topic=topic, instance=instance)
+                       headerless=headerless, topic=topic, instance=instance, joined=joined)
     if columns:
         raise InputError("columns maps a file's header; an array has no header.")
     samples = np.asarray(data, dtype=float)

@@ -46,6 +46,7 @@ CLI_OPTIONS = {
     "latitude": "--latitude", "altitude": "--altitude", "overwrite": "--overwrite",
     "sensors": "--sensors", "field": "--field", "longitude": "--longitude", "date": "--date",
     "topic": "--topic", "instance": "--instance", "rate_table": "--rate-table",
+    "gyro_file": "--gyro", "mag_file": "--mag",
 }
 
 
@@ -66,6 +67,12 @@ def _detector_options(func: Any) -> Any:
                      "ax=acc_x,ay=acc_y,az=acc_z,gx=gyr_x,..."),
         click.option("--rate", "rate_hz", type=float,
                      help="Sample rate in Hz for a log without a t column."),
+        click.option("--gyro", "gyro_file", type=click.Path(), metavar="GYRO_LOG",
+                     help="The gyro's own file of the same recording (imu_tk's gyro.mat: "
+                     "t x y z), joined on INPUT's time stamps."),
+        click.option("--mag", "mag_file", type=click.Path(), metavar="MAG_LOG",
+                     help="The magnetometer's own file of the same recording, joined on "
+                     "INPUT's time stamps."),
         click.option("--topic", help="Stream to read: a ROS topic (or two, IMU,MAG), a ULog "
                      "or DataFlash message, an HDF5 group [default: the one there is]."),
         click.option("--instance", type=click.IntRange(min=0),
@@ -137,7 +144,15 @@ def _api_options(opts: dict[str, Any]) -> dict[str, Any]:
                 columns=parse_columns(opts["columns"]),
                 units={"accel": opts["accel_units"], "gyro": opts["gyro_units"],
                        "mag": opts["mag_units"]},
-                intervals=intervals, settings=settings, points=opts["points"])
+                intervals=intervals, settings=settings, points=opts["points"],
+                joined=_joined_files(opts))
+
+
+def _joined_files(opts: dict[str, Any]) -> dict[str, Path] | None:
+    """The ``--gyro``/``--mag`` files of one recording (triad -> path), or None."""
+    files = {name: _input_path(opts[f"{name}_file"]) for name in ("gyro", "mag")
+             if opts.get(f"{name}_file") is not None}
+    return files or None
 
 
 def _analyse(input_path: str, opts: dict[str, Any], *,
@@ -207,9 +222,14 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
 
     With several INPUTs or a manifest, every unit is calibrated (in parallel), one file each,
     and one summary table is printed and written; the exit status is 4 when any unit failed
-    (0: all calibrated).
+    (0: all calibrated). A recording in one file per sensor is one INPUT, the accelerometer's,
+    with --gyro GYRO_LOG and --mag MAG_LOG: joined on its time stamps.
     """
     if manifest is not None or len(inputs) > 1 or dask_address is not None:
+        if opts["gyro_file"] is not None or opts["mag_file"] is not None:
+            raise InputError("--gyro and --mag give the other files of one recording: give "
+                             "one INPUT, the accelerometer's log (fieldcal calibrate ACC --gyro "
+                             "GYRO).")
         if report_path is not None or figures_dir is not None:
             raise InputError("--report and --figures take one log: with several, run "
                              "fieldcal report UNIT.cal.json LOG for each unit.")
@@ -449,12 +469,18 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
 @click.option("--rate", "rate_hz", type=float, help="Sample rate in Hz for a log without t.")
 @click.option("--topic", help="Stream to read in a bag or flight log (as for calibrate).")
 @click.option("--instance", type=click.IntRange(min=0), help="Sensor instance of a flight log.")
+@click.option("--gyro", "gyro_file", type=click.Path(), metavar="GYRO_LOG",
+              help="The gyro's own file of the same recording, joined on INPUT's time stamps.")
+@click.option("--mag", "mag_file", type=click.Path(), metavar="MAG_LOG",
+              help="The magnetometer's own file, joined on INPUT's time stamps.")
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
 def apply_command(calibration: str, input_path: str, output: str, columns: str | None,
                   rate_hz: float | None, topic: str | None, instance: int | None,
-                  overwrite: bool) -> None:
+                  gyro_file: str | None, mag_file: str | None, overwrite: bool) -> None:
     """Write INPUT's samples with the calibrated triads corrected (accel in m/s^2, gyro in
-    rad/s, mag in the calibration's field unit)."""
+    rad/s, mag in the calibration's field unit). INPUT is read as the calibration file
+    records that its log was read (columns, rate, stream, a headerless file's triad): the
+    options are needed only where INPUT differs."""
     from fieldcal.io import apply as apply_io
     from fieldcal.io import formats
     from fieldcal.io.csv import parse_columns
@@ -467,8 +493,30 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
         check_new(target)
     cal = _calibration_first(cal_path, "apply takes CAL.json first, then the log (fieldcal "
                              "apply CAL.json LOG -o OUT)")
-    recording, described = formats.open_source(source, columns=parse_columns(columns) or None,
-                                               rate_hz=rate_hz, topic=topic, instance=instance)
+    joined = _joined_files({"gyro_file": gyro_file, "mag_file": mag_file})
+    given = {"columns": columns, "rate_hz": rate_hz, "topic": topic, "instance": instance,
+             "gyro_file": gyro_file, "mag_file": mag_file}
+    opts = dict(given)
+    recorded, notes = _read_as_recorded(cal, opts, cal_path.name)
+    for note in notes:
+        _note(note)
+
+    def opened(options: dict[str, Any], headerless: str | None) -> Any:
+        csv: dict[str, Any] = {"headerless": headerless} if headerless and (
+            joined or formats.detect(source) == "CSV") else {}
+        return formats.open_source(source, columns=parse_columns(options["columns"]) or None,
+                                   rate_hz=options["rate_hz"], topic=options["topic"],
+                                   instance=options["instance"], joined=joined, **csv)
+
+    try:
+        recording, described = opened(opts, recorded.get("headerless"))
+    except InputError:
+        if opts == given:
+            raise
+        # Another log, laid out otherwise: read with the options given only.
+        recording, described = opened(given, recorded.get("headerless"))
+        _note(f"{source} is not read as {cal_path.name} records its log was: the options "
+              "given are used alone")
     rows = apply_io.apply(cal, recording, target, replace=overwrite, total=described.samples)
     applied = ", ".join(name for name in recording.triads if name in cal.sensors)
     from fieldcal import wording
@@ -510,14 +558,25 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     lacking: tuple[str, ...] = ()
     if log_path is not None:
         refit, recorded_units = _as_recorded(cal, opts)
+        given = dict(opts)
+        reading, notes = _read_as_recorded(cal, opts, cal_path.name)
+        for note in notes if not quiet else ():
+            _note(note)
         with _reading(not quiet) as progress:
             try:
-                analysed = _analyse_with_units(log_path, opts, recorded_units, progress)
+                analysed = _analyse_with_units(log_path, opts, recorded_units, progress,
+                                               **reading)
             except InputError as err:
-                mismatch = _unlike(err, log_path, opts, recorded_units, cal_path)
-                if mismatch is err:
-                    raise
-                raise mismatch from err
+                if given == opts and not reading:
+                    raise _unlike(err, log_path, opts, recorded_units, cal_path) from None
+                # Another log, laid out otherwise: read with the options given only.
+                try:
+                    analysed = _analyse_with_units(log_path, given, recorded_units, progress)
+                except InputError as again:
+                    raise _unlike(again, log_path, given, recorded_units, cal_path) from None
+                if not quiet:
+                    _note(f"{log_path} is not read as {cal_path.name} records its log was: "
+                          "the options given are used alone")
             analysis, lacking = _calibrations_sensors(analysed, cal, log_path, cal_path)
             try:
                 done, raised = _fitted(analysis, **refit)
@@ -595,17 +654,23 @@ def _as_recorded(calibration: Any, opts: dict[str, Any]
 
 
 def _analyse_with_units(log: Path, opts: dict[str, Any], units: dict[str, str],
-                        progress: Callable[[int], None] | None) -> Any:
+                        progress: Callable[[int], None] | None, *,
+                        headerless: str | None = None,
+                        intervals: list[tuple[float, float]] | None = None) -> Any:
     """``_analyse`` of LOG with ``units`` stated for those of its triads it holds (a report
-    may show another log of the calibration's sensors, without some of them)."""
+    may show another log of the calibration's sensors, without some of them); ``headerless``
+    and ``intervals`` as the calibration file records them, when no option gives them."""
     from fieldcal import api
 
     options = _api_options(opts)
     sensors = options["sensors"]
+    if options["intervals"] is None:
+        options["intervals"] = intervals
     recording = api.read(log, columns=options.pop("columns"), rate_hz=options.pop("rate_hz"),
                          units=options.pop("units"), topic=options.pop("topic"),
-                         instance=options.pop("instance"),
-                         headerless=sensors[0] if sensors and len(sensors) == 1 else None)
+                         instance=options.pop("instance"), joined=options.pop("joined"),
+                         headerless=sensors[0] if sensors and len(sensors) == 1 else
+                         (headerless if headerless and _is_csv(log) else None))
     stated = {name: unit for name, unit in units.items() if name in recording.triads}
     return api.analyse(recording.with_units(**stated), progress=progress, **options)
 
@@ -627,6 +692,73 @@ def _unlike(err: InputError, log: Path, opts: dict[str, Any], recorded: dict[str
                       f"{run.units}, the calibration's in {recorded['accel']} (another sensor, "
                       "or another logger setting): give the log the calibration was made from, "
                       "or another log of the same sensor.")
+
+
+#: Options that read a log (as ``opts`` names them) -> how the command line spells them.
+_READING = {"columns": "--columns", "rate_hz": "--rate", "topic": "--topic",
+            "instance": "--instance", "points": "--points"}
+
+
+def _read_as_recorded(calibration: Any, opts: dict[str, Any], cal_name: str
+                      ) -> tuple[dict[str, Any], list[str]]:
+    """Read a log of ``calibration`` as its file's ``input`` records that its log was read:
+    the reading options of ``opts`` left unset (None) take the recorded ones, in place; one
+    given that differs is used, with a note. Returns the recorded headerless triad (else the
+    calibration's one triad) and given intervals, as far as recorded (the keywords of
+    ``_analyse_with_units``), and the notes for stderr."""
+    from fieldcal.io.csv import parse_columns
+
+    record = calibration.input or {}
+    notes = []
+    columns = record.get("columns")
+    recorded = {"columns": ",".join(f"{k}={v}" for k, v in columns.items()) if columns else None,
+                "rate_hz": record.get("rate_hz") if record.get("rate") == "given" else None,
+                "topic": record.get("topic"), "instance": record.get("instance"),
+                "points": record.get("points")}
+    for key, value in recorded.items():
+        if key not in opts or value is None:
+            continue
+        if opts[key] is None:
+            opts[key] = value
+            continue
+        same = (parse_columns(opts[key]) == columns if key == "columns"
+                else opts[key] == value)
+        if not same:
+            notes.append(f"{_spelled(key, opts[key])} given, where {cal_name} records that its log "
+                  f"was read with {_spelled(key, value)}: {_spelled(key, opts[key])} is used")
+    joined = record.get("joined") or {}
+    missing = [name for name in joined if opts.get(f"{name}_file") is None]
+    if missing:
+        notes.append(f"{cal_name} was made from a recording in several files (" + ", ".join(
+            f"--{name} {joined[name]}" for name in missing) + "): give "
+            f"{' and '.join('--' + name for name in missing)} again to read the "
+            f"{' and '.join(missing)} too")
+    found: dict[str, Any] = {}
+    triads = tuple(calibration.sensors)
+    headerless = record.get("headerless") or (triads[0] if len(triads) == 1 else None)
+    if headerless is not None:
+        found["headerless"] = headerless
+    if record.get("intervals") and "intervals_file" in opts:
+        found["intervals"] = [(float(a), float(b)) for a, b in record["intervals"]]
+    return found, notes
+
+
+def _spelled(key: str, value: Any) -> str:
+    """A reading option as typed: ``--rate 100``, ``--no-points``."""
+    if key == "points":
+        return "--points" if value else "--no-points"
+    return f"{_READING[key]} {value:g}" if isinstance(value, float) else f"{_READING[key]} {value}"
+
+
+def _note(text: str) -> None:
+    """One ``note:`` line on stderr: something the user should know, not a problem."""
+    click.echo(f"note: {text}", err=True)
+
+
+def _is_csv(path: Path) -> bool:
+    from fieldcal.io import formats
+
+    return formats.detect(path) == "CSV"
 
 
 def _calibrations_sensors(analysis: Any, calibration: Any, log: Path | None,

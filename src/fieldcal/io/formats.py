@@ -164,13 +164,27 @@ def open_source(path: Path | str | Sequence[Path | str], *,
                 columns: Mapping[str, str] | None = None, rate_hz: float | None = None,
                 units: Mapping[str, str] | None = None, topic: str | None = None,
                 instance: int | None = None, sensors: Sequence[str] | None = None,
+                joined: Mapping[str, Path | str] | None = None,
                 **csv_options: Any) -> tuple[Recording, Source]:
-    """:func:`read`'s Recording and :func:`describe`'s Source of one log, opened once."""
+    """:func:`read`'s Recording and :func:`describe`'s Source of one log, opened once.
+
+    ``joined`` (triad -> file: ``{"gyro": "gyro.mat"}``) gives triads recorded in files of
+    their own, joined on the log's time stamps (:mod:`fieldcal.io.join`).
+    """
     paths = [Path(p) for p in path] if isinstance(path, Sequence) and not isinstance(
         path, str) else [Path(path)]
     if not paths:
         raise InputError("Give a log file or folder to read.")
     units = _units(units)
+    if joined:
+        from fieldcal.io import join  # noqa: PLC0415 - a recording in several files only
+
+        if len(paths) > 1:
+            raise InputError("Files joined on time go with one log: give one.")
+        recording, source = join.open_joined(open_source, detect, paths[0], joined,
+                                             columns=columns, rate_hz=rate_hz, topic=topic,
+                                             instance=instance, **csv_options)
+        return _with_units(_only(recording, sensors), units), source
     kind = detect(paths[0]) if len(paths) == 1 else "files"
     given = {"columns": columns or None, "rate": rate_hz, "topic": topic,
              "instance": instance, "sensors": sensors, **csv_options}
