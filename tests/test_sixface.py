@@ -109,7 +109,8 @@ def test_six_faces_through_the_command_line(tmp_path, capsys):
     captured = capsys.readouterr()
     assert ("warning: pose coverage is marginal: exactly determined: no pose is left to check "
             "the fit (6 poses, one per face, for 6 parameters)") in captured.err
-    summary = captured.out
+    # A long verdict goes on in lines indented by 12: read it as one line.
+    summary = captured.out.replace("\n" + " " * 12, " ")
     assert ("  recording: model bias-scale, chosen: the poses are faces only, which cannot "
             "observe the angles between the axes, so orthogonal axes are assumed; add corner "
             "poses to fit the full model") in summary
