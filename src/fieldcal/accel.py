@@ -108,34 +108,36 @@ def closed_form_bias_scale(means: np.ndarray, gravity: float) -> AccelModel:
 
 
 # -- maximum likelihood -----------------------------------------------------------------------
-def _distortion_derivatives(thetas: np.ndarray) -> np.ndarray:
-    """∂D/∂(sx, sy, sz, α, β, γ) for a batch (K, 9), shape (K, 6, 3, 3)."""
-    sx, sy, _, alpha, beta, gamma = thetas[:, 3:].T
-    dd = np.zeros((len(thetas), 6, 3, 3))
-    dd[:, 0, 0, 0], dd[:, 0, 0, 2] = 1.0, alpha
-    dd[:, 1, 1, 0], dd[:, 1, 1, 1], dd[:, 1, 1, 2] = beta, 1.0, gamma
-    dd[:, 2, 2, 2] = 1.0
-    dd[:, 3, 0, 2] = sx
-    dd[:, 4, 1, 0] = sy
-    dd[:, 5, 1, 2] = sy
-    return dd
-
-
 def _batch(thetas: np.ndarray, means: np.ndarray, noise_var: np.ndarray,
            gravity: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Residuals (K, N), Jacobians (K, N, 9) and variances (K, N) for K parameter vectors."""
-    correction = corrections(thetas)
-    calibrated = np.einsum("kij,knj->kni", correction, means[None] - thetas[:, None, :3])
-    norm = np.linalg.norm(calibrated, axis=2)
-    direction = calibrated / norm[..., None]
-    row = np.einsum("kni,kij->knj", direction, correction)  # ẑᵀM = ∂r/∂y, (K, N, 3)
-    jac = np.empty(norm.shape + (9,))
-    jac[..., :3] = -row
-    # dM = −M dD M, so dz = −M dD z and dr = −ẑᵀ M dD z.
-    jac[..., 3:] = -np.einsum("kni,kmij,knj->knm", row, _distortion_derivatives(thetas),
-                              calibrated)
-    variance = np.sum(row**2 * noise_var[None], axis=2)
-    return norm - gravity, jac, variance
+    """Residuals (K, N), Jacobians (K, N, 9) and variances (K, N) for K parameter vectors.
+
+    Written out per component on (K, N) arrays, with M's zeros (:func:`model.corrections`)
+    left out: :func:`leave_one_out` evaluates N² pairs. The Jacobian is a view of a
+    (K, 9, N) array, so that a parameter's column over the poses is contiguous.
+    """
+    m = corrections(thetas)
+    m00, m02, m10, m11, m12, m22 = (m[:, i, j, None] for i, j in
+                                    ((0, 0), (0, 2), (1, 0), (1, 1), (1, 2), (2, 2)))
+    y0, y1, y2 = (means[None, :, i] - thetas[:, i, None] for i in range(3))
+    z0, z1, z2 = m00 * y0 + m02 * y2, m10 * y0 + m11 * y1 + m12 * y2, m22 * y2
+    norm = np.sqrt(z0 * z0 + z1 * z1 + z2 * z2)
+    u0, u1, u2 = z0 / norm, z1 / norm, z2 / norm
+    row = (u0 * m00 + u1 * m10, u1 * m11, u0 * m02 + u1 * m12 + u2 * m22)  # ẑᵀM = ∂r/∂y
+    jac = np.empty((len(thetas), 9, len(means)))
+    for k in range(3):
+        np.negative(row[k], out=jac[:, k])
+    # dM = −M dD M, so dz = −M dD z and dr = −ẑᵀ M dD z; D = [[sx, 0, sx α], [sy β, sy, sy γ],
+    # [0, 0, sz]] (model.AccelModel), so each ∂D/∂θ z has one or two terms.
+    sx, sy, alpha, beta, gamma = (thetas[:, k, None] for k in (3, 4, 6, 7, 8))
+    jac[:, 3] = -row[0] * (z0 + alpha * z2)
+    jac[:, 4] = -row[1] * (beta * z0 + z1 + gamma * z2)
+    jac[:, 5] = -row[2] * z2
+    jac[:, 6] = -row[0] * sx * z2
+    jac[:, 7] = -row[1] * sy * z0
+    jac[:, 8] = -row[1] * sy * z2
+    variance = sum(row[k] * row[k] * noise_var[None, :, k] for k in range(3))
+    return norm - gravity, jac.transpose(0, 2, 1), variance
 
 
 def residuals_and_jacobian(theta: np.ndarray, means: np.ndarray, noise_var: np.ndarray,
@@ -307,44 +309,75 @@ class HeldOut(NamedTuple):
     fold_chi2: np.ndarray  #: weighted cost of each fold's fit on its own poses, (N,)
 
 
+#: (fold, pose) pairs :func:`leave_one_out` evaluates at once: ~20 floats each, so ~20 MB
+#: whatever the pose count (all N² pairs at once took 24 GB for 8,190 poses).
+FOLD_PAIRS = 1 << 17
+
+
 def leave_one_out(model: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity: float,
-                  kind: ModelKind, *, iterations: int = 6) -> HeldOut:
+                  kind: ModelKind, *, iterations: int = 6,
+                  fold_pairs: int = FOLD_PAIRS) -> HeldOut:
     """Norm error of each pose under the model fitted to all the others.
 
-    All N folds are refitted at once by Gauss-Newton on the weighted norm residual, fold i
-    with pose i's weight set to zero, each started from the full fit ``model`` (next to every
-    fold's maximum, so it converges in two or three steps). The variance of a held-out error
-    is var(r_i) + J_i Cov_(i) J_iᵀ, so errors divided by its root are N(0, 1) for good poses:
-    the deleted-residual test of the robust step.
+    All N folds are refitted by Gauss-Newton on the weighted norm residual, fold i with pose
+    i's weight set to zero, each started from the full fit ``model`` (next to every fold's
+    maximum, so it converges in two or three steps). The folds step together, a slice of about
+    ``fold_pairs`` / N folds at a time (memory O(fold_pairs), time O(N²)), until every fold's
+    step is negligible. The variance of a held-out error is var(r_i) + J_i Cov_(i) J_iᵀ, so
+    errors divided by its root are N(0, 1) for good poses: the deleted-residual test of the
+    robust step.
     """
     free = kind.free
     count = len(means)
+    size = max(1, fold_pairs // count)
+    slices = [slice(first, min(first + size, count)) for first in range(0, count, size)]
     thetas = np.repeat(model.as_vector()[None], count, axis=0)
-    keep = 1.0 - np.eye(count)
     observable = np.ones(count, dtype=bool)
+
+    def normal_equations(part: slice) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                               np.ndarray, np.ndarray]:
+        """Residuals, variances, Jacobians (free parameters, (K, p, N)), weights and each
+        fold's normal matrix and gradient, for the folds of ``part``; pose i has no weight in
+        fold i."""
+        r, jac, var = _batch(thetas[part], means, noise_var, gravity)
+        folds = np.arange(part.stop - part.start)
+        weight = 1.0 / var
+        weight[folds, part.start + folds] = 0.0
+        j = jac.transpose(0, 2, 1)[:, free]  # (K, p, N), each parameter's row contiguous
+        jw = j * np.sqrt(weight)[:, None, :]
+        normal = np.matmul(jw, jw.transpose(0, 2, 1))
+        gradient = np.matmul(j, (weight * r)[..., None])[..., 0]
+        return r, var, j, weight, normal, gradient
+
     for _ in range(iterations):
-        r, jac, var = _batch(thetas, means, noise_var, gravity)
-        j = jac[..., free]
-        normal = np.einsum("kn,kni,knj->kij", keep / var, j, j)
-        gradient = np.einsum("kn,kni,kn->ki", keep / var, j, r)
-        # A fold whose poses cannot determine the model (a face held once) gets NaN. Judged on
-        # the correlation form D^-1/2 N D^-1/2, so the units of the parameters do not matter.
-        scale = np.sqrt(np.abs(np.diagonal(normal, axis1=1, axis2=2))) + 1e-300
-        observable &= np.linalg.cond(normal / scale[:, :, None] / scale[:, None, :]) < 1e12
-        normal[~observable] = np.eye(len(gradient[0]))
-        steps = -np.linalg.solve(normal, gradient[..., None])[..., 0]
-        steps[~observable] = 0.0
-        standard_error = np.sqrt(np.diagonal(np.linalg.inv(normal), axis1=1, axis2=2))
-        thetas[:, free] += steps
-        if np.all(np.abs(steps) <= 1e-4 * standard_error):
+        converged = True
+        for part in slices:
+            _, _, _, _, normal, gradient = normal_equations(part)
+            # A fold whose poses cannot determine the model (a face held once) gets NaN. Judged
+            # on the correlation form D^-1/2 N D^-1/2, so the units of the parameters do not
+            # matter.
+            scale = np.sqrt(np.abs(np.diagonal(normal, axis1=1, axis2=2))) + 1e-300
+            observable[part] &= (np.linalg.cond(normal / scale[:, :, None] / scale[:, None, :])
+                                 < 1e12)
+            unobservable = ~observable[part]
+            normal[unobservable] = np.eye(normal.shape[1])
+            steps = -np.linalg.solve(normal, gradient[..., None])[..., 0]
+            steps[unobservable] = 0.0
+            standard_error = np.sqrt(np.diagonal(np.linalg.inv(normal), axis1=1, axis2=2))
+            thetas[part, free] += steps
+            converged &= bool(np.all(np.abs(steps) <= 1e-4 * standard_error))
+        if converged:
             break
-    r, jac, var = _batch(thetas, means, noise_var, gravity)
-    j = jac[..., free]
-    normal = np.einsum("kn,kni,knj->kij", keep / var, j, j)
-    normal[~observable] = np.eye(len(gradient[0]))
-    own = j[np.arange(count), np.arange(count)]  # J of pose i in fold i, (N, p)
-    spread = np.einsum("ki,ki->k", own, np.linalg.solve(normal, own[..., None])[..., 0])
-    errors = np.where(observable, np.diagonal(r), np.nan)
-    variance = np.where(observable, np.diagonal(var) + spread, np.nan)
-    fold_chi2 = np.where(observable, np.sum(keep * r * r / var, axis=1), np.nan)
+    errors, variance, fold_chi2 = (np.full(count, np.nan) for _ in range(3))
+    for part in slices:
+        r, var, j, weight, normal, _ = normal_equations(part)
+        here = observable[part]
+        normal[~here] = np.eye(normal.shape[1])
+        folds = np.arange(part.stop - part.start)
+        own = j[folds, :, part.start + folds]  # J of pose i in fold i, (K, p)
+        spread = np.einsum("ki,ki->k", own, np.linalg.solve(normal, own[..., None])[..., 0])
+        diagonal = part.start + folds
+        errors[part] = np.where(here, r[folds, diagonal], np.nan)
+        variance[part] = np.where(here, var[folds, diagonal] + spread, np.nan)
+        fold_chi2[part] = np.where(here, np.sum(weight * r * r, axis=1), np.nan)
     return HeldOut(errors=errors, variance=variance, fold_chi2=fold_chi2)

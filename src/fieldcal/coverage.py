@@ -210,8 +210,20 @@ def leave_one_out_conditions(means: np.ndarray, n_columns: int = 9, *,
     if count - 1 < n_columns:
         return np.full(count, np.inf)
     h = design(u, n_columns)
-    others = np.array([np.delete(h, i, axis=0) for i in range(count)])  # (N, N-1, p)
-    s = np.linalg.svd(others, compute_uv=False)
+    # Without pose i, H's Gram matrix is Rᵀ(I − qᵢqᵢᵀ)R (H = QR, qᵢ row i of Q), so H without
+    # row i has the singular values of (I − cᵢqᵢqᵢᵀ)R = R − cᵢqᵢhᵢᵀ, cᵢ = 1/(1 + √(1 − |qᵢ|²)):
+    # N small SVDs, memory O(N p²) (the N copies of H took 7 GB for 10⁴ poses).
+    q, r = np.linalg.qr(h)
+    whole = np.linalg.svd(r, compute_uv=False)
+    if not whole[-1] > 1e-12 * whole[0]:
+        return np.full(count, np.inf)  # leaving a pose out cannot make H observe more
+    rest = 1.0 - np.sum(q * q, axis=1)
+    c = 1.0 / (1.0 + np.sqrt(np.clip(rest, 0.0, None)))
+    s = np.linalg.svd(r[None] - c[:, None, None] * q[:, :, None] * h[:, None, :],
+                      compute_uv=False)
+    # A pose the others can hardly do without (1 − |qᵢ|² near rounding) is left out for real.
+    for i in np.flatnonzero(rest < 1e-4):
+        s[i] = np.linalg.svd(np.delete(h, i, axis=0), compute_uv=False)
     with np.errstate(divide="ignore"):
         return np.where(s[:, -1] > 1e-12 * s[:, 0], s[:, 0] / s[:, -1], np.inf)
 
