@@ -741,7 +741,7 @@ def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, no_
     import numpy as np
 
     from fieldcal import simulate as sim
-    from fieldcal.io.files import check_new, check_output, write_atomic
+    from fieldcal.io.files import AtomicWriter, check_new, check_output, write_atomic
 
     target, truth_target = Path(output), Path(truth_path)
     check_output(target)
@@ -767,19 +767,9 @@ def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, no_
         raise InputError(f"simulate: {message} Fix the option (see fieldcal simulate --help)."
                          ) from err
     result = sim.simulate(config, np.random.default_rng(seed))
-    columns: list[np.ndarray] = []
-    names: list[str] = []
-    for triad, raw in (("t", None if result.t_s is None else result.t_s[:, None]),
-                       ("a", result.accel_raw), ("g", result.gyro_raw), ("m", result.mag_raw)):
-        if raw is not None:
-            columns.append(raw)
-            names += ["t"] if triad == "t" else [triad + axis for axis in "xyz"]
-    from fieldcal.io.apply import format_rows
-
-    write_atomic(target, ",".join(names) + "\n" + format_rows(np.hstack(columns)),
-                 replace=overwrite)
+    with AtomicWriter(target, replace=overwrite) as writer:
+        rows = sim.write_csv(result, writer.stream)
     write_atomic(truth_target, json.dumps(result.truth(), indent=2) + "\n", replace=overwrite)
-    rows = len(columns[-1])
     if result.holds is None:
         made = f"{rows} points"
     elif config.motion == "tumble":

@@ -45,6 +45,7 @@ import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
+from typing import IO
 
 import numpy as np
 
@@ -1468,3 +1469,32 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
         directions=directions, creeping=creeping, disturbed=disturbed, bump_start_s=bump_start_s,
         noisy=noisy, outliers=np.zeros(p, dtype=bool), motion_rotvecs=motion_rotvecs,
         config=config, mag_raw=mag_raw, mag_bursts=bursts, mag_burst_uT=extra))
+
+
+#: Rows formatted at once when a simulation is written: text of ~8 MB, whatever the length.
+WRITE_ROWS = 100_000
+
+
+def csv_columns(simulation: Simulation) -> list[str]:
+    """The CSV header of a simulation: t (unless a point set), then each triad's x, y, z."""
+    names = [] if simulation.t_s is None else ["t"]
+    for prefix, raw in (("a", simulation.accel_raw), ("g", simulation.gyro_raw),
+                        ("m", simulation.mag_raw)):
+        if raw is not None:
+            names += [prefix + axis for axis in "xyz"]
+    return names
+
+
+def write_csv(simulation: Simulation, stream: IO[str]) -> int:
+    """Write the simulation as CSV text (header :func:`csv_columns`), WRITE_ROWS rows at a
+    time, so the text never exists whole (9.8 M rows once took 6 GB); returns the row count."""
+    from fieldcal.io.apply import format_rows  # noqa: PLC0415 - writing only
+
+    parts = [raw for raw in (None if simulation.t_s is None else simulation.t_s[:, None],
+                             simulation.accel_raw, simulation.gyro_raw, simulation.mag_raw)
+             if raw is not None]
+    rows = len(parts[0])
+    stream.write(",".join(csv_columns(simulation)) + "\n")
+    for first in range(0, rows, WRITE_ROWS):
+        stream.write(format_rows(np.hstack([part[first:first + WRITE_ROWS] for part in parts])))
+    return rows
