@@ -167,9 +167,9 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
         raise InputError(f"Cannot calibrate {', '.join(unsupported)}: fieldcal calibrates "
                          f"{', '.join(pipeline.SENSORS)}.")
     if rate_table is not None:
-        if not (math.isfinite(rate_table) and rate_table != 0):
+        if not (math.isfinite(rate_table) and 1e-3 <= abs(rate_table) <= 1e4):
             raise InputError(f"{option('rate_table')} must be the table's non-zero rate in °/s, "
-                             f"got {rate_table:g}.")
+                             f"0.001 to 10000 either way, got {rate_table:g}.")
         if sensors is not None and "gyro" not in sensors:
             raise InputError(f"{option('rate_table')} calibrates the gyro: add it to "
                              f"{option('sensors')}.")
@@ -313,9 +313,11 @@ def _reference_field(field: float | None, latitude: float | None, longitude: flo
     """The magnetometer's reference: a given norm (µT), a geomagnetic model's at a place and
     date, or a unit norm."""
     if field is not None:
-        if not (math.isfinite(field) and field > 0):
-            raise InputError(f"The field strength must be a positive number of µT, got "
-                             f"{option('field')} {field:g}.")
+        # 1 nT to 10 mT: beyond, the figure is in another unit (or a typo), and squares of
+        # the field overflow or vanish in the fit.
+        if not (math.isfinite(field) and 1e-3 <= field <= 1e4):
+            raise InputError(f"The field strength must be a positive number of µT, from 0.001 "
+                             f"(1 nT) to 10000 (10 mT), got {option('field')} {field:g}.")
         if longitude is not None or date is not None:
             raise InputError(f"{option('field')} gives the field strength: leave out "
                              f"{option('longitude')} and {option('date')}, which compute it.")

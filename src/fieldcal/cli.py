@@ -60,15 +60,48 @@ def _input_path(path: str, folder: bool = False) -> Path:
     return source
 
 
+class _Range(click.FloatRange):
+    """A number within [low, high] (an end open where asked): NaN is refused too, which
+    click's FloatRange lets through. Every numeric option has one, or is in CORE_CHECKED."""
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> Any:
+        number = super().convert(value, param, ctx)
+        if math.isnan(number):
+            self.fail(f"expected a number, got {value!r}", param, ctx)
+        return number
+
+    def _describe_range(self) -> str:
+        # "x<=1e+06", not "-inf<=x<=1000000.0": an infinite end is no bound to state.
+        low = "" if self.min is None or self.min == -math.inf else (
+            f"{self.min:g}{'<' if self.min_open else '<='}")
+        high = "" if self.max is None or self.max == math.inf else (
+            f"{'<' if self.max_open else '<='}{self.max:g}")
+        return f"{low}x{high}"
+
+
+#: Numeric options whose range the core checks, with its own message naming the option and
+#: the range (static.DetectorSettings, gravity, geomag, api): NaN, inf and 1e308 exit 2 there
+#: (tests/test_options.py runs them).
+CORE_CHECKED = frozenset({"window_s", "min_pose_s", "accel_noise", "gravity", "latitude",
+                          "altitude", "longitude", "field", "rate_table"})
+#: Highest sample rate an option accepts, Hz (beyond any IMU; the block length overflows at 1e308).
+MAX_RATE_HZ = 1e6
+#: --rate: the readers refuse rates under MIN_RATE_HZ, NaN included, with their own message.
+_RATE = _Range(-math.inf, MAX_RATE_HZ)
+#: --instance: flight logs number their sensors from 0 (a handful at most).
+_INSTANCE = click.IntRange(0, 255)
+
+
 def _detector_options(func: Any) -> Any:
     options = [
         click.option("--columns", help="Map other headers to canonical names: "
                      "ax=acc_x,ay=acc_y,az=acc_z,gx=gyr_x,..."),
-        click.option("--rate", "rate_hz", type=float,
+        click.option("--rate", "rate_hz", type=_RATE,
                      help="Sample rate in Hz for a log without a t column."),
         click.option("--topic", help="Stream to read: a ROS topic (or two, IMU,MAG), a ULog "
                      "or DataFlash message, an HDF5 group [default: the one there is]."),
-        click.option("--instance", type=click.IntRange(min=0),
+        click.option("--instance", type=_INSTANCE,
                      help="Sensor instance of a flight log (ULog, DataFlash) [default: 0]."),
         click.option("--accel-units", default="auto", show_default=True,
                      type=click.Choice(["auto", *ACCEL_UNITS]),
@@ -183,7 +216,7 @@ def cli() -> None:
               "INPUTs or a manifest, the folder to write one file per unit in.")
 @click.option("--manifest", type=click.Path(), help="CSV 'unit,log' of units to calibrate, "
               "one per row (each written as UNIT.cal.json).")
-@click.option("--jobs", type=click.IntRange(min=0), default=0,
+@click.option("--jobs", type=click.IntRange(0, 1024), default=0,
               help="Units calibrated at once on this machine [default: one per core].")
 @click.option("--dask", "dask_address", metavar="ADDRESS",
               help="Calibrate the units on this Dask scheduler instead (the dask extra).")
@@ -443,9 +476,9 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
               help="File to write, CSV (or Parquet for .parquet, .pq): t and every triad, the "
               "calibrated ones in calibrated units.")
 @click.option("--columns", help="Map other headers to canonical names (as for calibrate).")
-@click.option("--rate", "rate_hz", type=float, help="Sample rate in Hz for a log without t.")
+@click.option("--rate", "rate_hz", type=_RATE, help="Sample rate in Hz for a log without t.")
 @click.option("--topic", help="Stream to read in a bag or flight log (as for calibrate).")
-@click.option("--instance", type=click.IntRange(min=0), help="Sensor instance of a flight log.")
+@click.option("--instance", type=_INSTANCE, help="Sensor instance of a flight log.")
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
 def apply_command(calibration: str, input_path: str, output: str, columns: str | None,
                   rate_hz: float | None, topic: str | None, instance: int | None,
@@ -622,65 +655,67 @@ class _Floats(click.ParamType):
         return numbers
 
 
-def _finite(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
-    if value is not None and not math.isfinite(value):
-        raise click.BadParameter(f"expected a finite number, got {value}", ctx, param)
-    return value
-
-
 @cli.command("simulate")
 @click.option("-o", "--output", required=True, type=click.Path(), help="CSV log to write.")
 @click.option("--truth", "truth_path", required=True, type=click.Path(),
               help="JSON file for the true parameters.")
 @click.option("--poses", default="faces-corners", show_default=True,
               type=click.Choice(["faces-corners", "faces", "corners", "random", "cap", "edges"]))
-@click.option("--n-poses", type=int, help="Number of poses for random and cap.")
-@click.option("--hold", "hold_s", type=float, default=10.0, show_default=True,
+@click.option("--n-poses", type=click.IntRange(1, 10**6),
+              help="Number of poses for random and cap.")
+@click.option("--hold", "hold_s", type=_Range(0, 86400, min_open=True),
+              default=10.0, show_default=True,
               help="Seconds held still in each pose.")
-@click.option("--rate", "rate_hz", type=float, default=100.0, show_default=True,
+@click.option("--rate", "rate_hz", type=_Range(0, MAX_RATE_HZ, min_open=True),
+              default=100.0, show_default=True,
               help="True sample rate, Hz.")
 @click.option("--units", "accel_units", default="m/s^2", show_default=True,
               type=click.Choice(list(ACCEL_UNITS)))
-@click.option("--counts-per-g", "accel_counts_per_g", type=float, default=2048.0,
+@click.option("--counts-per-g", "accel_counts_per_g", type=_Range(0, 1e9, min_open=True),
+              default=2048.0,
               show_default=True, help="Accel sensitivity of --units counts.")
-@click.option("--accel-offset", type=float, default=0.0,
+@click.option("--accel-offset", type=_Range(-1e9, 1e9), default=0.0,
               help="Zero offset added to the accel readings, raw units (32768: offset binary).")
-@click.option("--noise", "accel_noise", type=float, default=0.01, show_default=True,
+@click.option("--noise", "accel_noise", type=_Range(0, 100), default=0.01, show_default=True,
               help="Accel white noise per sample, m/s^2.")
-@click.option("--quantum", "accel_quantum", type=float, default=0.0,
+@click.option("--quantum", "accel_quantum", type=_Range(0, 1e6), default=0.0,
               help="Accel LSB in raw units (0: no quantisation).")
-@click.option("--range", "accel_range", type=float, default=math.inf,
+@click.option("--range", "accel_range", type=_Range(0, math.inf, min_open=True),
+              default=math.inf,
               help="Accel saturation limit in raw units, before --accel-offset.")
 @click.option("--gyro-units", default="rad/s", show_default=True,
               type=click.Choice(list(GYRO_UNITS)),
               help="Unit of the gyro columns (counts are integers).")
-@click.option("--gyro-counts-per-dps", type=float, default=131.0, show_default=True,
+@click.option("--gyro-counts-per-dps", type=_Range(0, 1e9, min_open=True),
+              default=131.0, show_default=True,
               help="Gyro sensitivity of --gyro-units counts, counts per deg/s.")
-@click.option("--gyro-offset", type=float, default=0.0,
+@click.option("--gyro-offset", type=_Range(-1e9, 1e9), default=0.0,
               help="Zero offset added to the gyro readings, raw units.")
 @click.option("--gyro-scale", type=_Floats(3, "SX,SY,SZ"),
               help="True gyro scale factors, dimensionless [default: 1,1,1].")
 @click.option("--gyro-misalignment", type=_Floats(6, "XY,XZ,YX,YZ,ZX,ZY"),
               help="True gyro misalignment terms, radians: XY is how much of the platform y "
               "rate the x axis senses [default: 0,0,0,0,0,0].")
-@click.option("--gyro-noise", "gyro_noise_rad_s", type=float, callback=_finite,
+@click.option("--gyro-noise", "gyro_noise_rad_s", type=_Range(0, 10),
               metavar="RAD_S", help="Gyro white noise per sample, rad/s [default: 0.0005].")
 @click.option("--gyro-bias", "gyro_bias_rad_s", type=_Floats(3, "BX,BY,BZ"),
               help="True gyro bias, rad/s [default: 0.003,-0.002,0.004].")
-@click.option("--creep", "creep_poses", type=int, default=0, help="Poses that slowly creep.")
-@click.option("--bumps", "disturbed_poses", type=int, default=0, help="Poses that get a knock.")
-@click.option("--noisy", "noisy_poses", type=int, default=0,
+@click.option("--creep", "creep_poses", type=click.IntRange(0, 10**6),
+              default=0, help="Poses that slowly creep.")
+@click.option("--bumps", "disturbed_poses", type=click.IntRange(0, 10**6),
+              default=0, help="Poses that get a knock.")
+@click.option("--noisy", "noisy_poses", type=click.IntRange(0, 10**6), default=0,
               help="Poses with --noisy-factor times the noise of the others.")
-@click.option("--noisy-factor", type=float, default=2.5, show_default=True,
+@click.option("--noisy-factor", type=_Range(1, 100), default=2.5, show_default=True,
               help="Noise of a --noisy pose over that of the others.")
-@click.option("--points", "n_points", type=int,
+@click.option("--points", "n_points", type=click.IntRange(1, 10**8),
               help="Write an untimed point set of this many rows instead (no t column).")
 @click.option("--point-spread", default="random", show_default=True,
               type=click.Choice(["random", "path"]),
               help="Point-set orientations: uniform on the sphere, or one slow turn over it.")
-@click.option("--point-outliers", type=int, default=0,
+@click.option("--point-outliers", type=click.IntRange(0, 10**8), default=0,
               help="Point-set rows disturbed by a knock.")
-@click.option("--bursty", type=int, default=0,
+@click.option("--bursty", type=click.IntRange(0, 10**6), default=0,
               help="Stamp samples in bursts of about this many (USB/BLE loggers); 0: off.")
 @click.option("--no-gyro", is_flag=True, help="Leave out the gyro columns.")
 @click.option("--no-accel", is_flag=True,
@@ -690,22 +725,24 @@ def _finite(ctx: click.Context, param: click.Parameter, value: float | None) -> 
 @click.option("--tumble-coverage", default="sphere", show_default=True,
               type=click.Choice(["sphere", "cap", "yaw"]),
               help="What the tumble covers: the sphere, a --cap, or yaw within --tilt.")
-@click.option("--tumble-duration", "tumble_s", type=float, default=60.0, show_default=True,
+@click.option("--tumble-duration", "tumble_s", type=_Range(0, 86400, min_open=True),
+              default=60.0, show_default=True,
               help="Seconds of tumbling.")
-@click.option("--tumble-turns", type=float, default=8.0, show_default=True,
+@click.option("--tumble-turns", type=_Range(0, 1e4, min_open=True), default=8.0, show_default=True,
               help="Turns of the spiral swept by 'up' during the tumble.")
-@click.option("--cap", "cap_deg", type=float, default=60.0, show_default=True,
+@click.option("--cap", "cap_deg", type=_Range(0, 180, min_open=True),
+              default=60.0, show_default=True,
               help="Half-angle in degrees of --poses cap and --tumble-coverage cap.")
-@click.option("--tilt", "tilt_deg", type=float, default=3.0, show_default=True,
+@click.option("--tilt", "tilt_deg", type=_Range(0, 90), default=3.0, show_default=True,
               help="Hand-placement tilt of the fixed pose sets and of --tumble-coverage yaw, "
               "degrees.")
 @click.option("--mag", "with_mag", is_flag=True,
               help="Add magnetometer columns mx,my,mz (implied by any --mag-* option).")
-@click.option("--mag-field", "mag_field_uT", type=float, callback=_finite, metavar="UT",
+@click.option("--mag-field", "mag_field_uT", type=_Range(0, 1e4, min_open=True), metavar="UT",
               help="Earth field norm, uT [default: 50].")
-@click.option("--mag-dip", "mag_dip_deg", type=float, callback=_finite, metavar="DEG",
+@click.option("--mag-dip", "mag_dip_deg", type=_Range(-90, 90), metavar="DEG",
               help="Inclination, degrees, positive down [default: 60].")
-@click.option("--mag-declination", "mag_declination_deg", type=float, callback=_finite,
+@click.option("--mag-declination", "mag_declination_deg", type=_Range(-180, 180),
               metavar="DEG", help="Declination, degrees east [default: 0].")
 @click.option("--mag-hard-iron", "mag_hard_iron_uT", type=_Floats(3, "HX,HY,HZ"),
               help="Hard iron, uT [default: 12,-30,45].")
@@ -716,22 +753,24 @@ def _finite(ctx: click.Context, param: click.Parameter, value: float | None) -> 
 @click.option("--mag-alignment", "mag_alignment_deg", type=_Floats(3, "RX,RY,RZ"),
               help="Rotation vector, degrees, from the accel platform frame to the mag's "
               "[default: 1,-0.8,2].")
-@click.option("--mag-noise", "mag_noise_uT", type=float, callback=_finite, metavar="UT",
+@click.option("--mag-noise", "mag_noise_uT", type=_Range(0, 1e4), metavar="UT",
               help="Mag white noise per sample, uT [default: 0.3].")
 @click.option("--mag-units", type=click.Choice(["uT", "gauss", "counts"]),
               help="Unit of the mag columns (counts are integers) [default: uT].")
-@click.option("--mag-counts-per-ut", "mag_counts_per_uT", type=float, callback=_finite,
+@click.option("--mag-counts-per-ut", "mag_counts_per_uT", type=_Range(0, 1e9, min_open=True),
               help="Mag sensitivity of --mag-units counts, counts per uT [default: 6.667].")
-@click.option("--mag-offset", type=float, callback=_finite,
+@click.option("--mag-offset", type=_Range(-1e9, 1e9),
               help="Zero offset added to the mag readings, raw units [default: 0].")
-@click.option("--mag-quantum", type=float, callback=_finite,
+@click.option("--mag-quantum", type=_Range(0, 1e6),
               help="Mag LSB in raw units [default: 0, or 1 for counts].")
-@click.option("--mag-bursts", type=int, help="Outlier bursts: runs of samples with an extra "
+@click.option("--mag-bursts", type=click.IntRange(0, 10**6),
+              help="Outlier bursts: runs of samples with an extra "
               "field (a motor) [default: 0].")
-@click.option("--mag-burst-samples", type=int, help="Samples (rows) per burst [default: 100].")
-@click.option("--mag-burst-field", "mag_burst_uT", type=float, callback=_finite, metavar="UT",
+@click.option("--mag-burst-samples", type=click.IntRange(1, 10**7),
+              help="Samples (rows) per burst [default: 100].")
+@click.option("--mag-burst-field", "mag_burst_uT", type=_Range(0, 1e5), metavar="UT",
               help="Norm of a burst's extra field, uT [default: 40].")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(0, 2**64 - 1), default=0, show_default=True)
 @click.option("--overwrite", is_flag=True, help="Replace the output files if they exist.")
 def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, no_accel: bool,
                      with_mag: bool, overwrite: bool, **opts: Any) -> None:
