@@ -633,10 +633,11 @@ def _calibrations_sensors(analysis: Any, calibration: Any, log: Path | None,
 
 
 class _Floats(click.ParamType):
-    """A fixed number of finite numbers separated by commas, as a tuple of floats."""
+    """A fixed number of finite numbers separated by commas, each within ±``limit``, as a
+    tuple of floats."""
 
-    def __init__(self, count: int, metavar: str) -> None:
-        self.count, self.metavar, self.name = count, metavar, metavar
+    def __init__(self, count: int, metavar: str, limit: float) -> None:
+        self.count, self.metavar, self.name, self.limit = count, metavar, metavar, limit
 
     def get_metavar(self, param: click.Parameter, ctx: click.Context | None = None) -> str:
         return self.metavar
@@ -649,9 +650,9 @@ class _Floats(click.ParamType):
             numbers = tuple(float(part) for part in str(value).split(","))
         except ValueError:
             numbers = ()
-        if len(numbers) != self.count or not all(math.isfinite(x) for x in numbers):
-            self.fail(f"expected {self.count} finite numbers separated by commas "
-                      f"({self.metavar}), got {value!r}", param, ctx)
+        if len(numbers) != self.count or not all(abs(x) <= self.limit for x in numbers):
+            self.fail(f"expected {self.count} numbers within ±{self.limit:g} separated by "
+                      f"commas ({self.metavar}), got {value!r}", param, ctx)
         return numbers
 
 
@@ -691,14 +692,14 @@ class _Floats(click.ParamType):
               help="Gyro sensitivity of --gyro-units counts, counts per deg/s.")
 @click.option("--gyro-offset", type=_Range(-1e9, 1e9), default=0.0,
               help="Zero offset added to the gyro readings, raw units.")
-@click.option("--gyro-scale", type=_Floats(3, "SX,SY,SZ"),
+@click.option("--gyro-scale", type=_Floats(3, "SX,SY,SZ", 1e3),
               help="True gyro scale factors, dimensionless [default: 1,1,1].")
-@click.option("--gyro-misalignment", type=_Floats(6, "XY,XZ,YX,YZ,ZX,ZY"),
+@click.option("--gyro-misalignment", type=_Floats(6, "XY,XZ,YX,YZ,ZX,ZY", 1.0),
               help="True gyro misalignment terms, radians: XY is how much of the platform y "
               "rate the x axis senses [default: 0,0,0,0,0,0].")
 @click.option("--gyro-noise", "gyro_noise_rad_s", type=_Range(0, 10),
               metavar="RAD_S", help="Gyro white noise per sample, rad/s [default: 0.0005].")
-@click.option("--gyro-bias", "gyro_bias_rad_s", type=_Floats(3, "BX,BY,BZ"),
+@click.option("--gyro-bias", "gyro_bias_rad_s", type=_Floats(3, "BX,BY,BZ", 100.0),
               help="True gyro bias, rad/s [default: 0.003,-0.002,0.004].")
 @click.option("--creep", "creep_poses", type=click.IntRange(0, 10**6),
               default=0, help="Poses that slowly creep.")
@@ -744,13 +745,13 @@ class _Floats(click.ParamType):
               help="Inclination, degrees, positive down [default: 60].")
 @click.option("--mag-declination", "mag_declination_deg", type=_Range(-180, 180),
               metavar="DEG", help="Declination, degrees east [default: 0].")
-@click.option("--mag-hard-iron", "mag_hard_iron_uT", type=_Floats(3, "HX,HY,HZ"),
+@click.option("--mag-hard-iron", "mag_hard_iron_uT", type=_Floats(3, "HX,HY,HZ", 1e5),
               help="Hard iron, uT [default: 12,-30,45].")
-@click.option("--mag-soft-iron", "mag_soft_iron", type=_Floats(3, "S1,S2,S3"),
+@click.option("--mag-soft-iron", "mag_soft_iron", type=_Floats(3, "S1,S2,S3", 100.0),
               help="Principal scales of the symmetric soft iron [default: 1.12,0.93,1].")
-@click.option("--mag-soft-iron-axes", "mag_soft_iron_axes_deg", type=_Floats(3, "RX,RY,RZ"),
+@click.option("--mag-soft-iron-axes", "mag_soft_iron_axes_deg", type=_Floats(3, "RX,RY,RZ", 360.0),
               help="Rotation vector of the soft iron's axes, degrees [default: 20,-35,50].")
-@click.option("--mag-alignment", "mag_alignment_deg", type=_Floats(3, "RX,RY,RZ"),
+@click.option("--mag-alignment", "mag_alignment_deg", type=_Floats(3, "RX,RY,RZ", 360.0),
               help="Rotation vector, degrees, from the accel platform frame to the mag's "
               "[default: 1,-0.8,2].")
 @click.option("--mag-noise", "mag_noise_uT", type=_Range(0, 1e4), metavar="UT",

@@ -422,12 +422,34 @@ def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: flo
     judged = coverage.assess(means, n_columns=kind.n_parameters, unused=unused)
     scale = _raw_scale(means, judged, raw_units, gravity)
     blocks = reduced.blocks
+    _check_accel_noise(poses, blocks.quantum, settings.accel_noise)
     noise = static.pooled_noise(poses, floor=blocks.quantum**2 / 12 + settings.accel_noise**2)
     return AccelRun(detection=detection, poses=poses, coverage=judged,
                     noise_per_sample=noise, scale=scale, gravity=gravity, kind=kind,
                     notes=recording_notes(detection, poses),
                     gyro_units_given=reduced.gyro_units != "auto", source=reduced.source,
                     reduced=reduced)
+
+
+#: A datasheet noise (--accel-noise) over this many times the scatter the holds show (or
+#: their LSB) is in another unit, or a density: the holds cannot be that quiet.
+NOISE_OVER_SCATTER = 10.0
+
+
+def _check_accel_noise(poses: list[static.Pose], quantum: np.ndarray,
+                       accel_noise: float) -> None:
+    """Refuse an --accel-noise the holds contradict: it would floor every pose's noise far
+    above what they show, and the 1σ with it (a noise of 1e6 gave bias 1σ of 7e4 m/s²)."""
+    if not accel_noise > 0:
+        return
+    shown = np.sqrt(static.pooled_noise(poses, floor=quantum**2 / 12))
+    scatter = float(max(np.max(shown), np.max(quantum)))
+    if accel_noise > NOISE_OVER_SCATTER * scatter:
+        raise InputError(
+            f"{option('accel_noise')} {accel_noise:g} is {accel_noise / scatter:.3g}x the "
+            f"scatter the holds show ({scatter:.3g} raw units per sample): give the noise per "
+            "sample in the log's raw unit (not a density, nor in another unit), or leave it "
+            "out.")
 
 
 def _span(start: float, end: float, timed: bool) -> str:

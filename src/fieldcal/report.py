@@ -21,7 +21,7 @@ from fieldcal.calibration import (
 )
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.gyro import MODEL_TERMS
-from fieldcal.model import ANGLES, BIAS, SCALE, AccelModel, ModelKind
+from fieldcal.model import ANGLES, BIAS, PARAMETER_NAMES, SCALE, AccelModel, ModelKind
 from fieldcal.pipeline import AccelRun, GyroRun, MagRun, PointRun
 from fieldcal.static import Detection
 
@@ -423,6 +423,20 @@ def _fell(before: ErrorSummary | None, after: ErrorSummary | None, unit: str) ->
 LARGE_AFTER = 0.01
 
 
+#: A parameter whose 1σ exceeds this share of its scale is not determined: the bias against
+#: gravity's reading (scale · g), the scale against itself, an angle against 1 rad.
+VAGUE_SHARE = 0.1
+
+
+def _vague_parameters(result: AccelResult) -> str:
+    """The parameters (names, comma-separated) whose 1σ exceeds VAGUE_SHARE of their scale."""
+    sigma = np.sqrt(np.clip(np.diag(result.covariance), 0.0, None))
+    scale = np.abs(result.model.scale)
+    reach = np.concatenate([scale * result.reference_norm, scale, np.ones(3)])
+    vague = ~(sigma <= VAGUE_SHARE * reach)  # NaN is vague too
+    return ", ".join(name for name, bad in zip(PARAMETER_NAMES, vague, strict=True) if bad)
+
+
 def _accel_verdict(result: AccelResult) -> Verdict:
     # The file does not say whether its observations were held poses or a point set's rows.
     noun = "observations"
@@ -432,6 +446,12 @@ def _accel_verdict(result: AccelResult) -> Verdict:
     figures = (f"norm error RMS {fitted.rms:.3g} m/s² on the fitted {noun}, {held.rms:.3g} "
                f"m/s² held out{_fell(quality.before, fitted, 'm/s²')}" if fitted and held
                else "")
+    vague = _vague_parameters(result)
+    if vague:
+        return Verdict("accel", "bad", f"The 1σ of {vague} is over a tenth of the parameter "
+                       f"itself: the calibration determines little. {figures}.",
+                       (*advice, "record again with the device held still in each pose, and "
+                        "check the noise options given"))
     if cov is not None and cov.verdict == "insufficient":
         return Verdict("accel", "bad", f"The {noun} cannot determine every parameter (coverage "
                        f"insufficient, cond(H) = {cov.condition_number:.3g}): the fit was "
