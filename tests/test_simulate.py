@@ -699,14 +699,14 @@ def test_cli_writes_bursty_stamps_and_noisy_holds(tmp_path) -> None:
 
 @pytest.mark.parametrize("args,match", [
     (["--bursty", "1"], "--bursty"),
-    (["--noisy-factor", "0.5"], "--noisy-factor >= 1"),
+    (["--noisy-factor", "0.5"], "'--noisy-factor': 0.5 is not in the range 1<=x<=100"),
     (["--noisy", "20"], "--noisy <= 13"),
     (["--points", "0"], "--points"),
     (["--points", "5", "--creep", "1"], "--creep = 0 with --points"),
     (["--point-outliers", "2"], "--point-outliers = 0 without --points"),
-    (["--counts-per-g", "0"], "--counts-per-g > 0"),
-    (["--gyro-counts-per-dps", "-1"], "--gyro-counts-per-dps > 0"),
-    (["--accel-offset", "inf"], "finite --accel-offset"),
+    (["--counts-per-g", "0"], "'--counts-per-g': 0.0 is not in the range 0<x<=1e+09"),
+    (["--gyro-counts-per-dps", "-1"], "-1.0 is not in the range 0<x<=1e+09"),
+    (["--accel-offset", "inf"], "'--accel-offset': inf is not in the range -1e+09<=x<=1e+09"),
     (["--gyro-scale", "1,1"], "'--gyro-scale': expected 3 finite numbers"),
     (["--gyro-scale", "1,x,1"], "'--gyro-scale': expected 3 finite numbers"),
     (["--gyro-scale", "1,-0.5,1"], "positive --gyro-scale"),
@@ -714,8 +714,8 @@ def test_cli_writes_bursty_stamps_and_noisy_holds(tmp_path) -> None:
     (["--gyro-misalignment", "0,0,0,0,0,0,0"], "'--gyro-misalignment': expected 6 finite"),
     (["--gyro-bias", "0.1,0.2,inf"], "'--gyro-bias': expected 3 finite numbers"),
     (["--gyro-bias", ""], "'--gyro-bias': expected 3 finite numbers"),
-    (["--gyro-noise", "-0.001"], "--gyro-noise >= 0"),
-    (["--gyro-noise", "inf"], "'--gyro-noise': expected a finite number"),
+    (["--gyro-noise", "-0.001"], "'--gyro-noise': -0.001 is not in the range 0<=x<=10"),
+    (["--gyro-noise", "inf"], "'--gyro-noise': inf is not in the range 0<=x<=10"),
 ])
 def test_cli_rejects_bad_layouts(tmp_path, capsys, args: list[str], match: str) -> None:
     from fieldcal.cli import run as cli_run
@@ -970,7 +970,7 @@ def test_cli_mag_with_accel_and_points(tmp_path, capsys) -> None:
     assert truth["config"]["mag"] == json.loads(json.dumps(dataclasses.asdict(MagConfig())))
     assert cli_run(["simulate", "-o", str(tmp_path / "x.csv"), "--truth",
                     str(tmp_path / "x.json"), "--mag-dip", "95"]) == 2
-    assert "--mag-dip in [-90, 90], got 95.0" in capsys.readouterr().err
+    assert "'--mag-dip': 95.0 is not in the range -90<=x<=90" in capsys.readouterr().err
     assert cli_run(["simulate", "-o", str(tmp_path / "x.csv"), "--truth",
                     str(tmp_path / "x.json"), "--tumble", "--creep", "1"]) == 2
     assert "--creep = 0 with --tumble" in capsys.readouterr().err

@@ -651,8 +651,8 @@ class _Floats(click.ParamType):
         except ValueError:
             numbers = ()
         if len(numbers) != self.count or not all(abs(x) <= self.limit for x in numbers):
-            self.fail(f"expected {self.count} numbers within ±{self.limit:g} separated by "
-                      f"commas ({self.metavar}), got {value!r}", param, ctx)
+            self.fail(f"expected {self.count} finite numbers within ±{self.limit:g} separated "
+                      f"by commas ({self.metavar}), got {value!r}", param, ctx)
         return numbers
 
 

@@ -126,6 +126,7 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
         margin_s = settings.window_s / 2 + settings.settle_s + KEEP_MARGIN_S
         keeper = _SampleKeeper(accumulator.length, math.ceil(margin_s * rate / accumulator.length),
                                rate_hz=rate if bursty else None)
+    row_by_row = rate is None or per_sample
     for chunk in itertools.chain([first], chunks):
         # Raw gyro: the detector recognises its unit and gates on it.
         accumulator.feed(chunk.t, chunk.triads[primary],
@@ -133,11 +134,31 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
                           if name != primary})
         if keeper is not None:
             keeper.feed(chunk)
+        if row_by_row and accumulator.sample_count > ROW_BY_ROW_MAX:
+            raise InputError(_too_many_rows(recording.source, per_sample))
     blocks = accumulator.finish()
     _check_signal(blocks, recording.source, primary)
     return Reduced(blocks=blocks, rate_hz=rate, source=recording.source,
                    gyro_units=recording.units.get("gyro", "auto"), primary=primary,
                    uniform_time=bursty, kept=None if keeper is None else keeper.finish())
+
+
+#: Most rows of a log read row by row (without time, or a point set): each is kept, about
+#: 200 bytes with the detector's work arrays, so a million take some 300 MB in all
+#: (bench/memory.py); a timed log streams in blocks instead.
+ROW_BY_ROW_MAX = 1_000_000
+
+
+def _too_many_rows(source: str, point_set: bool) -> str:
+    """Why a log read row by row is refused for its length, and what to do."""
+    if point_set:
+        return (f"{source}: a point set of more than {ROW_BY_ROW_MAX:,} rows, each of which "
+                "would be kept: keep every k-th row (neighbouring rows of a slow turn are "
+                "nearly the same sample), or calibrate its held poses without "
+                f"{option('points')}.")
+    return (f"{source} has no time and more than {ROW_BY_ROW_MAX:,} rows, each of which "
+            f"would be kept: give its sample rate with {option('rate')} (a timed log is read "
+            "in blocks, in bounded memory), or split it.")
 
 
 #: Seconds kept on each side of a moving block beyond the detector's half window and settling

@@ -211,6 +211,16 @@ class BlockAccumulator:
 
     def _add(self, t: np.ndarray, accel: np.ndarray, others: dict[str, np.ndarray]) -> None:
         """Whole blocks of ``length`` samples, or one short final block."""
+        if self.length == 1:
+            # A block per sample (untimed logs, point sets): its mean is the sample, and the
+            # rest follows from it in finish(); 7 arrays per row less.
+            part = {"t_start": t.copy(), "mean": accel.copy()}
+            for name, values in others.items():
+                part[f"mean:{name}"] = values.copy()
+            self._parts.append(part)
+            self._offset += len(t)
+            self.sample_count += len(t)
+            return
         size = self.length if len(t) % self.length == 0 else len(t)
         starts = np.arange(0, len(t), size)
         # Sums over blocks by reduceat on contiguous rows (a reduction along a short middle
@@ -243,6 +253,16 @@ class BlockAccumulator:
             raise InsufficientDataError("The recording has no samples.")
         cat = {key: np.concatenate([p[key] for p in self._parts])
                for key in self._parts[0] if all(key in p for p in self._parts)}
+        self._parts = []
+        if self.length == 1:
+            # Read-only stand-ins that take no memory per row: one sample per block, no
+            # scatter within it, its extremes the sample itself.
+            count = len(cat["mean"])
+            cat["start"] = np.arange(count)
+            cat["n"] = np.broadcast_to(np.int64(1), (count,))
+            cat["m2"] = np.broadcast_to(0.0, (count, 3))
+            cat["low"] = cat["high"] = cat["mean"]
+            cat["t_end"] = cat["t_start"]
         return Blocks(length=self.length, start=cat["start"], end=cat["start"] + cat["n"],
                       t_start=cat["t_start"], t_end=cat["t_end"], n=cat["n"],
                       mean=cat["mean"], m2=cat["m2"], low=cat["low"], high=cat["high"],
@@ -282,7 +302,9 @@ def _centred_sums(values: np.ndarray, half: int) -> np.ndarray:
     count = len(values)
     lo = np.clip(np.arange(count) - half, 0, count)
     hi = np.clip(np.arange(count) + half + 1, 0, count)
-    return cumulative[hi] - cumulative[lo]
+    sums = cumulative[hi]
+    sums -= cumulative[lo]  # in place: a block per sample makes these as long as the log
+    return sums
 
 
 def _window_stats(blocks: Blocks, half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -292,7 +314,11 @@ def _window_stats(blocks: Blocks, half: int) -> tuple[np.ndarray, np.ndarray, np
     s = blocks.mean - ref
     nw = _centred_sums(n, half)
     sw = _centred_sums(n[:, None] * s, half)
-    qw = _centred_sums(blocks.m2 + n[:, None] * s**2, half)
+    s *= s  # n s² + m2 in place, as above
+    s *= n[:, None]
+    s += blocks.m2
+    qw = _centred_sums(s, half)
+    del s
     mean = sw / nw[:, None]
     var = np.clip(qw - sw * mean, 0.0, None) / np.maximum(nw - 1, 1)[:, None]
     return nw, mean + ref, var.sum(axis=1)
@@ -683,6 +709,10 @@ def window_samples_of(rate_hz: float | None, settings: DetectorSettings) -> floa
     return settings.window_s * rate_hz if rate_hz else settings.window_samples_untimed
 
 
+#: Windows whose median :func:`_detect_untimed` takes at once.
+MEDIAN_ROWS = 1 << 16
+
+
 def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
                     settings: DetectorSettings) -> Detection:
     """Split a log without time, whose samples are all declared static, at its pose changes.
@@ -696,7 +726,11 @@ def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
     step = np.linalg.norm(np.diff(samples, axis=0), axis=1)
     width = 2 * half + 1
     padded = np.pad(step, (half, half), mode="edge")
-    local = stats.median(np.lib.stride_tricks.sliding_window_view(padded, width), axis=1)
+    # The median of each window, MEDIAN_ROWS windows at a time: all at once copies
+    # ``width`` floats per row (170 MB for a million rows).
+    windows = np.lib.stride_tricks.sliding_window_view(padded, width)
+    local = np.concatenate([stats.median(windows[first:first + MEDIAN_ROWS], axis=1)
+                            for first in range(0, len(windows), MEDIAN_ROWS)] or [np.empty(0)])
     floor = math.sqrt(float(np.sum(blocks.quantum**2)) + 3 * settings.accel_noise**2)
     jumps = np.flatnonzero(step > np.maximum(6 * local, 3 * floor))
     edges = np.concatenate([[0], jumps + 1, [len(samples)]])
