@@ -863,6 +863,18 @@ class GyroRun(NamedTuple):
 GAP_STEPS = 5.0
 
 
+def _blocks_within(blocks: static.Blocks, spans: tuple[tuple[float, float], ...]) -> np.ndarray:
+    """Indices of the blocks that start and end within one of the spans [start, end] (s).
+
+    The readers refuse time that goes back, so each span's blocks are one run, found by
+    bisection: a mask over every block for every pose grew with poses x log length (10 GB
+    for 10,000 poses).
+    """
+    runs = [np.arange(np.searchsorted(blocks.t_start, a, "left"),
+                      np.searchsorted(blocks.t_end, b, "right")) for a, b in spans]
+    return np.unique(np.concatenate(runs)) if runs else np.empty(0, dtype=int)
+
+
 def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | None = None,
                  rate_table_rad_s: float | None = None) -> GyroRun:
     """The gyro's bias from the accelerometer's poses and its motions between them.
@@ -882,8 +894,7 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
     blocks = reduced.blocks
     gyro_means = blocks.means["gyro"]
     # Only the still spans of a pose: a knock between two spans is no part of the hold.
-    still = [np.any([(blocks.t_start >= a) & (blocks.t_end <= b) for a, b in p.spans], axis=0)
-             for p in run.poses]
+    still = [_blocks_within(blocks, p.spans) for p in run.poses]
     holds = [gyro_means[mask] for mask in still]
     hold_samples = tuple(int(blocks.n[mask].sum()) for mask in still)
     model = run.calibration.model
