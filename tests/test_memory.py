@@ -75,3 +75,48 @@ def test_conditions_without_each_pose_match_deleting_it_and_need_no_copy_per_pos
     # N copies of H without one row were 4000² x 9 floats: 1.2 GB.
     conditions, peak = peak_mb(lambda: coverage.leave_one_out_conditions(many))
     assert peak < 20 and np.all(conditions < 2)
+
+
+def test_each_pose_s_still_blocks_are_found_without_a_mask_per_pose():
+    from conftest import recording_of
+
+    from fieldcal import pipeline
+    from fieldcal.simulate import SimConfig, simulate
+
+    sim = simulate(SimConfig(poses="random", n_poses=30, hold_s=3.0, disturbed_poses=3),
+                   np.random.default_rng(8))
+    reduced = pipeline.reduce(recording_of(sim))
+    blocks = reduced.blocks
+    poses = pipeline.detect(reduced).poses
+    assert any(len(p.spans) > 1 for p in poses) or len(poses) >= 25
+    for pose in poses:
+        mask = np.any([(blocks.t_start >= a) & (blocks.t_end <= b) for a, b in pose.spans],
+                      axis=0)
+        assert np.array_equal(pipeline._blocks_within(blocks, pose.spans), np.flatnonzero(mask))
+
+
+def test_a_log_read_row_by_row_is_refused_beyond_its_limit_while_it_streams(tmp_path, capsys,
+                                                                             monkeypatch):
+    from fieldcal import pipeline
+    from fieldcal.cli import run
+
+    log = tmp_path / "untimed.csv"
+    assert run(["simulate", "-o", str(log), "--truth", str(tmp_path / "t.json"), "--hold", "3",
+                "--no-gyro"]) == 0
+    untimed = tmp_path / "rows.csv"
+    untimed.write_text("".join(line.split(",", 1)[1] + "\n"
+                               for line in log.read_text().splitlines()))
+    rows = len(untimed.read_text().splitlines()) - 1
+    monkeypatch.setattr(pipeline, "ROW_BY_ROW_MAX", rows - 1)
+    capsys.readouterr()
+    assert run(["calibrate", str(untimed), "-o", str(tmp_path / "o.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and (
+        f"has no time and more than {rows - 1:,} rows, each of which would be kept: give its "
+        "sample rate with --rate (a timed log is read in blocks, in bounded memory)") in err
+    assert run(["calibrate", str(log), "-o", str(tmp_path / "p.json"), "--points"]) == 2
+    assert "a point set of more than" in capsys.readouterr().err
+    # At the limit, the log is read.
+    monkeypatch.setattr(pipeline, "ROW_BY_ROW_MAX", rows)
+    run(["inspect", str(untimed)])
+    assert "rows, each of which would be kept" not in capsys.readouterr().err

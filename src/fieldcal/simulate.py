@@ -1488,13 +1488,15 @@ def csv_columns(simulation: Simulation) -> list[str]:
 def write_csv(simulation: Simulation, stream: IO[str]) -> int:
     """Write the simulation as CSV text (header :func:`csv_columns`), WRITE_ROWS rows at a
     time, so the text never exists whole (9.8 M rows once took 6 GB); returns the row count."""
-    from fieldcal.io.apply import format_rows  # noqa: PLC0415 - writing only
-
     parts = [raw for raw in (None if simulation.t_s is None else simulation.t_s[:, None],
                              simulation.accel_raw, simulation.gyro_raw, simulation.mag_raw)
              if raw is not None]
     rows = len(parts[0])
-    stream.write(",".join(csv_columns(simulation)) + "\n")
+    names = csv_columns(simulation)
+    stream.write(",".join(names) + "\n")
+    # 9 significant digits, as io.apply.format_rows writes (a layer above this module).
+    line = ",".join(["%.9g"] * len(names)) + "\n"
     for first in range(0, rows, WRITE_ROWS):
-        stream.write(format_rows(np.hstack([part[first:first + WRITE_ROWS] for part in parts])))
+        block = np.hstack([part[first:first + WRITE_ROWS] for part in parts])
+        stream.write("".join(line % tuple(row) for row in block.tolist()))
     return rows

@@ -253,7 +253,7 @@ class BlockAccumulator:
             raise InsufficientDataError("The recording has no samples.")
         cat = {key: np.concatenate([p[key] for p in self._parts])
                for key in self._parts[0] if all(key in p for p in self._parts)}
-        self._parts = []
+        self._parts = [dict(cat)]  # joined once: the pieces are not held twice
         if self.length == 1:
             # Read-only stand-ins that take no memory per row: one sample per block, no
             # scatter within it, its extremes the sample itself.
