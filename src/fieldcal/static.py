@@ -251,9 +251,13 @@ class BlockAccumulator:
             self._add(ct, ca, co)
         if not self._parts:
             raise InsufficientDataError("The recording has no samples.")
-        cat = {key: np.concatenate([p[key] for p in self._parts])
-               for key in self._parts[0] if all(key in p for p in self._parts)}
-        self._parts = [dict(cat)]  # joined once: the pieces are not held twice
+        # Joined key by key, each key's pieces let go as it is joined: the log's blocks are
+        # not held twice (at 10^7 rows they are some 160 MB).
+        keys = [key for key in self._parts[0] if all(key in p for p in self._parts)]
+        cat = {}
+        for key in keys:
+            cat[key] = np.concatenate([p.pop(key) for p in self._parts])
+        self._parts = [dict(cat)]  # a second finish() joins nothing again
         if self.length == 1:
             # Read-only stand-ins that take no memory per row: one sample per block, no
             # scatter within it, its extremes the sample itself.
