@@ -6,7 +6,7 @@
     python3 bench/memory.py --before /work/main/src --quick   # and another tree beside it
 
 Cases (issue 17, items 2 and 3): timed logs of random poses with 140 to 10,000 poses (the
-largest 10^7 rows), all sensors and ``--sensors accel``; logs without time of 10^6 and 10^7
+largest 10^7 rows), all sensors and ``--sensors accel``; logs without time of 5 x 10^5 and 10^7
 rows (the timed log's t column cut off), and the 10^7 one again with ``--rate``. Every log is
 written by ``fieldcal simulate`` (streamed, 100,000 rows at a time) into ``--logs`` (default
 /tmp/fieldcal-memory), not the repository, and kept there for the next run.
@@ -15,7 +15,7 @@ Each calibrate runs in a fresh process started by a fresh Python, whose
 ``resource.getrusage(RUSAGE_CHILDREN).ru_maxrss`` after the child exits is the child's peak
 RSS: the whole process, interpreter, numpy and pyarrow included. Rows of the results file
 (bench/results/memory.md) are written as they are measured. ``--before SRC`` runs the cases
-small enough for the old quadratic code (at most 2,000 poses, 10^6 rows) with SRC first on
+small enough for the old quadratic code (at most 2,000 poses, 5 x 10^5 rows) with SRC first on
 the path too.
 """
 
@@ -111,8 +111,8 @@ def main() -> None:
         rows = sum(1 for _ in (args.logs / name).open()) - 1
         for options in ((), ("--sensors", "accel")):
             cases.append((Case(f"timed, {poses:,} poses", name, options, poses <= 2000), rows))
-    untimed(args.logs / "random2000.csv", args.logs / "untimed1e6.csv", 1_000_000)
-    cases.append((Case("no time", "untimed1e6.csv", (), True), 1_000_000))
+    untimed(args.logs / "random2000.csv", args.logs / "untimed5e5.csv", 500_000)
+    cases.append((Case("no time", "untimed5e5.csv", (), True), 500_000))
     if not args.quick:
         untimed(args.logs / "random10000.csv", args.logs / "untimed1e7.csv", None)
         rows = sum(1 for _ in (args.logs / "untimed1e7.csv").open()) - 1

@@ -143,10 +143,10 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
                    uniform_time=bursty, kept=None if keeper is None else keeper.finish())
 
 
-#: Most rows of a log read row by row (without time, or a point set): each is kept, about
-#: 200 bytes with the detector's work arrays, so a million take some 300 MB in all
-#: (bench/memory.py); a timed log streams in blocks instead.
-ROW_BY_ROW_MAX = 1_000_000
+#: Most rows of a log read row by row (without time, or a point set): each is kept, some
+#: 250 bytes with a gyro's means and the detector's work arrays, so a million took 350 MB in
+#: all and half a million stay near 200 MB (bench/memory.py); a timed log streams in blocks.
+ROW_BY_ROW_MAX = 500_000
 
 
 def _too_many_rows(source: str, point_set: bool) -> str:
