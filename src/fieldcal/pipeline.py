@@ -126,6 +126,7 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
         margin_s = settings.window_s / 2 + settings.settle_s + KEEP_MARGIN_S
         keeper = _SampleKeeper(accumulator.length, math.ceil(margin_s * rate / accumulator.length),
                                rate_hz=rate if bursty else None)
+    row_by_row = rate is None or per_sample
     for chunk in itertools.chain([first], chunks):
         # Raw gyro: the detector recognises its unit and gates on it.
         accumulator.feed(chunk.t, chunk.triads[primary],
@@ -133,11 +134,31 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
                           if name != primary})
         if keeper is not None:
             keeper.feed(chunk)
+        if row_by_row and accumulator.sample_count > ROW_BY_ROW_MAX:
+            raise InputError(_too_many_rows(recording.source, per_sample))
     blocks = accumulator.finish()
     _check_signal(blocks, recording.source, primary)
     return Reduced(blocks=blocks, rate_hz=rate, source=recording.source,
                    gyro_units=recording.units.get("gyro", "auto"), primary=primary,
                    uniform_time=bursty, kept=None if keeper is None else keeper.finish())
+
+
+#: Most rows of a log read row by row (without time, or a point set): each is kept, some
+#: 250 bytes with a gyro's means and the detector's work arrays, so a million took 350 MB in
+#: all and half a million stay near 200 MB (bench/memory.py); a timed log streams in blocks.
+ROW_BY_ROW_MAX = 500_000
+
+
+def _too_many_rows(source: str, point_set: bool) -> str:
+    """Why a log read row by row is refused for its length, and what to do."""
+    if point_set:
+        return (f"{source}: a point set of more than {ROW_BY_ROW_MAX:,} rows, each of which "
+                "would be kept: keep every k-th row (neighbouring rows of a slow turn are "
+                "nearly the same sample), or calibrate its held poses without "
+                f"{option('points')}.")
+    return (f"{source} has no time and more than {ROW_BY_ROW_MAX:,} rows, each of which "
+            f"would be kept: give its sample rate with {option('rate')} (a timed log is read "
+            "in blocks, in bounded memory), or split it.")
 
 
 #: Seconds kept on each side of a moving block beyond the detector's half window and settling
@@ -454,12 +475,34 @@ def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: flo
     judged = coverage.assess(means, n_columns=kind.n_parameters, centre=centre, unused=unused)
     scale = _raw_scale(means, judged, raw_units, gravity)
     blocks = reduced.blocks
+    _check_accel_noise(poses, blocks.quantum, settings.accel_noise)
     noise = static.pooled_noise(poses, floor=blocks.quantum**2 / 12 + settings.accel_noise**2)
     return AccelRun(detection=detection, poses=poses, coverage=judged,
                     noise_per_sample=noise, scale=scale, gravity=gravity, kind=kind,
                     notes=[*([chosen] if chosen else []), *recording_notes(detection, poses)],
                     gyro_units_given=reduced.gyro_units != "auto", source=reduced.source,
                     reduced=reduced)
+
+
+#: A datasheet noise (--accel-noise) over this many times the scatter the holds show (or
+#: their LSB) is in another unit, or a density: the holds cannot be that quiet.
+NOISE_OVER_SCATTER = 10.0
+
+
+def _check_accel_noise(poses: list[static.Pose], quantum: np.ndarray,
+                       accel_noise: float) -> None:
+    """Refuse an --accel-noise the holds contradict: it would floor every pose's noise far
+    above what they show, and the 1σ with it (a noise of 1e6 gave bias 1σ of 7e4 m/s²)."""
+    if not accel_noise > 0:
+        return
+    shown = np.sqrt(static.pooled_noise(poses, floor=quantum**2 / 12))
+    scatter = float(max(np.max(shown), np.max(quantum)))
+    if accel_noise > NOISE_OVER_SCATTER * scatter:
+        raise InputError(
+            f"{option('accel_noise')} {accel_noise:g} is {accel_noise / scatter:.3g}x the "
+            f"scatter the holds show ({scatter:.3g} raw units per sample): give the noise per "
+            "sample in the log's raw unit (not a density, nor in another unit), or leave it "
+            "out.")
 
 
 def _span(start: float, end: float, timed: bool) -> str:
@@ -857,6 +900,18 @@ class GyroRun(NamedTuple):
 GAP_STEPS = 5.0
 
 
+def _blocks_within(blocks: static.Blocks, spans: tuple[tuple[float, float], ...]) -> np.ndarray:
+    """Indices of the blocks that start and end within one of the spans [start, end] (s).
+
+    The readers refuse time that goes back, so each span's blocks are one run, found by
+    bisection: a mask over every block for every pose grew with poses x log length (10 GB
+    for 10,000 poses).
+    """
+    runs = [np.arange(np.searchsorted(blocks.t_start, a, "left"),
+                      np.searchsorted(blocks.t_end, b, "right")) for a, b in spans]
+    return np.unique(np.concatenate(runs)) if runs else np.empty(0, dtype=int)
+
+
 def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | None = None,
                  rate_table_rad_s: float | None = None) -> GyroRun:
     """The gyro's bias from the accelerometer's poses and its motions between them.
@@ -876,8 +931,7 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
     blocks = reduced.blocks
     gyro_means = blocks.means["gyro"]
     # Only the still spans of a pose: a knock between two spans is no part of the hold.
-    still = [np.any([(blocks.t_start >= a) & (blocks.t_end <= b) for a, b in p.spans], axis=0)
-             for p in run.poses]
+    still = [_blocks_within(blocks, p.spans) for p in run.poses]
     holds = [gyro_means[mask] for mask in still]
     hold_samples = tuple(int(blocks.n[mask].sum()) for mask in still)
     model = run.calibration.model
