@@ -147,15 +147,8 @@ def test_headerless_files_with_a_rate_pair_row_by_row(log, tmp_path, capsys):
 
 def test_imu_tk_files_join_as_one_csv(log, tmp_path, capsys):
     """imu_tk's own layout: headerless ``t x y z``, whitespace, a .mat extension on text."""
-    from fieldcal.errors import FormatError
-    from fieldcal.io import csv
-
     acc = write(tmp_path / "acc.mat", columns(log, "t", "ax", "ay", "az"), None, " ")
     gyro = write(tmp_path / "gyro.mat", columns(log, "t", "gx", "gy", "gz"), None, "   ")
-    try:
-        csv.read(gyro, headerless="gyro")
-    except FormatError:
-        pytest.skip("this tree's CSV reader does not read headerless t x y z files yet")
     one = write(tmp_path / "one.csv", columns(log, *COLUMNS[:7]), COLUMNS[:7])
     assert calibrated(capsys, str(one), "-o", str(tmp_path / "one.cal.json"))[0] == 0
     status, _, err = calibrated(capsys, str(acc), "--gyro", str(gyro), "-o",

@@ -37,11 +37,11 @@ def test_every_numeric_option_has_both_bounds_or_a_core_check():
     assert names >= CORE_CHECKED
 
 
-@pytest.mark.parametrize(("command", "param"), numeric_options(),
+# The options the core checks are tried in test_the_core_checked_options_refuse_them.
+@pytest.mark.parametrize(("command", "param"),
+                         [(c, p) for c, p in numeric_options() if p.name not in CORE_CHECKED],
                          ids=lambda p: p if isinstance(p, str) else p.opts[0])
 def test_every_ranged_option_refuses_nan_inf_and_huge(command, param):
-    if param.name in CORE_CHECKED:
-        pytest.skip("checked by the core: test_the_core_checked_options_refuse_them")
     kind = param.type
     values = ["nan", "inf", "-inf", "1e308", "-1e308"]
     if isinstance(kind, _Floats):
