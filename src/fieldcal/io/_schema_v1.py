@@ -28,6 +28,9 @@ def validate_https___fieldcal_org_schema_calibration_1_json(data, custom_formats
             if not isinstance(data__software, str):
                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.software must be string', value=data__software, name='' + (name_prefix or 'data') + '.software', rule='type')
             if isinstance(data__software, str):
+                data__software_len = len(data__software)
+                if data__software_len > 200:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.software must be shorter than or equal to 200 characters', value=data__software, name='' + (name_prefix or 'data') + '.software', rule='maxLength')
                 if not REGEX_PATTERNS['^fieldcal '].search(data__software):
                     raise JsonSchemaValueException('' + (name_prefix or 'data') + '.software must match pattern ^fieldcal ', value=data__software, name='' + (name_prefix or 'data') + '.software', rule='pattern')
         if 'created' in data_keys:
@@ -36,6 +39,9 @@ def validate_https___fieldcal_org_schema_calibration_1_json(data, custom_formats
             if not isinstance(data__created, str):
                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.created must be string', value=data__created, name='' + (name_prefix or 'data') + '.created', rule='type')
             if isinstance(data__created, str):
+                data__created_len = len(data__created)
+                if data__created_len > 40:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.created must be shorter than or equal to 40 characters', value=data__created, name='' + (name_prefix or 'data') + '.created', rule='maxLength')
                 if not REGEX_PATTERNS['^\\d{4}-\\d{2}-\\d{2}T\\d{2}:\\d{2}:\\d{2}(\\.\\d+)?Z$'].search(data__created):
                     raise JsonSchemaValueException('' + (name_prefix or 'data') + '.created must match pattern ^\\d{4}-\\d{2}-\\d{2}T\\d{2}:\\d{2}:\\d{2}(\\.\\d+)?Z$', value=data__created, name='' + (name_prefix or 'data') + '.created', rule='pattern')
         if 'source' in data_keys:
@@ -43,6 +49,10 @@ def validate_https___fieldcal_org_schema_calibration_1_json(data, custom_formats
             data__source = data['source']
             if not isinstance(data__source, str):
                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.source must be string', value=data__source, name='' + (name_prefix or 'data') + '.source', rule='type')
+            if isinstance(data__source, str):
+                data__source_len = len(data__source)
+                if data__source_len > 4096:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.source must be shorter than or equal to 4096 characters', value=data__source, name='' + (name_prefix or 'data') + '.source', rule='maxLength')
         if 'sensors' in data_keys:
             data_keys.remove('sensors')
             data__sensors = data['sensors']
@@ -93,26 +103,25 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_mag(dat
                 if 'raw' in data__units_keys:
                     data__units_keys.remove('raw')
                     data__units__raw = data__units['raw']
-                    if not isinstance(data__units__raw, str):
-                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.units.raw must be string', value=data__units__raw, name='' + (name_prefix or 'data') + '.units.raw', rule='type')
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_name(data__units__raw, custom_formats, (name_prefix or 'data') + '.units.raw')
                 if 'calibrated' in data__units_keys:
                     data__units_keys.remove('calibrated')
                     data__units__calibrated = data__units['calibrated']
-                    if not isinstance(data__units__calibrated, str):
-                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.units.calibrated must be string', value=data__units__calibrated, name='' + (name_prefix or 'data') + '.units.calibrated', rule='type')
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_name(data__units__calibrated, custom_formats, (name_prefix or 'data') + '.units.calibrated')
         if 'reference_norm' in data_keys:
             data_keys.remove('reference_norm')
             data__referencenorm = data['reference_norm']
             if not isinstance(data__referencenorm, (int, float, Decimal)) or isinstance(data__referencenorm, bool):
                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.reference_norm must be number', value=data__referencenorm, name='' + (name_prefix or 'data') + '.reference_norm', rule='type')
             if isinstance(data__referencenorm, (int, float, Decimal)) and (not isinstance(data__referencenorm, bool)):
-                if data__referencenorm <= 0:
-                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.reference_norm must be bigger than 0', value=data__referencenorm, name='' + (name_prefix or 'data') + '.reference_norm', rule='exclusiveMinimum')
+                if data__referencenorm < 1e-100:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.reference_norm must be bigger than or equal to 1e-100', value=data__referencenorm, name='' + (name_prefix or 'data') + '.reference_norm', rule='minimum')
+                if data__referencenorm > 1e+100:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.reference_norm must be smaller than or equal to 1e+100', value=data__referencenorm, name='' + (name_prefix or 'data') + '.reference_norm', rule='maximum')
         if 'reference' in data_keys:
             data_keys.remove('reference')
             data__reference = data['reference']
-            if not isinstance(data__reference, str):
-                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.reference must be string', value=data__reference, name='' + (name_prefix or 'data') + '.reference', rule='type')
+            validate_https___fieldcal_org_schema_calibration_1_json__definitions_text(data__reference, custom_formats, (name_prefix or 'data') + '.reference')
         if 'frame' in data_keys:
             data_keys.remove('frame')
             data__frame = data['frame']
@@ -215,25 +224,11 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_mag(dat
                         if 'gaps' in data__quality__coverage_keys:
                             data__quality__coverage_keys.remove('gaps')
                             data__quality__coverage__gaps = data__quality__coverage['gaps']
-                            if not isinstance(data__quality__coverage__gaps, (list, tuple)):
-                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.gaps must be array', value=data__quality__coverage__gaps, name='' + (name_prefix or 'data') + '.quality.coverage.gaps', rule='type')
-                            data__quality__coverage__gaps_is_list = isinstance(data__quality__coverage__gaps, (list, tuple))
-                            if data__quality__coverage__gaps_is_list:
-                                data__quality__coverage__gaps_len = len(data__quality__coverage__gaps)
-                                for data__quality__coverage__gaps_x, data__quality__coverage__gaps_item in enumerate(data__quality__coverage__gaps):
-                                    if not isinstance(data__quality__coverage__gaps_item, str):
-                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.gaps[{data__quality__coverage__gaps_x}]'.format(**locals()) + ' must be string', value=data__quality__coverage__gaps_item, name='' + (name_prefix or 'data') + '.quality.coverage.gaps[{data__quality__coverage__gaps_x}]'.format(**locals()) + '', rule='type')
+                            validate_https___fieldcal_org_schema_calibration_1_json__definitions_texts(data__quality__coverage__gaps, custom_formats, (name_prefix or 'data') + '.quality.coverage.gaps')
                         if 'advice' in data__quality__coverage_keys:
                             data__quality__coverage_keys.remove('advice')
                             data__quality__coverage__advice = data__quality__coverage['advice']
-                            if not isinstance(data__quality__coverage__advice, (list, tuple)):
-                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.advice must be array', value=data__quality__coverage__advice, name='' + (name_prefix or 'data') + '.quality.coverage.advice', rule='type')
-                            data__quality__coverage__advice_is_list = isinstance(data__quality__coverage__advice, (list, tuple))
-                            if data__quality__coverage__advice_is_list:
-                                data__quality__coverage__advice_len = len(data__quality__coverage__advice)
-                                for data__quality__coverage__advice_x, data__quality__coverage__advice_item in enumerate(data__quality__coverage__advice):
-                                    if not isinstance(data__quality__coverage__advice_item, str):
-                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.advice[{data__quality__coverage__advice_x}]'.format(**locals()) + ' must be string', value=data__quality__coverage__advice_item, name='' + (name_prefix or 'data') + '.quality.coverage.advice[{data__quality__coverage__advice_x}]'.format(**locals()) + '', rule='type')
+                            validate_https___fieldcal_org_schema_calibration_1_json__definitions_texts(data__quality__coverage__advice, custom_formats, (name_prefix or 'data') + '.quality.coverage.advice')
                 if 'dip' in data__quality_keys:
                     data__quality_keys.remove('dip')
                     data__quality__dip = data__quality['dip']
@@ -292,45 +287,61 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_mag(dat
                 if 'method' in data__quality_keys:
                     data__quality_keys.remove('method')
                     data__quality__method = data__quality['method']
-                    if not isinstance(data__quality__method, str):
-                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.method must be string', value=data__quality__method, name='' + (name_prefix or 'data') + '.quality.method', rule='type')
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_name(data__quality__method, custom_formats, (name_prefix or 'data') + '.quality.method')
                 if 'dropped' in data__quality_keys:
                     data__quality_keys.remove('dropped')
                     data__quality__dropped = data__quality['dropped']
-                    if not isinstance(data__quality__dropped, (list, tuple)):
-                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped must be array', value=data__quality__dropped, name='' + (name_prefix or 'data') + '.quality.dropped', rule='type')
-                    data__quality__dropped_is_list = isinstance(data__quality__dropped, (list, tuple))
-                    if data__quality__dropped_is_list:
-                        data__quality__dropped_len = len(data__quality__dropped)
-                        for data__quality__dropped_x, data__quality__dropped_item in enumerate(data__quality__dropped):
-                            if not isinstance(data__quality__dropped_item, dict):
-                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + ' must be object', value=data__quality__dropped_item, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + '', rule='type')
-                            data__quality__dropped_item_is_dict = isinstance(data__quality__dropped_item, dict)
-                            if data__quality__dropped_item_is_dict:
-                                data__quality__dropped_item__missing_keys = set(['interval', 'reason']) - data__quality__dropped_item.keys()
-                                if data__quality__dropped_item__missing_keys:
-                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + ' must contain ' + (str(sorted(data__quality__dropped_item__missing_keys)) + ' properties'), value=data__quality__dropped_item, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + '', rule='required')
-                                data__quality__dropped_item_keys = set(data__quality__dropped_item.keys())
-                                if 'interval' in data__quality__dropped_item_keys:
-                                    data__quality__dropped_item_keys.remove('interval')
-                                    data__quality__dropped_item__interval = data__quality__dropped_item['interval']
-                                    if not isinstance(data__quality__dropped_item__interval, (list, tuple)):
-                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + ' must be array', value=data__quality__dropped_item__interval, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + '', rule='type')
-                                    data__quality__dropped_item__interval_is_list = isinstance(data__quality__dropped_item__interval, (list, tuple))
-                                    if data__quality__dropped_item__interval_is_list:
-                                        data__quality__dropped_item__interval_len = len(data__quality__dropped_item__interval)
-                                        if data__quality__dropped_item__interval_len < 2:
-                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + ' must contain at least 2 items', value=data__quality__dropped_item__interval, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + '', rule='minItems')
-                                        if data__quality__dropped_item__interval_len > 2:
-                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + ' must contain less than or equal to 2 items', value=data__quality__dropped_item__interval, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + '', rule='maxItems')
-                                        for data__quality__dropped_item__interval_x, data__quality__dropped_item__interval_item in enumerate(data__quality__dropped_item__interval):
-                                            if not isinstance(data__quality__dropped_item__interval_item, (int, float, Decimal)) or isinstance(data__quality__dropped_item__interval_item, bool):
-                                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval[{data__quality__dropped_item__interval_x}]'.format(**locals()) + ' must be number', value=data__quality__dropped_item__interval_item, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval[{data__quality__dropped_item__interval_x}]'.format(**locals()) + '', rule='type')
-                                if 'reason' in data__quality__dropped_item_keys:
-                                    data__quality__dropped_item_keys.remove('reason')
-                                    data__quality__dropped_item__reason = data__quality__dropped_item['reason']
-                                    if not isinstance(data__quality__dropped_item__reason, str):
-                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].reason'.format(**locals()) + ' must be string', value=data__quality__dropped_item__reason, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].reason'.format(**locals()) + '', rule='type')
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_dropped(data__quality__dropped, custom_formats, (name_prefix or 'data') + '.quality.dropped')
+    return data
+
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_dropped(data, custom_formats={}, name_prefix=None):
+    if not isinstance(data, (list, tuple)):
+        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be array', value=data, name='' + (name_prefix or 'data') + '', rule='type')
+    data_is_list = isinstance(data, (list, tuple))
+    if data_is_list:
+        data_len = len(data)
+        if data_len > 1000000:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain less than or equal to 1000000 items', value=data, name='' + (name_prefix or 'data') + '', rule='maxItems')
+        for data_x, data_item in enumerate(data):
+            if not isinstance(data_item, dict):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '[{data_x}]'.format(**locals()) + ' must be object', value=data_item, name='' + (name_prefix or 'data') + '[{data_x}]'.format(**locals()) + '', rule='type')
+            data_item_is_dict = isinstance(data_item, dict)
+            if data_item_is_dict:
+                data_item__missing_keys = set(['interval', 'reason']) - data_item.keys()
+                if data_item__missing_keys:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '[{data_x}]'.format(**locals()) + ' must contain ' + (str(sorted(data_item__missing_keys)) + ' properties'), value=data_item, name='' + (name_prefix or 'data') + '[{data_x}]'.format(**locals()) + '', rule='required')
+                data_item_keys = set(data_item.keys())
+                if 'interval' in data_item_keys:
+                    data_item_keys.remove('interval')
+                    data_item__interval = data_item['interval']
+                    if not isinstance(data_item__interval, (list, tuple)):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '[{data_x}].interval'.format(**locals()) + ' must be array', value=data_item__interval, name='' + (name_prefix or 'data') + '[{data_x}].interval'.format(**locals()) + '', rule='type')
+                    data_item__interval_is_list = isinstance(data_item__interval, (list, tuple))
+                    if data_item__interval_is_list:
+                        data_item__interval_len = len(data_item__interval)
+                        if data_item__interval_len < 2:
+                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '[{data_x}].interval'.format(**locals()) + ' must contain at least 2 items', value=data_item__interval, name='' + (name_prefix or 'data') + '[{data_x}].interval'.format(**locals()) + '', rule='minItems')
+                        if data_item__interval_len > 2:
+                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '[{data_x}].interval'.format(**locals()) + ' must contain less than or equal to 2 items', value=data_item__interval, name='' + (name_prefix or 'data') + '[{data_x}].interval'.format(**locals()) + '', rule='maxItems')
+                        for data_item__interval_x, data_item__interval_item in enumerate(data_item__interval):
+                            if not isinstance(data_item__interval_item, (int, float, Decimal)) or isinstance(data_item__interval_item, bool):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '[{data_x}].interval[{data_item__interval_x}]'.format(**locals()) + ' must be number', value=data_item__interval_item, name='' + (name_prefix or 'data') + '[{data_x}].interval[{data_item__interval_x}]'.format(**locals()) + '', rule='type')
+                if 'reason' in data_item_keys:
+                    data_item_keys.remove('reason')
+                    data_item__reason = data_item['reason']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_text(data_item__reason, custom_formats, (name_prefix or 'data') + '[{data_x}].reason'.format(**locals()))
+    return data
+
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_texts(data, custom_formats={}, name_prefix=None):
+    if not isinstance(data, (list, tuple)):
+        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be array', value=data, name='' + (name_prefix or 'data') + '', rule='type')
+    data_is_list = isinstance(data, (list, tuple))
+    if data_is_list:
+        data_len = len(data)
+        if data_len > 64:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain less than or equal to 64 items', value=data, name='' + (name_prefix or 'data') + '', rule='maxItems')
+        for data_x, data_item in enumerate(data):
+            validate_https___fieldcal_org_schema_calibration_1_json__definitions_text(data_item, custom_formats, (name_prefix or 'data') + '[{data_x}]'.format(**locals()))
     return data
 
 def validate_https___fieldcal_org_schema_calibration_1_json__definitions_mat3(data, custom_formats={}, name_prefix=None):
@@ -381,6 +392,24 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_correct
             validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data__offset, custom_formats, (name_prefix or 'data') + '.offset')
     return data
 
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_text(data, custom_formats={}, name_prefix=None):
+    if not isinstance(data, str):
+        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be string', value=data, name='' + (name_prefix or 'data') + '', rule='type')
+    if isinstance(data, str):
+        data_len = len(data)
+        if data_len > 1000:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be shorter than or equal to 1000 characters', value=data, name='' + (name_prefix or 'data') + '', rule='maxLength')
+    return data
+
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_name(data, custom_formats={}, name_prefix=None):
+    if not isinstance(data, str):
+        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be string', value=data, name='' + (name_prefix or 'data') + '', rule='type')
+    if isinstance(data, str):
+        data_len = len(data)
+        if data_len > 64:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be shorter than or equal to 64 characters', value=data, name='' + (name_prefix or 'data') + '', rule='maxLength')
+    return data
+
 def validate_https___fieldcal_org_schema_calibration_1_json__definitions_gyro(data, custom_formats={}, name_prefix=None):
     if not isinstance(data, dict):
         raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be object', value=data, name='' + (name_prefix or 'data') + '', rule='type')
@@ -390,6 +419,10 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_gyro(da
         if data__missing_keys:
             raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain ' + (str(sorted(data__missing_keys)) + ' properties'), value=data, name='' + (name_prefix or 'data') + '', rule='required')
         data_keys = set(data.keys())
+        if 'units' in data_keys:
+            data_keys.remove('units')
+            data__units = data['units']
+            validate_https___fieldcal_org_schema_calibration_1_json__definitions_units(data__units, custom_formats, (name_prefix or 'data') + '.units')
         if 'correction' in data_keys:
             data_keys.remove('correction')
             data__correction = data['correction']
@@ -407,6 +440,42 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_gyro(da
                     data__model__kind = data__model['kind']
                     if not (isinstance(data__model__kind, str) and data__model__kind == 'full' or (isinstance(data__model__kind, str) and data__model__kind == 'rotation-scale') or (isinstance(data__model__kind, str) and data__model__kind == 'scale')):
                         raise JsonSchemaValueException('' + (name_prefix or 'data') + ".model.kind must be one of ['full', 'rotation-scale', 'scale']", value=data__model__kind, name='' + (name_prefix or 'data') + '.model.kind', rule='enum')
+                if 'bias' in data__model_keys:
+                    data__model_keys.remove('bias')
+                    data__model__bias = data__model['bias']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data__model__bias, custom_formats, (name_prefix or 'data') + '.model.bias')
+                if 'scale' in data__model_keys:
+                    data__model_keys.remove('scale')
+                    data__model__scale = data__model['scale']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data__model__scale, custom_formats, (name_prefix or 'data') + '.model.scale')
+                if 'misalignment' in data__model_keys:
+                    data__model_keys.remove('misalignment')
+                    data__model__misalignment = data__model['misalignment']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_misalignment(data__model__misalignment, custom_formats, (name_prefix or 'data') + '.model.misalignment')
+        if 'uncertainty' in data_keys:
+            data_keys.remove('uncertainty')
+            data__uncertainty = data['uncertainty']
+            if not isinstance(data__uncertainty, dict):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.uncertainty must be object', value=data__uncertainty, name='' + (name_prefix or 'data') + '.uncertainty', rule='type')
+            data__uncertainty_is_dict = isinstance(data__uncertainty, dict)
+            if data__uncertainty_is_dict:
+                data__uncertainty_keys = set(data__uncertainty.keys())
+                if 'bias' in data__uncertainty_keys:
+                    data__uncertainty_keys.remove('bias')
+                    data__uncertainty__bias = data__uncertainty['bias']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data__uncertainty__bias, custom_formats, (name_prefix or 'data') + '.uncertainty.bias')
+                if 'scale' in data__uncertainty_keys:
+                    data__uncertainty_keys.remove('scale')
+                    data__uncertainty__scale = data__uncertainty['scale']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data__uncertainty__scale, custom_formats, (name_prefix or 'data') + '.uncertainty.scale')
+                if 'misalignment' in data__uncertainty_keys:
+                    data__uncertainty_keys.remove('misalignment')
+                    data__uncertainty__misalignment = data__uncertainty['misalignment']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_misalignment(data__uncertainty__misalignment, custom_formats, (name_prefix or 'data') + '.uncertainty.misalignment')
+                if 'correction_covariance' in data__uncertainty_keys:
+                    data__uncertainty_keys.remove('correction_covariance')
+                    data__uncertainty__correctioncovariance = data__uncertainty['correction_covariance']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_mat9(data__uncertainty__correctioncovariance, custom_formats, (name_prefix or 'data') + '.uncertainty.correction_covariance')
         if 'quality' in data_keys:
             data_keys.remove('quality')
             data__quality = data['quality']
@@ -680,6 +749,92 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(
                     raise JsonSchemaValueException('' + (name_prefix or 'data') + '.max_abs must be bigger than or equal to 0', value=data__maxabs, name='' + (name_prefix or 'data') + '.max_abs', rule='minimum')
     return data
 
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_mat9(data, custom_formats={}, name_prefix=None):
+    if not isinstance(data, (list, tuple)):
+        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be array', value=data, name='' + (name_prefix or 'data') + '', rule='type')
+    data_is_list = isinstance(data, (list, tuple))
+    if data_is_list:
+        data_len = len(data)
+        if data_len < 9:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain at least 9 items', value=data, name='' + (name_prefix or 'data') + '', rule='minItems')
+        if data_len > 9:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain less than or equal to 9 items', value=data, name='' + (name_prefix or 'data') + '', rule='maxItems')
+        for data_x, data_item in enumerate(data):
+            validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec9(data_item, custom_formats, (name_prefix or 'data') + '[{data_x}]'.format(**locals()))
+    return data
+
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec9(data, custom_formats={}, name_prefix=None):
+    if not isinstance(data, (list, tuple)):
+        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be array', value=data, name='' + (name_prefix or 'data') + '', rule='type')
+    data_is_list = isinstance(data, (list, tuple))
+    if data_is_list:
+        data_len = len(data)
+        if data_len < 9:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain at least 9 items', value=data, name='' + (name_prefix or 'data') + '', rule='minItems')
+        if data_len > 9:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain less than or equal to 9 items', value=data, name='' + (name_prefix or 'data') + '', rule='maxItems')
+        for data_x, data_item in enumerate(data):
+            if not isinstance(data_item, (int, float, Decimal)) or isinstance(data_item, bool):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '[{data_x}]'.format(**locals()) + ' must be number', value=data_item, name='' + (name_prefix or 'data') + '[{data_x}]'.format(**locals()) + '', rule='type')
+    return data
+
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_misalignment(data, custom_formats={}, name_prefix=None):
+    if not isinstance(data, dict):
+        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be object', value=data, name='' + (name_prefix or 'data') + '', rule='type')
+    data_is_dict = isinstance(data, dict)
+    if data_is_dict:
+        data__missing_keys = set(['xy', 'xz', 'yx', 'yz', 'zx', 'zy']) - data.keys()
+        if data__missing_keys:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain ' + (str(sorted(data__missing_keys)) + ' properties'), value=data, name='' + (name_prefix or 'data') + '', rule='required')
+        data_keys = set(data.keys())
+        if 'xy' in data_keys:
+            data_keys.remove('xy')
+            data__xy = data['xy']
+            if not isinstance(data__xy, (int, float, Decimal)) or isinstance(data__xy, bool):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.xy must be number', value=data__xy, name='' + (name_prefix or 'data') + '.xy', rule='type')
+        if 'xz' in data_keys:
+            data_keys.remove('xz')
+            data__xz = data['xz']
+            if not isinstance(data__xz, (int, float, Decimal)) or isinstance(data__xz, bool):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.xz must be number', value=data__xz, name='' + (name_prefix or 'data') + '.xz', rule='type')
+        if 'yx' in data_keys:
+            data_keys.remove('yx')
+            data__yx = data['yx']
+            if not isinstance(data__yx, (int, float, Decimal)) or isinstance(data__yx, bool):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.yx must be number', value=data__yx, name='' + (name_prefix or 'data') + '.yx', rule='type')
+        if 'yz' in data_keys:
+            data_keys.remove('yz')
+            data__yz = data['yz']
+            if not isinstance(data__yz, (int, float, Decimal)) or isinstance(data__yz, bool):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.yz must be number', value=data__yz, name='' + (name_prefix or 'data') + '.yz', rule='type')
+        if 'zx' in data_keys:
+            data_keys.remove('zx')
+            data__zx = data['zx']
+            if not isinstance(data__zx, (int, float, Decimal)) or isinstance(data__zx, bool):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.zx must be number', value=data__zx, name='' + (name_prefix or 'data') + '.zx', rule='type')
+        if 'zy' in data_keys:
+            data_keys.remove('zy')
+            data__zy = data['zy']
+            if not isinstance(data__zy, (int, float, Decimal)) or isinstance(data__zy, bool):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.zy must be number', value=data__zy, name='' + (name_prefix or 'data') + '.zy', rule='type')
+    return data
+
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_units(data, custom_formats={}, name_prefix=None):
+    if not isinstance(data, dict):
+        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be object', value=data, name='' + (name_prefix or 'data') + '', rule='type')
+    data_is_dict = isinstance(data, dict)
+    if data_is_dict:
+        data_keys = set(data.keys())
+        if 'raw' in data_keys:
+            data_keys.remove('raw')
+            data__raw = data['raw']
+            validate_https___fieldcal_org_schema_calibration_1_json__definitions_name(data__raw, custom_formats, (name_prefix or 'data') + '.raw')
+        if 'calibrated' in data_keys:
+            data_keys.remove('calibrated')
+            data__calibrated = data['calibrated']
+            validate_https___fieldcal_org_schema_calibration_1_json__definitions_name(data__calibrated, custom_formats, (name_prefix or 'data') + '.calibrated')
+    return data
+
 def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(data, custom_formats={}, name_prefix=None):
     if not isinstance(data, dict):
         raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be object', value=data, name='' + (name_prefix or 'data') + '', rule='type')
@@ -703,8 +858,7 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(d
                 if 'raw' in data__units_keys:
                     data__units_keys.remove('raw')
                     data__units__raw = data__units['raw']
-                    if not isinstance(data__units__raw, str):
-                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.units.raw must be string', value=data__units__raw, name='' + (name_prefix or 'data') + '.units.raw', rule='type')
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_name(data__units__raw, custom_formats, (name_prefix or 'data') + '.units.raw')
                 if 'calibrated' in data__units_keys:
                     data__units_keys.remove('calibrated')
                     data__units__calibrated = data__units['calibrated']
@@ -783,20 +937,27 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(d
                 if 'covariance' in data__uncertainty_keys:
                     data__uncertainty_keys.remove('covariance')
                     data__uncertainty__covariance = data__uncertainty['covariance']
-                    if not isinstance(data__uncertainty__covariance, (list, tuple)):
-                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.uncertainty.covariance must be array', value=data__uncertainty__covariance, name='' + (name_prefix or 'data') + '.uncertainty.covariance', rule='type')
-                    data__uncertainty__covariance_is_list = isinstance(data__uncertainty__covariance, (list, tuple))
-                    if data__uncertainty__covariance_is_list:
-                        data__uncertainty__covariance_len = len(data__uncertainty__covariance)
-                        for data__uncertainty__covariance_x, data__uncertainty__covariance_item in enumerate(data__uncertainty__covariance):
-                            if not isinstance(data__uncertainty__covariance_item, (list, tuple)):
-                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.uncertainty.covariance[{data__uncertainty__covariance_x}]'.format(**locals()) + ' must be array', value=data__uncertainty__covariance_item, name='' + (name_prefix or 'data') + '.uncertainty.covariance[{data__uncertainty__covariance_x}]'.format(**locals()) + '', rule='type')
-                            data__uncertainty__covariance_item_is_list = isinstance(data__uncertainty__covariance_item, (list, tuple))
-                            if data__uncertainty__covariance_item_is_list:
-                                data__uncertainty__covariance_item_len = len(data__uncertainty__covariance_item)
-                                for data__uncertainty__covariance_item_x, data__uncertainty__covariance_item_item in enumerate(data__uncertainty__covariance_item):
-                                    if not isinstance(data__uncertainty__covariance_item_item, (int, float, Decimal)) or isinstance(data__uncertainty__covariance_item_item, bool):
-                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.uncertainty.covariance[{data__uncertainty__covariance_x}][{data__uncertainty__covariance_item_x}]'.format(**locals()) + ' must be number', value=data__uncertainty__covariance_item_item, name='' + (name_prefix or 'data') + '.uncertainty.covariance[{data__uncertainty__covariance_x}][{data__uncertainty__covariance_item_x}]'.format(**locals()) + '', rule='type')
+                    data__uncertainty__covariance_one_of_count7 = 0
+                    if data__uncertainty__covariance_one_of_count7 < 2:
+                        try:
+                            if not isinstance(data__uncertainty__covariance, (list, tuple)):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.uncertainty.covariance must be array', value=data__uncertainty__covariance, name='' + (name_prefix or 'data') + '.uncertainty.covariance', rule='type')
+                            data__uncertainty__covariance_is_list = isinstance(data__uncertainty__covariance, (list, tuple))
+                            if data__uncertainty__covariance_is_list:
+                                data__uncertainty__covariance_len = len(data__uncertainty__covariance)
+                                if data__uncertainty__covariance_len > 0:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.uncertainty.covariance must contain less than or equal to 0 items', value=data__uncertainty__covariance, name='' + (name_prefix or 'data') + '.uncertainty.covariance', rule='maxItems')
+                            data__uncertainty__covariance_one_of_count7 += 1
+                        except (JsonSchemaValueException, JsonSchemaValuesException):
+                            pass
+                    if data__uncertainty__covariance_one_of_count7 < 2:
+                        try:
+                            validate_https___fieldcal_org_schema_calibration_1_json__definitions_mat9(data__uncertainty__covariance, custom_formats, (name_prefix or 'data') + '.uncertainty.covariance')
+                            data__uncertainty__covariance_one_of_count7 += 1
+                        except (JsonSchemaValueException, JsonSchemaValuesException):
+                            pass
+                    if data__uncertainty__covariance_one_of_count7 != 1:
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.uncertainty.covariance must be valid exactly by one definition' + (' (' + str(data__uncertainty__covariance_one_of_count7) + ' matches found)'), value=data__uncertainty__covariance, name='' + (name_prefix or 'data') + '.uncertainty.covariance', rule='oneOf')
                 if 'inflated' in data__uncertainty_keys:
                     data__uncertainty_keys.remove('inflated')
                     data__uncertainty__inflated = data__uncertainty['inflated']
@@ -820,6 +981,8 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(d
             data__intervals_is_list = isinstance(data__intervals, (list, tuple))
             if data__intervals_is_list:
                 data__intervals_len = len(data__intervals)
+                if data__intervals_len > 1000000:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.intervals must contain less than or equal to 1000000 items', value=data__intervals, name='' + (name_prefix or 'data') + '.intervals', rule='maxItems')
                 for data__intervals_x, data__intervals_item in enumerate(data__intervals):
                     if not isinstance(data__intervals_item, (list, tuple)):
                         raise JsonSchemaValueException('' + (name_prefix or 'data') + '.intervals[{data__intervals_x}]'.format(**locals()) + ' must be array', value=data__intervals_item, name='' + (name_prefix or 'data') + '.intervals[{data__intervals_x}]'.format(**locals()) + '', rule='type')
@@ -851,22 +1014,22 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(d
                 if 'cross_validated' in data__quality_keys:
                     data__quality_keys.remove('cross_validated')
                     data__quality__crossvalidated = data__quality['cross_validated']
-                    data__quality__crossvalidated_one_of_count7 = 0
-                    if data__quality__crossvalidated_one_of_count7 < 2:
+                    data__quality__crossvalidated_one_of_count8 = 0
+                    if data__quality__crossvalidated_one_of_count8 < 2:
                         try:
                             validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(data__quality__crossvalidated, custom_formats, (name_prefix or 'data') + '.quality.cross_validated')
-                            data__quality__crossvalidated_one_of_count7 += 1
+                            data__quality__crossvalidated_one_of_count8 += 1
                         except (JsonSchemaValueException, JsonSchemaValuesException):
                             pass
-                    if data__quality__crossvalidated_one_of_count7 < 2:
+                    if data__quality__crossvalidated_one_of_count8 < 2:
                         try:
                             if not isinstance(data__quality__crossvalidated, NoneType):
                                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.cross_validated must be null', value=data__quality__crossvalidated, name='' + (name_prefix or 'data') + '.quality.cross_validated', rule='type')
-                            data__quality__crossvalidated_one_of_count7 += 1
+                            data__quality__crossvalidated_one_of_count8 += 1
                         except (JsonSchemaValueException, JsonSchemaValuesException):
                             pass
-                    if data__quality__crossvalidated_one_of_count7 != 1:
-                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.cross_validated must be valid exactly by one definition' + (' (' + str(data__quality__crossvalidated_one_of_count7) + ' matches found)'), value=data__quality__crossvalidated, name='' + (name_prefix or 'data') + '.quality.cross_validated', rule='oneOf')
+                    if data__quality__crossvalidated_one_of_count8 != 1:
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.cross_validated must be valid exactly by one definition' + (' (' + str(data__quality__crossvalidated_one_of_count8) + ' matches found)'), value=data__quality__crossvalidated, name='' + (name_prefix or 'data') + '.quality.cross_validated', rule='oneOf')
                 if 'cross_validated_weak_folds' in data__quality_keys:
                     data__quality_keys.remove('cross_validated_weak_folds')
                     data__quality__crossvalidatedweakfolds = data__quality['cross_validated_weak_folds']
@@ -878,22 +1041,22 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(d
                 if 'before' in data__quality_keys:
                     data__quality_keys.remove('before')
                     data__quality__before = data__quality['before']
-                    data__quality__before_one_of_count8 = 0
-                    if data__quality__before_one_of_count8 < 2:
+                    data__quality__before_one_of_count9 = 0
+                    if data__quality__before_one_of_count9 < 2:
                         try:
                             validate_https___fieldcal_org_schema_calibration_1_json__definitions_errors(data__quality__before, custom_formats, (name_prefix or 'data') + '.quality.before')
-                            data__quality__before_one_of_count8 += 1
+                            data__quality__before_one_of_count9 += 1
                         except (JsonSchemaValueException, JsonSchemaValuesException):
                             pass
-                    if data__quality__before_one_of_count8 < 2:
+                    if data__quality__before_one_of_count9 < 2:
                         try:
                             if not isinstance(data__quality__before, NoneType):
                                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.before must be null', value=data__quality__before, name='' + (name_prefix or 'data') + '.quality.before', rule='type')
-                            data__quality__before_one_of_count8 += 1
+                            data__quality__before_one_of_count9 += 1
                         except (JsonSchemaValueException, JsonSchemaValuesException):
                             pass
-                    if data__quality__before_one_of_count8 != 1:
-                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.before must be valid exactly by one definition' + (' (' + str(data__quality__before_one_of_count8) + ' matches found)'), value=data__quality__before, name='' + (name_prefix or 'data') + '.quality.before', rule='oneOf')
+                    if data__quality__before_one_of_count9 != 1:
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.before must be valid exactly by one definition' + (' (' + str(data__quality__before_one_of_count9) + ' matches found)'), value=data__quality__before, name='' + (name_prefix or 'data') + '.quality.before', rule='oneOf')
                 if 'coverage' in data__quality_keys:
                     data__quality_keys.remove('coverage')
                     data__quality__coverage = data__quality['coverage']
@@ -928,54 +1091,19 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(d
                             data__quality__coverage__octants = data__quality__coverage['octants']
                             if not isinstance(data__quality__coverage__octants, int) and (not (isinstance(data__quality__coverage__octants, float) and data__quality__coverage__octants.is_integer())) or isinstance(data__quality__coverage__octants, bool):
                                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.octants must be integer', value=data__quality__coverage__octants, name='' + (name_prefix or 'data') + '.quality.coverage.octants', rule='type')
+                            if isinstance(data__quality__coverage__octants, (int, float, Decimal)) and (not isinstance(data__quality__coverage__octants, bool)):
+                                if data__quality__coverage__octants < 0:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.octants must be bigger than or equal to 0', value=data__quality__coverage__octants, name='' + (name_prefix or 'data') + '.quality.coverage.octants', rule='minimum')
+                                if data__quality__coverage__octants > 8:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.octants must be smaller than or equal to 8', value=data__quality__coverage__octants, name='' + (name_prefix or 'data') + '.quality.coverage.octants', rule='maximum')
                         if 'advice' in data__quality__coverage_keys:
                             data__quality__coverage_keys.remove('advice')
                             data__quality__coverage__advice = data__quality__coverage['advice']
-                            if not isinstance(data__quality__coverage__advice, (list, tuple)):
-                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.advice must be array', value=data__quality__coverage__advice, name='' + (name_prefix or 'data') + '.quality.coverage.advice', rule='type')
-                            data__quality__coverage__advice_is_list = isinstance(data__quality__coverage__advice, (list, tuple))
-                            if data__quality__coverage__advice_is_list:
-                                data__quality__coverage__advice_len = len(data__quality__coverage__advice)
-                                for data__quality__coverage__advice_x, data__quality__coverage__advice_item in enumerate(data__quality__coverage__advice):
-                                    if not isinstance(data__quality__coverage__advice_item, str):
-                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.coverage.advice[{data__quality__coverage__advice_x}]'.format(**locals()) + ' must be string', value=data__quality__coverage__advice_item, name='' + (name_prefix or 'data') + '.quality.coverage.advice[{data__quality__coverage__advice_x}]'.format(**locals()) + '', rule='type')
+                            validate_https___fieldcal_org_schema_calibration_1_json__definitions_texts(data__quality__coverage__advice, custom_formats, (name_prefix or 'data') + '.quality.coverage.advice')
                 if 'dropped' in data__quality_keys:
                     data__quality_keys.remove('dropped')
                     data__quality__dropped = data__quality['dropped']
-                    if not isinstance(data__quality__dropped, (list, tuple)):
-                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped must be array', value=data__quality__dropped, name='' + (name_prefix or 'data') + '.quality.dropped', rule='type')
-                    data__quality__dropped_is_list = isinstance(data__quality__dropped, (list, tuple))
-                    if data__quality__dropped_is_list:
-                        data__quality__dropped_len = len(data__quality__dropped)
-                        for data__quality__dropped_x, data__quality__dropped_item in enumerate(data__quality__dropped):
-                            if not isinstance(data__quality__dropped_item, dict):
-                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + ' must be object', value=data__quality__dropped_item, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + '', rule='type')
-                            data__quality__dropped_item_is_dict = isinstance(data__quality__dropped_item, dict)
-                            if data__quality__dropped_item_is_dict:
-                                data__quality__dropped_item__missing_keys = set(['interval', 'reason']) - data__quality__dropped_item.keys()
-                                if data__quality__dropped_item__missing_keys:
-                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + ' must contain ' + (str(sorted(data__quality__dropped_item__missing_keys)) + ' properties'), value=data__quality__dropped_item, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}]'.format(**locals()) + '', rule='required')
-                                data__quality__dropped_item_keys = set(data__quality__dropped_item.keys())
-                                if 'interval' in data__quality__dropped_item_keys:
-                                    data__quality__dropped_item_keys.remove('interval')
-                                    data__quality__dropped_item__interval = data__quality__dropped_item['interval']
-                                    if not isinstance(data__quality__dropped_item__interval, (list, tuple)):
-                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + ' must be array', value=data__quality__dropped_item__interval, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + '', rule='type')
-                                    data__quality__dropped_item__interval_is_list = isinstance(data__quality__dropped_item__interval, (list, tuple))
-                                    if data__quality__dropped_item__interval_is_list:
-                                        data__quality__dropped_item__interval_len = len(data__quality__dropped_item__interval)
-                                        if data__quality__dropped_item__interval_len < 2:
-                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + ' must contain at least 2 items', value=data__quality__dropped_item__interval, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + '', rule='minItems')
-                                        if data__quality__dropped_item__interval_len > 2:
-                                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + ' must contain less than or equal to 2 items', value=data__quality__dropped_item__interval, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval'.format(**locals()) + '', rule='maxItems')
-                                        for data__quality__dropped_item__interval_x, data__quality__dropped_item__interval_item in enumerate(data__quality__dropped_item__interval):
-                                            if not isinstance(data__quality__dropped_item__interval_item, (int, float, Decimal)) or isinstance(data__quality__dropped_item__interval_item, bool):
-                                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval[{data__quality__dropped_item__interval_x}]'.format(**locals()) + ' must be number', value=data__quality__dropped_item__interval_item, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].interval[{data__quality__dropped_item__interval_x}]'.format(**locals()) + '', rule='type')
-                                if 'reason' in data__quality__dropped_item_keys:
-                                    data__quality__dropped_item_keys.remove('reason')
-                                    data__quality__dropped_item__reason = data__quality__dropped_item['reason']
-                                    if not isinstance(data__quality__dropped_item__reason, str):
-                                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].reason'.format(**locals()) + ' must be string', value=data__quality__dropped_item__reason, name='' + (name_prefix or 'data') + '.quality.dropped[{data__quality__dropped_x}].reason'.format(**locals()) + '', rule='type')
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_dropped(data__quality__dropped, custom_formats, (name_prefix or 'data') + '.quality.dropped')
     return data
 
 def validate_https___fieldcal_org_schema_calibration_1_json__definitions_angles(data, custom_formats={}, name_prefix=None):
