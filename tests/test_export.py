@@ -556,7 +556,7 @@ def test_a_symmetric_mag_calibration_exports_exactly_to_px4():
 def test_a_unit_norm_mag_error_is_a_share_of_the_field_norm():
     doc = document()
     doc["sensors"]["mag"]["units"]["calibrated"] = "1"
-    del doc["sensors"]["mag"]["reference_norm"]
+    doc["sensors"]["mag"]["reference_norm"] = 1.0  # as calibrate writes a unit-norm field
     doc["sensors"]["mag"]["correction"]["matrix"] = (MAG_R @ MAG_S / 0.5).tolist()
     with pytest.warns(FieldcalWarning) as caught:
         done = export.export(doc, "px4")
@@ -570,7 +570,7 @@ def test_a_unit_norm_mag_error_is_a_share_of_the_field_norm():
 def test_a_unit_norm_mag_gets_the_raw_field_strength():
     doc = document()
     doc["sensors"]["mag"]["units"]["calibrated"] = "1"
-    del doc["sensors"]["mag"]["reference_norm"]
+    doc["sensors"]["mag"]["reference_norm"] = 1.0  # as calibrate writes a unit-norm field
     doc["sensors"]["mag"]["correction"]["matrix"] = (MAG_S / 0.5).tolist()  # raw 0.5 G
     with pytest.warns(FieldcalWarning):
         values = read_params(export.export(doc, "px4").files[""], "\t")

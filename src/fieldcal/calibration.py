@@ -129,6 +129,46 @@ def _finite_or_none(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
 
+#: Bounds on a correction read from a file, so that applying it to any reading a log may hold
+#: (up to 1e100, as the readers accept) stays finite: M's singular values (calibrated units per
+#: raw unit), its condition number (beyond it M⁻¹, which export and the report use, has few
+#: correct digits), and |b| (raw units).
+MATRIX_RANGE = (1e-100, 1e100)
+MAX_CONDITION = 1e12
+MAX_OFFSET = 1e100
+
+
+def _correction(name: str, data: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """M and b of a triad's ``correction`` object; FormatError, with the reason, when they
+    could not be a calibration: non-finite, an offset or matrix beyond MAX_OFFSET or
+    MATRIX_RANGE, or a matrix singular in floats (a zero or subnormal diagonal included)."""
+    matrix = np.array(data["correction"]["matrix"], dtype=float)
+    offset = np.array(data["correction"]["offset"], dtype=float)
+    if matrix.shape != (3, 3) or offset.shape != (3,):
+        raise FormatError(f"the {name} correction is not a 3×3 matrix and a 3-vector.")
+    if not (np.all(np.isfinite(matrix)) and np.all(np.isfinite(offset))):
+        raise FormatError(f"the {name} correction holds non-finite numbers: recalibrate.")
+    if np.max(np.abs(offset)) > MAX_OFFSET:
+        raise FormatError(f"the {name} offset {offset.tolist()} is beyond ±{MAX_OFFSET:.0e} "
+                          "raw units: it is not a calibration; recalibrate.")
+    singular = np.linalg.svd(matrix, compute_uv=False)
+    low, high = MATRIX_RANGE
+    if singular[0] > high:
+        raise FormatError(f"the {name} correction matrix is too large (norm "
+                          f"{singular[0]:.3g}, at most {high:.0e}): it is not a calibration; "
+                          "recalibrate.")
+    if singular[-1] == 0 or singular[0] / singular[-1] > MAX_CONDITION:
+        condition = math.inf if singular[-1] == 0 else singular[0] / singular[-1]
+        raise FormatError(f"the {name} correction matrix is singular (condition number "
+                          f"{condition:.3g}, at most {MAX_CONDITION:.0e}): it cannot undo the "
+                          "sensor's distortion; recalibrate.")
+    if singular[-1] < low:
+        raise FormatError(f"the {name} correction matrix is too small (smallest singular "
+                          f"value {singular[-1]:.3g}, at least {low:.0e}): it is not a "
+                          "calibration; recalibrate.")
+    return matrix, offset
+
+
 @dataclass(frozen=True, kw_only=True, eq=False)
 class AccelResult:
     """An accelerometer calibration (the file's ``sensors.accel``).
@@ -270,9 +310,15 @@ class AccelResult:
 
 def _accel_model(data: Mapping[str, Any]) -> AccelModel:
     """The model of a ``sensors.accel`` object: its parameters when they give its correction
-    (so a file reads back exactly), else derived from the correction, which is authoritative."""
-    matrix = np.array(data["correction"]["matrix"], dtype=float)
-    offset = np.array(data["correction"]["offset"], dtype=float)
+    (so a file reads back exactly), else derived from the correction, which is authoritative.
+    FormatError when the correction is not one (see _correction) or breaks the model's zero
+    pattern or positive diagonal."""
+    matrix, offset = _correction("accel", data)
+    try:
+        derived = AccelModel.from_correction(matrix, offset)
+    except FitError as err:
+        raise FormatError(f"{err} It is not an accelerometer calibration in fieldcal's "
+                          "convention (see docs/model.md).") from err
     params = data.get("model", {})
     try:
         angles = params["nonorthogonality"]
@@ -283,11 +329,7 @@ def _accel_model(data: Mapping[str, Any]) -> AccelModel:
     if (stated is not None and np.array_equal(stated.bias, offset)
             and np.allclose(stated.correction, matrix, rtol=1e-12, atol=0.0)):
         return stated
-    try:
-        return AccelModel.from_correction(matrix, offset)
-    except FitError as err:
-        raise FormatError(f"{err} It is not an accelerometer calibration in fieldcal's "
-                          "convention (see docs/model.md).") from err
+    return derived
 
 
 class RotationQuality(NamedTuple):
@@ -446,15 +488,12 @@ class GyroResult(_Correction):
 
     @staticmethod
     def from_dict(data: Mapping[str, Any]) -> GyroResult:
-        """From a ``sensors.gyro`` object (schema-valid)."""
-        correction = np.array(data["correction"]["matrix"], dtype=float)
-        offset = np.array(data["correction"]["offset"], dtype=float)
+        """From a ``sensors.gyro`` object (schema-valid); FormatError when its correction is not
+        one (non-finite, singular, out of range: see _correction)."""
+        correction, offset = _correction("gyro", data)
         model = data.get("model", {})
         uncertainty = data.get("uncertainty", {})
-        try:
-            distortion = np.linalg.inv(correction)
-        except np.linalg.LinAlgError as err:
-            raise FormatError("the gyro correction matrix is singular.") from err
+        distortion = np.linalg.inv(correction)
         scale = np.diag(distortion).copy()
 
         def terms(values: Mapping[str, float] | None, default: np.ndarray) -> np.ndarray:
@@ -596,15 +635,13 @@ class MagResult(_Correction):
 
     @staticmethod
     def from_dict(data: Mapping[str, Any]) -> MagResult:
-        """From a ``sensors.mag`` object (schema-valid)."""
-        correction = np.array(data["correction"]["matrix"], dtype=float)
-        if not np.all(np.isfinite(correction)) or abs(np.linalg.det(correction)) == 0:
-            raise FormatError("the magnetometer correction matrix is singular.")
+        """From a ``sensors.mag`` object (schema-valid); FormatError when its correction is not
+        one (non-finite, singular, out of range: see _correction)."""
+        correction, offset = _correction("mag", data)
         uncertainty = data.get("uncertainty", {})
         units = data.get("units", {})
         return MagResult(
-            correction=correction,
-            offset=np.array(data["correction"]["offset"], dtype=float),
+            correction=correction, offset=offset,
             units=units.get("raw", "unknown"), calibrated_units=units.get("calibrated", "1"),
             reference_norm=float(data.get("reference_norm", 1.0)),
             reference=str(data.get("reference", "unit")),
@@ -692,7 +729,18 @@ class Calibration:
 
     @staticmethod
     def from_dict(doc: Mapping[str, Any]) -> Calibration:
-        """From a schema-valid document (:func:`fieldcal.io.calfile.validate` checks it)."""
+        """From a calibration document: the one validation of every reader (apply, export,
+        report). FormatError when the document breaks the schema or holds a non-finite number
+        (:func:`fieldcal.io.calfile.validate`), or when a correction could not be a calibration
+        (non-finite, singular, out of range; an accelerometer's outside its model)."""
+        from fieldcal.io import calfile  # noqa: PLC0415 - the schema only when reading
+
+        calfile.validate(dict(doc))
+        return Calibration._from_valid(doc)
+
+    @staticmethod
+    def _from_valid(doc: Mapping[str, Any]) -> Calibration:
+        """From a document :func:`fieldcal.io.calfile.validate` accepted."""
         return Calibration(
             sensors={name: RESULTS[name].from_dict(section)
                      for name, section in doc["sensors"].items()},
@@ -710,8 +758,8 @@ class Calibration:
         from fieldcal.io import calfile  # noqa: PLC0415
 
         source = Path(path)
-        doc = calfile.read(source)
+        doc = calfile.read(source)  # validated there
         try:
-            return Calibration.from_dict(doc)
+            return Calibration._from_valid(doc)
         except FormatError as err:
             raise FormatError(f"{source}: {err}") from err

@@ -834,7 +834,7 @@ def export_command(calibration: str, fmt: str, output: str | None, strict: bool,
                    overwrite: bool) -> None:
     """Write CAL.json in a flight stack's, toolkit's or firmware's format."""
     from fieldcal import export
-    from fieldcal.io import calfile
+    from fieldcal.calibration import Calibration
     from fieldcal.io.files import check_new, check_output, write_atomic
 
     cal_path = _input_path(calibration)
@@ -850,7 +850,7 @@ def export_command(calibration: str, fmt: str, output: str | None, strict: bool,
         check_output(target, cal_path)
         if not overwrite:
             check_new(target)
-    done = export.export(calfile.read(cal_path), fmt, strict=strict)
+    done = export.export(Calibration.load(cal_path), fmt, strict=strict)
     if targets is None:
         if len(done.files) > 1:
             raise InputError(f"{fmt} writes one file per triad ({', '.join(done.files)}): "

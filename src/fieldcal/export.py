@@ -28,13 +28,16 @@ magnetometer), raw − b = r M⁻¹ u for unit directions u, so the largest erro
 matrix A_t (expressed in fieldcal's units) is ``r · ‖I − A_t M⁻¹‖₂`` (spectral norm); offsets
 are always kept exactly. A gyro has no sphere: its error is given per unit rate.
 
-The magnetometer section is read from the document (``sensors.mag.correction`` and
-``units``), not through a result class, so any schema-valid file with a mag section exports.
+Every exporter reads the validated :class:`fieldcal.calibration.Calibration`
+(``Calibration.from_dict``, the one check apply and report make too), so a file that apply
+refuses is not exported either. Every string from the file (source, software, created, units)
+reaches the target's text escaped for its syntax: kept on its comment's line (every character
+that is not printable written as an escape, U+2028 and U+0085 included), and for C without
+the comment's delimiters.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from collections.abc import Callable, Mapping
@@ -44,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from fieldcal import __version__
+from fieldcal.calibration import AccelResult, Calibration, GyroResult
 from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, option
 from fieldcal.units import (
     ACCEL_M_S2_PER_UNIT,
@@ -133,34 +137,43 @@ class Exported:
     dropped: tuple[Dropped, ...]
 
 
-def triads(doc: Mapping[str, Any]) -> dict[str, Triad]:
-    """The triads of a (schema-valid) calibration document, in TRIADS order."""
+def calibration_of(calibration: Calibration | Mapping[str, Any]) -> Calibration:
+    """``calibration``, or the Calibration of a document (validated: FormatError)."""
+    return (calibration if isinstance(calibration, Calibration)
+            else Calibration.from_dict(calibration))
+
+
+def triads(calibration: Calibration | Mapping[str, Any]) -> dict[str, Triad]:
+    """The triads of a calibration (or of a document, validated first), in TRIADS order."""
     found: dict[str, Triad] = {}
+    sensors = calibration_of(calibration).sensors
     for name in TRIADS:
-        section = doc["sensors"].get(name)
-        if section is None:
+        result = sensors.get(name)
+        if result is None:
             continue
-        matrix = np.array(section["correction"]["matrix"], dtype=float)
-        offset = np.array(section["correction"]["offset"], dtype=float)
-        if not (np.all(np.isfinite(matrix)) and np.all(np.isfinite(offset))):
-            raise InputError(f"The {name} correction holds non-finite numbers: recalibrate.")
-        if abs(np.linalg.det(matrix)) < 1e-300 or np.linalg.cond(matrix) > 1e12:
-            raise InputError(f"The {name} correction matrix is singular: recalibrate.")
-        units = section.get("units", {})
-        default = {"accel": "m/s^2", "gyro": "rad/s", "mag": "1"}[name]
-        calibrated = str(units.get("calibrated", default))
-        if name == "accel":
-            radius: float | None = float(section.get("reference_norm", STANDARD_G))
-        elif name == "mag":
-            norm = section.get("reference_norm")
-            radius = (float(norm) if norm is not None
-                      else 1.0 if calibrated in UNIT_NORM else None)
+        radius: float | None
+        if isinstance(result, AccelResult):
+            calibrated, radius = "m/s^2", result.reference_norm
+        elif isinstance(result, GyroResult):
+            calibrated, radius = "rad/s", None
         else:
-            radius = None
-        found[name] = Triad(name=name, matrix=matrix, offset=offset,
-                            raw_unit=str(units.get("raw", "unknown")),
-                            calibrated_unit=calibrated, radius=radius)
+            calibrated, radius = result.calibrated_units, result.reference_norm
+        found[name] = Triad(name=name, matrix=result.matrix, offset=result.offset,
+                            raw_unit=result.units, calibrated_unit=calibrated, radius=radius)
     return found
+
+
+def one_line(text: str) -> str:
+    """``text`` on one line of any target: each character that is not printable (line and
+    paragraph separators, U+0085, controls, NUL, format characters) as its Python escape
+    (``\\n``, ``\\u2028``), so that nothing from a file starts a line of its own."""
+    return "".join(char if char.isprintable() else ascii(char)[1:-1] for char in text)
+
+
+def c_comment(text: str) -> str:
+    """``text`` safe inside a C ``/* ... */`` comment: on one line, and neither ending it
+    (``*/``) nor opening another (``/*``, which -Wcomment flags)."""
+    return one_line(text).replace("*/", "*\\/").replace("/*", "/\\*")
 
 
 def worst_error(exact: np.ndarray, target: np.ndarray) -> float:
@@ -217,7 +230,7 @@ def unit_refusal(triad: Triad, fmt: str) -> str | None:
         fix = (f"recalibrate stating the unit of the log's {triad.name} columns with "
                f"{option(name)} {physical}")
     stated = ("was not stated ('unknown')" if triad.raw_unit == "unknown"
-              else f"is '{triad.raw_unit}'")
+              else f"is '{one_line(triad.raw_unit)}'")
     return (f"the {triad.name} calibration's raw unit {stated}, but {fmt} corrects its "
             f"driver's {want}: {fix}")
 
@@ -245,8 +258,8 @@ def _calibrated_factor(triad: Triad, fmt: str, mag: str) -> float:
         # field strength the sensor reads (its checks compare that with the Earth's field).
         raw = _raw_factor(triad, fmt, mag)
         return raw * abs(np.linalg.det(np.linalg.inv(triad.matrix))) ** (1 / 3)
-    raise InputError(f"{fmt}: the mag calibration's unit '{triad.calibrated_unit}' is not a "
-                     "field unit fieldcal knows (µT, or unit norm).")
+    raise InputError(f"{fmt}: the mag calibration's unit '{one_line(triad.calibrated_unit)}' "
+                     "is not a field unit fieldcal knows (µT, or unit norm).")
 
 
 @dataclass(frozen=True)
@@ -272,8 +285,8 @@ def _drop(triad: Triad, what: str, exact: np.ndarray, target: np.ndarray) -> Dro
     if relative <= 1e-7:
         return None
     worst = relative if triad.radius is None else relative * triad.radius
-    return Dropped(triad=triad.name, what=what, worst=worst, unit=triad.calibrated_unit,
-                   radius=triad.radius)
+    return Dropped(triad=triad.name, what=what, worst=worst,
+                   unit=one_line(triad.calibrated_unit), radius=triad.radius)
 
 
 #: What an autopilot keeps of each triad's matrix (PX4 and ArduPilot alike), and what it drops.
@@ -318,13 +331,14 @@ def _f64(value: float) -> str:
 _AXES = "XYZ"
 
 
-def _header(doc: Mapping[str, Any], comment: str, fmt: str) -> list[str]:
-    source = f" from {doc['source']}" if doc.get("source") else ""
-    return [f"{comment} fieldcal {__version__} export --format {fmt}: calibration made by "
-            f"{doc['software']} at {doc['created']}{source}"]
+def _header(cal: Calibration, fmt: str) -> str:
+    """Where the export comes from, on one line (the file's strings escaped: one_line)."""
+    source = f" from {cal.source}" if cal.source else ""
+    return one_line(f"fieldcal {__version__} export --format {fmt}: calibration made by "
+                    f"{cal.software} at {cal.created}{source}")
 
 
-def _px4(doc: Mapping[str, Any], found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+def _px4(cal: Calibration, found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
     """QGroundControl .params: ``vehicle component name value type`` (type 9: float32).
 
     PX4 corrects accel as (data − OFF) ⊙ SCALE (m/s²), gyro as data − OFF (rad/s), and mag as
@@ -332,7 +346,7 @@ def _px4(doc: Mapping[str, Any], found: dict[str, Triad]) -> tuple[dict[str, str
     Z=(1,2) (gauss). Source: PX4/PX4-Autopilot src/lib/sensor_calibration/Accelerometer.hpp,
     Gyroscope.hpp, Magnetometer.hpp (Correct) and Magnetometer.cpp (set_offdiagonal).
     """
-    lines = _header(doc, "#", "px4") + [
+    lines = [f"# {_header(cal, 'px4')}",
         "# Load in QGroundControl: Vehicle Setup > Parameters > Tools > Load from file.",
         "# Slot 0 (CAL_*0_*) must be the sensor's calibration slot (CAL_*0_ID); ROT none.",
         "#", "# Vehicle-Id\tComponent-Id\tName\tValue\tType"]
@@ -354,7 +368,7 @@ def _px4(doc: Mapping[str, Any], found: dict[str, Triad]) -> tuple[dict[str, str
     return {"": "\n".join(lines) + "\n"}, dropped
 
 
-def _ardupilot(doc: Mapping[str, Any],
+def _ardupilot(cal: Calibration,
                found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
     """Mission Planner .param: ``NAME,VALUE`` lines.
 
@@ -365,7 +379,7 @@ def _ardupilot(doc: Mapping[str, Any],
     COMPASS_ODI X=(0,1), Y=(0,2), Z=(1,2): libraries/AP_Compass/AP_Compass_Backend.cpp
     (correct_field). Note the sign: COMPASS_OFS = −b.
     """
-    lines = _header(doc, "#", "ardupilot") + [
+    lines = [f"# {_header(cal, 'ardupilot')}",
         "# Load in Mission Planner: Config > Full Parameter List > Load from file, then Write.",
         "# The first IMU and the first compass; AHRS_ORIENTATION/COMPASS_ORIENT unchanged."]
     dropped: list[Dropped] = []
@@ -390,7 +404,7 @@ def _ardupilot(doc: Mapping[str, Any],
     return {"": "\n".join(lines) + "\n"}, dropped
 
 
-def _imu_tk(doc: Mapping[str, Any],
+def _imu_tk(cal: Calibration,
             found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
     """imu_tk's CalibratedTriad text: misalignment T (9 numbers, row-major), scale K (9), bias
     (3), whitespace-separated, as ``CalibratedTriad_::load`` reads them; it applies
@@ -408,7 +422,7 @@ def _imu_tk(doc: Mapping[str, Any],
     return files, []
 
 
-def _imu_calib(doc: Mapping[str, Any],
+def _imu_calib(cal: Calibration,
                found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
     """ROS imu_calib YAML: ``SM`` (9 numbers, row-major) and ``bias`` (3); the node applies
     SM·raw − bias to sensor_msgs/Imu's linear_acceleration (m/s²). Source: dpkoch/imu_calib
@@ -416,7 +430,7 @@ def _imu_calib(doc: Mapping[str, Any],
     """
     conv = _convert(found["accel"], "imu_calib")
     bias = conv.exact @ conv.offset
-    text = "\n".join(_header(doc, "#", "imu_calib") + [
+    text = "\n".join([f"# {_header(cal, 'imu_calib')}",
         "SM: [" + ", ".join(_f64(v) for v in conv.exact.ravel()) + "]",
         "bias: [" + ", ".join(_f64(v) for v in bias) + "]"]) + "\n"
     return {"": text}, []
@@ -434,7 +448,7 @@ def _c_vector(vector: np.ndarray) -> str:
     return "{" + ", ".join(_c_float(v) for v in vector) + "}"
 
 
-def _fusion(doc: Mapping[str, Any],
+def _fusion(cal: Calibration,
             found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
     """C definitions of Fusion's FusionMatrix/FusionVector for FusionCalibrationInertial
     (misalignment · ((uncalibrated − offset) ⊙ sensitivity)) and FusionCalibrationMagnetic
@@ -442,15 +456,15 @@ def _fusion(doc: Mapping[str, Any],
     Fusion/FusionCalibration.h (renamed FusionModel.h, FusionModelInertial/Magnetic, in later
     versions). Fusion takes gyro in deg/s and accel in g; the raw unit is the caller's.
     """
-    lines = ["/* " + _header(doc, "", "fusion")[0].strip() + " */",
+    lines = [f"/* {c_comment(_header(cal, 'fusion'))} */",
              "/* For xioTechnologies/Fusion: FusionCalibrationInertial(raw, ...Misalignment,",
              " * ...Sensitivity, ...Offset) and FusionCalibrationMagnetic(raw, ...SoftIron,",
              " * ...HardIron). Include \"Fusion.h\" first. */"]
     for triad in found.values():
         stem = "fieldcal" + _FUSION_NAMES[triad.name]
-        raw = f"raw {triad.raw_unit}"
+        raw = c_comment(f"raw {triad.raw_unit}")
         if triad.name == "mag":
-            lines += [f"/* {raw} in, {triad.calibrated_unit} out */",
+            lines += [f"/* {raw} in, {c_comment(triad.calibrated_unit)} out */",
                       f"static const FusionMatrix {stem}SoftIron = "
                       f"{{ .array = {_c_matrix(triad.matrix)} }};",
                       f"static const FusionVector {stem}HardIron = "
@@ -471,15 +485,16 @@ def _fusion(doc: Mapping[str, Any],
     return {"": "\n".join(lines) + "\n"}, []
 
 
-def _c_header(doc: Mapping[str, Any],
+def _c_header(cal: Calibration,
               found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
     """A dependency-free C99 header: M and b per triad and fieldcal_apply (out = M (raw − b))."""
-    lines = ["/* " + _header(doc, "", "c-header")[0].strip() + " */",
+    lines = [f"/* {c_comment(_header(cal, 'c-header'))} */",
              "#ifndef FIELDCAL_CALIBRATION_H", "#define FIELDCAL_CALIBRATION_H", "",
              "/* calibrated = M (raw - b); M row-major. */"]
     for triad in found.values():
         upper = triad.name.upper()
-        lines += [f"/* {triad.name}: raw {triad.raw_unit} in, {triad.calibrated_unit} out */",
+        lines += [f"/* {triad.name}: "
+                  f"{c_comment(f'raw {triad.raw_unit} in, {triad.calibrated_unit} out')} */",
                   f"static const float FIELDCAL_{upper}_M[3][3] = {_c_matrix(triad.matrix)};",
                   f"static const float FIELDCAL_{upper}_B[3] = {_c_vector(triad.offset)};"]
     lines += ["",
@@ -495,15 +510,16 @@ def _c_header(doc: Mapping[str, Any],
     return {"": "\n".join(lines) + "\n"}, []
 
 
-def _json(doc: Mapping[str, Any],
+def _json(cal: Calibration,
           found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
-    """The calibration file itself, validated against its schema."""
+    """The calibration file itself, validated against its schema (JSON escapes every
+    string)."""
     from fieldcal.io import calfile  # noqa: PLC0415 - the schema only for this format
 
-    return {"": calfile.dumps(json.loads(json.dumps(doc)))}, []
+    return {"": calfile.dumps(cal.to_dict())}, []
 
 
-Exporter = Callable[[Mapping[str, Any], dict[str, Triad]], tuple[dict[str, str], list[Dropped]]]
+Exporter = Callable[[Calibration, dict[str, Triad]], tuple[dict[str, str], list[Dropped]]]
 
 #: format -> (triads it holds, whether it needs a physical raw unit, exporter)
 _EXPORTERS: dict[str, tuple[tuple[str, ...], bool, Exporter]] = {
@@ -517,8 +533,10 @@ _EXPORTERS: dict[str, tuple[tuple[str, ...], bool, Exporter]] = {
 }
 
 
-def export(doc: Mapping[str, Any], fmt: str, *, strict: bool = False) -> Exported:
-    """The calibration document ``doc`` (schema-valid) in format ``fmt``.
+def export(calibration: Calibration | Mapping[str, Any], fmt: str, *,
+           strict: bool = False) -> Exported:
+    """``calibration`` (or a calibration document, validated first: FormatError) in format
+    ``fmt``.
 
     Every term the format cannot hold is reported as a FieldcalWarning (what, and the
     worst-case error it leaves), or with ``strict`` refused: ExportRefused. So is a triad
@@ -529,7 +547,8 @@ def export(doc: Mapping[str, Any], fmt: str, *, strict: bool = False) -> Exporte
     if fmt not in _EXPORTERS:
         raise InputError(f"Unknown export format '{fmt}': choose one of {', '.join(FORMATS)}.")
     holds, physical, exporter = _EXPORTERS[fmt]
-    present = triads(doc)
+    cal = calibration_of(calibration)
+    present = triads(cal)
     found = {name: triad for name, triad in present.items() if name in holds}
     if not found:
         raise InputError(f"{fmt} holds only {' and '.join(holds)}, and the calibration has no "
@@ -540,7 +559,7 @@ def export(doc: Mapping[str, Any], fmt: str, *, strict: bool = False) -> Exporte
     if len(refused) == len(found):
         raise InputError(f"{fmt}: " + "; ".join(refused.values()) + "; or export to fusion, "
                          "imu_tk or c-header, which take any raw unit.")
-    files, dropped = exporter(doc, {name: triad for name, triad in found.items()
+    files, dropped = exporter(cal, {name: triad for name, triad in found.items()
                                     if name not in refused})
     dropped = [Dropped(triad=name, what=f"{fmt} holds no {name} calibration; it is not "
                        "exported", worst=None, unit="", radius=None)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -54,24 +55,28 @@ def validate(document: dict[str, Any]) -> None:
         raise FormatError(f"not a valid fieldcal calibration: {err.message}") from err
     bad = _non_finite(document)
     if bad is not None:
-        raise FormatError(f"not a valid fieldcal calibration: {bad[0]} is {bad[1]!r}, and "
-                          "every number must be finite.")
+        raise FormatError(f"not a valid fieldcal calibration: {bad}, and every number must be "
+                          "finite.")
 
 
-def _non_finite(document: Any) -> tuple[str, float] | None:
-    """The first non-finite float in ``document`` and its key path (data.sensors...), or
-    None. Iterative, so that no nesting depth exhausts the stack; the path is spelled only
-    for the number found (a linked trail of keys per value)."""
+def _non_finite(document: Any) -> str | None:
+    """Where ``document`` holds its first non-finite number (or an integer beyond a float's
+    range), in words with its key path (data.sensors...); None when it holds none.
+
+    Iterative, so that no nesting depth exhausts the stack; the path is spelled only for the
+    number found (each value carries a linked trail of keys)."""
     stack: list[tuple[Any, Any]] = [(document, None)]
     while stack:
         value, trail = stack.pop()
-        if isinstance(value, float):
-            if not math.isfinite(value):
+        if isinstance(value, float | int) and not isinstance(value, bool):
+            if not abs(value) <= sys.float_info.max:  # NaN compares false too
                 keys = []
                 while trail is not None:
                     key, trail = trail
                     keys.append(f"[{key}]" if isinstance(key, int) else f".{key}")
-                return "data" + "".join(reversed(keys)), value
+                what = (repr(value) if isinstance(value, float)
+                        else "an integer beyond a float's range")
+                return "data" + "".join(reversed(keys)) + " is " + what
         elif isinstance(value, dict):
             stack.extend((item, (key, trail)) for key, item in value.items())
         elif isinstance(value, list):
