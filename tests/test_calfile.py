@@ -1,5 +1,6 @@
 import copy
 import json
+import math
 
 import fastjsonschema
 import numpy as np
@@ -94,3 +95,205 @@ def test_newer_format_is_refused_with_advice(document, tmp_path):
     path.write_text(json.dumps(newer), encoding="utf-8")
     with pytest.raises(FormatError, match="newer than this fieldcal"):
         calfile.read(path)
+
+
+# --------------------------------------------------------------------------- bad files (issue 17)
+# Each generator makes the text of a hostile or damaged calibration file from the document a
+# real calibration wrote; every reader (apply, export, report) must refuse it with exit 2 and
+# one error line naming the reason, never exit 1 or a traceback.
+
+
+def _with(doc, path, value):
+    """A deep copy of ``doc`` with the key ``path`` (a tuple of keys) set to ``value``."""
+    changed = copy.deepcopy(doc)
+    target = changed
+    for key in path[:-1]:
+        target = target[key]
+    target[path[-1]] = value
+    return changed
+
+
+def _text(doc) -> str:
+    return json.dumps(doc, indent=1)
+
+
+def _token(doc, path, token: str) -> str:
+    """The JSON text of ``doc`` with the number at ``path`` replaced by ``token`` verbatim
+    (NaN, Infinity, 1e400, a 5,000-digit integer: what json.dumps would not write)."""
+    marker = 918273645.5
+    return _text(_with(doc, path, marker)).replace(repr(marker), token, 1)
+
+
+GYRO = {"units": {"raw": "deg/s", "calibrated": "rad/s"},
+        "correction": {"matrix": (np.eye(3) * math.pi / 180).tolist(), "offset": [0.1, 0, 0]}}
+
+
+def _with_gyro(doc, matrix=None, offset=None, **extra):
+    gyro = copy.deepcopy(GYRO)
+    if matrix is not None:
+        gyro["correction"]["matrix"] = np.asarray(matrix, dtype=float).tolist()
+    if offset is not None:
+        gyro["correction"]["offset"] = list(offset)
+    gyro.update(extra)
+    return _with(doc, ("sensors", "gyro"), gyro)
+
+
+OFFSET = ("sensors", "accel", "correction", "offset", 1)
+DIAGONAL = ("sensors", "accel", "correction", "matrix", 2, 2)
+
+#: name -> (generator of the file's text from a real document, what the error line says)
+BAD_FILES = {
+    "NaN offset": (lambda doc: _token(doc, OFFSET, "NaN"), "NaN is not a number JSON allows"),
+    "Infinity in the matrix": (lambda doc: _token(doc, DIAGONAL, "Infinity"),
+                               "Infinity is not a number JSON allows"),
+    "-Infinity offset": (lambda doc: _token(doc, OFFSET, "-Infinity"),
+                         "-Infinity is not a number JSON allows"),
+    "1e400 overflows to inf": (lambda doc: _token(doc, DIAGONAL, "1e400"),
+                               "the number 1e400 is beyond a float's range"),
+    "reference_norm NaN": (lambda doc: _token(doc, ("sensors", "accel", "reference_norm"),
+                                              "NaN"), "NaN is not a number JSON allows"),
+    "5,000-digit integer": (lambda doc: _token(doc, OFFSET, "7" * 5000),
+                            "an integer of 5000 digits is beyond a float's range"),
+    "100,000-deep nesting": (lambda doc: _text(doc)[:-2] + ', "deep": ' + "[" * 100_000
+                             + "]" * 100_000 + "}\n", "it is nested too deeply"),
+    "ragged gyro covariance": (
+        lambda doc: _text(_with_gyro(doc, uncertainty={
+            "correction_covariance": [[0.0] * 9] * 8 + [[0.0] * 4]})),
+        "correction_covariance[8] must contain at least 9 items"),
+    "text in the gyro covariance": (
+        lambda doc: _text(_with_gyro(doc, uncertainty={
+            "correction_covariance": [["x"] * 9] * 9})),
+        "correction_covariance[0][0] must be number"),
+    "ragged accel covariance": (
+        lambda doc: _text(_with(doc, ("sensors", "accel", "uncertainty", "covariance"),
+                                [[0.0] * 9] * 4 + [[0.0]])),
+        "covariance must be valid exactly by one definition"),
+    "text in the gyro scale": (
+        lambda doc: _text(_with_gyro(doc, model={"scale": ["a", "b", "c"]})),
+        "scale[0] must be number"),
+    "gyro misalignment without its terms": (
+        lambda doc: _text(_with_gyro(doc, model={"misalignment": {"xy": 0.0}})),
+        "misalignment must contain ['xz', 'yx', 'yz', 'zx', 'zy'] properties"),
+    "subnormal gyro diagonal": (
+        lambda doc: _text(_with_gyro(doc, matrix=np.diag([0.017, 0.017, 1e-310]))),
+        "the gyro correction matrix is singular (condition number 1.7e+308"),
+    "zero gyro diagonal": (
+        lambda doc: _text(_with_gyro(doc, matrix=np.diag([0.017, 0.017, 0.0]))),
+        "the gyro correction matrix is singular (condition number inf"),
+    "singular mag matrix": (
+        lambda doc: _text(_with(doc, ("sensors", "mag"), _mag([[1, 2, 3], [2, 4, 6], [0, 0, 1]]))),
+        "the mag correction matrix is singular"),
+    "subnormal gyro scale": (
+        lambda doc: _text(_with_gyro(doc, matrix=np.eye(3) * 1e-310)),
+        "the gyro correction matrix is too small (smallest singular value 1e-310"),
+    "huge gyro matrix": (lambda doc: _text(_with_gyro(doc, matrix=np.eye(3) * 1e200)),
+                         "the gyro correction matrix is too large (norm 1e+200"),
+    "huge gyro offset": (lambda doc: _text(_with_gyro(doc, offset=[1e200, 0, 0])),
+                         "the gyro offset [1e+200, 0.0, 0.0] is beyond ±1e+100 raw units"),
+    "negative accel diagonal": (
+        lambda doc: _text(_with(doc, DIAGONAL, -doc["sensors"]["accel"]["correction"]
+                                ["matrix"][2][2])),
+        "The correction matrix has a non-positive diagonal. It is not an accelerometer "
+        "calibration in fieldcal's convention"),
+    "accel matrix without the zero pattern": (
+        lambda doc: _text(_with(doc, ("sensors", "accel", "correction", "matrix", 0, 1), 0.05)),
+        "The correction matrix lacks the zero pattern"),
+    "a 5,000-character source": (lambda doc: _text(dict(doc, source="s" * 5000)),
+                                 "data.source must be shorter than or equal to 4096 characters"),
+    "60 kB of advice": (
+        lambda doc: _text(_with(doc, ("sensors", "accel", "quality", "coverage", "advice"),
+                                ["x" * 60_000])),
+        "advice[0] must be shorter than or equal to 1000 characters"),
+    "not UTF-8": (lambda doc: _text(doc).replace('"fieldcal 0', '"fieldcal \udcff0'),
+                  "is not a UTF-8 JSON calibration file"),
+}
+
+
+def _mag(matrix):
+    return {"units": {"raw": "uT", "calibrated": "uT"}, "reference_norm": 48.0,
+            "correction": {"matrix": np.asarray(matrix, dtype=float).tolist(),
+                           "offset": [0.0, 0.0, 0.0]},
+            "uncertainty": {"offset": [0.0] * 3, "matrix": [[0.0] * 3] * 3},
+            "quality": {"spread": {"fitted": 0.01}, "coverage": {"share": 0.9,
+                                                                   "verdict": "good"},
+                        "samples": 100}}
+
+
+@pytest.fixture(scope="module")
+def log_file(tmp_path_factory):
+    from fieldcal.cli import run
+    folder = tmp_path_factory.mktemp("log")
+    log = folder / "log.csv"
+    assert run(["simulate", "-o", str(log), "--truth", str(folder / "t.json"), "--hold", "2",
+                "--rate", "20"]) == 0
+    return log
+
+
+def _write(path, text: str) -> None:
+    path.write_bytes(text.encode("utf-8", "surrogateescape"))
+
+
+def _one_error(capsys) -> str:
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), err[:500]
+    assert "Traceback" not in err and "internal error" not in err
+    return lines[0]
+
+
+@pytest.mark.parametrize("name", sorted(BAD_FILES))
+def test_every_reader_refuses_a_bad_calibration_file_with_its_reason(document, log_file,
+                                                                     tmp_path, capsys, name):
+    from fieldcal.cli import run
+    make, reason = BAD_FILES[name]
+    path = tmp_path / "bad.cal.json"
+    _write(path, make(document))
+    commands = {"apply": ["apply", str(path), str(log_file), "-o", str(tmp_path / "out.csv")],
+                "report": ["report", str(path), "-o", str(tmp_path / "r.html")],
+                **{f"export {fmt}": ["export", str(path), "--format", fmt,
+                                     "-o", str(tmp_path / f"out.{fmt}")]
+                   for fmt in ("px4", "ardupilot", "imu_tk", "c-header", "json")}}
+    for command, argv in commands.items():
+        capsys.readouterr()
+        assert run(argv) == 2, command
+        line = _one_error(capsys)
+        assert line.startswith(f"error: {path}"), (command, line)
+        assert reason in line, (command, line)
+        assert len(line) < 400, (command, line[:500])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.cal.json"]
+
+
+def test_a_file_over_the_size_limit_is_refused_before_it_is_parsed(tmp_path, capsys):
+    from fieldcal.cli import run
+    path = tmp_path / "huge.cal.json"
+    with path.open("wb") as stream:
+        stream.write(b'{"fieldcal": 1, "source": "')
+        stream.truncate(calfile.MAX_BYTES + 1)  # a sparse file: no 16 MiB written to disk
+    for argv in (["report", str(path), "-o", str(tmp_path / "r.html")],
+                 ["export", str(path), "--format", "json"]):
+        assert run(argv) == 2
+        assert _one_error(capsys) == (
+            f"error: {path} is larger than 16 MiB, the largest calibration file fieldcal "
+            "reads (a calibration is a few kB): it is not a fieldcal calibration.")
+    assert not (tmp_path / "r.html").exists()
+    path.write_bytes(b" " * calfile.MAX_BYTES)  # at the limit: read, then refused as not JSON
+    with pytest.raises(FormatError, match="is not JSON"):
+        calfile.read(path)
+
+
+def test_the_python_api_refuses_non_finite_numbers_json_cannot_hold(document):
+    for path, value in [(OFFSET, math.nan), (DIAGONAL, math.inf),
+                        (("sensors", "accel", "reference_norm"), math.nan),
+                        (("sensors", "accel", "intervals", 0, 1), -math.inf),
+                        (OFFSET, 10 ** 400)]:
+        with pytest.raises(FormatError, match=r"must be finite") as caught:
+            Calibration.from_dict(_with(document, path, value))
+        assert "data.sensors.accel." in str(caught.value)
+
+
+def test_a_valid_file_still_reads_after_the_checks(document, tmp_path):
+    path = tmp_path / "ok.cal.json"
+    _write(path, _text(_with_gyro(document)))
+    cal = Calibration.load(path)
+    assert set(cal.sensors) == {"accel", "gyro"}
+    assert cal.gyro.matrix == pytest.approx(np.eye(3) * math.pi / 180)

@@ -157,8 +157,9 @@ def _correction(name: str, data: Mapping[str, Any]) -> tuple[np.ndarray, np.ndar
         raise FormatError(f"the {name} correction matrix is too large (norm "
                           f"{singular[0]:.3g}, at most {high:.0e}): it is not a calibration; "
                           "recalibrate.")
-    if singular[-1] == 0 or singular[0] / singular[-1] > MAX_CONDITION:
-        condition = math.inf if singular[-1] == 0 else singular[0] / singular[-1]
+    if singular[-1] * MAX_CONDITION < singular[0]:  # not a division: it may overflow
+        # Python's float division gives inf where numpy's would warn.
+        condition = math.inf if singular[-1] == 0 else float(singular[0]) / float(singular[-1])
         raise FormatError(f"the {name} correction matrix is singular (condition number "
                           f"{condition:.3g}, at most {MAX_CONDITION:.0e}): it cannot undo the "
                           "sensor's distortion; recalibrate.")

@@ -21,6 +21,7 @@ from fieldcal.calibration import (
     MISALIGNMENT_TERMS,
     AccelResult,
     Calibration,
+    DroppedPose,
     ErrorSummary,
     GyroResult,
     MagResult,
@@ -158,9 +159,7 @@ def _accel(result: AccelResult, fitted: Fitted | None, figures: dict[str, Figure
                                 "rejected (R1, ...); pink: poses dropped as outliers."))
             body.append(_intervals(run, spell))
     elif quality.dropped:
-        body.append(_list([f"dropped {d.interval[0]:g}–{d.interval[1]:g} "
-                           f"{result.intervals_unit}: {spell(d.reason)}"
-                           for d in quality.dropped]))
+        body.append(_dropped(quality.dropped, result.intervals_unit, spell))
     body.append(_accel_parameters(result, run))
     return _section("Accelerometer", "\n".join(body))
 
@@ -310,9 +309,7 @@ def _mag(result: MagResult, fitted: Fitted | None, figures: dict[str, Figure],
     if quality.coverage.gaps:
         body.append(_list([spell(a) for a in quality.coverage.advice]))
     if quality.dropped:
-        body.append(_list([f"dropped {d.interval[0]:g}–{d.interval[1]:g} "
-                           f"{result.intervals_unit}: {spell(d.reason)}"
-                           for d in quality.dropped]))
+        body.append(_dropped(quality.dropped, result.intervals_unit, spell))
     matrix = [[f"M row {i + 1}", *(_pm(v, s, 4) for v, s in zip(
         result.correction[i], result.correction_sigma[i], strict=True))] for i in range(3)]
     hard = [["hard iron b", *(_pm(v, s) for v, s in zip(result.offset, result.offset_sigma,
@@ -396,6 +393,20 @@ def _percent(value: float | None) -> str:
 
 def _section(title: str, body: str) -> str:
     return f"<section><h2>{_e(title)}</h2>\n{body}\n</section>"
+
+
+#: Dropped spans a section lists from the calibration file: a file may hold up to the schema's
+#: 10⁶, and the page must stay small; the rest are counted.
+MAX_LISTED = 100
+
+
+def _dropped(dropped: Sequence[DroppedPose], unit: str, spell: _Spell) -> str:
+    items = [f"dropped {d.interval[0]:g}–{d.interval[1]:g} {unit}: {spell(d.reason)}"
+             for d in dropped[:MAX_LISTED]]
+    if len(dropped) > MAX_LISTED:
+        items.append(f"… and {len(dropped) - MAX_LISTED} more dropped spans (the calibration "
+                     "file lists them all)")
+    return _list(items)
 
 
 def _list(items: Sequence[str]) -> str:
