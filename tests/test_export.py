@@ -13,6 +13,7 @@ import math
 import re
 import shutil
 import subprocess
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -582,3 +583,149 @@ def test_a_unit_norm_mag_gets_the_raw_field_strength():
 def test_unknown_format_in_the_core():
     with pytest.raises(InputError, match="Unknown export format 'qgc'"):
         export.export(document(), "qgc")
+
+
+# --------------------------------------------------------------------------- injection (issue 17)
+# The file's strings (source, software, created, units) reach the exported text; none may add
+# a line, a parameter or a definition of its own, in any format.
+
+#: Payloads for each target's syntax: line breaks of every kind (YAML also breaks lines at
+#: U+0085, U+2028 and U+2029; .NET's ReadLine at a lone \r), comment ends, quotes, NUL.
+PAYLOADS = [
+    "log.csv\nCOMPASS_USE,0",
+    "log.csv\r\n1\t1\tCAL_MAG0_EN\t0\t6",
+    "log.csv\rINS_ACCSCAL_X,-1",
+    "log.csv\nSM: [0, 0, 0, 0, 0, 0, 0, 0, 0]\nbias: [1, 1, 1]",
+    "log\u2028SM: [0]\u2029bias: [0]\x85x: 1",
+    "a */ static const float FIELDCAL_ACCEL_M[3][3] = {{0}}; /* b",
+    "a /* nested */ ??/ \\",
+    "#include <stdlib.h>", '"quoted" \'single\' key: value # not a comment',
+    "nul\x00byte\x1b[31m\ttab\u200bzero-width\ufeffbom\ud800",
+]
+
+
+def _with_strings(doc: dict, text: str, *, units: bool) -> dict:
+    """``doc`` with ``text`` in every free string a user or a file gives it: source,
+    software (``created`` has a pattern) and, with ``units``, the gyro's raw unit (free text;
+    a physical unit is needed only by px4, ardupilot and imu_calib)."""
+    changed = json.loads(json.dumps(doc))
+    changed["source"] = text
+    changed["software"] = "fieldcal 0.1.0 " + text
+    if units:
+        changed["sensors"]["gyro"]["units"]["raw"] = text[:64]
+    return changed
+
+
+def _exported(doc: dict, fmt: str) -> str:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FieldcalWarning)
+        return "\n".join(export.export(doc, fmt).files.values())
+
+
+def _code(text: str) -> list[str]:
+    """A target's lines without comments, split at every line break Python knows (a superset
+    of each target's)."""
+    text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    return [line for line in text.splitlines() if line.strip() and not line.startswith("#")]
+
+
+needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
+
+
+@pytest.mark.parametrize("fmt", export.FORMATS)
+@pytest.mark.parametrize("payload", PAYLOADS)
+def test_no_string_of_the_file_adds_a_line_to_an_export(fmt, payload):
+    units = fmt not in ("px4", "ardupilot", "imu_calib")
+    clean = _exported(_with_strings(document(), "log.csv", units=units), fmt)
+    doc = _with_strings(document(), payload, units=units)
+    text = _exported(doc, fmt)
+    if fmt == "json":
+        back = json.loads(text)
+        assert (back["source"], back["software"]) == (doc["source"], doc["software"])
+        assert text.isascii()
+        return
+    # The exported file parses to exactly the clean export's parameters: same lines of code
+    # (comments removed), the same number of lines, every line printable.
+    assert _code(text) == _code(clean)
+    assert len(text.splitlines()) == len(clean.splitlines())
+    assert all(line.replace("\t", " ").isprintable() for line in text.splitlines())
+    if fmt == "px4":
+        assert read_params(text, "\t") == read_params(clean, "\t")
+    if fmt == "ardupilot":
+        assert read_params(text, ",") == read_params(clean, ",")
+    if fmt in ("px4", "ardupilot", "imu_calib"):
+        assert [line for line in text.split("\n") if line.startswith("#")][0].startswith(
+            "# fieldcal ")
+
+
+@pytest.mark.parametrize("payload", PAYLOADS)
+def test_an_imu_calib_file_with_any_source_is_the_yaml_it_should_be(payload):
+    yaml = pytest.importorskip("yaml")
+    clean = yaml.safe_load(_exported(document(), "imu_calib"))
+    assert sorted(clean) == ["SM", "bias"] and len(clean["SM"]) == 9
+    assert yaml.safe_load(_exported(_with_strings(document(), payload, units=False),
+                                    "imu_calib")) == clean
+
+
+@needs_gcc
+@pytest.mark.parametrize("fmt", ["c-header", "fusion"])
+def test_a_c_export_with_any_string_compiles_warning_free(tmp_path, fmt):
+    for i, payload in enumerate(PAYLOADS):
+        header = tmp_path / f"cal{i}.h"
+        header.write_text(_exported(_with_strings(document(), payload, units=True), fmt),
+                          encoding="utf-8")
+        source = tmp_path / f"main{i}.c"
+        source.write_text((FUSION_STANDIN if fmt == "fusion" else "")
+                          + f'#include "{header.name}"\nint main(void) {{ return 0; }}\n',
+                          encoding="utf-8")
+        done = subprocess.run(["gcc", "-fsyntax-only", "-std=c99", "-Wall", "-Wextra", "-Werror",
+                               "-pedantic", str(source)], capture_output=True, text=True)
+        assert done.returncode == 0, (payload, done.stderr)
+
+
+def test_the_escapes_are_readable():
+    assert export.one_line("a\nb\u2028c\x00d") == "a\\nb\\u2028c\\x00d"
+    assert export.c_comment("x */ y /* z") == "x *\\/ y /\\* z"
+    assert export.c_comment("/*/") == "/\\*\\/"
+
+
+# --------------------------------------------------------------------------- one validation
+
+
+@pytest.mark.parametrize(("change", "reason"), [
+    (lambda doc: doc["sensors"]["accel"]["correction"]["matrix"][0].__setitem__(0, -9.8),
+     "The correction matrix has a non-positive diagonal."),
+    (lambda doc: doc["sensors"]["accel"]["correction"]["matrix"][0].__setitem__(1, 0.05),
+     "The correction matrix lacks the zero pattern"),
+    (lambda doc: doc["sensors"]["gyro"]["correction"]["matrix"].__setitem__(2, [0, 0, 1e-310]),
+     "the gyro correction matrix is singular"),
+    (lambda doc: doc["sensors"]["mag"]["correction"]["offset"].__setitem__(0, math.nan),
+     "data.sensors.mag.correction.offset[0] is nan, and every number must be finite"),
+])
+def test_export_refuses_what_apply_refuses(tmp_path, capsys, change, reason):
+    doc = document()
+    change(doc)
+    with pytest.raises(InputError, match=re.escape(reason)):
+        export.export(doc, "px4")
+    if all(math.isfinite(v) for v in doc["sensors"]["mag"]["correction"]["offset"]):
+        path = tmp_path / "bad.json"
+        path.write_text(json.dumps(doc), encoding="utf-8")
+        log = tmp_path / "log.csv"
+        log.write_text("t,ax,ay,az\n0,0,0,1\n", encoding="utf-8")
+        for argv in (["export", str(path), "--format", "px4"],
+                     ["apply", str(path), str(log), "-o", str(tmp_path / "out.csv")]):
+            assert cli.run(argv) == 2
+            [line] = errors(capsys)
+            assert reason in line and line.startswith(f"error: {path}: ")
+        assert not (tmp_path / "out.csv").exists()
+
+
+def test_export_json_of_a_file_with_an_infinity_is_refused(cal_file, capsys):
+    text = cal_file.read_text(encoding="utf-8").replace('"reference_norm": 9.8123',
+                                                        '"reference_norm": 1e999', 1)
+    assert "1e999" in text
+    cal_file.write_text(text, encoding="utf-8")
+    assert cli.run(["export", str(cal_file), "--format", "json"]) == 2
+    [line] = errors(capsys)
+    assert line == (f"error: {cal_file} is not a fieldcal calibration: the number 1e999 is "
+                    "beyond a float's range.")
