@@ -204,6 +204,11 @@ BAD_FILES = {
         lambda doc: _text(_with(doc, ("sensors", "accel", "quality", "coverage", "advice"),
                                 ["x" * 60_000])),
         "advice[0] must be shorter than or equal to 1000 characters"),
+    "a lone surrogate": (lambda doc: _text(dict(doc, source="\ud800")),
+                         "data.source holds a lone surrogate, not text"),
+    "a lone surrogate in a key": (
+        lambda doc: _text(_with(doc, ("sensors", "accel", "quality", "\udc00x"), 1)),
+        "data.sensors.accel.quality holds a lone surrogate, not text"),
     "not UTF-8": (lambda doc: _text(doc).replace('"fieldcal 0', '"fieldcal \udcff0'),
                   "is not a UTF-8 JSON calibration file"),
 }

@@ -600,7 +600,7 @@ PAYLOADS = [
     "a */ static const float FIELDCAL_ACCEL_M[3][3] = {{0}}; /* b",
     "a /* nested */ ??/ \\",
     "#include <stdlib.h>", '"quoted" \'single\' key: value # not a comment',
-    "nul\x00byte\x1b[31m\ttab\u200bzero-width\ufeffbom\ud800",
+    "nul\x00byte\x1b[31m\ttab\u200bzero-width\ufeffbom\U0001f600",
 ]
 
 

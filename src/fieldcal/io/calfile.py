@@ -41,47 +41,82 @@ def schema() -> dict[str, Any]:
 
 
 def validate(document: dict[str, Any]) -> None:
-    """Raise FormatError when ``document`` breaks the schema or holds a non-finite number.
+    """Raise FormatError when ``document`` breaks the schema, holds a non-finite number or a
+    string that is not text (a lone surrogate: UTF-8 cannot encode it).
 
-    Uses the validator generated from :func:`schema` by scripts/gen-schema-validator, so no
-    schema is compiled at start-up. JSON has no NaN or infinity, and a schema's bounds let NaN
-    through (every comparison with it is false): a document built in Python is checked here.
+    JSON has no NaN or infinity, and a schema's bounds let NaN through (every comparison with
+    it is false): a document built in Python is checked for them here (a file, at parse).
     """
+    _check_schema(document)
+    _check_values(document)
+
+
+def _check_values(document: Any) -> None:
+    """FormatError naming the first value of ``document`` that _is_bad."""
+    if _bad_trail(document, trails=False) is None:
+        return
+    found = _bad_trail(document, trails=True)
+    assert found is not None
+    value, trail = found
+    keys = []
+    while trail is not None:
+        key, trail = trail
+        keys.append(f"[{key}]" if isinstance(key, int) else f".{ascii(key)[1:-1]}")
+    where = "data" + "".join(reversed(keys))
+    if isinstance(value, str):
+        what = "holds a lone surrogate, not text (UTF-8 cannot encode it)"
+    else:
+        number = repr(value) if isinstance(value, float) else "an integer beyond a float's range"
+        what = f"is {number}, and every number must be finite"
+    raise FormatError(f"not a valid fieldcal calibration: {where} {what}.")
+
+
+def _is_bad(value: Any) -> bool:
+    """A NaN, an infinity, an integer beyond a float's range (NaN compares false), or a string
+    UTF-8 cannot encode."""
+    if isinstance(value, str):
+        return not value.isascii() and not _encodes(value)
+    return (isinstance(value, float | int) and not isinstance(value, bool)
+            and not abs(value) <= sys.float_info.max)
+
+
+def _encodes(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
+def _bad_trail(document: Any, *, trails: bool) -> tuple[Any, Any] | None:
+    """The first value of ``document`` (a dict's keys included) that _is_bad, with its trail
+    of keys when ``trails`` (a linked list: (key, parent trail)), else None for the trail.
+    Iterative, so that no nesting depth exhausts the stack; without trails, one reference per
+    value pending."""
+    stack: list[tuple[Any, Any]] = [(document, None)]
+    while stack:
+        value, trail = stack.pop()
+        if isinstance(value, dict):
+            for key, item in value.items():
+                if _is_bad(key):
+                    return key, trail
+                stack.append((item, (key, trail) if trails else None))
+        elif isinstance(value, list):
+            stack.extend((item, (i, trail) if trails else None) for i, item in enumerate(value))
+        elif _is_bad(value):
+            return value, trail
+    return None
+
+
+def _check_schema(document: Any) -> None:
+    """FormatError when ``document`` breaks the schema. Uses the validator generated from
+    :func:`schema` by scripts/gen-schema-validator, so no schema is compiled at start-up."""
     from fieldcal.io import _schema_v1  # noqa: PLC0415 - only files need it
 
     try:
         _schema_v1.validate(document)
     except SchemaViolation as err:
         raise FormatError(f"not a valid fieldcal calibration: {err.message}") from err
-    bad = _non_finite(document)
-    if bad is not None:
-        raise FormatError(f"not a valid fieldcal calibration: {bad}, and every number must be "
-                          "finite.")
-
-
-def _non_finite(document: Any) -> str | None:
-    """Where ``document`` holds its first non-finite number (or an integer beyond a float's
-    range), in words with its key path (data.sensors...); None when it holds none.
-
-    Iterative, so that no nesting depth exhausts the stack; the path is spelled only for the
-    number found (each value carries a linked trail of keys)."""
-    stack: list[tuple[Any, Any]] = [(document, None)]
-    while stack:
-        value, trail = stack.pop()
-        if isinstance(value, float | int) and not isinstance(value, bool):
-            if not abs(value) <= sys.float_info.max:  # NaN compares false too
-                keys = []
-                while trail is not None:
-                    key, trail = trail
-                    keys.append(f"[{key}]" if isinstance(key, int) else f".{key}")
-                what = (repr(value) if isinstance(value, float)
-                        else "an integer beyond a float's range")
-                return "data" + "".join(reversed(keys)) + " is " + what
-        elif isinstance(value, dict):
-            stack.extend((item, (key, trail)) for key, item in value.items())
-        elif isinstance(value, list):
-            stack.extend((item, (i, trail)) for i, item in enumerate(value))
-    return None
 
 
 def _refuse_constant(token: str) -> float:
@@ -150,7 +185,8 @@ def read(path: Path) -> dict[str, Any]:
         raise FormatError(f"{path} uses calibration format {doc['fieldcal']}, newer than this "
                           f"fieldcal ({__version__}) reads: upgrade fieldcal.")
     try:
-        validate(doc)
+        _check_schema(doc)
+        _check_values(doc)  # only strings can be bad: parse refused non-finite numbers
     except FormatError as err:
         raise FormatError(f"{path}: {err}") from err
     return doc
