@@ -286,6 +286,26 @@ def test_a_file_over_the_size_limit_is_refused_before_it_is_parsed(tmp_path, cap
         calfile.read(path)
 
 
+def test_a_file_of_too_many_values_is_refused_before_it_is_parsed(document, tmp_path,
+                                                                  capsys):
+    from fieldcal.cli import run
+    path = tmp_path / "lists.cal.json"
+    count = calfile.MAX_VALUES // 2 + 1  # "[]," is two values
+    text = _text(document)[:-2] + ', "extra": [' + "[]," * count + "[]]}"
+    _write(path, text)
+    assert path.stat().st_size < calfile.MAX_BYTES
+    values = text.count(",") + text.count("[") + text.count("{")  # as documented
+    assert run(["report", str(path), "-o", str(tmp_path / "r.html")]) == 2
+    assert _one_error(capsys) == (
+        f"error: {path} holds about {values:,} JSON values, more than the 1,000,000 "
+        "fieldcal reads (a calibration holds a few thousand): it is not a fieldcal "
+        "calibration.")
+    assert not (tmp_path / "r.html").exists()
+    half = tmp_path / "half.cal.json"  # under the limit: an unknown key is ignored
+    _write(half, _text(document)[:-2] + ', "extra": [' + "[]," * (count // 2) + "[]]}")
+    assert set(calfile.read(half)) >= {"extra", "sensors"}
+
+
 def test_the_python_api_refuses_non_finite_numbers_json_cannot_hold(document):
     for path, value in [(OFFSET, math.nan), (DIAGONAL, math.inf),
                         (("sensors", "accel", "reference_norm"), math.nan),

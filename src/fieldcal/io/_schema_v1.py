@@ -300,8 +300,8 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_dropped
     data_is_list = isinstance(data, (list, tuple))
     if data_is_list:
         data_len = len(data)
-        if data_len > 1000000:
-            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain less than or equal to 1000000 items', value=data, name='' + (name_prefix or 'data') + '', rule='maxItems')
+        if data_len > 200000:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain less than or equal to 200000 items', value=data, name='' + (name_prefix or 'data') + '', rule='maxItems')
         for data_x, data_item in enumerate(data):
             if not isinstance(data_item, dict):
                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '[{data_x}]'.format(**locals()) + ' must be object', value=data_item, name='' + (name_prefix or 'data') + '[{data_x}]'.format(**locals()) + '', rule='type')
@@ -981,8 +981,8 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(d
             data__intervals_is_list = isinstance(data__intervals, (list, tuple))
             if data__intervals_is_list:
                 data__intervals_len = len(data__intervals)
-                if data__intervals_len > 1000000:
-                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.intervals must contain less than or equal to 1000000 items', value=data__intervals, name='' + (name_prefix or 'data') + '.intervals', rule='maxItems')
+                if data__intervals_len > 200000:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.intervals must contain less than or equal to 200000 items', value=data__intervals, name='' + (name_prefix or 'data') + '.intervals', rule='maxItems')
                 for data__intervals_x, data__intervals_item in enumerate(data__intervals):
                     if not isinstance(data__intervals_item, (list, tuple)):
                         raise JsonSchemaValueException('' + (name_prefix or 'data') + '.intervals[{data__intervals_x}]'.format(**locals()) + ' must be array', value=data__intervals_item, name='' + (name_prefix or 'data') + '.intervals[{data__intervals_x}]'.format(**locals()) + '', rule='type')

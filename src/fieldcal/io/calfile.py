@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -23,9 +24,15 @@ from fieldcal.io.files import open_bytes, write_atomic
 #: Newest layout version this fieldcal reads (the document's ``fieldcal`` key).
 FORMAT_VERSION = 1
 
-#: Largest calibration file read, bytes. A real one is a few kB (a few MB with 10⁴ poses);
-#: the limit keeps a reader's memory (about 15× the file's size once parsed) bounded.
+#: Largest calibration file read, bytes. A real one is a few kB (under 1 MB with 10⁴ poses).
 MAX_BYTES = 16 * 2**20
+#: Most JSON values a calibration file may hold, counted before parsing as its commas, '['
+#: and '{' (an over-count: those in strings count too). Parsed, a value costs up to ~100
+#: bytes (an empty list), so this, not MAX_BYTES, bounds a reader's memory (bench/
+#: calfile_size.py); a real file holds a few thousand, ~4·10⁴ with 10⁴ poses.
+MAX_VALUES = 1_000_000
+#: A JSON escape of a UTF-16 surrogate: only through one can a string hold a lone surrogate.
+_SURROGATE_ESCAPE = re.compile(r"\\u[dD][89a-fA-F]")
 
 #: Longest integer literal read, digits: a float holds up to about 1.8e308, and Python refuses
 #: to convert integers of more than 4300 digits at all.
@@ -174,6 +181,11 @@ def read(path: Path) -> dict[str, Any]:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as err:
         raise FormatError(f"{path} is not a UTF-8 JSON calibration file.") from err
+    values = text.count(",") + text.count("[") + text.count("{")
+    if values > MAX_VALUES:
+        raise FormatError(f"{path} holds about {values:,} JSON values, more than the "
+                          f"{MAX_VALUES:,} fieldcal reads (a calibration holds a few thousand): "
+                          "it is not a fieldcal calibration.")
     try:
         doc = parse(text)
     except json.JSONDecodeError as err:
@@ -186,7 +198,8 @@ def read(path: Path) -> dict[str, Any]:
                           f"fieldcal ({__version__}) reads: upgrade fieldcal.")
     try:
         _check_schema(doc)
-        _check_values(doc)  # only strings can be bad: parse refused non-finite numbers
+        if _SURROGATE_ESCAPE.search(text):  # parse refused non-finite numbers: only strings
+            _check_values(doc)
     except FormatError as err:
         raise FormatError(f"{path}: {err}") from err
     return doc
