@@ -720,6 +720,39 @@ def test_export_refuses_what_apply_refuses(tmp_path, capsys, change, reason):
         assert not (tmp_path / "out.csv").exists()
 
 
+@pytest.mark.parametrize(("fmt", "triad"), [("imu_tk", "gyro"), ("fusion", "gyro"),
+                                           ("imu_tk", "mag")])
+def test_a_matrix_with_a_zero_diagonal_is_refused_by_the_factored_formats(fmt, triad,
+                                                                         tmp_path, capsys):
+    # Found by bench/fuzz.py calfile: imu_tk's M = T·diag(M) had no inverse (exit 1), and
+    # Fusion's misalignment M / diag(M) would be inf.
+    doc = document()
+    hollow = np.array([[0.0, 1.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 0.0]])  # M⁻¹'s diagonal ≠ 0
+    doc["sensors"][triad]["correction"]["matrix"] = (
+        hollow * (math.pi / 180 if triad == "gyro" else 100.0)).tolist()
+    del doc["sensors"]["gyro"]["model"], doc["sensors"]["gyro"]["uncertainty"]
+    path = tmp_path / "hollow.json"
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    assert cli.run(["export", str(path), "--format", fmt, "-o", str(tmp_path / "out")]) == 2
+    [line] = errors(capsys)
+    assert line.startswith(f"error: {fmt}: the {triad} correction matrix has a zero on its "
+                           "diagonal [0.0, 0.0, 0.0]")
+    assert line.endswith("export to c-header or json, which hold the full matrix.")
+    assert cli.run(["export", str(path), "--format", "c-header"]) == 0
+
+
+def test_a_gyro_without_a_scale_in_fieldcal_s_model_is_refused(tmp_path, capsys):
+    turned = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]) * math.pi / 180
+    doc = document()
+    doc["sensors"]["gyro"] = gyro_section(turned, GYRO_B, "deg/s")
+    path = tmp_path / "turned.json"
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    assert cli.run(["export", str(path), "--format", "c-header"]) == 2
+    [line] = errors(capsys)
+    assert line.startswith(f"error: {path}: the gyro correction's inverse has a zero on its "
+                           "diagonal")
+
+
 def test_export_json_of_a_file_with_an_infinity_is_refused(cal_file, capsys):
     text = cal_file.read_text(encoding="utf-8").replace('"reference_norm": 9.8123',
                                                         '"reference_norm": 1e999', 1)

@@ -17,7 +17,7 @@ Examples
 >>> cal = Calibration(sensors={"accel": result})
 >>> cal.accel.apply([0.1, 0.0, 9.80665 * 0.99 - 0.1]).round(6).tolist()
 [0.0, 0.0, 9.80665]
->>> Calibration.from_dict(cal.to_dict()).accel.matrix.tolist() == cal.accel.matrix.tolist()
+>>> AccelResult.from_dict(result.to_dict()).matrix.tolist() == result.matrix.tolist()
 True
 """
 
@@ -496,6 +496,11 @@ class GyroResult(_Correction):
         uncertainty = data.get("uncertainty", {})
         distortion = np.linalg.inv(correction)
         scale = np.diag(distortion).copy()
+        if np.any(np.abs(scale) <= 1e-12 * np.max(np.abs(distortion))):
+            # The misalignment terms C_ij = D_ij / D_ii would be NaN or inf.
+            raise FormatError(f"the gyro correction's inverse has a zero on its diagonal (scales "
+                              f"{scale.tolist()}): it is not a gyro calibration in fieldcal's "
+                              "model (docs/calibration-file.md); recalibrate.")
 
         def terms(values: Mapping[str, float] | None, default: np.ndarray) -> np.ndarray:
             return (default if values is None

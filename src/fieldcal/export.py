@@ -404,6 +404,20 @@ def _ardupilot(cal: Calibration,
     return {"": "\n".join(lines) + "\n"}, dropped
 
 
+def _scale_of(triad: Triad, fmt: str, matrix: np.ndarray) -> np.ndarray:
+    """diag(``matrix``), the per-axis scale of a target that holds M as misalignment · scale
+    (misalignment = M · diag(M)⁻¹, unit diagonal); InputError when a diagonal entry is zero
+    against M's size (axes permuted or turned by 90°: no such factoring exists)."""
+    scale = np.diag(matrix).copy()
+    if np.any(np.abs(scale) <= 1e-12 * np.max(np.abs(matrix))):
+        raise InputError(f"{fmt}: the {triad.name} correction matrix has a zero on its "
+                         f"diagonal {scale.tolist()} (its axes are permuted or turned by 90° "
+                         f"against the platform frame's): {fmt} holds it as misalignment "
+                         "times per-axis scale, which cannot; export to c-header or json, "
+                         "which hold the full matrix.")
+    return scale
+
+
 def _imu_tk(cal: Calibration,
             found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
     """imu_tk's CalibratedTriad text: misalignment T (9 numbers, row-major), scale K (9), bias
@@ -413,7 +427,7 @@ def _imu_tk(cal: Calibration,
     """
     files = {}
     for triad in found.values():
-        scale = np.diag(np.diag(triad.matrix))
+        scale = np.diag(_scale_of(triad, "imu_tk", triad.matrix))
         misalignment = triad.matrix @ np.linalg.inv(scale)
         blocks = [misalignment, scale]
         text = "\n\n".join("\n".join(" ".join(_f64(v) for v in row) for row in block)
@@ -473,7 +487,7 @@ def _fusion(cal: Calibration,
         out, factor = (("g", 1.0 / STANDARD_G) if triad.name == "accel"
                        else ("deg/s", 180.0 / math.pi))
         exact = triad.matrix * factor
-        sensitivity = np.diag(exact).copy()
+        sensitivity = _scale_of(triad, "fusion", exact)
         misalignment = exact / sensitivity[None, :]
         lines += [f"/* {raw} in, {out} out */",
                   f"static const FusionMatrix {stem}Misalignment = "
