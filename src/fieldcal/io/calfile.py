@@ -1,11 +1,11 @@
 """The calibration file (docs/calibration-file.md; JSON, UTF-8) as documents, validated
-against its JSON Schema on every write and read. The objects it stores are
-:mod:`fieldcal.calibration`'s, whose ``Calibration.from_dict`` adds the checks a schema cannot
-state (finite numbers, a usable correction): every reader goes through both.
+against its JSON Schema (and for finite numbers and text, which a schema cannot state) on
+every write and read. The objects it stores are :mod:`fieldcal.calibration`'s, whose
+``Calibration.from_dict`` adds what makes a correction usable: every reader goes through both.
 
-A file is untrusted input: it is read only up to MAX_BYTES, and its JSON is parsed strictly
-(no NaN or Infinity tokens, no number beyond a float's range, nesting errors typed), so that
-no content makes a reader fail other than with a FormatError.
+A file is untrusted input: it is read only up to MAX_BYTES and MAX_VALUES, and its JSON is
+parsed strictly (no NaN or Infinity tokens, no number beyond a float's range, nesting errors
+typed), so that no content makes a reader fail other than with a FormatError.
 """
 
 from __future__ import annotations
