@@ -322,3 +322,16 @@ def test_a_valid_file_still_reads_after_the_checks(document, tmp_path):
     cal = Calibration.load(path)
     assert set(cal.sensors) == {"accel", "gyro"}
     assert cal.gyro.matrix == pytest.approx(np.eye(3) * math.pi / 180)
+
+
+def test_the_report_lists_at_most_100_dropped_spans(document, tmp_path):
+    from fieldcal import htmlreport
+    from fieldcal.cli import run
+    spans = [{"interval": [float(i), i + 0.5], "reason": f"reason {i}"} for i in range(150)]
+    path = tmp_path / "many.cal.json"
+    _write(path, _text(_with(document, ("sensors", "accel", "quality", "dropped"), spans)))
+    assert run(["report", str(path), "-o", str(tmp_path / "r.html"), "-q"]) == 0
+    page = (tmp_path / "r.html").read_text(encoding="utf-8")
+    assert page.count("<li>dropped ") == htmlreport.MAX_LISTED == 100
+    assert "reason 99<" in page and "reason 100<" not in page
+    assert "… and 50 more dropped spans (the calibration file lists them all)" in page
