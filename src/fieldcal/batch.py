@@ -113,14 +113,15 @@ def read_manifest(path: Path, folder: Path) -> list[Unit]:
 
 
 def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
-                   names: Mapping[str, str] | None = None) -> UnitSummary:
+                   names: Mapping[str, str] | None = None,
+                   overwrite: bool = False) -> UnitSummary:
     """Calibrate one unit's log and write its calibration file; never raises for its log.
 
     ``options`` are :func:`fieldcal.api.analyse`'s; ``names`` spell the options in messages
-    (the CLI's flags).
+    (the CLI's flags). An existing calibration file is replaced only with ``overwrite``.
     """
     from fieldcal import api  # noqa: PLC0415 - the worker imports what it runs
-    from fieldcal.io.files import check_output  # noqa: PLC0415
+    from fieldcal.io.files import check_output, write_atomic  # noqa: PLC0415
 
     spelled = names or {}
     base = UnitSummary(unit=unit.name, status=FAILED, log=str(unit.log), output=str(unit.output))
@@ -130,9 +131,9 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
             if not unit.log.exists():
                 raise InputError(f"{unit.log} does not exist: check the path.")
             check_output(unit.output, unit.log)
-            calfile.refuse_foreign(unit.output)
             done = api.fitted(api.analyse(unit.log, **options), force=force)
-            done.calibration.save(unit.output)
+            write_atomic(unit.output, calfile.dumps(done.calibration.to_dict()),
+                         replace=overwrite)
         except FieldcalError as err:
             status = UNUSABLE if isinstance(err, InputError) else REFUSED
             return base._replace(status=status, message=err.render(spelled), output="")
@@ -170,23 +171,28 @@ def _summary(base: UnitSummary, done: Any, flags: str, spelled: Mapping[str, str
 
 def run_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 0,
               force: bool = False, names: Mapping[str, str] | None = None,
-              done: Callable[[UnitSummary], None] | None = None) -> list[UnitSummary]:
+              done: Callable[[UnitSummary], None] | None = None,
+              overwrite: bool = False) -> list[UnitSummary]:
     """Calibrate every unit on local cores (``jobs`` processes; 0: one per core), in order.
 
-    ``done`` is called with each summary as it finishes (progress).
+    ``done`` is called with each summary as it finishes (progress); ``overwrite``: as for
+    :func:`calibrate_unit`.
     """
     workers = min(jobs or os.cpu_count() or 1, len(units))
     if workers <= 1:
-        return _collect((calibrate_unit(unit, options, force, names) for unit in units), done)
+        return _collect((calibrate_unit(unit, options, force, names, overwrite)
+                         for unit in units), done)
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(calibrate_unit, unit, dict(options), force, dict(names or {}))
+        futures = [pool.submit(calibrate_unit, unit, dict(options), force, dict(names or {}),
+                               overwrite)
                    for unit in units]
         return _collect((future.result() for future in futures), done)
 
 
 def run_dask(units: Sequence[Unit], options: Mapping[str, Any], *, address: str,
              force: bool = False, names: Mapping[str, str] | None = None,
-             done: Callable[[UnitSummary], None] | None = None) -> list[UnitSummary]:
+             done: Callable[[UnitSummary], None] | None = None,
+             overwrite: bool = False) -> list[UnitSummary]:
     """Calibrate every unit on the Dask cluster at ``address`` (its scheduler), in order.
 
     The workers must see the logs and the output folder at the same paths (a shared file
@@ -202,7 +208,7 @@ def run_dask(units: Sequence[Unit], options: Mapping[str, Any], *, address: str,
         raise InputError(f"Could not reach the Dask scheduler at {address}: {err}.") from err
     with client:
         futures = client.map(calibrate_unit, list(units), options=dict(options), force=force,
-                             names=dict(names or {}), pure=False)
+                             names=dict(names or {}), overwrite=overwrite, pure=False)
         return _collect((future.result() for future in futures), done)
 
 
@@ -233,12 +239,10 @@ def table_lines(summaries: Sequence[UnitSummary]) -> list[str]:
     return lines
 
 
-def write_summary(path: Path, summaries: Sequence[UnitSummary]) -> None:
-    """The summary table as CSV (COLUMNS), written atomically."""
+def summary_text(summaries: Sequence[UnitSummary]) -> str:
+    """The summary table as CSV text (COLUMNS)."""
     import csv  # noqa: PLC0415
     import io  # noqa: PLC0415
-
-    from fieldcal.io.files import write_atomic  # noqa: PLC0415
 
     text = io.StringIO()
     writer = csv.writer(text, lineterminator="\n")
@@ -246,4 +250,4 @@ def write_summary(path: Path, summaries: Sequence[UnitSummary]) -> None:
     for s in summaries:
         writer.writerow(["" if value is None else f"{value:.6g}" if isinstance(value, float)
                          else value for value in s])
-    write_atomic(path, text.getvalue())
+    return text.getvalue()

@@ -12,7 +12,6 @@ import math
 import os
 import signal
 import sys
-import threading
 import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -21,7 +20,7 @@ from typing import Any
 import click
 
 from fieldcal import __version__
-from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, render
+from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, Interrupted, render
 from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
@@ -197,11 +196,12 @@ def cli() -> None:
               "verdict, figures and parameters (the report extra: matplotlib).")
 @click.option("--figures", "figures_dir", type=click.Path(), metavar="DIR",
               help="Also write the report's figures as PNG files into DIR.")
+@click.option("--overwrite", is_flag=True, help="Replace the output files if they exist.")
 @_detector_options
 def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str | None,
                       jobs: int, dask_address: str | None, summary_path: str | None,
                       force: bool, quiet: bool, report_path: str | None,
-                      figures_dir: str | None, **opts: Any) -> None:
+                      figures_dir: str | None, overwrite: bool, **opts: Any) -> None:
     """Calibrate the accelerometer, gyro and magnetometer of a log (or of many units' logs).
 
     With several INPUTs or a manifest, every unit is calibrated (in parallel), one file each,
@@ -213,77 +213,70 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
             raise InputError("--report and --figures take one log: with several, run "
                              "fieldcal report UNIT.cal.json LOG for each unit.")
         _calibrate_many(inputs, output, manifest, jobs, dask_address, summary_path, force,
-                        quiet, opts)
+                        quiet, overwrite, opts)
         return
     if not inputs:
         raise InputError("Give the log to calibrate (or several, or --manifest FILE).")
-    from fieldcal.io.files import check_output
+    from fieldcal.io import calfile
+    from fieldcal.io.files import Outputs
 
     input_path = inputs[0]
     source = _input_path(input_path, folder=True)
     target = Path(output) if output else Path(source.stem + ".cal.json")
-    check_output(target, source)
-    from fieldcal.io.calfile import refuse_foreign
-
-    refuse_foreign(target)
-    outputs = _report_outputs(report_path, figures_dir, source, target)
-    with _reading(not quiet) as progress:
-        done, raised = _fitted(_analyse(input_path, opts, progress=progress), force)
-    done.calibration.save(target)
-    if outputs is not None:
-        _write_report(outputs, done.calibration, done, cal_name=target.name,
-                      log_name=source.name, warnings=raised, quiet=quiet)
+    outputs = Outputs([source, *_option_inputs(opts)], overwrite=overwrite)
+    outputs.add(target)
+    report = _report_outputs(outputs, "--report", report_path, figures_dir)
+    with outputs:
+        with _reading(not quiet) as progress:
+            done, raised = _fitted(_analyse(input_path, opts, progress=progress), force)
+        outputs.write(target, calfile.dumps(done.calibration.to_dict()))
+        if report is not None:
+            _write_report(outputs, report, done.calibration, done, cal_name=target.name,
+                          log_name=source.name, warnings=raised, quiet=quiet)
     if not quiet:
-        from fieldcal import report
+        from fieldcal import report as summary
 
-        lines = report.summary_lines(done, str(source))
+        lines = summary.summary_lines(done, str(source))
         lines.append(f"wrote     {target}")
-        lines += [f"wrote     {path}" for path in outputs.written] if outputs else []
+        lines += [f"wrote     {path}" for path in report.written] if report else []
         click.echo(render("\n".join(lines), CLI_OPTIONS))
 
 
-class _ReportOutputs:
-    """Where the report and its figures go (checked before any work), whether an existing file
-    may be replaced, and what was written."""
+def _option_inputs(opts: dict[str, Any]) -> list[Path]:
+    """The files the detector options read (--intervals): never an output."""
+    return [Path(opts["intervals_file"])] if opts.get("intervals_file") else []
 
-    def __init__(self, report: Path | None, figures: Path | None, replace: bool) -> None:
-        self.report, self.figures, self.replace = report, figures, replace
+
+class _ReportOutputs:
+    """Where the report and its figures go, and what was written."""
+
+    def __init__(self, report: Path | None, figures: Path | None) -> None:
+        self.report, self.figures = report, figures
         self.written: list[Path] = []
 
 
-def _report_outputs(report_path: str | None, figures_dir: str | None, *inputs: Path,
-                    overwrite: bool | None = None, drawn: bool = True) -> _ReportOutputs | None:
-    """The report's outputs, refused before any work when they are inputs or lie in missing
-    folders; an existing one is refused unless it is an earlier report or figure (``overwrite``
-    None: calibrate, as for its calibration file), or unless ``overwrite`` (fieldcal report,
-    as export and apply). matplotlib is checked too (the report extra) when figures are
-    ``drawn``."""
+def _report_outputs(outputs: Any, role: str, report_path: str | None,
+                    figures_dir: str | None, *, drawn: bool = True) -> _ReportOutputs | None:
+    """The report's outputs, added to ``outputs`` (fieldcal.io.files.Outputs: checked before
+    any work), the page as the option ``role``; matplotlib is checked too (the report extra)
+    when figures are ``drawn``."""
     if report_path is None and figures_dir is None:
         return None
     from fieldcal import figures, htmlreport
-    from fieldcal.io.files import check_new, check_output
-
-    def refuse_existing(path: Path, ours: Callable[[bytes], bool]) -> None:
-        if overwrite is None:
-            _refuse_foreign(path, ours)
-        elif not overwrite:
-            check_new(path)
 
     report = Path(report_path) if report_path is not None else None
     if report is not None:
-        check_output(report, *inputs)
-        refuse_existing(report, htmlreport.is_report)
+        outputs.add(report, role)
     folder = Path(figures_dir) if figures_dir is not None else None
     if folder is not None:
         if not folder.is_dir():
             raise InputError(f"--figures names a folder for the PNG files: {folder} is not "
                              "one (create it).")
         for name in htmlreport.FIGURES:
-            check_output(folder / f"{name}.png", *inputs)
-            refuse_existing(folder / f"{name}.png", figures.is_figure)
+            outputs.add(folder / f"{name}.png", "--figures")
     if drawn:
         figures.matplotlib_module()
-    return _ReportOutputs(report, folder, replace=overwrite is not False)
+    return _ReportOutputs(report, folder)
 
 
 def _fitted(analysis: Any, force: bool, **fit: Any) -> tuple[Any, list[str]]:
@@ -303,44 +296,26 @@ def _fitted(analysis: Any, force: bool, **fit: Any) -> tuple[Any, list[str]]:
                   if isinstance(w.message, FieldcalWarning)]
 
 
-def _write_report(outputs: _ReportOutputs, calibration: Any, done: Any, *, cal_name: str,
-                  log_name: str | None, warnings: list[str], quiet: bool,
+def _write_report(outputs: Any, report: _ReportOutputs, calibration: Any, done: Any, *,
+                  cal_name: str, log_name: str | None, warnings: list[str], quiet: bool,
                   without_log: str = "", lacking: tuple[str, ...] = ()) -> None:
-    """Write the HTML report and the PNG figures, atomically (``_report_outputs`` checked
-    what they may replace)."""
+    """Write the HTML report and the PNG figures into ``outputs`` (put in place with the
+    run's other outputs)."""
     from fieldcal import figures, htmlreport
-    from fieldcal.io.files import write_atomic
 
     if sys.stderr.isatty() and not quiet:
         click.echo("report    drawing the figures", err=True)
     made = htmlreport.build(calibration, done, cal_name=cal_name, log_name=log_name,
                             warnings=warnings, without_log=without_log, lacking=lacking,
                             names=CLI_OPTIONS)
-    pictures = {}
-    if outputs.figures is not None:
-        pictures = {outputs.figures / f"{name}.png": figures.png(fig)
-                    for name, fig in made.figures.items()}
-    if outputs.report is not None:
-        write_atomic(outputs.report, made.html, replace=outputs.replace)
-        outputs.written.append(outputs.report)
-    for path, data in pictures.items():
-        write_atomic(path, data, replace=outputs.replace)
-        outputs.written.append(path)
-
-
-def _refuse_foreign(path: Path, ours: Callable[[bytes], bool]) -> None:
-    """An existing output may be replaced when it is fieldcal's own (``ours`` of its first
-    bytes)."""
-    if not path.exists():
-        return
-    try:
-        with path.open("rb") as stream:
-            head = stream.read(4096)
-    except OSError:
-        head = b""
-    if not ours(head):
-        raise InputError(f"{path} exists and is not a fieldcal report or figure: remove it or "
-                         "choose another path.")
+    if report.report is not None:
+        outputs.write(report.report, made.html)
+        report.written.append(report.report)
+    if report.figures is not None:
+        for name, fig in made.figures.items():
+            path = report.figures / f"{name}.png"
+            outputs.write(path, figures.png(fig))
+            report.written.append(path)
 
 
 class _UnitsFailed(click.exceptions.Exit):
@@ -349,8 +324,9 @@ class _UnitsFailed(click.exceptions.Exit):
 
 def _calibrate_many(inputs: tuple[str, ...], output: str | None, manifest: str | None,
                     jobs: int, dask_address: str | None, summary_path: str | None, force: bool,
-                    quiet: bool, opts: dict[str, Any]) -> None:
+                    quiet: bool, overwrite: bool, opts: dict[str, Any]) -> None:
     from fieldcal import batch
+    from fieldcal.io.files import Outputs
 
     folder = Path(output) if output else Path.cwd()
     if folder.exists() and not folder.is_dir():
@@ -358,47 +334,41 @@ def _calibrate_many(inputs: tuple[str, ...], output: str | None, manifest: str |
                          f"{folder} is a file (choose a folder).")
     if manifest is not None and inputs:
         raise InputError("Give the logs either as INPUTs or in --manifest, not both.")
-    units = (batch.read_manifest(_input_path(manifest), folder) if manifest is not None
+    manifest_path = _input_path(manifest) if manifest is not None else None
+    units = (batch.read_manifest(manifest_path, folder) if manifest_path is not None
              else batch.units_from_logs([Path(p) for p in inputs], folder))
     table = Path(summary_path) if summary_path else folder / "summary.csv"
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise InputError(f"Could not create the folder {folder}: {err.strerror or err}.") from err
-    _refuse_foreign_table(table, [unit.log for unit in units])
+    # Every unit's calibration and the summary, checked together before any work: none is
+    # an input or another's path, and an existing one is replaced only with --overwrite.
+    outputs = Outputs([unit.log for unit in units] + [p for p in [manifest_path] if p]
+                      + _option_inputs(opts), overwrite=overwrite)
+    for unit in units:
+        outputs.add(unit.output, f"unit {unit.name}'s calibration")
+    outputs.add(table, "--summary")
     options = _api_options(opts)
 
     def progress(summary: Any) -> None:
         if sys.stderr.isatty() and not quiet:
             click.echo(f"  {summary.unit}: {summary.status}", err=True)
 
-    if dask_address is not None:
-        summaries = batch.run_dask(units, options, address=dask_address, force=force,
-                                   names=CLI_OPTIONS, done=progress)
-    else:
-        summaries = batch.run_local(units, options, jobs=jobs, force=force, names=CLI_OPTIONS,
-                                    done=progress)
-    batch.write_summary(table, summaries)
+    with outputs:
+        if dask_address is not None:
+            summaries = batch.run_dask(units, options, address=dask_address, force=force,
+                                       names=CLI_OPTIONS, done=progress, overwrite=overwrite)
+        else:
+            summaries = batch.run_local(units, options, jobs=jobs, force=force,
+                                        names=CLI_OPTIONS, done=progress, overwrite=overwrite)
+        outputs.write(table, batch.summary_text(summaries))
     if not quiet:
         click.echo("\n".join(batch.table_lines(summaries)))
         click.echo(f"wrote     {table}")
     failed = sum(s.failed for s in summaries)
     if failed:
         raise _UnitsFailed(EXIT_UNITS_FAILED)
-
-
-def _refuse_foreign_table(table: Path, logs: list[Path]) -> None:
-    """The summary may replace an earlier summary, never a log or another file."""
-    from fieldcal import batch
-    from fieldcal.io.files import check_output
-
-    check_output(table, *logs)
-    if table.exists():
-        with table.open("rb") as stream:
-            first = stream.readline(4096).decode("utf-8", "replace").strip()
-        if first != ",".join(batch.COLUMNS):
-            raise InputError(f"{table} exists and is not a fieldcal summary: choose another "
-                             "--summary path (fieldcal does not overwrite other files).")
 
 
 @cli.command("inspect")
@@ -456,13 +426,12 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     from fieldcal.io import apply as apply_io
     from fieldcal.io import formats
     from fieldcal.io.csv import parse_columns
-    from fieldcal.io.files import check_new, check_output
+    from fieldcal.io.files import Outputs
 
     cal_path = _input_path(calibration)
     source, target = _input_path(input_path, folder=True), Path(output)
-    check_output(target, source, cal_path)
-    if not overwrite:
-        check_new(target)
+    # One output, streamed: apply_io.apply puts it in place itself, under the same rule.
+    Outputs([source, cal_path], overwrite=overwrite).add(target)
     cal = Calibration.load(cal_path)
     recording, described = formats.open_source(source, columns=parse_columns(columns) or None,
                                                rate_hz=rate_hz, topic=topic, instance=instance)
@@ -493,12 +462,14 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     if figures_dir is not None and log is None:
         raise InputError("--figures needs the LOG: the figures are drawn from it (fieldcal "
                          "report CAL.json LOG -o REPORT.html --figures DIR).")
+    from fieldcal.io.files import Outputs
+
     cal_path = _input_path(calibration)
     log_path = _input_path(log, folder=True) if log is not None else None
-    outputs = _report_outputs(output, figures_dir, cal_path,
-                              *([log_path] if log_path is not None else []),
-                              overwrite=overwrite, drawn=log_path is not None)
-    assert outputs is not None
+    outputs = Outputs([cal_path, *([log_path] if log_path is not None else []),
+                       *_option_inputs(opts)], overwrite=overwrite)
+    page = _report_outputs(outputs, "-o", output, figures_dir, drawn=log_path is not None)
+    assert page is not None
     cal = Calibration.load(cal_path)
     done, without = None, ""
     raised: list[str] = []
@@ -516,11 +487,12 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                     raise
                 without = (f"The log could not be analysed, so there are no figures: "
                            f"{err.render(CLI_OPTIONS)}")
-    _write_report(outputs, cal, done, cal_name=cal_path.name,
-                  log_name=None if log_path is None else log_path.name, warnings=raised,
-                  quiet=quiet, without_log=without, lacking=lacking)
+    with outputs:
+        _write_report(outputs, page, cal, done, cal_name=cal_path.name,
+                      log_name=None if log_path is None else log_path.name, warnings=raised,
+                      quiet=quiet, without_log=without, lacking=lacking)
     if not quiet:
-        click.echo(f"wrote {', '.join(str(p) for p in outputs.written)}")
+        click.echo(f"wrote {', '.join(str(p) for p in page.written)}")
 
 
 def _as_recorded(calibration: Any, opts: dict[str, Any]
@@ -741,14 +713,12 @@ def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, no_
     import numpy as np
 
     from fieldcal import simulate as sim
-    from fieldcal.io.files import check_new, check_output, write_atomic
+    from fieldcal.io.files import Outputs
 
     target, truth_target = Path(output), Path(truth_path)
-    check_output(target)
-    check_output(truth_target, target)
-    if not overwrite:
-        check_new(target)
-        check_new(truth_target)
+    outputs = Outputs(overwrite=overwrite)
+    outputs.add(target)
+    outputs.add(truth_target, "--truth")
     for name in ("n_poses", "n_points", "gyro_scale", "gyro_misalignment", "gyro_noise_rad_s",
                  "gyro_bias_rad_s"):
         if opts[name] is None:
@@ -776,9 +746,9 @@ def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, no_
             names += ["t"] if triad == "t" else [triad + axis for axis in "xyz"]
     from fieldcal.io.apply import format_rows
 
-    write_atomic(target, ",".join(names) + "\n" + format_rows(np.hstack(columns)),
-                 replace=overwrite)
-    write_atomic(truth_target, json.dumps(result.truth(), indent=2) + "\n", replace=overwrite)
+    with outputs:
+        outputs.write(target, ",".join(names) + "\n" + format_rows(np.hstack(columns)))
+        outputs.write(truth_target, json.dumps(result.truth(), indent=2) + "\n")
     rows = len(columns[-1])
     if result.holds is None:
         made = f"{rows} points"
@@ -835,7 +805,7 @@ def export_command(calibration: str, fmt: str, output: str | None, strict: bool,
     """Write CAL.json in a flight stack's, toolkit's or firmware's format."""
     from fieldcal import export
     from fieldcal.io import calfile
-    from fieldcal.io.files import check_new, check_output, write_atomic
+    from fieldcal.io.files import Outputs
 
     cal_path = _input_path(calibration)
     if output is None:
@@ -846,10 +816,9 @@ def export_command(calibration: str, fmt: str, output: str | None, strict: bool,
                    for name, suffix in export.IMU_TK_SUFFIXES.items()}
     else:
         targets = {"": Path(output)}
+    outputs = Outputs([cal_path], overwrite=overwrite)
     for target in (targets or {}).values():
-        check_output(target, cal_path)
-        if not overwrite:
-            check_new(target)
+        outputs.add(target, stdout=True)
     done = export.export(calfile.read(cal_path), fmt, strict=strict)
     if targets is None:
         if len(done.files) > 1:
@@ -858,38 +827,41 @@ def export_command(calibration: str, fmt: str, output: str | None, strict: bool,
         click.echo(next(iter(done.files.values())), nl=False)
         return
     written = []
-    for name, text in done.files.items():
-        write_atomic(targets[name], text, replace=overwrite)
-        written.append(str(targets[name]))
+    with outputs:
+        for name, text in done.files.items():
+            outputs.write(targets[name], text)
+            written.append(str(targets[name]))
     click.echo(f"wrote {', '.join(written)}")
-
-
-class _Terminated(BaseException):
-    """SIGTERM, raised where the program is: outputs being written are removed as for Ctrl-C.
-
-    A BaseException, so that no ``except Exception`` on the way swallows it.
-    """
-
-
-def _on_sigterm(signum: int, frame: object) -> None:
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not interrupt the cleanup
-    raise _Terminated
 
 
 def run(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit status (never raises for user errors).
 
-    SIGINT and SIGTERM stop it with exit 2 and one ``error:`` line, after removing any
-    half-written output; the previous SIGTERM handler is restored on return.
+    SIGINT and SIGTERM stop it with exit 2 and one ``error:`` line; the outputs are then the
+    earlier ones, or (a signal after they were put in place) the complete new ones. The
+    handlers (fieldcal.interrupts) are restored on return, unless they were already set (by
+    fieldcal.__main__).
     """
-    # Only the main thread may set handlers; in another one, signals are not ours to handle.
-    installed = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if installed else None
+    from fieldcal import interrupts
+
+    previous = None if interrupts.installed() else interrupts.install()
+    if previous is not None:
+        interrupts.received.clear()
+    interrupts.written.clear()
     try:
         return _run(argv)
+    except KeyboardInterrupt as err:  # a signal after _run's own handlers
+        return _interrupted(err)
     finally:
-        if installed:
-            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+        interrupts.restore(previous)
+
+
+def _interrupted(err: KeyboardInterrupt) -> int:
+    from fieldcal import interrupts
+
+    click.echo(interrupts.line(err.signum if isinstance(err, Interrupted) else signal.SIGINT),
+               err=True)
+    return EXIT_UNUSABLE
 
 
 def _run(argv: list[str] | None) -> int:
@@ -916,12 +888,8 @@ def _run(argv: list[str] | None) -> int:
         except FieldcalError as err:
             click.echo(f"error: {err.render(CLI_OPTIONS)}", err=True)
             return next(code for kind, code in EXIT_CODES if isinstance(err, kind))
-        except KeyboardInterrupt:
-            click.echo("error: interrupted", err=True)
-            return EXIT_UNUSABLE
-        except _Terminated:
-            click.echo("error: terminated (SIGTERM): unfinished output removed", err=True)
-            return EXIT_UNUSABLE
+        except KeyboardInterrupt as err:
+            return _interrupted(err)
         except Exception as err:  # noqa: BLE001 - a bug must still not show a traceback
             if os.environ.get("FIELDCAL_DEBUG"):
                 raise
@@ -946,5 +914,8 @@ def _warning_printer() -> Callable[..., None]:
 
 
 def main() -> None:
-    """Console entry point."""
-    sys.exit(run())
+    """The console entry point of launchers installed before pyproject named
+    fieldcal.__main__:main (whose handlers come earlier, before click is imported)."""
+    from fieldcal.__main__ import main as entry
+
+    entry()

@@ -93,3 +93,15 @@ class SchemaViolation(ValueError):  # noqa: N818 - the generated validator's nam
 
 class FieldcalWarning(_Rendered, UserWarning):
     """A calibration was produced but is weak (marginal coverage, dropped poses...)."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM stopped the run (fieldcal.interrupts raises it in the command).
+
+    A KeyboardInterrupt, so that every cleanup written for Ctrl-C (temporary outputs removed,
+    worker pools shut down) runs for SIGTERM too, and no ``except Exception`` swallows it.
+    """
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum

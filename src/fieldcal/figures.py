@@ -79,21 +79,12 @@ def _own_ids(svg_text: str, prefix: str) -> str:
     return re.sub(r'(url\(#|href="#)([^")]+)', lambda m: f"{m[1]}{prefix}-{m[2]}", text)
 
 
-#: The PNG text chunk that marks fieldcal's figures (an earlier one may be replaced).
-PNG_MARK = b"Software\x00fieldcal"
-
-
 def png(fig: Figure, dpi: int = 150) -> bytes:
     """The figure as PNG bytes (for ``--figures DIR``), marked as fieldcal's."""
     matplotlib_module()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi, metadata={"Software": "fieldcal"})
     return buffer.getvalue()
-
-
-def is_figure(head: bytes) -> bool:
-    """Whether a file starting with ``head`` is a PNG figure fieldcal wrote."""
-    return head.startswith(b"\x89PNG") and PNG_MARK in head
 
 
 def _dense(count: int) -> bool:

@@ -37,8 +37,7 @@ if TYPE_CHECKING:
 
     from fieldcal.api import Fitted
 
-#: In the first bytes of every report: how an earlier report is recognised (and may be
-#: replaced without --overwrite).
+#: In the first bytes of every report: the tool that made it.
 MARK = "<meta name='generator' content='fieldcal"
 #: Nothing may be fetched: styles are inline, figures inline SVG (or data: images).
 POLICY = "default-src 'none'; style-src 'unsafe-inline'; img-src data:"
@@ -481,8 +480,3 @@ def _page(calibration: Calibration, cal_name: str, body: str) -> str:
             "<meta name='viewport' content='width=device-width, initial-scale=1'>\n"
             f"<title>{_e(title)}</title>\n<style>{_CSS}</style></head>\n<body>\n{body}\n"
             "</body></html>\n")
-
-
-def is_report(head: bytes) -> bool:
-    """Whether a file starting with ``head`` is a fieldcal report (safe to replace)."""
-    return MARK.encode() in head[:512]

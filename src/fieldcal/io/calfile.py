@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from fieldcal import __version__
-from fieldcal.errors import FieldcalError, FormatError, InputError, SchemaViolation
+from fieldcal.errors import FormatError, SchemaViolation
 from fieldcal.io.files import open_text, write_atomic
 
 #: Newest layout version this fieldcal reads (the document's ``fieldcal`` key).
@@ -70,13 +70,3 @@ def read(path: Path) -> dict[str, Any]:
         raise FormatError(f"{path}: {err}") from err
     return doc
 
-
-def refuse_foreign(target: Path) -> None:
-    """Replace an earlier calibration file, but never another file the user has there."""
-    if not target.exists():
-        return
-    try:
-        read(target)
-    except FieldcalError as err:
-        raise InputError(f"{target} exists and is not a fieldcal calibration: choose another "
-                         "output path (fieldcal does not overwrite other files).") from err

@@ -265,6 +265,17 @@ def _fast_parser(path: Path, delimiter: str, fields: int, usecols: list[int]
         import pyarrow.csv as pcsv  # noqa: PLC0415
     except (OSError, ImportError):
         return None
+    import signal  # noqa: PLC0415 - what the fast path's signal handling needs, kept with it
+
+    from fieldcal import interrupts  # noqa: PLC0415
+    from fieldcal.errors import Interrupted  # noqa: PLC0415
+
+    if interrupts.installed():
+        # pyarrow's own handler would take SIGINT and SIGTERM while read_csv runs, and pass
+        # them on from another thread, at times after read_csv has returned: then nobody sees
+        # them (issue 17, 11 of 812 signals lost). The command's handler must see every one;
+        # it acts once a block's parse is done (a few tens of ms).
+        pa.enable_signal_handlers(False)
     names = [f"f{i}" for i in range(fields)]
     picked = [names[i] for i in usecols]
     read = functools.partial(
@@ -289,6 +300,10 @@ def _fast_parser(path: Path, delimiter: str, fields: int, usecols: list[int]
             return None
         try:
             table = read(pa.py_buffer(block))
+        except pa.ArrowCancelled as err:
+            # A signal pyarrow took (its handlers are on outside the command): the run is
+            # interrupted, the block is not unreadable.
+            raise Interrupted(err.signum or signal.SIGINT) from err
         except pa.ArrowException:
             return None
         if table.num_rows != lines:

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
+import stat
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any, BinaryIO, TextIO, TypeVar
 
+from fieldcal import interrupts
 from fieldcal.errors import InputError, option
 
 T = TypeVar("T")
@@ -36,19 +39,68 @@ def _opened(path: Path, opener: Callable[[], T]) -> T:
         raise InputError(f"Could not read {path}: {err.strerror or err}.") from err
 
 
-def check_output(output: Path, *inputs: Path) -> Path:
-    """Refuse an output path that is an input or lies in a missing folder."""
+#: Longest file name (bytes) where the file system does not say (Linux, macOS, Windows: 255).
+NAME_MAX = 255
+
+_KINDS = ((stat.S_ISCHR, "character device"), (stat.S_ISBLK, "block device"),
+          (stat.S_ISFIFO, "FIFO"), (stat.S_ISSOCK, "socket"))
+
+
+def _name_max(folder: Path) -> int:
+    try:
+        return os.pathconf(folder, "PC_NAME_MAX")
+    except (OSError, ValueError, AttributeError):  # no pathconf (Windows), or no such folder
+        return NAME_MAX
+
+
+def _resolved(path: Path) -> Path | None:
+    """``path`` with its symbolic links followed; None for a loop (or an unreadable link)."""
+    try:
+        return path.resolve()
+    except (OSError, RuntimeError):  # RuntimeError: Python 3.11's "Symlink loop from ..."
+        return None
+
+
+def check_output(output: Path, *inputs: Path, stdout: bool = False) -> Path:
+    """Refuse an output path fieldcal cannot write safely: an input, a name too long for the
+    file system, a symbolic link loop, a missing or read-only folder, a folder, or a file
+    that is not a regular one (a device, a FIFO: replacing /dev/null would break the system,
+    and writing into a FIFO is not atomic). ``stdout``: the command prints to stdout without
+    -o, and the message says so."""
+    resolved = _resolved(output)
+    if resolved is None:
+        raise InputError(f"{output} is a symbolic link loop: choose another output path.")
+    name = os.fsencode(output.name)
+    if len(name) > _name_max(resolved.parent):
+        raise InputError(f"The output name {output.name[:40]}... is {len(name)} bytes long, "
+                         f"over the {_name_max(resolved.parent)} its file system allows: "
+                         "choose a shorter name.")
     for source in inputs:
-        if output.resolve() == source.resolve() or (
-                output.exists() and source.exists() and os.path.samefile(output, source)):
+        origin = _resolved(source)
+        if origin is not None and (resolved == origin or (
+                output.exists() and source.exists() and os.path.samefile(output, source))):
             raise InputError(f"The output {output} is the input file: choose another path "
                              "(fieldcal never writes over its input).")
-    parent = output.resolve().parent
+    parent = resolved.parent
     if not parent.is_dir():
         raise InputError(f"The folder {parent} of the output {output} does not exist: create it "
                          "or choose another path.")
-    if output.is_dir():
+    try:
+        mode: int | None = os.stat(output).st_mode
+    except FileNotFoundError:
+        mode = None  # new, or a link to nothing
+    except OSError as err:
+        raise InputError(f"Could not check the output {output}: {err.strerror or err}.") from err
+    if mode is not None and stat.S_ISDIR(mode):
         raise InputError(f"The output {output} is a folder: give a file name.")
+    if mode is not None and not stat.S_ISREG(mode):
+        kind = next((what for test, what in _KINDS if test(mode)), "special file")
+        raise InputError(f"The output {output} is not a regular file (a {kind}): fieldcal "
+                         "replaces regular files only; use a regular file path"
+                         + (", or omit -o to print to stdout." if stdout else "."))
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"Could not write {output}: its folder {parent} is not writable "
+                         "(read-only or not yours): choose another output path.")
     return output
 
 
@@ -56,12 +108,17 @@ def _temporary(output: Path, claimed: list[str]) -> int:
     """A new temporary file next to ``output`` (same file system, so the rename is atomic).
 
     Its name goes into ``claimed`` before the file is made, so that an interrupt landing in
-    between still finds it to remove. os.open with O_EXCL rather than tempfile.mkstemp:
-    tempfile costs ~4 ms of start-up.
+    between still finds it to remove. Its name is the output's, shortened so that the whole
+    fits the file system's limit: an output name of up to that limit must stay writable.
+    os.open with O_EXCL rather than tempfile.mkstemp: tempfile costs ~4 ms of start-up.
     """
-    folder = output.resolve().parent
+    folder = _resolved(output)
+    folder = (folder if folder is not None else output.absolute()).parent
+    room = _name_max(folder)
     for attempt in range(100):
-        claimed.append(str(folder / f".{output.name}.{os.getpid()}.{attempt}.tmp"))
+        tail = f".{os.getpid()}.{attempt}.tmp".encode()
+        name = b"." + os.fsencode(output.name)[:room - len(tail) - 1] + tail
+        claimed.append(str(folder / os.fsdecode(name)))
         try:
             return os.open(claimed[-1], os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         except FileExistsError:
@@ -109,13 +166,19 @@ def _place_new(temporary: str, output: Path) -> None:
         os.unlink(temporary)
 
 
+def _appeared(output: Path) -> str:
+    return (f"{output} already exists (it appeared while fieldcal wrote it): choose another "
+            f"output path or pass {option('overwrite')}.")
+
+
 class AtomicWriter:
     """Context manager for streamed output: a temporary file moved into place on success only.
 
     ``stream`` takes UTF-8 text, or bytes when ``binary``. ``replace=False`` refuses an
     ``output`` that exists when the file is complete (another process may have created it
     meanwhile). On an exception, including KeyboardInterrupt and the SIGTERM exception of
-    fieldcal.cli, the temporary file is removed.
+    fieldcal.interrupts, the temporary file is removed; after a signal whose exception was
+    lost on the way, the file is not put in place either.
     """
 
     stream: IO[Any]
@@ -146,16 +209,18 @@ class AtomicWriter:
                 self.stream.flush()
                 os.fsync(self.stream.fileno())
             self.stream.close()
-            if kind is None and self.replace:
-                _keep_mode(self.output, self.temporary)
-                os.replace(self.temporary, self.output)
-            elif kind is None:
-                _place_new(self.temporary, self.output)
+            if kind is None:
+                interrupts.check()
+                with interrupts.Held():
+                    if self.replace:
+                        _keep_mode(self.output, self.temporary)
+                        os.replace(self.temporary, self.output)
+                    else:
+                        _place_new(self.temporary, self.output)
+                    interrupts.written.append(str(self.output))
         except FileExistsError as err:
             Path(self.temporary).unlink(missing_ok=True)
-            raise InputError(f"{self.output} already exists (it appeared while fieldcal wrote "
-                             "it): choose another output path or pass "
-                             f"{option('overwrite')}.") from err
+            raise InputError(_appeared(self.output)) from err
         except OSError as err:
             Path(self.temporary).unlink(missing_ok=True)
             raise InputError(f"Could not write {self.output}: {err.strerror or err}.") from err
@@ -169,12 +234,112 @@ class AtomicWriter:
                                  f"{value.strerror or value}.") from value
 
 
-def check_new(output: Path) -> Path:
-    """Refuse to replace an existing file (a user's data) unless asked to."""
-    if output.exists():
-        raise InputError(f"{output} already exists: choose another output path or pass "
-                         f"{option('overwrite')}.")
-    return output
+class Outputs:
+    """Every file one command writes, under the one rule of the README ("Outputs"): checked
+    together before any work, written to temporary files, and put in place together at the
+    end, or none of them.
+
+    An output may not be an input, nor another output of the run (:meth:`add`), nor anything
+    :func:`check_output` refuses; an existing one is replaced only with ``overwrite``. Used
+    as a context manager: on success the files written (:meth:`write`, :meth:`open`) are put
+    in place (:meth:`commit`); on any exception, a signal included, they are removed and no
+    earlier file is touched.
+    """
+
+    def __init__(self, inputs: Iterable[Path] = (), *, overwrite: bool) -> None:
+        self.inputs = list(inputs)
+        self.overwrite = overwrite
+        self.roles: dict[Path, str] = {}
+        self.staged: dict[Path, str] = {}  # output -> its complete temporary file
+
+    def add(self, path: Path, role: str = "-o", *, stdout: bool = False) -> Path:
+        """Check ``path`` as the output ``role`` (the option that names it, for messages);
+        ``stdout``: the command prints to stdout without -o."""
+        check_output(path, *self.inputs, stdout=stdout)
+        resolved = _resolved(path)
+        for other, other_role in self.roles.items():
+            if resolved == _resolved(other):
+                raise InputError(f"{path} is named twice as an output ({other_role} and "
+                                 f"{role}): give each output its own path.")
+        if not self.overwrite and os.path.lexists(path):
+            raise InputError(f"{path} already exists: pass {option('overwrite')} to replace "
+                             "it, or choose another output path.")
+        self.roles[path] = role
+        return path
+
+    def write(self, path: Path, data: str | bytes) -> None:
+        """Write the whole of ``path``'s content (text as UTF-8) to its temporary file."""
+        with self.open(path, binary=isinstance(data, bytes)) as stream:
+            stream.write(data)
+
+    @contextlib.contextmanager
+    def open(self, path: Path, *, binary: bool = False) -> Iterator[IO[Any]]:
+        """A stream to ``path``'s temporary file (text as UTF-8, or bytes), complete on exit."""
+        if path not in self.roles:
+            raise ValueError(f"{path} was not added as an output")
+        claimed: list[str] = []
+        try:
+            handle = _temporary(path, claimed)
+            with (os.fdopen(handle, "wb") if binary
+                  else os.fdopen(handle, "w", encoding="utf-8", newline="")) as stream:
+                yield stream
+                stream.flush()
+                os.fsync(stream.fileno())
+            self.staged[path] = claimed[0]
+        except OSError as err:
+            _remove(claimed)
+            raise InputError(f"Could not write {path}: {err.strerror or err}.") from err
+        except BaseException:
+            _remove(claimed)
+            raise
+
+    def __enter__(self) -> Outputs:
+        return self
+
+    def __exit__(self, kind: object, value: object, trace: object) -> None:
+        if kind is None:
+            self.commit()
+        else:
+            self.discard()
+
+    def commit(self) -> None:
+        """Put every file written in place; none when a signal came (even one whose
+        exception was lost) or when one of them cannot be placed."""
+        try:
+            interrupts.check()
+        except BaseException:
+            self.discard()
+            raise
+        done: list[Path] = []
+        # A signal now waits until every file is in place: the set is the new one, whole.
+        with interrupts.Held():
+            try:
+                for path, temporary in self.staged.items():
+                    if self.overwrite:
+                        _keep_mode(path, temporary)
+                        os.replace(temporary, path)
+                    else:
+                        _place_new(temporary, path)
+                    done.append(path)
+            except OSError as err:
+                if not self.overwrite:  # the ones placed were new: undone, none is left
+                    for path in done:
+                        path.unlink(missing_ok=True)
+                self.discard()
+                raise InputError(_appeared(path) if isinstance(err, FileExistsError) else
+                                 f"Could not write {path}: {err.strerror or err}.") from err
+            self.staged.clear()
+            interrupts.written.extend(map(str, done))
+
+    def discard(self) -> None:
+        """Remove the temporary files written so far."""
+        _remove(list(self.staged.values()))
+        self.staged.clear()
+
+
+def _remove(names: list[str]) -> None:
+    for name in names:
+        Path(name).unlink(missing_ok=True)
 
 
 class Progress:

@@ -1,0 +1,112 @@
+"""SIGINT and SIGTERM in the command: every one is recorded, the first raised as Interrupted.
+
+The command (``fieldcal.__main__``, ``fieldcal.cli.run``) installs :func:`on_signal` for both
+signals. A signal must always end the run with exit 2 and leave the previous outputs intact,
+even when the exception it raises is lost on the way (a library's ``except BaseException``, a
+finaliser, which Python cannot raise from, or a third-party reader that takes the signal for
+itself): so the signal is also recorded in :data:`received`, and fieldcal.io.files refuses to
+put any output in place once a signal has come (:func:`check`), and the command exits 2 when
+:data:`received` holds one, whatever the run returned.
+
+This module imports nothing heavy: the command installs the handlers before anything else.
+"""
+
+from __future__ import annotations
+
+import signal
+from collections.abc import Callable
+from types import FrameType
+from typing import Any
+
+from fieldcal.errors import Interrupted
+
+#: The signals the command handles.
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+#: Every signal received since the handlers were installed, in order.
+received: list[int] = []
+
+#: The outputs put in place during this run (fieldcal.io.files adds them): what an interrupt
+#: after that says it left complete.
+written: list[str] = []
+
+Handler = Callable[[int, FrameType | None], Any] | int | None
+
+
+def on_signal(signum: int, frame: FrameType | None) -> None:
+    """Record the signal; raise Interrupted for the first only, so that a second one (a
+    second Ctrl-C) cannot break off the cleanup the first started, and not while
+    :class:`Held` (the exception then comes when that ends)."""
+    received.append(signum)
+    if len(received) == 1 and not _held:
+        raise Interrupted(signum)
+
+
+def install() -> dict[int, Handler] | None:
+    """Install :func:`on_signal` for SIGINT and SIGTERM; returns the handlers it replaced, or
+    None outside the main thread (where Python allows no handler: the signals are not ours)."""
+    previous: dict[int, Handler] = {}
+    try:
+        for signum in SIGNALS:
+            previous[signum] = signal.signal(signum, on_signal)
+    except ValueError:
+        restore(previous)
+        return None
+    return previous
+
+
+def restore(previous: dict[int, Handler] | None) -> None:
+    """Put back the handlers :func:`install` replaced."""
+    for signum, handler in (previous or {}).items():
+        signal.signal(signum, signal.SIG_DFL if handler is None else handler)
+
+
+def installed() -> bool:
+    """Whether :func:`on_signal` handles SIGTERM (the command is running in this process)."""
+    return signal.getsignal(signal.SIGTERM) is on_signal
+
+
+def hold() -> None:
+    """From now on a signal is only recorded (the command's last moments: its exit status)."""
+    _held.append(Held())
+
+
+def line(signum: int) -> str:
+    """The one stderr line of an interrupted run."""
+    try:
+        name = signal.Signals(signum).name
+    except ValueError:
+        name = f"signal {signum}"
+    if written:
+        done = ", ".join(dict.fromkeys(written))
+        return f"error: interrupted ({name}) after writing {done}: those are complete"
+    return f"error: interrupted ({name}): no output was written"
+
+
+def check() -> None:
+    """Raise Interrupted when a signal was received (its exception may have been lost)."""
+    if received:
+        raise Interrupted(received[0])
+
+
+class Held:
+    """Context manager under which a signal is recorded but not raised: outputs are put in
+    place whole, and the command's last moments are not cut short. On exit, a signal that
+    came meanwhile is raised (:func:`check`), unless an exception is already on its way.
+
+    A flag, not ``pthread_sigmask``: the kernel may hand a blocked signal to another thread
+    (pyarrow's, BLAS's), whose C handler then still runs the Python one in the main thread.
+    """
+
+    def __enter__(self) -> Held:
+        self.before = len(received)
+        _held.append(self)
+        return self
+
+    def __exit__(self, kind: object, value: object, trace: object) -> None:
+        _held.remove(self)
+        if kind is None and len(received) > self.before:
+            raise Interrupted(received[-1])
+
+
+_held: list[Held] = []
