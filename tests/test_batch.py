@@ -85,7 +85,7 @@ def test_a_manifest_that_is_not_text_is_one_line(tmp_path, capsys):
     assert "is not a UTF-8 CSV manifest" in capsys.readouterr().err
 
 
-def test_two_logs_of_one_name_and_a_foreign_summary_are_refused(logs, tmp_path, capsys):
+def test_two_logs_of_one_name_and_an_existing_summary_are_refused(logs, tmp_path, capsys):
     other = tmp_path / "b"
     other.mkdir()
     twin = other / logs[0].name
@@ -94,8 +94,10 @@ def test_two_logs_of_one_name_and_a_foreign_summary_are_refused(logs, tmp_path, 
     assert "would both write unit1.cal.json" in capsys.readouterr().err
     notes = tmp_path / "summary.csv"
     notes.write_text("my own notes\n", encoding="utf-8")
+    # An existing file, a summary or not, is replaced only with --overwrite (issue 16).
     assert run(["calibrate", *map(str, logs[:2]), "-o", str(tmp_path)]) == 2
-    assert "is not a fieldcal summary" in capsys.readouterr().err
+    assert "summary.csv already exists: choose another output path or pass --overwrite." in (
+        capsys.readouterr().err)
     assert notes.read_text(encoding="utf-8") == "my own notes\n"
     afile = tmp_path / "afile"
     afile.write_text("x\n", encoding="utf-8")
@@ -121,7 +123,8 @@ def test_the_same_function_runs_on_a_local_dask_cluster(logs, tmp_path):
         units = batch.units_from_logs(logs[:2], tmp_path)
         summaries = batch.run_dask(units, {}, address=cluster.scheduler_address)
     assert [s.status for s in summaries] == ["ok", "ok"]
-    local = batch.run_local(batch.units_from_logs(logs[:2], tmp_path / "."), {}, jobs=1)
+    local = batch.run_local(batch.units_from_logs(logs[:2], tmp_path), {}, jobs=1,
+                            overwrite=True)
     assert [s.accel_bias for s in summaries] == [s.accel_bias for s in local]
 
 

@@ -318,16 +318,20 @@ def test_existing_foreign_file_is_not_overwritten(sim, tmp_path, capsys):
     notes = tmp_path / "notes.json"
     notes.write_text('{"my": "precious notes"}\n', encoding="utf-8")
     expect_error(capsys, ["calibrate", sim.log, "-o", notes], 2,
-                 r"exists and is not a fieldcal calibration", notes, sim.log)
+                 r"notes.json already exists: choose another output path or pass --overwrite\.$",
+                 notes, sim.log)
 
 
-def test_existing_calibration_is_replaced(sim, tmp_path, capsys):
+def test_existing_calibration_is_replaced_only_with_overwrite(sim, tmp_path, capsys):
+    # One rule in every verb (issue 16): calibrate no longer replaces even its own file.
     out = tmp_path / "cal.json"
     shutil.copyfile(sim.cal, out)
     doc = json.loads(out.read_text(encoding="utf-8"))
     doc["created"] = "2000-01-01T00:00:00Z"
     out.write_text(json.dumps(doc), encoding="utf-8")
-    assert run(["calibrate", str(sim.log), "-o", str(out), "-q"]) == 0
+    expect_error(capsys, ["calibrate", sim.log, "-o", out], 2, r"already exists.*--overwrite",
+                 out, sim.log)
+    assert run(["calibrate", str(sim.log), "-o", str(out), "-q", "--overwrite"]) == 0
     assert calfile.read(out)["created"] != "2000-01-01T00:00:00Z"
 
 
@@ -368,7 +372,9 @@ def test_simulate_bad_options(tmp_path, capsys, args, match):
 
 def test_simulate_truth_equal_to_output(tmp_path, capsys):
     out = tmp_path / "s.csv"
-    expect_error(capsys, ["simulate", "-o", out, "--truth", out], 2, r"is the input file|same")
+    expect_error(capsys, ["simulate", "-o", out, "--truth", out], 2,
+                 r"s.csv is named twice as an output \(-o and --truth\): give each output its "
+                 r"own path\.$")
     assert not out.exists()
 
 
@@ -610,7 +616,8 @@ def test_script_calibrate_and_refuse(sim, tmp_path):
     assert result.returncode == 0, result.stderr
     assert result.stderr == "" and result.stdout == ""
     _check_matches_truth(calfile.read(tmp_path / "cal.json"), sim.truth)
-    result = _script("calibrate", sim.log, "-o", "cal.json", "--gravity", "3", cwd=tmp_path)
+    result = _script("calibrate", sim.log, "-o", "cal.json", "--gravity", "3", "--overwrite",
+                     cwd=tmp_path)
     assert result.returncode == 2
     _one_error_line(result, r"impossible")
 

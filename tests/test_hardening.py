@@ -70,7 +70,7 @@ def test_sigterm_during_apply_leaves_nothing(sim, tmp_path):
     lines = _lines(log)
     big = _write(tmp_path / "big.csv", lines[:1] + lines[1:] * 25)  # ~330 000 rows
     out = tmp_path / "out.csv"
-    process = subprocess.Popen([sys.executable, "-c", "from fieldcal.cli import main; main()",
+    process = subprocess.Popen([sys.executable, "-m", "fieldcal",
                                 "apply", str(cal), str(big), "-o", str(out)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 30
@@ -80,7 +80,7 @@ def test_sigterm_during_apply_leaves_nothing(sim, tmp_path):
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=30)
     assert process.returncode == 2, err
-    assert err.splitlines() == ["error: terminated (SIGTERM): unfinished output removed"]
+    assert err.splitlines() == ["error: interrupted (SIGTERM): no output was written"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["big.csv"]
 
 

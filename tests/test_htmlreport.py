@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fieldcal import htmlreport
 from fieldcal.cli import run
 from fieldcal.htmlreport import MARK
 
@@ -48,10 +49,11 @@ def made(tmp_path_factory) -> dict[str, tuple[Path, Path, Path]]:
                           folder / f"{kind}.html")
         assert run(["simulate", "-o", str(log), "--truth", str(folder / f"{kind}.truth.json"),
                     *options]) == 0
-        # calibrate replaces an earlier report of its own (not another file: below).
+        # calibrate replaces an existing report with --overwrite, as every verb does.
         page.write_text(f"<!DOCTYPE html>\n<html><head>{MARK} 0.0'></head></html>",
                         encoding="utf-8")
-        assert run(["calibrate", str(log), "-o", str(cal), "--report", str(page), "-q"]) == 0
+        assert run(["calibrate", str(log), "-o", str(cal), "--report", str(page), "-q",
+                    "--overwrite"]) == 0
         assert "Parameters" in page.read_text(encoding="utf-8")
         done[kind] = (log, cal, page)
     return done
@@ -146,20 +148,22 @@ def test_report_with_the_log_draws_the_calibration_files_after_and_its_pngs(made
                                        "from it (fieldcal report CAL.json LOG -o REPORT.html "
                                        "--figures DIR).\n")
     assert not (tmp_path / "nolog.html").exists()
-    # calibrate is like its calibration file: it may replace its own earlier report and
-    # figures, never another file (refused before any work).
+    # calibrate follows the same rule (issue 16): an existing page or figure, fieldcal's or
+    # not, is replaced only with --overwrite (refused before any work).
     foreign = folder / "accel_log.png"
     foreign.write_bytes(b"\x89PNG not ours")
     mine_html = tmp_path / "mine.html"
     mine_html.write_text("<p>mine</p>", encoding="utf-8")
-    for option, target, refused in (("--figures", folder, foreign),
+    first = next(folder / f"{name}.png" for name in htmlreport.FIGURES
+                 if (folder / f"{name}.png").exists())
+    for option, target, refused in (("--figures", folder, first),
                                     ("--report", mine_html, mine_html)):
         capsys.readouterr()
         assert run(["calibrate", str(log), "-o", str(tmp_path / "c.json"), option,
                     str(target), "-q"]) == 2
-        assert capsys.readouterr().err == (f"error: {refused} exists and is not a fieldcal "
-                                           "report or figure: remove it or choose another "
-                                           "path.\n")
+        assert capsys.readouterr().err == (f"error: {refused} already exists: choose another "
+                                           "output path or pass --overwrite.\n")
+        assert not (tmp_path / "c.json").exists()
     assert foreign.read_bytes() == b"\x89PNG not ours"
     assert mine_html.read_text(encoding="utf-8") == "<p>mine</p>"
     assert not list(tmp_path.glob(".*.tmp")) and not list(folder.glob(".*.tmp"))

@@ -13,6 +13,9 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from fieldcal import interrupts
+from fieldcal.errors import Interrupted
+
 #: Exit status of an interrupted run (fieldcal.cli.EXIT_UNUSABLE, which needs click).
 _EXIT_INTERRUPTED = 2
 
@@ -22,8 +25,6 @@ def main() -> None:
     status = _EXIT_INTERRUPTED
     try:
         try:
-            from fieldcal import interrupts
-
             interrupts.install()
             sys.unraisablehook = _unraisable(sys.unraisablehook)
             from fieldcal.cli import run
@@ -36,9 +37,7 @@ def main() -> None:
             # Recorded, not raised: during the last moments, or its exception was lost.
             sys.stderr.write(interrupts.line(interrupts.received[0]) + "\n")
             status = _EXIT_INTERRUPTED
-    except KeyboardInterrupt as err:  # before run() handled signals, or after it returned
-        from fieldcal import interrupts
-
+    except (KeyboardInterrupt, Interrupted) as err:  # before run() handled it, or after
         interrupts.hold()
         sys.stderr.write(interrupts.line(getattr(err, "signum", 2)) + "\n")
         status = _EXIT_INTERRUPTED
@@ -58,7 +57,7 @@ def _unraisable(default: Callable[[Any], object]) -> Callable[[Any], None]:
     with exit 2 at its next check, so the message is left out."""
 
     def hook(unraisable: Any) -> None:
-        if not isinstance(unraisable.exc_value, KeyboardInterrupt):
+        if not isinstance(unraisable.exc_value, (KeyboardInterrupt, Interrupted)):
             default(unraisable)
 
     return hook

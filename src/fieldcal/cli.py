@@ -850,13 +850,13 @@ def run(argv: list[str] | None = None) -> int:
     interrupts.written.clear()
     try:
         return _run(argv)
-    except KeyboardInterrupt as err:  # a signal after _run's own handlers
+    except (Interrupted, KeyboardInterrupt) as err:  # a signal after _run's own handlers
         return _interrupted(err)
     finally:
         interrupts.restore(previous)
 
 
-def _interrupted(err: KeyboardInterrupt) -> int:
+def _interrupted(err: BaseException) -> int:
     from fieldcal import interrupts
 
     click.echo(interrupts.line(err.signum if isinstance(err, Interrupted) else signal.SIGINT),
@@ -888,7 +888,7 @@ def _run(argv: list[str] | None) -> int:
         except FieldcalError as err:
             click.echo(f"error: {err.render(CLI_OPTIONS)}", err=True)
             return next(code for kind, code in EXIT_CODES if isinstance(err, kind))
-        except KeyboardInterrupt as err:
+        except (Interrupted, KeyboardInterrupt) as err:
             return _interrupted(err)
         except Exception as err:  # noqa: BLE001 - a bug must still not show a traceback
             if os.environ.get("FIELDCAL_DEBUG"):

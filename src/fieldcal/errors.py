@@ -95,11 +95,12 @@ class FieldcalWarning(_Rendered, UserWarning):
     """A calibration was produced but is weak (marginal coverage, dropped poses...)."""
 
 
-class Interrupted(KeyboardInterrupt):
+class Interrupted(BaseException):
     """SIGINT or SIGTERM stopped the run (fieldcal.interrupts raises it in the command).
 
-    A KeyboardInterrupt, so that every cleanup written for Ctrl-C (temporary outputs removed,
-    worker pools shut down) runs for SIGTERM too, and no ``except Exception`` swallows it.
+    A BaseException, so that no ``except Exception`` on the way swallows it, and not a
+    KeyboardInterrupt, which click turns into its own "Aborted!". Every cleanup of fieldcal
+    (temporary outputs removed) is written for any exception.
     """
 
     def __init__(self, signum: int) -> None:

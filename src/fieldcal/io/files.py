@@ -262,8 +262,8 @@ class Outputs:
                 raise InputError(f"{path} is named twice as an output ({other_role} and "
                                  f"{role}): give each output its own path.")
         if not self.overwrite and os.path.lexists(path):
-            raise InputError(f"{path} already exists: pass {option('overwrite')} to replace "
-                             "it, or choose another output path.")
+            raise InputError(f"{path} already exists: choose another output path or pass "
+                             f"{option('overwrite')}.")
         self.roles[path] = role
         return path
 
