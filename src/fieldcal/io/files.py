@@ -42,6 +42,9 @@ def _opened(path: Path, opener: Callable[[], T]) -> T:
 #: Longest file name (bytes) where the file system does not say (Linux, macOS, Windows: 255).
 NAME_MAX = 255
 
+#: Where a path names a device or a process's own stream (/dev/stdout -> /proc/self/fd/1).
+_STREAMS = (Path("/dev"), Path("/proc"))
+
 _KINDS = ((stat.S_ISCHR, "character device"), (stat.S_ISBLK, "block device"),
           (stat.S_ISFIFO, "FIFO"), (stat.S_ISSOCK, "socket"))
 
@@ -59,6 +62,21 @@ def _resolved(path: Path) -> Path | None:
         return path.resolve()
     except (OSError, RuntimeError):  # RuntimeError: Python 3.11's "Symlink loop from ..."
         return None
+
+
+def _a_stream(output: Path) -> bool:
+    """Whether ``output``, or a link on the way to its file, lies in /dev or /proc (where
+    /dev/stdout leads, on to a pipe, a terminal or even a regular file)."""
+    current = Path(os.path.realpath(output.absolute().parent)) / output.name
+    for _ in range(40):  # the kernel's own limit of links followed
+        if any(current.is_relative_to(root) for root in _STREAMS):
+            return True
+        try:
+            target = Path(os.readlink(current))
+        except OSError:  # not a link (or none there yet)
+            return False
+        current = Path(os.path.realpath((current.parent / target).parent)) / target.name
+    return False
 
 
 def check_output(output: Path, *inputs: Path, stdout: bool = False) -> Path:
@@ -81,6 +99,11 @@ def check_output(output: Path, *inputs: Path, stdout: bool = False) -> Path:
                 output.exists() and source.exists() and os.path.samefile(output, source))):
             raise InputError(f"The output {output} is the input file: choose another path "
                              "(fieldcal never writes over its input).")
+    if _a_stream(output):
+        # /dev/stdout, /dev/fd/N: a stream of this process, even when it is a regular file.
+        raise InputError(f"The output {output} is not a regular file (a device or a stream of "
+                         "this process): fieldcal replaces regular files only; use a regular "
+                         "file path" + (", or omit -o to print to stdout." if stdout else "."))
     parent = resolved.parent
     if not parent.is_dir():
         raise InputError(f"The folder {parent} of the output {output} does not exist: create it "
