@@ -25,8 +25,16 @@ True
 True
 """
 
+from __future__ import annotations
+
 from importlib import import_module
-from typing import Any
+
+# typing costs ~15 ms of start-up, before the command's signal handlers (fieldcal.__main__):
+# imported for mypy only, which reads this name as True.
+TYPE_CHECKING = False
+if TYPE_CHECKING:
+    from typing import Any
+del TYPE_CHECKING
 
 __version__ = "0.1.0"
 

@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Callable
-from typing import Any
 
 from fieldcal import interrupts
-from fieldcal.errors import Interrupted
+from fieldcal.interrupts import Interrupted
+
+TYPE_CHECKING = False  # typing costs start-up time before the handlers; mypy reads it as True
+if TYPE_CHECKING:
+    from collections.abc import Callable
+    from typing import Any
 
 #: Exit status of an interrupted run (fieldcal.cli.EXIT_UNUSABLE, which needs click).
 _EXIT_INTERRUPTED = 2

@@ -20,7 +20,8 @@ from typing import Any
 import click
 
 from fieldcal import __version__
-from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, Interrupted, render
+from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, render
+from fieldcal.interrupts import Interrupted
 from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3

@@ -93,16 +93,3 @@ class SchemaViolation(ValueError):  # noqa: N818 - the generated validator's nam
 
 class FieldcalWarning(_Rendered, UserWarning):
     """A calibration was produced but is weak (marginal coverage, dropped poses...)."""
-
-
-class Interrupted(BaseException):
-    """SIGINT or SIGTERM stopped the run (fieldcal.interrupts raises it in the command).
-
-    A BaseException, so that no ``except Exception`` on the way swallows it, and not a
-    KeyboardInterrupt, which click turns into its own "Aborted!". Every cleanup of fieldcal
-    (temporary outputs removed) is written for any exception.
-    """
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signum)
-        self.signum = signum

@@ -4,24 +4,26 @@ The command (``fieldcal.__main__``, ``fieldcal.cli.run``) installs :func:`on_sig
 signals. A signal must always end the run with exit 2 and leave the previous outputs intact,
 even when the exception it raises is lost on the way (a library's ``except BaseException``, a
 finaliser, which Python cannot raise from, or a third-party reader that takes the signal for
-itself): so the signal is also recorded in :data:`received`, and fieldcal.io.files refuses to
-put any output in place once a signal has come (:func:`check`), and the command exits 2 when
-:data:`received` holds one, whatever the run returned.
+itself): so the signal is also recorded in :data:`received`, fieldcal.io.files puts no output
+in place once a signal has come (:func:`check`), and the command exits 2 when :data:`received`
+holds one, whatever the run returned.
 
-This module imports nothing heavy: the command installs the handlers before anything else.
+The command installs the handlers before anything else, so this module imports nothing but
+the interpreter's built-in ``_signal`` (``signal`` and ``typing`` cost tens of milliseconds of
+start-up, during which a signal would still find Python's own handlers).
 """
 
 from __future__ import annotations
 
-import signal
-from collections.abc import Callable
-from types import FrameType
-from typing import Any
+import _signal
 
-from fieldcal.errors import Interrupted
+TYPE_CHECKING = False  # typing's own costs start-up time; mypy reads this name as True
+if TYPE_CHECKING:
+    from types import FrameType
+    from typing import Any
 
-#: The signals the command handles.
-SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: The signals the command handles, and their names.
+SIGNALS = {_signal.SIGINT: "SIGINT", _signal.SIGTERM: "SIGTERM"}
 
 #: Every signal received since the handlers were installed, in order.
 received: list[int] = []
@@ -30,7 +32,18 @@ received: list[int] = []
 #: after that says it left complete.
 written: list[str] = []
 
-Handler = Callable[[int, FrameType | None], Any] | int | None
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM stopped the run.
+
+    A BaseException, so that no ``except Exception`` on the way swallows it, and not a
+    KeyboardInterrupt, which click turns into its own "Aborted!". fieldcal's cleanups
+    (temporary outputs removed) are written for any exception.
+    """
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
 
 
 def on_signal(signum: int, frame: FrameType | None) -> None:
@@ -42,28 +55,28 @@ def on_signal(signum: int, frame: FrameType | None) -> None:
         raise Interrupted(signum)
 
 
-def install() -> dict[int, Handler] | None:
+def install() -> dict[int, Any] | None:
     """Install :func:`on_signal` for SIGINT and SIGTERM; returns the handlers it replaced, or
     None outside the main thread (where Python allows no handler: the signals are not ours)."""
-    previous: dict[int, Handler] = {}
+    previous: dict[int, Any] = {}
     try:
         for signum in SIGNALS:
-            previous[signum] = signal.signal(signum, on_signal)
+            previous[signum] = _signal.signal(signum, on_signal)
     except ValueError:
         restore(previous)
         return None
     return previous
 
 
-def restore(previous: dict[int, Handler] | None) -> None:
+def restore(previous: dict[int, Any] | None) -> None:
     """Put back the handlers :func:`install` replaced."""
     for signum, handler in (previous or {}).items():
-        signal.signal(signum, signal.SIG_DFL if handler is None else handler)
+        _signal.signal(signum, _signal.SIG_DFL if handler is None else handler)
 
 
 def installed() -> bool:
     """Whether :func:`on_signal` handles SIGTERM (the command is running in this process)."""
-    return signal.getsignal(signal.SIGTERM) is on_signal
+    return _signal.getsignal(_signal.SIGTERM) is on_signal
 
 
 def hold() -> None:
@@ -73,10 +86,7 @@ def hold() -> None:
 
 def line(signum: int) -> str:
     """The one stderr line of an interrupted run."""
-    try:
-        name = signal.Signals(signum).name
-    except ValueError:
-        name = f"signal {signum}"
+    name = SIGNALS.get(signum, f"signal {signum}")
     if written:
         done = ", ".join(dict.fromkeys(written))
         return f"error: interrupted ({name}) after writing {done}: those are complete"
@@ -92,7 +102,7 @@ def check() -> None:
 class Held:
     """Context manager under which a signal is recorded but not raised: outputs are put in
     place whole, and the command's last moments are not cut short. On exit, a signal that
-    came meanwhile is raised (:func:`check`), unless an exception is already on its way.
+    came meanwhile is raised, unless an exception is already on its way.
 
     A flag, not ``pthread_sigmask``: the kernel may hand a blocked signal to another thread
     (pyarrow's, BLAS's), whose C handler then still runs the Python one in the main thread.

@@ -268,7 +268,6 @@ def _fast_parser(path: Path, delimiter: str, fields: int, usecols: list[int]
     import signal  # noqa: PLC0415 - what the fast path's signal handling needs, kept with it
 
     from fieldcal import interrupts  # noqa: PLC0415
-    from fieldcal.errors import Interrupted  # noqa: PLC0415
 
     if interrupts.installed():
         # pyarrow's own handler would take SIGINT and SIGTERM while read_csv runs, and pass
@@ -303,7 +302,7 @@ def _fast_parser(path: Path, delimiter: str, fields: int, usecols: list[int]
         except pa.ArrowCancelled as err:
             # A signal pyarrow took (its handlers are on outside the command): the run is
             # interrupted, the block is not unreadable.
-            raise Interrupted(err.signum or signal.SIGINT) from err
+            raise interrupts.Interrupted(err.signum or signal.SIGINT) from err
         except pa.ArrowException:
             return None
         if table.num_rows != lines:
