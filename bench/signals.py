@@ -57,6 +57,23 @@ def make_log(folder: Path, src: Path) -> Path:
     return log
 
 
+def handles_sigterm(pid: int) -> bool:
+    """Whether process ``pid`` has a handler of its own for SIGTERM (Linux: SigCgt in
+    /proc/PID/status): fieldcal's, installed by its first lines; Python sets none."""
+    try:
+        with open(f"/proc/{pid}/status", encoding="ascii") as status:
+            caught = next(line for line in status if line.startswith("SigCgt:"))
+    except (OSError, StopIteration):
+        return False
+    return bool(int(caught.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+
+
+def _default_sigint() -> None:
+    """In the child: SIGINT as a terminal gives it. A shell's background job (this bench run
+    with &) starts with SIGINT ignored, which Python and fieldcal then keep ignoring."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def trial(argv: list[str], env: dict[str, str], signum: int, delay_s: float,
           folder: Path, old: bytes) -> dict[str, object]:
     """One run, one signal after ``delay_s``; what came of it."""
@@ -64,8 +81,10 @@ def trial(argv: list[str], env: dict[str, str], signum: int, delay_s: float,
     out.write_bytes(old)
     started = time.monotonic()
     process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
-                               cwd=folder, text=True)
+                               cwd=folder, text=True, preexec_fn=_default_sigint)
     time.sleep(max(0.0, delay_s - (time.monotonic() - started)))
+    # Read before the signal: a handler installed in between only makes the trial stricter.
+    ours = handles_sigterm(process.pid)
     sent = process.poll() is None
     if sent:
         process.send_signal(signum)
@@ -87,12 +106,9 @@ def trial(argv: list[str], env: dict[str, str], signum: int, delay_s: float,
     after = one_line and "after writing" in lines[0]
     passed = (process.returncode == 2 and one_line and "Traceback" not in stderr
               and not leftovers and state == ("new" if after else "old"))
-    # Before fieldcal's first line: killed by the default action (SIGTERM; SIGINT before the
-    # interpreter set its own handler) with nothing said, or a traceback of the interpreter's
-    # start-up (site, runpy) that runs no fieldcal code. After install() neither can happen.
-    early = sent and not passed and (
-        (process.returncode < 0 and not stderr.strip())
-        or ("Traceback" in stderr and "fieldcal" not in stderr))
+    # Before fieldcal's first line (its handlers not yet installed): the interpreter's own
+    # start-up (site, runpy), where a signal meets Python's default handling.
+    early = sent and not ours
     # Lost: the run went on as if no signal had come (exit 0, 3 or 4; the output replaced).
     lost = sent and process.returncode >= 0 and process.returncode not in (1, 2)
     return dict(sent=sent, delay_s=delay_s, code=process.returncode, state=state, after=after,
@@ -171,10 +187,10 @@ def write(args: argparse.Namespace, src: Path, log_bytes: int, timing: dict[str,
         f"same command) {timing['startup_s']:.2f} s. SIGTERM is sent at a delay uniform over "
         f"0-{timing['run_s']:.2f} s, SIGINT uniform over 0-0.3 s after spawn.",
         "",
-        "| signal | trials (sent while running) | passed | lost (run went on) | failed before "
-        "fieldcal's first line | other failures | old output kept | new output, said so "
-        "| exits |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| signal | trials (sent while running) | of them before fieldcal's handlers | passed | "
+        "lost (run went on) | failed after the handlers | failed before | old output kept | "
+        "new output, said so | exits |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, done in results.items():
         sent = [d for d in done if d["sent"]]
@@ -182,9 +198,11 @@ def write(args: argparse.Namespace, src: Path, log_bytes: int, timing: dict[str,
         lost = sum(bool(d["lost"]) for d in sent)
         codes = Counter(d["code"] for d in sent)
         early = sum(bool(d["early"]) for d in sent)
+        failed = [d for d in sent if not d["passed"]]
+        late = sum(not d["early"] for d in failed)
         lines.append(
-            f"| {name} | {len(sent)} (of {len(done)}) | {passed} | {lost} | {early} | "
-            f"{len(sent) - passed - lost - early} | {sum(d['state'] == 'old' for d in sent)} | "
+            f"| {name} | {len(sent)} (of {len(done)}) | {early} | {passed} | {lost} | {late} | "
+            f"{len(failed) - late} | {sum(d['state'] == 'old' for d in sent)} | "
             f"{sum(bool(d['after']) for d in sent)} | "
             f"{', '.join(f'{c}: {n}' for c, n in sorted(codes.items(), key=str))} |")
     lines += ["", "Where the SIGTERMs landed (delay as a share of the median run) and how they "
@@ -196,15 +214,18 @@ def write(args: argparse.Namespace, src: Path, log_bytes: int, timing: dict[str,
                      f"{sum(bool(d['passed']) for d in bucket)} | "
                      f"{sum(bool(d['lost']) for d in bucket)} |")
     failures = [d for name in results for d in results[name] if d["sent"] and not d["passed"]]
-    if failures:
-        late = max(float(d["delay_s"]) for d in failures)
-        lines += ["", f"Every failure came at most {1000 * late:.0f} ms after spawn; the "
+    early = [d for name in results for d in results[name] if d["early"]]
+    if early:
+        lines += ["", f"{len(early)} signals came before fieldcal's handlers were installed "
+                  "(no SIGTERM handler in /proc/PID/status when the signal was sent), at most "
+                  f"{1000 * max(float(d['delay_s']) for d in early):.0f} ms after spawn; the "
                   f"interpreter alone (`python -c pass`, with the venv's site) takes "
-                  f"{1000 * timing['bare_s']:.0f} ms to start and end. Until the interpreter "
-                  "has started and run `import site` and runpy (or the console script's "
-                  "`import re`), no code of fieldcal has run: a signal there meets Python's own "
-                  "handling (SIGTERM kills, exit -15; SIGINT raises KeyboardInterrupt where no "
-                  "code can catch it)."]
+                  f"{1000 * timing['bare_s']:.0f} ms to start and end on this (shared) machine. "
+                  "Until the interpreter has run `import site` and runpy (or the console "
+                  "script's `import re`), no code of fieldcal can run: a signal there meets "
+                  "Python's own handling (SIGTERM kills, exit -15; SIGINT raises "
+                  "KeyboardInterrupt where no code can catch it, or kills, exit -2). The "
+                  "earlier output is kept in every such case: nothing was written yet."]
         lines += ["", "The failures (first 10):", ""]
         lines += [f"- {float(d['delay_s']):.3f} s: exit {d['code']}, output {d['state']}, "
                   f"stderr `{str(d['stderr'])[:200]}`" for d in failures[:10]]

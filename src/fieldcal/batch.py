@@ -121,7 +121,7 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
     (the CLI's flags). An existing calibration file is replaced only with ``overwrite``.
     """
     from fieldcal import api  # noqa: PLC0415 - the worker imports what it runs
-    from fieldcal.io.files import check_output, write_atomic  # noqa: PLC0415
+    from fieldcal.io.files import check_output, missing, write_atomic  # noqa: PLC0415
 
     spelled = names or {}
     base = UnitSummary(unit=unit.name, status=FAILED, log=str(unit.log), output=str(unit.output))
@@ -129,7 +129,7 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
         warnings.simplefilter("always", FieldcalWarning)
         try:
             if not unit.log.exists():
-                raise InputError(f"{unit.log} does not exist: check the path.")
+                raise missing(unit.log)
             check_output(unit.output, unit.log)
             done = api.fitted(api.analyse(unit.log, **options), force=force)
             write_atomic(unit.output, calfile.dumps(done.calibration.to_dict()),

@@ -52,9 +52,11 @@ CLI_OPTIONS = {
 def _input_path(path: str, folder: bool = False) -> Path:
     """An input that exists; a folder only where ``folder`` (a ROS 2 bag, a recording of
     table files)."""
+    from fieldcal.io.files import missing
+
     source = Path(path)
     if not source.exists():
-        raise InputError(f"{source} does not exist: check the path.")
+        raise missing(source)
     if source.is_dir() and not folder:
         raise InputError(f"{source} is a folder, not a file.")
     return source

@@ -57,11 +57,16 @@ def on_signal(signum: int, frame: FrameType | None) -> None:
 
 def install() -> dict[int, Any] | None:
     """Install :func:`on_signal` for SIGINT and SIGTERM; returns the handlers it replaced, or
-    None outside the main thread (where Python allows no handler: the signals are not ours)."""
+    None outside the main thread (where Python allows no handler: the signals are not ours).
+
+    A signal the process was started with ignored stays ignored: a shell's background job
+    (``fieldcal ... &``, nohup) is not meant to stop at the terminal's Ctrl-C.
+    """
     previous: dict[int, Any] = {}
     try:
         for signum in SIGNALS:
-            previous[signum] = _signal.signal(signum, on_signal)
+            if _signal.getsignal(signum) != _signal.SIG_IGN:
+                previous[signum] = _signal.signal(signum, on_signal)
     except ValueError:
         restore(previous)
         return None

@@ -28,6 +28,14 @@ def open_bytes(path: Path) -> BinaryIO:
     return _opened(path, lambda: open(path, "rb"))
 
 
+def missing(path: Path) -> InputError:
+    """The error for an input that does not exist (or is a link to nothing, or a loop)."""
+    if os.path.lexists(path):
+        return InputError(f"{path} is a symbolic link to nothing or a link loop: check the "
+                          "path.")
+    return InputError(f"{path} does not exist: check the path.")
+
+
 def _opened(path: Path, opener: Callable[[], T]) -> T:
     try:
         return opener()
@@ -99,11 +107,6 @@ def check_output(output: Path, *inputs: Path, stdout: bool = False) -> Path:
                 output.exists() and source.exists() and os.path.samefile(output, source))):
             raise InputError(f"The output {output} is the input file: choose another path "
                              "(fieldcal never writes over its input).")
-    if _a_stream(output):
-        # /dev/stdout, /dev/fd/N: a stream of this process, even when it is a regular file.
-        raise InputError(f"The output {output} is not a regular file (a device or a stream of "
-                         "this process): fieldcal replaces regular files only; use a regular "
-                         "file path" + (", or omit -o to print to stdout." if stdout else "."))
     parent = resolved.parent
     if not parent.is_dir():
         raise InputError(f"The folder {parent} of the output {output} does not exist: create it "
@@ -121,6 +124,11 @@ def check_output(output: Path, *inputs: Path, stdout: bool = False) -> Path:
         raise InputError(f"The output {output} is not a regular file (a {kind}): fieldcal "
                          "replaces regular files only; use a regular file path"
                          + (", or omit -o to print to stdout." if stdout else "."))
+    if _a_stream(output):
+        # /dev/stdout, /dev/fd/N: a stream of this process, even when it is a regular file.
+        raise InputError(f"The output {output} is not a regular file (a device or a stream of "
+                         "this process): fieldcal replaces regular files only; use a regular "
+                         "file path" + (", or omit -o to print to stdout." if stdout else "."))
     if not os.access(parent, os.W_OK | os.X_OK):
         raise InputError(f"Could not write {output}: its folder {parent} is not writable "
                          "(read-only or not yours): choose another output path.")
