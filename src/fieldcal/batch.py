@@ -186,7 +186,13 @@ def run_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 
         futures = [pool.submit(calibrate_unit, unit, dict(options), force, dict(names or {}),
                                overwrite)
                    for unit in units]
-        return _collect((future.result() for future in futures), done)
+        try:
+            return _collect((future.result() for future in futures), done)
+        except BaseException:
+            # Interrupted (a signal): the units not started are not calibrated at all; the
+            # pool's exit would otherwise wait for every one of them.
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
 
 
 def run_dask(units: Sequence[Unit], options: Mapping[str, Any], *, address: str,

@@ -328,7 +328,7 @@ class _UnitsFailed(click.exceptions.Exit):
 def _calibrate_many(inputs: tuple[str, ...], output: str | None, manifest: str | None,
                     jobs: int, dask_address: str | None, summary_path: str | None, force: bool,
                     quiet: bool, overwrite: bool, opts: dict[str, Any]) -> None:
-    from fieldcal import batch
+    from fieldcal import batch, interrupts
     from fieldcal.io.files import Outputs
 
     folder = Path(output) if output else Path.cwd()
@@ -355,6 +355,8 @@ def _calibrate_many(inputs: tuple[str, ...], output: str | None, manifest: str |
     options = _api_options(opts)
 
     def progress(summary: Any) -> None:
+        if not summary.failed:  # written: what an interrupt from now on says it left
+            interrupts.written.append(summary.output)
         if sys.stderr.isatty() and not quiet:
             click.echo(f"  {summary.unit}: {summary.status}", err=True)
 
