@@ -51,10 +51,11 @@ def whole(recording: Recording, rows: int = 50_000) -> tuple[np.ndarray, dict[st
 
 
 def calibrate_log(log: Path, capsys, *options: str) -> tuple[int, str, str, dict | None]:
-    """``fieldcal calibrate LOG -o LOG.cal.json OPTIONS``: status, stdout, stderr, the file."""
+    """``fieldcal calibrate LOG -o LOG.cal.json --overwrite OPTIONS`` (the tests calibrate one
+    log several ways): status, stdout, stderr, the file."""
     out = log.with_suffix(".cal.json")
     capsys.readouterr()
-    status = run(["calibrate", str(log), "-o", str(out), *options])
+    status = run(["calibrate", str(log), "-o", str(out), "--overwrite", *options])
     captured = capsys.readouterr()
     doc = json.loads(out.read_text(encoding="utf-8")) if status == 0 else None
     return status, captured.out, captured.err, doc

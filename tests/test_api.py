@@ -88,7 +88,7 @@ def test_unknown_sensors_and_bad_arrays_are_refused():
 # -- layering: no import from a lower layer to a higher one, so no loop ---------------------
 #: Each module's layer; a module may import only modules of lower layers.
 LAYERS = {
-    "errors": 0,
+    "errors": 0, "interrupts": 0,
     "stats": 1, "gravity": 1, "io.files": 1, "io._schema_v1": 1, "geomag": 1,
     "units": 2, "model": 2, "ellipsoid": 2, "io.calfile": 2,
     "recording": 3, "accel": 3, "static": 3, "simulate": 3,
@@ -96,8 +96,11 @@ LAYERS = {
     "calibration": 5, "mag": 5, "io.formats": 5, "io.ros": 5, "io.ulog": 5, "io.dataflash": 5,
     "pipeline": 6, "io.apply": 6, "export": 6,
     "api": 7, "report": 7, "figures": 7, "batch": 8, "htmlreport": 8,
-    "cli": 9,
+    "cli": 9, "__main__": 10,
 }
+#: The one call upward: console scripts installed before pyproject named fieldcal.__main__:main
+#: start at fieldcal.cli:main, which hands over to the entry point.
+UPWARD = {("cli", "__main__")}
 
 
 def _imports(path: Path) -> set[str]:
@@ -120,7 +123,8 @@ def test_every_module_has_a_layer_and_imports_only_lower_layers():
                for p in package.rglob("*.py") if p.name != "__init__.py"}
     assert set(modules) == set(LAYERS)
     upward = [(name, target) for name, path in modules.items() for target in _imports(path)
-              if target in LAYERS and LAYERS[target] >= LAYERS[name]]
+              if target in LAYERS and LAYERS[target] >= LAYERS[name]
+              and (name, target) not in UPWARD]
     assert upward == []
 
 
