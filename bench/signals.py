@@ -68,6 +68,15 @@ def handles_sigterm(pid: int) -> bool:
     return bool(int(caught.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
 
 
+def has_memory(pid: int) -> bool:
+    """Whether process ``pid`` still has its address space (VmRSS in /proc/PID/status)."""
+    try:
+        with open(f"/proc/{pid}/status", encoding="ascii") as status:
+            return any(line.startswith("VmRSS:") for line in status)
+    except OSError:
+        return False
+
+
 def _default_sigint() -> None:
     """In the child: SIGINT as a terminal gives it. A shell's background job (this bench run
     with &) starts with SIGINT ignored, which Python and fieldcal then keep ignoring."""
@@ -86,8 +95,12 @@ def trial(argv: list[str], env: dict[str, str], signum: int, delay_s: float,
     # Read before the signal: a handler installed in between only makes the trial stricter.
     ours = handles_sigterm(process.pid)
     sent = process.poll() is None
+    exiting = False
     if sent:
         process.send_signal(signum)
+        # Its memory already released: the process was in its exit (after os._exit), where
+        # no code runs and no signal can change the status.
+        exiting = not has_memory(process.pid)
     stdout, stderr = process.communicate(timeout=120)
     lines = stderr.splitlines()
     leftovers = [p.name for p in folder.iterdir() if p.name.endswith(".tmp")]
@@ -110,9 +123,10 @@ def trial(argv: list[str], env: dict[str, str], signum: int, delay_s: float,
     # start-up (site, runpy), where a signal meets Python's default handling.
     early = sent and not ours
     # Lost: the run went on as if no signal had come (exit 0, 3 or 4; the output replaced).
-    lost = sent and process.returncode >= 0 and process.returncode not in (1, 2)
+    lost = (sent and not exiting and process.returncode >= 0
+            and process.returncode not in (1, 2))
     return dict(sent=sent, delay_s=delay_s, code=process.returncode, state=state, after=after,
-                passed=passed, lost=lost, early=early,
+                passed=passed, lost=lost, early=early, exiting=exiting and not passed,
                 stderr=stderr.strip()[-300:], stdout=stdout.strip()[-100:])
 
 
@@ -188,9 +202,9 @@ def write(args: argparse.Namespace, src: Path, log_bytes: int, timing: dict[str,
         f"0-{timing['run_s']:.2f} s, SIGINT uniform over 0-0.3 s after spawn.",
         "",
         "| signal | trials (sent while running) | of them before fieldcal's handlers | passed | "
-        "lost (run went on) | failed after the handlers | failed before | old output kept | "
-        "new output, said so | exits |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "lost (run went on) | failed after the handlers | failed before | came during the "
+        "exit | old output kept | new output, said so | exits |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, done in results.items():
         sent = [d for d in done if d["sent"]]
@@ -198,11 +212,12 @@ def write(args: argparse.Namespace, src: Path, log_bytes: int, timing: dict[str,
         lost = sum(bool(d["lost"]) for d in sent)
         codes = Counter(d["code"] for d in sent)
         early = sum(bool(d["early"]) for d in sent)
-        failed = [d for d in sent if not d["passed"]]
+        failed = [d for d in sent if not d["passed"] and not d["exiting"]]
         late = sum(not d["early"] for d in failed)
         lines.append(
             f"| {name} | {len(sent)} (of {len(done)}) | {early} | {passed} | {lost} | {late} | "
-            f"{len(failed) - late} | {sum(d['state'] == 'old' for d in sent)} | "
+            f"{len(failed) - late} | {sum(bool(d['exiting']) for d in sent)} | "
+            f"{sum(d['state'] == 'old' for d in sent)} | "
             f"{sum(bool(d['after']) for d in sent)} | "
             f"{', '.join(f'{c}: {n}' for c, n in sorted(codes.items(), key=str))} |")
     lines += ["", "Where the SIGTERMs landed (delay as a share of the median run) and how they "
