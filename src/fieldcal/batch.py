@@ -16,7 +16,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from fieldcal.errors import FieldcalError, FieldcalWarning, FormatError, InputError, render
+from fieldcal.errors import FieldcalError, FieldcalWarning, FormatError, InputError, detail, render
 from fieldcal.io import calfile
 from fieldcal.units import ACCEL_M_S2_PER_UNIT
 
@@ -198,8 +198,9 @@ def run_dask(units: Sequence[Unit], options: Mapping[str, Any], *, address: str,
         raise InputError("--dask needs the dask extra: pip install 'fieldcal[dask]'.") from err
     try:
         client = Client(address, timeout=10)
-    except (OSError, TimeoutError) as err:
-        raise InputError(f"Could not reach the Dask scheduler at {address}: {err}.") from err
+    except (OSError, TimeoutError, ValueError) as err:  # ValueError: not an address
+        raise InputError(f"Could not reach the Dask scheduler at {address} ({detail(err)}): "
+                         "give a running scheduler's address, such as tcp://HOST:8786.") from err
     with client:
         futures = client.map(calibrate_unit, list(units), options=dict(options), force=force,
                              names=dict(names or {}), pure=False)

@@ -21,7 +21,7 @@ from typing import Any
 import click
 
 from fieldcal import __version__
-from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, render
+from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, detail, render
 from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
@@ -925,8 +925,8 @@ def _run(argv: list[str] | None) -> int:
         except Exception as err:  # noqa: BLE001 - a bug must still not show a traceback
             if os.environ.get("FIELDCAL_DEBUG"):
                 raise
-            click.echo(f"error: internal error ({type(err).__name__}: {err}); please report it "
-                       "with the input (FIELDCAL_DEBUG=1 shows the traceback)", err=True)
+            click.echo(f"error: internal error ({type(err).__name__}: {detail(err)}); please "
+                       "report it with the input (FIELDCAL_DEBUG=1 shows the traceback)", err=True)
             return EXIT_BUG
     return EXIT_OK
 

@@ -51,15 +51,37 @@ def render(text: str, names: Mapping[str, str] = API_OPTIONS) -> str:
     return _MARKED.sub(lambda match: names.get(match[1], match[1]), text)
 
 
+#: Longest part of a message quoted from another library's error (:func:`detail`), characters.
+DETAIL_CHARS = 200
+
+
+def printable(text: str) -> str:
+    """``text`` with each character a terminal would act on or hide (control characters, line
+    breaks, NUL...) written as its escape (``\\x00``, ``\\n``): a message stays one line."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii")
+                   for c in text)
+
+
+def detail(err: BaseException, limit: int = DETAIL_CHARS) -> str:
+    """The first line of another library's error, printable and at most ``limit`` characters:
+    pyarrow's thrift errors quote raw bytes of the file, some errors run to kilobytes."""
+    text = (str(err).strip().splitlines() or [type(err).__name__])[0].strip().rstrip(".")
+    text = printable(text or type(err).__name__)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
 class _Rendered:
     """Messages with option placeholders, shown in the Python API's spelling by default."""
 
     def __str__(self) -> str:
-        return render(super().__str__())
+        return printable(render(super().__str__()))
 
     def render(self, names: Mapping[str, str]) -> str:
-        """The message with options spelled as ``names`` spells them (the CLI's flags)."""
-        return render(super().__str__(), names)
+        """The message with options spelled as ``names`` spells them (the CLI's flags), on one
+        printable line whatever a file or another library put into it."""
+        return printable(render(super().__str__(), names))
 
 
 class FieldcalError(_Rendered, Exception):

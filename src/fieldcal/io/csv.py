@@ -38,6 +38,9 @@ from fieldcal.recording import CHUNK_ROWS, MIN_RATE_HZ, TRIADS, Chunk, Recording
 
 #: Larger magnitudes are corrupt data (and would overflow the statistics), not readings.
 MAX_ABS_VALUE = 1e100
+#: Fastest sample rate taken, Hz: no IMU samples faster, and a faster one (1e308) makes the
+#: time steps subnormal numbers.
+MAX_RATE_HZ = 1e6
 #: Longest line read, line break included (header too): a longer one is binary data or a missing
 #: line break, and reading it whole would cost memory in proportion to its length.
 MAX_LINE_CHARS = 65_536
@@ -435,14 +438,12 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
                          f"{_names([header[indices[shared[0]]]])}: each column may be one axis "
                          f"only; map the axes to their own columns with {option('columns')}.")
     if rate_hz is not None:
-        if not (math.isfinite(rate_hz) and rate_hz >= MIN_RATE_HZ):
-            raise InputError(f"The sample rate must be positive and at least {MIN_RATE_HZ:g} "
-                             f"Hz, what static detection needs: got {option('rate')} {rate_hz:g}.")
+        check_rate(rate_hz)
         if "t" in indices:
             raise InputError(f"{path} has a time column t: {option('rate')} is only for logs "
                              "without one.")
     elif "t" not in indices and found is not None:
-        rate_hz = _preamble_rate(lines[:skip - 1], notes)
+        rate_hz = _preamble_rate(lines[:skip - 1], notes, path)
     log = CsvLog(path=path, delimiter=delimiter, header=header, indices=indices,
                  rate_hz=rate_hz, skip=skip, notes=tuple(notes))
     if not log.triads:
@@ -516,7 +517,15 @@ def _headerless(path: Path, lines: list[str], triad: str | None) -> tuple[str, l
     return delimiter, list(TRIADS[triad]), 0
 
 
-def _preamble_rate(preamble: list[str], notes: list[str]) -> float | None:
+def check_rate(rate_hz: float) -> None:
+    """Refuse a sample rate option outside MIN_RATE_HZ..MAX_RATE_HZ."""
+    if not (math.isfinite(rate_hz) and MIN_RATE_HZ <= rate_hz <= MAX_RATE_HZ):
+        raise InputError(f"The sample rate must be positive, at least {MIN_RATE_HZ:g} Hz (what "
+                         f"static detection needs) and at most {MAX_RATE_HZ:g} Hz: got "
+                         f"{option('rate')} {rate_hz:g}.")
+
+
+def _preamble_rate(preamble: list[str], notes: list[str], path: Path) -> float | None:
     """The sample rate a preamble line ``Fs,50`` states, Hz (None without one)."""
     for line in preamble:
         _, fields = _split(line)
@@ -525,6 +534,10 @@ def _preamble_rate(preamble: list[str], notes: list[str]) -> float | None:
                 rate = float(fields[1])
             except ValueError:
                 continue
+            if math.isfinite(rate) and rate > MAX_RATE_HZ:
+                raise FormatError(f"{path}: the preamble line {_shown(line, 30)} states "
+                                  f"{rate:g} Hz, beyond {MAX_RATE_HZ:g} Hz: correct it, or give "
+                                  f"the rate with {option('rate')}.")
             if math.isfinite(rate) and rate >= MIN_RATE_HZ:
                 notes.append(f"sample rate {rate:g} Hz from the preamble line "
                              f"{_shown(line, 30)}")

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from fieldcal.errors import FormatError, InputError
+from fieldcal.errors import FormatError, InputError, detail
 from fieldcal.io._streams import Merger, choices, library
 from fieldcal.recording import Chunk, Recording
 
@@ -113,7 +113,7 @@ class _Log:
             with _silenced():
                 self.reader = Indexed(str(path))
         except Exception as err:  # DFReader raises bare Exceptions and struct errors
-            raise FormatError(f"{path} is not a readable DataFlash log ({err}).") from err
+            raise FormatError(f"{path} is not a readable DataFlash log ({detail(err)}).") from err
         self.path = path
         self.data = np.frombuffer(self.reader.data_map, dtype=np.uint8)
         self.sources: dict[str, dict[int, _Source]] = {}

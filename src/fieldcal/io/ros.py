@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from fieldcal.errors import FormatError, InputError
+from fieldcal.errors import FormatError, InputError, detail
 from fieldcal.io._streams import Merger, choices, library
 from fieldcal.recording import Chunk, Recording
 
@@ -83,11 +83,10 @@ def _open(path: Path) -> tuple[Any, Any, bool]:
 
 
 def _broken(path: Path, err: Exception) -> FormatError:
-    detail = str(err).splitlines()[0] if str(err) else type(err).__name__
     repair = ("reindex it (rosbag reindex)" if path.suffix == ".bag" else
               "recover it (mcap recover)" if path.suffix == ".mcap" else
               "reindex it (ros2 bag reindex)")
-    return FormatError(f"{path} is truncated or corrupt ({detail}): {repair} or record it "
+    return FormatError(f"{path} is truncated or corrupt ({detail(err)}): {repair} or record it "
                        "again.")
 
 

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import importlib
 import itertools
-import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,11 +40,9 @@ from typing import Any
 
 import numpy as np
 
-from fieldcal.errors import FormatError, InputError, option
-from fieldcal.recording import CHUNK_ROWS, MIN_RATE_HZ, TRIADS, Chunk, Recording
-
-#: Larger magnitudes are corrupt data, not readings (as for a CSV).
-MAX_ABS_VALUE = 1e100
+from fieldcal.errors import FormatError, InputError, detail, option
+from fieldcal.io.csv import MAX_ABS_VALUE, check_rate
+from fieldcal.recording import CHUNK_ROWS, TRIADS, Chunk, Recording
 
 #: Name prefix (lower case) of a triad matrix -> the triad it holds.
 MATRIX_PREFIXES = (("acc", "accel"), ("gyr", "gyro"), ("mag", "mag"), ("compass", "mag"))
@@ -153,7 +150,7 @@ def parquet_table(path: Path, columns: Mapping[str, str]) -> Table:
         file = parquet.ParquetFile(path, pre_buffer=False)
         names, count = file.schema_arrow.names, file.metadata.num_rows
     except errors as err:
-        raise FormatError(f"{path} is not a readable Parquet file ({_first_line(err)}): "
+        raise FormatError(f"{path} is not a readable Parquet file ({detail(err)}): "
                           "is it truncated? Export it again.") from err
 
     def batches(sources: list[str], rows: int) -> Iterator[Any]:
@@ -163,7 +160,7 @@ def parquet_table(path: Path, columns: Mapping[str, str]) -> Table:
             with parquet.ParquetFile(path, pre_buffer=False) as opened:
                 yield from opened.iter_batches(batch_size=rows, columns=sources)
         except errors as err:
-            raise FormatError(f"{path}: Parquet data unreadable ({_first_line(err)}): is it "
+            raise FormatError(f"{path}: Parquet data unreadable ({detail(err)}): is it "
                               "truncated? Export it again.") from err
 
     return _arrow_table(path, names, count, columns, batches)
@@ -180,7 +177,7 @@ def feather_table(path: Path, columns: Mapping[str, str]) -> Table:
             names = reader.schema.names
             count = sum(reader.get_batch(i).num_rows for i in range(reader.num_record_batches))
     except errors as err:
-        raise FormatError(f"{path} is not a readable Feather file ({_first_line(err)}): is it "
+        raise FormatError(f"{path} is not a readable Feather file ({detail(err)}): is it "
                           "truncated? Export it again.") from err
 
     def batches(sources: list[str], rows: int) -> Iterator[Any]:
@@ -194,13 +191,9 @@ def feather_table(path: Path, columns: Mapping[str, str]) -> Table:
                     for start in range(0, batch.num_rows, max(1, rows)):
                         yield batch.slice(start, rows)
         except errors as err:
-            raise FormatError(f"{path}: Feather data unreadable ({_first_line(err)}).") from err
+            raise FormatError(f"{path}: Feather data unreadable ({detail(err)}).") from err
 
     return _arrow_table(path, names, count, columns, batches)
-
-
-def _first_line(err: BaseException) -> str:
-    return (str(err).strip().splitlines() or [type(err).__name__])[0].rstrip(".")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -334,7 +327,7 @@ def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None
                                  f"groups {', '.join(groups[:12])}: read one with --topic "
                                  "(topic=...).")
     except OSError as err:
-        raise FormatError(f"{path} is not a readable {kind} file ({_first_line(err)}): is it "
+        raise FormatError(f"{path} is not a readable {kind} file ({detail(err)}): is it "
                           "truncated? Save it again.") from err
 
     def taker(name: str) -> Callable[[tuple[slice, ...]], np.ndarray]:
@@ -346,7 +339,7 @@ def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None
                     return np.asarray(file[group_name][name][index])
             except OSError as err:
                 raise FormatError(f"{path}: {kind} dataset {name} unreadable "
-                                  f"({_first_line(err)}): is the file truncated?") from err
+                                  f"({detail(err)}): is the file truncated?") from err
         return take
 
     arrays = [a for name, shape in shapes.items()
@@ -361,7 +354,7 @@ def mat5_tables(path: Path, columns: Mapping[str, str]) -> list[Table]:
     try:
         variables = scipy_io.loadmat(str(path))
     except (ValueError, OSError, TypeError) as err:
-        raise FormatError(f"{path} is not a readable MATLAB v5 file ({_first_line(err)}): "
+        raise FormatError(f"{path} is not a readable MATLAB v5 file ({detail(err)}): "
                           "is it truncated? Save it again.") from err
     arrays = []
     for name, value in variables.items():
@@ -399,10 +392,7 @@ def recording(tables: Sequence[Table], *, source: str, rate_hz: float | None = N
                           f"pair it with the other triads: read it alone with "
                           f"{option('sensors')}.")
     if rate_hz is not None:
-        if not (math.isfinite(rate_hz) and rate_hz >= MIN_RATE_HZ):
-            raise InputError(f"The sample rate must be positive and at least {MIN_RATE_HZ:g} "
-                             f"Hz, what static detection needs: got {option('rate')} "
-                             f"{rate_hz:g}.")
+        check_rate(rate_hz)
         if base.timed:
             raise InputError(f"{source} has time stamps: {option('rate')} is only for logs "
                              "without them.")

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from fieldcal.errors import FormatError, InputError
+from fieldcal.errors import FormatError, InputError, detail
 from fieldcal.io._streams import Merger, choices, library
 from fieldcal.recording import Chunk, Recording
 
@@ -72,8 +72,8 @@ def _load(path: Path, topics: list[str]) -> Any:
             with contextlib.redirect_stdout(io.StringIO()):  # pyulog prints its findings
                 log = pyulog.ULog(stream, topics)
         except Exception as err:  # pyulog raises bare Exceptions and struct/index errors
-            raise FormatError(f"{path} is not a readable PX4 ULog file ({err}): check that it "
-                              "is a .ulg log and complete.") from err
+            raise FormatError(f"{path} is not a readable PX4 ULog file ({detail(err)}): check "
+                              "that it is a .ulg log and complete.") from err
     if log.file_corruption or stream.cut:
         raise FormatError(f"{path} is truncated or corrupt (pyulog found a broken message): "
                           "download the log again from the flight controller.")
