@@ -25,6 +25,7 @@ none of them.
 from __future__ import annotations
 
 import importlib
+import stat
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -88,6 +89,7 @@ def detect(path: Path) -> str:
         raise InputError(f"{path} is a folder with no log fieldcal reads (a ROS 2 bag, or "
                          f"{', '.join(TABLE_SUFFIXES)} files): give a log file.")
     try:
+        regular(path)
         with open(path, "rb") as stream:
             head = stream.read(528)
     except FileNotFoundError as err:
@@ -97,7 +99,9 @@ def detect(path: Path) -> str:
     for magic, name in _MAGIC:
         if head.startswith(magic):
             return name
-    if head.startswith(b"MATLAB 7.3 MAT-file") and head[512:520] == _HDF5:
+    # v7.3 is HDF5 after a 512-byte text header; the HDF5 signature decides, as some writers
+    # leave the v5 text in that header.
+    if head.startswith(b"MATLAB ") and head[512:520] == _HDF5:
         return "MATLAB v7.3"
     if head.startswith(b"MATLAB 5.0 MAT-file"):
         return "MATLAB v5"
@@ -109,6 +113,18 @@ def detect(path: Path) -> str:
                           "formats fieldcal reads (CSV, Parquet, Feather, HDF5, MATLAB, ROS "
                           "bags, MCAP, PX4 ULog, ArduPilot DataFlash).")
     return "CSV"
+
+
+def regular(path: Path) -> None:
+    """Refuse a log that is no regular file: a FIFO or a socket would block the reader
+    forever, a device would be read without end; a log is read from a file."""
+    mode = path.stat().st_mode
+    if not stat.S_ISREG(mode):
+        kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "a socket" if
+                stat.S_ISSOCK(mode) else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+                else "not a regular file")
+        raise InputError(f"{path} is {kind}: fieldcal reads logs from regular files only; "
+                         "save the stream to a file first.")
 
 
 def _dataflash(head: bytes) -> bool:

@@ -110,14 +110,37 @@ def _no_triad(path: Path, names: Sequence[str]) -> FormatError:
                        f"{option('columns')} ax=NAME,...")
 
 
-def _arrow_table(path: Path, names: Sequence[str], count: int, columns: Mapping[str, str],
+def _once(path: Path, names: Sequence[str], columns: Mapping[str, str],
+          found: Mapping[str, str]) -> None:
+    """Refuse a column read under a name that more than one of the file's columns has (the
+    same name, or case aside when matched case aside): Parquet reads one of them by position
+    (calibrated ax was written into ay), Feather none."""
+    for canonical in found:
+        source = columns.get(canonical, canonical)
+        same = ([n for n in names if n == source] if source in names
+                else [n for n in names if n.lower() == source.lower()])
+        if len(same) > 1:
+            raise FormatError(f"{path} has {len(same)} columns named "
+                              f"{', '.join(dict.fromkeys(same))}: which one is {canonical} is "
+                              "ambiguous; rename the others.")
+
+
+def _arrow_table(path: Path, schema: Any, count: int, columns: Mapping[str, str],
                  batches: Callable[[list[str], int], Iterator[Any]]) -> Table:
+    pyarrow = need("pyarrow", f"{path}")
+    names = schema.names
     found = _column_names(names, columns, path)
+    _once(path, names, columns, found)
     triads = _column_triads(found)
     if not triads:
         raise _no_triad(path, names)
     wanted = (["t"] if "t" in found else []) + [c for n in triads for c in TRIADS[n]]
     sources = [found[c] for c in wanted]
+    for name in sources:
+        kind = schema.field(name).type
+        if not (pyarrow.types.is_integer(kind) or pyarrow.types.is_floating(kind)):
+            raise FormatError(f"{path}: column {name} holds {kind} values, not numbers: write "
+                              "it as integers or floats (time as seconds).")
 
     def read(rows: int) -> Iterator[Block]:
         for batch in batches(sources, rows):
@@ -148,7 +171,7 @@ def parquet_table(path: Path, columns: Mapping[str, str]) -> Table:
     errors = _arrow_errors(path, "Parquet")
     try:
         file = parquet.ParquetFile(path, pre_buffer=False)
-        names, count = file.schema_arrow.names, file.metadata.num_rows
+        schema, count = file.schema_arrow, file.metadata.num_rows
     except errors as err:
         raise FormatError(f"{path} is not a readable Parquet file ({detail(err)}): "
                           "is it truncated? Export it again.") from err
@@ -163,7 +186,7 @@ def parquet_table(path: Path, columns: Mapping[str, str]) -> Table:
             raise FormatError(f"{path}: Parquet data unreadable ({detail(err)}): is it "
                               "truncated? Export it again.") from err
 
-    return _arrow_table(path, names, count, columns, batches)
+    return _arrow_table(path, schema, count, columns, batches)
 
 
 def feather_table(path: Path, columns: Mapping[str, str]) -> Table:
@@ -174,7 +197,7 @@ def feather_table(path: Path, columns: Mapping[str, str]) -> Table:
     try:
         with pyarrow.OSFile(str(path)) as source:
             reader = ipc.open_file(source)
-            names = reader.schema.names
+            schema = reader.schema
             count = sum(reader.get_batch(i).num_rows for i in range(reader.num_record_batches))
     except errors as err:
         raise FormatError(f"{path} is not a readable Feather file ({detail(err)}): is it "
@@ -193,7 +216,7 @@ def feather_table(path: Path, columns: Mapping[str, str]) -> Table:
         except errors as err:
             raise FormatError(f"{path}: Feather data unreadable ({detail(err)}).") from err
 
-    return _arrow_table(path, names, count, columns, batches)
+    return _arrow_table(path, schema, count, columns, batches)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -242,6 +265,7 @@ def _array_tables(path: Path, arrays: Sequence[_Array], columns: Mapping[str, st
     """Tables of a group's arrays, by the module's naming convention."""
     vectors = {a.name: a for a in arrays if len(a.shape) == 1}
     found = _column_names(list(vectors), columns, path)
+    _once(path, list(vectors), columns, found)
     shared: dict[str, Any] = {n: [vectors[found[c]] for c in TRIADS[n]]
                               for n in _column_triads(found)}
     own: dict[str, _Array] = {}
