@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import importlib
 import itertools
+import struct
+import zlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -372,12 +374,77 @@ def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None
     return _array_tables(path, arrays, columns, prefix)
 
 
+#: A MATLAB v5 file's compressed variables may inflate to this many times the file's size...
+MAT5_INFLATE_RATIO = 64
+#: ... and to this many bytes at most: scipy.io holds every variable inflated at once.
+MAT5_INFLATE_BYTES = 1 << 30
+_MAT5_COMPRESSED = 15  # miCOMPRESSED: a zlib stream holding one variable
+_MAT5_VERSION = 0x0100
+
+
+def _mat5_inflated(path: Path) -> int:
+    """Bytes the compressed variables of a MATLAB v5 file inflate to, counted by inflating
+    them a piece at a time and kept nowhere: refused past the module's limit, before scipy.io
+    (which inflates everything: a 1.5 MB file reached 18.9 GB). A broken zlib stream or a
+    version other than v5's is a FormatError."""
+    size = path.stat().st_size
+    limit = min(MAT5_INFLATE_RATIO * size, MAT5_INFLATE_BYTES)
+    total = 0
+    with open(path, "rb") as stream:
+        header = stream.read(128)
+        order = "<" if header[126:128] == b"IM" else ">"
+        version = int.from_bytes(header[124:126], "little" if order == "<" else "big")
+        if len(header) < 128 or header[126:128] not in (b"IM", b"MI") or \
+                version != _MAT5_VERSION:
+            raise FormatError(f"{path} has a MATLAB v5 text header but not the v5 version and "
+                              "byte order marks after it: it is corrupt; save it again.")
+        at = 128
+        while at + 8 <= size:
+            stream.seek(at)
+            kind, length = struct.unpack(order + "II", stream.read(8))
+            if kind >> 16:  # a small element: its data is in the tag's second half
+                at += 8
+                continue
+            if kind == _MAT5_COMPRESSED:
+                total += _inflated(stream, path, at, length, limit - total)
+            at += 8 + length
+    return total
+
+
+def _inflated(stream: Any, path: Path, at: int, length: int, room: int) -> int:
+    """Bytes the zlib stream of ``length`` bytes at the stream's position inflates to;
+    FormatError once more than ``room``."""
+    inflater, total, left = zlib.decompressobj(), 0, length
+    try:
+        while left > 0 and not inflater.eof:
+            data = stream.read(min(left, 1 << 20))
+            if not data:
+                break
+            left -= len(data)
+            while data:
+                total += len(inflater.decompress(data, 1 << 24))
+                data = inflater.unconsumed_tail
+                if total > room:
+                    raise FormatError(
+                        f"{path}: its compressed variables inflate to more than "
+                        f"{MAT5_INFLATE_RATIO} times the file's size (or "
+                        f"{MAT5_INFLATE_BYTES >> 30} GiB), the most a MATLAB v5 file is "
+                        "inflated in memory: a decompression bomb, or too large for v5; save "
+                        "it as v7.3 (save -v7.3, read a slice at a time) or as a CSV.")
+    except zlib.error as err:
+        raise FormatError(f"{path}: the compressed variable at byte {at} is corrupt "
+                          f"({detail(err)}): save the file again.") from err
+    return total
+
+
 def mat5_tables(path: Path, columns: Mapping[str, str]) -> list[Table]:
-    """The Tables of a MATLAB v5 file (read whole: the format has no chunked layout)."""
+    """The Tables of a MATLAB v5 file (read whole: the format has no chunked layout; its
+    compressed variables inflated at most to the module's limit)."""
     scipy_io = need("scipy.io", f"{path} (MATLAB v5)")
+    _mat5_inflated(path)
     try:
         variables = scipy_io.loadmat(str(path))
-    except (ValueError, OSError, TypeError) as err:
+    except Exception as err:  # scipy.io raises ValueError, TypeError, zlib, struct errors...
         raise FormatError(f"{path} is not a readable MATLAB v5 file ({detail(err)}): "
                           "is it truncated? Save it again.") from err
     arrays = []
