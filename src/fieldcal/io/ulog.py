@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import struct
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -62,11 +63,47 @@ class _Watched(io.BufferedReader):
         return data
 
 
+#: Message types that end a ULog's definitions section (pyulog's ADD_LOGGED_MSG, LOGGING,
+#: LOGGING_TAGGED), those pyulog parses in it, and the longest message of an unknown type
+#: pyulog takes for one rather than for corruption, bytes.
+_DATA_TYPES = b"ALC"
+_DEFINITION_TYPES = b"BFIMPQ"
+_LONGEST_UNKNOWN = 10_000
+
+
+def _check_definitions(path: Path) -> None:
+    """Walk the message headers of the definitions section (after the 16-byte file header) as
+    pyulog does, and refuse the log at a header pyulog would count as corruption (an unknown
+    type with a length of 0 or over 10,000 bytes) or at a message running past the file's end.
+
+    pyulog answers such a header by stepping back over the bytes it just read, which loops
+    forever when that read was cut by the file's end; elsewhere it marks the file corrupt,
+    which :func:`_load` refuses anyway. So no readable log is lost, and pyulog's own walk of
+    the definitions then ends. The walk reads 3 bytes per definition (about 1,200 in the
+    sample log: bench/results/fuzz.md has the cost)."""
+    size = path.stat().st_size
+    with path.open("rb") as stream:
+        at = 16
+        while at + 3 <= size:
+            stream.seek(at)
+            length, kind = struct.unpack("<HB", stream.read(3))
+            if kind in _DATA_TYPES:
+                return
+            unknown = kind not in _DEFINITION_TYPES
+            if at + 3 + length > size or unknown and not 0 < length <= _LONGEST_UNKNOWN:
+                raise FormatError(f"{path} is corrupt in its definitions (a message header at "
+                                  f"byte {at}: type {kind}, {length} bytes"
+                                  f"{', past the end of the file' if not unknown else ''}): "
+                                  "download the log again from the flight controller.")
+            at += 3 + length
+
+
 def _load(path: Path, topics: list[str]) -> Any:
     """pyulog's ULog of ``path`` holding ``topics`` only."""
     pyulog = library("pyulog", "pyulog", "px4", "PX4 ULog files")
     if not path.is_file():
         raise InputError(f"{path} does not exist or is not a file.")
+    _check_definitions(path)
     with _Watched(io.FileIO(path, "rb")) as stream:
         try:
             with contextlib.redirect_stdout(io.StringIO()):  # pyulog prints its findings
