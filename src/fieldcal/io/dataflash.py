@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from fieldcal.errors import FormatError, InputError, detail
+from fieldcal.errors import FormatError, InputError, detail, option
 from fieldcal.io._streams import Merger, choices, library
 from fieldcal.recording import Chunk, Recording
 
@@ -151,13 +151,31 @@ class _Log:
     def _source(self, name: str, mtype: int, fmt: Any) -> _Source:
         from pymavlink.DFReader import FORMAT_TO_STRUCT  # noqa: PLC0415 - optional library
 
+        columns = list(fmt.columns)
+        if len(fmt.format) != len(columns):
+            raise FormatError(f"{self.path}: the FMT of {name} gives {len(fmt.format)} format "
+                              f"codes for {len(columns)} columns: the log is corrupt.")
+        repeated = sorted({c for c in columns if columns.count(c) > 1})
+        if repeated:
+            raise FormatError(f"{self.path}: the FMT of {name} names the column "
+                              f"{', '.join(repeated)} twice: the log is corrupt.")
+        base = _NUMBERED.sub(r"\1", name)
+        missing = [c for _, cols in MESSAGES[base] for c in cols if c not in columns]
+        if missing:
+            raise FormatError(f"{self.path}: {name} has no {', '.join(missing)} field: not the "
+                              "ArduPilot message fieldcal reads (or a corrupt FMT); read "
+                              f"another with {option('topic')}.")
+        unknown = sorted({code for code in fmt.format if code not in FORMAT_TO_STRUCT})
+        if unknown:
+            raise FormatError(f"{self.path}: the FMT of {name} has unknown format codes "
+                              f"{''.join(unknown)!r}: the log is corrupt.")
         formats, scale = [], {}
-        for column, code in zip(fmt.columns, fmt.format, strict=False):
+        for column, code in zip(columns, fmt.format, strict=True):
             packed = FORMAT_TO_STRUCT[code][0]
             formats.append(_NUMPY.get(packed, f"S{packed[:-1]}"))
             if FORMAT_TO_STRUCT[code][1] is not None:
                 scale[column] = FORMAT_TO_STRUCT[code][1]
-        dtype = np.dtype({"names": fmt.columns[:len(formats)], "formats": formats})
+        dtype = np.dtype({"names": columns, "formats": formats})
         if dtype.itemsize != fmt.len - 3:
             raise FormatError(f"{self.path}: the FMT of {name} says {fmt.len} bytes but its "
                               f"fields take {dtype.itemsize + 3}: the log is corrupt.")

@@ -69,6 +69,7 @@ class _Watched(io.BufferedReader):
 _DATA_TYPES = b"ALC"
 _DEFINITION_TYPES = b"BFIMPQ"
 _LONGEST_UNKNOWN = 10_000
+_MAGIC = b"ULog\x01\x12\x35"
 
 
 def _check_definitions(path: Path) -> None:
@@ -83,6 +84,8 @@ def _check_definitions(path: Path) -> None:
     sample log: bench/results/fuzz.md has the cost)."""
     size = path.stat().st_size
     with path.open("rb") as stream:
+        if stream.read(7) != _MAGIC:
+            return  # pyulog says what it is not
         at = 16
         while at + 3 <= size:
             stream.seek(at)
@@ -91,8 +94,8 @@ def _check_definitions(path: Path) -> None:
                 return
             unknown = kind not in _DEFINITION_TYPES
             if at + 3 + length > size or unknown and not 0 < length <= _LONGEST_UNKNOWN:
-                raise FormatError(f"{path} is corrupt in its definitions (a message header at "
-                                  f"byte {at}: type {kind}, {length} bytes"
+                raise FormatError(f"{path} is truncated or corrupt in its definitions (a message "
+                                  f"header at byte {at}: type {kind}, {length} bytes"
                                   f"{', past the end of the file' if not unknown else ''}): "
                                   "download the log again from the flight controller.")
             at += 3 + length
