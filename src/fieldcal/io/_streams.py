@@ -24,6 +24,7 @@ from types import ModuleType
 import numpy as np
 
 from fieldcal.errors import FormatError, InputError
+from fieldcal.io.csv import MAX_ABS_VALUE
 from fieldcal.recording import Chunk
 
 
@@ -71,11 +72,13 @@ class Merger:
         """Append samples of triad ``name``: ``t`` (n,) seconds, ``values`` (n, k)."""
         if len(t) == 0:
             return
-        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(values))):
-            bad = int(np.argmax(~(np.isfinite(t) & np.all(np.isfinite(values), axis=1))))
+        # The CSV's rule (MAX_ABS_VALUE): NaN fails the comparison, inf and 1e200 exceed it.
+        usable = (np.abs(t) <= MAX_ABS_VALUE) & np.all(np.abs(values) <= MAX_ABS_VALUE, axis=1)
+        if not np.all(usable):
+            bad = int(np.argmax(~usable))
             raise FormatError(f"{self.source}: {self.labels[name]} sample "
-                              f"{self.pushed[name] + bad} holds a NaN or infinite value: "
-                              "repair or trim the log.")
+                              f"{self.pushed[name] + bad} holds a NaN or infinite value, or one "
+                              f"beyond {MAX_ABS_VALUE:g}: repair or trim the log.")
         back = np.flatnonzero(np.diff(np.concatenate([[self._last[name]], t])) < 0)
         if len(back):
             at = int(back[0])

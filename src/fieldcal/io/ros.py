@@ -91,7 +91,8 @@ def _broken(path: Path, err: Exception) -> FormatError:
 
 
 def _errors() -> tuple[type[Exception], ...]:
-    """What rosbags and its storage raise on a broken bag."""
+    """What rosbags and its storage raise on a broken bag (OverflowError: a corrupt length
+    sought or read past any file; MemoryError: a corrupt chunk size allocated)."""
     from rosbags.rosbag1 import ReaderError as Reader1Error  # noqa: PLC0415
     from rosbags.rosbag2 import ReaderError as Reader2Error  # noqa: PLC0415
     from rosbags.serde import SerdeError  # noqa: PLC0415
@@ -104,7 +105,7 @@ def _errors() -> tuple[type[Exception], ...]:
     except ImportError:
         pass
     return (Reader1Error, Reader2Error, SerdeError, sqlite3.Error, *storage, struct.error, EOFError,
-            ValueError, KeyError, IndexError, AssertionError, OSError)
+            ValueError, KeyError, IndexError, AssertionError, OSError, OverflowError, MemoryError)
 
 
 def topics(path: Path) -> dict[str, str]:
