@@ -1,22 +1,34 @@
 """Fuzz the CSV reader and the ``inspect``, ``calibrate`` and ``apply`` commands with mangled logs.
 
     python3 bench/fuzz.py [--examples N] [--seed S] [--timeout S]
+    python3 bench/fuzz.py readers [--inputs N] [--seed S] [--timeout S] [--keep DIR]
 
 Each example mangles a small simulated log (byte flips, truncation, odd tokens, extra or missing
 fields, CRLF, BOM) and runs the three commands through ``fieldcal.cli.run`` in a child process
 with a time limit. A run passes when it exits 0, 2 or 3, never 1, within the limit, with no
 traceback and at most one ``error:`` line. Prints a summary; exits 1 if any example failed.
 tests/test_fuzz.py runs the same mangling in-process on fewer examples.
+
+``readers`` fuzzes every reader (see :func:`readers_main`): mutated seed files of each format
+through one command each, with a time limit, the peak memory of each run measured.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import math
+import os
+import pkgutil
 import random
+import shutil
+import signal
+import struct
 import subprocess
 import sys
 import tempfile
 import time
+import traceback
 from pathlib import Path
 
 TOKENS = ["inf", "-inf", "nan", "-nan", "1e309", "-1e309", "1e99", "1e308", "1_000", "\x00",
@@ -130,5 +142,288 @@ def main() -> int:
     return 1 if failures else 0
 
 
+
+# ---------------------------------------------------------------------------------------------
+# Every reader: seed files of each format, generated here, mutated, read through the CLI
+
+#: Reader -> file names of its seeds (a folder for ROS 2 bags): Parquet and MATLAB v5 both
+#: compressed (the writers' default) and not, so that mutations reach the values too.
+READERS = {"CSV": ("log.csv",), "Parquet": ("log.parquet", "plain.parquet"),
+           "Feather": ("log.feather",), "HDF5": ("log.h5",),
+           "MATLAB v5": ("log.mat", "plain.mat"), "MATLAB v7.3": ("log73.mat",),
+           "ULog": ("log.ulg",), "DataFlash": ("log.bin",), "ROS 1 bag": ("log.bag",),
+           "ROS 2 sqlite3": ("bag_sqlite3",), "ROS 2 MCAP": ("bag_mcap",),
+           "MCAP": ("log.mcap",)}
+#: Values written over a field: lengths and counts at their limits, readings far too large.
+EXTREMES = [b"\x00\x00\x00\x00", b"\xff\xff\xff\xff", b"\xff\xff\xff\x7f", b"\x00\x00\x00\x80",
+            b"\x01\x00", b"\xff\xff", b"\x00\x00",
+            *(struct.pack("<d", v) for v in (1e200, -1e200, math.inf, math.nan, 0.0)),
+            *(struct.pack("<f", v) for v in (3e38, math.inf, math.nan))]
+
+
+def make_seeds(folder: Path) -> dict[str, Path]:
+    """A small log of each format, written by the libraries (and tests' writers) that make
+    them: a simulation (50 Hz, 14 poses of 3 s: accel and gyro, a field for the bags)."""
+    import h5py  # noqa: PLC0415 - the optional readers' libraries, as the tests use them
+    import numpy as np  # noqa: PLC0415
+    import pyarrow as pa  # noqa: PLC0415
+    import pyarrow.feather as feather  # noqa: PLC0415
+    import pyarrow.parquet as parquet  # noqa: PLC0415
+    import pyulog  # noqa: PLC0415
+    import scipy.io  # noqa: PLC0415
+
+    tests = Path(__file__).resolve().parents[1] / "tests"
+    sys.path.insert(0, str(tests))
+    import test_io_dataflash as df  # noqa: PLC0415 - the suite's own log writers
+    import test_io_ros as ros  # noqa: PLC0415
+    import test_io_ulog as ul  # noqa: PLC0415
+
+    from fieldcal.simulate import SimConfig, simulate  # noqa: PLC0415
+
+    sim = simulate(SimConfig(hold_s=3.0, rest_s=1.0, move_s=1.0, rate_hz=50.0),
+                   np.random.default_rng(11))
+    paths = {name: folder / files[0] for name, files in READERS.items()}
+    columns = {"t": sim.t_s, **{f"a{k}": sim.accel_raw[:, i] for i, k in enumerate("xyz")},
+               **{f"g{k}": sim.gyro_raw[:, i] for i, k in enumerate("xyz")}}
+    lines = ["t,ax,ay,az,gx,gy,gz"] + [",".join(f"{v:.9g}" for v in row)
+                                        for row in np.column_stack(list(columns.values()))]
+    paths["CSV"].write_text("\n".join(lines) + "\n")
+    table = pa.table(columns)
+    parquet.write_table(table, paths["Parquet"], row_group_size=1000)
+    parquet.write_table(table, folder / "plain.parquet", row_group_size=1000,
+                        compression="none")
+    feather.write_feather(table, paths["Feather"], chunksize=1000)
+    with h5py.File(paths["HDF5"], "w") as file:
+        file["t"] = sim.t_s
+        file["accel"] = sim.accel_raw
+        file["gyro"] = sim.gyro_raw
+    scipy.io.savemat(paths["MATLAB v5"], {"t": sim.t_s, "accel": sim.accel_raw,
+                                         "gyro": sim.gyro_raw}, do_compression=True)
+    scipy.io.savemat(folder / "plain.mat", {"t": sim.t_s, "accel": sim.accel_raw,
+                                           "gyro": sim.gyro_raw})
+    with h5py.File(paths["MATLAB v7.3"], "w", userblock_size=512) as file:
+        file["t"] = sim.t_s[None, :]
+        file["accel"] = sim.accel_raw.T  # MATLAB stores a matrix transposed
+    with open(paths["MATLAB v7.3"], "r+b") as stream:
+        stream.write(b"MATLAB 7.3 MAT-file, Platform: GLNXA64, Created on: fuzz".ljust(116))
+    stamps = 30_000_000 + np.round(sim.t_s * 1e6).astype(np.int64)
+    log = pyulog.ULog(str(ul.SAMPLE), ul.TOPICS)
+    mag_stamps = np.arange(stamps[0] - 50_000, stamps[-1] + 150_000, 100_000)
+    mag = np.column_stack([0.2 * np.cos(mag_stamps * 1e-6), 0.2 * np.sin(mag_stamps * 1e-6),
+                           0.4 + 0 * mag_stamps])
+    for data in log.data_list:  # as tests/test_io_ulog.py writes its log
+        if data.multi_id == 0:
+            ul.replaced(data, *{"sensor_accel": (stamps, sim.accel_raw),
+                                "sensor_gyro": (stamps, sim.gyro_raw),
+                                "sensor_mag": (mag_stamps, mag)}[data.name])
+    log.write_ulog(str(paths["ULog"]))
+    df.write_log(paths["DataFlash"], df.imu_messages(stamps, sim.accel_raw, sim.gyro_raw))
+    for name, kind in (("ROS 1 bag", "ros1"), ("ROS 2 sqlite3", "sqlite3"),
+                       ("ROS 2 MCAP", "mcap"), ("MCAP", "mcap-file")):
+        made = ros.imu_bag(kind, folder / f"ros_{kind}", sim, mag=True)
+        made.rename(paths[name])
+    return paths
+
+
+def mutate(data: bytes, rng: random.Random) -> bytes:
+    """One to eight edits of a binary file: byte flips, a field overwritten with an extreme
+    value (lengths 0 or 2^32-1, readings 1e200, NaN, inf), a span deleted, repeated or zeroed,
+    the end cut. Half the edits fall in the first tenth of the file, where headers, schemas,
+    definitions and indexes are (the ULog hang was a definition's length)."""
+    out = bytearray(data)
+    for _ in range(rng.randint(1, 8)):
+        if not out:
+            break
+        head = rng.random() < 0.5
+        at = rng.randrange(max(1, len(out) // 10) if head else len(out))
+        kind = rng.choice(["flip", "flip", "extreme", "extreme", "delete", "repeat", "zero",
+                           "cut"])
+        if kind == "flip":
+            out[at] = rng.randrange(256)
+        elif kind == "extreme":
+            value = rng.choice(EXTREMES)
+            out[at:at + len(value)] = value
+        elif kind == "delete":
+            del out[at:at + rng.randint(1, 64)]
+        elif kind == "repeat":
+            out[at:at] = out[at:at + rng.randint(1, 256)]
+        elif kind == "zero":
+            span = rng.randint(1, 64)
+            out[at:at + span] = bytes(len(out[at:at + span]))
+        elif rng.random() < 0.3:
+            del out[at:]
+    return bytes(out)
+
+
+def mutate_seed(seed: Path, target: Path, rng: random.Random) -> None:
+    """``target``: a mutated copy of ``seed`` (a folder: its storage file mutated, or
+    sometimes its metadata.yaml; a CSV: :func:`mangle`'s text edits half the time)."""
+    if target.is_dir():
+        shutil.rmtree(target)
+    elif target.exists():
+        target.unlink()
+    if seed.is_dir():
+        shutil.copytree(seed, target)
+        files = sorted(p for p in target.iterdir() if p.suffix in (".db3", ".mcap"))
+        victim = target / "metadata.yaml" if rng.random() < 0.1 else files[0]
+        victim.write_bytes(mutate(victim.read_bytes(), rng))
+    elif seed.suffix == ".csv" and rng.random() < 0.5:
+        target.write_bytes(mangle(seed.read_bytes(), rng))
+    else:
+        target.write_bytes(mutate(seed.read_bytes(), rng))
+
+
+def forked_run(argv: list[str], timeout: float, output: Path) -> tuple[int | None, str, int]:
+    """(exit status or None when killed at ``timeout`` s, stderr, peak resident memory of the
+    run in KiB) of ``fieldcal.cli.run(argv)`` in a forked child: the command line without the
+    interpreter's start-up (this process has imported fieldcal and the readers' libraries).
+    The peak is the child's ru_maxrss, which counts the memory it shares with this process."""
+    from fieldcal.cli import run  # noqa: PLC0415
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid == 0:  # the child: the command, stderr into a file, nothing else
+        code = 1
+        try:
+            with open(output, "wb") as err, open(os.devnull, "wb") as null:
+                os.dup2(null.fileno(), 1)
+                os.dup2(err.fileno(), 2)
+                sys.stderr = open(2, "w", closefd=False)  # noqa: SIM115 - the child's own stderr
+                sys.stdout = open(1, "w", closefd=False)  # noqa: SIM115
+                code = run(argv)
+                sys.stderr.flush()
+        finally:
+            os._exit(code)
+    deadline = time.monotonic() + timeout
+    status = None
+    while True:
+        done, raw, usage = os.wait4(pid, os.WNOHANG)
+        if done:
+            status = os.waitstatus_to_exitcode(raw)
+            break
+        if time.monotonic() > deadline:
+            os.kill(pid, signal.SIGKILL)
+            _, raw, usage = os.wait4(pid, 0)
+            break
+        time.sleep(0.005)
+    return status, output.read_text(errors="replace"), usage.ru_maxrss
+
+
+def reader_commands(log: Path, cal: Path, out: Path, rng: random.Random) -> list[str]:
+    """One of inspect, calibrate and apply on ``log``."""
+    return rng.choice([["inspect", str(log)],
+                       ["calibrate", str(log), "-o", str(out.with_suffix(".json")), "-q"],
+                       ["apply", str(cal), str(log), "-o", str(out), "--overwrite"]])
+
+
+def readers_main(argv: list[str]) -> int:
+    """Every reader fuzzed: ``--inputs`` mutated files, taken in turn from each format's seed
+    (:func:`make_seeds`), each read by one command (:func:`reader_commands`) in a forked
+    child with a time limit. Prints a markdown table of outcomes and peak memory per reader
+    every 1000 inputs and at the end; exits 1 if any run exited 1, hung, or broke the rules
+    of :func:`check`."""
+    parser = argparse.ArgumentParser(prog="fuzz.py readers", description=readers_main.__doc__)
+    parser.add_argument("--inputs", type=int, default=1200)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--timeout", type=float, default=30.0, help="seconds per run")
+    parser.add_argument("--keep", type=Path, help="copy each failing input into this folder")
+    args = parser.parse_args(argv)
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core per run, as on a CI worker
+    rng = random.Random(args.seed)
+    with tempfile.TemporaryDirectory() as name:
+        folder = Path(name)
+        # The seeds are written in a child: writing Parquet starts pyarrow's thread pool, and
+        # a process with threads must not fork the runs.
+        pid = os.fork()
+        if pid == 0:
+            code = 1
+            try:
+                make_seeds(folder)
+                code = 0
+            except BaseException:
+                traceback.print_exc()
+            finally:
+                os._exit(code)
+        assert os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) == 0, "seeds not written"
+        seeds = {name: [folder / file for file in files] for name, files in READERS.items()}
+        _preload()
+        cal = folder / "seed.cal.json"
+        status, err, _ = forked_run(["calibrate", str(seeds["CSV"][0]), "-o", str(cal), "-q"],
+                                    args.timeout, folder / "stderr.txt")
+        assert status == 0, err
+        _, _, baseline = forked_run(["--version"], args.timeout, folder / "stderr.txt")
+        stats: dict[str, dict[str, int]] = {name: {} for name in READERS}
+        peaks = dict.fromkeys(READERS, 0)
+        failures: list[tuple[str, int, str]] = []
+        started = time.monotonic()
+        names = list(READERS)
+        for index in range(args.inputs):
+            reader = names[index % len(names)]
+            seed = seeds[reader][index // len(names) % len(seeds[reader])]
+            target = folder / ("fuzz_" + seed.name)
+            mutate_seed(seed, target, rng)
+            argv = reader_commands(target, cal, folder / "out.csv", rng)
+            (folder / "out.json").unlink(missing_ok=True)  # calibrate does not replace it
+            status, err, peak = forked_run(argv, args.timeout, folder / "stderr.txt")
+            outcome = "hang" if status is None else f"exit {status}"
+            problem = "hang" if status is None else check(status, err)
+            if problem and outcome != "hang" and status in (0, 2, 3):
+                outcome = "bad stderr"
+            stats[reader][outcome] = stats[reader].get(outcome, 0) + 1
+            peaks[reader] = max(peaks[reader], peak)
+            if problem:
+                failures.append((reader, index, f"{argv[0]}: {problem}"))
+                if args.keep:
+                    args.keep.mkdir(parents=True, exist_ok=True)
+                    kept = args.keep / f"{index}_{target.name}"
+                    (shutil.copytree if target.is_dir() else shutil.copy)(target, kept)
+            if (index + 1) % 1000 == 0 or index + 1 == args.inputs:
+                _report(stats, peaks, baseline, failures, index + 1,
+                        time.monotonic() - started, args)
+    return 1 if failures else 0
+
+
+def _preload() -> None:
+    """Import what the commands and readers import, once, so that each forked run starts
+    from it (a run then costs what the command does, not the imports)."""
+    import h5py  # noqa: F401, PLC0415
+    import pyarrow.parquet  # noqa: F401, PLC0415
+    import pymavlink.DFReader  # noqa: F401, PLC0415
+    import pyulog  # noqa: F401, PLC0415
+    import rosbags.rosbag1  # noqa: F401, PLC0415
+    import rosbags.rosbag2  # noqa: F401, PLC0415
+    import scipy.io  # noqa: F401, PLC0415
+
+    import fieldcal  # noqa: PLC0415
+
+    for module in pkgutil.walk_packages(fieldcal.__path__, "fieldcal."):
+        importlib.import_module(module.name)  # the commands import their modules lazily
+
+
+def _report(stats: dict[str, dict[str, int]], peaks: dict[str, int], baseline: int,
+            failures: list[tuple[str, int, str]], done: int, seconds: float,
+            args: argparse.Namespace) -> None:
+    outcomes = ["exit 0", "exit 2", "exit 3", "exit 1", "hang", "bad stderr"]
+    others = sorted({o for counts in stats.values() for o in counts} - set(outcomes))
+    header = ["reader", "inputs", *outcomes, *others, "peak memory MiB"]
+    print(f"\n{done} inputs, seed {args.seed}, {args.timeout:g} s limit, {seconds:.0f} s; "
+          f"peak memory of a run doing nothing (fieldcal --version): {baseline / 1024:.0f} MiB")
+    print("| " + " | ".join(header) + " |\n|" + "---|" * len(header))
+    totals: dict[str, int] = {}
+    for reader, counts in stats.items():
+        row = [reader, str(sum(counts.values()))]
+        row += [str(counts.get(o, 0)) for o in [*outcomes, *others]]
+        print("| " + " | ".join(row) + f" | {peaks[reader] / 1024:.0f} |")
+        for outcome, count in counts.items():
+            totals[outcome] = totals.get(outcome, 0) + count
+    row = ["all", str(sum(totals.values())), *(str(totals.get(o, 0))
+                                               for o in [*outcomes, *others])]
+    print("| " + " | ".join(row) + f" | {max(peaks.values()) / 1024:.0f} |")
+    for reader, index, problem in failures[:30]:
+        print(f"  input {index} ({reader}) {problem[:300]!r}")
+    sys.stdout.flush()
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(readers_main(sys.argv[2:]) if sys.argv[1:2] == ["readers"] else main())

@@ -330,6 +330,11 @@ def _held(shared: Mapping[str, Any], own: Mapping[str, _Array], triad: str) -> s
     return ",".join(c.name for c in value) if isinstance(value, list) else value.name
 
 
+#: What h5py raises on a corrupt file: OSError mostly, RuntimeError for a broken B-tree or
+#: symbol table, KeyError, ValueError and TypeError for broken object headers.
+_H5_ERRORS = (OSError, RuntimeError, KeyError, ValueError, TypeError)
+
+
 def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None,
                 *, kind: str = "HDF5") -> list[Table]:
     """The Tables of an HDF5 file's group (root, or ``topic``); MAT v7.3 files too."""
@@ -352,7 +357,7 @@ def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None
                 raise InputError(f"{path} has no numeric dataset in {group_name!r}, only the "
                                  f"groups {', '.join(groups[:12])}: read one with --topic "
                                  "(topic=...).")
-    except OSError as err:
+    except _H5_ERRORS as err:
         raise FormatError(f"{path} is not a readable {kind} file ({detail(err)}): is it "
                           "truncated? Save it again.") from err
 
@@ -363,7 +368,7 @@ def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None
             try:
                 with h5py.File(path, "r") as file:
                     return np.asarray(file[group_name][name][index])
-            except OSError as err:
+            except _H5_ERRORS as err:
                 raise FormatError(f"{path}: {kind} dataset {name} unreadable "
                                   f"({detail(err)}): is the file truncated?") from err
         return take
