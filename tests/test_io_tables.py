@@ -224,3 +224,137 @@ def test_wrong_units_are_one_line_and_lose_nothing(tmp_path, log, reference):
     before = calibration.read_bytes()
     code = cli.run(["calibrate", str(log[1]), "-o", str(calibration), "--accel-units", "furlong"])
     assert code == 2 and calibration.read_bytes() == before
+
+
+# Issue 17: bad tables exit 2 in one line, never a wrong output or an internal error
+
+
+def _calibration(tmp_path, log):
+    cal = tmp_path / "log.cal.json"
+    assert cli.run(["calibrate", str(log[1]), "-o", str(cal), "-q"]) == 0
+    return cal
+
+
+@pytest.mark.parametrize("kind", ["parquet", "feather"])
+def test_a_repeated_column_name_is_refused_naming_it(tmp_path, log, kind, capsys):
+    """t,ax,...,gz,ax made apply write calibrated ax into ay (Parquet), exit 1 (Feather)."""
+    data, _ = log
+    cal = _calibration(tmp_path, log)
+    table = pa.table([pa.array(data[:, i]) for i in range(7)] + [pa.array(data[:, 1])],
+                     names=[*NAMES, "ax"])
+    path = tmp_path / f"dup.{kind}"
+    (pq.write_table if kind == "parquet" else feather.write_feather)(table, path)
+    out = tmp_path / "out.csv"
+    capsys.readouterr()
+    assert cli.run(["apply", str(cal), str(path), "-o", str(out)]) == 2
+    assert capsys.readouterr().err == (f"error: {path} has 2 columns named ax: which one is ax "
+                                       "is ambiguous; rename the others.\n")
+    assert not out.exists()
+
+
+def test_columns_equal_but_for_case_are_refused_too(tmp_path, log):
+    data, _ = log
+    path = tmp_path / "case.parquet"
+    pq.write_table(pa.table({"t": data[:, 0], "AX": data[:, 1], "Ax": data[:, 1],
+                             "ay": data[:, 2], "az": data[:, 3]}), path)
+    with pytest.raises(FormatError, match="2 columns named AX, Ax: which one is ax"):
+        formats.read(path)
+
+
+@pytest.mark.parametrize("kind", ["parquet", "feather"])
+@pytest.mark.parametrize(("values", "shown"), [
+    (["1.0"] * 5, "string"), ([[1.0]] * 5, "list<"),
+    ([{"a": 1.0}] * 5, "struct<a: double>"), ([b"\x00"] * 5, "binary"), ([True] * 5, "bool")])
+def test_a_column_of_non_numbers_is_one_line_exit_2(tmp_path, kind, values, shown, capsys):
+    path = tmp_path / f"text.{kind}"
+    table = pa.table({"ax": np.ones(5), "ay": pa.array(values), "az": np.ones(5)})
+    (pq.write_table if kind == "parquet" else feather.write_feather)(table, path)
+    assert cli.run(["inspect", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {path}: column ay holds {shown}") and err.endswith(
+        " values, not numbers: write it as integers or floats (time as seconds).\n")
+
+
+def test_a_rate_beyond_1_mhz_is_refused_for_a_table(tmp_path, log, capsys):
+    data, _ = log
+    path = tmp_path / "untimed.parquet"
+    pq.write_table(pa.table({n: data[:, i] for i, n in enumerate(NAMES) if n != "t"}), path)
+    assert cli.run(["inspect", str(path), "--rate", "1e308"]) == 2
+    assert "at most 1e+06 Hz: got --rate 1e+308" in capsys.readouterr().err
+
+
+def test_pyarrow_messages_reach_the_error_line_printable_and_short(tmp_path, log, monkeypatch,
+                                                                  capsys):
+    """pyarrow's thrift errors quote raw bytes of the file: escaped, and capped."""
+    data, _ = log
+    path = tmp_path / "log.parquet"
+    pq.write_table(pa.table({n: data[:10, i] for i, n in enumerate(NAMES)}), path)
+
+    def broken(*args, **kwargs):
+        raise pa.ArrowInvalid("Couldn't deserialize thrift: \x00\x1b[31m\x07" + "\x01" * 5000)
+
+    monkeypatch.setattr(pq, "ParquetFile", broken)
+    assert cli.run(["inspect", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {path} is not a readable Parquet file (Couldn't deserialize "
+                          "thrift: \\x00\\x1b[31m\\x07\\x01")
+    assert err.count("\n") == 1 and err[:-1].isprintable() and len(err) < 400
+
+
+def test_a_mat5_decompression_bomb_is_refused_before_it_is_inflated(tmp_path, capsys):
+    """1.5 MB of compressed zeros reached 18.9 GB in scipy.io; here 24 MB from 25 kB."""
+    path = tmp_path / "bomb.mat"
+    scipy_io.savemat(path, {"accel": np.zeros((1_000_000, 3))}, do_compression=True)
+    assert path.stat().st_size < 100_000
+    assert cli.run(["inspect", str(path)]) == 2
+    assert capsys.readouterr().err == (
+        f"error: {path}: its compressed variables inflate to more than 64 times the file's size "
+        "(or 1 GiB), the most a MATLAB v5 file is inflated in memory: a decompression bomb, or "
+        "too large for v5; save it as v7.3 (save -v7.3, read a slice at a time) or as a CSV.\n")
+
+
+def test_a_mat5_file_within_the_limit_still_reads(tmp_path, log):
+    data, _ = log
+    path = tmp_path / "ok.mat"
+    scipy_io.savemat(path, {"t": data[:, 0], "accel": data[:, 1:4]}, do_compression=True)
+    from fieldcal.io import tables
+
+    assert 0 < tables._mat5_inflated(path) < 64 * path.stat().st_size
+    assert np.array_equal(_samples(formats.read(path))[:, 1:4], data[:, 1:4])
+
+
+def test_a_corrupt_compressed_mat5_variable_is_one_line_exit_2(tmp_path, log, capsys):
+    data, _ = log
+    path = tmp_path / "bad.mat"
+    scipy_io.savemat(path, {"accel": data[:, 1:4]}, do_compression=True)
+    raw = bytearray(path.read_bytes())
+    raw[300] ^= 0xFF  # inside the zlib stream of the first variable (at byte 128)
+    path.write_bytes(bytes(raw))
+    assert cli.run(["inspect", str(path)]) == 2
+    assert capsys.readouterr().err.startswith(
+        f"error: {path}: the compressed variable at byte 128 is corrupt (Error -3 while "
+        "decompressing data")
+
+
+def test_a_v73_file_whose_text_header_says_v5_reads_as_hdf5(tmp_path, log):
+    data, _ = log
+    path = tmp_path / "v73.mat"
+    with h5py.File(path, "w", userblock_size=512) as file:
+        file["accel"] = data[:, 1:4].T
+    with open(path, "r+b") as stream:
+        stream.write(b"MATLAB 5.0 MAT-file, Platform: GLNXA64".ljust(116))
+    assert formats.detect(path) == "MATLAB v7.3"
+    assert np.array_equal(_samples(formats.read(path))[:, 1:], data[:, 1:4])
+
+
+def test_a_v5_header_with_the_v73_version_and_no_hdf5_is_one_line(tmp_path, log, capsys):
+    data, _ = log
+    path = tmp_path / "v.mat"
+    scipy_io.savemat(path, {"accel": data[:, 1:4]})
+    raw = bytearray(path.read_bytes())
+    raw[124:126] = b"\x00\x02"  # version 0x0200, v7.3's, little-endian as 'IM' says
+    path.write_bytes(bytes(raw))
+    assert cli.run(["inspect", str(path)]) == 2
+    assert capsys.readouterr().err == (f"error: {path} has a MATLAB v5 text header but not the "
+                                       "v5 version and byte order marks after it: it is "
+                                       "corrupt; save it again.\n")
