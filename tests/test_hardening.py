@@ -277,3 +277,61 @@ def test_an_interrupt_while_the_temporary_file_is_made_leaves_nothing(tmp_path, 
         with files.AtomicWriter(tmp_path / "out.csv"):
             pass
     assert list(tmp_path.iterdir()) == []
+
+
+# --- issue 17: readers -----------------------------------------------------------------------
+
+@pytest.mark.parametrize("rate", ["1e308", "1e7", "inf"])
+def test_a_rate_beyond_1_mhz_is_refused(sim, tmp_path, capsys, rate):
+    """--rate 1e308 made the time steps subnormal and ended in a TypeError (exit 1)."""
+    untimed = _write(tmp_path / "untimed.csv", [line.split(",", 1)[1] for line in _lines(sim[0])])
+    refused(capsys, ["inspect", untimed, "--rate", rate],
+            rf"at least 5 Hz \(what static detection needs\) and at most 1e\+06 Hz: got "
+            rf"--rate {re.escape(format(float(rate), 'g'))}\.")
+
+
+def test_a_preamble_rate_beyond_1_mhz_is_refused(sim, tmp_path, capsys):
+    untimed = [line.split(",", 1)[1] for line in _lines(sim[0])]
+    log = _write(tmp_path / "pre.csv", ["Fs,1e308", *untimed])
+    message = refused(capsys, ["inspect", log], "preamble")
+    assert message == (f"error: {log}: the preamble line 'Fs,1e308' states 1e+308 Hz, beyond "
+                       "1e+06 Hz: correct it, or give the rate with --rate.")
+
+
+def test_a_fifo_as_the_log_is_refused_without_blocking(tmp_path):
+    """Opening a FIFO with no writer blocks forever: it is refused from its type."""
+    fifo = tmp_path / "log.csv"
+    os.mkfifo(fifo)
+    done = subprocess.run([sys.executable, "-c", "import sys; from fieldcal.cli import run; "
+                           "sys.exit(run(sys.argv[1:]))", "inspect", str(fifo)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr == (f"error: {fifo} is a FIFO (named pipe): fieldcal reads logs from "
+                           "regular files only; save the stream to a file first.\n")
+
+
+def test_a_device_as_the_log_is_refused(tmp_path, capsys):
+    assert run(["calibrate", "/dev/zero", "-o", str(tmp_path / "c.json")]) == 2
+    assert capsys.readouterr().err == ("error: /dev/zero is a device: fieldcal reads logs from "
+                                       "regular files only; save the stream to a file first.\n")
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_a_dask_address_that_is_none_is_one_line(sim, tmp_path, capsys):
+    pytest.importorskip("distributed")
+    other = tmp_path / "b.csv"
+    other.write_bytes(sim[0].read_bytes())
+    refused(capsys, ["calibrate", other, sim[0], "-o", tmp_path / "out", "--dask", "not a url"],
+            r"Could not reach the Dask scheduler at not a url \(missing port number in address "
+            r"'not a url'\): give a running scheduler's address, such as tcp://HOST:8786\.$")
+
+
+def test_other_libraries_messages_are_escaped_and_capped():
+    from fieldcal.errors import FormatError, detail
+
+    err = ValueError("thrift: \x00\x1b[31m\u2028" + "x" * 1000 + "\nsecond line")
+    text = detail(err)
+    assert text.startswith("thrift: \\x00\\x1b[31m\\u2028x") and text.endswith("x...")
+    assert len(text) == 203 and text.isprintable()
+    assert detail(ValueError("")) == "ValueError"
+    assert str(FormatError("name\nCAL_MAG0_EN,0")) == "name\\nCAL_MAG0_EN,0"

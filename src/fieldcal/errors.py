@@ -67,7 +67,7 @@ def printable(text: str) -> str:
 def detail(err: BaseException, limit: int = DETAIL_CHARS) -> str:
     """The first line of another library's error, printable and at most ``limit`` characters:
     pyarrow's thrift errors quote raw bytes of the file, some errors run to kilobytes."""
-    text = (str(err).strip().splitlines() or [type(err).__name__])[0].strip().rstrip(".")
+    text = re.split(r"[\r\n]", str(err).strip())[0].strip().rstrip(".")
     text = printable(text or type(err).__name__)
     return text if len(text) <= limit else text[:limit] + "..."
 
