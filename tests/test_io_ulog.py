@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -13,8 +15,9 @@ pyulog = pytest.importorskip("pyulog")
 from conftest import numbers, whole  # noqa: E402
 
 from fieldcal import api  # noqa: E402
+from fieldcal.cli import run  # noqa: E402
 from fieldcal.errors import FormatError, InputError  # noqa: E402
-from fieldcal.io import ulog  # noqa: E402
+from fieldcal.io import formats, ulog  # noqa: E402
 from fieldcal.recording import Recording  # noqa: E402
 from fieldcal.simulate import SimConfig, simulate  # noqa: E402
 
@@ -167,3 +170,61 @@ def test_a_mangled_log_reads_or_fails_in_one_line(seed: int, tmp_path: Path) -> 
             pass
     except InputError as err:  # FormatError, or a topic or instance lost
         assert "\n" not in str(err)
+
+
+def definition_headers(data: bytes) -> list[int]:
+    """Offsets of the message headers of a ULog's definitions section (after the 16-byte
+    file header, up to the first subscription or logging message)."""
+    at, found = 16, []
+    while data[at + 2] not in b"ALC":
+        found.append(at)
+        at += 3 + int.from_bytes(data[at:at + 2], "little")
+    return found
+
+
+def with_definition(data: bytes, at: int, length: int, kind: int, keep: int | None = None) -> bytes:
+    """``data`` with the definition header at byte ``at`` made (length, kind), cut ``keep``
+    bytes after that header."""
+    out = bytearray(data)
+    out[at:at + 3] = length.to_bytes(2, "little") + bytes([kind])
+    return bytes(out if keep is None else out[:at + 3 + keep])
+
+
+def test_a_definition_pyulog_loops_on_is_refused(tmp_path: Path) -> None:
+    """A corrupt header (unknown type 0, 20000 bytes) cut by the file's end 100 bytes on made
+    pyulog step back over what it had read, forever (3 of 500 fuzzed logs): refused first."""
+    data = SAMPLE.read_bytes()
+    at = next(h for h in definition_headers(data) if h > 30_000)
+    path = tmp_path / "loops.ulg"
+    path.write_bytes(with_definition(data, at, 20_000, 0, keep=100))
+    # In a child process: without the check, this test would never end.
+    done = subprocess.run([sys.executable, "-c", "import sys; from fieldcal.cli import run; "
+                           "sys.exit(run(sys.argv[1:]))", "inspect", str(path)],
+                          capture_output=True, text=True, timeout=300)
+    assert (done.returncode, done.stderr) == (2, (
+        f"error: {path} is truncated or corrupt in its definitions (a message header at byte "
+        f"{at}: type 0, 20000 bytes): download the log again from the flight controller.\n"))
+
+
+@pytest.mark.parametrize(("length", "kind", "keep"), [
+    (0, ord("X"), None), (0, 0, None), (10_001, ord("X"), None), (60_000, ord("F"), 50)])
+def test_a_corrupt_definition_is_one_line_exit_2(length: int, kind: int, keep: int | None,
+                                                 tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    """Zero or oversized lengths of an unknown type, a definition past the file's end."""
+    data = SAMPLE.read_bytes()
+    at = definition_headers(data)[-3]
+    path = tmp_path / "bad.ulg"
+    path.write_bytes(with_definition(data, at, length, kind, keep=keep))
+    assert run(["inspect", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {path} is truncated or corrupt in its definitions (a message "
+                          f"header at byte {at}: type {kind}, {length} bytes")
+    assert err.count("\n") == 1
+
+
+def test_a_fifo_is_refused_by_the_reader(tmp_path: Path) -> None:
+    fifo = tmp_path / "log.ulg"
+    os.mkfifo(fifo)
+    with pytest.raises(InputError, match="is a FIFO"):
+        formats.read(fifo)
