@@ -194,3 +194,37 @@ def test_a_mangled_log_reads_or_fails_in_one_line(seed: int, written, tmp_path: 
     except InputError as err:  # FormatError, or a topic or instance lost
         assert "\n" not in str(err)
     assert capfd.readouterr() == ("", "")  # nothing printed by DFReader
+
+
+def log_with_imu_format(path: Path, fmt: str, columns: str, count: int = 50) -> Path:
+    """A log whose FMT of IMU is ``fmt`` (format codes) and ``columns`` as given, written by
+    hand: they need not agree, as in a corrupt log; ``count`` IMU messages of zeros."""
+    size = 3 + struct.calcsize("<" + "".join({"Q": "Q", "f": "f", "B": "B"}[c] for c in fmt))
+    body = DFFormat(1, "IMU", size, fmt, ",".join(f"c{i}" for i in range(len(fmt))))
+    out = [packed(FMT, Type=0x80, Length=89, Name="FMT", Format="BBnNZ",
+                  Columns="Type,Length,Name,Format,Columns"),
+           packed(FMT, Type=1, Length=size, Name="IMU", Format=fmt, Columns=columns)]
+    out += [packed(body, c0=1000 * i) for i in range(count)]
+    path.write_bytes(b"".join(out))
+    return path
+
+
+@pytest.mark.parametrize(("fmt", "columns", "message"), [
+    ("Qffffff", "TimeUS,GyrX,GyrY,GyrZ,AcX,AcY,AcZ",
+     "IMU has no AccX, AccY, AccZ field: not the ArduPilot message fieldcal reads (or a corrupt "
+     "FMT); read another with --topic."),
+    ("Qfff", "TimeUS,GyrX,GyrY,GyrZ,AccX,AccY,AccZ",
+     "the FMT of IMU gives 4 format codes for 7 columns: the log is corrupt."),
+    ("Qfffffff", "TimeUS,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,AccX",
+     "the FMT of IMU names the column AccX twice: the log is corrupt."),
+])
+def test_a_format_the_reader_cannot_use_is_one_line_exit_2(fmt: str, columns: str, message: str,
+                                                          tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]
+                                                          ) -> None:
+    """These ended in numpy's ValueError (exit 1)."""
+    from fieldcal.cli import run
+
+    path = log_with_imu_format(tmp_path / "odd.bin", fmt, columns)
+    assert run(["inspect", str(path)]) == 2
+    assert capsys.readouterr().err == f"error: {path}: {message}\n"

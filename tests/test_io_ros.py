@@ -262,3 +262,42 @@ def test_a_mangled_bag_reads_or_fails_in_one_line(seed: int, sim, tmp_path: Path
             pass
     except InputError as err:  # FormatError, or a topic or instance lost
         assert "\n" not in str(err)
+
+
+@pytest.mark.parametrize("value", [1e200, -1e101])
+def test_a_value_beyond_1e100_is_refused_as_in_a_csv(value: float, tmp_path: Path) -> None:
+    """The robotics readers took 1e200 where a CSV refuses values beyond 1e100."""
+    t = np.arange(5.0) * 0.01 + 1.0
+    imu = np.tile([0, 0, 9.8, 0, 0, 0], (5, 1)).astype(float)
+    imu[3, 1] = value
+    path = write_bag("mcap-file", tmp_path / "bag", {"/imu": (ros.IMU, t, imu)})
+    with pytest.raises(FormatError) as err:
+        list(ros.read(path).chunks())
+    assert str(err.value) == (f"{path}: topic /imu sample 3 holds a NaN or infinite value, or "
+                              "one beyond 1e+100: repair or trim the log.")
+
+
+def test_an_mcap_record_length_past_any_file_is_a_format_error(sim, tmp_path: Path,  # type: ignore[no-untyped-def]
+                                                              capsys: pytest.CaptureFixture[str]
+                                                              ) -> None:
+    """An inner record of the first (uncompressed) chunk given the length 2^64 - 1: rosbags'
+    seek raised OverflowError (exit 1)."""
+    import struct
+
+    from fieldcal.cli import run
+
+    path = imu_bag("mcap-file", tmp_path / "bag", sim)
+    data = bytearray(path.read_bytes())
+    at = 8  # after the magic: records of an opcode byte, a u64 length and their content
+    while data[at] != 0x06:  # the first Chunk
+        at += 9 + struct.unpack_from("<Q", data, at + 1)[0]
+    content = at + 9
+    compression = struct.unpack_from("<I", data, content + 28)[0]
+    assert data[content + 32:content + 32 + compression] == b""  # records stored as they are
+    inner = content + 32 + compression + 8
+    data[inner + 1:inner + 9] = struct.pack("<Q", 2**64 - 1)
+    path.write_bytes(bytes(data))
+    assert run(["inspect", str(path)]) == 2
+    assert capsys.readouterr().err == (f"error: {path} is truncated or corrupt (Python int too "
+                                       "large to convert to C ssize_t): recover it (mcap "
+                                       "recover) or record it again.\n")
