@@ -16,7 +16,7 @@ from fieldcal.errors import FormatError, InputError
 from fieldcal.io.csv import open_log
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
-from fuzz import check, commands, mangle  # noqa: E402
+from fuzz import READERS, check, commands, make_seeds, mangle, mutate_seed, reader_commands  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -46,3 +46,32 @@ def test_mangled_logs_never_crash(base, capsys, seed):
         code = run([*argv, *(["--overwrite"] if argv[0] == "apply" else [])])
         problem = check(code, capsys.readouterr().err)
         assert problem is None, f"{argv[0]} on {log.read_bytes()[:300]!r}: {problem}"
+
+
+@pytest.fixture(scope="module")
+def seeds(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, list[Path]], Path, Path]:
+    """bench/fuzz.py's seed file of each format, and a calibration to apply."""
+    for module in ("pyarrow", "h5py", "scipy", "pyulog", "pymavlink", "rosbags"):
+        pytest.importorskip(module)
+    folder = tmp_path_factory.mktemp("seeds")
+    make_seeds(folder)
+    cal = folder / "seed.cal.json"
+    assert run(["calibrate", str(folder / READERS["CSV"][0]), "-o", str(cal), "-q"]) == 0
+    return {name: [folder / f for f in files] for name, files in READERS.items()}, cal, folder
+
+
+@pytest.mark.parametrize("reader", list(READERS))
+def test_every_reader_takes_its_mutated_seeds_in_one_line(seeds, capsys, reader):
+    """The short form of ``bench/fuzz.py readers``: a few mutated files per reader, in process."""
+    paths, cal, folder = seeds
+    rng = random.Random(reader)
+    for seed in paths[reader] * 2:
+        run(["inspect", str(seed)])  # each seed itself reads
+        assert capsys.readouterr().err == ""
+        target = folder / ("fuzz_" + seed.name)
+        mutate_seed(seed, target, rng)
+        argv = reader_commands(target, cal, folder / "out.csv", rng)
+        (folder / "out.json").unlink(missing_ok=True)
+        code = run(argv)
+        problem = check(code, capsys.readouterr().err)
+        assert problem is None, f"{argv}: {problem}"
