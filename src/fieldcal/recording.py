@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fieldcal.errors import InputError
+from fieldcal.errors import InputError, option
 from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
 
 #: Triad names, in the order of the canonical CSV's columns, and those columns.
@@ -31,6 +31,20 @@ CHUNK_ROWS = 50_000
 
 #: Slowest sample rate static detection works at (a 1 s window needs samples to judge), Hz.
 MIN_RATE_HZ = 5.0
+#: Fastest sample rate a rate option may state, Hz: no IMU samples faster, and a faster one
+#: (1e308) makes the time steps subnormal numbers.
+MAX_RATE_HZ = 1e6
+#: Larger magnitudes are corrupt data (and would overflow the statistics), not readings: the
+#: rule of every reader (CSV, tables, robotics logs).
+MAX_ABS_VALUE = 1e100
+
+
+def check_rate(rate_hz: float) -> None:
+    """Refuse a sample rate option (``--rate``, ``rate_hz``) outside MIN_RATE_HZ..MAX_RATE_HZ."""
+    if not (np.isfinite(rate_hz) and MIN_RATE_HZ <= rate_hz <= MAX_RATE_HZ):
+        raise InputError(f"The sample rate must be positive, at least {MIN_RATE_HZ:g} Hz (what "
+                         f"static detection needs) and at most {MAX_RATE_HZ:g} Hz: got "
+                         f"{option('rate')} {rate_hz:g}.")
 
 
 class Chunk(NamedTuple):

@@ -24,8 +24,7 @@ from types import ModuleType
 import numpy as np
 
 from fieldcal.errors import FormatError, InputError
-from fieldcal.io.csv import MAX_ABS_VALUE
-from fieldcal.recording import Chunk
+from fieldcal.recording import MAX_ABS_VALUE, Chunk
 
 
 def library(module: str, package: str, extra: str, what: str) -> ModuleType:

@@ -34,13 +34,17 @@ import numpy as np
 
 from fieldcal.errors import FormatError, InputError, option
 from fieldcal.io.files import open_bytes, open_text
-from fieldcal.recording import CHUNK_ROWS, MIN_RATE_HZ, TRIADS, Chunk, Recording
+from fieldcal.recording import (
+    CHUNK_ROWS,
+    MAX_ABS_VALUE,
+    MAX_RATE_HZ,
+    MIN_RATE_HZ,
+    TRIADS,
+    Chunk,
+    Recording,
+    check_rate,
+)
 
-#: Larger magnitudes are corrupt data (and would overflow the statistics), not readings.
-MAX_ABS_VALUE = 1e100
-#: Fastest sample rate taken, Hz: no IMU samples faster, and a faster one (1e308) makes the
-#: time steps subnormal numbers.
-MAX_RATE_HZ = 1e6
 #: Longest line read, line break included (header too): a longer one is binary data or a missing
 #: line break, and reading it whole would cost memory in proportion to its length.
 MAX_LINE_CHARS = 65_536
@@ -515,14 +519,6 @@ def _headerless(path: Path, lines: list[str], triad: str | None) -> tuple[str, l
                           f"any sensor; name it with {option('sensors')} mag (or accel), or "
                           "add a header such as mx,my,mz.")
     return delimiter, list(TRIADS[triad]), 0
-
-
-def check_rate(rate_hz: float) -> None:
-    """Refuse a sample rate option outside MIN_RATE_HZ..MAX_RATE_HZ."""
-    if not (math.isfinite(rate_hz) and MIN_RATE_HZ <= rate_hz <= MAX_RATE_HZ):
-        raise InputError(f"The sample rate must be positive, at least {MIN_RATE_HZ:g} Hz (what "
-                         f"static detection needs) and at most {MAX_RATE_HZ:g} Hz: got "
-                         f"{option('rate')} {rate_hz:g}.")
 
 
 def _preamble_rate(preamble: list[str], notes: list[str], path: Path) -> float | None:

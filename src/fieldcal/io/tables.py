@@ -43,8 +43,7 @@ from typing import Any
 import numpy as np
 
 from fieldcal.errors import FormatError, InputError, detail, option
-from fieldcal.io.csv import MAX_ABS_VALUE, check_rate
-from fieldcal.recording import CHUNK_ROWS, TRIADS, Chunk, Recording
+from fieldcal.recording import CHUNK_ROWS, MAX_ABS_VALUE, TRIADS, Chunk, Recording, check_rate
 
 #: Name prefix (lower case) of a triad matrix -> the triad it holds.
 MATRIX_PREFIXES = (("acc", "accel"), ("gyr", "gyro"), ("mag", "mag"), ("compass", "mag"))
