@@ -277,11 +277,17 @@ def test_a_value_beyond_1e100_is_refused_as_in_a_csv(value: float, tmp_path: Pat
                               "one beyond 1e+100: repair or trim the log.")
 
 
-def test_an_mcap_record_length_past_any_file_is_a_format_error(sim, tmp_path: Path,  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize(("record", "length", "shown"), [
+    ("inner", 2**64 - 1, "Python int too large to convert to C ssize_t"),
+    ("header", 2**62, "MemoryError")])
+def test_an_mcap_record_length_past_any_file_is_a_format_error(record: str, length: int,
+                                                              shown: str, sim,  # type: ignore[no-untyped-def]
+                                                              tmp_path: Path,
                                                               capsys: pytest.CaptureFixture[str]
                                                               ) -> None:
-    """An inner record of the first (uncompressed) chunk given the length 2^64 - 1: rosbags'
-    seek raised OverflowError (exit 1)."""
+    """A record given a length no file has: the first record of the first (uncompressed)
+    chunk, whose seek raised OverflowError in rosbags, or the file's Header record, whose read
+    raised MemoryError (both exit 1)."""
     import struct
 
     from fieldcal.cli import run
@@ -289,15 +295,15 @@ def test_an_mcap_record_length_past_any_file_is_a_format_error(sim, tmp_path: Pa
     path = imu_bag("mcap-file", tmp_path / "bag", sim)
     data = bytearray(path.read_bytes())
     at = 8  # after the magic: records of an opcode byte, a u64 length and their content
-    while data[at] != 0x06:  # the first Chunk
-        at += 9 + struct.unpack_from("<Q", data, at + 1)[0]
-    content = at + 9
-    compression = struct.unpack_from("<I", data, content + 28)[0]
-    assert data[content + 32:content + 32 + compression] == b""  # records stored as they are
-    inner = content + 32 + compression + 8
-    data[inner + 1:inner + 9] = struct.pack("<Q", 2**64 - 1)
+    if record == "inner":
+        while data[at] != 0x06:  # the first Chunk
+            at += 9 + struct.unpack_from("<Q", data, at + 1)[0]
+        content = at + 9
+        compression = struct.unpack_from("<I", data, content + 28)[0]
+        assert data[content + 32:content + 32 + compression] == b""  # records as they are
+        at = content + 32 + compression + 8
+    data[at + 1:at + 9] = struct.pack("<Q", length)
     path.write_bytes(bytes(data))
     assert run(["inspect", str(path)]) == 2
-    assert capsys.readouterr().err == (f"error: {path} is truncated or corrupt (Python int too "
-                                       "large to convert to C ssize_t): recover it (mcap "
-                                       "recover) or record it again.\n")
+    assert capsys.readouterr().err == (f"error: {path} is truncated or corrupt ({shown}): "
+                                       "recover it (mcap recover) or record it again.\n")
