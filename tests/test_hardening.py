@@ -306,15 +306,23 @@ def test_a_fifo_as_the_log_is_refused_without_blocking(tmp_path):
                            "sys.exit(run(sys.argv[1:]))", "inspect", str(fifo)],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
-    assert done.stderr == (f"error: {fifo} is a FIFO (named pipe): fieldcal reads logs from "
-                           "regular files only; save the stream to a file first.\n")
+    assert done.stderr == (f"error: {fifo} is a FIFO (named pipe): fieldcal reads its inputs "
+                           "from regular files only; save the stream to a file first.\n")
 
 
 def test_a_device_as_the_log_is_refused(tmp_path, capsys):
     assert run(["calibrate", "/dev/zero", "-o", str(tmp_path / "c.json")]) == 2
-    assert capsys.readouterr().err == ("error: /dev/zero is a device: fieldcal reads logs from "
-                                       "regular files only; save the stream to a file first.\n")
+    assert capsys.readouterr().err == ("error: /dev/zero is a device: fieldcal reads its inputs "
+                                       "from regular files only; save the stream to a file "
+                                       "first.\n")
     assert not (tmp_path / "c.json").exists()
+
+
+def test_a_fifo_as_the_calibration_is_refused(sim, tmp_path, capsys):
+    fifo = tmp_path / "cal.json"
+    os.mkfifo(fifo)
+    assert run(["apply", str(fifo), str(sim[0]), "-o", str(tmp_path / "out.csv")]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {fifo} is a FIFO (named pipe)")
 
 
 def test_a_dask_address_that_is_none_is_one_line(sim, tmp_path, capsys):

@@ -57,6 +57,10 @@ def _input_path(path: str, folder: bool = False) -> Path:
         raise InputError(f"{source} does not exist: check the path.")
     if source.is_dir() and not folder:
         raise InputError(f"{source} is a folder, not a file.")
+    if not source.is_dir():
+        from fieldcal.io.formats import regular  # noqa: PLC0415 - start-up stays light
+
+        regular(source)  # a FIFO would block the read forever: calibrations, manifests too
     return source
 
 

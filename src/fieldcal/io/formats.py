@@ -116,15 +116,15 @@ def detect(path: Path) -> str:
 
 
 def regular(path: Path) -> None:
-    """Refuse a log that is no regular file: a FIFO or a socket would block the reader
-    forever, a device would be read without end; a log is read from a file."""
+    """Refuse an input (a log, a calibration file...) that is no regular file: a FIFO or a
+    socket would block the reader forever, a device would be read without end."""
     mode = path.stat().st_mode
     if not stat.S_ISREG(mode):
         kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "a socket" if
                 stat.S_ISSOCK(mode) else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
                 else "not a regular file")
-        raise InputError(f"{path} is {kind}: fieldcal reads logs from regular files only; "
-                         "save the stream to a file first.")
+        raise InputError(f"{path} is {kind}: fieldcal reads its inputs from regular files "
+                         "only; save the stream to a file first.")
 
 
 def _dataflash(head: bytes) -> bool:
