@@ -358,3 +358,20 @@ def test_a_v5_header_with_the_v73_version_and_no_hdf5_is_one_line(tmp_path, log,
     assert capsys.readouterr().err == (f"error: {path} has a MATLAB v5 text header but not the "
                                        "v5 version and byte order marks after it: it is "
                                        "corrupt; save it again.\n")
+
+
+@pytest.mark.parametrize("error", [RuntimeError, KeyError, ValueError, TypeError])
+def test_what_h5py_raises_on_a_corrupt_file_is_one_line_exit_2(tmp_path, log, monkeypatch,
+                                                               capsys, error):
+    """The fuzzer's v7.3 file with a broken symbol table made h5py raise RuntimeError (exit 1)."""
+    data, _ = log
+    path = tmp_path / "log.h5"
+    with h5py.File(path, "w") as file:
+        file["accel"] = data[:, 1:4]
+
+    def broken(*args, **kwargs):
+        raise error("Unable to get group info (bad symbol table node signature)")
+
+    monkeypatch.setattr(h5py, "File", broken)
+    assert cli.run(["inspect", str(path)]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {path} is not a readable HDF5 file (")
