@@ -375,3 +375,33 @@ def test_what_h5py_raises_on_a_corrupt_file_is_one_line_exit_2(tmp_path, log, mo
     monkeypatch.setattr(h5py, "File", broken)
     assert cli.run(["inspect", str(path)]) == 2
     assert capsys.readouterr().err.startswith(f"error: {path} is not a readable HDF5 file (")
+
+
+def test_a_variable_of_an_undefined_data_type_is_refused_before_scipy_crashes(tmp_path, log,
+                                                                              capsys):
+    """The fuzzer's file: the data part of an uncompressed variable given type 265. scipy.io
+    indexes its type table with it: a segmentation fault (exit -11)."""
+    data, _ = log
+    path = tmp_path / "odd.mat"
+    scipy_io.savemat(path, {"accel": data[:, 1:4]})
+    raw = bytearray(path.read_bytes())
+    # miMATRIX at 128: its flags (16 bytes), dimensions (16), name 'accel' (16), then the data
+    at = 128 + 8 + 16 + 16 + 16
+    assert raw[at:at + 4] == (9).to_bytes(4, "little")  # miDOUBLE
+    raw[at:at + 4] = (265).to_bytes(4, "little")
+    path.write_bytes(bytes(raw))
+    assert cli.run(["inspect", str(path)]) == 2
+    assert capsys.readouterr().err == (f"error: {path}: the variable part at byte {at} has the "
+                                       "data type 265, which MATLAB does not define: the file "
+                                       "is corrupt; save it again.\n")
+
+
+@pytest.mark.parametrize("compressed", [False, True])
+def test_cells_structs_and_text_beside_the_samples_still_read(tmp_path, log, compressed):
+    data, _ = log
+    path = tmp_path / "mixed.mat"
+    scipy_io.savemat(path, {"accel": data[:, 1:4], "note": "calibration run",
+                            "meta": {"rate": 100.0, "name": "imu"},
+                            "parts": np.array([[1.0, "x"]], dtype=object)},
+                     do_compression=compressed)
+    assert np.array_equal(_samples(formats.read(path))[:, 1:], data[:, 1:4])

@@ -383,14 +383,18 @@ MAT5_INFLATE_RATIO = 64
 #: ... and to this many bytes at most: scipy.io holds every variable inflated at once.
 MAT5_INFLATE_BYTES = 1 << 30
 _MAT5_COMPRESSED = 15  # miCOMPRESSED: a zlib stream holding one variable
+_MAT5_MATRIX = 14  # miMATRIX: one variable
+#: The data types of MATLAB v5 (miINT8 ... miUTF32; 8, 10 and 11 are reserved).
+_MAT5_TYPES = frozenset({1, 2, 3, 4, 5, 6, 7, 9, 12, 13, 14, 15, 16, 17, 18})
 _MAT5_VERSION = 0x0100
 
 
 def _mat5_inflated(path: Path) -> int:
     """Bytes the compressed variables of a MATLAB v5 file inflate to, counted by inflating
     them a piece at a time and kept nowhere: refused past the module's limit, before scipy.io
-    (which inflates everything: a 1.5 MB file reached 18.9 GB). A broken zlib stream or a
-    version other than v5's is a FormatError."""
+    (which inflates everything: a 1.5 MB file reached 18.9 GB). A broken zlib stream, a
+    version other than v5's or an uncompressed variable scipy.io would crash on
+    (:func:`_check_matrix`) is a FormatError."""
     size = path.stat().st_size
     limit = min(MAT5_INFLATE_RATIO * size, MAT5_INFLATE_BYTES)
     total = 0
@@ -411,8 +415,29 @@ def _mat5_inflated(path: Path) -> int:
                 continue
             if kind == _MAT5_COMPRESSED:
                 total += _inflated(stream, path, at, length, limit - total)
+            elif kind == _MAT5_MATRIX:
+                _check_matrix(stream, path, order, at + 8, min(at + 8 + length, size))
             at += 8 + length
     return total
+
+
+def _check_matrix(stream: Any, path: Path, order: str, at: int, end: int) -> None:
+    """Refuse an uncompressed variable whose parts (flags, dimensions, name, data, and the
+    variables of a cell or struct) have a data type MATLAB does not define: scipy.io indexes
+    its table of types with it, and crashed (a segmentation fault) on a fuzzed type 265."""
+    while at + 8 <= end:
+        stream.seek(at)
+        kind, length = struct.unpack(order + "II", stream.read(8))
+        small = kind >> 16
+        if small:
+            kind, length = kind & 0xFFFF, small
+        if kind not in _MAT5_TYPES or small > 4:
+            raise FormatError(f"{path}: the variable part at byte {at} has the data type "
+                              f"{kind}, which MATLAB does not define: the file is corrupt; save "
+                              "it again.")
+        if kind == _MAT5_MATRIX:
+            _check_matrix(stream, path, order, at + 8, min(at + 8 + length, end))
+        at += 8 if small else 8 + length + -length % 8
 
 
 def _inflated(stream: Any, path: Path, at: int, length: int, room: int) -> int:
