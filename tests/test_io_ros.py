@@ -307,3 +307,22 @@ def test_an_mcap_record_length_past_any_file_is_a_format_error(record: str, leng
     assert run(["inspect", str(path)]) == 2
     assert capsys.readouterr().err == (f"error: {path} is truncated or corrupt ({shown}): "
                                        "recover it (mcap recover) or record it again.\n")
+
+
+def test_a_duration_of_text_in_the_metadata_is_a_format_error(sim, tmp_path: Path,  # type: ignore[no-untyped-def]
+                                                        capsys: pytest.CaptureFixture[str]
+                                                        ) -> None:
+    """The fuzzer's ROS 2 bag: its metadata.yaml gave the duration as text, which rosbags adds
+    a number to (TypeError, exit 1)."""
+    import re
+
+    from fieldcal.cli import run
+
+    path = imu_bag("sqlite3", tmp_path / "bag", sim)
+    metadata = path / "metadata.yaml"
+    text, count = re.subn(r"(duration:\s*nanoseconds:) *\d+", r"\1 55(8", metadata.read_text(),
+                          count=1)
+    assert count == 1
+    metadata.write_text(text)
+    assert run(["inspect", str(path)]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {path} is truncated or corrupt (")

@@ -92,7 +92,8 @@ def _broken(path: Path, err: Exception) -> FormatError:
 
 def _errors() -> tuple[type[Exception], ...]:
     """What rosbags and its storage raise on a broken bag (OverflowError: a corrupt length
-    sought or read past any file; MemoryError: a corrupt chunk size allocated)."""
+    sought or read past any file; MemoryError: a corrupt chunk size allocated; TypeError: a
+    sqlite3 column holding text where rosbags adds numbers)."""
     from rosbags.rosbag1 import ReaderError as Reader1Error  # noqa: PLC0415
     from rosbags.rosbag2 import ReaderError as Reader2Error  # noqa: PLC0415
     from rosbags.serde import SerdeError  # noqa: PLC0415
@@ -105,7 +106,8 @@ def _errors() -> tuple[type[Exception], ...]:
     except ImportError:
         pass
     return (Reader1Error, Reader2Error, SerdeError, sqlite3.Error, *storage, struct.error, EOFError,
-            ValueError, KeyError, IndexError, AssertionError, OSError, OverflowError, MemoryError)
+            ValueError, KeyError, IndexError, AssertionError, OSError, OverflowError, MemoryError,
+            TypeError)
 
 
 def topics(path: Path) -> dict[str, str]:
