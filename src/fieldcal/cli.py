@@ -20,7 +20,7 @@ from typing import Any
 import click
 
 from fieldcal import __version__
-from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, render
+from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, detail, render
 from fieldcal.interrupts import Interrupted
 from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
 
@@ -60,6 +60,10 @@ def _input_path(path: str, folder: bool = False) -> Path:
         raise missing(source)
     if source.is_dir() and not folder:
         raise InputError(f"{source} is a folder, not a file.")
+    if not source.is_dir():
+        from fieldcal.io.formats import regular  # noqa: PLC0415 - start-up stays light
+
+        regular(source)  # a FIFO would block the read forever: calibrations, manifests too
     return source
 
 
@@ -1115,8 +1119,8 @@ def _run(argv: list[str] | None) -> int:
         except Exception as err:  # noqa: BLE001 - a bug must still not show a traceback
             if os.environ.get("FIELDCAL_DEBUG"):
                 raise
-            click.echo(f"error: internal error ({type(err).__name__}: {err}); please report it "
-                       "with the input (FIELDCAL_DEBUG=1 shows the traceback)", err=True)
+            click.echo(f"error: internal error ({type(err).__name__}: {detail(err)}); please "
+                       "report it with the input (FIELDCAL_DEBUG=1 shows the traceback)", err=True)
             return EXIT_BUG
     return EXIT_OK
 

@@ -44,10 +44,17 @@ from fieldcal.io.columns import (
     unit_notes,
 )
 from fieldcal.io.files import open_bytes, open_text
-from fieldcal.recording import CHUNK_ROWS, MIN_RATE_HZ, TRIADS, Chunk, Recording
+from fieldcal.recording import (
+    CHUNK_ROWS,
+    MAX_ABS_VALUE,
+    MAX_RATE_HZ,
+    MIN_RATE_HZ,
+    TRIADS,
+    Chunk,
+    Recording,
+    check_rate,
+)
 
-#: Larger magnitudes are corrupt data (and would overflow the statistics), not readings.
-MAX_ABS_VALUE = 1e100
 #: Longest line read, line break included (header too): a longer one is binary data or a missing
 #: line break, and reading it whole would cost memory in proportion to its length.
 MAX_LINE_CHARS = 65_536
@@ -474,14 +481,12 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
     notes += named.notes
     indices = {canonical: header.index(name) for canonical, name in named.found.items()}
     if rate_hz is not None:
-        if not (math.isfinite(rate_hz) and rate_hz >= MIN_RATE_HZ):
-            raise InputError(f"The sample rate must be positive and at least {MIN_RATE_HZ:g} "
-                             f"Hz, what static detection needs: got {option('rate')} {rate_hz:g}.")
+        check_rate(rate_hz)
         if "t" in indices:
             raise InputError(f"{path} has a time column {shown(header[indices['t']])}: "
                              f"{option('rate')} is only for logs without one.")
     elif "t" not in indices and found is not None:
-        rate_hz = _preamble_rate(lines[:skip - 1], notes)
+        rate_hz = _preamble_rate(lines[:skip - 1], notes, path)
     log = CsvLog(path=path, delimiter=delimiter, header=header, indices=indices,
                  rate_hz=rate_hz, skip=skip, notes=tuple(notes), named=named)
     if not log.triads:
@@ -609,7 +614,7 @@ RATE_LINE = re.compile(rf"\s*(?:{RATE_KEY.pattern})\s*[,;:=\t ]\s*(?P<value>[-+0
                        r"(?:hz)?\s*", re.IGNORECASE)
 
 
-def _preamble_rate(preamble: list[str], notes: list[str]) -> float | None:
+def _preamble_rate(preamble: list[str], notes: list[str], path: Path) -> float | None:
     """The sample rate a preamble line (``Fs,50``, ``# rate 100 Hz``) states, Hz (None
     without one)."""
     for line in preamble:
@@ -620,6 +625,10 @@ def _preamble_rate(preamble: list[str], notes: list[str]) -> float | None:
             rate = float(match["value"])
         except ValueError:
             continue
+        if math.isfinite(rate) and rate > MAX_RATE_HZ:
+            raise FormatError(f"{path}: the preamble line {_shown(line, 30)} states "
+                              f"{rate:g} Hz, beyond {MAX_RATE_HZ:g} Hz: correct it, or give "
+                              f"the rate with {option('rate')}.")
         if math.isfinite(rate) and rate >= MIN_RATE_HZ:
             notes.append(f"sample rate {rate:g} Hz from the preamble line {_shown(line, 30)}")
             return rate

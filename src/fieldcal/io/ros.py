@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from fieldcal.errors import FormatError, InputError
+from fieldcal.errors import FormatError, InputError, detail
 from fieldcal.io._streams import Merger, choices, library
 from fieldcal.recording import Chunk, Recording
 
@@ -83,16 +83,17 @@ def _open(path: Path) -> tuple[Any, Any, bool]:
 
 
 def _broken(path: Path, err: Exception) -> FormatError:
-    detail = str(err).splitlines()[0] if str(err) else type(err).__name__
     repair = ("reindex it (rosbag reindex)" if path.suffix == ".bag" else
               "recover it (mcap recover)" if path.suffix == ".mcap" else
               "reindex it (ros2 bag reindex)")
-    return FormatError(f"{path} is truncated or corrupt ({detail}): {repair} or record it "
+    return FormatError(f"{path} is truncated or corrupt ({detail(err)}): {repair} or record it "
                        "again.")
 
 
 def _errors() -> tuple[type[Exception], ...]:
-    """What rosbags and its storage raise on a broken bag."""
+    """What rosbags and its storage raise on a broken bag (OverflowError: a corrupt length
+    sought or read past any file; MemoryError: a corrupt chunk size allocated; TypeError: a
+    sqlite3 column holding text where rosbags adds numbers)."""
     from rosbags.rosbag1 import ReaderError as Reader1Error  # noqa: PLC0415
     from rosbags.rosbag2 import ReaderError as Reader2Error  # noqa: PLC0415
     from rosbags.serde import SerdeError  # noqa: PLC0415
@@ -105,7 +106,8 @@ def _errors() -> tuple[type[Exception], ...]:
     except ImportError:
         pass
     return (Reader1Error, Reader2Error, SerdeError, sqlite3.Error, *storage, struct.error, EOFError,
-            ValueError, KeyError, IndexError, AssertionError, OSError)
+            ValueError, KeyError, IndexError, AssertionError, OSError, OverflowError, MemoryError,
+            TypeError)
 
 
 def topics(path: Path) -> dict[str, str]:

@@ -33,7 +33,8 @@ file's size. A MATLAB v5 file has no chunked layout: scipy.io reads it whole.
 from __future__ import annotations
 
 import importlib
-import math
+import struct
+import zlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,12 +43,16 @@ from typing import Any
 
 import numpy as np
 
-from fieldcal.errors import FormatError, InputError, option
+from fieldcal.errors import FormatError, InputError, detail, option
 from fieldcal.io.columns import map_columns, shown, shown_names, triad_hint, triad_like
-from fieldcal.recording import CHUNK_ROWS, MIN_RATE_HZ, TRIADS, Chunk, Recording
-
-#: Larger magnitudes are corrupt data, not readings (as for a CSV).
-MAX_ABS_VALUE = 1e100
+from fieldcal.recording import (
+    CHUNK_ROWS,
+    MAX_ABS_VALUE,
+    TRIADS,
+    Chunk,
+    Recording,
+    check_rate,
+)
 
 #: Name prefix (lower case) of a triad matrix -> the triad it holds.
 MATRIX_PREFIXES = (("acc", "accel"), ("gyr", "gyro"), ("mag", "mag"), ("compass", "mag"))
@@ -111,14 +116,37 @@ def _no_triad(path: Path, names: Sequence[str]) -> FormatError:
                        f"map them with {option('columns')} ax=NAME,...{hint}")
 
 
-def _arrow_table(path: Path, names: Sequence[str], count: int, columns: Mapping[str, str],
+def _once(path: Path, names: Sequence[str], columns: Mapping[str, str],
+          found: Mapping[str, str]) -> None:
+    """Refuse a column read under a name that more than one of the file's columns has (the
+    same name, or case aside when matched case aside): Parquet reads one of them by position
+    (calibrated ax was written into ay), Feather none."""
+    for canonical in found:
+        source = columns.get(canonical, canonical)
+        same = ([n for n in names if n == source] if source in names
+                else [n for n in names if n.lower() == source.lower()])
+        if len(same) > 1:
+            raise FormatError(f"{path} has {len(same)} columns named "
+                              f"{', '.join(dict.fromkeys(same))}: which one is {canonical} is "
+                              "ambiguous; rename the others.")
+
+
+def _arrow_table(path: Path, schema: Any, count: int, columns: Mapping[str, str],
                  batches: Callable[[list[str], int], Iterator[Any]]) -> Table:
+    pyarrow = need("pyarrow", f"{path}")
+    names = schema.names
     found = _column_names(names, columns, path)
+    _once(path, names, columns, found)
     triads = _column_triads(found)
     if not triads:
         raise _no_triad(path, names)
     wanted = (["t"] if "t" in found else []) + [c for n in triads for c in TRIADS[n]]
     sources = [found[c] for c in wanted]
+    for name in sources:
+        kind = schema.field(name).type
+        if not (pyarrow.types.is_integer(kind) or pyarrow.types.is_floating(kind)):
+            raise FormatError(f"{path}: column {name} holds {kind} values, not numbers: write "
+                              "it as integers or floats (time as seconds).")
 
     def read(rows: int) -> Iterator[Block]:
         for batch in batches(sources, rows):
@@ -149,9 +177,9 @@ def parquet_table(path: Path, columns: Mapping[str, str]) -> Table:
     errors = _arrow_errors(path, "Parquet")
     try:
         file = parquet.ParquetFile(path, pre_buffer=False)
-        names, count = file.schema_arrow.names, file.metadata.num_rows
+        schema, count = file.schema_arrow, file.metadata.num_rows
     except errors as err:
-        raise FormatError(f"{path} is not a readable Parquet file ({_first_line(err)}): "
+        raise FormatError(f"{path} is not a readable Parquet file ({detail(err)}): "
                           "is it truncated? Export it again.") from err
 
     def batches(sources: list[str], rows: int) -> Iterator[Any]:
@@ -161,10 +189,10 @@ def parquet_table(path: Path, columns: Mapping[str, str]) -> Table:
             with parquet.ParquetFile(path, pre_buffer=False) as opened:
                 yield from opened.iter_batches(batch_size=rows, columns=sources)
         except errors as err:
-            raise FormatError(f"{path}: Parquet data unreadable ({_first_line(err)}): is it "
+            raise FormatError(f"{path}: Parquet data unreadable ({detail(err)}): is it "
                               "truncated? Export it again.") from err
 
-    return _arrow_table(path, names, count, columns, batches)
+    return _arrow_table(path, schema, count, columns, batches)
 
 
 def feather_table(path: Path, columns: Mapping[str, str]) -> Table:
@@ -175,10 +203,10 @@ def feather_table(path: Path, columns: Mapping[str, str]) -> Table:
     try:
         with pyarrow.OSFile(str(path)) as source:
             reader = ipc.open_file(source)
-            names = reader.schema.names
+            schema = reader.schema
             count = sum(reader.get_batch(i).num_rows for i in range(reader.num_record_batches))
     except errors as err:
-        raise FormatError(f"{path} is not a readable Feather file ({_first_line(err)}): is it "
+        raise FormatError(f"{path} is not a readable Feather file ({detail(err)}): is it "
                           "truncated? Export it again.") from err
 
     def batches(sources: list[str], rows: int) -> Iterator[Any]:
@@ -192,13 +220,9 @@ def feather_table(path: Path, columns: Mapping[str, str]) -> Table:
                     for start in range(0, batch.num_rows, max(1, rows)):
                         yield batch.slice(start, rows)
         except errors as err:
-            raise FormatError(f"{path}: Feather data unreadable ({_first_line(err)}).") from err
+            raise FormatError(f"{path}: Feather data unreadable ({detail(err)}).") from err
 
-    return _arrow_table(path, names, count, columns, batches)
-
-
-def _first_line(err: BaseException) -> str:
-    return (str(err).strip().splitlines() or [type(err).__name__])[0].rstrip(".")
+    return _arrow_table(path, schema, count, columns, batches)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -247,6 +271,7 @@ def _array_tables(path: Path, arrays: Sequence[_Array], columns: Mapping[str, st
     """Tables of a group's arrays, by the module's naming convention."""
     vectors = {a.name: a for a in arrays if len(a.shape) == 1}
     found = _column_names(list(vectors), columns, path)
+    _once(path, list(vectors), columns, found)
     shared: dict[str, Any] = {n: [vectors[found[c]] for c in TRIADS[n]]
                               for n in _column_triads(found)}
     own: dict[str, _Array] = {}
@@ -309,6 +334,11 @@ def _held(shared: Mapping[str, Any], own: Mapping[str, _Array], triad: str) -> s
     return ",".join(c.name for c in value) if isinstance(value, list) else value.name
 
 
+#: What h5py raises on a corrupt file: OSError mostly, RuntimeError for a broken B-tree or
+#: symbol table, KeyError, ValueError and TypeError for broken object headers.
+_H5_ERRORS = (OSError, RuntimeError, KeyError, ValueError, TypeError)
+
+
 def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None,
                 *, kind: str = "HDF5") -> list[Table]:
     """The Tables of an HDF5 file's group (root, or ``topic``); MAT v7.3 files too."""
@@ -331,8 +361,8 @@ def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None
                 raise InputError(f"{path} has no numeric dataset in {group_name!r}, only the "
                                  f"groups {', '.join(groups[:12])}: read one with --topic "
                                  "(topic=...).")
-    except OSError as err:
-        raise FormatError(f"{path} is not a readable {kind} file ({_first_line(err)}): is it "
+    except _H5_ERRORS as err:
+        raise FormatError(f"{path} is not a readable {kind} file ({detail(err)}): is it "
                           "truncated? Save it again.") from err
 
     def taker(name: str) -> Callable[[tuple[slice, ...]], np.ndarray]:
@@ -342,9 +372,9 @@ def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None
             try:
                 with h5py.File(path, "r") as file:
                     return np.asarray(file[group_name][name][index])
-            except OSError as err:
+            except _H5_ERRORS as err:
                 raise FormatError(f"{path}: {kind} dataset {name} unreadable "
-                                  f"({_first_line(err)}): is the file truncated?") from err
+                                  f"({detail(err)}): is the file truncated?") from err
         return take
 
     arrays = [a for name, shape in shapes.items()
@@ -353,13 +383,103 @@ def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None
     return _array_tables(path, arrays, columns, prefix)
 
 
+#: A MATLAB v5 file's compressed variables may inflate to this many times the file's size...
+MAT5_INFLATE_RATIO = 64
+#: ... and to this many bytes at most: scipy.io holds every variable inflated at once.
+MAT5_INFLATE_BYTES = 1 << 30
+_MAT5_COMPRESSED = 15  # miCOMPRESSED: a zlib stream holding one variable
+_MAT5_MATRIX = 14  # miMATRIX: one variable
+#: The data types of MATLAB v5 (miINT8 ... miUTF32; 8, 10 and 11 are reserved).
+_MAT5_TYPES = frozenset({1, 2, 3, 4, 5, 6, 7, 9, 12, 13, 14, 15, 16, 17, 18})
+_MAT5_VERSION = 0x0100
+
+
+def _mat5_inflated(path: Path) -> int:
+    """Bytes the compressed variables of a MATLAB v5 file inflate to, counted by inflating
+    them a piece at a time and kept nowhere: refused past the module's limit, before scipy.io
+    (which inflates everything: a 1.5 MB file reached 18.9 GB). A broken zlib stream, a
+    version other than v5's or an uncompressed variable scipy.io would crash on
+    (:func:`_check_matrix`) is a FormatError."""
+    size = path.stat().st_size
+    limit = min(MAT5_INFLATE_RATIO * size, MAT5_INFLATE_BYTES)
+    total = 0
+    with open(path, "rb") as stream:
+        header = stream.read(128)
+        order = "<" if header[126:128] == b"IM" else ">"
+        version = int.from_bytes(header[124:126], "little" if order == "<" else "big")
+        if len(header) < 128 or header[126:128] not in (b"IM", b"MI") or \
+                version != _MAT5_VERSION:
+            raise FormatError(f"{path} has a MATLAB v5 text header but not the v5 version and "
+                              "byte order marks after it: it is corrupt; save it again.")
+        at = 128
+        while at + 8 <= size:
+            stream.seek(at)
+            kind, length = struct.unpack(order + "II", stream.read(8))
+            if kind >> 16:  # a small element: its data is in the tag's second half
+                at += 8
+                continue
+            if kind == _MAT5_COMPRESSED:
+                total += _inflated(stream, path, at, length, limit - total)
+            elif kind == _MAT5_MATRIX:
+                _check_matrix(stream, path, order, at + 8, min(at + 8 + length, size))
+            at += 8 + length
+    return total
+
+
+def _check_matrix(stream: Any, path: Path, order: str, at: int, end: int) -> None:
+    """Refuse an uncompressed variable whose parts (flags, dimensions, name, data, and the
+    variables of a cell or struct) have a data type MATLAB does not define: scipy.io indexes
+    its table of types with it, and crashed (a segmentation fault) on a fuzzed type 265."""
+    while at + 8 <= end:
+        stream.seek(at)
+        kind, length = struct.unpack(order + "II", stream.read(8))
+        small = kind >> 16
+        if small:
+            kind, length = kind & 0xFFFF, small
+        if kind not in _MAT5_TYPES or small > 4:
+            raise FormatError(f"{path}: the variable part at byte {at} has the data type "
+                              f"{kind}, which MATLAB does not define: the file is corrupt; save "
+                              "it again.")
+        if kind == _MAT5_MATRIX:
+            _check_matrix(stream, path, order, at + 8, min(at + 8 + length, end))
+        at += 8 if small else 8 + length + -length % 8
+
+
+def _inflated(stream: Any, path: Path, at: int, length: int, room: int) -> int:
+    """Bytes the zlib stream of ``length`` bytes at the stream's position inflates to;
+    FormatError once more than ``room``."""
+    inflater, total, left = zlib.decompressobj(), 0, length
+    try:
+        while left > 0 and not inflater.eof:
+            data = stream.read(min(left, 1 << 20))
+            if not data:
+                break
+            left -= len(data)
+            while data:
+                total += len(inflater.decompress(data, 1 << 24))
+                data = inflater.unconsumed_tail
+                if total > room:
+                    raise FormatError(
+                        f"{path}: its compressed variables inflate to more than "
+                        f"{MAT5_INFLATE_RATIO} times the file's size (or "
+                        f"{MAT5_INFLATE_BYTES >> 30} GiB), the most a MATLAB v5 file is "
+                        "inflated in memory: a decompression bomb, or too large for v5; save "
+                        "it as v7.3 (save -v7.3, read a slice at a time) or as a CSV.")
+    except zlib.error as err:
+        raise FormatError(f"{path}: the compressed variable at byte {at} is corrupt "
+                          f"({detail(err)}): save the file again.") from err
+    return total
+
+
 def mat5_tables(path: Path, columns: Mapping[str, str]) -> list[Table]:
-    """The Tables of a MATLAB v5 file (read whole: the format has no chunked layout)."""
+    """The Tables of a MATLAB v5 file (read whole: the format has no chunked layout; its
+    compressed variables inflated at most to the module's limit)."""
     scipy_io = need("scipy.io", f"{path} (MATLAB v5)")
+    _mat5_inflated(path)
     try:
         variables = scipy_io.loadmat(str(path))
-    except (ValueError, OSError, TypeError) as err:
-        raise FormatError(f"{path} is not a readable MATLAB v5 file ({_first_line(err)}): "
+    except Exception as err:  # scipy.io raises ValueError, TypeError, zlib, struct errors...
+        raise FormatError(f"{path} is not a readable MATLAB v5 file ({detail(err)}): "
                           "is it truncated? Save it again.") from err
     arrays = []
     for name, value in variables.items():
@@ -397,10 +517,7 @@ def recording(tables: Sequence[Table], *, source: str, rate_hz: float | None = N
                           f"pair it with the other triads: read it alone with "
                           f"{option('sensors')}.")
     if rate_hz is not None:
-        if not (math.isfinite(rate_hz) and rate_hz >= MIN_RATE_HZ):
-            raise InputError(f"The sample rate must be positive and at least {MIN_RATE_HZ:g} "
-                             f"Hz, what static detection needs: got {option('rate')} "
-                             f"{rate_hz:g}.")
+        check_rate(rate_hz)
         if base.timed:
             raise InputError(f"{source} has time stamps: {option('rate')} is only for logs "
                              "without them.")
