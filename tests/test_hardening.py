@@ -285,9 +285,15 @@ def test_an_interrupt_while_the_temporary_file_is_made_leaves_nothing(tmp_path, 
 def test_a_rate_beyond_1_mhz_is_refused(sim, tmp_path, capsys, rate):
     """--rate 1e308 made the time steps subnormal and ended in a TypeError (exit 1)."""
     untimed = _write(tmp_path / "untimed.csv", [line.split(",", 1)[1] for line in _lines(sim[0])])
+    # The command line's range says it first; the readers keep the same bound for the API.
     refused(capsys, ["inspect", untimed, "--rate", rate],
-            rf"at least 5 Hz \(what static detection needs\) and at most 1e\+06 Hz: got "
-            rf"--rate {re.escape(format(float(rate), 'g'))}\.")
+            r"Invalid value for '--rate': .* is not in the range x<=1e\+06\.")
+    from fieldcal.errors import InputError
+    from fieldcal.io import formats
+
+    with pytest.raises(InputError, match=rf"at least 5 Hz \(what static detection needs\) and "
+                       rf"at most 1e\+06 Hz: got .*{re.escape(format(float(rate), 'g'))}\."):
+        formats.read(untimed, rate_hz=float(rate))
 
 
 def test_a_preamble_rate_beyond_1_mhz_is_refused(sim, tmp_path, capsys):

@@ -257,7 +257,8 @@ def test_columns_equal_but_for_case_are_refused_too(tmp_path, log):
     path = tmp_path / "case.parquet"
     pq.write_table(pa.table({"t": data[:, 0], "AX": data[:, 1], "Ax": data[:, 1],
                              "ay": data[:, 2], "az": data[:, 3]}), path)
-    with pytest.raises(FormatError, match="2 columns named AX, Ax: which one is ax"):
+    # The column spellings see it first: two columns that both read as ax.
+    with pytest.raises(InputError, match="the columns AX and Ax both read as ax: choose one"):
         formats.read(path)
 
 
@@ -280,7 +281,9 @@ def test_a_rate_beyond_1_mhz_is_refused_for_a_table(tmp_path, log, capsys):
     path = tmp_path / "untimed.parquet"
     pq.write_table(pa.table({n: data[:, i] for i, n in enumerate(NAMES) if n != "t"}), path)
     assert cli.run(["inspect", str(path), "--rate", "1e308"]) == 2
-    assert "at most 1e+06 Hz: got --rate 1e+308" in capsys.readouterr().err
+    assert "'--rate': 1e+308 is not in the range x<=1e+06." in capsys.readouterr().err
+    with pytest.raises(InputError, match=r"at most 1e\+06 Hz: got .*1e\+308"):
+        formats.read(path, rate_hz=1e308)
 
 
 def test_pyarrow_messages_reach_the_error_line_printable_and_short(tmp_path, log, monkeypatch,
