@@ -73,16 +73,26 @@ def detail(err: BaseException, limit: int = DETAIL_CHARS) -> str:
     return text if len(text) <= limit else text[:limit] + "..."
 
 
+#: Where a message of fieldcal's own goes on in an indented line (one reason per triad): the
+#: only line break kept; any other is escaped, so a file's text cannot begin a line of its own.
+CONTINUATION = "\n  "
+
+
+def _lines(text: str) -> str:
+    return CONTINUATION.join(printable(part) for part in text.split(CONTINUATION))
+
+
 class _Rendered:
     """Messages with option placeholders, shown in the Python API's spelling by default."""
 
     def __str__(self) -> str:
-        return printable(render(super().__str__()))
+        return _lines(render(super().__str__()))
 
     def render(self, names: Mapping[str, str]) -> str:
-        """The message with options spelled as ``names`` spells them (the CLI's flags), on one
-        printable line whatever a file or another library put into it."""
-        return printable(render(super().__str__(), names))
+        """The message with options spelled as ``names`` spells them (the CLI's flags),
+        printable whatever a file or another library put into it: one line, or indented
+        lines that go on (CONTINUATION)."""
+        return _lines(render(super().__str__(), names))
 
 
 class FieldcalError(_Rendered, Exception):
