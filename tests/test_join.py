@@ -320,6 +320,25 @@ def test_apply_and_report_say_which_files_of_a_joined_recording_are_missing(log,
     assert out.read_text(encoding="utf-8").splitlines()[0] == "t,ax,ay,az"
 
 
+def test_a_log_that_holds_the_joined_triads_needs_no_files_again(log, tmp_path, capsys):
+    """A joined recording's calibration applied to (or reported with) one file that holds
+    every triad: nothing is missing, so no note asks for --gyro again."""
+    acc = write(tmp_path / "acc.csv", columns(log, "t", "ax", "ay", "az"), ["t", "ax", "ay", "az"])
+    gyro = write(tmp_path / "gyro.csv", columns(log, "t", "gx", "gy", "gz"),
+                 ["t", "gx", "gy", "gz"])
+    made = tmp_path / "j.cal.json"
+    assert calibrated(capsys, str(acc), "--gyro", str(gyro), "-o", str(made))[0] == 0
+    whole = write(tmp_path / "whole.csv", columns(log, *COLUMNS[:7]), COLUMNS[:7])
+    out = tmp_path / "out.csv"
+    capsys.readouterr()
+    assert run(["apply", str(made), str(whole), "-o", str(out)]) == 0
+    assert capsys.readouterr().err == ""
+    assert out.read_text(encoding="utf-8").splitlines()[0] == "t,ax,ay,az,gx,gy,gz"
+    pytest.importorskip("matplotlib")
+    assert run(["report", str(made), str(whole), "-o", str(tmp_path / "r.html")]) == 0
+    assert "several files" not in capsys.readouterr().err
+
+
 def test_the_record_is_checked_by_the_schema(tmp_path, capsys):
     made = tmp_path / "mag.cal.json"
     assert calibrated(capsys, str(BAZHIN), "--sensors", "mag", "-o", str(made))[0] == 0

@@ -525,6 +525,9 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
         recording, described = opened(given, recorded.get("headerless"))
         _note(f"{source} is not read as {cal_path.name} records its log was: the options "
               "given are used alone")
+    joined_note = _joined_note(cal, opts, cal_path.name, recording.triads)
+    if joined_note is not None:
+        _note(joined_note)
     rows = apply_io.apply(cal, recording, target, replace=overwrite, total=described.samples)
     applied = ", ".join(name for name in recording.triads if name in cal.sensors)
     from fieldcal import wording
@@ -587,6 +590,9 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                 if not quiet:
                     _note(f"{log_path} is not read as {cal_path.name} records its log was: "
                           "the options given are used alone")
+            joined_note = _joined_note(cal, opts, cal_path.name, analysed.recording.triads)
+            if joined_note is not None and not quiet:
+                _note(joined_note)
             analysis, lacking = _calibrations_sensors(analysed, cal, log_path, cal_path)
             try:
                 done, raised = _fitted(analysis, **refit)
@@ -737,13 +743,6 @@ def _read_as_recorded(calibration: Any, opts: dict[str, Any], cal_name: str
         if not same:
             notes.append(f"{_spelled(key, opts[key])} given, where {cal_name} records that its log "
                   f"was read with {_spelled(key, value)}: {_spelled(key, opts[key])} is used")
-    joined = record.get("joined") or {}
-    missing = [name for name in joined if opts.get(f"{name}_file") is None]
-    if missing:
-        notes.append(f"{cal_name} was made from a recording in several files (" + ", ".join(
-            f"--{name} {joined[name]}" for name in missing) + "): give "
-            f"{' and '.join('--' + name for name in missing)} again to read the "
-            f"{' and '.join(missing)} too")
     found: dict[str, Any] = {}
     triads = tuple(calibration.sensors)
     headerless = record.get("headerless") or (triads[0] if len(triads) == 1 else None)
@@ -752,6 +751,22 @@ def _read_as_recorded(calibration: Any, opts: dict[str, Any], cal_name: str
     if record.get("intervals") and "intervals_file" in opts:
         found["intervals"] = [(float(a), float(b)) for a, b in record["intervals"]]
     return found, notes
+
+
+def _joined_note(calibration: Any, opts: dict[str, Any], cal_name: str,
+                 triads: tuple[str, ...]) -> str | None:
+    """The note that ``calibration`` was made from a recording in several files whose
+    --gyro/--mag files were not given again, for the triads the log read (``triads``) lacks
+    (a log that holds them all needs none: the note would be wrong)."""
+    joined = (calibration.input or {}).get("joined") or {}
+    missing = [name for name in joined
+               if opts.get(f"{name}_file") is None and name not in triads]
+    if not missing:
+        return None
+    return (f"{cal_name} was made from a recording in several files (" + ", ".join(
+        f"--{name} {joined[name]}" for name in missing) + "): give "
+        f"{' and '.join('--' + name for name in missing)} again to read the "
+        f"{' and '.join(missing)} too")
 
 
 def _spelled(key: str, value: Any) -> str:
