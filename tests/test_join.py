@@ -218,6 +218,21 @@ def test_apply_reads_a_headerless_magneto_file_with_no_option(tmp_path, capsys):
     assert again.read_text(encoding="utf-8") == out.read_text(encoding="utf-8")
 
 
+def test_apply_of_a_headerless_triad_with_several_calibrated_says_what_apply_takes(
+        log, tmp_path, capsys):
+    """A Magneto-style file under a calibration of several triads: which one it is cannot be
+    told, and the advice is apply's (it has no --sensors, calibrate's way to say it)."""
+    whole = write(tmp_path / "whole.csv", log, COLUMNS)
+    made = tmp_path / "whole.cal.json"
+    assert calibrated(capsys, str(whole), "-o", str(made))[0] == 0
+    capsys.readouterr()
+    assert run(["apply", str(made), str(BAZHIN), "-o", str(tmp_path / "out.csv")]) == 2
+    assert one_error(capsys.readouterr().err) == (
+        f"error: {BAZHIN} does not say which sensor its three columns are, and whole.cal.json "
+        "holds accel, gyro, mag: add a header that names the triad (mx,my,mz or ax,ay,az) to "
+        "apply that one.")
+
+
 def test_the_record_reads_the_log_again_for_apply_and_report(log, tmp_path, capsys):
     # An untimed log in other names: calibrate needs --columns and --rate.
     data = columns(log, "ax", "ay", "az", "gx", "gy", "gz")

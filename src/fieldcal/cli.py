@@ -490,6 +490,7 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     rad/s, mag in the calibration's field unit). INPUT is read as the calibration file
     records that its log was read (columns, rate, stream, a headerless file's triad): the
     options are needed only where INPUT differs."""
+    from fieldcal.errors import FormatError, option
     from fieldcal.io import apply as apply_io
     from fieldcal.io import formats
     from fieldcal.io.csv import parse_columns
@@ -518,7 +519,13 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
 
     try:
         recording, described = opened(opts, recorded.get("headerless"))
-    except InputError:
+    except InputError as err:
+        if option("sensors") in str(err.args[0]):
+            # The reader's advice names calibrate's --sensors, which apply lacks.
+            raise FormatError(
+                f"{source} does not say which sensor its three columns are, and "
+                f"{cal_path.name} holds {', '.join(cal.sensors)}: add a header that names "
+                "the triad (mx,my,mz or ax,ay,az) to apply that one.") from None
         if opts == given:
             raise
         # Another log, laid out otherwise: read with the options given only.
