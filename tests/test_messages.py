@@ -226,6 +226,27 @@ def test_long_verdicts_are_wrapped_with_a_hanging_indent(tmp_path, capsys):
     assert lines[first + 1 + len(rest)] == "verdict   mag good"
 
 
+@pytest.mark.parametrize("name", ["annotated_session.csv", "example_ferraris_session.csv"])
+def test_the_accelerometers_notes_are_wrapped_like_the_verdicts(tmp_path, capsys, name):
+    """The six faces' note (exactly determined), the weak folds' and the Birge ratio's: each
+    within the summary's width, the rest indented, the sentence whole when joined."""
+    log = ROOT / "tests" / "data" / "imucal_ferraris" / name
+    rate = "204.8" if name.startswith("annotated") else "102.4"
+    status, out, _ = _run(capsys, "calibrate", log, "--rate", rate, "-o", tmp_path / "c.json")
+    assert status == 0
+    lines = out.splitlines()
+    notes = [k for k, line in enumerate(lines) if line.startswith("note      ")]
+    assert notes and all(len(lines[k]) <= report.WIDTH for k in notes)
+    joined = out.replace("\n" + " " * 12, " ")
+    if name.startswith("annotated"):
+        assert "note      exactly determined: no pose is left to check the fit (6 poses for 6 " \
+               "parameters); the 1σ are the within-pose noise" in joined
+    else:
+        assert "note      3 of 13 poses cannot be predicted by the others (an orientation held " \
+               "only once leaves a parameter unobserved); the cross-validated figures leave " \
+               "them out" in joined
+
+
 # --- the package; batch ---------------------------------------------------------------------
 
 def test_dir_lists_the_public_names_without_importing_them():

@@ -202,8 +202,7 @@ def calibration_lines(run: AccelRun) -> list[str]:
         lines[-1] = "                    after (fitted poses): 0 by construction"
         lines.append("                    cross-validated (leave one pose out): impossible, no "
                      "pose is left to hold out")
-        lines.append(f"note      {exactly_determined(len(run.poses))}")
-        return lines
+        return lines + wrapped(f"note      {exactly_determined(len(run.poses))}")
     predicted = ("" if cal.cross_validated is None or np.all(np.isfinite(cal.cross_validated))
                  else f", {int(np.isfinite(cal.cross_validated).sum())} of "
                       f"{len(cal.cross_validated)} poses")
@@ -211,12 +210,12 @@ def calibration_lines(run: AccelRun) -> list[str]:
                  f"{_errors(cal.cross_validated)}")
     weak = run.weak_folds
     if weak is not None and weak.any():
-        lines.append(f"note      {int(weak.sum())} of {len(weak)} poses cannot be predicted by "
-                     "the others (an orientation held only once leaves a parameter unobserved); "
-                     "the cross-validated figures leave them out")
+        lines += wrapped(f"note      {int(weak.sum())} of {len(weak)} poses cannot be predicted "
+                         "by the others (an orientation held only once leaves a parameter "
+                         "unobserved); the cross-validated figures leave them out")
     if cal.inflated:
-        lines.append(f"note      residuals exceed the within-pose noise (Birge ratio "
-                     f"{cal.birge_ratio:.2g}): uncertainties scaled up to match them")
+        lines += wrapped(f"note      residuals exceed the within-pose noise (Birge ratio "
+                         f"{cal.birge_ratio:.2g}): uncertainties scaled up to match them")
     return lines
 
 
