@@ -245,6 +245,9 @@ def test_the_accelerometers_notes_are_wrapped_like_the_verdicts(tmp_path, capsys
         assert "note      3 of 13 poses cannot be predicted by the others (an orientation held " \
                "only once leaves a parameter unobserved); the cross-validated figures leave " \
                "them out" in joined
+        # Short enough for one line, as the README's demo prints it.
+        assert ("note      residuals exceed the within-pose noise (Birge ratio 5): the 1σ "
+                "scaled up to match") in lines
 
 
 # --- the package; batch ---------------------------------------------------------------------

@@ -215,7 +215,7 @@ def calibration_lines(run: AccelRun) -> list[str]:
                          "unobserved); the cross-validated figures leave them out")
     if cal.inflated:
         lines += wrapped(f"note      residuals exceed the within-pose noise (Birge ratio "
-                         f"{cal.birge_ratio:.2g}): uncertainties scaled up to match them")
+                         f"{cal.birge_ratio:.2g}): the 1σ scaled up to match")
     return lines
 
 
