@@ -250,6 +250,18 @@ def test_the_accelerometers_notes_are_wrapped_like_the_verdicts(tmp_path, capsys
                 "scaled up to match") in lines
 
 
+def test_report_quiet_keeps_the_warnings_as_its_help_says(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    log = ROOT / "tests" / "data" / "imucal_ferraris" / "annotated_session.csv"
+    cal = tmp_path / "six.cal.json"
+    assert _run(capsys, "calibrate", log, "--rate", "204.8", "-o", cal, "-q")[0] == 0
+    status, out, err = _run(capsys, "report", cal, log, "-o", tmp_path / "r.html", "-q")
+    assert status == 0 and out == ""
+    assert err and all(line.startswith("warning: ") for line in err)
+    status, out, _ = _run(capsys, "report", "--help")
+    assert "Print nothing but errors and warnings (on stderr)." in " ".join(out.split())
+
+
 # --- the package; batch ---------------------------------------------------------------------
 
 def test_dir_lists_the_public_names_without_importing_them():

@@ -551,7 +551,8 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
 @click.option("--figures", "figures_dir", type=click.Path(), metavar="DIR",
               help="Also write the figures as PNG files into DIR.")
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
-@click.option("--quiet", "-q", is_flag=True, help="Print nothing but errors.")
+@click.option("--quiet", "-q", is_flag=True,
+              help="Print nothing but errors and warnings (on stderr).")
 @_detector_options
 def report_command(calibration: str, log: str | None, output: str, figures_dir: str | None,
                    overwrite: bool, quiet: bool, **opts: Any) -> None:
