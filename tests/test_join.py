@@ -199,6 +199,22 @@ def test_a_file_without_its_triad_or_with_several_inputs(log, tmp_path, capsys):
         "accelerometer's log (fieldcal calibrate ACC --gyro GYRO).")
 
 
+def test_the_first_file_given_again_as_the_gyro_is_refused(log, tmp_path, capsys):
+    """imu_tk's acc.mat given as --gyro too would be read as a gyro (headerless t x y z): the
+    accelerometer's samples taken for rates, refused as a mistake instead."""
+    acc = write(tmp_path / "acc.mat", columns(log, "t", "ax", "ay", "az"), None, " ")
+    again = f"{tmp_path}/./acc.mat"
+    status, _, err = calibrated(capsys, str(acc), "--gyro", again, "-o", str(tmp_path / "c"))
+    assert status == 2 and one_error(err) == (
+        f"error: {acc}, given with --gyro, is the log it would be joined to: give the gyro's "
+        "own file of the recording.")
+    capsys.readouterr()
+    assert run(["inspect", str(acc), "--mag", str(acc)]) == 2
+    assert one_error(capsys.readouterr().err) == (
+        f"error: {acc}, given with --mag, is the log it would be joined to: give the mag's "
+        "own file of the recording.")
+
+
 def test_apply_reads_a_headerless_magneto_file_with_no_option(tmp_path, capsys):
     made = tmp_path / "mag.cal.json"
     assert calibrated(capsys, str(BAZHIN), "--sensors", "mag", "-o", str(made))[0] == 0

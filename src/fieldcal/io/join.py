@@ -79,6 +79,10 @@ def open_joined(open_one: Callable[..., tuple[Recording, Any]], detect: Callable
             raise InputError(f"{file}, given with {option(name + '_file')}, holds no {name} "
                              f"({','.join(TRIADS[name])}; it holds {', '.join(part.triads)}): "
                              f"name its columns or map them with {option('columns')}.")
+        if _same_file(file, path):
+            # A headerless t x y z file read again as the gyro passes as one: a wrong fit.
+            raise InputError(f"{file}, given with {option(name + '_file')}, is the log it "
+                             f"would be joined to: give the {name}'s own file of the recording.")
         parts[name] = _only(part, name)
     for name, recording in {str(path): base, **{str(f): parts[n] for n, f in others.items()}
                             }.items():
@@ -91,6 +95,14 @@ def open_joined(open_one: Callable[..., tuple[Recording, Any]], detect: Callable
     paired = (f"{files}: interpolated linearly onto {path.name}'s time stamps (exact where "
               f"they agree), gaps over {MAX_BRIDGE_STEPS:g} steps not bridged")
     return recording, replace(described, paired=paired, samples=None)
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` name one file (False when either cannot be looked at)."""
+    try:
+        return a.samefile(b)
+    except OSError:
+        return False
 
 
 def _csv_options(detect: Callable[[Path], str], path: Path, triad: str,
