@@ -464,3 +464,43 @@ def test_a_parquet_file_reads_the_same_spellings(tmp_path, rows):
     assert str(err.value) == (f"{path}: the time column t_ms is in ms (its name says so), and "
                               "fieldcal reads a table's time in seconds: store it in seconds "
                               "(divided by 1000).")
+
+
+# -- one recording, every layout: one calibration, one applied output ------------------------
+
+def test_one_recording_in_every_layout_gives_one_calibration_and_one_output(tmp_path, rows,
+                                                                            capsys, references):
+    """The same numbers as the canonical CSV, spelled names, a header after #, headerless, one
+    file per sensor and Parquet: the same corrections, and apply (with no option, reading as
+    the calibration records) writes the same calibrated samples."""
+    pa = pytest.importorskip("pyarrow")
+    pq = pytest.importorskip("pyarrow.parquet")
+    canonical = write(tmp_path / "canonical.csv", ",".join(CANONICAL), rows, ALL)
+    want = calibrated(canonical, capsys)[1]
+    assert want == reference(tmp_path, rows, ALL, capsys, references)
+    parquet = tmp_path / "log.parquet"
+    data = np.array([[float(r[i]) for i in ALL] for r in rows])
+    pq.write_table(pa.table({name: data[:, i] for i, name in enumerate(
+        ["time", "AccX", "AccY", "AccZ", "gyro_x", "gyro_y", "gyro_z", "mag_x", "mag_y",
+         "mag_z"])}), parquet)
+    layouts = {
+        "spelled": [write(tmp_path / "spelled.csv", SPELLINGS[0], rows, ALL)],
+        "hash": [write(tmp_path / "hash.txt", "# " + " ".join(CANONICAL), rows, ALL, " ")],
+        "headerless": [write(tmp_path / "headerless.txt", None, rows, ALL, "\t")],
+        "files": [write(tmp_path / "acc.mat", None, rows, ACCEL, " "),
+                  "--gyro", write(tmp_path / "gyro.mat", None, rows, (0, 4, 5, 6), " "),
+                  "--mag", write(tmp_path / "mag.mat", None, rows, (0, 7, 8, 9), " ")],
+        "parquet": [parquet],
+    }
+    applied = tmp_path / "canonical.out.csv"
+    assert run(["apply", str(canonical.with_suffix(".cal.json")), str(canonical), "-o",
+                str(applied)]) == 0
+    expected = applied.read_text(encoding="utf-8")
+    for name, (log, *options) in layouts.items():
+        assert calibrated(log, capsys, *map(str, options))[1] == want, name
+        out = tmp_path / f"{name}.out.csv"
+        capsys.readouterr()
+        assert run(["apply", str(log.with_suffix(".cal.json")), str(log), *map(str, options),
+                    "-o", str(out)]) == 0, capsys.readouterr().err
+        assert out.read_text(encoding="utf-8") == expected, name
+        assert capsys.readouterr().err == "", name
