@@ -134,3 +134,20 @@ def test_an_unreachable_dask_scheduler_is_one_line(logs, tmp_path, capsys):
     status = run(["calibrate", str(logs[0]), "--dask", "tcp://127.0.0.1:9", "-o",
                   str(tmp_path)])
     assert status == 2 and "Could not reach the Dask scheduler" in capsys.readouterr().err
+
+
+def test_a_units_triad_left_out_is_a_warning_that_quiet_keeps(tmp_path, capsys):
+    """As for one log: the gyro of imucal's six faces cannot be calibrated, and a batch with -q
+    (nothing on stdout) still says so on stderr, one line per unit."""
+    six = Path(__file__).resolve().parent / "data" / "imucal_ferraris" / "annotated_session.csv"
+    logs = [tmp_path / "a.csv", tmp_path / "b.csv"]
+    for log in logs:
+        log.write_bytes(six.read_bytes())
+    capsys.readouterr()
+    assert run(["calibrate", *map(str, logs), "--rate", "204.8", "-o", str(tmp_path / "cal"),
+                "--jobs", "1", "-q"]) == 0
+    out, err = capsys.readouterr()
+    rows = _table(tmp_path / "cal" / "summary.csv")
+    assert out == "" and [r["sensors"] for r in rows] == ["accel", "accel"]
+    assert err.splitlines() == [f"warning: {r['unit']}: {r['message']}" for r in rows]
+    assert rows[0]["message"].startswith("the gyro was not calibrated: ")

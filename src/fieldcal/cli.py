@@ -425,6 +425,10 @@ def _calibrate_many(inputs: tuple[str, ...], output: str | None, manifest: str |
             summaries = batch.run_local(units, options, jobs=jobs, force=force,
                                         names=CLI_OPTIONS, done=progress, overwrite=overwrite)
         outputs.write(table, batch.summary_text(summaries))
+    for summary in summaries:
+        if not summary.failed and summary.message:
+            # A triad of a unit left out: on stderr as for one log, so that -q cannot hide it.
+            click.echo(f"warning: {summary.unit}: {summary.message}", err=True)
     if not quiet:
         click.echo("\n".join(batch.table_lines(summaries)))
         click.echo(f"wrote     {table}")
