@@ -129,6 +129,9 @@ def test_nothing_calibrated_gives_each_triads_reason_and_exit_3(folder, tmp_path
     # The same reasons as inspect gives them.
     status, shown, _ = _run(capsys, "inspect", few)
     assert status == 0
+    assert all(len(line) <= report.WIDTH for line in shown.splitlines()
+               if line.startswith("note      "))
+    shown = shown.replace("\n" + " " * 12, " ")  # a long note goes on over indented lines
     assert f"note      the mag cannot be calibrated: {err[3][len('  mag: '):]}" in shown
     assert "  only 2 poses; at least 12 are needed" in shown
 

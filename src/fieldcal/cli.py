@@ -456,7 +456,8 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
                      else pipeline.predicted_sigma(run))
         lines += report.inspect_lines(run, predicted, show_poses=show_poses)
     elif analysis.accel_refused:
-        lines.append(f"note      the accel cannot be calibrated: {analysis.accel_refused}")
+        lines += report.wrapped(f"note      the accel cannot be calibrated: "
+                                f"{analysis.accel_refused}")
     if "mag" in analysis.sensors:
         from fieldcal import api
 
@@ -468,7 +469,7 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
         except FieldcalError as err:
             if isinstance(err, InputError):
                 raise
-            lines.append(f"note      the mag cannot be calibrated: {err.args[0]}")
+            lines += report.wrapped(f"note      the mag cannot be calibrated: {err.args[0]}")
     click.echo(render("\n".join(lines), CLI_OPTIONS))
 
 
