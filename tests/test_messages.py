@@ -240,6 +240,7 @@ def test_the_accelerometers_notes_are_wrapped_like_the_verdicts(tmp_path, capsys
     lines = out.splitlines()
     notes = [k for k, line in enumerate(lines) if line.startswith("note      ")]
     assert notes and all(len(lines[k]) <= report.WIDTH for k in notes)
+    assert all(len(line) <= report.WIDTH for line in lines if line.startswith("  recording: "))
     joined = out.replace("\n" + " " * 12, " ")
     if name.startswith("annotated"):
         assert "note      exactly determined: no pose is left to check the fit (6 poses for 6 " \
@@ -251,6 +252,17 @@ def test_the_accelerometers_notes_are_wrapped_like_the_verdicts(tmp_path, capsys
         # Short enough for one line, as the README's demo prints it.
         assert ("note      residuals exceed the within-pose noise (Birge ratio 5): the 1σ "
                 "scaled up to match") in lines
+
+
+def test_the_magnetometers_advice_is_wrapped(tmp_path, capsys):
+    log = ROOT / "tests" / "data" / "bazhin_mag" / "mag_out.txt"
+    status, out, _ = _run(capsys, "calibrate", log, "--sensors", "mag", "-o", tmp_path / "m.json")
+    assert status == 0
+    lines = out.splitlines()
+    first = next(k for k, line in enumerate(lines) if line.startswith("  advice    "))
+    assert len(lines[first]) <= report.WIDTH and lines[first + 1].startswith(" " * 12)
+    assert "no samples with the field along" in out and "(sensor axes): turn the device" in \
+        out.replace("\n" + " " * 12, " ")
 
 
 def test_report_quiet_keeps_the_warnings_as_its_help_says(tmp_path, capsys):

@@ -147,7 +147,7 @@ def coverage_lines(run: AccelRun | PointRun) -> list[str]:
     lines += [f"  {reason}" for reason in cov.reasons]
     lines += [f"  advice: {item}" for item in cov.advice]
     if isinstance(run, AccelRun):
-        lines += [f"  recording: {note}" for note in run.notes]
+        lines += [part for note in run.notes for part in wrapped(f"  recording: {note}")]
     return lines
 
 
@@ -379,7 +379,7 @@ def mag_lines(run: MagRun | None) -> list[str]:
     lines.append(f"  coverage  {cover.verdict}: {100 * cover.share:.0f} % of the sphere, "
                  f"cond(H) = {cover.condition:.3g}{gaps}")
     if cover.advice:
-        lines.append(f"  advice    {cover.advice}")
+        lines += wrapped(f"  advice    {cover.advice}")
     for d in fit.dropped[:5]:
         span = _span(float(samples.at[d.start]), float(samples.at[d.stop - 1]), run.timed)
         lines.append(f"  dropped   {span}: {d.reason}")
