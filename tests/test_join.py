@@ -215,6 +215,18 @@ def test_the_first_file_given_again_as_the_gyro_is_refused(log, tmp_path, capsys
         "own file of the recording.")
 
 
+def test_a_gyro_file_in_other_names_is_told_the_gyros_mapping(log, tmp_path, capsys):
+    acc = write(tmp_path / "acc.csv", columns(log, "t", "ax", "ay", "az"), ["t", "ax", "ay", "az"])
+    gyro = write(tmp_path / "rates.csv", columns(log, "t", "gx", "gy", "gz"),
+                 ["t", "rate_x", "rate_y", "rate_z"])
+    status, _, err = calibrated(capsys, str(acc), "--gyro", str(gyro))
+    assert status == 2 and one_error(err) == (
+        f"error: {gyro} has no complete sensor triad (ax,ay,az / gx,gy,gz / mx,my,mz); its "
+        "header is: t, rate_x, rate_y, rate_z. Rename the columns or map them with --columns "
+        "gx=NAME,... (rate_x, rate_y, rate_z look like one: --columns "
+        "gx=rate_x,gy=rate_y,gz=rate_z reads it as the gyro)")
+
+
 def test_apply_reads_a_headerless_magneto_file_with_no_option(tmp_path, capsys):
     made = tmp_path / "mag.cal.json"
     assert calibrated(capsys, str(BAZHIN), "--sensors", "mag", "-o", str(made))[0] == 0

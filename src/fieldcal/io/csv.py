@@ -486,10 +486,10 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
                  rate_hz=rate_hz, skip=skip, notes=tuple(notes), named=named)
     if not log.triads:
         hint = triad_hint(triad_like([name for name in header
-                                      if name not in named.found.values()]), "accel")
+                                      if name not in named.found.values()]), bare)
         raise FormatError(f"{path} has no complete sensor triad (ax,ay,az / gx,gy,gz / mx,my,mz); "
                           f"its header is: {_names(header)}. Rename the columns or map "
-                          f"them with {option('columns')} ax=NAME,...{hint}")
+                          f"them with {option('columns')} {TRIADS[bare][0]}=NAME,...{hint}")
     return log
 
 
