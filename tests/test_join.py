@@ -227,6 +227,28 @@ def test_a_gyro_file_in_other_names_is_told_the_gyros_mapping(log, tmp_path, cap
         "gx=rate_x,gy=rate_y,gz=rate_z reads it as the gyro)")
 
 
+def test_sensors_naming_only_a_joined_triad_reads_the_first_file_as_the_accel(log, tmp_path,
+                                                                              capsys):
+    """imu_tk's files with --sensors mag: the headerless acc.mat is still the accelerometer's
+    (it was read as the mag, and refused as holding a mag beside --mag's)."""
+    acc = write(tmp_path / "acc.mat", columns(log, "t", "ax", "ay", "az"), None, " ")
+    mag = write(tmp_path / "mag.mat", columns(log, "t", "mx", "my", "mz"), None, " ")
+    made, alone = tmp_path / "j.cal.json", tmp_path / "alone.cal.json"
+    status, _, err = calibrated(capsys, str(acc), "--mag", str(mag), "--sensors", "mag", "-o",
+                                str(made))
+    assert status == 0, err
+    assert cal(made)["input"]["headerless"] == "accel" and list(cal(made)["sensors"]) == ["mag"]
+    both = write(tmp_path / "both.csv", columns(log, "t", "ax", "ay", "az", "mx", "my", "mz"),
+                 ["t", "ax", "ay", "az", "mx", "my", "mz"])
+    assert calibrated(capsys, str(both), "--sensors", "mag", "-o", str(alone))[0] == 0
+    assert_same_calibration(cal(made)["sensors"]["mag"]["correction"],
+                            cal(alone)["sensors"]["mag"]["correction"])
+    pytest.importorskip("matplotlib")
+    capsys.readouterr()
+    assert run(["report", str(made), str(acc), "--mag", str(mag), "--sensors", "mag", "-o",
+                str(tmp_path / "r.html")]) == 0, capsys.readouterr().err
+
+
 def test_apply_reads_a_headerless_magneto_file_with_no_option(tmp_path, capsys):
     made = tmp_path / "mag.cal.json"
     assert calibrated(capsys, str(BAZHIN), "--sensors", "mag", "-o", str(made))[0] == 0

@@ -190,7 +190,9 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
         # The table turns the poses about gravity: the detector's gyro gate does not apply.
         settings = dataclasses.replace(settings, gyro_gate_rad_s=math.inf)
         sensors = sensors or ("accel", "gyro")
-    headerless = sensors[0] if sensors is not None and len(sensors) == 1 else None
+    # One sensor named reads a headerless file as it, unless its own file is joined to this one.
+    headerless = (sensors[0] if sensors is not None and len(sensors) == 1
+                  and sensors[0] not in (joined or {}) else None)
     recording, described = _recording(data, rate_hz=rate_hz, units=units, columns=columns,
                                       headerless=headerless, topic=topic, instance=instance,
                                       joined=joined)

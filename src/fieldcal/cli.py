@@ -696,10 +696,12 @@ def _analyse_with_units(log: Path, opts: dict[str, Any], units: dict[str, str],
     sensors = options["sensors"]
     if options["intervals"] is None:
         options["intervals"] = intervals
+    joined = options.pop("joined")
     recording = api.read(log, columns=options.pop("columns"), rate_hz=options.pop("rate_hz"),
                          units=options.pop("units"), topic=options.pop("topic"),
-                         instance=options.pop("instance"), joined=options.pop("joined"),
-                         headerless=sensors[0] if sensors and len(sensors) == 1 else
+                         instance=options.pop("instance"), joined=joined,
+                         headerless=sensors[0] if sensors and len(sensors) == 1
+                         and sensors[0] not in (joined or {}) else
                          (headerless if headerless and _is_csv(log) else None))
     stated = {name: unit for name, unit in units.items() if name in recording.triads}
     return api.analyse(recording.with_units(**stated), progress=progress, **options)
