@@ -194,6 +194,21 @@ def test_a_report_of_a_log_in_another_unit_says_it_does_not_match(folder, cal, t
     assert not (tmp_path / "r.html").exists()
 
 
+def test_a_report_of_a_counts_log_where_no_pose_is_found_says_it_does_not_match(cal, tmp_path,
+                                                                                capsys):
+    """imucal's counts recording against a calibration in m/s^2 and rad/s: read in the recorded
+    rad/s, its gyro finds no pose (exit 3, 'check --gyro-units', an option never given); the
+    log is another sensor's, and the error says so."""
+    counts = ROOT / "tests" / "data" / "imucal_ferraris" / "annotated_session.csv"
+    status, _, err = _run(capsys, "report", cal, counts, "--rate", "204.8", "-o",
+                          tmp_path / "r.html")
+    assert status == 2
+    assert err == [f"error: {counts} does not match sim.cal.json: its accelerometer reads in "
+                   "counts, the calibration's in m/s^2 (another sensor, or another logger "
+                   "setting): give the log the calibration was made from, or another log of "
+                   "the same sensor."]
+
+
 def test_a_recording_shorter_than_a_window_says_seconds(log, tmp_path, capsys):
     short = tmp_path / "short.csv"
     short.write_text("\n".join(log.read_text(encoding="utf-8").splitlines()[:4]) + "\n",

@@ -564,7 +564,7 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     """Write the report of CAL.json: verdict, advice, parameters; with the LOG it was made
     from (or another log of the same sensor), the figures: norm errors, poses on the sphere,
     coverage, the log over time (the log is read with calibrate's options)."""
-    from fieldcal.errors import FieldcalError
+    from fieldcal.errors import FieldcalError, InsufficientDataError
 
     if figures_dir is not None and log is None:
         raise InputError("--figures needs the LOG: the figures are drawn from it (fieldcal "
@@ -592,6 +592,10 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
             try:
                 analysed = _analyse_with_units(log_path, opts, recorded_units, progress,
                                                **reading)
+            except InsufficientDataError as err:
+                # No pose in the recorded units (a gyro gate in rad/s on a counts gyro): is the
+                # log another sensor's, rather than an option the user did not give?
+                raise _unlike(err, log_path, opts, recorded_units, cal_path) from None
             except InputError as err:
                 if given == opts and not reading:
                     raise _unlike(err, log_path, opts, recorded_units, cal_path) from None
@@ -707,8 +711,8 @@ def _analyse_with_units(log: Path, opts: dict[str, Any], units: dict[str, str],
     return api.analyse(recording.with_units(**stated), progress=progress, **options)
 
 
-def _unlike(err: InputError, log: Path, opts: dict[str, Any], recorded: dict[str, str],
-            cal_path: Path) -> InputError:
+def _unlike(err: FieldcalError, log: Path, opts: dict[str, Any], recorded: dict[str, str],
+            cal_path: Path) -> FieldcalError:
     """Why LOG, read in the raw units the calibration records, is unusable: ``err``, unless
     its accelerometer reads well in a unit of its own (a log of another sensor, or of another
     logger setting), which is then what is wrong (not an option the user did not give)."""
