@@ -199,6 +199,56 @@ def test_a_file_without_its_triad_or_with_several_inputs(log, tmp_path, capsys):
         "accelerometer's log (fieldcal calibrate ACC --gyro GYRO).")
 
 
+def test_the_first_file_given_again_as_the_gyro_is_refused(log, tmp_path, capsys):
+    """imu_tk's acc.mat given as --gyro too would be read as a gyro (headerless t x y z): the
+    accelerometer's samples taken for rates, refused as a mistake instead."""
+    acc = write(tmp_path / "acc.mat", columns(log, "t", "ax", "ay", "az"), None, " ")
+    again = f"{tmp_path}/./acc.mat"
+    status, _, err = calibrated(capsys, str(acc), "--gyro", again, "-o", str(tmp_path / "c"))
+    assert status == 2 and one_error(err) == (
+        f"error: {acc}, given with --gyro, is the log it would be joined to: give the gyro's "
+        "own file of the recording.")
+    capsys.readouterr()
+    assert run(["inspect", str(acc), "--mag", str(acc)]) == 2
+    assert one_error(capsys.readouterr().err) == (
+        f"error: {acc}, given with --mag, is the log it would be joined to: give the mag's "
+        "own file of the recording.")
+
+
+def test_a_gyro_file_in_other_names_is_told_the_gyros_mapping(log, tmp_path, capsys):
+    acc = write(tmp_path / "acc.csv", columns(log, "t", "ax", "ay", "az"), ["t", "ax", "ay", "az"])
+    gyro = write(tmp_path / "rates.csv", columns(log, "t", "gx", "gy", "gz"),
+                 ["t", "rate_x", "rate_y", "rate_z"])
+    status, _, err = calibrated(capsys, str(acc), "--gyro", str(gyro))
+    assert status == 2 and one_error(err) == (
+        f"error: {gyro} has no complete sensor triad (ax,ay,az / gx,gy,gz / mx,my,mz); its "
+        "header is: t, rate_x, rate_y, rate_z. Rename the columns or map them with --columns "
+        "gx=NAME,... (rate_x, rate_y, rate_z look like one: --columns "
+        "gx=rate_x,gy=rate_y,gz=rate_z reads it as the gyro)")
+
+
+def test_sensors_naming_only_a_joined_triad_reads_the_first_file_as_the_accel(log, tmp_path,
+                                                                              capsys):
+    """imu_tk's files with --sensors mag: the headerless acc.mat is still the accelerometer's
+    (it was read as the mag, and refused as holding a mag beside --mag's)."""
+    acc = write(tmp_path / "acc.mat", columns(log, "t", "ax", "ay", "az"), None, " ")
+    mag = write(tmp_path / "mag.mat", columns(log, "t", "mx", "my", "mz"), None, " ")
+    made, alone = tmp_path / "j.cal.json", tmp_path / "alone.cal.json"
+    status, _, err = calibrated(capsys, str(acc), "--mag", str(mag), "--sensors", "mag", "-o",
+                                str(made))
+    assert status == 0, err
+    assert cal(made)["input"]["headerless"] == "accel" and list(cal(made)["sensors"]) == ["mag"]
+    both = write(tmp_path / "both.csv", columns(log, "t", "ax", "ay", "az", "mx", "my", "mz"),
+                 ["t", "ax", "ay", "az", "mx", "my", "mz"])
+    assert calibrated(capsys, str(both), "--sensors", "mag", "-o", str(alone))[0] == 0
+    assert_same_calibration(cal(made)["sensors"]["mag"]["correction"],
+                            cal(alone)["sensors"]["mag"]["correction"])
+    pytest.importorskip("matplotlib")
+    capsys.readouterr()
+    assert run(["report", str(made), str(acc), "--mag", str(mag), "--sensors", "mag", "-o",
+                str(tmp_path / "r.html")]) == 0, capsys.readouterr().err
+
+
 def test_apply_reads_a_headerless_magneto_file_with_no_option(tmp_path, capsys):
     made = tmp_path / "mag.cal.json"
     assert calibrated(capsys, str(BAZHIN), "--sensors", "mag", "-o", str(made))[0] == 0
@@ -216,6 +266,21 @@ def test_apply_reads_a_headerless_magneto_file_with_no_option(tmp_path, capsys):
     again = tmp_path / "again.csv"
     assert run(["apply", str(old), str(BAZHIN), "-o", str(again)]) == 0
     assert again.read_text(encoding="utf-8") == out.read_text(encoding="utf-8")
+
+
+def test_apply_of_a_headerless_triad_with_several_calibrated_says_what_apply_takes(
+        log, tmp_path, capsys):
+    """A Magneto-style file under a calibration of several triads: which one it is cannot be
+    told, and the advice is apply's (it has no --sensors, calibrate's way to say it)."""
+    whole = write(tmp_path / "whole.csv", log, COLUMNS)
+    made = tmp_path / "whole.cal.json"
+    assert calibrated(capsys, str(whole), "-o", str(made))[0] == 0
+    capsys.readouterr()
+    assert run(["apply", str(made), str(BAZHIN), "-o", str(tmp_path / "out.csv")]) == 2
+    assert one_error(capsys.readouterr().err) == (
+        f"error: {BAZHIN} does not say which sensor its three columns are, and whole.cal.json "
+        "holds accel, gyro, mag: add a header that names the triad (mx,my,mz or ax,ay,az) to "
+        "apply that one.")
 
 
 def test_the_record_reads_the_log_again_for_apply_and_report(log, tmp_path, capsys):
@@ -318,6 +383,25 @@ def test_apply_and_report_say_which_files_of_a_joined_recording_are_missing(log,
                                        "files (--gyro gyro.csv): give --gyro again to read the "
                                        "gyro too\n")
     assert out.read_text(encoding="utf-8").splitlines()[0] == "t,ax,ay,az"
+
+
+def test_a_log_that_holds_the_joined_triads_needs_no_files_again(log, tmp_path, capsys):
+    """A joined recording's calibration applied to (or reported with) one file that holds
+    every triad: nothing is missing, so no note asks for --gyro again."""
+    acc = write(tmp_path / "acc.csv", columns(log, "t", "ax", "ay", "az"), ["t", "ax", "ay", "az"])
+    gyro = write(tmp_path / "gyro.csv", columns(log, "t", "gx", "gy", "gz"),
+                 ["t", "gx", "gy", "gz"])
+    made = tmp_path / "j.cal.json"
+    assert calibrated(capsys, str(acc), "--gyro", str(gyro), "-o", str(made))[0] == 0
+    whole = write(tmp_path / "whole.csv", columns(log, *COLUMNS[:7]), COLUMNS[:7])
+    out = tmp_path / "out.csv"
+    capsys.readouterr()
+    assert run(["apply", str(made), str(whole), "-o", str(out)]) == 0
+    assert capsys.readouterr().err == ""
+    assert out.read_text(encoding="utf-8").splitlines()[0] == "t,ax,ay,az,gx,gy,gz"
+    pytest.importorskip("matplotlib")
+    assert run(["report", str(made), str(whole), "-o", str(tmp_path / "r.html")]) == 0
+    assert "several files" not in capsys.readouterr().err
 
 
 def test_the_record_is_checked_by_the_schema(tmp_path, capsys):

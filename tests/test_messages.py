@@ -129,6 +129,9 @@ def test_nothing_calibrated_gives_each_triads_reason_and_exit_3(folder, tmp_path
     # The same reasons as inspect gives them.
     status, shown, _ = _run(capsys, "inspect", few)
     assert status == 0
+    assert all(len(line) <= report.WIDTH for line in shown.splitlines()
+               if line.startswith("note      "))
+    shown = shown.replace("\n" + " " * 12, " ")  # a long note goes on over indented lines
     assert f"note      the mag cannot be calibrated: {err[3][len('  mag: '):]}" in shown
     assert "  only 2 poses; at least 12 are needed" in shown
 
@@ -191,6 +194,21 @@ def test_a_report_of_a_log_in_another_unit_says_it_does_not_match(folder, cal, t
     assert not (tmp_path / "r.html").exists()
 
 
+def test_a_report_of_a_counts_log_where_no_pose_is_found_says_it_does_not_match(cal, tmp_path,
+                                                                                capsys):
+    """imucal's counts recording against a calibration in m/s^2 and rad/s: read in the recorded
+    rad/s, its gyro finds no pose (exit 3, 'check --gyro-units', an option never given); the
+    log is another sensor's, and the error says so."""
+    counts = ROOT / "tests" / "data" / "imucal_ferraris" / "annotated_session.csv"
+    status, _, err = _run(capsys, "report", cal, counts, "--rate", "204.8", "-o",
+                          tmp_path / "r.html")
+    assert status == 2
+    assert err == [f"error: {counts} does not match sim.cal.json: its accelerometer reads in "
+                   "counts, the calibration's in m/s^2 (another sensor, or another logger "
+                   "setting): give the log the calibration was made from, or another log of "
+                   "the same sensor."]
+
+
 def test_a_recording_shorter_than_a_window_says_seconds(log, tmp_path, capsys):
     short = tmp_path / "short.csv"
     short.write_text("\n".join(log.read_text(encoding="utf-8").splitlines()[:4]) + "\n",
@@ -224,6 +242,54 @@ def test_long_verdicts_are_wrapped_with_a_hanging_indent(tmp_path, capsys):
     assert " ".join(line.strip() for line in [lines[first], *rest]) == \
         f"verdict accel usable with care: {words}".replace("verdict ", "verdict   ", 1)
     assert lines[first + 1 + len(rest)] == "verdict   mag good"
+
+
+@pytest.mark.parametrize("name", ["annotated_session.csv", "example_ferraris_session.csv"])
+def test_the_accelerometers_notes_are_wrapped_like_the_verdicts(tmp_path, capsys, name):
+    """The six faces' note (exactly determined), the weak folds' and the Birge ratio's: each
+    within the summary's width, the rest indented, the sentence whole when joined."""
+    log = ROOT / "tests" / "data" / "imucal_ferraris" / name
+    rate = "204.8" if name.startswith("annotated") else "102.4"
+    status, out, _ = _run(capsys, "calibrate", log, "--rate", rate, "-o", tmp_path / "c.json")
+    assert status == 0
+    lines = out.splitlines()
+    notes = [k for k, line in enumerate(lines) if line.startswith("note      ")]
+    assert notes and all(len(lines[k]) <= report.WIDTH for k in notes)
+    assert all(len(line) <= report.WIDTH for line in lines if line.startswith("  recording: "))
+    joined = out.replace("\n" + " " * 12, " ")
+    if name.startswith("annotated"):
+        assert "note      exactly determined: no pose is left to check the fit (6 poses for 6 " \
+               "parameters); the 1σ are the within-pose noise" in joined
+    else:
+        assert "note      3 of 13 poses cannot be predicted by the others (an orientation held " \
+               "only once leaves a parameter unobserved); the cross-validated figures leave " \
+               "them out" in joined
+        # Short enough for one line, as the README's demo prints it.
+        assert ("note      residuals exceed the within-pose noise (Birge ratio 5): the 1σ "
+                "scaled up to match") in lines
+
+
+def test_the_magnetometers_advice_is_wrapped(tmp_path, capsys):
+    log = ROOT / "tests" / "data" / "bazhin_mag" / "mag_out.txt"
+    status, out, _ = _run(capsys, "calibrate", log, "--sensors", "mag", "-o", tmp_path / "m.json")
+    assert status == 0
+    lines = out.splitlines()
+    first = next(k for k, line in enumerate(lines) if line.startswith("  advice    "))
+    assert len(lines[first]) <= report.WIDTH and lines[first + 1].startswith(" " * 12)
+    assert "no samples with the field along" in out and "(sensor axes): turn the device" in \
+        out.replace("\n" + " " * 12, " ")
+
+
+def test_report_quiet_keeps_the_warnings_as_its_help_says(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    log = ROOT / "tests" / "data" / "imucal_ferraris" / "annotated_session.csv"
+    cal = tmp_path / "six.cal.json"
+    assert _run(capsys, "calibrate", log, "--rate", "204.8", "-o", cal, "-q")[0] == 0
+    status, out, err = _run(capsys, "report", cal, log, "-o", tmp_path / "r.html", "-q")
+    assert status == 0 and out == ""
+    assert err and all(line.startswith("warning: ") for line in err)
+    status, out, _ = _run(capsys, "report", "--help")
+    assert "Print nothing but errors and warnings (on stderr)." in " ".join(out.split())
 
 
 # --- the package; batch ---------------------------------------------------------------------

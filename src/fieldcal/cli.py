@@ -429,6 +429,10 @@ def _calibrate_many(inputs: tuple[str, ...], output: str | None, manifest: str |
             summaries = batch.run_local(units, options, jobs=jobs, force=force,
                                         names=CLI_OPTIONS, done=progress, overwrite=overwrite)
         outputs.write(table, batch.summary_text(summaries))
+    for summary in summaries:
+        if not summary.failed and summary.message:
+            # A triad of a unit left out: on stderr as for one log, so that -q cannot hide it.
+            click.echo(f"warning: {summary.unit}: {summary.message}", err=True)
     if not quiet:
         click.echo("\n".join(batch.table_lines(summaries)))
         click.echo(f"wrote     {table}")
@@ -456,7 +460,8 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
                      else pipeline.predicted_sigma(run))
         lines += report.inspect_lines(run, predicted, show_poses=show_poses)
     elif analysis.accel_refused:
-        lines.append(f"note      the accel cannot be calibrated: {analysis.accel_refused}")
+        lines += report.wrapped(f"note      the accel cannot be calibrated: "
+                                f"{analysis.accel_refused}")
     if "mag" in analysis.sensors:
         from fieldcal import api
 
@@ -468,7 +473,7 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
         except FieldcalError as err:
             if isinstance(err, InputError):
                 raise
-            lines.append(f"note      the mag cannot be calibrated: {err.args[0]}")
+            lines += report.wrapped(f"note      the mag cannot be calibrated: {err.args[0]}")
     click.echo(render("\n".join(lines), CLI_OPTIONS))
 
 
@@ -494,6 +499,7 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     rad/s, mag in the calibration's field unit). INPUT is read as the calibration file
     records that its log was read (columns, rate, stream, a headerless file's triad): the
     options are needed only where INPUT differs."""
+    from fieldcal.errors import FormatError, option
     from fieldcal.io import apply as apply_io
     from fieldcal.io import formats
     from fieldcal.io.csv import parse_columns
@@ -522,13 +528,22 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
 
     try:
         recording, described = opened(opts, recorded.get("headerless"))
-    except InputError:
+    except InputError as err:
+        if option("sensors") in str(err.args[0]):
+            # The reader's advice names calibrate's --sensors, which apply lacks.
+            raise FormatError(
+                f"{source} does not say which sensor its three columns are, and "
+                f"{cal_path.name} holds {', '.join(cal.sensors)}: add a header that names "
+                "the triad (mx,my,mz or ax,ay,az) to apply that one.") from None
         if opts == given:
             raise
         # Another log, laid out otherwise: read with the options given only.
         recording, described = opened(given, recorded.get("headerless"))
         _note(f"{source} is not read as {cal_path.name} records its log was: the options "
               "given are used alone")
+    joined_note = _joined_note(cal, opts, cal_path.name, recording.triads)
+    if joined_note is not None:
+        _note(joined_note)
     rows = apply_io.apply(cal, recording, target, replace=overwrite, total=described.samples)
     applied = ", ".join(name for name in recording.triads if name in cal.sensors)
     from fieldcal import wording
@@ -545,14 +560,15 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
 @click.option("--figures", "figures_dir", type=click.Path(), metavar="DIR",
               help="Also write the figures as PNG files into DIR.")
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
-@click.option("--quiet", "-q", is_flag=True, help="Print nothing but errors.")
+@click.option("--quiet", "-q", is_flag=True,
+              help="Print nothing but errors and warnings (on stderr).")
 @_detector_options
 def report_command(calibration: str, log: str | None, output: str, figures_dir: str | None,
                    overwrite: bool, quiet: bool, **opts: Any) -> None:
     """Write the report of CAL.json: verdict, advice, parameters; with the LOG it was made
     from (or another log of the same sensor), the figures: norm errors, poses on the sphere,
     coverage, the log over time (the log is read with calibrate's options)."""
-    from fieldcal.errors import FieldcalError
+    from fieldcal.errors import FieldcalError, InsufficientDataError
 
     if figures_dir is not None and log is None:
         raise InputError("--figures needs the LOG: the figures are drawn from it (fieldcal "
@@ -580,6 +596,10 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
             try:
                 analysed = _analyse_with_units(log_path, opts, recorded_units, progress,
                                                **reading)
+            except InsufficientDataError as err:
+                # No pose in the recorded units (a gyro gate in rad/s on a counts gyro): is the
+                # log another sensor's, rather than an option the user did not give?
+                raise _unlike(err, log_path, opts, recorded_units, cal_path) from None
             except InputError as err:
                 if given == opts and not reading:
                     raise _unlike(err, log_path, opts, recorded_units, cal_path) from None
@@ -591,6 +611,9 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                 if not quiet:
                     _note(f"{log_path} is not read as {cal_path.name} records its log was: "
                           "the options given are used alone")
+            joined_note = _joined_note(cal, opts, cal_path.name, analysed.recording.triads)
+            if joined_note is not None and not quiet:
+                _note(joined_note)
             analysis, lacking = _calibrations_sensors(analysed, cal, log_path, cal_path)
             try:
                 done, raised = _fitted(analysis, **refit)
@@ -681,17 +704,19 @@ def _analyse_with_units(log: Path, opts: dict[str, Any], units: dict[str, str],
     sensors = options["sensors"]
     if options["intervals"] is None:
         options["intervals"] = intervals
+    joined = options.pop("joined")
     recording = api.read(log, columns=options.pop("columns"), rate_hz=options.pop("rate_hz"),
                          units=options.pop("units"), topic=options.pop("topic"),
-                         instance=options.pop("instance"), joined=options.pop("joined"),
-                         headerless=sensors[0] if sensors and len(sensors) == 1 else
+                         instance=options.pop("instance"), joined=joined,
+                         headerless=sensors[0] if sensors and len(sensors) == 1
+                         and sensors[0] not in (joined or {}) else
                          (headerless if headerless and _is_csv(log) else None))
     stated = {name: unit for name, unit in units.items() if name in recording.triads}
     return api.analyse(recording.with_units(**stated), progress=progress, **options)
 
 
-def _unlike(err: InputError, log: Path, opts: dict[str, Any], recorded: dict[str, str],
-            cal_path: Path) -> InputError:
+def _unlike(err: FieldcalError, log: Path, opts: dict[str, Any], recorded: dict[str, str],
+            cal_path: Path) -> FieldcalError:
     """Why LOG, read in the raw units the calibration records, is unusable: ``err``, unless
     its accelerometer reads well in a unit of its own (a log of another sensor, or of another
     logger setting), which is then what is wrong (not an option the user did not give)."""
@@ -741,13 +766,6 @@ def _read_as_recorded(calibration: Any, opts: dict[str, Any], cal_name: str
         if not same:
             notes.append(f"{_spelled(key, opts[key])} given, where {cal_name} records that its log "
                   f"was read with {_spelled(key, value)}: {_spelled(key, opts[key])} is used")
-    joined = record.get("joined") or {}
-    missing = [name for name in joined if opts.get(f"{name}_file") is None]
-    if missing:
-        notes.append(f"{cal_name} was made from a recording in several files (" + ", ".join(
-            f"--{name} {joined[name]}" for name in missing) + "): give "
-            f"{' and '.join('--' + name for name in missing)} again to read the "
-            f"{' and '.join(missing)} too")
     found: dict[str, Any] = {}
     triads = tuple(calibration.sensors)
     headerless = record.get("headerless") or (triads[0] if len(triads) == 1 else None)
@@ -756,6 +774,22 @@ def _read_as_recorded(calibration: Any, opts: dict[str, Any], cal_name: str
     if record.get("intervals") and "intervals_file" in opts:
         found["intervals"] = [(float(a), float(b)) for a, b in record["intervals"]]
     return found, notes
+
+
+def _joined_note(calibration: Any, opts: dict[str, Any], cal_name: str,
+                 triads: tuple[str, ...]) -> str | None:
+    """The note that ``calibration`` was made from a recording in several files whose
+    --gyro/--mag files were not given again, for the triads the log read (``triads``) lacks
+    (a log that holds them all needs none: the note would be wrong)."""
+    joined = (calibration.input or {}).get("joined") or {}
+    missing = [name for name in joined
+               if opts.get(f"{name}_file") is None and name not in triads]
+    if not missing:
+        return None
+    return (f"{cal_name} was made from a recording in several files (" + ", ".join(
+        f"--{name} {joined[name]}" for name in missing) + "): give "
+        f"{' and '.join('--' + name for name in missing)} again to read the "
+        f"{' and '.join(missing)} too")
 
 
 def _spelled(key: str, value: Any) -> str:

@@ -147,7 +147,7 @@ def coverage_lines(run: AccelRun | PointRun) -> list[str]:
     lines += [f"  {reason}" for reason in cov.reasons]
     lines += [f"  advice: {item}" for item in cov.advice]
     if isinstance(run, AccelRun):
-        lines += [f"  recording: {note}" for note in run.notes]
+        lines += [part for note in run.notes for part in wrapped(f"  recording: {note}")]
     return lines
 
 
@@ -202,8 +202,7 @@ def calibration_lines(run: AccelRun) -> list[str]:
         lines[-1] = "                    after (fitted poses): 0 by construction"
         lines.append("                    cross-validated (leave one pose out): impossible, no "
                      "pose is left to hold out")
-        lines.append(f"note      {exactly_determined(len(run.poses))}")
-        return lines
+        return lines + wrapped(f"note      {exactly_determined(len(run.poses))}")
     predicted = ("" if cal.cross_validated is None or np.all(np.isfinite(cal.cross_validated))
                  else f", {int(np.isfinite(cal.cross_validated).sum())} of "
                       f"{len(cal.cross_validated)} poses")
@@ -211,12 +210,12 @@ def calibration_lines(run: AccelRun) -> list[str]:
                  f"{_errors(cal.cross_validated)}")
     weak = run.weak_folds
     if weak is not None and weak.any():
-        lines.append(f"note      {int(weak.sum())} of {len(weak)} poses cannot be predicted by "
-                     "the others (an orientation held only once leaves a parameter unobserved); "
-                     "the cross-validated figures leave them out")
+        lines += wrapped(f"note      {int(weak.sum())} of {len(weak)} poses cannot be predicted "
+                         "by the others (an orientation held only once leaves a parameter "
+                         "unobserved); the cross-validated figures leave them out")
     if cal.inflated:
-        lines.append(f"note      residuals exceed the within-pose noise (Birge ratio "
-                     f"{cal.birge_ratio:.2g}): uncertainties scaled up to match them")
+        lines += wrapped(f"note      residuals exceed the within-pose noise (Birge ratio "
+                         f"{cal.birge_ratio:.2g}): the 1σ scaled up to match")
     return lines
 
 
@@ -380,7 +379,7 @@ def mag_lines(run: MagRun | None) -> list[str]:
     lines.append(f"  coverage  {cover.verdict}: {100 * cover.share:.0f} % of the sphere, "
                  f"cond(H) = {cover.condition:.3g}{gaps}")
     if cover.advice:
-        lines.append(f"  advice    {cover.advice}")
+        lines += wrapped(f"  advice    {cover.advice}")
     for d in fit.dropped[:5]:
         span = _span(float(samples.at[d.start]), float(samples.at[d.stop - 1]), run.timed)
         lines.append(f"  dropped   {span}: {d.reason}")
