@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -300,32 +300,70 @@ def block_length(rate_hz: float | None, settings: DetectorSettings) -> int:
     return max(1, round(settings.window_s * rate_hz / settings.blocks_per_window))
 
 
+#: Blocks whose window sums are taken at once: the work arrays of a piece are a few MB, not
+#: several copies of the log's blocks (10^6 blocks at 10^7 rows).
+PIECE_BLOCKS = 1 << 16
+
+
+def _centred_pieces(count: int, half: int, rows: Callable[[int, int], list[np.ndarray]]
+                    ) -> Iterator[tuple[int, int, list[np.ndarray]]]:
+    """Sums of rows j−half..j+half for blocks j in pieces [a, b) of ``PIECE_BLOCKS``.
+
+    ``rows(lo, hi)`` gives the rows [lo, hi) of each summed array. The sums are differences
+    of one cumulative sum over all blocks, carried from piece to piece: the additions are
+    those of a single pass, bit for bit, without holding a copy of every block at once.
+    """
+    carries: list[np.ndarray] | None = None
+    for a in range(0, count, PIECE_BLOCKS):
+        b = min(a + PIECE_BLOCKS, count)
+        first, stop = max(a - half, 0), min(b + half, count)
+        index = np.arange(a, b)
+        lo = np.clip(index - half, 0, count) - first
+        hi = np.clip(index + half + 1, 0, count) - first
+        values = rows(first, stop)
+        if carries is None:
+            carries = [np.zeros(v.shape[1:]) for v in values]
+        following = max(b - half, 0) - first  # where the next piece's cumulative sum starts
+        sums = []
+        for k, v in enumerate(values):
+            cumulative = np.empty((len(v) + 1,) + v.shape[1:])
+            cumulative[0] = carries[k]
+            cumulative[1:] = v
+            np.cumsum(cumulative, axis=0, out=cumulative)
+            total = cumulative[hi]
+            total -= cumulative[lo]
+            sums.append(total)
+            carries[k] = cumulative[following].copy()
+        yield a, b, sums
+
+
 def _centred_sums(values: np.ndarray, half: int) -> np.ndarray:
     """Sum of rows j−half..j+half of ``values`` (B, ...) for every block j, by cumulative sums."""
-    cumulative = np.concatenate([np.zeros((1,) + values.shape[1:]), np.cumsum(values, axis=0)])
-    count = len(values)
-    lo = np.clip(np.arange(count) - half, 0, count)
-    hi = np.clip(np.arange(count) + half + 1, 0, count)
-    sums = cumulative[hi]
-    sums -= cumulative[lo]  # in place: a block per sample makes these as long as the log
+    sums = np.empty(values.shape)
+    for a, b, (total,) in _centred_pieces(len(values), half, lambda lo, hi: [values[lo:hi]]):
+        sums[a:b] = total
     return sums
 
 
 def _window_stats(blocks: Blocks, half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Samples, mean (B, 3) and variance trace (B,) over blocks j−half..j+half."""
     ref = blocks.mean[0]  # sums of deviations from it keep Σx² − (Σx)²/n exact
-    n = blocks.n.astype(float)
-    s = blocks.mean - ref
-    nw = _centred_sums(n, half)
-    sw = _centred_sums(n[:, None] * s, half)
-    s *= s  # n s² + m2 in place, as above
-    s *= n[:, None]
-    s += blocks.m2
-    qw = _centred_sums(s, half)
-    del s
-    mean = sw / nw[:, None]
-    var = np.clip(qw - sw * mean, 0.0, None) / np.maximum(nw - 1, 1)[:, None]
-    return nw, mean + ref, var.sum(axis=1)
+
+    def rows(lo: int, hi: int) -> list[np.ndarray]:
+        n = blocks.n[lo:hi].astype(float)
+        s = blocks.mean[lo:hi] - ref
+        q = s * s  # n s² + m2, the within-block scatter about ref
+        q *= n[:, None]
+        q += blocks.m2[lo:hi]
+        return [n, n[:, None] * s, q]
+
+    count = len(blocks.n)
+    nw, mean, trace = np.empty(count), np.empty((count, 3)), np.empty(count)
+    for a, b, (n, sw, qw) in _centred_pieces(count, half, rows):
+        m = sw / n[:, None]
+        var = np.clip(qw - sw * m, 0.0, None) / np.maximum(n - 1, 1)[:, None]
+        nw[a:b], mean[a:b], trace[a:b] = n, m + ref, var.sum(axis=1)
+    return nw, mean, trace
 
 
 #: Values accepted for ``gyro_units``; 'auto' recognises the unit from the data.
@@ -814,19 +852,34 @@ def _gyro_gate(blocks: Blocks, wmean: np.ndarray, still: np.ndarray, near_still:
     """
     recognised, reason = recognise_gyro_units(blocks, still, rate_hz)
     used = recognised if units == "auto" else units
-    n = blocks.n.astype(float)
-    assert blocks.gyro_mean is not None
-    rate = _centred_sums(n[:, None] * blocks.gyro_mean, half) / _centred_sums(n, half)[:, None]
+    gyro = blocks.gyro_mean
+    assert gyro is not None
+
+    def rows(lo: int, hi: int) -> list[np.ndarray]:
+        n = blocks.n[lo:hi].astype(float)
+        return [n[:, None] * gyro[lo:hi], n]
+
+    rate = np.empty(gyro.shape)
+    for a, b, (sums, n) in _centred_pieces(len(gyro), half, rows):
+        rate[a:b] = sums / n[:, None]
     level = stats.median(rate[still], axis=0) if np.any(still) else stats.median(rate, axis=0)
-    up = wmean / np.linalg.norm(wmean, axis=1, keepdims=True)
 
     def perpendicular(v: np.ndarray) -> np.ndarray:
-        return np.linalg.norm(v - np.sum(v * up, axis=1, keepdims=True) * up, axis=1)
+        """|v| across the window's gravity direction, (B,), in pieces of PIECE_BLOCKS."""
+        out = np.empty(len(v))
+        for a in range(0, len(v), PIECE_BLOCKS):
+            w, g = v[a:a + PIECE_BLOCKS], wmean[a:a + PIECE_BLOCKS]
+            up = g / np.linalg.norm(g, axis=1, keepdims=True)
+            out[a:a + PIECE_BLOCKS] = np.linalg.norm(w - np.sum(w * up, axis=1, keepdims=True)
+                                                     * up, axis=1)
+        return out
 
     rejected = []
     per_unit = GYRO_RAD_S_PER_UNIT.get(used)
     if per_unit is not None:
-        turn = perpendicular((rate - level) * per_unit)
+        rate -= level  # the still level removed, in place: a copy is 24 MB at 10^7 rows
+        rate *= per_unit
+        turn = perpendicular(rate)
         moving = turn > settings.gyro_gate_rad_s
         # Turning slowly for longer than a move takes (moves last a few seconds at tens of
         # °/s; a small one can be slow) is creep: name it, whether or not the accelerometer's
@@ -840,7 +893,8 @@ def _gyro_gate(blocks: Blocks, wmean: np.ndarray, still: np.ndarray, near_still:
                     f"{math.degrees(float(stats.median(turn[first:last]))):.2f} °/s about a "
                     "horizontal axis"))
     else:
-        deviation = rate - level
+        rate -= level
+        deviation = rate
         reference = deviation[still] if np.count_nonzero(still) >= 10 else deviation
         spread = 1.4826 * stats.median(np.abs(reference), axis=0)
         scatter = max(float(np.sqrt(np.mean(spread**2))),
@@ -879,10 +933,9 @@ def _spoiled(blocks: Blocks, runs: list[tuple[int, int]], wvar: np.ndarray,
     if not runs:
         return []
     firsts, lasts = np.array(runs).T
-    bounds = np.column_stack([firsts, lasts]).ravel()
-    # A repeated last row lets reduceat take a run that ends at the last block.
-    low = np.minimum.reduceat(np.vstack([blocks.low, blocks.low[-1:]]), bounds)[::2]
-    high = np.maximum.reduceat(np.vstack([blocks.high, blocks.high[-1:]]), bounds)[::2]
+    # Run by run: reduceat over every block needed a copy of the extremes (48 MB at 10^7 rows).
+    low = np.array([blocks.low[first:last].min(axis=0) for first, last in runs])
+    high = np.array([blocks.high[first:last].max(axis=0) for first, last in runs])
     rail_low, rail_high = blocks.low.min(axis=0), blocks.high.max(axis=0)
     # On its rail an axis stops moving while the others keep their noise; a quantised sensor
     # quieter than its LSB holds still on every axis, and is not saturated for that.
@@ -891,8 +944,11 @@ def _spoiled(blocks: Blocks, runs: list[tuple[int, int]], wvar: np.ndarray,
              & ~np.all(still, axis=1, keepdims=True))
     n = blocks.n.astype(float)
     cn = np.concatenate([[0.0], np.cumsum(n)])
-    cs = np.concatenate([np.zeros((1, 3)),
-                         np.cumsum(n[:, None] * (blocks.mean - blocks.mean[0]), axis=0)])
+    weighted = blocks.mean - blocks.mean[0]
+    weighted *= n[:, None]
+    cs = np.zeros((len(n) + 1, 3))  # the cumulative sum written in place, not joined after
+    np.cumsum(weighted, axis=0, out=cs[1:])
+    del weighted
     cv = np.concatenate([[0.0], np.cumsum(wvar)])
     third = (lasts - firsts) // 3
     head = np.minimum(firsts + np.maximum(third, 1), lasts)
