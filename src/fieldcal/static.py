@@ -302,7 +302,7 @@ def block_length(rate_hz: float | None, settings: DetectorSettings) -> int:
 
 #: Blocks whose window sums are taken at once: the work arrays of a piece are a few MB, not
 #: several copies of the log's blocks (10^6 blocks at 10^7 rows).
-PIECE_BLOCKS = 1 << 16
+PIECE_BLOCKS = 1 << 14
 
 
 def _centred_pieces(count: int, half: int, rows: Callable[[int, int], list[np.ndarray]]
