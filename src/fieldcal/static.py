@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import mmap
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -175,7 +176,8 @@ class BlockAccumulator:
 
     def __init__(self, length: int) -> None:
         self.length = length
-        self._parts: list[dict[str, np.ndarray]] = []
+        self._columns: dict[str, _Column] = {}
+        self._blocks = 0
         self._carry: tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]] | None = None
         self._offset = 0
         self._quantum: np.ndarray | None = None
@@ -214,10 +216,10 @@ class BlockAccumulator:
         if self.length == 1:
             # A block per sample (untimed logs, point sets): its mean is the sample, and the
             # rest follows from it in finish(); 7 arrays per row less.
-            part = {"t_start": t.copy(), "mean": accel.copy()}
+            part = {"t_start": t, "mean": accel}
             for name, values in others.items():
-                part[f"mean:{name}"] = values.copy()
-            self._parts.append(part)
+                part[f"mean:{name}"] = values
+            self._append(part)
             self._offset += len(t)
             self.sample_count += len(t)
             return
@@ -230,7 +232,6 @@ class BlockAccumulator:
         mean = total / size
         m2 = np.add.reduceat(deviation * deviation, starts, axis=0) - total * mean
         part = {
-            # Copies, not views: a view would keep the whole parsed chunk alive.
             "start": self._offset + starts,
             "t_start": t[starts], "t_end": t[starts + size - 1],
             "n": np.full(len(starts), size), "mean": mean + accel[0],
@@ -240,7 +241,7 @@ class BlockAccumulator:
         }
         for name, values in others.items():
             part[f"mean:{name}"] = np.add.reduceat(values, starts, axis=0) / size
-        self._parts.append(part)
+        self._append(part)
         self._offset += len(t)
         self.sample_count += len(t)
 
@@ -249,15 +250,11 @@ class BlockAccumulator:
             ct, ca, co = self._carry
             self._carry = None
             self._add(ct, ca, co)
-        if not self._parts:
+        if not self._blocks:
             raise InsufficientDataError("The recording has no samples.")
-        # Joined key by key, each key's pieces let go as it is joined: the log's blocks are
-        # not held twice (at 10^7 rows they are some 160 MB).
-        keys = [key for key in self._parts[0] if all(key in p for p in self._parts)]
-        cat = {}
-        for key in keys:
-            cat[key] = np.concatenate([p.pop(key) for p in self._parts])
-        self._parts = [dict(cat)]  # a second finish() joins nothing again
+        # A key missing from some chunk has fewer rows than there are blocks: left out.
+        cat = {key: column.array() for key, column in self._columns.items()
+               if column.count == self._blocks}
         if self.length == 1:
             # Read-only stand-ins that take no memory per row: one sample per block, no
             # scatter within it, its extremes the sample itself.
@@ -275,6 +272,46 @@ class BlockAccumulator:
                       quantum=np.zeros(3) if self._quantum is None else self._quantum,
                       gyro_quantum=np.zeros(3) if self._gyro_grid is None else self._gyro_grid[0],
                       gyro_integer=self._gyro_grid is not None and self._gyro_grid[1])
+
+    def _append(self, part: dict[str, np.ndarray]) -> None:
+        """Copy a chunk's blocks into the columns (a view would keep the parsed chunk alive)."""
+        if not self._blocks:
+            self._columns = {key: _Column() for key in part}
+        for key, values in part.items():
+            if key in self._columns:
+                self._columns[key].extend(values)
+        self._blocks += len(part["t_start"])
+
+
+class _Column:
+    """One per-block array that grows as the chunks come, in its own anonymous memory map.
+
+    Kept as one small array per chunk and joined at the end, the blocks of a 10^7-row log
+    were held twice (160 MB each): the freed pieces stayed in the C heap, too scattered for the
+    joined arrays. A map's pages are the system's again when it is dropped, and those past the
+    count are never touched, so doubling the capacity costs no resident memory.
+    """
+
+    def __init__(self) -> None:
+        self.count = 0
+        self._data: np.ndarray | None = None
+
+    def extend(self, values: np.ndarray) -> None:
+        need = self.count + len(values)
+        if self._data is None or need > len(self._data):
+            capacity = max(need, 2 * (0 if self._data is None else len(self._data)), 4096)
+            shape = (capacity, *values.shape[1:])
+            size = math.prod(shape) * values.dtype.itemsize
+            grown = np.frombuffer(mmap.mmap(-1, size), dtype=values.dtype).reshape(shape)
+            if self._data is not None:
+                grown[:self.count] = self._data[:self.count]
+            self._data = grown
+        self._data[self.count:need] = values
+        self.count = need
+
+    def array(self) -> np.ndarray:
+        assert self._data is not None
+        return self._data[:self.count]
 
 
 def _quantum(accel: np.ndarray) -> np.ndarray:
