@@ -384,12 +384,17 @@ def _batch(motions: Sequence[Motion], bias_raw: np.ndarray) -> _Batch:
     bias = np.asarray(bias_raw, dtype=float)
     if bias.shape != (3,) or not np.all(np.isfinite(bias)):
         raise InputError(f"Expected a finite gyro bias of 3 values, got {bias_raw!r}.")
-    steps = [_steps(*_check_samples(m.t_s, np.asarray(m.gyro_raw, dtype=float) - bias,
-                                    "gyro readings")) for m in motions]
-    length = max((len(s[0]) for s in steps), default=1)
-    linear = np.zeros((3, len(steps), length))
-    coning = np.zeros((3, len(steps), length))
-    for k, (lin, con) in enumerate(steps):
+    # Every motion checked first (the first bad one is named), then its steps written into
+    # the padded arrays one motion at a time: a list of all the steps beside them held the
+    # motions' samples twice over (some 100 MB at 10,000 motions).
+    for m in motions:
+        _check_samples(m.t_s, np.asarray(m.gyro_raw, dtype=float) - bias, "gyro readings")
+    length = max((len(m.t_s) - 1 for m in motions), default=1)
+    linear = np.zeros((3, len(motions), length))
+    coning = np.zeros((3, len(motions), length))
+    for k, m in enumerate(motions):
+        lin, con = _steps(*_check_samples(m.t_s, np.asarray(m.gyro_raw, dtype=float) - bias,
+                                          "gyro readings"))
         linear[:, k, :len(lin)] = lin.T
         coning[:, k, :len(con)] = con.T
     up_before = np.array([_check_up(m.up_before, "up_before") for m in motions]).reshape(-1, 3)

@@ -961,7 +961,9 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
             found.append((name, "spans a gap in the time stamps: not integrated", extremes))
         else:
             active = _active(t, raw, bias.bias)
-            found.append((name, gyro.Motion(t_s=t[active], gyro_raw=raw[active],
+            # Copies: views would keep the whole window alive, its still ends too (a third
+            # of the motions' memory).
+            found.append((name, gyro.Motion(t_s=t[active].copy(), gyro_raw=raw[active].copy(),
                                             up_before=ups[k], up_after=ups[k + 1],
                                             accel_up=model.apply(acc[active])), extremes))
     # A range limit: the lowest (highest) reading over all motions, held by several samples.
