@@ -120,3 +120,110 @@ def test_a_log_read_row_by_row_is_refused_beyond_its_limit_while_it_streams(tmp_
     monkeypatch.setattr(pipeline, "ROW_BY_ROW_MAX", rows)
     run(["inspect", str(untimed)])
     assert "rows, each of which would be kept" not in capsys.readouterr().err
+
+
+def long_log(count: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Time, accel and gyro of ``count`` blocks of 10 samples at 100 Hz, slowly moving."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(10 * count) / 100.0
+    turn = np.sin(t / 3.0)[:, None]  # slow moves, so that the windows differ
+    accel = [0.0, 0.0, 9.81] + turn * [1.0, 0.5, 0.0] + rng.normal(scale=0.01, size=(len(t), 3))
+    return t, accel, 0.1 * turn + rng.normal(scale=0.001, size=(len(t), 3))
+
+
+def long_blocks(log: tuple[np.ndarray, np.ndarray, np.ndarray], chunk: int = 37_003
+                ) -> "static.Blocks":
+    """The blocks of ``log`` (:func:`long_log`), fed in uneven chunks."""
+    from fieldcal import static
+
+    t, accel, gyro = log
+    accumulator = static.BlockAccumulator(10)
+    for first in range(0, len(t), chunk):
+        part = slice(first, first + chunk)
+        accumulator.feed(t[part], accel[part], {"gyro": gyro[part]})
+    return accumulator.finish()
+
+
+def test_the_blocks_of_a_long_log_are_not_held_in_the_heap_in_pieces():
+    # 2·10^5 blocks (2·10^6 rows): one small array per chunk and key, joined at the end, held
+    # the blocks twice in the C heap (the freed pieces too scattered for the joined arrays);
+    # each column now grows in its own memory map, and the heap holds one chunk's work.
+    log = long_log(200_000)
+    blocks, peak = peak_mb(lambda: long_blocks(log))
+    assert peak < 15
+    t, accel, gyro = (v.reshape(200_000, 10, -1) for v in log)
+    assert np.array_equal(blocks.start, 10 * np.arange(200_000))
+    assert np.array_equal(blocks.end, blocks.start + 10) and np.all(blocks.n == 10)
+    assert np.array_equal(blocks.t_start, t[:, 0, 0]) and np.array_equal(blocks.t_end,
+                                                                          t[:, -1, 0])
+    assert np.array_equal(blocks.low, accel.min(axis=1))
+    assert np.array_equal(blocks.high, accel.max(axis=1))
+    assert np.allclose(blocks.mean, accel.mean(axis=1), rtol=0, atol=1e-12)
+    assert np.allclose(blocks.m2, 10 * accel.var(axis=1), rtol=1e-9, atol=1e-15)
+    assert np.allclose(blocks.means["gyro"], gyro.mean(axis=1), rtol=1e-12, atol=1e-18)
+
+
+def test_window_statistics_in_pieces_are_those_of_one_pass_bit_for_bit(monkeypatch):
+    from fieldcal import static
+
+    blocks = long_blocks(long_log(3_000, seed=1), chunk=1_001)
+    values = np.random.default_rng(2).normal(size=(3_000, 3))
+    monkeypatch.setattr(static, "PIECE_BLOCKS", 1 << 20)
+    one_pass = static._window_stats(blocks, 5), static._centred_sums(values, 5)
+    detected = static.detect(blocks, timed=True, rate_hz=100.0)
+    for piece in (1, 7, 1000):
+        monkeypatch.setattr(static, "PIECE_BLOCKS", piece)
+        for a, b in zip(static._window_stats(blocks, 5), one_pass[0], strict=True):
+            assert np.array_equal(a, b)
+        assert np.array_equal(static._centred_sums(values, 5), one_pass[1])
+        again = static.detect(blocks, timed=True, rate_hz=100.0)
+        assert [(p.start, p.end) for p in again.poses] == [(p.start, p.end)
+                                                          for p in detected.poses]
+        assert all(np.array_equal(p.mean, q.mean) for p, q in zip(again.poses, detected.poses,
+                                                                   strict=True))
+        assert (again.threshold, again.noise_reference) == (detected.threshold,
+                                                            detected.noise_reference)
+        assert np.array_equal(again.gyro_level, detected.gyro_level)
+
+
+def test_the_detector_s_work_arrays_stay_near_its_outputs_on_a_long_log():
+    # 2·10^5 blocks: the window sums over every block at once took 30 MB beside the blocks,
+    # the gyro gate as much again; in pieces the outputs (window means, traces: 8 MB) and
+    # one piece's work remain.
+    from fieldcal import static
+
+    blocks = long_blocks(long_log(200_000))
+    _, peak = peak_mb(lambda: static._window_stats(blocks, 5))
+    assert peak < 14
+    _, peak = peak_mb(lambda: static.detect(blocks, timed=True, rate_hz=100.0))
+    assert peak < 24
+
+
+def test_the_gyro_batch_holds_the_padded_steps_and_no_second_copy():
+    from fieldcal import gyro
+
+    rng = np.random.default_rng(3)
+    motions = [gyro.Motion(t_s=np.arange(300) / 100.0, gyro_raw=rng.normal(size=(300, 3)),
+                           up_before=np.array([0.0, 0.0, 1.0]), up_after=np.array([0.0, 1.0, 0.0]))
+               for _ in range(1000)]
+    padded = 2 * 3 * 1000 * 299 * 8 / 1e6  # linear and coning parts, MB
+    batch, peak = peak_mb(lambda: gyro._batch(motions, np.zeros(3)))
+    assert peak < 1.25 * padded
+    for k in (0, 999):
+        lin, con = gyro._steps(motions[k].t_s, motions[k].gyro_raw)
+        assert np.array_equal(batch.linear_parts[:, k], lin.T)
+        assert np.array_equal(batch.coning_parts[:, k], con.T)
+
+
+def test_the_motions_own_their_samples_not_their_whole_windows():
+    from conftest import recording_of
+
+    from fieldcal import pipeline
+    from fieldcal.simulate import SimConfig, simulate
+
+    sim = simulate(SimConfig(poses="random", n_poses=24, hold_s=3.0), np.random.default_rng(4))
+    recording = recording_of(sim)
+    run = pipeline.fit_accel(pipeline.analyse(recording, gravity=9.80665))
+    motions = pipeline.analyse_gyro(recording, run).motions
+    assert len(motions) >= 10
+    assert all(m.t_s.base is None and m.gyro_raw.base is None for m in motions)
