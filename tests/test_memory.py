@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import G, sphere
 
-from fieldcal import accel, coverage
+from fieldcal import accel, coverage, static
 from fieldcal.accel import ModelKind
 
 
@@ -132,10 +132,8 @@ def long_log(count: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 
 def long_blocks(log: tuple[np.ndarray, np.ndarray, np.ndarray], chunk: int = 37_003
-                ) -> "static.Blocks":
+                ) -> static.Blocks:
     """The blocks of ``log`` (:func:`long_log`), fed in uneven chunks."""
-    from fieldcal import static
-
     t, accel, gyro = log
     accumulator = static.BlockAccumulator(10)
     for first in range(0, len(t), chunk):
@@ -164,8 +162,6 @@ def test_the_blocks_of_a_long_log_are_not_held_in_the_heap_in_pieces():
 
 
 def test_window_statistics_in_pieces_are_those_of_one_pass_bit_for_bit(monkeypatch):
-    from fieldcal import static
-
     blocks = long_blocks(long_log(3_000, seed=1), chunk=1_001)
     values = np.random.default_rng(2).normal(size=(3_000, 3))
     monkeypatch.setattr(static, "PIECE_BLOCKS", 1 << 20)
@@ -190,8 +186,6 @@ def test_the_detector_s_work_arrays_stay_near_its_outputs_on_a_long_log():
     # 2·10^5 blocks: the window sums over every block at once took 30 MB beside the blocks,
     # the gyro gate as much again; in pieces the outputs (window means, traces: 8 MB) and
     # one piece's work remain.
-    from fieldcal import static
-
     blocks = long_blocks(long_log(200_000))
     _, peak = peak_mb(lambda: static._window_stats(blocks, 5))
     assert peak < 14
