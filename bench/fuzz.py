@@ -105,7 +105,9 @@ def check(code: int, err: str) -> str | None:
         return f"{len(errors)} error lines: {err[:300]!r}"
     if any(not line.isprintable() for line in lines):
         return f"unprintable stderr: {err[:200]!r}"
-    if any(not line.startswith(("error: ", "warning: ")) for line in lines):
+    # An error may go on in indented lines (each triad's reason: errors.CONTINUATION).
+    if any(not line.startswith(("error: ", "warning: ", "note: "))
+           and not (line.startswith("  ") and index > 0) for index, line in enumerate(lines)):
         return f"stray stderr: {err[:300]!r}"
     return None
 
