@@ -457,13 +457,52 @@ def test_a_parquet_file_reads_the_same_spellings(tmp_path, rows):
         formats.read(path)
     assert str(err.value) == (f"{path}: the columns acc_x and accel_x both read as ax: choose "
                               "one with columns={...} ax=acc_x,ay=acc_y,az=acc_z.")
+    # Issue 16: a time column named in ms is divided into seconds, as in a CSV (it was refused).
     pq.write_table(pa.table({"t_ms": data[:, 0] * 1e3, "ax": data[:, 1], "ay": data[:, 2],
                              "az": data[:, 3]}), path)
-    with pytest.raises(FormatError) as err:
-        formats.read(path)
-    assert str(err.value) == (f"{path}: the time column t_ms is in ms (its name says so), and "
-                              "fieldcal reads a table's time in seconds: store it in seconds "
-                              "(divided by 1000).")
+    recording = formats.read(path)
+    assert np.allclose(next(recording.chunks(len(rows))).t, data[:, 0], rtol=1e-15, atol=0)
+    assert notes(recording) == ("time column t_ms in ms, from its name: divided by 1000 to "
+                                "seconds",)
+
+
+def _table_file(path: Path, header: str, rows: list[list[str]], columns: tuple[int, ...],
+                time_scale: int = 1) -> Path:
+    """``write``'s numbers as a Parquet (.parquet) or Feather (.feather) file: each column the
+    float of its CSV text, the time multiplied by ``time_scale`` exactly first."""
+    pa = pytest.importorskip("pyarrow")
+    values = {name: [float(Decimal(row[i]) * (time_scale if i == 0 else 1)) for row in rows]
+              for name, i in zip(header.split(","), columns, strict=True)}
+    if path.suffix == ".parquet":
+        pytest.importorskip("pyarrow.parquet").write_table(pa.table(values), path)
+    else:
+        pytest.importorskip("pyarrow.feather").write_feather(pa.table(values), path)
+    return path
+
+
+@pytest.mark.parametrize("suffix", [".parquet", ".feather"])
+def test_a_table_with_units_in_its_names_calibrates_as_its_csv(tmp_path, rows_g_dps, capsys,
+                                                               suffix):
+    # Issue 16: the time in ms and the triads' units are read from a table's names as a CSV's.
+    header = "t_ms,ax_g,ay_g,az_g,gx_dps,gy_dps,gz_dps"
+    log = write(tmp_path / "log.csv", header, rows_g_dps, ACCEL_GYRO, time_scale=1000)
+    csv_out, want = calibrated(log, capsys)
+    table = _table_file(tmp_path / f"log{suffix}", header, rows_g_dps, ACCEL_GYRO, 1000)
+    out, got = calibrated(table, capsys)
+    assert _close(got, want) and got["accel"][1]["raw"] == "g"
+    assert got["gyro"][1]["raw"] == "deg/s"
+    assert read_lines(out) == read_lines(csv_out) == [
+        "read      time column t_ms in ms, from its name: divided by 1000 to seconds",
+        "read      accel unit g, from the column names (ax_g, ay_g, az_g)",
+        "read      gyro unit deg/s, from the column names (gx_dps, gy_dps, gz_dps)"]
+
+
+def test_a_unit_given_by_option_wins_over_a_tables_names(tmp_path, rows, capsys, references):
+    table = _table_file(tmp_path / "log.parquet", "t,ax_g,ay_g,az_g", rows, ACCEL)
+    out, got = calibrated(table, capsys, "--accel-units", "m/s^2")
+    assert _close(got, reference(tmp_path, rows, ACCEL, capsys, references))
+    assert read_lines(out) == ["read      accel unit m/s^2, as given (--accel-units), not g as "
+                               "the column names say (ax_g, ay_g, az_g)"]
 
 
 # -- one recording, every layout: one calibration, one applied output ------------------------

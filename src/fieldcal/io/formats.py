@@ -236,7 +236,8 @@ def open_source(path: Path | str | Sequence[Path | str], *,
                           "the arrays ax,ay,az,... or accel/gyro/mag (see fieldcal.io.tables), "
                           f"or map them with {option('columns')}.")
     label = str(paths[0]) if len(paths) == 1 else ", ".join(map(str, paths))
-    recording = tables.recording(found, source=label, rate_hz=rate_hz, sensors=sensors)
+    recording = tables.recording(found, source=label, rate_hz=rate_hz, sensors=sensors,
+                                 units=units)
     where = {}
     for table in found:
         for name, text in table.where.items():

@@ -36,7 +36,7 @@ import importlib
 import struct
 import zlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -44,7 +44,14 @@ from typing import Any
 import numpy as np
 
 from fieldcal.errors import FormatError, InputError, detail, option
-from fieldcal.io.columns import map_columns, shown, shown_names, triad_hint, triad_like
+from fieldcal.io.columns import (
+    ColumnMap,
+    map_columns,
+    shown_names,
+    triad_hint,
+    triad_like,
+    unit_notes,
+)
 from fieldcal.recording import (
     CHUNK_ROWS,
     MAX_ABS_VALUE,
@@ -87,22 +94,18 @@ class Table:
     count: int
     timed: bool
     read: Callable[[int], Iterator[Block]]
+    #: How the column names were read: the units they state (a time column's is applied).
+    named: ColumnMap | None = None
 
 
 # ---------------------------------------------------------------------------------------------
 # Column layouts (Parquet, Feather, and 1-D datasets)
 
 def _column_names(names: Sequence[str], columns: Mapping[str, str],
-                  path: Path) -> dict[str, str]:
-    """Canonical column -> the file's column name, for the columns present: the spellings of
-    :mod:`fieldcal.io.columns`, as in a CSV."""
-    named = map_columns(list(names), columns, source=str(path), label="columns")
-    if named.ticks_per_s != 1.0:
-        unit = {1e3: "ms", 1e6: "µs", 1e9: "ns"}[named.ticks_per_s]
-        raise FormatError(f"{path}: the time column {shown(named.found['t'])} is in {unit} (its "
-                          "name says so), and fieldcal reads a table's time in seconds: store "
-                          f"it in seconds (divided by {named.ticks_per_s:g}).")
-    return named.found
+                  path: Path) -> ColumnMap:
+    """How the columns present map (``found``: canonical -> the file's name) and the units
+    their names state: the spellings of :mod:`fieldcal.io.columns`, as in a CSV."""
+    return map_columns(list(names), columns, source=str(path), label="columns")
 
 
 def _column_triads(found: Mapping[str, str]) -> list[str]:
@@ -135,7 +138,8 @@ def _arrow_table(path: Path, schema: Any, count: int, columns: Mapping[str, str]
                  batches: Callable[[list[str], int], Iterator[Any]]) -> Table:
     pyarrow = need("pyarrow", f"{path}")
     names = schema.names
-    found = _column_names(names, columns, path)
+    named = _column_names(names, columns, path)
+    found = named.found
     _once(path, names, columns, found)
     triads = _column_triads(found)
     if not triads:
@@ -158,12 +162,13 @@ def _arrow_table(path: Path, schema: Any, count: int, columns: Mapping[str, str]
                                       "remove or repair those rows.")
                 values[:, index] = column.to_numpy(zero_copy_only=False)
             offset = 1 if "t" in found else 0
-            yield (values[:, 0] if offset else None,
+            yield (values[:, 0] / named.ticks_per_s if offset else None,  # t_ms: seconds
                    {n: values[:, offset + 3 * i:offset + 3 * i + 3]
                     for i, n in enumerate(triads)})
 
     where = {n: "columns " + ",".join(found[c] for c in TRIADS[n]) for n in triads}
-    return Table(path=path, where=where, count=count, timed="t" in found, read=read)
+    return Table(path=path, where=where, count=count, timed="t" in found, read=read,
+                 named=named)
 
 
 def _arrow_errors(path: Path, kind: str) -> tuple[type[BaseException], ...]:
@@ -270,7 +275,8 @@ def _array_tables(path: Path, arrays: Sequence[_Array], columns: Mapping[str, st
                   where_prefix: str) -> list[Table]:
     """Tables of a group's arrays, by the module's naming convention."""
     vectors = {a.name: a for a in arrays if len(a.shape) == 1}
-    found = _column_names(list(vectors), columns, path)
+    named = _column_names(list(vectors), columns, path)
+    found = named.found
     _once(path, list(vectors), columns, found)
     shared: dict[str, Any] = {n: [vectors[found[c]] for c in TRIADS[n]]
                               for n in _column_triads(found)}
@@ -308,13 +314,13 @@ def _array_tables(path: Path, arrays: Sequence[_Array], columns: Mapping[str, st
                 span = slice(start, min(start + rows, count))
                 triads = {n: (np.column_stack([c.get(span) for c in v]) if isinstance(v, list)
                               else v.get(span)) for n, v in shared.items()}
-                yield (t.get(span) if t is not None else None), triads
+                yield (t.get(span) / named.ticks_per_s if t is not None else None), triads
 
         where = {n: where_prefix + (",".join(c.name for c in v) if isinstance(v, list)
                                     else f"{v.name} ({v.samples}x3)")
                  for n, v in shared.items()}
         tables.append(Table(path=path, where=where, count=next(iter(lengths.values())),
-                            timed=t is not None, read=read))
+                            timed=t is not None, read=read, named=named))
     for triad, array in own.items():
         def read_own(rows: int, array: _Array = array, triad: str = triad) -> Iterator[Block]:
             for start in range(0, array.samples, max(1, rows)):
@@ -502,12 +508,26 @@ def _indexer(value: np.ndarray) -> Callable[[tuple[slice, ...]], np.ndarray]:
 # One recording from the tables of one or more files
 
 def recording(tables: Sequence[Table], *, source: str, rate_hz: float | None = None,
-              sensors: Sequence[str] | None = None) -> Recording:
+              sensors: Sequence[str] | None = None,
+              units: Mapping[str, str] | None = None) -> Recording:
     """The Recording of some tables: the first triad's time base, the others paired to it.
 
-    ``sensors`` keeps only those triads (the others are not read).
+    ``sensors`` keeps only those triads (the others are not read). Each triad's unit is the
+    given one in ``units`` (triad -> unit, ``auto`` ignored), else the one its names state,
+    with the notes a CSV's are given.
     """
     tables = _kept(tables, sensors, source)
+    held = {name for table in tables for name in table.where}
+    given = {name: unit for name, unit in (units or {}).items()
+             if unit != "auto" and name in held}
+    named_units: dict[str, str] = {}
+    notes: list[str] = []
+    for table in tables:
+        if table.named is not None:
+            named = replace(table.named, units={n: u for n, u in table.named.units.items()
+                                                if n in table.where})
+            named_units.update(named.raw_units)
+            notes += [*named.notes, *unit_notes(named, given)]
     order = [n for n in TRIADS if any(n in table.where for table in tables)]
     base = next(table for table in tables if order[0] in table.where)
     others = [table for table in tables if table is not base]
@@ -559,7 +579,7 @@ def recording(tables: Sequence[Table], *, source: str, rate_hz: float | None = N
             raise FormatError(f"{source} holds no samples: record a log first.")
 
     return Recording(source=source, triads=tuple(order), time=time, rate_hz=rate_hz,
-                     _read=read)
+                     notes=tuple(notes), units={**named_units, **given}, _read=read)
 
 
 def _kept(tables: Sequence[Table], sensors: Sequence[str] | None, source: str) -> list[Table]:
@@ -582,7 +602,7 @@ def _kept(tables: Sequence[Table], sensors: Sequence[str] | None, source: str) -
         where = {n: w for n, w in table.where.items() if n in sensors}
         if where:
             kept.append(Table(path=table.path, where=where, count=table.count, timed=table.timed,
-                              read=_only(table.read, tuple(where))))
+                              read=_only(table.read, tuple(where)), named=table.named))
     return kept
 
 
