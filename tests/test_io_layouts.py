@@ -187,6 +187,26 @@ def test_a_header_after_a_hash_calibrates_as_its_csv(tmp_path, rows, capsys, ref
     assert read_lines(out) == ["read      skipped 2 preamble lines before the header"]
 
 
+@pytest.mark.parametrize(("mark", "sep"), [("%", " "), ("%", ","), ("//", " "), ("//", "\t")])
+def test_a_header_after_a_matlab_or_c_comment_calibrates_as_its_csv(tmp_path, rows, capsys,
+                                                                    references, mark, sep):
+    # Issue 16: MATLAB's '%' and C's '//' mark a header (and preamble) as '#' does.
+    header = f"{mark} " + sep.join(CANONICAL[i] for i in ACCEL_GYRO)
+    log = write(tmp_path / "comment.txt", header, rows, ACCEL_GYRO, sep,
+                before=(f"{mark} logger v2", f"{mark}rate 100 Hz"))
+    out, got = calibrated(log, capsys)
+    assert got == reference(tmp_path, rows, ACCEL_GYRO, capsys, references)
+    assert read_lines(out) == ["read      skipped 2 preamble lines before the header"]
+
+
+def test_a_percent_before_a_name_is_rostopics_time_column_not_a_comment(tmp_path, rows):
+    path = write(tmp_path / "ros.csv", "%time,ax,ay,az", rows[:10], ACCEL, time_scale=10**9)
+    recording = csv.read(path)
+    assert notes(recording) == ("time column %time in ns, from its name: divided by 1e+09 to "
+                                "seconds",)
+    assert np.allclose(next(recording.chunks()).t, [float(r[0]) for r in rows[:10]])
+
+
 def test_a_hash_preamble_states_the_rate_of_a_log_without_time(tmp_path, rows):
     path = write(tmp_path / "untimed.csv", "# ax ay az", rows[:10], (1, 2, 3), " ",
                  before=("# logger v2", "# rate 100 Hz"))

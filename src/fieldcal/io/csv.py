@@ -532,17 +532,23 @@ def _split(line: str) -> tuple[str, list[str]]:
     return delimiter, [name.strip().strip('"') for name in line.split(delimiter)]
 
 
+#: The comment mark loggers write before their header: ``# t ax ay az``, MATLAB's ``% t ax``, C's
+#: ``// t ax``. A ``%`` only before a space: ``%time`` is rostopic's time column (ns), no comment.
+COMMENT = re.compile(r"\s*(?:#+|//+|%+(?=\s|$))")
+
+
 def _uncommented(line: str) -> str:
-    """A line without the ``#`` many loggers write before their header (``# t ax ay az``)."""
-    stripped = line.lstrip()
-    # The space or tab after the '#' is no empty first column.
-    return stripped.lstrip("#").lstrip() if stripped.startswith("#") else line
+    """A line without the comment mark many loggers write before their header (``# t ax ay
+    az``, ``% t ax ay az``, ``// t ax ay az``)."""
+    mark = COMMENT.match(line)
+    # The space or tab after the mark is no empty first column.
+    return line[mark.end():].lstrip() if mark else line
 
 
 def _first_data(lines: list[str]) -> int:
-    """Index of the first line that is neither blank nor a ``#`` comment (0 if none is)."""
+    """Index of the first line that is neither blank nor a comment (0 if none is)."""
     return next((number for number, line in enumerate(lines)
-                 if line.strip() and not line.lstrip().startswith("#")), 0)
+                 if line.strip() and not COMMENT.match(line)), 0)
 
 
 def _find_header(lines: list[str], columns: dict[str, str], bare: str
