@@ -193,7 +193,7 @@ def test_a_header_after_a_matlab_or_c_comment_calibrates_as_its_csv(tmp_path, ro
     # Issue 16: MATLAB's '%' and C's '//' mark a header (and preamble) as '#' does.
     header = f"{mark} " + sep.join(CANONICAL[i] for i in ACCEL_GYRO)
     log = write(tmp_path / "comment.txt", header, rows, ACCEL_GYRO, sep,
-                before=(f"{mark} logger v2", f"{mark}rate 100 Hz"))
+                before=(f"{mark} logger v2", f"{mark} rate 100 Hz"))
     out, got = calibrated(log, capsys)
     assert got == reference(tmp_path, rows, ACCEL_GYRO, capsys, references)
     assert read_lines(out) == ["read      skipped 2 preamble lines before the header"]
