@@ -488,11 +488,17 @@ def test_a_parquet_file_reads_the_same_spellings(tmp_path, rows):
 
 def _table_file(path: Path, header: str, rows: list[list[str]], columns: tuple[int, ...],
                 time_scale: int = 1) -> Path:
-    """``write``'s numbers as a Parquet (.parquet) or Feather (.feather) file: each column the
-    float of its CSV text, the time multiplied by ``time_scale`` exactly first."""
-    pa = pytest.importorskip("pyarrow")
+    """``write``'s numbers as a Parquet (.parquet), Feather (.feather) or HDF5 (.h5, one 1-D
+    dataset a column) file: each column the float of its CSV text, the time multiplied by
+    ``time_scale`` exactly first."""
     values = {name: [float(Decimal(row[i]) * (time_scale if i == 0 else 1)) for row in rows]
               for name, i in zip(header.split(","), columns, strict=True)}
+    if path.suffix == ".h5":
+        with pytest.importorskip("h5py").File(path, "w") as file:
+            for name, column in values.items():
+                file[name] = np.array(column)
+        return path
+    pa = pytest.importorskip("pyarrow")
     if path.suffix == ".parquet":
         pytest.importorskip("pyarrow.parquet").write_table(pa.table(values), path)
     else:
@@ -500,7 +506,7 @@ def _table_file(path: Path, header: str, rows: list[list[str]], columns: tuple[i
     return path
 
 
-@pytest.mark.parametrize("suffix", [".parquet", ".feather"])
+@pytest.mark.parametrize("suffix", [".parquet", ".feather", ".h5"])
 def test_a_table_with_units_in_its_names_calibrates_as_its_csv(tmp_path, rows_g_dps, capsys,
                                                                suffix):
     # Issue 16: the time in ms and the triads' units are read from a table's names as a CSV's.
