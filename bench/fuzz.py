@@ -112,6 +112,18 @@ def check(code: int, err: str) -> str | None:
     return None
 
 
+def subcommand_args(name: str, doc: str | None, argv: list[str], *, inputs: int,
+                    per: str) -> argparse.Namespace:
+    """The options every fuzzing subcommand takes: --inputs, --seed, --timeout (seconds per
+    ``per``) and --keep."""
+    parser = argparse.ArgumentParser(prog=f"fuzz.py {name}", description=doc)
+    parser.add_argument("--inputs", type=int, default=inputs)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--timeout", type=float, default=30.0, help=f"seconds per {per}")
+    parser.add_argument("--keep", type=Path, help="copy each failing input into this folder")
+    return parser.parse_args(argv)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--examples", type=int, default=300)
@@ -344,12 +356,7 @@ def calfile_main(argv: list[str]) -> int:
     per command and the largest peak memory; exits 1 if any run failed."""
     import json  # noqa: PLC0415
 
-    parser = argparse.ArgumentParser(prog="fuzz.py calfile", description=calfile_main.__doc__)
-    parser.add_argument("--inputs", type=int, default=3000)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--timeout", type=float, default=30.0, help="seconds per input")
-    parser.add_argument("--keep", type=Path, help="copy each failing input into this folder")
-    args = parser.parse_args(argv)
+    args = subcommand_args("calfile", calfile_main.__doc__, argv, inputs=3000, per="input")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     rng = random.Random(args.seed)
     names = ["apply", "report", *(f"export {fmt}" for fmt in CAL_FORMATS)]
@@ -617,12 +624,7 @@ def readers_main(argv: list[str]) -> int:
     child with a time limit. Prints a markdown table of outcomes and peak memory per reader
     every 1000 inputs and at the end; exits 1 if any run exited 1, hung, or broke the rules
     of :func:`check`."""
-    parser = argparse.ArgumentParser(prog="fuzz.py readers", description=readers_main.__doc__)
-    parser.add_argument("--inputs", type=int, default=1200)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--timeout", type=float, default=30.0, help="seconds per run")
-    parser.add_argument("--keep", type=Path, help="copy each failing input into this folder")
-    args = parser.parse_args(argv)
+    args = subcommand_args("readers", readers_main.__doc__, argv, inputs=1200, per="run")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core per run, as on a CI worker
     rng = random.Random(args.seed)
     with tempfile.TemporaryDirectory() as name:
