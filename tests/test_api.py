@@ -96,7 +96,9 @@ LAYERS = {
     "io.csv": 4, "io._streams": 4, "io.tables": 4, "coverage": 4, "points": 4, "gyro": 4,
     "io.join": 4,
     "calibration": 5, "mag": 5, "io.formats": 5, "io.ros": 5, "io.ulog": 5, "io.dataflash": 5,
-    "pipeline": 6, "io.apply": 6, "export": 6,
+    "pipeline.stream": 6, "pipeline.rawscale": 6, "pipeline.points": 6.1,
+    "pipeline.accel": 6.2, "pipeline.gyro": 6.3, "pipeline.mag": 6.4,
+    "io.apply": 6, "export": 6,
     "api": 7, "report": 7, "figures": 7, "batch": 8, "htmlreport": 8,
     "cli": 9, "__main__": 10,
 }

@@ -45,7 +45,7 @@ def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_the_kept_samples_are_the_motions_a_second_read_gives(log: Path,
                                                               monkeypatch: pytest.MonkeyPatch):
-    monkeypatch.setattr(pipeline, "KEEP_PRUNE_ROWS", 3000)
+    monkeypatch.setattr(pipeline.stream, "KEEP_PRUNE_ROWS", 3000)
     reduced = pipeline.reduce(formats.read(log))
     kept = reduced.kept
     assert kept is not None and kept.complete and len(kept.dropped) > 5
@@ -55,7 +55,7 @@ def test_the_kept_samples_are_the_motions_a_second_read_gives(log: Path,
     assert len(reads) == 1  # the log was read once
     assert reduced.kept is not None and reduced.kept.taken and not reduced.kept.pieces  # freed
     # No room to keep the motions: the log is read again, and the motions are the same.
-    monkeypatch.setattr(pipeline, "KEEP_MAX_ROWS", 100)
+    monkeypatch.setattr(pipeline.stream, "KEEP_MAX_ROWS", 100)
     recording, reads = _counted(formats.read(log))
     read_run, reduced = _motions(recording)
     assert len(reads) == 2 and reduced.kept is not None and not reduced.kept.complete
@@ -67,8 +67,8 @@ def test_the_kept_samples_are_the_motions_a_second_read_gives(log: Path,
 
 def test_windows_not_kept_are_read_again(log: Path, monkeypatch: pytest.MonkeyPatch):
     # Every block called still: nothing kept, so no window is covered.
-    monkeypatch.setattr(pipeline, "KEEP_PRUNE_ROWS", 3000)
-    monkeypatch.setattr(pipeline, "KEEP_RANGE_RATIO", np.inf)
+    monkeypatch.setattr(pipeline.stream, "KEEP_PRUNE_ROWS", 3000)
+    monkeypatch.setattr(pipeline.stream, "KEEP_RANGE_RATIO", np.inf)
     recording, reads = _counted(formats.read(log))
     run_, reduced = _motions(recording)
     assert reduced.kept is not None and not reduced.kept.pieces and len(reads) == 2

@@ -92,7 +92,7 @@ def test_each_pose_s_still_blocks_are_found_without_a_mask_per_pose():
     for pose in poses:
         mask = np.any([(blocks.t_start >= a) & (blocks.t_end <= b) for a, b in pose.spans],
                       axis=0)
-        assert np.array_equal(pipeline._blocks_within(blocks, pose.spans), np.flatnonzero(mask))
+        assert np.array_equal(pipeline.gyro._blocks_within(blocks, pose.spans), np.flatnonzero(mask))
 
 
 def test_a_log_read_row_by_row_is_refused_beyond_its_limit_while_it_streams(tmp_path, capsys,
@@ -107,7 +107,7 @@ def test_a_log_read_row_by_row_is_refused_beyond_its_limit_while_it_streams(tmp_
     untimed.write_text("".join(line.split(",", 1)[1] + "\n"
                                for line in log.read_text().splitlines()))
     rows = len(untimed.read_text().splitlines()) - 1
-    monkeypatch.setattr(pipeline, "ROW_BY_ROW_MAX", rows - 1)
+    monkeypatch.setattr(pipeline.stream, "ROW_BY_ROW_MAX", rows - 1)
     capsys.readouterr()
     assert run(["calibrate", str(untimed), "-o", str(tmp_path / "o.json")]) == 2
     err = capsys.readouterr().err
@@ -117,7 +117,7 @@ def test_a_log_read_row_by_row_is_refused_beyond_its_limit_while_it_streams(tmp_
     assert run(["calibrate", str(log), "-o", str(tmp_path / "p.json"), "--points"]) == 2
     assert "a point set of more than" in capsys.readouterr().err
     # At the limit, the log is read.
-    monkeypatch.setattr(pipeline, "ROW_BY_ROW_MAX", rows)
+    monkeypatch.setattr(pipeline.stream, "ROW_BY_ROW_MAX", rows)
     run(["inspect", str(untimed)])
     assert "rows, each of which would be kept" not in capsys.readouterr().err
 

@@ -1,0 +1,405 @@
+"""The gyroscope, from the motions between the accelerometer's poses (or on a rate table)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from collections.abc import Iterator
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from fieldcal import static, stats, units
+from fieldcal.calibration import ErrorSummary, GyroResult, RateTableQuality, RotationQuality
+from fieldcal.errors import FieldcalWarning, InputError, InsufficientDataError, option
+from fieldcal.pipeline.accel import AccelRun
+from fieldcal.pipeline.stream import Reduced
+from fieldcal.recording import Recording
+
+if TYPE_CHECKING:
+    from fieldcal import gyro
+
+
+class GyroRun(NamedTuple):
+    """The motions of a log between its accelerometer poses, judged; ``fit`` once fitted."""
+
+    motions: tuple[gyro.Motion, ...]
+    #: On a rate table NaN until :func:`fit_gyro` (every hold reads the table's rate).
+    bias: gyro.StillBias | gyro.EarthRateBias
+    observability: gyro.Observability
+    units: str  #: the gyro's raw unit, as given or recognised ('unknown' when neither)
+    skipped: tuple[str, ...]  #: motions not used, one line each (over a gap in the stamps)
+    source: str
+    holds: tuple[np.ndarray, ...]  #: each pose's gyro block means, raw units
+    ups: np.ndarray  #: each pose's calibrated 'up', accelerometer platform frame, (P, 3)
+    latitude_deg: float | None = None  #: for the vertical Earth rate in the bias
+    fit: gyro.GyroFit | None = None
+    #: What the paper's rate-norm method (the Earth rate as the reference in static poses)
+    #: would achieve on these poses: which method applies to this gyro.
+    rate_norm: gyro.RatePrecision | None = None
+    #: On a rate table: its signed rate about 'up', rad/s; the poses' means are then fitted
+    #: (``table``), not the motions (none are read).
+    rate_table_rad_s: float | None = None
+    table: gyro.RateTableFit | None = None
+    hold_samples: tuple[int, ...] = ()  #: each pose's still samples behind ``holds``
+    #: The gyro model the motions chose (or the one asked for), with its reason for the summary.
+    choice: gyro.ModelChoice | None = None
+
+
+#: A time step this many times the typical one is a gap: a motion over it is not integrated.
+GAP_STEPS = 5.0
+
+
+def _blocks_within(blocks: static.Blocks, spans: tuple[tuple[float, float], ...]) -> np.ndarray:
+    """Indices of the blocks that start and end within one of the spans [start, end] (s).
+
+    The readers refuse time that goes back, so each span's blocks are one run, found by
+    bisection: a mask over every block for every pose grew with poses x log length (10 GB
+    for 10,000 poses).
+    """
+    runs = [np.arange(np.searchsorted(blocks.t_start, a, "left"),
+                      np.searchsorted(blocks.t_end, b, "right")) for a, b in spans]
+    return np.unique(np.concatenate(runs)) if runs else np.empty(0, dtype=int)
+
+
+def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | None = None,
+                 rate_table_rad_s: float | None = None) -> GyroRun:
+    """The gyro's bias from the accelerometer's poses and its motions between them.
+
+    The full-rate samples between consecutive poses only (the holds enter through their block
+    means), with the calibrated accelerometer's direction at each sample for the guess-free
+    start: from those :func:`reduce` kept, else from a second pass over the recording. On a
+    rate table (``rate_table_rad_s``) the poses are all :func:`fit_gyro` needs: no pass.
+    """
+    from fieldcal import gyro  # noqa: PLC0415 - only a gyro calibration needs it
+
+    reduced = run.reduced
+    if (run.calibration is None or reduced is None or reduced.rate_hz is None
+            or "gyro" not in recording.triads):
+        raise InputError(f"{recording.source}: calibrating the gyro needs a gyro, time stamps "
+                         "or a sample rate, and the accelerometer fitted first.")
+    blocks = reduced.blocks
+    gyro_means = blocks.means["gyro"]
+    # Only the still spans of a pose: a knock between two spans is no part of the hold.
+    still = [_blocks_within(blocks, p.spans) for p in run.poses]
+    holds = [gyro_means[mask] for mask in still]
+    hold_samples = tuple(int(blocks.n[mask].sum()) for mask in still)
+    model = run.calibration.model
+    ups = [_unit(model.apply(p.mean)) for p in run.poses]
+    units = run.detection.gyro_units or "unknown"
+    if rate_table_rad_s is not None:
+        # Every hold reads the table's rate: the bias is the rate-norm fit's (fit_gyro).
+        unknown = gyro.StillBias(bias=np.full(3, math.nan), sigma=np.full(3, math.nan),
+                                 n_samples=int(sum(len(h) for h in holds)))
+        return GyroRun(motions=(), bias=unknown, observability=gyro.assess([], unknown.bias),
+                       units=units, skipped=(), source=recording.source, holds=tuple(holds),
+                       ups=np.array(ups), latitude_deg=latitude_deg,
+                       rate_table_rad_s=float(rate_table_rad_s), hold_samples=hold_samples)
+    bias = gyro.still_bias([h for h in holds if len(h)])
+    windows = [(a.spans[-1][1], b.spans[0][0]) for a, b in zip(run.poses, run.poses[1:],
+                                                                 strict=False)]
+    step = 1.0 / reduced.rate_hz
+    # Each window is reduced to its motion as soon as the stream has passed it: the log is
+    # never held, only the turning samples of each motion (and the window being read).
+    found: list[tuple[str, gyro.Motion | str, np.ndarray]] = []
+    for k, (t, raw, acc) in enumerate(_motion_windows(recording, windows, reduced)):
+        name = f"motion {k + 1} ({windows[k][0]:.2f}-{windows[k][1]:.2f} s)"
+        extremes = _extremes(raw)
+        if len(t) < 3:
+            found.append((name, "has no samples", extremes))
+        elif np.max(np.diff(t)) > GAP_STEPS * step:
+            found.append((name, "spans a gap in the time stamps: not integrated", extremes))
+        else:
+            active = _active(t, raw, bias.bias)
+            # Copies: views would keep the whole window alive, its still ends too (a third
+            # of the motions' memory).
+            found.append((name, gyro.Motion(t_s=t[active].copy(), gyro_raw=raw[active].copy(),
+                                            up_before=ups[k], up_after=ups[k + 1],
+                                            accel_up=model.apply(acc[active])), extremes))
+    # A range limit: the lowest (highest) reading over all motions, held by several samples.
+    every = np.array([e for _, _, e in found]).reshape(-1, 3, 4)
+    lowest, highest = every[:, :, 0].min(axis=0, initial=math.inf), every[:, :, 2].max(
+        axis=0, initial=-math.inf)
+    motions, skipped = [], []
+    for name, motion, (low, low_run, high, high_run) in ((n, m, e.T) for n, m, e in found):
+        clipped = [axis for axis in range(3)
+                   if (low[axis] == lowest[axis] and low_run[axis] >= RAIL_SAMPLES)
+                   or (high[axis] == highest[axis] and high_run[axis] >= RAIL_SAMPLES)]
+        if isinstance(motion, str):
+            skipped.append(f"{name} {motion}")
+        elif clipped:
+            skipped.append(f"{name}: gyro axis {', '.join('xyz'[a] for a in clipped)} sat on "
+                           "its range limit (turn more slowly, or use a larger range)")
+        else:
+            motions.append(motion)
+    return GyroRun(motions=tuple(motions), bias=bias,
+                   observability=gyro.assess(motions, bias.bias), units=units,
+                   skipped=tuple(skipped), source=recording.source, holds=tuple(holds),
+                   ups=np.array(ups), latitude_deg=latitude_deg, hold_samples=hold_samples)
+
+
+#: A motion starts and ends where its rate crosses this share of its peak (or six times the
+#: still scatter at its ends, if more), widened by MOTION_MARGIN on each side.
+MOTION_THRESHOLD = 0.01
+#: Seconds kept on each side of a motion's active part, and the share of its duration.
+MOTION_MARGIN_S, MOTION_MARGIN_SHARE = 0.1, 0.1
+
+
+def _active(t: np.ndarray, raw: np.ndarray, bias: np.ndarray) -> slice:
+    """The samples of a motion window that turn, with margins: the still samples at its ends
+    add only their noise to the integrated rotation.
+
+    The margins cover the ramps under the threshold (a smooth move gains less than 1e-4 of its
+    angle there), so nothing of the rotation is cut.
+    """
+    rate = np.linalg.norm(raw - bias, axis=1)
+    edge = max(3, len(rate) // 10)
+    ends = np.concatenate([rate[:edge], rate[-edge:]])
+    noise = 1.4826 * float(stats.median(np.abs(ends - stats.median(ends))))
+    turning = np.flatnonzero(rate > max(MOTION_THRESHOLD * rate.max(), 6 * noise))
+    if len(turning) < 2:
+        return slice(0, len(t))
+    start, stop = t[turning[0]], t[turning[-1]]
+    margin = max(MOTION_MARGIN_S, MOTION_MARGIN_SHARE * (stop - start))
+    first = int(np.searchsorted(t, start - margin, side="left"))
+    last = int(np.searchsorted(t, stop + margin, side="right"))
+    return slice(first, max(last, first + 2))
+
+
+#: Consecutive samples at exactly the extreme reading that make an axis saturated (noise
+#: does not hold one value that long at the peak of a fast turn).
+RAIL_SAMPLES = 3
+
+
+def _longest_run(mask: np.ndarray) -> int:
+    """Length of the longest run of True."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return int((stops - starts).max()) if len(starts) else 0
+
+
+def _extremes(raw: np.ndarray) -> np.ndarray:
+    """Per axis (3, 4): the lowest reading, its longest run, the highest, its longest run."""
+    if not len(raw):
+        return np.tile([math.inf, 0.0, -math.inf, 0.0], (3, 1))
+    low, high = raw.min(axis=0), raw.max(axis=0)
+    return np.array([[low[a], _longest_run(raw[:, a] == low[a]),
+                      high[a], _longest_run(raw[:, a] == high[a])] for a in range(3)])
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
+                    reduced: Reduced) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Time, raw gyro and raw accel of the samples in each window, in order, each as soon as
+    the streamed recording has passed its end (windows sorted and disjoint): from the samples
+    :func:`reduce` kept when they cover the windows, else from a second read.
+
+    Bursty stamps (several samples share one) are replaced by ``index / rate``: integration
+    needs each sample's own time.
+    """
+    assert reduced.rate_hz is not None
+    starts = np.array([w[0] for w in windows])
+    ends = np.array([w[1] for w in windows])
+    open_pieces: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+    done, first_t, row = 0, math.nan, 0
+
+    def joined(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        parts = open_pieces.pop(k, [])
+        if not parts:
+            return np.empty(0), np.empty((0, 3)), np.empty((0, 3))
+        return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
+                np.concatenate([p[2] for p in parts]))
+
+    # The samples kept in the first pass when they hold every window (timed already), else a
+    # second read of the log.
+    kept = reduced.kept is not None and reduced.kept.cover(windows)
+    pieces: Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    if reduced.kept is not None and kept:
+        pieces = reduced.kept.take()
+    else:
+        pieces = ((c.t, c.triads["gyro"], c.triads["accel"]) for c in recording.chunks())
+    for t, gyro_raw, acc in pieces:
+        if not kept:
+            if row == 0 and len(t):
+                first_t = float(t[0])
+            if reduced.uniform_time:
+                t = first_t + (row + np.arange(len(t))) / reduced.rate_hz
+            row += len(t)
+        if not len(t):
+            continue
+        first = int(np.searchsorted(ends, t[0], side="left"))
+        last = int(np.searchsorted(starts, t[-1], side="right"))
+        for k in range(max(first, done), last):
+            lo = int(np.searchsorted(t, starts[k], side="left"))
+            hi = int(np.searchsorted(t, ends[k], side="right"))
+            if hi > lo:
+                open_pieces.setdefault(k, []).append((t[lo:hi], gyro_raw[lo:hi], acc[lo:hi]))
+        while done < len(windows) and ends[done] < t[-1]:
+            yield joined(done)
+            done += 1
+    while done < len(windows):
+        yield joined(done)
+        done += 1
+
+
+def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto") -> GyroRun:
+    """Fit the gyro matrix to the motions; refuse motions that cannot determine it unless
+    ``force`` (with at least the minimum number of motions).
+
+    ``model``: 'auto', the one ``gyro.select`` keeps (the full nine terms unless a motion would
+    decide more than one of them and a reduced model's AICc on the motions is clearly lower),
+    or one of ``gyro.GYRO_MODELS`` (``fieldcal report`` refits a file's own model).
+    """
+    from fieldcal import gyro  # noqa: PLC0415
+
+    if model != "auto" and model not in gyro.GYRO_MODELS:
+        raise InputError(f"Unknown gyro model {model!r}: give auto or one of "
+                         f"{', '.join(gyro.GYRO_MODELS)}.")
+    models = gyro.GYRO_MODELS if model == "auto" else (model,)
+    if run.rate_table_rad_s is not None:
+        return _fit_rate_table(run, run.rate_table_rad_s, force=force)
+    seen = run.observability
+    if not seen.ok and (not force or len(run.motions) < gyro.MIN_MOTIONS):
+        advice = f" {' '.join(seen.advice)}" if seen.advice else ""
+        remedy = (f" (or pass {option('force')})"
+                  if len(run.motions) >= gyro.MIN_MOTIONS and math.isfinite(seen.condition)
+                  else "")
+        unused = ""
+        if run.skipped:
+            more = f"; and {len(run.skipped) - 1} more" if len(run.skipped) > 1 else ""
+            unused = f" {len(run.skipped)} not used ({run.skipped[0]}{more})."
+        raise InsufficientDataError(
+            "The motions between the poses cannot determine the gyro: "
+            + "; ".join(r.rstrip(".") for r in seen.reasons) + "." + unused + advice + remedy)
+    try:
+        choice = gyro.select(run.motions, run.bias.bias, models=models)
+        fitted, bias = choice.fit, run.bias
+        if run.latitude_deg is not None:
+            # The vertical Earth rate in each pose, in raw units through the fitted gyro.
+            kept = [(h, u) for h, u in zip(run.holds, run.ups, strict=True) if len(h)]
+            bias = gyro.earth_rate_bias([h for h, _ in kept], np.array([u for _, u in kept]),
+                                        run.latitude_deg,
+                                        raw_per_rad_s=np.linalg.inv(fitted.correction))
+            fitted = gyro.fit(run.motions, bias.bias, start=fitted.correction,
+                              model=choice.model)
+            # The model stays the one the still bias chose; its figures say so.
+            choice = dataclasses.replace(
+                choice, fit=fitted,
+                criterion={**choice.criterion,
+                           choice.model: gyro.information_criterion(fitted)},
+                reason=f"{choice.reason}, chosen before the Earth rate left the bias")
+    except InsufficientDataError as err:
+        raise InsufficientDataError(f"The gyro fit failed: {err}") from err
+    _check_unit(run.units, fitted.scale)
+    if not fitted.converged:
+        warnings.warn(FieldcalWarning("the gyro fit stopped before it converged; its result may "
+                                      "be off"), stacklevel=2)
+    return run._replace(fit=fitted, bias=bias, rate_norm=_rate_norm_prediction(run, fitted),
+                        choice=choice)
+
+
+#: A physical gyro unit's fitted scale may differ from the nominal by this share (MEMS gyros
+#: are within a few per cent); beyond it the unit is wrong.
+UNIT_SCALE_TOLERANCE = 0.2
+
+
+def _check_unit(raw_units: str, scale: np.ndarray) -> None:
+    """Refuse a fitted scale (raw units per rad/s, (3,)) that contradicts a physical raw unit:
+    the file would call the raw readings rad/s (deg/s) when they are not."""
+    per_unit = units.GYRO_RAD_S_PER_UNIT.get(raw_units)
+    if per_unit is None:
+        return
+    fitted = float(np.mean(np.abs(scale)))
+    if abs(fitted * per_unit - 1) <= UNIT_SCALE_TOLERANCE:
+        return
+    matching = [name for name, factor in units.GYRO_RAD_S_PER_UNIT.items()
+                if abs(fitted * factor - 1) <= UNIT_SCALE_TOLERANCE]
+    unit = matching[0] if matching else "counts"
+    raise InputError(f"The gyro was read as {raw_units}, but its motions give {fitted:.4g} raw "
+                     f"units per rad/s ({raw_units} gives {1 / per_unit:.4g}), as {unit} would: "
+                     f"check {option('gyro_units')}.")
+
+
+def _fit_rate_table(run: GyroRun, rate_rad_s: float, *, force: bool) -> GyroRun:
+    """The rate-norm fit of the pose means on a rate table; refused, with the predicted scale
+    1σ, when their noise drowns the table's rate (unless ``force``)."""
+    from fieldcal import gyro  # noqa: PLC0415
+
+    held = [(h, u) for h, u in zip(run.holds, run.ups, strict=True) if len(h) >= 2]
+    if len(held) < 10:
+        raise InsufficientDataError(
+            f"The rate-table gyro calibration needs 10 static attitudes or more on the table, "
+            f"got {len(held)}: mount the device in more attitudes.")
+    means = np.array([h.mean(axis=0) for h, _ in held])
+    # Block means of white noise: the variance of a pose's mean is theirs over their count.
+    variance = np.array([np.var(h, axis=0, ddof=1) / len(h) for h, _ in held])
+    per_unit = units.GYRO_RAD_S_PER_UNIT.get(run.units)
+    reference = gyro.rate_table_reference(rate_rad_s, run.latitude_deg)
+    # A unit-free sensitivity for counts: the means span the ellipsoid's diameter.
+    nominal = (1.0 / per_unit if per_unit is not None
+               else float(np.mean(np.ptp(means, axis=0))) / (2 * reference))
+    table = gyro.fit_rate_table(means, variance, np.array([u for _, u in held]), rate_rad_s,
+                                latitude_deg=run.latitude_deg, raw_per_rad_s=nominal,
+                                force=force)
+    _check_unit(run.units, table.scale)
+    bias = gyro.StillBias(bias=table.offset, sigma=table.bias_sigma,
+                          n_samples=run.bias.n_samples)
+    return run._replace(table=table, bias=bias)
+
+
+def _rate_norm_prediction(run: GyroRun, fitted: gyro.GyroFit) -> gyro.RatePrecision | None:
+    """The rate-norm method's precision on these poses, at the fitted sensitivity."""
+    from fieldcal import gyro  # noqa: PLC0415
+
+    held = [(h, u) for h, u in zip(run.holds, run.ups, strict=True) if len(h) >= 2]
+    if len(held) < 10:
+        return None
+    # Block means of white noise: the variance of a pose's mean is theirs over their count.
+    variance = np.array([np.var(h, axis=0, ddof=1) / len(h) for h, _ in held])
+    scale = float(np.mean(np.abs(fitted.scale)))
+    return gyro.predict_rate_norm(variance, np.array([u for _, u in held]),
+                                  gyro.EARTH_RATE_RAD_S, raw_per_rad_s=scale)
+
+
+def gyro_result(run: GyroRun) -> GyroResult:
+    """The gyroscope result of a fitted gyro run."""
+    table = run.table
+    if table is not None:
+        # No motions: the rotation block stays empty, the rate-norm fit judges the result.
+        norm = table.norm_fit
+        norm_error = ErrorSummary.of(norm.residual_rad_s)
+        frame_error = ErrorSummary.of(np.degrees(table.frame_residual_rad))
+        assert norm_error is not None and frame_error is not None and run.rate_table_rad_s
+        quality = RateTableQuality(
+            rate_deg_s=math.degrees(run.rate_table_rad_s),
+            reference_rad_s=norm.reference_rate_rad_s, poses=len(norm.residual_rad_s),
+            samples=sum(n for h, n in zip(run.holds, run.hold_samples, strict=True)
+                        if len(h) >= 2),
+            norm_error=norm_error,
+            norm_error_cross_validated=ErrorSummary.of(norm.cross_validated_rad_s),
+            frame_error_deg=frame_error, birge_ratio=norm.birge_ratio,
+            inflated=norm.inflated, predicted_scale_sigma=norm.prediction.scale_sigma,
+            noise_to_rate=norm.prediction.noise_to_rate)
+        return GyroResult(
+            correction=table.correction, offset=table.offset, units=run.units,
+            scale=table.scale, scale_sigma=table.scale_sigma,
+            misalignment=table.misalignment, misalignment_sigma=table.misalignment_sigma,
+            bias_sigma=table.bias_sigma, correction_covariance=table.correction_covariance,
+            rotation=RotationQuality(fitted=None, cross_validated=None, motions=0),
+            rate_table=quality)
+    fit = run.fit
+    if fit is None:
+        raise ValueError("The gyro run has not been fitted (fit_gyro).")
+    return GyroResult(
+        correction=fit.correction, offset=fit.offset, units=run.units,
+        scale=fit.scale, scale_sigma=fit.scale_sigma, misalignment=fit.misalignment,
+        misalignment_sigma=fit.misalignment_sigma, bias_sigma=run.bias.sigma,
+        correction_covariance=fit.correction_covariance,
+        rotation=RotationQuality(fitted=ErrorSummary.of(fit.residual_deg),
+                                 cross_validated=ErrorSummary.of(fit.loo_residual_deg),
+                                 motions=len(run.motions), skipped=len(run.skipped)),
+        kind=fit.model)
