@@ -164,14 +164,16 @@ def test_the_blocks_of_a_long_log_are_not_held_in_the_heap_in_pieces():
 def test_window_statistics_in_pieces_are_those_of_one_pass_bit_for_bit(monkeypatch):
     blocks = long_blocks(long_log(3_000, seed=1), chunk=1_001)
     values = np.random.default_rng(2).normal(size=(3_000, 3))
-    monkeypatch.setattr(static, "PIECE_BLOCKS", 1 << 20)
-    one_pass = static._window_stats(blocks, 5), static._centred_sums(values, 5)
+    monkeypatch.setattr(static.blocks, "PIECE_BLOCKS", 1 << 20)
+    monkeypatch.setattr(static.detection, "PIECE_BLOCKS", 1 << 20)
+    one_pass = static.blocks._window_stats(blocks, 5), static.blocks._centred_sums(values, 5)
     detected = static.detect(blocks, timed=True, rate_hz=100.0)
     for piece in (1, 7, 1000):
-        monkeypatch.setattr(static, "PIECE_BLOCKS", piece)
-        for a, b in zip(static._window_stats(blocks, 5), one_pass[0], strict=True):
+        monkeypatch.setattr(static.blocks, "PIECE_BLOCKS", piece)
+        monkeypatch.setattr(static.detection, "PIECE_BLOCKS", piece)
+        for a, b in zip(static.blocks._window_stats(blocks, 5), one_pass[0], strict=True):
             assert np.array_equal(a, b)
-        assert np.array_equal(static._centred_sums(values, 5), one_pass[1])
+        assert np.array_equal(static.blocks._centred_sums(values, 5), one_pass[1])
         again = static.detect(blocks, timed=True, rate_hz=100.0)
         assert [(p.start, p.end) for p in again.poses] == [(p.start, p.end)
                                                           for p in detected.poses]
@@ -187,7 +189,7 @@ def test_the_detector_s_work_arrays_stay_near_its_outputs_on_a_long_log():
     # the gyro gate as much again; in pieces the outputs (window means, traces: 8 MB) and
     # one piece's work remain.
     blocks = long_blocks(long_log(200_000))
-    _, peak = peak_mb(lambda: static._window_stats(blocks, 5))
+    _, peak = peak_mb(lambda: static.blocks._window_stats(blocks, 5))
     assert peak < 14
     _, peak = peak_mb(lambda: static.detect(blocks, timed=True, rate_hz=100.0))
     assert peak < 24
