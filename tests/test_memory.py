@@ -92,7 +92,8 @@ def test_each_pose_s_still_blocks_are_found_without_a_mask_per_pose():
     for pose in poses:
         mask = np.any([(blocks.t_start >= a) & (blocks.t_end <= b) for a, b in pose.spans],
                       axis=0)
-        assert np.array_equal(pipeline.gyro._blocks_within(blocks, pose.spans), np.flatnonzero(mask))
+        within = pipeline.gyro._blocks_within(blocks, pose.spans)
+        assert np.array_equal(within, np.flatnonzero(mask))
 
 
 def test_a_log_read_row_by_row_is_refused_beyond_its_limit_while_it_streams(tmp_path, capsys,
@@ -161,19 +162,28 @@ def test_the_blocks_of_a_long_log_are_not_held_in_the_heap_in_pieces():
     assert np.allclose(blocks.means["gyro"], gyro.mean(axis=1), rtol=1e-12, atol=1e-18)
 
 
+def _centred_sums(values: np.ndarray, half: int) -> np.ndarray:
+    """Sum of rows j−half..j+half of ``values`` (B, ...) for every block j, in pieces."""
+    sums = np.empty(values.shape)
+    pieces = static.blocks.centred_pieces(len(values), half, lambda lo, hi: [values[lo:hi]])
+    for a, b, (total,) in pieces:
+        sums[a:b] = total
+    return sums
+
+
 def test_window_statistics_in_pieces_are_those_of_one_pass_bit_for_bit(monkeypatch):
     blocks = long_blocks(long_log(3_000, seed=1), chunk=1_001)
     values = np.random.default_rng(2).normal(size=(3_000, 3))
     monkeypatch.setattr(static.blocks, "PIECE_BLOCKS", 1 << 20)
     monkeypatch.setattr(static.detection, "PIECE_BLOCKS", 1 << 20)
-    one_pass = static.blocks._window_stats(blocks, 5), static.blocks._centred_sums(values, 5)
+    one_pass = static.blocks.window_stats(blocks, 5), _centred_sums(values, 5)
     detected = static.detect(blocks, timed=True, rate_hz=100.0)
     for piece in (1, 7, 1000):
         monkeypatch.setattr(static.blocks, "PIECE_BLOCKS", piece)
         monkeypatch.setattr(static.detection, "PIECE_BLOCKS", piece)
-        for a, b in zip(static.blocks._window_stats(blocks, 5), one_pass[0], strict=True):
+        for a, b in zip(static.blocks.window_stats(blocks, 5), one_pass[0], strict=True):
             assert np.array_equal(a, b)
-        assert np.array_equal(static.blocks._centred_sums(values, 5), one_pass[1])
+        assert np.array_equal(_centred_sums(values, 5), one_pass[1])
         again = static.detect(blocks, timed=True, rate_hz=100.0)
         assert [(p.start, p.end) for p in again.poses] == [(p.start, p.end)
                                                           for p in detected.poses]
@@ -189,7 +199,7 @@ def test_the_detector_s_work_arrays_stay_near_its_outputs_on_a_long_log():
     # the gyro gate as much again; in pieces the outputs (window means, traces: 8 MB) and
     # one piece's work remain.
     blocks = long_blocks(long_log(200_000))
-    _, peak = peak_mb(lambda: static.blocks._window_stats(blocks, 5))
+    _, peak = peak_mb(lambda: static.blocks.window_stats(blocks, 5))
     assert peak < 14
     _, peak = peak_mb(lambda: static.detect(blocks, timed=True, rate_hz=100.0))
     assert peak < 24

@@ -12,7 +12,7 @@ Pure apart from reading the recording chunk by chunk; weak results are FieldcalW
 
 from fieldcal.pipeline.accel import (
     AccelRun,
-    Dropped,
+    OutlierPose,
     accel_result,
     analyse,
     analyse_accel,
@@ -44,7 +44,7 @@ from fieldcal.pipeline.rawscale import RawScale, coverage_summary
 from fieldcal.pipeline.stream import SENSORS, KeptSamples, Reduced, detect, reduce
 
 __all__ = [
-    "SENSORS", "UNIT_FIELD", "AccelRun", "Dropped", "GyroRun", "KeptSamples", "MagRun",
+    "SENSORS", "UNIT_FIELD", "AccelRun", "OutlierPose", "GyroRun", "KeptSamples", "MagRun",
     "MagSamples", "PointRun", "RawScale", "Reduced", "ReferenceField", "accel_result", "analyse",
     "analyse_accel", "analyse_gyro", "analyse_mag", "analyse_points", "choose_model",
     "coverage_summary", "detect", "fit", "fit_accel", "fit_gyro", "fit_mag", "fit_points",

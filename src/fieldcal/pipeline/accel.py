@@ -22,8 +22,8 @@ from fieldcal.pipeline.points import (
     point_result,
     point_set_verdict,
 )
-from fieldcal.pipeline.rawscale import FORCE_HELPS_BELOW, RawScale, _raw_scale, coverage_summary
-from fieldcal.pipeline.stream import Reduced, _vetoed, detect, reduce
+from fieldcal.pipeline.rawscale import FORCE_HELPS_BELOW, RawScale, coverage_summary, raw_scale
+from fieldcal.pipeline.stream import Reduced, detect, reduce, vetoed_note
 from fieldcal.recording import Recording
 
 #: Largest share of poses the robust step may drop.
@@ -33,7 +33,7 @@ MAX_DROPPED_SHARE = 0.2
 BIRGE_WARNING = 10.0
 
 
-class Dropped(NamedTuple):
+class OutlierPose(NamedTuple):
     """A pose the robust step left out, and why."""
 
     pose: static.Pose
@@ -52,7 +52,7 @@ class AccelRun:
     gravity: float
     kind: ModelKind
     calibration: AccelCalibration | None = None
-    dropped: list[Dropped] = field(default_factory=list)
+    dropped: list[OutlierPose] = field(default_factory=list)
     #: Per pose: leaving it out leaves poses that cannot observe every parameter (cond(H) > 20).
     weak_folds: np.ndarray | None = None
     #: How the recording compares with docs/recording.md, one line each.
@@ -104,7 +104,7 @@ def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: flo
     if kind is None:
         kind, chosen = choose_model(centre, means)
     judged = coverage.assess(means, n_columns=kind.n_parameters, centre=centre, unused=unused)
-    scale = _raw_scale(means, judged, raw_units, gravity)
+    scale = raw_scale(means, judged, raw_units, gravity)
     blocks = reduced.blocks
     _check_accel_noise(poses, blocks.quantum, settings.accel_noise)
     noise = static.pooled_noise(poses, floor=blocks.quantum**2 / 12 + settings.accel_noise**2)
@@ -178,7 +178,7 @@ def recording_notes(detection: static.Detection, poses: list[static.Pose]) -> li
         notes.append(f"the gyro was read as {given}, but its data look like {recognised} "
                      f"({detection.gyro_units_reason}): check {option('gyro_units')}")
     if detection.gyro_vetoed:
-        notes.append(_vetoed(detection))
+        notes.append(vetoed_note(detection))
     if detection.timed and poses:
         held = stats.median(np.array([p.t_end - p.t_start for p in poses]))
         if held < RECOMMENDED_HOLD_S:
@@ -228,7 +228,7 @@ def fit_accel(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
             "Pose coverage is insufficient: " + "; ".join(run.coverage.reasons) + why
             + ". " + remedy + ".")
     poses = list(run.poses)
-    dropped: list[Dropped] = []
+    dropped: list[OutlierPose] = []
     n_columns = run.kind.n_parameters
     budget = int(MAX_DROPPED_SHARE * len(poses))
     while True:
@@ -248,7 +248,7 @@ def fit_accel(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
                                           centre=run.coverage.centre).verdict
                 is coverage.Verdict.INSUFFICIENT):
             break  # keep the pose rather than lose the coverage
-        dropped.append(Dropped(pose=poses.pop(worst), reason=reason))
+        dropped.append(OutlierPose(pose=poses.pop(worst), reason=reason))
     weak = (coverage.leave_one_out_conditions(means, n_columns, centre=run.coverage.centre)
             > coverage.REFUSE_ABOVE)
     if result.cross_validated is not None and weak.any():

@@ -54,13 +54,13 @@ GAP_STEPS = 5.0
 def _blocks_within(blocks: static.Blocks, spans: tuple[tuple[float, float], ...]) -> np.ndarray:
     """Indices of the blocks that start and end within one of the spans [start, end] (s).
 
-    The readers refuse time that goes back, so each span's blocks are one run, found by
+    The readers refuse time that goes back, so each span's blocks are consecutive, found by
     bisection: a mask over every block for every pose grew with poses x log length (10 GB
     for 10,000 poses).
     """
-    runs = [np.arange(np.searchsorted(blocks.t_start, a, "left"),
-                      np.searchsorted(blocks.t_end, b, "right")) for a, b in spans]
-    return np.unique(np.concatenate(runs)) if runs else np.empty(0, dtype=int)
+    ranges = [np.arange(np.searchsorted(blocks.t_start, a, "left"),
+                        np.searchsorted(blocks.t_end, b, "right")) for a, b in spans]
+    return np.unique(np.concatenate(ranges)) if ranges else np.empty(0, dtype=int)
 
 
 def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | None = None,
@@ -122,10 +122,10 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
     lowest, highest = every[:, :, 0].min(axis=0, initial=math.inf), every[:, :, 2].max(
         axis=0, initial=-math.inf)
     motions, skipped = [], []
-    for name, motion, (low, low_run, high, high_run) in ((n, m, e.T) for n, m, e in found):
+    for name, motion, (low, low_streak, high, high_streak) in ((n, m, e.T) for n, m, e in found):
         clipped = [axis for axis in range(3)
-                   if (low[axis] == lowest[axis] and low_run[axis] >= RAIL_SAMPLES)
-                   or (high[axis] == highest[axis] and high_run[axis] >= RAIL_SAMPLES)]
+                   if (low[axis] == lowest[axis] and low_streak[axis] >= RAIL_SAMPLES)
+                   or (high[axis] == highest[axis] and high_streak[axis] >= RAIL_SAMPLES)]
         if isinstance(motion, str):
             skipped.append(f"{name} {motion}")
         elif clipped:
@@ -172,20 +172,20 @@ def _active(t: np.ndarray, raw: np.ndarray, bias: np.ndarray) -> slice:
 RAIL_SAMPLES = 3
 
 
-def _longest_run(mask: np.ndarray) -> int:
-    """Length of the longest run of True."""
+def _longest_streak(mask: np.ndarray) -> int:
+    """Length of the longest streak of True."""
     edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
     starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
     return int((stops - starts).max()) if len(starts) else 0
 
 
 def _extremes(raw: np.ndarray) -> np.ndarray:
-    """Per axis (3, 4): the lowest reading, its longest run, the highest, its longest run."""
+    """Per axis (3, 4): the lowest reading, its longest streak, the highest, its longest streak."""
     if not len(raw):
         return np.tile([math.inf, 0.0, -math.inf, 0.0], (3, 1))
     low, high = raw.min(axis=0), raw.max(axis=0)
-    return np.array([[low[a], _longest_run(raw[:, a] == low[a]),
-                      high[a], _longest_run(raw[:, a] == high[a])] for a in range(3)])
+    return np.array([[low[a], _longest_streak(raw[:, a] == low[a]),
+                      high[a], _longest_streak(raw[:, a] == high[a])] for a in range(3)])
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

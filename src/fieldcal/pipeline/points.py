@@ -12,7 +12,7 @@ from fieldcal import coverage
 from fieldcal.calibration import AccelQuality, AccelResult, DroppedPose, ErrorSummary
 from fieldcal.errors import FieldcalWarning, InsufficientDataError, option
 from fieldcal.model import ModelKind
-from fieldcal.pipeline.rawscale import FORCE_HELPS_BELOW, RawScale, _raw_scale, coverage_summary
+from fieldcal.pipeline.rawscale import FORCE_HELPS_BELOW, RawScale, coverage_summary, raw_scale
 from fieldcal.pipeline.stream import Reduced
 
 if TYPE_CHECKING:
@@ -68,7 +68,7 @@ def analyse_points(reduced: Reduced, verdict: points_.PointSetVerdict, *, gravit
     samples = reduced.blocks.mean
     judged = coverage.assess(samples, n_columns=kind.n_parameters, noun="rows")
     return PointRun(reduced=reduced, verdict=verdict, coverage=judged,
-                    scale=_raw_scale(samples, judged, raw_units, gravity), gravity=gravity,
+                    scale=raw_scale(samples, judged, raw_units, gravity), gravity=gravity,
                     kind=kind)
 
 

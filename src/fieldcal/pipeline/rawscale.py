@@ -35,7 +35,7 @@ class RawScale(NamedTuple):
         return np.linalg.norm(raw - self.nominal_zero, axis=1) / per_m_s2 - gravity
 
 
-def _raw_scale(means: np.ndarray, judged: coverage.Coverage, raw_units: str,
+def raw_scale(means: np.ndarray, judged: coverage.Coverage, raw_units: str,
                gravity: float) -> RawScale:
     if raw_units == "auto":
         raw_units = units.guess_accel_units(float(stats.median(np.linalg.norm(means, axis=1))))

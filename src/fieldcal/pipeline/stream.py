@@ -135,8 +135,8 @@ class KeptSamples:
     while the motions are cut from them.
     """
 
-    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  #: (t, gyro, accel) runs
-    dropped: np.ndarray  #: (D, 2) first and last time of each run of rows not kept
+    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  #: (t, gyro, accel) of consecutive rows
+    dropped: np.ndarray  #: (D, 2) first and last time of each stretch of rows not kept
     complete: bool  #: False when the motions outgrew KEEP_MAX_ROWS: nothing was kept
     taken: bool = False  #: the pieces were taken: a later pass reads the log
 
@@ -349,14 +349,14 @@ def detect(reduced: Reduced, settings: static.DetectorSettings = static.DEFAULT_
                 f"or give {option('rate')}.")
         if detection.gyro_vetoed:
             raise InsufficientDataError(f"{reduced.source}: no static pose found: "
-                                        + _vetoed(detection) + ".")
+                                        + vetoed_note(detection) + ".")
         raise InsufficientDataError(
             f"{reduced.source}: no static pose found. Hold the device still for at least "
             f"{shortest} in each orientation (see docs/recording.md).{hint}")
     return detection
 
 
-def _vetoed(detection: static.Detection) -> str:
+def vetoed_note(detection: static.Detection) -> str:
     """The gyro gate's part in what was not used, naming the option that may be wrong."""
     seconds = (f"{detection.gyro_vetoed_s:.1f} s" if detection.timed
                else f"{detection.gyro_vetoed_s:.0f} samples")

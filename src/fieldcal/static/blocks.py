@@ -215,7 +215,7 @@ def _quantum(accel: np.ndarray) -> np.ndarray:
 PIECE_BLOCKS = 1 << 14
 
 
-def _centred_pieces(count: int, half: int, rows: Callable[[int, int], list[np.ndarray]]
+def centred_pieces(count: int, half: int, rows: Callable[[int, int], list[np.ndarray]]
                     ) -> Iterator[tuple[int, int, list[np.ndarray]]]:
     """Sums of rows j−half..j+half for blocks j in pieces [a, b) of ``PIECE_BLOCKS``.
 
@@ -247,15 +247,7 @@ def _centred_pieces(count: int, half: int, rows: Callable[[int, int], list[np.nd
         yield a, b, sums
 
 
-def _centred_sums(values: np.ndarray, half: int) -> np.ndarray:
-    """Sum of rows j−half..j+half of ``values`` (B, ...) for every block j, by cumulative sums."""
-    sums = np.empty(values.shape)
-    for a, b, (total,) in _centred_pieces(len(values), half, lambda lo, hi: [values[lo:hi]]):
-        sums[a:b] = total
-    return sums
-
-
-def _window_stats(blocks: Blocks, half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def window_stats(blocks: Blocks, half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Samples, mean (B, 3) and variance trace (B,) over blocks j−half..j+half."""
     ref = blocks.mean[0]  # sums of deviations from it keep Σx² − (Σx)²/n exact
 
@@ -269,7 +261,7 @@ def _window_stats(blocks: Blocks, half: int) -> tuple[np.ndarray, np.ndarray, np
 
     count = len(blocks.n)
     nw, mean, trace = np.empty(count), np.empty((count, 3)), np.empty(count)
-    for a, b, (n, sw, qw) in _centred_pieces(count, half, rows):
+    for a, b, (n, sw, qw) in centred_pieces(count, half, rows):
         m = sw / n[:, None]
         var = np.clip(qw - sw * m, 0.0, None) / np.maximum(n - 1, 1)[:, None]
         nw[a:b], mean[a:b], trace[a:b] = n, m + ref, var.sum(axis=1)

@@ -13,7 +13,7 @@ import numpy as np
 
 from fieldcal import stats
 from fieldcal.errors import InputError, InsufficientDataError, option
-from fieldcal.static.blocks import PIECE_BLOCKS, Blocks, _centred_pieces, _window_stats
+from fieldcal.static.blocks import PIECE_BLOCKS, Blocks, centred_pieces, window_stats
 from fieldcal.static.gyro_units import GYRO_UNITS, recognise_gyro_units
 from fieldcal.units import GYRO_RAD_S_PER_UNIT
 
@@ -147,7 +147,7 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
     length = blocks.length
     if not timed or not rate_hz:
         half = max(1, settings.window_samples_untimed // 2)
-        return _detect_untimed(blocks, _window_stats(blocks, half)[2], half, settings)
+        return _detect_untimed(blocks, window_stats(blocks, half)[2], half, settings)
     window_samples = window_samples_of(rate_hz, settings)
     settle_blocks = int(round(settings.settle_s * rate_hz / length))
     min_samples = settings.min_pose_s * rate_hz
@@ -348,7 +348,7 @@ def _still_windows(blocks: Blocks, rate_hz: float | None, settings: DetectorSett
     """The detector's windows: half-width in blocks, window means (B, 3), variance traces (B,),
     which windows are complete, the χ² ratio threshold and the still-noise reference."""
     half = max(1, int(round(window_samples_of(rate_hz, settings) / blocks.length)) // 2)
-    nw, wmean, wvar = _window_stats(blocks, half)
+    nw, wmean, wvar = window_stats(blocks, half)
     full = nw >= 0.9 * (2 * half + 1) * blocks.length
     ratio = stats.chi2_ratio_quantile(max(nw.max() - 1, 2.0), settings.false_alarm)
     return half, wmean, wvar, full, ratio, _noise_reference(blocks, wvar, full, ratio, settings)
@@ -486,7 +486,7 @@ def _gyro_gate(blocks: Blocks, wmean: np.ndarray, still: np.ndarray, near_still:
         return [n[:, None] * gyro[lo:hi], n]
 
     rate = np.empty(gyro.shape)
-    for a, b, (sums, n) in _centred_pieces(len(gyro), half, rows):
+    for a, b, (sums, n) in centred_pieces(len(gyro), half, rows):
         rate[a:b] = sums / n[:, None]
     level = stats.median(rate[still], axis=0) if np.any(still) else stats.median(rate, axis=0)
 
