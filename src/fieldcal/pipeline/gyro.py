@@ -97,6 +97,21 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
                        ups=np.array(ups), latitude_deg=latitude_deg,
                        rate_table_rad_s=float(rate_table_rad_s), hold_samples=hold_samples)
     bias = gyro.still_bias([h for h in holds if len(h)])
+    motions, skipped = _unsaturated(_cut_motions(recording, run, reduced, bias.bias, ups))
+    return GyroRun(motions=tuple(motions), bias=bias,
+                   observability=gyro.assess(motions, bias.bias), units=units,
+                   skipped=tuple(skipped), source=recording.source, holds=tuple(holds),
+                   ups=np.array(ups), latitude_deg=latitude_deg, hold_samples=hold_samples)
+
+
+def _cut_motions(recording: Recording, run: AccelRun, reduced: Reduced, bias: np.ndarray,
+                 ups: list[np.ndarray]) -> list[tuple[str, gyro.Motion | str, np.ndarray]]:
+    """Each motion between consecutive poses: its name, the motion (its turning samples) or
+    why it cannot be integrated, and its readings' extremes (:func:`_extremes`)."""
+    from fieldcal import gyro  # noqa: PLC0415
+
+    assert run.calibration is not None and reduced.rate_hz is not None
+    model = run.calibration.model
     windows = [(a.spans[-1][1], b.spans[0][0]) for a, b in zip(run.poses, run.poses[1:],
                                                                  strict=False)]
     step = 1.0 / reduced.rate_hz
@@ -111,13 +126,20 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
         elif np.max(np.diff(t)) > GAP_STEPS * step:
             found.append((name, "spans a gap in the time stamps: not integrated", extremes))
         else:
-            active = _active(t, raw, bias.bias)
+            active = _active(t, raw, bias)
             # Copies: views would keep the whole window alive, its still ends too (a third
             # of the motions' memory).
             found.append((name, gyro.Motion(t_s=t[active].copy(), gyro_raw=raw[active].copy(),
                                             up_before=ups[k], up_after=ups[k + 1],
                                             accel_up=model.apply(acc[active])), extremes))
-    # A range limit: the lowest (highest) reading over all motions, held by several samples.
+    return found
+
+
+def _unsaturated(found: list[tuple[str, gyro.Motion | str, np.ndarray]]
+                 ) -> tuple[list[gyro.Motion], list[str]]:
+    """The motions that can be used, and one line for each that cannot: not integrated, or
+    with an axis on its range limit (the lowest or highest reading over all motions, held by
+    RAIL_SAMPLES samples or more)."""
     every = np.array([e for _, _, e in found]).reshape(-1, 3, 4)
     lowest, highest = every[:, :, 0].min(axis=0, initial=math.inf), every[:, :, 2].max(
         axis=0, initial=-math.inf)
@@ -133,10 +155,7 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
                            "its range limit (turn more slowly, or use a larger range)")
         else:
             motions.append(motion)
-    return GyroRun(motions=tuple(motions), bias=bias,
-                   observability=gyro.assess(motions, bias.bias), units=units,
-                   skipped=tuple(skipped), source=recording.source, holds=tuple(holds),
-                   ups=np.array(ups), latitude_deg=latitude_deg, hold_samples=hold_samples)
+    return motions, skipped
 
 
 #: A motion starts and ends where its rate crosses this share of its peak (or six times the

@@ -94,58 +94,18 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
     """
     if "mag" not in recording.triads:
         raise InputError(f"{recording.source} has no magnetometer columns mx, my, mz.")
-    holds: list[static.Pose] = []
-    if isinstance(accel_run, AccelRun):
-        holds = accel_run.poses
-    elif accel_run is None and recording.timed:
-        # The rests only weight the fit: a log too slow to find them in is fitted sample by
-        # sample, not refused.
-        reduced = reduce(recording, settings, keep_motions=False, slow_ok=True)
-        if reduced.rate_hz is not None and reduced.rate_hz >= MIN_RATE_HZ:
-            holds = static.detect(reduced.blocks, timed=True, rate_hz=reduced.rate_hz,
-                                  settings=settings, gyro_units=reduced.gyro_units).poses
+    holds = _holds(recording, accel_run, settings)
     point_rows = isinstance(accel_run, PointRun)
     raw_rows = gravity_rows and accel_result is None and "accel" in recording.triads
-    # A hold is its still spans: a knock between two spans is no part of it (its samples
-    # still read the field, so they join the others).
-    spans = [(a, b, k) for k, pose in enumerate(holds) for a, b in pose.spans or
-             [(pose.t_start, pose.t_end)]]
-    span_start = np.array([a for a, _, _ in spans])
-    span_end = np.array([b for _, b, _ in spans])
-    span_pose = np.array([k for _, _, k in spans], dtype=int)
-    hold_sum = np.zeros((len(holds), 3))
-    hold_sq = np.zeros((len(holds), 3))
-    hold_n = np.zeros(len(holds))
-    hold_t = np.array([0.5 * (p.t_start + p.t_end) for p in holds])
-    raw_parts: list[np.ndarray] = []
-    at_parts: list[np.ndarray] = []
-    accel_parts: list[np.ndarray] = []
-    row, stride = 0, 1
-    for chunk in recording.chunks():
-        n = len(chunk.t)
-        values = chunk.triads["mag"]
-        inside = np.zeros(n, dtype=bool)
-        if spans:
-            which = np.searchsorted(span_start, chunk.t, side="right") - 1
-            inside = (which >= 0) & (chunk.t <= span_end[np.maximum(which, 0)])
-            k = span_pose[which[inside]]
-            np.add.at(hold_sum, k, values[inside])
-            np.add.at(hold_sq, k, values[inside] ** 2)
-            np.add.at(hold_n, k, 1)
-        keep = ~inside & ((row + np.arange(n)) % stride == 0)
-        raw_parts.append(values[keep])
-        at_parts.append(chunk.t[keep])
-        if (point_rows and accel_result is not None) or raw_rows:
-            accel_parts.append(chunk.triads["accel"][keep])
-        row += n
-        if sum(map(len, raw_parts)) > MAG_MAX_SAMPLES:
-            stride *= 2
-            raw_parts, at_parts, accel_parts = (_halve(raw_parts), _halve(at_parts),
-                                                _halve(accel_parts))
+    streamed = _stream(recording, holds,
+                       with_accel=(point_rows and accel_result is not None) or raw_rows)
+    hold_sum, hold_sq, hold_n = streamed.hold_sum, streamed.hold_sq, streamed.hold_n
+    raw_parts, accel_parts = streamed.raw_parts, streamed.accel_parts
     used = hold_n > 0
     means = hold_sum[used] / hold_n[used, None]
     raw = np.concatenate([*raw_parts, means])
-    at = np.concatenate([*at_parts, hold_t[used]])
+    hold_t = np.array([0.5 * (p.t_start + p.t_end) for p in holds])
+    at = np.concatenate([*streamed.at_parts, hold_t[used]])
     order = np.argsort(at, kind="stable")
     rest_noise = None
     if np.any(hold_n > 1):
@@ -170,11 +130,81 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
         pair_up = up / np.linalg.norm(up, axis=1, keepdims=True)
         pair_raw = means
     units_ = recording.units.get("mag", "auto")
-    return MagRun(samples=MagSamples(raw=raw[order], at=at[order], thinned=stride,
+    return MagRun(samples=MagSamples(raw=raw[order], at=at[order], thinned=streamed.stride,
                                      pair_up=pair_up, pair_raw=pair_raw, rest_noise=rest_noise,
                                      pair_accel=pair_accel),
                   field=field, units="unknown" if units_ == "auto" else units_,
                   timed=recording.timed, source=recording.source, unaligned=unaligned)
+
+
+def _holds(recording: Recording, accel_run: AccelRun | PointRun | None,
+           settings: static.DetectorSettings) -> list[static.Pose]:
+    """The holds the magnetometer's samples are averaged over: the accelerometer's poses, or
+    without an accelerometer run the magnetometer's own rests (none in a point set)."""
+    if isinstance(accel_run, AccelRun):
+        return accel_run.poses
+    if accel_run is None and recording.timed:
+        # The rests only weight the fit: a log too slow to find them in is fitted sample by
+        # sample, not refused.
+        reduced = reduce(recording, settings, keep_motions=False, slow_ok=True)
+        if reduced.rate_hz is not None and reduced.rate_hz >= MIN_RATE_HZ:
+            return static.detect(reduced.blocks, timed=True, rate_hz=reduced.rate_hz,
+                                 settings=settings, gyro_units=reduced.gyro_units).poses
+    return []
+
+
+class _Streamed(NamedTuple):
+    """What one pass over a magnetometer log collects (:func:`_stream`)."""
+
+    hold_sum: np.ndarray  #: (H, 3) sum of each hold's raw readings
+    hold_sq: np.ndarray  #: (H, 3) sum of their squares
+    hold_n: np.ndarray  #: (H,) samples in each hold
+    raw_parts: list[np.ndarray]  #: raw readings between the holds, (n, 3) per piece
+    at_parts: list[np.ndarray]  #: their times (s) or row indices, (n,) per piece
+    accel_parts: list[np.ndarray]  #: the raw accelerometer rows at the same instants
+    stride: int  #: about one sample in ``stride`` kept between the holds
+
+
+def _stream(recording: Recording, holds: list[static.Pose], *, with_accel: bool) -> _Streamed:
+    """Sum each hold's samples and keep those between the holds, thinned to MAG_MAX_SAMPLES
+    (with the accelerometer's rows when ``with_accel``), in one pass over the recording."""
+    # A hold is its still spans: a knock between two spans is no part of it (its samples
+    # still read the field, so they join the others).
+    spans = [(a, b, k) for k, pose in enumerate(holds) for a, b in pose.spans or
+             [(pose.t_start, pose.t_end)]]
+    span_start = np.array([a for a, _, _ in spans])
+    span_end = np.array([b for _, b, _ in spans])
+    span_pose = np.array([k for _, _, k in spans], dtype=int)
+    hold_sum = np.zeros((len(holds), 3))
+    hold_sq = np.zeros((len(holds), 3))
+    hold_n = np.zeros(len(holds))
+    raw_parts: list[np.ndarray] = []
+    at_parts: list[np.ndarray] = []
+    accel_parts: list[np.ndarray] = []
+    row, stride = 0, 1
+    for chunk in recording.chunks():
+        n = len(chunk.t)
+        values = chunk.triads["mag"]
+        inside = np.zeros(n, dtype=bool)
+        if spans:
+            which = np.searchsorted(span_start, chunk.t, side="right") - 1
+            inside = (which >= 0) & (chunk.t <= span_end[np.maximum(which, 0)])
+            k = span_pose[which[inside]]
+            np.add.at(hold_sum, k, values[inside])
+            np.add.at(hold_sq, k, values[inside] ** 2)
+            np.add.at(hold_n, k, 1)
+        keep = ~inside & ((row + np.arange(n)) % stride == 0)
+        raw_parts.append(values[keep])
+        at_parts.append(chunk.t[keep])
+        if with_accel:
+            accel_parts.append(chunk.triads["accel"][keep])
+        row += n
+        if sum(map(len, raw_parts)) > MAG_MAX_SAMPLES:
+            stride *= 2
+            raw_parts, at_parts, accel_parts = (_halve(raw_parts), _halve(at_parts),
+                                                _halve(accel_parts))
+    return _Streamed(hold_sum=hold_sum, hold_sq=hold_sq, hold_n=hold_n, raw_parts=raw_parts,
+                     at_parts=at_parts, accel_parts=accel_parts, stride=stride)
 
 
 def _halve(parts: list[np.ndarray]) -> list[np.ndarray]:

@@ -138,9 +138,16 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
         Whether the log has a time column (durations in settings are then seconds).
     rate_hz : float or None
         Sample rate; None for a log without time.
+    settings : DetectorSettings
+        The detector's windows, thresholds and gates.
     gyro_units : {'auto', 'rad/s', 'deg/s', 'counts'}
         Unit of the raw gyro; 'auto' recognises it (:func:`recognise_gyro_units`). With 'counts'
         (or a unit not recognised) the gate is unit-free.
+
+    Returns
+    -------
+    Detection
+        The poses in time order, the intervals not used and why, and what the gyro gate did.
     """
     if gyro_units not in GYRO_UNITS:
         raise InputError(f"Unknown gyro units {gyro_units!r}: give one of {', '.join(GYRO_UNITS)}.")
@@ -157,55 +164,27 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
     near_still = full & (wvar < NOISY_WINDOW_RATIO * threshold)
 
     quiet = np.ones(len(still), dtype=bool)
-    rejected: list[Rejection] = []
     gate = None
     if blocks.gyro_mean is not None:
         gate = _gyro_gate(blocks, wmean, still, near_still, full, half, rate_hz, gyro_units,
                           settings, creep_samples=max(min_samples, 3 * window_samples))
         quiet = gate.quiet
-        rejected.extend(gate.rejected)
 
     kept, short = _held(blocks, still & quiet, settle_blocks, min_samples, window_samples)
     vetoed: list[tuple[int, int]] = []
     if gate is not None:
-        # A gyro-gated run lies inside the accel-only run it came from.
+        # A gyro-gated stretch lies inside the accel-only stretch it came from.
         vetoed = [(a, b) for a, b in _held(blocks, still, settle_blocks, min_samples,
                                             window_samples)[0]
                   if not any(first < b and last > a for first, last in kept)]
-    candidates = _noisier_holds(blocks, near_still & quiet, kept, settle_blocks, min_samples,
-                                threshold)
-    noisy = []
-    for (first, last), reason in zip(candidates, _spoiled(blocks, candidates, wvar,
-                                                          settings.creep_deg), strict=True):
-        reason = reason or _unsteady(blocks, first, last, 2 * half + 1, settings.false_alarm)
-        if not reason:
-            noisy.append((first, last))
-        elif not _overlaps((first, last), kept):
-            # With pieces of it still enough for the ordinary detector, those pieces serve.
-            rejected.append(_rejection(blocks, first, last, reason + _noisier_figures(
-                blocks, first, last, reference)))
-    kept = [run for run in kept if not _overlaps(run, noisy)]
-    too_short = sum(not _overlaps(run, noisy) for run in short)
-
-    groups: list[list[tuple[int, int]]] = []
-    for (first, last), reason in zip(kept, _spoiled(blocks, kept, wvar, settings.creep_deg),
-                                     strict=True):
-        if reason:
-            rejected.append(_rejection(blocks, first, last, reason))
-        elif groups and _same_orientation(blocks, groups[-1], (first, last),
-                                          3 * (2 * half + 1)):
-            groups[-1].append((first, last))
-        else:
-            groups.append([(first, last)])
-    poses = [_pose(blocks, group) for group in groups]
-    noisy_groups: list[list[tuple[int, int]]] = []
-    for run in noisy:
-        if noisy_groups and _same_orientation(blocks, noisy_groups[-1], run, 3 * (2 * half + 1)):
-            noisy_groups[-1].append(run)
-        else:
-            noisy_groups.append([run])
-    poses += [dataclasses.replace(_pose(blocks, group), own_noise=True) for group in noisy_groups]
-    poses.sort(key=lambda pose: pose.start)
+    noisy, unsteady = _steady_noisier_holds(
+        blocks, _noisier_holds(blocks, near_still & quiet, kept, settle_blocks, min_samples,
+                               threshold), kept, wvar, 2 * half + 1, reference, settings)
+    kept = [stretch for stretch in kept if not _overlaps(stretch, noisy)]
+    too_short = sum(not _overlaps(stretch, noisy) for stretch in short)
+    poses, spoiled = _grouped_poses(blocks, kept, noisy, wvar, 3 * (2 * half + 1),
+                                    settings.creep_deg)
+    rejected = [*([] if gate is None else gate.rejected), *unsteady, *spoiled]
     rejected.sort(key=lambda rejection: rejection.t_start)
     return Detection(poses=poses, rejected=rejected, threshold=threshold,
                      noise_reference=reference, timed=timed, rate_hz=rate_hz,
@@ -222,6 +201,53 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
                      gyro_vetoed_deg_s=_vetoed_turn(gate, vetoed),
                      gyro_gate_deg_s=math.degrees(settings.gyro_gate_rad_s),
                      gyro_units_given=gyro_units != "auto")
+
+
+def _steady_noisier_holds(blocks: Blocks, candidates: list[tuple[int, int]],
+                          kept: list[tuple[int, int]], wvar: np.ndarray, window_blocks: int,
+                          reference: float, settings: DetectorSettings
+                          ) -> tuple[list[tuple[int, int]], list[Rejection]]:
+    """The candidate noisier holds [first, last) that are steady enough to be poses, and why
+    each of the others (that the ordinary poses ``kept`` do not overlap) is not."""
+    noisy, rejected = [], []
+    for (first, last), reason in zip(candidates, _spoiled(blocks, candidates, wvar,
+                                                          settings.creep_deg), strict=True):
+        reason = reason or _unsteady(blocks, first, last, window_blocks, settings.false_alarm)
+        if not reason:
+            noisy.append((first, last))
+        elif not _overlaps((first, last), kept):
+            # With pieces of it still enough for the ordinary detector, those pieces serve.
+            rejected.append(_rejection(blocks, first, last, reason + _noisier_figures(
+                blocks, first, last, reference)))
+    return noisy, rejected
+
+
+def _grouped_poses(blocks: Blocks, kept: list[tuple[int, int]], noisy: list[tuple[int, int]],
+                   wvar: np.ndarray, max_gap_blocks: int, creep_deg: float
+                   ) -> tuple[list[Pose], list[Rejection]]:
+    """Poses in time order from the still stretches ``kept`` and the noisier holds ``noisy``
+    (weighted by their own noise), stretches that continue one orientation after a short
+    interruption joined; and the still stretches creep or saturation spoiled."""
+    rejected = []
+    groups: list[list[tuple[int, int]]] = []
+    for (first, last), reason in zip(kept, _spoiled(blocks, kept, wvar, creep_deg),
+                                     strict=True):
+        if reason:
+            rejected.append(_rejection(blocks, first, last, reason))
+        elif groups and _same_orientation(blocks, groups[-1], (first, last), max_gap_blocks):
+            groups[-1].append((first, last))
+        else:
+            groups.append([(first, last)])
+    poses = [_pose(blocks, group) for group in groups]
+    noisy_groups: list[list[tuple[int, int]]] = []
+    for stretch in noisy:
+        if noisy_groups and _same_orientation(blocks, noisy_groups[-1], stretch, max_gap_blocks):
+            noisy_groups[-1].append(stretch)
+        else:
+            noisy_groups.append([stretch])
+    poses += [dataclasses.replace(_pose(blocks, group), own_noise=True) for group in noisy_groups]
+    poses.sort(key=lambda pose: pose.start)
+    return poses, rejected
 
 
 def _vetoed_turn(gate: _GyroGate | None, vetoed: list[tuple[int, int]]) -> float:
