@@ -118,3 +118,13 @@ def test_detection_runs_on_a_magnetometer_when_there_is_no_accelerometer():
     gyro_only = Recording.from_arrays(t=sim.t_s, gyro=sim.gyro_raw)
     with pytest.raises(InputError, match="only a gyroscope"):
         pipeline.reduce(gyro_only)
+
+
+def test_analysing_a_log_without_an_accelerometer_says_what_calibrates_it():
+    # fieldcal.calibrate never asks (it skips the accelerometer); a caller of the pipeline may.
+    sim = simulate(SimConfig(hold_s=4), np.random.default_rng(14))
+    recording = Recording.from_arrays(t=sim.t_s, mag=sim.accel_raw / 20.0, gyro=sim.gyro_raw)
+    with pytest.raises(InputError, match=r"\): a magnetometer is calibrated without one "
+                                         r"\(analyse_mag\), a gyro needs one") as caught:
+        pipeline.analyse(recording, gravity=G)
+    assert "not available" not in str(caught.value)

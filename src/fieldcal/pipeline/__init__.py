@@ -2,10 +2,21 @@
 
 Shared steps, for every triad (:mod:`~fieldcal.pipeline.stream`): :func:`reduce` streams a
 :class:`~fieldcal.recording.Recording` into blocks and :func:`detect` finds its static poses.
-Then each sensor's steps, in its own module: ``analyse_*`` judges the data (units, coverage,
-advice: what ``inspect`` shows), ``fit_*`` fits them, and ``*_result`` turns the run into the
-result (:mod:`fieldcal.calibration`) that files and users get. ``fieldcal.api.calibrate`` runs
-them all.
+Then each sensor's steps, in its own module (:mod:`~fieldcal.pipeline.accel` with
+:mod:`~fieldcal.pipeline.points`, :mod:`~fieldcal.pipeline.gyro`, :mod:`~fieldcal.pipeline.mag`):
+
+1. ``analyse_*`` judges the data (units, coverage, advice: what ``inspect`` shows) and returns
+   the sensor's run;
+2. ``fit_*`` fits a run and returns it with its fit;
+3. ``*_result`` turns a fitted run into the result (:mod:`fieldcal.calibration`) that files
+   and users get.
+
+A *run* is always one of :class:`AccelRun`, :class:`PointRun` (an accelerometer from a point
+set), :class:`GyroRun` and :class:`MagRun`: one sensor's state between its analysis and its
+result; a fit returns a new run and leaves the judged one as it was.
+``fieldcal.api.calibrate`` takes every sensor through the three steps; :func:`analyse`,
+:func:`fit` and :func:`result` take the accelerometer through them whether it was held in
+poses or turned through a point set.
 
 Pure apart from reading the recording chunk by chunk; weak results are FieldcalWarnings.
 """

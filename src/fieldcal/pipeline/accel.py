@@ -42,7 +42,7 @@ class OutlierPose(NamedTuple):
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class AccelRun:
-    """What one accelerometer calibration run found; ``calibration`` is None until fitted."""
+    """The accelerometer's run: its held poses judged, and once fitted (``calibration``) its fit."""
 
     detection: static.Detection
     poses: list[static.Pose]
@@ -333,9 +333,12 @@ def analyse(recording: Recording, *, gravity: float, kind: ModelKind | None = Mo
     ``kind`` None chooses the model for held poses (:func:`choose_model`), full for a point set.
     """
     if "accel" not in recording.triads:
+        # fieldcal.api calls this only for a log with an accelerometer: this is for callers of
+        # the pipeline itself.
         raise InputError(f"{recording.source} has no accelerometer columns ax, ay, az to "
-                         f"calibrate (it holds {', '.join(recording.triads)}); gyroscope and "
-                         "magnetometer calibration are not available yet.")
+                         f"calibrate (it holds {', '.join(recording.triads)}): a magnetometer "
+                         "is calibrated without one (analyse_mag), a gyro needs one for its "
+                         "poses.")
     if intervals is not None and points:
         raise InputError(f"{option('points')} and {option('intervals')} exclude each other: "
                          "a point set has no static intervals.")

@@ -140,7 +140,7 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
 def _holds(recording: Recording, accel_run: AccelRun | PointRun | None,
            settings: static.DetectorSettings) -> list[static.Pose]:
     """The holds the magnetometer's samples are averaged over: the accelerometer's poses, or
-    without an accelerometer run the magnetometer's own rests (none in a point set)."""
+    without an accelerometer's run the magnetometer's own rests (none in a point set)."""
     if isinstance(accel_run, AccelRun):
         return accel_run.poses
     if accel_run is None and recording.timed:

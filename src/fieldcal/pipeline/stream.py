@@ -19,7 +19,7 @@ from fieldcal import static, stats, wording
 from fieldcal.errors import FieldcalWarning, InputError, InsufficientDataError, option
 from fieldcal.recording import MIN_RATE_HZ, Chunk, Recording
 
-#: Triads static detection runs on, by preference: at rest each reads a fixed vector.
+#: Triads static detection works on, by preference: at rest each reads a fixed vector.
 DETECTED_ON = ("accel", "mag")
 
 #: Smallest typical accelerometer norm fieldcal computes with (squares stay normal floats).
