@@ -34,7 +34,7 @@ BIRGE_WARNING = 10.0
 
 
 class OutlierPose(NamedTuple):
-    """A pose the robust step left out, and why."""
+    """A pose the robust step of :func:`fit_accel` left out as an outlier, and why."""
 
     pose: static.Pose
     reason: str
@@ -42,7 +42,12 @@ class OutlierPose(NamedTuple):
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class AccelRun:
-    """The accelerometer's run: its held poses judged, and once fitted (``calibration``) its fit."""
+    """The accelerometer's run from held poses: the poses judged, and once fitted their fit.
+
+    Made by :func:`analyse_accel` (``calibration`` None), fitted by :func:`fit_accel`, turned
+    into the result by :func:`accel_result`. Pose means and the noise are in the sensor's raw
+    units and frame.
+    """
 
     detection: static.Detection
     poses: list[static.Pose]
@@ -74,11 +79,24 @@ class AccelRun:
 
 
 def choose_model(centre: coverage.Centre, means: np.ndarray) -> tuple[ModelKind, str]:
-    """The model poses call for when none was asked for, and a note when it is not the full one.
+    """Choose the model the poses call for when none was asked for.
 
     Faces only that hold all six faces (the six-position design) observe bias and scale on
     every axis but none of the angles between the axes: the full model is refused on them,
     bias-scale is what they determine (exactly, with six poses).
+
+    Parameters
+    ----------
+    centre : coverage.Centre
+        The centre of the pose means (``coverage.estimate_centre``), raw units.
+    means : numpy.ndarray, shape (P, 3)
+        The pose means, raw units, sensor frame.
+
+    Returns
+    -------
+    kind : ModelKind
+    note : str
+        Why, when the model is not the full one ('' when it is).
     """
     if coverage.six_faces(centre.directions(means)):
         return ModelKind.BIAS_SCALE, (
@@ -93,7 +111,30 @@ def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: flo
                   settings: static.DetectorSettings = static.DEFAULT_SETTINGS) -> AccelRun:
     """Judge the accelerometer's static poses (units, coverage, notes) without fitting.
 
-    ``kind`` None chooses the model (:func:`choose_model`).
+    Parameters
+    ----------
+    reduced : Reduced
+        The recording's blocks (:func:`~fieldcal.pipeline.stream.reduce`).
+    detection : static.Detection
+        Its poses (:func:`~fieldcal.pipeline.stream.detect`).
+    gravity : float
+        The local gravity, m/s²: the norm every pose reads once calibrated.
+    kind : ModelKind or None
+        The model to fit; None chooses it (:func:`choose_model`).
+    raw_units : str
+        The accelerometer's raw unit as stated, or 'auto'.
+    settings : static.DetectorSettings
+        Its ``accel_noise`` floors the pooled noise.
+
+    Returns
+    -------
+    AccelRun
+        Not fitted (``calibration`` None).
+
+    Raises
+    ------
+    InputError
+        A physical unit far from gravity, or an ``accel_noise`` the holds contradict.
     """
     poses = detection.poses
     means = np.array([p.mean for p in poses])
@@ -122,8 +163,11 @@ NOISE_OVER_SCATTER = 10.0
 
 def _check_accel_noise(poses: list[static.Pose], quantum: np.ndarray,
                        accel_noise: float) -> None:
-    """Refuse an --accel-noise the holds contradict: it would floor every pose's noise far
-    above what they show, and the 1σ with it (a noise of 1e6 gave bias 1σ of 7e4 m/s²)."""
+    """Refuse an --accel-noise the holds contradict.
+
+    It would floor every pose's noise far above what they show, and the 1σ with it (a noise of
+    1e6 gave bias 1σ of 7e4 m/s²).
+    """
     if not accel_noise > 0:
         return
     shown = np.sqrt(static.pooled_noise(poses, floor=quantum**2 / 12))
@@ -141,11 +185,22 @@ def _span(start: float, end: float, timed: bool) -> str:
 
 
 def predicted_sigma(run: AccelRun) -> np.ndarray | None:
-    """1-σ of every parameter that these poses can deliver, before any fit (docs/method.md).
+    """Predict the 1σ of every parameter these poses can deliver, before any fit (docs/method.md).
 
     The Cramér-Rao bound at a nominal model (bias at the centre of the pose means, equal
     scales from their median distance to it, orthogonal axes) for the pose directions about
     that centre (``run.coverage.centre``) and the measured noise.
+
+    Parameters
+    ----------
+    run : AccelRun
+        Judged (fitted or not).
+
+    Returns
+    -------
+    numpy.ndarray, shape (9,), or None
+        In the order of ``model.PARAMETER_NAMES`` (bias in raw units, scales in raw units per
+        m/s², angles in rad); None when some parameter is not observed.
     """
     if not math.isfinite(run.coverage.condition_number):
         return None  # the rank test of the pose directions: some parameter is not observed
@@ -163,7 +218,8 @@ def predicted_sigma(run: AccelRun) -> np.ndarray | None:
     diagonal = np.diag(bound)
     if not np.all(np.isfinite(diagonal)) or np.any(diagonal[kind.free] <= 0):
         return None
-    return np.sqrt(np.clip(diagonal, 0.0, None))
+    sigma: np.ndarray = np.sqrt(np.clip(diagonal, 0.0, None))
+    return sigma
 
 
 #: Hold time docs/recording.md recommends, seconds.
@@ -171,7 +227,19 @@ RECOMMENDED_HOLD_S = 5.0
 
 
 def recording_notes(detection: static.Detection, poses: list[static.Pose]) -> list[str]:
-    """Where the recording falls short of docs/recording.md (empty when it does not)."""
+    """Say where the recording falls short of docs/recording.md.
+
+    Parameters
+    ----------
+    detection : static.Detection
+    poses : list of static.Pose
+        The poses used.
+
+    Returns
+    -------
+    list of str
+        One line each, empty when it does not fall short.
+    """
     notes = []
     given, recognised = detection.gyro_units, detection.gyro_units_recognised
     if given and recognised and recognised not in ("unknown", given):
@@ -207,12 +275,31 @@ def _pose_noise(run: AccelRun, poses: list[static.Pose]) -> np.ndarray:
 
 
 def fit_accel(run: AccelRun, *, force: bool = False, robust: bool = True) -> AccelRun:
-    """Fit the run's poses; refuse insufficient coverage unless ``force``; drop outliers.
+    """Fit the run's poses, refusing insufficient coverage unless forced, and drop outliers.
 
     The robust step drops, one at a time, the pose whose held-out norm error (the fit without
     it) no noise explains, while at least p + 3 poses and enough coverage remain and at most
     a fifth of the poses have gone. Weak results (marginal coverage, a large Birge ratio) are
     reported as FieldcalWarnings.
+
+    Parameters
+    ----------
+    run : AccelRun
+        From :func:`analyse_accel`.
+    force : bool
+        Fit coverage judged insufficient.
+    robust : bool
+        Drop outliers.
+
+    Returns
+    -------
+    AccelRun
+        A new run with ``calibration`` and the poses dropped.
+
+    Raises
+    ------
+    InsufficientDataError
+        Insufficient coverage (unless ``force``), or a fit that failed.
     """
     if run.coverage.verdict is coverage.Verdict.INSUFFICIENT and not force:
         rejected = run.detection.rejected
@@ -276,7 +363,7 @@ def _warn_if_weak(run: AccelRun) -> None:
 
 
 def _outlier(result: AccelCalibration) -> tuple[int | None, str]:
-    """The pose whose held-out norm error the other poses cannot explain, if any.
+    """Find the pose whose held-out norm error the other poses cannot explain, if any.
 
     Deleted residuals, not fitted ones: with few spare poses the fit bends towards a bad pose
     and hides it. The candidate is the largest |z| = |error| / predicted spread; it is an
@@ -302,7 +389,23 @@ def _outlier(result: AccelCalibration) -> tuple[int | None, str]:
 
 
 def accel_result(run: AccelRun) -> AccelResult:
-    """The accelerometer result of a fitted run."""
+    """Turn a fitted run into the accelerometer's result.
+
+    Parameters
+    ----------
+    run : AccelRun
+        From :func:`fit_accel`.
+
+    Returns
+    -------
+    AccelResult
+        The model (raw units to m/s², sensor frame), its covariance and its quality.
+
+    Raises
+    ------
+    ValueError
+        The run has not been fitted.
+    """
     cal = run.calibration
     if cal is None:
         raise ValueError("The run has not been fitted (fit_accel).")
@@ -328,9 +431,32 @@ def analyse(recording: Recording, *, gravity: float, kind: ModelKind | None = Mo
             points: bool | None = None, keep_motions: bool = True) -> AccelRun | PointRun:
     """Reduce a recording and judge its accelerometer: held poses, or a point set.
 
-    ``points``: None recognises point sets among untimed logs, True forces point mode, False
-    forbids it. Given ``intervals`` are static poses. ``keep_motions``: see :func:`reduce`.
-    ``kind`` None chooses the model for held poses (:func:`choose_model`), full for a point set.
+    Parameters
+    ----------
+    recording : Recording
+        With an accelerometer (ax, ay, az).
+    gravity : float
+        The local gravity, m/s².
+    kind : ModelKind or None
+        The model; None chooses it for held poses (:func:`choose_model`), full for a point set.
+    settings : static.DetectorSettings
+        The detector's settings.
+    intervals : list of (float, float), optional
+        Static poses given as [start, end] times (s, or sample indices without time).
+    points : bool or None
+        None recognises point sets among untimed logs, True forces point mode, False forbids it.
+    keep_motions : bool
+        See :func:`~fieldcal.pipeline.stream.reduce`.
+
+    Returns
+    -------
+    AccelRun or PointRun
+        Judged, not fitted.
+
+    Raises
+    ------
+    InputError
+        No accelerometer, options that exclude each other, or durations for an untimed log.
     """
     if "accel" not in recording.triads:
         # fieldcal.api calls this only for a log with an accelerometer: this is for callers of
@@ -362,11 +488,32 @@ def analyse(recording: Recording, *, gravity: float, kind: ModelKind | None = Mo
 
 
 def fit(run: AccelRun | PointRun, *, force: bool = False) -> AccelRun | PointRun:
-    """Fit a judged run (:func:`fit_accel` or :func:`fit_points`)."""
+    """Fit a judged accelerometer run (:func:`fit_accel` or :func:`fit_points`).
+
+    Parameters
+    ----------
+    run : AccelRun or PointRun
+    force : bool
+        Fit coverage judged insufficient.
+
+    Returns
+    -------
+    AccelRun or PointRun
+        Of the type given, fitted.
+    """
     return fit_points(run, force=force) if isinstance(run, PointRun) else fit_accel(run,
                                                                                    force=force)
 
 
 def result(run: AccelRun | PointRun) -> AccelResult:
-    """The accelerometer result of a fitted run."""
+    """Turn a fitted accelerometer run into its result (:func:`accel_result`, :func:`point_result`).
+
+    Parameters
+    ----------
+    run : AccelRun or PointRun
+
+    Returns
+    -------
+    AccelResult
+    """
     return point_result(run) if isinstance(run, PointRun) else accel_result(run)

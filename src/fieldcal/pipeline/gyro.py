@@ -22,7 +22,14 @@ if TYPE_CHECKING:
 
 
 class GyroRun(NamedTuple):
-    """The motions of a log between its accelerometer poses, judged; ``fit`` once fitted."""
+    """The gyroscope's run: its motions between the accelerometer's poses judged, then fitted.
+
+    Its fit is ``fit`` (from the motions) or ``table`` (on a rate table), None until fitted.
+
+    Made by :func:`analyse_gyro`, fitted by :func:`fit_gyro`, turned into the result by
+    :func:`gyro_result`. Rates are in the gyro's raw units, directions in the accelerometer's
+    platform frame.
+    """
 
     motions: tuple[gyro.Motion, ...]
     #: On a rate table NaN until :func:`fit_gyro` (every hold reads the table's rate).
@@ -52,7 +59,7 @@ GAP_STEPS = 5.0
 
 
 def _blocks_within(blocks: static.Blocks, spans: tuple[tuple[float, float], ...]) -> np.ndarray:
-    """Indices of the blocks that start and end within one of the spans [start, end] (s).
+    """Find the blocks that start and end within one of the spans [start, end] (s).
 
     The readers refuse time that goes back, so each span's blocks are consecutive, found by
     bisection: a mask over every block for every pose grew with poses x log length (10 GB
@@ -65,12 +72,33 @@ def _blocks_within(blocks: static.Blocks, spans: tuple[tuple[float, float], ...]
 
 def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | None = None,
                  rate_table_rad_s: float | None = None) -> GyroRun:
-    """The gyro's bias from the accelerometer's poses and its motions between them.
+    """Judge the gyro: its bias from the accelerometer's poses, its motions between them.
 
     The full-rate samples between consecutive poses only (the holds enter through their block
     means), with the calibrated accelerometer's direction at each sample for the guess-free
-    start: from those :func:`reduce` kept, else from a second pass over the recording. On a
-    rate table (``rate_table_rad_s``) the poses are all :func:`fit_gyro` needs: no pass.
+    start: from those :func:`~fieldcal.pipeline.stream.reduce` kept, else from a second pass
+    over the recording. On a rate table the poses are all :func:`fit_gyro` needs: no pass.
+
+    Parameters
+    ----------
+    recording : Recording
+        The log the accelerometer's run was reduced from, with a gyro.
+    run : AccelRun
+        The accelerometer's run, fitted.
+    latitude_deg : float, optional
+        The place's latitude, for the vertical Earth rate in each pose's bias.
+    rate_table_rad_s : float, optional
+        The signed rate of a rate table about 'up', rad/s.
+
+    Returns
+    -------
+    GyroRun
+        Not fitted.
+
+    Raises
+    ------
+    InputError
+        No gyro, no time, or an accelerometer not fitted.
     """
     from fieldcal import gyro  # noqa: PLC0415 - only a gyro calibration needs it
 
@@ -106,8 +134,11 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
 
 def _cut_motions(recording: Recording, run: AccelRun, reduced: Reduced, bias: np.ndarray,
                  ups: list[np.ndarray]) -> list[tuple[str, gyro.Motion | str, np.ndarray]]:
-    """Each motion between consecutive poses: its name, the motion (its turning samples) or
-    why it cannot be integrated, and its readings' extremes (:func:`_extremes`)."""
+    """Cut each motion between consecutive poses from its window of samples.
+
+    Each comes with its name, the motion (its turning samples) or why it cannot be
+    integrated, and its readings' extremes (:func:`_extremes`).
+    """
     from fieldcal import gyro  # noqa: PLC0415
 
     assert run.calibration is not None and reduced.rate_hz is not None
@@ -137,9 +168,11 @@ def _cut_motions(recording: Recording, run: AccelRun, reduced: Reduced, bias: np
 
 def _unsaturated(found: list[tuple[str, gyro.Motion | str, np.ndarray]]
                  ) -> tuple[list[gyro.Motion], list[str]]:
-    """The motions that can be used, and one line for each that cannot: not integrated, or
-    with an axis on its range limit (the lowest or highest reading over all motions, held by
-    RAIL_SAMPLES samples or more)."""
+    """Keep the motions that can be used, with one line for each that cannot.
+
+    One cannot when it was not integrated, or when an axis sits on its range limit: the lowest
+    or highest reading over all motions, held by RAIL_SAMPLES samples or more.
+    """
     every = np.array([e for _, _, e in found]).reshape(-1, 3, 4)
     lowest, highest = every[:, :, 0].min(axis=0, initial=math.inf), every[:, :, 2].max(
         axis=0, initial=-math.inf)
@@ -166,11 +199,11 @@ MOTION_MARGIN_S, MOTION_MARGIN_SHARE = 0.1, 0.1
 
 
 def _active(t: np.ndarray, raw: np.ndarray, bias: np.ndarray) -> slice:
-    """The samples of a motion window that turn, with margins: the still samples at its ends
-    add only their noise to the integrated rotation.
+    """Find the samples of a motion window that turn, with margins.
 
-    The margins cover the ramps under the threshold (a smooth move gains less than 1e-4 of its
-    angle there), so nothing of the rotation is cut.
+    The still samples at its ends add only their noise to the integrated rotation. The margins
+    cover the ramps under the threshold (a smooth move gains less than 1e-4 of its angle
+    there), so nothing of the rotation is cut.
     """
     rate = np.linalg.norm(raw - bias, axis=1)
     edge = max(3, len(rate) // 10)
@@ -192,14 +225,14 @@ RAIL_SAMPLES = 3
 
 
 def _longest_streak(mask: np.ndarray) -> int:
-    """Length of the longest streak of True."""
+    """Count the longest streak of True."""
     edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
     starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
     return int((stops - starts).max()) if len(starts) else 0
 
 
 def _extremes(raw: np.ndarray) -> np.ndarray:
-    """Per axis (3, 4): the lowest reading, its longest streak, the highest, its longest streak."""
+    """Give per axis (3, 4) the lowest reading, its longest streak, the highest and its."""
     if not len(raw):
         return np.tile([math.inf, 0.0, -math.inf, 0.0], (3, 1))
     low, high = raw.min(axis=0), raw.max(axis=0)
@@ -208,17 +241,18 @@ def _extremes(raw: np.ndarray) -> np.ndarray:
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v)
+    unit: np.ndarray = v / np.linalg.norm(v)
+    return unit
 
 
 def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
                     reduced: Reduced) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Time, raw gyro and raw accel of the samples in each window, in order, each as soon as
-    the streamed recording has passed its end (windows sorted and disjoint): from the samples
-    :func:`reduce` kept when they cover the windows, else from a second read.
+    """Yield the time, raw gyro and raw accel of the samples in each window, in order.
 
-    Bursty stamps (several samples share one) are replaced by ``index / rate``: integration
-    needs each sample's own time.
+    Each as soon as the streamed recording has passed its end (windows sorted and disjoint):
+    from the samples :func:`~fieldcal.pipeline.stream.reduce` kept when they cover the windows,
+    else from a second read. Bursty stamps (several samples share one) are replaced by
+    ``index / rate``: integration needs each sample's own time.
     """
     assert reduced.rate_hz is not None
     starts = np.array([w[0] for w in windows])
@@ -266,12 +300,33 @@ def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
 
 
 def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto") -> GyroRun:
-    """Fit the gyro matrix to the motions; refuse motions that cannot determine it unless
-    ``force`` (with at least the minimum number of motions).
+    """Fit the gyro matrix to the motions (or, on a rate table, the poses' rate-norm fit).
 
-    ``model``: 'auto', the one ``gyro.select`` keeps (the full nine terms unless a motion would
-    decide more than one of them and a reduced model's AICc on the motions is clearly lower),
-    or one of ``gyro.GYRO_MODELS`` (``fieldcal report`` refits a file's own model).
+    Motions that cannot determine the matrix are refused unless ``force`` (with at least the
+    minimum number of motions).
+
+    Parameters
+    ----------
+    run : GyroRun
+        From :func:`analyse_gyro`.
+    force : bool
+        Fit motions judged unable to determine the matrix.
+    model : str
+        'auto', the one ``gyro.select`` keeps (the full nine terms unless a motion would decide
+        more than one of them and a reduced model's AICc on the motions is clearly lower), or one
+        of ``gyro.GYRO_MODELS`` (``fieldcal report`` refits a file's own model).
+
+    Returns
+    -------
+    GyroRun
+        A new run with its fit (raw units per rad/s, accelerometer platform frame).
+
+    Raises
+    ------
+    InsufficientDataError
+        Motions that cannot determine the gyro, or a fit that failed.
+    InputError
+        An unknown model, or a fitted scale that contradicts the stated unit.
     """
     from fieldcal import gyro  # noqa: PLC0415
 
@@ -327,8 +382,10 @@ UNIT_SCALE_TOLERANCE = 0.2
 
 
 def _check_unit(raw_units: str, scale: np.ndarray) -> None:
-    """Refuse a fitted scale (raw units per rad/s, (3,)) that contradicts a physical raw unit:
-    the file would call the raw readings rad/s (deg/s) when they are not."""
+    """Refuse a fitted scale (raw units per rad/s, (3,)) that contradicts a physical raw unit.
+
+    The file would call the raw readings rad/s (deg/s) when they are not.
+    """
     per_unit = units.GYRO_RAD_S_PER_UNIT.get(raw_units)
     if per_unit is None:
         return
@@ -344,8 +401,11 @@ def _check_unit(raw_units: str, scale: np.ndarray) -> None:
 
 
 def _fit_rate_table(run: GyroRun, rate_rad_s: float, *, force: bool) -> GyroRun:
-    """The rate-norm fit of the pose means on a rate table; refused, with the predicted scale
-    1σ, when their noise drowns the table's rate (unless ``force``)."""
+    """Fit the pose means on a rate table by the rate norm.
+
+    Refused, with the predicted scale 1σ, when their noise drowns the table's rate (unless
+    ``force``).
+    """
     from fieldcal import gyro  # noqa: PLC0415
 
     held = [(h, u) for h, u in zip(run.holds, run.ups, strict=True) if len(h) >= 2]
@@ -371,7 +431,7 @@ def _fit_rate_table(run: GyroRun, rate_rad_s: float, *, force: bool) -> GyroRun:
 
 
 def _rate_norm_prediction(run: GyroRun, fitted: gyro.GyroFit) -> gyro.RatePrecision | None:
-    """The rate-norm method's precision on these poses, at the fitted sensitivity."""
+    """Predict the rate-norm method's precision on these poses, at the fitted sensitivity."""
     from fieldcal import gyro  # noqa: PLC0415
 
     held = [(h, u) for h, u in zip(run.holds, run.ups, strict=True) if len(h) >= 2]
@@ -385,7 +445,24 @@ def _rate_norm_prediction(run: GyroRun, fitted: gyro.GyroFit) -> gyro.RatePrecis
 
 
 def gyro_result(run: GyroRun) -> GyroResult:
-    """The gyroscope result of a fitted gyro run."""
+    """Turn a fitted gyro run into the gyroscope's result.
+
+    Parameters
+    ----------
+    run : GyroRun
+        From :func:`fit_gyro`.
+
+    Returns
+    -------
+    GyroResult
+        The correction (rad/s per raw unit, accelerometer platform frame), offset (raw units),
+        their 1σ and the quality of the motions' (or the rate table's) fit.
+
+    Raises
+    ------
+    ValueError
+        The run has not been fitted.
+    """
     table = run.table
     if table is not None:
         # No motions: the rotation block stays empty, the rate-norm fit judges the result.

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 
 
 class ReferenceField(NamedTuple):
-    """The field norm a magnetometer is calibrated to."""
+    """The field norm a magnetometer is calibrated to, and where it comes from."""
 
     norm: float  #: in ``units``
     units: str  #: 'uT', or '1' for a unit-norm field
@@ -46,8 +46,11 @@ RAW_QUIET_SHARE = 0.1
 
 
 class MagSamples(NamedTuple):
-    """What the magnetometer is fitted on: its samples (each hold as its mean) in time order,
-    and the accelerometer–magnetometer pairs that fix its frame."""
+    """What the magnetometer is fitted on, and the pairs that fix its frame.
+
+    Its samples (each hold as its mean) in time order, and the accelerometer–magnetometer
+    pairs that align it to the accelerometer's platform frame.
+    """
 
     raw: np.ndarray  #: (N, 3) raw readings: samples between holds, and each hold's mean
     at: np.ndarray  #: (N,) each one's time (s) or row index
@@ -61,7 +64,11 @@ class MagSamples(NamedTuple):
 
 
 class MagRun(NamedTuple):
-    """A magnetometer's samples and reference field; ``fit`` once fitted."""
+    """The magnetometer's run: its samples and reference field, and once fitted (``fit``) its fit.
+
+    Made by :func:`analyse_mag`, fitted by :func:`fit_mag`, turned into the result by
+    :func:`mag_result`.
+    """
 
     samples: MagSamples
     field: ReferenceField
@@ -88,9 +95,34 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
     Holds (the accelerometer's poses, or the magnetometer's own rests in a log without an
     accelerometer) enter as one mean each, so a long rest does not outweigh the turns; they
     also give the noise. With a fitted accelerometer, its gravity direction in each hold (or,
-    for a point set, in every quiet row) pairs with the field for the alignment. Without one,
-    ``gravity_rows`` (the accelerometer was refused, say for want of held poses in a tumble)
-    keeps the raw accelerometer rows between the holds, for fit_mag to find gravity in.
+    for a point set, in every quiet row) pairs with the field for the alignment.
+
+    Parameters
+    ----------
+    recording : Recording
+        With a magnetometer (mx, my, mz).
+    accel_run : AccelRun or PointRun, optional
+        The accelerometer's run on the same log: its poses are the holds.
+    accel_result : AccelResult, optional
+        The accelerometer's calibration, for gravity in the accelerometer's platform frame.
+    field : ReferenceField
+        The norm the magnetometer is calibrated to.
+    settings : static.DetectorSettings
+        For the magnetometer's own rests, without an accelerometer's run.
+    gravity_rows : bool
+        Without ``accel_result`` (the accelerometer was refused, say for want of held poses in
+        a tumble), keep the raw accelerometer rows between the holds, for :func:`fit_mag` to
+        find gravity in.
+
+    Returns
+    -------
+    MagRun
+        Not fitted; at most MAG_MAX_SAMPLES samples between the holds (thinned evenly).
+
+    Raises
+    ------
+    InputError
+        No magnetometer.
     """
     if "mag" not in recording.triads:
         raise InputError(f"{recording.source} has no magnetometer columns mx, my, mz.")
@@ -100,10 +132,9 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
     streamed = _stream(recording, holds,
                        with_accel=(point_rows and accel_result is not None) or raw_rows)
     hold_sum, hold_sq, hold_n = streamed.hold_sum, streamed.hold_sq, streamed.hold_n
-    raw_parts, accel_parts = streamed.raw_parts, streamed.accel_parts
     used = hold_n > 0
     means = hold_sum[used] / hold_n[used, None]
-    raw = np.concatenate([*raw_parts, means])
+    raw = np.concatenate([*streamed.raw_parts, means])
     hold_t = np.array([0.5 * (p.t_start + p.t_end) for p in holds])
     at = np.concatenate([*streamed.at_parts, hold_t[used]])
     order = np.argsort(at, kind="stable")
@@ -112,23 +143,9 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
         variance = (hold_sq[used] - hold_n[used, None] * means**2) / np.maximum(
             hold_n[used, None] - 1, 1)
         rest_noise = math.sqrt(max(float(stats.median(variance[hold_n[used] > 1])), 0.0))
-    pair_up = pair_raw = pair_accel = None
-    unaligned = ""
-    if raw_rows and accel_parts:
-        pair_accel, pair_raw = np.concatenate(accel_parts), np.concatenate(raw_parts)
-    elif accel_result is None:
-        unaligned = ("no accelerometer in the log" if "accel" not in recording.triads
-                     else "the accelerometer was not calibrated with it")
-    elif point_rows:
-        rows = np.concatenate(accel_parts)
-        up = accel_result.apply(rows)
-        norm = np.linalg.norm(up, axis=1)
-        quiet = np.abs(norm / accel_result.reference_norm - 1) < QUIET_SHARE
-        pair_up, pair_raw = up[quiet] / norm[quiet, None], np.concatenate(raw_parts)[quiet]
-    elif len(holds):
-        up = accel_result.apply(np.array([p.mean for p in holds]))[used]
-        pair_up = up / np.linalg.norm(up, axis=1, keepdims=True)
-        pair_raw = means
+    pair_up, pair_raw, pair_accel, unaligned = _pairs(
+        recording, streamed, accel_result, point_rows=point_rows, raw_rows=raw_rows,
+        holds=np.array([p.mean for p in holds]), used=used, hold_raw=means)
     units_ = recording.units.get("mag", "auto")
     return MagRun(samples=MagSamples(raw=raw[order], at=at[order], thinned=streamed.stride,
                                      pair_up=pair_up, pair_raw=pair_raw, rest_noise=rest_noise,
@@ -139,8 +156,11 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
 
 def _holds(recording: Recording, accel_run: AccelRun | PointRun | None,
            settings: static.DetectorSettings) -> list[static.Pose]:
-    """The holds the magnetometer's samples are averaged over: the accelerometer's poses, or
-    without an accelerometer's run the magnetometer's own rests (none in a point set)."""
+    """Find the holds the magnetometer's samples are averaged over.
+
+    The accelerometer's poses, or without an accelerometer's run the magnetometer's own rests
+    (none in a point set).
+    """
     if isinstance(accel_run, AccelRun):
         return accel_run.poses
     if accel_run is None and recording.timed:
@@ -166,8 +186,11 @@ class _Streamed(NamedTuple):
 
 
 def _stream(recording: Recording, holds: list[static.Pose], *, with_accel: bool) -> _Streamed:
-    """Sum each hold's samples and keep those between the holds, thinned to MAG_MAX_SAMPLES
-    (with the accelerometer's rows when ``with_accel``), in one pass over the recording."""
+    """Sum each hold's samples and keep those between the holds, in one pass over the recording.
+
+    The samples kept are thinned to MAG_MAX_SAMPLES, with the accelerometer's rows when
+    ``with_accel``.
+    """
     # A hold is its still spans: a knock between two spans is no part of it (its samples
     # still read the field, so they join the others).
     spans = [(a, b, k) for k, pose in enumerate(holds) for a, b in pose.spans or
@@ -207,14 +230,66 @@ def _stream(recording: Recording, holds: list[static.Pose], *, with_accel: bool)
                      at_parts=at_parts, accel_parts=accel_parts, stride=stride)
 
 
+def _pairs(recording: Recording, streamed: _Streamed, accel_result: AccelResult | None, *,
+           point_rows: bool, raw_rows: bool, holds: np.ndarray, used: np.ndarray,
+           hold_raw: np.ndarray
+           ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None, str]:
+    """Pair the accelerometer's gravity with the field, for the alignment.
+
+    Returns (pair_up, pair_raw, pair_accel, unaligned) as :class:`MagSamples` and
+    :class:`MagRun` hold them: with a calibrated accelerometer, its gravity in each hold
+    (``holds``: raw accelerometer means (H, 3), those ``used`` paired with ``hold_raw``, the
+    magnetometer's means) or in every quiet row of a point set; with ``raw_rows``, the raw
+    accelerometer rows; else why there are none.
+    """
+    if raw_rows and streamed.accel_parts:
+        return (None, np.concatenate(streamed.raw_parts), np.concatenate(streamed.accel_parts),
+                "")
+    if accel_result is None:
+        return None, None, None, ("no accelerometer in the log"
+                                  if "accel" not in recording.triads
+                                  else "the accelerometer was not calibrated with it")
+    if point_rows:
+        rows = np.concatenate(streamed.accel_parts)
+        up = accel_result.apply(rows)
+        norm = np.linalg.norm(up, axis=1)
+        quiet = np.abs(norm / accel_result.reference_norm - 1) < QUIET_SHARE
+        return (up[quiet] / norm[quiet, None], np.concatenate(streamed.raw_parts)[quiet], None,
+                "")
+    if len(holds):
+        up = accel_result.apply(holds)[used]
+        return up / np.linalg.norm(up, axis=1, keepdims=True), hold_raw, None, ""
+    return None, None, None, ""
+
+
 def _halve(parts: list[np.ndarray]) -> list[np.ndarray]:
-    """Every other sample of the pieces, joined (none: none)."""
+    """Keep every other sample of the pieces, joined (none: none)."""
     return [np.concatenate(parts)[::2]] if parts else []
 
 
 def fit_mag(run: MagRun, *, force: bool = False) -> MagRun:
-    """Fit the magnetometer's ellipsoid, then align it to the accelerometer's frame when
-    there are pairs; refuse a fit the samples' coverage cannot support unless ``force``."""
+    """Fit the magnetometer's ellipsoid, then align it to the accelerometer's frame.
+
+    The alignment needs pairs (:class:`MagSamples`); a fit the samples' coverage cannot support
+    is refused unless ``force``.
+
+    Parameters
+    ----------
+    run : MagRun
+        From :func:`analyse_mag`.
+    force : bool
+        Fit samples whose coverage is judged insufficient.
+
+    Returns
+    -------
+    MagRun
+        A new run with its fit, coverage and alignment (None when not aligned, and why).
+
+    Raises
+    ------
+    InsufficientDataError
+        Coverage too small (unless ``force``).
+    """
     from fieldcal import mag  # noqa: PLC0415 - only a magnetometer calibration needs it
 
     samples = run.samples
@@ -253,15 +328,16 @@ def fit_mag(run: MagRun, *, force: bool = False) -> MagRun:
 
 def _gravity_from_rows(accel: np.ndarray, raw: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray, str]:
-    """Gravity directions (up, unit) of an uncalibrated accelerometer's quiet rows, the
-    magnetometer rows paired with them, and how they were found (one phrase).
+    """Find gravity in an uncalibrated accelerometer's quiet rows.
 
-    Rows within RAW_QUIET_SHARE of the median norm (an uncalibrated accelerometer's norm
-    varies with its bias and scale too) are fitted as a point set, which rejects the rows a
-    hand's acceleration spoils and puts gravity in the accelerometer's platform frame; the rows
-    then within QUIET_SHARE of 1 g pair with the field. When they cannot be fitted,
-    their raw directions stand in: the accelerometer's own axes, off by
-    its bias over g and its scale and axis errors (bench/mag_tumble.py measures the cost).
+    Returns the gravity directions (up, unit), the magnetometer rows paired with them, and how
+    they were found (one phrase). Rows within RAW_QUIET_SHARE of the median norm (an
+    uncalibrated accelerometer's norm varies with its bias and scale too) are fitted as a point
+    set, which rejects the rows a hand's acceleration spoils and puts gravity in the
+    accelerometer's platform frame; the rows then within QUIET_SHARE of 1 g pair with the
+    field. When they cannot be fitted, their raw directions stand in: the accelerometer's own
+    axes, off by its bias over g and its scale and axis errors (bench/mag_tumble.py measures the
+    cost).
     """
     from fieldcal import points as points_  # noqa: PLC0415 - only a tumble without poses
 
@@ -283,17 +359,35 @@ def _gravity_from_rows(accel: np.ndarray, raw: np.ndarray
 
 
 def _aligned_sigma(alignment: mag.Alignment, fitted: mag.MagFit) -> np.ndarray:
-    """1σ of R·M's entries, to first order: M's own 1σ turned by R, and R's about each axis."""
+    """Give the 1σ of R·M's entries to first order: M's 1σ turned by R, and R's about each axis."""
     rotated = np.sqrt((alignment.rotation**2) @ fitted.matrix_sigma**2)
     turned = np.zeros((3, 3))
     for axis, sigma_deg in enumerate(alignment.rotation_sigma_deg):
         cross = np.cross(np.eye(3)[axis], alignment.matrix.T).T  # [e_axis]x · R M
         turned += (math.radians(sigma_deg) * cross) ** 2
-    return np.sqrt(rotated**2 + turned)
+    sigma: np.ndarray = np.sqrt(rotated**2 + turned)
+    return sigma
 
 
 def mag_result(run: MagRun) -> MagResult:
-    """The magnetometer result of a fitted run."""
+    """Turn a fitted run into the magnetometer's result.
+
+    Parameters
+    ----------
+    run : MagRun
+        From :func:`fit_mag`.
+
+    Returns
+    -------
+    MagResult
+        The correction (the field's unit per raw unit; into the accelerometer's platform frame
+        when aligned), offset (raw units), their 1σ and the quality of the fit.
+
+    Raises
+    ------
+    ValueError
+        The run has not been fitted.
+    """
     fit_, alignment, judged = run.fit, run.alignment, run.coverage
     if fit_ is None or judged is None:
         raise ValueError("The magnetometer has not been fitted (fit_mag).")

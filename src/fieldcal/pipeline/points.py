@@ -20,9 +20,19 @@ if TYPE_CHECKING:
 
 
 def point_set_verdict(reduced: Reduced, points: bool | None) -> points_.PointSetVerdict | None:
-    """Whether to calibrate every row as an observation (a point set): None for held poses.
+    """Decide whether to calibrate every row as an observation (a point set).
 
-    ``points`` True forces it, False refuses it; None recognises untimed point sets.
+    Parameters
+    ----------
+    reduced : Reduced
+        Reduced one block per sample.
+    points : bool or None
+        True forces a point set, False refuses it; None recognises untimed point sets.
+
+    Returns
+    -------
+    points.PointSetVerdict or None
+        None for held poses.
     """
     if points is False or (points is None and reduced.timed):
         return None
@@ -35,7 +45,11 @@ def point_set_verdict(reduced: Reduced, points: bool | None) -> points_.PointSet
 
 
 class PointRun(NamedTuple):
-    """An accelerometer calibrated from a point set; ``fit`` is None until fitted."""
+    """The accelerometer's run from a point set: every row judged, and once fitted its ``fit``.
+
+    Made by :func:`analyse_points`, fitted by :func:`fit_points`, turned into the result by
+    :func:`point_result`.
+    """
 
     reduced: Reduced
     verdict: points_.PointSetVerdict
@@ -64,7 +78,26 @@ class PointRun(NamedTuple):
 
 def analyse_points(reduced: Reduced, verdict: points_.PointSetVerdict, *, gravity: float,
                    kind: ModelKind = ModelKind.FULL, raw_units: str = "auto") -> PointRun:
-    """Judge a point set (units, coverage of its directions) without fitting."""
+    """Judge a point set (units, coverage of its directions) without fitting.
+
+    Parameters
+    ----------
+    reduced : Reduced
+        One block per row, raw units, sensor frame.
+    verdict : points.PointSetVerdict
+        Why it is a point set (:func:`point_set_verdict`).
+    gravity : float
+        The local gravity, m/s².
+    kind : ModelKind
+        The model to fit.
+    raw_units : str
+        The accelerometer's raw unit as stated, or 'auto'.
+
+    Returns
+    -------
+    PointRun
+        Not fitted (``fit`` None).
+    """
     samples = reduced.blocks.mean
     judged = coverage.assess(samples, n_columns=kind.n_parameters, noun="rows")
     return PointRun(reduced=reduced, verdict=verdict, coverage=judged,
@@ -73,7 +106,25 @@ def analyse_points(reduced: Reduced, verdict: points_.PointSetVerdict, *, gravit
 
 
 def fit_points(run: PointRun, *, force: bool = False) -> PointRun:
-    """Fit every row with equal weight, rejecting rows a knock spoiled (``points``)."""
+    """Fit every row with equal weight, rejecting rows a knock spoiled (``points``).
+
+    Parameters
+    ----------
+    run : PointRun
+        From :func:`analyse_points`.
+    force : bool
+        Fit directions whose coverage is judged insufficient.
+
+    Returns
+    -------
+    PointRun
+        A new run with its ``fit``.
+
+    Raises
+    ------
+    InsufficientDataError
+        The directions cover too little of the sphere (unless ``force``).
+    """
     if run.coverage.verdict is coverage.Verdict.INSUFFICIENT and not force:
         fittable = run.coverage.condition_number < FORCE_HELPS_BELOW
         raise InsufficientDataError(
@@ -97,7 +148,23 @@ def fit_points(run: PointRun, *, force: bool = False) -> PointRun:
 
 
 def point_result(run: PointRun) -> AccelResult:
-    """The accelerometer result of a fitted point set."""
+    """Turn a fitted point set into the accelerometer's result.
+
+    Parameters
+    ----------
+    run : PointRun
+        From :func:`fit_points`.
+
+    Returns
+    -------
+    AccelResult
+        Its intervals are the rows kept, as sample indices.
+
+    Raises
+    ------
+    ValueError
+        The point set has not been fitted.
+    """
     from fieldcal.points import row_spans  # noqa: PLC0415 - point sets only
 
     fit = run.fit

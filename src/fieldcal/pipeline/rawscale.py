@@ -1,5 +1,9 @@
-"""What the accelerometer's two paths (held poses, point sets) share: the raw unit and
-what reads the norm before calibration, and the coverage's summary for the result."""
+"""The accelerometer's raw unit and its coverage summary, shared by held poses and point sets.
+
+Both of the accelerometer's paths (:mod:`~fieldcal.pipeline.accel`, held poses, and
+:mod:`~fieldcal.pipeline.points`, point sets) read their raw unit and what reads the norm
+before calibration here, and turn their coverage into the result's summary.
+"""
 
 from __future__ import annotations
 
@@ -27,16 +31,51 @@ class RawScale(NamedTuple):
     before_unavailable: str  #: why there is no "before" figure ('' when there is)
 
     def norm_error(self, raw: np.ndarray, gravity: float) -> np.ndarray | None:
-        """|raw| read at the nominal zero and sensitivity, minus gravity, m/s², (N,); None
-        without a scale."""
+        """Give the norm error before calibration, read at the nominal zero and sensitivity.
+
+        Parameters
+        ----------
+        raw : numpy.ndarray, shape (N, 3)
+            Raw accelerometer readings, sensor frame.
+        gravity : float
+            The reference norm, m/s².
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,), or None
+            m/s²; None without a scale (counts whose sensitivity no standard one fits).
+        """
         per_m_s2 = self.raw_per_m_s2 if self.raw_per_m_s2 is not None else self.nominal_per_m_s2
         if per_m_s2 is None:
             return None
-        return np.linalg.norm(raw - self.nominal_zero, axis=1) / per_m_s2 - gravity
+        error: np.ndarray = np.linalg.norm(raw - self.nominal_zero, axis=1) / per_m_s2 - gravity
+        return error
 
 
 def raw_scale(means: np.ndarray, judged: coverage.Coverage, raw_units: str,
-               gravity: float) -> RawScale:
+              gravity: float) -> RawScale:
+    """Find the accelerometer's raw unit and what reads its norm before calibration.
+
+    Parameters
+    ----------
+    means : numpy.ndarray, shape (N, 3)
+        Raw readings (pose means or point-set rows), sensor frame.
+    judged : coverage.Coverage
+        Their coverage, whose centre gives a counts sensor's nominal zero.
+    raw_units : str
+        The unit as stated, or 'auto' to guess it from the median norm.
+    gravity : float
+        The reference norm, m/s².
+
+    Returns
+    -------
+    RawScale
+
+    Raises
+    ------
+    InputError
+        A physical unit whose readings are far (over 20 %) from gravity.
+    """
     if raw_units == "auto":
         raw_units = units.guess_accel_units(float(stats.median(np.linalg.norm(means, axis=1))))
     raw_per_m_s2 = units.accel_raw_per_m_s2(raw_units)
@@ -64,7 +103,16 @@ def _check_gravity_level(means: np.ndarray, raw_per_m_s2: float, gravity: float,
 
 
 def coverage_summary(cov: coverage.Coverage) -> CoverageSummary:
-    """The result's summary of a coverage assessment."""
+    """Summarise a coverage assessment for the result.
+
+    Parameters
+    ----------
+    cov : coverage.Coverage
+
+    Returns
+    -------
+    CoverageSummary
+    """
     return CoverageSummary(poses=cov.poses, condition_number=cov.condition_number,
                            verdict=cov.verdict.value, octants=cov.octants,
                            advice=tuple(cov.advice), reasons=tuple(cov.reasons))

@@ -34,7 +34,7 @@ class Reduced(NamedTuple):
 
     blocks: static.Blocks
     rate_hz: float | None  #: samples per second; None for an untimed recording
-    source: str
+    source: str  #: where the samples came from (a file name), for messages
     gyro_units: str = "auto"  #: raw unit of the gyro columns, as stated ('auto' when not)
     primary: str = "accel"  #: the triad whose statistics the blocks keep (``Blocks.mean``)
     #: The stamps come in bursts: a sample's time is ``index / rate_hz`` from the first.
@@ -52,15 +52,38 @@ class Reduced(NamedTuple):
 def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
            *, per_sample: bool = False, keep_motions: bool = True,
            slow_ok: bool = False) -> Reduced:
-    """Stream a recording into blocks; the rate comes from the first chunk's time stamps.
+    """Stream a recording into blocks, the rate from the first chunk's time stamps.
 
     The detector's triad (``Reduced.primary``) is the accelerometer, or without one the
     magnetometer: at rest both read a fixed vector. Every other triad gets its block means.
-    ``per_sample`` makes every block one sample (a point set: every row an observation).
-    ``keep_motions`` keeps the samples around a timed accel+gyro log's motions
-    (``Reduced.kept``) for :func:`analyse_gyro`: pass False when the gyro is not calibrated.
-    ``slow_ok`` accepts stamps slower than static detection needs (the caller then detects
-    nothing at that rate: the magnetometer's fit needs no rests).
+
+    Parameters
+    ----------
+    recording : Recording
+        The samples, read chunk by chunk (once, or twice for a gyro log whose motions were
+        not all kept).
+    settings : static.DetectorSettings
+        The detector's window sets the block length (``static.block_length``).
+    per_sample : bool
+        Make every block one sample (a point set: every row an observation).
+    keep_motions : bool
+        Keep the samples around a timed accel+gyro log's motions (``Reduced.kept``) for
+        :func:`~fieldcal.pipeline.gyro.analyse_gyro`: pass False when the gyro is not
+        calibrated.
+    slow_ok : bool
+        Accept stamps slower than static detection needs (the caller then detects nothing at
+        that rate: the magnetometer's fit needs no rests).
+
+    Returns
+    -------
+    Reduced
+        The blocks, in the recording's raw units, with the rate in Hz (None without time).
+
+    Raises
+    ------
+    InputError
+        A log of a gyroscope only, without samples, with a constant or vanishing triad, with
+        time stamps too slow for detection, or too long to keep row by row.
     """
     primary = next((name for name in DETECTED_ON if name in recording.triads), None)
     if primary is None:
@@ -135,20 +158,21 @@ class KeptSamples:
     while the motions are cut from them.
     """
 
-    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  #: (t, gyro, accel) of consecutive rows
+    #: Stretches of consecutive rows kept: (n,) time (s), (n, 3) raw gyro, (n, 3) raw accelerometer.
+    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
     dropped: np.ndarray  #: (D, 2) first and last time of each stretch of rows not kept
     complete: bool  #: False when the motions outgrew KEEP_MAX_ROWS: nothing was kept
     taken: bool = False  #: the pieces were taken: a later pass reads the log
 
     def cover(self, windows: list[tuple[float, float]]) -> bool:
-        """Every row of every window (start, end time) is kept, and still here."""
+        """Tell whether every row of every window (start, end time, s) is kept, and still here."""
         if not self.complete or self.taken:
             return False
         return not any(np.any((self.dropped[:, 0] <= end) & (self.dropped[:, 1] >= start))
                        for start, end in windows)
 
     def take(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """The pieces in order, each let go as it is handed out."""
+        """Hand out the pieces in order, letting each go as it is handed out."""
         self.taken = True
         self.pieces.reverse()
         while self.pieces:
@@ -320,7 +344,30 @@ def _check_signal(blocks: static.Blocks, name: str, triad: str) -> None:
 
 def detect(reduced: Reduced, settings: static.DetectorSettings = static.DEFAULT_SETTINGS, *,
            intervals: list[tuple[float, float]] | None = None) -> static.Detection:
-    """Static poses of a reduced recording: detected, or over the given ``intervals``."""
+    """Find the static poses of a reduced recording, or take them over given intervals.
+
+    Parameters
+    ----------
+    reduced : Reduced
+        From :func:`reduce`.
+    settings : static.DetectorSettings
+        The detector's windows, thresholds and gates.
+    intervals : list of (float, float), optional
+        Static poses given as [start, end] times (s, or sample indices without time); None
+        detects them.
+
+    Returns
+    -------
+    static.Detection
+        The poses in time order (accelerometer raw units), and the intervals not used.
+
+    Raises
+    ------
+    InsufficientDataError
+        No static pose was found (the message says why: too short, moving, or the gyro gate).
+    InputError
+        An untimed log that looks continuous: without its time no pose is right.
+    """
     blocks = reduced.blocks
     if intervals is None and not reduced.timed:
         # Untimed rows are split into poses at jumps; a recording whose motions turn the
@@ -357,7 +404,18 @@ def detect(reduced: Reduced, settings: static.DetectorSettings = static.DEFAULT_
 
 
 def vetoed_note(detection: static.Detection) -> str:
-    """The gyro gate's part in what was not used, naming the option that may be wrong."""
+    """Say what the gyro gate left out, naming the option that may be wrong.
+
+    Parameters
+    ----------
+    detection : static.Detection
+        A detection whose gyro gate vetoed stretches (``gyro_vetoed`` > 0).
+
+    Returns
+    -------
+    str
+        One phrase, no final stop: the stretches, their length, and the rate the gyro read.
+    """
     seconds = (f"{detection.gyro_vetoed_s:.1f} s" if detection.timed
                else f"{detection.gyro_vetoed_s:.0f} samples")
     contradicted = detection.gyro_units_recognised not in (detection.gyro_units, "unknown")
