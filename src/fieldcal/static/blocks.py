@@ -23,19 +23,21 @@ class Blocks:
     """Per-block statistics of a recording; B blocks of ``length`` samples (the last may be short).
 
     ``start``/``end`` are sample indices [start, end); ``t_start``/``t_end`` are seconds (or
-    sample indices for a log without time). Accel arrays are raw units, shape (B, 3).
+    sample indices for a log without time). The "accel" arrays are those of the triad the
+    detector works on (the accelerometer, or without one the magnetometer), raw units,
+    sensor frame.
     """
 
-    length: int
-    start: np.ndarray
-    end: np.ndarray
-    t_start: np.ndarray
-    t_end: np.ndarray
-    n: np.ndarray
-    mean: np.ndarray
-    m2: np.ndarray
-    low: np.ndarray
-    high: np.ndarray
+    length: int  #: samples per block
+    start: np.ndarray  #: (B,) first sample index of each block
+    end: np.ndarray  #: (B,) one past its last sample index
+    t_start: np.ndarray  #: (B,) time of its first sample, s (sample index without time)
+    t_end: np.ndarray  #: (B,) time of its last sample
+    n: np.ndarray  #: (B,) samples in each block
+    mean: np.ndarray  #: (B, 3) accel mean, raw units
+    m2: np.ndarray  #: (B, 3) sum of squared deviations from that mean, raw units²
+    low: np.ndarray  #: (B, 3) lowest accel reading, raw units
+    high: np.ndarray  #: (B, 3) highest accel reading, raw units
     #: Per-block mean of every other triad (gyro, mag), raw units, shape (B, 3) each.
     means: Mapping[str, np.ndarray]
     quantum: np.ndarray  #: estimated LSB per axis (0 when not quantised)
@@ -127,6 +129,17 @@ class BlockAccumulator:
         self.sample_count += len(t)
 
     def finish(self) -> Blocks:
+        """Close the last (short) block and return the blocks.
+
+        Returns
+        -------
+        Blocks
+
+        Raises
+        ------
+        InsufficientDataError
+            No samples were fed.
+        """
         if self._carry is not None:
             ct, ca, co = self._carry
             self._carry = None
@@ -217,11 +230,27 @@ PIECE_BLOCKS = 1 << 14
 
 def centred_pieces(count: int, half: int, rows: Callable[[int, int], list[np.ndarray]]
                     ) -> Iterator[tuple[int, int, list[np.ndarray]]]:
-    """Sums of rows j−half..j+half for blocks j in pieces [a, b) of ``PIECE_BLOCKS``.
+    """Yield the sums of rows j−half..j+half for blocks j, in pieces [a, b) of ``PIECE_BLOCKS``.
 
-    ``rows(lo, hi)`` gives the rows [lo, hi) of each summed array. The sums are differences
-    of one cumulative sum over all blocks, carried from piece to piece: the additions are
-    those of a single pass, bit for bit, without holding a copy of every block at once.
+    The sums are differences of one cumulative sum over all blocks, carried from piece to
+    piece: the additions are those of a single pass, bit for bit, without holding a copy of
+    every block at once.
+
+    Parameters
+    ----------
+    count : int
+        Blocks, B.
+    half : int
+        Half-width of the window, blocks.
+    rows : callable
+        ``rows(lo, hi)`` gives the rows [lo, hi) of each summed array.
+
+    Yields
+    ------
+    a, b : int
+        The piece's blocks [a, b).
+    sums : list of numpy.ndarray
+        One per summed array, rows b − a.
     """
     carries: list[np.ndarray] | None = None
     for a in range(0, count, PIECE_BLOCKS):
@@ -248,7 +277,22 @@ def centred_pieces(count: int, half: int, rows: Callable[[int, int], list[np.nda
 
 
 def window_stats(blocks: Blocks, half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Samples, mean (B, 3) and variance trace (B,) over blocks j−half..j+half."""
+    """Compute the samples, mean and variance trace over the window of blocks j−half..j+half.
+
+    Parameters
+    ----------
+    blocks : Blocks
+    half : int
+        Half-width of the window, blocks.
+
+    Returns
+    -------
+    samples : numpy.ndarray, shape (B,)
+    mean : numpy.ndarray, shape (B, 3)
+        Raw units.
+    trace : numpy.ndarray, shape (B,)
+        Trace of the per-axis sample variance, raw units².
+    """
     ref = blocks.mean[0]  # sums of deviations from it keep Σx² − (Σx)²/n exact
 
     def rows(lo: int, hi: int) -> list[np.ndarray]:

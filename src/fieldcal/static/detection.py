@@ -1,5 +1,7 @@
-"""Static poses found in blocks: the motion statistic, its noise reference and threshold,
-the gyro gate, and what each pose must pass (the package docstring lists them)."""
+"""Static poses found in blocks: the motion statistic, its noise reference and threshold.
+
+Also the gyro gate, and what each pose must pass (the package docstring lists them).
+"""
 
 from __future__ import annotations
 
@@ -35,6 +37,7 @@ class DetectorSettings:
 
     def __post_init__(self) -> None:
         # Beyond these a setting is a typo, and its square or its count of blocks overflows.
+        """Refuse settings beyond any plausible value (a typo), which would overflow."""
         for name, option_name, low, high in (("window_s", "window", 1e-3, 1e4),
                                              ("min_pose_s", "min_pose", 1e-3, 1e5)):
             value = getattr(self, name)
@@ -80,6 +83,12 @@ class Rejection(NamedTuple):
 
 
 class Detection(NamedTuple):
+    """What the detector found in a recording: the poses, the intervals not used, and the gyro gate.
+
+    Variances are of the accelerometer's raw readings (raw units²), times are seconds (sample
+    indices for a log without time).
+    """
+
     poses: list[Pose]
     rejected: list[Rejection]
     threshold: float  #: accepted window variance (trace), raw units²
@@ -114,7 +123,18 @@ class Detection(NamedTuple):
 
 
 def block_length(rate_hz: float | None, settings: DetectorSettings) -> int:
-    """Samples per block: a window spans about ``blocks_per_window`` blocks."""
+    """Count the samples per block: a window spans about ``blocks_per_window`` blocks.
+
+    Parameters
+    ----------
+    rate_hz : float or None
+        Sample rate; None for a log without time (one sample per block).
+    settings : DetectorSettings
+
+    Returns
+    -------
+    int
+    """
     if rate_hz is None:
         return 1
     # round, not int: a median time step gives 999.9999999 Hz for a 1 kHz log.
@@ -207,8 +227,10 @@ def _steady_noisier_holds(blocks: Blocks, candidates: list[tuple[int, int]],
                           kept: list[tuple[int, int]], wvar: np.ndarray, window_blocks: int,
                           reference: float, settings: DetectorSettings
                           ) -> tuple[list[tuple[int, int]], list[Rejection]]:
-    """The candidate noisier holds [first, last) that are steady enough to be poses, and why
-    each of the others (that the ordinary poses ``kept`` do not overlap) is not."""
+    """Keep the candidate noisier holds [first, last) steady enough to be poses.
+
+    Also say why each of the others (that the ordinary poses ``kept`` do not overlap) is not.
+    """
     noisy, rejected = [], []
     for (first, last), reason in zip(candidates, _spoiled(blocks, candidates, wvar,
                                                           settings.creep_deg), strict=True):
@@ -225,9 +247,12 @@ def _steady_noisier_holds(blocks: Blocks, candidates: list[tuple[int, int]],
 def _grouped_poses(blocks: Blocks, kept: list[tuple[int, int]], noisy: list[tuple[int, int]],
                    wvar: np.ndarray, max_gap_blocks: int, creep_deg: float
                    ) -> tuple[list[Pose], list[Rejection]]:
-    """Poses in time order from the still stretches ``kept`` and the noisier holds ``noisy``
-    (weighted by their own noise), stretches that continue one orientation after a short
-    interruption joined; and the still stretches creep or saturation spoiled."""
+    """Make poses in time order from the still stretches and the noisier holds.
+
+    ``kept`` are the ordinary still stretches and ``noisy`` the noisier holds (weighted by their
+    own noise); stretches that continue one orientation after a short interruption join one
+    pose. Also returns the still stretches creep or saturation spoiled.
+    """
     rejected = []
     groups: list[list[tuple[int, int]]] = []
     for (first, last), reason in zip(kept, _spoiled(blocks, kept, wvar, creep_deg),
@@ -259,8 +284,10 @@ def _vetoed_turn(gate: _GyroGate | None, vetoed: list[tuple[int, int]]) -> float
 
 def _held(blocks: Blocks, static: np.ndarray, settle_blocks: int, min_samples: float,
           window_samples: float) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
-    """Runs of static blocks trimmed by the settling, [first, last): those long enough to be
-    poses, and the holds too short to use."""
+    """Trim the stretches of static blocks by the settling, [first, last).
+
+    Returns those long enough to be poses, and the holds too short to use.
+    """
     kept, short = [], []
     for first, last in _runs(static):
         # A block is static when the window centred on it is: the run already excludes the
@@ -309,7 +336,7 @@ def _noisier_holds(blocks: Blocks, relaxed: np.ndarray, kept: list[tuple[int, in
 
 
 def _scatter(blocks: Blocks, first: int, last: int) -> tuple[float, np.ndarray, np.ndarray]:
-    """Samples, mean (3,) and per-axis sample variance (3,) of blocks [first, last)."""
+    """Give the samples, mean (3,) and per-axis sample variance (3,) of blocks [first, last)."""
     n = blocks.n[first:last].astype(float)
     means = blocks.mean[first:last]
     total = n.sum()
@@ -371,8 +398,11 @@ def _noisier_figures(blocks: Blocks, first: int, last: int, reference: float) ->
 
 def _still_windows(blocks: Blocks, rate_hz: float | None, settings: DetectorSettings
                    ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float, float]:
-    """The detector's windows: half-width in blocks, window means (B, 3), variance traces (B,),
-    which windows are complete, the χ² ratio threshold and the still-noise reference."""
+    """Compute the detector's windows and its threshold.
+
+    Returns the half-width in blocks, window means (B, 3), variance traces (B,), which windows
+    are complete, the χ² ratio threshold and the still-noise reference.
+    """
     half = max(1, int(round(window_samples_of(rate_hz, settings) / blocks.length)) // 2)
     nw, wmean, wvar = window_stats(blocks, half)
     full = nw >= 0.9 * (2 * half + 1) * blocks.length
@@ -399,7 +429,18 @@ def _noise_reference(blocks: Blocks, wvar: np.ndarray, full: np.ndarray, ratio: 
 
 
 def window_samples_of(rate_hz: float | None, settings: DetectorSettings) -> float:
-    """Detector window in samples."""
+    """Give the detector's window in samples.
+
+    Parameters
+    ----------
+    rate_hz : float or None
+        Sample rate; None for a log without time.
+    settings : DetectorSettings
+
+    Returns
+    -------
+    float
+    """
     return settings.window_s * rate_hz if rate_hz else settings.window_samples_untimed
 
 
@@ -453,17 +494,26 @@ _MOTION_OVER_QUIET = 6.0
 
 
 def motion_stretches(samples: np.ndarray, floor: float = 0.0) -> int:
-    """How many stretches of an untimed log move smoothly from row to row: the motions
-    between the holds of a continuous recording (its time left out), 0 for a concatenation of
-    still poses.
+    """Count the stretches of an untimed log that move smoothly from row to row.
 
-    In a concatenation a pose change is one jump, so the readings' difference over ``lag``
-    rows is above noise for exactly ``lag`` consecutive rows around it; in a continuous
-    recording the reading turns over many rows, and that run is longer than the motion. Over
-    each lag of ``_MOTION_LAGS`` (a fast log moves little from one row to the next), a run of
-    more than twice ``lag`` + 5 moving differences counts; repeated rows (a logger faster than
-    its sensor) are dropped first. ``floor``: the differences' noise floor, raw units (the
-    quantisation).
+    They are the motions between the holds of a continuous recording (its time left out); a
+    concatenation of still poses has none. In a concatenation a pose change is one jump, so the
+    readings' difference over ``lag`` rows is above noise for exactly ``lag`` consecutive rows
+    around it; in a continuous recording the reading turns over many rows, and that stretch is
+    longer than the motion. Over each lag of ``_MOTION_LAGS`` (a fast log moves little from one
+    row to the next), a stretch of more than twice ``lag`` + 5 moving differences counts;
+    repeated rows (a logger faster than its sensor) are dropped first.
+
+    Parameters
+    ----------
+    samples : numpy.ndarray, shape (N, 3)
+        The rows, raw units.
+    floor : float
+        The differences' noise floor, raw units (the quantisation).
+
+    Returns
+    -------
+    int
     """
     x = samples[np.r_[True, np.any(np.diff(samples, axis=0) != 0, axis=1)]]
     found = 0
@@ -642,8 +692,10 @@ def _same_orientation(blocks: Blocks, group: list[tuple[int, int]], run: tuple[i
 
 
 def _pose(blocks: Blocks, ranges: list[tuple[int, int]]) -> Pose:
-    """Pose statistics from block ranges [first, last); batch means (≈20 batches per pose)
-    capture coloured noise."""
+    """Compute a pose's statistics from block ranges [first, last).
+
+    Batch means (≈20 batches per pose) capture coloured noise.
+    """
     index = np.concatenate([np.arange(first, last) for first, last in ranges])
     n = blocks.n[index].astype(float)
     means = blocks.mean[index]
@@ -678,8 +730,32 @@ MOVING_SCATTER_RATIO = 10.0
 def poses_from_intervals(blocks: Blocks, intervals: Iterable[tuple[float, float]], *,
                          rate_hz: float | None = None,
                          settings: DetectorSettings = DEFAULT_SETTINGS) -> list[Pose]:
-    """Poses over given [start, end] intervals (the ``--intervals`` option), checked: no
-    overlaps, inside the log, and still (scatter under ten times the log's still noise)."""
+    """Make poses over given [start, end] intervals (the ``--intervals`` option), checked.
+
+    Checked: no overlaps, inside the log, and still (scatter under ten times the log's still
+    noise).
+
+    Parameters
+    ----------
+    blocks : Blocks
+    intervals : iterable of (float, float)
+        [start, end] times, s (sample indices for a log without time).
+    rate_hz : float or None
+        Sample rate; None for a log without time.
+    settings : DetectorSettings
+
+    Returns
+    -------
+    list of Pose
+        In time order.
+
+    Raises
+    ------
+    InputError
+        Overlapping intervals, outside the log, or holding one sample or none.
+    InsufficientDataError
+        An interval that is not still.
+    """
     ordered = sorted(intervals)
     for (a0, a1), (b0, b1) in zip(ordered, ordered[1:], strict=False):
         if b0 < a1:
@@ -713,12 +789,28 @@ def poses_from_intervals(blocks: Blocks, intervals: Iterable[tuple[float, float]
 
 
 def pooled_noise(poses: list[Pose], floor: np.ndarray | float = 0.0) -> np.ndarray:
-    """Per-sample accel variance per axis, pooled over poses (median, robust to a bad pose).
+    """Pool the per-sample accel variance per axis over poses (median, robust to a bad pose).
 
-    The median of χ²(ν)/ν is ≈ (1 − 2/(9ν))³; dividing by it makes the pool unbiased.
-    ``floor`` (raw units²) keeps a quantised sensor quieter than its LSB from claiming no
-    noise at all: rounding alone has variance q²/12. Poses weighted by their own noise
-    (``own_noise``) are left out of the pool unless every pose is one.
+    The median of χ²(ν)/ν is ≈ (1 − 2/(9ν))³; dividing by it makes the pool unbiased. Poses
+    weighted by their own noise (``own_noise``) are left out of the pool unless every pose is
+    one.
+
+    Parameters
+    ----------
+    poses : list of Pose
+    floor : numpy.ndarray, shape (3,), or float
+        Raw units²: keeps a quantised sensor quieter than its LSB from claiming no noise at all
+        (rounding alone has variance q²/12).
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        Raw units².
+
+    Raises
+    ------
+    InsufficientDataError
+        No noise at all on some axis.
     """
     ordinary = [p for p in poses if not p.own_noise] or poses
     values = np.array([p.batch_variance for p in ordinary])
@@ -733,11 +825,22 @@ def pooled_noise(poses: list[Pose], floor: np.ndarray | float = 0.0) -> np.ndarr
 
 
 def pose_mean_variance(poses: list[Pose], noise_per_sample: np.ndarray) -> np.ndarray:
-    """Variance of each pose's mean per axis, raw units², shape (N, 3), for the fit.
+    """Give the variance of each pose's mean per axis, for the fit.
 
-    ``noise_per_sample`` (3,) is the pooled noise (:func:`pooled_noise`): ordinary poses get
-    it over their sample count; a noisier hold (``own_noise``) gets its own batch variance over
-    its sample count, never less than the pooled noise.
+    Ordinary poses get the pooled noise over their sample count; a noisier hold
+    (``own_noise``) gets its own batch variance over its sample count, never less than the
+    pooled noise.
+
+    Parameters
+    ----------
+    poses : list of Pose
+    noise_per_sample : numpy.ndarray, shape (3,)
+        The pooled noise (:func:`pooled_noise`), raw units².
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 3)
+        Raw units².
     """
     noise = np.asarray(noise_per_sample, dtype=float)
     return np.array([(np.maximum(p.batch_variance, noise) if p.own_noise else noise) / p.n

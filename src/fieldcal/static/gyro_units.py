@@ -25,7 +25,7 @@ MAX_DEG_S_NOISE_DENSITY = 0.3
 
 
 def recognise_gyro_units(blocks: Blocks, still: np.ndarray, rate_hz: float) -> tuple[str, str]:
-    """The unit of the raw gyro from its still level and still noise density, with the reason.
+    """Recognise the raw gyro's unit from its still level and still noise density.
 
     Parameters
     ----------
@@ -106,14 +106,14 @@ TILT_SIGNIFICANCE = 3.0
 
 def _still_turn(blocks: Blocks, still: np.ndarray, rate_hz: float
                 ) -> tuple[float, float] | None:
-    """(gyro rate across gravity per rad/s of tilt, median tilt rate in rad/s) of the
-    accel-still stretches, or None when they do not tilt beyond the accel's noise.
+    """Measure how the accel-still stretches tilt, and what the gyro reads across gravity then.
 
-    A hand-held hold can turn slowly enough for the accelerometer's variance to call it still:
-    its gravity direction then turns at ω (rad/s) while the gyro reads k·ω across gravity, k
-    the gyro's raw units per rad/s. Over ``TILT_LAG_BLOCKS`` the direction's change of still
-    pairs gives ω; the block means' own scatter (accel variance / n) gives the tilt that noise
-    alone would show.
+    Returns (gyro rate across gravity per rad/s of tilt, median tilt rate in rad/s), or None
+    when they do not tilt beyond the accel's noise. A hand-held hold can turn slowly enough for
+    the accelerometer's variance to call it still: its gravity direction then turns at ω
+    (rad/s) while the gyro reads k·ω across gravity, k the gyro's raw units per rad/s. Over
+    ``TILT_LAG_BLOCKS`` the direction's change of still pairs gives ω; the block means' own
+    scatter (accel variance / n) gives the tilt that noise alone would show.
     """
     gyro = blocks.gyro_mean
     lag = TILT_LAG_BLOCKS
