@@ -92,7 +92,7 @@ LAYERS = {
     "stats": 1, "gravity": 1, "io.files": 1, "io._schema_v1": 1, "geomag": 1, "rank": 1,
     "units": 2, "model": 2, "ellipsoid": 2, "io.calfile": 2,
     "recording": 3, "accel": 3, "simulate": 3,
-    "static.blocks": 3, "static.gyro_units": 3.1, "static.detection": 3.2,
+    "static.blocks": 3, "static.gyro_units": 3.1, "static.poses": 3.1, "static.detection": 3.2,
     "io.columns": 3.5,  # the column spellings: above recording's TRIADS, below every reader
     "io.csv": 4, "io._streams": 4, "io.tables": 4, "coverage": 4, "points": 4, "gyro": 4,
     "io.join": 4,

@@ -30,17 +30,14 @@ from fieldcal.static.detection import (
     DEFAULT_SETTINGS,
     Detection,
     DetectorSettings,
-    Pose,
-    Rejection,
     block_length,
     detect,
     motion_stretches,
-    pooled_noise,
-    pose_mean_variance,
     poses_from_intervals,
     window_samples_of,
 )
 from fieldcal.static.gyro_units import GYRO_UNITS, recognise_gyro_units
+from fieldcal.static.poses import Pose, Rejection, pooled_noise, pose_mean_variance
 
 __all__ = [
     "DEFAULT_SETTINGS", "GYRO_UNITS", "BlockAccumulator", "Blocks", "Detection",
