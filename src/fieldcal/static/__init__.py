@@ -18,7 +18,7 @@ else works on blocks:
   direction must stay under ``gyro_gate_rad_s`` (rad/s and deg/s), or, for a gyro in counts or
   in an unknown unit, within the χ²(2) quantile of its own still-window scatter; turning about
   gravity does not move the accelerometer's reading and is allowed;
-- runs of static windows are trimmed by ``settle_s`` at both ends, kept when long enough, and
+- stretches of static windows are trimmed by ``settle_s`` at both ends, kept when long enough, and
   rejected when the accel direction creeps or an axis sits on its rail (saturation);
 - noisier holds: a stretch long enough to be a pose, with a quiet gyro (or, without a gyro, a
   stationary scatter), whose accel variance is above the threshold but steady, is a pose

@@ -3,7 +3,7 @@
 The recording is reduced to fixed-length blocks of samples (count, mean, sum of squared
 deviations, min, max per axis, mean of every other triad), chunk by chunk, so a long log
 is detected in memory proportional to its duration divided by the block length, not to
-its sample count. The detector's window statistics are sums over centred runs of blocks.
+its sample count. The detector's window statistics are sums over centred stretches of blocks.
 """
 
 from __future__ import annotations

@@ -17,7 +17,13 @@ from fieldcal import stats
 from fieldcal.errors import InputError, InsufficientDataError, option
 from fieldcal.static.blocks import PIECE_BLOCKS, Blocks, centred_pieces, window_stats
 from fieldcal.static.gyro_units import GYRO_UNITS, recognise_gyro_units
-from fieldcal.static.poses import Pose, Rejection, _pose, _rejection, _scatter
+from fieldcal.static.poses import (
+    Pose,
+    Rejection,
+    pose_from_blocks,
+    rejection_of_blocks,
+    scatter_of_blocks,
+)
 from fieldcal.units import GYRO_RAD_S_PER_UNIT
 
 
@@ -26,7 +32,7 @@ class DetectorSettings:
     """Settings of the detector; durations in seconds, or samples for logs without time."""
 
     window_s: float = 1.0  #: motion-statistic window
-    settle_s: float = 0.25  #: trimmed from both ends of every static run
+    settle_s: float = 0.25  #: trimmed from both ends of every static stretch
     min_pose_s: float = 1.0  #: shortest pose kept, after trimming
     window_samples_untimed: int = 21  #: window for logs without time
     min_samples_untimed: int = 30  #: shortest pose for logs without time
@@ -210,7 +216,7 @@ def _steady_noisier_holds(blocks: Blocks, candidates: list[tuple[int, int]],
             noisy.append((first, last))
         elif not _overlaps((first, last), kept):
             # With pieces of it still enough for the ordinary detector, those pieces serve.
-            rejected.append(_rejection(blocks, first, last, reason + _noisier_figures(
+            rejected.append(rejection_of_blocks(blocks, first, last, reason + _noisier_figures(
                 blocks, first, last, reference)))
     return noisy, rejected
 
@@ -229,19 +235,20 @@ def _grouped_poses(blocks: Blocks, kept: list[tuple[int, int]], noisy: list[tupl
     for (first, last), reason in zip(kept, _spoiled(blocks, kept, wvar, creep_deg),
                                      strict=True):
         if reason:
-            rejected.append(_rejection(blocks, first, last, reason))
+            rejected.append(rejection_of_blocks(blocks, first, last, reason))
         elif groups and _same_orientation(blocks, groups[-1], (first, last), max_gap_blocks):
             groups[-1].append((first, last))
         else:
             groups.append([(first, last)])
-    poses = [_pose(blocks, group) for group in groups]
+    poses = [pose_from_blocks(blocks, group) for group in groups]
     noisy_groups: list[list[tuple[int, int]]] = []
     for stretch in noisy:
         if noisy_groups and _same_orientation(blocks, noisy_groups[-1], stretch, max_gap_blocks):
             noisy_groups[-1].append(stretch)
         else:
             noisy_groups.append([stretch])
-    poses += [dataclasses.replace(_pose(blocks, group), own_noise=True) for group in noisy_groups]
+    poses += [dataclasses.replace(pose_from_blocks(blocks, group), own_noise=True)
+              for group in noisy_groups]
     poses.sort(key=lambda pose: pose.start)
     return poses, rejected
 
@@ -260,8 +267,8 @@ def _held(blocks: Blocks, static: np.ndarray, settle_blocks: int, min_samples: f
     Returns those long enough to be poses, and the holds too short to use.
     """
     kept, short = [], []
-    for first, last in _runs(static):
-        # A block is static when the window centred on it is: the run already excludes the
+    for first, last in _stretches(static):
+        # A block is static when the window centred on it is: the stretch already excludes the
         # half window next to motion; trim the settling on top.
         held = int(blocks.n[first:last].sum())
         trimmed = first + settle_blocks, last - settle_blocks
@@ -269,14 +276,14 @@ def _held(blocks: Blocks, static: np.ndarray, settle_blocks: int, min_samples: f
         if n >= min_samples:
             kept.append(trimmed)
         elif held >= 0.3 * window_samples:
-            # A run starts half a window into the hold and ends half a window before its end:
+            # A stretch starts half a window into the hold and ends half a window before its end:
             # still that long beyond the window, it was a hold too short to use, not a pause.
             short.append((first, last))
     return kept, short
 
 
-def _overlaps(run: tuple[int, int], others: list[tuple[int, int]]) -> bool:
-    return any(first < run[1] and last > run[0] for first, last in others)
+def _overlaps(stretch: tuple[int, int], others: list[tuple[int, int]]) -> bool:
+    return any(first < stretch[1] and last > stretch[0] for first, last in others)
 
 
 def _noisier_holds(blocks: Blocks, relaxed: np.ndarray, kept: list[tuple[int, int]],
@@ -284,7 +291,7 @@ def _noisier_holds(blocks: Blocks, relaxed: np.ndarray, kept: list[tuple[int, in
                    threshold: float) -> list[tuple[int, int]]:
     """Stretches that may be holds noisier than the still noise, [first, last) of blocks.
 
-    A run of ``relaxed`` windows (quiet gyro, variance under NOISY_WINDOW_RATIO times the
+    A stretch of ``relaxed`` windows (quiet gyro, variance under NOISY_WINDOW_RATIO times the
     threshold), trimmed and long enough to be a pose, of which the ordinary poses cover less
     than half, and whose variance trace exceeds the window threshold: noisier than a still
     window may be. Ordinary holds are covered almost whole, and a stretch no noisier than
@@ -292,7 +299,7 @@ def _noisier_holds(blocks: Blocks, relaxed: np.ndarray, kept: list[tuple[int, in
     never switch to their own noise.
     """
     found = []
-    for first, last in _runs(relaxed):
+    for first, last in _stretches(relaxed):
         first, last = first + settle_blocks, last - settle_blocks
         if last <= first:
             continue
@@ -301,7 +308,7 @@ def _noisier_holds(blocks: Blocks, relaxed: np.ndarray, kept: list[tuple[int, in
             continue
         covered = sum(float(blocks.n[max(a, first):min(b, last)].sum())
                       for a, b in kept if a < last and b > first)
-        if covered < 0.5 * n and _scatter(blocks, first, last)[2].sum() > threshold:
+        if covered < 0.5 * n and scatter_of_blocks(blocks, first, last)[2].sum() > threshold:
             found.append((int(first), int(last)))
     return found
 
@@ -322,7 +329,7 @@ def _unsteady(blocks: Blocks, first: int, last: int, window_blocks: int,
       quantile. White noise gives a ratio near 1; a hand moving the device back and forth
       moves the batch means far more than the samples scatter.
     """
-    pose = _pose(blocks, [(first, last)])
+    pose = pose_from_blocks(blocks, [(first, last)])
     wander = float(pose.batch_variance.sum() / max(pose.variance.sum(), 1e-300))
     if wander > stats.chi2_ratio_quantile(max(pose.batch_dof, 2), false_alarm):
         return (f"moving: the mean wanders beyond the noise (batch means scatter {wander:.1f}x "
@@ -332,7 +339,7 @@ def _unsteady(blocks: Blocks, first: int, last: int, window_blocks: int,
     edges = first + (np.arange(parts + 1) * count) // parts
     traces, dofs = np.empty(parts), np.empty(parts)
     for k in range(parts):
-        n, _, variance = _scatter(blocks, int(edges[k]), int(edges[k + 1]))
+        n, _, variance = scatter_of_blocks(blocks, int(edges[k]), int(edges[k + 1]))
         traces[k], dofs[k] = variance.sum(), max(n - 1, 2)
     ratios = traces / max(float(np.sum(dofs * traces) / dofs.sum()), 1e-300)
     p = false_alarm / parts
@@ -346,7 +353,7 @@ def _unsteady(blocks: Blocks, first: int, last: int, window_blocks: int,
 
 def _noisier_figures(blocks: Blocks, first: int, last: int, reference: float) -> str:
     """' (a hold noisier than the rest: accel SD … against … still, … s)'."""
-    variance = _scatter(blocks, first, last)[2]
+    variance = scatter_of_blocks(blocks, first, last)[2]
     return (f" (a hold noisier than the rest: accel SD {math.sqrt(variance.sum() / 3):.3g} "
             f"against {math.sqrt(reference / 3):.3g} in the still windows, "
             f"{float(blocks.t_end[last - 1] - blocks.t_start[first]):.1f} s)")
@@ -426,16 +433,17 @@ def _detect_untimed(blocks: Blocks, wvar: np.ndarray, half: int,
     jumps = np.flatnonzero(step > np.maximum(6 * local, 3 * floor))
     edges = np.concatenate([[0], jumps + 1, [len(samples)]])
     trim = 2
-    runs = [(int(first) + trim, int(last) - trim) for first, last in zip(edges[:-1], edges[1:],
+    stretches = [(int(first) + trim, int(last) - trim) for first, last in zip(edges[:-1], edges[1:],
                                                                          strict=True)
             if last - first - 2 * trim >= settings.min_samples_untimed]
     poses, rejected = [], []
-    for (first, last), reason in zip(runs, _spoiled(blocks, runs, wvar, settings.creep_deg),
+    for (first, last), reason in zip(stretches,
+                                     _spoiled(blocks, stretches, wvar, settings.creep_deg),
                                      strict=True):
         if reason:
-            rejected.append(_rejection(blocks, first, last, reason))
+            rejected.append(rejection_of_blocks(blocks, first, last, reason))
         else:
-            poses.append(_pose(blocks, [(first, last)]))
+            poses.append(pose_from_blocks(blocks, [(first, last)]))
     reference = float(stats.median(wvar))
     return Detection(poses=poses, rejected=rejected, threshold=float("nan"),
                      noise_reference=reference, timed=False, rate_hz=None,
@@ -543,9 +551,9 @@ def _gyro_gate(blocks: Blocks, wmean: np.ndarray, still: np.ndarray, near_still:
         # °/s; a small one can be slow) is creep: name it, whether or not the accelerometer's
         # variance noticed.
         slow = full & moving & (turn < math.radians(5.0))
-        for first, last in _runs(slow):
+        for first, last in _stretches(slow):
             if int(blocks.n[first:last].sum()) >= creep_samples:
-                rejected.append(_rejection(
+                rejected.append(rejection_of_blocks(
                     blocks, first, last,
                     f"creep: the gyro shows turning at "
                     f"{math.degrees(float(stats.median(turn[first:last]))):.2f} °/s about a "
@@ -562,9 +570,9 @@ def _gyro_gate(blocks: Blocks, wmean: np.ndarray, still: np.ndarray, near_still:
         # Without a rate in °/s, moves and creep differ by what the accelerometer sees: a
         # stretch it calls nearly still (a move's variance is thousands of times the noise)
         # in which the gyro turns is creep.
-        for first, last in _runs(near_still & moving):
+        for first, last in _stretches(near_still & moving):
             if int(blocks.n[first:last].sum()) >= creep_samples:
-                rejected.append(_rejection(
+                rejected.append(rejection_of_blocks(
                     blocks, first, last,
                     f"creep: the gyro shows turning about a horizontal axis at "
                     f"{float(stats.median(z[first:last])):.0f}x its still scatter (gyro in "
@@ -575,25 +583,26 @@ def _gyro_gate(blocks: Blocks, wmean: np.ndarray, still: np.ndarray, near_still:
                      rejected=rejected)
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """[first, last) of every run of True."""
+def _stretches(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[first, last) of every stretch of True."""
     edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
-def _spoiled(blocks: Blocks, runs: list[tuple[int, int]], wvar: np.ndarray,
+def _spoiled(blocks: Blocks, stretches: list[tuple[int, int]], wvar: np.ndarray,
              creep_deg: float) -> list[str]:
-    """Why each still run [first, last) of blocks cannot serve as a pose ('' when it can).
+    """Why each still stretch [first, last) of blocks cannot serve as a pose ('' when it can).
 
-    All runs at once: extremes by reduceat, the means of each run's first and last thirds by
-    cumulative sums.
+    All stretches at once: extremes by reduceat, the means of each stretch's first and last
+    thirds by cumulative sums.
     """
-    if not runs:
+    if not stretches:
         return []
-    firsts, lasts = np.array(runs).T
-    # Run by run: reduceat over every block needed a copy of the extremes (48 MB at 10^7 rows).
-    low = np.array([blocks.low[first:last].min(axis=0) for first, last in runs])
-    high = np.array([blocks.high[first:last].max(axis=0) for first, last in runs])
+    firsts, lasts = np.array(stretches).T
+    # Stretch by stretch: reduceat over every block needed a copy of the extremes (48 MB at
+    # 10^7 rows).
+    low = np.array([blocks.low[first:last].min(axis=0) for first, last in stretches])
+    high = np.array([blocks.high[first:last].max(axis=0) for first, last in stretches])
     rail_low, rail_high = blocks.low.min(axis=0), blocks.high.max(axis=0)
     # On its rail an axis stops moving while the others keep their noise; a quantised sensor
     # quieter than its LSB holds still on every axis, and is not saturated for that.
@@ -619,7 +628,7 @@ def _spoiled(blocks: Blocks, runs: list[tuple[int, int]], wvar: np.ndarray,
     significant = np.linalg.norm(a - b, axis=1) > 5 * noise * np.sqrt(2 / (cn[head] - cn[firsts]))
     creeping = (third >= 2) & (drift_deg > creep_deg) & significant
     reasons = []
-    for k in range(len(runs)):
+    for k in range(len(stretches)):
         if np.any(stuck[k]):
             axes = ", ".join("xyz"[i] for i in np.flatnonzero(stuck[k]))
             reasons.append(f"saturated: axis {axes} sits on its range limit")
@@ -631,18 +640,18 @@ def _spoiled(blocks: Blocks, runs: list[tuple[int, int]], wvar: np.ndarray,
     return reasons
 
 
-def _same_orientation(blocks: Blocks, group: list[tuple[int, int]], run: tuple[int, int],
+def _same_orientation(blocks: Blocks, group: list[tuple[int, int]], stretch: tuple[int, int],
                       max_gap_blocks: int) -> bool:
-    """Whether a still run continues the previous pose after a short interruption.
+    """Whether a still stretch continues the previous pose after a short interruption.
 
     The interruption may last up to three windows (a knock, then settling). Counting both
     halves of an interrupted hold as two poses would flatter the pose count,
     the coverage and the leave-one-out validation (leaving one half out does not leave the
     orientation out).
     """
-    if run[0] - group[-1][1] > max_gap_blocks:
+    if stretch[0] - group[-1][1] > max_gap_blocks:
         return False
-    before, after = _pose(blocks, group), _pose(blocks, [run])
+    before, after = pose_from_blocks(blocks, group), pose_from_blocks(blocks, [stretch])
     standard_error = np.sqrt(before.batch_variance / before.n + after.batch_variance / after.n)
     return bool(np.all(np.abs(before.mean - after.mean) <= 5 * standard_error))
 
@@ -695,7 +704,7 @@ def poses_from_intervals(blocks: Blocks, intervals: Iterable[tuple[float, float]
         if len(inside) == 0:
             raise InputError(
                 f"The interval [{t0}, {t1}] holds no complete block of samples.")
-        pose = _pose(blocks, [(int(inside[0]), int(inside[-1]) + 1)])
+        pose = pose_from_blocks(blocks, [(int(inside[0]), int(inside[-1]) + 1)])
         if pose.n < 2:
             raise InputError(f"The interval [{t0}, {t1}] holds a single sample: a pose needs "
                              "at least two, whose scatter gives its noise (for one sample per "

@@ -42,7 +42,8 @@ class Rejection(NamedTuple):
     mean: np.ndarray  #: raw accel mean of the interval, shape (3,): the orientation it held
 
 
-def _scatter(blocks: Blocks, first: int, last: int) -> tuple[float, np.ndarray, np.ndarray]:
+def scatter_of_blocks(blocks: Blocks, first: int, last: int
+                      ) -> tuple[float, np.ndarray, np.ndarray]:
     """Give the samples, mean (3,) and per-axis sample variance (3,) of blocks [first, last)."""
     n = blocks.n[first:last].astype(float)
     means = blocks.mean[first:last]
@@ -52,12 +53,13 @@ def _scatter(blocks: Blocks, first: int, last: int) -> tuple[float, np.ndarray, 
     return total, mean, m2 / max(total - 1, 1)
 
 
-def _rejection(blocks: Blocks, first: int, last: int, reason: str) -> Rejection:
+def rejection_of_blocks(blocks: Blocks, first: int, last: int, reason: str) -> Rejection:
+    """Record blocks [first, last) as not used, for ``reason`` (one line for a person)."""
     return Rejection(t_start=float(blocks.t_start[first]), t_end=float(blocks.t_end[last - 1]),
-                     reason=reason, mean=_scatter(blocks, first, last)[1])
+                     reason=reason, mean=scatter_of_blocks(blocks, first, last)[1])
 
 
-def _pose(blocks: Blocks, ranges: list[tuple[int, int]]) -> Pose:
+def pose_from_blocks(blocks: Blocks, ranges: list[tuple[int, int]]) -> Pose:
     """Compute a pose's statistics from block ranges [first, last).
 
     Batch means (≈20 batches per pose) capture coloured noise.
