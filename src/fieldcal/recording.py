@@ -93,6 +93,7 @@ class Recording:
     _read: Callable[[int], Iterator[Chunk]] = field(repr=False)
 
     def __post_init__(self) -> None:
+        """Refuse unknown triads, time kinds and units; state 'auto' for every unit not given."""
         unknown = [name for name in self.triads if name not in TRIADS]
         if unknown:
             raise ValueError(f"Expected triads from {tuple(TRIADS)}, got {unknown}.")
@@ -115,11 +116,32 @@ class Recording:
         return self.time != "index"
 
     def chunks(self, rows: int = CHUNK_ROWS) -> Iterator[Chunk]:
-        """The samples, ``rows`` at a time, checked as they are read."""
+        """Read the samples, ``rows`` at a time, checked as they are read.
+
+        Parameters
+        ----------
+        rows : int
+            Samples per chunk (the last may be shorter).
+
+        Returns
+        -------
+        Iterator of Chunk
+            Each read afresh from the source: the recording holds no samples itself.
+        """
         return self._read(rows)
 
     def with_units(self, **units: str) -> Recording:
-        """The same recording with the raw unit of some triads stated (``accel="g"``)."""
+        """Copy the recording with the raw unit of some triads stated (``accel="g"``).
+
+        Parameters
+        ----------
+        **units : str
+            Triad name -> raw unit, from ``RAW_UNITS``.
+
+        Returns
+        -------
+        Recording
+        """
         return replace(self, units={**self.units, **units})
 
     @staticmethod
@@ -127,7 +149,7 @@ class Recording:
                     accel: np.ndarray | None = None, gyro: np.ndarray | None = None,
                     mag: np.ndarray | None = None, units: Mapping[str, str] | None = None,
                     source: str = "arrays") -> Recording:
-        """A recording of samples in memory.
+        """Make a recording of samples in memory.
 
         Parameters
         ----------
@@ -140,6 +162,19 @@ class Recording:
             Raw readings of each triad present.
         units : Mapping, optional
             Triad name -> raw unit (``{"accel": "g", "gyro": "deg/s"}``); ``auto`` otherwise.
+        source : str
+            What the samples are called in messages.
+
+        Returns
+        -------
+        Recording
+            Handing out the arrays (as float64, which it holds) in chunks.
+
+        Raises
+        ------
+        InputError
+            No triad, shapes that differ or are not (N, 3), values not finite, both ``t`` and
+            ``rate_hz``, a rate under MIN_RATE_HZ, or time stamps that decrease.
         """
         given = {name: np.asarray(values, dtype=float)
                  for name, values in (("accel", accel), ("gyro", gyro), ("mag", mag))
