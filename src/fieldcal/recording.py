@@ -1,10 +1,10 @@
 """A recording: time and named sensor triads, read in chunks, whatever the source.
 
-Every reader (``fieldcal.io.csv`` today) returns a :class:`Recording`; the pipeline and
-``apply`` take one and never see a file format. The samples are not held in memory: a
-recording re-reads its source chunk by chunk each time :meth:`Recording.chunks` is called,
-so a long log read from a file costs memory in proportion to one chunk (a recording of
-arrays holds them, and hands them out in chunks).
+Every reader of :mod:`fieldcal.io` (CSV, tables, flight logs, bags; ``io.formats`` picks one)
+returns a :class:`Recording`; the pipeline and ``apply`` take one and never see a file format.
+The samples are not held in memory: a recording re-reads its source chunk by chunk each time
+:meth:`Recording.chunks` is called, so a long log read from a file costs memory in proportion
+to one chunk (a recording of arrays holds them, and hands them out in chunks).
 """
 
 from __future__ import annotations
