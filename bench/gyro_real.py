@@ -122,9 +122,9 @@ def leverage(motions: Sequence[gyro.Motion], bias: np.ndarray, fitted: gyro.Gyro
     """Per motion, the trace of its 3×3 block of the hat matrix J (JᵀJ)⁻¹ Jᵀ: the share of the
     model's terms its own residual decides (they sum to the terms; 2 is the most a motion's
     two equations can take, and its left-out residual is then unbounded)."""
-    batch = gyro._batch(motions, bias)
-    res = gyro._residual_vector(batch, fitted.correction)
-    jac = gyro._jacobian(batch, fitted.correction, res, fitted.model)
+    batch = gyro.motions._batch(motions, bias)
+    res = gyro.motions._residual_vector(batch, fitted.correction)
+    jac = gyro.motions._jacobian(batch, fitted.correction, res, fitted.model)
     hat = jac @ np.linalg.pinv(jac.T @ jac) @ jac.T
     return np.array([np.trace(hat[3 * i:3 * i + 3, 3 * i:3 * i + 3])
                      for i in range(len(motions))])

@@ -12,7 +12,7 @@ from fieldcal.simulate import SimConfig, simulate
 
 #: Orthogonal gyro axes turned against the accelerometer's by (0.4°, -0.3°, 1.2°) about x, y,
 #: z: rows of D along the rows of that rotation Q, so C_ij = Q_ij / Q_ii (≈ -C_ji).
-_Q = gyro._qmatrix(gyro._qexp(np.radians([0.4, -0.3, 1.2])))
+_Q = gyro.rotation._qmatrix(gyro.rotation._qexp(np.radians([0.4, -0.3, 1.2])))
 TURNED = tuple(float(_Q[i, j] / _Q[i, i]) for i, j in zip([0, 0, 1, 1, 2, 2],
                                                            [1, 2, 0, 2, 0, 1], strict=True))
 

@@ -78,5 +78,5 @@ def test_windows_not_kept_are_read_again(log: Path, monkeypatch: pytest.MonkeyPa
 @pytest.mark.parametrize("largest", [0.05, 0.5, 3.0])
 def test_the_step_exponential_is_exact_small_and_large(largest: float):
     theta = np.random.default_rng(3).uniform(-1, 1, (500, 3)) * largest / np.sqrt(3)
-    parts = np.stack(gyro._qexp_parts(*theta.T), axis=-1)
-    assert np.abs(parts - gyro._qexp(theta)).max() < 1e-14
+    parts = np.stack(gyro.rotation._qexp_parts(*theta.T), axis=-1)
+    assert np.abs(parts - gyro.rotation._qexp(theta)).max() < 1e-14

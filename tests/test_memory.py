@@ -201,10 +201,10 @@ def test_the_gyro_batch_holds_the_padded_steps_and_no_second_copy():
                            up_before=np.array([0.0, 0.0, 1.0]), up_after=np.array([0.0, 1.0, 0.0]))
                for _ in range(1000)]
     padded = 2 * 3 * 1000 * 299 * 8 / 1e6  # linear and coning parts, MB
-    batch, peak = peak_mb(lambda: gyro._batch(motions, np.zeros(3)))
+    batch, peak = peak_mb(lambda: gyro.motions._batch(motions, np.zeros(3)))
     assert peak < 1.25 * padded
     for k in (0, 999):
-        lin, con = gyro._steps(motions[k].t_s, motions[k].gyro_raw)
+        lin, con = gyro.rotation._steps(motions[k].t_s, motions[k].gyro_raw)
         assert np.array_equal(batch.linear_parts[:, k], lin.T)
         assert np.array_equal(batch.coning_parts[:, k], con.T)
 
