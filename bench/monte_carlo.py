@@ -6,7 +6,7 @@ project's pipeline (reduce -> detect -> analyse_accel -> fit_accel) and compares
 the truth:
 
 * efficiency: RMSE / sqrt(mean CRLB) per parameter, where the CRLB of a run is
-  accel.cramer_rao(true model, g * true 'up' of the poses actually used, true per-sample noise
+  normfit.cramer_rao(true model, g * true 'up' of the poses actually used, true per-sample noise
   variance / n samples of each used pose, g);
 * honesty: share of |error| < 1 sigma and < 2 sigma with the reported cal.sigma;
 * for the paper scenario: before / after (in-sample) / leave-one-pose-out norm errors;
@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fieldcal import accel, pipeline, static, stats
+from fieldcal import normfit, pipeline, static, stats
 from fieldcal.errors import FieldcalWarning
 from fieldcal.model import PARAMETER_NAMES, AccelModel
 from fieldcal.recording import Recording
@@ -109,11 +109,11 @@ def one_run(scenario: str, index: int, seed: int) -> dict:
         return out
     ups = sim.directions[hold_of]
     n_samples = np.array([p.n for p in run.poses], dtype=float)
-    crlb = accel.cramer_rao(truth, g * ups, noise_raw**2 / n_samples, g)
+    crlb = normfit.cramer_rao(truth, g * ups, noise_raw**2 / n_samples, g)
     # The bound had every true hold been used whole (creeping and knocked ones included):
     # what the detector's trimming and rejections cost.
     hold_n = np.round((sim.holds[:, 1] - sim.holds[:, 0]) * cfg.rate_hz)
-    crlb_all = accel.cramer_rao(truth, g * sim.directions, noise_raw**2 / hold_n, g)
+    crlb_all = normfit.cramer_rao(truth, g * sim.directions, noise_raw**2 / hold_n, g)
 
     # What the detector / robust step did with each true hold.
     p = len(sim.holds)
@@ -296,7 +296,7 @@ def render(summaries: dict[str, dict], args: argparse.Namespace, elapsed: float,
     add(f"- code: git {rev}")
     add("- pipeline: simulate → Recording.from_arrays → pipeline.reduce → pipeline.detect → "
         "pipeline.analyse_accel(gravity=g) → pipeline.fit_accel(run) (robust, default settings)")
-    add("- CRLB per run: accel.cramer_rao(true model, g·true up of each *used* pose "
+    add("- CRLB per run: normfit.cramer_rao(true model, g·true up of each *used* pose "
         "(matched to the true hold by time overlap), σ²_true/n_pose, g)")
     add("- ratio = RMSE / √mean(CRLB) (1 = efficient); ratio* = √mean(e²/CRLB) (docs/method.md); "
         "group = RMS over its 3 members. Monte-Carlo standard error of a ratio ≈ ratio/√(2N) "

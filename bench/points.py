@@ -2,7 +2,7 @@
 """Benchmark of fieldcal.points: Cramér-Rao efficiency, honesty of σ, Magneto, 100 000 rows.
 
 * Monte-Carlo on simulated point sets (random orientations, a slow spiral turn, knocks):
-  RMSE / √CRLB per parameter, where the CRLB of a run is accel.cramer_rao(true model, true
+  RMSE / √CRLB per parameter, where the CRLB of a run is normfit.cramer_rao(true model, true
   accelerations of the rows that were not knocked, per-row noise variance, g); share of errors
   inside the reported 1σ and 2σ; noise-per-sample estimate / truth; rejected rows.
 * Magneto (Li-Griffiths, symmetric correction; tests/test_points.magneto, written from its
@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from test_points import magneto, spiral  # noqa: E402
 
-from fieldcal import accel, points  # noqa: E402
+from fieldcal import normfit, points  # noqa: E402
 from fieldcal.io.csv import open_log  # noqa: E402
 from fieldcal.model import PARAMETER_NAMES  # noqa: E402
 from fieldcal.simulate import default_accel_model  # noqa: E402
@@ -78,7 +78,7 @@ def run_scenario(key: str, runs: int, seed: int) -> tuple[str, list[str]]:
         cal = points.calibrate_points(raw, G)
         clean = np.ones(n, dtype=bool)
         clean[knocked] = False
-        bound = accel.cramer_rao(truth, a[clean], np.full(int(clean.sum()), noise**2), G)
+        bound = normfit.cramer_rao(truth, a[clean], np.full(int(clean.sum()), noise**2), G)
         errors.append(cal.model.as_vector() - truth.as_vector())
         sigmas.append(cal.sigma)
         bounds.append(np.diag(bound))
@@ -210,7 +210,7 @@ def main() -> None:
               f"- code: git {commit}",
               "- truth: simulate.default_accel_model() in m/s²; run i of scenario X uses "
               "`default_rng([seed, ord(X), i])`",
-              "- ratio = RMSE / √mean(CRLB), CRLB from accel.cramer_rao on the rows not knocked; "
+              "- ratio = RMSE / √mean(CRLB), CRLB from normfit.cramer_rao on the rows not knocked; "
               "σ/CRLB = √mean(σ²) / √mean(CRLB), σ the reported (χ²/dof-scaled) 1σ. Monte-Carlo "
               "standard error of a ratio ≈ ratio/√(2·runs) (7 % at 100 runs), of a coverage share "
               "≈ 4.7 points.", "",

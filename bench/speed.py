@@ -177,7 +177,7 @@ def probe_phases(log: str, out: str) -> None:
 
     import fieldcal.cli  # noqa: F401
     mark("import fieldcal.cli (click)")
-    from fieldcal import accel, pipeline, report, static  # noqa: F401
+    from fieldcal import normfit, pipeline, report, static  # noqa: F401
     from fieldcal.calibration import Calibration
     from fieldcal.io import calfile  # noqa: F401
     from fieldcal.io.csv import read
@@ -205,14 +205,14 @@ def probe_phases(log: str, out: str) -> None:
     means = np.array([p.mean for p in run.poses])
     noise = np.array([run.noise_per_sample / p.n for p in run.poses])
     t1 = time.perf_counter()
-    accel.fit(means, noise, run.gravity, kind=run.kind, cross_validate=False)
+    normfit.fit(means, noise, run.gravity, kind=run.kind, cross_validate=False)
     t2 = time.perf_counter()
-    accel.fit(means, noise, run.gravity, kind=run.kind, cross_validate=True)
+    normfit.fit(means, noise, run.gravity, kind=run.kind, cross_validate=True)
     t3 = time.perf_counter()
     for name, seconds in marks:
         print(f"{seconds:.6f}\t{name}")
-    print(f"{t2 - t1:.6f}\t(extra) one accel.fit, cross_validate=False")
-    print(f"{t3 - t2:.6f}\t(extra) one accel.fit, cross_validate=True")
+    print(f"{t2 - t1:.6f}\t(extra) one normfit.fit, cross_validate=False")
+    print(f"{t3 - t2:.6f}\t(extra) one normfit.fit, cross_validate=True")
 
 
 def probe_retained(log: str) -> None:

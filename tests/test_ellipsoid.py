@@ -4,7 +4,7 @@ from conftest import G, sphere
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fieldcal import accel, ellipsoid
+from fieldcal import ellipsoid, normfit
 from fieldcal.errors import FitError
 from fieldcal.model import AccelModel
 
@@ -19,7 +19,7 @@ def test_noise_free_points_give_the_exact_model(seed, unit, offset):
                       scale=unit * (1 + 0.05 * rng.normal(size=3)),
                       alpha=alpha, beta=beta, gamma=gamma)
     points = true.to_raw(G * sphere(15, rng))
-    got = accel.closed_form(points, G)
+    got = normfit.closed_form(points, G)
     assert np.allclose(got.as_vector(), true.as_vector(), rtol=1e-7, atol=1e-8)
 
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from conftest import G, sphere
 
-from fieldcal import accel, coverage, static
-from fieldcal.accel import ModelKind
+from fieldcal import coverage, normfit, static
+from fieldcal.normfit import ModelKind
 
 
 def peak_mb(call) -> tuple[object, float]:
@@ -33,8 +33,8 @@ def poses(truth, n, sigma, seed):
 def test_leave_one_out_of_many_poses_holds_a_slice_of_folds_not_all_of_them(truth):
     # 1,500 poses: every (fold, pose) pair at once was 1500² x 9 floats, 162 MB per array.
     means, var = poses(truth, 1500, 0.003, 1)
-    cal = accel.fit(means, var, G, cross_validate=False)
-    held, peak = peak_mb(lambda: accel.leave_one_out(cal.model, means, var, G, ModelKind.FULL))
+    cal = normfit.fit(means, var, G, cross_validate=False)
+    held, peak = peak_mb(lambda: normfit.leave_one_out(cal.model, means, var, G, ModelKind.FULL))
     assert peak < 60
     assert np.all(np.isfinite(held.errors))
 
@@ -43,10 +43,10 @@ def test_leave_one_out_of_many_poses_holds_a_slice_of_folds_not_all_of_them(trut
 def test_leave_one_out_does_not_depend_on_how_the_folds_are_sliced(truth, kind):
     means, var = poses(truth, 40, 0.01, 2)
     means[5] += 0.3  # an outlier: its fold moves most
-    cal = accel.fit(means, var, G, kind=kind, cross_validate=False)
-    whole = accel.leave_one_out(cal.model, means, var, G, kind, fold_pairs=40 * 40)
+    cal = normfit.fit(means, var, G, kind=kind, cross_validate=False)
+    whole = normfit.leave_one_out(cal.model, means, var, G, kind, fold_pairs=40 * 40)
     for pairs in (1, 7 * 40, 39 * 40):
-        sliced = accel.leave_one_out(cal.model, means, var, G, kind, fold_pairs=pairs)
+        sliced = normfit.leave_one_out(cal.model, means, var, G, kind, fold_pairs=pairs)
         for a, b in zip(sliced, whole, strict=True):
             assert np.allclose(a, b, rtol=1e-12, atol=0)
 
@@ -55,8 +55,8 @@ def test_a_fold_without_its_only_face_is_unobservable_in_the_slices():
     # Six exact faces, +x and +y held twice: leaving out ±z, held once, leaves z unknown.
     faces = np.vstack([np.eye(3), -np.eye(3), np.eye(3)[:2]]) * G
     var = np.full(faces.shape, 1e-8)
-    cal = accel.fit(faces, var, G, kind=ModelKind.BIAS_SCALE, cross_validate=False)
-    held = accel.leave_one_out(cal.model, faces, var, G, ModelKind.BIAS_SCALE, fold_pairs=8)
+    cal = normfit.fit(faces, var, G, kind=ModelKind.BIAS_SCALE, cross_validate=False)
+    held = normfit.leave_one_out(cal.model, faces, var, G, ModelKind.BIAS_SCALE, fold_pairs=8)
     assert np.isnan(held.errors[2]) and np.isnan(held.errors[5])
     assert np.all(np.isfinite(held.errors[[0, 6]]))
     conditions = coverage.leave_one_out_conditions(faces, 6, centre=np.zeros(3))

@@ -10,10 +10,10 @@ from conftest import G, sphere
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fieldcal import accel, points
-from fieldcal.accel import ModelKind
+from fieldcal import normfit, points
 from fieldcal.errors import FitError, InputError, InsufficientDataError
 from fieldcal.io.csv import open_log
+from fieldcal.normfit import ModelKind
 
 ROOT = Path(__file__).resolve().parents[1]
 CK_STATIC = ROOT / "examples" / "ck_acc_log" / "acc_log.csv"
@@ -179,7 +179,7 @@ def test_blocks_are_contiguous():
     leaky = []
     for j in range(2):
         held = np.arange(len(raw)) % 2 == j
-        model, _, _ = accel.refine(cal.model, raw[~held], np.ones((int((~held).sum()), 3)), 1.0,
+        model, _, _ = normfit.refine(cal.model, raw[~held], np.ones((int((~held).sum()), 3)), 1.0,
                                    ModelKind.FULL)
         leaky.append(np.sqrt(np.mean((np.linalg.norm(model.apply(raw[held]), axis=1) - 1) ** 2)))
     # measured: 0.00161, 0.00151 against interleaved 0.00102, 0.00091
@@ -248,7 +248,7 @@ def test_parameter_errors_reach_the_cramer_rao_bound(truth):
     for _ in range(40):
         raw, a, _ = point_set(truth, rng, 300, noise)
         cal = points.calibrate_points(raw, G, folds=0)
-        bound = np.sqrt(np.diag(accel.cramer_rao(truth, a, np.full(300, noise**2), G)))
+        bound = np.sqrt(np.diag(normfit.cramer_rao(truth, a, np.full(300, noise**2), G)))
         error = cal.model.as_vector() - truth.as_vector()
         z.append(error / bound)
         inside.append(np.abs(error) < cal.sigma)
@@ -272,7 +272,7 @@ def test_magneto_reference_is_the_closed_form():
     rng = np.random.default_rng(10)
     samples = 3.0 + np.array([1.1, 0.9, 1.0]) * 40 * sphere(200, rng) + rng.normal(size=(200, 3))
     correction, centre = magneto(samples, 1.0)
-    start = accel.closed_form(samples, 1.0)
+    start = normfit.closed_form(samples, 1.0)
     np.testing.assert_allclose(centre, start.bias, rtol=1e-6)
     np.testing.assert_allclose(np.linalg.norm((samples - centre) @ correction.T, axis=1),
                                np.linalg.norm(start.apply(samples), axis=1), rtol=1e-6)

@@ -9,7 +9,7 @@ on any BLAS.
 import numpy as np
 import pytest
 
-from fieldcal import accel, coverage, ellipsoid, pipeline, points, rank
+from fieldcal import coverage, ellipsoid, normfit, pipeline, points, rank
 from fieldcal.calibration import GyroResult
 from fieldcal.errors import FitError, FormatError
 from fieldcal.model import AccelModel, ModelKind
@@ -66,13 +66,13 @@ def _faces() -> np.ndarray:
 
 def test_the_bound_of_nine_parameters_from_six_faces_is_infinite(lapack_never_raises):
     nominal = AccelModel(bias=np.zeros(3), scale=np.ones(3), alpha=0.0, beta=0.0, gamma=0.0)
-    bound = accel.cramer_rao(nominal, G * _faces(), np.full((6, 3), 1e-6), G, ModelKind.FULL)
+    bound = normfit.cramer_rao(nominal, G * _faces(), np.full((6, 3), 1e-6), G, ModelKind.FULL)
     assert np.all(np.isinf(np.diag(bound)))
 
 
 def test_the_bound_of_six_parameters_from_six_faces_is_finite(lapack_never_raises):
     nominal = AccelModel(bias=np.zeros(3), scale=np.ones(3), alpha=0.0, beta=0.0, gamma=0.0)
-    bound = accel.cramer_rao(nominal, G * _faces(), np.full((6, 3), 1e-6), G,
+    bound = normfit.cramer_rao(nominal, G * _faces(), np.full((6, 3), 1e-6), G,
                              ModelKind.BIAS_SCALE)
     assert np.all(np.isfinite(np.diag(bound))) and np.all(np.diag(bound)[:6] > 0)
 
@@ -89,7 +89,7 @@ def test_refine_refuses_poses_that_cannot_determine_the_model(lapack_never_raise
     start = AccelModel(bias=np.zeros(3), scale=np.full(3, 1 / G), alpha=0.0, beta=0.0,
                        gamma=0.0)
     with pytest.raises(FitError, match="cannot determine the model"):
-        accel.refine(start, means, np.full((12, 3), 1e-6), G, ModelKind.BIAS_SCALE)
+        normfit.refine(start, means, np.full((12, 3), 1e-6), G, ModelKind.BIAS_SCALE)
 
 
 def test_points_on_a_plane_have_no_ellipsoid(lapack_never_raises):

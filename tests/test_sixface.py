@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from conftest import recording_of
 
-from fieldcal import accel, coverage, pipeline
+from fieldcal import coverage, normfit, pipeline
 from fieldcal.cli import run
 from fieldcal.errors import FieldcalWarning
 from fieldcal.model import AccelModel, ModelKind
@@ -71,12 +71,12 @@ def test_the_model_is_chosen_by_the_poses():
 def test_an_exactly_determined_fit_has_no_residual_and_no_cross_validation():
     means = ORTHOGONAL.to_raw(G * tilted(FACES, 3.0))
     noise = np.full((6, 3), 1e-6)
-    fit = accel.fit(means, noise, G, kind=ModelKind.BIAS_SCALE)
+    fit = normfit.fit(means, noise, G, kind=ModelKind.BIAS_SCALE)
     assert np.allclose(fit.model.as_vector(), ORTHOGONAL.as_vector(), atol=1e-9)
     assert np.max(np.abs(fit.residuals)) < 1e-12
     assert fit.cross_validated is None and math.isnan(fit.birge_ratio) and not fit.inflated
     # The 1σ are the pose noise propagated, nothing else: the bound at the truth.
-    bound = accel.cramer_rao(ORTHOGONAL, G * tilted(FACES, 3.0), noise, G, ModelKind.BIAS_SCALE)
+    bound = normfit.cramer_rao(ORTHOGONAL, G * tilted(FACES, 3.0), noise, G, ModelKind.BIAS_SCALE)
     assert np.allclose(fit.sigma[:6], np.sqrt(np.diag(bound))[:6], rtol=1e-6)
 
 

@@ -274,7 +274,7 @@ def test_noisier_holds_calibrate_about_as_well_as_a_clean_log():
     # 3 of 14 holds with 2.5x the noise: the Cramér-Rao bound grows ~1.2x. Weighted by their
     # own noise the error stays near the clean log's and the σ honest; the pooled weights
     # would make it ~1.5x and over-confident (RMS e/σ ≈ 1.5 measured).
-    from fieldcal import accel
+    from fieldcal import normfit
 
     config = SimConfig(hold_s=5.0)
     truth = config.accel_model.as_vector()
@@ -290,8 +290,8 @@ def test_noisier_holds_calibrate_about_as_well_as_a_clean_log():
             variance = static.pose_mean_variance(detection.poses,
                                                  static.pooled_noise(detection.poses))
             g = config.gravity_m_s2
-            model, information, _ = accel.refine(accel.closed_form(means, g), means, variance, g,
-                                                 accel.ModelKind.FULL)
+            model, information, _ = normfit.refine(normfit.closed_form(means, g), means, variance,
+                                                   g, normfit.ModelKind.FULL)
             errors[name].append(model.as_vector() - truth)
             if name == "noisier":
                 normalised.append(errors[name][-1] / np.sqrt(np.diag(np.linalg.inv(information))))

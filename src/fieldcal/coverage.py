@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fieldcal import accel, ellipsoid, wording
+from fieldcal import ellipsoid, normfit, wording
 from fieldcal.errors import FitError, option
 from fieldcal.model import AccelModel
 
@@ -147,9 +147,9 @@ def estimate_centre(means: np.ndarray) -> Centre:
 
     The richest model the poses can observe: the algebraic sphere (any N; exact for N ≥ 4 poses
     not in one plane); then, with at least 7 poses whose directions about that centre observe
-    bias and scale, the axis-aligned ellipsoid (:func:`fieldcal.accel.closed_form_bias_scale`);
+    bias and scale, the axis-aligned ellipsoid (:func:`fieldcal.normfit.closed_form_bias_scale`);
     then, with at least 10 whose directions observe all nine parameters, the Li-Griffiths
-    ellipsoid (:func:`fieldcal.accel.closed_form`). A fit that fails keeps the previous centre.
+    ellipsoid (:func:`fieldcal.normfit.closed_form`). A fit that fails keeps the previous centre.
 
     Every step works on the means about their mean over their RMS radius, so the centre is
     translation- and scale-equivariant: centre(a·means + c) = a·centre(means) + c, and the
@@ -170,8 +170,8 @@ def estimate_centre(means: np.ndarray) -> Centre:
     centre = _sphere(means)
     u, mid, spread = _normalised(means)
     # Unit-free gravity of 1 on the normalised means: the correction comes out per raw unit.
-    steps = ((MIN_POSES_AXIS_ALIGNED, 6, "axis-aligned", accel.closed_form_bias_scale),
-             (MIN_POSES_ELLIPSOID, 9, "ellipsoid", accel.closed_form))
+    steps = ((MIN_POSES_AXIS_ALIGNED, 6, "axis-aligned", normfit.closed_form_bias_scale),
+             (MIN_POSES_ELLIPSOID, 9, "ellipsoid", normfit.closed_form))
     for min_poses, columns, method, closed_form in steps:
         if (len(means) < min_poses
                 or not condition_number(centre.directions(means), columns) < _RICHER_MODEL_BELOW):

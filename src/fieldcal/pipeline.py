@@ -22,8 +22,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from fieldcal import accel, coverage, static, stats, units, wording
-from fieldcal.accel import AccelCalibration
+from fieldcal import coverage, normfit, static, stats, units, wording
 from fieldcal.calibration import (
     AccelQuality,
     AccelResult,
@@ -47,6 +46,7 @@ from fieldcal.errors import (
 )
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import AccelModel, ModelKind
+from fieldcal.normfit import AccelCalibration
 from fieldcal.recording import MIN_RATE_HZ, Chunk, Recording
 
 if TYPE_CHECKING:
@@ -562,8 +562,8 @@ def predicted_sigma(run: AccelRun) -> np.ndarray | None:
     nominal = AccelModel(bias=centre.point, scale=np.full(3, radius / run.gravity),
                          alpha=0.0, beta=0.0, gamma=0.0)
     kind = run.kind
-    # An information matrix that fails the rank test gives an infinite bound (accel.cramer_rao).
-    bound = accel.cramer_rao(nominal, run.gravity * centre.directions(means),
+    # An information matrix that fails the rank test gives an infinite bound (normfit.cramer_rao).
+    bound = normfit.cramer_rao(nominal, run.gravity * centre.directions(means),
                              _pose_noise(run, run.poses), run.gravity, kind)
     diagonal = np.diag(bound)
     if not np.all(np.isfinite(diagonal)) or np.any(diagonal[kind.free] <= 0):
@@ -659,7 +659,7 @@ def fit_accel(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
                f"{'was' if len(rejected) == 1 else 'were'} rejected, first: "
                f"{rejected[0].reason})"
                if rejected else "")
-        fittable = (len(run.poses) >= accel.minimum_poses(run.kind)
+        fittable = (len(run.poses) >= normfit.minimum_poses(run.kind)
                     and run.coverage.condition_number < FORCE_HELPS_BELOW)
         remedy = (f"Record more orientations (inspect gives advice) or pass {option('force')}"
                   if fittable else "Record more orientations (inspect gives advice)")
@@ -673,7 +673,7 @@ def fit_accel(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
     while True:
         means = np.array([p.mean for p in poses])
         try:
-            result = accel.fit(means, _pose_noise(run, poses), run.gravity,
+            result = normfit.fit(means, _pose_noise(run, poses), run.gravity,
                                      kind=run.kind)
         except FitError as err:
             raise InsufficientDataError(f"The fit failed: {err}") from err

@@ -2,7 +2,7 @@
 
 A point set is a list of readings in which every row is its own observation of the field: survey
 shots, or a log taken while the device turns slowly, with no held poses to average. Each row is
-fitted with the same weight (the field model of :mod:`fieldcal.accel`, structured M), rows that
+fitted with the same weight (the field model of :mod:`fieldcal.normfit`, structured M), rows that
 a knock, vibration or a nearby motor spoiled are rejected by a robust limit on their norm error,
 and the noise per sample is estimated from the residuals of the others, so the covariance is
 scaled to χ²/dof = 1. The fit is checked by k-fold cross-validation over contiguous blocks of
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldcal import accel, ellipsoid, rank, stats
+from fieldcal import ellipsoid, normfit, rank, stats
 from fieldcal.errors import FitError, InputError, InsufficientDataError
 from fieldcal.model import AccelModel, ModelKind
 
@@ -374,8 +374,8 @@ def _closed_form(rows: np.ndarray, reference_norm: float, kind: ModelKind) -> Ac
     if not rank.full_column_rank(np.column_stack([rows, np.ones(len(rows))])):
         raise FitError(_PLANAR)
     if kind is ModelKind.FULL:
-        return accel.closed_form(rows, reference_norm)
-    return accel.closed_form_bias_scale(rows, reference_norm)
+        return normfit.closed_form(rows, reference_norm)
+    return normfit.closed_form_bias_scale(rows, reference_norm)
 
 
 def _refine(start: AccelModel, rows: np.ndarray, reference_norm: float,
@@ -383,7 +383,7 @@ def _refine(start: AccelModel, rows: np.ndarray, reference_norm: float,
     """Equal-weight maximum likelihood (unit noise variance on every axis of every row),
     started from ``start``: the previous round's fit, next to this round's."""
     try:
-        return accel.refine(start, rows, np.ones_like(rows), reference_norm, kind)
+        return normfit.refine(start, rows, np.ones_like(rows), reference_norm, kind)
     except FitError as err:  # refine's rank test: the kept rows cannot determine the model
         raise FitError(_PLANAR) from err
 
@@ -406,7 +406,7 @@ def _k_fold(model: AccelModel, x: np.ndarray, kept: np.ndarray, reference_norm: 
         return None, None, 0
     free = kind.free
     theta = model.as_vector()
-    r, jac, var = accel.residuals_and_jacobian(theta, x[rows], np.ones((len(rows), 3)),
+    r, jac, var = normfit.residuals_and_jacobian(theta, x[rows], np.ones((len(rows), 3)),
                                                reference_norm)
     jw = jac[:, free] / np.sqrt(var)[:, None]
     rw = r / np.sqrt(var)

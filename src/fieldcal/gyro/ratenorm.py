@@ -3,7 +3,7 @@
 For fibre-optic and ring-laser gyros only (docs/method.md): in every static pose the gyro senses
 a rate of known norm, the Earth's (``Ω = 7.292115e-5`` rad/s) or a rate table's, so the pose
 means lie on an ellipsoid fitted exactly as the accelerometer's (:func:`fit_rate_norm`, through
-:func:`fieldcal.accel.fit`). Its Cramér–Rao precision is predicted from the pose noise first
+:func:`fieldcal.normfit.fit`). Its Cramér–Rao precision is predicted from the pose noise first
 (:func:`predict_rate_norm`), and a pose set that cannot deliver a scale (any MEMS gyro in
 Earth-rate mode) is refused with that figure. :func:`rate_norm_frame` turns the fit's own frame
 into the accelerometer's.
@@ -16,13 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldcal.accel import cramer_rao
-from fieldcal.accel import fit as accel_fit
 from fieldcal.errors import InputError, InsufficientDataError, option
 from fieldcal.gyro.earthrate import EARTH_RATE_RAD_S, _latitude
 from fieldcal.gyro.motions import _FD_STEP, _parameters
 from fieldcal.gyro.rotation import _polar, _qexp, _qmatrix, _skew, _unit
 from fieldcal.model import AccelModel, ModelKind
+from fieldcal.normfit import cramer_rao
+from fieldcal.normfit import fit as accel_fit
 from fieldcal.stats import median
 
 #: Largest predicted relative scale 1σ the rate-norm method is allowed to deliver by default.
@@ -163,7 +163,7 @@ def predict_rate_norm(noise_var: np.ndarray, directions: np.ndarray, rate_rad_s:
                       remedy: str = _EARTH_RATE_REMEDY) -> RatePrecision:
     """Predict the precision of :func:`fit_rate_norm` from the pose noise, before fitting.
 
-    The Cramér–Rao bound of the accelerometer's norm fit (:func:`fieldcal.accel.cramer_rao`,
+    The Cramér–Rao bound of the accelerometer's norm fit (:func:`fieldcal.normfit.cramer_rao`,
     pose directions eliminated) for a nominal gyro of ``raw_per_rad_s`` raw units per rad/s
     sensing ``rate_rad_s`` along ``directions``. A bias does not change it (the norm fit is
     invariant to a shift), and neither do small scale errors, so the nominal gyro suffices.
@@ -209,7 +209,7 @@ def predict_rate_norm(noise_var: np.ndarray, directions: np.ndarray, rate_rad_s:
     pose_sigma = np.sqrt(var.mean(axis=1)) / k
     ratio = float(median(pose_sigma)) / rate
     nominal = AccelModel(bias=np.zeros(3), scale=np.full(3, k), alpha=0.0, beta=0.0, gamma=0.0)
-    # Poses that fail the rank test get an infinite bound (fieldcal.accel.cramer_rao).
+    # Poses that fail the rank test get an infinite bound (fieldcal.normfit.cramer_rao).
     bound = cramer_rao(nominal, rate * means / norms[:, None], var, rate, kind)
     sigma = np.sqrt(np.clip(np.diag(bound), 0.0, None))
     scale_sigma = sigma[3:6] / k
@@ -235,7 +235,7 @@ def fit_rate_norm(means_raw: np.ndarray, noise_var: np.ndarray, rate_rad_s: floa
 
     In every static pose a gyro senses one rate of known norm: the Earth rate
     (:data:`EARTH_RATE_RAD_S`) or a rate table's (:func:`rate_table_reference`). The pose means
-    are fitted exactly as the accelerometer's (:func:`fieldcal.accel.fit`: Li–Griffiths closed
+    are fitted exactly as the accelerometer's (:func:`fieldcal.normfit.fit`: Li–Griffiths closed
     form, no guess, then maximum likelihood with the pose noise, 1σ, leave-one-out), after
     :func:`predict_rate_norm` has said the poses can deliver a scale to ``limit``. Only fibre-
     optic and ring-laser gyros pass in Earth-rate mode (docs/method.md, Limits).

@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 from conftest import G, sphere
 
-from fieldcal import accel
-from fieldcal.accel import ModelKind
+from fieldcal import normfit
 from fieldcal.errors import InsufficientDataError
+from fieldcal.normfit import ModelKind
 
 
 def noisy(truth, n, sigma, rng):
@@ -15,7 +15,7 @@ def noisy(truth, n, sigma, rng):
 def test_ideal_data_give_the_identity():
     rng = np.random.default_rng(0)
     u = G * sphere(20, rng)
-    cal = accel.fit(u, np.full((20, 3), 1e-8), G)
+    cal = normfit.fit(u, np.full((20, 3), 1e-8), G)
     assert np.allclose(cal.model.correction, np.eye(3), atol=1e-9)
     assert np.allclose(cal.model.bias, 0, atol=1e-9)
 
@@ -23,7 +23,7 @@ def test_ideal_data_give_the_identity():
 def test_ml_refinement_keeps_the_closed_form_on_exact_data(truth):
     rng = np.random.default_rng(1)
     points = truth.to_raw(G * sphere(14, rng))
-    cal = accel.fit(points, np.full((14, 3), 1e-6), G)
+    cal = normfit.fit(points, np.full((14, 3), 1e-6), G)
     assert cal.model.allclose(truth, rtol=1e-8, atol=1e-9)
     assert np.max(np.abs(cal.residuals)) < 1e-9
 
@@ -34,7 +34,7 @@ def test_reported_sigma_is_honest_over_monte_carlo(truth):
     z = []
     for _ in range(150):
         means, var = noisy(truth, 20, 0.003, rng)
-        cal = accel.fit(means, var, G, cross_validate=False)
+        cal = normfit.fit(means, var, G, cross_validate=False)
         z.append((cal.model.as_vector() - truth.as_vector()) / cal.sigma)
     z = np.abs(np.array(z))
     assert 0.62 < np.mean(z < 1) < 0.74
@@ -44,7 +44,7 @@ def test_reported_sigma_is_honest_over_monte_carlo(truth):
 def test_cross_validated_error_exceeds_the_fitted_one(truth):
     rng = np.random.default_rng(3)
     means, var = noisy(truth, 16, 0.005, rng)
-    cal = accel.fit(means, var, G)
+    cal = normfit.fit(means, var, G)
     rms_in = np.sqrt(np.mean(cal.residuals**2))
     rms_out = np.sqrt(np.mean(cal.cross_validated**2))
     assert rms_out > rms_in > 0
@@ -58,7 +58,7 @@ def test_bias_scale_model_fits_six_faces():
     tilt = faces + rng.normal(scale=0.2, size=faces.shape)
     tilt = G * tilt / np.linalg.norm(tilt, axis=1, keepdims=True)
     points = np.vstack([true.to_raw(tilt), true.to_raw(faces[:2] * 0.8 + faces[2:4] * 0.6)])
-    cal = accel.fit(points, np.full(points.shape, 1e-8), G, kind=ModelKind.BIAS_SCALE)
+    cal = normfit.fit(points, np.full(points.shape, 1e-8), G, kind=ModelKind.BIAS_SCALE)
     assert np.allclose(cal.model.as_vector(), true.as_vector(), atol=1e-7)
     assert cal.sigma[6:].tolist() == [0, 0, 0]
 
@@ -67,15 +67,15 @@ def test_too_few_poses_are_refused(truth):
     rng = np.random.default_rng(5)
     means, var = noisy(truth, 9, 0.001, rng)
     with pytest.raises(InsufficientDataError, match="at least 10 static poses"):
-        accel.fit(means, var, G)
+        normfit.fit(means, var, G)
 
 
 def test_units_do_not_matter(truth):
     # Raw counts: the same fit, scales in counts per m/s².
     rng = np.random.default_rng(6)
     means, var = noisy(truth, 20, 0.002, rng)
-    a = accel.fit(means, var, G, cross_validate=False)
-    b = accel.fit(means * 208.8, var * 208.8**2, G, cross_validate=False)
+    a = normfit.fit(means, var, G, cross_validate=False)
+    b = normfit.fit(means * 208.8, var * 208.8**2, G, cross_validate=False)
     assert np.allclose(b.model.scale / 208.8, a.model.scale, rtol=1e-9)
     assert np.allclose(b.model.bias / 208.8, a.model.bias, rtol=1e-8)
 
@@ -85,12 +85,12 @@ def test_units_do_not_matter(truth):
 def test_batched_leave_one_out_matches_one_refit_per_fold(truth, kind, n):
     rng = np.random.default_rng(7)
     means, var = noisy(truth, n, 0.01, rng)
-    cal = accel.fit(means, var, G, kind=kind, cross_validate=False)
-    batched = accel.leave_one_out(cal.model, means, var, G, kind)
+    cal = normfit.fit(means, var, G, kind=kind, cross_validate=False)
+    batched = normfit.leave_one_out(cal.model, means, var, G, kind)
     for i in range(n):
         keep = np.arange(n) != i
-        start = accel.closed_form(means[keep], G) if kind is ModelKind.FULL else cal.model
-        fold, _, _ = accel.refine(start, means[keep], var[keep], G, kind)
+        start = normfit.closed_form(means[keep], G) if kind is ModelKind.FULL else cal.model
+        fold, _, _ = normfit.refine(start, means[keep], var[keep], G, kind)
         # Both stop within 1e-4 of a standard error: agreement to ~1e-6 m/s² here.
         expected = np.linalg.norm(fold.apply(means[i])) - G
         assert batched.errors[i] == pytest.approx(expected, abs=1e-5)
@@ -101,7 +101,7 @@ def test_held_out_errors_are_standard_normal_over_their_predicted_spread(truth):
     z = []
     for _ in range(60):
         means, var = noisy(truth, 16, 0.005, rng)
-        cal = accel.fit(means, var, G)
+        cal = normfit.fit(means, var, G)
         z.extend(cal.cross_validated / np.sqrt(cal.cross_validated_variance))
     assert np.std(z) == pytest.approx(1.0, abs=0.08)
 
@@ -109,6 +109,6 @@ def test_held_out_errors_are_standard_normal_over_their_predicted_spread(truth):
 def test_a_fold_that_cannot_determine_the_model_is_nan():
     # Six exact faces plus two repeats: leaving out a face held once leaves its axis unknown.
     faces = np.vstack([np.eye(3), -np.eye(3), np.eye(3)[:2]]) * G
-    cal = accel.fit(faces, np.full(faces.shape, 1e-8), G, kind=ModelKind.BIAS_SCALE)
+    cal = normfit.fit(faces, np.full(faces.shape, 1e-8), G, kind=ModelKind.BIAS_SCALE)
     assert np.isnan(cal.cross_validated[2]) and np.isnan(cal.cross_validated[5])
     assert np.all(np.isfinite(cal.cross_validated[[0, 6]]))
