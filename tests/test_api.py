@@ -90,7 +90,7 @@ def test_unknown_sensors_and_bad_arrays_are_refused():
 LAYERS = {
     "errors": 0, "wording": 0, "interrupts": 0,
     "stats": 1, "gravity": 1, "io.files": 1, "io._schema_v1": 1, "geomag": 1, "rank": 1,
-    "units": 2, "model": 2, "ellipsoid": 2, "io.calfile": 2,
+    "units": 2, "model": 2, "ellipsoid": 2, "io.calfile": 2, "lsq": 2,
     "recording": 3, "normfit": 3, "static": 3, "simulate": 3,
     "io.columns": 3.5,  # the column spellings: above recording's TRIADS, below every reader
     "io.csv": 4, "io._streams": 4, "io.tables": 4, "coverage": 4, "points": 4,

@@ -18,7 +18,7 @@ from dataclasses import field as dataclass_field
 import numpy as np
 
 from fieldcal import coverage as pose_coverage
-from fieldcal import ellipsoid, rank
+from fieldcal import ellipsoid, lsq, rank
 from fieldcal.errors import FitError, InputError, InsufficientDataError
 
 #: Fewest samples for a fit: the ellipsoid's 9 parameters with 3 spare (METHODS §6).
@@ -171,14 +171,6 @@ def _residuals(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
     return norm - field, jac, np.linalg.norm(grad, axis=1)
 
 
-def _gauss_newton_step(jac: np.ndarray, res: np.ndarray) -> np.ndarray:
-    """argmin ‖J·δ + r‖ by the normal equations, columns scaled (raw and field units mix)."""
-    inverse = rank.inverse_information(jac.T @ jac)
-    if inverse is None:
-        raise FitError("the samples cannot determine every parameter (singular normal matrix)")
-    return np.asarray(-(inverse @ (jac.T @ res)))
-
-
 def _refine(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
             ) -> tuple[np.ndarray, np.ndarray]:
     """Gauss-Newton on the norm residual from the closed-form start.
@@ -186,16 +178,27 @@ def _refine(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
     The norm residual, not the geometric distance: it is the error the calibrated vectors
     show, and its least squares is the smallest norm spread a symmetric M can give.
     """
-    for _ in range(10):
-        res, jac, _ = _residuals(samples, b, m, field)
-        step = _gauss_newton_step(jac, res)
-        b = b + step[:3]
-        m = m + np.einsum("k,kij->ij", step[3:], _SYM)
+
+    def evaluate(x: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        res, jac, _ = _residuals(samples, x[0], x[1], field)
+        return res, jac
+
+    def moved(x: tuple[np.ndarray, np.ndarray], step: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+        m = x[1] + np.einsum("k,kij->ij", step[3:], _SYM)
         if np.linalg.eigvalsh(m)[0] <= 0:
             raise FitError("the refined soft-iron matrix is not positive definite")
-        if np.max(np.abs(step[3:])) < 1e-12 * np.max(np.abs(m)):
-            break
-    return b, m
+        return x[0] + step[:3], m
+
+    def negligible(step: np.ndarray, _: np.ndarray, x: tuple[np.ndarray, np.ndarray]) -> bool:
+        # Against the matrix the step moves to.
+        m = x[1] + np.einsum("k,kij->ij", step[3:], _SYM)
+        return bool(np.max(np.abs(step[3:])) < 1e-12 * np.max(np.abs(m)))
+
+    solution = lsq.solve((b, m), evaluate, moved, negligible, max_iterations=10, damping=None,
+                         singular="the samples cannot determine every parameter (singular "
+                                  "normal matrix)")
+    return solution.x
 
 
 def _covariance(jac: np.ndarray, sensitivity: np.ndarray, sigma: float, method: str
@@ -674,47 +677,15 @@ def align(gravity: np.ndarray, field: np.ndarray, matrix: np.ndarray | None = No
     InsufficientDataError
         Fewer than 12 pairs, or pairs that cannot fix the rotation (gravity directions alike).
     """
-    g = np.asarray(gravity, dtype=float)
-    mv = np.asarray(field, dtype=float)
-    if g.shape != mv.shape or g.ndim != 2 or g.shape[1] != 3:
-        raise InputError(f"Gravity and field must both have shape (N, 3), got {g.shape} and "
-                         f"{mv.shape}.")
-    gn, mn = np.linalg.norm(g, axis=1), np.linalg.norm(mv, axis=1)
-    if not (np.all(np.isfinite(gn)) and np.all(np.isfinite(mn)) and np.all(gn > 0)
-            and np.all(mn > 0)):
-        raise InputError("Gravity and field vectors must be finite and non-zero.")
-    if len(g) < MIN_SAMPLES:
-        raise InsufficientDataError(
-            f"Aligning the magnetometer needs at least {MIN_SAMPLES} gravity/field pairs, got "
-            f"{len(g)}.")
-    g, mv = g / gn[:, None], mv / mn[:, None]
+    g, mv = _unit_pairs(gravity, field)
     spread = float(np.degrees(np.arccos(np.clip(np.min(g @ np.mean(g, axis=0)
                                                        / np.linalg.norm(np.mean(g, axis=0))),
                                                -1, 1))))
-    rows = np.column_stack([np.einsum("ni,nj->nij", g, mv).reshape(-1, 9), -np.ones(len(g))])
-    null = np.linalg.svd(rows, full_matrices=False)[2][-1]
-    kmat = null[:9].reshape(3, 3)
-    if np.linalg.det(kmat) < 0:
-        kmat = -kmat
-    u, _, vt = np.linalg.svd(kmat)
-    rot = u @ np.diag([1, 1, np.linalg.det(u @ vt)]) @ vt
-    mu = float(np.mean(np.einsum("ni,ij,nj->n", g, rot, mv)))
-    for _ in range(20):
-        rm = mv @ rot.T
-        res = np.einsum("ni,ni->n", g, rm) - mu
-        jac = np.column_stack([np.cross(rm, g), -np.ones(len(g))])
-        if not rank.is_observable(jac.T @ jac):
-            break  # the pairs cannot fix the rotation: refused below, by the same information
-        step = _gauss_newton_step(jac, res)
-        rot = _exp(step[:3]) @ rot
-        mu += step[3]
-        if np.max(np.abs(step)) < 1e-13:
-            break
+    solution = _refine_rotation(g, mv, *_rotation_start(g, mv))
+    rot, mu = solution.x
     rm = mv @ rot.T
-    res = np.einsum("ni,ni->n", g, rm) - mu
-    jac = np.column_stack([np.cross(rm, g), -np.ones(len(g))])
-    info = jac.T @ jac
-    sigma2 = float(np.sum(res**2) / max(len(g) - 4, 1))
+    info = solution.normal
+    sigma2 = float(np.sum(solution.residuals**2) / max(len(g) - 4, 1))
     eig = np.linalg.eigvalsh(info)
     if eig[0] <= 1e-9 * eig[-1]:
         sigma_deg = np.full(3, np.inf)
@@ -732,3 +703,52 @@ def align(gravity: np.ndarray, field: np.ndarray, matrix: np.ndarray | None = No
     return Alignment(rotation=rot, matrix=full, dip_deg=dip,
                      dip_scatter_deg=float(np.std(dips)), rotation_sigma_deg=sigma_deg,
                      residuals_deg=dips - dip)
+
+
+def _unit_pairs(gravity: np.ndarray, field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The gravity and field directions (N, 3), checked, as unit vectors."""
+    g = np.asarray(gravity, dtype=float)
+    mv = np.asarray(field, dtype=float)
+    if g.shape != mv.shape or g.ndim != 2 or g.shape[1] != 3:
+        raise InputError(f"Gravity and field must both have shape (N, 3), got {g.shape} and "
+                         f"{mv.shape}.")
+    gn, mn = np.linalg.norm(g, axis=1), np.linalg.norm(mv, axis=1)
+    if not (np.all(np.isfinite(gn)) and np.all(np.isfinite(mn)) and np.all(gn > 0)
+            and np.all(mn > 0)):
+        raise InputError("Gravity and field vectors must be finite and non-zero.")
+    if len(g) < MIN_SAMPLES:
+        raise InsufficientDataError(
+            f"Aligning the magnetometer needs at least {MIN_SAMPLES} gravity/field pairs, got "
+            f"{len(g)}.")
+    return g / gn[:, None], mv / mn[:, None]
+
+
+def _rotation_start(g: np.ndarray, mv: np.ndarray) -> tuple[np.ndarray, float]:
+    """R₀ and μ₀ with no guess: the SVD null vector of rows [(ĝᵢ ⊗ m̂ᵢ)ᵀ, −1], polar(K)."""
+    rows = np.column_stack([np.einsum("ni,nj->nij", g, mv).reshape(-1, 9), -np.ones(len(g))])
+    null = np.linalg.svd(rows, full_matrices=False)[2][-1]
+    kmat = null[:9].reshape(3, 3)
+    if np.linalg.det(kmat) < 0:
+        kmat = -kmat
+    u, _, vt = np.linalg.svd(kmat)
+    rot = u @ np.diag([1, 1, np.linalg.det(u @ vt)]) @ vt
+    return rot, float(np.mean(np.einsum("ni,ij,nj->n", g, rot, mv)))
+
+
+def _refine_rotation(g: np.ndarray, mv: np.ndarray, rot: np.ndarray, mu: float
+                     ) -> lsq.Solution[tuple[np.ndarray, float]]:
+    """Gauss-Newton on rᵢ = ĝᵢᵀ·Exp(δφ)·R·m̂ᵢ − μ over (δφ, δμ)."""
+
+    def evaluate(x: tuple[np.ndarray, float]) -> tuple[np.ndarray, np.ndarray]:
+        rm = mv @ x[0].T
+        res = np.einsum("ni,ni->n", g, rm) - x[1]
+        return res, np.column_stack([np.cross(rm, g), -np.ones(len(g))])
+
+    def moved(x: tuple[np.ndarray, float], step: np.ndarray) -> tuple[np.ndarray, float]:
+        return _exp(step[:3]) @ x[0], x[1] + step[3]
+
+    # Pairs that cannot fix the rotation stop the iteration: refused by the caller, by the same
+    # information.
+    return lsq.solve((rot, mu), evaluate, moved,
+                     lambda step, _, __: bool(np.max(np.abs(step)) < 1e-13), max_iterations=20,
+                     damping=None, stop_when_singular=True)

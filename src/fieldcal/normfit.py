@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fieldcal import ellipsoid, rank, stats
+from fieldcal import ellipsoid, lsq, rank, stats
 from fieldcal.errors import FieldcalWarning, FitError, InsufficientDataError
 from fieldcal.model import AccelModel, ModelKind, corrections
 
@@ -166,48 +166,35 @@ def refine(start: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity:
     theta = start.as_vector()
     if kind is ModelKind.BIAS_SCALE:
         theta[6:] = 0.0
+
+    def moved(th: np.ndarray, step: np.ndarray) -> np.ndarray:
+        trial = th.copy()
+        trial[free] += step
+        return trial
+
+    def negligible(step: np.ndarray, inverse: np.ndarray, _: np.ndarray) -> bool:
+        # A negligible fraction of each parameter's standard error: closer than that,
+        # rounding decides whether the cost still falls.
+        return bool(np.all(np.abs(step) <= 1e-4 * np.sqrt(np.diag(inverse))))
+
     iterations = 0
     while iterations < max_iterations:
         _, _, var = residuals_and_jacobian(theta, means, noise_var, gravity)
         sqrt_w = np.sqrt(1.0 / var)
 
         def evaluate(th: np.ndarray, sqrt_w: np.ndarray = sqrt_w
-                     ) -> tuple[float, np.ndarray, np.ndarray]:
+                     ) -> tuple[np.ndarray, np.ndarray | None]:
             r, jac, _ = residuals_and_jacobian(th, means, noise_var, gravity)
-            rw = r * sqrt_w
-            return float(rw @ rw), rw, jac[:, free] * sqrt_w[:, None]
+            return r * sqrt_w, jac[:, free] * sqrt_w[:, None]
 
-        cost, rw, jw = evaluate(theta)
-        damping = 1e-6
-        steps = 0
-        while iterations < max_iterations:
-            iterations += 1
-            normal = jw.T @ jw
-            inverse = rank.inverse_information(normal)
-            if inverse is None:
-                raise FitError("The poses cannot determine the model (singular normal "
-                               "matrix).")
-            # Full rank: the damped matrix is positive definite, so solve cannot fail.
-            step = -np.linalg.solve(normal + damping * np.diag(np.diag(normal)), jw.T @ rw)
-            standard_error = np.sqrt(np.diag(inverse))
-            # Converged when the step is a negligible fraction of each parameter's standard
-            # error: closer than that, rounding decides whether the cost still falls.
-            if np.all(np.abs(step) <= 1e-4 * standard_error):
-                break
-            trial = theta.copy()
-            trial[free] += step
-            trial_cost = np.inf
-            if np.all(trial[3:6] > 0):
-                trial_cost, trial_rw, trial_jw = evaluate(trial)
-            if trial_cost <= cost:
-                theta, cost, rw, jw = trial, trial_cost, trial_rw, trial_jw
-                damping = max(damping / 10, 1e-12)
-                steps += 1
-            else:
-                damping *= 10
-                if damping > 1e12:
-                    break
-        if steps == 0:
+        solution = lsq.solve(theta, evaluate, moved, negligible,
+                             max_iterations=max_iterations - iterations, damping=1e-6,
+                             min_damping=1e-12, feasible=lambda th: bool(np.all(th[3:6] > 0)),
+                             singular="The poses cannot determine the model (singular normal "
+                                      "matrix).")
+        theta, cost, jw = solution.x, solution.cost, solution.jacobian
+        iterations += solution.iterations
+        if solution.steps == 0:
             break
     else:
         warnings.warn(f"The maximum-likelihood fit stopped after {max_iterations} iterations "

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fieldcal import lsq
 from fieldcal.errors import InputError, InsufficientDataError
 from fieldcal.gyro.rotation import (
     _check_samples,
@@ -603,11 +604,18 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
     """
     if model not in MODEL_TERMS:
         raise InputError(f"Unknown gyro model {model!r}: give one of {', '.join(GYRO_MODELS)}.")
-    n = MODEL_TERMS[model]
     k = len(motions)
     if k < MIN_MOTIONS:
         raise InsufficientDataError(f"Too few motions for the gyro fit: {k}, need at least "
                                     f"{MIN_MOTIONS}.")
+    m = _starting_matrix(motions, bias_raw, start, model)
+    batch = _batch(motions, bias_raw)
+    return _result(_refine(batch, m, model, max_iterations), bias_raw, model)
+
+
+def _starting_matrix(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | None,
+                     model: str) -> np.ndarray:
+    """``start`` (or the first estimate) checked and moved to the nearest matrix of ``model``."""
     m = first_estimate(motions, bias_raw) if start is None else np.array(start, dtype=float)
     if m.shape != (3, 3) or not np.all(np.isfinite(m)) or abs(np.linalg.det(m)) == 0:
         raise InputError(f"Expected an invertible finite 3×3 starting matrix, got {start!r}.")
@@ -615,49 +623,33 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
     if abs(np.linalg.det(m)) == 0:
         raise InsufficientDataError(f"The gyro's axes are too far from the accelerometer's for "
                                     f"the {model} model; fit the full model.")
-    batch = _batch(motions, bias_raw)
-    res = _residual_vector(batch, m)
-    jac = _determining(_jacobian(batch, m, res, model))
-    cost = float(res @ res)
-    # Where the Jacobian was taken: it is re-taken only when a step fails or the fit seems
-    # done (each costs n integrations; one taken within the finite-difference step of the
-    # point is as good as one taken at it), so convergence is judged on a current Jacobian.
-    taken_at = m
-    damping = 1e-3
-    converged = False
-    iterations = 0
-    while iterations < max_iterations:
-        iterations += 1
-        normal = jac.T @ jac
-        # jac passed the rank test (_determining), so the damped matrix is positive definite.
-        step = np.linalg.solve(normal + damping * np.diag(np.diag(normal)), -(jac.T @ res))
-        size = float(np.max(np.abs(step)))
-        if size < _STEP_TOLERANCE and _near(m, taken_at):
-            converged = True
-            break
-        candidate = _update(m, step[None], model)[0]
-        new_res = _residual_vector(batch, candidate)
-        new_cost = float(new_res @ new_res)
-        if new_cost <= cost:
-            m, res, cost = candidate, new_res, new_cost
-            damping = max(damping / 10.0, 1e-9)
-            if size < _REFRESH_BELOW and not _near(m, taken_at):
-                jac, taken_at = _determining(_jacobian(batch, m, res, model)), m
-        elif not _near(m, taken_at):
-            jac, taken_at = _determining(_jacobian(batch, m, res, model)), m
-        else:
-            damping *= 10.0
-            if damping > 1e12:
-                break
-    if not _near(m, taken_at):
-        jac = _jacobian(batch, m, res, model)
+    return m
 
-    jac = _determining(jac)
-    normal = jac.T @ jac
-    inverse = np.linalg.inv(normal)
-    dof = 2 * k - n
-    sigma2 = cost / dof
-    cov_step = sigma2 * inverse
+
+def _refine(batch: _Batch, m: np.ndarray, model: str,
+            max_iterations: int) -> lsq.Solution[np.ndarray]:
+    """Levenberg–Marquardt on the residual angles from ``M``, in the steps of ``model``."""
+
+    def evaluate(x: np.ndarray) -> tuple[np.ndarray, None]:
+        return _residual_vector(batch, x), None
+
+    def jacobian(x: np.ndarray, res: np.ndarray) -> np.ndarray:
+        return _determining(_jacobian(batch, x, res, model))
+
+    # The Jacobian is re-taken only when a step fails or the fit seems done (each costs n
+    # integrations; one taken within the finite-difference step of the point is as good as
+    # one taken at it, _near), so convergence is judged on a current Jacobian.
+    return lsq.solve(m, evaluate, lambda x, step: _update(x, step[None], model)[0],
+                     lambda step, _, __: float(np.max(np.abs(step))) < _STEP_TOLERANCE,
+                     max_iterations=max_iterations, damping=1e-3, min_damping=1e-9,
+                     jacobian=jacobian, is_current=_near, refresh_below=_REFRESH_BELOW)
+
+
+def _result(solution: lsq.Solution[np.ndarray], bias_raw: np.ndarray, model: str) -> GyroFit:
+    """The fit's 1σ (covariance scaled by the residual variance) and its left-out residuals."""
+    m, n = solution.x, MODEL_TERMS[model]
+    k = len(solution.residuals) // 3
+    cov_step, sigma2 = lsq.covariance(solution, 2 * k - n)
     # First order in the steps: vec(δM) = to_m·δp, and the parameters likewise.
     base = _parameters(m)
     moved = _update(m, _FD_STEP * np.eye(n), model)
@@ -666,20 +658,13 @@ def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | Non
     cov_m = to_m @ cov_step @ to_m.T
     cov_p = to_p @ cov_step @ to_p.T
     sigma_p = np.sqrt(np.clip(np.diag(cov_p), 0.0, None))
-
-    res3 = res.reshape(k, 3)
-    jac3 = jac.reshape(k, 3, n)
-    # Trace of each motion's block of the hat matrix J (JᵀJ)⁻¹ Jᵀ.
-    leverage = np.einsum("kan,nm,kam->k", jac3, inverse, jac3)
-    loo = np.empty(k)
-    for i in range(k):
-        reduced = normal - jac3[i].T @ jac3[i]
-        step = -np.linalg.lstsq(reduced, jac.T @ res - jac3[i].T @ res3[i], rcond=None)[0]
-        loo[i] = float(np.linalg.norm(res3[i] + jac3[i] @ step))
+    held_out, leverage = lsq.leave_one_out(solution, 3)
+    loo = np.array([float(np.linalg.norm(r)) for r in held_out])
+    res3 = solution.residuals.reshape(k, 3)
     return GyroFit(correction=m, offset=np.asarray(bias_raw, dtype=float).copy(),
                    correction_covariance=cov_m, scale=base[:3], scale_sigma=sigma_p[:3],
                    misalignment=base[3:], misalignment_sigma=sigma_p[3:],
                    residual_deg=np.degrees(np.linalg.norm(res3, axis=1)),
                    loo_residual_deg=np.degrees(loo), residual_sigma_rad=math.sqrt(sigma2),
-                   iterations=iterations, converged=converged, model=model,
+                   iterations=solution.iterations, converged=solution.converged, model=model,
                    leverage=leverage)
