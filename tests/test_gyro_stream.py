@@ -79,4 +79,7 @@ def test_windows_not_kept_are_read_again(log: Path, monkeypatch: pytest.MonkeyPa
 def test_the_step_exponential_is_exact_small_and_large(largest: float):
     theta = np.random.default_rng(3).uniform(-1, 1, (500, 3)) * largest / np.sqrt(3)
     parts = np.stack(gyro.rotation._qexp_parts(*theta.T), axis=-1)
-    assert np.abs(parts - gyro.rotation._qexp(theta)).max() < 1e-14
+    angle = np.linalg.norm(theta, axis=1, keepdims=True)
+    exact = np.hstack([np.cos(angle / 2), np.sin(angle / 2) * theta / angle])
+    assert np.abs(parts - exact).max() < 1e-14
+    assert np.abs(gyro.rotation._qexp(theta) - exact).max() < 1e-15

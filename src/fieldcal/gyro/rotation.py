@@ -3,7 +3,8 @@
 Integration (:func:`integrate`): each sample step uses the rotation vector of a rate that is
 linear between samples, ``θ = ½(ω_i + ω_{i+1})·Δt + (1/12)·(ω_i × ω_{i+1})·Δt²`` (trapezoid plus
 the two-sample coning term of the Bortz equation), mapped exactly by the exponential map and
-composed as quaternions. The local error is O(Δt³) (the trapezoid's ``ω̈·Δt³/12``), the global
+composed as quaternions (one implementation, component by component, for a single stretch
+as for a batch of motions). The local error is O(Δt³) (the trapezoid's ``ω̈·Δt³/12``), the global
 one O(Δt²): second order. Composition is a pairwise tree of quaternion products, so a batch of
 motions is integrated in log₂(N) vectorised steps.
 """
@@ -14,39 +15,67 @@ import numpy as np
 
 from fieldcal.errors import InputError
 
+# -- quaternions [w, x, y, z], component by component (contiguous arrays of one shape) ------
+#: Largest step angle (rad) for the series of exp (its first omitted terms are below 1e-13).
+_SERIES_ANGLE = 0.2
 
-# -- quaternions, batched over leading axes ------------------------------------------------
-def _qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product [w, x, y, z] over the last axis; the matrix of p⊗q is R(p)·R(q)."""
-    pw, px, py, pz = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
-    qw, qx, qy, qz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    out = np.empty(np.broadcast_shapes(p.shape, q.shape))
-    out[..., 0] = pw * qw - px * qx - py * qy - pz * qz
-    out[..., 1] = pw * qx + px * qw + py * qz - pz * qy
-    out[..., 2] = pw * qy - px * qz + py * qw + pz * qx
-    out[..., 3] = pw * qz + px * qy - py * qx + pz * qw
-    return out
+
+def _qexp_parts(tx: np.ndarray, ty: np.ndarray, tz: np.ndarray, *,
+                series: bool = True) -> tuple[np.ndarray, ...]:
+    """The unit quaternion (w, x, y, z) of each rotation vector (tx, ty, tz), rad, component
+    by component (contiguous arrays of any one shape).
+
+    With ``series``, a power series when every angle is within :data:`_SERIES_ANGLE`: the
+    integration's many small steps, where sin, cos and sqrt cost. Without it, the
+    trigonometric form: the few rotations of a fit's steps, whose finite differences the
+    fitted results were computed with.
+    """
+    a2 = tx * tx + ty * ty + tz * tz
+    if series and float(a2.max(initial=0.0)) <= _SERIES_ANGLE**2:
+        # cos(a/2) and sin(a/2)/a to a^6: the steps are small, and sin, cos and sqrt cost.
+        w = 1.0 - a2 * (1 / 8 - a2 * (1 / 384 - a2 / 46080))
+        f = 0.5 - a2 * (1 / 48 - a2 * (1 / 3840 - a2 / 645120))
+    else:
+        angle = np.sqrt(a2)
+        safe = np.where(angle > 1e-4, angle, 1.0)
+        w = np.cos(angle / 2)
+        f = np.where(angle > 1e-4, np.sin(angle / 2) / safe, 0.5 - a2 / 48.0)
+    return w, f * tx, f * ty, f * tz
+
+
+def _qmul_parts(p: tuple[np.ndarray, ...], q: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """Hamilton product of quaternions given component by component."""
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return (pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw)
+
+
+def _compose_parts(q: tuple[np.ndarray, ...]) -> np.ndarray:
+    """Time-ordered product along the last axis of quaternion components (w, x, y, z), each
+    (..., L): the unit quaternions (..., 4)."""
+    # Pairs multiplied level by level; at an odd length the last factor waits aside: the
+    # product is then (product of the pairs) ⊗ last, so the ones set aside multiply in last,
+    # latest level first.
+    aside: list[tuple[np.ndarray, ...]] = []
+    while q[0].shape[-1] > 1:
+        n = q[0].shape[-1]
+        if n % 2:
+            aside.append(tuple(c[..., n - 1] for c in q))
+            q = tuple(c[..., :n - 1] for c in q)
+        q = _qmul_parts(tuple(c[..., 0::2] for c in q), tuple(c[..., 1::2] for c in q))
+    product = tuple(c[..., 0] for c in q)
+    for last in reversed(aside):
+        product = _qmul_parts(product, last)
+    out = np.stack(product, axis=-1)
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 
 def _qexp(theta: np.ndarray) -> np.ndarray:
-    """Unit quaternions (..., 4) of rotation vectors (..., 3), rad."""
-    angle = np.linalg.norm(theta, axis=-1, keepdims=True)
-    # sin(a/2)/a, by its series where a is small enough for the division to lose digits.
-    factor = np.where(angle > 1e-4, np.sin(angle / 2) / np.where(angle > 1e-4, angle, 1.0),
-                      0.5 - angle**2 / 48.0)
-    return np.concatenate([np.cos(angle / 2), factor * theta], axis=-1)
-
-
-def _compose(q: np.ndarray) -> np.ndarray:
-    """Time-ordered product q_0⊗q_1⊗…⊗q_{L−1} along axis −2: (..., L, 4) → (..., 4)."""
-    while q.shape[-2] > 1:
-        if q.shape[-2] % 2:
-            identity = np.zeros(q.shape[:-2] + (1, 4))
-            identity[..., 0] = 1.0
-            q = np.concatenate([q, identity], axis=-2)
-        q = _qmul(q[..., 0::2, :], q[..., 1::2, :])
-    q = q[..., 0, :]
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+    """Unit quaternions (..., 4) of rotation vectors (..., 3), rad (:func:`_qexp_parts`,
+    trigonometric form)."""
+    return np.stack(_qexp_parts(theta[..., 0], theta[..., 1], theta[..., 2], series=False),
+                    axis=-1)
 
 
 def _qmatrix(q: np.ndarray) -> np.ndarray:
@@ -110,55 +139,8 @@ def integrate(t_s: np.ndarray, omega_rad_s: np.ndarray) -> np.ndarray:
     """
     t, omega = _check_samples(t_s, omega_rad_s, "rates")
     linear, coning = _steps(t, omega)
-    return _qmatrix(_compose(_qexp(linear + coning / 12.0)))
-
-
-#: Largest step angle (rad) for the series of exp (its first omitted terms are below 1e-13).
-_SERIES_ANGLE = 0.2
-
-
-def _qexp_parts(tx: np.ndarray, ty: np.ndarray, tz: np.ndarray) -> tuple[np.ndarray, ...]:
-    """The unit quaternion (w, x, y, z) of each rotation vector (tx, ty, tz), rad, component
-    by component (contiguous arrays of any one shape)."""
-    a2 = tx * tx + ty * ty + tz * tz
-    if float(a2.max(initial=0.0)) <= _SERIES_ANGLE**2:
-        # cos(a/2) and sin(a/2)/a to a^6: the steps are small, and sin, cos and sqrt cost.
-        w = 1.0 - a2 * (1 / 8 - a2 * (1 / 384 - a2 / 46080))
-        f = 0.5 - a2 * (1 / 48 - a2 * (1 / 3840 - a2 / 645120))
-    else:
-        angle = np.sqrt(a2)
-        safe = np.where(angle > 1e-4, angle, 1.0)
-        w = np.cos(angle / 2)
-        f = np.where(angle > 1e-4, np.sin(angle / 2) / safe, 0.5 - a2 / 48.0)
-    return w, f * tx, f * ty, f * tz
-
-
-def _qmul_parts(p: tuple[np.ndarray, ...], q: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
-    """Hamilton product of quaternions given component by component."""
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    return (pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw)
-
-
-def _compose_parts(q: tuple[np.ndarray, ...]) -> np.ndarray:
-    """Time-ordered product along the last axis of quaternion components (w, x, y, z), each
-    (..., L): the unit quaternions (..., 4)."""
-    # Pairs multiplied level by level; at an odd length the last factor waits aside: the
-    # product is then (product of the pairs) ⊗ last, so the ones set aside multiply in last,
-    # latest level first.
-    aside: list[tuple[np.ndarray, ...]] = []
-    while q[0].shape[-1] > 1:
-        n = q[0].shape[-1]
-        if n % 2:
-            aside.append(tuple(c[..., n - 1] for c in q))
-            q = tuple(c[..., :n - 1] for c in q)
-        q = _qmul_parts(tuple(c[..., 0::2] for c in q), tuple(c[..., 1::2] for c in q))
-    product = tuple(c[..., 0] for c in q)
-    for last in reversed(aside):
-        product = _qmul_parts(product, last)
-    out = np.stack(product, axis=-1)
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+    theta = (linear + coning / 12.0).T
+    return _qmatrix(_compose_parts(_qexp_parts(theta[0], theta[1], theta[2], series=False)))
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
