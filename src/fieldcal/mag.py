@@ -555,7 +555,7 @@ class Gap:
 
 
 @dataclass(frozen=True)
-class MagCoverage:
+class FieldCoverage:
     """How much of the sphere of field directions the samples cover.
 
     share : covered share of equal-area cells (as many cells as half the samples, 12 to 60);
@@ -571,7 +571,7 @@ class MagCoverage:
     advice: str
 
 
-def coverage(directions: np.ndarray) -> MagCoverage:
+def coverage(directions: np.ndarray) -> FieldCoverage:
     """Coverage of calibrated field directions (sensor frame), shape (N, 3), any norm.
 
     Verdict: 'insufficient' when cond(H) > 20 (the fit is refused), 'marginal' when cond(H) ≥ 5
@@ -611,7 +611,7 @@ def coverage(directions: np.ndarray) -> MagCoverage:
         listed = ", ".join(g.name for g in gaps[:4])
         advice = (f"no samples with the field along {listed} (sensor axes): turn the device so "
                   "those axes point along the field (magnetic north, tilted down by the dip)")
-    return MagCoverage(share, n_cells, condition, tuple(gaps), verdict, advice)
+    return FieldCoverage(share, n_cells, condition, tuple(gaps), verdict, advice)
 
 
 # --- alignment ------------------------------------------------------------------------------

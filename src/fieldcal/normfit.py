@@ -26,7 +26,7 @@ from fieldcal.model import AccelModel, ModelKind, corrections
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
-class AccelCalibration:
+class NormFit:
     """Result of :func:`fit`.
 
     Attributes
@@ -223,7 +223,7 @@ def _initial(means: np.ndarray, gravity: float, kind: ModelKind) -> AccelModel:
 
 
 def fit(means: np.ndarray, noise_var: np.ndarray, gravity: float, *,
-              kind: ModelKind = ModelKind.FULL, cross_validate: bool = True) -> AccelCalibration:
+              kind: ModelKind = ModelKind.FULL, cross_validate: bool = True) -> NormFit:
     """Calibrate an accelerometer from static pose means; no initial guess.
 
     Parameters
@@ -269,7 +269,7 @@ def fit(means: np.ndarray, noise_var: np.ndarray, gravity: float, *,
     residual, _, _ = residuals_and_jacobian(model.as_vector(), means, noise_var, gravity)
     loo = (leave_one_out(model, means, noise_var, gravity, kind)
            if cross_validate and len(means) > need else None)
-    return AccelCalibration(model=model, covariance=covariance, kind=kind,
+    return NormFit(model=model, covariance=covariance, kind=kind,
                             reference_norm=float(gravity), residuals=residual,
                             cross_validated=None if loo is None else loo.errors,
                             cross_validated_variance=None if loo is None else loo.variance,

@@ -46,7 +46,7 @@ from fieldcal.errors import (
 )
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import AccelModel, ModelKind
-from fieldcal.normfit import AccelCalibration
+from fieldcal.normfit import NormFit
 from fieldcal.recording import MIN_RATE_HZ, Chunk, Recording
 
 if TYPE_CHECKING:
@@ -420,7 +420,7 @@ class AccelRun:
     scale: RawScale  #: the raw unit, and what reads the norm before calibration
     gravity: float
     kind: ModelKind
-    calibration: AccelCalibration | None = None
+    calibration: NormFit | None = None
     dropped: list[Dropped] = field(default_factory=list)
     #: Per pose: leaving it out leaves poses that cannot observe every parameter (cond(H) > 20).
     weak_folds: np.ndarray | None = None
@@ -714,7 +714,7 @@ def _warn_if_weak(run: AccelRun) -> None:
             stacklevel=3)
 
 
-def _outlier(result: AccelCalibration) -> tuple[int | None, str]:
+def _outlier(result: NormFit) -> tuple[int | None, str]:
     """The pose whose held-out norm error the other poses cannot explain, if any.
 
     Deleted residuals, not fitted ones: with few spare poses the fit bends towards a bad pose
@@ -1306,7 +1306,7 @@ class MagRun(NamedTuple):
     timed: bool
     source: str
     fit: mag.MagFit | None = None
-    coverage: mag.MagCoverage | None = None  #: of the calibrated directions, once fitted
+    coverage: mag.FieldCoverage | None = None  #: of the calibrated directions, once fitted
     alignment: mag.Alignment | None = None
     #: Why the frame is not the accelerometer's, when it is not (one phrase).
     unaligned: str = ""
