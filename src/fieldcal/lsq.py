@@ -138,6 +138,19 @@ def solve(x0: X, evaluate: Evaluate[X], update: Callable[[X, np.ndarray], X],
     if damping is None:
         return _gauss_newton(x0, evaluate, update, converged, max_iterations, singular,
                              stop_when_singular)
+    return _levenberg_marquardt(x0, evaluate, update, converged, max_iterations, damping,
+                                (min_damping, max_damping), jacobian, is_current,
+                                refresh_below, feasible, singular, stop_when_singular)
+
+
+def _levenberg_marquardt(x0: X, evaluate: Evaluate[X], update: Callable[[X, np.ndarray], X],
+                         converged: Callable[[np.ndarray, np.ndarray, X], bool],
+                         max_iterations: int, damping: float, bounds: tuple[float, float],
+                         jacobian: Callable[[X, np.ndarray], np.ndarray] | None,
+                         is_current: Callable[[X, X], bool] | None, refresh_below: float,
+                         feasible: Callable[[X], bool] | None, singular: str,
+                         stop_when_singular: bool) -> Solution[X]:
+    min_damping, max_damping = bounds
     x = x0
     r, given = evaluate(x)
     jac = _jacobian_at(x, r, given, jacobian)

@@ -431,8 +431,8 @@ def fit(samples: np.ndarray, *, field: float = 1.0, noise: float | None = None,
             "steel, turning through all orientations.") from err
 
 
-def _fit(samples: np.ndarray, field: float, noise: float | None, robust: bool, folds: int,
-         method: str | None) -> MagFit:
+def _check_arguments(samples: np.ndarray, field: float, noise: float | None,
+                     method: str | None) -> None:
     _check_input(samples)
     if not field > 0 or not math.isfinite(field):
         raise InputError(f"The reference field must be a positive number, got {field}.")
@@ -441,6 +441,11 @@ def _fit(samples: np.ndarray, field: float, noise: float | None, robust: bool, f
     if method not in (None, "li-griffiths", "adjusted-least-squares"):
         raise InputError(f"Unknown magnetometer fit method {method!r}: use 'li-griffiths' or "
                          "'adjusted-least-squares', or leave it out to choose automatically.")
+
+
+def _kept(samples: np.ndarray, field: float, robust: bool
+          ) -> tuple[np.ndarray, list[DroppedRange], list[str]]:
+    """The samples to fit (N,) bool: not saturated, not outliers; the dropped ranges; notes."""
     saturated, dropped = _saturated(samples)
     kept = ~saturated
     if kept.sum() < MIN_SAMPLES:
@@ -459,10 +464,16 @@ def _fit(samples: np.ndarray, field: float, noise: float | None, robust: bool, f
                 "ellipsoid: too few remain; record away from motors and steel.")
         kept &= ~outlier
         dropped += ranges
-    used = samples[kept]
-    b, m, k = _fit_lg(used, field, refine=False)
-    _check_spread((used - b) @ m.T)
-    b, m = _refine(used, b, m, field)
+    return kept, dropped, notes
+
+
+def _fit_for_noise(used: np.ndarray, b: np.ndarray, m: np.ndarray, field: float,
+                   noise: float | None, method: str | None, notes: list[str]
+                   ) -> tuple[np.ndarray, np.ndarray, float, str, str, str]:
+    """The noise σ and the method its level calls for, with that method's (b, M).
+
+    Returns b, M, σ (raw units), the σ's source, the method and why; appends to ``notes``.
+    """
     residual_sigma = float(np.sqrt(np.sum(_distance(used, b, m, field) ** 2)
                                    / max(len(used) - 9, 1)))
     if noise is None:
@@ -494,6 +505,18 @@ def _fit(samples: np.ndarray, field: float, noise: float | None, robust: bool, f
                   if ratio <= ALS_ABOVE else
                   f"only {len(used)} samples (< {ALS_MIN_SAMPLES}) for the bias-corrected fit")
         method = "li-griffiths"
+    return b, m, sigma, source, method, reason
+
+
+def _fit(samples: np.ndarray, field: float, noise: float | None, robust: bool, folds: int,
+         method: str | None) -> MagFit:
+    _check_arguments(samples, field, noise, method)
+    kept, dropped, notes = _kept(samples, field, robust)
+    used = samples[kept]
+    b, m, k = _fit_lg(used, field, refine=False)
+    _check_spread((used - b) @ m.T)
+    b, m = _refine(used, b, m, field)
+    b, m, sigma, source, method, reason = _fit_for_noise(used, b, m, field, noise, method, notes)
     calibrated = (used - b) @ m.T
     spread = _check_spread(calibrated)
     directions = calibrated / np.linalg.norm(calibrated, axis=1)[:, None]

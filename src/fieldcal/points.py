@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -303,6 +304,36 @@ def calibrate_points(samples: np.ndarray, reference_norm: float, *,
     FitError
         The rows do not lie on an ellipsoid, or cannot determine the model.
     """
+    x = _checked_rows(samples, reference_norm, kind, max_reject_share, max_rounds)
+    count = len(x)
+    sigmas = (stats.normal_quantile(0.005 / count) if rejection_sigmas is None
+              else float(rejection_sigmas))
+    cap = min(int(max_reject_share * count), count - _minimum_rows(kind))
+    rounds = _fit_and_reject(x, reference_norm, kind, sigmas, cap, max_rounds)
+    kept = rounds.kept
+    # With unit noise variance the weighted cost is in raw units², so χ²/dof is the per-axis
+    # noise variance of one row, and the covariance is the inverse Fisher information times it.
+    noise_var = rounds.cost / (int(kept.sum()) - kind.n_parameters)
+    free = kind.free
+    covariance = np.zeros((9, 9))
+    inverse = rank.inverse_information(rounds.fisher[np.ix_(free, free)])
+    if inverse is None:
+        raise InsufficientDataError("The rows cannot determine every parameter: turn the device "
+                                    "through more orientations.")
+    covariance[np.ix_(free, free)] = inverse * noise_var
+    model = rounds.model
+    cross, fold_rms, used_folds = _k_fold(model, x, kept, reference_norm, kind, folds)
+    return PointCalibration(
+        model=model, covariance=covariance, kind=kind, reference_norm=float(reference_norm),
+        residuals=rounds.errors, kept=kept, rejected_rows=np.flatnonzero(~kept),
+        rejection_limit=rounds.limit, rejection_sigmas=sigmas, rejection_capped=rounds.capped,
+        noise_per_sample=math.sqrt(noise_var), folds=used_folds, cross_validated=cross,
+        fold_rms=fold_rms)
+
+
+def _checked_rows(samples: np.ndarray, reference_norm: float, kind: ModelKind,
+                  max_reject_share: float, max_rounds: int) -> np.ndarray:
+    """The point set (N, 3) as floats, the arguments of :func:`calibrate_points` checked."""
     x = np.asarray(samples, dtype=float)
     if x.ndim != 2 or x.shape[1] != 3:
         raise ValueError(f"Expected `samples` of shape (N, 3), got {x.shape}.")
@@ -314,15 +345,30 @@ def calibrate_points(samples: np.ndarray, reference_norm: float, *,
         raise ValueError(f"Expected 0 ≤ max_reject_share < 0.5, got {max_reject_share}.")
     if max_rounds < 1:
         raise ValueError(f"Expected max_rounds ≥ 1, got {max_rounds}.")
-    count = len(x)
     need = _minimum_rows(kind)
-    if count < need:
+    if len(x) < need:
         raise InsufficientDataError(
-            f"The {kind.value} model needs at least {need} rows, got {count}; record more "
+            f"The {kind.value} model needs at least {need} rows, got {len(x)}; record more "
             "orientations.")
-    sigmas = (stats.normal_quantile(0.005 / count) if rejection_sigmas is None
-              else float(rejection_sigmas))
-    cap = min(int(max_reject_share * count), count - need)
+    return x
+
+
+class _Rounds(NamedTuple):
+    """Where the fit-and-reject rounds of :func:`calibrate_points` ended."""
+
+    model: AccelModel
+    fisher: np.ndarray  # (9, 9), of the kept rows at unit noise variance
+    cost: float
+    errors: np.ndarray  # (N,), norm error of every row, units of reference_norm
+    kept: np.ndarray  # (N,) bool
+    limit: float  # the last round's rejection limit, units of reference_norm
+    capped: bool  # more rows were beyond it than may be rejected
+
+
+def _fit_and_reject(x: np.ndarray, reference_norm: float, kind: ModelKind, sigmas: float,
+                    cap: int, max_rounds: int) -> _Rounds:
+    """Refit the kept rows and reject those beyond ``sigmas`` robust σ, until the set holds."""
+    count = len(x)
     kept = np.ones(count, dtype=bool)
     model = _closed_form(x, reference_norm, kind)
     for _ in range(max_rounds):
@@ -345,23 +391,8 @@ def calibrate_points(samples: np.ndarray, reference_norm: float, *,
     else:
         model, fisher, cost = _refine(model, x[kept], reference_norm, kind)
         errors = _norm_errors(model, x, reference_norm)
-    # With unit noise variance the weighted cost is in raw units², so χ²/dof is the per-axis
-    # noise variance of one row, and the covariance is the inverse Fisher information times it.
-    noise_var = cost / (int(kept.sum()) - kind.n_parameters)
-    free = kind.free
-    covariance = np.zeros((9, 9))
-    inverse = rank.inverse_information(fisher[np.ix_(free, free)])
-    if inverse is None:
-        raise InsufficientDataError("The rows cannot determine every parameter: turn the device "
-                                    "through more orientations.")
-    covariance[np.ix_(free, free)] = inverse * noise_var
-    cross, fold_rms, used_folds = _k_fold(model, x, kept, reference_norm, kind, folds)
-    return PointCalibration(
-        model=model, covariance=covariance, kind=kind, reference_norm=float(reference_norm),
-        residuals=errors, kept=kept, rejected_rows=np.flatnonzero(~kept),
-        rejection_limit=float(limit), rejection_sigmas=sigmas, rejection_capped=bool(capped),
-        noise_per_sample=math.sqrt(noise_var), folds=used_folds, cross_validated=cross,
-        fold_rms=fold_rms)
+    return _Rounds(model=model, fisher=fisher, cost=cost, errors=errors, kept=kept,
+                   limit=float(limit), capped=bool(capped))
 
 
 _PLANAR = ("The rows do not determine an ellipsoid (they lie on a plane or a line): turn the "
