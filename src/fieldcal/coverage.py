@@ -118,7 +118,7 @@ class Centre(NamedTuple):
         """
         rounded = (np.asarray(means, dtype=float).reshape(-1, 3) - self.point) @ self.correction.T
         norms = np.linalg.norm(rounded, axis=1, keepdims=True)
-        return np.divide(rounded, norms, out=np.zeros_like(rounded), where=norms > 0)
+        return np.asarray(np.divide(rounded, norms, out=np.zeros_like(rounded), where=norms > 0))
 
 
 def _normalised(means: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:

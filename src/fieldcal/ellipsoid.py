@@ -87,7 +87,7 @@ def _best_v1(m_red: np.ndarray, c1: np.ndarray) -> np.ndarray:
             raise FitError("No ellipsoid fits these points (the constraint has no solution).")
         index = np.flatnonzero(feasible)[np.argmin(np.abs(np.real(lam[feasible])))]
         v1 = vecs[:, index]
-    return v1 / np.sqrt(v1 @ c1 @ v1)
+    return np.asarray(v1 / np.sqrt(v1 @ c1 @ v1))
 
 
 def _fit_normalised(points: np.ndarray, k: float) -> Quadric:
@@ -187,7 +187,7 @@ def structured_factor(shape: np.ndarray) -> np.ndarray:
     if not eig[0] > 3 * np.finfo(float).eps * abs(eig[-1]):
         raise FitError("The fitted shape matrix is not positive definite.")
     upper = np.linalg.cholesky(swap @ shape @ swap).T
-    return swap @ upper @ swap
+    return np.asarray(swap @ upper @ swap)
 
 
 def fit_with_k(points: np.ndarray) -> tuple[Quadric, float]:

@@ -72,7 +72,7 @@ class Solution(Generic[X]):
     @property
     def normal(self) -> np.ndarray:
         """The normal (information) matrix ``JᵀJ``, shape (n, n)."""
-        return self.jacobian.T @ self.jacobian
+        return np.asarray(self.jacobian.T @ self.jacobian)
 
 
 def _jacobian_at(x: X, r: np.ndarray, given: np.ndarray | None,

@@ -131,7 +131,7 @@ class MagFit:
 
     def apply(self, raw: np.ndarray) -> np.ndarray:
         """Calibrated vectors M·(raw − b), shape (N, 3), in the units of ``field``."""
-        return (np.asarray(raw, dtype=float) - self.offset) @ self.matrix.T
+        return np.asarray((np.asarray(raw, dtype=float) - self.offset) @ self.matrix.T)
 
 
 # Symmetric basis S_k for the 6 free elements [xx, yy, zz, yz, xz, xy].
@@ -306,7 +306,7 @@ def _planar(samples: np.ndarray) -> None:
 def _distance(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float) -> np.ndarray:
     """Signed distance from each sample to the ellipsoid, raw units (first order)."""
     res, _, sensitivity = _residuals(samples, b, m, field)
-    return res / sensitivity
+    return np.asarray(res / sensitivity)
 
 
 def _outliers(samples: np.ndarray, field: float, kept: np.ndarray
@@ -669,9 +669,9 @@ def _exp(phi: np.ndarray) -> np.ndarray:
     angle = float(np.linalg.norm(phi))
     k = np.array([[0, -phi[2], phi[1]], [phi[2], 0, -phi[0]], [-phi[1], phi[0], 0]])
     if angle < 1e-12:
-        return np.eye(3) + k
+        return np.asarray(np.eye(3) + k)
     k /= angle
-    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
+    return np.asarray(np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k)
 
 
 def align(gravity: np.ndarray, field: np.ndarray, matrix: np.ndarray | None = None

@@ -132,7 +132,7 @@ class AccelModel:
     @property
     def correction(self) -> np.ndarray:
         """M = D⁻¹ in closed form (docs/method.md, step 2), shape (3, 3); m/s^2 per raw unit."""
-        return corrections(self.as_vector()[None])[0]
+        return np.asarray(corrections(self.as_vector()[None])[0])
 
     def geometric(self) -> dict[str, float]:
         """Exact geometric reading of D (docs/method.md, step 2), angles in degrees.
@@ -162,11 +162,11 @@ class AccelModel:
         raw = np.asarray(raw, dtype=float)
         if raw.shape[-1:] != (3,):
             raise ValueError(f"Expected `raw` to have shape (..., 3), got {raw.shape}.")
-        return (raw - self.bias) @ self.correction.T
+        return np.asarray((raw - self.bias) @ self.correction.T)
 
     def to_raw(self, accel_m_s2: np.ndarray) -> np.ndarray:
         """Noise-free raw reading D·a + b of true accelerations, shape (..., 3)."""
-        return np.asarray(accel_m_s2, dtype=float) @ self.distortion.T + self.bias
+        return np.asarray(np.asarray(accel_m_s2, dtype=float) @ self.distortion.T + self.bias)
 
     def allclose(self, other: AccelModel, *, rtol: float = 1e-9, atol: float = 1e-12) -> bool:
         """True when every parameter agrees within tolerance."""

@@ -67,7 +67,7 @@ class NormFit:
     @property
     def sigma(self) -> np.ndarray:
         """1-σ of ``model.as_vector()``, shape (9,)."""
-        return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+        return np.asarray(np.sqrt(np.clip(np.diag(self.covariance), 0.0, None)))
 
 
 # -- closed forms -----------------------------------------------------------------------------

@@ -205,7 +205,7 @@ class PointCalibration:
     @property
     def sigma(self) -> np.ndarray:
         """1-σ of ``model.as_vector()``, shape (9,)."""
-        return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+        return np.asarray(np.sqrt(np.clip(np.diag(self.covariance), 0.0, None)))
 
     @property
     def rows_used(self) -> int:
@@ -262,7 +262,7 @@ def row_ranges(indices: np.ndarray, *, limit: int = 12) -> str:
 
 
 def _norm_errors(model: AccelModel, samples: np.ndarray, reference_norm: float) -> np.ndarray:
-    return np.linalg.norm(model.apply(samples), axis=1) - reference_norm
+    return np.asarray(np.linalg.norm(model.apply(samples), axis=1) - reference_norm)
 
 
 def _minimum_rows(kind: ModelKind) -> int:

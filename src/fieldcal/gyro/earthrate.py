@@ -87,7 +87,8 @@ def vertical_earth_rate(up: np.ndarray, latitude_deg: float) -> np.ndarray:
     norms = np.linalg.norm(u, axis=1, keepdims=True)
     if not (np.all(np.isfinite(norms)) and np.all(norms > 0)):
         raise InputError("Expected non-zero finite 'up' directions.")
-    return EARTH_RATE_RAD_S * math.sin(math.radians(_latitude(latitude_deg))) * u / norms
+    vertical = EARTH_RATE_RAD_S * math.sin(math.radians(_latitude(latitude_deg))) * u / norms
+    return np.asarray(vertical)
 
 
 def remove_vertical_earth_rate(means_raw: np.ndarray, up: np.ndarray, latitude_deg: float, *,
@@ -115,7 +116,7 @@ def remove_vertical_earth_rate(means_raw: np.ndarray, up: np.ndarray, latitude_d
     if means.shape != vertical.shape:
         raise InputError(f"Expected one 'up' per pose mean, got {vertical.shape} and "
                          f"{means.shape}.")
-    return means - vertical @ _distortion(raw_per_rad_s).T
+    return np.asarray(means - vertical @ _distortion(raw_per_rad_s).T)
 
 
 def earth_rate_bias(holds_gyro_raw: Sequence[np.ndarray], up: np.ndarray, latitude_deg: float,

@@ -404,7 +404,7 @@ def first_estimate(motions: Sequence[Motion], bias_raw: np.ndarray) -> np.ndarra
                                     "fieldcal.gyro.assess for what to add.")
     norms = np.linalg.norm(a, axis=0)
     solution = np.linalg.lstsq(a / norms, y, rcond=None)[0] / norms
-    return solution.reshape(3, 3)
+    return np.asarray(solution.reshape(3, 3))
 
 
 # -- observability -------------------------------------------------------------------------
@@ -506,7 +506,7 @@ def _update(m: np.ndarray, steps: np.ndarray, model: str) -> np.ndarray:
     ``(I + E)·M`` (full), ``Exp(φ)·M·diag(1 + s)`` (rotation-scale), ``M·diag(1 + s)``
     (scale)."""
     if model == "full":
-        return (np.eye(3) + steps.reshape(-1, 3, 3)) @ m
+        return np.asarray((np.eye(3) + steps.reshape(-1, 3, 3)) @ m)
     scaled = m * (1.0 + steps[:, -3:])[:, None, :]
     if model == "scale":
         return scaled
@@ -519,7 +519,7 @@ def _jacobian(batch: _Batch, m: np.ndarray, res: np.ndarray,
     (:func:`_update`; for the full model E in M(E) = (I + E)·M)."""
     n = MODEL_TERMS[model]
     shifted = _residuals(batch, _update(m, _FD_STEP * np.eye(n), model)).reshape(n, -1)
-    return (shifted - res).T / _FD_STEP
+    return np.asarray((shifted - res).T / _FD_STEP)
 
 
 def _near(m: np.ndarray, taken_at: np.ndarray) -> bool:
@@ -552,7 +552,7 @@ def rotation_residual_deg(motions: Sequence[Motion], bias_raw: np.ndarray,
     if not motions:
         return np.empty(0)
     res = _residuals(_batch(motions, bias_raw), m[None])[0]
-    return np.degrees(np.linalg.norm(res, axis=-1))
+    return np.asarray(np.degrees(np.linalg.norm(res, axis=-1)))
 
 
 def _parameters(m: np.ndarray) -> np.ndarray:
@@ -571,7 +571,7 @@ def _reduced_start(m: np.ndarray, model: str) -> np.ndarray:
         return np.diag(np.diag(m))
     signs = np.where(np.diag(m) < 0, -1.0, 1.0)
     rot = _polar(m * signs[None, :])
-    return rot @ np.diag(np.diag(rot.T @ m))
+    return np.asarray(rot @ np.diag(np.diag(rot.T @ m)))
 
 
 def fit(motions: Sequence[Motion], bias_raw: np.ndarray, start: np.ndarray | None = None, *,

@@ -68,7 +68,7 @@ def _compose_parts(q: tuple[np.ndarray, ...]) -> np.ndarray:
     for last in reversed(aside):
         product = _qmul_parts(product, last)
     out = np.stack(product, axis=-1)
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+    return np.asarray(out / np.linalg.norm(out, axis=-1, keepdims=True))
 
 
 def _qexp(theta: np.ndarray) -> np.ndarray:
@@ -144,7 +144,7 @@ def integrate(t_s: np.ndarray, omega_rad_s: np.ndarray) -> np.ndarray:
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.asarray(v / np.linalg.norm(v, axis=-1, keepdims=True))
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -157,4 +157,4 @@ def _skew(v: np.ndarray) -> np.ndarray:
 def _polar(k: np.ndarray) -> np.ndarray:
     """The rotation nearest to ``k`` (Frobenius), det = +1."""
     u, _, vt = np.linalg.svd(k)
-    return u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
+    return np.asarray(u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt)
