@@ -1,4 +1,4 @@
-"""Pose coverage: can these orientations observe every parameter? (docs/method.md, coverage)
+"""Pose coverage: can these orientations observe every parameter? (docs/method.md, coverage).
 
 For each pose the direction û of its mean about the centre of the pose means (see
 :func:`estimate_centre`) gives a row
@@ -44,6 +44,8 @@ _RICHER_MODEL_BELOW = 2 * REFUSE_ABOVE
 
 
 class Verdict(enum.Enum):
+    """What a pose set's coverage allows: every parameter, most of them, or too few."""
+
     GOOD = "good"
     MARGINAL = "marginal"
     INSUFFICIENT = "insufficient"
@@ -103,7 +105,7 @@ class Centre(NamedTuple):
 
     @staticmethod
     def from_model(model: AccelModel) -> Centre:
-        """The centre and shape of a known (fitted) model: its bias and correction M."""
+        """Take the centre and shape of a known (fitted) model: its bias and correction M."""
         correction = model.correction * float(np.median(model.scale))
         return Centre(point=model.bias.copy(), correction=correction, method="given")
 
@@ -112,7 +114,7 @@ class Centre(NamedTuple):
         return np.asarray(np.linalg.norm(np.asarray(means, dtype=float) - self.point, axis=1))
 
     def directions(self, means: np.ndarray) -> np.ndarray:
-        """Unit calibrated directions of the means (N, 3) about the centre, shape (N, 3).
+        """Return the unit calibrated directions of the means (N, 3) about the centre, (N, 3).
 
         A mean on the centre has no direction: its row is zero.
         """
@@ -309,7 +311,7 @@ def _explain(advice: list[str], unused: np.ndarray, why: list[str]) -> list[str]
 
 
 def faces_only(directions: np.ndarray) -> bool:
-    """True when every direction (N, 3) is a face (an axis straight up or down), N ≥ 6.
+    """Tell whether every direction (N, 3) is a face (an axis straight up or down), N ≥ 6.
 
     Judged on the cross terms of H (ûxûz, ûxûy, ûyûz over their uniform RMS, each below
     0.5: within about 7.5° of a face): those are what observe the three angles.
@@ -320,7 +322,7 @@ def faces_only(directions: np.ndarray) -> bool:
 
 
 def six_faces(directions: np.ndarray) -> bool:
-    """True when the directions (N, 3) are faces only and hold all six of them.
+    """Tell whether the directions (N, 3) are faces only and hold all six of them.
 
     The classic six-position design (Ferraris; imucal): bias and scale are observed on every
     axis, the angles between the axes on none. Exactly six such poses determine the six terms
@@ -394,7 +396,7 @@ ZERO_TOLERANCE_G = 0.25
 
 
 def standard_sensitivity(norm_counts: float) -> tuple[float | None, str]:
-    """The standard sensitivity (counts per g) a gravity reading of ``norm_counts`` is, if any.
+    """Name the standard sensitivity (counts per g) a gravity reading of ``norm_counts`` is.
 
     Parameters
     ----------
@@ -424,7 +426,7 @@ def standard_sensitivity(norm_counts: float) -> tuple[float | None, str]:
 
 
 def nominal_zero(point_counts: np.ndarray, counts_per_g: float) -> tuple[float | None, str]:
-    """The nominal zero-g reading of a counts sensor whose pose means centre on ``point_counts``.
+    """Name the nominal zero-g reading of a counts sensor whose means centre on ``point_counts``.
 
     Two's-complement parts read 0 at zero g; offset-binary ones (unsigned ADCs, older IMUs) read
     mid-scale, 2^(n−1) for an n-bit output. The zero is the one of those (n = 8 to 24, with

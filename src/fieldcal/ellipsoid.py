@@ -40,7 +40,7 @@ class Quadric(NamedTuple):
         return self.a / k
 
     def is_ellipsoid(self) -> bool:
-        """True when the normalised shape matrix is positive definite.
+        """Tell whether the normalised shape matrix is positive definite.
 
         A must be definite first, by a rank test (no eigenvalue within rounding of zero):
         a singular A is a cylinder or a paraboloid, whose centre and shape do not exist.
@@ -263,7 +263,7 @@ def als_noise(points: np.ndarray, upper: float) -> float:
 
 
 def fit_als(points: np.ndarray, sigma: float) -> Quadric:
-    """Adjusted least squares (Markovsky, Kukush & Van Huffel 2004): a consistent ellipsoid fit.
+    """Fit by adjusted least squares (Markovsky, Kukush & Van Huffel 2004): consistent in σ.
 
     Every product of monomials in the moment matrix DᵀD/N is replaced by its unbiased estimate
     under isotropic Gaussian noise of standard deviation ``sigma`` per axis (xⁿ → the Hermite-like

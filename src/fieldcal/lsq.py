@@ -229,8 +229,9 @@ def _gauss_newton(x: X, evaluate: Evaluate[X], update: Callable[[X, np.ndarray],
 
 
 def covariance(solution: Solution[X], dof: int) -> tuple[np.ndarray, float]:
-    """Covariance of the step coordinates, the Jacobian's inverse information scaled by the
-    residual variance.
+    """Compute the covariance of the step coordinates.
+
+    The Jacobian's inverse information scaled by the residual variance.
 
     Parameters
     ----------

@@ -126,6 +126,7 @@ class MagFit:
     notes: tuple[str, ...] = dataclass_field(default=())
 
     def __post_init__(self) -> None:
+        """Make the arrays read-only."""
         _freeze(self.offset, self.matrix, self.offset_sigma, self.matrix_sigma, self.covariance,
                 self.kept)
 
@@ -248,7 +249,7 @@ def _runs(mask: np.ndarray, gap: int = 1) -> list[tuple[int, int]]:
 
 
 def _saturated(samples: np.ndarray) -> tuple[np.ndarray, list[DroppedRange]]:
-    """Samples with an axis stuck at a rail: many readings equal to that axis's extreme.
+    """Find samples with an axis stuck at a rail: many readings equal to that axis's extreme.
 
     A rail piles readings up on one value; a free axis reaches its extreme once or, quantised,
     about as often as the neighbouring values.
@@ -311,7 +312,7 @@ def _distance(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float) -
 
 def _outliers(samples: np.ndarray, field: float, kept: np.ndarray
               ) -> tuple[np.ndarray, list[DroppedRange]]:
-    """Iteratively refitted rejection of samples off the ellipsoid, grouped into bursts."""
+    """Reject samples off the ellipsoid, refitting iteratively; grouped into bursts."""
     index = np.flatnonzero(kept)
     # A burst far off the ellipsoid drags the first fit; the worst tenth is left out of it.
     start = samples[index]
@@ -445,7 +446,7 @@ def _check_arguments(samples: np.ndarray, field: float, noise: float | None,
 
 def _kept(samples: np.ndarray, field: float, robust: bool
           ) -> tuple[np.ndarray, list[DroppedRange], list[str]]:
-    """The samples to fit (N,) bool: not saturated, not outliers; the dropped ranges; notes."""
+    """Choose the samples to fit (N,) bool: not saturated, not outliers; ranges dropped; notes."""
     saturated, dropped = _saturated(samples)
     kept = ~saturated
     if kept.sum() < MIN_SAMPLES:
@@ -470,7 +471,7 @@ def _kept(samples: np.ndarray, field: float, robust: bool
 def _fit_for_noise(used: np.ndarray, b: np.ndarray, m: np.ndarray, field: float,
                    noise: float | None, method: str | None, notes: list[str]
                    ) -> tuple[np.ndarray, np.ndarray, float, str, str, str]:
-    """The noise σ and the method its level calls for, with that method's (b, M).
+    """Estimate the noise σ and fit by the method its level calls for.
 
     Returns b, M, σ (raw units), the σ's source, the method and why; appends to ``notes``.
     """
@@ -557,7 +558,7 @@ NAMED_DIRECTIONS = _named_directions()
 
 
 def _cells(n: int) -> np.ndarray:
-    """n near-equal-area cell centres on the unit sphere (Fibonacci lattice), shape (n, 3)."""
+    """N near-equal-area cell centres on the unit sphere (Fibonacci lattice), shape (n, 3)."""
     i = np.arange(n) + 0.5
     z = 1 - 2 * i / n
     phi = math.pi * (1 + math.sqrt(5)) * i
@@ -658,6 +659,7 @@ class Alignment:
     residuals_deg: np.ndarray
 
     def __post_init__(self) -> None:
+        """Make the arrays read-only."""
         _freeze(self.rotation, self.matrix, self.rotation_sigma_deg, self.residuals_deg)
 
 
@@ -676,7 +678,7 @@ def _exp(phi: np.ndarray) -> np.ndarray:
 
 def align(gravity: np.ndarray, field: np.ndarray, matrix: np.ndarray | None = None
           ) -> Alignment:
-    """The rotation a symmetric soft-iron matrix leaves free, from the constant dip angle.
+    """Find the rotation a symmetric soft-iron matrix leaves free, from the constant dip angle.
 
     Parameters
     ----------
@@ -729,7 +731,7 @@ def align(gravity: np.ndarray, field: np.ndarray, matrix: np.ndarray | None = No
 
 
 def _unit_pairs(gravity: np.ndarray, field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The gravity and field directions (N, 3), checked, as unit vectors."""
+    """Check the gravity and field directions (N, 3) and make them unit vectors."""
     g = np.asarray(gravity, dtype=float)
     mv = np.asarray(field, dtype=float)
     if g.shape != mv.shape or g.ndim != 2 or g.shape[1] != 3:

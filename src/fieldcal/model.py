@@ -1,11 +1,11 @@
-"""The accelerometer error model (docs/model.md) and its conversions.
+r"""The accelerometer error model (docs/model.md) and its conversions.
 
 .. math::
 
-    \\mathrm{raw} = D\\,a + b + n, \\qquad a = M(\\mathrm{raw} - b), \\qquad M = D^{-1},
+    \mathrm{raw} = D\,a + b + n, \qquad a = M(\mathrm{raw} - b), \qquad M = D^{-1},
 
-    D = \\mathrm{diag}(S_x, S_y, S_z)\\,C, \\qquad
-    C = \\begin{bmatrix}1 & 0 & \\alpha\\\\ \\beta & 1 & \\gamma\\\\ 0 & 0 & 1\\end{bmatrix}
+    D = \mathrm{diag}(S_x, S_y, S_z)\,C, \qquad
+    C = \begin{bmatrix}1 & 0 & \alpha\\ \beta & 1 & \gamma\\ 0 & 0 & 1\end{bmatrix}
 
 (seed paper, eq. 3-5, read as an exact parametrisation). The orthogonal platform frame has its
 z axis on the sensor z axis and its x axis in the sensor x-z plane, so M has the zero pattern
@@ -43,6 +43,7 @@ class ModelKind(enum.Enum):
 
     @property
     def n_parameters(self) -> int:
+        """Parameters the kind fits."""
         return int(self.free.sum())
 
 
@@ -78,6 +79,7 @@ class AccelModel:
     gamma: float
 
     def __post_init__(self) -> None:
+        """Check the parameters and make the arrays read-only."""
         object.__setattr__(self, "bias", _readonly(self.bias, (3,)))
         object.__setattr__(self, "scale", _readonly(self.scale, (3,)))
         if not np.all(self.scale > 0):
@@ -169,13 +171,15 @@ class AccelModel:
         return np.asarray(np.asarray(accel_m_s2, dtype=float) @ self.distortion.T + self.bias)
 
     def allclose(self, other: AccelModel, *, rtol: float = 1e-9, atol: float = 1e-12) -> bool:
-        """True when every parameter agrees within tolerance."""
+        """Tell whether every parameter agrees within tolerance."""
         return bool(np.allclose(self.as_vector(), other.as_vector(), rtol=rtol, atol=atol))
 
 
 def corrections(thetas: np.ndarray) -> np.ndarray:
-    """M = D⁻¹ for a batch of parameter vectors (K, 9), shape (K, 3, 3) (docs/method.md, step 2):
-    [[1/Sx, 0, −α/Sz], [−β/Sx, 1/Sy, (αβ − γ)/Sz], [0, 0, 1/Sz]]."""
+    """Compute M = D⁻¹ for a batch of parameter vectors (K, 9): shape (K, 3, 3).
+
+    docs/method.md, step 2: [[1/Sx, 0, −α/Sz], [−β/Sx, 1/Sy, (αβ − γ)/Sz], [0, 0, 1/Sz]].
+    """
     sx, sy, sz, alpha, beta, gamma = np.asarray(thetas, dtype=float)[:, 3:].T
     m = np.zeros((len(sx), 3, 3))
     m[:, 0, 0], m[:, 0, 2] = 1 / sx, -alpha / sz
@@ -185,6 +189,6 @@ def corrections(thetas: np.ndarray) -> np.ndarray:
 
 
 def identity(*, raw_per_m_s2: float = 1.0) -> AccelModel:
-    """An ideal triad: no bias, equal scale ``raw_per_m_s2``, orthogonal axes."""
+    """Return an ideal triad: no bias, equal scale ``raw_per_m_s2``, orthogonal axes."""
     return AccelModel(bias=np.zeros(3), scale=np.full(3, raw_per_m_s2), alpha=0.0, beta=0.0,
                       gamma=0.0)

@@ -338,9 +338,11 @@ def leave_one_out(model: AccelModel, means: np.ndarray, noise_var: np.ndarray, g
 
     def normal_equations(part: slice) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                                np.ndarray, np.ndarray]:
-        """Residuals, variances, Jacobians (free parameters, (K, p, N)), weights and each
-        fold's normal matrix and gradient, for the folds of ``part``; pose i has no weight in
-        fold i."""
+        """Set up the normal equations of the folds of ``part``.
+
+        Residuals, variances, Jacobians (free parameters, (K, p, N)), weights and each fold's
+        normal matrix and gradient; pose i has no weight in fold i.
+        """
         r, jac, var = _batch(thetas[part], means, noise_var, gravity)
         folds = np.arange(part.stop - part.start)
         weight = 1.0 / var

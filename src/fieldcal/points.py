@@ -74,9 +74,12 @@ class PointSetVerdict:
 
 
 def _radius(samples: np.ndarray) -> float:
-    """Scale of the sphere, raw units: the larger of the RMS distance from the mean (the radius
-    when the orientations cover the sphere) and the median norm (the radius of a sensor with a
-    small offset, whatever the coverage); the larger makes angles smaller, i.e. conservative."""
+    """Estimate the scale of the sphere, raw units.
+
+    The larger of the RMS distance from the mean (the radius when the orientations cover the
+    sphere) and the median norm (the radius of a sensor with a small offset, whatever the
+    coverage); the larger makes angles smaller, i.e. conservative.
+    """
     centred = samples - samples.mean(axis=0)
     rms = math.sqrt(float(np.mean(np.sum(centred**2, axis=1))))
     return max(rms, float(stats.median(np.linalg.norm(samples, axis=1))))
@@ -209,6 +212,7 @@ class PointCalibration:
 
     @property
     def rows_used(self) -> int:
+        """Rows the fit kept."""
         return int(self.kept.sum())
 
     def residual_rms_max(self) -> tuple[float, float]:
@@ -218,8 +222,11 @@ class PointCalibration:
         return summary
 
     def cross_validated_summary(self) -> tuple[float, float, float] | None:
-        """(RMS, max |·|, spread) of the held-out norm errors; spread is std/mean of the
-        held-out calibrated norms. None when not cross-validated or every block failed."""
+        """Summarise the held-out norm errors: (RMS, max |·|, spread).
+
+        The spread is std/mean of the held-out calibrated norms. None when not cross-validated
+        or every block failed.
+        """
         if self.cross_validated is None:
             return None
         errors = self.cross_validated[np.isfinite(self.cross_validated)]
@@ -243,7 +250,7 @@ class PointCalibration:
 
 
 def row_spans(indices: np.ndarray) -> list[tuple[int, int]]:
-    """Runs of consecutive row indices as inclusive (first, last) pairs."""
+    """Group row indices into runs of consecutive rows: inclusive (first, last) pairs."""
     rows = np.asarray(indices, dtype=int)
     if len(rows) == 0:
         return []
@@ -252,8 +259,10 @@ def row_spans(indices: np.ndarray) -> list[tuple[int, int]]:
 
 
 def row_ranges(indices: np.ndarray, *, limit: int = 12) -> str:
-    """Row indices as ranges, e.g. ``"12, 400-405, 999"``; at most ``limit`` ranges, then
-    ``"... (+N more rows)"``."""
+    """Write row indices as ranges, e.g. ``"12, 400-405, 999"``.
+
+    At most ``limit`` ranges, then ``"... (+N more rows)"``.
+    """
     spans = row_spans(indices)
     text = [f"{a}" if a == b else f"{a}-{b}" for a, b in spans[:limit]]
     if len(spans) > limit:
@@ -333,7 +342,7 @@ def calibrate_points(samples: np.ndarray, reference_norm: float, *,
 
 def _checked_rows(samples: np.ndarray, reference_norm: float, kind: ModelKind,
                   max_reject_share: float, max_rounds: int) -> np.ndarray:
-    """The point set (N, 3) as floats, the arguments of :func:`calibrate_points` checked."""
+    """Check the arguments of :func:`calibrate_points`; the point set (N, 3) as floats."""
     x = np.asarray(samples, dtype=float)
     if x.ndim != 2 or x.shape[1] != 3:
         raise ValueError(f"Expected `samples` of shape (N, 3), got {x.shape}.")
@@ -411,8 +420,10 @@ def _closed_form(rows: np.ndarray, reference_norm: float, kind: ModelKind) -> Ac
 
 def _refine(start: AccelModel, rows: np.ndarray, reference_norm: float,
             kind: ModelKind) -> tuple[AccelModel, np.ndarray, float]:
-    """Equal-weight maximum likelihood (unit noise variance on every axis of every row),
-    started from ``start``: the previous round's fit, next to this round's."""
+    """Fit by equal-weight maximum likelihood (unit noise variance on every axis of every row).
+
+    Started from ``start``: the previous round's fit, next to this round's.
+    """
     try:
         return normfit.refine(start, rows, np.ones_like(rows), reference_norm, kind)
     except FitError as err:  # refine's rank test: the kept rows cannot determine the model
@@ -421,8 +432,10 @@ def _refine(start: AccelModel, rows: np.ndarray, reference_norm: float,
 
 def _k_fold(model: AccelModel, x: np.ndarray, kept: np.ndarray, reference_norm: float,
             kind: ModelKind, folds: int) -> tuple[np.ndarray | None, np.ndarray | None, int]:
-    """Held-out norm errors (N,) over ``folds`` contiguous blocks of the kept rows, the RMS of
-    each block, and the number of blocks (0 when too few rows to hold a block out).
+    """Cross-validate over ``folds`` contiguous blocks of the kept rows.
+
+    Returns the held-out norm errors (N,), the RMS of each block, and the number of blocks (0
+    when too few rows to hold a block out).
 
     Each fold's fit is one Gauss-Newton step from the fit on every kept row, with the block's
     rows taken out of the normal equations: the fold optimum is a noise-sized shift away, where

@@ -49,9 +49,12 @@ LEVERAGE_LIMIT = 1.0
 
 
 def information_criterion(result: GyroFit) -> float:
-    """AICc of a fit (Hurvich & Tsai): ``n·ln(RSS/n) + 2k + 2k(k + 1)/(n − k − 1)`` with
-    n = 2K equations (two per motion, as the residual's dof) and k the model's terms plus the
-    noise variance it also estimates; inf when ``n ≤ k + 1``."""
+    """Return the AICc of a fit (Hurvich & Tsai).
+
+    ``n·ln(RSS/n) + 2k + 2k(k + 1)/(n − k − 1)`` with n = 2K equations (two per motion, as
+    the residual's dof) and k the model's terms plus the noise variance it also estimates; inf
+    when ``n ≤ k + 1``.
+    """
     n = 2 * len(result.residual_deg)
     k = MODEL_TERMS[result.model] + 1
     rss = float(np.sum(np.radians(result.residual_deg) ** 2))

@@ -71,7 +71,7 @@ def _distortion(raw_per_rad_s: float | np.ndarray) -> np.ndarray:
 
 
 def vertical_earth_rate(up: np.ndarray, latitude_deg: float) -> np.ndarray:
-    """The part of the Earth rate along each pose's 'up', platform frame, rad/s, shape (N, 3).
+    """Return the Earth rate along each pose's 'up', platform frame, rad/s, shape (N, 3).
 
     ``Ω sin φ · û``: all the accelerometer's gravity direction tells of the Earth rate. The
     rest, ``Ω cos φ`` towards north, lies in the horizontal plane at the unknown heading.
@@ -121,7 +121,7 @@ def remove_vertical_earth_rate(means_raw: np.ndarray, up: np.ndarray, latitude_d
 
 def earth_rate_bias(holds_gyro_raw: Sequence[np.ndarray], up: np.ndarray, latitude_deg: float,
                     *, raw_per_rad_s: float | np.ndarray = 1.0) -> EarthRateBias:
-    """The gyro bias from static holds with the vertical Earth rate removed pose by pose.
+    """Estimate the gyro bias from static holds, the vertical Earth rate removed pose by pose.
 
     Each hold's mean (of the samples within 4 robust standard deviations of its median) less
     :func:`vertical_earth_rate`, averaged weighted by the samples. What is left is the

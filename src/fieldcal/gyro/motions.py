@@ -220,8 +220,10 @@ class GyroFit:
 # -- the batch of motions ------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class _Batch:
-    """Motions padded to one length L with null steps (identity rotations), component by
-    component: (3, K, L) contiguous arrays, what the integration reads."""
+    """Motions padded to one length L with null steps (identity rotations).
+
+    Component by component: (3, K, L) contiguous arrays, what the integration reads.
+    """
 
     linear_parts: np.ndarray  # (3, K, L) raw·s
     coning_parts: np.ndarray  # (3, K, L) raw²·s²
@@ -300,7 +302,7 @@ def _residuals(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
 
 # -- bias ----------------------------------------------------------------------------------
 def still_bias(holds_gyro_raw: Sequence[np.ndarray]) -> StillBias:
-    """The gyro bias from the static holds: a mean about the median, robust to spikes.
+    """Estimate the gyro bias from the static holds: a mean about the median, robust to spikes.
 
     Parameters
     ----------
@@ -378,7 +380,7 @@ def _determining(jac: np.ndarray) -> np.ndarray:
 
 
 def first_estimate(motions: Sequence[Motion], bias_raw: np.ndarray) -> np.ndarray:
-    """A linear least-squares ``M`` with no initial guess (module docstring, step 2).
+    """Solve a linear least-squares ``M`` with no initial guess (module docstring, step 2).
 
     Parameters
     ----------
@@ -502,9 +504,11 @@ MODEL_TERMS = {"full": 9, "rotation-scale": 6, "scale": 3}
 
 
 def _update(m: np.ndarray, steps: np.ndarray, model: str) -> np.ndarray:
-    """Matrices (B, 3, 3) ``M`` moved by the steps (B, n) of ``model``'s terms, staying in it:
+    """Move matrices (B, 3, 3) ``M`` by steps (B, n) of ``model``'s terms, staying in it.
+
     ``(I + E)·M`` (full), ``Exp(φ)·M·diag(1 + s)`` (rotation-scale), ``M·diag(1 + s)``
-    (scale)."""
+    (scale).
+    """
     if model == "full":
         return np.asarray((np.eye(3) + steps.reshape(-1, 3, 3)) @ m)
     scaled = m * (1.0 + steps[:, -3:])[:, None, :]
@@ -515,24 +519,30 @@ def _update(m: np.ndarray, steps: np.ndarray, model: str) -> np.ndarray:
 
 def _jacobian(batch: _Batch, m: np.ndarray, res: np.ndarray,
               model: str = "full") -> np.ndarray:
-    """Jacobian (3K, n) of the residuals ``res`` at ``M`` in the steps of ``model``'s n terms
-    (:func:`_update`; for the full model E in M(E) = (I + E)·M)."""
+    """Take the Jacobian (3K, n) of the residuals ``res`` at ``M`` by finite differences.
+
+    In the steps of ``model``'s n terms (:func:`_update`; for the full model E in
+    M(E) = (I + E)·M).
+    """
     n = MODEL_TERMS[model]
     shifted = _residuals(batch, _update(m, _FD_STEP * np.eye(n), model)).reshape(n, -1)
     return np.asarray((shifted - res).T / _FD_STEP)
 
 
 def _near(m: np.ndarray, taken_at: np.ndarray) -> bool:
-    """A Jacobian taken at ``taken_at`` is as good at ``M`` as one taken there: they differ by
-    less than the finite-difference step."""
+    """Tell whether a Jacobian taken at ``taken_at`` is as good at ``M`` as one taken there.
+
+    It is when they differ by less than the finite-difference step.
+    """
     return float(np.max(np.abs(m @ np.linalg.inv(taken_at) - np.eye(3)))) <= _FD_STEP
 
 
 def rotation_residual_deg(motions: Sequence[Motion], bias_raw: np.ndarray,
                           correction: np.ndarray) -> np.ndarray:
-    """Per motion, the angle between the measured 'up' after it and the one predicted through
-    a given gyro calibration, degrees: how well ``correction`` holds on motions it was not
-    fitted to.
+    """Measure how well a gyro calibration holds on motions it was not fitted to.
+
+    Per motion, the angle between the measured 'up' after it and the one predicted through
+    ``correction``, degrees.
 
     Parameters
     ----------
@@ -563,8 +573,11 @@ def _parameters(m: np.ndarray) -> np.ndarray:
 
 
 def _reduced_start(m: np.ndarray, model: str) -> np.ndarray:
-    """The matrix of ``model`` nearest a full ``M`` (its first estimate): the diagonal, or the
-    rotation of the polar decomposition times the diagonal it leaves (axis signs kept)."""
+    """Return the matrix of ``model`` nearest a full ``M`` (its first estimate).
+
+    The diagonal, or the rotation of the polar decomposition times the diagonal it leaves
+    (axis signs kept).
+    """
     if model == "full":
         return m
     if model == "scale":
@@ -646,7 +659,7 @@ def _refine(batch: _Batch, m: np.ndarray, model: str,
 
 
 def _result(solution: lsq.Solution[np.ndarray], bias_raw: np.ndarray, model: str) -> GyroFit:
-    """The fit's 1σ (covariance scaled by the residual variance) and its left-out residuals."""
+    """Add the 1σ (covariance scaled by the residual variance) and the left-out residuals."""
     m, n = solution.x, MODEL_TERMS[model]
     k = len(solution.residuals) // 3
     cov_step, sigma2 = lsq.covariance(solution, 2 * k - n)

@@ -118,7 +118,7 @@ class RateNormFit:
 
 
 def rate_table_reference(rate_table_rad_s: float, latitude_deg: float | None = None) -> float:
-    """The norm a gyro's pose mean has on a rate table turning about the local vertical, rad/s.
+    """Return the norm of a gyro's pose mean on a rate table turning about the vertical, rad/s.
 
     The table adds ``r·u`` to the Earth rate, ``u`` the 'up' of the pose. Over whole turns the
     horizontal Earth rate ``Ω cos φ`` averages out of the body-frame mean and the vertical part
@@ -231,7 +231,7 @@ def fit_rate_norm(means_raw: np.ndarray, noise_var: np.ndarray, rate_rad_s: floa
                   bias_instability_rad_s: float = 0.0, kind: ModelKind = ModelKind.FULL,
                   limit: float = RATE_NORM_SCALE_LIMIT, force: bool = False,
                   remedy: str = _EARTH_RATE_REMEDY) -> RateNormFit:
-    """The seed paper's gyro calibration: the pose means lie on an ellipsoid of known radius.
+    """Calibrate a gyro as the seed paper: the pose means lie on an ellipsoid of known radius.
 
     In every static pose a gyro senses one rate of known norm: the Earth rate
     (:data:`EARTH_RATE_RAD_S`) or a rate table's (:func:`rate_table_reference`). The pose means
@@ -285,8 +285,9 @@ def fit_rate_norm(means_raw: np.ndarray, noise_var: np.ndarray, rate_rad_s: floa
 
 @dataclass(frozen=True, eq=False)
 class RateTableFit:
-    """A gyro calibration ``ω = M·(raw − b)`` from static attitudes on a rate table, in the
-    accelerometer's platform frame (:func:`fit_rate_table`).
+    """A gyro calibration ``ω = M·(raw − b)`` from static attitudes on a rate table.
+
+    In the accelerometer's platform frame (:func:`fit_rate_table`).
 
     Attributes
     ----------
@@ -324,8 +325,9 @@ def fit_rate_table(means_raw: np.ndarray, noise_var: np.ndarray, up: np.ndarray,
                    rate_table_rad_s: float, *, latitude_deg: float | None = None,
                    raw_per_rad_s: float = 1.0, kind: ModelKind = ModelKind.FULL,
                    limit: float = RATE_NORM_SCALE_LIMIT, force: bool = False) -> RateTableFit:
-    """The rate-norm calibration on a rate table turning about the local vertical, in the
-    accelerometer's frame.
+    """Calibrate a gyro by its rate norm on a rate table turning about the local vertical.
+
+    The result is in the accelerometer's frame.
 
     In each static attitude on the table the gyro's mean senses ``(r + Ω sin φ)·û``
     (:func:`rate_table_reference`): :func:`fit_rate_norm` fits the ellipsoid (refusing, with
@@ -403,7 +405,7 @@ def fit_rate_table(means_raw: np.ndarray, noise_var: np.ndarray, up: np.ndarray,
 def rate_norm_frame(fitted: RateNormFit, means_raw: np.ndarray, up: np.ndarray, *,
                     latitude_deg: float | None = None,
                     rate_table_rad_s: float | None = None) -> np.ndarray:
-    """The rotation from a rate-norm fit's own frame to the accelerometer's platform frame.
+    """Find the rotation from a rate-norm fit's own frame to the accelerometer's platform frame.
 
     With it, ``R @ fitted.correction`` is the file's full ``M`` (calibrated gyro and
     accelerometer in one frame). ``ω_i = M·(mean_i − b)`` in the fit's frame:

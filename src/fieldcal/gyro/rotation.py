@@ -22,8 +22,9 @@ _SERIES_ANGLE = 0.2
 
 def _qexp_parts(tx: np.ndarray, ty: np.ndarray, tz: np.ndarray, *,
                 series: bool = True) -> tuple[np.ndarray, ...]:
-    """The unit quaternion (w, x, y, z) of each rotation vector (tx, ty, tz), rad, component
-    by component (contiguous arrays of any one shape).
+    """Map rotation vectors (tx, ty, tz), rad, to unit quaternions (w, x, y, z).
+
+    Component by component (contiguous arrays of any one shape).
 
     With ``series``, a power series when every angle is within :data:`_SERIES_ANGLE`: the
     integration's many small steps, where sin, cos and sqrt cost. Without it, the
@@ -52,8 +53,10 @@ def _qmul_parts(p: tuple[np.ndarray, ...], q: tuple[np.ndarray, ...]) -> tuple[n
 
 
 def _compose_parts(q: tuple[np.ndarray, ...]) -> np.ndarray:
-    """Time-ordered product along the last axis of quaternion components (w, x, y, z), each
-    (..., L): the unit quaternions (..., 4)."""
+    """Multiply quaternions in time order along the last axis: unit quaternions (..., 4).
+
+    The components (w, x, y, z) are each (..., L).
+    """
     # Pairs multiplied level by level; at an odd length the last factor waits aside: the
     # product is then (product of the pairs) ⊗ last, so the ones set aside multiply in last,
     # latest level first.
@@ -72,8 +75,10 @@ def _compose_parts(q: tuple[np.ndarray, ...]) -> np.ndarray:
 
 
 def _qexp(theta: np.ndarray) -> np.ndarray:
-    """Unit quaternions (..., 4) of rotation vectors (..., 3), rad (:func:`_qexp_parts`,
-    trigonometric form)."""
+    """Map rotation vectors (..., 3), rad, to unit quaternions (..., 4).
+
+    :func:`_qexp_parts` in its trigonometric form.
+    """
     return np.stack(_qexp_parts(theta[..., 0], theta[..., 1], theta[..., 2], series=False),
                     axis=-1)
 
@@ -117,7 +122,7 @@ def _steps(t: np.ndarray, rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def integrate(t_s: np.ndarray, omega_rad_s: np.ndarray) -> np.ndarray:
-    """The rotation over a stretch of gyro samples (second order, see the module docstring).
+    """Integrate a stretch of gyro samples into a rotation (second order, module docstring).
 
     Parameters
     ----------
@@ -155,6 +160,6 @@ def _skew(v: np.ndarray) -> np.ndarray:
 
 
 def _polar(k: np.ndarray) -> np.ndarray:
-    """The rotation nearest to ``k`` (Frobenius), det = +1."""
+    """Return the rotation nearest to ``k`` (Frobenius), det = +1."""
     u, _, vt = np.linalg.svd(k)
     return np.asarray(u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt)
