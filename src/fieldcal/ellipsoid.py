@@ -191,7 +191,20 @@ def structured_factor(shape: np.ndarray) -> np.ndarray:
 
 
 def fit_with_k(points: np.ndarray) -> tuple[Quadric, float]:
-    """:func:`fit`, also returning the constraint parameter k it settled on (4 unless elongated)."""
+    """Fit as :func:`fit` does, also returning the constraint parameter k it settled on.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Points near an ellipsoid, any unit, N ≥ :data:`MIN_POINTS`.
+
+    Returns
+    -------
+    quadric : Quadric
+        The fit.
+    k : float
+        The Li-Griffiths constraint parameter: 4 unless the ellipsoid is elongated.
+    """
     points = np.asarray(points, dtype=float)
     if points.ndim != 2 or points.shape[1] != 3 or len(points) < MIN_POINTS:
         return fit(points), 4.0  # fit raises the right error for these

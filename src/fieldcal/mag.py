@@ -596,10 +596,24 @@ class FieldCoverage:
 
 
 def coverage(directions: np.ndarray) -> FieldCoverage:
-    """Coverage of calibrated field directions (sensor frame), shape (N, 3), any norm.
+    """Judge how well calibrated field directions cover the sphere.
 
     Verdict: 'insufficient' when cond(H) > 20 (the fit is refused), 'marginal' when cond(H) ≥ 5
     or under half the cells are covered, 'good' otherwise.
+
+    Parameters
+    ----------
+    directions : array_like, shape (N, 3)
+        Calibrated field vectors, sensor frame, any norm.
+
+    Returns
+    -------
+    FieldCoverage
+
+    Raises
+    ------
+    InputError
+        Not a non-empty (N, 3) array.
     """
     u = np.asarray(directions, dtype=float)
     if u.ndim != 2 or u.shape[1] != 3 or len(u) == 0:

@@ -176,9 +176,19 @@ class AccelModel:
 
 
 def corrections(thetas: np.ndarray) -> np.ndarray:
-    """Compute M = D⁻¹ for a batch of parameter vectors (K, 9): shape (K, 3, 3).
+    """Compute M = D⁻¹ for a batch of parameter vectors.
 
     docs/method.md, step 2: [[1/Sx, 0, −α/Sz], [−β/Sx, 1/Sy, (αβ − γ)/Sz], [0, 0, 1/Sz]].
+
+    Parameters
+    ----------
+    thetas : array_like, shape (K, 9)
+        ``AccelModel.as_vector()`` of each: bias, scales (raw units per m/s²), angles (rad).
+
+    Returns
+    -------
+    numpy.ndarray, shape (K, 3, 3)
+        M, m/s² per raw unit, sensor frame in, platform frame out.
     """
     sx, sy, sz, alpha, beta, gamma = np.asarray(thetas, dtype=float)[:, 3:].T
     m = np.zeros((len(sx), 3, 3))
@@ -189,6 +199,16 @@ def corrections(thetas: np.ndarray) -> np.ndarray:
 
 
 def identity(*, raw_per_m_s2: float = 1.0) -> AccelModel:
-    """Return an ideal triad: no bias, equal scale ``raw_per_m_s2``, orthogonal axes."""
+    """Return an ideal triad: no bias, equal scale ``raw_per_m_s2``, orthogonal axes.
+
+    Parameters
+    ----------
+    raw_per_m_s2 : float
+        The scale of every axis, raw units per m/s².
+
+    Returns
+    -------
+    AccelModel
+    """
     return AccelModel(bias=np.zeros(3), scale=np.full(3, raw_per_m_s2), alpha=0.0, beta=0.0,
                       gamma=0.0)

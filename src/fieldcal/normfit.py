@@ -1,8 +1,13 @@
-"""Accelerometer calibration from static pose means.
+"""The known-norm fit: a triad from static pose means that all have one norm.
 
-Closed form first (Li-Griffiths ellipsoid, normalised quadric, structured factor; docs/method.md),
-then a maximum-likelihood refinement of the norm residual started from it, then the covariance
-from the Fisher information and a leave-one-pose-out validation (docs/method.md, step 3).
+The accelerometer's (the norm is gravity, m/s²) and the rate-norm gyro's
+(:mod:`fieldcal.gyro.ratenorm`: the Earth rate or a rate table's, rad/s); ``gravity`` below is
+that reference norm, whichever it is.
+
+Closed form first (Li-Griffiths ellipsoid, normalised quadric, structured factor;
+docs/method.md), then a maximum-likelihood refinement of the norm residual started from it,
+then the covariance from the Fisher information and a leave-one-pose-out validation
+(docs/method.md, step 3).
 
 Noise model: each pose mean ``y_i = D u_i + b + n_i`` with ``|u_i| = g`` and ``n_i`` zero-mean
 with covariance ``diag(noise_var[i])`` (raw units²). To first order the norm residual
@@ -72,7 +77,7 @@ class NormFit:
 
 # -- closed forms -----------------------------------------------------------------------------
 def closed_form(means: np.ndarray, gravity: float) -> AccelModel:
-    """Guess-free full model from pose means (docs/method.md): LG fit, normalise, structured factor.
+    """Fit the full model with no guess (docs/method.md): LG fit, normalise, structured factor.
 
     Parameters
     ----------
@@ -90,7 +95,25 @@ def closed_form(means: np.ndarray, gravity: float) -> AccelModel:
 
 
 def closed_form_bias_scale(means: np.ndarray, gravity: float) -> AccelModel:
-    """Guess-free axis-aligned model: least squares on a x² + b y² + c z² + 2pᵀx = 1."""
+    """Fit an axis-aligned model with no guess: least squares on a x² + b y² + c z² + 2pᵀx = 1.
+
+    Parameters
+    ----------
+    means : numpy.ndarray, shape (N, 3)
+        Pose means, raw units, N ≥ 6.
+    gravity : float
+        The reference norm (m/s² for gravity).
+
+    Returns
+    -------
+    AccelModel
+        Bias and scales; zero angles.
+
+    Raises
+    ------
+    FitError
+        The means lie on no axis-aligned ellipsoid.
+    """
     x = np.asarray(means, dtype=float)
     centre = x.mean(axis=0)
     radius = float(np.sqrt(np.mean(np.sum((x - centre) ** 2, axis=1))))
@@ -142,9 +165,28 @@ def _batch(thetas: np.ndarray, means: np.ndarray, noise_var: np.ndarray,
 
 def residuals_and_jacobian(theta: np.ndarray, means: np.ndarray, noise_var: np.ndarray,
                            gravity: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Norm residuals r (N,), their Jacobian (N, 9) and their variances (N,).
+    """Compute the norm residuals, their Jacobian and their variances at one parameter vector.
 
-    ``noise_var`` has shape (N, 3): per-axis variance of each pose mean, raw units².
+    Parameters
+    ----------
+    theta : numpy.ndarray, shape (9,)
+        ``AccelModel.as_vector()``: bias (raw units), scales (raw units per unit of the norm),
+        angles (rad).
+    means : numpy.ndarray, shape (N, 3)
+        Pose means, raw units, sensor frame.
+    noise_var : numpy.ndarray, shape (N, 3)
+        Per-axis variance of each pose mean, raw units².
+    gravity : float
+        The reference norm (m/s² for gravity).
+
+    Returns
+    -------
+    residuals : numpy.ndarray, shape (N,)
+        ``|M (y_i − b)| − gravity``, units of the norm.
+    jacobian : numpy.ndarray, shape (N, 9)
+        Their derivatives in ``theta``.
+    variance : numpy.ndarray, shape (N,)
+        Their first-order variances from ``noise_var``, units of the norm squared.
     """
     r, jac, var = _batch(np.asarray(theta, dtype=float)[None], means, noise_var, gravity)
     return r[0], jac[0], var[0]
@@ -157,10 +199,36 @@ def refine(start: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity:
     The weights 1/var(r_i) depend on θ only through the direction of each pose, weakly; they
     are held fixed during each Levenberg-Marquardt pass (so that the cost the pass compares is
     one function) and updated between passes, until a pass starts converged. This is the
-    fixed point :func:`leave_one_out` reaches too.
+    fixed point :func:`leave_one_out` reaches too. The passes run :func:`fieldcal.lsq.solve`.
 
-    Returns the model, the Fisher information (9, 9) over the free parameters (zero elsewhere),
-    and the weighted cost χ².
+    Parameters
+    ----------
+    start : AccelModel
+        Starting model (a closed form); a ``bias-scale`` fit holds its angles at zero.
+    means : numpy.ndarray, shape (N, 3)
+        Pose means, raw units, sensor frame.
+    noise_var : numpy.ndarray, shape (N, 3)
+        Per-axis variance of each pose mean, raw units².
+    gravity : float
+        The reference norm (m/s² for gravity).
+    kind : ModelKind
+        The parameters fitted.
+    max_iterations : int
+        Levenberg-Marquardt iterations over all passes; a warning when they run out.
+
+    Returns
+    -------
+    model : AccelModel
+        The maximum-likelihood estimate.
+    fisher : numpy.ndarray, shape (9, 9)
+        Fisher information over the free parameters (zero elsewhere), units of ``theta``⁻².
+    cost : float
+        The weighted cost χ².
+
+    Raises
+    ------
+    FitError
+        The poses cannot determine the model (singular normal matrix).
     """
     free = kind.free
     theta = start.as_vector()
@@ -212,6 +280,16 @@ def minimum_poses(kind: ModelKind) -> int:
     can be held out, and its covariance is the pose noise propagated through the solution
     (no χ² to scale it by). Whether such a set is worth fitting is the coverage's call
     (:func:`fieldcal.coverage.assess`: the six faces for ``bias-scale``).
+
+    Parameters
+    ----------
+    kind : ModelKind
+        The model.
+
+    Returns
+    -------
+    int
+        The number of its free parameters.
     """
     return kind.n_parameters
 
@@ -239,6 +317,17 @@ def fit(means: np.ndarray, noise_var: np.ndarray, gravity: float, *,
         determined: zero residuals, no leave-one-out, the covariance from ``noise_var`` alone).
     cross_validate : bool
         Compute the leave-one-pose-out norm errors.
+
+    Returns
+    -------
+    NormFit
+
+    Raises
+    ------
+    InsufficientDataError
+        Too few poses for ``kind``, or poses that cannot determine every parameter.
+    FitError
+        The means lie on no ellipsoid.
     """
     means = np.asarray(means, dtype=float)
     noise_var = np.asarray(noise_var, dtype=float)
@@ -279,12 +368,30 @@ def fit(means: np.ndarray, noise_var: np.ndarray, gravity: float, *,
 
 def cramer_rao(model: AccelModel, accel_m_s2: np.ndarray, noise_var: np.ndarray, gravity: float,
                kind: ModelKind = ModelKind.FULL) -> np.ndarray:
-    """Cramér-Rao bound (9, 9) for poses with true accelerations ``accel_m_s2`` (N, 3), |a| = g.
+    """Compute the Cramér-Rao bound of :func:`fit` for poses of known true values.
 
-    The pose directions are nuisance parameters, eliminated as in docs/method.md; ``noise_var``
-    (N, 3) is the variance of each pose mean, raw units². Fixed parameters get zero rows.
-    Poses whose information fails the rank test (:func:`fieldcal.rank.inverse_information`)
-    bound the free parameters by inf: some combination of them is not observed at all.
+    The pose directions are nuisance parameters, eliminated as in docs/method.md. Fixed
+    parameters get zero rows. Poses whose information fails the rank test
+    (:func:`fieldcal.rank.inverse_information`) bound the free parameters by inf: some
+    combination of them is not observed at all.
+
+    Parameters
+    ----------
+    model : AccelModel
+        The true model.
+    accel_m_s2 : numpy.ndarray, shape (N, 3)
+        True value of each pose, platform frame, norm ``gravity`` (m/s² for an accelerometer).
+    noise_var : numpy.ndarray, shape (N, 3) or (N,)
+        Variance of each pose mean, raw units².
+    gravity : float
+        The reference norm.
+    kind : ModelKind
+        The parameters fitted.
+
+    Returns
+    -------
+    numpy.ndarray, shape (9, 9)
+        The bound on the covariance of ``model.as_vector()``.
     """
     noise_var = np.asarray(noise_var, dtype=float)
     if noise_var.ndim == 1:
@@ -328,6 +435,22 @@ def leave_one_out(model: AccelModel, means: np.ndarray, noise_var: np.ndarray, g
     step is negligible. The variance of a held-out error is var(r_i) + J_i Cov_(i) J_iᵀ, so
     errors divided by its root are N(0, 1) for good poses: the deleted-residual test of the
     robust step.
+
+    Parameters
+    ----------
+    model : AccelModel
+        The fit to every pose.
+    means, noise_var, gravity, kind
+        As for :func:`refine`.
+    iterations : int
+        Most Gauss-Newton steps of the folds.
+    fold_pairs : int
+        (fold, pose) pairs evaluated at once: the memory bound.
+
+    Returns
+    -------
+    HeldOut
+        NaN for a pose without which the others cannot determine the model.
     """
     free = kind.free
     count = len(means)

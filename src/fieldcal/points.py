@@ -250,7 +250,18 @@ class PointCalibration:
 
 
 def row_spans(indices: np.ndarray) -> list[tuple[int, int]]:
-    """Group row indices into runs of consecutive rows: inclusive (first, last) pairs."""
+    """Group row indices into runs of consecutive rows.
+
+    Parameters
+    ----------
+    indices : array_like of int, shape (K,)
+        Row indices, ascending.
+
+    Returns
+    -------
+    list of (int, int)
+        Inclusive (first, last) pairs.
+    """
     rows = np.asarray(indices, dtype=int)
     if len(rows) == 0:
         return []
@@ -261,7 +272,16 @@ def row_spans(indices: np.ndarray) -> list[tuple[int, int]]:
 def row_ranges(indices: np.ndarray, *, limit: int = 12) -> str:
     """Write row indices as ranges, e.g. ``"12, 400-405, 999"``.
 
-    At most ``limit`` ranges, then ``"... (+N more rows)"``.
+    Parameters
+    ----------
+    indices : array_like of int, shape (K,)
+        Row indices, ascending.
+    limit : int
+        Most ranges written, then ``"... (+N more rows)"``.
+
+    Returns
+    -------
+    str
     """
     spans = row_spans(indices)
     text = [f"{a}" if a == b else f"{a}-{b}" for a, b in spans[:limit]]
