@@ -68,7 +68,20 @@ CANONICAL = _faces_and_corners()
 
 
 def design(directions: np.ndarray, n_columns: int = 9) -> np.ndarray:
-    """H for unit directions, shape (N, n_columns); 9 for the full model, 6 for bias-scale."""
+    """Build the design matrix H of unit directions.
+
+    Parameters
+    ----------
+    directions : array_like, shape (N, 3)
+        Unit directions of the poses about their centre, sensor frame.
+    n_columns : int
+        9 for the full model, 6 for bias-scale.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, n_columns)
+        Columns x, y, z, x², y², z², xz, xy, yz, each scaled by its RMS on a uniform sphere.
+    """
     u = np.asarray(directions, dtype=float)
     x, y, z = u.T
     h = np.column_stack([x, y, z, x * x, y * y, z * z, x * z, x * y, y * z])
@@ -76,7 +89,20 @@ def design(directions: np.ndarray, n_columns: int = 9) -> np.ndarray:
 
 
 def condition_number(directions: np.ndarray, n_columns: int = 9) -> float:
-    """cond(H); inf when the poses cannot observe every parameter."""
+    """Compute cond(H), the observability of the parameters (docs/method.md, coverage).
+
+    Parameters
+    ----------
+    directions : array_like, shape (N, 3)
+        Unit directions of the poses about their centre.
+    n_columns : int
+        9 for the full model, 6 for bias-scale.
+
+    Returns
+    -------
+    float
+        cond(H); inf when the poses cannot observe every parameter.
+    """
     if len(directions) < n_columns:
         return float("inf")
     s = np.linalg.svd(design(directions, n_columns), compute_uv=False)
@@ -207,6 +233,19 @@ def leave_one_out_conditions(means: np.ndarray, n_columns: int = 9, *,
     Directions are about ``centre`` (a :class:`Centre`, a point (3,) in raw units, or None for
     :func:`estimate_centre` of all the means): one centre for every fold, since leaving a pose
     out changes which directions are held, not where the sensor's zero is.
+
+    Parameters
+    ----------
+    means : array_like, shape (N, 3)
+        Pose means, raw units.
+    n_columns : int
+        9 for the full model, 6 for bias-scale.
+    centre : Centre or numpy.ndarray of shape (3,) or None
+        Where the directions are taken about.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
     """
     means = np.asarray(means, dtype=float).reshape(-1, 3)
     u = _centre_of(means, centre).directions(means)
@@ -256,6 +295,23 @@ def assess(means: np.ndarray, *, n_columns: int = 9,
     ``unused`` lists still stretches of the log that are not poses: (raw mean (3,), where
     and why, one phrase); advice to hold an orientation one of them holds says so. ``noun``
     names the observations in messages ("rows" for a point set).
+
+    Parameters
+    ----------
+    means : array_like, shape (N, 3)
+        Pose means, raw units, sensor frame.
+    n_columns : int
+        9 for the full model, 6 for bias-scale.
+    centre : Centre or numpy.ndarray of shape (3,) or None
+        Where the directions are taken about.
+    unused : sequence of (numpy.ndarray of shape (3,), str)
+        Still stretches that are not poses: raw mean and one phrase on where and why.
+    noun : str
+        What the observations are called in messages.
+
+    Returns
+    -------
+    Coverage
     """
     means = np.asarray(means, dtype=float).reshape(-1, 3)
     frame = _centre_of(means, centre)
@@ -315,6 +371,15 @@ def faces_only(directions: np.ndarray) -> bool:
 
     Judged on the cross terms of H (ûxûz, ûxûy, ûyûz over their uniform RMS, each below
     0.5: within about 7.5° of a face): those are what observe the three angles.
+
+    Parameters
+    ----------
+    directions : array_like, shape (N, 3)
+        Unit directions of the poses about their centre.
+
+    Returns
+    -------
+    bool
     """
     directions = np.asarray(directions, dtype=float).reshape(-1, 3)
     return (len(directions) >= 6 and bool(np.all(np.any(directions != 0, axis=1)))
@@ -327,6 +392,15 @@ def six_faces(directions: np.ndarray) -> bool:
     The classic six-position design (Ferraris; imucal): bias and scale are observed on every
     axis, the angles between the axes on none. Exactly six such poses determine the six terms
     of the ``bias-scale`` model with nothing to spare.
+
+    Parameters
+    ----------
+    directions : array_like, shape (N, 3)
+        Unit directions of the poses about their centre.
+
+    Returns
+    -------
+    bool
     """
     directions = np.asarray(directions, dtype=float).reshape(-1, 3)
     if not faces_only(directions):
@@ -356,6 +430,20 @@ def suggest(directions: np.ndarray, n_columns: int = 9, count: int = 4) -> list[
 
     ``directions`` (N, 3) are the unit directions held, about the centre of the pose means
     (:meth:`Centre.directions`), not raw means about the origin.
+
+    Parameters
+    ----------
+    directions : array_like, shape (N, 3)
+        Unit directions held.
+    n_columns : int
+        9 for the full model, 6 for bias-scale.
+    count : int
+        Most orientations suggested.
+
+    Returns
+    -------
+    list of str
+        Advice lines, best first: :data:`ADVICE_PREFIX` and a name of :data:`CANONICAL`.
     """
     chosen: list[str] = []
     current = np.asarray(directions, dtype=float).reshape(-1, 3)

@@ -181,6 +181,16 @@ def structured_factor(shape: np.ndarray) -> np.ndarray:
 
     The pattern is P·U·P with U upper triangular and P the x↔y swap, so P·F·P = RᵀR (upper
     Cholesky) and E = P·R·P (docs/method.md, step 2). Unique once the diagonal is positive.
+
+    Parameters
+    ----------
+    shape : numpy.ndarray, shape (3, 3)
+        F, symmetric positive definite.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+        E.
     """
     swap = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     eig = np.linalg.eigvalsh(shape)
@@ -261,6 +271,18 @@ def als_noise(points: np.ndarray, upper: float) -> float:
     for the true σ makes the noisy one singular in the limit: its smallest eigenvalue, which
     falls as the assumed σ grows, crosses zero there. Bisection on [0, ``upper``] (units of the
     points); returns ``upper`` when it does not cross below it.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Noisy points near an ellipsoid, any unit.
+    upper : float
+        Largest σ searched, units of the points.
+
+    Returns
+    -------
+    float
+        σ per axis, units of the points.
     """
     u, _, radius = _normalise(np.asarray(points, dtype=float))
     low, high = 0.0, upper / radius

@@ -54,6 +54,16 @@ def information_criterion(result: GyroFit) -> float:
     ``n·ln(RSS/n) + 2k + 2k(k + 1)/(n − k − 1)`` with n = 2K equations (two per motion, as
     the residual's dof) and k the model's terms plus the noise variance it also estimates; inf
     when ``n ≤ k + 1``.
+
+    Parameters
+    ----------
+    result : GyroFit
+        A fit of one of :data:`GYRO_MODELS`.
+
+    Returns
+    -------
+    float
+        AICc, dimensionless (lower is better).
     """
     n = 2 * len(result.residual_deg)
     k = MODEL_TERMS[result.model] + 1
