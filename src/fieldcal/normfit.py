@@ -423,6 +423,26 @@ class HeldOut(NamedTuple):
 FOLD_PAIRS = 1 << 17
 
 
+def _fold_equations(thetas: np.ndarray, first: int, means: np.ndarray, noise_var: np.ndarray,
+                    gravity: float, free: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                               np.ndarray]:
+    """Set up the normal equations of folds ``first`` to ``first + K − 1`` at ``thetas`` (K, 9).
+
+    Residuals, variances, Jacobians (free parameters, (K, p, N)), weights and each fold's
+    normal matrix and gradient; pose i has no weight in fold i.
+    """
+    r, jac, var = _batch(thetas, means, noise_var, gravity)
+    folds = np.arange(len(thetas))
+    weight = 1.0 / var
+    weight[folds, first + folds] = 0.0
+    j = jac.transpose(0, 2, 1)[:, free]  # (K, p, N), each parameter's row contiguous
+    jw = j * np.sqrt(weight)[:, None, :]
+    normal = np.matmul(jw, jw.transpose(0, 2, 1))
+    gradient = np.matmul(j, (weight * r)[..., None])[..., 0]
+    return r, var, j, weight, normal, gradient
+
+
 def leave_one_out(model: AccelModel, means: np.ndarray, noise_var: np.ndarray, gravity: float,
                   kind: ModelKind, *, iterations: int = 6,
                   fold_pairs: int = FOLD_PAIRS) -> HeldOut:
@@ -459,27 +479,11 @@ def leave_one_out(model: AccelModel, means: np.ndarray, noise_var: np.ndarray, g
     thetas = np.repeat(model.as_vector()[None], count, axis=0)
     observable = np.ones(count, dtype=bool)
 
-    def normal_equations(part: slice) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                               np.ndarray, np.ndarray]:
-        """Set up the normal equations of the folds of ``part``.
-
-        Residuals, variances, Jacobians (free parameters, (K, p, N)), weights and each fold's
-        normal matrix and gradient; pose i has no weight in fold i.
-        """
-        r, jac, var = _batch(thetas[part], means, noise_var, gravity)
-        folds = np.arange(part.stop - part.start)
-        weight = 1.0 / var
-        weight[folds, part.start + folds] = 0.0
-        j = jac.transpose(0, 2, 1)[:, free]  # (K, p, N), each parameter's row contiguous
-        jw = j * np.sqrt(weight)[:, None, :]
-        normal = np.matmul(jw, jw.transpose(0, 2, 1))
-        gradient = np.matmul(j, (weight * r)[..., None])[..., 0]
-        return r, var, j, weight, normal, gradient
-
     for _ in range(iterations):
         converged = True
         for part in slices:
-            _, _, _, _, normal, gradient = normal_equations(part)
+            _, _, _, _, normal, gradient = _fold_equations(thetas[part], part.start, means,
+                                                           noise_var, gravity, free)
             # A fold whose poses cannot determine the model (a face held once) gets NaN. Judged
             # on the correlation form D^-1/2 N D^-1/2, so the units of the parameters do not
             # matter.
@@ -497,7 +501,8 @@ def leave_one_out(model: AccelModel, means: np.ndarray, noise_var: np.ndarray, g
             break
     errors, variance, fold_chi2 = (np.full(count, np.nan) for _ in range(3))
     for part in slices:
-        r, var, j, weight, normal, _ = normal_equations(part)
+        r, var, j, weight, normal, _ = _fold_equations(thetas[part], part.start, means,
+                                                       noise_var, gravity, free)
         here = observable[part]
         normal[~here] = np.eye(normal.shape[1])
         folds = np.arange(part.stop - part.start)
