@@ -548,3 +548,20 @@ def test_rate_norm_frame_turns_the_fit_into_the_accelerometers_frame() -> None:
         fitted = gyro.fit_rate_norm(table, np.full((20, 3), 1e-10), abs(rate), directions=ups)
         rot = gyro.rate_norm_frame(fitted, table, ups, rate_table_rad_s=rate)
         assert np.max(np.abs(rot @ fitted.correction - np.linalg.inv(d))) < 5e-4
+
+
+def test_the_package_states_one_public_api_over_its_methods():
+    import ast
+    from pathlib import Path
+
+    from fieldcal.gyro import choice, earthrate, motions, ratenorm, rotation
+
+    methods = (choice, earthrate, motions, ratenorm, rotation)
+    for name in gyro.__all__:
+        owners = [m for m in methods if name in vars(m) and getattr(m, name) is getattr(gyro, name)]
+        assert owners, name
+    # The rotation algebra is written once: no other module defines a quaternion function.
+    for module in (choice, earthrate, motions, ratenorm):
+        tree = ast.parse(Path(module.__file__).read_text(encoding="utf-8"))
+        defined = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+        assert not {n for n in defined if n.startswith(("_q", "_compose", "_polar"))}, module
