@@ -11,6 +11,19 @@ from fieldcal.recording import Recording
 G = 9.80665
 
 
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--update-goldens", action="store_true",
+                     help="Rewrite tests/goldens/ from this run (tests/goldens/README.md).")
+
+
+@pytest.fixture
+def goldens(request: pytest.FixtureRequest):
+    """Compare outputs with tests/goldens/ (tests/golden.py), or rewrite them."""
+    from golden import Goldens
+
+    return Goldens(request.config.getoption("--update-goldens"))
+
+
 @pytest.fixture
 def truth() -> AccelModel:
     return AccelModel(bias=[0.25, -0.15, 0.35], scale=[1.01, 0.985, 1.02],
