@@ -4,7 +4,8 @@ A golden is the normalised text or JSON document of one output, stored in tests/
 Only what legitimately varies between runs is normalised (creation time, fieldcal's version,
 temporary and checkout paths); every other difference fails with a readable diff, except
 numerical noise (another BLAS or numpy): a JSON float may differ by rel 1e-9 (abs 1e-12), a
-number printed in text by one unit in its last printed digit (or rel 1e-9 for long reprs).
+non-integer printed in text by one unit in its last printed digit (or rel 1e-9 for long
+reprs); integers printed in text are counts and compared exactly.
 ``pytest tests/test_goldens.py --update-goldens`` rewrites the goldens (tests/goldens/README.md).
 """
 
@@ -92,8 +93,10 @@ def _unit(token: str) -> Decimal:
 def _same_number(want: str, got: str) -> bool:
     if want == got:
         return True
+    if not any(c in token for token in (want, got) for c in ".eE"):
+        return False  # integers count (samples, poses): no noise in them
     a, b = Decimal(want), Decimal(got)
-    if abs(a - b) <= max(_unit(want), _unit(got)):
+    if abs(a - b) <= min(_unit(want), _unit(got)):  # 4e-05 and 3.9e-05; 9.99 and 10.0
         return True
     return math.isclose(float(a), float(b), rel_tol=REL, abs_tol=0)
 

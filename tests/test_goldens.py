@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 import pytest
-from golden import Paths, normalised_doc
+from golden import Goldens, Paths, normalised_doc, text_diff
 
 from fieldcal.cli import run
 
@@ -293,3 +293,39 @@ def test_batch_summary(tmp_path, monkeypatch, capsys, goldens):
     for name in ("accel-gyro", "cap"):
         goldens.json(f"batch-{name}.file.json", _file(tmp_path / "units" / f"{name}.cal.json",
                                                      paths))
+
+
+@pytest.mark.parametrize(("golden", "now"), [
+    ("RMS 0.000522, max 0.00836", "RMS 0.000523, max 0.00835"),
+    ("± 4e-05 and 9.99 and 0.43", "± 3.9e-05 and 10.0 and 0.431"),
+    ("offset 0.2502748415479375", "offset 0.25027484154793"),
+])
+def test_a_printed_number_may_move_by_one_unit_in_its_last_digit(golden, now):
+    assert text_diff(golden, now, "x") == ""
+
+
+@pytest.mark.parametrize(("golden", "now"), [
+    ("RMS 0.000522, max 0.00836", "RMS 0.000524, max 0.00836"),  # two units
+    ("14 static poses used", "15 static poses used"),  # a count
+    ("scale 1 ± 0.1", "scale 1.9 ± 0.1"),
+    ("before: RMS 0.287", "before:  RMS 0.287"),  # a space
+    ("a\nb", "a\nb\nc"),  # a line added
+])
+def test_any_other_change_of_text_fails_with_a_diff(golden, now, tmp_path, monkeypatch):
+    monkeypatch.setattr("golden.GOLDENS", tmp_path)
+    (tmp_path / "x.txt").write_text(golden, encoding="utf-8")
+    with pytest.raises(AssertionError, match="changed:\n--- golden x.txt\n"):
+        Goldens(update=False).text("x.txt", now)
+
+
+@pytest.mark.parametrize("now", [
+    {"a": [1.0, 2.00000001], "b": "g"}, {"a": [1.0, 2.0], "b": "m/s^2"},
+    {"b": "g", "a": [1.0, 2.0]}, {"a": [1.0, 2.0, 3.0], "b": "g"}, {"a": [1, 2.0], "b": "g"},
+])
+def test_a_file_fails_on_a_value_beyond_rel_1e_9_or_any_other_change(now, tmp_path,
+                                                                      monkeypatch):
+    monkeypatch.setattr("golden.GOLDENS", tmp_path)
+    (tmp_path / "x.json").write_text(json.dumps({"a": [1.0, 2.0], "b": "g"}), encoding="utf-8")
+    Goldens(update=False).json("x.json", {"a": [1.0, 2.0 * (1 + 1e-10)], "b": "g"})
+    with pytest.raises(AssertionError, match="x.json changed"):
+        Goldens(update=False).json("x.json", now)
