@@ -176,6 +176,20 @@ def test_calibrate_a_real_recording(name, tmp_path, capsys, goldens):
     _calibrated(log, name, options, capsys, goldens, _paths(tmp_path), tmp_path)
 
 
+def test_calibrate_one_file_per_sensor(tmp_path, monkeypatch, capsys, goldens):
+    # The 9-axis simulation's columns split into an accel, a gyro and a mag file, joined on
+    # the accel's time stamps (--gyro, --mag).
+    monkeypatch.chdir(tmp_path)
+    assert run(["simulate", "-o", "nine.csv", "--truth", "nine.truth.json",
+                *SIMULATED["accel-gyro-mag"][0]]) == 0
+    lines = (tmp_path / "nine.csv").read_text(encoding="utf-8").splitlines()
+    for name, columns in (("acc", (0, 1, 2, 3)), ("gyr", (0, 4, 5, 6)), ("mag", (0, 7, 8, 9))):
+        rows = [",".join(line.split(",")[k] for k in columns) for line in lines]
+        (tmp_path / f"{name}.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
+    _calibrated("acc.csv", "split-files", ["--gyro", "gyr.csv", "--mag", "mag.csv"], capsys,
+                goldens, _paths(tmp_path), tmp_path)
+
+
 @pytest.fixture(scope="module")
 def calibrations(tmp_path_factory) -> dict[str, Path]:
     """Two calibration files: a simulated 9-axis one and imucal's real 6-axis one."""
@@ -276,6 +290,18 @@ def test_report_text(which, calibrations, tmp_path, capsys, goldens):
     parser = _Text()
     parser.feed(page.read_text(encoding="utf-8") if page.exists() else "")
     goldens.text(f"report-{which}.txt",
+                 text + "--- text of the page\n" + paths.text("\n".join(parser.lines)) + "\n")
+
+
+def test_report_text_with_the_log(calibrations, tmp_path, capsys, goldens):
+    # With the log: the figures' captions and the tables drawn from the log (intervals, the
+    # gyro's motions) too; the figures themselves are matplotlib's PNG bytes, not compared.
+    paths = _paths(tmp_path, calibrations)
+    page = tmp_path / "report.html"
+    text = _run(capsys, paths, "report", calibrations["nine"], calibrations["log"], "-o", page)
+    parser = _Text()
+    parser.feed(page.read_text(encoding="utf-8") if page.exists() else "")
+    goldens.text("report-nine-with-log.txt",
                  text + "--- text of the page\n" + paths.text("\n".join(parser.lines)) + "\n")
 
 
