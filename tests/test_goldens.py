@@ -192,7 +192,8 @@ def test_calibrate_one_file_per_sensor(tmp_path, monkeypatch, capsys, goldens):
 
 @pytest.fixture(scope="module")
 def calibrations(tmp_path_factory) -> dict[str, Path]:
-    """Two calibration files: a simulated 9-axis one and imucal's real 6-axis one."""
+    """Three calibration files: a simulated 9-axis one (its mag's unit not stated), imucal's
+    real 6-axis one, and a simulated 9-axis one with its mag in gauss (exported as a unit)."""
     tmp_path = tmp_path_factory.mktemp("calibrations")
     log = tmp_path / "nine.csv"
     assert run(["simulate", "-o", str(log), "--truth", str(tmp_path / "nine.truth.json"),
@@ -200,11 +201,16 @@ def calibrations(tmp_path_factory) -> dict[str, Path]:
     assert run(["calibrate", str(log), "-o", str(tmp_path / "nine.cal.json"), "-q"]) == 0
     assert run(["calibrate", str(ROOT / REAL["imucal-ferraris"][0]), "-o",
                 str(tmp_path / "imucal.cal.json"), "-q", *REAL["imucal-ferraris"][1]]) == 0
+    simulate, calibrate = SIMULATED["mag-gauss"]
+    assert run(["simulate", "-o", str(tmp_path / "gauss.csv"), "--truth",
+                str(tmp_path / "gauss.truth.json"), *simulate]) == 0
+    assert run(["calibrate", str(tmp_path / "gauss.csv"), "-o", str(tmp_path / "gauss.cal.json"),
+                "-q", *calibrate]) == 0
     return {"nine": tmp_path / "nine.cal.json", "imucal": tmp_path / "imucal.cal.json",
-            "log": log}
+            "gauss": tmp_path / "gauss.cal.json", "log": log}
 
 
-@pytest.mark.parametrize("which", ["nine", "imucal"])
+@pytest.mark.parametrize("which", ["nine", "imucal", "gauss"])
 @pytest.mark.parametrize("target", EXPORTS)
 def test_export(target, which, calibrations, tmp_path, capsys, goldens):
     paths = _paths(tmp_path, calibrations)
@@ -232,6 +238,11 @@ INSPECTED: dict[str, list[str]] = {
     "creep-bumps": ["--poses"],
     "bursty": [],
     "cap": [],
+    "gyro-counts": [],
+    "six-face": ["--poses"],
+    "uneven-noise": ["--poses"],
+    "mag-only": [],
+    "tumble-mag": [],
 }
 
 
