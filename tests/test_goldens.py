@@ -95,6 +95,7 @@ REAL: dict[str, tuple[str, list[str]]] = {
     "ck-accmag": ("tests/data/ck_accmag/acc_mag_log.csv", []),
     "ck-acc-example": ("examples/ck_acc_log/acc_log.csv", []),
     "bazhin-mag": ("tests/data/bazhin_mag/mag_out.txt", []),
+    "bazhin-mag-sensors": ("tests/data/bazhin_mag/mag_out.txt", ["--sensors", "mag"]),
     "px4-ulog": ("tests/data/px4_ulog/sample_log_small.ulg", []),
     "px4-ulog-mag": ("tests/data/px4_ulog/sample_log_small.ulg", ["--sensors", "mag"]),
     "shared-qmc5883l-noisy": ("shared:qmc5883l_mag/noisy_raw_data.csv", []),
