@@ -10,11 +10,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fieldcal import accel, coverage, static, stats, wording
-from fieldcal.accel import AccelCalibration
+from fieldcal import coverage, normfit, static, stats, wording
 from fieldcal.calibration import AccelQuality, AccelResult, DroppedPose, ErrorSummary
 from fieldcal.errors import FieldcalWarning, FitError, InputError, InsufficientDataError, option
 from fieldcal.model import AccelModel, ModelKind
+from fieldcal.normfit import NormFit
 from fieldcal.pipeline.points import (
     PointRun,
     analyse_points,
@@ -56,7 +56,7 @@ class AccelRun:
     scale: RawScale  #: the raw unit, and what reads the norm before calibration
     gravity: float
     kind: ModelKind
-    calibration: AccelCalibration | None = None
+    calibration: NormFit | None = None
     dropped: list[OutlierPose] = field(default_factory=list)
     #: Per pose: leaving it out leaves poses that cannot observe every parameter (cond(H) > 20).
     weak_folds: np.ndarray | None = None
@@ -212,8 +212,8 @@ def predicted_sigma(run: AccelRun) -> np.ndarray | None:
     nominal = AccelModel(bias=centre.point, scale=np.full(3, radius / run.gravity),
                          alpha=0.0, beta=0.0, gamma=0.0)
     kind = run.kind
-    # An information matrix that fails the rank test gives an infinite bound (accel.cramer_rao).
-    bound = accel.cramer_rao(nominal, run.gravity * centre.directions(means),
+    # An information matrix that fails the rank test gives an infinite bound (normfit.cramer_rao).
+    bound = normfit.cramer_rao(nominal, run.gravity * centre.directions(means),
                              _pose_noise(run, run.poses), run.gravity, kind)
     diagonal = np.diag(bound)
     if not np.all(np.isfinite(diagonal)) or np.any(diagonal[kind.free] <= 0):
@@ -307,7 +307,7 @@ def fit_accel(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
                f"{'was' if len(rejected) == 1 else 'were'} rejected, first: "
                f"{rejected[0].reason})"
                if rejected else "")
-        fittable = (len(run.poses) >= accel.minimum_poses(run.kind)
+        fittable = (len(run.poses) >= normfit.minimum_poses(run.kind)
                     and run.coverage.condition_number < FORCE_HELPS_BELOW)
         remedy = (f"Record more orientations (inspect gives advice) or pass {option('force')}"
                   if fittable else "Record more orientations (inspect gives advice)")
@@ -321,7 +321,7 @@ def fit_accel(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
     while True:
         means = np.array([p.mean for p in poses])
         try:
-            result = accel.fit(means, _pose_noise(run, poses), run.gravity,
+            result = normfit.fit(means, _pose_noise(run, poses), run.gravity,
                                      kind=run.kind)
         except FitError as err:
             raise InsufficientDataError(f"The fit failed: {err}") from err
@@ -362,7 +362,7 @@ def _warn_if_weak(run: AccelRun) -> None:
             stacklevel=3)
 
 
-def _outlier(result: AccelCalibration) -> tuple[int | None, str]:
+def _outlier(result: NormFit) -> tuple[int | None, str]:
     """Find the pose whose held-out norm error the other poses cannot explain, if any.
 
     Deleted residuals, not fitted ones: with few spare poses the fit bends towards a bad pose

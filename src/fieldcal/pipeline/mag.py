@@ -76,7 +76,7 @@ class MagRun(NamedTuple):
     timed: bool
     source: str
     fit: mag.MagFit | None = None
-    coverage: mag.MagCoverage | None = None  #: of the calibrated directions, once fitted
+    coverage: mag.FieldCoverage | None = None  #: of the calibrated directions, once fitted
     alignment: mag.Alignment | None = None
     #: Why the frame is not the accelerometer's, when it is not (one phrase).
     unaligned: str = ""
