@@ -128,3 +128,15 @@ def test_analysing_a_log_without_an_accelerometer_says_what_calibrates_it():
                                          r"\(analyse_mag\), a gyro needs one") as caught:
         pipeline.analyse(recording, gravity=G)
     assert "not available" not in str(caught.value)
+
+
+def test_the_package_states_today_s_names_each_from_one_sensor_s_module():
+    # Callers outside the pipeline keep `pipeline.X`; each name is defined in one module.
+    modules = {name: getattr(pipeline, name).__module__ for name in pipeline.__all__
+               if hasattr(getattr(pipeline, name), "__module__")}
+    assert {"analyse", "AccelRun", "PointRun", "GyroRun", "MagRun", "reduce"} <= set(modules)
+    assert modules["accel_result"] == "fieldcal.pipeline.accel"
+    assert modules["point_result"] == "fieldcal.pipeline.points"
+    assert modules["gyro_result"] == "fieldcal.pipeline.gyro"
+    assert modules["mag_result"] == "fieldcal.pipeline.mag"
+    assert modules["reduce"] == modules["detect"] == "fieldcal.pipeline.stream"

@@ -416,3 +416,11 @@ def test_the_mpu6050_gyro_is_deg_s_whether_its_holds_turn_or_not(name, words):
                               settings=SETTINGS)
     assert detection.gyro_units_recognised == "deg/s"
     assert words in detection.gyro_units_reason
+
+
+def test_the_package_states_its_public_names():
+    # static.X keeps working for every caller: the blocks, the poses, and the detector.
+    assert all(hasattr(static, name) for name in static.__all__)
+    assert static.Blocks.__module__ == "fieldcal.static.blocks"
+    assert static.Pose.__module__ == "fieldcal.static.poses"
+    assert static.detect.__module__ == "fieldcal.static.detection"
