@@ -3,7 +3,7 @@
 
     python3 bench/calfile_size.py [--out bench/results/calfile_size.md]
 
-A calibration file is untrusted input read whole: ``fieldcal.io.calfile.MAX_BYTES`` and
+A calibration file is untrusted input read whole: ``fieldcal.calibration.calfile.MAX_BYTES`` and
 ``MAX_VALUES`` bound it, and the schema bounds its strings and arrays (docs/calibration-file.md,
 what fieldcal refuses). This measures what a reader costs at those bounds: a real calibration
 (accel, gyro, mag of a simulated log), one with 10⁴ poses as calibrate writes it, files at the
@@ -27,7 +27,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import git_commit  # noqa: E402
 
-from fieldcal.io.calfile import MAX_BYTES, MAX_VALUES  # noqa: E402
+from fieldcal.calibration.calfile import MAX_BYTES, MAX_VALUES  # noqa: E402
 
 RUN = "import sys; from fieldcal.cli import run; sys.exit(run(sys.argv[1:]))"
 
@@ -46,7 +46,7 @@ def measured(argv: list[str]) -> tuple[int, float, int, str]:
 
 
 def values(text: str) -> int:
-    """JSON values as fieldcal.io.calfile counts them (MAX_VALUES)."""
+    """JSON values as fieldcal.calibration.calfile counts them (MAX_VALUES)."""
     return text.count(",") + text.count("[") + text.count("{")
 
 

@@ -379,10 +379,10 @@ def calfile_main(argv: list[str]) -> int:
         assert made.returncode == 0, made.stderr
         text = base.read_text(encoding="utf-8")
         expected = expected_lines(text)
+        import fieldcal.apply  # noqa: F401, PLC0415
         import fieldcal.cli  # noqa: F401, PLC0415 - imported once, before the forks
         import fieldcal.export  # noqa: F401, PLC0415
         import fieldcal.htmlreport  # noqa: F401, PLC0415
-        import fieldcal.io.apply  # noqa: F401, PLC0415
 
         cal, results = folder / "fuzz.cal.json", folder / "results.txt"
         started = time.monotonic()

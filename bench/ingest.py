@@ -18,7 +18,7 @@ pyarrow's import starts to pay, and memory at 4x the size); it is profiled (cPro
 functions) and compared with numpy.loadtxt of the whole file and pyarrow's streaming CSV
 reader.
 
-Part 2 (apply): ``fieldcal.io.apply.apply`` of a calibration (fitted on the simulated log)
+Part 2 (apply): ``fieldcal.apply.apply`` of a calibration (fitted on the simulated log)
 from Parquet to Parquet and from CSV to CSV (with pyarrow's parser and writer, and with numpy's
 parser and Python's writer, as without pyarrow), 1 and 4 million rows, in fresh processes:
 rows/s and peak RSS. bench/ingest_big.py measures 1e7 and 1e8 rows.
@@ -65,7 +65,8 @@ APPLY = """
 import sys, time
 from pathlib import Path
 from fieldcal.calibration import Calibration
-from fieldcal.io import apply, csv, formats
+from fieldcal import apply
+from fieldcal.io import csv, formats
 if len(sys.argv) > 4:
     csv.FAST_MIN_BYTES = int(sys.argv[4])
 cal = Calibration.load(sys.argv[1])

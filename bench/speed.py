@@ -178,8 +178,10 @@ def probe_phases(log: str, out: str) -> None:
     import fieldcal.cli  # noqa: F401
     mark("import fieldcal.cli (click)")
     from fieldcal import accel, pipeline, report, static  # noqa: F401
-    from fieldcal.calibration import Calibration
-    from fieldcal.io import calfile  # noqa: F401
+    from fieldcal.calibration import (
+        Calibration,
+        calfile,  # noqa: F401
+    )
     from fieldcal.io.csv import read
     from fieldcal.recording import Recording
     mark("import numpy + fieldcal core + calfile")
@@ -274,7 +276,7 @@ def probe_profile(log: str, out: str, preimport: bool = False) -> None:
         import fastjsonschema  # noqa: F401
         import numpy.ma  # noqa: F401
 
-        import fieldcal.io.calfile  # noqa: F401
+        import fieldcal.calibration.calfile  # noqa: F401
         import fieldcal.io.files  # noqa: F401
         import fieldcal.pipeline  # noqa: F401
         import fieldcal.report  # noqa: F401

@@ -6,9 +6,8 @@ import fastjsonschema
 import numpy as np
 import pytest
 
-from fieldcal.calibration import Calibration
+from fieldcal.calibration import Calibration, calfile
 from fieldcal.errors import FormatError
-from fieldcal.io import calfile
 
 
 @pytest.fixture(scope="module")

@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 
 from fieldcal import __version__
+from fieldcal.calibration import calfile
 from fieldcal.cli import run
-from fieldcal.io import calfile
 
 G = 9.80665
 

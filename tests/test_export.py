@@ -27,9 +27,9 @@ from fieldcal.calibration import (
     CoverageSummary,
     ErrorSummary,
     GyroResult,
+    calfile,
 )
 from fieldcal.errors import FieldcalWarning, InputError
-from fieldcal.io import calfile
 from fieldcal.model import AccelModel
 
 G0 = 9.80665

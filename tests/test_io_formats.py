@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from fieldcal import api, simulate
+from fieldcal.apply import apply, format_rows
 from fieldcal.errors import FormatError, InputError
 from fieldcal.io import formats
-from fieldcal.io.apply import apply, format_rows
 from fieldcal.recording import Recording
 
 HEADS = {

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from fieldcal import api, cli, simulate
+from fieldcal.apply import format_rows
 from fieldcal.errors import FormatError, InputError
 from fieldcal.io import formats
-from fieldcal.io.apply import format_rows
 
 pa = pytest.importorskip("pyarrow")
 pq = pytest.importorskip("pyarrow.parquet")

@@ -6,9 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fieldcal.calibration import Calibration
+from fieldcal.calibration import Calibration, calfile
 from fieldcal.cli import run
-from fieldcal.io import calfile
 
 ROOT = Path(__file__).resolve().parents[1]
 CK = ROOT / "examples" / "ck_acc_log" / "acc_log.csv"

@@ -16,8 +16,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from fieldcal.calibration import calfile
 from fieldcal.errors import FieldcalError, FieldcalWarning, FormatError, InputError, detail, render
-from fieldcal.io import calfile
 from fieldcal.units import ACCEL_M_S2_PER_UNIT
 
 #: Summary table columns, in order (docs: README, "Many units").

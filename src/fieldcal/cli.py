@@ -278,7 +278,7 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
         return
     if not inputs:
         raise InputError("Give the log to calibrate (or several, or --manifest FILE).")
-    from fieldcal.io import calfile
+    from fieldcal.calibration import calfile
     from fieldcal.io.files import Outputs
 
     input_path = inputs[0]
@@ -499,8 +499,8 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     rad/s, mag in the calibration's field unit). INPUT is read as the calibration file
     records that its log was read (columns, rate, stream, a headerless file's triad): the
     options are needed only where INPUT differs."""
+    from fieldcal import apply as apply_io
     from fieldcal.errors import FormatError, option
-    from fieldcal.io import apply as apply_io
     from fieldcal.io import formats
     from fieldcal.io.csv import parse_columns
     from fieldcal.io.files import Outputs

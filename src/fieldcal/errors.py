@@ -116,7 +116,7 @@ class FitError(FieldcalError):
 
 
 class SchemaViolation(ValueError):  # noqa: N818 - the generated validator's name for it
-    """A document breaks the calibration file's JSON Schema (raised by io/_schema_v1.py)."""
+    """A document breaks the calibration file's JSON Schema (from calibration/_schema_v1.py)."""
 
     def __init__(self, message: str, value: object = None, name: str | None = None,
                  rule: str | None = None) -> None:

@@ -528,7 +528,7 @@ def _json(cal: Calibration,
           found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
     """The calibration file itself, validated against its schema (JSON escapes every
     string)."""
-    from fieldcal.io import calfile  # noqa: PLC0415 - the schema only for this format
+    from fieldcal.calibration import calfile  # noqa: PLC0415 - the schema only for this format
 
     return {"": calfile.dumps(cal.to_dict())}, []
 

@@ -1494,7 +1494,7 @@ def write_csv(simulation: Simulation, stream: IO[str]) -> int:
     rows = len(parts[0])
     names = csv_columns(simulation)
     stream.write(",".join(names) + "\n")
-    # 9 significant digits, as io.apply.format_rows writes (a layer above this module).
+    # 9 significant digits, as apply.format_rows writes (a layer above this module).
     line = ",".join(["%.9g"] * len(names)) + "\n"
     for first in range(0, rows, WRITE_ROWS):
         block = np.hstack([part[first:first + WRITE_ROWS] for part in parts])

@@ -4,7 +4,7 @@ A :class:`Calibration` holds an :class:`AccelResult`, a :class:`GyroResult` and 
 :class:`MagResult`, one per calibrated triad. Each result carries the correction
 ``calibrated = matrix @ (raw - offset)``, the model parameters with their 1σ, and what
 judges the fit (``quality``). ``to_dict`` and ``from_dict`` are the calibration file's
-layout (docs/calibration-file.md); :mod:`fieldcal.io.calfile` validates and stores
+layout (docs/calibration-file.md); :mod:`fieldcal.calibration.calfile` validates and stores
 those dictionaries.
 
 Examples
@@ -744,16 +744,16 @@ class Calibration:
     def from_dict(doc: Mapping[str, Any]) -> Calibration:
         """From a calibration document: the one validation of every reader (apply, export,
         report). FormatError when the document breaks the schema or holds a non-finite number
-        (:func:`fieldcal.io.calfile.validate`), or when a correction could not be a calibration
-        (non-finite, singular, out of range; an accelerometer's outside its model)."""
-        from fieldcal.io import calfile  # noqa: PLC0415 - the schema only when reading
+        (:func:`fieldcal.calibration.calfile.validate`), or when a correction could not be a
+        calibration (non-finite, singular, out of range; an accelerometer's outside its model)."""
+        from fieldcal.calibration import calfile  # noqa: PLC0415 - the schema only when reading
 
         calfile.validate(dict(doc))
         return Calibration._from_valid(doc)
 
     @staticmethod
     def _from_valid(doc: Mapping[str, Any]) -> Calibration:
-        """From a document :func:`fieldcal.io.calfile.validate` accepted."""
+        """From a document :func:`fieldcal.calibration.calfile.validate` accepted."""
         return Calibration(
             sensors={name: RESULTS[name].from_dict(section)
                      for name, section in doc["sensors"].items()},
@@ -762,14 +762,14 @@ class Calibration:
 
     def save(self, path: str | Path) -> None:
         """Write the calibration file atomically (validated against the schema first)."""
-        from fieldcal.io import calfile  # noqa: PLC0415 - the file layer only when saving
+        from fieldcal.calibration import calfile  # noqa: PLC0415 - the file layer only when saving
 
         calfile.write(Path(path), self.to_dict())
 
     @staticmethod
     def load(path: str | Path) -> Calibration:
         """Read and validate a calibration file."""
-        from fieldcal.io import calfile  # noqa: PLC0415
+        from fieldcal.calibration import calfile  # noqa: PLC0415
 
         source = Path(path)
         doc = calfile.read(source)  # validated there

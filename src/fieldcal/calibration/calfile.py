@@ -43,7 +43,7 @@ def schema() -> dict[str, Any]:
     """The JSON Schema of the calibration file (shipped in the package)."""
     from importlib import resources  # noqa: PLC0415 - not needed to validate
 
-    text = resources.files("fieldcal").joinpath("schema/calibration-1.json").read_text("utf-8")
+    text = resources.files("fieldcal").joinpath("calibration/calibration-1.json").read_text("utf-8")
     return json.loads(text)
 
 
@@ -118,7 +118,7 @@ def _bad_trail(document: Any, *, trails: bool) -> tuple[Any, Any] | None:
 def _check_schema(document: Any) -> None:
     """FormatError when ``document`` breaks the schema. Uses the validator generated from
     :func:`schema` by scripts/gen-schema-validator, so no schema is compiled at start-up."""
-    from fieldcal.io import _schema_v1  # noqa: PLC0415 - only files need it
+    from fieldcal.calibration import _schema_v1  # noqa: PLC0415 - only files need it
 
     try:
         _schema_v1.validate(document)
