@@ -98,7 +98,7 @@ LAYERS = {
     "calibration.results": 5, "mag": 5, "io.formats": 5, "io.ros": 5, "io.ulog": 5,
     "io.dataflash": 5,
     "pipeline": 6, "apply": 6, "export": 6,
-    "api": 7, "report": 7, "figures": 7, "batch": 8, "htmlreport": 8,
+    "calibration.verdicts": 6, "api": 7, "report": 7, "figures": 7, "batch": 8, "htmlreport": 8,
     "cli": 9, "__main__": 10,
 }
 #: The one call upward: console scripts installed before pyproject named fieldcal.__main__:main

@@ -287,7 +287,7 @@ def test_the_verdict_follows_the_figures_of_the_file(made):
     import dataclasses
 
     from fieldcal.calibration import Calibration, ErrorSummary
-    from fieldcal.report import verdict
+    from fieldcal.calibration.verdicts import verdict
 
     accel = Calibration.load(made["accel"][1]).accel
     quality, cov = accel.quality, accel.quality.coverage
@@ -375,7 +375,7 @@ def test_a_rate_table_gyro_is_judged_by_its_rate_norm_fit(tmp_path):
     from test_gyro_cli import rate_table_log
 
     from fieldcal.calibration import Calibration, ErrorSummary
-    from fieldcal.report import verdict
+    from fieldcal.calibration.verdicts import verdict
 
     log, page = tmp_path / "rt.csv", tmp_path / "rt.html"
     rate_table_log(log, rate_deg_s=20.0, gyro_noise_rad_s=2e-4, seed=1)

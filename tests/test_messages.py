@@ -19,6 +19,7 @@ import pytest
 
 import fieldcal
 from fieldcal import report, static
+from fieldcal.calibration import verdicts
 from fieldcal.cli import run
 from fieldcal.wording import count
 
@@ -238,7 +239,7 @@ def test_long_verdicts_are_wrapped_with_a_hanging_indent(tmp_path, capsys):
         rest.append(line)
     assert lines[first].startswith("verdict   accel usable with care: The norm error stays")
     assert rest and all(len(line) <= report.WIDTH for line in [lines[first], *rest])
-    words = report.verdict(fieldcal.load(cal).accel).words
+    words = verdicts.verdict(fieldcal.load(cal).accel).words
     assert " ".join(line.strip() for line in [lines[first], *rest]) == \
         f"verdict accel usable with care: {words}".replace("verdict ", "verdict   ", 1)
     assert lines[first + 1 + len(rest)] == "verdict   mag good"

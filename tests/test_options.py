@@ -148,7 +148,7 @@ def test_an_accel_noise_far_above_the_holds_scatter_is_refused(log, tmp_path, ca
 
 def test_the_verdict_is_bad_when_a_parameter_is_not_determined(log, tmp_path):
     from fieldcal.calibration import Calibration
-    from fieldcal.report import verdict
+    from fieldcal.calibration.verdicts import verdict
 
     cal = tmp_path / "c.json"
     assert run(["calibrate", str(log), "-o", str(cal), "-q"]) == 0

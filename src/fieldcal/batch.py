@@ -42,7 +42,7 @@ class UnitSummary(NamedTuple):
     unit: str
     status: str  #: ok, refused (exit 3 alone), unusable (exit 2 alone) or failed (a bug)
     sensors: str = ""  #: triads calibrated, comma-separated
-    verdict: str = ""  #: the least trusted triad's verdict (report.verdict), lower case
+    verdict: str = ""  #: the least trusted triad's verdict (calibration.verdicts), lower case
     accel_cv_rms: float | None = None  #: leave-one-pose-out norm error, m/s²
     gyro_cv_rms_deg: float | None = None  #: leave-one-motion-out rotation residual, degrees
     mag_cv_spread: float | None = None  #: held-out norm spread, std/mean
@@ -153,7 +153,7 @@ def _one_line(message: str) -> str:
 
 def _summary(base: UnitSummary, done: Any, flags: str, spelled: Mapping[str, str]
              ) -> UnitSummary:
-    from fieldcal import report  # noqa: PLC0415 - the verdict of report's rules
+    from fieldcal.calibration import verdicts  # noqa: PLC0415 - the verdict rules
 
     sensors = done.calibration.sensors
     row = base._replace(status=OK, sensors=",".join(sensors), flags=flags,
@@ -171,8 +171,8 @@ def _summary(base: UnitSummary, done: Any, flags: str, spelled: Mapping[str, str
     if "mag" in sensors:
         quality = sensors["mag"].quality
         row = row._replace(mag_cv_spread=quality.cross_validated)
-    judged = report.worst(done.calibration)
-    return row if judged is None else row._replace(verdict=report.LEVELS[judged.level].lower())
+    judged = verdicts.worst(done.calibration)
+    return row if judged is None else row._replace(verdict=verdicts.LEVELS[judged.level].lower())
 
 
 def run_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 0,

@@ -27,6 +27,13 @@ from fieldcal.calibration import (
     MagResult,
     RateTableQuality,
 )
+from fieldcal.calibration.verdicts import (
+    LEVELS,
+    NOISE_TO_RATE_FAILS,
+    NOISE_TO_RATE_WORKS,
+    Verdict,
+    verdict,
+)
 from fieldcal.errors import render
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import ANGLES, BIAS, SCALE, ModelKind, corrections
@@ -72,7 +79,7 @@ def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: s
     """
     spell = (lambda text: render(text, names)) if names is not None else render
     figures: dict[str, Figure] = {}
-    verdicts = [report.verdict(result) for result in calibration.sensors.values()]
+    verdicts = [verdict(result) for result in calibration.sensors.values()]
     parts = [_head(calibration, cal_name, log_name), _verdicts(verdicts, spell)]
     if fitted is None:
         parts.append(_section("Figures", "<p class='note'>" + _e(
@@ -269,7 +276,7 @@ def _rate_table(table: RateTableQuality) -> str:
             f"{table.poses} static attitudes ({table.samples} still samples), each fitted to "
             f"the norm {table.reference_rad_s:.6g} rad/s (the table's rate, plus the vertical "
             "Earth rate when the latitude was given). A noise-to-rate up to "
-            f"{report.NOISE_TO_RATE_WORKS:g} works, beyond {report.NOISE_TO_RATE_FAILS:g} it "
+            f"{NOISE_TO_RATE_WORKS:g} works, beyond {NOISE_TO_RATE_FAILS:g} it "
             "does not; the "
             "predicted scale 1σ is what the noise allows before the fit, and the reported 1σ "
             "matches it unless the Birge ratio scaled it up.</p>")
@@ -436,12 +443,12 @@ def _figure(figures: dict[str, Figure], name: str, figure: Figure, caption: str)
             "</figure>")
 
 
-def _verdicts(verdicts: Sequence[report.Verdict], spell: _Spell) -> str:
+def _verdicts(verdicts: Sequence[Verdict], spell: _Spell) -> str:
     items = []
     for v in verdicts:
         advice = _list([spell(a) for a in v.advice])
         items.append(f"<div class='verdict {v.level}'><h2>{_e(_NAMES[v.sensor])}: "
-                     f"{_e(report.LEVELS[v.level])}</h2><p>{_e(spell(v.words))}</p>"
+                     f"{_e(LEVELS[v.level])}</h2><p>{_e(spell(v.words))}</p>"
                      + (f"<p><b>Advice</b></p>{advice}" if advice else "") + "</div>")
     return "<section class='verdicts'>" + "".join(items) + "</section>"
 
