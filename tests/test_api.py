@@ -95,7 +95,8 @@ LAYERS = {
     "io.columns": 3.5,  # the column spellings: above recording's TRIADS, below every reader
     "io.csv": 4, "io._streams": 4, "io.tables": 4, "coverage": 4, "points": 4, "gyro": 4,
     "io.join": 4,
-    "calibration.results": 5, "mag": 5, "io.formats": 5, "io.ros": 5, "io.ulog": 5,
+    "calibration.quality": 2, "calibration.results": 5, "calibration.device": 5.5,
+    "mag": 5, "io.formats": 5, "io.ros": 5, "io.ulog": 5,
     "io.dataflash": 5,
     "pipeline": 6, "apply": 6, "export": 6,
     "calibration.verdicts": 6, "api": 7, "report": 7, "figures": 7, "batch": 8, "htmlreport": 8,

@@ -1,10 +1,25 @@
-"""The calibration: one validated result per triad, and its file.
+"""The calibration: one validated, read-only result per triad, its verdict, and its file.
 
-:mod:`~fieldcal.calibration.results` holds the results and the :class:`Calibration` of a
-device; :mod:`~fieldcal.calibration.calfile` the file's layout checks (JSON Schema, strict
-JSON), reading and writing.
+:mod:`~fieldcal.calibration.results` holds each triad's result, with its quality records
+(:mod:`~fieldcal.calibration.quality`); :mod:`~fieldcal.calibration.device` the
+:class:`Calibration` of a device, saved and loaded; :mod:`~fieldcal.calibration.calfile` the
+file's layout checks (JSON Schema, strict JSON), reading and writing;
+:mod:`~fieldcal.calibration.verdicts` the verdict of each result (imported on its own: it
+needs the gyro's model terms).
 """
 
+from fieldcal.calibration.device import Calibration
+from fieldcal.calibration.quality import (
+    AccelQuality,
+    CoverageSummary,
+    Dip,
+    DroppedPose,
+    ErrorSummary,
+    MagCoverage,
+    MagQuality,
+    RateTableQuality,
+    RotationQuality,
+)
 from fieldcal.calibration.results import (
     ANGLE_NAMES,
     MATRIX_RANGE,
@@ -12,19 +27,9 @@ from fieldcal.calibration.results import (
     MAX_OFFSET,
     MISALIGNMENT_TERMS,
     RESULTS,
-    AccelQuality,
     AccelResult,
-    Calibration,
-    CoverageSummary,
-    Dip,
-    DroppedPose,
-    ErrorSummary,
     GyroResult,
-    MagCoverage,
-    MagQuality,
     MagResult,
-    RateTableQuality,
-    RotationQuality,
 )
 
 __all__ = [

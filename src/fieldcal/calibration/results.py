@@ -1,11 +1,9 @@
-"""Calibration objects: one result per triad, applied to raw readings, saved and loaded.
+"""The result of each triad's calibration, validated and read-only, applied to raw readings.
 
-A :class:`Calibration` holds an :class:`AccelResult`, a :class:`GyroResult` and a
-:class:`MagResult`, one per calibrated triad. Each result carries the correction
-``calibrated = matrix @ (raw - offset)``, the model parameters with their 1σ, and what
-judges the fit (``quality``). ``to_dict`` and ``from_dict`` are the calibration file's
-layout (docs/calibration-file.md); :mod:`fieldcal.calibration.calfile` validates and stores
-those dictionaries.
+An :class:`AccelResult`, a :class:`GyroResult` or a :class:`MagResult` carries the correction
+``calibrated = matrix @ (raw - offset)``, the model parameters with their 1σ, and what judges
+the fit (``quality``, :mod:`fieldcal.calibration.quality`). ``to_dict`` and ``from_dict`` are
+its section of the calibration file (docs/calibration-file.md).
 
 Examples
 --------
@@ -14,8 +12,7 @@ Examples
 >>> model = AccelModel(bias=[0.1, 0.0, -0.1], scale=[1.0, 1.01, 0.99],
 ...                    alpha=0.0, beta=0.0, gamma=0.0)
 >>> result = AccelResult.from_model(model, units="m/s^2", reference_norm=9.80665)
->>> cal = Calibration(sensors={"accel": result})
->>> cal.accel.apply([0.1, 0.0, 9.80665 * 0.99 - 0.1]).round(6).tolist()
+>>> result.apply([0.1, 0.0, 9.80665 * 0.99 - 0.1]).round(6).tolist()
 [0.0, 0.0, 9.80665]
 >>> AccelResult.from_dict(result.to_dict()).matrix.tolist() == result.matrix.tolist()
 True
@@ -24,79 +21,26 @@ True
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
-from fieldcal import __version__, stats
-from fieldcal.errors import FitError, FormatError, InputError
+from fieldcal.calibration.quality import (
+    AccelQuality,
+    CoverageSummary,
+    DroppedPose,
+    ErrorSummary,
+    MagQuality,
+    RateTableQuality,
+    RotationQuality,
+    _finite_or_none,
+)
+from fieldcal.errors import FitError, FormatError
 from fieldcal.model import ANGLES, BIAS, PARAMETER_NAMES, SCALE, AccelModel, ModelKind
 
 ANGLE_NAMES = PARAMETER_NAMES[ANGLES]
-
-
-class ErrorSummary(NamedTuple):
-    """RMS and largest absolute value of a set of errors, in the calibrated unit."""
-
-    rms: float
-    max_abs: float
-
-    @staticmethod
-    def of(values: np.ndarray | None) -> ErrorSummary | None:
-        """Summary of the finite ``values``; None when there are none."""
-        summary = stats.rms_and_max(values)
-        return None if summary is None else ErrorSummary(rms=summary[0], max_abs=summary[1])
-
-    def to_dict(self) -> dict[str, float]:
-        return {"rms": self.rms, "max_abs": self.max_abs}
-
-    @staticmethod
-    def from_dict(data: Mapping[str, Any] | None) -> ErrorSummary | None:
-        return None if data is None else ErrorSummary(rms=float(data["rms"]),
-                                                      max_abs=float(data["max_abs"]))
-
-
-class CoverageSummary(NamedTuple):
-    """How well the poses spread (docs/method.md, coverage): see :mod:`fieldcal.coverage`."""
-
-    poses: int
-    condition_number: float  #: cond(H); inf when a parameter is unobservable
-    verdict: str  #: good, marginal or insufficient
-    octants: int = 0
-    advice: tuple[str, ...] = ()
-    reasons: tuple[str, ...] = ()
-
-
-class DroppedPose(NamedTuple):
-    """A pose the robust step left out: its time span and why."""
-
-    interval: tuple[float, float]
-    reason: str
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"interval": list(self.interval), "reason": self.reason}
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> DroppedPose:
-        return cls(interval=(float(data["interval"][0]), float(data["interval"][1])),
-                   reason=str(data["reason"]))
-
-
-class AccelQuality(NamedTuple):
-    """What judges an accelerometer calibration; errors are norm errors in m/s²."""
-
-    residual: ErrorSummary | None  #: on the fitted poses
-    cross_validated: ErrorSummary | None  #: each pose predicted by the fit without it
-    weak_folds: int = 0  #: poses without which the others cannot determine the model
-    before: ErrorSummary | None = None  #: raw readings, when the raw unit has a scale
-    coverage: CoverageSummary | None = None
-    dropped: tuple[DroppedPose, ...] = ()
-    birge_ratio: float = math.nan  #: sqrt(χ²/dof); ≈ 1 when the noise explains the residuals
-    inflated: bool = False  #: the covariance was scaled by χ²/dof (χ² test failed at 1 %)
 
 
 def _corrected(raw: np.ndarray, matrix: np.ndarray, offset: np.ndarray) -> np.ndarray:
@@ -123,11 +67,6 @@ class _Correction:
         """Calibrated readings (platform frame when aligned) of raw readings of shape (3,) or
         (..., 3)."""
         return _corrected(raw, self.correction, self.offset)
-
-
-def _finite_or_none(value: float) -> float | None:
-    return float(value) if math.isfinite(value) else None
-
 
 #: Bounds on a correction read from a file, so that applying it to any reading a log may hold
 #: (up to 1e100, as the readers accept) stays finite: M's singular values (calibrated units per
@@ -332,93 +271,6 @@ def _accel_model(data: Mapping[str, Any]) -> AccelModel:
         return stated
     return derived
 
-
-class RotationQuality(NamedTuple):
-    """What judges a gyro calibration: per-motion rotation residuals, degrees."""
-
-    fitted: ErrorSummary | None  #: the angle between measured and predicted 'up' after a motion
-    cross_validated: ErrorSummary | None  #: the same, each motion left out of the fit
-    motions: int  #: motions used
-    skipped: int = 0  #: motions not used (over a gap in the time stamps)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"fitted_deg": None if self.fitted is None else self.fitted.to_dict(),
-                "cross_validated_deg": (None if self.cross_validated is None
-                                        else self.cross_validated.to_dict()),
-                "motions": self.motions, "skipped": self.skipped}
-
-    @staticmethod
-    def from_dict(data: Mapping[str, Any]) -> RotationQuality:
-        return RotationQuality(fitted=ErrorSummary.from_dict(data.get("fitted_deg")),
-                               cross_validated=ErrorSummary.from_dict(
-                                   data.get("cross_validated_deg")),
-                               motions=int(data.get("motions", 0)),
-                               skipped=int(data.get("skipped", 0)))
-
-
-class RateTableQuality(NamedTuple):
-    """What judges a rate-table gyro calibration: the rate-norm fit of its static attitudes
-    (``fieldcal.gyro.fit_rate_table``)."""
-
-    rate_deg_s: float  #: the table's rate as given, signed about 'up'
-    reference_rad_s: float  #: the norm fitted to: the table's rate, plus Earth's if placed
-    poses: int  #: static attitudes fitted
-    samples: int  #: still samples averaged into them
-    norm_error: ErrorSummary  #: calibrated rate norm minus the reference, rad/s, fitted
-    norm_error_cross_validated: ErrorSummary | None  #: each attitude left out of the fit
-    frame_error_deg: ErrorSummary  #: angle between a pose's calibrated rate and 'up', degrees
-    birge_ratio: float  #: √(χ²/dof); ≈ 1 when the poses' noise explains the norm errors
-    inflated: bool  #: the uncertainties were scaled up by the Birge ratio
-    #: (3,) relative scale 1σ predicted from the poses' noise (inf: not determined; null in
-    #: the file)
-    predicted_scale_sigma: np.ndarray
-    noise_to_rate: float  #: median pose 1σ over the reference: ≲ 0.01 works, ≳ 0.1 does not
-
-    @property
-    def spread(self) -> float:
-        """RMS norm error over the reference (relative; the accelerometer's norm spread)."""
-        return self.norm_error.rms / self.reference_rad_s
-
-    @property
-    def spread_cross_validated(self) -> float | None:
-        cv = self.norm_error_cross_validated
-        return None if cv is None else cv.rms / self.reference_rad_s
-
-    def to_dict(self) -> dict[str, Any]:
-        cv = self.norm_error_cross_validated
-        return {"rate_deg_s": self.rate_deg_s, "reference_rad_s": self.reference_rad_s,
-                "poses": self.poses, "samples": self.samples,
-                "norm_error_rad_s": {"fitted": self.norm_error.to_dict(),
-                                     "cross_validated": None if cv is None else cv.to_dict()},
-                "spread": {"fitted": self.spread,
-                           "cross_validated": self.spread_cross_validated},
-                "frame_error_deg": self.frame_error_deg.to_dict(),
-                "birge_ratio": self.birge_ratio, "inflated": self.inflated,
-                "predicted": {"scale_sigma": (self.predicted_scale_sigma.tolist()
-                                              if np.all(np.isfinite(self.predicted_scale_sigma))
-                                              else None),
-                              "noise_to_rate": self.noise_to_rate}}
-
-    @staticmethod
-    def from_dict(data: Mapping[str, Any] | None) -> RateTableQuality | None:
-        if data is None:
-            return None
-        norm = data["norm_error_rad_s"]
-        fitted = ErrorSummary.from_dict(norm["fitted"])
-        frame = ErrorSummary.from_dict(data["frame_error_deg"])
-        assert fitted is not None and frame is not None
-        return RateTableQuality(
-            rate_deg_s=float(data["rate_deg_s"]),
-            reference_rad_s=float(data["reference_rad_s"]), poses=int(data["poses"]),
-            samples=int(data["samples"]), norm_error=fitted,
-            norm_error_cross_validated=ErrorSummary.from_dict(norm.get("cross_validated")),
-            frame_error_deg=frame, birge_ratio=float(data["birge_ratio"]),
-            inflated=bool(data["inflated"]),
-            predicted_scale_sigma=np.array(data["predicted"]["scale_sigma"] or [math.inf] * 3,
-                                           dtype=float),
-            noise_to_rate=float(data["predicted"]["noise_to_rate"]))
-
-
 #: Names of the six gyro misalignment terms C_ij = D_ij / D_ii.
 MISALIGNMENT_TERMS = ("xy", "xz", "yx", "yz", "zx", "zy")
 
@@ -522,65 +374,6 @@ class GyroResult(_Correction):
             rate_table=RateTableQuality.from_dict(data.get("quality", {}).get("rate_table")),
             kind=str(model.get("kind", "full")))
 
-
-class MagCoverage(NamedTuple):
-    """How much of the sphere the calibrated field directions cover (``fieldcal.mag``)."""
-
-    share: float  #: of the sphere's area, 0..1
-    verdict: str  #: good, marginal or insufficient
-    gaps: tuple[str, ...] = ()  #: directions without samples, in words
-    advice: tuple[str, ...] = ()
-
-
-class Dip(NamedTuple):
-    """The angle between gravity and the field over the accel–mag pairs, degrees."""
-
-    angle_deg: float  #: mean dip (inclination) angle
-    scatter_deg: float  #: its standard deviation over the pairs
-    pairs: int  #: accel–mag pairs that fixed the alignment
-
-
-class MagQuality(NamedTuple):
-    """What judges a magnetometer calibration: the spread (std / mean) of the calibrated
-    field norm, dimensionless."""
-
-    spread: float  #: over the fitted samples
-    cross_validated: float | None  #: each block of contiguous samples predicted without it
-    before: float | None  #: of the raw norm, about the raw samples' mean
-    coverage: MagCoverage
-    samples: int  #: samples fitted
-    method: str  #: the ellipsoid estimate: 'lg' (Li–Griffiths) or 'als' (bias-corrected)
-    dip: Dip | None = None
-    dropped: tuple[DroppedPose, ...] = ()
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"spread": {"fitted": self.spread, "cross_validated": self.cross_validated,
-                           "before": self.before},
-                "coverage": {"share": self.coverage.share, "verdict": self.coverage.verdict,
-                             "gaps": list(self.coverage.gaps),
-                             "advice": list(self.coverage.advice)},
-                "dip": None if self.dip is None else self.dip._asdict(),
-                "samples": self.samples, "method": self.method,
-                "dropped": [d.to_dict() for d in self.dropped]}
-
-    @staticmethod
-    def from_dict(data: Mapping[str, Any]) -> MagQuality:
-        spread = data.get("spread", {})
-        cov = data.get("coverage", {})
-        dip = data.get("dip")
-        return MagQuality(
-            spread=float(spread.get("fitted", math.nan)),
-            cross_validated=spread.get("cross_validated"), before=spread.get("before"),
-            coverage=MagCoverage(share=float(cov.get("share", math.nan)),
-                                 verdict=str(cov.get("verdict", "insufficient")),
-                                 gaps=tuple(cov.get("gaps", ())),
-                                 advice=tuple(cov.get("advice", ()))),
-            samples=int(data.get("samples", 0)), method=str(data.get("method", "lg")),
-            dip=None if dip is None else Dip(float(dip["angle_deg"]),
-                                             float(dip["scatter_deg"]), int(dip["pairs"])),
-            dropped=tuple(map(DroppedPose.from_dict, data.get("dropped", ()))))
-
-
 @dataclass(frozen=True, kw_only=True, eq=False)
 class MagResult(_Correction):
     """A magnetometer calibration (the file's ``sensors.mag``): m = M (raw − b).
@@ -661,119 +454,3 @@ class MagResult(_Correction):
 
 #: Result type of each triad a calibration may hold.
 RESULTS: dict[str, Any] = {"accel": AccelResult, "gyro": GyroResult, "mag": MagResult}
-
-
-def _now() -> str:
-    # time, not datetime: datetime costs start-up and is not needed for one UTC stamp.
-    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-
-
-@dataclass(frozen=True, kw_only=True, eq=False)
-class Calibration:
-    """The calibration of a device: one result per calibrated triad.
-
-    Attributes
-    ----------
-    sensors : Mapping
-        Triad name (``accel``, ``gyro``, ``mag``) -> its result.
-    source : str or None
-        Name of the log it was made from.
-    input : Mapping or None
-        How that log was read (the file's ``input``: format, columns, rate, units, stream,
-        points mode, given intervals, joined files; docs/calibration-file.md), so that
-        ``apply`` and ``report`` read it again without the options; None in older files.
-    software, created : str
-        The fieldcal that made it, and when (UTC, ISO 8601).
-    """
-
-    sensors: Mapping[str, AccelResult | GyroResult | MagResult]
-    source: str | None = None
-    input: Mapping[str, Any] | None = None
-    software: str = f"fieldcal {__version__}"
-    created: str = field(default_factory=_now)
-
-    def __post_init__(self) -> None:
-        unknown = [name for name in self.sensors if name not in RESULTS]
-        if unknown or not self.sensors:
-            raise ValueError(f"Expected results for some of {tuple(RESULTS)}, got "
-                             f"{tuple(self.sensors)}.")
-
-    @property
-    def accel(self) -> AccelResult:
-        """The accelerometer result; InputError when the calibration has none."""
-        result = self.sensor("accel")
-        assert isinstance(result, AccelResult)
-        return result
-
-    @property
-    def gyro(self) -> GyroResult:
-        """The gyroscope result; InputError when the calibration has none."""
-        result = self.sensor("gyro")
-        assert isinstance(result, GyroResult)
-        return result
-
-    @property
-    def mag(self) -> MagResult:
-        """The magnetometer result; InputError when the calibration has none."""
-        result = self.sensor("mag")
-        assert isinstance(result, MagResult)
-        return result
-
-    def sensor(self, name: str) -> AccelResult | GyroResult | MagResult:
-        """The result for triad ``name``; InputError when the calibration has none."""
-        if name not in self.sensors:
-            raise InputError(f"The calibration has no '{name}' section (it holds "
-                             f"{', '.join(self.sensors)}).")
-        return self.sensors[name]
-
-    def to_dict(self) -> dict[str, Any]:
-        """The calibration file's document (docs/calibration-file.md)."""
-        doc: dict[str, Any] = {
-            "fieldcal": 1,  # the layout version (docs/calibration-file.md)
-            "software": self.software,
-            "created": self.created,
-            "sensors": {name: result.to_dict() for name, result in self.sensors.items()},
-        }
-        if self.source is not None:
-            doc["source"] = self.source
-        if self.input is not None:
-            doc["input"] = dict(self.input)
-        return doc
-
-    @staticmethod
-    def from_dict(doc: Mapping[str, Any]) -> Calibration:
-        """From a calibration document: the one validation of every reader (apply, export,
-        report). FormatError when the document breaks the schema or holds a non-finite number
-        (:func:`fieldcal.calibration.calfile.validate`), or when a correction could not be a
-        calibration (non-finite, singular, out of range; an accelerometer's outside its model)."""
-        from fieldcal.calibration import calfile  # noqa: PLC0415 - the schema only when reading
-
-        calfile.validate(dict(doc))
-        return Calibration._from_valid(doc)
-
-    @staticmethod
-    def _from_valid(doc: Mapping[str, Any]) -> Calibration:
-        """From a document :func:`fieldcal.calibration.calfile.validate` accepted."""
-        return Calibration(
-            sensors={name: RESULTS[name].from_dict(section)
-                     for name, section in doc["sensors"].items()},
-            source=doc.get("source"), input=doc.get("input"), software=doc["software"],
-            created=doc["created"])
-
-    def save(self, path: str | Path) -> None:
-        """Write the calibration file atomically (validated against the schema first)."""
-        from fieldcal.calibration import calfile  # noqa: PLC0415 - the file layer only when saving
-
-        calfile.write(Path(path), self.to_dict())
-
-    @staticmethod
-    def load(path: str | Path) -> Calibration:
-        """Read and validate a calibration file."""
-        from fieldcal.calibration import calfile  # noqa: PLC0415
-
-        source = Path(path)
-        doc = calfile.read(source)  # validated there
-        try:
-            return Calibration._from_valid(doc)
-        except FormatError as err:
-            raise FormatError(f"{source}: {err}") from err

@@ -9,14 +9,9 @@ from typing import NamedTuple
 import numpy as np
 
 from fieldcal import wording
-from fieldcal.calibration.results import (
-    AccelResult,
-    Calibration,
-    ErrorSummary,
-    GyroResult,
-    MagResult,
-    RateTableQuality,
-)
+from fieldcal.calibration.device import Calibration
+from fieldcal.calibration.quality import ErrorSummary, RateTableQuality
+from fieldcal.calibration.results import AccelResult, GyroResult, MagResult
 from fieldcal.gyro import MODEL_TERMS
 from fieldcal.model import PARAMETER_NAMES
 
