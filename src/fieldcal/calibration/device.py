@@ -9,8 +9,8 @@ Examples
 ...                    alpha=0.0, beta=0.0, gamma=0.0)
 >>> cal = Calibration(sensors={"accel": AccelResult.from_model(
 ...     model, units="m/s^2", reference_norm=9.80665)})
->>> Calibration.from_dict(cal.to_dict()).accel.matrix.tolist() == cal.accel.matrix.tolist()
-True
+>>> cal.accel.apply([0.1, 0.0, 9.80665 * 0.99 - 0.1]).round(6).tolist()
+[0.0, 0.0, 9.80665]
 """
 
 from __future__ import annotations
