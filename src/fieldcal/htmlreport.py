@@ -4,7 +4,7 @@
 The page holds its CSS and its figures (inline SVG from :mod:`fieldcal.figures`); it loads
 nothing (a Content-Security-Policy forbids every request), reads on a phone and prints. Every
 text that comes from data is escaped. It renders what the calibration file holds and, when the
-log was analysed, what the pipeline computed (``api.Fitted``); it never fits.
+log was analysed, what the pipeline computed (``report.SummarySource``); it never fits.
 """
 
 from __future__ import annotations
@@ -31,19 +31,19 @@ from fieldcal.calibration.verdicts import (
     LEVELS,
     NOISE_TO_RATE_FAILS,
     NOISE_TO_RATE_WORKS,
-    Verdict,
+    TriadVerdict,
     verdict,
 )
 from fieldcal.errors import render
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import ANGLES, BIAS, SCALE, ModelKind, corrections
 from fieldcal.pipeline import AccelRun, PointRun
+from fieldcal.report import SummarySource
 from fieldcal.units import accel_raw_per_m_s2
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from fieldcal.api import Fitted
 
 #: In the first bytes of every report: the tool that made it.
 MARK = "<meta name='generator' content='fieldcal"
@@ -66,7 +66,7 @@ _Spell = Callable[[str], str]
 _NAMES = {"accel": "Accelerometer", "gyro": "Gyroscope", "mag": "Magnetometer"}
 
 
-def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: str,
+def build(calibration: Calibration, fitted: SummarySource | None = None, *, cal_name: str,
           log_name: str | None = None, warnings: Sequence[str] = (),
           without_log: str = "", lacking: Sequence[str] = (),
           names: Mapping[str, str] | None = None) -> Report:
@@ -111,7 +111,7 @@ def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: s
     return Report(_page(calibration, cal_name, "\n".join(parts)), figures)
 
 
-def _refit_differs(calibration: Calibration, fitted: Fitted | None) -> list[str]:
+def _refit_differs(calibration: Calibration, fitted: SummarySource | None) -> list[str]:
     """Where the fit of the log shown is not the file's (another log, or other options): the
     figures' held-out errors are of that fit, the tables of the file."""
     accel = calibration.sensors.get("accel")
@@ -130,7 +130,7 @@ def _refit_differs(calibration: Calibration, fitted: Fitted | None) -> list[str]
 
 
 # -- sections ----------------------------------------------------------------------------------
-def _accel(result: AccelResult, fitted: Fitted | None, figures: dict[str, Figure],
+def _accel(result: AccelResult, fitted: SummarySource | None, figures: dict[str, Figure],
            spell: _Spell) -> str:
     from fieldcal import figures as fig  # noqa: PLC0415 - matplotlib only for figures
 
@@ -214,7 +214,7 @@ def _intervals(run: AccelRun, spell: _Spell) -> str:
             + "</details>")
 
 
-def _gyro(result: GyroResult, fitted: Fitted | None, figures: dict[str, Figure],
+def _gyro(result: GyroResult, fitted: SummarySource | None, figures: dict[str, Figure],
           spell: _Spell) -> str:
     from fieldcal import figures as fig  # noqa: PLC0415
 
@@ -282,7 +282,7 @@ def _rate_table(table: RateTableQuality) -> str:
             "matches it unless the Birge ratio scaled it up.</p>")
 
 
-def _mag(result: MagResult, fitted: Fitted | None, figures: dict[str, Figure],
+def _mag(result: MagResult, fitted: SummarySource | None, figures: dict[str, Figure],
          spell: _Spell) -> str:
     from fieldcal import figures as fig  # noqa: PLC0415
 
@@ -443,7 +443,7 @@ def _figure(figures: dict[str, Figure], name: str, figure: Figure, caption: str)
             "</figure>")
 
 
-def _verdicts(verdicts: Sequence[Verdict], spell: _Spell) -> str:
+def _verdicts(verdicts: Sequence[TriadVerdict], spell: _Spell) -> str:
     items = []
     for v in verdicts:
         advice = _list([spell(a) for a in v.advice])

@@ -18,8 +18,9 @@ from fieldcal.pipeline import AccelRun, GyroRun, MagRun, PointRun
 from fieldcal.static import Detection
 
 
-class Fitted(Protocol):
-    """What a summary shows of a fitted log (``fieldcal.api.Fitted``)."""
+class SummarySource(Protocol):
+    """What the summary and the page show of a fitted log (an analysis fitted by
+    ``fieldcal.api``)."""
 
     @property
     def accel(self) -> AccelRun | PointRun | None: ...
@@ -35,7 +36,7 @@ class Fitted(Protocol):
     def calibration(self) -> Calibration: ...
 
 
-def summary_lines(done: Fitted, source: str) -> list[str]:
+def summary_lines(done: SummarySource, source: str) -> list[str]:
     """The summary ``fieldcal calibrate`` prints for a fitted log named ``source``, but its
     ``wrote`` lines: what was read, each triad's part, and why a triad was not calibrated."""
     lines = [f"fieldcal {__version__} calibrate {source}"]

@@ -16,7 +16,7 @@ from fieldcal.gyro import MODEL_TERMS
 from fieldcal.model import PARAMETER_NAMES
 
 
-class Verdict(NamedTuple):
+class TriadVerdict(NamedTuple):
     """One triad's verdict: ``level`` good, caution or bad (:data:`LEVELS` in words);
     ``words`` one sentence, the reason; advice, one item each."""
 
@@ -31,7 +31,7 @@ LEVELS = {"good": "Good", "caution": "Usable with care", "bad": "Do not trust"}
 
 
 # -- verdicts (the page's, calibrate's and batch's) ----------------------------------------------
-def worst(calibration: Calibration) -> Verdict | None:
+def worst(calibration: Calibration) -> TriadVerdict | None:
     """The least trusted of the calibration's triads' verdicts (the first of equals); None
     without any triad."""
     order = list(LEVELS)
@@ -39,7 +39,7 @@ def worst(calibration: Calibration) -> Verdict | None:
     return max(judged, key=lambda v: order.index(v.level), default=None)
 
 
-def verdict(result: AccelResult | GyroResult | MagResult) -> Verdict:
+def verdict(result: AccelResult | GyroResult | MagResult) -> TriadVerdict:
     """The judgement of one result from the figures the calibration file holds: the page's
     verdict, calibrate's ``verdict`` lines and batch's verdict column."""
     if isinstance(result, AccelResult):
@@ -90,7 +90,7 @@ def _vague_parameters(result: AccelResult) -> str:
     return ", ".join(name for name, bad in zip(PARAMETER_NAMES, vague, strict=True) if bad)
 
 
-def _accel_verdict(result: AccelResult) -> Verdict:
+def _accel_verdict(result: AccelResult) -> TriadVerdict:
     # The file does not say whether its observations were held poses or a point set's rows.
     noun = "observations"
     quality, cov = result.quality, result.quality.coverage
@@ -101,36 +101,36 @@ def _accel_verdict(result: AccelResult) -> Verdict:
                else "")
     vague = _vague_parameters(result)
     if vague:
-        return Verdict("accel", "bad", f"The 1σ of {vague} is over a tenth of the parameter "
-                       f"itself: the calibration determines little. {figures}.",
-                       (*advice, "record again with the device held still in each pose, and "
-                        "check the noise options given"))
+        return TriadVerdict("accel", "bad", f"The 1σ of {vague} is over a tenth of the parameter "
+                            f"itself: the calibration determines little. {figures}.",
+                            (*advice, "record again with the device held still in each pose, and "
+                             "check the noise options given"))
     if cov is not None and cov.verdict == "insufficient":
-        return Verdict("accel", "bad", f"The {noun} cannot determine every parameter (coverage "
-                       f"insufficient, cond(H) = {cov.condition_number:.3g}): the fit was "
-                       f"forced. {figures}.", tuple(advice))
+        return TriadVerdict("accel", "bad", f"The {noun} cannot determine every parameter "
+                            f"(coverage insufficient, cond(H) = {cov.condition_number:.3g}): the "
+                            f"fit was forced. {figures}.", tuple(advice))
     if fitted and fitted.rms > LARGE_AFTER * result.reference_norm:
         advice.append("hold the device still in each orientation: on a steady surface, "
                       "away from vibration, and record again")
-        return Verdict("accel", "caution", f"The norm error stays large after calibration "
-                       f"({100 * fitted.rms / result.reference_norm:.2g} % of gravity, RMS): "
-                       f"the readings hold motion or vibration, not only the sensor's "
-                       f"errors: {figures}.", tuple(advice))
+        return TriadVerdict("accel", "caution", f"The norm error stays large after calibration "
+                            f"({100 * fitted.rms / result.reference_norm:.2g} % of gravity, RMS): "
+                            f"the readings hold motion or vibration, not only the sensor's "
+                            f"errors: {figures}.", tuple(advice))
     expected = _expected_ratio(cov.poses, result.kind.n_parameters) if cov else 1.0
     if fitted and held and held.rms > OVERFIT_MARGIN * expected * fitted.rms:
         advice.append(f"record again with more orientations, each held still for longer: "
                       f"{noun} left out are predicted worse than their noise explains")
-        return Verdict("accel", "caution", f"Held-out {noun} fit {held.rms / fitted.rms:.2g}x "
-                       f"worse than the fitted ones (noise alone gives about {expected:.2g}x): "
-                       f"{figures}.", tuple(advice))
+        return TriadVerdict("accel", "caution", f"Held-out {noun} fit "
+                            f"{held.rms / fitted.rms:.2g}x worse than the fitted ones (noise "
+                            f"alone gives about {expected:.2g}x): {figures}.", tuple(advice))
     if cov is not None and cov.poses == result.kind.n_parameters:
-        return Verdict("accel", "caution", "Six faces, one pose each, determine bias and "
-                       "scale exactly: no pose is left to check the fit, and the 1σ rest on "
-                       "the within-pose noise alone.", tuple(advice))
+        return TriadVerdict("accel", "caution", "Six faces, one pose each, determine bias and "
+                            "scale exactly: no pose is left to check the fit, and the 1σ rest on "
+                            "the within-pose noise alone.", tuple(advice))
     if cov is not None and cov.verdict == "marginal":
-        return Verdict("accel", "caution", f"The coverage is marginal (cond(H) = "
-                       f"{cov.condition_number:.3g}): some parameters are less certain than "
-                       f"a good set gives. {figures}.", tuple(advice))
+        return TriadVerdict("accel", "caution", f"The coverage is marginal (cond(H) = "
+                            f"{cov.condition_number:.3g}): some parameters are less certain than "
+                            f"a good set gives. {figures}.", tuple(advice))
     if quality.inflated and math.isfinite(quality.birge_ratio):
         advice.append(f"the {noun} disagree beyond their noise (Birge ratio "
                       f"{quality.birge_ratio:.2g}); the 1σ are scaled up to match: hold the "
@@ -139,10 +139,10 @@ def _accel_verdict(result: AccelResult) -> Verdict:
              f"{cov.condition_number:.3g}), and "
              f"the fit predicts the {noun} it did not see as well as noise allows: {figures}."
              if cov else f"{figures}.")
-    return Verdict("accel", "good", words, tuple(advice))
+    return TriadVerdict("accel", "good", words, tuple(advice))
 
 
-def _gyro_verdict(result: GyroResult) -> Verdict:
+def _gyro_verdict(result: GyroResult) -> TriadVerdict:
     if result.rate_table is not None:
         return _rate_table_verdict(result.rate_table)
     rotation = result.rotation
@@ -157,9 +157,9 @@ def _gyro_verdict(result: GyroResult) -> Verdict:
     expected = _expected_ratio(2 * rotation.motions, MODEL_TERMS.get(result.kind, 9))
     if fitted and held and held.rms > OVERFIT_MARGIN * expected * fitted.rms:
         advice.append("add motions about every axis: each one left out is predicted poorly")
-        return Verdict("gyro", "caution", f"Motions left out fit much worse: {figures}.",
-                       tuple(advice))
-    return Verdict("gyro", "good", f"The motions agree: {figures}.", tuple(advice))
+        return TriadVerdict("gyro", "caution", f"Motions left out fit much worse: {figures}.",
+                            tuple(advice))
+    return TriadVerdict("gyro", "good", f"The motions agree: {figures}.", tuple(advice))
 
 
 #: Noise-to-rate of a rate table's attitudes beyond which the rate-norm fit does not work,
@@ -167,7 +167,7 @@ def _gyro_verdict(result: GyroResult) -> Verdict:
 NOISE_TO_RATE_FAILS, NOISE_TO_RATE_WORKS = 0.1, 0.01
 
 
-def _rate_table_verdict(table: RateTableQuality) -> Verdict:
+def _rate_table_verdict(table: RateTableQuality) -> TriadVerdict:
     from fieldcal.gyro import RATE_NORM_SCALE_LIMIT  # noqa: PLC0415 - a rate table's only
 
     worst = float(np.max(table.predicted_scale_sigma))
@@ -187,25 +187,25 @@ def _rate_table_verdict(table: RateTableQuality) -> Verdict:
     if not math.isfinite(worst) or worst > RATE_NORM_SCALE_LIMIT or \
             table.noise_to_rate > NOISE_TO_RATE_FAILS:
         advice.append("hold each attitude longer, or turn the table faster")
-        return Verdict("gyro", "bad", f"The attitudes' noise drowns the table's rate (the fit "
-                       f"was forced): {figures}.", tuple(advice))
+        return TriadVerdict("gyro", "bad", f"The attitudes' noise drowns the table's rate (the fit "
+                            f"was forced): {figures}.", tuple(advice))
     expected = _expected_ratio(table.poses, 9)
     if held is not None and held.rms > OVERFIT_MARGIN * expected * table.norm_error.rms:
         advice.append("add attitudes, spread over the sphere: each one left out is predicted "
                       "worse than its noise explains")
-        return Verdict("gyro", "caution", f"Attitudes left out fit "
-                       f"{held.rms / table.norm_error.rms:.2g}x worse than the fitted ones "
-                       f"(noise alone gives about {expected:.2g}x): {figures}.", tuple(advice))
+        return TriadVerdict("gyro", "caution", f"Attitudes left out fit "
+                            f"{held.rms / table.norm_error.rms:.2g}x worse than the fitted ones "
+                            f"(noise alone gives about {expected:.2g}x): {figures}.", tuple(advice))
     if table.noise_to_rate > NOISE_TO_RATE_WORKS:
         advice.append("hold each attitude longer, or turn the table faster")
-        return Verdict("gyro", "caution", f"The attitudes' noise is a large part of the table's "
-                       f"rate (≲ {NOISE_TO_RATE_WORKS:g} works well): {figures}.",
-                       tuple(advice))
-    return Verdict("gyro", "good", f"The table's rate norm fits the attitudes as well as their "
-                   f"noise allows: {figures}.", tuple(advice))
+        return TriadVerdict("gyro", "caution", f"The attitudes' noise is a large part of the "
+                            f"table's rate (≲ {NOISE_TO_RATE_WORKS:g} works well): {figures}.",
+                            tuple(advice))
+    return TriadVerdict("gyro", "good", f"The table's rate norm fits the attitudes as well as "
+                        f"their noise allows: {figures}.", tuple(advice))
 
 
-def _mag_verdict(result: MagResult) -> Verdict:
+def _mag_verdict(result: MagResult) -> TriadVerdict:
     quality = result.quality
     cov = quality.coverage
     spread = f"field-norm spread {100 * quality.spread:.3g} % fitted" + (
@@ -217,14 +217,14 @@ def _mag_verdict(result: MagResult) -> Verdict:
     advice = tuple(cov.advice) if cov.gaps else ()
     if quality.cross_validated is not None and \
             quality.cross_validated > OVERFIT_MARGIN * quality.spread:
-        return Verdict("mag", "caution", f"Samples held out fit worse than those fitted: "
-                       f"{spread}{dip}.", (*advice, "turn the device through more directions, "
-                                           "slowly, away from iron and motors"))
+        return TriadVerdict("mag", "caution", f"Samples held out fit worse than those fitted: "
+                            f"{spread}{dip}.", (*advice, "turn the device through more directions, "
+                                                "slowly, away from iron and motors"))
     if cov.verdict == "insufficient":
-        return Verdict("mag", "bad", f"The samples cover {100 * cov.share:.0f} % of the "
-                       f"sphere: too little (the fit was forced); {spread}.", advice)
+        return TriadVerdict("mag", "bad", f"The samples cover {100 * cov.share:.0f} % of the "
+                            f"sphere: too little (the fit was forced); {spread}.", advice)
     if cov.verdict == "marginal":
-        return Verdict("mag", "caution", f"The samples cover {100 * cov.share:.0f} % of the "
-                       f"sphere (marginal): {spread}{dip}.", advice)
-    return Verdict("mag", "good", f"{100 * cov.share:.0f} % of the sphere covered: "
-                   f"{spread}{dip}.", advice)
+        return TriadVerdict("mag", "caution", f"The samples cover {100 * cov.share:.0f} % of the "
+                            f"sphere (marginal): {spread}{dip}.", advice)
+    return TriadVerdict("mag", "good", f"{100 * cov.share:.0f} % of the sphere covered: "
+                        f"{spread}{dip}.", advice)
