@@ -334,3 +334,99 @@ def test_the_report_lists_at_most_100_dropped_spans(document, tmp_path):
     assert page.count("<li>dropped ") == htmlreport.MAX_LISTED == 100
     assert "reason 99<" in page and "reason 100<" not in page
     assert "… and 50 more dropped spans (the calibration file lists them all)" in page
+
+
+# -- the results: validated when made, read-only --------------------------------------------------
+def _gyro_fields(**changed):
+    from fieldcal.calibration import RotationQuality
+
+    fields = dict(correction=np.eye(3), offset=np.zeros(3), units="rad/s", scale=np.ones(3),
+                  scale_sigma=np.zeros(3), misalignment=np.zeros(6),
+                  misalignment_sigma=np.zeros(6), bias_sigma=np.zeros(3),
+                  correction_covariance=np.zeros((9, 9)),
+                  rotation=RotationQuality(fitted=None, cross_validated=None, motions=0))
+    return {**fields, **changed}
+
+
+def _mag_fields(**changed):
+    from fieldcal.calibration import MagCoverage, MagQuality
+
+    quality = MagQuality(spread=0.01, cross_validated=None, before=None, samples=10,
+                         coverage=MagCoverage(share=0.8, verdict="good"), method="lg")
+    fields = dict(correction=np.eye(3), offset=np.zeros(3), units="uT", calibrated_units="uT",
+                  reference_norm=50.0, reference="given", aligned=False,
+                  offset_sigma=np.zeros(3), correction_sigma=np.zeros((3, 3)), quality=quality)
+    return {**fields, **changed}
+
+
+@pytest.mark.parametrize("field, value, match", [
+    ("correction", np.eye(2), r"GyroResult.correction: expected shape \(3, 3\), got \(2, 2\)"),
+    ("offset", [0.0, math.nan, 0.0], "GyroResult.offset: expected finite numbers"),
+    ("misalignment", np.zeros(3), r"GyroResult.misalignment: expected shape \(6,\)"),
+    ("kind", "affine", "GyroResult.kind: expected one of full, rotation-scale, scale"),
+])
+def test_a_gyro_result_of_wrong_shapes_or_names_is_refused(field, value, match):
+    from fieldcal.calibration import GyroResult
+
+    with pytest.raises(ValueError, match=match):
+        GyroResult(**_gyro_fields(**{field: value}))
+
+
+@pytest.mark.parametrize("field, value, match", [
+    ("correction", np.eye(2), r"MagResult.correction: expected shape \(3, 3\), got \(2, 2\)"),
+    ("correction_sigma", np.zeros(3), r"MagResult.correction_sigma: expected shape \(3, 3\)"),
+    ("reference_norm", math.inf, "MagResult.reference_norm: expected a positive finite"),
+    ("intervals_unit", "ms", "MagResult.intervals_unit: expected one of s, samples"),
+])
+def test_a_mag_result_of_wrong_shapes_or_units_is_refused(field, value, match):
+    from fieldcal.calibration import MagResult
+
+    with pytest.raises(ValueError, match=match):
+        MagResult(**_mag_fields(**{field: value}))
+
+
+def test_an_accel_result_of_a_wrong_covariance_or_norm_is_refused():
+    from fieldcal.calibration import AccelResult
+    from fieldcal.model import identity
+
+    with pytest.raises(ValueError, match=r"AccelResult.covariance: expected shape \(9, 9\)"):
+        AccelResult(model=identity(), covariance=np.zeros((6, 6)))
+    with pytest.raises(ValueError, match="AccelResult.reference_norm"):
+        AccelResult(model=identity(), reference_norm=-9.8)
+
+
+def test_results_hold_read_only_copies_of_their_arrays(document):
+    from fieldcal.calibration import GyroResult, MagResult
+
+    mine = np.eye(3)
+    gyro = GyroResult(**_gyro_fields(correction=mine))
+    mag = MagResult(**_mag_fields(correction=mine))
+    mine[0, 0] = 2.0  # the caller's array stays the caller's
+    accel = Calibration.from_dict(document).accel
+    for result in (gyro, mag):
+        assert result.matrix[0, 0] == 1.0
+        for name in ("correction", "offset"):
+            with pytest.raises(ValueError, match="read-only"):
+                getattr(result, name)[0] = 1.0
+    for array in (accel.covariance, accel.offset, accel.calibrated_offset,
+                  accel.calibrated_offset_sigma, gyro.scale_sigma, mag.correction_sigma):
+        assert not array.flags.writeable
+
+
+def test_the_calibrated_offset_and_its_sigma_agree_with_central_differences(document):
+    """M·b's 1σ, propagated exactly from the covariance, is the one the report used to take
+    by central differences."""
+    from fieldcal.model import BIAS, corrections
+
+    accel = Calibration.from_dict(document).accel
+    theta = accel.model.as_vector()
+
+    def offsets(thetas):
+        return np.einsum("kij,kj->ki", corrections(thetas), thetas[:, BIAS])
+
+    steps = 1e-6 * np.maximum(np.abs(theta), 1e-3)
+    shifted = np.eye(len(theta)) * steps
+    jacobian = ((offsets(theta + shifted) - offsets(theta - shifted)) / (2 * steps[:, None])).T
+    sigma = np.sqrt(np.einsum("ij,jk,ik->i", jacobian, accel.covariance, jacobian))
+    assert np.allclose(accel.calibrated_offset, accel.matrix @ accel.offset, rtol=1e-14)
+    assert np.allclose(accel.calibrated_offset_sigma, sigma, rtol=1e-8, atol=0.0)

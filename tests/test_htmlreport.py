@@ -543,27 +543,30 @@ def test_report_of_a_calibration_and_its_log_is_calibrates_page(tmp_path):
     assert "Model rotation-scale: calibrated = M (raw − b)" in page  # the page names it
 
 
-def test_the_gyro_bars_are_the_files_calibration_on_the_logs_motions(made):
-    """The 'fitted' bars apply the file's M and b (what its table reports) to the motions of
-    the log shown: a file of other parameters gets other bars."""
+def test_the_gyro_bars_are_the_residuals_the_fit_holds_and_another_files_is_noted(made):
+    """The 'fitted' bars are the residuals per motion the result of the log's fit holds
+    (GyroResult.motion_residual_deg), which are the file's M and b on the motions of the log it
+    was made from; a file of other parameters is said in the notes."""
     import dataclasses
 
     from fieldcal import api, figures
     from fieldcal.calibration import Calibration
+    from fieldcal.gyro import rotation_residual_deg
 
     log, cal_path, _ = made["accel_gyro"]
     done = api.fitted(api.analyse(log))
-    own = Calibration.load(cal_path).gyro
-
-    def bars(result):
-        axes = figures.gyro_residuals(done.gyro, result).axes[0]
-        fitted = [p.get_height() for p in axes.patches][:len(done.gyro.motions)]
-        return np.array(fitted)
-
-    mine = bars(own)
-    assert np.sqrt(np.mean(mine ** 2)) == pytest.approx(own.rotation.fitted.rms, rel=1e-6)
-    tilted = dataclasses.replace(own, correction=own.correction * 1.05)
-    assert np.sqrt(np.mean(bars(tilted) ** 2)) > 2 * own.rotation.fitted.rms
+    cal = Calibration.load(cal_path)
+    own = cal.gyro
+    axes = figures.gyro_residuals(done.gyro, done.calibration.gyro).axes[0]
+    bars = np.array([p.get_height() for p in axes.patches][:len(done.gyro.motions)])
+    assert np.sqrt(np.mean(bars ** 2)) == pytest.approx(own.rotation.fitted.rms, rel=1e-6)
+    through_file = rotation_residual_deg(done.gyro.motions, own.offset, own.correction)
+    assert np.allclose(bars, through_file, rtol=1e-6, atol=1e-9)
+    assert htmlreport._refit_differs(cal, done) == []
+    tilted = Calibration(sensors={**cal.sensors, "gyro": dataclasses.replace(
+        own, correction=own.correction * 1.05)})
+    assert any("gyro fit of this log has another M or b" in note
+               for note in htmlreport._refit_differs(tilted, done))
 
 
 def test_one_verdict_on_the_page_in_the_summary_and_in_batchs_table(tmp_path, capsys):

@@ -356,18 +356,16 @@ def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
 # -- the gyroscope -----------------------------------------------------------------------------
 def gyro_residuals(run: GyroRun, result: GyroResult) -> Figure:
     """Per motion: the angle between the measured and the predicted 'up' after it, through
-    ``result`` (the calibration file's M and b) and left out of the run's fit (rate table:
-    the run's rate norm error per pose, fitted and left out)."""
+    ``result`` (``motion_residual_deg``: the result the run's fit made) and left out of the
+    run's fit (rate table: the run's rate norm error per pose, fitted and left out)."""
     fig, ax = _figure(1, 3.0)
     if run.table is not None:
         norm_fit = run.table.norm_fit
         fitted, held = norm_fit.residual_rad_s, norm_fit.cross_validated_rad_s
         unit, noun = "rate norm error [rad/s]", "pose on the rate table"
     else:
-        from fieldcal.gyro import rotation_residual_deg  # noqa: PLC0415
-
-        assert run.fit is not None
-        fitted = rotation_residual_deg(run.motions, result.offset, result.correction)
+        assert run.fit is not None and len(result.motion_residual_deg) == len(run.motions)
+        fitted = result.motion_residual_deg
         held = run.fit.loo_residual_deg
         unit, noun = "rotation residual [°]", "motion (in the order made)"
     index = np.arange(len(fitted))

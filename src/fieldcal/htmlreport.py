@@ -36,7 +36,7 @@ from fieldcal.calibration.verdicts import (
 )
 from fieldcal.errors import render
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
-from fieldcal.model import ANGLES, BIAS, SCALE, ModelKind, corrections
+from fieldcal.model import ANGLES, BIAS, SCALE, ModelKind
 from fieldcal.pipeline import AccelRun, PointRun
 from fieldcal.report import SummarySource
 from fieldcal.units import accel_raw_per_m_s2
@@ -114,6 +114,26 @@ def build(calibration: Calibration, fitted: SummarySource | None = None, *, cal_
 def _refit_differs(calibration: Calibration, fitted: SummarySource | None) -> list[str]:
     """Where the fit of the log shown is not the file's (another log, or other options): the
     figures' held-out errors are of that fit, the tables of the file."""
+    return [*_accel_refit_differs(calibration, fitted), *_gyro_refit_differs(calibration, fitted)]
+
+
+def _gyro_refit_differs(calibration: Calibration, fitted: SummarySource | None) -> list[str]:
+    """Where the gyro fit of the log shown has another M or b than the file's: its figure's
+    residuals per motion are that fit's (the file keeps only their RMS)."""
+    gyro = calibration.sensors.get("gyro")
+    made = fitted.calibration.sensors.get("gyro") if fitted else None
+    if (not isinstance(gyro, GyroResult) or not isinstance(made, GyroResult)
+            or not len(made.motion_residual_deg)):
+        return []
+    if (np.allclose(made.correction, gyro.correction, rtol=1e-9, atol=0.0)
+            and np.allclose(made.offset, gyro.offset, rtol=1e-9, atol=0.0)):
+        return []
+    return ["the gyro fit of this log has another M or b than the calibration file's: the "
+            "gyro table is the file's, the residuals per motion in its figure this fit's"]
+
+
+def _accel_refit_differs(calibration: Calibration, fitted: SummarySource | None) -> list[str]:
+    """The accelerometer's part of :func:`_refit_differs`."""
     accel = calibration.sensors.get("accel")
     run = fitted.accel if fitted else None
     if not isinstance(accel, AccelResult) or run is None or accel.quality.coverage is None:
@@ -225,7 +245,10 @@ def _gyro(result: GyroResult, fitted: SummarySource | None, figures: dict[str, F
                             "rotation residual per motion [°]")])
     run = fitted.gyro if fitted else None
     if run is not None and (run.fit is not None or run.table is not None):
-        body.append(_figure(figures, "gyro_residuals", fig.gyro_residuals(run, result),
+        # The fit of this log holds its motions' residuals; the file's result only their RMS.
+        made = fitted.calibration.sensors.get("gyro") if fitted else None
+        assert isinstance(made, GyroResult)
+        body.append(_figure(figures, "gyro_residuals", fig.gyro_residuals(run, made),
                             "Per attitude on the rate table: the calibrated rate's norm minus "
                             "the reference, from the fit of this log, fitted and with the "
                             "attitude left out of the fit."
@@ -335,7 +358,7 @@ def _accel_parameters(result: AccelResult, run: AccelRun | PointRun | None) -> s
     model, sigma = result.model, result.sigma
     raw_per_m_s2 = accel_raw_per_m_s2(result.units)
     rows = []
-    offset, offset_sigma = _calibrated_offset(result)
+    offset, offset_sigma = result.calibrated_offset, result.calibrated_offset_sigma
     for i, axis in enumerate("xyz"):
         rows.append([f"bias {axis}", _pm(model.bias[i], sigma[BIAS][i]), result.units,
                      _pm(offset[i], offset_sigma[i]) + " m/s²"])
@@ -369,21 +392,6 @@ def _accel_parameters(result: AccelResult, run: AccelRun | PointRun | None) -> s
             + _table(["", "value ± 1σ", "unit", "offset M·b (calibrated frame)"], rows)
             + f"<p class='note'>Model {_e(result.kind.value)}: calibrated = M (raw − b), in "
             f"m/s², scaled to gravity {result.reference_norm:.6g} m/s².{_e(inflated)}</p>")
-
-
-def _calibrated_offset(result: AccelResult) -> tuple[np.ndarray, np.ndarray]:
-    """M·b, m/s² (3,): the offset the calibration subtracts in the calibrated frame
-    (calibrated = M raw − M·b), and its 1σ from the file's covariance (central differences)."""
-    theta = result.model.as_vector()
-
-    def offsets(thetas: np.ndarray) -> np.ndarray:
-        return np.einsum("kij,kj->ki", corrections(thetas), thetas[:, BIAS])
-
-    steps = 1e-6 * np.maximum(np.abs(theta), 1e-3)
-    shifted = np.eye(len(theta)) * steps
-    jacobian = ((offsets(theta + shifted) - offsets(theta - shifted)) / (2 * steps[:, None])).T
-    variance = np.einsum("ij,jk,ik->i", jacobian, result.covariance, jacobian)
-    return offsets(theta[None])[0], np.sqrt(np.maximum(variance, 0.0))
 
 
 # -- HTML helpers ------------------------------------------------------------------------------

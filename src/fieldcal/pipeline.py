@@ -1251,7 +1251,7 @@ def gyro_result(run: GyroRun) -> GyroResult:
         rotation=RotationQuality(fitted=ErrorSummary.of(fit.residual_deg),
                                  cross_validated=ErrorSummary.of(fit.loo_residual_deg),
                                  motions=len(run.motions), skipped=len(run.skipped)),
-        kind=fit.model)
+        kind=fit.model, motion_residual_deg=fit.residual_deg)
 
 
 # -- a whole run ---------------------------------------------------------------------------------

@@ -42,6 +42,48 @@ from fieldcal.model import ANGLES, BIAS, PARAMETER_NAMES, SCALE, AccelModel, Mod
 
 ANGLE_NAMES = PARAMETER_NAMES[ANGLES]
 
+#: Units of the spans a result lists (``intervals``, dropped spans): seconds, or sample indices
+#: for a log without time stamps.
+INTERVAL_UNITS = ("s", "samples")
+#: The gyro models a result may hold (fieldcal.gyro.GYRO_MODELS, as the schema lists them).
+GYRO_KINDS = ("full", "rotation-scale", "scale")
+
+
+def _frozen(owner: str, name: str, values: object, shape: tuple[int, ...], *,
+            finite: bool = False) -> np.ndarray:
+    """``values`` as a read-only float array of ``shape``, copied (the caller's array stays its
+    own); ValueError naming ``owner.name`` when the shape differs or, with ``finite``, when a
+    number is not finite."""
+    array = np.array(values, dtype=float)
+    if array.shape != shape:
+        raise ValueError(f"{owner}.{name}: expected shape {shape}, got {array.shape}.")
+    if finite and not np.all(np.isfinite(array)):
+        raise ValueError(f"{owner}.{name}: expected finite numbers, got {array.tolist()}.")
+    array.setflags(write=False)
+    return array
+
+
+def _text(owner: str, name: str, value: object, allowed: tuple[str, ...] = ()) -> str:
+    """``value``, a string (one of ``allowed`` when given); ValueError naming ``owner.name``."""
+    if not isinstance(value, str) or (allowed and value not in allowed):
+        expected = f"one of {', '.join(allowed)}" if allowed else "a string"
+        raise ValueError(f"{owner}.{name}: expected {expected}, got {value!r}.")
+    return value
+
+
+def _norm(owner: str, name: str, value: object) -> float:
+    """``value`` as a positive finite float; ValueError naming ``owner.name``."""
+    number = float(value)  # type: ignore[arg-type]  # any number; TypeError for the rest
+    if not (math.isfinite(number) and number > 0):
+        raise ValueError(f"{owner}.{name}: expected a positive finite norm, got {number}.")
+    return number
+
+
+def _set(result: object, **values: object) -> None:
+    """Set fields of a frozen result while it is made (its __post_init__)."""
+    for name, value in values.items():
+        object.__setattr__(result, name, value)
+
 
 def _corrected(raw: np.ndarray, matrix: np.ndarray, offset: np.ndarray) -> np.ndarray:
     """M (raw − b) for raw readings of shape (3,) or (..., 3)."""
@@ -58,15 +100,23 @@ class _Correction:
     correction: np.ndarray
     offset: np.ndarray
 
+    def _check_correction(self) -> None:
+        """M and b read-only copies of shapes (3, 3) and (3,), finite; ValueError otherwise."""
+        owner = type(self).__name__
+        _set(self, correction=_frozen(owner, "correction", self.correction, (3, 3),
+                                      finite=True),
+             offset=_frozen(owner, "offset", self.offset, (3,), finite=True))
+
     @property
     def matrix(self) -> np.ndarray:
-        """M, shape (3, 3): calibrated = M (raw − offset)."""
+        """M, shape (3, 3), read-only: calibrated = M (raw − offset)."""
         return self.correction
 
     def apply(self, raw: np.ndarray) -> np.ndarray:
         """Calibrated readings (platform frame when aligned) of raw readings of shape (3,) or
         (..., 3)."""
         return _corrected(raw, self.correction, self.offset)
+
 
 #: Bounds on a correction read from a file, so that applying it to any reading a log may hold
 #: (up to 1e100, as the readers accept) stays finite: M's singular values (calibrated units per
@@ -129,9 +179,22 @@ class AccelResult:
         Static intervals used, in ``intervals_unit``.
     intervals_unit : {"s", "samples"}
     quality : AccelQuality
+    calibrated_offset : ndarray, shape (3,)
+        M·b, m/s², read-only: the offset the correction subtracts in the calibrated frame
+        (calibrated = M raw − M·b). Derived when the result is made.
+    calibrated_offset_sigma : ndarray, shape (3,)
+        Its 1σ, m/s², propagated exactly (first order) from ``covariance``.
+
+    Raises
+    ------
+    ValueError
+        When a field has the wrong shape or type, the model or the norm is not finite, or a
+        unit is not one a result may hold; arrays are stored as read-only copies.
     """
 
     SENSOR = "accel"
+    #: The unit calibrated readings are in.
+    calibrated_units = "m/s^2"
 
     model: AccelModel
     kind: ModelKind = ModelKind.FULL
@@ -142,6 +205,26 @@ class AccelResult:
     intervals_unit: str = "s"
     quality: AccelQuality = field(
         default_factory=lambda: AccelQuality(residual=None, cross_validated=None))
+    calibrated_offset: np.ndarray = field(init=False)
+    calibrated_offset_sigma: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        owner = "AccelResult"
+        if not isinstance(self.model, AccelModel):
+            raise ValueError(f"{owner}.model: expected an AccelModel, got {self.model!r}.")
+        if not np.all(np.isfinite(self.model.as_vector())):
+            raise ValueError(f"{owner}.model: expected finite parameters, got "
+                             f"{self.model.as_vector().tolist()}.")
+        if not isinstance(self.kind, ModelKind):
+            raise ValueError(f"{owner}.kind: expected a ModelKind, got {self.kind!r}.")
+        covariance = _frozen(owner, "covariance", self.covariance, (9, 9))
+        offset, sigma = _calibrated_offset(self.model, covariance)
+        _set(self, covariance=covariance, units=_text(owner, "units", self.units),
+             reference_norm=_norm(owner, "reference_norm", self.reference_norm),
+             intervals=tuple((float(a), float(b)) for a, b in self.intervals),
+             intervals_unit=_text(owner, "intervals_unit", self.intervals_unit,
+                                  INTERVAL_UNITS),
+             calibrated_offset=offset, calibrated_offset_sigma=sigma)
 
     @staticmethod
     def from_model(model: AccelModel, *, units: str, reference_norm: float,
@@ -152,18 +235,23 @@ class AccelResult:
 
     @property
     def matrix(self) -> np.ndarray:
-        """M, shape (3, 3): calibrated = M (raw − offset)."""
+        """M, shape (3, 3), m/s² per raw unit (a new array): calibrated = M (raw − offset)."""
         return self.model.correction
 
     @property
     def offset(self) -> np.ndarray:
-        """b, shape (3,), raw units."""
+        """b, shape (3,), raw units, read-only."""
         return self.model.bias
 
     @property
     def sigma(self) -> np.ndarray:
-        """1σ of ``model.as_vector()``, shape (9,)."""
+        """1σ of ``model.as_vector()``, shape (9,) (a new array)."""
         return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+
+    @property
+    def calibrated_norm(self) -> float:
+        """The norm calibrated readings have at rest (gravity), m/s²."""
+        return self.reference_norm
 
     def apply(self, raw: np.ndarray) -> np.ndarray:
         """Calibrated accelerations, m/s², for raw readings of shape (3,) or (..., 3)."""
@@ -174,7 +262,7 @@ class AccelResult:
         model, sigma, quality = self.model, self.sigma, self.quality
         coverage = quality.coverage
         return {
-            "units": {"raw": self.units, "calibrated": "m/s^2"},
+            "units": {"raw": self.units, "calibrated": self.calibrated_units},
             "reference_norm": self.reference_norm,
             "correction": {"matrix": self.matrix.tolist(), "offset": self.offset.tolist()},
             "model": {
@@ -248,6 +336,31 @@ class AccelResult:
                 inflated=bool(uncertainty.get("inflated", False))))
 
 
+def _calibrated_offset(model: AccelModel,
+                       covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """M·b, m/s², shape (3,), and its 1σ from ``covariance`` (of ``model.as_vector()``), both
+    read-only.
+
+    With M = D⁻¹, ∂(M b)/∂b = M and ∂(M b)/∂θ = −M (∂D/∂θ) M b for the scales and angles (D
+    is linear in each), so the Jacobian is exact.
+    """
+    matrix, bias = model.correction, model.bias
+    offset = matrix @ bias
+    sx, sy, _ = model.scale
+    step = np.zeros((6, 3, 3))  # ∂D/∂θ for sx, sy, sz, alpha, beta, gamma
+    step[0, 0] = [1.0, 0.0, model.alpha]
+    step[1, 1] = [model.beta, 1.0, model.gamma]
+    step[2, 2, 2] = 1.0
+    step[3, 0, 2], step[4, 1, 0], step[5, 1, 2] = sx, sy, sy
+    jacobian = np.concatenate([matrix, -np.einsum("ij,kjl,l->ik", matrix, step, offset)],
+                              axis=1)
+    variance = np.einsum("ij,jk,ik->i", jacobian, covariance, jacobian)
+    sigma = np.sqrt(np.maximum(variance, 0.0))
+    offset.setflags(write=False)
+    sigma.setflags(write=False)
+    return offset, sigma
+
+
 def _accel_model(data: Mapping[str, Any]) -> AccelModel:
     """The model of a ``sensors.accel`` object: its parameters when they give its correction
     (so a file reads back exactly), else derived from the correction, which is authoritative.
@@ -270,6 +383,7 @@ def _accel_model(data: Mapping[str, Any]) -> AccelModel:
             and np.allclose(stated.correction, matrix, rtol=1e-12, atol=0.0)):
         return stated
     return derived
+
 
 #: Names of the six gyro misalignment terms C_ij = D_ij / D_ii.
 MISALIGNMENT_TERMS = ("xy", "xz", "yx", "yz", "zx", "zy")
@@ -300,9 +414,25 @@ class GyroResult(_Correction):
         From the motions (empty on a rate table).
     rate_table : RateTableQuality or None
         On a rate table (``--rate-table``): the norm fit of its attitudes; None otherwise.
+    kind : {"full", "rotation-scale", "scale"}
+        The terms fitted (GYRO_KINDS).
+    motion_residual_deg : ndarray, shape (K,)
+        Per motion fitted, the angle between the measured 'up' after it and the one this M
+        and b predict, degrees (``quality.rotation.fitted`` summarises them); empty when read
+        from a file, which keeps the summary only, or on a rate table.
+
+    Raises
+    ------
+    ValueError
+        When an array has the wrong shape, M or b is not finite, or ``kind`` is not one of
+        GYRO_KINDS; arrays are stored as read-only copies.
     """
 
     SENSOR = "gyro"
+    #: The unit calibrated readings are in.
+    calibrated_units = "rad/s"
+    #: A gyro at rest reads no fixed norm (the Earth's rate is below its noise): no sphere.
+    calibrated_norm = None
 
     correction: np.ndarray
     offset: np.ndarray
@@ -319,11 +449,30 @@ class GyroResult(_Correction):
     #: against the accelerometer's: the misalignment terms paired, C_ij = −C_ji) or scale
     #: (misalignment held at 0, 1σ 0).
     kind: str = "full"
+    motion_residual_deg: np.ndarray = field(default_factory=lambda: np.empty(0))
+
+    def __post_init__(self) -> None:
+        owner = "GyroResult"
+        self._check_correction()
+        shapes = {"scale": (3,), "scale_sigma": (3,), "misalignment": (6,),
+                  "misalignment_sigma": (6,), "bias_sigma": (3,),
+                  "correction_covariance": (9, 9)}
+        _set(self, **{name: _frozen(owner, name, getattr(self, name), shape)
+                      for name, shape in shapes.items()})
+        residuals = np.array(self.motion_residual_deg, dtype=float)
+        _set(self, units=_text(owner, "units", self.units),
+             kind=_text(owner, "kind", self.kind, GYRO_KINDS),
+             motion_residual_deg=_frozen(owner, "motion_residual_deg", residuals,
+                                         residuals.shape[:1]))
+        if self.rate_table is not None:
+            _set(self, rate_table=self.rate_table._replace(predicted_scale_sigma=_frozen(
+                owner, "rate_table.predicted_scale_sigma",
+                self.rate_table.predicted_scale_sigma, (3,))))
 
     def to_dict(self) -> dict[str, Any]:
         """The ``sensors.gyro`` object of the calibration file."""
         return {
-            "units": {"raw": self.units, "calibrated": "rad/s"},
+            "units": {"raw": self.units, "calibrated": self.calibrated_units},
             "correction": {"matrix": self.correction.tolist(), "offset": self.offset.tolist()},
             "model": {"kind": self.kind, "bias": self.offset.tolist(),
                       "scale": self.scale.tolist(),
@@ -374,6 +523,7 @@ class GyroResult(_Correction):
             rate_table=RateTableQuality.from_dict(data.get("quality", {}).get("rate_table")),
             kind=str(model.get("kind", "full")))
 
+
 @dataclass(frozen=True, kw_only=True, eq=False)
 class MagResult(_Correction):
     """A magnetometer calibration (the file's ``sensors.mag``): m = M (raw − b).
@@ -402,6 +552,12 @@ class MagResult(_Correction):
     intervals_unit : {"s", "samples"}
         Of the dropped spans in ``quality``.
     quality : MagQuality
+
+    Raises
+    ------
+    ValueError
+        When an array has the wrong shape, M, b or the norm is not finite, or a unit is not
+        one a result may hold; arrays are stored as read-only copies.
     """
 
     SENSOR = "mag"
@@ -417,6 +573,24 @@ class MagResult(_Correction):
     correction_sigma: np.ndarray
     quality: MagQuality
     intervals_unit: str = "s"
+
+    def __post_init__(self) -> None:
+        owner = "MagResult"
+        self._check_correction()
+        _set(self, offset_sigma=_frozen(owner, "offset_sigma", self.offset_sigma, (3,)),
+             correction_sigma=_frozen(owner, "correction_sigma", self.correction_sigma, (3, 3)),
+             units=_text(owner, "units", self.units),
+             calibrated_units=_text(owner, "calibrated_units", self.calibrated_units),
+             reference_norm=_norm(owner, "reference_norm", self.reference_norm),
+             reference=_text(owner, "reference", self.reference),
+             aligned=bool(self.aligned),
+             intervals_unit=_text(owner, "intervals_unit", self.intervals_unit,
+                                  INTERVAL_UNITS))
+
+    @property
+    def calibrated_norm(self) -> float:
+        """The norm calibrated readings have (the reference field), ``calibrated_units``."""
+        return self.reference_norm
 
     def to_dict(self) -> dict[str, Any]:
         """The ``sensors.mag`` object of the calibration file."""
