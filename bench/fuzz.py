@@ -306,10 +306,12 @@ def expected_lines(text: str) -> dict[str, set[str]]:
     import warnings  # noqa: PLC0415
 
     from fieldcal import export  # noqa: PLC0415
+    from fieldcal.calibration import Calibration  # noqa: PLC0415
 
+    calibration = Calibration.from_dict(json.loads(text))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return {fmt: {line for body in export.export(json.loads(text), fmt).files.values()
+        return {fmt: {line for body in export.export(calibration, fmt).files.values()
                       for line in code_lines(fmt, body)} for fmt in CAL_FORMATS}
 
 

@@ -86,17 +86,17 @@ def document(*, mag: bool = True, accel_units: str = "g") -> dict:
     return doc
 
 
-def on_sphere(triad: export.Triad, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def on_sphere(triad: export.Result, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Raw samples whose calibration lies on the triad's sphere, and that calibration."""
     u = rng.normal(size=(N, 3))
-    calibrated = u / np.linalg.norm(u, axis=1, keepdims=True) * (triad.radius or 1.0)
+    calibrated = u / np.linalg.norm(u, axis=1, keepdims=True) * (triad.calibrated_norm or 1.0)
     return calibrated @ np.linalg.inv(triad.matrix).T + triad.offset, calibrated
 
 
-def worst_direction(triad: export.Triad, target_matrix: np.ndarray) -> np.ndarray:
+def worst_direction(triad: export.Result, target_matrix: np.ndarray) -> np.ndarray:
     """The raw sample of largest error when ``target_matrix`` (fieldcal units) replaces M."""
     _, _, vt = np.linalg.svd(np.eye(3) - target_matrix @ np.linalg.inv(triad.matrix))
-    return (triad.radius or 1.0) * vt[0] @ np.linalg.inv(triad.matrix).T + triad.offset
+    return (triad.calibrated_norm or 1.0) * vt[0] @ np.linalg.inv(triad.matrix).T + triad.offset
 
 
 def stated(records: tuple[export.Dropped, ...], triad: str) -> float:
@@ -107,10 +107,10 @@ def stated(records: tuple[export.Dropped, ...], triad: str) -> float:
 
 def run_export(doc: dict, fmt: str) -> export.Exported:
     with pytest.warns(FieldcalWarning):
-        return export.export(doc, fmt)
+        return export.export(Calibration.from_dict(doc), fmt)
 
 
-def check(triad: export.Triad, apply, worst: float, tol: float,
+def check(triad: export.Result, apply, worst: float, tol: float,
           rng: np.random.Generator) -> float:
     """The target's ``apply`` stays within ``worst`` + ``tol`` of fieldcal on the sphere;
     returns the largest error measured."""
@@ -163,7 +163,7 @@ def test_px4_reads_back_within_the_stated_error():
     doc, rng = document(), np.random.default_rng(1)
     done = run_export(doc, "px4")
     apply = px4_apply(read_params(done.files[""], "\t"))
-    found = export.triads(doc)
+    found = export.results(Calibration.from_dict(doc))
     measured = {}
     for name in ("accel", "gyro", "mag"):
         worst = stated(done.dropped, name)
@@ -185,7 +185,7 @@ def test_px4_reads_back_within_the_stated_error():
 
 def test_px4_warnings_say_what_was_dropped_and_the_error():
     with pytest.warns(FieldcalWarning) as caught:
-        export.export(document(), "px4")
+        export.export(Calibration.from_dict(document()), "px4")
     text = [str(w.message) for w in caught]
     assert len(text) == 3
     assert re.search(r"accel: .*non-orthogonality.* [0-9.]+ m/s\^2 over the 9\.8123 m/s\^2 "
@@ -220,7 +220,7 @@ def test_ardupilot_reads_back_within_the_stated_error():
     done = run_export(doc, "ardupilot")
     values = read_params(done.files[""], ",")
     apply = ardupilot_apply(values)
-    found = export.triads(doc)
+    found = export.results(Calibration.from_dict(doc))
     for name in ("accel", "gyro", "mag"):
         worst = stated(done.dropped, name)
         check(found[name], apply[name], worst, 1e-5 * worst + 1e-6, rng)
@@ -244,10 +244,10 @@ def test_imu_tk_is_exact_for_every_triad(tmp_path):
     cal = tmp_path / "cal.json"
     calfile.write(cal, doc)
     assert cli.run(["export", str(cal), "--format", "imu_tk", "-o", str(tmp_path / "dev")]) == 0
-    found = export.triads(doc)
+    found = export.results(Calibration.from_dict(doc))
     for name, suffix in (("accel", "_acc"), ("gyro", "_gyro"), ("mag", "_mag")):
         apply = imu_tk_apply((tmp_path / f"dev{suffix}.calib").read_text())
-        check(found[name], apply, 0.0, 1e-12 * (found[name].radius or 1.0), rng)
+        check(found[name], apply, 0.0, 1e-12 * (found[name].calibrated_norm or 1.0), rng)
 
 
 def test_imu_tk_without_output_names_the_prefix_it_needs(tmp_path, capsys):
@@ -273,11 +273,11 @@ def imu_calib_apply(text: str):
 def test_imu_calib_is_exact_and_says_the_other_triads_are_left_out():
     doc, rng = document(), np.random.default_rng(4)
     with pytest.warns(FieldcalWarning) as caught:
-        done = export.export(doc, "imu_calib")
+        done = export.export(Calibration.from_dict(doc), "imu_calib")
     assert [str(w.message) for w in caught] == [
         f"imu_calib: {name}: imu_calib holds no {name} calibration; it is not exported."
         for name in ("gyro", "mag")]
-    accel = export.triads(doc)["accel"]
+    accel = Calibration.from_dict(doc).sensor("accel")
     check(accel, imu_calib_apply(done.files[""]), 0.0, 1e-12 * GRAVITY, rng)
     assert {d.triad for d in done.dropped} == {"gyro", "mag"}
 
@@ -346,9 +346,9 @@ FUSION_CALLS = {
 @pytest.mark.parametrize("name", ["accel", "gyro", "mag"])
 def test_fusion_compiles_and_is_exact(tmp_path, name):
     doc, rng = document(), np.random.default_rng(5)
-    done = export.export(doc, "fusion")
+    done = export.export(Calibration.from_dict(doc), "fusion")
     assert done.dropped == ()
-    triad = export.triads(doc)[name]
+    triad = Calibration.from_dict(doc).sensor(name)
     call, to_fieldcal = FUSION_CALLS[name]
     (tmp_path / "fieldcal_fusion.h").write_text(done.files[""])  # included as a user would
     program = (FUSION_STANDIN + '#include "fieldcal_fusion.h"\n'
@@ -356,7 +356,7 @@ def test_fusion_compiles_and_is_exact(tmp_path, name):
     raw, calibrated = on_sphere(triad, rng)
     out = run_c(tmp_path, program, raw[:200]) * to_fieldcal
     error = np.linalg.norm(out - calibrated[:200], axis=1).max()
-    assert error <= 2e-6 * (triad.radius or 1.0)
+    assert error <= 2e-6 * (triad.calibrated_norm or 1.0)
 
 
 C_MAIN = """
@@ -376,12 +376,14 @@ int main(void) {
 @pytest.mark.parametrize("name", ["accel", "gyro", "mag"])
 def test_c_header_compiles_and_is_exact(tmp_path, name):
     doc, rng = document(), np.random.default_rng(6)
-    (tmp_path / "fieldcal_cal.h").write_text(export.export(doc, "c-header").files[""])
-    triad = export.triads(doc)[name]
+    header = export.export(Calibration.from_dict(doc), "c-header").files[""]
+    (tmp_path / "fieldcal_cal.h").write_text(header)
+    triad = Calibration.from_dict(doc).sensor(name)
     raw, calibrated = on_sphere(triad, rng)
     program = '#include "fieldcal_cal.h"\n' + C_MAIN.replace("%NAME%", name.upper())
     out = run_c(tmp_path, program, raw[:200])
-    assert np.linalg.norm(out - calibrated[:200], axis=1).max() <= 2e-6 * (triad.radius or 1.0)
+    radius = triad.calibrated_norm or 1.0
+    assert np.linalg.norm(out - calibrated[:200], axis=1).max() <= 2e-6 * radius
 
 
 # --------------------------------------------------------------------------- json
@@ -389,13 +391,13 @@ def test_c_header_compiles_and_is_exact(tmp_path, name):
 
 def test_json_is_the_schema_valid_calibration(tmp_path):
     doc = document()
-    text = export.export(doc, "json").files[""]
+    text = export.export(Calibration.from_dict(doc), "json").files[""]
     out = tmp_path / "copy.json"
     out.write_text(text)
     back = calfile.read(out)
     assert back == doc
     rng = np.random.default_rng(7)
-    accel = export.triads(doc)["accel"]
+    accel = Calibration.from_dict(doc).sensor("accel")
     raw, calibrated = on_sphere(accel, rng)
     assert Calibration.from_dict(back).accel.apply(raw) == pytest.approx(calibrated, abs=1e-12)
 
@@ -538,7 +540,7 @@ def test_cli_a_mag_alone_in_an_unstated_unit_is_unusable(tmp_path, capsys):
 def test_the_api_names_its_own_mag_units_option(tmp_path):
     doc = calfile.read(unstated_mag(tmp_path, accel=False))
     with pytest.raises(InputError, match=r"units=\{'mag': \.\.\.\}"):
-        export.export(doc, "ardupilot")
+        export.export(Calibration.from_dict(doc), "ardupilot")
 
 
 def test_cli_lists_the_exporters_formats():
@@ -549,7 +551,7 @@ def test_a_symmetric_mag_calibration_exports_exactly_to_px4():
     doc = document()
     doc["sensors"]["mag"]["correction"]["matrix"] = (100.0 * MAG_S).tolist()
     with pytest.warns(FieldcalWarning) as caught:
-        done = export.export(doc, "px4")
+        done = export.export(Calibration.from_dict(doc), "px4")
     assert "mag" not in {d.triad for d in done.dropped}
     assert len(caught) == 2
 
@@ -560,7 +562,7 @@ def test_a_unit_norm_mag_error_is_a_share_of_the_field_norm():
     doc["sensors"]["mag"]["reference_norm"] = 1.0  # as calibrate writes a unit-norm field
     doc["sensors"]["mag"]["correction"]["matrix"] = (MAG_R @ MAG_S / 0.5).tolist()
     with pytest.warns(FieldcalWarning) as caught:
-        done = export.export(doc, "px4")
+        done = export.export(Calibration.from_dict(doc), "px4")
     [line] = [str(w.message) for w in caught if "mag:" in str(w.message)]
     worst = stated(done.dropped, "mag")
     assert worst == pytest.approx(2 * math.sin(math.radians(2.0) / 2), rel=1e-6)
@@ -574,7 +576,7 @@ def test_a_unit_norm_mag_gets_the_raw_field_strength():
     doc["sensors"]["mag"]["reference_norm"] = 1.0  # as calibrate writes a unit-norm field
     doc["sensors"]["mag"]["correction"]["matrix"] = (MAG_S / 0.5).tolist()  # raw 0.5 G
     with pytest.warns(FieldcalWarning):
-        values = read_params(export.export(doc, "px4").files[""], "\t")
+        values = read_params(export.export(Calibration.from_dict(doc), "px4").files[""], "\t")
     raw_radius = abs(np.linalg.det(0.5 * np.linalg.inv(MAG_S))) ** (1 / 3)
     assert vec(values, "CAL_MAG0_{}SCALE") == pytest.approx(np.diag(MAG_S) / 0.5 * raw_radius,
                                                             rel=1e-7)
@@ -582,7 +584,7 @@ def test_a_unit_norm_mag_gets_the_raw_field_strength():
 
 def test_unknown_format_in_the_core():
     with pytest.raises(InputError, match="Unknown export format 'qgc'"):
-        export.export(document(), "qgc")
+        export.export(Calibration.from_dict(document()), "qgc")
 
 
 # --------------------------------------------------------------------------- injection (issue 17)
@@ -619,7 +621,7 @@ def _with_strings(doc: dict, text: str, *, units: bool) -> dict:
 def _exported(doc: dict, fmt: str) -> str:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FieldcalWarning)
-        return "\n".join(export.export(doc, fmt).files.values())
+        return "\n".join(export.export(Calibration.from_dict(doc), fmt).files.values())
 
 
 def _code(text: str) -> list[str]:
@@ -706,7 +708,7 @@ def test_export_refuses_what_apply_refuses(tmp_path, capsys, change, reason):
     doc = document()
     change(doc)
     with pytest.raises(InputError, match=re.escape(reason)):
-        export.export(doc, "px4")
+        export.export(Calibration.from_dict(doc), "px4")
     if all(math.isfinite(v) for v in doc["sensors"]["mag"]["correction"]["offset"]):
         path = tmp_path / "bad.json"
         path.write_text(json.dumps(doc), encoding="utf-8")

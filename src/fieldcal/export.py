@@ -28,9 +28,9 @@ magnetometer), raw − b = r M⁻¹ u for unit directions u, so the largest erro
 matrix A_t (expressed in fieldcal's units) is ``r · ‖I − A_t M⁻¹‖₂`` (spectral norm); offsets
 are always kept exactly. A gyro has no sphere: its error is given per unit rate.
 
-Every exporter reads the validated :class:`fieldcal.calibration.Calibration`
-(``Calibration.from_dict``, the one check apply and report make too), so a file that apply
-refuses is not exported either. Every string from the file (source, software, created, units)
+Every exporter reads the results of a :class:`fieldcal.calibration.Calibration` (validated
+when made: ``Calibration.load``, the one check apply and report make too), so a file that
+apply refuses is not exported either. Every string from the file (source, software, created, units)
 reaches the target's text escaped for its syntax: kept on its comment's line (every character
 that is not printable written as an escape, U+2028 and U+0085 included), and for C without
 the comment's delimiters.
@@ -42,12 +42,11 @@ import math
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from fieldcal import __version__
-from fieldcal.calibration import AccelResult, Calibration, GyroResult
+from fieldcal.calibration import AccelResult, Calibration, GyroResult, MagResult
 from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, option
 from fieldcal.units import (
     ACCEL_M_S2_PER_UNIT,
@@ -75,28 +74,10 @@ class ExportRefused(FieldcalError):
     """``strict`` export of a calibration the format cannot hold exactly (exit 3)."""
 
 
-@dataclass(frozen=True)
-class Triad:
-    """One triad's correction as the calibration file gives it.
-
-    Attributes
-    ----------
-    name : {"accel", "gyro", "mag"}
-    matrix : ndarray, shape (3, 3)
-        M, calibrated units per raw unit.
-    offset : ndarray, shape (3,)
-        b, raw units.
-    raw_unit, calibrated_unit : str
-    radius : float or None
-        Norm of the calibrated sphere, calibrated units (None: no sphere, or unknown).
-    """
-
-    name: str
-    matrix: np.ndarray
-    offset: np.ndarray
-    raw_unit: str
-    calibrated_unit: str
-    radius: float | None
+#: One triad's result: its correction M, b, its raw and calibrated units (``units``,
+#: ``calibrated_units``) and the norm of its calibrated sphere (``calibrated_norm``; None for
+#: the gyro, which has none).
+Result = AccelResult | GyroResult | MagResult
 
 
 @dataclass(frozen=True)
@@ -137,30 +118,10 @@ class Exported:
     dropped: tuple[Dropped, ...]
 
 
-def calibration_of(calibration: Calibration | Mapping[str, Any]) -> Calibration:
-    """``calibration``, or the Calibration of a document (validated: FormatError)."""
-    return (calibration if isinstance(calibration, Calibration)
-            else Calibration.from_dict(calibration))
-
-
-def triads(calibration: Calibration | Mapping[str, Any]) -> dict[str, Triad]:
-    """The triads of a calibration (or of a document, validated first), in TRIADS order."""
-    found: dict[str, Triad] = {}
-    sensors = calibration_of(calibration).sensors
-    for name in TRIADS:
-        result = sensors.get(name)
-        if result is None:
-            continue
-        radius: float | None
-        if isinstance(result, AccelResult):
-            calibrated, radius = "m/s^2", result.reference_norm
-        elif isinstance(result, GyroResult):
-            calibrated, radius = "rad/s", None
-        else:
-            calibrated, radius = result.calibrated_units, result.reference_norm
-        found[name] = Triad(name=name, matrix=result.matrix, offset=result.offset,
-                            raw_unit=result.units, calibrated_unit=calibrated, radius=radius)
-    return found
+def results(calibration: Calibration) -> dict[str, Result]:
+    """The results of ``calibration`` by triad name, in TRIADS order (the order of the
+    targets' text)."""
+    return {name: calibration.sensors[name] for name in TRIADS if name in calibration.sensors}
 
 
 def one_line(text: str) -> str:
@@ -214,51 +175,51 @@ _UNIT_OPTIONS = {"accel": ("accel_units", ACCEL_UNITS), "gyro": ("gyro_units", G
                  "mag": ("mag_units", MAG_UNITS)}
 
 
-def unit_refusal(triad: Triad, fmt: str) -> str | None:
-    """Why a target correcting its driver's physical unit cannot take ``triad``'s raw unit
+def unit_refusal(result: Result, fmt: str) -> str | None:
+    """Why a target correcting its driver's physical unit cannot take ``result``'s raw unit
     (counts, or a unit not stated at calibration), as one sentence; None when it can."""
-    if triad.raw_unit in _RAW_PER_TARGET[triad.name]:
+    if result.units in _RAW_PER_TARGET[result.SENSOR]:
         return None
     want = {"accel": "m/s^2", "gyro": "rad/s",
-            "mag": "mG" if fmt == "ardupilot" else "gauss"}[triad.name]
-    name, units = _UNIT_OPTIONS[triad.name]
+            "mag": "mG" if fmt == "ardupilot" else "gauss"}[result.SENSOR]
+    name, units = _UNIT_OPTIONS[result.SENSOR]
     physical = "|".join(unit for unit in units if unit != "counts")
-    if triad.raw_unit == "counts":
+    if result.units == "counts":
         fix = (f"counts have no known scale to it: calibrate from a log in a physical unit "
                f"({option(name)} {physical} when its columns are in one)")
     else:
-        fix = (f"recalibrate stating the unit of the log's {triad.name} columns with "
+        fix = (f"recalibrate stating the unit of the log's {result.SENSOR} columns with "
                f"{option(name)} {physical}")
-    stated = ("was not stated ('unknown')" if triad.raw_unit == "unknown"
-              else f"is '{one_line(triad.raw_unit)}'")
-    return (f"the {triad.name} calibration's raw unit {stated}, but {fmt} corrects its "
+    stated = ("was not stated ('unknown')" if result.units == "unknown"
+              else f"is '{one_line(result.units)}'")
+    return (f"the {result.SENSOR} calibration's raw unit {stated}, but {fmt} corrects its "
             f"driver's {want}: {fix}")
 
 
-def _raw_factor(triad: Triad, fmt: str, mag: str) -> float:
+def _raw_factor(result: Result, fmt: str, mag: str) -> float:
     """Target raw units per fieldcal raw unit (accel m/s², gyro rad/s, mag ``mag``);
     InputError when the raw unit has no known scale (counts, or not stated)."""
-    refusal = unit_refusal(triad, fmt)
+    refusal = unit_refusal(result, fmt)
     if refusal is not None:
         raise InputError(f"{fmt}: {refusal}; or export to fusion, imu_tk or c-header, which "
                          "take any raw unit.")
-    factor = _RAW_PER_TARGET[triad.name][triad.raw_unit]
-    return factor * (1e3 if mag == "mG" and triad.name == "mag" else 1.0)
+    factor = _RAW_PER_TARGET[result.SENSOR][result.units]
+    return factor * (1e3 if mag == "mG" and result.SENSOR == "mag" else 1.0)
 
 
-def _calibrated_factor(triad: Triad, fmt: str, mag: str) -> float:
+def _calibrated_factor(result: Result, fmt: str, mag: str) -> float:
     """Target calibrated units per fieldcal calibrated unit (accel m/s², gyro rad/s)."""
-    if triad.name != "mag":
+    if result.SENSOR != "mag":
         return 1.0
     to_target = {"gauss": 1.0, "mG": 1e3}[mag]
-    if triad.calibrated_unit in MAG_GAUSS_PER_UNIT:
-        return MAG_GAUSS_PER_UNIT[triad.calibrated_unit] * to_target
-    if triad.calibrated_unit in UNIT_NORM:
+    if result.calibrated_units in MAG_GAUSS_PER_UNIT:
+        return MAG_GAUSS_PER_UNIT[result.calibrated_units] * to_target
+    if result.calibrated_units in UNIT_NORM:
         # A unit-norm field gets the raw ellipsoid's mean radius, so the target sees the
         # field strength the sensor reads (its checks compare that with the Earth's field).
-        raw = _raw_factor(triad, fmt, mag)
-        return raw * abs(np.linalg.det(np.linalg.inv(triad.matrix))) ** (1 / 3)
-    raise InputError(f"{fmt}: the mag calibration's unit '{one_line(triad.calibrated_unit)}' "
+        raw = _raw_factor(result, fmt, mag)
+        return raw * abs(np.linalg.det(np.linalg.inv(result.matrix))) ** (1 / 3)
+    raise InputError(f"{fmt}: the mag calibration's unit '{one_line(result.calibrated_units)}' "
                      "is not a field unit fieldcal knows (µT, or unit norm).")
 
 
@@ -272,21 +233,21 @@ class _Converted:
     k_cal: float
 
 
-def _convert(triad: Triad, fmt: str, *, mag: str = "gauss") -> _Converted:
-    k_raw = _raw_factor(triad, fmt, mag)
-    k_cal = _calibrated_factor(triad, fmt, mag)
-    return _Converted(exact=triad.matrix * (k_cal / k_raw), offset=triad.offset * k_raw,
+def _convert(result: Result, fmt: str, *, mag: str = "gauss") -> _Converted:
+    k_raw = _raw_factor(result, fmt, mag)
+    k_cal = _calibrated_factor(result, fmt, mag)
+    return _Converted(exact=result.matrix * (k_cal / k_raw), offset=result.offset * k_raw,
                       k_raw=k_raw, k_cal=k_cal)
 
 
-def _drop(triad: Triad, what: str, exact: np.ndarray, target: np.ndarray) -> Dropped | None:
+def _drop(result: Result, what: str, exact: np.ndarray, target: np.ndarray) -> Dropped | None:
     """The Dropped record when ``target`` differs from ``exact`` beyond float32 rounding."""
     relative = worst_error(exact, target)
     if relative <= 1e-7:
         return None
-    worst = relative if triad.radius is None else relative * triad.radius
-    return Dropped(triad=triad.name, what=what, worst=worst,
-                   unit=one_line(triad.calibrated_unit), radius=triad.radius)
+    worst = relative if result.calibrated_norm is None else relative * result.calibrated_norm
+    return Dropped(triad=result.SENSOR, what=what, worst=worst,
+                   unit=one_line(result.calibrated_units), radius=result.calibrated_norm)
 
 
 #: What an autopilot keeps of each triad's matrix (PX4 and ArduPilot alike), and what it drops.
@@ -300,12 +261,12 @@ _AUTOPILOT_KEEPS: dict[str, tuple[Callable[[np.ndarray], np.ndarray], str]] = {
 }
 
 
-def _autopilot_target(triad: Triad, conv: _Converted, vendor: str,
+def _autopilot_target(result: Result, conv: _Converted, vendor: str,
                       dropped: list[Dropped]) -> np.ndarray:
     """The matrix the autopilot keeps of ``conv.exact``; what it loses goes to ``dropped``."""
-    keep, what = _AUTOPILOT_KEEPS[triad.name]
+    keep, what = _AUTOPILOT_KEEPS[result.SENSOR]
     target = keep(conv.exact)
-    record = _drop(triad, what.format(vendor), conv.exact, target)
+    record = _drop(result, what.format(vendor), conv.exact, target)
     if record is not None:
         dropped.append(record)
     return target
@@ -338,7 +299,7 @@ def _header(cal: Calibration, fmt: str) -> str:
                     f"{cal.software} at {cal.created}{source}")
 
 
-def _px4(cal: Calibration, found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+def _px4(cal: Calibration, found: dict[str, Result]) -> tuple[dict[str, str], list[Dropped]]:
     """QGroundControl .params: ``vehicle component name value type`` (type 9: float32).
 
     PX4 corrects accel as (data − OFF) ⊙ SCALE (m/s²), gyro as data − OFF (rad/s), and mag as
@@ -356,20 +317,20 @@ def _px4(cal: Calibration, found: dict[str, Triad]) -> tuple[dict[str, str], lis
         for axis, value in zip(_AXES, values, strict=True):
             lines.append(f"1\t1\t{name.format(axis)}\t{_f32(value)}\t9")
 
-    for triad in found.values():
-        conv = _convert(triad, "px4")
-        target = _autopilot_target(triad, conv, "PX4", dropped)
-        name = {"accel": "ACC", "gyro": "GYRO", "mag": "MAG"}[triad.name]
+    for result in found.values():
+        conv = _convert(result, "px4")
+        target = _autopilot_target(result, conv, "PX4", dropped)
+        name = {"accel": "ACC", "gyro": "GYRO", "mag": "MAG"}[result.SENSOR]
         put(f"CAL_{name}0_{{}}OFF", conv.offset)
-        if triad.name != "gyro":
+        if result.SENSOR != "gyro":
             put(f"CAL_{name}0_{{}}SCALE", np.diag(target))
-        if triad.name == "mag":
+        if result.SENSOR == "mag":
             put("CAL_MAG0_{}ODIAG", target[(0, 0, 1), (1, 2, 2)])
     return {"": "\n".join(lines) + "\n"}, dropped
 
 
 def _ardupilot(cal: Calibration,
-               found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+               found: dict[str, Result]) -> tuple[dict[str, str], list[Dropped]]:
     """Mission Planner .param: ``NAME,VALUE`` lines.
 
     ArduPilot corrects accel as (data − INS_ACCOFFS) ⊙ INS_ACCSCAL (m/s²), gyro as
@@ -388,13 +349,13 @@ def _ardupilot(cal: Calibration,
         for axis, value in zip(_AXES, values, strict=True):
             lines.append(f"{name}_{axis},{_f32(value)}")
 
-    for triad in found.values():
-        conv = _convert(triad, "ardupilot", mag="mG")
-        target = _autopilot_target(triad, conv, "ArduPilot", dropped)
-        if triad.name == "accel":
+    for result in found.values():
+        conv = _convert(result, "ardupilot", mag="mG")
+        target = _autopilot_target(result, conv, "ArduPilot", dropped)
+        if result.SENSOR == "accel":
             put("INS_ACCOFFS", conv.offset)
             put("INS_ACCSCAL", np.diag(target))
-        elif triad.name == "gyro":
+        elif result.SENSOR == "gyro":
             put("INS_GYROFFS", conv.offset)
         else:
             put("COMPASS_OFS", -conv.offset)
@@ -404,13 +365,13 @@ def _ardupilot(cal: Calibration,
     return {"": "\n".join(lines) + "\n"}, dropped
 
 
-def _scale_of(triad: Triad, fmt: str, matrix: np.ndarray) -> np.ndarray:
+def _scale_of(result: Result, fmt: str, matrix: np.ndarray) -> np.ndarray:
     """diag(``matrix``), the per-axis scale of a target that holds M as misalignment · scale
     (misalignment = M · diag(M)⁻¹, unit diagonal); InputError when a diagonal entry is zero
     against M's size (axes permuted or turned by 90°: no such factoring exists)."""
     scale = np.diag(matrix).copy()
     if np.any(np.abs(scale) <= 1e-12 * np.max(np.abs(matrix))):
-        raise InputError(f"{fmt}: the {triad.name} correction matrix has a zero on its "
+        raise InputError(f"{fmt}: the {result.SENSOR} correction matrix has a zero on its "
                          f"diagonal {scale.tolist()} (its axes are permuted or turned by 90° "
                          f"against the platform frame's): {fmt} holds it as misalignment "
                          "times per-axis scale, which cannot; export to c-header or json, "
@@ -419,25 +380,25 @@ def _scale_of(triad: Triad, fmt: str, matrix: np.ndarray) -> np.ndarray:
 
 
 def _imu_tk(cal: Calibration,
-            found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+            found: dict[str, Result]) -> tuple[dict[str, str], list[Dropped]]:
     """imu_tk's CalibratedTriad text: misalignment T (9 numbers, row-major), scale K (9), bias
     (3), whitespace-separated, as ``CalibratedTriad_::load`` reads them; it applies
     T·K·(raw − bias). Source: imu_tk include/imu_tk/calibration.h (load, unbiasNormalize).
     M = T·K exactly with K = diag(M) and T = M·K⁻¹ (unit diagonal). Units are fieldcal's.
     """
     files = {}
-    for triad in found.values():
-        scale = np.diag(_scale_of(triad, "imu_tk", triad.matrix))
-        misalignment = triad.matrix @ np.linalg.inv(scale)
+    for result in found.values():
+        scale = np.diag(_scale_of(result, "imu_tk", result.matrix))
+        misalignment = result.matrix @ np.linalg.inv(scale)
         blocks = [misalignment, scale]
         text = "\n\n".join("\n".join(" ".join(_f64(v) for v in row) for row in block)
                            for block in blocks)
-        files[triad.name] = text + "\n\n" + "\n".join(_f64(v) for v in triad.offset) + "\n"
+        files[result.SENSOR] = text + "\n\n" + "\n".join(_f64(v) for v in result.offset) + "\n"
     return files, []
 
 
 def _imu_calib(cal: Calibration,
-               found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+               found: dict[str, Result]) -> tuple[dict[str, str], list[Dropped]]:
     """ROS imu_calib YAML: ``SM`` (9 numbers, row-major) and ``bias`` (3); the node applies
     SM·raw − bias to sensor_msgs/Imu's linear_acceleration (m/s²). Source: dpkoch/imu_calib
     src/accel_calib/accel_calib.cpp (loadCalib, applyCalib). So SM = M, bias = M·b.
@@ -463,7 +424,7 @@ def _c_vector(vector: np.ndarray) -> str:
 
 
 def _fusion(cal: Calibration,
-            found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+            found: dict[str, Result]) -> tuple[dict[str, str], list[Dropped]]:
     """C definitions of Fusion's FusionMatrix/FusionVector for FusionCalibrationInertial
     (misalignment · ((uncalibrated − offset) ⊙ sensitivity)) and FusionCalibrationMagnetic
     (softIron · (uncalibrated − hardIron)). Source: xioTechnologies/Fusion
@@ -474,20 +435,20 @@ def _fusion(cal: Calibration,
              "/* For xioTechnologies/Fusion: FusionCalibrationInertial(raw, ...Misalignment,",
              " * ...Sensitivity, ...Offset) and FusionCalibrationMagnetic(raw, ...SoftIron,",
              " * ...HardIron). Include \"Fusion.h\" first. */"]
-    for triad in found.values():
-        stem = "fieldcal" + _FUSION_NAMES[triad.name]
-        raw = c_comment(f"raw {triad.raw_unit}")
-        if triad.name == "mag":
-            lines += [f"/* {raw} in, {c_comment(triad.calibrated_unit)} out */",
+    for result in found.values():
+        stem = "fieldcal" + _FUSION_NAMES[result.SENSOR]
+        raw = c_comment(f"raw {result.units}")
+        if result.SENSOR == "mag":
+            lines += [f"/* {raw} in, {c_comment(result.calibrated_units)} out */",
                       f"static const FusionMatrix {stem}SoftIron = "
-                      f"{{ .array = {_c_matrix(triad.matrix)} }};",
+                      f"{{ .array = {_c_matrix(result.matrix)} }};",
                       f"static const FusionVector {stem}HardIron = "
-                      f"{{ .array = {_c_vector(triad.offset)} }};"]
+                      f"{{ .array = {_c_vector(result.offset)} }};"]
             continue
-        out, factor = (("g", 1.0 / STANDARD_G) if triad.name == "accel"
+        out, factor = (("g", 1.0 / STANDARD_G) if result.SENSOR == "accel"
                        else ("deg/s", 180.0 / math.pi))
-        exact = triad.matrix * factor
-        sensitivity = _scale_of(triad, "fusion", exact)
+        exact = result.matrix * factor
+        sensitivity = _scale_of(result, "fusion", exact)
         misalignment = exact / sensitivity[None, :]
         lines += [f"/* {raw} in, {out} out */",
                   f"static const FusionMatrix {stem}Misalignment = "
@@ -495,22 +456,22 @@ def _fusion(cal: Calibration,
                   f"static const FusionVector {stem}Sensitivity = "
                   f"{{ .array = {_c_vector(sensitivity)} }};",
                   f"static const FusionVector {stem}Offset = "
-                  f"{{ .array = {_c_vector(triad.offset)} }};"]
+                  f"{{ .array = {_c_vector(result.offset)} }};"]
     return {"": "\n".join(lines) + "\n"}, []
 
 
 def _c_header(cal: Calibration,
-              found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+              found: dict[str, Result]) -> tuple[dict[str, str], list[Dropped]]:
     """A dependency-free C99 header: M and b per triad and fieldcal_apply (out = M (raw − b))."""
     lines = [f"/* {c_comment(_header(cal, 'c-header'))} */",
              "#ifndef FIELDCAL_CALIBRATION_H", "#define FIELDCAL_CALIBRATION_H", "",
              "/* calibrated = M (raw - b); M row-major. */"]
-    for triad in found.values():
-        upper = triad.name.upper()
-        lines += [f"/* {triad.name}: "
-                  f"{c_comment(f'raw {triad.raw_unit} in, {triad.calibrated_unit} out')} */",
-                  f"static const float FIELDCAL_{upper}_M[3][3] = {_c_matrix(triad.matrix)};",
-                  f"static const float FIELDCAL_{upper}_B[3] = {_c_vector(triad.offset)};"]
+    for result in found.values():
+        upper = result.SENSOR.upper()
+        lines += [f"/* {result.SENSOR}: "
+                  f"{c_comment(f'raw {result.units} in, {result.calibrated_units} out')} */",
+                  f"static const float FIELDCAL_{upper}_M[3][3] = {_c_matrix(result.matrix)};",
+                  f"static const float FIELDCAL_{upper}_B[3] = {_c_vector(result.offset)};"]
     lines += ["",
               "/* out = m (raw - b); out may not alias raw. */",
               "static inline void fieldcal_apply(const float m[3][3], const float b[3],",
@@ -525,7 +486,7 @@ def _c_header(cal: Calibration,
 
 
 def _json(cal: Calibration,
-          found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
+          found: dict[str, Result]) -> tuple[dict[str, str], list[Dropped]]:
     """The calibration file itself, validated against its schema (JSON escapes every
     string)."""
     from fieldcal.calibration import calfile  # noqa: PLC0415 - the schema only for this format
@@ -533,7 +494,7 @@ def _json(cal: Calibration,
     return {"": calfile.dumps(cal.to_dict())}, []
 
 
-Exporter = Callable[[Calibration, dict[str, Triad]], tuple[dict[str, str], list[Dropped]]]
+Exporter = Callable[[Calibration, dict[str, Result]], tuple[dict[str, str], list[Dropped]]]
 
 #: format -> (triads it holds, whether it needs a physical raw unit, exporter)
 _EXPORTERS: dict[str, tuple[tuple[str, ...], bool, Exporter]] = {
@@ -547,10 +508,8 @@ _EXPORTERS: dict[str, tuple[tuple[str, ...], bool, Exporter]] = {
 }
 
 
-def export(calibration: Calibration | Mapping[str, Any], fmt: str, *,
-           strict: bool = False) -> Exported:
-    """``calibration`` (or a calibration document, validated first: FormatError) in format
-    ``fmt``.
+def export(calibration: Calibration, fmt: str, *, strict: bool = False) -> Exported:
+    """``calibration`` in format ``fmt``.
 
     Every term the format cannot hold is reported as a FieldcalWarning (what, and the
     worst-case error it leaves), or with ``strict`` refused: ExportRefused. So is a triad
@@ -561,20 +520,19 @@ def export(calibration: Calibration | Mapping[str, Any], fmt: str, *,
     if fmt not in _EXPORTERS:
         raise InputError(f"Unknown export format '{fmt}': choose one of {', '.join(FORMATS)}.")
     holds, physical, exporter = _EXPORTERS[fmt]
-    cal = calibration_of(calibration)
-    present = triads(cal)
-    found = {name: triad for name, triad in present.items() if name in holds}
+    present = results(calibration)
+    found = {name: result for name, result in present.items() if name in holds}
     if not found:
         raise InputError(f"{fmt} holds only {' and '.join(holds)}, and the calibration has no "
                          f"{' or '.join(holds)} section (it holds {', '.join(present)}): "
                          "choose another format (json, c-header, imu_tk, fusion).")
-    refused = {name: refusal for name, triad in found.items()
-               if physical and (refusal := unit_refusal(triad, fmt)) is not None}
+    refused = {name: refusal for name, result in found.items()
+               if physical and (refusal := unit_refusal(result, fmt)) is not None}
     if len(refused) == len(found):
         raise InputError(f"{fmt}: " + "; ".join(refused.values()) + "; or export to fusion, "
                          "imu_tk or c-header, which take any raw unit.")
-    files, dropped = exporter(cal, {name: triad for name, triad in found.items()
-                                    if name not in refused})
+    files, dropped = exporter(calibration, {name: result for name, result in found.items()
+                                            if name not in refused})
     dropped = [Dropped(triad=name, what=f"{fmt} holds no {name} calibration; it is not "
                        "exported", worst=None, unit="", radius=None)
                for name in present if name not in holds] + [
