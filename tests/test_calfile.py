@@ -1,6 +1,8 @@
 import copy
 import json
 import math
+import re
+from pathlib import Path
 
 import fastjsonschema
 import numpy as np
@@ -430,3 +432,66 @@ def test_the_calibrated_offset_and_its_sigma_agree_with_central_differences(docu
     sigma = np.sqrt(np.einsum("ij,jk,ik->i", jacobian, accel.covariance, jacobian))
     assert np.allclose(accel.calibrated_offset, accel.matrix @ accel.offset, rtol=1e-14)
     assert np.allclose(accel.calibrated_offset_sigma, sigma, rtol=1e-8, atol=0.0)
+
+
+# -- the page agrees with the schema ------------------------------------------------------------
+DOC_PAGE = Path(__file__).resolve().parents[1] / "docs" / "calibration-file.md"
+#: Each table of the page's "Every key" section: its heading, and where its keys sit.
+DOC_SECTIONS = {"Top level": "", "`input`": "input.", "`sensors.accel`": "sensors.accel.",
+                "`sensors.gyro`": "sensors.gyro.", "`sensors.mag`": "sensors.mag."}
+
+
+def _documented_keys() -> set[str]:
+    """Every key the page's tables name, dotted from the document's root; a row naming
+    several (`uncertainty.bias`, `.scale`) gives the later ones the first one's parent."""
+    keys, prefix = set(), None
+    for line in DOC_PAGE.read_text(encoding="utf-8").splitlines():
+        if line.startswith("### "):
+            prefix = DOC_SECTIONS.get(line[4:].strip())
+        elif prefix is not None and line.startswith("| `"):
+            names = re.findall(r"`([^`]+)`", line.split("|")[1])
+            first = names[0]
+            keys.add(prefix + first)
+            for name in names[1:]:
+                parent = first.rsplit(".", 1)[0] if name.startswith(".") else ""
+                keys.add(prefix + (parent + name if parent else name.lstrip(".")))
+    return keys
+
+
+def _schema_objects(node, schema):
+    """The object schemas ``node`` may be ($ref followed, each branch of oneOf/anyOf)."""
+    if "$ref" in node:
+        return _schema_objects(schema["definitions"][node["$ref"].split("/")[-1]], schema)
+    branches = node.get("oneOf", []) + node.get("anyOf", []) + node.get("allOf", [])
+    found = [node] if "properties" in node else []
+    return found + [o for branch in branches for o in _schema_objects(branch, schema)]
+
+
+def _undocumented(node, path, schema, documented) -> list[str]:
+    """Keys under ``path`` neither documented nor under a documented key whose own keys the
+    page leaves to its row (a key with rows for some of its keys needs rows for all)."""
+    missing = []
+    for obj in _schema_objects(node, schema):
+        for name, child in obj["properties"].items():
+            key = path + name
+            if any(d.startswith(key + ".") for d in documented):
+                missing += _undocumented(child, key + ".", schema, documented)
+            elif key not in documented:
+                missing.append(key)
+    return missing
+
+
+def _schema_keys(node, path, schema) -> set[str]:
+    keys = set()
+    for obj in _schema_objects(node, schema):
+        for name, child in obj["properties"].items():
+            keys |= {path + name} | _schema_keys(child, path + name + ".", schema)
+    return keys
+
+
+def test_the_page_documents_every_key_of_the_schema_and_no_other():
+    schema = calfile.schema()
+    documented = _documented_keys()
+    assert len(documented) > 90
+    assert sorted(set(_undocumented(schema, "", schema, documented))) == []
+    assert sorted(documented - _schema_keys(schema, "", schema)) == []
