@@ -103,7 +103,8 @@ class _Sink(Protocol):
 
 def _fast_csv(recording: Recording) -> bool:
     """Whether to write CSV with pyarrow: installed, and already imported (a Parquet input) or
-    worth its import (an input file of csv.FAST_MIN_BYTES or more)."""
+    worth its import (an input file of csv.FAST_MIN_BYTES or more).
+    """
     if "pyarrow" not in sys.modules:
         source = Path(recording.source)
         try:
@@ -154,7 +155,7 @@ class _CsvSink:
             self.stream.write(format_rows(values, ["%r"] * values.shape[1]))
 
     def close(self) -> None:
-        """pyarrow's writer flushed; the AtomicWriter closes the stream."""
+        """Pyarrow's writer flushed; the AtomicWriter closes the stream."""
         if self.fast and hasattr(self, "writer"):
             self.writer.close()
 

@@ -120,26 +120,30 @@ class Exported:
 
 def results(calibration: Calibration) -> dict[str, Result]:
     """The results of ``calibration`` by triad name, in TRIADS order (the order of the
-    targets' text)."""
+    targets' text).
+    """
     return {name: calibration.sensors[name] for name in TRIADS if name in calibration.sensors}
 
 
 def one_line(text: str) -> str:
     """``text`` on one line of any target: each character that is not printable (line and
     paragraph separators, U+0085, controls, NUL, format characters) as its Python escape
-    (``\\n``, ``\\u2028``), so that nothing from a file starts a line of its own."""
+    (``\\n``, ``\\u2028``), so that nothing from a file starts a line of its own.
+    """
     return "".join(char if char.isprintable() else ascii(char)[1:-1] for char in text)
 
 
 def c_comment(text: str) -> str:
     """``text`` safe inside a C ``/* ... */`` comment: on one line, and neither ending it
-    (``*/``) nor opening another (``/*``, which -Wcomment flags)."""
+    (``*/``) nor opening another (``/*``, which -Wcomment flags).
+    """
     return one_line(text).replace("*/", "*\\/").replace("/*", "/\\*")
 
 
 def worst_error(exact: np.ndarray, target: np.ndarray) -> float:
     """‖I − target · exact⁻¹‖₂: the largest error on the unit calibrated sphere when
-    ``target`` replaces ``exact`` (both in one unit system; shapes (3, 3))."""
+    ``target`` replaces ``exact`` (both in one unit system; shapes (3, 3)).
+    """
     return float(np.linalg.norm(np.eye(3) - target @ np.linalg.inv(exact), 2))
 
 
@@ -177,7 +181,8 @@ _UNIT_OPTIONS = {"accel": ("accel_units", ACCEL_UNITS), "gyro": ("gyro_units", G
 
 def unit_refusal(result: Result, fmt: str) -> str | None:
     """Why a target correcting its driver's physical unit cannot take ``result``'s raw unit
-    (counts, or a unit not stated at calibration), as one sentence; None when it can."""
+    (counts, or a unit not stated at calibration), as one sentence; None when it can.
+    """
     if result.units in _RAW_PER_TARGET[result.SENSOR]:
         return None
     want = {"accel": "m/s^2", "gyro": "rad/s",
@@ -198,7 +203,8 @@ def unit_refusal(result: Result, fmt: str) -> str | None:
 
 def _raw_factor(result: Result, fmt: str, mag: str) -> float:
     """Target raw units per fieldcal raw unit (accel m/s², gyro rad/s, mag ``mag``);
-    InputError when the raw unit has no known scale (counts, or not stated)."""
+    InputError when the raw unit has no known scale (counts, or not stated).
+    """
     refusal = unit_refusal(result, fmt)
     if refusal is not None:
         raise InputError(f"{fmt}: {refusal}; or export to fusion, imu_tk or c-header, which "
@@ -368,7 +374,8 @@ def _ardupilot(cal: Calibration,
 def _scale_of(result: Result, fmt: str, matrix: np.ndarray) -> np.ndarray:
     """diag(``matrix``), the per-axis scale of a target that holds M as misalignment · scale
     (misalignment = M · diag(M)⁻¹, unit diagonal); InputError when a diagonal entry is zero
-    against M's size (axes permuted or turned by 90°: no such factoring exists)."""
+    against M's size (axes permuted or turned by 90°: no such factoring exists).
+    """
     scale = np.diag(matrix).copy()
     if np.any(np.abs(scale) <= 1e-12 * np.max(np.abs(matrix))):
         raise InputError(f"{fmt}: the {result.SENSOR} correction matrix has a zero on its "
@@ -488,7 +495,8 @@ def _c_header(cal: Calibration,
 def _json(cal: Calibration,
           found: dict[str, Result]) -> tuple[dict[str, str], list[Dropped]]:
     """The calibration file itself, validated against its schema (JSON escapes every
-    string)."""
+    string).
+    """
     from fieldcal.calibration import calfile  # noqa: PLC0415 - the schema only for this format
 
     return {"": calfile.dumps(cal.to_dict())}, []

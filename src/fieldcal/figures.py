@@ -42,7 +42,7 @@ WIDTH_IN = 7.5
 
 
 def matplotlib_module() -> ModuleType:
-    """matplotlib with the file-only Agg backend; InputError naming the extra when missing."""
+    """Matplotlib with the file-only Agg backend; InputError naming the extra when missing."""
     try:
         import matplotlib  # noqa: PLC0415 - only when a report or figure is asked for
     except ImportError as err:
@@ -74,7 +74,8 @@ def svg(fig: Figure, name: str) -> str:
 
 def _own_ids(svg_text: str, prefix: str) -> str:
     """The SVG with every id, and every reference to one, prefixed by ``prefix``: matplotlib
-    numbers its elements per figure (axes_1, ...), and ids must be unique on the page."""
+    numbers its elements per figure (axes_1, ...), and ids must be unique on the page.
+    """
     text = re.sub(r'\bid="([^"]+)"', lambda m: f'id="{prefix}-{m[1]}"', svg_text)
     return re.sub(r'(url\(#|href="#)([^")]+)', lambda m: f"{m[1]}{prefix}-{m[2]}", text)
 
@@ -143,7 +144,8 @@ def _accel_points(run: AccelRun | PointRun) -> tuple[np.ndarray, np.ndarray,
                                                      tuple[np.ndarray, np.ndarray] | None,
                                                      np.ndarray | None, str]:
     """Fitted observations (raw, (N, 3)), their index, the rejected rows (index, raw), the
-    held-out norm errors, and what the index counts."""
+    held-out norm errors, and what the index counts.
+    """
     if isinstance(run, PointRun):
         fit = run.fit
         samples = run.samples
@@ -164,7 +166,8 @@ _VIEWS = ((0, 1), (0, 2), (1, 2))
 
 def accel_sphere(run: AccelRun | PointRun, result: AccelResult) -> Figure:
     """The pose means in three orthogonal views: raw with the fitted ellipsoid's outline,
-    calibrated with the sphere of radius gravity."""
+    calibrated with the sphere of radius gravity.
+    """
     means, _, rejected, _, _ = _accel_points(run)
     raw_rejected = rejected[1] if rejected is not None else np.empty((0, 3))
     if isinstance(run, AccelRun) and run.detection.rejected:
@@ -175,7 +178,8 @@ def accel_sphere(run: AccelRun | PointRun, result: AccelResult) -> Figure:
 
 def mag_sphere(run: MagRun, result: MagResult) -> Figure:
     """The magnetometer's samples in three orthogonal views, raw with the fitted ellipsoid's
-    outline and calibrated with the reference sphere."""
+    outline and calibrated with the reference sphere.
+    """
     assert run.fit is not None
     raw = run.samples.raw
     return _sphere_views(raw[run.fit.kept], raw[~run.fit.kept], result.matrix, result.offset,
@@ -309,7 +313,8 @@ def _sphere_map(held: np.ndarray, unused: np.ndarray, advised: dict[str, np.ndar
 def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
     """The raw accelerometer over the log (block means), with the poses used (numbered as in
     the norm-error figure), the intervals rejected (R1, R2, ... as in the table), the poses
-    the robust step dropped (D1, ...), and the gyro's motions."""
+    the robust step dropped (D1, ...), and the gyro's motions.
+    """
     assert run.reduced is not None
     blocks = run.reduced.blocks
     t = 0.5 * (blocks.t_start + blocks.t_end)
@@ -357,7 +362,8 @@ def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
 def gyro_residuals(run: GyroRun, result: GyroResult) -> Figure:
     """Per motion: the angle between the measured and the predicted 'up' after it, through
     ``result`` (``motion_residual_deg``: the result the run's fit made) and left out of the
-    run's fit (rate table: the run's rate norm error per pose, fitted and left out)."""
+    run's fit (rate table: the run's rate norm error per pose, fitted and left out).
+    """
     fig, ax = _figure(1, 3.0)
     if run.table is not None:
         norm_fit = run.table.norm_fit
@@ -382,7 +388,8 @@ def gyro_residuals(run: GyroRun, result: GyroResult) -> Figure:
 # -- the magnetometer --------------------------------------------------------------------------
 def mag_norms(run: MagRun, result: MagResult) -> Figure:
     """The field norm over the log, relative to its mean before calibration and to the
-    reference after (``result`` applied), %; dropped spans shaded."""
+    reference after (``result`` applied), %; dropped spans shaded.
+    """
     assert run.fit is not None
     samples = run.samples
     raw, at, kept = samples.raw, samples.at, run.fit.kept

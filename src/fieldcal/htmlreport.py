@@ -113,13 +113,15 @@ def build(calibration: Calibration, fitted: SummarySource | None = None, *, cal_
 
 def _refit_differs(calibration: Calibration, fitted: SummarySource | None) -> list[str]:
     """Where the fit of the log shown is not the file's (another log, or other options): the
-    figures' held-out errors are of that fit, the tables of the file."""
+    figures' held-out errors are of that fit, the tables of the file.
+    """
     return [*_accel_refit_differs(calibration, fitted), *_gyro_refit_differs(calibration, fitted)]
 
 
 def _gyro_refit_differs(calibration: Calibration, fitted: SummarySource | None) -> list[str]:
     """Where the gyro fit of the log shown has another M or b than the file's: its figure's
-    residuals per motion are that fit's (the file keeps only their RMS)."""
+    residuals per motion are that fit's (the file keeps only their RMS).
+    """
     gyro = calibration.sensors.get("gyro")
     made = fitted.calibration.sensors.get("gyro") if fitted else None
     if (not isinstance(gyro, GyroResult) or not isinstance(made, GyroResult)
@@ -192,13 +194,15 @@ def _accel(result: AccelResult, fitted: SummarySource | None, figures: dict[str,
 
 def _observations(run: AccelRun | PointRun | None) -> str:
     """What the accelerometer was fitted to, as the summary says it (the file alone does not
-    say)."""
+    say).
+    """
     return "observations" if run is None else "rows" if isinstance(run, PointRun) else "poses"
 
 
 def _held_out(run: AccelRun | PointRun | None, result: AccelResult) -> str:
     """The cross-validated row's label: how the norm errors were held out, in the summary's
-    words."""
+    words.
+    """
     if isinstance(run, PointRun):
         folds = run.fit.folds if run.fit is not None else 0
         return f"cross-validated, k-fold ({folds} contiguous blocks)" if folds else \

@@ -1,6 +1,7 @@
 """Terminal summaries: what was read, each triad's part, and each triad's verdict
 (:func:`fieldcal.calibration.verdicts.verdict`). Renders what the pipeline computed; never
-recomputes; no matplotlib."""
+recomputes; no matplotlib.
+"""
 
 from __future__ import annotations
 
@@ -20,7 +21,8 @@ from fieldcal.static import Detection
 
 class SummarySource(Protocol):
     """What the summary and the page show of a fitted log (an analysis fitted by
-    ``fieldcal.api``)."""
+    ``fieldcal.api``).
+    """
 
     @property
     def accel(self) -> AccelRun | PointRun | None: ...
@@ -38,7 +40,8 @@ class SummarySource(Protocol):
 
 def summary_lines(done: SummarySource, source: str) -> list[str]:
     """The summary ``fieldcal calibrate`` prints for a fitted log named ``source``, but its
-    ``wrote`` lines: what was read, each triad's part, and why a triad was not calibrated."""
+    ``wrote`` lines: what was read, each triad's part, and why a triad was not calibrated.
+    """
     lines = [f"fieldcal {__version__} calibrate {source}"]
     lines += [f"read      {note}" for note in done.recording_notes]
     if done.accel is not None:
@@ -55,7 +58,8 @@ _HANGING = " " * 12
 
 def wrapped(line: str) -> list[str]:
     """``line`` in lines of at most ``WIDTH`` columns (a longer word, a path, is kept whole),
-    the ones after the first indented."""
+    the ones after the first indented.
+    """
     import textwrap  # noqa: PLC0415 - only a long sentence needs it
 
     if len(line) <= WIDTH:
@@ -292,7 +296,8 @@ def _fit_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarray, k
 
 def raw_unit(units: str) -> str:
     """A raw reading's unit as the summary and the page name it: 'raw deg/s', or 'raw' when
-    neither given nor recognised."""
+    neither given nor recognised.
+    """
     return "raw" if units in ("", "unknown") else f"raw {units}"
 
 

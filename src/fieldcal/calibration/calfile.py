@@ -1,4 +1,6 @@
-"""The calibration file (docs/calibration-file.md; JSON, UTF-8) as documents, validated
+"""The calibration file: strict JSON, validated against its schema on every write and read.
+
+The calibration file (docs/calibration-file.md; JSON, UTF-8) as documents, validated
 against its JSON Schema (and for finite numbers and text, which a schema cannot state) on
 every write and read. The objects it stores are :mod:`fieldcal.calibration`'s, whose
 ``Calibration.from_dict`` adds what makes a correction usable: every reader goes through both.
@@ -14,8 +16,9 @@ import json
 import math
 import re
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from fieldcal import __version__
 from fieldcal.errors import FormatError, InputError, SchemaViolation
@@ -40,15 +43,18 @@ MAX_DIGITS = 300
 
 
 def schema() -> dict[str, Any]:
-    """The JSON Schema of the calibration file (shipped in the package)."""
+    """Return the JSON Schema of the calibration file (shipped in the package)."""
     from importlib import resources  # noqa: PLC0415 - not needed to validate
 
     text = resources.files("fieldcal").joinpath("calibration/calibration-1.json").read_text("utf-8")
-    return json.loads(text)
+    document: dict[str, Any] = json.loads(text)
+    return document
 
 
 def validate(document: dict[str, Any]) -> None:
-    """Raise FormatError when ``document`` breaks the schema, holds a non-finite number or a
+    """Refuse a document that breaks the schema or holds what JSON cannot.
+
+    Raise FormatError when ``document`` breaks the schema, holds a non-finite number or a
     string that is not text (a lone surrogate: UTF-8 cannot encode it).
 
     JSON has no NaN or infinity, and a schema's bounds let NaN through (every comparison with
@@ -79,8 +85,11 @@ def _check_values(document: Any) -> None:
 
 
 def _is_bad(value: Any) -> bool:
-    """A NaN, an infinity, an integer beyond a float's range (NaN compares false), or a string
-    UTF-8 cannot encode."""
+    """Tell whether ``value`` is a number or a string a calibration file cannot hold.
+
+    A NaN, an infinity, an integer beyond a float's range (NaN compares false), or a string
+    UTF-8 cannot encode.
+    """
     if isinstance(value, str):
         return not value.isascii() and not _encodes(value)
     return (isinstance(value, float | int) and not isinstance(value, bool)
@@ -96,10 +105,13 @@ def _encodes(text: str) -> bool:
 
 
 def _bad_trail(document: Any, *, trails: bool) -> tuple[Any, Any] | None:
-    """The first value of ``document`` (a dict's keys included) that _is_bad, with its trail
+    """Find the first value of ``document`` that _is_bad, and where it is.
+
+    The first value of ``document`` (a dict's keys included) that _is_bad, with its trail
     of keys when ``trails`` (a linked list: (key, parent trail)), else None for the trail.
     Iterative, so that no nesting depth exhausts the stack; without trails, one reference per
-    value pending."""
+    value pending.
+    """
     stack: list[tuple[Any, Any]] = [(document, None)]
     while stack:
         value, trail = stack.pop()
@@ -116,12 +128,16 @@ def _bad_trail(document: Any, *, trails: bool) -> tuple[Any, Any] | None:
 
 
 def _check_schema(document: Any) -> None:
-    """FormatError when ``document`` breaks the schema. Uses the validator generated from
-    :func:`schema` by scripts/gen-schema-validator, so no schema is compiled at start-up."""
+    """Refuse a document that breaks the schema, with the schema's reason.
+
+    FormatError when ``document`` breaks the schema. Uses the validator generated from
+    :func:`schema` by scripts/gen-schema-validator, so no schema is compiled at start-up.
+    """
     from fieldcal.calibration import _schema_v1  # noqa: PLC0415 - only files need it
 
     try:
-        _schema_v1.validate(document)
+        validator: Callable[[Any], object] = _schema_v1.validate  # generated, untyped
+        validator(document)
     except SchemaViolation as err:
         raise FormatError(f"not a valid fieldcal calibration: {err.message}") from err
 
@@ -145,9 +161,12 @@ def _bounded_int(token: str) -> int:
 
 
 def parse(text: str) -> Any:
-    """The JSON value of ``text``, strictly: ValueError for NaN, Infinity, numbers beyond a
+    """Parse JSON text strictly, as a calibration file must be.
+
+    The JSON value of ``text``, strictly: ValueError for NaN, Infinity, numbers beyond a
     float's range and nesting too deep to parse, json.JSONDecodeError (a ValueError) for
-    malformed JSON."""
+    malformed JSON.
+    """
     try:
         return json.loads(text, parse_constant=_refuse_constant, parse_float=_finite_float,
                           parse_int=_bounded_int)
@@ -156,7 +175,7 @@ def parse(text: str) -> Any:
 
 
 def dumps(doc: dict[str, Any]) -> str:
-    """Validated JSON text of a calibration document."""
+    """Return the validated JSON text of a calibration document."""
     validate(doc)
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"
 
@@ -202,5 +221,5 @@ def read(path: Path) -> dict[str, Any]:
             _check_values(doc)
     except FormatError as err:
         raise FormatError(f"{path}: {err}") from err
-    return doc
+    return cast(dict[str, Any], doc)  # the schema's root is an object
 

@@ -1,5 +1,6 @@
-"""The calibration of a device: one result per calibrated triad, saved and loaded as the
-calibration file (docs/calibration-file.md).
+"""The calibration of a device: one result per triad, saved and loaded.
+
+Its document is the calibration file's (docs/calibration-file.md).
 
 Examples
 --------
@@ -56,6 +57,7 @@ class Calibration:
     created: str = field(default_factory=_now)
 
     def __post_init__(self) -> None:
+        """Refuse an empty calibration or a triad fieldcal does not know."""
         unknown = [name for name in self.sensors if name not in RESULTS]
         if unknown or not self.sensors:
             raise ValueError(f"Expected results for some of {tuple(RESULTS)}, got "
@@ -83,14 +85,14 @@ class Calibration:
         return result
 
     def sensor(self, name: str) -> AccelResult | GyroResult | MagResult:
-        """The result for triad ``name``; InputError when the calibration has none."""
+        """Return the result for triad ``name``; InputError when the calibration has none."""
         if name not in self.sensors:
             raise InputError(f"The calibration has no '{name}' section (it holds "
                              f"{', '.join(self.sensors)}).")
         return self.sensors[name]
 
     def to_dict(self) -> dict[str, Any]:
-        """The calibration file's document (docs/calibration-file.md)."""
+        """Return the calibration file's document (docs/calibration-file.md)."""
         doc: dict[str, Any] = {
             "fieldcal": 1,  # the layout version (docs/calibration-file.md)
             "software": self.software,
@@ -105,10 +107,13 @@ class Calibration:
 
     @staticmethod
     def from_dict(doc: Mapping[str, Any]) -> Calibration:
-        """From a calibration document: the one validation of every reader (apply, export,
+        """Make the calibration of a document, validated.
+
+        From a calibration document: the one validation of every reader (apply, export,
         report). FormatError when the document breaks the schema or holds a non-finite number
         (:func:`fieldcal.calibration.calfile.validate`), or when a correction could not be a
-        calibration (non-finite, singular, out of range; an accelerometer's outside its model)."""
+        calibration (non-finite, singular, out of range; an accelerometer's outside its model).
+        """
         from fieldcal.calibration import calfile  # noqa: PLC0415 - the schema only when reading
 
         calfile.validate(dict(doc))

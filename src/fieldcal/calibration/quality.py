@@ -1,5 +1,8 @@
-"""What judges each calibration: the quality records its result carries (norm errors,
-coverage, poses dropped, rotation residuals, field-norm spread), as the file stores them."""
+"""What judges each calibration: the quality records its result carries.
+
+Norm errors, coverage, poses dropped, rotation residuals, field-norm spread, as the file
+stores them.
+"""
 
 from __future__ import annotations
 
@@ -25,10 +28,12 @@ class ErrorSummary(NamedTuple):
         return None if summary is None else ErrorSummary(rms=summary[0], max_abs=summary[1])
 
     def to_dict(self) -> dict[str, float]:
+        """Return the file's ``{rms, max_abs}`` object."""
         return {"rms": self.rms, "max_abs": self.max_abs}
 
     @staticmethod
     def from_dict(data: Mapping[str, Any] | None) -> ErrorSummary | None:
+        """Read a ``{rms, max_abs}`` object; None for None."""
         return None if data is None else ErrorSummary(rms=float(data["rms"]),
                                                       max_abs=float(data["max_abs"]))
 
@@ -51,10 +56,12 @@ class DroppedPose(NamedTuple):
     reason: str
 
     def to_dict(self) -> dict[str, Any]:
+        """Return the file's ``{interval, reason}`` object."""
         return {"interval": list(self.interval), "reason": self.reason}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> DroppedPose:
+        """Read an ``{interval, reason}`` object."""
         return cls(interval=(float(data["interval"][0]), float(data["interval"][1])),
                    reason=str(data["reason"]))
 
@@ -83,6 +90,7 @@ class RotationQuality(NamedTuple):
     skipped: int = 0  #: motions not used (over a gap in the time stamps)
 
     def to_dict(self) -> dict[str, Any]:
+        """Return the file's ``quality.rotation`` object."""
         return {"fitted_deg": None if self.fitted is None else self.fitted.to_dict(),
                 "cross_validated_deg": (None if self.cross_validated is None
                                         else self.cross_validated.to_dict()),
@@ -90,6 +98,7 @@ class RotationQuality(NamedTuple):
 
     @staticmethod
     def from_dict(data: Mapping[str, Any]) -> RotationQuality:
+        """Read a ``quality.rotation`` object."""
         return RotationQuality(fitted=ErrorSummary.from_dict(data.get("fitted_deg")),
                                cross_validated=ErrorSummary.from_dict(
                                    data.get("cross_validated_deg")),
@@ -98,8 +107,10 @@ class RotationQuality(NamedTuple):
 
 
 class RateTableQuality(NamedTuple):
-    """What judges a rate-table gyro calibration: the rate-norm fit of its static attitudes
-    (``fieldcal.gyro.fit_rate_table``)."""
+    """What judges a rate-table gyro calibration.
+
+    The rate-norm fit of its static attitudes (``fieldcal.gyro.fit_rate_table``).
+    """
 
     rate_deg_s: float  #: the table's rate as given, signed about 'up'
     reference_rad_s: float  #: the norm fitted to: the table's rate, plus Earth's if placed
@@ -122,10 +133,12 @@ class RateTableQuality(NamedTuple):
 
     @property
     def spread_cross_validated(self) -> float | None:
+        """Held-out RMS norm error over the reference; None when not determined."""
         cv = self.norm_error_cross_validated
         return None if cv is None else cv.rms / self.reference_rad_s
 
     def to_dict(self) -> dict[str, Any]:
+        """Return the file's ``quality.rate_table`` object."""
         cv = self.norm_error_cross_validated
         return {"rate_deg_s": self.rate_deg_s, "reference_rad_s": self.reference_rad_s,
                 "poses": self.poses, "samples": self.samples,
@@ -142,6 +155,7 @@ class RateTableQuality(NamedTuple):
 
     @staticmethod
     def from_dict(data: Mapping[str, Any] | None) -> RateTableQuality | None:
+        """Read a ``quality.rate_table`` object; None for None."""
         if data is None:
             return None
         norm = data["norm_error_rad_s"]
@@ -177,8 +191,10 @@ class Dip(NamedTuple):
 
 
 class MagQuality(NamedTuple):
-    """What judges a magnetometer calibration: the spread (std / mean) of the calibrated
-    field norm, dimensionless."""
+    """What judges a magnetometer calibration.
+
+    The spread (std / mean) of the calibrated field norm, dimensionless.
+    """
 
     spread: float  #: over the fitted samples
     cross_validated: float | None  #: each block of contiguous samples predicted without it
@@ -190,6 +206,7 @@ class MagQuality(NamedTuple):
     dropped: tuple[DroppedPose, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
+        """Return the file's ``sensors.mag.quality`` object."""
         return {"spread": {"fitted": self.spread, "cross_validated": self.cross_validated,
                            "before": self.before},
                 "coverage": {"share": self.coverage.share, "verdict": self.coverage.verdict,
@@ -201,6 +218,7 @@ class MagQuality(NamedTuple):
 
     @staticmethod
     def from_dict(data: Mapping[str, Any]) -> MagQuality:
+        """Read a ``sensors.mag.quality`` object."""
         spread = data.get("spread", {})
         cov = data.get("coverage", {})
         dip = data.get("dip")

@@ -51,9 +51,12 @@ GYRO_KINDS = ("full", "rotation-scale", "scale")
 
 def _frozen(owner: str, name: str, values: object, shape: tuple[int, ...], *,
             finite: bool = False) -> np.ndarray:
-    """``values`` as a read-only float array of ``shape``, copied (the caller's array stays its
+    """Return ``values`` as a read-only float array of ``shape``.
+
+    ``values`` as a read-only float array of ``shape``, copied (the caller's array stays its
     own); ValueError naming ``owner.name`` when the shape differs or, with ``finite``, when a
-    number is not finite."""
+    number is not finite.
+    """
     array = np.array(values, dtype=float)
     if array.shape != shape:
         raise ValueError(f"{owner}.{name}: expected shape {shape}, got {array.shape}.")
@@ -90,12 +93,16 @@ def _corrected(raw: np.ndarray, matrix: np.ndarray, offset: np.ndarray) -> np.nd
     values = np.asarray(raw, dtype=float)
     if values.shape[-1:] != (3,):
         raise ValueError(f"Expected raw readings of shape (3,) or (..., 3), got {values.shape}.")
-    return (values - offset) @ matrix.T
+    calibrated: np.ndarray = (values - offset) @ matrix.T
+    return calibrated
 
 
 class _Correction:
-    """What the gyro's and the magnetometer's results share: calibrated = M (raw − offset),
-    M stored as ``correction`` (rad/s for the gyro, the field's unit for the magnetometer)."""
+    """The correction the gyro's and the magnetometer's results share.
+
+    What the gyro's and the magnetometer's results share: calibrated = M (raw − offset),
+    M stored as ``correction`` (rad/s for the gyro, the field's unit for the magnetometer).
+    """
 
     correction: np.ndarray
     offset: np.ndarray
@@ -113,8 +120,11 @@ class _Correction:
         return self.correction
 
     def apply(self, raw: np.ndarray) -> np.ndarray:
-        """Calibrated readings (platform frame when aligned) of raw readings of shape (3,) or
-        (..., 3)."""
+        """Calibrate raw readings of shape (3,) or (..., 3).
+
+        Calibrated readings (platform frame when aligned) of raw readings of shape (3,) or
+        (..., 3).
+        """
         return _corrected(raw, self.correction, self.offset)
 
 
@@ -128,9 +138,12 @@ MAX_OFFSET = 1e100
 
 
 def _correction(name: str, data: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-    """M and b of a triad's ``correction`` object; FormatError, with the reason, when they
+    """Return M and b of a triad's ``correction`` object, checked.
+
+    M and b of a triad's ``correction`` object; FormatError, with the reason, when they
     could not be a calibration: non-finite, an offset or matrix beyond MAX_OFFSET or
-    MATRIX_RANGE, or a matrix singular in floats (a zero or subnormal diagonal included)."""
+    MATRIX_RANGE, or a matrix singular in floats (a zero or subnormal diagonal included).
+    """
     matrix = np.array(data["correction"]["matrix"], dtype=float)
     offset = np.array(data["correction"]["offset"], dtype=float)
     if matrix.shape != (3, 3) or offset.shape != (3,):
@@ -209,6 +222,7 @@ class AccelResult:
     calibrated_offset_sigma: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
+        """Validate the fields, store read-only copies, derive M·b and its 1σ."""
         owner = "AccelResult"
         if not isinstance(self.model, AccelModel):
             raise ValueError(f"{owner}.model: expected an AccelModel, got {self.model!r}.")
@@ -229,14 +243,15 @@ class AccelResult:
     @staticmethod
     def from_model(model: AccelModel, *, units: str, reference_norm: float,
                    kind: ModelKind = ModelKind.FULL) -> AccelResult:
-        """A result for a known model (no fit: zero uncertainty, no quality figures)."""
+        """Make the result of a known model (no fit: zero uncertainty, no quality figures)."""
         return AccelResult(model=model, kind=kind, units=units,
                            reference_norm=float(reference_norm))
 
     @property
     def matrix(self) -> np.ndarray:
         """M, shape (3, 3), m/s² per raw unit (a new array): calibrated = M (raw − offset)."""
-        return self.model.correction
+        matrix: np.ndarray = self.model.correction
+        return matrix
 
     @property
     def offset(self) -> np.ndarray:
@@ -246,7 +261,8 @@ class AccelResult:
     @property
     def sigma(self) -> np.ndarray:
         """1σ of ``model.as_vector()``, shape (9,) (a new array)."""
-        return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+        sigma: np.ndarray = np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+        return sigma
 
     @property
     def calibrated_norm(self) -> float:
@@ -258,7 +274,7 @@ class AccelResult:
         return _corrected(raw, self.matrix, self.offset)
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``sensors.accel`` object of the calibration file."""
+        """Return the ``sensors.accel`` object of the calibration file."""
         model, sigma, quality = self.model, self.sigma, self.quality
         coverage = quality.coverage
         return {
@@ -300,8 +316,11 @@ class AccelResult:
 
     @staticmethod
     def from_dict(data: Mapping[str, Any]) -> AccelResult:
-        """From a ``sensors.accel`` object (schema-valid); FormatError when M breaks the model's
-        zero pattern (not an accelerometer calibration in fieldcal's convention)."""
+        """Make the result of a ``sensors.accel`` object (schema-valid).
+
+        From a ``sensors.accel`` object (schema-valid); FormatError when M breaks the model's
+        zero pattern (not an accelerometer calibration in fieldcal's convention).
+        """
         model = _accel_model(data)
         uncertainty = data.get("uncertainty", {})
         covariance = np.array(uncertainty.get("covariance") or [], dtype=float)
@@ -338,7 +357,9 @@ class AccelResult:
 
 def _calibrated_offset(model: AccelModel,
                        covariance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """M·b, m/s², shape (3,), and its 1σ from ``covariance`` (of ``model.as_vector()``), both
+    """Return M·b, m/s², shape (3,), and its 1σ, both read-only.
+
+    M·b, m/s², shape (3,), and its 1σ from ``covariance`` (of ``model.as_vector()``), both
     read-only.
 
     With M = D⁻¹, ∂(M b)/∂b = M and ∂(M b)/∂θ = −M (∂D/∂θ) M b for the scales and angles (D
@@ -362,10 +383,13 @@ def _calibrated_offset(model: AccelModel,
 
 
 def _accel_model(data: Mapping[str, Any]) -> AccelModel:
-    """The model of a ``sensors.accel`` object: its parameters when they give its correction
+    """Return the model of a ``sensors.accel`` object.
+
+    The model of a ``sensors.accel`` object: its parameters when they give its correction
     (so a file reads back exactly), else derived from the correction, which is authoritative.
     FormatError when the correction is not one (see _correction) or breaks the model's zero
-    pattern or positive diagonal."""
+    pattern or positive diagonal.
+    """
     matrix, offset = _correction("accel", data)
     try:
         derived = AccelModel.from_correction(matrix, offset)
@@ -391,7 +415,9 @@ MISALIGNMENT_TERMS = ("xy", "xz", "yx", "yz", "zx", "zy")
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class GyroResult(_Correction):
-    """A gyroscope calibration (the file's ``sensors.gyro``): ω = M (raw − b) in rad/s, in
+    """A gyroscope calibration (the file's ``sensors.gyro``).
+
+    Ω = M (raw − b) in rad/s, in
     the accelerometer's platform frame.
 
     Attributes
@@ -452,6 +478,7 @@ class GyroResult(_Correction):
     motion_residual_deg: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     def __post_init__(self) -> None:
+        """Validate the fields and store read-only copies of the arrays."""
         owner = "GyroResult"
         self._check_correction()
         shapes = {"scale": (3,), "scale_sigma": (3,), "misalignment": (6,),
@@ -470,7 +497,7 @@ class GyroResult(_Correction):
                 self.rate_table.predicted_scale_sigma, (3,))))
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``sensors.gyro`` object of the calibration file."""
+        """Return the ``sensors.gyro`` object of the calibration file."""
         return {
             "units": {"raw": self.units, "calibrated": self.calibrated_units},
             "correction": {"matrix": self.correction.tolist(), "offset": self.offset.tolist()},
@@ -490,8 +517,11 @@ class GyroResult(_Correction):
 
     @staticmethod
     def from_dict(data: Mapping[str, Any]) -> GyroResult:
-        """From a ``sensors.gyro`` object (schema-valid); FormatError when its correction is not
-        one (non-finite, singular, out of range: see _correction)."""
+        """Make the result of a ``sensors.gyro`` object (schema-valid).
+
+        From a ``sensors.gyro`` object (schema-valid); FormatError when its correction is not
+        one (non-finite, singular, out of range: see _correction).
+        """
         correction, offset = _correction("gyro", data)
         model = data.get("model", {})
         uncertainty = data.get("uncertainty", {})
@@ -575,6 +605,7 @@ class MagResult(_Correction):
     intervals_unit: str = "s"
 
     def __post_init__(self) -> None:
+        """Validate the fields and store read-only copies of the arrays."""
         owner = "MagResult"
         self._check_correction()
         _set(self, offset_sigma=_frozen(owner, "offset_sigma", self.offset_sigma, (3,)),
@@ -593,7 +624,7 @@ class MagResult(_Correction):
         return self.reference_norm
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``sensors.mag`` object of the calibration file."""
+        """Return the ``sensors.mag`` object of the calibration file."""
         return {
             "units": {"raw": self.units, "calibrated": self.calibrated_units},
             "reference_norm": self.reference_norm,
@@ -608,8 +639,11 @@ class MagResult(_Correction):
 
     @staticmethod
     def from_dict(data: Mapping[str, Any]) -> MagResult:
-        """From a ``sensors.mag`` object (schema-valid); FormatError when its correction is not
-        one (non-finite, singular, out of range: see _correction)."""
+        """Make the result of a ``sensors.mag`` object (schema-valid).
+
+        From a ``sensors.mag`` object (schema-valid); FormatError when its correction is not
+        one (non-finite, singular, out of range: see _correction).
+        """
         correction, offset = _correction("mag", data)
         uncertainty = data.get("uncertainty", {})
         units = data.get("units", {})

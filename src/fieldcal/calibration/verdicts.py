@@ -1,5 +1,8 @@
-"""The verdict of each calibrated triad (:func:`verdict`: the one the page, calibrate's
-summary and batch's table show), judged from the figures the calibration file holds."""
+"""The verdict of each calibrated triad, judged from what its result holds.
+
+The verdict of each calibrated triad (:func:`verdict`: the one the page, calibrate's
+summary and batch's table show), judged from the figures the calibration file holds.
+"""
 
 from __future__ import annotations
 
@@ -17,8 +20,11 @@ from fieldcal.model import PARAMETER_NAMES
 
 
 class TriadVerdict(NamedTuple):
-    """One triad's verdict: ``level`` good, caution or bad (:data:`LEVELS` in words);
-    ``words`` one sentence, the reason; advice, one item each."""
+    """One triad's verdict.
+
+    ``level`` good, caution or bad (:data:`LEVELS` in words);
+    ``words`` one sentence, the reason; advice, one item each.
+    """
 
     sensor: str
     level: str
@@ -32,16 +38,22 @@ LEVELS = {"good": "Good", "caution": "Usable with care", "bad": "Do not trust"}
 
 # -- verdicts (the page's, calibrate's and batch's) ----------------------------------------------
 def worst(calibration: Calibration) -> TriadVerdict | None:
-    """The least trusted of the calibration's triads' verdicts (the first of equals); None
-    without any triad."""
+    """Return the least trusted of the calibration's triads' verdicts.
+
+    The least trusted of the calibration's triads' verdicts (the first of equals); None
+    without any triad.
+    """
     order = list(LEVELS)
     judged = [verdict(result) for result in calibration.sensors.values()]
     return max(judged, key=lambda v: order.index(v.level), default=None)
 
 
 def verdict(result: AccelResult | GyroResult | MagResult) -> TriadVerdict:
-    """The judgement of one result from the figures the calibration file holds: the page's
-    verdict, calibrate's ``verdict`` lines and batch's verdict column."""
+    """Judge one result from the figures the calibration file holds.
+
+    The judgement of one result from the figures the calibration file holds: the page's
+    verdict, calibrate's ``verdict`` lines and batch's verdict column.
+    """
     if isinstance(result, AccelResult):
         return _accel_verdict(result)
     if isinstance(result, GyroResult):
@@ -55,8 +67,11 @@ OVERFIT_MARGIN = 1.5
 
 
 def _expected_ratio(observations: int, parameters: int) -> float:
-    """Held-out over fitted RMS that noise alone gives a linear least-squares fit of
-    ``parameters`` to ``observations`` left out one at a time: about N / (N - p)."""
+    """Return the held-out over fitted RMS that noise alone gives.
+
+    Held-out over fitted RMS that noise alone gives a linear least-squares fit of
+    ``parameters`` to ``observations`` left out one at a time: about N / (N - p).
+    """
     free = observations - parameters
     return observations / free if free > 0 else math.inf
 
@@ -82,7 +97,7 @@ VAGUE_SHARE = 0.1
 
 
 def _vague_parameters(result: AccelResult) -> str:
-    """The parameters (names, comma-separated) whose 1σ exceeds VAGUE_SHARE of their scale."""
+    """Name the parameters (comma-separated) whose 1σ exceeds VAGUE_SHARE of their scale."""
     sigma = np.sqrt(np.clip(np.diag(result.covariance), 0.0, None))
     scale = np.abs(result.model.scale)
     reach = np.concatenate([scale * result.reference_norm, scale, np.ones(3)])
