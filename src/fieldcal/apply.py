@@ -102,7 +102,9 @@ class _Sink(Protocol):
 
 
 def _fast_csv(recording: Recording) -> bool:
-    """Whether to write CSV with pyarrow: installed, and already imported (a Parquet input) or
+    """Tell whether to write CSV with pyarrow.
+
+    Whether to write CSV with pyarrow: installed, and already imported (a Parquet input) or
     worth its import (an input file of csv.FAST_MIN_BYTES or more).
     """
     if "pyarrow" not in sys.modules:

@@ -95,6 +95,7 @@ class Dropped:
     radius: float | None
 
     def message(self, fmt: str) -> str:
+        """Say what was dropped and its worst-case error, as the warning for format ``fmt``."""
         if self.worst is None:
             return f"{fmt}: {self.triad}: {self.what}."
         if self.unit in UNIT_NORM and self.radius is not None:
@@ -119,36 +120,44 @@ class Exported:
 
 
 def results(calibration: Calibration) -> dict[str, Result]:
-    """The results of ``calibration`` by triad name, in TRIADS order (the order of the
+    """Return the results of a calibration by triad name, in TRIADS order.
+
+    The results of ``calibration`` by triad name, in TRIADS order (the order of the
     targets' text).
     """
     return {name: calibration.sensors[name] for name in TRIADS if name in calibration.sensors}
 
 
 def one_line(text: str) -> str:
-    """``text`` on one line of any target: each character that is not printable (line and
+    r"""Escape what would end a line of any target's text.
+
+    ``text`` on one line of any target: each character that is not printable (line and
     paragraph separators, U+0085, controls, NUL, format characters) as its Python escape
-    (``\\n``, ``\\u2028``), so that nothing from a file starts a line of its own.
+    (``\n``, ``\u2028``), so that nothing from a file starts a line of its own.
     """
     return "".join(char if char.isprintable() else ascii(char)[1:-1] for char in text)
 
 
 def c_comment(text: str) -> str:
-    """``text`` safe inside a C ``/* ... */`` comment: on one line, and neither ending it
+    """Escape text for the inside of a C comment.
+
+    ``text`` safe inside a C ``/* ... */`` comment: on one line, and neither ending it
     (``*/``) nor opening another (``/*``, which -Wcomment flags).
     """
     return one_line(text).replace("*/", "*\\/").replace("/*", "/\\*")
 
 
 def worst_error(exact: np.ndarray, target: np.ndarray) -> float:
-    """‖I − target · exact⁻¹‖₂: the largest error on the unit calibrated sphere when
+    """Return the largest error on the unit calibrated sphere of a target matrix.
+
+    ‖I − target · exact⁻¹‖₂: the largest error on the unit calibrated sphere when
     ``target`` replaces ``exact`` (both in one unit system; shapes (3, 3)).
     """
     return float(np.linalg.norm(np.eye(3) - target @ np.linalg.inv(exact), 2))
 
 
 def diagonal_part(exact: np.ndarray) -> np.ndarray:
-    """The per-axis scale a diagonal target keeps: 1 / diag(M⁻¹).
+    """Return the per-axis scale a diagonal target keeps: 1 / diag(M⁻¹).
 
     With M⁻¹ = D = diag(s)·C (C unit-diagonal, the misalignment), this keeps the scale factors
     and drops C exactly; the error left is then ``‖I − C‖₂``.
@@ -180,7 +189,9 @@ _UNIT_OPTIONS = {"accel": ("accel_units", ACCEL_UNITS), "gyro": ("gyro_units", G
 
 
 def unit_refusal(result: Result, fmt: str) -> str | None:
-    """Why a target correcting its driver's physical unit cannot take ``result``'s raw unit
+    """Say why a target cannot take a result's raw unit; None when it can.
+
+    Why a target correcting its driver's physical unit cannot take ``result``'s raw unit
     (counts, or a unit not stated at calibration), as one sentence; None when it can.
     """
     if result.units in _RAW_PER_TARGET[result.SENSOR]:
@@ -202,7 +213,9 @@ def unit_refusal(result: Result, fmt: str) -> str | None:
 
 
 def _raw_factor(result: Result, fmt: str, mag: str) -> float:
-    """Target raw units per fieldcal raw unit (accel m/s², gyro rad/s, mag ``mag``);
+    """Return target raw units per fieldcal raw unit.
+
+    Target raw units per fieldcal raw unit (accel m/s², gyro rad/s, mag ``mag``);
     InputError when the raw unit has no known scale (counts, or not stated).
     """
     refusal = unit_refusal(result, fmt)
@@ -247,7 +260,7 @@ def _convert(result: Result, fmt: str, *, mag: str = "gauss") -> _Converted:
 
 
 def _drop(result: Result, what: str, exact: np.ndarray, target: np.ndarray) -> Dropped | None:
-    """The Dropped record when ``target`` differs from ``exact`` beyond float32 rounding."""
+    """Return the Dropped record when ``target`` differs from ``exact`` beyond float32 rounding."""
     relative = worst_error(exact, target)
     if relative <= 1e-7:
         return None
@@ -269,7 +282,7 @@ _AUTOPILOT_KEEPS: dict[str, tuple[Callable[[np.ndarray], np.ndarray], str]] = {
 
 def _autopilot_target(result: Result, conv: _Converted, vendor: str,
                       dropped: list[Dropped]) -> np.ndarray:
-    """The matrix the autopilot keeps of ``conv.exact``; what it loses goes to ``dropped``."""
+    """Return the matrix the autopilot keeps of ``conv.exact``; record what it loses."""
     keep, what = _AUTOPILOT_KEEPS[result.SENSOR]
     target = keep(conv.exact)
     record = _drop(result, what.format(vendor), conv.exact, target)
@@ -279,12 +292,12 @@ def _autopilot_target(result: Result, conv: _Converted, vendor: str,
 
 
 def _f32(value: float) -> str:
-    """A float32 target's number: 9 significant digits round-trip a float32."""
+    """Write a float32 target's number: 9 significant digits round-trip a float32."""
     return f"{float(value):.9g}"
 
 
 def _c_float(value: float) -> str:
-    """A C float literal (a '.' or exponent is needed before the f suffix)."""
+    """Write a C float literal (a '.' or exponent is needed before the f suffix)."""
     text = _f32(value)
     return (text if "." in text or "e" in text else text + ".0") + "f"
 
@@ -372,7 +385,9 @@ def _ardupilot(cal: Calibration,
 
 
 def _scale_of(result: Result, fmt: str, matrix: np.ndarray) -> np.ndarray:
-    """diag(``matrix``), the per-axis scale of a target that holds M as misalignment · scale
+    """Return diag(``matrix``), the scale of a target holding M as misalignment · scale.
+
+    diag(``matrix``), the per-axis scale of a target that holds M as misalignment · scale
     (misalignment = M · diag(M)⁻¹, unit diagonal); InputError when a diagonal entry is zero
     against M's size (axes permuted or turned by 90°: no such factoring exists).
     """
@@ -388,7 +403,9 @@ def _scale_of(result: Result, fmt: str, matrix: np.ndarray) -> np.ndarray:
 
 def _imu_tk(cal: Calibration,
             found: dict[str, Result]) -> tuple[dict[str, str], list[Dropped]]:
-    """imu_tk's CalibratedTriad text: misalignment T (9 numbers, row-major), scale K (9), bias
+    """Write imu_tk's CalibratedTriad text of each triad.
+
+    imu_tk's CalibratedTriad text: misalignment T (9 numbers, row-major), scale K (9), bias
     (3), whitespace-separated, as ``CalibratedTriad_::load`` reads them; it applies
     T·K·(raw − bias). Source: imu_tk include/imu_tk/calibration.h (load, unbiasNormalize).
     M = T·K exactly with K = diag(M) and T = M·K⁻¹ (unit diagonal). Units are fieldcal's.
@@ -406,7 +423,9 @@ def _imu_tk(cal: Calibration,
 
 def _imu_calib(cal: Calibration,
                found: dict[str, Result]) -> tuple[dict[str, str], list[Dropped]]:
-    """ROS imu_calib YAML: ``SM`` (9 numbers, row-major) and ``bias`` (3); the node applies
+    """Write ROS imu_calib's YAML of the accelerometer.
+
+    ROS imu_calib YAML: ``SM`` (9 numbers, row-major) and ``bias`` (3); the node applies
     SM·raw − bias to sensor_msgs/Imu's linear_acceleration (m/s²). Source: dpkoch/imu_calib
     src/accel_calib/accel_calib.cpp (loadCalib, applyCalib). So SM = M, bias = M·b.
     """
@@ -432,7 +451,9 @@ def _c_vector(vector: np.ndarray) -> str:
 
 def _fusion(cal: Calibration,
             found: dict[str, Result]) -> tuple[dict[str, str], list[Dropped]]:
-    """C definitions of Fusion's FusionMatrix/FusionVector for FusionCalibrationInertial
+    """Write the C definitions of Fusion's calibration of each triad.
+
+    C definitions of Fusion's FusionMatrix/FusionVector for FusionCalibrationInertial
     (misalignment · ((uncalibrated − offset) ⊙ sensitivity)) and FusionCalibrationMagnetic
     (softIron · (uncalibrated − hardIron)). Source: xioTechnologies/Fusion
     Fusion/FusionCalibration.h (renamed FusionModel.h, FusionModelInertial/Magnetic, in later
@@ -469,7 +490,7 @@ def _fusion(cal: Calibration,
 
 def _c_header(cal: Calibration,
               found: dict[str, Result]) -> tuple[dict[str, str], list[Dropped]]:
-    """A dependency-free C99 header: M and b per triad and fieldcal_apply (out = M (raw − b))."""
+    """Write a dependency-free C99 header: M and b per triad and fieldcal_apply."""
     lines = [f"/* {c_comment(_header(cal, 'c-header'))} */",
              "#ifndef FIELDCAL_CALIBRATION_H", "#define FIELDCAL_CALIBRATION_H", "",
              "/* calibrated = M (raw - b); M row-major. */"]
@@ -494,7 +515,9 @@ def _c_header(cal: Calibration,
 
 def _json(cal: Calibration,
           found: dict[str, Result]) -> tuple[dict[str, str], list[Dropped]]:
-    """The calibration file itself, validated against its schema (JSON escapes every
+    """Write the calibration file itself, validated against its schema.
+
+    The calibration file itself, validated against its schema (JSON escapes every
     string).
     """
     from fieldcal.calibration import calfile  # noqa: PLC0415 - the schema only for this format

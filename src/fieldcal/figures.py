@@ -61,7 +61,7 @@ def _figure(rows: int = 1, height_in: float = 3.0, **subplots: Any) -> tuple[Fig
 
 
 def svg(fig: Figure, name: str) -> str:
-    """The figure as an SVG element to inline in HTML (text as text, no XML prolog)."""
+    """Return the figure as an SVG element to inline in HTML (text as text, no XML prolog)."""
     matplotlib = matplotlib_module()
     buffer = io.StringIO()
     with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": name}):
@@ -73,7 +73,9 @@ def svg(fig: Figure, name: str) -> str:
 
 
 def _own_ids(svg_text: str, prefix: str) -> str:
-    """The SVG with every id, and every reference to one, prefixed by ``prefix``: matplotlib
+    """Give every id of an SVG, and every reference to one, a prefix.
+
+    The SVG with every id, and every reference to one, prefixed by ``prefix``: matplotlib
     numbers its elements per figure (axes_1, ...), and ids must be unique on the page.
     """
     text = re.sub(r'\bid="([^"]+)"', lambda m: f'id="{prefix}-{m[1]}"', svg_text)
@@ -81,7 +83,7 @@ def _own_ids(svg_text: str, prefix: str) -> str:
 
 
 def png(fig: Figure, dpi: int = 150) -> bytes:
-    """The figure as PNG bytes (for ``--figures DIR``), marked as fieldcal's."""
+    """Return the figure as PNG bytes (for ``--figures DIR``), marked as fieldcal's."""
     matplotlib_module()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi, metadata={"Software": "fieldcal"})
@@ -143,7 +145,9 @@ def accel_norm_errors(run: AccelRun | PointRun, result: AccelResult) -> Figure:
 def _accel_points(run: AccelRun | PointRun) -> tuple[np.ndarray, np.ndarray,
                                                      tuple[np.ndarray, np.ndarray] | None,
                                                      np.ndarray | None, str]:
-    """Fitted observations (raw, (N, 3)), their index, the rejected rows (index, raw), the
+    """Return what the accelerometer figures draw of a run.
+
+    Fitted observations (raw, (N, 3)), their index, the rejected rows (index, raw), the
     held-out norm errors, and what the index counts.
     """
     if isinstance(run, PointRun):
@@ -165,7 +169,9 @@ _VIEWS = ((0, 1), (0, 2), (1, 2))
 
 
 def accel_sphere(run: AccelRun | PointRun, result: AccelResult) -> Figure:
-    """The pose means in three orthogonal views: raw with the fitted ellipsoid's outline,
+    """Draw the pose means in three orthogonal views, raw and calibrated.
+
+    The pose means in three orthogonal views: raw with the fitted ellipsoid's outline,
     calibrated with the sphere of radius gravity.
     """
     means, _, rejected, _, _ = _accel_points(run)
@@ -177,7 +183,9 @@ def accel_sphere(run: AccelRun | PointRun, result: AccelResult) -> Figure:
 
 
 def mag_sphere(run: MagRun, result: MagResult) -> Figure:
-    """The magnetometer's samples in three orthogonal views, raw with the fitted ellipsoid's
+    """Draw the magnetometer's samples in three orthogonal views, raw and calibrated.
+
+    The magnetometer's samples in three orthogonal views, raw with the fitted ellipsoid's
     outline and calibrated with the reference sphere.
     """
     assert run.fit is not None
@@ -188,7 +196,7 @@ def mag_sphere(run: MagRun, result: MagResult) -> Figure:
 
 
 def _unit(name: str) -> str:
-    """A unit as people write it."""
+    """Write a unit as people write it."""
     return name.replace("^2", "²")
 
 
@@ -311,7 +319,9 @@ def _sphere_map(held: np.ndarray, unused: np.ndarray, advised: dict[str, np.ndar
 
 # -- the log over time -------------------------------------------------------------------------
 def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
-    """The raw accelerometer over the log (block means), with the poses used (numbered as in
+    """Draw the raw accelerometer over the log, with the poses used and rejected.
+
+    The raw accelerometer over the log (block means), with the poses used (numbered as in
     the norm-error figure), the intervals rejected (R1, R2, ... as in the table), the poses
     the robust step dropped (D1, ...), and the gyro's motions.
     """
@@ -360,7 +370,9 @@ def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
 
 # -- the gyroscope -----------------------------------------------------------------------------
 def gyro_residuals(run: GyroRun, result: GyroResult) -> Figure:
-    """Per motion: the angle between the measured and the predicted 'up' after it, through
+    """Draw the gyro's residual per motion (or per attitude on a rate table).
+
+    Per motion: the angle between the measured and the predicted 'up' after it, through
     ``result`` (``motion_residual_deg``: the result the run's fit made) and left out of the
     run's fit (rate table: the run's rate norm error per pose, fitted and left out).
     """
@@ -387,7 +399,9 @@ def gyro_residuals(run: GyroRun, result: GyroResult) -> Figure:
 
 # -- the magnetometer --------------------------------------------------------------------------
 def mag_norms(run: MagRun, result: MagResult) -> Figure:
-    """The field norm over the log, relative to its mean before calibration and to the
+    """Draw the field norm over the log, before and after calibration.
+
+    The field norm over the log, relative to its mean before calibration and to the
     reference after (``result`` applied), %; dropped spans shaded.
     """
     assert run.fit is not None
@@ -424,7 +438,7 @@ def _robust_limits(values: np.ndarray) -> tuple[float, float]:
 
 
 def mag_dip(run: MagRun) -> Figure | None:
-    """The dip angle at every accel–mag pair that fixed the alignment (None without one)."""
+    """Draw the dip angle at every accel–mag pair that fixed the alignment (None without one)."""
     alignment = run.alignment
     if alignment is None:
         return None

@@ -1,4 +1,6 @@
-"""The calibration report: one self-contained HTML page (``fieldcal report``, ``calibrate
+"""The calibration report: one self-contained HTML page.
+
+The calibration report: one self-contained HTML page (``fieldcal report``, ``calibrate
 --report``).
 
 The page holds its CSS and its figures (inline SVG from :mod:`fieldcal.figures`); it loads
@@ -70,7 +72,7 @@ def build(calibration: Calibration, fitted: SummarySource | None = None, *, cal_
           log_name: str | None = None, warnings: Sequence[str] = (),
           without_log: str = "", lacking: Sequence[str] = (),
           names: Mapping[str, str] | None = None) -> Report:
-    """The report of ``calibration``; with ``fitted`` (the log analysed) its figures too.
+    """Build the report of ``calibration``; with ``fitted`` (the log analysed) its figures too.
 
     ``without_log`` says why there are no figures (no log given, or its analysis failed);
     ``lacking`` names the calibration's triads the log has not (their sections show the file
@@ -112,14 +114,18 @@ def build(calibration: Calibration, fitted: SummarySource | None = None, *, cal_
 
 
 def _refit_differs(calibration: Calibration, fitted: SummarySource | None) -> list[str]:
-    """Where the fit of the log shown is not the file's (another log, or other options): the
+    """Say where the fit of the log shown is not the file's.
+
+    Where the fit of the log shown is not the file's (another log, or other options): the
     figures' held-out errors are of that fit, the tables of the file.
     """
     return [*_accel_refit_differs(calibration, fitted), *_gyro_refit_differs(calibration, fitted)]
 
 
 def _gyro_refit_differs(calibration: Calibration, fitted: SummarySource | None) -> list[str]:
-    """Where the gyro fit of the log shown has another M or b than the file's: its figure's
+    """Say where the gyro fit of the log shown has another M or b than the file's.
+
+    Where the gyro fit of the log shown has another M or b than the file's: its figure's
     residuals per motion are that fit's (the file keeps only their RMS).
     """
     gyro = calibration.sensors.get("gyro")
@@ -135,7 +141,7 @@ def _gyro_refit_differs(calibration: Calibration, fitted: SummarySource | None) 
 
 
 def _accel_refit_differs(calibration: Calibration, fitted: SummarySource | None) -> list[str]:
-    """The accelerometer's part of :func:`_refit_differs`."""
+    """Say where the accelerometer's fit is not the file's (:func:`_refit_differs`)."""
     accel = calibration.sensors.get("accel")
     run = fitted.accel if fitted else None
     if not isinstance(accel, AccelResult) or run is None or accel.quality.coverage is None:
@@ -193,14 +199,18 @@ def _accel(result: AccelResult, fitted: SummarySource | None, figures: dict[str,
 
 
 def _observations(run: AccelRun | PointRun | None) -> str:
-    """What the accelerometer was fitted to, as the summary says it (the file alone does not
+    """Name what the accelerometer was fitted to, as the summary says it.
+
+    What the accelerometer was fitted to, as the summary says it (the file alone does not
     say).
     """
     return "observations" if run is None else "rows" if isinstance(run, PointRun) else "poses"
 
 
 def _held_out(run: AccelRun | PointRun | None, result: AccelResult) -> str:
-    """The cross-validated row's label: how the norm errors were held out, in the summary's
+    """Label the cross-validated row: how the norm errors were held out.
+
+    The cross-validated row's label: how the norm errors were held out, in the summary's
     words.
     """
     if isinstance(run, PointRun):
@@ -282,7 +292,7 @@ def _gyro(result: GyroResult, fitted: SummarySource | None, figures: dict[str, F
 
 
 def _rate_table(table: RateTableQuality) -> str:
-    """The rate-norm fit's figures (a gyro calibrated on a rate table), and what they mean."""
+    """Show the rate-norm fit's figures (a gyro calibrated on a rate table), and what they mean."""
     sigma = table.predicted_scale_sigma
     rows = [["relative norm spread (RMS over the reference)", _percent(table.spread),
              _percent(table.spread_cross_validated)],

@@ -1,4 +1,6 @@
-"""Terminal summaries: what was read, each triad's part, and each triad's verdict
+"""Terminal summaries: what was read, each triad's part, and its verdict.
+
+Terminal summaries: what was read, each triad's part, and each triad's verdict
 (:func:`fieldcal.calibration.verdicts.verdict`). Renders what the pipeline computed; never
 recomputes; no matplotlib.
 """
@@ -20,26 +22,40 @@ from fieldcal.static import Detection
 
 
 class SummarySource(Protocol):
-    """What the summary and the page show of a fitted log (an analysis fitted by
-    ``fieldcal.api``).
+    """What the summary and the page show of a fitted log (an analysis ``fieldcal.api`` fitted).
+
+    Attributes
+    ----------
+    accel : AccelRun or PointRun or None
+        The accelerometer's run (held poses or a point set).
+    gyro, mag : GyroRun or MagRun or None
+        The gyroscope's and the magnetometer's runs.
+    notes : tuple of str
+        Why a triad was not calibrated, one sentence each.
+    recording_notes : tuple of str
+        What reading the log found, one sentence each.
+    calibration : Calibration
+        The results of the fit.
     """
 
     @property
-    def accel(self) -> AccelRun | PointRun | None: ...
+    def accel(self) -> AccelRun | PointRun | None: ...  # noqa: D102 - in Attributes
     @property
-    def gyro(self) -> GyroRun | None: ...
+    def gyro(self) -> GyroRun | None: ...  # noqa: D102
     @property
-    def mag(self) -> MagRun | None: ...
+    def mag(self) -> MagRun | None: ...  # noqa: D102
     @property
-    def notes(self) -> tuple[str, ...]: ...
+    def notes(self) -> tuple[str, ...]: ...  # noqa: D102
     @property
-    def recording_notes(self) -> tuple[str, ...]: ...
+    def recording_notes(self) -> tuple[str, ...]: ...  # noqa: D102
     @property
-    def calibration(self) -> Calibration: ...
+    def calibration(self) -> Calibration: ...  # noqa: D102
 
 
 def summary_lines(done: SummarySource, source: str) -> list[str]:
-    """The summary ``fieldcal calibrate`` prints for a fitted log named ``source``, but its
+    """Return the summary ``fieldcal calibrate`` prints for a fitted log.
+
+    The summary ``fieldcal calibrate`` prints for a fitted log named ``source``, but its
     ``wrote`` lines: what was read, each triad's part, and why a triad was not calibrated.
     """
     lines = [f"fieldcal {__version__} calibrate {source}"]
@@ -57,7 +73,9 @@ _HANGING = " " * 12
 
 
 def wrapped(line: str) -> list[str]:
-    """``line`` in lines of at most ``WIDTH`` columns (a longer word, a path, is kept whole),
+    """Wrap ``line`` in lines of at most ``WIDTH`` columns.
+
+    ``line`` in lines of at most ``WIDTH`` columns (a longer word, a path, is kept whole),
     the ones after the first indented.
     """
     import textwrap  # noqa: PLC0415 - only a long sentence needs it
@@ -79,7 +97,7 @@ def verdict_lines(calibration: Calibration) -> list[str]:
 
 
 def calibrate_lines(run: AccelRun | PointRun) -> list[str]:
-    """The summary ``fieldcal calibrate`` prints for a fitted run."""
+    """Return the summary ``fieldcal calibrate`` prints for a fitted run."""
     if isinstance(run, PointRun):
         return point_lines(run) + coverage_lines(run) + point_calibration_lines(run)
     return detection_lines(run) + coverage_lines(run) + calibration_lines(run)
@@ -87,7 +105,7 @@ def calibrate_lines(run: AccelRun | PointRun) -> list[str]:
 
 def inspect_lines(run: AccelRun | PointRun, predicted: np.ndarray | None, *,
                   show_poses: bool = False) -> list[str]:
-    """What ``fieldcal inspect`` prints: the poses (or point set), coverage, predicted 1σ."""
+    """Return what ``fieldcal inspect`` prints: the poses (or point set), coverage, predicted 1σ."""
     if isinstance(run, PointRun):
         return point_lines(run) + coverage_lines(run)
     lines = detection_lines(run, limit=50) + coverage_lines(run)
@@ -107,6 +125,7 @@ def _errors(values: np.ndarray | None) -> str:
 
 
 def detection_lines(run: AccelRun, *, limit: int = 8) -> list[str]:
+    """Return what static detection found: samples, units, poses used, rejected, dropped."""
     det: Detection = run.detection
     rate = f"{det.rate_hz:.4g} Hz" if det.rate_hz else "no time column: spans are sample indices"
     gyro = ""
@@ -136,6 +155,7 @@ def detection_lines(run: AccelRun, *, limit: int = 8) -> list[str]:
 
 
 def coverage_lines(run: AccelRun | PointRun) -> list[str]:
+    """Return the coverage of the poses (or rows): verdict, cond(H), octants, advice."""
     cov = run.coverage
     cond = f"{cov.condition_number:.2f}" if math.isfinite(cov.condition_number) else "inf"
     noun = "rows" if isinstance(run, PointRun) else "poses"
@@ -149,7 +169,7 @@ def coverage_lines(run: AccelRun | PointRun) -> list[str]:
 
 
 def predicted_lines(run: AccelRun, sigma: np.ndarray | None) -> list[str]:
-    """The 1-σ the poses can deliver (``pipeline.predicted_sigma``), in the summary's units."""
+    """Return the 1-σ the poses can deliver (``pipeline.predicted_sigma``), in summary units."""
     if sigma is None:
         return ["predicted 1σ: not available (the poses cannot observe every parameter)"]
     factor, label = _scale_factor(run)
@@ -169,6 +189,7 @@ def _scale_factor(run: AccelRun | PointRun) -> tuple[float, str]:
 
 
 def pose_lines(run: AccelRun) -> list[str]:
+    """Return every pose used and interval rejected, with its mean and noise (``--poses``)."""
     det = run.detection
     lines = []
     if det.gyro_units:
@@ -190,6 +211,7 @@ def pose_lines(run: AccelRun) -> list[str]:
 
 
 def calibration_lines(run: AccelRun) -> list[str]:
+    """Return the fitted model and its norm errors, fitted and held out, for held poses."""
     cal = run.calibration
     if cal is None:
         return []
@@ -217,7 +239,7 @@ def calibration_lines(run: AccelRun) -> list[str]:
 
 
 def exactly_determined(poses: int) -> str:
-    """What a fit with no spare pose can and cannot say, one line."""
+    """Say what a fit with no spare pose can and cannot say, one line."""
     return (f"{coverage.EXACTLY_DETERMINED} ({poses} poses for {poses} parameters); the 1σ "
             "are the within-pose noise of each pose mean propagated through the solution, "
             "with no residuals to check or scale them, and hold only for orthogonal axes "
@@ -226,7 +248,7 @@ def exactly_determined(poses: int) -> str:
 
 def parameter_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarray,
                     kind: ModelKind) -> list[str]:
-    """The model's parameters with their 1σ, in the raw unit and as scale factors."""
+    """Return the model's parameters with their 1σ, in the raw unit and as scale factors."""
     unit = run.scale.units
     lines = [f"model     {kind.value}; calibrated = M (raw - b), in m/s^2"]
     bias = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in zip("xyz", model.bias, sigma[BIAS],
@@ -249,7 +271,7 @@ def parameter_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarr
 
 
 def point_lines(run: PointRun) -> list[str]:
-    """What was read, and why it is a point set; the rows rejected once fitted."""
+    """Return what was read, and why it is a point set; the rows rejected once fitted."""
     count = len(run.samples)
     rows = ("no time column: rows are sample indices" if not run.reduced.timed
             else "every row its own observation, whatever its time")
@@ -271,6 +293,7 @@ def point_lines(run: PointRun) -> list[str]:
 
 
 def point_calibration_lines(run: PointRun) -> list[str]:
+    """Return the fitted model and its norm errors, fitted and held out, for a point set."""
     fit = run.fit
     if fit is None:
         return []
@@ -295,14 +318,16 @@ def _fit_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarray, k
 
 
 def raw_unit(units: str) -> str:
-    """A raw reading's unit as the summary and the page name it: 'raw deg/s', or 'raw' when
+    """Name a raw reading's unit as the summary and the page do.
+
+    A raw reading's unit as the summary and the page name it: 'raw deg/s', or 'raw' when
     neither given nor recognised.
     """
     return "raw" if units in ("", "unknown") else f"raw {units}"
 
 
 def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
-    """The gyroscope's part of the summary (or why there is none)."""
+    """Return the gyroscope's part of the summary (or why there is none)."""
     lines = [part for note in notes for part in wrapped(f"note      {note}")]
     if run is None or (run.fit is None and run.table is None):
         return lines
@@ -357,7 +382,7 @@ def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
 
 
 def mag_lines(run: MagRun | None) -> list[str]:
-    """The magnetometer's part of the summary."""
+    """Return the magnetometer's part of the summary."""
     if run is None or run.fit is None or run.coverage is None:
         return []
     fit, samples, cover = run.fit, run.samples, run.coverage
