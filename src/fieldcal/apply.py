@@ -41,16 +41,41 @@ def format_rows(values: np.ndarray, formats: list[str] | None = None) -> str:
 def apply(calibration: Calibration, recording: Recording, output: Path, *,
           replace: bool = False, progress: bool | None = None,
           total: int | None = None) -> int:
-    """Write ``recording`` to ``output`` with its calibrated triads; returns the row count.
+    """Write ``recording`` to ``output`` with its calibrated triads.
 
     The output's extension chooses its format: ``.parquet`` (or ``.pq``) Parquet, one row
     group per chunk (needs pyarrow), anything else CSV. It is streamed chunk by chunk into a
     temporary file moved into place when complete, and never written over the recording's
-    own file. A recording whose calibrated accelerometer reads nowhere near the
-    calibration's gravity is refused: the calibration is for another sensor, range or unit.
-    Without ``replace``, an ``output`` that appears while the recording is written is left
-    alone (InputError). ``progress`` (default: when stderr is a terminal) draws the rows
-    written on stderr, of ``total`` when given.
+    own file.
+
+    Parameters
+    ----------
+    calibration : Calibration
+        Its triads that the recording has are calibrated (``calibrated = M (raw − b)``); the
+        others are written as read.
+    recording : Recording
+        The log, read chunk by chunk.
+    output : Path
+        The CSV or Parquet file to write.
+    replace : bool
+        Replace an ``output`` that appears while the recording is written; without it, such
+        a file is left alone (InputError).
+    progress : bool or None
+        Draw the rows written on stderr (default: when stderr is a terminal).
+    total : int or None
+        The rows to expect, for the progress bar.
+
+    Returns
+    -------
+    int
+        The rows written.
+
+    Raises
+    ------
+    InputError
+        When the recording has none of the calibrated triads, or its calibrated
+        accelerometer reads nowhere near the calibration's gravity (the calibration is for
+        another sensor, range or unit).
     """
     applied = [name for name in recording.triads if name in calibration.sensors]
     if not applied:

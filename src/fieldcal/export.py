@@ -540,13 +540,34 @@ _EXPORTERS: dict[str, tuple[tuple[str, ...], bool, Exporter]] = {
 
 
 def export(calibration: Calibration, fmt: str, *, strict: bool = False) -> Exported:
-    """``calibration`` in format ``fmt``.
+    """Write ``calibration`` in format ``fmt``.
 
     Every term the format cannot hold is reported as a FieldcalWarning (what, and the
-    worst-case error it leaves), or with ``strict`` refused: ExportRefused. So is a triad
-    whose raw unit the target cannot take (counts, or not stated) next to triads it can: the
-    others are exported. A calibration with none of the triads the format holds, or none in a
-    raw unit it can take, is an InputError.
+    worst-case error it leaves), or with ``strict`` refused. So is a triad whose raw unit the
+    target cannot take (counts, or not stated) next to triads it can: the others are
+    exported.
+
+    Parameters
+    ----------
+    calibration : Calibration
+        Validated when made (``Calibration.load`` or ``Calibration.from_dict``).
+    fmt : str
+        One of FORMATS.
+    strict : bool
+        Refuse, rather than warn, when the format cannot hold the calibration exactly.
+
+    Returns
+    -------
+    Exported
+        The text of each file and what was dropped.
+
+    Raises
+    ------
+    InputError
+        For an unknown format, or a calibration with none of the triads the format holds, or
+        none in a raw unit it can take.
+    ExportRefused
+        With ``strict``, when something is dropped.
     """
     if fmt not in _EXPORTERS:
         raise InputError(f"Unknown export format '{fmt}': choose one of {', '.join(FORMATS)}.")

@@ -109,10 +109,24 @@ class Calibration:
     def from_dict(doc: Mapping[str, Any]) -> Calibration:
         """Make the calibration of a document, validated.
 
-        From a calibration document: the one validation of every reader (apply, export,
-        report). FormatError when the document breaks the schema or holds a non-finite number
-        (:func:`fieldcal.calibration.calfile.validate`), or when a correction could not be a
-        calibration (non-finite, singular, out of range; an accelerometer's outside its model).
+        The one validation of every reader (apply, export, report).
+
+        Parameters
+        ----------
+        doc : Mapping
+            A calibration document, as :meth:`to_dict` makes it (docs/calibration-file.md).
+
+        Returns
+        -------
+        Calibration
+
+        Raises
+        ------
+        FormatError
+            When the document breaks the schema or holds a non-finite number
+            (:func:`fieldcal.calibration.calfile.validate`), or when a correction could not be
+            a calibration (non-finite, singular, out of range; an accelerometer's outside its
+            model).
         """
         from fieldcal.calibration import calfile  # noqa: PLC0415 - the schema only when reading
 
@@ -129,14 +143,44 @@ class Calibration:
             created=doc["created"])
 
     def save(self, path: str | Path) -> None:
-        """Write the calibration file atomically (validated against the schema first)."""
+        """Write the calibration file atomically (validated against the schema first).
+
+        Parameters
+        ----------
+        path : str or Path
+            Where to write it; replaced when it exists.
+
+        Raises
+        ------
+        FormatError
+            When the document breaks the schema (a result holding a non-finite number).
+        InputError
+            When the file cannot be written.
+        """
         from fieldcal.calibration import calfile  # noqa: PLC0415 - the file layer only when saving
 
         calfile.write(Path(path), self.to_dict())
 
     @staticmethod
     def load(path: str | Path) -> Calibration:
-        """Read and validate a calibration file."""
+        """Read and validate a calibration file.
+
+        Parameters
+        ----------
+        path : str or Path
+            A calibration file (docs/calibration-file.md).
+
+        Returns
+        -------
+        Calibration
+
+        Raises
+        ------
+        FormatError
+            When the file is not a valid calibration (:meth:`from_dict`), named in the message.
+        InputError
+            When the file cannot be read.
+        """
         from fieldcal.calibration import calfile  # noqa: PLC0415
 
         source = Path(path)
