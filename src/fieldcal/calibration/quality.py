@@ -78,6 +78,48 @@ class AccelQuality(NamedTuple):
     birge_ratio: float = math.nan  #: sqrt(χ²/dof); ≈ 1 when the noise explains the residuals
     inflated: bool = False  #: the covariance was scaled by χ²/dof (χ² test failed at 1 %)
 
+    def to_dict(self) -> dict[str, Any]:
+        """Return the file's ``sensors.accel.quality`` object.
+
+        The Birge ratio and ``inflated`` are in its section's ``uncertainty``.
+        """
+        coverage = self.coverage
+        return {
+            "residual": None if self.residual is None else self.residual.to_dict(),
+            "cross_validated": (None if self.cross_validated is None
+                                else self.cross_validated.to_dict()),
+            "cross_validated_weak_folds": self.weak_folds,
+            "before": None if self.before is None else self.before.to_dict(),
+            "coverage": None if coverage is None else {
+                "poses": coverage.poses,
+                "condition_number": _finite_or_none(coverage.condition_number),
+                "verdict": coverage.verdict,
+                "octants": coverage.octants,
+                "advice": list(coverage.advice),
+            },
+            "dropped": [d.to_dict() for d in self.dropped],
+        }
+
+    @staticmethod
+    def from_dict(data: Mapping[str, Any], uncertainty: Mapping[str, Any]) -> AccelQuality:
+        """Read a ``sensors.accel.quality`` object and its section's ``uncertainty``."""
+        coverage = data.get("coverage")
+        birge = uncertainty.get("birge_ratio")
+        return AccelQuality(
+            residual=ErrorSummary.from_dict(data.get("residual")),
+            cross_validated=ErrorSummary.from_dict(data.get("cross_validated")),
+            weak_folds=int(data.get("cross_validated_weak_folds", 0)),
+            before=ErrorSummary.from_dict(data.get("before")),
+            coverage=None if coverage is None else CoverageSummary(
+                poses=int(coverage["poses"]),
+                condition_number=(math.inf if coverage["condition_number"] is None
+                                  else float(coverage["condition_number"])),
+                verdict=coverage["verdict"], octants=int(coverage.get("octants", 0)),
+                advice=tuple(coverage.get("advice", ()))),
+            dropped=tuple(map(DroppedPose.from_dict, data.get("dropped", []))),
+            birge_ratio=math.nan if birge is None else float(birge),
+            inflated=bool(uncertainty.get("inflated", False)))
+
 def _finite_or_none(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 

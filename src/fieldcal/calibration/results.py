@@ -29,9 +29,6 @@ import numpy as np
 
 from fieldcal.calibration.quality import (
     AccelQuality,
-    CoverageSummary,
-    DroppedPose,
-    ErrorSummary,
     MagQuality,
     RateTableQuality,
     RotationQuality,
@@ -276,7 +273,6 @@ class AccelResult:
     def to_dict(self) -> dict[str, Any]:
         """Return the ``sensors.accel`` object of the calibration file."""
         model, sigma, quality = self.model, self.sigma, self.quality
-        coverage = quality.coverage
         return {
             "units": {"raw": self.units, "calibrated": self.calibrated_units},
             "reference_norm": self.reference_norm,
@@ -297,21 +293,7 @@ class AccelResult:
             },
             "intervals": [list(span) for span in self.intervals],
             "intervals_unit": self.intervals_unit,
-            "quality": {
-                "residual": None if quality.residual is None else quality.residual.to_dict(),
-                "cross_validated": (None if quality.cross_validated is None
-                                    else quality.cross_validated.to_dict()),
-                "cross_validated_weak_folds": quality.weak_folds,
-                "before": None if quality.before is None else quality.before.to_dict(),
-                "coverage": None if coverage is None else {
-                    "poses": coverage.poses,
-                    "condition_number": _finite_or_none(coverage.condition_number),
-                    "verdict": coverage.verdict,
-                    "octants": coverage.octants,
-                    "advice": list(coverage.advice),
-                },
-                "dropped": [d.to_dict() for d in quality.dropped],
-            },
+            "quality": quality.to_dict(),
         }
 
     @staticmethod
@@ -328,9 +310,6 @@ class AccelResult:
             covariance = np.diag(np.concatenate([
                 uncertainty["bias"], uncertainty["scale"],
                 [uncertainty["nonorthogonality"][k] for k in ANGLE_NAMES]]) ** 2)
-        quality = data.get("quality", {})
-        coverage = quality.get("coverage")
-        birge = uncertainty.get("birge_ratio")
         return AccelResult(
             model=model,
             kind=ModelKind(data.get("model", {}).get("kind", "full")),
@@ -339,20 +318,7 @@ class AccelResult:
             reference_norm=float(data["reference_norm"]),
             intervals=tuple((float(a), float(b)) for a, b in data.get("intervals", [])),
             intervals_unit=data.get("intervals_unit", "s"),
-            quality=AccelQuality(
-                residual=ErrorSummary.from_dict(quality.get("residual")),
-                cross_validated=ErrorSummary.from_dict(quality.get("cross_validated")),
-                weak_folds=int(quality.get("cross_validated_weak_folds", 0)),
-                before=ErrorSummary.from_dict(quality.get("before")),
-                coverage=None if coverage is None else CoverageSummary(
-                    poses=int(coverage["poses"]),
-                    condition_number=(math.inf if coverage["condition_number"] is None
-                                      else float(coverage["condition_number"])),
-                    verdict=coverage["verdict"], octants=int(coverage.get("octants", 0)),
-                    advice=tuple(coverage.get("advice", ()))),
-                dropped=tuple(map(DroppedPose.from_dict, quality.get("dropped", []))),
-                birge_ratio=math.nan if birge is None else float(birge),
-                inflated=bool(uncertainty.get("inflated", False))))
+            quality=AccelQuality.from_dict(data.get("quality", {}), uncertainty))
 
 
 def _calibrated_offset(model: AccelModel,
