@@ -495,3 +495,13 @@ def test_the_page_documents_every_key_of_the_schema_and_no_other():
     assert len(documented) > 90
     assert sorted(set(_undocumented(schema, "", schema, documented))) == []
     assert sorted(documented - _schema_keys(schema, "", schema)) == []
+
+
+def test_the_gyro_kinds_a_result_holds_are_the_gyro_models_and_the_schemas():
+    from fieldcal.calibration.results import GYRO_KINDS, INTERVAL_UNITS
+    from fieldcal.gyro import GYRO_MODELS
+
+    gyro = calfile.schema()["definitions"]["gyro"]["properties"]
+    assert GYRO_KINDS == GYRO_MODELS == tuple(gyro["model"]["properties"]["kind"]["enum"])
+    assert list(INTERVAL_UNITS) == calfile.schema()["definitions"]["mag"]["properties"][
+        "intervals_unit"]["enum"]
