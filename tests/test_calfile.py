@@ -505,3 +505,13 @@ def test_the_gyro_kinds_a_result_holds_are_the_gyro_models_and_the_schemas():
     assert GYRO_KINDS == GYRO_MODELS == tuple(gyro["model"]["properties"]["kind"]["enum"])
     assert list(INTERVAL_UNITS) == calfile.schema()["definitions"]["mag"]["properties"][
         "intervals_unit"]["enum"]
+
+
+def test_a_calibration_holds_each_triad_s_own_result_type(document):
+    cal = Calibration.from_dict(document)
+    with pytest.raises(ValueError, match="Expected a GyroResult for 'gyro', got AccelResult"):
+        Calibration(sensors={"gyro": cal.accel})
+    sensors = {"accel": cal.accel}
+    made = Calibration(sensors=sensors)
+    sensors.clear()  # the caller's mapping stays the caller's
+    assert list(made.sensors) == ["accel"]

@@ -57,11 +57,20 @@ class Calibration:
     created: str = field(default_factory=_now)
 
     def __post_init__(self) -> None:
-        """Refuse an empty calibration or a triad fieldcal does not know."""
+        """Refuse an empty calibration, a triad fieldcal does not know or another's result.
+
+        The sensors are kept as a copy: the caller's mapping stays the caller's.
+        """
         unknown = [name for name in self.sensors if name not in RESULTS]
         if unknown or not self.sensors:
             raise ValueError(f"Expected results for some of {tuple(RESULTS)}, got "
                              f"{tuple(self.sensors)}.")
+        wrong = [name for name, result in self.sensors.items()
+                 if not isinstance(result, RESULTS[name])]
+        if wrong:
+            raise ValueError(f"Expected a {RESULTS[wrong[0]].__name__} for '{wrong[0]}', got "
+                             f"{type(self.sensors[wrong[0]]).__name__}.")
+        object.__setattr__(self, "sensors", dict(self.sensors))
 
     @property
     def accel(self) -> AccelResult:
