@@ -98,7 +98,7 @@ VAGUE_SHARE = 0.1
 
 def _vague_parameters(result: AccelResult) -> str:
     """Name the parameters (comma-separated) whose 1σ exceeds VAGUE_SHARE of their scale."""
-    sigma = np.sqrt(np.clip(np.diag(result.covariance), 0.0, None))
+    sigma = result.sigma
     scale = np.abs(result.model.scale)
     reach = np.concatenate([scale * result.reference_norm, scale, np.ones(3)])
     vague = ~(sigma <= VAGUE_SHARE * reach)  # NaN is vague too
