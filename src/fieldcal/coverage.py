@@ -1,4 +1,4 @@
-"""Pose coverage: can these orientations observe every parameter? (docs/method.md, coverage)
+"""Pose coverage: can these orientations observe every parameter? (docs/method.md, coverage).
 
 For each pose the direction û of its mean about the centre of the pose means (see
 :func:`estimate_centre`) gives a row
@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fieldcal import accel, ellipsoid, wording
+from fieldcal import ellipsoid, normfit, wording
 from fieldcal.errors import FitError, option
 from fieldcal.model import AccelModel
 
@@ -44,6 +44,8 @@ _RICHER_MODEL_BELOW = 2 * REFUSE_ABOVE
 
 
 class Verdict(enum.Enum):
+    """What a pose set's coverage allows: every parameter, most of them, or too few."""
+
     GOOD = "good"
     MARGINAL = "marginal"
     INSUFFICIENT = "insufficient"
@@ -66,7 +68,20 @@ CANONICAL = _faces_and_corners()
 
 
 def design(directions: np.ndarray, n_columns: int = 9) -> np.ndarray:
-    """H for unit directions, shape (N, n_columns); 9 for the full model, 6 for bias-scale."""
+    """Build the design matrix H of unit directions.
+
+    Parameters
+    ----------
+    directions : array_like, shape (N, 3)
+        Unit directions of the poses about their centre, sensor frame.
+    n_columns : int
+        9 for the full model, 6 for bias-scale.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, n_columns)
+        Columns x, y, z, x², y², z², xz, xy, yz, each scaled by its RMS on a uniform sphere.
+    """
     u = np.asarray(directions, dtype=float)
     x, y, z = u.T
     h = np.column_stack([x, y, z, x * x, y * y, z * z, x * z, x * y, y * z])
@@ -74,7 +89,20 @@ def design(directions: np.ndarray, n_columns: int = 9) -> np.ndarray:
 
 
 def condition_number(directions: np.ndarray, n_columns: int = 9) -> float:
-    """cond(H); inf when the poses cannot observe every parameter."""
+    """Compute cond(H), the observability of the parameters (docs/method.md, coverage).
+
+    Parameters
+    ----------
+    directions : array_like, shape (N, 3)
+        Unit directions of the poses about their centre.
+    n_columns : int
+        9 for the full model, 6 for bias-scale.
+
+    Returns
+    -------
+    float
+        cond(H); inf when the poses cannot observe every parameter.
+    """
     if len(directions) < n_columns:
         return float("inf")
     s = np.linalg.svd(design(directions, n_columns), compute_uv=False)
@@ -103,7 +131,7 @@ class Centre(NamedTuple):
 
     @staticmethod
     def from_model(model: AccelModel) -> Centre:
-        """The centre and shape of a known (fitted) model: its bias and correction M."""
+        """Take the centre and shape of a known (fitted) model: its bias and correction M."""
         correction = model.correction * float(np.median(model.scale))
         return Centre(point=model.bias.copy(), correction=correction, method="given")
 
@@ -112,13 +140,13 @@ class Centre(NamedTuple):
         return np.asarray(np.linalg.norm(np.asarray(means, dtype=float) - self.point, axis=1))
 
     def directions(self, means: np.ndarray) -> np.ndarray:
-        """Unit calibrated directions of the means (N, 3) about the centre, shape (N, 3).
+        """Return the unit calibrated directions of the means (N, 3) about the centre, (N, 3).
 
         A mean on the centre has no direction: its row is zero.
         """
         rounded = (np.asarray(means, dtype=float).reshape(-1, 3) - self.point) @ self.correction.T
         norms = np.linalg.norm(rounded, axis=1, keepdims=True)
-        return np.divide(rounded, norms, out=np.zeros_like(rounded), where=norms > 0)
+        return np.asarray(np.divide(rounded, norms, out=np.zeros_like(rounded), where=norms > 0))
 
 
 def _normalised(means: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -147,9 +175,9 @@ def estimate_centre(means: np.ndarray) -> Centre:
 
     The richest model the poses can observe: the algebraic sphere (any N; exact for N ≥ 4 poses
     not in one plane); then, with at least 7 poses whose directions about that centre observe
-    bias and scale, the axis-aligned ellipsoid (:func:`fieldcal.accel.closed_form_bias_scale`);
+    bias and scale, the axis-aligned ellipsoid (:func:`fieldcal.normfit.closed_form_bias_scale`);
     then, with at least 10 whose directions observe all nine parameters, the Li-Griffiths
-    ellipsoid (:func:`fieldcal.accel.closed_form`). A fit that fails keeps the previous centre.
+    ellipsoid (:func:`fieldcal.normfit.closed_form`). A fit that fails keeps the previous centre.
 
     Every step works on the means about their mean over their RMS radius, so the centre is
     translation- and scale-equivariant: centre(a·means + c) = a·centre(means) + c, and the
@@ -170,8 +198,8 @@ def estimate_centre(means: np.ndarray) -> Centre:
     centre = _sphere(means)
     u, mid, spread = _normalised(means)
     # Unit-free gravity of 1 on the normalised means: the correction comes out per raw unit.
-    steps = ((MIN_POSES_AXIS_ALIGNED, 6, "axis-aligned", accel.closed_form_bias_scale),
-             (MIN_POSES_ELLIPSOID, 9, "ellipsoid", accel.closed_form))
+    steps = ((MIN_POSES_AXIS_ALIGNED, 6, "axis-aligned", normfit.closed_form_bias_scale),
+             (MIN_POSES_ELLIPSOID, 9, "ellipsoid", normfit.closed_form))
     for min_poses, columns, method, closed_form in steps:
         if (len(means) < min_poses
                 or not condition_number(centre.directions(means), columns) < _RICHER_MODEL_BELOW):
@@ -205,6 +233,19 @@ def leave_one_out_conditions(means: np.ndarray, n_columns: int = 9, *,
     Directions are about ``centre`` (a :class:`Centre`, a point (3,) in raw units, or None for
     :func:`estimate_centre` of all the means): one centre for every fold, since leaving a pose
     out changes which directions are held, not where the sensor's zero is.
+
+    Parameters
+    ----------
+    means : array_like, shape (N, 3)
+        Pose means, raw units.
+    n_columns : int
+        9 for the full model, 6 for bias-scale.
+    centre : Centre or numpy.ndarray of shape (3,) or None
+        Where the directions are taken about.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
     """
     means = np.asarray(means, dtype=float).reshape(-1, 3)
     u = _centre_of(means, centre).directions(means)
@@ -254,6 +295,23 @@ def assess(means: np.ndarray, *, n_columns: int = 9,
     ``unused`` lists still stretches of the log that are not poses: (raw mean (3,), where
     and why, one phrase); advice to hold an orientation one of them holds says so. ``noun``
     names the observations in messages ("rows" for a point set).
+
+    Parameters
+    ----------
+    means : array_like, shape (N, 3)
+        Pose means, raw units, sensor frame.
+    n_columns : int
+        9 for the full model, 6 for bias-scale.
+    centre : Centre or numpy.ndarray of shape (3,) or None
+        Where the directions are taken about.
+    unused : sequence of (numpy.ndarray of shape (3,), str)
+        Still stretches that are not poses: raw mean and one phrase on where and why.
+    noun : str
+        What the observations are called in messages.
+
+    Returns
+    -------
+    Coverage
     """
     means = np.asarray(means, dtype=float).reshape(-1, 3)
     frame = _centre_of(means, centre)
@@ -309,10 +367,19 @@ def _explain(advice: list[str], unused: np.ndarray, why: list[str]) -> list[str]
 
 
 def faces_only(directions: np.ndarray) -> bool:
-    """True when every direction (N, 3) is a face (an axis straight up or down), N ≥ 6.
+    """Tell whether every direction (N, 3) is a face (an axis straight up or down), N ≥ 6.
 
     Judged on the cross terms of H (ûxûz, ûxûy, ûyûz over their uniform RMS, each below
     0.5: within about 7.5° of a face): those are what observe the three angles.
+
+    Parameters
+    ----------
+    directions : array_like, shape (N, 3)
+        Unit directions of the poses about their centre.
+
+    Returns
+    -------
+    bool
     """
     directions = np.asarray(directions, dtype=float).reshape(-1, 3)
     return (len(directions) >= 6 and bool(np.all(np.any(directions != 0, axis=1)))
@@ -320,11 +387,20 @@ def faces_only(directions: np.ndarray) -> bool:
 
 
 def six_faces(directions: np.ndarray) -> bool:
-    """True when the directions (N, 3) are faces only and hold all six of them.
+    """Tell whether the directions (N, 3) are faces only and hold all six of them.
 
     The classic six-position design (Ferraris; imucal): bias and scale are observed on every
     axis, the angles between the axes on none. Exactly six such poses determine the six terms
     of the ``bias-scale`` model with nothing to spare.
+
+    Parameters
+    ----------
+    directions : array_like, shape (N, 3)
+        Unit directions of the poses about their centre.
+
+    Returns
+    -------
+    bool
     """
     directions = np.asarray(directions, dtype=float).reshape(-1, 3)
     if not faces_only(directions):
@@ -354,6 +430,20 @@ def suggest(directions: np.ndarray, n_columns: int = 9, count: int = 4) -> list[
 
     ``directions`` (N, 3) are the unit directions held, about the centre of the pose means
     (:meth:`Centre.directions`), not raw means about the origin.
+
+    Parameters
+    ----------
+    directions : array_like, shape (N, 3)
+        Unit directions held.
+    n_columns : int
+        9 for the full model, 6 for bias-scale.
+    count : int
+        Most orientations suggested.
+
+    Returns
+    -------
+    list of str
+        Advice lines, best first: :data:`ADVICE_PREFIX` and a name of :data:`CANONICAL`.
     """
     chosen: list[str] = []
     current = np.asarray(directions, dtype=float).reshape(-1, 3)
@@ -394,7 +484,7 @@ ZERO_TOLERANCE_G = 0.25
 
 
 def standard_sensitivity(norm_counts: float) -> tuple[float | None, str]:
-    """The standard sensitivity (counts per g) a gravity reading of ``norm_counts`` is, if any.
+    """Name the standard sensitivity (counts per g) a gravity reading of ``norm_counts`` is.
 
     Parameters
     ----------
@@ -424,7 +514,7 @@ def standard_sensitivity(norm_counts: float) -> tuple[float | None, str]:
 
 
 def nominal_zero(point_counts: np.ndarray, counts_per_g: float) -> tuple[float | None, str]:
-    """The nominal zero-g reading of a counts sensor whose pose means centre on ``point_counts``.
+    """Name the nominal zero-g reading of a counts sensor whose means centre on ``point_counts``.
 
     Two's-complement parts read 0 at zero g; offset-binary ones (unsigned ADCs, older IMUs) read
     mid-scale, 2^(n−1) for an n-bit output. The zero is the one of those (n = 8 to 24, with

@@ -40,7 +40,7 @@ class Quadric(NamedTuple):
         return self.a / k
 
     def is_ellipsoid(self) -> bool:
-        """True when the normalised shape matrix is positive definite.
+        """Tell whether the normalised shape matrix is positive definite.
 
         A must be definite first, by a rank test (no eigenvalue within rounding of zero):
         a singular A is a cylinder or a paraboloid, whose centre and shape do not exist.
@@ -87,7 +87,7 @@ def _best_v1(m_red: np.ndarray, c1: np.ndarray) -> np.ndarray:
             raise FitError("No ellipsoid fits these points (the constraint has no solution).")
         index = np.flatnonzero(feasible)[np.argmin(np.abs(np.real(lam[feasible])))]
         v1 = vecs[:, index]
-    return v1 / np.sqrt(v1 @ c1 @ v1)
+    return np.asarray(v1 / np.sqrt(v1 @ c1 @ v1))
 
 
 def _fit_normalised(points: np.ndarray, k: float) -> Quadric:
@@ -181,17 +181,40 @@ def structured_factor(shape: np.ndarray) -> np.ndarray:
 
     The pattern is P·U·P with U upper triangular and P the x↔y swap, so P·F·P = RᵀR (upper
     Cholesky) and E = P·R·P (docs/method.md, step 2). Unique once the diagonal is positive.
+
+    Parameters
+    ----------
+    shape : numpy.ndarray, shape (3, 3)
+        F, symmetric positive definite.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+        E.
     """
     swap = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     eig = np.linalg.eigvalsh(shape)
     if not eig[0] > 3 * np.finfo(float).eps * abs(eig[-1]):
         raise FitError("The fitted shape matrix is not positive definite.")
     upper = np.linalg.cholesky(swap @ shape @ swap).T
-    return swap @ upper @ swap
+    return np.asarray(swap @ upper @ swap)
 
 
 def fit_with_k(points: np.ndarray) -> tuple[Quadric, float]:
-    """:func:`fit`, also returning the constraint parameter k it settled on (4 unless elongated)."""
+    """Fit as :func:`fit` does, also returning the constraint parameter k it settled on.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Points near an ellipsoid, any unit, N ≥ :data:`MIN_POINTS`.
+
+    Returns
+    -------
+    quadric : Quadric
+        The fit.
+    k : float
+        The Li-Griffiths constraint parameter: 4 unless the ellipsoid is elongated.
+    """
     points = np.asarray(points, dtype=float)
     if points.ndim != 2 or points.shape[1] != 3 or len(points) < MIN_POINTS:
         return fit(points), 4.0  # fit raises the right error for these
@@ -248,6 +271,18 @@ def als_noise(points: np.ndarray, upper: float) -> float:
     for the true σ makes the noisy one singular in the limit: its smallest eigenvalue, which
     falls as the assumed σ grows, crosses zero there. Bisection on [0, ``upper``] (units of the
     points); returns ``upper`` when it does not cross below it.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Noisy points near an ellipsoid, any unit.
+    upper : float
+        Largest σ searched, units of the points.
+
+    Returns
+    -------
+    float
+        σ per axis, units of the points.
     """
     u, _, radius = _normalise(np.asarray(points, dtype=float))
     low, high = 0.0, upper / radius
@@ -263,7 +298,7 @@ def als_noise(points: np.ndarray, upper: float) -> float:
 
 
 def fit_als(points: np.ndarray, sigma: float) -> Quadric:
-    """Adjusted least squares (Markovsky, Kukush & Van Huffel 2004): a consistent ellipsoid fit.
+    """Fit by adjusted least squares (Markovsky, Kukush & Van Huffel 2004): consistent in σ.
 
     Every product of monomials in the moment matrix DᵀD/N is replaced by its unbiased estimate
     under isotropic Gaussian noise of standard deviation ``sigma`` per axis (xⁿ → the Hermite-like

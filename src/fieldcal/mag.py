@@ -18,7 +18,7 @@ from dataclasses import field as dataclass_field
 import numpy as np
 
 from fieldcal import coverage as pose_coverage
-from fieldcal import ellipsoid, rank
+from fieldcal import ellipsoid, lsq, rank
 from fieldcal.errors import FitError, InputError, InsufficientDataError
 
 #: Fewest samples for a fit: the ellipsoid's 9 parameters with 3 spare (METHODS §6).
@@ -126,12 +126,13 @@ class MagFit:
     notes: tuple[str, ...] = dataclass_field(default=())
 
     def __post_init__(self) -> None:
+        """Make the arrays read-only."""
         _freeze(self.offset, self.matrix, self.offset_sigma, self.matrix_sigma, self.covariance,
                 self.kept)
 
     def apply(self, raw: np.ndarray) -> np.ndarray:
         """Calibrated vectors M·(raw − b), shape (N, 3), in the units of ``field``."""
-        return (np.asarray(raw, dtype=float) - self.offset) @ self.matrix.T
+        return np.asarray((np.asarray(raw, dtype=float) - self.offset) @ self.matrix.T)
 
 
 # Symmetric basis S_k for the 6 free elements [xx, yy, zz, yz, xz, xy].
@@ -171,14 +172,6 @@ def _residuals(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
     return norm - field, jac, np.linalg.norm(grad, axis=1)
 
 
-def _gauss_newton_step(jac: np.ndarray, res: np.ndarray) -> np.ndarray:
-    """argmin ‖J·δ + r‖ by the normal equations, columns scaled (raw and field units mix)."""
-    inverse = rank.inverse_information(jac.T @ jac)
-    if inverse is None:
-        raise FitError("the samples cannot determine every parameter (singular normal matrix)")
-    return np.asarray(-(inverse @ (jac.T @ res)))
-
-
 def _refine(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
             ) -> tuple[np.ndarray, np.ndarray]:
     """Gauss-Newton on the norm residual from the closed-form start.
@@ -186,16 +179,27 @@ def _refine(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
     The norm residual, not the geometric distance: it is the error the calibrated vectors
     show, and its least squares is the smallest norm spread a symmetric M can give.
     """
-    for _ in range(10):
-        res, jac, _ = _residuals(samples, b, m, field)
-        step = _gauss_newton_step(jac, res)
-        b = b + step[:3]
-        m = m + np.einsum("k,kij->ij", step[3:], _SYM)
+
+    def evaluate(x: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        res, jac, _ = _residuals(samples, x[0], x[1], field)
+        return res, jac
+
+    def moved(x: tuple[np.ndarray, np.ndarray], step: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+        m = x[1] + np.einsum("k,kij->ij", step[3:], _SYM)
         if np.linalg.eigvalsh(m)[0] <= 0:
             raise FitError("the refined soft-iron matrix is not positive definite")
-        if np.max(np.abs(step[3:])) < 1e-12 * np.max(np.abs(m)):
-            break
-    return b, m
+        return x[0] + step[:3], m
+
+    def negligible(step: np.ndarray, _: np.ndarray, x: tuple[np.ndarray, np.ndarray]) -> bool:
+        # Against the matrix the step moves to.
+        m = x[1] + np.einsum("k,kij->ij", step[3:], _SYM)
+        return bool(np.max(np.abs(step[3:])) < 1e-12 * np.max(np.abs(m)))
+
+    solution = lsq.solve((b, m), evaluate, moved, negligible, max_iterations=10, damping=None,
+                         singular="the samples cannot determine every parameter (singular "
+                                  "normal matrix)")
+    return solution.x
 
 
 def _covariance(jac: np.ndarray, sensitivity: np.ndarray, sigma: float, method: str
@@ -245,7 +249,7 @@ def _runs(mask: np.ndarray, gap: int = 1) -> list[tuple[int, int]]:
 
 
 def _saturated(samples: np.ndarray) -> tuple[np.ndarray, list[DroppedRange]]:
-    """Samples with an axis stuck at a rail: many readings equal to that axis's extreme.
+    """Find samples with an axis stuck at a rail: many readings equal to that axis's extreme.
 
     A rail piles readings up on one value; a free axis reaches its extreme once or, quantised,
     about as often as the neighbouring values.
@@ -303,12 +307,12 @@ def _planar(samples: np.ndarray) -> None:
 def _distance(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float) -> np.ndarray:
     """Signed distance from each sample to the ellipsoid, raw units (first order)."""
     res, _, sensitivity = _residuals(samples, b, m, field)
-    return res / sensitivity
+    return np.asarray(res / sensitivity)
 
 
 def _outliers(samples: np.ndarray, field: float, kept: np.ndarray
               ) -> tuple[np.ndarray, list[DroppedRange]]:
-    """Iteratively refitted rejection of samples off the ellipsoid, grouped into bursts."""
+    """Reject samples off the ellipsoid, refitting iteratively; grouped into bursts."""
     index = np.flatnonzero(kept)
     # A burst far off the ellipsoid drags the first fit; the worst tenth is left out of it.
     start = samples[index]
@@ -428,8 +432,8 @@ def fit(samples: np.ndarray, *, field: float = 1.0, noise: float | None = None,
             "steel, turning through all orientations.") from err
 
 
-def _fit(samples: np.ndarray, field: float, noise: float | None, robust: bool, folds: int,
-         method: str | None) -> MagFit:
+def _check_arguments(samples: np.ndarray, field: float, noise: float | None,
+                     method: str | None) -> None:
     _check_input(samples)
     if not field > 0 or not math.isfinite(field):
         raise InputError(f"The reference field must be a positive number, got {field}.")
@@ -438,6 +442,11 @@ def _fit(samples: np.ndarray, field: float, noise: float | None, robust: bool, f
     if method not in (None, "li-griffiths", "adjusted-least-squares"):
         raise InputError(f"Unknown magnetometer fit method {method!r}: use 'li-griffiths' or "
                          "'adjusted-least-squares', or leave it out to choose automatically.")
+
+
+def _kept(samples: np.ndarray, field: float, robust: bool
+          ) -> tuple[np.ndarray, list[DroppedRange], list[str]]:
+    """Choose the samples to fit (N,) bool: not saturated, not outliers; ranges dropped; notes."""
     saturated, dropped = _saturated(samples)
     kept = ~saturated
     if kept.sum() < MIN_SAMPLES:
@@ -456,10 +465,16 @@ def _fit(samples: np.ndarray, field: float, noise: float | None, robust: bool, f
                 "ellipsoid: too few remain; record away from motors and steel.")
         kept &= ~outlier
         dropped += ranges
-    used = samples[kept]
-    b, m, k = _fit_lg(used, field, refine=False)
-    _check_spread((used - b) @ m.T)
-    b, m = _refine(used, b, m, field)
+    return kept, dropped, notes
+
+
+def _fit_for_noise(used: np.ndarray, b: np.ndarray, m: np.ndarray, field: float,
+                   noise: float | None, method: str | None, notes: list[str]
+                   ) -> tuple[np.ndarray, np.ndarray, float, str, str, str]:
+    """Estimate the noise σ and fit by the method its level calls for.
+
+    Returns b, M, σ (raw units), the σ's source, the method and why; appends to ``notes``.
+    """
     residual_sigma = float(np.sqrt(np.sum(_distance(used, b, m, field) ** 2)
                                    / max(len(used) - 9, 1)))
     if noise is None:
@@ -491,6 +506,18 @@ def _fit(samples: np.ndarray, field: float, noise: float | None, robust: bool, f
                   if ratio <= ALS_ABOVE else
                   f"only {len(used)} samples (< {ALS_MIN_SAMPLES}) for the bias-corrected fit")
         method = "li-griffiths"
+    return b, m, sigma, source, method, reason
+
+
+def _fit(samples: np.ndarray, field: float, noise: float | None, robust: bool, folds: int,
+         method: str | None) -> MagFit:
+    _check_arguments(samples, field, noise, method)
+    kept, dropped, notes = _kept(samples, field, robust)
+    used = samples[kept]
+    b, m, k = _fit_lg(used, field, refine=False)
+    _check_spread((used - b) @ m.T)
+    b, m = _refine(used, b, m, field)
+    b, m, sigma, source, method, reason = _fit_for_noise(used, b, m, field, noise, method, notes)
     calibrated = (used - b) @ m.T
     spread = _check_spread(calibrated)
     directions = calibrated / np.linalg.norm(calibrated, axis=1)[:, None]
@@ -531,7 +558,7 @@ NAMED_DIRECTIONS = _named_directions()
 
 
 def _cells(n: int) -> np.ndarray:
-    """n near-equal-area cell centres on the unit sphere (Fibonacci lattice), shape (n, 3)."""
+    """N near-equal-area cell centres on the unit sphere (Fibonacci lattice), shape (n, 3)."""
     i = np.arange(n) + 0.5
     z = 1 - 2 * i / n
     phi = math.pi * (1 + math.sqrt(5)) * i
@@ -552,7 +579,7 @@ class Gap:
 
 
 @dataclass(frozen=True)
-class MagCoverage:
+class FieldCoverage:
     """How much of the sphere of field directions the samples cover.
 
     share : covered share of equal-area cells (as many cells as half the samples, 12 to 60);
@@ -568,11 +595,25 @@ class MagCoverage:
     advice: str
 
 
-def coverage(directions: np.ndarray) -> MagCoverage:
-    """Coverage of calibrated field directions (sensor frame), shape (N, 3), any norm.
+def coverage(directions: np.ndarray) -> FieldCoverage:
+    """Judge how well calibrated field directions cover the sphere.
 
     Verdict: 'insufficient' when cond(H) > 20 (the fit is refused), 'marginal' when cond(H) ≥ 5
     or under half the cells are covered, 'good' otherwise.
+
+    Parameters
+    ----------
+    directions : array_like, shape (N, 3)
+        Calibrated field vectors, sensor frame, any norm.
+
+    Returns
+    -------
+    FieldCoverage
+
+    Raises
+    ------
+    InputError
+        Not a non-empty (N, 3) array.
     """
     u = np.asarray(directions, dtype=float)
     if u.ndim != 2 or u.shape[1] != 3 or len(u) == 0:
@@ -608,7 +649,7 @@ def coverage(directions: np.ndarray) -> MagCoverage:
         listed = ", ".join(g.name for g in gaps[:4])
         advice = (f"no samples with the field along {listed} (sensor axes): turn the device so "
                   "those axes point along the field (magnetic north, tilted down by the dip)")
-    return MagCoverage(share, n_cells, condition, tuple(gaps), verdict, advice)
+    return FieldCoverage(share, n_cells, condition, tuple(gaps), verdict, advice)
 
 
 # --- alignment ------------------------------------------------------------------------------
@@ -632,6 +673,7 @@ class Alignment:
     residuals_deg: np.ndarray
 
     def __post_init__(self) -> None:
+        """Make the arrays read-only."""
         _freeze(self.rotation, self.matrix, self.rotation_sigma_deg, self.residuals_deg)
 
 
@@ -643,14 +685,14 @@ def _exp(phi: np.ndarray) -> np.ndarray:
     angle = float(np.linalg.norm(phi))
     k = np.array([[0, -phi[2], phi[1]], [phi[2], 0, -phi[0]], [-phi[1], phi[0], 0]])
     if angle < 1e-12:
-        return np.eye(3) + k
+        return np.asarray(np.eye(3) + k)
     k /= angle
-    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
+    return np.asarray(np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k)
 
 
 def align(gravity: np.ndarray, field: np.ndarray, matrix: np.ndarray | None = None
           ) -> Alignment:
-    """The rotation a symmetric soft-iron matrix leaves free, from the constant dip angle.
+    """Find the rotation a symmetric soft-iron matrix leaves free, from the constant dip angle.
 
     Parameters
     ----------
@@ -674,47 +716,15 @@ def align(gravity: np.ndarray, field: np.ndarray, matrix: np.ndarray | None = No
     InsufficientDataError
         Fewer than 12 pairs, or pairs that cannot fix the rotation (gravity directions alike).
     """
-    g = np.asarray(gravity, dtype=float)
-    mv = np.asarray(field, dtype=float)
-    if g.shape != mv.shape or g.ndim != 2 or g.shape[1] != 3:
-        raise InputError(f"Gravity and field must both have shape (N, 3), got {g.shape} and "
-                         f"{mv.shape}.")
-    gn, mn = np.linalg.norm(g, axis=1), np.linalg.norm(mv, axis=1)
-    if not (np.all(np.isfinite(gn)) and np.all(np.isfinite(mn)) and np.all(gn > 0)
-            and np.all(mn > 0)):
-        raise InputError("Gravity and field vectors must be finite and non-zero.")
-    if len(g) < MIN_SAMPLES:
-        raise InsufficientDataError(
-            f"Aligning the magnetometer needs at least {MIN_SAMPLES} gravity/field pairs, got "
-            f"{len(g)}.")
-    g, mv = g / gn[:, None], mv / mn[:, None]
+    g, mv = _unit_pairs(gravity, field)
     spread = float(np.degrees(np.arccos(np.clip(np.min(g @ np.mean(g, axis=0)
                                                        / np.linalg.norm(np.mean(g, axis=0))),
                                                -1, 1))))
-    rows = np.column_stack([np.einsum("ni,nj->nij", g, mv).reshape(-1, 9), -np.ones(len(g))])
-    null = np.linalg.svd(rows, full_matrices=False)[2][-1]
-    kmat = null[:9].reshape(3, 3)
-    if np.linalg.det(kmat) < 0:
-        kmat = -kmat
-    u, _, vt = np.linalg.svd(kmat)
-    rot = u @ np.diag([1, 1, np.linalg.det(u @ vt)]) @ vt
-    mu = float(np.mean(np.einsum("ni,ij,nj->n", g, rot, mv)))
-    for _ in range(20):
-        rm = mv @ rot.T
-        res = np.einsum("ni,ni->n", g, rm) - mu
-        jac = np.column_stack([np.cross(rm, g), -np.ones(len(g))])
-        if not rank.is_observable(jac.T @ jac):
-            break  # the pairs cannot fix the rotation: refused below, by the same information
-        step = _gauss_newton_step(jac, res)
-        rot = _exp(step[:3]) @ rot
-        mu += step[3]
-        if np.max(np.abs(step)) < 1e-13:
-            break
+    solution = _refine_rotation(g, mv, *_rotation_start(g, mv))
+    rot, mu = solution.x
     rm = mv @ rot.T
-    res = np.einsum("ni,ni->n", g, rm) - mu
-    jac = np.column_stack([np.cross(rm, g), -np.ones(len(g))])
-    info = jac.T @ jac
-    sigma2 = float(np.sum(res**2) / max(len(g) - 4, 1))
+    info = solution.normal
+    sigma2 = float(np.sum(solution.residuals**2) / max(len(g) - 4, 1))
     eig = np.linalg.eigvalsh(info)
     if eig[0] <= 1e-9 * eig[-1]:
         sigma_deg = np.full(3, np.inf)
@@ -732,3 +742,52 @@ def align(gravity: np.ndarray, field: np.ndarray, matrix: np.ndarray | None = No
     return Alignment(rotation=rot, matrix=full, dip_deg=dip,
                      dip_scatter_deg=float(np.std(dips)), rotation_sigma_deg=sigma_deg,
                      residuals_deg=dips - dip)
+
+
+def _unit_pairs(gravity: np.ndarray, field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Check the gravity and field directions (N, 3) and make them unit vectors."""
+    g = np.asarray(gravity, dtype=float)
+    mv = np.asarray(field, dtype=float)
+    if g.shape != mv.shape or g.ndim != 2 or g.shape[1] != 3:
+        raise InputError(f"Gravity and field must both have shape (N, 3), got {g.shape} and "
+                         f"{mv.shape}.")
+    gn, mn = np.linalg.norm(g, axis=1), np.linalg.norm(mv, axis=1)
+    if not (np.all(np.isfinite(gn)) and np.all(np.isfinite(mn)) and np.all(gn > 0)
+            and np.all(mn > 0)):
+        raise InputError("Gravity and field vectors must be finite and non-zero.")
+    if len(g) < MIN_SAMPLES:
+        raise InsufficientDataError(
+            f"Aligning the magnetometer needs at least {MIN_SAMPLES} gravity/field pairs, got "
+            f"{len(g)}.")
+    return g / gn[:, None], mv / mn[:, None]
+
+
+def _rotation_start(g: np.ndarray, mv: np.ndarray) -> tuple[np.ndarray, float]:
+    """R₀ and μ₀ with no guess: the SVD null vector of rows [(ĝᵢ ⊗ m̂ᵢ)ᵀ, −1], polar(K)."""
+    rows = np.column_stack([np.einsum("ni,nj->nij", g, mv).reshape(-1, 9), -np.ones(len(g))])
+    null = np.linalg.svd(rows, full_matrices=False)[2][-1]
+    kmat = null[:9].reshape(3, 3)
+    if np.linalg.det(kmat) < 0:
+        kmat = -kmat
+    u, _, vt = np.linalg.svd(kmat)
+    rot = u @ np.diag([1, 1, np.linalg.det(u @ vt)]) @ vt
+    return rot, float(np.mean(np.einsum("ni,ij,nj->n", g, rot, mv)))
+
+
+def _refine_rotation(g: np.ndarray, mv: np.ndarray, rot: np.ndarray, mu: float
+                     ) -> lsq.Solution[tuple[np.ndarray, float]]:
+    """Gauss-Newton on rᵢ = ĝᵢᵀ·Exp(δφ)·R·m̂ᵢ − μ over (δφ, δμ)."""
+
+    def evaluate(x: tuple[np.ndarray, float]) -> tuple[np.ndarray, np.ndarray]:
+        rm = mv @ x[0].T
+        res = np.einsum("ni,ni->n", g, rm) - x[1]
+        return res, np.column_stack([np.cross(rm, g), -np.ones(len(g))])
+
+    def moved(x: tuple[np.ndarray, float], step: np.ndarray) -> tuple[np.ndarray, float]:
+        return _exp(step[:3]) @ x[0], x[1] + step[3]
+
+    # Pairs that cannot fix the rotation stop the iteration: refused by the caller, by the same
+    # information.
+    return lsq.solve((rot, mu), evaluate, moved,
+                     lambda step, _, __: bool(np.max(np.abs(step)) < 1e-13), max_iterations=20,
+                     damping=None, stop_when_singular=True)
