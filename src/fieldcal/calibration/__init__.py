@@ -22,6 +22,8 @@ from fieldcal.calibration.quality import (
 )
 from fieldcal.calibration.results import (
     ANGLE_NAMES,
+    GYRO_KINDS,
+    INTERVAL_UNITS,
     MATRIX_RANGE,
     MAX_CONDITION,
     MAX_OFFSET,
@@ -33,8 +35,8 @@ from fieldcal.calibration.results import (
 )
 
 __all__ = [
-    "ANGLE_NAMES", "MATRIX_RANGE", "MAX_CONDITION", "MAX_OFFSET", "MISALIGNMENT_TERMS",
-    "RESULTS", "AccelQuality", "AccelResult", "Calibration", "CoverageSummary", "Dip",
-    "DroppedPose", "ErrorSummary", "GyroResult", "MagCoverage", "MagQuality", "MagResult",
-    "RateTableQuality", "RotationQuality",
+    "ANGLE_NAMES", "GYRO_KINDS", "INTERVAL_UNITS", "MATRIX_RANGE", "MAX_CONDITION",
+    "MAX_OFFSET", "MISALIGNMENT_TERMS", "RESULTS", "AccelQuality", "AccelResult",
+    "Calibration", "CoverageSummary", "Dip", "DroppedPose", "ErrorSummary", "GyroResult",
+    "MagCoverage", "MagQuality", "MagResult", "RateTableQuality", "RotationQuality",
 ]
