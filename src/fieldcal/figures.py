@@ -42,7 +42,7 @@ WIDTH_IN = 7.5
 
 
 def matplotlib_module() -> ModuleType:
-    """matplotlib with the file-only Agg backend; InputError naming the extra when missing."""
+    """Matplotlib with the file-only Agg backend; InputError naming the extra when missing."""
     try:
         import matplotlib  # noqa: PLC0415 - only when a report or figure is asked for
     except ImportError as err:
@@ -61,7 +61,7 @@ def _figure(rows: int = 1, height_in: float = 3.0, **subplots: Any) -> tuple[Fig
 
 
 def svg(fig: Figure, name: str) -> str:
-    """The figure as an SVG element to inline in HTML (text as text, no XML prolog)."""
+    """Return the figure as an SVG element to inline in HTML (text as text, no XML prolog)."""
     matplotlib = matplotlib_module()
     buffer = io.StringIO()
     with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": name}):
@@ -73,14 +73,17 @@ def svg(fig: Figure, name: str) -> str:
 
 
 def _own_ids(svg_text: str, prefix: str) -> str:
-    """The SVG with every id, and every reference to one, prefixed by ``prefix``: matplotlib
-    numbers its elements per figure (axes_1, ...), and ids must be unique on the page."""
+    """Give every id of an SVG, and every reference to one, a prefix.
+
+    The SVG with every id, and every reference to one, prefixed by ``prefix``: matplotlib
+    numbers its elements per figure (axes_1, ...), and ids must be unique on the page.
+    """
     text = re.sub(r'\bid="([^"]+)"', lambda m: f'id="{prefix}-{m[1]}"', svg_text)
     return re.sub(r'(url\(#|href="#)([^")]+)', lambda m: f"{m[1]}{prefix}-{m[2]}", text)
 
 
 def png(fig: Figure, dpi: int = 150) -> bytes:
-    """The figure as PNG bytes (for ``--figures DIR``), marked as fieldcal's."""
+    """Return the figure as PNG bytes (for ``--figures DIR``), marked as fieldcal's."""
     matplotlib_module()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi, metadata={"Software": "fieldcal"})
@@ -142,8 +145,11 @@ def accel_norm_errors(run: AccelRun | PointRun, result: AccelResult) -> Figure:
 def _accel_points(run: AccelRun | PointRun) -> tuple[np.ndarray, np.ndarray,
                                                      tuple[np.ndarray, np.ndarray] | None,
                                                      np.ndarray | None, str]:
-    """Fitted observations (raw, (N, 3)), their index, the rejected rows (index, raw), the
-    held-out norm errors, and what the index counts."""
+    """Return what the accelerometer figures draw of a run.
+
+    Fitted observations (raw, (N, 3)), their index, the rejected rows (index, raw), the
+    held-out norm errors, and what the index counts.
+    """
     if isinstance(run, PointRun):
         fit = run.fit
         samples = run.samples
@@ -163,8 +169,11 @@ _VIEWS = ((0, 1), (0, 2), (1, 2))
 
 
 def accel_sphere(run: AccelRun | PointRun, result: AccelResult) -> Figure:
-    """The pose means in three orthogonal views: raw with the fitted ellipsoid's outline,
-    calibrated with the sphere of radius gravity."""
+    """Draw the pose means in three orthogonal views, raw and calibrated.
+
+    The pose means in three orthogonal views: raw with the fitted ellipsoid's outline,
+    calibrated with the sphere of radius gravity.
+    """
     means, _, rejected, _, _ = _accel_points(run)
     raw_rejected = rejected[1] if rejected is not None else np.empty((0, 3))
     if isinstance(run, AccelRun) and run.detection.rejected:
@@ -174,8 +183,11 @@ def accel_sphere(run: AccelRun | PointRun, result: AccelResult) -> Figure:
 
 
 def mag_sphere(run: MagRun, result: MagResult) -> Figure:
-    """The magnetometer's samples in three orthogonal views, raw with the fitted ellipsoid's
-    outline and calibrated with the reference sphere."""
+    """Draw the magnetometer's samples in three orthogonal views, raw and calibrated.
+
+    The magnetometer's samples in three orthogonal views, raw with the fitted ellipsoid's
+    outline and calibrated with the reference sphere.
+    """
     assert run.fit is not None
     raw = run.samples.raw
     return _sphere_views(raw[run.fit.kept], raw[~run.fit.kept], result.matrix, result.offset,
@@ -184,7 +196,7 @@ def mag_sphere(run: MagRun, result: MagResult) -> Figure:
 
 
 def _unit(name: str) -> str:
-    """A unit as people write it."""
+    """Write a unit as people write it."""
     return name.replace("^2", "²")
 
 
@@ -307,9 +319,12 @@ def _sphere_map(held: np.ndarray, unused: np.ndarray, advised: dict[str, np.ndar
 
 # -- the log over time -------------------------------------------------------------------------
 def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
-    """The raw accelerometer over the log (block means), with the poses used (numbered as in
+    """Draw the raw accelerometer over the log, with the poses used and rejected.
+
+    The raw accelerometer over the log (block means), with the poses used (numbered as in
     the norm-error figure), the intervals rejected (R1, R2, ... as in the table), the poses
-    the robust step dropped (D1, ...), and the gyro's motions."""
+    the robust step dropped (D1, ...), and the gyro's motions.
+    """
     assert run.reduced is not None
     blocks = run.reduced.blocks
     t = 0.5 * (blocks.t_start + blocks.t_end)
@@ -355,19 +370,20 @@ def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
 
 # -- the gyroscope -----------------------------------------------------------------------------
 def gyro_residuals(run: GyroRun, result: GyroResult) -> Figure:
-    """Per motion: the angle between the measured and the predicted 'up' after it, through
-    ``result`` (the calibration file's M and b) and left out of the run's fit (rate table:
-    the run's rate norm error per pose, fitted and left out)."""
+    """Draw the gyro's residual per motion (or per attitude on a rate table).
+
+    Per motion: the angle between the measured and the predicted 'up' after it, through
+    ``result`` (``motion_residual_deg``: the result the run's fit made) and left out of the
+    run's fit (rate table: the run's rate norm error per pose, fitted and left out).
+    """
     fig, ax = _figure(1, 3.0)
     if run.table is not None:
         norm_fit = run.table.norm_fit
         fitted, held = norm_fit.residual_rad_s, norm_fit.cross_validated_rad_s
         unit, noun = "rate norm error [rad/s]", "pose on the rate table"
     else:
-        from fieldcal.gyro import rotation_residual_deg  # noqa: PLC0415
-
-        assert run.fit is not None
-        fitted = rotation_residual_deg(run.motions, result.offset, result.correction)
+        assert run.fit is not None and len(result.motion_residual_deg) == len(run.motions)
+        fitted = result.motion_residual_deg
         held = run.fit.loo_residual_deg
         unit, noun = "rotation residual [°]", "motion (in the order made)"
     index = np.arange(len(fitted))
@@ -383,8 +399,11 @@ def gyro_residuals(run: GyroRun, result: GyroResult) -> Figure:
 
 # -- the magnetometer --------------------------------------------------------------------------
 def mag_norms(run: MagRun, result: MagResult) -> Figure:
-    """The field norm over the log, relative to its mean before calibration and to the
-    reference after (``result`` applied), %; dropped spans shaded."""
+    """Draw the field norm over the log, before and after calibration.
+
+    The field norm over the log, relative to its mean before calibration and to the
+    reference after (``result`` applied), %; dropped spans shaded.
+    """
     assert run.fit is not None
     samples = run.samples
     raw, at, kept = samples.raw, samples.at, run.fit.kept
@@ -419,7 +438,7 @@ def _robust_limits(values: np.ndarray) -> tuple[float, float]:
 
 
 def mag_dip(run: MagRun) -> Figure | None:
-    """The dip angle at every accel–mag pair that fixed the alignment (None without one)."""
+    """Draw the dip angle at every accel–mag pair that fixed the alignment (None without one)."""
     alignment = run.alignment
     if alignment is None:
         return None

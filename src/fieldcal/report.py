@@ -1,51 +1,63 @@
-"""Terminal summaries, and the verdict of each calibrated triad (:func:`verdict`: the one the
-page, calibrate's summary and batch's table show). Renders what the pipeline computed; never
-recomputes; no matplotlib."""
+"""Terminal summaries: what was read, each triad's part, and its verdict.
+
+Terminal summaries: what was read, each triad's part, and each triad's verdict
+(:func:`fieldcal.calibration.verdicts.verdict`). Renders what the pipeline computed; never
+recomputes; no matplotlib.
+"""
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Protocol
+from typing import Protocol
 
 import numpy as np
 
 from fieldcal import __version__, coverage, stats, wording
-from fieldcal.calibration import (
-    MISALIGNMENT_TERMS,
-    AccelResult,
-    Calibration,
-    ErrorSummary,
-    GyroResult,
-    MagResult,
-    RateTableQuality,
-)
+from fieldcal.calibration import MISALIGNMENT_TERMS, Calibration
+from fieldcal.calibration.verdicts import LEVELS, verdict
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
-from fieldcal.gyro import MODEL_TERMS
-from fieldcal.model import ANGLES, BIAS, PARAMETER_NAMES, SCALE, AccelModel, ModelKind
+from fieldcal.model import ANGLES, BIAS, SCALE, AccelModel, ModelKind
 from fieldcal.pipeline import AccelRun, GyroRun, MagRun, PointRun
 from fieldcal.static import Detection
 
 
-class Fitted(Protocol):
-    """What a summary shows of a fitted log (``fieldcal.api.Fitted``)."""
+class SummarySource(Protocol):
+    """What the summary and the page show of a fitted log (an analysis ``fieldcal.api`` fitted).
+
+    Attributes
+    ----------
+    accel : AccelRun or PointRun or None
+        The accelerometer's run (held poses or a point set).
+    gyro, mag : GyroRun or MagRun or None
+        The gyroscope's and the magnetometer's runs.
+    notes : tuple of str
+        Why a triad was not calibrated, one sentence each.
+    recording_notes : tuple of str
+        What reading the log found, one sentence each.
+    calibration : Calibration
+        The results of the fit.
+    """
 
     @property
-    def accel(self) -> AccelRun | PointRun | None: ...
+    def accel(self) -> AccelRun | PointRun | None: ...  # noqa: D102 - in Attributes
     @property
-    def gyro(self) -> GyroRun | None: ...
+    def gyro(self) -> GyroRun | None: ...  # noqa: D102
     @property
-    def mag(self) -> MagRun | None: ...
+    def mag(self) -> MagRun | None: ...  # noqa: D102
     @property
-    def notes(self) -> tuple[str, ...]: ...
+    def notes(self) -> tuple[str, ...]: ...  # noqa: D102
     @property
-    def recording_notes(self) -> tuple[str, ...]: ...
+    def recording_notes(self) -> tuple[str, ...]: ...  # noqa: D102
     @property
-    def calibration(self) -> Calibration: ...
+    def calibration(self) -> Calibration: ...  # noqa: D102
 
 
-def summary_lines(done: Fitted, source: str) -> list[str]:
-    """The summary ``fieldcal calibrate`` prints for a fitted log named ``source``, but its
-    ``wrote`` lines: what was read, each triad's part, and why a triad was not calibrated."""
+def summary_lines(done: SummarySource, source: str) -> list[str]:
+    """Return the summary ``fieldcal calibrate`` prints for a fitted log.
+
+    The summary ``fieldcal calibrate`` prints for a fitted log named ``source``, but its
+    ``wrote`` lines: what was read, each triad's part, and why a triad was not calibrated.
+    """
     lines = [f"fieldcal {__version__} calibrate {source}"]
     lines += [f"read      {note}" for note in done.recording_notes]
     if done.accel is not None:
@@ -61,8 +73,11 @@ _HANGING = " " * 12
 
 
 def wrapped(line: str) -> list[str]:
-    """``line`` in lines of at most ``WIDTH`` columns (a longer word, a path, is kept whole),
-    the ones after the first indented."""
+    """Wrap ``line`` in lines of at most ``WIDTH`` columns.
+
+    ``line`` in lines of at most ``WIDTH`` columns (a longer word, a path, is kept whole),
+    the ones after the first indented.
+    """
     import textwrap  # noqa: PLC0415 - only a long sentence needs it
 
     if len(line) <= WIDTH:
@@ -82,7 +97,7 @@ def verdict_lines(calibration: Calibration) -> list[str]:
 
 
 def calibrate_lines(run: AccelRun | PointRun) -> list[str]:
-    """The summary ``fieldcal calibrate`` prints for a fitted run."""
+    """Return the summary ``fieldcal calibrate`` prints for a fitted run."""
     if isinstance(run, PointRun):
         return point_lines(run) + coverage_lines(run) + point_calibration_lines(run)
     return detection_lines(run) + coverage_lines(run) + calibration_lines(run)
@@ -90,7 +105,7 @@ def calibrate_lines(run: AccelRun | PointRun) -> list[str]:
 
 def inspect_lines(run: AccelRun | PointRun, predicted: np.ndarray | None, *,
                   show_poses: bool = False) -> list[str]:
-    """What ``fieldcal inspect`` prints: the poses (or point set), coverage, predicted 1σ."""
+    """Return what ``fieldcal inspect`` prints: the poses (or point set), coverage, predicted 1σ."""
     if isinstance(run, PointRun):
         return point_lines(run) + coverage_lines(run)
     lines = detection_lines(run, limit=50) + coverage_lines(run)
@@ -110,6 +125,7 @@ def _errors(values: np.ndarray | None) -> str:
 
 
 def detection_lines(run: AccelRun, *, limit: int = 8) -> list[str]:
+    """Return what static detection found: samples, units, poses used, rejected, dropped."""
     det: Detection = run.detection
     rate = f"{det.rate_hz:.4g} Hz" if det.rate_hz else "no time column: spans are sample indices"
     gyro = ""
@@ -139,6 +155,7 @@ def detection_lines(run: AccelRun, *, limit: int = 8) -> list[str]:
 
 
 def coverage_lines(run: AccelRun | PointRun) -> list[str]:
+    """Return the coverage of the poses (or rows): verdict, cond(H), octants, advice."""
     cov = run.coverage
     cond = f"{cov.condition_number:.2f}" if math.isfinite(cov.condition_number) else "inf"
     noun = "rows" if isinstance(run, PointRun) else "poses"
@@ -152,7 +169,7 @@ def coverage_lines(run: AccelRun | PointRun) -> list[str]:
 
 
 def predicted_lines(run: AccelRun, sigma: np.ndarray | None) -> list[str]:
-    """The 1-σ the poses can deliver (``pipeline.predicted_sigma``), in the summary's units."""
+    """Return the 1-σ the poses can deliver (``pipeline.predicted_sigma``), in summary units."""
     if sigma is None:
         return ["predicted 1σ: not available (the poses cannot observe every parameter)"]
     factor, label = _scale_factor(run)
@@ -172,6 +189,7 @@ def _scale_factor(run: AccelRun | PointRun) -> tuple[float, str]:
 
 
 def pose_lines(run: AccelRun) -> list[str]:
+    """Return every pose used and interval rejected, with its mean and noise (``--poses``)."""
     det = run.detection
     lines = []
     if det.gyro_units:
@@ -193,6 +211,7 @@ def pose_lines(run: AccelRun) -> list[str]:
 
 
 def calibration_lines(run: AccelRun) -> list[str]:
+    """Return the fitted model and its norm errors, fitted and held out, for held poses."""
     cal = run.calibration
     if cal is None:
         return []
@@ -220,7 +239,7 @@ def calibration_lines(run: AccelRun) -> list[str]:
 
 
 def exactly_determined(poses: int) -> str:
-    """What a fit with no spare pose can and cannot say, one line."""
+    """Say what a fit with no spare pose can and cannot say, one line."""
     return (f"{coverage.EXACTLY_DETERMINED} ({poses} poses for {poses} parameters); the 1σ "
             "are the within-pose noise of each pose mean propagated through the solution, "
             "with no residuals to check or scale them, and hold only for orthogonal axes "
@@ -229,7 +248,7 @@ def exactly_determined(poses: int) -> str:
 
 def parameter_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarray,
                     kind: ModelKind) -> list[str]:
-    """The model's parameters with their 1σ, in the raw unit and as scale factors."""
+    """Return the model's parameters with their 1σ, in the raw unit and as scale factors."""
     unit = run.scale.units
     lines = [f"model     {kind.value}; calibrated = M (raw - b), in m/s^2"]
     bias = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in zip("xyz", model.bias, sigma[BIAS],
@@ -252,7 +271,7 @@ def parameter_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarr
 
 
 def point_lines(run: PointRun) -> list[str]:
-    """What was read, and why it is a point set; the rows rejected once fitted."""
+    """Return what was read, and why it is a point set; the rows rejected once fitted."""
     count = len(run.samples)
     rows = ("no time column: rows are sample indices" if not run.reduced.timed
             else "every row its own observation, whatever its time")
@@ -274,6 +293,7 @@ def point_lines(run: PointRun) -> list[str]:
 
 
 def point_calibration_lines(run: PointRun) -> list[str]:
+    """Return the fitted model and its norm errors, fitted and held out, for a point set."""
     fit = run.fit
     if fit is None:
         return []
@@ -298,13 +318,16 @@ def _fit_lines(run: AccelRun | PointRun, model: AccelModel, sigma: np.ndarray, k
 
 
 def raw_unit(units: str) -> str:
-    """A raw reading's unit as the summary and the page name it: 'raw deg/s', or 'raw' when
-    neither given nor recognised."""
+    """Name a raw reading's unit as the summary and the page do.
+
+    A raw reading's unit as the summary and the page name it: 'raw deg/s', or 'raw' when
+    neither given nor recognised.
+    """
     return "raw" if units in ("", "unknown") else f"raw {units}"
 
 
 def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
-    """The gyroscope's part of the summary (or why there is none)."""
+    """Return the gyroscope's part of the summary (or why there is none)."""
     lines = [part for note in notes for part in wrapped(f"note      {note}")]
     if run is None or (run.fit is None and run.table is None):
         return lines
@@ -359,7 +382,7 @@ def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
 
 
 def mag_lines(run: MagRun | None) -> list[str]:
-    """The magnetometer's part of the summary."""
+    """Return the magnetometer's part of the summary."""
     if run is None or run.fit is None or run.coverage is None:
         return []
     fit, samples, cover = run.fit, run.samples, run.coverage
@@ -395,217 +418,3 @@ def mag_lines(run: MagRun | None) -> list[str]:
     else:
         lines.append(f"  frame     symmetric M (not aligned: {run.unaligned or 'no pairs'})")
     return lines
-
-
-class Verdict(NamedTuple):
-    """One triad's verdict: ``level`` good, caution or bad (:data:`LEVELS` in words);
-    ``words`` one sentence, the reason; advice, one item each."""
-
-    sensor: str
-    level: str
-    words: str
-    advice: tuple[str, ...]
-
-
-#: The verdict's levels in words, as the page, the summary and batch's table say them.
-LEVELS = {"good": "Good", "caution": "Usable with care", "bad": "Do not trust"}
-
-
-# -- verdicts (the page's, calibrate's and batch's) ----------------------------------------------
-def worst(calibration: Calibration) -> Verdict | None:
-    """The least trusted of the calibration's triads' verdicts (the first of equals); None
-    without any triad."""
-    order = list(LEVELS)
-    judged = [verdict(result) for result in calibration.sensors.values()]
-    return max(judged, key=lambda v: order.index(v.level), default=None)
-
-
-def verdict(result: AccelResult | GyroResult | MagResult) -> Verdict:
-    """The judgement of one result from the figures the calibration file holds: the page's
-    verdict, calibrate's ``verdict`` lines and batch's verdict column."""
-    if isinstance(result, AccelResult):
-        return _accel_verdict(result)
-    if isinstance(result, GyroResult):
-        return _gyro_verdict(result)
-    return _mag_verdict(result)
-
-
-#: Held-out errors beyond this many times what noise alone gives: the fit follows errors of
-#: the poses, not of the sensor.
-OVERFIT_MARGIN = 1.5
-
-
-def _expected_ratio(observations: int, parameters: int) -> float:
-    """Held-out over fitted RMS that noise alone gives a linear least-squares fit of
-    ``parameters`` to ``observations`` left out one at a time: about N / (N - p)."""
-    free = observations - parameters
-    return observations / free if free > 0 else math.inf
-
-
-def _fell(before: ErrorSummary | None, after: ErrorSummary | None, unit: str) -> str:
-    if before is None or after is None or after.rms <= 0:
-        return ""
-    ratio = before.rms / after.rms
-    return (f"; calibration took the RMS from {before.rms:.3g} to {after.rms:.3g} {unit} "
-            f"({ratio:.3g}x)" if ratio < 100 else
-            f"; calibration took the RMS from {before.rms:.3g} to {after.rms:.3g} {unit} "
-            f"({ratio:,.0f}x)")
-
-
-#: A norm error after calibration above this share of gravity (RMS) is not the sensor's: the
-#: device moved or vibrated in its poses (a good field calibration reaches about 0.1 %).
-LARGE_AFTER = 0.01
-
-
-#: A parameter whose 1σ exceeds this share of its scale is not determined: the bias against
-#: gravity's reading (scale · g), the scale against itself, an angle against 1 rad.
-VAGUE_SHARE = 0.1
-
-
-def _vague_parameters(result: AccelResult) -> str:
-    """The parameters (names, comma-separated) whose 1σ exceeds VAGUE_SHARE of their scale."""
-    sigma = np.sqrt(np.clip(np.diag(result.covariance), 0.0, None))
-    scale = np.abs(result.model.scale)
-    reach = np.concatenate([scale * result.reference_norm, scale, np.ones(3)])
-    vague = ~(sigma <= VAGUE_SHARE * reach)  # NaN is vague too
-    return ", ".join(name for name, bad in zip(PARAMETER_NAMES, vague, strict=True) if bad)
-
-
-def _accel_verdict(result: AccelResult) -> Verdict:
-    # The file does not say whether its observations were held poses or a point set's rows.
-    noun = "observations"
-    quality, cov = result.quality, result.quality.coverage
-    advice = [*(cov.reasons if cov else ()), *(cov.advice if cov else ())]
-    fitted, held = quality.residual, quality.cross_validated
-    figures = (f"norm error RMS {fitted.rms:.3g} m/s² on the fitted {noun}, {held.rms:.3g} "
-               f"m/s² held out{_fell(quality.before, fitted, 'm/s²')}" if fitted and held
-               else "")
-    vague = _vague_parameters(result)
-    if vague:
-        return Verdict("accel", "bad", f"The 1σ of {vague} is over a tenth of the parameter "
-                       f"itself: the calibration determines little. {figures}.",
-                       (*advice, "record again with the device held still in each pose, and "
-                        "check the noise options given"))
-    if cov is not None and cov.verdict == "insufficient":
-        return Verdict("accel", "bad", f"The {noun} cannot determine every parameter (coverage "
-                       f"insufficient, cond(H) = {cov.condition_number:.3g}): the fit was "
-                       f"forced. {figures}.", tuple(advice))
-    if fitted and fitted.rms > LARGE_AFTER * result.reference_norm:
-        advice.append("hold the device still in each orientation: on a steady surface, "
-                      "away from vibration, and record again")
-        return Verdict("accel", "caution", f"The norm error stays large after calibration "
-                       f"({100 * fitted.rms / result.reference_norm:.2g} % of gravity, RMS): "
-                       f"the readings hold motion or vibration, not only the sensor's "
-                       f"errors: {figures}.", tuple(advice))
-    expected = _expected_ratio(cov.poses, result.kind.n_parameters) if cov else 1.0
-    if fitted and held and held.rms > OVERFIT_MARGIN * expected * fitted.rms:
-        advice.append(f"record again with more orientations, each held still for longer: "
-                      f"{noun} left out are predicted worse than their noise explains")
-        return Verdict("accel", "caution", f"Held-out {noun} fit {held.rms / fitted.rms:.2g}x "
-                       f"worse than the fitted ones (noise alone gives about {expected:.2g}x): "
-                       f"{figures}.", tuple(advice))
-    if cov is not None and cov.poses == result.kind.n_parameters:
-        return Verdict("accel", "caution", "Six faces, one pose each, determine bias and "
-                       "scale exactly: no pose is left to check the fit, and the 1σ rest on "
-                       "the within-pose noise alone.", tuple(advice))
-    if cov is not None and cov.verdict == "marginal":
-        return Verdict("accel", "caution", f"The coverage is marginal (cond(H) = "
-                       f"{cov.condition_number:.3g}): some parameters are less certain than "
-                       f"a good set gives. {figures}.", tuple(advice))
-    if quality.inflated and math.isfinite(quality.birge_ratio):
-        advice.append(f"the {noun} disagree beyond their noise (Birge ratio "
-                      f"{quality.birge_ratio:.2g}); the 1σ are scaled up to match: hold the "
-                      "device still in each orientation, on a steady surface")
-    words = (f"Good coverage ({wording.count(cov.poses, noun)}, cond(H) = "
-             f"{cov.condition_number:.3g}), and "
-             f"the fit predicts the {noun} it did not see as well as noise allows: {figures}."
-             if cov else f"{figures}.")
-    return Verdict("accel", "good", words, tuple(advice))
-
-
-def _gyro_verdict(result: GyroResult) -> Verdict:
-    if result.rate_table is not None:
-        return _rate_table_verdict(result.rate_table)
-    rotation = result.rotation
-    fitted, held = rotation.fitted, rotation.cross_validated
-    figures = (f"rotation residual RMS {fitted.rms:.3g}° fitted, {held.rms:.3g}° with each "
-               f"motion left out, over {wording.count(rotation.motions, 'motions')}"
-               if fitted and held else wording.count(rotation.motions, 'motions'))
-    advice = ([f"{wording.count(rotation.skipped, 'motions')} "
-               f"{'was' if rotation.skipped == 1 else 'were'} not used (over gaps in the time "
-               "stamps or at the range limit)"] if rotation.skipped else [])
-    # Two equations a motion (the tilt of 'up'), the terms of the model the motions chose.
-    expected = _expected_ratio(2 * rotation.motions, MODEL_TERMS.get(result.kind, 9))
-    if fitted and held and held.rms > OVERFIT_MARGIN * expected * fitted.rms:
-        advice.append("add motions about every axis: each one left out is predicted poorly")
-        return Verdict("gyro", "caution", f"Motions left out fit much worse: {figures}.",
-                       tuple(advice))
-    return Verdict("gyro", "good", f"The motions agree: {figures}.", tuple(advice))
-
-
-#: Noise-to-rate of a rate table's attitudes beyond which the rate-norm fit does not work,
-#: and below which it works (RateTableQuality.noise_to_rate).
-NOISE_TO_RATE_FAILS, NOISE_TO_RATE_WORKS = 0.1, 0.01
-
-
-def _rate_table_verdict(table: RateTableQuality) -> Verdict:
-    from fieldcal.gyro import RATE_NORM_SCALE_LIMIT  # noqa: PLC0415 - a rate table's only
-
-    worst = float(np.max(table.predicted_scale_sigma))
-    held = table.norm_error_cross_validated
-    predicted = (f"predicted scale 1σ up to {100 * worst:.2g} %" if math.isfinite(worst)
-                 else "the scale is not determined")
-    figures = (f"rate-norm error RMS {table.norm_error.rms:.3g} rad/s fitted "
-               f"({100 * table.spread:.2g} % of the {table.reference_rad_s:.4g} rad/s "
-               "reference)" + ("" if held is None else
-                               f", {held.rms:.3g} rad/s with each attitude left out")
-               + f", over {table.poses} attitudes at {table.rate_deg_s:g} °/s; noise-to-rate "
-               f"{table.noise_to_rate:.2g}, {predicted}")
-    advice = ([f"the attitudes disagree beyond their noise (Birge ratio "
-               f"{table.birge_ratio:.2g}); the 1σ are scaled up to match: hold each attitude "
-               "for whole turns of the table, after the gyro has warmed up"]
-              if table.inflated else [])
-    if not math.isfinite(worst) or worst > RATE_NORM_SCALE_LIMIT or \
-            table.noise_to_rate > NOISE_TO_RATE_FAILS:
-        advice.append("hold each attitude longer, or turn the table faster")
-        return Verdict("gyro", "bad", f"The attitudes' noise drowns the table's rate (the fit "
-                       f"was forced): {figures}.", tuple(advice))
-    expected = _expected_ratio(table.poses, 9)
-    if held is not None and held.rms > OVERFIT_MARGIN * expected * table.norm_error.rms:
-        advice.append("add attitudes, spread over the sphere: each one left out is predicted "
-                      "worse than its noise explains")
-        return Verdict("gyro", "caution", f"Attitudes left out fit "
-                       f"{held.rms / table.norm_error.rms:.2g}x worse than the fitted ones "
-                       f"(noise alone gives about {expected:.2g}x): {figures}.", tuple(advice))
-    if table.noise_to_rate > NOISE_TO_RATE_WORKS:
-        advice.append("hold each attitude longer, or turn the table faster")
-        return Verdict("gyro", "caution", f"The attitudes' noise is a large part of the table's "
-                       f"rate (≲ {NOISE_TO_RATE_WORKS:g} works well): {figures}.",
-                       tuple(advice))
-    return Verdict("gyro", "good", f"The table's rate norm fits the attitudes as well as their "
-                   f"noise allows: {figures}.", tuple(advice))
-
-
-def _mag_verdict(result: MagResult) -> Verdict:
-    quality = result.quality
-    cov = quality.coverage
-    spread = f"field-norm spread {100 * quality.spread:.3g} % fitted" + (
-        "" if quality.cross_validated is None
-        else f", {100 * quality.cross_validated:.3g} % held out") + (
-        "" if quality.before is None else f" (before {100 * quality.before:.3g} %)")
-    dip = ("" if quality.dip is None else
-           f"; dip {quality.dip.angle_deg:.2f}° ± {quality.dip.scatter_deg:.2g}°")
-    advice = tuple(cov.advice) if cov.gaps else ()
-    if quality.cross_validated is not None and \
-            quality.cross_validated > OVERFIT_MARGIN * quality.spread:
-        return Verdict("mag", "caution", f"Samples held out fit worse than those fitted: "
-                       f"{spread}{dip}.", (*advice, "turn the device through more directions, "
-                                           "slowly, away from iron and motors"))
-    if cov.verdict == "insufficient":
-        return Verdict("mag", "bad", f"The samples cover {100 * cov.share:.0f} % of the "
-                       f"sphere: too little (the fit was forced); {spread}.", advice)
-    if cov.verdict == "marginal":
-        return Verdict("mag", "caution", f"The samples cover {100 * cov.share:.0f} % of the "
-                       f"sphere (marginal): {spread}{dip}.", advice)
-    return Verdict("mag", "good", f"{100 * cov.share:.0f} % of the sphere covered: "
-                   f"{spread}{dip}.", advice)
