@@ -7,7 +7,8 @@ from pathlib import Path
 import click
 import pytest
 
-from fieldcal.cli import CORE_CHECKED, _Floats, _Range, cli, run
+from fieldcal.cli import cli, run
+from fieldcal.cli_options import CORE_CHECKED, Floats, Range
 
 
 def numeric_options() -> list[tuple[str, click.Option]]:
@@ -16,7 +17,7 @@ def numeric_options() -> list[tuple[str, click.Option]]:
     for name, command in cli.commands.items():
         for param in command.params:
             if isinstance(param, click.Option) and not param.is_flag and isinstance(
-                    param.type, click.types.FloatParamType | click.types.IntParamType | _Floats):
+                    param.type, click.types.FloatParamType | click.types.IntParamType | Floats):
                 found.append((name, param))
     return found
 
@@ -25,9 +26,9 @@ def test_every_numeric_option_has_both_bounds_or_a_core_check():
     unchecked = []
     for command, param in numeric_options():
         kind = param.type
-        if param.name in CORE_CHECKED or isinstance(kind, _Floats):
+        if param.name in CORE_CHECKED or isinstance(kind, Floats):
             continue  # run below / finite by construction (tested next)
-        bounded = (isinstance(kind, click.IntRange | _Range)
+        bounded = (isinstance(kind, click.IntRange | Range)
                    and kind.min is not None and kind.max is not None)
         if not bounded:
             unchecked.append(f"{command} {param.opts[0]}")
@@ -44,12 +45,12 @@ def test_every_numeric_option_has_both_bounds_or_a_core_check():
 def test_every_ranged_option_refuses_nan_inf_and_huge(command, param):
     kind = param.type
     values = ["nan", "inf", "-inf", "1e308", "-1e308"]
-    if isinstance(kind, _Floats):
+    if isinstance(kind, Floats):
         values = [",".join([v, *["0"] * (kind.count - 1)]) for v in values]
     elif isinstance(kind, click.IntRange):
         values = ["-1" if kind.min == 0 else str(kind.min - 1), str(kind.max + 1), "1e3"]
     for value in values:
-        if isinstance(kind, _Range) and (kind.min <= float(value) <= kind.max):
+        if isinstance(kind, Range) and (kind.min <= float(value) <= kind.max):
             # Declared infinite ends: --range inf is no saturation; --rate's low end is the
             # readers' (test_a_rate_beyond_any_imu_is_refused_in_one_line).
             assert param.name in INFINITE_ENDS, f"{command} {param.opts[0]} takes {value}"
@@ -58,7 +59,7 @@ def test_every_ranged_option_refuses_nan_inf_and_huge(command, param):
             kind.convert(value, param, None)
 
 
-#: Options whose _Range has an infinite end, on purpose.
+#: Options whose Range has an infinite end, on purpose.
 INFINITE_ENDS = {"rate_hz", "accel_range"}
 
 

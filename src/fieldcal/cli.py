@@ -8,7 +8,6 @@ imported inside the commands so that ``fieldcal --help`` and start-up stay fast.
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import signal
 import sys
@@ -20,6 +19,13 @@ from typing import Any
 import click
 
 from fieldcal import __version__
+from fieldcal.cli_options import (
+    BuiltCommand,
+    detector_options,
+    reading_flag,
+    reading_option,
+    simulate_params,
+)
 from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, detail, render
 from fieldcal.interrupts import Interrupted
 from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
@@ -65,105 +71,6 @@ def _input_path(path: str, folder: bool = False) -> Path:
 
         regular(source)  # a FIFO would block the read forever: calibrations, manifests too
     return source
-
-
-class _Range(click.FloatRange):
-    """A number within [low, high] (an end open where asked): NaN is refused too, which
-    click's FloatRange lets through. Every numeric option has one, or is in CORE_CHECKED."""
-
-    def convert(self, value: Any, param: click.Parameter | None,
-                ctx: click.Context | None) -> Any:
-        number = super().convert(value, param, ctx)
-        if math.isnan(number):
-            self.fail(f"expected a number, got {value!r}", param, ctx)
-        return number
-
-    def _describe_range(self) -> str:
-        # "x<=1e+06", not "-inf<=x<=1000000.0": an infinite end is no bound to state.
-        low = "" if self.min is None or self.min == -math.inf else (
-            f"{self.min:g}{'<' if self.min_open else '<='}")
-        high = "" if self.max is None or self.max == math.inf else (
-            f"{'<' if self.max_open else '<='}{self.max:g}")
-        return f"{low}x{high}"
-
-
-#: Numeric options whose range the core checks, with its own message naming the option and
-#: the range (static.DetectorSettings, gravity, geomag, api): NaN, inf and 1e308 exit 2 there
-#: (tests/test_options.py runs them).
-CORE_CHECKED = frozenset({"window_s", "min_pose_s", "accel_noise", "gravity", "latitude",
-                          "altitude", "longitude", "field", "rate_table"})
-#: Highest sample rate an option accepts, Hz (beyond any IMU; the block length overflows at 1e308).
-MAX_RATE_HZ = 1e6
-#: --rate: the readers refuse rates under MIN_RATE_HZ, NaN included, with their own message.
-_RATE = _Range(-math.inf, MAX_RATE_HZ)
-#: --instance: flight logs number their sensors from 0 (a handful at most).
-_INSTANCE = click.IntRange(0, 255)
-
-
-def _detector_options(func: Any) -> Any:
-    options = [
-        click.option("--columns", help="Map other headers to canonical names: "
-                     "ax=acc_x,ay=acc_y,az=acc_z,gx=gyr_x,..."),
-        click.option("--rate", "rate_hz", type=_RATE,
-                     help="Sample rate in Hz for a log without a t column."),
-        click.option("--gyro", "gyro_file", type=click.Path(), metavar="GYRO_LOG",
-                     help="The gyro's own file of the same recording (imu_tk's gyro.mat: "
-                     "t x y z), joined on INPUT's time stamps."),
-        click.option("--mag", "mag_file", type=click.Path(), metavar="MAG_LOG",
-                     help="The magnetometer's own file of the same recording, joined on "
-                     "INPUT's time stamps."),
-        click.option("--topic", help="Stream to read: a ROS topic (or two, IMU,MAG), a ULog "
-                     "or DataFlash message, an HDF5 group [default: the one there is]."),
-        click.option("--instance", type=_INSTANCE,
-                     help="Sensor instance of a flight log (ULog, DataFlash) [default: 0]."),
-        click.option("--accel-units", default="auto", show_default=True,
-                     type=click.Choice(["auto", *ACCEL_UNITS]),
-                     help="Unit of the raw accel columns (auto: guessed from the norm)."),
-        click.option("--gyro-units", default="auto", show_default=True,
-                     type=click.Choice(["auto", *GYRO_UNITS]),
-                     help="Unit of the gyro columns, which gate the static detector (auto: "
-                     "recognised from the still level and scatter; counts: any offset)."),
-        click.option("--mag-units", default="auto", show_default=True,
-                     type=click.Choice(["auto", *MAG_UNITS]),
-                     help="Unit of the raw mag columns: the fit needs none, but exports to PX4 "
-                     "and ArduPilot need a physical one (auto: not stated)."),
-        click.option("--window", "window_s", type=float, default=1.0, show_default=True,
-                     help="Static-detector window, seconds."),
-        click.option("--min-pose", "min_pose_s", type=float, default=1.0, show_default=True,
-                     help="Shortest static pose kept, seconds."),
-        click.option("--accel-noise", type=float, default=0.0,
-                     help="Datasheet accel noise per sample in raw units (floors the detector "
-                     "and the pose noise)."),
-        click.option("--points/--no-points", default=None,
-                     help="Every row is one observation (a point set, as Magneto reads it) / "
-                     "rows are held poses [default: recognised for logs without time]."),
-        click.option("--intervals", "intervals_file", type=click.Path(),
-                     help="CSV 'start,end' of static intervals to use instead of detecting."),
-        click.option("--model", "model_kind", default="auto", show_default=True,
-                     type=click.Choice(["auto", "full", "bias-scale"]),
-                     help="full: bias, scale, 3 angles; bias-scale: orthogonal axes assumed; "
-                          "auto: bias-scale for the six faces only, else full."),
-        click.option("--gravity", type=float, help="Local gravity, m/s^2 [default: 9.80665]."),
-        click.option("--latitude", type=float, help="Latitude, degrees (WGS84 normal gravity)."),
-        click.option("--altitude", type=float, help="Altitude above the ellipsoid, metres."),
-        click.option("--rate-table", "rate_table", type=float, metavar="DEG_S",
-                     help="The poses were held on a rate table turning at DEG_S °/s about the "
-                     "vertical: calibrate the gyro from the norm of its pose means."),
-        click.option("--sensors",
-                     help="Triads to calibrate, from accel, gyro (from the motions between "
-                     "poses) and mag [default: every triad of the log; one that cannot be "
-                     "calibrated is noted]."),
-        click.option("--field", type=float,
-                     help="Magnetometer reference field strength, uT [default: from "
-                     "--latitude/--longitude/--date with a geomagnetic model, else unit norm]."),
-        click.option("--longitude", type=float,
-                     help="Longitude, degrees east (with --latitude: the field strength)."),
-        click.option("--date", help="Date of the recording, YYYY-MM-DD, for the field strength "
-                     "[default: today]."),
-    ]
-    for option in reversed(options):
-        func = option(func)
-    return func
 
 
 def _api_options(opts: dict[str, Any]) -> dict[str, Any]:
@@ -253,7 +160,7 @@ def cli() -> None:
 @click.option("--figures", "figures_dir", type=click.Path(), metavar="DIR",
               help="Also write the report's figures as PNG files into DIR.")
 @click.option("--overwrite", is_flag=True, help="Replace the output files if they exist.")
-@_detector_options
+@detector_options
 def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str | None,
                       jobs: int, dask_address: str | None, summary_path: str | None,
                       force: bool, quiet: bool, report_path: str | None,
@@ -444,7 +351,7 @@ def _calibrate_many(inputs: tuple[str, ...], output: str | None, manifest: str |
 @cli.command("inspect")
 @click.argument("input_path", metavar="INPUT")
 @click.option("--poses", "show_poses", is_flag=True, help="List every pose.")
-@_detector_options
+@detector_options
 def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
     """Show detected static intervals, pose coverage and advice; writes nothing."""
     from fieldcal import pipeline, report
@@ -483,14 +390,13 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
 @click.option("-o", "--output", required=True, type=click.Path(),
               help="File to write, CSV (or Parquet for .parquet, .pq): t and every triad, the "
               "calibrated ones in calibrated units.")
-@click.option("--columns", help="Map other headers to canonical names (as for calibrate).")
-@click.option("--rate", "rate_hz", type=_RATE, help="Sample rate in Hz for a log without t.")
-@click.option("--topic", help="Stream to read in a bag or flight log (as for calibrate).")
-@click.option("--instance", type=_INSTANCE, help="Sensor instance of a flight log.")
-@click.option("--gyro", "gyro_file", type=click.Path(), metavar="GYRO_LOG",
-              help="The gyro's own file of the same recording, joined on INPUT's time stamps.")
-@click.option("--mag", "mag_file", type=click.Path(), metavar="MAG_LOG",
-              help="The magnetometer's own file, joined on INPUT's time stamps.")
+@reading_option("columns", "Map other headers to canonical names (as for calibrate).")
+@reading_option("rate_hz", "Sample rate in Hz for a log without t.")
+@reading_option("topic", "Stream to read in a bag or flight log (as for calibrate).")
+@reading_option("instance", "Sensor instance of a flight log.")
+@reading_option("gyro_file", "The gyro's own file of the same recording, joined on INPUT's "
+                "time stamps.")
+@reading_option("mag_file", "The magnetometer's own file, joined on INPUT's time stamps.")
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
 def apply_command(calibration: str, input_path: str, output: str, columns: str | None,
                   rate_hz: float | None, topic: str | None, instance: int | None,
@@ -562,7 +468,7 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
 @click.option("--quiet", "-q", is_flag=True,
               help="Print nothing but errors and warnings (on stderr).")
-@_detector_options
+@detector_options
 def report_command(calibration: str, log: str | None, output: str, figures_dir: str | None,
                    overwrite: bool, quiet: bool, **opts: Any) -> None:
     """Write the report of CAL.json: verdict, advice, parameters; with the LOG it was made
@@ -734,11 +640,6 @@ def _unlike(err: FieldcalError, log: Path, opts: dict[str, Any], recorded: dict[
                       "or another log of the same sensor.")
 
 
-#: Options that read a log (as ``opts`` names them) -> how the command line spells them.
-_READING = {"columns": "--columns", "rate_hz": "--rate", "topic": "--topic",
-            "instance": "--instance", "points": "--points"}
-
-
 def _read_as_recorded(calibration: Any, opts: dict[str, Any], cal_name: str
                       ) -> tuple[dict[str, Any], list[str]]:
     """Read a log of ``calibration`` as its file's ``input`` records that its log was read:
@@ -796,7 +697,8 @@ def _spelled(key: str, value: Any) -> str:
     """A reading option as typed: ``--rate 100``, ``--no-points``."""
     if key == "points":
         return "--points" if value else "--no-points"
-    return f"{_READING[key]} {value:g}" if isinstance(value, float) else f"{_READING[key]} {value}"
+    flag = reading_flag(key)
+    return f"{flag} {value:g}" if isinstance(value, float) else f"{flag} {value}"
 
 
 def _note(text: str) -> None:
@@ -828,149 +730,9 @@ def _calibrations_sensors(analysis: Any, calibration: Any, log: Path | None,
         accel_refused=analysis.accel_refused if "accel" in kept else ""), lacking
 
 
-class _Floats(click.ParamType):
-    """A fixed number of finite numbers separated by commas, each within ±``limit``, as a
-    tuple of floats."""
-
-    def __init__(self, count: int, metavar: str, limit: float) -> None:
-        self.count, self.metavar, self.name, self.limit = count, metavar, metavar, limit
-
-    def get_metavar(self, param: click.Parameter, ctx: click.Context | None = None) -> str:
-        return self.metavar
-
-    def convert(self, value: Any, param: click.Parameter | None,
-                ctx: click.Context | None) -> tuple[float, ...]:
-        if isinstance(value, tuple):
-            return value
-        try:
-            numbers = tuple(float(part) for part in str(value).split(","))
-        except ValueError:
-            numbers = ()
-        if len(numbers) != self.count or not all(abs(x) <= self.limit for x in numbers):
-            self.fail(f"expected {self.count} finite numbers within ±{self.limit:g} separated "
-                      f"by commas ({self.metavar}), got {value!r}", param, ctx)
-        return numbers
-
-
-@cli.command("simulate")
-@click.option("-o", "--output", required=True, type=click.Path(), help="CSV log to write.")
-@click.option("--truth", "truth_path", required=True, type=click.Path(),
-              help="JSON file for the true parameters.")
-@click.option("--poses", default="faces-corners", show_default=True,
-              type=click.Choice(["faces-corners", "faces", "corners", "random", "cap", "edges"]))
-@click.option("--n-poses", type=click.IntRange(1, 10**6),
-              help="Number of poses for random and cap.")
-@click.option("--hold", "hold_s", type=_Range(0, 86400, min_open=True),
-              default=10.0, show_default=True,
-              help="Seconds held still in each pose.")
-@click.option("--rate", "rate_hz", type=_Range(0, MAX_RATE_HZ, min_open=True),
-              default=100.0, show_default=True,
-              help="True sample rate, Hz.")
-@click.option("--units", "accel_units", default="m/s^2", show_default=True,
-              type=click.Choice(list(ACCEL_UNITS)))
-@click.option("--counts-per-g", "accel_counts_per_g", type=_Range(0, 1e9, min_open=True),
-              default=2048.0,
-              show_default=True, help="Accel sensitivity of --units counts.")
-@click.option("--accel-offset", type=_Range(-1e9, 1e9), default=0.0,
-              help="Zero offset added to the accel readings, raw units (32768: offset binary).")
-@click.option("--noise", "accel_noise", type=_Range(0, 100), default=0.01, show_default=True,
-              help="Accel white noise per sample, m/s^2.")
-@click.option("--quantum", "accel_quantum", type=_Range(0, 1e6), default=0.0,
-              help="Accel LSB in raw units (0: no quantisation).")
-@click.option("--range", "accel_range", type=_Range(0, math.inf, min_open=True),
-              default=math.inf,
-              help="Accel saturation limit in raw units, before --accel-offset.")
-@click.option("--gyro-units", default="rad/s", show_default=True,
-              type=click.Choice(list(GYRO_UNITS)),
-              help="Unit of the gyro columns (counts are integers).")
-@click.option("--gyro-counts-per-dps", type=_Range(0, 1e9, min_open=True),
-              default=131.0, show_default=True,
-              help="Gyro sensitivity of --gyro-units counts, counts per deg/s.")
-@click.option("--gyro-offset", type=_Range(-1e9, 1e9), default=0.0,
-              help="Zero offset added to the gyro readings, raw units.")
-@click.option("--gyro-scale", type=_Floats(3, "SX,SY,SZ", 1e3),
-              help="True gyro scale factors, dimensionless [default: 1,1,1].")
-@click.option("--gyro-misalignment", type=_Floats(6, "XY,XZ,YX,YZ,ZX,ZY", 1.0),
-              help="True gyro misalignment terms, radians: XY is how much of the platform y "
-              "rate the x axis senses [default: 0,0,0,0,0,0].")
-@click.option("--gyro-noise", "gyro_noise_rad_s", type=_Range(0, 10),
-              metavar="RAD_S", help="Gyro white noise per sample, rad/s [default: 0.0005].")
-@click.option("--gyro-bias", "gyro_bias_rad_s", type=_Floats(3, "BX,BY,BZ", 100.0),
-              help="True gyro bias, rad/s [default: 0.003,-0.002,0.004].")
-@click.option("--creep", "creep_poses", type=click.IntRange(0, 10**6),
-              default=0, help="Poses that slowly creep.")
-@click.option("--bumps", "disturbed_poses", type=click.IntRange(0, 10**6),
-              default=0, help="Poses that get a knock.")
-@click.option("--noisy", "noisy_poses", type=click.IntRange(0, 10**6), default=0,
-              help="Poses with --noisy-factor times the noise of the others.")
-@click.option("--noisy-factor", type=_Range(1, 100), default=2.5, show_default=True,
-              help="Noise of a --noisy pose over that of the others.")
-@click.option("--points", "n_points", type=click.IntRange(1, 10**8),
-              help="Write an untimed point set of this many rows instead (no t column).")
-@click.option("--point-spread", default="random", show_default=True,
-              type=click.Choice(["random", "path"]),
-              help="Point-set orientations: uniform on the sphere, or one slow turn over it.")
-@click.option("--point-outliers", type=click.IntRange(0, 10**8), default=0,
-              help="Point-set rows disturbed by a knock.")
-@click.option("--bursty", type=click.IntRange(0, 10**6), default=0,
-              help="Stamp samples in bursts of about this many (USB/BLE loggers); 0: off.")
-@click.option("--no-gyro", is_flag=True, help="Leave out the gyro columns.")
-@click.option("--no-accel", is_flag=True,
-              help="Leave out the accel columns (the recording is the same).")
-@click.option("--tumble", "motion", flag_value="tumble", default="poses",
-              help="After the rest, one continuous slow tumble instead of static poses.")
-@click.option("--tumble-coverage", default="sphere", show_default=True,
-              type=click.Choice(["sphere", "cap", "yaw"]),
-              help="What the tumble covers: the sphere, a --cap, or yaw within --tilt.")
-@click.option("--tumble-duration", "tumble_s", type=_Range(0, 86400, min_open=True),
-              default=60.0, show_default=True,
-              help="Seconds of tumbling.")
-@click.option("--tumble-turns", type=_Range(0, 1e4, min_open=True), default=8.0, show_default=True,
-              help="Turns of the spiral swept by 'up' during the tumble.")
-@click.option("--cap", "cap_deg", type=_Range(0, 180, min_open=True),
-              default=60.0, show_default=True,
-              help="Half-angle in degrees of --poses cap and --tumble-coverage cap.")
-@click.option("--tilt", "tilt_deg", type=_Range(0, 90), default=3.0, show_default=True,
-              help="Hand-placement tilt of the fixed pose sets and of --tumble-coverage yaw, "
-              "degrees.")
-@click.option("--mag", "with_mag", is_flag=True,
-              help="Add magnetometer columns mx,my,mz (implied by any --mag-* option).")
-@click.option("--mag-field", "mag_field_uT", type=_Range(0, 1e4, min_open=True), metavar="UT",
-              help="Earth field norm, uT [default: 50].")
-@click.option("--mag-dip", "mag_dip_deg", type=_Range(-90, 90), metavar="DEG",
-              help="Inclination, degrees, positive down [default: 60].")
-@click.option("--mag-declination", "mag_declination_deg", type=_Range(-180, 180),
-              metavar="DEG", help="Declination, degrees east [default: 0].")
-@click.option("--mag-hard-iron", "mag_hard_iron_uT", type=_Floats(3, "HX,HY,HZ", 1e5),
-              help="Hard iron, uT [default: 12,-30,45].")
-@click.option("--mag-soft-iron", "mag_soft_iron", type=_Floats(3, "S1,S2,S3", 100.0),
-              help="Principal scales of the symmetric soft iron [default: 1.12,0.93,1].")
-@click.option("--mag-soft-iron-axes", "mag_soft_iron_axes_deg", type=_Floats(3, "RX,RY,RZ", 360.0),
-              help="Rotation vector of the soft iron's axes, degrees [default: 20,-35,50].")
-@click.option("--mag-alignment", "mag_alignment_deg", type=_Floats(3, "RX,RY,RZ", 360.0),
-              help="Rotation vector, degrees, from the accel platform frame to the mag's "
-              "[default: 1,-0.8,2].")
-@click.option("--mag-noise", "mag_noise_uT", type=_Range(0, 1e4), metavar="UT",
-              help="Mag white noise per sample, uT [default: 0.3].")
-@click.option("--mag-units", type=click.Choice(["uT", "gauss", "counts"]),
-              help="Unit of the mag columns (counts are integers) [default: uT].")
-@click.option("--mag-counts-per-ut", "mag_counts_per_uT", type=_Range(0, 1e9, min_open=True),
-              help="Mag sensitivity of --mag-units counts, counts per uT [default: 6.667].")
-@click.option("--mag-offset", type=_Range(-1e9, 1e9),
-              help="Zero offset added to the mag readings, raw units [default: 0].")
-@click.option("--mag-quantum", type=_Range(0, 1e6),
-              help="Mag LSB in raw units [default: 0, or 1 for counts].")
-@click.option("--mag-bursts", type=click.IntRange(0, 10**6),
-              help="Outlier bursts: runs of samples with an extra "
-              "field (a motor) [default: 0].")
-@click.option("--mag-burst-samples", type=click.IntRange(1, 10**7),
-              help="Samples (rows) per burst [default: 100].")
-@click.option("--mag-burst-field", "mag_burst_uT", type=_Range(0, 1e5), metavar="UT",
-              help="Norm of a burst's extra field, uT [default: 40].")
-@click.option("--seed", type=click.IntRange(0, 2**64 - 1), default=0, show_default=True)
-@click.option("--overwrite", is_flag=True, help="Replace the output files if they exist.")
-def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, no_accel: bool,
-                     with_mag: bool, overwrite: bool, **opts: Any) -> None:
+@cli.command("simulate", cls=BuiltCommand, build=simulate_params)
+def simulate_command(output: str, truth_path: str, seed: int, overwrite: bool,
+                     **opts: Any) -> None:
     """Write a simulated recording (or point set) with known truth."""
     import json
 
@@ -978,25 +740,17 @@ def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, no_
 
     from fieldcal import simulate as sim
     from fieldcal.io.files import Outputs
+    from fieldcal.simulate import command
 
     target, truth_target = Path(output), Path(truth_path)
     outputs = Outputs(overwrite=overwrite)
     outputs.add(target)
     outputs.add(truth_target, "--truth")
-    for name in ("n_poses", "n_points", "gyro_scale", "gyro_misalignment", "gyro_noise_rad_s",
-                 "gyro_bias_rad_s"):
-        if opts[name] is None:
-            opts.pop(name)
-    mag_opts = {name[len("mag_"):]: opts.pop(name) for name in list(opts)
-                if name.startswith("mag_")}
-    mag_opts = {name: value for name, value in mag_opts.items() if value is not None}
     try:
-        mag = sim.MagConfig(**mag_opts) if with_mag or mag_opts else None
-        config = sim.SimConfig(gyro=not no_gyro, accel=not no_accel, mag=mag,
-                               point_set="n_points" in opts, **opts)
+        config = command.from_options(opts)
     except ValueError as err:
         message = str(err)
-        for name, option in _SIM_OPTIONS.items():
+        for name, option in command.option_flags().items():
             message = message.replace(f"`{name}`", option)
         raise InputError(f"simulate: {message} Fix the option (see fieldcal simulate --help)."
                          ) from err
@@ -1015,32 +769,6 @@ def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, no_
         made = f"{rows} samples, {wording.count(len(result.holds), 'poses')}"
     click.echo(f"wrote {target} ({made}) and {truth_target}")
 
-
-#: SimConfig field -> simulate option, for error messages.
-_SIM_OPTIONS = {"n_poses": "--n-poses", "hold_s": "--hold", "rate_hz": "--rate",
-                "accel_noise": "--noise", "accel_quantum": "--quantum", "accel_range": "--range",
-                "creep_poses": "--creep", "disturbed_poses": "--bumps", "accel_units": "--units",
-                "accel_counts_per_g": "--counts-per-g", "accel_offset": "--accel-offset",
-                "gyro_units": "--gyro-units", "gyro_counts_per_dps": "--gyro-counts-per-dps",
-                "gyro_offset": "--gyro-offset", "noisy_poses": "--noisy",
-                "noisy_factor": "--noisy-factor", "n_points": "--points",
-                "point_set": "--points", "point_spread": "--point-spread",
-                "point_outliers": "--point-outliers", "bursty": "--bursty",
-                "gyro_scale": "--gyro-scale", "gyro_misalignment": "--gyro-misalignment",
-                "gyro_noise_rad_s": "--gyro-noise", "gyro_bias_rad_s": "--gyro-bias",
-                "accel": "--no-accel", "gyro": "--no-gyro", "mag": "--mag",
-                "motion": "--tumble", "tumble_coverage": "--tumble-coverage",
-                "tumble_s": "--tumble-duration", "tumble_turns": "--tumble-turns",
-                "cap_deg": "--cap", "tilt_deg": "--tilt",
-                "mag.field_uT": "--mag-field", "mag.dip_deg": "--mag-dip",
-                "mag.declination_deg": "--mag-declination",
-                "mag.hard_iron_uT": "--mag-hard-iron", "mag.soft_iron": "--mag-soft-iron",
-                "mag.soft_iron_axes_deg": "--mag-soft-iron-axes",
-                "mag.alignment_deg": "--mag-alignment", "mag.noise_uT": "--mag-noise",
-                "mag.units": "--mag-units", "mag.counts_per_uT": "--mag-counts-per-ut",
-                "mag.offset": "--mag-offset", "mag.quantum": "--mag-quantum",
-                "mag.bursts": "--mag-bursts", "mag.burst_samples": "--mag-burst-samples",
-                "mag.burst_uT": "--mag-burst-field"}
 
 
 #: fieldcal.export.FORMATS, spelled here so that the CLI starts without numpy.

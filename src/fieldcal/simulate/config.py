@@ -10,6 +10,7 @@ import numpy as np
 
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import AccelModel
+from fieldcal.simulate.options import option
 from fieldcal.simulate.poses import (
     _FIXED_SETS,
     POINT_SPREADS,
@@ -178,21 +179,52 @@ class MagConfig:
         Norm of the extra field of a burst, µT, platform frame, a random direction each.
     """
 
-    field_uT: float = 50.0
-    dip_deg: float = 60.0
-    declination_deg: float = 0.0
-    hard_iron_uT: tuple[float, float, float] = (12.0, -30.0, 45.0)
-    soft_iron: tuple[float, float, float] = (1.12, 0.93, 1.0)
-    soft_iron_axes_deg: tuple[float, float, float] = (20.0, -35.0, 50.0)
-    alignment_deg: tuple[float, float, float] = (1.0, -0.8, 2.0)
-    noise_uT: float = 0.3
-    units: str = "uT"
-    counts_per_uT: float = MAG_COUNTS_PER_UT
-    offset: float = 0.0
-    quantum: float = 0.0
-    bursts: int = 0
-    burst_samples: int = 100
-    burst_uT: float = 40.0
+    field_uT: float = option(50.0, "--mag-field", "Earth field norm, uT [default: 50].", low=0,
+                             high=1e4, low_open=True, metavar="UT", stated=True)
+    dip_deg: float = option(60.0, "--mag-dip", "Inclination, degrees, positive down [default: 60].",
+                            low=-90, high=90, metavar="DEG", stated=True)
+    declination_deg: float = option(0.0, "--mag-declination",
+                                    "Declination, degrees east [default: 0].", low=-180,
+                                    high=180, metavar="DEG", stated=True)
+    hard_iron_uT: tuple[float, float, float] = option(
+        (12.0, -30.0, 45.0), "--mag-hard-iron", "Hard iron, uT [default: 12,-30,45].", count=3,
+        metavar="HX,HY,HZ", high=1e5, stated=True)
+    soft_iron: tuple[float, float, float] = option(
+        (1.12, 0.93, 1.0), "--mag-soft-iron",
+        "Principal scales of the symmetric soft iron [default: 1.12,0.93,1].", count=3,
+        metavar="S1,S2,S3", high=100.0, stated=True)
+    soft_iron_axes_deg: tuple[float, float, float] = option(
+        (20.0, -35.0, 50.0), "--mag-soft-iron-axes",
+        "Rotation vector of the soft iron's axes, degrees [default: 20,-35,50].", count=3,
+        metavar="RX,RY,RZ", high=360.0, stated=True)
+    alignment_deg: tuple[float, float, float] = option(
+        (1.0, -0.8, 2.0), "--mag-alignment",
+        "Rotation vector, degrees, from the accel platform frame to the mag's "
+        "[default: 1,-0.8,2].", count=3, metavar="RX,RY,RZ", high=360.0, stated=True)
+    noise_uT: float = option(0.3, "--mag-noise", "Mag white noise per sample, uT [default: 0.3].",
+                             low=0, high=1e4, metavar="UT", stated=True)
+    units: str = option("uT", "--mag-units",
+                        "Unit of the mag columns (counts are integers) [default: uT].",
+                        choices=MAG_UNITS, stated=True)
+    counts_per_uT: float = option(
+        MAG_COUNTS_PER_UT, "--mag-counts-per-ut",
+        "Mag sensitivity of --mag-units counts, counts per uT [default: 6.667].", low=0,
+        high=1e9, low_open=True, stated=True)
+    offset: float = option(0.0, "--mag-offset",
+                           "Zero offset added to the mag readings, raw units [default: 0].",
+                           low=-1e9, high=1e9, stated=True)
+    quantum: float = option(0.0, "--mag-quantum",
+                            "Mag LSB in raw units [default: 0, or 1 for counts].", low=0,
+                            high=1e6, stated=True)
+    bursts: int = option(0, "--mag-bursts", "Outlier bursts: runs of samples with an extra "
+                         "field (a motor) [default: 0].", integer=True, low=0, high=10**6,
+                         stated=True)
+    burst_samples: int = option(100, "--mag-burst-samples",
+                                "Samples (rows) per burst [default: 100].", integer=True, low=1,
+                                high=10**7, stated=True)
+    burst_uT: float = option(40.0, "--mag-burst-field",
+                             "Norm of a burst's extra field, uT [default: 40].", low=0,
+                             high=1e5, metavar="UT", stated=True)
 
     def __post_init__(self) -> None:
         for name in ("hard_iron_uT", "soft_iron", "soft_iron_axes_deg", "alignment_deg"):
@@ -397,53 +429,103 @@ class SimConfig:
         apart on the sphere.
     """
 
-    poses: str = "faces-corners"
-    n_poses: int | None = None
-    cap_deg: float = 60.0
-    tilt_deg: float = 3.0
-    hold_s: float = 10.0
+    poses: str = option("faces-corners", "--poses", choices=POSE_SETS, show_default=True)
+    n_poses: int | None = option(None, "--n-poses", "Number of poses for random and cap.",
+                                 integer=True, low=1, high=10**6, stated=True)
+    cap_deg: float = option(60.0, "--cap",
+                            "Half-angle in degrees of --poses cap and --tumble-coverage cap.",
+                            low=0, high=180, low_open=True, show_default=True)
+    tilt_deg: float = option(3.0, "--tilt", "Hand-placement tilt of the fixed pose sets and of "
+                             "--tumble-coverage yaw, degrees.", low=0, high=90,
+                             show_default=True)
+    hold_s: float = option(10.0, "--hold", "Seconds held still in each pose.", low=0,
+                           high=86400, low_open=True, show_default=True)
     rest_s: float = 5.0
     move_s: float = 2.0
     move_yaw_deg: float = 90.0
-    rate_hz: float = 100.0
+    # 1e6 Hz: the command line's highest rate (fieldcal.cli.MAX_RATE_HZ).
+    rate_hz: float = option(100.0, "--rate", "True sample rate, Hz.", low=0, high=1e6,
+                            low_open=True, show_default=True)
     gravity_m_s2: float = STANDARD_GRAVITY_M_S2
     accel_model: AccelModel | None = None
-    accel_units: str = "m/s^2"
-    accel_noise: float = 0.01
-    accel_quantum: float = 0.0
-    accel_range: float = math.inf
-    accel_counts_per_g: float = COUNTS_PER_G
-    accel_offset: float = 0.0
-    gyro: bool = True
-    gyro_bias_rad_s: tuple[float, float, float] = (0.003, -0.002, 0.004)
-    gyro_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    gyro_misalignment: tuple[float, float, float, float, float, float] = (0.0,) * 6
-    gyro_noise_rad_s: float = 0.0005
-    gyro_units: str = "rad/s"
-    gyro_counts_per_dps: float = COUNTS_PER_DPS
-    gyro_offset: float = 0.0
+    accel_units: str = option("m/s^2", "--units", choices=ACCEL_UNITS, show_default=True)
+    accel_noise: float = option(0.01, "--noise", "Accel white noise per sample, m/s^2.", low=0,
+                                high=100, show_default=True)
+    accel_quantum: float = option(0.0, "--quantum",
+                                  "Accel LSB in raw units (0: no quantisation).", low=0,
+                                  high=1e6)
+    accel_range: float = option(math.inf, "--range", "Accel saturation limit in raw units, "
+                                "before --accel-offset.", low=0, high=math.inf, low_open=True)
+    accel_counts_per_g: float = option(COUNTS_PER_G, "--counts-per-g",
+                                       "Accel sensitivity of --units counts.", low=0, high=1e9,
+                                       low_open=True, show_default=True)
+    accel_offset: float = option(0.0, "--accel-offset", "Zero offset added to the accel "
+                                 "readings, raw units (32768: offset binary).", low=-1e9,
+                                 high=1e9)
+    gyro: bool = option(True, "--no-gyro", "Leave out the gyro columns.", switch=False)
+    gyro_bias_rad_s: tuple[float, float, float] = option(
+        (0.003, -0.002, 0.004), "--gyro-bias", "True gyro bias, rad/s [default: "
+        "0.003,-0.002,0.004].", count=3, metavar="BX,BY,BZ", high=100.0, stated=True)
+    gyro_scale: tuple[float, float, float] = option(
+        (1.0, 1.0, 1.0), "--gyro-scale", "True gyro scale factors, dimensionless [default: "
+        "1,1,1].", count=3, metavar="SX,SY,SZ", high=1e3, stated=True)
+    gyro_misalignment: tuple[float, float, float, float, float, float] = option(
+        (0.0,) * 6, "--gyro-misalignment", "True gyro misalignment terms, radians: XY is how "
+        "much of the platform y rate the x axis senses [default: 0,0,0,0,0,0].", count=6,
+        metavar="XY,XZ,YX,YZ,ZX,ZY", high=1.0, stated=True)
+    gyro_noise_rad_s: float = option(0.0005, "--gyro-noise", "Gyro white noise per sample, "
+                                     "rad/s [default: 0.0005].", low=0, high=10,
+                                     metavar="RAD_S", stated=True)
+    gyro_units: str = option("rad/s", "--gyro-units", "Unit of the gyro columns (counts are "
+                             "integers).", choices=GYRO_UNITS, show_default=True)
+    gyro_counts_per_dps: float = option(COUNTS_PER_DPS, "--gyro-counts-per-dps",
+                                        "Gyro sensitivity of --gyro-units counts, counts per "
+                                        "deg/s.", low=0, high=1e9, low_open=True,
+                                        show_default=True)
+    gyro_offset: float = option(0.0, "--gyro-offset",
+                                "Zero offset added to the gyro readings, raw units.", low=-1e9,
+                                high=1e9)
     earth_rate: bool = True
     latitude_deg: float = 45.0
     hand_tremor_m_s2: float = 0.0
     translation_m_s2: float = 0.5
-    creep_poses: int = 0
+    creep_poses: int = option(0, "--creep", "Poses that slowly creep.", integer=True, low=0,
+                              high=10**6)
     creep_rate_deg_s: float = 1.5
-    disturbed_poses: int = 0
+    disturbed_poses: int = option(0, "--bumps", "Poses that get a knock.", integer=True, low=0,
+                                  high=10**6)
     bump_m_s2: float = 5.0
     bump_s: float = 0.2
-    noisy_poses: int = 0
-    noisy_factor: float = 2.5
-    point_set: bool = False
-    n_points: int = 200
-    point_spread: str = "random"
-    point_outliers: int = 0
-    bursty: int = 0
-    accel: bool = True
-    mag: MagConfig | None = None
-    motion: str = "poses"
-    tumble_coverage: str = "sphere"
-    tumble_s: float = 60.0
-    tumble_turns: float = 8.0
+    noisy_poses: int = option(0, "--noisy", "Poses with --noisy-factor times the noise of the "
+                              "others.", integer=True, low=0, high=10**6)
+    noisy_factor: float = option(2.5, "--noisy-factor",
+                                 "Noise of a --noisy pose over that of the others.", low=1,
+                                 high=100, show_default=True)
+    point_set: bool = option(False, "--points", implied_by="n_points")
+    n_points: int = option(200, "--points", "Write an untimed point set of this many rows "
+                           "instead (no t column).", integer=True, low=1, high=10**8,
+                           stated=True)
+    point_spread: str = option("random", "--point-spread", "Point-set orientations: uniform on "
+                               "the sphere, or one slow turn over it.", choices=POINT_SPREADS,
+                               show_default=True)
+    point_outliers: int = option(0, "--point-outliers", "Point-set rows disturbed by a knock.",
+                                 integer=True, low=0, high=10**8)
+    bursty: int = option(0, "--bursty", "Stamp samples in bursts of about this many (USB/BLE "
+                         "loggers); 0: off.", integer=True, low=0, high=10**6)
+    accel: bool = option(True, "--no-accel",
+                         "Leave out the accel columns (the recording is the same).", switch=False)
+    mag: MagConfig | None = option(None, "--mag", "Add magnetometer columns mx,my,mz (implied "
+                                   "by any --mag-* option).", switch=True)
+    motion: str = option("poses", "--tumble", "After the rest, one continuous slow tumble "
+                         "instead of static poses.", switch="tumble")
+    tumble_coverage: str = option("sphere", "--tumble-coverage", "What the tumble covers: the "
+                                  "sphere, a --cap, or yaw within --tilt.",
+                                  choices=TUMBLE_COVERAGES, show_default=True)
+    tumble_s: float = option(60.0, "--tumble-duration", "Seconds of tumbling.", low=0,
+                             high=86400, low_open=True, show_default=True)
+    tumble_turns: float = option(8.0, "--tumble-turns",
+                                 "Turns of the spiral swept by 'up' during the tumble.", low=0,
+                                 high=1e4, low_open=True, show_default=True)
 
     def __post_init__(self) -> None:
         raw_per_m_s2(self.accel_units)  # validates the unit
