@@ -5,7 +5,7 @@ Each run draws a MEMS gyro truth (scale errors, six misalignment terms, bias), s
 hand-held session of 31 static poses joined by 30 motions (fieldcal.simulate, Earth rate on),
 and calibrates it exactly as a user would, with no guess and no option:
 
-    fieldcal.api.fitted(fieldcal.api.analyse(Recording.from_arrays(t=..., accel=..., gyro=...),
+    fieldcal.api.fit(fieldcal.api.analyse(Recording.from_arrays(t=..., accel=..., gyro=...),
                                              sensors=("accel", "gyro")))
 
 It compares the file's ``sensors.gyro`` with the truth:
@@ -107,7 +107,7 @@ def one_run(scenario: str, index: int, seed: int, latitude: bool = False) -> dic
     try:
         place = (dict(gravity=cfg.gravity_m_s2, latitude=cfg.latitude_deg) if latitude
                  else {})
-        done = api.fitted(api.analyse(Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw,
+        done = api.fit(api.analyse(Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw,
                                                             gyro=sim.gyro_raw),
                                       sensors=("accel", "gyro"), **place))
     except Exception as err:  # noqa: BLE001 - counted and reported, never hidden
@@ -290,7 +290,7 @@ def render(summaries: dict[str, dict], args: argparse.Namespace, elapsed: float)
     place = (", gravity=..., latitude=... (the simulated place)" if args.latitude
              else "")
     add("- pipeline, as a user calls it, no guess: "
-        "`api.fitted(api.analyse(Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw, "
+        "`api.fit(api.analyse(Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw, "
         f"gyro=sim.gyro_raw), sensors=('accel', 'gyro'){place}))`, then the calibration's "
         "`sensors['gyro']`")
     add(f"- session: 31 random poses held {SESSION.hold_s:g} s (the first "

@@ -91,14 +91,17 @@ LAYERS = {
     "errors": 0, "wording": 0, "interrupts": 0,
     "stats": 1, "gravity": 1, "io.files": 1, "io._schema_v1": 1, "geomag": 1, "rank": 1,
     "units": 2, "model": 2, "ellipsoid": 2, "io.calfile": 2,
-    "recording": 3, "accel": 3, "static": 3, "simulate": 3,
+    "recording": 3, "accel": 3, "static": 3,
     "io.columns": 3.5,  # the column spellings: above recording's TRIADS, below every reader
     "io.csv": 4, "io._streams": 4, "io.tables": 4, "coverage": 4, "points": 4, "gyro": 4,
     "io.join": 4,
     "calibration": 5, "mag": 5, "io.formats": 5, "io.ros": 5, "io.ulog": 5, "io.dataflash": 5,
     "pipeline": 6, "io.apply": 6, "export": 6,
-    "api": 7, "report": 7, "figures": 7, "batch": 8, "htmlreport": 8,
-    "cli": 9, "__main__": 10,
+    "api": 7, "report": 7, "figures": 7, "refit": 7.5, "batch": 8, "htmlreport": 8,
+    # The simulator is a shell: nothing but the command line imports it.
+    "simulate.poses": 8.1, "simulate.options": 8.1, "simulate.config": 8.2,
+    "simulate.result": 8.3, "simulate.generate": 8.4, "simulate.command": 8.4,
+    "cli_options": 8.5, "cli": 9, "__main__": 10,
 }
 #: The one call upward: console scripts installed before pyproject named fieldcal.__main__:main
 #: start at fieldcal.cli:main, which hands over to the entry point.

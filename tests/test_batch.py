@@ -122,9 +122,9 @@ def test_the_same_function_runs_on_a_local_dask_cluster(logs, tmp_path):
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
         units = batch.units_from_logs(logs[:2], tmp_path)
-        summaries = batch.run_dask(units, {}, address=cluster.scheduler_address)
+        summaries = batch.calibrate_dask(units, {}, address=cluster.scheduler_address)
     assert [s.status for s in summaries] == ["ok", "ok"]
-    local = batch.run_local(batch.units_from_logs(logs[:2], tmp_path), {}, jobs=1,
+    local = batch.calibrate_local(batch.units_from_logs(logs[:2], tmp_path), {}, jobs=1,
                             overwrite=True)
     assert [s.accel_bias for s in summaries] == [s.accel_bias for s in local]
 

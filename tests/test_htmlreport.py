@@ -366,7 +366,7 @@ def test_fitting_no_triad_is_an_input_error(made):
 
     analysis = api.analyse(made["mag"][0])
     with pytest.raises(InputError, match="has none of the triads to calibrate"):
-        api.fitted(analysis._replace(sensors=()))
+        api.fit(analysis._replace(sensors=()))
 
 
 def test_a_rate_table_gyro_is_judged_by_its_rate_norm_fit(tmp_path):
@@ -479,7 +479,7 @@ def test_warnings_of_the_fit_are_shown_once_and_kept_for_the_page(made, tmp_path
     from fieldcal.errors import FieldcalWarning, FitError
 
     log = made["accel"][0]
-    fit = api.fitted
+    fit = api.fit
 
     def warned(analysis, *, force=False):
         warnings.warn(FieldcalWarning("first"), stacklevel=1)
@@ -487,7 +487,7 @@ def test_warnings_of_the_fit_are_shown_once_and_kept_for_the_page(made, tmp_path
         warnings.warn(FieldcalWarning("second"), stacklevel=1)
         return done
 
-    monkeypatch.setattr(api, "fitted", warned)
+    monkeypatch.setattr(api, "fit", warned)
     page = tmp_path / "w.html"
     capsys.readouterr()
     assert run(["calibrate", str(log), "-o", str(tmp_path / "w.json"), "--report", str(page),
@@ -499,7 +499,7 @@ def test_warnings_of_the_fit_are_shown_once_and_kept_for_the_page(made, tmp_path
         warnings.warn(FieldcalWarning("before the refusal"), stacklevel=1)
         raise FitError("refused.")
 
-    monkeypatch.setattr(api, "fitted", refused)
+    monkeypatch.setattr(api, "fit", refused)
     assert run(["calibrate", str(log), "-o", str(tmp_path / "r.json"), "-q"]) == 3
     assert capsys.readouterr().err == "warning: before the refusal\nerror: refused.\n"
 
@@ -552,7 +552,7 @@ def test_the_gyro_bars_are_the_files_calibration_on_the_logs_motions(made):
     from fieldcal.calibration import Calibration
 
     log, cal_path, _ = made["accel_gyro"]
-    done = api.fitted(api.analyse(log))
+    done = api.fit(api.analyse(log))
     own = Calibration.load(cal_path).gyro
 
     def bars(result):

@@ -84,7 +84,7 @@ def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
     sensors : sequence of str, optional
         Triads to calibrate, from "accel", "gyro" (from the motions between the accelerometer's
         poses of a timed log) and "mag". Default: every triad of the log; then a triad that
-        cannot be calibrated gets a note (``Fitted.notes``) instead of a refusal, as long as
+        cannot be calibrated gets a note (``Calibrated.notes``) instead of a refusal, as long as
         another one is calibrated.
     field : float, optional
         The magnetometer's reference field strength, µT. Else computed by a geomagnetic model
@@ -124,7 +124,7 @@ def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
     FieldcalWarning
         When the calibration is weak (marginal coverage, poses that disagree beyond noise).
     """
-    return fitted(analyse(data, **options), force=force).calibration
+    return fit(analyse(data, **options), force=force).calibration
 
 
 class Analysis(NamedTuple):
@@ -141,12 +141,38 @@ class Analysis(NamedTuple):
     accel_refused: str = ""
     described: str = ""  #: what was read: format, streams, samples (a file's)
     rate_table_deg_s: float | None = None  #: the gyro is calibrated on a rate table at this rate
-    #: How the log was read, the calibration file's ``input`` (:func:`fitted` completes it).
+    #: How the log was read, the calibration file's ``input`` (:func:`fit` completes it).
     read: Mapping[str, Any] | None = None
 
+    def restricted(self, sensors: tuple[str, ...]) -> Analysis:
+        """This analysis for some of its triads only.
 
-class Fitted(NamedTuple):
-    """The fitted runs (what a summary reports) and their calibration (:func:`fitted`)."""
+        Parameters
+        ----------
+        sensors : tuple of str
+            The triads to fit, among ``self.sensors``.
+
+        Returns
+        -------
+        Analysis
+            Fitting only ``sensors``: the accelerometer's judgement (and why it could not be
+            judged) kept only when "accel" is among them.
+        """
+        return self._replace(sensors=sensors,
+                             accel=self.accel if "accel" in sensors else None,
+                             accel_refused=self.accel_refused if "accel" in sensors else "")
+
+    def mag_alone(self) -> Analysis:
+        """This analysis fitting the magnetometer alone, without the accelerometer's fit.
+
+        Its coverage and spread need no accelerometer (``fieldcal inspect`` shows them); why
+        the accelerometer could not be judged stays, for the message of a refusal.
+        """
+        return self._replace(sensors=("mag",), accel=None)
+
+
+class Calibrated(NamedTuple):
+    """The fitted runs (what a summary reports) and their calibration (:func:`fit`)."""
 
     accel: pipeline.AccelRun | pipeline.PointRun | None
     gyro: pipeline.GyroRun | None
@@ -172,7 +198,7 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
     """:func:`calibrate` up to the fit: the judged poses (or point set), their coverage and
     advice; what ``fieldcal inspect`` shows. The arguments are those :func:`calibrate`
     documents, but ``force``; ``progress`` is called with the row count of every chunk read
-    (by this analysis and by :func:`fitted` of it)."""
+    (by this analysis and by :func:`fit` of it)."""
     if isinstance(sensors, str) or (sensors is not None and not sensors):
         raise InputError(f"sensors must be a sequence of triad names such as ('accel',), got "
                          f"{sensors!r}.")
@@ -286,7 +312,7 @@ def _completed_record(analysis: Analysis, results: Mapping[str, Any]) -> dict[st
     return record
 
 
-def fitted(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto") -> Fitted:
+def fit(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto") -> Calibrated:
     """Fit an analysis: the accelerometer, then the gyroscope from the motions between the
     accelerometer's poses, then the magnetometer (in the accelerometer's frame when it was
     calibrated too).
@@ -347,7 +373,7 @@ def fitted(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto")
             raise _nothing_calibrated(analysis, refusals)
         raise InputError(f"{analysis.recording.source} has none of the triads to calibrate "
                          f"({', '.join(analysis.sensors) or 'none named'}).")
-    return Fitted(accel=run, gyro=gyro_run, mag=mag_run, notes=tuple(notes),
+    return Calibrated(accel=run, gyro=gyro_run, mag=mag_run, notes=tuple(notes),
                   recording_notes=analysis.recording.notes,
                   calibration=Calibration(sensors=results,
                                           source=Path(analysis.recording.source).name,

@@ -3,8 +3,8 @@
 A production line records one log per unit. :func:`calibrate_unit` is the whole job for one
 unit (its log in; its calibration file and a :class:`UnitSummary` out), and a failure is that
 unit's summary, never an exception, so that one bad log does not stop the others. The same
-function runs in a pool of local processes (:func:`run_local`) or on a Dask cluster
-(:func:`run_dask`, the ``dask`` extra).
+function runs in a pool of local processes (:func:`calibrate_local`) or on a Dask cluster
+(:func:`calibrate_dask`, the ``dask`` extra).
 """
 
 from __future__ import annotations
@@ -131,7 +131,7 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
             if not unit.log.exists():
                 raise missing(unit.log)
             check_output(unit.output, unit.log)
-            done = api.fitted(api.analyse(unit.log, **options), force=force)
+            done = api.fit(api.analyse(unit.log, **options), force=force)
             write_atomic(unit.output, calfile.dumps(done.calibration.to_dict()),
                          replace=overwrite)
         except FieldcalError as err:
@@ -175,7 +175,7 @@ def _summary(base: UnitSummary, done: Any, flags: str, spelled: Mapping[str, str
     return row if judged is None else row._replace(verdict=report.LEVELS[judged.level].lower())
 
 
-def run_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 0,
+def calibrate_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 0,
               force: bool = False, names: Mapping[str, str] | None = None,
               done: Callable[[UnitSummary], None] | None = None,
               overwrite: bool = False) -> list[UnitSummary]:
@@ -201,7 +201,7 @@ def run_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 
             raise
 
 
-def run_dask(units: Sequence[Unit], options: Mapping[str, Any], *, address: str,
+def calibrate_dask(units: Sequence[Unit], options: Mapping[str, Any], *, address: str,
              force: bool = False, names: Mapping[str, str] | None = None,
              done: Callable[[UnitSummary], None] | None = None,
              overwrite: bool = False) -> list[UnitSummary]:

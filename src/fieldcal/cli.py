@@ -28,7 +28,6 @@ from fieldcal.cli_options import (
 )
 from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, detail, render
 from fieldcal.interrupts import Interrupted
-from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
 #: A batch ran, but some of its units were not calibrated: their summary rows say why.
@@ -87,7 +86,7 @@ def _api_options(opts: dict[str, Any]) -> dict[str, Any]:
                 altitude=opts["altitude"], longitude=opts["longitude"], date=opts["date"],
                 field=opts["field"], kind=opts["model_kind"], rate_hz=opts["rate_hz"],
                 topic=opts["topic"], instance=opts["instance"], rate_table=opts["rate_table"],
-                columns=parse_columns(opts["columns"]),
+                columns=None if opts["columns"] is None else parse_columns(opts["columns"]),
                 units={"accel": opts["accel_units"], "gyro": opts["gyro_units"],
                        "mag": opts["mag_units"]},
                 intervals=intervals, settings=settings, points=opts["points"],
@@ -251,7 +250,7 @@ def _report_outputs(outputs: Any, role: str, report_path: str | None,
 
 
 def _fitted(analysis: Any, force: bool, **fit: Any) -> tuple[Any, list[str]]:
-    """The fitted analysis (``fit``: api.fitted's other options), and the warnings it raised:
+    """The fitted analysis (``fit``: api.fit's other options), and the warnings it raised:
     kept for the report, and shown on stderr once the fit is done (or refused), in the order
     raised."""
     from fieldcal import api
@@ -259,7 +258,7 @@ def _fitted(analysis: Any, force: bool, **fit: Any) -> tuple[Any, list[str]]:
     caught: list[warnings.WarningMessage] = []
     try:
         with warnings.catch_warnings(record=True) as caught:
-            done = api.fitted(analysis, force=force, **fit)
+            done = api.fit(analysis, force=force, **fit)
     finally:
         for w in caught:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno, w.file, w.line)
@@ -330,10 +329,10 @@ def _calibrate_many(inputs: tuple[str, ...], output: str | None, manifest: str |
 
     with outputs:
         if dask_address is not None:
-            summaries = batch.run_dask(units, options, address=dask_address, force=force,
+            summaries = batch.calibrate_dask(units, options, address=dask_address, force=force,
                                        names=CLI_OPTIONS, done=progress, overwrite=overwrite)
         else:
-            summaries = batch.run_local(units, options, jobs=jobs, force=force,
+            summaries = batch.calibrate_local(units, options, jobs=jobs, force=force,
                                         names=CLI_OPTIONS, done=progress, overwrite=overwrite)
         outputs.write(table, batch.summary_text(summaries))
     for summary in summaries:
@@ -375,8 +374,7 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
         # Its coverage and spread need the fit; the alignment (an accel fit) is calibrate's.
         # Inspecting shows what there is: a magnetometer that cannot be fitted is a note.
         try:
-            lines += report.mag_lines(api.fitted(analysis._replace(sensors=("mag",), accel=None),
-                                                 force=True).mag)
+            lines += report.mag_lines(api.fit(analysis.mag_alone(), force=True).mag)
         except FieldcalError as err:
             if isinstance(err, InputError):
                 raise
@@ -405,6 +403,7 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     rad/s, mag in the calibration's field unit). INPUT is read as the calibration file
     records that its log was read (columns, rate, stream, a headerless file's triad): the
     options are needed only where INPUT differs."""
+    from fieldcal import refit
     from fieldcal.errors import FormatError, option
     from fieldcal.io import apply as apply_io
     from fieldcal.io import formats
@@ -418,22 +417,23 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     Outputs([source, cal_path, *(joined or {}).values()], overwrite=overwrite).add(target)
     cal = _calibration_first(cal_path, "apply takes CAL.json first, then the log (fieldcal "
                              "apply CAL.json LOG -o OUT)")
-    given = {"columns": columns, "rate_hz": rate_hz, "topic": topic, "instance": instance,
-             "gyro_file": gyro_file, "mag_file": mag_file}
-    opts = dict(given)
-    recorded, notes = _read_as_recorded(cal, opts, cal_path.name)
-    for note in notes:
+    given = {"columns": None if columns is None else parse_columns(columns),
+             "rate_hz": rate_hz, "topic": topic, "instance": instance}
+    options = dict(given)
+    recorded = refit.reading(cal, options)
+    for note in _reading_notes(recorded.differing, columns, cal_path.name):
         _note(note)
 
-    def opened(options: dict[str, Any], headerless: str | None) -> Any:
+    def opened(options: dict[str, Any]) -> Any:
+        headerless = recorded.headerless
         csv: dict[str, Any] = {"headerless": headerless} if headerless and (
             joined or formats.detect(source) == "CSV") else {}
-        return formats.open_source(source, columns=parse_columns(options["columns"]) or None,
+        return formats.open_source(source, columns=options["columns"] or None,
                                    rate_hz=options["rate_hz"], topic=options["topic"],
                                    instance=options["instance"], joined=joined, **csv)
 
     try:
-        recording, described = opened(opts, recorded.get("headerless"))
+        recording, described = opened(options)
     except InputError as err:
         if option("sensors") in str(err.args[0]):
             # The reader's advice names calibrate's --sensors, which apply lacks.
@@ -441,15 +441,15 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
                 f"{source} does not say which sensor its three columns are, and "
                 f"{cal_path.name} holds {', '.join(cal.sensors)}: add a header that names "
                 "the triad (mx,my,mz or ax,ay,az) to apply that one.") from None
-        if opts == given:
+        if options == given:
             raise
         # Another log, laid out otherwise: read with the options given only.
-        recording, described = opened(given, recorded.get("headerless"))
+        recording, described = opened(given)
         _note(f"{source} is not read as {cal_path.name} records its log was: the options "
               "given are used alone")
-    joined_note = _joined_note(cal, opts, cal_path.name, recording.triads)
+    joined_note = refit.joined_note(cal, joined, cal_path.name, recording.triads)
     if joined_note is not None:
-        _note(joined_note)
+        _note(render(joined_note, CLI_OPTIONS))
     rows = apply_io.apply(cal, recording, target, replace=overwrite, total=described.samples)
     applied = ", ".join(name for name in recording.triads if name in cal.sensors)
     from fieldcal import wording
@@ -474,8 +474,6 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     """Write the report of CAL.json: verdict, advice, parameters; with the LOG it was made
     from (or another log of the same sensor), the figures: norm errors, poses on the sphere,
     coverage, the log over time (the log is read with calibrate's options)."""
-    from fieldcal.errors import FieldcalError, InsufficientDataError
-
     if figures_dir is not None and log is None:
         raise InputError("--figures needs the LOG: the figures are drawn from it (fieldcal "
                          "report CAL.json LOG -o REPORT.html --figures DIR).")
@@ -489,51 +487,77 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     assert page is not None
     cal = _calibration_first(cal_path, "report takes CAL.json first, then the log (fieldcal "
                              "report CAL.json [LOG] -o REPORT.html)")
-    done, without = None, ""
-    raised: list[str] = []
-    lacking: tuple[str, ...] = ()
+    done, raised, without, lacking = None, list[str](), "", tuple[str, ...]()
     if log_path is not None:
-        refit, recorded_units = _as_recorded(cal, opts)
-        given = dict(opts)
-        reading, notes = _read_as_recorded(cal, opts, cal_path.name)
-        for note in notes if not quiet else ():
-            _note(note)
-        with _reading(not quiet) as progress:
-            try:
-                analysed = _analyse_with_units(log_path, opts, recorded_units, progress,
-                                               **reading)
-            except InsufficientDataError as err:
-                # No pose in the recorded units (a gyro gate in rad/s on a counts gyro): is the
-                # log another sensor's, rather than an option the user did not give?
-                raise _unlike(err, log_path, opts, recorded_units, cal_path) from None
-            except InputError as err:
-                if given == opts and not reading:
-                    raise _unlike(err, log_path, opts, recorded_units, cal_path) from None
-                # Another log, laid out otherwise: read with the options given only.
-                try:
-                    analysed = _analyse_with_units(log_path, given, recorded_units, progress)
-                except InputError as again:
-                    raise _unlike(again, log_path, given, recorded_units, cal_path) from None
-                if not quiet:
-                    _note(f"{log_path} is not read as {cal_path.name} records its log was: "
-                          "the options given are used alone")
-            joined_note = _joined_note(cal, opts, cal_path.name, analysed.recording.triads)
-            if joined_note is not None and not quiet:
-                _note(joined_note)
-            analysis, lacking = _calibrations_sensors(analysed, cal, log_path, cal_path)
-            try:
-                done, raised = _fitted(analysis, **refit)
-            except FieldcalError as err:
-                if isinstance(err, InputError):
-                    raise
-                without = (f"The log could not be analysed, so there are no figures: "
-                           f"{err.render(CLI_OPTIONS)}")
+        done, raised, without, lacking = _refit(cal, cal_path, log_path, opts, quiet)
     with outputs:
         _write_report(outputs, page, cal, done, cal_name=cal_path.name,
                       log_name=None if log_path is None else log_path.name, warnings=raised,
                       quiet=quiet, without_log=without, lacking=lacking)
     if not quiet:
         click.echo(f"wrote {', '.join(str(p) for p in page.written)}")
+
+
+#: The options whose default is an explicit choice (auto), as fieldcal.errors.API_OPTIONS
+#: names them: a report's refit takes the file's where they are left at their default.
+_CHOICES = {"model_kind": "model", "accel_units": "accel_units", "gyro_units": "gyro_units",
+            "mag_units": "mag_units"}
+
+
+def _refit(cal: Any, cal_path: Path, log_path: Path, opts: dict[str, Any], quiet: bool
+           ) -> tuple[Any, list[str], str, tuple[str, ...]]:
+    """The report's refit of LOG as the calibration file records it was made (fieldcal.refit):
+    the fitted log (None when its fit is refused, with why, for the page), the warnings it
+    raised and the calibration's sensors the log lacks."""
+    from click.core import ParameterSource
+
+    from fieldcal import refit
+    from fieldcal.errors import InsufficientDataError
+
+    context = click.get_current_context()
+    options = _api_options(opts)
+    plan = refit.fit_options(cal, options, {name for param, name in _CHOICES.items()
+                                            if context.get_parameter_source(param)
+                                            not in (ParameterSource.DEFAULT, None)})
+    given = dict(options)
+    reading = refit.reading(cal, options)
+    for note in _reading_notes(reading.differing, opts["columns"], cal_path.name):
+        if not quiet:
+            _note(note)
+    recorded = reading.headerless is not None or reading.intervals is not None
+    with _reading(not quiet) as progress:
+        try:
+            analysed = refit.analyse_log(log_path, options, plan.units, progress,
+                                         headerless=reading.headerless,
+                                         intervals=reading.intervals)
+        except InsufficientDataError as err:
+            # No pose in the recorded units (a gyro gate in rad/s on a counts gyro): is the
+            # log another sensor's, rather than an option the user did not give?
+            raise refit.unlike(err, log_path, options, plan.units, cal_path.name) from None
+        except InputError as err:
+            if given == options and not recorded:
+                raise refit.unlike(err, log_path, options, plan.units, cal_path.name) from None
+            # Another log, laid out otherwise: read with the options given only.
+            try:
+                analysed = refit.analyse_log(log_path, given, plan.units, progress)
+            except InputError as again:
+                raise refit.unlike(again, log_path, given, plan.units, cal_path.name) from None
+            if not quiet:
+                _note(f"{log_path} is not read as {cal_path.name} records its log was: "
+                      "the options given are used alone")
+        joined_note = refit.joined_note(cal, options["joined"], cal_path.name,
+                                        analysed.recording.triads)
+        if joined_note is not None and not quiet:
+            _note(render(joined_note, CLI_OPTIONS))
+        analysis, lacking = refit.calibrations_sensors(analysed, cal, log_path, cal_path.name)
+        try:
+            done, raised = _fitted(analysis, force=plan.force, gyro_model=plan.gyro_model)
+        except FieldcalError as err:
+            if isinstance(err, InputError):
+                raise
+            return None, [], (f"The log could not be analysed, so there are no figures: "
+                              f"{err.render(CLI_OPTIONS)}"), lacking
+    return done, raised, "", lacking
 
 
 def _calibration_first(path: Path, usage: str) -> Any:
@@ -555,148 +579,25 @@ def _calibration_first(path: Path, usage: str) -> Any:
         raise FormatError(f"{path} is not a calibration file: {usage}.") from err
 
 
-def _as_recorded(calibration: Any, opts: dict[str, Any]
-                 ) -> tuple[dict[str, Any], dict[str, str]]:
-    """The report's refit of LOG as calibrate made ``calibration``: the options left at their
-    defaults take what the file records (models, gravity, field, rate table), set in ``opts``;
-    returns the fit's options (force only where the file's coverage needed it) and the raw
-    units the file records for the triads whose unit was left to auto."""
-    from click.core import ParameterSource
-
-    context = click.get_current_context()
-
-    def unset(name: str) -> bool:
-        return context.get_parameter_source(name) in (ParameterSource.DEFAULT, None)
-
-    sensors, forced, units = calibration.sensors, False, {}
-    if "accel" in sensors:
-        accel = sensors["accel"]
-        if unset("model_kind"):
-            opts["model_kind"] = accel.kind.value
-        if unset("accel_units") and accel.units in ACCEL_UNITS:
-            units["accel"] = accel.units
-        if opts["gravity"] is None and opts["latitude"] is None:
-            opts["gravity"] = accel.reference_norm
-        coverage = accel.quality.coverage
-        forced = coverage is not None and coverage.verdict == "insufficient"
-    gyro_model = "auto"
-    if "gyro" in sensors:
-        gyro = sensors["gyro"]
-        gyro_model = gyro.kind
-        if unset("gyro_units") and gyro.units in GYRO_UNITS:
-            units["gyro"] = gyro.units
-        if opts["rate_table"] is None and gyro.rate_table is not None:
-            opts["rate_table"] = gyro.rate_table.rate_deg_s
-    if "mag" in sensors:
-        mag = sensors["mag"]
-        if unset("mag_units") and mag.units in MAG_UNITS:
-            units["mag"] = mag.units
-        if opts["field"] is None and opts["longitude"] is None and mag.calibrated_units != "1":
-            opts["field"] = mag.reference_norm
-        forced = forced or mag.quality.coverage.verdict == "insufficient"
-    return {"force": forced, "gyro_model": gyro_model}, units
-
-
-def _analyse_with_units(log: Path, opts: dict[str, Any], units: dict[str, str],
-                        progress: Callable[[int], None] | None, *,
-                        headerless: str | None = None,
-                        intervals: list[tuple[float, float]] | None = None) -> Any:
-    """``_analyse`` of LOG with ``units`` stated for those of its triads it holds (a report
-    may show another log of the calibration's sensors, without some of them); ``headerless``
-    and ``intervals`` as the calibration file records them, when no option gives them."""
-    from fieldcal import api
-
-    options = _api_options(opts)
-    sensors = options["sensors"]
-    if options["intervals"] is None:
-        options["intervals"] = intervals
-    joined = options.pop("joined")
-    recording = api.read(log, columns=options.pop("columns"), rate_hz=options.pop("rate_hz"),
-                         units=options.pop("units"), topic=options.pop("topic"),
-                         instance=options.pop("instance"), joined=joined,
-                         headerless=sensors[0] if sensors and len(sensors) == 1
-                         and sensors[0] not in (joined or {}) else
-                         (headerless if headerless and _is_csv(log) else None))
-    stated = {name: unit for name, unit in units.items() if name in recording.triads}
-    return api.analyse(recording.with_units(**stated), progress=progress, **options)
-
-
-def _unlike(err: FieldcalError, log: Path, opts: dict[str, Any], recorded: dict[str, str],
-            cal_path: Path) -> FieldcalError:
-    """Why LOG, read in the raw units the calibration records, is unusable: ``err``, unless
-    its accelerometer reads well in a unit of its own (a log of another sensor, or of another
-    logger setting), which is then what is wrong (not an option the user did not give)."""
-    if "accel" not in recorded:
-        return err
-    try:
-        run = _analyse_with_units(log, opts, {}, None).accel
-    except FieldcalError:
-        return err
-    if run is None or run.units == recorded["accel"]:
-        return err
-    return InputError(f"{log} does not match {cal_path.name}: its accelerometer reads in "
-                      f"{run.units}, the calibration's in {recorded['accel']} (another sensor, "
-                      "or another logger setting): give the log the calibration was made from, "
-                      "or another log of the same sensor.")
-
-
-def _read_as_recorded(calibration: Any, opts: dict[str, Any], cal_name: str
-                      ) -> tuple[dict[str, Any], list[str]]:
-    """Read a log of ``calibration`` as its file's ``input`` records that its log was read:
-    the reading options of ``opts`` left unset (None) take the recorded ones, in place; one
-    given that differs is used, with a note. Returns the recorded headerless triad (else the
-    calibration's one triad) and given intervals, as far as recorded (the keywords of
-    ``_analyse_with_units``), and the notes for stderr."""
-    from fieldcal.io.csv import parse_columns
-
-    record = calibration.input or {}
+def _reading_notes(differing: tuple[tuple[str, Any, Any], ...], columns: str | None,
+                   cal_name: str) -> list[str]:
+    """The notes for stderr of the reading options given that differ from those the
+    calibration file records (fieldcal.refit.reading): the given ones are used. ``columns``
+    is --columns as typed."""
     notes = []
-    columns = record.get("columns")
-    recorded = {"columns": ",".join(f"{k}={v}" for k, v in columns.items()) if columns else None,
-                "rate_hz": record.get("rate_hz") if record.get("rate") == "given" else None,
-                "topic": record.get("topic"), "instance": record.get("instance"),
-                "points": record.get("points")}
-    for key, value in recorded.items():
-        if key not in opts or value is None:
-            continue
-        if opts[key] is None:
-            opts[key] = value
-            continue
-        same = (parse_columns(opts[key]) == columns if key == "columns"
-                else opts[key] == value)
-        if not same:
-            notes.append(f"{_spelled(key, opts[key])} given, where {cal_name} records that its log "
-                  f"was read with {_spelled(key, value)}: {_spelled(key, opts[key])} is used")
-    found: dict[str, Any] = {}
-    triads = tuple(calibration.sensors)
-    headerless = record.get("headerless") or (triads[0] if len(triads) == 1 else None)
-    if headerless is not None:
-        found["headerless"] = headerless
-    if record.get("intervals") and "intervals_file" in opts:
-        found["intervals"] = [(float(a), float(b)) for a, b in record["intervals"]]
-    return found, notes
-
-
-def _joined_note(calibration: Any, opts: dict[str, Any], cal_name: str,
-                 triads: tuple[str, ...]) -> str | None:
-    """The note that ``calibration`` was made from a recording in several files whose
-    --gyro/--mag files were not given again, for the triads the log read (``triads``) lacks
-    (a log that holds them all needs none: the note would be wrong)."""
-    joined = (calibration.input or {}).get("joined") or {}
-    missing = [name for name in joined
-               if opts.get(f"{name}_file") is None and name not in triads]
-    if not missing:
-        return None
-    return (f"{cal_name} was made from a recording in several files (" + ", ".join(
-        f"--{name} {joined[name]}" for name in missing) + "): give "
-        f"{' and '.join('--' + name for name in missing)} again to read the "
-        f"{' and '.join(missing)} too")
+    for key, value, recorded in differing:
+        typed = _spelled(key, columns if key == "columns" else value)
+        notes.append(f"{typed} given, where {cal_name} records that its log was read with "
+                     f"{_spelled(key, recorded)}: {typed} is used")
+    return notes
 
 
 def _spelled(key: str, value: Any) -> str:
-    """A reading option as typed: ``--rate 100``, ``--no-points``."""
+    """A reading option as typed: ``--rate 100``, ``--no-points``, ``--columns ax=acc_x``."""
     if key == "points":
         return "--points" if value else "--no-points"
+    if isinstance(value, dict):
+        value = ",".join(f"{k}={v}" for k, v in value.items())
     flag = reading_flag(key)
     return f"{flag} {value:g}" if isinstance(value, float) else f"{flag} {value}"
 
@@ -704,30 +605,6 @@ def _spelled(key: str, value: Any) -> str:
 def _note(text: str) -> None:
     """One ``note:`` line on stderr: something the user should know, not a problem."""
     click.echo(f"note: {text}", err=True)
-
-
-def _is_csv(path: Path) -> bool:
-    from fieldcal.io import formats
-
-    return formats.detect(path) == "CSV"
-
-
-def _calibrations_sensors(analysis: Any, calibration: Any, log: Path | None,
-                          cal_path: Path) -> tuple[Any, tuple[str, ...]]:
-    """The analysis of the calibration's sensors only (what the page shows), and those of
-    them the log lacks; InputError when it has none of them."""
-    kept = tuple(name for name in analysis.sensors if name in calibration.sensors)
-    lacking = tuple(name for name in calibration.sensors
-                    if name not in analysis.recording.triads)
-    if not kept:
-        named = ", ".join(calibration.sensors)
-        raise InputError(f"{log} has none of {cal_path.name}'s sensors ({named}): give the log "
-                         "it was made from, or another log of the same sensors."
-                         if len(lacking) == len(calibration.sensors) else
-                         f"--sensors names none of {cal_path.name}'s sensors ({named}).")
-    return analysis._replace(
-        sensors=kept, accel=analysis.accel if "accel" in kept else None,
-        accel_refused=analysis.accel_refused if "accel" in kept else ""), lacking
 
 
 @cli.command("simulate", cls=BuiltCommand, build=simulate_params)

@@ -4,7 +4,7 @@
 The page holds its CSS and its figures (inline SVG from :mod:`fieldcal.figures`); it loads
 nothing (a Content-Security-Policy forbids every request), reads on a phone and prints. Every
 text that comes from data is escaped. It renders what the calibration file holds and, when the
-log was analysed, what the pipeline computed (``api.Fitted``); it never fits.
+log was analysed, what the pipeline computed (``api.Calibrated``); it never fits.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from fieldcal.units import accel_raw_per_m_s2
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from fieldcal.api import Fitted
+    from fieldcal.api import Calibrated as Fitted
 
 #: In the first bytes of every report: the tool that made it.
 MARK = "<meta name='generator' content='fieldcal"

@@ -27,7 +27,7 @@ from fieldcal.static import Detection
 
 
 class Fitted(Protocol):
-    """What a summary shows of a fitted log (``fieldcal.api.Fitted``)."""
+    """What a summary shows of a fitted log (``fieldcal.api.Calibrated``)."""
 
     @property
     def accel(self) -> AccelRun | PointRun | None: ...
