@@ -12,11 +12,11 @@ from fieldcal.gravity import STANDARD_GRAVITY_M_S2
 from fieldcal.model import AccelModel
 from fieldcal.simulate.options import option
 from fieldcal.simulate.poses import (
-    _FIXED_SETS,
+    FIXED_SETS,
     POINT_SPREADS,
     POSE_SETS,
-    _fixed_set_size,
-    _rotation_matrix,
+    fixed_set_size,
+    rotation_matrix,
 )
 from fieldcal.units import ACCEL_M_S2_PER_UNIT, ACCEL_UNITS, GYRO_RAD_S_PER_UNIT, GYRO_UNITS
 
@@ -270,13 +270,13 @@ class MagConfig:
     @property
     def soft_iron_matrix(self) -> np.ndarray:
         """``D_m`` (3, 3), symmetric positive definite, dimensionless."""
-        q = _rotation_matrix(np.radians(self.soft_iron_axes_deg))
+        q = rotation_matrix(np.radians(self.soft_iron_axes_deg))
         return (q * np.array(self.soft_iron)) @ q.T
 
     @property
     def alignment_matrix(self) -> np.ndarray:
         """``R_ma`` (3, 3): platform-frame vectors to the magnetometer's frame."""
-        return _rotation_matrix(np.radians(self.alignment_deg))
+        return rotation_matrix(np.radians(self.alignment_deg))
 
     @property
     def matrix(self) -> np.ndarray:
@@ -614,10 +614,10 @@ class SimConfig:
         if self.point_outliers:
             raise ValueError(f"Expected `point_outliers` = 0 without `point_set` (outliers are "
                              f"rows of a point set), got {self.point_outliers}.")
-        if self.poses in _FIXED_SETS:
-            if self.n_poses is not None and self.n_poses != _fixed_set_size(self.poses):
+        if self.poses in FIXED_SETS:
+            if self.n_poses is not None and self.n_poses != fixed_set_size(self.poses):
                 raise ValueError(f"Expected `n_poses` to be None or "
-                                 f"{_fixed_set_size(self.poses)} for {self.poses!r}, "
+                                 f"{fixed_set_size(self.poses)} for {self.poses!r}, "
                                  f"got {self.n_poses}.")
         elif self.n_poses is None or self.n_poses < 1:
             raise ValueError(f"Expected a positive `n_poses` for {self.poses!r}, "
@@ -649,8 +649,8 @@ class SimConfig:
             return self.n_points
         if self.motion == "tumble":
             return 1
-        if self.poses in _FIXED_SETS:
-            return _fixed_set_size(self.poses)
+        if self.poses in FIXED_SETS:
+            return fixed_set_size(self.poses)
         return int(self.n_poses)  # type: ignore[arg-type]  # validated in __post_init__
 
     @property

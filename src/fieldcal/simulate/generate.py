@@ -10,17 +10,17 @@ import numpy as np
 from fieldcal.model import AccelModel
 from fieldcal.simulate.config import EARTH_RATE_RAD_S, MagConfig, SimConfig, raw_per_m_s2
 from fieldcal.simulate.poses import (
-    _Z,
-    _minimum_jerk,
-    _point_directions,
-    _quaternion,
-    _quaternion_product,
-    _rotate,
-    _rotation_matrix,
-    _rotvec,
-    _rotvec_between,
-    _unit,
+    Z_AXIS,
+    minimum_jerk,
+    point_directions,
     pose_directions,
+    quaternion,
+    quaternion_product,
+    rotate,
+    rotation_matrix,
+    rotvec_between,
+    to_rotvec,
+    unit,
 )
 from fieldcal.simulate.result import Simulation
 
@@ -101,7 +101,7 @@ def _mag_reading(mag: MagConfig, field_body_uT: np.ndarray, first: int,
                                replace=False))
     starts = first + slots + np.arange(mag.bursts) * (length - 1)
     bursts = np.column_stack([starts, starts + length]).astype(int)
-    extra = mag.burst_uT * _unit(rng.standard_normal((mag.bursts, 3)))
+    extra = mag.burst_uT * unit(rng.standard_normal((mag.bursts, 3)))
     field = field_body_uT.copy()
     for (start, end), vector in zip(bursts, extra, strict=True):
         field[start:end] += vector
@@ -137,9 +137,9 @@ def _tumble_path(config: SimConfig, lam: np.ndarray,
     up = np.column_stack([np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth),
                           np.cos(polar)])
     if config.tumble_coverage == "sphere":
-        turn = _rotation_matrix(_rotvec(_unit(rng.standard_normal(4))))
+        turn = rotation_matrix(to_rotvec(unit(rng.standard_normal(4))))
     else:
-        turn = _rotation_matrix(rng.uniform(-math.pi, math.pi) * _Z)
+        turn = rotation_matrix(rng.uniform(-math.pi, math.pi) * Z_AXIS)
     turns = 0.0 if config.tumble_coverage == "sphere" else 2.0
     heading = (2.0 * math.pi * turns * lam
                + 0.5 * math.pi * np.sin(6.0 * math.pi * lam + phase[0]))
@@ -186,15 +186,15 @@ def _tumble_orientations(ups: np.ndarray, heading: np.ndarray) -> tuple[np.ndarr
     half = np.linalg.norm(v, axis=1)
     rotvecs = v * (2.0 * np.arctan2(half, w) / np.where(half > 0, half, 1.0))[:, None]
     q = np.empty((len(ups), 4))
-    q[0] = _quaternion_product(_quaternion(heading[0] * _Z),
-                               _quaternion(_rotvec_between(ups[0], _Z)))
+    q[0] = quaternion_product(quaternion(heading[0] * Z_AXIS),
+                               quaternion(rotvec_between(ups[0], Z_AXIS)))
     for i, step in enumerate(steps.tolist()):
         # Plain floats: this is the one sequential loop of a tumble.
         pw, px, py, pz = q[i]
         sw, sx, sy, sz = step
         q[i + 1] = (pw * sw - px * sx - py * sy - pz * sz, pw * sx + sw * px + py * sz - pz * sy,
                     pw * sy + sw * py + pz * sx - px * sz, pw * sz + sw * pz + px * sy - py * sx)
-    q = _unit(q)
+    q = unit(q)
     w, x, y, z = q.T
     rotations = np.stack([
         np.column_stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)]),
@@ -247,33 +247,33 @@ def _simulate_points(config: SimConfig, model: AccelModel,
                      rng: np.random.Generator) -> Simulation:
     """One static sample per orientation, untimed; see :func:`simulate`."""
     n = config.n_points
-    ups = _point_directions(config.point_spread, n, rng)
+    ups = point_directions(config.point_spread, n, rng)
     outliers = np.zeros(n, dtype=bool)
     outliers[rng.choice(n, size=config.point_outliers, replace=False)] = True
     # Tremor and knocks are isotropic, so they can be drawn in the platform frame directly.
     specific_force = config.gravity_m_s2 * ups
     if config.hand_tremor_m_s2:
         specific_force += config.hand_tremor_m_s2 * rng.standard_normal((n, 3))
-    specific_force[outliers] += config.bump_m_s2 * _unit(
+    specific_force[outliers] += config.bump_m_s2 * unit(
         rng.standard_normal((config.point_outliers, 3)))
     accel_noise_raw = config.accel_noise * raw_per_m_s2(config.accel_units,
                                                         config.accel_counts_per_g)
     accel_raw = _accel_reading(config, model, specific_force, accel_noise_raw, rng)
     gyro_raw = heading = None
     # A row's orientation: heading about world up, then the tilt taking up onto its 'up'.
-    tilts = [_rotation_matrix(_rotvec_between(_Z, up)) for up in ups]
+    tilts = [rotation_matrix(rotvec_between(Z_AXIS, up)) for up in ups]
     if config.gyro:
         # At rest the gyro reads the Earth rate, which depends on the heading too: a random one.
         earth_world = _earth_rate_world(config)
         heading = rng.uniform(-math.pi, math.pi, size=n)
-        earth_level = _rotate(_Z, -heading, np.tile(earth_world, (n, 1)))
+        earth_level = rotate(Z_AXIS, -heading, np.tile(earth_world, (n, 1)))
         omega = np.array([tilt @ e for tilt, e in zip(tilts, earth_level, strict=True)])
         gyro_raw = _gyro_reading(config, omega, config.gyro_noise_rad_s, rng)
     mag_raw = bursts = extra = None
     if config.mag is not None:
         if heading is None:
             heading = rng.uniform(-math.pi, math.pi, size=n)
-        field_level = _rotate(_Z, -heading, np.tile(config.mag.field_world_uT, (n, 1)))
+        field_level = rotate(Z_AXIS, -heading, np.tile(config.mag.field_world_uT, (n, 1)))
         field = np.array([tilt @ f for tilt, f in zip(tilts, field_level, strict=True)])
         mag_raw, bursts, extra = _mag_reading(config.mag, field, 0, rng)
     none = np.zeros(n, dtype=bool)
@@ -322,71 +322,124 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
         return _simulate_points(config, model, rng)
     if config.motion == "tumble":
         return _simulate_tumble(config, model, rng)
+    return _simulate_poses(config, model, rng)
+
+
+def _simulate_poses(config: SimConfig, model: AccelModel,
+                    rng: np.random.Generator) -> Simulation:
+    """Static holds joined by moves; see :func:`simulate`."""
     ups = pose_directions(config.poses, config.n_poses, rng, cap_deg=config.cap_deg,
                           tilt_deg=config.tilt_deg)
     p = len(ups)
-
-    durations = np.full(2 * p - 1, config.move_s)
-    durations[0::2] = config.hold_s
-    durations[0] += config.rest_s
-    # One cumulative sum, so that each segment ends exactly where the next begins.
-    edges = np.concatenate([[0.0], np.cumsum(durations)])
-    n = int(round(edges[-1] * config.rate_hz))
-    t_s = np.arange(n) / config.rate_hz
-    first_sample = np.searchsorted(t_s, edges)
-
-    creeping = np.zeros(p, dtype=bool)
-    creeping[1 + rng.choice(p - 1, size=config.creep_poses, replace=False)] = True
-    disturbed = np.zeros(p, dtype=bool)
-    disturbed[1 + rng.choice(p - 1, size=config.disturbed_poses, replace=False)] = True
-    noisy = np.zeros(p, dtype=bool)
-    if config.noisy_poses:
-        noisy[1 + rng.choice(p - 1, size=config.noisy_poses, replace=False)] = True
-    # A restless hand: white acceleration that brings the noise to noisy_factor times the rest.
-    restless_m_s2 = math.sqrt((config.noisy_factor**2 - 1.0)
-                              * (config.accel_noise**2 + config.hand_tremor_m_s2**2))
-
-    gravity_world = np.array([0.0, 0.0, config.gravity_m_s2])
-    earth_world = _earth_rate_world(config)
-    accel_noise_raw = config.accel_noise * raw_per_m_s2(config.accel_units,
-                                                        config.accel_counts_per_g)
-
-    accel_raw = np.empty((n, 3))
-    gyro_raw = np.empty((n, 3)) if config.gyro else None
-    field_world = None if config.mag is None else config.mag.field_world_uT
-    field_body = np.empty((n, 3)) if config.mag is not None else None
-
-    def fill(segment: int, r_start: np.ndarray, axis: np.ndarray, angle: np.ndarray,
-             rate: np.ndarray, accel_world: np.ndarray, gyro_noise_rad_s: float) -> None:
-        # Orientation R(t) = r_start · Exp(angle(t)·axis), axis in the body frame at the start.
-        rows = slice(first_sample[segment], first_sample[segment + 1])
-        m = len(angle)
-        # Row vectors: v @ r_start is r_startᵀ v.
-        specific_force = _rotate(axis, -angle, (gravity_world + accel_world) @ r_start)
-        accel_raw[rows] = _accel_reading(config, model, specific_force, accel_noise_raw, rng)
-        if gyro_raw is not None:
-            omega = rate[:, None] * axis + _rotate(axis, -angle, np.tile(earth_world @ r_start,
-                                                                         (m, 1)))
-            gyro_raw[rows] = _gyro_reading(config, omega, gyro_noise_rad_s, rng)
-        if field_body is not None:
-            field_body[rows] = _rotate(axis, -angle, np.tile(field_world @ r_start, (m, 1)))
-
-    def segment_time(segment: int) -> np.ndarray:
-        return t_s[first_sample[segment]:first_sample[segment + 1]] - edges[segment]
-
-    yaw_limit = math.radians(config.move_yaw_deg)
+    path = _PosePath(config, model, rng, p)
+    creeping, disturbed, noisy = path.chosen_holds()
     # Platform → world at the start, 'up' on the first pose, random heading.
-    r = _rotation_matrix(rng.uniform(-math.pi, math.pi) * _Z) @ _rotation_matrix(
-        _rotvec_between(ups[0], _Z))
+    r = rotation_matrix(rng.uniform(-math.pi, math.pi) * Z_AXIS) @ rotation_matrix(
+        rotvec_between(ups[0], Z_AXIS))
     directions = np.empty((p, 3))
     motion_rotvecs = np.empty((p - 1, 3))
     bump_start_s = np.full(p, np.nan)
     for k in range(p):
+        directions[k] = Z_AXIS @ r
+        r, bump_start_s[k] = path.hold(k, r, creeping=creeping[k], noisy=noisy[k],
+                                       disturbed=disturbed[k])
+        if k == p - 1:
+            break
+        r, motion_rotvecs[k] = path.move(k, r, ups[k + 1])
+
+    t_s = path.t_s
+    if config.bursty:
+        t_s = _bursty_stamps(path.n, config, rng)
+    mag_raw = bursts = extra = None
+    if config.mag is not None and path.field_body is not None:
+        # Drawn last, so that adding a magnetometer leaves the other triads as they were.
+        mag_raw, bursts, extra = _mag_reading(config.mag, path.field_body,
+                                              int(round(config.rest_s * config.rate_hz)), rng)
+    holds = np.column_stack([path.edges[0::2], path.edges[1::2]])
+    return _readonly(Simulation(
+        t_s=t_s, accel_raw=path.accel_raw if config.accel else None, gyro_raw=path.gyro_raw,
+        holds=holds, directions=directions, creeping=creeping, disturbed=disturbed,
+        bump_start_s=bump_start_s, noisy=noisy, outliers=np.zeros(p, dtype=bool),
+        motion_rotvecs=motion_rotvecs, config=config, mag_raw=mag_raw, mag_bursts=bursts,
+        mag_burst_uT=extra))
+
+
+class _PosePath:
+    """The readings of a recording of ``p`` holds joined by moves, filled segment by segment:
+    hold 0 (with the rest), move 0, hold 1, ... Segment 2k is hold k, 2k + 1 the move after."""
+
+    def __init__(self, config: SimConfig, model: AccelModel, rng: np.random.Generator,
+                 p: int) -> None:
+        self.config, self.model, self.rng, self.p = config, model, rng, p
+        self.durations = np.full(2 * p - 1, config.move_s)
+        self.durations[0::2] = config.hold_s
+        self.durations[0] += config.rest_s
+        # One cumulative sum, so that each segment ends exactly where the next begins.
+        self.edges = np.concatenate([[0.0], np.cumsum(self.durations)])
+        self.n = int(round(self.edges[-1] * config.rate_hz))
+        self.t_s = np.arange(self.n) / config.rate_hz
+        self.first_sample = np.searchsorted(self.t_s, self.edges)
+        # A restless hand: white acceleration that brings the noise to noisy_factor times
+        # the rest.
+        self.restless_m_s2 = math.sqrt((config.noisy_factor**2 - 1.0)
+                                       * (config.accel_noise**2 + config.hand_tremor_m_s2**2))
+        self.gravity_world = np.array([0.0, 0.0, config.gravity_m_s2])
+        self.earth_world = _earth_rate_world(config)
+        self.accel_noise_raw = config.accel_noise * raw_per_m_s2(config.accel_units,
+                                                                 config.accel_counts_per_g)
+        self.accel_raw = np.empty((self.n, 3))
+        self.gyro_raw = np.empty((self.n, 3)) if config.gyro else None
+        self.field_world = None if config.mag is None else config.mag.field_world_uT
+        self.field_body = np.empty((self.n, 3)) if config.mag is not None else None
+
+    def chosen_holds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The holds (P,) that creep, get a knock and are noisy: never the first."""
+        config, p, rng = self.config, self.p, self.rng
+        creeping = np.zeros(p, dtype=bool)
+        creeping[1 + rng.choice(p - 1, size=config.creep_poses, replace=False)] = True
+        disturbed = np.zeros(p, dtype=bool)
+        disturbed[1 + rng.choice(p - 1, size=config.disturbed_poses, replace=False)] = True
+        noisy = np.zeros(p, dtype=bool)
+        if config.noisy_poses:
+            noisy[1 + rng.choice(p - 1, size=config.noisy_poses, replace=False)] = True
+        return creeping, disturbed, noisy
+
+    def fill(self, segment: int, r_start: np.ndarray, axis: np.ndarray, angle: np.ndarray,
+             rate: np.ndarray, accel_world: np.ndarray, gyro_noise_rad_s: float) -> None:
+        """The readings of one segment, turning about ``axis`` by ``angle`` (M,), rad."""
+        config, rng = self.config, self.rng
+        # Orientation R(t) = r_start · Exp(angle(t)·axis), axis in the body frame at the start.
+        rows = slice(self.first_sample[segment], self.first_sample[segment + 1])
+        m = len(angle)
+        # Row vectors: v @ r_start is r_startᵀ v.
+        specific_force = rotate(axis, -angle, (self.gravity_world + accel_world) @ r_start)
+        self.accel_raw[rows] = _accel_reading(config, self.model, specific_force,
+                                              self.accel_noise_raw, rng)
+        if self.gyro_raw is not None:
+            omega = rate[:, None] * axis + rotate(axis, -angle, np.tile(
+                self.earth_world @ r_start, (m, 1)))
+            self.gyro_raw[rows] = _gyro_reading(config, omega, gyro_noise_rad_s, rng)
+        if self.field_body is not None:
+            assert self.field_world is not None
+            self.field_body[rows] = rotate(axis, -angle, np.tile(self.field_world @ r_start,
+                                                                 (m, 1)))
+
+    def segment_time(self, segment: int) -> np.ndarray:
+        """The sample times of a segment from its start, s."""
+        return self.t_s[self.first_sample[segment]:self.first_sample[segment + 1]] - \
+            self.edges[segment]
+
+    def hold(self, k: int, r: np.ndarray, *, creeping: bool, noisy: bool,
+             disturbed: bool) -> tuple[np.ndarray, float]:
+        """Fill hold ``k`` from the orientation ``r`` (platform → world, (3, 3)).
+
+        Returns the orientation at its end and the start of its knock, s (NaN without one).
+        """
+        config, rng = self.config, self.rng
         hold = 2 * k
-        tau = segment_time(hold)
-        directions[k] = _Z @ r
-        axis, rate = _Z, 0.0
-        if creeping[k]:
+        tau = self.segment_time(hold)
+        axis, rate = Z_AXIS, 0.0
+        if creeping:
             azimuth = rng.uniform(0.0, 2.0 * math.pi)
             axis = np.array([math.cos(azimuth), math.sin(azimuth), 0.0]) @ r
             rate = math.radians(config.creep_rate_deg_s)
@@ -394,48 +447,41 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
         if config.hand_tremor_m_s2:
             accel_world += config.hand_tremor_m_s2 * rng.standard_normal((len(tau), 3))
         gyro_noise_rad_s = config.gyro_noise_rad_s
-        if noisy[k]:
-            accel_world += restless_m_s2 * rng.standard_normal((len(tau), 3))
+        if noisy:
+            accel_world += self.restless_m_s2 * rng.standard_normal((len(tau), 3))
             gyro_noise_rad_s *= config.noisy_factor
-        if disturbed[k]:
-            duration = durations[hold]
+        bump_start_s = math.nan
+        if disturbed:
+            duration = self.durations[hold]
             start = rng.uniform(duration / 4, 3 * duration / 4 - config.bump_s)
-            bump_start_s[k] = edges[hold] + start
+            bump_start_s = self.edges[hold] + start
             phase = (tau - start) / config.bump_s
             pulse = np.where((phase >= 0) & (phase < 1), np.sin(2 * math.pi * phase), 0.0)
-            accel_world += config.bump_m_s2 * np.outer(pulse, _unit(rng.standard_normal(3)))
-        fill(hold, r, axis, rate * tau, np.full(len(tau), rate), accel_world, gyro_noise_rad_s)
-        r = r @ _rotation_matrix(axis * (rate * durations[hold]))
-        if k == p - 1:
-            break
+            accel_world += config.bump_m_s2 * np.outer(pulse, unit(rng.standard_normal(3)))
+        self.fill(hold, r, axis, rate * tau, np.full(len(tau), rate), accel_world,
+                  gyro_noise_rad_s)
+        return r @ rotation_matrix(axis * (rate * self.durations[hold])), bump_start_s
 
-        move = hold + 1
-        tau = segment_time(move) / config.move_s
-        up = _Z @ r
+    def move(self, k: int, r: np.ndarray, next_up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Fill the move after hold ``k`` from the orientation ``r`` to 'up' on ``next_up``.
+
+        Returns the orientation at its end and the move's rotation vector (3,), rad, body
+        frame at its start.
+        """
+        config, rng = self.config, self.rng
+        move = 2 * k + 1
+        tau = self.segment_time(move) / config.move_s
+        up = Z_AXIS @ r
         # Body frame: smallest rotation taking the next 'up' onto the current one, then a yaw
-        # about the current 'up'; the new 'up' is then Δᵀ·up = ups[k + 1].
+        # about the current 'up'; the new 'up' is then Δᵀ·up = next_up.
+        yaw_limit = math.radians(config.move_yaw_deg)
         yaw = rng.uniform(-yaw_limit, yaw_limit)
-        delta = _rotvec(_quaternion_product(_quaternion(yaw * up),
-                                            _quaternion(_rotvec_between(ups[k + 1], up))))
+        delta = to_rotvec(quaternion_product(quaternion(yaw * up),
+                                          quaternion(rotvec_between(next_up, up))))
         angle = float(np.linalg.norm(delta))
-        axis = delta / angle if angle > 0 else _Z
-        s, ds = _minimum_jerk(tau)
+        axis = delta / angle if angle > 0 else Z_AXIS
+        s, ds = minimum_jerk(tau)
         push = config.translation_m_s2 * np.sin(2 * math.pi * tau)
-        fill(move, r, axis, angle * s, angle * ds / config.move_s,
-             np.outer(push, _unit(rng.standard_normal(3))), config.gyro_noise_rad_s)
-        r = r @ _rotation_matrix(delta)
-        motion_rotvecs[k] = delta
-
-    if config.bursty:
-        t_s = _bursty_stamps(n, config, rng)
-    mag_raw = bursts = extra = None
-    if config.mag is not None and field_body is not None:
-        # Drawn last, so that adding a magnetometer leaves the other triads as they were.
-        mag_raw, bursts, extra = _mag_reading(config.mag, field_body,
-                                              int(round(config.rest_s * config.rate_hz)), rng)
-    holds = np.column_stack([edges[0::2], edges[1::2]])
-    return _readonly(Simulation(
-        t_s=t_s, accel_raw=accel_raw if config.accel else None, gyro_raw=gyro_raw, holds=holds,
-        directions=directions, creeping=creeping, disturbed=disturbed, bump_start_s=bump_start_s,
-        noisy=noisy, outliers=np.zeros(p, dtype=bool), motion_rotvecs=motion_rotvecs,
-        config=config, mag_raw=mag_raw, mag_bursts=bursts, mag_burst_uT=extra))
+        self.fill(move, r, axis, angle * s, angle * ds / config.move_s,
+                  np.outer(push, unit(rng.standard_normal(3))), config.gyro_noise_rad_s)
+        return r @ rotation_matrix(delta), delta

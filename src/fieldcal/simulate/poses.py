@@ -12,11 +12,11 @@ POSE_SETS = ("faces-corners", "faces", "corners", "random", "cap", "edges")
 #: How the orientations of a point set are spread over the sphere (see :class:`SimConfig`).
 POINT_SPREADS = ("random", "path")
 
-_Z = np.array([0.0, 0.0, 1.0])
+Z_AXIS = np.array([0.0, 0.0, 1.0])
 
 
 # -- rotations ---------------------------------------------------------------------------
-def _rotation_matrix(rotvec: np.ndarray) -> np.ndarray:
+def rotation_matrix(rotvec: np.ndarray) -> np.ndarray:
     """Rodrigues: the 3x3 matrix of a rotation vector (axis·angle, rad)."""
     angle = float(np.linalg.norm(rotvec))
     if angle == 0.0:
@@ -26,14 +26,14 @@ def _rotation_matrix(rotvec: np.ndarray) -> np.ndarray:
     return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
 
 
-def _rotate(axis: np.ndarray, angle: np.ndarray, v: np.ndarray) -> np.ndarray:
+def rotate(axis: np.ndarray, angle: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate each row of ``v`` (M, 3) by its ``angle`` (M,) rad about one unit ``axis``."""
     c = np.cos(angle)[:, None]
     s = np.sin(angle)[:, None]
     return v * c + np.cross(axis, v) * s + np.outer(v @ axis, axis) * (1.0 - c)
 
 
-def _rotvec_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def rotvec_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The smallest rotation vector taking unit vector ``a`` onto unit vector ``b``."""
     cross = np.cross(a, b)
     sin = float(np.linalg.norm(cross))
@@ -47,7 +47,7 @@ def _rotvec_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return perpendicular * (math.pi / np.linalg.norm(perpendicular))
 
 
-def _quaternion(rotvec: np.ndarray) -> np.ndarray:
+def quaternion(rotvec: np.ndarray) -> np.ndarray:
     """Unit quaternion [w, x, y, z] of a rotation vector."""
     angle = float(np.linalg.norm(rotvec))
     if angle == 0.0:
@@ -55,14 +55,14 @@ def _quaternion(rotvec: np.ndarray) -> np.ndarray:
     return np.concatenate([[math.cos(angle / 2)], rotvec * (math.sin(angle / 2) / angle)])
 
 
-def _quaternion_product(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+def quaternion_product(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product, so that the matrix of ``p ⊗ q`` is ``R(p) @ R(q)``."""
     pw, pv = p[0], p[1:]
     qw, qv = q[0], q[1:]
     return np.concatenate([[pw * qw - pv @ qv], pw * qv + qw * pv + np.cross(pv, qv)])
 
 
-def _rotvec(q: np.ndarray) -> np.ndarray:
+def to_rotvec(q: np.ndarray) -> np.ndarray:
     """Rotation vector of a unit quaternion; stable up to and including half a turn."""
     if q[0] < 0:
         q = -q
@@ -72,7 +72,7 @@ def _rotvec(q: np.ndarray) -> np.ndarray:
     return q[1:] * (2.0 * math.atan2(sin_half, q[0]) / sin_half)
 
 
-def _minimum_jerk(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def minimum_jerk(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Fraction of the move done at normalised time ``tau`` in [0, 1], and its derivative.
 
     Zero velocity and acceleration at both ends, so the gyro and accelerometer see no steps.
@@ -82,7 +82,7 @@ def _minimum_jerk(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return s, ds
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
+def unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
@@ -106,7 +106,7 @@ def _edges() -> np.ndarray:
     return np.array(rows) / math.sqrt(2.0)
 
 
-_FIXED_SETS = {
+FIXED_SETS = {
     "faces": _faces,
     "corners": _corners,
     "faces-corners": lambda: np.vstack([_faces(), _corners()]),
@@ -114,8 +114,8 @@ _FIXED_SETS = {
 }
 
 
-def _fixed_set_size(kind: str) -> int:
-    return len(_FIXED_SETS[kind]())
+def fixed_set_size(kind: str) -> int:
+    return len(FIXED_SETS[kind]())
 
 
 def pose_directions(kind: str, n: int | None, rng: np.random.Generator, *,
@@ -148,13 +148,13 @@ def pose_directions(kind: str, n: int | None, rng: np.random.Generator, *,
     numpy.ndarray, shape (N, 3)
         Unit vectors, platform frame.
     """
-    if kind in _FIXED_SETS:
-        nominal = _FIXED_SETS[kind]()
+    if kind in FIXED_SETS:
+        nominal = FIXED_SETS[kind]()
         if n is not None and n != len(nominal):
             raise ValueError(f"Expected `n` to be None or {len(nominal)} for {kind!r}, got {n}.")
         # A random direction perpendicular to each pose, then a tilt uniform over the disc.
         sideways = rng.standard_normal(nominal.shape)
-        sideways = _unit(sideways - np.sum(sideways * nominal, axis=1, keepdims=True) * nominal)
+        sideways = unit(sideways - np.sum(sideways * nominal, axis=1, keepdims=True) * nominal)
         tilt = np.radians(tilt_deg) * np.sqrt(rng.uniform(size=(len(nominal), 1)))
         return np.cos(tilt) * nominal + np.sin(tilt) * sideways
     if kind not in POSE_SETS:
@@ -162,7 +162,7 @@ def pose_directions(kind: str, n: int | None, rng: np.random.Generator, *,
     if n is None or n < 1:
         raise ValueError(f"Expected a positive number of poses `n` for {kind!r}, got {n}.")
     if kind == "random":
-        return _unit(rng.standard_normal((n, 3)))
+        return unit(rng.standard_normal((n, 3)))
     # Uniform on a cap: cos(polar angle) is uniform (Archimedes' hat-box theorem).
     cos_polar = rng.uniform(math.cos(math.radians(cap_deg)), 1.0, size=n)
     sin_polar = np.sqrt(1.0 - cos_polar**2)
@@ -170,7 +170,7 @@ def pose_directions(kind: str, n: int | None, rng: np.random.Generator, *,
     return np.column_stack([sin_polar * np.cos(azimuth), sin_polar * np.sin(azimuth), cos_polar])
 
 
-def _point_directions(spread: str, n: int, rng: np.random.Generator) -> np.ndarray:
+def point_directions(spread: str, n: int, rng: np.random.Generator) -> np.ndarray:
     """Unit 'up' of the ``n`` rows of a point set, platform frame, shape (n, 3).
 
     ``"random"``: independent and uniform on the sphere, as survey shots. ``"path"``: one slow
@@ -185,5 +185,5 @@ def _point_directions(spread: str, n: int, rng: np.random.Generator) -> np.ndarr
     rho = np.sqrt(1.0 - z**2)
     spiral = np.column_stack([rho * np.cos(azimuth), rho * np.sin(azimuth), z])
     # A uniform random rotation: the matrix of a normalised 4-D Gaussian quaternion.
-    turn = _rotation_matrix(_rotvec(_unit(rng.standard_normal(4))))
+    turn = rotation_matrix(to_rotvec(unit(rng.standard_normal(4))))
     return spiral @ turn.T

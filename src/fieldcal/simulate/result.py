@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import IO
+from typing import IO, Any
 
 import numpy as np
 
@@ -116,52 +116,14 @@ class Simulation:
             ``field_uT`` (platform frame).
         """
         cfg = self.config
-        model = cfg.raw_accel_model
-        k_accel = raw_per_m_s2(cfg.accel_units, cfg.accel_counts_per_g)
-        accel_noise_std = cfg.accel_noise * k_accel
-        accel: dict | None = {
-            "units": {"raw": cfg.accel_units, "calibrated": "m/s^2"},
-            "counts_per_g": cfg.accel_counts_per_g if cfg.accel_units == "counts" else None,
-            "zero_offset": float(cfg.accel_offset),
-            "reference_norm": float(cfg.gravity_m_s2),
-            "correction": {"matrix": model.correction.tolist(), "offset": model.bias.tolist()},
-            "model": {"bias": model.bias.tolist(), "scale": model.scale.tolist(),
-                      "nonorthogonality": {"alpha": model.alpha, "beta": model.beta,
-                                           "gamma": model.gamma}},
-            "noise_std": accel_noise_std,
-            "noisy_noise_std": cfg.noisy_factor * accel_noise_std if cfg.noisy_poses else None,
-            "quantum": float(cfg.accel_quantum),
-            "range": _json_value(cfg.accel_range),
-        }
-        gyro = None
-        if cfg.gyro:
-            k = cfg.gyro_raw_per_rad_s
-            scale = k * np.array(cfg.gyro_scale)
-            bias = k * np.array(cfg.gyro_bias_rad_s) + cfg.gyro_offset
-            d = k * cfg.gyro_matrix
-            correction = np.linalg.inv(d) if any(cfg.gyro_misalignment) else np.diag(1.0 / scale)
-            gyro = {
-                "units": {"raw": cfg.gyro_units, "calibrated": "rad/s"},
-                "raw_per_rad_s": k,
-                "counts_per_dps": cfg.gyro_counts_per_dps if cfg.gyro_units == "counts" else None,
-                "zero_offset": float(cfg.gyro_offset),
-                "correction": {"matrix": correction.tolist(), "offset": bias.tolist()},
-                "model": {"bias": bias.tolist(), "scale": scale.tolist(),
-                          "misalignment": list(cfg.gyro_misalignment), "matrix": d.tolist()},
-                "bias_rad_s": list(cfg.gyro_bias_rad_s),
-                "noise_std": k * cfg.gyro_noise_rad_s,
-                "earth_rate_rad_s": EARTH_RATE_RAD_S if cfg.earth_rate else 0.0,
-            }
-        if not cfg.accel:
-            accel = None
         timestamps = None
         if not cfg.point_set:
             timestamps = {"rate_hz": float(cfg.rate_hz), "bursty": cfg.bursty,
                           "stamp": "time of the last sample of its burst" if cfg.bursty
                           else "i / rate_hz"}
         truth = {
-            "accel": accel,
-            "gyro": gyro,
+            "accel": _accel_truth(cfg) if cfg.accel else None,
+            "gyro": _gyro_truth(cfg) if cfg.gyro else None,
             "timestamps": timestamps,
             "holds_s": None if self.holds is None else self.holds.tolist(),
             "directions": self.directions.tolist(),
@@ -214,6 +176,48 @@ class Simulation:
                  "end_s": float(end / rate) if timed else None, "field_uT": extra.tolist()}
                 for (first, end), extra in zip(self.mag_bursts, self.mag_burst_uT, strict=True)],
         }
+
+
+def _accel_truth(cfg: SimConfig) -> dict[str, Any]:
+    """The accelerometer's part of :meth:`Simulation.truth`."""
+    model = cfg.raw_accel_model
+    k_accel = raw_per_m_s2(cfg.accel_units, cfg.accel_counts_per_g)
+    accel_noise_std = cfg.accel_noise * k_accel
+    return {
+        "units": {"raw": cfg.accel_units, "calibrated": "m/s^2"},
+        "counts_per_g": cfg.accel_counts_per_g if cfg.accel_units == "counts" else None,
+        "zero_offset": float(cfg.accel_offset),
+        "reference_norm": float(cfg.gravity_m_s2),
+        "correction": {"matrix": model.correction.tolist(), "offset": model.bias.tolist()},
+        "model": {"bias": model.bias.tolist(), "scale": model.scale.tolist(),
+                  "nonorthogonality": {"alpha": model.alpha, "beta": model.beta,
+                                       "gamma": model.gamma}},
+        "noise_std": accel_noise_std,
+        "noisy_noise_std": cfg.noisy_factor * accel_noise_std if cfg.noisy_poses else None,
+        "quantum": float(cfg.accel_quantum),
+        "range": _json_value(cfg.accel_range),
+    }
+
+
+def _gyro_truth(cfg: SimConfig) -> dict[str, Any]:
+    """The gyro's part of :meth:`Simulation.truth`."""
+    k = cfg.gyro_raw_per_rad_s
+    scale = k * np.array(cfg.gyro_scale)
+    bias = k * np.array(cfg.gyro_bias_rad_s) + cfg.gyro_offset
+    d = k * cfg.gyro_matrix
+    correction = np.linalg.inv(d) if any(cfg.gyro_misalignment) else np.diag(1.0 / scale)
+    return {
+        "units": {"raw": cfg.gyro_units, "calibrated": "rad/s"},
+        "raw_per_rad_s": k,
+        "counts_per_dps": cfg.gyro_counts_per_dps if cfg.gyro_units == "counts" else None,
+        "zero_offset": float(cfg.gyro_offset),
+        "correction": {"matrix": correction.tolist(), "offset": bias.tolist()},
+        "model": {"bias": bias.tolist(), "scale": scale.tolist(),
+                  "misalignment": list(cfg.gyro_misalignment), "matrix": d.tolist()},
+        "bias_rad_s": list(cfg.gyro_bias_rad_s),
+        "noise_std": k * cfg.gyro_noise_rad_s,
+        "earth_rate_rad_s": EARTH_RATE_RAD_S if cfg.earth_rate else 0.0,
+    }
 
 
 def _json_value(value: object) -> object:
