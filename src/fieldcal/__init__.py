@@ -63,6 +63,9 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    """The public names (imported on first use, so not yet in the module's namespace) and the
-    module's own attributes, for dir() and completion; not the helpers of this file."""
+    """List the public names and the module's own attributes, for dir() and completion.
+
+    The public names are imported on first use, so not yet in the module's namespace; the
+    helpers of this file are left out.
+    """
     return sorted({*__all__, *(name for name in globals() if name.startswith("__"))})

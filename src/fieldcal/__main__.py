@@ -55,9 +55,12 @@ def main() -> None:
 
 
 def _unraisable(default: Callable[[Any], object]) -> Callable[[Any], None]:
-    """An interrupt raised inside a finaliser cannot propagate (Python prints it as
+    """Wrap ``default`` so that an interrupt inside a finaliser is not printed.
+
+    An interrupt raised inside a finaliser cannot propagate (Python prints it as
     "Exception ignored"): it is recorded (fieldcal.interrupts.received), and the run ends
-    with exit 2 at its next check, so the message is left out."""
+    with exit 2 at its next check, so the message is left out.
+    """
 
     def hook(unraisable: Any) -> None:
         if not isinstance(unraisable.exc_value, (KeyboardInterrupt, Interrupted)):

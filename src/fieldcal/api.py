@@ -27,7 +27,9 @@ def read(path: str | Path, *, columns: Mapping[str, str] | None = None,
          headerless: str | None = None, topic: str | None = None,
          instance: int | None = None,
          joined: Mapping[str, str | Path] | None = None) -> Recording:
-    """Open a log: the canonical CSV (``t``, ``ax ay az``, ``gx gy gz``, ``mx my mz``), or any
+    """Open a log as a :class:`~fieldcal.recording.Recording`.
+
+    The canonical CSV (``t``, ``ax ay az``, ``gx gy gz``, ``mx my mz``), or any
     format :mod:`fieldcal.io.formats` reads (Parquet, Feather, HDF5, MATLAB, ROS bags, PX4 ULog,
     ArduPilot DataFlash), recognised from its content.
 
@@ -48,6 +50,16 @@ def read(path: str | Path, *, columns: Mapping[str, str] | None = None,
     joined : Mapping, optional
         Triad -> a file of its own (``{"gyro": "gyro.mat", "mag": "mag.mat"}``): a recording
         in one file per sensor, joined on ``path``'s time stamps (:mod:`fieldcal.io.join`).
+
+    Returns
+    -------
+    Recording
+        The log's time (s) and triads, raw units, sensor frames; read in chunks when used.
+
+    Raises
+    ------
+    InputError
+        The file is missing, or cannot be read as a log (FormatError) with these options.
     """
     return _source(path, columns=columns, rate_hz=rate_hz, units=units, headerless=headerless,
                    topic=topic, instance=instance, joined=joined)[0]
@@ -57,7 +69,7 @@ def _source(path: str | Path, *, columns: Mapping[str, str] | None,
             rate_hz: float | None, units: Mapping[str, str] | None, headerless: str | None,
             topic: str | None, instance: int | None,
             joined: Mapping[str, str | Path] | None = None) -> tuple[Recording, str]:
-    """The recording of a file and what was read, in words (``fieldcal inspect``)."""
+    """Read the recording of a file, and say what was read, in words (``fieldcal inspect``)."""
     from fieldcal.io import formats  # noqa: PLC0415 - only when a file is read
 
     csv_options = {"headerless": headerless} if headerless and formats.detect(
@@ -119,16 +131,40 @@ def calibrate(data: Recording | str | Path | np.ndarray, *, force: bool = False,
     force : bool
         Calibrate even when the pose coverage (or the motions, for the gyro) is insufficient.
 
+    Returns
+    -------
+    Calibration
+        One result per calibrated triad (``cal.accel``, ``cal.gyro``, ``cal.mag``): each
+        corrects raw readings (..., 3) into calibrated units (m/s², rad/s, the field's unit),
+        in the accelerometer's platform frame where it was calibrated too, with the 1σ of
+        its parameters and its quality.
+
+    Raises
+    ------
+    InputError
+        Unusable input or arguments (the command line's exit 2).
+    FieldcalError
+        The data cannot support a calibration (InsufficientDataError, FitError: exit 3).
+
     Warns
     -----
     FieldcalWarning
         When the calibration is weak (marginal coverage, poses that disagree beyond noise).
+
+    See Also
+    --------
+    analyse, fit : the same in two steps, with what was judged and fitted.
     """
     return fit(analyse(data, **options), force=force).calibration
 
 
 class Analysis(NamedTuple):
-    """A recording read and its accelerometer judged, before any fit (:func:`analyse`)."""
+    """A recording read and its accelerometer judged, before any fit (:func:`analyse`).
+
+    Built by :func:`analyse`, fitted by :func:`fit`; read-only like every NamedTuple
+    (:meth:`restricted` and :meth:`mag_alone` return changed copies). The fields are
+    documented where they are declared.
+    """
 
     accel: pipeline.AccelRun | pipeline.PointRun | None  #: None without an accelerometer
     recording: Recording
@@ -145,7 +181,7 @@ class Analysis(NamedTuple):
     read: Mapping[str, Any] | None = None
 
     def restricted(self, sensors: tuple[str, ...]) -> Analysis:
-        """This analysis for some of its triads only.
+        """Restrict the analysis to some of its triads.
 
         Parameters
         ----------
@@ -163,7 +199,7 @@ class Analysis(NamedTuple):
                              accel_refused=self.accel_refused if "accel" in sensors else "")
 
     def mag_alone(self) -> Analysis:
-        """This analysis fitting the magnetometer alone, without the accelerometer's fit.
+        """Fit the magnetometer alone, without the accelerometer's fit.
 
         Its coverage and spread need no accelerometer (``fieldcal inspect`` shows them); why
         the accelerometer could not be judged stays, for the message of a refusal.
@@ -172,7 +208,12 @@ class Analysis(NamedTuple):
 
 
 class Calibrated(NamedTuple):
-    """The fitted runs (what a summary reports) and their calibration (:func:`fit`)."""
+    """A fitted analysis: the fitted runs (what a summary reports) and their calibration.
+
+    Returned by :func:`fit`. ``accel``, ``gyro`` and ``mag`` are the pipeline's fitted runs
+    (None for a triad not calibrated): what the summary and the report show, such as each
+    pose's norm error. ``calibration`` is what ``calibrate`` returns and the file holds.
+    """
 
     accel: pipeline.AccelRun | pipeline.PointRun | None
     gyro: pipeline.GyroRun | None
@@ -195,10 +236,37 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             instance: int | None = None, rate_table: float | None = None,
             joined: Mapping[str, str | Path] | None = None,
             progress: Callable[[int], None] | None = None) -> Analysis:
-    """:func:`calibrate` up to the fit: the judged poses (or point set), their coverage and
-    advice; what ``fieldcal inspect`` shows. The arguments are those :func:`calibrate`
-    documents, but ``force``; ``progress`` is called with the row count of every chunk read
-    (by this analysis and by :func:`fit` of it)."""
+    """Read a log and judge its poses: :func:`calibrate` up to the fit.
+
+    The judged poses (or point set), their coverage and advice: what ``fieldcal inspect``
+    shows.
+
+    Parameters
+    ----------
+    data : Recording, path, or array_like of shape (N, 3)
+        As for :func:`calibrate`.
+    sensors, gravity, latitude, altitude, longitude, date, field, kind, rate_hz, units, \
+columns, intervals, points, topic, instance, rate_table, joined : optional
+        As for :func:`calibrate`.
+    settings : DetectorSettings, optional
+        The static detector's window (s), shortest pose (s) and datasheet accel noise (raw
+        units per sample).
+    progress : callable, optional
+        Called with the row count of every chunk read, by this analysis and by :func:`fit`
+        of it.
+
+    Returns
+    -------
+    Analysis
+        The recording and the accelerometer's judged poses (or point set), before any fit.
+
+    Raises
+    ------
+    InputError
+        Unusable input or arguments.
+    FieldcalError
+        The accelerometer's poses cannot support a calibration (InsufficientDataError).
+    """
     if isinstance(sensors, str) or (sensors is not None and not sensors):
         raise InputError(f"sensors must be a sequence of triad names such as ('accel',), got "
                          f"{sensors!r}.")
@@ -265,8 +333,11 @@ def _read_record(data: Recording | str | Path | np.ndarray, recording: Recording
                  topic: str | None, instance: int | None,
                  intervals: Sequence[tuple[float, float]] | None,
                  joined: Mapping[str, str | Path] | None) -> dict[str, Any]:
-    """The calibration file's ``input`` as far as reading tells it (docs/calibration-file.md):
-    what ``apply`` and ``report`` need to read the log again as it was read."""
+    """Record how the log was read: the calibration file's ``input``, as far as reading tells.
+
+    See docs/calibration-file.md: what ``apply`` and ``report`` need to read the log again as it
+    was read.
+    """
     record: dict[str, Any] = {"time": recording.time}
     if isinstance(data, (str, Path)):
         from fieldcal.io import formats  # noqa: PLC0415 - only when a file is read
@@ -295,8 +366,11 @@ def _read_record(data: Recording | str | Path | np.ndarray, recording: Recording
 
 
 def _completed_record(analysis: Analysis, results: Mapping[str, Any]) -> dict[str, Any] | None:
-    """The ``input`` record with what the analysis and the fits found: the points mode, the
-    rate estimated from the stamps, each calibrated triad's raw unit as resolved."""
+    """Complete the ``input`` record with what the analysis and the fits found.
+
+    The points mode, the rate estimated from the stamps, each calibrated triad's raw unit as
+    resolved.
+    """
     if analysis.read is None:
         return None
     record = {**analysis.read,
@@ -313,9 +387,10 @@ def _completed_record(analysis: Analysis, results: Mapping[str, Any]) -> dict[st
 
 
 def fit(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto") -> Calibrated:
-    """Fit an analysis: the accelerometer, then the gyroscope from the motions between the
-    accelerometer's poses, then the magnetometer (in the accelerometer's frame when it was
-    calibrated too).
+    """Fit an analysis: each triad of it, in turn.
+
+    The accelerometer, then the gyroscope from the motions between the accelerometer's poses,
+    then the magnetometer (in the accelerometer's frame when it was calibrated too).
 
     ``gyro_model`` is one of ``gyro.GYRO_MODELS``, or 'auto': the one the motions choose
     (``pipeline.fit_gyro``); a report refits a calibration file's with its own.
@@ -323,6 +398,32 @@ def fit(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto") ->
     A triad named in ``sensors`` that cannot be calibrated is refused; one calibrated because
     the log has it (``sensors`` not given) gets a note saying why it was not, as long as some
     other triad was calibrated.
+
+    Parameters
+    ----------
+    analysis : Analysis
+        What :func:`analyse` returned.
+    force : bool
+        Calibrate even when the pose coverage (or the motions, for the gyro) is insufficient.
+    gyro_model : str
+        One of ``gyro.GYRO_MODELS``, or "auto".
+
+    Returns
+    -------
+    Calibrated
+        The fitted runs, the calibration and the notes of the triads left out.
+
+    Raises
+    ------
+    InputError
+        No triad to calibrate, or one named that the log cannot give.
+    FieldcalError
+        A named triad's calibration is refused (InsufficientDataError, FitError).
+
+    Warns
+    -----
+    FieldcalWarning
+        When a calibration is weak.
     """
     results: dict[str, Any] = {}
     notes: list[str] = []
@@ -382,9 +483,11 @@ def fit(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto") ->
 
 def _nothing_calibrated(analysis: Analysis, refusals: list[tuple[str, FieldcalError]]
                         ) -> FieldcalError:
-    """Why no triad of the log was calibrated: each triad's own reason on a line, as inspect
-    gives them; a refusal (exit 3) when some triad's data could be judged, else unusable
-    input. A single triad's error is its own."""
+    """Say why no triad of the log was calibrated.
+
+    Each triad's own reason on a line, as inspect gives them; a refusal (exit 3) when some
+    triad's data could be judged, else unusable input. A single triad's error is its own.
+    """
     if len(refusals) == 1 and not analysis.accel_refused:
         return refusals[0][1]
     reasons = ([("accel", analysis.accel_refused)] if analysis.accel_refused else []) + [
@@ -397,7 +500,7 @@ def _nothing_calibrated(analysis: Analysis, refusals: list[tuple[str, FieldcalEr
 
 
 def _counted(recording: Recording, progress: Callable[[int], None]) -> Recording:
-    """The recording, calling ``progress`` with the rows of every chunk it yields."""
+    """Wrap the recording to call ``progress`` with the rows of every chunk it yields."""
     read = recording.chunks
 
     def chunks(rows: int) -> Iterator[Chunk]:
@@ -428,8 +531,10 @@ def _no_gyro(recording: Recording, run: pipeline.AccelRun | pipeline.PointRun) -
 
 def _reference_field(field: float | None, latitude: float | None, longitude: float | None,
                      altitude: float | None, date: str | None) -> pipeline.ReferenceField:
-    """The magnetometer's reference: a given norm (µT), a geomagnetic model's at a place and
-    date, or a unit norm."""
+    """Choose the magnetometer's reference field.
+
+    A given norm (µT), a geomagnetic model's at a place and date, or a unit norm.
+    """
     if field is not None:
         # 1 nT to 10 mT: beyond, the figure is in another unit (or a typo), and squares of
         # the field overflow or vanish in the fit.
@@ -504,5 +609,21 @@ def _intervals(intervals: Sequence[tuple[float, float]] | None
 
 
 def load(path: str | Path) -> Calibration:
-    """Read and validate a calibration file."""
+    """Read and validate a calibration file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A calibration file (``fieldcal calibrate``'s ``.cal.json``, docs/calibration-file.md).
+
+    Returns
+    -------
+    Calibration
+        As :func:`calibrate` returned it when the file was saved.
+
+    Raises
+    ------
+    FormatError
+        The file is not a valid calibration file (its schema, or its values).
+    """
     return Calibration.load(path)

@@ -56,6 +56,7 @@ class UnitSummary(NamedTuple):
 
     @property
     def failed(self) -> bool:
+        """Whether the unit was not calibrated (any status but ok)."""
         return self.status != OK
 
 
@@ -73,7 +74,7 @@ def units_from_logs(logs: Sequence[Path], folder: Path) -> list[Unit]:
 
 
 def read_manifest(path: Path, folder: Path) -> list[Unit]:
-    """The units of a manifest: a CSV with the header ``unit,log``, one unit per row.
+    """Read the units of a manifest: a CSV with the header ``unit,log``, one unit per row.
 
     A relative log path is relative to the manifest's folder.
     """
@@ -147,7 +148,7 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
 
 
 def _one_line(message: str) -> str:
-    """A message of several lines (one reason per triad) on the one line of a table row."""
+    """Join a message of several lines (one reason per triad) into the line of a table row."""
     return " ".join(line.strip() for line in message.splitlines())
 
 
@@ -236,8 +237,11 @@ def _collect(results: Iterable[UnitSummary],
 
 
 def table_lines(summaries: Sequence[UnitSummary]) -> list[str]:
-    """The summary table for a terminal: one line per unit, with the columns of summary.csv
-    that fit a line (the cross-validated figures of every triad) and a note."""
+    """Lay out the summary table for a terminal.
+
+    One line per unit, with the columns of summary.csv that fit a line (the cross-validated
+    figures of every triad) and a note.
+    """
     def figure(value: float | None, scale: float, unit: str) -> str:
         return "" if value is None else f"{scale * value:.3g}{unit}"
 
@@ -266,7 +270,7 @@ def table_lines(summaries: Sequence[UnitSummary]) -> list[str]:
 
 
 def summary_text(summaries: Sequence[UnitSummary]) -> str:
-    """The summary table as CSV text (COLUMNS)."""
+    """Write the summary table as CSV text (COLUMNS)."""
     import csv  # noqa: PLC0415
     import io  # noqa: PLC0415
 

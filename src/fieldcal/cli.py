@@ -56,8 +56,10 @@ CLI_OPTIONS = {
 
 
 def _input_path(path: str, folder: bool = False) -> Path:
-    """An input that exists; a folder only where ``folder`` (a ROS 2 bag, a recording of
-    table files)."""
+    """Check that an input exists; a folder only where ``folder`` allows one.
+
+    A folder is a ROS 2 bag, or a recording of table files.
+    """
     from fieldcal.io.files import missing
 
     source = Path(path)
@@ -73,7 +75,7 @@ def _input_path(path: str, folder: bool = False) -> Path:
 
 
 def _api_options(opts: dict[str, Any]) -> dict[str, Any]:
-    """The API's analysis options from the command's (calibrate and inspect)."""
+    """Translate the command's options to the API's analysis options."""
     from fieldcal import static
     from fieldcal.io.csv import parse_columns, read_intervals
 
@@ -94,7 +96,7 @@ def _api_options(opts: dict[str, Any]) -> dict[str, Any]:
 
 
 def _joined_files(opts: dict[str, Any]) -> dict[str, Path] | None:
-    """The ``--gyro``/``--mag`` files of one recording (triad -> path), or None."""
+    """Check the ``--gyro``/``--mag`` files of one recording (triad -> path), or None."""
     files = {name: _input_path(opts[f"{name}_file"]) for name in ("gyro", "mag")
              if opts.get(f"{name}_file") is not None}
     return files or None
@@ -102,7 +104,7 @@ def _joined_files(opts: dict[str, Any]) -> dict[str, Path] | None:
 
 def _analyse(input_path: str, opts: dict[str, Any], *,
              progress: Callable[[int], None] | None = None, **overrides: Any) -> Any:
-    """The API's analysis of INPUT with the command's options (calibrate, inspect, report)."""
+    """Analyse INPUT with the command's options (calibrate, inspect)."""
     from fieldcal import api
 
     return api.analyse(_input_path(input_path, folder=True), progress=progress,
@@ -111,8 +113,10 @@ def _analyse(input_path: str, opts: dict[str, Any], *,
 
 @contextlib.contextmanager
 def _reading(shown: bool) -> Iterator[Callable[[int], None] | None]:
-    """A callback drawing the rows read on stderr (apply's progress line), when ``shown`` and
-    stderr is a terminal; else None."""
+    """Yield a callback drawing the rows read on stderr (apply's progress line).
+
+    Only when ``shown`` and stderr is a terminal; else None.
+    """
     if not (shown and sys.stderr.isatty()):
         yield None
         return
@@ -134,7 +138,8 @@ def _reading(shown: bool) -> Iterator[Callable[[int], None] | None]:
 @click.version_option(__version__, prog_name="fieldcal")
 def cli() -> None:
     """Field calibration of inertial sensors: hold the device still in a dozen or more
-    orientations, record, and calibrate the log."""
+    orientations, record, and calibrate the log.
+    """  # noqa: D205 - the --help text
 
 
 @cli.command("calibrate")
@@ -212,7 +217,7 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
 
 
 def _option_inputs(opts: dict[str, Any]) -> list[Path]:
-    """The files the detector options read (--intervals, --gyro, --mag): never an output."""
+    """List the files the detector options read (--intervals, --gyro, --mag): no output."""
     return [Path(opts[name]) for name in ("intervals_file", "gyro_file", "mag_file")
             if opts.get(name)]
 
@@ -227,9 +232,11 @@ class _ReportOutputs:
 
 def _report_outputs(outputs: Any, role: str, report_path: str | None,
                     figures_dir: str | None, *, drawn: bool = True) -> _ReportOutputs | None:
-    """The report's outputs, added to ``outputs`` (fieldcal.io.files.Outputs: checked before
-    any work), the page as the option ``role``; matplotlib is checked too (the report extra)
-    when figures are ``drawn``."""
+    """Add the report's outputs to ``outputs``.
+
+    ``outputs`` is a fieldcal.io.files.Outputs, checked before any work; the page as the option
+    ``role``; matplotlib is checked too (the report extra) when figures are ``drawn``.
+    """
     if report_path is None and figures_dir is None:
         return None
     from fieldcal import figures, htmlreport
@@ -250,9 +257,11 @@ def _report_outputs(outputs: Any, role: str, report_path: str | None,
 
 
 def _fitted(analysis: Any, force: bool, **fit: Any) -> tuple[Any, list[str]]:
-    """The fitted analysis (``fit``: api.fit's other options), and the warnings it raised:
-    kept for the report, and shown on stderr once the fit is done (or refused), in the order
-    raised."""
+    """Fit the analysis (``fit``: api.fit's other options), and return the warnings raised.
+
+    The warnings are kept for the report, and shown on stderr once the fit is done (or refused),
+    in the order raised.
+    """
     from fieldcal import api
 
     caught: list[warnings.WarningMessage] = []
@@ -269,8 +278,10 @@ def _fitted(analysis: Any, force: bool, **fit: Any) -> tuple[Any, list[str]]:
 def _write_report(outputs: Any, report: _ReportOutputs, calibration: Any, done: Any, *,
                   cal_name: str, log_name: str | None, warnings: list[str], quiet: bool,
                   without_log: str = "", lacking: tuple[str, ...] = ()) -> None:
-    """Write the HTML report and the PNG figures into ``outputs`` (put in place with the
-    run's other outputs)."""
+    """Write the HTML report and the PNG figures into ``outputs``.
+
+    They are put in place with the run's other outputs.
+    """
     from fieldcal import figures, htmlreport
 
     if sys.stderr.isatty() and not quiet:
@@ -402,7 +413,8 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     """Write INPUT's samples with the calibrated triads corrected (accel in m/s^2, gyro in
     rad/s, mag in the calibration's field unit). INPUT is read as the calibration file
     records that its log was read (columns, rate, stream, a headerless file's triad): the
-    options are needed only where INPUT differs."""
+    options are needed only where INPUT differs.
+    """  # noqa: D205 - the --help text
     from fieldcal import refit
     from fieldcal.errors import FormatError, option
     from fieldcal.io import apply as apply_io
@@ -473,7 +485,8 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
                    overwrite: bool, quiet: bool, **opts: Any) -> None:
     """Write the report of CAL.json: verdict, advice, parameters; with the LOG it was made
     from (or another log of the same sensor), the figures: norm errors, poses on the sphere,
-    coverage, the log over time (the log is read with calibrate's options)."""
+    coverage, the log over time (the log is read with calibrate's options).
+    """  # noqa: D205 - the --help text
     if figures_dir is not None and log is None:
         raise InputError("--figures needs the LOG: the figures are drawn from it (fieldcal "
                          "report CAL.json LOG -o REPORT.html --figures DIR).")
@@ -506,9 +519,11 @@ _CHOICES = {"model_kind": "model", "accel_units": "accel_units", "gyro_units": "
 
 def _refit(cal: Any, cal_path: Path, log_path: Path, opts: dict[str, Any], quiet: bool
            ) -> tuple[Any, list[str], str, tuple[str, ...]]:
-    """The report's refit of LOG as the calibration file records it was made (fieldcal.refit):
-    the fitted log (None when its fit is refused, with why, for the page), the warnings it
-    raised and the calibration's sensors the log lacks."""
+    """Refit LOG as the calibration file records it was made (fieldcal.refit).
+
+    Returns the fitted log (None when its fit is refused, with why, for the page), the warnings it
+    raised and the calibration's sensors the log lacks.
+    """
     from click.core import ParameterSource
 
     from fieldcal import refit
@@ -561,8 +576,11 @@ def _refit(cal: Any, cal_path: Path, log_path: Path, opts: dict[str, Any], quiet
 
 
 def _calibration_first(path: Path, usage: str) -> Any:
-    """The calibration in ``path``; a file that is no JSON object at all (a log given where
-    CAL.json goes) is refused with the verb's ``usage``, the order of its arguments."""
+    """Load the calibration in ``path``.
+
+    A file that is no JSON object at all (a log given where CAL.json goes) is refused with the
+    verb's ``usage``, the order of its arguments.
+    """
     from fieldcal.calibration import Calibration
     from fieldcal.errors import FormatError
 
@@ -581,9 +599,11 @@ def _calibration_first(path: Path, usage: str) -> Any:
 
 def _reading_notes(differing: tuple[tuple[str, Any, Any], ...], columns: str | None,
                    cal_name: str) -> list[str]:
-    """The notes for stderr of the reading options given that differ from those the
-    calibration file records (fieldcal.refit.reading): the given ones are used. ``columns``
-    is --columns as typed."""
+    """Word the notes for the reading options given that differ from the recorded ones.
+
+    For stderr: the calibration file records them (fieldcal.refit.reading): the given ones are
+    used. ``columns`` is --columns as typed.
+    """
     notes = []
     for key, value, recorded in differing:
         typed = _spelled(key, columns if key == "columns" else value)
@@ -593,7 +613,7 @@ def _reading_notes(differing: tuple[tuple[str, Any, Any], ...], columns: str | N
 
 
 def _spelled(key: str, value: Any) -> str:
-    """A reading option as typed: ``--rate 100``, ``--no-points``, ``--columns ax=acc_x``."""
+    """Spell a reading option as typed: ``--rate 100``, ``--no-points``, ``--columns a=b``."""
     if key == "points":
         return "--points" if value else "--no-points"
     if isinstance(value, dict):
@@ -765,8 +785,10 @@ def _run(argv: list[str] | None) -> int:
 
 
 def _warning_printer() -> Callable[..., None]:
-    """One ``warning:`` line per warning of a run; a log read twice (inspect's magnetometer,
-    a report's refit) says the same thing once."""
+    """Print one ``warning:`` line per warning of a run, each text once.
+
+    A log read twice (inspect's magnetometer, a report's refit) says the same thing once.
+    """
     shown: set[str] = set()
 
     def show(message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
@@ -779,8 +801,11 @@ def _warning_printer() -> Callable[..., None]:
 
 
 def main() -> None:
-    """The console entry point of launchers installed before pyproject named
-    fieldcal.__main__:main (whose handlers come earlier, before click is imported)."""
+    """Run the console entry point of launchers installed before pyproject named it.
+
+    pyproject now names fieldcal.__main__:main (whose handlers come earlier, before click is
+    imported).
+    """
     from fieldcal.__main__ import main as entry
 
     entry()

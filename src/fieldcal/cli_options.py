@@ -17,12 +17,15 @@ from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
 
 
 class Range(click.FloatRange):
-    """A number within [low, high] (an end open where asked): NaN is refused too, which
-    click's FloatRange lets through. Every numeric option has one, or is in CORE_CHECKED."""
+    """A number within [low, high] (an end open where asked), never NaN.
+
+    NaN is refused too, which click's FloatRange lets through. Every numeric option has one, or
+    is in CORE_CHECKED.
+    """
 
     def convert(self, value: Any, param: click.Parameter | None,
                 ctx: click.Context | None) -> Any:
-        """The number ``value`` names, refused (click's BadParameter) when NaN or outside."""
+        """Convert ``value`` to a number, refused (click's BadParameter) when NaN or outside."""
         number = super().convert(value, param, ctx)
         if math.isnan(number):
             self.fail(f"expected a number, got {value!r}", param, ctx)
@@ -38,8 +41,10 @@ class Range(click.FloatRange):
 
 
 class Floats(click.ParamType):
-    """A fixed number of finite numbers separated by commas, each within ±``limit``, as a
-    tuple of floats."""
+    """A fixed number of finite numbers separated by commas, each within ±``limit``.
+
+    The value is a tuple of floats.
+    """
 
     def __init__(self, count: int, metavar: str, limit: float) -> None:
         self.count, self.metavar, self.name, self.limit = count, metavar, metavar, limit
@@ -50,7 +55,7 @@ class Floats(click.ParamType):
 
     def convert(self, value: Any, param: click.Parameter | None,
                 ctx: click.Context | None) -> tuple[float, ...]:
-        """The numbers of ``value``, refused unless ``count`` of them, each within range."""
+        """Convert ``value`` to its numbers, refused unless ``count`` of them within range."""
         if isinstance(value, tuple):
             return value
         try:
@@ -89,7 +94,7 @@ _READING: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
 
 
 def reading_option(name: str, help: str) -> Callable[[Any], Any]:  # noqa: A002 - click's name
-    """The option ``name`` of :data:`_READING` (``"rate_hz"``), with the verb's ``help``."""
+    """Declare the option ``name`` of ``_READING`` (``"rate_hz"``) with the verb's ``help``."""
     declared, kwargs = _READING[name]
     return click.option(*declared, help=help, **kwargs)
 
@@ -100,8 +105,11 @@ def reading_flag(name: str) -> str:
 
 
 def detector_options(func: Any) -> Any:
-    """The options of calibrate, inspect and report: how to read the log, detect its poses and
-    fit it (their values are keywords of the command's function)."""
+    """Decorate a command with the options of calibrate, inspect and report.
+
+    How to read the log, detect its poses and fit it (their values are keywords of the command's
+    function).
+    """
     options = [
         reading_option("columns", "Map other headers to canonical names: "
                        "ax=acc_x,ay=acc_y,az=acc_z,gx=gyr_x,..."),
@@ -164,8 +172,11 @@ def detector_options(func: Any) -> Any:
 
 
 class BuiltCommand(click.Command):
-    """A command whose options are built when first needed (``build``): simulate's come from
-    SimConfig, whose module imports numpy, which the start-up of the others does not need."""
+    """A command whose options are built when first needed (``build``).
+
+    Simulate's come from SimConfig, whose module imports numpy, which the start-up of the others
+    does not need.
+    """
 
     def __init__(self, *args: Any, build: Callable[[], list[click.Parameter]],
                  **kwargs: Any) -> None:
@@ -188,8 +199,11 @@ class BuiltCommand(click.Command):
 
 
 def simulate_params() -> list[click.Parameter]:
-    """The options of ``fieldcal simulate``: its outputs, then one per configuration field
-    (:func:`fieldcal.simulate.command.command_options`), then the seed."""
+    """Build the options of ``fieldcal simulate``.
+
+    Its outputs, then one per configuration field
+    (:func:`fieldcal.simulate.command.command_options`), then the seed.
+    """
     from fieldcal.simulate import command  # noqa: PLC0415 - numpy: only when simulate is used
 
     return [
@@ -207,7 +221,7 @@ def simulate_params() -> list[click.Parameter]:
 
 
 def _config_option(name: str, spec: Any, default: Any) -> click.Option:
-    """The click option of a configuration field's :class:`fieldcal.simulate.options.Option`."""
+    """Build the click option of a field's :class:`fieldcal.simulate.options.Option`."""
     kwargs: dict[str, Any] = {}
     if spec.help is not None:
         kwargs["help"] = spec.help

@@ -183,7 +183,7 @@ def unlike(err: FieldcalError, log: Path, options: Mapping[str, Any],
 
 def joined_note(calibration: Calibration, joined: Mapping[str, Any] | None, cal_name: str,
                 triads: tuple[str, ...]) -> str | None:
-    """The note that ``calibration`` was made from a recording in several files.
+    """Word the note that ``calibration`` was made from a recording in several files.
 
     Given when the files of some triads were not ``joined`` again and the log read (holding
     ``triads``) lacks them; a log that holds them all needs none (the note would be wrong).
@@ -200,7 +200,7 @@ def joined_note(calibration: Calibration, joined: Mapping[str, Any] | None, cal_
 
 def calibrations_sensors(analysis: Analysis, calibration: Calibration, log: Path | None,
                          cal_name: str) -> tuple[Analysis, tuple[str, ...]]:
-    """The analysis of the calibration's sensors only (what a report shows).
+    """Restrict the analysis to the calibration's sensors (what a report shows).
 
     Returns it and those of the sensors the log lacks; InputError when it has none of them.
     """

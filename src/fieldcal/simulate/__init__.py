@@ -1,4 +1,4 @@
-"""Continuous IMU recordings with known truth, for tests and benchmarks.
+r"""Continuous IMU recordings with known truth, for tests and benchmarks.
 
 A recording is a sequence of static holds, one per pose, joined by smooth rotations. The
 orientation is a rotation ``R(t)`` from the platform frame to a local-level world frame (x east,

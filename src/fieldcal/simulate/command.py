@@ -28,7 +28,7 @@ MAG_PREFIX = "mag_"
 
 
 def command_options() -> list[tuple[str, Option, Any]]:
-    """The command's options in ``--help`` order.
+    """List the command's options in ``--help`` order.
 
     Returns
     -------
@@ -45,7 +45,7 @@ def command_options() -> list[tuple[str, Option, Any]]:
 
 
 def from_options(values: Mapping[str, Any]) -> SimConfig:
-    """The configuration the command's options describe.
+    """Build the configuration the command's options describe.
 
     Parameters
     ----------

@@ -110,7 +110,7 @@ def raw_per_uT(units: str, counts_per_uT: float = MAG_COUNTS_PER_UT) -> float:
 
 
 def default_accel_model(units: str = "m/s^2", counts_per_g: float = COUNTS_PER_G) -> AccelModel:
-    """A typical MEMS accelerometer error, expressed in ``units``.
+    """Return a typical MEMS accelerometer error, expressed in ``units``.
 
     Bias (0.25, −0.15, 0.35) m/s^2, scale (1.01, 0.985, 1.02) times the nominal sensitivity and
     non-orthogonality angles (0.5°, −0.3°, 0.8°).
@@ -227,6 +227,7 @@ class MagConfig:
                              high=1e5, metavar="UT", stated=True)
 
     def __post_init__(self) -> None:
+        """Validate the fields (ValueError names the one at fault in backticks)."""
         for name in ("hard_iron_uT", "soft_iron", "soft_iron_axes_deg", "alignment_deg"):
             value = tuple(float(x) for x in getattr(self, name))
             if len(value) != 3 or not all(math.isfinite(x) for x in value):
@@ -528,6 +529,7 @@ class SimConfig:
                                  high=1e4, low_open=True, show_default=True)
 
     def __post_init__(self) -> None:
+        """Validate the fields (ValueError names the one at fault in backticks)."""
         raw_per_m_s2(self.accel_units)  # validates the unit
         raw_per_rad_s(self.gyro_units)
         for name in ("accel_counts_per_g", "gyro_counts_per_dps"):
@@ -660,17 +662,21 @@ class SimConfig:
 
     @property
     def gyro_matrix(self) -> np.ndarray:
-        """The gyro's ``D_g = diag(gyro_scale)·C_g``, dimensionless (3, 3), platform frame in,
-        sensor frame out; ``gyro_raw_per_rad_s`` times it is raw units per rad/s."""
+        """The gyro's ``D_g = diag(gyro_scale)·C_g``, dimensionless (3, 3).
+
+        Platform frame in, sensor frame out; ``gyro_raw_per_rad_s`` times it is raw units per rad/s.
+        """
         c = np.eye(3)
         c[[0, 0, 1, 1, 2, 2], [1, 2, 0, 2, 0, 1]] = self.gyro_misalignment
         return np.array(self.gyro_scale)[:, None] * c
 
     @property
     def raw_accel_model(self) -> AccelModel:
-        """The whole accelerometer truth raw = D·a + b: ``accel_model`` with ``accel_offset``
-        added to its bias (raw units); clipping aside, ``raw_accel_model.apply`` of a reading is
-        the specific force in m/s^2."""
+        """The whole accelerometer truth raw = D·a + b, zero offset included.
+
+        ``accel_model`` with ``accel_offset`` added to its bias (raw units); clipping aside,
+        ``raw_accel_model.apply`` of a reading is the specific force in m/s^2.
+        """
         model = self.accel_model
         assert model is not None  # resolved by __post_init__
         if not self.accel_offset:

@@ -147,9 +147,11 @@ def _tumble_path(config: SimConfig, lam: np.ndarray,
 
 
 def _tumble_progress(t: np.ndarray, duration: float) -> np.ndarray:
-    """Fraction of the path done at ``t`` (s) in [0, duration]: constant speed between
-    raised-cosine ramps of min(2 s, duration/4) at both ends, so the motion starts and ends
-    at rest without steps in the gyro."""
+    """Return the fraction of the path done at ``t`` (s) in [0, duration].
+
+    Constant speed between raised-cosine ramps of min(2 s, duration/4) at both ends, so the
+    motion starts and ends at rest without steps in the gyro.
+    """
     ramp = min(2.0, duration / 4.0)
 
     def ramped(x: np.ndarray) -> np.ndarray:
@@ -163,8 +165,10 @@ def _tumble_progress(t: np.ndarray, duration: float) -> np.ndarray:
 
 
 def _tumble_orientations(ups: np.ndarray, heading: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Platform → world rotations (M, 3, 3) along a path of 'up' and heading, and the body
-    rotation vectors (M − 1, 3), rad, from each sample to the next.
+    """Integrate a path of 'up' and heading into rotations.
+
+    Returns the platform → world rotations (M, 3, 3) along the path, and the body rotation
+    vectors (M − 1, 3), rad, from each sample to the next.
 
     Each step turns the platform by the smallest rotation taking the next 'up' onto the
     current one, then by the heading change about world up, so the path is continuous even
@@ -206,7 +210,7 @@ def _tumble_orientations(ups: np.ndarray, heading: np.ndarray) -> tuple[np.ndarr
 
 def _simulate_tumble(config: SimConfig, model: AccelModel,
                      rng: np.random.Generator) -> Simulation:
-    """The initial rest, then one continuous tumble; see :func:`simulate`."""
+    """Simulate the initial rest, then one continuous tumble; see :func:`simulate`."""
     n = int(round(config.duration_s * config.rate_hz))
     t_s = np.arange(n) / config.rate_hz
     lam = _tumble_progress(np.maximum(t_s - config.rest_s, 0.0), config.tumble_s)
@@ -327,7 +331,7 @@ def simulate(config: SimConfig, rng: np.random.Generator) -> Simulation:
 
 def _simulate_poses(config: SimConfig, model: AccelModel,
                     rng: np.random.Generator) -> Simulation:
-    """Static holds joined by moves; see :func:`simulate`."""
+    """Simulate static holds joined by moves; see :func:`simulate`."""
     ups = pose_directions(config.poses, config.n_poses, rng, cap_deg=config.cap_deg,
                           tilt_deg=config.tilt_deg)
     p = len(ups)
@@ -365,8 +369,10 @@ def _simulate_poses(config: SimConfig, model: AccelModel,
 
 
 class _PosePath:
-    """The readings of a recording of ``p`` holds joined by moves, filled segment by segment:
-    hold 0 (with the rest), move 0, hold 1, ... Segment 2k is hold k, 2k + 1 the move after."""
+    """The readings of a recording of ``p`` holds joined by moves, filled segment by segment.
+
+    Hold 0 (with the rest), move 0, hold 1, ... Segment 2k is hold k, 2k + 1 the move after.
+    """
 
     def __init__(self, config: SimConfig, model: AccelModel, rng: np.random.Generator,
                  p: int) -> None:
@@ -393,7 +399,7 @@ class _PosePath:
         self.field_body = np.empty((self.n, 3)) if config.mag is not None else None
 
     def chosen_holds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The holds (P,) that creep, get a knock and are noisy: never the first."""
+        """Choose the holds (P,) that creep, get a knock and are noisy: never the first."""
         config, p, rng = self.config, self.p, self.rng
         creeping = np.zeros(p, dtype=bool)
         creeping[1 + rng.choice(p - 1, size=config.creep_poses, replace=False)] = True
@@ -406,7 +412,7 @@ class _PosePath:
 
     def fill(self, segment: int, r_start: np.ndarray, axis: np.ndarray, angle: np.ndarray,
              rate: np.ndarray, accel_world: np.ndarray, gyro_noise_rad_s: float) -> None:
-        """The readings of one segment, turning about ``axis`` by ``angle`` (M,), rad."""
+        """Fill the readings of one segment, turning about ``axis`` by ``angle`` (M,), rad."""
         config, rng = self.config, self.rng
         # Orientation R(t) = r_start · Exp(angle(t)·axis), axis in the body frame at the start.
         rows = slice(self.first_sample[segment], self.first_sample[segment + 1])
@@ -425,7 +431,7 @@ class _PosePath:
                                                                  (m, 1)))
 
     def segment_time(self, segment: int) -> np.ndarray:
-        """The sample times of a segment from its start, s."""
+        """Return the sample times of a segment from its start, s."""
         return self.t_s[self.first_sample[segment]:self.first_sample[segment + 1]] - \
             self.edges[segment]
 

@@ -65,13 +65,15 @@ class Option:
 
 
 def option(default: _T, flag: str, help: str | None = None, **spec: Any) -> _T:  # noqa: A002
-    """A dataclass field with ``default``, set on the command line by ``flag`` (:class:`Option`
-    takes the other keywords)."""
+    """Declare a dataclass field with ``default``, set on the command line by ``flag``.
+
+    :class:`Option` takes the other keywords.
+    """
     return dataclasses.field(default=default,
                              metadata={"option": Option(flag=flag, help=help, **spec)})
 
 
 def of(field: dataclasses.Field[Any]) -> Option | None:
-    """The option of a dataclass field, or None when the command line does not set it."""
+    """Return the option of a dataclass field, or None when the command line does not set it."""
     found = field.metadata.get("option")
     return found if isinstance(found, Option) else None

@@ -34,7 +34,7 @@ def rotate(axis: np.ndarray, angle: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def rotvec_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation vector taking unit vector ``a`` onto unit vector ``b``."""
+    """Return the smallest rotation vector taking unit vector ``a`` onto unit vector ``b``."""
     cross = np.cross(a, b)
     sin = float(np.linalg.norm(cross))
     cos = float(a @ b)
@@ -48,7 +48,7 @@ def rotvec_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def quaternion(rotvec: np.ndarray) -> np.ndarray:
-    """Unit quaternion [w, x, y, z] of a rotation vector."""
+    """Return the unit quaternion [w, x, y, z] of a rotation vector."""
     angle = float(np.linalg.norm(rotvec))
     if angle == 0.0:
         return np.array([1.0, 0.0, 0.0, 0.0])
@@ -83,6 +83,7 @@ def minimum_jerk(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def unit(v: np.ndarray) -> np.ndarray:
+    """Return ``v`` (..., 3) scaled to unit norm along its last axis."""
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
@@ -115,12 +116,13 @@ FIXED_SETS = {
 
 
 def fixed_set_size(kind: str) -> int:
+    """Return the number of poses of a fixed pose set (a key of FIXED_SETS)."""
     return len(FIXED_SETS[kind]())
 
 
 def pose_directions(kind: str, n: int | None, rng: np.random.Generator, *,
                     cap_deg: float = 60.0, tilt_deg: float = 3.0) -> np.ndarray:
-    """Unit 'up' directions of a pose set in the platform frame.
+    """Return the unit 'up' directions of a pose set in the platform frame.
 
     'Up' is the direction of the specific force measured at rest, i.e. the world +z axis seen
     from the platform.
@@ -171,7 +173,7 @@ def pose_directions(kind: str, n: int | None, rng: np.random.Generator, *,
 
 
 def point_directions(spread: str, n: int, rng: np.random.Generator) -> np.ndarray:
-    """Unit 'up' of the ``n`` rows of a point set, platform frame, shape (n, 3).
+    """Return the unit 'up' of the ``n`` rows of a point set, platform frame, shape (n, 3).
 
     ``"random"``: independent and uniform on the sphere, as survey shots. ``"path"``: one slow
     continuous turn from pole to pole, as a hand rotates a device while a logger takes points:

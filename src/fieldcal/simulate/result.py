@@ -81,7 +81,7 @@ class Simulation:
     mag_burst_uT: np.ndarray | None = None
 
     def truth(self) -> dict:
-        """The known truth as plain JSON values (dicts, lists, str, float, int, bool, None).
+        """Return the known truth as plain JSON values (dicts, lists, str, float, int, bool, None).
 
         Returns
         -------
@@ -179,7 +179,7 @@ class Simulation:
 
 
 def _accel_truth(cfg: SimConfig) -> dict[str, Any]:
-    """The accelerometer's part of :meth:`Simulation.truth`."""
+    """Return the accelerometer's part of :meth:`Simulation.truth`."""
     model = cfg.raw_accel_model
     k_accel = raw_per_m_s2(cfg.accel_units, cfg.accel_counts_per_g)
     accel_noise_std = cfg.accel_noise * k_accel
@@ -200,7 +200,7 @@ def _accel_truth(cfg: SimConfig) -> dict[str, Any]:
 
 
 def _gyro_truth(cfg: SimConfig) -> dict[str, Any]:
-    """The gyro's part of :meth:`Simulation.truth`."""
+    """Return the gyro's part of :meth:`Simulation.truth`."""
     k = cfg.gyro_raw_per_rad_s
     scale = k * np.array(cfg.gyro_scale)
     bias = k * np.array(cfg.gyro_bias_rad_s) + cfg.gyro_offset
@@ -237,7 +237,7 @@ WRITE_ROWS = 100_000
 
 
 def csv_columns(simulation: Simulation) -> list[str]:
-    """The CSV header of a simulation: t (unless a point set), then each triad's x, y, z."""
+    """Return the CSV header: t (unless a point set), then each triad's x, y, z."""
     names = [] if simulation.t_s is None else ["t"]
     for prefix, raw in (("a", simulation.accel_raw), ("g", simulation.gyro_raw),
                         ("m", simulation.mag_raw)):
@@ -247,8 +247,10 @@ def csv_columns(simulation: Simulation) -> list[str]:
 
 
 def write_csv(simulation: Simulation, stream: IO[str]) -> int:
-    """Write the simulation as CSV text (header :func:`csv_columns`), WRITE_ROWS rows at a
-    time, so the text never exists whole (9.8 M rows once took 6 GB); returns the row count."""
+    """Write the simulation as CSV text (header :func:`csv_columns`); return the row count.
+
+    WRITE_ROWS rows at a time, so the text never exists whole (9.8 M rows once took 6 GB).
+    """
     parts = [raw for raw in (None if simulation.t_s is None else simulation.t_s[:, None],
                              simulation.accel_raw, simulation.gyro_raw, simulation.mag_raw)
              if raw is not None]
