@@ -245,8 +245,9 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
     ----------
     data : Recording, path, or array_like of shape (N, 3)
         As for :func:`calibrate`.
-    sensors, gravity, latitude, altitude, longitude, date, field, kind, rate_hz, units, \
-columns, intervals, points, topic, instance, rate_table, joined : optional
+    sensors, gravity, latitude, altitude, longitude, date, field, kind : optional
+        As for :func:`calibrate`.
+    rate_hz, units, columns, intervals, points, topic, instance, rate_table, joined : optional
         As for :func:`calibrate`.
     settings : DetectorSettings, optional
         The static detector's window (s), shortest pose (s) and datasheet accel noise (raw
