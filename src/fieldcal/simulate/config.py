@@ -272,7 +272,7 @@ class MagConfig:
     def soft_iron_matrix(self) -> np.ndarray:
         """``D_m`` (3, 3), symmetric positive definite, dimensionless."""
         q = rotation_matrix(np.radians(self.soft_iron_axes_deg))
-        return (q * np.array(self.soft_iron)) @ q.T
+        return np.asarray((q * np.array(self.soft_iron)) @ q.T)
 
     @property
     def alignment_matrix(self) -> np.ndarray:
@@ -282,7 +282,7 @@ class MagConfig:
     @property
     def matrix(self) -> np.ndarray:
         """The whole ``k·D_m·R_ma`` (3, 3), raw units per µT, platform frame in."""
-        return self.raw_per_uT * self.soft_iron_matrix @ self.alignment_matrix
+        return np.asarray(self.raw_per_uT * self.soft_iron_matrix @ self.alignment_matrix)
 
     @property
     def offset_raw(self) -> np.ndarray:

@@ -38,7 +38,7 @@ def _accel_reading(config: SimConfig, model: AccelModel, specific_force: np.ndar
     if config.accel_offset:
         # The ADC saturates on the signed value; offset binary is only how it is written.
         raw += config.accel_offset
-    return raw
+    return np.asarray(raw)
 
 
 def _gyro_reading(config: SimConfig, omega: np.ndarray, noise_rad_s: float,
@@ -56,7 +56,7 @@ def _gyro_reading(config: SimConfig, omega: np.ndarray, noise_rad_s: float,
         gyro = np.round(gyro)
     if config.gyro_offset:
         gyro += config.gyro_offset
-    return gyro
+    return np.asarray(gyro)
 
 
 def _earth_rate_world(config: SimConfig) -> np.ndarray:
@@ -432,8 +432,8 @@ class _PosePath:
 
     def segment_time(self, segment: int) -> np.ndarray:
         """Return the sample times of a segment from its start, s."""
-        return self.t_s[self.first_sample[segment]:self.first_sample[segment + 1]] - \
-            self.edges[segment]
+        return np.asarray(self.t_s[self.first_sample[segment]:self.first_sample[segment + 1]] -
+                          self.edges[segment])
 
     def hold(self, k: int, r: np.ndarray, *, creeping: bool, noisy: bool,
              disturbed: bool) -> tuple[np.ndarray, float]:

@@ -23,14 +23,14 @@ def rotation_matrix(rotvec: np.ndarray) -> np.ndarray:
         return np.eye(3)
     kx, ky, kz = rotvec / angle
     k = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
-    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
+    return np.asarray(np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k))
 
 
 def rotate(axis: np.ndarray, angle: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate each row of ``v`` (M, 3) by its ``angle`` (M,) rad about one unit ``axis``."""
     c = np.cos(angle)[:, None]
     s = np.sin(angle)[:, None]
-    return v * c + np.cross(axis, v) * s + np.outer(v @ axis, axis) * (1.0 - c)
+    return np.asarray(v * c + np.cross(axis, v) * s + np.outer(v @ axis, axis) * (1.0 - c))
 
 
 def rotvec_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -44,7 +44,7 @@ def rotvec_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.zeros(3)
     # Antiparallel: every axis perpendicular to `a` is minimal; take one well conditioned.
     perpendicular = np.cross(a, np.eye(3)[np.argmin(np.abs(a))])
-    return perpendicular * (math.pi / np.linalg.norm(perpendicular))
+    return np.asarray(perpendicular * (math.pi / np.linalg.norm(perpendicular)))
 
 
 def quaternion(rotvec: np.ndarray) -> np.ndarray:
@@ -68,7 +68,7 @@ def to_rotvec(q: np.ndarray) -> np.ndarray:
         q = -q
     sin_half = float(np.linalg.norm(q[1:]))
     if sin_half < 1e-12:
-        return 2.0 * q[1:] / q[0]
+        return np.asarray(2.0 * q[1:] / q[0])
     return q[1:] * (2.0 * math.atan2(sin_half, q[0]) / sin_half)
 
 
@@ -84,7 +84,7 @@ def minimum_jerk(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def unit(v: np.ndarray) -> np.ndarray:
     """Return ``v`` (..., 3) scaled to unit norm along its last axis."""
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.asarray(v / np.linalg.norm(v, axis=-1, keepdims=True))
 
 
 # -- pose sets -----------------------------------------------------------------------------
@@ -158,7 +158,7 @@ def pose_directions(kind: str, n: int | None, rng: np.random.Generator, *,
         sideways = rng.standard_normal(nominal.shape)
         sideways = unit(sideways - np.sum(sideways * nominal, axis=1, keepdims=True) * nominal)
         tilt = np.radians(tilt_deg) * np.sqrt(rng.uniform(size=(len(nominal), 1)))
-        return np.cos(tilt) * nominal + np.sin(tilt) * sideways
+        return np.asarray(np.cos(tilt) * nominal + np.sin(tilt) * sideways)
     if kind not in POSE_SETS:
         raise ValueError(f"Expected `kind` to be one of {POSE_SETS}, got {kind!r}.")
     if n is None or n < 1:
@@ -188,4 +188,4 @@ def point_directions(spread: str, n: int, rng: np.random.Generator) -> np.ndarra
     spiral = np.column_stack([rho * np.cos(azimuth), rho * np.sin(azimuth), z])
     # A uniform random rotation: the matrix of a normalised 4-D Gaussian quaternion.
     turn = rotation_matrix(to_rotvec(unit(rng.standard_normal(4))))
-    return spiral @ turn.T
+    return np.asarray(spiral @ turn.T)

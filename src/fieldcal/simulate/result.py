@@ -80,7 +80,7 @@ class Simulation:
     mag_bursts: np.ndarray | None = None
     mag_burst_uT: np.ndarray | None = None
 
-    def truth(self) -> dict:
+    def truth(self) -> dict[str, Any]:
         """Return the known truth as plain JSON values (dicts, lists, str, float, int, bool, None).
 
         Returns
@@ -144,7 +144,7 @@ class Simulation:
             truth["mag"] = self._mag_truth(cfg.mag)
         return truth
 
-    def _mag_truth(self, mag: MagConfig) -> dict:
+    def _mag_truth(self, mag: MagConfig) -> dict[str, Any]:
         assert self.mag_bursts is not None and self.mag_burst_uT is not None
         k = mag.raw_per_uT
         aligned = np.linalg.inv(mag.matrix)
