@@ -238,9 +238,6 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             progress: Callable[[int], None] | None = None) -> Analysis:
     """Read a log and judge its poses: :func:`calibrate` up to the fit.
 
-    The judged poses (or point set), their coverage and advice: what ``fieldcal inspect``
-    shows.
-
     Parameters
     ----------
     data : Recording, path, or array_like of shape (N, 3)
@@ -253,13 +250,13 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
         The static detector's window (s), shortest pose (s) and datasheet accel noise (raw
         units per sample).
     progress : callable, optional
-        Called with the row count of every chunk read, by this analysis and by :func:`fit`
-        of it.
+        Called with the row count of every chunk read (by this analysis and its :func:`fit`).
 
     Returns
     -------
     Analysis
-        The recording and the accelerometer's judged poses (or point set), before any fit.
+        The recording and the accelerometer's judged poses (or point set), their coverage and
+        advice, before any fit: what ``fieldcal inspect`` shows.
 
     Raises
     ------
@@ -268,23 +265,7 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
     FieldcalError
         The accelerometer's poses cannot support a calibration (InsufficientDataError).
     """
-    if isinstance(sensors, str) or (sensors is not None and not sensors):
-        raise InputError(f"sensors must be a sequence of triad names such as ('accel',), got "
-                         f"{sensors!r}.")
-    unsupported = [name for name in sensors or () if name not in pipeline.SENSORS]
-    if unsupported:
-        raise InputError(f"Cannot calibrate {', '.join(unsupported)}: fieldcal calibrates "
-                         f"{', '.join(pipeline.SENSORS)}.")
-    if rate_table is not None:
-        if not (math.isfinite(rate_table) and 1e-3 <= abs(rate_table) <= 1e4):
-            raise InputError(f"{option('rate_table')} must be the table's non-zero rate in °/s, "
-                             f"0.001 to 10000 either way, got {rate_table:g}.")
-        if sensors is not None and "gyro" not in sensors:
-            raise InputError(f"{option('rate_table')} calibrates the gyro: add it to "
-                             f"{option('sensors')}.")
-        # The table turns the poses about gravity: the detector's gyro gate does not apply.
-        settings = dataclasses.replace(settings, gyro_gate_rad_s=math.inf)
-        sensors = sensors or ("accel", "gyro")
+    sensors, settings = _checked(sensors, rate_table, settings)
     # One sensor named reads a headerless file as it, unless its own file is joined to this one.
     headerless = (sensors[0] if sensors is not None and len(sensors) == 1
                   and sensors[0] not in (joined or {}) else None)
@@ -309,15 +290,11 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
     reference = _reference_field(field, latitude, longitude, altitude, date)
     run, refused = None, ""
     if "accel" in chosen:
-        try:
-            run = pipeline.analyse(recording, gravity=local_gravity(gravity, latitude, altitude),
-                                   kind=model, settings=settings,
-                                   intervals=_intervals(intervals), points=points,
-                                   keep_motions="gyro" in chosen and rate_table is None)
-        except FieldcalError as err:
-            if sensors or "mag" not in chosen or isinstance(err, InputError):
-                raise
-            refused = str(err.args[0])
+        run, refused = _judged_accel(
+            recording, chosen, defaulted=not sensors,
+            gravity=local_gravity(gravity, latitude, altitude), kind=model, settings=settings,
+            intervals=intervals, points=points,
+            keep_motions="gyro" in chosen and rate_table is None)
     elif "gyro" in chosen and sensors:
         raise InputError(_no_accel_for_gyro(recording))
     read = _read_record(data, recording, rate_hz=rate_hz, units=units, columns=columns,
@@ -326,6 +303,49 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
     return Analysis(accel=run, recording=recording, sensors=chosen, latitude_deg=latitude,
                     field=reference, defaulted=not sensors, accel_refused=refused,
                     described=described, rate_table_deg_s=rate_table, read=read)
+
+
+def _checked(sensors: Sequence[str] | None, rate_table: float | None,
+             settings: static.DetectorSettings
+             ) -> tuple[Sequence[str] | None, static.DetectorSettings]:
+    """Check the triads named and the rate table's rate; a rate table implies the gyro."""
+    if isinstance(sensors, str) or (sensors is not None and not sensors):
+        raise InputError(f"sensors must be a sequence of triad names such as ('accel',), got "
+                         f"{sensors!r}.")
+    unsupported = [name for name in sensors or () if name not in pipeline.SENSORS]
+    if unsupported:
+        raise InputError(f"Cannot calibrate {', '.join(unsupported)}: fieldcal calibrates "
+                         f"{', '.join(pipeline.SENSORS)}.")
+    if rate_table is not None:
+        if not (math.isfinite(rate_table) and 1e-3 <= abs(rate_table) <= 1e4):
+            raise InputError(f"{option('rate_table')} must be the table's non-zero rate in °/s, "
+                             f"0.001 to 10000 either way, got {rate_table:g}.")
+        if sensors is not None and "gyro" not in sensors:
+            raise InputError(f"{option('rate_table')} calibrates the gyro: add it to "
+                             f"{option('sensors')}.")
+        # The table turns the poses about gravity: the detector's gyro gate does not apply.
+        settings = dataclasses.replace(settings, gyro_gate_rad_s=math.inf)
+        sensors = sensors or ("accel", "gyro")
+    return sensors, settings
+
+
+def _judged_accel(recording: Recording, chosen: tuple[str, ...], *, defaulted: bool,
+                  gravity: float, kind: ModelKind | None, settings: static.DetectorSettings,
+                  intervals: Sequence[tuple[float, float]] | None, points: bool | None,
+                  keep_motions: bool) -> tuple[pipeline.AccelRun | pipeline.PointRun | None, str]:
+    """Judge the accelerometer's poses.
+
+    When it cannot be and other triads may be calibrated (the triads were not named), say why
+    it cannot (else the error is raised).
+    """
+    try:
+        return pipeline.analyse(recording, gravity=gravity, kind=kind, settings=settings,
+                                intervals=_intervals(intervals), points=points,
+                                keep_motions=keep_motions), ""
+    except FieldcalError as err:
+        if not defaulted or "mag" not in chosen or isinstance(err, InputError):
+            raise
+        return None, str(err.args[0])
 
 
 def _read_record(data: Recording | str | Path | np.ndarray, recording: Recording, *,
@@ -393,9 +413,6 @@ def fit(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto") ->
     The accelerometer, then the gyroscope from the motions between the accelerometer's poses,
     then the magnetometer (in the accelerometer's frame when it was calibrated too).
 
-    ``gyro_model`` is one of ``gyro.GYRO_MODELS``, or 'auto': the one the motions choose
-    (``pipeline.fit_gyro``); a report refits a calibration file's with its own.
-
     A triad named in ``sensors`` that cannot be calibrated is refused; one calibrated because
     the log has it (``sensors`` not given) gets a note saying why it was not, as long as some
     other triad was calibrated.
@@ -407,7 +424,8 @@ def fit(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto") ->
     force : bool
         Calibrate even when the pose coverage (or the motions, for the gyro) is insufficient.
     gyro_model : str
-        One of ``gyro.GYRO_MODELS``, or "auto".
+        One of ``gyro.GYRO_MODELS``, or "auto": the one the motions choose
+        (``pipeline.fit_gyro``); a report refits a calibration file's with its own.
 
     Returns
     -------
@@ -449,16 +467,7 @@ def fit(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto") ->
             refused("accel", err)
     if "gyro" in analysis.sensors:
         try:
-            if run is None:
-                raise InputError(_no_accel_for_gyro(analysis.recording))
-            why = _no_gyro(analysis.recording, run)
-            if why or not isinstance(run, pipeline.AccelRun):
-                raise InputError(f"The gyro cannot be calibrated: {why}.")
-            table = analysis.rate_table_deg_s
-            gyro_run = pipeline.fit_gyro(pipeline.analyse_gyro(
-                analysis.recording, run, latitude_deg=analysis.latitude_deg,
-                rate_table_rad_s=None if table is None else math.radians(table)), force=force,
-                model=gyro_model)
+            gyro_run = _fit_gyro(analysis, run, force=force, model=gyro_model)
             results["gyro"] = pipeline.gyro_result(gyro_run)
         except FieldcalError as err:
             refused("gyro", err)
@@ -471,15 +480,30 @@ def fit(analysis: Analysis, *, force: bool = False, gyro_model: str = "auto") ->
         except FieldcalError as err:
             refused("mag", err)
     if not results:
-        if refusals:
-            raise _nothing_calibrated(analysis, refusals)
-        raise InputError(f"{analysis.recording.source} has none of the triads to calibrate "
-                         f"({', '.join(analysis.sensors) or 'none named'}).")
+        raise _nothing_calibrated(analysis, refusals)
     return Calibrated(accel=run, gyro=gyro_run, mag=mag_run, notes=tuple(notes),
-                  recording_notes=analysis.recording.notes,
-                  calibration=Calibration(sensors=results,
-                                          source=Path(analysis.recording.source).name,
-                                          input=_completed_record(analysis, results)))
+                      recording_notes=analysis.recording.notes,
+                      calibration=Calibration(sensors=results,
+                                              source=Path(analysis.recording.source).name,
+                                              input=_completed_record(analysis, results)))
+
+
+def _fit_gyro(analysis: Analysis, accel: pipeline.AccelRun | pipeline.PointRun | None, *,
+              force: bool, model: str) -> pipeline.GyroRun:
+    """Fit the gyro from the motions between the fitted accelerometer's poses.
+
+    On a rate table, from the norm of its pose means.
+    """
+    if accel is None:
+        raise InputError(_no_accel_for_gyro(analysis.recording))
+    why = _no_gyro(analysis.recording, accel)
+    if why or not isinstance(accel, pipeline.AccelRun):
+        raise InputError(f"The gyro cannot be calibrated: {why}.")
+    table = analysis.rate_table_deg_s
+    return pipeline.fit_gyro(pipeline.analyse_gyro(
+        analysis.recording, accel, latitude_deg=analysis.latitude_deg,
+        rate_table_rad_s=None if table is None else math.radians(table)), force=force,
+        model=model)
 
 
 def _nothing_calibrated(analysis: Analysis, refusals: list[tuple[str, FieldcalError]]
@@ -489,6 +513,9 @@ def _nothing_calibrated(analysis: Analysis, refusals: list[tuple[str, FieldcalEr
     Each triad's own reason on a line, as inspect gives them; a refusal (exit 3) when some
     triad's data could be judged, else unusable input. A single triad's error is its own.
     """
+    if not refusals:
+        return InputError(f"{analysis.recording.source} has none of the triads to calibrate "
+                          f"({', '.join(analysis.sensors) or 'none named'}).")
     if len(refusals) == 1 and not analysis.accel_refused:
         return refusals[0][1]
     reasons = ([("accel", analysis.accel_refused)] if analysis.accel_refused else []) + [

@@ -22,7 +22,7 @@ from fieldcal import __version__
 from fieldcal.cli_options import (
     BuiltCommand,
     detector_options,
-    reading_flag,
+    reading_notes,
     reading_option,
     simulate_params,
 )
@@ -433,7 +433,7 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
              "rate_hz": rate_hz, "topic": topic, "instance": instance}
     options = dict(given)
     recorded = refit.reading(cal, options)
-    for note in _reading_notes(recorded.differing, columns, cal_path.name):
+    for note in reading_notes(recorded.differing, columns, cal_path.name):
         _note(note)
 
     def opened(options: dict[str, Any]) -> Any:
@@ -536,7 +536,7 @@ def _refit(cal: Any, cal_path: Path, log_path: Path, opts: dict[str, Any], quiet
                                             not in (ParameterSource.DEFAULT, None)})
     given = dict(options)
     reading = refit.reading(cal, options)
-    for note in _reading_notes(reading.differing, opts["columns"], cal_path.name):
+    for note in reading_notes(reading.differing, opts["columns"], cal_path.name):
         if not quiet:
             _note(note)
     recorded = reading.headerless is not None or reading.intervals is not None
@@ -595,31 +595,6 @@ def _calibration_first(path: Path, usage: str) -> Any:
         if head[:1] == b"{" or not isinstance(err.__cause__, json.JSONDecodeError):
             raise
         raise FormatError(f"{path} is not a calibration file: {usage}.") from err
-
-
-def _reading_notes(differing: tuple[tuple[str, Any, Any], ...], columns: str | None,
-                   cal_name: str) -> list[str]:
-    """Word the notes for the reading options given that differ from the recorded ones.
-
-    For stderr: the calibration file records them (fieldcal.refit.reading): the given ones are
-    used. ``columns`` is --columns as typed.
-    """
-    notes = []
-    for key, value, recorded in differing:
-        typed = _spelled(key, columns if key == "columns" else value)
-        notes.append(f"{typed} given, where {cal_name} records that its log was read with "
-                     f"{_spelled(key, recorded)}: {typed} is used")
-    return notes
-
-
-def _spelled(key: str, value: Any) -> str:
-    """Spell a reading option as typed: ``--rate 100``, ``--no-points``, ``--columns a=b``."""
-    if key == "points":
-        return "--points" if value else "--no-points"
-    if isinstance(value, dict):
-        value = ",".join(f"{k}={v}" for k, v in value.items())
-    flag = reading_flag(key)
-    return f"{flag} {value:g}" if isinstance(value, float) else f"{flag} {value}"
 
 
 def _note(text: str) -> None:

@@ -104,6 +104,31 @@ def reading_flag(name: str) -> str:
     return _READING[name][0][0].split("/")[0]
 
 
+def reading_notes(differing: tuple[tuple[str, Any, Any], ...], columns: str | None,
+                   cal_name: str) -> list[str]:
+    """Word the notes for the reading options given that differ from the recorded ones.
+
+    For stderr: the calibration file records them (fieldcal.refit.reading): the given ones are
+    used. ``columns`` is --columns as typed.
+    """
+    notes = []
+    for key, value, recorded in differing:
+        typed = _spelled(key, columns if key == "columns" else value)
+        notes.append(f"{typed} given, where {cal_name} records that its log was read with "
+                     f"{_spelled(key, recorded)}: {typed} is used")
+    return notes
+
+
+def _spelled(key: str, value: Any) -> str:
+    """Spell a reading option as typed: ``--rate 100``, ``--no-points``, ``--columns a=b``."""
+    if key == "points":
+        return "--points" if value else "--no-points"
+    if isinstance(value, dict):
+        value = ",".join(f"{k}={v}" for k, v in value.items())
+    flag = reading_flag(key)
+    return f"{flag} {value:g}" if isinstance(value, float) else f"{flag} {value}"
+
+
 def detector_options(func: Any) -> Any:
     """Decorate a command with the options of calibrate, inspect and report.
 
