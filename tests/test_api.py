@@ -92,7 +92,7 @@ LAYERS = {
     "stats": 1, "gravity": 1, "io.files": 1, "calibration._schema_v1": 1, "geomag": 1, "rank": 1,
     "units": 2, "model": 2, "ellipsoid": 2, "calibration.calfile": 2, "lsq": 2,
     "calibration.quality": 2,
-    "recording": 3, "normfit": 3, "simulate": 3,
+    "recording": 3, "normfit": 3,
     "static.blocks": 3, "static.gyro_units": 3.1, "static.poses": 3.1, "static.detection": 3.2,
     "io.columns": 3.5,  # the column spellings: above recording's TRIADS, below every reader
     "io.csv": 4, "io._streams": 4, "io.tables": 4, "coverage": 4, "points": 4,
@@ -103,8 +103,11 @@ LAYERS = {
     "pipeline.stream": 6, "pipeline.rawscale": 6, "pipeline.points": 6.1,
     "pipeline.accel": 6.2, "pipeline.gyro": 6.3, "pipeline.mag": 6.4,
     "apply": 6, "export": 6, "calibration.verdicts": 6,
-    "api": 7, "report": 7, "figures": 7, "batch": 8, "htmlreport": 8,
-    "cli": 9, "__main__": 10,
+    "api": 7, "report": 7, "figures": 7, "refit": 7.5, "batch": 8, "htmlreport": 8,
+    # The simulator is a shell: nothing but the command line imports it.
+    "simulate.poses": 8.1, "simulate.options": 8.1, "simulate.config": 8.2,
+    "simulate.result": 8.3, "simulate.generate": 8.4, "simulate.command": 8.4,
+    "cli_options": 8.5, "cli": 9, "__main__": 10,
 }
 #: The one call upward: console scripts installed before pyproject named fieldcal.__main__:main
 #: start at fieldcal.cli:main, which hands over to the entry point.

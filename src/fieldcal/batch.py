@@ -3,8 +3,8 @@
 A production line records one log per unit. :func:`calibrate_unit` is the whole job for one
 unit (its log in; its calibration file and a :class:`UnitSummary` out), and a failure is that
 unit's summary, never an exception, so that one bad log does not stop the others. The same
-function runs in a pool of local processes (:func:`run_local`) or on a Dask cluster
-(:func:`run_dask`, the ``dask`` extra).
+function runs in a pool of local processes (:func:`calibrate_local`) or on a Dask cluster
+(:func:`calibrate_dask`, the ``dask`` extra).
 """
 
 from __future__ import annotations
@@ -56,6 +56,7 @@ class UnitSummary(NamedTuple):
 
     @property
     def failed(self) -> bool:
+        """Whether the unit was not calibrated (any status but ok)."""
         return self.status != OK
 
 
@@ -73,7 +74,7 @@ def units_from_logs(logs: Sequence[Path], folder: Path) -> list[Unit]:
 
 
 def read_manifest(path: Path, folder: Path) -> list[Unit]:
-    """The units of a manifest: a CSV with the header ``unit,log``, one unit per row.
+    """Read the units of a manifest: a CSV with the header ``unit,log``, one unit per row.
 
     A relative log path is relative to the manifest's folder.
     """
@@ -131,7 +132,7 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
             if not unit.log.exists():
                 raise missing(unit.log)
             check_output(unit.output, unit.log)
-            done = api.fitted(api.analyse(unit.log, **options), force=force)
+            done = api.fit(api.analyse(unit.log, **options), force=force)
             write_atomic(unit.output, calfile.dumps(done.calibration.to_dict()),
                          replace=overwrite)
         except FieldcalError as err:
@@ -147,7 +148,7 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
 
 
 def _one_line(message: str) -> str:
-    """A message of several lines (one reason per triad) on the one line of a table row."""
+    """Join a message of several lines (one reason per triad) into the line of a table row."""
     return " ".join(line.strip() for line in message.splitlines())
 
 
@@ -175,7 +176,7 @@ def _summary(base: UnitSummary, done: Any, flags: str, spelled: Mapping[str, str
     return row if judged is None else row._replace(verdict=verdicts.LEVELS[judged.level].lower())
 
 
-def run_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 0,
+def calibrate_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 0,
               force: bool = False, names: Mapping[str, str] | None = None,
               done: Callable[[UnitSummary], None] | None = None,
               overwrite: bool = False) -> list[UnitSummary]:
@@ -201,7 +202,7 @@ def run_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 
             raise
 
 
-def run_dask(units: Sequence[Unit], options: Mapping[str, Any], *, address: str,
+def calibrate_dask(units: Sequence[Unit], options: Mapping[str, Any], *, address: str,
              force: bool = False, names: Mapping[str, str] | None = None,
              done: Callable[[UnitSummary], None] | None = None,
              overwrite: bool = False) -> list[UnitSummary]:
@@ -236,8 +237,11 @@ def _collect(results: Iterable[UnitSummary],
 
 
 def table_lines(summaries: Sequence[UnitSummary]) -> list[str]:
-    """The summary table for a terminal: one line per unit, with the columns of summary.csv
-    that fit a line (the cross-validated figures of every triad) and a note."""
+    """Lay out the summary table for a terminal.
+
+    One line per unit, with the columns of summary.csv that fit a line (the cross-validated
+    figures of every triad) and a note.
+    """
     def figure(value: float | None, scale: float, unit: str) -> str:
         return "" if value is None else f"{scale * value:.3g}{unit}"
 
@@ -266,7 +270,7 @@ def table_lines(summaries: Sequence[UnitSummary]) -> list[str]:
 
 
 def summary_text(summaries: Sequence[UnitSummary]) -> str:
-    """The summary table as CSV text (COLUMNS)."""
+    """Write the summary table as CSV text (COLUMNS)."""
     import csv  # noqa: PLC0415
     import io  # noqa: PLC0415
 

@@ -8,7 +8,6 @@ imported inside the commands so that ``fieldcal --help`` and start-up stay fast.
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import signal
 import sys
@@ -20,9 +19,15 @@ from typing import Any
 import click
 
 from fieldcal import __version__
+from fieldcal.cli_options import (
+    BuiltCommand,
+    detector_options,
+    reading_notes,
+    reading_option,
+    simulate_params,
+)
 from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, detail, render
 from fieldcal.interrupts import Interrupted
-from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
 #: A batch ran, but some of its units were not calibrated: their summary rows say why.
@@ -51,8 +56,10 @@ CLI_OPTIONS = {
 
 
 def _input_path(path: str, folder: bool = False) -> Path:
-    """An input that exists; a folder only where ``folder`` (a ROS 2 bag, a recording of
-    table files)."""
+    """Check that an input exists; a folder only where ``folder`` allows one.
+
+    A folder is a ROS 2 bag, or a recording of table files.
+    """
     from fieldcal.io.files import missing
 
     source = Path(path)
@@ -67,107 +74,8 @@ def _input_path(path: str, folder: bool = False) -> Path:
     return source
 
 
-class _Range(click.FloatRange):
-    """A number within [low, high] (an end open where asked): NaN is refused too, which
-    click's FloatRange lets through. Every numeric option has one, or is in CORE_CHECKED."""
-
-    def convert(self, value: Any, param: click.Parameter | None,
-                ctx: click.Context | None) -> Any:
-        number = super().convert(value, param, ctx)
-        if math.isnan(number):
-            self.fail(f"expected a number, got {value!r}", param, ctx)
-        return number
-
-    def _describe_range(self) -> str:
-        # "x<=1e+06", not "-inf<=x<=1000000.0": an infinite end is no bound to state.
-        low = "" if self.min is None or self.min == -math.inf else (
-            f"{self.min:g}{'<' if self.min_open else '<='}")
-        high = "" if self.max is None or self.max == math.inf else (
-            f"{'<' if self.max_open else '<='}{self.max:g}")
-        return f"{low}x{high}"
-
-
-#: Numeric options whose range the core checks, with its own message naming the option and
-#: the range (static.DetectorSettings, gravity, geomag, api): NaN, inf and 1e308 exit 2 there
-#: (tests/test_options.py runs them).
-CORE_CHECKED = frozenset({"window_s", "min_pose_s", "accel_noise", "gravity", "latitude",
-                          "altitude", "longitude", "field", "rate_table"})
-#: Highest sample rate an option accepts, Hz (beyond any IMU; the block length overflows at 1e308).
-MAX_RATE_HZ = 1e6
-#: --rate: the readers refuse rates under MIN_RATE_HZ, NaN included, with their own message.
-_RATE = _Range(-math.inf, MAX_RATE_HZ)
-#: --instance: flight logs number their sensors from 0 (a handful at most).
-_INSTANCE = click.IntRange(0, 255)
-
-
-def _detector_options(func: Any) -> Any:
-    options = [
-        click.option("--columns", help="Map other headers to canonical names: "
-                     "ax=acc_x,ay=acc_y,az=acc_z,gx=gyr_x,..."),
-        click.option("--rate", "rate_hz", type=_RATE,
-                     help="Sample rate in Hz for a log without a t column."),
-        click.option("--gyro", "gyro_file", type=click.Path(), metavar="GYRO_LOG",
-                     help="The gyro's own file of the same recording (imu_tk's gyro.mat: "
-                     "t x y z), joined on INPUT's time stamps."),
-        click.option("--mag", "mag_file", type=click.Path(), metavar="MAG_LOG",
-                     help="The magnetometer's own file of the same recording, joined on "
-                     "INPUT's time stamps."),
-        click.option("--topic", help="Stream to read: a ROS topic (or two, IMU,MAG), a ULog "
-                     "or DataFlash message, an HDF5 group [default: the one there is]."),
-        click.option("--instance", type=_INSTANCE,
-                     help="Sensor instance of a flight log (ULog, DataFlash) [default: 0]."),
-        click.option("--accel-units", default="auto", show_default=True,
-                     type=click.Choice(["auto", *ACCEL_UNITS]),
-                     help="Unit of the raw accel columns (auto: guessed from the norm)."),
-        click.option("--gyro-units", default="auto", show_default=True,
-                     type=click.Choice(["auto", *GYRO_UNITS]),
-                     help="Unit of the gyro columns, which gate the static detector (auto: "
-                     "recognised from the still level and scatter; counts: any offset)."),
-        click.option("--mag-units", default="auto", show_default=True,
-                     type=click.Choice(["auto", *MAG_UNITS]),
-                     help="Unit of the raw mag columns: the fit needs none, but exports to PX4 "
-                     "and ArduPilot need a physical one (auto: not stated)."),
-        click.option("--window", "window_s", type=float, default=1.0, show_default=True,
-                     help="Static-detector window, seconds."),
-        click.option("--min-pose", "min_pose_s", type=float, default=1.0, show_default=True,
-                     help="Shortest static pose kept, seconds."),
-        click.option("--accel-noise", type=float, default=0.0,
-                     help="Datasheet accel noise per sample in raw units (floors the detector "
-                     "and the pose noise)."),
-        click.option("--points/--no-points", default=None,
-                     help="Every row is one observation (a point set, as Magneto reads it) / "
-                     "rows are held poses [default: recognised for logs without time]."),
-        click.option("--intervals", "intervals_file", type=click.Path(),
-                     help="CSV 'start,end' of static intervals to use instead of detecting."),
-        click.option("--model", "model_kind", default="auto", show_default=True,
-                     type=click.Choice(["auto", "full", "bias-scale"]),
-                     help="full: bias, scale, 3 angles; bias-scale: orthogonal axes assumed; "
-                          "auto: bias-scale for the six faces only, else full."),
-        click.option("--gravity", type=float, help="Local gravity, m/s^2 [default: 9.80665]."),
-        click.option("--latitude", type=float, help="Latitude, degrees (WGS84 normal gravity)."),
-        click.option("--altitude", type=float, help="Altitude above the ellipsoid, metres."),
-        click.option("--rate-table", "rate_table", type=float, metavar="DEG_S",
-                     help="The poses were held on a rate table turning at DEG_S °/s about the "
-                     "vertical: calibrate the gyro from the norm of its pose means."),
-        click.option("--sensors",
-                     help="Triads to calibrate, from accel, gyro (from the motions between "
-                     "poses) and mag [default: every triad of the log; one that cannot be "
-                     "calibrated is noted]."),
-        click.option("--field", type=float,
-                     help="Magnetometer reference field strength, uT [default: from "
-                     "--latitude/--longitude/--date with a geomagnetic model, else unit norm]."),
-        click.option("--longitude", type=float,
-                     help="Longitude, degrees east (with --latitude: the field strength)."),
-        click.option("--date", help="Date of the recording, YYYY-MM-DD, for the field strength "
-                     "[default: today]."),
-    ]
-    for option in reversed(options):
-        func = option(func)
-    return func
-
-
 def _api_options(opts: dict[str, Any]) -> dict[str, Any]:
-    """The API's analysis options from the command's (calibrate and inspect)."""
+    """Translate the command's options to the API's analysis options."""
     from fieldcal import static
     from fieldcal.io.csv import parse_columns, read_intervals
 
@@ -180,7 +88,7 @@ def _api_options(opts: dict[str, Any]) -> dict[str, Any]:
                 altitude=opts["altitude"], longitude=opts["longitude"], date=opts["date"],
                 field=opts["field"], kind=opts["model_kind"], rate_hz=opts["rate_hz"],
                 topic=opts["topic"], instance=opts["instance"], rate_table=opts["rate_table"],
-                columns=parse_columns(opts["columns"]),
+                columns=None if opts["columns"] is None else parse_columns(opts["columns"]),
                 units={"accel": opts["accel_units"], "gyro": opts["gyro_units"],
                        "mag": opts["mag_units"]},
                 intervals=intervals, settings=settings, points=opts["points"],
@@ -188,7 +96,7 @@ def _api_options(opts: dict[str, Any]) -> dict[str, Any]:
 
 
 def _joined_files(opts: dict[str, Any]) -> dict[str, Path] | None:
-    """The ``--gyro``/``--mag`` files of one recording (triad -> path), or None."""
+    """Check the ``--gyro``/``--mag`` files of one recording (triad -> path), or None."""
     files = {name: _input_path(opts[f"{name}_file"]) for name in ("gyro", "mag")
              if opts.get(f"{name}_file") is not None}
     return files or None
@@ -196,7 +104,7 @@ def _joined_files(opts: dict[str, Any]) -> dict[str, Path] | None:
 
 def _analyse(input_path: str, opts: dict[str, Any], *,
              progress: Callable[[int], None] | None = None, **overrides: Any) -> Any:
-    """The API's analysis of INPUT with the command's options (calibrate, inspect, report)."""
+    """Analyse INPUT with the command's options (calibrate, inspect)."""
     from fieldcal import api
 
     return api.analyse(_input_path(input_path, folder=True), progress=progress,
@@ -205,8 +113,10 @@ def _analyse(input_path: str, opts: dict[str, Any], *,
 
 @contextlib.contextmanager
 def _reading(shown: bool) -> Iterator[Callable[[int], None] | None]:
-    """A callback drawing the rows read on stderr (apply's progress line), when ``shown`` and
-    stderr is a terminal; else None."""
+    """Yield a callback drawing the rows read on stderr (apply's progress line).
+
+    Only when ``shown`` and stderr is a terminal; else None.
+    """
     if not (shown and sys.stderr.isatty()):
         yield None
         return
@@ -228,7 +138,8 @@ def _reading(shown: bool) -> Iterator[Callable[[int], None] | None]:
 @click.version_option(__version__, prog_name="fieldcal")
 def cli() -> None:
     """Field calibration of inertial sensors: hold the device still in a dozen or more
-    orientations, record, and calibrate the log."""
+    orientations, record, and calibrate the log.
+    """  # noqa: D205 - the --help text
 
 
 @cli.command("calibrate")
@@ -253,7 +164,7 @@ def cli() -> None:
 @click.option("--figures", "figures_dir", type=click.Path(), metavar="DIR",
               help="Also write the report's figures as PNG files into DIR.")
 @click.option("--overwrite", is_flag=True, help="Replace the output files if they exist.")
-@_detector_options
+@detector_options
 def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str | None,
                       jobs: int, dask_address: str | None, summary_path: str | None,
                       force: bool, quiet: bool, report_path: str | None,
@@ -306,7 +217,7 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
 
 
 def _option_inputs(opts: dict[str, Any]) -> list[Path]:
-    """The files the detector options read (--intervals, --gyro, --mag): never an output."""
+    """List the files the detector options read (--intervals, --gyro, --mag): no output."""
     return [Path(opts[name]) for name in ("intervals_file", "gyro_file", "mag_file")
             if opts.get(name)]
 
@@ -321,9 +232,11 @@ class _ReportOutputs:
 
 def _report_outputs(outputs: Any, role: str, report_path: str | None,
                     figures_dir: str | None, *, drawn: bool = True) -> _ReportOutputs | None:
-    """The report's outputs, added to ``outputs`` (fieldcal.io.files.Outputs: checked before
-    any work), the page as the option ``role``; matplotlib is checked too (the report extra)
-    when figures are ``drawn``."""
+    """Add the report's outputs to ``outputs``.
+
+    ``outputs`` is a fieldcal.io.files.Outputs, checked before any work; the page as the option
+    ``role``; matplotlib is checked too (the report extra) when figures are ``drawn``.
+    """
     if report_path is None and figures_dir is None:
         return None
     from fieldcal import figures, htmlreport
@@ -344,15 +257,17 @@ def _report_outputs(outputs: Any, role: str, report_path: str | None,
 
 
 def _fitted(analysis: Any, force: bool, **fit: Any) -> tuple[Any, list[str]]:
-    """The fitted analysis (``fit``: api.fitted's other options), and the warnings it raised:
-    kept for the report, and shown on stderr once the fit is done (or refused), in the order
-    raised."""
+    """Fit the analysis (``fit``: api.fit's other options), and return the warnings raised.
+
+    The warnings are kept for the report, and shown on stderr once the fit is done (or refused),
+    in the order raised.
+    """
     from fieldcal import api
 
     caught: list[warnings.WarningMessage] = []
     try:
         with warnings.catch_warnings(record=True) as caught:
-            done = api.fitted(analysis, force=force, **fit)
+            done = api.fit(analysis, force=force, **fit)
     finally:
         for w in caught:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno, w.file, w.line)
@@ -363,8 +278,10 @@ def _fitted(analysis: Any, force: bool, **fit: Any) -> tuple[Any, list[str]]:
 def _write_report(outputs: Any, report: _ReportOutputs, calibration: Any, done: Any, *,
                   cal_name: str, log_name: str | None, warnings: list[str], quiet: bool,
                   without_log: str = "", lacking: tuple[str, ...] = ()) -> None:
-    """Write the HTML report and the PNG figures into ``outputs`` (put in place with the
-    run's other outputs)."""
+    """Write the HTML report and the PNG figures into ``outputs``.
+
+    They are put in place with the run's other outputs.
+    """
     from fieldcal import figures, htmlreport
 
     if sys.stderr.isatty() and not quiet:
@@ -423,10 +340,10 @@ def _calibrate_many(inputs: tuple[str, ...], output: str | None, manifest: str |
 
     with outputs:
         if dask_address is not None:
-            summaries = batch.run_dask(units, options, address=dask_address, force=force,
+            summaries = batch.calibrate_dask(units, options, address=dask_address, force=force,
                                        names=CLI_OPTIONS, done=progress, overwrite=overwrite)
         else:
-            summaries = batch.run_local(units, options, jobs=jobs, force=force,
+            summaries = batch.calibrate_local(units, options, jobs=jobs, force=force,
                                         names=CLI_OPTIONS, done=progress, overwrite=overwrite)
         outputs.write(table, batch.summary_text(summaries))
     for summary in summaries:
@@ -444,7 +361,7 @@ def _calibrate_many(inputs: tuple[str, ...], output: str | None, manifest: str |
 @cli.command("inspect")
 @click.argument("input_path", metavar="INPUT")
 @click.option("--poses", "show_poses", is_flag=True, help="List every pose.")
-@_detector_options
+@detector_options
 def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
     """Show detected static intervals, pose coverage and advice; writes nothing."""
     from fieldcal import pipeline, report
@@ -468,8 +385,7 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
         # Its coverage and spread need the fit; the alignment (an accel fit) is calibrate's.
         # Inspecting shows what there is: a magnetometer that cannot be fitted is a note.
         try:
-            lines += report.mag_lines(api.fitted(analysis._replace(sensors=("mag",), accel=None),
-                                                 force=True).mag)
+            lines += report.mag_lines(api.fit(analysis.mag_alone(), force=True).mag)
         except FieldcalError as err:
             if isinstance(err, InputError):
                 raise
@@ -483,14 +399,13 @@ def inspect_command(input_path: str, show_poses: bool, **opts: Any) -> None:
 @click.option("-o", "--output", required=True, type=click.Path(),
               help="File to write, CSV (or Parquet for .parquet, .pq): t and every triad, the "
               "calibrated ones in calibrated units.")
-@click.option("--columns", help="Map other headers to canonical names (as for calibrate).")
-@click.option("--rate", "rate_hz", type=_RATE, help="Sample rate in Hz for a log without t.")
-@click.option("--topic", help="Stream to read in a bag or flight log (as for calibrate).")
-@click.option("--instance", type=_INSTANCE, help="Sensor instance of a flight log.")
-@click.option("--gyro", "gyro_file", type=click.Path(), metavar="GYRO_LOG",
-              help="The gyro's own file of the same recording, joined on INPUT's time stamps.")
-@click.option("--mag", "mag_file", type=click.Path(), metavar="MAG_LOG",
-              help="The magnetometer's own file, joined on INPUT's time stamps.")
+@reading_option("columns", "Map other headers to canonical names (as for calibrate).")
+@reading_option("rate_hz", "Sample rate in Hz for a log without t.")
+@reading_option("topic", "Stream to read in a bag or flight log (as for calibrate).")
+@reading_option("instance", "Sensor instance of a flight log.")
+@reading_option("gyro_file", "The gyro's own file of the same recording, joined on INPUT's "
+                "time stamps.")
+@reading_option("mag_file", "The magnetometer's own file, joined on INPUT's time stamps.")
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
 def apply_command(calibration: str, input_path: str, output: str, columns: str | None,
                   rate_hz: float | None, topic: str | None, instance: int | None,
@@ -498,8 +413,10 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     """Write INPUT's samples with the calibrated triads corrected (accel in m/s^2, gyro in
     rad/s, mag in the calibration's field unit). INPUT is read as the calibration file
     records that its log was read (columns, rate, stream, a headerless file's triad): the
-    options are needed only where INPUT differs."""
+    options are needed only where INPUT differs.
+    """  # noqa: D205 - the --help text
     from fieldcal import apply as apply_io
+    from fieldcal import refit
     from fieldcal.errors import FormatError, option
     from fieldcal.io import formats
     from fieldcal.io.csv import parse_columns
@@ -512,22 +429,23 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     Outputs([source, cal_path, *(joined or {}).values()], overwrite=overwrite).add(target)
     cal = _calibration_first(cal_path, "apply takes CAL.json first, then the log (fieldcal "
                              "apply CAL.json LOG -o OUT)")
-    given = {"columns": columns, "rate_hz": rate_hz, "topic": topic, "instance": instance,
-             "gyro_file": gyro_file, "mag_file": mag_file}
-    opts = dict(given)
-    recorded, notes = _read_as_recorded(cal, opts, cal_path.name)
-    for note in notes:
+    given = {"columns": None if columns is None else parse_columns(columns),
+             "rate_hz": rate_hz, "topic": topic, "instance": instance}
+    options = dict(given)
+    recorded = refit.reading(cal, options)
+    for note in reading_notes(recorded.differing, columns, cal_path.name):
         _note(note)
 
-    def opened(options: dict[str, Any], headerless: str | None) -> Any:
+    def opened(options: dict[str, Any]) -> Any:
+        headerless = recorded.headerless
         csv: dict[str, Any] = {"headerless": headerless} if headerless and (
             joined or formats.detect(source) == "CSV") else {}
-        return formats.open_source(source, columns=parse_columns(options["columns"]) or None,
+        return formats.open_source(source, columns=options["columns"] or None,
                                    rate_hz=options["rate_hz"], topic=options["topic"],
                                    instance=options["instance"], joined=joined, **csv)
 
     try:
-        recording, described = opened(opts, recorded.get("headerless"))
+        recording, described = opened(options)
     except InputError as err:
         if option("sensors") in str(err.args[0]):
             # The reader's advice names calibrate's --sensors, which apply lacks.
@@ -535,15 +453,15 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
                 f"{source} does not say which sensor its three columns are, and "
                 f"{cal_path.name} holds {', '.join(cal.sensors)}: add a header that names "
                 "the triad (mx,my,mz or ax,ay,az) to apply that one.") from None
-        if opts == given:
+        if options == given:
             raise
         # Another log, laid out otherwise: read with the options given only.
-        recording, described = opened(given, recorded.get("headerless"))
+        recording, described = opened(given)
         _note(f"{source} is not read as {cal_path.name} records its log was: the options "
               "given are used alone")
-    joined_note = _joined_note(cal, opts, cal_path.name, recording.triads)
+    joined_note = refit.joined_note(cal, joined, cal_path.name, recording.triads)
     if joined_note is not None:
-        _note(joined_note)
+        _note(render(joined_note, CLI_OPTIONS))
     rows = apply_io.apply(cal, recording, target, replace=overwrite, total=described.samples)
     applied = ", ".join(name for name in recording.triads if name in cal.sensors)
     from fieldcal import wording
@@ -562,14 +480,13 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
 @click.option("--quiet", "-q", is_flag=True,
               help="Print nothing but errors and warnings (on stderr).")
-@_detector_options
+@detector_options
 def report_command(calibration: str, log: str | None, output: str, figures_dir: str | None,
                    overwrite: bool, quiet: bool, **opts: Any) -> None:
     """Write the report of CAL.json: verdict, advice, parameters; with the LOG it was made
     from (or another log of the same sensor), the figures: norm errors, poses on the sphere,
-    coverage, the log over time (the log is read with calibrate's options)."""
-    from fieldcal.errors import FieldcalError, InsufficientDataError
-
+    coverage, the log over time (the log is read with calibrate's options).
+    """  # noqa: D205 - the --help text
     if figures_dir is not None and log is None:
         raise InputError("--figures needs the LOG: the figures are drawn from it (fieldcal "
                          "report CAL.json LOG -o REPORT.html --figures DIR).")
@@ -583,45 +500,9 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
     assert page is not None
     cal = _calibration_first(cal_path, "report takes CAL.json first, then the log (fieldcal "
                              "report CAL.json [LOG] -o REPORT.html)")
-    done, without = None, ""
-    raised: list[str] = []
-    lacking: tuple[str, ...] = ()
+    done, raised, without, lacking = None, list[str](), "", tuple[str, ...]()
     if log_path is not None:
-        refit, recorded_units = _as_recorded(cal, opts)
-        given = dict(opts)
-        reading, notes = _read_as_recorded(cal, opts, cal_path.name)
-        for note in notes if not quiet else ():
-            _note(note)
-        with _reading(not quiet) as progress:
-            try:
-                analysed = _analyse_with_units(log_path, opts, recorded_units, progress,
-                                               **reading)
-            except InsufficientDataError as err:
-                # No pose in the recorded units (a gyro gate in rad/s on a counts gyro): is the
-                # log another sensor's, rather than an option the user did not give?
-                raise _unlike(err, log_path, opts, recorded_units, cal_path) from None
-            except InputError as err:
-                if given == opts and not reading:
-                    raise _unlike(err, log_path, opts, recorded_units, cal_path) from None
-                # Another log, laid out otherwise: read with the options given only.
-                try:
-                    analysed = _analyse_with_units(log_path, given, recorded_units, progress)
-                except InputError as again:
-                    raise _unlike(again, log_path, given, recorded_units, cal_path) from None
-                if not quiet:
-                    _note(f"{log_path} is not read as {cal_path.name} records its log was: "
-                          "the options given are used alone")
-            joined_note = _joined_note(cal, opts, cal_path.name, analysed.recording.triads)
-            if joined_note is not None and not quiet:
-                _note(joined_note)
-            analysis, lacking = _calibrations_sensors(analysed, cal, log_path, cal_path)
-            try:
-                done, raised = _fitted(analysis, **refit)
-            except FieldcalError as err:
-                if isinstance(err, InputError):
-                    raise
-                without = (f"The log could not be analysed, so there are no figures: "
-                           f"{err.render(CLI_OPTIONS)}")
+        done, raised, without, lacking = _refit(cal, cal_path, log_path, opts, quiet)
     with outputs:
         _write_report(outputs, page, cal, done, cal_name=cal_path.name,
                       log_name=None if log_path is None else log_path.name, warnings=raised,
@@ -630,9 +511,76 @@ def report_command(calibration: str, log: str | None, output: str, figures_dir: 
         click.echo(f"wrote {', '.join(str(p) for p in page.written)}")
 
 
+#: The options whose default is an explicit choice (auto), as fieldcal.errors.API_OPTIONS
+#: names them: a report's refit takes the file's where they are left at their default.
+_CHOICES = {"model_kind": "model", "accel_units": "accel_units", "gyro_units": "gyro_units",
+            "mag_units": "mag_units"}
+
+
+def _refit(cal: Any, cal_path: Path, log_path: Path, opts: dict[str, Any], quiet: bool
+           ) -> tuple[Any, list[str], str, tuple[str, ...]]:
+    """Refit LOG as the calibration file records it was made (fieldcal.refit).
+
+    Returns the fitted log (None when its fit is refused, with why, for the page), the warnings it
+    raised and the calibration's sensors the log lacks.
+    """
+    from click.core import ParameterSource
+
+    from fieldcal import refit
+    from fieldcal.errors import InsufficientDataError
+
+    context = click.get_current_context()
+    options = _api_options(opts)
+    plan = refit.fit_options(cal, options, {name for param, name in _CHOICES.items()
+                                            if context.get_parameter_source(param)
+                                            not in (ParameterSource.DEFAULT, None)})
+    given = dict(options)
+    reading = refit.reading(cal, options)
+    for note in reading_notes(reading.differing, opts["columns"], cal_path.name):
+        if not quiet:
+            _note(note)
+    recorded = reading.headerless is not None or reading.intervals is not None
+    with _reading(not quiet) as progress:
+        try:
+            analysed = refit.analyse_log(log_path, options, plan.units, progress,
+                                         headerless=reading.headerless,
+                                         intervals=reading.intervals)
+        except InsufficientDataError as err:
+            # No pose in the recorded units (a gyro gate in rad/s on a counts gyro): is the
+            # log another sensor's, rather than an option the user did not give?
+            raise refit.unlike(err, log_path, options, plan.units, cal_path.name) from None
+        except InputError as err:
+            if given == options and not recorded:
+                raise refit.unlike(err, log_path, options, plan.units, cal_path.name) from None
+            # Another log, laid out otherwise: read with the options given only.
+            try:
+                analysed = refit.analyse_log(log_path, given, plan.units, progress)
+            except InputError as again:
+                raise refit.unlike(again, log_path, given, plan.units, cal_path.name) from None
+            if not quiet:
+                _note(f"{log_path} is not read as {cal_path.name} records its log was: "
+                      "the options given are used alone")
+        joined_note = refit.joined_note(cal, options["joined"], cal_path.name,
+                                        analysed.recording.triads)
+        if joined_note is not None and not quiet:
+            _note(render(joined_note, CLI_OPTIONS))
+        analysis, lacking = refit.calibrations_sensors(analysed, cal, log_path, cal_path.name)
+        try:
+            done, raised = _fitted(analysis, force=plan.force, gyro_model=plan.gyro_model)
+        except FieldcalError as err:
+            if isinstance(err, InputError):
+                raise
+            return None, [], (f"The log could not be analysed, so there are no figures: "
+                              f"{err.render(CLI_OPTIONS)}"), lacking
+    return done, raised, "", lacking
+
+
 def _calibration_first(path: Path, usage: str) -> Any:
-    """The calibration in ``path``; a file that is no JSON object at all (a log given where
-    CAL.json goes) is refused with the verb's ``usage``, the order of its arguments."""
+    """Load the calibration in ``path``.
+
+    A file that is no JSON object at all (a log given where CAL.json goes) is refused with the
+    verb's ``usage``, the order of its arguments.
+    """
     from fieldcal.calibration import Calibration
     from fieldcal.errors import FormatError
 
@@ -649,328 +597,14 @@ def _calibration_first(path: Path, usage: str) -> Any:
         raise FormatError(f"{path} is not a calibration file: {usage}.") from err
 
 
-def _as_recorded(calibration: Any, opts: dict[str, Any]
-                 ) -> tuple[dict[str, Any], dict[str, str]]:
-    """The report's refit of LOG as calibrate made ``calibration``: the options left at their
-    defaults take what the file records (models, gravity, field, rate table), set in ``opts``;
-    returns the fit's options (force only where the file's coverage needed it) and the raw
-    units the file records for the triads whose unit was left to auto."""
-    from click.core import ParameterSource
-
-    context = click.get_current_context()
-
-    def unset(name: str) -> bool:
-        return context.get_parameter_source(name) in (ParameterSource.DEFAULT, None)
-
-    sensors, forced, units = calibration.sensors, False, {}
-    if "accel" in sensors:
-        accel = sensors["accel"]
-        if unset("model_kind"):
-            opts["model_kind"] = accel.kind.value
-        if unset("accel_units") and accel.units in ACCEL_UNITS:
-            units["accel"] = accel.units
-        if opts["gravity"] is None and opts["latitude"] is None:
-            opts["gravity"] = accel.reference_norm
-        coverage = accel.quality.coverage
-        forced = coverage is not None and coverage.verdict == "insufficient"
-    gyro_model = "auto"
-    if "gyro" in sensors:
-        gyro = sensors["gyro"]
-        gyro_model = gyro.kind
-        if unset("gyro_units") and gyro.units in GYRO_UNITS:
-            units["gyro"] = gyro.units
-        if opts["rate_table"] is None and gyro.rate_table is not None:
-            opts["rate_table"] = gyro.rate_table.rate_deg_s
-    if "mag" in sensors:
-        mag = sensors["mag"]
-        if unset("mag_units") and mag.units in MAG_UNITS:
-            units["mag"] = mag.units
-        if opts["field"] is None and opts["longitude"] is None and mag.calibrated_units != "1":
-            opts["field"] = mag.reference_norm
-        forced = forced or mag.quality.coverage.verdict == "insufficient"
-    return {"force": forced, "gyro_model": gyro_model}, units
-
-
-def _analyse_with_units(log: Path, opts: dict[str, Any], units: dict[str, str],
-                        progress: Callable[[int], None] | None, *,
-                        headerless: str | None = None,
-                        intervals: list[tuple[float, float]] | None = None) -> Any:
-    """``_analyse`` of LOG with ``units`` stated for those of its triads it holds (a report
-    may show another log of the calibration's sensors, without some of them); ``headerless``
-    and ``intervals`` as the calibration file records them, when no option gives them."""
-    from fieldcal import api
-
-    options = _api_options(opts)
-    sensors = options["sensors"]
-    if options["intervals"] is None:
-        options["intervals"] = intervals
-    joined = options.pop("joined")
-    recording = api.read(log, columns=options.pop("columns"), rate_hz=options.pop("rate_hz"),
-                         units=options.pop("units"), topic=options.pop("topic"),
-                         instance=options.pop("instance"), joined=joined,
-                         headerless=sensors[0] if sensors and len(sensors) == 1
-                         and sensors[0] not in (joined or {}) else
-                         (headerless if headerless and _is_csv(log) else None))
-    stated = {name: unit for name, unit in units.items() if name in recording.triads}
-    return api.analyse(recording.with_units(**stated), progress=progress, **options)
-
-
-def _unlike(err: FieldcalError, log: Path, opts: dict[str, Any], recorded: dict[str, str],
-            cal_path: Path) -> FieldcalError:
-    """Why LOG, read in the raw units the calibration records, is unusable: ``err``, unless
-    its accelerometer reads well in a unit of its own (a log of another sensor, or of another
-    logger setting), which is then what is wrong (not an option the user did not give)."""
-    if "accel" not in recorded:
-        return err
-    try:
-        run = _analyse_with_units(log, opts, {}, None).accel
-    except FieldcalError:
-        return err
-    if run is None or run.units == recorded["accel"]:
-        return err
-    return InputError(f"{log} does not match {cal_path.name}: its accelerometer reads in "
-                      f"{run.units}, the calibration's in {recorded['accel']} (another sensor, "
-                      "or another logger setting): give the log the calibration was made from, "
-                      "or another log of the same sensor.")
-
-
-#: Options that read a log (as ``opts`` names them) -> how the command line spells them.
-_READING = {"columns": "--columns", "rate_hz": "--rate", "topic": "--topic",
-            "instance": "--instance", "points": "--points"}
-
-
-def _read_as_recorded(calibration: Any, opts: dict[str, Any], cal_name: str
-                      ) -> tuple[dict[str, Any], list[str]]:
-    """Read a log of ``calibration`` as its file's ``input`` records that its log was read:
-    the reading options of ``opts`` left unset (None) take the recorded ones, in place; one
-    given that differs is used, with a note. Returns the recorded headerless triad (else the
-    calibration's one triad) and given intervals, as far as recorded (the keywords of
-    ``_analyse_with_units``), and the notes for stderr."""
-    from fieldcal.io.csv import parse_columns
-
-    record = calibration.input or {}
-    notes = []
-    columns = record.get("columns")
-    recorded = {"columns": ",".join(f"{k}={v}" for k, v in columns.items()) if columns else None,
-                "rate_hz": record.get("rate_hz") if record.get("rate") == "given" else None,
-                "topic": record.get("topic"), "instance": record.get("instance"),
-                "points": record.get("points")}
-    for key, value in recorded.items():
-        if key not in opts or value is None:
-            continue
-        if opts[key] is None:
-            opts[key] = value
-            continue
-        same = (parse_columns(opts[key]) == columns if key == "columns"
-                else opts[key] == value)
-        if not same:
-            notes.append(f"{_spelled(key, opts[key])} given, where {cal_name} records that its log "
-                  f"was read with {_spelled(key, value)}: {_spelled(key, opts[key])} is used")
-    found: dict[str, Any] = {}
-    triads = tuple(calibration.sensors)
-    headerless = record.get("headerless") or (triads[0] if len(triads) == 1 else None)
-    if headerless is not None:
-        found["headerless"] = headerless
-    if record.get("intervals") and "intervals_file" in opts:
-        found["intervals"] = [(float(a), float(b)) for a, b in record["intervals"]]
-    return found, notes
-
-
-def _joined_note(calibration: Any, opts: dict[str, Any], cal_name: str,
-                 triads: tuple[str, ...]) -> str | None:
-    """The note that ``calibration`` was made from a recording in several files whose
-    --gyro/--mag files were not given again, for the triads the log read (``triads``) lacks
-    (a log that holds them all needs none: the note would be wrong)."""
-    joined = (calibration.input or {}).get("joined") or {}
-    missing = [name for name in joined
-               if opts.get(f"{name}_file") is None and name not in triads]
-    if not missing:
-        return None
-    return (f"{cal_name} was made from a recording in several files (" + ", ".join(
-        f"--{name} {joined[name]}" for name in missing) + "): give "
-        f"{' and '.join('--' + name for name in missing)} again to read the "
-        f"{' and '.join(missing)} too")
-
-
-def _spelled(key: str, value: Any) -> str:
-    """A reading option as typed: ``--rate 100``, ``--no-points``."""
-    if key == "points":
-        return "--points" if value else "--no-points"
-    return f"{_READING[key]} {value:g}" if isinstance(value, float) else f"{_READING[key]} {value}"
-
-
 def _note(text: str) -> None:
     """One ``note:`` line on stderr: something the user should know, not a problem."""
     click.echo(f"note: {text}", err=True)
 
 
-def _is_csv(path: Path) -> bool:
-    from fieldcal.io import formats
-
-    return formats.detect(path) == "CSV"
-
-
-def _calibrations_sensors(analysis: Any, calibration: Any, log: Path | None,
-                          cal_path: Path) -> tuple[Any, tuple[str, ...]]:
-    """The analysis of the calibration's sensors only (what the page shows), and those of
-    them the log lacks; InputError when it has none of them."""
-    kept = tuple(name for name in analysis.sensors if name in calibration.sensors)
-    lacking = tuple(name for name in calibration.sensors
-                    if name not in analysis.recording.triads)
-    if not kept:
-        named = ", ".join(calibration.sensors)
-        raise InputError(f"{log} has none of {cal_path.name}'s sensors ({named}): give the log "
-                         "it was made from, or another log of the same sensors."
-                         if len(lacking) == len(calibration.sensors) else
-                         f"--sensors names none of {cal_path.name}'s sensors ({named}).")
-    return analysis._replace(
-        sensors=kept, accel=analysis.accel if "accel" in kept else None,
-        accel_refused=analysis.accel_refused if "accel" in kept else ""), lacking
-
-
-class _Floats(click.ParamType):
-    """A fixed number of finite numbers separated by commas, each within ±``limit``, as a
-    tuple of floats."""
-
-    def __init__(self, count: int, metavar: str, limit: float) -> None:
-        self.count, self.metavar, self.name, self.limit = count, metavar, metavar, limit
-
-    def get_metavar(self, param: click.Parameter, ctx: click.Context | None = None) -> str:
-        return self.metavar
-
-    def convert(self, value: Any, param: click.Parameter | None,
-                ctx: click.Context | None) -> tuple[float, ...]:
-        if isinstance(value, tuple):
-            return value
-        try:
-            numbers = tuple(float(part) for part in str(value).split(","))
-        except ValueError:
-            numbers = ()
-        if len(numbers) != self.count or not all(abs(x) <= self.limit for x in numbers):
-            self.fail(f"expected {self.count} finite numbers within ±{self.limit:g} separated "
-                      f"by commas ({self.metavar}), got {value!r}", param, ctx)
-        return numbers
-
-
-@cli.command("simulate")
-@click.option("-o", "--output", required=True, type=click.Path(), help="CSV log to write.")
-@click.option("--truth", "truth_path", required=True, type=click.Path(),
-              help="JSON file for the true parameters.")
-@click.option("--poses", default="faces-corners", show_default=True,
-              type=click.Choice(["faces-corners", "faces", "corners", "random", "cap", "edges"]))
-@click.option("--n-poses", type=click.IntRange(1, 10**6),
-              help="Number of poses for random and cap.")
-@click.option("--hold", "hold_s", type=_Range(0, 86400, min_open=True),
-              default=10.0, show_default=True,
-              help="Seconds held still in each pose.")
-@click.option("--rate", "rate_hz", type=_Range(0, MAX_RATE_HZ, min_open=True),
-              default=100.0, show_default=True,
-              help="True sample rate, Hz.")
-@click.option("--units", "accel_units", default="m/s^2", show_default=True,
-              type=click.Choice(list(ACCEL_UNITS)))
-@click.option("--counts-per-g", "accel_counts_per_g", type=_Range(0, 1e9, min_open=True),
-              default=2048.0,
-              show_default=True, help="Accel sensitivity of --units counts.")
-@click.option("--accel-offset", type=_Range(-1e9, 1e9), default=0.0,
-              help="Zero offset added to the accel readings, raw units (32768: offset binary).")
-@click.option("--noise", "accel_noise", type=_Range(0, 100), default=0.01, show_default=True,
-              help="Accel white noise per sample, m/s^2.")
-@click.option("--quantum", "accel_quantum", type=_Range(0, 1e6), default=0.0,
-              help="Accel LSB in raw units (0: no quantisation).")
-@click.option("--range", "accel_range", type=_Range(0, math.inf, min_open=True),
-              default=math.inf,
-              help="Accel saturation limit in raw units, before --accel-offset.")
-@click.option("--gyro-units", default="rad/s", show_default=True,
-              type=click.Choice(list(GYRO_UNITS)),
-              help="Unit of the gyro columns (counts are integers).")
-@click.option("--gyro-counts-per-dps", type=_Range(0, 1e9, min_open=True),
-              default=131.0, show_default=True,
-              help="Gyro sensitivity of --gyro-units counts, counts per deg/s.")
-@click.option("--gyro-offset", type=_Range(-1e9, 1e9), default=0.0,
-              help="Zero offset added to the gyro readings, raw units.")
-@click.option("--gyro-scale", type=_Floats(3, "SX,SY,SZ", 1e3),
-              help="True gyro scale factors, dimensionless [default: 1,1,1].")
-@click.option("--gyro-misalignment", type=_Floats(6, "XY,XZ,YX,YZ,ZX,ZY", 1.0),
-              help="True gyro misalignment terms, radians: XY is how much of the platform y "
-              "rate the x axis senses [default: 0,0,0,0,0,0].")
-@click.option("--gyro-noise", "gyro_noise_rad_s", type=_Range(0, 10),
-              metavar="RAD_S", help="Gyro white noise per sample, rad/s [default: 0.0005].")
-@click.option("--gyro-bias", "gyro_bias_rad_s", type=_Floats(3, "BX,BY,BZ", 100.0),
-              help="True gyro bias, rad/s [default: 0.003,-0.002,0.004].")
-@click.option("--creep", "creep_poses", type=click.IntRange(0, 10**6),
-              default=0, help="Poses that slowly creep.")
-@click.option("--bumps", "disturbed_poses", type=click.IntRange(0, 10**6),
-              default=0, help="Poses that get a knock.")
-@click.option("--noisy", "noisy_poses", type=click.IntRange(0, 10**6), default=0,
-              help="Poses with --noisy-factor times the noise of the others.")
-@click.option("--noisy-factor", type=_Range(1, 100), default=2.5, show_default=True,
-              help="Noise of a --noisy pose over that of the others.")
-@click.option("--points", "n_points", type=click.IntRange(1, 10**8),
-              help="Write an untimed point set of this many rows instead (no t column).")
-@click.option("--point-spread", default="random", show_default=True,
-              type=click.Choice(["random", "path"]),
-              help="Point-set orientations: uniform on the sphere, or one slow turn over it.")
-@click.option("--point-outliers", type=click.IntRange(0, 10**8), default=0,
-              help="Point-set rows disturbed by a knock.")
-@click.option("--bursty", type=click.IntRange(0, 10**6), default=0,
-              help="Stamp samples in bursts of about this many (USB/BLE loggers); 0: off.")
-@click.option("--no-gyro", is_flag=True, help="Leave out the gyro columns.")
-@click.option("--no-accel", is_flag=True,
-              help="Leave out the accel columns (the recording is the same).")
-@click.option("--tumble", "motion", flag_value="tumble", default="poses",
-              help="After the rest, one continuous slow tumble instead of static poses.")
-@click.option("--tumble-coverage", default="sphere", show_default=True,
-              type=click.Choice(["sphere", "cap", "yaw"]),
-              help="What the tumble covers: the sphere, a --cap, or yaw within --tilt.")
-@click.option("--tumble-duration", "tumble_s", type=_Range(0, 86400, min_open=True),
-              default=60.0, show_default=True,
-              help="Seconds of tumbling.")
-@click.option("--tumble-turns", type=_Range(0, 1e4, min_open=True), default=8.0, show_default=True,
-              help="Turns of the spiral swept by 'up' during the tumble.")
-@click.option("--cap", "cap_deg", type=_Range(0, 180, min_open=True),
-              default=60.0, show_default=True,
-              help="Half-angle in degrees of --poses cap and --tumble-coverage cap.")
-@click.option("--tilt", "tilt_deg", type=_Range(0, 90), default=3.0, show_default=True,
-              help="Hand-placement tilt of the fixed pose sets and of --tumble-coverage yaw, "
-              "degrees.")
-@click.option("--mag", "with_mag", is_flag=True,
-              help="Add magnetometer columns mx,my,mz (implied by any --mag-* option).")
-@click.option("--mag-field", "mag_field_uT", type=_Range(0, 1e4, min_open=True), metavar="UT",
-              help="Earth field norm, uT [default: 50].")
-@click.option("--mag-dip", "mag_dip_deg", type=_Range(-90, 90), metavar="DEG",
-              help="Inclination, degrees, positive down [default: 60].")
-@click.option("--mag-declination", "mag_declination_deg", type=_Range(-180, 180),
-              metavar="DEG", help="Declination, degrees east [default: 0].")
-@click.option("--mag-hard-iron", "mag_hard_iron_uT", type=_Floats(3, "HX,HY,HZ", 1e5),
-              help="Hard iron, uT [default: 12,-30,45].")
-@click.option("--mag-soft-iron", "mag_soft_iron", type=_Floats(3, "S1,S2,S3", 100.0),
-              help="Principal scales of the symmetric soft iron [default: 1.12,0.93,1].")
-@click.option("--mag-soft-iron-axes", "mag_soft_iron_axes_deg", type=_Floats(3, "RX,RY,RZ", 360.0),
-              help="Rotation vector of the soft iron's axes, degrees [default: 20,-35,50].")
-@click.option("--mag-alignment", "mag_alignment_deg", type=_Floats(3, "RX,RY,RZ", 360.0),
-              help="Rotation vector, degrees, from the accel platform frame to the mag's "
-              "[default: 1,-0.8,2].")
-@click.option("--mag-noise", "mag_noise_uT", type=_Range(0, 1e4), metavar="UT",
-              help="Mag white noise per sample, uT [default: 0.3].")
-@click.option("--mag-units", type=click.Choice(["uT", "gauss", "counts"]),
-              help="Unit of the mag columns (counts are integers) [default: uT].")
-@click.option("--mag-counts-per-ut", "mag_counts_per_uT", type=_Range(0, 1e9, min_open=True),
-              help="Mag sensitivity of --mag-units counts, counts per uT [default: 6.667].")
-@click.option("--mag-offset", type=_Range(-1e9, 1e9),
-              help="Zero offset added to the mag readings, raw units [default: 0].")
-@click.option("--mag-quantum", type=_Range(0, 1e6),
-              help="Mag LSB in raw units [default: 0, or 1 for counts].")
-@click.option("--mag-bursts", type=click.IntRange(0, 10**6),
-              help="Outlier bursts: runs of samples with an extra "
-              "field (a motor) [default: 0].")
-@click.option("--mag-burst-samples", type=click.IntRange(1, 10**7),
-              help="Samples (rows) per burst [default: 100].")
-@click.option("--mag-burst-field", "mag_burst_uT", type=_Range(0, 1e5), metavar="UT",
-              help="Norm of a burst's extra field, uT [default: 40].")
-@click.option("--seed", type=click.IntRange(0, 2**64 - 1), default=0, show_default=True)
-@click.option("--overwrite", is_flag=True, help="Replace the output files if they exist.")
-def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, no_accel: bool,
-                     with_mag: bool, overwrite: bool, **opts: Any) -> None:
+@cli.command("simulate", cls=BuiltCommand, build=simulate_params)
+def simulate_command(output: str, truth_path: str, seed: int, overwrite: bool,
+                     **opts: Any) -> None:
     """Write a simulated recording (or point set) with known truth."""
     import json
 
@@ -978,25 +612,17 @@ def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, no_
 
     from fieldcal import simulate as sim
     from fieldcal.io.files import Outputs
+    from fieldcal.simulate import command
 
     target, truth_target = Path(output), Path(truth_path)
     outputs = Outputs(overwrite=overwrite)
     outputs.add(target)
     outputs.add(truth_target, "--truth")
-    for name in ("n_poses", "n_points", "gyro_scale", "gyro_misalignment", "gyro_noise_rad_s",
-                 "gyro_bias_rad_s"):
-        if opts[name] is None:
-            opts.pop(name)
-    mag_opts = {name[len("mag_"):]: opts.pop(name) for name in list(opts)
-                if name.startswith("mag_")}
-    mag_opts = {name: value for name, value in mag_opts.items() if value is not None}
     try:
-        mag = sim.MagConfig(**mag_opts) if with_mag or mag_opts else None
-        config = sim.SimConfig(gyro=not no_gyro, accel=not no_accel, mag=mag,
-                               point_set="n_points" in opts, **opts)
+        config = command.from_options(opts)
     except ValueError as err:
         message = str(err)
-        for name, option in _SIM_OPTIONS.items():
+        for name, option in command.option_flags().items():
             message = message.replace(f"`{name}`", option)
         raise InputError(f"simulate: {message} Fix the option (see fieldcal simulate --help)."
                          ) from err
@@ -1015,32 +641,6 @@ def simulate_command(output: str, truth_path: str, seed: int, no_gyro: bool, no_
         made = f"{rows} samples, {wording.count(len(result.holds), 'poses')}"
     click.echo(f"wrote {target} ({made}) and {truth_target}")
 
-
-#: SimConfig field -> simulate option, for error messages.
-_SIM_OPTIONS = {"n_poses": "--n-poses", "hold_s": "--hold", "rate_hz": "--rate",
-                "accel_noise": "--noise", "accel_quantum": "--quantum", "accel_range": "--range",
-                "creep_poses": "--creep", "disturbed_poses": "--bumps", "accel_units": "--units",
-                "accel_counts_per_g": "--counts-per-g", "accel_offset": "--accel-offset",
-                "gyro_units": "--gyro-units", "gyro_counts_per_dps": "--gyro-counts-per-dps",
-                "gyro_offset": "--gyro-offset", "noisy_poses": "--noisy",
-                "noisy_factor": "--noisy-factor", "n_points": "--points",
-                "point_set": "--points", "point_spread": "--point-spread",
-                "point_outliers": "--point-outliers", "bursty": "--bursty",
-                "gyro_scale": "--gyro-scale", "gyro_misalignment": "--gyro-misalignment",
-                "gyro_noise_rad_s": "--gyro-noise", "gyro_bias_rad_s": "--gyro-bias",
-                "accel": "--no-accel", "gyro": "--no-gyro", "mag": "--mag",
-                "motion": "--tumble", "tumble_coverage": "--tumble-coverage",
-                "tumble_s": "--tumble-duration", "tumble_turns": "--tumble-turns",
-                "cap_deg": "--cap", "tilt_deg": "--tilt",
-                "mag.field_uT": "--mag-field", "mag.dip_deg": "--mag-dip",
-                "mag.declination_deg": "--mag-declination",
-                "mag.hard_iron_uT": "--mag-hard-iron", "mag.soft_iron": "--mag-soft-iron",
-                "mag.soft_iron_axes_deg": "--mag-soft-iron-axes",
-                "mag.alignment_deg": "--mag-alignment", "mag.noise_uT": "--mag-noise",
-                "mag.units": "--mag-units", "mag.counts_per_uT": "--mag-counts-per-ut",
-                "mag.offset": "--mag-offset", "mag.quantum": "--mag-quantum",
-                "mag.bursts": "--mag-bursts", "mag.burst_samples": "--mag-burst-samples",
-                "mag.burst_uT": "--mag-burst-field"}
 
 
 #: fieldcal.export.FORMATS, spelled here so that the CLI starts without numpy.
@@ -1160,8 +760,10 @@ def _run(argv: list[str] | None) -> int:
 
 
 def _warning_printer() -> Callable[..., None]:
-    """One ``warning:`` line per warning of a run; a log read twice (inspect's magnetometer,
-    a report's refit) says the same thing once."""
+    """Print one ``warning:`` line per warning of a run, each text once.
+
+    A log read twice (inspect's magnetometer, a report's refit) says the same thing once.
+    """
     shown: set[str] = set()
 
     def show(message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
@@ -1174,8 +776,11 @@ def _warning_printer() -> Callable[..., None]:
 
 
 def main() -> None:
-    """The console entry point of launchers installed before pyproject named
-    fieldcal.__main__:main (whose handlers come earlier, before click is imported)."""
+    """Run the console entry point of launchers installed before pyproject named it.
+
+    pyproject now names fieldcal.__main__:main (whose handlers come earlier, before click is
+    imported).
+    """
     from fieldcal.__main__ import main as entry
 
     entry()
