@@ -1,0 +1,499 @@
+"""The package's shape, checked from its source without importing it (issue 18).
+
+- Layers: docs/architecture.md's table of layers is the one statement of which module may import
+  which; a module imports only modules of its own layer or of a layer listed above it. Every
+  ``fieldcal`` import counts: at module level, inside functions (lazy), under ``TYPE_CHECKING``,
+  absolute or relative, and a string that names a module (``import_module``, a lazy table).
+- No import cycle between modules (the same imports count).
+- No module over 800 lines (the generated validator ``_schema_v1.py`` aside), no function over
+  80, no class name defined in two modules.
+
+Each checker takes a package folder and returns one readable line per problem, so that the
+tests at the end can show it failing on a small package made in ``tmp_path``.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+from collections.abc import Iterator
+from dataclasses import dataclass
+from itertools import pairwise
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = ROOT / "src" / "fieldcal"
+DOC = ROOT / "docs" / "architecture.md"
+
+MAX_MODULE_LINES = 800
+MAX_FUNCTION_LINES = 80
+#: Written by scripts/gen-schema-validator, not by hand: exempt from the size limits.
+GENERATED = frozenset({"_schema_v1.py"})
+#: Names any module may import from the root package: its module-level code imports nothing of
+#: the package (its public names resolve on first use), so reading them forms no cycle and pulls
+#: in no higher layer.
+FROM_ROOT = frozenset({"__version__"})
+
+Layers = list[tuple[str, tuple[str, ...]]]
+
+
+# -- the table ---------------------------------------------------------------------------------
+
+_ROW = re.compile(r"^\|(.*)\|\s*$")
+_NAME = re.compile(r"`([^`]+)`")
+
+
+def read_layers(text: str) -> Layers:
+    """The table under the heading ``## Layers`` of a Markdown page, lowest layer first: each row
+    is ``| layer | `module`, `package`, ... | ... |``; ``__init__`` names the root package."""
+    layers: Layers = []
+    _, found, section = text.partition("\n## Layers\n")
+    assert found, "docs/architecture.md has no '## Layers' section"
+    rows = [_ROW.match(line) for line in section.lstrip("\n").splitlines()]
+    for number, row in enumerate(rows):
+        if row is None:
+            break
+        cells = [cell.strip() for cell in row.group(1).split("|")]
+        if number < 2:  # the header and its |---| line
+            continue
+        layers.append((cells[0], tuple(_NAME.findall(cells[1]))))
+    assert layers, "docs/architecture.md's '## Layers' section starts with no table"
+    return layers
+
+
+# -- the package -------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Module:
+    name: str  # dotted: "fieldcal.io.csv"; a package by its own name
+    path: Path
+    shown: str  # the path in messages
+    is_package: bool
+    source: str
+    tree: ast.Module
+
+
+def read_package(folder: Path, root: Path) -> dict[str, Module]:
+    """Every module of the package in ``folder``, by dotted name; paths shown relative to
+    ``root``."""
+    modules = {}
+    for path in sorted(folder.rglob("*.py")):
+        parts = path.relative_to(folder.parent).with_suffix("").parts
+        is_package = parts[-1] == "__init__"
+        name = ".".join(parts[:-1] if is_package else parts)
+        source = path.read_text(encoding="utf-8")
+        modules[name] = Module(name, path, path.relative_to(root).as_posix(), is_package,
+                               source, ast.parse(source, filename=str(path)))
+    return modules
+
+
+@dataclass(frozen=True)
+class Import:
+    source: str
+    target: str
+    shown: str  # the importer's path in messages
+    line: int
+
+    @property
+    def where(self) -> str:
+        return f"{self.shown}:{self.line}"
+
+
+def _docstrings(tree: ast.Module) -> set[int]:
+    """The ids of the docstring nodes in ``tree`` (text, not module names)."""
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+                found.add(id(body[0].value))
+    return found
+
+
+def _owner(name: str, modules: dict[str, Module]) -> str | None:
+    """The module that ``import name`` loads: ``name`` or its longest prefix in the package."""
+    parts = name.split(".")
+    for end in range(len(parts), 0, -1):
+        candidate = ".".join(parts[:end])
+        if candidate in modules:
+            return candidate
+    return None
+
+
+def _imported(module: Module, node: ast.AST, modules: dict[str, Module],
+              top: str) -> Iterator[str]:
+    """The package's modules that the statement or string ``node`` of ``module`` imports."""
+    if isinstance(node, ast.Import):
+        for alias in node.names:
+            if alias.name == top or alias.name.startswith(top + "."):
+                owner = _owner(alias.name, modules)
+                if owner is not None:
+                    yield owner
+    elif isinstance(node, ast.ImportFrom):
+        if node.level:
+            package = module.name if module.is_package else module.name.rpartition(".")[0]
+            base = ".".join(package.split(".")[:len(package.split(".")) - node.level + 1])
+            base = f"{base}.{node.module}" if node.module else base
+        else:
+            base = node.module or ""
+        if base != top and not base.startswith(top + "."):
+            return
+        for alias in node.names:
+            if f"{base}.{alias.name}" in modules:
+                yield f"{base}.{alias.name}"
+            elif not (base == top and alias.name in FROM_ROOT):
+                owner = _owner(base, modules)
+                if owner is not None:
+                    yield owner
+    elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+        if node.value.startswith(top + ".") and node.value in modules:
+            yield node.value
+
+
+def read_imports(modules: dict[str, Module]) -> list[Import]:
+    """Every import of a module of the package by another, lazy ones and strings included."""
+    found = []
+    for module in modules.values():
+        top = module.name.partition(".")[0]
+        skip = _docstrings(module.tree)
+        for node in ast.walk(module.tree):
+            if id(node) in skip:
+                continue
+            for target in _imported(module, node, modules, top):
+                if target != module.name:
+                    found.append(Import(module.name, target, module.shown,
+                                        getattr(node, "lineno", 0)))
+    return sorted(found, key=lambda link: (link.shown, link.line, link.target))
+
+
+# -- the checks --------------------------------------------------------------------------------
+
+def _entry(module: str) -> str:
+    """How the table names ``module``: relative to the root package, which is ``__init__``."""
+    return module.partition(".")[2] if "." in module else "__init__"
+
+
+def _layer_of(module: str, layers: Layers) -> int | None:
+    """The index of the layer that holds ``module`` (the longest entry that is it or holds it)."""
+    name = _entry(module)
+    best: tuple[int, int] | None = None
+    for index, (_, entries) in enumerate(layers):
+        for entry in entries:
+            if name == entry or name.startswith(entry + "."):
+                if best is None or len(entry) > best[1]:
+                    best = (index, len(entry))
+    return None if best is None else best[0]
+
+
+def check_table(modules: dict[str, Module], layers: Layers) -> list[str]:
+    """Every module in a layer; every entry of the table naming a module, once."""
+    problems = []
+    top = next(iter(modules)).partition(".")[0]
+    seen: dict[str, str] = {}
+    for layer, entries in layers:
+        for entry in entries:
+            if entry in seen:
+                problems.append(f"the table lists `{entry}` twice ({seen[entry]}, {layer})")
+            seen[entry] = layer
+            name = top if entry == "__init__" else f"{top}.{entry}"
+            if name not in modules:
+                problems.append(f"the table's layer {layer!r} lists `{entry}`, but there is no "
+                                f"module or package {name}")
+    for module in modules.values():
+        if _layer_of(module.name, layers) is None:
+            problems.append(f"{module.shown} ({module.name}) is in no layer: add it to the "
+                            "table of docs/architecture.md")
+    return problems
+
+
+def check_layers(modules: dict[str, Module], layers: Layers) -> list[str]:
+    """One line per import of a module of a higher layer than the importer's."""
+    problems = []
+    for link in read_imports(modules):
+        source = _layer_of(link.source, layers)
+        target = _layer_of(link.target, layers)
+        if source is not None and target is not None and target > source:
+            problems.append(f"{link.where}: {link.source} (layer {layers[source][0]!r}) imports "
+                            f"{link.target} (layer {layers[target][0]!r}, higher)")
+    return problems
+
+
+def _components(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of ``graph`` (Tarjan's algorithm, iterative)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    components = []
+    for start in sorted(graph):
+        if start in index:
+            continue
+        work = [(start, iter(sorted(graph[start])))]
+        index[start] = low[start] = len(index)
+        stack.append(start)
+        on_stack.add(start)
+        while work:
+            node, children = work[-1]
+            child = next(children, None)
+            if child is None:
+                work.pop()
+                if work:
+                    low[work[-1][0]] = min(low[work[-1][0]], low[node])
+                if low[node] == index[node]:
+                    component = []
+                    while True:
+                        member = stack.pop()
+                        on_stack.discard(member)
+                        component.append(member)
+                        if member == node:
+                            break
+                    components.append(sorted(component))
+            elif child not in index:
+                index[child] = low[child] = len(index)
+                stack.append(child)
+                on_stack.add(child)
+                work.append((child, iter(sorted(graph[child]))))
+            elif child in on_stack:
+                low[node] = min(low[node], index[child])
+    return components
+
+
+def _cycle(start: str, graph: dict[str, set[str]], inside: set[str]) -> list[str]:
+    """A shortest path from ``start`` back to itself within ``inside`` (breadth first)."""
+    previous: dict[str, str] = {}
+    frontier = [start]
+    while frontier:
+        following = []
+        for node in frontier:
+            for child in sorted(graph[node] & inside):
+                if child == start:  # node is reached from start: walk back to it
+                    path = [node]
+                    while path[-1] != start:
+                        path.append(previous[path[-1]])
+                    return [*reversed(path), start]
+                if child not in previous:
+                    previous[child] = node
+                    following.append(child)
+        frontier = following
+    raise AssertionError(f"{start} is on no cycle")
+
+
+def check_cycles(modules: dict[str, Module]) -> list[str]:
+    """One line per group of modules that import each other, with one cycle through it."""
+    graph: dict[str, set[str]] = {name: set() for name in modules}
+    where: dict[tuple[str, str], str] = {}
+    for link in read_imports(modules):
+        graph[link.source].add(link.target)
+        where.setdefault((link.source, link.target), link.where)
+    problems = []
+    for component in _components(graph):
+        if len(component) < 2:
+            continue
+        path = _cycle(component[0], graph, set(component))
+        steps = " -> ".join(f"{a} ({where[a, b]})" for a, b in pairwise(path))
+        steps += f" -> {path[-1]}"
+        problems.append(f"import cycle among {', '.join(component)}: {steps}")
+    return problems
+
+
+def check_module_sizes(modules: dict[str, Module]) -> list[str]:
+    """One line per hand-written module over MAX_MODULE_LINES lines."""
+    return [f"{module.shown} has {count} lines (at most {MAX_MODULE_LINES}): split it"
+            for module in modules.values() if module.path.name not in GENERATED
+            for count in [len(module.source.splitlines())] if count > MAX_MODULE_LINES]
+
+
+def _functions(node: ast.AST, prefix: str) -> Iterator[tuple[str, ast.AST]]:
+    """Every function under ``node`` with its qualified name (``Class.method``, ``f.inner``)."""
+    for child in ast.iter_child_nodes(node):
+        if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef):
+            yield prefix + child.name, child
+            yield from _functions(child, f"{prefix}{child.name}.")
+        elif isinstance(child, ast.ClassDef):
+            yield from _functions(child, f"{prefix}{child.name}.")
+        else:
+            yield from _functions(child, prefix)
+
+
+def check_function_sizes(modules: dict[str, Module]) -> list[str]:
+    """One line per function whose ``def`` to last line spans over MAX_FUNCTION_LINES lines."""
+    problems = []
+    for module in modules.values():
+        if module.path.name in GENERATED:
+            continue
+        for name, node in _functions(module.tree, ""):
+            assert isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
+            count = (node.end_lineno or node.lineno) - node.lineno + 1
+            if count > MAX_FUNCTION_LINES:
+                problems.append(f"{module.shown}:{node.lineno}: {name}() has {count} lines "
+                                f"(at most {MAX_FUNCTION_LINES})")
+    return problems
+
+
+def check_class_names(modules: dict[str, Module]) -> list[str]:
+    """One line per class name that more than one module defines."""
+    defined: dict[str, dict[str, str]] = {}
+    for module in modules.values():
+        for node in ast.walk(module.tree):
+            if isinstance(node, ast.ClassDef):
+                defined.setdefault(node.name, {}).setdefault(module.name,
+                                                             f"{module.shown}:{node.lineno}")
+    return [f"class {name} is defined in {len(places)} modules: "
+            f"{', '.join(sorted(places.values()))}; one name, one class"
+            for name, places in sorted(defined.items()) if len(places) > 1]
+
+
+# -- the package as it is ----------------------------------------------------------------------
+
+def _fieldcal() -> dict[str, Module]:
+    return read_package(PACKAGE, ROOT)
+
+
+def _report(problems: list[str], what: str) -> str:
+    return f"{len(problems)} {what}:\n" + "\n".join(problems)
+
+
+def test_every_module_is_in_one_layer_of_the_table() -> None:
+    problems = check_table(_fieldcal(), read_layers(DOC.read_text(encoding="utf-8")))
+    assert not problems, _report(problems, "mismatches between docs/architecture.md and src")
+
+
+def test_modules_import_only_their_own_layer_or_lower() -> None:
+    problems = check_layers(_fieldcal(), read_layers(DOC.read_text(encoding="utf-8")))
+    assert not problems, _report(problems, "imports of a higher layer")
+
+
+def test_no_import_cycle() -> None:
+    problems = check_cycles(_fieldcal())
+    assert not problems, _report(problems, "import cycles")
+
+
+def test_no_module_over_the_line_limit() -> None:
+    problems = check_module_sizes(_fieldcal())
+    assert not problems, _report(problems, "modules too long")
+
+
+def test_no_function_over_the_line_limit() -> None:
+    problems = check_function_sizes(_fieldcal())
+    assert not problems, _report(problems, "functions too long")
+
+
+def test_no_class_name_defined_in_two_modules() -> None:
+    problems = check_class_names(_fieldcal())
+    assert not problems, _report(problems, "class names defined twice")
+
+
+def test_the_table_holds_the_agreed_layers_in_order() -> None:
+    layers = read_layers(DOC.read_text(encoding="utf-8"))
+    names = [name for name, _ in layers]
+    assert names == ["base", "core maths", "data", "calibration", "pipeline", "render",
+                     "simulate", "shells"], names
+    shells = dict(layers)["shells"]
+    assert {"__init__", "__main__", "cli"} <= set(shells)
+
+
+# -- each check can fail -----------------------------------------------------------------------
+
+def _package(tmp_path: Path, files: dict[str, str]) -> dict[str, Module]:
+    for name, text in files.items():
+        path = tmp_path / "pkg" / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+    return read_package(tmp_path / "pkg", tmp_path)
+
+
+_TABLE = """\
+# A page
+
+## Layers
+
+| Layer | Modules | Holds |
+| --- | --- | --- |
+| low | `base`, `sub` | the base |
+| high | `top`, `__init__` | the rest |
+
+Text after the table.
+"""
+
+
+def test_the_table_is_read_lowest_layer_first() -> None:
+    assert read_layers(_TABLE) == [("low", ("base", "sub")), ("high", ("top", "__init__"))]
+
+
+def test_an_import_of_a_higher_layer_is_reported_however_it_is_written(tmp_path: Path) -> None:
+    modules = _package(tmp_path, {
+        "__init__.py": "from pkg import base\n",
+        "top.py": "from pkg import base\n",
+        "base.py": "\n".join([
+            "'''Mentions \"pkg.top\" in its docstring, which is no import.'''",
+            "import pkg.top",
+            "def lazy():",
+            "    from . import top",
+            "    from pkg.top import thing",
+            "    return 'pkg.top'",
+            "from pkg import __version__",
+        ]) + "\n",
+        "sub/__init__.py": "from ..top import thing\n",
+        "sub/deep.py": "from .. import top\n",
+    })
+    problems = check_layers(modules, read_layers(_TABLE))
+    assert [p.split(": ", 1)[0] for p in problems] == [
+        "pkg/base.py:2", "pkg/base.py:4", "pkg/base.py:5", "pkg/base.py:6",
+        "pkg/sub/__init__.py:1", "pkg/sub/deep.py:1"]
+    assert problems[0] == ("pkg/base.py:2: pkg.base (layer 'low') imports pkg.top "
+                           "(layer 'high', higher)")
+
+
+def test_a_module_outside_the_table_and_a_stale_entry_are_reported(tmp_path: Path) -> None:
+    modules = _package(tmp_path, {"__init__.py": "", "base.py": "", "top.py": "",
+                                  "stray.py": ""})
+    assert check_table(modules, read_layers(_TABLE)) == [
+        "the table's layer 'low' lists `sub`, but there is no module or package pkg.sub",
+        "pkg/stray.py (pkg.stray) is in no layer: add it to the table of "
+        "docs/architecture.md"]
+
+
+def test_an_import_cycle_is_reported_lazy_imports_included(tmp_path: Path) -> None:
+    modules = _package(tmp_path, {
+        "__init__.py": "",
+        "a.py": "from pkg import b\n",
+        "b.py": "def later():\n    from pkg import c\n",
+        "c.py": "import pkg.a\n",
+        "d.py": "from pkg import a\n",
+    })
+    assert check_cycles(modules) == [
+        "import cycle among pkg.a, pkg.b, pkg.c: pkg.a (pkg/a.py:1) -> pkg.b (pkg/b.py:2) "
+        "-> pkg.c (pkg/c.py:1) -> pkg.a"]
+
+
+def test_a_package_importing_its_own_modules_is_no_cycle(tmp_path: Path) -> None:
+    modules = _package(tmp_path, {
+        "__init__.py": "", "sub/__init__.py": "from pkg.sub.x import f\n",
+        "sub/x.py": "from pkg.sub import y\ndef f(): pass\n", "sub/y.py": "",
+    })
+    assert check_cycles(modules) == []
+
+
+def test_long_modules_and_functions_are_reported(tmp_path: Path) -> None:
+    body = "".join(f"    x = {i}\n" for i in range(MAX_FUNCTION_LINES - 1))
+    modules = _package(tmp_path, {
+        "__init__.py": "",
+        "ok.py": "def fits():\n" + body,
+        "long.py": "x = 1\n" * (MAX_MODULE_LINES + 1),
+        "_schema_v1.py": "x = 1\n" * (MAX_MODULE_LINES + 1) + "def big():\n" + body * 2,
+        "nested.py": "class K:\n    def method(self):\n        def inner():\n" +
+                     body.replace("    ", "            ") + "            pass\n",
+    })
+    assert check_module_sizes(modules) == ["pkg/long.py has 801 lines (at most 800): split it"]
+    assert check_function_sizes(modules) == [
+        "pkg/nested.py:2: K.method() has 82 lines (at most 80)",
+        "pkg/nested.py:3: K.method.inner() has 81 lines (at most 80)"]
+
+
+def test_a_class_name_defined_in_two_modules_is_reported(tmp_path: Path) -> None:
+    modules = _package(tmp_path, {
+        "__init__.py": "", "a.py": "class Verdict:\n    pass\nclass Only:\n    pass\n",
+        "b.py": "def f():\n    class Verdict:\n        pass\n",
+    })
+    assert check_class_names(modules) == [
+        "class Verdict is defined in 2 modules: pkg/a.py:1, pkg/b.py:2; one name, one class"]
