@@ -44,7 +44,8 @@ def median(values: np.ndarray, axis: int | None = None) -> np.ndarray:
     half = n // 2
     part = np.partition(x, [half - 1, half] if n % 2 == 0 else [half], axis=axis)
     upper = np.take(part, half, axis=axis)
-    return upper if n % 2 else 0.5 * (upper + np.take(part, half - 1, axis=axis))
+    middle: np.ndarray = upper if n % 2 else 0.5 * (upper + np.take(part, half - 1, axis=axis))
+    return middle
 
 
 def quantile(values: np.ndarray, q: float) -> float:
