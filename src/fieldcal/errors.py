@@ -41,14 +41,44 @@ _MARKED = re.compile(_MARK + r"(\w+)" + _MARK)
 
 
 def option(name: str) -> str:
-    """A placeholder for option ``name`` (a key of API_OPTIONS) inside a message."""
+    """Mark option ``name`` inside a message, to be spelled by each interface.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`API_OPTIONS` (``"force"``, ``"rate"``, ...).
+
+    Returns
+    -------
+    str
+        A placeholder that :func:`render` replaces with the interface's spelling.
+
+    Raises
+    ------
+    ValueError
+        When ``name`` is not a key of :data:`API_OPTIONS` (a bug, not a user error).
+    """
     if name not in API_OPTIONS:
         raise ValueError(f"Unknown option {name!r}.")
     return f"{_MARK}{name}{_MARK}"
 
 
 def render(text: str, names: Mapping[str, str] = API_OPTIONS) -> str:
-    """``text`` with its option placeholders spelled as ``names`` spells them."""
+    """Spell the option placeholders of ``text`` as ``names`` spells them.
+
+    Parameters
+    ----------
+    text : str
+        A message holding placeholders made by :func:`option`.
+    names : Mapping of str to str, optional
+        Option name -> its spelling; the Python API's (:data:`API_OPTIONS`) by default. An
+        option missing from it is written as its bare name.
+
+    Returns
+    -------
+    str
+        ``text`` with every placeholder replaced.
+    """
     return _MARKED.sub(lambda match: names.get(match[1], match[1]), text)
 
 
@@ -57,8 +87,19 @@ DETAIL_CHARS = 200
 
 
 def printable(text: str) -> str:
-    """``text`` with each character a terminal would act on or hide (control characters, line
-    breaks, NUL...) written as its escape (``\\x00``, ``\\n``): a message stays one line."""
+    r"""Escape what a terminal would act on or hide, so that a message stays one line.
+
+    Parameters
+    ----------
+    text : str
+        Any text, such as a name or value read from a file.
+
+    Returns
+    -------
+    str
+        ``text`` with each character that is not printable (control characters, line breaks,
+        NUL...) written as its escape (``\x00``, ``\n``); ``text`` itself when all are.
+    """
     if text.isprintable():
         return text
     return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii")
@@ -66,8 +107,24 @@ def printable(text: str) -> str:
 
 
 def detail(err: BaseException, limit: int = DETAIL_CHARS) -> str:
-    """The first line of another library's error, printable and at most ``limit`` characters:
-    pyarrow's thrift errors quote raw bytes of the file, some errors run to kilobytes."""
+    """Quote another library's error in a message of fieldcal's own.
+
+    pyarrow's thrift errors quote raw bytes of the file, and some errors run to kilobytes:
+    only the first line is kept, escaped by :func:`printable` and shortened.
+
+    Parameters
+    ----------
+    err : BaseException
+        The error caught at the boundary.
+    limit : int, optional
+        Most characters kept; longer text ends in ``...``.
+
+    Returns
+    -------
+    str
+        The first line of ``err``'s message (its type's name when it has none), without a
+        final period.
+    """
     text = re.split(r"[\r\n]", str(err).strip())[0].strip().rstrip(".")
     text = printable(text or type(err).__name__)
     return text if len(text) <= limit else text[:limit] + "..."
@@ -89,9 +146,19 @@ class _Rendered:
         return _lines(render(super().__str__()))
 
     def render(self, names: Mapping[str, str]) -> str:
-        """The message with options spelled as ``names`` spells them (the CLI's flags),
-        printable whatever a file or another library put into it: one line, or indented
-        lines that go on (CONTINUATION)."""
+        """Spell the message's options as ``names`` spells them (the CLI's flags).
+
+        Parameters
+        ----------
+        names : Mapping of str to str
+            Option name -> its spelling.
+
+        Returns
+        -------
+        str
+            The message, printable whatever a file or another library put into it: one
+            line, or indented lines that go on (:data:`CONTINUATION`).
+        """
         return _lines(render(super().__str__(), names))
 
 
@@ -116,7 +183,19 @@ class FitError(FieldcalError):
 
 
 class SchemaViolation(ValueError):  # noqa: N818 - the generated validator's name for it
-    """A document breaks the calibration file's JSON Schema (raised by io/_schema_v1.py)."""
+    """A document breaks the calibration file's JSON Schema (raised by the generated validator).
+
+    Parameters
+    ----------
+    message : str
+        What is wrong, as the validator words it.
+    value : object, optional
+        The offending value.
+    name : str, optional
+        Where in the document it is (the validator's path, ``data.accel.bias``).
+    rule : str, optional
+        The schema keyword it breaks (``"type"``, ``"minItems"``, ...).
+    """
 
     def __init__(self, message: str, value: object = None, name: str | None = None,
                  rule: str | None = None) -> None:

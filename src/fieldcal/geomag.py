@@ -84,7 +84,7 @@ def _decimal_year(date: dt.date | dt.datetime) -> float:
 
 def reference_field(latitude_deg: float, longitude_deg: float, altitude_m: float = 0.0,
                     date: dt.date | dt.datetime | None = None) -> Field:
-    """The main field at a place and date: WMM2025 from 2025.0 to 2030.0, IGRF-14 before.
+    """Return the Earth's main field at a place and date: WMM2025 from 2025.0, IGRF-14 before.
 
     Parameters
     ----------

@@ -17,10 +17,27 @@ _M = 0.00344978650684  # ω²a²b/GM
 
 
 def normal_gravity(latitude_deg: float, altitude_m: float = 0.0) -> float:
-    """Normal gravity at a geodetic latitude and ellipsoidal height, m/s^2.
+    """Return WGS84 normal gravity at a geodetic latitude and ellipsoidal height.
 
     Somigliana's closed formula on the ellipsoid, then the second-order free-air term.
     Accuracy against real gravity is ~1e-4 relative (local anomalies are not modelled).
+
+    Parameters
+    ----------
+    latitude_deg : float
+        Geodetic latitude, degrees in [−90, 90].
+    altitude_m : float, optional
+        Height above the WGS84 ellipsoid, metres in [−1000, 50000].
+
+    Returns
+    -------
+    float
+        The magnitude of gravity, m/s².
+
+    Raises
+    ------
+    InputError
+        For a latitude or altitude out of range.
 
     Examples
     --------

@@ -47,20 +47,39 @@ class Interrupted(BaseException):
 
 
 def on_signal(signum: int, frame: FrameType | None) -> None:
-    """Record the signal; raise Interrupted for the first only, so that a second one (a
-    second Ctrl-C) cannot break off the cleanup the first started, and not while
-    :class:`Held` (the exception then comes when that ends)."""
+    """Record the signal; raise Interrupted for the first only, and not while held.
+
+    A second signal (a second Ctrl-C) cannot break off the cleanup the first started; under
+    :class:`Held` the exception comes when that ends.
+
+    Parameters
+    ----------
+    signum : int
+        The signal's number (SIGINT, SIGTERM).
+    frame : FrameType or None
+        The frame the signal interrupted (unused; the handler's signature).
+
+    Raises
+    ------
+    Interrupted
+        For the first signal received, unless held.
+    """
     received.append(signum)
     if len(received) == 1 and not _held:
         raise Interrupted(signum)
 
 
 def install() -> dict[int, Any] | None:
-    """Install :func:`on_signal` for SIGINT and SIGTERM; returns the handlers it replaced, or
-    None outside the main thread (where Python allows no handler: the signals are not ours).
+    """Install :func:`on_signal` for SIGINT and SIGTERM.
 
     A signal the process was started with ignored stays ignored: a shell's background job
     (``fieldcal ... &``, nohup) is not meant to stop at the terminal's Ctrl-C.
+
+    Returns
+    -------
+    dict of int to handler, or None
+        The handlers it replaced, by signal number, for :func:`restore`; None outside the
+        main thread, where Python allows no handler (the signals are not ours there).
     """
     previous: dict[int, Any] = {}
     try:
@@ -74,7 +93,13 @@ def install() -> dict[int, Any] | None:
 
 
 def restore(previous: dict[int, Any] | None) -> None:
-    """Put back the handlers :func:`install` replaced."""
+    """Put back the handlers :func:`install` replaced.
+
+    Parameters
+    ----------
+    previous : dict of int to handler, or None
+        What :func:`install` returned; None restores nothing.
+    """
     for signum, handler in (previous or {}).items():
         _signal.signal(signum, _signal.SIG_DFL if handler is None else handler)
 
@@ -90,7 +115,18 @@ def hold() -> None:
 
 
 def line(signum: int) -> str:
-    """The one stderr line of an interrupted run."""
+    """Word the one stderr line of an interrupted run.
+
+    Parameters
+    ----------
+    signum : int
+        The signal that interrupted it.
+
+    Returns
+    -------
+    str
+        ``error: interrupted (SIGINT) ...``, naming the outputs already complete.
+    """
     name = SIGNALS.get(signum, f"signal {signum}")
     if written:
         done = ", ".join(dict.fromkeys(written))
@@ -105,9 +141,10 @@ def check() -> None:
 
 
 class Held:
-    """Context manager under which a signal is recorded but not raised: outputs are put in
-    place whole, and the command's last moments are not cut short. On exit, a signal that
-    came meanwhile is raised, unless an exception is already on its way.
+    """Context manager under which a signal is recorded but not raised.
+
+    Outputs are put in place whole, and the command's last moments are not cut short. On
+    exit, a signal that came meanwhile is raised, unless an exception is already on its way.
 
     A flag, not ``pthread_sigmask``: the kernel may hand a blocked signal to another thread
     (pyarrow's, BLAS's), whose C handler then still runs the Python one in the main thread.

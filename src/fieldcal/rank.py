@@ -1,4 +1,4 @@
-"""Rank tests for the normal (information) matrices of the fits: is every parameter observed?
+"""Rank tests for the normal (information) matrices of the fits: is every parameter observed.
 
 Whether LAPACK raises on a singular matrix depends on the build: ``np.linalg.inv`` of a matrix
 that is singular in exact arithmetic usually meets a tiny non-zero pivot from rounding and
@@ -23,11 +23,22 @@ MAX_INFORMATION_CONDITION = 1e12
 
 
 def information_condition(normal: np.ndarray) -> float:
-    """cond of a symmetric positive semi-definite matrix (p, p) in correlation form.
+    """Condition number of a symmetric positive semi-definite matrix in correlation form.
 
     The form D^-1/2 N D^-1/2 (D the diagonal of N) has unit diagonal, so the units of the
-    parameters (raw counts beside radians) do not enter. inf for a zero or non-finite
-    diagonal entry (a parameter no observation moves) or an exactly singular form.
+    parameters (raw counts beside radians) do not enter.
+
+    Parameters
+    ----------
+    normal : array_like, shape (p, p)
+        The information matrix N = JᵀJ of p parameters, in their own units.
+
+    Returns
+    -------
+    float
+        The ratio of the largest to the smallest singular value of the correlation form;
+        inf for a zero or non-finite diagonal entry (a parameter no observation moves) or an
+        exactly singular form.
     """
     n = np.asarray(normal, dtype=float)
     diagonal = np.diag(n)
@@ -39,16 +50,38 @@ def information_condition(normal: np.ndarray) -> float:
 
 
 def is_observable(normal: np.ndarray) -> bool:
-    """True when the information matrix has full rank (:data:`MAX_INFORMATION_CONDITION`)."""
+    """Tell whether every parameter of an information matrix is observed.
+
+    Parameters
+    ----------
+    normal : array_like, shape (p, p)
+        The information matrix N = JᵀJ.
+
+    Returns
+    -------
+    bool
+        True when its condition number (:func:`information_condition`) is at most
+        :data:`MAX_INFORMATION_CONDITION`.
+    """
     return information_condition(normal) <= MAX_INFORMATION_CONDITION
 
 
 def inverse_information(normal: np.ndarray) -> np.ndarray | None:
-    """N⁻¹ of a symmetric positive semi-definite information matrix (p, p), or None when the
-    rank test (:func:`is_observable`) says some combination of parameters is not observed.
+    """Invert an information matrix, unless some combination of parameters is not observed.
 
     The inverse is taken in correlation form and scaled back, which keeps its rounding to
     about cond·eps whatever the units of the parameters.
+
+    Parameters
+    ----------
+    normal : array_like, shape (p, p)
+        A symmetric positive semi-definite information matrix N.
+
+    Returns
+    -------
+    ndarray, shape (p, p), or None
+        N⁻¹ (the parameters' covariance for unit noise), in the parameters' units squared;
+        None when :func:`is_observable` says N is not of full rank.
     """
     if not is_observable(normal):
         return None
@@ -59,8 +92,19 @@ def inverse_information(normal: np.ndarray) -> np.ndarray | None:
 
 
 def full_column_rank(a: np.ndarray) -> bool:
-    """True when the columns of ``a`` (m, p) are independent: its smallest singular value is
-    above max(m, p)·eps times its largest (the tolerance of ``np.linalg.matrix_rank``)."""
+    """Tell whether the columns of a matrix are independent.
+
+    Parameters
+    ----------
+    a : array_like, shape (m, p)
+        A design matrix: m observations of p parameters.
+
+    Returns
+    -------
+    bool
+        True when ``a`` is finite, has m >= p, and its smallest singular value is above
+        max(m, p)·eps times its largest (the tolerance of ``np.linalg.matrix_rank``).
+    """
     a = np.asarray(a, dtype=float)
     if a.ndim != 2 or a.shape[0] < a.shape[1] or not np.all(np.isfinite(a)):
         return False

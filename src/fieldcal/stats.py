@@ -12,7 +12,18 @@ import numpy as np
 
 
 def erfinv(y: float) -> float:
-    """Inverse error function, by Newton's method on math.erf (|y| < 1)."""
+    """Invert the error function, by Newton's method on math.erf.
+
+    Parameters
+    ----------
+    y : float
+        A value of erf, |y| < 1.
+
+    Returns
+    -------
+    float
+        x with erf(x) = y, to about 1e-15.
+    """
     x = 0.0
     for _ in range(60):
         err = math.erf(x) - y
@@ -23,18 +34,61 @@ def erfinv(y: float) -> float:
 
 
 def normal_quantile(p: float) -> float:
-    """z with P(Z > z) = p for a standard normal Z."""
+    """Return the upper p-quantile of the standard normal distribution.
+
+    Parameters
+    ----------
+    p : float
+        A probability in (0, 1).
+
+    Returns
+    -------
+    float
+        z with P(Z > z) = p for a standard normal Z.
+    """
     return math.sqrt(2.0) * erfinv(1.0 - 2.0 * p)
 
 
 def chi2_ratio_quantile(dof: float, p: float) -> float:
-    """Upper p-quantile of χ²(dof)/dof (Wilson-Hilferty; ~1 % accurate for dof ≥ 3)."""
+    """Return the upper p-quantile of χ²(dof)/dof (Wilson-Hilferty).
+
+    Parameters
+    ----------
+    dof : float
+        Degrees of freedom, > 0; the approximation is within ~1 % for dof ≥ 3.
+    p : float
+        A probability in (0, 1).
+
+    Returns
+    -------
+    float
+        q with P(χ²(dof)/dof > q) ≈ p.
+    """
     z = normal_quantile(p)
     return (1.0 - 2.0 / (9.0 * dof) + z * math.sqrt(2.0 / (9.0 * dof))) ** 3
 
 
 def median(values: np.ndarray, axis: int | None = None) -> np.ndarray:
-    """Median along ``axis`` (all values when None), as np.median."""
+    """Return the median along an axis, as np.median.
+
+    Parameters
+    ----------
+    values : array_like
+        Any shape.
+    axis : int, optional
+        The axis to reduce; all values when None.
+
+    Returns
+    -------
+    ndarray or float
+        ``values``' shape without ``axis`` (a numpy scalar when ``axis`` is None), in
+        ``values``' units.
+
+    Raises
+    ------
+    ValueError
+        When there are no values along ``axis``.
+    """
     x = np.asarray(values, dtype=float)
     if axis is None:
         x, axis = x.ravel(), 0
@@ -49,7 +103,20 @@ def median(values: np.ndarray, axis: int | None = None) -> np.ndarray:
 
 
 def quantile(values: np.ndarray, q: float) -> float:
-    """The q-quantile of all values, linear interpolation (as np.quantile's default)."""
+    """Return the q-quantile of all values, interpolated linearly as np.quantile's default.
+
+    Parameters
+    ----------
+    values : array_like
+        Any shape, at least one value; flattened.
+    q : float
+        The quantile, in [0, 1].
+
+    Returns
+    -------
+    float
+        In ``values``' units.
+    """
     x = np.asarray(values, dtype=float).ravel()
     position = q * (len(x) - 1)
     low = int(math.floor(position))
@@ -59,7 +126,19 @@ def quantile(values: np.ndarray, q: float) -> float:
 
 
 def rms_and_max(values: np.ndarray | None) -> tuple[float, float] | None:
-    """(RMS, max |value|) over the finite values; None when there are none."""
+    """Return the RMS and the largest magnitude of the finite values.
+
+    Parameters
+    ----------
+    values : array_like or None
+        Any shape; NaN and infinite values are left out.
+
+    Returns
+    -------
+    tuple of (float, float), or None
+        (RMS, max |value|) in ``values``' units; None when ``values`` is None or has no
+        finite value.
+    """
     if values is None:
         return None
     finite = np.asarray(values, dtype=float)
