@@ -94,7 +94,7 @@ class Merger:
         self._t[name] = np.concatenate([self._t[name], t])
 
     def latest(self, name: str) -> float:
-        """The last stamp pushed of ``name``, s (-inf before any)."""
+        """Return the last stamp pushed of ``name``, s (-inf before any)."""
         return self._last[name]
 
     def pop(self, rows: int, final: bool = False) -> Iterator[Chunk]:

@@ -1,5 +1,6 @@
-"""ArduPilot DataFlash logs (``.bin``), indexed with pymavlink's DFReader
-(``pip install 'fieldcal[ardupilot]'``).
+"""ArduPilot DataFlash logs (``.bin``), indexed with pymavlink's DFReader.
+
+pymavlink is an optional dependency: ``pip install 'fieldcal[ardupilot]'``.
 
 The triads come from these messages, in ArduPilot's units:
 
@@ -61,8 +62,10 @@ _NUMPY = {"b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4",
 
 @contextlib.contextmanager
 def _silenced() -> Iterator[None]:
-    """Discard what is printed meanwhile, by Python or by C code (DFReader's Cython indexer
-    prints each bad byte of a corrupt log)."""
+    """Discard what is printed meanwhile, by Python or by C code.
+
+    DFReader's Cython indexer prints each bad byte of a corrupt log.
+    """
     sys.stdout.flush()
     sys.stderr.flush()
     saved = [os.dup(1), os.dup(2)]
@@ -103,8 +106,11 @@ class _Log:
                 raise FormatError(f"{path} is not an ArduPilot DataFlash log (.bin): it does "
                                   "not start with a FMT message.")
         class Indexed(dfreader.DFReader_binary):  # type: ignore[name-defined]
-            """DFReader's index without its clock: working the clock out of a log without
-            GPS parses every message in Python, and fieldcal reads TimeUS itself."""
+            """DFReader's index without its clock.
+
+            Working the clock out of a log without GPS parses every message in Python, and
+            fieldcal reads TimeUS itself.
+            """
 
             def init_clock(self) -> None:
                 self._rewind(keep_messages=True)
@@ -251,16 +257,31 @@ def _choose(log: _Log, topic: str | None, wanted: int) -> list[str]:
 
 
 def read(path: Path, *, topic: str | None = None, instance: int | None = None) -> Recording:
-    """The :class:`Recording` of an ArduPilot DataFlash log.
+    """Read an ArduPilot DataFlash log.
 
     Parameters
     ----------
     path : Path
+        A DataFlash ``.bin`` log.
     topic : str, optional
         Comma-separated messages to read, from IMU, ACC, GYR, MAG; default IMU (else ACC,GYR)
         and MAG, each that has ``instance``.
     instance : int, optional
         The sensor instance of every message read; default 0.
+
+    Returns
+    -------
+    Recording
+        Time in seconds (``TimeUS``, µs since boot) of the first message read, the others
+        interpolated onto it; accel in m/s², gyro in rad/s, mag in mG, each shape (N, 3) in
+        the frame ArduPilot logs the message in. Read again from the file on every pass.
+
+    Raises
+    ------
+    InputError
+        The file is missing, pymavlink is not installed, or no message has ``instance``.
+    FormatError
+        The file is not a DataFlash log, is corrupt, or ends inside a message.
     """
     wanted = 0 if instance is None else instance
     log = _Log(path)
@@ -283,7 +304,7 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
 
 
 def _merged(log: _Log, names: list[str], wanted: int, rows: int) -> Iterator[Chunk]:
-    """The messages' samples on the first one's time base, ``rows`` at a time."""
+    """Yield the messages' samples on the first one's time base, ``rows`` at a time."""
     merger = Merger(str(log.path), {name: f"{name} instance {wanted}" for name in names})
     columns = {name: [c for _, cols in MESSAGES[name] for c in cols] for name in names}
     pending = {name: log.samples(log.sources[name][wanted], columns[name], rows)

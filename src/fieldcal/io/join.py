@@ -44,8 +44,9 @@ def open_joined(open_one: Callable[..., tuple[Recording, Any]], detect: Callable
                 columns: Mapping[str, str] | None = None, rate_hz: float | None = None,
                 topic: str | None = None, instance: int | None = None,
                 headerless: str | None = None, **options: Any) -> tuple[Recording, Any]:
-    """The Recording of ``path`` with the triads of ``joined`` (triad -> file) joined on its
-    time stamps, and the first file's Source with the pairing said.
+    """Join the triads of ``joined`` (triad -> file) onto the time stamps of ``path``.
+
+    Returns the joined Recording and the first file's Source with the pairing said.
 
     ``open_one`` and ``detect`` are :func:`fieldcal.io.formats.open_source` and ``detect``
     (passed in: formats, which calls this, stays the one module that knows the readers).
@@ -107,14 +108,14 @@ def _same_file(a: Path, b: Path) -> bool:
 
 def _csv_options(detect: Callable[[Path], str], path: Path, triad: str,
                  options: Mapping[str, Any]) -> dict[str, Any]:
-    """The CSV reader's options for one file: ``headerless`` names its triad (a CSV only)."""
+    """Give the CSV reader's options for one file: ``headerless`` names its triad (a CSV)."""
     if detect(Path(path)) != "CSV":
         return {}
     return {**options, "headerless": triad}
 
 
 def _only(recording: Recording, name: str) -> Recording:
-    """The recording of one of its triads."""
+    """Keep one triad of a recording."""
     def read(rows: int) -> Iterator[Chunk]:
         for chunk in recording.chunks(rows):
             yield Chunk(t=chunk.t, triads={name: chunk.triads[name]})
@@ -206,8 +207,11 @@ class _Stream:
                 self.step = float(np.median(steps))
 
     def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Values at the stamps ``t`` (increasing), where they were found, and where a gap
-        (not the ends of the file) left them out."""
+        """Interpolate the values at the stamps ``t`` (increasing).
+
+        Returns the values, where they were found, and where a gap (not the ends of the
+        file) left them out.
+        """
         while not self.done and (not len(self.t) or self.t[-1] < t[-1]):
             self._extend()
             self._keep_from(t[0])  # a file that starts long before holds no more than a chunk
@@ -233,8 +237,10 @@ class _Stream:
         return values, inside, gap
 
     def _keep_from(self, stamp: float) -> None:
-        """Drop the samples before the last one at or before ``stamp`` (later stamps may
-        interpolate from it)."""
+        """Drop the samples before the last one at or before ``stamp``.
+
+        Later stamps may interpolate from that one.
+        """
         drop = max(0, int(np.searchsorted(self.t, stamp, side="right")) - 1)
         if drop:
             self.t, self.values = self.t[drop:], self.values[drop:]

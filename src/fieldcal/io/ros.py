@@ -91,9 +91,11 @@ def _broken(path: Path, err: Exception) -> FormatError:
 
 
 def _errors() -> tuple[type[Exception], ...]:
-    """What rosbags and its storage raise on a broken bag (OverflowError: a corrupt length
-    sought or read past any file; MemoryError: a corrupt chunk size allocated; TypeError: a
-    sqlite3 column holding text where rosbags adds numbers)."""
+    """List what rosbags and its storage raise on a broken bag.
+
+    OverflowError: a corrupt length sought or read past any file; MemoryError: a corrupt
+    chunk size allocated; TypeError: a sqlite3 column holding text where rosbags adds numbers.
+    """
     from rosbags.rosbag1 import ReaderError as Reader1Error  # noqa: PLC0415
     from rosbags.rosbag2 import ReaderError as Reader2Error  # noqa: PLC0415
     from rosbags.serde import SerdeError  # noqa: PLC0415
@@ -149,7 +151,7 @@ def _choose(path: Path, found: dict[str, str], topic: str | None) -> dict[str, s
 
 
 def read(path: Path, *, topic: str | None = None, instance: int | None = None) -> Recording:
-    """The :class:`Recording` of a ROS bag or MCAP file.
+    """Read a ROS bag or MCAP file.
 
     Parameters
     ----------
@@ -160,6 +162,20 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
         ``sensor_msgs/msg/MagneticField`` topic. Default: the one of each type the bag has.
     instance : None
         ROS has no instances; refused.
+
+    Returns
+    -------
+    Recording
+        Time in seconds (the messages' header stamps); accel in m/s², gyro in rad/s, mag in
+        µT, each shape (N, 3) in the frame the messages name (``frame_id``). The field is
+        joined onto the Imu topic's time base. Read again from the bag on every pass.
+
+    Raises
+    ------
+    InputError
+        rosbags is not installed, ``instance`` is given, or the topics are not there.
+    FormatError
+        The bag is broken.
     """
     if instance is not None:
         raise InputError("A ROS bag has no sensor instances: choose the sensor with --topic.")

@@ -73,7 +73,9 @@ _MAGIC = b"ULog\x01\x12\x35"
 
 
 def _check_definitions(path: Path) -> None:
-    """Walk the message headers of the definitions section (after the 16-byte file header) as
+    """Refuse a log whose definitions section pyulog would loop on.
+
+    Walk the message headers of the definitions section (after the 16-byte file header) as
     pyulog does, and refuse the log at a header pyulog would count as corruption (an unknown
     type with a length of 0 or over 10,000 bytes) or at a message running past the file's end.
 
@@ -81,7 +83,8 @@ def _check_definitions(path: Path) -> None:
     forever when that read was cut by the file's end; elsewhere it marks the file corrupt,
     which :func:`_load` refuses anyway. So no readable log is lost, and pyulog's own walk of
     the definitions then ends. The walk reads 3 bytes per definition (about 1,200 in the
-    sample log: bench/results/fuzz.md has the cost)."""
+    sample log: bench/results/fuzz.md has the cost).
+    """
     size = path.stat().st_size
     with path.open("rb") as stream:
         if stream.read(7) != _MAGIC:
@@ -102,7 +105,7 @@ def _check_definitions(path: Path) -> None:
 
 
 def _load(path: Path, topics: list[str]) -> Any:
-    """pyulog's ULog of ``path`` holding ``topics`` only."""
+    """Load pyulog's ULog of ``path``, holding ``topics`` only."""
     pyulog = library("pyulog", "pyulog", "px4", "PX4 ULog files")
     if not path.is_file():
         raise InputError(f"{path} does not exist or is not a file.")
@@ -133,16 +136,32 @@ def _instances(available: dict[str, tuple[int, ...]]) -> str:
 
 
 def read(path: Path, *, topic: str | None = None, instance: int | None = None) -> Recording:
-    """The :class:`Recording` of a PX4 ULog file.
+    """Read a PX4 ULog file.
 
     Parameters
     ----------
     path : Path
+        A ``.ulg`` log.
     topic : str, optional
         Comma-separated topics to read, from sensor_accel, sensor_gyro, sensor_mag; default
         every one of them that has ``instance``.
     instance : int, optional
         The sensor instance (``multi_id``) of every topic read; default 0.
+
+    Returns
+    -------
+    Recording
+        Time in seconds (each message's ``timestamp``, µs since boot; the other topics
+        interpolated onto the first one's); accel in m/s², gyro in rad/s, mag in gauss, each
+        shape (N, 3) in the frame PX4 publishes the topic in. Held in memory, handed out in
+        chunks.
+
+    Raises
+    ------
+    InputError
+        pyulog is not installed, or no topic has ``instance``.
+    FormatError
+        The file is not a ULog or is corrupt.
     """
     log = _load(path, list(_TRIAD_OF))
     available: dict[str, dict[int, object]] = {}
