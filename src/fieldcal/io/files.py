@@ -29,7 +29,18 @@ def open_bytes(path: Path) -> BinaryIO:
 
 
 def missing(path: Path) -> InputError:
-    """The error for an input that does not exist (or is a link to nothing, or a loop)."""
+    """Word the error for an input that does not exist (or is a link to nothing, or a loop).
+
+    Parameters
+    ----------
+    path : Path
+        The input as the user named it.
+
+    Returns
+    -------
+    InputError
+        To be raised by the caller.
+    """
     if os.path.lexists(path):
         return InputError(f"{path} is a symbolic link to nothing or a link loop: check the "
                           "path.")
@@ -73,8 +84,10 @@ def _resolved(path: Path) -> Path | None:
 
 
 def _a_stream(output: Path) -> bool:
-    """Whether ``output``, or a link on the way to its file, lies in /dev or /proc (where
-    /dev/stdout leads, on to a pipe, a terminal or even a regular file)."""
+    """Tell whether ``output``, or a link on the way to its file, lies in /dev or /proc.
+
+    That is where /dev/stdout leads, on to a pipe, a terminal or even a regular file.
+    """
     current = Path(os.path.realpath(output.absolute().parent)) / output.name
     for _ in range(40):  # the kernel's own limit of links followed
         if any(current.is_relative_to(root) for root in _STREAMS):
@@ -88,11 +101,31 @@ def _a_stream(output: Path) -> bool:
 
 
 def check_output(output: Path, *inputs: Path, stdout: bool = False) -> Path:
-    """Refuse an output path fieldcal cannot write safely: an input, a name too long for the
-    file system, a symbolic link loop, a missing or read-only folder, a folder, or a file
-    that is not a regular one (a device, a FIFO: replacing /dev/null would break the system,
-    and writing into a FIFO is not atomic). ``stdout``: the command prints to stdout without
-    -o, and the message says so."""
+    """Refuse an output path fieldcal cannot write safely.
+
+    Refused: an input, a name too long for the file system, a symbolic link loop, a missing
+    or read-only folder, a folder, or a file that is not a regular one (a device, a FIFO:
+    replacing /dev/null would break the system, and writing into a FIFO is not atomic).
+
+    Parameters
+    ----------
+    output : Path
+        The path to write.
+    *inputs : Path
+        The command's inputs, never written over.
+    stdout : bool, optional
+        The command prints to stdout without -o, and the message says so.
+
+    Returns
+    -------
+    Path
+        ``output``, unchanged.
+
+    Raises
+    ------
+    InputError
+        Saying why ``output`` cannot be written and what to do instead.
+    """
     resolved = _resolved(output)
     if resolved is None:
         raise InputError(f"{output} is a symbolic link loop: choose another output path.")
@@ -136,7 +169,7 @@ def check_output(output: Path, *inputs: Path, stdout: bool = False) -> Path:
 
 
 def _temporary(output: Path, claimed: list[str]) -> int:
-    """A new temporary file next to ``output`` (same file system, so the rename is atomic).
+    """Create a temporary file next to ``output`` (same file system: the rename is atomic).
 
     Its name goes into ``claimed`` before the file is made, so that an interrupt landing in
     between still finds it to remove. Its name is the output's, shortened so that the whole
@@ -162,16 +195,27 @@ def _temporary(output: Path, claimed: list[str]) -> int:
 
 
 def _keep_mode(output: Path, temporary: str) -> None:
-    """A replaced file keeps its permissions."""
+    """Give the temporary file the permissions of the file it replaces."""
     if output.exists():
         os.chmod(temporary, output.stat().st_mode & 0o7777)
 
 
 def write_atomic(output: Path, data: str | bytes, *, replace: bool = True) -> None:
-    """Write text (UTF-8) or bytes to a temporary file next to ``output``, then move it to
-    ``output``.
+    """Write text (UTF-8) or bytes to a temporary file next to ``output``, then move it there.
 
-    ``replace=False`` never replaces a file, even one that appears while writing.
+    Parameters
+    ----------
+    output : Path
+        The file to write.
+    data : str or bytes
+        The whole content; text is written as UTF-8.
+    replace : bool, optional
+        False never replaces a file, even one that appears while writing.
+
+    Raises
+    ------
+    InputError
+        The file cannot be written, or exists and ``replace`` is False.
     """
     with AtomicWriter(output, replace=replace, binary=isinstance(data, bytes)) as writer:
         writer.stream.write(data)
@@ -266,15 +310,23 @@ class AtomicWriter:
 
 
 class Outputs:
-    """Every file one command writes, under the one rule of the README ("Outputs"): checked
-    together before any work, written to temporary files, and put in place together at the
-    end, or none of them.
+    """Every file one command writes, under the one rule of the README ("Outputs").
+
+    The files are checked together before any work, written to temporary files, and put in
+    place together at the end, or none of them.
 
     An output may not be an input, nor another output of the run (:meth:`add`), nor anything
     :func:`check_output` refuses; an existing one is replaced only with ``overwrite``. Used
     as a context manager: on success the files written (:meth:`write`, :meth:`open`) are put
     in place (:meth:`commit`); on any exception, a signal included, they are removed and no
     earlier file is touched.
+
+    Parameters
+    ----------
+    inputs : iterable of Path, optional
+        The command's inputs, never written over.
+    overwrite : bool
+        Whether an existing output may be replaced.
     """
 
     def __init__(self, inputs: Iterable[Path] = (), *, overwrite: bool) -> None:
@@ -284,8 +336,28 @@ class Outputs:
         self.staged: dict[Path, str] = {}  # output -> its complete temporary file
 
     def add(self, path: Path, role: str = "-o", *, stdout: bool = False) -> Path:
-        """Check ``path`` as the output ``role`` (the option that names it, for messages);
-        ``stdout``: the command prints to stdout without -o."""
+        """Check ``path`` as an output of the command and register it.
+
+        Parameters
+        ----------
+        path : Path
+            The output.
+        role : str, optional
+            The option that names it, for messages (``-o``, ``--report``).
+        stdout : bool, optional
+            The command prints to stdout without -o.
+
+        Returns
+        -------
+        Path
+            ``path``, unchanged.
+
+        Raises
+        ------
+        InputError
+            :func:`check_output` refuses it, another output has the same path, or it exists
+            without ``overwrite``.
+        """
         check_output(path, *self.inputs, stdout=stdout)
         resolved = _resolved(path)
         for other, other_role in self.roles.items():
@@ -305,7 +377,22 @@ class Outputs:
 
     @contextlib.contextmanager
     def open(self, path: Path, *, binary: bool = False) -> Iterator[IO[Any]]:
-        """A stream to ``path``'s temporary file (text as UTF-8, or bytes), complete on exit."""
+        """Open a stream to ``path``'s temporary file (text as UTF-8, or bytes).
+
+        The file is complete (flushed and synced) when the ``with`` block ends.
+
+        Parameters
+        ----------
+        path : Path
+            An output registered with :meth:`add`.
+        binary : bool, optional
+            Bytes rather than text.
+
+        Yields
+        ------
+        IO
+            The stream to write.
+        """
         if path not in self.roles:
             raise ValueError(f"{path} was not added as an output")
         claimed: list[str] = []
@@ -334,8 +421,11 @@ class Outputs:
             self.discard()
 
     def commit(self) -> None:
-        """Put every file written in place; none when a signal came (even one whose
-        exception was lost) or when one of them cannot be placed."""
+        """Put every file written in place, or none.
+
+        None is placed when a signal came (even one whose exception was lost) or when one of
+        them cannot be placed.
+        """
         try:
             interrupts.check()
         except BaseException:
@@ -374,8 +464,15 @@ def _remove(names: list[str]) -> None:
 
 
 class Progress:
-    """Rows done, redrawn on one stderr line at most every ``PERIOD_S``, after ``label``
-    (``apply``; ``read`` for calibrate and report); of ``total`` when known."""
+    """Rows done, redrawn on one stderr line at most every ``PERIOD_S``.
+
+    Parameters
+    ----------
+    total : int or None
+        The number of rows, when known.
+    label : str, optional
+        What is done: ``apply``; ``read`` for calibrate and report.
+    """
 
     PERIOD_S = 0.2
 
@@ -384,6 +481,7 @@ class Progress:
         self.started = self.shown = time.monotonic()
 
     def show(self, rows: int) -> None:
+        """Redraw the line for ``rows`` rows done, unless it was drawn less than PERIOD_S ago."""
         now = time.monotonic()
         if now - self.shown < self.PERIOD_S:
             return
@@ -394,7 +492,7 @@ class Progress:
         sys.stderr.flush()
 
     def end(self) -> None:
-        """Ends the line, when one was drawn."""
+        """End the line, when one was drawn."""
         if self.shown > self.started:
             sys.stderr.write("\n")
             sys.stderr.flush()

@@ -1,17 +1,17 @@
-"""Which reader a log needs, told from its content (not only its extension), and the dispatch.
+r"""Which reader a log needs, told from its content (not only its extension), and the dispatch.
 
 =================  ==========================================================  ================
 format             recognised by                                               reader
 =================  ==========================================================  ================
 ROS 1 bag          ``#ROSBAG V2.0`` at the start                               io.ros
 ROS 2 bag          a folder holding ``metadata.yaml`` and ``.db3``/``.mcap``   io.ros
-MCAP               ``\\x89MCAP0\\r\\n`` at the start                             io.ros
-ULog               ``ULog\\x01\\x12\\x35`` at the start                            io.ulog
+MCAP               ``\x89MCAP0\r\n`` at the start                              io.ros
+ULog               ``ULog\x01\x12\x35`` at the start                           io.ulog
 DataFlash .bin     messages starting ``0xA3 0x95`` (the first two, in a row)   io.dataflash
 Parquet            ``PAR1`` at the start                                       io.tables
 Feather / Arrow    ``ARROW1`` at the start                                     io.tables
 MATLAB v7.3        HDF5 signature at byte 512, text header ``MATLAB 7.3``      io.tables
-HDF5               ``\\x89HDF\\r\\n\\x1a\\n`` at the start                         io.tables
+HDF5               ``\x89HDF\r\n\x1a\n`` at the start                          io.tables
 MATLAB v5          text header ``MATLAB 5.0 MAT-file``                         io.tables
 folder of tables   a folder of .mat/.h5/.parquet/.feather files                io.tables
 CSV                anything else                                               io.csv
@@ -79,7 +79,27 @@ class Source:
 
 
 def detect(path: Path) -> str:
-    """The format of the log at ``path``, from its first bytes (a folder: from its files)."""
+    """Tell the format of the log at ``path`` from its first bytes (a folder: from its files).
+
+    Parameters
+    ----------
+    path : Path
+        A log file or a folder.
+
+    Returns
+    -------
+    str
+        A format name of the module's table (``"Parquet"``, ``"ROS 2 bag"``), ``"folder"``
+        for a folder of table files, ``"CSV"`` for anything else.
+
+    Raises
+    ------
+    InputError
+        The path does not exist, cannot be read, is no regular file, or is a folder of
+        nothing fieldcal reads.
+    FormatError
+        The file is JSON.
+    """
     if path.is_dir():
         if (path / "metadata.yaml").is_file() and any(
                 p.suffix in (".db3", ".mcap") for p in path.iterdir()):
@@ -116,8 +136,20 @@ def detect(path: Path) -> str:
 
 
 def regular(path: Path) -> None:
-    """Refuse an input (a log, a calibration file...) that is no regular file: a FIFO or a
-    socket would block the reader forever, a device would be read without end."""
+    """Refuse an input (a log, a calibration file...) that is no regular file.
+
+    A FIFO or a socket would block the reader forever, a device would be read without end.
+
+    Parameters
+    ----------
+    path : Path
+        An existing path.
+
+    Raises
+    ------
+    InputError
+        ``path`` is a FIFO, a socket, a device or otherwise not a regular file.
+    """
     mode = path.stat().st_mode
     if not stat.S_ISREG(mode):
         kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "a socket" if
@@ -128,8 +160,11 @@ def regular(path: Path) -> None:
 
 
 def _dataflash(head: bytes) -> bool:
-    """Two DataFlash messages in a row: 0xA3 0x95, a type, and (for the FMT message that
-    opens every log, type 0x80, 89 bytes long) the next header right after it."""
+    """Tell whether ``head`` starts with two DataFlash messages in a row.
+
+    A message is 0xA3 0x95 and a type; for the FMT message that opens every log (type 0x80,
+    89 bytes long) the next header must follow right after it.
+    """
     if not head.startswith(b"\xa3\x95"):
         return False
     return len(head) < 91 or head[2] != 0x80 or head[89:91] == b"\xa3\x95"
@@ -145,7 +180,7 @@ def read(path: Path | str | Sequence[Path | str], *, columns: Mapping[str, str] 
          rate_hz: float | None = None, units: Mapping[str, str] | None = None,
          topic: str | None = None, instance: int | None = None,
          sensors: Sequence[str] | None = None, **csv_options: Any) -> Recording:
-    """The Recording of a log in any format fieldcal reads (see the module's table).
+    """Read a log in any format fieldcal reads (see the module's table).
 
     Parameters
     ----------
@@ -166,13 +201,40 @@ def read(path: Path | str | Sequence[Path | str], *, columns: Mapping[str, str] 
         paired to the accelerometer's.
     **csv_options
         Passed to :func:`fieldcal.io.csv.read` for a CSV.
+
+    Returns
+    -------
+    Recording
+        Time in seconds (or untimed with ``rate_hz``) and the triads the log holds, each
+        shape (N, 3) in the log's raw units and sensor frame, read chunk by chunk.
+
+    Raises
+    ------
+    InputError
+        The path cannot be read, an option does not apply to the format, or a triad or
+        unit asked for is not there.
+    FormatError
+        The file's content is not in a layout its format's reader reads.
     """
     return open_source(path, columns=columns, rate_hz=rate_hz, units=units, topic=topic,
                        instance=instance, sensors=sensors, **csv_options)[0]
 
 
 def describe(path: Path | str | Sequence[Path | str], **options: Any) -> Source:
-    """The :class:`Source` of a log (:func:`read`'s options), without reading its samples."""
+    """Describe a log without reading its samples.
+
+    Parameters
+    ----------
+    path : Path, or a sequence of them
+        As :func:`read`'s.
+    **options
+        :func:`read`'s options.
+
+    Returns
+    -------
+    Source
+        Its format, where each triad is read from, and its sample count when known.
+    """
     return open_source(path, **options)[1]
 
 
@@ -274,7 +336,7 @@ def _tables(tables: Any, path: Path, kind: str, columns: dict[str, str],
 
 
 def _only(recording: Recording, sensors: Sequence[str] | None) -> Recording:
-    """The recording with only the triads in ``sensors`` (all when None)."""
+    """Keep only the triads in ``sensors`` (all when None)."""
     if sensors is None or tuple(sensors) == recording.triads:
         return recording
     missing = [name for name in sensors if name not in recording.triads]
@@ -292,7 +354,7 @@ def _only(recording: Recording, sensors: Sequence[str] | None) -> Recording:
 
 
 def _units(units: Mapping[str, str] | None) -> dict[str, str]:
-    """The units option checked: triad names from TRIADS only (a typo is not ignored)."""
+    """Check the units option: triad names from TRIADS only (a typo is not ignored)."""
     units = dict(units or {})
     unknown = [name for name in units if name not in TRIADS]
     if unknown:
@@ -312,8 +374,11 @@ def _with_units(recording: Recording, units: Mapping[str, str]) -> Recording:
 
 
 def _refuse(kind: str, path: Path, given: Mapping[str, Any], allowed: Sequence[str]) -> None:
-    """One line for the first option this format cannot use, every option spelled as the
-    interface that shows the message spells it (``topic=...`` or ``--topic``)."""
+    """Refuse, in one line, the first option this format cannot use.
+
+    Every option is spelled as the interface that shows the message spells it
+    (``topic=...`` or ``--topic``).
+    """
     for name, value in given.items():
         if value is not None and name not in allowed:
             takes = ", ".join(map(_spelled, allowed))
@@ -322,8 +387,10 @@ def _refuse(kind: str, path: Path, given: Mapping[str, Any], allowed: Sequence[s
 
 
 def _spelled(name: str) -> str:
-    """An option's placeholder (:func:`fieldcal.errors.option`); a reader's own keyword
-    (``headerless``, API only) as it is."""
+    """Mark an option for the message (:func:`fieldcal.errors.option`).
+
+    A reader's own keyword (``headerless``, API only) stays as it is.
+    """
     return option(name) if name in API_OPTIONS else name
 
 
