@@ -80,7 +80,7 @@ MAX_NAME_CHARS = 120
 
 
 def _words(words: Sequence[str]) -> str:
-    """A regex alternative of words, longest first, separators inside them optional."""
+    """Join words into a regex alternative, longest first, separators inside them optional."""
     return "|".join(re.escape(w).replace("_", r"[\s_\-]?")
                     for w in sorted(words, key=len, reverse=True))
 
@@ -121,7 +121,7 @@ class Spelling:
 
 
 def _unit(tail: str | None, family: str) -> tuple[bool, str | float | None]:
-    """(the tail is a unit of ``family`` or empty, that unit)."""
+    """Read ``tail`` as a unit of ``family``: (it is one or empty, that unit)."""
     if not tail or not tail.strip(" _-"):
         return True, None
     unit = UNITS.get(_unit_key(tail.lstrip(" _-")), {}).get(family)
@@ -130,10 +130,21 @@ def _unit(tail: str | None, family: str) -> tuple[bool, str | float | None]:
 
 @functools.lru_cache(maxsize=1 << 16)  # the header is looked for on each of the first lines
 def spelling(name: str, *, bare: str | None = None) -> Spelling | None:
-    """The :class:`Spelling` of a column name, or None for a name fieldcal does not know.
+    """Recognise a column name.
 
-    ``bare``: the triad that columns named only ``x``, ``y``, ``z`` hold (None: such names are
-    not recognised).
+    Parameters
+    ----------
+    name : str
+        A column name of a file (``AccX``, ``gyro_x_dps``, ``Time (s)``).
+    bare : str, optional
+        The triad that columns named only ``x``, ``y``, ``z`` hold (None: such names are not
+        recognised).
+
+    Returns
+    -------
+    Spelling or None
+        The canonical column it names and the unit the name states; None for a name
+        fieldcal does not know.
     """
     name = name.strip()
     # Every spelling has an axis letter or a time word's t or s: a number has neither.
@@ -159,8 +170,23 @@ def spelling(name: str, *, bare: str | None = None) -> Spelling | None:
 
 
 def unit_in(name: str, family: str) -> str | float | None:
-    """The unit a column's name states for ``family`` (a triad, or ``"t"``) whatever its
-    word (a column the caller mapped: ``--columns ax=foo_g``): None without one."""
+    """Read the unit a column's name states for ``family``, whatever the name's word.
+
+    For a column the caller mapped (``--columns ax=foo_g``).
+
+    Parameters
+    ----------
+    name : str
+        The column's name.
+    family : str
+        A triad (``"accel"``), or ``"t"`` for time.
+
+    Returns
+    -------
+    str or float or None
+        The triad's raw unit (``"g"``), or for time the ticks per second (1000.0 for ms);
+        None when the name states none.
+    """
     name = name.strip()
     if len(name) > MAX_NAME_CHARS:
         return None
@@ -176,7 +202,20 @@ def unit_in(name: str, family: str) -> str | float | None:
 
 
 def shown(name: str, limit: int = 30) -> str:
-    """A name from a file, for a message: control characters escaped, cut to ``limit``."""
+    """Quote a name from a file in a message: control characters escaped, cut to ``limit``.
+
+    Parameters
+    ----------
+    name : str
+        The name as the file has it.
+    limit : int, optional
+        Most characters kept; a longer name ends in ``...``.
+
+    Returns
+    -------
+    str
+        One printable line.
+    """
     text = repr(name)[1:-1]
     return text if len(text) <= limit else text[:limit] + "..."
 
@@ -230,7 +269,7 @@ class ColumnMap:
 
 
 def _given(names: Sequence[str], source: str) -> str | None:
-    """The column ``source`` names: exactly, else its one case-insensitive match."""
+    """Find the column ``source`` names: exactly, else its one case-insensitive match."""
     if source in names:
         return source
     matches = [name for name in names if name.lower() == source.lower()]
@@ -239,7 +278,22 @@ def _given(names: Sequence[str], source: str) -> str | None:
 
 def names_a_triad(names: Sequence[str], columns: Mapping[str, str], *,
                   bare: str | None = None) -> bool:
-    """True when ``names`` (a candidate header) hold a complete triad, mapped or spelled."""
+    """Tell whether a candidate header holds a complete triad, mapped or spelled.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The candidate header's names.
+    columns : Mapping of str to str
+        Canonical name -> the file's column name, as the caller mapped them.
+    bare : str, optional
+        The triad that columns named only ``x``, ``y``, ``z`` hold.
+
+    Returns
+    -------
+    bool
+        True when the three columns of some triad are there.
+    """
     found = {canonical for canonical, source in columns.items()
              if _given(names, source) is not None}
     present = set(names)  # a wide line of numbers repeats a few of them
@@ -334,8 +388,20 @@ def map_columns(names: Sequence[str], columns: Mapping[str, str] | None = None, 
 
 
 def unit_notes(mapped: ColumnMap, given: Mapping[str, str]) -> list[str]:
-    """Where the unit of each triad whose column names state one came from: the names, or
-    the caller's ``given`` unit (triad -> unit, ``auto`` ignored), which wins."""
+    """Say where the unit of each triad whose column names state one came from.
+
+    Parameters
+    ----------
+    mapped : ColumnMap
+        The columns as :func:`map_columns` mapped them.
+    given : Mapping of str to str
+        Triad -> the caller's unit (``auto`` ignored), which wins over the names'.
+
+    Returns
+    -------
+    list of str
+        One note per such triad, for ``inspect``.
+    """
     notes = []
     for triad, unit in mapped.units.items():
         sources = ", ".join(shown(mapped.found[c]) for c in TRIADS[triad])
@@ -411,8 +477,18 @@ def _unread(names: list[str], numeric: Sequence[bool], mapped: ColumnMap,
 
 
 def triad_like(names: Sequence[str]) -> list[str]:
-    """The first three names that differ only in a final x, y, z (``foo_x, foo_y, foo_z``),
-    in x, y, z order; [] when there are none."""
+    """Find three names that differ only in a final x, y, z (``foo_x, foo_y, foo_z``).
+
+    Parameters
+    ----------
+    names : sequence of str
+        A file's column names.
+
+    Returns
+    -------
+    list of str
+        The first such three, in x, y, z order; [] when there are none.
+    """
     stems: dict[str, dict[str, str]] = {}
     for name in names:
         if len(name) > MAX_NAME_CHARS:
@@ -429,8 +505,23 @@ def triad_like(names: Sequence[str]) -> list[str]:
 
 
 def triad_hint(group: Sequence[str], triad: str, what: str = "one") -> str:
-    """`` (foo_x, foo_y, foo_z look like one: --columns ax=foo_x,... reads it as the accel)``
-    for the :func:`triad_like` ``group`` of names ('' when empty)."""
+    """Suggest how to read a group of names that looks like a triad.
+
+    Parameters
+    ----------
+    group : sequence of str
+        What :func:`triad_like` found.
+    triad : str
+        The triad the message is about (``"accel"``).
+    what : str, optional
+        How the message counts it (``"one"``).
+
+    Returns
+    -------
+    str
+        `` (foo_x, foo_y, foo_z look like one: --columns ax=foo_x,... reads it as the
+        accel)``; '' for an empty group.
+    """
     if not group:
         return ""
     mapping = ",".join(f"{axis}={shown(name)}"

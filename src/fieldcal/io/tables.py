@@ -103,8 +103,11 @@ class Table:
 
 def _column_names(names: Sequence[str], columns: Mapping[str, str],
                   path: Path) -> ColumnMap:
-    """How the columns present map (``found``: canonical -> the file's name) and the units
-    their names state: the spellings of :mod:`fieldcal.io.columns`, as in a CSV."""
+    """Map the columns present onto the canonical names, as in a CSV.
+
+    Returns how they map (``found``: canonical -> the file's name) and the units their
+    names state, by the spellings of :mod:`fieldcal.io.columns`.
+    """
     return map_columns(list(names), columns, source=str(path), label="columns")
 
 
@@ -121,9 +124,11 @@ def _no_triad(path: Path, names: Sequence[str]) -> FormatError:
 
 def _once(path: Path, names: Sequence[str], columns: Mapping[str, str],
           found: Mapping[str, str]) -> None:
-    """Refuse a column read under a name that more than one of the file's columns has (the
-    same name, or case aside when matched case aside): Parquet reads one of them by position
-    (calibrated ax was written into ay), Feather none."""
+    """Refuse a column read under a name that more than one of the file's columns has.
+
+    The same name, or case aside when matched case aside: Parquet reads one of them by
+    position (calibrated ax was written into ay), Feather none.
+    """
     for canonical in found:
         source = columns.get(canonical, canonical)
         same = ([n for n in names if n == source] if source in names
@@ -177,7 +182,21 @@ def _arrow_errors(path: Path, kind: str) -> tuple[type[BaseException], ...]:
 
 
 def parquet_table(path: Path, columns: Mapping[str, str]) -> Table:
-    """The Table of a Parquet file, read a batch of ``rows`` at a time."""
+    """Open a Parquet file as a Table, read a batch of ``rows`` at a time.
+
+    Parameters
+    ----------
+    path : Path
+        A Parquet file.
+    columns : Mapping of str to str
+        Canonical name -> the file's column name, for columns its names do not tell.
+
+    Returns
+    -------
+    Table
+        Its triads on its time column (or untimed), each (N, 3) in the raw units the column
+        names state or the caller gives.
+    """
     parquet = need("pyarrow.parquet", f"{path} (Parquet)")
     errors = _arrow_errors(path, "Parquet")
     try:
@@ -201,7 +220,20 @@ def parquet_table(path: Path, columns: Mapping[str, str]) -> Table:
 
 
 def feather_table(path: Path, columns: Mapping[str, str]) -> Table:
-    """The Table of a Feather (Arrow IPC file) log, read a record batch at a time."""
+    """Open a Feather (Arrow IPC file) log as a Table, read a record batch at a time.
+
+    Parameters
+    ----------
+    path : Path
+        A Feather or Arrow IPC file.
+    columns : Mapping of str to str
+        Canonical name -> the file's column name, for columns its names do not tell.
+
+    Returns
+    -------
+    Table
+        As :func:`parquet_table`'s.
+    """
     pyarrow = need("pyarrow", f"{path} (Feather)")
     ipc = need("pyarrow.ipc", f"{path} (Feather)")
     errors = _arrow_errors(path, "Feather")
@@ -248,8 +280,11 @@ class _Array:
 
 def _sample_view(name: str, shape: tuple[int, ...],
                  take: Callable[[tuple[slice, ...]], np.ndarray]) -> _Array | None:
-    """The array read as samples: a vector (n,) or a matrix whose short side is 3 or 4 wide
-    (either orientation); None for other shapes."""
+    """View an array as samples.
+
+    A vector (n,) or a matrix whose short side is 3 or 4 wide (either orientation); None
+    for other shapes.
+    """
     dims = [d for d in shape if d != 1]
     if len(dims) == 1:
         long = shape.index(dims[0])
@@ -347,7 +382,26 @@ _H5_ERRORS = (OSError, RuntimeError, KeyError, ValueError, TypeError)
 
 def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None,
                 *, kind: str = "HDF5") -> list[Table]:
-    """The Tables of an HDF5 file's group (root, or ``topic``); MAT v7.3 files too."""
+    """Open the datasets of an HDF5 file's group as Tables; MAT v7.3 files too.
+
+    Parameters
+    ----------
+    path : Path
+        An HDF5 or MATLAB v7.3 file.
+    columns : Mapping of str to str
+        Canonical name -> the dataset's name, for datasets their names do not tell.
+    topic : str, optional
+        The group to read; the root by default.
+    kind : str, optional
+        The format's name for messages (``"HDF5"``, ``"MATLAB v7.3"``).
+
+    Returns
+    -------
+    list of Table
+        The triads its datasets hold (vectors (N,) per axis, or matrices of 3 or 4
+        columns, ``x, y, z`` or ``t, x, y, z``, in either orientation) in raw units, read
+        from the file a slice at a time.
+    """
     h5py = need("h5py", f"{path} ({kind})")
     group_name = topic or "/"
     try:
@@ -401,11 +455,13 @@ _MAT5_VERSION = 0x0100
 
 
 def _mat5_inflated(path: Path) -> int:
-    """Bytes the compressed variables of a MATLAB v5 file inflate to, counted by inflating
-    them a piece at a time and kept nowhere: refused past the module's limit, before scipy.io
-    (which inflates everything: a 1.5 MB file reached 18.9 GB). A broken zlib stream, a
-    version other than v5's or an uncompressed variable scipy.io would crash on
-    (:func:`_check_matrix`) is a FormatError."""
+    """Count the bytes the compressed variables of a MATLAB v5 file inflate to.
+
+    They are inflated a piece at a time and kept nowhere: refused past the module's limit,
+    before scipy.io (which inflates everything: a 1.5 MB file reached 18.9 GB). A broken
+    zlib stream, a version other than v5's or an uncompressed variable scipy.io would crash
+    on (:func:`_check_matrix`) is a FormatError.
+    """
     size = path.stat().st_size
     limit = min(MAT5_INFLATE_RATIO * size, MAT5_INFLATE_BYTES)
     total = 0
@@ -433,9 +489,12 @@ def _mat5_inflated(path: Path) -> int:
 
 
 def _check_matrix(stream: Any, path: Path, order: str, at: int, end: int) -> None:
-    """Refuse an uncompressed variable whose parts (flags, dimensions, name, data, and the
-    variables of a cell or struct) have a data type MATLAB does not define: scipy.io indexes
-    its table of types with it, and crashed (a segmentation fault) on a fuzzed type 265."""
+    """Refuse an uncompressed variable with a part of a data type MATLAB does not define.
+
+    The parts are its flags, dimensions, name, data, and the variables of a cell or struct.
+    scipy.io indexes its table of types with the type, and crashed (a segmentation fault) on
+    a fuzzed type 265.
+    """
     while at + 8 <= end:
         stream.seek(at)
         kind, length = struct.unpack(order + "II", stream.read(8))
@@ -452,8 +511,10 @@ def _check_matrix(stream: Any, path: Path, order: str, at: int, end: int) -> Non
 
 
 def _inflated(stream: Any, path: Path, at: int, length: int, room: int) -> int:
-    """Bytes the zlib stream of ``length`` bytes at the stream's position inflates to;
-    FormatError once more than ``room``."""
+    """Count the bytes the zlib stream of ``length`` bytes at the position inflates to.
+
+    A FormatError once more than ``room``.
+    """
     inflater, total, left = zlib.decompressobj(), 0, length
     try:
         while left > 0 and not inflater.eof:
@@ -478,8 +539,23 @@ def _inflated(stream: Any, path: Path, at: int, length: int, room: int) -> int:
 
 
 def mat5_tables(path: Path, columns: Mapping[str, str]) -> list[Table]:
-    """The Tables of a MATLAB v5 file (read whole: the format has no chunked layout; its
-    compressed variables inflated at most to the module's limit)."""
+    """Read a MATLAB v5 file's variables as Tables.
+
+    The file is read whole (the format has no chunked layout), its compressed variables
+    inflated at most to the module's limit.
+
+    Parameters
+    ----------
+    path : Path
+        A MATLAB v5 ``.mat`` file.
+    columns : Mapping of str to str
+        Canonical name -> the variable's name, for variables their names do not tell.
+
+    Returns
+    -------
+    list of Table
+        As :func:`hdf5_tables`'.
+    """
     scipy_io = need("scipy.io", f"{path} (MATLAB v5)")
     _mat5_inflated(path)
     try:
@@ -510,11 +586,27 @@ def _indexer(value: np.ndarray) -> Callable[[tuple[slice, ...]], np.ndarray]:
 def recording(tables: Sequence[Table], *, source: str, rate_hz: float | None = None,
               sensors: Sequence[str] | None = None,
               units: Mapping[str, str] | None = None) -> Recording:
-    """The Recording of some tables: the first triad's time base, the others paired to it.
+    """Make one Recording of some tables: the first triad's time base, the others paired to it.
 
-    ``sensors`` keeps only those triads (the others are not read). Each triad's unit is the
-    given one in ``units`` (triad -> unit, ``auto`` ignored), else the one its names state,
-    with the notes a CSV's are given.
+    Parameters
+    ----------
+    tables : sequence of Table
+        From one file or a folder of them.
+    source : str
+        The recording's name in messages (the path).
+    rate_hz : float, optional
+        Sample rate of tables without time stamps.
+    sensors : sequence of str, optional
+        Keep only those triads (the others are not read).
+    units : Mapping of str to str, optional
+        Triad -> raw unit (``auto`` ignored); otherwise the one its names state, with the
+        notes a CSV's are given.
+
+    Returns
+    -------
+    Recording
+        Time in seconds and each triad shape (N, 3) in raw units, streamed chunk by chunk; a
+        triad on another time base interpolated linearly onto the first one's.
     """
     tables = _kept(tables, sensors, source)
     held = {name for table in tables for name in table.where}
@@ -615,8 +707,10 @@ def _only(read: Callable[[int], Iterator[Block]],
 
 
 class _Paired:
-    """A table on its own time base, linearly interpolated onto the base's time stamps as
-    they stream by: only the samples around the current chunk are held."""
+    """A table on its own time base, linearly interpolated onto the base's time stamps.
+
+    The stamps stream by: only the samples around the current chunk are held.
+    """
 
     def __init__(self, table: Table) -> None:
         self.table = table
