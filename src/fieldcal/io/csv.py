@@ -89,11 +89,31 @@ class CsvLog:
 
     @property
     def triads(self) -> list[str]:
+        """The triads whose three columns the header has, in ``TRIADS`` order."""
         return [name for name, cols in TRIADS.items() if all(c in self.indices for c in cols)]
 
     def chunks(self, rows: int = CHUNK_ROWS) -> Iterator[Chunk]:
-        """Yield the data in chunks of up to ``rows`` lines, checking fields, values and time
-        order as they come."""
+        """Yield the data in chunks of up to ``rows`` lines.
+
+        Fields, values and time order are checked as they come.
+
+        Parameters
+        ----------
+        rows : int, optional
+            Most rows per chunk.
+
+        Yields
+        ------
+        Chunk
+            Time in seconds (None when untimed) and each triad shape (n, 3) in the file's
+            raw units.
+
+        Raises
+        ------
+        FormatError
+            At the first line that is not a row of the header's layout, holds a value that
+            is not finite or too large, or goes back in time.
+        """
         wanted = [c for c in ("t",) if c in self.indices]
         for triad in self.triads:
             wanted.extend(TRIADS[triad])
@@ -146,8 +166,7 @@ class CsvLog:
 
     def _read_rows(self, lines: list[str], usecols: list[int],
                    first_line: int) -> tuple[np.ndarray, Callable[[int], int]]:
-        """Parse ``lines`` (file lines from number ``first_line`` on; blank lines are
-        skipped).
+        """Parse ``lines``: file lines from number ``first_line`` on; blank lines are skipped.
 
         Returns the (n, len(usecols)) values and the file line number of each parsed row.
         Every row must have the header's number of fields and finite values within
@@ -182,8 +201,10 @@ class CsvLog:
 
 
 def _refuse_long_lines(lines: list[str], first_line: int, path: Path) -> None:
-    """A line longer than MAX_LINE_CHARS is a FormatError naming it (checked where a block
-    fails, so the good path does not pay for it)."""
+    """Refuse a line longer than MAX_LINE_CHARS with a FormatError naming it.
+
+    Checked where a block fails, so the good path does not pay for it.
+    """
     if lines and max(map(len, lines)) > MAX_LINE_CHARS:
         index = next(i for i, line in enumerate(lines) if len(line) > MAX_LINE_CHARS)
         raise _too_long(path, f"line {first_line + index}")
@@ -204,8 +225,11 @@ def _check_values(data: np.ndarray, path: Path, line_at: Callable[[int], int]) -
 
 
 def _shown(text: str, limit: int = 60) -> str:
-    """A quoted excerpt of ``text`` for a message: unprintable characters escaped (a line of
-    NULs or terminal escapes must not reach the terminal), cut to about ``limit`` characters."""
+    """Quote an excerpt of ``text`` for a message, cut to about ``limit`` characters.
+
+    Unprintable characters are escaped: a line of NULs or terminal escapes must not reach
+    the terminal.
+    """
     text = text.strip()
     shown = ""
     for char in text:
@@ -217,7 +241,7 @@ def _shown(text: str, limit: int = 60) -> str:
 
 def _bad_line(path: Path, delimiter: str, usecols: list[int], number: int, line: str,
               header: list[str] | None = None) -> FormatError:
-    """The error for file line ``number``, which numpy cannot parse: which column and why."""
+    """Word the error for file line ``number``, which numpy cannot parse: which column, why."""
     fields = line.rstrip("\r\n").split(delimiter)
     where = f"{path}: line {number} is not numeric CSV in the expected columns ({_shown(line)})"
     if len(fields) <= max(usecols):
@@ -233,7 +257,7 @@ def _bad_line(path: Path, delimiter: str, usecols: list[int], number: int, line:
 
 
 def _read_block(stream: BinaryIO, size: int, path: Path, first_line: int) -> bytes:
-    """The next whole lines of about ``size`` bytes, line breaks included; empty at the end.
+    """Read the next whole lines of about ``size`` bytes, line breaks included; empty at the end.
 
     Read as one block, not line by line (several times faster), and cut at a line break, so no
     UTF-8 character is split; a line longer than MAX_LINE_CHARS is a FormatError, so memory
@@ -250,7 +274,7 @@ def _read_block(stream: BinaryIO, size: int, path: Path, first_line: int) -> byt
 
 
 def _lines(block: bytes, path: Path) -> list[str]:
-    """A block's lines, decoded, without their line breaks."""
+    """Decode a block's lines, without their line breaks."""
     try:
         text = block.decode("utf-8")
     except UnicodeDecodeError as err:
@@ -270,7 +294,7 @@ FAST_MIN_BYTES = 8 << 20
 
 def _fast_parser(path: Path, delimiter: str, fields: int, usecols: list[int]
                  ) -> Callable[[bytes, int], np.ndarray | None] | None:
-    """pyarrow's parse of a block for a large file, when pyarrow is installed, else None.
+    """Make pyarrow's parser of a block for a large file, when pyarrow is installed, else None.
 
     The parser returns the (lines, len(usecols)) values of a block of ``lines`` file lines,
     or None for any block it cannot vouch for: not ASCII, a blank line, a field count or value
@@ -339,8 +363,11 @@ def _fast_parser(path: Path, delimiter: str, fields: int, usecols: list[int]
 
 
 def _read_lines(stream: TextIO, path: Path, first_line: int) -> list[str]:
-    """The rest of a small text file's lines (an intervals file), ``first_line`` the file line
-    number of the first; binary bytes or a line longer than MAX_LINE_CHARS are a FormatError."""
+    """Read the rest of a small text file's lines (an intervals file).
+
+    ``first_line`` is the file line number of the first; binary bytes or a line longer than
+    MAX_LINE_CHARS are a FormatError.
+    """
     try:
         lines = list(iter(functools.partial(stream.readline, MAX_LINE_CHARS + 1), ""))
     except UnicodeDecodeError as err:
@@ -361,7 +388,7 @@ def _not_utf8(path: Path) -> FormatError:
 
 def _parse_lines(lines: list[str], delimiter: str, usecols: list[int], *,
                  every_column: bool = False) -> np.ndarray | None:
-    """numpy's parse of the lines, or None when it refuses them.
+    """Parse the lines with numpy; None when it refuses them.
 
     ``every_column``: the lines have exactly ``len(usecols)`` fields, all of them used, so
     numpy may parse whole rows (a third faster than picking columns) and the columns are put
@@ -420,8 +447,11 @@ def _data_lines(lines: list[str], delimiter: str, header: list[str],
 
 
 def _names(names: list[str]) -> str:
-    """Header names for a message: the first twelve, each cut to 30 characters and its
-    control characters escaped (a 60 000-character name must not make a 60 KB message)."""
+    """Quote header names for a message: the first twelve, each cut to 30 characters.
+
+    Their control characters are escaped, and a 60 000-character name must not make a 60 KB
+    message.
+    """
     return shown_names(names)
 
 
@@ -525,7 +555,7 @@ def _first_lines(path: Path) -> list[str]:
 
 
 def _split(line: str) -> tuple[str, list[str]]:
-    """The delimiter of a line (comma, semicolon, tab, else spaces) and its fields."""
+    """Split a line at its delimiter (comma, semicolon, tab, else spaces) into fields."""
     delimiter = max([",", ";", "\t"], key=line.count)
     if not line.count(delimiter) and len(line.split()) > 1:
         return " ", line.split()
@@ -538,8 +568,10 @@ COMMENT = re.compile(r"\s*(?:#+|//+|%+(?=\s|$))")
 
 
 def _uncommented(line: str) -> str:
-    """A line without the comment mark many loggers write before their header (``# t ax ay
-    az``, ``% t ax ay az``, ``// t ax ay az``)."""
+    """Drop the comment mark many loggers write before their header.
+
+    ``# t ax ay az``, ``% t ax ay az`` and ``// t ax ay az`` all read as ``t ax ay az``.
+    """
     mark = COMMENT.match(line)
     # The space or tab after the mark is no empty first column.
     return line[mark.end():].lstrip() if mark else line
@@ -553,11 +585,13 @@ def _first_data(lines: list[str]) -> int:
 
 def _find_header(lines: list[str], columns: dict[str, str], bare: str
                  ) -> tuple[str, list[str], int] | None:
-    """The delimiter, names and line count up to the header: the first line that names a
-    complete triad (directly, through ``columns``, or by a spelling of
-    :mod:`fieldcal.io.columns`; after a ``#``, or not). With none, the first line that is no
-    ``#`` comment is the header if it is not numeric (so the error names it); None for a file
-    of numbers only (and comments before them)."""
+    """Find the header: its delimiter, its names and the line count up to it.
+
+    The header is the first line that names a complete triad (directly, through
+    ``columns``, or by a spelling of :mod:`fieldcal.io.columns`; after a ``#``, or not).
+    With none, the first line that is no ``#`` comment is the header if it is not numeric
+    (so the error names it); None for a file of numbers only (and comments before them).
+    """
     for number, line in enumerate(lines):
         delimiter, names = _split(_uncommented(line))
         if names_a_triad(names, columns, bare=bare):
@@ -576,8 +610,11 @@ HEADERLESS = {7: ["t", *TRIADS["accel"], *TRIADS["gyro"]],
 
 
 def _headerless(path: Path, lines: list[str], triad: str | None) -> tuple[str, list[str], int]:
-    """The delimiter, canonical names and comment lines before the data of a file of numbers
-    without a header."""
+    """Lay out a file of numbers without a header.
+
+    Returns its delimiter, the canonical names of its columns and the count of comment lines
+    before the data.
+    """
     first = _first_data(lines)
     delimiter, fields = _split(lines[first])
     if len(fields) == 3 and triad is None:
@@ -596,8 +633,10 @@ def _headerless(path: Path, lines: list[str], triad: str | None) -> tuple[str, l
 
 def _numeric_fields(lines: list[str], start: int, delimiter: str, width: int
                     ) -> list[bool] | None:
-    """Which fields of the first data row (from ``lines[start]`` on) are numbers; None when
-    that row is not among ``lines`` or has another width than the header."""
+    """Tell which fields of the first data row (from ``lines[start]`` on) are numbers.
+
+    None when that row is not among ``lines`` or has another width than the header.
+    """
     for line in lines[start:]:
         if line.strip():
             fields = line.split() if delimiter == " " else line.split(delimiter)
@@ -621,8 +660,10 @@ RATE_LINE = re.compile(rf"\s*(?:{RATE_KEY.pattern})\s*[,;:=\t ]\s*(?P<value>[-+0
 
 
 def _preamble_rate(preamble: list[str], notes: list[str], path: Path) -> float | None:
-    """The sample rate a preamble line (``Fs,50``, ``# rate 100 Hz``) states, Hz (None
-    without one)."""
+    """Read the sample rate a preamble line (``Fs,50``, ``# rate 100 Hz``) states, Hz.
+
+    None without one.
+    """
     for line in preamble:
         match = RATE_LINE.fullmatch(_uncommented(line))
         if match is None:
@@ -642,7 +683,27 @@ def _preamble_rate(preamble: list[str], notes: list[str], path: Path) -> float |
 
 
 def read_intervals(path: Path) -> list[tuple[float, float]]:
-    """A ``start,end`` CSV of static intervals (seconds), validated: (start, end) pairs."""
+    """Read a ``start,end`` CSV of static intervals.
+
+    Parameters
+    ----------
+    path : Path
+        A CSV with the header ``start,end``, then one interval a line: its start and end in
+        seconds of the recording's time.
+
+    Returns
+    -------
+    list of (float, float)
+        The (start, end) pairs, seconds, each finite start before its end.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read.
+    FormatError
+        Another header, no interval, a line that is not two numbers, or an interval that is
+        empty or reversed.
+    """
     with open_text(path) as stream:
         try:
             header_line = stream.readline(MAX_LINE_CHARS + 1)
@@ -696,11 +757,29 @@ def parse_columns(text: str | None) -> dict[str, str]:
 
 def read(path: Path, *, columns: dict[str, str] | None = None, rate_hz: float | None = None,
          units: dict[str, str] | None = None, headerless: str | None = None) -> Recording:
-    """The :class:`Recording` of a sample file (the canonical CSV, or mapped ``columns``).
+    """Read a sample file: the canonical CSV, or one whose ``columns`` are mapped.
 
-    ``path``, ``columns``, ``rate_hz`` and ``headerless`` are :func:`open_log`'s; ``units``
-    maps a triad name to its raw unit (``{"accel": "g"}``), ``auto`` for the others: the
-    unit the column names state (``gx_dps``) unless given.
+    Parameters
+    ----------
+    path, columns, rate_hz, headerless
+        As for :func:`open_log`.
+    units : dict, optional
+        Triad -> raw unit (``{"accel": "g"}``); ``auto`` or absent: the unit the column names
+        state (``gx_dps``), else the reader's guess.
+
+    Returns
+    -------
+    Recording
+        Time in seconds (untimed without a ``t`` column or ``rate_hz``) and the triads the
+        header names, each shape (N, 3) in raw units and the sensor's frame, re-read from
+        the file chunk by chunk.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read, or an option is out of range.
+    FormatError
+        The header names no triad, or a line is not a row of its layout.
     """
     return _recording(open_log(path, columns=columns, rate_hz=rate_hz, headerless=headerless),
                       units)
@@ -708,8 +787,9 @@ def read(path: Path, *, columns: dict[str, str] | None = None, rate_hz: float | 
 
 def read_as(path: Path, triad: str, *, columns: dict[str, str] | None = None,
             rate_hz: float | None = None, units: dict[str, str] | None = None) -> Recording:
-    """The ``triad`` of a file of one sensor, such as each of imu_tk's files (``acc.mat``,
-    ``gyro.mat``: plain text whatever their extension).
+    """Read the ``triad`` of a file of one sensor, such as each of imu_tk's files.
+
+    imu_tk's files (``acc.mat``, ``gyro.mat``) are plain text whatever their extension.
 
     The file may have no header: three numeric columns ``x y z`` (untimed unless
     ``rate_hz``), or four, ``t x y z`` with ``t`` in seconds (imu_tk's layout); columns
@@ -720,10 +800,16 @@ def read_as(path: Path, triad: str, *, columns: dict[str, str] | None = None,
     Parameters
     ----------
     path : Path
+        The file.
     triad : {"accel", "gyro", "mag"}
         The sensor the file holds.
     columns, rate_hz, units
         As for :func:`read`.
+
+    Returns
+    -------
+    Recording
+        Time in seconds (or untimed) and ``triad`` alone, shape (N, 3) in raw units.
 
     Raises
     ------
@@ -740,7 +826,7 @@ def read_as(path: Path, triad: str, *, columns: dict[str, str] | None = None,
 
 
 def _recording(log: CsvLog, units: dict[str, str] | None) -> Recording:
-    """The Recording of an opened log, each triad's unit the given one, else its names'."""
+    """Make the Recording of an opened log, each triad's unit the given one, else its names'."""
     time = "column" if "t" in log.indices else "rate" if log.rate_hz is not None else "index"
     given = {name: unit for name, unit in (units or {}).items()
              if unit != "auto" and name in log.triads}
