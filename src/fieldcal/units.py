@@ -24,16 +24,38 @@ GYRO_RAD_S_PER_UNIT = {"rad/s": 1.0, "deg/s": math.pi / 180.0}
 
 
 def accel_raw_per_m_s2(units: str) -> float | None:
-    """Raw units per m/s² of a physical accelerometer unit; None for counts."""
+    """Return the raw units per m/s² of a physical accelerometer unit.
+
+    Parameters
+    ----------
+    units : str
+        One of :data:`ACCEL_UNITS`.
+
+    Returns
+    -------
+    float or None
+        1.0 for ``m/s^2``, 1/9.80665 for ``g``; None for ``counts``, whose sensitivity only
+        the calibration finds.
+    """
     factor = ACCEL_M_S2_PER_UNIT.get(units)
     return None if factor is None else 1.0 / factor
 
 
 def guess_accel_units(mean_norm: float) -> str:
-    """'m/s^2', 'g' or 'counts' from the typical norm of static readings (raw units).
+    """Guess an accelerometer's raw unit from the typical norm of its static readings.
 
     Real scale errors are a few per cent, so a norm within ±10 % of gravity in a unit is
     that unit; anything else is counts.
+
+    Parameters
+    ----------
+    mean_norm : float
+        The typical norm of the static pose means, raw units.
+
+    Returns
+    -------
+    str
+        ``'m/s^2'``, ``'g'`` or ``'counts'``.
     """
     if 8.8 < mean_norm < 10.8:
         return "m/s^2"

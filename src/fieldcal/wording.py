@@ -6,8 +6,22 @@ __all__ = ["count"]
 
 
 def count(n: int, plural: str) -> str:
-    """``n`` and the noun ``plural`` (an English plural: poses, stretches), singular for 1.
+    """Write ``n`` and its noun, singular for 1.
 
+    Parameters
+    ----------
+    n : int
+        The count.
+    plural : str
+        The noun's English plural (``poses``, ``stretches``).
+
+    Returns
+    -------
+    str
+        ``"1 pose"``, ``"0 poses"``, ...
+
+    Examples
+    --------
     >>> count(1, "poses"), count(0, "poses"), count(1, "stretches"), count(3, "stretches")
     ('1 pose', '0 poses', '1 stretch', '3 stretches')
     """
