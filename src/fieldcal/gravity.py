@@ -57,7 +57,23 @@ def normal_gravity(latitude_deg: float, altitude_m: float = 0.0) -> float:
 
 
 def check_gravity(gravity_m_s2: float) -> float:
-    """Refuse gravity values no place on Earth has (9.76..9.84 m/s^2, with margin)."""
+    """Refuse gravity values no place on Earth has (9.76..9.84 m/s², with margin).
+
+    Parameters
+    ----------
+    gravity_m_s2 : float
+        Local gravity, m/s².
+
+    Returns
+    -------
+    float
+        ``gravity_m_s2``, unchanged.
+
+    Raises
+    ------
+    InputError
+        Outside 9.7..9.9 m/s², or not finite.
+    """
     if not (math.isfinite(gravity_m_s2) and 9.7 <= gravity_m_s2 <= 9.9):
         raise InputError(f"Gravity {gravity_m_s2} m/s^2 is impossible on Earth: give a value "
                          f"between 9.7 and 9.9 or give {option('latitude')}.")
@@ -66,10 +82,29 @@ def check_gravity(gravity_m_s2: float) -> float:
 
 def local_gravity(gravity_m_s2: float | None = None, latitude_deg: float | None = None,
                   altitude_m: float | None = None) -> float:
-    """Gravity as given, or from latitude and altitude, or standard gravity (m/s^2).
+    """Choose local gravity: as given, or from latitude and altitude, or standard gravity.
 
     Given together, the gravity is used as given and the latitude serves only what needs it
     besides gravity (the Earth rate of a gyro calibration); it is still checked.
+
+    Parameters
+    ----------
+    gravity_m_s2 : float, optional
+        Local gravity, m/s², as measured or known.
+    latitude_deg : float, optional
+        Geodetic latitude, degrees, for :func:`normal_gravity`.
+    altitude_m : float, optional
+        Height above the WGS84 ellipsoid, metres; needs ``latitude_deg``.
+
+    Returns
+    -------
+    float
+        Gravity, m/s²: :data:`STANDARD_GRAVITY_M_S2` when nothing is given.
+
+    Raises
+    ------
+    InputError
+        An altitude without a latitude, or a value out of range.
     """
     if altitude_m is not None and latitude_deg is None:
         raise InputError(f"{option('altitude')} needs {option('latitude')}.")

@@ -244,10 +244,20 @@ def open_source(path: Path | str | Sequence[Path | str], *,
                 instance: int | None = None, sensors: Sequence[str] | None = None,
                 joined: Mapping[str, Path | str] | None = None,
                 **csv_options: Any) -> tuple[Recording, Source]:
-    """:func:`read`'s Recording and :func:`describe`'s Source of one log, opened once.
+    """Open a log once, for :func:`read`'s Recording and :func:`describe`'s Source.
 
-    ``joined`` (triad -> file: ``{"gyro": "gyro.mat"}``) gives triads recorded in files of
-    their own, joined on the log's time stamps (:mod:`fieldcal.io.join`).
+    Parameters
+    ----------
+    path, columns, rate_hz, units, topic, instance, sensors, **csv_options
+        As for :func:`read`.
+    joined : Mapping of str to path, optional
+        Triad -> file (``{"gyro": "gyro.mat"}``): triads recorded in files of their own,
+        joined on the log's time stamps (:mod:`fieldcal.io.join`).
+
+    Returns
+    -------
+    tuple of (Recording, Source)
+        The recording, as :func:`read` returns it, and what the log is.
     """
     paths = [Path(p) for p in path] if isinstance(path, Sequence) and not isinstance(
         path, str) else [Path(path)]
