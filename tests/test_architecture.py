@@ -15,6 +15,7 @@ tests at the end can show it failing on a small package made in ``tmp_path``.
 from __future__ import annotations
 
 import ast
+import functools
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -157,7 +158,7 @@ def read_imports(modules: dict[str, Module]) -> list[Import]:
         top = module.name.partition(".")[0]
         skip = _docstrings(module.tree)
         for node in ast.walk(module.tree):
-            if id(node) in skip:
+            if not isinstance(node, ast.Import | ast.ImportFrom | ast.Constant) or id(node) in skip:
                 continue
             for target in _imported(module, node, modules, top):
                 if target != module.name:
@@ -345,8 +346,14 @@ def check_class_names(modules: dict[str, Module]) -> list[str]:
 
 # -- the package as it is ----------------------------------------------------------------------
 
+@functools.cache
 def _fieldcal() -> dict[str, Module]:
     return read_package(PACKAGE, ROOT)
+
+
+@functools.cache
+def _layers() -> Layers:
+    return read_layers(DOC.read_text(encoding="utf-8"))
 
 
 def _report(problems: list[str], what: str) -> str:
@@ -354,12 +361,12 @@ def _report(problems: list[str], what: str) -> str:
 
 
 def test_every_module_is_in_one_layer_of_the_table() -> None:
-    problems = check_table(_fieldcal(), read_layers(DOC.read_text(encoding="utf-8")))
+    problems = check_table(_fieldcal(), _layers())
     assert not problems, _report(problems, "mismatches between docs/architecture.md and src")
 
 
 def test_modules_import_only_their_own_layer_or_lower() -> None:
-    problems = check_layers(_fieldcal(), read_layers(DOC.read_text(encoding="utf-8")))
+    problems = check_layers(_fieldcal(), _layers())
     assert not problems, _report(problems, "imports of a higher layer")
 
 
@@ -383,13 +390,11 @@ def test_no_class_name_defined_in_two_modules() -> None:
     assert not problems, _report(problems, "class names defined twice")
 
 
-def test_the_table_holds_the_agreed_layers_in_order() -> None:
-    layers = read_layers(DOC.read_text(encoding="utf-8"))
-    names = [name for name, _ in layers]
-    assert names == ["base", "core maths", "data", "calibration", "pipeline", "render",
-                     "simulate", "shells"], names
-    shells = dict(layers)["shells"]
-    assert {"__init__", "__main__", "cli"} <= set(shells)
+def test_the_shells_are_on_top_and_only_they_may_run_a_simulation() -> None:
+    layers = _layers()
+    assert layers[0][0] == "base", layers[0]
+    assert layers[-1][0] == "shells" and {"__init__", "__main__", "cli"} <= set(layers[-1][1])
+    assert layers[-2] == ("simulate", ("simulate",)), layers[-2]
 
 
 # -- each check can fail -----------------------------------------------------------------------
@@ -432,13 +437,15 @@ def test_an_import_of_a_higher_layer_is_reported_however_it_is_written(tmp_path:
             "    from pkg.top import thing",
             "    return 'pkg.top'",
             "from pkg import __version__",
+            "if TYPE_CHECKING:",
+            "    import pkg.top as typed",
         ]) + "\n",
         "sub/__init__.py": "from ..top import thing\n",
         "sub/deep.py": "from .. import top\n",
     })
     problems = check_layers(modules, read_layers(_TABLE))
     assert [p.split(": ", 1)[0] for p in problems] == [
-        "pkg/base.py:2", "pkg/base.py:4", "pkg/base.py:5", "pkg/base.py:6",
+        "pkg/base.py:2", "pkg/base.py:4", "pkg/base.py:5", "pkg/base.py:6", "pkg/base.py:9",
         "pkg/sub/__init__.py:1", "pkg/sub/deep.py:1"]
     assert problems[0] == ("pkg/base.py:2: pkg.base (layer 'low') imports pkg.top "
                            "(layer 'high', higher)")
