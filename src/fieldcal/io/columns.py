@@ -323,6 +323,11 @@ def map_columns(names: Sequence[str], columns: Mapping[str, str] | None = None, 
         Which columns hold numbers (for a CSV, in its first data row): those left unread are
         named in a note. None: no such note.
 
+    Returns
+    -------
+    ColumnMap
+        The columns found, the units their names state, the time column's ticks per second.
+
     Raises
     ------
     InputError
@@ -368,6 +373,19 @@ def map_columns(names: Sequence[str], columns: Mapping[str, str] | None = None, 
     mapped = ColumnMap(found={c: found[c] for c in CANONICAL if c in found})
     notes: list[str] = []
     units = _triad_units(mapped, spellings, notes)
+    ticks = _time_ticks(found, spellings, notes)
+    if numeric is not None:
+        notes += _unread(list(names), numeric, mapped, bare)
+    bared = tuple(name for name in mapped.found.values()
+                  if bare is not None and spelling(name) is None
+                  and (s := spellings.get(name)) is not None and s.canonical in TRIADS[bare])
+    return ColumnMap(found=mapped.found, units=units, ticks_per_s=ticks, notes=tuple(notes),
+                     bare=bared)
+
+
+def _time_ticks(found: Mapping[str, str], spellings: Mapping[str, Spelling | None],
+                notes: list[str]) -> float:
+    """Read the time column's ticks per second from its name (1.0: seconds), noted in ``notes``."""
     ticks = 1.0
     if "t" in found:
         spelled = spellings.get(found["t"])
@@ -378,13 +396,7 @@ def map_columns(names: Sequence[str], columns: Mapping[str, str] | None = None, 
             notes.append(f"time column {shown(found['t'])} in "
                          f"{ {1e3: 'ms', 1e6: 'µs', 1e9: 'ns'}[tick] }, from its name: "
                          f"divided by {tick:g} to seconds")
-    if numeric is not None:
-        notes += _unread(list(names), numeric, mapped, bare)
-    bared = tuple(name for name in mapped.found.values()
-                  if bare is not None and spelling(name) is None
-                  and (s := spellings.get(name)) is not None and s.canonical in TRIADS[bare])
-    return ColumnMap(found=mapped.found, units=units, ticks_per_s=ticks, notes=tuple(notes),
-                     bare=bared)
+    return ticks
 
 
 def unit_notes(mapped: ColumnMap, given: Mapping[str, str]) -> list[str]:
