@@ -183,19 +183,7 @@ class FitError(FieldcalError):
 
 
 class SchemaViolation(ValueError):  # noqa: N818 - the generated validator's name for it
-    """A document breaks the calibration file's JSON Schema (raised by the generated validator).
-
-    Parameters
-    ----------
-    message : str
-        What is wrong, as the validator words it.
-    value : object, optional
-        The offending value.
-    name : str, optional
-        Where in the document it is (the validator's path, ``data.accel.bias``).
-    rule : str, optional
-        The schema keyword it breaks (``"type"``, ``"minItems"``, ...).
-    """
+    """A document breaks the calibration file's JSON Schema (raised by io/_schema_v1.py)."""
 
     def __init__(self, message: str, value: object = None, name: str | None = None,
                  rule: str | None = None) -> None:
