@@ -6,7 +6,7 @@
   absolute or relative, and a string that names a module (``import_module``, a lazy table).
 - No import cycle between modules (the same imports count).
 - No module over 800 lines (the generated validator ``_schema_v1.py`` aside), no function over
-  80, no class name defined in two modules.
+  80 (its docstring aside), no class name defined in two modules.
 
 Each checker takes a package folder and returns one readable line per problem, so that the
 tests at the end can show it failing on a small package made in ``tmp_path``.
@@ -316,15 +316,26 @@ def _functions(node: ast.AST, prefix: str) -> Iterator[tuple[str, ast.AST]]:
             yield from _functions(child, prefix)
 
 
+def _function_lines(node: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
+    """Lines from ``def`` to the function's last, its docstring aside (documentation is not
+    what makes a function too long to read)."""
+    count = (node.end_lineno or node.lineno) - node.lineno + 1
+    first = node.body[0]
+    if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and \
+            isinstance(first.value.value, str):
+        count -= (first.end_lineno or first.lineno) - first.lineno + 1
+    return count
+
+
 def check_function_sizes(modules: dict[str, Module]) -> list[str]:
-    """One line per function whose ``def`` to last line spans over MAX_FUNCTION_LINES lines."""
+    """One line per function over MAX_FUNCTION_LINES lines (:func:`_function_lines`)."""
     problems = []
     for module in modules.values():
         if module.path.name in GENERATED:
             continue
         for name, node in _functions(module.tree, ""):
             assert isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
-            count = (node.end_lineno or node.lineno) - node.lineno + 1
+            count = _function_lines(node)
             if count > MAX_FUNCTION_LINES:
                 problems.append(f"{module.shown}:{node.lineno}: {name}() has {count} lines "
                                 f"(at most {MAX_FUNCTION_LINES})")
@@ -486,6 +497,7 @@ def test_long_modules_and_functions_are_reported(tmp_path: Path) -> None:
     modules = _package(tmp_path, {
         "__init__.py": "",
         "ok.py": "def fits():\n" + body,
+        "documented.py": "def fits():\n    \"\"\"Docs.\n\n    More.\n    \"\"\"\n" + body,
         "long.py": "x = 1\n" * (MAX_MODULE_LINES + 1),
         "_schema_v1.py": "x = 1\n" * (MAX_MODULE_LINES + 1) + "def big():\n" + body * 2,
         "nested.py": "class K:\n    def method(self):\n        def inner():\n" +
