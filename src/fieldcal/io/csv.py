@@ -93,26 +93,9 @@ class CsvLog:
         return [name for name, cols in TRIADS.items() if all(c in self.indices for c in cols)]
 
     def chunks(self, rows: int = CHUNK_ROWS) -> Iterator[Chunk]:
-        """Yield the data in chunks of up to ``rows`` lines.
+        """Yield the data as Chunks of up to ``rows`` rows: time in s, triads (n, 3) raw.
 
-        Fields, values and time order are checked as they come.
-
-        Parameters
-        ----------
-        rows : int, optional
-            Most rows per chunk.
-
-        Yields
-        ------
-        Chunk
-            Time in seconds (None when untimed) and each triad shape (n, 3) in the file's
-            raw units.
-
-        Raises
-        ------
-        FormatError
-            At the first line that is not a row of the header's layout, holds a value that
-            is not finite or too large, or goes back in time.
+        Fields, values and time order are checked as they come (a FormatError names the line).
         """
         wanted = [c for c in ("t",) if c in self.indices]
         for triad in self.triads:
@@ -568,10 +551,7 @@ COMMENT = re.compile(r"\s*(?:#+|//+|%+(?=\s|$))")
 
 
 def _uncommented(line: str) -> str:
-    """Drop the comment mark many loggers write before their header.
-
-    ``# t ax ay az``, ``% t ax ay az`` and ``// t ax ay az`` all read as ``t ax ay az``.
-    """
+    """Drop the comment mark (``#``, ``%``, ``//``) many loggers write before their header."""
     mark = COMMENT.match(line)
     # The space or tab after the mark is no empty first column.
     return line[mark.end():].lstrip() if mark else line
@@ -610,11 +590,7 @@ HEADERLESS = {7: ["t", *TRIADS["accel"], *TRIADS["gyro"]],
 
 
 def _headerless(path: Path, lines: list[str], triad: str | None) -> tuple[str, list[str], int]:
-    """Lay out a file of numbers without a header.
-
-    Returns its delimiter, the canonical names of its columns and the count of comment lines
-    before the data.
-    """
+    """Lay out a header-less file of numbers: delimiter, canonical names, comment lines first."""
     first = _first_data(lines)
     delimiter, fields = _split(lines[first])
     if len(fields) == 3 and triad is None:
@@ -660,10 +636,7 @@ RATE_LINE = re.compile(rf"\s*(?:{RATE_KEY.pattern})\s*[,;:=\t ]\s*(?P<value>[-+0
 
 
 def _preamble_rate(preamble: list[str], notes: list[str], path: Path) -> float | None:
-    """Read the sample rate a preamble line (``Fs,50``, ``# rate 100 Hz``) states, Hz.
-
-    None without one.
-    """
+    """Read the sample rate a preamble line states (``Fs,50``, ``# rate 100 Hz``); None: none."""
     for line in preamble:
         match = RATE_LINE.fullmatch(_uncommented(line))
         if match is None:
@@ -683,26 +656,10 @@ def _preamble_rate(preamble: list[str], notes: list[str], path: Path) -> float |
 
 
 def read_intervals(path: Path) -> list[tuple[float, float]]:
-    """Read a ``start,end`` CSV of static intervals.
+    """Read a CSV of static intervals: the header ``start,end``, then one interval a line.
 
-    Parameters
-    ----------
-    path : Path
-        A CSV with the header ``start,end``, then one interval a line: its start and end in
-        seconds of the recording's time.
-
-    Returns
-    -------
-    list of (float, float)
-        The (start, end) pairs, seconds, each finite start before its end.
-
-    Raises
-    ------
-    InputError
-        The file cannot be read.
-    FormatError
-        Another header, no interval, a line that is not two numbers, or an interval that is
-        empty or reversed.
+    Returns the (start, end) pairs in seconds of the recording's time, each finite start
+    before its end; any other content is a FormatError naming the line.
     """
     with open_text(path) as stream:
         try:
