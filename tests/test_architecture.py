@@ -94,6 +94,8 @@ class Import:
     target: str
     shown: str  # the importer's path in messages
     line: int
+    name: str = ""  # what ``from target import name`` takes when it is no module
+    missing: str = ""  # the module named when the package has none of that name
 
     @property
     def where(self) -> str:
@@ -122,14 +124,18 @@ def _owner(name: str, modules: dict[str, Module]) -> str | None:
 
 
 def _imported(module: Module, node: ast.AST, modules: dict[str, Module],
-              top: str) -> Iterator[str]:
-    """The package's modules that the statement or string ``node`` of ``module`` imports."""
+              top: str) -> Iterator[tuple[str, str, str]]:
+    """The package's modules that the statement or string ``node`` of ``module`` imports.
+
+    Each with the name a ``from`` import takes from it when that name is no module, and the
+    module the statement names when the package has no such module ('' for either).
+    """
     if isinstance(node, ast.Import):
         for alias in node.names:
             if alias.name == top or alias.name.startswith(top + "."):
                 owner = _owner(alias.name, modules)
                 if owner is not None:
-                    yield owner
+                    yield owner, "", "" if owner == alias.name else alias.name
     elif isinstance(node, ast.ImportFrom):
         if node.level:
             package = module.name if module.is_package else module.name.rpartition(".")[0]
@@ -141,14 +147,14 @@ def _imported(module: Module, node: ast.AST, modules: dict[str, Module],
             return
         for alias in node.names:
             if f"{base}.{alias.name}" in modules:
-                yield f"{base}.{alias.name}"
+                yield f"{base}.{alias.name}", "", ""
             elif not (base == top and alias.name in FROM_ROOT):
                 owner = _owner(base, modules)
                 if owner is not None:
-                    yield owner
+                    yield owner, alias.name, "" if owner == base else base
     elif isinstance(node, ast.Constant) and isinstance(node.value, str):
         if node.value.startswith(top + ".") and node.value in modules:
-            yield node.value
+            yield node.value, "", ""
 
 
 def read_imports(modules: dict[str, Module]) -> list[Import]:
@@ -160,10 +166,10 @@ def read_imports(modules: dict[str, Module]) -> list[Import]:
         for node in ast.walk(module.tree):
             if not isinstance(node, ast.Import | ast.ImportFrom | ast.Constant) or id(node) in skip:
                 continue
-            for target in _imported(module, node, modules, top):
+            for target, name, missing in _imported(module, node, modules, top):
                 if target != module.name:
                     found.append(Import(module.name, target, module.shown,
-                                        getattr(node, "lineno", 0)))
+                                        getattr(node, "lineno", 0), name, missing))
     return sorted(found, key=lambda link: (link.shown, link.line, link.target))
 
 
@@ -211,11 +217,16 @@ def check_layers(modules: dict[str, Module], layers: Layers) -> list[str]:
     """One line per import of a module of a higher layer than the importer's."""
     problems = []
     for link in read_imports(modules):
+        if link.missing:
+            problems.append(f"{link.where}: {link.source} imports {link.missing}, which is no "
+                            "module of the package")
+            continue
         source = _layer_of(link.source, layers)
         target = _layer_of(link.target, layers)
         if source is not None and target is not None and target > source:
+            what = f"{link.name} from {link.target}" if link.name else link.target
             problems.append(f"{link.where}: {link.source} (layer {layers[source][0]!r}) imports "
-                            f"{link.target} (layer {layers[target][0]!r}, higher)")
+                            f"{what} (layer {layers[target][0]!r}, higher)")
     return problems
 
 
@@ -284,6 +295,8 @@ def check_cycles(modules: dict[str, Module]) -> list[str]:
     graph: dict[str, set[str]] = {name: set() for name in modules}
     where: dict[tuple[str, str], str] = {}
     for link in read_imports(modules):
+        if link.missing:  # check_layers reports it; no edge to the package that lacks it
+            continue
         graph[link.source].add(link.target)
         where.setdefault((link.source, link.target), link.where)
     problems = []
@@ -452,14 +465,19 @@ def test_an_import_of_a_higher_layer_is_reported_however_it_is_written(tmp_path:
             "    import pkg.top as typed",
         ]) + "\n",
         "sub/__init__.py": "from ..top import thing\n",
-        "sub/deep.py": "from .. import top\n",
+        "sub/deep.py": "from .. import top\nfrom pkg.gone import f\nimport pkg.sub.gone\n",
     })
     problems = check_layers(modules, read_layers(_TABLE))
     assert [p.split(": ", 1)[0] for p in problems] == [
         "pkg/base.py:2", "pkg/base.py:4", "pkg/base.py:5", "pkg/base.py:6", "pkg/base.py:9",
-        "pkg/sub/__init__.py:1", "pkg/sub/deep.py:1"]
+        "pkg/sub/__init__.py:1", "pkg/sub/deep.py:1", "pkg/sub/deep.py:2", "pkg/sub/deep.py:3"]
     assert problems[0] == ("pkg/base.py:2: pkg.base (layer 'low') imports pkg.top "
                            "(layer 'high', higher)")
+    assert problems[2] == ("pkg/base.py:5: pkg.base (layer 'low') imports thing from pkg.top "
+                           "(layer 'high', higher)")
+    assert problems[-2:] == [
+        "pkg/sub/deep.py:2: pkg.sub.deep imports pkg.gone, which is no module of the package",
+        "pkg/sub/deep.py:3: pkg.sub.deep imports pkg.sub.gone, which is no module of the package"]
 
 
 def test_a_module_outside_the_table_and_a_stale_entry_are_reported(tmp_path: Path) -> None:
