@@ -2,7 +2,7 @@
 
 A point set is a list of readings in which every row is its own observation of the field: survey
 shots, or a log taken while the device turns slowly, with no held poses to average. Each row is
-fitted with the same weight (the field model of :mod:`fieldcal.accel`, structured M), rows that
+fitted with the same weight (the field model of :mod:`fieldcal.normfit`, structured M), rows that
 a knock, vibration or a nearby motor spoiled are rejected by a robust limit on their norm error,
 and the noise per sample is estimated from the residuals of the others, so the covariance is
 scaled to χ²/dof = 1. The fit is checked by k-fold cross-validation over contiguous blocks of
@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from fieldcal import accel, ellipsoid, rank, stats
+from fieldcal import ellipsoid, normfit, rank, stats
 from fieldcal.errors import FitError, InputError, InsufficientDataError
 from fieldcal.model import AccelModel, ModelKind
 
@@ -73,9 +74,12 @@ class PointSetVerdict:
 
 
 def _radius(samples: np.ndarray) -> float:
-    """Scale of the sphere, raw units: the larger of the RMS distance from the mean (the radius
-    when the orientations cover the sphere) and the median norm (the radius of a sensor with a
-    small offset, whatever the coverage); the larger makes angles smaller, i.e. conservative."""
+    """Estimate the scale of the sphere, raw units.
+
+    The larger of the RMS distance from the mean (the radius when the orientations cover the
+    sphere) and the median norm (the radius of a sensor with a small offset, whatever the
+    coverage); the larger makes angles smaller, i.e. conservative.
+    """
     centred = samples - samples.mean(axis=0)
     rms = math.sqrt(float(np.mean(np.sum(centred**2, axis=1))))
     return max(rms, float(stats.median(np.linalg.norm(samples, axis=1))))
@@ -204,10 +208,11 @@ class PointCalibration:
     @property
     def sigma(self) -> np.ndarray:
         """1-σ of ``model.as_vector()``, shape (9,)."""
-        return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+        return np.asarray(np.sqrt(np.clip(np.diag(self.covariance), 0.0, None)))
 
     @property
     def rows_used(self) -> int:
+        """Rows the fit kept."""
         return int(self.kept.sum())
 
     def residual_rms_max(self) -> tuple[float, float]:
@@ -217,8 +222,11 @@ class PointCalibration:
         return summary
 
     def cross_validated_summary(self) -> tuple[float, float, float] | None:
-        """(RMS, max |·|, spread) of the held-out norm errors; spread is std/mean of the
-        held-out calibrated norms. None when not cross-validated or every block failed."""
+        """Summarise the held-out norm errors: (RMS, max |·|, spread).
+
+        The spread is std/mean of the held-out calibrated norms. None when not cross-validated
+        or every block failed.
+        """
         if self.cross_validated is None:
             return None
         errors = self.cross_validated[np.isfinite(self.cross_validated)]
@@ -242,7 +250,18 @@ class PointCalibration:
 
 
 def row_spans(indices: np.ndarray) -> list[tuple[int, int]]:
-    """Runs of consecutive row indices as inclusive (first, last) pairs."""
+    """Group row indices into runs of consecutive rows.
+
+    Parameters
+    ----------
+    indices : array_like of int, shape (K,)
+        Row indices, ascending.
+
+    Returns
+    -------
+    list of (int, int)
+        Inclusive (first, last) pairs.
+    """
     rows = np.asarray(indices, dtype=int)
     if len(rows) == 0:
         return []
@@ -251,8 +270,19 @@ def row_spans(indices: np.ndarray) -> list[tuple[int, int]]:
 
 
 def row_ranges(indices: np.ndarray, *, limit: int = 12) -> str:
-    """Row indices as ranges, e.g. ``"12, 400-405, 999"``; at most ``limit`` ranges, then
-    ``"... (+N more rows)"``."""
+    """Write row indices as ranges, e.g. ``"12, 400-405, 999"``.
+
+    Parameters
+    ----------
+    indices : array_like of int, shape (K,)
+        Row indices, ascending.
+    limit : int
+        Most ranges written, then ``"... (+N more rows)"``.
+
+    Returns
+    -------
+    str
+    """
     spans = row_spans(indices)
     text = [f"{a}" if a == b else f"{a}-{b}" for a, b in spans[:limit]]
     if len(spans) > limit:
@@ -261,7 +291,7 @@ def row_ranges(indices: np.ndarray, *, limit: int = 12) -> str:
 
 
 def _norm_errors(model: AccelModel, samples: np.ndarray, reference_norm: float) -> np.ndarray:
-    return np.linalg.norm(model.apply(samples), axis=1) - reference_norm
+    return np.asarray(np.linalg.norm(model.apply(samples), axis=1) - reference_norm)
 
 
 def _minimum_rows(kind: ModelKind) -> int:
@@ -303,6 +333,36 @@ def calibrate_points(samples: np.ndarray, reference_norm: float, *,
     FitError
         The rows do not lie on an ellipsoid, or cannot determine the model.
     """
+    x = _checked_rows(samples, reference_norm, kind, max_reject_share, max_rounds)
+    count = len(x)
+    sigmas = (stats.normal_quantile(0.005 / count) if rejection_sigmas is None
+              else float(rejection_sigmas))
+    cap = min(int(max_reject_share * count), count - _minimum_rows(kind))
+    rounds = _fit_and_reject(x, reference_norm, kind, sigmas, cap, max_rounds)
+    kept = rounds.kept
+    # With unit noise variance the weighted cost is in raw units², so χ²/dof is the per-axis
+    # noise variance of one row, and the covariance is the inverse Fisher information times it.
+    noise_var = rounds.cost / (int(kept.sum()) - kind.n_parameters)
+    free = kind.free
+    covariance = np.zeros((9, 9))
+    inverse = rank.inverse_information(rounds.fisher[np.ix_(free, free)])
+    if inverse is None:
+        raise InsufficientDataError("The rows cannot determine every parameter: turn the device "
+                                    "through more orientations.")
+    covariance[np.ix_(free, free)] = inverse * noise_var
+    model = rounds.model
+    cross, fold_rms, used_folds = _k_fold(model, x, kept, reference_norm, kind, folds)
+    return PointCalibration(
+        model=model, covariance=covariance, kind=kind, reference_norm=float(reference_norm),
+        residuals=rounds.errors, kept=kept, rejected_rows=np.flatnonzero(~kept),
+        rejection_limit=rounds.limit, rejection_sigmas=sigmas, rejection_capped=rounds.capped,
+        noise_per_sample=math.sqrt(noise_var), folds=used_folds, cross_validated=cross,
+        fold_rms=fold_rms)
+
+
+def _checked_rows(samples: np.ndarray, reference_norm: float, kind: ModelKind,
+                  max_reject_share: float, max_rounds: int) -> np.ndarray:
+    """Check the arguments of :func:`calibrate_points`; the point set (N, 3) as floats."""
     x = np.asarray(samples, dtype=float)
     if x.ndim != 2 or x.shape[1] != 3:
         raise ValueError(f"Expected `samples` of shape (N, 3), got {x.shape}.")
@@ -314,15 +374,30 @@ def calibrate_points(samples: np.ndarray, reference_norm: float, *,
         raise ValueError(f"Expected 0 ≤ max_reject_share < 0.5, got {max_reject_share}.")
     if max_rounds < 1:
         raise ValueError(f"Expected max_rounds ≥ 1, got {max_rounds}.")
-    count = len(x)
     need = _minimum_rows(kind)
-    if count < need:
+    if len(x) < need:
         raise InsufficientDataError(
-            f"The {kind.value} model needs at least {need} rows, got {count}; record more "
+            f"The {kind.value} model needs at least {need} rows, got {len(x)}; record more "
             "orientations.")
-    sigmas = (stats.normal_quantile(0.005 / count) if rejection_sigmas is None
-              else float(rejection_sigmas))
-    cap = min(int(max_reject_share * count), count - need)
+    return x
+
+
+class _Rounds(NamedTuple):
+    """Where the fit-and-reject rounds of :func:`calibrate_points` ended."""
+
+    model: AccelModel
+    fisher: np.ndarray  # (9, 9), of the kept rows at unit noise variance
+    cost: float
+    errors: np.ndarray  # (N,), norm error of every row, units of reference_norm
+    kept: np.ndarray  # (N,) bool
+    limit: float  # the last round's rejection limit, units of reference_norm
+    capped: bool  # more rows were beyond it than may be rejected
+
+
+def _fit_and_reject(x: np.ndarray, reference_norm: float, kind: ModelKind, sigmas: float,
+                    cap: int, max_rounds: int) -> _Rounds:
+    """Refit the kept rows and reject those beyond ``sigmas`` robust σ, until the set holds."""
+    count = len(x)
     kept = np.ones(count, dtype=bool)
     model = _closed_form(x, reference_norm, kind)
     for _ in range(max_rounds):
@@ -345,23 +420,8 @@ def calibrate_points(samples: np.ndarray, reference_norm: float, *,
     else:
         model, fisher, cost = _refine(model, x[kept], reference_norm, kind)
         errors = _norm_errors(model, x, reference_norm)
-    # With unit noise variance the weighted cost is in raw units², so χ²/dof is the per-axis
-    # noise variance of one row, and the covariance is the inverse Fisher information times it.
-    noise_var = cost / (int(kept.sum()) - kind.n_parameters)
-    free = kind.free
-    covariance = np.zeros((9, 9))
-    inverse = rank.inverse_information(fisher[np.ix_(free, free)])
-    if inverse is None:
-        raise InsufficientDataError("The rows cannot determine every parameter: turn the device "
-                                    "through more orientations.")
-    covariance[np.ix_(free, free)] = inverse * noise_var
-    cross, fold_rms, used_folds = _k_fold(model, x, kept, reference_norm, kind, folds)
-    return PointCalibration(
-        model=model, covariance=covariance, kind=kind, reference_norm=float(reference_norm),
-        residuals=errors, kept=kept, rejected_rows=np.flatnonzero(~kept),
-        rejection_limit=float(limit), rejection_sigmas=sigmas, rejection_capped=bool(capped),
-        noise_per_sample=math.sqrt(noise_var), folds=used_folds, cross_validated=cross,
-        fold_rms=fold_rms)
+    return _Rounds(model=model, fisher=fisher, cost=cost, errors=errors, kept=kept,
+                   limit=float(limit), capped=bool(capped))
 
 
 _PLANAR = ("The rows do not determine an ellipsoid (they lie on a plane or a line): turn the "
@@ -374,24 +434,28 @@ def _closed_form(rows: np.ndarray, reference_norm: float, kind: ModelKind) -> Ac
     if not rank.full_column_rank(np.column_stack([rows, np.ones(len(rows))])):
         raise FitError(_PLANAR)
     if kind is ModelKind.FULL:
-        return accel.closed_form(rows, reference_norm)
-    return accel.closed_form_bias_scale(rows, reference_norm)
+        return normfit.closed_form(rows, reference_norm)
+    return normfit.closed_form_bias_scale(rows, reference_norm)
 
 
 def _refine(start: AccelModel, rows: np.ndarray, reference_norm: float,
             kind: ModelKind) -> tuple[AccelModel, np.ndarray, float]:
-    """Equal-weight maximum likelihood (unit noise variance on every axis of every row),
-    started from ``start``: the previous round's fit, next to this round's."""
+    """Fit by equal-weight maximum likelihood (unit noise variance on every axis of every row).
+
+    Started from ``start``: the previous round's fit, next to this round's.
+    """
     try:
-        return accel.refine(start, rows, np.ones_like(rows), reference_norm, kind)
+        return normfit.refine(start, rows, np.ones_like(rows), reference_norm, kind)
     except FitError as err:  # refine's rank test: the kept rows cannot determine the model
         raise FitError(_PLANAR) from err
 
 
 def _k_fold(model: AccelModel, x: np.ndarray, kept: np.ndarray, reference_norm: float,
             kind: ModelKind, folds: int) -> tuple[np.ndarray | None, np.ndarray | None, int]:
-    """Held-out norm errors (N,) over ``folds`` contiguous blocks of the kept rows, the RMS of
-    each block, and the number of blocks (0 when too few rows to hold a block out).
+    """Cross-validate over ``folds`` contiguous blocks of the kept rows.
+
+    Returns the held-out norm errors (N,), the RMS of each block, and the number of blocks (0
+    when too few rows to hold a block out).
 
     Each fold's fit is one Gauss-Newton step from the fit on every kept row, with the block's
     rows taken out of the normal equations: the fold optimum is a noise-sized shift away, where
@@ -406,7 +470,7 @@ def _k_fold(model: AccelModel, x: np.ndarray, kept: np.ndarray, reference_norm: 
         return None, None, 0
     free = kind.free
     theta = model.as_vector()
-    r, jac, var = accel.residuals_and_jacobian(theta, x[rows], np.ones((len(rows), 3)),
+    r, jac, var = normfit.residuals_and_jacobian(theta, x[rows], np.ones((len(rows), 3)),
                                                reference_norm)
     jw = jac[:, free] / np.sqrt(var)[:, None]
     rw = r / np.sqrt(var)
