@@ -368,6 +368,44 @@ def check_class_names(modules: dict[str, Module]) -> list[str]:
             for name, places in sorted(defined.items()) if len(places) > 1]
 
 
+_DOTTED = re.compile(r"`([a-z_]\w*(?:\.[A-Za-z_]\w*)+)`")
+
+
+def _bound(module: Module) -> set[str]:
+    """The names ``module`` binds at its top level: defs, classes, assignments, imports."""
+    names = set()
+    for node in module.tree.body:
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+            names.add(node.name)
+        elif isinstance(node, ast.Assign | ast.AnnAssign):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            names.update(t.id for t in targets if isinstance(t, ast.Name))
+        elif isinstance(node, ast.Import | ast.ImportFrom):
+            names.update((alias.asname or alias.name).partition(".")[0] for alias in node.names)
+    return names
+
+
+def check_doc_names(text: str, modules: dict[str, Module]) -> list[str]:
+    """One line per dotted name in backticks (``io.csv``, ``recording.Recording``) whose first
+    part is a module of the package but which names no module of it, nor a name one binds."""
+    top = next(iter(modules)).partition(".")[0]
+    problems = []
+    for dotted in dict.fromkeys(_DOTTED.findall(_prose_and_tables(text))):
+        if f"{top}.{dotted.partition('.')[0]}" not in modules:
+            continue  # not a module path (a file name, another package's name)
+        owner = _owner(f"{top}.{dotted}", modules)
+        rest = f"{top}.{dotted}"[len(owner or "") + 1:]
+        if owner is None or (rest and ("." in rest or rest not in _bound(modules[owner]))):
+            problems.append(f"docs/architecture.md names `{dotted}`, which {top} has neither as "
+                            "a module nor as a name a module defines")
+    return problems
+
+
+def _prose_and_tables(text: str) -> str:
+    """The page without its fenced code blocks (whose names are examples)."""
+    return re.sub(r"^```.*?^```", "", text, flags=re.M | re.S)
+
+
 # -- the package as it is ----------------------------------------------------------------------
 
 @functools.cache
@@ -412,6 +450,11 @@ def test_no_function_over_the_line_limit() -> None:
 def test_no_class_name_defined_in_two_modules() -> None:
     problems = check_class_names(_fieldcal())
     assert not problems, _report(problems, "class names defined twice")
+
+
+def test_the_page_names_only_modules_and_names_that_exist() -> None:
+    problems = check_doc_names(DOC.read_text(encoding="utf-8"), _fieldcal())
+    assert not problems, _report(problems, "stale names in docs/architecture.md")
 
 
 def test_the_shells_are_on_top_and_only_they_may_run_a_simulation() -> None:
@@ -534,3 +577,15 @@ def test_a_class_name_defined_in_two_modules_is_reported(tmp_path: Path) -> None
     })
     assert check_class_names(modules) == [
         "class Verdict is defined in 2 modules: pkg/a.py:1, pkg/b.py:2; one name, one class"]
+
+
+def test_a_stale_name_on_the_page_is_reported(tmp_path: Path) -> None:
+    modules = _package(tmp_path, {
+        "__init__.py": "", "io/__init__.py": "", "io/csv.py": "def read():\n    pass\n",
+        "rec.py": "from dataclasses import dataclass\nLIMIT = 3\nclass Recording:\n    pass\n",
+    })
+    page = ("`io.csv`, `io.csv.read`, `rec.Recording`, `rec.LIMIT`, `rec.dataclass`, "
+            "`_schema_v1.py`, `other.thing`, `io.gone`, `rec.Gone`, `io.csv.read.x`\n"
+            "```\n`io.example`\n```\n")
+    assert [p.split("`")[1] for p in check_doc_names(page, modules)] == [
+        "io.gone", "rec.Gone", "io.csv.read.x"]
