@@ -1,12 +1,13 @@
 """The package's shape, checked from its source without importing it (issue 18).
 
 - Layers: docs/architecture.md's table of layers is the one statement of which module may import
-  which; a module imports only modules of its own layer or of a layer listed above it. Every
+  which; a module imports only modules of its own layer or of a layer listed before it. Every
   ``fieldcal`` import counts: at module level, inside functions (lazy), under ``TYPE_CHECKING``,
   absolute or relative, and a string that names a module (``import_module``, a lazy table).
 - No import cycle between modules (the same imports count).
 - No module over 800 lines (the generated validator ``_schema_v1.py`` aside), no function over
   80 (its docstring aside), no class name defined in two modules.
+- The page names only modules (``io.csv``) and names (``recording.Recording``) that exist.
 
 Each checker takes a package folder and returns one readable line per problem, so that the
 tests at the end can show it failing on a small package made in ``tmp_path``.
@@ -455,6 +456,16 @@ def test_no_class_name_defined_in_two_modules() -> None:
 def test_the_page_names_only_modules_and_names_that_exist() -> None:
     problems = check_doc_names(DOC.read_text(encoding="utf-8"), _fieldcal())
     assert not problems, _report(problems, "stale names in docs/architecture.md")
+
+
+def test_the_root_package_imports_nothing_of_fieldcal_when_it_loads() -> None:
+    # What makes FROM_ROOT safe: its public names resolve on first use (__getattr__).
+    root = _fieldcal()["fieldcal"]
+    loaded = [node for node in root.tree.body if isinstance(node, ast.Import | ast.ImportFrom)
+              and any(name == "fieldcal" or name.startswith("fieldcal.") for name in
+                      ([a.name for a in node.names] if isinstance(node, ast.Import)
+                       else ["fieldcal" if node.level else node.module or ""]))]
+    assert not loaded, f"src/fieldcal/__init__.py:{loaded[0].lineno} imports fieldcal on load"
 
 
 def test_the_shells_are_on_top_and_only_they_may_run_a_simulation() -> None:
