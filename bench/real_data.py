@@ -4,7 +4,7 @@ them, optionally side by side with another fieldcal source tree (an earlier comm
 
     python3 bench/real_data.py --data ../shared/data [--before OLD/src] [--out FILE.md]
 
-Each case runs in a fresh process (``python -c 'from fieldcal.cli import main; main()'`` with
+Each case runs in a fresh process (``python -c 'from fieldcal.__main__ import main; main()'`` with
 PYTHONPATH set to the tree's ``src``), so the two versions never mix. The table gives the exit
 status, the poses used and the norm errors, or the error line.
 """
@@ -43,7 +43,7 @@ def run_case(src: Path, log: Path, options: list[str], folder: Path) -> dict:
     out = folder / "out.cal.json"
     out.unlink(missing_ok=True)
     env = dict(os.environ, PYTHONPATH=str(src))
-    command = [sys.executable, "-c", "from fieldcal.cli import main; main()", "calibrate",
+    command = [sys.executable, "-c", "from fieldcal.__main__ import main; main()", "calibrate",
                str(log), "-o", str(out), *options]
     done = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300,
                           cwd=folder)

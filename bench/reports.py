@@ -57,7 +57,7 @@ UNREAD = [("furbrain_mag_grav", "JSON shot lists of a cave-survey tool: no field
 def run_case(log: Path, options: list[str], out: Path, name: str) -> dict:
     page, cal = out / f"{name}.html", out / f"{name}.cal.json"
     page.unlink(missing_ok=True)
-    command = [sys.executable, "-c", "from fieldcal.cli import main; main()", "calibrate",
+    command = [sys.executable, "-c", "from fieldcal.__main__ import main; main()", "calibrate",
                str(log), "-o", str(cal), "--report", str(page), "-q", *options]
     started = time.perf_counter()
     done = subprocess.run(command, capture_output=True, text=True, timeout=600, cwd=out)

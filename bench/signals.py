@@ -43,7 +43,7 @@ def command(src: Path) -> list[str]:
     __main__) the console entry of fieldcal.cli."""
     if (src / "fieldcal" / "__main__.py").exists():
         return [sys.executable, "-m", "fieldcal"]
-    return [sys.executable, "-c", "from fieldcal.cli import main; main()"]
+    return [sys.executable, "-c", "from fieldcal.__main__ import main; main()"]
 
 
 def make_log(folder: Path, src: Path) -> Path:

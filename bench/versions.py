@@ -41,7 +41,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         wide = folder / "wide.csv"
-        subprocess.run([sys.executable, "-c", "from fieldcal.cli import main; main()",
+        subprocess.run([sys.executable, "-c", "from fieldcal.__main__ import main; main()",
                         "simulate", "--poses", "random", "--n-poses", "30", "--hold", "14.6",
                         "--seed", "1", "-o", str(wide), "--truth", str(folder / "t.json")],
                        check=True, capture_output=True,
@@ -54,10 +54,10 @@ def main() -> None:
         for log in (wide, narrow):
             out = folder / "out.cal.json"
             commands = {
-                "before": ([sys.executable, "-c", "from fieldcal.cli import main; main()",
+                "before": ([sys.executable, "-c", "from fieldcal.__main__ import main; main()",
                             "calibrate", str(log), "-o", str(out), "-q"],
                            dict(os.environ, PYTHONPATH=str(args.before))),
-                "now": ([sys.executable, "-c", "from fieldcal.cli import main; main()",
+                "now": ([sys.executable, "-c", "from fieldcal.__main__ import main; main()",
                          "calibrate", str(log), "-o", str(out), "-q"],
                         dict(os.environ, PYTHONPATH=str(ROOT / "src"))),
                 "loadtxt": ([sys.executable, "-c", LOADTXT.format(log=log)], None),

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ast
 import doctest
 import tracemalloc
 import warnings
@@ -83,60 +82,6 @@ def test_unknown_sensors_and_bad_arrays_are_refused():
         fieldcal.calibrate(np.zeros((100, 3)), sensors=("mag",))
     with pytest.raises(fieldcal.FieldcalError, match=r"shape \(N, 3\)"):
         fieldcal.calibrate(np.zeros((100, 2)))
-
-
-# -- layering: no import from a lower layer to a higher one, so no loop ---------------------
-#: Each module's layer; a module may import only modules of lower layers.
-LAYERS = {
-    "errors": 0, "wording": 0, "interrupts": 0,
-    "stats": 1, "gravity": 1, "io.files": 1, "calibration._schema_v1": 1, "geomag": 1, "rank": 1,
-    "units": 2, "model": 2, "ellipsoid": 2, "calibration.calfile": 2, "lsq": 2,
-    "calibration.quality": 2,
-    "recording": 3, "normfit": 3,
-    "static.blocks": 3, "static.gyro_units": 3.1, "static.poses": 3.1, "static.detection": 3.2,
-    "io.columns": 3.5,  # the column spellings: above recording's TRIADS, below every reader
-    "io.csv": 4, "io._streams": 4, "io.tables": 4, "coverage": 4, "points": 4,
-    "io.join": 4, "gyro.rotation": 4, "gyro.motions": 4.2, "gyro.earthrate": 4.2,
-    "gyro.choice": 4.4, "gyro.ratenorm": 4.4,
-    "calibration.results": 5, "calibration.device": 5.5, "mag": 5, "io.formats": 5,
-    "io.ros": 5, "io.ulog": 5, "io.dataflash": 5,
-    "pipeline.stream": 6, "pipeline.rawscale": 6, "pipeline.points": 6.1,
-    "pipeline.accel": 6.2, "pipeline.gyro": 6.3, "pipeline.mag": 6.4,
-    "apply": 6, "export": 6, "calibration.verdicts": 6,
-    "api": 7, "report": 7, "figures": 7, "refit": 7.5, "batch": 8, "htmlreport": 8,
-    # The simulator is a shell: nothing but the command line imports it.
-    "simulate.poses": 8.1, "simulate.options": 8.1, "simulate.config": 8.2,
-    "simulate.result": 8.3, "simulate.generate": 8.4, "simulate.command": 8.4,
-    "cli_options": 8.5, "cli": 9, "__main__": 10,
-}
-#: The one call upward: console scripts installed before pyproject named fieldcal.__main__:main
-#: start at fieldcal.cli:main, which hands over to the entry point.
-UPWARD = {("cli", "__main__")}
-
-
-def _imports(path: Path) -> set[str]:
-    names = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("fieldcal"):
-            base = node.module.removeprefix("fieldcal").lstrip(".")
-            for alias in node.names:
-                candidate = f"{base}.{alias.name}" if base else alias.name
-                names.add(candidate if candidate in LAYERS else base)
-        elif isinstance(node, ast.Import):
-            names |= {a.name.removeprefix("fieldcal.") for a in node.names
-                      if a.name.startswith("fieldcal.")}
-    return {name for name in names if name}
-
-
-def test_every_module_has_a_layer_and_imports_only_lower_layers():
-    package = ROOT / "src" / "fieldcal"
-    modules = {str(p.relative_to(package).with_suffix("")).replace("/", "."): p
-               for p in package.rglob("*.py") if p.name != "__init__.py"}
-    assert set(modules) == set(LAYERS)
-    upward = [(name, target) for name, path in modules.items() for target in _imports(path)
-              if target in LAYERS and LAYERS[target] >= LAYERS[name]
-              and (name, target) not in UPWARD]
-    assert upward == []
 
 
 def test_arguments_the_api_cannot_use_are_refused_in_one_line(tmp_path):

@@ -774,13 +774,3 @@ def _warning_printer() -> Callable[..., None]:
 
     return show
 
-
-def main() -> None:
-    """Run the console entry point of launchers installed before pyproject named it.
-
-    pyproject now names fieldcal.__main__:main (whose handlers come earlier, before click is
-    imported).
-    """
-    from fieldcal.__main__ import main as entry
-
-    entry()
