@@ -1,0 +1,324 @@
+/**
+ * @file fit_csv.c
+ * @brief Host example: stream a CSV (header t,ax,ay,az[,gx,gy,gz]) from stdin through the
+ * detector and the accelerometer fit; print the calibration as JSON in the calibration-file
+ * layout (sensors.accel). Exit 0 ok, 2 unusable input or arguments, 3 calibration refused.
+ *
+ *   fit_csv [--gravity M_S2] [--rate HZ] [--gyro-units rad/s|deg/s|none]
+ *           [--noise-reference RAW2] [--ratio R] [--poses-csv FILE] < log.csv > cal.json
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fieldcal/fieldcal.h"
+
+#define LINE_MAX_CHARS 4096
+#define MAX_COLUMNS 64
+/* Rows read before the detector starts: the rate (median time step) and the LSB come from
+ * them, as static.py takes them from the head of the log. */
+#define HEAD_ROWS 5000
+
+typedef struct {
+    double t;
+    float a[3], g[3];
+} Row;
+
+static Row head[HEAD_ROWS];
+static double scratch[HEAD_ROWS];
+
+static int Fail(const int code, const char *const message, const long line)
+{
+    if (line > 0) {
+        fprintf(stderr, "error: line %ld: %s\n", line, message);
+    } else {
+        fprintf(stderr, "error: %s\n", message);
+    }
+    return code;
+}
+
+static int CompareDouble(const void *a, const void *b)
+{
+    const double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* Column index of each wanted name in the header, -1 when absent. */
+static int ParseHeader(char *line, int index[7])
+{
+    static const char *const names[7] = {"t", "ax", "ay", "az", "gx", "gy", "gz"};
+    int column = 0, k;
+    char *field = line;
+    for (k = 0; k < 7; k++) {
+        index[k] = -1;
+    }
+    while (field != NULL && column < MAX_COLUMNS) {
+        char *next = strchr(field, ',');
+        size_t len;
+        if (next != NULL) {
+            *next++ = '\0';
+        }
+        len = strcspn(field, "\r\n");
+        field[len] = '\0';
+        while (*field == ' ') {
+            field++;
+        }
+        for (k = 0; k < 7; k++) {
+            if (strcmp(field, names[k]) == 0 && index[k] < 0) {
+                index[k] = column;
+            }
+        }
+        field = next;
+        column++;
+    }
+    return column;
+}
+
+/* 1 for a row read, 0 for a blank line, -1 for a bad one. */
+static int ParseRow(char *line, const int index[7], const int gyro, Row *const row)
+{
+    double v[MAX_COLUMNS];
+    int column = 0, k;
+    char *p = line;
+    if (line[strspn(line, " \r\n")] == '\0') {
+        return 0;
+    }
+    while (column < MAX_COLUMNS) {
+        char *end;
+        v[column] = strtod(p, &end);
+        if (end == p) {
+            return -1;
+        }
+        column++;
+        while (*end == ' ') {
+            end++;
+        }
+        if (*end == ',') {
+            p = end + 1;
+        } else if (*end == '\0' || *end == '\r' || *end == '\n') {
+            break;
+        } else {
+            return -1;
+        }
+    }
+    for (k = 0; k < (gyro ? 7 : 4); k++) {
+        if (index[k] >= column || !(v[index[k]] - v[index[k]] == 0.0)) {
+            return -1;
+        }
+    }
+    row->t = v[index[0]];
+    for (k = 0; k < 3; k++) {
+        row->a[k] = (float)v[index[1 + k]];
+        row->g[k] = gyro ? (float)v[index[4 + k]] : 0.0f;
+    }
+    return 1;
+}
+
+/* static._quantum: per axis, the smallest positive step between sorted values when it is far
+ * coarser than float rounding, else 0. */
+static double Quantum(const size_t rows, const int axis)
+{
+    size_t i;
+    double smallest = 0.0, largest = 0.0;
+    for (i = 0; i < rows; i++) {
+        scratch[i] = head[i].a[axis];
+        if (fabs(scratch[i]) > largest) {
+            largest = fabs(scratch[i]);
+        }
+    }
+    qsort(scratch, rows, sizeof scratch[0], CompareDouble);
+    for (i = 1; i < rows; i++) {
+        const double step = scratch[i] - scratch[i - 1];
+        if (step > 0.0 && (smallest == 0.0 || step < smallest)) {
+            smallest = step;
+        }
+    }
+    return smallest > 1e-9 * (largest > 1e-300 ? largest : 1e-300) ? smallest : 0.0;
+}
+
+static void PrintVector(const float v[3])
+{
+    printf("[%.9g, %.9g, %.9g]", v[0], v[1], v[2]);
+}
+
+static void PrintJson(const fc_accel_fit_f32 *const fit, const fc_poses *const poses,
+                      const float gravity)
+{
+    uint32_t i;
+    printf("{\n  \"fieldcal\": 1,\n  \"software\": \"fieldcal-c fit_csv\",\n");
+    printf("  \"sensors\": {\n    \"accel\": {\n");
+    printf("      \"reference_norm\": %.9g,\n", gravity);
+    printf("      \"correction\": {\"matrix\": [");
+    for (i = 0; i < 3; i++) {
+        PrintVector(fit->cal.m[i]);
+        printf(i < 2 ? ", " : "");
+    }
+    printf("], \"offset\": ");
+    PrintVector(fit->cal.b);
+    printf("},\n      \"model\": {\"bias\": ");
+    PrintVector(fit->bias);
+    printf(", \"scale\": ");
+    PrintVector(fit->scale);
+    printf(", \"nonorthogonality\": {\"alpha\": %.9g, \"beta\": %.9g, \"gamma\": %.9g}},\n",
+           fit->alpha, fit->beta, fit->gamma);
+    printf("      \"intervals\": [");
+    for (i = 0; i < poses->count; i++) {
+        printf("%s[%.9g, %.9g]", i ? ", " : "", poses->pose[i].t_start_s,
+               poses->pose[i].t_end_s);
+    }
+    printf("],\n      \"quality\": {\"residual\": {\"rms\": %.9g, \"max_abs\": %.9g}, "
+           "\"coverage\": {\"poses\": %u}}\n",
+           fit->residual_rms, fit->residual_max_abs, (unsigned)poses->count);
+    printf("    }\n  }\n}\n");
+}
+
+static int WritePoses(const char *const path, const fc_poses *const poses)
+{
+    uint32_t i;
+    FILE *f = fopen(path, "w");
+    if (f == NULL) {
+        return 0;
+    }
+    fprintf(f, "t_start,t_end,n,mx,my,mz,vx,vy,vz\n");
+    for (i = 0; i < poses->count; i++) {
+        const fc_pose_f32 *const p = &poses->pose[i];
+        fprintf(f, "%.9g,%.9g,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g\n", p->t_start_s, p->t_end_s,
+                (unsigned)p->n, p->mean[0], p->mean[1], p->mean[2], p->var[0], p->var[1],
+                p->var[2]);
+    }
+    return fclose(f) == 0;
+}
+
+int main(int argc, char **argv)
+{
+    static char line[LINE_MAX_CHARS];
+    static fc_poses poses;
+    static fc_detector detector;
+    fc_detect_cfg cfg = fc_detect_default_cfg;
+    fc_accel_fit_f32 fit;
+    float gravity = 9.80665f, rate = 0.0f;
+    const char *poses_csv = NULL, *gyro_units = "rad/s";
+    int index[7], gyro, i, r;
+    size_t rows = 0, n;
+    long lineno = 1;
+    fc_status status;
+
+    for (i = 1; i < argc; i++) {
+        const char *const value = i + 1 < argc ? argv[i + 1] : NULL;
+        char *end = NULL;
+        double x = value != NULL ? strtod(value, &end) : 0.0;
+        const int number = value != NULL && end != value && *end == '\0' && x - x == 0.0;
+        if (strcmp(argv[i], "--poses-csv") == 0 && value != NULL) {
+            poses_csv = value;
+        } else if (strcmp(argv[i], "--gyro-units") == 0 && value != NULL) {
+            gyro_units = value;
+        } else if (strcmp(argv[i], "--gravity") == 0 && number && x > 0) {
+            gravity = (float)x;
+        } else if (strcmp(argv[i], "--rate") == 0 && number && x > 0) {
+            rate = (float)x;
+        } else if (strcmp(argv[i], "--noise-reference") == 0 && number && x >= 0) {
+            cfg.noise_reference = (float)x;
+        } else if (strcmp(argv[i], "--ratio") == 0 && number && x >= 0) {
+            cfg.threshold_ratio = (float)x;
+        } else {
+            return Fail(2, "usage: fit_csv [--gravity M_S2] [--rate HZ] [--gyro-units "
+                           "rad/s|deg/s|none] [--noise-reference RAW2] [--ratio R] "
+                           "[--poses-csv FILE] < log.csv", 0);
+        }
+        i++;
+    }
+    if (strcmp(gyro_units, "rad/s") == 0) {
+        cfg.gyro_rad_s_per_unit = 1.0f;
+    } else if (strcmp(gyro_units, "deg/s") == 0) {
+        cfg.gyro_rad_s_per_unit = 0.0174532925f;
+    } else if (strcmp(gyro_units, "none") != 0) {
+        return Fail(2, "--gyro-units must be rad/s, deg/s or none", 0);
+    }
+    if (fgets(line, sizeof line, stdin) == NULL) {
+        return Fail(2, "empty input: expected a CSV with the header t,ax,ay,az[,gx,gy,gz]", 0);
+    }
+    ParseHeader(line, index);
+    if (index[0] < 0 || index[1] < 0 || index[2] < 0 || index[3] < 0) {
+        return Fail(2, "the header lacks t, ax, ay or az: expected t,ax,ay,az[,gx,gy,gz]", 1);
+    }
+    gyro = index[4] >= 0 && index[5] >= 0 && index[6] >= 0;
+    if (!gyro) {
+        cfg.gyro_rad_s_per_unit = 0.0f;
+    }
+    while (rows < HEAD_ROWS && fgets(line, sizeof line, stdin) != NULL) {
+        lineno++;
+        r = ParseRow(line, index, gyro, &head[rows]);
+        if (r < 0) {
+            return Fail(2, "not a row of finite numbers for t,ax,ay,az[,gx,gy,gz]", lineno);
+        }
+        if (r > 0 && rows > 0 && !(head[rows].t >= head[rows - 1].t)) {
+            return Fail(2, "time goes backwards", lineno);
+        }
+        rows += (size_t)r;
+    }
+    if (rows < 2) {
+        return Fail(2, "fewer than two samples", 0);
+    }
+    if (rate == 0.0f) {
+        for (n = 1; n < rows; n++) {
+            scratch[n - 1] = head[n].t - head[n - 1].t;
+        }
+        qsort(scratch, rows - 1, sizeof scratch[0], CompareDouble);
+        if (!(scratch[(rows - 1) / 2] > 0.0)) {
+            return Fail(2, "the time column does not advance: give --rate", 0);
+        }
+        rate = (float)(1.0 / scratch[(rows - 1) / 2]);
+    }
+    cfg.rate_hz = rate;
+    {
+        double floor2 = 0.0;
+        for (i = 0; i < 3; i++) {
+            const double q = Quantum(rows, i);
+            floor2 += q * q / 4.0;
+        }
+        cfg.noise_floor = (float)floor2;
+    }
+    status = fc_detect_init(&detector, &cfg);
+    if (status != FC_OK) {
+        return Fail(2, "the sample rate and window give a detector the library cannot hold "
+                       "(FC_DETECT_RING)", 0);
+    }
+    for (n = 0; n < rows; n++) {
+        fc_detect_update(&detector, head[n].t, head[n].a, gyro ? head[n].g : NULL, &poses);
+    }
+    {
+        Row row, last = head[rows - 1];
+        while (fgets(line, sizeof line, stdin) != NULL) {
+            lineno++;
+            r = ParseRow(line, index, gyro, &row);
+            if (r < 0) {
+                return Fail(2, "not a row of finite numbers for t,ax,ay,az[,gx,gy,gz]", lineno);
+            }
+            if (r == 0) {
+                continue;
+            }
+            if (!(row.t >= last.t)) {
+                return Fail(2, "time goes backwards", lineno);
+            }
+            fc_detect_update(&detector, row.t, row.a, gyro ? row.g : NULL, &poses);
+            last = row;
+        }
+    }
+    status = fc_detect_finish(&detector, &poses);
+    if (status == FC_ERR_FULL) {
+        fprintf(stderr, "warning: more than %d poses: the later ones were dropped\n",
+                FC_MAX_POSES);
+    }
+    if (poses_csv != NULL && !WritePoses(poses_csv, &poses)) {
+        return Fail(2, "cannot write the --poses-csv file", 0);
+    }
+    status = fc_accel_closed_form(&poses, gravity, &fit);
+    if (status != FC_OK) {
+        fprintf(stderr, "error: calibration refused (%u poses found): %s\n",
+                (unsigned)poses.count, fc_status_name(status));
+        return 3;
+    }
+    PrintJson(&fit, &poses, gravity);
+    return 0;
+}

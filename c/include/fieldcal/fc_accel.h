@@ -1,0 +1,57 @@
+/**
+ * @file fc_accel.h
+ * @brief Accelerometer calibration from static pose means: the closed form of
+ * src/fieldcal/accel.py (Li–Griffiths, normalised quadric, structured factor) and the SPEC
+ * model (bias, scales, three angles).
+ */
+#ifndef FC_ACCEL_H
+#define FC_ACCEL_H
+
+#include "fc_cal.h"
+#include "fc_poses.h"
+#include "fc_status.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/**
+ * The SPEC accel model raw = D a + b, D = diag(S) C, C = [[1,0,α],[β,1,γ],[0,0,1]], with its
+ * correction M = D⁻¹ and the norm error on the fitted poses.
+ */
+typedef struct {
+    fc_triad_cal_f32 cal; /* correction: M (m/s² per raw unit) and b (raw units) */
+    float bias[3];        /* b, raw units */
+    float scale[3];       /* Sx, Sy, Sz, raw units per m/s² */
+    float alpha;          /* C[0][2], rad */
+    float beta;           /* C[1][0], rad */
+    float gamma;          /* C[1][2], rad */
+    float residual_rms;   /* RMS of |M (mean − b)| − g over the poses, m/s² */
+    float residual_max_abs; /* largest |M (mean − b)| − g, m/s² */
+    uint32_t poses;       /* poses fitted */
+} fc_accel_fit_f32;
+
+/**
+ * @brief Closed-form full model from pose means (accel.closed_form): no initial guess.
+ * Work space: about 3 KB of stack, no heap.
+ * @param poses At least FC_ELLIPSOID_MIN_POINTS poses; their means, raw units.
+ * @param gravity_m_s2 Local gravity, m/s².
+ * @param out The model.
+ * @return FC_OK; FC_ERR_NULL; FC_ERR_SETTINGS (gravity not positive and finite);
+ * FC_ERR_TOO_FEW_POSES; FC_ERR_NONFINITE; FC_ERR_DEGENERATE; FC_ERR_NOT_ELLIPSOID.
+ */
+fc_status fc_accel_closed_form(const fc_poses *poses, float gravity_m_s2,
+                               fc_accel_fit_f32 *out);
+
+/**
+ * @brief The model from a correction M with the zero pattern (AccelModel.from_correction):
+ * D = M⁻¹, S = diag(D), α = D₀₂/D₀₀, β = D₁₀/D₁₁, γ = D₁₂/D₁₁.
+ * @return FC_OK, or FC_ERR_NOT_ELLIPSOID when M is singular or its diagonal not positive.
+ */
+fc_status fc_accel_model_of(const double m[3][3], const double b[3], fc_accel_fit_f32 *out);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* FC_ACCEL_H */

@@ -1,0 +1,116 @@
+/**
+ * @file fc_detect.h
+ * @brief Streaming static-pose detector with a gyro gate, and the per-pose accumulator, in
+ * constant memory (the still-window test of src/fieldcal/static.py, sample by sample).
+ *
+ * Samples are reduced to blocks of window_s / blocks_per_window seconds (count, mean and
+ * scatter per axis, gyro mean). Each block is still when the accel variance trace over the
+ * window of blocks centred on it is under ratio × reference and the gyro rate across the
+ * window's gravity direction (still level removed) is under the gate. A run of still blocks,
+ * trimmed by settle_s at both ends and at least min_pose_s long, is a pose; a run that follows
+ * the previous pose within three windows in the same orientation (means within 5 standard
+ * errors) continues it.
+ */
+#ifndef FC_DETECT_H
+#define FC_DETECT_H
+
+#include <stdint.h>
+
+#include "fc_config.h"
+#include "fc_poses.h"
+#include "fc_status.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/** Detector settings; durations in seconds. Public. */
+typedef struct {
+    float rate_hz;            /* sample rate, Hz */
+    float window_s;           /* motion-statistic window (1 s) */
+    float settle_s;           /* trimmed from both ends of every still run (0.25 s) */
+    float min_pose_s;         /* shortest pose kept, after trimming (1 s) */
+    uint32_t blocks_per_window; /* detector resolution within a window (10) */
+    /* Still when the window variance trace < ratio × reference. 0: the χ² ratio quantile of
+     * the window's samples at false alarm 1e-5 (Wilson–Hilferty, as stats.chi2_ratio_quantile). */
+    float threshold_ratio;
+    /* Still-window variance trace, raw units². 0: learned, starting from the first full
+     * window (hold the device still at the start) and tracking the median of the still
+     * windows. */
+    float noise_reference;
+    float noise_floor;        /* smallest reference, raw units² (quantisation: 3 · LSB² / 4) */
+    float gyro_rad_s_per_unit; /* rad/s per raw gyro unit; 0: no gyro gate */
+    float gyro_gate_rad_s;    /* largest rate across gravity in a still window (0.5 °/s) */
+} fc_detect_cfg;
+
+/** The defaults of static.DetectorSettings, at 100 Hz, gate off. */
+extern const fc_detect_cfg fc_detect_default_cfg;
+
+/** One block's statistics (private). */
+typedef struct {
+    double t_first, t_last; /* time of its first and last sample, s */
+    float mean[3];          /* accel mean minus the stream's reference sample, raw units */
+    float m2[3];            /* Σ (x − mean)², raw units² */
+    float gyro[3];          /* gyro mean, raw units */
+    uint32_t n;
+} fc_block;
+
+/** Detector state. All members are private. */
+typedef struct {
+    fc_detect_cfg cfg;
+    uint32_t length, half, settle, min_samples, full_samples;
+    float ratio;
+    double reference;       /* current still-window variance trace, raw units² */
+    int learned;            /* reference set (given, or from the first full window) */
+    double ref[3];          /* first accel sample: every sum is about it (offset-binary counts) */
+    int started;
+    /* block being filled: sums about ref, double */
+    double bs[3], bss[3], bg[3], bt0, bt1;
+    uint32_t bn;
+    fc_block ring[FC_DETECT_RING];
+    uint32_t blocks;        /* blocks completed */
+    uint32_t decided;       /* blocks judged */
+    double gyro_level[3], gyro_level_n;
+    /* current run of still blocks and the pose it builds (sums about ref, double) */
+    int in_run;
+    uint32_t run_first, run_blocks;
+    double ps[3], pss[3], pt0, pt1;
+    uint32_t pn;
+    uint32_t last_pose_end; /* block after the last pose's run, for the same-orientation rule */
+    int have_last;
+    uint32_t rejected_full; /* poses dropped because the store was full */
+} fc_detector;
+
+/**
+ * @brief Set up a detector.
+ * @return FC_OK; FC_ERR_NULL; FC_ERR_SETTINGS (rate or durations not positive, or a window
+ * plus settling longer than FC_DETECT_RING blocks).
+ */
+fc_status fc_detect_init(fc_detector *d, const fc_detect_cfg *cfg);
+
+/**
+ * @brief Feed one sample.
+ * @param t_s Sample time, s (monotonic).
+ * @param accel Accel, raw units, sensor frame.
+ * @param gyro Gyro, raw units, or NULL (no gate for this sample).
+ * @param poses Poses found so far; a pose is appended when its still run ends.
+ * @return FC_OK; FC_ERR_NULL; FC_ERR_NONFINITE (the sample is skipped, the state unchanged);
+ * FC_ERR_FULL (a pose was found but poses holds FC_MAX_POSES already: it is dropped).
+ */
+fc_status fc_detect_update(fc_detector *d, double t_s, const float accel[3],
+                           const float gyro[3], fc_poses *poses);
+
+/**
+ * @brief End of the stream: judge the last blocks and close the last run.
+ * @return as fc_detect_update().
+ */
+fc_status fc_detect_finish(fc_detector *d, fc_poses *poses);
+
+/** @brief The still-window reference in use, raw units² (0 before the first full window). */
+float fc_detect_reference(const fc_detector *d);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* FC_DETECT_H */

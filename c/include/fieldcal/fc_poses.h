@@ -1,0 +1,35 @@
+/**
+ * @file fc_poses.h
+ * @brief The static poses the detector finds and the fits read (caller-owned, fixed size).
+ */
+#ifndef FC_POSES_H
+#define FC_POSES_H
+
+#include <stdint.h>
+
+#include "fc_config.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/** One static pose: the mean and per-sample scatter of the accel over its samples. */
+typedef struct {
+    float mean[3];   /* accel mean, raw units, sensor frame */
+    float var[3];    /* per-axis sample variance, raw units² */
+    float t_start_s; /* first sample used, seconds (sample index / rate without time) */
+    float t_end_s;   /* last sample used, seconds */
+    uint32_t n;      /* samples averaged */
+} fc_pose_f32;
+
+/** Up to FC_MAX_POSES poses in the order found. All members public. */
+typedef struct {
+    uint32_t count;
+    fc_pose_f32 pose[FC_MAX_POSES];
+} fc_poses;
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* FC_POSES_H */

@@ -1,0 +1,16 @@
+/**
+ * @file fieldcal.h
+ * @brief fieldcal-c: apply and fit sensor calibrations on the device. Include this one header.
+ */
+#ifndef FIELDCAL_H
+#define FIELDCAL_H
+
+#include "fc_config.h"
+#include "fc_status.h"
+#include "fc_cal.h"
+#include "fc_poses.h"
+#include "fc_detect.h"
+#include "fc_ellipsoid.h"
+#include "fc_accel.h"
+
+#endif /* FIELDCAL_H */

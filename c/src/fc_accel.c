@@ -1,0 +1,95 @@
+/**
+ * @file fc_accel.c
+ * @brief Accelerometer closed form (see fc_accel.h).
+ */
+#include <math.h>
+#include <stddef.h>
+
+#include "fieldcal/fc_accel.h"
+#include "fieldcal/fc_ellipsoid.h"
+#include "fc_linalg.h"
+
+fc_status fc_accel_model_of(const double m[3][3], const double b[3], fc_accel_fit_f32 *const out)
+{
+    double d[3][3];
+    int i, j;
+    if (m == NULL || b == NULL || out == NULL) {
+        return FC_ERR_NULL;
+    }
+    if (!(m[0][0] > 0.0 && m[1][1] > 0.0 && m[2][2] > 0.0) || !fc_la_inverse3(m, d)) {
+        return FC_ERR_NOT_ELLIPSOID;
+    }
+    out->cal.version = FC_CAL_VERSION;
+    for (i = 0; i < 3; i++) {
+        out->bias[i] = (float)b[i];
+        out->cal.b[i] = (float)b[i];
+        out->scale[i] = (float)d[i][i];
+        for (j = 0; j < 3; j++) {
+            out->cal.m[i][j] = (float)m[i][j];
+        }
+    }
+    out->alpha = (float)(d[0][2] / d[0][0]);
+    out->beta = (float)(d[1][0] / d[1][1]);
+    out->gamma = (float)(d[1][2] / d[1][1]);
+    return FC_OK;
+}
+
+fc_status fc_accel_closed_form(const fc_poses *const poses, const float gravity_m_s2,
+                               fc_accel_fit_f32 *const out)
+{
+    fc_quadric q;
+    fc_ellipsoid e;
+    double factor[3][3], m[3][3], sum2 = 0.0, worst = 0.0;
+    uint32_t i;
+    int j, k;
+    fc_status status;
+    if (poses == NULL || out == NULL) {
+        return FC_ERR_NULL;
+    }
+    if (!(gravity_m_s2 > 0.0f && gravity_m_s2 < 1e30f)) {
+        return FC_ERR_SETTINGS;
+    }
+    if (poses->count > FC_MAX_POSES) {
+        return FC_ERR_SETTINGS;
+    }
+    status = fc_ellipsoid_fit(poses->pose[0].mean, sizeof(fc_pose_f32) / sizeof(float),
+                              poses->count, &q);
+    if (status == FC_OK) {
+        status = fc_ellipsoid_of(&q, &e);
+    }
+    if (status == FC_OK) {
+        status = fc_structured_factor((const double(*)[3])e.shape, factor);
+    }
+    if (status != FC_OK) {
+        return status;
+    }
+    /* F = EᵀE/g², so the structured factor of F is E/g: M = g · factor. */
+    for (j = 0; j < 3; j++) {
+        for (k = 0; k < 3; k++) {
+            m[j][k] = gravity_m_s2 * factor[j][k];
+        }
+    }
+    status = fc_accel_model_of((const double(*)[3])m, e.centre, out);
+    if (status != FC_OK) {
+        return status;
+    }
+    for (i = 0; i < poses->count; i++) {
+        double z2 = 0.0, r;
+        for (j = 0; j < 3; j++) {
+            double z = 0.0;
+            for (k = 0; k < 3; k++) {
+                z += m[j][k] * ((double)poses->pose[i].mean[k] - e.centre[k]);
+            }
+            z2 += z * z;
+        }
+        r = sqrt(z2) - gravity_m_s2;
+        sum2 += r * r;
+        if (fabs(r) > worst) {
+            worst = fabs(r);
+        }
+    }
+    out->residual_rms = (float)sqrt(sum2 / poses->count);
+    out->residual_max_abs = (float)worst;
+    out->poses = poses->count;
+    return FC_OK;
+}
