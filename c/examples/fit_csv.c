@@ -16,9 +16,10 @@
 
 #define LINE_MAX_CHARS 4096
 #define MAX_COLUMNS 64
-/* Rows read before the detector starts: the rate (median time step) and the LSB come from
- * them, as static.py takes them from the head of the log. */
-#define HEAD_ROWS 5000
+/* Rows read before the detector starts: the rate comes from them (recording.CHUNK_ROWS, the
+ * first chunk pipeline.reduce takes it from), the LSB from the first QUANTUM_ROWS (static.py). */
+#define HEAD_ROWS 50000
+#define QUANTUM_ROWS 5000
 
 typedef struct {
     double t;
@@ -117,9 +118,10 @@ static int ParseRow(char *line, const int index[7], const int gyro, Row *const r
 
 /* static._quantum: per axis, the smallest positive step between sorted values when it is far
  * coarser than float rounding, else 0. */
-static double Quantum(const size_t rows, const int axis)
+static double Quantum(size_t rows, const int axis)
 {
     size_t i;
+    rows = rows < QUANTUM_ROWS ? rows : QUANTUM_ROWS;
     double smallest = 0.0, largest = 0.0;
     for (i = 0; i < rows; i++) {
         scratch[i] = head[i].a[axis];
@@ -135,6 +137,43 @@ static double Quantum(const size_t rows, const int axis)
         }
     }
     return smallest > 1e-9 * (largest > 1e-300 ? largest : 1e-300) ? smallest : 0.0;
+}
+
+/* pipeline._rate_from_stamps: 1 / median step, or, when stamps come in bursts (median under
+ * half the mean), 1 / mean step over the steps up to ten times the 0.9 quantile of the positive
+ * ones. 0 when time does not advance. */
+static double Rate(const size_t rows)
+{
+    size_t n, positive = 0, kept = 0;
+    double median, typical, sum = 0.0, mean;
+    for (n = 1; n < rows; n++) {
+        scratch[n - 1] = head[n].t - head[n - 1].t;
+    }
+    qsort(scratch, rows - 1, sizeof scratch[0], CompareDouble);
+    median = (rows - 1) % 2 ? scratch[(rows - 1) / 2]
+                            : 0.5 * (scratch[(rows - 1) / 2 - 1] + scratch[(rows - 1) / 2]);
+    for (n = 0; n < rows - 1; n++) {
+        positive += scratch[n] > 0.0;
+    }
+    if (positive == 0) {
+        return 0.0f;
+    }
+    {   /* np.quantile's linear interpolation over the positive steps (the sorted tail) */
+        const size_t first = rows - 1 - positive;
+        const double position = 0.9 * (double)(positive - 1);
+        const size_t low = (size_t)position;
+        const size_t high = low + 1 < positive ? low + 1 : positive - 1;
+        typical = scratch[first + low]
+                  + (position - (double)low) * (scratch[first + high] - scratch[first + low]);
+    }
+    for (n = 0; n < rows - 1; n++) {
+        if (scratch[n] <= 10.0 * typical) {
+            sum += scratch[n];
+            kept++;
+        }
+    }
+    mean = kept > 0 && sum > 0.0 ? sum / (double)kept : 1e300;
+    return median < 0.5 * mean ? 1.0 / mean : 1.0 / median;
 }
 
 static void PrintVector(const float v[3])
@@ -197,7 +236,8 @@ int main(int argc, char **argv)
     static fc_detector detector;
     fc_detect_cfg cfg = fc_detect_default_cfg;
     fc_accel_fit_f32 fit;
-    float gravity = 9.80665f, rate = 0.0f;
+    float gravity = 9.80665f;
+    double rate = 0.0;
     const char *poses_csv = NULL, *gyro_units = "rad/s";
     int index[7], gyro, i, r;
     size_t rows = 0, n;
@@ -216,7 +256,7 @@ int main(int argc, char **argv)
         } else if (strcmp(argv[i], "--gravity") == 0 && number && x > 0) {
             gravity = (float)x;
         } else if (strcmp(argv[i], "--rate") == 0 && number && x > 0) {
-            rate = (float)x;
+            rate = x;
         } else if (strcmp(argv[i], "--noise-reference") == 0 && number && x >= 0) {
             cfg.noise_reference = (float)x;
         } else if (strcmp(argv[i], "--ratio") == 0 && number && x >= 0) {
@@ -260,15 +300,11 @@ int main(int argc, char **argv)
     if (rows < 2) {
         return Fail(2, "fewer than two samples", 0);
     }
-    if (rate == 0.0f) {
-        for (n = 1; n < rows; n++) {
-            scratch[n - 1] = head[n].t - head[n - 1].t;
-        }
-        qsort(scratch, rows - 1, sizeof scratch[0], CompareDouble);
-        if (!(scratch[(rows - 1) / 2] > 0.0)) {
+    if (rate == 0.0) {
+        rate = Rate(rows);
+        if (!(rate > 0.0)) {
             return Fail(2, "the time column does not advance: give --rate", 0);
         }
-        rate = (float)(1.0 / scratch[(rows - 1) / 2]);
     }
     cfg.rate_hz = rate;
     {

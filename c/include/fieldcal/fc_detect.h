@@ -26,7 +26,7 @@ extern "C" {
 
 /** Detector settings; durations in seconds. Public. */
 typedef struct {
-    float rate_hz;            /* sample rate, Hz */
+    double rate_hz;           /* sample rate, Hz (double: block counts round it as static.py does) */
     float window_s;           /* motion-statistic window (1 s) */
     float settle_s;           /* trimmed from both ends of every still run (0.25 s) */
     float min_pose_s;         /* shortest pose kept, after trimming (1 s) */
