@@ -6,6 +6,10 @@
  *
  *   fit_csv [--gravity M_S2] [--rate HZ] [--gyro-units rad/s|deg/s|none]
  *           [--noise-reference RAW2] [--ratio R] [--poses-csv FILE] < log.csv > cal.json
+ *   fit_csv --points [--gravity M_S2] < points.csv > cal.json
+ *
+ * --points: every row (ax,ay,az; t optional) is one static observation, streamed into the
+ * ellipsoid moments without a pose store (a point set, as Magneto reads it).
  */
 #include <math.h>
 #include <stdio.h>
@@ -182,7 +186,7 @@ static void PrintVector(const float v[3])
 }
 
 static void PrintJson(const fc_accel_fit_f32 *const fit, const fc_poses *const poses,
-                      const float gravity)
+                      const float gravity, const uint32_t points)
 {
     uint32_t i;
     printf("{\n  \"fieldcal\": 1,\n  \"software\": \"fieldcal-c fit_csv\",\n");
@@ -201,6 +205,12 @@ static void PrintJson(const fc_accel_fit_f32 *const fit, const fc_poses *const p
     PrintVector(fit->scale);
     printf(", \"nonorthogonality\": {\"alpha\": %.9g, \"beta\": %.9g, \"gamma\": %.9g}},\n",
            fit->alpha, fit->beta, fit->gamma);
+    if (poses == NULL) {
+        printf("      \"quality\": {\"residual\": null, \"coverage\": {\"poses\": %u}}\n",
+               (unsigned)points);
+        printf("    }\n  }\n}\n");
+        return;
+    }
     printf("      \"intervals\": [");
     for (i = 0; i < poses->count; i++) {
         printf("%s[%.9g, %.9g]", i ? ", " : "", poses->pose[i].t_start_s,
@@ -229,6 +239,46 @@ static int WritePoses(const char *const path, const fc_poses *const poses)
     return fclose(f) == 0;
 }
 
+/* --points: each row one observation, straight into the moments. */
+static int FitPoints(char *line, int index[7], const float gravity)
+{
+    static fc_moments moments;
+    fc_quadric q;
+    fc_accel_fit_f32 fit;
+    double m[3][3];
+    Row row;
+    long lineno = 1;
+    fc_status status;
+    if (index[1] < 0 || index[2] < 0 || index[3] < 0) {
+        return Fail(2, "the header lacks ax, ay or az", 1);
+    }
+    if (index[0] < 0) { /* no time column: read column 0 as t, ignored */
+        index[0] = index[1];
+    }
+    fc_moments_init(&moments);
+    while (fgets(line, LINE_MAX_CHARS, stdin) != NULL) {
+        lineno++;
+        const int r = ParseRow(line, index, 0, &row);
+        if (r < 0) {
+            return Fail(2, "not a row of finite numbers for ax,ay,az", lineno);
+        }
+        if (r > 0) {
+            fc_moments_add(&moments, row.a);
+        }
+    }
+    status = fc_ellipsoid_solve(&moments, &q);
+    if (status == FC_OK) {
+        status = fc_accel_from_quadric(&q, gravity, &fit, m);
+    }
+    if (status != FC_OK) {
+        fprintf(stderr, "error: calibration refused (%u points): %s\n", (unsigned)moments.n,
+                fc_status_name(status));
+        return 3;
+    }
+    PrintJson(&fit, NULL, gravity, moments.n);
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     static char line[LINE_MAX_CHARS];
@@ -239,7 +289,7 @@ int main(int argc, char **argv)
     float gravity = 9.80665f;
     double rate = 0.0;
     const char *poses_csv = NULL, *gyro_units = "rad/s";
-    int index[7], gyro, i, r;
+    int index[7], gyro, i, r, points = 0;
     size_t rows = 0, n;
     long lineno = 1;
     fc_status status;
@@ -249,6 +299,10 @@ int main(int argc, char **argv)
         char *end = NULL;
         double x = value != NULL ? strtod(value, &end) : 0.0;
         const int number = value != NULL && end != value && *end == '\0' && x - x == 0.0;
+        if (strcmp(argv[i], "--points") == 0) {
+            points = 1;
+            continue;
+        }
         if (strcmp(argv[i], "--poses-csv") == 0 && value != NULL) {
             poses_csv = value;
         } else if (strcmp(argv[i], "--gyro-units") == 0 && value != NULL) {
@@ -262,9 +316,9 @@ int main(int argc, char **argv)
         } else if (strcmp(argv[i], "--ratio") == 0 && number && x >= 0) {
             cfg.threshold_ratio = (float)x;
         } else {
-            return Fail(2, "usage: fit_csv [--gravity M_S2] [--rate HZ] [--gyro-units "
-                           "rad/s|deg/s|none] [--noise-reference RAW2] [--ratio R] "
-                           "[--poses-csv FILE] < log.csv", 0);
+            return Fail(2, "usage: fit_csv [--points] [--gravity M_S2] [--rate HZ] "
+                           "[--gyro-units rad/s|deg/s|none] [--noise-reference RAW2] "
+                           "[--ratio R] [--poses-csv FILE] < log.csv", 0);
         }
         i++;
     }
@@ -279,8 +333,12 @@ int main(int argc, char **argv)
         return Fail(2, "empty input: expected a CSV with the header t,ax,ay,az[,gx,gy,gz]", 0);
     }
     ParseHeader(line, index);
+    if (points) {
+        return FitPoints(line, index, gravity);
+    }
     if (index[0] < 0 || index[1] < 0 || index[2] < 0 || index[3] < 0) {
-        return Fail(2, "the header lacks t, ax, ay or az: expected t,ax,ay,az[,gx,gy,gz]", 1);
+        return Fail(2, "the header lacks t, ax, ay or az: expected t,ax,ay,az[,gx,gy,gz] (a "
+                       "point set without time: give --points)", 1);
     }
     gyro = index[4] >= 0 && index[5] >= 0 && index[6] >= 0;
     if (!gyro) {
@@ -355,6 +413,6 @@ int main(int argc, char **argv)
                 (unsigned)poses.count, fc_status_name(status));
         return 3;
     }
-    PrintJson(&fit, &poses, gravity);
+    PrintJson(&fit, &poses, gravity, poses.count);
     return 0;
 }

@@ -34,29 +34,20 @@ fc_status fc_accel_model_of(const double m[3][3], const double b[3], fc_accel_fi
     return FC_OK;
 }
 
-fc_status fc_accel_closed_form(const fc_poses *const poses, const float gravity_m_s2,
-                               fc_accel_fit_f32 *const out)
+fc_status fc_accel_from_quadric(const fc_quadric *const q, const float gravity_m_s2,
+                                fc_accel_fit_f32 *const out, double m[3][3])
 {
-    fc_quadric q;
     fc_ellipsoid e;
-    double factor[3][3], m[3][3], sum2 = 0.0, worst = 0.0;
-    uint32_t i;
+    double factor[3][3];
     int j, k;
     fc_status status;
-    if (poses == NULL || out == NULL) {
+    if (q == NULL || out == NULL || m == NULL) {
         return FC_ERR_NULL;
     }
     if (!(gravity_m_s2 > 0.0f && gravity_m_s2 < 1e30f)) {
         return FC_ERR_SETTINGS;
     }
-    if (poses->count > FC_MAX_POSES) {
-        return FC_ERR_SETTINGS;
-    }
-    status = fc_ellipsoid_fit(poses->pose[0].mean, sizeof(fc_pose_f32) / sizeof(float),
-                              poses->count, &q);
-    if (status == FC_OK) {
-        status = fc_ellipsoid_of(&q, &e);
-    }
+    status = fc_ellipsoid_of(q, &e);
     if (status == FC_OK) {
         status = fc_structured_factor((const double(*)[3])e.shape, factor);
     }
@@ -69,16 +60,49 @@ fc_status fc_accel_closed_form(const fc_poses *const poses, const float gravity_
             m[j][k] = gravity_m_s2 * factor[j][k];
         }
     }
-    status = fc_accel_model_of((const double(*)[3])m, e.centre, out);
+    out->residual_rms = out->residual_max_abs = 0.0f;
+    out->poses = 0u;
+    return fc_accel_model_of((const double(*)[3])m, e.centre, out);
+}
+
+fc_status fc_accel_closed_form(const fc_poses *const poses, const float gravity_m_s2,
+                               fc_accel_fit_f32 *const out)
+{
+    fc_quadric q;
+    double m[3][3], b[3], sum2 = 0.0, worst = 0.0;
+    uint32_t i;
+    int j, k;
+    fc_status status;
+    if (poses == NULL || out == NULL) {
+        return FC_ERR_NULL;
+    }
+    if (poses->count > FC_MAX_POSES) {
+        return FC_ERR_SETTINGS;
+    }
+    if (!(gravity_m_s2 > 0.0f && gravity_m_s2 < 1e30f)) {
+        return FC_ERR_SETTINGS;
+    }
+    status = fc_ellipsoid_fit(poses->pose[0].mean, sizeof(fc_pose_f32) / sizeof(float),
+                              poses->count, &q);
+    if (status == FC_OK) {
+        status = fc_accel_from_quadric(&q, gravity_m_s2, out, m);
+    }
     if (status != FC_OK) {
         return status;
+    }
+    {
+        fc_ellipsoid e;
+        fc_ellipsoid_of(&q, &e);
+        for (j = 0; j < 3; j++) {
+            b[j] = e.centre[j];
+        }
     }
     for (i = 0; i < poses->count; i++) {
         double z2 = 0.0, r;
         for (j = 0; j < 3; j++) {
             double z = 0.0;
             for (k = 0; k < 3; k++) {
-                z += m[j][k] * ((double)poses->pose[i].mean[k] - e.centre[k]);
+                z += m[j][k] * ((double)poses->pose[i].mean[k] - b[k]);
             }
             z2 += z * z;
         }

@@ -8,58 +8,132 @@
 #include "fieldcal/fc_ellipsoid.h"
 #include "fc_linalg.h"
 
-/* Design moments of the normalised points: S = Σ d dᵀ, d = [x², y², z², 2yz, 2xz, 2xy, 2x,
- * 2y, 2z, 1]. */
+/* Index of S[j][k], j <= k, in the packed upper triangle of the 10 × 10 moment matrix. */
+static int Packed(const int j, const int k)
+{
+    return j * 10 - j * (j - 1) / 2 + (k - j);
+}
+
+static void DesignRow(const double x, const double y, const double z, double d[10])
+{
+    d[0] = x * x;
+    d[1] = y * y;
+    d[2] = z * z;
+    d[3] = 2 * y * z;
+    d[4] = 2 * x * z;
+    d[5] = 2 * x * y;
+    d[6] = 2 * x;
+    d[7] = 2 * y;
+    d[8] = 2 * z;
+    d[9] = 1.0;
+}
+
+fc_status fc_moments_init(fc_moments *const m)
+{
+    if (m == NULL) {
+        return FC_ERR_NULL;
+    }
+    memset(m, 0, sizeof *m);
+    return FC_OK;
+}
+
+fc_status fc_moments_add(fc_moments *const m, const float x[3])
+{
+    double d[10];
+    int j, k;
+    if (m == NULL || x == NULL) {
+        return FC_ERR_NULL;
+    }
+    for (k = 0; k < 3; k++) {
+        if (!((double)x[k] - x[k] == 0.0)) {
+            return FC_ERR_NONFINITE;
+        }
+    }
+    if (m->n == 0u) {
+        for (k = 0; k < 3; k++) {
+            m->ref[k] = x[k];
+        }
+    }
+    DesignRow(x[0] - m->ref[0], x[1] - m->ref[1], x[2] - m->ref[2], d);
+    for (j = 0; j < 10; j++) {
+        for (k = j; k < 10; k++) {
+            m->s[Packed(j, k)] += d[j] * d[k];
+        }
+    }
+    m->n++;
+    return FC_OK;
+}
+
+/* Design moments of the normalised points u = (x − centre)/radius: S = Σ d dᵀ, d = [x², y²,
+ * z², 2yz, 2xz, 2xy, 2x, 2y, 2z, 1], with their mean centre and RMS radius. */
 typedef struct {
     double s[10][10];
     double centre[3];
     double radius;
 } Moments;
 
-static fc_status SumMoments(const float *points, const size_t stride, const uint32_t n,
-                            Moments *const m)
+/* From the moments about the first point (y = x − ref) to those of u = (y − mean)/radius: d is
+ * a basis of the quadratic polynomials, so d(u) = T d(y) and S_u = T S_y Tᵀ. The first point
+ * lies on the ellipsoid, so |y| ≤ 2 radii and no precision is lost to an offset (offset-binary
+ * counts sum like centred data). */
+static fc_status Normalise(const fc_moments *const acc, Moments *const m)
 {
-    uint32_t i;
-    int j, k;
-    double sum[3] = {0.0, 0.0, 0.0}, r2 = 0.0;
-    for (i = 0; i < n; i++) {
-        for (k = 0; k < 3; k++) {
-            const double x = points[i * stride + k];
-            if (!(x - x == 0.0)) {
-                return FC_ERR_NONFINITE;
-            }
-            sum[k] += x;
-        }
-    }
-    for (k = 0; k < 3; k++) {
-        m->centre[k] = sum[k] / n;
-    }
-    for (i = 0; i < n; i++) {
-        for (k = 0; k < 3; k++) {
-            const double d = points[i * stride + k] - m->centre[k];
-            r2 += d * d;
-        }
-    }
-    m->radius = sqrt(r2 / n);
-    if (!(m->radius > 0.0)) {
-        return FC_ERR_DEGENERATE;
-    }
-    memset(m->s, 0, sizeof m->s);
-    for (i = 0; i < n; i++) {
-        const double x = (points[i * stride] - m->centre[0]) / m->radius;
-        const double y = (points[i * stride + 1] - m->centre[1]) / m->radius;
-        const double z = (points[i * stride + 2] - m->centre[2]) / m->radius;
-        const double d[10] = {x * x, y * y, z * z, 2 * y * z, 2 * x * z, 2 * x * y,
-                              2 * x, 2 * y, 2 * z, 1.0};
-        for (j = 0; j < 10; j++) {
-            for (k = j; k < 10; k++) {
-                m->s[j][k] += d[j] * d[k];
-            }
-        }
+    double sy[10][10], t[10][10], ts[10][10], mean[3], r2 = 0.0, n;
+    int i, j, k;
+    if (acc->n < 1u) {
+        return FC_ERR_TOO_FEW_POSES;
     }
     for (j = 0; j < 10; j++) {
-        for (k = 0; k < j; k++) {
-            m->s[j][k] = m->s[k][j];
+        for (k = j; k < 10; k++) {
+            sy[j][k] = sy[k][j] = acc->s[Packed(j, k)];
+        }
+    }
+    n = sy[9][9];
+    for (i = 0; i < 3; i++) {
+        mean[i] = sy[6 + i][9] / (2.0 * n);
+        r2 += sy[i][9] / n - mean[i] * mean[i];
+    }
+    if (!(r2 > 0.0)) {
+        return FC_ERR_DEGENERATE;
+    }
+    m->radius = sqrt(r2);
+    for (i = 0; i < 3; i++) {
+        m->centre[i] = acc->ref[i] + mean[i];
+    }
+    memset(t, 0, sizeof t);
+    {
+        static const int pair[3][2] = {{1, 2}, {0, 2}, {0, 1}}; /* d[3 + p] = 2 y_a y_b */
+        const double s1 = 1.0 / m->radius, s2 = s1 * s1;
+        for (i = 0; i < 3; i++) {
+            const int a = pair[i][0], b = pair[i][1];
+            t[i][i] = s2; /* u_i² = (y_i² − 2 m_i y_i + m_i²)/s² */
+            t[i][6 + i] = -mean[i] * s2;
+            t[i][9] = mean[i] * mean[i] * s2;
+            t[3 + i][3 + i] = s2; /* 2 u_a u_b */
+            t[3 + i][6 + b] = -mean[a] * s2;
+            t[3 + i][6 + a] = -mean[b] * s2;
+            t[3 + i][9] = 2.0 * mean[a] * mean[b] * s2;
+            t[6 + i][6 + i] = s1; /* 2 u_i = (2 y_i − 2 m_i)/s */
+            t[6 + i][9] = -2.0 * mean[i] * s1;
+        }
+        t[9][9] = 1.0;
+    }
+    for (i = 0; i < 10; i++) {
+        for (j = 0; j < 10; j++) {
+            double v = 0.0;
+            for (k = 0; k < 10; k++) {
+                v += t[i][k] * sy[k][j];
+            }
+            ts[i][j] = v;
+        }
+    }
+    for (i = 0; i < 10; i++) {
+        for (j = i; j < 10; j++) {
+            double v = 0.0;
+            for (k = 0; k < 10; k++) {
+                v += ts[i][k] * t[j][k];
+            }
+            m->s[i][j] = m->s[j][i] = v;
         }
     }
     return FC_OK;
@@ -332,21 +406,20 @@ static void Denormalise(const fc_quadric *const u, const double c[3], const doub
     x->k = u->k;
 }
 
-fc_status fc_ellipsoid_fit(const float *points, const size_t stride, const uint32_t n,
-                           fc_quadric *const out)
+fc_status fc_ellipsoid_solve(const fc_moments *const acc, fc_quadric *const out)
 {
     Moments m;
     Reduced r;
     fc_quadric q;
     fc_ellipsoid e;
     fc_status status;
-    if (points == NULL || out == NULL) {
+    if (acc == NULL || out == NULL) {
         return FC_ERR_NULL;
     }
-    if (n < FC_ELLIPSOID_MIN_POINTS || stride < 3) {
-        return n < FC_ELLIPSOID_MIN_POINTS ? FC_ERR_TOO_FEW_POSES : FC_ERR_SETTINGS;
+    if (acc->n < FC_ELLIPSOID_MIN_POINTS) {
+        return FC_ERR_TOO_FEW_POSES;
     }
-    status = SumMoments(points, stride, n, &m);
+    status = Normalise(acc, &m);
     if (status == FC_OK) {
         status = Reduce(&m, &r);
     }
@@ -364,6 +437,27 @@ fc_status fc_ellipsoid_fit(const float *points, const size_t stride, const uint3
     }
     Denormalise(&q, m.centre, m.radius, out);
     return FC_OK;
+}
+
+fc_status fc_ellipsoid_fit(const float *points, const size_t stride, const uint32_t n,
+                           fc_quadric *const out)
+{
+    fc_moments acc;
+    uint32_t i;
+    if (points == NULL || out == NULL) {
+        return FC_ERR_NULL;
+    }
+    if (stride < 3) {
+        return FC_ERR_SETTINGS;
+    }
+    fc_moments_init(&acc);
+    for (i = 0; i < n; i++) {
+        const fc_status status = fc_moments_add(&acc, points + i * stride);
+        if (status != FC_OK) {
+            return status;
+        }
+    }
+    return fc_ellipsoid_solve(&acc, out);
 }
 
 fc_status fc_structured_factor(const double shape[3][3], double e[3][3])

@@ -8,6 +8,7 @@
 #define FC_ACCEL_H
 
 #include "fc_cal.h"
+#include "fc_ellipsoid.h"
 #include "fc_poses.h"
 #include "fc_status.h"
 
@@ -42,6 +43,16 @@ typedef struct {
  */
 fc_status fc_accel_closed_form(const fc_poses *poses, float gravity_m_s2,
                                fc_accel_fit_f32 *out);
+
+/**
+ * @brief Closed-form model from a fitted quadric (accel.closed_form after ellipsoid.fit): for
+ * points streamed into fc_moments (one sample per orientation, no pose store). Residuals are
+ * left 0 (they need the points again).
+ * @param m Out: M in double, m/s² per raw unit.
+ * @return FC_OK; FC_ERR_NULL; FC_ERR_SETTINGS; FC_ERR_NOT_ELLIPSOID.
+ */
+fc_status fc_accel_from_quadric(const fc_quadric *q, float gravity_m_s2, fc_accel_fit_f32 *out,
+                                double m[3][3]);
 
 /**
  * @brief The model from a correction M with the zero pattern (AccelModel.from_correction):

@@ -33,11 +33,38 @@ typedef struct {
 } fc_ellipsoid;
 
 /**
+ * Streaming design moments of an ellipsoid fit: Σ d dᵀ (packed upper triangle, double) of the
+ * points taken about the first one, so that any constant offset (offset-binary counts) costs no
+ * precision. Constant memory (456 bytes) for any number of points. All members are private.
+ */
+typedef struct {
+    double ref[3];
+    double s[55];
+    uint32_t n;
+} fc_moments;
+
+/** @brief Empty accumulator. @return FC_OK or FC_ERR_NULL. */
+fc_status fc_moments_init(fc_moments *m);
+
+/**
+ * @brief Add one point (raw units).
+ * @return FC_OK; FC_ERR_NULL; FC_ERR_NONFINITE (the point is not added).
+ */
+fc_status fc_moments_add(fc_moments *m, const float x[3]);
+
+/**
+ * @brief Li–Griffiths fit from accumulated moments (see fc_ellipsoid_fit()).
+ * @return as fc_ellipsoid_fit().
+ */
+fc_status fc_ellipsoid_solve(const fc_moments *m, fc_quadric *out);
+
+/**
  * @brief Fit a quadric by Li–Griffiths (k = 4, raised by bisection when the k = 4 fit has an
  * axis ratio above 1.8, as ellipsoid.fit does).
  *
- * The points are centred on their mean and scaled by their RMS radius before the 10 × 10
- * design moments are summed (in double), so offset-binary counts (any constant offset)
+ * The 10 × 10 design moments are summed in double about the first point
+ * (fc_moments) and then taken exactly to the points centred on their mean and scaled by their
+ * RMS radius, as ellipsoid.fit normalises them: offset-binary counts (any constant offset)
  * condition the fit like centred data. Work space: about 2.5 KB of stack, no heap.
  * @param points Point i at points[i * stride + 0..2], any unit.
  * @param stride Floats between consecutive points (3 for a packed n × 3 array).
