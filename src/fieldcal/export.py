@@ -499,18 +499,39 @@ def _fusion(cal: Calibration,
     return {"": "\n".join(lines) + "\n"}, []
 
 
+#: The C library's struct (c/include/fieldcal/fc_cal.h, between its markers), written as it is
+#: there under the same guard, so a unit including both sees one type (tests/test_clib.py).
+FC_TRIAD_CAL_F32 = """/* fieldcal:fc_triad_cal_f32 begin */
+#ifndef FC_TRIAD_CAL_F32_DEFINED
+#define FC_TRIAD_CAL_F32_DEFINED
+/** Layout version of fc_triad_cal_f32; a struct holding another is refused. */
+#define FC_CAL_VERSION 1u
+/** One triad's calibration: calibrated = m (raw - b). Row-major m. */
+typedef struct {
+    uint32_t version; /* FC_CAL_VERSION of the layout that wrote it */
+    float m[3][3];    /* M, calibrated units per raw unit (m/s^2, rad/s, field units) */
+    float b[3];       /* b, raw units (counts, g, deg/s, ...) */
+} fc_triad_cal_f32;
+#endif
+/* fieldcal:fc_triad_cal_f32 end */"""
+
+
 def _c_header(cal: Calibration,
               found: dict[str, Triad]) -> tuple[dict[str, str], list[Dropped]]:
-    """A dependency-free C99 header: M and b per triad and fieldcal_apply (out = M (raw − b))."""
+    """A dependency-free C99 header: M and b per triad, as arrays and as the C library's
+    fc_triad_cal_f32 (FIELDCAL_ACCEL, ...), and fieldcal_apply (out = M (raw − b))."""
     lines = [f"/* {c_comment(_header(cal, 'c-header'))} */",
              "#ifndef FIELDCAL_CALIBRATION_H", "#define FIELDCAL_CALIBRATION_H", "",
+             "#include <stdint.h>", "", FC_TRIAD_CAL_F32, "",
              "/* calibrated = M (raw - b); M row-major. */"]
     for triad in found.values():
         upper = triad.name.upper()
         lines += [f"/* {triad.name}: "
                   f"{c_comment(f'raw {triad.raw_unit} in, {triad.calibrated_unit} out')} */",
                   f"static const float FIELDCAL_{upper}_M[3][3] = {_c_matrix(triad.matrix)};",
-                  f"static const float FIELDCAL_{upper}_B[3] = {_c_vector(triad.offset)};"]
+                  f"static const float FIELDCAL_{upper}_B[3] = {_c_vector(triad.offset)};",
+                  f"static const fc_triad_cal_f32 FIELDCAL_{upper} = {{FC_CAL_VERSION, "
+                  f"{_c_matrix(triad.matrix)}, {_c_vector(triad.offset)}}};"]
     lines += ["",
               "/* out = m (raw - b); out may not alias raw. */",
               "static inline void fieldcal_apply(const float m[3][3], const float b[3],",
