@@ -1,0 +1,263 @@
+"""The C library (c/) against the Python implementation.
+
+It is built with CMake into a temporary folder, its cmocka unit tests run by ctest, and its
+example fit_csv and its apply functions are checked against fieldcal on recordings made by the
+simulator, one per class of raw data. scripts/test installs cmake, a C compiler and cmocka
+(libcmocka-dev); without cmake or a compiler the module is skipped and says why.
+
+Tolerances (float32 interfaces, double inside):
+
+- poses: the same poses, the same sample counts, the same first and last sample (times to
+  float32 rounding, 1e-6 relative), means to 1e-6 relative of the largest (float32 storage);
+- closed form: parameters within 1e-5 relative of ``accel.closed_form`` on the same means (the
+  issue's target; float32 output alone is 6e-8, the fit's conditioning adds a factor 10-100); the
+  bias within 1e-5 of the sphere's radius in raw units (b itself may be ~0);
+- apply: M (raw − b) in float32, within 6 float32 roundings of Σ|M||raw − b| per component
+  (one subtraction, three products, two sums).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import re
+import shutil
+import subprocess
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fieldcal import accel, cli, export, pipeline, read, simulate
+from fieldcal.io import calfile
+from fieldcal.simulate import SimConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+C_DIR = ROOT / "c"
+CMAKE = shutil.which("cmake")
+CC = shutil.which("cc") or shutil.which("gcc")
+G0 = 9.80665
+F32_EPS = 2.0**-24
+
+pytestmark = pytest.mark.skipif(
+    CMAKE is None or CC is None,
+    reason="needs cmake and a C compiler (scripts/test installs them with apt-get: cmake gcc "
+           "libcmocka-dev)")
+
+
+@pytest.fixture(scope="module")
+def build(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The library, its tests and fit_csv, built in Release."""
+    out = tmp_path_factory.mktemp("clib")
+    assert CMAKE is not None
+    for command in ([CMAKE, "-S", str(C_DIR), "-B", str(out), "-DCMAKE_BUILD_TYPE=Release"],
+                    [CMAKE, "--build", str(out), "-j2"]):
+        done = subprocess.run(command, capture_output=True, text=True)
+        assert done.returncode == 0, done.stdout + done.stderr
+    return out
+
+
+def test_the_unit_tests_pass(build: Path) -> None:
+    done = subprocess.run(["ctest", "--output-on-failure"], cwd=build, capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "100% tests passed" in done.stdout
+
+
+@pytest.mark.skipif(shutil.which("nm") is None, reason="needs nm (binutils)")
+def test_the_library_needs_only_sqrt_class_libm(build: Path) -> None:
+    done = subprocess.run(["nm", str(build / "libfieldcal.a")], capture_output=True,
+                          text=True, check=True)
+    symbols = [line.split() for line in done.stdout.splitlines() if len(line.split()) >= 2]
+    defined = {s[-1] for s in symbols if s[-2] != "U"}
+    undefined = {s[-1] for s in symbols if s[-2] == "U"} - defined
+    assert undefined <= {"sqrt", "fabs", "floor", "ceil", "memset", "memcpy"}, undefined
+
+
+def test_the_exporter_writes_the_library_struct() -> None:
+    header = (C_DIR / "include" / "fieldcal" / "fc_cal.h").read_text(encoding="utf-8")
+    block = re.search(r"/\* fieldcal:fc_triad_cal_f32 begin \*/.*?"
+                      r"/\* fieldcal:fc_triad_cal_f32 end \*/", header, re.S)
+    assert block is not None and block.group(0) == export.FC_TRIAD_CAL_F32
+
+
+# --------------------------------------------------------------------------- fit_csv
+
+#: One recording per class of raw data.
+CLASSES = {
+    "m/s^2, faces and corners": SimConfig(),
+    "offset-binary counts": SimConfig(accel_units="counts", accel_quantum=1.0,
+                                      accel_range=32767.0, accel_offset=32768.0),
+    "g, 20 random poses": SimConfig(accel_units="g", poses="random", n_poses=20),
+    "bursty stamps": SimConfig(bursty=8),
+    "uneven noise": SimConfig(noisy_poses=3),
+}
+
+
+def csv_text(config: SimConfig, seed: int = 3) -> str:
+    buffer = io.StringIO()
+    simulate.write_csv(simulate.simulate(config, np.random.default_rng(seed)), buffer)
+    return buffer.getvalue()
+
+
+def python_poses(path: Path) -> list:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return pipeline.detect(pipeline.reduce(read(path))).poses
+
+
+def run_fit_csv(build: Path, text: str, *args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([str(build / "fit_csv"), *args], input=text, capture_output=True,
+                          text=True)
+
+
+def assert_closed_form_equal(section: dict, means: np.ndarray) -> None:
+    """fit_csv's accel section equals accel.closed_form on ``means`` (module tolerances)."""
+    want = accel.closed_form(means, G0)
+    model = section["model"]
+    radius = float(np.max(want.scale)) * G0
+    assert np.allclose(model["scale"], want.scale, rtol=1e-5, atol=0)
+    assert np.allclose(model["bias"], want.bias, rtol=0, atol=1e-5 * (radius + np.abs(want.bias)))
+    got = [model["nonorthogonality"][k] for k in ("alpha", "beta", "gamma")]
+    assert np.allclose(got, [want.alpha, want.beta, want.gamma], rtol=0, atol=1e-5)
+    matrix = np.array(section["correction"]["matrix"])
+    assert np.allclose(matrix, want.correction, rtol=0, atol=1e-5 * np.abs(want.correction).max())
+
+
+@pytest.mark.parametrize("name", list(CLASSES))
+def test_fit_csv_finds_pythons_poses_and_fits_its_closed_form(build: Path, tmp_path: Path,
+                                                              name: str) -> None:
+    text = csv_text(CLASSES[name])
+    log = tmp_path / "log.csv"
+    log.write_text(text)
+    poses = python_poses(log)
+    done = run_fit_csv(build, text, "--poses-csv", str(tmp_path / "poses.csv"))
+    assert done.returncode == 0, done.stderr
+    found = np.loadtxt(tmp_path / "poses.csv", delimiter=",", skiprows=1, ndmin=2)
+    # The C detector has no test for noisier holds (static._noisier_holds): those poses,
+    # weighted by their own noise in Python, are missing; every other one is the same.
+    expected = [pose for pose in poses if not pose.own_noise]
+    assert len(found) == len(expected)
+    assert np.array_equal(found[:, 2], [pose.n for pose in expected])
+    times = np.array([[pose.t_start, pose.t_end] for pose in expected])
+    assert np.allclose(found[:, :2], times, rtol=1e-6, atol=1e-6)
+    means = np.array([pose.mean for pose in expected])
+    assert np.abs(found[:, 3:6] - means).max() <= 1e-6 * np.abs(means).max()
+    section = json.loads(done.stdout)["sensors"]["accel"]
+    assert section["quality"]["coverage"]["poses"] == len(expected)
+    assert np.allclose(section["intervals"], times, rtol=1e-6, atol=1e-6)
+    assert_closed_form_equal(section, means)
+
+
+def test_one_sample_per_orientation_streams_into_the_moments(build: Path) -> None:
+    sim = simulate.simulate(SimConfig(point_set=True, n_points=200, accel_units="counts",
+                                      accel_quantum=1.0, accel_offset=32768.0),
+                            np.random.default_rng(4))
+    buffer = io.StringIO()
+    simulate.write_csv(sim, buffer)
+    done = run_fit_csv(build, buffer.getvalue(), "--points")
+    assert done.returncode == 0, done.stderr
+    section = json.loads(done.stdout)["sensors"]["accel"]
+    assert section["quality"]["coverage"]["poses"] == 200
+    assert sim.accel_raw is not None
+    assert_closed_form_equal(section, sim.accel_raw.astype(np.float32).astype(float))
+
+
+def test_a_real_point_set(build: Path) -> None:
+    """ck_accmag (accel in g, every row one observation): Python's closed form on its rows."""
+    log = ROOT / "tests" / "data" / "ck_accmag" / "acc_mag_log.csv"
+    done = run_fit_csv(build, log.read_text(), "--points")
+    assert done.returncode == 0, done.stderr
+    rows = np.loadtxt(log, delimiter=",", skiprows=1, usecols=(0, 1, 2))
+    assert_closed_form_equal(json.loads(done.stdout)["sensors"]["accel"],
+                             rows.astype(np.float32).astype(float))
+
+
+@pytest.mark.parametrize(("text", "code", "message"), [
+    ("", 2, "empty input"),
+    ("x,y\n1,2\n", 2, "the header lacks t, ax, ay or az"),
+    ("t,ax,ay,az\n0,1,2,3\n0.01,1,nan,3\n", 2, "line 3: not a row of finite numbers"),
+    ("t,ax,ay,az\n0,1,2,3\n0.01,1,2,x\n", 2, "line 3: not a row of finite numbers"),
+    ("t,ax,ay,az\n1,1,2,3\n0.5,1,2,3\n", 2, "time goes backwards"),
+    ("t,ax,ay,az\n0,0,0,9.8\n0.01,0,0,9.8\n", 3, "calibration refused (0 poses found)"),
+])
+def test_fit_csv_exit_codes(build: Path, text: str, code: int, message: str) -> None:
+    done = run_fit_csv(build, text)
+    assert done.returncode == code
+    assert message in done.stderr and done.stdout == ""
+
+
+def test_fit_csv_refuses_bad_arguments(build: Path) -> None:
+    for args in (["--gravity", "-1"], ["--rate"], ["--gyro-units", "rpm"], ["--what"]):
+        done = run_fit_csv(build, "t,ax,ay,az\n", *args)
+        assert done.returncode == 2 and done.stderr.startswith("error:")
+
+
+# --------------------------------------------------------------------------- apply
+
+APPLY_MAIN = r"""
+#include <stdio.h>
+#include "fieldcal/fieldcal.h"
+#include "cal.h"
+
+/* Offset-binary counts in, then the same as int16 about mid-scale with b moved alike. */
+int main(void)
+{
+    fc_triad_cal_f32 centred = FIELDCAL_ACCEL;
+    float raw[3], out[3];
+    int16_t counts[3];
+    int k;
+    for (k = 0; k < 3; k++) {
+        centred.b[k] -= 32768.0f;
+    }
+    while (scanf("%f %f %f", &raw[0], &raw[1], &raw[2]) == 3) {
+        if (fc_apply_array_f32(&FIELDCAL_ACCEL, raw, out, 1) != FC_OK) {
+            return 1;
+        }
+        printf("%.9g %.9g %.9g", out[0], out[1], out[2]);
+        for (k = 0; k < 3; k++) {
+            counts[k] = (int16_t)(raw[k] - 32768.0f);
+        }
+        if (fc_apply_array_i16(&centred, counts, out, 1) != FC_OK) {
+            return 1;
+        }
+        printf(" %.9g %.9g %.9g\n", out[0], out[1], out[2]);
+    }
+    return 0;
+}
+"""
+
+
+def test_the_exported_header_applies_with_the_library_as_python(build: Path,
+                                                                tmp_path: Path) -> None:
+    """A calibration of offset-binary counts, exported, compiled with the library's header."""
+    log = tmp_path / "log.csv"
+    log.write_text(csv_text(CLASSES["offset-binary counts"]))
+    cal = tmp_path / "cal.json"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert cli.run(["calibrate", str(log), "-o", str(cal), "--sensors", "accel"]) == 0
+    doc = calfile.read(cal)
+    (tmp_path / "cal.h").write_text(export.export(doc, "c-header").files[""])
+    source = tmp_path / "main.c"
+    source.write_text(APPLY_MAIN)
+    binary = tmp_path / "main"
+    assert CC is not None
+    done = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic",
+                           f"-I{C_DIR / 'include'}", f"-I{tmp_path}", "-o", str(binary),
+                           str(source), str(build / "libfieldcal.a"), "-lm"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    raw = np.round(np.random.default_rng(8).uniform(30000, 35500, size=(300, 3)))
+    out = subprocess.run([str(binary)], input="\n".join(" ".join(f"{v:.0f}" for v in row)
+                                                        for row in raw),
+                         capture_output=True, text=True, check=True).stdout
+    got = np.array(out.split(), dtype=float).reshape(-1, 6)
+    triad = export.triads(doc)["accel"]
+    m, b = (np.asarray(v, dtype=np.float32).astype(float) for v in (triad.matrix, triad.offset))
+    want = (raw - b) @ m.T  # the header's float32 M and b, in double
+    bound = 6 * F32_EPS * (np.abs(raw - b) @ np.abs(m).T)
+    assert np.all(np.abs(got[:, :3] - want) <= bound)
+    # Near mid-scale, raw − b is exact in float32 both ways (Sterbenz): the int16 path agrees.
+    assert np.array_equal(got[:, :3], got[:, 3:])
