@@ -23,6 +23,7 @@ add_library(fieldcal STATIC
   src/fc_ellipsoid.c
   src/fc_accel.c
   src/fc_detect.c
+  src/fc_coverage.c
 )
 target_include_directories(fieldcal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                     PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
@@ -42,7 +43,7 @@ if(FC_BUILD_TESTS)
     message(FATAL_ERROR "cmocka not found: install libcmocka-dev (Debian/Ubuntu) or configure with -DFC_BUILD_TESTS=OFF")
   endif()
   enable_testing()
-  foreach(name test_apply test_fit test_detect)
+  foreach(name test_apply test_fit test_detect test_coverage)
     add_executable(${name} tests/${name}.c)
     target_include_directories(${name} PRIVATE ${CMOCKA_INCLUDE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/tests)
     target_link_libraries(${name} PRIVATE fieldcal ${CMOCKA_LIBRARY})

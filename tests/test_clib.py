@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fieldcal import accel, cli, export, pipeline, read, simulate
+from fieldcal import accel, cli, coverage, export, pipeline, read, simulate
 from fieldcal.io import calfile
 from fieldcal.simulate import SimConfig
 
@@ -72,7 +72,7 @@ def test_the_library_needs_only_sqrt_class_libm(build: Path) -> None:
     symbols = [line.split() for line in done.stdout.splitlines() if len(line.split()) >= 2]
     defined = {s[-1] for s in symbols if s[-2] != "U"}
     undefined = {s[-1] for s in symbols if s[-2] == "U"} - defined
-    assert undefined <= {"sqrt", "fabs", "floor", "ceil", "memset", "memcpy"}, undefined
+    assert undefined <= {"sqrt", "fabs", "atan2", "floor", "ceil", "memset", "memcpy"}, undefined
 
 
 def test_the_exporter_writes_the_library_struct() -> None:
@@ -91,7 +91,7 @@ CLASSES = {
                                       accel_range=32767.0, accel_offset=32768.0),
     "g, 20 random poses": SimConfig(accel_units="g", poses="random", n_poses=20),
     "bursty stamps": SimConfig(bursty=8),
-    "uneven noise": SimConfig(noisy_poses=3),
+    "uneven noise": SimConfig(poses="random", n_poses=20, noisy_poses=3),
 }
 
 
@@ -150,6 +150,40 @@ def test_fit_csv_finds_pythons_poses_and_fits_its_closed_form(build: Path, tmp_p
     assert_closed_form_equal(section, means)
 
 
+#: Pose sets from good to unobservable (coverage.assess's three verdicts).
+COVERAGE_SETS = {
+    "faces and corners": SimConfig(),
+    "12 edges": SimConfig(poses="edges"),
+    "20 random": SimConfig(poses="random", n_poses=20),
+    "12 random": SimConfig(poses="random", n_poses=12),
+    "10 random": SimConfig(poses="random", n_poses=10),
+    "cap of 60 degrees": SimConfig(poses="cap", n_poses=20),
+    "six faces": SimConfig(poses="faces"),
+}
+
+
+@pytest.mark.parametrize("name", list(COVERAGE_SETS))
+def test_coverage_gives_pythons_verdict_and_advice(build: Path, tmp_path: Path,
+                                                   name: str) -> None:
+    """cond(H) to 1e-5 relative (double inside, printed as float32), the same verdict and
+    the same orientations advised in the same order."""
+    text = csv_text(COVERAGE_SETS[name], seed=5)
+    log = tmp_path / "log.csv"
+    log.write_text(text)
+    judged = coverage.assess(np.array([pose.mean for pose in python_poses(log)]))
+    done = run_fit_csv(build, text)
+    advice = [line.removeprefix("advice: ") for line in done.stderr.splitlines()
+              if line.startswith("advice: ")]
+    assert advice == judged.advice
+    if judged.verdict is coverage.Verdict.INSUFFICIENT:
+        assert done.returncode == 3 and "insufficiently" in done.stderr
+        return
+    assert done.returncode == 0, done.stderr
+    found = json.loads(done.stdout)["sensors"]["accel"]["quality"]["coverage"]
+    assert found["verdict"] == judged.verdict.value
+    assert found["condition_number"] == pytest.approx(judged.condition_number, rel=1e-5)
+
+
 def test_one_sample_per_orientation_streams_into_the_moments(build: Path) -> None:
     sim = simulate.simulate(SimConfig(point_set=True, n_points=200, accel_units="counts",
                                       accel_quantum=1.0, accel_offset=32768.0),
@@ -180,7 +214,7 @@ def test_a_real_point_set(build: Path) -> None:
     ("t,ax,ay,az\n0,1,2,3\n0.01,1,nan,3\n", 2, "line 3: not a row of finite numbers"),
     ("t,ax,ay,az\n0,1,2,3\n0.01,1,2,x\n", 2, "line 3: not a row of finite numbers"),
     ("t,ax,ay,az\n1,1,2,3\n0.5,1,2,3\n", 2, "time goes backwards"),
-    ("t,ax,ay,az\n0,0,0,9.8\n0.01,0,0,9.8\n", 3, "calibration refused (0 poses found)"),
+    ("t,ax,ay,az\n0,0,0,9.8\n0.01,0,0,9.8\n", 3, "calibration refused: the 0 poses"),
 ])
 def test_fit_csv_exit_codes(build: Path, text: str, code: int, message: str) -> None:
     done = run_fit_csv(build, text)

@@ -185,8 +185,10 @@ static void PrintVector(const float v[3])
     printf("[%.9g, %.9g, %.9g]", v[0], v[1], v[2]);
 }
 
+static const char *const VERDICTS[3] = {"good", "marginal", "insufficient"};
+
 static void PrintJson(const fc_accel_fit_f32 *const fit, const fc_poses *const poses,
-                      const float gravity, const uint32_t points)
+                      const float gravity, const uint32_t points, const fc_coverage *const cov)
 {
     uint32_t i;
     printf("{\n  \"fieldcal\": 1,\n  \"software\": \"fieldcal-c fit_csv\",\n");
@@ -217,8 +219,9 @@ static void PrintJson(const fc_accel_fit_f32 *const fit, const fc_poses *const p
                poses->pose[i].t_end_s);
     }
     printf("],\n      \"quality\": {\"residual\": {\"rms\": %.9g, \"max_abs\": %.9g}, "
-           "\"coverage\": {\"poses\": %u}}\n",
-           fit->residual_rms, fit->residual_max_abs, (unsigned)poses->count);
+           "\"coverage\": {\"poses\": %u, \"condition_number\": %.9g, \"verdict\": \"%s\"}}\n",
+           fit->residual_rms, fit->residual_max_abs, (unsigned)poses->count,
+           cov->condition_number, VERDICTS[cov->verdict]);
     printf("    }\n  }\n}\n");
 }
 
@@ -275,7 +278,7 @@ static int FitPoints(char *line, int index[7], const float gravity)
                 fc_status_name(status));
         return 3;
     }
-    PrintJson(&fit, NULL, gravity, moments.n);
+    PrintJson(&fit, NULL, gravity, moments.n, NULL);
     return 0;
 }
 
@@ -286,6 +289,7 @@ int main(int argc, char **argv)
     static fc_detector detector;
     fc_detect_cfg cfg = fc_detect_default_cfg;
     fc_accel_fit_f32 fit;
+    fc_coverage cov;
     float gravity = 9.80665f;
     double rate = 0.0;
     const char *poses_csv = NULL, *gyro_units = "rad/s";
@@ -407,12 +411,22 @@ int main(int argc, char **argv)
     if (poses_csv != NULL && !WritePoses(poses_csv, &poses)) {
         return Fail(2, "cannot write the --poses-csv file", 0);
     }
+    status = fc_coverage_assess(&poses, &cov);
+    for (n = 0; status == FC_OK && n < cov.advice_count; n++) {
+        fprintf(stderr, "advice: hold the device with %s\n", fc_canonical_names[cov.advice[n]]);
+    }
+    if (status == FC_OK && cov.verdict == FC_VERDICT_INSUFFICIENT) {
+        fprintf(stderr, "error: calibration refused: the %u poses cover the orientations "
+                "insufficiently (cond(H) = %.1f; good is < 5, refused above 20, at least 12 "
+                "poses)\n", (unsigned)poses.count, cov.condition_number);
+        return 3;
+    }
     status = fc_accel_closed_form(&poses, gravity, &fit);
     if (status != FC_OK) {
         fprintf(stderr, "error: calibration refused (%u poses found): %s\n",
                 (unsigned)poses.count, fc_status_name(status));
         return 3;
     }
-    PrintJson(&fit, &poses, gravity, poses.count);
+    PrintJson(&fit, &poses, gravity, poses.count, &cov);
     return 0;
 }

@@ -12,5 +12,6 @@
 #include "fc_detect.h"
 #include "fc_ellipsoid.h"
 #include "fc_accel.h"
+#include "fc_coverage.h"
 
 #endif /* FIELDCAL_H */
