@@ -207,7 +207,9 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
             perp += r * r;
         }
         still = sqrt(perp) <= d->cfg.gyro_gate_rad_s;
-        if (still) { /* the still level: running mean over the still windows */
+        /* The still level: a running mean over the windows whose whole rate is under the
+         * gate, so that turning about gravity (let through above) does not pull it. */
+        if (still && sqrt(perp + along * along) <= d->cfg.gyro_gate_rad_s) {
             d->gyro_level_n += 1.0;
             for (k = 0; k < 3; k++) {
                 d->gyro_level[k] += (g[k] - d->gyro_level[k]) / d->gyro_level_n;
