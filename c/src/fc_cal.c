@@ -4,12 +4,11 @@
  */
 #include "fieldcal/fc_cal.h"
 
-/* x - x is 0 for a finite x and NaN for NaN and ±inf: a finiteness test without isfinite(),
- * which -ffast-math builds may fold away less predictably. */
+/* x − x is 0 for a finite x and NaN for NaN and ±inf (IEEE arithmetic: not folded without
+ * -ffast-math, which this library is not built with). */
 static int Finite(const float x)
 {
-    volatile float d = x - x;
-    return d == 0.0f;
+    return x - x == 0.0f;
 }
 
 fc_status fc_cal_check(const fc_triad_cal_f32 *const cal)
