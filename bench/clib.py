@@ -48,8 +48,8 @@ STATES = ["fc_detector", "fc_poses", "fc_moments", "fc_coverage", "fc_accel_fit_
           "fc_triad_cal_f32"]
 
 
-def run(command: list[str], **kwargs: object) -> str:
-    done = subprocess.run(command, capture_output=True, text=True, check=True, **kwargs)
+def run(command: list[str], cwd: Path | None = None) -> str:
+    done = subprocess.run(command, capture_output=True, text=True, check=True, cwd=cwd)
     return done.stdout
 
 
@@ -71,7 +71,8 @@ def equality(fit_csv: Path, tmp: Path) -> list[str]:
     from test_clib import CLASSES  # noqa: PLC0415
 
     lines = ["| class | poses Python / C | scale (rel) | bias (/ radius) | angles (rad) | "
-             "M (rel) | C closed form − Python refined, worst (σ) |", "|---|---|---|---|---|---|---|"]
+             "M (rel) | C closed form − Python refined, worst (σ) |",
+             "|---|---|---|---|---|---|---|"]
     for name, config in CLASSES.items():
         buffer = io.StringIO()
         simulate.write_csv(simulate.simulate(config, np.random.default_rng(3)), buffer)
@@ -153,8 +154,7 @@ def arm(tmp: Path) -> tuple[list[str], list[str], list[str]]:
         run([*ARM, *include, "-fstack-usage", "-fcallgraph-info=su", "-c",
              str(C / "src" / f"{name}.c"), "-o", str(obj)], cwd=tmp)
         objects.append(obj)
-        t, d, b = run(["arm-none-eabi-size", str(obj)]).splitlines()[1].split()[:3]
-        size_lines.append(f"| {name} | {t} | {d} | {b} |")
+        size_lines.append(f"| {name} | " + " | ".join(str(v) for v in arm_size(obj)) + " |")
     for name, text in (("firmware", None), ("stub", STUB), ("sizes", SIZES)):
         source = C / "examples" / "firmware.c" if text is None else tmp / f"{name}.c"
         if text is not None:
@@ -165,12 +165,12 @@ def arm(tmp: Path) -> tuple[list[str], list[str], list[str]]:
     run([*ARM, "--specs=nano.specs", "--specs=nosys.specs", "-Wl,--gc-sections",
          *[str(o) for o in objects], str(tmp / "firmware.o"), str(tmp / "stub.o"),
          "-lm", "-o", str(image)])
-    t, d, b = (int(v) for v in run(["arm-none-eabi-size", str(image)]).splitlines()[1].split()[:3])
+    t, d, b = arm_size(image)
     nano = tmp / "empty.elf"
     (tmp / "empty.c").write_text("int main(void) { return 0; }\n")
     run([*ARM, "--specs=nano.specs", "--specs=nosys.specs", "-Wl,--gc-sections",
          str(tmp / "empty.c"), "-o", str(nano)])
-    et, ed, eb = (int(v) for v in run(["arm-none-eabi-size", str(nano)]).splitlines()[1].split()[:3])
+    et, ed, eb = arm_size(nano)
     size_lines += ["",
                    f"Linked firmware image (examples/firmware.c: detector, coverage, closed form, "
                    f"apply; libgcc soft double and newlib-nano): flash {t + d} B, RAM "
@@ -183,6 +183,12 @@ def arm(tmp: Path) -> tuple[list[str], list[str], list[str]]:
         value = read_constant(tmp / "sizes.o", f"size_{name}")
         state.append(f"| {name} | {value} |")
     return size_lines, stack_lines(tmp), state
+
+
+def arm_size(path: Path) -> tuple[int, int, int]:
+    """text, data and bss of an object or image."""
+    t, d, b = run(["arm-none-eabi-size", str(path)]).splitlines()[1].split()[:3]
+    return int(t), int(d), int(b)
 
 
 def read_constant(obj: Path, symbol: str) -> int:
