@@ -24,6 +24,7 @@ add_library(fieldcal STATIC
   src/fc_accel.c
   src/fc_detect.c
   src/fc_coverage.c
+  src/fc_refine.c
 )
 target_include_directories(fieldcal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                     PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)

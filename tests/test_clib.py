@@ -9,6 +9,7 @@ Tolerances (float32 interfaces, double inside):
 
 - poses: the same poses, the same sample counts, the same first and last sample (times to
   float32 rounding, 1e-6 relative), means to 1e-6 relative of the largest (float32 storage);
+- refined: within 0.1σ of Python's maximum-likelihood result, its 1σ within 10 %;
 - closed form: parameters within 1e-5 relative of ``accel.closed_form`` on the same means (the
   issue's target; float32 output alone is 6e-8, the fit's conditioning adds a factor 10-100); the
   bias within 1e-5 of the sphere's radius in raw units (b itself may be ~0);
@@ -132,7 +133,7 @@ def test_fit_csv_finds_pythons_poses_and_fits_its_closed_form(build: Path, tmp_p
     log = tmp_path / "log.csv"
     log.write_text(text)
     poses = python_poses(log)
-    done = run_fit_csv(build, text, "--poses-csv", str(tmp_path / "poses.csv"))
+    done = run_fit_csv(build, text, "--closed-form", "--poses-csv", str(tmp_path / "poses.csv"))
     assert done.returncode == 0, done.stderr
     found = np.loadtxt(tmp_path / "poses.csv", delimiter=",", skiprows=1, ndmin=2)
     # The C detector has no test for noisier holds (static._noisier_holds): those poses,
@@ -182,6 +183,34 @@ def test_coverage_gives_pythons_verdict_and_advice(build: Path, tmp_path: Path,
     found = json.loads(done.stdout)["sensors"]["accel"]["quality"]["coverage"]
     assert found["verdict"] == judged.verdict.value
     assert found["condition_number"] == pytest.approx(judged.condition_number, rel=1e-5)
+
+
+def parameters(section: dict, key: str) -> np.ndarray:
+    """[b, S, α, β, γ] of a calibration file's accel ``model`` or ``uncertainty``."""
+    part = section[key]
+    return np.concatenate([part["bias"], part["scale"],
+                           [part["nonorthogonality"][k] for k in ("alpha", "beta", "gamma")]])
+
+
+@pytest.mark.parametrize("name", [name for name in CLASSES if name != "uneven noise"])
+def test_the_refined_fit_is_pythons(build: Path, tmp_path: Path, name: str) -> None:
+    """fit_csv's maximum-likelihood result within 0.1σ of `fieldcal calibrate`'s (measured
+    ≤ 0.05σ: the pose noise is pooled from sample variances, Python's from batch means), and
+    its 1σ within 10 % of Python's."""
+    text = csv_text(CLASSES[name])
+    log = tmp_path / "log.csv"
+    log.write_text(text)
+    cal = tmp_path / "cal.json"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert cli.run(["calibrate", str(log), "-o", str(cal), "--sensors", "accel"]) == 0
+    want = calfile.read(cal)["sensors"]["accel"]
+    done = run_fit_csv(build, text)
+    assert done.returncode == 0, done.stderr
+    got = json.loads(done.stdout)["sensors"]["accel"]
+    sigma = parameters(want, "uncertainty")
+    assert np.all(np.abs(parameters(got, "model") - parameters(want, "model")) <= 0.1 * sigma)
+    assert np.allclose(parameters(got, "uncertainty"), sigma, rtol=0.1)
 
 
 def test_one_sample_per_orientation_streams_into_the_moments(build: Path) -> None:

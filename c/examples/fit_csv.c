@@ -8,6 +8,9 @@
  *           [--noise-reference RAW2] [--ratio R] [--poses-csv FILE] < log.csv > cal.json
  *   fit_csv --points [--gravity M_S2] < points.csv > cal.json
  *
+ * By default the closed form is refined (maximum likelihood, as the CLI); --closed-form stops
+ * at the closed form.
+ *
  * --points: every row (ax,ay,az; t optional) is one static observation, streamed into the
  * ellipsoid moments without a pose store (a point set, as Magneto reads it).
  */
@@ -213,6 +216,14 @@ static void PrintJson(const fc_accel_fit_f32 *const fit, const fc_poses *const p
         printf("    }\n  }\n}\n");
         return;
     }
+    if (fit->birge_ratio > 0.0f) {
+        printf("      \"uncertainty\": {\"bias\": ");
+        PrintVector(fit->sigma);
+        printf(", \"scale\": ");
+        PrintVector(fit->sigma + 3);
+        printf(", \"nonorthogonality\": {\"alpha\": %.9g, \"beta\": %.9g, \"gamma\": %.9g}},\n",
+               fit->sigma[6], fit->sigma[7], fit->sigma[8]);
+    }
     printf("      \"intervals\": [");
     for (i = 0; i < poses->count; i++) {
         printf("%s[%.9g, %.9g]", i ? ", " : "", poses->pose[i].t_start_s,
@@ -293,7 +304,7 @@ int main(int argc, char **argv)
     float gravity = 9.80665f;
     double rate = 0.0;
     const char *poses_csv = NULL, *gyro_units = "rad/s";
-    int index[7], gyro, i, r, points = 0;
+    int index[7], gyro, i, r, points = 0, closed_form = 0;
     size_t rows = 0, n;
     long lineno = 1;
     fc_status status;
@@ -305,6 +316,10 @@ int main(int argc, char **argv)
         const int number = value != NULL && end != value && *end == '\0' && x - x == 0.0;
         if (strcmp(argv[i], "--points") == 0) {
             points = 1;
+            continue;
+        }
+        if (strcmp(argv[i], "--closed-form") == 0) {
+            closed_form = 1;
             continue;
         }
         if (strcmp(argv[i], "--poses-csv") == 0 && value != NULL) {
@@ -320,7 +335,7 @@ int main(int argc, char **argv)
         } else if (strcmp(argv[i], "--ratio") == 0 && number && x >= 0) {
             cfg.threshold_ratio = (float)x;
         } else {
-            return Fail(2, "usage: fit_csv [--points] [--gravity M_S2] [--rate HZ] "
+            return Fail(2, "usage: fit_csv [--points] [--closed-form] [--gravity M_S2] [--rate HZ] "
                            "[--gyro-units rad/s|deg/s|none] [--noise-reference RAW2] "
                            "[--ratio R] [--poses-csv FILE] < log.csv", 0);
         }
@@ -422,6 +437,14 @@ int main(int argc, char **argv)
         return 3;
     }
     status = fc_accel_closed_form(&poses, gravity, &fit);
+    if (status == FC_OK && !closed_form) {
+        status = fc_accel_refine(&poses, gravity, &fit);
+        if (status == FC_ERR_NOT_CONVERGED) {
+            fprintf(stderr, "warning: the refinement stopped after 100 iterations without "
+                    "converging; its result may be off\n");
+            status = FC_OK;
+        }
+    }
     if (status != FC_OK) {
         fprintf(stderr, "error: calibration refused (%u poses found): %s\n",
                 (unsigned)poses.count, fc_status_name(status));

@@ -60,8 +60,11 @@ fc_status fc_accel_from_quadric(const fc_quadric *const q, const float gravity_m
             m[j][k] = gravity_m_s2 * factor[j][k];
         }
     }
-    out->residual_rms = out->residual_max_abs = 0.0f;
+    out->residual_rms = out->residual_max_abs = out->birge_ratio = 0.0f;
     out->poses = 0u;
+    for (j = 0; j < 9; j++) {
+        out->sigma[j] = 0.0f;
+    }
     return fc_accel_model_of((const double(*)[3])m, e.centre, out);
 }
 

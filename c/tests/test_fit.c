@@ -122,6 +122,37 @@ static void structured_factor_has_the_pattern(void **state)
     assert_int_equal(fc_structured_factor(bad, e), FC_ERR_NOT_ELLIPSOID);
 }
 
+/* Noisy pose means (a fixed pattern of ±σ): the refinement moves little from the closed form,
+ * lowers nothing it should not, and reports σ of the size the noise implies. */
+static void refinement_recovers_and_reports_sigma(void **state)
+{
+    const double b[3] = {0.1, -0.2, 0.15}, s[3] = {1.01, 0.98, 1.02};
+    fc_poses poses;
+    fc_accel_fit_f32 fit, start;
+    int i, k;
+    (void)state;
+    Poses(&poses, b, s, 0.01, -0.02, 0.005);
+    for (i = 0; i < 14; i++) {
+        for (k = 0; k < 3; k++) {
+            poses.pose[i].mean[k] += (float)(0.001 * (((i * 3 + k) * 7) % 5 - 2) / 2.0);
+            poses.pose[i].var[k] = 1e-4f; /* σ 0.01 per sample, 100 samples: 0.001 per mean */
+        }
+    }
+    assert_int_equal(fc_accel_closed_form(&poses, 9.80665f, &start), FC_OK);
+    fit = start;
+    assert_int_equal(fc_accel_refine(&poses, 9.80665f, &fit), FC_OK);
+    assert_true(fit.residual_rms <= start.residual_rms * 1.01f);
+    for (k = 0; k < 3; k++) {
+        assert_true(fabs(fit.bias[k] - b[k]) < 5.0 * fit.sigma[k]);
+        assert_true(fit.sigma[k] > 1e-4f && fit.sigma[k] < 5e-3f);
+    }
+    assert_true(fit.birge_ratio > 0.0f);
+    poses.count = 9;
+    assert_int_equal(fc_accel_refine(&poses, 9.80665f, &fit), FC_ERR_TOO_FEW_POSES);
+    assert_int_equal(fc_accel_refine(NULL, 9.80665f, &fit), FC_ERR_NULL);
+    assert_int_equal(fc_accel_refine(&poses, 0.0f, &fit), FC_ERR_SETTINGS);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -129,6 +160,7 @@ int main(void)
         cmocka_unit_test(offset_binary_counts_work),
         cmocka_unit_test(bad_pose_sets_are_refused),
         cmocka_unit_test(structured_factor_has_the_pattern),
+        cmocka_unit_test(refinement_recovers_and_reports_sigma),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -30,6 +30,10 @@ typedef struct {
     float residual_rms;   /* RMS of |M (mean − b)| − g over the poses, m/s² */
     float residual_max_abs; /* largest |M (mean − b)| − g, m/s² */
     uint32_t poses;       /* poses fitted */
+    /* 1σ of [bx, by, bz, Sx, Sy, Sz, α, β, γ] (raw units, raw units per m/s², rad) after
+     * fc_accel_refine(); 0 after the closed form */
+    float sigma[9];
+    float birge_ratio;    /* sqrt(χ²/dof) of the refinement; 0 after the closed form */
 } fc_accel_fit_f32;
 
 /**
@@ -53,6 +57,20 @@ fc_status fc_accel_closed_form(const fc_poses *poses, float gravity_m_s2,
  */
 fc_status fc_accel_from_quadric(const fc_quadric *q, float gravity_m_s2, fc_accel_fit_f32 *out,
                                 double m[3][3]);
+
+/**
+ * @brief Maximum-likelihood refinement of the norm residual (accel.refine): Levenberg–
+ * Marquardt on r_i = |M (mean_i − b)| − g weighted by 1/var(r_i), the weights held during a
+ * pass and updated between passes, started from `fit` (the closed form). Each pose mean's
+ * variance is the per-axis per-sample variance pooled over the poses (median) over its sample
+ * count. The covariance is the inverse Fisher information, scaled by χ²/dof when the χ² test
+ * fails at p = 0.01 (accel.fit). Work space: about 2 KB of stack, no heap.
+ * @param fit In: the start (fc_accel_closed_form()); out: the refined model, residuals, sigma.
+ * @return FC_OK; FC_ERR_NULL; FC_ERR_SETTINGS; FC_ERR_TOO_FEW_POSES; FC_ERR_SINGULAR (the poses
+ * cannot determine the model); FC_ERR_NOT_CONVERGED (100 iterations: fit holds the last
+ * estimate).
+ */
+fc_status fc_accel_refine(const fc_poses *poses, float gravity_m_s2, fc_accel_fit_f32 *fit);
 
 /**
  * @brief The model from a correction M with the zero pattern (AccelModel.from_correction):
