@@ -25,6 +25,7 @@ add_library(fieldcal STATIC
   src/fc_detect.c
   src/fc_coverage.c
   src/fc_refine.c
+  src/fc_mag.c
 )
 target_include_directories(fieldcal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                     PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)

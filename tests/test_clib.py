@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fieldcal import accel, cli, coverage, export, pipeline, read, simulate
+from fieldcal import accel, cli, coverage, ellipsoid, export, mag, pipeline, read, simulate
 from fieldcal.io import calfile
 from fieldcal.simulate import SimConfig
 
@@ -324,3 +324,74 @@ def test_the_exported_header_applies_with_the_library_as_python(build: Path,
     assert np.all(np.abs(got[:, :3] - want) <= bound)
     # Near mid-scale, raw − b is exact in float32 both ways (Sterbenz): the int16 path agrees.
     assert np.array_equal(got[:, :3], got[:, 3:])
+
+
+# --------------------------------------------------------------------------- magnetometer
+
+MAG_MAIN = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include "fieldcal/fieldcal.h"
+
+/* Samples (3 per line) on stdin into the moments; M and b of fc_mag_fit on stdout. */
+int main(int argc, char **argv)
+{
+    static fc_moments moments;
+    fc_triad_cal_f32 cal;
+    float x[3];
+    int i;
+    fc_moments_init(&moments);
+    while (scanf("%f %f %f", &x[0], &x[1], &x[2]) == 3) {
+        fc_moments_add(&moments, x);
+    }
+    if (argc < 2 || fc_mag_fit(&moments, (float)atof(argv[1]), &cal) != FC_OK) {
+        return 3;
+    }
+    for (i = 0; i < 3; i++) {
+        printf("%.9g %.9g %.9g\n", cal.m[i][0], cal.m[i][1], cal.m[i][2]);
+    }
+    printf("%.9g %.9g %.9g\n", cal.b[0], cal.b[1], cal.b[2]);
+    return 0;
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def mag_fit(build: Path) -> Path:
+    source = build / "mag_main.c"
+    source.write_text(MAG_MAIN)
+    binary = build / "mag_main"
+    assert CC is not None
+    done = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic",
+                           f"-I{C_DIR / 'include'}", "-o", str(binary), str(source),
+                           str(build / "libfieldcal.a"), "-lm"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    return binary
+
+
+def mag_samples() -> dict[str, tuple[np.ndarray, float]]:
+    """A simulated tumble in offset counts (strong soft iron) and the real bazhin_mag set."""
+    config = SimConfig(mag=simulate.MagConfig(units="counts", offset=32768.0, quantum=1.0),
+                       motion="tumble", tumble_s=30.0, rate_hz=50.0)
+    sim = simulate.simulate(config, np.random.default_rng(9))
+    assert sim.mag_raw is not None
+    real = np.loadtxt(ROOT / "tests" / "data" / "bazhin_mag" / "mag_out.txt")
+    return {"simulated tumble, offset counts": (sim.mag_raw, 50.0),
+            "bazhin_mag (real, counts)": (real, 1.0)}
+
+
+@pytest.mark.parametrize("name", list(mag_samples()))
+def test_the_mag_closed_form_is_pythons(mag_fit: Path, name: str) -> None:
+    """Hard iron within 1e-5 of the field's radius in raw units, M within 1e-5 relative of
+    ``mag._sym_from_quadric(ellipsoid.fit(samples))`` (the closed form before Python's
+    geometric refinement, which the C side does not have)."""
+    samples, field = mag_samples()[name]
+    samples = samples.astype(np.float32).astype(float)
+    done = subprocess.run([str(mag_fit), repr(field)], input="\n".join(
+        " ".join(repr(float(v)) for v in row) for row in samples), capture_output=True,
+        text=True, check=True)
+    got = np.array(done.stdout.split(), dtype=float).reshape(4, 3)
+    want_b, want_m = mag._sym_from_quadric(ellipsoid.fit(samples), field)
+    radius = field / float(np.linalg.eigvalsh(want_m)[0])
+    assert np.allclose(got[3], want_b, rtol=0, atol=1e-5 * (radius + np.abs(want_b)))
+    assert np.allclose(got[:3], want_m, rtol=0, atol=1e-5 * np.abs(want_m).max())

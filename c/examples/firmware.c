@@ -1,7 +1,7 @@
 /**
  * @file firmware.c
  * @brief The calibration on the device, as firmware does it: accumulate while the user turns
- * the device, prompt from the coverage, fit, store, apply. The board provides the four
+ * the device, prompt from the coverage, fit (closed form, then refined), store, apply. The board provides the four
  * functions declared in firmware.h (examples/firmware_host.c: a simulated one).
  */
 #include "firmware.h"
@@ -52,6 +52,9 @@ fc_status firmware_calibrate(const double rate_hz, const float gyro_rad_s_per_un
     }
     if (status == FC_OK) {
         status = fc_accel_closed_form(&poses, 9.80665f, &fit);
+    }
+    if (status == FC_OK) {
+        status = fc_accel_refine(&poses, 9.80665f, &fit);
     }
     if (status != FC_OK) {
         board_prompt("calibration refused:", fc_status_name(status));

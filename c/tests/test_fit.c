@@ -153,6 +153,43 @@ static void refinement_recovers_and_reports_sigma(void **state)
     assert_int_equal(fc_accel_refine(&poses, 0.0f, &fit), FC_ERR_SETTINGS);
 }
 
+/* A known hard and soft iron streamed through the moments comes back. */
+static void mag_hard_and_soft_iron(void **state)
+{
+    /* raw = A u + h for unit u; M = A⁻¹ (symmetric A), field 50 */
+    const double a[3][3] = {{1.1, 0.05, 0.0}, {0.05, 0.9, 0.02}, {0.0, 0.02, 1.0}};
+    const double h[3] = {32768.0 + 120.0, 32768.0 - 80.0, 32768.0 + 15.0};
+    fc_moments moments;
+    fc_triad_cal_f32 cal;
+    int i, j, k;
+    (void)state;
+    fc_moments_init(&moments);
+    for (i = 0; i < 200; i++) {
+        /* a spiral over the sphere */
+        const double z = -1.0 + (2.0 * i + 1.0) / 200.0, r = sqrt(1.0 - z * z);
+        const double u[3] = {r * cos(2.39996 * i), r * sin(2.39996 * i), z};
+        float x[3];
+        for (j = 0; j < 3; j++) {
+            x[j] = (float)(h[j] + 1000.0 * (a[j][0] * u[0] + a[j][1] * u[1] + a[j][2] * u[2]));
+        }
+        assert_int_equal(fc_moments_add(&moments, x), FC_OK);
+    }
+    assert_int_equal(fc_mag_fit(&moments, 50.0f, &cal), FC_OK);
+    for (j = 0; j < 3; j++) {
+        assert_true(fabs(cal.b[j] - h[j]) < 0.05);
+        for (k = 0; k < 3; k++) { /* (M A)[j][k] = 50/1000 δ */
+            double s = 0.0;
+            for (i = 0; i < 3; i++) {
+                s += cal.m[j][i] * a[i][k];
+            }
+            assert_true(fabs(s - (j == k ? 0.05 : 0.0)) < 1e-6);
+        }
+    }
+    assert_int_equal(fc_mag_fit(&moments, -1.0f, &cal), FC_ERR_SETTINGS);
+    fc_moments_init(&moments);
+    assert_int_equal(fc_mag_fit(&moments, 50.0f, &cal), FC_ERR_TOO_FEW_POSES);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -161,6 +198,7 @@ int main(void)
         cmocka_unit_test(bad_pose_sets_are_refused),
         cmocka_unit_test(structured_factor_has_the_pattern),
         cmocka_unit_test(refinement_recovers_and_reports_sigma),
+        cmocka_unit_test(mag_hard_and_soft_iron),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -13,5 +13,6 @@
 #include "fc_ellipsoid.h"
 #include "fc_accel.h"
 #include "fc_coverage.h"
+#include "fc_mag.h"
 
 #endif /* FIELDCAL_H */
