@@ -6,7 +6,8 @@ memory, and instructions per sample.
 
 - Equality: fit_csv against Python on the simulated classes of tests/test_clib.py: poses found,
   largest deviation of the closed form from ``accel.closed_form`` on Python's pose means, and
-  how far the C closed form lies from Python's refined (maximum-likelihood) result, in its σ.
+  how far the C closed form and the C refined result lie from Python's refined
+  (maximum-likelihood) result, in its σ.
 - Size: ``size`` of each object file of the host build (-Os), and for a Cortex-M4F
   (arm-none-eabi-gcc -mcpu=cortex-m4 -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os, newlib-nano)
   per object and for a linked firmware image (examples/firmware.c, board functions stubbed):
@@ -39,10 +40,12 @@ from _common import git_commit  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 C = ROOT / "c"
 RESULTS = ROOT / "bench" / "results" / "clib.md"
-SOURCES = ["fc_cal", "fc_linalg", "fc_ellipsoid", "fc_accel", "fc_detect", "fc_coverage"]
+SOURCES = ["fc_cal", "fc_linalg", "fc_ellipsoid", "fc_accel", "fc_refine", "fc_mag", "fc_detect",
+           "fc_coverage"]
 ARM = ["arm-none-eabi-gcc", "-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16",
        "-mfloat-abi=hard", "-Os", "-std=c99", "-ffunction-sections", "-fdata-sections"]
 ENTRIES = ["fc_apply_array_f32", "fc_detect_update", "fc_detect_finish", "fc_accel_closed_form",
+           "fc_accel_refine", "fc_mag_fit",
            "fc_coverage_assess", "fc_moments_add", "fc_ellipsoid_solve"]
 STATES = ["fc_detector", "fc_poses", "fc_moments", "fc_coverage", "fc_accel_fit_f32",
           "fc_triad_cal_f32"]
@@ -68,11 +71,12 @@ def equality(fit_csv: Path, tmp: Path) -> list[str]:
     from fieldcal.io import calfile  # noqa: PLC0415
 
     sys.path.insert(0, str(ROOT / "tests"))
-    from test_clib import CLASSES  # noqa: PLC0415
+    from test_clib import CLASSES, parameters  # noqa: PLC0415
 
     lines = ["| class | poses Python / C | scale (rel) | bias (/ radius) | angles (rad) | "
-             "M (rel) | C closed form − Python refined, worst (σ) |",
-             "|---|---|---|---|---|---|---|"]
+             "M (rel) | C closed form − Python refined (σ) | C refined − Python refined (σ) | "
+             "C σ / Python σ |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, config in CLASSES.items():
         buffer = io.StringIO()
         simulate.write_csv(simulate.simulate(config, np.random.default_rng(3)), buffer)
@@ -83,9 +87,12 @@ def equality(fit_csv: Path, tmp: Path) -> list[str]:
             poses = pipeline.detect(pipeline.reduce(read(log))).poses
             cal = tmp / f"cal{len(lines)}.json"
             cli.run(["calibrate", str(log), "-o", str(cal), "--sensors", "accel"])
+        done = subprocess.run([str(fit_csv), "--closed-form"], input=buffer.getvalue(),
+                              capture_output=True, text=True, check=True)
+        section = json.loads(done.stdout)["sensors"]["accel"]
         done = subprocess.run([str(fit_csv)], input=buffer.getvalue(), capture_output=True,
                               text=True, check=True)
-        section = json.loads(done.stdout)["sensors"]["accel"]
+        refined_c = json.loads(done.stdout)["sensors"]["accel"]
         ordinary = np.array([p.mean for p in poses if not p.own_noise])
         want = accel.closed_form(ordinary, 9.80665)
         model = section["model"]
@@ -93,20 +100,18 @@ def equality(fit_csv: Path, tmp: Path) -> list[str]:
         radius = float(np.max(want.scale)) * 9.80665
         matrix = np.array(section["correction"]["matrix"])
         refined = calfile.read(cal)["sensors"]["accel"]
-        theta = np.concatenate([model["bias"], model["scale"], angles])
-        ref = np.concatenate([refined["model"]["bias"], refined["model"]["scale"],
-                              [refined["model"]["nonorthogonality"][k]
-                               for k in ("alpha", "beta", "gamma")]])
-        sigma = np.concatenate([refined["uncertainty"]["bias"], refined["uncertainty"]["scale"],
-                                [refined["uncertainty"]["nonorthogonality"][k]
-                                 for k in ("alpha", "beta", "gamma")]])
+        theta, ref = parameters(section, "model"), parameters(refined, "model")
+        sigma = parameters(refined, "uncertainty")
+        ratio = parameters(refined_c, "uncertainty") / sigma
         lines.append(
             f"| {name} | {len(poses)} / {section['quality']['coverage']['poses']} | "
             f"{np.max(np.abs(np.array(model['scale']) / want.scale - 1)):.1e} | "
             f"{np.max(np.abs(np.array(model['bias']) - want.bias)) / radius:.1e} | "
             f"{np.max(np.abs(angles - [want.alpha, want.beta, want.gamma])):.1e} | "
             f"{np.max(np.abs(matrix - want.correction)) / np.abs(want.correction).max():.1e} | "
-            f"{np.max(np.abs(theta - ref) / sigma):.2f} |")
+            f"{np.max(np.abs(theta - ref) / sigma):.2f} | "
+            f"{np.max(np.abs(parameters(refined_c, 'model') - ref) / sigma):.3f} | "
+            f"{ratio.min():.3f}–{ratio.max():.3f} |")
     return lines
 
 
@@ -173,6 +178,7 @@ def arm(tmp: Path) -> tuple[list[str], list[str], list[str]]:
     et, ed, eb = arm_size(nano)
     size_lines += ["",
                    f"Linked firmware image (examples/firmware.c: detector, coverage, closed form, "
+                   f"refinement, "
                    f"apply; libgcc soft double and newlib-nano): flash {t + d} B, RAM "
                    f"{d + b} B static; an empty main() with the same libraries: flash "
                    f"{et + ed} B, RAM {ed + eb} B; so fieldcal adds **{t + d - et - ed} B of "
@@ -297,8 +303,8 @@ def main() -> None:
                   "## Equality with Python (fit_csv on simulated classes)", "",
                   "Closed form against `accel.closed_form` on the same pose means (C poses = "
                   "Python's ordinary poses: the C detector has no noisier-hold test), and the "
-                  "C closed form's distance from Python's refined result in that result's 1σ "
-                  "(the C library has no refinement yet).", ""]
+                  "C closed form's and C refined result's distances from Python's refined result "
+                  "in that result's 1σ (worst parameter), and the ratio of the 1σ.", ""]
         report += equality(release / "fit_csv", tmp)
         report += ["", "## Code size, host (x86-64, -Os, `size libfieldcal.a`)", ""]
         report += host_sizes(small / "libfieldcal.a")

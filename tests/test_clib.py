@@ -59,11 +59,47 @@ def build(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.fixture(scope="module")
+def sanitized(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The same, with AddressSanitizer and UndefinedBehaviorSanitizer (any finding aborts)."""
+    out = tmp_path_factory.mktemp("clib-asan")
+    assert CMAKE is not None
+    for command in ([CMAKE, "-S", str(C_DIR), "-B", str(out), "-DCMAKE_BUILD_TYPE=Debug",
+                     "-DFC_SANITIZE=ON"], [CMAKE, "--build", str(out), "-j2"]):
+        done = subprocess.run(command, capture_output=True, text=True)
+        assert done.returncode == 0, done.stdout + done.stderr
+    return out
+
+
 def test_the_unit_tests_pass(build: Path) -> None:
     done = subprocess.run(["ctest", "--output-on-failure"], cwd=build, capture_output=True,
                           text=True)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "100% tests passed" in done.stdout
+
+
+def test_hostile_streams_are_clean_under_the_sanitizers(sanitized: Path) -> None:
+    """ctest, then fit_csv on bytes, extreme values and a simulated log with damaged rows:
+    exit 0, 2 or 3 and no sanitizer report (one would abort with another status)."""
+    done = subprocess.run(["ctest", "--output-on-failure"], cwd=sanitized, capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    rng = np.random.default_rng(11)
+    extreme = [1e38, -1e38, 3.4e38, 1e-45, 0.0, -0.0, 5e-324]
+    rows = [",".join(["t,ax,ay,az,gx,gy,gz"])] + [
+        ",".join(repr(v) for v in [i * 0.01, *rng.choice(extreme, 3), *rng.normal(size=3)])
+        for i in range(3000)]
+    lines = csv_text(CLASSES["offset-binary counts"]).splitlines()
+    for i in rng.choice(len(lines) - 1, 50, replace=False) + 1:
+        lines[i] = lines[i][: rng.integers(len(lines[i]))]
+    streams = ["\n".join(rows), "\n".join(lines), "t,ax,ay,az\n" + "0,1,2,3\n" * 5000]
+    environment = {"ASAN_OPTIONS": "abort_on_error=0:exitcode=99",
+                   "UBSAN_OPTIONS": "halt_on_error=1:exitcode=98"}
+    for text in streams:
+        for args in ([], ["--points"]):
+            done = subprocess.run([str(sanitized / "fit_csv"), *args], input=text,
+                                  capture_output=True, text=True, env=environment)
+            assert done.returncode in (0, 2, 3), done.stderr[-2000:]
 
 
 @pytest.mark.skipif(shutil.which("nm") is None, reason="needs nm (binutils)")
