@@ -47,24 +47,18 @@ pytestmark = pytest.mark.skipif(
            "libcmocka-dev)")
 
 
+#: The library is built once, with AddressSanitizer and UndefinedBehaviorSanitizer (any
+#: finding aborts the program with another exit status), so every test below also checks that
+#: no input drives it to undefined behaviour; programs linked with it take the same flags.
+SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all"]
+
+
 @pytest.fixture(scope="module")
 def build(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The library, its tests and fit_csv, built in Release."""
+    """The library, its tests, fit_csv and the firmware example, optimised and sanitized."""
     out = tmp_path_factory.mktemp("clib")
     assert CMAKE is not None
-    for command in ([CMAKE, "-S", str(C_DIR), "-B", str(out), "-DCMAKE_BUILD_TYPE=Release"],
-                    [CMAKE, "--build", str(out), "-j2"]):
-        done = subprocess.run(command, capture_output=True, text=True)
-        assert done.returncode == 0, done.stdout + done.stderr
-    return out
-
-
-@pytest.fixture(scope="module")
-def sanitized(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The same, with AddressSanitizer and UndefinedBehaviorSanitizer (any finding aborts)."""
-    out = tmp_path_factory.mktemp("clib-asan")
-    assert CMAKE is not None
-    for command in ([CMAKE, "-S", str(C_DIR), "-B", str(out), "-DCMAKE_BUILD_TYPE=Debug",
+    for command in ([CMAKE, "-S", str(C_DIR), "-B", str(out), "-DCMAKE_BUILD_TYPE=RelWithDebInfo",
                      "-DFC_SANITIZE=ON"], [CMAKE, "--build", str(out), "-j2"]):
         done = subprocess.run(command, capture_output=True, text=True)
         assert done.returncode == 0, done.stdout + done.stderr
@@ -78,12 +72,9 @@ def test_the_unit_tests_pass(build: Path) -> None:
     assert "100% tests passed" in done.stdout
 
 
-def test_hostile_streams_are_clean_under_the_sanitizers(sanitized: Path) -> None:
-    """ctest, then fit_csv on bytes, extreme values and a simulated log with damaged rows:
+def test_hostile_streams_are_clean_under_the_sanitizers(build: Path) -> None:
+    """fit_csv on extreme values, a simulated log with damaged rows and a constant stream:
     exit 0, 2 or 3 and no sanitizer report (one would abort with another status)."""
-    done = subprocess.run(["ctest", "--output-on-failure"], cwd=sanitized, capture_output=True,
-                          text=True)
-    assert done.returncode == 0, done.stdout + done.stderr
     rng = np.random.default_rng(11)
     extreme = [1e38, -1e38, 3.4e38, 1e-45, 0.0, -0.0, 5e-324]
     rows = [",".join(["t,ax,ay,az,gx,gy,gz"])] + [
@@ -97,7 +88,7 @@ def test_hostile_streams_are_clean_under_the_sanitizers(sanitized: Path) -> None
                    "UBSAN_OPTIONS": "halt_on_error=1:exitcode=98"}
     for text in streams:
         for args in ([], ["--points"]):
-            done = subprocess.run([str(sanitized / "fit_csv"), *args], input=text,
+            done = subprocess.run([str(build / "fit_csv"), *args], input=text,
                                   capture_output=True, text=True, env=environment)
             assert done.returncode in (0, 2, 3), done.stderr[-2000:]
 
@@ -108,7 +99,8 @@ def test_the_library_needs_only_sqrt_class_libm(build: Path) -> None:
                           text=True, check=True)
     symbols = [line.split() for line in done.stdout.splitlines() if len(line.split()) >= 2]
     defined = {s[-1] for s in symbols if s[-2] != "U"}
-    undefined = {s[-1] for s in symbols if s[-2] == "U"} - defined
+    undefined = {s[-1] for s in symbols if s[-2] == "U" and not s[-1].startswith(
+        ("__asan", "__ubsan", "__sanitizer"))} - defined
     assert undefined <= {"sqrt", "fabs", "atan2", "floor", "ceil", "memset", "memcpy"}, undefined
 
 
@@ -343,7 +335,7 @@ def test_the_exported_header_applies_with_the_library_as_python(build: Path,
     source.write_text(APPLY_MAIN)
     binary = tmp_path / "main"
     assert CC is not None
-    done = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic",
+    done = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *SANITIZE,
                            f"-I{C_DIR / 'include'}", f"-I{tmp_path}", "-o", str(binary),
                            str(source), str(build / "libfieldcal.a"), "-lm"],
                           capture_output=True, text=True)
@@ -398,7 +390,7 @@ def mag_fit(build: Path) -> Path:
     source.write_text(MAG_MAIN)
     binary = build / "mag_main"
     assert CC is not None
-    done = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic",
+    done = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *SANITIZE,
                            f"-I{C_DIR / 'include'}", "-o", str(binary), str(source),
                            str(build / "libfieldcal.a"), "-lm"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
