@@ -3,6 +3,8 @@
 memory, and instructions per sample.
 
     python3 bench/clib.py            # about a minute; writes bench/results/clib.md
+    python3 bench/clib.py --fuzz 1000000   # the sample-stream fuzz target, ASan+UBSan build;
+                                           # writes bench/results/clib_fuzz.md (minutes)
 
 - Equality: fit_csv against Python on the simulated classes of tests/test_clib.py: poses found,
   largest deviation of the closed form from ``accel.closed_form`` on Python's pose means, and
@@ -29,6 +31,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
@@ -292,7 +295,39 @@ def instructions(lib: Path, tmp: Path) -> list[str]:
     return lines
 
 
+def fuzz(count: int) -> None:
+    """c/tests/fuzz_stream.c's driver, built with the sanitizers: ``count`` mutated streams."""
+    with tempfile.TemporaryDirectory() as name:
+        out = Path(name)
+        run(["cmake", "-S", str(C), "-B", str(out), "-DCMAKE_BUILD_TYPE=RelWithDebInfo",
+             "-DFC_SANITIZE=ON"])
+        run(["cmake", "--build", str(out), "-j2", "--target", "fuzz_stream"])
+        start = time.monotonic()
+        done = subprocess.run([str(out / "fuzz_stream"), str(count)], capture_output=True,
+                              text=True, check=False)
+        seconds = time.monotonic() - start
+    report = ["# fieldcal-c: the sample-stream fuzz target", "",
+              f"`python3 bench/clib.py --fuzz {count}` at {git_commit()}, "
+              f"{_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M} UTC.", "",
+              "c/tests/fuzz_stream.c (LLVMFuzzerTestOneInput: bytes as (Δt, accel, gyro) float32 "
+              "samples into the detector and the moments, then coverage, closed form, refinement "
+              "and the magnetometer fit), built with AddressSanitizer and "
+              "UndefinedBehaviorSanitizer (-fno-sanitize-recover: a finding aborts). Its driver "
+              "mutates a valid 14-pose stream (bit flips, bytes, NaN/inf/huge/subnormal floats, "
+              "truncation, prefixes) with a fixed seed.", "",
+              f"- exit status: {done.returncode} ({'clean' if done.returncode == 0 else 'FAILED'})",
+              f"- {done.stdout.strip()}".replace("\n", "; "),
+              f"- {seconds:.0f} s on the shared 2-core machine"]
+    if done.returncode != 0:
+        report += ["", "```", done.stderr[-3000:], "```"]
+    (RESULTS.parent / "clib_fuzz.md").write_text("\n".join(report) + "\n")
+    print("\n".join(report))
+
+
 def main() -> None:
+    if len(sys.argv) == 3 and sys.argv[1] == "--fuzz":
+        fuzz(int(sys.argv[2]))
+        return
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
         release = build(tmp / "release", "Release")
