@@ -1,8 +1,8 @@
 /**
  * @file firmware.c
  * @brief The calibration on the device, as firmware does it: accumulate while the user turns
- * the device, prompt from the coverage, fit (closed form, then refined), store, apply. The board provides the four
- * functions declared in firmware.h (examples/firmware_host.c: a simulated one).
+ * the device, prompt from the coverage, fit (closed form, then refined), store, apply. The
+ * board provides the functions declared in firmware.h (examples/firmware_host.c simulates one).
  */
 #include "firmware.h"
 

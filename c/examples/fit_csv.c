@@ -293,67 +293,141 @@ static int FitPoints(char *line, int index[7], const float gravity)
     return 0;
 }
 
-int main(int argc, char **argv)
-{
-    static char line[LINE_MAX_CHARS];
-    static fc_poses poses;
-    static fc_detector detector;
-    fc_detect_cfg cfg = fc_detect_default_cfg;
-    fc_accel_fit_f32 fit;
-    fc_coverage cov;
-    float gravity = 9.80665f;
-    double rate = 0.0;
-    const char *poses_csv = NULL, *gyro_units = "rad/s";
-    int index[7], gyro, i, r, points = 0, closed_form = 0;
-    size_t rows = 0, n;
-    long lineno = 1;
-    fc_status status;
+/* What the command line asks for. */
+typedef struct {
+    fc_detect_cfg cfg;
+    float gravity;
+    double rate;
+    const char *poses_csv;
+    int points, closed_form;
+} Options;
 
+/* 0 when the arguments are usable, else the exit status (the message printed). */
+static int ParseArgs(const int argc, char **argv, Options *const o)
+{
+    const char *gyro_units = "rad/s";
+    int i;
+    o->cfg = fc_detect_default_cfg;
+    o->gravity = 9.80665f;
+    o->rate = 0.0;
+    o->poses_csv = NULL;
+    o->points = o->closed_form = 0;
     for (i = 1; i < argc; i++) {
         const char *const value = i + 1 < argc ? argv[i + 1] : NULL;
         char *end = NULL;
         double x = value != NULL ? strtod(value, &end) : 0.0;
         const int number = value != NULL && end != value && *end == '\0' && x - x == 0.0;
-        if (strcmp(argv[i], "--points") == 0) {
-            points = 1;
-            continue;
-        }
-        if (strcmp(argv[i], "--closed-form") == 0) {
-            closed_form = 1;
+        if (strcmp(argv[i], "--points") == 0 || strcmp(argv[i], "--closed-form") == 0) {
+            *(argv[i][2] == 'p' ? &o->points : &o->closed_form) = 1;
             continue;
         }
         if (strcmp(argv[i], "--poses-csv") == 0 && value != NULL) {
-            poses_csv = value;
+            o->poses_csv = value;
         } else if (strcmp(argv[i], "--gyro-units") == 0 && value != NULL) {
             gyro_units = value;
         } else if (strcmp(argv[i], "--gravity") == 0 && number && x > 0) {
-            gravity = (float)x;
+            o->gravity = (float)x;
         } else if (strcmp(argv[i], "--rate") == 0 && number && x > 0) {
-            rate = x;
+            o->rate = x;
         } else if (strcmp(argv[i], "--noise-reference") == 0 && number && x >= 0) {
-            cfg.noise_reference = (float)x;
+            o->cfg.noise_reference = (float)x;
         } else if (strcmp(argv[i], "--ratio") == 0 && number && x >= 0) {
-            cfg.threshold_ratio = (float)x;
+            o->cfg.threshold_ratio = (float)x;
         } else {
-            return Fail(2, "usage: fit_csv [--points] [--closed-form] [--gravity M_S2] [--rate HZ] "
-                           "[--gyro-units rad/s|deg/s|none] [--noise-reference RAW2] "
-                           "[--ratio R] [--poses-csv FILE] < log.csv", 0);
+            return Fail(2, "usage: fit_csv [--points] [--closed-form] [--gravity M_S2] "
+                           "[--rate HZ] [--gyro-units rad/s|deg/s|none] [--noise-reference "
+                           "RAW2] [--ratio R] [--poses-csv FILE] < log.csv", 0);
         }
         i++;
     }
     if (strcmp(gyro_units, "rad/s") == 0) {
-        cfg.gyro_rad_s_per_unit = 1.0f;
+        o->cfg.gyro_rad_s_per_unit = 1.0f;
     } else if (strcmp(gyro_units, "deg/s") == 0) {
-        cfg.gyro_rad_s_per_unit = 0.0174532925f;
+        o->cfg.gyro_rad_s_per_unit = 0.0174532925f;
     } else if (strcmp(gyro_units, "none") != 0) {
         return Fail(2, "--gyro-units must be rad/s, deg/s or none", 0);
+    }
+    return 0;
+}
+
+/* The rest of stdin through the detector, after the head; 0 or the exit status. */
+static int StreamRest(char *line, const int index[7], const int gyro, Row last, long lineno,
+                      fc_detector *const detector, fc_poses *const poses)
+{
+    Row row;
+    while (fgets(line, LINE_MAX_CHARS, stdin) != NULL) {
+        const int r = ParseRow(line, index, gyro, &row);
+        lineno++;
+        if (r < 0) {
+            return Fail(2, "not a row of finite numbers for t,ax,ay,az[,gx,gy,gz]", lineno);
+        }
+        if (r == 0) {
+            continue;
+        }
+        if (!(row.t >= last.t)) {
+            return Fail(2, "time goes backwards", lineno);
+        }
+        fc_detect_update(detector, row.t, row.a, gyro ? row.g : NULL, poses);
+        last = row;
+    }
+    return 0;
+}
+
+/* Coverage, closed form and (unless --closed-form) refinement; prints the file; the exit
+ * status. */
+static int Fit(const fc_poses *const poses, const Options *const o)
+{
+    fc_accel_fit_f32 fit;
+    fc_coverage cov;
+    uint32_t n;
+    fc_status status = fc_coverage_assess(poses, &cov);
+    for (n = 0; status == FC_OK && n < cov.advice_count; n++) {
+        fprintf(stderr, "advice: hold the device with %s\n", fc_canonical_names[cov.advice[n]]);
+    }
+    if (status == FC_OK && cov.verdict == FC_VERDICT_INSUFFICIENT) {
+        fprintf(stderr, "error: calibration refused: the %u poses cover the orientations "
+                "insufficiently (cond(H) = %.1f; good is < 5, refused above 20, at least 12 "
+                "poses)\n", (unsigned)poses->count, cov.condition_number);
+        return 3;
+    }
+    status = fc_accel_closed_form(poses, o->gravity, &fit);
+    if (status == FC_OK && !o->closed_form) {
+        status = fc_accel_refine(poses, o->gravity, &fit);
+        if (status == FC_ERR_NOT_CONVERGED) {
+            fprintf(stderr, "warning: the refinement stopped after 100 iterations without "
+                    "converging; its result may be off\n");
+            status = FC_OK;
+        }
+    }
+    if (status != FC_OK) {
+        fprintf(stderr, "error: calibration refused (%u poses found): %s\n",
+                (unsigned)poses->count, fc_status_name(status));
+        return 3;
+    }
+    PrintJson(&fit, poses, o->gravity, poses->count, &cov);
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    static char line[LINE_MAX_CHARS];
+    static fc_poses poses;
+    static fc_detector detector;
+    Options o;
+    int index[7], gyro, i, r;
+    size_t rows = 0, n;
+    long lineno = 1;
+
+    r = ParseArgs(argc, argv, &o);
+    if (r != 0) {
+        return r;
     }
     if (fgets(line, sizeof line, stdin) == NULL) {
         return Fail(2, "empty input: expected a CSV with the header t,ax,ay,az[,gx,gy,gz]", 0);
     }
     ParseHeader(line, index);
-    if (points) {
-        return FitPoints(line, index, gravity);
+    if (o.points) {
+        return FitPoints(line, index, o.gravity);
     }
     if (index[0] < 0 || index[1] < 0 || index[2] < 0 || index[3] < 0) {
         return Fail(2, "the header lacks t, ax, ay or az: expected t,ax,ay,az[,gx,gy,gz] (a "
@@ -361,7 +435,7 @@ int main(int argc, char **argv)
     }
     gyro = index[4] >= 0 && index[5] >= 0 && index[6] >= 0;
     if (!gyro) {
-        cfg.gyro_rad_s_per_unit = 0.0f;
+        o.cfg.gyro_rad_s_per_unit = 0.0f;
     }
     while (rows < HEAD_ROWS && fgets(line, sizeof line, stdin) != NULL) {
         lineno++;
@@ -377,79 +451,32 @@ int main(int argc, char **argv)
     if (rows < 2) {
         return Fail(2, "fewer than two samples", 0);
     }
-    if (rate == 0.0) {
-        rate = Rate(rows);
-        if (!(rate > 0.0)) {
-            return Fail(2, "the time column does not advance: give --rate", 0);
-        }
+    o.cfg.rate_hz = o.rate > 0.0 ? o.rate : Rate(rows);
+    if (!(o.cfg.rate_hz > 0.0)) {
+        return Fail(2, "the time column does not advance: give --rate", 0);
     }
-    cfg.rate_hz = rate;
-    {
-        double floor2 = 0.0;
-        for (i = 0; i < 3; i++) {
-            const double q = Quantum(rows, i);
-            floor2 += q * q / 4.0;
-        }
-        cfg.noise_floor = (float)floor2;
+    o.cfg.noise_floor = 0.0f;
+    for (i = 0; i < 3; i++) { /* static._noise_reference's floor: a 1-LSB flicker is noise */
+        const double q = Quantum(rows, i);
+        o.cfg.noise_floor += (float)(q * q / 4.0);
     }
-    status = fc_detect_init(&detector, &cfg);
-    if (status != FC_OK) {
+    if (fc_detect_init(&detector, &o.cfg) != FC_OK) {
         return Fail(2, "the sample rate and window give a detector the library cannot hold "
                        "(FC_DETECT_RING)", 0);
     }
     for (n = 0; n < rows; n++) {
         fc_detect_update(&detector, head[n].t, head[n].a, gyro ? head[n].g : NULL, &poses);
     }
-    {
-        Row row, last = head[rows - 1];
-        while (fgets(line, sizeof line, stdin) != NULL) {
-            lineno++;
-            r = ParseRow(line, index, gyro, &row);
-            if (r < 0) {
-                return Fail(2, "not a row of finite numbers for t,ax,ay,az[,gx,gy,gz]", lineno);
-            }
-            if (r == 0) {
-                continue;
-            }
-            if (!(row.t >= last.t)) {
-                return Fail(2, "time goes backwards", lineno);
-            }
-            fc_detect_update(&detector, row.t, row.a, gyro ? row.g : NULL, &poses);
-            last = row;
-        }
+    r = StreamRest(line, index, gyro, head[rows - 1], lineno, &detector, &poses);
+    if (r != 0) {
+        return r;
     }
-    status = fc_detect_finish(&detector, &poses);
-    if (status == FC_ERR_FULL) {
+    if (fc_detect_finish(&detector, &poses) == FC_ERR_FULL) {
         fprintf(stderr, "warning: more than %d poses: the later ones were dropped\n",
                 FC_MAX_POSES);
     }
-    if (poses_csv != NULL && !WritePoses(poses_csv, &poses)) {
+    if (o.poses_csv != NULL && !WritePoses(o.poses_csv, &poses)) {
         return Fail(2, "cannot write the --poses-csv file", 0);
     }
-    status = fc_coverage_assess(&poses, &cov);
-    for (n = 0; status == FC_OK && n < cov.advice_count; n++) {
-        fprintf(stderr, "advice: hold the device with %s\n", fc_canonical_names[cov.advice[n]]);
-    }
-    if (status == FC_OK && cov.verdict == FC_VERDICT_INSUFFICIENT) {
-        fprintf(stderr, "error: calibration refused: the %u poses cover the orientations "
-                "insufficiently (cond(H) = %.1f; good is < 5, refused above 20, at least 12 "
-                "poses)\n", (unsigned)poses.count, cov.condition_number);
-        return 3;
-    }
-    status = fc_accel_closed_form(&poses, gravity, &fit);
-    if (status == FC_OK && !closed_form) {
-        status = fc_accel_refine(&poses, gravity, &fit);
-        if (status == FC_ERR_NOT_CONVERGED) {
-            fprintf(stderr, "warning: the refinement stopped after 100 iterations without "
-                    "converging; its result may be off\n");
-            status = FC_OK;
-        }
-    }
-    if (status != FC_OK) {
-        fprintf(stderr, "error: calibration refused (%u poses found): %s\n",
-                (unsigned)poses.count, fc_status_name(status));
-        return 3;
-    }
-    PrintJson(&fit, &poses, gravity, poses.count, &cov);
-    return 0;
+    return Fit(&poses, &o);
 }

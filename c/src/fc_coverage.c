@@ -130,41 +130,19 @@ static int SolveNormal(double *a, double *b, const int n)
     return 1;
 }
 
-/* coverage.estimate_centre: the sphere, then the axis-aligned ellipsoid, then Li–Griffiths,
- * each fitted on the means about their mean over their RMS radius. */
-static void EstimateCentre(const fc_poses *const poses, double m[3][3], double c[3])
+/* The sphere's centre (coverage._sphere): 2 uᵀc' + e = |u|² by least squares on the means
+ * about their mean over their RMS radius; the poses' mean when undetermined. */
+static void SphereCentre(const fc_poses *const poses, const double mid[3], const double spread,
+                         double c[3])
 {
-    double mid[3] = {0, 0, 0}, spread = 0.0, a[36], b[6];
+    double a[16] = {0}, b[4] = {0};
     uint32_t i;
     int j, k;
-    const uint32_t n = poses->count;
-    memset(m, 0, 9 * sizeof(double));
-    m[0][0] = m[1][1] = m[2][2] = 1.0;
-    for (i = 0; i < n; i++) {
-        for (k = 0; k < 3; k++) {
-            mid[k] += poses->pose[i].mean[k] / (double)n;
-        }
-    }
-    for (i = 0; i < n; i++) {
-        for (k = 0; k < 3; k++) {
-            const double d = poses->pose[i].mean[k] - mid[k];
-            spread += d * d / n;
-        }
-    }
-    spread = spread > 0.0 ? sqrt(spread) : 1.0;
-    for (k = 0; k < 3; k++) {
-        c[k] = mid[k];
-    }
-    /* Sphere: 2 uᵀc' + e = |u|², least squares (the poses' mean when undetermined). */
-    memset(a, 0, sizeof a);
-    memset(b, 0, sizeof b);
-    for (i = 0; i < n; i++) {
+    for (i = 0; i < poses->count; i++) {
         double u[4], r = 0.0;
         for (k = 0; k < 3; k++) {
             u[k] = (poses->pose[i].mean[k] - mid[k]) / spread;
             r += u[k] * u[k];
-        }
-        for (k = 0; k < 3; k++) {
             u[k] *= 2.0;
         }
         u[3] = 1.0;
@@ -175,18 +153,25 @@ static void EstimateCentre(const fc_poses *const poses, double m[3][3], double c
             }
         }
     }
-    if (n >= 4 && SolveNormal(a, b, 4)) {
+    for (k = 0; k < 3; k++) {
+        c[k] = mid[k];
+    }
+    if (poses->count >= 4 && SolveNormal(a, b, 4)) {
         for (k = 0; k < 3; k++) {
             c[k] = mid[k] + spread * b[k];
         }
     }
-    /* Axis-aligned: a x² + b y² + c z² + 2pᵀx = 1 (accel.closed_form_bias_scale). */
-    if (n < 7 || !(ConditionAbout(poses, (const double(*)[3])m, c, 6) < RICHER_MODEL_BELOW)) {
-        return;
-    }
-    memset(a, 0, sizeof a);
-    memset(b, 0, sizeof b);
-    for (i = 0; i < n; i++) {
+}
+
+/* The axis-aligned ellipsoid a x² + b y² + c z² + 2pᵀx = 1 (accel.closed_form_bias_scale):
+ * its centre and a diagonal M ∝ 1/S; 0 when it is not an ellipsoid. */
+static int AxisAligned(const fc_poses *const poses, const double mid[3], const double spread,
+                       double m[3][3], double c[3])
+{
+    double a[36] = {0}, b[6] = {0};
+    uint32_t i;
+    int j, k;
+    for (i = 0; i < poses->count; i++) {
         double u[6];
         for (k = 0; k < 3; k++) {
             const double x = (poses->pose[i].mean[k] - mid[k]) / spread;
@@ -201,28 +186,55 @@ static void EstimateCentre(const fc_poses *const poses, double m[3][3], double c
         }
     }
     if (!SolveNormal(a, b, 6) || !(b[0] > 0.0 && b[1] > 0.0 && b[2] > 0.0)) {
-        return;
+        return 0;
     }
     for (k = 0; k < 3; k++) {
         c[k] = mid[k] - spread * b[3 + k] / b[k];
         m[k][k] = sqrt(b[k]); /* ∝ 1/S: the direction ignores the common factor */
     }
+    return 1;
+}
+
+/* coverage.estimate_centre: the sphere, then the axis-aligned ellipsoid, then Li–Griffiths,
+ * each when the previous one's directions observe it (cond(H) < RICHER_MODEL_BELOW). */
+static void EstimateCentre(const fc_poses *const poses, double m[3][3], double c[3])
+{
+    double mid[3] = {0, 0, 0}, spread = 0.0, factor[3][3];
+    uint32_t i;
+    int k;
+    const uint32_t n = poses->count;
+    fc_quadric q;
+    fc_ellipsoid e;
+    memset(m, 0, 9 * sizeof(double));
+    m[0][0] = m[1][1] = m[2][2] = 1.0;
+    for (i = 0; i < n; i++) {
+        for (k = 0; k < 3; k++) {
+            mid[k] += poses->pose[i].mean[k] / (double)n;
+        }
+    }
+    for (i = 0; i < n; i++) {
+        for (k = 0; k < 3; k++) {
+            const double d = poses->pose[i].mean[k] - mid[k];
+            spread += d * d / n;
+        }
+    }
+    spread = spread > 0.0 ? sqrt(spread) : 1.0;
+    SphereCentre(poses, mid, spread, c);
+    if (n < 7 || !(ConditionAbout(poses, (const double(*)[3])m, c, 6) < RICHER_MODEL_BELOW)
+        || !AxisAligned(poses, mid, spread, m, c)) {
+        return;
+    }
     if (n < 10 || !(ConditionAbout(poses, (const double(*)[3])m, c, 9) < RICHER_MODEL_BELOW)) {
         return;
     }
-    {
-        fc_quadric q;
-        fc_ellipsoid e;
-        double factor[3][3];
-        if (fc_ellipsoid_fit(poses->pose[0].mean, sizeof(fc_pose_f32) / sizeof(float), n, &q)
-                != FC_OK
-            || fc_ellipsoid_of(&q, &e) != FC_OK
-            || fc_structured_factor((const double(*)[3])e.shape, factor) != FC_OK) {
-            return;
-        }
-        memcpy(m, factor, sizeof factor);
-        memcpy(c, e.centre, sizeof e.centre);
+    if (fc_ellipsoid_fit(poses->pose[0].mean, sizeof(fc_pose_f32) / sizeof(float), n, &q)
+            != FC_OK
+        || fc_ellipsoid_of(&q, &e) != FC_OK
+        || fc_structured_factor((const double(*)[3])e.shape, factor) != FC_OK) {
+        return;
     }
+    memcpy(m, factor, sizeof factor);
+    memcpy(c, e.centre, sizeof e.centre);
 }
 
 /* coverage.suggest: greedy on cond(H) over the canonical orientations not yet held. */

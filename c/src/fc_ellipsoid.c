@@ -208,6 +208,37 @@ static void Constraint(const double k, double c1[6][6])
     }
 }
 
+/* b = L⁻¹ C L⁻ᵀ (symmetrised) for the lower triangular L; C is overwritten. */
+static void Whiten(const double l[6][6], double c[6][6], double b[6][6])
+{
+    int i, j;
+    for (j = 0; j < 6; j++) { /* columns of L⁻¹ C */
+        double col[6];
+        for (i = 0; i < 6; i++) {
+            col[i] = c[i][j];
+        }
+        fc_la_forward(&l[0][0], col, 6);
+        for (i = 0; i < 6; i++) {
+            b[i][j] = col[i];
+        }
+    }
+    for (i = 0; i < 6; i++) { /* (L⁻¹ (L⁻¹ C)ᵀ)ᵀ = L⁻¹ C L⁻ᵀ, C symmetric */
+        double row[6];
+        for (j = 0; j < 6; j++) {
+            row[j] = b[i][j];
+        }
+        fc_la_forward(&l[0][0], row, 6);
+        for (j = 0; j < 6; j++) {
+            c[j][i] = row[j];
+        }
+    }
+    for (i = 0; i < 6; i++) {
+        for (j = 0; j < 6; j++) {
+            b[i][j] = 0.5 * (c[i][j] + c[j][i]);
+        }
+    }
+}
+
 /* Quadric of the normalised points for constraint parameter k: the eigenvector of the unique
  * positive μ of C₁ v = μ M_red v, by Cholesky M_red = L Lᵀ and Jacobi on L⁻¹ C₁ L⁻ᵀ. */
 static fc_status SolveNormalised(const Reduced *const r, const double k, fc_quadric *const q)
@@ -231,31 +262,7 @@ static fc_status SolveNormalised(const Reduced *const r, const double k, fc_quad
         }
     }
     Constraint(k, c1);
-    for (j = 0; j < 6; j++) { /* columns of L⁻¹ C₁ */
-        double col[6];
-        for (i = 0; i < 6; i++) {
-            col[i] = c1[i][j];
-        }
-        fc_la_forward(&l[0][0], col, 6);
-        for (i = 0; i < 6; i++) {
-            b[i][j] = col[i];
-        }
-    }
-    for (i = 0; i < 6; i++) { /* (L⁻¹ (L⁻¹ C₁)ᵀ)ᵀ = L⁻¹ C₁ L⁻ᵀ, C₁ symmetric */
-        double row[6];
-        for (j = 0; j < 6; j++) {
-            row[j] = b[i][j];
-        }
-        fc_la_forward(&l[0][0], row, 6);
-        for (j = 0; j < 6; j++) {
-            c1[j][i] = row[j];
-        }
-    }
-    for (i = 0; i < 6; i++) {
-        for (j = 0; j < 6; j++) {
-            b[i][j] = 0.5 * (c1[i][j] + c1[j][i]);
-        }
-    }
+    Whiten((const double(*)[6])l, c1, b);
     fc_la_eigh(&b[0][0], values, &vectors[0][0], 6);
     if (!(values[5] > 0.0)) {
         return FC_ERR_NOT_ELLIPSOID;
