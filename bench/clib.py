@@ -7,7 +7,7 @@ memory, and instructions per sample.
                                            # writes bench/results/clib_fuzz.md (minutes)
 
 - Equality: fit_csv against Python on the simulated classes of tests/test_clib.py: poses found,
-  largest deviation of the closed form from ``accel.closed_form`` on Python's pose means, and
+  largest deviation of the closed form from ``normfit.closed_form`` on Python's pose means, and
   how far the C closed form and the C refined result lie from Python's refined
   (maximum-likelihood) result, in its σ.
 - Size: ``size`` of each object file of the host build (-Os), and for a Cortex-M4F
@@ -70,7 +70,7 @@ def build(out: Path, build_type: str, flags: str = "") -> Path:
 
 def equality(fit_csv: Path, tmp: Path) -> list[str]:
     sys.path.insert(0, str(ROOT / "src"))
-    from fieldcal import accel, cli, pipeline, read, simulate  # noqa: PLC0415
+    from fieldcal import cli, normfit, pipeline, read, simulate  # noqa: PLC0415
     from fieldcal.io import calfile  # noqa: PLC0415
 
     sys.path.insert(0, str(ROOT / "tests"))
@@ -97,7 +97,7 @@ def equality(fit_csv: Path, tmp: Path) -> list[str]:
                               text=True, check=True)
         refined_c = json.loads(done.stdout)["sensors"]["accel"]
         ordinary = np.array([p.mean for p in poses if not p.own_noise])
-        want = accel.closed_form(ordinary, 9.80665)
+        want = normfit.closed_form(ordinary, 9.80665)
         model = section["model"]
         angles = np.array([model["nonorthogonality"][k] for k in ("alpha", "beta", "gamma")])
         radius = float(np.max(want.scale)) * 9.80665
@@ -336,7 +336,7 @@ def main() -> None:
                   "", f"`python3 bench/clib.py` at {git_commit()}, "
                   f"{_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M} UTC.", "",
                   "## Equality with Python (fit_csv on simulated classes)", "",
-                  "Closed form against `accel.closed_form` on the same pose means (C poses = "
+                  "Closed form against `normfit.closed_form` on the same pose means (C poses = "
                   "Python's ordinary poses: the C detector has no noisier-hold test), and the "
                   "C closed form's and C refined result's distances from Python's refined result "
                   "in that result's 1σ (worst parameter), and the ratio of the 1σ.", ""]

@@ -10,7 +10,7 @@ Tolerances (float32 interfaces, double inside):
 - poses: the same poses, the same sample counts, the same first and last sample (times to
   float32 rounding, 1e-6 relative), means to 1e-6 relative of the largest (float32 storage);
 - refined: within 0.1σ of Python's maximum-likelihood result, its 1σ within 10 %;
-- closed form: parameters within 1e-5 relative of ``accel.closed_form`` on the same means (the
+- closed form: parameters within 1e-5 relative of ``normfit.closed_form`` on the same means (the
   issue's target; float32 output alone is 6e-8, the fit's conditioning adds a factor 10-100); the
   bias within 1e-5 of the sphere's radius in raw units (b itself may be ~0);
 - apply: M (raw − b) in float32, within 6 float32 roundings of Σ|M||raw − b| per component
@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fieldcal import accel, cli, coverage, ellipsoid, export, mag, pipeline, read, simulate
+from fieldcal import cli, coverage, ellipsoid, export, mag, normfit, pipeline, read, simulate
 from fieldcal.io import calfile
 from fieldcal.simulate import SimConfig
 
@@ -142,8 +142,8 @@ def run_fit_csv(build: Path, text: str, *args: str) -> subprocess.CompletedProce
 
 
 def assert_closed_form_equal(section: dict, means: np.ndarray) -> None:
-    """fit_csv's accel section equals accel.closed_form on ``means`` (module tolerances)."""
-    want = accel.closed_form(means, G0)
+    """fit_csv's accel section equals normfit.closed_form on ``means`` (module tolerances)."""
+    want = normfit.closed_form(means, G0)
     model = section["model"]
     radius = float(np.max(want.scale)) * G0
     assert np.allclose(model["scale"], want.scale, rtol=1e-5, atol=0)

@@ -163,7 +163,7 @@ static void SphereCentre(const fc_poses *const poses, const double mid[3], const
     }
 }
 
-/* The axis-aligned ellipsoid a x² + b y² + c z² + 2pᵀx = 1 (accel.closed_form_bias_scale):
+/* The axis-aligned ellipsoid a x² + b y² + c z² + 2pᵀx = 1 (normfit.closed_form_bias_scale):
  * its centre and a diagonal M ∝ 1/S; 0 when it is not an ellipsoid. */
 static int AxisAligned(const fc_poses *const poses, const double mid[3], const double spread,
                        double m[3][3], double c[3])

@@ -10,14 +10,14 @@
 
 #define P 9
 #define MAX_ITERATIONS 100
-/* Upper 0.01 quantile of the standard normal, for the χ² test of accel.fit. */
+/* Upper 0.01 quantile of the standard normal, for the χ² test of normfit.fit. */
 #define Z_01 2.3263478740408408
 /* Largest condition number of the information matrix in correlation form that still counts
  * as full rank (rank.MAX_INFORMATION_CONDITION). */
 #define MAX_INFORMATION_CONDITION 1e12
 
 /* M = D⁻¹ in closed form (model.corrections), and the pose's residual, its Jacobian over θ
- * (accel._batch) and its variance for the noise variance per axis `noise`. */
+ * (normfit._batch) and its variance for the noise variance per axis `noise`. */
 static double Residual(const double th[P], const float mean[3], const double noise[3],
                        const double g, double jac[P], double *const var)
 {

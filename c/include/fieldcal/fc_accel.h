@@ -1,7 +1,7 @@
 /**
  * @file fc_accel.h
  * @brief Accelerometer calibration from static pose means: the closed form of
- * src/fieldcal/accel.py (Li–Griffiths, normalised quadric, structured factor) and the SPEC
+ * src/fieldcal/normfit.py (Li–Griffiths, normalised quadric, structured factor) and the SPEC
  * model (bias, scales, three angles).
  */
 #ifndef FC_ACCEL_H
@@ -37,7 +37,7 @@ typedef struct {
 } fc_accel_fit_f32;
 
 /**
- * @brief Closed-form full model from pose means (accel.closed_form): no initial guess.
+ * @brief Closed-form full model from pose means (normfit.closed_form): no initial guess.
  * Work space: about 3 KB of stack, no heap.
  * @param poses At least FC_ELLIPSOID_MIN_POINTS poses; their means, raw units.
  * @param gravity_m_s2 Local gravity, m/s².
@@ -49,7 +49,7 @@ fc_status fc_accel_closed_form(const fc_poses *poses, float gravity_m_s2,
                                fc_accel_fit_f32 *out);
 
 /**
- * @brief Closed-form model from a fitted quadric (accel.closed_form after ellipsoid.fit): for
+ * @brief Closed-form model from a fitted quadric (normfit.closed_form after ellipsoid.fit): for
  * points streamed into fc_moments (one sample per orientation, no pose store). Residuals are
  * left 0 (they need the points again).
  * @param m Out: M in double, m/s² per raw unit.
@@ -59,12 +59,12 @@ fc_status fc_accel_from_quadric(const fc_quadric *q, float gravity_m_s2, fc_acce
                                 double m[3][3]);
 
 /**
- * @brief Maximum-likelihood refinement of the norm residual (accel.refine): Levenberg–
+ * @brief Maximum-likelihood refinement of the norm residual (normfit.refine): Levenberg–
  * Marquardt on r_i = |M (mean_i − b)| − g weighted by 1/var(r_i), the weights held during a
  * pass and updated between passes, started from `fit` (the closed form). Each pose mean's
  * variance is the per-axis per-sample variance pooled over the poses (median) over its sample
  * count. The covariance is the inverse Fisher information, scaled by χ²/dof when the χ² test
- * fails at p = 0.01 (accel.fit). Work space: about 2 KB of stack, no heap.
+ * fails at p = 0.01 (normfit.fit). Work space: about 2 KB of stack, no heap.
  * @param fit In: the start (fc_accel_closed_form()); out: the refined model, residuals, sigma.
  * @return FC_OK; FC_ERR_NULL; FC_ERR_SETTINGS; FC_ERR_TOO_FEW_POSES; FC_ERR_SINGULAR (the poses
  * cannot determine the model); FC_ERR_NOT_CONVERGED (100 iterations: fit holds the last
