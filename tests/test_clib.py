@@ -255,6 +255,34 @@ def test_one_sample_per_orientation_streams_into_the_moments(build: Path) -> Non
     assert_closed_form_equal(section, sim.accel_raw.astype(np.float32).astype(float))
 
 
+def test_a_real_session_with_pythons_noise_reference(build: Path) -> None:
+    """imucal's Ferraris session (real, 102.4 Hz, gyro in deg/s): given Python's still-noise
+    reference and threshold, the C detector finds exactly Python's ordinary poses (its two
+    noisier holds, weighted by their own noise in Python, are what the C side lacks); with
+    six faces only, both refuse the full model."""
+    log = ROOT / "tests" / "data" / "imucal_ferraris" / "example_ferraris_session.csv"
+    columns = {"ax": "acc_x", "ay": "acc_y", "az": "acc_z", "gx": "gyr_x", "gy": "gyr_y",
+               "gz": "gyr_z"}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        detection = pipeline.detect(pipeline.reduce(read(
+            log, columns=columns, rate_hz=102.4, units={"gyro": "deg/s"})))
+    raw = np.loadtxt(log, delimiter=",", skiprows=1)  # n_samples, gyr_x..z, acc_x..z
+    rows = ["t,ax,ay,az,gx,gy,gz"] + [
+        ",".join(repr(float(v)) for v in (i / 102.4, *row[4:7], *row[1:4]))
+        for i, row in enumerate(raw)]
+    done = run_fit_csv(build, "\n".join(rows), "--rate", "102.4", "--gyro-units", "deg/s",
+                       "--noise-reference", repr(float(detection.noise_reference)),
+                       "--ratio", repr(float(detection.threshold / detection.noise_reference)),
+                       "--poses-csv", str(build / "imucal-poses.csv"))
+    assert done.returncode == 3 and "insufficiently" in done.stderr
+    found = np.loadtxt(build / "imucal-poses.csv", delimiter=",", skiprows=1, ndmin=2)
+    ordinary = [pose for pose in detection.poses if not pose.own_noise]
+    assert len(ordinary) == len(found) == len(detection.poses) - 2
+    assert np.array_equal(found[:, 2], [pose.n for pose in ordinary])
+    assert np.allclose(found[:, :2], [[p.t_start, p.t_end] for p in ordinary], rtol=1e-6)
+
+
 def test_a_real_point_set(build: Path) -> None:
     """ck_accmag (accel in g, every row one observation): Python's closed form on its rows."""
     log = ROOT / "tests" / "data" / "ck_accmag" / "acc_mag_log.csv"
