@@ -12,8 +12,9 @@ option(FC_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" 
 if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
   add_compile_options(-Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion)
   if(FC_SANITIZE)
-    add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
-    add_link_options(-fsanitize=address,undefined)
+    add_compile_options(-fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all
+                        -fno-omit-frame-pointer)
+    add_link_options(-fsanitize=address,undefined,float-cast-overflow)
   endif()
 endif()
 

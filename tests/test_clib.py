@@ -50,7 +50,7 @@ pytestmark = pytest.mark.skipif(
 #: The library is built once, with AddressSanitizer and UndefinedBehaviorSanitizer (any
 #: finding aborts the program with another exit status), so every test below also checks that
 #: no input drives it to undefined behaviour; programs linked with it take the same flags.
-SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all"]
+SANITIZE = ["-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-recover=all"]
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +76,7 @@ def test_hostile_streams_are_clean_under_the_sanitizers(build: Path) -> None:
     """fit_csv on extreme values, a simulated log with damaged rows and a constant stream:
     exit 0, 2 or 3 and no sanitizer report (one would abort with another status)."""
     rng = np.random.default_rng(11)
-    extreme = [1e38, -1e38, 3.4e38, 1e-45, 0.0, -0.0, 5e-324]
+    extreme = [1e38, -1e38, 3.4e38, 1e-45, 0.0, -0.0, 5e-324, 1e39]
     rows = [",".join(["t,ax,ay,az,gx,gy,gz"])] + [
         ",".join(repr(v) for v in [i * 0.01, *rng.choice(extreme, 3), *rng.normal(size=3)])
         for i in range(3000)]
@@ -298,6 +298,7 @@ def test_a_real_point_set(build: Path) -> None:
     ("x,y\n1,2\n", 2, "the header lacks t, ax, ay or az"),
     ("t,ax,ay,az\n0,1,2,3\n0.01,1,nan,3\n", 2, "line 3: not a row of finite numbers"),
     ("t,ax,ay,az\n0,1,2,3\n0.01,1,2,x\n", 2, "line 3: not a row of finite numbers"),
+    ("t,ax,ay,az\n0,1,2,3\n0.01,1,2,1e39\n", 2, "line 3: not a row of finite numbers"),
     ("t,ax,ay,az\n1,1,2,3\n0.5,1,2,3\n", 2, "time goes backwards"),
     ("t,ax,ay,az\n0,0,0,9.8\n0.01,0,0,9.8\n", 3, "calibration refused: the 0 poses"),
 ])

@@ -111,7 +111,9 @@ static int ParseRow(char *line, const int index[7], const int gyro, Row *const r
         }
     }
     for (k = 0; k < (gyro ? 7 : 4); k++) {
-        if (index[k] >= column || !(v[index[k]] - v[index[k]] == 0.0)) {
+        /* finite, and for the samples within float32 (the library's interface) */
+        if (index[k] >= column || !(v[index[k]] - v[index[k]] == 0.0)
+            || (k > 0 && !(fabs(v[index[k]]) <= 3.4028234663852886e38))) {
             return -1;
         }
     }
@@ -274,7 +276,7 @@ static int FitPoints(char *line, int index[7], const float gravity)
         lineno++;
         const int r = ParseRow(line, index, 0, &row);
         if (r < 0) {
-            return Fail(2, "not a row of finite numbers for ax,ay,az", lineno);
+            return Fail(2, "not a row of finite numbers (float32) for ax,ay,az", lineno);
         }
         if (r > 0) {
             fc_moments_add(&moments, row.a);
@@ -316,7 +318,9 @@ static int ParseArgs(const int argc, char **argv, Options *const o)
         const char *const value = i + 1 < argc ? argv[i + 1] : NULL;
         char *end = NULL;
         double x = value != NULL ? strtod(value, &end) : 0.0;
-        const int number = value != NULL && end != value && *end == '\0' && x - x == 0.0;
+        /* a number a float holds (the settings are float32) */
+        const int number = value != NULL && end != value && *end == '\0' && x - x == 0.0
+                           && x < 3e38 && x > -3e38;
         if (strcmp(argv[i], "--points") == 0 || strcmp(argv[i], "--closed-form") == 0) {
             *(argv[i][2] == 'p' ? &o->points : &o->closed_form) = 1;
             continue;
@@ -359,7 +363,7 @@ static int StreamRest(char *line, const int index[7], const int gyro, Row last, 
         const int r = ParseRow(line, index, gyro, &row);
         lineno++;
         if (r < 0) {
-            return Fail(2, "not a row of finite numbers for t,ax,ay,az[,gx,gy,gz]", lineno);
+            return Fail(2, "not a row of finite numbers (float32 for the samples) for t,ax,ay,az[,gx,gy,gz]", lineno);
         }
         if (r == 0) {
             continue;
@@ -441,7 +445,7 @@ int main(int argc, char **argv)
         lineno++;
         r = ParseRow(line, index, gyro, &head[rows]);
         if (r < 0) {
-            return Fail(2, "not a row of finite numbers for t,ax,ay,az[,gx,gy,gz]", lineno);
+            return Fail(2, "not a row of finite numbers (float32 for the samples) for t,ax,ay,az[,gx,gy,gz]", lineno);
         }
         if (r > 0 && rows > 0 && !(head[rows].t >= head[rows - 1].t)) {
             return Fail(2, "time goes backwards", lineno);

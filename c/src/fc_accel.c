@@ -19,6 +19,17 @@ fc_status fc_accel_model_of(const double m[3][3], const double b[3], fc_accel_fi
     if (!(m[0][0] > 0.0 && m[1][1] > 0.0 && m[2][2] > 0.0) || !fc_la_inverse3(m, d)) {
         return FC_ERR_NOT_ELLIPSOID;
     }
+    /* Every number must fit a float (a double beyond FLT_MAX has no float to convert to). */
+    for (i = 0; i < 3; i++) {
+        if (!(fabs(b[i]) < 3e38)) {
+            return FC_ERR_NOT_ELLIPSOID;
+        }
+        for (j = 0; j < 3; j++) {
+            if (!(fabs(m[i][j]) < 3e38) || !(fabs(d[i][j]) < 3e38)) {
+                return FC_ERR_NOT_ELLIPSOID;
+            }
+        }
+    }
     out->cal.version = FC_CAL_VERSION;
     for (i = 0; i < 3; i++) {
         out->bias[i] = (float)b[i];
@@ -28,9 +39,9 @@ fc_status fc_accel_model_of(const double m[3][3], const double b[3], fc_accel_fi
             out->cal.m[i][j] = (float)m[i][j];
         }
     }
-    out->alpha = (float)(d[0][2] / d[0][0]);
-    out->beta = (float)(d[1][0] / d[1][1]);
-    out->gamma = (float)(d[1][2] / d[1][1]);
+    out->alpha = fc_la_to_float(d[0][2] / d[0][0]);
+    out->beta = fc_la_to_float(d[1][0] / d[1][1]);
+    out->gamma = fc_la_to_float(d[1][2] / d[1][1]);
     return FC_OK;
 }
 
@@ -115,8 +126,8 @@ fc_status fc_accel_closed_form(const fc_poses *const poses, const float gravity_
             worst = fabs(r);
         }
     }
-    out->residual_rms = (float)sqrt(sum2 / poses->count);
-    out->residual_max_abs = (float)worst;
+    out->residual_rms = fc_la_to_float(sqrt(sum2 / poses->count));
+    out->residual_max_abs = fc_la_to_float(worst);
     out->poses = poses->count;
     return FC_OK;
 }

@@ -336,14 +336,14 @@ fc_status fc_coverage_assess(const fc_poses *const poses, fc_coverage *const out
     for (k = 0; k < 8; k++) {
         out->octants += (octants >> k) & 1u;
     }
-    out->condition_number = (float)cond;
+    out->condition_number = fc_la_to_float(cond);
     if (poses->count < MIN_POSES_FULL || !(cond <= REFUSE_ABOVE)) {
         out->verdict = FC_VERDICT_INSUFFICIENT;
     } else {
         out->verdict = cond >= GOOD_BELOW ? FC_VERDICT_MARGINAL : FC_VERDICT_GOOD;
     }
     for (k = 0; k < 3; k++) {
-        out->centre[k] = (float)c[k];
+        out->centre[k] = fc_la_to_float(c[k]);
     }
     if (out->verdict != FC_VERDICT_GOOD) {
         Suggest((const double(*)[3])held, nheld, out);

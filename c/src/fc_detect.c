@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "fieldcal/fc_detect.h"
+#include "fc_linalg.h"
 
 /* Upper 1e-5 quantile of the standard normal (stats.normal_quantile(1e-5)). */
 #define FALSE_ALARM_Z 4.264890793922825
@@ -39,12 +40,17 @@ fc_status fc_detect_init(fc_detector *const d, const fc_detect_cfg *const cfg)
     if (d == NULL || cfg == NULL) {
         return FC_ERR_NULL;
     }
-    if (!(cfg->rate_hz > 0.0f && cfg->rate_hz < 1e7f) || !(cfg->window_s > 0.0f)
-        || !(cfg->settle_s >= 0.0f) || !(cfg->min_pose_s > 0.0f) || cfg->blocks_per_window == 0u
-        || !(cfg->threshold_ratio >= 0.0f) || !(cfg->noise_reference >= 0.0f)
-        || !(cfg->noise_floor >= 0.0f) || !(cfg->gyro_rad_s_per_unit >= 0.0f)
-        || !(cfg->gyro_gate_rad_s > 0.0f) || !Finite(cfg->window_s * cfg->rate_hz)
-        || !Finite(cfg->min_pose_s) || !Finite(cfg->settle_s)) {
+    /* The ranges of static.DetectorSettings; beyond them the sample counts overflow 32 bits. */
+    if (!(cfg->rate_hz > 0.0 && cfg->rate_hz < 1e7) || !(cfg->window_s >= 1e-3f)
+        || !(cfg->window_s <= 1e4f) || !(cfg->min_pose_s >= 1e-3f) || !(cfg->min_pose_s <= 1e5f)
+        || !(cfg->settle_s >= 0.0f) || !(cfg->settle_s <= 1e4f)
+        || !(cfg->window_s * cfg->rate_hz <= 1e9) || !(cfg->min_pose_s * cfg->rate_hz <= 1e9)
+        || cfg->blocks_per_window == 0u || !(cfg->threshold_ratio >= 0.0f)
+        || !(cfg->threshold_ratio < 1e30f) || !(cfg->noise_reference >= 0.0f)
+        || !(cfg->noise_reference < 1e30f) || !(cfg->noise_floor >= 0.0f)
+        || !(cfg->noise_floor < 1e30f) || !(cfg->gyro_rad_s_per_unit >= 0.0f)
+        || !(cfg->gyro_rad_s_per_unit < 1e30f) || !(cfg->gyro_gate_rad_s > 0.0f)
+        || !(cfg->gyro_gate_rad_s < 1e30f)) {
         return FC_ERR_SETTINGS;
     }
     memset(d, 0, sizeof *d);
@@ -121,11 +127,11 @@ static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *c
                 const double delta = mean[k] - prev->mean[k];
                 const double m2 = (double)prev->var[k] * (prev->n - 1u)
                                   + var[k] * (d->pn - 1u) + delta * delta * prev->n * d->pn / n;
-                prev->mean[k] = (float)(prev->mean[k] + delta * d->pn / n);
-                prev->var[k] = (float)(m2 / (n - 1.0));
+                prev->mean[k] = fc_la_to_float(prev->mean[k] + delta * d->pn / n);
+                prev->var[k] = fc_la_to_float(m2 / (n - 1.0));
             }
             prev->n += d->pn;
-            prev->t_end_s = (float)d->pt1;
+            prev->t_end_s = fc_la_to_float(d->pt1);
             d->last_pose_end = last - d->settle;
             return FC_OK;
         }
@@ -136,12 +142,12 @@ static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *c
     }
     prev = &poses->pose[poses->count++];
     for (k = 0; k < 3; k++) {
-        prev->mean[k] = (float)mean[k];
-        prev->var[k] = (float)var[k];
+        prev->mean[k] = fc_la_to_float(mean[k]);
+        prev->var[k] = fc_la_to_float(var[k]);
     }
     prev->n = d->pn;
-    prev->t_start_s = (float)d->pt0;
-    prev->t_end_s = (float)d->pt1;
+    prev->t_start_s = fc_la_to_float(d->pt0);
+    prev->t_end_s = fc_la_to_float(d->pt1);
     d->have_last = 1;
     d->last_pose_end = last - d->settle;
     return FC_OK;
@@ -259,9 +265,9 @@ static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
     for (k = 0; k < 3; k++) {
         const double m = d->bs[k] / d->bn;
         const double m2 = d->bss[k] - d->bs[k] * m;
-        b->mean[k] = (float)m;
-        b->m2[k] = (float)(m2 > 0.0 ? m2 : 0.0);
-        b->gyro[k] = (float)(d->bg[k] / d->bn);
+        b->mean[k] = fc_la_to_float(m);
+        b->m2[k] = fc_la_to_float(m2 > 0.0 ? m2 : 0.0);
+        b->gyro[k] = fc_la_to_float(d->bg[k] / d->bn);
         d->bs[k] = d->bss[k] = d->bg[k] = 0.0;
     }
     b->n = d->bn;
@@ -336,5 +342,5 @@ fc_status fc_detect_finish(fc_detector *const d, fc_poses *const poses)
 
 float fc_detect_reference(const fc_detector *const d)
 {
-    return d == NULL ? 0.0f : (float)d->reference;
+    return d == NULL ? 0.0f : fc_la_to_float(d->reference);
 }

@@ -7,6 +7,23 @@
 #ifndef FC_LINALG_H
 #define FC_LINALG_H
 
+#include <math.h>
+
+/**
+ * @brief x as a float, ±inf beyond the float range: C99 leaves the conversion of a double
+ * outside it undefined (IEC 60559 targets give inf; this makes every target do so).
+ */
+static inline float fc_la_to_float(const double x)
+{
+    if (x > 3.4028234663852886e38) {
+        return (float)HUGE_VAL;
+    }
+    if (x < -3.4028234663852886e38) {
+        return (float)-HUGE_VAL;
+    }
+    return (float)x;
+}
+
 /** Unit roundoff of double. */
 #define FC_EPS 2.220446049250313e-16
 

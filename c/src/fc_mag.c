@@ -38,15 +38,26 @@ fc_status fc_mag_fit(const fc_moments *const moments, const float field,
     if (!(values[0] > 0.0)) {
         return FC_ERR_NOT_ELLIPSOID;
     }
-    cal->version = FC_CAL_VERSION;
     for (i = 0; i < 3; i++) {
-        cal->b[i] = (float)e.centre[i];
+        if (!(fabs(e.centre[i]) < 3e38)) {
+            return FC_ERR_NOT_ELLIPSOID;
+        }
         for (j = 0; j < 3; j++) {
             double s = 0.0;
             for (k = 0; k < 3; k++) {
                 s += vectors[i * 3 + k] * sqrt(values[k]) * vectors[j * 3 + k];
             }
-            cal->m[i][j] = (float)(field * s);
+            a[i * 3 + j] = field * s;
+            if (!(fabs(a[i * 3 + j]) < 3e38)) { /* no float holds it */
+                return FC_ERR_NOT_ELLIPSOID;
+            }
+        }
+    }
+    cal->version = FC_CAL_VERSION;
+    for (i = 0; i < 3; i++) {
+        cal->b[i] = (float)e.centre[i];
+        for (j = 0; j < 3; j++) {
+            cal->m[i][j] = (float)a[i * 3 + j];
         }
     }
     return FC_OK;

@@ -137,8 +137,8 @@ static double Pooled(const fc_poses *const poses, const int axis)
     return n % 2u ? v[n / 2u] : 0.5 * (v[n / 2u - 1u] + v[n / 2u]);
 }
 
-static void Store(const double th[P], const fc_poses *const poses, const double g,
-                  fc_accel_fit_f32 *const fit)
+static fc_status Store(const double th[P], const fc_poses *const poses, const double g,
+                       fc_accel_fit_f32 *const fit)
 {
     double m[3][3] = {{0}}, b[3], sum2 = 0.0, worst = 0.0;
     uint32_t i;
@@ -151,7 +151,9 @@ static void Store(const double th[P], const fc_poses *const poses, const double 
     b[0] = th[0];
     b[1] = th[1];
     b[2] = th[2];
-    (void)fc_accel_model_of((const double(*)[3])m, b, fit);
+    if (fc_accel_model_of((const double(*)[3])m, b, fit) != FC_OK) {
+        return FC_ERR_SINGULAR;
+    }
     for (i = 0; i < poses->count; i++) {
         double jac[P], var;
         const double zero[3] = {0.0, 0.0, 0.0};
@@ -159,9 +161,10 @@ static void Store(const double th[P], const fc_poses *const poses, const double 
         sum2 += r * r;
         worst = fabs(r) > worst ? fabs(r) : worst;
     }
-    fit->residual_rms = (float)sqrt(sum2 / poses->count);
-    fit->residual_max_abs = (float)worst;
+    fit->residual_rms = fc_la_to_float(sqrt(sum2 / poses->count));
+    fit->residual_max_abs = fc_la_to_float(worst);
     fit->poses = poses->count;
+    return FC_OK;
 }
 
 fc_status fc_accel_refine(const fc_poses *const poses, const float gravity_m_s2,
@@ -251,15 +254,18 @@ fc_status fc_accel_refine(const fc_poses *const poses, const float gravity_m_s2,
     if (!Inverse((const double(*)[P])n.normal, inverse)) {
         return FC_ERR_SINGULAR;
     }
-    Store(th, poses, g, fit);
+    if (Store(th, poses, g, fit) != FC_OK) {
+        return FC_ERR_SINGULAR;
+    }
     {
         const double dof = (double)poses->count - P;
         const double a = 1.0 - 2.0 / (9.0 * dof) + Z_01 * sqrt(2.0 / (9.0 * dof));
         const double inflate = n.cost > dof * a * a * a ? n.cost / dof : 1.0;
         for (k = 0; k < P; k++) {
-            fit->sigma[k] = (float)sqrt(inverse[k][k] * inflate);
+            const double sigma = sqrt(inverse[k][k] * inflate);
+            fit->sigma[k] = fc_la_to_float(sigma);
         }
-        fit->birge_ratio = (float)sqrt(n.cost / dof);
+        fit->birge_ratio = fc_la_to_float(sqrt(n.cost / dof));
     }
     return converged ? FC_OK : FC_ERR_NOT_CONVERGED;
 }

@@ -83,6 +83,16 @@ static void bad_settings_and_samples_are_refused(void **state)
     assert_int_equal(fc_detect_init(&d, &cfg), FC_ERR_SETTINGS);
     assert_int_equal(fc_detect_init(NULL, &cfg), FC_ERR_NULL);
     cfg = fc_detect_default_cfg;
+    cfg.min_pose_s = 3e38f; /* its sample count would overflow */
+    assert_int_equal(fc_detect_init(&d, &cfg), FC_ERR_SETTINGS);
+    cfg = fc_detect_default_cfg;
+    cfg.rate_hz = 9e6;
+    cfg.window_s = 1e4f;
+    assert_int_equal(fc_detect_init(&d, &cfg), FC_ERR_SETTINGS);
+    cfg = fc_detect_default_cfg;
+    cfg.gyro_gate_rad_s = INFINITY;
+    assert_int_equal(fc_detect_init(&d, &cfg), FC_ERR_SETTINGS);
+    cfg = fc_detect_default_cfg;
     assert_int_equal(fc_detect_init(&d, &cfg), FC_OK);
     assert_int_equal(fc_detect_update(&d, 0.0, nan_sample, NULL, &poses), FC_ERR_NONFINITE);
     assert_int_equal(fc_detect_update(&d, INFINITY, nan_sample, NULL, &poses),
