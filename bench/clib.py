@@ -312,7 +312,8 @@ def fuzz(count: int) -> None:
               "c/tests/fuzz_stream.c (LLVMFuzzerTestOneInput: bytes as (Δt, accel, gyro) float32 "
               "samples into the detector and the moments, then coverage, closed form, refinement "
               "and the magnetometer fit), built with AddressSanitizer and "
-              "UndefinedBehaviorSanitizer (-fno-sanitize-recover: a finding aborts). Its driver "
+              "UndefinedBehaviorSanitizer with float-cast-overflow (-fno-sanitize-recover: a "
+              "finding aborts). Its driver "
               "mutates a valid 14-pose stream (bit flips, bytes, NaN/inf/huge/subnormal floats, "
               "truncation, prefixes) with a fixed seed.", "",
               f"- exit status: {done.returncode} ({'clean' if done.returncode == 0 else 'FAILED'})",
