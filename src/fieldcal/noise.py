@@ -191,6 +191,12 @@ class AllanCurve:
         """EDF at each τ for noise kind ``alpha`` (:func:`edf_overlapping`), shape (T,)."""
         return np.array([edf_overlapping(self.samples + 1, int(m), alpha) for m in self.m])
 
+    def axes(self, columns: slice, scale: float = 1.0) -> AllanCurve:
+        """The curve of some axes (``columns`` of ``deviation``), times ``scale`` (a unit
+        conversion: the deviation is linear in the samples)."""
+        return AllanCurve(tau_s=self.tau_s, m=self.m, deviation=self.deviation[:, columns] * scale,
+                          terms=self.terms, samples=self.samples, rate_hz=self.rate_hz)
+
 
 class _Level:
     """The phase points of stride ``stride``, shape (A, k), and the averaging factors
@@ -236,7 +242,7 @@ class _Level:
     @property
     def first_held(self) -> int:
         """Global index of ``tail[:, 0]`` (0 when nothing is held yet)."""
-        return max(0, self.last_index - (self.tail.shape[1] - 1) * self.stride)
+        return max(0, self.last_index - (int(self.tail.shape[1]) - 1) * self.stride)
 
 
 def _octave_factors(octave: int, per_octave: int, stride: int) -> list[int]:
@@ -521,9 +527,10 @@ def axis_noise(curve: AllanCurve, axis: int, confidence: float = CONFIDENCE) -> 
         white = _fitted("white", curve, axis, [int(usable[i]) for i in before], confidence)
     else:
         nearest = int(np.argmin(np.abs(slopes[:lowest + 1] + 0.5)))
+        where = float(curve.tau_s[usable[nearest]])
         white = _fitted("white", curve, axis, [int(usable[nearest])], confidence,
                         note=(f"no −½ slope: read where the slope is nearest it "
-                              f"({slopes[nearest]:+.2f} at τ = {curve.tau_s[usable[nearest]]:.3g} s)"))
+                              f"({slopes[nearest]:+.2f} at τ = {where:.3g} s)"))
     after = [i for i in range(lowest + 1, len(usable)) if abs(slopes[i] - 0.5) <= SLOPE_TOLERANCE]
     if after:
         walk = _fitted("random_walk", curve, axis, [int(usable[i]) for i in after], confidence)
@@ -548,3 +555,95 @@ def _duration(seconds: float) -> str:
 def noise_figures(curve: AllanCurve, confidence: float = CONFIDENCE) -> tuple[AxisNoise, ...]:
     """:func:`axis_noise` of every axis of ``curve``."""
     return tuple(axis_noise(curve, axis, confidence) for axis in range(curve.deviation.shape[1]))
+
+
+#: Cluster times (s) a still record's deviation is checked over for motion: a hand that
+#: turns or carries the sensor moves it within seconds.
+MOTION_TAU_S = (0.5, 20.0)
+#: A still sensor's deviation there stays within this factor of its white-noise line drawn
+#: from the shortest τ (bias instability lifts it by 2-3 at most); motion lifts it 100-fold.
+MOTION_RATIO = 10.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class Motion:
+    """Where a record is not still: the deviation far above its white-noise line.
+
+    Attributes
+    ----------
+    axis : int
+    tau_s : float
+        Cluster time of the largest excess, s.
+    ratio : float
+        σ(τ) over the white-noise line σ(τ₀) √(τ₀/τ) there.
+    """
+
+    axis: int
+    tau_s: float
+    ratio: float
+
+
+def motion(curve: AllanCurve) -> Motion | None:
+    """The largest excess over MOTION_RATIO within MOTION_TAU_S, or None for a still record.
+
+    Parameters
+    ----------
+    curve : AllanCurve
+        Of one sensor; its first τ is one sample.
+
+    Returns
+    -------
+    Motion or None
+    """
+    low, high = MOTION_TAU_S
+    inside = np.flatnonzero((curve.tau_s >= low) & (curve.tau_s <= high)
+                            & (curve.clusters >= MIN_CLUSTERS))
+    first = curve.deviation[0]
+    if len(inside) == 0 or not np.all(first > 0):
+        return None
+    line = first[None, :] * np.sqrt(curve.tau_s[0] / curve.tau_s[inside])[:, None]
+    ratios = curve.deviation[inside] / line
+    worst = np.unravel_index(int(np.argmax(ratios)), ratios.shape)
+    ratio = float(ratios[worst])
+    if ratio <= MOTION_RATIO:
+        return None
+    return Motion(axis=int(worst[1]), tau_s=float(curve.tau_s[inside[worst[0]]]), ratio=ratio)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorNoise:
+    """The noise of one triad of a record.
+
+    Attributes
+    ----------
+    sensor : {"accel", "gyro", "mag"}
+    unit : str
+        Of the samples the curve was computed from (m/s^2, rad/s, a raw unit).
+    curve : AllanCurve
+        Three axes, in ``unit``.
+    axes : tuple of AxisNoise
+        x, y, z.
+    moved : Motion or None
+        Where the record is not still.
+    """
+
+    sensor: str
+    unit: str
+    curve: AllanCurve
+    axes: tuple[AxisNoise, ...]
+    moved: Motion | None
+
+    @staticmethod
+    def of(sensor: str, unit: str, curve: AllanCurve,
+           confidence: float = CONFIDENCE) -> SensorNoise:
+        """The figures and the motion check of ``curve``."""
+        return SensorNoise(sensor=sensor, unit=unit, curve=curve,
+                           axes=noise_figures(curve, confidence), moved=motion(curve))
+
+    @property
+    def units(self) -> dict[str, str]:
+        """The unit of each figure: N ``unit/sqrt(Hz)``, B ``unit``, K ``unit/s/sqrt(Hz)``
+        (``m/s^3/sqrt(Hz)``, ``rad/s^2/sqrt(Hz)`` for SI samples, as Kalibr writes them)."""
+        walk = {"m/s^2": "m/s^3", "rad/s": "rad/s^2"}.get(self.unit, f"{self.unit}/s")
+        return {"white": f"{self.unit}/sqrt(Hz)", "bias_instability": self.unit,
+                "random_walk": f"{walk}/sqrt(Hz)"}
