@@ -22,6 +22,7 @@ import click
 from fieldcal import __version__
 from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, detail, render
 from fieldcal.interrupts import Interrupted
+from fieldcal.noisecli import diff_command, noise_command
 from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
@@ -229,6 +230,10 @@ def _reading(shown: bool) -> Iterator[Callable[[int], None] | None]:
 def cli() -> None:
     """Field calibration of inertial sensors: hold the device still in a dozen or more
     orientations, record, and calibrate the log."""
+
+
+cli.add_command(noise_command)  # fieldcal noise and fieldcal diff: docs/noise.md
+cli.add_command(diff_command)
 
 
 @cli.command("calibrate")

@@ -538,7 +538,7 @@ def axis_noise(curve: AllanCurve, axis: int, confidence: float = CONFIDENCE) -> 
         needed = RANDOM_WALK_RECORD * tau_min
         walk = _missing("random_walk",
                         f"no +½ slope after the minimum at τ = {tau_min:.3g} s in a "
-                        f"{record_s:.3g} s record: the rate random walk needs a record of at "
+                        f"{_duration(record_s)} record: the rate random walk needs a record of at "
                         f"least {_duration(needed)} ({RANDOM_WALK_RECORD}× the minimum's τ)")
     return AxisNoise(white=white, bias_instability=bias, random_walk=walk)
 
