@@ -81,7 +81,7 @@ def edf_overlapping(n_phase: int, m: int, alpha: int) -> float:
     Returns
     -------
     float
-        The EDF ν: ν σ̂² / σ² is close to χ² with ν degrees of freedom.
+        The EDF ν, at least 1: ν σ̂² / σ² is close to χ² with ν degrees of freedom.
 
     Notes
     -----
@@ -389,6 +389,16 @@ def _factor(kind: str, tau_s: Array) -> Array:
     return np.full_like(tau_s, 1.0 / FLICKER_FACTOR)
 
 
+def _weights(kind: str, curve: AllanCurve, index: NDArray[np.intp]) -> Array:
+    """EDF of the points ``index`` for the figure ``kind``. B's is at most the clusters − 1
+    (IEEE Std 952's 1/√(2(K − 1)) error): B is the lowest of several noisy points, which
+    reads low, and the flicker formula's 1.25 K would not allow for it."""
+    edf = curve.edf(KINDS[kind][0])[index]
+    if kind == "bias_instability":
+        edf = np.maximum(np.minimum(edf, curve.clusters[index] - 1.0), 1.0)
+    return np.asarray(edf, dtype=float)
+
+
 @dataclass(frozen=True, kw_only=True)
 class Figure:
     """One noise figure of one axis, read from the Allan deviation.
@@ -426,8 +436,7 @@ class Figure:
         if not self.points:
             return math.nan
         index = np.array(self.points)
-        alpha = KINDS[self.kind][0]
-        weights = curve.edf(alpha)[index]
+        weights = _weights(self.kind, curve, index)
         logs = np.log(curve.deviation[index, axis] * _factor(self.kind, curve.tau_s[index]))
         return float(np.exp(np.sum(weights * logs) / np.sum(weights)))
 
@@ -450,8 +459,7 @@ def _fitted(kind: str, curve: AllanCurve, axis: int, points: Sequence[int],
     log-intervals, the bound for fully correlated points, never narrower than the truth.
     """
     index = np.array(points, dtype=int)
-    alpha = KINDS[kind][0]
-    weights = curve.edf(alpha)[index]
+    weights = _weights(kind, curve, index)
     factor = _factor(kind, curve.tau_s[index])
     sigma = curve.deviation[index, axis]
     bounds = np.array([deviation_interval(float(s), float(e), confidence)
@@ -561,8 +569,10 @@ def noise_figures(curve: AllanCurve, confidence: float = CONFIDENCE) -> tuple[Ax
 #: turns or carries the sensor moves it within seconds.
 MOTION_TAU_S = (0.5, 20.0)
 #: A still sensor's deviation there stays within this factor of its white-noise line drawn
-#: from the shortest τ (bias instability lifts it by 2-3 at most); motion lifts it 100-fold.
-MOTION_RATIO = 10.0
+#: from the shortest τ: the still MPU6050/HMC5883L recordings of ../shared/data reach 13 (a
+#: magnetometer interpolated onto the accelerometer's clock, whose σ(τ₀) is smoothed), the
+#: moving ones of the same sensors 67 and more.
+MOTION_RATIO = 30.0
 
 
 @dataclass(frozen=True, kw_only=True)
