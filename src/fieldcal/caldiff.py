@@ -58,7 +58,7 @@ class Change:
 
     @property
     def delta(self) -> float:
-        """b − a, in ``unit``."""
+        """Change B − A, in ``unit``."""
         return self.b - self.a
 
     @property
@@ -152,7 +152,7 @@ def _comparable(name: str, a: AccelResult | GyroResult | MagResult,
 
 
 def compare(a: Calibration, b: Calibration) -> Comparison:
-    """The :class:`Comparison` of calibration ``b`` against ``a`` (an earlier one)."""
+    """Compare calibration ``b`` against ``a`` (an earlier one)."""
     changes: list[Change] = []
     notes: list[str] = []
     for name in a.sensors:

@@ -57,6 +57,8 @@ TAIL_POINTS = 2 ** (EXACT_OCTAVES + 2)
 SLOPE_TOLERANCE = 0.15
 #: Fewest clusters (N/m) a τ needs to enter a fit; the curve itself goes on to N/m = 2.
 MIN_CLUSTERS = 3.0
+#: Fewest clusters a τ needs to be B's minimum: IEEE Std 952's error 1/√(2(K − 1)) is 25 %.
+MINIMUM_CLUSTERS = 9.0
 #: Coverage of the confidence intervals: 68.27 %, one standard deviation of a normal.
 CONFIDENCE = 0.6827
 #: Noise kinds of the EDF formulas, by the exponent α of the frequency PSD f^α.
@@ -108,15 +110,17 @@ def edf_overlapping(n_phase: int, m: int, alpha: int) -> float:
 
 
 def _chi2_quantile(edf: float, z: float) -> float:
-    """χ² quantile at the normal deviate ``z`` (Wilson & Hilferty 1931): within 1 % of the
-    exact quantile for ν ≥ 3 at |z| ≤ 2, and numpy alone."""
+    """Approximate the χ² quantile at the normal deviate ``z`` (Wilson & Hilferty 1931).
+
+    Within 1 % of the exact quantile for ν ≥ 3 at |z| ≤ 2, with numpy alone.
+    """
     base = 1.0 - 2.0 / (9.0 * edf) + z * math.sqrt(2.0 / (9.0 * edf))
     return edf * max(base, 1e-6) ** 3
 
 
 def deviation_interval(deviation: float, edf: float,
                        confidence: float = CONFIDENCE) -> tuple[float, float]:
-    """The ``confidence`` interval of a true deviation σ from its estimate and EDF.
+    """Return the ``confidence`` interval of a true deviation σ from its estimate and EDF.
 
     Parameters
     ----------
@@ -138,7 +142,7 @@ def deviation_interval(deviation: float, edf: float,
 
 
 def _normal_deviate(p: float) -> float:
-    """The standard normal quantile at ``p`` (bisection on erf: exact to 1e-12)."""
+    """Return the standard normal quantile at ``p`` (bisection on erf: exact to 1e-12)."""
     low, high = -10.0, 10.0
     for _ in range(80):
         mid = (low + high) / 2.0
@@ -177,6 +181,7 @@ class AllanCurve:
     rate_hz: float
 
     def __post_init__(self) -> None:
+        """Copy the arrays, read-only."""
         for name in ("tau_s", "m", "deviation", "terms"):
             value = np.array(getattr(self, name))
             value.setflags(write=False)
@@ -192,15 +197,19 @@ class AllanCurve:
         return np.array([edf_overlapping(self.samples + 1, int(m), alpha) for m in self.m])
 
     def axes(self, columns: slice, scale: float = 1.0) -> AllanCurve:
-        """The curve of some axes (``columns`` of ``deviation``), times ``scale`` (a unit
-        conversion: the deviation is linear in the samples)."""
+        """Return the curve of some axes (``columns`` of ``deviation``), times ``scale``.
+
+        ``scale`` converts units: the deviation is linear in the samples.
+        """
         return AllanCurve(tau_s=self.tau_s, m=self.m, deviation=self.deviation[:, columns] * scale,
                           terms=self.terms, samples=self.samples, rate_hz=self.rate_hz)
 
 
 class _Level:
-    """The phase points of stride ``stride``, shape (A, k), and the averaging factors
-    ``m = M · stride`` they serve; ``tail`` keeps the last max(2·max(M), TAIL_POINTS)."""
+    """Phase points of stride ``stride``, shape (A, k), and the factors m = M·stride they serve.
+
+    ``tail`` keeps the last max(2·max(M), TAIL_POINTS) points.
+    """
 
     def __init__(self, stride: int, big_m: NDArray[np.int64], axes: int) -> None:
         self.stride, self.big_m, self.axes = stride, big_m, axes
@@ -212,8 +221,11 @@ class _Level:
         self._work: Array = np.zeros((2, axes, 0))
 
     def add(self, phase: Array, first_index: int, step: int = 1) -> None:
-        """Take the points of ``phase``, shape (A, n), at global indices ``first_index +
-        j·step`` (``step`` divides the stride), whose index is a multiple of the stride."""
+        """Take the points of ``phase`` whose index is a multiple of the stride.
+
+        ``phase`` has shape (A, n), at global indices ``first_index + j·step`` (``step``
+        divides the stride).
+        """
         lowest = max(first_index, self.last_index + 1)
         start = -(-lowest // self.stride) * self.stride
         skip = (start - first_index) // step
@@ -321,7 +333,7 @@ class AllanAccumulator:
             level.add(phase, first)
 
     def curve(self, rate_hz: float) -> AllanCurve:
-        """The Allan deviation so far, at sample rate ``rate_hz`` (Hz)."""
+        """Return the Allan deviation so far, at sample rate ``rate_hz`` (Hz)."""
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"Expected a positive `rate_hz`, got {rate_hz!r}.")
         m_all: list[int] = []
@@ -390,9 +402,12 @@ def _factor(kind: str, tau_s: Array) -> Array:
 
 
 def _weights(kind: str, curve: AllanCurve, index: NDArray[np.intp]) -> Array:
-    """EDF of the points ``index`` for the figure ``kind``. B's is at most the clusters − 1
-    (IEEE Std 952's 1/√(2(K − 1)) error): B is the lowest of several noisy points, which
-    reads low, and the flicker formula's 1.25 K would not allow for it."""
+    """Return the EDF of the points ``index`` for the figure ``kind``.
+
+    B's is at most the clusters − 1 (IEEE Std 952's 1/√(2(K − 1)) error): B is the lowest of
+    several noisy points, which reads low, and the flicker formula's 1.25 K would not allow
+    for it.
+    """
     edf = curve.edf(KINDS[kind][0])[index]
     if kind == "bias_instability":
         edf = np.maximum(np.minimum(edf, curve.clusters[index] - 1.0), 1.0)
@@ -431,8 +446,10 @@ class Figure:
     note: str = ""
 
     def evaluate(self, curve: AllanCurve, axis: int) -> float:
-        """This figure's formula on another curve's ``axis`` (same τ grid), at the same
-        points and weights: what the fit gives on a true curve, for instance."""
+        """Apply this figure's formula to another curve's ``axis`` (same τ grid).
+
+        At the same points and weights: what the fit gives on a true curve, for instance.
+        """
         if not self.points:
             return math.nan
         index = np.array(self.points)
@@ -452,7 +469,7 @@ class AxisNoise:
 
 def _fitted(kind: str, curve: AllanCurve, axis: int, points: Sequence[int],
             confidence: float, *, status: str = MEASURED, note: str = "") -> Figure:
-    """A figure from the points' estimates g(τ)σ(τ), averaged in log with weights = EDF.
+    """Average the points' estimates g(τ)σ(τ) in log, with weights = EDF, into a figure.
 
     The points overlap (every cluster time shares data with its neighbours), so their
     errors are strongly correlated: the interval is the weighted mean of the points' own
@@ -510,7 +527,8 @@ def axis_noise(curve: AllanCurve, axis: int, confidence: float = CONFIDENCE) -> 
     Notes
     -----
     Only τ with at least MIN_CLUSTERS clusters enter. B is the deviation's minimum over
-    them (an upper bound while the curve still falls at the longest τ); N is fitted on the
+    those with MINIMUM_CLUSTERS (an upper bound while the curve still falls at the longest
+    of them); N is fitted on the
     points at or before the minimum whose local slope is −½ within SLOPE_TOLERANCE (the one
     nearest −½ when none is), K on those after it at +½ (not measured when none is).
     """
@@ -522,10 +540,13 @@ def axis_noise(curve: AllanCurve, axis: int, confidence: float = CONFIDENCE) -> 
                          bias_instability=_missing("bias_instability", note),
                          random_walk=_missing("random_walk", note))
     slopes = _slopes(curve, axis, usable)
-    lowest = int(np.argmin(curve.deviation[usable, axis]))
+    # The minimum is sought where the deviation is known to 25 % (a spurious dip among the
+    # last, few-cluster points would hide the +½ slope); the slopes may use all of them.
+    searched = max(1, int(np.count_nonzero(curve.clusters[usable] >= MINIMUM_CLUSTERS)))
+    lowest = int(np.argmin(curve.deviation[usable[:searched], axis]))
     tau_min = float(curve.tau_s[usable[lowest]])
     record_s = curve.samples / curve.rate_hz
-    falling = lowest == len(usable) - 1 and slopes[lowest] < 0
+    falling = lowest == searched - 1 and slopes[lowest] < 0
     bias = _fitted("bias_instability", curve, axis, [int(usable[lowest])], confidence,
                    status=UPPER_BOUND if falling else MEASURED,
                    note=(f"the deviation still falls at the longest τ ({tau_min:.3g} s): B is "
@@ -594,7 +615,7 @@ class Motion:
 
 
 def motion(curve: AllanCurve) -> Motion | None:
-    """The largest excess over MOTION_RATIO within MOTION_TAU_S, or None for a still record.
+    """Find the largest excess over MOTION_RATIO within MOTION_TAU_S (None: still).
 
     Parameters
     ----------
@@ -646,14 +667,16 @@ class SensorNoise:
     @staticmethod
     def of(sensor: str, unit: str, curve: AllanCurve,
            confidence: float = CONFIDENCE) -> SensorNoise:
-        """The figures and the motion check of ``curve``."""
+        """Read the figures of ``curve`` and check it for motion."""
         return SensorNoise(sensor=sensor, unit=unit, curve=curve,
                            axes=noise_figures(curve, confidence), moved=motion(curve))
 
     @property
     def units(self) -> dict[str, str]:
-        """The unit of each figure: N ``unit/sqrt(Hz)``, B ``unit``, K ``unit/s/sqrt(Hz)``
-        (``m/s^3/sqrt(Hz)``, ``rad/s^2/sqrt(Hz)`` for SI samples, as Kalibr writes them)."""
+        """Unit of each figure: N ``unit/sqrt(Hz)``, B ``unit``, K ``unit/s/sqrt(Hz)``.
+
+        K is ``m/s^3/sqrt(Hz)`` or ``rad/s^2/sqrt(Hz)`` for SI samples, as Kalibr writes it.
+        """
         walk = {"m/s^2": "m/s^3", "rad/s": "rad/s^2"}.get(self.unit, f"{self.unit}/s")
         return {"white": f"{self.unit}/sqrt(Hz)", "bias_instability": self.unit,
                 "random_walk": f"{walk}/sqrt(Hz)"}

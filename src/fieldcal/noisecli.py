@@ -26,7 +26,7 @@ EXIT_CHANGED = 4
 
 
 def _existing(path: str, folder: bool = False) -> Path:
-    """An input that exists (a folder only where ``folder``), and is no FIFO or device."""
+    """Check an input exists (a folder only where ``folder``) and is no FIFO or device."""
     from fieldcal.io.files import missing  # noqa: PLC0415
     from fieldcal.io.formats import regular  # noqa: PLC0415
 
@@ -85,9 +85,11 @@ def _existing(path: str, folder: bool = False) -> Path:
 def noise_command(log: str, output: str | None, kalibr_path: str | None, rostopic: str,
                   report_path: str | None, cal_path: str | None, per_octave: int,
                   force: bool, quiet: bool, overwrite: bool, **reading: Any) -> None:
-    """Noise of each axis from a long still recording: white noise N (at τ = 1 s on the −½
-    slope), bias instability B (the flat minimum / 0.664) and rate random walk K (at τ = 3 s
-    on the +½ slope) of the overlapping Allan deviation, each with its 68.3 % interval.
+    """Measure each axis's noise from a long still recording (docs/noise.md).
+
+    From the overlapping Allan deviation: white noise N (at τ = 1 s on the −½ slope), bias
+    instability B (the flat minimum / 0.664) and rate random walk K (at τ = 3 s on the +½
+    slope), each with its 68.3 % interval.
 
     Leave the device resting, untouched, for as long as K needs (the output says how long:
     hours for MEMS sensors). A log that moves is refused (exit 3) unless --force.
@@ -220,7 +222,7 @@ def _calibrated_unit(result: Any) -> str:
 
 def _unit(name: str, stated: str, curve: Any, mean: np.ndarray,
           integer: bool) -> tuple[str, float, str]:
-    """The unit the figures are in, the factor to it from the raw readings, and why.
+    """Find the unit the figures are in, the factor to it from the raw readings, and why.
 
     Physical units become SI (g -> m/s^2, deg/s -> rad/s); an ``auto`` accelerometer is
     recognised from its still norm, an ``auto`` gyro from its still level and noise density
@@ -261,8 +263,11 @@ def _unit(name: str, stated: str, curve: Any, mean: np.ndarray,
 @click.option("--all", "every", is_flag=True, help="List every parameter, not only those "
               "that differ.")
 def diff_command(first: str, second: str, fail_on_change: bool, every: bool) -> None:
-    """Each parameter's change from calibration A to B, in its own unit and in σ (the two
-    1σ combined); a change beyond 3σ is significant: the unit drifted beyond its error bars.
+    """Show each parameter's change from calibration A to B, in its unit and in σ.
+
+    σ is the two 1σ combined; a change beyond 3σ is significant: the unit drifted beyond its
+    error bars (3σ: some 30 parameters are compared at once, so 2σ would flag 3 in 4
+    unchanged units by chance; 3σ flags 1 in 12).
 
     Exit status 0 (also when something changed, unless --fail-on-change), 2 for an unusable
     file, 4 with --fail-on-change when a change is significant.

@@ -94,7 +94,7 @@ def _sensor(noise: SensorNoise, reason: str) -> dict[str, Any]:
 
 
 def document(run: NoiseRun, created: str) -> dict[str, Any]:
-    """The noise file (docs/noise.md; schema/noise-1.json)."""
+    """Return the noise file's document (docs/noise.md; schema/noise-1.json)."""
     return {"fieldcal_noise": FORMAT_VERSION, "software": f"fieldcal {__version__}",
             "created": created, "source": run.source, "calibration": run.calibration,
             "rate_hz": run.rate_hz, "samples": run.samples, "duration_s": run.duration_s,
@@ -119,8 +119,11 @@ def _worst(noise: SensorNoise, kind: str) -> float:
 
 
 def kalibr_yaml(run: NoiseRun, rostopic: str) -> str:
-    """Kalibr's imu.yaml: the worst axis of each figure, SI units; InsufficientDataError
-    when the accelerometer or the gyro is missing, not in SI units, or lacks a figure."""
+    """Write Kalibr's imu.yaml: the worst axis of each figure, in SI units.
+
+    InsufficientDataError when the accelerometer or the gyro is missing, not in SI units, or
+    lacks a figure.
+    """
     for name, unit in (("accel", "m/s^2"), ("gyro", "rad/s")):
         if name not in run.sensors:
             raise InsufficientDataError(f"--kalibr needs an accelerometer and a gyro: "
@@ -172,7 +175,7 @@ def _shown(figure: Figure) -> str:
 
 
 def summary_lines(run: NoiseRun) -> list[str]:
-    """What ``fieldcal noise`` prints: per sensor and axis, N, B and K with their intervals."""
+    """Return what ``fieldcal noise`` prints: per sensor and axis, N, B and K, intervals."""
     lines = [f"log       {run.source}: {run.samples} samples at {run.rate_hz:.6g} Hz "
              f"({run.duration_s:.6g} s)"]
     if run.calibration:
@@ -225,7 +228,7 @@ def _plot(noise: SensorNoise) -> Any:
 
 
 def page(run: NoiseRun) -> str:
-    """The self-contained HTML page: per sensor, the Allan plot and the figures' table."""
+    """Return the self-contained HTML page: per sensor, the Allan plot and the figures."""
     from fieldcal import figures, htmlreport  # noqa: PLC0415 - the page only
 
     parts = [f"<h1>Noise of {html.escape(run.source)}</h1>",
@@ -270,8 +273,10 @@ def _row(change: Change) -> str:
 
 def diff_lines(comparison: Comparison, a_name: str, b_name: str,
                *, every: bool = False) -> list[str]:
-    """The comparison's table (every parameter with ``every``, else the changed ones) and
-    its verdict."""
+    """Return the comparison's table and its verdict.
+
+    Every parameter with ``every``, else those that differ.
+    """
     lines = [f"A         {a_name}", f"B         {b_name}",
              f"{'sensor':<6} {'parameter':<17} {'A':>13} {'B':>13} {'B - A':>13} "
              f"{'σ (A, B)':>11} {'change':>9}  unit"]

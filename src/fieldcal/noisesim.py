@@ -82,16 +82,16 @@ class NoiseModel:
         """Correlation times (s) and variances (unit²) of the bias-instability processes."""
         low, high = self.flicker_band_s
         count = max(1, math.ceil(math.log(high / low) / math.log(GM_SPACING)) + 1)
-        times = low / GM_PEAK * GM_SPACING ** np.arange(count)
+        times = np.asarray(low / GM_PEAK * GM_SPACING ** np.arange(count), dtype=np.float64)
         if self.bias_instability == 0:
-            return times, np.zeros(count)
+            return times, np.zeros(count, dtype=np.float64)
         centre = math.sqrt(low * high)
         unit = sum(float(gauss_markov_avar(np.array([centre]), t, 1.0)[0]) for t in times)
         target = (FLICKER_FACTOR * self.bias_instability) ** 2
-        return times, np.full(count, target / unit)
+        return times, np.full(count, target / unit, dtype=np.float64)
 
     def allan_variance(self, tau_s: Array, rate_hz: float) -> Array:
-        """The model's Allan variance at ``tau_s`` (s) for samples at ``rate_hz``, unit².
+        """Return the model's Allan variance at ``tau_s`` (s) for samples at ``rate_hz``, unit².
 
         White: N²/τ; random walk of steps K √τ₀: K² τ/3 (1 + 1/(2m²)) for m = τ/τ₀ samples
         (the sampled walk's exact value); Gauss–Markov: :func:`gauss_markov_avar`.
@@ -127,7 +127,7 @@ class NoiseStream:
         self._walk = np.zeros(axes)
 
     def chunk(self, rows: int) -> Array:
-        """The next ``rows`` samples, shape (rows, axes), unit."""
+        """Return the next ``rows`` samples, shape (rows, axes), unit."""
         from scipy.signal import lfilter  # noqa: PLC0415 - the simulator's only scipy use
 
         model, rng = self.model, self.rng
