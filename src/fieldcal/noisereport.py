@@ -18,7 +18,7 @@ import numpy as np
 from fieldcal import __version__
 from fieldcal.caldiff import SIGNIFICANT_SIGMA, Change, Comparison
 from fieldcal.errors import InsufficientDataError
-from fieldcal.noise import CONFIDENCE, NOT_MEASURED, Figure, SensorNoise
+from fieldcal.noise import CONFIDENCE, FLICKER_FACTOR, NOT_MEASURED, Figure, SensorNoise
 
 #: The noise file's layout version (docs/noise.md).
 FORMAT_VERSION = 1
@@ -216,7 +216,7 @@ def _plot(noise: SensorNoise) -> Any:
             ax.plot(tau, fit.random_walk.value * np.sqrt(tau / 3.0), color=colour,
                     linestyle=":", linewidth=0.8)
         if fit.bias_instability.points:
-            ax.axhline(fit.bias_instability.value * 0.664, color=colour, linestyle="-.",
+            ax.axhline(fit.bias_instability.value * FLICKER_FACTOR, color=colour, linestyle="-.",
                        linewidth=0.6)
     low = float(np.nanmin(curve.deviation)) / 3.0
     ax.set(xscale="log", yscale="log", xlabel="cluster time τ (s)",
