@@ -99,6 +99,7 @@ LAYERS = {
     "pipeline": 6, "io.apply": 6, "export": 6,
     "api": 7, "report": 7, "figures": 7, "batch": 8, "htmlreport": 8,
     "cli": 9, "__main__": 10,
+    "noise": 2, "noisesim": 3, "caldiff": 6, "noisereport": 8.5, "noisecli": 8.7,
 }
 #: The one call upward: console scripts installed before pyproject named fieldcal.__main__:main
 #: start at fieldcal.cli:main, which hands over to the entry point.

@@ -8,6 +8,7 @@ import click
 import pytest
 
 from fieldcal.cli import CORE_CHECKED, _Floats, _Range, cli, run
+from fieldcal.noisecli import FiniteRange
 
 
 def numeric_options() -> list[tuple[str, click.Option]]:
@@ -27,7 +28,7 @@ def test_every_numeric_option_has_both_bounds_or_a_core_check():
         kind = param.type
         if param.name in CORE_CHECKED or isinstance(kind, _Floats):
             continue  # run below / finite by construction (tested next)
-        bounded = (isinstance(kind, click.IntRange | _Range)
+        bounded = (isinstance(kind, click.IntRange | _Range | FiniteRange)
                    and kind.min is not None and kind.max is not None)
         if not bounded:
             unchecked.append(f"{command} {param.opts[0]}")

@@ -25,6 +25,18 @@ from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
 EXIT_CHANGED = 4
 
 
+class FiniteRange(click.FloatRange):
+    """A number within the range that is not NaN (click's FloatRange lets NaN through)."""
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> Any:
+        """Convert ``value``, refusing NaN."""
+        number = super().convert(value, param, ctx)
+        if math.isnan(number):
+            self.fail(f"expected a number, got {value!r}", param, ctx)
+        return number
+
+
 def _existing(path: str, folder: bool = False) -> Path:
     """Check an input exists (a folder only where ``folder``) and is no FIFO or device."""
     from fieldcal.io.files import missing  # noqa: PLC0415
@@ -58,7 +70,7 @@ def _existing(path: str, folder: bool = False) -> Path:
               help="Apply this calibration first: its triads in m/s^2, rad/s and its field "
               "unit.")
 @click.option("--columns", help="Map other headers to canonical names (as for calibrate).")
-@click.option("--rate", "rate_hz", type=click.FloatRange(0, 1e6, min_open=True),
+@click.option("--rate", "rate_hz", type=FiniteRange(0, 1e6, min_open=True),
               help="Sample rate in Hz for a log without a t column.")
 @click.option("--topic", help="Stream to read in a bag, flight log or HDF5 file.")
 @click.option("--instance", type=click.IntRange(0, 255),
