@@ -383,13 +383,9 @@ def allan_deviation(samples: Array, rate_hz: float, *, per_octave: int = 1,
     return accumulator.curve(rate_hz)
 
 
-#: Figure kinds: their noise (EDF formula), the factor g(τ) turning σ(τ) into the figure,
-#: and the slope they are read on (None: the minimum).
-KINDS: dict[str, tuple[int, float | None]] = {
-    "white": (WHITE_FM, -0.5),
-    "bias_instability": (FLICKER_FM, None),
-    "random_walk": (RANDOM_WALK_FM, 0.5),
-}
+#: Figure kinds and the noise whose EDF formula their points take.
+KINDS: dict[str, int] = {"white": WHITE_FM, "bias_instability": FLICKER_FM,
+                         "random_walk": RANDOM_WALK_FM}
 
 
 def _factor(kind: str, tau_s: Array) -> Array:
@@ -408,7 +404,7 @@ def _weights(kind: str, curve: AllanCurve, index: NDArray[np.intp]) -> Array:
     several noisy points, which reads low, and the flicker formula's 1.25 K would not allow
     for it.
     """
-    edf = curve.edf(KINDS[kind][0])[index]
+    edf = curve.edf(KINDS[kind])[index]
     if kind == "bias_instability":
         edf = np.maximum(np.minimum(edf, curve.clusters[index] - 1.0), 1.0)
     return np.asarray(edf, dtype=float)
