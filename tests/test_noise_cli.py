@@ -180,3 +180,12 @@ def test_diff_help_states_the_exit_code(capsys):
     assert run(["diff", "--help"]) == 0
     text = capsys.readouterr().out
     assert "--fail-on-change" in text and "4" in text and "3σ" in text
+
+
+def test_registering_the_commands_keeps_start_up_light():
+    """fieldcal --help imports no numpy: noisecli imports its heavy modules in the commands."""
+    import subprocess
+    import sys
+
+    code = "import sys, fieldcal.cli; sys.exit('numpy' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

@@ -12,13 +12,15 @@ import time
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
-import numpy as np
 
 from fieldcal.errors import FieldcalWarning, InputError, InsufficientDataError, option
 from fieldcal.units import ACCEL_UNITS, GYRO_UNITS, MAG_UNITS
+
+if TYPE_CHECKING:
+    import numpy as np
 
 #: ``fieldcal diff --fail-on-change``: some parameter changed beyond its error bars (the
 #: batch's "some units failed" code, SPEC's 4).
@@ -175,6 +177,8 @@ def _open(source: Path, joined: Mapping[str, Path], reading: Mapping[str, Any]) 
 def _measure(source: Path, joined: Mapping[str, Path], calibration: Any,
              cal_file: Path | None, reading: Mapping[str, Any], per_octave: int) -> Any:
     """Read the log once, accumulating every triad's Allan variance; then the figures."""
+    import numpy as np  # noqa: PLC0415 - start-up (fieldcal --help) stays without numpy
+
     from fieldcal.noise import AllanAccumulator, SensorNoise  # noqa: PLC0415
     from fieldcal.noisereport import NoiseRun  # noqa: PLC0415
 
@@ -240,6 +244,8 @@ def _unit(name: str, stated: str, curve: Any, mean: np.ndarray,
     recognised from its still norm, an ``auto`` gyro from its still level and noise density
     (the thresholds of calibrate's recognition, fieldcal.static).
     """
+    import numpy as np  # noqa: PLC0415
+
     from fieldcal import static, units  # noqa: PLC0415
 
     reason = "as stated"
