@@ -14,6 +14,8 @@
    reading on the model's own Allan deviation), and the median half-width.
 4. The real still recordings (MPU6050, ../shared/data): figures and the largest difference
    from allantools.
+5. The command end to end: ``fieldcal noise`` on a simulated CSV of 10^6 rows (t, accel,
+   gyro) in a child process: wall time and the child's peak RSS.
 """
 
 from __future__ import annotations
@@ -148,6 +150,32 @@ def real() -> list[str]:
     return lines
 
 
+def command() -> list[str]:
+    import subprocess
+    import tempfile
+
+    from fieldcal.noisesim import StillTruth, write_still_csv
+
+    folder = Path(tempfile.mkdtemp(prefix="fieldcal-noise-"))
+    log = folder / "still.csv"
+    write_still_csv(log, StillTruth(rate_hz=RATE_HZ, samples=10**6, accel=MODEL, gyro=MODEL,
+                                    accel_bias_m_s2=(0.0, 0.0, 0.0),
+                                    gyro_bias_rad_s=(0.0, 0.0, 0.0)))
+    child = ("import resource, subprocess, sys, time; t = time.perf_counter(); "
+             "code = subprocess.run(sys.argv[1:]).returncode; "
+             "print(code, time.perf_counter() - t, "
+             "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)")
+    done = subprocess.run([sys.executable, "-c", child, sys.executable, "-m", "fieldcal",
+                           "noise", str(log), "-o", str(folder / "n.json"), "-q",
+                           "--report", str(folder / "p.html")],
+                          capture_output=True, text=True, check=True)
+    code, wall, rss = done.stdout.split()
+    size = log.stat().st_size / 2**20
+    return [f"`fieldcal noise still.csv -o n.json --report p.html` on 10⁶ rows ({size:.0f} MiB "
+            f"CSV, 6 columns and t): exit {code}, {float(wall):.1f} s, peak RSS "
+            f"{float(rss):.0f} MB (the readers' speed: bench/results/ingest.md)."]
+
+
 def _figure(figure: noise.Figure) -> str:
     if figure.status == noise.NOT_MEASURED:
         return "not measured"
@@ -172,7 +200,8 @@ def main() -> None:
         "Model (rad/s): N = 1e-3/√Hz, B = 2e-4, K = 1e-4/s/√Hz (Gauss–Markov band 2–50 s), "
         "100 Hz. Nominal coverage 68.3 %.", "", *coverage(args.runs), "",
         "## 4. Real still recordings (MPU6050 + HMC5883L, raw units, 68.3 % intervals)", "",
-        *real(), ""]
+        *real(), "",
+        "## 5. The command end to end", "", *command(), ""]
     text = "\n".join(sections)
     print(text)
     if not args.no_results:
