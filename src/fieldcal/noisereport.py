@@ -115,7 +115,7 @@ def _worst(noise: SensorNoise, kind: str) -> float:
         missing = next(v for v in values if v.status == NOT_MEASURED)
         raise InsufficientDataError(f"--kalibr needs the {noise.sensor}'s {_TITLES[kind]}: "
                                     f"{missing.note}.")
-    return max(v.value for v in values)
+    return float(max(v.value for v in values))
 
 
 def kalibr_yaml(run: NoiseRun, rostopic: str) -> str:
