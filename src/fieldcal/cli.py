@@ -28,6 +28,7 @@ from fieldcal.cli_options import (
 )
 from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, detail, render
 from fieldcal.interrupts import Interrupted
+from fieldcal.noisecli import diff_command, noise_command
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
 #: A batch ran, but some of its units were not calibrated: their summary rows say why.
@@ -140,6 +141,10 @@ def cli() -> None:
     """Field calibration of inertial sensors: hold the device still in a dozen or more
     orientations, record, and calibrate the log.
     """  # noqa: D205 - the --help text
+
+
+cli.add_command(noise_command)  # fieldcal noise and fieldcal diff: docs/noise.md
+cli.add_command(diff_command)
 
 
 @cli.command("calibrate")
