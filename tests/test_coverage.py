@@ -2,7 +2,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from fieldcal import coverage
@@ -105,7 +105,10 @@ def same_judgement(a: coverage.Coverage, b: coverage.Coverage) -> None:
     assert a.verdict is b.verdict
     assert a.octants == b.octants
     assert a.advice == b.advice
-    assert a.condition_number == pytest.approx(b.condition_number, rel=1e-6)
+    # As in same_conditions: the offset's rounding grows with cond(H), so far above the refusal
+    # limit only the first digits agree (1.03e-6 apart at cond 7.4e4, offsets of 16384 g).
+    usable = a.condition_number < 5 * coverage.REFUSE_ABOVE
+    assert a.condition_number == pytest.approx(b.condition_number, rel=1e-6 if usable else 1e-3)
 
 
 def same_conditions(a, b):
@@ -126,6 +129,8 @@ def same_conditions(a, b):
        columns=st.sampled_from([6, 9]),
        offset=st.lists(st.floats(-1e5, 1e5), min_size=3, max_size=3),
        factor=st.floats(1e-3, 1e3))
+@example(seed=231306100, n=9, kind="hemisphere", columns=9, offset=[0.0, 8192.0, 16384.0],
+         factor=0.001)
 def test_the_judgement_ignores_a_constant_offset_and_the_unit(seed, n, kind, columns, offset,
                                                                 factor):
     rng = np.random.default_rng(seed)
