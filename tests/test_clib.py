@@ -164,10 +164,10 @@ def test_fit_csv_finds_pythons_poses_and_fits_its_closed_form(build: Path, tmp_p
     done = run_fit_csv(build, text, "--closed-form", "--poses-csv", str(tmp_path / "poses.csv"))
     assert done.returncode == 0, done.stderr
     found = np.loadtxt(tmp_path / "poses.csv", delimiter=",", skiprows=1, ndmin=2)
-    # The C detector has no test for noisier holds (static._noisier_holds): those poses,
-    # weighted by their own noise in Python, are missing; every other one is the same.
-    expected = [pose for pose in poses if not pose.own_noise]
+    expected = poses
     assert len(found) == len(expected)
+    # The noisier holds (static._noisier_holds), weighted by their own noise, are Python's.
+    assert np.array_equal(found[:, 9], [pose.own_noise for pose in expected])
     assert np.array_equal(found[:, 2], [pose.n for pose in expected])
     times = np.array([[pose.t_start, pose.t_end] for pose in expected])
     assert np.allclose(found[:, :2], times, rtol=1e-6, atol=1e-6)
@@ -220,11 +220,19 @@ def parameters(section: dict, key: str) -> np.ndarray:
                            [part["nonorthogonality"][k] for k in ("alpha", "beta", "gamma")]])
 
 
-@pytest.mark.parametrize("name", [name for name in CLASSES if name != "uneven noise"])
+#: Distance allowed between fit_csv's refined result and Python's, in Python's 1σ. A noisier
+#: hold is weighted by its own noise: in Python its batch variance (count // 20 batches, so
+#: known only once the pose ends), in C its sample variance (streamed). Those two estimates of
+#: one variance differ by ~30 % at 19 batch dof, and move the result 0.26σ on "uneven noise";
+#: with Python given the sample variance too, C is 0.10σ from it.
+REFINED_SIGMA = {"uneven noise": 0.3}
+
+
+@pytest.mark.parametrize("name", list(CLASSES))
 def test_the_refined_fit_is_pythons(build: Path, tmp_path: Path, name: str) -> None:
     """fit_csv's maximum-likelihood result within 0.1σ of `fieldcal calibrate`'s (measured
-    ≤ 0.05σ: the pose noise is pooled from sample variances, Python's from batch means), and
-    its 1σ within 10 % of Python's."""
+    ≤ 0.05σ: the pose noise is pooled from sample variances, Python's from batch means;
+    REFINED_SIGMA with noisier holds), and its 1σ within 10 % of Python's."""
     text = csv_text(CLASSES[name])
     log = tmp_path / "log.csv"
     log.write_text(text)
@@ -237,7 +245,8 @@ def test_the_refined_fit_is_pythons(build: Path, tmp_path: Path, name: str) -> N
     assert done.returncode == 0, done.stderr
     got = json.loads(done.stdout)["sensors"]["accel"]
     sigma = parameters(want, "uncertainty")
-    assert np.all(np.abs(parameters(got, "model") - parameters(want, "model")) <= 0.1 * sigma)
+    assert np.all(np.abs(parameters(got, "model") - parameters(want, "model"))
+                  <= REFINED_SIGMA.get(name, 0.1) * sigma)
     assert np.allclose(parameters(got, "uncertainty"), sigma, rtol=0.1)
 
 
@@ -257,9 +266,9 @@ def test_one_sample_per_orientation_streams_into_the_moments(build: Path) -> Non
 
 def test_a_real_session_with_pythons_noise_reference(build: Path) -> None:
     """imucal's Ferraris session (real, 102.4 Hz, gyro in deg/s): given Python's still-noise
-    reference and threshold, the C detector finds exactly Python's ordinary poses (its two
-    noisier holds, weighted by their own noise in Python, are what the C side lacks); with
-    six faces only, both refuse the full model."""
+    reference and threshold, the C detector finds Python's first 12 poses exactly, its two
+    noisier holds included, and differs on the last (below); with six faces only, both refuse
+    the full model."""
     log = ROOT / "tests" / "data" / "imucal_ferraris" / "example_ferraris_session.csv"
     columns = {"ax": "acc_x", "ay": "acc_y", "az": "acc_z", "gx": "gyr_x", "gy": "gyr_y",
                "gz": "gyr_z"}
@@ -277,10 +286,18 @@ def test_a_real_session_with_pythons_noise_reference(build: Path) -> None:
                        "--poses-csv", str(build / "imucal-poses.csv"))
     assert done.returncode == 3 and "insufficiently" in done.stderr
     found = np.loadtxt(build / "imucal-poses.csv", delimiter=",", skiprows=1, ndmin=2)
-    ordinary = [pose for pose in detection.poses if not pose.own_noise]
-    assert len(ordinary) == len(found) == len(detection.poses) - 2
-    assert np.array_equal(found[:, 2], [pose.n for pose in ordinary])
-    assert np.allclose(found[:, :2], [[p.t_start, p.t_end] for p in ordinary], rtol=1e-6)
+    assert len(found) == len(detection.poses) == 13
+    same, last = detection.poses[:12], detection.poses[12]
+    assert np.array_equal(found[:12, 9], [pose.own_noise for pose in same])
+    assert sum(pose.own_noise for pose in same) == 2
+    assert np.array_equal(found[:12, 2], [pose.n for pose in same])
+    assert np.allclose(found[:12, :2], [[p.t_start, p.t_end] for p in same], rtol=1e-6)
+    # The last hold (93.7-100.6 s) ends louder: Python cuts it into 71 // 11 = 6 equal parts,
+    # the last 2.0x the pooled trace (over its bound 1.72: unsteady), and keeps the quiet
+    # middle as an ordinary pose; C's window-long segments put the loud end into a 16-block
+    # last segment (1.6x, under 1.76) and keep the whole hold as a noisier one.
+    assert not last.own_noise and found[12, 9] == 1
+    assert found[12, 0] < last.t_start and found[12, 1] > last.t_end
 
 
 def test_a_real_point_set(build: Path) -> None:

@@ -10,6 +10,15 @@
 
 /* Upper 1e-5 quantile of the standard normal (stats.normal_quantile(1e-5)). */
 #define FALSE_ALARM_Z 4.264890793922825
+/* Upper 1e-5 / 2^j quantiles of the standard normal, j = 0..10 (stats.normal_quantile): the
+ * Bonferroni-corrected bounds of the steadiness test over up to 1024 segments. */
+static const double BonferroniZTable[11] = {
+    4.264891, 4.417173, 4.564788, 4.708130, 4.847543, 4.983328,
+    5.115748, 5.245038, 5.371406, 5.495039, 5.616103,
+};
+/* A hold noisier than the still noise is still a hold while its window variance stays under
+ * this many times the threshold (static.NOISY_WINDOW_RATIO). */
+#define NOISY_WINDOW_RATIO 16.0
 /* Step of the median tracking of the learned reference: a factor 1 ± 1/32 per still window. */
 #define TRACK_STEP (1.0 / 32.0)
 
@@ -104,6 +113,7 @@ static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *c
     if (d->pn < d->min_samples || d->pn < 2u) {
         return FC_OK;
     }
+    d->covered += d->pn; /* an ordinary pose inside the near-still run (static._noisier_holds) */
     for (k = 0; k < 3; k++) {
         const double m = d->ps[k] / d->pn;
         const double m2 = d->pss[k] - d->ps[k] * m;
@@ -146,11 +156,179 @@ static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *c
         prev->var[k] = fc_la_to_float(var[k]);
     }
     prev->n = d->pn;
+    prev->own_noise = 0u;
     prev->t_start_s = fc_la_to_float(d->pt0);
     prev->t_end_s = fc_la_to_float(d->pt1);
     d->have_last = 1;
     d->last_pose_end = last - d->settle;
     return FC_OK;
+}
+
+/* The upper p-quantile of χ²(dof)/dof for the normal quantile z (Wilson–Hilferty,
+ * stats.chi2_ratio_quantile). */
+static double ChiRatio(const double dof, const double z)
+{
+    const double a = 1.0 - 2.0 / (9.0 * dof) + z * sqrt(2.0 / (9.0 * dof));
+    return a * a * a;
+}
+
+/* The normal quantile at 1e-5 / parts, interpolated within the octave of parts. */
+static double BonferroniZ(const uint32_t parts)
+{
+    uint32_t j = 0u, low = 1u;
+    while (j < 10u && 2u * low <= parts) {
+        low *= 2u;
+        j++;
+    }
+    if (j == 10u) {
+        return BonferroniZTable[10];
+    }
+    return BonferroniZTable[j]
+           + (BonferroniZTable[j + 1u] - BonferroniZTable[j]) * (double)(parts - low) / low;
+}
+
+/* Commit a complete segment (sums s, ss about ref over n samples) to the steadiness tests. */
+static void CommitSegment(fc_detector *const d, const double s[3], const double ss[3],
+                          const uint32_t n)
+{
+    double trace = 0.0, dof = n > 3u ? n - 1.0 : 2.0;
+    int k;
+    d->segments++;
+    d->seg_w += n;
+    for (k = 0; k < 3; k++) {
+        const double m = s[k] / n;
+        const double m2 = ss[k] - s[k] * m;
+        const double delta = m - d->seg_mean[k];
+        trace += (m2 > 0.0 ? m2 : 0.0) / (n > 1u ? n - 1.0 : 1.0);
+        d->seg_mean[k] += delta * n / d->seg_w;
+        d->seg_m2[k] += n * delta * (m - d->seg_mean[k]);
+    }
+    d->seg_dof_trace += dof * trace;
+    d->seg_dof += dof;
+    if (d->segments == 1u || trace < d->seg_min) {
+        d->seg_min = trace;
+    }
+    if (d->segments == 1u || trace > d->seg_max) {
+        d->seg_max = trace;
+    }
+}
+
+/* Add block b (inside the trimmed near-still run) to its sums and its filling segment. */
+static void NearAdd(fc_detector *const d, const fc_block *const b)
+{
+    int k;
+    if (d->nn == 0u) {
+        d->nt0 = b->t_first;
+    }
+    d->nt1 = b->t_last;
+    for (k = 0; k < 3; k++) {
+        const double s = (double)b->n * b->mean[k];
+        const double ss = (double)b->n * b->mean[k] * b->mean[k] + b->m2[k];
+        d->ns[k] += s;
+        d->nss[k] += ss;
+        d->gs[k] += s;
+        d->gss[k] += ss;
+    }
+    d->nn += b->n;
+    d->gn += b->n;
+    if (++d->gblocks == 2u * d->half + 1u) {
+        if (d->hn > 0u) {
+            CommitSegment(d, d->hs, d->hss, d->hn);
+        }
+        for (k = 0; k < 3; k++) {
+            d->hs[k] = d->gs[k];
+            d->hss[k] = d->gss[k];
+            d->gs[k] = d->gss[k] = 0.0;
+        }
+        d->hn = d->gn;
+        d->gn = d->gblocks = 0u;
+    }
+}
+
+/* static._unsteady on the segments, with trace the run's variance trace: steady when no
+ * segment's trace lies outside the χ² ratio quantiles against the pooled one, and the segment
+ * means scatter no more than white noise would. */
+static int Steady(fc_detector *const d, const double trace)
+{
+    double dof, pooled, z, low;
+    int k;
+    if (d->gn > 0u) { /* a remainder shorter than a window joins the last segment */
+        for (k = 0; k < 3; k++) {
+            d->hs[k] += d->gs[k];
+            d->hss[k] += d->gss[k];
+        }
+        d->hn += d->gn;
+    }
+    if (d->hn > 0u) {
+        CommitSegment(d, d->hs, d->hss, d->hn);
+    }
+    if (d->segments >= 3u) {
+        const double batches = (d->seg_m2[0] + d->seg_m2[1] + d->seg_m2[2]) / (d->segments - 1u);
+        const double wander = batches / (trace > 1e-300 ? trace : 1e-300);
+        if (wander > ChiRatio(d->segments > 3u ? d->segments - 1.0 : 2.0, FALSE_ALARM_Z)) {
+            return 0;
+        }
+    }
+    dof = d->seg_dof / d->segments;
+    pooled = d->seg_dof_trace / d->seg_dof;
+    pooled = pooled > 1e-300 ? pooled : 1e-300;
+    z = BonferroniZ(d->segments > 2u ? d->segments : 2u);
+    low = ChiRatio(dof, -z);
+    return d->seg_max / pooled <= ChiRatio(dof, z) && d->seg_min / pooled >= (low > 0.0 ? low : 0.0);
+}
+
+/* Close the near-still run: a noisier hold when long enough, mostly not an ordinary pose,
+ * louder than the threshold and steady; it replaces the ordinary poses found inside it. */
+static fc_status CloseNear(fc_detector *const d, fc_poses *const poses)
+{
+    double var[3], trace = 0.0;
+    fc_pose_f32 *p;
+    int k;
+    d->in_near = 0;
+    if (d->nn < d->min_samples || d->nn < 2u || !(2.0 * d->covered < d->nn)) {
+        return FC_OK;
+    }
+    for (k = 0; k < 3; k++) {
+        const double m2 = d->nss[k] - d->ns[k] * (d->ns[k] / d->nn);
+        var[k] = (m2 > 0.0 ? m2 : 0.0) / (d->nn - 1u);
+        trace += var[k];
+    }
+    if (!(trace > d->ratio * d->reference) || !Steady(d, trace)) {
+        return FC_OK;
+    }
+    if (poses->count > d->near_count) {
+        poses->count = d->near_count;
+    }
+    if (poses->count >= FC_MAX_POSES) {
+        d->rejected_full++;
+        return FC_ERR_FULL;
+    }
+    p = &poses->pose[poses->count++];
+    for (k = 0; k < 3; k++) {
+        p->mean[k] = fc_la_to_float(d->ns[k] / d->nn + d->ref[k]);
+        p->var[k] = fc_la_to_float(var[k]);
+    }
+    p->n = d->nn;
+    p->own_noise = 1u;
+    p->t_start_s = fc_la_to_float(d->nt0);
+    p->t_end_s = fc_la_to_float(d->nt1);
+    d->have_last = 0; /* ordinary poses do not continue a noisier one (static._grouped_poses) */
+    return FC_OK;
+}
+
+/* Start a near-still run at block c. */
+static void OpenNear(fc_detector *const d, const uint32_t c, const fc_poses *const poses)
+{
+    int k;
+    d->in_near = 1;
+    d->near_first = c;
+    d->near_count = poses->count;
+    d->covered = d->nn = d->gn = d->gblocks = d->hn = d->segments = 0u;
+    d->seg_dof_trace = d->seg_dof = d->seg_min = d->seg_max = d->seg_w = 0.0;
+    for (k = 0; k < 3; k++) {
+        d->ns[k] = d->nss[k] = d->gs[k] = d->gss[k] = d->hs[k] = d->hss[k] = 0.0;
+        d->seg_mean[k] = d->seg_m2[k] = 0.0;
+    }
 }
 
 /* Judge block c with the blocks up to `newest` in the ring. */
@@ -160,7 +338,8 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
     const uint32_t lo = c >= d->half ? c - d->half : 0u;
     const uint32_t hi = c + d->half < newest ? c + d->half : newest;
     double n = 0.0, wm[3] = {0, 0, 0}, m2[3] = {0, 0, 0}, g[3] = {0, 0, 0}, trace = 0.0;
-    int still = 0, k;
+    int still = 0, near = 0, k;
+    fc_status status = FC_OK;
     uint32_t j;
     for (j = lo; j <= hi; j++) {
         const fc_block *const b = Block(d, j);
@@ -190,8 +369,9 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
             d->learned = 1;
         }
         still = trace < d->ratio * d->reference;
+        near = trace < NOISY_WINDOW_RATIO * d->ratio * d->reference;
     }
-    if (still && d->cfg.gyro_rad_s_per_unit > 0.0f) {
+    if (near && d->cfg.gyro_rad_s_per_unit > 0.0f) {
         double up[3], norm = 0.0, w[3], along = 0.0, perp = 0.0;
         if (d->gyro_level_n == 0.0) {
             for (k = 0; k < 3; k++) {
@@ -212,7 +392,8 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
             const double r = w[k] - along * up[k];
             perp += r * r;
         }
-        still = sqrt(perp) <= d->cfg.gyro_gate_rad_s;
+        near = sqrt(perp) <= d->cfg.gyro_gate_rad_s;
+        still = still && near;
         /* The still level: a running mean over the windows whose whole rate is under the
          * gate, so that turning about gravity (let through above) does not pull it. */
         if (still && sqrt(perp + along * along) <= d->cfg.gyro_gate_rad_s) {
@@ -229,8 +410,24 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
             d->reference = d->cfg.noise_floor;
         }
     }
+    if (!still && d->in_run) {
+        status = CloseRun(d, c, poses);
+    }
+    if (!near) {
+        if (d->in_near) {
+            const fc_status s = CloseNear(d, poses);
+            status = status != FC_OK ? status : s;
+        }
+        return status;
+    }
+    if (!d->in_near) {
+        OpenNear(d, c, poses);
+    }
+    if (c >= d->near_first + 2u * d->settle) {
+        NearAdd(d, Block(d, c - d->settle));
+    }
     if (!still) {
-        return d->in_run ? CloseRun(d, c, poses) : FC_OK;
+        return status;
     }
     if (!d->in_run) {
         d->in_run = 1;
@@ -333,6 +530,12 @@ fc_status fc_detect_finish(fc_detector *const d, fc_poses *const poses)
     }
     if (d->in_run) {
         s = CloseRun(d, d->blocks, poses);
+        if (s != FC_OK) {
+            status = s;
+        }
+    }
+    if (d->in_near) {
+        s = CloseNear(d, poses);
         if (s != FC_OK) {
             status = s;
         }

@@ -121,14 +121,21 @@ static int Step(const Normal *const n, const double damping, double step[P])
 }
 
 /* Per-sample accel variance per axis pooled over the poses: the median (static.pooled_noise,
- * here of the sample variance; its χ² correction cancels in θ). */
+ * here of the sample variance; its χ² correction cancels in θ), of the ordinary poses unless
+ * every pose is a noisier hold. */
 static double Pooled(const fc_poses *const poses, const int axis)
 {
     double v[FC_MAX_POSES];
-    uint32_t i, j, n = poses->count;
-    for (i = 0; i < n; i++) {
-        v[i] = poses->pose[i].var[axis];
-        for (j = i; j > 0 && v[j - 1] > v[j]; j--) {
+    uint32_t i, j, n = 0u, ordinary = 0u;
+    for (i = 0; i < poses->count; i++) {
+        ordinary += poses->pose[i].own_noise ? 0u : 1u;
+    }
+    for (i = 0; i < poses->count; i++) {
+        if (ordinary > 0u && poses->pose[i].own_noise) {
+            continue;
+        }
+        v[n] = poses->pose[i].var[axis];
+        for (j = n++; j > 0 && v[j - 1] > v[j]; j--) {
             const double t = v[j];
             v[j] = v[j - 1];
             v[j - 1] = t;
@@ -197,7 +204,10 @@ fc_status fc_accel_refine(const fc_poses *const poses, const float gravity_m_s2,
     th[8] = fit->gamma;
     for (i = 0; i < poses->count; i++) {
         for (k = 0; k < 3; k++) {
-            noise[i][k] = pooled[k] / poses->pose[i].n;
+            /* A noisier hold by its own noise, never less than the pooled
+             * (static.pose_mean_variance). */
+            const double own = poses->pose[i].own_noise ? poses->pose[i].var[k] : 0.0;
+            noise[i][k] = (own > pooled[k] ? own : pooled[k]) / poses->pose[i].n;
         }
     }
     while (iterations < MAX_ITERATIONS) {

@@ -6,7 +6,7 @@
 #ifndef FC_CONFIG_H
 #define FC_CONFIG_H
 
-/** Poses the accumulator keeps (each 36 bytes). */
+/** Poses the accumulator keeps (each 40 bytes). */
 #ifndef FC_MAX_POSES
 #define FC_MAX_POSES 32
 #endif

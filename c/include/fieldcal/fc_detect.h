@@ -10,6 +10,16 @@
  * trimmed by settle_s at both ends and at least min_pose_s long, is a pose; a run that follows
  * the previous pose within three windows in the same orientation (means within 5 standard
  * errors) continues it.
+ *
+ * A hold noisier than the still noise (hand-held) is a pose too, weighted by its own noise
+ * (static._noisier_holds and _steady_noisier_holds): a run of windows under 16 × the
+ * threshold with the gyro quiet, trimmed, at least min_pose_s long, less than half covered by
+ * ordinary poses, whose variance trace is above the threshold and which is steady. Steady is
+ * judged on its window-long segments: no segment's variance trace outside the χ² ratio
+ * quantiles against the pooled one (Bonferroni over the segments), and the segment means
+ * scattering no more than the χ² ratio quantile allows (Python takes these two tests over
+ * count // window and count // 20 equal parts; constant memory needs a fixed length). Such a
+ * pose replaces the ordinary poses found inside it, so `poses.count` can go down when it ends.
  */
 #ifndef FC_DETECT_H
 #define FC_DETECT_H
@@ -77,6 +87,18 @@ typedef struct {
     double ps[3], pss[3], pt0, pt1;
     uint32_t pn;
     uint32_t last_pose_end; /* block after the last pose's run, for the same-orientation rule */
+    /* current run of near-still windows, a candidate noisier hold (sums about ref, double) */
+    int in_near;
+    uint32_t near_first, near_count, covered, nn;
+    double ns[3], nss[3], nt0, nt1;
+    /* its window-long segments: the one filling (g) and the last complete one (h), held back
+     * so that a short remainder joins it */
+    double gs[3], gss[3], hs[3], hss[3];
+    uint32_t gn, gblocks, hn;
+    /* the committed segments: count, Σ dof·trace, Σ dof, extreme traces, the weighted
+     * scatter of their means (Welford) */
+    uint32_t segments;
+    double seg_dof_trace, seg_dof, seg_min, seg_max, seg_w, seg_mean[3], seg_m2[3];
     int have_last;
     uint32_t rejected_full; /* poses dropped because the store was full */
 } fc_detector;
