@@ -76,7 +76,7 @@ def equality(fit_csv: Path, tmp: Path) -> list[str]:
     sys.path.insert(0, str(ROOT / "tests"))
     from test_clib import CLASSES, parameters  # noqa: PLC0415
 
-    lines = ["| class | poses Python / C | scale (rel) | bias (/ radius) | angles (rad) | "
+    lines = ["| class | poses (noisier holds) Python / C | scale (rel) | bias (/ radius) | angles (rad) | "
              "M (rel) | C closed form − Python refined (σ) | C refined − Python refined (σ) | "
              "C σ / Python σ |",
              "|---|---|---|---|---|---|---|---|---|"]
@@ -90,14 +90,15 @@ def equality(fit_csv: Path, tmp: Path) -> list[str]:
             poses = pipeline.detect(pipeline.reduce(read(log))).poses
             cal = tmp / f"cal{len(lines)}.json"
             cli.run(["calibrate", str(log), "-o", str(cal), "--sensors", "accel"])
-        done = subprocess.run([str(fit_csv), "--closed-form"], input=buffer.getvalue(),
+        done = subprocess.run([str(fit_csv), "--closed-form", "--poses-csv",
+                               str(tmp / "poses.csv")], input=buffer.getvalue(),
                               capture_output=True, text=True, check=True)
+        own_c = int(np.loadtxt(tmp / "poses.csv", delimiter=",", skiprows=1, ndmin=2)[:, 9].sum())
         section = json.loads(done.stdout)["sensors"]["accel"]
         done = subprocess.run([str(fit_csv)], input=buffer.getvalue(), capture_output=True,
                               text=True, check=True)
         refined_c = json.loads(done.stdout)["sensors"]["accel"]
-        ordinary = np.array([p.mean for p in poses if not p.own_noise])
-        want = normfit.closed_form(ordinary, 9.80665)
+        want = normfit.closed_form(np.array([p.mean for p in poses]), 9.80665)
         model = section["model"]
         angles = np.array([model["nonorthogonality"][k] for k in ("alpha", "beta", "gamma")])
         radius = float(np.max(want.scale)) * 9.80665
@@ -107,7 +108,8 @@ def equality(fit_csv: Path, tmp: Path) -> list[str]:
         sigma = parameters(refined, "uncertainty")
         ratio = parameters(refined_c, "uncertainty") / sigma
         lines.append(
-            f"| {name} | {len(poses)} / {section['quality']['coverage']['poses']} | "
+            f"| {name} | {len(poses)} ({sum(p.own_noise for p in poses)}) / "
+            f"{section['quality']['coverage']['poses']} ({own_c}) | "
             f"{np.max(np.abs(np.array(model['scale']) / want.scale - 1)):.1e} | "
             f"{np.max(np.abs(np.array(model['bias']) - want.bias)) / radius:.1e} | "
             f"{np.max(np.abs(angles - [want.alpha, want.beta, want.gamma])):.1e} | "
@@ -337,8 +339,8 @@ def main() -> None:
                   "", f"`python3 bench/clib.py` at {git_commit()}, "
                   f"{_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M} UTC.", "",
                   "## Equality with Python (fit_csv on simulated classes)", "",
-                  "Closed form against `normfit.closed_form` on the same pose means (C poses = "
-                  "Python's ordinary poses: the C detector has no noisier-hold test), and the "
+                  "Closed form against `normfit.closed_form` on the same pose means (the "
+                  "noisier holds, weighted by their own noise, in brackets), and the "
                   "C closed form's and C refined result's distances from Python's refined result "
                   "in that result's 1σ (worst parameter), and the ratio of the 1σ.", ""]
         report += equality(release / "fit_csv", tmp)

@@ -37,6 +37,7 @@ fc_status fc_apply_array_f32(const fc_triad_cal_f32 *const cal, const float *con
                              float *const out, size_t n)
 {
     size_t i;
+    fc_triad_cal_f32 c;
     const fc_status status = fc_cal_check(cal);
     if (status != FC_OK) {
         return status;
@@ -44,12 +45,15 @@ fc_status fc_apply_array_f32(const fc_triad_cal_f32 *const cal, const float *con
     if ((raw == NULL || out == NULL) && n > 0) {
         return FC_ERR_NULL;
     }
+    /* A local copy: out cannot alias it, so M and b stay in registers across the loop. */
+    c = *cal;
     for (i = 0; i < n; i++) {
         const float *const r = raw + 3 * i;
-        if (!Finite(r[0]) || !Finite(r[1]) || !Finite(r[2])) {
+        /* x − x is 0 for a finite x and NaN for NaN or inf; the sum keeps a NaN. */
+        if (!((r[0] - r[0]) + (r[1] - r[1]) + (r[2] - r[2]) == 0.0f)) {
             return FC_ERR_NONFINITE;
         }
-        fc_apply_f32(cal, r, out + 3 * i);
+        fc_apply_f32(&c, r, out + 3 * i);
     }
     return FC_OK;
 }
@@ -58,6 +62,7 @@ fc_status fc_apply_array_i16(const fc_triad_cal_f32 *const cal, const int16_t *c
                              float *const out, size_t n)
 {
     size_t i;
+    fc_triad_cal_f32 c;
     const fc_status status = fc_cal_check(cal);
     if (status != FC_OK) {
         return status;
@@ -65,9 +70,10 @@ fc_status fc_apply_array_i16(const fc_triad_cal_f32 *const cal, const int16_t *c
     if ((raw == NULL || out == NULL) && n > 0) {
         return FC_ERR_NULL;
     }
+    c = *cal; /* as in fc_apply_array_f32 */
     for (i = 0; i < n; i++) {
         const float r[3] = {(float)raw[3 * i], (float)raw[3 * i + 1], (float)raw[3 * i + 2]};
-        fc_apply_f32(cal, r, out + 3 * i);
+        fc_apply_f32(&c, r, out + 3 * i);
     }
     return FC_OK;
 }

@@ -43,11 +43,15 @@ typedef struct {
 static inline void fc_apply_f32(const fc_triad_cal_f32 *const cal, const float raw[3],
                                 float out[3])
 {
-    const float d[3] = {raw[0] - cal->b[0], raw[1] - cal->b[1], raw[2] - cal->b[2]};
-    int i;
-    for (i = 0; i < 3; i++) {
-        out[i] = cal->m[i][0] * d[0] + cal->m[i][1] * d[1] + cal->m[i][2] * d[2];
-    }
+    /* All three before any store: a store to out may alias cal, and would make the compiler
+     * load M again for each component. */
+    const float d0 = raw[0] - cal->b[0], d1 = raw[1] - cal->b[1], d2 = raw[2] - cal->b[2];
+    const float o0 = cal->m[0][0] * d0 + cal->m[0][1] * d1 + cal->m[0][2] * d2;
+    const float o1 = cal->m[1][0] * d0 + cal->m[1][1] * d1 + cal->m[1][2] * d2;
+    const float o2 = cal->m[2][0] * d0 + cal->m[2][1] * d1 + cal->m[2][2] * d2;
+    out[0] = o0;
+    out[1] = o1;
+    out[2] = o2;
 }
 
 /**
