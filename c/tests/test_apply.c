@@ -66,6 +66,18 @@ static void bad_structs_and_samples_are_refused(void **state)
     assert_int_equal(fc_apply_array_f32(&cal, raw, out, 1), FC_ERR_NONFINITE);
     raw[1] = INFINITY;
     assert_int_equal(fc_apply_array_f32(&cal, raw, out, 1), FC_ERR_NONFINITE);
+    {
+        /* The test reads the first component only: an inf on an axis that M's first row
+         * ignores (a zero there) still reaches it, as 0 · inf = NaN. */
+        fc_triad_cal_f32 zero = Example();
+        float two[6] = {1.0f, 2.0f, 3.0f, 1.0f, 2.0f, 3.0f}, got[6] = {0, 0, 0, 0, 0, 0};
+        zero.m[0][0] = zero.m[0][1] = 0.0f;
+        two[4] = -INFINITY;
+        assert_int_equal(fc_apply_array_f32(&zero, two, got, 2), FC_ERR_NONFINITE);
+        assert_true(isfinite(got[0]) && !isfinite(got[3]));
+        two[4] = NAN;
+        assert_int_equal(fc_apply_array_f32(&zero, two, got, 2), FC_ERR_NONFINITE);
+    }
     cal.version = 2u;
     assert_int_equal(fc_cal_check(&cal), FC_ERR_VERSION);
     assert_int_equal(fc_apply_array_i16(&cal, counts, out, 1), FC_ERR_VERSION);

@@ -62,11 +62,12 @@ static inline void fc_apply_f32(const fc_triad_cal_f32 *const cal, const float r
 fc_status fc_cal_check(const fc_triad_cal_f32 *const cal);
 
 /**
- * @brief Apply to n float samples (raw[i*3 + k]); checks the struct and every sample first.
+ * @brief Apply to n float samples (raw[i*3 + k]); checks the struct first and every result.
  * @param raw n × 3 raw samples, raw units.
  * @param out n × 3 calibrated samples; may not alias raw.
- * @return fc_cal_check()'s status, or FC_ERR_NONFINITE when a sample is NaN or inf (out is
- * then left unwritten from that sample on).
+ * @return fc_cal_check()'s status, or FC_ERR_NONFINITE at the first sample that is NaN or inf
+ * (out then holds the samples before it and its non-finite result, and is left unwritten
+ * after it).
  */
 fc_status fc_apply_array_f32(const fc_triad_cal_f32 *const cal, const float *const raw,
                              float *const out, size_t n);
