@@ -331,34 +331,59 @@ static void OpenNear(fc_detector *const d, const uint32_t c, const fc_poses *con
     }
 }
 
+/* Add (sign 1) or remove (sign −1) block j to the window's sums. */
+static void WindowAdd(fc_detector *const d, const uint32_t j, const double sign)
+{
+    const fc_block *const b = Block(d, j);
+    const double n = sign * b->n;
+    int k;
+    d->wn += n;
+    for (k = 0; k < 3; k++) {
+        d->ws[k] += n * b->mean[k];
+        d->wss[k] += n * b->mean[k] * b->mean[k] + sign * b->m2[k];
+        d->wg[k] += n * b->gyro[k];
+    }
+}
+
+/* The window's sums over blocks [lo, hi]: slid by a block at a time from the last window
+ * (two blocks' work instead of 2·half + 1), summed afresh every window length so that the
+ * rounding of the additions and removals cannot build up, and whenever the block leaving
+ * could already have been overwritten in the ring. */
+static void Window(fc_detector *const d, const uint32_t lo, const uint32_t hi)
+{
+    const uint32_t width = 2u * d->half + 1u;
+    int k;
+    if (d->win_hi == 0u || lo % width == 0u || width + 1u > FC_DETECT_RING || lo > d->win_hi) {
+        d->wn = 0.0;
+        for (k = 0; k < 3; k++) {
+            d->ws[k] = d->wss[k] = d->wg[k] = 0.0;
+        }
+        d->win_lo = d->win_hi = lo;
+    }
+    for (; d->win_hi <= hi; d->win_hi++) {
+        WindowAdd(d, d->win_hi, 1.0);
+    }
+    for (; d->win_lo < lo; d->win_lo++) {
+        WindowAdd(d, d->win_lo, -1.0);
+    }
+}
+
 /* Judge block c with the blocks up to `newest` in the ring. */
 static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t newest,
                        fc_poses *const poses)
 {
     const uint32_t lo = c >= d->half ? c - d->half : 0u;
     const uint32_t hi = c + d->half < newest ? c + d->half : newest;
-    double n = 0.0, wm[3] = {0, 0, 0}, m2[3] = {0, 0, 0}, g[3] = {0, 0, 0}, trace = 0.0;
+    double n, wm[3], m2[3], g[3], trace = 0.0;
     int still = 0, near = 0, k;
     fc_status status = FC_OK;
-    uint32_t j;
-    for (j = lo; j <= hi; j++) {
-        const fc_block *const b = Block(d, j);
-        n += b->n;
-        for (k = 0; k < 3; k++) {
-            wm[k] += (double)b->n * b->mean[k];
-            g[k] += (double)b->n * b->gyro[k];
-        }
-    }
+    Window(d, lo, hi);
+    n = d->wn;
     for (k = 0; k < 3; k++) {
-        wm[k] /= n;
-        g[k] /= n;
-    }
-    for (j = lo; j <= hi; j++) {
-        const fc_block *const b = Block(d, j);
-        for (k = 0; k < 3; k++) {
-            const double dm = b->mean[k] - wm[k];
-            m2[k] += b->m2[k] + b->n * dm * dm;
-        }
+        wm[k] = d->ws[k] / n;
+        g[k] = d->wg[k] / n;
+        m2[k] = d->wss[k] - d->ws[k] * wm[k];
+        m2[k] = m2[k] > 0.0 ? m2[k] : 0.0;
     }
     for (k = 0; k < 3; k++) {
         trace += m2[k] / (n > 1.0 ? n - 1.0 : 1.0);

@@ -79,6 +79,9 @@ typedef struct {
     uint32_t bn;
     fc_block ring[FC_DETECT_RING];
     uint32_t blocks;        /* blocks completed */
+    /* the window's sums over blocks [win_lo, win_hi) (about ref, double) */
+    uint32_t win_lo, win_hi;
+    double wn, ws[3], wss[3], wg[3];
     uint32_t decided;       /* blocks judged */
     double gyro_level[3], gyro_level_n;
     /* current run of still blocks and the pose it builds (sums about ref, double) */
