@@ -38,11 +38,6 @@ static uint32_t RoundEven(const double x)
     return i;
 }
 
-static int Finite(const double x)
-{
-    return x - x == 0.0;
-}
-
 fc_status fc_detect_init(fc_detector *const d, const fc_detect_cfg *const cfg)
 {
     double window_samples, dof, a;
@@ -509,11 +504,19 @@ fc_status fc_detect_update(fc_detector *const d, const double t_s, const float a
                            const float gyro[3], fc_poses *const poses)
 {
     int k;
+    double a[3], w[3];
     if (d == NULL || accel == NULL || poses == NULL) {
         return FC_ERR_NULL;
     }
-    if (!Finite(t_s) || !Finite(accel[0]) || !Finite(accel[1]) || !Finite(accel[2])
-        || (gyro != NULL && (!Finite(gyro[0]) || !Finite(gyro[1]) || !Finite(gyro[2])))) {
+    for (k = 0; k < 3; k++) {
+        a[k] = accel[k];
+        /* Without a gyro reading the sample is taken at the still level: no rotation seen. */
+        w[k] = gyro != NULL ? (double)gyro[k] : d->gyro_level[k];
+    }
+    /* One test for all seven: x − x is 0 for a finite x and NaN otherwise, and a sum keeps
+     * the NaN. */
+    if (!((t_s - t_s) + (a[0] - a[0]) + (a[1] - a[1]) + (a[2] - a[2]) + (w[0] - w[0])
+          + (w[1] - w[1]) + (w[2] - w[2]) == 0.0)) {
         return FC_ERR_NONFINITE;
     }
     if (!d->started) {
@@ -526,11 +529,10 @@ fc_status fc_detect_update(fc_detector *const d, const double t_s, const float a
         d->bt0 = t_s;
     }
     for (k = 0; k < 3; k++) {
-        const double x = (double)accel[k] - d->ref[k];
+        const double x = a[k] - d->ref[k];
         d->bs[k] += x;
         d->bss[k] += x * x;
-        /* Without a gyro reading the sample is taken at the still level: no rotation seen. */
-        d->bg[k] += gyro != NULL ? (double)gyro[k] : d->gyro_level[k];
+        d->bg[k] += w[k];
     }
     d->bt1 = t_s;
     d->bn++;
