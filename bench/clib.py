@@ -189,11 +189,61 @@ def arm(tmp: Path) -> tuple[list[str], list[str], list[str]]:
                    f"{et + ed} B, RAM {ed + eb} B; so fieldcal adds **{t + d - et - ed} B of "
                    f"flash** and **{d + b - ed - eb} B of static RAM** (the firmware's detector "
                    "and pose store)."]
+    size_lines += ["", "Where the image's code goes (`arm-none-eabi-nm --size-sort -S`, code "
+                   "symbols):", ""] + image_breakdown(image, objects + [tmp / "firmware.o"])
+    loop = arm_loop_instructions(tmp / "fc_cal.o", "fc_apply_array_f32")
+    size_lines += ["", f"fc_apply_array_f32 on the M4F: **{loop} instructions a sample** (its "
+                   "loop, counted in the -Os disassembly; straight-line code, one branch back)."]
     state = ["| struct | bytes (Cortex-M4F) |", "|---|---|"]
     for name in STATES:
         value = read_constant(tmp / "sizes.o", f"size_{name}")
         state.append(f"| {name} | {value} |")
     return size_lines, stack_lines(tmp), state
+
+
+def image_breakdown(image: Path, objects: list[Path]) -> list[str]:
+    """Code bytes of the linked image by origin: fieldcal, libgcc's software double, the rest."""
+    ours = set()
+    for obj in objects:
+        for line in run(["arm-none-eabi-nm", "--defined-only", str(obj)]).splitlines():
+            ours.add(line.split()[-1])
+    groups: dict[str, int] = {}
+    biggest: dict[str, list[tuple[int, str]]] = {}
+    for line in run(["arm-none-eabi-nm", "--size-sort", "-S", str(image)]).splitlines():
+        parts = line.split()
+        if len(parts) != 4 or parts[2] not in "tTwW":
+            continue
+        size, name = int(parts[1], 16), parts[3]
+        if name in ours:
+            group = "fieldcal"
+        elif re.match(r"__(aeabi_[dfl]|.*[ds]f[23]|.*df[sd]i|.*sidf|.*unsdf|fix|float|cmpdf|"
+                      r"eqdf|gedf|ledf|gtdf|ltdf|nedf|unorddf)", name):
+            group = "libgcc software double"
+        else:
+            group = "newlib, libm, start-up"
+        groups[group] = groups.get(group, 0) + size
+        biggest.setdefault(group, []).append((size, name))
+    lines = ["| from | bytes | largest |", "|---|---|---|"]
+    for group, total in sorted(groups.items(), key=lambda item: -item[1]):
+        top = ", ".join(f"{name} {size}" for size, name in sorted(biggest[group])[::-1][:6])
+        lines.append(f"| {group} | {total} | {top} |")
+    return lines
+
+
+def arm_loop_instructions(obj: Path, function: str) -> int:
+    """Instructions one pass of the function's loop executes: from the loop's head (the target
+    of the branch back) to that branch, less the exit block the head's test jumps over."""
+    dump = run(["arm-none-eabi-objdump", "-d", "--no-show-raw-insn", str(obj)])
+    body = dump.split(f"<{function}>:\n", 1)[1].split("\n\n", 1)[0]
+    rows = [(int(m.group(1), 16), m.group(2)) for m in
+            re.finditer(r"^\s*([0-9a-f]+):\s+(.*)$", body, re.M)]
+    back = [(a, int(m.group(1), 16)) for a, text in rows
+            if (m := re.match(r"b(?:\.n|\.w)?\s+([0-9a-f]+)\b", text)) and int(m.group(1), 16) < a]
+    end, head = min(back, key=lambda branch: branch[1])  # exits branch back to the epilogue
+    test = [text for a, text in rows if a > head][0]
+    entry = int(re.match(r"b[\w.]*\s+([0-9a-f]+)", test).group(1), 16)  # the loop body
+    assert test.startswith("b") and entry > head, test
+    return 2 + sum(1 for a, _ in rows if entry <= a <= end)
 
 
 def arm_size(path: Path) -> tuple[int, int, int]:

@@ -47,7 +47,7 @@ fc_status fc_apply_array_f32(const fc_triad_cal_f32 *const cal, const float *con
     }
     /* fc_apply_f32's arithmetic, in the same order, written out with M and b in locals: out
      * cannot alias them, so they stay in registers (12 of the M4F's 32), and -Os does not
-     * call fc_apply_f32 once per sample (44 instructions a sample on the M4F, 26 so). */
+     * call fc_apply_f32 once per sample (44 instructions a sample on the M4F, 28 so). */
     m00 = cal->m[0][0], m01 = cal->m[0][1], m02 = cal->m[0][2];
     m10 = cal->m[1][0], m11 = cal->m[1][1], m12 = cal->m[1][2];
     m20 = cal->m[2][0], m21 = cal->m[2][1], m22 = cal->m[2][2];
