@@ -76,9 +76,9 @@ def equality(fit_csv: Path, tmp: Path) -> list[str]:
     sys.path.insert(0, str(ROOT / "tests"))
     from test_clib import CLASSES, parameters  # noqa: PLC0415
 
-    lines = ["| class | poses (noisier holds) Python / C | scale (rel) | bias (/ radius) | angles (rad) | "
-             "M (rel) | C closed form − Python refined (σ) | C refined − Python refined (σ) | "
-             "C σ / Python σ |",
+    lines = ["| class | poses (noisier holds) Python / C | scale (rel) | bias (/ radius) | "
+             "angles (rad) | M (rel) | C closed form − Python refined (σ) | "
+             "C refined − Python refined (σ) | C σ / Python σ |",
              "|---|---|---|---|---|---|---|---|---|"]
     for name, config in CLASSES.items():
         buffer = io.StringIO()
@@ -156,7 +156,7 @@ int main(void)
 SIZES = "\n".join(f"const unsigned size_{name} = sizeof({name});" for name in STATES)
 
 
-def arm(tmp: Path) -> tuple[list[str], list[str], list[str]]:
+def arm(tmp: Path) -> tuple[list[str], list[str], list[str], dict[str, float]]:
     objects, size_lines = [], ["| object | text | data | bss |", "|---|---|---|---|"]
     include = ["-I", str(C / "include"), "-I", str(C / "src"), "-I", str(C / "examples")]
     for name in SOURCES:
@@ -198,7 +198,10 @@ def arm(tmp: Path) -> tuple[list[str], list[str], list[str]]:
     for name in STATES:
         value = read_constant(tmp / "sizes.o", f"size_{name}")
         state.append(f"| {name} | {value} |")
-    return size_lines, stack_lines(tmp), state
+    states = {name: read_constant(tmp / "sizes.o", f"size_{name}") for name in STATES}
+    figures = {"flash": t + d - et - ed, "ram": d + b - ed - eb, "apply_m4f": loop,
+               "state": states["fc_detector"] + states["fc_poses"]}
+    return size_lines, stack_lines(tmp), state, figures
 
 
 def image_breakdown(image: Path, objects: list[Path]) -> list[str]:
@@ -209,10 +212,13 @@ def image_breakdown(image: Path, objects: list[Path]) -> list[str]:
             ours.add(line.split()[-1])
     groups: dict[str, int] = {}
     biggest: dict[str, list[tuple[int, str]]] = {}
+    seen = set()
     for line in run(["arm-none-eabi-nm", "--size-sort", "-S", str(image)]).splitlines():
         parts = line.split()
-        if len(parts) != 4 or parts[2] not in "tTwW":
+        # libgcc names one routine twice (__aeabi_dadd and __adddf3): count an address once.
+        if len(parts) != 4 or parts[2] not in "tTwW" or parts[0] in seen:
             continue
+        seen.add(parts[0])
         size, name = int(parts[1], 16), parts[3]
         if name in ours:
             group = "fieldcal"
@@ -329,7 +335,7 @@ int main(void)
 """
 
 
-def instructions(lib: Path, tmp: Path) -> list[str]:
+def instructions(lib: Path, tmp: Path) -> tuple[list[str], dict[str, float]]:
     source = tmp / "cg.c"
     source.write_text(CALLGRIND_MAIN)
     binary = tmp / "cg"
@@ -339,12 +345,14 @@ def instructions(lib: Path, tmp: Path) -> list[str]:
     run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", str(binary)])
     annotated = run(["callgrind_annotate", "--inclusive=yes", str(out)])
     lines = ["| function | instructions per sample (host x86-64, -O2) |", "|---|---|"]
+    figures: dict[str, float] = {}
     for name in ("apply_inline", "fc_apply_array_f32", "fc_detect_update"):
         match = re.search(r"^\s*([\d,]+) .*\b" + name + r"\b", annotated, re.M)
         count = int(match.group(1).replace(",", "")) if match else 0
         label = "fc_apply_f32 (inline, in a loop)" if name == "apply_inline" else name
         lines.append(f"| {label} | {count / 100000:.1f} |")
-    return lines
+        figures[name] = count / 100000
+    return lines, figures
 
 
 def fuzz(count: int) -> None:
@@ -377,10 +385,57 @@ def fuzz(count: int) -> None:
     print("\n".join(report))
 
 
+#: The first round's figures (bench/results/clib.md at b733d12): flash and RAM the firmware
+#: image adds, the detector's and pose store's state, instructions a sample.
+FIRST_ROUND = {"flash": 26940, "ram": 2236, "state": 2180, "apply_inline": 51.0,
+               "fc_apply_array_f32": 50.0, "fc_detect_update": 219.4}
+
+#: Each aim of issue 21: the figure, its aim, and what stands between them where it is missed.
+AIMS = [
+    ("all code ≤ 8 KB flash (the linked image, over an empty main)", "flash", 8192, "B",
+     "fieldcal's own functions alone are ~3× the aim (the breakdown above: coverage, "
+     "refinement, the detector's judging and its pose and noisier-hold closing, the "
+     "ellipsoid solve are 1.3–2.6 KB each); libgcc's software double and libm add the rest "
+     "(the M4F has single precision only). Meeting it means leaving components out of the "
+     "image (coverage, refinement), not making them smaller; not measured as a build"),
+    ("fit state ≤ 1 KB RAM (detector + pose store)", "state", 1024, "B",
+     "the detector is 1.4 KB: its ring of FC_DETECT_RING = 12 blocks (56 B each, times in "
+     "double) is 672 B, the rest the block, window, pose and noisier-hold sums in double; the "
+     "pose store is 40 B a pose (FC_MAX_POSES = 32: 1 284 B; -DFC_MAX_POSES=16: 644 B). The "
+     "first round's 2 180 B grew by the noisier-hold sums and the slid window's sums"),
+    ("apply ≤ 30 instructions a sample: fc_apply_array_f32 on the M4F", "apply_m4f", 30,
+     "", ""),
+    ("apply ≤ 30 instructions a sample: fc_apply_array_f32, x86-64 callgrind",
+     "fc_apply_array_f32", 30, "",
+     "x86-64 SSE arithmetic is two-operand, so each product first copies a register (movaps); "
+     "the M4F's three-operand VFP with multiply-accumulate does the same loop in 28"),
+    ("accumulate + detect ≤ 100 instructions a sample, x86-64 callgrind", "fc_detect_update",
+     100, "",
+     "per sample 86 (the six double sums, one NaN test, the block bookkeeping) and per block "
+     "(10 samples) ~760: the slid window sums, the χ² and gyro tests with their square roots, "
+     "the pose and noisier-hold sums; callgrind_annotate: fc_detect_update 86, Judge 59, "
+     "CompleteBlock 17 a sample"),
+]
+
+
+def aims(figures: dict[str, float]) -> list[str]:
+    """The aims table: first round, now, and why where an aim is missed."""
+    lines = ["| aim | first round (b733d12) | now | |", "|---|---|---|---|"]
+    for text, key, limit, unit, why in AIMS:
+        if key not in figures:
+            continue
+        now = figures[key]
+        verdict = "met" if now <= limit else f"missed: {why}"
+        before = f"{FIRST_ROUND[key]:g} {unit}" if key in FIRST_ROUND else "not measured"
+        lines.append(f"| {text} | {before} | {now:.5g} {unit} | {verdict} |")
+    return lines
+
+
 def main() -> None:
     if len(sys.argv) == 3 and sys.argv[1] == "--fuzz":
         fuzz(int(sys.argv[2]))
         return
+    figures: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
         release = build(tmp / "release", "Release")
@@ -399,7 +454,7 @@ def main() -> None:
         if shutil.which("arm-none-eabi-gcc"):
             arm_dir = tmp / "arm"
             arm_dir.mkdir()
-            sizes, stacks, states = arm(arm_dir)
+            sizes, stacks, states, figures = arm(arm_dir)
             report += ["", "## Cortex-M4F (arm-none-eabi-gcc -Os, newlib-nano)", ""] + sizes
             report += ["", "## Stack", ""] + stacks
             report += ["", "## State (caller-owned structs)", ""] + states
@@ -407,8 +462,10 @@ def main() -> None:
             report += ["", "arm-none-eabi-gcc not installed (Debian: gcc-arm-none-eabi "
                        "libnewlib-arm-none-eabi): no Cortex-M4F figures."]
         if shutil.which("valgrind"):
-            report += ["", "## Instructions per sample", ""] + instructions(
-                release / "libfieldcal.a", tmp)
+            lines, counted = instructions(release / "libfieldcal.a", tmp)
+            report += ["", "## Instructions per sample", ""] + lines
+            figures.update(counted)
+        report += ["", "## Against the aims", ""] + aims(figures)
     RESULTS.write_text("\n".join(report) + "\n")
     print(RESULTS.read_text())
 
