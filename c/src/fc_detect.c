@@ -363,6 +363,73 @@ static void Window(fc_detector *const d, const uint32_t lo, const uint32_t hi)
     }
 }
 
+/* Block c is still: start a run or extend it. */
+static void ExtendRun(fc_detector *const d, const uint32_t c)
+{
+    int k;
+    if (!d->in_run) {
+        d->in_run = 1;
+        d->run_first = c;
+        d->pn = 0u;
+        for (k = 0; k < 3; k++) {
+            d->ps[k] = 0.0;
+            d->pss[k] = 0.0;
+        }
+    }
+    /* Block c − settle is inside the trimmed run [first + settle, last − settle) once c is
+     * still and at least 2·settle blocks into the run. */
+    if (c >= d->run_first + 2u * d->settle) {
+        const fc_block *const b = Block(d, c - d->settle);
+        if (d->pn == 0u) {
+            d->pt0 = b->t_first;
+        }
+        d->pt1 = b->t_last;
+        for (k = 0; k < 3; k++) {
+            d->ps[k] += (double)b->n * b->mean[k];
+            d->pss[k] += (double)b->n * b->mean[k] * b->mean[k] + b->m2[k];
+        }
+        d->pn += b->n;
+    }
+}
+
+/* Whether the gyro lets the window through: its rate across the window's gravity direction
+ * (still level removed) under the gate. */
+static int GyroQuiet(fc_detector *const d, const double wm[3], const double g[3],
+                     const int accel_still)
+{
+    int k, quiet;
+    double up[3], norm = 0.0, w[3], along = 0.0, perp = 0.0;
+    if (d->gyro_level_n == 0.0) {
+        for (k = 0; k < 3; k++) {
+            d->gyro_level[k] = g[k];
+        }
+    }
+    for (k = 0; k < 3; k++) {
+        up[k] = wm[k] + d->ref[k];
+        norm += up[k] * up[k];
+        w[k] = (g[k] - d->gyro_level[k]) * d->cfg.gyro_rad_s_per_unit;
+    }
+    norm = sqrt(norm);
+    for (k = 0; k < 3; k++) {
+        up[k] = norm > 0.0 ? up[k] / norm : 0.0;
+        along += w[k] * up[k];
+    }
+    for (k = 0; k < 3; k++) {
+        const double r = w[k] - along * up[k];
+        perp += r * r;
+    }
+    quiet = sqrt(perp) <= d->cfg.gyro_gate_rad_s;
+    /* The still level: a running mean over the windows whose whole rate is under the
+     * gate, so that turning about gravity (let through above) does not pull it. */
+    if (accel_still && quiet && sqrt(perp + along * along) <= d->cfg.gyro_gate_rad_s) {
+        d->gyro_level_n += 1.0;
+        for (k = 0; k < 3; k++) {
+            d->gyro_level[k] += (g[k] - d->gyro_level[k]) / d->gyro_level_n;
+        }
+    }
+    return quiet;
+}
+
 /* Judge block c with the blocks up to `newest` in the ring. */
 static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t newest,
                        fc_poses *const poses)
@@ -392,36 +459,8 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
         near = trace < NOISY_WINDOW_RATIO * d->ratio * d->reference;
     }
     if (near && d->cfg.gyro_rad_s_per_unit > 0.0f) {
-        double up[3], norm = 0.0, w[3], along = 0.0, perp = 0.0;
-        if (d->gyro_level_n == 0.0) {
-            for (k = 0; k < 3; k++) {
-                d->gyro_level[k] = g[k];
-            }
-        }
-        for (k = 0; k < 3; k++) {
-            up[k] = wm[k] + d->ref[k];
-            norm += up[k] * up[k];
-            w[k] = (g[k] - d->gyro_level[k]) * d->cfg.gyro_rad_s_per_unit;
-        }
-        norm = sqrt(norm);
-        for (k = 0; k < 3; k++) {
-            up[k] = norm > 0.0 ? up[k] / norm : 0.0;
-            along += w[k] * up[k];
-        }
-        for (k = 0; k < 3; k++) {
-            const double r = w[k] - along * up[k];
-            perp += r * r;
-        }
-        near = sqrt(perp) <= d->cfg.gyro_gate_rad_s;
+        near = GyroQuiet(d, wm, g, still);
         still = still && near;
-        /* The still level: a running mean over the windows whose whole rate is under the
-         * gate, so that turning about gravity (let through above) does not pull it. */
-        if (still && sqrt(perp + along * along) <= d->cfg.gyro_gate_rad_s) {
-            d->gyro_level_n += 1.0;
-            for (k = 0; k < 3; k++) {
-                d->gyro_level[k] += (g[k] - d->gyro_level[k]) / d->gyro_level_n;
-            }
-        }
     }
     if (still && d->cfg.noise_reference == 0.0f) {
         /* Track the median of the still windows, as static._noise_reference takes it. */
@@ -449,30 +488,8 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
     if (!still) {
         return status;
     }
-    if (!d->in_run) {
-        d->in_run = 1;
-        d->run_first = c;
-        d->pn = 0u;
-        for (k = 0; k < 3; k++) {
-            d->ps[k] = 0.0;
-            d->pss[k] = 0.0;
-        }
-    }
-    /* Block c − settle is inside the trimmed run [first + settle, last − settle) once c is
-     * still and at least 2·settle blocks into the run. */
-    if (c >= d->run_first + 2u * d->settle) {
-        const fc_block *const b = Block(d, c - d->settle);
-        if (d->pn == 0u) {
-            d->pt0 = b->t_first;
-        }
-        d->pt1 = b->t_last;
-        for (k = 0; k < 3; k++) {
-            d->ps[k] += (double)b->n * b->mean[k];
-            d->pss[k] += (double)b->n * b->mean[k] * b->mean[k] + b->m2[k];
-        }
-        d->pn += b->n;
-    }
-    return FC_OK;
+    ExtendRun(d, c);
+    return status;
 }
 
 static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
