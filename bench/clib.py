@@ -120,6 +120,44 @@ def equality(fit_csv: Path, tmp: Path) -> list[str]:
     return lines
 
 
+def uneven_seeds(fit_csv: Path, tmp: Path, seeds: range = range(1, 9)) -> list[str]:
+    """The "uneven noise" class over several seeds: the same poses (and noisier holds) as
+    Python, and the refined result's distance from Python's in its 1σ."""
+    from test_clib import CLASSES, parameters  # noqa: PLC0415
+
+    from fieldcal import cli, pipeline, read, simulate  # noqa: PLC0415
+    from fieldcal.calibration import calfile  # noqa: PLC0415
+
+    same, distances = 0, []
+    for seed in seeds:
+        buffer = io.StringIO()
+        simulate.write_csv(simulate.simulate(CLASSES["uneven noise"],
+                                             np.random.default_rng(seed)), buffer)
+        log, cal = tmp / "seed.csv", tmp / f"seed{seed}.json"
+        log.write_text(buffer.getvalue())
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            poses = pipeline.detect(pipeline.reduce(read(log))).poses
+            cli.run(["calibrate", str(log), "-o", str(cal), "--sensors", "accel"])
+        done = subprocess.run([str(fit_csv), "--poses-csv", str(tmp / "seed-poses.csv")],
+                              input=buffer.getvalue(), capture_output=True, text=True,
+                              check=True)
+        found = np.loadtxt(tmp / "seed-poses.csv", delimiter=",", skiprows=1, ndmin=2)
+        same += int(len(found) == len(poses)
+                    and np.array_equal(found[:, 2], [p.n for p in poses])
+                    and np.array_equal(found[:, 9], [p.own_noise for p in poses]))
+        want = calfile.read(cal)["sensors"]["accel"]
+        got = json.loads(done.stdout)["sensors"]["accel"]
+        distances.append(float(np.max(np.abs(parameters(got, "model")
+                                             - parameters(want, "model"))
+                                      / parameters(want, "uncertainty"))))
+    return [f"\"uneven noise\" over seeds {seeds.start}–{seeds.stop - 1}: the same poses, "
+            f"noisier holds and sample counts as Python in {same} of {len(seeds)}; the C "
+            f"refined result {min(distances):.2f}–{max(distances):.2f}σ from Python's (median "
+            f"{float(np.median(distances)):.2f}σ). The rest is the noisier holds' own noise: "
+            "their sample variance here, their batch variance in Python."]
+
+
 # --------------------------------------------------------------------------- size
 
 def host_sizes(lib: Path) -> list[str]:
@@ -449,6 +487,7 @@ def main() -> None:
                   "C closed form's and C refined result's distances from Python's refined result "
                   "in that result's 1σ (worst parameter), and the ratio of the 1σ.", ""]
         report += equality(release / "fit_csv", tmp)
+        report += [""] + uneven_seeds(release / "fit_csv", tmp)
         report += ["", "## Code size, host (x86-64, -Os, `size libfieldcal.a`)", ""]
         report += host_sizes(small / "libfieldcal.a")
         if shutil.which("arm-none-eabi-gcc"):
