@@ -437,8 +437,9 @@ AIMS = [
      "(the M4F has single precision only). Meeting it means leaving components out of the "
      "image (coverage, refinement), not making them smaller; not measured as a build"),
     ("fit state ≤ 1 KB RAM (detector + pose store)", "state", 1024, "B",
-     "the detector is 1.4 KB: its ring of FC_DETECT_RING = 12 blocks (56 B each, times in "
-     "double) is 672 B, the rest the block, window, pose and noisier-hold sums in double; the "
+     "the detector is 1.3 KB: its ring of FC_DETECT_RING = 12 blocks (48 B each) is 576 B, "
+     "the rest the block, window, pose and noisier-hold sums in double (float sums would "
+     "lose the variance of offset-binary counts to cancellation); the "
      "pose store is 40 B a pose (FC_MAX_POSES = 32: 1 284 B; -DFC_MAX_POSES=16: 644 B). The "
      "first round's 2 180 B grew by the noisier-hold sums and the slid window's sums"),
     ("apply ≤ 30 instructions a sample: fc_apply_array_f32 on the M4F", "apply_m4f", 30,

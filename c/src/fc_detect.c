@@ -136,7 +136,7 @@ static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *c
                 prev->var[k] = fc_la_to_float(m2 / (n - 1.0));
             }
             prev->n += d->pn;
-            prev->t_end_s = fc_la_to_float(d->pt1);
+            prev->t_end_s = d->pt1;
             d->last_pose_end = last - d->settle;
             return FC_OK;
         }
@@ -152,8 +152,8 @@ static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *c
     }
     prev->n = d->pn;
     prev->own_noise = 0u;
-    prev->t_start_s = fc_la_to_float(d->pt0);
-    prev->t_end_s = fc_la_to_float(d->pt1);
+    prev->t_start_s = d->pt0;
+    prev->t_end_s = d->pt1;
     d->have_last = 1;
     d->last_pose_end = last - d->settle;
     return FC_OK;
@@ -305,8 +305,8 @@ static fc_status CloseNear(fc_detector *const d, fc_poses *const poses)
     }
     p->n = d->nn;
     p->own_noise = 1u;
-    p->t_start_s = fc_la_to_float(d->nt0);
-    p->t_end_s = fc_la_to_float(d->nt1);
+    p->t_start_s = d->nt0;
+    p->t_end_s = d->nt1;
     d->have_last = 0; /* ordinary poses do not continue a noisier one (static._grouped_poses) */
     return FC_OK;
 }
@@ -505,8 +505,8 @@ static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
         d->bs[k] = d->bss[k] = d->bg[k] = 0.0;
     }
     b->n = d->bn;
-    b->t_first = d->bt0;
-    b->t_last = d->bt1;
+    b->t_first = fc_la_to_float(d->bt0);
+    b->t_last = fc_la_to_float(d->bt1);
     d->bn = 0u;
     d->blocks++;
     if (d->blocks > d->half) {

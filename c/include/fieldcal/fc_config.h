@@ -11,7 +11,7 @@
 #define FC_MAX_POSES 32
 #endif
 
-/** Blocks of the detector's ring (56 bytes each): at least the centred window (2·half + 1,
+/** Blocks of the detector's ring (48 bytes each): at least the centred window (2·half + 1,
  * 11 at the default 10 blocks per window) and half + settle + 1. */
 #ifndef FC_DETECT_RING
 #define FC_DETECT_RING 12

@@ -58,7 +58,8 @@ extern const fc_detect_cfg fc_detect_default_cfg;
 
 /** One block's statistics (private). */
 typedef struct {
-    double t_first, t_last; /* time of its first and last sample, s */
+    /* time of its first and last sample, s: float, as the poses report them */
+    float t_first, t_last;
     float mean[3];          /* accel mean minus the stream's reference sample, raw units */
     float m2[3];            /* Σ (x − mean)², raw units² */
     float gyro[3];          /* gyro mean, raw units */
@@ -87,13 +88,15 @@ typedef struct {
     /* current run of still blocks and the pose it builds (sums about ref, double) */
     int in_run;
     uint32_t run_first, run_blocks;
-    double ps[3], pss[3], pt0, pt1;
+    double ps[3], pss[3];
+    float pt0, pt1;
     uint32_t pn;
     uint32_t last_pose_end; /* block after the last pose's run, for the same-orientation rule */
     /* current run of near-still windows, a candidate noisier hold (sums about ref, double) */
     int in_near;
     uint32_t near_first, near_count, covered, nn;
-    double ns[3], nss[3], nt0, nt1;
+    double ns[3], nss[3];
+    float nt0, nt1;
     /* its window-long segments: the one filling (g) and the last complete one (h), held back
      * so that a short remainder joins it */
     double gs[3], gss[3], hs[3], hss[3];
