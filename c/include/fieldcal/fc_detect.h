@@ -121,7 +121,8 @@ fc_status fc_detect_init(fc_detector *d, const fc_detect_cfg *cfg);
  * @param t_s Sample time, s (monotonic).
  * @param accel Accel, raw units, sensor frame.
  * @param gyro Gyro, raw units, or NULL (no gate for this sample).
- * @param poses Poses found so far; a pose is appended when its still run ends.
+ * @param poses Poses found so far; a pose is appended when its still run ends, and a noisier
+ * hold, when it ends, replaces the ordinary poses found inside it (count can go down).
  * @return FC_OK; FC_ERR_NULL; FC_ERR_NONFINITE (the sample is skipped, the state unchanged);
  * FC_ERR_FULL (a pose was found but poses holds FC_MAX_POSES already: it is dropped).
  */
