@@ -10,6 +10,16 @@
  * trimmed by settle_s at both ends and at least min_pose_s long, is a pose; a run that follows
  * the previous pose within three windows in the same orientation (means within 5 standard
  * errors) continues it.
+ *
+ * A hold noisier than the still noise (hand-held) is a pose too, weighted by its own noise
+ * (static._noisier_holds and _steady_noisier_holds): a run of windows under 16 × the
+ * threshold with the gyro quiet, trimmed, at least min_pose_s long, less than half covered by
+ * ordinary poses, whose variance trace is above the threshold and which is steady. Steady is
+ * judged on its window-long segments: no segment's variance trace outside the χ² ratio
+ * quantiles against the pooled one (Bonferroni over the segments), and the segment means
+ * scattering no more than the χ² ratio quantile allows (Python takes these two tests over
+ * count // window and count // 20 equal parts; constant memory needs a fixed length). Such a
+ * pose replaces the ordinary poses found inside it, so `poses.count` can go down when it ends.
  */
 #ifndef FC_DETECT_H
 #define FC_DETECT_H
@@ -48,7 +58,8 @@ extern const fc_detect_cfg fc_detect_default_cfg;
 
 /** One block's statistics (private). */
 typedef struct {
-    double t_first, t_last; /* time of its first and last sample, s */
+    /* time of its first and last sample, s: float, as the poses report them */
+    float t_first, t_last;
     float mean[3];          /* accel mean minus the stream's reference sample, raw units */
     float m2[3];            /* Σ (x − mean)², raw units² */
     float gyro[3];          /* gyro mean, raw units */
@@ -69,14 +80,31 @@ typedef struct {
     uint32_t bn;
     fc_block ring[FC_DETECT_RING];
     uint32_t blocks;        /* blocks completed */
+    /* the window's sums over blocks [win_lo, win_hi) (about ref, double) */
+    uint32_t win_lo, win_hi;
+    double wn, ws[3], wss[3], wg[3];
     uint32_t decided;       /* blocks judged */
     double gyro_level[3], gyro_level_n;
     /* current run of still blocks and the pose it builds (sums about ref, double) */
     int in_run;
     uint32_t run_first, run_blocks;
-    double ps[3], pss[3], pt0, pt1;
+    double ps[3], pss[3];
+    float pt0, pt1;
     uint32_t pn;
     uint32_t last_pose_end; /* block after the last pose's run, for the same-orientation rule */
+    /* current run of near-still windows, a candidate noisier hold (sums about ref, double) */
+    int in_near;
+    uint32_t near_first, near_count, covered, nn;
+    double ns[3], nss[3];
+    float nt0, nt1;
+    /* its window-long segments: the one filling (g) and the last complete one (h), held back
+     * so that a short remainder joins it */
+    double gs[3], gss[3], hs[3], hss[3];
+    uint32_t gn, gblocks, hn;
+    /* the committed segments: count, Σ dof·trace, Σ dof, extreme traces, the weighted
+     * scatter of their means (Welford) */
+    uint32_t segments;
+    double seg_dof_trace, seg_dof, seg_min, seg_max, seg_w, seg_mean[3], seg_m2[3];
     int have_last;
     uint32_t rejected_full; /* poses dropped because the store was full */
 } fc_detector;
@@ -93,7 +121,8 @@ fc_status fc_detect_init(fc_detector *d, const fc_detect_cfg *cfg);
  * @param t_s Sample time, s (monotonic).
  * @param accel Accel, raw units, sensor frame.
  * @param gyro Gyro, raw units, or NULL (no gate for this sample).
- * @param poses Poses found so far; a pose is appended when its still run ends.
+ * @param poses Poses found so far; a pose is appended when its still run ends, and a noisier
+ * hold, when it ends, replaces the ordinary poses found inside it (count can go down).
  * @return FC_OK; FC_ERR_NULL; FC_ERR_NONFINITE (the sample is skipped, the state unchanged);
  * FC_ERR_FULL (a pose was found but poses holds FC_MAX_POSES already: it is dropped).
  */
