@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldcal.errors import InputError, InsufficientDataError, option
+from fieldcal import lsq
+from fieldcal.errors import FitError, InputError, InsufficientDataError, option
 from fieldcal.gyro.earthrate import EARTH_RATE_RAD_S, _latitude
 from fieldcal.gyro.motions import _FD_STEP, _parameters
 from fieldcal.gyro.rotation import _polar, _qexp, _qmatrix, _skew, _unit
@@ -414,8 +415,9 @@ def rate_norm_frame(fitted: RateNormFit, means_raw: np.ndarray, up: np.ndarray, 
       of Wahba's problem, in closed form (SVD);
     - in Earth-rate mode only ``û_iᵀ R ω_i = Ω sin φ`` is known (the heading is not): a
       linear least-squares ``K`` over the nine entries (no guess), its nearest rotation, then
-      Gauss–Newton on SO(3). It needs 9 poses or more and ``latitude_deg``; the first-order
-      sensitivity is ``Ω cos φ``, so it fails only at the poles.
+      Gauss–Newton on SO(3) (:func:`fieldcal.lsq.solve`). It needs 9 poses or more and
+      ``latitude_deg``; the first-order sensitivity is ``Ω cos φ``, so it fails only at the
+      poles.
 
     Parameters
     ----------
@@ -464,17 +466,17 @@ def rate_norm_frame(fitted: RateNormFit, means_raw: np.ndarray, up: np.ndarray, 
     else:
         # At the equator the equations are homogeneous: the null vector, scaled below.
         k = np.linalg.svd(rows)[2][-1]
-    rot = _polar(k.reshape(3, 3))
-    for _ in range(20):
+    def evaluate(rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         residual = np.einsum("ni,ij,nj->n", ups, rot, omega) - target
         # d(uᵀ Exp(φ) R ω)/dφ = uᵀ [−(Rω)]× = ((Rω) × u)ᵀ
-        jac = np.cross(omega @ rot.T, ups)
-        if np.linalg.matrix_rank(jac) < 3:
-            raise InsufficientDataError("The poses do not determine the gyro's rotation "
-                                        "against the accelerometer; add poses of other "
-                                        "attitudes.")
-        step = -np.linalg.lstsq(jac, residual, rcond=None)[0]
-        rot = _qmatrix(_qexp(step)) @ rot
-        if float(np.max(np.abs(step))) < 1e-12:
-            break
-    return rot
+        return residual, np.cross(omega @ rot.T, ups)
+
+    try:
+        solution = lsq.solve(_polar(k.reshape(3, 3)), evaluate,
+                             lambda rot, step: _qmatrix(_qexp(step)) @ rot,
+                             lambda step, _inverse, _rot: float(np.max(np.abs(step))) < 1e-12,
+                             max_iterations=20, damping=None)
+    except FitError as err:
+        raise InsufficientDataError("The poses do not determine the gyro's rotation against the "
+                                    "accelerometer; add poses of other attitudes.") from err
+    return solution.x
