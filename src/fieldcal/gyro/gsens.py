@@ -1,0 +1,442 @@
+"""The gyro bias that moves with the specific force (g-sensitivity), fitted with the matrix.
+
+MEMS and many tactical-grade gyros read a rate that is linear in the specific force they feel
+(0.01–0.2 °/s per g). The model, calibrated frame (the accelerometer's platform frame)::
+
+    ω = M · (raw − b) − G · f
+
+with ``f`` the calibrated specific force, m/s², from the accelerometer at the same instant, and
+``G`` 3×3 in rad/s per m/s². It is fitted in the raw form ``raw − b − H·f`` with
+``H = M⁻¹·G`` (raw units per m/s²): ``H`` moves the bias, so the motions are integrated as
+:mod:`fieldcal.gyro.motions` integrates them, from the per-sample corrected readings.
+
+Two kinds of observation, both three rows each:
+
+- each hold's gyro mean ``h_p = b + H·f_p (+ M⁻¹·e_p)``, ``f_p`` its calibrated specific force
+  and ``e_p`` the known (vertical) Earth rate when the latitude is given: three equations per
+  hold, so the holds alone determine ``b`` and ``H`` (:func:`hold_start`, the closed-form
+  start: a linear least squares of the means on ``[1, f]``);
+- each motion's residual rotation vector (:mod:`fieldcal.gyro.motions`), whose integrated
+  rate now includes ``−G·f`` along the turn.
+
+Each group is whitened by its own residual standard deviation (the holds in raw units, the
+motions in radians) and the two are fitted together by Levenberg–Marquardt
+(:func:`fieldcal.lsq.solve`); the covariance is the whitened Jacobian's, scaled by the
+residual variance. :func:`choose` fits the model with and without ``G`` on the same
+observations and keeps ``G`` only when both the corrected Akaike criterion (one variance
+per group) and the leave-one-out prediction of whole holds and motions say so; otherwise
+the caller keeps the gyro fit it had, unchanged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from fieldcal import lsq
+from fieldcal.errors import InputError, InsufficientDataError
+from fieldcal.gyro.motions import (
+    _FD_STEP,
+    MODEL_TERMS,
+    GyroFit,
+    Motion,
+    _batch,
+    _parameters,
+    _residuals,
+    _update,
+)
+
+__all__ = ["AICC_MARGIN", "GSensitivity", "GSensitivityChoice", "HoldMeans", "choose",
+           "fit_g_sensitivity", "hold_start"]
+
+#: Standard gravity, m/s² per g: the summary's °/s per g.
+STANDARD_GRAVITY = 9.80665
+#: How much lower the AICc with G must be (the reduced models' margin, Burnham & Anderson).
+AICC_MARGIN = 2.0
+#: Fewest holds: twelve unknowns (b, H), three equations per hold, some left for the residual.
+MIN_HOLDS = 6
+#: A step whose every coordinate is below this share of its standard error ends the fit.
+_STEP_SHARE = 1e-6
+#: Coordinates of b and H steps: this rate (rad/s) through the gyro's mean sensitivity.
+_RATE_UNIT_RAD_S = 1e-3
+
+
+@dataclass(frozen=True, eq=False)
+class HoldMeans:
+    """The static holds as the g-sensitive fit reads them.
+
+    Attributes
+    ----------
+    gyro_raw : numpy.ndarray, shape (P, 3)
+        Each hold's mean gyro reading, raw units, sensor frame.
+    force_m_s2 : numpy.ndarray, shape (P, 3)
+        Each hold's mean calibrated specific force, m/s², accelerometer platform frame.
+    earth_rad_s : numpy.ndarray, shape (P, 3), or None
+        The Earth rate each hold reads that is known (its vertical part, from the latitude),
+        rad/s, platform frame; None when the latitude is not given (the vertical Earth rate,
+        ``Ω sin φ / g`` per m/s² along 'up', then shows in ``G``: 0.004 °/s per g at 45°).
+    """
+
+    gyro_raw: np.ndarray
+    force_m_s2: np.ndarray
+    earth_rad_s: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class GSensitivity:
+    """A joint fit of ``ω = M·(raw − b) − G·f`` (module docstring).
+
+    Attributes
+    ----------
+    fit : GyroFit
+        ``M``, ``b`` and their figures from the joint fit (``residual_deg`` and
+        ``loo_residual_deg`` per motion, with ``G`` applied when fitted).
+    matrix : numpy.ndarray, shape (3, 3)
+        ``G``, rad/s per m/s², platform frame (zero when not fitted).
+    covariance : numpy.ndarray, shape (9, 9)
+        Covariance of ``G``'s entries, row-major, (rad/s per m/s²)² (zero when not fitted).
+    sigma : numpy.ndarray, shape (3, 3)
+        1σ of each entry of ``G``, rad/s per m/s².
+    bias_sigma : numpy.ndarray, shape (3,)
+        1σ of ``b`` from the joint fit, raw units.
+    fitted_g : bool
+        Whether ``G`` was fitted (False: the same fit with ``G = 0``).
+    hold_residual_raw : numpy.ndarray, shape (P, 3)
+        Each hold's mean less the model's prediction, raw units.
+    loo_hold_residual_raw : numpy.ndarray, shape (P, 3)
+        The same with the hold left out of the fit (first order), raw units.
+    sigma_hold_raw, sigma_motion_rad : float
+        The residual standard deviation of each group (per equation) that whitened it.
+    """
+
+    fit: GyroFit
+    matrix: np.ndarray
+    covariance: np.ndarray
+    sigma: np.ndarray
+    bias_sigma: np.ndarray
+    fitted_g: bool
+    hold_residual_raw: np.ndarray
+    loo_hold_residual_raw: np.ndarray
+    sigma_hold_raw: float
+    sigma_motion_rad: float
+
+    @property
+    def largest(self) -> tuple[float, float, str]:
+        """The largest entry of ``G`` in magnitude, its 1σ (both °/s per g) and its name 'xy'."""
+        i, j = np.unravel_index(int(np.argmax(np.abs(self.matrix))), (3, 3))
+        per_g = math.degrees(1.0) * STANDARD_GRAVITY
+        return (float(self.matrix[i, j]) * per_g, float(self.sigma[i, j]) * per_g,
+                "xyz"[i] + "xyz"[j])
+
+
+@dataclass(frozen=True, eq=False)
+class GSensitivityChoice:
+    """Whether the holds and motions support ``G`` (:func:`choose`).
+
+    Attributes
+    ----------
+    chosen : bool
+        True when ``G`` predicts held-out holds and motions better and its AICc is lower by
+        more than :data:`AICC_MARGIN`.
+    with_g, without_g : GSensitivity
+        The joint fits with and without ``G``.
+    criterion : dict of str to float
+        AICc of each (``"with"``, ``"without"``), one variance per group; lower is better.
+    held_out : dict of str to float
+        Sum of squares of the left-out residuals of every hold and motion (first order), each
+        group over the variance of the fit without ``G`` (one yardstick for both); lower is
+        better.
+    reason : str
+        One line for the summary.
+    """
+
+    chosen: bool
+    with_g: GSensitivity
+    without_g: GSensitivity
+    criterion: dict[str, float]
+    held_out: dict[str, float]
+    reason: str
+
+
+def _checked_holds(holds: HoldMeans) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    raw = np.asarray(holds.gyro_raw, dtype=float)
+    force = np.asarray(holds.force_m_s2, dtype=float)
+    earth = (np.zeros_like(force) if holds.earth_rad_s is None
+             else np.asarray(holds.earth_rad_s, dtype=float))
+    if raw.ndim != 2 or raw.shape[1:] != (3,) or force.shape != raw.shape or (
+            earth.shape != raw.shape):
+        raise InputError(f"Expected the holds' gyro means, specific forces and Earth rates as "
+                         f"(P, 3) each, got {raw.shape}, {force.shape} and {earth.shape}.")
+    if not (np.all(np.isfinite(raw)) and np.all(np.isfinite(force))
+            and np.all(np.isfinite(earth))):
+        raise InputError("Expected finite hold means.")
+    return raw, force, earth
+
+
+def hold_start(holds: HoldMeans, correction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fit the holds' means linearly on their specific force: the closed-form start.
+
+    Parameters
+    ----------
+    holds : HoldMeans
+        At least :data:`MIN_HOLDS`, their forces spread in direction.
+    correction : numpy.ndarray, shape (3, 3)
+        ``M``, rad/s per raw unit: turns the known Earth rate into raw units.
+
+    Returns
+    -------
+    bias : numpy.ndarray, shape (3,)
+        ``b``, raw units.
+    h : numpy.ndarray, shape (3, 3)
+        ``H = M⁻¹·G``, raw units per m/s².
+
+    Raises
+    ------
+    InsufficientDataError
+        Too few holds, or forces too alike to separate ``H`` from ``b``.
+    """
+    raw, force, earth = _checked_holds(holds)
+    if len(raw) < MIN_HOLDS:
+        raise InsufficientDataError(f"Too few holds for the g-sensitivity: {len(raw)}, need at "
+                                    f"least {MIN_HOLDS}.")
+    design = np.column_stack([np.ones(len(raw)), force])
+    singular = np.linalg.svd(design / np.linalg.norm(design, axis=0), compute_uv=False)
+    if singular[-1] < 1e-6 * singular[0]:
+        raise InsufficientDataError("The holds' specific forces are too alike to tell a "
+                                    "g-sensitive bias from a constant one.")
+    target = raw - earth @ np.linalg.inv(correction).T
+    solution = np.linalg.lstsq(design, target, rcond=None)[0]
+    return solution[0].copy(), solution[1:].T.copy()
+
+
+@dataclass(frozen=True, eq=False)
+class _Problem:
+    """What the residuals need: the motions, the holds, the whitening and the coordinates."""
+
+    motions: tuple[Motion, ...]
+    forces: tuple[np.ndarray, ...]  # per motion (N_k, 3) m/s²
+    hold_raw: np.ndarray  # (P, 3)
+    hold_force: np.ndarray  # (P, 3)
+    hold_earth: np.ndarray  # (P, 3) rad/s
+    model: str
+    with_g: bool
+    unit_b: float  # raw units per step coordinate of b
+    sigma_motion: float  # rad
+    sigma_hold: float  # raw
+
+    @property
+    def terms(self) -> int:
+        return MODEL_TERMS[self.model] + 3 + (9 if self.with_g else 0)
+
+
+_Point = tuple[np.ndarray, np.ndarray, np.ndarray]  # M (3, 3), b (3,), H (3, 3)
+
+
+def _step(problem: _Problem, x: _Point, step: np.ndarray) -> _Point:
+    m, b, h = x
+    n = MODEL_TERMS[problem.model]
+    moved = _update(m, step[None, :n], problem.model)[0]
+    b = b + problem.unit_b * step[n:n + 3]
+    if problem.with_g:
+        h = h + (problem.unit_b / STANDARD_GRAVITY) * step[n + 3:].reshape(3, 3)
+    return moved, b, h
+
+
+def _raw_residuals(problem: _Problem, x: _Point) -> tuple[np.ndarray, np.ndarray]:
+    """Motion residual rotation vectors (K, 3), rad, and hold residuals (P, 3), raw units."""
+    m, b, h = x
+    shifted = [Motion(t_s=mo.t_s, gyro_raw=np.asarray(mo.gyro_raw, dtype=float) - f @ h.T,
+                      up_before=mo.up_before, up_after=mo.up_after)
+               for mo, f in zip(problem.motions, problem.forces, strict=True)]
+    motion = _residuals(_batch(shifted, b), m[None])[0]
+    predicted = b + problem.hold_force @ h.T + problem.hold_earth @ np.linalg.inv(m).T
+    return motion, problem.hold_raw - predicted
+
+
+def _whitened(problem: _Problem, x: _Point) -> np.ndarray:
+    motion, hold = _raw_residuals(problem, x)
+    return np.concatenate([motion.ravel() / problem.sigma_motion,
+                           hold.ravel() / problem.sigma_hold])
+
+
+def _jacobian(problem: _Problem, x: _Point, res: np.ndarray) -> np.ndarray:
+    steps = _FD_STEP * np.eye(problem.terms)
+    shifted = np.stack([_whitened(problem, _step(problem, x, s)) for s in steps], axis=1)
+    return np.asarray((shifted - res[:, None]) / _FD_STEP)
+
+
+def _solve(problem: _Problem, x0: _Point) -> lsq.Solution[_Point]:
+    def evaluate(x: _Point) -> tuple[np.ndarray, None]:
+        return _whitened(problem, x), None
+
+    def converged(step: np.ndarray, inverse: np.ndarray, _: _Point) -> bool:
+        return bool(np.all(np.abs(step) <= _STEP_SHARE * np.sqrt(np.diag(inverse))))
+
+    return lsq.solve(x0, evaluate, lambda x, s: _step(problem, x, s), converged,
+                     max_iterations=50, damping=1e-3,
+                     jacobian=lambda x, r: _jacobian(problem, x, r),
+                     singular="the holds and motions cannot determine the g-sensitive gyro")
+
+
+def _group_sigmas(problem: _Problem, x: _Point) -> tuple[float, float]:
+    """Residual standard deviation per equation of each group (motions: two per motion)."""
+    motion, hold = _raw_residuals(problem, x)
+    sm = math.sqrt(float(np.sum(motion**2)) / (2 * len(motion)))
+    sh = math.sqrt(float(np.sum(hold**2)) / hold.size)
+    # A noise-free simulation fits exactly: the smallest positive scatter stands in.
+    return max(sm, 1e-300), max(sh, 1e-300)
+
+
+def fit_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans, start: GyroFit, *,
+                      with_g: bool = True) -> GSensitivity:
+    """Fit ``M``, ``b`` and (``with_g``) ``G`` jointly to the holds and the motions.
+
+    Parameters
+    ----------
+    motions : sequence of Motion
+        With ``accel_up``: the calibrated specific force, m/s², at each sample.
+    holds : HoldMeans
+        At least :data:`MIN_HOLDS`.
+    start : GyroFit
+        The fit without ``G`` (:func:`fieldcal.gyro.fit`): its matrix starts ``M``, its model
+        is kept; ``b`` and ``H`` start from :func:`hold_start`.
+    with_g : bool
+        False fits ``M`` and ``b`` alone on the same observations, the yardstick for ``G``.
+
+    Returns
+    -------
+    GSensitivity
+
+    Raises
+    ------
+    InsufficientDataError
+        Too few holds, forces too alike, or observations that do not determine the terms.
+    """
+    if any(mo.accel_up is None for mo in motions):
+        raise InputError("Expected the calibrated specific force `accel_up` during every "
+                         "motion for the g-sensitivity.")
+    raw, force, earth = _checked_holds(holds)
+    b0, h0 = hold_start(holds, start.correction)
+    if not with_g:
+        b0 = np.mean(raw - earth @ np.linalg.inv(start.correction).T, axis=0)
+        h0 = np.zeros((3, 3))
+    unit_b = _RATE_UNIT_RAD_S * float(np.mean(np.abs(np.diag(np.linalg.inv(start.correction)))))
+    problem = _Problem(motions=tuple(motions),
+                       forces=tuple(np.asarray(mo.accel_up, dtype=float) for mo in motions),
+                       hold_raw=raw, hold_force=force, hold_earth=earth, model=start.model,
+                       with_g=with_g, unit_b=unit_b, sigma_motion=1.0, sigma_hold=1.0)
+    x: _Point = (start.correction, b0, h0)
+    # Whitened by each group's scatter at the start, then once more at the fit: the weights
+    # of a joint fit of two kinds of residual are their variances, estimated from the data.
+    for _ in range(2):
+        sm, sh = _group_sigmas(problem, x)
+        problem = dataclasses.replace(problem, sigma_motion=sm, sigma_hold=sh)
+        solution = _solve(problem, x)
+        x = solution.x
+    return _result(problem, solution)
+
+
+def _result(problem: _Problem, solution: lsq.Solution[_Point]) -> GSensitivity:
+    """Compute a joint fit's figures: covariance through the step coordinates, left-out rows."""
+    m, b, h = solution.x
+    k, p = len(problem.motions), len(problem.hold_raw)
+    n, terms = MODEL_TERMS[problem.model], problem.terms
+    cov_step, _ = lsq.covariance(solution, 2 * k + 3 * p - terms)
+    moved = [_step(problem, solution.x, s) for s in _FD_STEP * np.eye(terms)]
+    to_m = np.stack([(x[0] - m).ravel() for x in moved], axis=1) / _FD_STEP
+    to_g = np.stack([(x[0] @ x[2] - m @ h).ravel() for x in moved], axis=1) / _FD_STEP
+    base = _parameters(m)
+    to_p = np.stack([_parameters(x[0]) - base for x in moved], axis=1) / _FD_STEP
+    sigma_p = np.sqrt(np.clip(np.diag(to_p @ cov_step @ to_p.T), 0.0, None))
+    cov_g = to_g @ cov_step @ to_g.T
+    held_out, leverage = lsq.leave_one_out(solution, 3)
+    motion = solution.residuals[:3 * k].reshape(k, 3) * problem.sigma_motion
+    loo_motion = held_out[:k] * problem.sigma_motion
+    fit = GyroFit(correction=m, offset=b, correction_covariance=to_m @ cov_step @ to_m.T,
+                  scale=base[:3], scale_sigma=sigma_p[:3], misalignment=base[3:],
+                  misalignment_sigma=sigma_p[3:],
+                  residual_deg=np.degrees(np.linalg.norm(motion, axis=1)),
+                  loo_residual_deg=np.degrees(np.linalg.norm(loo_motion, axis=1)),
+                  residual_sigma_rad=problem.sigma_motion, iterations=solution.iterations,
+                  converged=solution.converged, model=problem.model, leverage=leverage[:k])
+    bias_sigma = problem.unit_b * np.sqrt(np.clip(np.diag(cov_step)[n:n + 3], 0.0, None))
+    return GSensitivity(
+        fit=fit, matrix=m @ h, covariance=cov_g,
+        sigma=np.sqrt(np.clip(np.diag(cov_g), 0.0, None)).reshape(3, 3), bias_sigma=bias_sigma,
+        fitted_g=problem.with_g,
+        hold_residual_raw=solution.residuals[3 * k:].reshape(p, 3) * problem.sigma_hold,
+        loo_hold_residual_raw=held_out[k:] * problem.sigma_hold,
+        sigma_hold_raw=problem.sigma_hold, sigma_motion_rad=problem.sigma_motion)
+
+
+def information_criterion(result: GSensitivity) -> float:
+    """Return the AICc of a joint fit, one Gaussian variance per group.
+
+    ``Σ_g n_g·ln(RSS_g/n_g) + 2k + 2k(k + 1)/(n − k − 1)`` with ``n_g`` = 2K (motions) and
+    3P (holds) and k the terms plus the two variances; inf when ``n ≤ k + 1``.
+
+    Parameters
+    ----------
+    result : GSensitivity
+
+    Returns
+    -------
+    float
+        AICc, dimensionless (lower is better).
+    """
+    motion = np.radians(result.fit.residual_deg)
+    hold = result.hold_residual_raw
+    n_m, n_h = 2 * len(motion), hold.size
+    k = MODEL_TERMS[result.fit.model] + 3 + (9 if result.fitted_g else 0) + 2
+    n = n_m + n_h
+    if n <= k + 1:
+        return math.inf
+    log = (n_m * math.log(max(float(np.sum(motion**2)), 1e-300) / n_m)
+           + n_h * math.log(max(float(np.sum(hold**2)), 1e-300) / n_h))
+    return log + 2 * k + 2 * k * (k + 1) / (n - k - 1)
+
+
+def _held_out(result: GSensitivity, yardstick: GSensitivity) -> float:
+    motion = np.radians(result.fit.loo_residual_deg) / yardstick.sigma_motion_rad
+    hold = result.loo_hold_residual_raw / yardstick.sigma_hold_raw
+    return float(np.sum(motion**2) + np.sum(hold**2))
+
+
+def choose(motions: Sequence[Motion], holds: HoldMeans, start: GyroFit) -> GSensitivityChoice:
+    """Fit with and without ``G`` and keep ``G`` only where the data support it.
+
+    Chosen when its AICc (:func:`information_criterion`) is lower by more than
+    :data:`AICC_MARGIN` and the holds and motions, each left out in turn, are predicted better
+    (:attr:`GSensitivityChoice.held_out`). Not chosen, the caller keeps ``start`` as it is.
+
+    Parameters
+    ----------
+    motions, holds, start
+        As for :func:`fit_g_sensitivity`.
+
+    Returns
+    -------
+    GSensitivityChoice
+
+    Raises
+    ------
+    InsufficientDataError
+        As :func:`fit_g_sensitivity` (too few holds: no choice can be made).
+    """
+    without = fit_g_sensitivity(motions, holds, start, with_g=False)
+    with_g = fit_g_sensitivity(motions, holds, start, with_g=True)
+    criterion = {"with": information_criterion(with_g), "without": information_criterion(without)}
+    held_out = {"with": _held_out(with_g, without), "without": _held_out(without, without)}
+    chosen = (criterion["with"] < criterion["without"] - AICC_MARGIN
+              and held_out["with"] < held_out["without"])
+    value, sigma, name = with_g.largest
+    reason = (f"{'kept' if chosen else 'not kept'}: AICc {criterion['with']:.1f} with G, "
+              f"{criterion['without']:.1f} without; left-out holds and motions "
+              f"{held_out['with']:.1f} with, {held_out['without']:.1f} without (largest term "
+              f"G_{name} {value:.3g} ± {sigma:.2g} °/s per g)")
+    return GSensitivityChoice(chosen=chosen, with_g=with_g, without_g=without,
+                              criterion=criterion, held_out=held_out, reason=reason)

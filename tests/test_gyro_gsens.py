@@ -1,0 +1,74 @@
+"""The g-sensitive gyro (fieldcal.gyro.gsens) on the simulator's known truth."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fieldcal import gyro
+from fieldcal.gyro import gsens
+from fieldcal.simulate import SimConfig, Simulation, simulate
+from tests.test_gyro import HAND, motions_of
+
+#: A MEMS-like g-sensitivity, rad/s per m/s²: up to 0.06 °/s per g, cross terms too.
+G_TRUE = np.radians(np.array([[0.05, 0.01, -0.02],
+                              [-0.01, 0.06, 0.015],
+                              [0.02, -0.01, -0.04]])) / gsens.STANDARD_GRAVITY
+
+
+def g_sensitive(sim: Simulation, g: np.ndarray) -> Simulation:
+    """The simulation with a g-sensitive gyro: raw += k·D·G·f, f the calibrated force."""
+    assert sim.gyro_raw is not None
+    force = sim.config.raw_accel_model.apply(sim.accel_raw)
+    d = sim.config.gyro_raw_per_rad_s * sim.config.gyro_matrix
+    return Simulation(**{**sim.__dict__, "gyro_raw": sim.gyro_raw + force @ (d @ g).T})
+
+
+def observations(sim: Simulation, trim_s: float = 0.2
+                 ) -> tuple[list[gyro.Motion], gsens.HoldMeans, gyro.GyroFit]:
+    motions, still = motions_of(sim)
+    t = sim.t_s
+    force = sim.config.raw_accel_model.apply(sim.accel_raw)
+    forces = np.array([force[(t >= a + trim_s) & (t < b - trim_s)].mean(axis=0)
+                       for a, b in sim.holds])
+    means = np.array([s.mean(axis=0) for s in still])
+    # The simulator's Earth rate at its latitude: the vertical part is known from 'up'.
+    earth = gyro.vertical_earth_rate(forces, sim.config.latitude_deg)
+    bias = gyro.still_bias(still)
+    today = gyro.fit(motions, bias.bias)
+    return motions, gsens.HoldMeans(gyro_raw=means, force_m_s2=forces, earth_rad_s=earth), today
+
+
+def run(seed: int, g: np.ndarray | None, **kwargs: object):
+    sim = simulate(SimConfig(**{**HAND, **kwargs}), np.random.default_rng(seed))
+    if g is not None:
+        sim = g_sensitive(sim, g)
+    return observations(sim)
+
+
+def test_hold_start_recovers_b_and_h_from_noise_free_holds() -> None:
+    rng = np.random.default_rng(1)
+    m = np.diag([0.01, 0.011, 0.009])
+    h = np.linalg.inv(m) @ G_TRUE
+    force = rng.normal(size=(12, 3))
+    force *= 9.81 / np.linalg.norm(force, axis=1, keepdims=True)
+    bias = np.array([3.0, -2.0, 1.0])
+    holds = gsens.HoldMeans(gyro_raw=bias + force @ h.T, force_m_s2=force)
+    b0, h0 = gsens.hold_start(holds, m)
+    assert np.allclose(b0, bias) and np.allclose(h0, h)
+
+
+def test_recovers_g_within_its_sigma_and_is_chosen() -> None:
+    motions, holds, today = run(3, G_TRUE)
+    choice = gsens.choose(motions, holds, today)
+    assert choice.chosen, choice.reason
+    z = (choice.with_g.matrix - G_TRUE) / choice.with_g.sigma
+    assert np.all(np.abs(z) < 4), z
+    # The motions fit better with G than today's fit does.
+    assert np.sqrt(np.mean(choice.with_g.fit.residual_deg**2)) < np.sqrt(
+        np.mean(today.residual_deg**2))
+
+
+def test_no_g_sensitivity_is_not_chosen() -> None:
+    motions, holds, today = run(4, None)
+    choice = gsens.choose(motions, holds, today)
+    assert not choice.chosen, choice.reason
