@@ -49,9 +49,10 @@ from fieldcal.gyro.motions import (
     _residuals,
     _update,
 )
+from fieldcal.gyro.motions import rotation_residual_deg as _motion_residual_deg
 
 __all__ = ["AICC_MARGIN", "GSensitivity", "GSensitivityChoice", "HoldMeans", "choose",
-           "fit_g_sensitivity", "hold_start"]
+           "fit_g_sensitivity", "hold_start", "rotation_residual_deg"]
 
 #: Standard gravity, m/s² per g: the summary's °/s per g.
 STANDARD_GRAVITY = 9.80665
@@ -440,3 +441,34 @@ def choose(motions: Sequence[Motion], holds: HoldMeans, start: GyroFit) -> GSens
               f"G_{name} {value:.3g} ± {sigma:.2g} °/s per g)")
     return GSensitivityChoice(chosen=chosen, with_g=with_g, without_g=without,
                               criterion=criterion, held_out=held_out, reason=reason)
+
+
+def rotation_residual_deg(motions: Sequence[Motion], correction: np.ndarray,
+                          offset: np.ndarray, g_sensitivity: np.ndarray) -> np.ndarray:
+    """Measure a g-sensitive calibration on motions it was not fitted to.
+
+    Parameters
+    ----------
+    motions : sequence of Motion
+        With ``accel_up``: the calibrated specific force, m/s², at each sample.
+    correction : numpy.ndarray, shape (3, 3)
+        ``M``, rad/s per raw unit.
+    offset : numpy.ndarray, shape (3,)
+        ``b``, raw units.
+    g_sensitivity : numpy.ndarray, shape (3, 3)
+        ``G``, rad/s per m/s² (zeros: the gyro without it).
+
+    Returns
+    -------
+    numpy.ndarray, shape (K,)
+        Per motion, the angle between the measured 'up' after it and the predicted one,
+        degrees (:func:`fieldcal.gyro.rotation_residual_deg`).
+    """
+    h = np.linalg.inv(np.asarray(correction, dtype=float)) @ np.asarray(g_sensitivity, float)
+    if any(mo.accel_up is None for mo in motions):
+        raise InputError("Expected the calibrated specific force `accel_up` during every "
+                         "motion.")
+    shifted = [Motion(t_s=mo.t_s, gyro_raw=np.asarray(mo.gyro_raw, dtype=float)
+                      - np.asarray(mo.accel_up, dtype=float) @ h.T,
+                      up_before=mo.up_before, up_after=mo.up_after) for mo in motions]
+    return _motion_residual_deg(shifted, offset, correction)

@@ -1,0 +1,101 @@
+#!/usr/bin/env python3
+"""Monte Carlo of the g-sensitive gyro (issue 19, "Must show"), on simulated hand-held sessions.
+
+Each run simulates 31 poses joined by 30 motions (tests/test_gyro.py's HAND session: 1 %
+scale errors, misalignment up to 0.8°, Earth rate on at 45°, its vertical part given), with a
+g-sensitive gyro (G_TRUE: up to 0.06 °/s per g) or without one, and measures:
+
+* G: each entry's error over its reported 1σ (z); the mean z² (1 when the 1σ are honest) and
+  the share of |z| < 1 (68 % when honest) over every entry of every run;
+* how often G is chosen (fieldcal.gyro.gsens.choose), with and without g-sensitivity;
+* held out: fitted on the first half (15 motions, 16 holds), scored on the second half's
+  motions (the angle between the predicted and the measured 'up' after each), RMS per motion,
+  today's fit against the fit that keeps G when chosen.
+
+Usage: python3 bench/gyro_gsens.py [--runs N] [--seed S] [--out PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+from _common import git_commit  # noqa: E402
+
+from fieldcal import gyro  # noqa: E402
+from fieldcal.gyro import gsens  # noqa: E402
+from fieldcal.simulate import SimConfig, simulate  # noqa: E402
+from tests.test_gyro import HAND  # noqa: E402
+from tests.test_gyro_gsens import G_TRUE, g_sensitive, observations  # noqa: E402
+
+
+def halves(motions, holds):
+    k = len(motions) // 2
+    first = gsens.HoldMeans(gyro_raw=holds.gyro_raw[:k + 1], force_m_s2=holds.force_m_s2[:k + 1],
+                            earth_rad_s=holds.earth_rad_s[:k + 1])
+    return motions[:k], first, motions[k:]
+
+
+def one(seed: int, g: np.ndarray | None) -> dict:
+    sim = simulate(SimConfig(**HAND), np.random.default_rng(seed))
+    if g is not None:
+        sim = g_sensitive(sim, g)
+    motions, holds, today = observations(sim)
+    choice = gsens.choose(motions, holds, today)
+    z = ((choice.with_g.matrix - (0 if g is None else g)) / choice.with_g.sigma).ravel()
+    fit_m, fit_h, score = halves(motions, holds)
+    still = gyro.fit(fit_m, gyro.still_bias([fit_h.gyro_raw]).bias)
+    half_choice = gsens.choose(fit_m, fit_h, still)
+    plain = gyro.rotation_residual_deg(score, still.offset, still.correction)
+    kept = half_choice.with_g if half_choice.chosen else None
+    new = plain if kept is None else gsens.rotation_residual_deg(
+        score, kept.fit.correction, kept.fit.offset, kept.matrix)
+    rms = lambda x: float(np.sqrt(np.mean(np.square(x))))  # noqa: E731
+    return dict(z=z, chosen=choice.chosen, half_chosen=half_choice.chosen,
+                today=rms(plain), new=rms(new))
+
+
+def table(name: str, rows: list[dict]) -> list[str]:
+    z = np.concatenate([r["z"] for r in rows])
+    today = np.array([r["today"] for r in rows])
+    new = np.array([r["new"] for r in rows])
+    return [f"| {name} | {len(rows)} | {np.mean(z**2):.2f} | {np.mean(np.abs(z) < 1):.0%} | "
+            f"{np.mean([r['chosen'] for r in rows]):.0%} | "
+            f"{np.mean([r['half_chosen'] for r in rows]):.0%} | {np.median(today):.4f}° | "
+            f"{np.median(new):.4f}° | {np.mean(new < today):.0%} | "
+            f"{np.max(new / today):.3f} |"]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=40)
+    parser.add_argument("--seed", type=int, default=1000)
+    parser.add_argument("--out", default=str(HERE / "results" / "gyro_gsens.md"))
+    args = parser.parse_args()
+    lines = ["# The g-sensitive gyro on simulated hand-held sessions (bench/gyro_gsens.py)", "",
+             f"Commit {git_commit()}, {args.runs} runs each, seeds from {args.seed}. G_TRUE "
+             "(°/s per g): " + np.array2string(np.degrees(G_TRUE) * gsens.STANDARD_GRAVITY,
+                                               precision=3).replace("\n", ""), "",
+             "z: (fitted − true G entry) / its reported 1σ over all nine entries of every run "
+             "(without g-sensitivity the truth is 0). Held out: fitted on the first 15 motions "
+             "and 16 holds, RMS per motion over the last 15 motions; 'new' keeps G when the "
+             "first half chooses it, else it is today's fit.", "",
+             "| gyro | runs | mean z² | |z| < 1 | G chosen (all) | G chosen (half) | "
+             "held-out today (median) | held-out new (median) | new better | worst new/today |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, g in (("g-sensitive", G_TRUE), ("no g-sensitivity", None)):
+        rows = [one(args.seed + i, g) for i in range(args.runs)]
+        lines += table(name, rows)
+        print(lines[-1], flush=True)
+    Path(args.out).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
