@@ -23,7 +23,7 @@ def g_sensitive(sim: Simulation, g: np.ndarray) -> Simulation:
     return Simulation(**{**sim.__dict__, "gyro_raw": sim.gyro_raw + force @ (d @ g).T})
 
 
-def observations(sim: Simulation, trim_s: float = 0.2
+def observations(sim: Simulation, trim_s: float = 0.2, *, latitude: bool = True
                  ) -> tuple[list[gyro.Motion], gsens.HoldMeans, gyro.GyroFit]:
     motions, still = motions_of(sim)
     t = sim.t_s
@@ -35,14 +35,14 @@ def observations(sim: Simulation, trim_s: float = 0.2
     earth = gyro.vertical_earth_rate(forces, sim.config.latitude_deg)
     bias = gyro.still_bias(still)
     today = gyro.fit(motions, bias.bias)
-    return motions, gsens.HoldMeans(gyro_raw=means, force_m_s2=forces, earth_rad_s=earth), today
+    return motions, gsens.HoldMeans(gyro_raw=means, force_m_s2=forces, earth_rad_s=earth if latitude else None), today
 
 
-def run(seed: int, g: np.ndarray | None, **kwargs: object):
+def run(seed: int, g: np.ndarray | None, *, latitude: bool = True, **kwargs: object):
     sim = simulate(SimConfig(**{**HAND, **kwargs}), np.random.default_rng(seed))
     if g is not None:
         sim = g_sensitive(sim, g)
-    return observations(sim)
+    return observations(sim, latitude=latitude)
 
 
 def test_hold_start_recovers_b_and_h_from_noise_free_holds() -> None:
@@ -72,3 +72,25 @@ def test_no_g_sensitivity_is_not_chosen() -> None:
     motions, holds, today = run(4, None)
     choice = gsens.choose(motions, holds, today)
     assert not choice.chosen, choice.reason
+
+
+def test_without_the_latitude_the_vertical_earth_rate_is_not_taken_for_g() -> None:
+    # Seed 4 chose G at 0.0034 ± 0.001 °/s per g (isotropic: the vertical Earth rate) when
+    # the yardstick had no isotropic term.
+    motions, holds, today = run(4, None, latitude=False)
+    choice = gsens.choose(motions, holds, today)
+    assert not choice.chosen, choice.reason
+    motions, holds, today = run(3, G_TRUE, latitude=False)
+    assert gsens.choose(motions, holds, today).chosen
+
+
+def test_g_sigma_is_honest_over_20_sessions() -> None:
+    z = []
+    for seed in range(20):
+        motions, holds, today = run(100 + seed, G_TRUE, n_poses=21)
+        fitted = gsens.fit_g_sensitivity(motions, holds, today)
+        z.append(((fitted.matrix - G_TRUE) / fitted.sigma).ravel())
+    z = np.concatenate(z)
+    # 180 entries: the share inside 1σ is 68 % ± 3.5 % when honest, the mean z² 1 ± 0.1.
+    assert 0.58 < np.mean(np.abs(z) < 1) < 0.78, np.mean(np.abs(z) < 1)
+    assert 0.7 < np.mean(z**2) < 1.4, np.mean(z**2)

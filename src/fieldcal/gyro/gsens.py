@@ -51,7 +51,7 @@ from fieldcal.gyro.motions import (
 )
 from fieldcal.gyro.motions import rotation_residual_deg as _motion_residual_deg
 
-__all__ = ["AICC_MARGIN", "GSensitivity", "GSensitivityChoice", "HoldMeans", "choose",
+__all__ = ["AICC_MARGIN", "G_TERMS", "GSensitivity", "GSensitivityChoice", "HoldMeans", "choose",
            "fit_g_sensitivity", "hold_start", "rotation_residual_deg"]
 
 #: Standard gravity, m/s² per g: the summary's °/s per g.
@@ -104,8 +104,8 @@ class GSensitivity:
         1σ of each entry of ``G``, rad/s per m/s².
     bias_sigma : numpy.ndarray, shape (3,)
         1σ of ``b`` from the joint fit, raw units.
-    fitted_g : bool
-        Whether ``G`` was fitted (False: the same fit with ``G = 0``).
+    g_terms : str
+        The terms of ``G`` fitted (:data:`G_TERMS`).
     hold_residual_raw : numpy.ndarray, shape (P, 3)
         Each hold's mean less the model's prediction, raw units.
     loo_hold_residual_raw : numpy.ndarray, shape (P, 3)
@@ -119,7 +119,7 @@ class GSensitivity:
     covariance: np.ndarray
     sigma: np.ndarray
     bias_sigma: np.ndarray
-    fitted_g: bool
+    g_terms: str
     hold_residual_raw: np.ndarray
     loo_hold_residual_raw: np.ndarray
     sigma_hold_raw: float
@@ -144,7 +144,8 @@ class GSensitivityChoice:
         True when ``G`` predicts held-out holds and motions better and its AICc is lower by
         more than :data:`AICC_MARGIN`.
     with_g, without_g : GSensitivity
-        The joint fits with and without ``G``.
+        The joint fits with every term of ``G`` and without it (without the Earth rate in
+        the holds, with the isotropic term that stands for its unknown vertical part).
     criterion : dict of str to float
         AICc of each (``"with"``, ``"without"``), one variance per group; lower is better.
     held_out : dict of str to float
@@ -224,32 +225,39 @@ class _Problem:
     hold_force: np.ndarray  # (P, 3)
     hold_earth: np.ndarray  # (P, 3) rad/s
     model: str
-    with_g: bool
+    g_terms: str  # a key of G_TERMS
     unit_b: float  # raw units per step coordinate of b
     sigma_motion: float  # rad
     sigma_hold: float  # raw
 
     @property
     def terms(self) -> int:
-        return MODEL_TERMS[self.model] + 3 + (9 if self.with_g else 0)
+        return MODEL_TERMS[self.model] + 3 + G_TERMS[self.g_terms]
 
 
-_Point = tuple[np.ndarray, np.ndarray, np.ndarray]  # M (3, 3), b (3,), H (3, 3)
+#: How ``G`` is fitted: every entry; ``s·I`` only (what the vertical Earth rate at an unknown
+#: latitude looks like in the holds: ``Ω sin φ`` along 'up', ``f/|f|``); not at all.
+G_TERMS = {"full": 9, "isotropic": 1, "none": 0}
+_Point = tuple[np.ndarray, np.ndarray, np.ndarray]  # M (3, 3), b (3,), G (3, 3)
 
 
 def _step(problem: _Problem, x: _Point, step: np.ndarray) -> _Point:
-    m, b, h = x
+    m, b, g = x
     n = MODEL_TERMS[problem.model]
     moved = _update(m, step[None, :n], problem.model)[0]
     b = b + problem.unit_b * step[n:n + 3]
-    if problem.with_g:
-        h = h + (problem.unit_b / STANDARD_GRAVITY) * step[n + 3:].reshape(3, 3)
-    return moved, b, h
+    unit_g = _RATE_UNIT_RAD_S / STANDARD_GRAVITY
+    if problem.g_terms == "full":
+        g = g + unit_g * step[n + 3:].reshape(3, 3)
+    elif problem.g_terms == "isotropic":
+        g = g + unit_g * step[n + 3] * np.eye(3)
+    return moved, b, g
 
 
 def _raw_residuals(problem: _Problem, x: _Point) -> tuple[np.ndarray, np.ndarray]:
     """Motion residual rotation vectors (K, 3), rad, and hold residuals (P, 3), raw units."""
-    m, b, h = x
+    m, b, g = x
+    h = np.linalg.solve(m, g)
     shifted = [Motion(t_s=mo.t_s, gyro_raw=np.asarray(mo.gyro_raw, dtype=float) - f @ h.T,
                       up_before=mo.up_before, up_after=mo.up_after)
                for mo, f in zip(problem.motions, problem.forces, strict=True)]
@@ -293,8 +301,8 @@ def _group_sigmas(problem: _Problem, x: _Point) -> tuple[float, float]:
 
 
 def fit_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans, start: GyroFit, *,
-                      with_g: bool = True) -> GSensitivity:
-    """Fit ``M``, ``b`` and (``with_g``) ``G`` jointly to the holds and the motions.
+                      g_terms: str = "full") -> GSensitivity:
+    """Fit ``M``, ``b`` and ``G`` jointly to the holds and the motions.
 
     Parameters
     ----------
@@ -305,8 +313,8 @@ def fit_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans, start: GyroFi
     start : GyroFit
         The fit without ``G`` (:func:`fieldcal.gyro.fit`): its matrix starts ``M``, its model
         is kept; ``b`` and ``H`` start from :func:`hold_start`.
-    with_g : bool
-        False fits ``M`` and ``b`` alone on the same observations, the yardstick for ``G``.
+    g_terms : {'full', 'isotropic', 'none'}
+        The terms of ``G`` fitted (:data:`G_TERMS`); the fewer are the yardstick for ``G``.
 
     Returns
     -------
@@ -320,17 +328,21 @@ def fit_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans, start: GyroFi
     if any(mo.accel_up is None for mo in motions):
         raise InputError("Expected the calibrated specific force `accel_up` during every "
                          "motion for the g-sensitivity.")
+    if g_terms not in G_TERMS:
+        raise InputError(f"Unknown g-sensitivity terms {g_terms!r}: give one of "
+                         f"{', '.join(G_TERMS)}.")
     raw, force, earth = _checked_holds(holds)
     b0, h0 = hold_start(holds, start.correction)
-    if not with_g:
+    g0 = start.correction @ h0
+    if g_terms != "full":
         b0 = np.mean(raw - earth @ np.linalg.inv(start.correction).T, axis=0)
-        h0 = np.zeros((3, 3))
+        g0 = np.zeros((3, 3))
     unit_b = _RATE_UNIT_RAD_S * float(np.mean(np.abs(np.diag(np.linalg.inv(start.correction)))))
     problem = _Problem(motions=tuple(motions),
                        forces=tuple(np.asarray(mo.accel_up, dtype=float) for mo in motions),
                        hold_raw=raw, hold_force=force, hold_earth=earth, model=start.model,
-                       with_g=with_g, unit_b=unit_b, sigma_motion=1.0, sigma_hold=1.0)
-    x: _Point = (start.correction, b0, h0)
+                       g_terms=g_terms, unit_b=unit_b, sigma_motion=1.0, sigma_hold=1.0)
+    x: _Point = (start.correction, b0, g0)
     # Whitened by each group's scatter at the start, then once more at the fit: the weights
     # of a joint fit of two kinds of residual are their variances, estimated from the data.
     for _ in range(2):
@@ -343,13 +355,13 @@ def fit_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans, start: GyroFi
 
 def _result(problem: _Problem, solution: lsq.Solution[_Point]) -> GSensitivity:
     """Compute a joint fit's figures: covariance through the step coordinates, left-out rows."""
-    m, b, h = solution.x
+    m, b, g = solution.x
     k, p = len(problem.motions), len(problem.hold_raw)
     n, terms = MODEL_TERMS[problem.model], problem.terms
     cov_step, _ = lsq.covariance(solution, 2 * k + 3 * p - terms)
     moved = [_step(problem, solution.x, s) for s in _FD_STEP * np.eye(terms)]
     to_m = np.stack([(x[0] - m).ravel() for x in moved], axis=1) / _FD_STEP
-    to_g = np.stack([(x[0] @ x[2] - m @ h).ravel() for x in moved], axis=1) / _FD_STEP
+    to_g = np.stack([(x[2] - g).ravel() for x in moved], axis=1) / _FD_STEP
     base = _parameters(m)
     to_p = np.stack([_parameters(x[0]) - base for x in moved], axis=1) / _FD_STEP
     sigma_p = np.sqrt(np.clip(np.diag(to_p @ cov_step @ to_p.T), 0.0, None))
@@ -366,9 +378,9 @@ def _result(problem: _Problem, solution: lsq.Solution[_Point]) -> GSensitivity:
                   converged=solution.converged, model=problem.model, leverage=leverage[:k])
     bias_sigma = problem.unit_b * np.sqrt(np.clip(np.diag(cov_step)[n:n + 3], 0.0, None))
     return GSensitivity(
-        fit=fit, matrix=m @ h, covariance=cov_g,
+        fit=fit, matrix=g, covariance=cov_g,
         sigma=np.sqrt(np.clip(np.diag(cov_g), 0.0, None)).reshape(3, 3), bias_sigma=bias_sigma,
-        fitted_g=problem.with_g,
+        g_terms=problem.g_terms,
         hold_residual_raw=solution.residuals[3 * k:].reshape(p, 3) * problem.sigma_hold,
         loo_hold_residual_raw=held_out[k:] * problem.sigma_hold,
         sigma_hold_raw=problem.sigma_hold, sigma_motion_rad=problem.sigma_motion)
@@ -392,7 +404,7 @@ def information_criterion(result: GSensitivity) -> float:
     motion = np.radians(result.fit.residual_deg)
     hold = result.hold_residual_raw
     n_m, n_h = 2 * len(motion), hold.size
-    k = MODEL_TERMS[result.fit.model] + 3 + (9 if result.fitted_g else 0) + 2
+    k = MODEL_TERMS[result.fit.model] + 3 + G_TERMS[result.g_terms] + 2
     n = n_m + n_h
     if n <= k + 1:
         return math.inf
@@ -428,8 +440,11 @@ def choose(motions: Sequence[Motion], holds: HoldMeans, start: GyroFit) -> GSens
     InsufficientDataError
         As :func:`fit_g_sensitivity` (too few holds: no choice can be made).
     """
-    without = fit_g_sensitivity(motions, holds, start, with_g=False)
-    with_g = fit_g_sensitivity(motions, holds, start, with_g=True)
+    # Without the latitude the holds see the vertical Earth rate as an isotropic G: the
+    # yardstick then fits that term, so only a g-sensitivity beyond it is kept.
+    without = fit_g_sensitivity(motions, holds, start,
+                                g_terms="none" if holds.earth_rad_s is not None else "isotropic")
+    with_g = fit_g_sensitivity(motions, holds, start, g_terms="full")
     criterion = {"with": information_criterion(with_g), "without": information_criterion(without)}
     held_out = {"with": _held_out(with_g, without), "without": _held_out(without, without)}
     chosen = (criterion["with"] < criterion["without"] - AICC_MARGIN
