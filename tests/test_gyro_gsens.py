@@ -35,7 +35,9 @@ def observations(sim: Simulation, trim_s: float = 0.2, *, latitude: bool = True
     earth = gyro.vertical_earth_rate(forces, sim.config.latitude_deg)
     bias = gyro.still_bias(still)
     today = gyro.fit(motions, bias.bias)
-    return motions, gsens.HoldMeans(gyro_raw=means, force_m_s2=forces, earth_rad_s=earth if latitude else None), today
+    holds = gsens.HoldMeans(gyro_raw=means, force_m_s2=forces,
+                            earth_rad_s=earth if latitude else None)
+    return motions, holds, today
 
 
 def run(seed: int, g: np.ndarray | None, *, latitude: bool = True, **kwargs: object):
