@@ -47,14 +47,14 @@ def one(seed: int, g: np.ndarray | None) -> dict:
     if g is not None:
         sim = g_sensitive(sim, g)
     motions, holds, today = observations(sim)
-    choice = gsens.choose(motions, holds, today)
+    choice = gsens.select_g_sensitivity(motions, holds, today)
     z = ((choice.with_g.matrix - (0 if g is None else g)) / choice.with_g.sigma).ravel()
     fit_m, fit_h, score = halves(motions, holds)
     still = gyro.fit(fit_m, gyro.still_bias([fit_h.gyro_raw]).bias)
-    half_choice = gsens.choose(fit_m, fit_h, still)
+    half_choice = gsens.select_g_sensitivity(fit_m, fit_h, still)
     plain = gyro.rotation_residual_deg(score, still.offset, still.correction)
     kept = half_choice.with_g if half_choice.chosen else None
-    new = plain if kept is None else gsens.rotation_residual_deg(
+    new = plain if kept is None else gsens.g_sensitive_residual_deg(
         score, kept.fit.correction, kept.fit.offset, kept.matrix)
     rms = lambda x: float(np.sqrt(np.mean(np.square(x))))  # noqa: E731
     return dict(z=z, chosen=choice.chosen, half_chosen=half_choice.chosen,

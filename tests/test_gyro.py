@@ -554,14 +554,14 @@ def test_the_package_states_one_public_api_over_its_methods():
     import ast
     from pathlib import Path
 
-    from fieldcal.gyro import choice, earthrate, motions, ratenorm, rotation
+    from fieldcal.gyro import choice, earthrate, gsens, motions, ratenorm, rotation
 
-    methods = (choice, earthrate, motions, ratenorm, rotation)
+    methods = (choice, earthrate, gsens, motions, ratenorm, rotation)
     for name in gyro.__all__:
         owners = [m for m in methods if name in vars(m) and getattr(m, name) is getattr(gyro, name)]
         assert owners, name
     # The rotation algebra is written once: no other module defines a quaternion function.
-    for module in (choice, earthrate, motions, ratenorm):
+    for module in (choice, earthrate, gsens, motions, ratenorm):
         tree = ast.parse(Path(module.__file__).read_text(encoding="utf-8"))
         defined = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
         assert not {n for n in defined if n.startswith(("_q", "_compose", "_polar"))}, module

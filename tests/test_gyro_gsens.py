@@ -61,7 +61,7 @@ def test_hold_start_recovers_b_and_h_from_noise_free_holds() -> None:
 
 def test_recovers_g_within_its_sigma_and_is_chosen() -> None:
     motions, holds, today = run(3, G_TRUE)
-    choice = gsens.choose(motions, holds, today)
+    choice = gsens.select_g_sensitivity(motions, holds, today)
     assert choice.chosen, choice.reason
     z = (choice.with_g.matrix - G_TRUE) / choice.with_g.sigma
     assert np.all(np.abs(z) < 4), z
@@ -72,7 +72,7 @@ def test_recovers_g_within_its_sigma_and_is_chosen() -> None:
 
 def test_no_g_sensitivity_is_not_chosen() -> None:
     motions, holds, today = run(4, None)
-    choice = gsens.choose(motions, holds, today)
+    choice = gsens.select_g_sensitivity(motions, holds, today)
     assert not choice.chosen, choice.reason
 
 
@@ -80,10 +80,10 @@ def test_without_the_latitude_the_vertical_earth_rate_is_not_taken_for_g() -> No
     # Seed 4 chose G at 0.0034 ± 0.001 °/s per g (isotropic: the vertical Earth rate) when
     # the yardstick had no isotropic term.
     motions, holds, today = run(4, None, latitude=False)
-    choice = gsens.choose(motions, holds, today)
+    choice = gsens.select_g_sensitivity(motions, holds, today)
     assert not choice.chosen, choice.reason
     motions, holds, today = run(3, G_TRUE, latitude=False)
-    assert gsens.choose(motions, holds, today).chosen
+    assert gsens.select_g_sensitivity(motions, holds, today).chosen
 
 
 def test_g_sigma_is_honest_over_20_sessions() -> None:

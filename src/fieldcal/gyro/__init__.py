@@ -4,6 +4,8 @@
   'up' before and after each), the gyro matrix by Levenberg–Marquardt on the integrated
   rotations; :mod:`~fieldcal.gyro.choice` picks the model with fewer terms when the motions
   support it better.
+- :mod:`~fieldcal.gyro.gsens`: the bias that moves with the specific force (g-sensitivity),
+  fitted with the matrix to the holds and the motions, kept only where the data support it.
 - :mod:`~fieldcal.gyro.ratenorm`: the seed paper's rate-norm method for high-grade gyros (the
   Earth rate or a rate table in static poses), through the shared known-norm fit.
 - :mod:`~fieldcal.gyro.earthrate`: the static bias with the Earth rate's vertical part removed.
@@ -26,6 +28,18 @@ from fieldcal.gyro.earthrate import (
     earth_rate_bias,
     remove_vertical_earth_rate,
     vertical_earth_rate,
+)
+from fieldcal.gyro.gsens import (
+    G_TERMS,
+    MIN_HOLDS,
+    GSensitivity,
+    GSensitivityChoice,
+    HoldMeans,
+    fit_g_sensitivity,
+    g_information_criterion,
+    g_sensitive_residual_deg,
+    hold_start,
+    select_g_sensitivity,
 )
 from fieldcal.gyro.motions import (
     GYRO_MODELS,
@@ -59,13 +73,18 @@ __all__ = [
     "AICC_MARGIN",
     "EARTH_RATE_RAD_S",
     "GYRO_MODELS",
+    "G_TERMS",
     "LEVERAGE_LIMIT",
+    "MIN_HOLDS",
     "MIN_MOTIONS",
     "MISALIGNMENT_TERMS",
     "MODEL_TERMS",
     "RATE_NORM_SCALE_LIMIT",
     "EarthRateBias",
+    "GSensitivity",
+    "GSensitivityChoice",
     "GyroFit",
+    "HoldMeans",
     "ModelChoice",
     "Motion",
     "Observability",
@@ -77,8 +96,12 @@ __all__ = [
     "earth_rate_bias",
     "first_estimate",
     "fit",
+    "fit_g_sensitivity",
     "fit_rate_norm",
     "fit_rate_table",
+    "g_information_criterion",
+    "g_sensitive_residual_deg",
+    "hold_start",
     "information_criterion",
     "integrate",
     "predict_rate_norm",
@@ -87,6 +110,7 @@ __all__ = [
     "remove_vertical_earth_rate",
     "rotation_residual_deg",
     "select",
+    "select_g_sensitivity",
     "still_bias",
     "vertical_earth_rate",
 ]

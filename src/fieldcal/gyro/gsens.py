@@ -22,7 +22,7 @@ Two kinds of observation, both three rows each:
 Each group is whitened by its own residual standard deviation (the holds in raw units, the
 motions in radians) and the two are fitted together by Levenberg–Marquardt
 (:func:`fieldcal.lsq.solve`); the covariance is the whitened Jacobian's, scaled by the
-residual variance. :func:`choose` fits the model with and without ``G`` on the same
+residual variance. :func:`select_g_sensitivity` fits the model with and without ``G`` on the same
 observations and keeps ``G`` only when both the corrected Akaike criterion (one variance
 per group) and the leave-one-out prediction of whole holds and motions say so; otherwise
 the caller keeps the gyro fit it had, unchanged.
@@ -39,6 +39,7 @@ import numpy as np
 
 from fieldcal import lsq
 from fieldcal.errors import InputError, InsufficientDataError
+from fieldcal.gyro.choice import AICC_MARGIN
 from fieldcal.gyro.motions import (
     _FD_STEP,
     MODEL_TERMS,
@@ -51,13 +52,12 @@ from fieldcal.gyro.motions import (
 )
 from fieldcal.gyro.motions import rotation_residual_deg as _motion_residual_deg
 
-__all__ = ["AICC_MARGIN", "G_TERMS", "GSensitivity", "GSensitivityChoice", "HoldMeans", "choose",
-           "fit_g_sensitivity", "hold_start", "rotation_residual_deg"]
+__all__ = ["G_TERMS", "MIN_HOLDS", "GSensitivity", "GSensitivityChoice", "HoldMeans",
+           "fit_g_sensitivity", "g_information_criterion", "g_sensitive_residual_deg",
+           "hold_start", "select_g_sensitivity"]
 
 #: Standard gravity, m/s² per g: the summary's °/s per g.
 STANDARD_GRAVITY = 9.80665
-#: How much lower the AICc with G must be (the reduced models' margin, Burnham & Anderson).
-AICC_MARGIN = 2.0
 #: Fewest holds: twelve unknowns (b, H), three equations per hold, some left for the residual.
 MIN_HOLDS = 6
 #: A step whose every coordinate is below this share of its standard error ends the fit.
@@ -136,7 +136,7 @@ class GSensitivity:
 
 @dataclass(frozen=True, eq=False)
 class GSensitivityChoice:
-    """Whether the holds and motions support ``G`` (:func:`choose`).
+    """Whether the holds and motions support ``G`` (:func:`select_g_sensitivity`).
 
     Attributes
     ----------
@@ -386,7 +386,7 @@ def _result(problem: _Problem, solution: lsq.Solution[_Point]) -> GSensitivity:
         sigma_hold_raw=problem.sigma_hold, sigma_motion_rad=problem.sigma_motion)
 
 
-def information_criterion(result: GSensitivity) -> float:
+def g_information_criterion(result: GSensitivity) -> float:
     """Return the AICc of a joint fit, one Gaussian variance per group.
 
     ``Σ_g n_g·ln(RSS_g/n_g) + 2k + 2k(k + 1)/(n − k − 1)`` with ``n_g`` = 2K (motions) and
@@ -419,10 +419,11 @@ def _held_out(result: GSensitivity, yardstick: GSensitivity) -> float:
     return float(np.sum(motion**2) + np.sum(hold**2))
 
 
-def choose(motions: Sequence[Motion], holds: HoldMeans, start: GyroFit) -> GSensitivityChoice:
+def select_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans,
+                         start: GyroFit) -> GSensitivityChoice:
     """Fit with and without ``G`` and keep ``G`` only where the data support it.
 
-    Chosen when its AICc (:func:`information_criterion`) is lower by more than
+    Chosen when its AICc (:func:`g_information_criterion`) is lower by more than
     :data:`AICC_MARGIN` and the holds and motions, each left out in turn, are predicted better
     (:attr:`GSensitivityChoice.held_out`). Not chosen, the caller keeps ``start`` as it is.
 
@@ -445,7 +446,8 @@ def choose(motions: Sequence[Motion], holds: HoldMeans, start: GyroFit) -> GSens
     without = fit_g_sensitivity(motions, holds, start,
                                 g_terms="none" if holds.earth_rad_s is not None else "isotropic")
     with_g = fit_g_sensitivity(motions, holds, start, g_terms="full")
-    criterion = {"with": information_criterion(with_g), "without": information_criterion(without)}
+    criterion = {"with": g_information_criterion(with_g),
+                 "without": g_information_criterion(without)}
     held_out = {"with": _held_out(with_g, without), "without": _held_out(without, without)}
     chosen = (criterion["with"] < criterion["without"] - AICC_MARGIN
               and held_out["with"] < held_out["without"])
@@ -458,7 +460,7 @@ def choose(motions: Sequence[Motion], holds: HoldMeans, start: GyroFit) -> GSens
                               criterion=criterion, held_out=held_out, reason=reason)
 
 
-def rotation_residual_deg(motions: Sequence[Motion], correction: np.ndarray,
+def g_sensitive_residual_deg(motions: Sequence[Motion], correction: np.ndarray,
                           offset: np.ndarray, g_sensitivity: np.ndarray) -> np.ndarray:
     """Measure a g-sensitive calibration on motions it was not fitted to.
 
