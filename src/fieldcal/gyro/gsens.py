@@ -22,10 +22,10 @@ Two kinds of observation, both three rows each:
 Each group is whitened by its own residual standard deviation (the holds in raw units, the
 motions in radians) and the two are fitted together by Levenberg–Marquardt
 (:func:`fieldcal.lsq.solve`); the covariance is the whitened Jacobian's, scaled by the
-residual variance. :func:`select_g_sensitivity` fits the model with and without ``G`` on the same
-observations and keeps ``G`` only when both the corrected Akaike criterion (one variance
-per group) and the leave-one-out prediction of whole holds and motions say so; otherwise
-the caller keeps the gyro fit it had, unchanged.
+residual variance. :func:`select_g_sensitivity` fits the model with and without ``G`` on the
+same observations and keeps ``G`` only when the corrected Akaike criterion (one variance per
+group) and the leave-one-out prediction of whole holds, and of whole motions, all say so;
+otherwise the caller keeps the gyro fit it had, unchanged.
 """
 
 from __future__ import annotations
@@ -141,17 +141,18 @@ class GSensitivityChoice:
     Attributes
     ----------
     chosen : bool
-        True when ``G`` predicts held-out holds and motions better and its AICc is lower by
-        more than :data:`AICC_MARGIN`.
+        True when ``G`` predicts the held-out holds and, separately, the held-out motions
+        better, and its AICc is lower by more than :data:`AICC_MARGIN`.
     with_g, without_g : GSensitivity
         The joint fits with every term of ``G`` and without it (without the Earth rate in
         the holds, with the isotropic term that stands for its unknown vertical part).
     criterion : dict of str to float
         AICc of each (``"with"``, ``"without"``), one variance per group; lower is better.
     held_out : dict of str to float
-        Sum of squares of the left-out residuals of every hold and motion (first order), each
-        group over the variance of the fit without ``G`` (one yardstick for both); lower is
-        better.
+        Sums of squares of the left-out residuals (first order) of the holds and of the
+        motions, with and without ``G`` (``"holds with"``, ``"motions without"``...), each
+        over the variance of its group in the fit without ``G`` (one yardstick for both);
+        lower is better.
     reason : str
         One line for the summary.
     """
@@ -413,10 +414,11 @@ def g_information_criterion(result: GSensitivity) -> float:
     return log + 2 * k + 2 * k * (k + 1) / (n - k - 1)
 
 
-def _held_out(result: GSensitivity, yardstick: GSensitivity) -> float:
+def _held_out(result: GSensitivity, yardstick: GSensitivity) -> tuple[float, float]:
+    """Sums of squares of the left-out holds and motions over the yardstick's variances."""
     motion = np.radians(result.fit.loo_residual_deg) / yardstick.sigma_motion_rad
     hold = result.loo_hold_residual_raw / yardstick.sigma_hold_raw
-    return float(np.sum(motion**2) + np.sum(hold**2))
+    return float(np.sum(hold**2)), float(np.sum(motion**2))
 
 
 def select_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans,
@@ -424,8 +426,8 @@ def select_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans,
     """Fit with and without ``G`` and keep ``G`` only where the data support it.
 
     Chosen when its AICc (:func:`g_information_criterion`) is lower by more than
-    :data:`AICC_MARGIN` and the holds and motions, each left out in turn, are predicted better
-    (:attr:`GSensitivityChoice.held_out`). Not chosen, the caller keeps ``start`` as it is.
+    :data:`AICC_MARGIN` and the holds, and the motions, each left out in turn, are predicted
+    better (:attr:`GSensitivityChoice.held_out`). Not chosen, the caller keeps ``start``.
 
     Parameters
     ----------
@@ -448,20 +450,26 @@ def select_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans,
     with_g = fit_g_sensitivity(motions, holds, start, g_terms="full")
     criterion = {"with": g_information_criterion(with_g),
                  "without": g_information_criterion(without)}
-    held_out = {"with": _held_out(with_g, without), "without": _held_out(without, without)}
+    held_out: dict[str, float] = {}
+    held_out["holds with"], held_out["motions with"] = _held_out(with_g, without)
+    held_out["holds without"], held_out["motions without"] = _held_out(without, without)
+    # A g-sensitivity shows first in the holds (three equations each): motions alone that
+    # fit better with nine more terms are more often a systematic error of the motions.
     chosen = (criterion["with"] < criterion["without"] - AICC_MARGIN
-              and held_out["with"] < held_out["without"])
+              and held_out["holds with"] < held_out["holds without"]
+              and held_out["motions with"] < held_out["motions without"])
     value, sigma, name = with_g.largest
     reason = (f"{'kept' if chosen else 'not kept'}: AICc {criterion['with']:.1f} with G, "
-              f"{criterion['without']:.1f} without; left-out holds and motions "
-              f"{held_out['with']:.1f} with, {held_out['without']:.1f} without (largest term "
-              f"G_{name} {value:.3g} ± {sigma:.2g} °/s per g)")
+              f"{criterion['without']:.1f} without; left out, the holds "
+              f"{held_out['holds with']:.1f} with, {held_out['holds without']:.1f} without, the "
+              f"motions {held_out['motions with']:.1f} with, {held_out['motions without']:.1f} "
+              f"without (largest term G_{name} {value:.3g} ± {sigma:.2g} °/s per g)")
     return GSensitivityChoice(chosen=chosen, with_g=with_g, without_g=without,
                               criterion=criterion, held_out=held_out, reason=reason)
 
 
 def g_sensitive_residual_deg(motions: Sequence[Motion], correction: np.ndarray,
-                          offset: np.ndarray, g_sensitivity: np.ndarray) -> np.ndarray:
+                             offset: np.ndarray, g_sensitivity: np.ndarray) -> np.ndarray:
     """Measure a g-sensitive calibration on motions it was not fitted to.
 
     Parameters

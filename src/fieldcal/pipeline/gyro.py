@@ -12,7 +12,13 @@ import numpy as np
 
 from fieldcal import static, stats, units
 from fieldcal.calibration import ErrorSummary, GyroResult, RateTableQuality, RotationQuality
-from fieldcal.errors import FieldcalWarning, InputError, InsufficientDataError, option
+from fieldcal.errors import (
+    FieldcalWarning,
+    FitError,
+    InputError,
+    InsufficientDataError,
+    option,
+)
 from fieldcal.pipeline.accel import AccelRun
 from fieldcal.pipeline.stream import Reduced
 from fieldcal.recording import Recording
@@ -52,6 +58,11 @@ class GyroRun(NamedTuple):
     hold_samples: tuple[int, ...] = ()  #: each pose's still samples behind ``holds``
     #: The gyro model the motions chose (or the one asked for), with its reason for the summary.
     choice: gyro.ModelChoice | None = None
+    #: Each pose's calibrated specific force, m/s², accelerometer platform frame, (P, 3).
+    forces: np.ndarray | None = None
+    #: Whether the holds and motions support a g-sensitive bias (None: not tried, too few
+    #: holds); when chosen, ``fit`` and ``bias`` are its joint fit's.
+    g_sensitivity: gyro.GSensitivityChoice | None = None
 
 
 #: A time step this many times the typical one is a gap: a motion over it is not integrated.
@@ -114,7 +125,8 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
     holds = [gyro_means[mask] for mask in still]
     hold_samples = tuple(int(blocks.n[mask].sum()) for mask in still)
     model = run.calibration.model
-    ups = [_unit(model.apply(p.mean)) for p in run.poses]
+    forces = np.array([model.apply(p.mean) for p in run.poses]).reshape(-1, 3)
+    ups = [_unit(f) for f in forces]
     units = run.detection.gyro_units or "unknown"
     if rate_table_rad_s is not None:
         # Every hold reads the table's rate: the bias is the rate-norm fit's (fit_gyro).
@@ -123,13 +135,15 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
         return GyroRun(motions=(), bias=unknown, observability=gyro.assess([], unknown.bias),
                        units=units, skipped=(), source=recording.source, holds=tuple(holds),
                        ups=np.array(ups), latitude_deg=latitude_deg,
-                       rate_table_rad_s=float(rate_table_rad_s), hold_samples=hold_samples)
+                       rate_table_rad_s=float(rate_table_rad_s), hold_samples=hold_samples,
+                       forces=forces)
     bias = gyro.still_bias([h for h in holds if len(h)])
     motions, skipped = _unsaturated(_cut_motions(recording, run, reduced, bias.bias, ups))
     return GyroRun(motions=tuple(motions), bias=bias,
                    observability=gyro.assess(motions, bias.bias), units=units,
                    skipped=tuple(skipped), source=recording.source, holds=tuple(holds),
-                   ups=np.array(ups), latitude_deg=latitude_deg, hold_samples=hold_samples)
+                   ups=np.array(ups), latitude_deg=latitude_deg, hold_samples=hold_samples,
+                   forces=forces)
 
 
 def _cut_motions(recording: Recording, run: AccelRun, reduced: Reduced, bias: np.ndarray,
@@ -299,7 +313,8 @@ def _motion_windows(recording: Recording, windows: list[tuple[float, float]],
         done += 1
 
 
-def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto") -> GyroRun:
+def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto",
+             g_sensitivity: bool = True) -> GyroRun:
     """Fit the gyro matrix to the motions (or, on a rate table, the poses' rate-norm fit).
 
     Motions that cannot determine the matrix are refused unless ``force`` (with at least the
@@ -315,6 +330,9 @@ def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto") -> GyroR
         'auto', the one ``gyro.select`` keeps (the full nine terms unless a motion would decide
         more than one of them and a reduced model's AICc on the motions is clearly lower), or one
         of ``gyro.GYRO_MODELS`` (``fieldcal report`` refits a file's own model).
+    g_sensitivity : bool
+        Try the g-sensitive bias (``gyro.select_g_sensitivity``), kept only where the holds and
+        motions support it; False keeps the constant bias.
 
     Returns
     -------
@@ -368,12 +386,41 @@ def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto") -> GyroR
                 reason=f"{choice.reason}, chosen before the Earth rate left the bias")
     except InsufficientDataError as err:
         raise InsufficientDataError(f"The gyro fit failed: {err}") from err
+    sensitivity = _g_sensitivity(run, fitted) if g_sensitivity else None
+    if sensitivity is not None and sensitivity.chosen:
+        fitted = sensitivity.with_g.fit
+        bias = gyro.StillBias(bias=fitted.offset, sigma=sensitivity.with_g.bias_sigma,
+                              n_samples=run.bias.n_samples)
     _check_unit(run.units, fitted.scale)
     if not fitted.converged:
         warnings.warn(FieldcalWarning("the gyro fit stopped before it converged; its result may "
                                       "be off"), stacklevel=2)
     return run._replace(fit=fitted, bias=bias, rate_norm=_rate_norm_prediction(run, fitted),
-                        choice=choice)
+                        choice=choice, g_sensitivity=sensitivity)
+
+
+def _g_sensitivity(run: GyroRun, fitted: gyro.GyroFit) -> gyro.GSensitivityChoice | None:
+    """Fit the g-sensitive gyro beside ``fitted`` and say whether the data support it.
+
+    None when there are too few holds of two blocks or more, or when they cannot tell a
+    g-sensitive bias from a constant one: the gyro is then today's.
+    """
+    from fieldcal import gyro  # noqa: PLC0415
+
+    assert run.forces is not None
+    kept = [(h.mean(axis=0), f) for h, f in zip(run.holds, run.forces, strict=True)
+            if len(h) >= 2]
+    if len(kept) < gyro.MIN_HOLDS:
+        return None
+    forces = np.array([f for _, f in kept])
+    earth = (None if run.latitude_deg is None
+             else gyro.vertical_earth_rate(forces, run.latitude_deg))
+    holds = gyro.HoldMeans(gyro_raw=np.array([h for h, _ in kept]), force_m_s2=forces,
+                           earth_rad_s=earth)
+    try:
+        return gyro.select_g_sensitivity(run.motions, holds, fitted)
+    except (InsufficientDataError, FitError):
+        return None
 
 
 #: A physical gyro unit's fitted scale may differ from the nominal by this share (MEMS gyros
