@@ -12,6 +12,10 @@ g-sensitive gyro (G_TRUE: up to 0.06 °/s per g) or without one, and measures:
   motions (the angle between the predicted and the measured 'up' after each), RMS per motion,
   today's fit against the fit that keeps G when chosen.
 
+The real recordings with a gyro (bench/gyro_real.py's LOGS, read from ../shared/data):
+the choice on the whole session through the pipeline, then the same judge, fitted on the
+first half of the holds and motions and scored on the second half's motions.
+
 Usage: python3 bench/gyro_gsens.py [--runs N] [--seed S] [--out PATH]
 """
 
@@ -26,10 +30,17 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from _common import git_commit  # noqa: E402
+from _common import git_commit, shared_data  # noqa: E402
+from gyro_real import LOGS  # noqa: E402
 
-from fieldcal import gyro  # noqa: E402
+from fieldcal import (  # noqa: E402
+    gyro,  # noqa: E402
+    pipeline,
+    static,
+)
+from fieldcal.errors import FieldcalError  # noqa: E402
 from fieldcal.gyro import gsens  # noqa: E402
+from fieldcal.io import formats  # noqa: E402
 from fieldcal.simulate import SimConfig, simulate  # noqa: E402
 from tests.test_gyro import HAND  # noqa: E402
 from tests.test_gyro_gsens import G_TRUE, g_sensitive, observations  # noqa: E402
@@ -56,7 +67,6 @@ def one(seed: int, g: np.ndarray | None) -> dict:
     kept = half_choice.with_g if half_choice.chosen else None
     new = plain if kept is None else gsens.g_sensitive_residual_deg(
         score, kept.fit.correction, kept.fit.offset, kept.matrix)
-    rms = lambda x: float(np.sqrt(np.mean(np.square(x))))  # noqa: E731
     return dict(z=z, chosen=choice.chosen, half_chosen=half_choice.chosen,
                 today=rms(plain), new=rms(new))
 
@@ -72,10 +82,55 @@ def table(name: str, rows: list[dict]) -> list[str]:
             f"{np.max(new / today):.3f} |"]
 
 
+def rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def real(name: str, path: Path, read: dict, options: dict) -> list[str]:
+    """The whole session's choice, then fitted on the first half, scored on the second."""
+    settings = static.DetectorSettings(**{k: options[k] for k in ("min_pose_s", "window_s")
+                                          if k in options})
+    try:
+        recording = formats.read(path, **read)
+        run = pipeline.fit_accel(pipeline.analyse(recording, gravity=9.80665,
+                                                  kind=options["kind"], settings=settings),
+                                 force=options.get("force", False))
+        whole = pipeline.analyse_gyro(recording, run)
+        fitted = pipeline.fit_gyro(whole, force=options.get("force", False))
+    except FieldcalError as err:
+        return [f"| {name} | refused: {err} | | | |"]
+    choice = fitted.g_sensitivity
+    said = "not tried (too few holds)" if choice is None else choice.reason
+    k = len(whole.motions) // 2
+    first = whole._replace(motions=whole.motions[:k], holds=whole.holds[:k + 1],
+                           ups=whole.ups[:k + 1], forces=whole.forces[:k + 1],
+                           hold_samples=whole.hold_samples[:k + 1])
+    # The bias from the first half's holds only: nothing of the second half in the fit.
+    first = first._replace(bias=gyro.still_bias([h for h in first.holds if len(h)]))
+    score = whole.motions[k:]
+    try:
+        plain = pipeline.fit_gyro(first, force=True, g_sensitivity=False).fit
+        half = pipeline.fit_gyro(first, force=True)
+    except FieldcalError as err:
+        return [f"| {name} | {said} | half refused: {err} | | |"]
+    assert plain is not None and half.fit is not None
+    today = rms(gyro.rotation_residual_deg(score, plain.offset, plain.correction))
+    g = half.g_sensitivity
+    with_g = "not tried"
+    if g is not None:
+        kept = g.with_g
+        new = rms(gsens.g_sensitive_residual_deg(score, kept.fit.correction, kept.fit.offset,
+                                                 kept.matrix))
+        with_g = f"{new:.3f}° ({'chosen' if g.chosen else 'not chosen'})"
+    return [f"| {name} | {said} | {len(whole.motions)} motions, {len(whole.holds)} holds | "
+            f"{today:.3f}° | {with_g} |"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=40)
     parser.add_argument("--seed", type=int, default=1000)
+    parser.add_argument("--real-only", action="store_true", help="skip the Monte Carlo")
     parser.add_argument("--out", default=str(HERE / "results" / "gyro_gsens.md"))
     args = parser.parse_args()
     lines = ["# The g-sensitive gyro on simulated hand-held sessions (bench/gyro_gsens.py)", "",
@@ -89,9 +144,20 @@ def main() -> None:
              "| gyro | runs | mean z² | |z| < 1 | G chosen (all) | G chosen (half) | "
              "held-out today (median) | held-out new (median) | new better | worst new/today |",
              "|---|---|---|---|---|---|---|---|---|---|"]
-    for name, g in (("g-sensitive", G_TRUE), ("no g-sensitivity", None)):
+    for name, g in () if args.real_only else (("g-sensitive", G_TRUE),
+                                               ("no g-sensitivity", None)):
         rows = [one(args.seed + i, g) for i in range(args.runs)]
         lines += table(name, rows)
+        print(lines[-1], flush=True)
+    lines += ["", "## Real recordings", "",
+              "| recording | G on the whole session | size | held-out second half, today | "
+              "with G (whether the first half chose it) |", "|---|---|---|---|---|"]
+    data = shared_data()
+    for name, rel, read, options, _ in LOGS:
+        if (data / rel).exists():
+            lines += real(name, data / rel, read, options)
+        else:
+            lines.append(f"| {name} | not found under {data} | | | |")
         print(lines[-1], flush=True)
     Path(args.out).write_text("\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))
