@@ -96,3 +96,50 @@ def test_g_sigma_is_honest_over_20_sessions() -> None:
     # 180 entries: the share inside 1σ is 68 % ± 3.5 % when honest, the mean z² 1 ± 0.1.
     assert 0.58 < np.mean(np.abs(z) < 1) < 0.78, np.mean(np.abs(z) < 1)
     assert 0.7 < np.mean(z**2) < 1.4, np.mean(z**2)
+
+
+def calibrated(seed: int, g: np.ndarray | None, **kwargs: object):
+    from fieldcal import api
+    from fieldcal.recording import Recording
+
+    sim = simulate(SimConfig(**{**HAND, "hold_s": 3.0, **kwargs}), np.random.default_rng(seed))
+    if g is not None:
+        sim = g_sensitive(sim, g)
+    recording = Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw, gyro=sim.gyro_raw,
+                                      units={"accel": "m/s^2", "gyro": "rad/s"})
+    return recording, api.fitted(api.analyse(recording, sensors=("accel", "gyro"),
+                                             latitude=45.0))
+
+
+def test_the_pipeline_keeps_g_where_the_gyro_has_it_and_says_so() -> None:
+    from fieldcal.report import gyro_lines
+
+    _, done = calibrated(5, G_TRUE)
+    run = done.gyro
+    assert run is not None and run.g_sensitivity is not None and run.g_sensitivity.chosen
+    fitted = run.g_sensitivity.with_g
+    assert np.all(np.abs(fitted.matrix - G_TRUE) < 4 * fitted.sigma)
+    assert run.fit is fitted.fit and np.array_equal(run.bias.bias, fitted.fit.offset)
+    text = "\n".join(gyro_lines(run, ()))
+    assert "calibrated = M (raw - b) - G f" in text and "g-sens    G" in text
+    assert "°/s per g" in text
+
+
+def test_the_pipeline_without_g_is_todays_gyro() -> None:
+    from fieldcal import pipeline
+    from fieldcal.report import gyro_lines
+
+    recording, done = calibrated(6, None)
+    run = done.gyro
+    assert run is not None and run.g_sensitivity is not None and not run.g_sensitivity.chosen
+    assert run.fit is not None and run.choice is not None and run.fit is run.choice.fit
+    # Bit for bit the fit that never tries G.
+    assert isinstance(done.accel, pipeline.AccelRun)
+    again = pipeline.fit_gyro(pipeline.analyse_gyro(recording, done.accel, latitude_deg=45.0),
+                              g_sensitivity=False)
+    assert again.fit is not None and again.g_sensitivity is None
+    assert np.array_equal(again.fit.correction, run.fit.correction)
+    assert np.array_equal(again.bias.bias, run.bias.bias)
+    assert np.array_equal(again.bias.sigma, run.bias.sigma)
+    text = "\n".join(gyro_lines(run, ()))
+    assert "g-sens" not in text and "- G f" not in text

@@ -303,6 +303,16 @@ def raw_unit(units: str) -> str:
     return "raw" if units in ("", "unknown") else f"raw {units}"
 
 
+def g_sensitivity_lines(run: GyroRun) -> list[str]:
+    """The g-sensitivity's lines of the summary: none unless the data chose it."""
+    choice = run.g_sensitivity
+    if choice is None or not choice.chosen:
+        return []
+    value, sigma, name = choice.with_g.largest
+    return wrapped(f"  g-sens    G (f the calibrated specific force): largest G_{name} "
+                   f"{value:+.3g} ± {sigma:.2g} °/s per g (all nine in the file); {choice.reason}")
+
+
 def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
     """The gyroscope's part of the summary (or why there is none)."""
     lines = [part for note in notes for part in wrapped(f"note      {note}")]
@@ -316,11 +326,14 @@ def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
                      f"°/s, {wording.count(len(norm_fit.residual_rad_s), 'poses')}; raw unit "
                      f"{run.units}; calibrated = M (raw - b), rad/s in the accelerometer's frame")
     else:
+        sensitive = run.g_sensitivity is not None and run.g_sensitivity.chosen
         lines.append(f"gyro      {wording.count(len(run.motions), 'motions')} between the "
                      "poses; raw unit "
-                     f"{run.units}; calibrated = M (raw - b), rad/s in the accelerometer's frame")
+                     f"{run.units}; calibrated = M (raw - b){' - G f' if sensitive else ''}, "
+                     "rad/s in the accelerometer's frame")
     if run.choice is not None:
         lines.append(f"  model     {run.choice.reason}")
+    lines += g_sensitivity_lines(run)
     lines += [f"  skipped {line}" for line in run.skipped]
     sigma = run.bias.sigma if run.table is None else run.table.bias_sigma
     bias = "  ".join(f"{a} {v:+.5g} ± {s:.2g}" for a, v, s in
