@@ -42,7 +42,7 @@ from fieldcal.errors import FieldcalError  # noqa: E402
 from fieldcal.gyro import gsens  # noqa: E402
 from fieldcal.io import formats  # noqa: E402
 from fieldcal.simulate import SimConfig, simulate  # noqa: E402
-from tests.test_gyro import HAND  # noqa: E402
+from tests.test_gyro import HAND, motions_of  # noqa: E402
 from tests.test_gyro_gsens import G_TRUE, g_sensitive, observations  # noqa: E402
 
 
@@ -53,21 +53,40 @@ def halves(motions, holds):
     return motions[:k], first, motions[k:]
 
 
+def holds_bound(sim, still: list[np.ndarray], forces: np.ndarray) -> np.ndarray:
+    """Cramér–Rao 1σ (3, 3) of G from the holds alone, white noise only, M known.
+
+    Hold p's mean on axis i is ``b_i + H_i·f_p`` with variance σ²/n_p, so ``H``'s rows share
+    ``C = σ²·((Σ n_p x xᵀ)⁻¹)[1:, 1:]``, ``x = [1, f_p]``; ``G = M·H`` gives
+    ``var(G_ij) = (M Mᵀ)_ii · C_jj``.
+    """
+    x = np.column_stack([np.ones(len(forces)), forces])
+    n = np.array([len(h) for h in still], dtype=float)
+    noise = sim.config.gyro_noise_rad_s * sim.config.gyro_raw_per_rad_s
+    c = noise**2 * np.linalg.inv((x * n[:, None]).T @ x)[1:, 1:]
+    m = np.linalg.inv(sim.config.gyro_raw_per_rad_s * sim.config.gyro_matrix)
+    return np.sqrt(np.outer(np.diag(m @ m.T), np.diag(c)))
+
+
 def one(seed: int, g: np.ndarray | None) -> dict:
     sim = simulate(SimConfig(**HAND), np.random.default_rng(seed))
     if g is not None:
         sim = g_sensitive(sim, g)
     motions, holds, today = observations(sim)
+    _, still_samples = motions_of(sim)
     choice = gsens.select_g_sensitivity(motions, holds, today)
     z = ((choice.with_g.matrix - (0 if g is None else g)) / choice.with_g.sigma).ravel()
     fit_m, fit_h, score = halves(motions, holds)
-    still = gyro.fit(fit_m, gyro.still_bias([fit_h.gyro_raw]).bias)
+    still = gyro.fit(fit_m, gyro.still_bias(still_samples[:len(fit_h.gyro_raw)]).bias)
     half_choice = gsens.select_g_sensitivity(fit_m, fit_h, still)
     plain = gyro.rotation_residual_deg(score, still.offset, still.correction)
     kept = half_choice.with_g if half_choice.chosen else None
     new = plain if kept is None else gsens.g_sensitive_residual_deg(
         score, kept.fit.correction, kept.fit.offset, kept.matrix)
-    return dict(z=z, chosen=choice.chosen, half_chosen=half_choice.chosen,
+    error = (choice.with_g.matrix - (0 if g is None else g)).ravel()
+    return dict(z=z, error=error, sigma=choice.with_g.sigma.ravel(),
+                bound=holds_bound(sim, still_samples, holds.force_m_s2).ravel(),
+                chosen=choice.chosen, half_chosen=half_choice.chosen,
                 today=rms(plain), new=rms(new))
 
 
@@ -75,11 +94,15 @@ def table(name: str, rows: list[dict]) -> list[str]:
     z = np.concatenate([r["z"] for r in rows])
     today = np.array([r["today"] for r in rows])
     new = np.array([r["new"] for r in rows])
+    bound = np.mean([r["bound"] for r in rows], axis=0)
+    rmse = np.sqrt(np.mean([r["error"] ** 2 for r in rows], axis=0))
+    sigma = np.mean([r["sigma"] for r in rows], axis=0)
     return [f"| {name} | {len(rows)} | {np.mean(z**2):.2f} | {np.mean(np.abs(z) < 1):.0%} | "
             f"{np.mean([r['chosen'] for r in rows]):.0%} | "
             f"{np.mean([r['half_chosen'] for r in rows]):.0%} | {np.median(today):.4f}° | "
             f"{np.median(new):.4f}° | {np.mean(new < today):.0%} | "
-            f"{np.max(new / today):.3f} |"]
+            f"{np.max(new / today):.3f} | {np.median(rmse / bound):.2f} | "
+            f"{np.median(sigma / bound):.2f} |"]
 
 
 def rms(x: np.ndarray) -> float:
@@ -140,10 +163,15 @@ def main() -> None:
              "z: (fitted − true G entry) / its reported 1σ over all nine entries of every run "
              "(without g-sensitivity the truth is 0). Held out: fitted on the first 15 motions "
              "and 16 holds, RMS per motion over the last 15 motions; 'new' keeps G when the "
-             "first half chooses it, else it is today's fit.", "",
+             "first half chooses it, else it is today's fit. CRB (holds): the Cramér–Rao 1σ "
+             "of each G entry from the holds alone with white noise only and M known (the "
+             "motions add information; the holds' horizontal Earth rate adds noise); the "
+             "median over the nine entries of the RMSE over runs, and of the mean reported 1σ, "
+             "over it.", "",
              "| gyro | runs | mean z² | |z| < 1 | G chosen (all) | G chosen (half) | "
-             "held-out today (median) | held-out new (median) | new better | worst new/today |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "held-out today (median) | held-out new (median) | new better | worst new/today | "
+             "RMSE / CRB (holds) | 1σ / CRB (holds) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, g in () if args.real_only else (("g-sensitive", G_TRUE),
                                                ("no g-sensitivity", None)):
         rows = [one(args.seed + i, g) for i in range(args.runs)]
