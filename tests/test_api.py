@@ -96,7 +96,7 @@ LAYERS = {
     "io.columns": 3.5,  # the column spellings: above recording's TRIADS, below every reader
     "io.csv": 4, "io._streams": 4, "io.tables": 4, "coverage": 4, "points": 4,
     "io.join": 4, "gyro.rotation": 4, "gyro.motions": 4.2, "gyro.earthrate": 4.2,
-    "gyro.choice": 4.4, "gyro.ratenorm": 4.4,
+    "gyro.choice": 4.4, "gyro.ratenorm": 4.4, "gyro.gsens": 4.6,
     "calibration": 5, "mag": 5, "io.formats": 5, "io.ros": 5, "io.ulog": 5, "io.dataflash": 5,
     "pipeline.stream": 6, "pipeline.rawscale": 6, "pipeline.points": 6.1,
     "pipeline.accel": 6.2, "pipeline.gyro": 6.3, "pipeline.mag": 6.4,

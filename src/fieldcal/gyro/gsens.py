@@ -415,7 +415,7 @@ def g_information_criterion(result: GSensitivity) -> float:
 
 
 def _held_out(result: GSensitivity, yardstick: GSensitivity) -> tuple[float, float]:
-    """Sums of squares of the left-out holds and motions over the yardstick's variances."""
+    """Sum the left-out holds' and motions' squares, over the yardstick's variances."""
     motion = np.radians(result.fit.loo_residual_deg) / yardstick.sigma_motion_rad
     hold = result.loo_hold_residual_raw / yardstick.sigma_hold_raw
     return float(np.sum(hold**2)), float(np.sum(motion**2))
