@@ -3,8 +3,8 @@
 A production line records one log per unit. :func:`calibrate_unit` is the whole job for one
 unit (its log in; its calibration file and a :class:`UnitSummary` out), and a failure is that
 unit's summary, never an exception, so that one bad log does not stop the others. The same
-function runs in a pool of local processes (:func:`run_local`) or on a Dask cluster
-(:func:`run_dask`, the ``dask`` extra).
+function runs in a pool of local processes (:func:`calibrate_local`) or on a Dask cluster
+(:func:`calibrate_dask`, the ``dask`` extra).
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from fieldcal.calibration import calfile
 from fieldcal.errors import FieldcalError, FieldcalWarning, FormatError, InputError, detail, render
-from fieldcal.io import calfile
 from fieldcal.units import ACCEL_M_S2_PER_UNIT
 
 #: Summary table columns, in order (docs: README, "Many units").
@@ -42,7 +42,7 @@ class UnitSummary(NamedTuple):
     unit: str
     status: str  #: ok, refused (exit 3 alone), unusable (exit 2 alone) or failed (a bug)
     sensors: str = ""  #: triads calibrated, comma-separated
-    verdict: str = ""  #: the least trusted triad's verdict (report.verdict), lower case
+    verdict: str = ""  #: the least trusted triad's verdict (calibration.verdicts), lower case
     accel_cv_rms: float | None = None  #: leave-one-pose-out norm error, m/s²
     gyro_cv_rms_deg: float | None = None  #: leave-one-motion-out rotation residual, degrees
     mag_cv_spread: float | None = None  #: held-out norm spread, std/mean
@@ -56,6 +56,7 @@ class UnitSummary(NamedTuple):
 
     @property
     def failed(self) -> bool:
+        """Whether the unit was not calibrated (any status but ok)."""
         return self.status != OK
 
 
@@ -73,7 +74,7 @@ def units_from_logs(logs: Sequence[Path], folder: Path) -> list[Unit]:
 
 
 def read_manifest(path: Path, folder: Path) -> list[Unit]:
-    """The units of a manifest: a CSV with the header ``unit,log``, one unit per row.
+    """Read the units of a manifest: a CSV with the header ``unit,log``, one unit per row.
 
     A relative log path is relative to the manifest's folder.
     """
@@ -131,7 +132,7 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
             if not unit.log.exists():
                 raise missing(unit.log)
             check_output(unit.output, unit.log)
-            done = api.fitted(api.analyse(unit.log, **options), force=force)
+            done = api.fit(api.analyse(unit.log, **options), force=force)
             write_atomic(unit.output, calfile.dumps(done.calibration.to_dict()),
                          replace=overwrite)
         except FieldcalError as err:
@@ -147,13 +148,13 @@ def calibrate_unit(unit: Unit, options: Mapping[str, Any], force: bool = False,
 
 
 def _one_line(message: str) -> str:
-    """A message of several lines (one reason per triad) on the one line of a table row."""
+    """Join a message of several lines (one reason per triad) into the line of a table row."""
     return " ".join(line.strip() for line in message.splitlines())
 
 
 def _summary(base: UnitSummary, done: Any, flags: str, spelled: Mapping[str, str]
              ) -> UnitSummary:
-    from fieldcal import report  # noqa: PLC0415 - the verdict of report's rules
+    from fieldcal.calibration import verdicts  # noqa: PLC0415 - the verdict rules
 
     sensors = done.calibration.sensors
     row = base._replace(status=OK, sensors=",".join(sensors), flags=flags,
@@ -171,11 +172,11 @@ def _summary(base: UnitSummary, done: Any, flags: str, spelled: Mapping[str, str
     if "mag" in sensors:
         quality = sensors["mag"].quality
         row = row._replace(mag_cv_spread=quality.cross_validated)
-    judged = report.worst(done.calibration)
-    return row if judged is None else row._replace(verdict=report.LEVELS[judged.level].lower())
+    judged = verdicts.worst(done.calibration)
+    return row if judged is None else row._replace(verdict=verdicts.LEVELS[judged.level].lower())
 
 
-def run_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 0,
+def calibrate_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 0,
               force: bool = False, names: Mapping[str, str] | None = None,
               done: Callable[[UnitSummary], None] | None = None,
               overwrite: bool = False) -> list[UnitSummary]:
@@ -201,7 +202,7 @@ def run_local(units: Sequence[Unit], options: Mapping[str, Any], *, jobs: int = 
             raise
 
 
-def run_dask(units: Sequence[Unit], options: Mapping[str, Any], *, address: str,
+def calibrate_dask(units: Sequence[Unit], options: Mapping[str, Any], *, address: str,
              force: bool = False, names: Mapping[str, str] | None = None,
              done: Callable[[UnitSummary], None] | None = None,
              overwrite: bool = False) -> list[UnitSummary]:
@@ -236,8 +237,11 @@ def _collect(results: Iterable[UnitSummary],
 
 
 def table_lines(summaries: Sequence[UnitSummary]) -> list[str]:
-    """The summary table for a terminal: one line per unit, with the columns of summary.csv
-    that fit a line (the cross-validated figures of every triad) and a note."""
+    """Lay out the summary table for a terminal.
+
+    One line per unit, with the columns of summary.csv that fit a line (the cross-validated
+    figures of every triad) and a note.
+    """
     def figure(value: float | None, scale: float, unit: str) -> str:
         return "" if value is None else f"{scale * value:.3g}{unit}"
 
@@ -266,7 +270,7 @@ def table_lines(summaries: Sequence[UnitSummary]) -> list[str]:
 
 
 def summary_text(summaries: Sequence[UnitSummary]) -> str:
-    """The summary table as CSV text (COLUMNS)."""
+    """Write the summary table as CSV text (COLUMNS)."""
     import csv  # noqa: PLC0415
     import io  # noqa: PLC0415
 
