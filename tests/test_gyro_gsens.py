@@ -107,7 +107,7 @@ def calibrated(seed: int, g: np.ndarray | None, **kwargs: object):
         sim = g_sensitive(sim, g)
     recording = Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw, gyro=sim.gyro_raw,
                                       units={"accel": "m/s^2", "gyro": "rad/s"})
-    return recording, api.fitted(api.analyse(recording, sensors=("accel", "gyro"),
+    return recording, api.fit(api.analyse(recording, sensors=("accel", "gyro"),
                                              latitude=45.0))
 
 
