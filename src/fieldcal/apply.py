@@ -9,14 +9,15 @@ same double, so CSV and Parquet outputs hold the same values to the bit.
 from __future__ import annotations
 
 import sys
+import warnings
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
 from fieldcal import stats
-from fieldcal.calibration import Calibration
-from fieldcal.errors import InputError
+from fieldcal.calibration import Calibration, GyroResult
+from fieldcal.errors import FieldcalWarning, InputError
 from fieldcal.io import csv
 from fieldcal.io.files import AtomicWriter, Progress, check_output
 from fieldcal.recording import TRIADS, Recording
@@ -83,6 +84,7 @@ def apply(calibration: Calibration, recording: Recording, output: Path, *,
                          f"({', '.join(calibration.sensors)}).")
     if Path(recording.source).exists():
         check_output(output, Path(recording.source))
+    sensitive = _g_sensitive(calibration, recording, applied)
     timed = recording.time == "column"
     header = (["t"] if timed else []) + [c for name in recording.triads for c in TRIADS[name]]
     parquet = output.suffix.lower() in PARQUET_SUFFIXES
@@ -97,7 +99,11 @@ def apply(calibration: Calibration, recording: Recording, output: Path, *,
                 columns = [chunk.t[:, None]] if timed else []
                 for name in recording.triads:
                     values = chunk.triads[name]
-                    if name in applied:
+                    if name == "gyro" and sensitive:
+                        # ω = M (raw − b) − G f, f the calibrated accelerometer row by row.
+                        values = calibration.gyro.apply(
+                            values, calibration.accel.apply(chunk.triads["accel"]))
+                    elif name in applied:
                         values = calibration.sensors[name].apply(values)
                         if rows == 0 and name == "accel":
                             _check_level(values, calibration.accel.reference_norm,
@@ -112,6 +118,24 @@ def apply(calibration: Calibration, recording: Recording, output: Path, *,
             if bar:
                 bar.end()
     return rows
+
+
+def _g_sensitive(calibration: Calibration, recording: Recording, applied: list[str]) -> bool:
+    """Whether the gyro is corrected with its g-sensitivity (warned when it cannot be).
+
+    It needs the calibrated accelerometer at the same instants: the recording's accelerometer
+    columns and the calibration's accelerometer.
+    """
+    gyro = calibration.sensors.get("gyro")
+    record = gyro.g_sensitivity if isinstance(gyro, GyroResult) else None
+    if "gyro" not in applied or record is None or not record.chosen:
+        return False
+    if "accel" in recording.triads and "accel" in calibration.sensors:
+        return True
+    warnings.warn(FieldcalWarning(
+        f"{recording.source}: the gyro's g-sensitivity needs the accelerometer's columns and "
+        "its calibration: the gyro is corrected without it (ω = M (raw − b))"), stacklevel=3)
+    return False
 
 
 #: Output extensions written as Parquet.

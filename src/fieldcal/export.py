@@ -524,6 +524,11 @@ def _c_header(cal: Calibration,
                   f"static const float FIELDCAL_{upper}_B[3] = {_c_vector(result.offset)};",
                   f"static const fc_triad_cal_f32 FIELDCAL_{upper} = {{FC_CAL_VERSION, "
                   f"{_c_matrix(result.matrix)}, {_c_vector(result.offset)}}};"]
+    sensitivity = _g_sensitivity(cal) if "gyro" in found else None
+    if sensitivity is not None:
+        lines += ["/* gyro g-sensitivity G, rad/s per m/s^2: gyro out -= G f, f the calibrated",
+                  " * accelerometer (m/s^2) at the same instant. */",
+                  f"static const float FIELDCAL_GYRO_G[3][3] = {_c_matrix(sensitivity)};"]
     lines += ["",
               "/* out = m (raw - b); out may not alias raw. */",
               "static inline void fieldcal_apply(const float m[3][3], const float b[3],",
@@ -547,6 +552,28 @@ def _json(cal: Calibration,
     from fieldcal.calibration import calfile  # noqa: PLC0415 - the schema only for this format
 
     return {"": calfile.dumps(cal.to_dict())}, []
+
+
+def _g_sensitivity(cal: Calibration) -> np.ndarray | None:
+    """Return the gyro's chosen g-sensitivity G (3, 3), rad/s per m/s², or None."""
+    gyro = cal.sensors.get("gyro")
+    record = gyro.g_sensitivity if isinstance(gyro, GyroResult) else None
+    return None if record is None or not record.chosen else record.matrix
+
+
+#: The formats that hold the gyro's g-sensitivity; the others drop it with a warning.
+G_SENSITIVITY_FORMATS = ("json", "c-header")
+
+
+def _g_dropped(cal: Calibration, fmt: str, exported: Mapping[str, Result]) -> list[Dropped]:
+    """Return the g-sensitivity as a term dropped by a format that cannot hold it."""
+    sensitivity = _g_sensitivity(cal)
+    if sensitivity is None or "gyro" not in exported or fmt in G_SENSITIVITY_FORMATS:
+        return []
+    largest = math.degrees(float(np.max(np.abs(sensitivity)))) * STANDARD_G
+    return [Dropped(triad="gyro", what=f"the g-sensitivity G (largest term {largest:.3g} °/s "
+                    f"per g) is dropped: {fmt} has no term for it",
+                    worst=None, unit="", radius=None)]
 
 
 Exporter = Callable[[Calibration, dict[str, Result]], tuple[dict[str, str], list[Dropped]]]
@@ -607,8 +634,9 @@ def export(calibration: Calibration, fmt: str, *, strict: bool = False) -> Expor
     if len(refused) == len(found):
         raise InputError(f"{fmt}: " + "; ".join(refused.values()) + "; or export to fusion, "
                          "imu_tk or c-header, which take any raw unit.")
-    files, dropped = exporter(calibration, {name: result for name, result in found.items()
-                                            if name not in refused})
+    exported = {name: result for name, result in found.items() if name not in refused}
+    files, dropped = exporter(calibration, exported)
+    dropped += _g_dropped(calibration, fmt, exported)
     dropped = [Dropped(triad=name, what=f"{fmt} holds no {name} calibration; it is not "
                        "exported", worst=None, unit="", radius=None)
                for name in present if name not in holds] + [

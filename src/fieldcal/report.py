@@ -327,13 +327,13 @@ def raw_unit(units: str) -> str:
 
 
 def g_sensitivity_lines(run: GyroRun) -> list[str]:
-    """The g-sensitivity's lines of the summary: none unless the data chose it."""
+    """Return the g-sensitivity's lines of the summary: none unless the data chose it."""
     choice = run.g_sensitivity
     if choice is None or not choice.chosen:
         return []
-    value, sigma, name = choice.with_g.largest
-    return wrapped(f"  g-sens    G (f the calibrated specific force): largest G_{name} "
-                   f"{value:+.3g} ± {sigma:.2g} °/s per g (all nine in the file); {choice.reason}")
+    # The reason ends with the largest term and its 1σ in °/s per g.
+    return wrapped(f"  g-sens    G, f the calibrated specific force (all nine terms in the "
+                   f"file), {choice.reason}")
 
 
 def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:

@@ -30,6 +30,7 @@ from fieldcal.calibration.results import (
     MISALIGNMENT_TERMS,
     RESULTS,
     AccelResult,
+    GyroGSensitivity,
     GyroResult,
     MagResult,
 )
@@ -37,6 +38,7 @@ from fieldcal.calibration.results import (
 __all__ = [
     "ANGLE_NAMES", "GYRO_KINDS", "INTERVAL_UNITS", "MATRIX_RANGE", "MAX_CONDITION",
     "MAX_OFFSET", "MISALIGNMENT_TERMS", "RESULTS", "AccelQuality", "AccelResult",
-    "Calibration", "CoverageSummary", "Dip", "DroppedPose", "ErrorSummary", "GyroResult",
+    "Calibration", "CoverageSummary", "Dip", "DroppedPose", "ErrorSummary", "GyroGSensitivity",
+    "GyroResult",
     "MagCoverage", "MagQuality", "MagResult", "RateTableQuality", "RotationQuality",
 ]

@@ -589,6 +589,35 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_gyro(da
             data_keys.remove('correction')
             data__correction = data['correction']
             validate_https___fieldcal_org_schema_calibration_1_json__definitions_correction(data__correction, custom_formats, (name_prefix or 'data') + '.correction')
+        if 'g_sensitivity' in data_keys:
+            data_keys.remove('g_sensitivity')
+            data__gsensitivity = data['g_sensitivity']
+            if not isinstance(data__gsensitivity, dict):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.g_sensitivity must be object', value=data__gsensitivity, name='' + (name_prefix or 'data') + '.g_sensitivity', rule='type')
+            data__gsensitivity_is_dict = isinstance(data__gsensitivity, dict)
+            if data__gsensitivity_is_dict:
+                data__gsensitivity__missing_keys = set(['matrix', 'sigma', 'chosen']) - data__gsensitivity.keys()
+                if data__gsensitivity__missing_keys:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.g_sensitivity must contain ' + (str(sorted(data__gsensitivity__missing_keys)) + ' properties'), value=data__gsensitivity, name='' + (name_prefix or 'data') + '.g_sensitivity', rule='required')
+                data__gsensitivity_keys = set(data__gsensitivity.keys())
+                if 'units' in data__gsensitivity_keys:
+                    data__gsensitivity_keys.remove('units')
+                    data__gsensitivity__units = data__gsensitivity['units']
+                    if not (isinstance(data__gsensitivity__units, str) and data__gsensitivity__units == 'rad/s per m/s^2'):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.g_sensitivity.units must be same as const definition: rad/s per m/s^2', value=data__gsensitivity__units, name='' + (name_prefix or 'data') + '.g_sensitivity.units', rule='const')
+                if 'matrix' in data__gsensitivity_keys:
+                    data__gsensitivity_keys.remove('matrix')
+                    data__gsensitivity__matrix = data__gsensitivity['matrix']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_mat3(data__gsensitivity__matrix, custom_formats, (name_prefix or 'data') + '.g_sensitivity.matrix')
+                if 'sigma' in data__gsensitivity_keys:
+                    data__gsensitivity_keys.remove('sigma')
+                    data__gsensitivity__sigma = data__gsensitivity['sigma']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_mat3(data__gsensitivity__sigma, custom_formats, (name_prefix or 'data') + '.g_sensitivity.sigma')
+                if 'chosen' in data__gsensitivity_keys:
+                    data__gsensitivity_keys.remove('chosen')
+                    data__gsensitivity__chosen = data__gsensitivity['chosen']
+                    if not isinstance(data__gsensitivity__chosen, bool):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.g_sensitivity.chosen must be boolean', value=data__gsensitivity__chosen, name='' + (name_prefix or 'data') + '.g_sensitivity.chosen', rule='type')
         if 'model' in data_keys:
             data_keys.remove('model')
             data__model = data['model']

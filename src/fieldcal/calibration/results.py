@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -379,6 +379,42 @@ def _accel_model(data: Mapping[str, Any]) -> AccelModel:
 MISALIGNMENT_TERMS = ("xy", "xz", "yx", "yz", "zx", "zy")
 
 
+class GyroGSensitivity(NamedTuple):
+    """The gyro's g-sensitivity (the file's ``sensors.gyro.g_sensitivity``).
+
+    ``ω = M (raw − b) − G f``, with ``f`` the calibrated specific force, m/s², from the
+    accelerometer at the same instant, accelerometer platform frame.
+
+    Attributes
+    ----------
+    matrix : ndarray, shape (3, 3)
+        G, rad/s per m/s².
+    sigma : ndarray, shape (3, 3)
+        1σ of each entry of G, rad/s per m/s².
+    chosen : bool
+        Whether the holds and motions chose it (``gyro.select_g_sensitivity``); a G that was
+        not chosen is not applied.
+    """
+
+    matrix: np.ndarray
+    sigma: np.ndarray
+    chosen: bool = True
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the ``sensors.gyro.g_sensitivity`` object of the calibration file."""
+        return {"units": "rad/s per m/s^2", "matrix": self.matrix.tolist(),
+                "sigma": self.sigma.tolist(), "chosen": self.chosen}
+
+    @staticmethod
+    def from_dict(data: Mapping[str, Any] | None) -> GyroGSensitivity | None:
+        """Make the record of a ``g_sensitivity`` object (schema-valid), None when absent."""
+        if data is None:
+            return None
+        return GyroGSensitivity(matrix=np.array(data["matrix"], dtype=float),
+                                sigma=np.array(data["sigma"], dtype=float),
+                                chosen=bool(data["chosen"]))
+
+
 @dataclass(frozen=True, kw_only=True, eq=False)
 class GyroResult(_Correction):
     """A gyroscope calibration (the file's ``sensors.gyro``).
@@ -412,6 +448,8 @@ class GyroResult(_Correction):
         Per motion fitted, the angle between the measured 'up' after it and the one this M
         and b predict, degrees (``quality.rotation.fitted`` summarises them); empty when read
         from a file, which keeps the summary only, or on a rate table.
+    g_sensitivity : GyroGSensitivity or None
+        G of ``ω = M (raw − b) − G f`` where the data chose it; None otherwise.
 
     Raises
     ------
@@ -442,11 +480,17 @@ class GyroResult(_Correction):
     #: (misalignment held at 0, 1σ 0).
     kind: str = "full"
     motion_residual_deg: np.ndarray = field(default_factory=lambda: np.empty(0))
+    g_sensitivity: GyroGSensitivity | None = None
 
     def __post_init__(self) -> None:
         """Validate the fields and store read-only copies of the arrays."""
         owner = "GyroResult"
         self._check_correction()
+        if self.g_sensitivity is not None:
+            sensitivity = self.g_sensitivity
+            _set(self, g_sensitivity=sensitivity._replace(
+                matrix=_frozen(owner, "g_sensitivity.matrix", sensitivity.matrix, (3, 3)),
+                sigma=_frozen(owner, "g_sensitivity.sigma", sensitivity.sigma, (3, 3))))
         shapes = {"scale": (3,), "scale_sigma": (3,), "misalignment": (6,),
                   "misalignment_sigma": (6,), "bias_sigma": (3,),
                   "correction_covariance": (9, 9)}
@@ -479,7 +523,35 @@ class GyroResult(_Correction):
             "quality": {"rotation": self.rotation.to_dict(),
                         "rate_table": (None if self.rate_table is None
                                        else self.rate_table.to_dict())},
+            # Only where there is one, so that a gyro without it keeps its file.
+            **({} if self.g_sensitivity is None
+               else {"g_sensitivity": self.g_sensitivity.to_dict()}),
         }
+
+    def apply(self, raw: np.ndarray, specific_force_m_s2: np.ndarray | None = None
+              ) -> np.ndarray:
+        """Calibrate raw gyro readings, rad/s, accelerometer platform frame.
+
+        Parameters
+        ----------
+        raw : ndarray, shape (3,) or (..., 3)
+            Raw readings, raw units.
+        specific_force_m_s2 : ndarray, shape like ``raw``, optional
+            The calibrated accelerometer at the same instants, m/s²: with a chosen
+            g-sensitivity, ``G f`` is taken off. Without it the readings are corrected
+            without G.
+
+        Returns
+        -------
+        ndarray, shape like ``raw``
+            ``M (raw − b)``, less ``G f`` where both are given.
+        """
+        rate = _corrected(raw, self.correction, self.offset)
+        sensitivity = self.g_sensitivity
+        if sensitivity is None or not sensitivity.chosen or specific_force_m_s2 is None:
+            return rate
+        return np.asarray(rate - np.asarray(specific_force_m_s2, dtype=float)
+                          @ sensitivity.matrix.T)
 
     @staticmethod
     def from_dict(data: Mapping[str, Any]) -> GyroResult:
@@ -517,7 +589,8 @@ class GyroResult(_Correction):
                                            or np.zeros((9, 9)), dtype=float),
             rotation=RotationQuality.from_dict(data.get("quality", {}).get("rotation", {})),
             rate_table=RateTableQuality.from_dict(data.get("quality", {}).get("rate_table")),
-            kind=str(model.get("kind", "full")))
+            kind=str(model.get("kind", "full")),
+            g_sensitivity=GyroGSensitivity.from_dict(data.get("g_sensitivity")))
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

@@ -40,6 +40,7 @@ import numpy as np
 from fieldcal import lsq
 from fieldcal.errors import InputError, InsufficientDataError
 from fieldcal.gyro.choice import AICC_MARGIN
+from fieldcal.gyro.earthrate import EARTH_RATE_RAD_S
 from fieldcal.gyro.motions import (
     _FD_STEP,
     MODEL_TERMS,
@@ -142,7 +143,8 @@ class GSensitivityChoice:
     ----------
     chosen : bool
         True when ``G`` predicts the held-out holds and, separately, the held-out motions
-        better, and its AICc is lower by more than :data:`AICC_MARGIN`.
+        better, its AICc is lower by more than :data:`AICC_MARGIN`, and its largest gain
+        exceeds what the Earth rate can mimic (:func:`select_g_sensitivity`).
     with_g, without_g : GSensitivity
         The joint fits with every term of ``G`` and without it (without the Earth rate in
         the holds, with the isotropic term that stands for its unknown vertical part).
@@ -426,8 +428,10 @@ def select_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans,
     """Fit with and without ``G`` and keep ``G`` only where the data support it.
 
     Chosen when its AICc (:func:`g_information_criterion`) is lower by more than
-    :data:`AICC_MARGIN` and the holds, and the motions, each left out in turn, are predicted
-    better (:attr:`GSensitivityChoice.held_out`). Not chosen, the caller keeps ``start``.
+    :data:`AICC_MARGIN`, the holds, and the motions, each left out in turn, are predicted
+    better (:attr:`GSensitivityChoice.held_out`), and its largest gain (spectral norm)
+    exceeds ``Ω/|g|`` (0.0043 °/s per g), the most the Earth rate, which a hold sees turned
+    with its attitude, can mimic. Not chosen, the caller keeps ``start``.
 
     Parameters
     ----------
@@ -455,11 +459,16 @@ def select_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans,
     held_out["holds without"], held_out["motions without"] = _held_out(without, without)
     # A g-sensitivity shows first in the holds (three equations each): motions alone that
     # fit better with nine more terms are more often a systematic error of the motions.
+    # The Earth rate (Ω) seen in a hold turns with its attitude as f does: a G whose largest
+    # gain is below Ω/|g| could be the Earth rate alone, and is not told from it.
+    beyond_earth = float(np.linalg.norm(with_g.matrix, 2)) > EARTH_RATE_RAD_S / STANDARD_GRAVITY
     chosen = (criterion["with"] < criterion["without"] - AICC_MARGIN
               and held_out["holds with"] < held_out["holds without"]
-              and held_out["motions with"] < held_out["motions without"])
+              and held_out["motions with"] < held_out["motions without"] and beyond_earth)
     value, sigma, name = with_g.largest
-    reason = (f"{'kept' if chosen else 'not kept'}: AICc {criterion['with']:.1f} with G, "
+    reason = (f"{'kept' if chosen else 'not kept'}"
+              f"{'' if beyond_earth else ' (no larger than the Earth rate can make)'}: "
+              f"AICc {criterion['with']:.1f} with G, "
               f"{criterion['without']:.1f} without; left out, the holds "
               f"{held_out['holds with']:.1f} with, {held_out['holds without']:.1f} without, the "
               f"motions {held_out['motions with']:.1f} with, {held_out['motions without']:.1f} "

@@ -11,7 +11,13 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from fieldcal import static, stats, units
-from fieldcal.calibration import ErrorSummary, GyroResult, RateTableQuality, RotationQuality
+from fieldcal.calibration import (
+    ErrorSummary,
+    GyroGSensitivity,
+    GyroResult,
+    RateTableQuality,
+    RotationQuality,
+)
 from fieldcal.errors import (
     FieldcalWarning,
     FitError,
@@ -491,6 +497,14 @@ def _rate_norm_prediction(run: GyroRun, fitted: gyro.GyroFit) -> gyro.RatePrecis
                                   gyro.EARTH_RATE_RAD_S, raw_per_rad_s=scale)
 
 
+def _g_record(run: GyroRun) -> GyroGSensitivity | None:
+    """Return the chosen g-sensitivity as the result holds it, None where it was not chosen."""
+    choice = run.g_sensitivity
+    if choice is None or not choice.chosen:
+        return None
+    return GyroGSensitivity(matrix=choice.with_g.matrix, sigma=choice.with_g.sigma, chosen=True)
+
+
 def gyro_result(run: GyroRun) -> GyroResult:
     """Turn a fitted gyro run into the gyroscope's result.
 
@@ -545,4 +559,4 @@ def gyro_result(run: GyroRun) -> GyroResult:
         rotation=RotationQuality(fitted=ErrorSummary.of(fit.residual_deg),
                                  cross_validated=ErrorSummary.of(fit.loo_residual_deg),
                                  motions=len(run.motions), skipped=len(run.skipped)),
-        kind=fit.model, motion_residual_deg=fit.residual_deg)
+        kind=fit.model, motion_residual_deg=fit.residual_deg, g_sensitivity=_g_record(run))

@@ -19,7 +19,8 @@ OPTION_ORDER = (
     "poses", "n_poses", "hold_s", "rate_hz", "accel_units", "accel_counts_per_g",
     "accel_offset", "accel_noise", "accel_quantum", "accel_range", "gyro_units",
     "gyro_counts_per_dps", "gyro_offset", "gyro_scale", "gyro_misalignment", "gyro_noise_rad_s",
-    "gyro_bias_rad_s", "creep_poses", "disturbed_poses", "noisy_poses", "noisy_factor",
+    "gyro_bias_rad_s", "gyro_g_sensitivity", "creep_poses", "disturbed_poses", "noisy_poses",
+    "noisy_factor",
     "n_points", "point_spread", "point_outliers", "bursty", "gyro", "accel", "motion",
     "tumble_coverage", "tumble_s", "tumble_turns", "cap_deg", "tilt_deg", "mag",
 )

@@ -354,6 +354,10 @@ class SimConfig:
         for small angles), in the order ``C_xy, C_xz, C_yx, C_yz, C_zx, C_zy``: ``C_xy`` is how
         much of the platform y rate the x axis senses. All zero (the default) gives the
         diagonal model.
+    gyro_g_sensitivity : tuple of float
+        The gyro's g-sensitivity ``G``, rad/s per m/s², 9 values row by row: the gyro senses
+        ``ω + G·f``, ``f`` the true specific force, platform frame (fieldcal's model
+        ``ω = M (raw − b) − G f``). All zero (the default): none.
     gyro_noise_rad_s : float
         Gyro white noise standard deviation per sample and axis, rad/s.
     gyro_units : {"rad/s", "deg/s", "counts"}
@@ -474,6 +478,10 @@ class SimConfig:
         (0.0,) * 6, "--gyro-misalignment", "True gyro misalignment terms, radians: XY is how "
         "much of the platform y rate the x axis senses [default: 0,0,0,0,0,0].", count=6,
         metavar="XY,XZ,YX,YZ,ZX,ZY", high=1.0, stated=True)
+    gyro_g_sensitivity: tuple[float, ...] = option(
+        (0.0,) * 9, "--gyro-g-sensitivity", "True gyro g-sensitivity G, rad/s per m/s^2, row "
+        "by row: the gyro senses omega + G f, f the specific force [default: all 0].",
+        count=9, metavar="GXX,GXY,...,GZZ", high=1.0, stated=True)
     gyro_noise_rad_s: float = option(0.0005, "--gyro-noise", "Gyro white noise per sample, "
                                      "rad/s [default: 0.0005].", low=0, high=10,
                                      metavar="RAD_S", stated=True)
@@ -541,7 +549,8 @@ class SimConfig:
         elif not isinstance(self.accel_model, AccelModel):
             raise ValueError(f"Expected `accel_model` to be an AccelModel, got "
                              f"{type(self.accel_model).__name__}.")
-        for name, size in (("gyro_bias_rad_s", 3), ("gyro_scale", 3), ("gyro_misalignment", 6)):
+        for name, size in (("gyro_bias_rad_s", 3), ("gyro_scale", 3), ("gyro_misalignment", 6),
+                           ("gyro_g_sensitivity", 9)):
             value = tuple(float(x) for x in getattr(self, name))
             if len(value) != size or not all(math.isfinite(x) for x in value):
                 raise ValueError(f"Expected `{name}` to have {size} values, all finite, "

@@ -42,8 +42,13 @@ def _accel_reading(config: SimConfig, model: AccelModel, specific_force: np.ndar
 
 
 def _gyro_reading(config: SimConfig, omega: np.ndarray, noise_rad_s: float,
-                  rng: np.random.Generator) -> np.ndarray:
-    """Raw gyro readings (M, 3) of a true rate (M, 3) in rad/s, platform frame."""
+                  rng: np.random.Generator, specific_force: np.ndarray) -> np.ndarray:
+    """Raw gyro readings (M, 3) of a true rate (M, 3) in rad/s, platform frame.
+
+    A g-sensitive gyro also senses ``G·f`` of the true specific force ``f`` (M, 3), m/s².
+    """
+    if any(config.gyro_g_sensitivity):
+        omega = omega + specific_force @ np.reshape(config.gyro_g_sensitivity, (3, 3)).T
     if any(config.gyro_misalignment):
         gyro = omega @ config.gyro_matrix.T + np.array(config.gyro_bias_rad_s)
     else:
@@ -230,7 +235,7 @@ def _simulate_tumble(config: SimConfig, model: AccelModel,
         # The rate at a sample: the mean of the steps on either side, O(dt²) for this motion.
         steps = np.vstack([np.zeros(3), rotvecs, np.zeros(3)]) * config.rate_hz
         omega = 0.5 * (steps[:-1] + steps[1:]) + _earth_rate_world(config) @ rotations
-        gyro_raw = _gyro_reading(config, omega, config.gyro_noise_rad_s, rng)
+        gyro_raw = _gyro_reading(config, omega, config.gyro_noise_rad_s, rng, specific_force)
     if config.bursty:
         t_s = _bursty_stamps(n, config, rng)
     mag_raw = bursts = extra = None
@@ -272,7 +277,7 @@ def _simulate_points(config: SimConfig, model: AccelModel,
         heading = rng.uniform(-math.pi, math.pi, size=n)
         earth_level = rotate(Z_AXIS, -heading, np.tile(earth_world, (n, 1)))
         omega = np.array([tilt @ e for tilt, e in zip(tilts, earth_level, strict=True)])
-        gyro_raw = _gyro_reading(config, omega, config.gyro_noise_rad_s, rng)
+        gyro_raw = _gyro_reading(config, omega, config.gyro_noise_rad_s, rng, specific_force)
     mag_raw = bursts = extra = None
     if config.mag is not None:
         if heading is None:
@@ -424,7 +429,8 @@ class _PosePath:
         if self.gyro_raw is not None:
             omega = rate[:, None] * axis + rotate(axis, -angle, np.tile(
                 self.earth_world @ r_start, (m, 1)))
-            self.gyro_raw[rows] = _gyro_reading(config, omega, gyro_noise_rad_s, rng)
+            self.gyro_raw[rows] = _gyro_reading(config, omega, gyro_noise_rad_s, rng,
+                                                specific_force)
         if self.field_body is not None:
             assert self.field_world is not None
             self.field_body[rows] = rotate(axis, -angle, np.tile(self.field_world @ r_start,

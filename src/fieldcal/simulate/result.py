@@ -136,8 +136,10 @@ class Simulation:
                 {"poses": [k, k + 1], "start_s": float(self.holds[k, 1]),
                  "end_s": float(self.holds[k + 1, 0]), "rotvec_rad": rotvec.tolist()}
                 for k, rotvec in enumerate(self.motion_rotvecs)],
+            # A gyro without g-sensitivity keeps the truth it had before the field came.
             "config": {f.name: _json_value(getattr(cfg, f.name))
-                       for f in dataclasses.fields(cfg)},
+                       for f in dataclasses.fields(cfg)
+                       if f.name != "gyro_g_sensitivity" or any(cfg.gyro_g_sensitivity)},
         }
         if cfg.mag is not None:
             # Only with a magnetometer, so that recordings without one keep their truth.
@@ -217,6 +219,9 @@ def _gyro_truth(cfg: SimConfig) -> dict[str, Any]:
         "bias_rad_s": list(cfg.gyro_bias_rad_s),
         "noise_std": k * cfg.gyro_noise_rad_s,
         "earth_rate_rad_s": EARTH_RATE_RAD_S if cfg.earth_rate else 0.0,
+        # Only for a g-sensitive gyro, so that the others keep their truth.
+        **({"g_sensitivity": np.reshape(cfg.gyro_g_sensitivity, (3, 3)).tolist()}
+           if any(cfg.gyro_g_sensitivity) else {}),
     }
 
 
