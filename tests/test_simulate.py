@@ -430,7 +430,8 @@ def test_truth_is_json_and_complete() -> None:
     sim = run(creep_poses=1, disturbed_poses=1, accel_units="counts", accel_quantum=1.0)
     truth = json.loads(json.dumps(sim.truth(), allow_nan=False))
     cfg = sim.config
-    assert set(truth["config"]) == {f.name for f in dataclasses.fields(SimConfig)}
+    assert set(truth["config"]) == {f.name for f in dataclasses.fields(SimConfig)} - {
+        "gyro_g_sensitivity"}  # only for a g-sensitive gyro: the other truths stay as they were
     assert truth["config"]["accel_range"] is None
     assert truth["config"]["accel_units"] == "counts"
     accel = truth["accel"]
@@ -622,7 +623,8 @@ def test_truth_of_the_new_layouts_is_json() -> None:
     for sim in (run(point_set=True, n_points=20, point_outliers=2, gyro_units="counts"),
                 run(noisy_poses=2, bursty=5, **OFFSET_BINARY, gyro_units="deg/s")):
         truth = json.loads(json.dumps(sim.truth(), allow_nan=False))
-        assert set(truth["config"]) == {f.name for f in dataclasses.fields(SimConfig)}
+        assert set(truth["config"]) == {f.name for f in dataclasses.fields(SimConfig)} - {
+            "gyro_g_sensitivity"}  # only for a g-sensitive gyro
         assert len(truth["noisy"]) == len(truth["outliers"]) == len(truth["directions"])
     assert truth["timestamps"]["bursty"] == 5 and sum(truth["noisy"]) == 2
     points = run(point_set=True, n_points=20).truth()
