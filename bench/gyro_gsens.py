@@ -3,7 +3,8 @@
 
 Each run simulates 31 poses joined by 30 motions (tests/test_gyro.py's HAND session: 1 %
 scale errors, misalignment up to 0.8°, Earth rate on at 45°, its vertical part given), with a
-g-sensitive gyro (G_TRUE: up to 0.06 °/s per g) or without one, and measures:
+g-sensitive gyro (``SimConfig.gyro_g_sensitivity`` = G_TRUE: up to 0.06 °/s per g) or without
+one, and measures:
 
 * G: each entry's error over its reported 1σ (z); the mean z² (1 when the 1σ are honest) and
   the share of |z| < 1 (68 % when honest) over every entry of every run;
@@ -43,7 +44,7 @@ from fieldcal.gyro import gsens  # noqa: E402
 from fieldcal.io import formats  # noqa: E402
 from fieldcal.simulate import SimConfig, simulate  # noqa: E402
 from tests.test_gyro import HAND, motions_of  # noqa: E402
-from tests.test_gyro_gsens import G_TRUE, g_sensitive, observations  # noqa: E402
+from tests.test_gyro_gsens import G_TRUE, g_config, observations  # noqa: E402
 
 
 def halves(motions, holds):
@@ -69,9 +70,7 @@ def holds_bound(sim, still: list[np.ndarray], forces: np.ndarray) -> np.ndarray:
 
 
 def one(seed: int, g: np.ndarray | None) -> dict:
-    sim = simulate(SimConfig(**HAND), np.random.default_rng(seed))
-    if g is not None:
-        sim = g_sensitive(sim, g)
+    sim = simulate(SimConfig(**HAND, **g_config(g)), np.random.default_rng(seed))
     motions, holds, today = observations(sim)
     _, still_samples = motions_of(sim)
     choice = gsens.select_g_sensitivity(motions, holds, today)

@@ -15,12 +15,9 @@ G_TRUE = np.radians(np.array([[0.05, 0.01, -0.02],
                               [0.02, -0.01, -0.04]])) / gsens.STANDARD_GRAVITY
 
 
-def g_sensitive(sim: Simulation, g: np.ndarray) -> Simulation:
-    """The simulation with a g-sensitive gyro: raw += k·D·G·f, f the calibrated force."""
-    assert sim.gyro_raw is not None
-    force = sim.config.raw_accel_model.apply(sim.accel_raw)
-    d = sim.config.gyro_raw_per_rad_s * sim.config.gyro_matrix
-    return Simulation(**{**sim.__dict__, "gyro_raw": sim.gyro_raw + force @ (d @ g).T})
+def g_config(g: np.ndarray | None) -> dict[str, object]:
+    """The simulator's option for a gyro of g-sensitivity ``g`` (rad/s per m/s²), or none."""
+    return {} if g is None else {"gyro_g_sensitivity": tuple(np.ravel(g))}
 
 
 def observations(sim: Simulation, trim_s: float = 0.2, *, latitude: bool = True
@@ -41,9 +38,7 @@ def observations(sim: Simulation, trim_s: float = 0.2, *, latitude: bool = True
 
 
 def run(seed: int, g: np.ndarray | None, *, latitude: bool = True, **kwargs: object):
-    sim = simulate(SimConfig(**{**HAND, **kwargs}), np.random.default_rng(seed))
-    if g is not None:
-        sim = g_sensitive(sim, g)
+    sim = simulate(SimConfig(**{**HAND, **g_config(g), **kwargs}), np.random.default_rng(seed))
     return observations(sim, latitude=latitude)
 
 
@@ -102,9 +97,8 @@ def calibrated(seed: int, g: np.ndarray | None, **kwargs: object):
     from fieldcal import api
     from fieldcal.recording import Recording
 
-    sim = simulate(SimConfig(**{**HAND, "hold_s": 3.0, **kwargs}), np.random.default_rng(seed))
-    if g is not None:
-        sim = g_sensitive(sim, g)
+    sim = simulate(SimConfig(**{**HAND, "hold_s": 3.0, **g_config(g), **kwargs}),
+                   np.random.default_rng(seed))
     recording = Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw, gyro=sim.gyro_raw,
                                       units={"accel": "m/s^2", "gyro": "rad/s"})
     return recording, api.fit(api.analyse(recording, sensors=("accel", "gyro"),
