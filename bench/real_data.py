@@ -19,6 +19,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from _common import shared_data
+
 ROOT = Path(__file__).resolve().parents[1]
 
 #: (name, file under the data folder, extra calibrate options)
@@ -49,8 +51,7 @@ def run_case(src: Path, log: Path, options: list[str], folder: Path) -> dict:
                           cwd=folder)
     result: dict = {"status": done.returncode, "stdout": done.stdout, "stderr": done.stderr}
     if done.returncode == 0:
-        accel = json.loads(out.read_text(encoding="utf-8"))["sensors"]["accel"]
-        result["accel"] = accel
+        result["sensors"] = json.loads(out.read_text(encoding="utf-8"))["sensors"]
     return result
 
 
@@ -59,7 +60,9 @@ def summary(result: dict) -> str:
         lines = [line for line in result["stderr"].splitlines() if line.startswith("error")]
         text = (lines[0] if lines else result["stderr"].strip().splitlines()[-1])[:220]
         return f"exit {result['status']}: {text}"
-    quality = result["accel"]["quality"]
+    if "accel" not in result["sensors"]:
+        return mag_summary(result["sensors"]["mag"]["quality"])
+    quality = result["sensors"]["accel"]["quality"]
 
     def errors(key: str) -> str:
         value = quality.get(key)
@@ -71,9 +74,19 @@ def summary(result: dict) -> str:
             f"{errors('cross_validated')} m/s²")
 
 
+def mag_summary(quality: dict) -> str:
+    """A magnetometer-only log (no accelerometer section in the file): its samples, coverage
+    and the calibrated norm's spread."""
+    spread = quality["spread"]
+    return (f"exit 0: mag only, {quality['samples']} samples ({quality['method']}), "
+            f"{quality['coverage']['verdict']}; norm spread before {spread['before']:.3g} → "
+            f"fitted {spread['fitted']:.3g} → cross-validated {spread['cross_validated']:.3g}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data")
+    parser.add_argument("--data", type=Path,
+                        help="the real recordings (default: the team's shared/data)")
     parser.add_argument("--before", type=Path, help="src folder of another fieldcal tree")
     parser.add_argument("--before-label", default="before",
                         help="what the --before tree is (e.g. a commit)")
@@ -84,8 +97,9 @@ def main() -> None:
     header = "| recording | " + " | ".join(name for name, _ in trees) + " |"
     rows = [header, "|" + "---|" * (len(trees) + 1)]
     with tempfile.TemporaryDirectory() as tmp:
+        data = shared_data(args.data)
         for name, relative, options in CASES:
-            log = args.data / relative
+            log = data / relative
             if not log.exists():
                 rows.append(f"| {name} | " + " | ".join("(missing)" for _ in trees) + " |")
                 continue
