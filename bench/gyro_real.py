@@ -313,7 +313,9 @@ def mpu_holds(data: Path) -> list[str]:
     biases = np.array([gyro.still_bias([samples(p)[1]]).bias for p in unmoved])
     bias = biases.mean(axis=0)
     settings = static.DetectorSettings(min_pose_s=0.3, window_s=0.5)
-    recording = formats.read(folder / "full-sphere", units={"accel": "g"},
+    # The gyro stated as counts: the unit-free gate this section is about. Left to the reader,
+    # the tumble's tilt makes the gyro deg/s (9f1acfb) and that gate finds no hold at all.
+    recording = formats.read(folder / "full-sphere", units={"accel": "g", "gyro": "counts"},
                              sensors=["accel", "gyro"])
     run = pipeline.analyse(recording, gravity=9.80665, kind=ModelKind.BIAS_SCALE,
                            settings=settings)
