@@ -84,8 +84,9 @@ def main() -> None:
                      ("tumble, raw accel directions (the fallback)", (), True),
                      ("tumble, --points (the user calibrates the accel as a point set)",
                       ("--points",), False)])
-                for name, options, fail in cases:
-                    out = folder / f"{kind}{seed}-{len(rows.get(name, []))}-{fail}.cal.json"
+                for case, (name, options, fail) in enumerate(cases):
+                    # One file per case: calibrate refuses to overwrite an earlier output.
+                    out = folder / f"{kind}{seed}-{case}.cal.json"
                     patch = (mock.patch.object(points, "calibrate_points", _failing) if fail
                              else contextlib.nullcontext())
                     with patch:
