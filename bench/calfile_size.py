@@ -27,9 +27,14 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import git_commit  # noqa: E402
 
-from fieldcal.calibration.calfile import MAX_BYTES, MAX_VALUES  # noqa: E402
-
 RUN = "import sys; from fieldcal.cli import run; sys.exit(run(sys.argv[1:]))"
+
+# The limits are read in a child: importing fieldcal.calibration here would load numpy into
+# this process, and a child's peak memory (ru_maxrss) counts the pages it had from its parent
+# before exec, so every figure would grow by numpy's 15 MiB.
+MAX_BYTES, MAX_VALUES = map(int, subprocess.run(
+    [sys.executable, "-c", "from fieldcal.calibration.calfile import MAX_BYTES, MAX_VALUES; "
+     "print(MAX_BYTES, MAX_VALUES)"], capture_output=True, text=True, check=True).stdout.split())
 
 
 def measured(argv: list[str]) -> tuple[int, float, int, str]:
