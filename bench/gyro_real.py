@@ -65,12 +65,14 @@ LOGS: tuple[tuple[str, str, dict[str, Any], dict[str, Any], str], ...] = (
      "fieldcal calibrate example_ferraris_session.csv --columns ax=acc_x,ay=acc_y,az=acc_z,"
      "gx=gyr_x,gy=gyr_y,gz=gyr_z --rate 102.4 --accel-units m/s^2 --gyro-units deg/s "
      "--model bias-scale"),
+    # The gyro stated as counts, for the unit-free gate: left to the reader it is recognised
+    # as deg/s from the tumble's tilt (9f1acfb), as the next case states it.
     ("mpu6050_hmc5883l set-2/full-sphere (99 Hz, hand-held tumbling)",
      "mpu6050_hmc5883l/set-2/full-sphere",
-     {"units": {"accel": "g"}, "sensors": ["accel", "gyro"]},
+     {"units": {"accel": "g", "gyro": "counts"}, "sensors": ["accel", "gyro"]},
      {"kind": ModelKind.BIAS_SCALE, "min_pose_s": 0.3, "window_s": 0.5, "force": True},
      "fieldcal calibrate set-2/full-sphere --sensors accel,gyro --accel-units g "
-     "--min-pose 0.3 --window 0.5 --model bias-scale --force"),
+     "--gyro-units counts --min-pose 0.3 --window 0.5 --model bias-scale --force"),
     ("mpu6050_hmc5883l set-2/full-sphere, the gyro's unit stated (deg/s, its README's)",
      "mpu6050_hmc5883l/set-2/full-sphere",
      {"units": {"accel": "g", "gyro": "deg/s"}, "sensors": ["accel", "gyro"]},
