@@ -56,7 +56,8 @@ def test_creep_is_caught_without_a_gyro():
     # creeping hold that is kept must span less than 2°, i.e. < 1.5e-4 m/s² of shrink.
     kept = [p for p in detection.poses if inside(p, creeping)]
     assert all((p.t_end - p.t_start) * 0.5 < 2.0 for p in kept)
-    assert len(kept) < 4 or any("creep" in r.reason for r in detection.rejected)
+    # A piece exactly --min-pose long (100 samples) is a pose at any rate estimate (issue 20).
+    assert len(kept) < 5 or any("creep" in r.reason for r in detection.rejected)
     assert len([p for p in detection.poses if not inside(p, creeping)]) == len(sim.holds) - 2
 
 

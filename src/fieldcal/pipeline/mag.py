@@ -204,7 +204,10 @@ def _stream(recording: Recording, holds: list[static.Pose], *, with_accel: bool)
     raw_parts: list[np.ndarray] = []
     at_parts: list[np.ndarray] = []
     accel_parts: list[np.ndarray] = []
-    row, stride = 0, 1
+    # The samples between the holds are numbered as they come; those whose number is a multiple
+    # of the stride are kept, and the stride doubles (keeping every other one kept) while more
+    # than MAG_MAX_SAMPLES are: the same samples however the log was split into chunks.
+    between, stride = 0, 1
     for chunk in recording.chunks():
         n = len(chunk.t)
         values = chunk.triads["mag"]
@@ -216,13 +219,14 @@ def _stream(recording: Recording, holds: list[static.Pose], *, with_accel: bool)
             np.add.at(hold_sum, k, values[inside])
             np.add.at(hold_sq, k, values[inside] ** 2)
             np.add.at(hold_n, k, 1)
-        keep = ~inside & ((row + np.arange(n)) % stride == 0)
+        outside = np.flatnonzero(~inside)
+        keep = outside[(between + np.arange(len(outside))) % stride == 0]
+        between += len(outside)
         raw_parts.append(values[keep])
         at_parts.append(chunk.t[keep])
         if with_accel:
             accel_parts.append(chunk.triads["accel"][keep])
-        row += n
-        if sum(map(len, raw_parts)) > MAG_MAX_SAMPLES:
+        while sum(map(len, raw_parts)) > MAG_MAX_SAMPLES:
             stride *= 2
             raw_parts, at_parts, accel_parts = (_halve(raw_parts), _halve(at_parts),
                                                 _halve(accel_parts))

@@ -52,7 +52,7 @@ class Reduced(NamedTuple):
 def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
            *, per_sample: bool = False, keep_motions: bool = True,
            slow_ok: bool = False) -> Reduced:
-    """Stream a recording into blocks, the rate from the first chunk's time stamps.
+    """Stream a recording into blocks, the rate from its first RATE_ROWS time stamps.
 
     The detector's triad (``Reduced.primary``) is the accelerometer, or without one the
     magnetometer: at rest both read a fixed vector. Every other triad gets its block means.
@@ -90,12 +90,13 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
         raise InputError(f"{recording.source} holds only a gyroscope: telling rest from motion "
                          "needs an accelerometer (ax, ay, az) or a magnetometer (mx, my, mz).")
     chunks = iter(recording.chunks())
-    first = next(chunks, None)
-    if first is None:
+    head = _head(chunks)
+    if not head:
         raise InputError(f"{recording.source} has no samples.")
     rate, bursty = recording.rate_hz, False
     if recording.time == "column":
-        rate, bursty = _rate_from_stamps(first.t, recording.source, recording.clock_known,
+        stamps = np.concatenate([chunk.t for chunk in head])[:RATE_ROWS]
+        rate, bursty = _rate_from_stamps(stamps, recording.source, recording.clock_known,
                                          slow_ok=slow_ok)
     accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings))
     keeper = None
@@ -105,7 +106,7 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
         keeper = _SampleKeeper(accumulator.length, math.ceil(margin_s * rate / accumulator.length),
                                rate_hz=rate if bursty else None)
     row_by_row = rate is None or per_sample
-    for chunk in itertools.chain([first], chunks):
+    for chunk in itertools.chain(head, chunks):
         # Raw gyro: the detector recognises its unit and gates on it.
         accumulator.feed(chunk.t, chunk.triads[primary],
                          {name: values for name, values in chunk.triads.items()
@@ -119,6 +120,22 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     return Reduced(blocks=blocks, rate_hz=rate, source=recording.source,
                    gyro_units=recording.units.get("gyro", "auto"), primary=primary,
                    uniform_time=bursty, kept=None if keeper is None else keeper.finish())
+
+
+#: Time stamps the rate is estimated from: the first this many of the log, however its reader
+#: splits it into chunks (the first chunk's were 27,455 rows of a CSV and 50,000 of the same
+#: log's Parquet, 1e-13 apart in rate, enough to flip a count of blocks: issue 20).
+RATE_ROWS = 50_000
+
+
+def _head(chunks: Iterator[Chunk]) -> list[Chunk]:
+    """Read chunks until they hold RATE_ROWS samples, or the log ends."""
+    head: list[Chunk] = []
+    rows = 0
+    while rows < RATE_ROWS and (chunk := next(chunks, None)) is not None:
+        head.append(chunk)
+        rows += len(chunk.t)
+    return head
 
 
 #: Most rows of a log read row by row (without time, or a point set): each is kept, some
@@ -212,11 +229,18 @@ class _SampleKeeper:
             self._first_t = float(t[0])
         if self.rate_hz is not None:
             t = self._first_t + (self._row + np.arange(len(t))) / self.rate_hz
-        self._row += len(t)
-        self._pending.append((t, chunk.triads["gyro"], chunk.triads["accel"]))
-        self._pending_rows += len(t)
-        if self._pending_rows >= KEEP_PRUNE_ROWS:
-            self._prune(final=False)
+        gyro_raw, acc = chunk.triads["gyro"], chunk.triads["accel"]
+        # Pruned after every KEEP_PRUNE_ROWS rows of the log, not at chunk ends: the blocks
+        # it ranges, and so those it keeps, are the same however the log was split.
+        start = 0
+        while start < len(t) and self._complete:
+            stop = min(len(t), start + KEEP_PRUNE_ROWS - self._row % KEEP_PRUNE_ROWS)
+            self._pending.append((t[start:stop], gyro_raw[start:stop], acc[start:stop]))
+            self._pending_rows += stop - start
+            self._row += stop - start
+            start = stop
+            if self._row % KEEP_PRUNE_ROWS == 0:
+                self._prune(final=False)
 
     def _prune(self, *, final: bool) -> None:
         t, gyro_raw, acc = (np.concatenate([p[i] for p in self._pending]) for i in range(3))
@@ -228,7 +252,7 @@ class _SampleKeeper:
                                    - np.minimum.reduceat(v[:whole], edges, axis=0)).max(axis=1)
                                   for v in (acc, gyro_raw)]) if whole else np.empty((0, 2))
         self._ranges.append(ranges)
-        floor = np.median(np.concatenate(self._ranges), axis=0)
+        floor = stats.median(np.concatenate(self._ranges), axis=0)
         self._moving.append(np.any(ranges > KEEP_RANGE_RATIO * floor, axis=1))
         moving = np.concatenate(self._moving)
         # A block is decided once the blocks within the margin after it are known.

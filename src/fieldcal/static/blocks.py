@@ -63,22 +63,25 @@ class BlockAccumulator:
         self._blocks = 0
         self._carry: tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]] | None = None
         self._offset = 0
-        self._quantum: np.ndarray | None = None
-        self._gyro_grid: tuple[np.ndarray, bool] | None = None
+        # The first GRID_ROWS rows of the accelerometer and the gyro, however they were split.
+        self._heads: dict[str, list[np.ndarray]] = {"accel": [], "gyro": []}
+        self._head_rows = 0
+        #: The log's first accelerometer sample: every block's sums are of deviations from it.
+        self._reference: np.ndarray | None = None
         self.sample_count = 0
 
     def feed(self, t: np.ndarray, accel: np.ndarray,
              others: Mapping[str, np.ndarray] | None = None) -> None:
         """Add samples; ``t`` shape (n,), ``accel`` (n, 3), ``others`` name -> (n, 3)."""
         others = dict(others or {})
-        if self._quantum is None and len(accel):
-            # The grid shows in a few thousand samples; sorting a whole chunk is start-up time.
-            self._quantum = _quantum(accel[:5000])
-        gyro = others.get("gyro")
-        if self._gyro_grid is None and gyro is not None and len(gyro):
-            head = gyro[:5000]
-            self._gyro_grid = (_quantum(head),
-                               bool(np.all(head == np.round(head)) and np.any(head != 0)))
+        if self._head_rows < GRID_ROWS and len(accel):
+            take = GRID_ROWS - self._head_rows
+            self._heads["accel"].append(accel[:take].copy())
+            if "gyro" in others:
+                self._heads["gyro"].append(others["gyro"][:take].copy())
+            self._head_rows += min(take, len(accel))
+        if self._reference is None and len(accel):
+            self._reference = accel[0].copy()
         if self._carry is not None:
             ct, ca, co = self._carry
             t = np.concatenate([ct, t])
@@ -110,14 +113,15 @@ class BlockAccumulator:
         starts = np.arange(0, len(t), size)
         # Sums over blocks by reduceat on contiguous rows (a reduction along a short middle
         # axis is ~5x slower); deviations from the first sample keep Σd² − (Σd)²/n exact.
-        deviation = accel - accel[0]
+        assert self._reference is not None
+        deviation = accel - self._reference
         total = np.add.reduceat(deviation, starts, axis=0)
         mean = total / size
         m2 = np.add.reduceat(deviation * deviation, starts, axis=0) - total * mean
         part = {
             "start": self._offset + starts,
             "t_start": t[starts], "t_end": t[starts + size - 1],
-            "n": np.full(len(starts), size), "mean": mean + accel[0],
+            "n": np.full(len(starts), size), "mean": mean + self._reference,
             "m2": np.maximum(m2, 0.0),
             "low": np.minimum.reduceat(accel, starts, axis=0),
             "high": np.maximum.reduceat(accel, starts, axis=0),
@@ -158,14 +162,17 @@ class BlockAccumulator:
             cat["m2"] = np.broadcast_to(0.0, (count, 3))
             cat["low"] = cat["high"] = cat["mean"]
             cat["t_end"] = cat["t_start"]
+        head = np.concatenate(self._heads["accel"])
+        gyro = np.concatenate(self._heads["gyro"]) if self._heads["gyro"] else None
         return Blocks(length=self.length, start=cat["start"], end=cat["start"] + cat["n"],
                       t_start=cat["t_start"], t_end=cat["t_end"], n=cat["n"],
                       mean=cat["mean"], m2=cat["m2"], low=cat["low"], high=cat["high"],
                       means={key.removeprefix("mean:"): values for key, values in cat.items()
                              if key.startswith("mean:")},
-                      quantum=np.zeros(3) if self._quantum is None else self._quantum,
-                      gyro_quantum=np.zeros(3) if self._gyro_grid is None else self._gyro_grid[0],
-                      gyro_integer=self._gyro_grid is not None and self._gyro_grid[1])
+                      quantum=_quantum(head),
+                      gyro_quantum=np.zeros(3) if gyro is None else _quantum(gyro),
+                      gyro_integer=gyro is not None and bool(np.all(gyro == np.round(gyro))
+                                                             and np.any(gyro != 0)))
 
     def _append(self, part: dict[str, np.ndarray]) -> None:
         """Copy a chunk's blocks into the columns (a view would keep the parsed chunk alive)."""
@@ -206,6 +213,11 @@ class _Column:
     def array(self) -> np.ndarray:
         assert self._data is not None
         return self._data[:self.count]
+
+
+#: Rows whose readings show the grid of the values (the LSB): a few thousand do, and sorting
+#: a whole chunk is start-up time.
+GRID_ROWS = 5000
 
 
 def _quantum(accel: np.ndarray) -> np.ndarray:

@@ -114,8 +114,58 @@ def block_length(rate_hz: float | None, settings: DetectorSettings) -> int:
     """
     if rate_hz is None:
         return 1
-    # round, not int: a median time step gives 999.9999999 Hz for a 1 kHz log.
-    return max(1, round(settings.window_s * rate_hz / settings.blocks_per_window))
+    # Rounded, not cut: a median time step gives 999.9999999 Hz for a 1 kHz log.
+    return max(1, nearest_count(settings.window_s * rate_hz / settings.blocks_per_window))
+
+
+#: Relative error of a rate estimated from time stamps (parsed text, nanosecond stamps, a
+#: first sample elsewhere) far above the rounding of its steps and far below any real rate
+#: difference: a count this near a whole (or half) number is that number.
+RATE_NOISE = 1e-9
+
+
+def nearest_count(x: float) -> int:
+    """Round a count derived from a rate to the nearest whole number, halves up.
+
+    A count within RATE_NOISE of a half (0.25 s of blocks of 0.1 s: 2.5) is that half, so
+    999.99999999 Hz and 1000.0000001 Hz, the same log read from two formats, give one count.
+    Halves go up (3 blocks, 0.3 s trimmed for a settling time of 0.25 s), as most logs' rates
+    estimated from their stamps went (a hair over the nominal rate); an exact rate's went to
+    even (Python's round).
+
+    Parameters
+    ----------
+    x : float
+        A non-negative count (samples, blocks), derived from an estimated rate.
+
+    Returns
+    -------
+    int
+    """
+    twice = round(2 * x)
+    if abs(2 * x - twice) <= RATE_NOISE * max(1.0, 2 * x):
+        return (twice + 1) // 2
+    return round(x)
+
+
+def least_count(x: float) -> int:
+    """Give the fewest whole samples that reach a count derived from a rate (``n >= x``).
+
+    A count within RATE_NOISE of a whole number is that number (see :func:`nearest_count`).
+
+    Parameters
+    ----------
+    x : float
+        A non-negative count of samples, derived from an estimated rate.
+
+    Returns
+    -------
+    int
+    """
+    whole = round(x)
+    if abs(x - whole) <= RATE_NOISE * max(1.0, x):
+        return whole
+    return math.ceil(x)
 
 
 #: A hold noisier than the still noise is still a hold while its window variance stays under
@@ -152,9 +202,10 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
     if not timed or not rate_hz:
         half = max(1, settings.window_samples_untimed // 2)
         return _detect_untimed(blocks, window_stats(blocks, half)[2], half, settings)
+    # Every count from the rate is a whole number, the same for any rate within RATE_NOISE.
     window_samples = window_samples_of(rate_hz, settings)
-    settle_blocks = int(round(settings.settle_s * rate_hz / length))
-    min_samples = settings.min_pose_s * rate_hz
+    settle_blocks = nearest_count(settings.settle_s * rate_hz / length)
+    min_samples = least_count(settings.min_pose_s * rate_hz)
     half, wmean, wvar, full, ratio, reference = _still_windows(blocks, rate_hz, settings)
     threshold = ratio * reference
     still = full & (wvar < threshold)
@@ -164,7 +215,7 @@ def detect(blocks: Blocks, *, timed: bool, rate_hz: float | None,
     gate = None
     if blocks.gyro_mean is not None:
         gate = _gyro_gate(blocks, wmean, still, near_still, full, half, rate_hz, gyro_units,
-                          settings, creep_samples=max(min_samples, 3 * window_samples))
+                          settings, creep_samples=max(min_samples, least_count(3 * window_samples)))
         quiet = gate.quiet
 
     kept, short = _held(blocks, still & quiet, settle_blocks, min_samples, window_samples)
@@ -260,7 +311,7 @@ def _vetoed_turn(gate: _GyroGate | None, vetoed: list[tuple[int, int]]) -> float
     return float(stats.median(np.concatenate([gate.turn_deg_s[a:b] for a, b in vetoed])))
 
 
-def _held(blocks: Blocks, static: np.ndarray, settle_blocks: int, min_samples: float,
+def _held(blocks: Blocks, static: np.ndarray, settle_blocks: int, min_samples: int,
           window_samples: float) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
     """Trim the stretches of static blocks by the settling, [first, last).
 
@@ -275,7 +326,7 @@ def _held(blocks: Blocks, static: np.ndarray, settle_blocks: int, min_samples: f
         n = int(blocks.n[trimmed[0]:trimmed[1]].sum()) if trimmed[1] > trimmed[0] else 0
         if n >= min_samples:
             kept.append(trimmed)
-        elif held >= 0.3 * window_samples:
+        elif held >= least_count(0.3 * window_samples):
             # A stretch starts half a window into the hold and ends half a window before its end:
             # still that long beyond the window, it was a hold too short to use, not a pause.
             short.append((first, last))
@@ -287,7 +338,7 @@ def _overlaps(stretch: tuple[int, int], others: list[tuple[int, int]]) -> bool:
 
 
 def _noisier_holds(blocks: Blocks, relaxed: np.ndarray, kept: list[tuple[int, int]],
-                   settle_blocks: int, min_samples: float,
+                   settle_blocks: int, min_samples: int,
                    threshold: float) -> list[tuple[int, int]]:
     """Stretches that may be holds noisier than the still noise, [first, last) of blocks.
 
@@ -366,7 +417,7 @@ def _still_windows(blocks: Blocks, rate_hz: float | None, settings: DetectorSett
     Returns the half-width in blocks, window means (B, 3), variance traces (B,), which windows
     are complete, the χ² ratio threshold and the still-noise reference.
     """
-    half = max(1, int(round(window_samples_of(rate_hz, settings) / blocks.length)) // 2)
+    half = max(1, nearest_count(window_samples_of(rate_hz, settings) / blocks.length) // 2)
     nw, wmean, wvar = window_stats(blocks, half)
     full = nw >= 0.9 * (2 * half + 1) * blocks.length
     ratio = stats.chi2_ratio_quantile(max(nw.max() - 1, 2.0), settings.false_alarm)
@@ -504,7 +555,7 @@ class _GyroGate(NamedTuple):
 
 def _gyro_gate(blocks: Blocks, wmean: np.ndarray, still: np.ndarray, near_still: np.ndarray,
                full: np.ndarray, half: int, rate_hz: float, units: str,
-               settings: DetectorSettings, *, creep_samples: float) -> _GyroGate:
+               settings: DetectorSettings, *, creep_samples: int) -> _GyroGate:
     """Which windows the gyro lets through, and the creep it names.
 
     ``still`` (B,) are the accel-still windows, ``near_still`` those under NOISY_WINDOW_RATIO
