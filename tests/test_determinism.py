@@ -1,0 +1,135 @@
+"""The same log gives the same calibration from every format and however it is split (issue 20).
+
+The samples are a simulated accel + gyro + mag log as a ROS 2 bag gives them back (time
+``sec + nanosec·1e-9``, the field in µT), written again as CSV (shortest round-trip text),
+Parquet, Feather and HDF5, so every file holds the same doubles. Each is calibrated whole and
+read in other chunk sizes; the calibration files must be equal, every number to the bit,
+apart from where they came from (``created``, ``source``, ``input``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from fieldcal import api
+from fieldcal.io import formats
+from fieldcal.io.apply import format_rows
+from fieldcal.recording import Recording
+from fieldcal.simulate import MagConfig, SimConfig, simulate
+
+pa = pytest.importorskip("pyarrow")
+pq = pytest.importorskip("pyarrow.parquet")
+feather = pytest.importorskip("pyarrow.feather")
+h5py = pytest.importorskip("h5py")
+pytest.importorskip("rosbags")
+
+from test_io_ros import write_bag  # noqa: E402
+
+from fieldcal.io import ros  # noqa: E402
+
+NAMES = ["t", "ax", "ay", "az", "gx", "gy", "gz", "mx", "my", "mz"]
+SENSORS = ("accel", "gyro", "mag")
+UNITS = {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT"}
+RATES = (100.0, 1000.0)
+
+
+def _chunked(recording: Recording, rows: int) -> Recording:
+    """The recording read ``rows`` at a time, whatever its callers ask for."""
+    read = recording.chunks
+    return dataclasses.replace(recording, _read=lambda _rows: read(rows))
+
+
+def _calibrated(recording: Recording) -> dict:
+    """The calibration file's content, without where it came from."""
+    doc = api.calibrate(recording, sensors=SENSORS).to_dict()
+    for key in ("created", "source", "input"):
+        doc.pop(key, None)
+    return doc
+
+
+def _samples(recording: Recording) -> np.ndarray:
+    chunks = list(recording.chunks())
+    return np.column_stack([np.concatenate([c.t for c in chunks])]
+                           + [np.concatenate([c.triads[n] for c in chunks])
+                              for n in ("accel", "gyro", "mag")])
+
+
+@pytest.fixture(scope="module", params=RATES, ids=lambda rate: f"{rate:g}Hz")
+def files(request, tmp_path_factory) -> dict[str, Path]:
+    """One log in every format: the ROS 2 bag first, then the same doubles in table files."""
+    rate = request.param
+    sim = simulate(SimConfig(hold_s=3.0, rest_s=2.0, move_s=1.0, rate_hz=rate,
+                             mag=MagConfig()), np.random.default_rng(4))
+    folder = tmp_path_factory.mktemp(f"log{rate:g}")
+    bag = write_bag("sqlite3", folder / "bag", {
+        "/imu/data": (ros.IMU, sim.t_s, np.hstack([sim.accel_raw, sim.gyro_raw])),
+        "/imu/mag": (ros.MAGNETIC_FIELD, sim.t_s, sim.mag_raw * 1e-6)})
+    data = _samples(formats.read(bag))
+    (folder / "log.csv").write_text(",".join(NAMES) + "\n" + format_rows(data, ["%r"] * 10),
+                                    encoding="utf-8")
+    table = pa.table({n: data[:, i] for i, n in enumerate(NAMES)})
+    pq.write_table(table, folder / "log.parquet", row_group_size=7919)
+    feather.write_feather(table, folder / "log.feather", chunksize=12_345)
+    with h5py.File(folder / "log.h5", "w") as file:
+        for i, name in enumerate(NAMES):
+            file.create_dataset(name, data=data[:, i], chunks=(4096,))
+    return {"bag": bag, **{suffix: folder / f"log.{suffix}"
+                           for suffix in ("csv", "parquet", "feather", "h5")}}
+
+
+def _recording(path: Path) -> Recording:
+    recording = formats.read(path)
+    return recording if path.is_dir() else recording.with_units(**UNITS)
+
+
+def test_every_format_and_chunking_gives_the_same_calibration(files):
+    reference = _calibrated(_recording(files["bag"]))
+    assert set(reference["sensors"]) == set(SENSORS)
+    for name, path in files.items():
+        recording = _recording(path)
+        assert np.array_equal(_samples(recording), _samples(_recording(files["bag"]))), name
+        # Every chunking of the CSV, whose reader sizes its chunks by the line length.
+        for rows in (None, 997, 20_000, 123_457) if name == "csv" else (None, 20_000):
+            got = _calibrated(recording if rows is None else _chunked(recording, rows))
+            assert got == reference, (name, rows)
+
+
+@pytest.fixture(scope="module")
+def small():
+    """A 100 Hz accel + gyro + mag log in memory, with its calibration read whole."""
+    sim = simulate(SimConfig(hold_s=3.0, rest_s=2.0, move_s=1.0, mag=MagConfig()),
+                   np.random.default_rng(5))
+    recording = Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw, gyro=sim.gyro_raw,
+                                      mag=sim.mag_raw, units=UNITS)
+    return recording, _calibrated(recording)
+
+
+@settings(max_examples=8, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(rows=st.integers(min_value=50, max_value=60_000))
+def test_any_chunk_size_gives_the_same_calibration(small, rows):
+    recording, reference = small
+    assert _calibrated(_chunked(recording, rows)) == reference
+
+
+def test_the_magnetometer_keeps_the_same_samples_when_thinned(monkeypatch):
+    """Thinned to a cap the samples between holds cross at different chunks: the same kept."""
+    from fieldcal.pipeline import mag as mag_pipeline
+
+    sim = simulate(SimConfig(hold_s=3.0, rest_s=2.0, move_s=1.0, mag=MagConfig()),
+                   np.random.default_rng(6))
+    recording = Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw, gyro=sim.gyro_raw,
+                                      mag=sim.mag_raw, units=UNITS)
+    monkeypatch.setattr(mag_pipeline, "MAG_MAX_SAMPLES", 700)
+    kept = [mag_pipeline.analyse_mag(r).samples
+            for r in (recording, _chunked(recording, 333), _chunked(recording, 4_001))]
+    assert kept[0].thinned > 1
+    for other in kept[1:]:
+        assert other.thinned == kept[0].thinned
+        assert np.array_equal(other.raw, kept[0].raw) and np.array_equal(other.at, kept[0].at)
