@@ -26,6 +26,11 @@ _EXIT_INTERRUPTED = 2
 def main() -> None:
     """Run the command with argv; exit with its status (never returns)."""
     status = _EXIT_INTERRUPTED
+    # Before numpy loads OpenBLAS: its threads start and stop for every small product
+    # ((N, 3) @ (3, 3)), 27 ms threaded against 0.46 ms on one thread at 10^5 rows, and
+    # fieldcal has no product large enough to gain from them (bench/floors.py). A thread count
+    # the user set stays; batch's workers inherit this one.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     try:
         try:
             interrupts.install()
