@@ -133,3 +133,19 @@ def test_the_magnetometer_keeps_the_same_samples_when_thinned(monkeypatch):
     for other in kept[1:]:
         assert other.thinned == kept[0].thinned
         assert np.array_equal(other.raw, kept[0].raw) and np.array_equal(other.at, kept[0].at)
+
+
+def test_a_knocked_hold_needs_no_second_read():
+    """A window over a hold the detector rejects was a second read of the whole log."""
+    sim = simulate(SimConfig(disturbed_poses=6, hold_s=6.0), np.random.default_rng(3))
+    recording = Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw, gyro=sim.gyro_raw)
+    read, reads = recording.chunks, []
+
+    def counted(rows):
+        reads.append(rows)
+        yield from read(rows)
+
+    calibration = api.calibrate(dataclasses.replace(recording, _read=counted),
+                                sensors=("accel", "gyro"))
+    assert calibration.gyro is not None and calibration.gyro.rotation.motions > 0
+    assert len(reads) == 1

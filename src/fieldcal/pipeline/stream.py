@@ -283,7 +283,12 @@ class _SampleKeeper:
             self._pending, self._kept = [], []
 
     def finish(self) -> KeptSamples:
-        if self._complete and self._pending_rows:
+        if self._complete and self._pending_rows and not self._ranges:
+            # A log shorter than KEEP_PRUNE_ROWS is kept whole: its rows are held already, and
+            # a window over a hold the detector rejects (a knock) then needs no second read.
+            t, gyro_raw, acc = (np.concatenate([p[i] for p in self._pending]) for i in range(3))
+            self._kept, self._pending = [(t, gyro_raw, acc)], []
+        elif self._complete and self._pending_rows:
             self._prune(final=True)
         return KeptSamples(pieces=self._kept if self._complete else [],
                            dropped=np.array(self._dropped).reshape(-1, 2),
