@@ -20,7 +20,6 @@ from fieldcal.calibration import (
     RateTableQuality,
 )
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
-from fieldcal.gyro import MODEL_TERMS
 from fieldcal.model import ANGLES, BIAS, PARAMETER_NAMES, SCALE, AccelModel, ModelKind
 from fieldcal.pipeline import AccelRun, GyroRun, MagRun, PointRun
 from fieldcal.static import Detection
@@ -524,6 +523,8 @@ def _accel_verdict(result: AccelResult) -> Verdict:
 
 
 def _gyro_verdict(result: GyroResult) -> Verdict:
+    from fieldcal.gyro import MODEL_TERMS  # noqa: PLC0415 - a gyro's report only (start-up)
+
     if result.rate_table is not None:
         return _rate_table_verdict(result.rate_table)
     rotation = result.rotation

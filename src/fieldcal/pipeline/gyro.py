@@ -67,7 +67,11 @@ def _blocks_within(blocks: static.Blocks, spans: tuple[tuple[float, float], ...]
     """
     ranges = [np.arange(np.searchsorted(blocks.t_start, a, "left"),
                         np.searchsorted(blocks.t_end, b, "right")) for a, b in spans]
-    return np.unique(np.concatenate(ranges)) if ranges else np.empty(0, dtype=int)
+    if not ranges:
+        return np.empty(0, dtype=int)
+    # Sorted and deduplicated as np.unique would, which imports numpy.ma (12 ms of start-up).
+    found = np.sort(np.concatenate(ranges))
+    return found[np.concatenate([[True], found[1:] != found[:-1]])]
 
 
 def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | None = None,
