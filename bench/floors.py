@@ -1,0 +1,229 @@
+#!/usr/bin/env python3
+"""Issue 20's rows: fieldcal against its floor, side by side in one run, as ratios.
+
+    python3 bench/floors.py [--reps 7] [--before OLD/src]
+
+Every figure is a median over ``--reps`` fresh processes, interleaved (A, B, A, B, ...) so the
+machine's load falls on both alike. With ``--before`` the same rows run on another source tree
+too (the checkout before issue 20's changes), in the same interleaved loop.
+
+- ``calibrate`` of an Xsens-like log (51,000 rows, t + accel + gyro, 100 Hz), accelerometer
+  only and accelerometer + gyro, against ``np.loadtxt`` of the file;
+- OpenBLAS threads: ``w @ m.T`` on (10^5, 3) @ (3, 3), and ``mag.fit`` on 10^4 and 10^5
+  samples, with OpenBLAS's default threads and with one (as the ``fieldcal`` command sets it),
+  against a plain algebraic ellipsoid fit (ten-term quadric, ``np.linalg.lstsq``) of the same
+  samples;
+- how often the gyro's pass reads the log a second time, and what a pass over it costs.
+
+Writes bench/results/floors.md. Scratch files live in a temporary folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from _common import git_commit
+
+HERE = Path(__file__).resolve().parent
+SRC = HERE.parent / "src"
+RESULTS = HERE / "results" / "floors.md"
+
+LOADTXT = "import numpy as np; np.loadtxt({log!r}, delimiter=',', skiprows=1)"
+
+#: In a fresh process: the mean time of ``w @ m.T`` at 10^5 rows, and of mag.fit and of a
+#: plain algebraic fit on N samples (seconds), printed as 'name value' lines.
+SMALL_PRODUCTS = r"""
+import time, numpy as np
+from fieldcal import mag
+rng = np.random.default_rng(1)
+w, m = rng.normal(size=(100_000, 3)), rng.normal(size=(3, 3))
+w @ m.T
+start = time.perf_counter()
+for _ in range(200):
+    w @ m.T
+print("product", (time.perf_counter() - start) / 200)
+u = rng.normal(size=(100_000, 3))
+u /= np.linalg.norm(u, axis=1, keepdims=True)
+raw = u * [40.0, 36.0, 44.0] + [300.0, -120.0, 80.0] + rng.normal(scale=0.4, size=u.shape)
+for n in (10_000, 100_000):
+    x = raw[:n]
+    start = time.perf_counter()
+    mag.fit(x, field=50.0)
+    print(f"fit{n}", time.perf_counter() - start)
+    start = time.perf_counter()
+    for _ in range(10):
+        a, b, c = x.T
+        design = np.column_stack([a * a, b * b, c * c, a * b, a * c, b * c, a, b, c])
+        np.linalg.lstsq(design, np.ones(n), rcond=None)
+    print(f"plain{n}", (time.perf_counter() - start) / 10)
+"""
+
+#: In a fresh process: calibrate a log and count the reads of it (passes over its chunks).
+PASSES = r"""
+import sys, time
+from fieldcal import api
+from fieldcal.errors import FieldcalError
+from fieldcal.io import formats
+recording = formats.read(sys.argv[1])
+read, passes = recording.chunks, []
+def counted(rows):
+    passes.append(1)
+    yield from read(rows)
+import dataclasses
+recording = dataclasses.replace(recording, _read=counted)
+try:
+    api.calibrate(recording)
+except FieldcalError as err:  # a refused sensor: its passes still count
+    print("refused", 1)
+start = time.perf_counter()
+for _ in read(50_000):
+    pass
+print("passes", len(passes))
+print("pass_s", time.perf_counter() - start)
+"""
+
+
+def _env(src: Path, threads: str | None = None) -> dict[str, str]:
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    env.pop("OPENBLAS_NUM_THREADS", None)
+    if threads is not None:
+        env["OPENBLAS_NUM_THREADS"] = threads
+    return env
+
+
+def _timed(argv: list[str], env: dict[str, str]) -> float:
+    start = dt.datetime.now()
+    subprocess.run(argv, env=env, check=True, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL)
+    return (dt.datetime.now() - start).total_seconds()
+
+
+def _figures(argv: list[str], env: dict[str, str]) -> dict[str, float]:
+    done = subprocess.run(argv, env=env, check=True, capture_output=True, text=True)
+    return {line.split()[0]: float(line.split()[1]) for line in done.stdout.splitlines()
+            if len(line.split()) == 2}
+
+
+#: Logs whose passes are counted: name -> SimConfig's arguments. The first is the Xsens-like
+#: log the processes calibrate (bench/speed.py's: 30 random poses held 14.6 s, 100 Hz).
+LOGS = {
+    "xsens-like": {"poses": "random", "n_poses": 30, "hold_s": 14.6},
+    "creep-bumps": {"creep_poses": 2, "disturbed_poses": 2, "hold_s": 4.0},
+    "bursty 99.4 Hz": {"bursty": 8, "rate_hz": 99.4, "hold_s": 3.0},
+    "1 kHz + mag, 10 min": {"rate_hz": 1000.0, "poses": "random", "n_poses": 40,
+                            "hold_s": 10.0, "mag": True},
+}
+
+
+def _logs(folder: Path) -> dict[str, Path]:
+    """Write every log of LOGS as a CSV, as ``fieldcal simulate`` writes it."""
+    sys.path.insert(0, str(SRC))
+    import numpy as np  # noqa: PLC0415
+
+    from fieldcal import simulate  # noqa: PLC0415
+
+    paths = {}
+    for k, (name, options) in enumerate(LOGS.items()):
+        options = dict(options)
+        if options.pop("mag", False):
+            options["mag"] = simulate.MagConfig()
+        sim = simulate.simulate(simulate.SimConfig(**options), np.random.default_rng(1 + k))
+        paths[name] = folder / f"log{k}.csv"
+        with paths[name].open("w", encoding="utf-8") as stream:
+            simulate.write_csv(sim, stream)
+    return paths
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--reps", type=int, default=7)
+    parser.add_argument("--before", type=Path, help="another source tree, measured alongside")
+    args = parser.parse_args()
+    trees = {"after": SRC, **({"before": args.before.resolve()} if args.before else {})}
+    for src in trees.values():
+        subprocess.run([sys.executable, "-m", "compileall", "-q", str(src)], check=True)
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = Path(scratch)
+        logs = _logs(folder)
+        log = logs["xsens-like"]
+        rows = sum(1 for _ in log.open()) - 1
+        runs: dict[str, list[float]] = {}
+        floor = [sys.executable, "-c", LOADTXT.format(log=str(log))]
+        for _ in range(args.reps):
+            runs.setdefault("loadtxt", []).append(_timed(floor, _env(SRC)))
+            for tree, src in trees.items():
+                for sensors in ("accel", "accel,gyro"):
+                    argv = [sys.executable, "-m", "fieldcal", "calibrate", str(log), "-o",
+                            str(folder / "out.json"), "-q", "--overwrite", "--sensors", sensors]
+                    runs.setdefault(f"{tree} {sensors}", []).append(_timed(argv, _env(src)))
+        small: dict[str, dict[str, list[float]]] = {}
+        for _ in range(max(3, args.reps // 2)):
+            for threads in (None, "1"):
+                got = _figures([sys.executable, "-c", SMALL_PRODUCTS], _env(SRC, threads))
+                for key, value in got.items():
+                    small.setdefault(key, {}).setdefault(threads or "default", []).append(value)
+        passes = {(name, tree): _figures([sys.executable, "-c", PASSES, str(path)], _env(src))
+                  for name, path in logs.items() for tree, src in trees.items()}
+    _write(rows, runs, small, passes, args.reps)
+
+
+def _write(rows: int, runs: dict[str, list[float]], small: dict[str, dict[str, list[float]]],
+           passes: dict[tuple[str, str], dict[str, float]], reps: int) -> None:
+    median = {key: statistics.median(values) for key, values in runs.items()}
+    floor = median["loadtxt"]
+    lines = [
+        "# Issue 20: fieldcal against its floor",
+        "",
+        f"`python3 bench/floors.py --reps {reps}` at {git_commit() or 'a checkout'}, "
+        f"{dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M} UTC, {os.cpu_count()} cores "
+        f"(shared with other work, load {os.getloadavg()[0]:.1f}: compare ratios, not "
+        "seconds).",
+        "",
+        f"## calibrate of an Xsens-like log ({rows:,} rows, t + accel + gyro, 100 Hz)",
+        "",
+        f"Fresh processes, interleaved, median of {reps}; the floor is "
+        f"`np.loadtxt` of the file, {floor:.3f} s.",
+        "",
+        "| tree | sensors | wall (s) | ratio to loadtxt | goal |",
+        "|---|---|---|---|---|",
+    ]
+    for key, value in median.items():
+        if key == "loadtxt":
+            continue
+        tree, sensors = key.split(" ")
+        goal = "≤ 1.5" if sensors == "accel" else "≤ 2"
+        lines.append(f"| {tree} | {sensors} | {value:.3f} | {value / floor:.2f} | {goal} |")
+    lines += ["", "## OpenBLAS threads on small products", "",
+              "Fresh processes; OpenBLAS's default thread count against one thread "
+              "(`OPENBLAS_NUM_THREADS=1`, what the `fieldcal` command sets); medians.", "",
+              "| work | default threads | one thread | per sample, one thread | floor "
+              "(plain algebraic fit, one thread) | ratio to the floor |",
+              "|---|---|---|---|---|---|"]
+    med = {key: {k: statistics.median(v) for k, v in by.items()} for key, by in small.items()}
+    product = med["product"]
+    lines.append(f"| `w @ m.T`, (10^5, 3) @ (3, 3) | {1e3 * product['default']:.2f} ms | "
+                 f"{1e3 * product['1']:.2f} ms | | | |")
+    for n in (10_000, 100_000):
+        fit, plain = med[f"fit{n}"], med[f"plain{n}"]
+        lines.append(f"| `mag.fit`, {n:,} samples | {fit['default']:.3f} s | {fit['1']:.3f} s "
+                     f"| {1e6 * fit['1'] / n:.1f} µs (goal ≤ 3) | {1e3 * plain['1']:.2f} ms | "
+                     f"{fit['1'] / plain['1']:.0f} |")
+    lines += ["", "## Passes over the log", "",
+              "How many times `calibrate` (every sensor) reads the log, and what one read "
+              "costs (fieldcal's reader, no work).", "",
+              "| log | tree | reads | one read (s) |", "|---|---|---|---|"]
+    for (name, tree), got in passes.items():
+        lines.append(f"| {name} | {tree} | {got['passes']:.0f} | {got['pass_s']:.3f} |")
+    RESULTS.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print(RESULTS.read_text(encoding="utf-8"))
+
+
+if __name__ == "__main__":
+    main()
