@@ -79,7 +79,7 @@ def counted(rows):
 import dataclasses
 recording = dataclasses.replace(recording, _read=counted)
 try:
-    api.calibrate(recording)
+    api.calibrate(recording, force=True)
 except FieldcalError as err:  # a refused sensor: its passes still count
     print("refused", 1)
 start = time.perf_counter()
@@ -88,6 +88,14 @@ for _ in read(50_000):
 print("passes", len(passes))
 print("pass_s", time.perf_counter() - start)
 """
+
+
+NOTE_ON_PASSES = (
+    "A log with a magnetometer is read twice: its holds are the accelerometer's poses, known "
+    "only once the whole log is detected (the still threshold is a median over every "
+    "window), and the samples between them are thinned by their count; a second read by the "
+    "gyro comes only when the samples its first pass kept miss a motion window (a log over "
+    "KEEP_PRUNE_ROWS rows whose window crosses a hold the detector rejects).")
 
 
 def _env(src: Path, threads: str | None = None) -> dict[str, str]:
@@ -116,6 +124,7 @@ def _figures(argv: list[str], env: dict[str, str]) -> dict[str, float]:
 LOGS = {
     "xsens-like": {"poses": "random", "n_poses": 30, "hold_s": 14.6},
     "creep-bumps": {"creep_poses": 2, "disturbed_poses": 2, "hold_s": 4.0},
+    "six knocked holds": {"disturbed_poses": 6, "hold_s": 6.0},
     "bursty 99.4 Hz": {"bursty": 8, "rate_hz": 99.4, "hold_s": 3.0},
     "1 kHz + mag, 10 min": {"rate_hz": 1000.0, "poses": "random", "n_poses": 40,
                             "hold_s": 10.0, "mag": True},
@@ -216,11 +225,12 @@ def _write(rows: int, runs: dict[str, list[float]], small: dict[str, dict[str, l
                      f"| {1e6 * fit['1'] / n:.1f} µs (goal ≤ 3) | {1e3 * plain['1']:.2f} ms | "
                      f"{fit['1'] / plain['1']:.0f} |")
     lines += ["", "## Passes over the log", "",
-              "How many times `calibrate` (every sensor) reads the log, and what one read "
-              "costs (fieldcal's reader, no work).", "",
+              "How many times `calibrate --force` (every sensor) reads the log, and what one "
+              "read costs (fieldcal's reader, no work).", "",
               "| log | tree | reads | one read (s) |", "|---|---|---|---|"]
     for (name, tree), got in passes.items():
         lines.append(f"| {name} | {tree} | {got['passes']:.0f} | {got['pass_s']:.3f} |")
+    lines += ["", NOTE_ON_PASSES]
     RESULTS.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print(RESULTS.read_text(encoding="utf-8"))
 
