@@ -71,7 +71,8 @@ def _blocks_within(blocks: static.Blocks, spans: tuple[tuple[float, float], ...]
         return np.empty(0, dtype=int)
     # Sorted and deduplicated as np.unique would, which imports numpy.ma (12 ms of start-up).
     found = np.sort(np.concatenate(ranges))
-    return found[np.concatenate([[True], found[1:] != found[:-1]])]
+    unique: np.ndarray = found[np.concatenate([[True], found[1:] != found[:-1]])]
+    return unique
 
 
 def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | None = None,
