@@ -306,10 +306,12 @@ def expected_lines(text: str) -> dict[str, set[str]]:
     import warnings  # noqa: PLC0415
 
     from fieldcal import export  # noqa: PLC0415
+    from fieldcal.calibration import Calibration  # noqa: PLC0415
 
+    calibration = Calibration.from_dict(json.loads(text))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return {fmt: {line for body in export.export(json.loads(text), fmt).files.values()
+        return {fmt: {line for body in export.export(calibration, fmt).files.values()
                       for line in code_lines(fmt, body)} for fmt in CAL_FORMATS}
 
 
@@ -379,10 +381,10 @@ def calfile_main(argv: list[str]) -> int:
         assert made.returncode == 0, made.stderr
         text = base.read_text(encoding="utf-8")
         expected = expected_lines(text)
+        import fieldcal.apply  # noqa: F401, PLC0415
         import fieldcal.cli  # noqa: F401, PLC0415 - imported once, before the forks
         import fieldcal.export  # noqa: F401, PLC0415
         import fieldcal.htmlreport  # noqa: F401, PLC0415
-        import fieldcal.io.apply  # noqa: F401, PLC0415
 
         cal, results = folder / "fuzz.cal.json", folder / "results.txt"
         started = time.monotonic()

@@ -18,8 +18,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fieldcal import api
+from fieldcal.apply import apply, format_rows
 from fieldcal.io import formats
-from fieldcal.io.apply import format_rows
 from fieldcal.recording import Recording
 from fieldcal.simulate import MagConfig, SimConfig, simulate
 
@@ -149,3 +149,19 @@ def test_a_knocked_hold_needs_no_second_read():
                                 sensors=("accel", "gyro"))
     assert calibration.gyro is not None and calibration.gyro.rotation.motions > 0
     assert len(reads) == 1
+
+
+def test_apply_writes_the_same_samples_from_every_format_and_chunking(files, tmp_path):
+    """``apply`` of one calibration to the log in each format and chunk size: one output."""
+    calibration = api.calibrate(_recording(files["bag"]), sensors=SENSORS)
+    reference = None
+    for name, path in files.items():
+        recording = _recording(path)
+        for rows in (None, 997, 123_457):
+            output = tmp_path / f"{name}-{rows}.parquet"
+            apply(calibration, recording if rows is None else _chunked(recording, rows), output)
+            table = pq.read_table(output)
+            got = np.column_stack([table.column(n).to_numpy() for n in table.column_names])
+            if reference is None:
+                reference = got
+            assert np.array_equal(got, reference), (name, rows)

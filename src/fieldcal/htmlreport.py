@@ -1,10 +1,12 @@
-"""The calibration report: one self-contained HTML page (``fieldcal report``, ``calibrate
+"""The calibration report: one self-contained HTML page.
+
+The calibration report: one self-contained HTML page (``fieldcal report``, ``calibrate
 --report``).
 
 The page holds its CSS and its figures (inline SVG from :mod:`fieldcal.figures`); it loads
 nothing (a Content-Security-Policy forbids every request), reads on a phone and prints. Every
 text that comes from data is escaped. It renders what the calibration file holds and, when the
-log was analysed, what the pipeline computed (``api.Fitted``); it never fits.
+log was analysed, what the pipeline computed (``report.SummarySource``); it never fits.
 """
 
 from __future__ import annotations
@@ -27,16 +29,23 @@ from fieldcal.calibration import (
     MagResult,
     RateTableQuality,
 )
+from fieldcal.calibration.verdicts import (
+    LEVELS,
+    NOISE_TO_RATE_FAILS,
+    NOISE_TO_RATE_WORKS,
+    TriadVerdict,
+    verdict,
+)
 from fieldcal.errors import render
 from fieldcal.gravity import STANDARD_GRAVITY_M_S2
-from fieldcal.model import ANGLES, BIAS, SCALE, ModelKind, corrections
+from fieldcal.model import ANGLES, BIAS, SCALE, ModelKind
 from fieldcal.pipeline import AccelRun, PointRun
+from fieldcal.report import SummarySource
 from fieldcal.units import accel_raw_per_m_s2
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from fieldcal.api import Fitted
 
 #: In the first bytes of every report: the tool that made it.
 MARK = "<meta name='generator' content='fieldcal"
@@ -59,11 +68,11 @@ _Spell = Callable[[str], str]
 _NAMES = {"accel": "Accelerometer", "gyro": "Gyroscope", "mag": "Magnetometer"}
 
 
-def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: str,
+def build(calibration: Calibration, fitted: SummarySource | None = None, *, cal_name: str,
           log_name: str | None = None, warnings: Sequence[str] = (),
           without_log: str = "", lacking: Sequence[str] = (),
           names: Mapping[str, str] | None = None) -> Report:
-    """The report of ``calibration``; with ``fitted`` (the log analysed) its figures too.
+    """Build the report of ``calibration``; with ``fitted`` (the log analysed) its figures too.
 
     ``without_log`` says why there are no figures (no log given, or its analysis failed);
     ``lacking`` names the calibration's triads the log has not (their sections show the file
@@ -72,7 +81,7 @@ def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: s
     """
     spell = (lambda text: render(text, names)) if names is not None else render
     figures: dict[str, Figure] = {}
-    verdicts = [report.verdict(result) for result in calibration.sensors.values()]
+    verdicts = [verdict(result) for result in calibration.sensors.values()]
     parts = [_head(calibration, cal_name, log_name), _verdicts(verdicts, spell)]
     if fitted is None:
         parts.append(_section("Figures", "<p class='note'>" + _e(
@@ -104,9 +113,35 @@ def build(calibration: Calibration, fitted: Fitted | None = None, *, cal_name: s
     return Report(_page(calibration, cal_name, "\n".join(parts)), figures)
 
 
-def _refit_differs(calibration: Calibration, fitted: Fitted | None) -> list[str]:
-    """Where the fit of the log shown is not the file's (another log, or other options): the
-    figures' held-out errors are of that fit, the tables of the file."""
+def _refit_differs(calibration: Calibration, fitted: SummarySource | None) -> list[str]:
+    """Say where the fit of the log shown is not the file's.
+
+    Where the fit of the log shown is not the file's (another log, or other options): the
+    figures' held-out errors are of that fit, the tables of the file.
+    """
+    return [*_accel_refit_differs(calibration, fitted), *_gyro_refit_differs(calibration, fitted)]
+
+
+def _gyro_refit_differs(calibration: Calibration, fitted: SummarySource | None) -> list[str]:
+    """Say where the gyro fit of the log shown has another M or b than the file's.
+
+    Where the gyro fit of the log shown has another M or b than the file's: its figure's
+    residuals per motion are that fit's (the file keeps only their RMS).
+    """
+    gyro = calibration.sensors.get("gyro")
+    made = fitted.calibration.sensors.get("gyro") if fitted else None
+    if (not isinstance(gyro, GyroResult) or not isinstance(made, GyroResult)
+            or not len(made.motion_residual_deg)):
+        return []
+    if (np.allclose(made.correction, gyro.correction, rtol=1e-9, atol=0.0)
+            and np.allclose(made.offset, gyro.offset, rtol=1e-9, atol=0.0)):
+        return []
+    return ["the gyro fit of this log has another M or b than the calibration file's: the "
+            "gyro table is the file's, the residuals per motion in its figure this fit's"]
+
+
+def _accel_refit_differs(calibration: Calibration, fitted: SummarySource | None) -> list[str]:
+    """Say where the accelerometer's fit is not the file's (:func:`_refit_differs`)."""
     accel = calibration.sensors.get("accel")
     run = fitted.accel if fitted else None
     if not isinstance(accel, AccelResult) or run is None or accel.quality.coverage is None:
@@ -123,7 +158,7 @@ def _refit_differs(calibration: Calibration, fitted: Fitted | None) -> list[str]
 
 
 # -- sections ----------------------------------------------------------------------------------
-def _accel(result: AccelResult, fitted: Fitted | None, figures: dict[str, Figure],
+def _accel(result: AccelResult, fitted: SummarySource | None, figures: dict[str, Figure],
            spell: _Spell) -> str:
     from fieldcal import figures as fig  # noqa: PLC0415 - matplotlib only for figures
 
@@ -164,14 +199,20 @@ def _accel(result: AccelResult, fitted: Fitted | None, figures: dict[str, Figure
 
 
 def _observations(run: AccelRun | PointRun | None) -> str:
-    """What the accelerometer was fitted to, as the summary says it (the file alone does not
-    say)."""
+    """Name what the accelerometer was fitted to, as the summary says it.
+
+    What the accelerometer was fitted to, as the summary says it (the file alone does not
+    say).
+    """
     return "observations" if run is None else "rows" if isinstance(run, PointRun) else "poses"
 
 
 def _held_out(run: AccelRun | PointRun | None, result: AccelResult) -> str:
-    """The cross-validated row's label: how the norm errors were held out, in the summary's
-    words."""
+    """Label the cross-validated row: how the norm errors were held out.
+
+    The cross-validated row's label: how the norm errors were held out, in the summary's
+    words.
+    """
     if isinstance(run, PointRun):
         folds = run.fit.folds if run.fit is not None else 0
         return f"cross-validated, k-fold ({folds} contiguous blocks)" if folds else \
@@ -207,7 +248,7 @@ def _intervals(run: AccelRun, spell: _Spell) -> str:
             + "</details>")
 
 
-def _gyro(result: GyroResult, fitted: Fitted | None, figures: dict[str, Figure],
+def _gyro(result: GyroResult, fitted: SummarySource | None, figures: dict[str, Figure],
           spell: _Spell) -> str:
     from fieldcal import figures as fig  # noqa: PLC0415
 
@@ -218,7 +259,10 @@ def _gyro(result: GyroResult, fitted: Fitted | None, figures: dict[str, Figure],
                             "rotation residual per motion [°]")])
     run = fitted.gyro if fitted else None
     if run is not None and (run.fit is not None or run.table is not None):
-        body.append(_figure(figures, "gyro_residuals", fig.gyro_residuals(run, result),
+        # The fit of this log holds its motions' residuals; the file's result only their RMS.
+        made = fitted.calibration.sensors.get("gyro") if fitted else None
+        assert isinstance(made, GyroResult)
+        body.append(_figure(figures, "gyro_residuals", fig.gyro_residuals(run, made),
                             "Per attitude on the rate table: the calibrated rate's norm minus "
                             "the reference, from the fit of this log, fitted and with the "
                             "attitude left out of the fit."
@@ -248,7 +292,7 @@ def _gyro(result: GyroResult, fitted: Fitted | None, figures: dict[str, Figure],
 
 
 def _rate_table(table: RateTableQuality) -> str:
-    """The rate-norm fit's figures (a gyro calibrated on a rate table), and what they mean."""
+    """Show the rate-norm fit's figures (a gyro calibrated on a rate table), and what they mean."""
     sigma = table.predicted_scale_sigma
     rows = [["relative norm spread (RMS over the reference)", _percent(table.spread),
              _percent(table.spread_cross_validated)],
@@ -269,13 +313,13 @@ def _rate_table(table: RateTableQuality) -> str:
             f"{table.poses} static attitudes ({table.samples} still samples), each fitted to "
             f"the norm {table.reference_rad_s:.6g} rad/s (the table's rate, plus the vertical "
             "Earth rate when the latitude was given). A noise-to-rate up to "
-            f"{report.NOISE_TO_RATE_WORKS:g} works, beyond {report.NOISE_TO_RATE_FAILS:g} it "
+            f"{NOISE_TO_RATE_WORKS:g} works, beyond {NOISE_TO_RATE_FAILS:g} it "
             "does not; the "
             "predicted scale 1σ is what the noise allows before the fit, and the reported 1σ "
             "matches it unless the Birge ratio scaled it up.</p>")
 
 
-def _mag(result: MagResult, fitted: Fitted | None, figures: dict[str, Figure],
+def _mag(result: MagResult, fitted: SummarySource | None, figures: dict[str, Figure],
          spell: _Spell) -> str:
     from fieldcal import figures as fig  # noqa: PLC0415
 
@@ -328,7 +372,7 @@ def _accel_parameters(result: AccelResult, run: AccelRun | PointRun | None) -> s
     model, sigma = result.model, result.sigma
     raw_per_m_s2 = accel_raw_per_m_s2(result.units)
     rows = []
-    offset, offset_sigma = _calibrated_offset(result)
+    offset, offset_sigma = result.calibrated_offset, result.calibrated_offset_sigma
     for i, axis in enumerate("xyz"):
         rows.append([f"bias {axis}", _pm(model.bias[i], sigma[BIAS][i]), result.units,
                      _pm(offset[i], offset_sigma[i]) + " m/s²"])
@@ -362,21 +406,6 @@ def _accel_parameters(result: AccelResult, run: AccelRun | PointRun | None) -> s
             + _table(["", "value ± 1σ", "unit", "offset M·b (calibrated frame)"], rows)
             + f"<p class='note'>Model {_e(result.kind.value)}: calibrated = M (raw − b), in "
             f"m/s², scaled to gravity {result.reference_norm:.6g} m/s².{_e(inflated)}</p>")
-
-
-def _calibrated_offset(result: AccelResult) -> tuple[np.ndarray, np.ndarray]:
-    """M·b, m/s² (3,): the offset the calibration subtracts in the calibrated frame
-    (calibrated = M raw − M·b), and its 1σ from the file's covariance (central differences)."""
-    theta = result.model.as_vector()
-
-    def offsets(thetas: np.ndarray) -> np.ndarray:
-        return np.einsum("kij,kj->ki", corrections(thetas), thetas[:, BIAS])
-
-    steps = 1e-6 * np.maximum(np.abs(theta), 1e-3)
-    shifted = np.eye(len(theta)) * steps
-    jacobian = ((offsets(theta + shifted) - offsets(theta - shifted)) / (2 * steps[:, None])).T
-    variance = np.einsum("ij,jk,ik->i", jacobian, result.covariance, jacobian)
-    return offsets(theta[None])[0], np.sqrt(np.maximum(variance, 0.0))
 
 
 # -- HTML helpers ------------------------------------------------------------------------------
@@ -436,12 +465,12 @@ def _figure(figures: dict[str, Figure], name: str, figure: Figure, caption: str)
             "</figure>")
 
 
-def _verdicts(verdicts: Sequence[report.Verdict], spell: _Spell) -> str:
+def _verdicts(verdicts: Sequence[TriadVerdict], spell: _Spell) -> str:
     items = []
     for v in verdicts:
         advice = _list([spell(a) for a in v.advice])
         items.append(f"<div class='verdict {v.level}'><h2>{_e(_NAMES[v.sensor])}: "
-                     f"{_e(report.LEVELS[v.level])}</h2><p>{_e(spell(v.words))}</p>"
+                     f"{_e(LEVELS[v.level])}</h2><p>{_e(spell(v.words))}</p>"
                      + (f"<p><b>Advice</b></p>{advice}" if advice else "") + "</div>")
     return "<section class='verdicts'>" + "".join(items) + "</section>"
 

@@ -1,0 +1,514 @@
+#!/usr/bin/env python3
+"""The C library (c/): equality with Python per class of raw data, code size, stack and state
+memory, and instructions per sample.
+
+    python3 bench/clib.py            # about a minute; writes bench/results/clib.md
+    python3 bench/clib.py --fuzz 1000000   # the sample-stream fuzz target, ASan+UBSan build;
+                                           # writes bench/results/clib_fuzz.md (minutes)
+
+- Equality: fit_csv against Python on the simulated classes of tests/test_clib.py: poses found,
+  largest deviation of the closed form from ``normfit.closed_form`` on Python's pose means, and
+  how far the C closed form and the C refined result lie from Python's refined
+  (maximum-likelihood) result, in its σ.
+- Size: ``size`` of each object file of the host build (-Os), and for a Cortex-M4F
+  (arm-none-eabi-gcc -mcpu=cortex-m4 -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os, newlib-nano)
+  per object and for a linked firmware image (examples/firmware.c, board functions stubbed):
+  flash = text + data, RAM = data + bss. The M4F has single-precision hardware only: the
+  double accumulation is libgcc's software double, counted in the linked image.
+- Stack: GCC's -fstack-usage and -fcallgraph-info=su on the Cortex-M4F build, the deepest
+  path from each entry point; the state structs' sizes from the same build.
+- Instructions per sample: valgrind --tool=callgrind on the host (-O2), inclusive instructions
+  of fc_apply_array_f32 and fc_detect_update over 10⁵ samples.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import io
+import json
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import git_commit  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+C = ROOT / "c"
+RESULTS = ROOT / "bench" / "results" / "clib.md"
+SOURCES = ["fc_cal", "fc_linalg", "fc_ellipsoid", "fc_accel", "fc_refine", "fc_mag", "fc_detect",
+           "fc_coverage"]
+ARM = ["arm-none-eabi-gcc", "-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16",
+       "-mfloat-abi=hard", "-Os", "-std=c99", "-ffunction-sections", "-fdata-sections"]
+ENTRIES = ["fc_apply_array_f32", "fc_detect_update", "fc_detect_finish", "fc_accel_closed_form",
+           "fc_accel_refine", "fc_mag_fit",
+           "fc_coverage_assess", "fc_moments_add", "fc_ellipsoid_solve"]
+STATES = ["fc_detector", "fc_poses", "fc_moments", "fc_coverage", "fc_accel_fit_f32",
+          "fc_triad_cal_f32"]
+
+
+def run(command: list[str], cwd: Path | None = None) -> str:
+    done = subprocess.run(command, capture_output=True, text=True, check=True, cwd=cwd)
+    return done.stdout
+
+
+def build(out: Path, build_type: str, flags: str = "") -> Path:
+    run(["cmake", "-S", str(C), "-B", str(out), f"-DCMAKE_BUILD_TYPE={build_type}",
+         f"-DCMAKE_C_FLAGS={flags}", "-DFC_BUILD_TESTS=OFF"])
+    run(["cmake", "--build", str(out), "-j2"])
+    return out
+
+
+# --------------------------------------------------------------------------- equality
+
+def equality(fit_csv: Path, tmp: Path) -> list[str]:
+    sys.path.insert(0, str(ROOT / "src"))
+    from fieldcal import cli, normfit, pipeline, read, simulate  # noqa: PLC0415
+    from fieldcal.calibration import calfile  # noqa: PLC0415
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_clib import CLASSES, parameters  # noqa: PLC0415
+
+    lines = ["| class | poses (noisier holds) Python / C | scale (rel) | bias (/ radius) | "
+             "angles (rad) | M (rel) | C closed form − Python refined (σ) | "
+             "C refined − Python refined (σ) | C σ / Python σ |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name, config in CLASSES.items():
+        buffer = io.StringIO()
+        simulate.write_csv(simulate.simulate(config, np.random.default_rng(3)), buffer)
+        log = tmp / "log.csv"
+        log.write_text(buffer.getvalue())
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            poses = pipeline.detect(pipeline.reduce(read(log))).poses
+            cal = tmp / f"cal{len(lines)}.json"
+            cli.run(["calibrate", str(log), "-o", str(cal), "--sensors", "accel"])
+        done = subprocess.run([str(fit_csv), "--closed-form", "--poses-csv",
+                               str(tmp / "poses.csv")], input=buffer.getvalue(),
+                              capture_output=True, text=True, check=True)
+        own_c = int(np.loadtxt(tmp / "poses.csv", delimiter=",", skiprows=1, ndmin=2)[:, 9].sum())
+        section = json.loads(done.stdout)["sensors"]["accel"]
+        done = subprocess.run([str(fit_csv)], input=buffer.getvalue(), capture_output=True,
+                              text=True, check=True)
+        refined_c = json.loads(done.stdout)["sensors"]["accel"]
+        want = normfit.closed_form(np.array([p.mean for p in poses]), 9.80665)
+        model = section["model"]
+        angles = np.array([model["nonorthogonality"][k] for k in ("alpha", "beta", "gamma")])
+        radius = float(np.max(want.scale)) * 9.80665
+        matrix = np.array(section["correction"]["matrix"])
+        refined = calfile.read(cal)["sensors"]["accel"]
+        theta, ref = parameters(section, "model"), parameters(refined, "model")
+        sigma = parameters(refined, "uncertainty")
+        ratio = parameters(refined_c, "uncertainty") / sigma
+        lines.append(
+            f"| {name} | {len(poses)} ({sum(p.own_noise for p in poses)}) / "
+            f"{section['quality']['coverage']['poses']} ({own_c}) | "
+            f"{np.max(np.abs(np.array(model['scale']) / want.scale - 1)):.1e} | "
+            f"{np.max(np.abs(np.array(model['bias']) - want.bias)) / radius:.1e} | "
+            f"{np.max(np.abs(angles - [want.alpha, want.beta, want.gamma])):.1e} | "
+            f"{np.max(np.abs(matrix - want.correction)) / np.abs(want.correction).max():.1e} | "
+            f"{np.max(np.abs(theta - ref) / sigma):.2f} | "
+            f"{np.max(np.abs(parameters(refined_c, 'model') - ref) / sigma):.3f} | "
+            f"{ratio.min():.3f}–{ratio.max():.3f} |")
+    return lines
+
+
+def uneven_seeds(fit_csv: Path, tmp: Path, seeds: range = range(1, 9)) -> list[str]:
+    """The "uneven noise" class over several seeds: the same poses (and noisier holds) as
+    Python, and the refined result's distance from Python's in its 1σ."""
+    from test_clib import CLASSES, parameters  # noqa: PLC0415
+
+    from fieldcal import cli, pipeline, read, simulate  # noqa: PLC0415
+    from fieldcal.calibration import calfile  # noqa: PLC0415
+
+    same, distances = 0, []
+    for seed in seeds:
+        buffer = io.StringIO()
+        simulate.write_csv(simulate.simulate(CLASSES["uneven noise"],
+                                             np.random.default_rng(seed)), buffer)
+        log, cal = tmp / "seed.csv", tmp / f"seed{seed}.json"
+        log.write_text(buffer.getvalue())
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            poses = pipeline.detect(pipeline.reduce(read(log))).poses
+            cli.run(["calibrate", str(log), "-o", str(cal), "--sensors", "accel"])
+        done = subprocess.run([str(fit_csv), "--poses-csv", str(tmp / "seed-poses.csv")],
+                              input=buffer.getvalue(), capture_output=True, text=True,
+                              check=True)
+        found = np.loadtxt(tmp / "seed-poses.csv", delimiter=",", skiprows=1, ndmin=2)
+        same += int(len(found) == len(poses)
+                    and np.array_equal(found[:, 2], [p.n for p in poses])
+                    and np.array_equal(found[:, 9], [p.own_noise for p in poses]))
+        want = calfile.read(cal)["sensors"]["accel"]
+        got = json.loads(done.stdout)["sensors"]["accel"]
+        distances.append(float(np.max(np.abs(parameters(got, "model")
+                                             - parameters(want, "model"))
+                                      / parameters(want, "uncertainty"))))
+    return [f"\"uneven noise\" over seeds {seeds.start}–{seeds.stop - 1}: the same poses, "
+            f"noisier holds and sample counts as Python in {same} of {len(seeds)}; the C "
+            f"refined result {min(distances):.2f}–{max(distances):.2f}σ from Python's (median "
+            f"{float(np.median(distances)):.2f}σ). The rest is the noisier holds' own noise: "
+            "their sample variance here, their batch variance in Python."]
+
+
+# --------------------------------------------------------------------------- size
+
+def host_sizes(lib: Path) -> list[str]:
+    text = run(["size", str(lib)])
+    lines = ["| object | text | data | bss |", "|---|---|---|---|"]
+    total = [0, 0, 0]
+    for row in text.splitlines()[1:]:
+        parts = row.split()
+        if len(parts) >= 6:
+            values = [int(v) for v in parts[:3]]
+            total = [a + b for a, b in zip(total, values, strict=True)]
+            lines.append(f"| {parts[5].removesuffix('.c.o')} | " +
+                         " | ".join(str(v) for v in values) + " |")
+    lines.append("| **total** | " + " | ".join(f"**{v}**" for v in total) + " |")
+    return lines
+
+
+STUB = r"""
+#include "firmware.h"
+int board_read_imu(double *t, float a[3], float g[3]) { (void)t; (void)a; (void)g; return 0; }
+void board_prompt(const char *m, const char *d) { (void)m; (void)d; }
+void board_store(const fc_triad_cal_f32 *c) { (void)c; }
+static fc_triad_cal_f32 cal;
+int main(void)
+{
+    const float raw[3] = {0, 0, 1};
+    float out[3];
+    firmware_calibrate(100.0, 1.0f, &cal);
+    firmware_apply(&cal, raw, out);
+    return (int)out[0];
+}
+"""
+
+SIZES = "\n".join(f"const unsigned size_{name} = sizeof({name});" for name in STATES)
+
+
+def arm(tmp: Path) -> tuple[list[str], list[str], list[str], dict[str, float]]:
+    objects, size_lines = [], ["| object | text | data | bss |", "|---|---|---|---|"]
+    include = ["-I", str(C / "include"), "-I", str(C / "src"), "-I", str(C / "examples")]
+    for name in SOURCES:
+        obj = tmp / f"{name}.o"
+        run([*ARM, *include, "-fstack-usage", "-fcallgraph-info=su", "-c",
+             str(C / "src" / f"{name}.c"), "-o", str(obj)], cwd=tmp)
+        objects.append(obj)
+        size_lines.append(f"| {name} | " + " | ".join(str(v) for v in arm_size(obj)) + " |")
+    for name, text in (("firmware", None), ("stub", STUB), ("sizes", SIZES)):
+        source = C / "examples" / "firmware.c" if text is None else tmp / f"{name}.c"
+        if text is not None:
+            source.write_text('#include "fieldcal/fieldcal.h"\n#include "firmware.h"\n' + text)
+        run([*ARM, *include, "-fstack-usage", "-fcallgraph-info=su", "-c", str(source),
+             "-o", str(tmp / f"{name}.o")], cwd=tmp)
+    image = tmp / "firmware.elf"
+    run([*ARM, "--specs=nano.specs", "--specs=nosys.specs", "-Wl,--gc-sections",
+         *[str(o) for o in objects], str(tmp / "firmware.o"), str(tmp / "stub.o"),
+         "-lm", "-o", str(image)])
+    t, d, b = arm_size(image)
+    nano = tmp / "empty.elf"
+    (tmp / "empty.c").write_text("int main(void) { return 0; }\n")
+    run([*ARM, "--specs=nano.specs", "--specs=nosys.specs", "-Wl,--gc-sections",
+         str(tmp / "empty.c"), "-o", str(nano)])
+    et, ed, eb = arm_size(nano)
+    size_lines += ["",
+                   f"Linked firmware image (examples/firmware.c: detector, coverage, closed form, "
+                   f"refinement, "
+                   f"apply; libgcc soft double and newlib-nano): flash {t + d} B, RAM "
+                   f"{d + b} B static; an empty main() with the same libraries: flash "
+                   f"{et + ed} B, RAM {ed + eb} B; so fieldcal adds **{t + d - et - ed} B of "
+                   f"flash** and **{d + b - ed - eb} B of static RAM** (the firmware's detector "
+                   "and pose store)."]
+    size_lines += ["", "Where the image's code goes (`arm-none-eabi-nm --size-sort -S`, code "
+                   "symbols):", ""] + image_breakdown(image, objects + [tmp / "firmware.o"])
+    loop = arm_loop_instructions(tmp / "fc_cal.o", "fc_apply_array_f32")
+    size_lines += ["", f"fc_apply_array_f32 on the M4F: **{loop} instructions a sample** (its "
+                   "loop, counted in the -Os disassembly; straight-line code, one branch back)."]
+    state = ["| struct | bytes (Cortex-M4F) |", "|---|---|"]
+    for name in STATES:
+        value = read_constant(tmp / "sizes.o", f"size_{name}")
+        state.append(f"| {name} | {value} |")
+    states = {name: read_constant(tmp / "sizes.o", f"size_{name}") for name in STATES}
+    figures = {"flash": t + d - et - ed, "ram": d + b - ed - eb, "apply_m4f": loop,
+               "state": states["fc_detector"] + states["fc_poses"]}
+    return size_lines, stack_lines(tmp), state, figures
+
+
+def image_breakdown(image: Path, objects: list[Path]) -> list[str]:
+    """Code bytes of the linked image by origin: fieldcal, libgcc's software double, the rest."""
+    ours = set()
+    for obj in objects:
+        for line in run(["arm-none-eabi-nm", "--defined-only", str(obj)]).splitlines():
+            ours.add(line.split()[-1])
+    groups: dict[str, int] = {}
+    biggest: dict[str, list[tuple[int, str]]] = {}
+    seen = set()
+    for line in run(["arm-none-eabi-nm", "--size-sort", "-S", str(image)]).splitlines():
+        parts = line.split()
+        # libgcc names one routine twice (__aeabi_dadd and __adddf3): count an address once.
+        if len(parts) != 4 or parts[2] not in "tTwW" or parts[0] in seen:
+            continue
+        seen.add(parts[0])
+        size, name = int(parts[1], 16), parts[3]
+        if name in ours:
+            group = "fieldcal"
+        elif re.match(r"__(aeabi_[dfl]|.*[ds]f[23]|.*df[sd]i|.*sidf|.*unsdf|fix|float|cmpdf|"
+                      r"eqdf|gedf|ledf|gtdf|ltdf|nedf|unorddf)", name):
+            group = "libgcc software double"
+        else:
+            group = "newlib, libm, start-up"
+        groups[group] = groups.get(group, 0) + size
+        biggest.setdefault(group, []).append((size, name))
+    lines = ["| from | bytes | largest |", "|---|---|---|"]
+    for group, total in sorted(groups.items(), key=lambda item: -item[1]):
+        top = ", ".join(f"{name} {size}" for size, name in sorted(biggest[group])[::-1][:6])
+        lines.append(f"| {group} | {total} | {top} |")
+    return lines
+
+
+def arm_loop_instructions(obj: Path, function: str) -> int:
+    """Instructions one pass of the function's loop executes: from the loop's head (the target
+    of the branch back) to that branch, less the exit block the head's test jumps over."""
+    dump = run(["arm-none-eabi-objdump", "-d", "--no-show-raw-insn", str(obj)])
+    body = dump.split(f"<{function}>:\n", 1)[1].split("\n\n", 1)[0]
+    rows = [(int(m.group(1), 16), m.group(2)) for m in
+            re.finditer(r"^\s*([0-9a-f]+):\s+(.*)$", body, re.M)]
+    back = [(a, int(m.group(1), 16)) for a, text in rows
+            if (m := re.match(r"b(?:\.n|\.w)?\s+([0-9a-f]+)\b", text)) and int(m.group(1), 16) < a]
+    end, head = min(back, key=lambda branch: branch[1])  # exits branch back to the epilogue
+    test = [text for a, text in rows if a > head][0]
+    entry = int(re.match(r"b[\w.]*\s+([0-9a-f]+)", test).group(1), 16)  # the loop body
+    assert test.startswith("b") and entry > head, test
+    return 2 + sum(1 for a, _ in rows if entry <= a <= end)
+
+
+def arm_size(path: Path) -> tuple[int, int, int]:
+    """text, data and bss of an object or image."""
+    t, d, b = run(["arm-none-eabi-size", str(path)]).splitlines()[1].split()[:3]
+    return int(t), int(d), int(b)
+
+
+def read_constant(obj: Path, symbol: str) -> int:
+    """The value of a ``const unsigned`` in its own data section (little-endian)."""
+    dump = run(["arm-none-eabi-objdump", "-s", "-j", f".rodata.{symbol}", str(obj)])
+    words = [line.split()[1] for line in dump.splitlines() if re.match(r"^ [0-9a-f]{4} ", line)]
+    return int.from_bytes(bytes.fromhex(words[0]), "little")
+
+
+def stack_lines(tmp: Path) -> list[str]:
+    frames: dict[str, int] = {}
+    edges: dict[str, set[str]] = {}
+    for ci in tmp.glob("*.ci"):
+        text = ci.read_text()
+        for title, label in re.findall(r'node: \{ title: "([^"]+)" label: "([^"]*)"', text):
+            match = re.search(r"(\d+) bytes", label)
+            name = title.split(":")[-1]
+            if match:
+                frames[name] = max(frames.get(name, 0), int(match.group(1)))
+        for source, target in re.findall(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"',
+                                         text):
+            edges.setdefault(source.split(":")[-1], set()).add(target.split(":")[-1])
+
+    def deepest(name: str, seen: frozenset[str]) -> int:
+        if name in seen:
+            return 0
+        below = [deepest(callee, seen | {name}) for callee in edges.get(name, ())]
+        return frames.get(name, 0) + max(below, default=0)
+
+    lines = ["| entry point | deepest stack (B, Cortex-M4F -Os, libgcc/libm calls not counted) |",
+             "|---|---|"]
+    lines += [f"| {name} | {deepest(name, frozenset())} |" for name in ENTRIES]
+    return lines
+
+
+# --------------------------------------------------------------------------- instructions
+
+CALLGRIND_MAIN = r"""
+#include <stdio.h>
+#include "fieldcal/fieldcal.h"
+#define N 100000
+static float raw[3 * N], out[3 * N];
+static fc_detector d;
+static fc_poses poses;
+/* fc_apply_f32, the static inline one-sample form, in a loop of its own. */
+__attribute__((noinline)) static void apply_inline(const fc_triad_cal_f32 *cal, const float *r,
+                                                   float *o)
+{
+    long i;
+    for (i = 0; i < N; i++) {
+        fc_apply_f32(cal, r + 3 * i, o + 3 * i);
+    }
+}
+int main(void)
+{
+    const fc_triad_cal_f32 cal = {FC_CAL_VERSION, {{1.01f, 0, 0.02f}, {0.01f, 0.99f, 0.03f},
+                                  {0, 0, 1.02f}}, {0.1f, 0.2f, 0.3f}};
+    fc_detect_cfg cfg = fc_detect_default_cfg;
+    const float gyro[3] = {0.001f, 0.0f, 0.0f};
+    unsigned long seed = 1;
+    long i;
+    for (i = 0; i < 3 * N; i++) {
+        seed = (seed * 1103515245ul + 12345ul) & 0x7ffffffful;
+        raw[i] = (i % 3 == 2 ? 9.8f : 0.0f) + (float)seed * 1e-11f;
+    }
+    fc_apply_array_f32(&cal, raw, out, N);
+    apply_inline(&cal, raw, out);
+    cfg.gyro_rad_s_per_unit = 1.0f;
+    fc_detect_init(&d, &cfg);
+    for (i = 0; i < N; i++) {
+        fc_detect_update(&d, i * 0.01, raw + 3 * i, gyro, &poses);
+    }
+    fc_detect_finish(&d, &poses);
+    printf("%u %g\n", poses.count, out[0]);
+    return 0;
+}
+"""
+
+
+def instructions(lib: Path, tmp: Path) -> tuple[list[str], dict[str, float]]:
+    source = tmp / "cg.c"
+    source.write_text(CALLGRIND_MAIN)
+    binary = tmp / "cg"
+    run(["cc", "-std=gnu99", "-O2", "-g", "-I", str(C / "include"), str(source), str(lib), "-lm",
+         "-o", str(binary)])
+    out = tmp / "callgrind.out"
+    run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", str(binary)])
+    annotated = run(["callgrind_annotate", "--inclusive=yes", str(out)])
+    lines = ["| function | instructions per sample (host x86-64, -O2) |", "|---|---|"]
+    figures: dict[str, float] = {}
+    for name in ("apply_inline", "fc_apply_array_f32", "fc_detect_update"):
+        match = re.search(r"^\s*([\d,]+) .*\b" + name + r"\b", annotated, re.M)
+        count = int(match.group(1).replace(",", "")) if match else 0
+        label = "fc_apply_f32 (inline, in a loop)" if name == "apply_inline" else name
+        lines.append(f"| {label} | {count / 100000:.1f} |")
+        figures[name] = count / 100000
+    return lines, figures
+
+
+def fuzz(count: int) -> None:
+    """c/tests/fuzz_stream.c's driver, built with the sanitizers: ``count`` mutated streams."""
+    with tempfile.TemporaryDirectory() as name:
+        out = Path(name)
+        run(["cmake", "-S", str(C), "-B", str(out), "-DCMAKE_BUILD_TYPE=RelWithDebInfo",
+             "-DFC_SANITIZE=ON"])
+        run(["cmake", "--build", str(out), "-j2", "--target", "fuzz_stream"])
+        start = time.monotonic()
+        done = subprocess.run([str(out / "fuzz_stream"), str(count)], capture_output=True,
+                              text=True, check=False)
+        seconds = time.monotonic() - start
+    report = ["# fieldcal-c: the sample-stream fuzz target", "",
+              f"`python3 bench/clib.py --fuzz {count}` at {git_commit()}, "
+              f"{_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M} UTC.", "",
+              "c/tests/fuzz_stream.c (LLVMFuzzerTestOneInput: bytes as (Δt, accel, gyro) float32 "
+              "samples into the detector and the moments, then coverage, closed form, refinement "
+              "and the magnetometer fit), built with AddressSanitizer and "
+              "UndefinedBehaviorSanitizer with float-cast-overflow (-fno-sanitize-recover: a "
+              "finding aborts). Its driver "
+              "mutates a valid 14-pose stream (bit flips, bytes, NaN/inf/huge/subnormal floats, "
+              "truncation, prefixes) with a fixed seed.", "",
+              f"- exit status: {done.returncode} ({'clean' if done.returncode == 0 else 'FAILED'})",
+              f"- {done.stdout.strip()}".replace("\n", "; "),
+              f"- {seconds:.0f} s on the shared 2-core machine"]
+    if done.returncode != 0:
+        report += ["", "```", done.stderr[-3000:], "```"]
+    (RESULTS.parent / "clib_fuzz.md").write_text("\n".join(report) + "\n")
+    print("\n".join(report))
+
+
+#: The first round's figures (bench/results/clib.md at b733d12): flash and RAM the firmware
+#: image adds, the detector's and pose store's state, instructions a sample.
+FIRST_ROUND = {"flash": 26940, "ram": 2236, "state": 2180, "apply_inline": 51.0,
+               "fc_apply_array_f32": 50.0, "fc_detect_update": 219.4}
+
+#: Each aim of issue 21: the figure, its aim, and what stands between them where it is missed.
+AIMS = [
+    ("all code ≤ 8 KB flash (the linked image, over an empty main)", "flash", 8192, "B",
+     "fieldcal's own functions alone are ~3× the aim (the breakdown above: coverage, "
+     "refinement, the detector's judging and its pose and noisier-hold closing, the "
+     "ellipsoid solve are 1.3–2.6 KB each); libgcc's software double and libm add the rest "
+     "(the M4F has single precision only). Meeting it means leaving components out of the "
+     "image (coverage, refinement), not making them smaller; not measured as a build"),
+    ("fit state ≤ 1 KB RAM (detector + pose store)", "state", 1024, "B",
+     "the detector is 1.3 KB: its ring of FC_DETECT_RING = 12 blocks (48 B each) is 576 B, "
+     "the rest the block, window, pose and noisier-hold sums in double (float sums would "
+     "lose the variance of offset-binary counts to cancellation); the "
+     "pose store is 40 B a pose (FC_MAX_POSES = 32: 1 284 B; -DFC_MAX_POSES=16: 644 B). The "
+     "first round's 2 180 B grew by the noisier-hold sums and the slid window's sums"),
+    ("apply ≤ 30 instructions a sample: fc_apply_array_f32 on the M4F", "apply_m4f", 30,
+     "", ""),
+    ("apply ≤ 30 instructions a sample: fc_apply_array_f32, x86-64 callgrind",
+     "fc_apply_array_f32", 30, "",
+     "x86-64 SSE arithmetic is two-operand, so each product first copies a register (movaps); "
+     "the M4F's three-operand VFP with multiply-accumulate does the same loop in 28"),
+    ("accumulate + detect ≤ 100 instructions a sample, x86-64 callgrind", "fc_detect_update",
+     100, "",
+     "per sample 86 (the six double sums, one NaN test, the block bookkeeping) and per block "
+     "(10 samples) ~760: the slid window sums, the χ² and gyro tests with their square roots, "
+     "the pose and noisier-hold sums; callgrind_annotate: fc_detect_update 86, Judge 59, "
+     "CompleteBlock 17 a sample"),
+]
+
+
+def aims(figures: dict[str, float]) -> list[str]:
+    """The aims table: first round, now, and why where an aim is missed."""
+    lines = ["| aim | first round (b733d12) | now | |", "|---|---|---|---|"]
+    for text, key, limit, unit, why in AIMS:
+        if key not in figures:
+            continue
+        now = figures[key]
+        verdict = "met" if now <= limit else f"missed: {why}"
+        before = f"{FIRST_ROUND[key]:g} {unit}" if key in FIRST_ROUND else "not measured"
+        lines.append(f"| {text} | {before} | {now:.5g} {unit} | {verdict} |")
+    return lines
+
+
+def main() -> None:
+    if len(sys.argv) == 3 and sys.argv[1] == "--fuzz":
+        fuzz(int(sys.argv[2]))
+        return
+    figures: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as name:
+        tmp = Path(name)
+        release = build(tmp / "release", "Release")
+        small = build(tmp / "small", "MinSizeRel")
+        report = ["# fieldcal-c: equality with Python, size, memory, instructions",
+                  "", f"`python3 bench/clib.py` at {git_commit()}, "
+                  f"{_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M} UTC.", "",
+                  "## Equality with Python (fit_csv on simulated classes)", "",
+                  "Closed form against `normfit.closed_form` on the same pose means (the "
+                  "noisier holds, weighted by their own noise, in brackets), and the "
+                  "C closed form's and C refined result's distances from Python's refined result "
+                  "in that result's 1σ (worst parameter), and the ratio of the 1σ.", ""]
+        report += equality(release / "fit_csv", tmp)
+        report += [""] + uneven_seeds(release / "fit_csv", tmp)
+        report += ["", "## Code size, host (x86-64, -Os, `size libfieldcal.a`)", ""]
+        report += host_sizes(small / "libfieldcal.a")
+        if shutil.which("arm-none-eabi-gcc"):
+            arm_dir = tmp / "arm"
+            arm_dir.mkdir()
+            sizes, stacks, states, figures = arm(arm_dir)
+            report += ["", "## Cortex-M4F (arm-none-eabi-gcc -Os, newlib-nano)", ""] + sizes
+            report += ["", "## Stack", ""] + stacks
+            report += ["", "## State (caller-owned structs)", ""] + states
+        else:
+            report += ["", "arm-none-eabi-gcc not installed (Debian: gcc-arm-none-eabi "
+                       "libnewlib-arm-none-eabi): no Cortex-M4F figures."]
+        if shutil.which("valgrind"):
+            lines, counted = instructions(release / "libfieldcal.a", tmp)
+            report += ["", "## Instructions per sample", ""] + lines
+            figures.update(counted)
+        report += ["", "## Against the aims", ""] + aims(figures)
+    RESULTS.write_text("\n".join(report) + "\n")
+    print(RESULTS.read_text())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,593 @@
+/**
+ * @file fc_detect.c
+ * @brief Streaming static-pose detector (see fc_detect.h).
+ */
+#include <math.h>
+#include <string.h>
+
+#include "fieldcal/fc_detect.h"
+#include "fc_linalg.h"
+
+/* Upper 1e-5 quantile of the standard normal (stats.normal_quantile(1e-5)). */
+#define FALSE_ALARM_Z 4.264890793922825
+/* Upper 1e-5 / 2^j quantiles of the standard normal, j = 0..10 (stats.normal_quantile): the
+ * Bonferroni-corrected bounds of the steadiness test over up to 1024 segments. */
+static const double BonferroniZTable[11] = {
+    4.264891, 4.417173, 4.564788, 4.708130, 4.847543, 4.983328,
+    5.115748, 5.245038, 5.371406, 5.495039, 5.616103,
+};
+/* A hold noisier than the still noise is still a hold while its window variance stays under
+ * this many times the threshold (static.NOISY_WINDOW_RATIO). */
+#define NOISY_WINDOW_RATIO 16.0
+/* Step of the median tracking of the learned reference: a factor 1 ± 1/32 per still window. */
+#define TRACK_STEP (1.0 / 32.0)
+
+const fc_detect_cfg fc_detect_default_cfg = {
+    100.0f, 1.0f, 0.25f, 1.0f, 10u, 0.0f, 0.0f, 0.0f, 0.0f, 0.00872664626f,
+};
+
+/* Python's round(): halves to even, so block counts equal static.py's. */
+static uint32_t RoundEven(const double x)
+{
+    const double f = floor(x);
+    const double r = x - f;
+    uint32_t i = (uint32_t)f;
+    if (r > 0.5 || (r == 0.5 && (i % 2u) == 1u)) {
+        i++;
+    }
+    return i;
+}
+
+fc_status fc_detect_init(fc_detector *const d, const fc_detect_cfg *const cfg)
+{
+    double window_samples, dof, a;
+    if (d == NULL || cfg == NULL) {
+        return FC_ERR_NULL;
+    }
+    /* The ranges of static.DetectorSettings; beyond them the sample counts overflow 32 bits. */
+    if (!(cfg->rate_hz > 0.0 && cfg->rate_hz < 1e7) || !(cfg->window_s >= 1e-3f)
+        || !(cfg->window_s <= 1e4f) || !(cfg->min_pose_s >= 1e-3f) || !(cfg->min_pose_s <= 1e5f)
+        || !(cfg->settle_s >= 0.0f) || !(cfg->settle_s <= 1e4f)
+        || !(cfg->window_s * cfg->rate_hz <= 1e9) || !(cfg->min_pose_s * cfg->rate_hz <= 1e9)
+        || cfg->blocks_per_window == 0u || !(cfg->threshold_ratio >= 0.0f)
+        || !(cfg->threshold_ratio < 1e30f) || !(cfg->noise_reference >= 0.0f)
+        || !(cfg->noise_reference < 1e30f) || !(cfg->noise_floor >= 0.0f)
+        || !(cfg->noise_floor < 1e30f) || !(cfg->gyro_rad_s_per_unit >= 0.0f)
+        || !(cfg->gyro_rad_s_per_unit < 1e30f) || !(cfg->gyro_gate_rad_s > 0.0f)
+        || !(cfg->gyro_gate_rad_s < 1e30f)) {
+        return FC_ERR_SETTINGS;
+    }
+    memset(d, 0, sizeof *d);
+    d->cfg = *cfg;
+    window_samples = (double)cfg->window_s * cfg->rate_hz;
+    d->length = RoundEven(window_samples / cfg->blocks_per_window);
+    if (d->length < 1u) {
+        d->length = 1u;
+    }
+    d->half = RoundEven(window_samples / d->length) / 2u;
+    if (d->half < 1u) {
+        d->half = 1u;
+    }
+    d->settle = RoundEven((double)cfg->settle_s * cfg->rate_hz / d->length);
+    if (2u * d->half + 1u > FC_DETECT_RING || d->half + d->settle + 1u > FC_DETECT_RING) {
+        return FC_ERR_SETTINGS;
+    }
+    d->min_samples = (uint32_t)ceil((double)cfg->min_pose_s * cfg->rate_hz);
+    d->full_samples = (uint32_t)ceil(0.9 * (2u * d->half + 1u) * d->length);
+    if (cfg->threshold_ratio > 0.0f) {
+        d->ratio = cfg->threshold_ratio;
+    } else {
+        dof = (double)(2u * d->half + 1u) * d->length - 1.0;
+        if (dof < 2.0) {
+            dof = 2.0;
+        }
+        a = 1.0 - 2.0 / (9.0 * dof) + FALSE_ALARM_Z * sqrt(2.0 / (9.0 * dof));
+        d->ratio = (float)(a * a * a);
+    }
+    if (cfg->noise_reference > 0.0f) {
+        d->reference = cfg->noise_reference > cfg->noise_floor ? cfg->noise_reference
+                                                               : cfg->noise_floor;
+        d->learned = 1;
+    }
+    return FC_OK;
+}
+
+static const fc_block *Block(const fc_detector *const d, const uint32_t j)
+{
+    return &d->ring[j % FC_DETECT_RING];
+}
+
+/* Close the current run at block `last` (exclusive): a pose when long enough, merged with the
+ * previous one when it continues it. */
+static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *const poses)
+{
+    double mean[3], var[3];
+    int k;
+    fc_pose_f32 *prev;
+    d->in_run = 0;
+    if (d->pn < d->min_samples || d->pn < 2u) {
+        return FC_OK;
+    }
+    d->covered += d->pn; /* an ordinary pose inside the near-still run (static._noisier_holds) */
+    for (k = 0; k < 3; k++) {
+        const double m = d->ps[k] / d->pn;
+        const double m2 = d->pss[k] - d->ps[k] * m;
+        mean[k] = m + d->ref[k];
+        var[k] = (m2 > 0.0 ? m2 : 0.0) / (d->pn - 1u);
+    }
+    prev = (poses->count > 0u) ? &poses->pose[poses->count - 1u] : NULL;
+    if (d->have_last && prev != NULL
+        && d->run_first + d->settle - d->last_pose_end <= 3u * (2u * d->half + 1u)) {
+        int same = 1;
+        for (k = 0; k < 3; k++) {
+            const double se = sqrt((double)prev->var[k] / prev->n + var[k] / d->pn);
+            if (!(fabs((double)prev->mean[k] - mean[k]) <= 5.0 * se)) {
+                same = 0;
+            }
+        }
+        if (same) {
+            /* Continue the previous pose: pooled mean and scatter. */
+            const double n = (double)prev->n + d->pn;
+            for (k = 0; k < 3; k++) {
+                const double delta = mean[k] - prev->mean[k];
+                const double m2 = (double)prev->var[k] * (prev->n - 1u)
+                                  + var[k] * (d->pn - 1u) + delta * delta * prev->n * d->pn / n;
+                prev->mean[k] = fc_la_to_float(prev->mean[k] + delta * d->pn / n);
+                prev->var[k] = fc_la_to_float(m2 / (n - 1.0));
+            }
+            prev->n += d->pn;
+            prev->t_end_s = d->pt1;
+            d->last_pose_end = last - d->settle;
+            return FC_OK;
+        }
+    }
+    if (poses->count >= FC_MAX_POSES) {
+        d->rejected_full++;
+        return FC_ERR_FULL;
+    }
+    prev = &poses->pose[poses->count++];
+    for (k = 0; k < 3; k++) {
+        prev->mean[k] = fc_la_to_float(mean[k]);
+        prev->var[k] = fc_la_to_float(var[k]);
+    }
+    prev->n = d->pn;
+    prev->own_noise = 0u;
+    prev->t_start_s = d->pt0;
+    prev->t_end_s = d->pt1;
+    d->have_last = 1;
+    d->last_pose_end = last - d->settle;
+    return FC_OK;
+}
+
+/* The upper p-quantile of χ²(dof)/dof for the normal quantile z (Wilson–Hilferty,
+ * stats.chi2_ratio_quantile). */
+static double ChiRatio(const double dof, const double z)
+{
+    const double a = 1.0 - 2.0 / (9.0 * dof) + z * sqrt(2.0 / (9.0 * dof));
+    return a * a * a;
+}
+
+/* The normal quantile at 1e-5 / parts, interpolated within the octave of parts. */
+static double BonferroniZ(const uint32_t parts)
+{
+    uint32_t j = 0u, low = 1u;
+    while (j < 10u && 2u * low <= parts) {
+        low *= 2u;
+        j++;
+    }
+    if (j == 10u) {
+        return BonferroniZTable[10];
+    }
+    return BonferroniZTable[j]
+           + (BonferroniZTable[j + 1u] - BonferroniZTable[j]) * (double)(parts - low) / low;
+}
+
+/* Commit a complete segment (sums s, ss about ref over n samples) to the steadiness tests. */
+static void CommitSegment(fc_detector *const d, const double s[3], const double ss[3],
+                          const uint32_t n)
+{
+    double trace = 0.0, dof = n > 3u ? n - 1.0 : 2.0;
+    int k;
+    d->segments++;
+    d->seg_w += n;
+    for (k = 0; k < 3; k++) {
+        const double m = s[k] / n;
+        const double m2 = ss[k] - s[k] * m;
+        const double delta = m - d->seg_mean[k];
+        trace += (m2 > 0.0 ? m2 : 0.0) / (n > 1u ? n - 1.0 : 1.0);
+        d->seg_mean[k] += delta * n / d->seg_w;
+        d->seg_m2[k] += n * delta * (m - d->seg_mean[k]);
+    }
+    d->seg_dof_trace += dof * trace;
+    d->seg_dof += dof;
+    if (d->segments == 1u || trace < d->seg_min) {
+        d->seg_min = trace;
+    }
+    if (d->segments == 1u || trace > d->seg_max) {
+        d->seg_max = trace;
+    }
+}
+
+/* Add block b (inside the trimmed near-still run) to its sums and its filling segment. */
+static void NearAdd(fc_detector *const d, const fc_block *const b)
+{
+    int k;
+    if (d->nn == 0u) {
+        d->nt0 = b->t_first;
+    }
+    d->nt1 = b->t_last;
+    for (k = 0; k < 3; k++) {
+        const double s = (double)b->n * b->mean[k];
+        const double ss = (double)b->n * b->mean[k] * b->mean[k] + b->m2[k];
+        d->ns[k] += s;
+        d->nss[k] += ss;
+        d->gs[k] += s;
+        d->gss[k] += ss;
+    }
+    d->nn += b->n;
+    d->gn += b->n;
+    if (++d->gblocks == 2u * d->half + 1u) {
+        if (d->hn > 0u) {
+            CommitSegment(d, d->hs, d->hss, d->hn);
+        }
+        for (k = 0; k < 3; k++) {
+            d->hs[k] = d->gs[k];
+            d->hss[k] = d->gss[k];
+            d->gs[k] = d->gss[k] = 0.0;
+        }
+        d->hn = d->gn;
+        d->gn = d->gblocks = 0u;
+    }
+}
+
+/* static._unsteady on the segments, with trace the run's variance trace: steady when no
+ * segment's trace lies outside the χ² ratio quantiles against the pooled one, and the segment
+ * means scatter no more than white noise would. */
+static int Steady(fc_detector *const d, const double trace)
+{
+    double dof, pooled, z, low;
+    int k;
+    if (d->gn > 0u) { /* a remainder shorter than a window joins the last segment */
+        for (k = 0; k < 3; k++) {
+            d->hs[k] += d->gs[k];
+            d->hss[k] += d->gss[k];
+        }
+        d->hn += d->gn;
+    }
+    if (d->hn > 0u) {
+        CommitSegment(d, d->hs, d->hss, d->hn);
+    }
+    if (d->segments >= 3u) {
+        const double batches = (d->seg_m2[0] + d->seg_m2[1] + d->seg_m2[2]) / (d->segments - 1u);
+        const double wander = batches / (trace > 1e-300 ? trace : 1e-300);
+        if (wander > ChiRatio(d->segments > 3u ? d->segments - 1.0 : 2.0, FALSE_ALARM_Z)) {
+            return 0;
+        }
+    }
+    dof = d->seg_dof / d->segments;
+    pooled = d->seg_dof_trace / d->seg_dof;
+    pooled = pooled > 1e-300 ? pooled : 1e-300;
+    z = BonferroniZ(d->segments > 2u ? d->segments : 2u);
+    low = ChiRatio(dof, -z);
+    return d->seg_max / pooled <= ChiRatio(dof, z) && d->seg_min / pooled >= (low > 0.0 ? low : 0.0);
+}
+
+/* Close the near-still run: a noisier hold when long enough, mostly not an ordinary pose,
+ * louder than the threshold and steady; it replaces the ordinary poses found inside it. */
+static fc_status CloseNear(fc_detector *const d, fc_poses *const poses)
+{
+    double var[3], trace = 0.0;
+    fc_pose_f32 *p;
+    int k;
+    d->in_near = 0;
+    if (d->nn < d->min_samples || d->nn < 2u || !(2.0 * d->covered < d->nn)) {
+        return FC_OK;
+    }
+    for (k = 0; k < 3; k++) {
+        const double m2 = d->nss[k] - d->ns[k] * (d->ns[k] / d->nn);
+        var[k] = (m2 > 0.0 ? m2 : 0.0) / (d->nn - 1u);
+        trace += var[k];
+    }
+    if (!(trace > d->ratio * d->reference) || !Steady(d, trace)) {
+        return FC_OK;
+    }
+    if (poses->count > d->near_count) {
+        poses->count = d->near_count;
+    }
+    if (poses->count >= FC_MAX_POSES) {
+        d->rejected_full++;
+        return FC_ERR_FULL;
+    }
+    p = &poses->pose[poses->count++];
+    for (k = 0; k < 3; k++) {
+        p->mean[k] = fc_la_to_float(d->ns[k] / d->nn + d->ref[k]);
+        p->var[k] = fc_la_to_float(var[k]);
+    }
+    p->n = d->nn;
+    p->own_noise = 1u;
+    p->t_start_s = d->nt0;
+    p->t_end_s = d->nt1;
+    d->have_last = 0; /* ordinary poses do not continue a noisier one (static._grouped_poses) */
+    return FC_OK;
+}
+
+/* Start a near-still run at block c. */
+static void OpenNear(fc_detector *const d, const uint32_t c, const fc_poses *const poses)
+{
+    int k;
+    d->in_near = 1;
+    d->near_first = c;
+    d->near_count = poses->count;
+    d->covered = d->nn = d->gn = d->gblocks = d->hn = d->segments = 0u;
+    d->seg_dof_trace = d->seg_dof = d->seg_min = d->seg_max = d->seg_w = 0.0;
+    for (k = 0; k < 3; k++) {
+        d->ns[k] = d->nss[k] = d->gs[k] = d->gss[k] = d->hs[k] = d->hss[k] = 0.0;
+        d->seg_mean[k] = d->seg_m2[k] = 0.0;
+    }
+}
+
+/* Add (sign 1) or remove (sign −1) block j to the window's sums. */
+static void WindowAdd(fc_detector *const d, const uint32_t j, const double sign)
+{
+    const fc_block *const b = Block(d, j);
+    const double n = sign * b->n;
+    int k;
+    d->wn += n;
+    for (k = 0; k < 3; k++) {
+        d->ws[k] += n * b->mean[k];
+        d->wss[k] += n * b->mean[k] * b->mean[k] + sign * b->m2[k];
+        d->wg[k] += n * b->gyro[k];
+    }
+}
+
+/* The window's sums over blocks [lo, hi]: slid by a block at a time from the last window
+ * (two blocks' work instead of 2·half + 1), summed afresh every window length so that the
+ * rounding of the additions and removals cannot build up, and whenever the block leaving
+ * could already have been overwritten in the ring. */
+static void Window(fc_detector *const d, const uint32_t lo, const uint32_t hi)
+{
+    const uint32_t width = 2u * d->half + 1u;
+    int k;
+    if (d->win_hi == 0u || lo % width == 0u || width + 1u > FC_DETECT_RING || lo > d->win_hi) {
+        d->wn = 0.0;
+        for (k = 0; k < 3; k++) {
+            d->ws[k] = d->wss[k] = d->wg[k] = 0.0;
+        }
+        d->win_lo = d->win_hi = lo;
+    }
+    for (; d->win_hi <= hi; d->win_hi++) {
+        WindowAdd(d, d->win_hi, 1.0);
+    }
+    for (; d->win_lo < lo; d->win_lo++) {
+        WindowAdd(d, d->win_lo, -1.0);
+    }
+}
+
+/* Block c is still: start a run or extend it. */
+static void ExtendRun(fc_detector *const d, const uint32_t c)
+{
+    int k;
+    if (!d->in_run) {
+        d->in_run = 1;
+        d->run_first = c;
+        d->pn = 0u;
+        for (k = 0; k < 3; k++) {
+            d->ps[k] = 0.0;
+            d->pss[k] = 0.0;
+        }
+    }
+    /* Block c − settle is inside the trimmed run [first + settle, last − settle) once c is
+     * still and at least 2·settle blocks into the run. */
+    if (c >= d->run_first + 2u * d->settle) {
+        const fc_block *const b = Block(d, c - d->settle);
+        if (d->pn == 0u) {
+            d->pt0 = b->t_first;
+        }
+        d->pt1 = b->t_last;
+        for (k = 0; k < 3; k++) {
+            d->ps[k] += (double)b->n * b->mean[k];
+            d->pss[k] += (double)b->n * b->mean[k] * b->mean[k] + b->m2[k];
+        }
+        d->pn += b->n;
+    }
+}
+
+/* Whether the gyro lets the window through: its rate across the window's gravity direction
+ * (still level removed) under the gate. */
+static int GyroQuiet(fc_detector *const d, const double wm[3], const double g[3],
+                     const int accel_still)
+{
+    int k, quiet;
+    double up[3], norm = 0.0, w[3], along = 0.0, perp = 0.0;
+    if (d->gyro_level_n == 0.0) {
+        for (k = 0; k < 3; k++) {
+            d->gyro_level[k] = g[k];
+        }
+    }
+    for (k = 0; k < 3; k++) {
+        up[k] = wm[k] + d->ref[k];
+        norm += up[k] * up[k];
+        w[k] = (g[k] - d->gyro_level[k]) * d->cfg.gyro_rad_s_per_unit;
+    }
+    norm = sqrt(norm);
+    for (k = 0; k < 3; k++) {
+        up[k] = norm > 0.0 ? up[k] / norm : 0.0;
+        along += w[k] * up[k];
+    }
+    for (k = 0; k < 3; k++) {
+        const double r = w[k] - along * up[k];
+        perp += r * r;
+    }
+    quiet = sqrt(perp) <= d->cfg.gyro_gate_rad_s;
+    /* The still level: a running mean over the windows whose whole rate is under the
+     * gate, so that turning about gravity (let through above) does not pull it. */
+    if (accel_still && quiet && sqrt(perp + along * along) <= d->cfg.gyro_gate_rad_s) {
+        d->gyro_level_n += 1.0;
+        for (k = 0; k < 3; k++) {
+            d->gyro_level[k] += (g[k] - d->gyro_level[k]) / d->gyro_level_n;
+        }
+    }
+    return quiet;
+}
+
+/* Judge block c with the blocks up to `newest` in the ring. */
+static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t newest,
+                       fc_poses *const poses)
+{
+    const uint32_t lo = c >= d->half ? c - d->half : 0u;
+    const uint32_t hi = c + d->half < newest ? c + d->half : newest;
+    double n, wm[3], m2[3], g[3], trace = 0.0;
+    int still = 0, near = 0, k;
+    fc_status status = FC_OK;
+    Window(d, lo, hi);
+    n = d->wn;
+    for (k = 0; k < 3; k++) {
+        wm[k] = d->ws[k] / n;
+        g[k] = d->wg[k] / n;
+        m2[k] = d->wss[k] - d->ws[k] * wm[k];
+        m2[k] = m2[k] > 0.0 ? m2[k] : 0.0;
+    }
+    for (k = 0; k < 3; k++) {
+        trace += m2[k] / (n > 1.0 ? n - 1.0 : 1.0);
+    }
+    if (n >= d->full_samples) {
+        if (!d->learned) {
+            d->reference = trace > d->cfg.noise_floor ? trace : d->cfg.noise_floor;
+            d->learned = 1;
+        }
+        still = trace < d->ratio * d->reference;
+        near = trace < NOISY_WINDOW_RATIO * d->ratio * d->reference;
+    }
+    if (near && d->cfg.gyro_rad_s_per_unit > 0.0f) {
+        near = GyroQuiet(d, wm, g, still);
+        still = still && near;
+    }
+    if (still && d->cfg.noise_reference == 0.0f) {
+        /* Track the median of the still windows, as static._noise_reference takes it. */
+        d->reference *= trace > d->reference ? 1.0 + TRACK_STEP : 1.0 - TRACK_STEP;
+        if (d->reference < d->cfg.noise_floor) {
+            d->reference = d->cfg.noise_floor;
+        }
+    }
+    if (!still && d->in_run) {
+        status = CloseRun(d, c, poses);
+    }
+    if (!near) {
+        if (d->in_near) {
+            const fc_status s = CloseNear(d, poses);
+            status = status != FC_OK ? status : s;
+        }
+        return status;
+    }
+    if (!d->in_near) {
+        OpenNear(d, c, poses);
+    }
+    if (c >= d->near_first + 2u * d->settle) {
+        NearAdd(d, Block(d, c - d->settle));
+    }
+    if (!still) {
+        return status;
+    }
+    ExtendRun(d, c);
+    return status;
+}
+
+static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
+{
+    fc_block *const b = &d->ring[d->blocks % FC_DETECT_RING];
+    int k;
+    for (k = 0; k < 3; k++) {
+        const double m = d->bs[k] / d->bn;
+        const double m2 = d->bss[k] - d->bs[k] * m;
+        b->mean[k] = fc_la_to_float(m);
+        b->m2[k] = fc_la_to_float(m2 > 0.0 ? m2 : 0.0);
+        b->gyro[k] = fc_la_to_float(d->bg[k] / d->bn);
+        d->bs[k] = d->bss[k] = d->bg[k] = 0.0;
+    }
+    b->n = d->bn;
+    b->t_first = fc_la_to_float(d->bt0);
+    b->t_last = fc_la_to_float(d->bt1);
+    d->bn = 0u;
+    d->blocks++;
+    if (d->blocks > d->half) {
+        const uint32_t c = d->blocks - 1u - d->half;
+        d->decided = c + 1u;
+        return Judge(d, c, d->blocks - 1u, poses);
+    }
+    return FC_OK;
+}
+
+fc_status fc_detect_update(fc_detector *const d, const double t_s, const float accel[3],
+                           const float gyro[3], fc_poses *const poses)
+{
+    int k;
+    double a[3], w[3];
+    if (d == NULL || accel == NULL || poses == NULL) {
+        return FC_ERR_NULL;
+    }
+    for (k = 0; k < 3; k++) {
+        a[k] = accel[k];
+        /* Without a gyro reading the sample is taken at the still level: no rotation seen. */
+        w[k] = gyro != NULL ? (double)gyro[k] : d->gyro_level[k];
+    }
+    /* One test for all seven: x − x is 0 for a finite x and NaN otherwise, and a sum keeps
+     * the NaN. */
+    if (!((t_s - t_s) + (a[0] - a[0]) + (a[1] - a[1]) + (a[2] - a[2]) + (w[0] - w[0])
+          + (w[1] - w[1]) + (w[2] - w[2]) == 0.0)) {
+        return FC_ERR_NONFINITE;
+    }
+    if (!d->started) {
+        for (k = 0; k < 3; k++) {
+            d->ref[k] = accel[k];
+        }
+        d->started = 1;
+    }
+    if (d->bn == 0u) {
+        d->bt0 = t_s;
+    }
+    for (k = 0; k < 3; k++) {
+        const double x = a[k] - d->ref[k];
+        d->bs[k] += x;
+        d->bss[k] += x * x;
+        d->bg[k] += w[k];
+    }
+    d->bt1 = t_s;
+    d->bn++;
+    return d->bn == d->length ? CompleteBlock(d, poses) : FC_OK;
+}
+
+fc_status fc_detect_finish(fc_detector *const d, fc_poses *const poses)
+{
+    fc_status status = FC_OK, s;
+    if (d == NULL || poses == NULL) {
+        return FC_ERR_NULL;
+    }
+    if (d->bn > 0u) {
+        status = CompleteBlock(d, poses);
+    }
+    while (d->decided < d->blocks) {
+        s = Judge(d, d->decided, d->blocks - 1u, poses);
+        d->decided++;
+        if (s != FC_OK) {
+            status = s;
+        }
+    }
+    if (d->in_run) {
+        s = CloseRun(d, d->blocks, poses);
+        if (s != FC_OK) {
+            status = s;
+        }
+    }
+    if (d->in_near) {
+        s = CloseNear(d, poses);
+        if (s != FC_OK) {
+            status = s;
+        }
+    }
+    return status;
+}
+
+float fc_detect_reference(const fc_detector *const d)
+{
+    return d == NULL ? 0.0f : fc_la_to_float(d->reference);
+}
