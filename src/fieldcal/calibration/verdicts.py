@@ -15,7 +15,6 @@ from fieldcal import wording
 from fieldcal.calibration.device import Calibration
 from fieldcal.calibration.quality import ErrorSummary, RateTableQuality
 from fieldcal.calibration.results import AccelResult, GyroResult, MagResult
-from fieldcal.gyro import MODEL_TERMS
 from fieldcal.model import PARAMETER_NAMES
 
 
@@ -158,6 +157,8 @@ def _accel_verdict(result: AccelResult) -> TriadVerdict:
 
 
 def _gyro_verdict(result: GyroResult) -> TriadVerdict:
+    from fieldcal.gyro import MODEL_TERMS  # noqa: PLC0415 - a gyro's verdict only (start-up)
+
     if result.rate_table is not None:
         return _rate_table_verdict(result.rate_table)
     rotation = result.rotation
