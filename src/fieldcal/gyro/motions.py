@@ -57,7 +57,7 @@ from fieldcal.gyro.rotation import (
     _steps,
     _unit,
 )
-from fieldcal.stats import median
+from fieldcal.stats import chi2_ratio_quantile, median
 
 #: Order of the six misalignment terms ``C_ij = D_ij / D_ii`` (as ``SimConfig.gyro_misalignment``).
 MISALIGNMENT_TERMS = ("xy", "xz", "yx", "yz", "zx", "zy")
@@ -338,6 +338,61 @@ def still_bias(holds_gyro_raw: Sequence[np.ndarray]) -> StillBias:
     count = kept.sum(axis=0)
     bias = np.where(kept, pooled, 0.0).sum(axis=0) / count
     return StillBias(bias=bias, sigma=noise / np.sqrt(count), n_samples=len(pooled))
+
+
+@dataclass(frozen=True, eq=False)
+class HoldScatter:
+    """How far the static holds' means scatter about the gyro model, against their noise.
+
+    Attributes
+    ----------
+    birge_ratio : float
+        ``√(χ²/dof)`` of the holds' means about the model's prediction, each axis weighted by
+        its mean's variance from the hold's own noise; NaN with no degrees of freedom.
+    dof : int
+        Three per hold less the three bias terms.
+    inflated : bool
+        χ² above its 99th percentile for ``dof`` (the accelerometer's rule): the bias and
+        matrix 1σ are scaled by ``birge_ratio``.
+    """
+
+    birge_ratio: float
+    dof: int
+    inflated: bool
+
+
+def hold_scatter(means_raw: np.ndarray, variance_raw2: np.ndarray,
+                 predicted_raw: np.ndarray) -> HoldScatter:
+    """Judge the holds' means against the model with the accelerometer's Birge-ratio rule.
+
+    A bias that wanders from hold to hold (temperature, in-run instability) moves each hold's
+    mean by more than its white noise allows; the constant bias then misses by that much, and
+    so may the matrix fitted with it.
+
+    Parameters
+    ----------
+    means_raw : numpy.ndarray, shape (N, 3)
+        Each hold's mean reading, raw units.
+    variance_raw2 : numpy.ndarray, shape (N, 3)
+        The variance of each mean from the hold's own noise, raw units².
+    predicted_raw : numpy.ndarray, shape (N, 3)
+        What the model says each hold reads: the bias, plus the vertical Earth rate where it
+        was removed, raw units.
+
+    Returns
+    -------
+    HoldScatter
+    """
+    means = np.asarray(means_raw, dtype=float).reshape(-1, 3)
+    variance = np.asarray(variance_raw2, dtype=float).reshape(-1, 3)
+    usable = np.all(variance > 0, axis=1) & np.all(np.isfinite(means), axis=1)
+    dof = 3 * int(usable.sum()) - 3
+    if dof <= 0:
+        return HoldScatter(birge_ratio=math.nan, dof=max(dof, 0), inflated=False)
+    residual = means[usable] - np.asarray(predicted_raw, dtype=float).reshape(-1, 3)[usable]
+    cost = float(np.sum(residual * residual / variance[usable]))
+    return HoldScatter(birge_ratio=math.sqrt(cost / dof), dof=dof,
+                       inflated=cost > dof * chi2_ratio_quantile(dof, 0.01))
 
 
 def _linear_system(motions: Sequence[Motion], bias_raw: np.ndarray) -> tuple[np.ndarray,

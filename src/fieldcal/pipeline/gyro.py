@@ -69,6 +69,9 @@ class GyroRun(NamedTuple):
     #: Whether the holds and motions support a g-sensitive bias (None: not tried, too few
     #: holds); when chosen, ``fit`` and ``bias`` are its joint fit's.
     g_sensitivity: gyro.GSensitivityChoice | None = None
+    #: The holds' means about the fitted model (None: g-sensitivity chosen, whose 1σ hold
+    #: their scatter already); when inflated, ``bias`` and ``fit`` carry the scaled 1σ.
+    hold_scatter: gyro.HoldScatter | None = None
 
 
 #: A time step this many times the typical one is a gap: a motion over it is not integrated.
@@ -393,16 +396,53 @@ def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto",
     except InsufficientDataError as err:
         raise InsufficientDataError(f"The gyro fit failed: {err}") from err
     sensitivity = _g_sensitivity(run, fitted) if g_sensitivity else None
+    scatter = None
     if sensitivity is not None and sensitivity.chosen:
         fitted = sensitivity.with_g.fit
         bias = gyro.StillBias(bias=fitted.offset, sigma=sensitivity.with_g.bias_sigma,
                               n_samples=run.bias.n_samples)
+    else:
+        scatter = _hold_scatter(run, bias)
+        if scatter.inflated:
+            fitted, bias = _inflated(fitted, bias, scatter.birge_ratio)
     _check_unit(run.units, fitted.scale)
     if not fitted.converged:
         warnings.warn(FieldcalWarning("the gyro fit stopped before it converged; its result may "
                                       "be off"), stacklevel=2)
     return run._replace(fit=fitted, bias=bias, rate_norm=_rate_norm_prediction(run, fitted),
-                        choice=choice, g_sensitivity=sensitivity)
+                        choice=choice, g_sensitivity=sensitivity, hold_scatter=scatter)
+
+
+def _hold_scatter(run: GyroRun, bias: gyro.StillBias | gyro.EarthRateBias) -> gyro.HoldScatter:
+    """Judge the holds' means (of two blocks or more) against the constant-bias model.
+
+    The model reads ``bias`` in every hold, plus the vertical Earth rate where it was removed
+    (``EarthRateBias.removed``, one row per non-empty hold).
+    """
+    from fieldcal import gyro  # noqa: PLC0415
+
+    removed = getattr(bias, "removed", None)
+    nonempty = [h for h in run.holds if len(h)]
+    earth = np.zeros((len(nonempty), 3)) if removed is None else np.asarray(removed)
+    held = [(h, e) for h, e in zip(nonempty, earth, strict=True) if len(h) >= 2]
+    means = np.array([h.mean(axis=0) for h, _ in held]).reshape(-1, 3)
+    # Block means of white noise: the variance of a hold's mean is theirs over their count,
+    # pooled over the holds (one noise): each hold's own, from a dozen blocks, would raise χ²
+    # by (n − 1)/(n − 3), 18 % for 14 blocks, and flag a clean gyro.
+    squares = sum((np.sum((h - h.mean(axis=0)) ** 2, axis=0) for h, _ in held), np.zeros(3))
+    pooled = squares / max(sum(len(h) - 1 for h, _ in held), 1)
+    variance = np.array([pooled / len(h) for h, _ in held]).reshape(-1, 3)
+    predicted = bias.bias + np.array([e for _, e in held]).reshape(-1, 3)
+    return gyro.hold_scatter(means, variance, predicted)
+
+
+def _inflated(fitted: gyro.GyroFit, bias: gyro.StillBias | gyro.EarthRateBias, birge: float
+              ) -> tuple[gyro.GyroFit, gyro.StillBias | gyro.EarthRateBias]:
+    """Scale the bias and matrix 1σ (covariance by its square) by the holds' Birge ratio."""
+    return (dataclasses.replace(fitted, correction_covariance=fitted.correction_covariance
+                                * birge**2, scale_sigma=fitted.scale_sigma * birge,
+                                misalignment_sigma=fitted.misalignment_sigma * birge),
+            dataclasses.replace(bias, sigma=bias.sigma * birge))
 
 
 def _g_sensitivity(run: GyroRun, fitted: gyro.GyroFit) -> gyro.GSensitivityChoice | None:
