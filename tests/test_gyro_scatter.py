@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fieldcal import api, pipeline
+from fieldcal import api, gyro, pipeline
 from fieldcal.recording import Recording
 from fieldcal.simulate import SimConfig, simulate
 from tests.test_gyro import HAND
@@ -46,9 +46,9 @@ def test_a_wandering_bias_gets_1_sigma_that_cover_it_over_20_seeds() -> None:
         inside.extend(error < run.bias.sigma)
         inside_today.extend(error < run.bias.sigma / scatter.birge_ratio)
         z.extend(error / run.bias.sigma)
-        assert run.fit is not None and run.choice is not None
-        ratio = run.fit.scale_sigma / run.choice.fit.scale_sigma
-        assert np.allclose(ratio, scatter.birge_ratio)
+        # The matrix's 1σ, scaled by the motions' residuals, cover it already (2/3 of the
+        # errors on these seeds; scaled by the holds' Birge ratio too, all of them).
+        assert run.fit is not None and run.choice is not None and run.fit is run.choice.fit
     print(f"bias coverage today {np.mean(inside_today):.2f}, scaled {np.mean(inside):.2f}, "
           f"mean z² {np.mean(np.square(z)):.2f}")
     assert np.mean(inside_today) < 0.3
@@ -59,8 +59,7 @@ def test_a_clean_gyro_keeps_todays_1_sigma() -> None:
     run, _ = calibrated(1, 0.0)
     scatter = run.hold_scatter
     assert scatter is not None and not scatter.inflated and 0.7 < scatter.birge_ratio < 1.3
-    assert run.fit is not None and run.choice is not None
-    assert np.array_equal(run.fit.scale_sigma, run.choice.fit.scale_sigma)
+    assert np.array_equal(run.bias.sigma, gyro.still_bias([h for h in run.holds if len(h)]).sigma)
 
 
 def test_the_summary_says_when_the_1_sigma_were_scaled() -> None:
@@ -69,4 +68,4 @@ def test_the_summary_says_when_the_1_sigma_were_scaled() -> None:
     run, _ = calibrated(2, WANDER_RAD_S)
     text = " ".join(" ".join(gyro_lines(run, ())).split())
     assert "the holds' means scatter beyond their noise (Birge ratio" in text
-    assert "the bias and matrix 1σ scaled up to match" in text
+    assert "the bias 1σ scaled up to match" in text

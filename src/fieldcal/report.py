@@ -366,7 +366,7 @@ def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
     scatter = run.hold_scatter
     if scatter is not None and scatter.inflated:
         lines += wrapped(f"  note      the holds' means scatter beyond their noise (Birge ratio "
-                         f"{scatter.birge_ratio:.2g}): the bias and matrix 1σ scaled up to match")
+                         f"{scatter.birge_ratio:.2g}): the bias 1σ scaled up to match")
     scale = "  ".join(f"{a} {v:.6g} ± {s:.2g}" for a, v, s in
                       zip("xyz", fit.scale, fit.scale_sigma, strict=True))
     lines.append(f"  scale     {scale}  [{raw} per rad/s]")

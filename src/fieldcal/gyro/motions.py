@@ -352,8 +352,8 @@ class HoldScatter:
     dof : int
         Three per hold less the three bias terms.
     inflated : bool
-        χ² above its 99th percentile for ``dof`` (the accelerometer's rule): the bias and
-        matrix 1σ are scaled by ``birge_ratio``.
+        χ² above its 99th percentile for ``dof`` (the accelerometer's rule): the bias 1σ is
+        scaled by ``birge_ratio``.
     """
 
     birge_ratio: float
@@ -366,8 +366,7 @@ def hold_scatter(means_raw: np.ndarray, variance_raw2: np.ndarray,
     """Judge the holds' means against the model with the accelerometer's Birge-ratio rule.
 
     A bias that wanders from hold to hold (temperature, in-run instability) moves each hold's
-    mean by more than its white noise allows; the constant bias then misses by that much, and
-    so may the matrix fitted with it.
+    mean by more than its white noise allows; the constant bias then misses by that much.
 
     Parameters
     ----------

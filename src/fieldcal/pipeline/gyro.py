@@ -70,7 +70,7 @@ class GyroRun(NamedTuple):
     #: holds); when chosen, ``fit`` and ``bias`` are its joint fit's.
     g_sensitivity: gyro.GSensitivityChoice | None = None
     #: The holds' means about the fitted model (None: g-sensitivity chosen, whose 1σ hold
-    #: their scatter already); when inflated, ``bias`` and ``fit`` carry the scaled 1σ.
+    #: their scatter already); when inflated, ``bias`` carries the scaled 1σ.
     hold_scatter: gyro.HoldScatter | None = None
 
 
@@ -404,7 +404,9 @@ def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto",
     else:
         scatter = _hold_scatter(run, bias)
         if scatter.inflated:
-            fitted, bias = _inflated(fitted, bias, scatter.birge_ratio)
+            # The bias only: the matrix's 1σ are scaled by the motions' own residuals already,
+            # which a wandering bias moves too (scaled again they covered 100 % of its errors).
+            bias = dataclasses.replace(bias, sigma=bias.sigma * scatter.birge_ratio)
     _check_unit(run.units, fitted.scale)
     if not fitted.converged:
         warnings.warn(FieldcalWarning("the gyro fit stopped before it converged; its result may "
@@ -436,13 +438,6 @@ def _hold_scatter(run: GyroRun, bias: gyro.StillBias | gyro.EarthRateBias) -> gy
     return gyro.hold_scatter(means, variance, predicted)
 
 
-def _inflated(fitted: gyro.GyroFit, bias: gyro.StillBias | gyro.EarthRateBias, birge: float
-              ) -> tuple[gyro.GyroFit, gyro.StillBias | gyro.EarthRateBias]:
-    """Scale the bias and matrix 1σ (covariance by its square) by the holds' Birge ratio."""
-    return (dataclasses.replace(fitted, correction_covariance=fitted.correction_covariance
-                                * birge**2, scale_sigma=fitted.scale_sigma * birge,
-                                misalignment_sigma=fitted.misalignment_sigma * birge),
-            dataclasses.replace(bias, sigma=bias.sigma * birge))
 
 
 def _g_sensitivity(run: GyroRun, fitted: gyro.GyroFit) -> gyro.GSensitivityChoice | None:
