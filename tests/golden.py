@@ -5,7 +5,9 @@ Only what legitimately varies between runs is normalised (creation time, fieldca
 temporary and checkout paths); every other difference fails with a readable diff, except
 numerical noise (another BLAS or numpy): a JSON float may differ by rel 1e-9 (abs 1e-12), a
 non-integer printed in text by one unit in its last printed digit (or rel 1e-9 for long
-reprs); integers printed in text are counts and compared exactly.
+reprs); integers printed in text are counts and compared exactly. A sentence that fieldcal
+wraps is compared re-joined: where it breaks depends on the length of the paths it names, which
+differs between checkouts (/work/shared against /check/work/shared).
 ``pytest tests/test_goldens.py --update-goldens`` rewrites the goldens (tests/goldens/README.md).
 """
 
@@ -111,10 +113,19 @@ def _tolerated(want: str, got: str) -> str:
     return "".join(part + num for part, num in zip(g_parts, [*nums, ""], strict=True))
 
 
+#: How fieldcal's text report continues a wrapped sentence (fieldcal.report's hanging indent).
+CONTINUED = re.compile(r"\n {12}(?=\S)")
+
+
+def _joined(text: str) -> list[str]:
+    """The lines of ``text`` with each wrapped sentence joined back into one line."""
+    return CONTINUED.sub(" ", text).splitlines()
+
+
 def text_diff(want: str, got: str, name: str) -> str:
-    """A unified diff of the golden text and this run's, after tolerated number noise ('' if
-    they agree)."""
-    w_lines, g_lines = want.splitlines(), got.splitlines()
+    """A unified diff of the golden text and this run's, after tolerated number noise and with
+    wrapped sentences re-joined ('' if they agree)."""
+    w_lines, g_lines = _joined(want), _joined(got)
     if len(w_lines) == len(g_lines):
         g_lines = [_tolerated(w, g) for w, g in zip(w_lines, g_lines, strict=True)]
     else:  # lines added or dropped: align the lines that are still there

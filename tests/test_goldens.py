@@ -342,6 +342,13 @@ def test_a_printed_number_may_move_by_one_unit_in_its_last_digit(golden, now):
     assert text_diff(golden, now, "x") == ""
 
 
+def test_a_sentence_wrapped_elsewhere_because_a_path_is_longer_is_the_same():
+    golden = "note      the accel: <shared>/a/b: no\n            static pose found"
+    now = "note      the accel: <shared>/a/b:\n            no static pose found"
+    assert text_diff(golden, now, "x") == ""
+    assert text_diff(golden, now.replace("no static", "no  static"), "x") != ""
+
+
 @pytest.mark.parametrize(("golden", "now"), [
     ("RMS 0.000522, max 0.00836", "RMS 0.000524, max 0.00836"),  # two units
     ("14 static poses used", "15 static poses used"),  # a count
