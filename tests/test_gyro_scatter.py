@@ -6,7 +6,7 @@ import numpy as np
 
 from fieldcal import api, gyro, pipeline
 from fieldcal.recording import Recording
-from fieldcal.simulate import SimConfig, simulate
+from fieldcal.simulate import SimConfig, Simulation, simulate
 from tests.test_gyro import HAND
 
 #: A bias that wanders from hold to hold by this much (1σ, rad/s per axis): 20x the white
@@ -14,13 +14,14 @@ from tests.test_gyro import HAND
 WANDER_RAD_S = 2e-4
 
 
-def calibrated(seed: int, wander_rad_s: float) -> tuple[pipeline.GyroRun, np.ndarray]:
-    """Fit a simulated gyro (no Earth rate, no G tried) whose bias steps by N(0, wander) per hold.
+def session(seed: int, wander_rad_s: float, *, earth_rate: bool = False
+            ) -> tuple[pipeline.GyroRun, Simulation, pipeline.AccelRun]:
+    """Fit a simulated gyro (no G tried) whose bias steps by N(0, wander) per hold.
 
-    Returns the fitted run and the true constant bias (raw rad/s) that the steps scatter about.
+    Returns the fitted run, the simulation and the accelerometer's run (its frame).
     """
     rng = np.random.default_rng(seed)
-    sim = simulate(SimConfig(**{**HAND, "hold_s": 3.0, "earth_rate": False}), rng)
+    sim = simulate(SimConfig(**{**HAND, "hold_s": 3.0, "earth_rate": earth_rate}), rng)
     assert sim.gyro_raw is not None and sim.holds is not None and sim.t_s is not None
     steps = rng.normal(0.0, wander_rad_s, size=(len(sim.holds), 3))
     # Each hold reads its own bias; the moves between them ramp from one to the next.
@@ -33,6 +34,15 @@ def calibrated(seed: int, wander_rad_s: float) -> tuple[pipeline.GyroRun, np.nda
     # A wandering bias can pass for a g-sensitive one, whose 1σ see the scatter already: the
     # constant-bias gyro is the one under test.
     run = pipeline.fit_gyro(pipeline.analyse_gyro(recording, done.accel), g_sensitivity=False)
+    return run, sim, done.accel
+
+
+def calibrated(seed: int, wander_rad_s: float) -> tuple[pipeline.GyroRun, np.ndarray]:
+    """Fit a simulated gyro (no Earth rate, no G tried) whose bias steps by N(0, wander) per hold.
+
+    Returns the fitted run and the true constant bias (raw rad/s) that the steps scatter about.
+    """
+    run, sim, _ = session(seed, wander_rad_s)
     return run, np.array(sim.config.gyro_bias_rad_s)
 
 
