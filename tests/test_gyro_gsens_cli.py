@@ -79,7 +79,7 @@ def test_apply_takes_g_f_off_the_gyro_and_warns_without_the_accelerometer(sensit
     force = cal.accel.apply(raw[:, 1:4])
     g = cal.gyro.g_sensitivity
     assert g is not None
-    expected = cal.gyro.apply(raw[:, 4:7]) - force @ g.matrix.T
+    expected = cal.gyro.apply(raw[:, 4:7], without_g=True) - force @ g.matrix.T
     assert np.allclose(applied[:, 4:7], expected, rtol=0, atol=1e-12)
     # Without the accelerometer's columns: a warning, and the gyro without G.
     gyro_only = folder / "gyro_only.csv"
@@ -90,7 +90,35 @@ def test_apply_takes_g_f_off_the_gyro_and_warns_without_the_accelerometer(sensit
     assert run(["apply", str(cal_path), str(gyro_only), "-o", str(out2), "--overwrite"]) == 0
     assert "g-sensitivity needs the accelerometer" in capsys.readouterr().err
     alone = np.loadtxt(out2, delimiter=",", skiprows=1)
-    assert np.allclose(alone[:, 1:4], cal.gyro.apply(raw[:, 4:7]), rtol=0, atol=1e-12)
+    assert np.allclose(alone[:, 1:4], cal.gyro.apply(raw[:, 4:7], without_g=True), rtol=0,
+                       atol=1e-12)
+
+
+def test_the_api_warns_when_a_chosen_g_is_applied_without_the_specific_force():
+    from fieldcal.calibration import GyroGSensitivity, GyroResult, RotationQuality
+
+    g = np.array(G_DEG_S_PER_G).reshape(3, 3) * math.radians(1) / 9.80665
+    fields = dict(correction=0.01 * np.eye(3), offset=np.ones(3), units="counts",
+                  scale=100 * np.ones(3), scale_sigma=np.zeros(3), misalignment=np.zeros(6),
+                  misalignment_sigma=np.zeros(6), bias_sigma=np.zeros(3),
+                  correction_covariance=np.zeros((9, 9)),
+                  rotation=RotationQuality(fitted=None, cross_validated=None, motions=0))
+    raw, force = np.array([[11.0, 1.0, -9.0]]), np.array([[0.0, 0.0, 9.80665]])
+    plain = 0.01 * (raw - 1.0)
+    sensitive = GyroResult(**fields, g_sensitivity=GyroGSensitivity(matrix=g,
+                                                                     sigma=np.zeros((3, 3))))
+    with pytest.warns(FieldcalWarning, match="g-sensitivity needs the calibrated accelerometer"):
+        alone = sensitive.apply(raw)
+    assert np.array_equal(alone, plain)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert np.allclose(sensitive.apply(raw, force), plain - force @ g.T, rtol=0, atol=1e-15)
+        assert np.array_equal(sensitive.apply(raw, without_g=True), plain)
+        # Not chosen, or no G at all: nothing to warn about.
+        unchosen = GyroResult(**fields, g_sensitivity=GyroGSensitivity(
+            matrix=g, sigma=np.zeros((3, 3)), chosen=False))
+        assert np.array_equal(unchosen.apply(raw), plain)
+        assert np.array_equal(GyroResult(**fields).apply(raw), plain)
 
 
 def test_exports_carry_g_where_their_form_allows_and_drop_it_otherwise(sensitive, capsys):

@@ -103,6 +103,9 @@ def apply(calibration: Calibration, recording: Recording, output: Path, *,
                         # ω = M (raw − b) − G f, f the calibrated accelerometer row by row.
                         values = calibration.gyro.apply(
                             values, calibration.accel.apply(chunk.triads["accel"]))
+                    elif name == "gyro" and name in applied:
+                        # Without G on purpose: _g_sensitive warned once for the log already.
+                        values = calibration.gyro.apply(values, without_g=True)
                     elif name in applied:
                         values = calibration.sensors[name].apply(values)
                         if rows == 0 and name == "accel":

@@ -183,8 +183,13 @@ def _measure(source: Path, joined: Mapping[str, Path], calibration: Any,
         for k, name in enumerate(triads):
             values = chunk.triads[name]
             whole[k] &= bool(np.all(values == np.round(values)))
-            columns.append(calibration.sensor(name).apply(values) if name in applied
-                           else values)
+            if name == "gyro" and name in applied:
+                # Without G on purpose: on a still log G f is constant, which moves no Allan
+                # deviation (and G carries 1e-3 of the gyro's noise from the accelerometer's).
+                values = calibration.gyro.apply(values, without_g=True)
+            elif name in applied:
+                values = calibration.sensor(name).apply(values)
+            columns.append(values)
         block = np.hstack(columns)
         accumulator.add(block)
         sums += block.sum(axis=0)

@@ -21,6 +21,7 @@ True
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
@@ -34,7 +35,7 @@ from fieldcal.calibration.quality import (
     RotationQuality,
     _finite_or_none,
 )
-from fieldcal.errors import FitError, FormatError
+from fieldcal.errors import FieldcalWarning, FitError, FormatError
 from fieldcal.model import ANGLES, BIAS, PARAMETER_NAMES, SCALE, AccelModel, ModelKind
 
 ANGLE_NAMES = PARAMETER_NAMES[ANGLES]
@@ -528,8 +529,8 @@ class GyroResult(_Correction):
                else {"g_sensitivity": self.g_sensitivity.to_dict()}),
         }
 
-    def apply(self, raw: np.ndarray, specific_force_m_s2: np.ndarray | None = None
-              ) -> np.ndarray:
+    def apply(self, raw: np.ndarray, specific_force_m_s2: np.ndarray | None = None, *,
+              without_g: bool = False) -> np.ndarray:
         """Calibrate raw gyro readings, rad/s, accelerometer platform frame.
 
         Parameters
@@ -539,16 +540,25 @@ class GyroResult(_Correction):
         specific_force_m_s2 : ndarray, shape like ``raw``, optional
             The calibrated accelerometer at the same instants, m/s²: with a chosen
             g-sensitivity, ``G f`` is taken off. Without it the readings are corrected
-            without G.
+            without G, with a :class:`~fieldcal.errors.FieldcalWarning` (as the ``apply``
+            command warns).
+        without_g : bool
+            Correct without G on purpose (no warning): ``M (raw − b)`` whatever the file holds.
 
         Returns
         -------
         ndarray, shape like ``raw``
-            ``M (raw − b)``, less ``G f`` where both are given.
+            ``M (raw − b)``, less ``G f`` where G was chosen and the force is given.
         """
         rate = _corrected(raw, self.correction, self.offset)
         sensitivity = self.g_sensitivity
-        if sensitivity is None or not sensitivity.chosen or specific_force_m_s2 is None:
+        if sensitivity is None or not sensitivity.chosen or without_g:
+            return rate
+        if specific_force_m_s2 is None:
+            warnings.warn(FieldcalWarning(
+                "the gyro's g-sensitivity needs the calibrated accelerometer at the same "
+                "instants (specific_force_m_s2): the gyro is corrected without it "
+                "(ω = M (raw − b))"), stacklevel=2)
             return rate
         return np.asarray(rate - np.asarray(specific_force_m_s2, dtype=float)
                           @ sensitivity.matrix.T)
