@@ -56,6 +56,12 @@ def test_a_g_sensitive_gyro_calibrates_with_g_in_its_file(sensitive, capsys):
     back = Calibration.from_dict(doc).gyro.g_sensitivity
     assert back is not None and back.chosen
     assert np.array_equal(back.matrix, record["matrix"])
+    # The holds about the model with G: 31 holds less its 12 terms, and no 1σ scaled (the
+    # joint fit's come from its residuals); a clean simulated gyro's scatter is its noise.
+    holds = doc["sensors"]["gyro"]["quality"]["holds"]
+    assert holds["dof"] == 3 * 31 - 12 and holds["bias_scaled"] is False
+    assert 0.7 < holds["birge_ratio"] < 1.3
+    assert "scale up" not in out and "scaled up" not in out
 
 
 def test_a_gyro_without_g_sensitivity_keeps_its_file(tmp_path, capsys):

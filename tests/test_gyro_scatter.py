@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fieldcal import api, gyro, pipeline
+from fieldcal.calibration import Calibration, GyroResult, calfile
 from fieldcal.recording import Recording
 from fieldcal.simulate import SimConfig, Simulation, simulate
 from tests.test_gyro import HAND
@@ -79,3 +80,42 @@ def test_the_summary_says_when_the_1_sigma_were_scaled() -> None:
     text = " ".join(" ".join(gyro_lines(run, ())).split())
     assert "the holds' means scatter beyond their noise (Birge ratio" in text
     assert "the bias 1σ scaled up to match" in text
+
+
+def test_the_file_records_the_holds_birge_ratio_and_whether_the_bias_1_sigma_was_scaled() -> None:
+    for seed, wander, scaled in ((2, WANDER_RAD_S, True), (1, 0.0, False)):
+        run, _ = calibrated(seed, wander)
+        scatter = run.hold_scatter
+        assert scatter is not None
+        result = pipeline.gyro_result(run)
+        document = Calibration(sensors={"gyro": result}).to_dict()
+        calfile.validate(document)
+        holds = document["sensors"]["gyro"]["quality"]["holds"]
+        usable = sum(len(h) >= 2 for h in run.holds)
+        assert holds == {"birge_ratio": scatter.birge_ratio, "dof": 3 * usable - 3,
+                         "bias_scaled": scaled}
+        still = gyro.still_bias([h for h in run.holds if len(h)]).sigma
+        assert np.allclose(result.bias_sigma, still * (scatter.birge_ratio if scaled else 1.0))
+        back = GyroResult.from_dict(document["sensors"]["gyro"])
+        assert back.holds == result.holds and back.hold_residuals is None
+    # A file written before the record reads without it.
+    del document["sensors"]["gyro"]["quality"]["holds"]
+    calfile.validate(document)
+    assert GyroResult.from_dict(document["sensors"]["gyro"]).holds is None
+
+
+def test_the_holds_residuals_are_the_means_about_the_fit_in_deg_s() -> None:
+    run, truth = calibrated(2, WANDER_RAD_S)
+    residuals = pipeline.gyro_result(run).hold_residuals
+    assert residuals is not None and run.fit is not None
+    held = [h for h in run.holds if len(h) >= 2]
+    means = np.array([h.mean(axis=0) for h in held])
+    expected = np.degrees((means - run.fit.offset) @ run.fit.correction.T)
+    # No G tried: the 'after' is the 'before', both the means about the constant bias.
+    assert np.allclose(residuals.before_deg_s, expected, rtol=0, atol=1e-12)
+    assert np.array_equal(residuals.after_deg_s, residuals.before_deg_s)
+    # The scatter over the noise drawn is the Birge ratio the file records (about 5 here).
+    scatter = run.hold_scatter
+    assert scatter is not None and scatter.birge_ratio > 3
+    ratio = np.sqrt(np.mean((residuals.before_deg_s / residuals.noise_deg_s) ** 2))
+    assert abs(ratio / scatter.birge_ratio - 1) < 0.05

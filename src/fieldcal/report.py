@@ -343,13 +343,13 @@ def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
         return lines
     fit = run.fit if run.fit is not None else run.table
     assert fit is not None
+    sensitive = run.g_sensitivity is not None and run.g_sensitivity.chosen
     if run.table is not None:
         norm_fit = run.table.norm_fit
         lines.append(f"gyro      rate table at {math.degrees(norm_fit.reference_rate_rad_s):.6g} "
                      f"°/s, {wording.count(len(norm_fit.residual_rad_s), 'poses')}; raw unit "
                      f"{run.units}; calibrated = M (raw - b), rad/s in the accelerometer's frame")
     else:
-        sensitive = run.g_sensitivity is not None and run.g_sensitivity.chosen
         lines.append(f"gyro      {wording.count(len(run.motions), 'motions')} between the "
                      "poses; raw unit "
                      f"{run.units}; calibrated = M (raw - b){' - G f' if sensitive else ''}, "
@@ -364,7 +364,7 @@ def gyro_lines(run: GyroRun | None, notes: tuple[str, ...]) -> list[str]:
     raw = raw_unit(run.units)
     lines.append(f"  bias      {bias}  [{raw}]")
     scatter = run.hold_scatter
-    if scatter is not None and scatter.inflated:
+    if scatter is not None and scatter.inflated and not sensitive:
         lines += wrapped(f"  note      the holds' means scatter beyond their noise (Birge ratio "
                          f"{scatter.birge_ratio:.2g}): the bias 1σ scaled up to match")
     scale = "  ".join(f"{a} {v:.6g} ± {s:.2g}" for a, v, s in

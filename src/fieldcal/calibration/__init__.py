@@ -15,6 +15,8 @@ from fieldcal.calibration.quality import (
     Dip,
     DroppedPose,
     ErrorSummary,
+    HoldResiduals,
+    HoldsQuality,
     MagCoverage,
     MagQuality,
     RateTableQuality,
@@ -39,6 +41,6 @@ __all__ = [
     "ANGLE_NAMES", "GYRO_KINDS", "INTERVAL_UNITS", "MATRIX_RANGE", "MAX_CONDITION",
     "MAX_OFFSET", "MISALIGNMENT_TERMS", "RESULTS", "AccelQuality", "AccelResult",
     "Calibration", "CoverageSummary", "Dip", "DroppedPose", "ErrorSummary", "GyroGSensitivity",
-    "GyroResult",
+    "GyroResult", "HoldResiduals", "HoldsQuality",
     "MagCoverage", "MagQuality", "MagResult", "RateTableQuality", "RotationQuality",
 ]

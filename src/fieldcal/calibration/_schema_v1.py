@@ -740,6 +740,38 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_gyro(da
                             if isinstance(data__quality__rotation__skipped, (int, float, Decimal)) and (not isinstance(data__quality__rotation__skipped, bool)):
                                 if data__quality__rotation__skipped < 0:
                                     raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.rotation.skipped must be bigger than or equal to 0', value=data__quality__rotation__skipped, name='' + (name_prefix or 'data') + '.quality.rotation.skipped', rule='minimum')
+                if 'holds' in data__quality_keys:
+                    data__quality_keys.remove('holds')
+                    data__quality__holds = data__quality['holds']
+                    if not isinstance(data__quality__holds, dict):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.holds must be object', value=data__quality__holds, name='' + (name_prefix or 'data') + '.quality.holds', rule='type')
+                    data__quality__holds_is_dict = isinstance(data__quality__holds, dict)
+                    if data__quality__holds_is_dict:
+                        data__quality__holds__missing_keys = set(['birge_ratio', 'dof', 'bias_scaled']) - data__quality__holds.keys()
+                        if data__quality__holds__missing_keys:
+                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.holds must contain ' + (str(sorted(data__quality__holds__missing_keys)) + ' properties'), value=data__quality__holds, name='' + (name_prefix or 'data') + '.quality.holds', rule='required')
+                        data__quality__holds_keys = set(data__quality__holds.keys())
+                        if 'birge_ratio' in data__quality__holds_keys:
+                            data__quality__holds_keys.remove('birge_ratio')
+                            data__quality__holds__birgeratio = data__quality__holds['birge_ratio']
+                            if not isinstance(data__quality__holds__birgeratio, (int, float, Decimal, NoneType)) or isinstance(data__quality__holds__birgeratio, bool):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.holds.birge_ratio must be number or null', value=data__quality__holds__birgeratio, name='' + (name_prefix or 'data') + '.quality.holds.birge_ratio', rule='type')
+                            if isinstance(data__quality__holds__birgeratio, (int, float, Decimal)) and (not isinstance(data__quality__holds__birgeratio, bool)):
+                                if data__quality__holds__birgeratio < 0:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.holds.birge_ratio must be bigger than or equal to 0', value=data__quality__holds__birgeratio, name='' + (name_prefix or 'data') + '.quality.holds.birge_ratio', rule='minimum')
+                        if 'dof' in data__quality__holds_keys:
+                            data__quality__holds_keys.remove('dof')
+                            data__quality__holds__dof = data__quality__holds['dof']
+                            if not isinstance(data__quality__holds__dof, int) and (not (isinstance(data__quality__holds__dof, float) and data__quality__holds__dof.is_integer())) or isinstance(data__quality__holds__dof, bool):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.holds.dof must be integer', value=data__quality__holds__dof, name='' + (name_prefix or 'data') + '.quality.holds.dof', rule='type')
+                            if isinstance(data__quality__holds__dof, (int, float, Decimal)) and (not isinstance(data__quality__holds__dof, bool)):
+                                if data__quality__holds__dof < 0:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.holds.dof must be bigger than or equal to 0', value=data__quality__holds__dof, name='' + (name_prefix or 'data') + '.quality.holds.dof', rule='minimum')
+                        if 'bias_scaled' in data__quality__holds_keys:
+                            data__quality__holds_keys.remove('bias_scaled')
+                            data__quality__holds__biasscaled = data__quality__holds['bias_scaled']
+                            if not isinstance(data__quality__holds__biasscaled, bool):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.quality.holds.bias_scaled must be boolean', value=data__quality__holds__biasscaled, name='' + (name_prefix or 'data') + '.quality.holds.bias_scaled', rule='type')
                 if 'rate_table' in data__quality_keys:
                     data__quality_keys.remove('rate_table')
                     data__quality__ratetable = data__quality['rate_table']

@@ -148,6 +148,49 @@ class RotationQuality(NamedTuple):
                                skipped=int(data.get("skipped", 0)))
 
 
+class HoldsQuality(NamedTuple):
+    """How far the gyro's static holds scatter about its model (the file's ``quality.holds``).
+
+    Each hold's mean against what the model reads there (the bias, the known vertical Earth
+    rate, ``G f`` where G was chosen), weighted by its variance from the holds' pooled noise.
+    """
+
+    birge_ratio: float  #: √(χ²/dof); ≈ 1 when the noise explains the scatter; NaN without dof
+    dof: int  #: three per hold less the model's terms the holds fit (3 for b, 12 with G)
+    #: The bias 1σ were scaled up by the Birge ratio (χ² above its 99th percentile, no G: the
+    #: joint fit's 1σ with G come from its residuals, which hold the scatter already).
+    bias_scaled: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the file's ``quality.holds`` object."""
+        return {"birge_ratio": _finite_or_none(self.birge_ratio), "dof": self.dof,
+                "bias_scaled": self.bias_scaled}
+
+    @staticmethod
+    def from_dict(data: Mapping[str, Any] | None) -> HoldsQuality | None:
+        """Read a ``quality.holds`` object; None for None (a file without one)."""
+        if data is None:
+            return None
+        birge = data["birge_ratio"]
+        return HoldsQuality(birge_ratio=math.nan if birge is None else float(birge),
+                            dof=int(data["dof"]), bias_scaled=bool(data["bias_scaled"]))
+
+
+class HoldResiduals(NamedTuple):
+    """Each static hold's gyro mean less the fit's prediction, calibrated frame, °/s.
+
+    What the report's figure draws (not in the file: a result read from one has none). Rows
+    are the holds of two blocks or more, in the order held.
+    """
+
+    #: (P, 3) through the fit without G: ``M (h − b) − e``, e the known vertical Earth rate.
+    before_deg_s: np.ndarray
+    #: (P, 3) through the result's own model: ``M (h − b) − G f − e`` where G was chosen,
+    #: else the same as ``before_deg_s``.
+    after_deg_s: np.ndarray
+    noise_deg_s: np.ndarray  #: (P, 3) 1σ of each hold's mean from the holds' pooled noise
+
+
 class RateTableQuality(NamedTuple):
     """What judges a rate-table gyro calibration.
 

@@ -30,6 +30,8 @@ import numpy as np
 
 from fieldcal.calibration.quality import (
     AccelQuality,
+    HoldResiduals,
+    HoldsQuality,
     MagQuality,
     RateTableQuality,
     RotationQuality,
@@ -451,6 +453,12 @@ class GyroResult(_Correction):
         from a file, which keeps the summary only, or on a rate table.
     g_sensitivity : GyroGSensitivity or None
         G of ``ω = M (raw − b) − G f`` where the data chose it; None otherwise.
+    holds : HoldsQuality or None
+        The static holds' scatter about the model (``quality.holds``); None on a rate table
+        or from a file without it.
+    hold_residuals : HoldResiduals or None
+        Each hold's mean less the fit's prediction, before and after G (the report's
+        figure); None when read from a file, which does not keep them, or on a rate table.
 
     Raises
     ------
@@ -482,11 +490,19 @@ class GyroResult(_Correction):
     kind: str = "full"
     motion_residual_deg: np.ndarray = field(default_factory=lambda: np.empty(0))
     g_sensitivity: GyroGSensitivity | None = None
+    holds: HoldsQuality | None = None
+    hold_residuals: HoldResiduals | None = None
 
     def __post_init__(self) -> None:
         """Validate the fields and store read-only copies of the arrays."""
         owner = "GyroResult"
         self._check_correction()
+        if self.hold_residuals is not None:
+            before = np.array(self.hold_residuals.before_deg_s, dtype=float).reshape(-1, 3)
+            _set(self, hold_residuals=HoldResiduals(*(
+                _frozen(owner, f"hold_residuals.{name}", values, before.shape)
+                for name, values in zip(HoldResiduals._fields, self.hold_residuals,
+                                        strict=True))))
         if self.g_sensitivity is not None:
             sensitivity = self.g_sensitivity
             _set(self, g_sensitivity=sensitivity._replace(
@@ -523,7 +539,9 @@ class GyroResult(_Correction):
                             "correction_covariance": self.correction_covariance.tolist()},
             "quality": {"rotation": self.rotation.to_dict(),
                         "rate_table": (None if self.rate_table is None
-                                       else self.rate_table.to_dict())},
+                                       else self.rate_table.to_dict()),
+                        # Only where there is one: a rate table's is its own Birge ratio.
+                        **({} if self.holds is None else {"holds": self.holds.to_dict()})},
             # Only where there is one, so that a gyro without it keeps its file.
             **({} if self.g_sensitivity is None
                else {"g_sensitivity": self.g_sensitivity.to_dict()}),
@@ -600,7 +618,8 @@ class GyroResult(_Correction):
             rotation=RotationQuality.from_dict(data.get("quality", {}).get("rotation", {})),
             rate_table=RateTableQuality.from_dict(data.get("quality", {}).get("rate_table")),
             kind=str(model.get("kind", "full")),
-            g_sensitivity=GyroGSensitivity.from_dict(data.get("g_sensitivity")))
+            g_sensitivity=GyroGSensitivity.from_dict(data.get("g_sensitivity")),
+            holds=HoldsQuality.from_dict(data.get("quality", {}).get("holds")))
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

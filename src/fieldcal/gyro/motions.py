@@ -350,7 +350,8 @@ class HoldScatter:
         ``√(χ²/dof)`` of the holds' means about the model's prediction, each axis weighted by
         its mean's variance from the hold's own noise; NaN with no degrees of freedom.
     dof : int
-        Three per hold less the three bias terms.
+        Three per hold less the model's terms the holds fit (the three of the bias, or 12
+        with a g-sensitivity).
     inflated : bool
         χ² above its 99th percentile for ``dof`` (the accelerometer's rule): the bias 1σ is
         scaled by ``birge_ratio``.
@@ -362,7 +363,7 @@ class HoldScatter:
 
 
 def hold_scatter(means_raw: np.ndarray, variance_raw2: np.ndarray,
-                 predicted_raw: np.ndarray) -> HoldScatter:
+                 predicted_raw: np.ndarray, *, terms: int = 3) -> HoldScatter:
     """Judge the holds' means against the model with the accelerometer's Birge-ratio rule.
 
     A bias that wanders from hold to hold (temperature, in-run instability) moves each hold's
@@ -376,7 +377,10 @@ def hold_scatter(means_raw: np.ndarray, variance_raw2: np.ndarray,
         The variance of each mean from the hold's own noise, raw units².
     predicted_raw : numpy.ndarray, shape (N, 3)
         What the model says each hold reads: the bias, plus the vertical Earth rate where it
-        was removed, raw units.
+        was removed (and ``H f`` with a g-sensitivity), raw units.
+    terms : int
+        The model's terms the holds fit, taken off the degrees of freedom: 3 for the bias,
+        12 with a g-sensitivity.
 
     Returns
     -------
@@ -385,7 +389,7 @@ def hold_scatter(means_raw: np.ndarray, variance_raw2: np.ndarray,
     means = np.asarray(means_raw, dtype=float).reshape(-1, 3)
     variance = np.asarray(variance_raw2, dtype=float).reshape(-1, 3)
     usable = np.all(variance > 0, axis=1) & np.all(np.isfinite(means), axis=1)
-    dof = 3 * int(usable.sum()) - 3
+    dof = 3 * int(usable.sum()) - terms
     if dof <= 0:
         return HoldScatter(birge_ratio=math.nan, dof=max(dof, 0), inflated=False)
     residual = means[usable] - np.asarray(predicted_raw, dtype=float).reshape(-1, 3)[usable]

@@ -15,6 +15,8 @@ from fieldcal.calibration import (
     ErrorSummary,
     GyroGSensitivity,
     GyroResult,
+    HoldResiduals,
+    HoldsQuality,
     RateTableQuality,
     RotationQuality,
 )
@@ -69,9 +71,12 @@ class GyroRun(NamedTuple):
     #: Whether the holds and motions support a g-sensitive bias (None: not tried, too few
     #: holds); when chosen, ``fit`` and ``bias`` are its joint fit's.
     g_sensitivity: gyro.GSensitivityChoice | None = None
-    #: The holds' means about the fitted model (None: g-sensitivity chosen, whose 1σ hold
-    #: their scatter already); when inflated, ``bias`` carries the scaled 1σ.
+    #: The holds' means about the fitted model: with g-sensitivity chosen about the joint
+    #: fit, whose 1σ see their scatter already; otherwise about the constant bias, and when
+    #: inflated ``bias`` carries the 1σ scaled by it.
     hold_scatter: gyro.HoldScatter | None = None
+    #: Each hold's mean less the fit's prediction, before and after G (the report's figure).
+    hold_residuals: HoldResiduals | None = None
 
 
 #: A time step this many times the typical one is a gap: a motion over it is not integrated.
@@ -401,33 +406,48 @@ def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto",
     except InsufficientDataError as err:
         raise InsufficientDataError(f"The gyro fit failed: {err}") from err
     sensitivity = _g_sensitivity(run, fitted) if g_sensitivity else None
-    scatter = None
+    means, variance, earth = _held(run, bias)
+    plain = means - (bias.bias + earth)  # the holds about the fit without G, raw units
+    before = plain @ fitted.correction.T
     if sensitivity is not None and sensitivity.chosen:
-        fitted = sensitivity.with_g.fit
-        bias = gyro.StillBias(bias=fitted.offset, sigma=sensitivity.with_g.bias_sigma,
+        with_g = sensitivity.with_g
+        after = with_g.hold_residual_raw
+        assert after.shape == means.shape  # the same holds, in the same order
+        # The joint fit's 1σ come from its residuals, which hold the scatter: not scaled.
+        scatter = gyro.hold_scatter(means, variance, means - after,
+                                    terms=3 + gyro.G_TERMS[with_g.g_terms])
+        fitted = with_g.fit
+        bias = gyro.StillBias(bias=fitted.offset, sigma=with_g.bias_sigma,
                               n_samples=run.bias.n_samples)
     else:
-        scatter = _hold_scatter(run, bias)
+        after = plain
+        scatter = gyro.hold_scatter(means, variance, bias.bias + earth)
         if scatter.inflated:
             # The bias only: the matrix's 1σ are scaled by the motions' own residuals already,
             # which a wandering bias moves too (scaled again they covered 100 % of its errors).
             bias = dataclasses.replace(bias, sigma=bias.sigma * scatter.birge_ratio)
+    noise = np.sqrt(np.einsum("ij,pj->pi", fitted.correction**2, variance))
+    residuals = HoldResiduals(before_deg_s=np.degrees(before),
+                              after_deg_s=np.degrees(after @ fitted.correction.T),
+                              noise_deg_s=np.degrees(noise))
     _check_unit(run.units, fitted.scale)
     if not fitted.converged:
         warnings.warn(FieldcalWarning("the gyro fit stopped before it converged; its result may "
                                       "be off"), stacklevel=2)
     return run._replace(fit=fitted, bias=bias, rate_norm=_rate_norm_prediction(run, fitted),
-                        choice=choice, g_sensitivity=sensitivity, hold_scatter=scatter)
+                        choice=choice, g_sensitivity=sensitivity, hold_scatter=scatter,
+                        hold_residuals=residuals)
 
 
-def _hold_scatter(run: GyroRun, bias: gyro.StillBias | gyro.EarthRateBias) -> gyro.HoldScatter:
-    """Judge the holds' means (of two blocks or more) against the constant-bias model.
+def _held(run: GyroRun, bias: gyro.StillBias | gyro.EarthRateBias
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the holds of two blocks or more as the constant-bias model judges them.
 
-    The model reads ``bias`` in every hold, plus the vertical Earth rate where it was removed
-    (``EarthRateBias.removed``, one row per non-empty hold).
+    Their means (P, 3), the variance of each mean from the holds' pooled noise (P, 3), raw
+    units², and the vertical Earth rate the model reads in each where it was removed
+    (``EarthRateBias.removed``, one row per non-empty hold; else zero), raw units: the holds
+    the g-sensitive fit reads too, in the same order.
     """
-    from fieldcal import gyro  # noqa: PLC0415
-
     removed = getattr(bias, "removed", None)
     nonempty = [h for h in run.holds if len(h)]
     earth = np.zeros((len(nonempty), 3)) if removed is None else np.asarray(removed)
@@ -439,10 +459,7 @@ def _hold_scatter(run: GyroRun, bias: gyro.StillBias | gyro.EarthRateBias) -> gy
     squares = sum((np.sum((h - h.mean(axis=0)) ** 2, axis=0) for h, _ in held), np.zeros(3))
     pooled = squares / max(sum(len(h) - 1 for h, _ in held), 1)
     variance = np.array([pooled / len(h) for h, _ in held]).reshape(-1, 3)
-    predicted = bias.bias + np.array([e for _, e in held]).reshape(-1, 3)
-    return gyro.hold_scatter(means, variance, predicted)
-
-
+    return means, variance, np.array([e for _, e in held]).reshape(-1, 3)
 
 
 def _g_sensitivity(run: GyroRun, fitted: gyro.GyroFit) -> gyro.GSensitivityChoice | None:
@@ -599,4 +616,15 @@ def gyro_result(run: GyroRun) -> GyroResult:
         rotation=RotationQuality(fitted=ErrorSummary.of(fit.residual_deg),
                                  cross_validated=ErrorSummary.of(fit.loo_residual_deg),
                                  motions=len(run.motions), skipped=len(run.skipped)),
-        kind=fit.model, motion_residual_deg=fit.residual_deg, g_sensitivity=_g_record(run))
+        kind=fit.model, motion_residual_deg=fit.residual_deg, g_sensitivity=_g_record(run),
+        holds=_holds_record(run), hold_residuals=run.hold_residuals)
+
+
+def _holds_record(run: GyroRun) -> HoldsQuality | None:
+    """Return the holds' scatter about the model as the result holds it (None: not judged)."""
+    scatter = run.hold_scatter
+    if scatter is None:
+        return None
+    chosen = run.g_sensitivity is not None and run.g_sensitivity.chosen
+    return HoldsQuality(birge_ratio=scatter.birge_ratio, dof=scatter.dof,
+                        bias_scaled=scatter.inflated and not chosen)
