@@ -29,12 +29,12 @@ LOGS = {
 #: The figures each kind's report must draw, and those it must not.
 FIGURES = {
     "accel": ({"accel_norm_error", "accel_sphere", "accel_coverage", "accel_log"},
-              {"gyro_residuals", "mag_norm"}),
+              {"gyro_residuals", "gyro_holds", "mag_norm"}),
     "accel_gyro": ({"accel_norm_error", "accel_sphere", "accel_coverage", "accel_log",
-                    "gyro_residuals"}, {"mag_norm"}),
+                    "gyro_residuals", "gyro_holds"}, {"mag_norm"}),
     "mag": ({"mag_norm", "mag_sphere", "mag_coverage"}, {"accel_norm_error", "mag_dip"}),
     "points": ({"accel_norm_error", "accel_sphere", "accel_coverage"},
-               {"accel_log", "gyro_residuals"}),
+               {"accel_log", "gyro_residuals", "gyro_holds"}),
 }
 
 
@@ -567,6 +567,69 @@ def test_the_gyro_bars_are_the_residuals_the_fit_holds_and_another_files_is_note
         own, correction=own.correction * 1.05)})
     assert any("gyro fit of this log has another M or b" in note
                for note in htmlreport._refit_differs(tilted, done))
+
+
+def test_the_holds_figure_draws_the_holds_residuals_the_fit_holds(made):
+    """The log's fit's own figures (GyroResult.hold_residuals), nothing recomputed: one series
+    and the noise band per axis when G was not chosen."""
+    from fieldcal import api, figures
+
+    log, _, page = made["accel_gyro"]
+    done = api.fit(api.analyse(log))
+    result = done.calibration.gyro
+    residuals = result.hold_residuals
+    assert residuals is not None and len(residuals.before_deg_s) >= 6
+    assert result.g_sensitivity is None
+    for axis, ax in enumerate(figures.gyro_holds(result).axes):
+        (points,) = ax.get_lines()[:1]
+        assert np.array_equal(points.get_ydata(), residuals.before_deg_s[:, axis])
+        assert "G not chosen" in points.get_label()
+        band = ax.collections[0].get_paths()[0].vertices[:, 1]
+        assert np.isclose(band.max(), residuals.noise_deg_s[:, axis].max())
+    text = page.read_text(encoding="utf-8")
+    assert "Each static hold&#x27;s gyro mean less what the fit of this log predicts" in text
+    assert "G was not chosen: the model is the one without it" in text
+    assert "The holds&#x27; means scatter about the model with a Birge ratio of" in text
+
+
+def test_a_chosen_g_is_drawn_before_and_after_and_tabled_on_the_page(tmp_path):
+    """A result with G: the holds' means through the fit without G and with G f taken off,
+    the G table in °/s per g and the model's formula with G."""
+    import math
+
+    from fieldcal import figures
+    from fieldcal.calibration import (
+        Calibration,
+        GyroGSensitivity,
+        GyroResult,
+        HoldResiduals,
+        HoldsQuality,
+        RotationQuality,
+    )
+
+    rng = np.random.default_rng(5)
+    before, noise = rng.normal(0, 0.02, (12, 3)), np.full((12, 3), 0.002)
+    after = rng.normal(0, 0.002, (12, 3))
+    g = np.full((3, 3), math.radians(0.05) / 9.80665)
+    result = GyroResult(
+        correction=np.eye(3), offset=np.zeros(3), units="rad/s", scale=np.ones(3),
+        scale_sigma=np.zeros(3), misalignment=np.zeros(6), misalignment_sigma=np.zeros(6),
+        bias_sigma=np.zeros(3), correction_covariance=np.zeros((9, 9)),
+        rotation=RotationQuality(fitted=None, cross_validated=None, motions=11),
+        g_sensitivity=GyroGSensitivity(matrix=g, sigma=g / 10),
+        holds=HoldsQuality(birge_ratio=1.04, dof=24, bias_scaled=False),
+        hold_residuals=HoldResiduals(before_deg_s=before, after_deg_s=after,
+                                     noise_deg_s=noise))
+    for axis, ax in enumerate(figures.gyro_holds(result).axes):
+        grey, green = ax.get_lines()[:2]
+        assert np.array_equal(grey.get_ydata(), before[:, axis])
+        assert np.array_equal(green.get_ydata(), after[:, axis])
+        assert green.get_label() == "after: with G f taken off"
+    page = htmlreport.build(Calibration(sensors={"gyro": result}), cal_name="g.cal.json").html
+    assert "g-sensitivity G (± 1σ, °/s per g)" in page and "+0.05 ± 0.005" in page
+    assert "calibrated = M (raw − b) − G f, f the calibrated accelerometer" in page
+    assert "Birge ratio of 1 (24 degrees of freedom)." in page
+    assert "scaled up by it" not in page
 
 
 def test_one_verdict_on_the_page_in_the_summary_and_in_batchs_table(tmp_path, capsys):

@@ -397,6 +397,39 @@ def gyro_residuals(run: GyroRun, result: GyroResult) -> Figure:
     return fig
 
 
+def gyro_holds(result: GyroResult) -> Figure:
+    """Draw each static hold's gyro mean about the fit, before and after G, per axis.
+
+    What ``result.hold_residuals`` holds (the fit's own figures, nothing recomputed), °/s in
+    the calibrated frame: before, through the fit without G; after, through the result's
+    model (with ``G f`` taken off where G was chosen, else the same); and a band of ±1σ of a
+    hold's mean from its noise.
+    """
+    residuals = result.hold_residuals
+    assert residuals is not None and len(residuals.before_deg_s)
+    chosen = result.g_sensitivity is not None and result.g_sensitivity.chosen
+    fig, axes = _figure(3, 5.4, sharex=True)
+    shown = _thin(len(residuals.before_deg_s), MAX_LINE_POINTS)
+    index = np.arange(len(residuals.before_deg_s))[shown]
+    dense = _dense(len(index))
+    marker = "o" if len(index) <= 200 else "."
+    for axis, ax in enumerate(axes):
+        noise = residuals.noise_deg_s[shown, axis]
+        ax.fill_between(index, -noise, noise, step="mid", color=AFTER, alpha=0.2, lw=0,
+                        label="±1σ of a hold's mean (its noise)")
+        ax.plot(index, residuals.before_deg_s[shown, axis], marker, color=BEFORE, ms=4,
+                mfc="none", label="before: the fit without G" if chosen
+                else "the fit (G not chosen: before = after)", rasterized=dense)
+        if chosen:
+            ax.plot(index, residuals.after_deg_s[shown, axis], marker, color=AFTER, ms=3,
+                    label="after: with G f taken off", rasterized=dense)
+        ax.axhline(0, color="black", lw=0.6)
+        ax.set_ylabel(f"{'xyz'[axis]} [°/s]")
+    axes[-1].set_xlabel("hold (in the order held)")
+    axes[0].legend(fontsize="x-small", ncol=3, loc="best")
+    return fig
+
+
 # -- the magnetometer --------------------------------------------------------------------------
 def mag_norms(run: MagRun, result: MagResult) -> Figure:
     """Draw the field norm over the log, before and after calibration.

@@ -62,7 +62,7 @@ class Report(NamedTuple):
 
 #: Every figure a report may draw, by file stem (``--figures DIR`` writes NAME.png).
 FIGURES = ("accel_norm_error", "accel_sphere", "accel_coverage", "accel_log", "gyro_residuals",
-           "mag_norm", "mag_sphere", "mag_coverage", "mag_dip")
+           "gyro_holds", "mag_norm", "mag_sphere", "mag_coverage", "mag_dip")
 
 _Spell = Callable[[str], str]
 _NAMES = {"accel": "Accelerometer", "gyro": "Gyroscope", "mag": "Magnetometer"}
@@ -273,6 +273,9 @@ def _gyro(result: GyroResult, fitted: SummarySource | None, figures: dict[str, F
                             "motion left out of a fit of this log."))
         if run.skipped:
             body.append(_list([f"skipped {spell(line)}" for line in run.skipped]))
+        if made.hold_residuals is not None and len(made.hold_residuals.before_deg_s):
+            body.append(_figure(figures, "gyro_holds", fig.gyro_holds(made),
+                                _holds_caption(made)))
     raw = report.raw_unit(result.units)
     rows = [["bias " + a, _pm(v, s), raw]
             for a, v, s in zip("xyz", result.offset, result.bias_sigma, strict=True)]
@@ -282,13 +285,47 @@ def _gyro(result: GyroResult, fitted: SummarySource | None, figures: dict[str, F
              for t, v, s in zip(MISALIGNMENT_TERMS, result.misalignment,
                                 result.misalignment_sigma, strict=True)]
     body.append("<h3>Parameters (± 1σ)</h3>" + _table(["", "value ± 1σ", "unit"], rows))
+    sensitivity = result.g_sensitivity
+    sensitive = sensitivity is not None and sensitivity.chosen
+    if sensitivity is not None and sensitive:
+        per_g = math.degrees(1.0) * STANDARD_GRAVITY_M_S2
+        body.append("<h3>g-sensitivity G (± 1σ, °/s per g)</h3>" + _table(
+            ["", "f x", "f y", "f z"],
+            [[f"ω {'xyz'[i]}", *(_pm(v * per_g, s * per_g, 3) for v, s in zip(
+                sensitivity.matrix[i], sensitivity.sigma[i], strict=True))] for i in range(3)]))
     held = {"scale": " The misalignment terms are held at 0 (orthogonal axes, not turned).",
             "rotation-scale": " The six misalignment terms are three angles (orthogonal axes "
                               "turned against the accelerometer's): C_ij = −C_ji, their 1σ "
                               "correlated."}.get(result.kind, "")
-    body.append(f"<p class='note'>Model {_e(result.kind)}: calibrated = M (raw − b), in rad/s, "
-                f"in the accelerometer's frame.{_e(held)} The 1σ assume this model.</p>")
+    model = "M (raw − b) − G f, f the calibrated accelerometer" if sensitive else "M (raw − b)"
+    body.append(f"<p class='note'>Model {_e(result.kind)}: calibrated = {_e(model)}, in rad/s, "
+                f"in the accelerometer's frame.{_e(held)} The 1σ assume this model."
+                f"{_e(_holds_note(result))}</p>")
     return _section("Gyroscope", "\n".join(body))
+
+
+def _holds_caption(made: GyroResult) -> str:
+    """Caption the holds' figure: what its points and band are, and what G did."""
+    chosen = made.g_sensitivity is not None and made.g_sensitivity.chosen
+    after = ("Grey rings: before, through the fit without G; green dots: after, with G f "
+             "taken off (f each hold's calibrated specific force)." if chosen else
+             "G was not chosen: the model is the one without it, before and after alike.")
+    return ("Each static hold's gyro mean less what the fit of this log predicts there (the "
+            "bias, and the vertical Earth rate when the latitude was given), per axis, in °/s "
+            f"in the accelerometer's frame. {after} The band is ±1σ of a hold's mean from its "
+            "noise: points inside it mean the model explains the holds; scatter beyond it is a "
+            "bias that moves, with the specific force (G) or with time (drift).")
+
+
+def _holds_note(result: GyroResult) -> str:
+    """Say how far the holds scatter about the model, and whether that scaled the bias 1σ."""
+    holds = result.holds
+    if holds is None or not math.isfinite(holds.birge_ratio):
+        return ""
+    scaled = (" The bias 1σ are scaled up by it (the holds' means scatter beyond their noise)."
+              if holds.bias_scaled else "")
+    return (f" The holds' means scatter about the model with a Birge ratio of "
+            f"{holds.birge_ratio:.2g} ({holds.dof} degrees of freedom).{scaled}")
 
 
 def _rate_table(table: RateTableQuality) -> str:
