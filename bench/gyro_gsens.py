@@ -11,13 +11,20 @@ one, and measures:
 * how often G is chosen (fieldcal.gyro.gsens.choose), with and without g-sensitivity;
 * held out: fitted on the first half (15 motions, 16 holds), scored on the second half's
   motions (the angle between the predicted and the measured 'up' after each), RMS per motion,
-  today's fit against the fit that keeps G when chosen.
+  today's fit against the fit that keeps G when chosen;
+* G's errors against two Cramér–Rao bounds: of the holds alone (:func:`holds_bound`) and of
+  the joint fit's holds and motions together (:func:`joint_bound`).
+
+The matrix's 1σ against the holds' Birge ratio (issue 19's "bias and matrix 1σ scaled"): on
+tests/test_gyro_scatter.py's sessions, a bias that wanders between holds and two clean gyros
+(without and with an Earth rate that is not removed), the share of the scale and
+misalignment errors inside the matrix's 1σ, unscaled and scaled by the Birge ratio.
 
 The real recordings with a gyro (bench/gyro_real.py's LOGS, read from ../shared/data):
 the choice on the whole session through the pipeline, then the same judge, fitted on the
 first half of the holds and motions and scored on the second half's motions.
 
-Usage: python3 bench/gyro_gsens.py [--runs N] [--seed S] [--out PATH]
+Usage: python3 bench/gyro_gsens.py [--runs N] [--seed S] [--coverage-seeds N] [--out PATH]
 """
 
 from __future__ import annotations
