@@ -424,7 +424,9 @@ def fit_gyro(run: GyroRun, *, force: bool = False, model: str = "auto",
         scatter = gyro.hold_scatter(means, variance, bias.bias + earth)
         if scatter.inflated:
             # The bias only: the matrix's 1σ are scaled by the motions' own residuals already,
-            # which a wandering bias moves too (scaled again they covered 100 % of its errors).
+            # which a wandering bias moves too (20 sessions, bench/gyro_gsens.py: 67 % of the
+            # scale errors inside them as they are, 100 % scaled again; 62 % and 85 % on a
+            # clean gyro whose Earth rate is not removed).
             bias = dataclasses.replace(bias, sigma=bias.sigma * scatter.birge_ratio)
     noise = np.sqrt(np.einsum("ij,pj->pi", fitted.correction**2, variance))
     residuals = HoldResiduals(before_deg_s=np.degrees(before),
