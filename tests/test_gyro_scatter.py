@@ -119,3 +119,26 @@ def test_the_holds_residuals_are_the_means_about_the_fit_in_deg_s() -> None:
     assert scatter is not None and scatter.birge_ratio > 3
     ratio = np.sqrt(np.mean((residuals.before_deg_s / residuals.noise_deg_s) ** 2))
     assert abs(ratio / scatter.birge_ratio - 1) < 0.05
+
+
+def test_the_holds_residuals_are_in_deg_s_whatever_the_raw_unit() -> None:
+    """Offset-binary counts and rad/s of one simulated session: the same residuals and noise
+    in °/s (the counts' quantum aside), so the figure's axes are the gyro's rate."""
+    drawn = {}
+    for units in ("rad/s", "counts"):
+        extra = {"gyro_units": units, "gyro_offset": 32768.0} if units == "counts" else {}
+        sim = simulate(SimConfig(**{**HAND, "hold_s": 3.0, **extra}), np.random.default_rng(7))
+        recording = Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw, gyro=sim.gyro_raw,
+                                          units={"accel": "m/s^2", "gyro": units})
+        done = api.fit(api.analyse(recording, sensors=("accel", "gyro")))
+        assert done.calibration.gyro.hold_residuals is not None and done.gyro is not None
+        drawn[units] = done.calibration.gyro.hold_residuals
+        samples = np.array([n for h, n in zip(done.gyro.holds, done.gyro.hold_samples,
+                                              strict=True) if len(h) >= 2])
+    rad, counts = drawn["rad/s"], drawn["counts"]
+    assert np.allclose(counts.noise_deg_s, rad.noise_deg_s, rtol=0.1)
+    assert np.allclose(counts.after_deg_s, rad.after_deg_s, rtol=0,
+                       atol=float(np.median(rad.noise_deg_s)))
+    # The simulator's 0.0005 rad/s per sample over each hold's still samples.
+    expected = np.degrees(5e-4 / np.sqrt(samples))
+    assert np.allclose(np.median(rad.noise_deg_s / expected[:, None]), 1.0, atol=0.15)
