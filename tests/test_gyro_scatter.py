@@ -28,11 +28,15 @@ def calibrated(seed: int, wander_rad_s: float) -> tuple[pipeline.GyroRun, np.nda
     wander = np.column_stack([np.interp(sim.t_s, edges, levels[:, a]) for a in range(3)])
     recording = Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw, gyro=sim.gyro_raw + wander,
                                       units={"accel": "m/s^2", "gyro": "rad/s"})
-    done = api.fit(api.analyse(recording, sensors=("accel", "gyro")))
-    assert isinstance(done.accel, pipeline.AccelRun)
+    # The accelerometer fitted as api.fit fits it; api.fit's own gyro fit (which tries G, 90 %
+    # of the time of a seed) is not the one under test.
+    analysis = api.analyse(recording, sensors=("accel", "gyro"))
+    assert analysis.accel is not None
+    accel = pipeline.fit(analysis.accel)
+    assert isinstance(accel, pipeline.AccelRun)
     # A wandering bias can pass for a g-sensitive one, whose 1σ see the scatter already: the
     # constant-bias gyro is the one under test.
-    run = pipeline.fit_gyro(pipeline.analyse_gyro(recording, done.accel), g_sensitivity=False)
+    run = pipeline.fit_gyro(pipeline.analyse_gyro(recording, accel), g_sensitivity=False)
     return run, np.array(sim.config.gyro_bias_rad_s)
 
 
