@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """The test suite's wall time serial and spread over pytest-xdist workers, side by side.
 
-    python3 bench/suite_time.py [--workers 2] [--rounds 1] [TEST_PATHS...]
+    python3 bench/suite_time.py [--workers 2] [--rounds 1] [--modes serial,load,loadscope]
+                                [TEST_PATHS...]
 
 Runs the same tests (default: the whole suite) with ``-n 0`` (serial), then ``-n WORKERS``
 with ``--dist load`` and with ``--dist loadscope``, ``--rounds`` times in turn (serial, load,
@@ -39,11 +40,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--rounds", type=int, default=1)
+    parser.add_argument("--modes", default=",".join(MODES), help="of: " + ", ".join(MODES))
     parser.add_argument("paths", nargs="*", default=["tests"])
     options = parser.parse_args()
     for round_ in range(options.rounds):
-        for mode, flags in MODES.items():
-            args = [flag.format(w=options.workers) for flag in flags] + options.paths
+        for mode in options.modes.split(","):
+            args = [flag.format(w=options.workers) for flag in MODES[mode]] + options.paths
             before = os.getloadavg()[0]
             wall, counts = _run(args)
             counts = re.sub(r" in [\d.]+s.*", "", counts)
