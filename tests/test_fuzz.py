@@ -29,7 +29,9 @@ def base(tmp_path_factory: pytest.TempPathFactory) -> tuple[bytes, Path, Path]:
     return log.read_bytes(), cal, folder
 
 
-@settings(max_examples=100, deadline=3000, derandomize=True,
+# No deadline: this test is about crashes, and a loaded CI machine took 9–21 s for an example
+# that takes 0.3 s alone; time per log is bench/fuzz.py's.
+@settings(max_examples=100, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**32 - 1))
 def test_mangled_logs_never_crash(base, capsys, seed):
