@@ -456,10 +456,16 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
         layout), or the columns a header names only ``x, y, z``. Default for the last two:
         ``"accel"``.
     """
-    columns = dict(columns or {})
     if headerless is not None and headerless not in TRIADS:
         raise InputError(f"Unknown triad {headerless!r}: give one of {', '.join(TRIADS)}.")
-    lines = _first_lines(path)
+    return open_lines(_first_lines(path), path, columns=columns, rate_hz=rate_hz,
+                      headerless=headerless)
+
+
+def open_lines(lines: list[str], path: Path, *, columns: dict[str, str] | None = None,
+               rate_hz: float | None = None, headerless: str | None = None) -> CsvLog:
+    """Map the header among first lines read already (a stream's), as :func:`open_log`."""
+    columns = dict(columns or {})
     bare = headerless or "accel"
     found = _find_header(lines, columns, bare)
     notes: list[str] = []

@@ -148,6 +148,24 @@ class BlockAccumulator:
             ct, ca, co = self._carry
             self._carry = None
             self._add(ct, ca, co)
+        return self.snapshot()
+
+    def snapshot(self) -> Blocks:
+        """Return the whole blocks so far, leaving the accumulator open to more samples.
+
+        What :meth:`finish` returns without the short block it closes: the live session
+        (``fieldcal live``) detects on the blocks of a stream while it goes on. The arrays are
+        views of the columns, whose rows so far never change.
+
+        Returns
+        -------
+        Blocks
+
+        Raises
+        ------
+        InsufficientDataError
+            No whole block yet.
+        """
         if not self._blocks:
             raise InsufficientDataError("The recording has no samples.")
         # A key missing from some chunk has fewer rows than there are blocks: left out.
