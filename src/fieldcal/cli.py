@@ -28,6 +28,7 @@ from fieldcal.cli_options import (
 )
 from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, detail, render
 from fieldcal.interrupts import Interrupted
+from fieldcal.livecli import live_command
 from fieldcal.noisecli import diff_command, noise_command
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
@@ -145,6 +146,7 @@ def cli() -> None:
 
 cli.add_command(noise_command)  # fieldcal noise and fieldcal diff: docs/noise.md
 cli.add_command(diff_command)
+cli.add_command(live_command)  # fieldcal live: docs/live.md
 
 
 @cli.command("calibrate")

@@ -73,6 +73,11 @@ class LineParser:
         self.refusal = ""  #: why the first lines fix no layout yet (empty once they do)
 
     @property
+    def lines_looked_at(self) -> int:
+        """First lines looked at for the layout so far."""
+        return len(self._first)
+
+    @property
     def ready(self) -> bool:
         """The layout is known."""
         return self.motioncal or self.log is not None
