@@ -1,4 +1,4 @@
-"""What a calibration imports: an accelerometer's run no gyro code, no run numpy.ma (issue 20)."""
+"""What a calibration imports: an accelerometer's run no gyro code, no run numpy.ma (issue 20), never fieldcal live (issue 22)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import contextlib, io, sys
 from fieldcal.cli import run
 with contextlib.redirect_stdout(io.StringIO()):
     run(['calibrate', sys.argv[1], '-o', sys.argv[2], '--sensors', sys.argv[3]])
-print(sorted(m for m in sys.modules if m in ('numpy.ma', 'fieldcal.gyro')))
+print(sorted(m for m in sys.modules if m in ('numpy.ma', 'fieldcal.gyro', 'fieldcal.live')))
 """
 
 

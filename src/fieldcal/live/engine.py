@@ -35,6 +35,10 @@ MAG_KEPT = 2000
 #: Longest stretch (s) looked back over for the current hold's duration.
 HOLD_LOOKBACK_S = 600.0
 
+#: Fewest seconds between fits of the magnetometer (some 0.1-0.3 s each on 2000 samples),
+#: and how many times its cost it waits: a tenth of a core at most.
+MAG_REFIT_S, REFIT_COST = 1.0, 9.0
+
 LEVEL = {"good": "good", "marginal": "marginal", "insufficient": "poor"}
 
 
@@ -103,7 +107,8 @@ class Engine:
         self._fitted_poses: tuple[tuple[float, float], ...] | None = None
         self._accel: dict[str, Any] | None = None
         self._mag_state: dict[str, Any] | None = None
-        self._mag_seen = -1
+        self._mag_seen, self._mag_at, self._mag_cost = -1, 0.0, 0.0
+        self._mag_offset = np.zeros(3)
         self.cost_s = 0.0  #: seconds the last refresh took
 
     def feed(self, t: np.ndarray, triads: dict[str, np.ndarray]) -> None:
@@ -258,9 +263,14 @@ class Engine:
     def _mag_entry(self) -> dict[str, Any]:
         kept = self._mag
         assert kept is not None
-        if kept.seen == self._mag_seen and self._mag_state is not None:
+        now = time.monotonic()
+        if self._mag_state is not None and (kept.seen == self._mag_seen or now - self._mag_at
+                                            < max(MAG_REFIT_S, REFIT_COST * self._mag_cost)):
+            latest = self._latest.get("mag")
+            if latest is not None:
+                self._mag_state["current"] = _units(latest - self._mag_offset).tolist()
             return self._mag_state
-        self._mag_seen = kept.seen
+        self._mag_seen, self._mag_at = kept.seen, now
         raw = kept.values
         centre = 0.5 * (raw.min(axis=0) + raw.max(axis=0)) if len(raw) else np.zeros(3)
         entry = _entry(len(raw), _units(raw - centre).tolist(), None, None,
@@ -269,9 +279,10 @@ class Engine:
         if len(raw) >= 20:
             entry.update(self._fit_mag(raw, kept))
         latest = self._latest.get("mag")
-        offset = np.array(entry.pop("_offset", centre))
-        entry["current"] = None if latest is None else _units(latest - offset).tolist()
+        self._mag_offset = np.array(entry.pop("_offset", centre))
+        entry["current"] = None if latest is None else _units(latest - self._mag_offset).tolist()
         self._mag_state = entry
+        self._mag_cost = time.monotonic() - now
         return entry
 
     def _fit_mag(self, raw: np.ndarray, kept: Thinned) -> dict[str, Any]:
