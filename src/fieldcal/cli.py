@@ -20,6 +20,7 @@ import click
 
 from fieldcal import __version__
 from fieldcal.cli_options import (
+    CLI_OPTIONS,
     BuiltCommand,
     detector_options,
     reading_notes,
@@ -43,18 +44,6 @@ EXIT_CODES: list[tuple[type[BaseException], int]] = [
     (FieldcalError, EXIT_REFUSED),
 ]
 
-#: How the command line spells the options the core's messages suggest (errors.option).
-CLI_OPTIONS = {
-    "force": "--force", "model": "--model bias-scale", "accel_units": "--accel-units",
-    "gyro_units": "--gyro-units", "mag_units": "--mag-units", "columns": "--columns",
-    "rate": "--rate",
-    "window": "--window", "min_pose": "--min-pose", "accel_noise": "--accel-noise",
-    "intervals": "--intervals", "points": "--points", "gravity": "--gravity",
-    "latitude": "--latitude", "altitude": "--altitude", "overwrite": "--overwrite",
-    "sensors": "--sensors", "field": "--field", "longitude": "--longitude", "date": "--date",
-    "topic": "--topic", "instance": "--instance", "rate_table": "--rate-table",
-    "gyro_file": "--gyro", "mag_file": "--mag",
-}
 
 
 def _input_path(path: str, folder: bool = False) -> Path:

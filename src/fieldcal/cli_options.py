@@ -68,6 +68,19 @@ class Floats(click.ParamType):
         return numbers
 
 
+#: How the command line spells the options the core's messages suggest (errors.option).
+CLI_OPTIONS = {
+    "force": "--force", "model": "--model bias-scale", "accel_units": "--accel-units",
+    "gyro_units": "--gyro-units", "mag_units": "--mag-units", "columns": "--columns",
+    "rate": "--rate",
+    "window": "--window", "min_pose": "--min-pose", "accel_noise": "--accel-noise",
+    "intervals": "--intervals", "points": "--points", "gravity": "--gravity",
+    "latitude": "--latitude", "altitude": "--altitude", "overwrite": "--overwrite",
+    "sensors": "--sensors", "field": "--field", "longitude": "--longitude", "date": "--date",
+    "topic": "--topic", "instance": "--instance", "rate_table": "--rate-table",
+    "gyro_file": "--gyro", "mag_file": "--mag",
+}
+
 #: Numeric options whose range the core checks, with its own message naming the option and
 #: the range (static.DetectorSettings, gravity, geomag, api): NaN, inf and 1e308 exit 2 there
 #: (tests/test_options.py runs them).

@@ -16,7 +16,7 @@ from typing import Any
 
 import click
 
-from fieldcal.cli_options import detector_options
+from fieldcal.cli_options import CLI_OPTIONS, detector_options
 from fieldcal.errors import InputError
 
 #: Detector options that name files or streams of a recording on disk: not for a stream.
@@ -98,6 +98,7 @@ def _start(source: str, target: Path, log: Path, *, overwrite: bool, replay: boo
     stream = sources.open_source(source, baud=baud, replay=replay, speed=speed,
                                  columns=parse_columns(opts["columns"]) or None,
                                  rate_hz=opts["rate_hz"])
+    stream.start()  # a device that cannot be opened is said before the page is served
     return stream, open(log, "w" if overwrite else "x", encoding="utf-8")
 
 
@@ -184,7 +185,8 @@ def _finish(session: Any, target: Path, log: Path, *, force: bool, quiet: bool,
                    dask_address=None, summary_path=None, force=force, quiet=quiet,
                    report_path=None, figures_dir=None, overwrite=overwrite, **opts)
     except FieldcalError as err:
-        session.finished(None, f"not calibrated: {err.args[0]} The log is kept in {log}.")
+        session.finished(None, f"not calibrated: {err.render(CLI_OPTIONS)} The log is kept "
+                         f"in {log}.")
         raise
     session.finished({"calibration": str(target), "log": str(log)},
                      f"saved {target} (and the log {log})")

@@ -23,7 +23,8 @@ import numpy as np
 
 from fieldcal import coverage, pipeline, static
 from fieldcal.calibration import verdicts
-from fieldcal.errors import FieldcalError, InputError
+from fieldcal.cli_options import CLI_OPTIONS
+from fieldcal.errors import FieldcalError, InputError, render
 from fieldcal.model import ModelKind
 from fieldcal.pipeline import stream
 
@@ -208,7 +209,8 @@ class Engine:
                                          kind=self.kind, raw_units=self.units.get("accel", "auto"),
                                          settings=self.settings)
         except FieldcalError as err:
-            return {**_entry(len(detection.poses), [], None, None, str(err)), "_centre": None}
+            words = render(str(err), CLI_OPTIONS)
+            return {**_entry(len(detection.poses), [], None, None, words), "_centre": None}
         judged = run.coverage
         means = np.array([p.mean for p in run.poses])
         directions = judged.centre.directions(means)
@@ -221,7 +223,7 @@ class Engine:
             fitted = pipeline.fit_accel(run, force=True)
             result = pipeline.accel_result(fitted)
         except FieldcalError as err:
-            entry["coverage"]["words"] += f"; not fitted yet: {err}"
+            entry["coverage"]["words"] += f"; not fitted yet: {render(str(err), CLI_OPTIONS)}"
             return entry
         sigma = result.sigma
         model = result.model
@@ -296,7 +298,8 @@ class Engine:
             fitted = pipeline.fit_mag(run, force=True)
             result = pipeline.mag_result(fitted)
         except FieldcalError as err:
-            return {"coverage": {"level": None, "words": f"not fitted yet: {err}"}}
+            words = f"not fitted yet: {render(str(err), CLI_OPTIONS)}"
+            return {"coverage": {"level": None, "words": words}}
         judged = fitted.coverage
         out: dict[str, Any] = {"_offset": result.offset}
         calibrated = result.apply(raw)

@@ -22,7 +22,8 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from fieldcal import interrupts
-from fieldcal.errors import InputError
+from fieldcal.cli_options import CLI_OPTIONS
+from fieldcal.errors import InputError, render
 from fieldcal.interrupts import Interrupted
 from fieldcal.io.csv import PREAMBLE_LINES
 from fieldcal.live.engine import Engine
@@ -126,7 +127,8 @@ class Session:
         InputError
             The stream's rows cannot be read at all (their time too slow for detection).
         """
-        self.source.start()
+        if not self.source.started:
+            self.source.start()
         try:
             while not self._stop.is_set():
                 self._step()
@@ -275,6 +277,7 @@ class Session:
 
     def _message(self, text: str, *, key: str, quiet: bool = False) -> None:
         """Show ``text`` on the page, and on the terminal at most every 5 s per kind."""
+        text = render(text, CLI_OPTIONS)
         with self._lock:
             self._state["message"] = text
         now = time.monotonic()

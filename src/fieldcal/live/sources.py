@@ -134,6 +134,11 @@ class Source(abc.ABC):
         self._release()
 
     @property
+    def started(self) -> bool:
+        """Whether :meth:`start` opened the source."""
+        return self._thread is not None
+
+    @property
     def closed(self) -> bool:
         """Whether :meth:`close` was called."""
         return self._closed.is_set()
