@@ -199,7 +199,7 @@ class Session:
         self._read_bytes += sum(len(line) + 1 for line in item.lines)
         if self._stalled:
             self._stalled = False
-            self._message(f"{self.source.name} is sending again", key="stall")
+            self._message(f"{self.source.name} is sending again", key="resume")
         parsed = self.parser.feed(item.lines, item.t - self.started)
         if parsed.log_lines:
             self.log.write("\n".join(parsed.log_lines) + "\n")
