@@ -1,4 +1,4 @@
-"""What a calibration imports: an accelerometer's run no gyro code, no run numpy.ma (issue 20), never fieldcal live (issue 22)."""
+"""What a calibration imports: for accel no gyro code, never numpy.ma (issue 20) nor live (22)."""
 
 from __future__ import annotations
 

@@ -28,7 +28,7 @@ from fieldcal.interrupts import Interrupted
 from fieldcal.io.csv import PREAMBLE_LINES
 from fieldcal.live.engine import Engine
 from fieldcal.live.parse import LineParser
-from fieldcal.live.sources import Event, Lines, Source, Unreadable
+from fieldcal.live.sources import Event, Lines, LiveSource, Unreadable
 
 #: Most seconds between flushes of the raw log.
 FLUSH_S = 0.5
@@ -46,7 +46,7 @@ class Session:
 
     Parameters
     ----------
-    source : Source
+    source : LiveSource
         Started by :meth:`run`.
     parser : LineParser
         Reads the source's lines.
@@ -63,7 +63,7 @@ class Session:
         Prints one line for the user (stderr): the session's messages.
     """
 
-    def __init__(self, source: Source, parser: LineParser, make_engine: Callable[
+    def __init__(self, source: LiveSource, parser: LineParser, make_engine: Callable[
                  [tuple[str, ...]], Engine], log: TextIO, log_path: Path, *,
                  until_good: bool = False, until_s: float | None = None,
                  say: Callable[[str], None] = print) -> None:

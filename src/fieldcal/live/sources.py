@@ -104,7 +104,7 @@ def _text(raw: bytes) -> str | None:
     return text
 
 
-class Source(abc.ABC):
+class LiveSource(abc.ABC):
     """A stream of lines read in a daemon thread onto :attr:`items`.
 
     Parameters
@@ -175,7 +175,7 @@ class Source(abc.ABC):
         return f"{self.name} ended"
 
 
-class SerialSource(Source):
+class SerialSource(LiveSource):
     """A serial port (a USB board's /dev/ttyACM0, COM3), read with pyserial at ``baud``."""
 
     def __init__(self, port: str, baud: int) -> None:
@@ -216,7 +216,7 @@ class SerialSource(Source):
             self._serial.close()
 
 
-class TcpSource(Source):
+class TcpSource(LiveSource):
     """A TCP connection to HOST:PORT (a board's Wi-Fi bridge, ser2net, a replaying script)."""
 
     def __init__(self, host: str, port: int) -> None:
@@ -251,7 +251,7 @@ class TcpSource(Source):
             self._socket.close()
 
 
-class UdpSource(Source):
+class UdpSource(LiveSource):
     """Datagrams of lines sent to a UDP port of this computer (``udp://:PORT``)."""
 
     def __init__(self, host: str, port: int) -> None:
@@ -284,7 +284,7 @@ class UdpSource(Source):
             self._socket.close()
 
 
-class StreamSource(Source):
+class StreamSource(LiveSource):
     """A byte stream already open: standard input (``-``)."""
 
     def __init__(self, name: str, stream: BinaryIO) -> None:
@@ -297,7 +297,7 @@ class StreamSource(Source):
             yield data
 
 
-class ReplaySource(Source):
+class ReplaySource(LiveSource):
     """A log file's lines, each data line sent when its time comes (``--replay``).
 
     The time of a line is its ``t`` (the CSV reader's column mapping), or its index over the
@@ -356,7 +356,7 @@ class ReplaySource(Source):
 
 def open_source(text: str, *, baud: int = DEFAULT_BAUD, replay: bool = False,
                 speed: float = 1.0, columns: dict[str, str] | None = None,
-                rate_hz: float | None = None) -> Source:
+                rate_hz: float | None = None) -> LiveSource:
     """Make the source SOURCE names (not yet started).
 
     Parameters
@@ -375,7 +375,7 @@ def open_source(text: str, *, baud: int = DEFAULT_BAUD, replay: bool = False,
 
     Returns
     -------
-    Source
+    LiveSource
 
     Raises
     ------
