@@ -7,10 +7,13 @@ stand-in that keeps the session's state callable, so that a test reads what /sta
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import os
+import signal
 import socket
+import subprocess
 import sys
 import threading
 import time
@@ -85,7 +88,7 @@ def _serve_lines(lines: list[str], *, rate: float, burst: int = 1, stall_after: 
     def send() -> None:
         conn, _ = listener.accept()
         start = time.monotonic()
-        with conn:
+        with conn, contextlib.suppress(OSError):  # the session may stop before the end
             for index in range(0, len(lines), burst):
                 if stall_after is not None and index == stall_after:
                     time.sleep(stall_s)
@@ -208,6 +211,8 @@ def test_until_good_stops_within_a_few_poses_of_the_offline_verdict(tmp_path, pa
 # -- the serial port: a pseudo-terminal -----------------------------------------------------------
 def _pty_writer(master: int, chunks: list[bytes], *, pause_s: float = 0.0) -> threading.Thread:
     def write() -> None:
+        while not _Page.made:  # the port is open (opening it flushes what came before)
+            time.sleep(0.01)
         for chunk in chunks:
             os.write(master, chunk)
             time.sleep(pause_s)
@@ -311,3 +316,101 @@ def test_the_status_line_says_poses_coverage_and_verdict():
                                    "verdict": None}}}
     assert status_line(state) == ("12 s, 1200 samples | accel 7 poses, coverage marginal, "
                                   "verdict - | hold steady 2.5 s")
+
+
+# -- the other stops and sources ------------------------------------------------------------------
+def test_ctrl_c_stops_and_saves(tmp_path, page, capsys):
+    rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--poses", "random", "--n-poses", "30")
+    lines = rec.read_text().splitlines()
+    port, _ = _serve_lines(lines, rate=1000.0)  # 10x the recorded rate
+    timer = threading.Timer(7.0, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    cal = tmp_path / "cal.json"
+    code = run(["live", f"tcp://127.0.0.1:{port}", "-o", str(cal), "--no-browser", "-q",
+                "--force"])
+    timer.join()
+    assert code == 0 and "stopped (Ctrl-C)" in capsys.readouterr().err
+    log = tmp_path / "cal.log.csv"
+    assert 600 < len(log.read_text().splitlines()) < len(lines)
+    _offline_equal(tmp_path, cal, log, "--force")
+
+
+def test_save_on_the_page_stops_and_answers_with_the_files(tmp_path, page):
+    rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--poses", "random", "--n-poses", "30")
+    port, _ = _serve_lines(rec.read_text().splitlines(), rate=1000.0)
+    answers = []
+
+    def press_save() -> None:
+        while not page.made:
+            time.sleep(0.05)
+        time.sleep(7.0)
+        answers.append(page.made[0].save())
+
+    presser = threading.Thread(target=press_save, daemon=True)
+    presser.start()
+    cal = tmp_path / "cal.json"
+    code = run(["live", f"tcp://127.0.0.1:{port}", "-o", str(cal), "--no-browser", "-q",
+                "--force", "--sensors", "accel"])
+    presser.join(timeout=30)
+    assert code == 0
+    assert answers[0]["saved"] == {"calibration": str(cal), "log": str(tmp_path / "cal.log.csv")}
+    assert page.made[0].started and page.made[0].closed
+
+
+def test_until_seconds_and_a_udp_source(tmp_path, page):
+    rec = _simulate(tmp_path, "rec.csv", "--hold", "3")
+    lines = rec.read_text().splitlines()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    stop = threading.Event()
+
+    def send() -> None:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as out:
+            for index in range(0, len(lines), 20):
+                if stop.wait(0.02):
+                    return
+                out.sendto(("\n".join(lines[index:index + 20]) + "\n").encode(),
+                           ("127.0.0.1", port))
+
+    sender = threading.Thread(target=send, daemon=True)
+    sender.start()
+    cal, log = tmp_path / "cal.json", tmp_path / "udp.csv"
+    started = time.monotonic()
+    code = run(["live", f"udp://127.0.0.1:{port}", "-o", str(cal), "--log", str(log),
+                "--until", "4", "--no-browser", "-q", "--force", "--sensors", "accel"])
+    stop.set()
+    assert code == 0 and 4.0 <= time.monotonic() - started < 30
+    assert page.made[0].state()["samples"] > 500
+    _offline_equal(tmp_path, cal, log, "--force", "--sensors", "accel")
+
+
+STDIN_PROBE = """
+import sys, types
+module = types.ModuleType("fieldcal.live.server")
+class LiveServer:
+    def __init__(self, state, save, port=None): self.url = "http://127.0.0.1:1/"
+    def start(self): pass
+    def close(self): pass
+module.LiveServer = LiveServer
+try:
+    import fieldcal.live.server
+except ImportError:
+    sys.modules["fieldcal.live.server"] = module
+else:
+    fieldcal.live.server.LiveServer = LiveServer
+from fieldcal.cli import run
+sys.exit(run(sys.argv[1:]))
+"""
+
+
+def test_standard_input_is_a_source(tmp_path):
+    rec = _simulate(tmp_path, "rec.csv", "--hold", "3")
+    cal = tmp_path / "cal.json"
+    with rec.open("rb") as stream:
+        done = subprocess.run([sys.executable, "-c", STDIN_PROBE, "live", "-", "-o", str(cal),
+                               "--no-browser"], stdin=stream, capture_output=True, text=True,
+                              timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "standard input ended" in done.stderr and "wrote" in done.stdout
+    _offline_equal(tmp_path, cal, tmp_path / "cal.log.csv")

@@ -175,21 +175,29 @@ def _finish(session: Any, target: Path, log: Path, *, force: bool, quiet: bool,
     from fieldcal.errors import FieldcalError
 
     ctx = click.get_current_context()
-    calibrate = ctx.parent.command.get_command(ctx.parent, "calibrate") if ctx.parent else None
-    if calibrate is None:
-        raise InputError("fieldcal live runs as a command of fieldcal (fieldcal live ...).")
+    group = ctx.find_root().command  # the fieldcal group, which registers this command
+    assert isinstance(group, click.Group)
+    calibrate = group.get_command(ctx, "calibrate")
+    assert calibrate is not None
     click.echo(f"stopped ({_REASONS.get(session.reason, session.reason)}); calibrating "
                f"{log}", err=True)
+    if not session.rows:
+        why = session.parser.refusal or "no line of it was text in a layout fieldcal reads"
+        session.finished(None, f"nothing to calibrate: no row came from {session.source.name}")
+        raise InputError(f"no row came from {session.source.name} ({why}); the log {log} "
+                         "holds what was read.")
+    saved, message = None, f"not calibrated (interrupted); the log is kept in {log}"
     try:
         ctx.invoke(calibrate, inputs=(str(log),), output=str(target), manifest=None, jobs=0,
                    dask_address=None, summary_path=None, force=force, quiet=quiet,
                    report_path=None, figures_dir=None, overwrite=overwrite, **opts)
+        saved = {"calibration": str(target), "log": str(log)}
+        message = f"saved {target} (and the log {log})"
     except FieldcalError as err:
-        session.finished(None, f"not calibrated: {err.render(CLI_OPTIONS)} The log is kept "
-                         f"in {log}.")
+        message = f"not calibrated: {err.render(CLI_OPTIONS)} The log is kept in {log}."
         raise
-    session.finished({"calibration": str(target), "log": str(log)},
-                     f"saved {target} (and the log {log})")
+    finally:
+        session.finished(saved, message)
 
 
 _REASONS = {"good": "every verdict good", "time": "--until's time is up",

@@ -129,8 +129,9 @@ class Engine:
         if self._accumulator is None:
             self._waiting.append((t, triads))
             stamps = np.concatenate([w[0] for w in self._waiting])
-            if stamps[-1] - stamps[0] < RATE_WINDOW_S or len(stamps) < 3:
-                return
+            if (stamps[-1] - stamps[0] < RATE_WINDOW_S or len(stamps) < 3) and len(
+                    stamps) < stream.RATE_ROWS:
+                return  # (stamps that do not advance are refused by the rate's estimate)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # bursts: the page says the rate
                 rate, self.bursty = stream._rate_from_stamps(stamps, self.name)

@@ -75,6 +75,7 @@ class Session:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._saved = threading.Event()
+        self.rows = 0  #: rows read into the log
         self.reason = ""  #: why the session stopped: good, time, save, interrupt, ended
         self._state: dict[str, Any] = {
             "version": 1, "source": source.name, "elapsed_s": 0.0, "samples": 0,
@@ -181,13 +182,16 @@ class Session:
             self._refresh()
 
     def _take(self, items: list[Any]) -> None:
-        for item in items:
-            if isinstance(item, Lines):
-                self._lines(item)
-            elif isinstance(item, Unreadable):
-                self._unreadable(item)
-            elif isinstance(item, Event):
-                self._event(item)
+        # A signal waits until each batch is in the log and the engine alike: a header taken
+        # by the parser but never written would leave a log calibrate cannot read.
+        with interrupts.Held():
+            for item in items:
+                if isinstance(item, Lines):
+                    self._lines(item)
+                elif isinstance(item, Unreadable):
+                    self._unreadable(item)
+                elif isinstance(item, Event):
+                    self._event(item)
         with self._lock:
             self._state["elapsed_s"] = time.monotonic() - self.started
             if self.engine is not None:
@@ -215,6 +219,7 @@ class Session:
                           f"so far; the log keeps the rows read)", key="lines")
         if self.parser.ready and self.engine is None:
             self.engine = self.make_engine(self.parser.triads)
+        self.rows += len(parsed.t)
         if self.engine is not None and len(parsed.t):
             self.engine.feed(parsed.t, parsed.triads)
 
