@@ -15,6 +15,7 @@ the motions between the poses.
 from __future__ import annotations
 
 import math
+import threading
 import time
 import warnings
 from typing import Any
@@ -110,7 +111,12 @@ class Engine:
         self._mag_state: dict[str, Any] | None = None
         self._mag_seen, self._mag_at, self._mag_cost = -1, 0.0, 0.0
         self._mag_offset = np.zeros(3)
+        #: Where the accelerometer's directions are taken from (its poses' centre), once known.
+        self._accel_centre: coverage.Centre | None = None
         self.cost_s = 0.0  #: seconds the last refresh took
+        # feed() runs in the session's loop, refresh() in its own thread: the blocks and the
+        # kept samples are read under this lock, then fitted without it.
+        self._lock = threading.Lock()
 
     def feed(self, t: np.ndarray, triads: dict[str, np.ndarray]) -> None:
         """Add rows: ``t`` (n,) seconds, each triad (n, 3) raw.
@@ -122,6 +128,10 @@ class Engine:
         """
         if not len(t):
             return
+        with self._lock:
+            self._take(t, triads)
+
+    def _take(self, t: np.ndarray, triads: dict[str, np.ndarray]) -> None:
         self.samples += len(t)
         self._latest = {name: values[-1] for name, values in triads.items()}
         if self._mag is not None:
@@ -161,8 +171,12 @@ class Engine:
         started = time.perf_counter()
         hold: dict[str, Any] = {"hold": "waiting", "hold_s": 0.0}
         detection, reduced = None, None
-        if self._accumulator is not None and self._accumulator.sample_count:
-            blocks = self._accumulator.snapshot()
+        with self._lock:
+            blocks = (self._accumulator.snapshot() if self._accumulator is not None
+                      and self._accumulator.sample_count >= self._accumulator.length else None)
+            mag = None if self._mag is None else (self._mag.values.copy(),
+                                                  self._mag.index.copy(), self._mag.stride)
+        if blocks is not None:
             reduced = stream.Reduced(blocks=blocks, rate_hz=self.rate_hz, source=self.name,
                                      gyro_units=self.units.get("gyro", "auto"),
                                      primary=self.primary or "accel", uniform_time=self.bursty)
@@ -183,8 +197,11 @@ class Engine:
                 sensors["accel"] = self._accel_entry(reduced, detection)
             if "gyro" in self.triads:
                 sensors["gyro"] = self._gyro_entry(reduced, detection)
-            if "mag" in self.triads:
-                sensors["mag"] = self._mag_entry()
+            if mag is not None:
+                sensors["mag"] = self._mag_entry(*mag)
+        current = self.currents()
+        sensors = {name: {**entry, "current": current.get(name)}
+                   for name, entry in sensors.items()}
         self.cost_s = time.perf_counter() - started
         return hold, sensors
 
@@ -193,15 +210,14 @@ class Engine:
         poses = detection.poses if detection is not None else []
         spans = tuple((p.t_start, p.t_end) for p in poses)
         if reduced is None or detection is None or not poses:
-            self._accel = None
-            return _entry(0, [], self._current("accel", None), None, "no pose held yet: hold "
-                          "the device still in an orientation")
+            self._accel, self._accel_centre = None, None
+            return _entry(0, [], None, None, "no pose held yet: hold the device still in an "
+                          "orientation")
         if spans != self._fitted_poses or self._accel is None:
             self._fitted_poses = spans
             self._accel = self._fit_accel(reduced, detection)
-        entry = {key: value for key, value in self._accel.items() if key != "_centre"}
-        entry["current"] = self._current("accel", self._accel.get("_centre"))
-        return entry
+            self._accel_centre = self._accel.pop("_centre")
+        return self._accel
 
     def _fit_accel(self, reduced: stream.Reduced, detection: static.Detection) -> dict[str, Any]:
         """Judge and fit the poses as calibrate does; the page's entry."""
@@ -263,34 +279,27 @@ class Engine:
                                         "unit": detection.gyro_units or "raw"}]
         return entry
 
-    def _mag_entry(self) -> dict[str, Any]:
-        kept = self._mag
-        assert kept is not None
+    def _mag_entry(self, raw: np.ndarray, index: np.ndarray, stride: int) -> dict[str, Any]:
         now = time.monotonic()
-        if self._mag_state is not None and (kept.seen == self._mag_seen or now - self._mag_at
+        if self._mag_state is not None and (len(index) and index[-1] == self._mag_seen
+                                            or now - self._mag_at
                                             < max(MAG_REFIT_S, REFIT_COST * self._mag_cost)):
-            latest = self._latest.get("mag")
-            if latest is not None:
-                self._mag_state["current"] = _units(latest - self._mag_offset).tolist()
             return self._mag_state
-        self._mag_seen, self._mag_at = kept.seen, now
-        raw = kept.values
+        self._mag_seen, self._mag_at = int(index[-1]) if len(index) else -1, now
         centre = 0.5 * (raw.min(axis=0) + raw.max(axis=0)) if len(raw) else np.zeros(3)
         entry = _entry(len(raw), _units(raw - centre).tolist(), None, None,
                        "turn the device through every direction")
         entry["poses"] = len(raw)
         if len(raw) >= 20:
-            entry.update(self._fit_mag(raw, kept))
-        latest = self._latest.get("mag")
+            entry.update(self._fit_mag(raw, index, stride))
         self._mag_offset = np.array(entry.pop("_offset", centre))
-        entry["current"] = None if latest is None else _units(latest - self._mag_offset).tolist()
         self._mag_state = entry
         self._mag_cost = time.monotonic() - now
         return entry
 
-    def _fit_mag(self, raw: np.ndarray, kept: Thinned) -> dict[str, Any]:
+    def _fit_mag(self, raw: np.ndarray, index: np.ndarray, stride: int) -> dict[str, Any]:
         """Fit the kept samples as calibrate fits the magnetometer's; the entry's fields."""
-        samples = pipeline.MagSamples(raw=raw, at=kept.index.astype(float), thinned=kept.stride,
+        samples = pipeline.MagSamples(raw=raw, at=index.astype(float), thinned=stride,
                                       pair_up=None, pair_raw=None, rest_noise=None)
         run = pipeline.MagRun(samples=samples, field=self.field,
                               units=self.units.get("mag", "auto").replace("auto", "unknown"),
@@ -324,13 +333,26 @@ class Engine:
         out["verdict"] = {"level": judged_verdict.level, "words": judged_verdict.words}
         return out
 
-    def _current(self, triad: str, centre: coverage.Centre | None) -> list[float] | None:
-        latest = self._latest.get(triad)
-        if latest is None:
-            return None
-        direction = (centre.directions(latest[None, :])[0] if centre is not None
-                     else _units(latest[None, :])[0])
-        return [float(v) for v in direction]
+    def currents(self) -> dict[str, list[float]]:
+        """Give the latest reading's direction (unit, sensor frame) of the accel and mag.
+
+        About the centre of the poses (accelerometer) or the hard iron (magnetometer) as last
+        fitted; cheap, for every batch of rows.
+
+        Returns
+        -------
+        dict
+            Triad -> [x, y, z], for those read so far.
+        """
+        latest = self._latest
+        out = {}
+        if "accel" in latest:
+            centre = self._accel_centre
+            out["accel"] = (centre.directions(latest["accel"][None, :])[0] if centre is not None
+                            else _units(latest["accel"][None, :])[0]).tolist()
+        if "mag" in latest:
+            out["mag"] = _units(latest["mag"] - self._mag_offset).tolist()
+        return out
 
 
 def _entry(poses: int, directions: list[list[float]], current: list[float] | None,

@@ -13,7 +13,6 @@ the calibration by calibrate's offline path on the saved log.
 
 from __future__ import annotations
 
-import copy
 import queue
 import threading
 import time
@@ -37,6 +36,8 @@ STALL_S = 3.0
 #: Fewest seconds between refreshes of the fit; a refresh that costs more waits REFRESH_COST
 #: times its cost, so the fit takes at most a tenth of a core however long the session.
 REFRESH_S, REFRESH_COST = 0.5, 9.0
+#: Seconds between the loop's takes of what arrived.
+STEP_S = 0.02
 #: Bytes that are no text, out of every byte read, beyond which the speed is wrong.
 UNREADABLE_SHARE = 0.2
 
@@ -87,12 +88,18 @@ class Session:
         self._read_bytes = 0
         self._stalled = False
         self._said: dict[str, float] = {}
+        self._failed: Exception | None = None  #: what stopped the refreshing thread
+        self._last_step = 0.0
 
     # -- what the page's server calls, from its thread -----------------------------------------
     def state(self) -> dict[str, Any]:
-        """Return a copy of the current state (JSON-able; docs/live.md)."""
+        """Return the current state (JSON-able; docs/live.md), a copy the caller may keep.
+
+        Each sensor's entry is replaced whole, never changed, once in the state: a copy of
+        the two dicts that hold them is the state at one instant.
+        """
         with self._lock:
-            return copy.deepcopy(self._state)
+            return {**self._state, "sensors": dict(self._state["sensors"])}
 
     def save(self) -> dict[str, Any]:
         """Stop the session and wait until the command has written the files (the page's save).
@@ -130,15 +137,22 @@ class Session:
         """
         if not self.source.started:
             self.source.start()
+        refresher = threading.Thread(target=self._refreshing, name="fieldcal live fit",
+                                     daemon=True)
+        refresher.start()
         try:
             while not self._stop.is_set():
                 self._step()
+                if self._failed is not None:
+                    raise self._failed
         except Interrupted:
             # The user's stop: the outputs are still to be written (io.files refuses to put
             # any in place once a signal came, so the one taken here is forgotten).
             interrupts.received.clear()
             self.reason = self.reason or "interrupt"
         finally:
+            self._stop.set()
+            refresher.join()
             self.source.close()
             self._drain()
             self.log.flush()
@@ -147,6 +161,13 @@ class Session:
         return self.reason
 
     def _step(self) -> None:
+        # What came within a period is taken at once: a 1 kHz stream arrives in a read every
+        # millisecond or two, and a parse, a log write and a state update per read were most of
+        # the session's cost.
+        wait = self._last_step + STEP_S - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+        self._last_step = time.monotonic()
         try:
             item = self.source.items.get(timeout=0.05)
         except queue.Empty:
@@ -157,17 +178,25 @@ class Session:
                 items.append(self.source.items.get_nowait())
             except queue.Empty:
                 break
-        self._take(items)
+        self._take(_joined(items, stamped=self.parser.stamped or not self.parser.ready))
         now = time.monotonic()
         if now - self._last_flush >= FLUSH_S:
             self.log.flush()
             self._last_flush = now
         self._watch_stall(now)
-        if self.engine is not None and now - self._last_refresh >= max(
-                REFRESH_S, REFRESH_COST * self.engine.cost_s):
-            self._refresh()
-            self._last_refresh = time.monotonic()
         self._check_stop(now)
+
+    def _refreshing(self) -> None:
+        """Refresh the fit in its own thread, so that rows are logged and counted meanwhile."""
+        try:
+            while not self._stop.wait(REFRESH_S / 5):
+                engine = self.engine
+                if engine is not None and time.monotonic() - self._last_refresh >= max(
+                        REFRESH_S, REFRESH_COST * engine.cost_s):
+                    self._refresh()
+                    self._last_refresh = time.monotonic()
+        except Exception as err:  # noqa: BLE001 - raised again in the loop's thread
+            self._failed = err
 
     def _drain(self) -> None:
         """Take what the source's thread put on the queue before it stopped."""
@@ -194,9 +223,14 @@ class Session:
                     self._event(item)
         with self._lock:
             self._state["elapsed_s"] = time.monotonic() - self.started
-            if self.engine is not None:
+        if self.engine is not None and self.engine.samples != self._state["samples"]:
+            current = self.engine.currents()
+            with self._lock:
                 self._state["samples"] = self.engine.samples
                 self._state["rate_hz"] = self.engine.rate_hz
+                self._state["sensors"] = {
+                    name: {**entry, "current": current[name]} if name in current else entry
+                    for name, entry in self._state["sensors"].items()}
 
     def _lines(self, item: Lines) -> None:
         self._last_data = item.t
@@ -315,3 +349,16 @@ def check_until(text: str | None) -> tuple[bool, float | None]:
     if not seconds > 0 or seconds == float("inf"):
         raise InputError(f"--until takes 'good' or a number of seconds above 0, got {text!r}.")
     return False, seconds
+
+
+def _joined(items: list[Any], *, stamped: bool) -> list[Any]:
+    """Join consecutive :class:`Lines` into one, unless each line's arrival time is its stamp."""
+    if stamped:
+        return items
+    out: list[Any] = []
+    for item in items:
+        if isinstance(item, Lines) and out and isinstance(out[-1], Lines):
+            out[-1] = Lines(item.t, out[-1].lines + item.lines)
+        else:
+            out.append(item)
+    return out
