@@ -1,23 +1,25 @@
 #!/usr/bin/env python3
 """Issue 22's latency and load: fieldcal live on a TCP stream at 100 Hz, 1 kHz and 10 kHz.
 
-    python3 bench/live.py [--seconds 30] [--rates 100,1000,10000] [--poll-ms 20] [--hours 1]
+    python3 bench/live.py [--seconds 30] [--rates 100,1000,10000] [--poll-ms 250] [--hours 1]
 
 For each rate a simulated recording with all three sensors (accelerometer, gyro,
 magnetometer; 14 poses held 3 s) is sent over TCP by a separate process, paced in batches
-every 2 ms at its recorded rate; this process runs the session (the source's thread, the
-engine, the raw log) and the page's server, and a third process polls ``GET /state`` every
-``--poll-ms`` as the page does. For every sample, the latency is the time from its batch
-being sent to the first poll whose ``samples`` includes it (the poll's period adds up to that
-much). CPU is this process's user+system time over the wall time of the stream (one core =
-100 %), the server's replies included. Without ``fieldcal.live.server`` in the tree, the
-poller is a thread calling the state directly, and the results say so.
+every 2 ms at its recorded rate. This process runs the session (the source's thread, the
+loop, the raw log, the fit's thread) and the page's server; a third process polls
+``GET /state`` every ``--poll-ms`` as the page does (250 ms).
+
+- Latency: for every sample, from its batch being sent to the session's state counting it
+  (the state ``GET /state`` serves from then on); the page sees it at its next poll, plus
+  the time the server takes to answer (also measured, from the poller's side).
+- CPU: this process's user + system time over the stream's wall time (one core = 100 %).
 
 Then ``--hours`` of a 1 kHz stream (synthetic poses) are fed straight to the engine as fast as
-it takes them, refreshing every 10 s of stream time, to show memory and the refresh's cost as
-a session grows (the session refreshes at most every REFRESH_COST times that cost).
+it takes them, a refresh every 10 s of stream, to show memory and the refresh's cost as a
+session grows (the session refreshes at most every REFRESH_COST times that cost).
 
-Writes bench/results/live.md. Scratch files live in a temporary folder.
+Needs ``fieldcal.live.server`` (the page's server) in the tree for the HTTP figures. Writes
+bench/results/live.md. Scratch files live in a temporary folder.
 """
 
 from __future__ import annotations
@@ -30,7 +32,6 @@ import resource
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -67,26 +68,28 @@ conn.close()
 json.dump(sent, open(out, "w"))
 """
 
-#: The page's poller, in its own process: GET URL/state every PERIOD s, until STOP exists.
+#: The page's poller, in its own process: GET URL/state every PERIOD s, until STOP exists;
+#: writes [[sent, answered, samples, bytes]...].
 POLLER = r"""
 import json, os, sys, time, urllib.request
 url, period, out, stop = sys.argv[1], float(sys.argv[2]), sys.argv[3], sys.argv[4]
 polls = []
 while not os.path.exists(stop):
+    asked = time.monotonic()
     with urllib.request.urlopen(url + "state") as reply:
-        state = json.loads(reply.read())
-    polls.append((time.monotonic(), state["samples"]))
+        body = reply.read()
+    polls.append((asked, time.monotonic(), json.loads(body)["samples"], len(body)))
     time.sleep(period)
 json.dump(polls, open(out, "w"))
 """
 
 
 def _recording(folder: Path, rate: float) -> Path:
-    from fieldcal.cli import run
-
+    """Simulate in another process: its memory is not the session's."""
     log = folder / f"rec{rate:g}.csv"
-    assert run(["simulate", "-o", str(log), "--truth", str(folder / "truth.json"), "--seed", "1",
-                "--rate", f"{rate:g}", "--mag", "--hold", "3", "--overwrite"]) == 0
+    subprocess.run([sys.executable, "-m", "fieldcal", "simulate", "-o", str(log), "--truth",
+                    str(folder / "truth.json"), "--seed", "1", "--rate", f"{rate:g}", "--mag",
+                    "--hold", "3", "--overwrite"], check=True, capture_output=True)
     return log
 
 
@@ -125,6 +128,7 @@ def run_rate(folder: Path, rate: float, seconds: float, poll_s: float) -> dict:
     while not ready.exists() or not ready.read_text():
         time.sleep(0.01)
     session = _session(folder, int(ready.read_text()))
+    updates = _recorded(session)
     server_class, polls, stop = _server(), [], folder / f"stop{rate:g}"
     server = poller = None
     if server_class is not None:
@@ -132,14 +136,6 @@ def run_rate(folder: Path, rate: float, seconds: float, poll_s: float) -> dict:
         server.start()
         poller = subprocess.Popen([sys.executable, "-c", POLLER, server.url, str(poll_s),
                                    str(folder / f"polls{rate:g}.json"), str(stop)])
-    else:
-        def poll() -> None:
-            while not stop.exists():
-                polls.append((time.monotonic(), session.state()["samples"]))
-                time.sleep(poll_s)
-
-        poller = threading.Thread(target=poll, daemon=True)
-        poller.start()
     before, wall = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
     session.run()  # until the sender closes the connection
     after, wall = resource.getrusage(resource.RUSAGE_SELF), time.monotonic() - wall
@@ -151,21 +147,35 @@ def run_rate(folder: Path, rate: float, seconds: float, poll_s: float) -> dict:
         poller.wait()
         polls = json.loads((folder / f"polls{rate:g}.json").read_text())
         server.close()
-    else:
-        poller.join()
     sent = json.loads(sent_file.read_text())
     cpu = (after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime) / wall
-    return {"rate": rate, "latency": _latencies(sent, polls, rate), "cpu": cpu, "wall": wall,
+    serve = np.array([answered - asked for asked, answered, _, _ in polls]) * 1000
+    return {"rate": rate, "latency": _latencies(sent, updates, rate), "cpu": cpu, "wall": wall,
             "rss_mb": rss_mb, "samples": session.state()["samples"],
-            "refresh_ms": 1000 * session.engine.cost_s, "http": server is not None}
+            "refresh_ms": 1000 * session.engine.cost_s, "http": server is not None,
+            "serve_median_ms": float(np.median(serve)) if len(serve) else None,
+            "serve_p99_ms": float(np.percentile(serve, 99)) if len(serve) else None,
+            "state_kb": max((p[3] for p in polls), default=0) / 1024, "polls": len(polls)}
 
 
-def _latencies(sent: list, polls: list, rate: float) -> dict:
-    """Per sample, from its batch's send to the first poll that counts it (after 3 s)."""
-    poll_t = np.array([p[0] for p in polls])
-    poll_n = np.array([p[1] for p in polls])
-    # The count only grows: the first poll with samples > k, for every sample k.
-    seen = np.maximum.accumulate(poll_n)
+def _recorded(session: object) -> list:
+    """Record (time, samples) each time the session's state takes new samples in."""
+    updates = []
+    take = session._take
+
+    def recording(items: list) -> None:
+        take(items)
+        updates.append((time.monotonic(), session.state()["samples"]))
+
+    session._take = recording
+    return updates
+
+
+def _latencies(sent: list, updates: list, rate: float) -> dict:
+    """Per sample, from its batch's send to the first state that counts it (after 3 s)."""
+    poll_t = np.array([p[0] for p in updates])
+    # The count only grows: the first state with samples > k, for every sample k.
+    seen = np.maximum.accumulate(np.array([p[1] for p in updates]))
     latency = []
     for first, count, at in sent:
         if first < 3 * rate:  # the engine's first 2 s are its rate window
@@ -218,32 +228,32 @@ def _rss_mb() -> float:
 
 
 def write(results: list[dict], hours: list[dict], args: argparse.Namespace) -> None:
-    http = all(r["http"] for r in results)
     lines = [
         "# fieldcal live: latency and load (issue 22)", "",
         f"`python3 bench/live.py --seconds {args.seconds:g} --poll-ms {args.poll_ms:g} "
         f"--hours {args.hours:g}` at {git_commit() or 'this tree'}, "
         f"{dt.date.today().isoformat()}, on the team's shared 2-core machine (other jobs "
         f"running).{(' ' + args.note) if args.note else ''} Simulated recordings with "
-        "accelerometer, gyro and magnetometer sent over TCP on 127.0.0.1 by another process in batches every 2 ms.", "",
-        ("Latency: from a sample's batch being sent to the first `GET /state` (another process, "
-         f"every {args.poll_ms:g} ms, through the page's server) whose `samples` counts it. "
-         if http else
-         "Latency: from a sample's batch being sent to the first read of the state dict "
-         f"(`Session.state()`, a thread every {args.poll_ms:g} ms) that counts it — the page's "
-         "server was not in this tree, so no HTTP. "),
-        f"The poll period adds up to {args.poll_ms:g} ms (half of it on average). Samples of "
-        "the first 3 s are left out (the engine's 2 s rate window). CPU: this process's user + "
-        "system time over the stream's wall time (100 % = one core): the source's thread, the "
-        "session, the raw log, the engine's refreshes" + (", the server's replies." if http
-                                                          else "."), "",
-        "| rate | samples | latency median | p99 | max | CPU (one core) | last refresh | "
-        "peak RSS |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        "accelerometer, gyro and magnetometer, sent over TCP on 127.0.0.1 by another process "
+        f"in batches every 2 ms, {args.seconds:g} s each.", "",
+        "- latency: from a sample's batch being sent to the session's state counting it "
+        "(what `GET /state` serves from then on; samples of the first 3 s left out: the "
+        "engine's 2 s rate window);",
+        f"- serve: `GET /state` answered, seen from another process polling every "
+        f"{args.poll_ms:g} ms as the page does (the page shows a sample at its first poll "
+        "after the latency, then the serve time later);",
+        "- CPU: this process's user + system time over the stream's wall time (100 % = one "
+        "core): the source's thread, the loop, the raw log, the fit's refreshes, the server.",
+        "", "| rate | samples | latency median | p99 | max | serve median | p99 | state | "
+        "CPU (one core) | peak RSS |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- "
+        "| --- |"]
     for r in results:
         lat = r["latency"]
+        serve = ("no server" if r["serve_median_ms"] is None else
+                 f"{r['serve_median_ms']:.1f} ms | {r['serve_p99_ms']:.1f} ms")
         lines.append(f"| {r['rate']:g} Hz | {r['samples']} | {lat['median_ms']:.1f} ms | "
-                     f"{lat['p99_ms']:.1f} ms | {lat['max_ms']:.1f} ms | {100 * r['cpu']:.1f} % | "
-                     f"{r['refresh_ms']:.0f} ms | {r['rss_mb']:.0f} MB |")
+                     f"{lat['p99_ms']:.1f} ms | {lat['max_ms']:.1f} ms | {serve} | "
+                     f"{r['state_kb']:.0f} KB | {100 * r['cpu']:.1f} % | {r['rss_mb']:.0f} MB |")
     lines += ["", "Aim (issue 22): under 100 ms and under 10 % of one core at 1 kHz.", ""]
     if hours:
         lines += [f"A {args.hours:g} h stream at 1 kHz (synthetic: 64 orientations held 8 s, "
@@ -264,7 +274,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=30.0)
     parser.add_argument("--rates", default="100,1000,10000")
-    parser.add_argument("--poll-ms", type=float, default=20.0)
+    parser.add_argument("--poll-ms", type=float, default=250.0)
     parser.add_argument("--hours", type=float, default=1.0)
     parser.add_argument("--note", default="", help="A sentence for the results (the tree).")
     args = parser.parse_args()

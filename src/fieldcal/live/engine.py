@@ -231,7 +231,7 @@ class Engine:
         judged = run.coverage
         means = np.array([p.mean for p in run.poses])
         directions = judged.centre.directions(means)
-        entry = _entry(len(run.poses), directions.tolist(), None,
+        entry = _entry(len(run.poses), _shown(directions), None,
                        LEVEL[judged.verdict.value], "; ".join(judged.reasons) or
                        f"cond(H) = {judged.condition_number:.1f}")
         entry["next"] = _next_pose(judged.advice)
@@ -287,7 +287,7 @@ class Engine:
             return self._mag_state
         self._mag_seen, self._mag_at = int(index[-1]) if len(index) else -1, now
         centre = 0.5 * (raw.min(axis=0) + raw.max(axis=0)) if len(raw) else np.zeros(3)
-        entry = _entry(len(raw), _units(raw - centre).tolist(), None, None,
+        entry = _entry(len(raw), _shown(_units(raw - centre)), None, None,
                        "turn the device through every direction")
         entry["poses"] = len(raw)
         if len(raw) >= 20:
@@ -313,7 +313,7 @@ class Engine:
         judged = fitted.coverage
         out: dict[str, Any] = {"_offset": result.offset}
         calibrated = result.apply(raw)
-        out["directions"] = _units(calibrated).tolist()
+        out["directions"] = _shown(_units(calibrated))
         if judged is not None:
             out["coverage"] = {"level": LEVEL.get(judged.verdict), "words": judged.advice}
             gap = judged.gaps[0] if judged.gaps else None
@@ -367,6 +367,11 @@ def _units(vectors: np.ndarray) -> np.ndarray:
     """Rows scaled to unit length (a zero row stays zero)."""
     norm = np.linalg.norm(vectors, axis=-1, keepdims=True)
     return np.divide(vectors, norm, out=np.zeros_like(vectors, dtype=float), where=norm > 0)
+
+
+def _shown(directions: np.ndarray) -> list[list[float]]:
+    """Round unit directions for the page to 4 decimals (0.006°): most of the state's size."""
+    return np.round(directions, 4).tolist()
 
 
 def _next_pose(advice: list[str]) -> dict[str, Any] | None:

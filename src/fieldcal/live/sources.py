@@ -11,6 +11,7 @@ from __future__ import annotations
 import abc
 import os
 import queue
+import re
 import socket
 import stat
 import sys
@@ -93,15 +94,18 @@ class LineSplitter:
         return self.feed(rest + b"\n", t) if rest else []
 
 
+#: A control character other than a tab (a carriage return only at a line's end).
+_CONTROL = re.compile(rb"[\x00-\x08\x0a-\x1f\x7f]|\r(?!$)")
+
+
 def _text(raw: bytes) -> str | None:
     """Decode one line; None when it is not text."""
+    if _CONTROL.search(raw):
+        return None
     try:
-        text = raw.decode("utf-8").rstrip("\r")
+        return raw.decode("utf-8").rstrip("\r")
     except UnicodeDecodeError:
         return None
-    if any(ord(c) < 32 and c != "\t" for c in text):
-        return None
-    return text
 
 
 class LiveSource(abc.ABC):
