@@ -16,7 +16,7 @@ from typing import Any
 
 import click
 
-from fieldcal.cli_options import CLI_OPTIONS, detector_options
+from fieldcal.cli_options import CLI_OPTIONS, Range, detector_options
 from fieldcal.errors import InputError
 
 #: Detector options that name files or streams of a recording on disk: not for a stream.
@@ -39,7 +39,7 @@ NOT_LIVE = {"gyro_file": "--gyro", "mag_file": "--mag", "topic": "--topic",
               help="Port of the page on 127.0.0.1 [default: a free one].")
 @click.option("--replay", is_flag=True,
               help="SOURCE is a log file: send its rows at their recorded rate.")
-@click.option("--replay-speed", type=click.FloatRange(min=0.01, max=1e4), default=1.0,
+@click.option("--replay-speed", type=Range(0.01, 1e4), default=1.0,
               show_default=True, help="How many times faster than recorded --replay goes.")
 @click.option("--baud", type=click.IntRange(50, 20_000_000), default=115_200,
               show_default=True, help="Speed of a serial SOURCE (the live extra: pyserial).")
