@@ -174,6 +174,24 @@ def test_a_replayed_recording_is_saved_as_calibrate_makes_it(tmp_path, page, cap
     assert "replay" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("raw", [
+    ("--units", "counts", "--accel-offset", "32768", "--gyro-units", "counts"),  # offset binary
+    ("--gyro-units", "deg/s", "--mag", "--mag-units", "counts"),
+    ("--noisy", "3"),  # uneven-noise holds
+    ("--bursty", "8"),  # stamps in bursts, as USB and BLE loggers write them
+], ids=["offset-binary", "gyro-deg-mag-counts", "uneven-noise", "bursty"])
+def test_raw_data_classes_replayed_equal_calibrate_on_the_log(tmp_path, page, raw):
+    rec = _simulate(tmp_path, "rec.csv", "--hold", "3", *raw)
+    cal = tmp_path / "cal.json"
+    assert run(["live", str(rec), "--replay", "--replay-speed", "40", "-o", str(cal),
+                "--no-browser", "-q"]) == 0
+    log = tmp_path / "cal.log.csv"
+    assert log.read_text() == rec.read_text()
+    _offline_equal(tmp_path, cal, log)
+    accel = page.made[0].state()["sensors"]["accel"]
+    assert accel["poses"] == 14 and accel["verdict"]["level"] == "good"
+
+
 def test_until_good_stops_within_a_few_poses_of_the_offline_verdict(tmp_path, page):
     rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--poses", "random", "--n-poses", "24")
     lines = rec.read_text().splitlines()
