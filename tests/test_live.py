@@ -432,3 +432,26 @@ def test_standard_input_is_a_source(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "standard input ended" in done.stderr and "wrote" in done.stdout
     _offline_equal(tmp_path, cal, tmp_path / "cal.log.csv")
+
+
+def test_a_motioncal_stream_is_logged_with_arrival_times_and_calibrates(tmp_path, page):
+    # MotionCal's sketches send no time: each line is stamped as it arrives, so the stream is
+    # sent in real time (twice as fast, with the detector's windows halved to match).
+    rec = _simulate(tmp_path, "rec.csv", "--poses", "faces", "--hold", "3", "--units", "counts",
+                    "--gyro-units", "counts", "--mag", "--mag-units", "counts", "--rate", "100")
+    rows = np.loadtxt(rec, delimiter=",", skiprows=1)[:, 1:].astype(int)
+    lines = ["Raw:" + ",".join(map(str, row)) for row in rows]
+    lines[100:100] = ["Uni:0.01,0.02,9.80", "Cal1:0,0,0"]  # MotionCal's other lines: no rows
+    port, sender = _serve_lines(lines, rate=200.0, burst=8)
+    cal = tmp_path / "cal.json"
+    options = ["--sensors", "accel,mag", "--window", "0.5", "--min-pose", "0.3"]
+    assert run(["live", f"tcp://127.0.0.1:{port}", "-o", str(cal), "--no-browser", "-q",
+                *options]) == 0
+    sender.join(timeout=5)
+    log = (tmp_path / "cal.log.csv").read_text().splitlines()
+    assert log[0] == "t,ax,ay,az,gx,gy,gz,mx,my,mz" and len(log) == len(rows) + 1
+    assert 0 <= float(log[1].split(",")[0]) < float(log[-1].split(",")[0]) < 60
+    assert log[1].split(",", 1)[1] == ",".join(map(str, rows[0]))
+    assert page.made[0].state()["unread_lines"] == 0
+    _offline_equal(tmp_path, cal, tmp_path / "cal.log.csv", *options)
+    assert json.loads(cal.read_text())["sensors"]["accel"]["model"]["kind"] == "bias-scale"

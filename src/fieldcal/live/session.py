@@ -72,7 +72,8 @@ class Session:
         self.log, self.log_path = log, log_path
         self.until_good, self.until_s, self.say = until_good, until_s, say
         self.engine: Engine | None = None
-        self.started = time.monotonic()
+        # A stream without time is stamped from when its source was opened.
+        self.started = source.started_at if source.started else time.monotonic()
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._saved = threading.Event()
@@ -137,6 +138,7 @@ class Session:
         """
         if not self.source.started:
             self.source.start()
+            self.started = self.source.started_at
         refresher = threading.Thread(target=self._refreshing, name="fieldcal live fit",
                                      daemon=True)
         refresher.start()

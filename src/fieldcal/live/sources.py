@@ -9,6 +9,7 @@ queue in the main thread, where Ctrl-C arrives, so a blocking read never delays 
 from __future__ import annotations
 
 import abc
+import math
 import os
 import queue
 import re
@@ -122,10 +123,12 @@ class LiveSource(abc.ABC):
         self.items: queue.SimpleQueue[Item] = queue.SimpleQueue()
         self._closed = threading.Event()
         self._thread: threading.Thread | None = None
+        self.started_at = math.nan  #: when it was opened (time.monotonic), the log's t = 0
 
     def start(self) -> None:
         """Open the source (errors raised here) and start reading it in a daemon thread."""
         self._open()
+        self.started_at = time.monotonic()
         self._thread = threading.Thread(target=self._run, name=f"fieldcal live {self.name}",
                                         daemon=True)
         self._thread.start()
