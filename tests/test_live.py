@@ -455,3 +455,36 @@ def test_a_motioncal_stream_is_logged_with_arrival_times_and_calibrates(tmp_path
     assert page.made[0].state()["unread_lines"] == 0
     _offline_equal(tmp_path, cal, tmp_path / "cal.log.csv", *options)
     assert json.loads(cal.read_text())["sensors"]["accel"]["model"]["kind"] == "bias-scale"
+
+
+def test_the_engine_fed_in_pieces_previews_what_calibrate_fits(tmp_path):
+    from fieldcal import pipeline, static
+    from fieldcal.calibration import Calibration
+
+    rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--mag")
+    cal = tmp_path / "cal.json"
+    assert run(["calibrate", str(rec), "-o", str(cal), "-q"]) == 0
+    offline = Calibration.load(cal)
+    data = np.loadtxt(rec, delimiter=",", skiprows=1)
+    fed = engine.Engine("test", ("accel", "gyro", "mag"), settings=static.DEFAULT_SETTINGS,
+                        gravity=9.80665, kind=None, field=pipeline.UNIT_FIELD,
+                        units={"accel": "auto", "gyro": "auto", "mag": "auto"})
+    for start in range(0, len(data), 997):
+        part = data[start:start + 997]
+        fed.feed(part[:, 0], {"accel": part[:, 1:4], "gyro": part[:, 4:7], "mag": part[:, 7:10]})
+    hold, sensors = fed.refresh()
+    # The same blocks, detector and fit as calibrate's: the same poses and parameters.
+    accel = {p["name"]: p for p in sensors["accel"]["parameters"]}
+    np.testing.assert_allclose(accel["bias"]["value"], offline.accel.model.bias, rtol=1e-9)
+    np.testing.assert_allclose(accel["bias"]["sigma"], offline.accel.sigma[:3], rtol=1e-9)
+    assert sensors["accel"]["poses"] == 14 and hold["hold"] == "steady"
+    # The gyro's still level: its bias within 3σ (the offline fit adds the motions).
+    level = sensors["gyro"]["parameters"][0]
+    assert np.all(np.abs(np.subtract(level["value"], offline.gyro.offset))
+                  < 3 * np.hypot(level["sigma"], offline.gyro.bias_sigma))
+    # The magnetometer from 2000 of its samples: the hard iron within 3σ of all of them.
+    iron = sensors["mag"]["parameters"][0]
+    assert np.all(np.abs(np.subtract(iron["value"], offline.mag.offset))
+                  < 3 * np.array(iron["sigma"]))
+    assert len(sensors["mag"]["directions"]) <= engine.MAG_KEPT
+    assert sensors["mag"]["verdict"]["level"] == "good"

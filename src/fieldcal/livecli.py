@@ -70,10 +70,17 @@ def live_command(source: str, output: str, log_path: str | None, until: str | No
     stream, log_file = _start(source, target, log, overwrite=overwrite, replay=replay,
                               speed=replay_speed, baud=baud, opts=opts)
     say = _Terminal(quiet)
-    session = live.Session(stream, _parser(stream.name, opts), _engine_maker(stream.name, opts),
-                           log_file, log, until_good=until_good, until_s=until_s,
-                           say=say.note)
-    server = _serve(session, port, no_browser, say)
+    try:
+        session = live.Session(stream, _parser(stream.name, opts),
+                               _engine_maker(stream.name, opts), log_file, log,
+                               until_good=until_good, until_s=until_s, say=say.note)
+        server = _serve(session, port, no_browser, say)
+    except BaseException:
+        # Nothing was read into it yet: the empty log is ours to take back.
+        stream.close()
+        log_file.close()
+        log.unlink()
+        raise
     try:
         with log_file:
             say.progress(session)
@@ -81,8 +88,7 @@ def live_command(source: str, output: str, log_path: str | None, until: str | No
         _finish(session, target, log, force=force, quiet=quiet, overwrite=overwrite,
                 opts=opts)
     finally:
-        if server is not None:
-            server.close()
+        server.close()
 
 
 def _start(source: str, target: Path, log: Path, *, overwrite: bool, replay: bool,

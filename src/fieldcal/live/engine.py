@@ -267,10 +267,15 @@ class Engine:
         blocks, gyro = reduced.blocks, reduced.blocks.means.get("gyro")
         entry = _entry(len(detection.poses), [], None, None, words)
         if gyro is not None:
-            levels = np.array([gyro[(blocks.t_start >= p.t_start) & (blocks.t_end <= p.t_end)]
-                               .mean(axis=0) for p in detection.poses
-                               if np.any((blocks.t_start >= p.t_start)
-                                         & (blocks.t_end <= p.t_end))])
+            # Each pose's mean over the whole blocks inside it, from cumulative sums.
+            first = np.searchsorted(blocks.start, [p.start for p in detection.poses])
+            last = np.searchsorted(blocks.end, [p.end for p in detection.poses], side="right")
+            n = blocks.n.astype(float)
+            sums = np.concatenate([np.zeros((1, 3)), np.cumsum(gyro * n[:, None], axis=0)])
+            counts = np.concatenate([[0.0], np.cumsum(n)])
+            inside = counts[last] - counts[first]
+            held = inside > 0
+            levels = (sums[last] - sums[first])[held] / inside[held, None]
             if len(levels):
                 sigma = (levels.std(axis=0, ddof=1) / math.sqrt(len(levels)) if len(levels) > 1
                          else np.full(3, math.nan))
