@@ -133,8 +133,13 @@ def _engine_maker(name: str, opts: dict[str, Any]) -> Any:
     kind = None if opts["model_kind"] == "auto" else ModelKind(opts["model_kind"])
     units = {"accel": opts["accel_units"], "gyro": opts["gyro_units"], "mag": opts["mag_units"]}
 
+    named = [s.strip() for s in (opts["sensors"] or "").split(",") if s.strip()]
+
     def make(triads: tuple[str, ...]) -> Engine:
-        return Engine(name, triads, settings=settings, gravity=gravity, kind=kind, field=field,
+        # The triads calibrate will fit (--sensors): a magnetometer named alone is detected
+        # on, as calibrate does.
+        chosen = tuple(t for t in triads if not named or t in named)
+        return Engine(name, chosen, settings=settings, gravity=gravity, kind=kind, field=field,
                       units=units)
 
     return make

@@ -147,6 +147,9 @@ class Session:
                 self._step()
                 if self._failed is not None:
                     raise self._failed
+        except InputError as err:
+            raise InputError(f"{str(err.args[0]).rstrip('.')} (the log so far is kept in "
+                             f"{self.log_path}).") from err
         except Interrupted:
             # The user's stop: the outputs are still to be written (io.files refuses to put
             # any in place once a signal came, so the one taken here is forgotten).
