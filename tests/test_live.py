@@ -488,3 +488,15 @@ def test_the_engine_fed_in_pieces_previews_what_calibrate_fits(tmp_path):
                   < 3 * np.array(iron["sigma"]))
     assert len(sensors["mag"]["directions"]) <= engine.MAG_KEPT
     assert sensors["mag"]["verdict"]["level"] == "good"
+
+
+def test_stamps_too_slow_for_detection_are_one_line_and_the_log_is_kept(tmp_path, page, capsys):
+    lines = ["t,ax,ay,az"] + [f"{k},0.1,0.2,9.8" for k in range(6)]  # 1 Hz
+    port, sender = _serve_lines(lines, rate=50.0)
+    cal = tmp_path / "cal.json"
+    assert run(["live", f"tcp://127.0.0.1:{port}", "-o", str(cal), "--no-browser", "-q"]) == 2
+    sender.join(timeout=5)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: ") and "5 Hz" in err[-1] and "kept in" in err[-1]
+    assert not cal.exists()
+    assert (tmp_path / "cal.log.csv").read_text().splitlines()[:4] == lines[:4]

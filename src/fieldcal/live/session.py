@@ -143,13 +143,21 @@ class Session:
                                      daemon=True)
         refresher.start()
         try:
+            self._read(refresher)
+        except InputError as err:
+            raise InputError(f"{str(err.args[0]).rstrip('.')} (the log so far is kept in "
+                             f"{self.log_path}).") from err
+        with self._lock:
+            self._state["connected"] = False
+        return self.reason
+
+    def _read(self, refresher: threading.Thread) -> None:
+        """Loop until a stop, then take what the source read before it closed."""
+        try:
             while not self._stop.is_set():
                 self._step()
                 if self._failed is not None:
                     raise self._failed
-        except InputError as err:
-            raise InputError(f"{str(err.args[0]).rstrip('.')} (the log so far is kept in "
-                             f"{self.log_path}).") from err
         except Interrupted:
             # The user's stop: the outputs are still to be written (io.files refuses to put
             # any in place once a signal came, so the one taken here is forgotten).
@@ -159,11 +167,9 @@ class Session:
             self._stop.set()
             refresher.join()
             self.source.close()
-            self._drain()
             self.log.flush()
-        with self._lock:
-            self._state["connected"] = False
-        return self.reason
+        self._drain()
+        self.log.flush()
 
     def _step(self) -> None:
         # What came within a period is taken at once: a 1 kHz stream arrives in a read every
