@@ -50,7 +50,7 @@ NOT_LIVE = {"gyro_file": "--gyro", "mag_file": "--mag", "topic": "--topic",
 def live_command(source: str, output: str, log_path: str | None, until: str | None,
                  no_browser: bool, port: int | None, replay: bool, replay_speed: float,
                  baud: int, force: bool, quiet: bool, overwrite: bool, **opts: Any) -> None:
-    """Calibrate while the device streams: a serial port, tcp://HOST:PORT, udp://:PORT, -.
+    """Calibrate while the device streams: serial port, tcp://HOST:PORT, udp://:PORT, -, LOG.
 
     Shows the poses, coverage and verdict on a local page and in one terminal line; at the
     stop writes the raw log and CAL.json (made by fieldcal calibrate on that log). Exit 0 when
