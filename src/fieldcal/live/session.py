@@ -248,7 +248,8 @@ class Session:
         self._read_bytes += sum(len(line) + 1 for line in item.lines)
         if self._stalled:
             self._stalled = False
-            self._message(f"{self.source.name} is sending again", key="resume")
+            # Good news: said on the terminal, and the page's warning taken down.
+            self._message(f"{self.source.name} is sending again", key="resume", problem=False)
         parsed = self.parser.feed(item.lines, item.t - self.started)
         if parsed.log_lines:
             self.log.write("\n".join(parsed.log_lines) + "\n")
@@ -285,7 +286,6 @@ class Session:
         if item.kind == "connected":
             with self._lock:
                 self._state["connected"] = True
-            self._message(item.message, key="event", quiet=True)
             return
         kept = f"the log so far is kept in {self.log_path}"
         if item.kind == "disconnected":
@@ -325,13 +325,17 @@ class Session:
                       if name != "gyro"]
         return bool(judged) and all(v is not None and v["level"] == "good" for v in judged)
 
-    def _message(self, text: str, *, key: str, quiet: bool = False) -> None:
-        """Show ``text`` on the page, and on the terminal at most every 5 s per kind."""
+    def _message(self, text: str, *, key: str, problem: bool = True) -> None:
+        """Say ``text`` on the terminal at most every 5 s per kind; a problem on the page too.
+
+        The page shows the latest problem (``message``) until the next, or until the good news
+        (``problem`` False) that ends it.
+        """
         text = render(text, CLI_OPTIONS)
         with self._lock:
-            self._state["message"] = text
+            self._state["message"] = text if problem else None
         now = time.monotonic()
-        if not quiet and now - self._said.get(key, -10.0) >= 5.0:
+        if now - self._said.get(key, -10.0) >= 5.0:
             self._said[key] = now
             self.say(f"note: {text}")
 
