@@ -151,6 +151,7 @@ def run_rate(folder: Path, rate: float, seconds: float, poll_s: float) -> dict:
     cpu = (after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime) / wall
     serve = np.array([answered - asked for asked, answered, _, _ in polls]) * 1000
     return {"rate": rate, "latency": _latencies(sent, updates, rate), "cpu": cpu, "wall": wall,
+            "load": os.getloadavg()[0],
             "rss_mb": rss_mb, "samples": session.state()["samples"],
             "refresh_ms": 1000 * session.engine.cost_s, "http": server is not None,
             "serve_median_ms": float(np.median(serve)) if len(serve) else None,
@@ -244,16 +245,18 @@ def write(results: list[dict], hours: list[dict], args: argparse.Namespace) -> N
         "after the latency, then the serve time later);",
         "- CPU: this process's user + system time over the stream's wall time (100 % = one "
         "core): the source's thread, the loop, the raw log, the fit's refreshes, the server.",
+        "- load: the machine's 1-minute load average at the end of the stream (2 cores).",
         "", "| rate | samples | latency median | p99 | max | serve median | p99 | state | "
-        "CPU (one core) | peak RSS |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- "
-        "| --- |"]
+        "CPU (one core) | peak RSS | load |", "| --- | --- | --- | --- | --- | --- | --- | --- "
+        "| --- | --- | --- |"]
     for r in results:
         lat = r["latency"]
         serve = ("no server" if r["serve_median_ms"] is None else
                  f"{r['serve_median_ms']:.1f} ms | {r['serve_p99_ms']:.1f} ms")
         lines.append(f"| {r['rate']:g} Hz | {r['samples']} | {lat['median_ms']:.1f} ms | "
                      f"{lat['p99_ms']:.1f} ms | {lat['max_ms']:.1f} ms | {serve} | "
-                     f"{r['state_kb']:.0f} KB | {100 * r['cpu']:.1f} % | {r['rss_mb']:.0f} MB |")
+                     f"{r['state_kb']:.0f} KB | {100 * r['cpu']:.1f} % | {r['rss_mb']:.0f} MB | "
+                     f"{r['load']:.1f} |")
     lines += ["", "Aim (issue 22): under 100 ms and under 10 % of one core at 1 kHz.", ""]
     if hours:
         lines += [f"A {args.hours:g} h stream at 1 kHz (synthetic: 64 orientations held 8 s, "
