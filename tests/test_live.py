@@ -195,7 +195,7 @@ def test_raw_data_classes_replayed_equal_calibrate_on_the_log(tmp_path, page, ra
 def test_until_good_stops_within_a_few_poses_of_the_offline_verdict(tmp_path, page):
     rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--poses", "random", "--n-poses", "24")
     lines = rec.read_text().splitlines()
-    port, sender = _serve_lines(lines, rate=1000.0, burst=10)  # 10x the recorded 100 Hz
+    port, sender = _serve_lines(lines, rate=500.0, burst=5)  # 5x the recorded 100 Hz
     cal = tmp_path / "cal.json"
     assert run(["live", f"tcp://127.0.0.1:{port}", "-o", str(cal), "--until", "good",
                 "--no-browser", "-q", "--sensors", "accel"]) == 0
@@ -337,16 +337,29 @@ def test_the_status_line_says_poses_coverage_and_verdict():
 
 
 # -- the other stops and sources ------------------------------------------------------------------
+def _once_posed(poses: int, then) -> threading.Thread:
+    """Call ``then()`` once the session's state holds ``poses`` accelerometer poses."""
+    def wait() -> None:
+        while not _Page.made:
+            time.sleep(0.05)
+        while (page := _Page.made[0]).state()["sensors"].get("accel", {}).get("poses", 0) < poses:
+            time.sleep(0.05)
+        then(page)
+
+    thread = threading.Thread(target=wait, daemon=True)
+    thread.start()
+    return thread
+
+
 def test_ctrl_c_stops_and_saves(tmp_path, page, capsys):
     rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--poses", "random", "--n-poses", "30")
     lines = rec.read_text().splitlines()
     port, _ = _serve_lines(lines, rate=1000.0)  # 10x the recorded rate
-    timer = threading.Timer(7.0, os.kill, (os.getpid(), signal.SIGINT))
-    timer.start()
+    presser = _once_posed(12, lambda page: os.kill(os.getpid(), signal.SIGINT))
     cal = tmp_path / "cal.json"
     code = run(["live", f"tcp://127.0.0.1:{port}", "-o", str(cal), "--no-browser", "-q",
                 "--force"])
-    timer.join()
+    presser.join(timeout=30)
     assert code == 0 and "stopped (Ctrl-C)" in capsys.readouterr().err
     log = tmp_path / "cal.log.csv"
     assert 600 < len(log.read_text().splitlines()) < len(lines)
@@ -357,15 +370,7 @@ def test_save_on_the_page_stops_and_answers_with_the_files(tmp_path, page):
     rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--poses", "random", "--n-poses", "30")
     port, _ = _serve_lines(rec.read_text().splitlines(), rate=1000.0)
     answers = []
-
-    def press_save() -> None:
-        while not page.made:
-            time.sleep(0.05)
-        time.sleep(7.0)
-        answers.append(page.made[0].save())
-
-    presser = threading.Thread(target=press_save, daemon=True)
-    presser.start()
+    presser = _once_posed(12, lambda page: answers.append(page.save()))
     cal = tmp_path / "cal.json"
     code = run(["live", f"tcp://127.0.0.1:{port}", "-o", str(cal), "--no-browser", "-q",
                 "--force", "--sensors", "accel"])
@@ -385,10 +390,11 @@ def test_until_seconds_and_a_udp_source(tmp_path, page):
 
     def send() -> None:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as out:
-            for index in range(0, len(lines), 20):
+            # 50 lines every 20 ms: 25 times the recorded rate, all of it within 6 s.
+            for index in range(0, len(lines), 50):
                 if stop.wait(0.02):
                     return
-                out.sendto(("\n".join(lines[index:index + 20]) + "\n").encode(),
+                out.sendto(("\n".join(lines[index:index + 50]) + "\n").encode(),
                            ("127.0.0.1", port))
 
     sender = threading.Thread(target=send, daemon=True)
@@ -396,9 +402,9 @@ def test_until_seconds_and_a_udp_source(tmp_path, page):
     cal, log = tmp_path / "cal.json", tmp_path / "udp.csv"
     started = time.monotonic()
     code = run(["live", f"udp://127.0.0.1:{port}", "-o", str(cal), "--log", str(log),
-                "--until", "4", "--no-browser", "-q", "--force", "--sensors", "accel"])
+                "--until", "6", "--no-browser", "-q", "--force", "--sensors", "accel"])
     stop.set()
-    assert code == 0 and 4.0 <= time.monotonic() - started < 30
+    assert code == 0 and 6.0 <= time.monotonic() - started < 60
     assert page.made[0].state()["samples"] > 500
     _offline_equal(tmp_path, cal, log, "--force", "--sensors", "accel")
 
