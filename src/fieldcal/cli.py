@@ -20,6 +20,7 @@ import click
 
 from fieldcal import __version__
 from fieldcal.cli_options import (
+    CLI_OPTIONS,
     BuiltCommand,
     detector_options,
     reading_notes,
@@ -28,6 +29,7 @@ from fieldcal.cli_options import (
 )
 from fieldcal.errors import FieldcalError, FieldcalWarning, InputError, detail, render
 from fieldcal.interrupts import Interrupted
+from fieldcal.livecli import live_command
 from fieldcal.noisecli import diff_command, noise_command
 
 EXIT_OK, EXIT_BUG, EXIT_UNUSABLE, EXIT_REFUSED = 0, 1, 2, 3
@@ -42,18 +44,6 @@ EXIT_CODES: list[tuple[type[BaseException], int]] = [
     (FieldcalError, EXIT_REFUSED),
 ]
 
-#: How the command line spells the options the core's messages suggest (errors.option).
-CLI_OPTIONS = {
-    "force": "--force", "model": "--model bias-scale", "accel_units": "--accel-units",
-    "gyro_units": "--gyro-units", "mag_units": "--mag-units", "columns": "--columns",
-    "rate": "--rate",
-    "window": "--window", "min_pose": "--min-pose", "accel_noise": "--accel-noise",
-    "intervals": "--intervals", "points": "--points", "gravity": "--gravity",
-    "latitude": "--latitude", "altitude": "--altitude", "overwrite": "--overwrite",
-    "sensors": "--sensors", "field": "--field", "longitude": "--longitude", "date": "--date",
-    "topic": "--topic", "instance": "--instance", "rate_table": "--rate-table",
-    "gyro_file": "--gyro", "mag_file": "--mag",
-}
 
 
 def _input_path(path: str, folder: bool = False) -> Path:
@@ -145,6 +135,7 @@ def cli() -> None:
 
 cli.add_command(noise_command)  # fieldcal noise and fieldcal diff: docs/noise.md
 cli.add_command(diff_command)
+cli.add_command(live_command)  # fieldcal live: docs/live.md
 
 
 @cli.command("calibrate")
