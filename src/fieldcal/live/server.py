@@ -1,0 +1,243 @@
+"""The live page's local web server: the page, the session's state as JSON, and save.
+
+Stdlib only (``http.server``), bound to 127.0.0.1 and never to another interface: the page
+shows a device's data and its save button writes files, so nothing off this computer may
+reach it. Two further guards keep other web pages open in the same browser out: a request
+whose ``Host`` is not this server's own address is refused (a DNS-rebinding page names its
+own host), and ``POST /save`` needs the page's ``X-Fieldcal`` header, which a cross-origin
+page cannot send without a preflight this server never answers.
+
+The state is computed by the session; the server only serialises it, in the request's
+thread, so a poll costs one call of ``state`` and one ``json.dumps``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import threading
+from collections.abc import Callable
+from http import HTTPStatus
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from importlib import resources
+from typing import Any
+
+from fieldcal.errors import FieldcalError, InputError, detail
+
+#: The only interface served on.
+HOST = "127.0.0.1"
+#: The header (and its value) the page sends with ``POST /save``.
+SAVE_HEADER = ("X-Fieldcal", "save")
+#: The page refuses to run scripts or load anything but itself and its own server.
+_CSP = ("default-src 'none'; script-src 'unsafe-inline'; style-src 'unsafe-inline'; "
+        "connect-src 'self'; img-src data:; base-uri 'none'; form-action 'none'")
+
+
+def _finite(value: Any) -> Any:
+    """``value`` with every NaN or infinity replaced by None (JSON has no such numbers)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: _finite(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(item) for item in value]
+    return value
+
+
+def as_json(value: Any) -> bytes:
+    """Serialise a state or save dict as compact JSON that a browser's ``JSON.parse`` reads.
+
+    Parameters
+    ----------
+    value : dict
+        JSON-able values; floats may be NaN or infinite (written as null).
+
+    Returns
+    -------
+    bytes
+        UTF-8 JSON.
+    """
+    try:  # the common case costs one pass; only a non-finite number costs a second
+        text = json.dumps(value, separators=(",", ":"), allow_nan=False)
+    except ValueError:
+        text = json.dumps(_finite(value), separators=(",", ":"), allow_nan=False)
+    return text.encode("utf-8")
+
+
+class _Handler(BaseHTTPRequestHandler):
+    """One request: the page, the state, or save; anything else is 404."""
+
+    server: _Server
+    protocol_version = "HTTP/1.1"  # keep-alive: a poll every 250 ms reuses one connection
+
+    def setup(self) -> None:
+        """Note the connection, for :meth:`LiveServer.close` to end it."""
+        super().setup()
+        with self.server.lock:
+            self.server.connections.add(self.connection)
+
+    def finish(self) -> None:
+        """Forget the connection."""
+        with self.server.lock:
+            self.server.connections.discard(self.connection)
+        super().finish()
+
+    def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - the base's name
+        """Log nothing: the terminal shows the session's line, not every poll."""
+
+    def _send(self, status: HTTPStatus, body: bytes, kind: str) -> None:
+        self.send_response(status)
+        self.send_header("Content-Type", kind)
+        self.send_header("Content-Length", str(len(body)))
+        self.send_header("Cache-Control", "no-store")
+        self.send_header("X-Content-Type-Options", "nosniff")
+        self.send_header("Content-Security-Policy", _CSP)
+        self.end_headers()
+        self.wfile.write(body)
+
+    def _json(self, status: HTTPStatus, value: Any) -> None:
+        self._send(status, as_json(value), "application/json")
+
+    def _answer(self, status: HTTPStatus, words: str) -> None:
+        self._json(status, {"error": words})
+
+    def _ours(self) -> bool:
+        """Whether the request names this server's own address (see the module's docstring)."""
+        port = self.server.server_address[1]
+        if self.headers.get("Host", "") in (f"{HOST}:{port}", f"localhost:{port}"):
+            return True
+        self._answer(HTTPStatus.FORBIDDEN, "only this computer's own page may ask")
+        return False
+
+    def _call(self, source: Callable[[], dict[str, Any]]) -> None:
+        """Answer with ``source()``; a failure is one line of JSON, never a traceback."""
+        try:
+            value = source()
+        except FieldcalError as err:
+            self._answer(HTTPStatus.INTERNAL_SERVER_ERROR, str(err))
+        except Exception as err:  # noqa: BLE001 - the page shows it; the session goes on
+            self._answer(HTTPStatus.INTERNAL_SERVER_ERROR,
+                         f"internal error (a bug in fieldcal): {detail(err)}")
+        else:
+            self._json(HTTPStatus.OK, value)
+
+    def do_GET(self) -> None:  # noqa: N802 - http.server's name
+        """Serve the page at / and the state at /state."""
+        if not self._ours():
+            return
+        path = self.path.split("?", 1)[0]
+        if path == "/":
+            self._send(HTTPStatus.OK, self.server.page, "text/html; charset=utf-8")
+        elif path == "/state":
+            self._call(self.server.state)
+        else:
+            self._answer(HTTPStatus.NOT_FOUND, f"no such page: {self.path}")
+
+    def do_POST(self) -> None:  # noqa: N802 - http.server's name
+        """Save at /save, when the page itself asks."""
+        if not self._ours():
+            return
+        length = int(self.headers.get("Content-Length") or 0)
+        self.rfile.read(min(length, 1 << 16))  # the body is not used; read it to keep alive
+        if self.path != "/save":
+            self._answer(HTTPStatus.NOT_FOUND, f"no such page: {self.path}")
+        elif self.headers.get(SAVE_HEADER[0]) != SAVE_HEADER[1]:
+            self._answer(HTTPStatus.FORBIDDEN, "save is asked for by the live page's button")
+        else:
+            self._call(self.server.save)
+
+
+class _Server(ThreadingHTTPServer):
+    """The HTTP server, holding the page's bytes and the session's two callables."""
+
+    daemon_threads = True
+    page: bytes
+    lock: threading.Lock
+    connections: set[socket.socket]
+    state: Callable[[], dict[str, Any]]
+    save: Callable[[], dict[str, Any]]
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        """Stay quiet when a browser drops its connection (closing the tab, reloading)."""
+        import sys
+
+        if not isinstance(sys.exc_info()[1], ConnectionError):
+            super().handle_error(request, client_address)
+
+
+class LiveServer:
+    """The live page served on 127.0.0.1 in a daemon thread.
+
+    Parameters
+    ----------
+    state : callable
+        Returns the session's state dict (docs/live.md lists its keys); called for every
+        ``GET /state``, from the server's threads.
+    save : callable
+        Writes the calibration and log and returns where (a JSON-able dict); called for
+        ``POST /save``.
+    port : int or None, optional
+        The TCP port; None picks a free one.
+
+    Examples
+    --------
+    >>> server = LiveServer(lambda: {"version": 1}, lambda: {})
+    >>> server.start()
+    >>> server.url.startswith("http://127.0.0.1:")
+    True
+    >>> server.close()
+    """
+
+    def __init__(self, state: Callable[[], dict[str, Any]], save: Callable[[], dict[str, Any]],
+                 port: int | None = None) -> None:
+        self._state, self._save, self._port = state, save, port
+        self._server: _Server | None = None
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        """Bind 127.0.0.1 and serve in a daemon thread.
+
+        Raises
+        ------
+        InputError
+            When the port cannot be bound (in use, or a privileged port).
+        """
+        try:
+            server = _Server((HOST, self._port or 0), _Handler)
+        except OSError as err:
+            raise InputError(f"cannot serve the live page on {HOST}:{self._port}: "
+                             f"{detail(err)}; choose another port, or none for a free one."
+                             ) from err
+        server.page = resources.files(__package__).joinpath("page.html").read_bytes()
+        server.state, server.save = self._state, self._save
+        server.lock, server.connections = threading.Lock(), set()
+        self._server = server
+        self._thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.1},
+                                        name="fieldcal-live-page", daemon=True)
+        self._thread.start()
+
+    @property
+    def url(self) -> str:
+        """The page's address, ``http://127.0.0.1:PORT/`` (once started)."""
+        if self._server is None:
+            raise RuntimeError("LiveServer.url before start()")
+        return f"http://{HOST}:{self._server.server_address[1]}/"
+
+    def close(self) -> None:
+        """Stop serving and free the port (a second call does nothing)."""
+        if self._server is None:
+            return
+        self._server.shutdown()
+        self._server.server_close()
+        # A browser keeps its polling connection open (keep-alive): end it, so no request is
+        # answered from a session that has finished.
+        with self._server.lock:
+            for connection in self._server.connections:
+                try:
+                    connection.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass  # already closed by the browser
+        if self._thread is not None:
+            self._thread.join()
+        self._server = self._thread = None
