@@ -364,6 +364,15 @@ def test_the_page_shows_coverage_growing_as_poses_arrive(browser):
     assert "bias" in accel["text"] and "0.0100 ± 0.0010" in accel["text"]
     assert "1.2 → 0.05 %" in accel["text"] and "caution" in accel["text"]
     assert shown.eval("document.getElementById('message').hidden") is True
+    # Screen readers hear the events, not the seconds counting.
+    assert shown.eval("document.getElementById('announce').textContent") == (
+        "Steady. 14 poses. Next: hold the device with +Z up.")
+    assert shown.eval("document.getElementById('hold').getAttribute('aria-live')") is None
+    # The arrow keys turn the sphere.
+    before = shown.eval("document.getElementById('sphere-accel').toDataURL()")
+    shown.eval("document.getElementById('sphere-accel').dispatchEvent("
+               "new KeyboardEvent('keydown', {key: 'ArrowLeft'}))")
+    assert shown.eval("document.getElementById('sphere-accel').toDataURL()") != before
     assert shown.errors() == []
 
 
