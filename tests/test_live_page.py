@@ -68,7 +68,9 @@ class States:
     def save(self) -> dict[str, Any]:
         with self.lock:
             self.saves += 1
-        return {"calibration": "/tmp/cal <&>.json", "log": "/tmp/cal.csv"}
+        # As the session answers: where the files went, and the message saying so.
+        return {"saved": {"calibration": "/tmp/cal <&>.json", "log": "/tmp/cal.csv"},
+                "message": "saved /tmp/cal <&>.json (and the log /tmp/cal.csv)"}
 
 
 @pytest.fixture
@@ -208,6 +210,53 @@ def test_close_frees_the_port_and_ends_open_connections():
         _ = LiveServer(lambda: {}, lambda: {}).url
 
 
+def test_close_answers_a_save_in_flight_and_waits_for_a_watching_page_to_poll():
+    release = threading.Event()
+
+    def save() -> dict[str, Any]:  # as the session's: returns once the files are written
+        release.wait(30)
+        return {"saved": {"calibration": "cal.json", "log": "cal.log.csv"}, "message": "saved"}
+
+    server = LiveServer(lambda: {"done": release.is_set()}, save)
+    server.start()
+    answers: list[tuple[int, bytes]] = []
+    saving = threading.Thread(target=lambda: answers.append(request(
+        server, "POST", "/save", {"X-Fieldcal": "save"})[::2]))
+    saving.start()
+    assert request(server, "GET", "/state")[2] == b'{"done":false}'  # a page is watching
+    closing = threading.Thread(target=server.close, kwargs={"wait_s": 30.0})
+    closing.start()
+    closing.join(0.5)
+    assert closing.is_alive()  # waiting for the page's next poll
+    release.set()
+    saving.join(30)
+    assert answers == [(200, b'{"saved":{"calibration":"cal.json","log":"cal.log.csv"},'
+                              b'"message":"saved"}')]
+    assert request(server, "GET", "/state")[2] == b'{"done":true}'  # the page sees the end
+    closing.join(30)
+    assert not closing.is_alive()
+    # Nobody polled (--no-browser): close does not wait.
+    alone = LiveServer(lambda: {}, lambda: {})
+    alone.start()
+    closing = threading.Thread(target=alone.close, kwargs={"wait_s": 30.0})
+    closing.start()
+    closing.join(10)
+    assert not closing.is_alive()
+
+
+def test_a_bad_body_length_is_answered_and_the_connection_closed(served):
+    server, states = served
+    for length in ("abc", str(1 << 20)):
+        with socket.create_connection((HOST, port_of(server)), timeout=10) as raw:
+            raw.sendall(f"POST /save HTTP/1.1\r\nHost: {HOST}:{port_of(server)}\r\n"
+                        f"X-Fieldcal: save\r\nContent-Length: {length}\r\n\r\n".encode())
+            answer = b""
+            while chunk := raw.recv(65536):  # the server closes the connection after it
+                answer += chunk
+        assert answer.startswith(b"HTTP/1.1 200 OK")
+    assert states.saves == 2
+
+
 # -- the page in a real browser ------------------------------------------------------------
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 needs_chromium = pytest.mark.skipif(
@@ -345,7 +394,7 @@ def card(shown: Browser, sensor: str, poses: int) -> dict[str, Any]:
 
 
 @needs_chromium
-def test_the_page_shows_coverage_growing_as_poses_arrive(browser):
+def test_the_page_shows_coverage_growing_as_poses_arrive(browser, served):
     shown, states = browser
     shown.wait("document.body.dataset.state === 'shown'", "the first state")
     seen = []
@@ -374,6 +423,9 @@ def test_the_page_shows_coverage_growing_as_poses_arrive(browser):
                "new KeyboardEvent('keydown', {key: 'ArrowLeft'}))")
     assert shown.eval("document.getElementById('sphere-accel').toDataURL()") != before
     assert shown.errors() == []
+    served[0].close()  # fieldcal stopped before it finished: an alert
+    shown.wait("document.getElementById('message').innerText.startsWith('fieldcal is not "
+               "answering')", "the page to say fieldcal does not answer")
 
 
 @needs_chromium
@@ -423,6 +475,7 @@ def test_the_page_never_breaks_on_missing_or_odd_keys_nor_when_fieldcal_stops(br
     assert "Finished: the calibration is written to /x/cal.json." in shown.eval(
         "document.getElementById('finished').innerText")
     assert shown.errors() == []
-    server.close()  # fieldcal stopped: the page says so
-    shown.wait("document.getElementById('message').innerText.includes('has finished')",
-               "the page to say fieldcal finished")
+    server.close()  # fieldcal stopped after it finished: the page says so, calmly
+    shown.wait("document.getElementById('finished').innerText.endsWith("
+               "'fieldcal has stopped; this page can be closed.')", "the page to say it stopped")
+    assert shown.eval("document.getElementById('message').hidden") is True

@@ -13,11 +13,12 @@ thread, so a poll costs one call of ``state`` and one ``json.dumps``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import socket
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
@@ -27,6 +28,10 @@ from fieldcal.errors import FieldcalError, InputError, detail
 
 #: The only interface served on.
 HOST = "127.0.0.1"
+#: Most seconds :meth:`LiveServer.close` waits for the answers of requests in flight.
+FINISH_S = 5.0
+#: Most bytes of a request's body read (the page sends none).
+MAX_BODY = 1 << 16
 #: The header (and its value) the page sends with ``POST /save``.
 SAVE_HEADER = ("X-Fieldcal", "save")
 #: The page refuses to run scripts or load anything but itself and its own server.
@@ -74,14 +79,26 @@ class _Handler(BaseHTTPRequestHandler):
     def setup(self) -> None:
         """Note the connection, for :meth:`LiveServer.close` to end it."""
         super().setup()
-        with self.server.lock:
+        with self.server.cond:
             self.server.connections.add(self.connection)
 
     def finish(self) -> None:
         """Forget the connection."""
-        with self.server.lock:
+        with self.server.cond:
             self.server.connections.discard(self.connection)
         super().finish()
+
+    @contextlib.contextmanager
+    def _in_flight(self) -> Iterator[None]:
+        """Count the request as in flight until it is answered (:meth:`LiveServer.close`)."""
+        with self.server.cond:
+            self.server.busy += 1
+        try:
+            yield
+        finally:
+            with self.server.cond:
+                self.server.busy -= 1
+                self.server.cond.notify_all()
 
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - the base's name
         """Log nothing: the terminal shows the session's line, not every poll."""
@@ -124,6 +141,15 @@ class _Handler(BaseHTTPRequestHandler):
 
     def do_GET(self) -> None:  # noqa: N802 - http.server's name
         """Serve the page at / and the state at /state."""
+        with self._in_flight():
+            self._get()
+
+    def do_POST(self) -> None:  # noqa: N802 - http.server's name
+        """Save at /save, when the page itself asks."""
+        with self._in_flight():
+            self._post()
+
+    def _get(self) -> None:
         if not self._ours():
             return
         path = self.path.split("?", 1)[0]
@@ -131,15 +157,23 @@ class _Handler(BaseHTTPRequestHandler):
             self._send(HTTPStatus.OK, self.server.page, "text/html; charset=utf-8")
         elif path == "/state":
             self._call(self.server.state)
+            with self.server.cond:
+                self.server.polls += 1
+                self.server.cond.notify_all()
         else:
             self._answer(HTTPStatus.NOT_FOUND, f"no such page: {self.path}")
 
-    def do_POST(self) -> None:  # noqa: N802 - http.server's name
-        """Save at /save, when the page itself asks."""
+    def _post(self) -> None:
         if not self._ours():
             return
-        length = int(self.headers.get("Content-Length") or 0)
-        self.rfile.read(min(length, 1 << 16))  # the body is not used; read it to keep alive
+        try:
+            length = int(self.headers.get("Content-Length") or 0)
+        except ValueError:
+            length = -1
+        if 0 <= length <= MAX_BODY:
+            self.rfile.read(length)  # the body is not used; read past it to keep alive
+        else:
+            self.close_connection = True  # its end is unknown: no next request on it
         if self.path != "/save":
             self._answer(HTTPStatus.NOT_FOUND, f"no such page: {self.path}")
         elif self.headers.get(SAVE_HEADER[0]) != SAVE_HEADER[1]:
@@ -153,8 +187,10 @@ class _Server(ThreadingHTTPServer):
 
     daemon_threads = True
     page: bytes
-    lock: threading.Lock
+    cond: threading.Condition  #: guards the three below
     connections: set[socket.socket]
+    busy: int  #: requests in flight
+    polls: int  #: GET /state answered
     state: Callable[[], dict[str, Any]]
     save: Callable[[], dict[str, Any]]
 
@@ -211,7 +247,7 @@ class LiveServer:
                              ) from err
         server.page = resources.files(__package__).joinpath("page.html").read_bytes()
         server.state, server.save = self._state, self._save
-        server.lock, server.connections = threading.Lock(), set()
+        server.cond, server.connections, server.busy, server.polls = threading.Condition(), set(), 0, 0
         self._server = server
         self._thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.1},
                                         name="fieldcal-live-page", daemon=True)
@@ -224,16 +260,31 @@ class LiveServer:
             raise RuntimeError("LiveServer.url before start()")
         return f"http://{HOST}:{self._server.server_address[1]}/"
 
-    def close(self) -> None:
-        """Stop serving and free the port (a second call does nothing)."""
-        if self._server is None:
+    def close(self, wait_s: float = 0.0) -> None:
+        """Stop serving and free the port (a second call does nothing).
+
+        Parameters
+        ----------
+        wait_s : float, optional
+            When a page has polled the state, keep answering until it has fetched the state
+            once more (so it shows how the session ended), for at most this many seconds.
+            Requests in flight (a save waiting for the files) are answered first, for at most
+            :data:`FINISH_S`.
+        """
+        server = self._server
+        if server is None:
             return
-        self._server.shutdown()
-        self._server.server_close()
+        with server.cond:
+            seen = server.polls
+            if wait_s > 0 and seen:
+                server.cond.wait_for(lambda: server.polls > seen, timeout=wait_s)
+        server.shutdown()
+        server.server_close()
         # A browser keeps its polling connection open (keep-alive): end it, so no request is
-        # answered from a session that has finished.
-        with self._server.lock:
-            for connection in self._server.connections:
+        # answered from a session that has finished; but not before the answers in flight.
+        with server.cond:
+            server.cond.wait_for(lambda: server.busy == 0, timeout=FINISH_S)
+            for connection in server.connections:
                 try:
                     connection.shutdown(socket.SHUT_RDWR)
                 except OSError:
