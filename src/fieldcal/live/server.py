@@ -247,7 +247,8 @@ class LiveServer:
                              ) from err
         server.page = resources.files(__package__).joinpath("page.html").read_bytes()
         server.state, server.save = self._state, self._save
-        server.cond, server.connections, server.busy, server.polls = threading.Condition(), set(), 0, 0
+        server.cond, server.connections = threading.Condition(), set()
+        server.busy = server.polls = 0
         self._server = server
         self._thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.1},
                                         name="fieldcal-live-page", daemon=True)
