@@ -12,6 +12,7 @@ import http.client
 import itertools
 import json
 import math
+import re
 import shutil
 import socket
 import subprocess
@@ -370,22 +371,40 @@ def browser(served, tmp_path):
 
 
 #: The page's reading of one sensor's card: poses, regions held, its text, and how many of
-#: the sphere's pixels are drawn in the held regions' colour.
+#: the sphere's pixels are drawn in the held regions' colour, seen from the first view and
+#: from the opposite one (turned by the arrow keys: pi about Z, the tilt reversed), so that
+#: every region counts whichever side it is on.
 CARD = """(() => {
   const card = document.getElementById('sensor-%s');
   if (!card) return null;
   const canvas = card.querySelector('canvas');
-  const g = canvas.getContext('2d'), d = g.getImageData(0, 0, canvas.width, canvas.height).data;
   const probe = document.createElement('span');
   probe.style.color = 'var(--covered)'; document.body.append(probe);
   const want = getComputedStyle(probe).color.match(/\\d+/g).map(Number); probe.remove();
-  let held = 0;
-  for (let i = 0; i < d.length; i += 4)
-    if (Math.abs(d[i] - want[0]) + Math.abs(d[i + 1] - want[1]) + Math.abs(d[i + 2] - want[2]) < 8)
-      held++;
+  const count = () => {
+    const d = canvas.getContext('2d').getImageData(0, 0, canvas.width, canvas.height).data;
+    let n = 0;
+    for (let i = 0; i < d.length; i += 4)
+      if (Math.abs(d[i] - want[0]) + Math.abs(d[i + 1] - want[1]) + Math.abs(d[i + 2] - want[2])
+          < 8) n++;
+    return n;
+  };
+  const press = (key, times) => { for (let i = 0; i < times; i++)
+    canvas.dispatchEvent(new KeyboardEvent('keydown', {key})); };
+  let held = count();
+  press('ArrowLeft', 21); press('ArrowUp', 6);  // yaw + 3.15 rad, pitch 0.45 -> -0.45
+  held += count();
+  press('ArrowDown', 6); press('ArrowRight', 21);
   return {poses: +card.dataset.poses, covered: +card.dataset.covered, held,
           text: card.innerText, label: canvas.getAttribute('aria-label')};
 })()"""
+
+
+def card_of(shown: Browser, sensor: str, test: str) -> dict[str, Any]:
+    """The card once ``test`` (JavaScript, of the card's fields) holds."""
+    test = re.sub(r"\b(poses|covered|held)\b", r"c.\1", test).replace("c.c.", "c.")
+    return shown.wait(f"(c => c && ({test}) && c)({CARD % sensor})",
+                      f"the {sensor} card to show {test}", timeout=60)
 
 
 def card(shown: Browser, sensor: str, poses: int) -> dict[str, Any]:
@@ -479,3 +498,60 @@ def test_the_page_never_breaks_on_missing_or_odd_keys_nor_when_fieldcal_stops(br
     shown.wait("document.getElementById('finished').innerText.endsWith("
                "'fieldcal has stopped; this page can be closed.')", "the page to say it stopped")
     assert shown.eval("document.getElementById('message').hidden") is True
+
+
+# -- the page of a real session --------------------------------------------------------------
+@needs_chromium
+def test_the_page_of_a_real_session_replaying_a_simulated_recording(tmp_path):
+    pytest.importorskip("fieldcal.live.session", reason="the live session is not in this tree")
+    import sys
+
+    from fieldcal.cli import run
+
+    log = tmp_path / "sim.csv"
+    # 30 poses in 150 s: saved after 11 (about 20 s at 3 times the speed), long before its end.
+    assert run(["simulate", "-o", str(log), "--truth", str(tmp_path / "truth.json"), "--mag",
+                "--hold", "3", "--rate", "50", "--poses", "random", "--n-poses", "30"]) == 0
+    cal = tmp_path / "sim.cal.json"
+    live = subprocess.Popen(
+        [sys.executable, "-m", "fieldcal", "live", "--replay", str(log), "--replay-speed", "3",
+         "-o", str(cal), "--no-browser", "--force", "-q"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    said: list[str] = []
+    try:
+        assert live.stderr is not None
+        for line in live.stderr:
+            said.append(line)
+            if line.startswith("page: "):
+                break
+        url = said[-1].removeprefix("page: ").strip()
+        assert url.startswith("http://127.0.0.1:"), said
+        threading.Thread(target=lambda: said.extend(live.stderr or ()), daemon=True).start()
+        shown = Browser(tmp_path, url)
+        try:
+            assert f"replay of {log}" in shown.wait(
+                "(t => t.includes('replay') && t)(document.getElementById('source').innerText)",
+                "the source's name")
+            first = card_of(shown, "accel", "poses >= 2")
+            later = card_of(shown, "accel", f"poses > {first['poses']} && c.covered > "
+                            f"{first['covered']}")
+            assert later["held"] > first["held"]  # the sphere's held regions grow too
+            mag = card_of(shown, "mag", "held > 0")
+            assert "samples on the sphere" in mag["text"]
+            # Saved once calibrate accepts the log so far (the full model needs 10 poses).
+            card_of(shown, "accel", "poses >= 11")
+            shown.eval("document.getElementById('save').click()")
+            saved = shown.wait("(t => !t.startsWith('Saving') && t)(document.getElementById("
+                               "'saved').innerText)", "the save's answer", timeout=120)
+            assert saved.startswith(f"Saved — calibration: {cal}; log: ")
+            assert shown.errors() == []
+        finally:
+            shown.close()
+        assert live.wait(60) == 0, "".join(said)
+    finally:
+        if live.poll() is None:
+            live.kill()
+            live.wait()
+    from fieldcal.calibration import Calibration
+
+    assert Calibration.load(cal).mag is not None
