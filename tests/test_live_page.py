@@ -102,19 +102,22 @@ def port_of(server: LiveServer) -> int:
 def test_it_listens_on_127_0_0_1_only(served):
     server, _ = served
     assert server.url == f"http://127.0.0.1:{port_of(server)}/"
+    assert server._server is not None and server._server.server_address[0] == "127.0.0.1"
     # Linux routes all of 127/8 to the loopback device: a server bound to every interface
-    # (0.0.0.0) would answer at 127.0.0.2 too.
+    # (0.0.0.0) answers at 127.0.0.2 too, one bound to 127.0.0.1 does not.
+    wide = socket.socket()
+    wide.bind(("0.0.0.0", 0))
+    wide.listen()
+    try:
+        socket.create_connection(("127.0.0.2", wide.getsockname()[1]), timeout=5).close()
+    except OSError:
+        pytest.skip("127.0.0.2 does not reach this computer's loopback here")
+    finally:
+        wide.close()
     with pytest.raises(ConnectionRefusedError):
         socket.create_connection(("127.0.0.2", port_of(server)), timeout=5)
     with socket.create_connection(("127.0.0.1", port_of(server)), timeout=5):
         pass
-    wide = socket.socket()
-    wide.bind(("0.0.0.0", 0))
-    wide.listen()
-    try:  # the check can fail: a server on every interface answers at 127.0.0.2
-        socket.create_connection(("127.0.0.2", wide.getsockname()[1]), timeout=5).close()
-    finally:
-        wide.close()
 
 
 def test_the_page_the_state_and_404(served):
@@ -127,6 +130,7 @@ def test_the_page_the_state_and_404(served):
     status, headers, body = request(server, "GET", "/state")
     assert status == 200 and headers["Content-Type"] == "application/json"
     assert headers["Cache-Control"] == "no-store"
+    assert float(headers["X-Fieldcal-Cost-Ms"]) >= 0  # the page paces its polls by it
     assert json.loads(body) == json.loads(json.dumps(states.state()))
     for method, path in (("GET", "/nothing"), ("GET", "/state/x"), ("POST", "/state"),
                          ("GET", "/save"), ("PUT", "/save")):

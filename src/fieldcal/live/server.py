@@ -18,6 +18,7 @@ import json
 import math
 import socket
 import threading
+import time
 from collections.abc import Callable, Iterator
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -30,6 +31,9 @@ from fieldcal.errors import FieldcalError, InputError, detail
 HOST = "127.0.0.1"
 #: Most seconds :meth:`LiveServer.close` waits for the answers of requests in flight.
 FINISH_S = 5.0
+#: The header of an answer of /state or /save that says what making it cost, in ms (the
+#: ``state``/``save`` call and the JSON): the page polls at most every 20 times that.
+COST_HEADER = "X-Fieldcal-Cost-Ms"
 #: Most bytes of a request's body read (the page sends none).
 MAX_BODY = 1 << 16
 #: The header (and its value) the page sends with ``POST /save``.
@@ -74,7 +78,10 @@ class _Handler(BaseHTTPRequestHandler):
     """One request: the page, the state, or save; anything else is 404."""
 
     server: _Server
-    protocol_version = "HTTP/1.1"  # keep-alive: a poll every 250 ms reuses one connection
+    protocol_version = "HTTP/1.1"  # keep-alive: the page's polls reuse one connection
+    # The headers and the body go out in two writes: with Nagle's algorithm the second waits
+    # for the browser's delayed ACK of the first (40 ms on Linux) on every poll.
+    disable_nagle_algorithm = True
 
     def setup(self) -> None:
         """Note the connection, for :meth:`LiveServer.close` to end it."""
@@ -103,9 +110,12 @@ class _Handler(BaseHTTPRequestHandler):
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - the base's name
         """Log nothing: the terminal shows the session's line, not every poll."""
 
-    def _send(self, status: HTTPStatus, body: bytes, kind: str) -> None:
+    def _send(self, status: HTTPStatus, body: bytes, kind: str, cost_s: float | None = None,
+              ) -> None:
         self.send_response(status)
         self.send_header("Content-Type", kind)
+        if cost_s is not None:  # the page polls less often when answering costs more
+            self.send_header(COST_HEADER, f"{1e3 * cost_s:.3f}")
         self.send_header("Content-Length", str(len(body)))
         self.send_header("Cache-Control", "no-store")
         self.send_header("X-Content-Type-Options", "nosniff")
@@ -129,15 +139,16 @@ class _Handler(BaseHTTPRequestHandler):
 
     def _call(self, source: Callable[[], dict[str, Any]]) -> None:
         """Answer with ``source()``; a failure is one line of JSON, never a traceback."""
+        started = time.perf_counter()
         try:
-            value = source()
+            body = as_json(source())
         except FieldcalError as err:
             self._answer(HTTPStatus.INTERNAL_SERVER_ERROR, str(err))
         except Exception as err:  # noqa: BLE001 - the page shows it; the session goes on
             self._answer(HTTPStatus.INTERNAL_SERVER_ERROR,
                          f"internal error (a bug in fieldcal): {detail(err)}")
         else:
-            self._json(HTTPStatus.OK, value)
+            self._send(HTTPStatus.OK, body, "application/json", time.perf_counter() - started)
 
     def do_GET(self) -> None:  # noqa: N802 - http.server's name
         """Serve the page at / and the state at /state."""
