@@ -44,27 +44,29 @@ class States:
 
     def state(self) -> dict[str, Any]:
         with self.lock:
-            if self.override is not None:
-                return self.override
-            held = (self.FACES + self.CORNERS)[:self.poses]
-            # The magnetometer's samples: a ring about Z that widens with the poses.
-            mag = [[math.cos(a) * math.cos(e), math.sin(a) * math.cos(e), math.sin(e)]
-                   for a in [i * 0.3 for i in range(21)]
-                   for e in [j * 0.25 - 0.1 * self.poses for j in range(self.poses + 1)]]
-            sensor = {"poses": self.poses, "directions": held,
-                      "current": held[-1] if held else None,
-                      "coverage": {"level": "good" if self.poses >= 12 else "poor",
-                                   "words": f"{self.poses} poses"},
-                      "next": {"words": "hold the device with +Z up", "direction": [0, 0, 1]},
-                      "parameters": [{"name": "bias", "value": [0.01, -0.02, 0.03],
-                                      "sigma": [0.001, 0.001, 0.002], "unit": "m/s²"}],
-                      "norm_error": {"before": 1.2, "after": 0.05, "unit": "%"},
-                      "verdict": {"level": "caution", "words": "keep going"}}
-            return {"version": 1, "source": "test double", "elapsed_s": 2.0 * self.poses,
-                    "samples": 100 * self.poses, "rate_hz": 100.0, "hold": "steady",
-                    "hold_s": 1.5, "message": self.message, "connected": self.message is None,
-                    "sensors": {"accel": sensor, "mag": {**sensor, "directions": mag}},
-                    "done": False, "saved": None}
+            return self.override if self.override is not None else self.built()
+
+    def built(self) -> dict[str, Any]:
+        """The state of the poses so far."""
+        held = (self.FACES + self.CORNERS)[:self.poses]
+        # The magnetometer's samples: a ring about Z that widens with the poses.
+        mag = [[math.cos(a) * math.cos(e), math.sin(a) * math.cos(e), math.sin(e)]
+               for a in [i * 0.3 for i in range(21)]
+               for e in [j * 0.25 - 0.1 * self.poses for j in range(self.poses + 1)]]
+        sensor = {"poses": self.poses, "directions": held,
+                  "current": held[-1] if held else None,
+                  "coverage": {"level": "good" if self.poses >= 12 else "poor",
+                               "words": f"{self.poses} poses"},
+                  "next": {"words": "hold the device with +Z up", "direction": [0, 0, 1]},
+                  "parameters": [{"name": "bias", "value": [0.01, -0.02, 0.03],
+                                  "sigma": [0.001, 0.001, 0.002], "unit": "m/s²"}],
+                  "norm_error": {"before": 1.2, "after": 0.05, "unit": "%"},
+                  "verdict": {"level": "caution", "words": "keep going"}}
+        return {"version": 1, "source": "test double", "elapsed_s": 2.0 * self.poses,
+                "samples": 100 * self.poses, "rate_hz": 100.0, "hold": "steady",
+                "hold_s": 1.5, "message": self.message, "connected": self.message is None,
+                "sensors": {"accel": sensor, "mag": {**sensor, "directions": mag}},
+                "done": False, "saved": None}
 
     def save(self) -> dict[str, Any]:
         with self.lock:
@@ -464,6 +466,20 @@ def test_a_message_is_shown_and_the_save_button_calls_save(browser):
     assert "not connected" in shown.eval("document.getElementById('stats').innerText")
     states.message = None
     shown.wait("document.getElementById('message').hidden", "the message to go")
+    # With its level and time: news is no alert, and an old problem says how old it is.
+    for extra, where, text in (
+            ({"message": "reading /dev/ttyACM0", "message_level": "info"}, "finished",
+             "reading /dev/ttyACM0"),
+            ({"message": "2 lines set aside", "message_level": "problem", "message_s": 2.0,
+              "elapsed_s": 12.0}, "message", "2 lines set aside (10 s ago)")):
+        with states.lock:
+            states.override = {**states.built(), **extra}
+        shown.wait(f"!document.getElementById('{where}').hidden && document.getElementById("
+                   f"'{where}').innerText === {json.dumps(text)}", f"the message in #{where}")
+        other = "message" if where == "finished" else "finished"
+        assert shown.eval(f"document.getElementById('{other}').hidden") is True
+    with states.lock:
+        states.override = None
     assert states.saves == 0
     shown.eval("document.getElementById('save').click()")
     saved = shown.wait("(t => t.startsWith('Saved') && t)(document.getElementById('saved')"
