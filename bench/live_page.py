@@ -37,13 +37,14 @@ from fieldcal.live.server import HOST, LiveServer, as_json  # noqa: E402
 from tests.test_live_page import CHROMIUM, Browser  # noqa: E402
 
 
-def state_of(mag: int, seed: int = 0) -> dict[str, Any]:
-    """A state as the engine makes it: unit directions in full precision."""
+def state_of(mag: int, decimals: int | None = None, seed: int = 0) -> dict[str, Any]:
+    """A state as the engine makes it: unit directions, rounded to ``decimals`` if given."""
     rng = np.random.default_rng(seed)
 
     def units(n: int) -> list[list[float]]:
         v = rng.normal(size=(n, 3))
-        return (v / np.linalg.norm(v, axis=1, keepdims=True)).tolist()
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        return (v if decimals is None else np.round(v, decimals)).tolist()
 
     def sensor(directions: list[list[float]]) -> dict[str, Any]:
         return {"poses": len(directions), "directions": directions,
@@ -149,22 +150,27 @@ def main() -> None:
     parser.add_argument("--changes", type=int, default=60)
     args = parser.parse_args()
     random.seed(1)
-    sizes = {"accel, 14 poses": 0, "accel+gyro+mag, 500 mag samples": 500,
-             "accel+gyro+mag, 2000 mag samples": 2000}
+    sizes = {"accel, 14 poses": (0, None), "accel+gyro+mag, 500 mag samples": (500, None),
+             "accel+gyro+mag, 2000 mag samples": (2000, None),
+             "accel+gyro+mag, 2000 mag samples to 4 decimals (as the engine sends them)":
+                 (2000, 4)}
     lines = ["# The live page: serialising, serving and showing the state", "",
              f"`python3 bench/live_page.py --changes {args.changes}` at {git_commit()}, "
              f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the start "
              "(the machine is shared: times are upper bounds).", "",
-             "Times in ms, median | 99th percentile. *Page* is from the state changing in the "
+             "Times in ms, median and 99th percentile. *Page* is from the state changing in the "
              "process to the page's DOM showing it (Chromium, headless): the page polls every "
-             "100 ms, or 20 times an answer's time when that is longer. *CPU* is the process's "
-             "CPU time over wall time while the page polls (the test double's state costs "
-             "nothing to make: the session's own `state()` adds its copy).", "",
-             "| state | JSON bytes | as_json | GET /state | page | polls/s | CPU |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+             "100 ms, or 20 times the server's cost of an answer when that is longer. *CPU* is "
+             "the process's CPU time over wall time while the page polls (the test double's "
+             "state costs nothing to make: the session's own `state()` adds its cost). The "
+             "state changes every 0.2-0.5 s; a change followed by the next one before a poll is "
+             "never shown (counted).", "",
+             "| state | JSON bytes | as_json median | p99 | GET /state median | p99 | "
+             "page median | p99 | polls/s | CPU |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     with tempfile.TemporaryDirectory() as folder:
-        for number, (name, mag) in enumerate(sizes.items()):
-            state = state_of(mag)
+        for number, (name, (mag, decimals)) in enumerate(sizes.items()):
+            state = state_of(mag, decimals)
             size, dumped = serialise(state)
             trips = round_trips(state)
             if CHROMIUM is None:

@@ -23,9 +23,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fieldcal.errors import InputError
-from fieldcal.live.server import HOST, LiveServer
+from fieldcal.live.server import HOST, LiveServer, StateJson, as_json
 
 
 class States:
@@ -186,6 +188,42 @@ def test_a_failing_state_or_save_is_one_line_of_json_and_nan_is_null(capfd):
                                                                    "c": None}
     finally:
         server.close()
+
+
+JSONABLE = st.recursive(
+    st.none() | st.booleans() | st.integers(-10**6, 10**6) | st.floats() | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=80) | st.dictionaries(st.text(max_size=5), inner,
+                                                                  max_size=5),
+    max_leaves=400)
+
+
+@settings(max_examples=60, deadline=None)
+@given(JSONABLE, JSONABLE)
+def test_the_polled_state_is_the_json_of_the_state_whatever_it_holds(first, second):
+    serialise = StateJson()
+    for value in (first, first, second, {"a": first, "b": [first, second]}, first):
+        assert serialise(value) == as_json(value)
+        json.loads(serialise(value))  # what JSON.parse reads: no NaN, no Infinity
+
+
+def test_a_long_list_polled_again_is_not_serialised_again(monkeypatch):
+    from fieldcal.live import server as module
+
+    made: list[int] = []
+    dumps = module._dumps
+    monkeypatch.setattr(module, "_dumps", lambda v: made.append(len(v)) or dumps(v))
+    serialise = StateJson()
+    samples = [[1.0, 0.0, 0.0]] * 2000
+    state = {"sensors": {"mag": {"directions": samples, "poses": 3}}, "samples": 1}
+    serialise(state)
+    assert sorted(made) == [2, 2000]  # the skeleton, then the samples
+    made.clear()
+    again = {**state, "samples": 2}  # the session's shallow copy: the same samples' list
+    polled = serialise(again)
+    assert made == [2]
+    assert polled == as_json(again)
+    fresh = {"sensors": {"mag": {"directions": [[0.0, 1.0, 0.0]] * 2000}}}  # a refresh
+    assert serialise(fresh) == as_json(fresh)
 
 
 def test_close_frees_the_port_and_ends_open_connections():

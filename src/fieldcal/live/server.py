@@ -16,6 +16,8 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import re
+import secrets
 import socket
 import threading
 import time
@@ -34,6 +36,8 @@ FINISH_S = 5.0
 #: The header of an answer of /state or /save that says what making it cost, in ms (the
 #: ``state``/``save`` call and the JSON): the page polls at most every 20 times that.
 COST_HEADER = "X-Fieldcal-Cost-Ms"
+#: Lists this long or longer are serialised once per object (:class:`StateJson`).
+LONG_LIST = 64
 #: Most bytes of a request's body read (the page sends none).
 MAX_BODY = 1 << 16
 #: The header (and its value) the page sends with ``POST /save``.
@@ -54,6 +58,13 @@ def _finite(value: Any) -> Any:
     return value
 
 
+def _dumps(value: Any) -> str:
+    try:  # the common case costs one pass; only a non-finite number costs a second
+        return json.dumps(value, separators=(",", ":"), allow_nan=False)
+    except ValueError:
+        return json.dumps(_finite(value), separators=(",", ":"), allow_nan=False)
+
+
 def as_json(value: Any) -> bytes:
     """Serialise a state or save dict as compact JSON that a browser's ``JSON.parse`` reads.
 
@@ -67,11 +78,62 @@ def as_json(value: Any) -> bytes:
     bytes
         UTF-8 JSON.
     """
-    try:  # the common case costs one pass; only a non-finite number costs a second
-        text = json.dumps(value, separators=(",", ":"), allow_nan=False)
-    except ValueError:
-        text = json.dumps(_finite(value), separators=(",", ":"), allow_nan=False)
-    return text.encode("utf-8")
+    return _dumps(value).encode("utf-8")
+
+
+class StateJson:
+    """:func:`as_json` for a state polled again and again: long lists serialised once.
+
+    Most of a state's bytes are its directions (up to 2000 magnetometer samples), which the
+    session replaces at each refresh of the fit (every 0.5 s or more) and never changes in
+    place once it gave them out (its ``state()`` is a shallow copy). So a list of at least
+    :data:`LONG_LIST` items that is the very object of the last poll has the JSON it had; only
+    the rest of the state is serialised again. The lists of the last poll are kept, no more.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._known: dict[int, tuple[Any, str]] = {}  # id -> (the list, kept alive; its JSON)
+        # A marker no state's text holds: json.dumps writes NUL as \u0000.
+        self._mark = f"\x00fieldcal-{secrets.token_hex(8)}:"
+        self._slot = re.compile(re.escape(json.dumps(self._mark)[:-1]) + r'(\d+)"')
+
+    def __call__(self, value: Any) -> bytes:
+        """Serialise ``value`` as :func:`as_json` does.
+
+        Parameters
+        ----------
+        value : dict
+            The state.
+
+        Returns
+        -------
+        bytes
+            UTF-8 JSON, equal to ``as_json(value)``.
+        """
+        texts: list[str] = []
+        with self._lock:
+            found: dict[int, tuple[Any, str]] = {}
+            skeleton = self._swap(value, found, texts)
+            self._known = found
+        text = _dumps(skeleton)
+        if texts:
+            text = self._slot.sub(lambda m: texts[int(m.group(1))], text)
+        return text.encode("utf-8")
+
+    def _swap(self, value: Any, found: dict[int, tuple[Any, str]], texts: list[str]) -> Any:
+        """``value`` with each long list replaced by a marker of its JSON's place in texts."""
+        if isinstance(value, dict):
+            return {key: self._swap(item, found, texts) for key, item in value.items()}
+        if not isinstance(value, list | tuple):
+            return value
+        if len(value) < LONG_LIST:
+            return [self._swap(item, found, texts) for item in value]
+        known = self._known.get(id(value)) or found.get(id(value))
+        text = known[1] if known is not None and known[0] is value else _dumps(value)
+        found[id(value)] = (value, text)
+        texts.append(text)
+        return f"{self._mark}{len(texts) - 1}"
 
 
 class _Handler(BaseHTTPRequestHandler):
@@ -137,11 +199,12 @@ class _Handler(BaseHTTPRequestHandler):
         self._answer(HTTPStatus.FORBIDDEN, "only this computer's own page may ask")
         return False
 
-    def _call(self, source: Callable[[], dict[str, Any]]) -> None:
+    def _call(self, source: Callable[[], dict[str, Any]],
+              serialise: Callable[[Any], bytes] = as_json) -> None:
         """Answer with ``source()``; a failure is one line of JSON, never a traceback."""
         started = time.perf_counter()
         try:
-            body = as_json(source())
+            body = serialise(source())
         except FieldcalError as err:
             self._answer(HTTPStatus.INTERNAL_SERVER_ERROR, str(err))
         except Exception as err:  # noqa: BLE001 - the page shows it; the session goes on
@@ -167,10 +230,10 @@ class _Handler(BaseHTTPRequestHandler):
         if path == "/":
             self._send(HTTPStatus.OK, self.server.page, "text/html; charset=utf-8")
         elif path == "/state":
-            self._call(self.server.state)
-            with self.server.cond:
+            with self.server.cond:  # counted as it comes: close() waits for its answer
                 self.server.polls += 1
                 self.server.cond.notify_all()
+            self._call(self.server.state, self.server.state_json)
         else:
             self._answer(HTTPStatus.NOT_FOUND, f"no such page: {self.path}")
 
@@ -201,7 +264,8 @@ class _Server(ThreadingHTTPServer):
     cond: threading.Condition  #: guards the three below
     connections: set[socket.socket]
     busy: int  #: requests in flight
-    polls: int  #: GET /state answered
+    polls: int  #: GET /state asked for
+    state_json: StateJson
     state: Callable[[], dict[str, Any]]
     save: Callable[[], dict[str, Any]]
 
@@ -260,6 +324,7 @@ class LiveServer:
         server.state, server.save = self._state, self._save
         server.cond, server.connections = threading.Condition(), set()
         server.busy = server.polls = 0
+        server.state_json = StateJson()
         self._server = server
         self._thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.1},
                                         name="fieldcal-live-page", daemon=True)
