@@ -33,7 +33,7 @@ sys.path.insert(0, str(HERE.parent))
 
 from _common import git_commit  # noqa: E402
 
-from fieldcal.live.server import HOST, LiveServer, as_json  # noqa: E402
+from fieldcal.live.server import HOST, LiveServer, StateJson, as_json  # noqa: E402
 from tests.test_live_page import CHROMIUM, Browser  # noqa: E402
 
 
@@ -71,13 +71,18 @@ def quantiles(ms: list[float]) -> str:
     return f"{np.median(ms):.2f} | {np.percentile(ms, 99):.2f}"
 
 
-def serialise(state: dict[str, Any], reps: int = 200) -> tuple[int, list[float]]:
-    times = []
+def serialise(state: dict[str, Any], reps: int = 200) -> tuple[int, list[float], list[float]]:
+    """Bytes; ms of as_json; ms of the server's StateJson on polls of the same lists."""
+    plain, polled, polls = [], [], StateJson()
+    polls(state)
     for _ in range(reps):
         started = time.perf_counter()
         body = as_json(state)
-        times.append(1e3 * (time.perf_counter() - started))
-    return len(body), times
+        plain.append(1e3 * (time.perf_counter() - started))
+        started = time.perf_counter()
+        polls({**state, "samples": state["samples"] + 1})  # a shallow copy, as the session's
+        polled.append(1e3 * (time.perf_counter() - started))
+    return len(body), plain, polled
 
 
 def round_trips(state: dict[str, Any], reps: int = 300) -> list[float]:
@@ -164,14 +169,16 @@ def main() -> None:
              "the process's CPU time over wall time while the page polls (the test double's "
              "state costs nothing to make: the session's own `state()` adds its cost). The "
              "state changes every 0.2-0.5 s; a change followed by the next one before a poll is "
-             "never shown (counted).", "",
-             "| state | JSON bytes | as_json median | p99 | GET /state median | p99 | "
-             "page median | p99 | polls/s | CPU |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "never shown (counted). *StateJson* is what the server serialises per poll between "
+             "two refreshes of the fit (the directions are the same list objects: only the rest "
+             "is serialised); *GET /state* and *page* run with it.", "",
+             "| state | JSON bytes | as_json median | p99 | StateJson median | p99 | "
+             "GET /state median | p99 | page median | p99 | polls/s | CPU |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     with tempfile.TemporaryDirectory() as folder:
         for number, (name, (mag, decimals)) in enumerate(sizes.items()):
             state = state_of(mag, decimals)
-            size, dumped = serialise(state)
+            size, dumped, polled = serialise(state)
             trips = round_trips(state)
             if CHROMIUM is None:
                 shown = "(no chromium)"
@@ -181,8 +188,8 @@ def main() -> None:
                          f"{100 * seen['cpu']:.1f} %")
                 if seen["missed"]:
                     shown += f" ({seen['missed']} changes never shown)"
-            lines.append(f"| {name} | {size} | {quantiles(dumped)} | {quantiles(trips)} | "
-                         f"{shown} |")
+            lines.append(f"| {name} | {size} | {quantiles(dumped)} | {quantiles(polled)} | "
+                         f"{quantiles(trips)} | {shown} |")
             print(lines[-1], flush=True)
     lines += ["", f"Load average at the end: {os.getloadavg()[0]:.1f}.", ""]
     out = HERE / "results" / "live_page.md"
