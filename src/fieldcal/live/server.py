@@ -284,7 +284,9 @@ class LiveServer:
     ----------
     state : callable
         Returns the session's state dict (docs/live.md lists its keys); called for every
-        ``GET /state``, from the server's threads.
+        ``GET /state``, from the server's threads. A list once returned in a state must not
+        be changed in place afterwards (a refresh puts a new one): long lists are serialised
+        once per object (:class:`StateJson`).
     save : callable
         Writes the calibration and log and returns where (a JSON-able dict); called for
         ``POST /save``.
