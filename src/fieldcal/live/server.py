@@ -44,7 +44,7 @@ MAX_BODY = 1 << 16
 SAVE_HEADER = ("X-Fieldcal", "save")
 #: The page refuses to run scripts or load anything but itself and its own server.
 _CSP = ("default-src 'none'; script-src 'unsafe-inline'; style-src 'unsafe-inline'; "
-        "connect-src 'self'; img-src data:; base-uri 'none'; form-action 'none'")
+        "connect-src 'self'; base-uri 'none'; form-action 'none'")
 
 
 def _finite(value: Any) -> Any:
