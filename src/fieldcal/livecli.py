@@ -88,7 +88,7 @@ def live_command(source: str, output: str, log_path: str | None, until: str | No
         _finish(session, target, log, force=force, quiet=quiet, overwrite=overwrite,
                 opts=opts)
     finally:
-        server.close()
+        server.close(wait_s=1.0)  # a watching page sees how the session ended
 
 
 def _start(source: str, target: Path, log: Path, *, overwrite: bool, replay: bool,

@@ -113,16 +113,17 @@ def _accel_verdict(result: AccelResult) -> TriadVerdict:
     figures = (f"norm error RMS {fitted.rms:.3g} m/s² on the fitted {noun}, {held.rms:.3g} "
                f"m/s² held out{_fell(quality.before, fitted, 'm/s²')}" if fitted and held
                else "")
+    then = f" {figures}." if figures else ""  # a forced fit may have no figures to give
     vague = _vague_parameters(result)
     if vague:
         return TriadVerdict("accel", "bad", f"The 1σ of {vague} is over a tenth of the parameter "
-                            f"itself: the calibration determines little. {figures}.",
+                            f"itself: the calibration determines little.{then}",
                             (*advice, "record again with the device held still in each pose, and "
                              "check the noise options given"))
     if cov is not None and cov.verdict == "insufficient":
         return TriadVerdict("accel", "bad", f"The {noun} cannot determine every parameter "
                             f"(coverage insufficient, cond(H) = {cov.condition_number:.3g}): the "
-                            f"fit was forced. {figures}.", tuple(advice))
+                            f"fit was forced.{then}", tuple(advice))
     if fitted and fitted.rms > LARGE_AFTER * result.reference_norm:
         advice.append("hold the device still in each orientation: on a steady surface, "
                       "away from vibration, and record again")
@@ -144,7 +145,7 @@ def _accel_verdict(result: AccelResult) -> TriadVerdict:
     if cov is not None and cov.verdict == "marginal":
         return TriadVerdict("accel", "caution", f"The coverage is marginal (cond(H) = "
                             f"{cov.condition_number:.3g}): some parameters are less certain than "
-                            f"a good set gives. {figures}.", tuple(advice))
+                            f"a good set gives.{then}", tuple(advice))
     if quality.inflated and math.isfinite(quality.birge_ratio):
         advice.append(f"the {noun} disagree beyond their noise (Birge ratio "
                       f"{quality.birge_ratio:.2g}); the 1σ are scaled up to match: hold the "
