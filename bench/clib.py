@@ -120,7 +120,7 @@ def equality(fit_csv: Path, tmp: Path) -> list[str]:
     return lines
 
 
-def uneven_seeds(fit_csv: Path, tmp: Path, seeds: range = range(1, 9)) -> list[str]:
+def uneven_seeds(fit_csv: Path, tmp: Path, seeds: range = range(1, 21)) -> list[str]:
     """The "uneven noise" class over several seeds: the same poses (and noisier holds) as
     Python, and the refined result's distance from Python's in its 1σ."""
     from test_clib import CLASSES, parameters  # noqa: PLC0415
@@ -135,6 +135,7 @@ def uneven_seeds(fit_csv: Path, tmp: Path, seeds: range = range(1, 9)) -> list[s
                                              np.random.default_rng(seed)), buffer)
         log, cal = tmp / "seed.csv", tmp / f"seed{seed}.json"
         log.write_text(buffer.getvalue())
+        cal.unlink(missing_ok=True)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             poses = pipeline.detect(pipeline.reduce(read(log))).poses
@@ -151,11 +152,13 @@ def uneven_seeds(fit_csv: Path, tmp: Path, seeds: range = range(1, 9)) -> list[s
         distances.append(float(np.max(np.abs(parameters(got, "model")
                                              - parameters(want, "model"))
                                       / parameters(want, "uncertainty"))))
+    worst = int(np.argmax(distances))
     return [f"\"uneven noise\" over seeds {seeds.start}–{seeds.stop - 1}: the same poses, "
             f"noisier holds and sample counts as Python in {same} of {len(seeds)}; the C "
-            f"refined result {min(distances):.2f}–{max(distances):.2f}σ from Python's (median "
-            f"{float(np.median(distances)):.2f}σ). The rest is the noisier holds' own noise: "
-            "their sample variance here, their batch variance in Python."]
+            f"refined result {min(distances):.3f}–{max(distances):.3f}σ from Python's (median "
+            f"{float(np.median(distances)):.3f}σ, the largest at seed {seeds[worst]}; "
+            f"{sum(d <= 0.1 for d in distances)} of {len(seeds)} within 0.1σ), per seed: "
+            + ", ".join(f"{d:.3f}" for d in distances) + "."]
 
 
 # --------------------------------------------------------------------------- size

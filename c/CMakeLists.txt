@@ -8,6 +8,12 @@ set(CMAKE_C_EXTENSIONS OFF)
 
 option(FC_BUILD_TESTS "Build the cmocka unit tests (needs libcmocka-dev)" ON)
 option(FC_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+# Features (fieldcal/fc_config.h): OFF leaves the code out. The examples and unit tests need
+# them all; with one off, only the library is built.
+option(FC_WITH_NOISY_HOLDS "Detector: holds noisier than the still noise as poses of their own noise" ON)
+option(FC_WITH_COVERAGE "fc_coverage_assess: coverage verdict and the next orientation to hold" ON)
+option(FC_WITH_REFINE "fc_accel_refine: maximum-likelihood refinement with 1 sigma" ON)
+option(FC_WITH_MAG "fc_mag_fit: magnetometer hard and soft iron" ON)
 
 if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
   add_compile_options(-Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion)
@@ -18,22 +24,39 @@ if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
   endif()
 endif()
 
-add_library(fieldcal STATIC
-  src/fc_cal.c
-  src/fc_linalg.c
-  src/fc_ellipsoid.c
-  src/fc_accel.c
-  src/fc_detect.c
-  src/fc_coverage.c
-  src/fc_refine.c
-  src/fc_mag.c
-)
+set(FC_SOURCES src/fc_cal.c src/fc_linalg.c src/fc_ellipsoid.c src/fc_accel.c src/fc_detect.c)
+set(FC_ALL ON)
+foreach(feature NOISY_HOLDS COVERAGE REFINE MAG)
+  if(FC_WITH_${feature})
+    set(FC_DEFINE_${feature} 1)
+  else()
+    set(FC_DEFINE_${feature} 0)
+    set(FC_ALL OFF)
+  endif()
+endforeach()
+if(FC_WITH_COVERAGE)
+  list(APPEND FC_SOURCES src/fc_coverage.c)
+endif()
+if(FC_WITH_REFINE)
+  list(APPEND FC_SOURCES src/fc_refine.c)
+endif()
+if(FC_WITH_MAG)
+  list(APPEND FC_SOURCES src/fc_mag.c)
+endif()
+add_library(fieldcal STATIC ${FC_SOURCES})
+target_compile_definitions(fieldcal PUBLIC FC_WITH_NOISY_HOLDS=${FC_DEFINE_NOISY_HOLDS}
+  FC_WITH_COVERAGE=${FC_DEFINE_COVERAGE} FC_WITH_REFINE=${FC_DEFINE_REFINE}
+  FC_WITH_MAG=${FC_DEFINE_MAG})
 target_include_directories(fieldcal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                     PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 # sqrt and fabs only (checked by tests/test_clib.py on the object files).
 find_library(FC_LIBM m)
 if(FC_LIBM)
   target_link_libraries(fieldcal PUBLIC ${FC_LIBM})
+endif()
+
+if(NOT FC_ALL)
+  return()
 endif()
 
 add_executable(fit_csv examples/fit_csv.c)

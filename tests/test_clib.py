@@ -221,11 +221,13 @@ def parameters(section: dict, key: str) -> np.ndarray:
 
 
 #: Distance allowed between fit_csv's refined result and Python's, in Python's 1σ. A noisier
-#: hold is weighted by its own noise: in Python its batch variance (count // 20 batches, so
-#: known only once the pose ends), in C its sample variance (streamed). Those two estimates of
-#: one variance differ by ~30 % at 19 batch dof, and move the result 0.26σ on "uneven noise";
-#: with Python given the sample variance too, C is 0.10σ from it.
-REFINED_SIGMA = {"uneven noise": 0.3}
+#: hold is weighted by its own batch variance on both sides (C keeps its batch means for every
+#: batch size it may need, so the variance is formed when the hold ends), but the ordinary
+#: poses' pooled noise is the median of their sample variances in C, of their batch variances
+#: in Python: the weights of the noisier holds against the rest differ by that (~10 %) and
+#: move the result 0.11σ here (0.01–0.14σ over seeds 1–20, bench/results/clib.md; 0.004σ at
+#: most with Python given C's pooled noise).
+REFINED_SIGMA = {"uneven noise": 0.15}
 
 
 @pytest.mark.parametrize("name", list(CLASSES))

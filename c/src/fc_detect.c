@@ -10,6 +10,7 @@
 
 /* Upper 1e-5 quantile of the standard normal (stats.normal_quantile(1e-5)). */
 #define FALSE_ALARM_Z 4.264890793922825
+#if FC_WITH_NOISY_HOLDS
 /* Upper 1e-5 / 2^j quantiles of the standard normal, j = 0..10 (stats.normal_quantile): the
  * Bonferroni-corrected bounds of the steadiness test over up to 1024 segments. */
 static const double BonferroniZTable[11] = {
@@ -19,6 +20,7 @@ static const double BonferroniZTable[11] = {
 /* A hold noisier than the still noise is still a hold while its window variance stays under
  * this many times the threshold (static.NOISY_WINDOW_RATIO). */
 #define NOISY_WINDOW_RATIO 16.0
+#endif
 /* Step of the median tracking of the learned reference: a factor 1 ± 1/32 per still window. */
 #define TRACK_STEP (1.0 / 32.0)
 
@@ -108,7 +110,9 @@ static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *c
     if (d->pn < d->min_samples || d->pn < 2u) {
         return FC_OK;
     }
+#if FC_WITH_NOISY_HOLDS
     d->covered += d->pn; /* an ordinary pose inside the near-still run (static._noisier_holds) */
+#endif
     for (k = 0; k < 3; k++) {
         const double m = d->ps[k] / d->pn;
         const double m2 = d->pss[k] - d->ps[k] * m;
@@ -159,6 +163,7 @@ static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *c
     return FC_OK;
 }
 
+#if FC_WITH_NOISY_HOLDS
 /* The upper p-quantile of χ²(dof)/dof for the normal quantile z (Wilson–Hilferty,
  * stats.chi2_ratio_quantile). */
 static double ChiRatio(const double dof, const double z)
@@ -208,6 +213,56 @@ static void CommitSegment(fc_detector *const d, const double s[3], const double 
     }
 }
 
+/* Add block b to the hold's batches of 1 .. FC_NOISY_BATCHES blocks. Sums of n·(mean − shift)
+ * in float: the shift (the hold's first block mean) leaves only the noise, which float holds
+ * to 1e-7 of itself; one division per complete batch. */
+static void AddBatches(fc_detector *const d, const fc_block *const b)
+{
+    const float n = (float)b->n;
+    uint32_t j;
+    int k;
+    if (d->nblocks++ == 0u) {
+        for (k = 0; k < 3; k++) {
+            d->shift[k] = b->mean[k];
+        }
+    }
+    for (j = 0; j < FC_NOISY_BATCHES; j++) {
+        fc_batches *const a = &d->batch[j];
+        for (k = 0; k < 3; k++) {
+            a->s[k] += n * (b->mean[k] - d->shift[k]);
+        }
+        a->n += b->n;
+        if (++a->blocks == j + 1u) {
+            const float inverse = 1.0f / (float)a->n;
+            for (k = 0; k < 3; k++) {
+                a->s1[k] += a->s[k];
+                a->s2[k] += a->s[k] * a->s[k] * inverse;
+                a->s[k] = 0.0f;
+            }
+            a->w += (float)a->n;
+            a->batches++;
+            a->blocks = a->n = 0u;
+        }
+    }
+}
+
+/* The per-sample variance its batch means imply (static.pose_from_blocks: count // 20 blocks
+ * a batch, the remainder left out, at least 3 batches), or var unchanged when too few. */
+static void BatchVariance(const fc_detector *const d, double var[3])
+{
+    const uint32_t per = d->nblocks / 20u;
+    const fc_batches *const a = &d->batch[per < 1u ? 0u : (per > FC_NOISY_BATCHES
+                                                          ? FC_NOISY_BATCHES - 1u : per - 1u)];
+    int k;
+    if (a->batches < 3u) {
+        return;
+    }
+    for (k = 0; k < 3; k++) {
+        const double m2 = (double)a->s2[k] - (double)a->s1[k] * a->s1[k] / a->w;
+        var[k] = (m2 > 0.0 ? m2 : 0.0) / (a->batches - 1u);
+    }
+}
+
 /* Add block b (inside the trimmed near-still run) to its sums and its filling segment. */
 static void NearAdd(fc_detector *const d, const fc_block *const b)
 {
@@ -226,6 +281,7 @@ static void NearAdd(fc_detector *const d, const fc_block *const b)
     }
     d->nn += b->n;
     d->gn += b->n;
+    AddBatches(d, b);
     if (++d->gblocks == 2u * d->half + 1u) {
         if (d->hn > 0u) {
             CommitSegment(d, d->hs, d->hss, d->hn);
@@ -299,6 +355,7 @@ static fc_status CloseNear(fc_detector *const d, fc_poses *const poses)
         return FC_ERR_FULL;
     }
     p = &poses->pose[poses->count++];
+    BatchVariance(d, var); /* its own noise, as Python weights it */
     for (k = 0; k < 3; k++) {
         p->mean[k] = fc_la_to_float(d->ns[k] / d->nn + d->ref[k]);
         p->var[k] = fc_la_to_float(var[k]);
@@ -318,13 +375,16 @@ static void OpenNear(fc_detector *const d, const uint32_t c, const fc_poses *con
     d->in_near = 1;
     d->near_first = c;
     d->near_count = poses->count;
-    d->covered = d->nn = d->gn = d->gblocks = d->hn = d->segments = 0u;
+    d->covered = d->nn = d->nblocks = d->gn = d->gblocks = d->hn = d->segments = 0u;
+    memset(d->batch, 0, sizeof d->batch);
     d->seg_dof_trace = d->seg_dof = d->seg_min = d->seg_max = d->seg_w = 0.0;
     for (k = 0; k < 3; k++) {
         d->ns[k] = d->nss[k] = d->gs[k] = d->gss[k] = d->hs[k] = d->hss[k] = 0.0;
         d->seg_mean[k] = d->seg_m2[k] = 0.0;
     }
 }
+
+#endif /* FC_WITH_NOISY_HOLDS */
 
 /* Add (sign 1) or remove (sign −1) block j to the window's sums. */
 static void WindowAdd(fc_detector *const d, const uint32_t j, const double sign)
@@ -456,7 +516,11 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
             d->learned = 1;
         }
         still = trace < d->ratio * d->reference;
+#if FC_WITH_NOISY_HOLDS
         near = trace < NOISY_WINDOW_RATIO * d->ratio * d->reference;
+#else
+        near = still;
+#endif
     }
     if (near && d->cfg.gyro_rad_s_per_unit > 0.0f) {
         near = GyroQuiet(d, wm, g, still);
@@ -472,6 +536,7 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
     if (!still && d->in_run) {
         status = CloseRun(d, c, poses);
     }
+#if FC_WITH_NOISY_HOLDS
     if (!near) {
         if (d->in_near) {
             const fc_status s = CloseNear(d, poses);
@@ -485,6 +550,7 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
     if (c >= d->near_first + 2u * d->settle) {
         NearAdd(d, Block(d, c - d->settle));
     }
+#endif
     if (!still) {
         return status;
     }
@@ -578,12 +644,14 @@ fc_status fc_detect_finish(fc_detector *const d, fc_poses *const poses)
             status = s;
         }
     }
+#if FC_WITH_NOISY_HOLDS
     if (d->in_near) {
         s = CloseNear(d, poses);
         if (s != FC_OK) {
             status = s;
         }
     }
+#endif
     return status;
 }
 

@@ -8,6 +8,7 @@
 #define FC_ACCEL_H
 
 #include "fc_cal.h"
+#include "fc_config.h"
 #include "fc_ellipsoid.h"
 #include "fc_poses.h"
 #include "fc_status.h"
@@ -58,6 +59,7 @@ fc_status fc_accel_closed_form(const fc_poses *poses, float gravity_m_s2,
 fc_status fc_accel_from_quadric(const fc_quadric *q, float gravity_m_s2, fc_accel_fit_f32 *out,
                                 double m[3][3]);
 
+#if FC_WITH_REFINE
 /**
  * @brief Maximum-likelihood refinement of the norm residual (normfit.refine): Levenberg–
  * Marquardt on r_i = |M (mean_i − b)| − g weighted by 1/var(r_i), the weights held during a
@@ -71,6 +73,7 @@ fc_status fc_accel_from_quadric(const fc_quadric *q, float gravity_m_s2, fc_acce
  * estimate).
  */
 fc_status fc_accel_refine(const fc_poses *poses, float gravity_m_s2, fc_accel_fit_f32 *fit);
+#endif
 
 /**
  * @brief The model from a correction M with the zero pattern (AccelModel.from_correction):

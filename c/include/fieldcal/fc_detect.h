@@ -66,6 +66,13 @@ typedef struct {
     uint32_t n;
 } fc_block;
 
+/** Batch means of a noisier hold for one batch size (private): the batch filling, and the
+ * complete batches' Σ n, Σ n·(mean − shift) and Σ n·(mean − shift)² per axis. */
+typedef struct {
+    uint32_t blocks, n, batches;
+    float s[3], w, s1[3], s2[3];
+} fc_batches;
+
 /** Detector state. All members are private. */
 typedef struct {
     fc_detect_cfg cfg;
@@ -92,9 +99,10 @@ typedef struct {
     float pt0, pt1;
     uint32_t pn;
     uint32_t last_pose_end; /* block after the last pose's run, for the same-orientation rule */
+#if FC_WITH_NOISY_HOLDS
     /* current run of near-still windows, a candidate noisier hold (sums about ref, double) */
     int in_near;
-    uint32_t near_first, near_count, covered, nn;
+    uint32_t near_first, near_count, covered, nn, nblocks;
     double ns[3], nss[3];
     float nt0, nt1;
     /* its window-long segments: the one filling (g) and the last complete one (h), held back
@@ -105,6 +113,11 @@ typedef struct {
      * scatter of their means (Welford) */
     uint32_t segments;
     double seg_dof_trace, seg_dof, seg_min, seg_max, seg_w, seg_mean[3], seg_m2[3];
+    /* its batch means for batches of 1 .. FC_NOISY_BATCHES blocks (static.pose_from_blocks
+     * takes count // 20 blocks a batch): block means less the hold's first (shift), float */
+    float shift[3];
+    fc_batches batch[FC_NOISY_BATCHES];
+#endif
     int have_last;
     uint32_t rejected_full; /* poses dropped because the store was full */
 } fc_detector;

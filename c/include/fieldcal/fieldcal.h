@@ -12,7 +12,11 @@
 #include "fc_detect.h"
 #include "fc_ellipsoid.h"
 #include "fc_accel.h"
+#if FC_WITH_COVERAGE
 #include "fc_coverage.h"
+#endif
+#if FC_WITH_MAG
 #include "fc_mag.h"
+#endif
 
 #endif /* FIELDCAL_H */
