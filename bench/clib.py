@@ -59,9 +59,9 @@ def run(command: list[str], cwd: Path | None = None) -> str:
     return done.stdout
 
 
-def build(out: Path, build_type: str, flags: str = "") -> Path:
+def build(out: Path, build_type: str, *options: str) -> Path:
     run(["cmake", "-S", str(C), "-B", str(out), f"-DCMAKE_BUILD_TYPE={build_type}",
-         f"-DCMAKE_C_FLAGS={flags}", "-DFC_BUILD_TESTS=OFF"])
+         "-DFC_BUILD_TESTS=OFF", *options])
     run(["cmake", "--build", str(out), "-j2"])
     return out
 
@@ -245,8 +245,102 @@ def arm(tmp: Path) -> tuple[list[str], list[str], list[str], dict[str, float]]:
     return size_lines, stack_lines(tmp), state, figures
 
 
-def image_breakdown(image: Path, objects: list[Path]) -> list[str]:
-    """Code bytes of the linked image by origin: fieldcal, libgcc's software double, the rest."""
+#: Firmware images by configuration (fieldcal/fc_config.h macros): examples/firmware.c built
+#: with the same macros, so it calls what the configuration has.
+CONFIGS = [
+    ("full: detector with noisier holds, coverage, closed form, refinement, apply", []),
+    ("without the refinement", ["-DFC_WITH_REFINE=0"]),
+    ("apply + detector + closed form (no coverage, no refinement)",
+     ["-DFC_WITH_REFINE=0", "-DFC_WITH_COVERAGE=0"]),
+    ("the same without noisier holds",
+     ["-DFC_WITH_REFINE=0", "-DFC_WITH_COVERAGE=0", "-DFC_WITH_NOISY_HOLDS=0"]),
+    ("the same, FC_MAX_POSES=14",
+     ["-DFC_WITH_REFINE=0", "-DFC_WITH_COVERAGE=0", "-DFC_WITH_NOISY_HOLDS=0",
+      "-DFC_MAX_POSES=14"]),
+]
+
+#: The library's doubles as floats, for the size alone (not a supported build: the closed
+#: form and the sums of offset-binary counts need double; its results were not measured).
+AS_FLOAT = ("#include <math.h>\n#include <string.h>\n#define double float\n#define sqrt sqrtf\n"
+            "#define fabs fabsf\n#define floor floorf\n#define ceil ceilf\n"
+            "#define atan2 atan2f\n#include \"{}\"\n")
+
+
+def config_image(tmp: Path, defines: list[str], as_float: bool = False) -> dict[str, object]:
+    """Flash and RAM the firmware image of one configuration adds over an empty main(), its
+    code by origin, and the detector's and pose store's sizes."""
+    tmp.mkdir(parents=True, exist_ok=True)
+    include = ["-I", str(C / "include"), "-I", str(C / "src"), "-I", str(C / "examples")]
+    flags = [*ARM, *include, *defines]
+    if as_float:
+        flags.append("-fsingle-precision-constant")
+    objects = []
+    sources = [C / "src" / f"{name}.c" for name in SOURCES] + [C / "examples" / "firmware.c"]
+    stub = tmp / "stub.c"
+    stub.write_text('#include "fieldcal/fieldcal.h"\n#include "firmware.h"\n' + STUB)
+    sizes = tmp / "sizes.c"
+    sizes.write_text('#include "fieldcal/fieldcal.h"\n' + "\n".join(
+        f"const unsigned size_{name} = sizeof({name});" for name in ("fc_detector", "fc_poses")))
+    for source in [*sources, stub, sizes]:
+        if as_float and source.parent != tmp:
+            wrapped = tmp / f"float_{source.name}"
+            wrapped.write_text(AS_FLOAT.format(source))
+            source = wrapped
+        obj = tmp / f"{source.stem}.o"
+        run([*flags, "-c", str(source), "-o", str(obj)], cwd=tmp)
+        objects.append(obj)
+    image = tmp / "firmware.elf"
+    run([*ARM, "--specs=nano.specs", "--specs=nosys.specs", "-Wl,--gc-sections",
+         *[str(o) for o in objects if o.stem != "sizes"], "-lm", "-o", str(image)])
+    empty = tmp / "empty.c"
+    empty.write_text("int main(void) { return 0; }\n")
+    run([*ARM, "--specs=nano.specs", "--specs=nosys.specs", "-Wl,--gc-sections", str(empty),
+         "-o", str(tmp / "empty.elf")])
+    t, d, b = arm_size(image)
+    et, ed, eb = arm_size(tmp / "empty.elf")
+    groups = code_groups(image, [o for o in objects if o.stem not in ("stub", "sizes")])
+    return {"flash": t + d - et - ed, "ram": d + b - ed - eb, "groups": groups,
+            "detector": read_constant(tmp / "sizes.o", "size_fc_detector"),
+            "poses": read_constant(tmp / "sizes.o", "size_fc_poses")}
+
+
+def config_lines(tmp: Path) -> tuple[list[str], dict[str, float]]:
+    """The configurations' table, and the smallest fit configuration's figures for the aims."""
+    lines = ["| configuration | flash over empty main (B) | fieldcal code | libgcc soft double | "
+             "newlib, libm | static RAM (B) | fc_detector + fc_poses (B) |",
+             "|---|---|---|---|---|---|---|"]
+    figures: dict[str, float] = {}
+    rows = [(text, defines, False) for text, defines in CONFIGS]
+    rows.append(("the same, every double of the library compiled as float (size only: not a "
+                 "supported build)", CONFIGS[-1][1], True))
+    for i, (text, defines, as_float) in enumerate(rows):
+        found = config_image(tmp / f"config{i}", defines, as_float)
+        groups = found["groups"]
+        lines.append(f"| {text} | {found['flash']} | {groups.get('fieldcal', 0)} | "
+                     f"{groups.get('libgcc software double', 0)} | "
+                     f"{groups.get('newlib, libm, start-up', 0)} | {found['ram']} | "
+                     f"{found['detector']} + {found['poses']} |")
+        if i == 3:
+            figures["flash_min"] = float(found["flash"])  # type: ignore[arg-type]
+        if i == 4:
+            figures["state_min"] = float(found["detector"]) + float(found["poses"])  # type: ignore[arg-type]
+        figures[f"flash{i}"] = float(found["flash"])  # type: ignore[arg-type]
+    lines += ["", "What each component adds (differences of the rows above): the refinement "
+              f"{figures['flash0'] - figures['flash1']:.0f} B, the coverage and its advice "
+              f"{figures['flash1'] - figures['flash2']:.0f} B, the noisier holds "
+              f"{figures['flash2'] - figures['flash3']:.0f} B; double rather than float "
+              f"{figures['flash3'] - figures['flash5']:.0f} B in the smallest configuration."]
+    return lines, figures
+
+
+def code_groups(image: Path, objects: list[Path]) -> dict[str, int]:
+    """Code bytes of the linked image by origin (see image_breakdown)."""
+    return {group: total for group, total, _ in _groups(image, objects)}
+
+
+def _groups(image: Path, objects: list[Path]) -> list[tuple[str, int, str]]:
+    """Code bytes of the linked image by origin: fieldcal, libgcc's software double, the rest;
+    with the largest symbols of each."""
     ours = set()
     for obj in objects:
         for line in run(["arm-none-eabi-nm", "--defined-only", str(obj)]).splitlines():
@@ -270,10 +364,15 @@ def image_breakdown(image: Path, objects: list[Path]) -> list[str]:
             group = "newlib, libm, start-up"
         groups[group] = groups.get(group, 0) + size
         biggest.setdefault(group, []).append((size, name))
+    return [(group, total, ", ".join(f"{name} {size}" for size, name in
+                                      sorted(biggest[group])[::-1][:8]))
+            for group, total in sorted(groups.items(), key=lambda item: -item[1])]
+
+
+def image_breakdown(image: Path, objects: list[Path]) -> list[str]:
+    """Code bytes of the linked image by origin, as a table."""
     lines = ["| from | bytes | largest |", "|---|---|---|"]
-    for group, total in sorted(groups.items(), key=lambda item: -item[1]):
-        top = ", ".join(f"{name} {size}" for size, name in sorted(biggest[group])[::-1][:6])
-        lines.append(f"| {group} | {total} | {top} |")
+    lines += [f"| {group} | {total} | {top} |" for group, total, top in _groups(image, objects)]
     return lines
 
 
@@ -376,23 +475,45 @@ int main(void)
 """
 
 
-def instructions(lib: Path, tmp: Path) -> tuple[list[str], dict[str, float]]:
+def callgrind(lib: Path, tmp: Path, defines: list[str]) -> tuple[str, str]:
+    """callgrind_annotate's inclusive and exclusive listings of CALLGRIND_MAIN on ``lib``."""
+    tmp.mkdir(parents=True, exist_ok=True)
     source = tmp / "cg.c"
     source.write_text(CALLGRIND_MAIN)
     binary = tmp / "cg"
-    run(["cc", "-std=gnu99", "-O2", "-g", "-I", str(C / "include"), str(source), str(lib), "-lm",
-         "-o", str(binary)])
+    run(["cc", "-std=gnu99", "-O2", "-g", *defines, "-I", str(C / "include"), str(source),
+         str(lib), "-lm", "-o", str(binary)])
     out = tmp / "callgrind.out"
     run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", str(binary)])
-    annotated = run(["callgrind_annotate", "--inclusive=yes", str(out)])
+    return (run(["callgrind_annotate", "--inclusive=yes", str(out)]),
+            run(["callgrind_annotate", str(out)]))
+
+
+def per_sample(annotated: str, name: str) -> float:
+    """A function's instructions in the listing over the N = 10⁵ samples."""
+    match = re.search(r"^\s*([\d,]+) .*\b" + name + r"\b", annotated, re.M)
+    return int(match.group(1).replace(",", "")) / 100000 if match else 0.0
+
+
+def instructions(lib: Path, quiet_lib: Path, tmp: Path) -> tuple[list[str], dict[str, float]]:
+    """Instructions a sample of apply and of the detector, with and without noisier holds,
+    and the detector's split over its functions (exclusive)."""
     lines = ["| function | instructions per sample (host x86-64, -O2) |", "|---|---|"]
     figures: dict[str, float] = {}
+    inclusive, exclusive = callgrind(lib, tmp / "full", [])
     for name in ("apply_inline", "fc_apply_array_f32", "fc_detect_update"):
-        match = re.search(r"^\s*([\d,]+) .*\b" + name + r"\b", annotated, re.M)
-        count = int(match.group(1).replace(",", "")) if match else 0
         label = "fc_apply_f32 (inline, in a loop)" if name == "apply_inline" else name
-        lines.append(f"| {label} | {count / 100000:.1f} |")
-        figures[name] = count / 100000
+        figures[name] = per_sample(inclusive, name)
+        lines.append(f"| {label} | {figures[name]:.1f} |")
+    quiet, quiet_exclusive = callgrind(quiet_lib, tmp / "quiet", ["-DFC_WITH_NOISY_HOLDS=0"])
+    figures["detect_quiet"] = per_sample(quiet, "fc_detect_update")
+    lines.append(f"| fc_detect_update, FC_WITH_NOISY_HOLDS=0 | {figures['detect_quiet']:.1f} |")
+    for label, listing in (("with noisier holds", exclusive), ("without", quiet_exclusive)):
+        split = ", ".join(f"{name} {per_sample(listing, name):.1f}" for name in
+                          ("fc_detect_update", "CompleteBlock", "Judge", "GyroQuiet",
+                           "CloseRun") if per_sample(listing, name) > 0)
+        lines.append(f"\nThe detector's instructions a sample by function ({label}; "
+                     f"exclusive, inlined helpers in their caller): {split}.")
     return lines, figures
 
 
@@ -433,30 +554,37 @@ FIRST_ROUND = {"flash": 26940, "ram": 2236, "state": 2180, "apply_inline": 51.0,
 
 #: Each aim of issue 21: the figure, its aim, and what stands between them where it is missed.
 AIMS = [
-    ("all code ≤ 8 KB flash (the linked image, over an empty main)", "flash", 8192, "B",
-     "fieldcal's own functions alone are ~3× the aim (the breakdown above: coverage, "
-     "refinement, the detector's judging and its pose and noisier-hold closing, the "
-     "ellipsoid solve are 1.3–2.6 KB each); libgcc's software double and libm add the rest "
-     "(the M4F has single precision only). Meeting it means leaving components out of the "
-     "image (coverage, refinement), not making them smaller; not measured as a build"),
-    ("fit state ≤ 1 KB RAM (detector + pose store)", "state", 1024, "B",
-     "the detector is 1.3 KB: its ring of FC_DETECT_RING = 12 blocks (48 B each) is 576 B, "
-     "the rest the block, window, pose and noisier-hold sums in double (float sums would "
-     "lose the variance of offset-binary counts to cancellation); the "
-     "pose store is 40 B a pose (FC_MAX_POSES = 32: 1 284 B; -DFC_MAX_POSES=16: 644 B). The "
-     "first round's 2 180 B grew by the noisier-hold sums and the slid window's sums"),
+    ("all code ≤ 8 KB flash: the full library (the linked image, over an empty main)", "flash",
+     8192, "B",
+     "the full image holds five components; the per-configuration table gives what each adds "
+     "(the coverage and the refinement are 4–5 KB each, the noisier holds 3 KB)"),
+    ("all code ≤ 8 KB flash: apply + detector + closed form, no noisier holds (the smallest "
+     "configuration that fits)", "flash_min", 8192, "B",
+     "in double the detector, the Li–Griffiths solve and its 6 × 6 and 3 × 3 eigenproblems "
+     "are software-double calls on the M4F (single precision only): fieldcal's code alone is "
+     "over the aim, and libgcc's double routines add 3.2 KB. The same source with every double "
+     "as float (last row of the table) is still over 8 KB, and would lose what the equality "
+     "tests need (offset-binary counts' sums, the closed form to 1e-5)"),
+    ("fit state ≤ 1 KB RAM: full library (detector + 32-pose store)", "state", 1024, "B",
+     "the detector's ring of FC_DETECT_RING = 12 blocks (48 B each) is 576 B; the noisier "
+     "holds' segment and batch sums add 608 B; the pose store is 40 B a pose"),
+    ("fit state ≤ 1 KB RAM: no noisier holds, FC_MAX_POSES=14", "state_min", 1024, "B",
+     "the detector without noisier holds is 1 008 B, 576 B of it the ring (a block's time "
+     "span, mean, scatter and gyro mean, float), the rest the block, window and pose sums in "
+     "double (float sums lose the variance of offset-binary counts); 14 poses are 564 B"),
     ("apply ≤ 30 instructions a sample: fc_apply_array_f32 on the M4F", "apply_m4f", 30,
      "", ""),
     ("apply ≤ 30 instructions a sample: fc_apply_array_f32, x86-64 callgrind",
      "fc_apply_array_f32", 30, "",
      "x86-64 SSE arithmetic is two-operand, so each product first copies a register (movaps); "
      "the M4F's three-operand VFP with multiply-accumulate does the same loop in 28"),
-    ("accumulate + detect ≤ 100 instructions a sample, x86-64 callgrind", "fc_detect_update",
-     100, "",
-     "per sample 86 (the six double sums, one NaN test, the block bookkeeping) and per block "
-     "(10 samples) ~760: the slid window sums, the χ² and gyro tests with their square roots, "
-     "the pose and noisier-hold sums; callgrind_annotate: fc_detect_update 86, Judge 59, "
-     "CompleteBlock 17 a sample"),
+    ("accumulate + detect ≤ 100 instructions a sample, x86-64 callgrind (with noisier holds)",
+     "fc_detect_update", 100, "",
+     "the split by function above: the per-sample part alone (six double sums, the NaN test, "
+     "the block bookkeeping) is 86, the rest is per block (10 samples): the slid window sums, "
+     "the χ² and gyro tests, the pose, noisier-hold and batch sums"),
+    ("accumulate + detect ≤ 100 instructions a sample, x86-64 callgrind (FC_WITH_NOISY_HOLDS=0)",
+     "detect_quiet", 100, "", "as above, less the noisier holds' segment and batch sums"),
 ]
 
 
@@ -481,6 +609,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
         release = build(tmp / "release", "Release")
+        quiet = build(tmp / "quiet", "Release", "-DFC_WITH_NOISY_HOLDS=OFF")
         small = build(tmp / "small", "MinSizeRel")
         report = ["# fieldcal-c: equality with Python, size, memory, instructions",
                   "", f"`python3 bench/clib.py` at {git_commit()}, "
@@ -501,11 +630,16 @@ def main() -> None:
             report += ["", "## Cortex-M4F (arm-none-eabi-gcc -Os, newlib-nano)", ""] + sizes
             report += ["", "## Stack", ""] + stacks
             report += ["", "## State (caller-owned structs)", ""] + states
+            lines, counted = config_lines(tmp / "configs")
+            figures.update(counted)
+            report += ["", "## Per configuration (Cortex-M4F -Os, newlib-nano, linked "
+                       "examples/firmware.c built with the same macros)", ""] + lines
         else:
             report += ["", "arm-none-eabi-gcc not installed (Debian: gcc-arm-none-eabi "
                        "libnewlib-arm-none-eabi): no Cortex-M4F figures."]
         if shutil.which("valgrind"):
-            lines, counted = instructions(release / "libfieldcal.a", tmp)
+            lines, counted = instructions(release / "libfieldcal.a", quiet / "libfieldcal.a",
+                                          tmp / "callgrind")
             report += ["", "## Instructions per sample", ""] + lines
             figures.update(counted)
         report += ["", "## Against the aims", ""] + aims(figures)

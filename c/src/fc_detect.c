@@ -586,40 +586,56 @@ static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
 fc_status fc_detect_update(fc_detector *const d, const double t_s, const float accel[3],
                            const float gyro[3], fc_poses *const poses)
 {
-    int k;
-    double a[3], w[3];
+    double x0, x1, x2, w0, w1, w2, q0, q1, q2;
     if (d == NULL || accel == NULL || poses == NULL) {
         return FC_ERR_NULL;
     }
-    for (k = 0; k < 3; k++) {
-        a[k] = accel[k];
-        /* Without a gyro reading the sample is taken at the still level: no rotation seen. */
-        w[k] = gyro != NULL ? (double)gyro[k] : d->gyro_level[k];
-    }
-    /* One test for all seven: x − x is 0 for a finite x and NaN otherwise, and a sum keeps
-     * the NaN. */
-    if (!((t_s - t_s) + (a[0] - a[0]) + (a[1] - a[1]) + (a[2] - a[2]) + (w[0] - w[0])
-          + (w[1] - w[1]) + (w[2] - w[2]) == 0.0)) {
-        return FC_ERR_NONFINITE;
-    }
     if (!d->started) {
-        for (k = 0; k < 3; k++) {
-            d->ref[k] = accel[k];
-        }
-        d->started = 1;
+        d->ref[0] = accel[0];
+        d->ref[1] = accel[1];
+        d->ref[2] = accel[2];
     }
+    /* Without a gyro reading the sample is taken at the still level: no rotation seen. */
+    if (gyro != NULL) {
+        w0 = gyro[0];
+        w1 = gyro[1];
+        w2 = gyro[2];
+    } else {
+        w0 = d->gyro_level[0];
+        w1 = d->gyro_level[1];
+        w2 = d->gyro_level[2];
+    }
+    x0 = accel[0] - d->ref[0];
+    x1 = accel[1] - d->ref[1];
+    x2 = accel[2] - d->ref[2];
+    q0 = x0 * x0;
+    q1 = x1 * x1;
+    q2 = x2 * x2;
+    /* One test for all seven, on the squares the sums need anyway: a NaN stays NaN through
+     * the sum and an inf gives inf or NaN, and v − v is 0 only for a finite v (the squares of
+     * float differences and the float gyro cannot overflow a double; t_s adds to them without
+     * overflow as long as it is finite). */
+    {
+        const double v = (q0 + q1 + q2) + (w0 + w1 + w2) + t_s;
+        if (!(v - v == 0.0)) {
+            return FC_ERR_NONFINITE;
+        }
+    }
+    d->started = 1;
     if (d->bn == 0u) {
         d->bt0 = t_s;
     }
-    for (k = 0; k < 3; k++) {
-        const double x = a[k] - d->ref[k];
-        d->bs[k] += x;
-        d->bss[k] += x * x;
-        d->bg[k] += w[k];
-    }
+    d->bs[0] += x0;
+    d->bs[1] += x1;
+    d->bs[2] += x2;
+    d->bss[0] += q0;
+    d->bss[1] += q1;
+    d->bss[2] += q2;
+    d->bg[0] += w0;
+    d->bg[1] += w1;
+    d->bg[2] += w2;
     d->bt1 = t_s;
-    d->bn++;
-    return d->bn == d->length ? CompleteBlock(d, poses) : FC_OK;
+    return ++d->bn == d->length ? CompleteBlock(d, poses) : FC_OK;
 }
 
 fc_status fc_detect_finish(fc_detector *const d, fc_poses *const poses)
