@@ -19,6 +19,7 @@ Tolerances (float32 interfaces, double inside):
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import re
@@ -124,7 +125,9 @@ CLASSES = {
 }
 
 
+@functools.cache
 def csv_text(config: SimConfig, seed: int = 3) -> str:
+    """The simulated recording as CSV, made once per (class, seed) for the whole module."""
     buffer = io.StringIO()
     simulate.write_csv(simulate.simulate(config, np.random.default_rng(seed)), buffer)
     return buffer.getvalue()

@@ -99,12 +99,63 @@ static const fc_block *Block(const fc_detector *const d, const uint32_t j)
     return &d->ring[j % FC_DETECT_RING];
 }
 
+/* Add block b to a pose's batches: per batch size, a batch closes when the block count is a
+ * multiple of it (one division for each that does). */
+static void AddBatches(fc_batches *const a, const fc_block *const b)
+{
+    const float n = (float)b->n;
+    uint32_t j;
+    int k;
+    if (a->blocks == 0u) {
+        for (k = 0; k < 3; k++) {
+            a->shift[k] = b->mean[k];
+        }
+    }
+    for (k = 0; k < 3; k++) {
+        a->sum[k] += n * (b->mean[k] - a->shift[k]);
+    }
+    a->n += b->n;
+    a->blocks++;
+    for (j = 0; j < FC_BATCHES; j++) {
+        if (a->blocks % (j + 1u) == 0u) {
+            const float inverse = 1.0f / (float)(a->n - a->n_at[j]);
+            for (k = 0; k < 3; k++) {
+                const float batch = a->sum[k] - a->at[j][k];
+                a->s2[j][k] += batch * batch * inverse;
+                a->at[j][k] = a->sum[k];
+            }
+            a->n_at[j] = a->n;
+        }
+    }
+}
+
+/* The per-sample variance the batch means imply (static.pose_from_blocks: count // 20 blocks
+ * a batch, the remainder left out) and its degrees of freedom; with fewer than 3 batches, var
+ * (the sample variance) is kept and its dof is n − 1. */
+static uint16_t BatchVariance(const fc_batches *const a, const uint32_t n, double var[3])
+{
+    uint32_t per = a->blocks / 20u, batches;
+    int k;
+    per = per < 1u ? 1u : (per > FC_BATCHES ? FC_BATCHES : per);
+    batches = a->blocks / per;
+    if (batches < 3u) {
+        return (uint16_t)(n - 1u < 65535u ? n - 1u : 65535u);
+    }
+    for (k = 0; k < 3; k++) {
+        const double s1 = a->at[per - 1u][k], w = a->n_at[per - 1u];
+        const double m2 = a->s2[per - 1u][k] - s1 * s1 / w;
+        var[k] = (m2 > 0.0 ? m2 : 0.0) / (batches - 1u);
+    }
+    return (uint16_t)(batches - 1u < 65535u ? batches - 1u : 65535u);
+}
+
 /* Close the current run at block `last` (exclusive): a pose when long enough, merged with the
  * previous one when it continues it. */
 static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *const poses)
 {
     double mean[3], var[3];
     int k;
+    uint16_t dof;
     fc_pose_f32 *prev;
     d->in_run = 0;
     if (d->pn < d->min_samples || d->pn < 2u) {
@@ -119,6 +170,7 @@ static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *c
         mean[k] = m + d->ref[k];
         var[k] = (m2 > 0.0 ? m2 : 0.0) / (d->pn - 1u);
     }
+    dof = BatchVariance(&d->run_batches, d->pn, var);
     prev = (poses->count > 0u) ? &poses->pose[poses->count - 1u] : NULL;
     if (d->have_last && prev != NULL
         && d->run_first + d->settle - d->last_pose_end <= 3u * (2u * d->half + 1u)) {
@@ -130,15 +182,16 @@ static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *c
             }
         }
         if (same) {
-            /* Continue the previous pose: pooled mean and scatter. */
-            const double n = (double)prev->n + d->pn;
+            /* Continue the previous pose: pooled mean, and the variances pooled by their
+             * degrees of freedom (Python regroups the blocks of both into ≈ 20 batches). */
+            const double n = (double)prev->n + d->pn, dofs = (double)prev->dof + dof;
             for (k = 0; k < 3; k++) {
                 const double delta = mean[k] - prev->mean[k];
-                const double m2 = (double)prev->var[k] * (prev->n - 1u)
-                                  + var[k] * (d->pn - 1u) + delta * delta * prev->n * d->pn / n;
                 prev->mean[k] = fc_la_to_float(prev->mean[k] + delta * d->pn / n);
-                prev->var[k] = fc_la_to_float(m2 / (n - 1.0));
+                prev->var[k] = fc_la_to_float(((double)prev->var[k] * prev->dof + var[k] * dof)
+                                              / (dofs > 0.0 ? dofs : 1.0));
             }
+            prev->dof = (uint16_t)(dofs < 65535.0 ? dofs : 65535.0);
             prev->n += d->pn;
             prev->t_end_s = d->pt1;
             d->last_pose_end = last - d->settle;
@@ -156,6 +209,7 @@ static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *c
     }
     prev->n = d->pn;
     prev->own_noise = 0u;
+    prev->dof = dof;
     prev->t_start_s = d->pt0;
     prev->t_end_s = d->pt1;
     d->have_last = 1;
@@ -194,14 +248,9 @@ static void CommitSegment(fc_detector *const d, const double s[3], const double 
     double trace = 0.0, dof = n > 3u ? n - 1.0 : 2.0;
     int k;
     d->segments++;
-    d->seg_w += n;
     for (k = 0; k < 3; k++) {
-        const double m = s[k] / n;
-        const double m2 = ss[k] - s[k] * m;
-        const double delta = m - d->seg_mean[k];
+        const double m2 = ss[k] - s[k] * (s[k] / n);
         trace += (m2 > 0.0 ? m2 : 0.0) / (n > 1u ? n - 1.0 : 1.0);
-        d->seg_mean[k] += delta * n / d->seg_w;
-        d->seg_m2[k] += n * delta * (m - d->seg_mean[k]);
     }
     d->seg_dof_trace += dof * trace;
     d->seg_dof += dof;
@@ -210,56 +259,6 @@ static void CommitSegment(fc_detector *const d, const double s[3], const double 
     }
     if (d->segments == 1u || trace > d->seg_max) {
         d->seg_max = trace;
-    }
-}
-
-/* Add block b to the hold's batches of 1 .. FC_NOISY_BATCHES blocks. Sums of n·(mean − shift)
- * in float: the shift (the hold's first block mean) leaves only the noise, which float holds
- * to 1e-7 of itself; one division per complete batch. */
-static void AddBatches(fc_detector *const d, const fc_block *const b)
-{
-    const float n = (float)b->n;
-    uint32_t j;
-    int k;
-    if (d->nblocks++ == 0u) {
-        for (k = 0; k < 3; k++) {
-            d->shift[k] = b->mean[k];
-        }
-    }
-    for (j = 0; j < FC_NOISY_BATCHES; j++) {
-        fc_batches *const a = &d->batch[j];
-        for (k = 0; k < 3; k++) {
-            a->s[k] += n * (b->mean[k] - d->shift[k]);
-        }
-        a->n += b->n;
-        if (++a->blocks == j + 1u) {
-            const float inverse = 1.0f / (float)a->n;
-            for (k = 0; k < 3; k++) {
-                a->s1[k] += a->s[k];
-                a->s2[k] += a->s[k] * a->s[k] * inverse;
-                a->s[k] = 0.0f;
-            }
-            a->w += (float)a->n;
-            a->batches++;
-            a->blocks = a->n = 0u;
-        }
-    }
-}
-
-/* The per-sample variance its batch means imply (static.pose_from_blocks: count // 20 blocks
- * a batch, the remainder left out, at least 3 batches), or var unchanged when too few. */
-static void BatchVariance(const fc_detector *const d, double var[3])
-{
-    const uint32_t per = d->nblocks / 20u;
-    const fc_batches *const a = &d->batch[per < 1u ? 0u : (per > FC_NOISY_BATCHES
-                                                          ? FC_NOISY_BATCHES - 1u : per - 1u)];
-    int k;
-    if (a->batches < 3u) {
-        return;
-    }
-    for (k = 0; k < 3; k++) {
-        const double m2 = (double)a->s2[k] - (double)a->s1[k] * a->s1[k] / a->w;
-        var[k] = (m2 > 0.0 ? m2 : 0.0) / (a->batches - 1u);
     }
 }
 
@@ -281,7 +280,7 @@ static void NearAdd(fc_detector *const d, const fc_block *const b)
     }
     d->nn += b->n;
     d->gn += b->n;
-    AddBatches(d, b);
+    AddBatches(&d->near_batches, b);
     if (++d->gblocks == 2u * d->half + 1u) {
         if (d->hn > 0u) {
             CommitSegment(d, d->hs, d->hss, d->hn);
@@ -296,10 +295,12 @@ static void NearAdd(fc_detector *const d, const fc_block *const b)
     }
 }
 
-/* static._unsteady on the segments, with trace the run's variance trace: steady when no
- * segment's trace lies outside the χ² ratio quantiles against the pooled one, and the segment
- * means scatter no more than white noise would. */
-static int Steady(fc_detector *const d, const double trace)
+/* static._unsteady, with trace the run's variance trace and batch_trace that of its batch
+ * means (batch_dof degrees of freedom): steady when the batch means scatter no more than
+ * white noise would, and no segment's trace lies outside the χ² ratio quantiles against the
+ * pooled one. */
+static int Steady(fc_detector *const d, const double trace, const double batch_trace,
+                  const uint32_t batch_dof)
 {
     double dof, pooled, z, low;
     int k;
@@ -313,12 +314,11 @@ static int Steady(fc_detector *const d, const double trace)
     if (d->hn > 0u) {
         CommitSegment(d, d->hs, d->hss, d->hn);
     }
-    if (d->segments >= 3u) {
-        const double batches = (d->seg_m2[0] + d->seg_m2[1] + d->seg_m2[2]) / (d->segments - 1u);
-        const double wander = batches / (trace > 1e-300 ? trace : 1e-300);
-        if (wander > ChiRatio(d->segments > 3u ? d->segments - 1.0 : 2.0, FALSE_ALARM_Z)) {
-            return 0;
-        }
+    /* Not wandering: the batch means' scatter as a per-sample variance against the sample
+     * variance, under the χ²(batches − 1) ratio quantile (static._unsteady). */
+    if (batch_trace / (trace > 1e-300 ? trace : 1e-300)
+        > ChiRatio(batch_dof > 2u ? batch_dof : 2.0, FALSE_ALARM_Z)) {
+        return 0;
     }
     dof = d->seg_dof / d->segments;
     pooled = d->seg_dof_trace / d->seg_dof;
@@ -332,8 +332,9 @@ static int Steady(fc_detector *const d, const double trace)
  * louder than the threshold and steady; it replaces the ordinary poses found inside it. */
 static fc_status CloseNear(fc_detector *const d, fc_poses *const poses)
 {
-    double var[3], trace = 0.0;
+    double var[3], own[3], trace = 0.0;
     fc_pose_f32 *p;
+    uint16_t dof;
     int k;
     d->in_near = 0;
     if (d->nn < d->min_samples || d->nn < 2u || !(2.0 * d->covered < d->nn)) {
@@ -344,7 +345,11 @@ static fc_status CloseNear(fc_detector *const d, fc_poses *const poses)
         var[k] = (m2 > 0.0 ? m2 : 0.0) / (d->nn - 1u);
         trace += var[k];
     }
-    if (!(trace > d->ratio * d->reference) || !Steady(d, trace)) {
+    own[0] = var[0];
+    own[1] = var[1];
+    own[2] = var[2];
+    dof = BatchVariance(&d->near_batches, d->nn, own); /* its own noise, as Python weighs it */
+    if (!(trace > d->ratio * d->reference) || !Steady(d, trace, own[0] + own[1] + own[2], dof)) {
         return FC_OK;
     }
     if (poses->count > d->near_count) {
@@ -355,13 +360,13 @@ static fc_status CloseNear(fc_detector *const d, fc_poses *const poses)
         return FC_ERR_FULL;
     }
     p = &poses->pose[poses->count++];
-    BatchVariance(d, var); /* its own noise, as Python weights it */
     for (k = 0; k < 3; k++) {
         p->mean[k] = fc_la_to_float(d->ns[k] / d->nn + d->ref[k]);
-        p->var[k] = fc_la_to_float(var[k]);
+        p->var[k] = fc_la_to_float(own[k]);
     }
     p->n = d->nn;
     p->own_noise = 1u;
+    p->dof = dof;
     p->t_start_s = d->nt0;
     p->t_end_s = d->nt1;
     d->have_last = 0; /* ordinary poses do not continue a noisier one (static._grouped_poses) */
@@ -375,12 +380,11 @@ static void OpenNear(fc_detector *const d, const uint32_t c, const fc_poses *con
     d->in_near = 1;
     d->near_first = c;
     d->near_count = poses->count;
-    d->covered = d->nn = d->nblocks = d->gn = d->gblocks = d->hn = d->segments = 0u;
-    memset(d->batch, 0, sizeof d->batch);
-    d->seg_dof_trace = d->seg_dof = d->seg_min = d->seg_max = d->seg_w = 0.0;
+    d->covered = d->nn = d->gn = d->gblocks = d->hn = d->segments = 0u;
+    memset(&d->near_batches, 0, sizeof d->near_batches);
+    d->seg_dof_trace = d->seg_dof = d->seg_min = d->seg_max = 0.0;
     for (k = 0; k < 3; k++) {
         d->ns[k] = d->nss[k] = d->gs[k] = d->gss[k] = d->hs[k] = d->hss[k] = 0.0;
-        d->seg_mean[k] = d->seg_m2[k] = 0.0;
     }
 }
 
@@ -431,6 +435,7 @@ static void ExtendRun(fc_detector *const d, const uint32_t c)
         d->in_run = 1;
         d->run_first = c;
         d->pn = 0u;
+        memset(&d->run_batches, 0, sizeof d->run_batches);
         for (k = 0; k < 3; k++) {
             d->ps[k] = 0.0;
             d->pss[k] = 0.0;
@@ -449,6 +454,7 @@ static void ExtendRun(fc_detector *const d, const uint32_t c)
             d->pss[k] += (double)b->n * b->mean[k] * b->mean[k] + b->m2[k];
         }
         d->pn += b->n;
+        AddBatches(&d->run_batches, b);
     }
 }
 

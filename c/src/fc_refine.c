@@ -120,13 +120,27 @@ static int Step(const Normal *const n, const double damping, double step[P])
     return 1;
 }
 
-/* Per-sample accel variance per axis pooled over the poses: the median (static.pooled_noise,
- * here of the sample variance; its χ² correction cancels in θ), of the ordinary poses unless
- * every pose is a noisier hold. */
+/* The median of v[0..n) (n ≥ 1), sorted in place. */
+static double Median(double *const v, const uint32_t n)
+{
+    uint32_t i, j;
+    for (i = 1u; i < n; i++) {
+        for (j = i; j > 0u && v[j - 1u] > v[j]; j--) {
+            const double t = v[j];
+            v[j] = v[j - 1u];
+            v[j - 1u] = t;
+        }
+    }
+    return n % 2u ? v[n / 2u] : 0.5 * (v[n / 2u - 1u] + v[n / 2u]);
+}
+
+/* Per-sample accel variance per axis pooled over the poses (static.pooled_noise): the median
+ * of their batch variances over the median of χ²(ν)/ν, (1 − 2/(9ν))³ at the median ν, of the
+ * ordinary poses unless every pose is a noisier hold. */
 static double Pooled(const fc_poses *const poses, const int axis)
 {
-    double v[FC_MAX_POSES];
-    uint32_t i, j, n = 0u, ordinary = 0u;
+    double v[FC_MAX_POSES], dofs[FC_MAX_POSES], dof, bias;
+    uint32_t i, n = 0u, ordinary = 0u;
     for (i = 0; i < poses->count; i++) {
         ordinary += poses->pose[i].own_noise ? 0u : 1u;
     }
@@ -135,13 +149,11 @@ static double Pooled(const fc_poses *const poses, const int axis)
             continue;
         }
         v[n] = poses->pose[i].var[axis];
-        for (j = n++; j > 0 && v[j - 1] > v[j]; j--) {
-            const double t = v[j];
-            v[j] = v[j - 1];
-            v[j - 1] = t;
-        }
+        dofs[n++] = poses->pose[i].dof;
     }
-    return n % 2u ? v[n / 2u] : 0.5 * (v[n / 2u - 1u] + v[n / 2u]);
+    dof = Median(dofs, n);
+    bias = 1.0 - 2.0 / (9.0 * (dof > 1.0 ? dof : 1.0));
+    return Median(v, n) / (bias * bias * bias);
 }
 
 static fc_status Store(const double th[P], const fc_poses *const poses, const double g,

@@ -24,12 +24,13 @@
 #define FC_WITH_NOISY_HOLDS 1
 #endif
 
-/** Batch sizes, in blocks, whose batch means a noisier hold keeps so that its noise can be
- * Python's batch variance (count // 20 blocks a batch, known when the hold ends): exact for
- * holds shorter than 20 · (FC_NOISY_BATCHES + 1) blocks (14 s at the default 10 blocks a
- * second); a longer hold uses batches of FC_NOISY_BATCHES blocks. 52 bytes each. */
-#ifndef FC_NOISY_BATCHES
-#define FC_NOISY_BATCHES 6
+/** Batch sizes, in blocks, whose batch means a pose keeps while it is built, so that its
+ * noise can be Python's batch variance (count // 20 blocks a batch, known when the pose
+ * ends): exact for poses shorter than 20 · (FC_BATCHES + 1) blocks (14 s at the default 10
+ * blocks a second); a longer pose uses batches of FC_BATCHES blocks. At least 1; 28 bytes
+ * each, twice with noisier holds. */
+#ifndef FC_BATCHES
+#define FC_BATCHES 6
 #endif
 
 /** 1: the library has fc_coverage_assess (fc_coverage.c), fc_accel_refine (fc_refine.c),

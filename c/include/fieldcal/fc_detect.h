@@ -66,11 +66,18 @@ typedef struct {
     uint32_t n;
 } fc_block;
 
-/** Batch means of a noisier hold for one batch size (private): the batch filling, and the
- * complete batches' Σ n, Σ n·(mean − shift) and Σ n·(mean − shift)² per axis. */
+/** The batch means of a pose being built, for every batch size of 1 .. FC_BATCHES blocks
+ * (private): Python takes count // 20 blocks a batch (static.pose_from_blocks), and count is
+ * known only when the pose ends. One running sum of n·(block mean − shift) and, per size, its
+ * value at the last batch boundary: a batch's sum is the difference. Float: the shift (the
+ * first block's mean) leaves only the noise. */
 typedef struct {
-    uint32_t blocks, n, batches;
-    float s[3], w, s1[3], s2[3];
+    float shift[3];
+    float sum[3];                   /* Σ n·(mean − shift) over the blocks so far */
+    uint32_t n, blocks;
+    float at[FC_BATCHES][3];        /* sum at the last boundary of batches of j + 1 blocks */
+    uint32_t n_at[FC_BATCHES];      /* n there */
+    float s2[FC_BATCHES][3];        /* Σ (batch sum)² / batch n over the complete batches */
 } fc_batches;
 
 /** Detector state. All members are private. */
@@ -98,25 +105,22 @@ typedef struct {
     double ps[3], pss[3];
     float pt0, pt1;
     uint32_t pn;
+    fc_batches run_batches;
     uint32_t last_pose_end; /* block after the last pose's run, for the same-orientation rule */
 #if FC_WITH_NOISY_HOLDS
     /* current run of near-still windows, a candidate noisier hold (sums about ref, double) */
     int in_near;
-    uint32_t near_first, near_count, covered, nn, nblocks;
+    uint32_t near_first, near_count, covered, nn;
     double ns[3], nss[3];
     float nt0, nt1;
     /* its window-long segments: the one filling (g) and the last complete one (h), held back
      * so that a short remainder joins it */
     double gs[3], gss[3], hs[3], hss[3];
     uint32_t gn, gblocks, hn;
-    /* the committed segments: count, Σ dof·trace, Σ dof, extreme traces, the weighted
-     * scatter of their means (Welford) */
+    /* the committed segments: count, Σ dof·trace, Σ dof, extreme traces */
     uint32_t segments;
-    double seg_dof_trace, seg_dof, seg_min, seg_max, seg_w, seg_mean[3], seg_m2[3];
-    /* its batch means for batches of 1 .. FC_NOISY_BATCHES blocks (static.pose_from_blocks
-     * takes count // 20 blocks a batch): block means less the hold's first (shift), float */
-    float shift[3];
-    fc_batches batch[FC_NOISY_BATCHES];
+    double seg_dof_trace, seg_dof, seg_min, seg_max;
+    fc_batches near_batches;
 #endif
     int have_last;
     uint32_t rejected_full; /* poses dropped because the store was full */
