@@ -9,7 +9,8 @@ Tolerances (float32 interfaces, double inside):
 
 - poses: the same poses, the same sample counts, the same first and last sample (times to
   float32 rounding, 1e-6 relative), means to 1e-6 relative of the largest (float32 storage);
-- refined: within 0.1σ of Python's maximum-likelihood result, its 1σ within 10 %;
+- refined: within 0.01σ of Python's maximum-likelihood result (0.06σ for offset-binary counts:
+  float32 pose means), its 1σ within 1 %;
 - closed form: parameters within 1e-5 relative of ``normfit.closed_form`` on the same means (the
   issue's target; float32 output alone is 6e-8, the fit's conditioning adds a factor 10-100); the
   bias within 1e-5 of the sphere's radius in raw units (b itself may be ~0);
@@ -223,21 +224,19 @@ def parameters(section: dict, key: str) -> np.ndarray:
                            [part["nonorthogonality"][k] for k in ("alpha", "beta", "gamma")]])
 
 
-#: Distance allowed between fit_csv's refined result and Python's, in Python's 1σ. A noisier
-#: hold is weighted by its own batch variance on both sides (C keeps its batch means for every
-#: batch size it may need, so the variance is formed when the hold ends), but the ordinary
-#: poses' pooled noise is the median of their sample variances in C, of their batch variances
-#: in Python: the weights of the noisier holds against the rest differ by that (~10 %) and
-#: move the result 0.11σ here (0.01–0.14σ over seeds 1–20, bench/results/clib.md; 0.004σ at
-#: most with Python given C's pooled noise).
-REFINED_SIGMA = {"uneven noise": 0.15}
+#: Distance allowed between fit_csv's refined result and Python's, in Python's 1σ. Both weigh
+#: each pose by its batch variance and pool the ordinary poses' as Python does (measured
+#: ≤ 0.004σ, noisier holds included: bench/results/clib.md). Offset-binary counts: the pose
+#: means are float32 (fc_pose_f32), whose rounding at 32768 counts is up to 0.04 of a pose's
+#: standard error, and that moves the result 0.042σ.
+REFINED_SIGMA = {"offset-binary counts": 0.06}
 
 
 @pytest.mark.parametrize("name", list(CLASSES))
 def test_the_refined_fit_is_pythons(build: Path, tmp_path: Path, name: str) -> None:
-    """fit_csv's maximum-likelihood result within 0.1σ of `fieldcal calibrate`'s (measured
-    ≤ 0.05σ: the pose noise is pooled from sample variances, Python's from batch means;
-    REFINED_SIGMA with noisier holds), and its 1σ within 10 % of Python's."""
+    """fit_csv's maximum-likelihood result within 0.01σ of `fieldcal calibrate`'s (the issue
+    asks 0.1σ; REFINED_SIGMA where float32 pose means cost more), and its 1σ within 1 % of
+    Python's (measured 1.000)."""
     text = csv_text(CLASSES[name])
     log = tmp_path / "log.csv"
     log.write_text(text)
@@ -251,8 +250,8 @@ def test_the_refined_fit_is_pythons(build: Path, tmp_path: Path, name: str) -> N
     got = json.loads(done.stdout)["sensors"]["accel"]
     sigma = parameters(want, "uncertainty")
     assert np.all(np.abs(parameters(got, "model") - parameters(want, "model"))
-                  <= REFINED_SIGMA.get(name, 0.1) * sigma)
-    assert np.allclose(parameters(got, "uncertainty"), sigma, rtol=0.1)
+                  <= REFINED_SIGMA.get(name, 0.01) * sigma)
+    assert np.allclose(parameters(got, "uncertainty"), sigma, rtol=0.01, atol=0)
 
 
 def test_one_sample_per_orientation_streams_into_the_moments(build: Path) -> None:
