@@ -464,7 +464,8 @@ static int GyroQuiet(fc_detector *const d, const double wm[3], const double g[3]
                      const int accel_still)
 {
     int k, quiet;
-    double up[3], norm = 0.0, w[3], along = 0.0, perp = 0.0;
+    double up[3], norm = 0.0, w[3], along = 0.0, perp = 0.0, inverse;
+    const double gate2 = (double)d->cfg.gyro_gate_rad_s * d->cfg.gyro_gate_rad_s;
     if (d->gyro_level_n == 0.0) {
         for (k = 0; k < 3; k++) {
             d->gyro_level[k] = g[k];
@@ -475,19 +476,20 @@ static int GyroQuiet(fc_detector *const d, const double wm[3], const double g[3]
         norm += up[k] * up[k];
         w[k] = (g[k] - d->gyro_level[k]) * d->cfg.gyro_rad_s_per_unit;
     }
-    norm = sqrt(norm);
+    /* one square root and one division a block; the rates are compared squared */
+    inverse = norm > 0.0 ? 1.0 / sqrt(norm) : 0.0;
     for (k = 0; k < 3; k++) {
-        up[k] = norm > 0.0 ? up[k] / norm : 0.0;
+        up[k] *= inverse;
         along += w[k] * up[k];
     }
     for (k = 0; k < 3; k++) {
         const double r = w[k] - along * up[k];
         perp += r * r;
     }
-    quiet = sqrt(perp) <= d->cfg.gyro_gate_rad_s;
+    quiet = perp <= gate2;
     /* The still level: a running mean over the windows whose whole rate is under the
      * gate, so that turning about gravity (let through above) does not pull it. */
-    if (accel_still && quiet && sqrt(perp + along * along) <= d->cfg.gyro_gate_rad_s) {
+    if (accel_still && quiet && perp + along * along <= gate2) {
         d->gyro_level_n += 1.0;
         for (k = 0; k < 3; k++) {
             d->gyro_level[k] += (g[k] - d->gyro_level[k]) / d->gyro_level_n;
@@ -507,14 +509,15 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
     fc_status status = FC_OK;
     Window(d, lo, hi);
     n = d->wn;
-    for (k = 0; k < 3; k++) {
-        wm[k] = d->ws[k] / n;
-        g[k] = d->wg[k] / n;
-        m2[k] = d->wss[k] - d->ws[k] * wm[k];
-        m2[k] = m2[k] > 0.0 ? m2[k] : 0.0;
-    }
-    for (k = 0; k < 3; k++) {
-        trace += m2[k] / (n > 1.0 ? n - 1.0 : 1.0);
+    {   /* two divisions a block: the window's mean and its variance by reciprocals */
+        const double inverse = 1.0 / n, dof_inverse = 1.0 / (n > 1.0 ? n - 1.0 : 1.0);
+        for (k = 0; k < 3; k++) {
+            wm[k] = d->ws[k] * inverse;
+            g[k] = d->wg[k] * inverse;
+            m2[k] = d->wss[k] - d->ws[k] * wm[k];
+            trace += m2[k] > 0.0 ? m2[k] : 0.0;
+        }
+        trace *= dof_inverse;
     }
     if (n >= d->full_samples) {
         if (!d->learned) {
