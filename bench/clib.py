@@ -254,9 +254,10 @@ CONFIGS = [
      ["-DFC_WITH_REFINE=0", "-DFC_WITH_COVERAGE=0"]),
     ("the same without noisier holds",
      ["-DFC_WITH_REFINE=0", "-DFC_WITH_COVERAGE=0", "-DFC_WITH_NOISY_HOLDS=0"]),
-    ("the same, FC_MAX_POSES=14",
+    ("the same, FC_MAX_POSES=14 and FC_BATCHES=1 (batch variance exact for poses under 40 "
+     "blocks)",
      ["-DFC_WITH_REFINE=0", "-DFC_WITH_COVERAGE=0", "-DFC_WITH_NOISY_HOLDS=0",
-      "-DFC_MAX_POSES=14"]),
+      "-DFC_MAX_POSES=14", "-DFC_BATCHES=1"]),
 ]
 
 #: The library's doubles as floats, for the size alone (not a supported build: the closed
@@ -510,7 +511,7 @@ def instructions(lib: Path, quiet_lib: Path, tmp: Path) -> tuple[list[str], dict
     lines.append(f"| fc_detect_update, FC_WITH_NOISY_HOLDS=0 | {figures['detect_quiet']:.1f} |")
     for label, listing in (("with noisier holds", exclusive), ("without", quiet_exclusive)):
         split = ", ".join(f"{name} {per_sample(listing, name):.1f}" for name in
-                          ("fc_detect_update", "CompleteBlock", "Judge", "GyroQuiet",
+                          ("fc_detect_update", "CompleteBlock", "Judge", "AddBatches", "GyroQuiet",
                            "CloseRun") if per_sample(listing, name) > 0)
         lines.append(f"\nThe detector's instructions a sample by function ({label}; "
                      f"exclusive, inlined helpers in their caller): {split}.")
@@ -566,12 +567,15 @@ AIMS = [
      "as float (last row of the table) is still over 8 KB, and would lose what the equality "
      "tests need (offset-binary counts' sums, the closed form to 1e-5)"),
     ("fit state ≤ 1 KB RAM: full library (detector + 32-pose store)", "state", 1024, "B",
-     "the detector's ring of FC_DETECT_RING = 12 blocks (48 B each) is 576 B; the noisier "
-     "holds' segment and batch sums add 608 B; the pose store is 40 B a pose"),
-    ("fit state ≤ 1 KB RAM: no noisier holds, FC_MAX_POSES=14", "state_min", 1024, "B",
-     "the detector without noisier holds is 1 008 B, 576 B of it the ring (a block's time "
-     "span, mean, scatter and gyro mean, float), the rest the block, window and pose sums in "
-     "double (float sums lose the variance of offset-binary counts); 14 poses are 564 B"),
+     "the detector's ring of FC_DETECT_RING = 12 blocks (48 B each) is 576 B; the pose's "
+     "batch sums (FC_BATCHES = 6) 200 B; the noisier holds' sums and their own batch sums "
+     "about 500 B; the pose store is 40 B a pose"),
+    ("fit state ≤ 1 KB RAM: no noisier holds, FC_MAX_POSES=14, FC_BATCHES=1", "state_min",
+     1024, "B",
+     "the ring alone is 576 B (a block's time span, mean, scatter and gyro mean, in float; "
+     "12 blocks: the centred window of 11 and one to slide it), the block, window and pose "
+     "sums in double another 300 B (float sums lose the variance of offset-binary counts), "
+     "so the detector alone is near 1 KB before any pose is stored; 14 poses are 564 B"),
     ("apply ≤ 30 instructions a sample: fc_apply_array_f32 on the M4F", "apply_m4f", 30,
      "", ""),
     ("apply ≤ 30 instructions a sample: fc_apply_array_f32, x86-64 callgrind",
@@ -580,9 +584,10 @@ AIMS = [
      "the M4F's three-operand VFP with multiply-accumulate does the same loop in 28"),
     ("accumulate + detect ≤ 100 instructions a sample, x86-64 callgrind (with noisier holds)",
      "fc_detect_update", 100, "",
-     "the split by function above: the per-sample part alone (six double sums, the NaN test, "
-     "the block bookkeeping) is 86, the rest is per block (10 samples): the slid window sums, "
-     "the χ² and gyro tests, the pose, noisier-hold and batch sums"),
+     "the split by function above: the per-sample part (nine double sums, one finiteness "
+     "test, the block bookkeeping: 66 instructions on its straight path) is three quarters of "
+     "the aim; the rest is per block of 10 samples: the slid window sums, the χ² and gyro "
+     "tests, the pose, noisier-hold and batch sums, which Python's equality needs"),
     ("accumulate + detect ≤ 100 instructions a sample, x86-64 callgrind (FC_WITH_NOISY_HOLDS=0)",
      "detect_quiet", 100, "", "as above, less the noisier holds' segment and batch sums"),
 ]

@@ -177,6 +177,12 @@ def test_fit_csv_finds_pythons_poses_and_fits_its_closed_form(build: Path, tmp_p
     assert np.allclose(found[:, :2], times, rtol=1e-6, atol=1e-6)
     means = np.array([pose.mean for pose in expected])
     assert np.abs(found[:, 3:6] - means).max() <= 1e-6 * np.abs(means).max()
+    # Each pose's noise is Python's batch variance, with its degrees of freedom, to 1e-3
+    # relative (measured ≤ 2e-4): the ring keeps block means in float about the stream's first
+    # sample, rounded to ~1e-7 of up to 2 g, against batch means that scatter by σ/√(batch).
+    assert np.array_equal(found[:, 10], [pose.batch_dof for pose in expected])
+    batch = np.array([pose.batch_variance for pose in expected])
+    assert np.allclose(found[:, 6:9], batch, rtol=1e-3, atol=0)
     section = json.loads(done.stdout)["sensors"]["accel"]
     assert section["quality"]["coverage"]["poses"] == len(expected)
     assert np.allclose(section["intervals"], times, rtol=1e-6, atol=1e-6)

@@ -245,12 +245,12 @@ static int WritePoses(const char *const path, const fc_poses *const poses)
     if (f == NULL) {
         return 0;
     }
-    fprintf(f, "t_start,t_end,n,mx,my,mz,vx,vy,vz,own_noise\n");
+    fprintf(f, "t_start,t_end,n,mx,my,mz,vx,vy,vz,own_noise,dof\n");
     for (i = 0; i < poses->count; i++) {
         const fc_pose_f32 *const p = &poses->pose[i];
-        fprintf(f, "%.9g,%.9g,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%u\n", p->t_start_s,
+        fprintf(f, "%.9g,%.9g,%u,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%u,%u\n", p->t_start_s,
                 p->t_end_s, (unsigned)p->n, p->mean[0], p->mean[1], p->mean[2], p->var[0],
-                p->var[1], p->var[2], (unsigned)p->own_noise);
+                p->var[1], p->var[2], (unsigned)p->own_noise, (unsigned)p->dof);
     }
     return fclose(f) == 0;
 }

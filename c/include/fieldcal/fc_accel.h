@@ -64,8 +64,11 @@ fc_status fc_accel_from_quadric(const fc_quadric *q, float gravity_m_s2, fc_acce
  * @brief Maximum-likelihood refinement of the norm residual (normfit.refine): Levenberg–
  * Marquardt on r_i = |M (mean_i − b)| − g weighted by 1/var(r_i), the weights held during a
  * pass and updated between passes, started from `fit` (the closed form). Each pose mean's
- * variance is the per-axis per-sample variance pooled over the poses (median) over its sample
- * count. The covariance is the inverse Fisher information, scaled by χ²/dof when the χ² test
+ * variance is the per-axis per-sample noise over its sample count: for an ordinary pose the
+ * noise pooled over the ordinary poses (static.pooled_noise: the median of their var, the
+ * batch variance, over the χ² median (1 − 2/(9ν))³ at their median dof ν), for a noisier hold
+ * (own_noise) its own var, never less than the pooled (static.pose_mean_variance). The
+ * covariance is the inverse Fisher information, scaled by χ²/dof when the χ² test
  * fails at p = 0.01 (normfit.fit). Work space: about 2 KB of stack, no heap.
  * @param fit In: the start (fc_accel_closed_form()); out: the refined model, residuals, sigma.
  * @return FC_OK; FC_ERR_NULL; FC_ERR_SETTINGS; FC_ERR_TOO_FEW_POSES; FC_ERR_SINGULAR (the poses

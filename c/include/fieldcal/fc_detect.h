@@ -11,14 +11,17 @@
  * the previous pose within three windows in the same orientation (means within 5 standard
  * errors) continues it.
  *
+ * Every pose's var is its batch variance, as Python weighs it (fc_poses.h): the batch means
+ * are kept for every batch size up to FC_BATCHES blocks while the pose is built.
+ *
  * A hold noisier than the still noise (hand-held) is a pose too, weighted by its own noise
  * (static._noisier_holds and _steady_noisier_holds): a run of windows under 16 × the
  * threshold with the gyro quiet, trimmed, at least min_pose_s long, less than half covered by
  * ordinary poses, whose variance trace is above the threshold and which is steady. Steady is
- * judged on its window-long segments: no segment's variance trace outside the χ² ratio
- * quantiles against the pooled one (Bonferroni over the segments), and the segment means
- * scattering no more than the χ² ratio quantile allows (Python takes these two tests over
- * count // window and count // 20 equal parts; constant memory needs a fixed length). Such a
+ * Python's: its batch means scatter no more than the χ² ratio quantile allows, and no
+ * window-long segment's variance trace lies outside the χ² ratio quantiles against the pooled
+ * one (Bonferroni over the segments; Python takes count // window equal parts, which needs the
+ * length in advance). Such a
  * pose replaces the ordinary poses found inside it, so `poses.count` can go down when it ends.
  */
 #ifndef FC_DETECT_H
