@@ -558,7 +558,7 @@ AIMS = [
     ("all code ≤ 8 KB flash: the full library (the linked image, over an empty main)", "flash",
      8192, "B",
      "the full image holds five components; the per-configuration table gives what each adds "
-     "(the coverage and the refinement are 4–5 KB each, the noisier holds 3 KB)"),
+     "(the coverage and the refinement are 4–5 KB each, the noisier holds 2.6 KB)"),
     ("all code ≤ 8 KB flash: apply + detector + closed form, no noisier holds (the smallest "
      "configuration that fits)", "flash_min", 8192, "B",
      "in double the detector, the Li–Griffiths solve and its 6 × 6 and 3 × 3 eigenproblems "
@@ -569,13 +569,14 @@ AIMS = [
     ("fit state ≤ 1 KB RAM: full library (detector + 32-pose store)", "state", 1024, "B",
      "the detector's ring of FC_DETECT_RING = 12 blocks (48 B each) is 576 B; the pose's "
      "batch sums (FC_BATCHES = 6) 200 B; the noisier holds' sums and their own batch sums "
-     "about 500 B; the pose store is 40 B a pose"),
+     "424 B; the pose store is 40 B a pose"),
     ("fit state ≤ 1 KB RAM: no noisier holds, FC_MAX_POSES=14, FC_BATCHES=1", "state_min",
      1024, "B",
      "the ring alone is 576 B (a block's time span, mean, scatter and gyro mean, in float; "
-     "12 blocks: the centred window of 11 and one to slide it), the block, window and pose "
-     "sums in double another 300 B (float sums lose the variance of offset-binary counts), "
-     "so the detector alone is near 1 KB before any pose is stored; 14 poses are 564 B"),
+     "12 blocks: the centred window of 11 and one to slide it); the rest of the detector is "
+     "its settings, counters, the pose's batch sums (64 B) and 280 B of block, window, "
+     "gyro-level and pose sums in double (float sums lose the variance of offset-binary "
+     "counts): the detector alone is over 1 KB before any pose is stored; 14 poses are 564 B"),
     ("apply ≤ 30 instructions a sample: fc_apply_array_f32 on the M4F", "apply_m4f", 30,
      "", ""),
     ("apply ≤ 30 instructions a sample: fc_apply_array_f32, x86-64 callgrind",
