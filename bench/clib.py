@@ -586,7 +586,7 @@ AIMS = [
     ("accumulate + detect ≤ 100 instructions a sample, x86-64 callgrind (with noisier holds)",
      "fc_detect_update", 100, "",
      "the split by function above: the per-sample part (nine double sums, one finiteness "
-     "test, the block bookkeeping: 66 instructions on its straight path) is three quarters of "
+     "test, the block bookkeeping; fc_detect_update's own instructions) is three quarters of "
      "the aim; the rest is per block of 10 samples: the slid window sums, the χ² and gyro "
      "tests, the pose, noisier-hold and batch sums, which Python's equality needs"),
     ("accumulate + detect ≤ 100 instructions a sample, x86-64 callgrind (FC_WITH_NOISY_HOLDS=0)",
