@@ -106,6 +106,24 @@ def test_the_library_needs_only_sqrt_class_libm(build: Path) -> None:
     assert undefined <= {"sqrt", "fabs", "atan2", "floor", "ceil", "memset", "memcpy"}, undefined
 
 
+def test_the_smallest_configuration_compiles_cleanly() -> None:
+    """Every feature of fieldcal/fc_config.h off, one batch size: the library's sources and
+    the firmware example that follows the macros, with the build's warnings as errors (a
+    syntax-only pass: bench/clib.py links and measures this configuration)."""
+    assert CC is not None
+    sources = sorted(str(path) for path in (C_DIR / "src").glob("fc_*.c"))
+    done = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wshadow",
+                           "-Wconversion", "-Wno-sign-conversion", "-fsyntax-only",
+                           "-DFC_WITH_NOISY_HOLDS=0", "-DFC_WITH_COVERAGE=0",
+                           "-DFC_WITH_REFINE=0", "-DFC_WITH_MAG=0", "-DFC_BATCHES=1",
+                           f"-I{C_DIR / 'include'}", f"-I{C_DIR / 'src'}",
+                           *[s for s in sources if not s.endswith(("fc_coverage.c",
+                                                                   "fc_refine.c", "fc_mag.c"))],
+                           str(C_DIR / "examples" / "firmware.c")],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+
+
 def test_the_exporter_writes_the_library_struct() -> None:
     header = (C_DIR / "include" / "fieldcal" / "fc_cal.h").read_text(encoding="utf-8")
     block = re.search(r"/\* fieldcal:fc_triad_cal_f32 begin \*/.*?"
