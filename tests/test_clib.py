@@ -9,7 +9,8 @@ Tolerances (float32 interfaces, double inside):
 
 - poses: the same poses, the same sample counts, the same first and last sample (times to
   float32 rounding, 1e-6 relative), means to 1e-6 relative of the largest (float32 storage);
-- refined: within 0.1σ of Python's maximum-likelihood result, its 1σ within 10 %;
+- refined: within 0.01σ of Python's maximum-likelihood result (0.06σ for offset-binary counts:
+  float32 pose means), its 1σ within 1 %;
 - closed form: parameters within 1e-5 relative of ``normfit.closed_form`` on the same means (the
   issue's target; float32 output alone is 6e-8, the fit's conditioning adds a factor 10-100); the
   bias within 1e-5 of the sphere's radius in raw units (b itself may be ~0);
@@ -19,6 +20,7 @@ Tolerances (float32 interfaces, double inside):
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import re
@@ -104,6 +106,24 @@ def test_the_library_needs_only_sqrt_class_libm(build: Path) -> None:
     assert undefined <= {"sqrt", "fabs", "atan2", "floor", "ceil", "memset", "memcpy"}, undefined
 
 
+def test_the_smallest_configuration_compiles_cleanly() -> None:
+    """Every feature of fieldcal/fc_config.h off, one batch size: the library's sources and
+    the firmware example that follows the macros, with the build's warnings as errors (a
+    syntax-only pass: bench/clib.py links and measures this configuration)."""
+    assert CC is not None
+    sources = sorted(str(path) for path in (C_DIR / "src").glob("fc_*.c"))
+    done = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wshadow",
+                           "-Wconversion", "-Wno-sign-conversion", "-fsyntax-only",
+                           "-DFC_WITH_NOISY_HOLDS=0", "-DFC_WITH_COVERAGE=0",
+                           "-DFC_WITH_REFINE=0", "-DFC_WITH_MAG=0", "-DFC_BATCHES=1",
+                           f"-I{C_DIR / 'include'}", f"-I{C_DIR / 'src'}",
+                           *[s for s in sources if not s.endswith(("fc_coverage.c",
+                                                                   "fc_refine.c", "fc_mag.c"))],
+                           str(C_DIR / "examples" / "firmware.c")],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+
+
 def test_the_exporter_writes_the_library_struct() -> None:
     header = (C_DIR / "include" / "fieldcal" / "fc_cal.h").read_text(encoding="utf-8")
     block = re.search(r"/\* fieldcal:fc_triad_cal_f32 begin \*/.*?"
@@ -124,7 +144,9 @@ CLASSES = {
 }
 
 
+@functools.cache
 def csv_text(config: SimConfig, seed: int = 3) -> str:
+    """The simulated recording as CSV, made once per (class, seed) for the whole module."""
     buffer = io.StringIO()
     simulate.write_csv(simulate.simulate(config, np.random.default_rng(seed)), buffer)
     return buffer.getvalue()
@@ -173,6 +195,12 @@ def test_fit_csv_finds_pythons_poses_and_fits_its_closed_form(build: Path, tmp_p
     assert np.allclose(found[:, :2], times, rtol=1e-6, atol=1e-6)
     means = np.array([pose.mean for pose in expected])
     assert np.abs(found[:, 3:6] - means).max() <= 1e-6 * np.abs(means).max()
+    # Each pose's noise is Python's batch variance, with its degrees of freedom, to 1e-3
+    # relative (measured ≤ 2e-4): the ring keeps block means in float about the stream's first
+    # sample, rounded to ~1e-7 of up to 2 g, against batch means that scatter by σ/√(batch).
+    assert np.array_equal(found[:, 10], [pose.batch_dof for pose in expected])
+    batch = np.array([pose.batch_variance for pose in expected])
+    assert np.allclose(found[:, 6:9], batch, rtol=1e-3, atol=0)
     section = json.loads(done.stdout)["sensors"]["accel"]
     assert section["quality"]["coverage"]["poses"] == len(expected)
     assert np.allclose(section["intervals"], times, rtol=1e-6, atol=1e-6)
@@ -220,19 +248,19 @@ def parameters(section: dict, key: str) -> np.ndarray:
                            [part["nonorthogonality"][k] for k in ("alpha", "beta", "gamma")]])
 
 
-#: Distance allowed between fit_csv's refined result and Python's, in Python's 1σ. A noisier
-#: hold is weighted by its own noise: in Python its batch variance (count // 20 batches, so
-#: known only once the pose ends), in C its sample variance (streamed). Those two estimates of
-#: one variance differ by ~30 % at 19 batch dof, and move the result 0.26σ on "uneven noise";
-#: with Python given the sample variance too, C is 0.10σ from it.
-REFINED_SIGMA = {"uneven noise": 0.3}
+#: Distance allowed between fit_csv's refined result and Python's, in Python's 1σ. Both weigh
+#: each pose by its batch variance and pool the ordinary poses' as Python does (measured
+#: ≤ 0.004σ, noisier holds included: bench/results/clib.md). Offset-binary counts: the pose
+#: means are float32 (fc_pose_f32), whose rounding at 32768 counts is up to 0.04 of a pose's
+#: standard error, and that moves the result 0.042σ.
+REFINED_SIGMA = {"offset-binary counts": 0.06}
 
 
 @pytest.mark.parametrize("name", list(CLASSES))
 def test_the_refined_fit_is_pythons(build: Path, tmp_path: Path, name: str) -> None:
-    """fit_csv's maximum-likelihood result within 0.1σ of `fieldcal calibrate`'s (measured
-    ≤ 0.05σ: the pose noise is pooled from sample variances, Python's from batch means;
-    REFINED_SIGMA with noisier holds), and its 1σ within 10 % of Python's."""
+    """fit_csv's maximum-likelihood result within 0.01σ of `fieldcal calibrate`'s (the issue
+    asks 0.1σ; REFINED_SIGMA where float32 pose means cost more), and its 1σ within 1 % of
+    Python's (measured 1.000)."""
     text = csv_text(CLASSES[name])
     log = tmp_path / "log.csv"
     log.write_text(text)
@@ -246,8 +274,8 @@ def test_the_refined_fit_is_pythons(build: Path, tmp_path: Path, name: str) -> N
     got = json.loads(done.stdout)["sensors"]["accel"]
     sigma = parameters(want, "uncertainty")
     assert np.all(np.abs(parameters(got, "model") - parameters(want, "model"))
-                  <= REFINED_SIGMA.get(name, 0.1) * sigma)
-    assert np.allclose(parameters(got, "uncertainty"), sigma, rtol=0.1)
+                  <= REFINED_SIGMA.get(name, 0.01) * sigma)
+    assert np.allclose(parameters(got, "uncertainty"), sigma, rtol=0.01, atol=0)
 
 
 def test_one_sample_per_orientation_streams_into_the_moments(build: Path) -> None:

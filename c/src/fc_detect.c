@@ -10,6 +10,7 @@
 
 /* Upper 1e-5 quantile of the standard normal (stats.normal_quantile(1e-5)). */
 #define FALSE_ALARM_Z 4.264890793922825
+#if FC_WITH_NOISY_HOLDS
 /* Upper 1e-5 / 2^j quantiles of the standard normal, j = 0..10 (stats.normal_quantile): the
  * Bonferroni-corrected bounds of the steadiness test over up to 1024 segments. */
 static const double BonferroniZTable[11] = {
@@ -19,6 +20,7 @@ static const double BonferroniZTable[11] = {
 /* A hold noisier than the still noise is still a hold while its window variance stays under
  * this many times the threshold (static.NOISY_WINDOW_RATIO). */
 #define NOISY_WINDOW_RATIO 16.0
+#endif
 /* Step of the median tracking of the learned reference: a factor 1 ± 1/32 per still window. */
 #define TRACK_STEP (1.0 / 32.0)
 
@@ -97,24 +99,78 @@ static const fc_block *Block(const fc_detector *const d, const uint32_t j)
     return &d->ring[j % FC_DETECT_RING];
 }
 
+/* Add block b to a pose's batches: per batch size, a batch closes when the block count is a
+ * multiple of it (one division for each that does). */
+static void AddBatches(fc_batches *const a, const fc_block *const b)
+{
+    const float n = (float)b->n;
+    uint32_t j;
+    int k;
+    if (a->blocks == 0u) {
+        for (k = 0; k < 3; k++) {
+            a->shift[k] = b->mean[k];
+        }
+    }
+    for (k = 0; k < 3; k++) {
+        a->sum[k] += n * (b->mean[k] - a->shift[k]);
+    }
+    a->n += b->n;
+    a->blocks++;
+    for (j = 0; j < FC_BATCHES; j++) {
+        if (a->blocks % (j + 1u) == 0u) {
+            const float inverse = 1.0f / (float)(a->n - a->n_at[j]);
+            for (k = 0; k < 3; k++) {
+                const float batch = a->sum[k] - a->at[j][k];
+                a->s2[j][k] += batch * batch * inverse;
+                a->at[j][k] = a->sum[k];
+            }
+            a->n_at[j] = a->n;
+        }
+    }
+}
+
+/* The per-sample variance the batch means imply (static.pose_from_blocks: count // 20 blocks
+ * a batch, the remainder left out) and its degrees of freedom; with fewer than 3 batches, var
+ * (the sample variance) is kept and its dof is n − 1. */
+static uint16_t BatchVariance(const fc_batches *const a, const uint32_t n, double var[3])
+{
+    uint32_t per = a->blocks / 20u, batches;
+    int k;
+    per = per < 1u ? 1u : (per > FC_BATCHES ? FC_BATCHES : per);
+    batches = a->blocks / per;
+    if (batches < 3u) {
+        return (uint16_t)(n - 1u < 65535u ? n - 1u : 65535u);
+    }
+    for (k = 0; k < 3; k++) {
+        const double s1 = a->at[per - 1u][k], w = a->n_at[per - 1u];
+        const double m2 = a->s2[per - 1u][k] - s1 * s1 / w;
+        var[k] = (m2 > 0.0 ? m2 : 0.0) / (batches - 1u);
+    }
+    return (uint16_t)(batches - 1u < 65535u ? batches - 1u : 65535u);
+}
+
 /* Close the current run at block `last` (exclusive): a pose when long enough, merged with the
  * previous one when it continues it. */
 static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *const poses)
 {
     double mean[3], var[3];
     int k;
+    uint16_t dof;
     fc_pose_f32 *prev;
     d->in_run = 0;
     if (d->pn < d->min_samples || d->pn < 2u) {
         return FC_OK;
     }
+#if FC_WITH_NOISY_HOLDS
     d->covered += d->pn; /* an ordinary pose inside the near-still run (static._noisier_holds) */
+#endif
     for (k = 0; k < 3; k++) {
         const double m = d->ps[k] / d->pn;
         const double m2 = d->pss[k] - d->ps[k] * m;
         mean[k] = m + d->ref[k];
         var[k] = (m2 > 0.0 ? m2 : 0.0) / (d->pn - 1u);
     }
+    dof = BatchVariance(&d->run_batches, d->pn, var);
     prev = (poses->count > 0u) ? &poses->pose[poses->count - 1u] : NULL;
     if (d->have_last && prev != NULL
         && d->run_first + d->settle - d->last_pose_end <= 3u * (2u * d->half + 1u)) {
@@ -126,15 +182,16 @@ static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *c
             }
         }
         if (same) {
-            /* Continue the previous pose: pooled mean and scatter. */
-            const double n = (double)prev->n + d->pn;
+            /* Continue the previous pose: pooled mean, and the variances pooled by their
+             * degrees of freedom (Python regroups the blocks of both into ≈ 20 batches). */
+            const double n = (double)prev->n + d->pn, dofs = (double)prev->dof + dof;
             for (k = 0; k < 3; k++) {
                 const double delta = mean[k] - prev->mean[k];
-                const double m2 = (double)prev->var[k] * (prev->n - 1u)
-                                  + var[k] * (d->pn - 1u) + delta * delta * prev->n * d->pn / n;
                 prev->mean[k] = fc_la_to_float(prev->mean[k] + delta * d->pn / n);
-                prev->var[k] = fc_la_to_float(m2 / (n - 1.0));
+                prev->var[k] = fc_la_to_float(((double)prev->var[k] * prev->dof + var[k] * dof)
+                                              / (dofs > 0.0 ? dofs : 1.0));
             }
+            prev->dof = (uint16_t)(dofs < 65535.0 ? dofs : 65535.0);
             prev->n += d->pn;
             prev->t_end_s = d->pt1;
             d->last_pose_end = last - d->settle;
@@ -152,6 +209,7 @@ static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *c
     }
     prev->n = d->pn;
     prev->own_noise = 0u;
+    prev->dof = dof;
     prev->t_start_s = d->pt0;
     prev->t_end_s = d->pt1;
     d->have_last = 1;
@@ -159,6 +217,7 @@ static fc_status CloseRun(fc_detector *const d, const uint32_t last, fc_poses *c
     return FC_OK;
 }
 
+#if FC_WITH_NOISY_HOLDS
 /* The upper p-quantile of χ²(dof)/dof for the normal quantile z (Wilson–Hilferty,
  * stats.chi2_ratio_quantile). */
 static double ChiRatio(const double dof, const double z)
@@ -189,14 +248,9 @@ static void CommitSegment(fc_detector *const d, const double s[3], const double 
     double trace = 0.0, dof = n > 3u ? n - 1.0 : 2.0;
     int k;
     d->segments++;
-    d->seg_w += n;
     for (k = 0; k < 3; k++) {
-        const double m = s[k] / n;
-        const double m2 = ss[k] - s[k] * m;
-        const double delta = m - d->seg_mean[k];
+        const double m2 = ss[k] - s[k] * (s[k] / n);
         trace += (m2 > 0.0 ? m2 : 0.0) / (n > 1u ? n - 1.0 : 1.0);
-        d->seg_mean[k] += delta * n / d->seg_w;
-        d->seg_m2[k] += n * delta * (m - d->seg_mean[k]);
     }
     d->seg_dof_trace += dof * trace;
     d->seg_dof += dof;
@@ -226,6 +280,7 @@ static void NearAdd(fc_detector *const d, const fc_block *const b)
     }
     d->nn += b->n;
     d->gn += b->n;
+    AddBatches(&d->near_batches, b);
     if (++d->gblocks == 2u * d->half + 1u) {
         if (d->hn > 0u) {
             CommitSegment(d, d->hs, d->hss, d->hn);
@@ -240,10 +295,12 @@ static void NearAdd(fc_detector *const d, const fc_block *const b)
     }
 }
 
-/* static._unsteady on the segments, with trace the run's variance trace: steady when no
- * segment's trace lies outside the χ² ratio quantiles against the pooled one, and the segment
- * means scatter no more than white noise would. */
-static int Steady(fc_detector *const d, const double trace)
+/* static._unsteady, with trace the run's variance trace and batch_trace that of its batch
+ * means (batch_dof degrees of freedom): steady when the batch means scatter no more than
+ * white noise would, and no segment's trace lies outside the χ² ratio quantiles against the
+ * pooled one. */
+static int Steady(fc_detector *const d, const double trace, const double batch_trace,
+                  const uint32_t batch_dof)
 {
     double dof, pooled, z, low;
     int k;
@@ -257,12 +314,11 @@ static int Steady(fc_detector *const d, const double trace)
     if (d->hn > 0u) {
         CommitSegment(d, d->hs, d->hss, d->hn);
     }
-    if (d->segments >= 3u) {
-        const double batches = (d->seg_m2[0] + d->seg_m2[1] + d->seg_m2[2]) / (d->segments - 1u);
-        const double wander = batches / (trace > 1e-300 ? trace : 1e-300);
-        if (wander > ChiRatio(d->segments > 3u ? d->segments - 1.0 : 2.0, FALSE_ALARM_Z)) {
-            return 0;
-        }
+    /* Not wandering: the batch means' scatter as a per-sample variance against the sample
+     * variance, under the χ²(batches − 1) ratio quantile (static._unsteady). */
+    if (batch_trace / (trace > 1e-300 ? trace : 1e-300)
+        > ChiRatio(batch_dof > 2u ? batch_dof : 2.0, FALSE_ALARM_Z)) {
+        return 0;
     }
     dof = d->seg_dof / d->segments;
     pooled = d->seg_dof_trace / d->seg_dof;
@@ -276,8 +332,9 @@ static int Steady(fc_detector *const d, const double trace)
  * louder than the threshold and steady; it replaces the ordinary poses found inside it. */
 static fc_status CloseNear(fc_detector *const d, fc_poses *const poses)
 {
-    double var[3], trace = 0.0;
+    double var[3], own[3], trace = 0.0;
     fc_pose_f32 *p;
+    uint16_t dof;
     int k;
     d->in_near = 0;
     if (d->nn < d->min_samples || d->nn < 2u || !(2.0 * d->covered < d->nn)) {
@@ -288,7 +345,11 @@ static fc_status CloseNear(fc_detector *const d, fc_poses *const poses)
         var[k] = (m2 > 0.0 ? m2 : 0.0) / (d->nn - 1u);
         trace += var[k];
     }
-    if (!(trace > d->ratio * d->reference) || !Steady(d, trace)) {
+    own[0] = var[0];
+    own[1] = var[1];
+    own[2] = var[2];
+    dof = BatchVariance(&d->near_batches, d->nn, own); /* its own noise, as Python weighs it */
+    if (!(trace > d->ratio * d->reference) || !Steady(d, trace, own[0] + own[1] + own[2], dof)) {
         return FC_OK;
     }
     if (poses->count > d->near_count) {
@@ -301,10 +362,11 @@ static fc_status CloseNear(fc_detector *const d, fc_poses *const poses)
     p = &poses->pose[poses->count++];
     for (k = 0; k < 3; k++) {
         p->mean[k] = fc_la_to_float(d->ns[k] / d->nn + d->ref[k]);
-        p->var[k] = fc_la_to_float(var[k]);
+        p->var[k] = fc_la_to_float(own[k]);
     }
     p->n = d->nn;
     p->own_noise = 1u;
+    p->dof = dof;
     p->t_start_s = d->nt0;
     p->t_end_s = d->nt1;
     d->have_last = 0; /* ordinary poses do not continue a noisier one (static._grouped_poses) */
@@ -319,12 +381,14 @@ static void OpenNear(fc_detector *const d, const uint32_t c, const fc_poses *con
     d->near_first = c;
     d->near_count = poses->count;
     d->covered = d->nn = d->gn = d->gblocks = d->hn = d->segments = 0u;
-    d->seg_dof_trace = d->seg_dof = d->seg_min = d->seg_max = d->seg_w = 0.0;
+    memset(&d->near_batches, 0, sizeof d->near_batches);
+    d->seg_dof_trace = d->seg_dof = d->seg_min = d->seg_max = 0.0;
     for (k = 0; k < 3; k++) {
         d->ns[k] = d->nss[k] = d->gs[k] = d->gss[k] = d->hs[k] = d->hss[k] = 0.0;
-        d->seg_mean[k] = d->seg_m2[k] = 0.0;
     }
 }
+
+#endif /* FC_WITH_NOISY_HOLDS */
 
 /* Add (sign 1) or remove (sign −1) block j to the window's sums. */
 static void WindowAdd(fc_detector *const d, const uint32_t j, const double sign)
@@ -371,6 +435,7 @@ static void ExtendRun(fc_detector *const d, const uint32_t c)
         d->in_run = 1;
         d->run_first = c;
         d->pn = 0u;
+        memset(&d->run_batches, 0, sizeof d->run_batches);
         for (k = 0; k < 3; k++) {
             d->ps[k] = 0.0;
             d->pss[k] = 0.0;
@@ -389,6 +454,7 @@ static void ExtendRun(fc_detector *const d, const uint32_t c)
             d->pss[k] += (double)b->n * b->mean[k] * b->mean[k] + b->m2[k];
         }
         d->pn += b->n;
+        AddBatches(&d->run_batches, b);
     }
 }
 
@@ -398,7 +464,8 @@ static int GyroQuiet(fc_detector *const d, const double wm[3], const double g[3]
                      const int accel_still)
 {
     int k, quiet;
-    double up[3], norm = 0.0, w[3], along = 0.0, perp = 0.0;
+    double up[3], norm = 0.0, w[3], along = 0.0, perp = 0.0, inverse;
+    const double gate2 = (double)d->cfg.gyro_gate_rad_s * d->cfg.gyro_gate_rad_s;
     if (d->gyro_level_n == 0.0) {
         for (k = 0; k < 3; k++) {
             d->gyro_level[k] = g[k];
@@ -409,19 +476,20 @@ static int GyroQuiet(fc_detector *const d, const double wm[3], const double g[3]
         norm += up[k] * up[k];
         w[k] = (g[k] - d->gyro_level[k]) * d->cfg.gyro_rad_s_per_unit;
     }
-    norm = sqrt(norm);
+    /* one square root and one division a block; the rates are compared squared */
+    inverse = norm > 0.0 ? 1.0 / sqrt(norm) : 0.0;
     for (k = 0; k < 3; k++) {
-        up[k] = norm > 0.0 ? up[k] / norm : 0.0;
+        up[k] *= inverse;
         along += w[k] * up[k];
     }
     for (k = 0; k < 3; k++) {
         const double r = w[k] - along * up[k];
         perp += r * r;
     }
-    quiet = sqrt(perp) <= d->cfg.gyro_gate_rad_s;
+    quiet = perp <= gate2;
     /* The still level: a running mean over the windows whose whole rate is under the
      * gate, so that turning about gravity (let through above) does not pull it. */
-    if (accel_still && quiet && sqrt(perp + along * along) <= d->cfg.gyro_gate_rad_s) {
+    if (accel_still && quiet && perp + along * along <= gate2) {
         d->gyro_level_n += 1.0;
         for (k = 0; k < 3; k++) {
             d->gyro_level[k] += (g[k] - d->gyro_level[k]) / d->gyro_level_n;
@@ -441,14 +509,15 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
     fc_status status = FC_OK;
     Window(d, lo, hi);
     n = d->wn;
-    for (k = 0; k < 3; k++) {
-        wm[k] = d->ws[k] / n;
-        g[k] = d->wg[k] / n;
-        m2[k] = d->wss[k] - d->ws[k] * wm[k];
-        m2[k] = m2[k] > 0.0 ? m2[k] : 0.0;
-    }
-    for (k = 0; k < 3; k++) {
-        trace += m2[k] / (n > 1.0 ? n - 1.0 : 1.0);
+    {   /* two divisions a block: the window's mean and its variance by reciprocals */
+        const double inverse = 1.0 / n, dof_inverse = 1.0 / (n > 1.0 ? n - 1.0 : 1.0);
+        for (k = 0; k < 3; k++) {
+            wm[k] = d->ws[k] * inverse;
+            g[k] = d->wg[k] * inverse;
+            m2[k] = d->wss[k] - d->ws[k] * wm[k];
+            trace += m2[k] > 0.0 ? m2[k] : 0.0;
+        }
+        trace *= dof_inverse;
     }
     if (n >= d->full_samples) {
         if (!d->learned) {
@@ -456,7 +525,11 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
             d->learned = 1;
         }
         still = trace < d->ratio * d->reference;
+#if FC_WITH_NOISY_HOLDS
         near = trace < NOISY_WINDOW_RATIO * d->ratio * d->reference;
+#else
+        near = still;
+#endif
     }
     if (near && d->cfg.gyro_rad_s_per_unit > 0.0f) {
         near = GyroQuiet(d, wm, g, still);
@@ -472,6 +545,7 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
     if (!still && d->in_run) {
         status = CloseRun(d, c, poses);
     }
+#if FC_WITH_NOISY_HOLDS
     if (!near) {
         if (d->in_near) {
             const fc_status s = CloseNear(d, poses);
@@ -485,6 +559,7 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
     if (c >= d->near_first + 2u * d->settle) {
         NearAdd(d, Block(d, c - d->settle));
     }
+#endif
     if (!still) {
         return status;
     }
@@ -520,40 +595,56 @@ static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
 fc_status fc_detect_update(fc_detector *const d, const double t_s, const float accel[3],
                            const float gyro[3], fc_poses *const poses)
 {
-    int k;
-    double a[3], w[3];
+    double x0, x1, x2, w0, w1, w2, q0, q1, q2;
     if (d == NULL || accel == NULL || poses == NULL) {
         return FC_ERR_NULL;
     }
-    for (k = 0; k < 3; k++) {
-        a[k] = accel[k];
-        /* Without a gyro reading the sample is taken at the still level: no rotation seen. */
-        w[k] = gyro != NULL ? (double)gyro[k] : d->gyro_level[k];
-    }
-    /* One test for all seven: x − x is 0 for a finite x and NaN otherwise, and a sum keeps
-     * the NaN. */
-    if (!((t_s - t_s) + (a[0] - a[0]) + (a[1] - a[1]) + (a[2] - a[2]) + (w[0] - w[0])
-          + (w[1] - w[1]) + (w[2] - w[2]) == 0.0)) {
-        return FC_ERR_NONFINITE;
-    }
     if (!d->started) {
-        for (k = 0; k < 3; k++) {
-            d->ref[k] = accel[k];
-        }
-        d->started = 1;
+        d->ref[0] = accel[0];
+        d->ref[1] = accel[1];
+        d->ref[2] = accel[2];
     }
+    /* Without a gyro reading the sample is taken at the still level: no rotation seen. */
+    if (gyro != NULL) {
+        w0 = gyro[0];
+        w1 = gyro[1];
+        w2 = gyro[2];
+    } else {
+        w0 = d->gyro_level[0];
+        w1 = d->gyro_level[1];
+        w2 = d->gyro_level[2];
+    }
+    x0 = accel[0] - d->ref[0];
+    x1 = accel[1] - d->ref[1];
+    x2 = accel[2] - d->ref[2];
+    q0 = x0 * x0;
+    q1 = x1 * x1;
+    q2 = x2 * x2;
+    /* One test for all seven, on the squares the sums need anyway: a NaN stays NaN through
+     * the sum and an inf gives inf or NaN, and v − v is 0 only for a finite v (the squares of
+     * float differences and the float gyro cannot overflow a double; t_s adds to them without
+     * overflow as long as it is finite). */
+    {
+        const double v = (q0 + q1 + q2) + (w0 + w1 + w2) + t_s;
+        if (!(v - v == 0.0)) {
+            return FC_ERR_NONFINITE;
+        }
+    }
+    d->started = 1;
     if (d->bn == 0u) {
         d->bt0 = t_s;
     }
-    for (k = 0; k < 3; k++) {
-        const double x = a[k] - d->ref[k];
-        d->bs[k] += x;
-        d->bss[k] += x * x;
-        d->bg[k] += w[k];
-    }
+    d->bs[0] += x0;
+    d->bs[1] += x1;
+    d->bs[2] += x2;
+    d->bss[0] += q0;
+    d->bss[1] += q1;
+    d->bss[2] += q2;
+    d->bg[0] += w0;
+    d->bg[1] += w1;
+    d->bg[2] += w2;
     d->bt1 = t_s;
-    d->bn++;
-    return d->bn == d->length ? CompleteBlock(d, poses) : FC_OK;
+    return ++d->bn == d->length ? CompleteBlock(d, poses) : FC_OK;
 }
 
 fc_status fc_detect_finish(fc_detector *const d, fc_poses *const poses)
@@ -578,12 +669,14 @@ fc_status fc_detect_finish(fc_detector *const d, fc_poses *const poses)
             status = s;
         }
     }
+#if FC_WITH_NOISY_HOLDS
     if (d->in_near) {
         s = CloseNear(d, poses);
         if (s != FC_OK) {
             status = s;
         }
     }
+#endif
     return status;
 }
 

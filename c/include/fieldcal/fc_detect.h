@@ -11,14 +11,17 @@
  * the previous pose within three windows in the same orientation (means within 5 standard
  * errors) continues it.
  *
+ * Every pose's var is its batch variance, as Python weighs it (fc_poses.h): the batch means
+ * are kept for every batch size up to FC_BATCHES blocks while the pose is built.
+ *
  * A hold noisier than the still noise (hand-held) is a pose too, weighted by its own noise
  * (static._noisier_holds and _steady_noisier_holds): a run of windows under 16 × the
  * threshold with the gyro quiet, trimmed, at least min_pose_s long, less than half covered by
  * ordinary poses, whose variance trace is above the threshold and which is steady. Steady is
- * judged on its window-long segments: no segment's variance trace outside the χ² ratio
- * quantiles against the pooled one (Bonferroni over the segments), and the segment means
- * scattering no more than the χ² ratio quantile allows (Python takes these two tests over
- * count // window and count // 20 equal parts; constant memory needs a fixed length). Such a
+ * Python's: its batch means scatter no more than the χ² ratio quantile allows, and no
+ * window-long segment's variance trace lies outside the χ² ratio quantiles against the pooled
+ * one (Bonferroni over the segments; Python takes count // window equal parts, which needs the
+ * length in advance). Such a
  * pose replaces the ordinary poses found inside it, so `poses.count` can go down when it ends.
  */
 #ifndef FC_DETECT_H
@@ -66,6 +69,20 @@ typedef struct {
     uint32_t n;
 } fc_block;
 
+/** The batch means of a pose being built, for every batch size of 1 .. FC_BATCHES blocks
+ * (private): Python takes count // 20 blocks a batch (static.pose_from_blocks), and count is
+ * known only when the pose ends. One running sum of n·(block mean − shift) and, per size, its
+ * value at the last batch boundary: a batch's sum is the difference. Float: the shift (the
+ * first block's mean) leaves only the noise. */
+typedef struct {
+    float shift[3];
+    float sum[3];                   /* Σ n·(mean − shift) over the blocks so far */
+    uint32_t n, blocks;
+    float at[FC_BATCHES][3];        /* sum at the last boundary of batches of j + 1 blocks */
+    uint32_t n_at[FC_BATCHES];      /* n there */
+    float s2[FC_BATCHES][3];        /* Σ (batch sum)² / batch n over the complete batches */
+} fc_batches;
+
 /** Detector state. All members are private. */
 typedef struct {
     fc_detect_cfg cfg;
@@ -91,7 +108,9 @@ typedef struct {
     double ps[3], pss[3];
     float pt0, pt1;
     uint32_t pn;
+    fc_batches run_batches;
     uint32_t last_pose_end; /* block after the last pose's run, for the same-orientation rule */
+#if FC_WITH_NOISY_HOLDS
     /* current run of near-still windows, a candidate noisier hold (sums about ref, double) */
     int in_near;
     uint32_t near_first, near_count, covered, nn;
@@ -101,10 +120,11 @@ typedef struct {
      * so that a short remainder joins it */
     double gs[3], gss[3], hs[3], hss[3];
     uint32_t gn, gblocks, hn;
-    /* the committed segments: count, Σ dof·trace, Σ dof, extreme traces, the weighted
-     * scatter of their means (Welford) */
+    /* the committed segments: count, Σ dof·trace, Σ dof, extreme traces */
     uint32_t segments;
-    double seg_dof_trace, seg_dof, seg_min, seg_max, seg_w, seg_mean[3], seg_m2[3];
+    double seg_dof_trace, seg_dof, seg_min, seg_max;
+    fc_batches near_batches;
+#endif
     int have_last;
     uint32_t rejected_full; /* poses dropped because the store was full */
 } fc_detector;
