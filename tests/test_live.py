@@ -42,7 +42,7 @@ class _Page:
     def start(self):
         self.started = True
 
-    def close(self):
+    def close(self, wait_s: float = 0.0):
         self.closed = True
 
 
@@ -415,7 +415,7 @@ module = types.ModuleType("fieldcal.live.server")
 class LiveServer:
     def __init__(self, state, save, port=None): self.url = "http://127.0.0.1:1/"
     def start(self): pass
-    def close(self): pass
+    def close(self, wait_s=0.0): pass
 module.LiveServer = LiveServer
 try:
     import fieldcal.live.server
