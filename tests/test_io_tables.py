@@ -85,6 +85,35 @@ def test_hdf5_written_by_h5py_reads_as_its_csv(tmp_path, log, reference):
         formats.read(path, columns={"t": "time"})
 
 
+@pytest.mark.parametrize("rows", [997, 4096, 20_000])
+def test_hdf5_vectors_of_every_shape_and_type_read_in_any_slices(tmp_path, log, rows):
+    """Chunked, compressed, (N,), (N, 1) and (1, N), float32 and int16: read as float64.
+
+    Slices of any length cross the datasets' chunks (4096 samples) anywhere; a triad with its
+    own stamps (N x 4) in the same file is read alongside the vectors from one open file.
+    """
+    data, _ = log
+    counts = np.round(data[:, 4:7] * 1000).astype(np.int16)
+    path = tmp_path / "shapes.h5"
+    with h5py.File(path, "w") as file:
+        file.create_dataset("t", data=data[:, 0], chunks=(4096,), compression="gzip")
+        file.create_dataset("ax", data=data[:, 1:2], chunks=(4096, 1))
+        file.create_dataset("ay", data=data[None, :, 2], chunks=(1, 4096))
+        file.create_dataset("az", data=data[:, 3].astype(np.float32), chunks=(4096,))
+        for i, name in enumerate(["gx", "gy", "gz"]):
+            file.create_dataset(name, data=counts[:, i], chunks=(4096,), shuffle=True)
+        file.create_dataset("mag", data=np.column_stack([data[::2, 0], data[::2, 1:4]]),
+                            chunks=(1500, 4))
+    want = np.column_stack([data[:, :3], data[:, 3].astype(np.float32), counts])
+    recording = formats.read(path, sensors=["accel", "gyro"])
+    assert np.array_equal(_samples(recording, rows=rows), want)
+    both = formats.read(path)
+    assert both.triads == ("accel", "gyro", "mag")
+    got = _samples(both, rows=rows)
+    assert np.array_equal(got[:, :7], want[:len(got)])
+    assert np.allclose(got[::2, 7:], data[::2, 1:4][:len(got[::2])])
+
+
 def test_matlab_text_is_no_triad(tmp_path, log):
     data, _ = log
     path = tmp_path / "labelled.h5"
@@ -320,9 +349,9 @@ def test_a_mat5_file_within_the_limit_still_reads(tmp_path, log):
     data, _ = log
     path = tmp_path / "ok.mat"
     scipy_io.savemat(path, {"t": data[:, 0], "accel": data[:, 1:4]}, do_compression=True)
-    from fieldcal.io import tables
+    from fieldcal.io import matlab
 
-    assert 0 < tables._mat5_inflated(path) < 64 * path.stat().st_size
+    assert 0 < matlab._mat5_inflated(path) < 64 * path.stat().st_size
     assert np.array_equal(_samples(formats.read(path))[:, 1:4], data[:, 1:4])
 
 

@@ -341,7 +341,9 @@ def _tables(tables: Any, path: Path, kind: str, columns: dict[str, str],
     if kind == "Feather":
         return [tables.feather_table(path, columns)]
     if kind == "MATLAB v5":
-        return list(tables.mat5_tables(path, columns))
+        from fieldcal.io import matlab  # noqa: PLC0415 - the reader of this format only
+
+        return list(matlab.mat5_tables(path, columns))
     return list(tables.hdf5_tables(path, columns, topic, kind=kind))
 
 

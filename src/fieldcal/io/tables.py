@@ -33,9 +33,8 @@ file's size. A MATLAB v5 file has no chunked layout: scipy.io reads it whole.
 from __future__ import annotations
 
 import importlib
-import struct
-import zlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from dataclasses import dataclass, replace
 from pathlib import Path
 from types import ModuleType
@@ -272,6 +271,8 @@ class _Array:
     name: str
     shape: tuple[int, ...]
     get: Callable[[slice], np.ndarray]  #: samples start:stop -> (n,) or (n, width)
+    #: A vector's samples start:stop written into a contiguous float64 (n,) (no copy made).
+    into: Callable[[slice, np.ndarray], None] | None = None
 
     @property
     def samples(self) -> int:
@@ -279,11 +280,14 @@ class _Array:
 
 
 def _sample_view(name: str, shape: tuple[int, ...],
-                 take: Callable[[tuple[slice, ...]], np.ndarray]) -> _Array | None:
+                 take: Callable[[tuple[slice, ...]], np.ndarray],
+                 fill: Callable[[tuple[slice | int, ...], np.ndarray], None] | None = None
+                 ) -> _Array | None:
     """View an array as samples.
 
     A vector (n,) or a matrix whose short side is 3 or 4 wide (either orientation); None
-    for other shapes.
+    for other shapes. ``fill(index, out)``, when given, reads a vector's samples straight
+    into ``out`` (the index holds 0 on its unit axes, so the selection is 1-D).
     """
     dims = [d for d in shape if d != 1]
     if len(dims) == 1:
@@ -293,7 +297,12 @@ def _sample_view(name: str, shape: tuple[int, ...],
             index = tuple(span if i == long else slice(None) for i in range(len(shape)))
             return np.asarray(take(index), dtype=float).reshape(-1)
 
-        return _Array(name, (dims[0],), vector)
+        into = None
+        if fill is not None:
+            def into(span: slice, out: np.ndarray) -> None:
+                fill(tuple(span if i == long else 0 for i in range(len(shape))), out)
+
+        return _Array(name, (dims[0],), vector, into)
     if len(shape) != 2:
         return None
     rows, cols = shape
@@ -307,8 +316,13 @@ def _sample_view(name: str, shape: tuple[int, ...],
 
 
 def _array_tables(path: Path, arrays: Sequence[_Array], columns: Mapping[str, str],
-                  where_prefix: str) -> list[Table]:
-    """Tables of a group's arrays, by the module's naming convention."""
+                  where_prefix: str,
+                  opened: Callable[[], AbstractContextManager[Any]] = nullcontext
+                  ) -> list[Table]:
+    """Tables of a group's arrays, by the module's naming convention.
+
+    ``opened()`` holds the file open for one pass over it (its arrays read through it).
+    """
     vectors = {a.name: a for a in arrays if len(a.shape) == 1}
     named = _column_names(list(vectors), columns, path)
     found = named.found
@@ -343,14 +357,8 @@ def _array_tables(path: Path, arrays: Sequence[_Array], columns: Mapping[str, st
                               f"({', '.join(f'{k} {v}' for k, v in lengths.items())}): "
                               "give each triad its time or cut them to one length.")
 
-        def read(rows: int) -> Iterator[Block]:
-            count = next(iter(lengths.values()))
-            for start in range(0, count, max(1, rows)):
-                span = slice(start, min(start + rows, count))
-                triads = {n: (np.column_stack([c.get(span) for c in v]) if isinstance(v, list)
-                              else v.get(span)) for n, v in shared.items()}
-                yield (t.get(span) / named.ticks_per_s if t is not None else None), triads
-
+        read = _shared_reader(shared, t, named.ticks_per_s, next(iter(lengths.values())),
+                              opened)
         where = {n: where_prefix + (",".join(c.name for c in v) if isinstance(v, list)
                                     else f"{v.name} ({v.samples}x3)")
                  for n, v in shared.items()}
@@ -358,14 +366,52 @@ def _array_tables(path: Path, arrays: Sequence[_Array], columns: Mapping[str, st
                             timed=t is not None, read=read, named=named))
     for triad, array in own.items():
         def read_own(rows: int, array: _Array = array, triad: str = triad) -> Iterator[Block]:
-            for start in range(0, array.samples, max(1, rows)):
-                values = array.get(slice(start, min(start + rows, array.samples)))
-                yield values[:, 0], {triad: values[:, 1:]}
+            with opened():
+                for start in range(0, array.samples, max(1, rows)):
+                    values = array.get(slice(start, min(start + rows, array.samples)))
+                    yield values[:, 0], {triad: values[:, 1:]}
 
         tables.append(Table(path=path, where={triad: f"{where_prefix}{array.name} "
                                               f"({array.samples}x4: t,x,y,z)"},
                             count=array.samples, timed=True, read=read_own))
     return tables
+
+
+def _column(vector: _Array, span: slice, out: np.ndarray) -> np.ndarray:
+    """Read the vector's samples ``span`` into ``out``, and return it."""
+    if vector.into is None:
+        out[:] = vector.get(span)
+    else:
+        vector.into(span, out)
+    return out
+
+
+def _shared_reader(shared: Mapping[str, Any], t: _Array | None, ticks_per_s: float, count: int,
+                   opened: Callable[[], AbstractContextManager[Any]]
+                   ) -> Callable[[int], Iterator[Block]]:
+    """Read triads (three vectors, or a matrix) on one time base ``rows`` samples at a time."""
+    def read(rows: int) -> Iterator[Block]:
+        with opened():
+            for start in range(0, count, max(1, rows)):
+                span = slice(start, min(start + rows, count))
+                # A vector read into one buffer, then into its triad's column: no copy per
+                # column (a column_stack), and the triad row-major as every reader's.
+                each = np.empty(span.stop - start)
+                triads = {}
+                for n, v in shared.items():
+                    if not isinstance(v, list):
+                        triads[n] = v.get(span)
+                        continue
+                    triads[n] = np.empty((len(each), 3))
+                    for k, vector in enumerate(v):
+                        triads[n][:, k] = _column(vector, span, each)
+                stamps = None
+                if t is not None:
+                    stamps = _column(t, span, np.empty(len(each)))
+                    if ticks_per_s != 1:  # t_ms: seconds
+                        stamps = stamps / ticks_per_s
+                yield stamps, triads
+    return read
 
 
 def _held(shared: Mapping[str, Any], own: Mapping[str, _Array], triad: str) -> str:
@@ -375,6 +421,9 @@ def _held(shared: Mapping[str, Any], own: Mapping[str, _Array], triad: str) -> s
     return ",".join(c.name for c in value) if isinstance(value, list) else value.name
 
 
+#: Most an HDF5 dataset's chunk cache holds while a pass reads it (a chunk larger is read
+#: from the file as each slice needs it).
+H5_CACHE_BYTES = 64 << 20
 #: What h5py raises on a corrupt file: OSError mostly, RuntimeError for a broken B-tree or
 #: symbol table, KeyError, ValueError and TypeError for broken object headers.
 _H5_ERRORS = (OSError, RuntimeError, KeyError, ValueError, TypeError)
@@ -412,9 +461,14 @@ def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None
                                  + (f" (groups: {', '.join(groups[:12])})" if groups else "")
                                  + ".")
             # MATLAB stores text as uint16 arrays: numbers, but no samples.
-            shapes = {name: item.shape for name, item in file[group_name].items()
-                      if isinstance(item, h5py.Dataset) and item.dtype.kind in "fiu"
-                      and item.attrs.get("MATLAB_class") != b"char"}
+            datasets = {name: item for name, item in file[group_name].items()
+                        if isinstance(item, h5py.Dataset) and item.dtype.kind in "fiu"
+                        and item.attrs.get("MATLAB_class") != b"char"}
+            shapes = {name: item.shape for name, item in datasets.items()}
+            # Room in each dataset's chunk cache for its chunk (HDF5's default is 1 MiB).
+            cache_bytes = max([1 << 20] + [2 * item.dtype.itemsize * int(np.prod(item.chunks))
+                                           for item in datasets.values() if item.chunks])
+            cache_bytes = min(cache_bytes, H5_CACHE_BYTES)
             groups = [name for name, item in file[group_name].items()
                       if isinstance(item, h5py.Group)]
             if not shapes and groups:
@@ -425,159 +479,53 @@ def hdf5_tables(path: Path, columns: Mapping[str, str], topic: str | None = None
         raise FormatError(f"{path} is not a readable {kind} file ({detail(err)}): is it "
                           "truncated? Save it again.") from err
 
+    held: dict[str, Any] = {"passes": 0}  # the file and its datasets while a pass reads
+
+    @contextmanager
+    def opened() -> Iterator[None]:
+        # One open for every pass under way (an open per slice and dataset was 40 % of an
+        # 800 MB read), with a chunk cache that holds each dataset's current chunk: a chunk a
+        # slice ends in is read from the file once, whatever the slices' length.
+        if not held["passes"]:
+            try:
+                file = h5py.File(path, "r", rdcc_nbytes=cache_bytes)
+                held.update(file=file, datasets={name: file[group_name][name] for name in shapes})
+            except _H5_ERRORS as err:
+                raise FormatError(f"{path} is not a readable {kind} file ({detail(err)}): is "
+                                  "it truncated? Save it again.") from err
+        held["passes"] += 1
+        try:
+            yield
+        finally:
+            held["passes"] -= 1
+            if not held["passes"]:
+                held.pop("datasets")
+                held.pop("file").close()
+
     def taker(name: str) -> Callable[[tuple[slice, ...]], np.ndarray]:
         def take(index: tuple[slice, ...]) -> np.ndarray:
-            # One open per slice keeps no handle between chunks; h5py opens are cheap next to
-            # the chunk's read.
             try:
-                with h5py.File(path, "r") as file:
-                    return np.asarray(file[group_name][name][index])
+                with opened():
+                    return np.asarray(held["datasets"][name][index])
             except _H5_ERRORS as err:
                 raise FormatError(f"{path}: {kind} dataset {name} unreadable "
                                   f"({detail(err)}): is the file truncated?") from err
         return take
 
+    def filler(name: str) -> Callable[[tuple[slice | int, ...], np.ndarray], None]:
+        def fill(index: tuple[slice | int, ...], out: np.ndarray) -> None:
+            try:  # HDF5 converts the dataset's type to float64 as it reads
+                with opened():
+                    held["datasets"][name].read_direct(out, index)
+            except _H5_ERRORS as err:
+                raise FormatError(f"{path}: {kind} dataset {name} unreadable "
+                                  f"({detail(err)}): is the file truncated?") from err
+        return fill
+
     arrays = [a for name, shape in shapes.items()
-              if (a := _sample_view(name, shape, taker(name))) is not None]
+              if (a := _sample_view(name, shape, taker(name), filler(name))) is not None]
     prefix = "" if group_name == "/" else f"{group_name.strip('/')}/"
-    return _array_tables(path, arrays, columns, prefix)
-
-
-#: A MATLAB v5 file's compressed variables may inflate to this many times the file's size...
-MAT5_INFLATE_RATIO = 64
-#: ... and to this many bytes at most: scipy.io holds every variable inflated at once.
-MAT5_INFLATE_BYTES = 1 << 30
-_MAT5_COMPRESSED = 15  # miCOMPRESSED: a zlib stream holding one variable
-_MAT5_MATRIX = 14  # miMATRIX: one variable
-#: The data types of MATLAB v5 (miINT8 ... miUTF32; 8, 10 and 11 are reserved).
-_MAT5_TYPES = frozenset({1, 2, 3, 4, 5, 6, 7, 9, 12, 13, 14, 15, 16, 17, 18})
-_MAT5_VERSION = 0x0100
-
-
-def _mat5_inflated(path: Path) -> int:
-    """Count the bytes the compressed variables of a MATLAB v5 file inflate to.
-
-    They are inflated a piece at a time and kept nowhere: refused past the module's limit,
-    before scipy.io (which inflates everything: a 1.5 MB file reached 18.9 GB). A broken
-    zlib stream, a version other than v5's or an uncompressed variable scipy.io would crash
-    on (:func:`_check_matrix`) is a FormatError.
-    """
-    size = path.stat().st_size
-    limit = min(MAT5_INFLATE_RATIO * size, MAT5_INFLATE_BYTES)
-    total = 0
-    with open(path, "rb") as stream:
-        header = stream.read(128)
-        order = "<" if header[126:128] == b"IM" else ">"
-        version = int.from_bytes(header[124:126], "little" if order == "<" else "big")
-        if len(header) < 128 or header[126:128] not in (b"IM", b"MI") or \
-                version != _MAT5_VERSION:
-            raise FormatError(f"{path} has a MATLAB v5 text header but not the v5 version and "
-                              "byte order marks after it: it is corrupt; save it again.")
-        at = 128
-        while at + 8 <= size:
-            stream.seek(at)
-            kind, length = struct.unpack(order + "II", stream.read(8))
-            if kind >> 16:  # a small element: its data is in the tag's second half
-                at += 8
-                continue
-            if kind == _MAT5_COMPRESSED:
-                total += _inflated(stream, path, at, length, limit - total)
-            elif kind == _MAT5_MATRIX:
-                _check_matrix(stream, path, order, at + 8, min(at + 8 + length, size))
-            at += 8 + length
-    return total
-
-
-def _check_matrix(stream: Any, path: Path, order: str, at: int, end: int) -> None:
-    """Refuse an uncompressed variable with a part of a data type MATLAB does not define.
-
-    The parts are its flags, dimensions, name, data, and the variables of a cell or struct.
-    scipy.io indexes its table of types with the type, and crashed (a segmentation fault) on
-    a fuzzed type 265.
-    """
-    while at + 8 <= end:
-        stream.seek(at)
-        kind, length = struct.unpack(order + "II", stream.read(8))
-        small = kind >> 16
-        if small:
-            kind, length = kind & 0xFFFF, small
-        if kind not in _MAT5_TYPES or small > 4:
-            raise FormatError(f"{path}: the variable part at byte {at} has the data type "
-                              f"{kind}, which MATLAB does not define: the file is corrupt; save "
-                              "it again.")
-        if kind == _MAT5_MATRIX:
-            _check_matrix(stream, path, order, at + 8, min(at + 8 + length, end))
-        at += 8 if small else 8 + length + -length % 8
-
-
-def _inflated(stream: Any, path: Path, at: int, length: int, room: int) -> int:
-    """Count the bytes the zlib stream of ``length`` bytes at the position inflates to.
-
-    A FormatError once more than ``room``.
-    """
-    inflater, total, left = zlib.decompressobj(), 0, length
-    try:
-        while left > 0 and not inflater.eof:
-            data = stream.read(min(left, 1 << 20))
-            if not data:
-                break
-            left -= len(data)
-            while data:
-                total += len(inflater.decompress(data, 1 << 24))
-                data = inflater.unconsumed_tail
-                if total > room:
-                    raise FormatError(
-                        f"{path}: its compressed variables inflate to more than "
-                        f"{MAT5_INFLATE_RATIO} times the file's size (or "
-                        f"{MAT5_INFLATE_BYTES >> 30} GiB), the most a MATLAB v5 file is "
-                        "inflated in memory: a decompression bomb, or too large for v5; save "
-                        "it as v7.3 (save -v7.3, read a slice at a time) or as a CSV.")
-    except zlib.error as err:
-        raise FormatError(f"{path}: the compressed variable at byte {at} is corrupt "
-                          f"({detail(err)}): save the file again.") from err
-    return total
-
-
-def mat5_tables(path: Path, columns: Mapping[str, str]) -> list[Table]:
-    """Read a MATLAB v5 file's variables as Tables.
-
-    The file is read whole (the format has no chunked layout), its compressed variables
-    inflated at most to the module's limit.
-
-    Parameters
-    ----------
-    path : Path
-        A MATLAB v5 ``.mat`` file.
-    columns : Mapping of str to str
-        Canonical name -> the variable's name, for variables their names do not tell.
-
-    Returns
-    -------
-    list of Table
-        As :func:`hdf5_tables`'.
-    """
-    scipy_io = need("scipy.io", f"{path} (MATLAB v5)")
-    _mat5_inflated(path)
-    try:
-        variables = scipy_io.loadmat(str(path))
-    except Exception as err:  # scipy.io raises ValueError, TypeError, zlib, struct errors...
-        raise FormatError(f"{path} is not a readable MATLAB v5 file ({detail(err)}): "
-                          "is it truncated? Save it again.") from err
-    arrays = []
-    for name, value in variables.items():
-        if name.startswith("__") or not isinstance(value, np.ndarray) or \
-                value.dtype.kind not in "fiu":
-            continue
-        array = _sample_view(name, value.shape, _indexer(value))
-        if array is not None:
-            arrays.append(array)
-    return _array_tables(path, arrays, columns, "")
-
-
-def _indexer(value: np.ndarray) -> Callable[[tuple[slice, ...]], np.ndarray]:
-    def take(index: tuple[slice, ...]) -> np.ndarray:
-        return value[index]
-    return take
+    return _array_tables(path, arrays, columns, prefix, opened)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -754,7 +702,9 @@ class _Paired:
 
 def _check(values: np.ndarray, path: Path, name: str, row: int) -> None:
     """Refuse NaN, infinite and absurd values, naming the sample."""
-    if np.all(np.abs(values) <= MAX_ABS_VALUE):
+    # min and max pass over the values without a temporary (|values| made one); a NaN
+    # makes both NaN, which fails the test.
+    if not values.size or (values.max() <= MAX_ABS_VALUE and values.min() >= -MAX_ABS_VALUE):
         return
     bad = int(np.argmax(~np.all(np.abs(values) <= MAX_ABS_VALUE, axis=1)))
     raise FormatError(f"{path}: {name} at sample {row + bad} is NaN, infinite or beyond "
