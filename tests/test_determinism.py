@@ -18,7 +18,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fieldcal import api
-from fieldcal.apply import apply, format_rows
+from fieldcal.apply import LEVEL_ROWS, apply, format_rows
+from fieldcal.errors import InputError
 from fieldcal.io import formats
 from fieldcal.recording import Recording
 from fieldcal.simulate import MagConfig, SimConfig, simulate
@@ -157,7 +158,7 @@ def test_apply_writes_the_same_samples_from_every_format_and_chunking(files, tmp
     reference = None
     for name, path in files.items():
         recording = _recording(path)
-        for rows in (None, 997, 123_457):
+        for rows in (None, 997, 20_000, 123_457):
             output = tmp_path / f"{name}-{rows}.parquet"
             apply(calibration, recording if rows is None else _chunked(recording, rows), output)
             table = pq.read_table(output)
@@ -165,3 +166,35 @@ def test_apply_writes_the_same_samples_from_every_format_and_chunking(files, tmp
             if reference is None:
                 reference = got
             assert np.array_equal(got, reference), (name, rows)
+
+
+@pytest.mark.parametrize("far_first", [False, True], ids=["far-later", "far-first"])
+def test_apply_judges_the_level_on_the_same_rows_however_split(small, tmp_path, far_first):
+    """The level check's rows are the first LEVEL_ROWS, not the first chunk's.
+
+    130,000 rows, 30,000 of them reading twice gravity once calibrated: first (refused, the
+    first LEVEL_ROWS rows read a median 2 g) or after (accepted). Judged on the first chunk,
+    997 rows of the first were refused and 123,457 accepted, and the other way round.
+    """
+    recording, _ = small
+    calibration = api.calibrate(recording, sensors=("accel",))
+    raw = np.resize(np.concatenate([c.triads["accel"] for c in recording.chunks()]),
+                    (130_000, 3))
+    far = np.arange(len(raw)) < 30_000 if far_first else np.arange(len(raw)) >= 30_000
+    assert 30_000 < LEVEL_ROWS < 123_457
+    offset = calibration.accel.offset
+    raw[far] = offset + 2.0 * (raw[far] - offset)
+    log = Recording.from_arrays(rate_hz=100.0, accel=raw, units={"accel": UNITS["accel"]})
+    written = []
+    for rows in (997, 20_000, 123_457):
+        output = tmp_path / f"{rows}.parquet"
+        if far_first:
+            with pytest.raises(InputError, match="reads a median 19.6 m/s.2 where gravity"):
+                apply(calibration, _chunked(log, rows), output)
+            assert not output.exists()
+            continue
+        assert apply(calibration, _chunked(log, rows), output) == len(raw)
+        table = pq.read_table(output)
+        written.append(np.column_stack([c.to_numpy() for c in table.columns]))
+    for other in written[1:]:
+        assert np.array_equal(other, written[0])

@@ -22,9 +22,12 @@ from fieldcal.io import csv
 from fieldcal.io.files import AtomicWriter, Progress, check_output
 from fieldcal.recording import TRIADS, Recording
 
-#: Largest relative distance of the first chunk's median calibrated norm from the reference:
-#: beyond it the calibration belongs to another sensor or unit.
+#: Largest relative distance of the median calibrated norm of the first LEVEL_ROWS rows from
+#: the reference: beyond it the calibration belongs to another sensor or unit.
 NORM_TOLERANCE = 0.3
+#: Rows the calibrated accelerometer's level is judged on, the first of the recording however
+#: it is split into chunks (the first chunk's were 27,455 rows of a CSV, 50,000 of Parquet).
+LEVEL_ROWS = 50_000
 
 
 def format_rows(values: np.ndarray, formats: list[str] | None = None) -> str:
@@ -92,6 +95,8 @@ def apply(calibration: Calibration, recording: Recording, output: Path, *,
                    else _CsvSink(header, fast=_fast_csv(recording)))
     bar = Progress(total) if (sys.stderr.isatty() if progress is None else progress) else None
     rows = 0
+    level = _Level(calibration.accel.reference_norm if "accel" in applied else None,
+                   recording.source)
     with AtomicWriter(output, replace=replace, binary=sink.binary) as writer:
         sink.open(writer)
         try:
@@ -105,14 +110,14 @@ def apply(calibration: Calibration, recording: Recording, output: Path, *,
                             values, calibration.accel.apply(chunk.triads["accel"]))
                     elif name in applied:
                         values = calibration.sensors[name].apply(values)
-                        if rows == 0 and name == "accel":
-                            _check_level(values, calibration.accel.reference_norm,
-                                         recording.source)
+                        if name == "accel":
+                            level.add(values)
                     columns.append(values)
                 sink.write(np.hstack(columns))
                 rows += len(chunk.t)
                 if bar:
                     bar.show(rows)
+            level.judge()  # a recording under LEVEL_ROWS rows: on all of them
         finally:
             sink.close()
             if bar:
@@ -237,9 +242,41 @@ class _ParquetSink:
             self.writer.close()
 
 
-def _check_level(calibrated: np.ndarray, reference_norm: float, source: str) -> None:
-    level = float(stats.median(np.linalg.norm(calibrated, axis=1)))
-    if abs(level / reference_norm - 1) > NORM_TOLERANCE:
-        raise InputError(
-            f"Calibrated, {source} reads a median {level:.3g} m/s^2 where gravity is "
-            f"{reference_norm:.5g}: the calibration is for another sensor, range or unit.")
+class _Level:
+    """The calibrated accelerometer's level over the first LEVEL_ROWS rows, judged once.
+
+    The rows are gathered across chunks, so the verdict does not depend on how the recording
+    is split; it is given as soon as they are in (the output is still a temporary file, left
+    out when refused), or at the end of a shorter recording.
+    """
+
+    def __init__(self, reference_norm: float | None, source: str) -> None:
+        self.reference_norm = reference_norm
+        self.source = source
+        self.norms: list[np.ndarray] = []
+        self.count = 0
+        self.judged = reference_norm is None
+
+    def add(self, calibrated: np.ndarray) -> None:
+        """Take a chunk's calibrated rows, shape (n, 3); judge once LEVEL_ROWS are in."""
+        if self.judged:
+            return
+        taken = calibrated[:LEVEL_ROWS - self.count]
+        self.norms.append(np.linalg.norm(taken, axis=1))
+        self.count += len(taken)
+        if self.count >= LEVEL_ROWS:
+            self.judge()
+
+    def judge(self) -> None:
+        """Refuse a calibration whose accelerometer reads nowhere near its gravity."""
+        if self.judged or not self.norms:
+            return
+        self.judged = True
+        assert self.reference_norm is not None
+        level = float(stats.median(np.concatenate(self.norms)))
+        self.norms = []
+        if abs(level / self.reference_norm - 1) > NORM_TOLERANCE:
+            raise InputError(
+                f"Calibrated, {self.source} reads a median {level:.3g} m/s^2 where gravity is "
+                f"{self.reference_norm:.5g}: the calibration is for another sensor, range or "
+                "unit.")
