@@ -416,3 +416,31 @@ def test_the_record_is_checked_by_the_schema(tmp_path, capsys):
     assert one_error(capsys.readouterr().err) == (
         f"error: {bad}: not a valid fieldcal calibration: data.input.time must be one of "
         "['column', 'rate', 'index']")
+
+
+@pytest.mark.parametrize("rows", [997, 20_000, 123_457])
+def test_the_gap_step_does_not_depend_on_how_the_other_file_is_split(rows):
+    """The other file's typical step comes from its first STEP_SAMPLES stamps, not its first
+    chunk: a gyro at 100 Hz for 20,000 samples, then 50 Hz with one sample missing (0.04 s).
+    Its step is 0.02 s however it is split, so the 0.04 s (2 steps) is bridged; from a first
+    chunk of 997 or 20,000 rows it was 0.01 s, and the 50 Hz rows' 0.04 s (4 steps) a gap."""
+    import dataclasses
+
+    from fieldcal.io import join
+    from fieldcal.recording import Recording
+
+    t_gyro = np.delete(np.concatenate([np.arange(20_000) * 0.01,
+                                       199.99 + np.arange(1, 100_001) * 0.02]), 60_000)
+    assert 20_000 < join.STEP_SAMPLES < 123_457
+    gyro = Recording.from_arrays(t=t_gyro, gyro=np.column_stack([np.sin(t_gyro)] * 3))
+    t = np.arange(0.0, t_gyro[-1], 0.005)
+    base = Recording.from_arrays(t=t, accel=np.tile([0.0, 0.0, 9.8], (len(t), 1)))
+    read = gyro.chunks
+    split = dataclasses.replace(gyro, _read=lambda _rows: read(rows))
+    joined = join._joined(base, {"gyro": split}, {"gyro": Path("gyro.csv")})
+    chunks = list(joined.chunks())
+    got = np.concatenate([c.t for c in chunks])
+    np.testing.assert_array_equal(got, t)  # nothing left out: no gap
+    values = np.concatenate([c.triads["gyro"] for c in chunks])
+    np.testing.assert_allclose(values[:, 0], np.interp(t, t_gyro, np.sin(t_gyro)), rtol=0,
+                               atol=1e-15)

@@ -35,6 +35,10 @@ from fieldcal.recording import CHUNK_ROWS, TRIADS, Chunk, Recording
 #: Longest span between two samples of a file interpolated across, in its typical (median)
 #: steps: one missing sample, with jitter, is bridged; two are a gap.
 MAX_BRIDGE_STEPS = 2.5
+#: A file's typical step is the median of its first STEP_SAMPLES stamps' steps, however its
+#: reader splits it into chunks (it was its first chunk's: 27,455 rows of a CSV, 50,000 of
+#: Parquet).
+STEP_SAMPLES = 50_000
 #: The triads another file may give (the first file's stamps are the accelerometer's).
 JOINED = ("gyro", "mag")
 
@@ -184,6 +188,9 @@ class _Stream:
         self.t = np.empty(0)
         self.values = np.empty((0, 3))
         self.step: float | None = None  #: the file's typical time step, s
+        self.head: list[np.ndarray] = []  #: its first stamps, until the step is known
+        self.headed = 0  #: how many those are
+        self.stepped = False  #: the step taken (None still when no two stamps differ)
         self.first: float | None = None
         self.last: float | None = None
         self.done = False
@@ -192,6 +199,7 @@ class _Stream:
         chunk = next(self.chunks, None)
         if chunk is None:
             self.done = True
+            self._step()
             return
         if not len(chunk.t):
             return
@@ -200,11 +208,22 @@ class _Stream:
         self.last = float(chunk.t[-1])
         self.t = np.concatenate([self.t, chunk.t])
         self.values = np.concatenate([self.values, chunk.triads[self.name]])
-        if self.step is None:
-            steps = np.diff(self.t)
-            steps = steps[steps > 0]
-            if len(steps):
-                self.step = float(np.median(steps))
+        if not self.stepped:
+            self.head.append(chunk.t[:STEP_SAMPLES - self.headed])
+            self.headed += len(self.head[-1])
+            if self.headed >= STEP_SAMPLES:
+                self._step()
+
+    def _step(self) -> None:
+        """Take the typical step from the first stamps (all of a shorter file's)."""
+        if self.stepped:
+            return
+        self.stepped = True
+        steps = np.diff(np.concatenate(self.head or [np.empty(0)]))
+        steps = steps[steps > 0]
+        self.head = []
+        if len(steps):
+            self.step = float(np.median(steps))
 
     def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Interpolate the values at the stamps ``t`` (increasing).
@@ -212,7 +231,7 @@ class _Stream:
         Returns the values, where they were found, and where a gap (not the ends of the
         file) left them out.
         """
-        while not self.done and (not len(self.t) or self.t[-1] < t[-1]):
+        while not self.done and (not len(self.t) or self.t[-1] < t[-1] or not self.stepped):
             self._extend()
             self._keep_from(t[0])  # a file that starts long before holds no more than a chunk
         values = np.zeros((len(t), 3))
