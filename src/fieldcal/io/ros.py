@@ -32,7 +32,9 @@ from __future__ import annotations
 
 import sqlite3
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from itertools import islice
+from operator import itemgetter
 from pathlib import Path
 from typing import Any
 
@@ -198,17 +200,8 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
             with reader:
                 wanted = [c for c in reader.connections if c.topic in chosen.values()
                           and c.msgtype in chosen]
-                batches: dict[str, list[bytes]] = {IMU: [], MAGNETIC_FIELD: []}
-                for connection, _, raw in reader.messages(connections=wanted):
-                    batch = batches[connection.msgtype]
-                    batch.append(raw)
-                    if len(batch) >= rows:
-                        _push(merger, connection.msgtype, _decode(batch, connection.msgtype,
-                                                                  ros1, deserialize))
-                        batch.clear()
-                        yield from _split(merger.pop(rows), labels)
-                for msgtype, batch in batches.items():
-                    _push(merger, msgtype, _decode(batch, msgtype, ros1, deserialize))
+                yield from _in_order(reader, wanted, merger, rows, labels,
+                                     lambda raws, kind: _decode(raws, kind, ros1, deserialize))
         except _errors() as err:
             raise _broken(path, err) from err
         yield from _split(merger.pop(rows, final=True), labels)
@@ -218,6 +211,33 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
                      units={name: units[name] for name in labels}, time="column",
                      clock_known=True, _read=chunks)
 
+
+def _in_order(reader: Any, wanted: list[Any], merger: Merger, rows: int,
+              labels: dict[str, str], decode: Callable[[list[bytes], str], np.ndarray]
+              ) -> Iterator[Chunk]:
+    """Read the topics' messages in the bag's order, ``rows`` at a time, decoded per topic.
+
+    A batch is split by topic with numpy on the identity of each message's connection
+    (rosbags hands out its own connection objects), so no Python statement runs per
+    message: a loop that looked at each message's type cost as much as rosbags' iteration.
+    """
+    messages = reader.messages(connections=wanted)
+    kinds = [(kind, np.array([id(c) for c in wanted if c.msgtype == kind]))
+             for kind in (IMU, MAGNETIC_FIELD)]
+    while batch := list(islice(messages, rows)):
+        owner = np.fromiter(map(id, map(_CONNECTION, batch)), np.int64, len(batch))
+        raws = list(map(_RAW, batch))
+        for kind, ids in kinds:
+            at = np.flatnonzero(np.isin(owner, ids)).tolist()
+            if len(at) == len(raws):
+                _push(merger, kind, decode(raws, kind))
+            elif at:
+                _push(merger, kind, decode(list(map(raws.__getitem__, at)), kind))
+        yield from _split(merger.pop(rows), labels)
+
+
+_CONNECTION = itemgetter(0)  # (connection, timestamp, raw message) -> its connection
+_RAW = itemgetter(2)  # (connection, timestamp, raw message) -> the raw message
 
 #: Message -> the float64 fields after its header (the message's fixed tail), and where the
 #: triads' axes are among them: Imu's linear_acceleration then angular_velocity (after the
@@ -236,26 +256,27 @@ def _decode(raws: list[bytes], msgtype: str, ros1: bool,
     """
     tail, picked = _TAIL[msgtype]
     out = np.empty((len(raws), 1 + len(picked)))
-    groups: dict[int, list[int]] = {}
-    for index, raw in enumerate(raws):
-        groups.setdefault(len(raw), []).append(index)
-    for length, rows in groups.items():
+    lengths = np.fromiter(map(len, raws), np.int64, len(raws))
+    for length in np.unique(lengths).tolist():
+        rows = np.flatnonzero(lengths == length)
         start = length - 8 * tail
-        block = np.frombuffer(b"".join(raws[i] for i in rows), np.uint8).reshape(len(rows), -1)
+        joined = b"".join(raws) if len(rows) == len(raws) else b"".join([raws[i] for i in rows])
         if start >= 16:
-            text = block[:, 12:16].copy().view("<u4")[:, 0].astype(np.int64)
+            # A view of the messages as records: only the fields read are touched (a copy of
+            # each message's tail, to align it, was a third of the decoding).
+            fields = np.frombuffer(joined, np.dtype({
+                "names": ["head", "sec", "nanosec", "text", "floats"],
+                "formats": ["<u2", "<u4" if ros1 else "<i4", "<u4", "<u4", ("<f8", tail)],
+                "offsets": [0, 4, 8, 12, start], "itemsize": length}))
+            text = fields["text"].astype(np.int64)
             if ros1:  # seq, sec, nsec, frame_id: no padding
                 fits = np.all(16 + text == start)
-                sec = block[:, 4:8].copy().view("<u4")[:, 0].astype(float)
             else:  # encapsulation (00 01: little-endian CDR), sec, nanosec, frame_id, padding
-                fits = (np.all(block[:, :2] == [0, 1])
+                fits = (np.all(fields["head"] == 0x0100)
                         and np.all(4 + -(-(12 + text) // 8) * 8 == start))
-                sec = block[:, 4:8].copy().view("<i4")[:, 0].astype(float)
             if fits:
-                nanosec = block[:, 8:12].copy().view("<u4")[:, 0].astype(float)
-                values = block[:, start:].copy().view("<f8")
-                out[rows, 0] = sec + nanosec * 1e-9
-                out[np.ix_(rows, range(1, 1 + len(picked)))] = values[:, picked]
+                out[rows, 0] = fields["sec"] + fields["nanosec"] * 1e-9
+                out[rows, 1:] = fields["floats"][:, picked]
                 continue
         for i in rows:
             out[i] = _fields(deserialize(raws[i], msgtype), msgtype)
