@@ -644,3 +644,24 @@ def test_the_parameters_name_the_offset_m_b_and_the_gyros_raw_unit_as_the_summar
     summary = capsys.readouterr().out
     assert re.search(rf"  bias      x .*  \[raw {re.escape(gyro.units)}\]\n", summary)
     assert f"[raw {gyro.units} per rad/s]" in summary
+
+
+def test_a_long_series_is_sampled_and_its_caption_says_how(made, tmp_path, monkeypatch):
+    """Past the figures' limits every k-th point is drawn, and the caption counts them."""
+    from fieldcal import figures
+
+    log, cal, _ = made["points"]
+    monkeypatch.setattr(figures, "MAX_LINE_POINTS", 100)
+    monkeypatch.setattr(figures, "MAX_POINTS", 50)
+    page = tmp_path / "sampled.html"
+    assert run(["report", str(cal), str(log), "-o", str(page), "-q"]) == 0
+    text = page.read_text(encoding="utf-8")
+    shown = dict(re.findall(r"<figure id='(\w+)'>.*?<figcaption>[^<]*Showing ([\d,]+ of "
+                            r"[\d,]+ samples \(every \d+\w\w\))\.</figcaption>", text, re.S))
+    rows = int(re.search(r"Showing \d+ of (\d+) samples", text)[1])
+    assert 250 < rows <= 300  # the point set's 300 rows, those the fit rejected aside
+    step = -(-rows // 100)
+    assert shown["accel_norm_error"] == f"{len(range(0, rows, step))} of {rows} samples " \
+                                        f"(every {step}{'rd' if step == 3 else 'th'})"
+    assert shown.keys() == {"accel_norm_error", "accel_sphere", "accel_coverage"}
+    assert "Showing" not in made["accel"][2].read_text(encoding="utf-8")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import re
+import weakref
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
@@ -95,9 +96,25 @@ def _dense(count: int) -> bool:
     return count > DENSE_POINTS
 
 
-def _thin(count: int, limit: int = MAX_POINTS) -> slice:
-    """Every k-th of ``count`` items, at most about ``limit`` of them."""
-    return slice(None, None, max(1, -(-count // limit)))
+#: The series each figure thinned: (drawn, of, every k-th), for its caption.
+_SAMPLED: weakref.WeakKeyDictionary[Any, list[tuple[int, int, int]]] = \
+    weakref.WeakKeyDictionary()
+
+
+def _thin(count: int, limit: int = MAX_POINTS, figure: Figure | None = None) -> slice:
+    """Every k-th of ``count`` items, at most about ``limit`` of them.
+
+    With ``figure``, a thinned series is recorded for :func:`sampled` (its caption says so).
+    """
+    step = max(1, -(-count // limit))
+    if figure is not None and step > 1:
+        _SAMPLED.setdefault(figure, []).append((len(range(0, count, step)), count, step))
+    return slice(None, None, step)
+
+
+def sampled(figure: Figure) -> list[tuple[int, int, int]]:
+    """Return what ``figure`` drew of its thinned series: (drawn, of, every k-th), each once."""
+    return list(dict.fromkeys(_SAMPLED.get(figure, [])))
 
 
 # -- norm error per pose (the seed paper's Fig. 3) ----------------------------------------------
@@ -112,7 +129,7 @@ def accel_norm_errors(run: AccelRun | PointRun, result: AccelResult) -> Figure:
     after = np.linalg.norm(result.apply(means), axis=1) - result.reference_norm
     before = run.before
     fig, (top, bottom) = _figure(2, 4.2, sharex=True)
-    shown = _thin(len(index), MAX_LINE_POINTS)
+    shown = _thin(len(index), MAX_LINE_POINTS, fig)
     dense = _dense(len(index[shown]))
     style = "o-" if len(index) <= 200 else "."
     if before is not None:
@@ -208,7 +225,7 @@ def _sphere_views(raw: np.ndarray, raw_rejected: np.ndarray, matrix: np.ndarray,
                   offset: np.ndarray, radius: float, raw_unit: str, unit: str) -> Figure:
     fig, axes = _figure(2, 5.4, ncols=3)
     distortion = np.linalg.inv(matrix) * radius  # raw = b + D u on the fitted ellipsoid
-    shown = raw[_thin(len(raw))]
+    shown = raw[_thin(len(raw), MAX_POINTS, fig)]
     calibrated = (shown - offset) @ matrix.T
     angle = np.linspace(0, 2 * np.pi, 181)
     circle = np.stack([np.cos(angle), np.sin(angle)])
@@ -297,7 +314,7 @@ def _sphere_map(held: np.ndarray, unused: np.ndarray, advised: dict[str, np.ndar
         ax.plot(lon, lat, "+", color="#999999", ms=6)
         ax.annotate(_short(name), (lon[0], lat[0]), fontsize=6, color="#666666",
                     xytext=(3, 3), textcoords="offset points")
-    lon, lat = _lon_lat(held[_thin(len(held))])
+    lon, lat = _lon_lat(held[_thin(len(held), MAX_POINTS, fig)])
     ax.plot(lon, lat, ".", color=USED, ms=5, label=held_label, rasterized=_dense(len(lon)))
     if len(unused):
         lon, lat = _lon_lat(unused)
@@ -328,8 +345,8 @@ def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
     assert run.reduced is not None
     blocks = run.reduced.blocks
     t = 0.5 * (blocks.t_start + blocks.t_end)
-    step = _thin(len(t), MAX_LINE_POINTS)
     fig, ax = _figure(1, 3.4)
+    step = _thin(len(t), MAX_LINE_POINTS, fig)
     for axis in range(3):
         ax.plot(t[step], blocks.mean[step, axis], lw=0.7, color=("#1f77b4", "#2ca02c",
                                                                   "#9467bd")[axis],
@@ -412,9 +429,8 @@ def mag_norms(run: MagRun, result: MagResult) -> Figure:
     before = 100 * (radius / np.mean(radius[kept]) - 1)
     after = 100 * (np.linalg.norm(result.apply(raw), axis=1) / result.reference_norm - 1)
     order = np.argsort(at, kind="stable")
-    step = _thin(len(order), MAX_LINE_POINTS)
-    shown = order[step]
     fig, (top, bottom) = _figure(2, 4.0, sharex=True)
+    shown = order[_thin(len(order), MAX_LINE_POINTS, fig)]
     top.plot(at[shown], before[shown], ".", color=BEFORE, ms=2, rasterized=_dense(len(shown)))
     top.set_ylabel("before [%]")
     bottom.plot(at[shown], after[shown], ".", color=AFTER, ms=2,
@@ -444,7 +460,7 @@ def mag_dip(run: MagRun) -> Figure | None:
         return None
     dips = alignment.dip_deg + alignment.residuals_deg
     fig, ax = _figure(1, 2.8)
-    index = np.arange(len(dips))[_thin(len(dips), MAX_LINE_POINTS)]
+    index = np.arange(len(dips))[_thin(len(dips), MAX_LINE_POINTS, fig)]
     ax.axhspan(alignment.dip_deg - alignment.dip_scatter_deg,
                alignment.dip_deg + alignment.dip_scatter_deg, color=AFTER, alpha=0.2, lw=0,
                label="mean ± scatter")

@@ -457,12 +457,21 @@ def _quality_table(rows: Sequence[tuple[str, ErrorSummary | None]], what: str) -
 
 
 def _figure(figures: dict[str, Figure], name: str, figure: Figure, caption: str) -> str:
-    from fieldcal.figures import svg  # noqa: PLC0415
+    """Return the figure as SVG with its caption, which says what it shows of a long series."""
+    from fieldcal.figures import sampled, svg  # noqa: PLC0415
 
     assert name in FIGURES
     figures[name] = figure
+    caption += "".join(f" Showing {drawn:,} of {total:,} samples (every {_ordinal(step)})."
+                       for drawn, total, step in sampled(figure))
     return (f"<figure id='{name}'>{svg(figure, name)}<figcaption>{_e(caption)}</figcaption>"
             "</figure>")
+
+
+def _ordinal(n: int) -> str:
+    """Write 2nd, 3rd, 4th, 11th, 21st."""
+    last = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{last}"
 
 
 def _verdicts(verdicts: Sequence[TriadVerdict], spell: _Spell) -> str:
