@@ -58,12 +58,11 @@ def _rosbags() -> Any:
     return library("rosbags", "rosbags", "ros", "ROS bags and MCAP files")
 
 
-def _open(path: Path) -> tuple[Any, Any, bool]:
-    """(reader, typestore, ros1) for ``path``; the reader is not opened yet."""
+def _open(path: Path) -> tuple[Any, bool]:
+    """(reader, ros1) for ``path``; the reader is not opened yet."""
     _rosbags()
     from rosbags.rosbag1 import Reader as Reader1  # noqa: PLC0415 - optional library
     from rosbags.rosbag2 import Reader as Reader2  # noqa: PLC0415
-    from rosbags.typesys import Stores, get_typestore  # noqa: PLC0415
 
     if not path.exists():
         raise InputError(f"{path} does not exist.")
@@ -71,17 +70,35 @@ def _open(path: Path) -> tuple[Any, Any, bool]:
         if not (path / "metadata.yaml").is_file():
             raise FormatError(f"{path} is a folder without metadata.yaml, not a ROS 2 bag: "
                               "give the bag's folder, or its .mcap file.")
-        return Reader2(path), get_typestore(Stores.LATEST), False
+        return Reader2(path), False
     with path.open("rb") as stream:
         magic = stream.read(16)
     if magic.startswith(_ROS1_MAGIC):
-        return Reader1(path), get_typestore(Stores.ROS1_NOETIC), True
+        return Reader1(path), True
     if magic.startswith(_MCAP_MAGIC):
-        return Reader2(path), get_typestore(Stores.LATEST), False
+        return Reader2(path), False
     if magic.startswith(_SQLITE_MAGIC):
         raise FormatError(f"{path} is the storage file of a ROS 2 bag: give the bag's folder "
                           "(the one with metadata.yaml) instead.")
     raise FormatError(f"{path} is neither a ROS 1 bag, a ROS 2 bag folder nor an MCAP file.")
+
+
+def _deserializer(ros1: bool) -> Callable[[bytes, str], Any]:
+    """Deserialise one message with rosbags, its type store made on first use.
+
+    Making the store imports and builds every ROS 2 distribution's types (0.9 s of a bag's
+    read), which only a message numpy cannot decode needs.
+    """
+    made: list[Any] = []
+
+    def deserialize(raw: bytes, msgtype: str) -> Any:
+        if not made:
+            from rosbags.typesys import Stores, get_typestore  # noqa: PLC0415
+
+            store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.LATEST)
+            made.append(store.deserialize_ros1 if ros1 else store.deserialize_cdr)
+        return made[0](raw, msgtype)
+    return deserialize
 
 
 def _broken(path: Path, err: Exception) -> FormatError:
@@ -117,7 +134,7 @@ def _errors() -> tuple[type[Exception], ...]:
 def topics(path: Path) -> dict[str, str]:
     """Topics of the bag fieldcal reads (Imu and MagneticField) -> their message type."""
     try:
-        reader, _, _ = _open(path)
+        reader, _ = _open(path)
         with reader:
             return {c.topic: c.msgtype for c in reader.connections
                     if c.msgtype in (IMU, MAGNETIC_FIELD)}
@@ -195,8 +212,8 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
         merger = Merger(str(path), {name: f"topic {label}"
                                     for name, label in labels.items() if name != "gyro"})
         try:
-            reader, store, ros1 = _open(path)
-            deserialize = store.deserialize_ros1 if ros1 else store.deserialize_cdr
+            reader, ros1 = _open(path)
+            deserialize = _deserializer(ros1)
             with reader:
                 wanted = [c for c in reader.connections if c.topic in chosen.values()
                           and c.msgtype in chosen]
