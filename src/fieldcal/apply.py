@@ -78,8 +78,9 @@ def apply(calibration: Calibration, recording: Recording, output: Path, *,
     ------
     InputError
         When the recording has none of the calibrated triads, or its calibrated
-        accelerometer reads nowhere near the calibration's gravity (the calibration is for
-        another sensor, range or unit).
+        accelerometer reads nowhere near the calibration's gravity over its first LEVEL_ROWS
+        rows (the calibration is for another sensor, range or unit); the output is then left
+        as it was.
     """
     applied = [name for name in recording.triads if name in calibration.sensors]
     if not applied:
