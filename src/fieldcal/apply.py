@@ -96,7 +96,7 @@ def apply(calibration: Calibration, recording: Recording, output: Path, *,
                    else _CsvSink(header, fast=_fast_csv(recording)))
     bar = Progress(total) if (sys.stderr.isatty() if progress is None else progress) else None
     rows = 0
-    level = _Level(calibration.accel.reference_norm if "accel" in applied else None,
+    level = _LevelCheck(calibration.accel.reference_norm if "accel" in applied else None,
                    recording.source)
     with AtomicWriter(output, replace=replace, binary=sink.binary) as writer:
         sink.open(writer)
@@ -243,7 +243,7 @@ class _ParquetSink:
             self.writer.close()
 
 
-class _Level:
+class _LevelCheck:
     """The calibrated accelerometer's level over the first LEVEL_ROWS rows, judged once.
 
     The rows are gathered across chunks, so the verdict does not depend on how the recording

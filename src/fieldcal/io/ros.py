@@ -133,11 +133,25 @@ def _errors() -> tuple[type[Exception], ...]:
 
 def topics(path: Path) -> dict[str, str]:
     """Topics of the bag fieldcal reads (Imu and MagneticField) -> their message type."""
+    reader, _, found = _opened(path)
+    reader.close()
+    return found
+
+
+def _opened(path: Path) -> tuple[Any, bool, dict[str, str]]:
+    """Open the bag: (its reader, open; ros1; the topics fieldcal reads -> their type).
+
+    Opening a sqlite3 bag counts its messages, reading the whole file (4 s of 395 MB).
+    """
     try:
-        reader, _ = _open(path)
-        with reader:
-            return {c.topic: c.msgtype for c in reader.connections
-                    if c.msgtype in (IMU, MAGNETIC_FIELD)}
+        reader, ros1 = _open(path)
+        reader.open()
+        try:
+            return reader, ros1, {c.topic: c.msgtype for c in reader.connections
+                                  if c.msgtype in (IMU, MAGNETIC_FIELD)}
+        except BaseException:
+            reader.close()
+            raise
     except _errors() as err:
         raise _broken(path, err) from err
 
@@ -198,8 +212,15 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
     """
     if instance is not None:
         raise InputError("A ROS bag has no sensor instances: choose the sensor with --topic.")
-    found = topics(path)
-    chosen = _choose(path, found, topic)
+    reader, ros1, found = _opened(path)
+    try:
+        chosen = _choose(path, found, topic)
+    except BaseException:
+        reader.close()
+        raise
+    # The first pass reads with the reader opened here: a second open counted the messages
+    # again, as long as rosbags' whole iteration of a sqlite3 bag.
+    held = [reader]
     labels: dict[str, str] = {}
     if IMU in chosen:
         labels.update(accel=chosen[IMU], gyro=chosen[IMU])
@@ -212,13 +233,15 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
         merger = Merger(str(path), {name: f"topic {label}"
                                     for name, label in labels.items() if name != "gyro"})
         try:
-            reader, ros1 = _open(path)
+            reader = held.pop() if held else _opened(path)[0]
             deserialize = _deserializer(ros1)
-            with reader:
+            try:
                 wanted = [c for c in reader.connections if c.topic in chosen.values()
                           and c.msgtype in chosen]
                 yield from _in_order(reader, wanted, merger, rows, labels,
                                      lambda raws, kind: _decode(raws, kind, ros1, deserialize))
+            finally:
+                reader.close()
         except _errors() as err:
             raise _broken(path, err) from err
         yield from _split(merger.pop(rows, final=True), labels)
