@@ -32,7 +32,9 @@ from __future__ import annotations
 
 import sqlite3
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from itertools import islice
+from operator import itemgetter
 from pathlib import Path
 from typing import Any
 
@@ -56,12 +58,11 @@ def _rosbags() -> Any:
     return library("rosbags", "rosbags", "ros", "ROS bags and MCAP files")
 
 
-def _open(path: Path) -> tuple[Any, Any, bool]:
-    """(reader, typestore, ros1) for ``path``; the reader is not opened yet."""
+def _open(path: Path) -> tuple[Any, bool]:
+    """(reader, ros1) for ``path``; the reader is not opened yet."""
     _rosbags()
     from rosbags.rosbag1 import Reader as Reader1  # noqa: PLC0415 - optional library
     from rosbags.rosbag2 import Reader as Reader2  # noqa: PLC0415
-    from rosbags.typesys import Stores, get_typestore  # noqa: PLC0415
 
     if not path.exists():
         raise InputError(f"{path} does not exist.")
@@ -69,17 +70,35 @@ def _open(path: Path) -> tuple[Any, Any, bool]:
         if not (path / "metadata.yaml").is_file():
             raise FormatError(f"{path} is a folder without metadata.yaml, not a ROS 2 bag: "
                               "give the bag's folder, or its .mcap file.")
-        return Reader2(path), get_typestore(Stores.LATEST), False
+        return Reader2(path), False
     with path.open("rb") as stream:
         magic = stream.read(16)
     if magic.startswith(_ROS1_MAGIC):
-        return Reader1(path), get_typestore(Stores.ROS1_NOETIC), True
+        return Reader1(path), True
     if magic.startswith(_MCAP_MAGIC):
-        return Reader2(path), get_typestore(Stores.LATEST), False
+        return Reader2(path), False
     if magic.startswith(_SQLITE_MAGIC):
         raise FormatError(f"{path} is the storage file of a ROS 2 bag: give the bag's folder "
                           "(the one with metadata.yaml) instead.")
     raise FormatError(f"{path} is neither a ROS 1 bag, a ROS 2 bag folder nor an MCAP file.")
+
+
+def _deserializer(ros1: bool) -> Callable[[bytes, str], Any]:
+    """Deserialise one message with rosbags, its type store made on first use.
+
+    Making the store imports and builds every ROS 2 distribution's types (0.9 s of a bag's
+    read), which only a message numpy cannot decode needs.
+    """
+    made: list[Any] = []
+
+    def deserialize(raw: bytes, msgtype: str) -> Any:
+        if not made:
+            from rosbags.typesys import Stores, get_typestore  # noqa: PLC0415
+
+            store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.LATEST)
+            made.append(store.deserialize_ros1 if ros1 else store.deserialize_cdr)
+        return made[0](raw, msgtype)
+    return deserialize
 
 
 def _broken(path: Path, err: Exception) -> FormatError:
@@ -114,11 +133,25 @@ def _errors() -> tuple[type[Exception], ...]:
 
 def topics(path: Path) -> dict[str, str]:
     """Topics of the bag fieldcal reads (Imu and MagneticField) -> their message type."""
+    reader, _, found = _opened(path)
+    reader.close()
+    return found
+
+
+def _opened(path: Path) -> tuple[Any, bool, dict[str, str]]:
+    """Open the bag: (its reader, open; ros1; the topics fieldcal reads -> their type).
+
+    Opening a sqlite3 bag counts its messages, reading the whole file (4 s of 395 MB).
+    """
     try:
-        reader, _, _ = _open(path)
-        with reader:
-            return {c.topic: c.msgtype for c in reader.connections
-                    if c.msgtype in (IMU, MAGNETIC_FIELD)}
+        reader, ros1 = _open(path)
+        reader.open()
+        try:
+            return reader, ros1, {c.topic: c.msgtype for c in reader.connections
+                                  if c.msgtype in (IMU, MAGNETIC_FIELD)}
+        except BaseException:
+            reader.close()
+            raise
     except _errors() as err:
         raise _broken(path, err) from err
 
@@ -179,8 +212,15 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
     """
     if instance is not None:
         raise InputError("A ROS bag has no sensor instances: choose the sensor with --topic.")
-    found = topics(path)
-    chosen = _choose(path, found, topic)
+    reader, ros1, found = _opened(path)
+    try:
+        chosen = _choose(path, found, topic)
+    except BaseException:
+        reader.close()
+        raise
+    # The first pass reads with the reader opened here: a second open counted the messages
+    # again, as long as rosbags' whole iteration of a sqlite3 bag.
+    held = [reader]
     labels: dict[str, str] = {}
     if IMU in chosen:
         labels.update(accel=chosen[IMU], gyro=chosen[IMU])
@@ -193,22 +233,15 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
         merger = Merger(str(path), {name: f"topic {label}"
                                     for name, label in labels.items() if name != "gyro"})
         try:
-            reader, store, ros1 = _open(path)
-            deserialize = store.deserialize_ros1 if ros1 else store.deserialize_cdr
-            with reader:
+            reader = held.pop() if held else _opened(path)[0]
+            deserialize = _deserializer(ros1)
+            try:
                 wanted = [c for c in reader.connections if c.topic in chosen.values()
                           and c.msgtype in chosen]
-                batches: dict[str, list[bytes]] = {IMU: [], MAGNETIC_FIELD: []}
-                for connection, _, raw in reader.messages(connections=wanted):
-                    batch = batches[connection.msgtype]
-                    batch.append(raw)
-                    if len(batch) >= rows:
-                        _push(merger, connection.msgtype, _decode(batch, connection.msgtype,
-                                                                  ros1, deserialize))
-                        batch.clear()
-                        yield from _split(merger.pop(rows), labels)
-                for msgtype, batch in batches.items():
-                    _push(merger, msgtype, _decode(batch, msgtype, ros1, deserialize))
+                yield from _in_order(reader, wanted, merger, rows, labels,
+                                     lambda raws, kind: _decode(raws, kind, ros1, deserialize))
+            finally:
+                reader.close()
         except _errors() as err:
             raise _broken(path, err) from err
         yield from _split(merger.pop(rows, final=True), labels)
@@ -218,6 +251,33 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
                      units={name: units[name] for name in labels}, time="column",
                      clock_known=True, _read=chunks)
 
+
+def _in_order(reader: Any, wanted: list[Any], merger: Merger, rows: int,
+              labels: dict[str, str], decode: Callable[[list[bytes], str], np.ndarray]
+              ) -> Iterator[Chunk]:
+    """Read the topics' messages in the bag's order, ``rows`` at a time, decoded per topic.
+
+    A batch is split by topic with numpy on the identity of each message's connection
+    (rosbags hands out its own connection objects), so no Python statement runs per
+    message: a loop that looked at each message's type cost as much as rosbags' iteration.
+    """
+    messages = reader.messages(connections=wanted)
+    kinds = [(kind, np.array([id(c) for c in wanted if c.msgtype == kind]))
+             for kind in (IMU, MAGNETIC_FIELD)]
+    while batch := list(islice(messages, rows)):
+        owner = np.fromiter(map(id, map(_CONNECTION, batch)), np.int64, len(batch))
+        raws = list(map(_RAW, batch))
+        for kind, ids in kinds:
+            at = np.flatnonzero(np.isin(owner, ids)).tolist()
+            if len(at) == len(raws):
+                _push(merger, kind, decode(raws, kind))
+            elif at:
+                _push(merger, kind, decode(list(map(raws.__getitem__, at)), kind))
+        yield from _split(merger.pop(rows), labels)
+
+
+_CONNECTION = itemgetter(0)  # (connection, timestamp, raw message) -> its connection
+_RAW = itemgetter(2)  # (connection, timestamp, raw message) -> the raw message
 
 #: Message -> the float64 fields after its header (the message's fixed tail), and where the
 #: triads' axes are among them: Imu's linear_acceleration then angular_velocity (after the
@@ -236,26 +296,27 @@ def _decode(raws: list[bytes], msgtype: str, ros1: bool,
     """
     tail, picked = _TAIL[msgtype]
     out = np.empty((len(raws), 1 + len(picked)))
-    groups: dict[int, list[int]] = {}
-    for index, raw in enumerate(raws):
-        groups.setdefault(len(raw), []).append(index)
-    for length, rows in groups.items():
+    lengths = np.fromiter(map(len, raws), np.int64, len(raws))
+    for length in np.unique(lengths).tolist():
+        rows = np.flatnonzero(lengths == length)
         start = length - 8 * tail
-        block = np.frombuffer(b"".join(raws[i] for i in rows), np.uint8).reshape(len(rows), -1)
+        joined = b"".join(raws) if len(rows) == len(raws) else b"".join([raws[i] for i in rows])
         if start >= 16:
-            text = block[:, 12:16].copy().view("<u4")[:, 0].astype(np.int64)
+            # A view of the messages as records: only the fields read are touched (a copy of
+            # each message's tail, to align it, was a third of the decoding).
+            fields = np.frombuffer(joined, np.dtype({
+                "names": ["head", "sec", "nanosec", "text", "floats"],
+                "formats": ["<u2", "<u4" if ros1 else "<i4", "<u4", "<u4", ("<f8", tail)],
+                "offsets": [0, 4, 8, 12, start], "itemsize": length}))
+            text = fields["text"].astype(np.int64)
             if ros1:  # seq, sec, nsec, frame_id: no padding
                 fits = np.all(16 + text == start)
-                sec = block[:, 4:8].copy().view("<u4")[:, 0].astype(float)
             else:  # encapsulation (00 01: little-endian CDR), sec, nanosec, frame_id, padding
-                fits = (np.all(block[:, :2] == [0, 1])
+                fits = (np.all(fields["head"] == 0x0100)
                         and np.all(4 + -(-(12 + text) // 8) * 8 == start))
-                sec = block[:, 4:8].copy().view("<i4")[:, 0].astype(float)
             if fits:
-                nanosec = block[:, 8:12].copy().view("<u4")[:, 0].astype(float)
-                values = block[:, start:].copy().view("<f8")
-                out[rows, 0] = sec + nanosec * 1e-9
-                out[np.ix_(rows, range(1, 1 + len(picked)))] = values[:, picked]
+                out[rows, 0] = fields["sec"] + fields["nanosec"] * 1e-9
+                out[rows, 1:] = fields["floats"][:, picked]
                 continue
         for i in rows:
             out[i] = _fields(deserialize(raws[i], msgtype), msgtype)
