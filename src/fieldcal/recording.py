@@ -56,6 +56,8 @@ class Chunk(NamedTuple):
 
     t: np.ndarray
     triads: dict[str, np.ndarray]
+    #: (n,) the sensor's temperature, °C, when the recording has one (``Recording.temperature``).
+    temperature: np.ndarray | None = None
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -81,6 +83,10 @@ class Recording:
     clock_known : bool
         The reader turned the format's own time stamps into seconds (a flight log's µs, a
         bag's ns), so their unit is not in doubt, as a CSV's ``t`` column's may be.
+    temperature : {None, "stated", "assumed"}
+        Whether every chunk carries the sensor's temperature in °C (``Chunk.temperature``):
+        None, no temperature; ``stated``, its unit is known (``temp_c``, a flight log's field);
+        ``assumed``, read as °C because nothing states a unit (a column ``temp``).
     """
 
     source: str
@@ -90,6 +96,7 @@ class Recording:
     rate_hz: float | None = None
     notes: tuple[str, ...] = ()
     clock_known: bool = False
+    temperature: str | None = None
     _read: Callable[[int], Iterator[Chunk]] = field(repr=False)
 
     def __post_init__(self) -> None:
@@ -97,6 +104,9 @@ class Recording:
         unknown = [name for name in self.triads if name not in TRIADS]
         if unknown:
             raise ValueError(f"Expected triads from {tuple(TRIADS)}, got {unknown}.")
+        if self.temperature not in (None, "stated", "assumed"):
+            raise ValueError(f"Expected `temperature` None, stated or assumed, got "
+                             f"{self.temperature!r}.")
         if self.time not in ("column", "rate", "index"):
             raise ValueError(f"Expected `time` to be column, rate or index, got {self.time!r}.")
         unknown = [name for name in self.units if name not in self.triads]
@@ -148,6 +158,7 @@ class Recording:
     def from_arrays(*, t: np.ndarray | None = None, rate_hz: float | None = None,
                     accel: np.ndarray | None = None, gyro: np.ndarray | None = None,
                     mag: np.ndarray | None = None, units: Mapping[str, str] | None = None,
+                    temperature_c: np.ndarray | None = None,
                     source: str = "arrays") -> Recording:
         """Make a recording of samples in memory.
 
@@ -162,6 +173,8 @@ class Recording:
             Raw readings of each triad present.
         units : Mapping, optional
             Triad name -> raw unit (``{"accel": "g", "gyro": "deg/s"}``); ``auto`` otherwise.
+        temperature_c : array_like, shape (N,), optional
+            The sensor's temperature at each sample, °C.
         source : str
             What the samples are called in messages.
 
@@ -206,6 +219,12 @@ class Recording:
             if np.any(np.diff(stamps) < 0):
                 raise InputError("t must not decrease: sort the samples by time.")
         time = "column" if stamps is not None else "rate" if rate_hz is not None else "index"
+        temperature = None
+        if temperature_c is not None:
+            temperature = np.asarray(temperature_c, dtype=float)
+            if temperature.shape != (count,):
+                raise InputError(f"temperature_c must hold {count} values, got shape "
+                                 f"{temperature.shape}.")
 
         def read(rows: int) -> Iterator[Chunk]:
             for start in range(0, count, rows):
@@ -217,7 +236,9 @@ class Recording:
                     if rate_hz is not None:
                         chunk_t = chunk_t / rate_hz
                 yield Chunk(t=chunk_t,
-                            triads={name: values[start:stop] for name, values in given.items()})
+                            triads={name: values[start:stop] for name, values in given.items()},
+                            temperature=None if temperature is None else temperature[start:stop])
 
         return Recording(source=source, triads=tuple(given), units=dict(units or {}),
-                         time=time, rate_hz=rate_hz, _read=read)
+                         time=time, rate_hz=rate_hz, _read=read,
+                         temperature=None if temperature is None else "stated")

@@ -45,6 +45,13 @@ TRIAD_WORDS = {
 TIME_WORDS = ("t", "time", "timestamp", "time_stamp", "ts", "sec", "secs", "second", "seconds",
               "elapsed", "elapsed_time", "time_elapsed")
 
+#: A column of the sensor's temperature: one of these words, then optionally its unit after a
+#: separator or in brackets (``temp``, ``temperature``, ``temp_c``, ``Temperature (°C)``,
+#: ``imu_temp_f``).
+TEMPERATURE_NAME = re.compile(
+    r"(?:imu[ _]?)?(?:temp|temperature)(?:[ _]?[\[(]?(?:deg[ _]?)?(?P<unit>°?c|celsius|°?f|"
+    r"fahrenheit)[\])]?)?", re.IGNORECASE)
+
 #: Time columns whose unit their writer fixes: ``rostopic echo -p`` writes ``%time`` in ns.
 FIXED_TIME = {"%time": 1e9}
 
@@ -249,6 +256,10 @@ class ColumnMap:
         left unread; where each triad's unit came from is :func:`unit_notes`'.
     bare : tuple of str
         The columns read as the ``bare`` triad (named ``x``, ``y``, ``z`` only).
+    temperature : str or None
+        The one column of the sensor's temperature (:data:`TEMPERATURE_NAME`), if any.
+    temperature_unit : {"C", "F", "auto"}
+        The unit its name states (``auto``: none, read as °C).
     """
 
     found: dict[str, str]
@@ -256,6 +267,8 @@ class ColumnMap:
     ticks_per_s: float = 1.0
     notes: tuple[str, ...] = ()
     bare: tuple[str, ...] = ()
+    temperature: str | None = None
+    temperature_unit: str = "auto"
 
     @property
     def raw_units(self) -> dict[str, str]:
@@ -374,13 +387,30 @@ def map_columns(names: Sequence[str], columns: Mapping[str, str] | None = None, 
     notes: list[str] = []
     units = _triad_units(mapped, spellings, notes)
     ticks = _time_ticks(found, spellings, notes)
+    temperature, unit = _temperature(names, set(found.values()), notes)
     if numeric is not None:
-        notes += _unread(list(names), numeric, mapped, bare)
+        notes += _unread([n for n in names if n != temperature], numeric, mapped, bare)
     bared = tuple(name for name in mapped.found.values()
                   if bare is not None and spelling(name) is None
                   and (s := spellings.get(name)) is not None and s.canonical in TRIADS[bare])
     return ColumnMap(found=mapped.found, units=units, ticks_per_s=ticks, notes=tuple(notes),
-                     bare=bared)
+                     bare=bared, temperature=temperature, temperature_unit=unit)
+
+
+def _temperature(names: Sequence[str], claimed: set[str], notes: list[str]
+                 ) -> tuple[str | None, str]:
+    """Find the one temperature column no canonical name reads, and the unit its name states."""
+    matches = [(name, match) for name in names if name not in claimed
+               and len(name) <= MAX_NAME_CHARS
+               and (match := TEMPERATURE_NAME.fullmatch(name.strip())) is not None]
+    if len(matches) != 1:
+        if matches:
+            notes.append(f"temperature not read: the columns {_and([n for n, _ in matches])} "
+                         "each name one")
+        return None, "auto"
+    name, match = matches[0]
+    unit = (match.group("unit") or "").lower().lstrip("°")
+    return name, {"": "auto", "c": "C", "celsius": "C"}.get(unit, "F")
 
 
 def _time_ticks(found: Mapping[str, str], spellings: Mapping[str, Spelling | None],

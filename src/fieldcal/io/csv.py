@@ -100,6 +100,7 @@ class CsvLog:
         wanted = [c for c in ("t",) if c in self.indices]
         for triad in self.triads:
             wanted.extend(TRIADS[triad])
+        wanted += [c for c in ("temp",) if c in self.indices]  # °C, or °F: converted below
         usecols = [self.indices[c] for c in wanted]
         starts = {name: wanted.index(TRIADS[name][0]) for name in self.triads}
         last_t = -np.inf
@@ -142,7 +143,9 @@ class CsvLog:
                     t = (row + np.arange(len(data))).astype(float)
                 # The triads were parsed in column order: slices of ``data``, not copies.
                 triads = {name: data[:, start:start + 3] for name, start in starts.items()}
-                yield Chunk(t=t, triads=triads)
+                temp = values.get("temp")
+                if_f = temp is not None and self.named.temperature_unit == "F"
+                yield Chunk(t=t, triads=triads, temperature=(temp - 32) / 1.8 if if_f else temp)
                 row += len(data)
         if row == 0:
             raise FormatError(f"{self.path} has a header but no data rows: record a log first.")
@@ -493,6 +496,7 @@ def open_log(path: Path, *, columns: dict[str, str] | None = None,
                         "mag)"))
     notes += named.notes
     indices = {canonical: header.index(name) for canonical, name in named.found.items()}
+    indices |= {"temp": header.index(named.temperature)} if named.temperature else {}
     if rate_hz is not None:
         check_rate(rate_hz)
         if "t" in indices:
@@ -778,7 +782,7 @@ def read_as(path: Path, triad: str, *, columns: dict[str, str] | None = None,
         raise FormatError(f"{path} holds no {triad} (it holds {', '.join(log.triads)}): give "
                           f"the {triad}'s file, or name its columns {', '.join(TRIADS[triad])}.")
     kept = {name: index for name, index in log.indices.items()
-            if name == "t" or name in TRIADS[triad]}
+            if name in ("t", "temp") or name in TRIADS[triad]}
     return _recording(replace(log, indices=kept), units)
 
 
@@ -791,4 +795,6 @@ def _recording(log: CsvLog, units: dict[str, str] | None) -> Recording:
     notes = log.notes + tuple(unit_notes(log.named, given))
     return Recording(source=str(log.path), triads=tuple(log.triads), time=time,
                      rate_hz=log.rate_hz, notes=notes, units={**named, **given},
+                     temperature=None if "temp" not in log.indices else
+                     "assumed" if log.named.temperature_unit == "auto" else "stated",
                      _read=lambda rows: log.chunks(rows))
