@@ -108,9 +108,10 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     row_by_row = rate is None or per_sample
     for chunk in itertools.chain(head, chunks):
         # Raw gyro: the detector recognises its unit and gates on it.
-        accumulator.feed(chunk.t, chunk.triads[primary],
-                         {name: values for name, values in chunk.triads.items()
-                          if name != primary})
+        others = {name: values for name, values in chunk.triads.items() if name != primary}
+        if chunk.temperature is not None:
+            others[static.TEMPERATURE] = chunk.temperature[:, None]  # its block means, as a triad's
+        accumulator.feed(chunk.t, chunk.triads[primary], others)
         if keeper is not None:
             keeper.feed(chunk)
         if row_by_row and accumulator.sample_count > ROW_BY_ROW_MAX:

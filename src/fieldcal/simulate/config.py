@@ -432,6 +432,18 @@ class SimConfig:
     tumble_turns : float
         Turns of the spiral swept by 'up' during a tumble; its turns are 180°/``tumble_turns``
         apart on the sphere.
+    temperature_c : tuple of float or None
+        The sensor's temperature at the start and at the end of the recording, °C, ramped
+        linearly in time between them and written as a ``temp`` column; None (the default):
+        no temperature, and no temperature dependence. Static poses only.
+    accel_temp_bias : tuple of float
+        The accelerometer's bias polynomial in ``τ = T − T_ref`` (``T_ref`` the middle of
+        ``temperature_c``): 9 values, the x, y, z coefficients of τ, then of τ², then of τ³,
+        raw units per °C, °C², °C³, added to the reading (``raw = D(T)·a + b + Σ c_k τ^k``).
+    accel_temp_scale : tuple of float
+        The relative change of each row of ``D`` per °C: ``D(T) = diag(1 + s·τ)·D``.
+    gyro_temp_bias_rad_s : tuple of float
+        The gyro's bias polynomial in τ as ``accel_temp_bias``, rad/s per °C, °C², °C³.
     """
 
     poses: str = option("faces-corners", "--poses", choices=POSE_SETS, show_default=True)
@@ -535,6 +547,21 @@ class SimConfig:
     tumble_turns: float = option(8.0, "--tumble-turns",
                                  "Turns of the spiral swept by 'up' during the tumble.", low=0,
                                  high=1e4, low_open=True, show_default=True)
+    temperature_c: tuple[float, float] | None = option(
+        None, "--temperature", "Ramp the sensor's temperature from START to END °C over the "
+        "recording, written as a temp column [default: none].", count=2, metavar="START,END",
+        high=150.0, stated=True)
+    accel_temp_bias: tuple[float, ...] = option(
+        (0.0,) * 9, "--accel-temp-bias", "Accel bias polynomial in T minus the middle of "
+        "--temperature: x,y,z per degC, then per degC^2, per degC^3, raw units [default: all "
+        "0].", count=9, metavar="X1,Y1,Z1,...,Z3", high=1e6, stated=True)
+    accel_temp_scale: tuple[float, float, float] = option(
+        (0.0,) * 3, "--accel-temp-scale", "Relative accel scale change per degC of each axis "
+        "[default: 0,0,0].", count=3, metavar="SX,SY,SZ", high=0.1, stated=True)
+    gyro_temp_bias_rad_s: tuple[float, ...] = option(
+        (0.0,) * 9, "--gyro-temp-bias", "Gyro bias polynomial in T as --accel-temp-bias, "
+        "rad/s per degC^k [default: all 0].", count=9, metavar="X1,Y1,Z1,...,Z3", high=1.0,
+        stated=True)
 
     def __post_init__(self) -> None:
         """Validate the fields (ValueError names the one at fault in backticks)."""
@@ -550,7 +577,8 @@ class SimConfig:
             raise ValueError(f"Expected `accel_model` to be an AccelModel, got "
                              f"{type(self.accel_model).__name__}.")
         for name, size in (("gyro_bias_rad_s", 3), ("gyro_scale", 3), ("gyro_misalignment", 6),
-                           ("gyro_g_sensitivity", 9)):
+                           ("gyro_g_sensitivity", 9), ("accel_temp_bias", 9),
+                           ("accel_temp_scale", 3), ("gyro_temp_bias_rad_s", 9)):
             value = tuple(float(x) for x in getattr(self, name))
             if len(value) != size or not all(math.isfinite(x) for x in value):
                 raise ValueError(f"Expected `{name}` to have {size} values, all finite, "
@@ -583,12 +611,41 @@ class SimConfig:
         if self.poses not in POSE_SETS:
             raise ValueError(f"Expected `poses` to be one of {POSE_SETS}, got {self.poses!r}.")
         self._check_new_triads()
+        self._check_temperature()
         if self.point_set:
             self._check_point_set()
         else:
             self._check_timeline()
         if self.mag is not None:
             self._check_bursts(self.mag)
+
+    def _check_temperature(self) -> None:
+        thermal = any(self.accel_temp_bias + self.accel_temp_scale + self.gyro_temp_bias_rad_s)
+        if self.temperature_c is None:
+            if thermal:
+                raise ValueError("Expected `temperature_c` for a temperature dependence, got "
+                                 "none.")
+            return
+        value = tuple(float(x) for x in self.temperature_c)
+        if len(value) != 2 or not all(math.isfinite(x) for x in value):
+            raise ValueError(f"Expected `temperature_c` to have 2 finite values, got "
+                             f"{self.temperature_c}.")
+        object.__setattr__(self, "temperature_c", value)
+        if self.point_set or self.motion != "poses":
+            raise ValueError("Expected static poses (not `point_set`, not `motion` tumble) "
+                             "with `temperature_c`.")
+
+    def temperature_at(self, t_s: np.ndarray) -> np.ndarray:
+        """Return the sensor's temperature (N,), °C, at the true times ``t_s`` (N,), s."""
+        assert self.temperature_c is not None
+        start, end = self.temperature_c
+        return start + (end - start) * np.clip(np.asarray(t_s) / self.duration_s, 0.0, 1.0)
+
+    @property
+    def reference_temperature_c(self) -> float:
+        """The middle of ``temperature_c``, °C: the τ = 0 of the thermal coefficients."""
+        assert self.temperature_c is not None
+        return 0.5 * (self.temperature_c[0] + self.temperature_c[1])
 
     def _check_new_triads(self) -> None:
         if self.mag is not None and not isinstance(self.mag, MagConfig):

@@ -26,10 +26,23 @@ from fieldcal.simulate.result import Simulation
 
 
 # -- the simulation ------------------------------------------------------------------------
+def _thermal_bias(coefficients: tuple[float, ...], tau_c: np.ndarray) -> np.ndarray:
+    """Return the bias polynomial (M, 3) of 9 ``coefficients`` (τ, τ², τ³ rows) at τ (M,), °C."""
+    rows = np.reshape(coefficients, (3, 3))
+    return np.asarray(np.stack([tau_c, tau_c**2, tau_c**3], axis=1) @ rows)
+
+
 def _accel_reading(config: SimConfig, model: AccelModel, specific_force: np.ndarray,
-                   noise_raw: float, rng: np.random.Generator) -> np.ndarray:
-    """Raw accelerometer readings (M, 3) of a specific force (M, 3) in m/s^2, platform frame."""
+                   noise_raw: float, rng: np.random.Generator,
+                   tau_c: np.ndarray | None = None) -> np.ndarray:
+    """Raw accelerometer readings (M, 3) of a specific force (M, 3) in m/s^2, platform frame.
+
+    ``tau_c`` (M,): the temperature minus the reference, °C, for the thermal terms.
+    """
     raw = model.to_raw(specific_force)
+    if tau_c is not None:
+        raw = (model.bias + (raw - model.bias) * (1.0 + np.outer(tau_c, config.accel_temp_scale))
+               + _thermal_bias(config.accel_temp_bias, tau_c))
     if noise_raw:
         raw += noise_raw * rng.standard_normal(raw.shape)
     if config.accel_quantum:
@@ -42,10 +55,12 @@ def _accel_reading(config: SimConfig, model: AccelModel, specific_force: np.ndar
 
 
 def _gyro_reading(config: SimConfig, omega: np.ndarray, noise_rad_s: float,
-                  rng: np.random.Generator, specific_force: np.ndarray) -> np.ndarray:
+                  rng: np.random.Generator, specific_force: np.ndarray,
+                  tau_c: np.ndarray | None = None) -> np.ndarray:
     """Raw gyro readings (M, 3) of a true rate (M, 3) in rad/s, platform frame.
 
-    A g-sensitive gyro also senses ``G·f`` of the true specific force ``f`` (M, 3), m/s².
+    A g-sensitive gyro also senses ``G·f`` of the true specific force ``f`` (M, 3), m/s²; at
+    ``tau_c`` (M,) °C from the reference temperature, its bias polynomial is added.
     """
     if any(config.gyro_g_sensitivity):
         omega = omega + specific_force @ np.reshape(config.gyro_g_sensitivity, (3, 3)).T
@@ -53,6 +68,8 @@ def _gyro_reading(config: SimConfig, omega: np.ndarray, noise_rad_s: float,
         gyro = omega @ config.gyro_matrix.T + np.array(config.gyro_bias_rad_s)
     else:
         gyro = omega * np.array(config.gyro_scale) + np.array(config.gyro_bias_rad_s)
+    if tau_c is not None:
+        gyro = gyro + _thermal_bias(config.gyro_temp_bias_rad_s, tau_c)
     if noise_rad_s:
         gyro += noise_rad_s * rng.standard_normal(gyro.shape)
     if config.gyro_units != "rad/s":
@@ -370,7 +387,7 @@ def _simulate_poses(config: SimConfig, model: AccelModel,
         holds=holds, directions=directions, creeping=creeping, disturbed=disturbed,
         bump_start_s=bump_start_s, noisy=noisy, outliers=np.zeros(p, dtype=bool),
         motion_rotvecs=motion_rotvecs, config=config, mag_raw=mag_raw, mag_bursts=bursts,
-        mag_burst_uT=extra))
+        mag_burst_uT=extra, temperature_c=path.temperature_c))
 
 
 class _PosePath:
@@ -402,6 +419,8 @@ class _PosePath:
         self.gyro_raw = np.empty((self.n, 3)) if config.gyro else None
         self.field_world = None if config.mag is None else config.mag.field_world_uT
         self.field_body = np.empty((self.n, 3)) if config.mag is not None else None
+        self.temperature_c = (None if config.temperature_c is None
+                              else config.temperature_at(self.t_s))
 
     def chosen_holds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Choose the holds (P,) that creep, get a knock and are noisy: never the first."""
@@ -424,13 +443,16 @@ class _PosePath:
         m = len(angle)
         # Row vectors: v @ r_start is r_startᵀ v.
         specific_force = rotate(axis, -angle, (self.gravity_world + accel_world) @ r_start)
+        tau_c = None
+        if self.temperature_c is not None:
+            tau_c = self.temperature_c[rows] - config.reference_temperature_c
         self.accel_raw[rows] = _accel_reading(config, self.model, specific_force,
-                                              self.accel_noise_raw, rng)
+                                              self.accel_noise_raw, rng, tau_c)
         if self.gyro_raw is not None:
             omega = rate[:, None] * axis + rotate(axis, -angle, np.tile(
                 self.earth_world @ r_start, (m, 1)))
             self.gyro_raw[rows] = _gyro_reading(config, omega, gyro_noise_rad_s, rng,
-                                                specific_force)
+                                                specific_force, tau_c)
         if self.field_body is not None:
             assert self.field_world is not None
             self.field_body[rows] = rotate(axis, -angle, np.tile(self.field_world @ r_start,

@@ -60,6 +60,9 @@ class Simulation:
         ``[first, end)`` rows of each outlier burst, in order; None without ``config.mag``.
     mag_burst_uT : numpy.ndarray, shape (K, 3), or None
         The extra field of each burst, µT, platform frame; None without ``config.mag``.
+    temperature_c : numpy.ndarray, shape (N,), or None
+        The sensor's temperature at each sample, °C (``config.temperature_c``), written as
+        the ``temp`` column; None without one.
     config : SimConfig
         What was simulated.
     """
@@ -79,6 +82,7 @@ class Simulation:
     mag_raw: np.ndarray | None = None
     mag_bursts: np.ndarray | None = None
     mag_burst_uT: np.ndarray | None = None
+    temperature_c: np.ndarray | None = None
 
     def truth(self) -> dict[str, Any]:
         """Return the known truth as plain JSON values (dicts, lists, str, float, int, bool, None).
@@ -139,8 +143,12 @@ class Simulation:
             # A gyro without g-sensitivity keeps the truth it had before the field came.
             "config": {f.name: _json_value(getattr(cfg, f.name))
                        for f in dataclasses.fields(cfg)
-                       if f.name != "gyro_g_sensitivity" or any(cfg.gyro_g_sensitivity)},
+                       if (f.name != "gyro_g_sensitivity" or any(cfg.gyro_g_sensitivity))
+                       and (f.name not in THERMAL_FIELDS or cfg.temperature_c is not None)},
         }
+        if cfg.temperature_c is not None:
+            # Only with a temperature, so that recordings without one keep their truth.
+            truth["thermal"] = _thermal_truth(cfg)
         if cfg.mag is not None:
             # Only with a magnetometer, so that recordings without one keep their truth.
             truth["mag"] = self._mag_truth(cfg.mag)
@@ -178,6 +186,28 @@ class Simulation:
                  "end_s": float(end / rate) if timed else None, "field_uT": extra.tolist()}
                 for (first, end), extra in zip(self.mag_bursts, self.mag_burst_uT, strict=True)],
         }
+
+
+#: The configuration's thermal fields: in the truth's ``config`` only with a temperature.
+THERMAL_FIELDS = ("temperature_c", "accel_temp_bias", "accel_temp_scale", "gyro_temp_bias_rad_s")
+
+
+def _thermal_truth(cfg: SimConfig) -> dict[str, Any]:
+    """Return the temperature dependence of :meth:`Simulation.truth`.
+
+    ``reference_c`` (the τ = 0), ``range_c``, and per sensor the bias polynomial's
+    coefficients of τ, τ², τ³ (rows of x, y, z) in raw units per °C^k (the gyro's converted
+    from rad/s with its raw unit), and the accelerometer's relative scale slope per °C.
+    """
+    assert cfg.temperature_c is not None
+    k = cfg.gyro_raw_per_rad_s
+    return {
+        "reference_c": cfg.reference_temperature_c,
+        "range_c": sorted(cfg.temperature_c),
+        "accel": {"bias": np.reshape(cfg.accel_temp_bias, (3, 3)).tolist(),
+                  "scale": list(cfg.accel_temp_scale)},
+        "gyro": {"bias": (k * np.reshape(cfg.gyro_temp_bias_rad_s, (3, 3))).tolist()},
+    }
 
 
 def _accel_truth(cfg: SimConfig) -> dict[str, Any]:
@@ -242,13 +272,13 @@ WRITE_ROWS = 100_000
 
 
 def csv_columns(simulation: Simulation) -> list[str]:
-    """Return the CSV header: t (unless a point set), then each triad's x, y, z."""
+    """Return the CSV header: t (unless a point set), each triad's x, y, z, then any temp."""
     names = [] if simulation.t_s is None else ["t"]
     for prefix, raw in (("a", simulation.accel_raw), ("g", simulation.gyro_raw),
                         ("m", simulation.mag_raw)):
         if raw is not None:
             names += [prefix + axis for axis in "xyz"]
-    return names
+    return names + ([] if simulation.temperature_c is None else ["temp"])
 
 
 def write_csv(simulation: Simulation, stream: IO[str]) -> int:
@@ -257,7 +287,9 @@ def write_csv(simulation: Simulation, stream: IO[str]) -> int:
     WRITE_ROWS rows at a time, so the text never exists whole (9.8 M rows once took 6 GB).
     """
     parts = [raw for raw in (None if simulation.t_s is None else simulation.t_s[:, None],
-                             simulation.accel_raw, simulation.gyro_raw, simulation.mag_raw)
+                             simulation.accel_raw, simulation.gyro_raw, simulation.mag_raw,
+                             None if simulation.temperature_c is None
+                             else simulation.temperature_c[:, None])
              if raw is not None]
     rows = len(parts[0])
     names = csv_columns(simulation)

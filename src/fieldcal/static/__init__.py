@@ -25,7 +25,7 @@ else works on blocks:
   weighted by its own noise (``Pose.own_noise``) or a :class:`Rejection` that says why.
 """
 
-from fieldcal.static.blocks import BlockAccumulator, Blocks
+from fieldcal.static.blocks import TEMPERATURE, BlockAccumulator, Blocks
 from fieldcal.static.detection import (
     DEFAULT_SETTINGS,
     Detection,
@@ -40,7 +40,7 @@ from fieldcal.static.gyro_units import GYRO_UNITS, recognise_gyro_units
 from fieldcal.static.poses import Pose, Rejection, pooled_noise, pose_mean_variance
 
 __all__ = [
-    "DEFAULT_SETTINGS", "GYRO_UNITS", "BlockAccumulator", "Blocks", "Detection",
+    "DEFAULT_SETTINGS", "GYRO_UNITS", "TEMPERATURE", "BlockAccumulator", "Blocks", "Detection",
     "DetectorSettings", "Pose", "Rejection", "block_length", "detect", "motion_stretches",
     "pooled_noise", "pose_mean_variance", "poses_from_intervals", "recognise_gyro_units",
     "window_samples_of",

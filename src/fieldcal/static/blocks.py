@@ -18,6 +18,10 @@ import numpy as np
 from fieldcal.errors import InsufficientDataError
 
 
+#: The key of the per-block mean temperature (°C, shape (B, 1)) in ``Blocks.means``.
+TEMPERATURE = "temperature"
+
+
 @dataclass(frozen=True, kw_only=True, eq=False)
 class Blocks:
     """Per-block statistics of a recording; B blocks of ``length`` samples (the last may be short).
@@ -38,7 +42,8 @@ class Blocks:
     m2: np.ndarray  #: (B, 3) sum of squared deviations from that mean, raw units²
     low: np.ndarray  #: (B, 3) lowest accel reading, raw units
     high: np.ndarray  #: (B, 3) highest accel reading, raw units
-    #: Per-block mean of every other triad (gyro, mag), raw units, shape (B, 3) each.
+    #: Per-block mean of every other triad (gyro, mag), raw units, shape (B, 3) each; and of
+    #: the temperature (``TEMPERATURE``), °C, shape (B, 1), when the recording has one.
     means: Mapping[str, np.ndarray]
     quantum: np.ndarray  #: estimated LSB per axis (0 when not quantised)
     gyro_quantum: np.ndarray = field(default_factory=lambda: np.zeros(3))  #: gyro LSB per axis

@@ -9,7 +9,7 @@ import numpy as np
 
 from fieldcal import stats
 from fieldcal.errors import InsufficientDataError, option
-from fieldcal.static.blocks import Blocks
+from fieldcal.static.blocks import TEMPERATURE, Blocks
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -31,6 +31,8 @@ class Pose:
     #: A hold noisier than the log's still noise (hand-held), weighted by its own batch
     #: variance rather than the pooled noise (:func:`pose_mean_variance`).
     own_noise: bool = False
+    #: The mean temperature over the pose, °C, when the recording has one.
+    temperature_c: float | None = None
 
 
 class Rejection(NamedTuple):
@@ -85,10 +87,13 @@ def pose_from_blocks(blocks: Blocks, ranges: list[tuple[int, int]]) -> Pose:
         batch_variance, dof = variance, int(total - 1)
     first, last = ranges[0][0], ranges[-1][1]
     spans = tuple((float(blocks.t_start[a]), float(blocks.t_end[b - 1])) for a, b in ranges)
+    temps = blocks.means.get(TEMPERATURE)
+    temperature = None if temps is None else float(n @ temps[index, 0] / total)
     return Pose(start=int(blocks.start[first]), end=int(blocks.end[last - 1]),
                 t_start=float(blocks.t_start[first]), t_end=float(blocks.t_end[last - 1]),
                 n=int(total), mean=mean, variance=variance,
-                batch_variance=batch_variance, batch_dof=int(dof), spans=spans)
+                batch_variance=batch_variance, batch_dof=int(dof), spans=spans,
+                temperature_c=temperature)
 
 
 def pooled_noise(poses: list[Pose], floor: np.ndarray | float = 0.0) -> np.ndarray:
