@@ -4,6 +4,7 @@
 (:mod:`~fieldcal.calibration.quality`); :mod:`~fieldcal.calibration.device` the
 :class:`Calibration` of a device, saved and loaded; :mod:`~fieldcal.calibration.calfile` the
 file's layout checks (JSON Schema, strict JSON), reading and writing;
+:mod:`~fieldcal.calibration.thermal` a triad's temperature terms;
 :mod:`~fieldcal.calibration.verdicts` the verdict of each result (imported on its own: it
 needs the gyro's model terms).
 """
@@ -34,6 +35,7 @@ from fieldcal.calibration.results import (
     GyroResult,
     MagResult,
 )
+from fieldcal.calibration.thermal import ThermalTerms
 
 __all__ = [
     "ANGLE_NAMES", "GYRO_KINDS", "INTERVAL_UNITS", "MATRIX_RANGE", "MAX_CONDITION",
@@ -41,4 +43,5 @@ __all__ = [
     "Calibration", "CoverageSummary", "Dip", "DroppedPose", "ErrorSummary", "GyroGSensitivity",
     "GyroResult",
     "MagCoverage", "MagQuality", "MagResult", "RateTableQuality", "RotationQuality",
+    "ThermalTerms",
 ]

@@ -589,6 +589,10 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_gyro(da
             data_keys.remove('correction')
             data__correction = data['correction']
             validate_https___fieldcal_org_schema_calibration_1_json__definitions_correction(data__correction, custom_formats, (name_prefix or 'data') + '.correction')
+        if 'thermal' in data_keys:
+            data_keys.remove('thermal')
+            data__thermal = data['thermal']
+            validate_https___fieldcal_org_schema_calibration_1_json__definitions_thermal(data__thermal, custom_formats, (name_prefix or 'data') + '.thermal')
         if 'g_sensitivity' in data_keys:
             data_keys.remove('g_sensitivity')
             data__gsensitivity = data['g_sensitivity']
@@ -1010,6 +1014,134 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_misalig
                 raise JsonSchemaValueException('' + (name_prefix or 'data') + '.zy must be number', value=data__zy, name='' + (name_prefix or 'data') + '.zy', rule='type')
     return data
 
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_thermal(data, custom_formats={}, name_prefix=None):
+    if not isinstance(data, dict):
+        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be object', value=data, name='' + (name_prefix or 'data') + '', rule='type')
+    data_is_dict = isinstance(data, dict)
+    if data_is_dict:
+        data__missing_keys = set(['reference_c', 'range_c', 'order', 'bias']) - data.keys()
+        if data__missing_keys:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain ' + (str(sorted(data__missing_keys)) + ' properties'), value=data, name='' + (name_prefix or 'data') + '', rule='required')
+        data_keys = set(data.keys())
+        if 'reference_c' in data_keys:
+            data_keys.remove('reference_c')
+            data__referencec = data['reference_c']
+            if not isinstance(data__referencec, (int, float, Decimal)) or isinstance(data__referencec, bool):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.reference_c must be number', value=data__referencec, name='' + (name_prefix or 'data') + '.reference_c', rule='type')
+            if isinstance(data__referencec, (int, float, Decimal)) and (not isinstance(data__referencec, bool)):
+                if data__referencec < -100:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.reference_c must be bigger than or equal to -100', value=data__referencec, name='' + (name_prefix or 'data') + '.reference_c', rule='minimum')
+                if data__referencec > 200:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.reference_c must be smaller than or equal to 200', value=data__referencec, name='' + (name_prefix or 'data') + '.reference_c', rule='maximum')
+        if 'range_c' in data_keys:
+            data_keys.remove('range_c')
+            data__rangec = data['range_c']
+            if not isinstance(data__rangec, (list, tuple)):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.range_c must be array', value=data__rangec, name='' + (name_prefix or 'data') + '.range_c', rule='type')
+            data__rangec_is_list = isinstance(data__rangec, (list, tuple))
+            if data__rangec_is_list:
+                data__rangec_len = len(data__rangec)
+                if data__rangec_len < 2:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.range_c must contain at least 2 items', value=data__rangec, name='' + (name_prefix or 'data') + '.range_c', rule='minItems')
+                if data__rangec_len > 2:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.range_c must contain less than or equal to 2 items', value=data__rangec, name='' + (name_prefix or 'data') + '.range_c', rule='maxItems')
+                for data__rangec_x, data__rangec_item in enumerate(data__rangec):
+                    if not isinstance(data__rangec_item, (int, float, Decimal)) or isinstance(data__rangec_item, bool):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.range_c[{data__rangec_x}]'.format(**locals()) + ' must be number', value=data__rangec_item, name='' + (name_prefix or 'data') + '.range_c[{data__rangec_x}]'.format(**locals()) + '', rule='type')
+                    if isinstance(data__rangec_item, (int, float, Decimal)) and (not isinstance(data__rangec_item, bool)):
+                        if data__rangec_item < -100:
+                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.range_c[{data__rangec_x}]'.format(**locals()) + ' must be bigger than or equal to -100', value=data__rangec_item, name='' + (name_prefix or 'data') + '.range_c[{data__rangec_x}]'.format(**locals()) + '', rule='minimum')
+                        if data__rangec_item > 200:
+                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.range_c[{data__rangec_x}]'.format(**locals()) + ' must be smaller than or equal to 200', value=data__rangec_item, name='' + (name_prefix or 'data') + '.range_c[{data__rangec_x}]'.format(**locals()) + '', rule='maximum')
+        if 'order' in data_keys:
+            data_keys.remove('order')
+            data__order = data['order']
+            if not isinstance(data__order, int) and (not (isinstance(data__order, float) and data__order.is_integer())) or isinstance(data__order, bool):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.order must be integer', value=data__order, name='' + (name_prefix or 'data') + '.order', rule='type')
+            if isinstance(data__order, (int, float, Decimal)) and (not isinstance(data__order, bool)):
+                if data__order < 0:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.order must be bigger than or equal to 0', value=data__order, name='' + (name_prefix or 'data') + '.order', rule='minimum')
+                if data__order > 3:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.order must be smaller than or equal to 3', value=data__order, name='' + (name_prefix or 'data') + '.order', rule='maximum')
+        if 'bias' in data_keys:
+            data_keys.remove('bias')
+            data__bias = data['bias']
+            if not isinstance(data__bias, dict):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.bias must be object', value=data__bias, name='' + (name_prefix or 'data') + '.bias', rule='type')
+            data__bias_is_dict = isinstance(data__bias, dict)
+            if data__bias_is_dict:
+                data__bias__missing_keys = set(['coefficients', 'sigma']) - data__bias.keys()
+                if data__bias__missing_keys:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.bias must contain ' + (str(sorted(data__bias__missing_keys)) + ' properties'), value=data__bias, name='' + (name_prefix or 'data') + '.bias', rule='required')
+                data__bias_keys = set(data__bias.keys())
+                if 'coefficients' in data__bias_keys:
+                    data__bias_keys.remove('coefficients')
+                    data__bias__coefficients = data__bias['coefficients']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_polynomial(data__bias__coefficients, custom_formats, (name_prefix or 'data') + '.bias.coefficients')
+                if 'sigma' in data__bias_keys:
+                    data__bias_keys.remove('sigma')
+                    data__bias__sigma = data__bias['sigma']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_polynomial(data__bias__sigma, custom_formats, (name_prefix or 'data') + '.bias.sigma')
+        if 'scale' in data_keys:
+            data_keys.remove('scale')
+            data__scale = data['scale']
+            if not isinstance(data__scale, dict):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.scale must be object', value=data__scale, name='' + (name_prefix or 'data') + '.scale', rule='type')
+            data__scale_is_dict = isinstance(data__scale, dict)
+            if data__scale_is_dict:
+                data__scale__missing_keys = set(['slope', 'sigma']) - data__scale.keys()
+                if data__scale__missing_keys:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.scale must contain ' + (str(sorted(data__scale__missing_keys)) + ' properties'), value=data__scale, name='' + (name_prefix or 'data') + '.scale', rule='required')
+                data__scale_keys = set(data__scale.keys())
+                if 'slope' in data__scale_keys:
+                    data__scale_keys.remove('slope')
+                    data__scale__slope = data__scale['slope']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data__scale__slope, custom_formats, (name_prefix or 'data') + '.scale.slope')
+                if 'sigma' in data__scale_keys:
+                    data__scale_keys.remove('sigma')
+                    data__scale__sigma = data__scale['sigma']
+                    validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data__scale__sigma, custom_formats, (name_prefix or 'data') + '.scale.sigma')
+        if 'matrix' in data_keys:
+            data_keys.remove('matrix')
+            data__matrix = data['matrix']
+            validate_https___fieldcal_org_schema_calibration_1_json__definitions_mat3(data__matrix, custom_formats, (name_prefix or 'data') + '.matrix')
+        if 'poses' in data_keys:
+            data_keys.remove('poses')
+            data__poses = data['poses']
+            if not isinstance(data__poses, int) and (not (isinstance(data__poses, float) and data__poses.is_integer())) or isinstance(data__poses, bool):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.poses must be integer', value=data__poses, name='' + (name_prefix or 'data') + '.poses', rule='type')
+            if isinstance(data__poses, (int, float, Decimal)) and (not isinstance(data__poses, bool)):
+                if data__poses < 0:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.poses must be bigger than or equal to 0', value=data__poses, name='' + (name_prefix or 'data') + '.poses', rule='minimum')
+        if 'criterion' in data_keys:
+            data_keys.remove('criterion')
+            data__criterion = data['criterion']
+            if not isinstance(data__criterion, (list, tuple)):
+                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.criterion must be array', value=data__criterion, name='' + (name_prefix or 'data') + '.criterion', rule='type')
+            data__criterion_is_list = isinstance(data__criterion, (list, tuple))
+            if data__criterion_is_list:
+                data__criterion_len = len(data__criterion)
+                if data__criterion_len > 5:
+                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.criterion must contain less than or equal to 5 items', value=data__criterion, name='' + (name_prefix or 'data') + '.criterion', rule='maxItems')
+                for data__criterion_x, data__criterion_item in enumerate(data__criterion):
+                    if not isinstance(data__criterion_item, (int, float, Decimal, NoneType)) or isinstance(data__criterion_item, bool):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.criterion[{data__criterion_x}]'.format(**locals()) + ' must be number or null', value=data__criterion_item, name='' + (name_prefix or 'data') + '.criterion[{data__criterion_x}]'.format(**locals()) + '', rule='type')
+    return data
+
+def validate_https___fieldcal_org_schema_calibration_1_json__definitions_polynomial(data, custom_formats={}, name_prefix=None):
+    if not isinstance(data, (list, tuple)):
+        raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be array', value=data, name='' + (name_prefix or 'data') + '', rule='type')
+    data_is_list = isinstance(data, (list, tuple))
+    if data_is_list:
+        data_len = len(data)
+        if data_len < 1:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain at least 1 items', value=data, name='' + (name_prefix or 'data') + '', rule='minItems')
+        if data_len > 4:
+            raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must contain less than or equal to 4 items', value=data, name='' + (name_prefix or 'data') + '', rule='maxItems')
+        for data_x, data_item in enumerate(data):
+            validate_https___fieldcal_org_schema_calibration_1_json__definitions_vec3(data_item, custom_formats, (name_prefix or 'data') + '[{data_x}]'.format(**locals()))
+    return data
+
 def validate_https___fieldcal_org_schema_calibration_1_json__definitions_units(data, custom_formats={}, name_prefix=None):
     if not isinstance(data, dict):
         raise JsonSchemaValueException('' + (name_prefix or 'data') + ' must be object', value=data, name='' + (name_prefix or 'data') + '', rule='type')
@@ -1069,6 +1201,10 @@ def validate_https___fieldcal_org_schema_calibration_1_json__definitions_accel(d
             data_keys.remove('correction')
             data__correction = data['correction']
             validate_https___fieldcal_org_schema_calibration_1_json__definitions_correction(data__correction, custom_formats, (name_prefix or 'data') + '.correction')
+        if 'thermal' in data_keys:
+            data_keys.remove('thermal')
+            data__thermal = data['thermal']
+            validate_https___fieldcal_org_schema_calibration_1_json__definitions_thermal(data__thermal, custom_formats, (name_prefix or 'data') + '.thermal')
         if 'model' in data_keys:
             data_keys.remove('model')
             data__model = data['model']

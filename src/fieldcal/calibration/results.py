@@ -34,6 +34,7 @@ from fieldcal.calibration.quality import (
     RotationQuality,
     _finite_or_none,
 )
+from fieldcal.calibration.thermal import ThermalTerms
 from fieldcal.errors import FitError, FormatError
 from fieldcal.model import ANGLES, BIAS, PARAMETER_NAMES, SCALE, AccelModel, ModelKind
 
@@ -194,6 +195,9 @@ class AccelResult:
         (calibrated = M raw − M·b). Derived when the result is made.
     calibrated_offset_sigma : ndarray, shape (3,)
         Its 1σ, m/s², propagated exactly (first order) from ``covariance``.
+    thermal : ThermalTerms or None
+        The temperature terms the poses chose (``apply`` uses them with a temperature);
+        None: none were fitted or chosen.
 
     Raises
     ------
@@ -215,6 +219,7 @@ class AccelResult:
     intervals_unit: str = "s"
     quality: AccelQuality = field(
         default_factory=lambda: AccelQuality(residual=None, cross_validated=None))
+    thermal: ThermalTerms | None = None
     calibrated_offset: np.ndarray = field(init=False)
     calibrated_offset_sigma: np.ndarray = field(init=False)
 
@@ -294,6 +299,8 @@ class AccelResult:
             "intervals": [list(span) for span in self.intervals],
             "intervals_unit": self.intervals_unit,
             "quality": quality.to_dict(),
+            # Only where there are terms, so that a calibration without them keeps its file.
+            **({} if self.thermal is None else {"thermal": self.thermal.to_dict()}),
         }
 
     @staticmethod
@@ -318,7 +325,8 @@ class AccelResult:
             reference_norm=float(data["reference_norm"]),
             intervals=tuple((float(a), float(b)) for a, b in data.get("intervals", [])),
             intervals_unit=data.get("intervals_unit", "s"),
-            quality=AccelQuality.from_dict(data.get("quality", {}), uncertainty))
+            quality=AccelQuality.from_dict(data.get("quality", {}), uncertainty),
+            thermal=ThermalTerms.from_dict(data.get("thermal")))
 
 
 def _calibrated_offset(model: AccelModel,
@@ -450,6 +458,8 @@ class GyroResult(_Correction):
         from a file, which keeps the summary only, or on a rate table.
     g_sensitivity : GyroGSensitivity or None
         G of ``ω = M (raw − b) − G f`` where the data chose it; None otherwise.
+    thermal : ThermalTerms or None
+        The bias's temperature terms the holds chose; None otherwise.
 
     Raises
     ------
@@ -481,6 +491,7 @@ class GyroResult(_Correction):
     kind: str = "full"
     motion_residual_deg: np.ndarray = field(default_factory=lambda: np.empty(0))
     g_sensitivity: GyroGSensitivity | None = None
+    thermal: ThermalTerms | None = None
 
     def __post_init__(self) -> None:
         """Validate the fields and store read-only copies of the arrays."""
@@ -526,6 +537,7 @@ class GyroResult(_Correction):
             # Only where there is one, so that a gyro without it keeps its file.
             **({} if self.g_sensitivity is None
                else {"g_sensitivity": self.g_sensitivity.to_dict()}),
+            **({} if self.thermal is None else {"thermal": self.thermal.to_dict()}),
         }
 
     def apply(self, raw: np.ndarray, specific_force_m_s2: np.ndarray | None = None
@@ -590,7 +602,8 @@ class GyroResult(_Correction):
             rotation=RotationQuality.from_dict(data.get("quality", {}).get("rotation", {})),
             rate_table=RateTableQuality.from_dict(data.get("quality", {}).get("rate_table")),
             kind=str(model.get("kind", "full")),
-            g_sensitivity=GyroGSensitivity.from_dict(data.get("g_sensitivity")))
+            g_sensitivity=GyroGSensitivity.from_dict(data.get("g_sensitivity")),
+            thermal=ThermalTerms.from_dict(data.get("thermal")))
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
