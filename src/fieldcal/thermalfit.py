@@ -213,7 +213,8 @@ class _Joint:
                  gravity: float, kind: ModelKind, order: int, scale: bool,
                  sqrt_w: np.ndarray) -> None:
         self.means, self.noise_var, self.u, self.gravity = means, noise_var, u, gravity
-        self.free, self.order, self.scale, self.sqrt_w = np.flatnonzero(kind.free), order, scale, sqrt_w
+        self.free, self.order, self.scale = np.flatnonzero(kind.free), order, scale
+        self.sqrt_w = sqrt_w
         self.powers = _powers(u, order)  # (N, K)
 
     def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -35,7 +35,6 @@ from fieldcal.calibration.results import (
     GyroResult,
     MagResult,
 )
-from fieldcal.calibration.thermal import ThermalTerms
 
 __all__ = [
     "ANGLE_NAMES", "GYRO_KINDS", "INTERVAL_UNITS", "MATRIX_RANGE", "MAX_CONDITION",
@@ -43,5 +42,4 @@ __all__ = [
     "Calibration", "CoverageSummary", "Dip", "DroppedPose", "ErrorSummary", "GyroGSensitivity",
     "GyroResult",
     "MagCoverage", "MagQuality", "MagResult", "RateTableQuality", "RotationQuality",
-    "ThermalTerms",
 ]

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -34,9 +34,11 @@ from fieldcal.calibration.quality import (
     RotationQuality,
     _finite_or_none,
 )
-from fieldcal.calibration.thermal import ThermalTerms
 from fieldcal.errors import FitError, FormatError
 from fieldcal.model import ANGLES, BIAS, PARAMETER_NAMES, SCALE, AccelModel, ModelKind
+
+if TYPE_CHECKING:
+    from fieldcal.calibration.thermal import ThermalTerms
 
 ANGLE_NAMES = PARAMETER_NAMES[ANGLES]
 
@@ -326,7 +328,16 @@ class AccelResult:
             intervals=tuple((float(a), float(b)) for a, b in data.get("intervals", [])),
             intervals_unit=data.get("intervals_unit", "s"),
             quality=AccelQuality.from_dict(data.get("quality", {}), uncertainty),
-            thermal=ThermalTerms.from_dict(data.get("thermal")))
+            thermal=_thermal(data))
+
+
+def _thermal(data: Mapping[str, Any]) -> ThermalTerms | None:
+    """Return a sensor object's temperature terms, None without (their module only then)."""
+    if data.get("thermal") is None:
+        return None
+    from fieldcal.calibration.thermal import ThermalTerms  # noqa: PLC0415 - only with terms
+
+    return ThermalTerms.from_dict(data["thermal"])
 
 
 def _calibrated_offset(model: AccelModel,
@@ -603,7 +614,7 @@ class GyroResult(_Correction):
             rate_table=RateTableQuality.from_dict(data.get("quality", {}).get("rate_table")),
             kind=str(model.get("kind", "full")),
             g_sensitivity=GyroGSensitivity.from_dict(data.get("g_sensitivity")),
-            thermal=ThermalTerms.from_dict(data.get("thermal")))
+            thermal=_thermal(data))
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

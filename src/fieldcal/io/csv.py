@@ -97,10 +97,8 @@ class CsvLog:
 
         Fields, values and time order are checked as they come (a FormatError names the line).
         """
-        wanted = [c for c in ("t",) if c in self.indices]
-        for triad in self.triads:
-            wanted.extend(TRIADS[triad])
-        wanted += [c for c in ("temp",) if c in self.indices]  # °C, or °F: converted below
+        wanted = ["t"] * ("t" in self.indices) + [c for tr in self.triads for c in TRIADS[tr]]
+        wanted += ["temp"] * ("temp" in self.indices)  # °C, or °F: converted below
         usecols = [self.indices[c] for c in wanted]
         starts = {name: wanted.index(TRIADS[name][0]) for name in self.triads}
         last_t = -np.inf
@@ -144,8 +142,9 @@ class CsvLog:
                 # The triads were parsed in column order: slices of ``data``, not copies.
                 triads = {name: data[:, start:start + 3] for name, start in starts.items()}
                 temp = values.get("temp")
-                if_f = temp is not None and self.named.temperature_unit == "F"
-                yield Chunk(t=t, triads=triads, temperature=(temp - 32) / 1.8 if if_f else temp)
+                if temp is not None and self.named.temperature_unit == "F":
+                    temp = (temp - 32.0) / 1.8
+                yield Chunk(t=t, triads=triads, temperature=temp)
                 row += len(data)
         if row == 0:
             raise FormatError(f"{self.path} has a header but no data rows: record a log first.")

@@ -418,11 +418,18 @@ def accel_result(run: AccelRun) -> AccelResult:
         dropped=tuple(DroppedPose(interval=(d.pose.t_start, d.pose.t_end), reason=d.reason)
                       for d in run.dropped),
         birge_ratio=cal.birge_ratio, inflated=cal.inflated)
+    thermal = None
+    if run.reduced is not None and run.reduced.temperature is not None:
+        from fieldcal.pipeline.thermal import accel_terms  # noqa: PLC0415 - with a temperature
+
+        thermal = accel_terms(run.poses, run.noise_per_sample, start=cal.model, kind=cal.kind,
+                              gravity=run.gravity, source=run.source,
+                              unit=run.reduced.temperature)
     return AccelResult(model=cal.model, kind=cal.kind, covariance=cal.covariance,
                        units=run.scale.units, reference_norm=run.gravity,
                        intervals=tuple(span for p in run.poses for span in p.spans),
                        intervals_unit="s" if run.detection.timed else "samples",
-                       quality=quality)
+                       quality=quality, thermal=thermal)
 
 
 def analyse(recording: Recording, *, gravity: float, kind: ModelKind | None = ModelKind.FULL,

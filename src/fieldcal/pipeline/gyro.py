@@ -30,7 +30,8 @@ from fieldcal.pipeline.stream import Reduced
 from fieldcal.recording import Recording
 
 if TYPE_CHECKING:
-    from fieldcal import gyro
+    from fieldcal import gyro, thermalfit
+    from fieldcal.calibration.thermal import ThermalTerms
 
 
 class GyroRun(NamedTuple):
@@ -72,6 +73,9 @@ class GyroRun(NamedTuple):
     #: The holds' means about the fitted model (None: g-sensitivity chosen, whose 1σ hold
     #: their scatter already); when inflated, ``bias`` carries the scaled 1σ.
     hold_scatter: gyro.HoldScatter | None = None
+    #: The bias's temperature terms the holds chose (None: no temperature, or no slope);
+    #: with them the holds and motions were brought to the reference temperature first.
+    thermal: thermalfit.ThermalFit | None = None
 
 
 #: A time step this many times the typical one is a gap: a motion over it is not integrated.
@@ -151,21 +155,41 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
                        ups=np.array(ups), latitude_deg=latitude_deg,
                        rate_table_rad_s=float(rate_table_rad_s), hold_samples=hold_samples,
                        forces=forces)
+    terms, shifts = _thermal_shifts(run, holds, reduced)
+    if terms is not None:
+        # Each hold and motion at the reference temperature: the fit then sees one bias.
+        holds = [h - shift for h, shift in zip(holds, shifts, strict=True)]
     bias = gyro.still_bias([h for h in holds if len(h)])
-    motions, skipped = _unsaturated(_cut_motions(recording, run, reduced, bias.bias, ups))
+    motions, skipped = _unsaturated(_cut_motions(
+        recording, run, reduced, bias.bias, ups,
+        [0.5 * (a + b) for a, b in zip(shifts, shifts[1:], strict=False)] if terms else None))
     return GyroRun(motions=tuple(motions), bias=bias,
                    observability=gyro.assess(motions, bias.bias), units=units,
                    skipped=tuple(skipped), source=recording.source, holds=tuple(holds),
                    ups=np.array(ups), latitude_deg=latitude_deg, hold_samples=hold_samples,
-                   forces=forces)
+                   forces=forces, thermal=terms)
+
+
+def _thermal_shifts(run: AccelRun, holds: list[np.ndarray], reduced: Reduced
+                    ) -> tuple[thermalfit.ThermalFit | None, list[np.ndarray]]:
+    """Fit the holds' bias polynomial; return it and each hold's deviation from T_ref (3,)."""
+    if reduced.temperature is None:
+        return None, []
+    from fieldcal.pipeline import thermal  # noqa: PLC0415 - only with a temperature
+
+    temps = thermal.pose_temperatures(run.poses, reduced.source, reduced.temperature)
+    terms = None if temps is None else thermal.gyro_fit(holds, temps)
+    return terms, [thermal.deviation(terms, t) for t in ([] if temps is None else temps)]
 
 
 def _cut_motions(recording: Recording, run: AccelRun, reduced: Reduced, bias: np.ndarray,
-                 ups: list[np.ndarray]) -> list[tuple[str, gyro.Motion | str, np.ndarray]]:
+                 ups: list[np.ndarray], shifts: list[np.ndarray] | None = None
+                 ) -> list[tuple[str, gyro.Motion | str, np.ndarray]]:
     """Cut each motion between consecutive poses from its window of samples.
 
     Each comes with its name, the motion (its turning samples) or why it cannot be
-    integrated, and its readings' extremes (:func:`_extremes`).
+    integrated, and its readings' extremes (:func:`_extremes`). ``shifts``: per motion, the
+    bias's temperature deviation (3,), raw units, taken off its readings.
     """
     from fieldcal import gyro  # noqa: PLC0415
 
@@ -188,7 +212,8 @@ def _cut_motions(recording: Recording, run: AccelRun, reduced: Reduced, bias: np
             active = _active(t, raw, bias)
             # Copies: views would keep the whole window alive, its still ends too (a third
             # of the motions' memory).
-            found.append((name, gyro.Motion(t_s=t[active].copy(), gyro_raw=raw[active].copy(),
+            turning = raw[active] - (0.0 if shifts is None else shifts[k])
+            found.append((name, gyro.Motion(t_s=t[active].copy(), gyro_raw=turning.copy(),
                                             up_before=ups[k], up_after=ups[k + 1],
                                             accel_up=model.apply(acc[active])), extremes))
     return found
@@ -599,4 +624,14 @@ def gyro_result(run: GyroRun) -> GyroResult:
         rotation=RotationQuality(fitted=ErrorSummary.of(fit.residual_deg),
                                  cross_validated=ErrorSummary.of(fit.loo_residual_deg),
                                  motions=len(run.motions), skipped=len(run.skipped)),
-        kind=fit.model, motion_residual_deg=fit.residual_deg, g_sensitivity=_g_record(run))
+        kind=fit.model, motion_residual_deg=fit.residual_deg, g_sensitivity=_g_record(run),
+        thermal=_thermal_terms(run, fit.offset))
+
+
+def _thermal_terms(run: GyroRun, offset: np.ndarray) -> ThermalTerms | None:
+    """Return the gyro's temperature terms, None without (their modules only then)."""
+    if run.thermal is None:
+        return None
+    from fieldcal.pipeline import thermal  # noqa: PLC0415 - only with a temperature
+
+    return thermal.gyro_terms(run.thermal, offset)

@@ -42,6 +42,8 @@ class Reduced(NamedTuple):
     #: The samples around the log's motions, kept as it streamed (a gyro log): the gyro's
     #: pass reads them instead of the log when they cover its motion windows.
     kept: KeptSamples | None = None
+    #: The recording's temperature (``Recording.temperature``: None, stated or assumed °C).
+    temperature: str | None = None
 
     @property
     def timed(self) -> bool:
@@ -120,7 +122,8 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     _check_signal(blocks, recording.source, primary)
     return Reduced(blocks=blocks, rate_hz=rate, source=recording.source,
                    gyro_units=recording.units.get("gyro", "auto"), primary=primary,
-                   uniform_time=bursty, kept=None if keeper is None else keeper.finish())
+                   uniform_time=bursty, kept=None if keeper is None else keeper.finish(),
+                   temperature=recording.temperature)
 
 
 #: Time stamps the rate is estimated from: the first this many of the log, however its reader

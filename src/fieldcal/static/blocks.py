@@ -17,7 +17,6 @@ import numpy as np
 
 from fieldcal.errors import InsufficientDataError
 
-
 #: The key of the per-block mean temperature (°C, shape (B, 1)) in ``Blocks.means``.
 TEMPERATURE = "temperature"
 
