@@ -85,6 +85,7 @@ def apply(calibration: Calibration, recording: Recording, output: Path, *,
     if Path(recording.source).exists():
         check_output(output, Path(recording.source))
     sensitive = _g_sensitive(calibration, recording, applied)
+    thermal = _Thermal(calibration, recording, applied)
     timed = recording.time == "column"
     header = (["t"] if timed else []) + [c for name in recording.triads for c in TRIADS[name]]
     parquet = output.suffix.lower() in PARQUET_SUFFIXES
@@ -97,12 +98,18 @@ def apply(calibration: Calibration, recording: Recording, output: Path, *,
         try:
             for chunk in recording.chunks():
                 columns = [chunk.t[:, None]] if timed else []
+                accel = (thermal.accel(calibration.accel, chunk.triads["accel"],
+                                       chunk.temperature) if "accel" in applied else None)
                 for name in recording.triads:
-                    values = chunk.triads[name]
+                    values = thermal.at_reference(name, chunk.triads[name], chunk.temperature)
                     if name == "gyro" and sensitive:
                         # ω = M (raw − b) − G f, f the calibrated accelerometer row by row.
-                        values = calibration.gyro.apply(
-                            values, calibration.accel.apply(chunk.triads["accel"]))
+                        values = calibration.gyro.apply(values, accel)
+                    elif name == "accel" and accel is not None:
+                        values = accel
+                        if rows == 0:
+                            _check_level(values, calibration.accel.reference_norm,
+                                         recording.source)
                     elif name in applied:
                         values = calibration.sensors[name].apply(values)
                         if rows == 0 and name == "accel":
@@ -117,7 +124,69 @@ def apply(calibration: Calibration, recording: Recording, output: Path, *,
             sink.close()
             if bar:
                 bar.end()
+    thermal.warn_clamped()
     return rows
+
+
+class _Thermal:
+    """The temperature terms of the applied triads, and the samples clamped to their range.
+
+    With terms, a reading is corrected at its own temperature (docs/calibration-file.md):
+    the gyro's brought to the reference temperature before its correction, the
+    accelerometer's through the terms' own matrix and scale. Without a temperature in the
+    log, at the reference temperature (warned once).
+    """
+
+    def __init__(self, calibration: Calibration, recording: Recording,
+                 applied: list[str]) -> None:
+        self.terms = {name: terms for name in applied
+                      if (terms := getattr(calibration.sensors[name], "thermal", None))
+                      is not None}
+        self.clamped = dict.fromkeys(self.terms, 0)
+        self.source = recording.source
+        if self.terms and recording.temperature is None:
+            warnings.warn(FieldcalWarning(
+                f"{recording.source} has no temperature column: "
+                + " and ".join(f"the {name} corrected at its reference temperature "
+                               f"{terms.reference_c:.1f} °C" for name, terms in self.terms.items())
+                + " (its temperature terms need the sensor's temperature, a column temp)"),
+                stacklevel=3)
+
+    def _tau(self, name: str, rows: int, temperature_c: np.ndarray | None) -> np.ndarray:
+        terms = self.terms[name]
+        if temperature_c is None:
+            return np.zeros(rows)
+        tau, clamped = terms.tau(temperature_c)
+        self.clamped[name] += clamped
+        return tau
+
+    def at_reference(self, name: str, raw: np.ndarray, temperature_c: np.ndarray | None
+                     ) -> np.ndarray:
+        """Return the gyro's raw readings (N, 3) moved to its reference temperature."""
+        if name != "gyro" or name not in self.terms:
+            return raw
+        terms = self.terms[name]
+        tau = self._tau(name, len(raw), temperature_c)
+        return np.asarray(raw - terms.bias_at(tau) + terms.bias[0])
+
+    def accel(self, result: Any, raw: np.ndarray, temperature_c: np.ndarray | None
+              ) -> np.ndarray:
+        """Return calibrated accelerations (N, 3), m/s², at the samples' temperatures."""
+        terms = self.terms.get("accel")
+        if terms is None or terms.matrix is None:
+            return np.asarray(result.apply(raw))
+        tau = self._tau("accel", len(raw), temperature_c)
+        return np.asarray(((raw - terms.bias_at(tau)) / terms.growth(tau)) @ terms.matrix.T)
+
+    def warn_clamped(self) -> None:
+        """Warn once per triad of the samples whose temperature was outside the range."""
+        for name, count in self.clamped.items():
+            if count:
+                low, high = self.terms[name].range_c
+                warnings.warn(FieldcalWarning(
+                    f"{self.source}: {count} samples outside the {name}'s calibrated "
+                    f"{low:.1f} to {high:.1f} °C: corrected at the nearer end of the range "
+                    "(the temperature terms are not extrapolated)"), stacklevel=3)
 
 
 def _g_sensitive(calibration: Calibration, recording: Recording, applied: list[str]) -> bool:

@@ -63,7 +63,35 @@ def summary_lines(done: SummarySource, source: str) -> list[str]:
     if done.accel is not None:
         lines += calibrate_lines(done.accel)
     lines += gyro_lines(done.gyro, done.notes)
-    return lines + mag_lines(done.mag) + verdict_lines(done.calibration)
+    return (lines + mag_lines(done.mag) + thermal_lines(done.calibration)
+            + verdict_lines(done.calibration))
+
+
+def thermal_lines(calibration: Calibration) -> list[str]:
+    """One line per triad with temperature terms: its bias slope per °C with 1σ, its range.
+
+    The slope is the bias's change per °C at the reference temperature (c₁); a scale term
+    adds its own line.
+    """
+    lines = []
+    for name, result in calibration.sensors.items():
+        terms = getattr(result, "thermal", None)
+        if terms is None:
+            continue
+        low, high = terms.range_c
+        about = (f"order {terms.order} over {low:.1f} to {high:.1f} °C, reference "
+                 f"{terms.reference_c:.1f} °C")
+        if terms.order:
+            slope = "  ".join(f"{axis} {c:+.5g} ± {s:.2g}" for axis, c, s in
+                              zip("xyz", terms.bias[1], terms.bias_sigma[1], strict=True))
+            lines += wrapped(f"thermal   {name} bias per °C {slope}  [{raw_unit(result.units)} "
+                             f"per °C]; {about}")
+        if terms.scale is not None and terms.scale_sigma is not None:
+            slope = "  ".join(f"{axis} {c:+.3g} ± {s:.2g}" for axis, c, s in
+                              zip("xyz", terms.scale, terms.scale_sigma, strict=True))
+            lines += wrapped(f"thermal   {name} scale per °C {slope}  [relative per °C]"
+                             + ("" if terms.order else f"; {about}"))
+    return lines
 
 
 #: Columns of the summary's sentences (verdicts, notes): a longer one goes on over the next
