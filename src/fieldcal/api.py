@@ -19,7 +19,7 @@ from fieldcal.calibration import Calibration
 from fieldcal.errors import FieldcalError, InputError, InsufficientDataError, option
 from fieldcal.gravity import local_gravity
 from fieldcal.model import ModelKind
-from fieldcal.recording import Chunk, Recording
+from fieldcal.recording import Chunk, Recording, chain
 
 
 def read(path: str | Path, *, columns: Mapping[str, str] | None = None,
@@ -235,7 +235,8 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             points: bool | None = None, topic: str | None = None,
             instance: int | None = None, rate_table: float | None = None,
             joined: Mapping[str, str | Path] | None = None,
-            progress: Callable[[int], None] | None = None) -> Analysis:
+            progress: Callable[[int], None] | None = None,
+            unit: Sequence[str | Path] = ()) -> Analysis:
     """Read a log and judge its poses: :func:`calibrate` up to the fit.
 
     Parameters
@@ -251,6 +252,9 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
         units per sample).
     progress : callable, optional
         Called with the row count of every chunk read (by this analysis and its :func:`fit`).
+    unit : sequence of path, optional
+        More logs of the same unit (at other temperatures, say), read as ``data`` is and
+        joined after it (``recording.chain``): one calibration of all their poses.
 
     Returns
     -------
@@ -272,6 +276,14 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
     recording, described = _recording(data, rate_hz=rate_hz, units=units, columns=columns,
                                       headerless=headerless, topic=topic, instance=instance,
                                       joined=joined)
+    if unit:
+        if not isinstance(data, (str, Path)):
+            raise InputError("unit gives more log files of the unit of a log file.")
+        others = [_recording(path, rate_hz=rate_hz, units=units, columns=columns,
+                             headerless=headerless, topic=topic, instance=instance)[0]
+                  for path in unit]
+        recording = chain([recording, *others], f"{recording.source} (+{len(others)} logs "
+                          "of the unit)")
     if progress is not None:
         recording = _counted(recording, progress)
     missing = [name for name in sensors or () if name not in recording.triads]
@@ -300,6 +312,8 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
     read = _read_record(data, recording, rate_hz=rate_hz, units=units, columns=columns,
                         headerless=headerless, topic=topic, instance=instance,
                         intervals=intervals, joined=joined)
+    if unit:
+        read["unit"] = [Path(path).name for path in unit]
     return Analysis(accel=run, recording=recording, sensors=chosen, latitude_deg=latitude,
                     field=reference, defaulted=not sensors, accel_refused=refused,
                     described=described, rate_table_deg_s=rate_table, read=read)

@@ -169,19 +169,28 @@ cli.add_command(diff_command)
 @click.option("--figures", "figures_dir", type=click.Path(), metavar="DIR",
               help="Also write the report's figures as PNG files into DIR.")
 @click.option("--overwrite", is_flag=True, help="Replace the output files if they exist.")
+@click.option("--unit", "one_unit", is_flag=True, help="The INPUTs are logs of one unit (at "
+              "different temperatures, say): one calibration of all their poses, named after "
+              "the first.")
 @detector_options
 def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str | None,
                       jobs: int, dask_address: str | None, summary_path: str | None,
                       force: bool, quiet: bool, report_path: str | None,
-                      figures_dir: str | None, overwrite: bool, **opts: Any) -> None:
+                      figures_dir: str | None, overwrite: bool, one_unit: bool,
+                      **opts: Any) -> None:
     """Calibrate the accelerometer, gyro and magnetometer of a log (or of many units' logs).
 
     With several INPUTs or a manifest, every unit is calibrated (in parallel), one file each,
     and one summary table is printed and written; the exit status is 4 when any unit failed
     (0: all calibrated). A recording in one file per sensor is one INPUT, the accelerometer's,
-    with --gyro GYRO_LOG and --mag MAG_LOG: joined on its time stamps.
+    with --gyro GYRO_LOG and --mag MAG_LOG: joined on its time stamps. With --unit, several
+    INPUTs are one unit's logs, calibrated together into one file.
     """
-    if manifest is not None or len(inputs) > 1 or dask_address is not None:
+    if one_unit and (manifest is not None or dask_address is not None
+                     or opts["gyro_file"] is not None or opts["mag_file"] is not None):
+        raise InputError("--unit joins the INPUTs of one unit into one calibration: without "
+                         "--manifest, --dask, --gyro or --mag.")
+    if not one_unit and (manifest is not None or len(inputs) > 1 or dask_address is not None):
         if opts["gyro_file"] is not None or opts["mag_file"] is not None:
             raise InputError("--gyro and --mag give the other files of one recording: give "
                              "one INPUT, the accelerometer's log (fieldcal calibrate ACC --gyro "
@@ -200,12 +209,14 @@ def calibrate_command(inputs: tuple[str, ...], output: str | None, manifest: str
     input_path = inputs[0]
     source = _input_path(input_path, folder=True)
     target = Path(output) if output else Path(source.stem + ".cal.json")
-    outputs = Outputs([source, *_option_inputs(opts)], overwrite=overwrite)
+    others = [_input_path(path, folder=True) for path in inputs[1:]]  # --unit's
+    outputs = Outputs([source, *others, *_option_inputs(opts)], overwrite=overwrite)
     outputs.add(target)
     report = _report_outputs(outputs, "--report", report_path, figures_dir)
     with outputs:
         with _reading(not quiet) as progress:
-            done, raised = _fitted(_analyse(input_path, opts, progress=progress), force)
+            done, raised = _fitted(_analyse(input_path, opts, progress=progress,
+                                            unit=others), force)
         for note in done.notes:  # a triad left out is said on stderr too: -q must not hide it
             click.echo(f"warning: {render(note, CLI_OPTIONS)}", err=True)
         outputs.write(target, calfile.dumps(done.calibration.to_dict()))

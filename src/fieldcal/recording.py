@@ -242,3 +242,63 @@ class Recording:
         return Recording(source=source, triads=tuple(given), units=dict(units or {}),
                          time=time, rate_hz=rate_hz, _read=read,
                          temperature=None if temperature is None else "stated")
+
+
+#: Seconds between the logs of one unit chained into one recording (:func:`chain`): a gap in
+#: the stamps, so no motion is integrated across it and no pose spans two logs.
+CHAIN_GAP_S = 60.0
+
+
+def chain(recordings: list[Recording], source: str) -> Recording:
+    """Join the logs of one unit, one after the other, into one recording.
+
+    Each log's time continues ``CHAIN_GAP_S`` after the end of the one before. The
+    temperature is kept when every log has one (``stated`` only when each states its unit).
+
+    Parameters
+    ----------
+    recordings : list of Recording
+        Timed logs (a time column or a rate) of the same triads, in order.
+    source : str
+        What the joined recording is called in messages.
+
+    Returns
+    -------
+    Recording
+        Read log by log, chunk by chunk.
+
+    Raises
+    ------
+    InputError
+        An untimed log, or logs of different triads or units.
+    """
+    first = recordings[0]
+    for other in recordings:
+        if not other.timed:
+            raise InputError(f"{other.source} has no time: logs of one unit are joined on "
+                             f"their time stamps (give {option('rate')}).")
+        if other.triads != first.triads or dict(other.units) != dict(first.units):
+            raise InputError(f"{other.source} holds {', '.join(other.triads)} in other units "
+                             f"or triads than {first.source}: the logs of one unit must "
+                             "record the same sensors the same way.")
+    kinds = {r.temperature for r in recordings}
+    temperature = (None if None in kinds else "assumed" if "assumed" in kinds else "stated")
+
+    def read(rows: int) -> Iterator[Chunk]:
+        begin = 0.0  # where the next log starts on the joined time line, s
+        for recording in recordings:
+            shift = None
+            for chunk in recording.chunks(rows):
+                if not len(chunk.t):
+                    continue
+                if shift is None:
+                    shift = begin - float(chunk.t[0])
+                yield chunk._replace(t=chunk.t + shift, temperature=(
+                    chunk.temperature if temperature is not None else None))
+                begin = float(chunk.t[-1]) + shift + CHAIN_GAP_S
+
+    notes = tuple(f"{r.source}: {note}" for r in recordings for note in r.notes)
+    return Recording(source=source, triads=first.triads, units=dict(first.units),
+                     time="column", notes=notes, clock_known=first.clock_known,
+                     temperature=temperature, _read=read)
+

@@ -192,6 +192,23 @@ def validate_https___fieldcal_org_schema_calibration_1_json(data, custom_formats
                     data__input__points = data__input['points']
                     if not isinstance(data__input__points, bool):
                         raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.points must be boolean', value=data__input__points, name='' + (name_prefix or 'data') + '.input.points', rule='type')
+                if 'unit' in data__input_keys:
+                    data__input_keys.remove('unit')
+                    data__input__unit = data__input['unit']
+                    if not isinstance(data__input__unit, (list, tuple)):
+                        raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.unit must be array', value=data__input__unit, name='' + (name_prefix or 'data') + '.input.unit', rule='type')
+                    data__input__unit_is_list = isinstance(data__input__unit, (list, tuple))
+                    if data__input__unit_is_list:
+                        data__input__unit_len = len(data__input__unit)
+                        if data__input__unit_len > 10000:
+                            raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.unit must contain less than or equal to 10000 items', value=data__input__unit, name='' + (name_prefix or 'data') + '.input.unit', rule='maxItems')
+                        for data__input__unit_x, data__input__unit_item in enumerate(data__input__unit):
+                            if not isinstance(data__input__unit_item, str):
+                                raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.unit[{data__input__unit_x}]'.format(**locals()) + ' must be string', value=data__input__unit_item, name='' + (name_prefix or 'data') + '.input.unit[{data__input__unit_x}]'.format(**locals()) + '', rule='type')
+                            if isinstance(data__input__unit_item, str):
+                                data__input__unit_item_len = len(data__input__unit_item)
+                                if data__input__unit_item_len > 4096:
+                                    raise JsonSchemaValueException('' + (name_prefix or 'data') + '.input.unit[{data__input__unit_x}]'.format(**locals()) + ' must be shorter than or equal to 4096 characters', value=data__input__unit_item, name='' + (name_prefix or 'data') + '.input.unit[{data__input__unit_x}]'.format(**locals()) + '', rule='maxLength')
                 if 'intervals' in data__input_keys:
                     data__input_keys.remove('intervals')
                     data__input__intervals = data__input['intervals']

@@ -23,7 +23,7 @@ OPTION_ORDER = (
     "noisy_factor",
     "n_points", "point_spread", "point_outliers", "bursty", "gyro", "accel", "motion",
     "tumble_coverage", "tumble_s", "tumble_turns", "cap_deg", "tilt_deg", "temperature_c",
-    "accel_temp_bias", "accel_temp_scale", "gyro_temp_bias_rad_s", "mag",
+    "temperature_reference_c", "accel_temp_bias", "accel_temp_scale", "gyro_temp_bias_rad_s", "mag",
 )
 #: How the command names the options of MagConfig's fields: ``mag_`` + the field's name.
 MAG_PREFIX = "mag_"

@@ -436,10 +436,13 @@ class SimConfig:
         The sensor's temperature at the start and at the end of the recording, °C, ramped
         linearly in time between them and written as a ``temp`` column; None (the default):
         no temperature, and no temperature dependence. Static poses only.
+    temperature_reference_c : float or None
+        ``T_ref``, the temperature about which the thermal terms are given, °C; None (the
+        default): the middle of ``temperature_c``. Give the same to every log of one unit.
     accel_temp_bias : tuple of float
-        The accelerometer's bias polynomial in ``τ = T − T_ref`` (``T_ref`` the middle of
-        ``temperature_c``): 9 values, the x, y, z coefficients of τ, then of τ², then of τ³,
-        raw units per °C, °C², °C³, added to the reading (``raw = D(T)·a + b + Σ c_k τ^k``).
+        The accelerometer's bias polynomial in ``τ = T − T_ref``: 9 values, the x, y, z
+        coefficients of τ, then of τ², then of τ³, raw units per °C, °C², °C³, added to the
+        reading (``raw = D(T)·a + b + Σ c_k τ^k``).
     accel_temp_scale : tuple of float
         The relative change of each row of ``D`` per °C: ``D(T) = diag(1 + s·τ)·D``.
     gyro_temp_bias_rad_s : tuple of float
@@ -551,6 +554,9 @@ class SimConfig:
         None, "--temperature", "Ramp the sensor's temperature from START to END °C over the "
         "recording, written as a temp column [default: none].", count=2, metavar="START,END",
         high=150.0, stated=True)
+    temperature_reference_c: float | None = option(
+        None, "--temperature-reference", "The temperature the thermal terms are about, degC "
+        "[default: the middle of --temperature].", low=-100.0, high=150.0, stated=True)
     accel_temp_bias: tuple[float, ...] = option(
         (0.0,) * 9, "--accel-temp-bias", "Accel bias polynomial in T minus the middle of "
         "--temperature: x,y,z per degC, then per degC^2, per degC^3, raw units [default: all "
@@ -643,8 +649,10 @@ class SimConfig:
 
     @property
     def reference_temperature_c(self) -> float:
-        """The middle of ``temperature_c``, °C: the τ = 0 of the thermal coefficients."""
+        """The τ = 0 of the thermal coefficients, °C (by default the middle of the ramp)."""
         assert self.temperature_c is not None
+        if self.temperature_reference_c is not None:
+            return float(self.temperature_reference_c)
         return 0.5 * (self.temperature_c[0] + self.temperature_c[1])
 
     def _check_new_triads(self) -> None:

@@ -189,7 +189,8 @@ class Simulation:
 
 
 #: The configuration's thermal fields: in the truth's ``config`` only with a temperature.
-THERMAL_FIELDS = ("temperature_c", "accel_temp_bias", "accel_temp_scale", "gyro_temp_bias_rad_s")
+THERMAL_FIELDS = ("temperature_c", "temperature_reference_c", "accel_temp_bias", "accel_temp_scale",
+                  "gyro_temp_bias_rad_s")
 
 
 def _thermal_truth(cfg: SimConfig) -> dict[str, Any]:
