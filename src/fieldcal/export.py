@@ -635,8 +635,13 @@ def export(calibration: Calibration, fmt: str, *, strict: bool = False) -> Expor
         raise InputError(f"{fmt}: " + "; ".join(refused.values()) + "; or export to fusion, "
                          "imu_tk or c-header, which take any raw unit.")
     exported = {name: result for name, result in found.items() if name not in refused}
+    thermal: list[Dropped] = []
+    if any(getattr(result, "thermal", None) is not None for result in exported.values()):
+        exported, thermal = _with_thermal(exported, fmt)
     files, dropped = exporter(calibration, exported)
-    dropped += _g_dropped(calibration, fmt, exported)
+    if thermal or fmt in ("px4", "ardupilot"):
+        files = _thermal_files(files, exported, fmt)
+    dropped += _g_dropped(calibration, fmt, exported) + thermal
     dropped = [Dropped(triad=name, what=f"{fmt} holds no {name} calibration; it is not "
                        "exported", worst=None, unit="", radius=None)
                for name in present if name not in holds] + [
@@ -650,6 +655,36 @@ def export(calibration: Calibration, fmt: str, *, strict: bool = False) -> Expor
     for record in dropped:
         warnings.warn(FieldcalWarning(record.message(fmt)), stacklevel=2)
     return Exported(files=files, dropped=tuple(dropped))
+
+
+def _with_thermal(exported: dict[str, Result], fmt: str
+                  ) -> tuple[dict[str, Result], list[Dropped]]:
+    """Return the results a format writes, and the temperature terms it cannot hold.
+
+    For the flight stacks (which hold the terms) the results at their reference temperature.
+    """
+    from fieldcal import thermalexport  # noqa: PLC0415 - only a calibration with the terms
+
+    dropped = [Dropped(triad=name, what=what, worst=None, unit="", radius=None)
+               for name, what in thermalexport.dropped_terms(exported, fmt)]
+    if fmt in ("px4", "ardupilot"):
+        exported = {name: thermalexport.at_reference(result)
+                    for name, result in exported.items()}
+    return exported, dropped
+
+
+def _thermal_files(files: Mapping[str, str], exported: dict[str, Result],
+                   fmt: str) -> dict[str, str]:
+    """Append the flight stack's thermal-compensation parameters of the results with terms."""
+    if all(getattr(result, "thermal", None) is None for result in exported.values()):
+        return dict(files)
+    from fieldcal import thermalexport  # noqa: PLC0415 - only a calibration with the terms
+
+    k_raw = {name: _raw_factor(result, fmt, "gauss") for name, result in exported.items()
+             if name != "mag"}
+    lines = (thermalexport.px4_lines if fmt == "px4" else thermalexport.ardupilot_lines)(
+        {name: result for name, result in exported.items() if name != "mag"}, k_raw)
+    return {**files, "": files[""] + "".join(line + "\n" for line in lines)}
 
 
 #: imu_tk's file name per triad, after the -o prefix (its test application's names).

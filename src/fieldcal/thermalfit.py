@@ -134,7 +134,8 @@ def _inflated(covariance: np.ndarray, cost: float, dof: int) -> np.ndarray:
 
 
 # -- the gyro: linear ------------------------------------------------------------------------
-def fit_bias(means: np.ndarray, variance: np.ndarray, temperature_c: np.ndarray) -> ThermalFit:
+def fit_bias(means: np.ndarray, variance: np.ndarray, temperature_c: np.ndarray, *,
+             covered_c: np.ndarray | None = None) -> ThermalFit:
     """Fit the bias polynomial of holds: mean reading (N, 3) and its variance (N, 3), raw units.
 
     Parameters
@@ -145,6 +146,9 @@ def fit_bias(means: np.ndarray, variance: np.ndarray, temperature_c: np.ndarray)
         The variance of each mean, raw units² (> 0).
     temperature_c : numpy.ndarray, shape (N,)
         Each hold's mean temperature, °C.
+    covered_c : numpy.ndarray, optional
+        The temperatures whose range sets T_ref and ``range_c`` (default ``temperature_c``):
+        all the poses', so that the gyro's terms share the accelerometer's.
 
     Returns
     -------
@@ -155,7 +159,8 @@ def fit_bias(means: np.ndarray, variance: np.ndarray, temperature_c: np.ndarray)
     means = np.asarray(means, dtype=float)
     weights = 1.0 / np.asarray(variance, dtype=float)
     temperature_c = np.asarray(temperature_c, dtype=float)
-    reference, half, _ = _reference(temperature_c)
+    covered = temperature_c if covered_c is None else np.asarray(covered_c, dtype=float)
+    reference, half, _ = _reference(covered)
     u = (temperature_c - reference) / half
     n = means.size
     fits: list[tuple[np.ndarray, np.ndarray, float]] = []
@@ -172,7 +177,7 @@ def fit_bias(means: np.ndarray, variance: np.ndarray, temperature_c: np.ndarray)
     dof = n - 3 * (order + 1)
     sigma = np.sqrt(np.clip(covariances, 0.0, None) * (cost / dof if dof > 0 else 1.0))
     scale_back = half ** -np.arange(order + 1)[:, None]
-    return ThermalFit(reference_c=reference, range_c=_range(temperature_c), order=order,
+    return ThermalFit(reference_c=reference, range_c=_range(covered), order=order,
                       bias=coefficients * scale_back, bias_sigma=sigma * scale_back,
                       scale=None, scale_sigma=None, model=None,
                       criterion=tuple(criteria + [math.inf] * (MAX_ORDER + 2 - len(criteria))),

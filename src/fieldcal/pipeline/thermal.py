@@ -144,7 +144,8 @@ def gyro_fit(holds: Sequence[np.ndarray], temperatures: np.ndarray
     means = np.array([np.mean(holds[j], axis=0) for j in kept])
     # Relative weights (the 1σ are scaled by the residuals): each hold by its blocks.
     variance = np.array([np.full(3, 1.0 / len(holds[j])) for j in kept])
-    fit = thermalfit.fit_bias(means, variance, np.asarray(temperatures)[kept])
+    fit = thermalfit.fit_bias(means, variance, np.asarray(temperatures)[kept],
+                              covered_c=temperatures)
     return None if fit.order == 0 else fit
 
 
