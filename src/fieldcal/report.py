@@ -81,6 +81,9 @@ def thermal_lines(calibration: Calibration) -> list[str]:
         low, high = terms.range_c
         about = (f"order {terms.order} over {low:.1f} to {high:.1f} °C, reference "
                  f"{terms.reference_c:.1f} °C")
+        if name == "accel" and math.isfinite(terms.birge_ratio):
+            # The lines above are the fit without temperature: this says what the terms leave.
+            about += f"; Birge ratio with the terms {terms.birge_ratio:.3g}"
         if terms.order:
             slope = "  ".join(f"{axis} {c:+.5g} ± {s:.2g}" for axis, c, s in
                               zip("xyz", terms.bias[1], terms.bias_sigma[1], strict=True))

@@ -69,6 +69,9 @@ class ThermalFit:
         chosen order with the scale (inf when not tried).
     poses : int
         The poses fitted.
+    birge_ratio : float
+        √(χ²/dof) of the chosen fit (NaN without spare poses): about 1 when the pose noise
+        explains what the terms leave.
     """
 
     reference_c: float
@@ -81,6 +84,11 @@ class ThermalFit:
     model: AccelModel | None
     criterion: tuple[float, ...]
     poses: int
+    birge_ratio: float = math.nan
+
+
+def _birge(cost: float, dof: int) -> float:
+    return math.sqrt(cost / dof) if dof > 0 else math.nan
 
 
 def information_criterion(cost: float, n: int, terms: int) -> float:
@@ -181,7 +189,7 @@ def fit_bias(means: np.ndarray, variance: np.ndarray, temperature_c: np.ndarray,
                       bias=coefficients * scale_back, bias_sigma=sigma * scale_back,
                       scale=None, scale_sigma=None, model=None,
                       criterion=tuple(criteria + [math.inf] * (MAX_ORDER + 2 - len(criteria))),
-                      poses=len(means))
+                      poses=len(means), birge_ratio=_birge(cost, dof))
 
 
 def _weighted_axes(design: np.ndarray, means: np.ndarray, weights: np.ndarray
@@ -359,4 +367,4 @@ def _accel_fit(chosen: tuple[np.ndarray, np.ndarray, float], kind: ModelKind, or
                       bias=np.vstack([theta[:3], coefficients * per_c]),
                       bias_sigma=np.vstack([bias_sigma, coefficient_sigma * per_c]),
                       scale=scale, scale_sigma=scale_sigma, model=AccelModel.from_vector(theta),
-                      criterion=criterion, poses=n)
+                      criterion=criterion, poses=n, birge_ratio=_birge(cost, n - terms))

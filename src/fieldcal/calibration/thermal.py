@@ -54,6 +54,8 @@ class ThermalTerms:
     criterion : tuple of float
         AICc of bias orders 0..3, then of the chosen order with the scale (inf: not
         determined, or not tried).
+    birge_ratio : float
+        √(χ²/dof) of the fit with the terms (NaN: not known, as when read from a file).
     """
 
     reference_c: float
@@ -66,6 +68,7 @@ class ThermalTerms:
     matrix: np.ndarray | None = None
     poses: int = 0
     criterion: tuple[float, ...] = ()
+    birge_ratio: float = math.nan
 
     def __post_init__(self) -> None:
         """Validate the shapes and store read-only copies."""

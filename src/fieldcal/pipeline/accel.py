@@ -6,7 +6,7 @@ import dataclasses
 import math
 import warnings
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -25,6 +25,9 @@ from fieldcal.pipeline.points import (
 from fieldcal.pipeline.rawscale import FORCE_HELPS_BELOW, RawScale, coverage_summary, raw_scale
 from fieldcal.pipeline.stream import Reduced, detect, reduce, vetoed_note
 from fieldcal.recording import Recording
+
+if TYPE_CHECKING:
+    from fieldcal.calibration.thermal import ThermalTerms
 
 #: Largest share of poses the robust step may drop.
 MAX_DROPPED_SHARE = 0.2
@@ -66,6 +69,8 @@ class AccelRun:
     gyro_units_given: bool = False
     source: str = ""  #: where the samples came from
     reduced: Reduced | None = None  #: the reduction the poses were found in
+    #: The temperature terms the fitted poses chose (None: no temperature, or none chosen).
+    thermal: ThermalTerms | None = None
 
     @property
     def units(self) -> str:
@@ -148,6 +153,11 @@ def analyse_accel(reduced: Reduced, detection: static.Detection, *, gravity: flo
     scale = raw_scale(means, judged, raw_units, gravity)
     blocks = reduced.blocks
     _check_accel_noise(poses, blocks.quantum, settings.accel_noise)
+    if reduced.temperature is not None:
+        from fieldcal.pipeline.thermal import pose_temperatures  # noqa: PLC0415
+
+        # Refused, or said to be constant, before any fit.
+        pose_temperatures(poses, reduced.source, reduced.temperature, warn=True)
     noise = static.pooled_noise(poses, floor=blocks.quantum**2 / 12 + settings.accel_noise**2)
     return AccelRun(detection=detection, poses=poses, coverage=judged,
                     noise_per_sample=noise, scale=scale, gravity=gravity, kind=kind,
@@ -346,6 +356,12 @@ def fit_accel(run: AccelRun, *, force: bool = False, robust: bool = True) -> Acc
         run, poses=poses, weak_folds=weak, calibration=result, dropped=dropped,
         coverage=(coverage.assess(means, n_columns=n_columns, centre=run.coverage.centre)
                   if dropped else run.coverage))
+    if run.reduced is not None and run.reduced.temperature is not None:
+        from fieldcal.pipeline.thermal import accel_terms  # noqa: PLC0415 - with a temperature
+
+        fitted = dataclasses.replace(fitted, thermal=accel_terms(
+            poses, run.noise_per_sample, start=result.model, kind=result.kind,
+            gravity=run.gravity, source=run.source, unit=run.reduced.temperature))
     _warn_if_weak(fitted)
     return fitted
 
@@ -355,6 +371,9 @@ def _warn_if_weak(run: AccelRun) -> None:
         warnings.warn(FieldcalWarning(f"pose coverage is {run.coverage.verdict.value}: "
                                       + "; ".join(run.coverage.reasons)), stacklevel=3)
     birge = run.calibration.birge_ratio if run.calibration else math.nan
+    if run.thermal is not None:
+        # The poses' disagreement left once their temperature is taken into account.
+        birge = run.thermal.birge_ratio
     if birge > BIRGE_WARNING:
         warnings.warn(FieldcalWarning(
             f"the poses disagree {birge:.0f}x beyond their noise (Birge ratio): some were not "
@@ -418,18 +437,11 @@ def accel_result(run: AccelRun) -> AccelResult:
         dropped=tuple(DroppedPose(interval=(d.pose.t_start, d.pose.t_end), reason=d.reason)
                       for d in run.dropped),
         birge_ratio=cal.birge_ratio, inflated=cal.inflated)
-    thermal = None
-    if run.reduced is not None and run.reduced.temperature is not None:
-        from fieldcal.pipeline.thermal import accel_terms  # noqa: PLC0415 - with a temperature
-
-        thermal = accel_terms(run.poses, run.noise_per_sample, start=cal.model, kind=cal.kind,
-                              gravity=run.gravity, source=run.source,
-                              unit=run.reduced.temperature)
     return AccelResult(model=cal.model, kind=cal.kind, covariance=cal.covariance,
                        units=run.scale.units, reference_norm=run.gravity,
                        intervals=tuple(span for p in run.poses for span in p.spans),
                        intervals_unit="s" if run.detection.timed else "samples",
-                       quality=quality, thermal=thermal)
+                       quality=quality, thermal=run.thermal)
 
 
 def analyse(recording: Recording, *, gravity: float, kind: ModelKind | None = ModelKind.FULL,

@@ -177,7 +177,7 @@ def _thermal_shifts(run: AccelRun, holds: list[np.ndarray], reduced: Reduced
         return None, []
     from fieldcal.pipeline import thermal  # noqa: PLC0415 - only with a temperature
 
-    temps = thermal.pose_temperatures(run.poses, reduced.source, reduced.temperature)
+    temps = thermal.pose_temperatures(run.poses, reduced.source, reduced.temperature)  # checked
     terms = None if temps is None else thermal.gyro_fit(holds, temps)
     return terms, [thermal.deviation(terms, t) for t in ([] if temps is None else temps)]
 

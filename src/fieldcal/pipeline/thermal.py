@@ -30,7 +30,7 @@ CONSTANT_BELOW_C = 0.05
 
 
 def pose_temperatures(poses: Sequence[static.Pose], source: str,
-                      unit: str | None) -> np.ndarray | None:
+                      unit: str | None, *, warn: bool = False) -> np.ndarray | None:
     """Return the poses' mean temperatures (P,), °C, checked; None when there are none to fit.
 
     Parameters
@@ -41,11 +41,13 @@ def pose_temperatures(poses: Sequence[static.Pose], source: str,
         The log, for messages.
     unit : {None, "stated", "assumed"}
         ``Recording.temperature``: None (no temperature), or how its unit is known.
+    warn : bool
+        Warn of a temperature constant over the poses (once per log: where it is judged).
 
     Returns
     -------
     numpy.ndarray or None
-        None without a temperature, or with one constant over the poses (a warning says so).
+        None without a temperature, or with one constant over the poses.
 
     Raises
     ------
@@ -70,6 +72,8 @@ def pose_temperatures(poses: Sequence[static.Pose], source: str,
                          f"any sensor's {PLAUSIBLE_C[0]:g} to {PLAUSIBLE_C[1]:g} °C: give it in "
                          "°C (a column temp_f is converted from °F).")
     if high - low < CONSTANT_BELOW_C:
+        if not warn:
+            return None
         warnings.warn(FieldcalWarning(
             f"the temperature is constant ({low:.2f} °C) over the poses: no temperature terms "
             "fitted; record at temperatures a few °C apart for them"), stacklevel=2)
@@ -84,7 +88,7 @@ def _terms(fit: thermalfit.ThermalFit, matrix: np.ndarray | None) -> ThermalTerm
     return ThermalTerms(reference_c=fit.reference_c, range_c=fit.range_c, order=fit.order,
                         bias=fit.bias, bias_sigma=fit.bias_sigma, scale=fit.scale,
                         scale_sigma=fit.scale_sigma, matrix=matrix, poses=fit.poses,
-                        criterion=fit.criterion)
+                        criterion=fit.criterion, birge_ratio=fit.birge_ratio)
 
 
 def accel_terms(poses: Sequence[static.Pose], noise_per_sample: np.ndarray, *,
@@ -158,7 +162,7 @@ def gyro_terms(fit: thermalfit.ThermalFit | None, offset: np.ndarray) -> Thermal
     return _terms(thermalfit.ThermalFit(
         reference_c=fit.reference_c, range_c=fit.range_c, order=fit.order, bias=bias,
         bias_sigma=fit.bias_sigma, scale=None, scale_sigma=None, model=None,
-        criterion=fit.criterion, poses=fit.poses), None)
+        criterion=fit.criterion, poses=fit.poses, birge_ratio=fit.birge_ratio), None)
 
 
 def deviation(fit: thermalfit.ThermalFit | None, temperature_c: float) -> np.ndarray:
