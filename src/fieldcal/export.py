@@ -639,7 +639,7 @@ def export(calibration: Calibration, fmt: str, *, strict: bool = False) -> Expor
     if any(getattr(result, "thermal", None) is not None for result in exported.values()):
         exported, thermal = _with_thermal(exported, fmt)
     files, dropped = exporter(calibration, exported)
-    if thermal or fmt in ("px4", "ardupilot"):
+    if fmt in ("px4", "ardupilot"):
         files = _thermal_files(files, exported, fmt)
     dropped += _g_dropped(calibration, fmt, exported) + thermal
     dropped = [Dropped(triad=name, what=f"{fmt} holds no {name} calibration; it is not "

@@ -50,9 +50,11 @@ def at_reference(result: Any) -> Any:
     """Return the result corrected at its reference temperature (itself without terms).
 
     The accelerometer's model becomes the one fitted with the terms (their matrix and c₀); the
-    gyro's offset already is their c₀.
+    gyro's offset their c₀ (which a fit makes its offset already).
     """
     terms = thermal_of(result)
+    if isinstance(result, GyroResult) and terms is not None:
+        return replace(result, offset=np.array(terms.bias[0]))
     if terms is None or not isinstance(result, AccelResult) or terms.matrix is None:
         return result
     return replace(result, model=AccelModel.from_correction(terms.matrix, terms.bias[0]))
