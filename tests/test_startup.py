@@ -17,7 +17,11 @@ from fieldcal.cli import run
 with contextlib.redirect_stdout(io.StringIO()):
     run(['calibrate', sys.argv[1], '-o', sys.argv[2], '--sensors', sys.argv[3]])
 print(sorted(m for m in sys.modules if m in ('numpy.ma', 'fieldcal.gyro')))
+print(sorted(m for m in sys.modules if m in THERMAL))
 """
+#: What only a log with a temperature needs: a log without one imports none of it.
+THERMAL = ("fieldcal.thermalfit", "fieldcal.pipeline.thermal", "fieldcal.calibration.thermal",
+           "fieldcal.thermalexport")
 
 
 @pytest.mark.parametrize(("sensors", "modules"), [("accel", "[]"),
@@ -27,6 +31,7 @@ def test_a_calibration_imports_only_what_its_sensors_need(tmp_path, sensors, mod
     log = tmp_path / "log.csv"
     with log.open("w", encoding="utf-8") as stream:
         simulate.write_csv(sim, stream)
-    done = subprocess.run([sys.executable, "-c", PROBE, str(log), str(tmp_path / "out.json"),
-                           sensors], capture_output=True, text=True, check=True)
-    assert done.stdout.strip().splitlines()[-1] == modules
+    done = subprocess.run([sys.executable, "-c", f"THERMAL = {THERMAL!r}\n" + PROBE, str(log),
+                           str(tmp_path / "out.json"), sensors], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.strip().splitlines()[-2:] == [modules, "[]"]

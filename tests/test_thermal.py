@@ -351,3 +351,39 @@ def test_poses_carry_their_mean_temperature():
         assert pose.temperature_c == pytest.approx(float(np.mean(sim.temperature_c[inside])),
                                                    abs=0.05)
     assert static.TEMPERATURE == "temperature"
+
+
+# -- the simulator -------------------------------------------------------------------------------
+def test_the_simulator_s_ramp_and_its_truth():
+    sim = simulate(RAMP, np.random.default_rng(1))
+    assert sim.temperature_c is not None
+    assert sim.temperature_c[0] == 10.0 and sim.temperature_c[-1] == pytest.approx(50.0, abs=0.1)
+    truth = sim.truth()
+    assert truth["thermal"]["reference_c"] == 30.0
+    assert truth["thermal"]["accel"]["bias"][0] == list(ACCEL_SLOPE)
+    assert truth["config"]["temperature_c"] == [10.0, 50.0]
+    plain = simulate(dataclasses.replace(RAMP, temperature_c=None, accel_temp_bias=(0.0,) * 9,
+                                         gyro_temp_bias_rad_s=(0.0,) * 9),
+                     np.random.default_rng(1)).truth()
+    # Without a temperature the truth is the one it was before the thermal fields came.
+    assert "thermal" not in plain and "temperature_c" not in plain["config"]
+    assert "accel_temp_bias" not in plain["config"]
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (dict(temperature_c=None), "`temperature_c` for a temperature dependence"),
+    (dict(point_set=True), "static poses"),
+    (dict(temperature_c=(10.0, math.nan)), "2 finite values")])
+def test_the_simulator_refuses_inconsistent_temperatures(change, message):
+    with pytest.raises(ValueError, match=message):
+        dataclasses.replace(RAMP, **change)
+
+
+def test_simulate_s_temperature_options_come_from_the_config(tmp_path):
+    out, truth = tmp_path / "log.csv", tmp_path / "truth.json"
+    assert cli.run(["simulate", "-o", str(out), "--truth", str(truth), "--hold", "3",
+                    "--temperature", "20,40", "--accel-temp-bias", "0.01,0,0,0,0,0,0,0,0",
+                    "--temperature-reference", "25"]) == 0
+    assert out.read_text(encoding="utf-8").splitlines()[0].endswith(",temp")
+    thermal = json.loads(truth.read_text(encoding="utf-8"))["thermal"]
+    assert thermal["reference_c"] == 25.0 and thermal["range_c"] == [20.0, 40.0]
