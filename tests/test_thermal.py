@@ -387,3 +387,13 @@ def test_simulate_s_temperature_options_come_from_the_config(tmp_path):
     assert out.read_text(encoding="utf-8").splitlines()[0].endswith(",temp")
     thermal = json.loads(truth.read_text(encoding="utf-8"))["thermal"]
     assert thermal["reference_c"] == 25.0 and thermal["range_c"] == [20.0, 40.0]
+
+
+def test_the_report_page_shows_the_temperature_terms(tmp_path, ramp_run):
+    from fieldcal import htmlreport
+
+    _, cal = ramp_run
+    page = htmlreport.build(cal, cal_name="cal.json", log_name=None, warnings=[],
+                            names={}).html
+    assert page.count("Temperature terms (± 1σ)") == 2
+    assert "bias c1 x" in page and "chosen by AICc" in page

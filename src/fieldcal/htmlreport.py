@@ -195,6 +195,7 @@ def _accel(result: AccelResult, fitted: SummarySource | None, figures: dict[str,
     elif quality.dropped:
         body.append(_dropped(quality.dropped, result.intervals_unit, spell))
     body.append(_accel_parameters(result, run))
+    body.append(_thermal(result))
     return _section("Accelerometer", "\n".join(body))
 
 
@@ -288,7 +289,29 @@ def _gyro(result: GyroResult, fitted: SummarySource | None, figures: dict[str, F
                               "correlated."}.get(result.kind, "")
     body.append(f"<p class='note'>Model {_e(result.kind)}: calibrated = M (raw − b), in rad/s, "
                 f"in the accelerometer's frame.{_e(held)} The 1σ assume this model.</p>")
+    body.append(_thermal(result))
     return _section("Gyroscope", "\n".join(body))
+
+
+def _thermal(result: AccelResult | GyroResult) -> str:
+    """Return the temperature terms as a table (docs/calibration-file.md), '' without them."""
+    terms = result.thermal
+    if terms is None:
+        return ""
+    raw = report.raw_unit(result.units)
+    rows = [[f"bias c{k} {axis}", _pm(value, sigma), f"{raw} per °C^{k}" if k else raw]
+            for k in range(terms.order + 1)
+            for axis, value, sigma in zip("xyz", terms.bias[k], terms.bias_sigma[k],
+                                          strict=True)]
+    if terms.scale is not None and terms.scale_sigma is not None:
+        rows += [[f"scale slope {axis}", _pm(value, sigma), "per °C"]
+                 for axis, value, sigma in zip("xyz", terms.scale, terms.scale_sigma,
+                                               strict=True)]
+    low, high = terms.range_c
+    return ("<h3>Temperature terms (± 1σ)</h3>" + _table(["", "value ± 1σ", "unit"], rows)
+            + f"<p class='note'>b(T) = Σ c_k (T − {terms.reference_c:.2f} °C)^k, order "
+            f"{terms.order} chosen by AICc, over the poses' {low:.1f} to {high:.1f} °C; "
+            "apply clamps T to that range.</p>")
 
 
 def _rate_table(table: RateTableQuality) -> str:
