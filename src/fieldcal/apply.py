@@ -173,10 +173,12 @@ class _Thermal:
               ) -> np.ndarray:
         """Return calibrated accelerations (N, 3), m/s², at the samples' temperatures."""
         terms = self.terms.get("accel")
-        if terms is None or terms.matrix is None:
+        if terms is None:
             return np.asarray(result.apply(raw))
         tau = self._tau("accel", len(raw), temperature_c)
-        return np.asarray(((raw - terms.bias_at(tau)) / terms.growth(tau)) @ terms.matrix.T)
+        # A file may hold terms without their matrix: the correction's then.
+        matrix = result.matrix if terms.matrix is None else terms.matrix
+        return np.asarray(((raw - terms.bias_at(tau)) / terms.growth(tau)) @ matrix.T)
 
     def warn_clamped(self) -> None:
         """Warn once per triad of the samples whose temperature was outside the range."""

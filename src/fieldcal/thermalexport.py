@@ -55,9 +55,10 @@ def at_reference(result: Any) -> Any:
     terms = thermal_of(result)
     if isinstance(result, GyroResult) and terms is not None:
         return replace(result, offset=np.array(terms.bias[0]))
-    if terms is None or not isinstance(result, AccelResult) or terms.matrix is None:
+    if terms is None or not isinstance(result, AccelResult):
         return result
-    return replace(result, model=AccelModel.from_correction(terms.matrix, terms.bias[0]))
+    matrix = result.matrix if terms.matrix is None else terms.matrix
+    return replace(result, model=AccelModel.from_correction(matrix, terms.bias[0]))
 
 
 def coefficients(terms: Any, k_raw: float) -> np.ndarray:
