@@ -397,3 +397,13 @@ def test_the_report_page_shows_the_temperature_terms(tmp_path, ramp_run):
                             names={}).html
     assert page.count("Temperature terms (± 1σ)") == 2
     assert "bias c1 x" in page and "chosen by AICc" in page
+
+
+def test_a_thermal_block_that_does_not_hold_together_is_refused(tmp_path, ramp_run, capsys):
+    _, cal = ramp_run
+    doc = cal.to_dict()
+    doc["sensors"]["accel"]["thermal"]["order"] = 2  # two rows of coefficients given
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    assert cli.run(["export", str(path), "--format", "json"]) == 2
+    assert "thermal block does not hold together" in capsys.readouterr().err

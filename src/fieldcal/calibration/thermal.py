@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from fieldcal.errors import FormatError
+
 
 def _frozen(values: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
     array = np.array(values, dtype=float)
@@ -122,6 +124,14 @@ class ThermalTerms:
         if data is None:
             return None
         scale = data.get("scale")
+        try:
+            return ThermalTerms._made(data, scale)
+        except ValueError as err:
+            raise FormatError(f"its thermal block does not hold together ({err}); recalibrate, "
+                              "or remove the block.") from err
+
+    @staticmethod
+    def _made(data: Mapping[str, Any], scale: Mapping[str, Any] | None) -> ThermalTerms:
         return ThermalTerms(
             reference_c=float(data["reference_c"]), range_c=tuple(data["range_c"]),
             order=int(data["order"]), bias=data["bias"]["coefficients"],
