@@ -23,6 +23,7 @@ from fieldcal.simulate import (
     raw_per_m_s2,
     simulate,
 )
+from fieldcal.simulate.result import THERMAL_FIELDS
 
 G = 9.80665
 TRIM_S = 0.2
@@ -430,8 +431,10 @@ def test_truth_is_json_and_complete() -> None:
     sim = run(creep_poses=1, disturbed_poses=1, accel_units="counts", accel_quantum=1.0)
     truth = json.loads(json.dumps(sim.truth(), allow_nan=False))
     cfg = sim.config
+    # G only for a g-sensitive gyro, the thermal fields only with a temperature: the other
+    # truths stay as they were.
     assert set(truth["config"]) == {f.name for f in dataclasses.fields(SimConfig)} - {
-        "gyro_g_sensitivity"}  # only for a g-sensitive gyro: the other truths stay as they were
+        "gyro_g_sensitivity", *THERMAL_FIELDS}
     assert truth["config"]["accel_range"] is None
     assert truth["config"]["accel_units"] == "counts"
     accel = truth["accel"]
