@@ -400,10 +400,11 @@ def test_two_time_columns_are_refused(tmp_path, rows, capsys):
 
 
 def test_numeric_columns_not_read_are_named_with_the_option(tmp_path, rows, capsys):
-    log = write(tmp_path / "log.csv", "t,ax,ay,az,temp,n", rows, (0, 1, 2, 3, 4, 5))
+    # (A column temp is the sensor's temperature, read: tests/test_thermal.py.)
+    log = write(tmp_path / "log.csv", "t,ax,ay,az,seq,n", rows, (0, 1, 2, 3, 4, 5))
     out, _ = calibrated(log, capsys)
-    assert read_lines(out) == ["read      columns not read: temp, n (to read one, map it with "
-                               "--columns, such as gx=temp)"]
+    assert read_lines(out) == ["read      columns not read: seq, n (to read one, map it with "
+                               "--columns, such as gx=seq)"]
 
 
 def test_columns_that_look_like_a_triad_are_named(tmp_path, rows, capsys):
