@@ -17,7 +17,7 @@
 * The raw-data classes with the ramp: offset-binary counts, a gyro in counts, uneven-noise
   holds, bursty stamps: the slopes' z and the order chosen.
 
-Usage: python3 bench/thermal.py [--runs N] [--seed S] [--out PATH]
+Usage: python3 bench/thermal.py [--runs N] [--seed S] [--out PATH] [--sections recovery,...]
 """
 
 from __future__ import annotations
@@ -202,16 +202,23 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=24)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, default=HERE / "results" / "thermal.md")
+    parser.add_argument("--sections", default="recovery,held-out,choice,classes",
+                        help="Which sections to run, comma-separated.")
     args = parser.parse_args()
+    sections = set(args.sections.split(","))
     lines = ["# Temperature terms on simulated ramps (bench/thermal.py)", "",
              f"Commit {git_commit()}, {args.runs} runs from seed {args.seed}. Truth: accel bias "
              f"slope {ACCEL_SLOPE} m/s² per °C, gyro {GYRO_SLOPE} rad/s per °C, linear; "
              "noise 0.01 m/s² and 5e-4 rad/s per sample at 100 Hz, 10 s holds, Earth rate on.",
              ""]
-    lines += recovery(args.runs, args.seed) + [""]
-    lines += held_out(args.seed, max(2, args.runs // 8)) + [""]
-    lines += choice(args.runs, args.seed) + [""]
-    lines += classes(max(4, args.runs // 4), args.seed) + [""]
+    if "recovery" in sections:
+        lines += recovery(args.runs, args.seed) + [""]
+    if "held-out" in sections:
+        lines += held_out(args.seed, max(2, args.runs // 8)) + [""]
+    if "choice" in sections:
+        lines += choice(args.runs, args.seed) + [""]
+    if "classes" in sections:
+        lines += classes(max(4, args.runs // 4), args.seed) + [""]
     args.out.write_text("\n".join(lines), encoding="utf-8")
     print("\n".join(lines))
 

@@ -20,8 +20,8 @@ also change: ``D(T) = diag(1 + s τ) · D``, tried once the order is chosen, by 
   rate left in it is scatter about the polynomial, which the AICc's noise variance and the
   residual-scaled 1σ take in): weighted linear least squares per axis.
 
-The 1σ come from the inverse information, scaled by χ²/dof when the χ² test fails at 1 %
-(``normfit``'s rule for the accelerometer) or always by the residual variance for the gyro.
+The 1σ come from the inverse information scaled by χ²/dof (the residuals' variance, per axis
+for the gyro): the poses' own scatter holds the temperature's drift within each of them.
 Internally τ is divided by the half range, so that the powers are of order 1.
 """
 
@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldcal import lsq, normfit, rank, stats
+from fieldcal import lsq, normfit, rank
 from fieldcal.errors import FitError
 from fieldcal.model import AccelModel, ModelKind
 
@@ -134,11 +134,14 @@ def _choose(criteria: list[float]) -> int:
     return best
 
 
-def _inflated(covariance: np.ndarray, cost: float, dof: int) -> np.ndarray:
-    """Scale a covariance by χ²/dof when the χ² test fails at 1 % (normfit's rule)."""
-    if dof > 0 and cost > dof * stats.chi2_ratio_quantile(dof, 0.01):
-        return covariance * (cost / dof)
-    return covariance
+def _scaled(covariance: np.ndarray, cost: float, dof: int) -> np.ndarray:
+    """Scale a covariance by χ²/dof, both ways (its noise from the residuals).
+
+    Not only up, as normfit does: a pose's own scatter holds the drift of the temperature
+    during it (its batch means follow the ramp), so the poses' noise overstates the noise of
+    their means, and the 1σ from it alone came out 1.8x too large (bench/results/thermal.md).
+    """
+    return covariance * (cost / dof) if dof > 0 else covariance
 
 
 # -- the gyro: linear ------------------------------------------------------------------------
@@ -171,7 +174,7 @@ def fit_bias(means: np.ndarray, variance: np.ndarray, temperature_c: np.ndarray,
     reference, half, _ = _reference(covered)
     u = (temperature_c - reference) / half
     n = means.size
-    fits: list[tuple[np.ndarray, np.ndarray, float]] = []
+    fits: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     criteria: list[float] = []
     for order in range(MAX_ORDER + 1):
         design = np.column_stack([np.ones(len(u)), _powers(u, order)])
@@ -179,25 +182,40 @@ def fit_bias(means: np.ndarray, variance: np.ndarray, temperature_c: np.ndarray,
         if solved is None:
             break
         fits.append(solved)
-        criteria.append(information_criterion(solved[2], n, design.shape[1] * 3))
+        criteria.append(_axes_criterion(solved[2], len(means), design.shape[1]))
     order = _choose(criteria)
-    coefficients, covariances, cost = fits[order]
-    dof = n - 3 * (order + 1)
-    sigma = np.sqrt(np.clip(covariances, 0.0, None) * (cost / dof if dof > 0 else 1.0))
+    coefficients, covariances, costs = fits[order]
+    dof = len(means) - (order + 1)
+    sigma = np.sqrt(np.clip(covariances, 0.0, None) * (costs / dof if dof > 0 else 1.0))
+    cost = float(np.sum(costs))
     scale_back = half ** -np.arange(order + 1)[:, None]
     return ThermalFit(reference_c=reference, range_c=_range(covered), order=order,
                       bias=coefficients * scale_back, bias_sigma=sigma * scale_back,
                       scale=None, scale_sigma=None, model=None,
                       criterion=tuple(criteria + [math.inf] * (MAX_ORDER + 2 - len(criteria))),
-                      poses=len(means), birge_ratio=_birge(cost, dof))
+                      poses=len(means), birge_ratio=_birge(cost, n - 3 * (order + 1)))
+
+
+def _axes_criterion(costs: np.ndarray, n: int, terms: int) -> float:
+    """Return the AICc of three axes fitted alike, each with its own noise variance.
+
+    The Earth rate's share of the scatter differs between the vertical and the horizontal
+    axes. ``n`` residuals and ``terms`` coefficients per axis.
+    """
+    k = 3 * (terms + 1)
+    total = 3 * n
+    if total <= k + 1 or not np.all(np.isfinite(costs)):
+        return math.inf
+    fit = sum(n * math.log(max(float(c), 1e-300) / n) for c in costs)
+    return fit + 2 * k + 2 * k * (k + 1) / (total - k - 1)
 
 
 def _weighted_axes(design: np.ndarray, means: np.ndarray, weights: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray, float] | None:
-    """Weighted least squares per axis: coefficients (P, 3), their variances (P, 3), χ²."""
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Weighted least squares per axis: coefficients (P, 3), their variances (P, 3), χ² (3,)."""
     coefficients = np.empty((design.shape[1], 3))
     variances = np.empty_like(coefficients)
-    cost = 0.0
+    cost = np.zeros(3)
     for axis in range(3):
         w = np.sqrt(weights[:, axis])
         a = design * w[:, None]
@@ -206,7 +224,7 @@ def _weighted_axes(design: np.ndarray, means: np.ndarray, weights: np.ndarray
             return None
         coefficients[:, axis] = inverse @ (a.T @ (means[:, axis] * w))
         variances[:, axis] = np.diag(inverse)
-        cost += float(np.sum((a @ coefficients[:, axis] - means[:, axis] * w) ** 2))
+        cost[axis] = float(np.sum((a @ coefficients[:, axis] - means[:, axis] * w) ** 2))
     return coefficients, variances, cost
 
 
@@ -351,7 +369,7 @@ def _accel_fit(chosen: tuple[np.ndarray, np.ndarray, float], kind: ModelKind, or
     """Make the ThermalFit of a joint fit, its coefficients per °C^k (not per unit u)."""
     x, inverse, cost = chosen
     terms = len(inverse)
-    covariance = _inflated(inverse, cost, n - terms)
+    covariance = _scaled(inverse, cost, n - terms)
     sigma = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
     free = kind.n_parameters
     theta = x[:9]
