@@ -627,7 +627,7 @@ def test_truth_of_the_new_layouts_is_json() -> None:
                 run(noisy_poses=2, bursty=5, **OFFSET_BINARY, gyro_units="deg/s")):
         truth = json.loads(json.dumps(sim.truth(), allow_nan=False))
         assert set(truth["config"]) == {f.name for f in dataclasses.fields(SimConfig)} - {
-            "gyro_g_sensitivity"}  # only for a g-sensitive gyro
+            "gyro_g_sensitivity", *THERMAL_FIELDS}  # only for a g-sensitive gyro, a temperature
         assert len(truth["noisy"]) == len(truth["outliers"]) == len(truth["directions"])
     assert truth["timestamps"]["bursty"] == 5 and sum(truth["noisy"]) == 2
     points = run(point_set=True, n_points=20).truth()
