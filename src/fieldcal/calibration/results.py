@@ -24,7 +24,7 @@ import math
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from fieldcal.calibration.quality import (
 )
 from fieldcal.errors import FieldcalWarning, FitError, FormatError
 from fieldcal.model import ANGLES, BIAS, PARAMETER_NAMES, SCALE, AccelModel, ModelKind
+
+if TYPE_CHECKING:
+    from fieldcal.calibration.thermal import ThermalTerms
 
 ANGLE_NAMES = PARAMETER_NAMES[ANGLES]
 
@@ -197,6 +200,9 @@ class AccelResult:
         (calibrated = M raw − M·b). Derived when the result is made.
     calibrated_offset_sigma : ndarray, shape (3,)
         Its 1σ, m/s², propagated exactly (first order) from ``covariance``.
+    thermal : ThermalTerms or None
+        The temperature terms the poses chose (``apply`` uses them with a temperature);
+        None: none were fitted or chosen.
 
     Raises
     ------
@@ -218,6 +224,7 @@ class AccelResult:
     intervals_unit: str = "s"
     quality: AccelQuality = field(
         default_factory=lambda: AccelQuality(residual=None, cross_validated=None))
+    thermal: ThermalTerms | None = None
     calibrated_offset: np.ndarray = field(init=False)
     calibrated_offset_sigma: np.ndarray = field(init=False)
 
@@ -297,6 +304,8 @@ class AccelResult:
             "intervals": [list(span) for span in self.intervals],
             "intervals_unit": self.intervals_unit,
             "quality": quality.to_dict(),
+            # Only where there are terms, so that a calibration without them keeps its file.
+            **({} if self.thermal is None else {"thermal": self.thermal.to_dict()}),
         }
 
     @staticmethod
@@ -321,7 +330,17 @@ class AccelResult:
             reference_norm=float(data["reference_norm"]),
             intervals=tuple((float(a), float(b)) for a, b in data.get("intervals", [])),
             intervals_unit=data.get("intervals_unit", "s"),
-            quality=AccelQuality.from_dict(data.get("quality", {}), uncertainty))
+            quality=AccelQuality.from_dict(data.get("quality", {}), uncertainty),
+            thermal=_thermal(data))
+
+
+def _thermal(data: Mapping[str, Any]) -> ThermalTerms | None:
+    """Return a sensor object's temperature terms, None without (their module only then)."""
+    if data.get("thermal") is None:
+        return None
+    from fieldcal.calibration.thermal import ThermalTerms  # noqa: PLC0415 - only with terms
+
+    return ThermalTerms.from_dict(data["thermal"])
 
 
 def _calibrated_offset(model: AccelModel,
@@ -459,6 +478,8 @@ class GyroResult(_Correction):
     hold_residuals : HoldResiduals or None
         Each hold's mean less the fit's prediction, before and after G (the report's
         figure); None when read from a file, which does not keep them, or on a rate table.
+    thermal : ThermalTerms or None
+        The bias's temperature terms the holds chose; None otherwise.
 
     Raises
     ------
@@ -492,6 +513,7 @@ class GyroResult(_Correction):
     g_sensitivity: GyroGSensitivity | None = None
     holds: HoldsQuality | None = None
     hold_residuals: HoldResiduals | None = None
+    thermal: ThermalTerms | None = None
 
     def __post_init__(self) -> None:
         """Validate the fields and store read-only copies of the arrays."""
@@ -545,6 +567,7 @@ class GyroResult(_Correction):
             # Only where there is one, so that a gyro without it keeps its file.
             **({} if self.g_sensitivity is None
                else {"g_sensitivity": self.g_sensitivity.to_dict()}),
+            **({} if self.thermal is None else {"thermal": self.thermal.to_dict()}),
         }
 
     def apply(self, raw: np.ndarray, specific_force_m_s2: np.ndarray | None = None, *,
@@ -619,7 +642,8 @@ class GyroResult(_Correction):
             rate_table=RateTableQuality.from_dict(data.get("quality", {}).get("rate_table")),
             kind=str(model.get("kind", "full")),
             g_sensitivity=GyroGSensitivity.from_dict(data.get("g_sensitivity")),
-            holds=HoldsQuality.from_dict(data.get("quality", {}).get("holds")))
+            holds=HoldsQuality.from_dict(data.get("quality", {}).get("holds")),
+            thermal=_thermal(data))
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

@@ -42,6 +42,8 @@ class Reduced(NamedTuple):
     #: The samples around the log's motions, kept as it streamed (a gyro log): the gyro's
     #: pass reads them instead of the log when they cover its motion windows.
     kept: KeptSamples | None = None
+    #: The recording's temperature (``Recording.temperature``: None, stated or assumed °C).
+    temperature: str | None = None
 
     @property
     def timed(self) -> bool:
@@ -108,9 +110,10 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     row_by_row = rate is None or per_sample
     for chunk in itertools.chain(head, chunks):
         # Raw gyro: the detector recognises its unit and gates on it.
-        accumulator.feed(chunk.t, chunk.triads[primary],
-                         {name: values for name, values in chunk.triads.items()
-                          if name != primary})
+        others = {name: values for name, values in chunk.triads.items() if name != primary}
+        if chunk.temperature is not None:
+            others[static.TEMPERATURE] = chunk.temperature[:, None]  # its block means, as a triad's
+        accumulator.feed(chunk.t, chunk.triads[primary], others)
         if keeper is not None:
             keeper.feed(chunk)
         if row_by_row and accumulator.sample_count > ROW_BY_ROW_MAX:
@@ -119,7 +122,8 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     _check_signal(blocks, recording.source, primary)
     return Reduced(blocks=blocks, rate_hz=rate, source=recording.source,
                    gyro_units=recording.units.get("gyro", "auto"), primary=primary,
-                   uniform_time=bursty, kept=None if keeper is None else keeper.finish())
+                   uniform_time=bursty, kept=None if keeper is None else keeper.finish(),
+                   temperature=recording.temperature)
 
 
 #: Time stamps the rate is estimated from: the first this many of the log, however its reader
