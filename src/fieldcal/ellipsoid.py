@@ -7,6 +7,8 @@ this normalisation changes the conditioning, not the answer (docs/method.md, ste
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -90,7 +92,18 @@ def _best_v1(m_red: np.ndarray, c1: np.ndarray) -> np.ndarray:
     return np.asarray(v1 / np.sqrt(v1 @ c1 @ v1))
 
 
-def _fit_normalised(points: np.ndarray, k: float) -> Quadric:
+class _Reduced(NamedTuple):
+    """The reduced problem of a Li-Griffiths fit, which does not depend on k.
+
+    ``m_red`` (6, 6) is the quadratic coefficients' normal matrix with the linear ones
+    eliminated; ``linear`` gives the four linear coefficients that go with six quadratic ones.
+    """
+
+    m_red: np.ndarray
+    linear: Callable[[np.ndarray], np.ndarray]
+
+
+def _reduced(points: np.ndarray) -> _Reduced:
     x, y, z = points.T
     d1 = np.column_stack([x * x, y * y, z * z, 2 * y * z, 2 * x * z, 2 * x * y])
     d2 = np.column_stack([2 * x, 2 * y, 2 * z, np.ones_like(x)])
@@ -100,8 +113,12 @@ def _fit_normalised(points: np.ndarray, k: float) -> Quadric:
     q, r = np.linalg.qr(d2)
     # M_red = S11 − S12 S22⁻¹ S21 without inverting S22: project D1 off the span of D2.
     z_res = d1 - q @ (q.T @ d1)
-    v1 = _best_v1(z_res.T @ z_res, _constraint(k))
-    v2 = -np.linalg.solve(r, q.T @ (d1 @ v1))
+    return _Reduced(z_res.T @ z_res, lambda v1: -np.linalg.solve(r, q.T @ (d1 @ v1)))
+
+
+def _quadric(reduced: _Reduced, k: float) -> Quadric:
+    v1 = _best_v1(reduced.m_red, _constraint(k))
+    v2 = reduced.linear(v1)
     a, b, c, f, g, h = v1
     return Quadric(a=np.array([[a, h, g], [h, b, f], [g, f, c]]), p=v2[:3], h=float(v2[3]))
 
@@ -139,20 +156,29 @@ def fit(points: np.ndarray) -> Quadric:
     radius = np.sqrt(np.mean(np.sum((points - centre) ** 2, axis=1)))
     if not np.isfinite(radius) or radius == 0:
         raise FitError("All points coincide: no ellipsoid can be fitted.")
-    normalised = (points - centre) / radius
-    quadric = _fit_normalised(normalised, 4.0)
+    return _denormalise(_lg(_reduced((points - centre) / radius))[0], centre, radius)
+
+
+def _lg(reduced: _Reduced) -> tuple[Quadric, float]:
+    """Fit the Li-Griffiths ellipsoid of a reduced problem; return it and the k it settled on."""
+    quadric = _quadric(reduced, 4.0)
     if not quadric.is_ellipsoid():
         raise FitError("The fitted quadric is not an ellipsoid.")
+    k = 4.0
     if _axis_ratio(quadric) > 1.8:
-        quadric = _search_k(normalised, quadric)
-    return _denormalise(quadric, centre, radius)
+        quadric = _search_k(reduced, quadric)
+        a = quadric.a
+        trace, second = np.trace(a), 0.5 * (np.trace(a) ** 2 - np.trace(a @ a))
+        # v₁ᵀC₁(k)v₁ = kJ − I² = 1 fixes the k the search ended on.
+        k = float((1.0 + trace**2) / second) if second > 0 else k
+    return quadric, k
 
 
-def _search_k(normalised: np.ndarray, best: Quadric) -> Quadric:
+def _search_k(reduced: _Reduced, best: Quadric) -> Quadric:
     """Largest k (≥ 4) whose Li-Griffiths solution is still an ellipsoid (bisection)."""
     low, high = 4.0, 8.0
     while high < 1e6:
-        trial = _fit_normalised(normalised, high)
+        trial = _quadric(reduced, high)
         if not trial.is_ellipsoid():
             break
         best, low, high = trial, high, high * 2
@@ -160,7 +186,7 @@ def _search_k(normalised: np.ndarray, best: Quadric) -> Quadric:
         return best
     for _ in range(30):
         middle = 0.5 * (low + high)
-        trial = _fit_normalised(normalised, middle)
+        trial = _quadric(reduced, middle)
         if trial.is_ellipsoid():
             best, low = trial, middle
         else:
@@ -200,13 +226,15 @@ def structured_factor(shape: np.ndarray) -> np.ndarray:
     return np.asarray(swap @ upper @ swap)
 
 
-def fit_with_k(points: np.ndarray) -> tuple[Quadric, float]:
+def fit_with_k(points: np.ndarray | Moments) -> tuple[Quadric, float]:
     """Fit as :func:`fit` does, also returning the constraint parameter k it settled on.
 
     Parameters
     ----------
-    points : array_like, shape (N, 3)
-        Points near an ellipsoid, any unit, N ≥ :data:`MIN_POINTS`.
+    points : array_like, shape (N, 3), or Moments
+        Points near an ellipsoid, any unit, N ≥ :data:`MIN_POINTS`, or their moments: the
+        same fit from the 10×10 normal matrix, which a subset's fit (a cross-validation fold)
+        gets by summing its parts'.
 
     Returns
     -------
@@ -215,20 +243,13 @@ def fit_with_k(points: np.ndarray) -> tuple[Quadric, float]:
     k : float
         The Li-Griffiths constraint parameter: 4 unless the ellipsoid is elongated.
     """
-    points = np.asarray(points, dtype=float)
-    if points.ndim != 2 or points.shape[1] != 3 or len(points) < MIN_POINTS:
-        return fit(points), 4.0  # fit raises the right error for these
-    normalised, centre, radius = _normalise(points)
-    quadric = _fit_normalised(normalised, 4.0)
-    if not quadric.is_ellipsoid():
-        raise FitError("The fitted quadric is not an ellipsoid.")
-    k = 4.0
-    if _axis_ratio(quadric) > 1.8:
-        quadric = _search_k(normalised, quadric)
-        a = quadric.a
-        trace, second = np.trace(a), 0.5 * (np.trace(a) ** 2 - np.trace(a @ a))
-        # v₁ᵀC₁(k)v₁ = kJ − I² = 1 fixes the k the search ended on.
-        k = float((1.0 + trace**2) / second) if second > 0 else k
+    if not isinstance(points, Moments):
+        points = np.asarray(points, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 3 or len(points) < MIN_POINTS:
+            return fit(points), 4.0  # fit raises the right error for these
+        points = moments(points)
+    gram, centre, radius = _own_frame(points)
+    quadric, k = _lg(_reduced_from_gram(gram))
     return _denormalise(quadric, centre, radius), k
 
 
@@ -238,33 +259,198 @@ _EXPONENTS = np.array([[2, 0, 0], [0, 2, 0], [0, 0, 2], [0, 1, 1], [1, 0, 1], [1
 _FACTORS = np.array([1.0, 1, 1, 2, 2, 2, 2, 2, 2, 1])
 # θᵀWθ = ‖A‖²_F + ‖p‖² + h²: invariant under rotations of the (centred, scaled) points.
 _ROTATION_INVARIANT_NORM = np.array([1.0, 1, 1, 2, 2, 2, 1, 1, 1, 1])
+#: The axes (i, j) of the six quadratic monomials, in the design row's order.
+_PAIRS = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
 
 
-def _normalise(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+class Moments(NamedTuple):
+    """Every moment up to degree 4 of a set of points: what the fits here need of them.
+
+    ``gram`` (10, 10) is Σ m(y) m(y)ᵀ over the points, with m(y) = [y₁², y₂², y₃², y₂y₃, y₁y₃,
+    y₁y₂, y₁, y₂, y₃, 1] the monomials of y = (x − ``origin``)/``scale`` (``gram[9, 9]`` is the
+    count). The moments of a union of point sets in one frame are the sum of theirs, so a fit
+    to most of a large set costs a 10×10 sum, not a pass over its points. Made by
+    :func:`moments`, or from :func:`monomials` for parts of one set.
+    """
+
+    gram: np.ndarray
+    origin: np.ndarray  #: (3,), units of the points
+    scale: float  #: units of the points
+
+
+def frame(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """Give the points' mean and RMS distance from it: the frame the fits normalise to.
+
+    Parameters
+    ----------
+    points : numpy.ndarray, shape (N, 3)
+        Points, any unit.
+
+    Returns
+    -------
+    centre : numpy.ndarray, shape (3,)
+        Their mean, units of the points.
+    radius : float
+        Their RMS distance from it, units of the points.
+
+    Raises
+    ------
+    FitError
+        All points coincide.
+    """
     centre = points.mean(axis=0)
     radius = float(np.sqrt(np.mean(np.sum((points - centre) ** 2, axis=1))))
     if not np.isfinite(radius) or radius == 0:
         raise FitError("All points coincide: no ellipsoid can be fitted.")
-    return (points - centre) / radius, centre, radius
+    return centre, radius
 
 
-def _als_theta(u: np.ndarray, s2: float) -> tuple[float, np.ndarray]:
-    """Smallest eigenvalue and eigenvector θ of the ALS moment matrix for noise variance s2."""
-    # t[d][n] = tₙ(u_d) for n = 0…4: E tₙ(x₀ + e) = x₀ⁿ for e ~ N(0, s2).
-    t = [[np.ones_like(c), c, c**2 - s2, c**3 - 3 * s2 * c, c**4 - 6 * s2 * c**2 + 3 * s2**2]
-         for c in u.T]
-    psi = np.empty((10, 10))
-    for j in range(10):
-        for k in range(j, 10):
-            e = _EXPONENTS[j] + _EXPONENTS[k]
-            psi[j, k] = psi[k, j] = (_FACTORS[j] * _FACTORS[k]
-                                     * np.mean(t[0][e[0]] * t[1][e[1]] * t[2][e[2]]))
+def monomials(points: np.ndarray, origin: np.ndarray, scale: float) -> np.ndarray:
+    """Compute the monomials m(y) of :class:`Moments` of each point, one point a column.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Points, any unit.
+    origin : array_like, shape (3,)
+        The frame's origin, units of the points.
+    scale : float
+        The frame's unit length, units of the points.
+
+    Returns
+    -------
+    numpy.ndarray, shape (10, N)
+        Columns m(y) for y = (x − origin)/scale; ``c @ c.T`` is their :attr:`Moments.gram`.
+    """
+    y = ((np.asarray(points, dtype=float) - origin) / scale).T
+    rows = np.empty((10, y.shape[1]))
+    for k, (i, j) in enumerate(_PAIRS):
+        np.multiply(y[i], y[j], out=rows[k])
+    rows[6:9] = y
+    rows[9] = 1.0
+    return rows
+
+
+def moments(points: np.ndarray) -> Moments:
+    """Sum the moments of points in their own frame: about their mean, per their RMS radius.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Points, any unit.
+
+    Returns
+    -------
+    Moments
+
+    Raises
+    ------
+    FitError
+        All points coincide.
+    """
+    points = np.asarray(points, dtype=float)
+    centre, radius = frame(points)
+    columns = monomials(points, centre, radius)
+    return Moments(columns @ columns.T, centre, radius)
+
+
+def _own_frame(moments_: Moments) -> tuple[np.ndarray, np.ndarray, float]:
+    """Move the Gram matrix to the points' own frame; return it, that centre and radius.
+
+    A fit to a subset normalises to the subset, as a fit to its points would: the
+    Li-Griffiths fit does not depend on the frame, the adjusted least squares' constraint
+    does. Monomials of y' = (y − d)/ρ are a linear map T of those of y, so the Gram matrix
+    becomes T·G·Tᵀ.
+    """
+    gram = moments_.gram
+    count = gram[9, 9]
+    if count < MIN_POINTS:
+        raise FitError(f"An ellipsoid needs at least {MIN_POINTS} points, got {count:.0f}.")
+    d = gram[6:9, 9] / count
+    rho = math.sqrt(max((gram[0, 9] + gram[1, 9] + gram[2, 9]) / count - float(d @ d), 0.0))
+    if not rho > 0 or not math.isfinite(rho):
+        raise FitError("All points coincide: no ellipsoid can be fitted.")
+    t = np.zeros((10, 10))
+    for k, (i, j) in enumerate(_PAIRS):  # y'ᵢy'ⱼ = (yᵢyⱼ − dⱼyᵢ − dᵢyⱼ + dᵢdⱼ)/ρ²
+        t[k, k] = 1.0
+        t[k, 6 + i] -= d[j]
+        t[k, 6 + j] -= d[i]
+        t[k, 9] = d[i] * d[j]
+    t[:6] /= rho**2
+    t[6:9, 6:9] = np.eye(3) / rho
+    t[6:9, 9] = -d / rho
+    t[9, 9] = 1.0
+    return t @ gram @ t.T, moments_.origin + moments_.scale * d, moments_.scale * rho
+
+
+def _reduced_from_gram(gram: np.ndarray) -> _Reduced:
+    """:func:`_reduced` from the normalised points' Gram matrix, S22 eliminated by its inverse.
+
+    Normalised points keep S22 (the linear monomials' normal matrix) well conditioned.
+    """
+    s = gram * _FACTORS[:, None] * _FACTORS[None, :]
+    inverse = rank.inverse_information(s[6:, 6:])
+    if inverse is None:
+        raise FitError("The points lie on a plane or a line: no ellipsoid goes through them.")
+    back = inverse @ s[6:, :6]  # (4, 6): the linear coefficients that go with v₁ are −back·v₁
+    reduced = s[:6, :6] - s[:6, 6:] @ back
+    return _Reduced(0.5 * (reduced + reduced.T), lambda v1: -(back @ v1))
+
+
+def _moment_index() -> tuple[np.ndarray, ...]:
+    """For every exponent triple of degree ≤ 4, one entry (p, q) of the Gram matrix holding it."""
+    found: dict[tuple[int, int, int], tuple[int, int]] = {}
+    for p in range(10):
+        for q in range(10):
+            a, b, c = (int(e) for e in _EXPONENTS[p] + _EXPONENTS[q])
+            found.setdefault((a, b, c), (p, q))
+    return tuple(np.array(column) for column in zip(*((*e, *pq) for e, pq in found.items()),
+                                                    strict=True))
+
+
+_MOMENT_INDEX = _moment_index()
+#: Exponents of the product of the design row's monomials j and k, (10, 10) per axis.
+_PRODUCT_EXPONENTS = tuple((_EXPONENTS[:, None, :] + _EXPONENTS[None, :, :])[..., axis]
+                           for axis in range(3))
+
+
+def _power_means(gram: np.ndarray) -> np.ndarray:
+    """Mean of y₁ᵃy₂ᵇy₃ᶜ at [a, b, c] for a + b + c ≤ 4 (0 above), shape (5, 5, 5)."""
+    a, b, c, p, q = _MOMENT_INDEX
+    means = np.zeros((5, 5, 5))
+    means[a, b, c] = gram[p, q] / gram[9, 9]
+    return means
+
+
+def _als_theta(means: np.ndarray, s2: float) -> tuple[float, np.ndarray]:
+    """Smallest eigenvalue and eigenvector θ of the ALS moment matrix for noise variance s2.
+
+    ``means`` are the points' power means (:func:`_power_means`).
+    """
+    # Row n holds tₙ's coefficients (n = 0…4): E tₙ(x₀ + e) = x₀ⁿ for e ~ N(0, s2), so the
+    # mean of Π tₑ(u_d) is a combination of the power means.
+    t = np.array([[1.0, 0, 0, 0, 0], [0, 1, 0, 0, 0], [-s2, 0, 1, 0, 0], [0, -3 * s2, 0, 1, 0],
+                  [3 * s2**2, 0, -6 * s2, 0, 1]])
+    corrected = np.einsum("ck,abk->abc", t, np.einsum("bj,ajk->abk", t,
+                                                      np.einsum("ai,ijk->ajk", t, means)))
+    psi = _FACTORS[:, None] * _FACTORS[None, :] * corrected[_PRODUCT_EXPONENTS]
     w = 1.0 / np.sqrt(_ROTATION_INVARIANT_NORM)
     lam, vecs = np.linalg.eigh(w[:, None] * psi * w[None, :])
     return float(lam[0]), w * vecs[:, 0]
 
 
-def als_noise(points: np.ndarray, upper: float) -> float:
+def _as_moments(points: np.ndarray | Moments) -> Moments:
+    if isinstance(points, Moments):
+        return points
+    points = np.asarray(points, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"Expected `points` to have shape (N, 3), got {points.shape}.")
+    if len(points) < MIN_POINTS:
+        raise FitError(f"An ellipsoid needs at least {MIN_POINTS} points, got {len(points)}.")
+    return moments(points)
+
+
+def als_noise(points: np.ndarray | Moments, upper: float) -> float:
     """Noise σ per axis at which the ALS moment matrix turns singular (Kukush et al. 2004).
 
     The noise-free moment matrix of points on an ellipsoid is singular, and the ALS correction
@@ -274,8 +460,8 @@ def als_noise(points: np.ndarray, upper: float) -> float:
 
     Parameters
     ----------
-    points : array_like, shape (N, 3)
-        Noisy points near an ellipsoid, any unit.
+    points : array_like, shape (N, 3), or Moments
+        Noisy points near an ellipsoid, any unit, or their moments.
     upper : float
         Largest σ searched, units of the points.
 
@@ -284,20 +470,21 @@ def als_noise(points: np.ndarray, upper: float) -> float:
     float
         σ per axis, units of the points.
     """
-    u, _, radius = _normalise(np.asarray(points, dtype=float))
+    gram, _, radius = _own_frame(_as_moments(points))
+    means = _power_means(gram)
     low, high = 0.0, upper / radius
-    if _als_theta(u, high**2)[0] > 0:
+    if _als_theta(means, high**2)[0] > 0:
         return upper
     for _ in range(24):  # 6e−8 of the upper bound: far below the estimate's own scatter
         middle = 0.5 * (low + high)
-        if _als_theta(u, middle**2)[0] > 0:
+        if _als_theta(means, middle**2)[0] > 0:
             low = middle
         else:
             high = middle
     return 0.5 * (low + high) * radius
 
 
-def fit_als(points: np.ndarray, sigma: float) -> Quadric:
+def fit_als(points: np.ndarray | Moments, sigma: float) -> Quadric:
     """Fit by adjusted least squares (Markovsky, Kukush & Van Huffel 2004): consistent in σ.
 
     Every product of monomials in the moment matrix DᵀD/N is replaced by its unbiased estimate
@@ -307,8 +494,8 @@ def fit_als(points: np.ndarray, sigma: float) -> Quadric:
 
     Parameters
     ----------
-    points : array_like, shape (N, 3)
-        Points near an ellipsoid, any unit.
+    points : array_like, shape (N, 3), or Moments
+        Points near an ellipsoid, any unit, or their moments.
     sigma : float
         Noise standard deviation per axis, in the units of ``points``.
 
@@ -322,13 +509,8 @@ def fit_als(points: np.ndarray, sigma: float) -> Quadric:
     FitError
         When the solution is not an ellipsoid (too few points or ``sigma`` far too large).
     """
-    points = np.asarray(points, dtype=float)
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise ValueError(f"Expected `points` to have shape (N, 3), got {points.shape}.")
-    if len(points) < MIN_POINTS:
-        raise FitError(f"An ellipsoid needs at least {MIN_POINTS} points, got {len(points)}.")
-    u, centre, radius = _normalise(points)
-    theta = _als_theta(u, (sigma / radius) ** 2)[1]
+    gram, centre, radius = _own_frame(_as_moments(points))
+    theta = _als_theta(_power_means(gram), (sigma / radius) ** 2)[1]
     a, b, c, f, g, h, p, q, r, h0 = theta
     quadric = Quadric(a=np.array([[a, h, g], [h, b, f], [g, f, c]]), p=np.array([p, q, r]),
                       h=float(h0))

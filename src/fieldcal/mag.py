@@ -12,14 +12,19 @@ Pure numerics: arrays in, frozen dataclasses out; no scipy on this path.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from dataclasses import field as dataclass_field
+from typing import NamedTuple
 
 import numpy as np
 
 from fieldcal import coverage as pose_coverage
 from fieldcal import ellipsoid, lsq, rank
 from fieldcal.errors import FitError, InputError, InsufficientDataError
+from fieldcal.magalign import REFUSE_ROTATION_SIGMA_DEG as REFUSE_ROTATION_SIGMA_DEG
+from fieldcal.magalign import Alignment as Alignment
+from fieldcal.magalign import align as align
 
 #: Fewest samples for a fit: the ellipsoid's 9 parameters with 3 spare (METHODS §6).
 MIN_SAMPLES = 12
@@ -132,12 +137,14 @@ class MagFit:
 
     def apply(self, raw: np.ndarray) -> np.ndarray:
         """Calibrated vectors M·(raw − b), shape (N, 3), in the units of ``field``."""
-        return np.asarray((np.asarray(raw, dtype=float) - self.offset) @ self.matrix.T)
+        columns = (np.asarray(raw, dtype=float) - self.offset).T
+        return np.ascontiguousarray(_turned(self.matrix, columns).T)
 
 
 # Symmetric basis S_k for the 6 free elements [xx, yy, zz, yz, xz, xy].
+_PAIRS = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
 _SYM = np.zeros((6, 3, 3))
-for _k, (_i, _j) in enumerate([(0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1)]):
+for _k, (_i, _j) in enumerate(_PAIRS):
     _SYM[_k, _i, _j] = _SYM[_k, _j, _i] = 1.0
 
 
@@ -152,51 +159,76 @@ def _sym_from_quadric(quadric: ellipsoid.Quadric, field: float) -> tuple[np.ndar
     return quadric.centre, field * (vec * np.sqrt(eig)) @ vec.T
 
 
-def _residuals(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
+def _turned(m: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """Give m·x for a (3, 3) matrix and vectors in the columns of a (3, N) array, without BLAS.
+
+    A threaded BLAS starts its threads for this small product (27 ms at 10⁵ vectors, against
+    0.5 ms on one thread: issue 20); numpy's own einsum loop costs about the one-thread product.
+    """
+    return np.asarray(np.einsum("ij,jn->in", m, columns))
+
+
+def _norms(columns: np.ndarray) -> np.ndarray:
+    """Give the norm of each column of a (3, N) array."""
+    return np.asarray(np.sqrt(np.einsum("in,in->n", columns, columns)))
+
+
+def _geometry(columns: np.ndarray, b: np.ndarray, m: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For samples in the columns (3, N): w = raw − b, û = Mw/‖Mw‖, ‖Mw‖ and Mᵀû, per column."""
+    w = columns - b[:, None]
+    v = _turned(m, w)
+    norm = _norms(v)
+    u = v / norm
+    return w, u, norm, _turned(m.T, u)
+
+
+def _residuals(columns: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Norm residual ‖M w‖ − field of each sample, its Jacobian and its sensitivity to noise.
 
-    With w = raw − b and û = Mw/‖Mw‖, the Jacobian (N, 9) is over
-    [b, M_xx, M_yy, M_zz, M_yz, M_xz, M_xy]; the sensitivity s = ‖Mᵀû‖ turns raw noise along
-    the ellipsoid's normal into norm residual, so residual/s is the distance from the sample to
-    the ellipsoid in raw units (to first order).
+    The samples are the columns of ``columns`` (3, N). With w = raw − b and û = Mw/‖Mw‖, the
+    Jacobian (N, 9) is over [b, M_xx, M_yy, M_zz, M_yz, M_xz, M_xy]; the sensitivity
+    s = ‖Mᵀû‖ turns raw noise along the ellipsoid's normal into norm residual, so residual/s
+    is the distance from the sample to the ellipsoid in raw units (to first order).
     """
-    w = samples - b
-    v = w @ m.T
-    norm = np.linalg.norm(v, axis=1)
-    u = v / norm[:, None]
-    grad = u @ m  # rows Mᵀû
-    jac = np.empty((len(samples), 9))
-    jac[:, :3] = -grad
-    jac[:, 3:] = np.einsum("ni,kij,nj->nk", u, _SYM, w)
-    return norm - field, jac, np.linalg.norm(grad, axis=1)
+    w, u, norm, grad = _geometry(columns, b, m)
+    # (9, N), one parameter a row: each row is written in one contiguous pass.
+    rows = np.empty((9, columns.shape[1]))
+    np.negative(grad, out=rows[:3])
+    for k, (i, j) in enumerate(_PAIRS):  # ∂‖Mw‖/∂M_k = ûᵀ S_k w
+        np.multiply(u[i], w[j], out=rows[3 + k])
+        if i != j:
+            rows[3 + k] += u[j] * w[i]
+    return norm - field, rows.T, _norms(grad)
 
 
-def _refine(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
+def _moved(x: tuple[np.ndarray, np.ndarray], step: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(b, M) moved by a step of [b, M_xx, M_yy, M_zz, M_yz, M_xz, M_xy] (9,)."""
+    m = x[1] + np.einsum("k,kij->ij", step[3:], _SYM)
+    if np.linalg.eigvalsh(m)[0] <= 0:
+        raise FitError("the refined soft-iron matrix is not positive definite")
+    return x[0] + step[:3], m
+
+
+def _refine(columns: np.ndarray, b: np.ndarray, m: np.ndarray, field: float
             ) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss-Newton on the norm residual from the closed-form start.
+    """Gauss-Newton on the norm residual from the closed-form start; samples the columns (3, N).
 
     The norm residual, not the geometric distance: it is the error the calibrated vectors
     show, and its least squares is the smallest norm spread a symmetric M can give.
     """
 
-    def evaluate(x: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        res, jac, _ = _residuals(samples, x[0], x[1], field)
+    def evaluate(x: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray | None]:
+        res, jac, _ = _residuals(columns, x[0], x[1], field)
         return res, jac
-
-    def moved(x: tuple[np.ndarray, np.ndarray], step: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray]:
-        m = x[1] + np.einsum("k,kij->ij", step[3:], _SYM)
-        if np.linalg.eigvalsh(m)[0] <= 0:
-            raise FitError("the refined soft-iron matrix is not positive definite")
-        return x[0] + step[:3], m
 
     def negligible(step: np.ndarray, _: np.ndarray, x: tuple[np.ndarray, np.ndarray]) -> bool:
         # Against the matrix the step moves to.
         m = x[1] + np.einsum("k,kij->ij", step[3:], _SYM)
         return bool(np.max(np.abs(step[3:])) < 1e-12 * np.max(np.abs(m)))
 
-    solution = lsq.solve((b, m), evaluate, moved, negligible, max_iterations=10, damping=None,
+    solution = lsq.solve((b, m), evaluate, _moved, negligible, max_iterations=10, damping=None,
                          singular="the samples cannot determine every parameter (singular "
                                   "normal matrix)")
     return solution.x
@@ -220,21 +252,29 @@ def _covariance(jac: np.ndarray, sensitivity: np.ndarray, sigma: float, method: 
     return np.asarray(inverse @ meat @ inverse)
 
 
-def _fit_lg(samples: np.ndarray, field: float, refine: bool = True
-            ) -> tuple[np.ndarray, np.ndarray, float]:
-    quadric, k = ellipsoid.fit_with_k(samples)
+def _closed_form(moments: ellipsoid.Moments, field: float
+                 ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Li-Griffiths' b, M and k from the samples' moments (no refinement)."""
+    quadric, k = ellipsoid.fit_with_k(moments)
     b, m = _sym_from_quadric(quadric, field)
-    if refine:
-        b, m = _refine(samples, b, m, field)
     return b, m, k
 
 
-def _fit_method(samples: np.ndarray, field: float, method: str, noise: float
-                ) -> tuple[np.ndarray, np.ndarray, float]:
+def _fit_method(columns: np.ndarray, moments: ellipsoid.Moments, field: float, method: str,
+                noise: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Fit samples (the columns (3, N), and their moments) by ``method``; b, M and k."""
     if method == "adjusted-least-squares":
-        b, m = _sym_from_quadric(ellipsoid.fit_als(samples, noise), field)
+        b, m = _sym_from_quadric(ellipsoid.fit_als(moments, noise), field)
         return b, m, 4.0
-    return _fit_lg(samples, field)
+    b, m, k = _closed_form(moments, field)
+    return (*_refine(columns, b, m, field), k)
+
+
+def _moments(columns: np.ndarray) -> tuple[np.ndarray, ellipsoid.Moments]:
+    """Give the monomials (10, N) of samples (columns (3, N)) in their frame, and their moments."""
+    frame = ellipsoid.frame(columns.T)
+    monomials = ellipsoid.monomials(columns.T, *frame)
+    return monomials, ellipsoid.Moments(monomials @ monomials.T, *frame)
 
 
 def _runs(mask: np.ndarray, gap: int = 1) -> list[tuple[int, int]]:
@@ -296,41 +336,55 @@ def _vec(v: np.ndarray) -> str:
 
 
 def _planar(samples: np.ndarray) -> None:
-    spread = np.linalg.svd(samples - samples.mean(axis=0), compute_uv=False)
-    ratio = float(spread[-1] / spread[0])
+    # The principal spreads from the 3×3 scatter matrix: an SVD of the (N, 3) samples costs
+    # twenty times more at 10⁵ samples for the same ratio to 1e-13.
+    centred = samples - samples.mean(axis=0)
+    scatter = np.linalg.eigvalsh(centred.T @ centred)
+    ratio = math.sqrt(max(float(scatter[0]), 0.0) / float(scatter[-1]))
     if ratio < PLANAR_BELOW:
         raise InsufficientDataError(
             f"The magnetometer samples lie in one plane (thickness {100 * ratio:.1f} % of their "
             "extent): the device turned about one axis only; tilt it through all orientations.")
 
 
-def _distance(samples: np.ndarray, b: np.ndarray, m: np.ndarray, field: float) -> np.ndarray:
-    """Signed distance from each sample to the ellipsoid, raw units (first order)."""
-    res, _, sensitivity = _residuals(samples, b, m, field)
-    return np.asarray(res / sensitivity)
+def _distance(columns: np.ndarray, b: np.ndarray, m: np.ndarray, field: float) -> np.ndarray:
+    """Signed distance from each sample (a column (3, N)) to the ellipsoid, raw units."""
+    v = _turned(m, columns - b[:, None])
+    norm = _norms(v)
+    # ‖Mᵀû‖ = ‖Mᵀv‖/‖v‖: no pass to make û.
+    return np.asarray((norm - field) * norm / _norms(_turned(m.T, v)))
 
 
 def _outliers(samples: np.ndarray, field: float, kept: np.ndarray
               ) -> tuple[np.ndarray, list[DroppedRange]]:
     """Reject samples off the ellipsoid, refitting iteratively; grouped into bursts."""
     index = np.flatnonzero(kept)
+    columns = np.ascontiguousarray(samples[index].T)
+    # Each refit is the closed form of a subset: its moments from the monomials of its samples.
+    monomials, moments = _moments(columns)
+
+    def fitted(inner: np.ndarray) -> np.ndarray:
+        part = monomials[:, inner]
+        b, m, _ = _closed_form(moments._replace(gram=part @ part.T), field)
+        return _distance(columns, b, m, field)
+
     # A burst far off the ellipsoid drags the first fit; the worst tenth is left out of it.
-    start = samples[index]
-    b, m, _ = _fit_lg(start, field, refine=False)
-    res = _distance(start, b, m, field)
+    b, m, _ = _closed_form(moments, field)
+    res = _distance(columns, b, m, field)
     dev = np.abs(res - np.median(res))
     inner = dev <= np.quantile(dev, 0.9)
     outlier = np.zeros(len(samples), dtype=bool)
     for _ in range(10):
-        b, m, _ = _fit_lg(start[inner], field, refine=False)
-        res = _distance(start, b, m, field)
+        res = fitted(inner)
         centre = np.median(res[inner])
         # √(n/(n − 9)): the fitted parameters shrink the residuals of the samples fitted.
         robust_sigma = (1.4826 * np.median(np.abs(res[inner] - centre))
                         * math.sqrt(inner.sum() / (inner.sum() - 9)))
-        flagged = np.abs(res - centre) > OUTLIER_SIGMAS * max(robust_sigma, 1e-12 * field)
+        flagged = np.zeros(len(samples), dtype=bool)
+        flagged[index[np.abs(res - centre) > OUTLIER_SIGMAS * max(robust_sigma, 1e-12 * field)]] \
+            = True
         new = np.zeros(len(samples), dtype=bool)
-        for s, e in _runs(np.isin(np.arange(len(samples)), index[flagged]), BURST_GAP):
+        for s, e in _runs(flagged, BURST_GAP):
             new[s:e] = True
         new &= kept
         if np.array_equal(new, outlier):
@@ -350,13 +404,24 @@ def _outliers(samples: np.ndarray, field: float, kept: np.ndarray
     return outlier, ranges
 
 
-def _norm_spread(calibrated: np.ndarray) -> float:
-    norm = np.linalg.norm(calibrated, axis=1)
+def _condition(directions: np.ndarray) -> float:
+    """cond(H) of unit directions (N, 3), as coverage.condition_number gives it, from HᵀH.
+
+    The SVD of an (N, 9) H costs ten times its 9×9 Gram matrix at 10⁵ samples; a cond(H) up
+    to the refusal's 20 reads the same to 1e-13 from either.
+    """
+    design = pose_coverage.design(directions, 9)
+    eig = np.linalg.eigvalsh(design.T @ design)
+    return float(np.sqrt(eig[-1] / eig[0])) if eig[0] > 0 else math.inf
+
+
+def _norm_spread(norm: np.ndarray) -> float:
+    """std/mean of calibrated norms."""
     return float(np.std(norm) / np.mean(norm))
 
 
-def _check_spread(calibrated: np.ndarray) -> float:
-    spread = _norm_spread(calibrated)
+def _check_spread(norm: np.ndarray) -> float:
+    spread = _norm_spread(norm)
     if not spread <= REFUSE_SPREAD:
         raise FitError(
             f"The magnetometer samples do not lie on an ellipsoid (calibrated norm spread "
@@ -365,22 +430,79 @@ def _check_spread(calibrated: np.ndarray) -> float:
     return spread
 
 
-def _cross_validated(samples: np.ndarray, field: float, method: str, noise: float, folds: int
+class _Whole(NamedTuple):
+    """The fit to every sample, where each cross-validation fold's fit starts."""
+
+    b: np.ndarray  #: (3,)
+    m: np.ndarray  #: (3, 3)
+    residuals: np.ndarray  #: (N,) norm residuals at (b, M)
+    jacobian: np.ndarray  #: (N, 9) their Jacobian
+
+
+def _cross_validated(columns: np.ndarray, monomials: np.ndarray, moments: ellipsoid.Moments,
+                     whole: _Whole, field: float, method: str, noise: float, folds: int
                      ) -> float | None:
+    """Give the norm spread of contiguous held-out blocks, each calibrated by a fit to the others.
+
+    Samples are the columns (3, N), with their monomials (10, N) and moments, and ``whole``
+    their fit. A fold's sums (its moments, and its normal equations at ``whole``) are those of
+    the other blocks (no pass over its samples, and no cancellation as total minus held-out
+    would have): the adjusted least squares is its 10×10 moments' eigenproblem; Li-Griffiths'
+    Gauss-Newton starts from ``whole``, its first step from those normal equations, which
+    saves the closed form and one pass of its iterations (the fold's fixed point is the same).
+    """
     # Each held-out block at most a third: a half-sphere fit says nothing of the other half.
-    folds = min(folds, len(samples) // MIN_SAMPLES)
+    folds = min(folds, columns.shape[1] // MIN_SAMPLES)
     if folds < 3:
         return None
-    edges = np.linspace(0, len(samples), folds + 1).astype(int)
+    edges = np.linspace(0, columns.shape[1], folds + 1).astype(int)
+    blocks = list(zip(edges[:-1].tolist(), edges[1:].tolist(), strict=True))
+    fitted = (_fold_als(monomials, moments, blocks, field, noise)
+              if method == "adjusted-least-squares"
+              else _fold_lg(columns, whole, blocks, field))
     held = []
-    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-        train = np.r_[samples[:lo], samples[hi:]]
-        try:
-            b, m, _ = _fit_method(train, field, method, noise)
-        except FitError:  # the rank tests of the fits: this fold cannot be fitted
+    for (lo, hi), fit_ in zip(blocks, fitted, strict=True):
+        if fit_ is None:  # the rank tests of the fits: this fold cannot be fitted
             return None
-        held.append((samples[lo:hi] - b) @ m.T)
+        b, m = fit_
+        held.append(_norms(_turned(m, columns[:, lo:hi] - b[:, None])))
     return _norm_spread(np.concatenate(held))
+
+
+def _others(parts: list[np.ndarray], fold: int) -> np.ndarray:
+    """Sum of the parts of every block but ``fold``'s."""
+    return np.asarray(np.sum([p for other, p in enumerate(parts) if other != fold], axis=0))
+
+
+def _fold_als(monomials: np.ndarray, moments: ellipsoid.Moments,
+              blocks: list[tuple[int, int]], field: float, noise: float
+              ) -> Iterator[tuple[np.ndarray, np.ndarray] | None]:
+    """Each fold's adjusted least squares (b, M), from the other blocks' moments."""
+    grams = [monomials[:, lo:hi] @ monomials[:, lo:hi].T for lo, hi in blocks]
+    for fold in range(len(blocks)):
+        try:
+            quadric = ellipsoid.fit_als(moments._replace(gram=_others(grams, fold)), noise)
+            yield _sym_from_quadric(quadric, field)
+        except FitError:
+            yield None
+
+
+def _fold_lg(columns: np.ndarray, whole: _Whole, blocks: list[tuple[int, int]], field: float
+             ) -> Iterator[tuple[np.ndarray, np.ndarray] | None]:
+    """Each fold's refined Li-Griffiths (b, M), by Gauss-Newton from the whole fit."""
+    jac, res = whole.jacobian, whole.residuals
+    normals = [jac[lo:hi].T @ jac[lo:hi] for lo, hi in blocks]
+    gradients = [jac[lo:hi].T @ res[lo:hi] for lo, hi in blocks]
+    for fold, (lo, hi) in enumerate(blocks):
+        inverse = rank.inverse_information(_others(normals, fold))
+        try:
+            if inverse is None:
+                raise FitError("singular normal matrix")
+            b, m = _moved((whole.b, whole.m), -(inverse @ _others(gradients, fold)))
+            train = np.concatenate([columns[:, :lo], columns[:, hi:]], axis=1)
+            yield _refine(train, b, m, field)
+        except FitError:
+            yield None
 
 
 def fit(samples: np.ndarray, *, field: float = 1.0, noise: float | None = None,
@@ -468,15 +590,16 @@ def _kept(samples: np.ndarray, field: float, robust: bool
     return kept, dropped, notes
 
 
-def _fit_for_noise(used: np.ndarray, b: np.ndarray, m: np.ndarray, field: float,
-                   noise: float | None, method: str | None, notes: list[str]
+def _fit_for_noise(used: np.ndarray, moments: ellipsoid.Moments, b: np.ndarray, m: np.ndarray,
+                   field: float, noise: float | None, method: str | None, notes: list[str]
                    ) -> tuple[np.ndarray, np.ndarray, float, str, str, str]:
     """Estimate the noise σ and fit by the method its level calls for.
 
-    Returns b, M, σ (raw units), the σ's source, the method and why; appends to ``notes``.
+    ``used`` are the samples, columns (3, N), with their ``moments``. Returns b, M, σ (raw
+    units), the σ's source, the method and why; appends to ``notes``.
     """
-    residual_sigma = float(np.sqrt(np.sum(_distance(used, b, m, field) ** 2)
-                                   / max(len(used) - 9, 1)))
+    n = used.shape[1]
+    residual_sigma = float(np.sqrt(np.sum(_distance(used, b, m, field) ** 2) / max(n - 9, 1)))
     if noise is None:
         sigma, source = residual_sigma, "fit residual"
     else:
@@ -486,25 +609,25 @@ def _fit_for_noise(used: np.ndarray, b: np.ndarray, m: np.ndarray, field: float,
                          f"({noise:.3g}): 1σ computed from the residual")
     radius = float(np.exp(-np.mean(np.log(np.linalg.eigvalsh(m / field)))))  # raw per field
     ratio = sigma / radius
-    auto = ratio > ALS_ABOVE and len(used) >= ALS_MIN_SAMPLES
+    auto = ratio > ALS_ABOVE and n >= ALS_MIN_SAMPLES
     if method == "adjusted-least-squares" or (method is None and auto):
         reason = ("asked for" if method else f"noise/field {ratio:.3g} > {ALS_ABOVE} with "
-                  f"{len(used)} samples: bias-corrected fit")
+                  f"{n} samples: bias-corrected fit")
         method = "adjusted-least-squares"
         if noise is None:
             # The residual of a fit shrinks with the noise it absorbed; the σ that makes the
             # ALS moment matrix singular does not (Kukush et al.).
-            sigma = ellipsoid.als_noise(used, 2 * residual_sigma)
+            sigma = ellipsoid.als_noise(moments, 2 * residual_sigma)
             source = "ALS moment matrix singular"
         try:
-            b, m, _ = _fit_method(used, field, method, sigma)
+            b, m, _ = _fit_method(used, moments, field, method, sigma)
         except FitError:
             method = "li-griffiths"
             reason += " failed (not an ellipsoid); Li-Griffiths kept"
     else:
         reason = ("asked for" if method else f"noise/field {ratio:.3g} ≤ {ALS_ABOVE}"
                   if ratio <= ALS_ABOVE else
-                  f"only {len(used)} samples (< {ALS_MIN_SAMPLES}) for the bias-corrected fit")
+                  f"only {n} samples (< {ALS_MIN_SAMPLES}) for the bias-corrected fit")
         method = "li-griffiths"
     return b, m, sigma, source, method, reason
 
@@ -513,25 +636,29 @@ def _fit(samples: np.ndarray, field: float, noise: float | None, robust: bool, f
          method: str | None) -> MagFit:
     _check_arguments(samples, field, noise, method)
     kept, dropped, notes = _kept(samples, field, robust)
-    used = samples[kept]
-    b, m, k = _fit_lg(used, field, refine=False)
-    _check_spread((used - b) @ m.T)
+    # The samples as columns (3, N): every pass over them then reads contiguous rows.
+    used = np.ascontiguousarray(samples[kept].T)
+    monomials, moments = _moments(used)
+    b, m, k = _closed_form(moments, field)
+    _check_spread(_norms(_turned(m, used - b[:, None])))
     b, m = _refine(used, b, m, field)
-    b, m, sigma, source, method, reason = _fit_for_noise(used, b, m, field, noise, method, notes)
-    calibrated = (used - b) @ m.T
-    spread = _check_spread(calibrated)
-    directions = calibrated / np.linalg.norm(calibrated, axis=1)[:, None]
-    condition = pose_coverage.condition_number(directions, 9)
+    b, m, sigma, source, method, reason = _fit_for_noise(used, moments, b, m, field, noise,
+                                                         method, notes)
+    calibrated = _turned(m, used - b[:, None])
+    norm = _norms(calibrated)
+    spread = _check_spread(norm)
+    condition = _condition((calibrated / norm).T)
     if condition > REFUSE_CONDITION:
         raise InsufficientDataError(
             f"The magnetometer samples cover too few directions to fix the calibration "
             f"(cond(H) = {condition:.3g} > {REFUSE_CONDITION:g}): turn the device through all "
             "orientations, including upside down.")
-    _, jac, sensitivity = _residuals(used, b, m, field)
+    res, jac, sensitivity = _residuals(used, b, m, field)
     covariance = _covariance(jac, sensitivity, sigma, method)
     std = np.sqrt(np.diag(covariance))
     matrix_sigma = np.einsum("k,kij->ij", std[3:], _SYM)
-    cv = _cross_validated(used, field, method, sigma, folds)
+    cv = _cross_validated(used, monomials, moments, _Whole(b, m, res, jac), field, method,
+                          sigma, folds)
     return MagFit(
         offset=b, matrix=m, offset_sigma=std[:3], matrix_sigma=matrix_sigma,
         covariance=covariance, field=float(field), kept=kept,
@@ -650,144 +777,3 @@ def coverage(directions: np.ndarray) -> FieldCoverage:
         advice = (f"no samples with the field along {listed} (sensor axes): turn the device so "
                   "those axes point along the field (magnetic north, tilted down by the dip)")
     return FieldCoverage(share, n_cells, condition, tuple(gaps), verdict, advice)
-
-
-# --- alignment ------------------------------------------------------------------------------
-
-@dataclass(frozen=True, eq=False)
-class Alignment:
-    """Rotation R taking symmetric-fit magnetometer vectors into the accelerometer's frame.
-
-    rotation : (3, 3), R; matrix : (3, 3), R·M (the full calibration matrix, when
-    :func:`align` was given M, else R); dip_deg : mean dip angle asin(ĝ·R·m̂), positive when the
-    field points along ``gravity`` (down); dip_scatter_deg : its std over pairs;
-    rotation_sigma_deg : (3,), 1σ of R about the platform x, y, z axes; residuals_deg : (N,),
-    each pair's dip minus the mean.
-    """
-
-    rotation: np.ndarray
-    matrix: np.ndarray
-    dip_deg: float
-    dip_scatter_deg: float
-    rotation_sigma_deg: np.ndarray
-    residuals_deg: np.ndarray
-
-    def __post_init__(self) -> None:
-        """Make the arrays read-only."""
-        _freeze(self.rotation, self.matrix, self.rotation_sigma_deg, self.residuals_deg)
-
-
-#: The rotation is refused when its 1σ exceeds this (degrees).
-REFUSE_ROTATION_SIGMA_DEG = 5.0
-
-
-def _exp(phi: np.ndarray) -> np.ndarray:
-    angle = float(np.linalg.norm(phi))
-    k = np.array([[0, -phi[2], phi[1]], [phi[2], 0, -phi[0]], [-phi[1], phi[0], 0]])
-    if angle < 1e-12:
-        return np.asarray(np.eye(3) + k)
-    k /= angle
-    return np.asarray(np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k)
-
-
-def align(gravity: np.ndarray, field: np.ndarray, matrix: np.ndarray | None = None
-          ) -> Alignment:
-    """Find the rotation a symmetric soft-iron matrix leaves free, from the constant dip angle.
-
-    Parameters
-    ----------
-    gravity : array_like, shape (N, 3)
-        Gravity directions in the platform (calibrated accelerometer) frame, pointing down:
-        minus the accelerometer's at-rest reading. Any norm.
-    field : array_like, shape (N, 3)
-        Calibrated magnetometer vectors from :func:`fit` at the same instants, any norm.
-    matrix : array_like, shape (3, 3), optional
-        The symmetric fit's M; ``Alignment.matrix`` is then R·M.
-
-    Notes
-    -----
-    METHODS §5: the SVD null vector of rows [(ĝᵢ ⊗ m̂ᵢ)ᵀ, −1] gives [vec K; μ] (sign with
-    det K > 0), R₀ = polar(K), then Gauss-Newton on rᵢ = ĝᵢᵀ·Exp(δφ)·R·m̂ᵢ − μ.
-
-    Raises
-    ------
-    InputError
-        Shapes differ or values are not finite or zero.
-    InsufficientDataError
-        Fewer than 12 pairs, or pairs that cannot fix the rotation (gravity directions alike).
-    """
-    g, mv = _unit_pairs(gravity, field)
-    spread = float(np.degrees(np.arccos(np.clip(np.min(g @ np.mean(g, axis=0)
-                                                       / np.linalg.norm(np.mean(g, axis=0))),
-                                               -1, 1))))
-    solution = _refine_rotation(g, mv, *_rotation_start(g, mv))
-    rot, mu = solution.x
-    rm = mv @ rot.T
-    info = solution.normal
-    sigma2 = float(np.sum(solution.residuals**2) / max(len(g) - 4, 1))
-    eig = np.linalg.eigvalsh(info)
-    if eig[0] <= 1e-9 * eig[-1]:
-        sigma_deg = np.full(3, np.inf)
-    else:
-        sigma_deg = np.degrees(np.sqrt(sigma2 * np.diag(np.linalg.inv(info))[:3]))
-    if not np.all(sigma_deg <= REFUSE_ROTATION_SIGMA_DEG):
-        raise InsufficientDataError(
-            f"The gravity/field pairs cannot fix the magnetometer's rotation (1σ "
-            f"{np.max(sigma_deg):.3g}° > {REFUSE_ROTATION_SIGMA_DEG:g}°; gravity directions "
-            f"within {spread:.0f}° of each other): hold the device in orientations tilted "
-            "differently, upside down included.")
-    dips = np.degrees(np.arcsin(np.clip(np.einsum("ni,ni->n", g, rm), -1, 1)))
-    dip = float(np.degrees(np.arcsin(np.clip(mu, -1, 1))))
-    full = rot if matrix is None else rot @ np.asarray(matrix, dtype=float)
-    return Alignment(rotation=rot, matrix=full, dip_deg=dip,
-                     dip_scatter_deg=float(np.std(dips)), rotation_sigma_deg=sigma_deg,
-                     residuals_deg=dips - dip)
-
-
-def _unit_pairs(gravity: np.ndarray, field: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Check the gravity and field directions (N, 3) and make them unit vectors."""
-    g = np.asarray(gravity, dtype=float)
-    mv = np.asarray(field, dtype=float)
-    if g.shape != mv.shape or g.ndim != 2 or g.shape[1] != 3:
-        raise InputError(f"Gravity and field must both have shape (N, 3), got {g.shape} and "
-                         f"{mv.shape}.")
-    gn, mn = np.linalg.norm(g, axis=1), np.linalg.norm(mv, axis=1)
-    if not (np.all(np.isfinite(gn)) and np.all(np.isfinite(mn)) and np.all(gn > 0)
-            and np.all(mn > 0)):
-        raise InputError("Gravity and field vectors must be finite and non-zero.")
-    if len(g) < MIN_SAMPLES:
-        raise InsufficientDataError(
-            f"Aligning the magnetometer needs at least {MIN_SAMPLES} gravity/field pairs, got "
-            f"{len(g)}.")
-    return g / gn[:, None], mv / mn[:, None]
-
-
-def _rotation_start(g: np.ndarray, mv: np.ndarray) -> tuple[np.ndarray, float]:
-    """R₀ and μ₀ with no guess: the SVD null vector of rows [(ĝᵢ ⊗ m̂ᵢ)ᵀ, −1], polar(K)."""
-    rows = np.column_stack([np.einsum("ni,nj->nij", g, mv).reshape(-1, 9), -np.ones(len(g))])
-    null = np.linalg.svd(rows, full_matrices=False)[2][-1]
-    kmat = null[:9].reshape(3, 3)
-    if np.linalg.det(kmat) < 0:
-        kmat = -kmat
-    u, _, vt = np.linalg.svd(kmat)
-    rot = u @ np.diag([1, 1, np.linalg.det(u @ vt)]) @ vt
-    return rot, float(np.mean(np.einsum("ni,ij,nj->n", g, rot, mv)))
-
-
-def _refine_rotation(g: np.ndarray, mv: np.ndarray, rot: np.ndarray, mu: float
-                     ) -> lsq.Solution[tuple[np.ndarray, float]]:
-    """Gauss-Newton on rᵢ = ĝᵢᵀ·Exp(δφ)·R·m̂ᵢ − μ over (δφ, δμ)."""
-
-    def evaluate(x: tuple[np.ndarray, float]) -> tuple[np.ndarray, np.ndarray]:
-        rm = mv @ x[0].T
-        res = np.einsum("ni,ni->n", g, rm) - x[1]
-        return res, np.column_stack([np.cross(rm, g), -np.ones(len(g))])
-
-    def moved(x: tuple[np.ndarray, float], step: np.ndarray) -> tuple[np.ndarray, float]:
-        return _exp(step[:3]) @ x[0], x[1] + step[3]
-
-    # Pairs that cannot fix the rotation stop the iteration: refused by the caller, by the same
-    # information.
-    return lsq.solve((rot, mu), evaluate, moved,
-                     lambda step, _, __: bool(np.max(np.abs(step)) < 1e-13), max_iterations=20,
-                     damping=None, stop_when_singular=True)
