@@ -151,6 +151,27 @@ def test_a_knocked_hold_needs_no_second_read():
     assert len(reads) == 1
 
 
+@pytest.mark.parametrize("triads", [("accel", "gyro", "mag"), ("mag",), ("gyro", "mag")])
+def test_a_log_with_a_magnetometer_is_read_once(triads):
+    """The magnetometer's holds are known once the log is detected: its rows were kept."""
+    sim = simulate(SimConfig(hold_s=3.0, rest_s=2.0, move_s=1.0, mag=MagConfig(),
+                             accel="accel" in triads, gyro="gyro" in triads),
+                   np.random.default_rng(7))
+    recording = Recording.from_arrays(
+        t=sim.t_s, units={name: UNITS[name] for name in triads},
+        **{name: getattr(sim, f"{name}_raw") for name in triads})
+    read, reads = recording.chunks, []
+
+    def counted(rows):
+        reads.append(rows)
+        yield from read(rows)
+
+    calibration = api.calibrate(dataclasses.replace(recording, _read=counted),
+                                sensors=("accel", "mag") if "accel" in triads else ("mag",))
+    assert calibration.mag is not None
+    assert len(reads) == 1
+
+
 def test_apply_writes_the_same_samples_from_every_format_and_chunking(files, tmp_path):
     """``apply`` of one calibration to the log in each format and chunk size: one output."""
     calibration = api.calibrate(_recording(files["bag"]), sensors=SENSORS)

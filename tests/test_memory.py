@@ -92,7 +92,7 @@ def test_each_pose_s_still_blocks_are_found_without_a_mask_per_pose():
     for pose in poses:
         mask = np.any([(blocks.t_start >= a) & (blocks.t_end <= b) for a, b in pose.spans],
                       axis=0)
-        within = pipeline.gyro._blocks_within(blocks, pose.spans)
+        within = pipeline.stream.blocks_within(blocks, pose.spans)
         assert np.array_equal(within, np.flatnonzero(mask))
 
 

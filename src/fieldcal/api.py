@@ -294,7 +294,7 @@ def analyse(data: Recording | str | Path | np.ndarray, *,
             recording, chosen, defaulted=not sensors,
             gravity=local_gravity(gravity, latitude, altitude), kind=model, settings=settings,
             intervals=intervals, points=points,
-            keep_motions="gyro" in chosen and rate_table is None)
+            keep_motions="gyro" in chosen and rate_table is None, keep_mag="mag" in chosen)
     elif "gyro" in chosen and sensors:
         raise InputError(_no_accel_for_gyro(recording))
     read = _read_record(data, recording, rate_hz=rate_hz, units=units, columns=columns,
@@ -332,7 +332,8 @@ def _checked(sensors: Sequence[str] | None, rate_table: float | None,
 def _judged_accel(recording: Recording, chosen: tuple[str, ...], *, defaulted: bool,
                   gravity: float, kind: ModelKind | None, settings: static.DetectorSettings,
                   intervals: Sequence[tuple[float, float]] | None, points: bool | None,
-                  keep_motions: bool) -> tuple[pipeline.AccelRun | pipeline.PointRun | None, str]:
+                  keep_motions: bool, keep_mag: bool
+                  ) -> tuple[pipeline.AccelRun | pipeline.PointRun | None, str]:
     """Judge the accelerometer's poses.
 
     When it cannot be and other triads may be calibrated (the triads were not named), say why
@@ -341,7 +342,7 @@ def _judged_accel(recording: Recording, chosen: tuple[str, ...], *, defaulted: b
     try:
         return pipeline.analyse(recording, gravity=gravity, kind=kind, settings=settings,
                                 intervals=_intervals(intervals), points=points,
-                                keep_motions=keep_motions), ""
+                                keep_motions=keep_motions, keep_mag=keep_mag), ""
     except FieldcalError as err:
         if not defaulted or "mag" not in chosen or isinstance(err, InputError):
             raise

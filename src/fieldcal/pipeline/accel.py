@@ -428,7 +428,8 @@ def accel_result(run: AccelRun) -> AccelResult:
 def analyse(recording: Recording, *, gravity: float, kind: ModelKind | None = ModelKind.FULL,
             settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
             intervals: list[tuple[float, float]] | None = None,
-            points: bool | None = None, keep_motions: bool = True) -> AccelRun | PointRun:
+            points: bool | None = None, keep_motions: bool = True,
+            keep_mag: bool = False) -> AccelRun | PointRun:
     """Reduce a recording and judge its accelerometer: held poses, or a point set.
 
     Parameters
@@ -445,7 +446,7 @@ def analyse(recording: Recording, *, gravity: float, kind: ModelKind | None = Mo
         Static poses given as [start, end] times (s, or sample indices without time).
     points : bool or None
         None recognises point sets among untimed logs, True forces point mode, False forbids it.
-    keep_motions : bool
+    keep_motions, keep_mag : bool
         See :func:`~fieldcal.pipeline.stream.reduce`.
 
     Returns
@@ -477,7 +478,8 @@ def analyse(recording: Recording, *, gravity: float, kind: ModelKind | None = Mo
                              f"{recording.source} has no time: give its sample rate with "
                              f"{option('rate')}, or leave them out.")
     raw_units = recording.units.get("accel", "auto")
-    reduced = reduce(recording, settings, per_sample=bool(points), keep_motions=keep_motions)
+    reduced = reduce(recording, settings, per_sample=bool(points), keep_motions=keep_motions,
+                     keep_mag=keep_mag)
     verdict = None if intervals is not None else point_set_verdict(reduced, points)
     if verdict is not None:
         return analyse_points(reduced, verdict, gravity=gravity, kind=kind or ModelKind.FULL,

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from fieldcal import static, stats, units
+from fieldcal import stats, units
 from fieldcal.calibration import (
     ErrorSummary,
     GyroGSensitivity,
@@ -26,7 +26,7 @@ from fieldcal.errors import (
     option,
 )
 from fieldcal.pipeline.accel import AccelRun
-from fieldcal.pipeline.stream import Reduced
+from fieldcal.pipeline.stream import Reduced, blocks_within
 from fieldcal.recording import Recording
 
 if TYPE_CHECKING:
@@ -78,23 +78,6 @@ class GyroRun(NamedTuple):
 GAP_STEPS = 5.0
 
 
-def _blocks_within(blocks: static.Blocks, spans: tuple[tuple[float, float], ...]) -> np.ndarray:
-    """Find the blocks that start and end within one of the spans [start, end] (s).
-
-    The readers refuse time that goes back, so each span's blocks are consecutive, found by
-    bisection: a mask over every block for every pose grew with poses x log length (10 GB
-    for 10,000 poses).
-    """
-    ranges = [np.arange(np.searchsorted(blocks.t_start, a, "left"),
-                        np.searchsorted(blocks.t_end, b, "right")) for a, b in spans]
-    if not ranges:
-        return np.empty(0, dtype=int)
-    # Sorted and deduplicated as np.unique would, which imports numpy.ma (12 ms of start-up).
-    found = np.sort(np.concatenate(ranges))
-    unique: np.ndarray = found[np.concatenate([[True], found[1:] != found[:-1]])]
-    return unique
-
-
 def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | None = None,
                  rate_table_rad_s: float | None = None) -> GyroRun:
     """Judge the gyro: its bias from the accelerometer's poses, its motions between them.
@@ -135,7 +118,7 @@ def analyse_gyro(recording: Recording, run: AccelRun, *, latitude_deg: float | N
     blocks = reduced.blocks
     gyro_means = blocks.means["gyro"]
     # Only the still spans of a pose: a knock between two spans is no part of the hold.
-    still = [_blocks_within(blocks, p.spans) for p in run.poses]
+    still = [blocks_within(blocks, p.spans) for p in run.poses]
     holds = [gyro_means[mask] for mask in still]
     hold_samples = tuple(int(blocks.n[mask].sum()) for mask in still)
     model = run.calibration.model

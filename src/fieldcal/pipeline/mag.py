@@ -13,7 +13,7 @@ from fieldcal.calibration import AccelResult, Dip, DroppedPose, MagCoverage, Mag
 from fieldcal.errors import FieldcalWarning, FitError, InputError, InsufficientDataError, option
 from fieldcal.pipeline.accel import AccelRun
 from fieldcal.pipeline.points import PointRun
-from fieldcal.pipeline.stream import reduce
+from fieldcal.pipeline.stream import MagRows, Reduced, blocks_within, mag_rows, reduce
 from fieldcal.recording import MIN_RATE_HZ, Recording
 
 if TYPE_CHECKING:
@@ -126,28 +126,28 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
     """
     if "mag" not in recording.triads:
         raise InputError(f"{recording.source} has no magnetometer columns mx, my, mz.")
-    holds = _holds(recording, accel_run, settings)
+    holds, reduced = _holds(recording, accel_run, settings)
     point_rows = isinstance(accel_run, PointRun)
     raw_rows = gravity_rows and accel_result is None and "accel" in recording.triads
-    streamed = _stream(recording, holds,
-                       with_accel=(point_rows and accel_result is not None) or raw_rows)
-    hold_sum, hold_sq, hold_n = streamed.hold_sum, streamed.hold_sq, streamed.hold_n
+    rows = reduced.mag if reduced is not None else None
+    if rows is None:  # not kept as the log streamed: one pass for it
+        rows = mag_rows(recording, 1 if reduced is None else reduced.blocks.length)
+    hold_n, means, variance, inside = (_hold_stats(reduced, holds) if holds else
+                                       (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), None))
+    between, stride = _between(rows, inside)
     used = hold_n > 0
-    means = hold_sum[used] / hold_n[used, None]
-    raw = np.concatenate([*streamed.raw_parts, means])
+    raw = np.concatenate([rows.mag[between], means])
     hold_t = np.array([0.5 * (p.t_start + p.t_end) for p in holds])
-    at = np.concatenate([*streamed.at_parts, hold_t[used]])
+    at = np.concatenate([rows.t[between], hold_t[used]])
     order = np.argsort(at, kind="stable")
     rest_noise = None
     if np.any(hold_n > 1):
-        variance = (hold_sq[used] - hold_n[used, None] * means**2) / np.maximum(
-            hold_n[used, None] - 1, 1)
         rest_noise = math.sqrt(max(float(stats.median(variance[hold_n[used] > 1])), 0.0))
     pair_up, pair_raw, pair_accel, unaligned = _pairs(
-        recording, streamed, accel_result, point_rows=point_rows, raw_rows=raw_rows,
+        recording, rows, between, accel_result, point_rows=point_rows, raw_rows=raw_rows,
         holds=np.array([p.mean for p in holds]), used=used, hold_raw=means)
     units_ = recording.units.get("mag", "auto")
-    return MagRun(samples=MagSamples(raw=raw[order], at=at[order], thinned=streamed.stride,
+    return MagRun(samples=MagSamples(raw=raw[order], at=at[order], thinned=stride,
                                      pair_up=pair_up, pair_raw=pair_raw, rest_noise=rest_noise,
                                      pair_accel=pair_accel),
                   field=field, units="unknown" if units_ == "auto" else units_,
@@ -155,120 +155,107 @@ def analyse_mag(recording: Recording, accel_run: AccelRun | PointRun | None = No
 
 
 def _holds(recording: Recording, accel_run: AccelRun | PointRun | None,
-           settings: static.DetectorSettings) -> list[static.Pose]:
-    """Find the holds the magnetometer's samples are averaged over.
+           settings: static.DetectorSettings) -> tuple[list[static.Pose], Reduced | None]:
+    """Find the holds the magnetometer's samples are averaged over, and the reduction.
 
     The accelerometer's poses, or without an accelerometer's run the magnetometer's own rests
-    (none in a point set).
+    (none in a point set), with the reduction they were found in (None for an untimed log
+    without an accelerometer's run: no rests, no blocks).
     """
     if isinstance(accel_run, AccelRun):
-        return accel_run.poses
-    if accel_run is None and recording.timed:
-        # The rests only weight the fit: a log too slow to find them in is fitted sample by
-        # sample, not refused.
-        reduced = reduce(recording, settings, keep_motions=False, slow_ok=True)
-        if reduced.rate_hz is not None and reduced.rate_hz >= MIN_RATE_HZ:
-            return static.detect(reduced.blocks, timed=True, rate_hz=reduced.rate_hz,
-                                 settings=settings, gyro_units=reduced.gyro_units).poses
-    return []
+        if accel_run.reduced is None:
+            raise ValueError("The accelerometer's run has no reduction (pipeline.analyse "
+                             "makes one).")
+        return accel_run.poses, accel_run.reduced
+    if isinstance(accel_run, PointRun):
+        return [], accel_run.reduced
+    if not recording.timed:
+        return [], None
+    # The rests only weight the fit: a log too slow to find them in is fitted sample by
+    # sample, not refused.
+    reduced = reduce(recording, settings, keep_motions=False, slow_ok=True, keep_mag=True)
+    if reduced.rate_hz is None or reduced.rate_hz < MIN_RATE_HZ:
+        return [], reduced
+    return static.detect(reduced.blocks, timed=True, rate_hz=reduced.rate_hz,
+                         settings=settings, gyro_units=reduced.gyro_units).poses, reduced
 
 
-class _Streamed(NamedTuple):
-    """What one pass over a magnetometer log collects (:func:`_stream`)."""
+def _hold_stats(reduced: Reduced | None, holds: list[static.Pose]
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each hold's sample count (H,), its magnetometer's mean (used, 3) and variance.
 
-    hold_sum: np.ndarray  #: (H, 3) sum of each hold's raw readings
-    hold_sq: np.ndarray  #: (H, 3) sum of their squares
-    hold_n: np.ndarray  #: (H,) samples in each hold
-    raw_parts: list[np.ndarray]  #: raw readings between the holds, (n, 3) per piece
-    at_parts: list[np.ndarray]  #: their times (s) or row indices, (n,) per piece
-    accel_parts: list[np.ndarray]  #: the raw accelerometer rows at the same instants
-    stride: int  #: about one sample in ``stride`` kept between the holds
-
-
-def _stream(recording: Recording, holds: list[static.Pose], *, with_accel: bool) -> _Streamed:
-    """Sum each hold's samples and keep those between the holds, in one pass over the recording.
-
-    The samples kept are thinned to MAG_MAX_SAMPLES, with the accelerometer's rows when
-    ``with_accel``.
+    The variance (used, 3) is per sample and axis about that mean; ``used`` are the holds
+    with samples. Also the blocks inside any hold (B,) bool. A hold is its still spans'
+    blocks (as the gyro's bias takes them): a knock between two spans is no part of it, its
+    samples still read the field, so they join the others.
     """
-    # A hold is its still spans: a knock between two spans is no part of it (its samples
-    # still read the field, so they join the others).
-    spans = [(a, b, k) for k, pose in enumerate(holds) for a, b in pose.spans or
-             [(pose.t_start, pose.t_end)]]
-    span_start = np.array([a for a, _, _ in spans])
-    span_end = np.array([b for _, b, _ in spans])
-    span_pose = np.array([k for _, _, k in spans], dtype=int)
-    hold_sum = np.zeros((len(holds), 3))
-    hold_sq = np.zeros((len(holds), 3))
-    hold_n = np.zeros(len(holds))
-    raw_parts: list[np.ndarray] = []
-    at_parts: list[np.ndarray] = []
-    accel_parts: list[np.ndarray] = []
-    # The samples between the holds are numbered as they come; those whose number is a multiple
-    # of the stride are kept, and the stride doubles (keeping every other one kept) while more
-    # than MAG_MAX_SAMPLES are: the same samples however the log was split into chunks.
-    between, stride = 0, 1
-    for chunk in recording.chunks():
-        n = len(chunk.t)
-        values = chunk.triads["mag"]
-        inside = np.zeros(n, dtype=bool)
-        if spans:
-            which = np.searchsorted(span_start, chunk.t, side="right") - 1
-            inside = (which >= 0) & (chunk.t <= span_end[np.maximum(which, 0)])
-            k = span_pose[which[inside]]
-            np.add.at(hold_sum, k, values[inside])
-            np.add.at(hold_sq, k, values[inside] ** 2)
-            np.add.at(hold_n, k, 1)
-        outside = np.flatnonzero(~inside)
-        keep = outside[(between + np.arange(len(outside))) % stride == 0]
-        between += len(outside)
-        raw_parts.append(values[keep])
-        at_parts.append(chunk.t[keep])
-        if with_accel:
-            accel_parts.append(chunk.triads["accel"][keep])
-        while sum(map(len, raw_parts)) > MAG_MAX_SAMPLES:
-            stride *= 2
-            raw_parts, at_parts, accel_parts = (_halve(raw_parts), _halve(at_parts),
-                                                _halve(accel_parts))
-    return _Streamed(hold_sum=hold_sum, hold_sq=hold_sq, hold_n=hold_n, raw_parts=raw_parts,
-                     at_parts=at_parts, accel_parts=accel_parts, stride=stride)
+    assert reduced is not None  # holds are found in a reduction
+    blocks = reduced.blocks
+    if reduced.primary == "mag":
+        mean, m2 = blocks.mean, blocks.m2
+    else:
+        mean, m2 = blocks.means["mag"], blocks.m2s["mag"]
+    inside = np.zeros(len(blocks.n), dtype=bool)
+    counts, means, variances = [], [], []
+    for pose in holds:
+        within = blocks_within(blocks, pose.spans)
+        inside[within] = True
+        n_b = blocks.n[within].astype(float)
+        count = float(n_b.sum())
+        counts.append(count)
+        if count:
+            centre = (n_b @ mean[within]) / count
+            # Σ of the blocks' squared deviations, plus theirs about the hold's mean.
+            spread = m2[within].sum(axis=0) + n_b @ (mean[within] - centre) ** 2
+            means.append(centre)
+            variances.append(spread / max(count - 1, 1))
+    return (np.array(counts), np.array(means).reshape(-1, 3),
+            np.array(variances).reshape(-1, 3), inside)
 
 
-def _pairs(recording: Recording, streamed: _Streamed, accel_result: AccelResult | None, *,
-           point_rows: bool, raw_rows: bool, holds: np.ndarray, used: np.ndarray,
-           hold_raw: np.ndarray
+def _between(rows: MagRows, inside: np.ndarray | None) -> tuple[np.ndarray, int]:
+    """Pick the kept rows between the holds, thinned to MAG_MAX_SAMPLES; one in how many kept.
+
+    Numbered as they come, those whose number is a multiple of a power of two, the smallest
+    that keeps at most MAG_MAX_SAMPLES: the rows a stride doubling as they streamed would
+    have kept, however the log was split into chunks.
+    """
+    candidates = (np.arange(len(rows.t)) if inside is None
+                  else np.flatnonzero(~inside[rows.block]))
+    stride = 1
+    while -(-len(candidates) // stride) > MAG_MAX_SAMPLES:
+        stride *= 2
+    return candidates[::stride], stride * rows.stride
+
+
+def _pairs(recording: Recording, rows: MagRows, between: np.ndarray,
+           accel_result: AccelResult | None, *, point_rows: bool, raw_rows: bool,
+           holds: np.ndarray, used: np.ndarray, hold_raw: np.ndarray
            ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None, str]:
     """Pair the accelerometer's gravity with the field, for the alignment.
 
     Returns (pair_up, pair_raw, pair_accel, unaligned) as :class:`MagSamples` and
     :class:`MagRun` hold them: with a calibrated accelerometer, its gravity in each hold
     (``holds``: raw accelerometer means (H, 3), those ``used`` paired with ``hold_raw``, the
-    magnetometer's means) or in every quiet row of a point set; with ``raw_rows``, the raw
-    accelerometer rows; else why there are none.
+    magnetometer's means) or in every quiet row of a point set (the kept ``rows`` at
+    ``between``); with ``raw_rows``, the raw accelerometer rows; else why there are none.
     """
-    if raw_rows and streamed.accel_parts:
-        return (None, np.concatenate(streamed.raw_parts), np.concatenate(streamed.accel_parts),
-                "")
+    accel = None if rows.accel is None else rows.accel[between]
+    if raw_rows and accel is not None and len(accel):
+        return None, rows.mag[between], accel, ""
     if accel_result is None:
         return None, None, None, ("no accelerometer in the log"
                                   if "accel" not in recording.triads
                                   else "the accelerometer was not calibrated with it")
-    if point_rows:
-        rows = np.concatenate(streamed.accel_parts)
-        up = accel_result.apply(rows)
+    if point_rows and accel is not None:
+        up = accel_result.apply(accel)
         norm = np.linalg.norm(up, axis=1)
         quiet = np.abs(norm / accel_result.reference_norm - 1) < QUIET_SHARE
-        return (up[quiet] / norm[quiet, None], np.concatenate(streamed.raw_parts)[quiet], None,
-                "")
+        return up[quiet] / norm[quiet, None], rows.mag[between][quiet], None, ""
     if len(holds):
         up = accel_result.apply(holds)[used]
         return up / np.linalg.norm(up, axis=1, keepdims=True), hold_raw, None, ""
     return None, None, None, ""
-
-
-def _halve(parts: list[np.ndarray]) -> list[np.ndarray]:
-    """Keep every other sample of the pieces, joined (none: none)."""
-    return [np.concatenate(parts)[::2]] if parts else []
 
 
 def fit_mag(run: MagRun, *, force: bool = False) -> MagRun:

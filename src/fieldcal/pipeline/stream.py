@@ -42,6 +42,9 @@ class Reduced(NamedTuple):
     #: The samples around the log's motions, kept as it streamed (a gyro log): the gyro's
     #: pass reads them instead of the log when they cover its motion windows.
     kept: KeptSamples | None = None
+    #: The magnetometer's rows, kept as it streamed (``keep_mag``): its pass reads them
+    #: instead of the log.
+    mag: MagRows | None = None
 
     @property
     def timed(self) -> bool:
@@ -51,7 +54,7 @@ class Reduced(NamedTuple):
 
 def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFAULT_SETTINGS,
            *, per_sample: bool = False, keep_motions: bool = True,
-           slow_ok: bool = False) -> Reduced:
+           slow_ok: bool = False, keep_mag: bool = False) -> Reduced:
     """Stream a recording into blocks, the rate from its first RATE_ROWS time stamps.
 
     The detector's triad (``Reduced.primary``) is the accelerometer, or without one the
@@ -73,6 +76,10 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
     slow_ok : bool
         Accept stamps slower than static detection needs (the caller then detects nothing at
         that rate: the magnetometer's fit needs no rests).
+    keep_mag : bool
+        Keep the magnetometer's rows (``Reduced.mag``, thinned to MAG_KEEP_ROWS) and its
+        per-block spread, for :func:`~fieldcal.pipeline.mag.analyse_mag`: its holds are known
+        only once the whole log is detected, and then it needs no second read.
 
     Returns
     -------
@@ -98,7 +105,10 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
         stamps = np.concatenate([chunk.t for chunk in head])[:RATE_ROWS]
         rate, bursty = _rate_from_stamps(stamps, recording.source, recording.clock_known,
                                          slow_ok=slow_ok)
-    accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings))
+    keep_mag = keep_mag and "mag" in recording.triads
+    accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings),
+                                          spread=("mag",) if keep_mag else ())
+    mag_keeper = _MagKeeper(accumulator.length) if keep_mag else None
     keeper = None
     if (keep_motions and rate is not None and not per_sample
             and {"accel", "gyro"} <= set(recording.triads)):
@@ -113,13 +123,16 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
                           if name != primary})
         if keeper is not None:
             keeper.feed(chunk)
+        if mag_keeper is not None:
+            mag_keeper.feed(chunk)
         if row_by_row and accumulator.sample_count > ROW_BY_ROW_MAX:
             raise InputError(_too_many_rows(recording.source, per_sample))
     blocks = accumulator.finish()
     _check_signal(blocks, recording.source, primary)
     return Reduced(blocks=blocks, rate_hz=rate, source=recording.source,
                    gyro_units=recording.units.get("gyro", "auto"), primary=primary,
-                   uniform_time=bursty, kept=None if keeper is None else keeper.finish())
+                   uniform_time=bursty, kept=None if keeper is None else keeper.finish(),
+                   mag=None if mag_keeper is None else mag_keeper.finish())
 
 
 #: Time stamps the rate is estimated from: the first this many of the log, however its reader
@@ -293,6 +306,109 @@ class _SampleKeeper:
         return KeptSamples(pieces=self._kept if self._complete else [],
                            dropped=np.array(self._dropped).reshape(-1, 2),
                            complete=self._complete)
+
+
+#: Most rows a streamed log keeps for the magnetometer: those whose index is a multiple of a
+#: stride that doubles while more are kept. Each is its time, block, magnetometer and
+#: accelerometer (8 numbers: 26 MB at most). Its holds are known only once the whole log is
+#: detected: what is kept between them is thinned again then (``pipeline.mag``'s
+#: MAG_MAX_SAMPLES), so a log of up to this many rows keeps the samples that a second read
+#: would, and a longer one about as many, evenly spread.
+MAG_KEEP_ROWS = 400_000
+
+
+@dataclass(frozen=True, eq=False)
+class MagRows:
+    """The rows of a log kept for the magnetometer: every ``stride``-th row, from row 0."""
+
+    t: np.ndarray  #: (K,) time, s (the row index without time)
+    block: np.ndarray  #: (K,) the block each row is in (row index // block length)
+    mag: np.ndarray  #: (K, 3) raw magnetometer
+    accel: np.ndarray | None  #: (K, 3) raw accelerometer at the same rows; None without one
+    stride: int  #: a power of two
+
+
+class _MagKeeper:
+    """Keep every ``stride``-th row of a streamed log; the stride doubles past MAG_KEEP_ROWS.
+
+    Rows are numbered from the log's first, so the same rows are kept however it was split.
+    """
+
+    def __init__(self, length: int) -> None:
+        self.length = length
+        self.stride = 1
+        self._row = 0
+        self._parts: list[list[np.ndarray]] = [[], [], [], []]  # t, block, mag, accel
+
+    def feed(self, chunk: Chunk) -> None:
+        rows = self._row + np.arange(len(chunk.t))
+        keep = np.flatnonzero(rows % self.stride == 0)
+        self._row += len(chunk.t)
+        pieces = [chunk.t[keep], rows[keep] // self.length, chunk.triads["mag"][keep]]
+        if "accel" in chunk.triads:
+            pieces.append(chunk.triads["accel"][keep])
+        for part, piece in zip(self._parts, pieces, strict=False):
+            part.append(piece)
+        while sum(map(len, self._parts[0])) > MAG_KEEP_ROWS:
+            self.stride *= 2
+            self._parts = [[np.concatenate(part)[::2]] if part else [] for part in self._parts]
+
+    def finish(self) -> MagRows:
+        t, block, mag, accel = (np.concatenate(part) if part else None for part in self._parts)
+        assert t is not None and block is not None and mag is not None
+        return MagRows(t=t, block=block, mag=mag.reshape(-1, 3), accel=accel,
+                       stride=self.stride)
+
+
+def mag_rows(recording: Recording, length: int) -> MagRows:
+    """Read the magnetometer's rows as :func:`reduce` keeps them, in one pass over the log.
+
+    For a recording not reduced with ``keep_mag``; ``length`` is its blocks' length.
+
+    Parameters
+    ----------
+    recording : Recording
+        With a magnetometer.
+    length : int
+        Samples per block of the recording's reduction (1 without one).
+
+    Returns
+    -------
+    MagRows
+    """
+    keeper = _MagKeeper(length)
+    for chunk in recording.chunks():
+        keeper.feed(chunk)
+    return keeper.finish()
+
+
+def blocks_within(blocks: static.Blocks, spans: tuple[tuple[float, float], ...]) -> np.ndarray:
+    """Find the blocks that start and end within one of the spans [start, end] (s).
+
+    The readers refuse time that goes back, so each span's blocks are consecutive, found by
+    bisection: a mask over every block for every pose grew with poses x log length (10 GB
+    for 10,000 poses).
+
+    Parameters
+    ----------
+    blocks : static.Blocks
+        A reduction's blocks.
+    spans : tuple of (float, float)
+        A pose's still spans (``static.Pose.spans``).
+
+    Returns
+    -------
+    numpy.ndarray of int
+        The blocks' indices, sorted, each once.
+    """
+    ranges = [np.arange(np.searchsorted(blocks.t_start, a, "left"),
+                        np.searchsorted(blocks.t_end, b, "right")) for a, b in spans]
+    if not ranges:
+        return np.empty(0, dtype=int)
+    # Sorted and deduplicated as np.unique would, which imports numpy.ma (12 ms of start-up).
+    found = np.sort(np.concatenate(ranges))
+    unique: np.ndarray = found[np.concatenate([[True], found[1:] != found[:-1]])]
+    return unique
 
 
 def _rate_from_stamps(t: np.ndarray, name: str, clock_known: bool = False, *,

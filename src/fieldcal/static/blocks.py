@@ -43,6 +43,9 @@ class Blocks:
     quantum: np.ndarray  #: estimated LSB per axis (0 when not quantised)
     gyro_quantum: np.ndarray = field(default_factory=lambda: np.zeros(3))  #: gyro LSB per axis
     gyro_integer: bool = False  #: every gyro reading looked at is a whole number
+    #: Per-block sum of squared deviations from ``means`` of the other triads asked for
+    #: (:class:`BlockAccumulator`'s ``spread``), raw units², shape (B, 3) each.
+    m2s: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def gyro_mean(self) -> np.ndarray | None:
@@ -54,11 +57,15 @@ class BlockAccumulator:
     """Reduce a recording fed in chunks to :class:`Blocks` of ``length`` samples.
 
     One triad (the accelerometer) gets the full statistics the detector tests; every other
-    triad fed (gyro, mag) gets its per-block mean.
+    triad fed (gyro, mag) gets its per-block mean, and those named in ``spread`` the sum of
+    squared deviations from it too (a hold's noise, from its blocks).
     """
 
-    def __init__(self, length: int) -> None:
+    def __init__(self, length: int, spread: tuple[str, ...] = ()) -> None:
         self.length = length
+        self._spread = spread
+        #: Each spread triad's first sample: its sums are of deviations from it.
+        self._others_reference: dict[str, np.ndarray] = {}
         self._columns: dict[str, _Column] = {}
         self._blocks = 0
         self._carry: tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]] | None = None
@@ -128,6 +135,13 @@ class BlockAccumulator:
         }
         for name, values in others.items():
             part[f"mean:{name}"] = np.add.reduceat(values, starts, axis=0) / size
+            if name in self._spread:
+                reference = self._others_reference.setdefault(name, values[0].copy())
+                deviation = values - reference
+                total = np.add.reduceat(deviation, starts, axis=0)
+                part[f"m2:{name}"] = np.maximum(
+                    np.add.reduceat(deviation * deviation, starts, axis=0) - total * total / size,
+                    0.0)
         self._append(part)
         self._offset += len(t)
         self.sample_count += len(t)
@@ -162,6 +176,9 @@ class BlockAccumulator:
             cat["m2"] = np.broadcast_to(0.0, (count, 3))
             cat["low"] = cat["high"] = cat["mean"]
             cat["t_end"] = cat["t_start"]
+            for name in self._spread:
+                if f"mean:{name}" in cat:
+                    cat[f"m2:{name}"] = cat["m2"]
         head = np.concatenate(self._heads["accel"])
         gyro = np.concatenate(self._heads["gyro"]) if self._heads["gyro"] else None
         return Blocks(length=self.length, start=cat["start"], end=cat["start"] + cat["n"],
@@ -169,6 +186,8 @@ class BlockAccumulator:
                       mean=cat["mean"], m2=cat["m2"], low=cat["low"], high=cat["high"],
                       means={key.removeprefix("mean:"): values for key, values in cat.items()
                              if key.startswith("mean:")},
+                      m2s={key.removeprefix("m2:"): values for key, values in cat.items()
+                           if key.startswith("m2:")},
                       quantum=_quantum(head),
                       gyro_quantum=np.zeros(3) if gyro is None else _quantum(gyro),
                       gyro_integer=gyro is not None and bool(np.all(gyro == np.round(gyro))
