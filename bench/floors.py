@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Issue 20's rows: fieldcal against its floor, side by side in one run, as ratios.
 
-    python3 bench/floors.py [--reps 7] [--before OLD/src]
+    python3 bench/floors.py [--reps 7] [--before OLD/src] [--big-reps 1] [--logs DIR]
 
 Every figure is a median over ``--reps`` fresh processes, interleaved (A, B, A, B, ...) so the
 machine's load falls on both alike. With ``--before`` the same rows run on another source tree
@@ -12,10 +12,14 @@ too (the checkout before issue 20's changes), in the same interleaved loop.
 - OpenBLAS threads: ``w @ m.T`` on (10^5, 3) @ (3, 3), and ``mag.fit`` on 10^4 and 10^5
   samples, with OpenBLAS's default threads and with one (as the ``fieldcal`` command sets it),
   against a plain algebraic ellipsoid fit (ten-term quadric, ``np.linalg.lstsq``) of the same
-  samples;
-- how often the gyro's pass reads the log a second time, and what a pass over it costs.
+  samples, in wall time and in the process's CPU time (what a loaded machine leaves alone);
+- how often the gyro's pass reads the log a second time, and what a pass over it costs;
+- ``calibrate`` of a 10^7-row 1 kHz accel + gyro + mag log, CPU time of the whole process
+  against that of a ``pyarrow.csv.read_csv`` of the file (``--big-reps 0`` leaves it out).
 
-Writes bench/results/floors.md. Scratch files live in a temporary folder.
+Writes bench/results/floors.md. Scratch files live in a temporary folder; the 10^7-row log
+(1.3 GB) is written by ``fieldcal simulate`` into ``--logs`` (default /tmp/fieldcal-floors)
+and kept there for the next run.
 """
 
 from __future__ import annotations
@@ -54,16 +58,33 @@ u /= np.linalg.norm(u, axis=1, keepdims=True)
 raw = u * [40.0, 36.0, 44.0] + [300.0, -120.0, 80.0] + rng.normal(scale=0.4, size=u.shape)
 for n in (10_000, 100_000):
     x = raw[:n]
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     mag.fit(x, field=50.0)
     print(f"fit{n}", time.perf_counter() - start)
-    start = time.perf_counter()
+    print(f"fitcpu{n}", time.process_time() - cpu)
+    start, cpu = time.perf_counter(), time.process_time()
     for _ in range(10):
         a, b, c = x.T
         design = np.column_stack([a * a, b * b, c * c, a * b, a * c, b * c, a, b, c])
         np.linalg.lstsq(design, np.ones(n), rcond=None)
     print(f"plain{n}", (time.perf_counter() - start) / 10)
+    print(f"plaincpu{n}", (time.process_time() - cpu) / 10)
 """
+
+#: In a fresh process: run a command in a child, print its wall and CPU (user + system) time.
+CHILD = r"""
+import resource, subprocess, sys, time
+start = time.perf_counter()
+subprocess.run(sys.argv[1:], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+print("wall", time.perf_counter() - start)
+usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+print("cpu", usage.ru_utime + usage.ru_stime)
+"""
+
+ARROW = "import pyarrow.csv as c, sys; c.read_csv(sys.argv[1])"
+
+#: The 10^7-row log: 400 random poses held 23 s at 1 kHz, with a magnetometer.
+BIG = {"rate_hz": 1000.0, "poses": "random", "n_poses": 400, "hold_s": 23.0}
 
 #: In a fresh process: calibrate a log and count the reads of it (passes over its chunks).
 PASSES = r"""
@@ -154,6 +175,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--reps", type=int, default=7)
     parser.add_argument("--before", type=Path, help="another source tree, measured alongside")
+    parser.add_argument("--big-reps", type=int, default=1,
+                        help="runs of the 10^7-row calibrate per tree (0: leave it out)")
+    parser.add_argument("--logs", type=Path, default=Path("/tmp/fieldcal-floors"))
     args = parser.parse_args()
     trees = {"after": SRC, **({"before": args.before.resolve()} if args.before else {})}
     for src in trees.values():
@@ -174,17 +198,62 @@ def main() -> None:
                     runs.setdefault(f"{tree} {sensors}", []).append(_timed(argv, _env(src)))
         small: dict[str, dict[str, list[float]]] = {}
         for _ in range(max(3, args.reps // 2)):
-            for threads in (None, "1"):
-                got = _figures([sys.executable, "-c", SMALL_PRODUCTS], _env(SRC, threads))
-                for key, value in got.items():
-                    small.setdefault(key, {}).setdefault(threads or "default", []).append(value)
+            for tree, src in trees.items():
+                for threads in (None, "1"):
+                    got = _figures([sys.executable, "-c", SMALL_PRODUCTS], _env(src, threads))
+                    for key, value in got.items():
+                        small.setdefault(f"{tree} {key}", {}).setdefault(
+                            threads or "default", []).append(value)
         passes = {(name, tree): _figures([sys.executable, "-c", PASSES, str(path)], _env(src))
                   for name, path in logs.items() for tree, src in trees.items()}
-    _write(rows, runs, small, passes, args.reps)
+        big = _big(trees, args.logs, args.big_reps, folder) if args.big_reps else {}
+    _write(rows, runs, small, passes, big, args.reps)
+
+
+def _big(trees: dict[str, Path], logs: Path, reps: int, folder: Path
+         ) -> dict[str, dict[str, list[float]]]:
+    """Calibrate the 10^7-row log with every tree and read it with pyarrow, interleaved."""
+    log = logs / "big1e7.csv"
+    if not log.exists():
+        _write_big(log)
+    got: dict[str, dict[str, list[float]]] = {}
+    for _ in range(reps):
+        runs = {"pyarrow.csv": ([sys.executable, "-c", ARROW, str(log)], SRC)}
+        runs |= {tree: ([sys.executable, "-m", "fieldcal", "calibrate", str(log), "-o",
+                         str(folder / "big.json"), "-q", "--overwrite", "--force"], src)
+                 for tree, src in trees.items()}
+        for name, (argv, src) in runs.items():
+            for key, value in _figures([sys.executable, "-c", CHILD, *argv], _env(src)).items():
+                got.setdefault(name, {}).setdefault(key, []).append(value)
+    got["rows"] = {"rows": [float(sum(1 for _ in log.open()) - 1)]}
+    return got
+
+
+def _write_big(log: Path) -> None:
+    """Simulate the 10^7-row log and write it with pyarrow's CSV writer (shortest round-trip
+    digits), in minutes where ``fieldcal simulate``'s Python formatting takes most of an hour.
+    """
+    sys.path.insert(0, str(SRC))
+    import numpy as np  # noqa: PLC0415
+    import pyarrow as pa  # noqa: PLC0415
+    import pyarrow.csv as pa_csv  # noqa: PLC0415
+
+    from fieldcal import simulate  # noqa: PLC0415
+
+    sim = simulate.simulate(simulate.SimConfig(**BIG, mag=simulate.MagConfig()),
+                            np.random.default_rng(3))
+    parts = [sim.t_s[:, None], sim.accel_raw, sim.gyro_raw, sim.mag_raw]
+    columns = [column for part in parts for column in np.asarray(part).T]
+    log.parent.mkdir(parents=True, exist_ok=True)
+    partial = log.with_suffix(".part")
+    pa_csv.write_csv(pa.table(dict(zip(simulate.csv_columns(sim), columns, strict=True))),
+                     partial)
+    partial.rename(log)
 
 
 def _write(rows: int, runs: dict[str, list[float]], small: dict[str, dict[str, list[float]]],
-           passes: dict[tuple[str, str], dict[str, float]], reps: int) -> None:
+           passes: dict[tuple[str, str], dict[str, float]],
+           big: dict[str, dict[str, list[float]]], reps: int) -> None:
     median = {key: statistics.median(values) for key, values in runs.items()}
     floor = median["loadtxt"]
     lines = [
@@ -209,21 +278,7 @@ def _write(rows: int, runs: dict[str, list[float]], small: dict[str, dict[str, l
         tree, sensors = key.split(" ")
         goal = "≤ 1.5" if sensors == "accel" else "≤ 2"
         lines.append(f"| {tree} | {sensors} | {value:.3f} | {value / floor:.2f} | {goal} |")
-    lines += ["", "## OpenBLAS threads on small products", "",
-              "Fresh processes; OpenBLAS's default thread count against one thread "
-              "(`OPENBLAS_NUM_THREADS=1`, what the `fieldcal` command sets); medians.", "",
-              "| work | default threads | one thread | per sample, one thread | floor "
-              "(plain algebraic fit, one thread) | ratio to the floor |",
-              "|---|---|---|---|---|---|"]
-    med = {key: {k: statistics.median(v) for k, v in by.items()} for key, by in small.items()}
-    product = med["product"]
-    lines.append(f"| `w @ m.T`, (10^5, 3) @ (3, 3) | {1e3 * product['default']:.2f} ms | "
-                 f"{1e3 * product['1']:.2f} ms | | | |")
-    for n in (10_000, 100_000):
-        fit, plain = med[f"fit{n}"], med[f"plain{n}"]
-        lines.append(f"| `mag.fit`, {n:,} samples | {fit['default']:.3f} s | {fit['1']:.3f} s "
-                     f"| {1e6 * fit['1'] / n:.1f} µs (goal ≤ 3) | {1e3 * plain['1']:.2f} ms | "
-                     f"{fit['1'] / plain['1']:.0f} |")
+    lines += _small_lines(small)
     lines += ["", "## Passes over the log", "",
               "How many times `calibrate --force` (every sensor) reads the log, and what one "
               "read costs (fieldcal's reader, no work).", "",
@@ -231,8 +286,54 @@ def _write(rows: int, runs: dict[str, list[float]], small: dict[str, dict[str, l
     for (name, tree), got in passes.items():
         lines.append(f"| {name} | {tree} | {got['passes']:.0f} | {got['pass_s']:.3f} |")
     lines += ["", NOTE_ON_PASSES]
+    lines += _big_lines(big)
     RESULTS.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print(RESULTS.read_text(encoding="utf-8"))
+
+
+def _small_lines(small: dict[str, dict[str, list[float]]]) -> list[str]:
+    lines = ["", "## OpenBLAS threads on small products", "",
+             "Fresh processes; OpenBLAS's default thread count against one thread "
+             "(`OPENBLAS_NUM_THREADS=1`, what the `fieldcal` command sets); medians. Wall "
+             "time, and CPU time of the process (on a loaded machine the wall time of a long "
+             "task grows more than a short one's: compare the CPU figures).", "",
+             "| work | tree | default threads | one thread | one thread, CPU | per sample, "
+             "one thread, CPU | floor (plain algebraic fit, one thread, CPU) | "
+             "ratio to the floor (CPU) |", "|---|---|---|---|---|---|---|---|"]
+    med = {key: {k: statistics.median(v) for k, v in by.items()} for key, by in small.items()}
+    product = med["after product"]
+    lines.append(f"| `w @ m.T`, (10^5, 3) @ (3, 3) | after | {1e3 * product['default']:.2f} ms "
+                 f"| {1e3 * product['1']:.2f} ms | | | | |")
+    trees = sorted({key.split(" ")[0] for key in med})
+    for n in (10_000, 100_000):
+        for tree in trees:
+            fit, cpu = med[f"{tree} fit{n}"], med[f"{tree} fitcpu{n}"]
+            plain = med[f"{tree} plaincpu{n}"]["1"]
+            lines.append(f"| `mag.fit`, {n:,} samples | {tree} | {fit['default']:.3f} s | "
+                         f"{fit['1']:.3f} s | {cpu['1']:.3f} s | {1e6 * cpu['1'] / n:.1f} µs "
+                         f"(goal ≤ 3) | {1e3 * plain:.2f} ms | {cpu['1'] / plain:.0f} |")
+    return lines
+
+
+def _big_lines(big: dict[str, dict[str, list[float]]]) -> list[str]:
+    if not big:
+        return []
+    rows = big.pop("rows")["rows"][0]
+    reps = len(big["pyarrow.csv"]["cpu"])
+    floor = statistics.median(big["pyarrow.csv"]["cpu"])
+    lines = ["", f"## calibrate of a {rows:,.0f}-row 1 kHz accel + gyro + mag log", "",
+             f"`fieldcal calibrate LOG --force` (every sensor), fresh processes, median of "
+             f"{reps}; CPU is user + system of the whole process (pyarrow reads on both "
+             f"cores); the floor is a `pyarrow.csv.read_csv` of the file, {floor:.1f} s of "
+             "CPU.", "",
+             "| run | wall (s) | CPU (s) | CPU ratio to pyarrow.csv | goal |",
+             "|---|---|---|---|---|"]
+    for name, got in big.items():
+        cpu = statistics.median(got["cpu"])
+        goal = "" if name == "pyarrow.csv" else "≤ 1.2"
+        lines.append(f"| {name} | {statistics.median(got['wall']):.1f} | {cpu:.1f} | "
+                     f"{cpu / floor:.2f} | {goal} |")
+    return lines
 
 
 if __name__ == "__main__":
