@@ -172,6 +172,21 @@ def test_a_log_with_a_magnetometer_is_read_once(triads):
     assert len(reads) == 1
 
 
+def test_the_magnetometer_reads_the_log_again_for_rows_not_kept():
+    """A reduction without ``keep_mag`` costs the magnetometer a read, not its samples."""
+    from fieldcal import pipeline
+
+    sim = simulate(SimConfig(hold_s=3.0, rest_s=2.0, move_s=1.0, mag=MagConfig()),
+                   np.random.default_rng(8))
+    recording = Recording.from_arrays(t=sim.t_s, accel=sim.accel_raw, gyro=sim.gyro_raw,
+                                      mag=sim.mag_raw, units=UNITS)
+    kept, read = (pipeline.analyse_mag(recording, pipeline.analyse(
+        recording, gravity=9.81, keep_mag=keep)).samples for keep in (True, False))
+    assert len(read.raw) > 100 and read.rest_noise is not None
+    assert np.array_equal(kept.raw, read.raw) and np.array_equal(kept.at, read.at)
+    assert kept.rest_noise == read.rest_noise and kept.thinned == read.thinned
+
+
 def test_apply_writes_the_same_samples_from_every_format_and_chunking(files, tmp_path):
     """``apply`` of one calibration to the log in each format and chunk size: one output."""
     calibration = api.calibrate(_recording(files["bag"]), sensors=SENSORS)

@@ -106,8 +106,10 @@ def reduce(recording: Recording, settings: static.DetectorSettings = static.DEFA
         rate, bursty = _rate_from_stamps(stamps, recording.source, recording.clock_known,
                                          slow_ok=slow_ok)
     keep_mag = keep_mag and "mag" in recording.triads
+    # The magnetometer's spread per block, for its holds' noise, whether its rows are kept here
+    # or read again (mag_rows).
     accumulator = static.BlockAccumulator(1 if per_sample else static.block_length(rate, settings),
-                                          spread=("mag",) if keep_mag else ())
+                                          spread=("mag",) if "mag" in recording.triads else ())
     mag_keeper = _MagKeeper(accumulator.length) if keep_mag else None
     keeper = None
     if (keep_motions and rate is not None and not per_sample
