@@ -112,11 +112,11 @@ print("pass_s", time.perf_counter() - start)
 
 
 NOTE_ON_PASSES = (
-    "A log with a magnetometer is read twice: its holds are the accelerometer's poses, known "
-    "only once the whole log is detected (the still threshold is a median over every "
-    "window), and the samples between them are thinned by their count; a second read by the "
-    "gyro comes only when the samples its first pass kept miss a motion window (a log over "
-    "KEEP_PRUNE_ROWS rows whose window crosses a hold the detector rejects).")
+    "The magnetometer keeps its rows as the log streams (every stride-th, bounded by "
+    "MAG_KEEP_ROWS) with each block's spread: its holds, the accelerometer's poses, are known "
+    "only once the whole log is detected, and then it needs no second read. A second read by "
+    "the gyro comes only when the samples its first pass kept miss a motion window (a log "
+    "over KEEP_PRUNE_ROWS rows whose window crosses a hold the detector rejects).")
 
 
 def _env(src: Path, threads: str | None = None) -> dict[str, str]:

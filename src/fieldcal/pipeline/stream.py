@@ -312,11 +312,13 @@ class _SampleKeeper:
 
 #: Most rows a streamed log keeps for the magnetometer: those whose index is a multiple of a
 #: stride that doubles while more are kept. Each is its time, block, magnetometer and
-#: accelerometer (8 numbers: 26 MB at most). Its holds are known only once the whole log is
-#: detected: what is kept between them is thinned again then (``pipeline.mag``'s
-#: MAG_MAX_SAMPLES), so a log of up to this many rows keeps the samples that a second read
-#: would, and a longer one about as many, evenly spread.
-MAG_KEEP_ROWS = 400_000
+#: accelerometer (8 numbers: 64 MB at most, as the gyro's KEEP_MAX_ROWS). Its holds are known
+#: only once the whole log is detected: what is kept between them is thinned again then
+#: (``pipeline.mag``'s MAG_MAX_SAMPLES), so a log of up to this many rows keeps the samples
+#: that a second read would; a longer one keeps the share of them that falls between the
+#: holds (400,000 rows left a 10^7-row log whose holds fill most of it 45,331 samples between
+#: them, where a second read kept 90,263).
+MAG_KEEP_ROWS = 1_000_000
 
 
 @dataclass(frozen=True, eq=False)
