@@ -68,7 +68,8 @@ def _input_path(path: str, folder: bool = False) -> Path:
 def _api_options(opts: dict[str, Any]) -> dict[str, Any]:
     """Translate the command's options to the API's analysis options."""
     from fieldcal import static
-    from fieldcal.io.csv import parse_columns, read_intervals
+    from fieldcal.io.columns import parse_columns
+    from fieldcal.io.csv import read_intervals
 
     sensors = [s.strip() for s in (opts["sensors"] or "").split(",") if s.strip()]
     settings = static.DetectorSettings(window_s=opts["window_s"], min_pose_s=opts["min_pose_s"],
@@ -426,7 +427,7 @@ def apply_command(calibration: str, input_path: str, output: str, columns: str |
     from fieldcal import refit
     from fieldcal.errors import FormatError, option
     from fieldcal.io import formats
-    from fieldcal.io.csv import parse_columns
+    from fieldcal.io.columns import parse_columns
     from fieldcal.io.files import Outputs
 
     cal_path = _input_path(calibration)

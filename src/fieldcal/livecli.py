@@ -94,7 +94,7 @@ def live_command(source: str, output: str, log_path: str | None, until: str | No
 def _start(source: str, target: Path, log: Path, *, overwrite: bool, replay: bool,
            speed: float, baud: int, opts: dict[str, Any]) -> tuple[Any, Any]:
     """Check the outputs, make the source and open the raw log (nothing written yet)."""
-    from fieldcal.io.csv import parse_columns
+    from fieldcal.io.columns import parse_columns
     from fieldcal.io.files import Outputs
     from fieldcal.live import sources
 
@@ -109,7 +109,7 @@ def _start(source: str, target: Path, log: Path, *, overwrite: bool, replay: boo
 
 
 def _parser(name: str, opts: dict[str, Any]) -> Any:
-    from fieldcal.io.csv import parse_columns
+    from fieldcal.io.columns import parse_columns
     from fieldcal.live.parse import LineParser
 
     sensors = [s.strip() for s in (opts["sensors"] or "").split(",") if s.strip()]

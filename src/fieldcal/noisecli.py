@@ -149,7 +149,7 @@ def _check_still(run: Any, force: bool) -> None:
 
 def _open(source: Path, joined: Mapping[str, Path], reading: Mapping[str, Any]) -> Any:
     from fieldcal.io import formats  # noqa: PLC0415
-    from fieldcal.io.csv import parse_columns  # noqa: PLC0415
+    from fieldcal.io.columns import parse_columns  # noqa: PLC0415
 
     sensors = [s.strip() for s in (reading["sensors"] or "").split(",") if s.strip()]
     units = {"accel": reading["accel_units"], "gyro": reading["gyro_units"],

@@ -233,6 +233,43 @@ def shown_names(names: Sequence[str], count: int = 12) -> str:
         f", ... ({len(names)} in all)" if len(names) > count else "")
 
 
+def excerpt(text: str, limit: int = 60) -> str:
+    """Quote an excerpt of ``text`` for a message, cut to about ``limit`` characters.
+
+    Unprintable characters are escaped: a line of NULs or terminal escapes must not reach
+    the terminal.
+    """
+    text = text.strip()
+    shown = ""
+    for char in text:
+        if len(shown) >= limit:
+            return f"'{shown}'..."
+        shown += char if char.isprintable() else ascii(char)[1:-1]
+    return f"'{shown}'"
+
+
+def parse_columns(text: str | None) -> dict[str, str]:
+    """``"ax=acc_x,ay=acc_y"`` -> ``{"ax": "acc_x", "ay": "acc_y"}``."""
+    if not text:
+        return {}
+    known = {"t", *itertools.chain(*TRIADS.values())}
+    mapping = {}
+    for item in text.split(","):
+        name, sep, source = item.partition("=")
+        if not sep or name.strip() not in known or not source.strip():
+            raise InputError(f"--columns expects NAME=HEADER pairs with NAME in "
+                             f"{', '.join(sorted(known))}; got {excerpt(item)}.")
+        if name.strip() in mapping:
+            raise InputError(f"--columns names {shown_names([name.strip()])} twice.")
+        mapping[name.strip()] = source.strip()
+    sources = list(mapping.values())
+    shared = sorted({src for src in sources if sources.count(src) > 1})
+    if shared:
+        raise InputError(f"--columns maps several names to the column {shown_names(shared)}: each "
+                         "column may be one axis only.")
+    return mapping
+
+
 def _and(names: Sequence[str]) -> str:
     shown_ = [shown(name) for name in names]
     return shown_[0] if len(shown_) == 1 else ", ".join(shown_[:-1]) + " and " + shown_[-1]

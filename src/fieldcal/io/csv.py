@@ -35,6 +35,7 @@ import numpy as np
 from fieldcal.errors import FormatError, InputError, option
 from fieldcal.io.columns import (
     ColumnMap,
+    excerpt,
     map_columns,
     names_a_triad,
     shown,
@@ -209,35 +210,20 @@ def _check_values(data: np.ndarray, path: Path, line_at: Callable[[int], int]) -
                       f"{MAX_ABS_VALUE:g}, no sensor reading or time: repair it.")
 
 
-def _shown(text: str, limit: int = 60) -> str:
-    """Quote an excerpt of ``text`` for a message, cut to about ``limit`` characters.
-
-    Unprintable characters are escaped: a line of NULs or terminal escapes must not reach
-    the terminal.
-    """
-    text = text.strip()
-    shown = ""
-    for char in text:
-        if len(shown) >= limit:
-            return f"'{shown}'..."
-        shown += char if char.isprintable() else ascii(char)[1:-1]
-    return f"'{shown}'"
-
-
 def _bad_line(path: Path, delimiter: str, usecols: list[int], number: int, line: str,
               header: list[str] | None = None) -> FormatError:
     """Word the error for file line ``number``, which numpy cannot parse: which column, why."""
     fields = line.rstrip("\r\n").split(delimiter)
-    where = f"{path}: line {number} is not numeric CSV in the expected columns ({_shown(line)})"
+    where = f"{path}: line {number} is not numeric CSV in the expected columns ({excerpt(line)})"
     if len(fields) <= max(usecols):
         return FormatError(f"{where}: it has {len(fields)} fields, too few for the columns "
                            "used: fix or remove it.")
     for column in usecols:
         if _parse_lines([line], delimiter, [column]) is None:
             name = header[column] if header else f"{column + 1}"
-            return FormatError(f"{where}: column {_shown(name, 30)} holds {_shown(fields[column])},"
-                               " not a number (ASCII digits, '.', 'e', sign; no '_'): fix or "
-                               "remove it.")
+            return FormatError(f"{where}: column {excerpt(name, 30)} holds "
+                               f"{excerpt(fields[column])}, not a number (ASCII digits, '.', "
+                               "'e', sign; no '_'): fix or remove it.")
     return FormatError(f"{where}: fix or remove it.")
 
 
@@ -425,7 +411,7 @@ def _data_lines(lines: list[str], delimiter: str, header: list[str],
         fields = line.count(delimiter) + 1
         if fields != len(header):
             raise FormatError(f"{path}: line {line_at(index)} is not numeric CSV in the "
-                              f"expected columns ({_shown(line)}): it has {fields} field(s) where "
+                              f"expected columns ({excerpt(line)}): it has {fields} field(s) where "
                               f"the header has {len(header)}: fix or remove it.")
         kept.append(index)
     return kept
@@ -655,11 +641,11 @@ def _preamble_rate(preamble: list[str], notes: list[str], path: Path) -> float |
         except ValueError:
             continue
         if math.isfinite(rate) and rate > MAX_RATE_HZ:
-            raise FormatError(f"{path}: the preamble line {_shown(line, 30)} states "
+            raise FormatError(f"{path}: the preamble line {excerpt(line, 30)} states "
                               f"{rate:g} Hz, beyond {MAX_RATE_HZ:g} Hz: correct it, or give "
                               f"the rate with {option('rate')}.")
         if math.isfinite(rate) and rate >= MIN_RATE_HZ:
-            notes.append(f"sample rate {rate:g} Hz from the preamble line {_shown(line, 30)}")
+            notes.append(f"sample rate {rate:g} Hz from the preamble line {excerpt(line, 30)}")
             return rate
     return None
 
@@ -678,7 +664,7 @@ def read_intervals(path: Path) -> list[tuple[float, float]]:
         header = [h.strip() for h in header_line.strip().split(",")]
         if header != ["start", "end"]:
             raise FormatError(f"{path} must have the header 'start,end', got "
-                              f"{_shown(','.join(header))}.")
+                              f"{excerpt(','.join(header))}.")
         lines = _read_lines(stream, path, first_line=2)
     numbers = [number for number, line in enumerate(lines, start=2) if line.strip()]
     if not numbers:
@@ -686,7 +672,7 @@ def read_intervals(path: Path) -> list[tuple[float, float]]:
     lines = [lines[number - 2] for number in numbers]
     for number, line in zip(numbers, lines, strict=True):
         if line.count(",") != 1:
-            raise FormatError(f"{path}: line {number} ({_shown(line)}) has {line.count(',') + 1}"
+            raise FormatError(f"{path}: line {number} ({excerpt(line)}) has {line.count(',') + 1}"
                               " fields: each interval is two numbers, start,end in seconds.")
     data = _parse_lines(lines, ",", [0, 1])
     if data is None:
@@ -697,28 +683,6 @@ def read_intervals(path: Path) -> list[tuple[float, float]]:
         raise FormatError(f"{path}: line {numbers[int(np.argmax(wrong))]}: every interval needs "
                           "finite start < end, in seconds.")
     return [(float(a), float(b)) for a, b in data]
-
-
-def parse_columns(text: str | None) -> dict[str, str]:
-    """``"ax=acc_x,ay=acc_y"`` -> ``{"ax": "acc_x", "ay": "acc_y"}``."""
-    if not text:
-        return {}
-    known = {"t", *itertools.chain(*TRIADS.values())}
-    mapping = {}
-    for item in text.split(","):
-        name, sep, source = item.partition("=")
-        if not sep or name.strip() not in known or not source.strip():
-            raise InputError(f"--columns expects NAME=HEADER pairs with NAME in "
-                             f"{', '.join(sorted(known))}; got {_shown(item)}.")
-        if name.strip() in mapping:
-            raise InputError(f"--columns names {_names([name.strip()])} twice.")
-        mapping[name.strip()] = source.strip()
-    sources = list(mapping.values())
-    shared = sorted({src for src in sources if sources.count(src) > 1})
-    if shared:
-        raise InputError(f"--columns maps several names to the column {_names(shared)}: each "
-                         "column may be one axis only.")
-    return mapping
 
 
 def read(path: Path, *, columns: dict[str, str] | None = None, rate_hz: float | None = None,
