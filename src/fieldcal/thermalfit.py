@@ -174,19 +174,22 @@ def fit_bias(means: np.ndarray, variance: np.ndarray, temperature_c: np.ndarray,
     reference, half, _ = _reference(covered)
     u = (temperature_c - reference) / half
     n = means.size
-    fits: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    criteria: list[float] = []
+    fits: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
     for order in range(MAX_ORDER + 1):
         design = np.column_stack([np.ones(len(u)), _powers(u, order)])
         solved = _weighted_axes(design, means, weights)
         if solved is None:
             break
         fits.append(solved)
-        criteria.append(_axes_criterion(solved[2], len(means), design.shape[1]))
+    # The richest fit's residuals are the closest to the noise whatever the order: their
+    # serial correlation is every candidate's.
+    inflation = _serial_inflation(fits[-1][3])
+    criteria = [_axes_criterion(f[2], len(means), len(f[0]), inflation) for f in fits]
     order = _choose(criteria)
-    coefficients, covariances, costs = fits[order]
+    coefficients, covariances, costs, _ = fits[order]
     dof = len(means) - (order + 1)
-    sigma = np.sqrt(np.clip(covariances, 0.0, None) * (costs / dof if dof > 0 else 1.0))
+    sigma = np.sqrt(np.clip(covariances, 0.0, None) * (costs / dof if dof > 0 else 1.0)
+                    * inflation)
     cost = float(np.sum(costs))
     scale_back = half ** -np.arange(order + 1)[:, None]
     return ThermalFit(reference_c=reference, range_c=_range(covered), order=order,
@@ -196,26 +199,51 @@ def fit_bias(means: np.ndarray, variance: np.ndarray, temperature_c: np.ndarray,
                       poses=len(means), birge_ratio=_birge(cost, n - 3 * (order + 1)))
 
 
-def _axes_criterion(costs: np.ndarray, n: int, terms: int) -> float:
+def _serial_inflation(residuals: np.ndarray) -> np.ndarray:
+    """Return ``(1 + ρ)/(1 − ρ)`` per axis (3,), ρ the lag-1 correlation of the residuals (N, 3).
+
+    The holds in time order: the horizontal Earth rate in each turns with the heading, which
+    moves by a bounded yaw from pose to pose (the simulator's ±90°: ρ ≈ 2/π), so neighbouring
+    holds share it, and with the temperature following the time it passes for a slope (6 of 24
+    logs without any dependence chose one, bench/results/thermal.md). AR(1) residuals of
+    correlation ρ carry ``(1 − ρ)/(1 + ρ)`` of their count in independent information on a
+    smooth regressor (a power of τ): the AICc's likelihood and the 1σ are scaled by it. ρ is
+    held to [0, 0.9]: negative values (a noise the fit overshoots) earn no credit.
+    """
+    r = residuals - residuals.mean(axis=0)
+    denominator = np.sum(r**2, axis=0)
+    rho = np.sum(r[1:] * r[:-1], axis=0) / np.where(denominator > 0, denominator, 1.0)
+    rho = np.clip(np.where(denominator > 0, rho, 0.0), 0.0, 0.9)
+    return np.asarray((1.0 + rho) / (1.0 - rho))
+
+
+def _axes_criterion(costs: np.ndarray, n: int, terms: int, inflation: np.ndarray) -> float:
     """Return the AICc of three axes fitted alike, each with its own noise variance.
 
     The Earth rate's share of the scatter differs between the vertical and the horizontal
-    axes. ``n`` residuals and ``terms`` coefficients per axis.
+    axes. ``n`` residuals and ``terms`` coefficients per axis; ``inflation`` (3,) divides
+    each axis's log-likelihood (:func:`_serial_inflation`: fewer independent residuals).
     """
     k = 3 * (terms + 1)
     total = 3 * n
     if total <= k + 1 or not np.all(np.isfinite(costs)):
         return math.inf
-    fit = sum(n * math.log(max(float(c), 1e-300) / n) for c in costs)
+    fit = sum(n / float(f) * math.log(max(float(c), 1e-300) / n)
+              for c, f in zip(costs, inflation, strict=True))
     return fit + 2 * k + 2 * k * (k + 1) / (total - k - 1)
 
 
 def _weighted_axes(design: np.ndarray, means: np.ndarray, weights: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """Weighted least squares per axis: coefficients (P, 3), their variances (P, 3), χ² (3,)."""
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """Weighted least squares per axis.
+
+    Returns coefficients (P, 3), their variances (P, 3), χ² (3,) and the weighted residuals
+    (N, 3); None when the design cannot determine them.
+    """
     coefficients = np.empty((design.shape[1], 3))
     variances = np.empty_like(coefficients)
     cost = np.zeros(3)
+    residuals = np.empty_like(means)
     for axis in range(3):
         w = np.sqrt(weights[:, axis])
         a = design * w[:, None]
@@ -224,8 +252,9 @@ def _weighted_axes(design: np.ndarray, means: np.ndarray, weights: np.ndarray
             return None
         coefficients[:, axis] = inverse @ (a.T @ (means[:, axis] * w))
         variances[:, axis] = np.diag(inverse)
-        cost[axis] = float(np.sum((a @ coefficients[:, axis] - means[:, axis] * w) ** 2))
-    return coefficients, variances, cost
+        residuals[:, axis] = a @ coefficients[:, axis] - means[:, axis] * w
+        cost[axis] = float(np.sum(residuals[:, axis] ** 2))
+    return coefficients, variances, cost, residuals
 
 
 def _range(temperature_c: np.ndarray) -> tuple[float, float]:
