@@ -146,11 +146,28 @@ def gyro_fit(holds: Sequence[np.ndarray], temperatures: np.ndarray
     if len(kept) < 3:
         return None
     means = np.array([np.mean(holds[j], axis=0) for j in kept])
-    # Relative weights (the 1σ are scaled by the residuals): each hold by its blocks.
-    variance = np.array([np.full(3, 1.0 / len(holds[j])) for j in kept])
-    fit = thermalfit.fit_bias(means, variance, np.asarray(temperatures)[kept],
-                              covered_c=temperatures)
+    temps = np.asarray(temperatures, dtype=float)[kept]
+    fit = thermalfit.fit_bias(means, _hold_variance([holds[j] for j in kept], means, temps),
+                              temps, covered_c=temperatures)
     return None if fit.order == 0 else fit
+
+
+def _hold_variance(holds: Sequence[np.ndarray], means: np.ndarray, temperatures: np.ndarray
+                   ) -> np.ndarray:
+    """Return each hold mean's variance (P, 3), raw units²: its own noise and a common floor.
+
+    Its own: the scatter of its block means over their count, so that a noisy hold weighs
+    less. The floor: what the means scatter about a cubic in T beyond their own noise, per
+    axis (the Earth rate, the same in every hold whatever its noise, and any drift): a hold
+    whose own noise is small is not trusted beyond it.
+    """
+    own = np.array([np.var(h, axis=0, ddof=1) / len(h) for h in holds])
+    u = temperatures - temperatures.mean()
+    span = max(float(np.ptp(u)), 1e-9)
+    design = np.vander(u / span, min(thermalfit.MAX_ORDER + 1, len(means) - 1))
+    residuals = means - design @ np.linalg.lstsq(design, means, rcond=None)[0]
+    floor = np.sum(residuals**2, axis=0) / (len(means) - design.shape[1]) - own.mean(axis=0)
+    return np.asarray(own + np.maximum(floor, 0.0) + 1e-300)
 
 
 def gyro_terms(fit: thermalfit.ThermalFit | None, offset: np.ndarray) -> ThermalTerms | None:
