@@ -117,6 +117,20 @@ def test_the_gyro_s_polynomial_is_exact_on_noise_free_holds(c1, c2, span):
     assert fit.range_c == (20.0, 20.0 + span)
 
 
+FLAT = dataclasses.replace(RAMP, n_poses=40, hold_s=10.0, accel_temp_bias=(0.0,) * 9,
+                           gyro_temp_bias_rad_s=(0.0,) * 9)
+
+
+@pytest.mark.parametrize("seed", [6, 15, 17, 18])
+def test_a_gyro_without_a_dependence_chooses_no_terms_despite_the_earth_rate(seed):
+    # Seeds whose turning Earth rate passed for a slope before the holds' serial correlation
+    # and own noise were counted (bench/thermal.py's "no dependence" logs: 6 of 24 then).
+    sim = simulate(FLAT, np.random.default_rng(seed))
+    cal = quiet_calibrate(recording_of(sim))
+    assert cal.sensors["gyro"].thermal is None
+    assert cal.sensors["accel"].thermal is None
+
+
 def test_the_information_criterion_is_hurvich_and_tsai_s():
     assert thermalfit.information_criterion(4.0, 10, 2) == pytest.approx(
         10 * math.log(0.4) + 6 + 2 * 3 * 4 / 6)
