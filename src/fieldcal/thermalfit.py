@@ -18,7 +18,10 @@ also change: ``D(T) = diag(1 + s τ) · D``, tried once the order is chosen, by 
   weights of the model's own fit.
 - The gyro (:func:`fit_bias`): each hold's mean is its bias at its temperature (the Earth
   rate left in it is scatter about the polynomial, which the AICc's noise variance and the
-  residual-scaled 1σ take in): weighted linear least squares per axis.
+  residual-scaled 1σ take in): weighted linear least squares per axis. The Earth rate turns
+  with the heading, which follows itself from pose to pose: the residuals' lag-1 correlation
+  in time order counts them as fewer independent ones in the AICc and the 1σ
+  (:func:`_serial_inflation`).
 
 The 1σ come from the inverse information scaled by χ²/dof (the residuals' variance, per axis
 for the gyro): the poses' own scatter holds the temperature's drift within each of them.
