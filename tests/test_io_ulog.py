@@ -27,11 +27,15 @@ SENSORS = ("accel", "gyro")
 START_US = 30_000_000  # after the sample's own data (21 s to 26 s)
 
 
-def replaced(data: object, stamps_us: np.ndarray, xyz: np.ndarray) -> None:
-    """Give a pyulog data set new samples (its other fields zero)."""
+def replaced(data: object, stamps_us: np.ndarray, xyz: np.ndarray,
+             temperature_c: np.ndarray | None = None) -> None:
+    """Give a pyulog data set new samples (its other fields zero, its temperature NaN: PX4's
+    unknown, unless given)."""
     fields = data.data  # type: ignore[attr-defined]
     for name, values in list(fields.items()):
         fields[name] = np.zeros(len(stamps_us), dtype=values.dtype)
+    fields["temperature"] = (np.full(len(stamps_us), np.nan, dtype=np.float32)
+                             if temperature_c is None else temperature_c.astype(np.float32))
     fields["timestamp"] = stamps_us.astype(np.uint64)
     fields["timestamp_sample"] = stamps_us.astype(np.uint64)
     for k, axis in enumerate("xyz"):
@@ -63,6 +67,9 @@ def test_round_trip_gives_the_csv_calibration(written) -> None:  # type: ignore[
     path, sim, stamps, mag_stamps, mag = written
     recording = ulog.read(path)
     assert recording.triads == ("accel", "gyro", "mag")
+    assert recording.temperature is None
+    assert recording.notes == (f"temperature not read: sensor_accel instance 0 gives NaN "
+                               f"(unknown) in {len(stamps)} of {len(stamps)} messages",)
     assert dict(recording.units) == {"accel": "m/s^2", "gyro": "rad/s", "mag": "gauss"}
     t, triads = whole(recording, rows=700)
     accel = sim.accel_raw.astype(np.float32).astype(float)
@@ -80,6 +87,37 @@ def test_round_trip_gives_the_csv_calibration(written) -> None:  # type: ignore[
     got = numbers(api.calibrate(recording, sensors=SENSORS).to_dict()["sensors"])
     assert len(got) == len(want) > 20
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-300)
+
+
+def test_a_temperature_ramp_calibrates_as_the_csv_with_its_column(tmp_path: Path) -> None:
+    """sensor_accel's temperature travels as the CSV's temp column does: the same fit, its
+    temperature terms included."""
+    sim = simulate(SimConfig(poses="random", n_poses=20, hold_s=3.0, rate_hz=50.0,
+                             temperature_c=(10.0, 50.0),
+                             accel_temp_bias=(0.01, -0.02, 0.005, *[0.0] * 6)),
+                   np.random.default_rng(5))
+    stamps = START_US + np.round(sim.t_s * 1e6).astype(np.int64)
+    log = pyulog.ULog(str(SAMPLE), ["sensor_accel", "sensor_gyro"])
+    for data in log.data_list:
+        if data.multi_id == 0:
+            raw = sim.accel_raw if data.name == "sensor_accel" else sim.gyro_raw
+            replaced(data, stamps, raw, sim.temperature_c)
+    path = tmp_path / "warm.ulg"
+    log.write_ulog(str(path))
+    recording = ulog.read(path)
+    assert recording.temperature == "stated" and recording.notes == ()
+    temperature = sim.temperature_c.astype(np.float32).astype(float)
+    got_t = np.concatenate([c.temperature for c in recording.chunks(333)])
+    np.testing.assert_array_equal(got_t, temperature)
+    csv_side = Recording.from_arrays(t=stamps * 1e-6, accel=sim.accel_raw.astype(np.float32),
+                                     gyro=sim.gyro_raw.astype(np.float32),
+                                     units={"accel": "m/s^2", "gyro": "rad/s"},
+                                     temperature_c=temperature)
+    want = api.calibrate(csv_side, sensors=SENSORS).to_dict()
+    got = api.calibrate(recording, sensors=SENSORS).to_dict()
+    assert got["sensors"]["accel"]["thermal"]["order"] >= 1
+    np.testing.assert_allclose(numbers(got["sensors"]), numbers(want["sensors"]), rtol=1e-9,
+                               atol=1e-300)
 
 
 def test_the_px4_sample_reads_with_its_topics_instances_and_units() -> None:

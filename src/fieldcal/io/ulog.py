@@ -22,6 +22,10 @@ mag): the others are interpolated linearly at its stamps, and its samples before
 after the end of any other topic are dropped (see ``fieldcal.io._streams``). pyulog reads a
 log's chosen topics into memory at once; the recording then hands them out in chunks.
 
+The sensor's temperature is the first topic's ``temperature`` field (°C) when it is
+sensor_accel or sensor_gyro; PX4 logs NaN there for a driver that does not know it, and a log
+with a NaN has no temperature (a ``read`` note says so).
+
 A log that ends inside a message (cut short: a flight controller losing power, a partial
 download), or that pyulog reports corrupt, is refused: pyulog would read it without a word,
 its end missing.
@@ -199,14 +203,45 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
         arrays[_TRIAD_OF[name]] = (t, values)
     triads = tuple(arrays)
     labels = {triad: f"{TOPICS[triad][0]} instance {wanted}" for triad in triads}
+    base = triads[0]
+    notes: list[str] = []
+    temperature = _temperature(available[names[0]][wanted].data,  # type: ignore[attr-defined]
+                               labels[base], notes) if base != "mag" else None
+    if temperature is not None:
+        # The base topic's temperature rides on its stamps as a fourth column.
+        arrays[base] = (arrays[base][0], np.column_stack([arrays[base][1], temperature]))
 
     def chunks(rows: int) -> Iterator[Chunk]:
         merger = Merger(str(path), labels)
         for triad, (t, values) in arrays.items():
             merger.push(triad, t, values)
-        yield from merger.pop(rows, final=True)
+        for chunk in merger.pop(rows, final=True):
+            if temperature is None:
+                yield chunk
+            else:
+                both = chunk.triads[base]
+                yield Chunk(t=chunk.t, triads={**chunk.triads, base: both[:, :3]},
+                            temperature=both[:, 3])
         merger.check_done()
 
     return Recording(source=str(path), triads=triads, time="column",
                      units={triad: TOPICS[triad][1] for triad in triads},
-                     clock_known=True, _read=chunks)
+                     clock_known=True, _read=chunks, notes=tuple(notes),
+                     temperature=None if temperature is None else "stated")
+
+
+def _temperature(data: dict[str, np.ndarray], label: str, notes: list[str]) -> np.ndarray | None:
+    """The topic's ``temperature`` field, °C, or None (with a note) when PX4 did not know it.
+
+    PX4 publishes NaN for a driver that does not read its sensor's temperature; one NaN
+    leaves the whole field unread, as the poses' mean temperatures would mix known and unknown.
+    """
+    if "temperature" not in data:
+        return None
+    values = np.asarray(data["temperature"], dtype=float)
+    unknown = int(np.count_nonzero(~np.isfinite(values)))
+    if unknown:
+        notes.append(f"temperature not read: {label} gives NaN (unknown) in {unknown} of "
+                     f"{len(values)} messages")
+        return None
+    return values
