@@ -231,7 +231,7 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
 
 
 def _temperature(data: dict[str, np.ndarray], label: str, notes: list[str]) -> np.ndarray | None:
-    """The topic's ``temperature`` field, °C, or None (with a note) when PX4 did not know it.
+    """Return the topic's ``temperature`` field, °C, or None (noted) when PX4 did not know it.
 
     PX4 publishes NaN for a driver that does not read its sensor's temperature; one NaN
     leaves the whole field unread, as the poses' mean temperatures would mix known and unknown.
