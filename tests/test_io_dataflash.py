@@ -64,11 +64,17 @@ def write_log(path: Path, messages: list[tuple[int, str, dict[str, object]]]) ->
 
 
 def imu_messages(stamps_us: np.ndarray, accel: np.ndarray, gyro: np.ndarray, instance: int = 0,
-                 name: str = "IMU") -> list[tuple[int, str, dict[str, object]]]:
+                 name: str = "IMU", temperature_c: np.ndarray | None = None,
+                 column: str = "T") -> list[tuple[int, str, dict[str, object]]]:
+    """IMU messages; their temperature ``column`` is ``temperature_c`` (default 0, unset)."""
     keys = ("AccX", "AccY", "AccZ", "GyrX", "GyrY", "GyrZ")
     extra = {} if name == "IMU2" else {"I": instance}
-    return [(int(t), name, {**extra, **dict(zip(keys, map(float, row), strict=True))})
-            for t, row in zip(stamps_us, np.hstack([accel, gyro]), strict=True)]
+    if temperature_c is None:
+        temperature_c = np.zeros(len(stamps_us))
+    return [(int(t), name, {**extra, **dict(zip(keys, map(float, row), strict=True)),
+                            column: float(temp)})
+            for t, row, temp in zip(stamps_us, np.hstack([accel, gyro]), temperature_c,
+                                    strict=True)]
 
 
 @pytest.fixture(scope="module")
@@ -94,6 +100,7 @@ def test_round_trip_gives_the_csv_calibration(written) -> None:  # type: ignore[
     assert dataflash.streams(path) == {"IMU": (0, 1), "MAG": (0,)}
     recording = dataflash.read(path)
     assert recording.triads == ("accel", "gyro", "mag")
+    assert recording.temperature == "stated"  # T = 0 throughout: constant, so no terms below
     assert dict(recording.units) == {"accel": "m/s^2", "gyro": "rad/s", "mag": "mG"}
     t, triads = whole(recording, rows=500)
     accel = sim.accel_raw.astype(np.float32).astype(float)
@@ -110,6 +117,54 @@ def test_round_trip_gives_the_csv_calibration(written) -> None:  # type: ignore[
     got = numbers(api.calibrate(recording, sensors=SENSORS).to_dict()["sensors"])
     assert len(got) == len(want) > 20
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-300)
+
+
+@pytest.mark.parametrize("column", ["T", "Temp"])
+def test_the_imu_temperature_calibrates_as_the_csv_with_its_column(
+        column: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """IMU's T (Temp before ArduPilot 4.0) travels as the CSV's temp column does: the same
+    fit, its temperature terms included; an instance's own temperature, not another's."""
+    if column == "Temp":  # ArduPilot 3.3's IMU, instances as numbered messages
+        monkeypatch.setitem(FORMATS, "IMU", (1, "QffffffIIfBB", "TimeUS,GyrX,GyrY,GyrZ,AccX,"
+                                             "AccY,AccZ,ErrG,ErrA,Temp,GyHlt,AcHlt"))
+    sim = simulate(SimConfig(poses="random", n_poses=20, hold_s=3.0, rate_hz=50.0,
+                             temperature_c=(10.0, 50.0),
+                             accel_temp_bias=(0.01, -0.02, 0.005, *[0.0] * 6)),
+                   np.random.default_rng(5))
+    stamps = 5_000_000 + np.round(sim.t_s * 1e6).astype(np.int64)
+    messages = imu_messages(stamps, sim.accel_raw, sim.gyro_raw, temperature_c=sim.temperature_c,
+                            column=column)
+    if column == "T":
+        messages += imu_messages(stamps, sim.accel_raw, sim.gyro_raw, instance=1,
+                                 temperature_c=0 * sim.temperature_c + 70.0)
+    recording = dataflash.read(write_log(tmp_path / "warm.bin", messages), topic="IMU")
+    assert recording.temperature == "stated" and recording.notes == ()
+    temperature = sim.temperature_c.astype(np.float32).astype(float)
+    np.testing.assert_array_equal(np.concatenate([c.temperature for c in recording.chunks(333)]),
+                                  temperature)
+    csv_side = Recording.from_arrays(t=stamps * 1e-6, accel=sim.accel_raw.astype(np.float32),
+                                     gyro=sim.gyro_raw.astype(np.float32),
+                                     units={"accel": "m/s^2", "gyro": "rad/s"},
+                                     temperature_c=temperature)
+    want = api.calibrate(csv_side, sensors=SENSORS).to_dict()
+    got = api.calibrate(recording, sensors=SENSORS).to_dict()
+    assert got["sensors"]["accel"]["thermal"]["order"] >= 1
+    np.testing.assert_allclose(numbers(got["sensors"]), numbers(want["sensors"]), rtol=1e-9,
+                               atol=1e-300)
+
+
+def test_a_nan_temperature_is_not_read_and_noted(tmp_path: Path) -> None:
+    stamps = np.arange(20) * 10_000 + 1_000_000
+    accel = np.tile([0.0, 0.0, 9.8], (20, 1))
+    temperature = np.full(20, 30.0)
+    temperature[7] = np.nan
+    path = write_log(tmp_path / "nan.bin", imu_messages(stamps, accel, 0 * accel,
+                                                         temperature_c=temperature))
+    recording = dataflash.read(path)
+    assert recording.temperature is None
+    assert recording.notes == ("temperature not read: IMU instance 0 has a NaN or infinite T "
+                               "in 1 of 20 messages",)
+    assert all(chunk.temperature is None for chunk in recording.chunks())
 
 
 def test_instance_chooses_the_imu(written) -> None:  # type: ignore[no-untyped-def]

@@ -23,6 +23,9 @@ Time is ``TimeUS`` (µs since boot) in seconds. IMU carries accel and gyro on on
 base: interpolated linearly at its stamps, its samples before the start or after the end of
 the other message dropped (see ``fieldcal.io._streams``).
 
+The sensor's temperature is the IMU message's ``T`` (``Temp`` in logs before ArduPilot 4.0),
+°C, when IMU is read; a log with a NaN there has no temperature (a ``read`` note says so).
+
 DFReader indexes the file (where each message starts); the samples themselves are decoded
 here with numpy, a chunk of messages at a time. A log that ends inside a message (a power
 cut while logging) is refused: it may have lost more than its end.
@@ -54,6 +57,8 @@ MESSAGES = {
     "MAG": (("mag", ("MagX", "MagY", "MagZ")),),
 }
 UNITS = {"accel": "m/s^2", "gyro": "rad/s", "mag": "mG"}
+#: The IMU message's temperature field, °C: ``T`` since ArduPilot 4.0, ``Temp`` before.
+TEMPERATURE_COLUMNS = ("T", "Temp")
 _HEAD = b"\xa3\x95\x80"  # every DataFlash log starts with a FMT message
 _NUMBERED = re.compile(r"^(IMU|ACC|GYR|MAG)([2-9])$")
 _NUMPY = {"b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4",
@@ -285,8 +290,10 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
     """
     wanted = 0 if instance is None else instance
     log = _Log(path)
+    notes: list[str] = []
     try:
         names = _choose(log, topic, wanted)
+        temperature = _temperature(log, names[0], wanted, notes)
     finally:
         log.close()
     triads = tuple(triad for name in names for triad, _ in MESSAGES[name])
@@ -294,19 +301,50 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
     def chunks(rows: int) -> Iterator[Chunk]:
         log = _Log(path)
         try:
-            yield from _merged(log, names, wanted, rows)
+            yield from _merged(log, names, wanted, rows, temperature)
         finally:
             log.close()
 
     return Recording(source=str(path), triads=triads, time="column",
                      units={triad: UNITS[triad] for triad in triads},
-                     clock_known=True, _read=chunks)
+                     clock_known=True, _read=chunks, notes=tuple(notes),
+                     temperature=None if temperature is None else "stated")
 
 
-def _merged(log: _Log, names: list[str], wanted: int, rows: int) -> Iterator[Chunk]:
-    """Yield the messages' samples on the first one's time base, ``rows`` at a time."""
+def _temperature(log: _Log, name: str, wanted: int, notes: list[str]) -> str | None:
+    """Return the IMU message's temperature column (``T``, or ``Temp`` before 4.0), or None.
+
+    Only the IMU message carries one (ACC, GYR and MAG do not), so only a read whose first
+    message is IMU has it. A NaN or infinite value in it leaves it unread, with a note, rather
+    than refusing a log whose triads read: the column is read once here to find out.
+    """
+    if name != "IMU":
+        return None
+    source = log.sources[name][wanted]
+    column = next((c for c in TEMPERATURE_COLUMNS if c in (source.dtype.names or ())), None)
+    if column is None:
+        return None
+    values = log._column(source.mtype, source.dtype, column)
+    if source.instance is not None:
+        values = values[log._column(source.mtype, source.dtype, "I") == source.instance]
+    bad = int(np.count_nonzero(~np.isfinite(values.astype(float))))
+    if bad:
+        notes.append(f"temperature not read: {name} instance {wanted} has a NaN or infinite "
+                     f"{column} in {bad} of {len(values)} messages")
+        return None
+    return column
+
+
+def _merged(log: _Log, names: list[str], wanted: int, rows: int,
+            temperature: str | None) -> Iterator[Chunk]:
+    """Yield the messages' samples on the first one's time base, ``rows`` at a time.
+
+    ``temperature``, the first message's temperature column, rides along as its last column.
+    """
     merger = Merger(str(log.path), {name: f"{name} instance {wanted}" for name in names})
     columns = {name: [c for _, cols in MESSAGES[name] for c in cols] for name in names}
+    if temperature is not None:
+        columns[names[0]].append(temperature)
     pending = {name: log.samples(log.sources[name][wanted], columns[name], rows)
                for name in names}
     # Push the stream that is furthest behind in time, so that every buffer stays short.
@@ -317,17 +355,18 @@ def _merged(log: _Log, names: list[str], wanted: int, rows: int) -> Iterator[Chu
             del pending[name]
             continue
         merger.push(name, *batch)
-        yield from _split(merger.pop(rows), names)
-    yield from _split(merger.pop(rows, final=True), names)
+        yield from _split(merger.pop(rows), names, temperature is not None)
+    yield from _split(merger.pop(rows, final=True), names, temperature is not None)
     merger.check_done()
 
 
-def _split(chunks: Iterator[Chunk], names: list[str]) -> Iterator[Chunk]:
-    """Chunks keyed by message split into triads."""
+def _split(chunks: Iterator[Chunk], names: list[str], temperature: bool) -> Iterator[Chunk]:
+    """Chunks keyed by message split into triads (and the first's last column, a temperature)."""
     for chunk in chunks:
         triads = {}
         for name in names:
             values = chunk.triads[name]
             for k, (triad, _) in enumerate(MESSAGES[name]):
                 triads[triad] = values[:, 3 * k:3 * k + 3]
-        yield Chunk(t=chunk.t, triads=triads)
+        yield Chunk(t=chunk.t, triads=triads,
+                    temperature=chunk.triads[names[0]][:, -1] if temperature else None)
