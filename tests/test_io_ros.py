@@ -46,8 +46,8 @@ def field_tesla(t: np.ndarray) -> np.ndarray:
 
 def write_bag(kind: str, path: Path, streams: dict[str, tuple[str, np.ndarray, np.ndarray]],
               recorded: np.ndarray | None = None) -> Path:
-    """A bag of ``streams``: topic -> (Imu or MagneticField, t (n,), values (n, 3 or 6)),
-    recorded in stamp order, or of one stream at times ``recorded`` (s)."""
+    """A bag of ``streams``: topic -> (Imu, MagneticField or Temperature, t (n,), values
+    (n, 6, 3 or 1)), recorded in stamp order, or of one stream at times ``recorded`` (s)."""
     store = get_typestore(Stores.ROS1_NOETIC if kind == "ros1" else Stores.LATEST)
     types = store.types
     header, stamp = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
@@ -56,6 +56,8 @@ def write_bag(kind: str, path: Path, streams: dict[str, tuple[str, np.ndarray, n
     def message(msgtype: str, sec: int, nanosec: int, values: np.ndarray) -> object:
         extra = {"seq": 0} if kind == "ros1" else {}
         head = header(stamp=stamp(sec=int(sec), nanosec=int(nanosec)), frame_id="imu", **extra)
+        if msgtype == ros.TEMPERATURE:
+            return types[msgtype](header=head, temperature=float(values[0]), variance=0.0)
         v = [vector(x=float(a), y=float(b), z=float(c)) for a, b, c in values.reshape(-1, 3)]
         if msgtype == ros.IMU:
             return types[msgtype](header=head, orientation=quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
@@ -157,11 +159,76 @@ def test_topic_chooses_among_two_imus_and_none_is_refused(sim, tmp_path: Path) -
 
 def test_a_missing_topic_lists_those_there_are(sim, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     path = imu_bag("ros1", tmp_path / "bag", sim, mag=True)
-    with pytest.raises(InputError, match=r"no Imu or MagneticField topic '/imu'; those it has: "
-                                         r"'/imu/data', '/imu/mag'"):
+    with pytest.raises(InputError, match=r"no Imu, MagneticField or Temperature topic '/imu'; "
+                                         r"those it has: '/imu/data', '/imu/mag'"):
         ros.read(path, topic="/imu")
     only_mag = ros.read(path, topic="/imu/mag")
     assert only_mag.triads == ("mag",)
+
+
+def warm_bag(kind: str, path: Path, extra: dict | None = None):  # type: ignore[no-untyped-def]
+    """A bag of a temperature ramp: Imu at 50 Hz, Temperature at 5 Hz on its own stamps."""
+    sim = simulate(SimConfig(poses="random", n_poses=20, hold_s=3.0, rate_hz=50.0,
+                             temperature_c=(10.0, 50.0),
+                             accel_temp_bias=(0.01, -0.02, 0.005, *[0.0] * 6)),
+                   np.random.default_rng(5))
+    slow = sim.t_s[::10] + 0.003
+    ramp = np.interp(slow, sim.t_s, sim.temperature_c)
+    streams = {"/imu/data": (ros.IMU, sim.t_s, np.hstack([sim.accel_raw, sim.gyro_raw])),
+               "/imu/temperature": (ros.TEMPERATURE, slow, ramp[:, None]), **(extra or {})}
+    return write_bag(kind, path, streams), sim, stamps(slow)[2], ramp
+
+
+@pytest.mark.parametrize("kind", ["ros1", "mcap"])
+def test_a_temperature_topic_calibrates_as_the_csv_with_its_column(
+        kind: str, tmp_path: Path) -> None:
+    """The Temperature topic, joined onto the Imu stamps, travels as the CSV's temp column:
+    the same fit as that CSV, its temperature terms included."""
+    path, sim, slow, ramp = warm_bag(kind, tmp_path / "bag")
+    recording = ros.read(path)
+    assert recording.temperature == "stated" and recording.notes == ()
+    assert ros.read(path, topic="/imu/data").temperature is None  # --topic names what is read
+    chunks = list(recording.chunks(333))
+    t = np.concatenate([c.t for c in chunks])
+    temperature = np.concatenate([c.temperature for c in chunks])
+    inside = (stamps(sim.t_s)[2] >= slow[0]) & (stamps(sim.t_s)[2] <= slow[-1])
+    np.testing.assert_array_equal(t, stamps(sim.t_s)[2][inside])
+    np.testing.assert_allclose(temperature, np.interp(t, slow, ramp), rtol=1e-12)
+    csv_side = Recording.from_arrays(t=t, accel=sim.accel_raw[inside],
+                                     gyro=sim.gyro_raw[inside],
+                                     units={"accel": "m/s^2", "gyro": "rad/s"},
+                                     temperature_c=temperature)
+    want = api.calibrate(csv_side, sensors=SENSORS).to_dict()
+    got = api.calibrate(recording, sensors=SENSORS).to_dict()
+    assert got["sensors"]["accel"]["thermal"]["order"] >= 1
+    np.testing.assert_allclose(numbers(got["sensors"]), numbers(want["sensors"]), rtol=1e-9,
+                               atol=1e-300)
+
+
+def test_a_nan_or_a_second_temperature_topic_is_noted_not_read(tmp_path: Path) -> None:
+    t = np.arange(0, 2, 0.01)
+    imu = (ros.IMU, t, np.tile([0.0, 0.0, 9.8, 0.0, 0.0, 0.0], (len(t), 1)))
+    nan = np.full((len(t), 1), 25.0)
+    nan[3] = np.nan
+    path = write_bag("ros1", tmp_path / "nan", {"/imu": imu, "/temp": (ros.TEMPERATURE, t, nan)})
+    recording = ros.read(path)
+    assert recording.temperature is None
+    assert recording.notes == ("temperature not read: topic /temp is NaN or infinite in 1 of "
+                               f"{len(t)} messages",)
+    assert len(whole(recording)[0]) == len(t)
+    two = write_bag("ros1", tmp_path / "two", {
+        "/imu": imu, "/cpu": (ros.TEMPERATURE, t, np.full((len(t), 1), 60.0)),
+        "/temp": (ros.TEMPERATURE, t, np.full((len(t), 1), 25.0))})
+    recording = ros.read(two)
+    assert recording.temperature is None
+    assert recording.notes == ("temperature not read: 2 Temperature topics ('/cpu', '/temp'); "
+                               "name the IMU's in --topic to read it",)
+    named = ros.read(two, topic="/imu,/temp")
+    assert named.temperature == "stated"
+    np.testing.assert_array_equal(np.concatenate([c.temperature for c in named.chunks()]),
+                                  np.full(len(t), 25.0))
+    with pytest.raises(InputError, match="without an Imu topic"):
+        ros.read(two, topic="/temp")
 
 
 def test_instance_is_refused(sim, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

@@ -13,10 +13,16 @@ message                              triads       unit
                                                   are usually calibrated in
 ==================================== ============ ==========================================
 
-``topic`` names the topics to read, comma-separated: at most one Imu topic and one
-MagneticField topic (``"/imu/data,/imu/mag"``). By default the bag's Imu topic and its
-MagneticField topic are read, each when there is exactly one; a bag with two topics of a type
-needs ``topic`` (the error lists them). ROS has no sensor instances: ``instance`` is refused.
+``topic`` names the topics to read, comma-separated: at most one Imu topic, one
+MagneticField topic and one ``sensor_msgs/msg/Temperature`` topic (``"/imu/data,/imu/mag,
+/imu/temperature"``). By default the bag's Imu topic and its MagneticField topic are read,
+each when there is exactly one; a bag with two topics of a type needs ``topic`` (the error
+lists them). ROS has no sensor instances: ``instance`` is refused.
+
+The sensor's temperature (°C) comes from a Temperature topic, read with the Imu topic: by
+default the bag's one Temperature topic (with several, none, and a ``read`` note), or the one
+``topic`` names. It is joined onto the Imu stamps as the field is (so Imu samples outside its
+span are dropped); a NaN in it leaves it unread, with a note.
 
 Time is each message's header stamp (``sec + nanosec·1e-9``, seconds in the clock of the
 driver, usually Unix time), not the time the bag recorded it. An Imu topic and a MagneticField
@@ -46,6 +52,7 @@ from fieldcal.recording import Chunk, Recording
 
 IMU = "sensor_msgs/msg/Imu"
 MAGNETIC_FIELD = "sensor_msgs/msg/MagneticField"
+TEMPERATURE = "sensor_msgs/msg/Temperature"
 #: µT per tesla.
 UT_PER_TESLA = 1e6
 
@@ -132,7 +139,7 @@ def _errors() -> tuple[type[Exception], ...]:
 
 
 def topics(path: Path) -> dict[str, str]:
-    """Topics of the bag fieldcal reads (Imu and MagneticField) -> their message type."""
+    """Topics of the bag fieldcal reads (Imu, MagneticField, Temperature) -> their type."""
     reader, _, found = _opened(path)
     reader.close()
     return found
@@ -148,7 +155,7 @@ def _opened(path: Path) -> tuple[Any, bool, dict[str, str]]:
         reader.open()
         try:
             return reader, ros1, {c.topic: c.msgtype for c in reader.connections
-                                  if c.msgtype in (IMU, MAGNETIC_FIELD)}
+                                  if c.msgtype in (IMU, MAGNETIC_FIELD, TEMPERATURE)}
         except BaseException:
             reader.close()
             raise
@@ -156,11 +163,20 @@ def _opened(path: Path) -> tuple[Any, bool, dict[str, str]]:
         raise _broken(path, err) from err
 
 
-def _choose(path: Path, found: dict[str, str], topic: str | None) -> dict[str, str]:
-    """Triad group ("imu"/"mag") -> topic, as :func:`read` documents."""
+def _choose(path: Path, found: dict[str, str], topic: str | None,
+            notes: list[str]) -> dict[str, str]:
+    """Message type -> topic, as :func:`read` documents."""
     of_type = {kind: [name for name, msgtype in found.items() if msgtype == kind]
-               for kind in (IMU, MAGNETIC_FIELD)}
+               for kind in (IMU, MAGNETIC_FIELD, TEMPERATURE)}
     if topic is None:
+        # Bags read before temperatures were read stay readable: several Temperature
+        # topics (a CPU's, a battery's) are none of them read, and said so.
+        several = of_type.pop(TEMPERATURE)
+        if len(several) == 1 and of_type[IMU]:
+            of_type[TEMPERATURE] = several
+        elif len(several) > 1 and of_type[IMU]:
+            notes.append(f"temperature not read: {len(several)} Temperature topics "
+                         f"({choices(several)}); name the IMU's in --topic to read it")
         for kind, names in of_type.items():
             if len(names) > 1:
                 raise InputError(f"{path} has {len(names)} {kind.rsplit('/', 1)[1]} topics "
@@ -174,12 +190,15 @@ def _choose(path: Path, found: dict[str, str], topic: str | None) -> dict[str, s
     chosen = {}
     for name in (part.strip() for part in topic.split(",")):
         if name not in found:
-            raise InputError(f"{path} has no Imu or MagneticField topic {name!r}; those it has: "
-                             f"{choices(found)}.")
+            raise InputError(f"{path} has no Imu, MagneticField or Temperature topic {name!r}; "
+                             f"those it has: {choices(found)}.")
         if found[name] in chosen:
             raise InputError(f"--topic names two {found[name].rsplit('/', 1)[1]} topics "
                              f"({chosen[found[name]]!r}, {name!r}): give at most one of each.")
         chosen[found[name]] = name
+    if TEMPERATURE in chosen and IMU not in chosen:
+        raise InputError(f"--topic names the Temperature topic {chosen[TEMPERATURE]!r} without "
+                         "an Imu topic: the temperature is read with the IMU it belongs to.")
     return chosen
 
 
@@ -213,8 +232,11 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
     if instance is not None:
         raise InputError("A ROS bag has no sensor instances: choose the sensor with --topic.")
     reader, ros1, found = _opened(path)
+    notes: list[str] = []
     try:
-        chosen = _choose(path, found, topic)
+        chosen = _choose(path, found, topic, notes)
+        temperature = (_temperatures(path, reader, chosen[TEMPERATURE], ros1, notes)
+                       if TEMPERATURE in chosen else None)
     except BaseException:
         reader.close()
         raise
@@ -231,13 +253,17 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
     def chunks(rows: int) -> Iterator[Chunk]:
         # accel and gyro share the Imu's stamps: one stream of six columns, under accel.
         merger = Merger(str(path), {name: f"topic {label}"
-                                    for name, label in labels.items() if name != "gyro"})
+                                    for name, label in labels.items() if name != "gyro"}
+                        | ({} if temperature is None
+                           else {"temperature": f"topic {chosen[TEMPERATURE]}"}))
+        if temperature is not None:
+            merger.push("temperature", *temperature)
         try:
             reader = held.pop() if held else _opened(path)[0]
             deserialize = _deserializer(ros1)
             try:
                 wanted = [c for c in reader.connections if c.topic in chosen.values()
-                          and c.msgtype in chosen]
+                          and c.msgtype in chosen and c.msgtype != TEMPERATURE]
                 yield from _in_order(reader, wanted, merger, rows, labels,
                                      lambda raws, kind: _decode(raws, kind, ros1, deserialize))
             finally:
@@ -249,7 +275,31 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
 
     return Recording(source=str(path), triads=tuple(labels),
                      units={name: units[name] for name in labels}, time="column",
-                     clock_known=True, _read=chunks)
+                     clock_known=True, _read=chunks, notes=tuple(notes),
+                     temperature=None if temperature is None else "stated")
+
+
+def _temperatures(path: Path, reader: Any, topic: str, ros1: bool,
+                  notes: list[str]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Return the Temperature topic's stamps (n,) s and values (n, 1) °C, or None (noted).
+
+    Read whole before the triads, so that a NaN (a sensor that does not know its
+    temperature) leaves the topic unread rather than refusing the bag; a Temperature topic is
+    slow (1 to 100 Hz) and a message 16 bytes here, and rosbags reads only its messages.
+    """
+    wanted = [c for c in reader.connections if c.topic == topic and c.msgtype == TEMPERATURE]
+    try:
+        raws = [raw for _, _, raw in reader.messages(connections=wanted)]
+    except _errors() as err:
+        raise _broken(path, err) from err
+    data = _decode(raws, TEMPERATURE, ros1, _deserializer(ros1))
+    unknown = int(np.count_nonzero(~np.isfinite(data[:, 1])))
+    if not len(raws) or unknown:
+        notes.append(f"temperature not read: topic {topic} "
+                     + (f"is NaN or infinite in {unknown} of {len(raws)} messages" if unknown
+                        else "holds no messages"))
+        return None
+    return data[:, 0], data[:, 1:]
 
 
 def _in_order(reader: Any, wanted: list[Any], merger: Merger, rows: int,
@@ -282,7 +332,8 @@ _RAW = itemgetter(2)  # (connection, timestamp, raw message) -> the raw message
 #: Message -> the float64 fields after its header (the message's fixed tail), and where the
 #: triads' axes are among them: Imu's linear_acceleration then angular_velocity (after the
 #: orientation and its covariance), MagneticField's magnetic_field.
-_TAIL = {IMU: (37, [25, 26, 27, 13, 14, 15]), MAGNETIC_FIELD: (12, [0, 1, 2])}
+_TAIL = {IMU: (37, [25, 26, 27, 13, 14, 15]), MAGNETIC_FIELD: (12, [0, 1, 2]),
+         TEMPERATURE: (2, [0])}
 
 
 def _decode(raws: list[bytes], msgtype: str, ros1: bool,
@@ -329,6 +380,8 @@ def _fields(msg: Any, msgtype: str) -> list[float]:
     if msgtype == IMU:
         a, w = msg.linear_acceleration, msg.angular_velocity
         return [stamp, a.x, a.y, a.z, w.x, w.y, w.z]
+    if msgtype == TEMPERATURE:
+        return [stamp, msg.temperature]
     m = msg.magnetic_field
     return [stamp, m.x, m.y, m.z]
 
@@ -342,10 +395,12 @@ def _push(merger: Merger, msgtype: str, data: np.ndarray) -> None:
 
 
 def _split(chunks: Iterator[Chunk], labels: dict[str, str]) -> Iterator[Chunk]:
-    """Chunks with the Imu's six columns split into accel and gyro."""
+    """Chunks with the Imu's six columns split into accel and gyro, the temperature apart."""
     for chunk in chunks:
         triads = dict(chunk.triads)
         if "accel" in triads:
             six = triads.pop("accel")
             triads = {"accel": six[:, :3], "gyro": six[:, 3:], **triads}
-        yield Chunk(t=chunk.t, triads={name: triads[name] for name in labels})
+        temperature = triads.get("temperature")
+        yield Chunk(t=chunk.t, triads={name: triads[name] for name in labels},
+                    temperature=None if temperature is None else temperature[:, 0])
