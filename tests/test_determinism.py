@@ -234,3 +234,32 @@ def test_apply_judges_the_level_on_the_same_rows_however_split(small, tmp_path, 
         written.append(np.column_stack([c.to_numpy() for c in table.columns]))
     for other in written[1:]:
         assert np.array_equal(other, written[0])
+
+
+def test_a_temperature_from_a_bag_or_a_csv_column_gives_the_same_calibration(tmp_path):
+    """A ROS 2 bag's Temperature topic and a CSV's temp_c column of the same doubles: one
+    calibration, its temperature terms included (issue 23)."""
+    sim = simulate(SimConfig(poses="random", n_poses=20, hold_s=3.0, rate_hz=50.0,
+                             temperature_c=(10.0, 50.0),
+                             accel_temp_bias=(0.01, -0.02, 0.005, *[0.0] * 6)),
+                   np.random.default_rng(5))
+    bag = write_bag("sqlite3", tmp_path / "bag", {
+        "/imu/data": (ros.IMU, sim.t_s, np.hstack([sim.accel_raw, sim.gyro_raw])),
+        "/imu/temperature": (ros.TEMPERATURE, sim.t_s[::5], sim.temperature_c[::5, None])})
+    from_bag = formats.read(bag)
+    chunks = list(from_bag.chunks())
+    data = np.column_stack([np.concatenate([c.t for c in chunks])]
+                           + [np.concatenate([c.triads[n] for c in chunks])
+                              for n in ("accel", "gyro")]
+                           + [np.concatenate([c.temperature for c in chunks])])
+    csv = tmp_path / "log.csv"
+    csv.write_text("t,ax,ay,az,gx,gy,gz,temp_c\n" + format_rows(data, ["%r"] * 8),
+                   encoding="utf-8")
+    from_csv = formats.read(csv).with_units(accel="m/s^2", gyro="rad/s")
+    options = {"sensors": ("accel", "gyro")}
+    docs = [api.calibrate(r, **options).to_dict() for r in (from_bag, from_csv)]
+    for doc in docs:
+        for key in ("created", "source", "input"):
+            doc.pop(key, None)
+    assert docs[0]["sensors"]["accel"]["thermal"]["order"] >= 1
+    assert docs[0] == docs[1]
