@@ -229,6 +229,14 @@ def test_a_nan_or_a_second_temperature_topic_is_noted_not_read(tmp_path: Path) -
                                   np.full(len(t), 25.0))
     with pytest.raises(InputError, match="without an Imu topic"):
         ros.read(two, topic="/temp")
+    unstamped = write_bag("ros1", tmp_path / "zero", {
+        "/imu": (ros.IMU, t + 100.0, imu[2]),
+        "/temp": (ros.TEMPERATURE, 0 * t, np.ones((len(t), 1)))})
+    recording = ros.read(unstamped)
+    assert recording.temperature is None and len(whole(recording)[0]) == len(t)
+    assert recording.notes == ("temperature not read: topic /temp ends (t = 0.000 s) before "
+                               "topic /imu starts (t = 100.000 s): its stamps are on another "
+                               "clock",)
 
 
 def test_instance_is_refused(sim, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

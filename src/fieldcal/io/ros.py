@@ -235,7 +235,7 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
     notes: list[str] = []
     try:
         chosen = _choose(path, found, topic, notes)
-        temperature = (_temperatures(path, reader, chosen[TEMPERATURE], ros1, notes)
+        temperature = (_temperatures(path, reader, chosen, ros1, notes)
                        if TEMPERATURE in chosen else None)
     except BaseException:
         reader.close()
@@ -279,25 +279,37 @@ def read(path: Path, *, topic: str | None = None, instance: int | None = None) -
                      temperature=None if temperature is None else "stated")
 
 
-def _temperatures(path: Path, reader: Any, topic: str, ros1: bool,
+def _temperatures(path: Path, reader: Any, chosen: dict[str, str], ros1: bool,
                   notes: list[str]) -> tuple[np.ndarray, np.ndarray] | None:
     """Return the Temperature topic's stamps (n,) s and values (n, 1) °C, or None (noted).
 
-    Read whole before the triads, so that a NaN (a sensor that does not know its
-    temperature) leaves the topic unread rather than refusing the bag; a Temperature topic is
-    slow (1 to 100 Hz) and a message 16 bytes here, and rosbags reads only its messages.
+    Read whole before the triads, so that a topic that cannot be joined leaves it unread
+    rather than refusing a bag that read before temperatures did: a NaN (a sensor that does
+    not know its temperature), or stamps that end before the Imu's first (a driver that
+    leaves the header's stamp 0). A Temperature topic is slow (1 to 100 Hz), a message 16
+    bytes here, and rosbags reads only its messages (and the Imu topic's first).
     """
-    wanted = [c for c in reader.connections if c.topic == topic and c.msgtype == TEMPERATURE]
-    try:
-        raws = [raw for _, _, raw in reader.messages(connections=wanted)]
-    except _errors() as err:
-        raise _broken(path, err) from err
-    data = _decode(raws, TEMPERATURE, ros1, _deserializer(ros1))
+    topic = chosen[TEMPERATURE]
+    deserialize = _deserializer(ros1)
+
+    def decoded(name: str, msgtype: str, count: int | None) -> np.ndarray:
+        wanted = [c for c in reader.connections if c.topic == name and c.msgtype == msgtype]
+        try:
+            raws = [raw for _, _, raw in islice(reader.messages(connections=wanted), count)]
+        except _errors() as err:
+            raise _broken(path, err) from err
+        return _decode(raws, msgtype, ros1, deserialize)
+
+    data = decoded(topic, TEMPERATURE, None)
+    first_imu = decoded(chosen[IMU], IMU, 1)[:, 0]
     unknown = int(np.count_nonzero(~np.isfinite(data[:, 1])))
-    if not len(raws) or unknown:
-        notes.append(f"temperature not read: topic {topic} "
-                     + (f"is NaN or infinite in {unknown} of {len(raws)} messages" if unknown
-                        else "holds no messages"))
+    why = (f"is NaN or infinite in {unknown} of {len(data)} messages" if unknown
+           else "holds no messages" if not len(data)
+           else f"ends (t = {data[-1, 0]:.3f} s) before topic {chosen[IMU]} starts "
+                f"(t = {first_imu[0]:.3f} s): its stamps are on another clock"
+           if len(first_imu) and data[-1, 0] < first_imu[0] else None)
+    if why:
+        notes.append(f"temperature not read: topic {topic} {why}")
         return None
     return data[:, 0], data[:, 1:]
 
