@@ -324,13 +324,18 @@ def _temperature(log: _Log, name: str, wanted: int, notes: list[str]) -> str | N
     column = next((c for c in TEMPERATURE_COLUMNS if c in (source.dtype.names or ())), None)
     if column is None:
         return None
-    values = log._column(source.mtype, source.dtype, column)
-    if source.instance is not None:
-        values = values[log._column(source.mtype, source.dtype, "I") == source.instance]
-    bad = int(np.count_nonzero(~np.isfinite(values.astype(float))))
+    bad = count = 0
+    for start in range(0, len(log.offsets[source.mtype]), 50_000):
+        # One pass over the messages for both fields (two of _column cost twice that).
+        records = log._records(source.mtype, source.dtype,
+                               log.offsets[source.mtype][start:start + 50_000])
+        values = records[column] if source.instance is None else \
+            records[column][records["I"] == source.instance]
+        bad += int(np.count_nonzero(~np.isfinite(values.astype(float))))
+        count += len(values)
     if bad:
         notes.append(f"temperature not read: {name} instance {wanted} has a NaN or infinite "
-                     f"{column} in {bad} of {len(values)} messages")
+                     f"{column} in {bad} of {count} messages")
         return None
     return column
 
