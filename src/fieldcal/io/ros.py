@@ -296,9 +296,9 @@ def _temperatures(path: Path, reader: Any, chosen: dict[str, str], ros1: bool,
         wanted = [c for c in reader.connections if c.topic == name and c.msgtype == msgtype]
         try:
             raws = [raw for _, _, raw in islice(reader.messages(connections=wanted), count)]
+            return _decode(raws, msgtype, ros1, deserialize)
         except _errors() as err:
             raise _broken(path, err) from err
-        return _decode(raws, msgtype, ros1, deserialize)
 
     data = decoded(topic, TEMPERATURE, None)
     first_imu = decoded(chosen[IMU], IMU, 1)[:, 0]
