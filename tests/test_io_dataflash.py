@@ -100,7 +100,9 @@ def test_round_trip_gives_the_csv_calibration(written) -> None:  # type: ignore[
     assert dataflash.streams(path) == {"IMU": (0, 1), "MAG": (0,)}
     recording = dataflash.read(path)
     assert recording.triads == ("accel", "gyro", "mag")
-    assert recording.temperature == "stated"  # T = 0 throughout: constant, so no terms below
+    assert recording.temperature is None  # T = 0 throughout: ArduPilot's "none read"
+    assert recording.notes == ("temperature not read: IMU instance 0 logs T = 0 throughout (its "
+                               "driver reads no temperature)",)
     assert dict(recording.units) == {"accel": "m/s^2", "gyro": "rad/s", "mag": "mG"}
     t, triads = whole(recording, rows=500)
     accel = sim.accel_raw.astype(np.float32).astype(float)
@@ -165,6 +167,18 @@ def test_a_nan_temperature_is_not_read_and_noted(tmp_path: Path) -> None:
     assert recording.notes == ("temperature not read: IMU instance 0 has a NaN or infinite T "
                                "in 1 of 20 messages",)
     assert all(chunk.temperature is None for chunk in recording.chunks())
+
+
+def test_a_constant_temperature_is_read_and_fits_no_terms(written, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """A log at one temperature is read as it is; calibrate warns, as for a CSV column."""
+    _, sim, stamps, _, _ = written
+    path = write_log(tmp_path / "c.bin", imu_messages(stamps, sim.accel_raw, sim.gyro_raw,
+                                                       temperature_c=0 * stamps + 31.5))
+    recording = dataflash.read(path)
+    assert recording.temperature == "stated" and recording.notes == ()
+    with pytest.warns(UserWarning, match=r"temperature is constant \(31.50 °C\)"):
+        doc = api.calibrate(recording, sensors=SENSORS).to_dict()
+    assert "thermal" not in doc["sensors"]["accel"]
 
 
 def test_instance_chooses_the_imu(written) -> None:  # type: ignore[no-untyped-def]

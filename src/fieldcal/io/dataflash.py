@@ -24,7 +24,8 @@ base: interpolated linearly at its stamps, its samples before the start or after
 the other message dropped (see ``fieldcal.io._streams``).
 
 The sensor's temperature is the IMU message's ``T`` (``Temp`` in logs before ArduPilot 4.0),
-°C, when IMU is read; a log with a NaN there has no temperature (a ``read`` note says so).
+°C, when IMU is read; a log with a NaN there, or 0 throughout (a driver that reads none), has
+no temperature (a ``read`` note says so).
 
 DFReader indexes the file (where each message starts); the samples themselves are decoded
 here with numpy, a chunk of messages at a time. A log that ends inside a message (a power
@@ -316,7 +317,8 @@ def _temperature(log: _Log, name: str, wanted: int, notes: list[str]) -> str | N
 
     Only the IMU message carries one (ACC, GYR and MAG do not), so only a read whose first
     message is IMU has it. A NaN or infinite value in it leaves it unread, with a note, rather
-    than refusing a log whose triads read: the column is read once here to find out.
+    than refusing a log whose triads read, and so does 0 in every message: ArduPilot logs 0
+    for a sensor whose driver reads no temperature. The column is read once here to find out.
     """
     if name != "IMU":
         return None
@@ -324,7 +326,7 @@ def _temperature(log: _Log, name: str, wanted: int, notes: list[str]) -> str | N
     column = next((c for c in TEMPERATURE_COLUMNS if c in (source.dtype.names or ())), None)
     if column is None:
         return None
-    bad = count = 0
+    bad = count = warm = 0
     for start in range(0, len(log.offsets[source.mtype]), 50_000):
         # One pass over the messages for both fields (two of _column cost twice that).
         records = log._records(source.mtype, source.dtype,
@@ -333,9 +335,11 @@ def _temperature(log: _Log, name: str, wanted: int, notes: list[str]) -> str | N
             records[column][records["I"] == source.instance]
         bad += int(np.count_nonzero(~np.isfinite(values.astype(float))))
         count += len(values)
-    if bad:
-        notes.append(f"temperature not read: {name} instance {wanted} has a NaN or infinite "
-                     f"{column} in {bad} of {count} messages")
+        warm += int(np.count_nonzero(values))
+    if bad or not warm:
+        notes.append(f"temperature not read: {name} instance {wanted} "
+                     + (f"has a NaN or infinite {column} in {bad} of {count} messages" if bad
+                        else f"logs {column} = 0 throughout (its driver reads no temperature)"))
         return None
     return column
 
