@@ -107,6 +107,9 @@ def test_a_temperature_ramp_calibrates_as_the_csv_with_its_column(tmp_path: Path
     recording = ulog.read(path)
     assert recording.temperature == "stated" and recording.notes == ()
     temperature = sim.temperature_c.astype(np.float32).astype(float)
+    gyro_only = ulog.read(path, topic="sensor_gyro")  # the gyro's own field
+    np.testing.assert_array_equal(np.concatenate([c.temperature for c in gyro_only.chunks()]),
+                                  temperature)
     got_t = np.concatenate([c.temperature for c in recording.chunks(333)])
     np.testing.assert_array_equal(got_t, temperature)
     csv_side = Recording.from_arrays(t=stamps * 1e-6, accel=sim.accel_raw.astype(np.float32),
