@@ -128,6 +128,23 @@ def test_round_trip_gives_the_csv_calibration(kind: str, sim, reference,  # type
     np.testing.assert_allclose(got, reference, rtol=1e-9, atol=1e-300)
 
 
+@pytest.mark.parametrize("batch", [1, 7, 64])
+def test_messages_taken_a_few_at_a_time_read_as_all_at_once(batch: int, sim, tmp_path: Path,  # type: ignore[no-untyped-def]
+                                                             monkeypatch: pytest.MonkeyPatch
+                                                             ) -> None:
+    # Imu and MagneticField interleaved, so a batch of rosbags' messages holds both, one or
+    # neither, and splits a chunk's rows anywhere.
+    path = imu_bag("sqlite3", tmp_path / "bag", sim, mag=True)
+    expected_t, expected = whole(ros.read(path), rows=1000)
+    monkeypatch.setattr(ros, "_BATCH", batch)
+    for rows in (97, 1000):
+        t, triads = whole(ros.read(path), rows=rows)
+        np.testing.assert_array_equal(t, expected_t)
+        assert triads.keys() == expected.keys()
+        for name, values in triads.items():
+            np.testing.assert_array_equal(values, expected[name])
+
+
 def test_field_on_its_own_clock_is_interpolated_onto_the_imu_stamps(tmp_path: Path) -> None:
     t = np.arange(0, 4, 0.01)
     imu = np.column_stack([np.sin(t), np.cos(t), 9.8 + 0 * t, 0 * t, 0 * t, 0.1 + 0 * t])

@@ -39,7 +39,7 @@ from __future__ import annotations
 import sqlite3
 import struct
 from collections.abc import Callable, Iterator
-from itertools import islice
+from itertools import compress, islice
 from operator import itemgetter
 from pathlib import Path
 from typing import Any
@@ -326,18 +326,32 @@ def _in_order(reader: Any, wanted: list[Any], merger: Merger, rows: int,
     messages = reader.messages(connections=wanted)
     kinds = [(kind, np.array([id(c) for c in wanted if c.msgtype == kind]))
              for kind in (IMU, MAGNETIC_FIELD)]
-    while batch := list(islice(messages, rows)):
-        owner = np.fromiter(map(id, map(_CONNECTION, batch)), np.int64, len(batch))
-        raws = list(map(_RAW, batch))
-        for kind, ids in kinds:
-            at = np.flatnonzero(np.isin(owner, ids)).tolist()
-            if len(at) == len(raws):
-                _push(merger, kind, decode(raws, kind))
-            elif at:
-                _push(merger, kind, decode(list(map(raws.__getitem__, at)), kind))
+    while True:
+        decoded: dict[str, list[np.ndarray]] = {kind: [] for kind, _ in kinds}
+        taken = 0
+        # Taken from rosbags _BATCH messages at a time and decoded at once: a whole chunk's
+        # messages held as Python objects (16 MB at 50,000) made rosbags' own iteration
+        # twice as slow, each new message object landing in memory no cache still held.
+        while taken < rows and (batch := list(islice(messages, min(_BATCH, rows - taken)))):
+            taken += len(batch)
+            owner = np.fromiter(map(id, map(_CONNECTION, batch)), np.int64, len(batch))
+            for kind, ids in kinds:
+                mine = np.isin(owner, ids)
+                if mine.all():
+                    decoded[kind].append(decode(list(map(_RAW, batch)), kind))
+                elif mine.any():
+                    decoded[kind].append(decode(list(map(_RAW, compress(batch, mine.tolist()))),
+                                                kind))
+        if not taken:
+            return
+        for kind, parts in decoded.items():
+            if parts:
+                _push(merger, kind, np.concatenate(parts))
         yield from _split(merger.pop(rows), labels)
 
 
+#: Messages taken from rosbags at a time (:func:`_in_order`).
+_BATCH = 4096
 _CONNECTION = itemgetter(0)  # (connection, timestamp, raw message) -> its connection
 _RAW = itemgetter(2)  # (connection, timestamp, raw message) -> the raw message
 
