@@ -2,6 +2,7 @@
 """Issue 20's reader and report rows: fieldcal against its floor, side by side in one run.
 
     python3 bench/floors_io.py [--reps 3] [--before OLD/src] [--rows 1e6] [--h5-rows 1e7]
+                               [--only hdf5 bags report]
 
 Every figure is a median over ``--reps`` fresh processes, interleaved (floor, after, before,
 floor, ...) so the machine's load falls on all alike:
@@ -25,6 +26,7 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -37,7 +39,8 @@ from _common import git_commit
 HERE = Path(__file__).resolve().parent
 SRC = HERE.parent / "src"
 RESULTS = HERE / "results" / "floors.md"
-BEGIN, END = "<!-- bench/floors_io.py: begin -->", "<!-- bench/floors_io.py: end -->"
+#: The results' section in floors.md, one per set of works measured (``--only``).
+MARK = "<!-- bench/floors_io.py{only}: {edge} -->"
 
 #: In a fresh process, what each work reads; printed 'rows N'.
 READ_ALL = r"""
@@ -124,11 +127,15 @@ def _env(src: Path) -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(src)}
 
 
-def _timed(argv: list[str], env: dict[str, str]) -> float:
+def _timed(argv: list[str], env: dict[str, str]) -> tuple[float, float]:
+    """Wall time and CPU time (user + system) of a fresh process, s."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = dt.datetime.now()
     subprocess.run(argv, env=env, check=True, stdout=subprocess.DEVNULL,
                    stderr=subprocess.DEVNULL)
-    return (dt.datetime.now() - start).total_seconds()
+    wall = (dt.datetime.now() - start).total_seconds()
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def _point_set(folder: Path) -> tuple[Path, Path]:
@@ -147,6 +154,8 @@ def main() -> None:
     parser.add_argument("--before", type=Path, help="another source tree, measured alongside")
     parser.add_argument("--rows", type=float, default=1e6, help="Imu messages of the bags")
     parser.add_argument("--h5-rows", type=float, default=1e7, help="rows of the HDF5 file")
+    parser.add_argument("--only", nargs="+", choices=("hdf5", "bags", "report"),
+                        default=("hdf5", "bags", "report"), help="the works measured")
     args = parser.parse_args()
     trees = {"after": SRC, **({"before": args.before.resolve()} if args.before else {})}
     for src in trees.values():
@@ -154,26 +163,26 @@ def main() -> None:
     py = sys.executable
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch)
-        h5 = folder / "log.h5"
-        write_h5(h5, int(args.h5_rows))
-        bags = {storage: folder / f"bag-{storage}" for storage in ("sqlite3", "mcap")}
-        for storage, path in bags.items():
+        works: dict[str, tuple[list[str], list[str]]] = {}
+        sizes: dict[str, int] = {}
+        if "hdf5" in args.only:
+            h5 = folder / "log.h5"
+            write_h5(h5, int(args.h5_rows))
+            works["hdf5"] = ([py, "-c", H5PY_ALL, str(h5)], [py, "-c", READ_ALL, str(h5)])
+            sizes["hdf5"] = h5.stat().st_size
+        for storage in ("sqlite3", "mcap") if "bags" in args.only else ():
+            path = folder / f"bag-{storage}"
             write_bag(path, int(args.rows), storage)
-        log, cal = _point_set(folder)
-        works = {
-            "hdf5": ([py, "-c", H5PY_ALL, str(h5)], [py, "-c", READ_ALL, str(h5)]),
-            **{f"bag {storage}": ([py, "-c", ROSBAGS_ALL, str(path)],
-                                  [py, "-c", READ_ALL, str(path)])
-               for storage, path in bags.items()},
-            "report": ([py, "-m", "fieldcal", "calibrate", str(log), "-o",
-                        str(folder / "again.json"), "-q", "--overwrite"],
-                       [py, "-m", "fieldcal", "report", str(cal), str(log), "-o",
-                        str(folder / "page.html"), "-q", "--overwrite"]),
-        }
-        sizes = {"hdf5": h5.stat().st_size,
-                 **{f"bag {s}": sum(f.stat().st_size for f in p.iterdir())
-                    for s, p in bags.items()}}
-        runs: dict[tuple[str, str], list[float]] = {}
+            works[f"bag {storage}"] = ([py, "-c", ROSBAGS_ALL, str(path)],
+                                       [py, "-c", READ_ALL, str(path)])
+            sizes[f"bag {storage}"] = sum(f.stat().st_size for f in path.iterdir())
+        if "report" in args.only:
+            log, cal = _point_set(folder)
+            works["report"] = ([py, "-m", "fieldcal", "calibrate", str(log), "-o",
+                                str(folder / "again.json"), "-q", "--overwrite"],
+                               [py, "-m", "fieldcal", "report", str(cal), str(log), "-o",
+                                str(folder / "page.html"), "-q", "--overwrite"])
+        runs: dict[tuple[str, str], list[tuple[float, float]]] = {}
         for _ in range(args.reps):
             for work, (floor, ours) in works.items():
                 # A library's floor is the same for every tree; the report's is the tree's own
@@ -188,46 +197,56 @@ def main() -> None:
     _write(runs, sizes, trees, args)
 
 
-def _write(runs: dict[tuple[str, str], list[float]], sizes: dict[str, int],
+def _write(runs: dict[tuple[str, str], list[tuple[float, float]]], sizes: dict[str, int],
            trees: dict[str, Path], args: argparse.Namespace) -> None:
-    median = {key: statistics.median(values) for key, values in runs.items()}
+    median = {key: statistics.median(wall for wall, _ in values) for key, values in runs.items()}
+    cpu = {key: statistics.median(used for _, used in values) for key, values in runs.items()}
     rows = int(args.rows)
     now = dt.datetime.now(dt.timezone.utc)
+    only = "" if len(args.only) == 3 else f" --only {' '.join(args.only)}"
+    begin, end = MARK.format(only=only, edge="begin"), MARK.format(only=only, edge="end")
     lines = [
-        BEGIN,
+        begin,
         "## Readers and the report (bench/floors_io.py)",
         "",
         f"`python3 bench/floors_io.py --reps {args.reps}"
         + (" --before BEFORE/src" if "before" in trees else "")
+        + only
         + f"` at {git_commit() or 'a checkout'}, {now:%Y-%m-%d %H:%M} UTC, "
         f"{os.cpu_count()} cores (shared with other work, load "
         f"{os.getloadavg()[0]:.1f}: compare ratios, not seconds). Fresh processes, "
-        f"interleaved, medians of {args.reps}; `before` is the tree given with --before.",
+        f"interleaved, medians of {args.reps}; `before` is the tree given with --before. "
+        "Wall time, and the CPU time (user + system) of the process, which a loaded machine "
+        "inflates less.",
         "",
-        "| work | floor | floor (s) | tree | fieldcal (s) | ratio | goal |",
-        "|---|---|---|---|---|---|---|",
+        "| work | floor | floor (s) | floor CPU (s) | tree | fieldcal (s) | fieldcal CPU (s) "
+        "| ratio | CPU ratio | goal |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
+    mb = {work: size / 1e6 for work, size in sizes.items()}
     what = {
-        "hdf5": (f"HDF5 read, {sizes['hdf5'] / 1e6:.0f} MB ({int(args.h5_rows):,} rows x 10 "
+        "hdf5": (f"HDF5 read, {mb.get('hdf5', 0):.0f} MB ({int(args.h5_rows):,} rows x 10 "
                  "columns)", "h5py read-all", "≤ 1.5"),
         "bag sqlite3": (f"ROS 2 bag (sqlite3) read, {rows:,} Imu + {rows // 10:,} "
-                        f"MagneticField ({sizes['bag sqlite3'] / 1e6:.0f} MB)",
+                        f"MagneticField ({mb.get('bag sqlite3', 0):.0f} MB)",
                         "rosbags' raw iteration", "≤ 1.3"),
-        "bag mcap": (f"ROS 2 bag (MCAP) read, same messages ({sizes['bag mcap'] / 1e6:.0f} MB)",
+        "bag mcap": (f"ROS 2 bag (MCAP) read, same messages ({mb.get('bag mcap', 0):.0f} MB)",
                      "rosbags' raw iteration", "≤ 1.3"),
         "report": ("report of a 12,000-row point set", "its calibrate", "≤ 1.5"),
     }
     for work, (label, floor_name, goal) in what.items():
+        if (work, "after") not in runs:
+            continue
         for tree in trees:
-            floor = median[(work, f"{tree} floor")] if work == "report" else median[(work,
-                                                                                     "floor")]
-            ours = median[(work, tree)]
-            lines.append(f"| {label} | {floor_name} | {floor:.2f} | {tree} | {ours:.2f} | "
-                         f"{ours / floor:.2f} | {goal} |")
-    lines += [END]
+            base = (work, f"{tree} floor") if work == "report" else (work, "floor")
+            floor, ours = median[base], median[(work, tree)]
+            lines.append(f"| {label} | {floor_name} | {floor:.2f} | {cpu[base]:.2f} | {tree} | "
+                         f"{ours:.2f} | {cpu[(work, tree)]:.2f} | {ours / floor:.2f} | "
+                         f"{cpu[(work, tree)] / cpu[base]:.2f} | {goal} |")
+    lines += [end]
     text = RESULTS.read_text(encoding="utf-8") if RESULTS.exists() else ""
-    if BEGIN in text and END in text:
-        text = text[:text.index(BEGIN)] + text[text.index(END) + len(END) + 1:]
+    if begin in text and end in text:
+        text = text[:text.index(begin)] + text[text.index(end) + len(end) + 1:]
     RESULTS.write_text(text.rstrip("\n") + "\n\n" + "\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))
 
