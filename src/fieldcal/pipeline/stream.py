@@ -182,8 +182,10 @@ KEEP_MARGIN_S = 0.25
 #: the median block's (the holds': they fill most of a calibration log).
 KEEP_RANGE_RATIO = 4.0
 #: Rows read before the still blocks among them are dropped, and the most rows kept around the
-#: motions (7 float64 columns: 56 MB); a log that moves more is read again for its motions.
-KEEP_PRUNE_ROWS, KEEP_MAX_ROWS = 100_000, 1_000_000
+#: motions (7 float64 columns: 224 MB); a log that moves more is read again for its motions.
+#: 400 turns of 2 s at 1 kHz keep 1.04 million rows: at a million, such a 10^7-row log was
+#: read twice (a second parse of its 1.9 GB CSV, a sixth of its calibration's time).
+KEEP_PRUNE_ROWS, KEEP_MAX_ROWS = 100_000, 4_000_000
 
 
 @dataclass(eq=False)
@@ -316,7 +318,7 @@ class _SampleKeeper:
 
 #: Most rows a streamed log keeps for the magnetometer: those whose index is a multiple of a
 #: stride that doubles while more are kept. Each is its time, block, magnetometer and
-#: accelerometer (8 numbers: 64 MB at most, as the gyro's KEEP_MAX_ROWS). Its holds are known
+#: accelerometer (8 numbers: 64 MB at most). Its holds are known
 #: only once the whole log is detected: what is kept between them is thinned again then
 #: (``pipeline.mag``'s MAG_MAX_SAMPLES), so a log of up to this many rows keeps the samples
 #: that a second read would; a longer one keeps the share of them that falls between the
