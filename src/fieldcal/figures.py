@@ -13,7 +13,7 @@ import io
 import re
 import weakref
 from types import ModuleType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -53,12 +53,50 @@ def matplotlib_module() -> ModuleType:
     return matplotlib
 
 
-def _figure(rows: int = 1, height_in: float = 3.0, **subplots: Any) -> tuple[Figure, Any]:
+class Margins(NamedTuple):
+    """A figure's fixed margins and the gaps between its axes, in inches.
+
+    Each holds what is drawn there: the tick labels and the label of an axis (left, bottom),
+    a title or a figure legend (top). Fixed rather than solved: matplotlib's constrained
+    layout, and the second draw ``savefig`` makes for it, were more than half of a report's
+    drawing time (bench/results/floors.md).
+    """
+
+    left: float = 0.9
+    right: float = 0.15
+    bottom: float = 0.55
+    top: float = 0.12
+    wgap: float = 0.0
+    hgap: float = 0.15
+
+    def grid(self, rows: int, cols: int, height_in: float) -> dict[str, float]:
+        """Return ``GridSpec``'s fractions for ``rows`` x ``cols`` axes on a figure this tall."""
+        axes_w = (WIDTH_IN - self.left - self.right - (cols - 1) * self.wgap) / cols
+        axes_h = (height_in - self.bottom - self.top - (rows - 1) * self.hgap) / rows
+        return {"left": self.left / WIDTH_IN, "right": 1 - self.right / WIDTH_IN,
+                "bottom": self.bottom / height_in, "top": 1 - self.top / height_in,
+                "wspace": self.wgap / axes_w, "hspace": self.hgap / axes_h}
+
+
+#: Axes stacked in one column, x labelled at the bottom only.
+STACKED = Margins()
+#: The sphere's 2 x 3 views: small labels, a title above each axes.
+VIEWS = Margins(left=0.62, right=0.1, bottom=0.48, top=0.28, wgap=0.64, hgap=0.78)
+#: The log over time: its legend is the figure's, above the axes.
+UNDER_LEGEND = Margins(top=0.55)
+#: A map of the sphere (2:1): its title above, its legend below.
+MAP = Margins(left=0.1, right=0.1, bottom=0.32, top=0.4)
+
+
+def _figure(rows: int = 1, height_in: float = 3.0, margins: Margins = STACKED, *,
+            ncols: int = 1, **subplots: Any) -> tuple[Figure, Any]:
+    """Return a figure ``WIDTH_IN`` wide and its ``rows`` x ``ncols`` axes, ``margins`` about."""
     matplotlib_module()
     from matplotlib.figure import Figure  # noqa: PLC0415
 
-    fig = Figure(figsize=(WIDTH_IN, height_in), layout="constrained")
-    return fig, fig.subplots(rows, **subplots)
+    fig = Figure(figsize=(WIDTH_IN, height_in))
+    return fig, fig.subplots(rows, ncols, gridspec_kw=margins.grid(rows, ncols, height_in),
+                             **subplots)
 
 
 def svg(fig: Figure, name: str) -> str:
@@ -223,7 +261,7 @@ def _field_unit(result: MagResult) -> str:
 
 def _sphere_views(raw: np.ndarray, raw_rejected: np.ndarray, matrix: np.ndarray,
                   offset: np.ndarray, radius: float, raw_unit: str, unit: str) -> Figure:
-    fig, axes = _figure(2, 5.4, ncols=3)
+    fig, axes = _figure(2, 5.4, VIEWS, ncols=3)
     distortion = np.linalg.inv(matrix) * radius  # raw = b + D u on the fitted ellipsoid
     shown = raw[_thin(len(raw), MAX_POINTS, fig)]
     calibrated = (shown - offset) @ matrix.T
@@ -306,7 +344,8 @@ def _sphere_map(held: np.ndarray, unused: np.ndarray, advised: dict[str, np.ndar
     matplotlib_module()
     from matplotlib.figure import Figure  # noqa: PLC0415
 
-    fig = Figure(figsize=(WIDTH_IN, 4.2), layout="constrained")
+    fig = Figure(figsize=(WIDTH_IN, 4.2))
+    fig.subplots_adjust(**MAP.grid(1, 1, 4.2))
     ax: Axes = fig.add_subplot(projection="mollweide")
     ax.grid(True, lw=0.4, alpha=0.6)
     for name, u in CANONICAL.items():
@@ -329,8 +368,11 @@ def _sphere_map(held: np.ndarray, unused: np.ndarray, advised: dict[str, np.ndar
     ax.set_xticklabels([])
     ax.set_yticks(np.radians([-60, -30, 0, 30, 60]))
     ax.set_yticklabels([])
-    ax.set_title(f"{what}; top of the map: +Z, bottom: -Z", fontsize="small")
-    ax.legend(loc="lower right", bbox_to_anchor=(1.0, -0.12), fontsize="x-small", ncol=3)
+    # Padded: the +Z cross's name stands above the map's top.
+    ax.set_title(f"{what}; top of the map: +Z, bottom: -Z", fontsize="small", pad=12)
+    # In the figure's corner, below the map (in MAP's bottom margin).
+    ax.legend(loc="lower right", bbox_to_anchor=(1.0, 0.0), bbox_transform=fig.transFigure,
+              fontsize="x-small", ncol=3)
     return fig
 
 
@@ -345,7 +387,7 @@ def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
     assert run.reduced is not None
     blocks = run.reduced.blocks
     t = 0.5 * (blocks.t_start + blocks.t_end)
-    fig, ax = _figure(1, 3.4)
+    fig, ax = _figure(1, 3.4, UNDER_LEGEND)
     step = _thin(len(t), MAX_LINE_POINTS, fig)
     for axis in range(3):
         ax.plot(t[step], blocks.mean[step, axis], lw=0.7, color=("#1f77b4", "#2ca02c",
@@ -379,7 +421,7 @@ def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
         handles.append(Patch(color=DROPPED, alpha=0.5, label="dropped (outlier)"))
     if gyro_run is not None and gyro_run.motions:
         handles.append(Patch(color=MOTION, label="gyro motion"))
-    fig.legend(handles=handles, fontsize="x-small", ncol=4, loc="outside upper center")
+    fig.legend(handles=handles, fontsize="x-small", ncol=4, loc="upper center")
     ax.set_xlabel("time [s]" if run.detection.timed else "sample")
     ax.set_ylabel(f"raw accel [{_unit(run.units)}]")
     return fig
