@@ -54,49 +54,103 @@ def matplotlib_module() -> ModuleType:
 
 
 class Margins(NamedTuple):
-    """A figure's fixed margins and the gaps between its axes, in inches.
+    """A figure's margins and the gaps between its axes, in inches.
 
-    Each holds what is drawn there: the tick labels and the label of an axis (left, bottom),
-    a title or a figure legend (top). Fixed rather than solved: matplotlib's constrained
-    layout, and the second draw ``savefig`` makes for it, were more than half of a report's
-    drawing time (bench/results/floors.md).
+    Each holds what is drawn there: a title or a figure legend (top), the x tick labels and
+    label (bottom, and ``hgap`` when each row has its own). The left margin (and ``wgap``
+    between columns) is sized by :func:`_placed` to the widest y tick label, estimated from
+    its text, plus ``overhead_pt`` (the y label, pads, ticks). Sized rather than solved:
+    matplotlib's constrained layout, and the second draw ``savefig`` makes for it, were
+    more than half of a report's drawing time (bench/results/floors.md); the numbers are
+    what constrained layout chose for the figures of a typical log, so that the axes, and
+    the ticks matplotlib picks for their lengths, stay as they were.
     """
 
-    left: float = 0.9
-    right: float = 0.15
-    bottom: float = 0.55
-    top: float = 0.12
-    wgap: float = 0.0
-    hgap: float = 0.15
+    right: float = 0.06
+    bottom: float = 0.48
+    top: float = 0.08
+    hgap: float = 0.13
+    #: Points left of the widest y tick label: its pad and tick, the y label and its pad.
+    overhead_pt: float = 24.3
+    #: The y tick labels' font size, points.
+    tick_pt: float = 10.0
 
-    def grid(self, rows: int, cols: int, height_in: float) -> dict[str, float]:
-        """Return ``GridSpec``'s fractions for ``rows`` x ``cols`` axes on a figure this tall."""
-        axes_w = (WIDTH_IN - self.left - self.right - (cols - 1) * self.wgap) / cols
+    def grid(self, rows: int, cols: int, height_in: float, room_pt: float) -> dict[str, float]:
+        """Return ``GridSpec``'s fractions for ``rows`` x ``cols`` axes on a figure this tall.
+
+        ``room_pt`` is the widest y tick label's width, points.
+        """
+        left = (self.overhead_pt + room_pt) / 72
+        # Between columns: the next column's y label and ticks, and constrained layout's pad.
+        wgap = left + 3.3 / 72
+        axes_w = (WIDTH_IN - left - self.right - (cols - 1) * wgap) / cols
         axes_h = (height_in - self.bottom - self.top - (rows - 1) * self.hgap) / rows
-        return {"left": self.left / WIDTH_IN, "right": 1 - self.right / WIDTH_IN,
+        return {"left": left / WIDTH_IN, "right": 1 - self.right / WIDTH_IN,
                 "bottom": self.bottom / height_in, "top": 1 - self.top / height_in,
-                "wspace": self.wgap / axes_w, "hspace": self.hgap / axes_h}
+                "wspace": wgap / axes_w, "hspace": self.hgap / axes_h}
 
 
 #: Axes stacked in one column, x labelled at the bottom only.
 STACKED = Margins()
 #: The sphere's 2 x 3 views: small labels, a title above each axes.
-VIEWS = Margins(left=0.62, right=0.1, bottom=0.48, top=0.28, wgap=0.64, hgap=0.78)
+VIEWS = Margins(right=0.06, bottom=0.41, top=0.21, hgap=0.64, overhead_pt=22.6, tick_pt=6.94)
 #: The log over time: its legend is the figure's, above the axes.
-UNDER_LEGEND = Margins(top=0.55)
-#: A map of the sphere (2:1): its title above, its legend below.
-MAP = Margins(left=0.1, right=0.1, bottom=0.32, top=0.4)
+UNDER_LEGEND = Margins(top=0.46)
+#: A map of the sphere (2:1): its title above, its legend below (no y tick labels).
+MAP = Margins(right=0.1, bottom=0.32, top=0.4, overhead_pt=7.2)
+
+#: The margins each figure was made with, for :func:`_placed`.
+_MARGINS: weakref.WeakKeyDictionary[Any, Margins] = weakref.WeakKeyDictionary()
+#: Widths of the characters of tick labels, ems of DejaVu Sans (matplotlib's default font);
+#: any other counts as a digit's.
+_EMS = {".": 0.318, ",": 0.318, "\u2212": 0.838, "-": 0.361, "+": 0.838, "e": 0.615,
+        " ": 0.318}
 
 
 def _figure(rows: int = 1, height_in: float = 3.0, margins: Margins = STACKED, *,
             ncols: int = 1, **subplots: Any) -> tuple[Figure, Any]:
-    """Return a figure ``WIDTH_IN`` wide and its ``rows`` x ``ncols`` axes, ``margins`` about."""
+    """Return a figure ``WIDTH_IN`` wide and its ``rows`` x ``ncols`` axes, ``margins`` about.
+
+    The axes stand where matplotlib puts them by default until the figure function calls
+    :func:`_placed`, once it has drawn into them.
+    """
     matplotlib_module()
     from matplotlib.figure import Figure  # noqa: PLC0415
 
     fig = Figure(figsize=(WIDTH_IN, height_in))
-    return fig, fig.subplots(rows, ncols, gridspec_kw=margins.grid(rows, ncols, height_in),
-                             **subplots)
+    _MARGINS[fig] = margins
+    return fig, fig.subplots(rows, ncols, **subplots)
+
+
+def _placed(fig: Figure) -> Figure:
+    """Size the figure's left margin (and gaps) to its widest y tick label; return the figure.
+
+    Twice, as constrained layout does: the labels measured where matplotlib puts the axes by
+    default, then where the first margins put them (their lengths choose the ticks); every
+    artist must have been added.
+    """
+    margins = _MARGINS[fig]
+    spec = fig.axes[0].get_subplotspec()
+    assert spec is not None
+    rows, cols = spec.get_gridspec().get_geometry()
+    for _ in range(2):
+        room_pt = max(_widest_y_label_pt(ax, margins.tick_pt) for ax in fig.axes)
+        fig.subplots_adjust(**margins.grid(rows, cols, fig.get_figheight(), room_pt))
+    return fig
+
+
+def _widest_y_label_pt(ax: Axes, size_pt: float) -> float:
+    """Return the width of the widest y tick label ``ax`` draws at its place now, points.
+
+    Estimated from the labels' text (what the axis' locator and formatter give for its
+    limits, the aspect applied), without drawing them.
+    """
+    ax.apply_aspect()
+    low, high = sorted(ax.get_ylim())
+    locations = [v for v in ax.yaxis.get_majorticklocs() if low <= v <= high]
+    texts = ax.yaxis.get_major_formatter().format_ticks(locations) if locations else []
+    return max((size_pt * sum(_EMS.get(c, 0.636) for c in text) for text in texts),
+               default=0.0)
 
 
 def svg(fig: Figure, name: str) -> str:
@@ -194,7 +248,7 @@ def accel_norm_errors(run: AccelRun | PointRun, result: AccelResult) -> Figure:
     bottom.set_ylabel("after [m/s²]")
     bottom.set_xlabel(noun)
     bottom.legend(loc="best", fontsize="small", ncol=3)
-    return fig
+    return _placed(fig)
 
 
 def _accel_points(run: AccelRun | PointRun) -> tuple[np.ndarray, np.ndarray,
@@ -293,7 +347,7 @@ def _sphere_views(raw: np.ndarray, raw_rejected: np.ndarray, matrix: np.ndarray,
         before.set_title(f"raw, {'xyz'[i]}-{'xyz'[j]}", fontsize="small")
         after.set_title(f"calibrated, {'xyz'[i]}-{'xyz'[j]}", fontsize="small")
     axes[0, 0].legend(fontsize="x-small", loc="best")
-    return fig
+    return _placed(fig)
 
 
 # -- coverage on the sphere --------------------------------------------------------------------
@@ -341,12 +395,7 @@ def _lon_lat(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _sphere_map(held: np.ndarray, unused: np.ndarray, advised: dict[str, np.ndarray],
                 what: str, held_label: str, advised_label: str) -> Figure:
-    matplotlib_module()
-    from matplotlib.figure import Figure  # noqa: PLC0415
-
-    fig = Figure(figsize=(WIDTH_IN, 4.2))
-    fig.subplots_adjust(**MAP.grid(1, 1, 4.2))
-    ax: Axes = fig.add_subplot(projection="mollweide")
+    fig, ax = _figure(1, 4.2, MAP, subplot_kw={"projection": "mollweide"})
     ax.grid(True, lw=0.4, alpha=0.6)
     for name, u in CANONICAL.items():
         lon, lat = _lon_lat(u)
@@ -373,7 +422,7 @@ def _sphere_map(held: np.ndarray, unused: np.ndarray, advised: dict[str, np.ndar
     # In the figure's corner, below the map (in MAP's bottom margin).
     ax.legend(loc="lower right", bbox_to_anchor=(1.0, 0.0), bbox_transform=fig.transFigure,
               fontsize="x-small", ncol=3)
-    return fig
+    return _placed(fig)
 
 
 # -- the log over time -------------------------------------------------------------------------
@@ -424,7 +473,7 @@ def accel_timeline(run: AccelRun, gyro_run: GyroRun | None = None) -> Figure:
     fig.legend(handles=handles, fontsize="x-small", ncol=4, loc="upper center")
     ax.set_xlabel("time [s]" if run.detection.timed else "sample")
     ax.set_ylabel(f"raw accel [{_unit(run.units)}]")
-    return fig
+    return _placed(fig)
 
 
 # -- the gyroscope -----------------------------------------------------------------------------
@@ -453,7 +502,7 @@ def gyro_residuals(run: GyroRun, result: GyroResult) -> Figure:
     ax.set_xlabel(noun)
     ax.set_ylabel(unit)
     ax.legend(fontsize="small")
-    return fig
+    return _placed(fig)
 
 
 def gyro_holds(result: GyroResult) -> Figure:
@@ -486,7 +535,7 @@ def gyro_holds(result: GyroResult) -> Figure:
         ax.set_ylabel(f"{'xyz'[axis]} [°/s]")
     axes[-1].set_xlabel("hold (in the order held)")
     axes[0].legend(fontsize="x-small", ncol=3, loc="best")
-    return fig
+    return _placed(fig)
 
 
 # -- the magnetometer --------------------------------------------------------------------------
@@ -518,7 +567,7 @@ def mag_norms(run: MagRun, result: MagResult) -> Figure:
                        alpha=0.4, lw=0)
     bottom.set_ylim(*_robust_limits(after[kept]))
     bottom.set_xlabel("time [s]" if run.timed else "sample")
-    return fig
+    return _placed(fig)
 
 
 def _robust_limits(values: np.ndarray) -> tuple[float, float]:
@@ -545,4 +594,4 @@ def mag_dip(run: MagRun) -> Figure | None:
     ax.set_xlabel("accel–mag pair (a hold)")
     ax.set_ylabel("dip angle [°]")
     ax.legend(fontsize="small")
-    return fig
+    return _placed(fig)
