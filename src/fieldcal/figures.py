@@ -344,8 +344,10 @@ def _sphere_views(raw: np.ndarray, raw_rejected: np.ndarray, matrix: np.ndarray,
             ax.set_xlabel(f"{'xyz'[i]} [{label}]", fontsize="small")
             ax.set_ylabel(f"{'xyz'[j]} [{label}]", fontsize="small")
             ax.tick_params(labelsize="x-small")
-        before.set_title(f"raw, {'xyz'[i]}-{'xyz'[j]}", fontsize="small")
-        after.set_title(f"calibrated, {'xyz'[i]}-{'xyz'[j]}", fontsize="small")
+        # y given: matplotlib then leaves the title where it is, rather than measuring the
+        # axis on every draw to lift it above top tick labels (these axes have none).
+        before.set_title(f"raw, {'xyz'[i]}-{'xyz'[j]}", fontsize="small", y=1.0)
+        after.set_title(f"calibrated, {'xyz'[i]}-{'xyz'[j]}", fontsize="small", y=1.0)
     axes[0, 0].legend(fontsize="x-small", loc="best")
     return _placed(fig)
 
@@ -417,8 +419,8 @@ def _sphere_map(held: np.ndarray, unused: np.ndarray, advised: dict[str, np.ndar
     ax.set_xticklabels([])
     ax.set_yticks(np.radians([-60, -30, 0, 30, 60]))
     ax.set_yticklabels([])
-    # Padded: the +Z cross's name stands above the map's top.
-    ax.set_title(f"{what}; top of the map: +Z, bottom: -Z", fontsize="small", pad=12)
+    # Padded: the +Z cross's name stands above the map's top (y: as in _sphere_views).
+    ax.set_title(f"{what}; top of the map: +Z, bottom: -Z", fontsize="small", pad=12, y=1.0)
     # In the figure's corner, below the map (in MAP's bottom margin).
     ax.legend(loc="lower right", bbox_to_anchor=(1.0, 0.0), bbox_transform=fig.transFigure,
               fontsize="x-small", ncol=3)
