@@ -2,6 +2,7 @@
 """Issue 20's reader and report rows: fieldcal against its floor, side by side in one run.
 
     python3 bench/floors_io.py [--reps 3] [--before OLD/src] [--rows 1e6] [--h5-rows 1e7]
+                               [--only report]
 
 Every figure is a median over ``--reps`` fresh processes, interleaved (floor, after, before,
 floor, ...) so the machine's load falls on all alike:
@@ -13,11 +14,13 @@ floor, ...) so the machine's load falls on all alike:
   messages at 1 kHz and a tenth as many MagneticField messages at 100 Hz, against rosbags'
   own iteration of the raw messages (``Reader.messages()``, nothing decoded);
 - the report of a 12,000-row point set (``fieldcal report CAL LOG -o PAGE``) against its
-  ``fieldcal calibrate LOG -o CAL``.
+  ``fieldcal calibrate LOG -o CAL``; beside it, what any report pays before drawing its own
+  figures: Python, numpy and matplotlib imported and one minimal SVG figure saved.
 
 The files are written into a temporary folder (the bag's messages are one message serialised
 by rosbags, copied with the stamps and values patched). Writes its section of
-bench/results/floors.md (bench/floors.py's sections are kept as they are).
+bench/results/floors.md (bench/floors.py's sections are kept as they are); ``--only report``
+measures the report's rows alone, into a section of their own.
 """
 
 from __future__ import annotations
@@ -56,6 +59,16 @@ from pathlib import Path
 from rosbags.rosbag2 import Reader
 with Reader(Path(sys.argv[1])) as reader:
     print("rows", sum(1 for _ in reader.messages()))
+"""
+#: A report's floor: matplotlib imported as fieldcal.figures imports it, one SVG figure saved.
+MINIMAL_SVG = r"""
+import io, matplotlib
+matplotlib.use("Agg")
+from matplotlib.figure import Figure
+fig = Figure(figsize=(7.5, 3.0))
+fig.subplots().plot([0.0, 1.0], [0.0, 1.0])
+fig.savefig(io.StringIO(), format="svg")
+print("rows", 2)
 """
 NAMES = ["t", "ax", "ay", "az", "gx", "gy", "gz", "mx", "my", "mz"]
 
@@ -147,6 +160,8 @@ def main() -> None:
     parser.add_argument("--before", type=Path, help="another source tree, measured alongside")
     parser.add_argument("--rows", type=float, default=1e6, help="Imu messages of the bags")
     parser.add_argument("--h5-rows", type=float, default=1e7, help="rows of the HDF5 file")
+    parser.add_argument("--only", choices=["report"],
+                        help="measure only these rows (into a section of their own)")
     args = parser.parse_args()
     trees = {"after": SRC, **({"before": args.before.resolve()} if args.before else {})}
     for src in trees.values():
@@ -154,25 +169,12 @@ def main() -> None:
     py = sys.executable
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch)
-        h5 = folder / "log.h5"
-        write_h5(h5, int(args.h5_rows))
-        bags = {storage: folder / f"bag-{storage}" for storage in ("sqlite3", "mcap")}
-        for storage, path in bags.items():
-            write_bag(path, int(args.rows), storage)
+        works, sizes = ({}, {}) if args.only else _reader_works(folder, args)
         log, cal = _point_set(folder)
-        works = {
-            "hdf5": ([py, "-c", H5PY_ALL, str(h5)], [py, "-c", READ_ALL, str(h5)]),
-            **{f"bag {storage}": ([py, "-c", ROSBAGS_ALL, str(path)],
-                                  [py, "-c", READ_ALL, str(path)])
-               for storage, path in bags.items()},
-            "report": ([py, "-m", "fieldcal", "calibrate", str(log), "-o",
-                        str(folder / "again.json"), "-q", "--overwrite"],
-                       [py, "-m", "fieldcal", "report", str(cal), str(log), "-o",
-                        str(folder / "page.html"), "-q", "--overwrite"]),
-        }
-        sizes = {"hdf5": h5.stat().st_size,
-                 **{f"bag {s}": sum(f.stat().st_size for f in p.iterdir())
-                    for s, p in bags.items()}}
+        works["report"] = ([py, "-m", "fieldcal", "calibrate", str(log), "-o",
+                            str(folder / "again.json"), "-q", "--overwrite"],
+                           [py, "-m", "fieldcal", "report", str(cal), str(log), "-o",
+                            str(folder / "page.html"), "-q", "--overwrite"])
         runs: dict[tuple[str, str], list[float]] = {}
         for _ in range(args.reps):
             for work, (floor, ours) in works.items():
@@ -185,7 +187,28 @@ def main() -> None:
                         runs.setdefault((work, f"{tree} floor"), []).append(
                             _timed(floor, _env(src)))
                     runs.setdefault((work, tree), []).append(_timed(ours, _env(src)))
+            runs.setdefault(("matplotlib", "floor"), []).append(
+                _timed([py, "-c", MINIMAL_SVG], _env(SRC)))
     _write(runs, sizes, trees, args)
+
+
+def _reader_works(folder: Path, args: argparse.Namespace
+                  ) -> tuple[dict[str, tuple[list[str], list[str]]], dict[str, int]]:
+    """Write the HDF5 file and the bags; return their works (floor, fieldcal) and sizes."""
+    py = sys.executable
+    h5 = folder / "log.h5"
+    write_h5(h5, int(args.h5_rows))
+    bags = {storage: folder / f"bag-{storage}" for storage in ("sqlite3", "mcap")}
+    for storage, path in bags.items():
+        write_bag(path, int(args.rows), storage)
+    works = {"hdf5": ([py, "-c", H5PY_ALL, str(h5)], [py, "-c", READ_ALL, str(h5)]),
+             **{f"bag {storage}": ([py, "-c", ROSBAGS_ALL, str(path)],
+                                   [py, "-c", READ_ALL, str(path)])
+                for storage, path in bags.items()}}
+    sizes = {"hdf5": h5.stat().st_size,
+             **{f"bag {s}": sum(f.stat().st_size for f in p.iterdir())
+                for s, p in bags.items()}}
+    return works, sizes
 
 
 def _write(runs: dict[tuple[str, str], list[float]], sizes: dict[str, int],
@@ -193,12 +216,17 @@ def _write(runs: dict[tuple[str, str], list[float]], sizes: dict[str, int],
     median = {key: statistics.median(values) for key, values in runs.items()}
     rows = int(args.rows)
     now = dt.datetime.now(dt.timezone.utc)
+    begin, end = ((BEGIN, END) if not args.only else
+                  (BEGIN.replace(":", f" --only {args.only}:"),
+                   END.replace(":", f" --only {args.only}:")))
     lines = [
-        BEGIN,
-        "## Readers and the report (bench/floors_io.py)",
+        begin,
+        "## " + ("Readers and the report" if not args.only else "The report")
+        + " (bench/floors_io.py" + (f" --only {args.only}" if args.only else "") + ")",
         "",
         f"`python3 bench/floors_io.py --reps {args.reps}"
         + (" --before BEFORE/src" if "before" in trees else "")
+        + (f" --only {args.only}" if args.only else "")
         + f"` at {git_commit() or 'a checkout'}, {now:%Y-%m-%d %H:%M} UTC, "
         f"{os.cpu_count()} cores (shared with other work, load "
         f"{os.getloadavg()[0]:.1f}: compare ratios, not seconds). Fresh processes, "
@@ -208,26 +236,33 @@ def _write(runs: dict[tuple[str, str], list[float]], sizes: dict[str, int],
         "|---|---|---|---|---|---|---|",
     ]
     what = {
-        "hdf5": (f"HDF5 read, {sizes['hdf5'] / 1e6:.0f} MB ({int(args.h5_rows):,} rows x 10 "
-                 "columns)", "h5py read-all", "≤ 1.5"),
+        "hdf5": (f"HDF5 read, {sizes.get('hdf5', 0) / 1e6:.0f} MB ({int(args.h5_rows):,} rows "
+                 "x 10 columns)", "h5py read-all", "≤ 1.5"),
         "bag sqlite3": (f"ROS 2 bag (sqlite3) read, {rows:,} Imu + {rows // 10:,} "
-                        f"MagneticField ({sizes['bag sqlite3'] / 1e6:.0f} MB)",
+                        f"MagneticField ({sizes.get('bag sqlite3', 0) / 1e6:.0f} MB)",
                         "rosbags' raw iteration", "≤ 1.3"),
-        "bag mcap": (f"ROS 2 bag (MCAP) read, same messages ({sizes['bag mcap'] / 1e6:.0f} MB)",
+        "bag mcap": (f"ROS 2 bag (MCAP) read, same messages "
+                     f"({sizes.get('bag mcap', 0) / 1e6:.0f} MB)",
                      "rosbags' raw iteration", "≤ 1.3"),
         "report": ("report of a 12,000-row point set", "its calibrate", "≤ 1.5"),
     }
     for work, (label, floor_name, goal) in what.items():
-        for tree in trees:
+        for tree in trees if (work, "after") in median else ():
             floor = median[(work, f"{tree} floor")] if work == "report" else median[(work,
                                                                                      "floor")]
             ours = median[(work, tree)]
             lines.append(f"| {label} | {floor_name} | {floor:.2f} | {tree} | {ours:.2f} | "
                          f"{ours / floor:.2f} | {goal} |")
-    lines += [END]
+    # What no report can go below: the same ratio for matplotlib's import and one figure.
+    lines.append(f"| Python, numpy, matplotlib imported, one minimal SVG figure saved (no "
+                 f"fieldcal) | after's calibrate | {median[('report', 'after floor')]:.2f} | "
+                 f"- | {median[('matplotlib', 'floor')]:.2f} | "
+                 f"{median[('matplotlib', 'floor')] / median[('report', 'after floor')]:.2f}"
+                 " | - |")
+    lines += [end]
     text = RESULTS.read_text(encoding="utf-8") if RESULTS.exists() else ""
-    if BEGIN in text and END in text:
-        text = text[:text.index(BEGIN)] + text[text.index(END) + len(END) + 1:]
+    if begin in text and end in text:
+        text = text[:text.index(begin)] + text[text.index(end) + len(end) + 1:]
     RESULTS.write_text(text.rstrip("\n") + "\n\n" + "\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))
 
