@@ -5,7 +5,7 @@
 
 The log is bench/floors_io.py's 12,000-row point set. Each rep is a fresh process per tree
 (interleaved) that times, in CPU seconds of that process (the machine is shared: wall time
-moves with the other work, CPU time much less): importing the CLI, reading and re-fitting
+moves with the other work, CPU time much less): Python's start-up and the CLI's import, reading and re-fitting
 the log, building each figure (the first includes matplotlib's import) and saving it as SVG
 (with the layout it makes), and the whole command. Also timed apart: importing numpy alone and
 numpy with matplotlib's figure module, and the same log's ``fieldcal calibrate``. Writes
@@ -38,7 +38,6 @@ clock = time.process_time
 phases = {}
 def add(name, since):
     phases[name] = phases.get(name, 0.0) + clock() - since
-start = clock()
 from fieldcal import cli, figures
 add("Python start-up + import the CLI", 0.0)
 def timed(module, attribute, name):
