@@ -7,9 +7,9 @@ The log is bench/floors_io.py's 12,000-row point set. Each rep is a fresh proces
 (interleaved) that times, in CPU seconds of that process (the machine is shared: wall time
 moves with the other work, CPU time much less): Python's start-up and the CLI's import,
 reading and re-fitting the log, building each figure (the first includes matplotlib's
-import) and saving it as SVG (with the layout it makes), and the whole command. Also timed apart: importing numpy alone and
-numpy with matplotlib's figure module, and the same log's ``fieldcal calibrate``. Writes
-bench/results/report_phases.md.
+import) and saving it as SVG (with the layout it makes), and the whole command. Also timed
+apart: importing numpy alone and numpy with matplotlib's figure module, and the same log's
+``fieldcal calibrate``. Writes bench/results/report_phases.md.
 """
 
 from __future__ import annotations

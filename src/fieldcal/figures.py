@@ -57,13 +57,13 @@ class Margins(NamedTuple):
     """A figure's margins and the gaps between its axes, in inches.
 
     Each holds what is drawn there: a title or a figure legend (top), the x tick labels and
-    label (bottom, and ``hgap`` when each row has its own). The left margin (and ``wgap``
-    between columns) is sized by :func:`_placed` to the widest y tick label, estimated from
+    label (bottom, and ``hgap`` when each row has its own). The left margin, and the gap
+    between columns, are sized by :func:`_placed` to the widest y tick label, estimated from
     its text, plus ``overhead_pt`` (the y label, pads, ticks). Sized rather than solved:
-    matplotlib's constrained layout, and the second draw ``savefig`` makes for it, were
-    more than half of a report's drawing time (bench/results/floors.md); the numbers are
-    what constrained layout chose for the figures of a typical log, so that the axes, and
-    the ticks matplotlib picks for their lengths, stay as they were.
+    matplotlib's constrained layout, and the second draw ``savefig`` makes for it, were more
+    than half of a report's drawing time (bench/results/report_phases.md). The numbers are
+    what constrained layout chose for the figures of a typical log, so that the axes, and the
+    ticks matplotlib picks for their lengths, stay as they were.
     """
 
     right: float = 0.06
