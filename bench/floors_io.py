@@ -14,7 +14,8 @@ floor, ...) so the machine's load falls on all alike:
   messages at 1 kHz and a tenth as many MagneticField messages at 100 Hz, against rosbags'
   own iteration of the raw messages (``Reader.messages()``, nothing decoded);
 - the report of a 12,000-row point set (``fieldcal report CAL LOG -o PAGE``) against its
-  ``fieldcal calibrate LOG -o CAL``.
+  ``fieldcal calibrate LOG -o CAL``; beside it, what any report pays before drawing its own
+  figures: Python, numpy and matplotlib imported and one minimal SVG figure saved.
 
 The files are written into a temporary folder (the bag's messages are one message serialised
 by rosbags, copied with the stamps and values patched). Writes its section of
@@ -59,6 +60,16 @@ from pathlib import Path
 from rosbags.rosbag2 import Reader
 with Reader(Path(sys.argv[1])) as reader:
     print("rows", sum(1 for _ in reader.messages()))
+"""
+#: A report's floor: matplotlib imported as fieldcal.figures imports it, one SVG figure saved.
+MINIMAL_SVG = r"""
+import io, matplotlib
+matplotlib.use("Agg")
+from matplotlib.figure import Figure
+fig = Figure(figsize=(7.5, 3.0))
+fig.subplots().plot([0.0, 1.0], [0.0, 1.0])
+fig.savefig(io.StringIO(), format="svg")
+print("rows", 2)
 """
 NAMES = ["t", "ax", "ay", "az", "gx", "gy", "gz", "mx", "my", "mz"]
 
@@ -194,6 +205,9 @@ def main() -> None:
                         runs.setdefault((work, f"{tree} floor"), []).append(
                             _timed(floor, _env(src)))
                     runs.setdefault((work, tree), []).append(_timed(ours, _env(src)))
+            if "report" in works:
+                runs.setdefault(("matplotlib", "floor"), []).append(
+                    _timed([py, "-c", MINIMAL_SVG], _env(SRC)))
     _write(runs, sizes, trees, args)
 
 
@@ -243,6 +257,13 @@ def _write(runs: dict[tuple[str, str], list[tuple[float, float]]], sizes: dict[s
             lines.append(f"| {label} | {floor_name} | {floor:.2f} | {cpu[base]:.2f} | {tree} | "
                          f"{ours:.2f} | {cpu[(work, tree)]:.2f} | {ours / floor:.2f} | "
                          f"{cpu[(work, tree)] / cpu[base]:.2f} | {goal} |")
+    if ("matplotlib", "floor") in runs:
+        # What no report can go below: the same ratio for matplotlib's import and one figure.
+        base, floor = ("report", "after floor"), ("matplotlib", "floor")
+        lines.append(f"| Python, numpy, matplotlib imported, one minimal SVG figure saved (no "
+                     f"fieldcal) | after's calibrate | {median[base]:.2f} | {cpu[base]:.2f} | - "
+                     f"| {median[floor]:.2f} | {cpu[floor]:.2f} | "
+                     f"{median[floor] / median[base]:.2f} | {cpu[floor] / cpu[base]:.2f} | - |")
     lines += [end]
     text = RESULTS.read_text(encoding="utf-8") if RESULTS.exists() else ""
     if begin in text and end in text:
