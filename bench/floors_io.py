@@ -259,11 +259,11 @@ def _write(runs: dict[tuple[str, str], list[tuple[float, float]]], sizes: dict[s
                          f"{cpu[(work, tree)] / cpu[base]:.2f} | {goal} |")
     if ("matplotlib", "floor") in runs:
         # What no report can go below: the same ratio for matplotlib's import and one figure.
-        base, floor = ("report", "after floor"), ("matplotlib", "floor")
+        base, mpl = ("report", "after floor"), ("matplotlib", "floor")
         lines.append(f"| Python, numpy, matplotlib imported, one minimal SVG figure saved (no "
                      f"fieldcal) | after's calibrate | {median[base]:.2f} | {cpu[base]:.2f} | - "
-                     f"| {median[floor]:.2f} | {cpu[floor]:.2f} | "
-                     f"{median[floor] / median[base]:.2f} | {cpu[floor] / cpu[base]:.2f} | - |")
+                     f"| {median[mpl]:.2f} | {cpu[mpl]:.2f} | "
+                     f"{median[mpl] / median[base]:.2f} | {cpu[mpl] / cpu[base]:.2f} | - |")
     lines += [end]
     text = RESULTS.read_text(encoding="utf-8") if RESULTS.exists() else ""
     if begin in text and end in text:
