@@ -74,6 +74,7 @@ fc_status fc_detect_init(fc_detector *const d, const fc_detect_cfg *const cfg)
     if (2u * d->half + 1u > FC_DETECT_RING || d->half + d->settle + 1u > FC_DETECT_RING) {
         return FC_ERR_SETTINGS;
     }
+    d->tail = UINT32_MAX;
     d->min_samples = (uint32_t)ceil((double)cfg->min_pose_s * cfg->rate_hz);
     d->full_samples = (uint32_t)ceil(0.9 * (2u * d->half + 1u) * d->length);
     if (cfg->threshold_ratio > 0.0f) {
@@ -94,16 +95,27 @@ fc_status fc_detect_init(fc_detector *const d, const fc_detect_cfg *const cfg)
     return FC_OK;
 }
 
+/* Block j, one of the FC_DETECT_RING newest (the ring's slot by a subtraction, not a
+ * division). */
 static const fc_block *Block(const fc_detector *const d, const uint32_t j)
 {
-    return &d->ring[j % FC_DETECT_RING];
+    const uint32_t back = d->blocks - j; /* 1 for the newest */
+    return &d->ring[d->slot >= back ? d->slot - back : d->slot + FC_DETECT_RING - back];
 }
 
-/* Add block b to a pose's batches: per batch size, a batch closes when the block count is a
- * multiple of it (one division for each that does). */
-static void AddBatches(fc_batches *const a, const fc_block *const b)
+/* Block j's sample count. */
+static uint32_t BlockN(const fc_detector *const d, const uint32_t j)
 {
-    const float n = (float)b->n;
+    return j == d->tail ? d->tail_n : d->length;
+}
+
+/* Add block b of n samples to a pose's batches: per batch size, a batch closes when the block
+ * count is a multiple of it (one division for each that does). Python takes count // 20
+ * blocks a batch (at most FC_BATCHES here) with count the pose's final one, so sizes under
+ * the count so far // 20 can no longer be the pose's and are not kept up. */
+static void AddBatches(fc_batches *const a, const fc_block *const b, const uint32_t count)
+{
+    const float n = (float)count;
     uint32_t j;
     int k;
     if (a->blocks == 0u) {
@@ -114,9 +126,11 @@ static void AddBatches(fc_batches *const a, const fc_block *const b)
     for (k = 0; k < 3; k++) {
         a->sum[k] += n * (b->mean[k] - a->shift[k]);
     }
-    a->n += b->n;
+    a->n += count;
     a->blocks++;
-    for (j = 0; j < FC_BATCHES; j++) {
+    j = a->blocks / 20u;
+    j = j < 2u ? 0u : (j > FC_BATCHES ? FC_BATCHES - 1u : j - 1u);
+    for (; j < FC_BATCHES; j++) {
         if (a->blocks % (j + 1u) == 0u) {
             const float inverse = 1.0f / (float)(a->n - a->n_at[j]);
             for (k = 0; k < 3; k++) {
@@ -262,8 +276,10 @@ static void CommitSegment(fc_detector *const d, const double s[3], const double 
     }
 }
 
-/* Add block b (inside the trimmed near-still run) to its sums and its filling segment. */
-static void NearAdd(fc_detector *const d, const fc_block *const b)
+/* Add block b of n samples (sums s, ss; inside the trimmed near-still run) to its sums and
+ * its filling segment. */
+static void NearAdd(fc_detector *const d, const fc_block *const b, const uint32_t n,
+                    const double s[3], const double ss[3])
 {
     int k;
     if (d->nn == 0u) {
@@ -271,16 +287,14 @@ static void NearAdd(fc_detector *const d, const fc_block *const b)
     }
     d->nt1 = b->t_last;
     for (k = 0; k < 3; k++) {
-        const double s = (double)b->n * b->mean[k];
-        const double ss = (double)b->n * b->mean[k] * b->mean[k] + b->m2[k];
-        d->ns[k] += s;
-        d->nss[k] += ss;
-        d->gs[k] += s;
-        d->gss[k] += ss;
+        d->ns[k] += s[k];
+        d->nss[k] += ss[k];
+        d->gs[k] += s[k];
+        d->gss[k] += ss[k];
     }
-    d->nn += b->n;
-    d->gn += b->n;
-    AddBatches(&d->near_batches, b);
+    d->nn += n;
+    d->gn += n;
+    AddBatches(&d->near_batches, b, n);
     if (++d->gblocks == 2u * d->half + 1u) {
         if (d->hn > 0u) {
             CommitSegment(d, d->hs, d->hss, d->hn);
@@ -394,30 +408,30 @@ static void OpenNear(fc_detector *const d, const uint32_t c, const fc_poses *con
 static void WindowAdd(fc_detector *const d, const uint32_t j, const double sign)
 {
     const fc_block *const b = Block(d, j);
-    const double n = sign * b->n;
+    const double n = sign * BlockN(d, j);
     int k;
     d->wn += n;
     for (k = 0; k < 3; k++) {
-        d->ws[k] += n * b->mean[k];
-        d->wss[k] += n * b->mean[k] * b->mean[k] + sign * b->m2[k];
+        const double m = b->mean[k];
+        d->ws[k] += n * m;
+        d->wss[k] += n * m * m + sign * b->m2[k];
         d->wg[k] += n * b->gyro[k];
     }
 }
 
-/* The window's sums over blocks [lo, hi]: slid by a block at a time from the last window
- * (two blocks' work instead of 2·half + 1), summed afresh every window length so that the
- * rounding of the additions and removals cannot build up, and whenever the block leaving
- * could already have been overwritten in the ring. */
+/* The window's sums over blocks [lo, hi]: slid by a block at a time from the last window (by
+ * CompleteBlock, in one pass, before the oldest block's slot is reused), summed afresh every window length so that the rounding of the additions and removals cannot
+ * build up. */
 static void Window(fc_detector *const d, const uint32_t lo, const uint32_t hi)
 {
-    const uint32_t width = 2u * d->half + 1u;
     int k;
-    if (d->win_hi == 0u || lo % width == 0u || width + 1u > FC_DETECT_RING || lo > d->win_hi) {
+    if (d->win_hi == 0u || lo >= d->win_fresh || lo > d->win_hi) {
         d->wn = 0.0;
         for (k = 0; k < 3; k++) {
             d->ws[k] = d->wss[k] = d->wg[k] = 0.0;
         }
         d->win_lo = d->win_hi = lo;
+        d->win_fresh = lo + 2u * d->half + 1u;
     }
     for (; d->win_hi <= hi; d->win_hi++) {
         WindowAdd(d, d->win_hi, 1.0);
@@ -427,11 +441,11 @@ static void Window(fc_detector *const d, const uint32_t lo, const uint32_t hi)
     }
 }
 
-/* Block c is still: start a run or extend it. */
-static void ExtendRun(fc_detector *const d, const uint32_t c)
+/* Block c is still: start a run. */
+static void OpenRun(fc_detector *const d, const uint32_t c)
 {
     int k;
-    if (!d->in_run) {
+    {
         d->in_run = 1;
         d->run_first = c;
         d->pn = 0u;
@@ -441,21 +455,23 @@ static void ExtendRun(fc_detector *const d, const uint32_t c)
             d->pss[k] = 0.0;
         }
     }
-    /* Block c − settle is inside the trimmed run [first + settle, last − settle) once c is
-     * still and at least 2·settle blocks into the run. */
-    if (c >= d->run_first + 2u * d->settle) {
-        const fc_block *const b = Block(d, c - d->settle);
-        if (d->pn == 0u) {
-            d->pt0 = b->t_first;
-        }
-        d->pt1 = b->t_last;
-        for (k = 0; k < 3; k++) {
-            d->ps[k] += (double)b->n * b->mean[k];
-            d->pss[k] += (double)b->n * b->mean[k] * b->mean[k] + b->m2[k];
-        }
-        d->pn += b->n;
-        AddBatches(&d->run_batches, b);
+}
+
+/* Add block b of n samples (sums s, ss), inside the trimmed still run, to its pose. */
+static void RunAdd(fc_detector *const d, const fc_block *const b, const uint32_t n,
+                   const double s[3], const double ss[3])
+{
+    int k;
+    if (d->pn == 0u) {
+        d->pt0 = b->t_first;
     }
+    d->pt1 = b->t_last;
+    for (k = 0; k < 3; k++) {
+        d->ps[k] += s[k];
+        d->pss[k] += ss[k];
+    }
+    d->pn += n;
+    AddBatches(&d->run_batches, b, n);
 }
 
 /* Whether the gyro lets the window through: its rate across the window's gravity direction
@@ -556,34 +572,88 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
     if (!d->in_near) {
         OpenNear(d, c, poses);
     }
-    if (c >= d->near_first + 2u * d->settle) {
-        NearAdd(d, Block(d, c - d->settle));
-    }
+    near = c >= d->near_first + 2u * d->settle;
 #endif
-    if (!still) {
-        return status;
+    if (still && !d->in_run) {
+        OpenRun(d, c);
     }
-    ExtendRun(d, c);
+    /* Block c − settle is inside the trimmed run [first + settle, last − settle) once c is
+     * still and at least 2·settle blocks into the run (and the same for the near-still run):
+     * its sums once for both. */
+    still = still && c >= d->run_first + 2u * d->settle;
+    if (still || (FC_WITH_NOISY_HOLDS && near)) {
+        const uint32_t j = c - d->settle, count = BlockN(d, j);
+        const fc_block *const b = Block(d, j);
+        double s[3], ss[3];
+        for (k = 0; k < 3; k++) {
+            const double m = b->mean[k];
+            s[k] = (double)count * m;
+            ss[k] = s[k] * m + b->m2[k];
+        }
+#if FC_WITH_NOISY_HOLDS
+        if (near) {
+            NearAdd(d, b, count, s, ss);
+        }
+#endif
+        if (still) {
+            RunAdd(d, b, count, s, ss);
+        }
+    }
     return status;
+}
+
+/* Within the float range (C99 leaves the conversion of a double beyond it undefined): a
+ * minimum and a maximum, no branch. */
+static float ToFloat(double x)
+{
+    x = x < 3.4028234663852886e38 ? x : 3.4028234663852886e38;
+    return (float)(x > -3.4028234663852886e38 ? x : -3.4028234663852886e38);
 }
 
 static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
 {
-    fc_block *const b = &d->ring[d->blocks % FC_DETECT_RING];
+    fc_block *const b = &d->ring[d->slot];
+    const double inverse = 1.0 / d->bn;
+    const uint32_t j = d->blocks, width = 2u * d->half + 1u;
+    float mean[3], m2[3], gyro[3];
     int k;
     for (k = 0; k < 3; k++) {
-        const double m = d->bs[k] / d->bn;
-        const double m2 = d->bss[k] - d->bs[k] * m;
-        b->mean[k] = fc_la_to_float(m);
-        b->m2[k] = fc_la_to_float(m2 > 0.0 ? m2 : 0.0);
-        b->gyro[k] = fc_la_to_float(d->bg[k] / d->bn);
+        const double m = d->bs[k] * inverse;
+        const double s2 = d->bss[k] - d->bs[k] * m;
+        mean[k] = ToFloat(m);
+        m2[k] = ToFloat(s2 > 0.0 ? s2 : 0.0);
+        gyro[k] = ToFloat(d->bg[k] * inverse); /* a mean of floats */
         d->bs[k] = d->bss[k] = d->bg[k] = 0.0;
     }
-    b->n = d->bn;
-    b->t_first = fc_la_to_float(d->bt0);
-    b->t_last = fc_la_to_float(d->bt1);
+    if (d->bn != d->length) {
+        d->tail = j;
+        d->tail_n = d->bn;
+    }
+    /* A full window ending at the last block slides on to this one (Judge's next window):
+     * this block in, the oldest out, one pass, before this block can take the oldest's slot. */
+    if (d->win_hi == j && d->win_hi - d->win_lo == width && d->win_lo + 1u < d->win_fresh) {
+        const fc_block *const old = Block(d, d->win_lo);
+        const double n = BlockN(d, j), n_old = BlockN(d, d->win_lo);
+        d->wn += n - n_old;
+        for (k = 0; k < 3; k++) {
+            const double m = mean[k], m_old = old->mean[k];
+            d->ws[k] += n * m - n_old * m_old;
+            d->wss[k] += (n * m * m + m2[k]) - (n_old * m_old * m_old + old->m2[k]);
+            d->wg[k] += n * gyro[k] - n_old * old->gyro[k];
+        }
+        d->win_lo++;
+        d->win_hi++;
+    }
+    for (k = 0; k < 3; k++) {
+        b->mean[k] = mean[k];
+        b->m2[k] = m2[k];
+        b->gyro[k] = gyro[k];
+    }
+    b->t_first = ToFloat(d->bt0);
+    b->t_last = ToFloat(d->bt1);
     d->bn = 0u;
     d->blocks++;
+    d->slot = d->slot + 1u < FC_DETECT_RING ? d->slot + 1u : 0u;
     if (d->blocks > d->half) {
         const uint32_t c = d->blocks - 1u - d->half;
         d->decided = c + 1u;
@@ -598,11 +668,6 @@ fc_status fc_detect_update(fc_detector *const d, const double t_s, const float a
     double x0, x1, x2, w0, w1, w2, q0, q1, q2;
     if (d == NULL || accel == NULL || poses == NULL) {
         return FC_ERR_NULL;
-    }
-    if (!d->started) {
-        d->ref[0] = accel[0];
-        d->ref[1] = accel[1];
-        d->ref[2] = accel[2];
     }
     /* Without a gyro reading the sample is taken at the still level: no rotation seen. */
     if (gyro != NULL) {
@@ -630,8 +695,14 @@ fc_status fc_detect_update(fc_detector *const d, const double t_s, const float a
             return FC_ERR_NONFINITE;
         }
     }
-    d->started = 1;
     if (d->bn == 0u) {
+        if (!d->started) { /* every sum is about the first sample (ref was 0 for its test) */
+            d->started = 1;
+            d->ref[0] = accel[0];
+            d->ref[1] = accel[1];
+            d->ref[2] = accel[2];
+            x0 = x1 = x2 = q0 = q1 = q2 = 0.0;
+        }
         d->bt0 = t_s;
     }
     d->bs[0] += x0;

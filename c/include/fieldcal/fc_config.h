@@ -11,10 +11,11 @@
 #define FC_MAX_POSES 32
 #endif
 
-/** Blocks of the detector's ring (48 bytes each): at least the centred window (2·half + 1,
- * 11 at the default 10 blocks per window) and half + settle + 1. */
+/** Blocks of the detector's ring (44 bytes each): at least the centred window (2·half + 1,
+ * 11 at the default 10 blocks per window) and half + settle + 1 (settle_s up to half a window
+ * at the defaults). */
 #ifndef FC_DETECT_RING
-#define FC_DETECT_RING 12
+#define FC_DETECT_RING 11
 #endif
 
 /** 1: the detector also keeps holds noisier than the still noise (hand-held) as poses of

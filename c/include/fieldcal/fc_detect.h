@@ -59,14 +59,14 @@ typedef struct {
 /** The defaults of static.DetectorSettings, at 100 Hz, gate off. */
 extern const fc_detect_cfg fc_detect_default_cfg;
 
-/** One block's statistics (private). */
+/** One block's statistics (private). Its sample count is not kept: every block has `length`
+ * samples but the last one fc_detect_finish completes (fc_detector.tail_n). */
 typedef struct {
     /* time of its first and last sample, s: float, as the poses report them */
     float t_first, t_last;
     float mean[3];          /* accel mean minus the stream's reference sample, raw units */
     float m2[3];            /* Σ (x − mean)², raw units² */
     float gyro[3];          /* gyro mean, raw units */
-    uint32_t n;
 } fc_block;
 
 /** The batch means of a pose being built, for every batch size of 1 .. FC_BATCHES blocks
@@ -97,14 +97,18 @@ typedef struct {
     uint32_t bn;
     fc_block ring[FC_DETECT_RING];
     uint32_t blocks;        /* blocks completed */
-    /* the window's sums over blocks [win_lo, win_hi) (about ref, double) */
-    uint32_t win_lo, win_hi;
+    uint32_t slot;          /* ring slot of the next block */
+    /* the sample count of block `tail` (the one fc_detect_finish completes, if short) */
+    uint32_t tail, tail_n;
+    /* the window's sums over blocks [win_lo, win_hi) (about ref, double), summed afresh when
+     * win_lo reaches win_fresh */
+    uint32_t win_lo, win_hi, win_fresh;
     double wn, ws[3], wss[3], wg[3];
     uint32_t decided;       /* blocks judged */
     double gyro_level[3], gyro_level_n;
     /* current run of still blocks and the pose it builds (sums about ref, double) */
     int in_run;
-    uint32_t run_first, run_blocks;
+    uint32_t run_first;
     double ps[3], pss[3];
     float pt0, pt1;
     uint32_t pn;
