@@ -507,8 +507,9 @@ static int GyroQuiet(fc_detector *const d, const double wm[3], const double g[3]
      * gate, so that turning about gravity (let through above) does not pull it. */
     if (accel_still && quiet && perp + along * along <= gate2) {
         d->gyro_level_n += 1.0;
+        inverse = 1.0 / d->gyro_level_n;
         for (k = 0; k < 3; k++) {
-            d->gyro_level[k] += (g[k] - d->gyro_level[k]) / d->gyro_level_n;
+            d->gyro_level[k] += (g[k] - d->gyro_level[k]) * inverse;
         }
     }
     return quiet;
@@ -602,8 +603,7 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
     return status;
 }
 
-/* Within the float range (C99 leaves the conversion of a double beyond it undefined): a
- * minimum and a maximum, no branch. */
+/* Within the float range (C99 leaves the conversion of a double beyond it undefined). */
 static float ToFloat(double x)
 {
     x = x < 3.4028234663852886e38 ? x : 3.4028234663852886e38;
@@ -613,44 +613,66 @@ static float ToFloat(double x)
 static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
 {
     fc_block *const b = &d->ring[d->slot];
-    const double inverse = 1.0 / d->bn;
-    const uint32_t j = d->blocks, width = 2u * d->half + 1u;
-    float mean[3], m2[3], gyro[3];
+    const double inverse = 1.0 / d->bn, n = d->length;
+    const uint32_t j = d->blocks;
+    double out[3][3] = {{0.0}};
+    /* A full window ending at the last block slides on to this one (Judge's next window):
+     * this block in, the oldest out, in one pass; the oldest's sums are taken first, as this
+     * block may take its slot. Both are of length samples: only fc_detect_finish completes a
+     * shorter one, and the window then stops sliding on. */
+    const int slide = d->win_hi == j && d->win_hi - d->win_lo == 2u * d->half + 1u
+                      && d->win_lo + 1u < d->win_fresh && d->bn == d->length;
     int k;
+    if (slide) {
+        const fc_block *const old = Block(d, d->win_lo);
+        for (k = 0; k < 3; k++) {
+            out[0][k] = n * old->mean[k];
+            out[1][k] = n * old->mean[k] * old->mean[k] + old->m2[k];
+            out[2][k] = n * old->gyro[k];
+        }
+    }
+    /* In the float range (C99 leaves converting a double beyond it undefined) when the sums
+     * of squares are: the means are then under their square roots and the scatters under
+     * them. One test a block; ToFloat only for blocks of enormous values. */
+    if (d->bss[0] + d->bss[1] + d->bss[2] + fabs(d->bg[0]) + fabs(d->bg[1]) + fabs(d->bg[2])
+            + fabs(d->bt0) + fabs(d->bt1) < 1e38) {
+        for (k = 0; k < 3; k++) {
+            const double m = d->bs[k] * inverse;
+            const double s2 = d->bss[k] - d->bs[k] * m;
+            b->mean[k] = (float)m;
+            b->m2[k] = (float)(s2 > 0.0 ? s2 : 0.0);
+            b->gyro[k] = (float)(d->bg[k] * inverse);
+        }
+        b->t_first = (float)d->bt0;
+        b->t_last = (float)d->bt1;
+    } else {
+        for (k = 0; k < 3; k++) {
+            const double m = d->bs[k] * inverse;
+            const double s2 = d->bss[k] - d->bs[k] * m;
+            b->mean[k] = ToFloat(m);
+            b->m2[k] = ToFloat(s2 > 0.0 ? s2 : 0.0);
+            b->gyro[k] = ToFloat(d->bg[k] * inverse);
+        }
+        b->t_first = ToFloat(d->bt0);
+        b->t_last = ToFloat(d->bt1);
+    }
     for (k = 0; k < 3; k++) {
-        const double m = d->bs[k] * inverse;
-        const double s2 = d->bss[k] - d->bs[k] * m;
-        mean[k] = ToFloat(m);
-        m2[k] = ToFloat(s2 > 0.0 ? s2 : 0.0);
-        gyro[k] = ToFloat(d->bg[k] * inverse); /* a mean of floats */
         d->bs[k] = d->bss[k] = d->bg[k] = 0.0;
+    }
+    if (slide) {
+        for (k = 0; k < 3; k++) {
+            const double m = b->mean[k];
+            d->ws[k] += n * m - out[0][k];
+            d->wss[k] += (n * m * m + b->m2[k]) - out[1][k];
+            d->wg[k] += n * b->gyro[k] - out[2][k];
+        }
+        d->win_lo++;
+        d->win_hi++;
     }
     if (d->bn != d->length) {
         d->tail = j;
         d->tail_n = d->bn;
     }
-    /* A full window ending at the last block slides on to this one (Judge's next window):
-     * this block in, the oldest out, one pass, before this block can take the oldest's slot. */
-    if (d->win_hi == j && d->win_hi - d->win_lo == width && d->win_lo + 1u < d->win_fresh) {
-        const fc_block *const old = Block(d, d->win_lo);
-        const double n = BlockN(d, j), n_old = BlockN(d, d->win_lo);
-        d->wn += n - n_old;
-        for (k = 0; k < 3; k++) {
-            const double m = mean[k], m_old = old->mean[k];
-            d->ws[k] += n * m - n_old * m_old;
-            d->wss[k] += (n * m * m + m2[k]) - (n_old * m_old * m_old + old->m2[k]);
-            d->wg[k] += n * gyro[k] - n_old * old->gyro[k];
-        }
-        d->win_lo++;
-        d->win_hi++;
-    }
-    for (k = 0; k < 3; k++) {
-        b->mean[k] = mean[k];
-        b->m2[k] = m2[k];
-        b->gyro[k] = gyro[k];
-    }
-    b->t_first = ToFloat(d->bt0);
-    b->t_last = ToFloat(d->bt1);
     d->bn = 0u;
     d->blocks++;
     d->slot = d->slot + 1u < FC_DETECT_RING ? d->slot + 1u : 0u;
@@ -666,7 +688,13 @@ fc_status fc_detect_update(fc_detector *const d, const double t_s, const float a
                            const float gyro[3], fc_poses *const poses)
 {
     double x0, x1, x2, w0, w1, w2, q0, q1, q2;
-    if (d == NULL || accel == NULL || poses == NULL) {
+    if (d == NULL) {
+        return FC_ERR_NULL;
+    }
+    if (accel == NULL) {
+        return FC_ERR_NULL;
+    }
+    if (poses == NULL) {
         return FC_ERR_NULL;
     }
     /* Without a gyro reading the sample is taken at the still level: no rotation seen. */
@@ -689,8 +717,8 @@ fc_status fc_detect_update(fc_detector *const d, const double t_s, const float a
      * the sum and an inf gives inf or NaN, and v − v is 0 only for a finite v (the squares of
      * float differences and the float gyro cannot overflow a double; t_s adds to them without
      * overflow as long as it is finite). */
-    {
-        const double v = (q0 + q1 + q2) + (w0 + w1 + w2) + t_s;
+    {   /* in pairs, as the sums below take them */
+        const double v = ((q0 + w0) + (q1 + w1)) + ((q2 + w2) + t_s);
         if (!(v - v == 0.0)) {
             return FC_ERR_NONFINITE;
         }
