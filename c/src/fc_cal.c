@@ -33,10 +33,10 @@ fc_status fc_cal_check(const fc_triad_cal_f32 *const cal)
     return FC_OK;
 }
 
-fc_status fc_apply_array_f32(const fc_triad_cal_f32 *const cal, const float *const raw,
-                             float *const out, size_t n)
+fc_status fc_apply_array_f32(const fc_triad_cal_f32 *const cal, const float *raw,
+                             float *out, size_t n)
 {
-    size_t i;
+    const float *end;
     const fc_status status = fc_cal_check(cal);
     float m00, m01, m02, m10, m11, m12, m20, m21, m22, b0, b1, b2;
     if (status != FC_OK) {
@@ -52,17 +52,18 @@ fc_status fc_apply_array_f32(const fc_triad_cal_f32 *const cal, const float *con
     m10 = cal->m[1][0], m11 = cal->m[1][1], m12 = cal->m[1][2];
     m20 = cal->m[2][0], m21 = cal->m[2][1], m22 = cal->m[2][2];
     b0 = cal->b[0], b1 = cal->b[1], b2 = cal->b[2];
-    for (i = 0; i < n; i++) {
-        const float *const r = raw + 3 * i;
-        float *const o = out + 3 * i;
-        const float d0 = r[0] - b0, d1 = r[1] - b1, d2 = r[2] - b2;
+    end = raw + 3 * n;
+    for (; raw != end; raw += 3, out += 3) {
+        const float d0 = raw[0] - b0, d1 = raw[1] - b1, d2 = raw[2] - b2;
         const float o0 = m00 * d0 + m01 * d1 + m02 * d2;
-        o[0] = o0;
-        o[1] = m10 * d0 + m11 * d1 + m12 * d2;
-        o[2] = m20 * d0 + m21 * d1 + m22 * d2;
         /* A NaN or inf in raw − b reaches every component (0 · inf is NaN), so the first one
-         * tells (x − x is 0 for a finite x): one test per sample, after the arithmetic. */
-        if (!(o0 - o0 == 0.0f)) {
+         * tells: o0 − o0 is 0 for a finite o0 and NaN otherwise, so one self-comparison (no
+         * zero to compare with) a sample, after the arithmetic. */
+        const float z = o0 - o0;
+        out[0] = o0;
+        out[1] = m10 * d0 + m11 * d1 + m12 * d2;
+        out[2] = m20 * d0 + m21 * d1 + m22 * d2;
+        if (z != z) {
             return FC_ERR_NONFINITE;
         }
     }
