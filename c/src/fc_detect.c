@@ -113,7 +113,7 @@ static uint32_t BlockN(const fc_detector *const d, const uint32_t j)
  * count is a multiple of it (one division for each that does). Python takes count // 20
  * blocks a batch (at most FC_BATCHES here) with count the pose's final one, so sizes under
  * the count so far // 20 can no longer be the pose's and are not kept up. */
-static void AddBatches(fc_batches *const a, const fc_block *const b, const uint32_t count)
+static inline void AddBatches(fc_batches *const a, const fc_block *const b, const uint32_t count)
 {
     const float n = (float)count;
     uint32_t j;
@@ -615,14 +615,14 @@ static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
     fc_block *const b = &d->ring[d->slot];
     const double inverse = 1.0 / d->bn, n = d->length;
     const uint32_t j = d->blocks;
-    double out[3][3] = {{0.0}};
+    double out[3][3];
     /* A full window ending at the last block slides on to this one (Judge's next window):
      * this block in, the oldest out, in one pass; the oldest's sums are taken first, as this
      * block may take its slot. Both are of length samples: only fc_detect_finish completes a
      * shorter one, and the window then stops sliding on. */
     const int slide = d->win_hi == j && d->win_hi - d->win_lo == 2u * d->half + 1u
                       && d->win_lo + 1u < d->win_fresh && d->bn == d->length;
-    int k;
+    int k, big;
     if (slide) {
         const fc_block *const old = Block(d, d->win_lo);
         for (k = 0; k < 3; k++) {
@@ -633,29 +633,20 @@ static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
     }
     /* In the float range (C99 leaves converting a double beyond it undefined) when the sums
      * of squares are: the means are then under their square roots and the scatters under
-     * them. One test a block; ToFloat only for blocks of enormous values. */
-    if (d->bss[0] + d->bss[1] + d->bss[2] + fabs(d->bg[0]) + fabs(d->bg[1]) + fabs(d->bg[2])
-            + fabs(d->bt0) + fabs(d->bt1) < 1e38) {
-        for (k = 0; k < 3; k++) {
-            const double m = d->bs[k] * inverse;
-            const double s2 = d->bss[k] - d->bs[k] * m;
-            b->mean[k] = (float)m;
-            b->m2[k] = (float)(s2 > 0.0 ? s2 : 0.0);
-            b->gyro[k] = (float)(d->bg[k] * inverse);
-        }
-        b->t_first = (float)d->bt0;
-        b->t_last = (float)d->bt1;
-    } else {
-        for (k = 0; k < 3; k++) {
-            const double m = d->bs[k] * inverse;
-            const double s2 = d->bss[k] - d->bs[k] * m;
-            b->mean[k] = ToFloat(m);
-            b->m2[k] = ToFloat(s2 > 0.0 ? s2 : 0.0);
-            b->gyro[k] = ToFloat(d->bg[k] * inverse);
-        }
-        b->t_first = ToFloat(d->bt0);
-        b->t_last = ToFloat(d->bt1);
+     * them. One test a block; ToFloat only for blocks of enormous values (the loop is
+     * unswitched on it where speed is asked for, -O2 and up). */
+    big = !(d->bss[0] + d->bss[1] + d->bss[2] + fabs(d->bg[0]) + fabs(d->bg[1])
+            + fabs(d->bg[2]) + fabs(d->bt0) + fabs(d->bt1) < 1e38);
+    for (k = 0; k < 3; k++) {
+        const double m = d->bs[k] * inverse;
+        const double s2 = d->bss[k] - d->bs[k] * m;
+        const double g = d->bg[k] * inverse;
+        b->mean[k] = big ? ToFloat(m) : (float)m;
+        b->m2[k] = big ? ToFloat(s2 > 0.0 ? s2 : 0.0) : (float)(s2 > 0.0 ? s2 : 0.0);
+        b->gyro[k] = big ? ToFloat(g) : (float)g;
     }
+    b->t_first = big ? ToFloat(d->bt0) : (float)d->bt0;
+    b->t_last = big ? ToFloat(d->bt1) : (float)d->bt1;
     for (k = 0; k < 3; k++) {
         d->bs[k] = d->bss[k] = d->bg[k] = 0.0;
     }
@@ -717,9 +708,9 @@ fc_status fc_detect_update(fc_detector *const d, const double t_s, const float a
      * the sum and an inf gives inf or NaN, and v − v is 0 only for a finite v (the squares of
      * float differences and the float gyro cannot overflow a double; t_s adds to them without
      * overflow as long as it is finite). */
-    {   /* in pairs, as the sums below take them */
-        const double v = ((q0 + w0) + (q1 + w1)) + ((q2 + w2) + t_s);
-        if (!(v - v == 0.0)) {
+    {   /* v − v is 0 or NaN: one self-comparison */
+        const double v = q0 + q1 + q2 + w0 + w1 + w2 + t_s, z = v - v;
+        if (z != z) {
             return FC_ERR_NONFINITE;
         }
     }
