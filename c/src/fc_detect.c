@@ -60,7 +60,10 @@ fc_status fc_detect_init(fc_detector *const d, const fc_detect_cfg *const cfg)
         return FC_ERR_SETTINGS;
     }
     memset(d, 0, sizeof *d);
-    d->cfg = *cfg;
+    d->noise_floor = cfg->noise_floor;
+    d->gyro_scale = cfg->gyro_rad_s_per_unit;
+    d->gyro_gate = cfg->gyro_gate_rad_s;
+    d->track = cfg->noise_reference == 0.0f;
     window_samples = (double)cfg->window_s * cfg->rate_hz;
     d->length = RoundEven(window_samples / cfg->blocks_per_window);
     if (d->length < 1u) {
@@ -481,8 +484,8 @@ static int GyroQuiet(fc_detector *const d, const double wm[3], const double g[3]
 {
     int k, quiet;
     double up[3], norm = 0.0, w[3], along = 0.0, perp = 0.0, inverse;
-    const double gate2 = (double)d->cfg.gyro_gate_rad_s * d->cfg.gyro_gate_rad_s;
-    if (d->gyro_level_n == 0.0) {
+    const double gate2 = (double)d->gyro_gate * d->gyro_gate;
+    if (d->gyro_level_n == 0u) {
         for (k = 0; k < 3; k++) {
             d->gyro_level[k] = g[k];
         }
@@ -490,7 +493,7 @@ static int GyroQuiet(fc_detector *const d, const double wm[3], const double g[3]
     for (k = 0; k < 3; k++) {
         up[k] = wm[k] + d->ref[k];
         norm += up[k] * up[k];
-        w[k] = (g[k] - d->gyro_level[k]) * d->cfg.gyro_rad_s_per_unit;
+        w[k] = (g[k] - d->gyro_level[k]) * d->gyro_scale;
     }
     /* one square root and one division a block; the rates are compared squared */
     inverse = norm > 0.0 ? 1.0 / sqrt(norm) : 0.0;
@@ -506,7 +509,7 @@ static int GyroQuiet(fc_detector *const d, const double wm[3], const double g[3]
     /* The still level: a running mean over the windows whose whole rate is under the
      * gate, so that turning about gravity (let through above) does not pull it. */
     if (accel_still && quiet && perp + along * along <= gate2) {
-        d->gyro_level_n += 1.0;
+        d->gyro_level_n++;
         inverse = 1.0 / d->gyro_level_n;
         for (k = 0; k < 3; k++) {
             d->gyro_level[k] += (g[k] - d->gyro_level[k]) * inverse;
@@ -538,7 +541,7 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
     }
     if (n >= d->full_samples) {
         if (!d->learned) {
-            d->reference = trace > d->cfg.noise_floor ? trace : d->cfg.noise_floor;
+            d->reference = trace > d->noise_floor ? trace : d->noise_floor;
             d->learned = 1;
         }
         still = trace < d->ratio * d->reference;
@@ -548,15 +551,15 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
         near = still;
 #endif
     }
-    if (near && d->cfg.gyro_rad_s_per_unit > 0.0f) {
+    if (near && d->gyro_scale > 0.0f) {
         near = GyroQuiet(d, wm, g, still);
         still = still && near;
     }
-    if (still && d->cfg.noise_reference == 0.0f) {
+    if (still && d->track) {
         /* Track the median of the still windows, as static._noise_reference takes it. */
         d->reference *= trace > d->reference ? 1.0 + TRACK_STEP : 1.0 - TRACK_STEP;
-        if (d->reference < d->cfg.noise_floor) {
-            d->reference = d->cfg.noise_floor;
+        if (d->reference < d->noise_floor) {
+            d->reference = d->noise_floor;
         }
     }
     if (!still && d->in_run) {
@@ -698,9 +701,9 @@ fc_status fc_detect_update(fc_detector *const d, const double t_s, const float a
         w1 = d->gyro_level[1];
         w2 = d->gyro_level[2];
     }
-    x0 = accel[0] - d->ref[0];
-    x1 = accel[1] - d->ref[1];
-    x2 = accel[2] - d->ref[2];
+    x0 = (double)accel[0] - d->ref[0];
+    x1 = (double)accel[1] - d->ref[1];
+    x2 = (double)accel[2] - d->ref[2];
     q0 = x0 * x0;
     q1 = x1 * x1;
     q2 = x2 * x2;

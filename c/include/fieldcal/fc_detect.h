@@ -85,7 +85,9 @@ typedef struct {
 
 /** Detector state. All members are private. */
 typedef struct {
-    fc_detect_cfg cfg;
+    /* the settings used after fc_detect_init (fc_detect_cfg), and the counts from them */
+    float noise_floor, gyro_scale, gyro_gate;
+    int track;              /* the reference follows the still windows (noise_reference 0) */
     uint32_t length, half, settle, min_samples, full_samples;
     float ratio;
     double reference;       /* current still-window variance trace, raw units² */
@@ -105,7 +107,8 @@ typedef struct {
     uint32_t win_lo, win_hi, win_fresh;
     double wn, ws[3], wss[3], wg[3];
     uint32_t decided;       /* blocks judged */
-    double gyro_level[3], gyro_level_n;
+    double gyro_level[3];
+    uint32_t gyro_level_n;  /* windows in the gyro's still level */
     /* current run of still blocks and the pose it builds (sums about ref, double) */
     int in_run;
     uint32_t run_first;
