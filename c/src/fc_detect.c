@@ -116,7 +116,7 @@ static uint32_t BlockN(const fc_detector *const d, const uint32_t j)
  * count is a multiple of it (one division for each that does). Python takes count // 20
  * blocks a batch (at most FC_BATCHES here) with count the pose's final one, so sizes under
  * the count so far // 20 can no longer be the pose's and are not kept up. */
-static inline void AddBatches(fc_batches *const a, const fc_block *const b, const uint32_t count)
+static void AddBatches(fc_batches *const a, const fc_block *const b, const uint32_t count)
 {
     const float n = (float)count;
     uint32_t j;
@@ -408,7 +408,7 @@ static void OpenNear(fc_detector *const d, const uint32_t c, const fc_poses *con
 #endif /* FC_WITH_NOISY_HOLDS */
 
 /* Add (sign 1) or remove (sign −1) block j to the window's sums. */
-static void WindowAdd(fc_detector *const d, const uint32_t j, const double sign)
+static inline void WindowAdd(fc_detector *const d, const uint32_t j, const double sign)
 {
     const fc_block *const b = Block(d, j);
     const double n = sign * BlockN(d, j);
@@ -616,23 +616,16 @@ static float ToFloat(double x)
 static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
 {
     fc_block *const b = &d->ring[d->slot];
-    const double inverse = 1.0 / d->bn, n = d->length;
+    const double inverse = 1.0 / d->bn;
     const uint32_t j = d->blocks;
-    double out[3][3];
     /* A full window ending at the last block slides on to this one (Judge's next window):
-     * this block in, the oldest out, in one pass; the oldest's sums are taken first, as this
-     * block may take its slot. Both are of length samples: only fc_detect_finish completes a
-     * shorter one, and the window then stops sliding on. */
+     * the oldest out before this block can take its slot, this one in. Not for a short last
+     * block (fc_detect_finish), nor when Judge sums the window afresh. */
     const int slide = d->win_hi == j && d->win_hi - d->win_lo == 2u * d->half + 1u
                       && d->win_lo + 1u < d->win_fresh && d->bn == d->length;
     int k, big;
     if (slide) {
-        const fc_block *const old = Block(d, d->win_lo);
-        for (k = 0; k < 3; k++) {
-            out[0][k] = n * old->mean[k];
-            out[1][k] = n * old->mean[k] * old->mean[k] + old->m2[k];
-            out[2][k] = n * old->gyro[k];
-        }
+        WindowAdd(d, d->win_lo++, -1.0);
     }
     /* In the float range (C99 leaves converting a double beyond it undefined) when the sums
      * of squares are: the means are then under their square roots and the scatters under
@@ -653,16 +646,6 @@ static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
     for (k = 0; k < 3; k++) {
         d->bs[k] = d->bss[k] = d->bg[k] = 0.0;
     }
-    if (slide) {
-        for (k = 0; k < 3; k++) {
-            const double m = b->mean[k];
-            d->ws[k] += n * m - out[0][k];
-            d->wss[k] += (n * m * m + b->m2[k]) - out[1][k];
-            d->wg[k] += n * b->gyro[k] - out[2][k];
-        }
-        d->win_lo++;
-        d->win_hi++;
-    }
     if (d->bn != d->length) {
         d->tail = j;
         d->tail_n = d->bn;
@@ -670,6 +653,9 @@ static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
     d->bn = 0u;
     d->blocks++;
     d->slot = d->slot + 1u < FC_DETECT_RING ? d->slot + 1u : 0u;
+    if (slide) {
+        WindowAdd(d, d->win_hi++, 1.0);
+    }
     if (d->blocks > d->half) {
         const uint32_t c = d->blocks - 1u - d->half;
         d->decided = c + 1u;
