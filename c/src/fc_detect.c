@@ -28,16 +28,27 @@ const fc_detect_cfg fc_detect_default_cfg = {
     100.0f, 1.0f, 0.25f, 1.0f, 10u, 0.0f, 0.0f, 0.0f, 0.0f, 0.00872664626f,
 };
 
-/* Python's round(): halves to even, so block counts equal static.py's. */
-static uint32_t RoundEven(const double x)
+/* Python's round() of a count x ≥ 0: halves to even, so block counts equal static.py's.
+ * Beyond 1e9 (settings the ring rejects anyway) 1e9, so that the conversion is defined; the
+ * truncation of a non-negative x is its floor (no libm floor: 264 B on the M4F). */
+static uint32_t RoundEven(double x)
 {
-    const double f = floor(x);
-    const double r = x - f;
-    uint32_t i = (uint32_t)f;
+    uint32_t i;
+    double r;
+    x = x < 1e9 ? x : 1e9;
+    i = (uint32_t)x;
+    r = x - i;
     if (r > 0.5 || (r == 0.5 && (i % 2u) == 1u)) {
         i++;
     }
     return i;
+}
+
+/* The least count ≥ x, for 0 ≤ x ≤ 2e9 (no libm ceil: 256 B on the M4F). */
+static uint32_t CeilCount(const double x)
+{
+    const uint32_t i = (uint32_t)x;
+    return i < x ? i + 1u : i;
 }
 
 fc_status fc_detect_init(fc_detector *const d, const fc_detect_cfg *const cfg)
@@ -78,8 +89,8 @@ fc_status fc_detect_init(fc_detector *const d, const fc_detect_cfg *const cfg)
         return FC_ERR_SETTINGS;
     }
     d->tail = UINT32_MAX;
-    d->min_samples = (uint32_t)ceil((double)cfg->min_pose_s * cfg->rate_hz);
-    d->full_samples = (uint32_t)ceil(0.9 * (2u * d->half + 1u) * d->length);
+    d->min_samples = CeilCount((double)cfg->min_pose_s * cfg->rate_hz);
+    d->full_samples = CeilCount(0.9 * (2u * d->half + 1u) * d->length);
     if (cfg->threshold_ratio > 0.0f) {
         d->ratio = cfg->threshold_ratio;
     } else {
