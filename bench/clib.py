@@ -17,8 +17,10 @@ memory, and instructions per sample.
   double accumulation is libgcc's software double, counted in the linked image.
 - Stack: GCC's -fstack-usage and -fcallgraph-info=su on the Cortex-M4F build, the deepest
   path from each entry point; the state structs' sizes from the same build.
-- Instructions per sample: valgrind --tool=callgrind on the host (-O2), inclusive instructions
-  of fc_apply_array_f32 and fc_detect_update over 10⁵ samples.
+- Instructions per sample: valgrind --tool=callgrind on the host (the library as CMake's
+  Release builds it, -O3, with -g; the harness -O2), inclusive instructions of
+  fc_apply_array_f32 and fc_detect_update over 10⁵ samples, and the detector's split by the
+  source function each instruction comes from (inlined helpers counted as themselves).
 """
 
 from __future__ import annotations
@@ -281,7 +283,8 @@ def config_image(tmp: Path, defines: list[str], as_float: bool = False) -> dict[
     stub.write_text('#include "fieldcal/fieldcal.h"\n#include "firmware.h"\n' + STUB)
     sizes = tmp / "sizes.c"
     sizes.write_text('#include "fieldcal/fieldcal.h"\n' + "\n".join(
-        f"const unsigned size_{name} = sizeof({name});" for name in ("fc_detector", "fc_poses")))
+        f"const unsigned size_{name} = sizeof({name});" for name in ("fc_detector", "fc_poses"))
+        + "\nconst unsigned size_ring = sizeof(((fc_detector *)0)->ring);")
     for source in [*sources, stub, sizes]:
         if as_float and source.parent != tmp:
             wrapped = tmp / f"float_{source.name}"
@@ -302,7 +305,8 @@ def config_image(tmp: Path, defines: list[str], as_float: bool = False) -> dict[
     groups = code_groups(image, [o for o in objects if o.stem not in ("stub", "sizes")])
     return {"flash": t + d - et - ed, "ram": d + b - ed - eb, "groups": groups,
             "detector": read_constant(tmp / "sizes.o", "size_fc_detector"),
-            "poses": read_constant(tmp / "sizes.o", "size_fc_poses")}
+            "poses": read_constant(tmp / "sizes.o", "size_fc_poses"),
+            "ring": read_constant(tmp / "sizes.o", "size_ring")}
 
 
 def config_lines(tmp: Path) -> tuple[list[str], dict[str, float]]:
@@ -326,6 +330,10 @@ def config_lines(tmp: Path) -> tuple[list[str], dict[str, float]]:
         if i == 4:
             figures["state_min"] = float(found["detector"]) + float(found["poses"])  # type: ignore[arg-type]
         figures[f"flash{i}"] = float(found["flash"])  # type: ignore[arg-type]
+        figures[f"code{i}"] = float(groups.get("fieldcal", 0))
+        figures[f"libgcc{i}"] = float(groups.get("libgcc software double", 0))
+        for part in ("detector", "poses", "ring"):
+            figures[f"{part}{i}"] = float(found[part])  # type: ignore[arg-type]
     lines += ["", "What each component adds (differences of the rows above): the refinement "
               f"{figures['flash0'] - figures['flash1']:.0f} B, the coverage and its advice "
               f"{figures['flash1'] - figures['flash2']:.0f} B, the noisier holds "
@@ -476,8 +484,9 @@ int main(void)
 """
 
 
-def callgrind(lib: Path, tmp: Path, defines: list[str]) -> tuple[str, str]:
-    """callgrind_annotate's inclusive and exclusive listings of CALLGRIND_MAIN on ``lib``."""
+def callgrind(lib: Path, tmp: Path, defines: list[str]) -> tuple[str, str, dict[str, float]]:
+    """callgrind_annotate's inclusive and exclusive listings of CALLGRIND_MAIN on ``lib``, and
+    fc_detect.c's instructions a sample by source function (by_source)."""
     tmp.mkdir(parents=True, exist_ok=True)
     source = tmp / "cg.c"
     source.write_text(CALLGRIND_MAIN)
@@ -487,7 +496,42 @@ def callgrind(lib: Path, tmp: Path, defines: list[str]) -> tuple[str, str]:
     out = tmp / "callgrind.out"
     run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", str(binary)])
     return (run(["callgrind_annotate", "--inclusive=yes", str(out)]),
-            run(["callgrind_annotate", str(out)]))
+            run(["callgrind_annotate", str(out)]), by_source(out, C / "src" / "fc_detect.c"))
+
+
+def by_source(out: Path, source: Path) -> dict[str, float]:
+    """Instructions a sample executed on the lines of ``source``, by the function whose body
+    holds the line (so an inlined helper counts as itself), from callgrind's line costs."""
+    owner, current = {}, "?"
+    for number, text in enumerate(source.read_text().splitlines(), 1):
+        match = re.match(r"^(?:static |inline )*[\w ]+?\**\b(\w+)\(", text)
+        if match and not text.endswith(";"):
+            current = match.group(1)
+        owner[number] = current
+    names: dict[str, str] = {}
+    totals: dict[str, int] = {}
+    here, line, skip = "", 0, False
+    for row in out.read_text().splitlines():
+        named = re.match(r"^(fl|fi|fe|cfi|cfl)=\((\d+)\)(?: (.*))?$", row)
+        if named:
+            if named.group(3):
+                names[named.group(2)] = named.group(3)
+            if named.group(1) in ("fl", "fi", "fe"):
+                here = names[named.group(2)]
+            continue
+        if row.startswith("calls="):
+            skip = True  # the next cost line is the call's inclusive cost
+            continue
+        cost = re.match(r"^([+-]?\d+|\*) (\d+)$", row)
+        if cost:
+            position = cost.group(1)
+            line = line if position == "*" else (
+                line + int(position) if position[0] in "+-" else int(position))
+            if not skip and here.endswith(source.name):
+                totals[owner.get(line, "?")] = totals.get(owner.get(line, "?"), 0) + int(
+                    cost.group(2))
+            skip = False
+    return {name: total / 100000 for name, total in totals.items()}
 
 
 def per_sample(annotated: str, name: str) -> float:
@@ -499,22 +543,25 @@ def per_sample(annotated: str, name: str) -> float:
 def instructions(lib: Path, quiet_lib: Path, tmp: Path) -> tuple[list[str], dict[str, float]]:
     """Instructions a sample of apply and of the detector, with and without noisier holds,
     and the detector's split over its functions (exclusive)."""
-    lines = ["| function | instructions per sample (host x86-64, -O2) |", "|---|---|"]
+    lines = ["| function | instructions per sample (host x86-64, library -O3) |", "|---|---|"]
     figures: dict[str, float] = {}
-    inclusive, exclusive = callgrind(lib, tmp / "full", [])
+    inclusive, _, split_full = callgrind(lib, tmp / "full", [])
     for name in ("apply_inline", "fc_apply_array_f32", "fc_detect_update"):
         label = "fc_apply_f32 (inline, in a loop)" if name == "apply_inline" else name
         figures[name] = per_sample(inclusive, name)
         lines.append(f"| {label} | {figures[name]:.1f} |")
-    quiet, quiet_exclusive = callgrind(quiet_lib, tmp / "quiet", ["-DFC_WITH_NOISY_HOLDS=0"])
+    quiet, _, split_quiet = callgrind(quiet_lib, tmp / "quiet", ["-DFC_WITH_NOISY_HOLDS=0"])
     figures["detect_quiet"] = per_sample(quiet, "fc_detect_update")
     lines.append(f"| fc_detect_update, FC_WITH_NOISY_HOLDS=0 | {figures['detect_quiet']:.1f} |")
-    for label, listing in (("with noisier holds", exclusive), ("without", quiet_exclusive)):
-        split = ", ".join(f"{name} {per_sample(listing, name):.1f}" for name in
-                          ("fc_detect_update", "CompleteBlock", "Judge", "AddBatches", "GyroQuiet",
-                           "CloseRun") if per_sample(listing, name) > 0)
-        lines.append(f"\nThe detector's instructions a sample by function ({label}; "
-                     f"exclusive, inlined helpers in their caller): {split}.")
+    for label, split in (("with noisier holds", split_full), ("without", split_quiet)):
+        shown = ", ".join(f"{name} {value:.1f}" for name, value in
+                          sorted(split.items(), key=lambda item: -item[1]) if value >= 0.5)
+        lines.append(f"\nThe detector's instructions a sample by source function ({label}; "
+                     f"an inlined helper counted as itself; 0.5 and more): {shown}.")
+    figures["per_sample"] = split_full.get("fc_detect_update", 0.0)
+    figures["block_work"] = figures["fc_detect_update"] - figures["per_sample"]
+    figures["block_work_quiet"] = figures["detect_quiet"] - split_quiet.get("fc_detect_update",
+                                                                             0.0)
     return lines, figures
 
 
@@ -553,57 +600,87 @@ def fuzz(count: int) -> None:
 FIRST_ROUND = {"flash": 26940, "ram": 2236, "state": 2180, "apply_inline": 51.0,
                "fc_apply_array_f32": 50.0, "fc_detect_update": 219.4}
 
-#: Each aim of issue 21: the figure, its aim, and what stands between them where it is missed.
+#: The previous round's figures (bench/results/clib.md at c7bf221), before issue 21's cost
+#: pass.
+PREVIOUS_ROUND = {"flash": 30364, "flash_min": 18312, "state": 2916, "state_min": 1636,
+                  "apply_m4f": 28, "fc_apply_array_f32": 40.0, "fc_detect_update": 171.5,
+                  "detect_quiet": 149.8}
+
+#: Each aim of issue 21: the figure, its aim, and what stands between them where it is missed
+#: (str.format fields: the figures measured in this run).
 AIMS = [
     ("all code ≤ 8 KB flash: the full library (the linked image, over an empty main)", "flash",
      8192, "B",
      "the full image holds five components; the per-configuration table gives what each adds "
-     "(the coverage and the refinement are 4–5 KB each, the noisier holds 2.6 KB)"),
+     "(the coverage {cover:.0f} B, the refinement {refine:.0f} B, the noisier holds "
+     "{noisy:.0f} B)"),
     ("all code ≤ 8 KB flash: apply + detector + closed form, no noisier holds (the smallest "
      "configuration that fits)", "flash_min", 8192, "B",
      "in double the detector, the Li–Griffiths solve and its 6 × 6 and 3 × 3 eigenproblems "
      "are software-double calls on the M4F (single precision only): fieldcal's code alone is "
-     "over the aim, and libgcc's double routines add 3.2 KB. The same source with every double "
-     "as float (last row of the table) is still over 8 KB, and would lose what the equality "
-     "tests need (offset-binary counts' sums, the closed form to 1e-5)"),
+     "{code3:.0f} B, and libgcc's double routines add {libgcc3:.0f} B. The same source with "
+     "every double as float (last row of the table) is still {flash5:.0f} B, and would lose "
+     "what the equality tests need (offset-binary counts' sums, the closed form to 1e-5)"),
     ("fit state ≤ 1 KB RAM: full library (detector + 32-pose store)", "state", 1024, "B",
-     "the detector's ring of FC_DETECT_RING = 12 blocks (48 B each) is 576 B; the pose's "
-     "batch sums (FC_BATCHES = 6) 200 B; the noisier holds' sums and their own batch sums "
-     "424 B; the pose store is 40 B a pose"),
+     "the detector is {detector0:.0f} B: its ring of FC_DETECT_RING blocks {ring0:.0f} B, the "
+     "pose's batch sums (FC_BATCHES = 6) 200 B, the noisier holds' sums and their own batch "
+     "sums {holds:.0f} B; the pose store is 40 B a pose ({poses0:.0f} B for 32)"),
     ("fit state ≤ 1 KB RAM: no noisier holds, FC_MAX_POSES=14, FC_BATCHES=1", "state_min",
      1024, "B",
-     "the ring alone is 576 B (a block's time span, mean, scatter and gyro mean, in float; "
-     "12 blocks: the centred window of 11 and one to slide it); the rest of the detector is "
-     "its settings, counters, the pose's batch sums (64 B) and 280 B of block, window, "
-     "gyro-level and pose sums in double (float sums lose the variance of offset-binary "
-     "counts): the detector alone is over 1 KB before any pose is stored; 14 poses are 564 B"),
+     "the ring alone is {ring4:.0f} B (11 blocks, the centred window: a block's time span, "
+     "mean, scatter and gyro mean in float, 44 B) and 14 poses are {poses4:.0f} B, together "
+     "over 1 KB before any other state; the rest of the detector ({rest:.0f} B) is its "
+     "settings, counters, the pose's batch sums (60 B) and 272 B in double: the block, window, "
+     "gyro-level and pose sums, the first sample they are about and the still reference "
+     "(float sums lose the variance of offset-binary counts)"),
     ("apply ≤ 30 instructions a sample: fc_apply_array_f32 on the M4F", "apply_m4f", 30,
      "", ""),
     ("apply ≤ 30 instructions a sample: fc_apply_array_f32, x86-64 callgrind",
      "fc_apply_array_f32", 30, "",
-     "x86-64 SSE arithmetic is two-operand, so each product first copies a register (movaps); "
-     "the M4F's three-operand VFP with multiply-accumulate does the same loop in 28"),
+     "a sample is 3 loads, 3 subtractions, 9 products, 6 sums and 3 stores (24), and x86-64's "
+     "SSE arithmetic is two-operand, so 6 of the products first copy a register: 30 before "
+     "the finiteness test and the loop. Vectorising across lanes (M's columns as 4-float "
+     "arrays) gives 25 at -O2 but 32 at -O3 and an inner loop at -Os (the M4F build), and FMA "
+     "would change the float32 rounding that equality with Python needs; the M4F's "
+     "three-operand VFP does the loop in {apply_m4f:.0f}"),
     ("accumulate + detect ≤ 100 instructions a sample, x86-64 callgrind (with noisier holds)",
      "fc_detect_update", 100, "",
-     "the split by function above: the per-sample part (nine double sums, one finiteness "
-     "test, the block bookkeeping; fc_detect_update's own instructions) is three quarters of "
-     "the aim; the rest is per block of 10 samples: the slid window sums, the χ² and gyro "
-     "tests, the pose, noisier-hold and batch sums, which Python's equality needs"),
+     "the split by source function above: the per-sample part alone is {per_sample:.0f} "
+     "(7 floats converted to double, 3 subtractions of the first sample, 3 squares, 9 "
+     "double sums, a 7-term finiteness test, the block count), and the block work, once per "
+     "10 samples, {block_work:.0f} a sample: the block's means and scatters, the window's "
+     "slide and its sums afresh each window length (rounding), the χ² and gyro tests, the "
+     "pose's, noisier hold's and batch sums Python's equality needs. With the per-sample part "
+     "as it is, the block work would have to fall from {block_work:.0f} to {block_left:.0f} a "
+     "sample"),
     ("accumulate + detect ≤ 100 instructions a sample, x86-64 callgrind (FC_WITH_NOISY_HOLDS=0)",
-     "detect_quiet", 100, "", "as above, less the noisier holds' segment and batch sums"),
+     "detect_quiet", 100, "",
+     "as above, less the noisier holds' segment and batch sums: block work "
+     "{block_work_quiet:.0f} a sample"),
 ]
 
 
 def aims(figures: dict[str, float]) -> list[str]:
-    """The aims table: first round, now, and why where an aim is missed."""
-    lines = ["| aim | first round (b733d12) | now | |", "|---|---|---|---|"]
+    """The aims table: first round, previous round, now, and why where an aim is missed."""
+    derived = dict(figures)
+    if "flash0" in figures:
+        derived.update(refine=figures["flash0"] - figures["flash1"],
+                       cover=figures["flash1"] - figures["flash2"],
+                       noisy=figures["flash2"] - figures["flash3"],
+                       holds=figures["detector0"] - figures["detector3"],
+                       rest=figures["detector4"] - figures["ring4"])
+    if "per_sample" in figures:
+        derived.update(block_left=100.0 - figures["per_sample"])
+    lines = ["| aim | first round (b733d12) | previous round (c7bf221) | now | |",
+             "|---|---|---|---|---|"]
     for text, key, limit, unit, why in AIMS:
         if key not in figures:
             continue
         now = figures[key]
-        verdict = "met" if now <= limit else f"missed: {why}"
+        verdict = "met" if now <= limit else "missed: " + why.format(**derived)
         before = f"{FIRST_ROUND[key]:g} {unit}" if key in FIRST_ROUND else "not measured"
-        lines.append(f"| {text} | {before} | {now:.5g} {unit} | {verdict} |")
+        lines.append(f"| {text} | {before} | {PREVIOUS_ROUND[key]:g} {unit} | {now:.5g} {unit} "
+                     f"| {verdict} |")
     return lines
 
 
@@ -614,8 +691,9 @@ def main() -> None:
     figures: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
-        release = build(tmp / "release", "Release")
-        quiet = build(tmp / "quiet", "Release", "-DFC_WITH_NOISY_HOLDS=OFF")
+        debug_info = "-DCMAKE_C_FLAGS_RELEASE=-O3 -DNDEBUG -g"  # -g: line costs, same code
+        release = build(tmp / "release", "Release", debug_info)
+        quiet = build(tmp / "quiet", "Release", "-DFC_WITH_NOISY_HOLDS=OFF", debug_info)
         small = build(tmp / "small", "MinSizeRel")
         report = ["# fieldcal-c: equality with Python, size, memory, instructions",
                   "", f"`python3 bench/clib.py` at {git_commit()}, "

@@ -157,7 +157,8 @@ fc_status fc_detect_update(fc_detector *d, double t_s, const float accel[3],
                            const float gyro[3], fc_poses *poses);
 
 /**
- * @brief End of the stream: judge the last blocks and close the last run.
+ * @brief End of the stream: judge the last blocks and close the last run. A new stream starts
+ * with fc_detect_init().
  * @return as fc_detect_update().
  */
 fc_status fc_detect_finish(fc_detector *d, fc_poses *poses);
