@@ -44,7 +44,7 @@ static uint32_t RoundEven(double x)
     return i;
 }
 
-/* The least count ≥ x, for 0 ≤ x ≤ 2e9 (no libm ceil: 256 B on the M4F). */
+/* The least count ≥ x, for 0 ≤ x < 2^32 (no libm ceil: 256 B on the M4F). */
 static uint32_t CeilCount(const double x)
 {
     const uint32_t i = (uint32_t)x;
@@ -434,8 +434,8 @@ static inline void WindowAdd(fc_detector *const d, const uint32_t j, const doubl
 }
 
 /* The window's sums over blocks [lo, hi]: slid by a block at a time from the last window (by
- * CompleteBlock, in one pass, before the oldest block's slot is reused), summed afresh every window length so that the rounding of the additions and removals cannot
- * build up. */
+ * CompleteBlock, the oldest block out before its slot is reused), summed afresh every window
+ * length so that the rounding of the additions and removals cannot build up. */
 static void Window(fc_detector *const d, const uint32_t lo, const uint32_t hi)
 {
     int k;
@@ -459,15 +459,13 @@ static void Window(fc_detector *const d, const uint32_t lo, const uint32_t hi)
 static void OpenRun(fc_detector *const d, const uint32_t c)
 {
     int k;
-    {
-        d->in_run = 1;
-        d->run_first = c;
-        d->pn = 0u;
-        memset(&d->run_batches, 0, sizeof d->run_batches);
-        for (k = 0; k < 3; k++) {
-            d->ps[k] = 0.0;
-            d->pss[k] = 0.0;
-        }
+    d->in_run = 1;
+    d->run_first = c;
+    d->pn = 0u;
+    memset(&d->run_batches, 0, sizeof d->run_batches);
+    for (k = 0; k < 3; k++) {
+        d->ps[k] = 0.0;
+        d->pss[k] = 0.0;
     }
 }
 
@@ -617,13 +615,6 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
     return status;
 }
 
-/* Within the float range (C99 leaves the conversion of a double beyond it undefined). */
-static float ToFloat(double x)
-{
-    x = x < 3.4028234663852886e38 ? x : 3.4028234663852886e38;
-    return (float)(x > -3.4028234663852886e38 ? x : -3.4028234663852886e38);
-}
-
 static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
 {
     fc_block *const b = &d->ring[d->slot];
@@ -638,9 +629,9 @@ static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
     if (slide) {
         WindowAdd(d, d->win_lo++, -1.0);
     }
-    /* In the float range (C99 leaves converting a double beyond it undefined) when the sums
-     * of squares are: the means are then under their square roots and the scatters under
-     * them. One test a block; ToFloat only for blocks of enormous values (the loop is
+    /* All in the float range when the sums of squares are (|mean| ≤ √(Σx²/n), a scatter
+     * ≤ Σx²) and the gyro sums and times are: then a plain conversion, defined. One test a
+     * block; fc_la_to_float's range tests only for blocks of enormous values (the loop is
      * unswitched on it where speed is asked for, -O2 and up). */
     big = !(d->bss[0] + d->bss[1] + d->bss[2] + fabs(d->bg[0]) + fabs(d->bg[1])
             + fabs(d->bg[2]) + fabs(d->bt0) + fabs(d->bt1) < 1e38);
@@ -648,12 +639,12 @@ static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
         const double m = d->bs[k] * inverse;
         const double s2 = d->bss[k] - d->bs[k] * m;
         const double g = d->bg[k] * inverse;
-        b->mean[k] = big ? ToFloat(m) : (float)m;
-        b->m2[k] = big ? ToFloat(s2 > 0.0 ? s2 : 0.0) : (float)(s2 > 0.0 ? s2 : 0.0);
-        b->gyro[k] = big ? ToFloat(g) : (float)g;
+        b->mean[k] = big ? fc_la_to_float(m) : (float)m;
+        b->m2[k] = big ? fc_la_to_float(s2 > 0.0 ? s2 : 0.0) : (float)(s2 > 0.0 ? s2 : 0.0);
+        b->gyro[k] = big ? fc_la_to_float(g) : (float)g;
     }
-    b->t_first = big ? ToFloat(d->bt0) : (float)d->bt0;
-    b->t_last = big ? ToFloat(d->bt1) : (float)d->bt1;
+    b->t_first = big ? fc_la_to_float(d->bt0) : (float)d->bt0;
+    b->t_last = big ? fc_la_to_float(d->bt1) : (float)d->bt1;
     for (k = 0; k < 3; k++) {
         d->bs[k] = d->bss[k] = d->bg[k] = 0.0;
     }
