@@ -28,16 +28,27 @@ const fc_detect_cfg fc_detect_default_cfg = {
     100.0f, 1.0f, 0.25f, 1.0f, 10u, 0.0f, 0.0f, 0.0f, 0.0f, 0.00872664626f,
 };
 
-/* Python's round(): halves to even, so block counts equal static.py's. */
-static uint32_t RoundEven(const double x)
+/* Python's round() of a count x ≥ 0: halves to even, so block counts equal static.py's.
+ * Beyond 1e9 (settings the ring rejects anyway) 1e9, so that the conversion is defined; the
+ * truncation of a non-negative x is its floor (no libm floor: 264 B on the M4F). */
+static uint32_t RoundEven(double x)
 {
-    const double f = floor(x);
-    const double r = x - f;
-    uint32_t i = (uint32_t)f;
+    uint32_t i;
+    double r;
+    x = x < 1e9 ? x : 1e9;
+    i = (uint32_t)x;
+    r = x - i;
     if (r > 0.5 || (r == 0.5 && (i % 2u) == 1u)) {
         i++;
     }
     return i;
+}
+
+/* The least count ≥ x, for 0 ≤ x < 2^32 (no libm ceil: 256 B on the M4F). */
+static uint32_t CeilCount(const double x)
+{
+    const uint32_t i = (uint32_t)x;
+    return i < x ? i + 1u : i;
 }
 
 fc_status fc_detect_init(fc_detector *const d, const fc_detect_cfg *const cfg)
@@ -60,7 +71,10 @@ fc_status fc_detect_init(fc_detector *const d, const fc_detect_cfg *const cfg)
         return FC_ERR_SETTINGS;
     }
     memset(d, 0, sizeof *d);
-    d->cfg = *cfg;
+    d->noise_floor = cfg->noise_floor;
+    d->gyro_scale = cfg->gyro_rad_s_per_unit;
+    d->gyro_gate = cfg->gyro_gate_rad_s;
+    d->track = cfg->noise_reference == 0.0f;
     window_samples = (double)cfg->window_s * cfg->rate_hz;
     d->length = RoundEven(window_samples / cfg->blocks_per_window);
     if (d->length < 1u) {
@@ -74,8 +88,9 @@ fc_status fc_detect_init(fc_detector *const d, const fc_detect_cfg *const cfg)
     if (2u * d->half + 1u > FC_DETECT_RING || d->half + d->settle + 1u > FC_DETECT_RING) {
         return FC_ERR_SETTINGS;
     }
-    d->min_samples = (uint32_t)ceil((double)cfg->min_pose_s * cfg->rate_hz);
-    d->full_samples = (uint32_t)ceil(0.9 * (2u * d->half + 1u) * d->length);
+    d->tail = UINT32_MAX;
+    d->min_samples = CeilCount((double)cfg->min_pose_s * cfg->rate_hz);
+    d->full_samples = CeilCount(0.9 * (2u * d->half + 1u) * d->length);
     if (cfg->threshold_ratio > 0.0f) {
         d->ratio = cfg->threshold_ratio;
     } else {
@@ -94,16 +109,27 @@ fc_status fc_detect_init(fc_detector *const d, const fc_detect_cfg *const cfg)
     return FC_OK;
 }
 
+/* Block j, one of the FC_DETECT_RING newest (the ring's slot by a subtraction, not a
+ * division). */
 static const fc_block *Block(const fc_detector *const d, const uint32_t j)
 {
-    return &d->ring[j % FC_DETECT_RING];
+    const uint32_t back = d->blocks - j; /* 1 for the newest */
+    return &d->ring[d->slot >= back ? d->slot - back : d->slot + FC_DETECT_RING - back];
 }
 
-/* Add block b to a pose's batches: per batch size, a batch closes when the block count is a
- * multiple of it (one division for each that does). */
-static void AddBatches(fc_batches *const a, const fc_block *const b)
+/* Block j's sample count. */
+static uint32_t BlockN(const fc_detector *const d, const uint32_t j)
 {
-    const float n = (float)b->n;
+    return j == d->tail ? d->tail_n : d->length;
+}
+
+/* Add block b of n samples to a pose's batches: per batch size, a batch closes when the block
+ * count is a multiple of it (one division for each that does). Python takes count // 20
+ * blocks a batch (at most FC_BATCHES here) with count the pose's final one, so sizes under
+ * the count so far // 20 can no longer be the pose's and are not kept up. */
+static void AddBatches(fc_batches *const a, const fc_block *const b, const uint32_t count)
+{
+    const float n = (float)count;
     uint32_t j;
     int k;
     if (a->blocks == 0u) {
@@ -114,9 +140,11 @@ static void AddBatches(fc_batches *const a, const fc_block *const b)
     for (k = 0; k < 3; k++) {
         a->sum[k] += n * (b->mean[k] - a->shift[k]);
     }
-    a->n += b->n;
+    a->n += count;
     a->blocks++;
-    for (j = 0; j < FC_BATCHES; j++) {
+    j = a->blocks / 20u;
+    j = j < 2u ? 0u : (j > FC_BATCHES ? FC_BATCHES - 1u : j - 1u);
+    for (; j < FC_BATCHES; j++) {
         if (a->blocks % (j + 1u) == 0u) {
             const float inverse = 1.0f / (float)(a->n - a->n_at[j]);
             for (k = 0; k < 3; k++) {
@@ -262,8 +290,10 @@ static void CommitSegment(fc_detector *const d, const double s[3], const double 
     }
 }
 
-/* Add block b (inside the trimmed near-still run) to its sums and its filling segment. */
-static void NearAdd(fc_detector *const d, const fc_block *const b)
+/* Add block b of n samples (sums s, ss; inside the trimmed near-still run) to its sums and
+ * its filling segment. */
+static void NearAdd(fc_detector *const d, const fc_block *const b, const uint32_t n,
+                    const double s[3], const double ss[3])
 {
     int k;
     if (d->nn == 0u) {
@@ -271,16 +301,14 @@ static void NearAdd(fc_detector *const d, const fc_block *const b)
     }
     d->nt1 = b->t_last;
     for (k = 0; k < 3; k++) {
-        const double s = (double)b->n * b->mean[k];
-        const double ss = (double)b->n * b->mean[k] * b->mean[k] + b->m2[k];
-        d->ns[k] += s;
-        d->nss[k] += ss;
-        d->gs[k] += s;
-        d->gss[k] += ss;
+        d->ns[k] += s[k];
+        d->nss[k] += ss[k];
+        d->gs[k] += s[k];
+        d->gss[k] += ss[k];
     }
-    d->nn += b->n;
-    d->gn += b->n;
-    AddBatches(&d->near_batches, b);
+    d->nn += n;
+    d->gn += n;
+    AddBatches(&d->near_batches, b, n);
     if (++d->gblocks == 2u * d->half + 1u) {
         if (d->hn > 0u) {
             CommitSegment(d, d->hs, d->hss, d->hn);
@@ -391,33 +419,33 @@ static void OpenNear(fc_detector *const d, const uint32_t c, const fc_poses *con
 #endif /* FC_WITH_NOISY_HOLDS */
 
 /* Add (sign 1) or remove (sign −1) block j to the window's sums. */
-static void WindowAdd(fc_detector *const d, const uint32_t j, const double sign)
+static inline void WindowAdd(fc_detector *const d, const uint32_t j, const double sign)
 {
     const fc_block *const b = Block(d, j);
-    const double n = sign * b->n;
+    const double n = sign * BlockN(d, j);
     int k;
     d->wn += n;
     for (k = 0; k < 3; k++) {
-        d->ws[k] += n * b->mean[k];
-        d->wss[k] += n * b->mean[k] * b->mean[k] + sign * b->m2[k];
+        const double m = b->mean[k];
+        d->ws[k] += n * m;
+        d->wss[k] += n * m * m + sign * b->m2[k];
         d->wg[k] += n * b->gyro[k];
     }
 }
 
-/* The window's sums over blocks [lo, hi]: slid by a block at a time from the last window
- * (two blocks' work instead of 2·half + 1), summed afresh every window length so that the
- * rounding of the additions and removals cannot build up, and whenever the block leaving
- * could already have been overwritten in the ring. */
+/* The window's sums over blocks [lo, hi]: slid by a block at a time from the last window (by
+ * CompleteBlock, the oldest block out before its slot is reused), summed afresh every window
+ * length so that the rounding of the additions and removals cannot build up. */
 static void Window(fc_detector *const d, const uint32_t lo, const uint32_t hi)
 {
-    const uint32_t width = 2u * d->half + 1u;
     int k;
-    if (d->win_hi == 0u || lo % width == 0u || width + 1u > FC_DETECT_RING || lo > d->win_hi) {
+    if (d->win_hi == 0u || lo >= d->win_fresh || lo > d->win_hi) {
         d->wn = 0.0;
         for (k = 0; k < 3; k++) {
             d->ws[k] = d->wss[k] = d->wg[k] = 0.0;
         }
         d->win_lo = d->win_hi = lo;
+        d->win_fresh = lo + 2u * d->half + 1u;
     }
     for (; d->win_hi <= hi; d->win_hi++) {
         WindowAdd(d, d->win_hi, 1.0);
@@ -427,35 +455,35 @@ static void Window(fc_detector *const d, const uint32_t lo, const uint32_t hi)
     }
 }
 
-/* Block c is still: start a run or extend it. */
-static void ExtendRun(fc_detector *const d, const uint32_t c)
+/* Block c is still: start a run. */
+static void OpenRun(fc_detector *const d, const uint32_t c)
 {
     int k;
-    if (!d->in_run) {
-        d->in_run = 1;
-        d->run_first = c;
-        d->pn = 0u;
-        memset(&d->run_batches, 0, sizeof d->run_batches);
-        for (k = 0; k < 3; k++) {
-            d->ps[k] = 0.0;
-            d->pss[k] = 0.0;
-        }
+    d->in_run = 1;
+    d->run_first = c;
+    d->pn = 0u;
+    memset(&d->run_batches, 0, sizeof d->run_batches);
+    for (k = 0; k < 3; k++) {
+        d->ps[k] = 0.0;
+        d->pss[k] = 0.0;
     }
-    /* Block c − settle is inside the trimmed run [first + settle, last − settle) once c is
-     * still and at least 2·settle blocks into the run. */
-    if (c >= d->run_first + 2u * d->settle) {
-        const fc_block *const b = Block(d, c - d->settle);
-        if (d->pn == 0u) {
-            d->pt0 = b->t_first;
-        }
-        d->pt1 = b->t_last;
-        for (k = 0; k < 3; k++) {
-            d->ps[k] += (double)b->n * b->mean[k];
-            d->pss[k] += (double)b->n * b->mean[k] * b->mean[k] + b->m2[k];
-        }
-        d->pn += b->n;
-        AddBatches(&d->run_batches, b);
+}
+
+/* Add block b of n samples (sums s, ss), inside the trimmed still run, to its pose. */
+static void RunAdd(fc_detector *const d, const fc_block *const b, const uint32_t n,
+                   const double s[3], const double ss[3])
+{
+    int k;
+    if (d->pn == 0u) {
+        d->pt0 = b->t_first;
     }
+    d->pt1 = b->t_last;
+    for (k = 0; k < 3; k++) {
+        d->ps[k] += s[k];
+        d->pss[k] += ss[k];
+    }
+    d->pn += n;
+    AddBatches(&d->run_batches, b, n);
 }
 
 /* Whether the gyro lets the window through: its rate across the window's gravity direction
@@ -465,8 +493,8 @@ static int GyroQuiet(fc_detector *const d, const double wm[3], const double g[3]
 {
     int k, quiet;
     double up[3], norm = 0.0, w[3], along = 0.0, perp = 0.0, inverse;
-    const double gate2 = (double)d->cfg.gyro_gate_rad_s * d->cfg.gyro_gate_rad_s;
-    if (d->gyro_level_n == 0.0) {
+    const double gate2 = (double)d->gyro_gate * d->gyro_gate;
+    if (d->gyro_level_n == 0u) {
         for (k = 0; k < 3; k++) {
             d->gyro_level[k] = g[k];
         }
@@ -474,7 +502,7 @@ static int GyroQuiet(fc_detector *const d, const double wm[3], const double g[3]
     for (k = 0; k < 3; k++) {
         up[k] = wm[k] + d->ref[k];
         norm += up[k] * up[k];
-        w[k] = (g[k] - d->gyro_level[k]) * d->cfg.gyro_rad_s_per_unit;
+        w[k] = (g[k] - d->gyro_level[k]) * d->gyro_scale;
     }
     /* one square root and one division a block; the rates are compared squared */
     inverse = norm > 0.0 ? 1.0 / sqrt(norm) : 0.0;
@@ -490,9 +518,10 @@ static int GyroQuiet(fc_detector *const d, const double wm[3], const double g[3]
     /* The still level: a running mean over the windows whose whole rate is under the
      * gate, so that turning about gravity (let through above) does not pull it. */
     if (accel_still && quiet && perp + along * along <= gate2) {
-        d->gyro_level_n += 1.0;
+        d->gyro_level_n++;
+        inverse = 1.0 / d->gyro_level_n;
         for (k = 0; k < 3; k++) {
-            d->gyro_level[k] += (g[k] - d->gyro_level[k]) / d->gyro_level_n;
+            d->gyro_level[k] += (g[k] - d->gyro_level[k]) * inverse;
         }
     }
     return quiet;
@@ -521,7 +550,7 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
     }
     if (n >= d->full_samples) {
         if (!d->learned) {
-            d->reference = trace > d->cfg.noise_floor ? trace : d->cfg.noise_floor;
+            d->reference = trace > d->noise_floor ? trace : d->noise_floor;
             d->learned = 1;
         }
         still = trace < d->ratio * d->reference;
@@ -531,15 +560,15 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
         near = still;
 #endif
     }
-    if (near && d->cfg.gyro_rad_s_per_unit > 0.0f) {
+    if (near && d->gyro_scale > 0.0f) {
         near = GyroQuiet(d, wm, g, still);
         still = still && near;
     }
-    if (still && d->cfg.noise_reference == 0.0f) {
+    if (still && d->track) {
         /* Track the median of the still windows, as static._noise_reference takes it. */
         d->reference *= trace > d->reference ? 1.0 + TRACK_STEP : 1.0 - TRACK_STEP;
-        if (d->reference < d->cfg.noise_floor) {
-            d->reference = d->cfg.noise_floor;
+        if (d->reference < d->noise_floor) {
+            d->reference = d->noise_floor;
         }
     }
     if (!still && d->in_run) {
@@ -556,34 +585,79 @@ static fc_status Judge(fc_detector *const d, const uint32_t c, const uint32_t ne
     if (!d->in_near) {
         OpenNear(d, c, poses);
     }
-    if (c >= d->near_first + 2u * d->settle) {
-        NearAdd(d, Block(d, c - d->settle));
-    }
+    near = c >= d->near_first + 2u * d->settle;
 #endif
-    if (!still) {
-        return status;
+    if (still && !d->in_run) {
+        OpenRun(d, c);
     }
-    ExtendRun(d, c);
+    /* Block c − settle is inside the trimmed run [first + settle, last − settle) once c is
+     * still and at least 2·settle blocks into the run (and the same for the near-still run):
+     * its sums once for both. */
+    still = still && c >= d->run_first + 2u * d->settle;
+    if (still || (FC_WITH_NOISY_HOLDS && near)) {
+        const uint32_t j = c - d->settle, count = BlockN(d, j);
+        const fc_block *const b = Block(d, j);
+        double s[3], ss[3];
+        for (k = 0; k < 3; k++) {
+            const double m = b->mean[k];
+            s[k] = (double)count * m;
+            ss[k] = s[k] * m + b->m2[k];
+        }
+#if FC_WITH_NOISY_HOLDS
+        if (near) {
+            NearAdd(d, b, count, s, ss);
+        }
+#endif
+        if (still) {
+            RunAdd(d, b, count, s, ss);
+        }
+    }
     return status;
 }
 
 static fc_status CompleteBlock(fc_detector *const d, fc_poses *const poses)
 {
-    fc_block *const b = &d->ring[d->blocks % FC_DETECT_RING];
-    int k;
+    fc_block *const b = &d->ring[d->slot];
+    const double inverse = 1.0 / d->bn;
+    const uint32_t j = d->blocks;
+    /* A full window ending at the last block slides on to this one (Judge's next window):
+     * the oldest out before this block can take its slot, this one in. Not for a short last
+     * block (fc_detect_finish), nor when Judge sums the window afresh. */
+    const int slide = d->win_hi == j && d->win_hi - d->win_lo == 2u * d->half + 1u
+                      && d->win_lo + 1u < d->win_fresh && d->bn == d->length;
+    int k, big;
+    if (slide) {
+        WindowAdd(d, d->win_lo++, -1.0);
+    }
+    /* All in the float range when the sums of squares are (|mean| ≤ √(Σx²/n), a scatter
+     * ≤ Σx²) and the gyro sums and times are: then a plain conversion, defined. One test a
+     * block; fc_la_to_float's range tests only for blocks of enormous values (the loop is
+     * unswitched on it where speed is asked for, -O2 and up). */
+    big = !(d->bss[0] + d->bss[1] + d->bss[2] + fabs(d->bg[0]) + fabs(d->bg[1])
+            + fabs(d->bg[2]) + fabs(d->bt0) + fabs(d->bt1) < 1e38);
     for (k = 0; k < 3; k++) {
-        const double m = d->bs[k] / d->bn;
-        const double m2 = d->bss[k] - d->bs[k] * m;
-        b->mean[k] = fc_la_to_float(m);
-        b->m2[k] = fc_la_to_float(m2 > 0.0 ? m2 : 0.0);
-        b->gyro[k] = fc_la_to_float(d->bg[k] / d->bn);
+        const double m = d->bs[k] * inverse;
+        const double s2 = d->bss[k] - d->bs[k] * m;
+        const double g = d->bg[k] * inverse;
+        b->mean[k] = big ? fc_la_to_float(m) : (float)m;
+        b->m2[k] = big ? fc_la_to_float(s2 > 0.0 ? s2 : 0.0) : (float)(s2 > 0.0 ? s2 : 0.0);
+        b->gyro[k] = big ? fc_la_to_float(g) : (float)g;
+    }
+    b->t_first = big ? fc_la_to_float(d->bt0) : (float)d->bt0;
+    b->t_last = big ? fc_la_to_float(d->bt1) : (float)d->bt1;
+    for (k = 0; k < 3; k++) {
         d->bs[k] = d->bss[k] = d->bg[k] = 0.0;
     }
-    b->n = d->bn;
-    b->t_first = fc_la_to_float(d->bt0);
-    b->t_last = fc_la_to_float(d->bt1);
+    if (d->bn != d->length) {
+        d->tail = j;
+        d->tail_n = d->bn;
+    }
     d->bn = 0u;
     d->blocks++;
+    d->slot = d->slot + 1u < FC_DETECT_RING ? d->slot + 1u : 0u;
+    if (slide) {
+        WindowAdd(d, d->win_hi++, 1.0);
+    }
     if (d->blocks > d->half) {
         const uint32_t c = d->blocks - 1u - d->half;
         d->decided = c + 1u;
@@ -596,13 +670,14 @@ fc_status fc_detect_update(fc_detector *const d, const double t_s, const float a
                            const float gyro[3], fc_poses *const poses)
 {
     double x0, x1, x2, w0, w1, w2, q0, q1, q2;
-    if (d == NULL || accel == NULL || poses == NULL) {
+    if (d == NULL) {
         return FC_ERR_NULL;
     }
-    if (!d->started) {
-        d->ref[0] = accel[0];
-        d->ref[1] = accel[1];
-        d->ref[2] = accel[2];
+    if (accel == NULL) {
+        return FC_ERR_NULL;
+    }
+    if (poses == NULL) {
+        return FC_ERR_NULL;
     }
     /* Without a gyro reading the sample is taken at the still level: no rotation seen. */
     if (gyro != NULL) {
@@ -614,9 +689,9 @@ fc_status fc_detect_update(fc_detector *const d, const double t_s, const float a
         w1 = d->gyro_level[1];
         w2 = d->gyro_level[2];
     }
-    x0 = accel[0] - d->ref[0];
-    x1 = accel[1] - d->ref[1];
-    x2 = accel[2] - d->ref[2];
+    x0 = (double)accel[0] - d->ref[0];
+    x1 = (double)accel[1] - d->ref[1];
+    x2 = (double)accel[2] - d->ref[2];
     q0 = x0 * x0;
     q1 = x1 * x1;
     q2 = x2 * x2;
@@ -624,14 +699,20 @@ fc_status fc_detect_update(fc_detector *const d, const double t_s, const float a
      * the sum and an inf gives inf or NaN, and v − v is 0 only for a finite v (the squares of
      * float differences and the float gyro cannot overflow a double; t_s adds to them without
      * overflow as long as it is finite). */
-    {
-        const double v = (q0 + q1 + q2) + (w0 + w1 + w2) + t_s;
-        if (!(v - v == 0.0)) {
+    {   /* v − v is 0 or NaN: one self-comparison */
+        const double v = q0 + q1 + q2 + w0 + w1 + w2 + t_s, z = v - v;
+        if (z != z) {
             return FC_ERR_NONFINITE;
         }
     }
-    d->started = 1;
     if (d->bn == 0u) {
+        if (!d->started) { /* every sum is about the first sample (ref was 0 for its test) */
+            d->started = 1;
+            d->ref[0] = accel[0];
+            d->ref[1] = accel[1];
+            d->ref[2] = accel[2];
+            x0 = x1 = x2 = q0 = q1 = q2 = 0.0;
+        }
         d->bt0 = t_s;
     }
     d->bs[0] += x0;

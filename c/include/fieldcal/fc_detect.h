@@ -59,14 +59,14 @@ typedef struct {
 /** The defaults of static.DetectorSettings, at 100 Hz, gate off. */
 extern const fc_detect_cfg fc_detect_default_cfg;
 
-/** One block's statistics (private). */
+/** One block's statistics (private). Its sample count is not kept: every block has `length`
+ * samples but the last one fc_detect_finish completes (fc_detector.tail_n). */
 typedef struct {
     /* time of its first and last sample, s: float, as the poses report them */
     float t_first, t_last;
     float mean[3];          /* accel mean minus the stream's reference sample, raw units */
     float m2[3];            /* Σ (x − mean)², raw units² */
     float gyro[3];          /* gyro mean, raw units */
-    uint32_t n;
 } fc_block;
 
 /** The batch means of a pose being built, for every batch size of 1 .. FC_BATCHES blocks
@@ -85,7 +85,9 @@ typedef struct {
 
 /** Detector state. All members are private. */
 typedef struct {
-    fc_detect_cfg cfg;
+    /* the settings used after fc_detect_init (fc_detect_cfg), and the counts from them */
+    float noise_floor, gyro_scale, gyro_gate;
+    int track;              /* the reference follows the still windows (noise_reference 0) */
     uint32_t length, half, settle, min_samples, full_samples;
     float ratio;
     double reference;       /* current still-window variance trace, raw units² */
@@ -97,14 +99,19 @@ typedef struct {
     uint32_t bn;
     fc_block ring[FC_DETECT_RING];
     uint32_t blocks;        /* blocks completed */
-    /* the window's sums over blocks [win_lo, win_hi) (about ref, double) */
-    uint32_t win_lo, win_hi;
+    uint32_t slot;          /* ring slot of the next block */
+    /* the sample count of block `tail` (the one fc_detect_finish completes, if short) */
+    uint32_t tail, tail_n;
+    /* the window's sums over blocks [win_lo, win_hi) (about ref, double), summed afresh when
+     * win_lo reaches win_fresh */
+    uint32_t win_lo, win_hi, win_fresh;
     double wn, ws[3], wss[3], wg[3];
     uint32_t decided;       /* blocks judged */
-    double gyro_level[3], gyro_level_n;
+    double gyro_level[3];
+    uint32_t gyro_level_n;  /* windows in the gyro's still level */
     /* current run of still blocks and the pose it builds (sums about ref, double) */
     int in_run;
-    uint32_t run_first, run_blocks;
+    uint32_t run_first;
     double ps[3], pss[3];
     float pt0, pt1;
     uint32_t pn;
@@ -150,7 +157,8 @@ fc_status fc_detect_update(fc_detector *d, double t_s, const float accel[3],
                            const float gyro[3], fc_poses *poses);
 
 /**
- * @brief End of the stream: judge the last blocks and close the last run.
+ * @brief End of the stream: judge the last blocks and close the last run. A new stream starts
+ * with fc_detect_init().
  * @return as fc_detect_update().
  */
 fc_status fc_detect_finish(fc_detector *d, fc_poses *poses);
