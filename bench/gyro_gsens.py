@@ -106,8 +106,8 @@ def joint_bound(sim, motions: list[gyro.Motion], holds: gsens.HoldMeans,
         np.zeros((3, 3)))
     unit_b = gsens._RATE_UNIT_RAD_S * float(np.mean(np.abs(np.diag(d))))
     problem = gsens._Problem(
-        motions=tuple(motions), forces=tuple(np.asarray(mo.accel_up) for mo in motions),
-        hold_raw=holds.gyro_raw, hold_force=holds.force_m_s2, hold_earth=holds.earth_rad_s,
+        samples=gsens._padded(motions, force=True), hold_raw=holds.gyro_raw,
+        hold_force=holds.force_m_s2, hold_earth=holds.earth_rad_s,
         model="full", g_terms="full", unit_b=unit_b, sigma_motion=1.0, sigma_hold=1.0)
     x = (m, b, g)
     res = gsens._whitened(problem, x)
@@ -136,7 +136,8 @@ def joint_bound(sim, motions: list[gyro.Motion], holds: gsens.HoldMeans,
                 mo, up_before=moved if i == q else mo.up_before,
                 up_after=moved if i + 1 == q else mo.up_after) for i, mo in enumerate(motions)]
             column = t @ (gsens._raw_residuals(dataclasses.replace(
-                problem, motions=tuple(shifted)), x)[0].ravel() - base) / delta
+                problem, samples=gsens._padded(shifted, force=True)), x)[0].ravel()
+                          - base) / delta
             cov += sigma_e**2 * np.outer(column, column)
     motion_j = t @ jac[:3 * k]
     information = motion_j.T @ np.linalg.solve(cov, motion_j)

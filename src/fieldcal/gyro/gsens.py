@@ -41,14 +41,13 @@ from fieldcal import lsq
 from fieldcal.errors import InputError, InsufficientDataError
 from fieldcal.gyro.choice import AICC_MARGIN
 from fieldcal.gyro.earthrate import EARTH_RATE_RAD_S
+from fieldcal.gyro.jacobian import _batch_of, _corrected, _Padded, _padded, _residuals
 from fieldcal.gyro.motions import (
     _FD_STEP,
     MODEL_TERMS,
     GyroFit,
     Motion,
-    _batch,
     _parameters,
-    _residuals,
     _update,
 )
 from fieldcal.gyro.motions import rotation_residual_deg as _motion_residual_deg
@@ -222,8 +221,7 @@ def hold_start(holds: HoldMeans, correction: np.ndarray) -> tuple[np.ndarray, np
 class _Problem:
     """What the residuals need: the motions, the holds, the whitening and the coordinates."""
 
-    motions: tuple[Motion, ...]
-    forces: tuple[np.ndarray, ...]  # per motion (N_k, 3) m/s²
+    samples: _Padded  # the motions' raw gyro and specific forces, checked once
     hold_raw: np.ndarray  # (P, 3)
     hold_force: np.ndarray  # (P, 3)
     hold_earth: np.ndarray  # (P, 3) rad/s
@@ -261,10 +259,8 @@ def _raw_residuals(problem: _Problem, x: _Point) -> tuple[np.ndarray, np.ndarray
     """Motion residual rotation vectors (K, 3), rad, and hold residuals (P, 3), raw units."""
     m, b, g = x
     h = np.linalg.solve(m, g)
-    shifted = [Motion(t_s=mo.t_s, gyro_raw=np.asarray(mo.gyro_raw, dtype=float) - f @ h.T,
-                      up_before=mo.up_before, up_after=mo.up_after)
-               for mo, f in zip(problem.motions, problem.forces, strict=True)]
-    motion = _residuals(_batch(shifted, b), m[None])[0]
+    samples = problem.samples
+    motion = _residuals(_batch_of(samples, _corrected(samples, b, h)), m[None])[0]
     predicted = b + problem.hold_force @ h.T + problem.hold_earth @ np.linalg.inv(m).T
     return motion, problem.hold_raw - predicted
 
@@ -341,10 +337,9 @@ def fit_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans, start: GyroFi
         b0 = np.mean(raw - earth @ np.linalg.inv(start.correction).T, axis=0)
         g0 = np.zeros((3, 3))
     unit_b = _RATE_UNIT_RAD_S * float(np.mean(np.abs(np.diag(np.linalg.inv(start.correction)))))
-    problem = _Problem(motions=tuple(motions),
-                       forces=tuple(np.asarray(mo.accel_up, dtype=float) for mo in motions),
-                       hold_raw=raw, hold_force=force, hold_earth=earth, model=start.model,
-                       g_terms=g_terms, unit_b=unit_b, sigma_motion=1.0, sigma_hold=1.0)
+    problem = _Problem(samples=_padded(motions, force=True), hold_raw=raw, hold_force=force,
+                       hold_earth=earth, model=start.model, g_terms=g_terms, unit_b=unit_b,
+                       sigma_motion=1.0, sigma_hold=1.0)
     x: _Point = (start.correction, b0, g0)
     # Whitened by each group's scatter at the start, then once more at the fit: the weights
     # of a joint fit of two kinds of residual are their variances, estimated from the data.
@@ -359,7 +354,7 @@ def fit_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans, start: GyroFi
 def _result(problem: _Problem, solution: lsq.Solution[_Point]) -> GSensitivity:
     """Compute a joint fit's figures: covariance through the step coordinates, left-out rows."""
     m, b, g = solution.x
-    k, p = len(problem.motions), len(problem.hold_raw)
+    k, p = len(problem.samples.dt), len(problem.hold_raw)
     n, terms = MODEL_TERMS[problem.model], problem.terms
     cov_step, _ = lsq.covariance(solution, 2 * k + 3 * p - terms)
     moved = [_step(problem, solution.x, s) for s in _FD_STEP * np.eye(terms)]

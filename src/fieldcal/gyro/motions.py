@@ -45,13 +45,11 @@ import numpy as np
 
 from fieldcal import lsq
 from fieldcal.errors import InputError, InsufficientDataError
+from fieldcal.gyro.jacobian import _Batch, _check_up, _residuals
 from fieldcal.gyro.rotation import (
     _check_samples,
-    _cofactor,
-    _compose_parts,
     _polar,
     _qexp,
-    _qexp_parts,
     _qmatrix,
     _skew,
     _steps,
@@ -71,8 +69,6 @@ _AXIS_SPREAD = 0.02
 #: Largest condition number of the column-normalised linear system.
 _MAX_CONDITION = 1e6
 _FD_STEP = 1e-6
-#: Integration steps per group of motions integrated at once (bounds the work arrays).
-_GROUP_STEPS = 1 << 16
 #: The fit has converged when a step on a current Jacobian is below this.
 _STEP_TOLERANCE = 1e-10
 #: Steps below this re-take the Jacobian at the new point: the fit is nearly done.
@@ -218,28 +214,6 @@ class GyroFit:
 
 
 # -- the batch of motions ------------------------------------------------------------------
-@dataclass(frozen=True, eq=False)
-class _Batch:
-    """Motions padded to one length L with null steps (identity rotations).
-
-    Component by component: (3, K, L) contiguous arrays, what the integration reads.
-    """
-
-    linear_parts: np.ndarray  # (3, K, L) raw·s
-    coning_parts: np.ndarray  # (3, K, L) raw²·s²
-    up_before: np.ndarray  # (K, 3)
-    up_after: np.ndarray   # (K, 3)
-    raw_rotation: np.ndarray  # (K, 3) Σ linear: the integrated raw rate, raw·s
-
-
-def _check_up(value: np.ndarray, name: str) -> np.ndarray:
-    v = np.asarray(value, dtype=float)
-    norm = float(np.linalg.norm(v)) if v.shape == (3,) else 0.0
-    if not (math.isfinite(norm) and norm > 0):
-        raise InputError(f"Expected `{name}` to be a non-zero finite 3-vector, got {value!r}.")
-    return v / norm
-
-
 def _batch(motions: Sequence[Motion], bias_raw: np.ndarray) -> _Batch:
     bias = np.asarray(bias_raw, dtype=float)
     if bias.shape != (3,) or not np.all(np.isfinite(bias)):
@@ -260,44 +234,7 @@ def _batch(motions: Sequence[Motion], bias_raw: np.ndarray) -> _Batch:
     up_before = np.array([_check_up(m.up_before, "up_before") for m in motions]).reshape(-1, 3)
     up_after = np.array([_check_up(m.up_after, "up_after") for m in motions]).reshape(-1, 3)
     return _Batch(linear_parts=linear, coning_parts=coning, up_before=up_before,
-                  up_after=up_after, raw_rotation=linear.sum(axis=2).T)
-
-
-def _rotations(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
-    """Integrated rotations (B, K, 3, 3) of every motion for each of B matrices M (B, 3, 3).
-
-    One matrix at a time, a few motions at a time: the work arrays stay under
-    ``_GROUP_STEPS`` steps, however long the log.
-    """
-    cofactor = _cofactor(matrices) / 12.0
-    k, length = batch.linear_parts.shape[1:]
-    # Groups of equal size: no group of one motion left over.
-    groups = max(1, math.ceil(k * length / _GROUP_STEPS))
-    group = max(1, math.ceil(k / groups))
-    out = np.empty((len(matrices), k, 4))
-    for b, (m, c) in enumerate(zip(matrices, cofactor, strict=True)):
-        for first in range(0, k, group):
-            part = slice(first, first + group)
-            lin, con = batch.linear_parts[:, part], batch.coning_parts[:, part]
-            # θ = M·linear + cof(M)·coning/12 per step, component by component.
-            theta = [m[i, 0] * lin[0] + m[i, 1] * lin[1] + m[i, 2] * lin[2]
-                     + c[i, 0] * con[0] + c[i, 1] * con[1] + c[i, 2] * con[2] for i in range(3)]
-            out[b, first:first + group] = _compose_parts(_qexp_parts(*theta))
-    return _qmatrix(out)
-
-
-def _residuals(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
-    """Residual rotation vectors (B, K, 3), rad: from the measured to the predicted 'up' after.
-
-    Perpendicular to the measured 'up'; the norm is the angle between the two.
-    """
-    predicted = np.einsum("bkji,kj->bki", _rotations(batch, matrices), batch.up_before)
-    measured = np.broadcast_to(batch.up_after, predicted.shape)
-    cross = np.cross(measured, predicted)
-    sin = np.linalg.norm(cross, axis=-1, keepdims=True)
-    cos = np.sum(measured * predicted, axis=-1, keepdims=True)
-    angle = np.arctan2(sin, cos)
-    return cross * np.where(sin > 1e-12, angle / np.where(sin > 1e-12, sin, 1.0), 1.0)
+                  up_after=up_after)
 
 
 # -- bias ----------------------------------------------------------------------------------
