@@ -41,7 +41,15 @@ from fieldcal import lsq
 from fieldcal.errors import InputError, InsufficientDataError
 from fieldcal.gyro.choice import AICC_MARGIN
 from fieldcal.gyro.earthrate import EARTH_RATE_RAD_S
-from fieldcal.gyro.jacobian import _batch_of, _corrected, _Padded, _padded, _residuals
+from fieldcal.gyro.jacobian import (
+    _batch_of,
+    _corrected,
+    _Directions,
+    _motion_jacobian,
+    _Padded,
+    _padded,
+    _residuals,
+)
 from fieldcal.gyro.motions import (
     _FD_STEP,
     MODEL_TERMS,
@@ -49,6 +57,7 @@ from fieldcal.gyro.motions import (
     Motion,
     _parameters,
     _update,
+    _update_directions,
 )
 from fieldcal.gyro.motions import rotation_residual_deg as _motion_residual_deg
 
@@ -271,10 +280,50 @@ def _whitened(problem: _Problem, x: _Point) -> np.ndarray:
                            hold.ravel() / problem.sigma_hold])
 
 
+def _directions(problem: _Problem, x: _Point) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                       np.ndarray]:
+    """δM, δb, δG and δH of a unit step in each coordinate of :func:`_step`, at ``x``.
+
+    Shapes (n, 3, 3), (n, 3), (n, 3, 3), (n, 3, 3) for the n terms; ``H = M⁻¹·G`` moves
+    with both: ``δH = M⁻¹·(δG − δM·H)``.
+    """
+    m, _, g = x
+    n, terms = MODEL_TERMS[problem.model], problem.terms
+    d_m = np.zeros((terms, 3, 3))
+    d_m[:n] = _update_directions(m, problem.model)
+    d_b = np.zeros((terms, 3))
+    d_b[n:n + 3] = problem.unit_b * np.eye(3)
+    d_g = np.zeros((terms, 3, 3))
+    unit_g = _RATE_UNIT_RAD_S / STANDARD_GRAVITY
+    if problem.g_terms == "full":
+        d_g[n + 3:] = unit_g * np.eye(9).reshape(9, 3, 3)
+    elif problem.g_terms == "isotropic":
+        d_g[n + 3] = unit_g * np.eye(3)
+    inverse = np.linalg.inv(m)
+    d_h = inverse @ (d_g - d_m @ (inverse @ g))
+    return d_m, d_b, d_g, d_h
+
+
 def _jacobian(problem: _Problem, x: _Point, res: np.ndarray) -> np.ndarray:
-    steps = _FD_STEP * np.eye(problem.terms)
-    shifted = np.stack([_whitened(problem, _step(problem, x, s)) for s in steps], axis=1)
-    return np.asarray((shifted - res[:, None]) / _FD_STEP)
+    """Take the Jacobian (3K + 3P, n) of the whitened residuals at ``x``, first order.
+
+    The motions' rows analytic (:func:`fieldcal.gyro.jacobian._motion_jacobian`), the
+    holds' exact: ``δ(h_p − b − H·f_p − M⁻¹·e_p) = −δb − δH·f_p + M⁻¹·δM·M⁻¹·e_p``. ``res``
+    is not needed.
+    """
+    m, b, g = x
+    d_m, d_b, _, d_h = _directions(problem, x)
+    samples = problem.samples
+    rate = _corrected(samples, b, np.linalg.solve(m, g))
+    motion = _motion_jacobian(_batch_of(samples, rate), m, _Directions(d_m, d_b, d_h),
+                              padded=samples, rate=rate)
+    inverse = np.linalg.inv(m)
+    earth = problem.hold_earth @ inverse.T  # (P, 3): M⁻¹·e_p
+    hold = (-d_b[:, None, :] - np.einsum("nab,pb->npa", d_h, problem.hold_force)
+            + np.einsum("ab,nbc,pc->npa", inverse, d_m, earth))
+    return np.concatenate([motion.reshape(-1, problem.terms) / problem.sigma_motion,
+                           np.moveaxis(hold, 0, -1).reshape(-1, problem.terms)
+                           / problem.sigma_hold])
 
 
 def _solve(problem: _Problem, x0: _Point) -> lsq.Solution[_Point]:

@@ -20,11 +20,14 @@ import numpy as np
 
 from fieldcal.errors import InputError
 from fieldcal.gyro.rotation import (
+    _SERIES_ANGLE,
     _check_samples,
     _cofactor,
     _compose_parts,
     _qexp_parts,
     _qmatrix,
+    _qmul_parts,
+    _skew,
 )
 
 
@@ -200,3 +203,195 @@ def _residuals(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
     cos = np.sum(measured * predicted, axis=-1, keepdims=True)
     angle = np.arctan2(sin, cos)
     return cross * np.where(sin > 1e-12, angle / np.where(sin > 1e-12, sin, 1.0), 1.0)
+
+
+# -- the first-order Jacobian ----------------------------------------------------------------
+#: Levi-Civita symbol ε_pqa: (v × e_a)_p = Σ_q ε_pqa v_q.
+_EPSILON = np.zeros((3, 3, 3))
+_EPSILON[0, 1, 2] = _EPSILON[1, 2, 0] = _EPSILON[2, 0, 1] = 1.0
+_EPSILON[0, 2, 1] = _EPSILON[2, 1, 0] = _EPSILON[1, 0, 2] = -1.0
+_IDENTITY_Q = (1.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, eq=False)
+class _Directions:
+    """Parameter directions, each a first-order move of ``M``, ``b`` and ``H``.
+
+    Attributes
+    ----------
+    d_m : numpy.ndarray, shape (n, 3, 3)
+        δM per direction, rad/s per raw unit.
+    d_b : numpy.ndarray, shape (n, 3), or None
+        δb, raw units (None: ``b`` held fixed).
+    d_h : numpy.ndarray, shape (n, 3, 3), or None
+        δH of ``raw − b − H·f``, raw units per m/s² (None: no ``H``).
+    """
+
+    d_m: np.ndarray
+    d_b: np.ndarray | None = None
+    d_h: np.ndarray | None = None
+
+
+def _suffixes(q: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """Products of the steps after each one, ``S_i = Q_{i+1}···Q_L``, as quaternions.
+
+    Component by component, each (G, L), time along the last axis. The pairwise tree of
+    :func:`fieldcal.gyro.rotation._compose_parts` swept up (the products of pairs, level by
+    level, an odd level padded with the identity) and down (each node's product of what lies
+    right of it: the left child's is its right sibling's product times the parent's): O(L)
+    work in log₂(L) vectorised levels.
+    """
+    length = q[0].shape[-1]
+    levels = []
+    while True:
+        n = q[0].shape[-1]
+        if n % 2 and n > 1:
+            q = tuple(np.concatenate([c, np.full(c.shape[:-1] + (1,), one)], axis=-1)
+                      for c, one in zip(q, _IDENTITY_Q, strict=True))
+        levels.append(q)
+        if n == 1:
+            break
+        q = _qmul_parts(tuple(c[..., 0::2] for c in q), tuple(c[..., 1::2] for c in q))
+    after = tuple(np.full(q[0].shape, one) for one in _IDENTITY_Q)
+    for level in reversed(levels[:-1]):
+        # The level above may end in a padding node, which has no children here.
+        after = tuple(c[..., :level[0].shape[-1] // 2] for c in after)
+        left = _qmul_parts(tuple(c[..., 1::2] for c in level), after)
+        out = tuple(np.empty(c.shape) for c in level)
+        for o, a, b in zip(out, left, after, strict=True):
+            o[..., 0::2] = a
+            o[..., 1::2] = b
+        after = out
+    return tuple(c[..., :length] for c in after)
+
+
+def _right_jacobian(theta: np.ndarray) -> np.ndarray:
+    """``J_r(θ)`` (..., 3, 3) of rotation vectors θ (3, ...): Exp(θ + δ) ≈ Exp(θ)·Exp(J_r·δ).
+
+    ``J_r = I − β[θ]× + γ[θ]×²``, β = (1 − cos a)/a², γ = (a − sin a)/a³; their series to a⁶
+    for the integration's small steps (first omitted terms below 1e-12 at a = 0.2).
+    """
+    a2 = theta[0] ** 2 + theta[1] ** 2 + theta[2] ** 2
+    if float(a2.max(initial=0.0)) <= _SERIES_ANGLE**2:
+        beta = 0.5 - a2 * (1 / 24 - a2 * (1 / 720 - a2 / 40320))
+        gamma = 1 / 6 - a2 * (1 / 120 - a2 * (1 / 5040 - a2 / 362880))
+    else:
+        a = np.sqrt(a2)
+        big = a > 1e-3
+        safe = np.where(big, a, 1.0)
+        beta = np.where(big, (1 - np.cos(a)) / safe**2, 0.5 - a2 / 24)
+        gamma = np.where(big, (a - np.sin(a)) / safe**3, 1 / 6 - a2 / 120)
+    skew = _skew(np.moveaxis(theta, 0, -1))
+    return np.asarray(np.eye(3) - beta[..., None, None] * skew
+                      + gamma[..., None, None] * (skew @ skew))
+
+
+def _moment(a: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``Σ_i a_i ⊗ w_i`` over the steps: (G, L, 3, 3) and (G, L, m) to (G, 3, 3, m)."""
+    g, length = a.shape[:2]
+    out = np.swapaxes(a.reshape(g, length, 9), 1, 2) @ w
+    return np.asarray(out.reshape(g, 3, 3, -1))
+
+
+def _residual_derivative(predicted: np.ndarray, measured: np.ndarray) -> np.ndarray:
+    """``∂res/∂p`` (K, 3, 3) of :func:`_residuals`' map from the predicted 'up' p to res."""
+    cross = np.cross(measured, predicted)
+    sin = np.linalg.norm(cross, axis=-1)
+    cos = np.sum(measured * predicted, axis=-1)
+    angle = np.arctan2(sin, cos)
+    d_cross = _skew(measured)  # ∂(m × p)/∂p
+    small = sin <= 1e-12
+    s = np.where(small, 1.0, sin)
+    unit = cross / s[:, None]
+    d_sin = np.einsum("ki,kij->kj", unit, d_cross)
+    d_angle = (cos[:, None] * d_sin - sin[:, None] * measured) / (sin**2 + cos**2)[:, None]
+    ratio = angle / s
+    d_ratio = d_angle / s[:, None] - (ratio / s)[:, None] * d_sin
+    full = ratio[:, None, None] * d_cross + cross[:, :, None] * d_ratio[:, None, :]
+    return np.asarray(np.where(small[:, None, None], d_cross, full))
+
+
+def _motion_jacobian(batch: _Batch, m: np.ndarray, directions: _Directions, *,
+                     padded: _Padded | None = None,
+                     rate: np.ndarray | None = None) -> np.ndarray:
+    """Take the first-order Jacobian of :func:`_residuals` at ``M`` along each direction.
+
+    A move δθ_i of step i turns the motion's rotation ``R = Q_1···Q_L`` into
+    ``R·Exp(δφ)``, ``δφ = Σ_i S_iᵀ J_r(θ_i) δθ_i`` (``S_i`` the product of the steps after i,
+    :func:`_suffixes`), and the predicted 'up' ``p = Rᵀ·u_before`` by ``p × δφ``. The step
+    ``θ_i = M·lin_i + cof(M)·con_i/12`` moves with δM directly and, through the corrected
+    rates ``r = raw − b − H·f``, with δb and δH (linear and coning parts alike): each a sum
+    over the steps of ``A_i = S_iᵀ J_r(θ_i)`` times a per-step vector, taken once per motion
+    (:func:`_moment`) and then contracted with every direction.
+
+    Parameters
+    ----------
+    batch : _Batch
+        The motions' steps at the point (as :func:`_residuals` reads them).
+    m : numpy.ndarray, shape (3, 3)
+        ``M``, rad/s per raw unit.
+    directions : _Directions
+        The n moves; δb and δH need ``padded`` and ``rate``.
+    padded : _Padded, optional
+        The samples (``dt``, and ``force`` for δH).
+    rate : numpy.ndarray, shape (3, K, L + 1), optional
+        The corrected rates the steps were formed from (:func:`_corrected`), raw units.
+
+    Returns
+    -------
+    numpy.ndarray, shape (K, 3, n)
+        ∂(residual rotation vector)/∂(direction), rad per unit of each direction.
+    """
+    d_m = directions.d_m
+    d_c = (_cofactor(m + d_m) - _cofactor(m - d_m)) / 24.0  # linear part of cof(M)/12
+    c12 = _cofactor(m) / 12.0
+    k, length = batch.linear_parts.shape[1:]
+    groups = max(1, math.ceil(k * length / _GROUP_STEPS))
+    group = max(1, math.ceil(k / groups))
+    out = np.empty((k, 3, len(d_m)))
+    for first in range(0, k, group):
+        part = slice(first, first + group)
+        lin, con = batch.linear_parts[:, part], batch.coning_parts[:, part]
+        theta = np.stack([m[i, 0] * lin[0] + m[i, 1] * lin[1] + m[i, 2] * lin[2]
+                          + c12[i, 0] * con[0] + c12[i, 1] * con[1] + c12[i, 2] * con[2]
+                          for i in range(3)])
+        q = _qexp_parts(*theta)
+        a = np.swapaxes(_qmatrix(np.stack(_suffixes(q), axis=-1)), -1, -2) @ (
+            _right_jacobian(theta))
+        phi = (np.einsum("gpab,nab->gpn", _moment(a, np.moveaxis(lin, 0, -1)), d_m)
+               + np.einsum("gpab,nab->gpn", _moment(a, np.moveaxis(con, 0, -1)), d_c))
+        if directions.d_b is not None and padded is not None and rate is not None:
+            phi += _rate_terms(a, m, c12, directions, padded, rate, part)
+        rotation = _qmatrix(_compose_parts(q))
+        predicted = np.einsum("kji,kj->ki", rotation, batch.up_before[part])
+        d_res = _residual_derivative(predicted, batch.up_after[part])
+        out[part] = d_res @ _skew(predicted) @ phi
+    return out
+
+
+def _rate_terms(a: np.ndarray, m: np.ndarray, c12: np.ndarray, directions: _Directions,
+                padded: _Padded, rate: np.ndarray, part: slice) -> np.ndarray:
+    """δφ (G, 3, n) of one group of motions through the corrected rates: δr = −δb − δH·f.
+
+    Linear part: ``M·δlin_i = −M·(δb·Δt_i + δH·flin_i)``, ``flin_i = ½(f_i + f_{i+1})·Δt_i``;
+    coning part: ``cof(M)/12·δcon_i`` with ``δcon_i = (Δr_i × δb + r_{i+1} × δH·f_i
+    − r_i × δH·f_{i+1})·Δt_i²``, the cross products with the moved vector written through ε.
+    """
+    dt = padded.dt[part]
+    dt2 = (dt**2)[..., None]
+    r = np.moveaxis(rate[:, part], 0, -1)  # (G, L + 1, 3)
+    am, ac = a @ m, a @ c12
+    d_b = directions.d_b
+    assert d_b is not None
+    t_m = _moment(am, dt[..., None])[..., 0]
+    v_b = np.einsum("gxpq,pqa->gxa", _moment(ac, (r[:, 1:] - r[:, :-1]) * dt2), _EPSILON)
+    phi = np.einsum("gxa,na->gxn", v_b - t_m, d_b)
+    if directions.d_h is not None and padded.force is not None:
+        f = padded.force[part]
+        g, length = dt.shape
+        u_m = _moment(am, 0.5 * (f[:, :-1] + f[:, 1:]) * dt[..., None])
+        x = (r[:, 1:, :, None] * f[:, :-1, None, :] - r[:, :-1, :, None] * f[:, 1:, None, :])
+        x = (x * dt2[..., None]).reshape(g, length, 9)
+        w_b = np.einsum("gxpqb,pqa->gxab", _moment(ac, x).reshape(g, 3, 3, 3, 3), _EPSILON)
+        phi += np.einsum("gxab,nab->gxn", w_b - u_m, directions.d_h)
+    return np.asarray(phi)

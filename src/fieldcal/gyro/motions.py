@@ -45,7 +45,7 @@ import numpy as np
 
 from fieldcal import lsq
 from fieldcal.errors import InputError, InsufficientDataError
-from fieldcal.gyro.jacobian import _Batch, _check_up, _residuals
+from fieldcal.gyro.jacobian import _Batch, _check_up, _Directions, _motion_jacobian, _residuals
 from fieldcal.gyro.rotation import (
     _check_samples,
     _polar,
@@ -68,6 +68,7 @@ _TILT_DEG = 10.0
 _AXIS_SPREAD = 0.02
 #: Largest condition number of the column-normalised linear system.
 _MAX_CONDITION = 1e6
+#: Step of the finite differences of the small maps (steps to matrix and to parameters).
 _FD_STEP = 1e-6
 #: The fit has converged when a step on a current Jacobian is below this.
 _STEP_TOLERANCE = 1e-10
@@ -512,22 +513,36 @@ def _update(m: np.ndarray, steps: np.ndarray, model: str) -> np.ndarray:
     return _qmatrix(_qexp(steps[:, :3])) @ scaled
 
 
+def _update_directions(m: np.ndarray, model: str) -> np.ndarray:
+    """δM (n, 3, 3) of a unit step in each of ``model``'s n terms at ``M`` (:func:`_update`).
+
+    Exact to first order: ``E·M`` (full, E the unit matrix of the term, row-major),
+    ``[e_j]×·M`` then ``M·diag(e_j)`` (rotation-scale), ``M·diag(e_j)`` (scale).
+    """
+    if model == "full":
+        return np.asarray(np.eye(9).reshape(9, 3, 3) @ m)
+    scales = m[None] * np.eye(3)[:, None, :]
+    if model == "scale":
+        return np.asarray(scales)
+    return np.concatenate([_skew(np.eye(3)) @ m, scales])
+
+
 def _jacobian(batch: _Batch, m: np.ndarray, res: np.ndarray,
               model: str = "full") -> np.ndarray:
-    """Take the Jacobian (3K, n) of the residuals ``res`` at ``M`` by finite differences.
+    """Take the Jacobian (3K, n) of the residuals at ``M``, first order (gyro.jacobian).
 
     In the steps of ``model``'s n terms (:func:`_update`; for the full model E in
-    M(E) = (I + E)·M).
+    M(E) = (I + E)·M). ``res`` is not needed: the Jacobian is analytic.
     """
-    n = MODEL_TERMS[model]
-    shifted = _residuals(batch, _update(m, _FD_STEP * np.eye(n), model)).reshape(n, -1)
-    return np.asarray((shifted - res).T / _FD_STEP)
+    jac = _motion_jacobian(batch, m, _Directions(d_m=_update_directions(m, model)))
+    return jac.reshape(-1, MODEL_TERMS[model])
 
 
 def _near(m: np.ndarray, taken_at: np.ndarray) -> bool:
     """Tell whether a Jacobian taken at ``taken_at`` is as good at ``M`` as one taken there.
 
-    It is when they differ by less than the finite-difference step.
+    It is when they differ by less than 1e-6 relative (``_FD_STEP``): the Jacobian moves by
+    about as much, below what its use needs (a step's direction, the 1σ to a few digits).
     """
     return float(np.max(np.abs(m @ np.linalg.inv(taken_at) - np.eye(3)))) <= _FD_STEP
 
@@ -644,9 +659,9 @@ def _refine(batch: _Batch, m: np.ndarray, model: str,
     def jacobian(x: np.ndarray, res: np.ndarray) -> np.ndarray:
         return _determining(_jacobian(batch, x, res, model))
 
-    # The Jacobian is re-taken only when a step fails or the fit seems done (each costs n
-    # integrations; one taken within the finite-difference step of the point is as good as
-    # one taken at it, _near), so convergence is judged on a current Jacobian.
+    # The Jacobian is re-taken only when a step fails or the fit seems done (each costs a few
+    # integrations' work; one taken within 1e-6 of the point is as good as one taken at it,
+    # _near), so convergence is judged on a current Jacobian.
     return lsq.solve(m, evaluate, lambda x, step: _update(x, step[None], model)[0],
                      lambda step, _, __: float(np.max(np.abs(step))) < _STEP_TOLERANCE,
                      max_iterations=max_iterations, damping=1e-3, min_damping=1e-9,
