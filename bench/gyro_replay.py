@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """The gyro's fits replayed on two source trees: how far a change moves their results.
 
-    python3 bench/gyro_replay.py --before OLD/src [--tests tests/test_gyro*.py ...]
+    python3 bench/gyro_replay.py --before OLD/src [--after NEW/src] [--out FILE.md]
+                                 [--tests tests/test_gyro*.py ...]
 
 1. Record: run the tests (default: every tests/test_gyro*.py and tests/test_goldens.py) on the
    ``--before`` tree with this file as a pytest plugin, which pickles the arguments of every
@@ -15,7 +16,8 @@
    the plain fit's step tolerance (1e-10 relative: their end point is defined only to that);
    the choices that differ.
 
-Writes bench/results/gyro_replay.md. Scratch files live in a temporary folder.
+``--after`` defaults to this checkout's src. Writes bench/results/gyro_replay.md (or ``--out``).
+Scratch files live in a temporary folder.
 """
 
 from __future__ import annotations
@@ -174,6 +176,8 @@ def _table(title: str, rows: dict[str, tuple[float, str]]) -> list[str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--before", type=Path, required=True, help="the other source tree")
+    parser.add_argument("--after", type=Path, default=SRC, help="the tree compared with it")
+    parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument("--tests", nargs="*", default=None,
                         help="test files to record the calls of (default: gyro and goldens)")
     parser.add_argument("--replay", nargs=2, type=Path, help=argparse.SUPPRESS)
@@ -188,11 +192,16 @@ def main() -> None:
         (folder / "calls").mkdir()
         env = {**os.environ, "PYTHONPATH": f"{args.before.resolve()}{os.pathsep}{HERE}",
                "GYRO_REPLAY_RECORD": str(folder / "calls")}
+        # Only the calls count: a golden the after tree moved fails on the before tree, and a
+        # test of a module the before tree lacks does not collect.
         subprocess.run([sys.executable, "-m", "pytest", *tests, "-p", "gyro_replay",
-                        "-p", "no:cacheprovider", "-p", "no:xdist", "-q"], env=env, check=True,
+                        "-p", "no:cacheprovider", "-p", "no:xdist", "-q",
+                        "--continue-on-collection-errors"], env=env, check=False,
                        cwd=HERE.parent, stdout=subprocess.DEVNULL)
+        if not any((folder / "calls").iterdir()):
+            raise SystemExit("The tests made no gyro fit to record.")
         got = {}
-        for tree, src in (("before", args.before.resolve()), ("after", SRC)):
+        for tree, src in (("before", args.before.resolve()), ("after", args.after.resolve())):
             out = folder / f"{tree}.pkl"
             subprocess.run([sys.executable, __file__, "--before", str(src), "--replay",
                             str(folder / "calls"), str(out)],
@@ -207,9 +216,11 @@ def _write(found: dict[str, Any], args: argparse.Namespace) -> None:
     now = dt.datetime.now(dt.timezone.utc)
     calls = ", ".join(f"{n} of {name}" for name, n in sorted(found["calls"].items()))
     lines = ["# The gyro's fits replayed on two trees", "",
-             f"`python3 bench/gyro_replay.py --before BEFORE/src` at {git_commit() or 'a checkout'}"
-             f", {now:%Y-%m-%d %H:%M} UTC: {calls}, recorded as the gyro tests and the goldens "
-             "make them, replayed on each tree (module docstring)."]
+             "`python3 bench/gyro_replay.py --before BEFORE/src"
+             + ("" if args.after.resolve() == SRC else " --after AFTER/src")
+             + f"` at {git_commit() or 'a checkout'}, {now:%Y-%m-%d %H:%M} UTC: {calls}, "
+             "recorded as the gyro tests and the goldens make them, replayed on each tree "
+             "(module docstring)."]
     lines += _table("Largest relative difference per output (max|a − b| / max|a|)",
                     found["worst"])
     lines += _table("Largest move of a fitted value, in its own 1σ", found["moved"])
@@ -218,7 +229,7 @@ def _write(found: dict[str, Any], args: argparse.Namespace) -> None:
               f"{', '.join(found['left_out']) or 'none'}.", "",
               f"Refusals, flags or names that differ: {len(found['texts'])}."]
     lines += [f"- {text}" for text in found["texts"]]
-    RESULTS.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))
 
 

@@ -74,9 +74,10 @@ def test_the_g_sensitive_jacobian_is_the_central_difference(name: str, g_terms: 
                         / (2 * _H) for e in np.eye(problem.terms)], axis=1)
     analytic = gsens._jacobian(problem, x, gsens._whitened(problem, x))
     k = len(found)
-    # The motions' rows and the holds' rows each: the holds' are exact (linear).
+    # The motions' rows and the holds' rows each. The holds' are exact (linear): what is left
+    # is the differences' rounding, ε·|raw|/h, 5e-8 of the Jacobian at 32768 offset counts.
     assert _relative(analytic[:3 * k], numeric[:3 * k]) <= 1e-5
-    assert _relative(analytic[3 * k:], numeric[3 * k:]) <= 1e-7
+    assert _relative(analytic[3 * k:], numeric[3 * k:]) <= 1e-6
 
 
 def test_suffix_products_are_the_products_of_the_steps_after_each() -> None:

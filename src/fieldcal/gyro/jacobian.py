@@ -294,7 +294,11 @@ def _moment(a: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 def _residual_derivative(predicted: np.ndarray, measured: np.ndarray) -> np.ndarray:
-    """``∂res/∂p`` (K, 3, 3) of :func:`_residuals`' map from the predicted 'up' p to res."""
+    """``∂res/∂p`` (K, 3, 3) of :func:`_residuals`' map from the predicted 'up' p to res.
+
+    ``res = c·α/s`` with ``c = m × p``, ``s = |c|``, ``α = atan2(s, m·p)`` (m the measured
+    'up'); where ``s`` is below 1e-12 ``res = c``, as :func:`_residuals` has it.
+    """
     cross = np.cross(measured, predicted)
     sin = np.linalg.norm(cross, axis=-1)
     cos = np.sum(measured * predicted, axis=-1)
