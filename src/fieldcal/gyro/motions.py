@@ -45,13 +45,11 @@ import numpy as np
 
 from fieldcal import lsq
 from fieldcal.errors import InputError, InsufficientDataError
+from fieldcal.gyro.jacobian import _Batch, _check_up, _Directions, _motion_jacobian, _residuals
 from fieldcal.gyro.rotation import (
     _check_samples,
-    _cofactor,
-    _compose_parts,
     _polar,
     _qexp,
-    _qexp_parts,
     _qmatrix,
     _skew,
     _steps,
@@ -70,9 +68,8 @@ _TILT_DEG = 10.0
 _AXIS_SPREAD = 0.02
 #: Largest condition number of the column-normalised linear system.
 _MAX_CONDITION = 1e6
+#: Step of the finite differences of the small maps (steps to matrix and to parameters).
 _FD_STEP = 1e-6
-#: Integration steps per group of motions integrated at once (bounds the work arrays).
-_GROUP_STEPS = 1 << 16
 #: The fit has converged when a step on a current Jacobian is below this.
 _STEP_TOLERANCE = 1e-10
 #: Steps below this re-take the Jacobian at the new point: the fit is nearly done.
@@ -218,28 +215,6 @@ class GyroFit:
 
 
 # -- the batch of motions ------------------------------------------------------------------
-@dataclass(frozen=True, eq=False)
-class _Batch:
-    """Motions padded to one length L with null steps (identity rotations).
-
-    Component by component: (3, K, L) contiguous arrays, what the integration reads.
-    """
-
-    linear_parts: np.ndarray  # (3, K, L) raw·s
-    coning_parts: np.ndarray  # (3, K, L) raw²·s²
-    up_before: np.ndarray  # (K, 3)
-    up_after: np.ndarray   # (K, 3)
-    raw_rotation: np.ndarray  # (K, 3) Σ linear: the integrated raw rate, raw·s
-
-
-def _check_up(value: np.ndarray, name: str) -> np.ndarray:
-    v = np.asarray(value, dtype=float)
-    norm = float(np.linalg.norm(v)) if v.shape == (3,) else 0.0
-    if not (math.isfinite(norm) and norm > 0):
-        raise InputError(f"Expected `{name}` to be a non-zero finite 3-vector, got {value!r}.")
-    return v / norm
-
-
 def _batch(motions: Sequence[Motion], bias_raw: np.ndarray) -> _Batch:
     bias = np.asarray(bias_raw, dtype=float)
     if bias.shape != (3,) or not np.all(np.isfinite(bias)):
@@ -260,44 +235,7 @@ def _batch(motions: Sequence[Motion], bias_raw: np.ndarray) -> _Batch:
     up_before = np.array([_check_up(m.up_before, "up_before") for m in motions]).reshape(-1, 3)
     up_after = np.array([_check_up(m.up_after, "up_after") for m in motions]).reshape(-1, 3)
     return _Batch(linear_parts=linear, coning_parts=coning, up_before=up_before,
-                  up_after=up_after, raw_rotation=linear.sum(axis=2).T)
-
-
-def _rotations(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
-    """Integrated rotations (B, K, 3, 3) of every motion for each of B matrices M (B, 3, 3).
-
-    One matrix at a time, a few motions at a time: the work arrays stay under
-    ``_GROUP_STEPS`` steps, however long the log.
-    """
-    cofactor = _cofactor(matrices) / 12.0
-    k, length = batch.linear_parts.shape[1:]
-    # Groups of equal size: no group of one motion left over.
-    groups = max(1, math.ceil(k * length / _GROUP_STEPS))
-    group = max(1, math.ceil(k / groups))
-    out = np.empty((len(matrices), k, 4))
-    for b, (m, c) in enumerate(zip(matrices, cofactor, strict=True)):
-        for first in range(0, k, group):
-            part = slice(first, first + group)
-            lin, con = batch.linear_parts[:, part], batch.coning_parts[:, part]
-            # θ = M·linear + cof(M)·coning/12 per step, component by component.
-            theta = [m[i, 0] * lin[0] + m[i, 1] * lin[1] + m[i, 2] * lin[2]
-                     + c[i, 0] * con[0] + c[i, 1] * con[1] + c[i, 2] * con[2] for i in range(3)]
-            out[b, first:first + group] = _compose_parts(_qexp_parts(*theta))
-    return _qmatrix(out)
-
-
-def _residuals(batch: _Batch, matrices: np.ndarray) -> np.ndarray:
-    """Residual rotation vectors (B, K, 3), rad: from the measured to the predicted 'up' after.
-
-    Perpendicular to the measured 'up'; the norm is the angle between the two.
-    """
-    predicted = np.einsum("bkji,kj->bki", _rotations(batch, matrices), batch.up_before)
-    measured = np.broadcast_to(batch.up_after, predicted.shape)
-    cross = np.cross(measured, predicted)
-    sin = np.linalg.norm(cross, axis=-1, keepdims=True)
-    cos = np.sum(measured * predicted, axis=-1, keepdims=True)
-    angle = np.arctan2(sin, cos)
-    return cross * np.where(sin > 1e-12, angle / np.where(sin > 1e-12, sin, 1.0), 1.0)
+                  up_after=up_after)
 
 
 # -- bias ----------------------------------------------------------------------------------
@@ -575,22 +513,36 @@ def _update(m: np.ndarray, steps: np.ndarray, model: str) -> np.ndarray:
     return _qmatrix(_qexp(steps[:, :3])) @ scaled
 
 
+def _update_directions(m: np.ndarray, model: str) -> np.ndarray:
+    """δM (n, 3, 3) of a unit step in each of ``model``'s n terms at ``M`` (:func:`_update`).
+
+    Exact to first order: ``E·M`` (full, E the unit matrix of the term, row-major),
+    ``[e_j]×·M`` then ``M·diag(e_j)`` (rotation-scale), ``M·diag(e_j)`` (scale).
+    """
+    if model == "full":
+        return np.asarray(np.eye(9).reshape(9, 3, 3) @ m)
+    scales = m[None] * np.eye(3)[:, None, :]
+    if model == "scale":
+        return np.asarray(scales)
+    return np.concatenate([_skew(np.eye(3)) @ m, scales])
+
+
 def _jacobian(batch: _Batch, m: np.ndarray, res: np.ndarray,
               model: str = "full") -> np.ndarray:
-    """Take the Jacobian (3K, n) of the residuals ``res`` at ``M`` by finite differences.
+    """Take the Jacobian (3K, n) of the residuals at ``M``, first order (gyro.jacobian).
 
     In the steps of ``model``'s n terms (:func:`_update`; for the full model E in
-    M(E) = (I + E)·M).
+    M(E) = (I + E)·M). ``res`` is not needed: the Jacobian is analytic.
     """
-    n = MODEL_TERMS[model]
-    shifted = _residuals(batch, _update(m, _FD_STEP * np.eye(n), model)).reshape(n, -1)
-    return np.asarray((shifted - res).T / _FD_STEP)
+    jac = _motion_jacobian(batch, m, _Directions(d_m=_update_directions(m, model)))
+    return jac.reshape(-1, MODEL_TERMS[model])
 
 
 def _near(m: np.ndarray, taken_at: np.ndarray) -> bool:
     """Tell whether a Jacobian taken at ``taken_at`` is as good at ``M`` as one taken there.
 
-    It is when they differ by less than the finite-difference step.
+    It is when they differ by less than 1e-6 relative (``_FD_STEP``): the Jacobian moves by
+    about as much, below what its use needs (a step's direction, the 1σ to a few digits).
     """
     return float(np.max(np.abs(m @ np.linalg.inv(taken_at) - np.eye(3)))) <= _FD_STEP
 
@@ -707,9 +659,9 @@ def _refine(batch: _Batch, m: np.ndarray, model: str,
     def jacobian(x: np.ndarray, res: np.ndarray) -> np.ndarray:
         return _determining(_jacobian(batch, x, res, model))
 
-    # The Jacobian is re-taken only when a step fails or the fit seems done (each costs n
-    # integrations; one taken within the finite-difference step of the point is as good as
-    # one taken at it, _near), so convergence is judged on a current Jacobian.
+    # The Jacobian is re-taken only when a step fails or the fit seems done (each costs a few
+    # integrations' work; one taken within 1e-6 of the point is as good as one taken at it,
+    # _near), so convergence is judged on a current Jacobian.
     return lsq.solve(m, evaluate, lambda x, step: _update(x, step[None], model)[0],
                      lambda step, _, __: float(np.max(np.abs(step))) < _STEP_TOLERANCE,
                      max_iterations=max_iterations, damping=1e-3, min_damping=1e-9,
