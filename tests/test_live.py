@@ -352,7 +352,9 @@ def _once_posed(poses: int, then) -> threading.Thread:
 
 
 def test_ctrl_c_stops_and_saves(tmp_path, page, capsys):
-    rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--poses", "random", "--n-poses", "30")
+    # Five times the poses the test waits for: on a loaded machine the page's state lags the
+    # stream, which must not end first (with 30 it did, twice, at a load of 4 on two cores).
+    rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--poses", "random", "--n-poses", "60")
     lines = rec.read_text().splitlines()
     port, _ = _serve_lines(lines, rate=1000.0)  # 10x the recorded rate
     presser = _once_posed(12, lambda page: os.kill(os.getpid(), signal.SIGINT))
@@ -367,7 +369,8 @@ def test_ctrl_c_stops_and_saves(tmp_path, page, capsys):
 
 
 def test_save_on_the_page_stops_and_answers_with_the_files(tmp_path, page):
-    rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--poses", "random", "--n-poses", "30")
+    # As test_ctrl_c_stops_and_saves: a stream that outlasts the wait for 12 poses.
+    rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--poses", "random", "--n-poses", "60")
     port, _ = _serve_lines(rec.read_text().splitlines(), rate=1000.0)
     answers = []
     presser = _once_posed(12, lambda page: answers.append(page.save()))
