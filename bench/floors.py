@@ -56,6 +56,11 @@ print("product", (time.perf_counter() - start) / 200)
 u = rng.normal(size=(100_000, 3))
 u /= np.linalg.norm(u, axis=1, keepdims=True)
 raw = u * [40.0, 36.0, 44.0] + [300.0, -120.0, 80.0] + rng.normal(scale=0.4, size=u.shape)
+# One call first, on other samples: a process's first fit also pays one-time costs (lazy
+# imports, LAPACK's set-up: 12 ms, 1.3 µs a sample at 10^4), which are no cost per sample.
+cpu = time.process_time()
+mag.fit(raw[-1000:], field=50.0)
+print("firstcpu", time.process_time() - cpu)
 for n in (10_000, 100_000):
     x = raw[:n]
     start, cpu = time.perf_counter(), time.process_time()
