@@ -75,19 +75,27 @@ class Margins(NamedTuple):
     #: The y tick labels' font size, points.
     tick_pt: float = 10.0
 
-    def grid(self, rows: int, cols: int, height_in: float, room_pt: float) -> dict[str, float]:
+    def grid(self, rows: int, cols: int, height_in: float, room_pt: float,
+             reach_pt: float = 0.0, exponent: bool = False) -> dict[str, float]:
         """Return ``GridSpec``'s fractions for ``rows`` x ``cols`` axes on a figure this tall.
 
-        ``room_pt`` is the widest y tick label's width, points.
+        ``room_pt`` is the widest y tick label's width, points; ``reach_pt`` how far an x
+        tick label reaches right of the last column's axes, points; ``exponent``, whether a
+        y axis shows its offset or exponent (``1e−6``) above it.
         """
         left = (self.overhead_pt + room_pt) / 72
+        # Half a label at the axis' right end stands out of the axes: the right margin holds it.
+        right = max(self.right, (reach_pt + 1.0) / 72)
+        # The exponent stands above its axes (a pad, then the text): room above every row.
+        above = (1.06 * self.tick_pt + 3.0) / 72 if exponent else 0.0
+        top, hgap = max(self.top, above), max(self.hgap, above)
         # Between columns: the next column's y label and ticks, and constrained layout's pad.
         wgap = left + 3.3 / 72
-        axes_w = (WIDTH_IN - left - self.right - (cols - 1) * wgap) / cols
-        axes_h = (height_in - self.bottom - self.top - (rows - 1) * self.hgap) / rows
-        return {"left": left / WIDTH_IN, "right": 1 - self.right / WIDTH_IN,
-                "bottom": self.bottom / height_in, "top": 1 - self.top / height_in,
-                "wspace": wgap / axes_w, "hspace": self.hgap / axes_h}
+        axes_w = (WIDTH_IN - left - right - (cols - 1) * wgap) / cols
+        axes_h = (height_in - self.bottom - top - (rows - 1) * hgap) / rows
+        return {"left": left / WIDTH_IN, "right": 1 - right / WIDTH_IN,
+                "bottom": self.bottom / height_in, "top": 1 - top / height_in,
+                "wspace": wgap / axes_w, "hspace": hgap / axes_h}
 
 
 #: Axes stacked in one column, x labelled at the bottom only.
@@ -135,8 +143,35 @@ def _placed(fig: Figure) -> Figure:
     rows, cols = spec.get_gridspec().get_geometry()
     for _ in range(2):
         room_pt = max(_widest_y_label_pt(ax, margins.tick_pt) for ax in fig.axes)
-        fig.subplots_adjust(**margins.grid(rows, cols, fig.get_figheight(), room_pt))
+        # Read after the y labels' texts: formatting them sets the formatters' exponents.
+        exponent = any(ax.yaxis.get_major_formatter().get_offset() for ax in fig.axes)
+        reach_pt = max(_x_label_reach_pt(ax, margins.tick_pt) for ax in fig.axes
+                       if (place := ax.get_subplotspec()) is None or place.is_last_col())
+        fig.subplots_adjust(**margins.grid(rows, cols, fig.get_figheight(), room_pt,
+                                           reach_pt, exponent))
     return fig
+
+
+def _label_pt(text: str, size_pt: float) -> float:
+    """Estimate the width of a tick label's ``text`` at ``size_pt``, points."""
+    return size_pt * sum(_EMS.get(c, 0.636) for c in text)
+
+
+def _x_label_reach_pt(ax: Axes, size_pt: float) -> float:
+    """Return how far ``ax``'s x tick labels reach right of its axes now, points (≥ 0).
+
+    The labels are centred on their ticks: a tick at the axis' right end puts half its label
+    beyond the axes. Estimated from their text, as :func:`_widest_y_label_pt`.
+    """
+    ax.apply_aspect()
+    low, high = sorted(ax.get_xlim())
+    locations = [v for v in ax.xaxis.get_majorticklocs() if low <= v <= high]
+    if not locations or high <= low:
+        return 0.0
+    texts = ax.xaxis.get_major_formatter().format_ticks(locations)
+    width_pt = ax.get_position().width * WIDTH_IN * 72
+    return max([0.0] + [(v - low) / (high - low) * width_pt + 0.5 * _label_pt(text, size_pt)
+                        - width_pt for v, text in zip(locations, texts, strict=True)])
 
 
 def _widest_y_label_pt(ax: Axes, size_pt: float) -> float:
@@ -149,8 +184,7 @@ def _widest_y_label_pt(ax: Axes, size_pt: float) -> float:
     low, high = sorted(ax.get_ylim())
     locations = [v for v in ax.yaxis.get_majorticklocs() if low <= v <= high]
     texts = ax.yaxis.get_major_formatter().format_ticks(locations) if locations else []
-    return max((size_pt * sum(_EMS.get(c, 0.636) for c in text) for text in texts),
-               default=0.0)
+    return max((_label_pt(text, size_pt) for text in texts), default=0.0)
 
 
 def svg(fig: Figure, name: str) -> str:
