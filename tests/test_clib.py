@@ -207,6 +207,21 @@ def test_fit_csv_finds_pythons_poses_and_fits_its_closed_form(build: Path, tmp_p
     assert_closed_form_equal(section, means)
 
 
+
+@pytest.mark.parametrize("rate", ["100", "99.99999999", "100.0000001"])
+def test_an_exact_rate_gives_pythons_poses(build: Path, tmp_path: Path, rate: str) -> None:
+    """A firmware gives the detector its nominal rate: 0.25 s of settling is then 2.5 blocks
+    of 0.1 s exactly, which static.nearest_count takes up to 3 whatever the rate's last bits."""
+    text = csv_text(CLASSES["m/s^2, faces and corners"])
+    log = tmp_path / "log.csv"
+    log.write_text(text)
+    poses = python_poses(log)
+    done = run_fit_csv(build, text, "--closed-form", "--rate", rate, "--poses-csv",
+                       str(tmp_path / "poses.csv"))
+    assert done.returncode == 0, done.stderr
+    found = np.loadtxt(tmp_path / "poses.csv", delimiter=",", skiprows=1, ndmin=2)
+    assert np.array_equal(found[:, 2], [pose.n for pose in poses])
+
 #: Pose sets from good to unobservable (coverage.assess's three verdicts).
 COVERAGE_SETS = {
     "faces and corners": SimConfig(),

@@ -28,20 +28,31 @@ const fc_detect_cfg fc_detect_default_cfg = {
     100.0f, 1.0f, 0.25f, 1.0f, 10u, 0.0f, 0.0f, 0.0f, 0.0f, 0.00872664626f,
 };
 
-/* Python's round() of a count x ≥ 0: halves to even, so block counts equal static.py's.
- * Beyond 1e9 (settings the ring rejects anyway) 1e9, so that the conversion is defined; the
- * truncation of a non-negative x is its floor (no libm floor: 264 B on the M4F). */
-static uint32_t RoundEven(double x)
+/* static.RATE_NOISE: the relative error of a rate estimated from time stamps. */
+#define RATE_NOISE 1e-9
+
+/* |x − y| ≤ RATE_NOISE · max(1, x), for x ≥ 0 (no libm fabs). */
+static int Near(const double x, const double y)
 {
-    uint32_t i;
-    double r;
+    const double d = x > y ? x - y : y - x;
+    return d <= RATE_NOISE * (x > 1.0 ? x : 1.0);
+}
+
+/* static.nearest_count of a count x ≥ 0: the nearest whole number, a count within
+ * RATE_NOISE of a half taken up (0.25 s of 0.1 s blocks is 3 at 100 Hz exactly, as at
+ * 99.99999999 or 100.0000001 Hz), so the block counts equal static.py's. Beyond 1e9
+ * (settings the ring rejects anyway) 1e9, so that the conversion is defined; the truncation
+ * of a non-negative x is its floor (no libm floor: 264 B on the M4F). */
+static uint32_t NearestCount(double x)
+{
+    uint32_t i, twice;
     x = x < 1e9 ? x : 1e9;
-    i = (uint32_t)x;
-    r = x - i;
-    if (r > 0.5 || (r == 0.5 && (i % 2u) == 1u)) {
-        i++;
+    twice = (uint32_t)(2.0 * x + 0.5);
+    if (Near(2.0 * x, twice)) {
+        return (twice + 1u) / 2u;
     }
-    return i;
+    i = (uint32_t)x;
+    return x - i > 0.5 ? i + 1u : i;
 }
 
 /* The least count ≥ x, for 0 ≤ x < 2^32 (no libm ceil: 256 B on the M4F). */
@@ -49,6 +60,14 @@ static uint32_t CeilCount(const double x)
 {
     const uint32_t i = (uint32_t)x;
     return i < x ? i + 1u : i;
+}
+
+/* static.least_count of a count x from the rate: a count within RATE_NOISE of a whole
+ * number is that number, any other its ceiling. */
+static uint32_t LeastCount(const double x)
+{
+    const uint32_t i = NearestCount(x);
+    return Near(x, i) ? i : CeilCount(x);
 }
 
 fc_status fc_detect_init(fc_detector *const d, const fc_detect_cfg *const cfg)
@@ -76,20 +95,20 @@ fc_status fc_detect_init(fc_detector *const d, const fc_detect_cfg *const cfg)
     d->gyro_gate = cfg->gyro_gate_rad_s;
     d->track = cfg->noise_reference == 0.0f;
     window_samples = (double)cfg->window_s * cfg->rate_hz;
-    d->length = RoundEven(window_samples / cfg->blocks_per_window);
+    d->length = NearestCount(window_samples / cfg->blocks_per_window);
     if (d->length < 1u) {
         d->length = 1u;
     }
-    d->half = RoundEven(window_samples / d->length) / 2u;
+    d->half = NearestCount(window_samples / d->length) / 2u;
     if (d->half < 1u) {
         d->half = 1u;
     }
-    d->settle = RoundEven((double)cfg->settle_s * cfg->rate_hz / d->length);
+    d->settle = NearestCount((double)cfg->settle_s * cfg->rate_hz / d->length);
     if (2u * d->half + 1u > FC_DETECT_RING || d->half + d->settle + 1u > FC_DETECT_RING) {
         return FC_ERR_SETTINGS;
     }
     d->tail = UINT32_MAX;
-    d->min_samples = CeilCount((double)cfg->min_pose_s * cfg->rate_hz);
+    d->min_samples = LeastCount((double)cfg->min_pose_s * cfg->rate_hz);
     d->full_samples = CeilCount(0.9 * (2u * d->half + 1u) * d->length);
     if (cfg->threshold_ratio > 0.0f) {
         d->ratio = cfg->threshold_ratio;
