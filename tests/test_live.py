@@ -352,11 +352,12 @@ def _once_posed(poses: int, then) -> threading.Thread:
 
 
 def test_ctrl_c_stops_and_saves(tmp_path, page, capsys):
-    # Five times the poses the test waits for: on a loaded machine the page's state lags the
-    # stream, which must not end first (with 30 it did, twice, at a load of 4 on two cores).
-    rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--poses", "random", "--n-poses", "60")
+    rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--poses", "random", "--n-poses", "30")
     lines = rec.read_text().splitlines()
-    port, _ = _serve_lines(lines, rate=1000.0)  # 10x the recorded rate
+    # 10x the recorded rate, and the connection held open before the last line: on a loaded
+    # machine the refreshes (each waits 9 times its cost) lag the stream, which must not end
+    # before the state shows 12 poses (a 30- and a 60-pose stream did, at loads of 4 and 5).
+    port, _ = _serve_lines(lines, rate=1000.0, stall_after=len(lines) - 1, stall_s=300.0)
     presser = _once_posed(12, lambda page: os.kill(os.getpid(), signal.SIGINT))
     cal = tmp_path / "cal.json"
     code = run(["live", f"tcp://127.0.0.1:{port}", "-o", str(cal), "--no-browser", "-q",
@@ -369,9 +370,10 @@ def test_ctrl_c_stops_and_saves(tmp_path, page, capsys):
 
 
 def test_save_on_the_page_stops_and_answers_with_the_files(tmp_path, page):
-    # As test_ctrl_c_stops_and_saves: a stream that outlasts the wait for 12 poses.
-    rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--poses", "random", "--n-poses", "60")
-    port, _ = _serve_lines(rec.read_text().splitlines(), rate=1000.0)
+    rec = _simulate(tmp_path, "rec.csv", "--hold", "3", "--poses", "random", "--n-poses", "30")
+    lines = rec.read_text().splitlines()
+    # As test_ctrl_c_stops_and_saves: the stream never ends before the state shows 12 poses.
+    port, _ = _serve_lines(lines, rate=1000.0, stall_after=len(lines) - 1, stall_s=300.0)
     answers = []
     presser = _once_posed(12, lambda page: answers.append(page.save()))
     cal = tmp_path / "cal.json"
