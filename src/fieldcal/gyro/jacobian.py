@@ -265,13 +265,16 @@ def _suffixes(q: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
     return tuple(c[..., :length] for c in after)
 
 
-def _right_jacobian(theta: np.ndarray) -> np.ndarray:
-    """``J_r(θ)`` (..., 3, 3) of rotation vectors θ (3, ...): Exp(θ + δ) ≈ Exp(θ)·Exp(J_r·δ).
+def _right_jacobian_parts(theta: Sequence[np.ndarray]) -> list[list[np.ndarray]]:
+    """``J_r(θ)``'s entries [row][column] of rotation vectors θ (3 components, any one shape).
 
-    ``J_r = I − β[θ]× + γ[θ]×²``, β = (1 − cos a)/a², γ = (a − sin a)/a³; their series to a⁶
-    for the integration's small steps (first omitted terms below 1e-12 at a = 0.2).
+    ``Exp(θ + δ) ≈ Exp(θ)·Exp(J_r·δ)`` with ``J_r = I − β[θ]× + γ[θ]×²``, written entry by
+    entry through ``[θ]×² = θθᵀ − |θ|²I`` (no 3×3 products per step); β = (1 − cos a)/a²,
+    γ = (a − sin a)/a³, their series to a⁶ for the integration's small steps (first omitted
+    terms below 1e-12 at a = 0.2).
     """
-    a2 = theta[0] ** 2 + theta[1] ** 2 + theta[2] ** 2
+    t0, t1, t2 = theta
+    a2 = t0 * t0 + t1 * t1 + t2 * t2
     if float(a2.max(initial=0.0)) <= _SERIES_ANGLE**2:
         beta = 0.5 - a2 * (1 / 24 - a2 * (1 / 720 - a2 / 40320))
         gamma = 1 / 6 - a2 * (1 / 120 - a2 * (1 / 5040 - a2 / 362880))
@@ -281,16 +284,47 @@ def _right_jacobian(theta: np.ndarray) -> np.ndarray:
         safe = np.where(big, a, 1.0)
         beta = np.where(big, (1 - np.cos(a)) / safe**2, 0.5 - a2 / 24)
         gamma = np.where(big, (a - np.sin(a)) / safe**3, 1 / 6 - a2 / 120)
-    skew = _skew(np.moveaxis(theta, 0, -1))
-    return np.asarray(np.eye(3) - beta[..., None, None] * skew
-                      + gamma[..., None, None] * (skew @ skew))
+    diagonal = 1.0 - gamma * a2
+    b0, b1, b2 = beta * t0, beta * t1, beta * t2
+    g0, g1 = gamma * t0, gamma * t1
+    g01, g02, g12 = g0 * t1, g0 * t2, g1 * t2
+    return [[diagonal + g0 * t0, b2 + g01, g02 - b1],
+            [g01 - b2, diagonal + g1 * t1, b0 + g12],
+            [b1 + g02, g12 - b0, diagonal + gamma * t2 * t2]]
 
 
-def _moment(a: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``Σ_i a_i ⊗ w_i`` over the steps: (G, L, 3, 3) and (G, L, m) to (G, 3, 3, m)."""
-    g, length = a.shape[:2]
-    out = np.swapaxes(a.reshape(g, length, 9), 1, 2) @ w
-    return np.asarray(out.reshape(g, 3, 3, -1))
+def _step_moments(theta: Sequence[np.ndarray], after: tuple[np.ndarray, ...],
+                  weights: np.ndarray) -> np.ndarray:
+    """``Σ_i A_i ⊗ w_i`` with ``A_i = S_iᵀ J_r(θ_i)``: (G, 3, 3, m) of one group of motions.
+
+    Parameters
+    ----------
+    theta : sequence of numpy.ndarray
+        The steps' rotation vectors, 3 components each (G, L), rad.
+    after : tuple of numpy.ndarray
+        The suffix products ``S_i`` (:func:`_suffixes`), quaternion components each (G, L).
+    weights : numpy.ndarray, shape (G, L, m)
+        The per-step vectors ``w_i``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (G, 3, 3, m)
+    """
+    w, x, y, z = after
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
+    # R(S_i)'s entries [row][column]: Aᵢ's row p reads R's column p.
+    rot = [[1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)],
+           [2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)],
+           [2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)]]
+    jr = _right_jacobian_parts(theta)
+    g, length = w.shape
+    # Entry by entry into one (G, 9, L) array: the moments are then one batched product.
+    a = np.empty((g, 9, length))
+    for p in range(3):
+        for c in range(3):
+            a[:, 3 * p + c] = rot[0][p] * jr[0][c] + rot[1][p] * jr[1][c] + rot[2][p] * jr[2][c]
+    return np.asarray((a @ weights).reshape(g, 3, 3, -1))
 
 
 def _residual_derivative(predicted: np.ndarray, measured: np.ndarray) -> np.ndarray:
@@ -325,8 +359,10 @@ def _motion_jacobian(batch: _Batch, m: np.ndarray, directions: _Directions, *,
     :func:`_suffixes`), and the predicted 'up' ``p = Rᵀ·u_before`` by ``p × δφ``. The step
     ``θ_i = M·lin_i + cof(M)·con_i/12`` moves with δM directly and, through the corrected
     rates ``r = raw − b − H·f``, with δb and δH (linear and coning parts alike): each a sum
-    over the steps of ``A_i = S_iᵀ J_r(θ_i)`` times a per-step vector, taken once per motion
-    (:func:`_moment`) and then contracted with every direction.
+    over the steps of ``A_i = S_iᵀ J_r(θ_i)`` times a per-step vector. Every such sum is taken
+    at once, one batched product per group of motions (:func:`_step_moments`), and ``M`` and
+    ``cof(M)/12`` applied to the sums rather than to every ``A_i``; the directions are then
+    contracted with the sums, never with the steps.
 
     Parameters
     ----------
@@ -349,6 +385,9 @@ def _motion_jacobian(batch: _Batch, m: np.ndarray, directions: _Directions, *,
     d_m = directions.d_m
     d_c = (_cofactor(m + d_m) - _cofactor(m - d_m)) / 24.0  # linear part of cof(M)/12
     c12 = _cofactor(m) / 12.0
+    rates = directions.d_b is not None and padded is not None and rate is not None
+    forces = rates and directions.d_h is not None and padded is not None and (
+        padded.force is not None)
     k, length = batch.linear_parts.shape[1:]
     groups = max(1, math.ceil(k * length / _GROUP_STEPS))
     group = max(1, math.ceil(k / groups))
@@ -356,46 +395,75 @@ def _motion_jacobian(batch: _Batch, m: np.ndarray, directions: _Directions, *,
     for first in range(0, k, group):
         part = slice(first, first + group)
         lin, con = batch.linear_parts[:, part], batch.coning_parts[:, part]
-        theta = np.stack([m[i, 0] * lin[0] + m[i, 1] * lin[1] + m[i, 2] * lin[2]
-                          + c12[i, 0] * con[0] + c12[i, 1] * con[1] + c12[i, 2] * con[2]
-                          for i in range(3)])
+        theta = [m[i, 0] * lin[0] + m[i, 1] * lin[1] + m[i, 2] * lin[2]
+                 + c12[i, 0] * con[0] + c12[i, 1] * con[1] + c12[i, 2] * con[2]
+                 for i in range(3)]
         q = _qexp_parts(*theta)
-        a = np.swapaxes(_qmatrix(np.stack(_suffixes(q), axis=-1)), -1, -2) @ (
-            _right_jacobian(theta))
-        phi = (np.einsum("gpab,nab->gpn", _moment(a, np.moveaxis(lin, 0, -1)), d_m)
-               + np.einsum("gpab,nab->gpn", _moment(a, np.moveaxis(con, 0, -1)), d_c))
-        if directions.d_b is not None and padded is not None and rate is not None:
-            phi += _rate_terms(a, m, c12, directions, padded, rate, part)
-        rotation = _qmatrix(_compose_parts(q))
+        after = _suffixes(q)
+        # The per-step vectors, one row each (contiguous writes): lin, con, then the rates'.
+        weights = np.empty((lin.shape[1], 6 + (4 if rates else 0) + (12 if forces else 0),
+                            length))
+        weights[:, 0:3] = np.swapaxes(lin, 0, 1)
+        weights[:, 3:6] = np.swapaxes(con, 0, 1)
+        if rates:
+            assert padded is not None and rate is not None
+            _rate_weights(weights[:, 6:], padded, rate, part)
+        moments = _step_moments(theta, after, np.swapaxes(weights, 1, 2))
+        phi = (np.einsum("gpab,nab->gpn", moments[..., 0:3], d_m)
+               + np.einsum("gpab,nab->gpn", moments[..., 3:6], d_c))
+        if rates:
+            phi += _rate_terms(moments[..., 6:], m, c12, directions)
+        # R = Q_1·S_1: the suffix products already hold the rest of the motion.
+        total = np.stack(_qmul_parts(tuple(c[:, 0] for c in q), tuple(c[:, 0] for c in after)),
+                         axis=-1)
+        rotation = _qmatrix(total / np.linalg.norm(total, axis=-1, keepdims=True))
         predicted = np.einsum("kji,kj->ki", rotation, batch.up_before[part])
         d_res = _residual_derivative(predicted, batch.up_after[part])
         out[part] = d_res @ _skew(predicted) @ phi
     return out
 
 
-def _rate_terms(a: np.ndarray, m: np.ndarray, c12: np.ndarray, directions: _Directions,
-                padded: _Padded, rate: np.ndarray, part: slice) -> np.ndarray:
-    """δφ (G, 3, n) of one group of motions through the corrected rates: δr = −δb − δH·f.
+def _rate_weights(out: np.ndarray, padded: _Padded, rate: np.ndarray, part: slice) -> None:
+    """Write the per-step vectors of the corrected rates' moves into ``out`` (G, 4 or 16, L).
 
-    Linear part: ``M·δlin_i = −M·(δb·Δt_i + δH·flin_i)``, ``flin_i = ½(f_i + f_{i+1})·Δt_i``;
-    coning part: ``cof(M)/12·δcon_i`` with ``δcon_i = (Δr_i × δb + r_{i+1} × δH·f_i
-    − r_i × δH·f_{i+1})·Δt_i²``, the cross products with the moved vector written through ε.
+    Rows: ``Δt_i``; ``(r_{i+1} − r_i)·Δt_i²``; with the forces, ``flin_i = ½(f_i + f_{i+1})·Δt_i``
+    and ``(r_{i+1} ⊗ f_i − r_i ⊗ f_{i+1})·Δt_i²`` (row-major), as :func:`_rate_terms` reads them.
     """
     dt = padded.dt[part]
-    dt2 = (dt**2)[..., None]
-    r = np.moveaxis(rate[:, part], 0, -1)  # (G, L + 1, 3)
-    am, ac = a @ m, a @ c12
+    dt2 = dt**2
+    r0, r1 = rate[:, part, :-1], rate[:, part, 1:]
+    out[:, 0] = dt
+    for c in range(3):
+        out[:, 1 + c] = (r1[c] - r0[c]) * dt2
+    if out.shape[1] > 4 and padded.force is not None:
+        f = padded.force[part]
+        f0, f1 = f[:, :-1], f[:, 1:]
+        for c in range(3):
+            out[:, 4 + c] = 0.5 * (f0[..., c] + f1[..., c]) * dt
+        for q in range(3):
+            for b in range(3):
+                out[:, 7 + 3 * q + b] = (r1[q] * f0[..., b] - r0[q] * f1[..., b]) * dt2
+
+
+def _rate_terms(moments: np.ndarray, m: np.ndarray, c12: np.ndarray,
+                directions: _Directions) -> np.ndarray:
+    """δφ (G, 3, n) of one group of motions through the corrected rates: δr = −δb − δH·f.
+
+    Linear part: ``M·δlin_i = −M·(δb·Δt_i + δH·flin_i)``; coning part: ``cof(M)/12·δcon_i``
+    with ``δcon_i = (Δr_i × δb + r_{i+1} × δH·f_i − r_i × δH·f_{i+1})·Δt_i²``, the cross
+    products with the moved vector written through ε. ``moments`` (G, 3, 3, 4 or 16) are
+    ``Σ_i A_i ⊗ w_i`` of :func:`_rate_weights`' vectors; ``A_i·M`` and ``A_i·cof(M)/12``
+    summed are these times ``M`` and ``cof(M)/12``.
+    """
     d_b = directions.d_b
     assert d_b is not None
-    t_m = _moment(am, dt[..., None])[..., 0]
-    v_b = np.einsum("gxpq,pqa->gxa", _moment(ac, (r[:, 1:] - r[:, :-1]) * dt2), _EPSILON)
+    t_m = moments[..., 0] @ m
+    v_b = np.einsum("gxsq,sp,pqa->gxa", moments[..., 1:4], c12, _EPSILON)
     phi = np.einsum("gxa,na->gxn", v_b - t_m, d_b)
-    if directions.d_h is not None and padded.force is not None:
-        f = padded.force[part]
-        g, length = dt.shape
-        u_m = _moment(am, 0.5 * (f[:, :-1] + f[:, 1:]) * dt[..., None])
-        x = (r[:, 1:, :, None] * f[:, :-1, None, :] - r[:, :-1, :, None] * f[:, 1:, None, :])
-        x = (x * dt2[..., None]).reshape(g, length, 9)
-        w_b = np.einsum("gxpqb,pqa->gxab", _moment(ac, x).reshape(g, 3, 3, 3, 3), _EPSILON)
+    if directions.d_h is not None and moments.shape[-1] > 4:
+        g = len(moments)
+        u_m = np.einsum("gxqc,qb->gxbc", moments[..., 4:7], m)
+        w_b = np.einsum("gxsqb,sp,pqa->gxab", moments[..., 7:].reshape(g, 3, 3, 3, 3), c12,
+                        _EPSILON)
         phi += np.einsum("gxab,nab->gxn", w_b - u_m, directions.d_h)
     return np.asarray(phi)
