@@ -55,6 +55,34 @@ def test_a_finite_difference_jacobian_may_be_kept_over_steps():
     assert len(calls) < kept.steps + 1
 
 
+def test_a_refit_may_start_from_the_jacobian_it_ended_with():
+    evaluate = lambda x: (_decay(x)[0], None)  # noqa: E731
+    calls = []
+
+    def jacobian(x, r):
+        calls.append(x)
+        return _decay(x)[1]
+
+    first = lsq.solve(np.array([1.0, -0.5]), evaluate, _add, _small, max_iterations=100,
+                      jacobian=jacobian)
+    taken = len(calls)
+    # Rows reweighted (as a whitened refit does): the old Jacobian rescaled is the new one.
+    weights = np.linspace(0.5, 2.0, len(T))
+    weighted = lambda x: (weights * _decay(x)[0], None)  # noqa: E731
+    refit = lsq.solve(first.x, weighted, _add, _small, max_iterations=100,
+                      jacobian=lambda x, r: weights[:, None] * jacobian(x, r),
+                      start_jacobian=weights[:, None] * first.jacobian)
+    calls_before = len(calls)
+    fresh = lsq.solve(first.x, weighted, _add, _small, max_iterations=100,
+                      jacobian=lambda x, r: weights[:, None] * jacobian(x, r))
+    assert refit.converged and np.allclose(refit.x, fresh.x, rtol=1e-12)
+    # The same path, one Jacobian fewer: none asked for at the start.
+    assert calls_before - taken == len(calls) - calls_before - 1
+    with pytest.raises(ValueError, match="start_jacobian"):
+        lsq.solve(first.x, _decay, _add, _small, max_iterations=10, damping=None,
+                  start_jacobian=first.jacobian)
+
+
 def test_an_infeasible_trial_counts_as_a_failed_step():
     solution = lsq.solve(np.array([1.0, -0.5]), _decay, _add, _small, max_iterations=200,
                          feasible=lambda x: bool(x[0] < 1.5))

@@ -88,6 +88,7 @@ def solve(x0: X, evaluate: Evaluate[X], update: Callable[[X, np.ndarray], X],
           converged: Callable[[np.ndarray, np.ndarray, X], bool], *, max_iterations: int,
           damping: float | None = 1e-3, min_damping: float = 1e-9, max_damping: float = 1e12,
           jacobian: Callable[[X, np.ndarray], np.ndarray] | None = None,
+          start_jacobian: np.ndarray | None = None,
           is_current: Callable[[X, X], bool] | None = None,
           refresh_below: float = np.inf,
           feasible: Callable[[X], bool] | None = None,
@@ -116,6 +117,10 @@ def solve(x0: X, evaluate: Evaluate[X], update: Callable[[X, np.ndarray], X],
         λ never falls below the first; the fit stops once it passes the second.
     jacobian : callable ``(x, r) -> J``, optional
         The Jacobian at ``x`` where ``evaluate`` gives none (Levenberg–Marquardt only).
+    start_jacobian : numpy.ndarray, shape (m, n), optional
+        The Jacobian at ``x0`` when the caller has it (a refit from an earlier end point with
+        its rows reweighted, say): taken as current there instead of asking ``jacobian``
+        (Levenberg–Marquardt only).
     is_current : callable ``(x, taken_at) -> bool``, optional
         Whether a Jacobian taken at ``taken_at`` is as good at ``x`` as one taken there; without
         it only one taken at ``x`` is. A step is judged converged, and a failed step raises λ,
@@ -136,10 +141,13 @@ def solve(x0: X, evaluate: Evaluate[X], update: Callable[[X, np.ndarray], X],
     Solution
     """
     if damping is None:
+        if start_jacobian is not None:
+            raise ValueError("Expected no `start_jacobian` for Gauss–Newton: `evaluate` gives "
+                             "every Jacobian.")
         return _gauss_newton(x0, evaluate, update, converged, max_iterations, singular,
                              stop_when_singular)
     return _levenberg_marquardt(x0, evaluate, update, converged, max_iterations, damping,
-                                (min_damping, max_damping), jacobian, is_current,
+                                (min_damping, max_damping), jacobian, start_jacobian, is_current,
                                 refresh_below, feasible, singular, stop_when_singular)
 
 
@@ -147,13 +155,14 @@ def _levenberg_marquardt(x0: X, evaluate: Evaluate[X], update: Callable[[X, np.n
                          converged: Callable[[np.ndarray, np.ndarray, X], bool],
                          max_iterations: int, damping: float, bounds: tuple[float, float],
                          jacobian: Callable[[X, np.ndarray], np.ndarray] | None,
+                         start_jacobian: np.ndarray | None,
                          is_current: Callable[[X, X], bool] | None, refresh_below: float,
                          feasible: Callable[[X], bool] | None, singular: str,
                          stop_when_singular: bool) -> Solution[X]:
     min_damping, max_damping = bounds
     x = x0
     r, given = evaluate(x)
-    jac = _jacobian_at(x, r, given, jacobian)
+    jac = _jacobian_at(x, r, given if start_jacobian is None else start_jacobian, jacobian)
     taken_at = x
     cost = float(r @ r)
 

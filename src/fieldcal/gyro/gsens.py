@@ -326,7 +326,8 @@ def _jacobian(problem: _Problem, x: _Point, res: np.ndarray) -> np.ndarray:
                            / problem.sigma_hold])
 
 
-def _solve(problem: _Problem, x0: _Point) -> lsq.Solution[_Point]:
+def _solve(problem: _Problem, x0: _Point,
+           start_jacobian: np.ndarray | None = None) -> lsq.Solution[_Point]:
     def evaluate(x: _Point) -> tuple[np.ndarray, None]:
         return _whitened(problem, x), None
 
@@ -336,12 +337,16 @@ def _solve(problem: _Problem, x0: _Point) -> lsq.Solution[_Point]:
     return lsq.solve(x0, evaluate, lambda x, s: _step(problem, x, s), converged,
                      max_iterations=50, damping=1e-3,
                      jacobian=lambda x, r: _jacobian(problem, x, r),
+                     start_jacobian=start_jacobian,
                      singular="the holds and motions cannot determine the g-sensitive gyro")
 
 
-def _group_sigmas(problem: _Problem, x: _Point) -> tuple[float, float]:
-    """Residual standard deviation per equation of each group (motions: two per motion)."""
-    motion, hold = _raw_residuals(problem, x)
+def _group_sigmas(motion: np.ndarray, hold: np.ndarray) -> tuple[float, float]:
+    """Residual standard deviation per equation of each group (motions: two per motion).
+
+    Of the motions' residual rotation vectors (K, 3), rad, and the holds' residuals (P, 3),
+    raw units.
+    """
     sm = math.sqrt(float(np.sum(motion**2)) / (2 * len(motion)))
     sh = math.sqrt(float(np.sum(hold**2)) / hold.size)
     # A noise-free simulation fits exactly: the smallest positive scatter stands in.
@@ -389,15 +394,21 @@ def fit_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans, start: GyroFi
     problem = _Problem(samples=_padded(motions, force=True), hold_raw=raw, hold_force=force,
                        hold_earth=earth, model=start.model, g_terms=g_terms, unit_b=unit_b,
                        sigma_motion=1.0, sigma_hold=1.0)
-    x: _Point = (start.correction, b0, g0)
     # Whitened by each group's scatter at the start, then once more at the fit: the weights
     # of a joint fit of two kinds of residual are their variances, estimated from the data.
-    for _ in range(2):
-        sm, sh = _group_sigmas(problem, x)
-        problem = dataclasses.replace(problem, sigma_motion=sm, sigma_hold=sh)
-        solution = _solve(problem, x)
-        x = solution.x
-    return _result(problem, solution)
+    x0: _Point = (start.correction, b0, g0)
+    sm, sh = _group_sigmas(*_raw_residuals(problem, x0))
+    problem = dataclasses.replace(problem, sigma_motion=sm, sigma_hold=sh)
+    first = _solve(problem, x0)
+    rows = 3 * len(motions)
+    motion, hold = first.residuals[:rows] * sm, first.residuals[rows:] * sh
+    sm, sh = _group_sigmas(motion.reshape(-1, 3), hold.reshape(-1, 3))
+    # The refit starts where the first fit ended (its Jacobian was taken there: lsq keeps it
+    # current) and only the weights change: the same Jacobian, each group's rows rescaled.
+    start_jacobian = np.concatenate([first.jacobian[:rows] * (problem.sigma_motion / sm),
+                                     first.jacobian[rows:] * (problem.sigma_hold / sh)])
+    problem = dataclasses.replace(problem, sigma_motion=sm, sigma_hold=sh)
+    return _result(problem, _solve(problem, first.x, start_jacobian))
 
 
 def _result(problem: _Problem, solution: lsq.Solution[_Point]) -> GSensitivity:
