@@ -42,6 +42,7 @@ from fieldcal.errors import InputError, InsufficientDataError
 from fieldcal.gyro.choice import AICC_MARGIN
 from fieldcal.gyro.earthrate import EARTH_RATE_RAD_S
 from fieldcal.gyro.jacobian import (
+    _Batch,
     _batch_of,
     _corrected,
     _Directions,
@@ -264,18 +265,31 @@ def _step(problem: _Problem, x: _Point, step: np.ndarray) -> _Point:
     return moved, b, g
 
 
-def _raw_residuals(problem: _Problem, x: _Point) -> tuple[np.ndarray, np.ndarray]:
-    """Motion residual rotation vectors (K, 3), rad, and hold residuals (P, 3), raw units."""
+def _formed(problem: _Problem, x: _Point) -> tuple[np.ndarray, _Batch]:
+    """Form the corrected rates (3, K, L + 1), raw units, and the motions' steps at ``x``."""
+    m, b, g = x
+    rate = _corrected(problem.samples, b, np.linalg.solve(m, g))
+    return rate, _batch_of(problem.samples, rate)
+
+
+def _raw_residuals(problem: _Problem, x: _Point,
+                   formed: tuple[np.ndarray, _Batch] | None = None) -> tuple[np.ndarray,
+                                                                             np.ndarray]:
+    """Motion residual rotation vectors (K, 3), rad, and hold residuals (P, 3), raw units.
+
+    ``formed``: :func:`_formed` at ``x``, when the caller has it.
+    """
     m, b, g = x
     h = np.linalg.solve(m, g)
-    samples = problem.samples
-    motion = _residuals(_batch_of(samples, _corrected(samples, b, h)), m[None])[0]
+    _, batch = _formed(problem, x) if formed is None else formed
+    motion = _residuals(batch, m[None])[0]
     predicted = b + problem.hold_force @ h.T + problem.hold_earth @ np.linalg.inv(m).T
     return motion, problem.hold_raw - predicted
 
 
-def _whitened(problem: _Problem, x: _Point) -> np.ndarray:
-    motion, hold = _raw_residuals(problem, x)
+def _whitened(problem: _Problem, x: _Point,
+              formed: tuple[np.ndarray, _Batch] | None = None) -> np.ndarray:
+    motion, hold = _raw_residuals(problem, x, formed)
     return np.concatenate([motion.ravel() / problem.sigma_motion,
                            hold.ravel() / problem.sigma_hold])
 
@@ -304,19 +318,19 @@ def _directions(problem: _Problem, x: _Point) -> tuple[np.ndarray, np.ndarray, n
     return d_m, d_b, d_g, d_h
 
 
-def _jacobian(problem: _Problem, x: _Point, res: np.ndarray) -> np.ndarray:
+def _jacobian(problem: _Problem, x: _Point, res: np.ndarray,
+              formed: tuple[np.ndarray, _Batch] | None = None) -> np.ndarray:
     """Take the Jacobian (3K + 3P, n) of the whitened residuals at ``x``, first order.
 
     The motions' rows analytic (:func:`fieldcal.gyro.jacobian._motion_jacobian`), the
     holds' exact: ``δ(h_p − b − H·f_p − M⁻¹·e_p) = −δb − δH·f_p + M⁻¹·δM·M⁻¹·e_p``. ``res``
-    is not needed.
+    is not needed; ``formed``: :func:`_formed` at ``x``, when the caller has it.
     """
-    m, b, g = x
+    m = x[0]
     d_m, d_b, _, d_h = _directions(problem, x)
-    samples = problem.samples
-    rate = _corrected(samples, b, np.linalg.solve(m, g))
-    motion = _motion_jacobian(_batch_of(samples, rate), m, _Directions(d_m, d_b, d_h),
-                              padded=samples, rate=rate)
+    rate, batch = _formed(problem, x) if formed is None else formed
+    motion = _motion_jacobian(batch, m, _Directions(d_m, d_b, d_h), padded=problem.samples,
+                              rate=rate)
     inverse = np.linalg.inv(m)
     earth = problem.hold_earth @ inverse.T  # (P, 3): M⁻¹·e_p
     hold = (-d_b[:, None, :] - np.einsum("nab,pb->npa", d_h, problem.hold_force)
@@ -328,15 +342,23 @@ def _jacobian(problem: _Problem, x: _Point, res: np.ndarray) -> np.ndarray:
 
 def _solve(problem: _Problem, x0: _Point,
            start_jacobian: np.ndarray | None = None) -> lsq.Solution[_Point]:
+    # lsq asks for a Jacobian at the point it evaluated last (the start, a step taken): the
+    # rates and steps formed there are kept for it rather than formed again.
+    last: list[tuple[_Point, tuple[np.ndarray, _Batch]]] = []
+
     def evaluate(x: _Point) -> tuple[np.ndarray, None]:
-        return _whitened(problem, x), None
+        last[:] = [(x, _formed(problem, x))]
+        return _whitened(problem, x, last[0][1]), None
+
+    def jacobian(x: _Point, r: np.ndarray) -> np.ndarray:
+        return _jacobian(problem, x, r, last[0][1] if last and last[0][0] is x else None)
 
     def converged(step: np.ndarray, inverse: np.ndarray, _: _Point) -> bool:
         return bool(np.all(np.abs(step) <= _STEP_SHARE * np.sqrt(np.diag(inverse))))
 
     return lsq.solve(x0, evaluate, lambda x, s: _step(problem, x, s), converged,
                      max_iterations=50, damping=1e-3,
-                     jacobian=lambda x, r: _jacobian(problem, x, r),
+                     jacobian=jacobian,
                      start_jacobian=start_jacobian,
                      singular="the holds and motions cannot determine the g-sensitive gyro")
 
