@@ -250,6 +250,7 @@ class _Problem:
 #: latitude looks like in the holds: ``Ω sin φ`` along 'up', ``f/|f|``); not at all.
 G_TERMS = {"full": 9, "isotropic": 1, "none": 0}
 _Point = tuple[np.ndarray, np.ndarray, np.ndarray]  # M (3, 3), b (3,), G (3, 3)
+_Formed = tuple[np.ndarray, _Batch]  # corrected rates (3, K, L + 1) and steps, at a point
 
 
 def _step(problem: _Problem, x: _Point, step: np.ndarray) -> _Point:
@@ -265,7 +266,7 @@ def _step(problem: _Problem, x: _Point, step: np.ndarray) -> _Point:
     return moved, b, g
 
 
-def _formed(problem: _Problem, x: _Point) -> tuple[np.ndarray, _Batch]:
+def _formed(problem: _Problem, x: _Point) -> _Formed:
     """Form the corrected rates (3, K, L + 1), raw units, and the motions' steps at ``x``."""
     m, b, g = x
     rate = _corrected(problem.samples, b, np.linalg.solve(m, g))
@@ -273,8 +274,7 @@ def _formed(problem: _Problem, x: _Point) -> tuple[np.ndarray, _Batch]:
 
 
 def _raw_residuals(problem: _Problem, x: _Point,
-                   formed: tuple[np.ndarray, _Batch] | None = None) -> tuple[np.ndarray,
-                                                                             np.ndarray]:
+                   formed: _Formed | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Motion residual rotation vectors (K, 3), rad, and hold residuals (P, 3), raw units.
 
     ``formed``: :func:`_formed` at ``x``, when the caller has it.
@@ -288,7 +288,7 @@ def _raw_residuals(problem: _Problem, x: _Point,
 
 
 def _whitened(problem: _Problem, x: _Point,
-              formed: tuple[np.ndarray, _Batch] | None = None) -> np.ndarray:
+              formed: _Formed | None = None) -> np.ndarray:
     motion, hold = _raw_residuals(problem, x, formed)
     return np.concatenate([motion.ravel() / problem.sigma_motion,
                            hold.ravel() / problem.sigma_hold])
@@ -319,7 +319,7 @@ def _directions(problem: _Problem, x: _Point) -> tuple[np.ndarray, np.ndarray, n
 
 
 def _jacobian(problem: _Problem, x: _Point, res: np.ndarray,
-              formed: tuple[np.ndarray, _Batch] | None = None) -> np.ndarray:
+              formed: _Formed | None = None) -> np.ndarray:
     """Take the Jacobian (3K + 3P, n) of the whitened residuals at ``x``, first order.
 
     The motions' rows analytic (:func:`fieldcal.gyro.jacobian._motion_jacobian`), the
@@ -344,7 +344,7 @@ def _solve(problem: _Problem, x0: _Point,
            start_jacobian: np.ndarray | None = None) -> lsq.Solution[_Point]:
     # lsq asks for a Jacobian at the point it evaluated last (the start, a step taken): the
     # rates and steps formed there are kept for it rather than formed again.
-    last: list[tuple[_Point, tuple[np.ndarray, _Batch]]] = []
+    last: list[tuple[_Point, _Formed]] = []
 
     def evaluate(x: _Point) -> tuple[np.ndarray, None]:
         last[:] = [(x, _formed(problem, x))]
@@ -425,8 +425,9 @@ def fit_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans, start: GyroFi
     rows = 3 * len(motions)
     motion, hold = first.residuals[:rows] * sm, first.residuals[rows:] * sh
     sm, sh = _group_sigmas(motion.reshape(-1, 3), hold.reshape(-1, 3))
-    # The refit starts where the first fit ended (its Jacobian was taken there: lsq keeps it
-    # current) and only the weights change: the same Jacobian, each group's rows rescaled.
+    # The refit starts where the first fit ended, and only the weights change: the Jacobian
+    # there is the first fit's end Jacobian (lsq takes it at the end point when no
+    # `is_current` is given), each group's rows rescaled.
     start_jacobian = np.concatenate([first.jacobian[:rows] * (problem.sigma_motion / sm),
                                      first.jacobian[rows:] * (problem.sigma_hold / sh)])
     problem = dataclasses.replace(problem, sigma_motion=sm, sigma_hold=sh)
