@@ -42,6 +42,7 @@ from fieldcal.errors import InputError, InsufficientDataError
 from fieldcal.gyro.choice import AICC_MARGIN
 from fieldcal.gyro.earthrate import EARTH_RATE_RAD_S
 from fieldcal.gyro.jacobian import (
+    _Batch,
     _batch_of,
     _corrected,
     _Directions,
@@ -249,6 +250,7 @@ class _Problem:
 #: latitude looks like in the holds: ``Ω sin φ`` along 'up', ``f/|f|``); not at all.
 G_TERMS = {"full": 9, "isotropic": 1, "none": 0}
 _Point = tuple[np.ndarray, np.ndarray, np.ndarray]  # M (3, 3), b (3,), G (3, 3)
+_Formed = tuple[np.ndarray, _Batch]  # corrected rates (3, K, L + 1) and steps, at a point
 
 
 def _step(problem: _Problem, x: _Point, step: np.ndarray) -> _Point:
@@ -264,18 +266,30 @@ def _step(problem: _Problem, x: _Point, step: np.ndarray) -> _Point:
     return moved, b, g
 
 
-def _raw_residuals(problem: _Problem, x: _Point) -> tuple[np.ndarray, np.ndarray]:
-    """Motion residual rotation vectors (K, 3), rad, and hold residuals (P, 3), raw units."""
+def _formed(problem: _Problem, x: _Point) -> _Formed:
+    """Form the corrected rates (3, K, L + 1), raw units, and the motions' steps at ``x``."""
+    m, b, g = x
+    rate = _corrected(problem.samples, b, np.linalg.solve(m, g))
+    return rate, _batch_of(problem.samples, rate)
+
+
+def _raw_residuals(problem: _Problem, x: _Point,
+                   formed: _Formed | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Motion residual rotation vectors (K, 3), rad, and hold residuals (P, 3), raw units.
+
+    ``formed``: :func:`_formed` at ``x``, when the caller has it.
+    """
     m, b, g = x
     h = np.linalg.solve(m, g)
-    samples = problem.samples
-    motion = _residuals(_batch_of(samples, _corrected(samples, b, h)), m[None])[0]
+    _, batch = _formed(problem, x) if formed is None else formed
+    motion = _residuals(batch, m[None])[0]
     predicted = b + problem.hold_force @ h.T + problem.hold_earth @ np.linalg.inv(m).T
     return motion, problem.hold_raw - predicted
 
 
-def _whitened(problem: _Problem, x: _Point) -> np.ndarray:
-    motion, hold = _raw_residuals(problem, x)
+def _whitened(problem: _Problem, x: _Point,
+              formed: _Formed | None = None) -> np.ndarray:
+    motion, hold = _raw_residuals(problem, x, formed)
     return np.concatenate([motion.ravel() / problem.sigma_motion,
                            hold.ravel() / problem.sigma_hold])
 
@@ -304,19 +318,19 @@ def _directions(problem: _Problem, x: _Point) -> tuple[np.ndarray, np.ndarray, n
     return d_m, d_b, d_g, d_h
 
 
-def _jacobian(problem: _Problem, x: _Point, res: np.ndarray) -> np.ndarray:
+def _jacobian(problem: _Problem, x: _Point, res: np.ndarray,
+              formed: _Formed | None = None) -> np.ndarray:
     """Take the Jacobian (3K + 3P, n) of the whitened residuals at ``x``, first order.
 
     The motions' rows analytic (:func:`fieldcal.gyro.jacobian._motion_jacobian`), the
     holds' exact: ``δ(h_p − b − H·f_p − M⁻¹·e_p) = −δb − δH·f_p + M⁻¹·δM·M⁻¹·e_p``. ``res``
-    is not needed.
+    is not needed; ``formed``: :func:`_formed` at ``x``, when the caller has it.
     """
-    m, b, g = x
+    m = x[0]
     d_m, d_b, _, d_h = _directions(problem, x)
-    samples = problem.samples
-    rate = _corrected(samples, b, np.linalg.solve(m, g))
-    motion = _motion_jacobian(_batch_of(samples, rate), m, _Directions(d_m, d_b, d_h),
-                              padded=samples, rate=rate)
+    rate, batch = _formed(problem, x) if formed is None else formed
+    motion = _motion_jacobian(batch, m, _Directions(d_m, d_b, d_h), padded=problem.samples,
+                              rate=rate)
     inverse = np.linalg.inv(m)
     earth = problem.hold_earth @ inverse.T  # (P, 3): M⁻¹·e_p
     hold = (-d_b[:, None, :] - np.einsum("nab,pb->npa", d_h, problem.hold_force)
@@ -326,22 +340,35 @@ def _jacobian(problem: _Problem, x: _Point, res: np.ndarray) -> np.ndarray:
                            / problem.sigma_hold])
 
 
-def _solve(problem: _Problem, x0: _Point) -> lsq.Solution[_Point]:
+def _solve(problem: _Problem, x0: _Point,
+           start_jacobian: np.ndarray | None = None) -> lsq.Solution[_Point]:
+    # lsq asks for a Jacobian at the point it evaluated last (the start, a step taken): the
+    # rates and steps formed there are kept for it rather than formed again.
+    last: list[tuple[_Point, _Formed]] = []
+
     def evaluate(x: _Point) -> tuple[np.ndarray, None]:
-        return _whitened(problem, x), None
+        last[:] = [(x, _formed(problem, x))]
+        return _whitened(problem, x, last[0][1]), None
+
+    def jacobian(x: _Point, r: np.ndarray) -> np.ndarray:
+        return _jacobian(problem, x, r, last[0][1] if last and last[0][0] is x else None)
 
     def converged(step: np.ndarray, inverse: np.ndarray, _: _Point) -> bool:
         return bool(np.all(np.abs(step) <= _STEP_SHARE * np.sqrt(np.diag(inverse))))
 
     return lsq.solve(x0, evaluate, lambda x, s: _step(problem, x, s), converged,
                      max_iterations=50, damping=1e-3,
-                     jacobian=lambda x, r: _jacobian(problem, x, r),
+                     jacobian=jacobian,
+                     start_jacobian=start_jacobian,
                      singular="the holds and motions cannot determine the g-sensitive gyro")
 
 
-def _group_sigmas(problem: _Problem, x: _Point) -> tuple[float, float]:
-    """Residual standard deviation per equation of each group (motions: two per motion)."""
-    motion, hold = _raw_residuals(problem, x)
+def _group_sigmas(motion: np.ndarray, hold: np.ndarray) -> tuple[float, float]:
+    """Residual standard deviation per equation of each group (motions: two per motion).
+
+    Of the motions' residual rotation vectors (K, 3), rad, and the holds' residuals (P, 3),
+    raw units.
+    """
     sm = math.sqrt(float(np.sum(motion**2)) / (2 * len(motion)))
     sh = math.sqrt(float(np.sum(hold**2)) / hold.size)
     # A noise-free simulation fits exactly: the smallest positive scatter stands in.
@@ -389,15 +416,22 @@ def fit_g_sensitivity(motions: Sequence[Motion], holds: HoldMeans, start: GyroFi
     problem = _Problem(samples=_padded(motions, force=True), hold_raw=raw, hold_force=force,
                        hold_earth=earth, model=start.model, g_terms=g_terms, unit_b=unit_b,
                        sigma_motion=1.0, sigma_hold=1.0)
-    x: _Point = (start.correction, b0, g0)
     # Whitened by each group's scatter at the start, then once more at the fit: the weights
     # of a joint fit of two kinds of residual are their variances, estimated from the data.
-    for _ in range(2):
-        sm, sh = _group_sigmas(problem, x)
-        problem = dataclasses.replace(problem, sigma_motion=sm, sigma_hold=sh)
-        solution = _solve(problem, x)
-        x = solution.x
-    return _result(problem, solution)
+    x0: _Point = (start.correction, b0, g0)
+    sm, sh = _group_sigmas(*_raw_residuals(problem, x0))
+    problem = dataclasses.replace(problem, sigma_motion=sm, sigma_hold=sh)
+    first = _solve(problem, x0)
+    rows = 3 * len(motions)
+    motion, hold = first.residuals[:rows] * sm, first.residuals[rows:] * sh
+    sm, sh = _group_sigmas(motion.reshape(-1, 3), hold.reshape(-1, 3))
+    # The refit starts where the first fit ended, and only the weights change: the Jacobian
+    # there is the first fit's end Jacobian (lsq takes it at the end point when no
+    # `is_current` is given), each group's rows rescaled.
+    start_jacobian = np.concatenate([first.jacobian[:rows] * (problem.sigma_motion / sm),
+                                     first.jacobian[rows:] * (problem.sigma_hold / sh)])
+    problem = dataclasses.replace(problem, sigma_motion=sm, sigma_hold=sh)
+    return _result(problem, _solve(problem, first.x, start_jacobian))
 
 
 def _result(problem: _Problem, solution: lsq.Solution[_Point]) -> GSensitivity:
