@@ -33,7 +33,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from _common import git_commit
+from _common import CHILD, git_commit
 
 HERE = Path(__file__).resolve().parent
 SRC = HERE.parent / "src"
@@ -76,15 +76,6 @@ for n in (10_000, 100_000):
     print(f"plaincpu{n}", (time.process_time() - cpu) / 10)
 """
 
-#: In a fresh process: run a command in a child, print its wall and CPU (user + system) time.
-CHILD = r"""
-import resource, subprocess, sys, time
-start = time.perf_counter()
-subprocess.run(sys.argv[1:], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-print("wall", time.perf_counter() - start)
-usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-print("cpu", usage.ru_utime + usage.ru_stime)
-"""
 
 ARROW = "import pyarrow.csv as c, sys; c.read_csv(sys.argv[1])"
 

@@ -30,7 +30,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from _common import git_commit
+from _common import CHILD, git_commit, write_section
 
 HERE = Path(__file__).resolve().parent
 SRC = HERE.parent / "src"
@@ -39,15 +39,6 @@ BEGIN, END = "<!-- bench/floors_gyro.py: begin -->", "<!-- bench/floors_gyro.py:
 
 LOADTXT = "import numpy as np; np.loadtxt({log!r}, delimiter=',', skiprows=1)"
 ARROW = "import pyarrow.csv as c, sys; c.read_csv(sys.argv[1])"
-#: In a fresh process: run a command in a child, print its wall and CPU (user + system) time.
-CHILD = r"""
-import resource, subprocess, sys, time
-start = time.perf_counter()
-subprocess.run(sys.argv[1:], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-print("wall", time.perf_counter() - start)
-usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-print("cpu", usage.ru_utime + usage.ru_stime)
-"""
 #: In a fresh process: calibrate a log with select_g_sensitivity under cProfile; print its
 #: CPU seconds, the integrations of the motions (calls of _rotations) and the top functions.
 PROFILE = r"""
@@ -215,10 +206,7 @@ def _write(args: argparse.Namespace, sizes: dict[str, int], runs: dict[str, list
                          f"{cpu / cpu_floor:.2f} | {'' if name == 'pyarrow.csv' else '≤ 1.2'} |")
     lines += _profile_lines(profiles, sizes)
     lines += [END]
-    text = RESULTS.read_text(encoding="utf-8") if RESULTS.exists() else ""
-    if BEGIN in text and END in text:
-        text = text[:text.index(BEGIN)] + text[text.index(END) + len(END) + 1:]
-    RESULTS.write_text(text.rstrip("\n") + "\n\n" + "\n".join(lines) + "\n", encoding="utf-8")
+    write_section(RESULTS, lines)
     print("\n".join(lines))
 
 

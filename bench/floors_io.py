@@ -35,7 +35,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from _common import git_commit
+from _common import git_commit, write_section
 
 HERE = Path(__file__).resolve().parent
 SRC = HERE.parent / "src"
@@ -265,10 +265,7 @@ def _write(runs: dict[tuple[str, str], list[tuple[float, float]]], sizes: dict[s
                      f"| {median[mpl]:.2f} | {cpu[mpl]:.2f} | "
                      f"{median[mpl] / median[base]:.2f} | {cpu[mpl] / cpu[base]:.2f} | - |")
     lines += [end]
-    text = RESULTS.read_text(encoding="utf-8") if RESULTS.exists() else ""
-    if begin in text and end in text:
-        text = text[:text.index(begin)] + text[text.index(end) + len(end) + 1:]
-    RESULTS.write_text(text.rstrip("\n") + "\n\n" + "\n".join(lines) + "\n", encoding="utf-8")
+    write_section(RESULTS, lines)
     print("\n".join(lines))
 
 
