@@ -163,12 +163,9 @@ def _x_label_reach_pt(ax: Axes, size_pt: float) -> float:
     The labels are centred on their ticks: a tick at the axis' right end puts half its label
     beyond the axes. Estimated from their text, as :func:`_widest_y_label_pt`.
     """
-    ax.apply_aspect()
-    low, high = sorted(ax.get_xlim())
-    locations = [v for v in ax.xaxis.get_majorticklocs() if low <= v <= high]
+    low, high, locations, texts = _shown_ticks(ax, ax.xaxis)
     if not locations or high <= low:
         return 0.0
-    texts = ax.xaxis.get_major_formatter().format_ticks(locations)
     width_pt = ax.get_position().width * WIDTH_IN * 72
     return max([0.0] + [(v - low) / (high - low) * width_pt + 0.5 * _label_pt(text, size_pt)
                         - width_pt for v, text in zip(locations, texts, strict=True)])
@@ -180,11 +177,21 @@ def _widest_y_label_pt(ax: Axes, size_pt: float) -> float:
     Estimated from the labels' text (what the axis' locator and formatter give for its
     limits, the aspect applied), without drawing them.
     """
-    ax.apply_aspect()
-    low, high = sorted(ax.get_ylim())
-    locations = [v for v in ax.yaxis.get_majorticklocs() if low <= v <= high]
-    texts = ax.yaxis.get_major_formatter().format_ticks(locations) if locations else []
+    texts = _shown_ticks(ax, ax.yaxis)[3]
     return max((_label_pt(text, size_pt) for text in texts), default=0.0)
+
+
+def _shown_ticks(ax: Axes, axis: Any) -> tuple[float, float, list[float], list[str]]:
+    """Return an axis' limits, its major ticks within them and their labels' text.
+
+    ``axis`` is ``ax.xaxis`` or ``ax.yaxis``; ``ax``'s aspect is applied first, so the limits
+    are those it is drawn with.
+    """
+    ax.apply_aspect()
+    low, high = sorted(axis.get_view_interval())
+    locations = [v for v in axis.get_majorticklocs() if low <= v <= high]
+    texts = list(axis.get_major_formatter().format_ticks(locations)) if locations else []
+    return low, high, locations, texts
 
 
 def svg(fig: Figure, name: str) -> str:
